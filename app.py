@@ -4,14 +4,14 @@ A thin layer over the library (DESIGN.md): it keeps the facades of a project in 
 session, shows them, and calls one library function per action. This script only lays
 out the page; its sections are renderers in the rectify package:
 
-- :mod:`rectify.app_session` -- the session state and the helpers every section uses;
-- :mod:`rectify.app_sidebar` -- facades, drawing scale, save / load;
-- :mod:`rectify.app_pages` -- 1 photo and camera, 2 marking, 3 points, 4 quality;
-- :mod:`rectify.app_modes` -- the mode switch: control points, lines + known length, tape distances;
-- :mod:`rectify.app_outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
+- :mod:`rectify.app.session` -- the session state and the helpers every section uses;
+- :mod:`rectify.app.sidebar` -- facades, drawing scale, save / load;
+- :mod:`rectify.app.pages` -- 1 photo and camera, 2 marking, 3 points, 4 quality;
+- :mod:`rectify.app.modes` -- the mode switch: control points, lines + known length, tape distances;
+- :mod:`rectify.app.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
 
 The mapping of clicks to photo pixels, the loupe and the points table are plain
-functions in :mod:`rectify.app_support`, the project archive is :mod:`rectify.app_project`
+functions in :mod:`rectify.app.state`, the project archive is :mod:`rectify.app.project_zip`
 (both unit tested); the maths and the file formats are the library's.
 
 Session state (never lost on a rerun): ``rectify_project`` holds the project (facades
@@ -24,11 +24,11 @@ from pathlib import Path
 
 import streamlit as st
 
-from rectify.app_modes import live_geometric, section_geometric, section_geometric_quality, section_mode
-from rectify.app_outputs import section_elements, section_project, section_rectify
-from rectify.app_pages import live_quality, section_marking, section_photo, section_points, section_quality
-from rectify.app_session import facade, init_state, photo_data, project, shown_errors, ss
-from rectify.app_sidebar import sidebar
+from rectify.app.modes import live_geometric, section_geometric, section_geometric_quality, section_mode
+from rectify.app.outputs import section_elements, section_project, section_rectify
+from rectify.app.pages import live_quality, section_marking, section_photo, section_points, section_quality
+from rectify.app.session import facade, init_state, photo_data, project, shown_errors, ss
+from rectify.app.sidebar import sidebar
 
 SAMPLES = Path(__file__).with_name("samples")   # the synthetic sample facade
 

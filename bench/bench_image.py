@@ -75,7 +75,7 @@ def make_inputs(cache: Path) -> dict:
     import cv2
     import numpy as np
     from rectify import synthetic
-    from rectify.camera_io import write_camera
+    from rectify.formats.camera_files import write_camera
 
     cache.mkdir(parents=True, exist_ok=True)
     photo = cache / "photo40mp.jpg"

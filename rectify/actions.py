@@ -52,7 +52,7 @@ def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, lo
     Inputs are only read, never modified.
     """
     from rectify import photo as photo_io
-    from rectify.camera_io import read_camera
+    from rectify.formats.camera_files import read_camera
     from rectify.points import read_pixels, read_points
 
     if points_frame not in POINT_FRAMES:

@@ -23,7 +23,7 @@ import os
 import secrets
 from collections.abc import Iterator
 
-from .errors import OutputError, RectifyError
+from rectify.errors import OutputError, RectifyError
 
 #: Sidecar suffixes that libraries may create next to a file they write (GDAL PAM).
 SIDECARS = (".aux.xml",)

@@ -583,7 +583,7 @@ def read_shapefile(path) -> Elements:
 # ============================================================================ any format
 def read_dxf_elements(path, units: str | None = None) -> Elements:
     """Elements drawn in a DXF (see :func:`rectify.writers.dxf.read_dxf_elements`)."""
-    from rectify.writers.dxf import read_dxf_elements as _read
+    from rectify.formats.dxf_elements import read_dxf_elements as _read
 
     return _read(path, units=units)
 

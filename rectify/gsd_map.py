@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from affine import Affine
 
-from .errors import SettingsError
+from rectify.errors import SettingsError
 
 _FD_STEP_PX = 0.25
 

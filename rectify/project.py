@@ -178,7 +178,7 @@ class CameraEntry:
 
     @property
     def spec(self) -> str:
-        """What :func:`rectify.camera_io.read_camera` takes: the path or ``preset:NAME``."""
+        """What :func:`rectify.formats.camera_files.read_camera` takes: the path or ``preset:NAME``."""
         return self.file if self.file is not None else f"preset:{self.preset}"
 
 
@@ -452,7 +452,7 @@ def _checked(t: _Table, key: str, fn, *args):
 
 
 def _cameras(tables: list, file: str, root: str) -> tuple[CameraEntry, ...]:
-    from rectify.camera_io import PRESETS
+    from rectify.formats.camera_files import PRESETS
 
     out: list[CameraEntry] = []
     for k, data in enumerate(tables, 1):

@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     import cv2
-    from rectify.camera_io import write_camera
+    from rectify.formats.camera_files import write_camera
 
     texture, shot = build()
     cam = shot.camera

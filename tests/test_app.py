@@ -1,7 +1,7 @@
 """app.py under streamlit's AppTest: the main flows with seeded session state.
 
 AppTest cannot click the image components (overview, loupe): their handlers are plain
-functions (rectify.app_support.place_loupe / place_pending, tested there), and these
+functions (rectify.app.state.place_loupe / place_pending, tested there), and these
 tests seed what they would have set.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("streamlit")
 from streamlit.testing.v1 import AppTest  # noqa: E402
 
-from rectify import app_support as sup  # noqa: E402
+from rectify.app import state as sup  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 APP = str(ROOT / "app.py")
@@ -296,7 +296,7 @@ def test_geometric_mode_missing_inputs_and_bad_rows():
 
 
 def test_loupe_clicks_in_lines_mode_add_a_line():
-    from rectify.app_modes import handle_line_click
+    from rectify.app.modes import handle_line_click
 
     p = _geometric_project("lines")
     at = _app(p)
@@ -305,7 +305,7 @@ def test_loupe_clicks_in_lines_mode_add_a_line():
     # what a loupe click does in lines mode (AppTest cannot click the component)
     ss = at.session_state
     ss["click_target"], ss["line_dir"] = "line end", "v"
-    import rectify.app_modes as modes
+    import rectify.app.modes as modes
     saved = modes.ss
     modes.ss = ss
     try:

@@ -3,7 +3,7 @@
 Starts ``streamlit run app.py`` on 127.0.0.1 and drives Debian's Chromium with
 Playwright (no browser download: ``executable_path=/usr/bin/chromium``). Click positions
 are computed from the sample's known target pixels through the app's own mapping
-functions (rectify.app_support), so the test proves the whole chain: displayed pixel ->
+functions (rectify.app.state), so the test proves the whole chain: displayed pixel ->
 photo pixel -> loupe -> point -> fit -> raster. Screenshots of the main screens go to
 ``tests/artifacts/browser/`` (or $RECTIFY_TEST_ARTIFACTS).
 """
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rectify import app_support as sup
+from rectify.app import state as sup
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"

@@ -1,4 +1,4 @@
-"""rectify.app_geometric: the app's tables -> the library's geometric inputs, and the solve."""
+"""rectify.app.geometric: the app's tables -> the library's geometric inputs, and the solve."""
 from __future__ import annotations
 
 import math
@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rectify import app_geometric as geo
-from rectify import app_support as sup
+from rectify.app import geometric as geo
+from rectify.app import state as sup
 from rectify.errors import PointsError, SettingsError
-from rectify.geometric_io import FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance
+from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
 

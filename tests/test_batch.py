@@ -15,7 +15,7 @@ import rasterio
 
 import rectify.batch as batch
 from rectify.batch import STATE_FILE, run_project
-from rectify.camera_io import write_camera
+from rectify.formats.camera_files import write_camera
 from rectify.project import load_project
 from rectify.synthetic import facade_texture, find_targets, make_points, oblique_scene, write_points_csv
 

@@ -20,7 +20,7 @@ from rectify.errors import CameraError, PointsError
 # strong barrel that stays monotonic: g'(r) = 1 - 0.9 r² + 0.5 r⁴ > 0 for all r
 STRONG = BrownCamera(4000, 3000, 3000.0, 3000.0, 1999.5, 1499.5, k1=-0.3, k2=0.1,
                      p1=4e-4, p2=-3e-4, name="strong")
-# Table 1 of the method paper, typed in here independently of rectify.camera_io
+# Table 1 of the method paper, typed in here independently of rectify.formats.camera_files
 PENTAX = BrownCamera(4288, 2848, 2860.0, 2860.0, 1944.79, 1325.43, k1=-0.095007, k2=0.119014,
                      k3=-0.250438, p1=0.000683, p2=0.000335, name="pentax-kx")
 XIAOMI = BrownCamera(3840, 2160, 2532.0, 2532.0, 2004.76, 1482.53, k1=0.120684, k2=-0.188559,

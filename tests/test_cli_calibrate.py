@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from rectify.calibrate import board_points
-from rectify.camera_io import read_camera
+from rectify.calibration.chessboard import board_points
+from rectify.formats.camera_files import read_camera
 from rectify.cli import RectifyGroup, cli
 from rectify.cli.calibrate import command
 

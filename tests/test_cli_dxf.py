@@ -13,7 +13,7 @@ import rasterio
 from click.testing import CliRunner
 
 from rectify.actions import RasterSettings, load_inputs, rectify_photo
-from rectify.camera_io import write_camera
+from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.cli.dxf import command as dxf_command
 from rectify.elements import Element, Elements, read_geojson, read_shapefile, write_geojson, write_shapefile

@@ -11,7 +11,7 @@ import pytest
 import rasterio
 from click.testing import CliRunner
 
-from rectify.camera_io import write_camera
+from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.synthetic import find_targets, make_points, oblique_scene, write_points_csv
 from rectify.writers.raster_view import read_world_file

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from rectify.camera_io import write_camera
+from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.synthetic import oblique_scene
 from test_geometric import H, W, window_block

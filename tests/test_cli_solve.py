@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from rectify.camera_io import write_camera
+from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.synthetic import SyntheticShot, make_camera, make_points, write_points_csv
 

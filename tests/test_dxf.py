@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from rectify.actions import RasterSettings, load_inputs, rectify_photo
-from rectify.camera_io import write_camera
+from rectify.formats.camera_files import write_camera
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import InputFileError, SettingsError
 from rectify.synthetic import make_points, oblique_scene, write_points_csv

@@ -20,7 +20,7 @@ import pytest
 import rasterio
 
 from rectify.actions import RasterSettings, load_inputs, output_grid, raster_solve_settings, rectify_photo
-from rectify.camera_io import write_camera
+from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, PointsError, RectifyError, SettingsError
 from rectify.mosaic import (FEATHER_PX, PALETTE, SEAM_PX, contribution_section_html, rectify_mosaic, score_map,
                             tint, view_cosine)

@@ -222,7 +222,7 @@ def test_locate_reports_pixels_it_cannot_place_without_losing_the_others():
 def test_locate_beyond_the_fold_of_a_real_calibration():
     """The Pentax K-x of the method paper folds before its frame corners: a corner pixel
     gets a note, the rest is located."""
-    from rectify.camera_io import read_camera
+    from rectify.formats.camera_files import read_camera
 
     cam = read_camera("preset:pentax-kx")
     shot = SyntheticShot.look_at(cam, C=(6.0, 4.0, 9.0), target=(6.0, 4.0))

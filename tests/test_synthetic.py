@@ -312,7 +312,7 @@ def test_shipped_sample_is_consistent():
         pytest.skip("samples/ not generated")
     truth = json.loads((folder / "truth.json").read_text())
     assert truth["synthetic"] is True
-    from rectify.camera_io import read_camera
+    from rectify.formats.camera_files import read_camera
     cam = read_camera(folder / "camera.json")
     assert "synthetic" in cam.name and (cam.width, cam.height) == (2400, 1600)
     assert (folder / "facade.jpg").stat().st_size < 2 * 1024 * 1024

@@ -44,14 +44,14 @@ def command(images, board, charuco, square_m, marker_m, dictionary, legacy_charu
     outlier and recalibrates. Prints a table of the views and the parameters with their
     standard deviations, and warns when the corners cover too little of the frame.
     """
-    from rectify.calibrate import calibrate_chessboard, parse_board, write_coverage_png
-    from rectify.camera_io import write_camera
+    from rectify.calibration.chessboard import calibrate_chessboard, parse_board, write_coverage_png
+    from rectify.formats.camera_files import write_camera
 
     from rectify.errors import SettingsError
 
     k3 = {"auto": "auto", "yes": True, "no": False}[fix_k3]
     if charuco is not None:
-        from rectify.calibrate_charuco import DEFAULT_DICTIONARY, calibrate_charuco, parse_charuco
+        from rectify.calibration.charuco import DEFAULT_DICTIONARY, calibrate_charuco, parse_charuco
 
         if board is not None:
             raise SettingsError("--board and --charuco exclude each other: --board gives a chessboard's inner "

@@ -27,8 +27,8 @@ def command(photo, camera, csv_path, preview_path, max_lines, min_length):
     EXIF orientation not applied). Check the proposal (--preview) and delete lines that are
     not on the facade plane before using it.
     """
-    from rectify.camera_io import read_camera
-    from rectify.line_detect import line_proposal, write_lines_csv, write_preview
+    from rectify.formats.camera_files import read_camera
+    from rectify.geometric.detect import line_proposal, write_lines_csv, write_preview
     from rectify.photo import read_photo
 
     ph = read_photo(photo)

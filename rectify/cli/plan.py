@@ -17,7 +17,7 @@ def command(camera, scale, graphical_error_mm, look_angle, size):
     """Graphical error E_GR = 0.2 mm x N (eq. 12), design GSD = E_GR / 2, maximum distance
     d = c x GSD / pixel size = f_px x GSD (eq. 14), and with a look angle theta the GSD
     p R / (f cos theta)."""
-    from rectify.camera_io import read_camera
+    from rectify.formats.camera_files import read_camera
     from rectify.cli.options import parse_size
     from rectify.errors import SettingsError
     from rectify.tolerance import gsd_look_angle_m, plan

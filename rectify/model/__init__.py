@@ -66,14 +66,4 @@ def export_model(model, folder, stem: str = "model", formats=DEFAULT_FORMATS) ->
     return names
 
 
-def __getattr__(name):  # lazy re-exports: rectify.model.build_model etc.
-    lazy = {"Building": "rectify.model.building", "Wall": "rectify.model.building",
-            "build_model": "rectify.model.assemble", "FacadeRaster": "rectify.model.assemble",
-            "Model": "rectify.model.assemble", "fit_footprint": "rectify.model.building"}
-    if name in lazy:
-        return getattr(importlib.import_module(lazy[name]), name)
-    raise AttributeError(f"module 'rectify.model' has no attribute {name!r}")
-
-
-__all__ = ["EXPORTERS", "DEFAULT_FORMATS", "exporter", "export_model", "Building", "Wall", "build_model",
-           "FacadeRaster", "Model", "fit_footprint"]
+__all__ = ["EXPORTERS", "DEFAULT_FORMATS", "exporter", "export_model"]

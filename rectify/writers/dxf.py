@@ -31,7 +31,7 @@ What :func:`write_facade_dxf` draws, in facade coordinates (X right, Y up; DESIG
   layer's description and in its XDATA.
 
 XDATA (application "RECTIFY") makes the drawing readable by
-:func:`rectify.writers.dxf_import.read_dxf_elements` (also importable from here):
+:func:`rectify.formats.dxf_elements.read_dxf_elements`:
 a marker string (``rectify:element``, ``rectify:label``, ``rectify:point``,
 ``rectify:residual``, ``rectify:layer``) followed by fields
 ``{ name, type, text... }`` (1002 braces; 1000 name; 1070 type: 0 text, 1 text given as
@@ -49,8 +49,8 @@ import math
 import os
 import unicodedata
 
-from ..atomic import atomic_path
-from ..errors import InputFileError, OutputError, SettingsError
+from rectify.atomic import atomic_path
+from rectify.errors import InputFileError, OutputError, SettingsError
 
 APPID = "RECTIFY"
 LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER = "RECT_IMAGE", "CONTROL", "CONTROL_OUTLIER"
@@ -334,7 +334,7 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
     import ezdxf
     from ezdxf import zoom
 
-    from ..grid import OutputGrid
+    from rectify.grid import OutputGrid
 
     if units not in UNITS:
         raise SettingsError(f"DXF units {units!r}: use 'm' or 'mm'")
@@ -387,7 +387,7 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
 def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bool, units: str) -> None:
     from ezdxf.math import Vec3
 
-    from ..photo import read_header
+    from rectify.photo import read_header
 
     image_path = os.fspath(image_path)
     if not os.path.isfile(image_path):
@@ -459,7 +459,7 @@ def grid_from_report(report: dict, source: str = "report"):
     """The OutputGrid of ``report["raster"]`` (extent, gsd_m, width, height)."""
     from affine import Affine
 
-    from ..grid import OutputGrid
+    from rectify.grid import OutputGrid
 
     raster = report.get("raster") if isinstance(report, dict) else None
     if not raster:
@@ -486,9 +486,3 @@ def underlay_from_report(report: dict, folder: str) -> str | None:
                 return os.path.join(folder, str(name))
     return None
 
-
-def __getattr__(name):  # lazy: the reader builds on this module's names and XDATA codec
-    if name == "read_dxf_elements":
-        from .dxf_import import read_dxf_elements
-        return read_dxf_elements
-    raise AttributeError(f"module 'rectify.writers.dxf' has no attribute {name!r}")

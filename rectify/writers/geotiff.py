@@ -40,9 +40,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from .. import __version__
-from ..atomic import atomic_path
-from ..errors import OutputError
+from rectify import __version__
+from rectify.atomic import atomic_path
+from rectify.errors import OutputError
 
 #: Block size of the tiled GeoTIFF (pixels).
 TILE = 512

@@ -25,15 +25,15 @@ import time
 import cv2
 import numpy as np
 
-from .. import __version__
-from ..atomic import write_text_atomic
-from ..gsd_map import chain_jacobian
-from .raster_view import data_uri as _data_uri
-from .raster_view import downsample, to_uint8 as _to_u8
-from .report_svg import C_FAIL as _C_FAIL, C_PASS as _C_PASS
-from .report_svg import distortion_chart as _distortion, esc, finite as _finite, fmt_tick as _fmt_tick
-from .report_svg import framed_image as _framed_image, nice_floor as _nice_floor, point_marker as _marker
-from .report_svg import report_points as _points, residual_chart as _residual_chart, ticks as _ticks
+from rectify import __version__
+from rectify.atomic import write_text_atomic
+from rectify.gsd_map import chain_jacobian
+from rectify.writers.raster_view import data_uri as _data_uri
+from rectify.writers.raster_view import downsample, to_uint8 as _to_u8
+from rectify.writers.report_svg import C_FAIL as _C_FAIL, C_PASS as _C_PASS
+from rectify.writers.report_svg import distortion_chart as _distortion, esc, finite as _finite, fmt_tick as _fmt_tick
+from rectify.writers.report_svg import framed_image as _framed_image, nice_floor as _nice_floor, point_marker as _marker
+from rectify.writers.report_svg import report_points as _points, residual_chart as _residual_chart, ticks as _ticks
 
 #: The largest residual vector is drawn about this share of the photo width.
 VECTOR_SHARE = 0.08

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..atomic import write_text_atomic
+from rectify.atomic import write_text_atomic
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -12,9 +12,9 @@ import pytest
 from affine import Affine
 from click.testing import CliRunner
 
-from rectify.calibrate_charuco import (calibrate_charuco, dictionary_names, find_charuco_corners, get_dictionary,
+from rectify.calibration.charuco import (calibrate_charuco, dictionary_names, find_charuco_corners, get_dictionary,
                                        make_board, parse_charuco)
-from rectify.camera_io import read_camera
+from rectify.formats.camera_files import read_camera
 from rectify.cli import RectifyGroup, cli
 from rectify.cli.calibrate import command
 from rectify.errors import CameraError, InputFileError, RectifyError, SettingsError

@@ -9,10 +9,10 @@ import cv2
 import numpy as np
 import pytest
 
-from rectify.calibrate import (CalibrationResult, board_points, calibrate_chessboard, calibrate_from_corners,
+from rectify.calibration.chessboard import (CalibrationResult, board_points, calibrate_chessboard, calibrate_from_corners,
                                coverage_grid, coverage_image, parse_board, write_coverage_png)
 from rectify.camera import BrownCamera
-from rectify.camera_io import read_camera, write_camera
+from rectify.formats.camera_files import read_camera, write_camera
 from rectify.errors import CameraError, ImageError, InputFileError, RectifyError, SettingsError
 from rectify.points import PointSet
 from rectify.solve import solve
@@ -229,7 +229,7 @@ def test_parse_board():
 
 
 def test_large_photo_is_searched_reduced_and_refined_in_full():
-    from rectify.calibrate import find_corners
+    from rectify.calibration.chessboard import find_corners
 
     g = cv2.imread(VIEWS[0], cv2.IMREAD_GRAYSCALE)
     c, win = find_corners(g, BOARD)

@@ -1,7 +1,7 @@
 """The app's session: the project kept in ``st.session_state`` and what derives from it.
 
 ``rectify_project`` holds the project (facades with photo bytes, camera choice, points
-rows in the DISPLAY frame, elements, loupe; see :mod:`rectify.app_support`); everything
+rows in the DISPLAY frame, elements, loupe; see :mod:`rectify.app.state`); everything
 else under ``rectify_*`` is derived from it and rebuilt when missing: the decoded photo
 and camera (``rectify_cache``), the handled clicks and uploads (``rectify_clicks``), the
 results (``rectify_results``, ``rectify_batch``), the table editors (``rectify_editor``),
@@ -20,7 +20,7 @@ import tempfile
 
 import streamlit as st
 
-from rectify import app_support as sup
+from rectify.app import state as sup
 from rectify.errors import RectifyError
 
 ss = st.session_state

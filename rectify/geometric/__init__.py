@@ -2,22 +2,22 @@
 
 Import from here; the parts are
 
-- :mod:`rectify.geometric_io` -- the inputs (:class:`FacadeLine`, :class:`KnownDistance`,
+- :mod:`rectify.geometric.inputs` -- the inputs (:class:`FacadeLine`, :class:`KnownDistance`,
   :class:`KnownRectangle`, :class:`MeasuredDistance`), the lines and distances CSV
   readers, the ``--distance`` / ``--rectangle`` parsers and :func:`lines_to_raw`;
-- :mod:`rectify.geometric_lines` -- vanishing points -> homography
+- :mod:`rectify.geometric.lines` -- vanishing points -> homography
   (:func:`solve_from_lines`, :func:`solution_from_lines`);
-- :mod:`rectify.geometric_distances` -- trilateration and adjustment of distances
+- :mod:`rectify.geometric.distances` -- trilateration and adjustment of distances
   (:func:`solve_from_distances`, :func:`solution_from_distances`, :func:`propagated_covariance`);
 - this module: :func:`geometric_report`, the report section of either.
 """
 from __future__ import annotations
 
-from rectify.geometric_distances import (DEFAULT_DISTANCE_SIGMA_M, DistanceSolution, propagated_covariance,
+from rectify.geometric.distances import (DEFAULT_DISTANCE_SIGMA_M, DistanceSolution, propagated_covariance,
                                          solution_from_distances, solve_from_distances)
-from rectify.geometric_io import (MAX_FILE_BYTES, FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance,
+from rectify.geometric.inputs import (MAX_FILE_BYTES, FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance,
                                   lines_to_raw, parse_known_distance, parse_rectangle, read_distances, read_lines)
-from rectify.geometric_lines import (DEFAULT_SIGMA_PX, MC_SAMPLES, MIN_LINE_PX, LineRectification,
+from rectify.geometric.lines import (DEFAULT_SIGMA_PX, MC_SAMPLES, MIN_LINE_PX, LineRectification,
                                      solution_from_lines, solve_from_lines)
 
 __all__ = [

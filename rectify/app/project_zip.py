@@ -7,7 +7,7 @@ Saved atomically (:func:`save_project_zip`) and unpacked only inside its own fol
 :func:`load_project_zip` restores a session exactly; an archive without it is read
 through :func:`rectify.project.load_project`.
 
-The session data it stores (facades, points rows) is that of :mod:`rectify.app_support`.
+The session data it stores (facades, points rows) is that of :mod:`rectify.app.state`.
 """
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
 
-from rectify.app_support import (check_id, clean_rows, is_complete, new_facade, new_project,
+from rectify.app.state import (check_id, clean_rows, is_complete, new_facade, new_project,
                                  pointset_from_rows, rows_from_pointset, safe_name)
 from rectify.errors import InputFileError, SettingsError
 
@@ -242,7 +242,7 @@ def _from_state(dest: Path) -> dict:
                 f[key] = entry[key]
         if entry.get("mode") in ("points", "lines", "distances"):
             f["mode"] = entry["mode"]
-        for key in ("lines", "distances"):   # geometric modes (rectify.app_geometric)
+        for key in ("lines", "distances"):   # geometric modes (rectify.app.geometric)
             f[key] = [dict(r) for r in entry.get(key) or [] if isinstance(r, dict)]
         if isinstance(entry.get("geo_scale"), dict):
             f["geo_scale"].update({k: v for k, v in entry["geo_scale"].items() if k in f["geo_scale"]})

@@ -103,7 +103,7 @@ class CalibrationResult:
     std : standard deviation of each estimated parameter (fx, fy, cx, cy in pixels; 0 if fixed)
     fixed_k3 : whether k3 was fixed to 0; warnings, notes : sentences for the user
     kind : "chessboard" (board = inner corners) or "charuco" (board = squares, see
-        :mod:`rectify.calibrate_charuco`)
+        :mod:`rectify.calibration.charuco`)
     """
 
     camera: BrownCamera
@@ -328,7 +328,7 @@ def calibrate_from_corners(corners: Sequence[np.ndarray | None], image_size: tup
                            missing: Sequence[str | None] | None = None, kind: str = "chessboard"
                            ) -> CalibrationResult:
     """Calibrate from detected corners (the core of :func:`calibrate_chessboard` and
-    :func:`rectify.calibrate_charuco.calibrate_charuco`).
+    :func:`rectify.calibration.charuco.calibrate_charuco`).
 
     corners : per view, (cols x rows, 2) raw photo pixels in OpenCV's order, or None (not found)
     object_points : per view, (N_k, 3) board metres matching ``corners[k]`` row by row (views

@@ -1,9 +1,9 @@
 """The app's geometric modes: lines + a known length, or tape distances (no coordinates).
 
-Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app_session`): the
+Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app.session`): the
 mode switch, the lines / scale / distances inputs, the live solve and its quality
 tables. The conversions of the tables to the library's inputs and the solve are the
-plain functions of :mod:`rectify.app_geometric`; the maths is :mod:`rectify.geometric`'s.
+plain functions of :mod:`rectify.app.geometric`; the maths is :mod:`rectify.geometric`'s.
 """
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from rectify import app_geometric as geo
-from rectify.app_session import camera_of, photo_data, settings_kwargs, ss
+from rectify.app import geometric as geo
+from rectify.app.session import camera_of, photo_data, settings_kwargs, ss
 from rectify.errors import RectifyError
 
 

@@ -1,4 +1,4 @@
-"""Tests for rectify.camera_io: every reader against its vendor's formula, writer round trips,
+"""Tests for rectify.formats.camera_files: every reader against its vendor's formula, writer round trips,
 and refusal of malformed or hostile files.
 
 Each vendor formula is implemented here, independently of rectify, exactly as the vendor
@@ -22,9 +22,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import rectify.camera_io as camera_io
+import rectify.formats.camera_files as camera_io
 from rectify.camera import BrownCamera
-from rectify.camera_io import PRESETS, WRITE_FORMATS, read_camera, write_camera
+from rectify.formats.camera_files import PRESETS, WRITE_FORMATS, read_camera, write_camera
 from rectify.errors import CameraError, InputFileError, OutputError
 
 DATA = Path(__file__).parent / "data"

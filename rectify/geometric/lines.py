@@ -39,7 +39,7 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, DegenerateError, PointsError, SettingsError
-from rectify.geometric_io import FacadeLine, KnownDistance, KnownRectangle, _display_matrix
+from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle, _display_matrix
 from rectify.homography import ProjectiveTransform, hartley_normalisation
 from rectify.points import ControlPoint, PointSet
 

@@ -3,8 +3,7 @@
 The inverse of the element side of :func:`rectify.writers.dxf.write_facade_dxf`: every
 polyline outside rectify's own layers is an element, its id, layer name and properties
 taken from the RECTIFY XDATA that the writer attached (:func:`rectify.writers.dxf.parse_xdata`),
-else from a text inside it, else generated. Also reachable as
-``rectify.writers.dxf.read_dxf_elements`` and :func:`rectify.elements.read_dxf_elements`.
+else from a text inside it, else generated.
 """
 from __future__ import annotations
 
@@ -12,14 +11,14 @@ import os
 
 import numpy as np
 
-from ..errors import InputFileError, SettingsError
-from .dxf import APPID, OWN_LAYERS, parse_xdata
+from rectify.errors import InputFileError, SettingsError
+from rectify.writers.dxf import APPID, OWN_LAYERS, parse_xdata
 
 
 def _drawing_units(doc, units: str | None, path: str) -> float:
     from ezdxf import units as dxf_units
 
-    from ..elements import ElementsError
+    from rectify.elements import ElementsError
 
     if units is not None:
         factors = {"m": 1.0, "cm": 0.01, "mm": 0.001}
@@ -80,7 +79,7 @@ def read_dxf_elements(path, units: str | None = None):
     import ezdxf
     from ezdxf import recover
 
-    from ..elements import Element, Elements, ElementsError, points_in_polygon, signed_area
+    from rectify.elements import Element, Elements, ElementsError, points_in_polygon, signed_area
 
     path = os.fspath(path)
     if not os.path.isfile(path):

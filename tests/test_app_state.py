@@ -1,4 +1,4 @@
-"""rectify.app_support: click mapping, loupe, points table, rectangle, project zip."""
+"""rectify.app.state: click mapping, loupe, points table, rectangle, project zip."""
 from __future__ import annotations
 
 import io
@@ -14,7 +14,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rectify import app_support as sup
+from rectify.app import project_zip as pz
+from rectify.app import state as sup
 from rectify.errors import InputFileError, PointsError, RectifyError, SettingsError
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
@@ -246,7 +247,7 @@ def test_rectangle_points():
 
 def test_residual_vectors_point_from_the_marks():
     from rectify.points import read_points
-    from rectify.camera_io import read_camera
+    from rectify.formats.camera_files import read_camera
     from rectify.solve import SolveSettings, solve
 
     ps = read_points(SAMPLES / "facade_points.csv")
@@ -276,9 +277,9 @@ def _project_with_sample():
 def test_project_zip_round_trip(tmp_path):
     p = _project_with_sample()
     path = tmp_path / "proj.zip"
-    sup.save_project_zip(p, path)
+    pz.save_project_zip(p, path)
     assert not [x for x in tmp_path.iterdir() if x.name != "proj.zip"]   # no temporary left behind
-    loaded, notes = sup.load_project_zip(path.read_bytes(), tmp_path / "unpacked")
+    loaded, notes = pz.load_project_zip(path.read_bytes(), tmp_path / "unpacked")
     assert notes == []
     assert loaded["name"] == "Test project" and loaded["current"] == "south"
     assert list(loaded["facades"]) == ["south", "north"]
@@ -295,12 +296,12 @@ def test_project_toml_is_a_batch_project(tmp_path):
 
     p = _project_with_sample()
     p["settings"]["tolerance"] = 'a "quoted" rule\\ \x7f'
-    data = sup.project_zip_bytes(p)
-    sup.safe_extract(data, tmp_path)
+    data = pz.project_zip_bytes(p)
+    pz.safe_extract(data, tmp_path)
     text = (tmp_path / "project.toml").read_text()
     assert tomllib.loads(text)["project"]["tolerance"] == 'a "quoted" rule\\ \x7f'
     p["settings"]["tolerance"] = "egr"
-    sup.safe_extract(sup.project_zip_bytes(p), tmp_path)
+    pz.safe_extract(pz.project_zip_bytes(p), tmp_path)
     proj = load_project(tmp_path / "project.toml")
     assert proj.facade_ids == ("south",)                     # north has no photo yet
     ph = proj.facades[0].photos[0]
@@ -311,7 +312,7 @@ def test_project_toml_is_a_batch_project(tmp_path):
     with zipfile.ZipFile(tmp_path / "plain.zip", "w") as z:
         for rel in ("project.toml", "points/south.csv", "photos/south/facade.jpg", "cameras/south/camera.json"):
             z.write(tmp_path / rel, rel)
-    loaded, _ = sup.load_project_zip(tmp_path / "plain.zip", tmp_path / "plain")
+    loaded, _ = pz.load_project_zip(tmp_path / "plain.zip", tmp_path / "plain")
     rows = loaded["facades"]["south"]["rows"]
     assert [r["id"] for r in rows] == list(read_points(SAMPLES / "facade_points.csv").ids)
     assert loaded["facades"]["south"]["camera"]["kind"] == "file"
@@ -334,29 +335,29 @@ def _zip(members: dict, symlink: str | None = None) -> bytes:
 def test_zip_slip_refused(tmp_path, name):
     dest = tmp_path / "dest"
     with pytest.raises(InputFileError, match="outside the project folder"):
-        sup.safe_extract(_zip({"project.toml": "x", name: "pwned"}), dest)
+        pz.safe_extract(_zip({"project.toml": "x", name: "pwned"}), dest)
     assert not (tmp_path / "evil.txt").exists()
     assert not any(dest.rglob("*"))       # nothing written, not even the harmless member
 
 
 def test_zip_symlink_bomb_and_garbage_refused(tmp_path):
     with pytest.raises(InputFileError, match="symbolic link"):
-        sup.safe_extract(_zip({"a.txt": "x"}, symlink="link"), tmp_path / "d1")
+        pz.safe_extract(_zip({"a.txt": "x"}, symlink="link"), tmp_path / "d1")
     bomb = io.BytesIO()
     with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("big.bin", b"\0" * (50 << 20))
     with pytest.raises(InputFileError, match="zip bomb"):
-        sup.safe_extract(bomb.getvalue(), tmp_path / "d2")
+        pz.safe_extract(bomb.getvalue(), tmp_path / "d2")
     with pytest.raises(InputFileError, match="not a readable zip"):
-        sup.safe_extract(b"not a zip", tmp_path / "d3")
+        pz.safe_extract(b"not a zip", tmp_path / "d3")
     with pytest.raises(InputFileError, match="no project.toml"):
-        sup.load_project_zip(_zip({"readme.txt": "x"}), tmp_path / "d4")
+        pz.load_project_zip(_zip({"readme.txt": "x"}), tmp_path / "d4")
     state = json.dumps({"version": 1, "facades": [{"id": "../x"}]})
     with pytest.raises(SettingsError, match="facade id"):
-        sup.load_project_zip(_zip({"app/state.json": state}), tmp_path / "d5")
+        pz.load_project_zip(_zip({"app/state.json": state}), tmp_path / "d5")
     state = json.dumps({"version": 1, "facades": [{"id": "a", "photo": "../../etc/passwd"}]})
     with pytest.raises(InputFileError, match="outside the project folder"):
-        sup.load_project_zip(_zip({"app/state.json": state}), tmp_path / "d6")
+        pz.load_project_zip(_zip({"app/state.json": state}), tmp_path / "d6")
 
 
 def test_errors_are_rectify_errors():

@@ -11,7 +11,7 @@ functions is here, free of Streamlit, so that it can be unit tested:
 - the facades of the session as plain data.
 
 The project archive (zip with project.toml, photos, points, cameras, saved atomically
-and unpacked only inside its own folder) is :mod:`rectify.app_project`; its names are
+and unpacked only inside its own folder) is :mod:`rectify.app.project_zip`; its names are
 re-exported here (``app_support.load_project_zip`` etc.) for the app and older callers.
 
 Pixel conventions. Photo pixels (u, v) are those of the photo *as displayed* (EXIF
@@ -29,7 +29,6 @@ is good to +-0.5 CSS px = +-0.5 s photo px; in the loupe s = 1/k.)
 """
 from __future__ import annotations
 
-import importlib
 import math
 import os
 import re
@@ -429,9 +428,9 @@ def next_element_id(elements, current: str = "") -> str:
 def camera_from_choice(cam: dict, raw_size, folder):
     """BrownCamera or None for the facade's camera choice {"kind": "none" | "preset" |
     "file", ...}; an uploaded calibration is written to ``folder`` and read by
-    :func:`rectify.camera_io.read_camera` (format detected from the content)."""
+    :func:`rectify.formats.camera_files.read_camera` (format detected from the content)."""
     from rectify.atomic import write_bytes_atomic
-    from rectify.camera_io import read_camera
+    from rectify.formats.camera_files import read_camera
 
     kind = cam.get("kind", "none")
     if kind == "none":
@@ -521,19 +520,3 @@ def safe_name(name: str, default: str = "file") -> str:
     base = re.sub(r"[^A-Za-z0-9_.\-]+", "_", os.path.basename(str(name).replace("\\", "/"))).strip("._")
     return base[:100] or default
 
-
-# ---------------------------------------------------------------------------- project zip (re-exported)
-#: Names of :mod:`rectify.app_project` also reachable here. Lazy, because app_project
-#: builds on this module (an eager import would be circular).
-_PROJECT_NAMES = ("STATE_FILE", "STATE_VERSION", "MAX_MEMBERS", "MAX_UNPACKED_BYTES", "MAX_RATIO",
-                  "project_toml", "project_zip_bytes", "save_project_zip", "safe_extract", "load_project_zip")
-
-
-def __getattr__(name):
-    if name in _PROJECT_NAMES:
-        return getattr(importlib.import_module("rectify.app_project"), name)
-    raise AttributeError(f"module 'rectify.app_support' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_PROJECT_NAMES))

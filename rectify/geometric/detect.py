@@ -17,7 +17,7 @@ Pipeline (:func:`line_proposal`; :func:`propose_lines` returns only the lines):
    of its own direction; the score is the inliers' total length. The first VP takes its
    inliers away, the second is searched among the rest (with a calibrated camera it must
    also be nearly orthogonal to the first: (K^-1 v1) . (K^-1 v2) ~ 0, within 10 deg). Each VP is
-   then refined by the length-weighted least squares of :mod:`rectify.geometric_lines` and
+   then refined by the length-weighted least squares of :mod:`rectify.geometric.lines` and
    segments whose end points miss the line through their midpoint and the VP by more than
    ``max_residual_px`` are rejected (twice: refine, reject, refine).
 5. Labels: the family whose VP lies nearer the image horizontal -- the direction from the
@@ -31,7 +31,7 @@ Pipeline (:func:`line_proposal`; :func:`propose_lines` returns only the lines):
 
 The lines returned carry their end points in raw photo pixels (the undistorted end
 points of a merged segment distorted back with the camera), the frame
-:func:`rectify.geometric_io.read_lines` and :func:`solve_from_lines` take.
+:func:`rectify.geometric.inputs.read_lines` and :func:`solve_from_lines` take.
 """
 from __future__ import annotations
 
@@ -43,8 +43,8 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import ImageError, SettingsError
-from rectify.geometric_io import FacadeLine, _display_matrix
-from rectify.geometric_lines import _vanishing_point
+from rectify.geometric.inputs import FacadeLine, _display_matrix
+from rectify.geometric.lines import _vanishing_point
 from rectify.homography import hartley_normalisation
 
 MIN_LENGTH_FRACTION = 0.03     # default min_length_px: 3 % of the image diagonal
@@ -333,7 +333,7 @@ def propose_lines(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
 
 # ============================================================================ output
 def lines_csv_text(lines: Sequence[FacadeLine], decimals: int = 3) -> str:
-    """The lines CSV that :func:`rectify.geometric_io.read_lines` reads (raw photo px)."""
+    """The lines CSV that :func:`rectify.geometric.inputs.read_lines` reads (raw photo px)."""
     rows = ["# proposed by rectify lines; raw photo pixels, centre of the top-left pixel = (0, 0)",
             "id,x1_px,y1_px,x2_px,y2_px,direction"]
     rows += [f"{ln.id},{ln.u1:.{decimals}f},{ln.v1:.{decimals}f},{ln.u2:.{decimals}f},{ln.v2:.{decimals}f},"

@@ -1,7 +1,7 @@
 """The app's sidebar: the project's facades, the drawing scale, save and load.
 
-Saving and loading are :func:`rectify.app_project.project_zip_bytes` and
-:func:`rectify.app_project.load_project_zip`; loading replaces the whole session.
+Saving and loading are :func:`rectify.app.project_zip.project_zip_bytes` and
+:func:`rectify.app.project_zip.load_project_zip`; loading replaces the whole session.
 """
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 
 import streamlit as st
 
-from rectify import app_support as sup
-from rectify.app_project import load_project_zip, project_zip_bytes
-from rectify.app_session import OVERVIEW_PX, message, new_upload, project, shown_errors, ss
+from rectify.app import state as sup
+from rectify.app.project_zip import load_project_zip, project_zip_bytes
+from rectify.app.session import OVERVIEW_PX, message, new_upload, project, shown_errors, ss
 from rectify.errors import RectifyError
 
 

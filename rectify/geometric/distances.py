@@ -18,7 +18,7 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import DegenerateError, PointsError
-from rectify.geometric_io import MeasuredDistance, _display_matrix
+from rectify.geometric.inputs import MeasuredDistance, _display_matrix
 from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
 

@@ -21,9 +21,9 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from rectify import app_support as sup
-from rectify.app_project import project_zip_bytes, safe_extract
-from rectify.app_session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss
+from rectify.app import state as sup
+from rectify.app.project_zip import project_zip_bytes, safe_extract
+from rectify.app.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss
 from rectify.errors import RectifyError
 
 try:  # the click component; without it the preview is only shown
@@ -65,7 +65,7 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     """Rectify the facade with the library; return {"report", "files": {name: bytes}, "notes"}.
 
     Control points: :func:`rectify.actions.rectify_photo`; lines or distances: the
-    geometric solve (:func:`rectify.app_geometric.solve_geometric`) and
+    geometric solve (:func:`rectify.app.geometric.solve_geometric`) and
     :func:`rectify.actions.rectify_solution`."""
     from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, rectify_photo, rectify_solution
     from rectify.points import write_points_csv, write_qgis_points
@@ -83,7 +83,7 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
                                      "points_frame": "display"})
     raster = RasterSettings(gsd_m=gsd, extent=extent, formats=tuple(formats))
     if geometric:
-        from rectify.app_geometric import solve_geometric
+        from rectify.app.geometric import solve_geometric
 
         settings, gsd_r = raster_solve_settings(raster, **kw)
         sol, _, extra = solve_geometric(f, inputs.camera, settings, inputs.image_info)
@@ -262,7 +262,7 @@ def draw_elements(img: np.ndarray, elements, raster: dict) -> np.ndarray:
 
 def preview_drawing(f: dict, res: dict) -> None:
     """The rectified preview; a click adds a vertex (facade X, Y through the raster grid,
-    :func:`rectify.app_support.preview_to_facade`) to the current element."""
+    :func:`rectify.app.state.preview_to_facade`) to the current element."""
     fid = f["id"]
     ras = res["report"]["raster"]
     st.markdown("**Draw architectural elements**: each click on the preview adds a vertex to the current "

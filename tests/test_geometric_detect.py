@@ -1,14 +1,14 @@
-"""Line proposals from detected segments (rectify.line_detect), on a rendered synthetic facade."""
+"""Line proposals from detected segments (rectify.geometric.detect), on a rendered synthetic facade."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from rectify.camera_io import write_camera
+from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, SettingsError
 from rectify.geometric import KnownDistance, read_lines, solve_from_lines
-from rectify.line_detect import line_proposal, lines_csv_text, merge_collinear, propose_lines, write_lines_csv
+from rectify.geometric.detect import line_proposal, lines_csv_text, merge_collinear, propose_lines, write_lines_csv
 from rectify.synthetic import oblique_scene
 
 SIZE = (1200, 900)

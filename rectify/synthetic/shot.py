@@ -14,7 +14,7 @@ Conventions (DESIGN.md):
 A rendered photo is sampled, not drawn: every photo pixel is integrated over a
 ``supersample x supersample`` grid of sub-pixel positions; each position is undistorted
 (to round-off), turned into a ray, intersected with the facade and looked up in a
-mip-mapped texture (:func:`rectify.synthetic_texture.facade_texture`).
+mip-mapped texture (:func:`rectify.synthetic.texture.facade_texture`).
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, PointsError, SettingsError
-from rectify.synthetic_texture import FacadeTexture, facade_texture
+from rectify.synthetic.texture import FacadeTexture, facade_texture
 
 SKY_BGR = (235, 205, 160)
 GROUND_BGR = (95, 105, 110)

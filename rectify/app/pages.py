@@ -1,8 +1,8 @@
 """Sections 1-4 of the app's page: photo and camera, marking, points table, quality.
 
-Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app_session`) that
+Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app.session`) that
 call the library once per action; the click mapping, loupe and points table are the
-plain functions of :mod:`rectify.app_support`.
+plain functions of :mod:`rectify.app.state`.
 """
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from rectify import app_support as sup
-from rectify.app_modes import handle_line_click, line_click_controls
-from rectify.app_session import (LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, camera_of, facade, folder, message,
+from rectify.app import state as sup
+from rectify.app.modes import handle_line_click, line_click_controls
+from rectify.app.session import (LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, camera_of, facade, folder, message,
                                  new_upload, photo_data, set_rows, settings_kwargs, shown_errors, ss)
 from rectify.errors import RectifyError
 
@@ -28,7 +28,7 @@ except ImportError:  # pragma: no cover
 
 # ---------------------------------------------------------------------------- photo and camera
 def section_photo(f: dict) -> None:
-    from rectify.camera_io import PRESETS
+    from rectify.formats.camera_files import PRESETS
 
     with st.expander("1 · Photo and camera", expanded=True):
         c1, c2 = st.columns(2)
@@ -221,7 +221,7 @@ def rgb8(img: np.ndarray) -> np.ndarray:
 
 def handle_loupe_click(f: dict, uv, refine: bool = False) -> None:
     """A click in the loupe at ``uv`` (display photo px): refined to the corner on the raw
-    photo on request, then the pending point (rectify.app_support.place_pending)."""
+    photo on request, then the pending point (rectify.app.state.place_pending)."""
     uv = np.asarray(uv, float)
     if refine:
         from rectify.photo import display_to_raw, raw_to_display

@@ -1,14 +1,14 @@
 """Plain, testable functions behind the app's geometric modes (no surveyed coordinates).
 
-The app offers three ways to solve a facade: control points (:mod:`rectify.app_support`),
+The app offers three ways to solve a facade: control points (:mod:`rectify.app.state`),
 lines plus a known length, and tape distances (:mod:`rectify.geometric`). This module
 turns the app's tables (rows of plain dicts, pixels in the photo as *displayed*) into the
-library's inputs -- :class:`~rectify.geometric_io.FacadeLine`,
-:class:`~rectify.geometric_io.KnownDistance`, :class:`~rectify.geometric_io.KnownRectangle`,
-:class:`~rectify.geometric_io.MeasuredDistance`, all in the RAW photo frame -- and calls
+library's inputs -- :class:`~rectify.geometric.inputs.FacadeLine`,
+:class:`~rectify.geometric.inputs.KnownDistance`, :class:`~rectify.geometric.inputs.KnownRectangle`,
+:class:`~rectify.geometric.inputs.MeasuredDistance`, all in the RAW photo frame -- and calls
 the library's solvers. Errors name the table and the row.
 
-A facade (``f``, see :func:`rectify.app_support.new_facade`) keeps
+A facade (``f``, see :func:`rectify.app.state.new_facade`) keeps
 
 - ``mode`` : "points" | "lines" | "distances";
 - ``lines`` : rows {id, x1_px, y1_px, x2_px, y2_px, direction "h" | "v"}, display px;
@@ -43,7 +43,7 @@ def _text(value) -> str:
 
 
 def _number(value, where: str, col: str, *, optional: bool = False, positive: bool = False) -> float | None:
-    from rectify.app_support import _cell_number
+    from rectify.app.state import _cell_number
 
     try:
         f = _cell_number(value, 0, col)
@@ -118,7 +118,7 @@ def lines_from_rows(rows, orientation: int = 1, raw_size=None) -> list:
     """FacadeLine list in the RAW frame from line rows in the display frame.
 
     PointsError names the row of an empty or repeated id."""
-    from rectify.geometric_io import FacadeLine
+    from rectify.geometric.inputs import FacadeLine
 
     out, seen = [], {}
     for i, r in enumerate(rows, 1):
@@ -136,7 +136,7 @@ def lines_from_rows(rows, orientation: int = 1, raw_size=None) -> list:
 # ---------------------------------------------------------------------------- marked points, scale
 def pixels_from_rows(rows, orientation: int = 1, raw_size=None) -> list[tuple[str, float, float]]:
     """(id, u, v) RAW px of the marked points of the points table (X, Y not needed)."""
-    from rectify.app_support import is_marked
+    from rectify.app.state import is_marked
 
     marked = [r for r in rows if r.get("id") and is_marked(r)]
     if not marked:
@@ -156,7 +156,7 @@ def _lookup(pixels, ids, what: str) -> list[tuple[float, float]]:
 
 def scale_from_form(scale: dict, pixels):
     """KnownDistance or KnownRectangle from the scale form and the marked (raw) pixels."""
-    from rectify.geometric_io import KnownDistance, KnownRectangle
+    from rectify.geometric.inputs import KnownDistance, KnownRectangle
 
     kind = (scale or {}).get("kind", "distance")
     if kind == "distance":
@@ -180,7 +180,7 @@ def scale_from_form(scale: dict, pixels):
 def distances_from_rows(records) -> list:
     """MeasuredDistance list from table records {from, to, distance_m, sigma_m}
     (blank rows dropped); PointsError names the row."""
-    from rectify.geometric_io import MeasuredDistance, check_distance_pair
+    from rectify.geometric.inputs import MeasuredDistance, check_distance_pair
 
     out, seen = [], {}
     for i, rec in enumerate(records, 1):

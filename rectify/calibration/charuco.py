@@ -3,7 +3,7 @@ its white squares), sharing the chessboard path's calibration core.
 
 Pipeline (:func:`calibrate_charuco`):
 
-1. Read every photo in its raw sensor frame (as :func:`rectify.calibrate.calibrate_chessboard`).
+1. Read every photo in its raw sensor frame (as :func:`rectify.calibration.chessboard.calibrate_chessboard`).
 2. ``cv2.aruco.CharucoDetector.detectBoard``: the markers, then the chessboard corners
    between them, each with its id -- a view may show only part of the board, so views
    near the frame edges and corners (where distortion is largest) are usable.
@@ -17,7 +17,7 @@ Pipeline (:func:`calibrate_charuco`):
 4. A view is used when it has at least ``min_corners`` corners not all on one line; its
    object points are ``board.getChessboardCorners()[ids]`` (board metres, origin at the
    board's outer top-left corner, Y down, Z = 0).
-5. :func:`rectify.calibrate.calibrate_from_corners` with these per-view object points:
+5. :func:`rectify.calibration.chessboard.calibrate_from_corners` with these per-view object points:
    the same outlier-view dropping, k3 policy, coverage and warnings as the chessboard.
 
 ``board`` is the number of *squares* (columns x rows), as ``cv2.aruco.CharucoBoard`` and
@@ -34,7 +34,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from rectify.calibrate import (WINDOW_FRACTION, WINDOW_HALF_MAX, WINDOW_HALF_MIN, _SUBPIX_CRITERIA,
+from rectify.calibration.chessboard import (WINDOW_FRACTION, WINDOW_HALF_MAX, WINDOW_HALF_MIN, _SUBPIX_CRITERIA,
                                CalibrationResult, calibrate_from_corners, calibration_photos,
                                check_photos_and_window)
 from rectify.errors import CameraError, SettingsError
@@ -147,7 +147,7 @@ def calibrate_charuco(paths: Sequence[str | os.PathLike], board: tuple[int, int]
     dictionary : a predefined ArUco dictionary name (:func:`dictionary_names`), as printed
     legacy : the pre-OpenCV-4.6 marker layout; min_corners : fewest corners a view needs (>= 4)
     window, fix_k3, outlier_factor, min_views, min_coverage, name, progress : as
-        :func:`rectify.calibrate.calibrate_chessboard`
+        :func:`rectify.calibration.chessboard.calibrate_chessboard`
     returns : CalibrationResult with kind "charuco" and board = the squares.
     Raises InputFileError / ImageError (photos), SettingsError (board, sizes, dictionary,
     window) and CameraError (too few views with enough corners).

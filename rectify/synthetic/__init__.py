@@ -5,22 +5,22 @@ answer*: a facade texture with surveyor targets at known metres, a posed pinhole
 Brown camera that photographs it, the exact homography, the exact ground sample
 distance, and control-point files. Import from here; the parts are
 
-- :mod:`rectify.synthetic_texture` -- the facade as an image in metres
+- :mod:`rectify.synthetic.texture` -- the facade as an image in metres
   (:class:`FacadeTexture`, :func:`facade_texture`, :func:`default_target_layout`) and
   the sub-pixel target finder :func:`find_targets`;
-- :mod:`rectify.synthetic_shot` -- cameras (:func:`make_camera`, :data:`DISTORTIONS`),
+- :mod:`rectify.synthetic.shot` -- cameras (:func:`make_camera`, :data:`DISTORTIONS`),
   the posed :class:`SyntheticShot` and its render, :func:`gsd_truth`, control-point
   rows and files (:func:`make_points`, :func:`write_points_csv`) and the scene builders
   :func:`oblique_scene`, :func:`frontal_scene`.
 """
 from __future__ import annotations
 
-from rectify.synthetic_shot import (DISTORTIONS, GROUND_BGR, SKY_BGR, SyntheticShot, frontal_scene, gsd_truth,
+from rectify.synthetic.shot import (DISTORTIONS, GROUND_BGR, SKY_BGR, SyntheticShot, frontal_scene, gsd_truth,
                                     make_camera, make_points, oblique_scene, points_csv_text, write_points_csv)
-from rectify.synthetic_shot import _distortion_jacobian, _undistort_grid  # noqa: F401  (tests use them)
-from rectify.synthetic_texture import (GRAIN, TARGET_BLACK, TARGET_WHITE, FacadeTexture, default_target_layout,
+from rectify.synthetic.shot import _distortion_jacobian, _undistort_grid  # noqa: F401  (tests use them)
+from rectify.synthetic.texture import (GRAIN, TARGET_BLACK, TARGET_WHITE, FacadeTexture, default_target_layout,
                                        facade_texture, find_targets)
-from rectify.synthetic_texture import _window_grid  # noqa: F401  (tests use it)
+from rectify.synthetic.texture import _window_grid  # noqa: F401  (tests use it)
 
 __all__ = [
     "FacadeTexture", "facade_texture", "default_target_layout", "find_targets",

@@ -1,0 +1,1 @@
+"""Readers and writers of input and interchange formats, one module per format."""
