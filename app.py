@@ -22,7 +22,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import streamlit as st
+try:  # the optional [app] extra: without it, one line naming it instead of a traceback
+    import streamlit as st
+    import streamlit_image_coordinates  # noqa: F401  (the click component of rectify.app.pages)
+except ImportError as err:
+    raise SystemExit(f"rectify's app needs {err.name}, which is not installed: pip install 'rectify[app]'") from None
 
 from rectify.app.modes import live_geometric, section_geometric, section_geometric_quality, section_mode
 from rectify.app.outputs import section_elements, section_project, section_rectify

@@ -50,6 +50,7 @@ MODEL_STEM = "model"   # OUTDIR/model/model.glb ..., as `rectify model` names th
 STATUSES = ("ok", "skipped", "failed")
 RACY_NS = 3_000_000_000        # 3 s: coarser than any common file system's timestamps (FAT: 2 s)
 DASK_CONNECT_TIMEOUT = "20s"   # waiting for a scheduler that is starting up, not for a typo
+DASK_MISSING = "Dask is not installed: pip install 'rectify[cluster]'"   # the optional extra
 
 
 # ---------------------------------------------------------------------------- tasks
@@ -327,7 +328,7 @@ def _run_dask(tasks, scheduler, done):
     try:
         from dask.distributed import Client
     except ImportError:
-        raise SettingsError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from None
+        raise SettingsError(DASK_MISSING) from None
     own = not hasattr(scheduler, "submit")
     if own:
         try:

@@ -1,6 +1,7 @@
 """``rectify batch``: rectify every facade of a project file, in parallel, skipping what is up to date."""
 from __future__ import annotations
 
+import importlib.util
 import sys
 
 import click
@@ -63,12 +64,14 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
     """
     from tqdm import tqdm
 
-    from rectify.batch import run_project
+    from rectify.batch import DASK_MISSING, run_project
     from rectify.errors import SettingsError
     from rectify.project import load_project
 
     if jobs is not None and scheduler is not None:
         raise SettingsError("give --jobs (local processes) or --scheduler (a Dask cluster), not both")
+    if scheduler is not None and importlib.util.find_spec("distributed") is None:   # before any output is made
+        raise SettingsError(DASK_MISSING)
     project = load_project(project_file)
     if no_dxf:
         project = without_dxf(project)
