@@ -9,8 +9,9 @@ import cv2
 import numpy as np
 import pytest
 
-from rectify.calibration.chessboard import (CalibrationResult, board_points, calibrate_chessboard, calibrate_from_corners,
-                               coverage_grid, coverage_image, parse_board, write_coverage_png)
+from rectify.calibration.chessboard import calibrate_chessboard, parse_board
+from rectify.calibration.core import (CalibrationResult, board_points, calibrate_from_corners, coverage_grid,
+                                      coverage_image, write_coverage_png)
 from rectify.camera import BrownCamera
 from rectify.formats.camera_files import read_camera, write_camera
 from rectify.errors import CameraError, ImageError, InputFileError, RectifyError, SettingsError

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from rectify.calibration.chessboard import board_points
+from rectify.calibration.core import board_points
 from rectify.formats.camera_files import read_camera
 from rectify.cli import RectifyGroup, cli
 from rectify.cli.calibrate import command

@@ -17,7 +17,7 @@ Pipeline (:func:`calibrate_charuco`):
 4. A view is used when it has at least ``min_corners`` corners not all on one line; its
    object points are ``board.getChessboardCorners()[ids]`` (board metres, origin at the
    board's outer top-left corner, Y down, Z = 0).
-5. :func:`rectify.calibration.chessboard.calibrate_from_corners` with these per-view object points:
+5. :func:`rectify.calibration.core.calibrate_from_corners` with these per-view object points:
    the same outlier-view dropping, k3 policy, coverage and warnings as the chessboard.
 
 ``board`` is the number of *squares* (columns x rows), as ``cv2.aruco.CharucoBoard`` and
@@ -34,9 +34,9 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from rectify.calibration.chessboard import (WINDOW_FRACTION, WINDOW_HALF_MAX, WINDOW_HALF_MIN, _SUBPIX_CRITERIA,
-                               CalibrationResult, calibrate_from_corners, calibration_photos,
-                               check_photos_and_window)
+from rectify.calibration.core import (SUBPIX_CRITERIA, WINDOW_FRACTION, WINDOW_HALF_MAX, WINDOW_HALF_MIN,
+                                      CalibrationResult, calibrate_from_corners, calibration_photos,
+                                      check_photos_and_window)
 from rectify.errors import CameraError, SettingsError
 
 #: Fewest ChArUco corners a view needs (fewer do not constrain a pose and the intrinsics well).
@@ -131,7 +131,7 @@ def find_charuco_corners(gray: np.ndarray, board, window: int | None = None, min
     ratio = board.getMarkerLength() / board.getSquareLength()
     half = _auto_half(c, ids, cols - 1, ratio) if window is None else (int(window) - 1) // 2
     c = np.asarray(cv2.cornerSubPix(gray, c.astype(np.float32).reshape(-1, 1, 2), (half, half), (-1, -1),
-                                    _SUBPIX_CRITERIA), np.float64).reshape(-1, 2)
+                                    SUBPIX_CRITERIA), np.float64).reshape(-1, 2)
     return c, obj, 2 * half + 1, ""
 
 

@@ -44,7 +44,8 @@ def command(images, board, charuco, square_m, marker_m, dictionary, legacy_charu
     outlier and recalibrates. Prints a table of the views and the parameters with their
     standard deviations, and warns when the corners cover too little of the frame.
     """
-    from rectify.calibration.chessboard import calibrate_chessboard, parse_board, write_coverage_png
+    from rectify.calibration.chessboard import calibrate_chessboard, parse_board
+    from rectify.calibration.core import write_coverage_png
     from rectify.formats.camera_files import write_camera
 
     from rectify.errors import SettingsError
