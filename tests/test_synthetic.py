@@ -106,7 +106,7 @@ def test_photo_to_facade_inverts_project(strong):
 def test_grid_undistortion_equals_camera(strong):
     _, shot = strong
     us, vs = np.linspace(-0.4, 639.4, 97), np.linspace(-0.4, 479.4, 61)
-    uv_u, ok = S._undistort_grid(shot.camera, us, vs)
+    uv_u, ok = S.undistort_grid(shot.camera, us, vs)
     uu, vv = np.meshgrid(us, vs)
     ref = shot.camera.undistort(np.stack([uu.ravel(), vv.ravel()], axis=1))
     assert ok.all()
@@ -275,7 +275,7 @@ def test_distortion_jacobian_with_k4_and_skew():
     uv = np.random.default_rng(0).uniform(0, 800, (50, 2))
     h = 1e-4
     ref = np.stack([(cam.distort(uv + d) - cam.distort(uv - d)) / (2 * h) for d in ([h, 0], [0, h])], axis=-1)
-    np.testing.assert_allclose(S._distortion_jacobian(cam, uv), ref, atol=1e-7)
+    np.testing.assert_allclose(S.distortion_jacobian(cam, uv), ref, atol=1e-7)
 
 
 class DistortOnly:

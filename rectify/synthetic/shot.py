@@ -67,7 +67,7 @@ def _axes_from_direction(d, up=(0.0, 1.0, 0.0), roll_deg: float = 0.0) -> np.nda
     return np.stack([x, y, z])
 
 
-def _distortion_jacobian(cam, uv_u: np.ndarray, parts: bool = False):
+def distortion_jacobian(cam, uv_u: np.ndarray, parts: bool = False):
     """(N, 2, 2) d(photo px)/d(undistorted px) of the Brown model (with k4 and skew);
     with ``parts`` the four (N,) entries j11, j12, j21, j22 instead."""
     g = lambda k: float(getattr(cam, k, 0.0) or 0.0)  # noqa: E731  duck-typed cameras
@@ -93,7 +93,7 @@ def _distortion_jacobian(cam, uv_u: np.ndarray, parts: bool = False):
 
 def _newton_step(cam, x: np.ndarray, e: np.ndarray) -> np.ndarray:
     """(N, 2) Newton update J^-1 e for the residual e = distort(x) - uv."""
-    j11, j12, j21, j22 = _distortion_jacobian(cam, x, parts=True)
+    j11, j12, j21, j22 = distortion_jacobian(cam, x, parts=True)
     det = j11 * j22 - j12 * j21
     return np.stack([(j22 * e[:, 0] - j12 * e[:, 1]) / det, (j11 * e[:, 1] - j21 * e[:, 0]) / det], axis=1)
 
@@ -271,7 +271,7 @@ class SyntheticShot:
             r1 = min(h, r0 + rows_per)
             vs = (np.arange(r0, r1)[:, None] + offs[None, :]).ravel()
             shape = (len(vs), len(us))
-            uv_u, ok = _undistort_grid(self.camera, us, vs)
+            uv_u, ok = undistort_grid(self.camera, us, vs)
             XY, hit, d = self._trace(None, uv_u, ok)
             col = (inv.a * XY[:, 0] + inv.b * XY[:, 1] + inv.c).reshape(shape)
             row = (inv.d * XY[:, 0] + inv.e * XY[:, 1] + inv.f).reshape(shape)
@@ -318,7 +318,7 @@ def _mip_levels(texture: FacadeTexture) -> list:
     return levels
 
 
-def _undistort_grid(cam, us: np.ndarray, vs: np.ndarray, step: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def undistort_grid(cam, us: np.ndarray, vs: np.ndarray, step: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """Undistort the grid of photo positions us (nc,) x vs (nr,) -> ((nr*nc, 2), ok (nr*nc,)).
 
     Exact (verified) undistortion on every ``step``-th grid node, a cubic spline of the
@@ -387,7 +387,7 @@ def _gsd_at(shot: SyntheticShot, uv_u: np.ndarray, include_distortion: bool = Tr
     a, b = (H[0, 0] - X * H[2, 0]) / den, (H[0, 1] - X * H[2, 1]) / den
     c, d = (H[1, 0] - Y * H[2, 0]) / den, (H[1, 1] - Y * H[2, 1]) / den
     if include_distortion and getattr(shot.camera, "has_distortion", True):
-        j11, j12, j21, j22 = _distortion_jacobian(shot.camera, uv_u, parts=True)
+        j11, j12, j21, j22 = distortion_jacobian(shot.camera, uv_u, parts=True)
         det = j11 * j22 - j12 * j21
         i11, i12, i21, i22 = j22 / det, -j12 / det, -j21 / det, j11 / det
         a, b, c, d = a * i11 + b * i21, a * i12 + b * i22, c * i11 + d * i21, c * i12 + d * i22

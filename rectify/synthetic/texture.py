@@ -78,7 +78,7 @@ def default_target_layout(width_m: float, height_m: float, inset_m: float = 0.3)
     """Targets on the wall between the windows of :func:`facade_texture`: columns at the
     facade edges (``inset_m`` in) and midway between window columns, rows at the bottom,
     between storeys and at the top. Ids "T01".. in reading order (top-left first)."""
-    cols, floors = _window_grid(width_m, height_m)
+    cols, floors = window_grid(width_m, height_m)
     xs = [inset_m] + [0.5 * (a + b) for a, b in zip(cols[:-1], cols[1:])] + [width_m - inset_m]
     fh = height_m / floors
     ys = [height_m - inset_m] + [height_m - k * fh for k in range(1, floors)] + [inset_m]
@@ -90,7 +90,9 @@ def default_target_layout(width_m: float, height_m: float, inset_m: float = 0.3)
     return out
 
 
-def _window_grid(width_m: float, height_m: float) -> tuple[list, int]:
+def window_grid(width_m: float, height_m: float) -> tuple[list, int]:
+    """Window columns (X of each column centre, metres) and the number of floors of a
+    facade: columns about 2.4 m apart, floors about 2.9 m high."""
     floors = max(1, int(round(height_m / 2.9)))
     ncol = max(1, int(round(width_m / 2.4)))
     pitch = width_m / ncol
@@ -130,7 +132,7 @@ def facade_texture(width_m: float = 12.0, height_m: float = 8.0, px_per_m: float
              + 0.03 * _noise(rng, H, W, 0.03 * ppm))
     img = np.empty((H, W, 3), np.float32)
     img[:] = (168.0, 196.0, 220.0)
-    cols, floors = _window_grid(width_m, height_m)
+    cols, floors = window_grid(width_m, height_m)
     fh = height_m / floors
     # ground storey in brick: running bond 0.25 x 0.075 m, 10 mm joints, a tint per brick
     Y = height_m - (np.arange(H) + 0.5) / ppm
