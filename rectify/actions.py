@@ -13,6 +13,7 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import SettingsError
+from rectify.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.points import PointSet
 from rectify.solve import Solution, SolveSettings, solve
 
@@ -76,27 +77,13 @@ def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, lo
     points = None if points_path is None else read_points(points_path)
     locate = read_pixels(locate_path) if locate_path else None
     if points_frame == "display" and orientation != 1:
-        points = points and _points_to_raw(points, orientation, width, height)
+        points = points and points_to_raw(points, orientation, width, height)
         locate = locate and pixels_to_raw(locate, orientation, width, height)
     camera = None if camera_spec is None else read_camera(camera_spec, image_size=(width, height))
     info = {"path": None if image_path is None else os.fspath(image_path),
             "exif_orientation": int(orientation), "points_frame": points_frame}
     return PhotoInputs(points=points, camera=camera, image_size=(width, height), photo=photo,
                        locate=locate, image_info=info)
-
-
-def pixels_to_raw(pixels: list[tuple[str, float, float]], orientation: int, width: int, height: int):
-    """(id, u, v) display-frame pixels -> the same in the raw frame."""
-    from rectify.photo import display_to_raw
-
-    uv = display_to_raw(np.array([[u, v] for _, u, v in pixels]), orientation, width, height)
-    return [(pid, float(a), float(b)) for (pid, _, _), (a, b) in zip(pixels, uv)]
-
-
-def _points_to_raw(points: PointSet, orientation: int, width: int, height: int) -> PointSet:
-    raw = pixels_to_raw([(p.id, p.u, p.v) for p in points], orientation, width, height)
-    moved = tuple(dataclasses.replace(p, u=u, v=v) for p, (_, u, v) in zip(points, raw))
-    return dataclasses.replace(points, points=moved)
 
 
 def solve_photo(inputs: PhotoInputs, **settings) -> Solution:
@@ -342,7 +329,7 @@ def geometric_solution(inputs: PhotoInputs, geo_in: GeometricInputs, settings: S
     if geo_in.lines_path:
         lines = geo.read_lines(geo_in.lines_path)
         if display:
-            lines = geo.lines_to_raw(lines, orientation, w, h)
+            lines = lines_to_raw(lines, orientation, w, h)
         if geo_in.rectangle and geo_in.distances:
             raise SettingsError("scale the lines either by --distance or by --rectangle, not both")
         if geo_in.rectangle:
@@ -358,7 +345,7 @@ def geometric_solution(inputs: PhotoInputs, geo_in: GeometricInputs, settings: S
         if geo_in.check_path:
             raw = read_points(geo_in.check_path, min_control=0)
             if display:
-                raw = _points_to_raw(raw, orientation, w, h)
+                raw = points_to_raw(raw, orientation, w, h)
             # A check point that is also a scale point is exact by construction: leave it out.
             used = {p.id for p in result.points}
             check = dataclasses.replace(raw, points=tuple(dataclasses.replace(p, role="check") for p in raw

@@ -2,8 +2,11 @@
 
 A calibration belongs to the raw sensor frame, so the photo is decoded *without*
 applying its EXIF orientation (plain ``cv2.imread`` would rotate it). A person marks
-points on the photo as displayed, i.e. rotated; :func:`display_to_raw` and
-:func:`raw_to_display` convert point coordinates between the two frames.
+points on the photo as displayed, i.e. rotated. This module is the one place that converts
+between the two frames: :func:`display_to_raw` / :func:`raw_to_display` for (N, 2) pixel
+arrays, and on top of them :func:`pixels_to_raw` ((id, u, v) tuples), :func:`points_to_raw`
+(a point set), :func:`lines_to_raw` (marked lines) and :func:`display_matrix` (the (2, 2)
+signed permutation that takes raw pixel directions to displayed ones).
 
 Pixel convention in both frames: u right, v down, the centre of the top-left pixel is
 (0, 0) (OpenCV).
@@ -22,6 +25,7 @@ before any pixel is decoded.
 """
 from __future__ import annotations
 
+import dataclasses
 import os
 import threading
 import warnings
@@ -194,6 +198,8 @@ def raw_to_display(uv, orientation: int, raw_width: int, raw_height: int) -> np.
     """
     _check_orientation(orientation)
     pts = _points(uv)
+    if orientation == 1:  # needs no size: the app calls this before a photo is loaded
+        return pts.copy()
     u, v = pts[:, 0], pts[:, 1]
     W1, H1 = raw_width - 1.0, raw_height - 1.0
     table = {
@@ -209,6 +215,8 @@ def display_to_raw(uv, orientation: int, raw_width: int, raw_height: int) -> np.
     their own)."""
     _check_orientation(orientation)
     pts = _points(uv)
+    if orientation == 1:
+        return pts.copy()
     a, b = pts[:, 0], pts[:, 1]  # display (u', v')
     W1, H1 = raw_width - 1.0, raw_height - 1.0
     table = {
@@ -216,6 +224,41 @@ def display_to_raw(uv, orientation: int, raw_width: int, raw_height: int) -> np.
         5: (b, a), 6: (b, H1 - a), 7: (W1 - b, H1 - a), 8: (W1 - b, a),
     }
     return np.column_stack(table[orientation])
+
+
+def display_matrix(orientation: int) -> np.ndarray:
+    """(2, 2) signed permutation taking raw pixel directions (du, dv) to displayed ones
+    (the linear part of :func:`raw_to_display`; it does not depend on the photo's size)."""
+    p = raw_to_display(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), orientation, 1, 1)
+    return np.column_stack([p[1] - p[0], p[2] - p[0]])
+
+
+def pixels_to_raw(pixels, orientation: int, raw_width: int, raw_height: int) -> list[tuple[str, float, float]]:
+    """[(id, u, v)] pixels of the displayed photo -> the same ids in raw sensor pixels."""
+    pixels = list(pixels)
+    if not pixels:
+        return []
+    uv = display_to_raw(np.array([[u, v] for _, u, v in pixels], dtype=np.float64), orientation,
+                        raw_width, raw_height)
+    return [(pid, float(a), float(b)) for (pid, _, _), (a, b) in zip(pixels, uv)]
+
+
+def points_to_raw(points, orientation: int, raw_width: int, raw_height: int):
+    """A :class:`rectify.points.PointSet` marked on the displayed photo -> the same set
+    with raw sensor pixels (u, v); everything else is kept."""
+    raw = pixels_to_raw([(p.id, p.u, p.v) for p in points], orientation, raw_width, raw_height)
+    moved = tuple(dataclasses.replace(p, u=u, v=v) for p, (_, u, v) in zip(points, raw))
+    return dataclasses.replace(points, points=moved)
+
+
+def lines_to_raw(lines, orientation: int, raw_width: int, raw_height: int) -> list:
+    """Lines (:class:`rectify.geometric.FacadeLine`: ends u1, v1, u2, v2) marked on the
+    displayed photo -> the same lines in raw sensor pixels."""
+    if orientation == 1 or not lines:
+        return list(lines)
+    ends = display_to_raw(np.array([[ln.u1, ln.v1, ln.u2, ln.v2] for ln in lines]).reshape(-1, 2),
+                          orientation, raw_width, raw_height).reshape(-1, 4)
+    return [dataclasses.replace(ln, u1=e[0], v1=e[1], u2=e[2], v2=e[3]) for ln, e in zip(lines, ends)]
 
 
 def apply_orientation(image: np.ndarray, orientation: int) -> np.ndarray:

@@ -22,6 +22,7 @@ import tomllib
 from dataclasses import dataclass
 
 from rectify.errors import InputFileError, SettingsError
+from rectify.formats.text import read_text
 
 SCHEMA_MARKDOWN = """\
 ### Project file (`rectify batch PROJECT.toml`)
@@ -122,7 +123,6 @@ RASTER_FORMATS = ("tif", "png", "jpg")
 POINT_FRAMES = ("display", "raw")
 BLENDS = ("feather", "multiband")   # rectify.mosaic.rectify_mosaic(blend=...)
 DEFAULT_OUTPUT = "rectified"
-MAX_PROJECT_BYTES = 4 << 20   # a project file is text; anything larger is the wrong file
 
 #: Facade ids name folders and files on every platform: a conservative portable set.
 _SAFE_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}$")
@@ -367,20 +367,10 @@ def load_project(path: str | os.PathLike) -> Project:
     """
     path = os.path.abspath(os.fspath(path))
     file = os.fspath(path)
-    if not os.path.isfile(path):
-        what = "is a folder" if os.path.isdir(path) else "not found"
-        raise InputFileError(f"{file}: project file {what}; give the .toml file of the project")
+    text = read_text(path, "project", content_error=SettingsError,
+                     hint="give the .toml file of the project (UTF-8 text)")
     try:
-        if os.path.getsize(path) > MAX_PROJECT_BYTES:
-            raise InputFileError(f"{file}: too large for a project file (limit {MAX_PROJECT_BYTES} bytes)")
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except OSError as err:
-        raise InputFileError(f"{file}: cannot read the project file ({err.strerror or err})") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8-sig"))
-    except UnicodeDecodeError:
-        raise SettingsError(f"{file}: not a UTF-8 text file; a project file is TOML text") from None
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SettingsError(f"{file}: not valid TOML: {err}") from None
     root = os.path.dirname(path)

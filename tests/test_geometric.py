@@ -15,7 +15,7 @@ from rectify.geometric import (FacadeLine, KnownDistance, KnownRectangle, Measur
 from rectify.points import ControlPoint, PointSet
 from rectify.photo import raw_to_display
 from rectify.solve import SolveSettings
-from rectify.synthetic import _window_grid, oblique_scene
+from rectify.synthetic import oblique_scene, window_grid
 from rectify.writers.report_json import report_json_text
 
 W, H = 12.0, 8.0
@@ -31,7 +31,7 @@ def scene(distortion="strong", yaw=35.0, pitch=5.0, roll=0.0):
 def window_block():
     """Facade metres of the window grid of rectify.synthetic.facade_texture:
     (lines [(P, Q, 'h'|'v')], outer rectangle corners LL, LR, UR, UL)."""
-    cols, floors = _window_grid(W, H)
+    cols, floors = window_grid(W, H)
     fh = H / floors
     ww, wh = min(1.1, 0.45 * W / len(cols)), min(1.45, 0.55 * fh)
     xl, xr = cols[0] - ww / 2, cols[-1] + ww / 2
@@ -398,7 +398,7 @@ def test_parse_options():
 
 
 def test_lines_to_raw_round_trip():
-    from rectify.geometric import lines_to_raw
+    from rectify.photo import lines_to_raw
 
     lines = [FacadeLine("a", 10.0, 20.0, 300.0, 40.0, "h")]
     assert lines_to_raw(lines, 1, 640, 480) == lines

@@ -18,7 +18,8 @@ Writers (:func:`write_camera`): ``json``, ``opencv-yaml``, ``opencv-xml``, ``met
 Files are written to a temporary name in the target folder and renamed into place.
 
 Files are untrusted (the app may run on a shared server): XML is parsed with defusedxml
-(entity declarations are refused), files are size-capped, nothing read is evaluated.
+(entity declarations are refused), files are size-capped (:mod:`rectify.formats.text`),
+nothing read is evaluated.
 """
 from __future__ import annotations
 
@@ -37,9 +38,11 @@ import numpy as np
 from rectify.atomic import write_bytes_atomic
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, InputFileError, OutputError
+from rectify.formats.text import MAX_TEXT_BYTES, read_capped_bytes
 
-#: A calibration is a few kB; an OpenCV file with per-view extrinsics a few hundred.
-MAX_FILE_BYTES = 16 * 1024 * 1024
+#: Largest calibration file read: the cap of every text input. A calibration is a few kB,
+#: an OpenCV file with per-view extrinsics a few hundred.
+MAX_FILE_BYTES = MAX_TEXT_BYTES
 WRITE_FORMATS = ("json", "opencv-yaml", "opencv-xml", "metashape-xml")
 READ_FORMATS = ("preset:NAME", "rectify camera JSON", "OpenCV FileStorage YAML/XML/JSON",
                 "Metashape calibration XML", "Agisoft Lens / PhotoScan calibration XML")
@@ -132,18 +135,8 @@ def read_camera(spec: str | os.PathLike, image_size: tuple[int, int] | None = No
     if isinstance(spec, str) and spec.strip().lower().startswith("preset:"):
         return _preset(spec.strip()[len("preset:"):])
     path = Path(spec)
-    if not path.is_file():
-        what = "is a folder, not a calibration file" if path.is_dir() else "not found"
-        raise InputFileError(f"{path}: calibration file {what} (for a preset write preset:NAME, one of "
-                             f"{', '.join(PRESETS)})")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise InputFileError(f"{path}: {size} bytes is too large for a camera calibration "
-                                 f"(limit {MAX_FILE_BYTES}); is this the right file?")
-        data = path.read_bytes()
-    except OSError as err:
-        raise InputFileError(f"{path}: cannot read the calibration file ({err.strerror or err})") from None
+    data = read_capped_bytes(path, "calibration", max_bytes=MAX_FILE_BYTES,
+                             hint=f"for a preset write preset:NAME, one of {', '.join(PRESETS)}")
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:

@@ -43,9 +43,10 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import ImageError, SettingsError
-from rectify.geometric.inputs import FacadeLine, _display_matrix
-from rectify.geometric.lines import _vanishing_point
+from rectify.geometric.inputs import FacadeLine
+from rectify.geometric.lines import vanishing_point
 from rectify.homography import hartley_normalisation
+from rectify.photo import display_matrix
 
 MIN_LENGTH_FRACTION = 0.03     # default min_length_px: 3 % of the image diagonal
 MERGE_ANGLE_DEG = 1.5
@@ -217,7 +218,7 @@ def _refine(seg, v, max_residual_px, T):
     for _ in range(3):
         if inl.sum() < 2:
             break
-        v_new, r, _ = _vanishing_point(seg[inl], T)
+        v_new, r, _ = vanishing_point(seg[inl], T)
         res[:] = np.inf
         res[inl] = r
         v = v_new
@@ -295,7 +296,7 @@ def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
     res2 = np.full(len(seg), np.inf)
     res2[idx_rest] = res2r
     centre = np.array([cam.cx, cam.cy]) if cam is not None else np.array([(w_img - 1) / 2, (h_img - 1) / 2])
-    disp = _display_matrix(orientation, (w_img, h_img))
+    disp = display_matrix(orientation)
     fam = [(v1, in1, res1), (v2, in2, res2)]
     if _horizontal_angle(v2, centre, disp) < _horizontal_angle(v1, centre, disp):
         fam.reverse()

@@ -18,9 +18,11 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import DegenerateError, PointsError
-from rectify.geometric.inputs import MeasuredDistance, _display_matrix
+from rectify.geometric.inputs import MeasuredDistance
 from rectify.homography import ProjectiveTransform
+from rectify.photo import display_matrix
 from rectify.points import ControlPoint, PointSet
+from rectify.solve import SolveSettings, point_weights, solve
 
 DEFAULT_DISTANCE_SIGMA_M = 0.002  # metres: a hand-held laser distance meter
 
@@ -51,25 +53,10 @@ def _circle_point(pa, pb, ra, rb, sign):
     return pa + x * ex + sign * y * ey
 
 
-def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: BrownCamera | None = None,
-                         image_size: tuple[int, int] | None = None, *, datum: tuple[str, str] | None = None,
-                         default_sigma_m: float = DEFAULT_DISTANCE_SIGMA_M, orientation: int = 1,
-                         roles: dict | None = None, source: str = "") -> DistanceSolution:
-    """Facade coordinates of marked points from distances measured between them.
-
-    pixels : [(id, u, v)] raw photo pixels (:func:`rectify.points.read_pixels`)
-    distances : MeasuredDistance list; sigma_m defaults to ``default_sigma_m``
-    camera, image_size : to undistort the pixels before judging orientation (optional)
-    datum : (A, B): A = (0, 0), B on +X; default the first distance's points, A the one on the
-        left in the displayed photo. List the bottom edge first so that X is horizontal.
-    roles : optional {id: role} (e.g. some points as "check")
-    Raises PointsError (unknown ids, points without enough distances) and DegenerateError
-    (the distances do not fix the shape).
-    """
-    table = {str(p[0]): np.array([float(p[1]), float(p[2])]) for p in pixels}
+def _check_distances(table: dict, distances: list, where: str) -> None:
+    """Every distance names marked points, every point has 2 distances, 4 points or more
+    and at least 2N - 3 distances."""
     ids = list(table)
-    where = f"{source}: " if source else ""
-    distances = list(distances)
     for d in distances:
         for pid in (d.a, d.b):
             if pid not in table:
@@ -86,40 +73,36 @@ def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: 
     if m < 2 * n - 3:
         raise DegenerateError(f"{where}{n} points need at least {2 * n - 3} distances to fix their shape, {m} given; "
                               "for a quadrilateral measure the four sides and both diagonals")
-    uv = np.array([table[i] for i in ids])
-    if camera is not None and image_size is not None:
-        cam = camera.fit_to_image(*image_size)
-        uv = cam.undistort(uv, ids=ids) if cam.has_distortion else uv
-    if image_size is not None:
-        disp = _display_matrix(orientation, tuple(int(x) for x in image_size))
-    else:
-        disp = np.diag([1.0, 1.0])
-    shown = uv @ disp.T
-    img = shown * np.array([1.0, -1.0])       # displayed photo with y up: orientation as on the facade
+
+
+def _best_placement(ids, P: dict, dist: dict, img: np.ndarray, index: dict):
+    """(sin, point, qa, qb): the unplaced point whose rays to two placed points qa, qb (with
+    distances to both) are closest to perpendicular in the photo; None if there is none."""
+    best = None
+    for pid in ids:
+        if pid in P:
+            continue
+        known = [q for q in P if frozenset((pid, q)) in dist]
+        for i in range(len(known)):
+            for j in range(i + 1, len(known)):
+                qa, qb = known[i], known[j]
+                pa, pb = img[index[qa]], img[index[qb]]
+                pp = img[index[pid]]
+                va, vb = pa - pp, pb - pp
+                sin = abs(va[0] * vb[1] - va[1] * vb[0]) / (np.hypot(*va) * np.hypot(*vb) + 1e-300)
+                if best is None or sin > best[0]:
+                    best = (sin, pid, qa, qb)
+    return best
+
+
+def _trilaterate(ids, dist: dict, img: np.ndarray, a_id: str, b_id: str, where: str) -> np.ndarray:
+    """(N, 2) first facade positions: A at the origin, B on +X, then each point from two
+    placed ones (best-conditioned pair first) on the side it lies on in the photo ``img``
+    ((N, 2) displayed pixels with y up)."""
     index = {pid: k for k, pid in enumerate(ids)}
-    sig = np.array([d.sigma_m or default_sigma_m for d in distances])
-    dist = {frozenset((d.a, d.b)): d.distance_m for d in distances}
-    a_id, b_id = datum if datum is not None else (distances[0].a, distances[0].b)
-    if frozenset((a_id, b_id)) not in dist:
-        raise PointsError(f"{where}datum {a_id}-{b_id}: no distance was measured between these points")
-    if datum is None and shown[index[a_id], 0] > shown[index[b_id], 0]:
-        a_id, b_id = b_id, a_id                 # X runs to the right
     P = {a_id: np.zeros(2), b_id: np.array([dist[frozenset((a_id, b_id))], 0.0])}
-    while len(P) < n:                           # trilateration, best-conditioned pair first
-        best = None
-        for pid in ids:
-            if pid in P:
-                continue
-            known = [q for q in P if frozenset((pid, q)) in dist]
-            for i in range(len(known)):
-                for j in range(i + 1, len(known)):
-                    qa, qb = known[i], known[j]
-                    pa, pb = img[index[qa]], img[index[qb]]
-                    pp = img[index[pid]]
-                    va, vb = pa - pp, pb - pp
-                    sin = abs(va[0] * vb[1] - va[1] * vb[0]) / (np.hypot(*va) * np.hypot(*vb) + 1e-300)
-                    if best is None or sin > best[0]:
-                        best = (sin, pid, qa, qb)
+    while len(P) < len(ids):
+        best = _best_placement(ids, P, dist, img, index)
         if best is None:
             left = [i for i in ids if i not in P]
             raise DegenerateError(f"{where}the distances do not fix the shape: point(s) {', '.join(left)} cannot be "
@@ -128,13 +111,31 @@ def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: 
         pa, pb, pp = img[index[qa]], img[index[qb]], img[index[pid]]
         side = 1.0 if (pb - pa)[0] * (pp - pa)[1] - (pb - pa)[1] * (pp - pa)[0] > 0 else -1.0
         P[pid] = _circle_point(P[qa], P[qb], dist[frozenset((pid, qa))], dist[frozenset((pid, qb))], side)
-    X = np.array([P[i] for i in ids])
-    # Gauss-Newton: unknowns all coordinates except A (x, y) and B (y)
+    return np.array([P[i] for i in ids])
+
+
+class _Network(NamedTuple):
+    """The adjusted distance network: positions X (N, 2), adjusted lengths L (M,),
+    residuals v = L - measured (M,), redundancy r, weights Wt (M,), the free-coordinate
+    mask (2N,), the cofactors Qxx (free x free) and Qvv (M, M)."""
+
+    X: np.ndarray
+    L: np.ndarray
+    v: np.ndarray
+    r: int
+    Wt: np.ndarray
+    free: np.ndarray
+    Qxx: np.ndarray
+    Qvv: np.ndarray
+
+
+def _adjust_network(X: np.ndarray, ia: np.ndarray, ib: np.ndarray, obs: np.ndarray, sig: np.ndarray,
+                    fixed: list[int], where: str) -> _Network:
+    """Gauss-Newton on the distances obs (M,) between points ia, ib with sigmas sig,
+    from the positions X (N, 2); ``fixed`` coordinate indices (2k: X_k, 2k+1: Y_k) are held."""
+    n, m = len(X), len(obs)
     free = np.ones(2 * n, bool)
-    free[[2 * index[a_id], 2 * index[a_id] + 1, 2 * index[b_id] + 1]] = False
-    ia = np.array([index[d.a] for d in distances])
-    ib = np.array([index[d.b] for d in distances])
-    obs = np.array([d.distance_m for d in distances])
+    free[fixed] = False
     Wt = 1.0 / sig ** 2
 
     def jac(X):
@@ -163,27 +164,26 @@ def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: 
     else:
         raise DegenerateError(f"{where}the distance adjustment did not converge; check the distances for gross errors")
     L, J = jac(X)
-    v = L - obs
-    r = m - int(free.sum())
     Qxx = np.linalg.inv(J.T @ (J * Wt[:, None]))
     Qvv = np.diag(1.0 / Wt) - J @ Qxx @ J.T
-    r_i = np.clip(np.diag(Qvv) * Wt, 0.0, 1.0)
-    sigma0 = float(np.sqrt((Wt * v * v).sum() / r)) if r > 0 else None
-    cov = np.zeros((2 * n, 2 * n))
-    cov[np.ix_(free, free)] = Qxx               # a-priori: the stated sigmas (r is often 1 or 2)
+    return _Network(X, L, L - obs, m - int(free.sum()), Wt, free, Qxx, Qvv)
+
+
+def _distance_table(distances: list, net: _Network, sig: np.ndarray) -> list[dict]:
+    """Per distance: measured, adjusted, residual, sigma, redundancy number and the
+    normalised residual (None when the distance is not controlled)."""
+    r_i = np.clip(np.diag(net.Qvv) * net.Wt, 0.0, 1.0)
     table_out = []
     for k, d in enumerate(distances):
-        norm = float(v[k] / math.sqrt(Qvv[k, k])) if r_i[k] > 1e-6 else None
-        table_out.append({"from": d.a, "to": d.b, "measured_m": d.distance_m, "adjusted_m": float(L[k]),
-                          "residual_m": float(v[k]), "sigma_m": float(sig[k]), "redundancy_number": float(r_i[k]),
+        norm = float(net.v[k] / math.sqrt(net.Qvv[k, k])) if r_i[k] > 1e-6 else None
+        table_out.append({"from": d.a, "to": d.b, "measured_m": d.distance_m, "adjusted_m": float(net.L[k]),
+                          "residual_m": float(net.v[k]), "sigma_m": float(sig[k]), "redundancy_number": float(r_i[k]),
                           "normalised_residual": norm, "line": d.line})
-    roles = roles or {}
-    unknown = sorted(set(roles) - set(ids))
-    if unknown:
-        raise PointsError(f"{where}roles given for unknown point(s) {', '.join(unknown)}")
-    pts = tuple(ControlPoint(pid, float(table[pid][0]), float(table[pid][1]), float(X[k, 0]), float(X[k, 1]),
-                             role=roles.get(pid, "control")) for k, pid in enumerate(ids))
-    s_pt = np.sqrt(np.maximum(np.diag(cov).reshape(n, 2), 0.0))
+    return table_out
+
+
+def _distance_notes(table_out: list[dict], r: int) -> list[str]:
+    """Sentences for the user: no redundancy, or the distance that is probably a gross error."""
     notes = []
     if r == 0:
         notes.append("no redundant distance: the shape is not checked; measure more distances (e.g. both diagonals)")
@@ -192,9 +192,65 @@ def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: 
         t = table_out[worst]
         notes.append(f"distance {t['from']}-{t['to']} has a normalised residual of {t['normalised_residual']:.1f} "
                      f"({1000 * t['residual_m']:+.1f} mm): probably a gross error; measure it again")
+    return notes
+
+
+def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: BrownCamera | None = None,
+                         image_size: tuple[int, int] | None = None, *, datum: tuple[str, str] | None = None,
+                         default_sigma_m: float = DEFAULT_DISTANCE_SIGMA_M, orientation: int = 1,
+                         roles: dict | None = None, source: str = "") -> DistanceSolution:
+    """Facade coordinates of marked points from distances measured between them.
+
+    pixels : [(id, u, v)] raw photo pixels (:func:`rectify.formats.points_csv.read_pixels`)
+    distances : MeasuredDistance list; sigma_m defaults to ``default_sigma_m``
+    camera, image_size : to undistort the pixels before judging orientation (optional)
+    datum : (A, B): A = (0, 0), B on +X; default the first distance's points, A the one on the
+        left in the displayed photo. List the bottom edge first so that X is horizontal.
+    roles : optional {id: role} (e.g. some points as "check")
+    Raises PointsError (unknown ids, points without enough distances) and DegenerateError
+    (the distances do not fix the shape).
+    """
+    table = {str(p[0]): np.array([float(p[1]), float(p[2])]) for p in pixels}
+    ids = list(table)
+    where = f"{source}: " if source else ""
+    distances = list(distances)
+    _check_distances(table, distances, where)
+    n, m = len(ids), len(distances)
+    uv = np.array([table[i] for i in ids])
+    if camera is not None and image_size is not None:
+        cam = camera.fit_to_image(*image_size)
+        uv = cam.undistort(uv, ids=ids) if cam.has_distortion else uv
+    disp = display_matrix(orientation) if image_size is not None else np.diag([1.0, 1.0])
+    shown = uv @ disp.T
+    img = shown * np.array([1.0, -1.0])       # displayed photo with y up: orientation as on the facade
+    index = {pid: k for k, pid in enumerate(ids)}
+    sig = np.array([d.sigma_m or default_sigma_m for d in distances])
+    dist = {frozenset((d.a, d.b)): d.distance_m for d in distances}
+    a_id, b_id = datum if datum is not None else (distances[0].a, distances[0].b)
+    if frozenset((a_id, b_id)) not in dist:
+        raise PointsError(f"{where}datum {a_id}-{b_id}: no distance was measured between these points")
+    if datum is None and shown[index[a_id], 0] > shown[index[b_id], 0]:
+        a_id, b_id = b_id, a_id                 # X runs to the right
+    X = _trilaterate(ids, dist, img, a_id, b_id, where)
+    # unknowns: all coordinates except A (x, y) and B (y)
+    net = _adjust_network(X, np.array([index[d.a] for d in distances]), np.array([index[d.b] for d in distances]),
+                          np.array([d.distance_m for d in distances]), sig,
+                          [2 * index[a_id], 2 * index[a_id] + 1, 2 * index[b_id] + 1], where)
+    r = net.r
+    sigma0 = float(np.sqrt((net.Wt * net.v * net.v).sum() / r)) if r > 0 else None
+    cov = np.zeros((2 * n, 2 * n))
+    cov[np.ix_(net.free, net.free)] = net.Qxx   # a-priori: the stated sigmas (r is often 1 or 2)
+    table_out = _distance_table(distances, net, sig)
+    roles = roles or {}
+    unknown = sorted(set(roles) - set(ids))
+    if unknown:
+        raise PointsError(f"{where}roles given for unknown point(s) {', '.join(unknown)}")
+    pts = tuple(ControlPoint(pid, float(table[pid][0]), float(table[pid][1]), float(net.X[k, 0]),
+                             float(net.X[k, 1]), role=roles.get(pid, "control")) for k, pid in enumerate(ids))
+    s_pt = np.sqrt(np.maximum(np.diag(cov).reshape(n, 2), 0.0))
     info = {"method": "distances", "datum": [a_id, b_id], "n_points": n, "n_distances": m, "redundancy": r,
             "sigma0": sigma0, "covariance_m2": cov, "ids": ids,
-            "sigma_m": {pid: s_pt[k].tolist() for k, pid in enumerate(ids)}, "notes": notes}
+            "sigma_m": {pid: s_pt[k].tolist() for k, pid in enumerate(ids)}, "notes": _distance_notes(table_out, r)}
     return DistanceSolution(PointSet(pts, source=source), table_out, info)
 
 
@@ -221,8 +277,6 @@ def solution_from_distances(dsol: DistanceSolution, camera: BrownCamera | None, 
     """:func:`rectify.solve.solve` on the trilaterated points, with the transform covariance
     increased by the distances' covariance (:func:`propagated_covariance`), so that located
     points carry the precision the distances allow (also with exactly 4 points)."""
-    from rectify.solve import SolveSettings, point_weights, solve
-
     settings = settings or SolveSettings()
     sol = solve(dsol.points, camera, image_size, settings, image_info=image_info)
     adj = sol.adjustment

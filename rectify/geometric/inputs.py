@@ -1,6 +1,6 @@
 """Inputs of a rectification without surveyed coordinates (:mod:`rectify.geometric`):
 marked lines, known distances and rectangles, measured distances; their file readers
-and command-line parsers, and the EXIF orientation of marked pixels.
+and command-line parsers (the EXIF orientation of marked pixels: :mod:`rectify.photo`).
 
 Files (comma, ';' or tab separated, header names case-insensitive, '#' comments):
 lines ``id,x1_px,y1_px,x2_px,y2_px,direction`` (h | v), distances
@@ -10,15 +10,12 @@ Pixels are raw photo pixels, centre of the top-left pixel = (0, 0).
 from __future__ import annotations
 
 import csv
-import dataclasses
 import math
 import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
-
-import numpy as np
 
 from rectify.errors import InputFileError, PointsError, SettingsError
 
@@ -228,24 +225,3 @@ def parse_rectangle(text: str, pixels) -> KnownRectangle:
         raise SettingsError(f"--rectangle {text!r}: expected P1,P2,P3,P4,WIDTH,HEIGHT (four point ids, metres)")
     return KnownRectangle(tuple(_pixel_lookup(pixels, parts[:4], f"--rectangle {text}")), w, h,
                           ids=tuple(parts[:4]))
-
-
-def lines_to_raw(lines: Sequence[FacadeLine], orientation: int, width: int, height: int) -> list[FacadeLine]:
-    """Lines marked on the *displayed* photo (EXIF orientation applied) -> raw sensor pixels
-    of a ``width`` x ``height`` raw photo (as :func:`rectify.photo.display_to_raw`)."""
-    from rectify.photo import display_to_raw
-
-    if orientation == 1 or not lines:
-        return list(lines)
-    ends = display_to_raw(np.array([[ln.u1, ln.v1, ln.u2, ln.v2] for ln in lines]).reshape(-1, 2),
-                          orientation, width, height).reshape(-1, 4)
-    return [dataclasses.replace(ln, u1=e[0], v1=e[1], u2=e[2], v2=e[3]) for ln, e in zip(lines, ends)]
-
-
-# ============================================================================ orientation
-def _display_matrix(orientation: int, size: tuple[int, int]) -> np.ndarray:
-    """(2, 2) signed permutation taking raw pixel directions to displayed ones (EXIF)."""
-    from rectify.photo import raw_to_display
-
-    p = raw_to_display(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), orientation, *size)
-    return np.column_stack([p[1] - p[0], p[2] - p[0]])
