@@ -1,0 +1,128 @@
+"""True orthophoto of a coloured point cloud: orthographic splat with a z-buffer.
+
+Each point is projected along the facade normal onto the output grid (facade frame of
+:mod:`rectify.pose`); in each pixel the point with the largest Z (the outermost, what an
+observer looking along -normal sees) gives the colour and the depth. Chunks of points
+come from :func:`rectify.ortho.readers.iter_cloud`; only the grid-sized buffers are kept
+(depth float32, colour 3 x uint8, count uint32: 11 bytes per output pixel).
+
+Holes are filled only where they are small: an empty pixel is filled when the
+morphological closing of the covered mask with a (2 g + 1)² square covers it (a hole at
+most about 2 g pixels wide), by taking the outermost of its covered neighbours, g rounds at
+most. Larger gaps stay nodata. The density map (points per m² per pixel) goes to the
+report (percentiles) and to its own raster.
+"""
+from __future__ import annotations
+
+from typing import Iterable
+
+import cv2
+import numpy as np
+
+from rectify.facade_plane import FacadePlane
+from rectify.grid import OutputGrid
+from rectify.ortho.mesh import OrthoRaster
+from rectify.ortho.raster import splat_max
+
+__all__ = ["CloudSplat", "cloud_ortho", "fill_holes", "DEFAULT_FILL_GAP_PX"]
+
+DEFAULT_FILL_GAP_PX = 2
+_SHIFTS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+
+
+class CloudSplat:
+    """Accumulates chunks of points into the z-buffer of ``grid`` (see module docstring)."""
+
+    def __init__(self, plane: FacadePlane, grid: OutputGrid):
+        self.plane, self.grid = plane, grid
+        n = grid.width * grid.height
+        self.zbuf = np.full(n, -np.inf, np.float32)
+        self.rgb = np.zeros((n, 3), np.uint8)
+        self.count = np.zeros(n, np.uint32)
+        self.n_points = 0
+        self.n_in_grid = 0
+        self.has_colour = True
+        self.bounds = np.array([[np.inf] * 3, [-np.inf] * 3])
+
+    def add(self, xyz: np.ndarray, rgb: np.ndarray | None) -> None:
+        """Add (n, 3) E, N, H points with (n, 3) uint8 RGB (or None)."""
+        XY, Z = self.plane.to_plane(xyz)
+        self.n_points += len(Z)
+        if not len(Z):
+            return
+        F = np.column_stack([XY, Z])
+        self.bounds = np.array([np.minimum(self.bounds[0], F.min(axis=0)), np.maximum(self.bounds[1], F.max(axis=0))])
+        t = self.grid.transform
+        col = np.floor((XY[:, 0] - t.c) / t.a).astype(np.int64)
+        row = np.floor((XY[:, 1] - t.f) / t.e).astype(np.int64)
+        ok = (col >= 0) & (col < self.grid.width) & (row >= 0) & (row < self.grid.height)
+        pix = row[ok] * self.grid.width + col[ok]
+        self.n_in_grid += int(ok.sum())
+        np.add.at(self.count, pix, 1)
+        if rgb is None:
+            self.has_colour = False
+            payload = None
+        else:
+            payload = np.ascontiguousarray(rgb[ok][:, ::-1])          # RGB -> BGR
+        splat_max(self.zbuf, pix, Z[ok].astype(np.float32), payload, self.rgb if payload is not None else None)
+
+    def result(self, fill_gap_px: int = DEFAULT_FILL_GAP_PX) -> OrthoRaster:
+        """The orthophoto (image, valid, depth, density) after bounded hole filling."""
+        g = self.grid
+        z = self.zbuf.reshape(g.shape)
+        img = self.rgb.reshape(g.shape + (3,))
+        covered = np.isfinite(z)
+        filled = fill_holes(z, img, covered, fill_gap_px)
+        valid = np.isfinite(z)
+        density = (self.count.reshape(g.shape) / (g.gsd * g.gsd)).astype(np.float32)
+        depth = np.where(valid, z, np.nan).astype(np.float32)
+        if not self.has_colour:
+            img[:] = 0
+        d = density[covered]
+        stats = {"points": self.n_points, "points_in_extent": self.n_in_grid, "pixels": int(g.width * g.height),
+                 "covered_pixels": int(covered.sum()), "filled_pixels": int(filled), "valid_pixels": int(valid.sum()),
+                 "fill_gap_px": int(fill_gap_px), "colour": "points" if self.has_colour else "none",
+                 "points_per_pixel_mean": float(self.n_in_grid / max(1, covered.sum())),
+                 "density_per_m2": None if not len(d) else {
+                     "p5": float(np.percentile(d, 5)), "median": float(np.median(d)),
+                     "p95": float(np.percentile(d, 95)), "mean": float(d.mean())}}
+        return OrthoRaster(g, img, valid, depth, density, stats)
+
+
+def fill_holes(z: np.ndarray, img: np.ndarray, covered: np.ndarray, gap_px: int) -> int:
+    """Fill small holes in place (see module docstring); returns the number filled."""
+    gap = int(gap_px)
+    if gap <= 0 or covered.all() or not covered.any():
+        return 0
+    kernel = np.ones((2 * gap + 1, 2 * gap + 1), np.uint8)
+    closed = cv2.morphologyEx(covered.astype(np.uint8), cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_CONSTANT,
+                              borderValue=0).astype(bool)
+    todo = closed & ~covered
+    n = int(todo.sum())
+    H, W = z.shape
+    for _ in range(gap):
+        if not todo.any():
+            break
+        best = np.full(z.shape, -np.inf, np.float32)
+        bcol = np.zeros_like(img)
+        zp = np.pad(z, 1, constant_values=-np.inf)
+        ip = np.pad(img, ((1, 1), (1, 1), (0, 0)))
+        for dr, dc in _SHIFTS:
+            zs = zp[1 + dr:1 + dr + H, 1 + dc:1 + dc + W]
+            better = zs > best
+            best[better] = zs[better]
+            bcol[better] = ip[1 + dr:1 + dr + H, 1 + dc:1 + dc + W][better]
+        now = todo & np.isfinite(best)
+        z[now] = best[now]
+        img[now] = bcol[now]
+        todo &= ~now
+    return n - int(todo.sum())
+
+
+def cloud_ortho(chunks: Iterable, plane: FacadePlane, grid: OutputGrid,
+                fill_gap_px: int = DEFAULT_FILL_GAP_PX) -> tuple[OrthoRaster, CloudSplat]:
+    """Splat all chunks (xyz E, N, H, rgb) and return (orthophoto, the splat with its bounds)."""
+    splat = CloudSplat(plane, grid)
+    for xyz, rgb in chunks:
+        splat.add(xyz, rgb)
+    return splat.result(fill_gap_px), splat

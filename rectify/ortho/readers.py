@@ -1,0 +1,241 @@
+"""Readers of 3D facade data: meshes (PLY, OBJ, GLB) and point clouds (LAS, LAZ, E57, PLY).
+
+One function per kind, plain arrays out (the trimesh/exchange habit), coordinates in the
+survey system (E, N, H) metres, H up:
+
+- :func:`read_mesh` (trimesh): vertices (V, 3), faces (F, 3), optional vertex colours.
+  glTF/GLB is Y-up: ``(x, y, z) -> (E, N, H) = (x, -z, y)``, the inverse of
+  :mod:`rectify.model.glb`'s conversion. A scene of several meshes is concatenated with
+  its node transforms applied.
+- :func:`iter_cloud`: chunks of (xyz (n, 3) float64, rgb (n, 3) uint8 or None), so a cloud
+  of 50 M points never sits in memory whole: laspy's chunk iterator for LAS/LAZ (LAZ
+  through lazrs), plyfile with a memory map for binary PLY, pye57 one scan at a time for
+  E57 (pye57 reads a scan whole; each scan is then handed out in chunks). 16-bit colours
+  are scaled to 8 bits. :func:`cloud_info` gives the point count and, where the header
+  holds them, the bounds without reading the points.
+
+Every failure a user can cause (missing, empty, corrupt or unknown file) raises
+:class:`~rectify.errors.InputFileError` naming the file and what to do.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from rectify.errors import InputFileError
+
+__all__ = ["MeshData", "CloudInfo", "read_mesh", "cloud_info", "iter_cloud", "MESH_EXTENSIONS",
+           "CLOUD_EXTENSIONS", "DEFAULT_CHUNK"]
+
+MESH_EXTENSIONS = (".ply", ".obj", ".glb", ".gltf")
+CLOUD_EXTENSIONS = (".las", ".laz", ".e57", ".ply")
+DEFAULT_CHUNK = 2_000_000
+
+
+@dataclass(frozen=True, eq=False)
+class MeshData:
+    """A triangle mesh: vertices (V, 3) float64 E, N, H metres, faces (F, 3) int64,
+    colours (V, 3) uint8 BGR or None; source: the file."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    colours: np.ndarray | None
+    source: str
+
+
+@dataclass(frozen=True)
+class CloudInfo:
+    """count : points; bounds : (2, 3) min/max E, N, H from the header, or None;
+    has_colour : bool; source : the file."""
+
+    count: int
+    bounds: np.ndarray | None
+    has_colour: bool
+    source: str
+
+
+def _ext(path) -> str:
+    return os.path.splitext(os.fspath(path))[1].lower()
+
+
+def _exists(path, what: str) -> str:
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise InputFileError(f"{path}: no such {what} file; check the path")
+    if os.path.getsize(path) == 0:
+        raise InputFileError(f"{path}: the {what} file is empty; export it again")
+    return path
+
+
+def read_mesh(path) -> MeshData:
+    """Read a triangle mesh (PLY, OBJ, GLB/glTF) with trimesh; see the module docstring."""
+    path = _exists(path, "mesh")
+    ext = _ext(path)
+    if ext not in MESH_EXTENSIONS:
+        raise InputFileError(f"{path}: unknown mesh format {ext!r}; give a .ply, .obj or .glb file")
+    import trimesh  # heavy: only where a mesh is read
+
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many kinds for a corrupt file
+        raise InputFileError(f"{path}: cannot read the mesh ({type(exc).__name__}: {exc}); check that it is "
+                             f"a valid {ext[1:].upper()} file") from None
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
+    V = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), np.float64).reshape(-1, 3)
+    if len(faces) == 0 or len(V) < 3:
+        raise InputFileError(f"{path}: the mesh has no triangles (a point cloud? use --cloud); export the "
+                             "facade as a triangle mesh")
+    if not np.isfinite(V).all():
+        raise InputFileError(f"{path}: the mesh has vertices that are not finite numbers")
+    if faces.min() < 0 or faces.max() >= len(V):
+        raise InputFileError(f"{path}: the mesh's faces refer to vertices that do not exist")
+    if ext in (".glb", ".gltf"):
+        V = np.column_stack([V[:, 0], -V[:, 2], V[:, 1]])
+    colours = None
+    visual = getattr(mesh, "visual", None)
+    try:
+        if visual is not None and visual.kind in ("vertex", "texture"):
+            vc = np.asarray(visual.to_color().vertex_colors if visual.kind == "texture" else visual.vertex_colors)
+            if vc.shape[0] == len(V) and not (vc[:, :3] == vc[0, :3]).all():
+                colours = np.ascontiguousarray(vc[:, [2, 1, 0]], dtype=np.uint8)
+    except Exception:  # a texture trimesh cannot bake: the mesh stays uncoloured
+        colours = None
+    return MeshData(V, faces, colours, path)
+
+
+# ====================================================================== clouds
+def cloud_info(path) -> CloudInfo:
+    """Point count, header bounds (LAS/LAZ, E57) and whether there are colours."""
+    path = _exists(path, "point cloud")
+    ext = _ext(path)
+    try:
+        if ext in (".las", ".laz"):
+            import laspy  # optional dependency of `rectify ortho`
+
+            with laspy.open(path) as f:
+                h = f.header
+                dims = set(h.point_format.dimension_names)
+                return CloudInfo(int(h.point_count), np.array([h.mins, h.maxs], float),
+                                 {"red", "green", "blue"} <= dims, path)
+        if ext == ".e57":
+            import pye57  # optional dependency of `rectify ortho`
+
+            e = pye57.E57(path)
+            n, has = 0, True
+            for i in range(e.scan_count):
+                hd = e.get_header(i)
+                n += int(hd.point_count)
+                has &= "colorRed" in hd.point_fields
+            return CloudInfo(n, None, has and n > 0, path)
+        if ext == ".ply":
+            v = _ply_vertices(path)
+            names = set(v.data.dtype.names)
+            return CloudInfo(len(v.data), None, bool(_ply_colour_names(names)), path)
+    except InputFileError:
+        raise
+    except Exception as exc:
+        raise InputFileError(f"{path}: cannot read the point cloud ({type(exc).__name__}: {exc}); check that "
+                             f"it is a valid {ext[1:].upper()} file") from None
+    raise InputFileError(f"{path}: unknown point cloud format {ext!r}; give a .las, .laz, .e57 or .ply file")
+
+
+def _ply_vertices(path):
+    from plyfile import PlyData  # optional dependency of `rectify ortho`
+
+    try:
+        ply = PlyData.read(path, mmap="r")
+    except Exception as exc:
+        raise InputFileError(f"{path}: cannot read the PLY file ({type(exc).__name__}: {exc}); check that it "
+                             "is a valid PLY file") from None
+    if "vertex" not in ply:
+        raise InputFileError(f"{path}: the PLY file has no vertex element: no points")
+    v = ply["vertex"]
+    if not {"x", "y", "z"} <= set(v.data.dtype.names):
+        raise InputFileError(f"{path}: the PLY vertices have no x, y, z properties")
+    return v
+
+
+def _ply_colour_names(names) -> tuple[str, str, str] | None:
+    for trio in (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue")):
+        if set(trio) <= set(names):
+            return trio
+    return None
+
+
+def _to_u8(c: np.ndarray) -> np.ndarray:
+    c = np.asarray(c)
+    if c.dtype.kind == "f":
+        return np.clip(np.rint(c * (255.0 if c.max(initial=0) <= 1.0 else 1.0)), 0, 255).astype(np.uint8)
+    if c.dtype.itemsize > 1 and c.max(initial=0) > 255:
+        return (c >> 8).astype(np.uint8)
+    return c.astype(np.uint8)
+
+
+def _check_chunk(path, xyz):
+    if not np.isfinite(xyz).all():
+        raise InputFileError(f"{path}: the point cloud has coordinates that are not finite numbers")
+
+
+def iter_cloud(path, chunk_points: int = DEFAULT_CHUNK) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+    """Yield (xyz (n, 3) float64 E, N, H, rgb (n, 3) uint8 RGB or None) chunks of at most
+    ``chunk_points`` points. Raises InputFileError for an empty or corrupt file."""
+    info = cloud_info(path)
+    if info.count == 0:
+        raise InputFileError(f"{info.source}: the point cloud holds no points")
+    ext = _ext(path)
+    try:
+        if ext in (".las", ".laz"):
+            yield from _iter_las(info, chunk_points)
+        elif ext == ".e57":
+            yield from _iter_e57(info, chunk_points)
+        else:
+            yield from _iter_ply(info, chunk_points)
+    except InputFileError:
+        raise
+    except Exception as exc:
+        raise InputFileError(f"{info.source}: the point cloud is corrupt ({type(exc).__name__}: {exc}); "
+                             "export it again") from None
+
+
+def _iter_las(info, chunk):
+    import laspy  # optional dependency of `rectify ortho`
+
+    with laspy.open(info.source) as f:
+        for pts in f.chunk_iterator(chunk):
+            xyz = np.column_stack([np.asarray(pts.x), np.asarray(pts.y), np.asarray(pts.z)])
+            _check_chunk(info.source, xyz)
+            rgb = None
+            if info.has_colour:
+                rgb = np.column_stack([_to_u8(np.asarray(pts.red)), _to_u8(np.asarray(pts.green)),
+                                       _to_u8(np.asarray(pts.blue))])
+            yield xyz, rgb
+
+
+def _iter_e57(info, chunk):
+    import pye57  # optional dependency of `rectify ortho`
+
+    e = pye57.E57(info.source)
+    for i in range(e.scan_count):
+        data = e.read_scan(i, colors=info.has_colour, ignore_missing_fields=True, transform=True)
+        xyz = np.column_stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]]).astype(np.float64)
+        rgb = None
+        if info.has_colour:
+            rgb = np.column_stack([_to_u8(data["colorRed"]), _to_u8(data["colorGreen"]), _to_u8(data["colorBlue"])])
+        del data
+        for a in range(0, len(xyz), chunk):
+            _check_chunk(info.source, xyz[a:a + chunk])
+            yield xyz[a:a + chunk], None if rgb is None else rgb[a:a + chunk]
+
+
+def _iter_ply(info, chunk):
+    v = _ply_vertices(info.source)
+    names = _ply_colour_names(v.data.dtype.names)
+    for a in range(0, len(v.data), chunk):
+        d = v.data[a:a + chunk]
+        xyz = np.column_stack([d["x"], d["y"], d["z"]]).astype(np.float64)
+        _check_chunk(info.source, xyz)
+        rgb = None if names is None else np.column_stack([_to_u8(d[n]) for n in names])
+        yield xyz, rgb
