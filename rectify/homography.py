@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from collections import Counter
 from itertools import combinations
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -332,50 +332,9 @@ class ProjectiveTransform:
         PointsError
             wrong shapes, duplicate ids, non-positive weights.
         """
-        src, dst = _points(src_px, "src_px"), _points(dst_m, "dst_m")
-        n = len(src)
-        if len(dst) != n:
-            raise PointsError(f"{n} pixel positions but {len(dst)} facade positions given")
-        if n < 4:
-            raise DegenerateError(f"4 control points are needed, {n} given; measure more control points")
-        ids = _id_list(ids, n)
-        if len(set(ids)) != n:
-            dup = sorted(k for k, c in Counter(ids).items() if c > 1)
-            raise PointsError(f"duplicate point ids: {', '.join(dup)}; give every point its own id")
-        bad = ~(np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1))
-        if bad.any():
-            raise DegenerateError(f"points {_names(ids, bad)} have NaN or infinite coordinates; fix or remove them")
-        W = _weights(weights, n, ids)
-
-        for pts, what in ((src, "pixel"), (dst, "facade")):
-            _check_duplicates(pts, ids, what)
-        Ts, Td = hartley_normalisation(src), hartley_normalisation(dst)
-        p, q = _apply_h(Ts, src)[0], _apply_h(Td, dst)[0]
-        for pts, what in ((p, "pixel"), (q, "facade")):
-            _check_collinear(pts, ids, what)
-
-        sw = np.sqrt(W)
-        Hn = _levenberg_marquardt(_dlt(p, q, sw), p, q, sw)
-
-        J = _jac_h(Hn, p)
-        Jw = (J * sw[:, :, None]).reshape(-1, 8)
-        N = Jw.T @ Jw
-        d = 1.0 / np.sqrt(np.diag(N))
-        if not np.isfinite(d).all() or np.linalg.cond(N * np.outer(d, d)) > COND_MAX:
-            raise DegenerateError(
-                f"the {n} control points do not determine the 8 parameters (near-singular normal "
-                "equations: most of them lie close to one line); spread the control points over "
-                "the facade, with 4 of them near its corners"
-            )
-        w_n = p @ Hn[2, :2] + 1.0          # denominators; +1 at the centroid by construction
-        if (w_n <= 0).any():
-            raise DegenerateError(
-                f"the best-fitting transform folds the photo between points {_names(ids, w_n > 0)} "
-                f"and {_names(ids, w_n <= 0)}: they lie on both sides of its horizon line, which no "
-                "photo can show; check these points for swapped or mistyped coordinates"
-            )
-
-        H = np.linalg.inv(Td) @ Hn @ Ts
+        src, dst, W, ids = _check_inputs(src_px, dst_m, weights, ids)
+        fit = _estimate(src, dst, W, ids)
+        H = np.linalg.inv(fit.Td) @ fit.Hn @ fit.Ts
         c = H[2, 2]
         if abs(c) < 1e-12 * np.abs(H).max():
             raise DegenerateError(
@@ -383,30 +342,99 @@ class ProjectiveTransform:
                 "a7 u + a8 v + 1 cannot express; crop the photo or choose other control points"
             )
         t = cls(H, front_sign=int(np.sign(c)))
-        r = 2 * n - 8
-        v = t(src) - dst
-        Qxx = np.linalg.inv(N)
-        # Q_vv diagonal blocks: W^-1 - J Qxx J'; invariant to the scale of J, so unitless.
-        JQJ = np.einsum("nik,kl,njl->nij", J, Qxx, J)
-        Qvv = -JQJ
-        Qvv[:, 0, 0] += 1.0 / W[:, 0]
-        Qvv[:, 1, 1] += 1.0 / W[:, 1]
-        t.redundancy = r
-        t.weights = W
-        t.cofactor_residuals = Qvv if r > 0 else np.zeros_like(Qvv)
-        if r > 0:
-            t.sigma0 = float(np.sqrt((W * v * v).sum() / r))
-            s_d = Td[0, 0]
-            cov_h = (t.sigma0 * s_d) ** 2 * Qxx          # normalised-object units
-            G = _dparams_dh(Hn, Ts, Td)
-            cov = G @ cov_h @ G.T
-            cov = 0.5 * (cov + cov.T)
-            cov.flags.writeable = False
-            t.covariance = cov
-            t._normalised = (Ts, Td, cov_h)
-        for a in (t.weights, t.cofactor_residuals):
-            a.flags.writeable = False
+        _set_statistics(t, fit, src, dst, W)
         return t
+
+
+class _Fit(NamedTuple):
+    """A fit in normalised coordinates: Hn maps Ts-normalised pixels p (N, 2) to
+    Td-normalised metres; J (N, 2, 8) its Jacobian at p and N (8, 8) the weighted normal matrix."""
+
+    Hn: np.ndarray
+    Ts: np.ndarray
+    Td: np.ndarray
+    J: np.ndarray
+    N: np.ndarray
+
+
+def _check_inputs(src_px, dst_m, weights, ids):
+    """(src (N, 2), dst (N, 2), weights (N, 2) of mean 1, ids) after checking shapes, the
+    number of points, ids, finite coordinates, weights and duplicate positions."""
+    src, dst = _points(src_px, "src_px"), _points(dst_m, "dst_m")
+    n = len(src)
+    if len(dst) != n:
+        raise PointsError(f"{n} pixel positions but {len(dst)} facade positions given")
+    if n < 4:
+        raise DegenerateError(f"4 control points are needed, {n} given; measure more control points")
+    ids = _id_list(ids, n)
+    if len(set(ids)) != n:
+        dup = sorted(k for k, c in Counter(ids).items() if c > 1)
+        raise PointsError(f"duplicate point ids: {', '.join(dup)}; give every point its own id")
+    bad = ~(np.isfinite(src).all(axis=1) & np.isfinite(dst).all(axis=1))
+    if bad.any():
+        raise DegenerateError(f"points {_names(ids, bad)} have NaN or infinite coordinates; fix or remove them")
+    W = _weights(weights, n, ids)
+    for pts, what in ((src, "pixel"), (dst, "facade")):
+        _check_duplicates(pts, ids, what)
+    return src, dst, W, ids
+
+
+def _estimate(src: np.ndarray, dst: np.ndarray, W: np.ndarray, ids: list[str]) -> _Fit:
+    """Hartley normalisation, weighted DLT, Levenberg-Marquardt; DegenerateError for
+    collinear points, near-singular normal equations or a fold between the points."""
+    n = len(src)
+    Ts, Td = hartley_normalisation(src), hartley_normalisation(dst)
+    p, q = _apply_h(Ts, src)[0], _apply_h(Td, dst)[0]
+    for pts, what in ((p, "pixel"), (q, "facade")):
+        _check_collinear(pts, ids, what)
+    sw = np.sqrt(W)
+    Hn = _levenberg_marquardt(_dlt(p, q, sw), p, q, sw)
+    J = _jac_h(Hn, p)
+    Jw = (J * sw[:, :, None]).reshape(-1, 8)
+    N = Jw.T @ Jw
+    d = 1.0 / np.sqrt(np.diag(N))
+    if not np.isfinite(d).all() or np.linalg.cond(N * np.outer(d, d)) > COND_MAX:
+        raise DegenerateError(
+            f"the {n} control points do not determine the 8 parameters (near-singular normal "
+            "equations: most of them lie close to one line); spread the control points over "
+            "the facade, with 4 of them near its corners"
+        )
+    w_n = p @ Hn[2, :2] + 1.0          # denominators; +1 at the centroid by construction
+    if (w_n <= 0).any():
+        raise DegenerateError(
+            f"the best-fitting transform folds the photo between points {_names(ids, w_n > 0)} "
+            f"and {_names(ids, w_n <= 0)}: they lie on both sides of its horizon line, which no "
+            "photo can show; check these points for swapped or mistyped coordinates"
+        )
+    return _Fit(Hn, Ts, Td, J, N)
+
+
+def _set_statistics(t: ProjectiveTransform, fit: _Fit, src: np.ndarray, dst: np.ndarray, W: np.ndarray) -> None:
+    """The Gauss-Markov statistics of the fit on ``t``: redundancy, weights, residual
+    cofactor blocks Q_vv and, with redundancy, sigma0 and the covariance of a1..a8."""
+    r = 2 * len(src) - 8
+    v = t(src) - dst
+    Qxx = np.linalg.inv(fit.N)
+    # Q_vv diagonal blocks: W^-1 - J Qxx J'; invariant to the scale of J, so unitless.
+    JQJ = np.einsum("nik,kl,njl->nij", fit.J, Qxx, fit.J)
+    Qvv = -JQJ
+    Qvv[:, 0, 0] += 1.0 / W[:, 0]
+    Qvv[:, 1, 1] += 1.0 / W[:, 1]
+    t.redundancy = r
+    t.weights = W
+    t.cofactor_residuals = Qvv if r > 0 else np.zeros_like(Qvv)
+    if r > 0:
+        t.sigma0 = float(np.sqrt((W * v * v).sum() / r))
+        s_d = fit.Td[0, 0]
+        cov_h = (t.sigma0 * s_d) ** 2 * Qxx          # normalised-object units
+        G = _dparams_dh(fit.Hn, fit.Ts, fit.Td)
+        cov = G @ cov_h @ G.T
+        cov = 0.5 * (cov + cov.T)
+        cov.flags.writeable = False
+        t.covariance = cov
+        t._normalised = (fit.Ts, fit.Td, cov_h)
+    for a in (t.weights, t.cofactor_residuals):
+        a.flags.writeable = False
 
 
 def _weights(weights, n: int, ids: list[str]) -> np.ndarray:
