@@ -39,8 +39,16 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from rectify import __version__
-from rectify.errors import InputFileError, RectifyError, SettingsError
+from rectify.actions import load_inputs, rectify_photo
+from rectify.atomic import write_text_atomic
+from rectify.errors import InputFileError, OutputError, RectifyError, SettingsError
+from rectify.facade_plane import FacadePlane
+from rectify.model import export_model
+from rectify.model.assemble import FacadeRaster, build_model
+from rectify.mosaic import rectify_mosaic
 from rectify.project import FacadeEntry, Project
+from rectify.settings import BatchOptions, RasterSettings, SolveSettings
+from rectify.writers.report_json import write_report_json
 
 STATE_FILE = ".rectify-state.json"
 STAGING_PREFIX = ".partial-"
@@ -59,14 +67,14 @@ class FacadeTask:
     """Everything a worker needs to rectify one facade, as picklable plain data.
 
     cameras : camera id -> spec ("preset:NAME" or an absolute file path) of the cameras
-    this facade's photos use; raster : rectify.actions.RasterSettings; solve : SolveSettings
-    keyword arguments; out_dir : the facade's output folder; key : its input/settings hash.
+    this facade's photos use; raster, solve : its settings; out_dir : the facade's output
+    folder; key : its input/settings hash.
     """
 
     facade: FacadeEntry
     cameras: dict
-    raster: object
-    solve: dict
+    raster: RasterSettings
+    solve: SolveSettings
     points_frame: str
     out_dir: str
     key: str
@@ -134,7 +142,7 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
             "points_frame": p.points_frame or s.points_frame,
         })
     return {"rectify_version": __version__, "facade": facade.id, "raster": asdict(raster),
-            "solve": project.settings.solve_settings(), "blend": facade.blend, "photos": photos}
+            "solve": asdict(project.settings.solve_settings()), "blend": facade.blend, "photos": photos}
 
 
 def facade_key(inputs: dict) -> str:
@@ -204,8 +212,6 @@ def _remove_state(facade_dir: str) -> None:
 def _install(stage: str, facade_dir: str, key: str, hashes: dict | None = None) -> list[str]:
     """Move every file of ``stage`` into ``facade_dir``, drop outputs of the previous run
     that this run did not make, and write the state file last. Returns the file names."""
-    from rectify.atomic import write_text_atomic
-
     names = sorted(n for n in os.listdir(stage) if not n.startswith(".") and os.path.isfile(os.path.join(stage, n)))
     old = read_state(facade_dir) or {}
     _remove_state(facade_dir)   # from here until the end, the folder is not "up to date"
@@ -228,22 +234,13 @@ def _install(stage: str, facade_dir: str, key: str, hashes: dict | None = None) 
 def _rectify(task: FacadeTask, stage: str) -> dict:
     """Write the facade's products (the DXF too, as its raster settings say) into ``stage``;
     return its report."""
-    from rectify.actions import load_inputs, rectify_photo
-
     f = task.facade
     inputs = [load_inputs(p.points, task.cameras.get(p.camera) if p.camera else None, image_path=p.image,
                           points_frame=p.points_frame or task.points_frame) for p in f.photos]
     if len(inputs) == 1:
-        return rectify_photo(inputs[0], stage, task.raster, stem=f.id, **task.solve)
-    try:
-        from rectify.mosaic import rectify_mosaic
-    except ModuleNotFoundError as err:
-        if err.name not in ("rectify.mosaic", "rectify"):
-            raise
-        raise SettingsError(f"facade {f.id} has {len(inputs)} photos: mosaics need rectify.mosaic, which this "
-                            "version of rectify does not have; give the facade one photo") from None
+        return rectify_photo(inputs[0], stage, task.raster, task.solve, stem=f.id)
     blend = {} if f.blend is None else {"blend": f.blend}
-    return rectify_mosaic(inputs, stage, task.raster, stem=f.id, **blend, **task.solve)
+    return rectify_mosaic(inputs, stage, task.raster, task.solve, stem=f.id, **blend)
 
 
 def run_facade(task: FacadeTask) -> FacadeResult:
@@ -403,12 +400,10 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
     the output folder cannot be created. Facade errors do not raise: see the results.
     """
     out_dir = os.path.abspath(os.fspath(out_dir if out_dir is not None else project.settings.output))
-    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
-        raise SettingsError(f"--jobs {jobs!r}: give a whole number of processes, at least 1")
+    BatchOptions(jobs=jobs, scheduler=scheduler, force=force)   # checks the options before any work
     try:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as err:
-        from rectify.errors import OutputError
         raise OutputError(f"cannot create the output folder {out_dir}: {err.strerror or err}") from None
 
     total = len(project.facades)
@@ -461,18 +456,11 @@ def build_building_model(project: Project, out_dir: str, results, *, force: bool
 
     Facades that failed get grey walls (with a warning in the model report) rather than
     no model. Returns {"status": "none" | "ok" | "skipped" | "failed", "note" | "error",
-    "files", "report"}: "none" without a [building] table; "skipped" when rectify.model is
-    missing or nothing changed since the model was built (a state file as for facades).
+    "files", "report"}: "none" without a [building] table; "skipped" when nothing changed
+    since the model was built (a state file as for facades).
     """
     if project.building_table is None:
         return {"status": "none"}
-    try:
-        from rectify.model.assemble import FacadeRaster, build_model
-    except ModuleNotFoundError as err:
-        if not (err.name or "").startswith("rectify.model"):
-            raise
-        return {"status": "skipped", "note": "the 3D model was not built: this version of rectify has no "
-                                             "rectify.model"}
     model_dir = os.path.join(out_dir, MODEL_DIR)
     rasters, keys = {}, {}
     for r in results:
@@ -485,17 +473,12 @@ def build_building_model(project: Project, out_dir: str, results, *, force: bool
     if state is not None:
         return {"status": "skipped", "note": "up to date", "files": [f"{MODEL_DIR}/{n}" for n in sorted(state["files"])]}
     try:
-        from rectify.facade_plane import FacadePlane
-        from rectify.writers.report_json import write_report_json
-
         facades = {fid: FacadeRaster(tif, plane=None if plane is None else FacadePlane.from_dict(plane, tif))
                    for fid, (tif, plane) in rasters.items()}
         model = build_model(project.building, facades, missing="grey")
         os.makedirs(model_dir, exist_ok=True)
         stage = tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=model_dir)
         try:
-            from rectify.model import export_model
-
             names = export_model(model, stage, stem=MODEL_STEM) + [f"{MODEL_STEM}.report.json"]
             write_report_json(os.path.join(stage, f"{MODEL_STEM}.report.json"), model.report(names))
             files = _install(stage, model_dir, key)
@@ -559,9 +542,6 @@ def project_report(run: ProjectRun) -> dict:
 
 def write_project_report(out_dir: str, report: dict) -> list[str]:
     """Write ``project.report.json`` and ``project.report.html`` atomically; return the paths."""
-    from rectify.atomic import write_text_atomic
-    from rectify.writers.report_json import write_report_json
-
     base = os.path.join(out_dir, PROJECT_REPORT)
     return [write_report_json(base + ".json", report),
             write_text_atomic(base + ".html", render_project_html(report, out_dir))]

@@ -52,15 +52,21 @@ sum w_i data_i and sum w_i (4 C + 4 bytes) and one resampled photo with its weig
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 
 import cv2
 import numpy as np
 
-from rectify.actions import (PhotoInputs, RasterSettings, output_grid, raster_report, raster_solve_settings,
+from rectify.actions import (TILE, PhotoInputs, RasterSettings, output_grid, product_warnings, raster_solve_settings,
                              resample_photo, write_products)
+from rectify.atomic import write_bytes_atomic
 from rectify.errors import ImageError, RectifyError, SettingsError
+from rectify.grid import OutputGrid
+from rectify.gsd_map import GsdMap, gsd_map
+from rectify.nodata import fill_nan
+from rectify.report import combined_report, mosaic_section, raster_report, with_products
+from rectify.resample import Resampler
+from rectify.settings import Blend, SolveSettings, choice
 from rectify.solve import solve
 
 #: Width of the seam transition, output pixels (2 % -> 98 % of the weight).
@@ -80,7 +86,7 @@ PALETTE = ((0, 114, 178), (230, 159, 0), (0, 158, 115), (204, 121, 167), (86, 18
            (213, 94, 0), (240, 228, 66), (0, 0, 0))
 #: Largest side of the contribution map, pixels.
 MAP_SIDE = 800
-BLENDS = ("feather", "multiband")
+BLENDS = tuple(Blend)
 
 
 # ---------------------------------------------------------------------------- geometry
@@ -104,8 +110,6 @@ def view_cosine(camera, transform, XY) -> np.ndarray:
 def mosaic_grid(solutions, raster: RasterSettings, gsd_m: float, names=None):
     """The common grid: ``raster.extent``, or the union of the photos' automatic extents
     widened to whole multiples of ``gsd_m`` (outer pixel edges, metres)."""
-    from rectify.grid import OutputGrid
-
     if raster.extent is not None:
         return OutputGrid.from_extent(*raster.extent, gsd=gsd_m, force=raster.force)
     ext = []
@@ -120,20 +124,6 @@ def mosaic_grid(solutions, raster: RasterSettings, gsd_m: float, names=None):
     return OutputGrid.from_extent(lo[0], lo[1], hi[0], hi[1], gsd=gsd_m, force=raster.force)
 
 
-def _fill_nan(vals: np.ndarray) -> np.ndarray:
-    """float32 copy with NaN cells filled from their neighbours (grown ring by ring)."""
-    v = np.where(np.isfinite(vals), vals, 0.0).astype(np.float32)
-    m = np.isfinite(vals).astype(np.float32)
-    if not m.any():
-        return np.zeros_like(v)
-    while not m.all():
-        num, den = cv2.blur(v * m, (3, 3)), cv2.blur(m, (3, 3))
-        grow = (m == 0) & (den > 0)
-        v[grow] = num[grow] / den[grow]
-        m[grow] = 1.0
-    return v
-
-
 def _upsample(coarse: np.ndarray, step: int, shape) -> np.ndarray:
     """Bilinear (H, W) float32 from cell values sampled at the cell centres: cv2.resize maps
     output pixel x to cell coordinate (x + 0.5) / step - 0.5, which is that sampling."""
@@ -145,9 +135,6 @@ def _upsample(coarse: np.ndarray, step: int, shape) -> np.ndarray:
 def _valid_mask(part, grid) -> np.ndarray:
     """(H, W) uint8 255 where the photo sees the output pixel, from the resampler's maps
     (no interpolation of pixels: the mask does not depend on the source level)."""
-    from rectify.actions import TILE
-    from rectify.resample import Resampler
-
     sol = part.solution
     camera = sol.camera if sol.camera.calibrated else None
     rs = Resampler(part.inputs.photo.image, camera, sol.transform, grid, "nearest", antialias="off")
@@ -198,7 +185,7 @@ def _labels(parts, grid) -> tuple[np.ndarray, np.ndarray]:
     for i, part in enumerate(parts):
         valid8 = _valid_mask(part, grid)
         cv2.add(seen_by, valid8 // 255, dst=seen_by)
-        score = score_map(_upsample(_fill_nan(part.quality), part.gmap.step_px, grid.shape), valid8)
+        score = score_map(_upsample(fill_nan(part.quality), part.gmap.step_px, grid.shape), valid8)
         better = score > best
         best[better] = score[better]
         label[better] = i
@@ -351,37 +338,6 @@ def shared_points(parts, tolerance_m: float) -> tuple[list[dict], list[str]]:
     return out, warn
 
 
-# ---------------------------------------------------------------------------- report
-def _combine(base: dict, parts, reports) -> dict:
-    """Top-level keys of the solve report over all photos (see :func:`rectify_mosaic`)."""
-    from rectify.quality import residual_stats
-
-    def tagged(key):
-        return [dict(e, photo=p.name) for p, r in zip(parts, reports) for e in r.get(key) or []]
-
-    rep = dict(base)
-    for key in ("control", "check", "dropped", "located"):
-        rep[key] = tagged(key)
-    rep["n_control"] = sum(r["n_control"] for r in reports)
-    rep["n_check"] = sum(r["n_check"] for r in reports)
-    rep["redundancy"] = sum(r["redundancy"] for r in reports)
-    pooled = [(r["redundancy"], r["sigma0_m"]) for r in reports if r["sigma0_m"] is not None and r["redundancy"] > 0]
-    rep["sigma0_m"] = (float(math.sqrt(sum(n * s * s for n, s in pooled) / sum(n for n, _ in pooled)))
-                       if pooled else None)
-    res = lambda es: np.array([[e["residual_x_m"], e["residual_y_m"]] for e in es]).reshape(-1, 2)  # noqa: E731
-    cstats = residual_stats(res(rep["control"]))
-    kstats = residual_stats(res(rep["check"])) if rep["check"] else None
-    acc = kstats or cstats
-    rep["statistics"] = {"control": cstats, "check": kstats}
-    rep.update(rmse_control_m=cstats["rmse_r"], rmse_check_m=None if kstats is None else kstats["rmse_r"],
-               accuracy_from="check" if kstats else "control", ce90_m=acc["ce90"], nssda95_m=acc["nssda95"])
-    verdicts = [r["verdict"] for r in reports]
-    rep["verdict"] = "fail" if "fail" in verdicts else "pass" if "pass" in verdicts else "none"
-    rep["warnings"] = [f"{p.name}: {w}" for p, r in zip(parts, reports) for w in r["warnings"]]
-    rep["notes"] = [f"{p.name}: {n}" for p, r in zip(parts, reports) for n in r.get("notes") or []]
-    return rep
-
-
 def _names(photos) -> list[str]:
     names = []
     for k, p in enumerate(photos):
@@ -409,8 +365,9 @@ def _common_format(photos, names) -> tuple[np.dtype, int]:
     return dtypes.pop(), channels
 
 
-def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = RasterSettings(), *, stem: str,
-                   progress=None, blend: str = "feather", **solve_settings) -> dict:
+def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = RasterSettings(),
+                   solve_settings: SolveSettings = SolveSettings(), *, stem: str, elements=None,
+                   progress=None, blend: Blend | str = Blend.FEATHER) -> dict:
     """Rectify several photos of one facade into one photo-plane; return the report.
 
     photos : decoded :class:`PhotoInputs` of the facade (their points share the facade's
@@ -421,8 +378,9 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
     raster : grid and format settings; without an extent the grid is the union of the
         photos' automatic extents (see the module docstring).
     progress : optional callable(done_rows, total_rows) over all photos' resampling.
-    blend : "feather" (default) or "multiband".
-    solve_settings : :class:`~rectify.solve.SolveSettings` fields, the same for all photos.
+    blend : :class:`~rectify.settings.Blend`, "feather" (default) or "multiband".
+    solve_settings : the same for all photos; elements : drawn into the DXF (as
+        :func:`rectify.actions.rectify_photo`).
 
     Report: the keys of the single-photo report, over all photos: ``control``, ``check``,
     ``dropped``, ``located`` combine every photo's entries, each with ``photo`` (the
@@ -437,19 +395,15 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
     blend, seam_px, contribution_png (file name), shared_points (see
     :func:`shared_points`), shared_rms_m, shared_tolerance_m.
     """
-    from rectify.atomic import write_bytes_atomic
-    from rectify.gsd_map import gsd_map
-
     if not photos:
         raise SettingsError("a mosaic needs at least one photo")
-    if blend not in BLENDS:
-        raise SettingsError(f"blend {blend!r}: use one of {', '.join(BLENDS)}")
+    blend = choice(Blend, blend, "blend")
     names = _names(photos)
     for name, p in zip(names, photos):
         if p.photo is None:
             raise SettingsError(f"mosaic photo {name}: needs the decoded photo (load_inputs(..., decode_image=True))")
     dtype, channels = _common_format(photos, names)
-    settings, gsd = raster_solve_settings(raster, **solve_settings)
+    settings, gsd = raster_solve_settings(raster, solve_settings)
     parts = [_Part(p, _solve_one(p, settings, n), n, PALETTE[k % len(PALETTE)])
              for k, (p, n) in enumerate(zip(photos, names))]
     grid = mosaic_grid([p.solution for p in parts], raster, gsd, names)
@@ -471,9 +425,22 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
     shares = [float(np.count_nonzero(label == i)) / n_seen for i in range(len(parts))]
     lead = parts[int(np.argmax(shares))]
     gmap = _mosaic_gsd_map(parts, label, grid)
-    reports = [p.solution.report() for p in parts]
+    png_name = f"{stem}.mosaic.png"
+    report = _mosaic_report(parts, shares, lead, grid, raster, stem, gmap, gsd, blend, png_name)
+    picture = contribution_png(label, seen_by, [p.colour for p in parts])
+    os.makedirs(out_dir, exist_ok=True)
+    write_bytes_atomic(os.path.join(out_dir, png_name), picture)
+    section = ("mosaic", "Mosaic", contribution_section_html(report, picture))
+    files = write_products(out_dir, stem, data, valid, grid, report, raster, elements=elements,
+                           photo=lead.inputs.photo.image, camera=lead.data_info["camera"],
+                           gsd=gmap, extra_sections=[section])
+    return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
+
+
+def _mosaic_report(parts, shares, lead, grid, raster, stem: str, gmap, gsd: float, blend, png_name: str) -> dict:
+    """The mosaic's report before its products are written (files: the contribution map)."""
     base = raster_report(lead.solution, grid, raster, stem, gmap, reduced_by=lead.data_info["reduced_by"])
-    report = _combine(base, parts, reports)
+    report, reports = combined_report(base, [p.name for p in parts], [p.solution for p in parts])
     report["homography_note"] += (f"; the transform of photo {lead.name}, the one with the largest share of the "
                                   "mosaic (each photo's own is in mosaic.photos[i].report.homography)")
     tol, tol_rule = lead.solution.tolerance_m, "the facade's tolerance"
@@ -482,34 +449,16 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
     shared, shared_warn = shared_points(parts, tol)
     report["warnings"] += shared_warn + [f"{p.name} contributes nothing to the mosaic: the other photos see its "
                                          "part of the facade better" for p, sh in zip(parts, shares) if sh == 0]
-    png_name = f"{stem}.mosaic.png"
-    report["mosaic"] = {
-        "photos": [{"name": p.name, "image": p.inputs.image_info.get("path"), "points_file": r["points_file"],
-                    "colour": "#%02x%02x%02x" % p.colour, "share": sh, "n_control": r["n_control"],
-                    "n_check": r["n_check"], "rmse_control_m": r["rmse_control_m"],
-                    "rmse_check_m": r["rmse_check_m"], "verdict": r["verdict"],
-                    "reduced_by": p.data_info["reduced_by"], "report": r}
-                   for p, r, sh in zip(parts, reports, shares)],
-        "primary": lead.name, "blend": blend, "seam_px": SEAM_PX, "contribution_png": png_name,
-        "shared_points": shared,
-        "shared_rms_m": float(np.sqrt(np.mean([e["d_m"] ** 2 for e in shared]))) if shared else None,
-        "shared_tolerance_m": float(tol), "shared_tolerance_rule": tol_rule,
-    }
-    picture = contribution_png(label, seen_by, [p.colour for p in parts])
-    os.makedirs(out_dir, exist_ok=True)
-    write_bytes_atomic(os.path.join(out_dir, png_name), picture)
-    report["raster"]["files"].append(png_name)   # write_products appends its own and writes the JSON
-    section = ("mosaic", "Mosaic", contribution_section_html(report, picture))
-    report["raster"]["files"] = write_products(out_dir, stem, data, valid, grid, report, raster,
-                                               photo=lead.inputs.photo.image, camera=lead.data_info["camera"],
-                                               gsd=gmap, extra_sections=[section])
-    return report
+    photos = [{"name": p.name, "image": p.inputs.image_info.get("path"), "colour": "#%02x%02x%02x" % p.colour,
+               "share": sh, "reduced_by": p.data_info["reduced_by"]} for p, sh in zip(parts, shares)]
+    report["mosaic"] = mosaic_section(photos, reports, primary=lead.name, blend=blend, seam_px=SEAM_PX,
+                                      contribution_png=png_name, shared=shared, tolerance_m=tol,
+                                      tolerance_rule=tol_rule)
+    return with_products(report, [png_name])
 
 
 def _mosaic_gsd_map(parts, label, grid):
     """GsdMap of the mosaic: per coarse cell, the GSD of the photo whose label holds its centre."""
-    from rectify.gsd_map import GsdMap
-
     g0 = parts[0].gmap
     rows = np.minimum(((np.arange(g0.shape[0]) + 0.5) * g0.step_px).astype(int), grid.height - 1)
     cols = np.minimum(((np.arange(g0.shape[1]) + 0.5) * g0.step_px).astype(int), grid.width - 1)

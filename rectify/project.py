@@ -22,7 +22,12 @@ import tomllib
 from dataclasses import dataclass
 
 from rectify.errors import InputFileError, SettingsError
+from rectify.formats.camera_files import PRESETS
 from rectify.formats.text import read_text
+from rectify.model.building import Building
+from rectify.settings import (DEFAULT_FORMATS, Antialias, Blend, Interpolation, OutputFormat, PointsFrame,
+                              RasterSettings, SolveSettings)
+from rectify.tolerance import ToleranceRule, graphical_error_m, parse_scale
 
 SCHEMA_MARKDOWN = """\
 ### Project file (`rectify batch PROJECT.toml`)
@@ -113,15 +118,14 @@ def schema_markdown() -> str:
     return SCHEMA_MARKDOWN
 
 
-# Choices checked here so that a typo stops the run before any facade is processed. They
-# mirror rectify.resample.INTERPOLATIONS and rectify.actions (imported lazily there: this
-# module must stay cheap to import for `rectify --help`).
-INTERPOLATIONS = ("nearest", "linear", "cubic", "lanczos")
-ANTIALIAS = ("auto", "on", "off")
-FORMATS = ("tif", "png", "jpg", "dxf")
-RASTER_FORMATS = ("tif", "png", "jpg")
-POINT_FRAMES = ("display", "raw")
-BLENDS = ("feather", "multiband")   # rectify.mosaic.rectify_mosaic(blend=...)
+# Choices checked here so that a typo stops the run before any facade is processed, with
+# the file and key named (the enums of rectify.settings).
+INTERPOLATIONS = tuple(m.value for m in Interpolation)
+ANTIALIAS = tuple(m.value for m in Antialias)
+RASTER_FORMATS = tuple(m.value for m in OutputFormat)
+FORMATS = RASTER_FORMATS + ("dxf",)
+POINT_FRAMES = tuple(m.value for m in PointsFrame)
+BLENDS = tuple(m.value for m in Blend)   # rectify.mosaic.rectify_mosaic(blend=...)
 DEFAULT_OUTPUT = "rectified"
 
 #: Facade ids name folders and files on every platform: a conservative portable set.
@@ -162,10 +166,10 @@ class ProjectSettings:
         """Whether each facade also gets its DXF drawing ``<id>.dxf``."""
         return self.formats is None or "dxf" in self.formats
 
-    def solve_settings(self) -> dict:
-        """Keyword arguments for :class:`rectify.solve.SolveSettings` (gsd is the raster's)."""
-        return {"scale": self.scale, "graphical_error_mm": self.graphical_error_mm,
-                "tolerance": self.tolerance, "drop_outliers": self.drop_outliers, "alpha": self.alpha}
+    def solve_settings(self) -> SolveSettings:
+        """The :class:`rectify.settings.SolveSettings` of every facade (gsd is the raster's)."""
+        return SolveSettings(scale=self.scale, graphical_error_mm=self.graphical_error_mm,
+                             tolerance=self.tolerance, drop_outliers=self.drop_outliers, alpha=self.alpha)
 
 
 @dataclass(frozen=True)
@@ -214,8 +218,7 @@ class Project:
     """A loaded project file.
 
     path : absolute path of the project file; root : its folder (paths were relative to it)
-    building : the ``[building]`` table validated by rectify.model (a Building), or the raw
-        dict when rectify.model is not available (see ``notes``), or None when absent
+    building : the ``[building]`` table validated by rectify.model (a Building), or None when absent
     building_table : the raw ``[building]`` table or None
     """
 
@@ -250,10 +253,8 @@ class Project:
         cam = self.camera(photo.camera)
         return None if cam is None else cam.spec
 
-    def raster_settings(self, facade: FacadeEntry):
-        """The :class:`rectify.actions.RasterSettings` of one facade."""
-        from rectify.actions import DEFAULT_FORMATS, RasterSettings
-
+    def raster_settings(self, facade: FacadeEntry) -> RasterSettings:
+        """The :class:`rectify.settings.RasterSettings` of one facade."""
         s = self.settings
         return RasterSettings(gsd_m=facade.gsd_m if facade.gsd_m is not None else s.gsd_m,
                               extent=facade.extent, interpolation=s.interpolation, antialias=s.antialias,
@@ -266,7 +267,7 @@ class Project:
 _REQUIRED = object()
 
 
-class _Table:
+class _StrictTable:
     """One TOML table read strictly: unknown keys are refused as soon as it is opened,
     each value is type-checked when taken. ``where`` names the table in messages."""
 
@@ -375,8 +376,8 @@ def load_project(path: str | os.PathLike) -> Project:
         raise SettingsError(f"{file}: not valid TOML: {err}") from None
     root = os.path.dirname(path)
 
-    top = _Table(data, "the top level", file, ("project", "camera", "facade", "building"))
-    settings = _settings(_Table(data.get("project", {}), "[project]", file, _PROJECT_KEYS), file, root)
+    top = _StrictTable(data, "the top level", file, ("project", "camera", "facade", "building"))
+    settings = _settings(_StrictTable(data.get("project", {}), "[project]", file, _PROJECT_KEYS), file, root)
     cameras = _cameras(top.array_of_tables("camera", "[[camera]]"), file, root)
     facades = _facades(top.array_of_tables("facade", "[[facade]]"), file, root, {c.id for c in cameras}, settings)
     notes: list[str] = []
@@ -396,9 +397,7 @@ _PROJECT_KEYS = ("name", "scale", "graphical_error_mm", "tolerance", "gsd", "int
                  "formats", "drop_outliers", "alpha", "points_frame", "margin", "allow_large", "output")
 
 
-def _settings(t: _Table, file: str, root: str) -> ProjectSettings:
-    from rectify.tolerance import ToleranceRule, graphical_error_m, parse_scale
-
+def _settings(t: _StrictTable, file: str, root: str) -> ProjectSettings:
     name = t.string("name", os.path.splitext(os.path.basename(file))[0])
     scale = t.text_or_number("scale", None)
     if scale is not None:
@@ -434,7 +433,7 @@ def _settings(t: _Table, file: str, root: str) -> ProjectSettings:
         margin=margin, allow_large=t.boolean("allow_large"))
 
 
-def _checked(t: _Table, key: str, fn, *args):
+def _checked(t: _StrictTable, key: str, fn, *args):
     try:
         return fn(*args)
     except SettingsError as err:
@@ -442,12 +441,10 @@ def _checked(t: _Table, key: str, fn, *args):
 
 
 def _cameras(tables: list, file: str, root: str) -> tuple[CameraEntry, ...]:
-    from rectify.formats.camera_files import PRESETS
-
     out: list[CameraEntry] = []
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
-        t = _Table(data, f"[[camera]] #{k}" + (f" (id {ident!r})" if ident else ""), file, ("id", "file", "preset"))
+        t = _StrictTable(data, f"[[camera]] #{k}" + (f" (id {ident!r})" if ident else ""), file, ("id", "file", "preset"))
         cid = t.string("id")
         if any(c.id == cid for c in out):
             raise t.error("id", f"camera id {cid!r} is defined twice; give each [[camera]] its own id")
@@ -487,7 +484,7 @@ def _facades(tables: list, file: str, root: str, camera_ids: set[str],
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
         where = f"[[facade]] #{k}" + (f" (id {ident!r})" if ident else "")
-        t = _Table(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo"))
+        t = _StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo"))
         fid = t.string("id")
         why = check_facade_id(fid)
         if why:
@@ -525,7 +522,7 @@ def _facades(tables: list, file: str, root: str, camera_ids: set[str],
 
 
 def _photo(data, where: str, file: str, root: str, camera_ids: set[str]) -> PhotoEntry:
-    t = _Table(data, where, file, ("image", "points", "camera", "points_frame"))
+    t = _StrictTable(data, where, file, ("image", "points", "camera", "points_frame"))
     camera = t.string("camera", None)
     if camera is not None and camera not in camera_ids:
         defined = ", ".join(sorted(camera_ids)) or "none defined"
@@ -536,15 +533,7 @@ def _photo(data, where: str, file: str, root: str, camera_ids: set[str]) -> Phot
 
 
 def _building(table: dict, facades: tuple[FacadeEntry, ...], file: str):
-    """(Building or the raw table, note). Only a missing rectify.model is tolerated; an
-    error inside it (or in the table) propagates."""
-    try:
-        from rectify.model.building import Building
-    except ModuleNotFoundError as err:
-        if not (err.name or "").startswith("rectify.model"):
-            raise
-        return dict(table), ("the [building] table was not checked: this version of rectify has no 3D "
-                             "model (rectify.model)")
+    """(Building, note): the table checked by rectify.model; an error in it propagates."""
     return Building.from_table(table, [f.id for f in facades], file,
                                roof_ids=[f.id for f in facades if f.roof]), None
 

@@ -5,7 +5,9 @@ This is the library action behind ``rectify solve`` (and the first half of
 
     points (photo pixels, facade metres) --camera.undistort--> undistorted pixels
       --quality.adjust / drop_outliers--> ProjectiveTransform + statistics
-      --check points, tolerance--> verdict --> report dict (see :func:`Solution.report`)
+      --check points, tolerance--> verdict --> one PointResult per point (Solution.results)
+
+The report dict is built from the Solution by :func:`rectify.report.solve_report`.
 
 Weights. When no point states a precision, all points weigh the same (the classic
 unweighted least squares of the method paper, eq. 6). When some do, each point's
@@ -16,71 +18,112 @@ per pixel at the point (from an unweighted first fit); missing values default to
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from rectify import __version__
 from rectify.camera import BrownCamera
-from rectify.errors import SettingsError
 from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
-from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers, residual_stats
-from rectify.tolerance import ToleranceRule, design_gsd_m, graphical_error_m, parse_scale
+from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
+from rectify.settings import SolveSettings
 
 DEFAULT_SIGMA_PX = 0.5   # pixels: a point marked by hand on a sharp target
 DEFAULT_SIGMA_M = 0.003  # metres: a reflectorless total-station shot (the paper's R-325N: 3 mm)
 
 
 @dataclass(frozen=True)
-class SolveSettings:
-    """Options of a solve, as given on the command line or in a project file.
+class PointResult:
+    """Everything known about one point after the fit, in one record from the adjustment
+    to the writers (nothing is rejoined by id later).
 
-    scale : "1:N" drawing scale, or None (then no graphical-error tolerance)
-    graphical_error_mm : drawing error per mm of paper, 0.1-0.2 (E_GR = this x N)
-    tolerance : rule text, "egr", "2.5gsd", "12mm", "0.012"
-    gsd_m : ground sample distance the tolerance refers to (default: design GSD = E_GR / 2)
-    drop_outliers : exclude control points flagged by data snooping and refit
-    alpha : overall significance level of the blunder test
+    id : the point's id; role : "control" (in the fit), "check" (not in the fit) or
+        "dropped" (a control point removed as a blunder by --drop-outliers)
+    pixel : (u, v) raw photo pixels as measured; undistorted : (u, v) after removing the
+        lens distortion (None when not known, e.g. read back from a report file)
+    X, Y : the surveyed facade coordinates, metres
+    residual : (vX, vY) metres, fitted - surveyed (a dropped point: in the fit that flagged it)
+    verdict : "pass" | "fail" | "none" against the tolerance (a dropped point: its
+        left-out residual)
+    out_of_plane_m : distance off the fitted facade plane for 3D input, else None
+    loo_residual_m : |v| with the point left out of the fit (control and dropped points;
+        None when it cannot be computed)
+    outlier : flagged by the blunder test; tested : the blunder test ran for this point's
+        fit, and then test_statistic is its F (None when the point could not be tested)
+    redundancy_number : local redundancy r_i of a control point (None for the others)
+    reason : why a dropped point was removed
+    sigma_px, sigma_m : the precision stated for the point (None: the default)
+    photo : the mosaic photo the point belongs to (None for a single photo)
     """
 
-    scale: str | None = None
-    graphical_error_mm: float = 0.2
-    tolerance: str = "egr"
-    gsd_m: float | None = None
-    drop_outliers: bool = False
-    alpha: float = 0.001
+    id: str
+    role: str
+    pixel: tuple[float, float]
+    X: float
+    Y: float
+    residual: tuple[float, float]
+    verdict: str
+    undistorted: tuple[float, float] | None = None
+    out_of_plane_m: float | None = None
+    loo_residual_m: float | None = None
+    outlier: bool = False
+    tested: bool = False
+    test_statistic: float | None = None
+    redundancy_number: float | None = None
+    reason: str | None = None
+    sigma_px: float | None = None
+    sigma_m: float | None = None
+    photo: str | None = None
 
-    def denominator(self) -> float | None:
-        return None if self.scale is None else parse_scale(self.scale)
+    @property
+    def residual_m(self) -> float:
+        """|v| in metres."""
+        return float(np.hypot(*self.residual))
 
-    def egr_m(self) -> float | None:
-        den = self.denominator()
-        return None if den is None else graphical_error_m(den, self.graphical_error_mm)
 
-    def design_gsd_m(self) -> float | None:
-        den = self.denominator()
-        return None if den is None else design_gsd_m(den, self.graphical_error_mm)
+def _finite_or_none(x) -> float | None:
+    x = float(x)
+    return x if np.isfinite(x) else None
 
-    def reference_gsd_m(self) -> float | None:
-        """The GSD a "k x GSD" tolerance refers to: the given one, else the design GSD."""
-        if self.gsd_m is not None:
-            if not (np.isfinite(self.gsd_m) and self.gsd_m > 0):
-                raise SettingsError(f"--gsd must be a positive length in metres, got {self.gsd_m}")
-            return float(self.gsd_m)
-        return self.design_gsd_m()
 
-    def tolerance_rule(self) -> ToleranceRule:
-        return ToleranceRule.parse(self.tolerance)
+def point_results(points: PointSet, camera: BrownCamera, adjustment: Adjustment, check_ids, check_residuals,
+                  verdict) -> tuple[PointResult, ...]:
+    """The records of every control, check and dropped point, in that order.
 
-    def tolerance_m(self) -> float | None:
-        """The tolerance in metres, or None when the rule needs a scale that was not given."""
-        rule = self.tolerance_rule()
-        egr, gsd = self.egr_m(), self.reference_gsd_m()
-        if (rule.kind == "egr" and egr is None) or (rule.kind == "gsd" and gsd is None):
-            return None
-        return rule.tolerance_m(egr, gsd)
+    adjustment : the fit (its rows are the control points it kept); check_ids (M,) and
+    check_residuals (M, 2) metres; verdict : callable(|v| metres) -> "pass" | "fail" | "none".
+    """
+    adj = adjustment
+    by_id = {p.id: p for p in points}
+
+    def record(p: ControlPoint, role: str, v, norm: float, **more) -> PointResult:
+        return PointResult(id=p.id, role=role, pixel=(p.u, p.v), X=p.X, Y=p.Y,
+                           residual=(float(v[0]), float(v[1])), verdict=verdict(norm),
+                           out_of_plane_m=p.out_of_plane_m, sigma_px=p.sigma_px, sigma_m=p.sigma_m, **more)
+
+    flagged, loo, snoop = set(adj.flagged_ids), adj.loo_residuals, adj.snooping
+    out = []
+    for k, pid in enumerate(adj.ids):
+        v = adj.residuals[k]
+        out.append(record(
+            by_id[pid], "control", v, float(np.hypot(*v)), undistorted=tuple(float(x) for x in adj.src_px[k]),
+            loo_residual_m=None if loo is None or not np.all(np.isfinite(loo[k])) else float(np.hypot(*loo[k])),
+            outlier=pid in flagged, tested=snoop is not None,
+            test_statistic=None if snoop is None else _finite_or_none(snoop.statistic[k]),
+            redundancy_number=float(adj.redundancy_numbers[k])))
+    check_ids = list(check_ids)
+    if check_ids:
+        uu = camera.undistort(np.array([[by_id[i].u, by_id[i].v] for i in check_ids], float), ids=check_ids)
+        for k, pid in enumerate(check_ids):
+            v = check_residuals[k]
+            out.append(record(by_id[pid], "check", v, float(np.hypot(*v)),
+                              undistorted=tuple(float(x) for x in uu[k])))
+    for d in adj.dropped:
+        loo_norm = float(np.hypot(*d.loo_residual_m))
+        out.append(record(by_id[d.id], "dropped", d.residual_m, loo_norm, loo_residual_m=loo_norm,
+                          reason=d.describe()))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -92,6 +135,7 @@ class Solution:
     transform : undistorted photo pixels -> facade metres (= adjustment.transform)
     check_ids, check_residuals : (M,) ids and (M, 2) metres of the check points
     tolerance_m : float | None; verdict : "pass" | "fail" | "none" (no tolerance known)
+    results : one :class:`PointResult` per control, check and dropped point (built once)
     """
 
     points: PointSet
@@ -122,10 +166,20 @@ class Solution:
         tolerance."""
         if self.tolerance_m is None:
             return "none"
-        norms = list(self.adjustment.residual_norm) + list(np.hypot(*self.check_residuals.T))
+        norms = [r.residual_m for r in self.results if r.role != "dropped"]
         planar = [abs(p.out_of_plane_m) for p in self.points if p.out_of_plane_m is not None
                   and p.role != "off"]
         return "pass" if max(norms + planar) <= self.tolerance_m else "fail"
+
+    @cached_property
+    def results(self) -> tuple[PointResult, ...]:
+        """The per-point records (:func:`point_results`), built once per Solution."""
+        return point_results(self.points, self.camera, self.adjustment, self.check_ids, self.check_residuals,
+                             self.point_verdict)
+
+    def results_of(self, role: str) -> tuple[PointResult, ...]:
+        """The records of one role: "control", "check" or "dropped"."""
+        return tuple(r for r in self.results if r.role == role)
 
     def locate(self, pixels: list[tuple[str, float, float]]) -> list[dict]:
         """Facade X, Y and their precision for photo pixels measured on the unrectified photo.
@@ -165,102 +219,6 @@ class Solution:
                     entry["sigma_X"], entry["sigma_Y"] = (float(np.sqrt(max(cov[k, i, i], 0.0))) for i in (0, 1))
             out.append(entry)
         return out
-
-    def report(self) -> dict:
-        """The solve report as plain JSON-ready data (keys documented in the README)."""
-        adj, s = self.adjustment, self.settings
-        by_id = {p.id: p for p in self.points}
-        flagged = set(adj.flagged_ids)
-        loo = adj.loo_residuals
-        control = []
-        for k, pid in enumerate(adj.ids):
-            p = by_id[pid]
-            vx, vy = (float(x) for x in adj.residuals[k])
-            entry = _point_entry(p, vx, vy, self.point_verdict(float(np.hypot(vx, vy))))
-            entry["loo_residual_m"] = (None if loo is None or not np.all(np.isfinite(loo[k]))
-                                       else float(np.hypot(*loo[k])))
-            entry["outlier"] = pid in flagged
-            if adj.snooping is not None:
-                entry["test_statistic"] = _num(adj.snooping.statistic[k])
-            entry["redundancy_number"] = float(adj.redundancy_numbers[k])
-            control.append(entry)
-        check = []
-        for k, pid in enumerate(self.check_ids):
-            vx, vy = (float(x) for x in self.check_residuals[k])
-            check.append(_point_entry(by_id[pid], vx, vy, self.point_verdict(float(np.hypot(vx, vy)))))
-        dropped = []
-        for d in adj.dropped:
-            p = by_id[d.id]
-            entry = _point_entry(p, *d.residual_m, self.point_verdict(float(np.hypot(*d.loo_residual_m))))
-            entry.update(reason=d.describe(), loo_residual_m=float(np.hypot(*d.loo_residual_m)))
-            dropped.append(entry)
-
-        cstats = residual_stats(adj.residuals)
-        kstats = residual_stats(self.check_residuals) if len(self.check_ids) else None
-        accuracy = kstats or cstats   # independent check points when there are any
-        rule = s.tolerance_rule()
-        den = s.denominator()
-        cam = self.camera
-        return {
-            "rectify_version": __version__,
-            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "points_file": self.points.source,
-            "frame": "raw",
-            "camera": {
-                "name": cam.name,
-                "calibrated": cam.calibrated,
-                "model": cam.to_dict() if cam.calibrated else None,
-                "note": ("distortion corrected with the Brown model" if cam.calibrated and cam.has_distortion
-                         else "calibrated camera without distortion terms" if cam.calibrated
-                         else "no camera given: no distortion correction"),
-            },
-            "image": {"width": self.image_size[0], "height": self.image_size[1], **self.image_info},
-            "homography": self.transform.params.tolist(),
-            "homography_note": "maps undistorted photo pixels (u right, v down, centre of the top-left "
-                               "pixel = (0, 0)) to facade metres (X right, Y up)",
-            "n_control": adj.n,
-            "n_check": len(self.check_ids),
-            "redundancy": adj.redundancy,
-            "sigma0_m": adj.sigma0_m,
-            "control": control,
-            "check": check,
-            "dropped": dropped,
-            "statistics": {"control": cstats, "check": kstats},
-            "rmse_control_m": cstats["rmse_r"],
-            "rmse_check_m": None if kstats is None else kstats["rmse_r"],
-            "accuracy_from": "check" if kstats else "control",
-            "ce90_m": accuracy["ce90"],
-            "nssda95_m": accuracy["nssda95"],
-            "scale": None if den is None else {
-                "denominator": den,
-                "graphical_error_mm": s.graphical_error_mm,
-                "graphical_error_m": s.egr_m(),
-                "design_gsd_m": s.design_gsd_m(),
-            },
-            "gsd_m": s.reference_gsd_m(),
-            "tolerance_m": self.tolerance_m,
-            "tolerance_rule": rule.describe(s.egr_m(), s.reference_gsd_m()) if self.tolerance_m is not None
-            else rule.describe(),
-            "verdict": self.verdict,
-            "warnings": list(self.warnings),
-            "notes": list(adj.notes),
-            "located": list(self.located),
-            "plane": None if self.points.plane is None else self.points.plane.to_dict(),
-        }
-
-
-def _num(x) -> float | None:
-    x = float(x)
-    return x if np.isfinite(x) else None
-
-
-def _point_entry(p: ControlPoint, vx: float, vy: float, verdict: str) -> dict:
-    entry = {"id": p.id, "x_px": p.u, "y_px": p.v, "X": p.X, "Y": p.Y,
-             "residual_x_m": vx, "residual_y_m": vy, "residual_m": float(np.hypot(vx, vy)),
-             "verdict": verdict}
-    if p.out_of_plane_m is not None:
-        entry["out_of_plane_m"] = p.out_of_plane_m
-    return entry
 
 
 def point_weights(points: tuple[ControlPoint, ...], uu: np.ndarray, XY: np.ndarray) -> np.ndarray | None:

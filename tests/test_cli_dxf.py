@@ -13,10 +13,13 @@ import rasterio
 from click.testing import CliRunner
 
 from rectify.actions import RasterSettings, load_inputs, rectify_photo
+from rectify.settings import SolveSettings
 from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.cli.dxf import command as dxf_command
-from rectify.elements import Element, Elements, read_geojson, read_shapefile, write_geojson, write_shapefile
+from rectify.elements import Element, Elements
+from rectify.formats.geojson import read_geojson, write_geojson
+from rectify.formats.shapefile import read_shapefile, write_shapefile
 from rectify.synthetic import make_points, oblique_scene, write_points_csv
 
 if "dxf" not in cli.commands:   # until the lead registers the subcommand
@@ -39,7 +42,8 @@ def rectified(tmp_path_factory):
     write_camera(shot.camera, root / "camera.json", "json")
     # What `rectify image --gsd 0.02 --scale 1:100 -o out` does, called as the library action.
     inputs = load_inputs(root / "west.csv", root / "camera.json", image_path=root / "west.png")
-    rectify_photo(inputs, root / "out", RasterSettings(gsd_m=0.02, formats=("tif", "png")), scale="1:100")
+    rectify_photo(inputs, root / "out", RasterSettings(gsd_m=0.02, formats=("tif", "png")),
+                  SolveSettings(scale="1:100"))
     els = Elements((
         Element("W 1", "Fenster/Window", "polygon", [(1, 1), (2, 1), (2, 3), (1, 3)], {"state": "good"}),
         Element("S§2", "stone", "polygon", [(3, 0.2), (3.6, 0.2), (3.6, 0.5), (3, 0.5)]),

@@ -14,6 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from rectify.actions import RasterSettings, load_inputs, rectify_photo
+from rectify.settings import SolveSettings
 from rectify.formats.camera_files import write_camera
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import InputFileError, SettingsError
@@ -44,7 +45,7 @@ def rectified(tmp_path_factory):
                                 False),
                                ("dropped", RasterSettings(gsd_m=0.02, formats=("tif", "png")), True)):
         folder = root / name
-        report = rectify_photo(inputs, folder, raster, scale="1:100", drop_outliers=drop)
+        report = rectify_photo(inputs, folder, raster, SolveSettings(scale="1:100", drop_outliers=drop))
         out[name] = (folder, report, grid_from_report(report))
     return out
 

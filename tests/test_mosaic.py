@@ -20,6 +20,7 @@ import pytest
 import rasterio
 
 from rectify.actions import RasterSettings, load_inputs, output_grid, raster_solve_settings, rectify_photo
+from rectify.settings import SolveSettings
 from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, PointsError, RectifyError, SettingsError
 from rectify.mosaic import (FEATHER_PX, PALETTE, SEAM_PX, contribution_section_html, rectify_mosaic, score_map,
@@ -78,11 +79,11 @@ def runs(scene, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
     raster = RasterSettings(gsd_m=GSD, extent=EXTENT, formats=("tif", "png"))
     calls = []
-    report = rectify_mosaic([_inputs(scene, n) for n in NAMES], out / "m", raster, stem="south", scale="1:50",
+    report = rectify_mosaic([_inputs(scene, n) for n in NAMES], out / "m", raster, stem="south", solve_settings=SolveSettings(scale="1:50"),
                             progress=lambda done, total: calls.append((done, total)))
     res = {"mosaic": _read(out / "m" / "south.tif"), "report": report, "dir": out / "m", "progress": calls}
     for n in NAMES:
-        res[f"report_{n}"] = rectify_photo(_inputs(scene, n), out / n, raster, stem=n, scale="1:50")
+        res[f"report_{n}"] = rectify_photo(_inputs(scene, n), out / n, raster, stem=n, solve_settings=SolveSettings(scale="1:50"))
         res[n] = _read(out / n / f"{n}.tif")
     return res
 
@@ -143,8 +144,8 @@ def test_mosaic_covers_the_union(runs):
 def test_automatic_extent_is_the_union_snapped_to_the_gsd(scene, tmp_path):
     photos = [_inputs(scene, n) for n in NAMES]
     raster = RasterSettings(gsd_m=GSD, formats=("tif",))
-    report = rectify_mosaic(photos, tmp_path, raster, stem="auto", scale="1:50")
-    settings, gsd = raster_solve_settings(raster, scale="1:50")
+    report = rectify_mosaic(photos, tmp_path, raster, stem="auto", solve_settings=SolveSettings(scale="1:50"))
+    settings, gsd = raster_solve_settings(raster, SolveSettings(scale="1:50"))
     singles = np.array([output_grid(solve(p.points, p.camera, p.image_size, settings), raster, gsd).extent
                         for p in photos])
     x0, y0, x1, y1 = report["raster"]["extent"]
@@ -190,7 +191,7 @@ def test_away_from_seams_each_pixel_is_its_photo(runs):
 
 def test_multiband_blend_keeps_targets(scene, runs, tmp_path):
     report = rectify_mosaic([_inputs(scene, n) for n in NAMES], tmp_path, RasterSettings(gsd_m=GSD, extent=EXTENT),
-                            stem="mb", scale="1:50", blend="multiband")
+                            stem="mb", solve_settings=SolveSettings(scale="1:50"), blend="multiband")
     img, valid, _ = _read(tmp_path / "mb.tif")
     assert report["mosaic"]["blend"] == "multiband"
     assert np.array_equal(valid, runs["mosaic"][1])
@@ -242,7 +243,7 @@ def test_shifted_shared_point_is_flagged(scene, tmp_path):
         w.writeheader()
         w.writerows(rows)
     report = rectify_mosaic([_inputs(scene, "left"), _inputs(scene, "right", path)], tmp_path / "o",
-                            RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)), stem="f", scale="1:50")
+                            RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)), stem="f", solve_settings=SolveSettings(scale="1:50"))
     flagged = [e for e in report["mosaic"]["shared_points"] if e["exceeds"]]
     assert [e["id"] for e in flagged] == [moved["id"]]
     assert 0.03 < flagged[0]["d_m"] < 0.08
@@ -268,7 +269,7 @@ def test_same_id_with_other_coordinates_is_not_compared(scene, tmp_path):
         w.writeheader()
         w.writerows(rows)
     report = rectify_mosaic([_inputs(scene, "left"), _inputs(scene, "right", path)], tmp_path / "o",
-                            RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)), stem="c", scale="1:50")
+                            RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)), stem="c", solve_settings=SolveSettings(scale="1:50"))
     ids = {e["id"] for e in report["mosaic"]["shared_points"]}
     assert shared[0] not in ids and shared[1] not in ids and ids == set(shared[2:])
     assert any(shared[1] in w and "not compared" in w for w in report["warnings"])

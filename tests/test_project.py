@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 
 import pytest
 
 from rectify.errors import InputFileError, RectifyError, SettingsError
+from rectify.settings import SolveSettings
 from rectify.project import (SCHEMA_MARKDOWN, _PROJECT_KEYS, check_facade_id, load_project,
                              schema_markdown)
 
@@ -143,8 +143,8 @@ camera = "b"
     assert (r.gsd_m, r.extent, r.interpolation, r.antialias, r.formats, r.margin, r.force) == \
         (0.01, south.extent, "lanczos", "off", ("tif", "png"), 0.0, True)
     assert p.raster_settings(east).gsd_m == 0.004 and p.raster_settings(east).extent is None
-    assert p.settings.solve_settings() == {"scale": "100", "graphical_error_mm": 0.1, "tolerance": "0.012",
-                                           "drop_outliers": True, "alpha": 0.01}
+    assert p.settings.solve_settings() == SolveSettings(scale="100", graphical_error_mm=0.1, tolerance="0.012",
+                                                        drop_outliers=True, alpha=0.01)
     # Without formats the defaults of `rectify image` apply.
     q = load_project(write(root, MINIMAL, "q.toml"))
     assert q.raster_settings(q.facades[0]).formats == tuple(DEFAULT_FORMATS) and q.settings.dxf
@@ -315,13 +315,6 @@ height = 9.0
 facade = "south"
 edge = [0, 1]
 """
-
-
-def test_building_kept_raw_without_model(root, monkeypatch):
-    monkeypatch.setitem(sys.modules, "rectify.model.building", None)   # as if rectify.model were absent
-    p = load_project(write(root, MINIMAL + BUILDING))
-    assert p.building == p.building_table and p.building_table["height"] == 9.0
-    assert any("not checked" in n for n in p.notes)
 
 
 def test_building_validated_by_model(root):

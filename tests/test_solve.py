@@ -8,6 +8,7 @@ import pytest
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, PointsError, SettingsError
 from rectify.points import ControlPoint, PointSet
+from rectify.report import solve_report
 from rectify.solve import SolveSettings, solve
 from rectify.synthetic import SyntheticShot, make_camera, make_points
 
@@ -80,26 +81,26 @@ def test_gross_blunder_flagged_and_dropped():
     pts = pointset(rows)
     kept = solve(pts, cam, (1600, 1200), SolveSettings(scale="1:50"))
     assert "P13" in kept.adjustment.flagged_ids
-    rep = kept.report()
+    rep = solve_report(kept)
     assert [e["id"] for e in rep["control"] if e["outlier"]] == ["P13"]
     assert any("P13" in w for w in rep["warnings"])
     dropped = solve(pts, cam, (1600, 1200), SolveSettings(scale="1:50", drop_outliers=True))
     assert [d.id for d in dropped.adjustment.dropped] == ["P13"]
     assert "P13" not in dropped.adjustment.ids
-    assert dropped.report()["rmse_check_m"] < 0.3 * kept.report()["rmse_check_m"]
-    assert dropped.report()["dropped"][0]["id"] == "P13"
+    assert solve_report(dropped)["rmse_check_m"] < 0.3 * solve_report(kept)["rmse_check_m"]
+    assert solve_report(dropped)["dropped"][0]["id"] == "P13"
 
 
 def test_no_camera_means_no_correction_and_says_so():
     cam, shot = scene()
     rows = rows_for(shot, grid_xy(), {0, 6, 28, 34, 17})
     sol = solve(pointset(rows), None, (1600, 1200))
-    rep = sol.report()
+    rep = solve_report(sol)
     assert rep["camera"]["calibrated"] is False
     assert "no distortion correction" in rep["camera"]["note"]
     # Uncorrected strong distortion shows up in the check residuals.
     assert rep["rmse_check_m"] > 0.01
-    with_cam = solve(pointset(rows), cam, (1600, 1200)).report()
+    with_cam = solve_report(solve(pointset(rows), cam, (1600, 1200)))
     assert with_cam["rmse_check_m"] < 1e-6
 
 
@@ -108,7 +109,7 @@ def test_resized_photo_uses_scaled_calibration():
     rows = rows_for(shot, grid_xy(), {0, 6, 28, 34, 17})
     half = [dict(r, x_px=(r["x_px"] + 0.5) / 2 - 0.5, y_px=(r["y_px"] + 0.5) / 2 - 0.5) for r in rows]
     sol = solve(pointset(half), cam, (800, 600))
-    assert sol.report()["rmse_check_m"] < 1e-6
+    assert solve_report(sol)["rmse_check_m"] < 1e-6
     assert any("scaled" in w for w in sol.warnings)
     with pytest.raises(CameraError, match="1600x1200"):
         solve(pointset(half), cam, (800, 800))
@@ -133,7 +134,7 @@ def test_tolerance_rules_and_verdict():
     assert gsd.tolerance_m == pytest.approx(2.5 * 0.005)
     tight = solve(pts, cam, (1600, 1200), SolveSettings(tolerance="0.1mm"))
     assert tight.verdict == "fail"
-    rep = tight.report()
+    rep = solve_report(tight)
     assert {e["verdict"] for e in rep["check"]} == {"fail"}
     none = solve(pts, cam, (1600, 1200), SolveSettings())
     assert none.verdict == "none" and none.tolerance_m is None
@@ -147,7 +148,7 @@ def test_locate_matches_truth_with_sensible_sigma():
     rows = rows_for(shot, XY, set(range(0, 35, 2)), noise_px=0.3, seed=5)
     px, _ = shot.project(np.array([[5.5, 4.5], [1.0, 7.0]]))
     sol = solve(pointset(rows), cam, (1600, 1200), locate=[("a", *px[0]), ("b", *px[1])])
-    loc = {e["id"]: e for e in sol.report()["located"]}
+    loc = {e["id"]: e for e in solve_report(sol)["located"]}
     assert abs(loc["a"]["X"] - 5.5) < 0.01 and abs(loc["a"]["Y"] - 4.5) < 0.01
     assert 0 < loc["a"]["sigma_X"] < 0.01
     # Outside the control area the precision degrades.
@@ -162,15 +163,15 @@ def test_stated_precision_weights_the_fit():
     base = pointset(rows)
     loose = PointSet(tuple(ControlPoint(**{**p.__dict__, "sigma_m": 0.05 if p.id == "P1" else 0.002})
                            for p in base), source="w")
-    v_equal = solve(base, cam, (1600, 1200)).report()["control"][0]["residual_m"]
-    v_weighted = solve(loose, cam, (1600, 1200)).report()["control"][0]["residual_m"]
+    v_equal = solve_report(solve(base, cam, (1600, 1200)))["control"][0]["residual_m"]
+    v_weighted = solve_report(solve(loose, cam, (1600, 1200)))["control"][0]["residual_m"]
     assert v_weighted > v_equal
 
 
 def test_report_has_contract_keys():
     cam, shot = scene()
     rows = rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3})
-    rep = solve(pointset(rows), cam, (1600, 1200), SolveSettings(scale="1:50")).report()
+    rep = solve_report(solve(pointset(rows), cam, (1600, 1200), SolveSettings(scale="1:50")))
     for key in ("homography", "sigma0_m", "redundancy", "control", "check", "rmse_control_m", "rmse_check_m",
                 "tolerance_m", "verdict", "located", "ce90_m", "nssda95_m"):
         assert key in rep
@@ -184,7 +185,7 @@ def test_report_has_contract_keys():
 def test_surveyed_3d_points_give_plane_pose_and_flag_non_planar(tmp_path):
     """Points in building coordinates (E, N, H): the facade plane is fitted, the pose is
     reported and a point 5 cm proud of the wall is flagged at a 1:50 tolerance."""
-    from rectify.points import read_points
+    from rectify.formats import read_points
 
     cam, shot = scene(distortion="none")
     XY = grid_xy(5, 4)
@@ -200,7 +201,7 @@ def test_surveyed_3d_points_give_plane_pose_and_flag_non_planar(tmp_path):
     path = tmp_path / "enh.csv"
     path.write_text("\n".join(lines) + "\n")
     sol = solve(read_points(path), cam, (1600, 1200), SolveSettings(scale="1:50"))
-    rep = sol.report()
+    rep = solve_report(sol)
     assert rep["plane"] is not None and "normal" in rep["plane"]
     assert any("not planar" in w and "P16" in w for w in rep["warnings"])
     assert rep["verdict"] == "fail"
@@ -212,7 +213,7 @@ def test_locate_reports_pixels_it_cannot_place_without_losing_the_others():
     px, _ = shot.project(np.array([[6.0, 4.0]]))
     sol = solve(pointset(rows), cam, (1600, 1200),
                 locate=[("ok", *px[0]), ("off", 1700.0, 10.0), ("sky", 800.0, -0.4)])
-    loc = {e["id"]: e for e in sol.report()["located"]}
+    loc = {e["id"]: e for e in solve_report(sol)["located"]}
     assert abs(loc["ok"]["X"] - 6.0) < 0.01 and loc["ok"]["sigma_X"] > 0
     assert loc["off"]["X"] is None and "outside" in loc["off"]["note"]
     # The top edge of this photo sees the facade, so a pixel there is located.
@@ -231,7 +232,7 @@ def test_locate_beyond_the_fold_of_a_real_calibration():
     mid, _ = shot.project(np.array([[6.0, 4.0]]))
     sol = solve(pointset(rows), cam, (cam.width, cam.height),
                 locate=[("mid", *mid[0]), ("corner", 0.0, 0.0)])
-    loc = {e["id"]: e for e in sol.report()["located"]}
+    loc = {e["id"]: e for e in solve_report(sol)["located"]}
     assert abs(loc["mid"]["X"] - 6.0) < 1e-6 and abs(loc["mid"]["Y"] - 4.0) < 1e-6
     assert loc["corner"]["X"] is None and "calibration" in loc["corner"]["note"]
     assert any("folds" in w for w in sol.warnings)

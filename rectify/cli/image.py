@@ -4,8 +4,14 @@ from __future__ import annotations
 import sys
 
 import click
+from tqdm import tqdm
 
+from rectify import actions
 from rectify.cli.options import common_solve_options, parse_extent
+from rectify.cli.output import print_solution
+from rectify.errors import SettingsError
+from rectify.formats import read_elements
+from rectify.settings import SolveSettings
 
 
 @click.command(short_help="Rectify a photo: GeoTIFF, PNG/JPEG + world file, JSON and HTML report.")
@@ -69,46 +75,32 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
     lines (--lines with --distance or --rectangle) or from measured distances
     (--distances with --pixels).
     """
-    from tqdm import tqdm
-
-    from rectify import actions
-    from rectify.cli.output import print_solution
-    from rectify.errors import SettingsError
-
     geometric = lines_path or distances_path
     if bool(points_path) == bool(geometric):
         raise SettingsError("give control points (--points) or, without coordinates, --lines or --distances "
                             "(exactly one of them)")
     elements = None
     if elements_path:   # read first: a bad elements file fails before any work
-        from rectify.elements import read_elements
-
         elements = read_elements(elements_path)
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
     raster = actions.RasterSettings(gsd_m=gsd, extent=parse_extent(extent), interpolation=interpolation,
                                     antialias=antialias, formats=tuple(formats) or actions.DEFAULT_FORMATS,
                                     force=force, dxf=not no_dxf, dxf_units=dxf_units,
-                                    dxf_absolute_image_path=dxf_absolute_image_path, elements=elements)
-    solve_settings = dict(scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance,
-                          drop_outliers=drop_outliers)
+                                    dxf_absolute_image_path=dxf_absolute_image_path)
+    settings = SolveSettings(scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance,
+                             drop_outliers=drop_outliers)
+    geo_in = None if points_path else actions.GeometricInputs(
+        pixels_path=pixels_path, lines_path=lines_path, distances=tuple(distances), rectangle=rectangle,
+        distances_path=distances_path, line_sigma_px=line_sigma_px, check_path=check_path)
     inputs = actions.load_inputs(points_path, camera, image_path=photo, points_frame=points_frame)
     with tqdm(total=None, unit="rows", desc="rectifying", leave=False, disable=None) as bar:
         def progress(done, total):
             bar.total = total
             bar.update(done - bar.n)
 
-        if points_path:
-            report = actions.rectify_photo(inputs, out_dir, raster, progress=progress, **solve_settings)
-        else:
-            settings, gsd_m = actions.raster_solve_settings(raster, **solve_settings)
-            geo_in = actions.GeometricInputs(pixels_path=pixels_path, lines_path=lines_path,
-                                             distances=tuple(distances), rectangle=rectangle,
-                                             distances_path=distances_path, line_sigma_px=line_sigma_px,
-                                             check_path=check_path)
-            solution, extra = actions.geometric_solution(inputs, geo_in, settings)
-            report = actions.rectify_solution(inputs, solution, out_dir, raster, gsd_m, progress=progress,
-                                              extra_report=extra)
+        report = actions.rectify_image(inputs, out_dir, raster, settings, geometric=geo_in, elements=elements,
+                                       progress=progress)
     print_solution(report)
     r = report["raster"]
     click.echo(f"raster {r['width']}x{r['height']} px at {r['gsd_m'] * 1e3:.2f} mm, extent "

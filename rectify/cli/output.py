@@ -1,11 +1,14 @@
 """Readable terminal output of a solve report (the report dict of rectify.solve)."""
 from __future__ import annotations
 
+import functools
+
 import click
 
+from rectify.writers.numbers import millimetres
 
-def _mm(x) -> str:
-    return "     -" if x is None else f"{x * 1e3:6.1f}"
+
+_mm = functools.partial(millimetres, width=6)
 
 
 def print_solution(r: dict) -> None:

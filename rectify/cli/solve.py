@@ -5,7 +5,12 @@ import sys
 
 import click
 
+from rectify.actions import load_inputs, solve_photo
 from rectify.cli.options import common_solve_options, parse_size
+from rectify.cli.output import print_solution
+from rectify.report import solve_report
+from rectify.settings import SolveSettings
+from rectify.writers.report_json import write_report_json
 
 
 @click.command(short_help="Fit the transform from control points; print residuals and verdict.")
@@ -27,15 +32,11 @@ def command(points_path, image_path, size, gsd, locate_path, json_path, camera, 
     verdict. Exit code 0 on success (also for a 'fail' verdict unless --strict), 2 for
     bad input.
     """
-    from rectify.actions import load_inputs, solve_photo
-    from rectify.cli.output import print_solution
-    from rectify.writers.report_json import write_report_json
-
+    settings = SolveSettings(scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance,
+                             gsd_m=gsd, drop_outliers=drop_outliers)
     inputs = load_inputs(points_path, camera, image_path=image_path, size=parse_size(size),
                          locate_path=locate_path, decode_image=False)
-    solution = solve_photo(inputs, scale=scale, graphical_error_mm=graphical_error_mm,
-                           tolerance=tolerance, gsd_m=gsd, drop_outliers=drop_outliers)
-    report = solution.report()
+    report = solve_report(solve_photo(inputs, settings))
     print_solution(report)
     if json_path:
         write_report_json(json_path, report)

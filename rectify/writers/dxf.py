@@ -44,6 +44,7 @@ Every file is checked with ``doc.audit()`` before it is written (atomically).
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import math
 import os
@@ -51,6 +52,10 @@ import unicodedata
 
 from rectify.atomic import atomic_path
 from rectify.errors import InputFileError, OutputError, SettingsError
+from rectify.grid import OutputGrid
+from rectify.photo import read_header
+from rectify.report import report_points
+from rectify.writers.numbers import millimetres
 
 APPID = "RECTIFY"
 LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER = "RECT_IMAGE", "CONTROL", "CONTROL_OUTLIER"
@@ -204,47 +209,44 @@ class _Sheet:
         return self.poly([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], layer, True, **attribs)
 
 
-def _auto_exaggeration(report: dict, size_m: float) -> float:
-    v = [math.hypot(e.get("residual_x_m") or 0.0, e.get("residual_y_m") or 0.0)
-         for e in report.get("control", []) + report.get("check", []) + report.get("dropped", [])]
-    vmax = max(v, default=0.0)
+def _auto_exaggeration(points, size_m: float) -> float:
+    vmax = max((p.residual_m for p in points), default=0.0)
     if not vmax > 0:
         return 1.0
     return max(1.0, nice_number(0.05 * size_m / vmax))
 
 
-def _draw_points(sheet: _Sheet, report: dict, k: float) -> None:
+def _layer_of(p) -> str:
+    return LAYER_OUTLIER if p.role == "dropped" or p.outlier else LAYER_CHECK if p.role == "check" else LAYER_CONTROL
+
+
+def _draw_points(sheet: _Sheet, points, k: float) -> None:
+    """Each point (rectify.solve.PointResult) as a POINT, its symbol, its id and its residual vector."""
     r = _MARK_MM * sheet.mpm
-    groups = [("control", e, LAYER_OUTLIER if e.get("outlier") else LAYER_CONTROL) for e in report.get("control", [])]
-    groups += [("check", e, LAYER_CHECK) for e in report.get("check", [])]
-    groups += [("dropped", e, LAYER_OUTLIER) for e in report.get("dropped", [])]
-    for role, e, layer in groups:
-        if not all(isinstance(e.get(c), (int, float)) and math.isfinite(e[c]) for c in ("X", "Y")):
+    for p in points:
+        if not all(isinstance(c, (int, float)) and math.isfinite(c) for c in (p.X, p.Y)):
             continue   # e.g. a point of a geometric (lines / distances) solution without facade X, Y
-        X, Y = float(e["X"]), float(e["Y"])
-        extra = {"color": FAIL_COLOUR} if e.get("verdict") == "fail" and layer != LAYER_OUTLIER else {}
+        X, Y, layer = float(p.X), float(p.Y), _layer_of(p)
+        extra = {"color": FAIL_COLOUR} if p.verdict == "fail" and layer != LAYER_OUTLIER else {}
         pt = sheet.msp.add_point(sheet.p(X, Y), dxfattribs={"layer": layer, **extra})
-        status = "dropped" if role == "dropped" else "outlier" if e.get("outlier") else role
-        _xdata(pt, "point", [("id", str(e["id"])), ("role", status), ("verdict", e.get("verdict"))],
-               f"point {e['id']}")
-        if role == "check":
+        status = "outlier" if p.role == "control" and p.outlier else p.role
+        _xdata(pt, "point", [("id", p.id), ("role", status), ("verdict", p.verdict)], f"point {p.id}")
+        if p.role == "check":
             sheet.poly([(X + r, Y), (X, Y + r), (X - r, Y), (X, Y - r)], layer, True, **extra)
         else:
             sheet.msp.add_circle(sheet.p(X, Y), r * sheet.f, dxfattribs={"layer": layer, **extra})
         if layer == LAYER_OUTLIER:
             sheet.line((X - r, Y - r), (X + r, Y + r), layer)
             sheet.line((X - r, Y + r), (X + r, Y - r), layer)
-        label = str(e["id"]) + (f" ({status})" if layer == LAYER_OUTLIER else "")
+        label = p.id + (f" ({status})" if layer == LAYER_OUTLIER else "")
         sheet.text(label, X + 1.2 * r, Y + 1.2 * r, layer, _LABEL_MM, **extra)
-        vx, vy = e.get("residual_x_m"), e.get("residual_y_m")
-        if vx is not None and vy is not None:
-            ln = sheet.line((X, Y), (X + k * vx, Y + k * vy), LAYER_RESIDUALS, **extra)
-            _xdata(ln, "residual", [("id", str(e["id"])), ("role", status), ("vx_m", vx), ("vy_m", vy),
-                                     ("exaggeration", k)], f"residual {e['id']}")
+        vx, vy = p.residual
+        ln = sheet.line((X, Y), (X + k * vx, Y + k * vy), LAYER_RESIDUALS, **extra)
+        _xdata(ln, "residual", [("id", p.id), ("role", status), ("vx_m", vx), ("vy_m", vy),
+                                 ("exaggeration", k)], f"residual {p.id}")
 
 
-def _mm(x) -> str:
-    return "-" if x is None else f"{x * 1e3:.1f} mm"
+_mm = functools.partial(millimetres, unit=" mm")
 
 
 def _draw_frame(sheet: _Sheet, report: dict, grid, facade: str, k: float, image_note: str | None):
@@ -334,7 +336,6 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
     import ezdxf
     from ezdxf import zoom
 
-    from rectify.grid import OutputGrid
 
     if units not in UNITS:
         raise SettingsError(f"DXF units {units!r}: use 'm' or 'mm'")
@@ -342,10 +343,11 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
         raise SettingsError(f"DXF version {dxfversion!r}: use one of {', '.join(DXF_VERSIONS)}")
     if not isinstance(grid, OutputGrid):
         raise SettingsError(f"the DXF needs the raster's OutputGrid, got {type(grid).__name__}")
+    points = report_points(report)
     x0, y0, x1, y1 = grid.extent
     size_m = max(x1 - x0, y1 - y0)
     if residual_exaggeration is None:
-        k = _auto_exaggeration(report, size_m)
+        k = _auto_exaggeration(points, size_m)
     elif not (isinstance(residual_exaggeration, (int, float)) and math.isfinite(residual_exaggeration)
               and residual_exaggeration > 0):
         raise SettingsError(f"residual exaggeration {residual_exaggeration!r}: must be a positive number")
@@ -372,7 +374,7 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
         _add_image(sheet, grid, image_path, dxf_path, absolute_image_path, units)
     else:
         note = "No image underlay (no PNG or JPEG of the raster was given)"
-    _draw_points(sheet, report, k)
+    _draw_points(sheet, points, k)
     bounds = _draw_frame(sheet, report, grid, facade, k, note)
     if elements is not None and len(elements):
         _draw_elements(sheet, elements)
@@ -387,7 +389,6 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
 def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bool, units: str) -> None:
     from ezdxf.math import Vec3
 
-    from rectify.photo import read_header
 
     image_path = os.fspath(image_path)
     if not os.path.isfile(image_path):
@@ -459,7 +460,6 @@ def grid_from_report(report: dict, source: str = "report"):
     """The OutputGrid of ``report["raster"]`` (extent, gsd_m, width, height)."""
     from affine import Affine
 
-    from rectify.grid import OutputGrid
 
     raster = report.get("raster") if isinstance(report, dict) else None
     if not raster:

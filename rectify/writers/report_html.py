@@ -18,6 +18,7 @@ view) and ``cv2.resize(INTER_AREA)`` (see :func:`downsample`): a 40 MP photo and
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -28,6 +29,8 @@ import numpy as np
 from rectify import __version__
 from rectify.atomic import write_text_atomic
 from rectify.gsd_map import chain_jacobian
+from rectify.nodata import fill_nan
+from rectify.writers.numbers import millimetres
 from rectify.writers.raster_view import data_uri as _data_uri
 from rectify.writers.raster_view import downsample, to_uint8 as _to_u8
 from rectify.writers.report_svg import C_FAIL as _C_FAIL, C_PASS as _C_PASS
@@ -47,9 +50,8 @@ def _num(v, digits: int = 3, unit: str = "") -> str:
     return f"{float(v):.{digits}f}" + (f"&nbsp;{unit}" if unit else "")
 
 
-def _mm(v_m, digits: int = 2) -> str:
-    """Metres shown as millimetres."""
-    return _num(float(v_m) * 1000.0, digits, "mm") if _finite(v_m) else "&mdash;"
+#: Metres shown as millimetres.
+_mm = functools.partial(millimetres, digits=2, missing="&mdash;", unit="&nbsp;mm")
 
 
 def _ramp(t: np.ndarray, stops) -> np.ndarray:
@@ -117,7 +119,7 @@ def _summary(report: dict, camera, gsd_summary) -> str:
         ext = raster.get("extent") or []
         rows.append(("Rectified raster", f"{esc(os.path.basename(str(raster.get('path', ''))))}: "
                                          f"{esc(raster.get('width'))} &times; {esc(raster.get('height'))} px at GSD "
-                                         f"{_mm(raster.get('gsd_m'), 3)}, extent "
+                                         f"{_mm(raster.get('gsd_m'), digits=3)}, extent "
                                          + ", ".join(_num(v, 3) for v in ext) + " m"
                                          + (f", {esc(report.get('interpolation'))} interpolation"
                                             if report.get("interpolation") else "")))
@@ -265,7 +267,7 @@ def _rectified(report: dict, rectified) -> str:
     raster = report.get("raster") or {}
     cap = (f"Output grid {esc(raster.get('width', np.shape(data)[1]))} &times; "
            f"{esc(raster.get('height', np.shape(data)[0]))} px"
-           + (f" at {_mm(raster.get('gsd_m'), 3)} per pixel" if raster.get("gsd_m") else "")
+           + (f" at {_mm(raster.get('gsd_m'), digits=3)} per pixel" if raster.get("gsd_m") else "")
            + (", extent X " + _num(extent[0], 3) + " to " + _num(extent[2], 3) + " m, Y " + _num(extent[1], 3)
               + " to " + _num(extent[3], 3) + " m" if extent else "")
            + ". Facade-up is up; grey: no photo (transparent in the GeoTIFF and PNG). Symbols: the given "
@@ -281,21 +283,6 @@ def _gsd_colours(v: np.ndarray, lo: float, hi: float, dmm: float | None) -> np.n
         tb = np.clip((v - dmm) / max(hi - dmm, 1e-12), 0, 1)
         return np.where(good[..., None], _ramp(tg, _RAMP_GOOD), _ramp(tb, _RAMP_BAD))
     return _ramp(np.clip((v - lo) / (hi - lo), 0, 1), _RAMP_BAD if dmm is not None else _RAMP_SEQ)
-
-
-def _fill_nan(vals: np.ndarray, rounds: int = 4) -> np.ndarray:
-    """float32 copy of ``vals`` with NaN cells next to finite ones filled by their neighbours' mean."""
-    v = np.where(np.isfinite(vals), vals, 0.0).astype(np.float32)
-    m = np.isfinite(vals).astype(np.float32)
-    for _ in range(rounds):
-        if m.all():
-            break
-        num, den = cv2.blur(v * m, (3, 3)), cv2.blur(m, (3, 3))
-        grow = (m == 0) & (den > 0)
-        v[grow] = num[grow] / den[grow]
-        m[grow] = 1.0
-    v[m == 0] = float(np.median(v[m > 0]))
-    return v
 
 
 def _gsd(gsd, report: dict, valid=None) -> tuple[str, dict | None]:
@@ -322,7 +309,7 @@ def _gsd(gsd, report: dict, valid=None) -> tuple[str, dict | None]:
     mx = ((np.arange(size[0]) + 0.5) * gw / size[0] / gsd.step_px - 0.5).astype(np.float32)
     my = ((np.arange(size[1]) + 0.5) * gh / size[1] / gsd.step_px - 0.5).astype(np.float32)
     mx, my = np.meshgrid(mx, my)
-    v = cv2.remap(_fill_nan(vals), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    v = cv2.remap(fill_nan(vals, rounds=4), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     if valid is not None and np.shape(valid) == (round(gh), round(gw)):
         up_seen = downsample(np.asarray(valid, bool).view(np.uint8), max(size), mask=True)
         up_seen = cv2.resize(up_seen, size, interpolation=cv2.INTER_NEAREST) > 0

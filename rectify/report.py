@@ -1,0 +1,282 @@
+"""Every report dict, built in one place as pure functions of the results.
+
+- :func:`solve_report` -- one solved photo (``rectify solve``; keys documented in the README);
+- :func:`raster_report` -- the solve report plus its raster, GSD map and interpolation
+  (``rectify image``), and :func:`with_products`, the same with the files written and
+  the warnings of writing them;
+- :func:`geometric_section` -- the ``geometric`` key of a rectification from lines or distances;
+- :func:`mosaic_report` -- several photos of one facade (rectify.mosaic);
+- :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch).
+
+A point appears in a report as the dict :func:`point_entry` makes of its
+:class:`~rectify.solve.PointResult`; :func:`point_from_entry` reads it back (for drawing
+the DXF of a report file), so the pair round-trips. Nothing here writes a file or
+changes a dict it is given.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import math
+
+import numpy as np
+
+from rectify import __version__
+from rectify.errors import InputFileError
+from rectify.quality import residual_stats
+from rectify.resample import DEFAULT_INTERPOLATION
+from rectify.solve import PointResult, Solution
+
+#: Statuses of a facade in a project run.
+FACADE_STATUSES = ("ok", "skipped", "failed")
+POINT_ROLES = ("control", "check", "dropped")
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+# ---------------------------------------------------------------------------- points
+def point_entry(r: PointResult) -> dict:
+    """The report entry of one point; its keys depend on the role (README, "Report")."""
+    vx, vy = r.residual
+    entry = {"id": r.id, "x_px": r.pixel[0], "y_px": r.pixel[1], "X": r.X, "Y": r.Y,
+             "residual_x_m": vx, "residual_y_m": vy, "residual_m": r.residual_m, "verdict": r.verdict}
+    if r.out_of_plane_m is not None:
+        entry["out_of_plane_m"] = r.out_of_plane_m
+    if r.role == "control":
+        entry["loo_residual_m"] = r.loo_residual_m
+        entry["outlier"] = r.outlier
+        if r.tested:
+            entry["test_statistic"] = r.test_statistic
+        entry["redundancy_number"] = r.redundancy_number
+    elif r.role == "dropped":
+        entry.update(reason=r.reason, loo_residual_m=r.loo_residual_m)
+    if r.photo is not None:
+        entry["photo"] = r.photo
+    return entry
+
+
+def point_from_entry(entry: dict, role: str, source: str = "report") -> PointResult:
+    """The :class:`PointResult` of a report entry made by :func:`point_entry` (the undistorted
+    pixel and the stated precision are not in the report and come back as None).
+
+    Raises InputFileError naming ``source``, the point and the key when the entry lacks one.
+    """
+    try:
+        return PointResult(
+            id=str(entry["id"]), role=role, pixel=(entry["x_px"], entry["y_px"]), X=entry["X"], Y=entry["Y"],
+            residual=(entry["residual_x_m"], entry["residual_y_m"]), verdict=entry["verdict"],
+            out_of_plane_m=entry.get("out_of_plane_m"),    # only for points surveyed in 3D
+            loo_residual_m=entry["loo_residual_m"] if role != "check" else None,
+            outlier=bool(entry["outlier"]) if role == "control" else False,
+            tested="test_statistic" in entry, test_statistic=entry.get("test_statistic"),
+            redundancy_number=entry["redundancy_number"] if role == "control" else None,
+            reason=entry["reason"] if role == "dropped" else None, photo=entry.get("photo"))
+    except (KeyError, TypeError) as exc:
+        pid = entry.get("id") if isinstance(entry, dict) else None
+        raise InputFileError(f"{source}: {role} point {pid!r} has no {exc} (not a rectify report entry)") from None
+
+
+def report_points(report: dict, source: str = "report") -> list[PointResult]:
+    """The control, check and dropped points of a report, as records (missing lists: none)."""
+    return [point_from_entry(e, role, source) for role in POINT_ROLES for e in report.get(role) or []]
+
+
+# ---------------------------------------------------------------------------- one photo
+def _camera_section(cam) -> dict:
+    return {
+        "name": cam.name,
+        "calibrated": cam.calibrated,
+        "model": cam.to_dict() if cam.calibrated else None,
+        "note": ("distortion corrected with the Brown model" if cam.calibrated and cam.has_distortion
+                 else "calibrated camera without distortion terms" if cam.calibrated
+                 else "no camera given: no distortion correction"),
+    }
+
+
+def _accuracy(control: list, check: list) -> dict:
+    """statistics, RMSE, CE90 and NSSDA keys from (N, 2) residual lists (check points preferred)."""
+    cstats = residual_stats(np.array(control, float).reshape(-1, 2))
+    kstats = residual_stats(np.array(check, float).reshape(-1, 2)) if len(check) else None
+    accuracy = kstats or cstats   # independent check points when there are any
+    return {"statistics": {"control": cstats, "check": kstats},
+            "rmse_control_m": cstats["rmse_r"],
+            "rmse_check_m": None if kstats is None else kstats["rmse_r"],
+            "accuracy_from": "check" if kstats else "control",
+            "ce90_m": accuracy["ce90"],
+            "nssda95_m": accuracy["nssda95"]}
+
+
+def _scale_section(s) -> dict | None:
+    den = s.denominator()
+    return None if den is None else {"denominator": den, "graphical_error_mm": s.graphical_error_mm,
+                                     "graphical_error_m": s.egr_m(), "design_gsd_m": s.design_gsd_m()}
+
+
+def solve_report(solution: Solution) -> dict:
+    """The solve report of one photo as plain JSON-ready data (keys documented in the README)."""
+    sol, adj, s = solution, solution.adjustment, solution.settings
+    by_role = {role: sol.results_of(role) for role in POINT_ROLES}
+    rule = s.tolerance_rule()
+    return {
+        "rectify_version": __version__,
+        "created": _now(),
+        "points_file": sol.points.source,
+        "frame": "raw",
+        "camera": _camera_section(sol.camera),
+        "image": {"width": sol.image_size[0], "height": sol.image_size[1], **sol.image_info},
+        "homography": sol.transform.params.tolist(),
+        "homography_note": "maps undistorted photo pixels (u right, v down, centre of the top-left "
+                           "pixel = (0, 0)) to facade metres (X right, Y up)",
+        "n_control": adj.n,
+        "n_check": len(sol.check_ids),
+        "redundancy": adj.redundancy,
+        "sigma0_m": adj.sigma0_m,
+        **{role: [point_entry(r) for r in by_role[role]] for role in POINT_ROLES},
+        **_accuracy([r.residual for r in by_role["control"]], [r.residual for r in by_role["check"]]),
+        "scale": _scale_section(s),
+        "gsd_m": s.reference_gsd_m(),
+        "tolerance_m": sol.tolerance_m,
+        "tolerance_rule": rule.describe(s.egr_m(), s.reference_gsd_m()) if sol.tolerance_m is not None
+        else rule.describe(),
+        "verdict": sol.verdict,
+        "warnings": list(sol.warnings),
+        "notes": list(adj.notes),
+        "located": list(sol.located),
+        "plane": None if sol.points.plane is None else sol.points.plane.to_dict(),
+    }
+
+
+def geometric_section(result) -> dict:
+    """The ``geometric`` key of a rectification from lines (a LineRectification: its info,
+    vanishing points, line and scale residuals, Monte Carlo) or from distances (a
+    DistanceSolution: its info without the covariance, plus the distance table)."""
+    info = result.info
+    if hasattr(result, "residuals"):   # DistanceSolution
+        return dict({k: v for k, v in info.items() if k != "covariance_m2"}, distances=result.residuals)
+    return info
+
+
+def geometric_report(solution: Solution, result) -> dict:
+    """:func:`solve_report` plus the ``geometric`` key (:func:`geometric_section`)."""
+    return dict(solve_report(solution), geometric=geometric_section(result))
+
+
+# ---------------------------------------------------------------------------- raster
+def raster_report(solution: Solution, grid, raster, stem: str, gmap, **extra) -> dict:
+    """The solve report plus ``interpolation``, ``raster`` (path, gsd_m, extent, width,
+    height, files = [], ``extra``) and ``gsd_map`` (:meth:`rectify.gsd_map.GsdMap.summary`
+    against the design GSD, else the output GSD)."""
+    report = solve_report(solution)
+    report["interpolation"] = raster.interpolation or DEFAULT_INTERPOLATION
+    x0, y0, x1, y1 = grid.extent
+    report["raster"] = {"path": f"{stem}.tif" if "tif" in raster.formats else None, "gsd_m": grid.gsd,
+                        "extent": [x0, y0, x1, y1], "width": grid.width, "height": grid.height,
+                        "files": [], **extra}
+    report["gsd_map"] = gmap.summary(solution.settings.design_gsd_m() or grid.gsd)
+    return report
+
+
+def with_products(report: dict, files=(), warnings=()) -> dict:
+    """A new report: ``report`` with ``files`` added to ``raster.files`` and ``warnings``
+    to its warnings (``report`` itself is not changed)."""
+    out = dict(report, warnings=list(report["warnings"]) + list(warnings))
+    out["raster"] = dict(report["raster"], files=list(report["raster"]["files"]) + list(files))
+    return out
+
+
+# ---------------------------------------------------------------------------- mosaic
+def _pooled_sigma0(reports) -> float | None:
+    pooled = [(r["redundancy"], r["sigma0_m"]) for r in reports if r["sigma0_m"] is not None and r["redundancy"] > 0]
+    return float(math.sqrt(sum(n * s * s for n, s in pooled) / sum(n for n, _ in pooled))) if pooled else None
+
+
+def combined_report(base: dict, names, solutions) -> tuple[dict, list[dict]]:
+    """The solve keys over several photos of one facade: (report, each photo's solve report).
+
+    base : the raster report of the photo with the largest share; names : the photos'
+    names, which tag their points (``photo``). Points, counts and redundancy are summed,
+    sigma0 pooled, the statistics taken over all residuals; the verdict is "fail" if any
+    photo fails; warnings and notes are prefixed by the photo.
+    """
+    reports = [solve_report(sol) for sol in solutions]
+    tagged = {role: [dataclasses.replace(r, photo=name) for name, sol in zip(names, solutions)
+                     for r in sol.results_of(role)] for role in POINT_ROLES}
+    rep = dict(base)
+    for role in POINT_ROLES:
+        rep[role] = [point_entry(r) for r in tagged[role]]
+    rep["located"] = [dict(e, photo=name) for name, r in zip(names, reports) for e in r["located"]]
+    rep["n_control"] = sum(r["n_control"] for r in reports)
+    rep["n_check"] = sum(r["n_check"] for r in reports)
+    rep["redundancy"] = sum(r["redundancy"] for r in reports)
+    rep["sigma0_m"] = _pooled_sigma0(reports)
+    rep.update(_accuracy([r.residual for r in tagged["control"]], [r.residual for r in tagged["check"]]))
+    verdicts = [r["verdict"] for r in reports]
+    rep["verdict"] = "fail" if "fail" in verdicts else "pass" if "pass" in verdicts else "none"
+    rep["warnings"] = [f"{name}: {w}" for name, r in zip(names, reports) for w in r["warnings"]]
+    rep["notes"] = [f"{name}: {n}" for name, r in zip(names, reports) for n in r["notes"]]
+    return rep, reports
+
+
+def mosaic_section(photos: list[dict], reports, *, primary: str, blend: str, seam_px: int, contribution_png: str,
+                   shared: list[dict], tolerance_m: float, tolerance_rule: str) -> dict:
+    """The ``mosaic`` key. photos : per photo {name, image, colour, share, reduced_by};
+    reports : each photo's solve report; shared : :func:`rectify.mosaic.shared_points` entries."""
+    return {
+        "photos": [dict(name=p["name"], image=p["image"], points_file=r["points_file"], colour=p["colour"],
+                        share=p["share"], n_control=r["n_control"], n_check=r["n_check"],
+                        rmse_control_m=r["rmse_control_m"], rmse_check_m=r["rmse_check_m"], verdict=r["verdict"],
+                        reduced_by=p["reduced_by"], report=r) for p, r in zip(photos, reports)],
+        "primary": primary, "blend": blend, "seam_px": seam_px, "contribution_png": contribution_png,
+        "shared_points": shared,
+        "shared_rms_m": float(np.sqrt(np.mean([e["d_m"] ** 2 for e in shared]))) if shared else None,
+        "shared_tolerance_m": float(tolerance_m), "shared_tolerance_rule": tolerance_rule,
+    }
+
+
+# ---------------------------------------------------------------------------- project
+def facade_row(facade, result) -> dict:
+    """One row of the project report: ``facade`` a rectify.project.FacadeEntry, ``result`` a
+    rectify.batch.FacadeResult. Lengths in metres; paths relative to OUTDIR (POSIX)."""
+    r = result.report or {}          # a failed facade has no report
+    g = r.get("gsd_map") or {}       # a report read back from an older run may lack these
+    raster = r.get("raster") or {}
+    scale = r.get("scale") or {}
+    fid = facade.id
+    has = set(result.files)
+    link = lambda name: f"{fid}/{name}" if name in has else None  # noqa: E731
+    return {
+        "id": fid, "status": result.status, "error": result.error,
+        "photos": len(facade.photos), "mosaic": facade.is_mosaic,
+        "n_control": r.get("n_control"), "n_check": r.get("n_check"),
+        "rmse_control_m": r.get("rmse_control_m"), "rmse_check_m": r.get("rmse_check_m"),
+        "ce90_m": r.get("ce90_m"), "accuracy_from": r.get("accuracy_from"),
+        "tolerance_m": r.get("tolerance_m"), "tolerance_rule": r.get("tolerance_rule"),
+        "verdict": r.get("verdict"),
+        "gsd_m": raster.get("gsd_m"), "design_gsd_m": g.get("design_gsd_m", scale.get("design_gsd_m")),
+        "share_meeting_design": g.get("share_meeting_design"),
+        "report_json": link(f"{fid}.report.json"), "report_html": link(f"{fid}.report.html"),
+        "raster": link(f"{fid}.tif"), "dxf": link(f"{fid}.dxf"), "files": [f"{fid}/{n}" for n in result.files],
+        "warnings": len(r.get("warnings") or ()), "seconds": round(result.seconds, 3),
+    }
+
+
+def project_report(run) -> dict:
+    """The project report dict of a rectify.batch.ProjectRun (written as ``project.report.json``)."""
+    p = run.project
+    rows = [facade_row(f, r) for f, r in zip(p.facades, run.results)]
+    count = lambda key, val: sum(1 for row in rows if row[key] == val)  # noqa: E731
+    s = p.settings
+    return {
+        "rectify_version": __version__,
+        "created": _now(),
+        "project": {"name": s.name, "file": p.path, "scale": s.scale, "tolerance": s.tolerance,
+                    "graphical_error_mm": s.graphical_error_mm, "gsd_m": s.gsd_m},
+        "out_dir": run.out_dir,
+        "summary": {"facades": len(rows), **{k: count("status", k) for k in FACADE_STATUSES},
+                    "pass": count("verdict", "pass"), "fail": count("verdict", "fail")},
+        "facades": rows,
+        "model": run.model,
+        "notes": list(p.notes),
+    }

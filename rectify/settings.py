@@ -1,0 +1,254 @@
+"""Settings of the pipeline: frozen dataclasses checked when they are made, enums for choices.
+
+:class:`SolveSettings` says how one photo is judged (scale, graphical error, tolerance,
+blunder test); :class:`RasterSettings` how its photo-plane is made and written;
+:class:`BatchOptions` how a project is run. Each is validated in ``__post_init__``, so a
+bad value stops the run before any file is read, with a message that names the option.
+
+Choices are :class:`enum.StrEnum` members: they compare equal to, format as and serialise
+to their text value (``Interpolation.CUBIC == "cubic"``), so reports and project files keep
+the strings they always had. A settings object takes either the member or its text.
+"""
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass
+
+from rectify.errors import SettingsError
+from rectify.tolerance import ToleranceRule, design_gsd_m, graphical_error_m, parse_scale
+
+
+class Interpolation(enum.StrEnum):
+    """How the photo is sampled (rectify.resample.INTERPOLATIONS)."""
+
+    NEAREST = "nearest"
+    LINEAR = "linear"
+    CUBIC = "cubic"
+    LANCZOS = "lanczos"
+
+
+class Antialias(enum.StrEnum):
+    """Reduce the photo first when the output is much coarser: "auto", "on" or "off"."""
+
+    AUTO = "auto"
+    ON = "on"
+    OFF = "off"
+
+    @property
+    def resampler_value(self):
+        """What :class:`rectify.resample.Resampler` takes: "auto", True or False."""
+        return {"auto": "auto", "on": True, "off": False}[self.value]
+
+
+class OutputFormat(enum.StrEnum):
+    """Raster outputs of ``rectify image``: the GeoTIFF and the PNG / JPEG views."""
+
+    TIF = "tif"
+    PNG = "png"
+    JPG = "jpg"
+
+
+class DxfUnits(enum.StrEnum):
+    """Drawing units of the DXF: metres or millimetres."""
+
+    M = "m"
+    MM = "mm"
+
+
+class PointsFrame(enum.StrEnum):
+    """Frame of the pixel coordinates in a points file: "display" (as a viewer shows the
+    photo, EXIF orientation applied: what a person marking points saw) or "raw" (the stored
+    pixel grid, in which the calibration is defined)."""
+
+    DISPLAY = "display"
+    RAW = "raw"
+
+
+class Blend(enum.StrEnum):
+    """How the photos of a mosaic are blended at the seams (rectify.mosaic)."""
+
+    FEATHER = "feather"
+    MULTIBAND = "multiband"
+
+
+def choice(enum_cls: type[enum.StrEnum], value, option: str):
+    """``value`` as a member of ``enum_cls``; SettingsError naming ``option`` and the choices."""
+    try:
+        return enum_cls(value)
+    except ValueError:
+        raise SettingsError(f"{option} {value!r}: use one of {', '.join(m.value for m in enum_cls)}") from None
+
+
+#: Outputs of ``rectify image`` when --format is not given: the GeoTIFF (lossless, with
+#: alpha) for GIS and a JPEG with its world file for CAD. Not PNG by default: on a 40 MP
+#: raster PNG encoding takes 2-3 s, more than the whole rest of the run, and JPEG 0.3 s
+#: (measured, see bench/); --format png gives a lossless, transparent view.
+DEFAULT_FORMATS = (OutputFormat.TIF, OutputFormat.JPG)
+VIEW_FORMATS = (OutputFormat.PNG, OutputFormat.JPG)
+
+
+def _positive_length(value, option: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+        raise SettingsError(f"{option} {value}: the output pixel size must be a positive length in metres")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class SolveSettings:
+    """Options of a solve, as given on the command line or in a project file.
+
+    scale : "1:N" drawing scale (or the number N), or None (then no graphical-error tolerance)
+    graphical_error_mm : drawing error per mm of paper, 0.1-0.2 (E_GR = this x N)
+    tolerance : rule text, "egr", "2.5gsd", "12mm", "0.012"
+    gsd_m : ground sample distance the tolerance refers to (default: design GSD = E_GR / 2)
+    drop_outliers : exclude control points flagged by data snooping and refit
+    alpha : overall significance level of the blunder test
+
+    Raises SettingsError when made with a scale, graphical error, tolerance, GSD or alpha
+    that cannot be used.
+    """
+
+    scale: str | float | None = None
+    graphical_error_mm: float = 0.2
+    tolerance: str = "egr"
+    gsd_m: float | None = None
+    drop_outliers: bool = False
+    alpha: float = 0.001
+
+    def __post_init__(self):
+        if self.scale is not None:
+            parse_scale(self.scale)
+        graphical_error_m(1.0, self.graphical_error_mm)
+        ToleranceRule.parse(self.tolerance)
+        if self.gsd_m is not None:
+            if isinstance(self.gsd_m, bool) or not isinstance(self.gsd_m, (int, float)) or not (
+                    math.isfinite(self.gsd_m) and self.gsd_m > 0):
+                raise SettingsError(f"--gsd must be a positive length in metres, got {self.gsd_m}")
+        alpha = self.alpha
+        if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0.0 < alpha < 1.0:
+            raise SettingsError(f"significance level alpha must be between 0 and 1 (e.g. 0.001), got {alpha}")
+
+    def denominator(self) -> float | None:
+        return None if self.scale is None else parse_scale(self.scale)
+
+    def egr_m(self) -> float | None:
+        den = self.denominator()
+        return None if den is None else graphical_error_m(den, self.graphical_error_mm)
+
+    def design_gsd_m(self) -> float | None:
+        den = self.denominator()
+        return None if den is None else design_gsd_m(den, self.graphical_error_mm)
+
+    def reference_gsd_m(self) -> float | None:
+        """The GSD a "k x GSD" tolerance refers to: the given one, else the design GSD."""
+        return float(self.gsd_m) if self.gsd_m is not None else self.design_gsd_m()
+
+    def tolerance_rule(self) -> ToleranceRule:
+        return ToleranceRule.parse(self.tolerance)
+
+    def tolerance_m(self) -> float | None:
+        """The tolerance in metres, or None when the rule needs a scale that was not given."""
+        rule = self.tolerance_rule()
+        egr, gsd = self.egr_m(), self.reference_gsd_m()
+        if (rule.kind == "egr" and egr is None) or (rule.kind == "gsd" and gsd is None):
+            return None
+        return rule.tolerance_m(egr, gsd)
+
+    def for_raster(self, raster: RasterSettings) -> SolveSettings:
+        """These settings with ``gsd_m`` the raster's output GSD, so that a "k x GSD"
+        tolerance refers to it: ``raster.gsd_m`` or, without it, the design GSD of the scale.
+
+        Raises SettingsError when neither is known.
+        """
+        gsd = raster.gsd_m if raster.gsd_m is not None else self.design_gsd_m()
+        if gsd is None:
+            raise SettingsError("give the output pixel size (--gsd METRES) or the drawing scale (--scale 1:N)")
+        return dataclasses.replace(self, gsd_m=float(gsd))
+
+
+@dataclass(frozen=True)
+class RasterSettings:
+    """How the rectified raster is made and written.
+
+    gsd_m : output pixel size in metres (None: the design GSD of the scale)
+    extent : (X0, Y0, X1, Y1) metres, outer pixel edges (None: what the photo sees, clipped
+        to the control and check points plus ``margin``)
+    interpolation : :class:`Interpolation` (None: the measured default, cubic)
+    antialias : :class:`Antialias` — reduce the photo first when the output is much coarser
+    formats : :class:`OutputFormat` values (default tif + jpg), in the order given
+    margin : share of the control/check point extent added around the automatic extent
+    force : allow outputs larger than the size limit
+    dxf : also write the CAD drawing ``<stem>.dxf`` (image underlay, points, residuals,
+        frame; units ``dxf_units``; the image referenced by an absolute path with
+        ``dxf_absolute_image_path``)
+
+    Text values are turned into the enum members; a bad one raises SettingsError.
+    The drawing elements are data, not settings: they are passed beside these
+    (:func:`rectify.actions.rectify_photo` ``elements=``).
+    """
+
+    gsd_m: float | None = None
+    extent: tuple[float, float, float, float] | None = None
+    interpolation: Interpolation | None = None
+    antialias: Antialias = Antialias.AUTO
+    formats: tuple[OutputFormat, ...] = DEFAULT_FORMATS
+    margin: float = 0.05
+    force: bool = False
+    dxf: bool = True
+    dxf_units: DxfUnits = DxfUnits.M
+    dxf_absolute_image_path: bool = False
+
+    def __post_init__(self):
+        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731  (frozen)
+        formats = tuple(self.formats)
+        unknown = sorted(str(f) for f in formats if f not in set(OutputFormat))
+        if unknown or not formats:
+            raise SettingsError(f"output format {', '.join(unknown) or '(none)'}: choose from tif, png, jpg")
+        put("formats", tuple(OutputFormat(f) for f in formats))
+        put("antialias", choice(Antialias, self.antialias, "--antialias"))
+        put("dxf_units", choice(DxfUnits, self.dxf_units, "--dxf-units"))
+        if self.interpolation is not None:
+            put("interpolation", choice(Interpolation, self.interpolation, "--interp"))
+        if self.gsd_m is not None:
+            put("gsd_m", _positive_length(self.gsd_m, "--gsd"))
+        if self.extent is not None:
+            put("extent", _extent(self.extent))
+        if isinstance(self.margin, bool) or not isinstance(self.margin, (int, float)) or not (
+                math.isfinite(self.margin) and self.margin >= 0):
+            raise SettingsError(f"margin {self.margin!r}: must be a number >= 0 (a share of the extent)")
+
+    @property
+    def views(self) -> tuple[OutputFormat, ...]:
+        """The PNG / JPEG views asked for, PNG first."""
+        return tuple(f for f in VIEW_FORMATS if f in self.formats)
+
+
+def _extent(extent) -> tuple[float, float, float, float]:
+    """Four numbers (whether they make a grid is :meth:`rectify.grid.OutputGrid.from_extent`'s check)."""
+    try:
+        x0, y0, x1, y1 = (float(v) for v in extent)
+    except (TypeError, ValueError):
+        raise SettingsError(f"extent {extent!r}: expected four numbers X0,Y0,X1,Y1 in metres") from None
+    return (x0, y0, x1, y1)
+
+
+@dataclass(frozen=True)
+class BatchOptions:
+    """How :func:`rectify.batch.run_project` runs the facades.
+
+    jobs : worker processes (None: all cores; 1 runs in this process)
+    scheduler : a Dask scheduler address ("tcp://host:8786") or a dask.distributed Client
+        (None: local processes); not together with ``jobs``
+    force : redo facades that are up to date
+    """
+
+    jobs: int | None = None
+    scheduler: object | None = None
+    force: bool = False
+
+    def __post_init__(self):
+        jobs = self.jobs
+        if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+            raise SettingsError(f"--jobs {jobs!r}: give a whole number of processes, at least 1")
