@@ -248,11 +248,12 @@ def test_rectangle_points():
 def test_residual_vectors_point_from_the_marks():
     from rectify.points import read_points
     from rectify.formats.camera_files import read_camera
+    from rectify.report import solve_report
     from rectify.solve import SolveSettings, solve
 
     ps = read_points(SAMPLES / "facade_points.csv")
     sol = solve(ps, read_camera(SAMPLES / "camera.json"), (2400, 1600), SolveSettings(scale="1:50"))
-    vec = sup.residual_vectors(sol, sol.report())
+    vec = sup.residual_vectors(sol, solve_report(sol))
     assert [v["id"] for v in vec] == [p.id for p in ps.control] + [p.id for p in ps.check]
     lengths = [np.hypot(*(v["end"] - v["start"])) for v in vec]
     assert max(lengths) == pytest.approx(0.06 * 2400)

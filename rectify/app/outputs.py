@@ -68,6 +68,7 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     geometric solve (:func:`rectify.app.geometric.solve_geometric`) and
     :func:`rectify.actions.rectify_solution`."""
     from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, rectify_photo, rectify_solution
+    from rectify.settings import SolveSettings
     from rectify.points import write_points_csv, write_qgis_points
 
     geometric = f.get("mode", "points") != "points"
@@ -85,13 +86,13 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     if geometric:
         from rectify.app.geometric import solve_geometric
 
-        settings, gsd_r = raster_solve_settings(raster, **kw)
+        settings, gsd_r = raster_solve_settings(raster, SolveSettings(**kw))
         sol, _, extra = solve_geometric(f, inputs.camera, settings, inputs.image_info)
         report = rectify_solution(inputs, sol, out, raster, gsd_r, stem=f["id"], extra_report=extra)
         # the solved points (virtual control points of the lines, trilaterated marks), as displayed
         disp_rows = sup.rows_from_pointset(sol.points, f.get("orientation", 1), f.get("raw_size"), "raw")
     else:
-        report = rectify_photo(inputs, out, raster, stem=f["id"], **kw)
+        report = rectify_photo(inputs, out, raster, SolveSettings(**kw), stem=f["id"])
         disp_rows = [r for r in f["rows"] if sup.is_complete(r)]
     names = list(report["raster"]["files"])
     try:

@@ -345,6 +345,7 @@ def section_points(f: dict) -> None:
 # ---------------------------------------------------------------------------- quality
 def live_solution(f: dict):
     """(solution, report, notes) of the current points, or None with fewer than 4."""
+    from rectify.report import solve_report
     from rectify.solve import SolveSettings, solve
 
     ps, notes = sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"))
@@ -355,7 +356,7 @@ def live_solution(f: dict):
     info = {"path": pdata["path"] if pdata else None, "exif_orientation": f.get("orientation", 1),
             "points_frame": "display"}
     sol = solve(ps, camera, tuple(f["raw_size"]), SolveSettings(**settings_kwargs(f)), image_info=info)
-    return sol, sol.report(), notes
+    return sol, solve_report(sol), notes
 
 
 def live_quality(f: dict):

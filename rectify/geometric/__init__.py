@@ -10,7 +10,7 @@ Import from here; the parts are
   (:func:`solve_from_lines`, :func:`solution_from_lines`);
 - :mod:`rectify.geometric.distances` -- trilateration and adjustment of distances
   (:func:`solve_from_distances`, :func:`solution_from_distances`, :func:`propagated_covariance`);
-- this module: :func:`geometric_report`, the report section of either.
+- :func:`geometric_report` (from :mod:`rectify.report`): the report with the section of either.
 """
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from rectify.geometric.inputs import (MAX_FILE_BYTES, FacadeLine, KnownDistance,
                                   parse_known_distance, parse_rectangle, read_distances, read_lines)
 from rectify.geometric.lines import (DEFAULT_SIGMA_PX, MC_SAMPLES, MIN_LINE_PX, LineRectification,
                                      solution_from_lines, solve_from_lines)
+from rectify.report import geometric_report
 
 __all__ = [
     "FacadeLine", "KnownDistance", "KnownRectangle", "MeasuredDistance",
@@ -29,19 +30,3 @@ __all__ = [
     "geometric_report",
     "DEFAULT_SIGMA_PX", "DEFAULT_DISTANCE_SIGMA_M", "MC_SAMPLES", "MIN_LINE_PX", "MAX_FILE_BYTES",
 ]
-
-
-# ============================================================================ reports
-def _report_info(info: dict) -> dict:
-    return {k: v for k, v in info.items() if k != "covariance_m2"}
-
-
-def geometric_report(solution, result) -> dict:
-    """``solution.report()`` plus a ``"geometric"`` section: the lines' info (vanishing
-    points, line residuals, scale residuals, Monte Carlo) or the distance table."""
-    report = solution.report()
-    if isinstance(result, LineRectification):
-        report["geometric"] = result.info
-    else:
-        report["geometric"] = dict(_report_info(result.info), distances=result.residuals)
-    return report
