@@ -13,8 +13,8 @@
 
 The OBJ text is written by trimesh (``trimesh.exchange.obj.export_obj`` on a Scene of one
 ``Trimesh`` per surface with ``TextureVisuals``): vertices, normals, texture coordinates,
-faces, objects, ``usemtl`` and ``mtllib``. Two things of trimesh 5.2's writer are worked
-around here, measured on this model:
+faces, objects, ``usemtl`` and ``mtllib``. Two things of its writer (the same in trimesh 4.4
+and 5.2.5, both checked) are worked around here, measured on this model:
 
 - ``SimpleMaterial.to_obj`` re-encodes each texture through Pillow (JPEG quality 75: a
   second lossy generation, not the bytes embedded in the GLB and DAE), names it
@@ -23,7 +23,8 @@ around here, measured on this model:
   and the textures are the shared ``<stem>_<wall>.jpg`` files of :func:`write_textures`.
 - Faces refer to ``vt`` with the running *vertex* count (``f v/v/v``), so a textured
   surface after a grey one (which has no ``vt``) would point past its texture
-  coordinates. The textured surfaces are therefore written first, then the grey ones.
+  coordinates (the tests' box in model order: faces refer to vt 28 of 18). The textured
+  surfaces are therefore written first, then the grey ones.
 """
 from __future__ import annotations
 
@@ -50,7 +51,8 @@ class _MtlMaterial(SimpleMaterial):
     texture file already written, no specular. Materials with the same name are one."""
 
     def __init__(self, name: str, kd, map_kd: str | None = None):
-        super().__init__(name=name)
+        super().__init__()
+        self.name = name   # set here: SimpleMaterial's name argument is not in every trimesh 4.x
         self.kd, self.map_kd = tuple(kd), map_kd
 
     def __hash__(self):   # trimesh de-duplicates materials by hash
