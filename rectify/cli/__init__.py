@@ -33,9 +33,9 @@ def cli():
 def _register() -> None:
     # Subcommand modules import only click at module level (the library is imported inside
     # each command), so registering all of them keeps `rectify --help` quick.
-    from rectify.cli import batch, calibrate, dxf, image, lines, model, plan, solve
+    from rectify.cli import batch, calibrate, dxf, image, lines, model, ortho, plan, solve
 
-    for module in (solve, plan, image, dxf, batch, model, calibrate, lines):
+    for module in (solve, plan, image, dxf, batch, model, calibrate, lines, ortho):
         cli.add_command(module.command, module.__name__.rsplit(".", 1)[1])
 
 

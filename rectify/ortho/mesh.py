@@ -171,15 +171,19 @@ def _colour_vertices_strip(colours, V_frame, faces, fid, grid, rows):
 
 def mesh_ortho(V_frame: np.ndarray, faces: np.ndarray, grid: OutputGrid, *, photo: np.ndarray | None = None,
                pose: CameraPose | None = None, colours: np.ndarray | None = None,
-               interpolation: int = cv2.INTER_CUBIC, visibility: bool = True) -> OrthoRaster:
+               interpolation: int = cv2.INTER_CUBIC, visibility: bool = True, zbuf=None) -> OrthoRaster:
     """Orthophoto of a mesh given in the facade frame (V (N, 3) X, Y, Z metres).
 
     photo + pose : colour from the photo (BGR uint8, raw sensor frame) with the visibility
         test (``visibility=False`` skips it: what is hidden is then smeared, for comparison)
     colours : (V, 3) uint8 BGR vertex colours, used without a photo
     Without either, the image is the depth as grey (near = bright) and ``stats`` says so.
+    zbuf : the result of :func:`surface_depth` when the caller has it already
     """
-    zbuf, fid = surface_depth(V_frame, faces, grid, face_ids=photo is None and colours is not None)
+    need_ids = photo is None and colours is not None
+    fid = None
+    if zbuf is None or need_ids:
+        zbuf, fid = surface_depth(V_frame, faces, grid, face_ids=need_ids)
     has_surface = np.isfinite(zbuf)
     depth = np.where(has_surface, zbuf, np.nan).astype(np.float32)
     image = np.zeros(grid.shape + (3,), np.uint8)

@@ -21,10 +21,10 @@ import cv2
 import numpy as np
 
 from rectify.facade_plane import FacadePlane
-from rectify.synthetic.shot import SyntheticShot, undistort_grid
+from rectify.synthetic.shot import SyntheticShot, make_camera, undistort_grid
 from rectify.synthetic.texture import FacadeTexture, facade_texture
 
-__all__ = ["Rect", "ReliefScene", "relief_scene", "facade_to_world", "world_plane"]
+__all__ = ["Rect", "ReliefScene", "relief_scene", "relief_shot", "facade_to_world", "world_plane"]
 
 BACKGROUND_BGR = (200, 190, 170)
 
@@ -320,3 +320,12 @@ def facade_to_world(XYZ, plane: FacadePlane) -> np.ndarray:
     """(N, 3) facade frame metres -> (N, 3) E, N, H of the plane's survey system."""
     P = np.asarray(XYZ, np.float64).reshape(-1, 3)
     return plane.to_world(P[:, :2], P[:, 2])
+
+
+def relief_shot(distortion: str = "moderate", C=(2.0, 1.7, 10.0), target=(4.0, 3.0), size=(1600, 1200),
+                f_px: float = 1500.0) -> SyntheticShot:
+    """The standard camera for :func:`relief_scene`: 1600 x 1200 px, f = 1500 px, 10 m in front
+    of the wall, left of and below the centre, looking at the facade's middle (about 16 deg
+    off square), Brown distortion ``distortion`` (a key of ``DISTORTIONS``)."""
+    cam = make_camera(size[0], size[1], f_px, distortion=distortion, name=f"synthetic-{distortion}")
+    return SyntheticShot.look_at(cam, C, target)

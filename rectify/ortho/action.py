@@ -1,0 +1,326 @@
+"""The library action behind ``rectify ortho``: a true facade orthophoto from a mesh (+ photo)
+or a coloured point cloud, with its report, and the writing of its outputs.
+
+:func:`make_ortho` does all the work and writes nothing, so every error a user can cause
+(a plane from collinear points, data that does not cover the extent, control points off
+the mesh, an empty or corrupt file) is raised before a file exists; :func:`write_ortho`
+then writes the GeoTIFF (RGB + alpha) with its world file, the depth raster (float32,
+metres off the plane), the density raster for a cloud, and the JSON report, each under a
+temporary name renamed when complete.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rectify import __version__
+from rectify.camera import BrownCamera
+from rectify.errors import PointsError, SettingsError
+from rectify.facade_plane import FacadePlane, fit_facade_plane
+from rectify.formats.camera_files import read_camera
+from rectify.grid import DEFAULT_MAX_PIXELS, OutputGrid
+from rectify.ortho.cloud import DEFAULT_FILL_GAP_PX, cloud_ortho
+from rectify.ortho.control import Point3D, enh_of, read_points_3d
+from rectify.ortho.frame import fit_plane_robust, orient_plane, plane_from_three
+from rectify.ortho.mesh import OrthoRaster, mesh_ortho, surface_depth
+from rectify.ortho.readers import DEFAULT_CHUNK, MeshData, cloud_info, iter_cloud, read_mesh
+from rectify.photo import display_to_raw, read_photo
+from rectify.pose import Resection, resect
+from rectify.quality import residual_stats
+from rectify.tolerance import design_gsd_m, parse_scale
+from rectify.writers.float_tif import write_float_geotiff
+from rectify.writers.geotiff import write_geotiff
+from rectify.writers.raster_view import write_world_file
+from rectify.writers.report_json import write_report_json
+
+__all__ = ["OrthoSettings", "OrthoResult", "make_ortho", "write_ortho", "OFF_SURFACE_M"]
+
+#: Control points farther than this from the mesh/cloud surface (along the normal) are
+#: not on it; when all are, the points and the 3D data are in different systems.
+OFF_SURFACE_M = 0.5
+#: The data must cover the extent to within this many output pixels at each side.
+COVER_TOL_PX = 2.0
+
+
+@dataclass(frozen=True)
+class OrthoSettings:
+    """Options of ``rectify ortho`` (see its help). Exactly one of mesh / cloud, and one of
+    plane ("A,B,C" point ids or nine numbers E,N,H x 3), plane_from_points, plane_fit."""
+
+    mesh: str | None = None
+    cloud: str | None = None
+    photo: str | None = None
+    camera: str | None = None
+    points: str | None = None
+    points_frame: str = "display"
+    plane: str | None = None
+    plane_from_points: bool = False
+    plane_fit: bool = False
+    gsd_m: float | None = None
+    scale: str | None = None
+    graphical_error_mm: float = 0.2
+    extent: tuple[float, float, float, float] | None = None
+    fill_gap_px: int = DEFAULT_FILL_GAP_PX
+    chunk_points: int = DEFAULT_CHUNK
+    alpha: float = 0.001
+    visibility: bool = True
+    max_pixels: float = DEFAULT_MAX_PIXELS
+    force: bool = False
+
+    def check(self) -> None:
+        if bool(self.mesh) == bool(self.cloud):
+            raise SettingsError("give exactly one of --mesh FILE or --cloud FILE")
+        if sum([bool(self.plane), self.plane_from_points, self.plane_fit]) != 1:
+            raise SettingsError("give exactly one of --plane P1,P2,P3, --plane-from-points or --plane-fit")
+        if (self.plane_from_points or (self.plane and "," in self.plane and len(self.plane.split(",")) == 3)) \
+                and not self.points:
+            raise SettingsError("--plane-from-points and --plane A,B,C (point ids) need --points")
+        if self.photo and not (self.mesh and self.camera and self.points):
+            raise SettingsError("--photo colours a mesh: it needs --mesh, --camera and --points (3D control "
+                                "points with x_px, y_px marked on the photo)")
+        if (self.gsd_m is None) == (self.scale is None):
+            raise SettingsError("give exactly one of --gsd METRES or --scale 1:N")
+        if self.gsd_m is not None and not (math.isfinite(self.gsd_m) and self.gsd_m > 0):
+            raise SettingsError(f"--gsd {self.gsd_m}: must be a positive length in metres")
+        if int(self.fill_gap_px) < 0:
+            raise SettingsError(f"--fill-gap {self.fill_gap_px}: must be 0 or more pixels")
+
+    def gsd(self) -> float:
+        return float(self.gsd_m) if self.gsd_m is not None else design_gsd_m(parse_scale(self.scale),
+                                                                             self.graphical_error_mm)
+
+
+@dataclass(frozen=True, eq=False)
+class OrthoResult:
+    """raster : OrthoRaster; plane : FacadePlane; report : JSON-ready dict;
+    resection : Resection or None."""
+
+    raster: OrthoRaster
+    plane: FacadePlane
+    report: dict
+    resection: Resection | None = None
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+# ---------------------------------------------------------------------- the frame
+def _parse_plane(text: str, points, source: str) -> FacadePlane:
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) == 3:
+        P = enh_of(points or (), parts, source)
+        return plane_from_three(*P, names=parts, source=source)
+    try:
+        nums = [float(p) for p in parts]
+    except ValueError:
+        nums = []
+    if len(nums) != 9 or not all(math.isfinite(v) for v in nums):
+        raise SettingsError(f"--plane {text!r}: give three point ids of --points (P1,P2,P3) or three E,N,H "
+                            "triples as nine numbers E1,N1,H1,E2,N2,H2,E3,N3,H3")
+    P = np.array(nums).reshape(3, 3)
+    return plane_from_three(*P, source="--plane")
+
+
+def _sample_surface(data, settings: OrthoSettings, n: int = 200_000):
+    """(points (m, 3), towards or None) for a plane fit: area-weighted face centroids and the
+    mean outward normal of a mesh, or a subsample of the cloud (no side known)."""
+    if isinstance(data, MeshData):
+        V, F = data.vertices, data.faces
+        cr = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+        area = np.linalg.norm(cr, axis=1)
+        rng = np.random.default_rng(0)
+        k = rng.choice(len(F), size=min(n, len(F)), p=area / area.sum()) if area.sum() > 0 else np.arange(len(F))
+        return V[F[k]].mean(axis=1), ("direction", cr.sum(axis=0))
+    pts, seen = [], 0
+    info = cloud_info(data)
+    step = max(1, info.count // n)
+    for xyz, _ in iter_cloud(data, settings.chunk_points):
+        pts.append(xyz[(np.arange(len(xyz)) + seen) % step == 0])
+        seen += len(xyz)
+    return np.concatenate(pts), None
+
+
+def _frame(settings: OrthoSettings, points, data, notes: list) -> FacadePlane:
+    if settings.plane:
+        return _parse_plane(settings.plane, points, settings.points or "--plane")
+    if settings.plane_from_points:
+        use = [p for p in points if p.role != "off"]
+        uv = [p.uv for p in use]
+        return fit_facade_plane(np.array([p.enh for p in use]), None if any(u is None for u in uv) else np.array(uv),
+                                ids=[p.id for p in use], source=settings.points)
+    P, towards = _sample_surface(data, settings)
+    if towards is None:
+        notes.append("the plane was fitted to the cloud, which does not say which side is outside: X has a "
+                     "positive East component; give --plane P1,P2,P3 to fix the frame")
+    return fit_plane_robust(P, source=settings.cloud or settings.mesh, towards=towards)
+
+
+# ---------------------------------------------------------------------- grid and coverage
+def _data_bounds_xy(plane: FacadePlane, data, settings) -> tuple[np.ndarray, np.ndarray]:
+    """(min (3,), max (3,)) of the data in the facade frame (X, Y, Z)."""
+    if isinstance(data, MeshData):
+        XY, Z = plane.to_plane(data.vertices)
+        F = np.column_stack([XY, Z])
+        return F.min(axis=0), F.max(axis=0)
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for xyz, _ in iter_cloud(data, settings.chunk_points):
+        XY, Z = plane.to_plane(xyz)
+        F = np.column_stack([XY, Z])
+        lo, hi = np.minimum(lo, F.min(axis=0)), np.maximum(hi, F.max(axis=0))
+    return lo, hi
+
+
+def _grid(settings, plane, data, source: str) -> OutputGrid:
+    gsd = settings.gsd()
+    lo, hi = _data_bounds_xy(plane, data, settings)
+    if settings.extent is None:
+        extent = (lo[0], lo[1], hi[0], hi[1])
+    else:
+        extent = tuple(float(v) for v in settings.extent)
+        tol = COVER_TOL_PX * gsd
+        if extent[0] < lo[0] - tol or extent[1] < lo[1] - tol or extent[2] > hi[0] + tol or extent[3] > hi[1] + tol:
+            raise SettingsError(
+                f"{source} does not cover the extent X {extent[0]:g}..{extent[2]:g}, Y {extent[1]:g}..{extent[3]:g} m: "
+                f"in this facade frame it spans X {lo[0]:.2f}..{hi[0]:.2f}, Y {lo[1]:.2f}..{hi[1]:.2f} m; give an "
+                "--extent inside it, or check the plane (--plane) and that the data is the facade's")
+    return OutputGrid.from_extent(*extent, gsd, max_pixels=settings.max_pixels, force=settings.force)
+
+
+def _surface_check(points, plane: FacadePlane, grid: OutputGrid, depth: np.ndarray, source: str) -> list[dict]:
+    """Distance of each point from the surface along the normal; PointsError when all
+    points are off it by more than OFF_SURFACE_M (different coordinate systems)."""
+    if not points:
+        return []
+    ENH = np.array([p.enh for p in points])
+    XY, Z = plane.to_plane(ENH)
+    cr = np.rint(grid.xy_to_colrow(XY)).astype(np.int64)
+    inside = (cr[:, 0] >= 0) & (cr[:, 0] < grid.width) & (cr[:, 1] >= 0) & (cr[:, 1] < grid.height)
+    off = np.full(len(points), np.nan)
+    off[inside] = Z[inside] - depth[cr[inside, 1], cr[inside, 0]]
+    far = ~(np.abs(off) <= OFF_SURFACE_M)
+    if far.all():
+        med = np.nanmedian(np.abs(off)) if np.isfinite(off).any() else float(np.abs(Z).max())
+        raise PointsError(f"{source}: none of the {len(points)} points lies on the surface of the 3D data (typically "
+                          f"{med:.2f} m off it, or outside it): the points and the mesh/cloud are not in the same "
+                          "coordinate system; transform one into the other's system")
+    return [{"id": p.id, "off_surface_m": None if not np.isfinite(o) else float(o)} for p, o in zip(points, off)]
+
+
+# ---------------------------------------------------------------------- photo
+def _resect_photo(settings, points, plane) -> tuple[Resection, np.ndarray, BrownCamera, dict]:
+    photo = read_photo(settings.photo)
+    w, h = photo.width, photo.height
+    camera = read_camera(settings.camera, (w, h)).fit_to_image(w, h)
+    marked = [p for p in points if p.uv is not None and p.role != "off"]
+    ctrl = [p for p in marked if p.role == "control"]
+    check = [p for p in marked if p.role == "check"]
+    if len(ctrl) < 4:
+        raise PointsError(f"{settings.points}: {len(ctrl)} control points have x_px, y_px; the photo's pose needs "
+                          "at least 4 (6 or more for the blunder test)")
+
+    def frame_uv(pts):
+        uv = np.array([p.uv for p in pts], float).reshape(-1, 2)
+        if settings.points_frame == "display" and photo.exif_orientation != 1:
+            uv = display_to_raw(uv, photo.exif_orientation, w, h)
+        return uv
+
+    def xyz(pts):
+        XY, Z = plane.to_plane(np.array([p.enh for p in pts]))
+        return np.column_stack([XY, Z])
+
+    res = resect(xyz(ctrl), frame_uv(ctrl), camera, [p.id for p in ctrl], alpha=settings.alpha)
+    info = res.to_dict()
+    if check:
+        v = res.object_residuals(xyz(check), frame_uv(check), [p.id for p in check])
+        info["check"] = [{"id": p.id, "residual_m": float(np.hypot(*r))} for p, r in zip(check, v)]
+        info["statistics_check"] = residual_stats(v)
+    image = photo.image
+    if image.ndim == 2:
+        image = np.repeat(image[..., None], 3, axis=2)
+    if image.dtype != np.uint8:
+        image = (image / 257.0).round().astype(np.uint8) if image.dtype == np.uint16 else \
+            np.clip(image, 0, 255).astype(np.uint8)
+    info["photo"] = {"path": photo.path, "width": w, "height": h, "camera": camera.name}
+    return res, image, camera, info
+
+
+# ---------------------------------------------------------------------- action
+def make_ortho(settings: OrthoSettings) -> OrthoResult:
+    """Compute the orthophoto and its report (writes nothing); see the module docstring."""
+    settings.check()
+    notes: list[str] = []
+    points: tuple[Point3D, ...] = read_points_3d(settings.points) if settings.points else ()
+    source = settings.mesh or settings.cloud
+    data = read_mesh(settings.mesh) if settings.mesh else settings.cloud
+    if settings.cloud:
+        cloud_info(settings.cloud)
+    plane = _frame(settings, points, data, notes)
+    res = photo = None
+    info = None
+    if settings.photo:
+        res, photo, _, info = _resect_photo(settings, points, plane)
+        if res.pose.distance_m < 0:     # the frame's normal points away from the camera: turn it
+            plane = orient_plane(plane, plane.to_world(np.array([res.pose.C[:2]]), np.array([res.pose.C[2]]))[0])
+            res, photo, _, info = _resect_photo(settings, points, plane)
+    grid = _grid(settings, plane, data, source)
+    if isinstance(data, MeshData):
+        XY, Z = plane.to_plane(data.vertices)
+        V = np.column_stack([XY, Z])
+        zbuf, _ = surface_depth(V, data.faces, grid)
+        surface = _surface_check(points, plane, grid, zbuf, settings.points)
+        raster = mesh_ortho(V, data.faces, grid, photo=photo, pose=None if res is None else res.pose,
+                            colours=data.colours, visibility=settings.visibility, zbuf=zbuf)
+    else:
+        raster, _ = cloud_ortho(iter_cloud(settings.cloud, settings.chunk_points), plane, grid, settings.fill_gap_px)
+        surface = _surface_check(points, plane, grid, np.nan_to_num(raster.depth, nan=np.inf), settings.points)
+    if raster.valid.mean() < 0.5:
+        notes.append(f"only {100 * raster.valid.mean():.0f} % of the output has data")
+    report = _report(settings, plane, grid, raster, info, surface, notes, source)
+    return OrthoResult(raster, plane, report, res, tuple(notes))
+
+
+def _report(settings, plane, grid, raster, resection_info, surface, notes, source) -> dict:
+    d = raster.depth[np.isfinite(raster.depth)]
+    return {
+        "rectify_version": __version__,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "kind": "true orthophoto",
+        "source": {"mesh": settings.mesh, "cloud": settings.cloud, "photo": settings.photo,
+                   "points": settings.points},
+        "plane": plane.to_dict(),
+        "plane_note": "facade frame in the survey system (E, N, H): X = x_axis, Y = y_axis, depth along normal "
+                      "(towards the viewer); the orthophoto looks along -normal",
+        "grid": {"gsd_m": grid.gsd, "extent_m": list(grid.extent), "width": grid.width, "height": grid.height},
+        "scale": settings.scale,
+        "coverage": {"valid_fraction": float(raster.valid.mean()), **raster.stats},
+        "depth_range_m": None if not len(d) else [float(d.min()), float(d.max())],
+        "resection": resection_info,
+        "control_surface": surface,
+        "notes": list(notes),
+        "outputs": [],
+    }
+
+
+def write_ortho(result: OrthoResult, out_dir, stem: str) -> list[str]:
+    """Write <stem>.tif (+ .tfw), <stem>.depth.tif, <stem>.density.tif (cloud) and
+    <stem>.report.json into out_dir (created); returns the paths."""
+    os.makedirs(out_dir, exist_ok=True)
+    r, grid = result.raster, result.raster.grid
+    base = os.path.join(os.fspath(out_dir), stem)
+    tags = {"gsd_m": grid.gsd, "kind": "true orthophoto", "plane_origin_ENH": ",".join(
+        f"{v:.4f}" for v in result.plane.origin)}
+    paths = [write_geotiff(base + ".tif", grid, r.image, r.valid, tags=tags, crs_name=stem)]
+    paths.append(write_world_file(base + ".tif", grid.transform))
+    paths.append(write_float_geotiff(base + ".depth.tif", grid, ["depth off the facade plane (m)"],
+                                     lambda rows: [r.depth[rows]], tags={"quantity": "depth, metres along the "
+                                                                                    "normal"}, crs_name=stem))
+    if r.density is not None:
+        paths.append(write_float_geotiff(base + ".density.tif", grid, ["points per square metre"],
+                                         lambda rows: [r.density[rows]], tags={"quantity": "point density"},
+                                         crs_name=stem))
+    report = dict(result.report)
+    report["outputs"] = [os.path.basename(p) for p in paths] + [os.path.basename(base + ".report.json")]
+    paths.append(write_report_json(base + ".report.json", report))
+    return paths
