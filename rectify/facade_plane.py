@@ -30,7 +30,7 @@ fits the plane through a facade's surveyed points and defines that system:
   coordinates of the surveyed points are non-negative and easy to read.
 
 ``facade_plane_from_xy`` does the reverse: given E, N, H *and* X, Y of the same points (a
-file written by :func:`rectify.points.write_points_csv`, or a facade system of the user's
+file written by :func:`rectify.formats.points_csv.write_points_csv`, or a facade system of the user's
 own), it recovers the plane by orthogonal Procrustes and reports how far each X, Y is from
 being the orthogonal projection of its E, N, H.
 """

@@ -246,7 +246,7 @@ def test_rectangle_points():
 
 
 def test_residual_vectors_point_from_the_marks():
-    from rectify.points import read_points
+    from rectify.formats import read_points
     from rectify.formats.camera_files import read_camera
     from rectify.report import solve_report
     from rectify.solve import SolveSettings, solve
@@ -292,7 +292,7 @@ def test_project_zip_round_trip(tmp_path):
 
 
 def test_project_toml_is_a_batch_project(tmp_path):
-    from rectify.points import read_points
+    from rectify.formats import read_points
     from rectify.project import load_project
 
     p = _project_with_sample()
@@ -392,7 +392,7 @@ def test_refine_corner_on_the_sample_targets():
     import cv2
 
     photo = cv2.imread(str(SAMPLES / "facade.jpg"), cv2.IMREAD_UNCHANGED)
-    from rectify.points import read_points
+    from rectify.formats import read_points
 
     for p in read_points(SAMPLES / "facade_points.csv"):
         clicked = (round(p.u) + 1, round(p.v) - 1)      # a click a pixel or two off the centre

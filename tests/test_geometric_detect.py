@@ -7,8 +7,9 @@ from click.testing import CliRunner
 
 from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, SettingsError
-from rectify.geometric import KnownDistance, read_lines, solve_from_lines
-from rectify.geometric.detect import line_proposal, lines_csv_text, merge_collinear, propose_lines, write_lines_csv
+from rectify.formats.lines_csv import lines_csv_text, read_lines, write_lines_csv
+from rectify.geometric import KnownDistance, solve_from_lines
+from rectify.geometric.detect import line_proposal, merge_collinear, propose_lines
 from rectify.synthetic import oblique_scene
 
 SIZE = (1200, 900)

@@ -257,11 +257,11 @@ def test_make_points_and_csv(strong, tmp_path):
 
 
 def test_points_csv_reads_with_rectify_points(strong, tmp_path):
-    points = pytest.importorskip("rectify.points")
+    formats = pytest.importorskip("rectify.formats")
     tex, shot = strong
     rows = S.make_points(shot, tex.targets, "control", texture=tex, require_inside=False)
     rows = [r for r in rows if 0 <= r["x_px"] <= 639 and 0 <= r["y_px"] <= 479]
-    ps = points.read_points(S.write_points_csv(tmp_path / "p.csv", rows, decimals_px=4, decimals_m=4))
+    ps = formats.read_points(S.write_points_csv(tmp_path / "p.csv", rows, decimals_px=4, decimals_m=4))
     np.testing.assert_allclose(ps.XY(), [[r["X"], r["Y"]] for r in rows], atol=1e-4)
     np.testing.assert_allclose(ps.uv(), [[r["x_px"], r["y_px"]] for r in rows], atol=1e-4)
     assert math.isclose(ps.uv()[0, 0], rows[0]["x_px"], abs_tol=1e-4)

@@ -69,7 +69,8 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     :func:`rectify.actions.rectify_solution`."""
     from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, rectify_photo, rectify_solution
     from rectify.settings import SolveSettings
-    from rectify.points import write_points_csv, write_qgis_points
+    from rectify.formats.points_csv import write_points_csv
+    from rectify.formats.qgis_points import write_qgis_points
 
     geometric = f.get("mode", "points") != "points"
     ps, notes = (None, []) if geometric else sup.pointset_from_rows(f["rows"], f.get("orientation", 1),
@@ -321,7 +322,7 @@ def section_elements(f: dict) -> None:
     if not recs:
         return
     try:
-        from rectify.elements import geojson_text
+        from rectify.formats.geojson import geojson_text
     except ImportError:
         st.info("This version of rectify has no rectify.elements: GeoJSON export is not available.")
         return

@@ -279,7 +279,9 @@ def point_form(f: dict) -> None:
 
 # ---------------------------------------------------------------------------- points table
 def section_points(f: dict) -> None:
-    from rectify.points import read_points, write_points_csv, write_qgis_points
+    from rectify.formats import read_points
+    from rectify.formats.points_csv import write_points_csv
+    from rectify.formats.qgis_points import write_qgis_points
 
     st.subheader("3 · Points")
     ed = ss["rectify_editor"].setdefault(f["id"], {"ver": 0})

@@ -75,10 +75,10 @@ def project_toml(project: dict, paths: dict) -> str:
 
 
 def _points_csv(rows) -> str:
-    """Our points CSV (as :func:`rectify.points.write_points_csv`) of the complete rows."""
+    """Our points CSV (as :func:`rectify.formats.points_csv.write_points_csv`) of the complete rows."""
     import tempfile
 
-    from rectify.points import write_points_csv
+    from rectify.formats.points_csv import write_points_csv
 
     ps, _ = pointset_from_rows([r for r in rows if is_complete(r)], source="app")
     with tempfile.TemporaryDirectory() as tmp:
@@ -269,7 +269,7 @@ def _from_state(dest: Path) -> dict:
 
 def _from_toml(dest: Path) -> tuple[dict, list[str]]:
     from rectify.photo import read_header
-    from rectify.points import read_points
+    from rectify.formats import read_points
     from rectify.project import load_project
 
     proj = load_project(dest / "project.toml")

@@ -484,7 +484,7 @@ def facade_from_files(fid: str, photo_path, points_path=None, camera_path=None, 
     """A session facade from files on disk (the sample, tests): photo, optional points
     (in ``frame``) and optional calibration file."""
     from rectify.photo import read_header
-    from rectify.points import read_points
+    from rectify.formats import read_points
 
     f = new_facade(check_id(fid))
     w, h, orientation = read_header(photo_path)

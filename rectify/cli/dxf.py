@@ -99,7 +99,10 @@ def command(report, elements_path, units, image_path, no_image, absolute_image_p
         (and shapefiles) in facade metres; ids from rectify's XDATA, else a text inside
         the polygon, else <LAYER>-<n>.
     """
-    from rectify.elements import read_dxf_elements, read_elements, write_geojson, write_shapefile
+    from rectify.formats import read_elements
+    from rectify.formats.dxf_elements import read_dxf_elements
+    from rectify.formats.geojson import write_geojson
+    from rectify.formats.shapefile import write_shapefile
 
     if bool(report) == bool(import_path):
         raise SettingsError("give either REPORT.json (draw a DXF) or --import DRAWING.dxf (read one), not "

@@ -28,7 +28,8 @@ def command(photo, camera, csv_path, preview_path, max_lines, min_length):
     not on the facade plane before using it.
     """
     from rectify.formats.camera_files import read_camera
-    from rectify.geometric.detect import line_proposal, write_lines_csv, write_preview
+    from rectify.formats.lines_csv import write_lines_csv
+    from rectify.geometric.detect import line_proposal, write_preview
     from rectify.photo import read_photo
 
     ph = read_photo(photo)

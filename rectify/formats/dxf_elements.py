@@ -8,17 +8,17 @@ else from a text inside it, else generated.
 from __future__ import annotations
 
 import os
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from rectify.errors import InputFileError, SettingsError
+from rectify.elements import Element, Elements, points_in_polygon, signed_area
+from rectify.errors import ElementsError, InputFileError, SettingsError
 from rectify.writers.dxf import APPID, OWN_LAYERS, parse_xdata
 
 
 def _drawing_units(doc, units: str | None, path: str) -> float:
-    from ezdxf import units as dxf_units
-
-    from rectify.elements import ElementsError
+    from ezdxf import units as dxf_units  # imported where used: ezdxf costs 0.7 s at start-up
 
     if units is not None:
         factors = {"m": 1.0, "cm": 0.01, "mm": 0.001}
@@ -41,7 +41,7 @@ def _rectify_xdata(entity) -> tuple[str | None, dict]:
 
 def _polyline_coords(entity, unit: float):
     """(xy (N, 2) metres, closed) of an LWPOLYLINE or 2D/3D POLYLINE in WCS; arcs flattened to 0.5 mm."""
-    from ezdxf import path as dxf_path
+    from ezdxf import path as dxf_path  # imported where used: ezdxf costs 0.7 s at start-up
 
     if entity.dxftype() == "LWPOLYLINE":
         closed, arcs = entity.closed, entity.has_arc
@@ -58,7 +58,25 @@ def _polyline_coords(entity, unit: float):
     return xy, closed, arcs
 
 
-def read_dxf_elements(path, units: str | None = None):
+class _Drawn(NamedTuple):
+    """A polyline of the drawing that may become an element."""
+
+    entity: Any
+    layer: str          # the DXF layer name
+    xy: np.ndarray      # (N, 2) metres
+    closed: bool
+    fields: dict        # its RECTIFY element XDATA, else {}
+
+
+class _Label(NamedTuple):
+    """A TEXT or MTEXT that may name the polygon it lies in."""
+
+    layer: str          # the DXF layer name, lower case
+    pos: np.ndarray     # (2,) metres
+    text: str
+
+
+def read_dxf_elements(path, units: str | None = None) -> Elements:
     """Facade elements from a DXF drawn over rectify's output (or any DXF in facade units).
 
     Every LWPOLYLINE and 2D/3D POLYLINE in modelspace outside rectify's own layers
@@ -76,26 +94,48 @@ def read_dxf_elements(path, units: str | None = None):
     entity types are not read; degenerate polylines are skipped; both are listed in
     ``Elements.notes``.
     """
-    import ezdxf
+    path = os.fspath(path)
+    doc, unit = _open_drawing(path, units)
+    notes: list[str] = []
+    polys, texts = _walk_entities(doc, unit, notes)
+    used: set[str] = set()
+    ids = _ids_from_xdata(polys, used, notes)
+    _ids_from_texts(polys, texts, ids, used, notes)
+    items = _elements(polys, ids, used, _original_layer_names(doc), notes)
+    generated = sum(1 for eid in ids if eid is None)
+    if generated:
+        notes.append(f"{generated} element(s) had no id (no RECTIFY XDATA and no text inside): "
+                     "ids <LAYER>-<n> were generated")
+    return Elements(tuple(items), source=path, notes=tuple(notes))
+
+
+def _open_drawing(path: str, units: str | None):
+    """(ezdxf document, metres per drawing unit) of the DXF at ``path``."""
+    import ezdxf  # imported where used: it costs 0.7 s at start-up
     from ezdxf import recover
 
-    from rectify.elements import Element, Elements, ElementsError, points_in_polygon, signed_area
-
-    path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputFileError(f"drawing {path}: no such file")
     try:
-        doc, auditor = recover.readfile(path)
+        doc, _ = recover.readfile(path)
     except (OSError, ezdxf.DXFStructureError, UnicodeDecodeError, ValueError) as exc:
         raise InputFileError(f"{path}: cannot be read as a DXF drawing ({exc})") from None
-    unit = _drawing_units(doc, units, path)
-    own = {n.lower() for n in OWN_LAYERS}
+    return doc, _drawing_units(doc, units, path)
+
+
+def _original_layer_names(doc) -> dict[str, str]:
+    """Lower-case DXF layer name -> the layer name rectify's writer kept in XDATA (else as in the DXF)."""
     originals = {}
     for layer in doc.layers:
         marker, fields = _rectify_xdata(layer)
         originals[layer.dxf.name.lower()] = fields.get("layer") if marker == "layer" else layer.dxf.name
+    return originals
 
-    notes, skipped = [], {}
+
+def _walk_entities(doc, unit: float, notes: list[str]) -> tuple[list[_Drawn], list[_Label]]:
+    """The polylines and texts of modelspace outside rectify's own layers; what is skipped goes to ``notes``."""
+    own = {n.lower() for n in OWN_LAYERS}
+    skipped: dict[str, int] = {}
     polys, texts = [], []
     for ent in doc.modelspace():
         dxftype, lname = ent.dxftype(), ent.dxf.layer
@@ -107,7 +147,7 @@ def read_dxf_elements(path, units: str | None = None):
             text = fields.get("id") if marker == "label" else " ".join(ent.plain_text().split())
             pos = ent.dxf.insert if dxftype == "MTEXT" else ent.ocs().to_wcs(ent.get_placement()[1])
             if text:
-                texts.append((lname.lower(), np.array([pos.x, pos.y]) * unit, text))
+                texts.append(_Label(lname.lower(), np.array([pos.x, pos.y]) * unit, text))
             continue
         if dxftype == "LWPOLYLINE" or (dxftype == "POLYLINE" and (ent.is_2d_polyline or ent.is_3d_polyline)):
             xy, closed, arcs = _polyline_coords(ent, unit)
@@ -118,53 +158,67 @@ def read_dxf_elements(path, units: str | None = None):
                 closed, xy = True, xy[:-1]
             if arcs:
                 notes.append(f"entity {ent.dxf.handle} on layer {lname}: arcs flattened to 0.5 mm")
-            polys.append((ent, lname, xy, closed, fields))
+            polys.append(_Drawn(ent, lname, xy, closed, fields))
         else:
             skipped[dxftype] = skipped.get(dxftype, 0) + 1
     if skipped:
         notes.append("not read (only polylines are elements; explode blocks first): "
                      + ", ".join(f"{n} {t}" for t, n in sorted(skipped.items())))
+    return polys, texts
 
-    # Ids: XDATA first, then texts inside polygons, then generated.
-    used: set[str] = set()
+
+def _ids_from_xdata(polys: list[_Drawn], used: set[str], notes: list[str]) -> list[str | None]:
+    """Each polyline's id from its RECTIFY XDATA (None without one, or for a copy's repeat)."""
     ids: list[str | None] = []
-    for ent, lname, xy, closed, fields in polys:
-        eid = fields.get("id")
+    for p in polys:
+        eid = p.fields.get("id")
         if isinstance(eid, str) and eid in used:
-            notes.append(f"entity {ent.dxf.handle} on layer {lname} repeats id {eid!r} (a copy?): given a new id")
+            notes.append(f"entity {p.entity.dxf.handle} on layer {p.layer} repeats id {eid!r} (a copy?): "
+                         "given a new id")
             eid = None
         if isinstance(eid, str):
             used.add(eid)
         ids.append(eid if isinstance(eid, str) else None)
-    # Each text goes to the innermost polygon without an id that contains it (bounding
-    # boxes first: a facade drawing has thousands of stones and labels).
-    open_ = [k for k, (_, _, xy, closed, _) in enumerate(polys) if closed and ids[k] is None and len(xy) >= 3]
-    boxes = np.array([[*polys[k][2].min(axis=0), *polys[k][2].max(axis=0)] for k in open_]).reshape(-1, 4)
-    layers = np.array([polys[k][1].lower() for k in open_], dtype=object)
-    areas = np.array([abs(signed_area(polys[k][2])) for k in open_])
+    return ids
+
+
+def _ids_from_texts(polys: list[_Drawn], texts: list[_Label], ids: list[str | None], used: set[str],
+                    notes: list[str]) -> None:
+    """Name polygons without an id by the text inside them (``ids`` and ``used`` updated).
+
+    Each text goes to the innermost polygon on its layer without an id that contains it
+    (bounding boxes first: a facade drawing has thousands of stones and labels); of several
+    texts in one polygon, the one nearest the mean of its vertices.
+    """
+    open_ = [k for k, p in enumerate(polys) if p.closed and ids[k] is None and len(p.xy) >= 3]
+    boxes = np.array([[*polys[k].xy.min(axis=0), *polys[k].xy.max(axis=0)] for k in open_]).reshape(-1, 4)
+    layers = np.array([polys[k].layer.lower() for k in open_], dtype=object)
+    areas = np.array([abs(signed_area(polys[k].xy)) for k in open_])
     owner: dict[int, list] = {}
     for tl, pos, text in texts:
         near = np.flatnonzero((layers == tl) & (boxes[:, 0] <= pos[0]) & (pos[0] <= boxes[:, 2])
                               & (boxes[:, 1] <= pos[1]) & (pos[1] <= boxes[:, 3]))
         inside = next((open_[j] for j in near[np.argsort(areas[near], kind="stable")]
-                       if points_in_polygon(pos, polys[open_[j]][2])[0]), None)
+                       if points_in_polygon(pos, polys[open_[j]].xy)[0]), None)
         if inside is not None:
             owner.setdefault(inside, []).append((pos, text))
     for k, cands in owner.items():
-        xy = polys[k][2]
-        centre = xy.mean(axis=0)
+        centre = polys[k].xy.mean(axis=0)
         cands.sort(key=lambda c: float(np.hypot(*(c[0] - centre))))
         text = cands[0][1]
         if text in used:
-            notes.append(f"entity {polys[k][0].dxf.handle}: label {text!r} is already used; given a new id")
+            notes.append(f"entity {polys[k].entity.dxf.handle}: label {text!r} is already used; given a new id")
             continue
         ids[k] = text
         used.add(text)
 
+
+def _elements(polys: list[_Drawn], ids: list[str | None], used: set[str], originals: dict[str, str],
+              notes: list[str]) -> list[Element]:
+    """The Elements, ids ``<LAYER>-<n>`` generated where ``ids`` has None; degenerate ones skipped (noted)."""
     items, counters = [], {}
-    for k, (ent, lname, xy, closed, fields) in enumerate(polys):
-        layer = originals.get(lname.lower()) or lname
-        eid = ids[k]
+    for p, eid in zip(polys, ids):
+        layer = originals.get(p.layer.lower()) or p.layer
         if eid is None:
             n = counters.get(layer, 0)
             while True:
@@ -174,13 +228,9 @@ def read_dxf_elements(path, units: str | None = None):
             counters[layer] = n
             eid = f"{layer}-{n}"
             used.add(eid)
-        props = {key: v for key, v in fields.items() if key not in ("id", "layer", "kind")}
+        props = {key: v for key, v in p.fields.items() if key not in ("id", "layer", "kind")}
         try:
-            items.append(Element(eid, layer, "polygon" if closed else "line", xy, props))
+            items.append(Element(eid, layer, "polygon" if p.closed else "line", p.xy, props))
         except ElementsError as exc:
-            notes.append(f"entity {ent.dxf.handle} on layer {lname} skipped: {exc}")
-    generated = sum(1 for k in range(len(polys)) if ids[k] is None)
-    if generated:
-        notes.append(f"{generated} element(s) had no id (no RECTIFY XDATA and no text inside): "
-                     "ids <LAYER>-<n> were generated")
-    return Elements(tuple(items), source=path, notes=tuple(notes))
+            notes.append(f"entity {p.entity.dxf.handle} on layer {p.layer} skipped: {exc}")
+    return items

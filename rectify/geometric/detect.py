@@ -31,7 +31,7 @@ Pipeline (:func:`line_proposal`; :func:`propose_lines` returns only the lines):
 
 The lines returned carry their end points in raw photo pixels (the undistorted end
 points of a merged segment distorted back with the camera), the frame
-:func:`rectify.geometric.inputs.read_lines` and :func:`solve_from_lines` take.
+:func:`rectify.formats.lines_csv.read_lines` and :func:`solve_from_lines` take.
 """
 from __future__ import annotations
 
@@ -333,21 +333,6 @@ def propose_lines(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
 
 
 # ============================================================================ output
-def lines_csv_text(lines: Sequence[FacadeLine], decimals: int = 3) -> str:
-    """The lines CSV that :func:`rectify.geometric.inputs.read_lines` reads (raw photo px)."""
-    rows = ["# proposed by rectify lines; raw photo pixels, centre of the top-left pixel = (0, 0)",
-            "id,x1_px,y1_px,x2_px,y2_px,direction"]
-    rows += [f"{ln.id},{ln.u1:.{decimals}f},{ln.v1:.{decimals}f},{ln.u2:.{decimals}f},{ln.v2:.{decimals}f},"
-             f"{ln.direction}" for ln in lines]
-    return "\n".join(rows) + "\n"
-
-
-def write_lines_csv(path, lines: Sequence[FacadeLine], decimals: int = 3) -> str:
-    """Write :func:`lines_csv_text` atomically; return the path."""
-    from rectify.atomic import write_text_atomic
-    return write_text_atomic(path, lines_csv_text(lines, decimals))
-
-
 H_BGR, V_BGR = (0, 140, 255), (255, 80, 0)     # orange horizontals, blue verticals
 
 

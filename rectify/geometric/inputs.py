@@ -1,27 +1,18 @@
 """Inputs of a rectification without surveyed coordinates (:mod:`rectify.geometric`):
-marked lines, known distances and rectangles, measured distances; their file readers
-and command-line parsers (the EXIF orientation of marked pixels: :mod:`rectify.photo`).
+marked lines, known distances and rectangles, measured distances, and their command-line
+parsers (the EXIF orientation of marked pixels: :mod:`rectify.photo`).
 
-Files (comma, ';' or tab separated, header names case-insensitive, '#' comments):
-lines ``id,x1_px,y1_px,x2_px,y2_px,direction`` (h | v), distances
-``from,to,distance_m[,sigma_m]``, points ``id,x_px,y_px`` (:func:`rectify.points.read_pixels`).
+Their files are read by :mod:`rectify.formats.lines_csv` (lines, distances) and
+:func:`rectify.formats.points_csv.read_pixels` (points ``id,x_px,y_px``).
 Pixels are raw photo pixels, centre of the top-left pixel = (0, 0).
 """
 from __future__ import annotations
 
-import csv
 import math
-import os
-import re
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Sequence
 
-from rectify.errors import InputFileError, PointsError, SettingsError
-
-MAX_FILE_BYTES = 5_000_000
-_DIRECTIONS = {"h": "h", "horizontal": "h", "v": "v", "vertical": "v"}
-_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
+from rectify.errors import PointsError, SettingsError
 
 
 # ============================================================================ inputs
@@ -80,83 +71,7 @@ class MeasuredDistance:
     line: int | None = None
 
 
-# ============================================================================ files
-def _read_csv(path, required: Sequence[str], optional: Sequence[str], kind: str):
-    """(file name, [(line number, {column: text})]) of a small CSV; errors name file and line."""
-    p = Path(os.fspath(path))
-    name = str(p)
-    try:
-        if p.stat().st_size > MAX_FILE_BYTES:
-            raise PointsError(f"{name}: far too large for a {kind} file; check that this is the right file")
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise InputFileError(f"{name}: {kind} file not found; check the path") from None
-    except IsADirectoryError:
-        raise InputFileError(f"{name}: is a folder, not a {kind} file") from None
-    except OSError as err:
-        raise InputFileError(f"{name}: cannot read the {kind} file ({err.strerror or err})") from None
-    text = data.decode("utf-8-sig", errors="replace")
-    lines = [(i, t) for i, t in enumerate(re.split(r"\r\n|\r|\n", text), 1)
-             if t.strip() and not t.strip().startswith("#")]
-    example = ",".join(required)
-    if not lines:
-        raise PointsError(f"{name}: the {kind} file is empty; it needs a header line {example} and one line per entry")
-    hline, header = lines[0]
-    delim = next((d for d in ",;\t" if d in header), ",")
-    cols = [c.strip().lower() for c in next(csv.reader([header], delimiter=delim))]
-    missing = [c for c in required if c not in cols]
-    if missing:
-        raise PointsError(f"{name}, line {hline}: column(s) {', '.join(missing)} missing; the header must name "
-                          f"{example}" + (f"[,{','.join(optional)}]" if optional else ""))
-    rows = []
-    for lineno, t in lines[1:]:
-        values = [v.strip() for v in next(csv.reader([t], delimiter=delim))]
-        if len(values) > len(cols) and any(values[len(cols):]):
-            raise PointsError(f"{name}, line {lineno}: {len(values)} values but the header names {len(cols)} columns")
-        rows.append((lineno, dict(zip(cols, values + [""] * (len(cols) - len(values))))))
-    if not rows:
-        raise PointsError(f"{name}: the {kind} file has a header but no entries")
-    return name, delim, rows
-
-
-def _num(name: str, delim: str, lineno: int, row: dict, col: str, optional: bool = False,
-         positive: bool = False) -> float | None:
-    s = row.get(col, "")
-    if not s:
-        if optional:
-            return None
-        raise PointsError(f"{name}, line {lineno}: column {col} is empty; give a value")
-    if delim != "," and re.fullmatch(r"[+-]?\d*,\d+([eE][+-]?\d+)?", s):
-        s = s.replace(",", ".")
-    if not _NUMBER.fullmatch(s):
-        raise PointsError(f"{name}, line {lineno}: column {col} has {s!r}, which is not a number")
-    f = float(s)
-    if positive and not f > 0:
-        raise PointsError(f"{name}, line {lineno}: {col} must be positive, got {s}")
-    return f
-
-
-def read_lines(path) -> list[FacadeLine]:
-    """Read a lines CSV ``id,x1_px,y1_px,x2_px,y2_px,direction`` (h|v, or horizontal|vertical)."""
-    cols = ["id", "x1_px", "y1_px", "x2_px", "y2_px", "direction"]
-    name, delim, rows = _read_csv(path, cols, [], "lines")
-    out, seen = [], {}
-    for lineno, row in rows:
-        lid = row["id"]
-        if not lid:
-            raise PointsError(f"{name}, line {lineno}: the id is empty; give every line a name")
-        if lid in seen:
-            raise PointsError(f"{name}, line {lineno}: id {lid!r} was already used on line {seen[lid]}")
-        seen[lid] = lineno
-        d = _DIRECTIONS.get(row["direction"].lower())
-        if d is None:
-            raise PointsError(f"{name}, line {lineno}: direction {row['direction']!r} is unknown; write h "
-                              "(horizontal on the facade) or v (vertical)")
-        vals = [_num(name, delim, lineno, row, c) for c in cols[1:5]]
-        out.append(FacadeLine(lid, *vals, direction=d, line=lineno))
-    return out
-
-
+# ============================================================================ checks
 def check_distance_pair(a: str, b: str, seen: dict, here, where: str, earlier: str) -> None:
     """Refuse a distance without two distinct points or given twice; record it in ``seen``.
 
@@ -173,19 +88,6 @@ def check_distance_pair(a: str, b: str, seen: dict, here, where: str, earlier: s
         raise PointsError(f"{where}: distance {a}-{b} is already given {earlier} {seen[key]}; give each pair "
                           "once (average repeated measurements)")
     seen[key] = here
-
-
-def read_distances(path) -> list[MeasuredDistance]:
-    """Read a distances CSV ``from,to,distance_m[,sigma_m]`` (metres)."""
-    name, delim, rows = _read_csv(path, ["from", "to", "distance_m"], ["sigma_m"], "distances")
-    out, seen = [], {}
-    for lineno, row in rows:
-        a, b = row["from"], row["to"]
-        check_distance_pair(a, b, seen, lineno, f"{name}, line {lineno}", "on line")
-        out.append(MeasuredDistance(a, b, _num(name, delim, lineno, row, "distance_m", positive=True),
-                                    _num(name, delim, lineno, row, "sigma_m", optional=True, positive=True),
-                                    line=lineno))
-    return out
 
 
 def _pixel_lookup(pixels, ids: Sequence[str], what: str) -> list[tuple[float, float]]:

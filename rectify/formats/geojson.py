@@ -1,0 +1,161 @@
+"""Facade elements as GeoJSON (:func:`read_geojson` / :func:`write_geojson`, a tested round trip).
+
+A FeatureCollection of ``Polygon`` and ``LineString`` features in facade metres whose
+properties hold ``id``, ``layer`` and the rest (:class:`rectify.elements.Element`). A
+``MultiPolygon`` / ``MultiLineString`` with exactly one part (what QGIS often saves) is
+read as that part; one with several parts, a polygon with holes, or any other geometry
+type is refused with the feature named: give each part its own feature and id. ``id`` may
+also be the feature's own ``"id"`` member when the properties lack it. A Z value is
+dropped (elements lie in the facade plane). No ``crs`` member is written (RFC 7946 has
+none; the coordinates are local facade metres): QGIS takes such a file as WGS 84, so set
+the layer's CRS to the raster's, or use the shapefile (:mod:`rectify.formats.shapefile`),
+whose .prj carries the same local CRS as the GeoTIFF.
+"""
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import numpy as np
+
+from rectify.atomic import write_text_atomic
+from rectify.elements import Element, Elements
+from rectify.errors import ElementsError, InputFileError
+from rectify.formats.text import read_text
+from rectify.ids import first_repeat
+
+#: Largest GeoJSON accepted (bytes), above the text cap of the other inputs: a facade
+#: drawing holds thousands of stones and GeoJSON spells every coordinate out.
+MAX_GEOJSON_BYTES = 200_000_000
+
+
+def _positions(coords, where: str) -> np.ndarray:
+    if not isinstance(coords, list) or not all(isinstance(p, list) for p in coords):
+        raise ElementsError(f"{where}: coordinates must be a list of [X, Y] positions")
+    out = np.empty((len(coords), 2))
+    for k, p in enumerate(coords):
+        if len(p) < 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p):
+            raise ElementsError(f"{where}: position {k} is {p!r}, expected [X, Y] numbers in metres")
+        out[k] = p[0], p[1]   # a Z value, if any, is dropped: elements lie in the facade plane
+    return out
+
+
+def _feature_geometry(geom, where: str) -> tuple[str, np.ndarray]:
+    """(kind, coords) of a GeoJSON geometry object."""
+    if not isinstance(geom, dict):
+        raise ElementsError(f"{where}: has no geometry; draw it or remove the feature")
+    gtype = geom.get("type")
+    coords = geom.get("coordinates")
+    if gtype in ("MultiPolygon", "MultiLineString"):
+        if not isinstance(coords, list):
+            raise ElementsError(f"{where}: {gtype} coordinates must be a list of parts")
+        if len(coords) != 1:
+            raise ElementsError(f"{where}: is a {gtype} of {len(coords)} parts; give each part its own "
+                                "feature and id (QGIS: Vector > Geometry Tools > Multipart to Singleparts)")
+        gtype, coords = gtype[5:], coords[0]
+    if gtype == "Polygon":
+        if not isinstance(coords, list) or not coords:
+            raise ElementsError(f"{where}: a Polygon needs one ring of [X, Y] positions")
+        if len(coords) > 1:
+            raise ElementsError(f"{where}: the polygon has {len(coords) - 1} hole(s); holes are not "
+                                "supported: draw the hole as an element of its own")
+        return "polygon", _positions(coords[0], where)
+    if gtype == "LineString":
+        return "line", _positions(coords, where)
+    raise ElementsError(f"{where}: geometry type {gtype!r} is not supported; elements are Polygon or "
+                        "LineString (or a single-part MultiPolygon / MultiLineString)")
+
+
+def _features(data, where0: str) -> list:
+    """The Feature objects of a FeatureCollection or of a single Feature."""
+    if isinstance(data, dict) and data.get("type") == "Feature":
+        return [data]
+    if isinstance(data, dict) and data.get("type") == "FeatureCollection":
+        features = data.get("features")
+        if not isinstance(features, list):
+            raise InputFileError(f"{where0}: 'features' must be a list of Feature objects")
+        return features
+    kind = data.get("type") if isinstance(data, dict) else type(data).__name__
+    raise InputFileError(f"{where0}: expected a GeoJSON FeatureCollection of facade elements, got {kind!r}")
+
+
+def _element(feat, where: str) -> Element:
+    """The Element of one Feature object; ElementsError naming ``where`` and the id."""
+    if not isinstance(feat, dict) or feat.get("type") != "Feature":
+        raise ElementsError(f"{where}: is not a GeoJSON Feature object")
+    props = feat.get("properties") or {}
+    if not isinstance(props, dict):
+        raise ElementsError(f"{where}: 'properties' must be an object")
+    props = dict(props)
+    eid = props.pop("id", None)
+    if eid is None:
+        eid = feat.get("id")
+    if eid is None or (isinstance(eid, str) and not eid.strip()):
+        raise ElementsError(f"{where}: has no 'id' property; give every element a unique id")
+    layer = props.pop("layer", None)
+    if layer is None or (isinstance(layer, str) and not layer.strip()):
+        raise ElementsError(f"{where} (id {eid!r}): has no 'layer' property; say which layer it belongs to")
+    eid, layer = (v.strip() if isinstance(v, str) else v for v in (eid, layer))
+    where = f"{where} (id {eid!r})"
+    kind, xy = _feature_geometry(feat.get("geometry"), where)
+    try:
+        return Element(eid, layer, kind, xy, props)
+    except ElementsError as exc:
+        raise ElementsError(f"{where}: {exc}") from None
+
+
+def elements_from_geojson(data, source: str = "") -> Elements:
+    """Elements from parsed GeoJSON (a FeatureCollection or a single Feature)."""
+    where0 = source or "GeoJSON"
+    items = [_element(feat, f"{where0}: features[{i}]") for i, feat in enumerate(_features(data, where0))]
+    repeat = first_repeat(e.id for e in items)
+    if repeat is not None:
+        raise ElementsError(f"{where0}: features[{repeat[0]}] and features[{repeat[1]}] both have id "
+                            f"{items[repeat[1]].id!r}; ids must be unique: renumber one of them")
+    return Elements(tuple(items), source=source)
+
+
+def read_geojson(path) -> Elements:
+    """Read facade elements from a GeoJSON file (see the module docstring for what is accepted).
+
+    Raises InputFileError (missing, unreadable, too big, not UTF-8 JSON, not a
+    FeatureCollection) and ElementsError (a feature without id or layer, duplicate ids,
+    unsupported geometry, too few vertices, non-finite coordinates), naming the file and
+    the index of the feature (``features[3]``, counted from 0).
+    """
+    path = os.fspath(path)
+    text = read_text(path, "GeoJSON elements", max_bytes=MAX_GEOJSON_BYTES)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputFileError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise InputFileError(f"{path}: cannot be read as GeoJSON text (RecursionError)") from None
+    return elements_from_geojson(data, source=path)
+
+
+def element_feature(element: Element) -> dict:
+    """The element as a GeoJSON Feature dict (polygon ring closed)."""
+    coords = element.closed_coords.tolist()
+    geometry = ({"type": "Polygon", "coordinates": [coords]} if element.kind == "polygon"
+                else {"type": "LineString", "coordinates": coords})
+    return {"type": "Feature", "geometry": geometry,
+            "properties": {"id": element.id, "layer": element.layer, **element.properties}}
+
+
+def geojson_text(elements: Elements, name: str | None = None) -> str:
+    """The elements as GeoJSON text (UTF-8 characters kept, exact float repr, final newline)."""
+    doc: dict[str, Any] = {"type": "FeatureCollection"}
+    if name:
+        doc["name"] = name
+    doc["features"] = [element_feature(e) for e in elements]
+    return json.dumps(doc, ensure_ascii=False, allow_nan=False, indent=1) + "\n"
+
+
+def write_geojson(elements: Elements, path, name: str | None = None) -> str:
+    """Write elements as a GeoJSON FeatureCollection (facade metres, no CRS) atomically; return the path.
+
+    ``name`` becomes the collection's ``name`` member (GDAL's layer name).
+    """
+    return write_text_atomic(path, geojson_text(elements, name))

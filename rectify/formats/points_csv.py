@@ -1,0 +1,295 @@
+"""Our control-points CSV (2D or surveyed 3D) and the photo-pixels CSV; the table both share
+with the QGIS ``.points`` reader.
+
+Conventions: see :mod:`rectify.points` (pixels: centre of the top-left pixel = (0, 0), u
+right, v down; facade X, Y metres, X right as seen from outside, Y up).
+
+A header, then one point per line. Columns (names case-insensitive, any order,
+surrounding spaces ignored) are ``id, x_px, y_px`` plus either ``X, Y`` or ``E, N, H``;
+optional ``role`` (control [default], check, off), ``sigma_px`` (pixel precision),
+``sigma_m`` (precision of X, Y). Other columns are ignored. Comma-separated, or ';' or
+tab when the header uses those instead of commas (then a decimal comma, ``12,5``, is
+accepted too). Blank lines and lines starting with '#' are skipped. A file with both
+E, N, H and X, Y (as :func:`write_points_csv` writes for surveyed points) keeps the X, Y
+given after checking they are the projection of E, N, H into one plane.
+
+A file that is not UTF-8 is read as Latin-1 (Excel on Windows; only ids can be affected).
+Files are read, never modified; outputs are written to a temporary name and renamed.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import os
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rectify.atomic import write_text_atomic
+from rectify.errors import PointsError
+from rectify.facade_plane import facade_plane_from_xy, fit_facade_plane
+from rectify.formats.text import read_numbered_lines
+from rectify.ids import check_new_id
+from rectify.points import MIN_CONTROL, ROLES, ControlPoint, PointSet, require_control
+
+#: X, Y given together with E, N, H must be their projection into one plane within this.
+XY_CONSISTENCY_M = 1e-3
+
+_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
+_DECIMAL_COMMA = re.compile(r"[+-]?\d*,\d+([eE][+-]?\d+)?")
+_NONFINITE = re.compile(r"[+-]?(nan|inf|infinity)", re.IGNORECASE)
+
+#: (line number, column -> text, number of fields on the line)
+Row = tuple[int, dict[str, str], int]
+
+
+# ---------------------------------------------------------------------------- the table
+@dataclass
+class PointsTable:
+    """A points file split into its header and rows of text cells, for the readers' messages.
+
+    name : the file, for messages; delimiter : ',', ';' or tab; columns : lower-case header
+    names; display : lower-case name -> as written in the header; header_line : its line
+    number; rows : (line number, column -> text, fields on the line) per data line.
+    """
+
+    name: str
+    delimiter: str
+    columns: list[str]
+    display: dict[str, str]
+    header_line: int
+    rows: list[Row]
+
+    def require_columns(self, required: list[str], alternatives: str = "") -> None:
+        """PointsError listing the columns found and required when one of ``required`` is missing."""
+        missing = [c for c in required if c.lower() not in self.columns]
+        if missing:
+            found = ", ".join(self.display[c] for c in self.columns if c) or "none"
+            raise PointsError(
+                f"{self.name}, line {self.header_line}: column(s) {', '.join(missing)} missing; found {found}; "
+                f"required are {', '.join(required)}{alternatives} (names are case-insensitive, "
+                "separated by ',', ';' or tab); fix the header line")
+
+    def label(self, col: str) -> str:
+        """The column's name as the header wrote it."""
+        return self.display.get(col, col)
+
+    def text(self, row: Row, col: str) -> str:
+        """A non-empty cell; PointsError naming file, line and column if it is empty."""
+        lineno, values, nfields = row
+        s = values.get(col, "")
+        if not s:
+            short = (f" (the line has {nfields} values, the header names {len(self.columns)} columns)"
+                     if nfields < len(self.columns) else "")
+            raise PointsError(f"{self.name}, line {lineno}: column {self.label(col)} is empty{short}; give a value")
+        return s
+
+    def number(self, row: Row, col: str, optional: bool = False) -> float | None:
+        """Parse one numeric cell; None for an empty optional cell."""
+        lineno, values, _ = row
+        s = values.get(col, "")
+        if not s and optional:
+            return None
+        s = self.text(row, col)
+        if self.delimiter != "," and _DECIMAL_COMMA.fullmatch(s):
+            s = s.replace(",", ".")
+        where = f"{self.name}, line {lineno}: column {self.label(col)}"
+        if _NONFINITE.fullmatch(s):
+            raise PointsError(f"{where} is {s!r}; give a finite number")
+        if not _NUMBER.fullmatch(s):
+            raise PointsError(f"{where} has {s!r}, which is not a number; write numbers like 12.5 or -3e-2")
+        f = float(s)
+        if not math.isfinite(f):
+            raise PointsError(f"{where} value {s!r} is too large to be finite")
+        return f
+
+    def positive(self, row: Row, col: str) -> float | None:
+        """An optional precision: None when empty, else a number > 0."""
+        f = self.number(row, col, optional=True)
+        if f is not None and f <= 0:
+            raise PointsError(f"{self.name}, line {row[0]}: {self.label(col)} must be positive, got "
+                              f"{row[1][col]!r}; give a precision > 0 or leave it empty")
+        return f
+
+    def point_id(self, row: Row, first: dict[str, int]) -> str:
+        """The row's id; PointsError if empty or already used (``first``: id -> line, updated)."""
+        lineno, values, _ = row
+        return check_new_id(values.get("id", ""), first, lineno, f"{self.name}, line {lineno}", "point")
+
+
+def _read_lines(path: Any) -> tuple[str, list[tuple[int, str]]]:
+    """(file name, [(line number, text)]) without blank and '#' lines; InputFileError if unreadable."""
+    name, text, lines = read_numbered_lines(path, "points", content_error=PointsError, latin1_fallback=True,
+                                            hint="give a CSV or .points file")
+    if not text.strip():
+        raise PointsError(f"{name}: the file is empty; it needs a header line such as id,x_px,y_px,X,Y "
+                          "and one line per point")
+    if not lines:
+        raise PointsError(f"{name}: the file has only comments; it needs a header line such as "
+                          "id,x_px,y_px,X,Y and one line per point")
+    return name, lines
+
+
+def read_points_table(path: str | os.PathLike) -> PointsTable:
+    """The header and cells of a points file (our CSV, a pixels CSV or QGIS .points)."""
+    name, lines = _read_lines(path)
+    header_line, header = lines[0]
+    delimiter = next((d for d in ",;\t" if d in header), ",")
+    fields = [_split(name, header_line, header, delimiter)]
+    columns = [c.lower() for c in fields[0]]
+    if any(_NUMBER.fullmatch(c) for c in columns):
+        raise PointsError(f"{name}, line {header_line}: this line looks like data, but the first line must "
+                          "name the columns, e.g. id,x_px,y_px,X,Y; put a header line first")
+    dupes = sorted({c for c in columns if c and columns.count(c) > 1})
+    if dupes:
+        raise PointsError(f"{name}, line {header_line}: column(s) {', '.join(dupes)} appear more than once "
+                          "in the header; keep one of each")
+    rows = []
+    for lineno, text in lines[1:]:
+        values = _split(name, lineno, text, delimiter)
+        extra = values[len(columns):]
+        if any(extra):
+            hint = " (a decimal comma? use '.' for decimals, or ';' between columns)" if delimiter == "," else ""
+            raise PointsError(f"{name}, line {lineno}: {len(values)} values but the header (line {header_line}) "
+                              f"names {len(columns)} columns{hint}; fix the line or the header")
+        rows.append((lineno, dict(zip(columns, values + [""] * (len(columns) - len(values)))), len(values)))
+    return PointsTable(name, delimiter, columns, dict(zip(columns, fields[0])), header_line, rows)
+
+
+def _split(name: str, lineno: int, text: str, delimiter: str) -> list[str]:
+    try:
+        return [f.strip() for f in next(csv.reader([text], delimiter=delimiter, strict=True))]
+    except csv.Error as e:
+        raise PointsError(f"{name}, line {lineno}: cannot split the line into columns ({e}); "
+                          "check the quotes") from None
+
+
+# ---------------------------------------------------------------------------- reading
+def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> PointSet:
+    """Control points of our CSV (2D, or 3D with E, N, H) from its table.
+
+    Returns a PointSet with ``source`` = the file; for 3D input its ``plane`` is set and
+    each point has ``enh`` and ``out_of_plane_m``. PointsError naming the file and line
+    for bad content, duplicate ids, unknown roles, non-positive sigmas or fewer than
+    ``min_control`` control points.
+    """
+    cols = set(t.columns)
+    has_xy, has_enh = bool({"x", "y"} & cols), bool({"e", "n", "h"} & cols)
+    base = ["id", "x_px", "y_px"]
+    if has_enh:
+        t.require_columns(base + ["E", "N", "H"] + (["X", "Y"] if has_xy else []))
+    elif has_xy:
+        t.require_columns(base + ["X", "Y"])
+    else:
+        t.require_columns(base + ["X", "Y"], alternatives=" (facade metres), or E, N, H (surveyed "
+                          "metres) instead of X, Y")
+    if not t.rows:
+        raise PointsError(f"{t.name}: the file has a header but no points; add one line per point")
+    points, given, first = [], [], {}
+    for row in t.rows:
+        pid = t.point_id(row, first)
+        lineno, values, _ = row
+        role = values.get("role", "").lower() or "control"
+        if role not in ROLES:
+            raise PointsError(f"{t.name}, line {lineno}: role {values['role']!r} is unknown; use one of "
+                              f"{', '.join(ROLES)} (or leave it empty for control)")
+        u, v = t.number(row, "x_px"), t.number(row, "y_px")
+        enh = tuple(t.number(row, c) for c in ("e", "n", "h")) if has_enh else None
+        X = t.number(row, "x", optional=has_enh) if has_xy else None
+        Y = t.number(row, "y", optional=has_enh) if has_xy else None
+        if (X is None) != (Y is None):
+            raise PointsError(f"{t.name}, line {lineno}: give both X and Y or neither")
+        points.append(ControlPoint(pid, u, v, X if X is not None else 0.0, Y if Y is not None else 0.0,
+                                   role=role, sigma_px=t.positive(row, "sigma_px"),
+                                   sigma_m=t.positive(row, "sigma_m"), line=lineno, enh=enh))
+        given.append(X is not None)
+    pts = tuple(points)
+    require_control(pts, t.name, minimum=min_control)
+    if not has_enh:
+        return PointSet(pts, source=t.name)
+    return _with_plane(t, pts, given)
+
+
+def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]) -> PointSet:
+    """Facade X, Y and out-of-plane distances for points given as E, N, H."""
+    ENH = np.array([p.enh for p in pts])
+    used = np.array([p.role != "off" for p in pts])
+    ids = [p.id for p in pts]
+    if any(given) and not all(given):
+        p = pts[given.index(False)] if given[0] else pts[given.index(True)]
+        raise PointsError(f"{t.name}, line {p.line}: some points give X, Y and others do not; with E, N, H "
+                          "either give X, Y on every line or leave the X, Y columns out (they are then "
+                          "computed from a plane fitted to E, N, H)")
+    if all(given):
+        XY = np.array([(p.X, p.Y) for p in pts])
+        plane, misfit = facade_plane_from_xy(ENH, XY, used, ids=ids, source=t.name)
+        bad = np.flatnonzero(misfit > XY_CONSISTENCY_M)
+        if bad.size:
+            listed = "; ".join(f"line {pts[i].line} ({pts[i].id}): {misfit[i]:.4f} m" for i in bad[:10])
+            raise PointsError(
+                f"{t.name}: both X, Y and E, N, H are given but they disagree: X, Y are not the projection "
+                f"of E, N, H into one facade plane ({listed}; tolerance {XY_CONSISTENCY_M} m); keep only "
+                "one set of columns (delete X, Y to have them computed from E, N, H) or correct the points")
+    else:
+        plane = fit_facade_plane(ENH[used], np.array([(p.u, p.v) for p in pts])[used],
+                                 ids=[i for i, k in zip(ids, used) if k], source=t.name)
+        XY = plane.to_plane(ENH)[0]
+    d = plane.to_plane(ENH)[1]
+    pts = tuple(dataclasses.replace(p, X=float(xy[0]), Y=float(xy[1]), out_of_plane_m=float(di))
+                for p, xy, di in zip(pts, XY, d))
+    return PointSet(pts, source=t.name, plane=plane)
+
+
+def read_pixels(path: str | os.PathLike) -> list[tuple[str, float, float]]:
+    """Read photo pixels to locate on the facade: CSV ``id, x_px, y_px`` (other columns ignored).
+
+    Same conventions and error messages as :func:`rectify.formats.read_points`; returns
+    [(id, u, v), ...] in file order, pixels with the centre of the top-left pixel at (0, 0).
+    """
+    t = read_points_table(path)
+    t.require_columns(["id", "x_px", "y_px"])
+    if not t.rows:
+        raise PointsError(f"{t.name}: the file has a header but no points; add one line per point")
+    first: dict[str, int] = {}
+    return [(t.point_id(row, first), t.number(row, "x_px"), t.number(row, "y_px")) for row in t.rows]
+
+
+# ---------------------------------------------------------------------------- writing
+def _field(value: Any) -> str:
+    """One CSV cell: floats exactly (shortest repr), None empty, text quoted when needed."""
+    if value is None:
+        return ""
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    s = str(value)
+    if any(c in s for c in ',;\t"\r\n') or s.startswith("#") or s != s.strip():
+        return '"' + s.replace('"', '""') + '"'
+    return s
+
+
+def write_points_csv(pointset: PointSet, path: str | os.PathLike) -> None:
+    """Write every column :func:`rectify.formats.read_points` reads, so that reading it back
+    gives the same points.
+
+    Columns id, x_px, y_px, [E, N, H,] X, Y, role, sigma_px, sigma_m; E, N, H only when
+    the points have them (then X, Y are written as well and checked on reading). Floats
+    are written exactly (shortest round-trip repr). The file is written atomically.
+    """
+    pts = pointset.points
+    with_enh = [p.enh is not None for p in pts]
+    if any(with_enh) and not all(with_enh):
+        where = f"{pointset.source}: " if pointset.source else ""
+        raise PointsError(f"{where}some points have E, N, H and others do not; "
+                          "a points file holds either kind, not both")
+    enh = bool(pts) and all(with_enh)
+    header = ["id", "x_px", "y_px"] + (["E", "N", "H"] if enh else []) + ["X", "Y", "role", "sigma_px", "sigma_m"]
+    lines = ["# rectify control points. x_px, y_px: photo pixels, centre of the top-left pixel = (0, 0), "
+             "x right, y down. X, Y: facade metres, X right as seen from outside, Y up.",
+             ",".join(header)]
+    for p in pts:
+        row = [p.id, p.u, p.v] + (list(p.enh) if enh else []) + [p.X, p.Y, p.role, p.sigma_px, p.sigma_m]
+        lines.append(",".join(_field(v) for v in row))
+    write_text_atomic(path, "\n".join(lines) + "\n")
