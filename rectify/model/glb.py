@@ -99,6 +99,8 @@ class _Materials:
         self.texture_index: dict[int, int] = {}
 
     def _add(self, material: gl.Material) -> int:
+        # opaque, no alphaCutoff: pygltflib 1.16.0 defaults it to 0.5, a validator warning
+        material.alphaMode, material.alphaCutoff = gl.OPAQUE, None
         self.gltf.materials.append(material)
         return len(self.gltf.materials) - 1
 
