@@ -10,9 +10,11 @@ from affine import Affine
 
 from rectify.errors import SettingsError
 from rectify.facade_plane import FacadePlane
+from rectify.geometry import signed_area
 from rectify.grid import OutputGrid
-from rectify.model.assemble import GREY_BGR, FacadeRaster, build_model, split_by_extent
-from rectify.model.building import Building, signed_area
+from rectify.model.assemble import build_model, split_by_extent
+from rectify.model.building import Building
+from rectify.model.raster import GREY_BGR, FacadeRaster
 from rectify.writers.geotiff import write_geotiff
 from test_model_support import (EXTENTS, FOOTPRINT, GSD, HEIGHT, IDS, RADIUS_M, barycentric_uv, box, box_table,
                                 facade_to_site, locate_in_texture, make_raster)

@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rectify.errors import SettingsError
-from rectify.model.building import Building, self_intersection, signed_area, triangulate
+from rectify.geometry import signed_area
+from rectify.model.building import Building, self_intersection, triangulate
 from test_model_support import IDS, box_table
 
 FACADES = set(IDS) | {"roof", "gable"}

@@ -31,7 +31,6 @@ exporters need no alpha. Textures larger than ``max_texture_px`` on a side are r
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -39,14 +38,11 @@ import cv2
 import numpy as np
 from affine import Affine
 
-from rectify.errors import InputFileError, SettingsError
+from rectify.errors import SettingsError
+from rectify.geometry import signed_area
 from rectify.grid import OutputGrid
-from rectify.model.building import (Building, check_wall_plane, fit_footprint, point_on_plane, signed_area,
-                                    triangulate)
-
-#: Colour of walls without photo (sRGB, BGR order) -- also the fill of a texture where
-#: the raster has no photo, so the two meet without a seam.
-GREY_BGR = (170, 170, 170)
+from rectify.model.building import Building, check_wall_plane, fit_footprint, point_on_plane, triangulate
+from rectify.model.raster import GREY_BGR, FacadeRaster, as_facade_raster
 #: Default largest texture side, pixels (GPUs and SketchUp handle 8192).
 MAX_TEXTURE_PX = 8192
 #: Plan coordinates beyond this (metres) are moved to a local origin by the exporters,
@@ -54,155 +50,6 @@ MAX_TEXTURE_PX = 8192
 LOCAL_ORIGIN_LIMIT = 1.0e4
 #: A closure gap larger than this (metres) is reported as a warning.
 CLOSURE_WARN_M = 0.05
-
-
-# ================================================================ facade rasters
-class FacadeRaster:
-    """A rectified facade: its raster and, for surveyed facades, its plane.
-
-    source : path of the rectified GeoTIFF, or a tuple (image, valid, grid) with image
-        (H, W) or (H, W, 3) BGR uint8/uint16/float32, valid (H, W) bool or None (all
-        valid), grid :class:`~rectify.grid.OutputGrid` (facade metres).
-    plane : :class:`~rectify.facade_plane.FacadePlane` or None.
-
-    Colour conversion: uint16 is scaled by 255/65535; float32 by 255 if its values lie in
-    [0, 1], else clipped to [0, 255]. A GeoTIFF's alpha band (or NaN for float32) marks
-    pixels without photo; rectify's writer stores colour 0 there, so an area-averaged
-    read is premultiplied and compositing onto grey is exact.
-    """
-
-    def __init__(self, source, plane=None):
-        self.plane = plane
-        if isinstance(source, (str, os.PathLike)):
-            self.path = os.fspath(source)
-            self._array = None
-            self.grid = self._read_header()
-        else:
-            try:
-                image, valid, grid = source
-            except (TypeError, ValueError):
-                raise SettingsError("FacadeRaster source must be a GeoTIFF path or (image, valid, grid)") from None
-            image = np.asarray(image)
-            if not isinstance(grid, OutputGrid) or image.shape[:2] != grid.shape:
-                raise SettingsError(f"FacadeRaster: image of shape {image.shape[:2]} does not match the grid "
-                                    f"{getattr(grid, 'shape', grid)}")
-            if valid is not None and np.asarray(valid).shape != grid.shape:
-                raise SettingsError(f"FacadeRaster: valid mask of shape {np.shape(valid)} does not match the grid")
-            self.path = None
-            self._array = (image, None if valid is None else np.asarray(valid, bool))
-            self.grid = grid
-
-    def __repr__(self) -> str:
-        return f"FacadeRaster({self.path or 'array'}, {self.grid.width}x{self.grid.height})"
-
-    def _read_header(self) -> OutputGrid:
-        import rasterio
-
-        try:
-            with rasterio.open(self.path) as ds:
-                return OutputGrid(ds.transform, ds.width, ds.height)
-        except rasterio.errors.RasterioIOError as exc:
-            raise InputFileError(f"cannot read the rectified facade {self.path}: {exc}") from None
-        except SettingsError as exc:
-            raise InputFileError(f"{self.path}: not a rectified facade raster ({exc})") from None
-
-    def read(self, window: tuple[int, int, int, int], size: tuple[int, int],
-             grey_bgr=GREY_BGR) -> tuple[np.ndarray, float]:
-        """Pixels (col0, row0, col1, row1) of the raster, area-averaged to ``size``
-        (width, height), composited onto grey where there is no photo.
-
-        Returns (image (h, w, 3) uint8 BGR, share of the window that has photo). Memory:
-        about one copy of the window in its own dtype plus the uint8 result (no float
-        copy of a large texture).
-        """
-        if self._array is not None:
-            colour, alpha = self._read_array(window, size)
-        else:
-            colour, alpha = self._read_file(window, size)
-        return _composite(colour, alpha, grey_bgr)
-
-    def _read_array(self, window, size):
-        c0, r0, c1, r1 = window
-        image, valid = self._array
-        img = image[r0:r1, c0:c1]
-        v = None if valid is None else valid[r0:r1, c0:c1]
-        if img.dtype.kind == "f":
-            finite = np.isfinite(img) if img.ndim == 2 else np.isfinite(img).all(axis=2)
-            if not finite.all():
-                v = finite if v is None else v & finite
-                img = np.nan_to_num(img)
-        if v is not None and not v.all():
-            img = img * (v if img.ndim == 2 else v[..., None]).astype(img.dtype)   # premultiplied
-        alpha = None if v is None else v.astype(np.uint8) * np.uint8(255)
-        if tuple(size) != (c1 - c0, r1 - r0):
-            img = cv2.resize(np.ascontiguousarray(img), tuple(size), interpolation=cv2.INTER_AREA)
-            if alpha is not None:
-                alpha = cv2.resize(alpha, tuple(size), interpolation=cv2.INTER_AREA)
-        return img, alpha
-
-    def _read_file(self, window, size):
-        import rasterio
-        from rasterio.enums import ColorInterp, Resampling
-        from rasterio.windows import Window
-
-        c0, r0, c1, r1 = window
-        w, h = size
-        with rasterio.open(self.path) as ds:
-            interp = list(ds.colorinterp)
-            alpha_band = interp.index(ColorInterp.alpha) + 1 if ColorInterp.alpha in interp else None
-            colour = [b for b in range(1, ds.count + 1) if b != alpha_band]
-            if len(colour) not in (1, 3):
-                raise InputFileError(f"{self.path}: expected 1 or 3 colour bands, found {len(colour)}")
-            win = Window(c0, r0, c1 - c0, r1 - r0)
-            # area average when reducing; rectify's writer stores colour 0 without photo,
-            # so the averaged colour is premultiplied by the averaged alpha
-            bands = colour[::-1] if len(colour) == 3 else colour          # GeoTIFF RGB -> BGR
-            data = ds.read(bands, window=win, out_shape=(len(bands), h, w), resampling=Resampling.average)
-            alpha = None
-            if alpha_band is not None:
-                alpha = ds.read(alpha_band, window=win, out_shape=(h, w), resampling=Resampling.average)
-        img = np.moveaxis(data, 0, -1)
-        if img.dtype.kind == "f":
-            finite = np.isfinite(img).all(axis=2)
-            if not finite.all():
-                alpha = finite.astype(np.float32) if alpha is None else alpha * finite
-                img = np.nan_to_num(img)
-        return (img[:, :, 0] if img.shape[2] == 1 else img), alpha
-
-
-def _composite(colour: np.ndarray, alpha: np.ndarray | None, grey_bgr, strip: int = 512) -> tuple[np.ndarray, float]:
-    """Premultiplied colour over grey -> (uint8 BGR (h, w, 3), mean alpha).
-
-    colour : (h, w) or (h, w, 3) BGR, uint8 / uint16 / float (0 where there is no photo);
-    uint16 is scaled by 255/65535, float by 255 if its values lie in [0, 1] (else clipped).
-    alpha : (h, w), uint8 (0-255), uint16 (0-65535) or float (0-1), or None (all photo).
-    Works in row strips so that the float temporaries stay small.
-    """
-    h, w = colour.shape[:2]
-    if colour.dtype == np.uint8:
-        cs = 1.0
-    elif colour.dtype == np.uint16:
-        cs = 255.0 / 65535.0
-    else:
-        cs = 255.0 if colour.size and float(np.max(colour)) <= 1.0 else 1.0
-    a_scale = 1.0 if alpha is None or alpha.dtype.kind == "f" else 1.0 / np.iinfo(alpha.dtype).max
-    grey = np.asarray(grey_bgr, np.float32)
-    out = np.empty((h, w, 3), np.uint8)
-    for r0 in range(0, h, strip):
-        c = colour[r0:r0 + strip].astype(np.float32) * cs
-        if c.ndim == 2:
-            c = c[..., None]
-        if alpha is not None:
-            a = alpha[r0:r0 + strip].astype(np.float32) * a_scale
-            c = c + (1.0 - a[..., None]) * grey
-        out[r0:r0 + strip] = np.clip(np.rint(c), 0, 255)
-    share = 1.0 if alpha is None else float(alpha.mean() * a_scale)
-    return out, share
-
-
-def as_facade_raster(value) -> FacadeRaster:
-    """A FacadeRaster from a FacadeRaster, a GeoTIFF path or (image, valid, grid)."""
-    return value if isinstance(value, FacadeRaster) else FacadeRaster(value)
 
 
 # ================================================================ the model
@@ -461,7 +308,7 @@ def _window(grid: OutputGrid, bbox) -> tuple[int, int, int, int]:
     return c0, r0, max(c1, c0 + 1), max(r1, r0 + 1)
 
 
-def _textured(name, group, kind, tris_xy, frame, raster: FacadeRaster | None, max_px, fmt, grey_bgr, tex_name):
+def _textured(name, group, kind, tris_xy, frame, raster: FacadeRaster | None, texturing: "_Texturing", tex_name):
     """Surfaces (textured part, grey part) of one wall or roof, and the report fields."""
     info: dict = {"textured_share": 0.0}
     if raster is None:
@@ -478,12 +325,12 @@ def _textured(name, group, kind, tris_xy, frame, raster: FacadeRaster | None, ma
         pts = np.vstack(inside)
         c0, r0, c1, r1 = _window(grid, (*pts.min(axis=0), *pts.max(axis=0)))
         wc, hc = c1 - c0, r1 - r0
-        s = min(1.0, max_px / max(wc, hc))
+        s = min(1.0, texturing.max_px / max(wc, hc))
         w, h = max(1, int(round(wc * s))), max(1, int(round(hc * s)))
-        image, photo_share = raster.read((c0, r0, c1, r1), (w, h), grey_bgr)
+        image, photo_share = raster.read((c0, r0, c1, r1), (w, h), texturing.grey_bgr)
         transform = grid.transform @ Affine.translation(c0, r0) @ Affine.scale(wc / w, hc / h)
         tex = Texture(name=tex_name, image=image, transform=transform, downsample=w / wc,
-                      raster_gsd_m=grid.gsd, photo_share=photo_share, format=fmt)
+                      raster_gsd_m=grid.gsd, photo_share=photo_share, format=texturing.fmt)
         surfaces.append(_surface(name, group, kind, inside, frame, tex))
         info.update(texture_px=[w, h], raster_window_px=[wc, hc], downsample=w / wc, texture_gsd_m=tex.gsd_m,
                     photo_share=photo_share)
@@ -527,9 +374,46 @@ def build_model(building: Building, facades: Mapping[str, object], max_texture_p
         raise SettingsError(f"texture format must be 'jpg' or 'png', got {texture_format!r}")
     if not (isinstance(max_texture_px, int) and max_texture_px >= 16):
         raise SettingsError(f"max_texture_px must be an integer >= 16, got {max_texture_px!r}")
+    warnings: list[str] = []
+    rasters, planes = _facade_rasters(building, facades, missing, warnings)
+    fitted = building.footprint is None
+    fp = fit_footprint(building, planes) if fitted else np.asarray(building.footprint, dtype=np.float64)
+    texturing = _Texturing(max_texture_px, texture_format, grey_bgr, set())
+    surfaces: list[Surface] = []
+    walls: list[dict] = []
+    ends = []
+    for k in range(len(fp)):
+        parts, row, corner_pts = _wall(building, k, fp, rasters, planes, texturing, warnings)
+        surfaces.extend(parts)
+        walls.append(row)
+        ends.append(corner_pts)
+    closure = _closure(fp, walls, ends, warnings)
+    roof = None
+    if building.roof == "flat":
+        parts, roof = _flat_roof(building, fp, rasters, texturing)
+        surfaces.extend(parts)
+    return Model(surfaces=tuple(surfaces), footprint=fp, base=building.base, height=building.height,
+                 origin=_local_origin(surfaces, building.base), walls=tuple(walls), closure=tuple(closure),
+                 roof=roof, footprint_fitted=fitted, warnings=tuple(warnings),
+                 grey_bgr=tuple(int(c) for c in grey_bgr))
+
+
+@dataclass(frozen=True)
+class _Texturing:
+    """How textures are cut (:func:`_textured`): largest side, format, grey, and the
+    texture names used so far (case-insensitive, filled as surfaces are made)."""
+
+    max_px: int
+    fmt: str
+    grey_bgr: tuple
+    names: set
+
+
+def _facade_rasters(building: Building, facades: Mapping[str, object], missing: str, warnings: list):
+    """({facade id: FacadeRaster or None}, {facade id: surveyed plane}) of the facades the
+    building uses; a missing raster raises SettingsError, or is grey with missing="grey"."""
     src = building.source or "[building]"
     rasters: dict[str, FacadeRaster | None] = {}
-    warnings: list[str] = []
     for fid in building.facade_ids:
         if fid in facades and facades[fid] is not None:
             rasters[fid] = as_facade_raster(facades[fid])
@@ -544,64 +428,76 @@ def build_model(building: Building, facades: Mapping[str, object], max_texture_p
             raise SettingsError(f"{src}: [[building.wall]] #{w.index + 1} (facade '{w.facade}') has placement = "
                                 "\"surveyed\" but the facade has no surveyed plane; give its control points in "
                                 "3D (E, N, H) or use placement = \"footprint\"")
+    return rasters, planes
 
-    fitted = building.footprint is None
-    fp = fit_footprint(building, planes) if fitted else np.asarray(building.footprint, dtype=np.float64)
-    n, base, H = len(fp), building.base, building.height
-    surfaces: list[Surface] = []
-    walls: list[dict] = []
-    ends = []
-    tex_names: set[str] = set()
-    for k in range(n):
-        i, j = k, (k + 1) % n
-        wall = building.wall_on_edge(k)
-        name = wall.name if wall is not None else f"edge {i}-{j}"
-        h = (wall.height if wall is not None and wall.height is not None else H)
-        raster = rasters.get(wall.facade) if wall is not None and wall.facade is not None else None
-        L = float(np.linalg.norm(fp[j] - fp[i]))
-        row = {"name": name, "facade": wall.facade if wall else None, "edge": [i, j], "length_m": L,
-               "placement": wall.placement if wall else "footprint"}
-        if wall is not None and wall.placement == "surveyed":
-            plane = planes[wall.facade]
-            check_wall_plane(plane, wall.facade)
-            normal = np.asarray(plane.normal, float)
-            edge = fp[j] - fp[i]
-            if float(normal[:2] @ [edge[1], -edge[0]]) < 0:   # outside is right of i -> j (CCW footprint)
-                # every facade point is still placed where it was measured; only the side
-                # the surface shows (and its winding) is turned outwards
-                normal = -normal
-                warnings.append(f"the surveyed plane of facade '{wall.facade}' faces into the building "
-                                "(was it photographed from outside?); the wall is shown outwards")
-            frame = _Frame(np.asarray(plane.origin, float), np.asarray(plane.x_axis, float),
-                           np.asarray(plane.y_axis, float), normal)
-            corner_pts = [point_on_plane(plane, fp[i], base), point_on_plane(plane, fp[j], base),
-                          point_on_plane(plane, fp[j], base + h), point_on_plane(plane, fp[i], base + h)]
-            rect = plane.to_plane(np.array(corner_pts))[0]
-            outline = np.asarray(wall.outline) if wall.outline else rect
-            ends.append((corner_pts[0], corner_pts[1], corner_pts[3], corner_pts[2]))
-            row["plane_rms_m"] = plane.rms_m
-        else:
-            t = np.append((fp[j] - fp[i]) / L, 0.0)
-            x0 = wall.x_offset if wall is not None else 0.0
-            up = np.array([0.0, 0.0, 1.0])
-            frame = _Frame(np.array([fp[i][0], fp[i][1], base]) - x0 * t, t, up, np.array([t[1], -t[0], 0.0]))
-            outline = (np.asarray(wall.outline) if wall is not None and wall.outline
-                       else np.array([[x0, 0.0], [x0 + L, 0.0], [x0 + L, h], [x0, h]]))
-            P = [np.array([*fp[i], base]), np.array([*fp[j], base])]
-            ends.append((P[0], P[1], P[0] + h * up, P[1] + h * up))
-        tris = [outline[t] for t in triangulate(outline)]
-        parts, info = _textured(name, name, "wall", tris, frame, raster, max_texture_px, texture_format, grey_bgr,
-                                unique_name(safe_name(name), tex_names))
-        surfaces.extend(s for s in parts if s is not None)
-        ys = outline[:, 1]
-        row.update(height_m=float(ys.max() - ys.min()), area_m2=abs(signed_area(outline)),
-                   outline=wall is not None and wall.outline is not None, **info)
-        if raster is not None:
-            ex = raster.grid.extent
-            row["raster_beyond_wall_m"] = max(0.0, float(outline[:, 0].min() - ex[0]),
-                                              float(ex[2] - outline[:, 0].max()))
-        walls.append(row)
 
+def _surveyed_frame(plane, wall, fp_i, fp_j, base: float, h: float, warnings: list):
+    """(frame, outline (K, 2), the wall's four corners (base i, base j, top i, top j)) of a
+    wall placed on its surveyed plane, its normal turned outwards."""
+    check_wall_plane(plane, wall.facade)
+    normal = np.asarray(plane.normal, float)
+    edge = fp_j - fp_i
+    if float(normal[:2] @ [edge[1], -edge[0]]) < 0:   # outside is right of i -> j (CCW footprint)
+        # every facade point is still placed where it was measured; only the side
+        # the surface shows (and its winding) is turned outwards
+        normal = -normal
+        warnings.append(f"the surveyed plane of facade '{wall.facade}' faces into the building "
+                        "(was it photographed from outside?); the wall is shown outwards")
+    frame = _Frame(np.asarray(plane.origin, float), np.asarray(plane.x_axis, float),
+                   np.asarray(plane.y_axis, float), normal)
+    corner_pts = [point_on_plane(plane, fp_i, base), point_on_plane(plane, fp_j, base),
+                  point_on_plane(plane, fp_j, base + h), point_on_plane(plane, fp_i, base + h)]
+    rect = plane.to_plane(np.array(corner_pts))[0]
+    outline = np.asarray(wall.outline) if wall.outline else rect
+    return frame, outline, (corner_pts[0], corner_pts[1], corner_pts[3], corner_pts[2])
+
+
+def _footprint_frame(wall, fp_i, fp_j, base: float, h: float):
+    """(frame, outline, the four corners) of a vertical wall standing on footprint edge i -> j."""
+    L = float(np.linalg.norm(fp_j - fp_i))
+    t = np.append((fp_j - fp_i) / L, 0.0)
+    x0 = wall.x_offset if wall is not None else 0.0
+    up = np.array([0.0, 0.0, 1.0])
+    frame = _Frame(np.array([fp_i[0], fp_i[1], base]) - x0 * t, t, up, np.array([t[1], -t[0], 0.0]))
+    outline = (np.asarray(wall.outline) if wall is not None and wall.outline
+               else np.array([[x0, 0.0], [x0 + L, 0.0], [x0 + L, h], [x0, h]]))
+    P = [np.array([*fp_i, base]), np.array([*fp_j, base])]
+    return frame, outline, (P[0], P[1], P[0] + h * up, P[1] + h * up)
+
+
+def _wall(building: Building, k: int, fp: np.ndarray, rasters: dict, planes: dict, texturing: _Texturing,
+          warnings: list):
+    """(surfaces, report row, corners) of the wall on footprint edge k -> k + 1."""
+    i, j = k, (k + 1) % len(fp)
+    wall = building.wall_on_edge(k)
+    name = wall.name if wall is not None else f"edge {i}-{j}"
+    h = (wall.height if wall is not None and wall.height is not None else building.height)
+    raster = rasters.get(wall.facade) if wall is not None and wall.facade is not None else None
+    row = {"name": name, "facade": wall.facade if wall else None, "edge": [i, j],
+           "length_m": float(np.linalg.norm(fp[j] - fp[i])), "placement": wall.placement if wall else "footprint"}
+    if wall is not None and wall.placement == "surveyed":
+        plane = planes[wall.facade]
+        frame, outline, corners = _surveyed_frame(plane, wall, fp[i], fp[j], building.base, h, warnings)
+        row["plane_rms_m"] = plane.rms_m
+    else:
+        frame, outline, corners = _footprint_frame(wall, fp[i], fp[j], building.base, h)
+    tris = [outline[t] for t in triangulate(outline)]
+    parts, info = _textured(name, name, "wall", tris, frame, raster, texturing,
+                            unique_name(safe_name(name), texturing.names))
+    ys = outline[:, 1]
+    row.update(height_m=float(ys.max() - ys.min()), area_m2=abs(signed_area(outline)),
+               outline=wall is not None and wall.outline is not None, **info)
+    if raster is not None:
+        ex = raster.grid.extent
+        row["raster_beyond_wall_m"] = max(0.0, float(outline[:, 0].min() - ex[0]),
+                                          float(ex[2] - outline[:, 0].max()))
+    return [s for s in parts if s is not None], row, corners
+
+
+def _closure(fp: np.ndarray, walls: list, ends: list, warnings: list) -> list[dict]:
+    """Per footprint corner: interior angle and the gaps between the neighbouring walls at
+    the base and the top (plan distance), with a warning beyond CLOSURE_WARN_M."""
+    n = len(fp)
     closure = []
     for k in range(n):
         prev, nxt = ends[k - 1], ends[k]
@@ -615,37 +511,40 @@ def build_model(building: Building, facades: Mapping[str, object], max_texture_p
         if max(gap_base, gap_top) > CLOSURE_WARN_M:
             warnings.append(f"walls '{walls[k - 1]['name']}' and '{walls[k]['name']}' miss each other at corner "
                             f"{k} by {gap_base:.3f} m at the base and {gap_top:.3f} m at the top")
+    return closure
 
-    roof = None
-    if building.roof == "flat":
-        top = base + H
-        raster = rasters.get(building.roof_facade) if building.roof_facade else None
-        plane = raster.plane if raster is not None else None
-        if plane is None:
-            frame = _Frame(np.array([0.0, 0.0, top]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
-                           np.array([0, 0, 1.0]))
-            outline = fp.copy()
-        else:
-            # facade (X, Y) of the roof plane -> the point at Z = top that projects onto it
-            o, x, y, nn = (np.asarray(getattr(plane, a), float) for a in ("origin", "x_axis", "y_axis", "normal"))
-            if abs(nn[2]) < 0.5:
-                raise SettingsError(f"{src}: roof facade '{building.roof_facade}' has a surveyed plane inclined "
-                                    f"{plane.inclination_deg:.0f} deg; a flat roof needs a near-horizontal one")
-            frame = _Frame(o + (top - o[2]) / nn[2] * nn, x - x[2] / nn[2] * nn, y - y[2] / nn[2] * nn,
-                           np.array([0, 0, 1.0]))
-            outline = plane.to_plane(np.column_stack([fp, np.full(n, top)]))[0]
-        tris = [outline[t] for t in triangulate(outline)]
-        parts, info = _textured("roof", "roof", "roof", tris, frame, raster, max_texture_px, texture_format,
-                                grey_bgr, unique_name("roof", tex_names))
-        surfaces.extend(s for s in parts if s is not None)
-        roof = {"facade": building.roof_facade, "Z_m": top, "area_m2": abs(signed_area(fp)), **info}
 
+def _flat_roof(building: Building, fp: np.ndarray, rasters: dict, texturing: _Texturing):
+    """(surfaces, report dict) of the flat roof at base + height: plan (E, N) as its (X, Y),
+    or, for a roof facade with a surveyed plane, the projection into that plane."""
+    top = building.base + building.height
+    raster = rasters.get(building.roof_facade) if building.roof_facade else None
+    plane = raster.plane if raster is not None else None
+    if plane is None:
+        frame = _Frame(np.array([0.0, 0.0, top]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
+                       np.array([0, 0, 1.0]))
+        outline = fp.copy()
+    else:
+        # facade (X, Y) of the roof plane -> the point at Z = top that projects onto it
+        o, x, y, nn = (np.asarray(getattr(plane, a), float) for a in ("origin", "x_axis", "y_axis", "normal"))
+        if abs(nn[2]) < 0.5:
+            raise SettingsError(f"{building.source or '[building]'}: roof facade '{building.roof_facade}' has a "
+                                f"surveyed plane inclined {plane.inclination_deg:.0f} deg; a flat roof needs a "
+                                "near-horizontal one")
+        frame = _Frame(o + (top - o[2]) / nn[2] * nn, x - x[2] / nn[2] * nn, y - y[2] / nn[2] * nn,
+                       np.array([0, 0, 1.0]))
+        outline = plane.to_plane(np.column_stack([fp, np.full(len(fp), top)]))[0]
+    tris = [outline[t] for t in triangulate(outline)]
+    parts, info = _textured("roof", "roof", "roof", tris, frame, raster, texturing,
+                            unique_name("roof", texturing.names))
+    roof = {"facade": building.roof_facade, "Z_m": top, "area_m2": abs(signed_area(fp)), **info}
+    return [s for s in parts if s is not None], roof
+
+
+def _local_origin(surfaces: list, base: float) -> np.ndarray:
+    """(3,) origin the mesh formats subtract: zeros, or for survey coordinates the whole
+    metre south-west of the building on its base, so the formats hold small numbers."""
     allv = np.vstack([s.vertices for s in surfaces])
-    origin = np.zeros(3)
     if np.abs(allv[:, :2]).max() > LOCAL_ORIGIN_LIMIT or abs(base) > LOCAL_ORIGIN_LIMIT:
-        # survey coordinates: a local origin at the whole metre south-west of the
-        # building, on its base, so the mesh formats hold small numbers
-        origin = np.array([math.floor(allv[:, 0].min()), math.floor(allv[:, 1].min()), base])
-    return Model(surfaces=tuple(surfaces), footprint=fp, base=base, height=H, origin=origin, walls=tuple(walls),
-                 closure=tuple(closure), roof=roof, footprint_fitted=fitted, warnings=tuple(warnings),
-                 grey_bgr=tuple(int(c) for c in grey_bgr))
+        return np.array([math.floor(allv[:, 0].min()), math.floor(allv[:, 1].min()), base])
+    return np.zeros(3)

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rectify.errors import SettingsError
+from rectify.geometry import signed_area
 
 #: Lengths below this (metres) count as zero: a zero-length edge, an outline point
 #: outside its wall by less than this is accepted.
@@ -64,13 +65,6 @@ PLACEMENTS = ("footprint", "surveyed")
 
 
 # ---------------------------------------------------------------- polygon helpers
-def signed_area(poly) -> float:
-    """Shoelace area of a polygon (N, 2): positive when counter-clockwise."""
-    p = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
-    x, y = p[:, 0], p[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
 def _segments_cross(a, b, c, d, eps: float) -> bool:
     """True if closed segments ab and cd intersect (touching included)."""
     def orient(p, q, r):

@@ -22,12 +22,11 @@ import os
 import numpy as np
 
 from rectify.atomic import write_bytes_atomic
+from rectify.model.assemble import safe_name, unique_name
 
 
 def texture_file_name(stem: str, texture) -> str:
     """File name of a texture written beside a model file ``<stem>.<ext>``."""
-    from rectify.model.assemble import safe_name
-
     return f"{safe_name(stem)}_{texture.name}.{texture.extension}"
 
 
@@ -42,8 +41,6 @@ def write_textures(model, folder: str, stem: str) -> dict[int, str]:
 
 
 def _xml_id(text: str, used: set) -> str:
-    from rectify.model.assemble import safe_name, unique_name
-
     base = safe_name(text)
     if not (base[0].isalpha() or base[0] == "_"):
         base = "s_" + base
@@ -52,7 +49,7 @@ def _xml_id(text: str, used: set) -> str:
 
 def collada_document(model, texture_names: dict[int, str]):
     """The :class:`collada.Collada` of a model; ``texture_names``: id(texture) -> relative path."""
-    import collada
+    import collada  # pycollada loads only when a .dae is written (slow import)
     from collada import asset, geometry, material, scene, source
 
     doc = collada.Collada()

@@ -32,7 +32,7 @@ def layer_name(group: str, kind: str) -> str:
 
 def dxf_document(model):
     """An :class:`ezdxf.document.Drawing` of the model."""
-    import ezdxf
+    import ezdxf  # loads only when a DXF is written (slow import)
 
     doc = ezdxf.new("R2010", setup=False)
     doc.header["$INSUNITS"] = 6

@@ -83,58 +83,11 @@ def render_view(model, azimuth_deg: float, size: tuple[int, int], elevation_deg:
     zbuf = np.full((H * ss, W * ss), -np.inf, np.float32)   # depth towards the camera, metres
     visible = [s for s in model.surfaces if float(s.normal @ c) > 1e-6]
     for s in visible:
-        shade = 0.78 + 0.22 * max(0.0, float(s.normal @ _LIGHT))
-        px = to_px(s.vertices)
-        mask = np.zeros(canvas.shape[:2], np.uint8)
-        cv2.fillPoly(mask, [np.round(px[t] * 16).astype(np.int32) for t in s.triangles], 255,
-                     lineType=cv2.LINE_8, shift=4)
-        ys, xs = np.nonzero(mask)
-        if len(xs) == 0:
-            continue
-        # orthographic view of a plane: depth is affine in picture coordinates
-        coef = np.linalg.lstsq(np.column_stack([px, np.ones(len(px))]),
-                               (s.vertices - model.origin) @ c, rcond=None)[0]
-        depth = (coef[0] * xs + coef[1] * ys + coef[2]).astype(np.float32)
-        near = depth > zbuf[ys, xs]
-        ys, xs = ys[near], xs[near]
-        zbuf[ys, xs] = depth[near]
-        if s.texture is not None:
-            img = s.texture.image
-            w, h = s.texture.size
-            src = np.column_stack([s.uv * [w, h], np.ones(len(px))])   # texel corners
-            A = np.linalg.lstsq(src, px, rcond=None)[0].T                 # (2, 3): texels -> picture
-            k = float(np.linalg.svd(A[:, :2], compute_uv=False).max())    # picture px per texel
-            if k < 0.5:  # reduce the texture first: warpAffine would alias
-                f = max(k * 1.5, 1.0 / max(w, h))
-                nw, nh = max(1, int(round(w * f))), max(1, int(round(h * f)))
-                img = cv2.resize(img, (nw, nh), interpolation=cv2.INTER_AREA)
-                A = A @ np.diag([w / nw, h / nh, 1.0])
-            # warpAffine maps pixel centres: picture = A (texel centre + 0.5) -> shift by 0.5 px
-            M = A.copy()
-            M[:, 2] += A[:, :2] @ [0.5, 0.5] - 0.5
-            warped = cv2.warpAffine(img, M, (W * ss, H * ss), flags=cv2.INTER_LINEAR,
-                                    borderMode=cv2.BORDER_REPLICATE)
-            canvas[ys, xs] = (warped[ys, xs].astype(np.float32) * shade).astype(np.uint8)
-        else:
-            canvas[ys, xs] = (np.array(model.grey_bgr, np.float32) * shade).astype(np.uint8)
+        _paint_surface(canvas, zbuf, s, to_px(s.vertices), c, model)
     groups: dict = {}
     for s in visible:
         groups.setdefault(s.group, []).append(s)
-    tol = 4.0 / s2  # metres of depth: edges shared with a nearer surface stay visible
-    for group, surfaces in groups.items():
-        for e in _edges(surfaces):
-            a, b = to_px(e)
-            n = max(2, int(np.hypot(*(b - a))) + 1)
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            pts = a + t * (b - a)
-            d = ((e[0] - model.origin) @ c) * (1 - t[:, 0]) + ((e[1] - model.origin) @ c) * t[:, 0]
-            ix = np.clip(np.round(pts).astype(int), 0, [W * ss - 1, H * ss - 1])
-            seen = d >= zbuf[ix[:, 1], ix[:, 0]] - tol
-            # draw the visible runs only (hidden edges stay hidden)
-            edges = np.flatnonzero(np.diff(np.r_[0, seen.astype(np.int8), 0]))
-            for r0, r1 in zip(edges[::2], edges[1::2]):
-                run = np.round(pts[r0:max(r1, r0 + 2)] * 16).astype(np.int32)
-                cv2.polylines(canvas, [run], False, (60, 60, 60), ss, cv2.LINE_AA, shift=4)
+    _draw_edges(canvas, zbuf, groups, to_px, c, model.origin, 4.0 / s2, ss)
     for group, surfaces in groups.items():
         if surfaces[0].kind == "roof":
             continue
@@ -144,6 +97,66 @@ def render_view(model, azimuth_deg: float, size: tuple[int, int], elevation_deg:
     if label:
         _text(canvas, label, (W * ss / 2, 0.05 * H * ss), 0.7 * ss)
     return cv2.resize(canvas, (W, H), interpolation=cv2.INTER_AREA)
+
+
+def _paint_surface(canvas: np.ndarray, zbuf: np.ndarray, s, px: np.ndarray, c: np.ndarray, model) -> None:
+    """Fill surface ``s`` (picture vertices px (N, 2), supersampled) into ``canvas`` where it
+    is nearer than ``zbuf`` (updated): its texture warped affinely, or the model's grey, shaded."""
+    H2, W2 = canvas.shape[:2]
+    shade = 0.78 + 0.22 * max(0.0, float(s.normal @ _LIGHT))
+    mask = np.zeros(canvas.shape[:2], np.uint8)
+    cv2.fillPoly(mask, [np.round(px[t] * 16).astype(np.int32) for t in s.triangles], 255,
+                 lineType=cv2.LINE_8, shift=4)
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        return
+    # orthographic view of a plane: depth is affine in picture coordinates
+    coef = np.linalg.lstsq(np.column_stack([px, np.ones(len(px))]),
+                           (s.vertices - model.origin) @ c, rcond=None)[0]
+    depth = (coef[0] * xs + coef[1] * ys + coef[2]).astype(np.float32)
+    near = depth > zbuf[ys, xs]
+    ys, xs = ys[near], xs[near]
+    zbuf[ys, xs] = depth[near]
+    if s.texture is not None:
+        img = s.texture.image
+        w, h = s.texture.size
+        src = np.column_stack([s.uv * [w, h], np.ones(len(px))])   # texel corners
+        A = np.linalg.lstsq(src, px, rcond=None)[0].T                 # (2, 3): texels -> picture
+        k = float(np.linalg.svd(A[:, :2], compute_uv=False).max())    # picture px per texel
+        if k < 0.5:  # reduce the texture first: warpAffine would alias
+            f = max(k * 1.5, 1.0 / max(w, h))
+            nw, nh = max(1, int(round(w * f))), max(1, int(round(h * f)))
+            img = cv2.resize(img, (nw, nh), interpolation=cv2.INTER_AREA)
+            A = A @ np.diag([w / nw, h / nh, 1.0])
+        # warpAffine maps pixel centres: picture = A (texel centre + 0.5) -> shift by 0.5 px
+        M = A.copy()
+        M[:, 2] += A[:, :2] @ [0.5, 0.5] - 0.5
+        warped = cv2.warpAffine(img, M, (W2, H2), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_REPLICATE)
+        canvas[ys, xs] = (warped[ys, xs].astype(np.float32) * shade).astype(np.uint8)
+    else:
+        canvas[ys, xs] = (np.array(model.grey_bgr, np.float32) * shade).astype(np.uint8)
+
+
+def _draw_edges(canvas: np.ndarray, zbuf: np.ndarray, groups: dict, to_px, c: np.ndarray, origin: np.ndarray,
+                tol: float, ss: int) -> None:
+    """The outline edges of each wall group, only where visible: ``tol`` metres of depth
+    keep edges shared with a nearer surface visible; ss = supersampling (line width)."""
+    H2, W2 = canvas.shape[:2]
+    for group, surfaces in groups.items():
+        for e in _edges(surfaces):
+            a, b = to_px(e)
+            n = max(2, int(np.hypot(*(b - a))) + 1)
+            t = np.linspace(0.0, 1.0, n)[:, None]
+            pts = a + t * (b - a)
+            d = ((e[0] - origin) @ c) * (1 - t[:, 0]) + ((e[1] - origin) @ c) * t[:, 0]
+            ix = np.clip(np.round(pts).astype(int), 0, [W2 - 1, H2 - 1])
+            seen = d >= zbuf[ix[:, 1], ix[:, 0]] - tol
+            # draw the visible runs only (hidden edges stay hidden)
+            edges = np.flatnonzero(np.diff(np.r_[0, seen.astype(np.int8), 0]))
+            for r0, r1 in zip(edges[::2], edges[1::2]):
+                run = np.round(pts[r0:max(r1, r0 + 2)] * 16).astype(np.int32)
+                cv2.polylines(canvas, [run], False, (60, 60, 60), ss, cv2.LINE_AA, shift=4)
 
 
 def _text(img, text, centre, scale):
