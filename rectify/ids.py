@@ -25,16 +25,17 @@ def first_repeat(ids: Iterable[Hashable]) -> tuple[int, int] | None:
 
 
 def check_new_id(value: str, seen: dict[str, Any], here: Any, where: str, thing: str,
-                 earlier: str = "on line", error: type[RectifyError] = PointsError) -> str:
+                 earlier: str = "was already used on line", error: type[RectifyError] = PointsError) -> str:
     """Refuse an empty id or one used before; record it in ``seen`` (id -> ``here``); return it.
 
     where : "file, line N" or "table, row N", how the message names this one;
-    thing : what the id names ("point", "line"); earlier : "on line" or "in row", how the
-    message names the first use (``seen[value]``).
+    thing : what the id names ("point", "line"); earlier : how the message names the first
+    use, followed by ``seen[value]`` ("was already used on line" for a file, "is already
+    used in row" for a table being edited).
     """
     if not value:
         raise error(f"{where}: the id is empty; give every {thing} a name")
     if value in seen:
-        raise error(f"{where}: id {value!r} was already used {earlier} {seen[value]}; ids must be unique")
+        raise error(f"{where}: id {value!r} {earlier} {seen[value]}; ids must be unique")
     seen[value] = here
     return value
