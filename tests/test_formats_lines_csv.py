@@ -8,6 +8,15 @@ from rectify.formats.lines_csv import read_distances, read_lines
 from rectify.geometric.inputs import FacadeLine, MeasuredDistance
 
 
+def refused(tmp_path, reader, name, text) -> str:
+    """The message of the PointsError, naming the file, that ``reader`` raises for ``text``."""
+    p = tmp_path / name
+    p.write_text(text)
+    with pytest.raises(PointsError, match=name) as exc:
+        reader(p)
+    return str(exc.value)
+
+
 def test_read_lines_and_distances(tmp_path):
     p = tmp_path / "lines.csv"
     p.write_text("# marked on the photo\nid;x1_px;y1_px;x2_px;y2_px;direction\nh1;10,5;20;300;22;H\n"
@@ -29,11 +38,7 @@ def test_read_lines_and_distances(tmp_path):
     ("id,x1_px,y1_px,x2_px,y2_px,direction\n", "no entries"),
 ])
 def test_lines_file_errors_name_file_and_line(tmp_path, text, needle):
-    p = tmp_path / "bad_lines.csv"
-    p.write_text(text)
-    with pytest.raises(PointsError, match="bad_lines.csv") as exc:
-        read_lines(p)
-    assert needle in str(exc.value)
+    assert needle in refused(tmp_path, read_lines, "bad_lines.csv", text)
 
 
 @pytest.mark.parametrize("text, needle", [
@@ -43,11 +48,7 @@ def test_lines_file_errors_name_file_and_line(tmp_path, text, needle):
     ("from,to\nA,B\n", "distance_m missing"),
 ])
 def test_distances_file_errors(tmp_path, text, needle):
-    p = tmp_path / "bad_d.csv"
-    p.write_text(text)
-    with pytest.raises(PointsError, match="bad_d.csv") as exc:
-        read_distances(p)
-    assert needle in str(exc.value)
+    assert needle in refused(tmp_path, read_distances, "bad_d.csv", text)
 
 
 def test_missing_files(tmp_path):
