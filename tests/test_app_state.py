@@ -367,8 +367,8 @@ def test_errors_are_rectify_errors():
 
 
 def test_safe_name_and_check_id():
-    assert sup.safe_name("../../a b/évil name.JPG") == "vil_name.JPG"
-    assert "/" not in sup.safe_name("a/b/../c") and sup.safe_name("...") == "file"
+    assert sup.safe_file_name("../../a b/évil name.JPG") == "vil_name.JPG"
+    assert "/" not in sup.safe_file_name("a/b/../c") and sup.safe_file_name("...") == "file"
     assert sup.check_id(" south ") == "south"
     with pytest.raises(SettingsError, match="facade id"):
         sup.check_id("a/b")

@@ -24,7 +24,11 @@ import math
 
 import numpy as np
 
+from rectify import geometric as geo
+from rectify.app.state import cell_number, is_marked
 from rectify.errors import PointsError, SettingsError
+from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance, check_distance_pair
+from rectify.photo import lines_to_raw, pixels_to_raw
 
 MODES = {"points": "Control points", "lines": "Lines + known length", "distances": "Tape distances"}
 LINE_COLUMNS = ("id", "x1_px", "y1_px", "x2_px", "y2_px", "direction")
@@ -43,10 +47,8 @@ def _text(value) -> str:
 
 
 def _number(value, where: str, col: str, *, optional: bool = False, positive: bool = False) -> float | None:
-    from rectify.app.state import _cell_number
-
     try:
-        f = _cell_number(value, 0, col)
+        f = cell_number(value, 0, col)
     except PointsError:
         raise PointsError(f"{where}: {col} = {value!r} is not a number") from None
     if f is None:
@@ -56,15 +58,6 @@ def _number(value, where: str, col: str, *, optional: bool = False, positive: bo
     if positive and not f > 0:
         raise PointsError(f"{where}: {col} must be positive, got {f:g}")
     return f
-
-
-def _to_raw(uv, orientation: int, raw_size) -> np.ndarray:
-    from rectify.photo import display_to_raw
-
-    uv = np.asarray(uv, float).reshape(-1, 2)
-    if orientation == 1:
-        return uv
-    return display_to_raw(uv, orientation, *raw_size)
 
 
 # ---------------------------------------------------------------------------- lines
@@ -118,8 +111,6 @@ def lines_from_rows(rows, orientation: int = 1, raw_size=None) -> list:
     """FacadeLine list in the RAW frame from line rows in the display frame.
 
     PointsError names the row of an empty or repeated id."""
-    from rectify.geometric.inputs import FacadeLine
-
     out, seen = [], {}
     for i, r in enumerate(rows, 1):
         lid = _text(r.get("id"))
@@ -128,21 +119,17 @@ def lines_from_rows(rows, orientation: int = 1, raw_size=None) -> list:
         if lid in seen:
             raise PointsError(f"lines table, row {i}: id {lid!r} is already used in row {seen[lid]}")
         seen[lid] = i
-        ends = _to_raw([[r["x1_px"], r["y1_px"]], [r["x2_px"], r["y2_px"]]], orientation, raw_size)
-        out.append(FacadeLine(lid, *(float(x) for x in ends.reshape(-1)), direction=r["direction"], line=i))
-    return out
+        out.append(FacadeLine(lid, *(float(r[c]) for c in LINE_COLUMNS[1:5]), direction=r["direction"], line=i))
+    return lines_to_raw(out, orientation, *(raw_size or (None, None)))
 
 
 # ---------------------------------------------------------------------------- marked points, scale
 def pixels_from_rows(rows, orientation: int = 1, raw_size=None) -> list[tuple[str, float, float]]:
     """(id, u, v) RAW px of the marked points of the points table (X, Y not needed)."""
-    from rectify.app.state import is_marked
-
     marked = [r for r in rows if r.get("id") and is_marked(r)]
     if not marked:
         return []
-    raw = _to_raw([[r["x_px"], r["y_px"]] for r in marked], orientation, raw_size)
-    return [(r["id"], float(u), float(v)) for r, (u, v) in zip(marked, raw)]
+    return pixels_to_raw([(r["id"], r["x_px"], r["y_px"]) for r in marked], orientation, *(raw_size or (None, None)))
 
 
 def _lookup(pixels, ids, what: str) -> list[tuple[float, float]]:
@@ -156,8 +143,6 @@ def _lookup(pixels, ids, what: str) -> list[tuple[float, float]]:
 
 def scale_from_form(scale: dict, pixels):
     """KnownDistance or KnownRectangle from the scale form and the marked (raw) pixels."""
-    from rectify.geometric.inputs import KnownDistance, KnownRectangle
-
     kind = (scale or {}).get("kind", "distance")
     if kind == "distance":
         a, b = _text(scale.get("a")), _text(scale.get("b"))
@@ -180,8 +165,6 @@ def scale_from_form(scale: dict, pixels):
 def distances_from_rows(records) -> list:
     """MeasuredDistance list from table records {from, to, distance_m, sigma_m}
     (blank rows dropped); PointsError names the row."""
-    from rectify.geometric.inputs import MeasuredDistance, check_distance_pair
-
     out, seen = [], {}
     for i, rec in enumerate(records, 1):
         a, b = _text(rec.get("from")), _text(rec.get("to"))
@@ -209,8 +192,6 @@ def solve_geometric(f: dict, camera, settings, image_info: dict | None = None, s
     :func:`~rectify.geometric.solve_from_distances`); ``extra`` = {"geometric": ...} is
     what :func:`rectify.actions.rectify_solution` adds to the written report.
     """
-    from rectify import geometric as geo
-
     w, h = (int(x) for x in f["raw_size"])
     orientation = int(f.get("orientation", 1))
     pixels = pixels_from_rows(f.get("rows") or [], orientation, (w, h))

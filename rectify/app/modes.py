@@ -14,6 +14,7 @@ import streamlit as st
 from rectify.app import geometric as geo
 from rectify.app.session import camera_of, photo_data, settings_kwargs, ss
 from rectify.errors import RectifyError
+from rectify.solve import SolveSettings
 
 
 def set_table(f: dict, key: str, rows: list[dict]) -> None:
@@ -143,8 +144,6 @@ def _ready(f: dict) -> str | None:
 
 def live_geometric(f: dict):
     """(solution, report, notes, residual vectors, error) like app_pages.live_quality."""
-    from rectify.solve import SolveSettings
-
     why = _ready(f)
     if why:
         return None, None, [why], None, None

@@ -17,14 +17,26 @@ import time
 import zipfile
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 import streamlit as st
 
+from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, rectify_photo, rectify_solution
+from rectify.settings import SolveSettings
 from rectify.app import state as sup
+from rectify.app.geometric import solve_geometric
 from rectify.app.project_zip import project_zip_bytes, safe_extract
 from rectify.app.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss
+from rectify.batch import run_project
+from rectify.elements import Element, Elements
 from rectify.errors import RectifyError
+from rectify.formats.geojson import geojson_text
+from rectify.formats.points_csv import write_points_csv
+from rectify.formats.qgis_points import write_qgis_points
+from rectify.project import load_project
+from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
+from rectify.writers.raster_view import downsample
 
 try:  # the click component; without it the preview is only shown
     from streamlit_image_coordinates import streamlit_image_coordinates as image_clicks
@@ -42,11 +54,7 @@ LABELS = {".tif": "GeoTIFF", ".png": "PNG", ".jpg": "JPEG", ".pgw": "PNG world f
 
 # ---------------------------------------------------------------------------- rectify
 def elements_of(f: dict):
-    """rectify.elements.Elements of the facade's vertex table, or None (module absent)."""
-    try:
-        from rectify.elements import Element, Elements
-    except ImportError:
-        return None
+    """rectify.elements.Elements of the facade's vertex table."""
     groups: dict[str, dict] = {}
     for r in f.get("elements") or []:
         eid = str(r.get("element") or "").strip()
@@ -67,11 +75,6 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     Control points: :func:`rectify.actions.rectify_photo`; lines or distances: the
     geometric solve (:func:`rectify.app.geometric.solve_geometric`) and
     :func:`rectify.actions.rectify_solution`."""
-    from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, rectify_photo, rectify_solution
-    from rectify.settings import SolveSettings
-    from rectify.formats.points_csv import write_points_csv
-    from rectify.formats.qgis_points import write_qgis_points
-
     geometric = f.get("mode", "points") != "points"
     ps, notes = (None, []) if geometric else sup.pointset_from_rows(f["rows"], f.get("orientation", 1),
                                                                     f.get("raw_size"))
@@ -85,8 +88,6 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
                                      "points_frame": "display"})
     raster = RasterSettings(gsd_m=gsd, extent=extent, formats=tuple(formats))
     if geometric:
-        from rectify.app.geometric import solve_geometric
-
         settings, gsd_r = raster_solve_settings(raster, SolveSettings(**kw))
         sol, _, extra = solve_geometric(f, inputs.camera, settings, inputs.image_info)
         report = rectify_solution(inputs, sol, out, raster, gsd_r, stem=f["id"], extra_report=extra)
@@ -96,13 +97,8 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
         report = rectify_photo(inputs, out, raster, SolveSettings(**kw), stem=f["id"])
         disp_rows = [r for r in f["rows"] if sup.is_complete(r)]
     names = list(report["raster"]["files"])
-    try:
-        from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf  # noqa: F401
-    except ImportError:
-        notes.append("DXF: this version of rectify has no DXF writer")
-    else:
-        notes += write_dxf(f, report, out)
-        names.append(f"{f['id']}.dxf")
+    notes += write_dxf(f, report, out)
+    names.append(f"{f['id']}.dxf")
     disp, _ = sup.pointset_from_rows(disp_rows)
     write_points_csv(disp, os.path.join(out, f"{f['id']}_points.csv"))
     write_qgis_points(disp, os.path.join(out, f"{f['id']}.points"))
@@ -111,9 +107,6 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     preview = None
     for n in names:
         if n.endswith((".jpg", ".png")):
-            import cv2
-            from rectify.writers.raster_view import downsample
-
             img = cv2.imread(os.path.join(out, n), cv2.IMREAD_UNCHANGED)
             if img is not None:
                 img = downsample(img, 1400)
@@ -127,8 +120,6 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
 def write_dxf(f: dict, report: dict, out: str) -> list[str]:
     """Write ``<id>.dxf`` (underlay, points, frame and the facade's elements) into ``out``;
     return notes (elements left out when the table does not make valid elements yet)."""
-    from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
-
     notes = []
     try:
         els = elements_of(f)
@@ -243,8 +234,6 @@ def close_element(fid: str) -> None:
 
 def draw_elements(img: np.ndarray, elements, raster: dict) -> np.ndarray:
     """The elements of the vertex table drawn on an RGB copy of the preview ``img``."""
-    import cv2
-
     out = np.ascontiguousarray(img[..., :3].copy())
     size = (out.shape[1], out.shape[0])
     groups: dict[str, tuple[str, list]] = {}
@@ -321,11 +310,6 @@ def section_elements(f: dict) -> None:
     f["elements"] = recs
     if not recs:
         return
-    try:
-        from rectify.formats.geojson import geojson_text
-    except ImportError:
-        st.info("This version of rectify has no rectify.elements: GeoJSON export is not available.")
-        return
     with shown_errors("Elements"):
         els = elements_of(f)
         st.caption(f"{len(els)} element(s) on layer(s) {', '.join(els.layers) or '—'}.")
@@ -369,9 +353,6 @@ def section_project(app_dir: Path) -> None:
 
 def run_batch(p: dict) -> dict:
     """Write the project (zip layout) to a folder and run rectify.batch on it."""
-    from rectify.batch import run_project
-    from rectify.project import load_project
-
     root = tempfile.mkdtemp(prefix="batch-", dir=ss["rectify_workdir"])
     data = project_zip_bytes(p)
     safe_extract(data, root)

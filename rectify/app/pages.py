@@ -10,6 +10,7 @@ import os
 import secrets
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pandas as pd
 import streamlit as st
@@ -19,6 +20,15 @@ from rectify.app.modes import handle_line_click, line_click_controls
 from rectify.app.session import (LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, camera_of, facade, folder, message,
                                  new_upload, photo_data, set_rows, settings_kwargs, shown_errors, ss)
 from rectify.errors import RectifyError
+from rectify.formats import read_points
+from rectify.formats.camera_files import PRESETS
+from rectify.formats.points_csv import write_points_csv
+from rectify.formats.qgis_points import write_qgis_points
+from rectify.photo import display_to_raw, raw_to_display
+from rectify.report import solve_report
+from rectify.solve import SolveSettings, solve
+from rectify.tolerance import plan
+from rectify.writers.raster_view import to_uint8
 
 try:  # the click component; without it the app still works from the table
     from streamlit_image_coordinates import streamlit_image_coordinates as image_clicks
@@ -28,8 +38,6 @@ except ImportError:  # pragma: no cover
 
 # ---------------------------------------------------------------------------- photo and camera
 def section_photo(f: dict) -> None:
-    from rectify.formats.camera_files import PRESETS
-
     with st.expander("1 · Photo and camera", expanded=True):
         c1, c2 = st.columns(2)
         with c1:
@@ -88,9 +96,6 @@ def section_photo(f: dict) -> None:
 
 def plan_panel(camera) -> None:
     """The planned GSD and tolerance of the drawing scale (rectify.tolerance.plan)."""
-    from rectify.solve import SolveSettings
-    from rectify.tolerance import plan
-
     s = settings_kwargs(facade())
     if not s["scale"]:
         st.info("Set the drawing scale in the sidebar to see the planned GSD and tolerance.")
@@ -114,8 +119,6 @@ def draw_marks(img: np.ndarray, to_img, f: dict, vectors=None, loupe=None, scale
 
     to_img : callable (N, 2) display photo px -> (N, 2) pixels of ``img`` (centre convention).
     """
-    import cv2
-
     out = np.ascontiguousarray(img.copy())
     colours = {"control": (29, 78, 216), "check": (194, 65, 12), "off": (120, 120, 120)}
     size = max(4, int(round(6 * scale)))
@@ -212,9 +215,6 @@ def section_marking(f: dict, pdata: dict, vectors) -> None:
 
 
 def rgb8(img: np.ndarray) -> np.ndarray:
-    from rectify.writers.raster_view import to_uint8
-    import cv2
-
     img = to_uint8(img)
     return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB) if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
@@ -224,8 +224,6 @@ def handle_loupe_click(f: dict, uv, refine: bool = False) -> None:
     photo on request, then the pending point (rectify.app.state.place_pending)."""
     uv = np.asarray(uv, float)
     if refine:
-        from rectify.photo import display_to_raw, raw_to_display
-
         w, h = f["raw_size"]
         try:
             raw = display_to_raw([uv], f["orientation"], w, h)[0]
@@ -279,10 +277,6 @@ def point_form(f: dict) -> None:
 
 # ---------------------------------------------------------------------------- points table
 def section_points(f: dict) -> None:
-    from rectify.formats import read_points
-    from rectify.formats.points_csv import write_points_csv
-    from rectify.formats.qgis_points import write_qgis_points
-
     st.subheader("3 · Points")
     ed = ss["rectify_editor"].setdefault(f["id"], {"ver": 0})
     if "base" not in ed:
@@ -312,7 +306,7 @@ def section_points(f: dict) -> None:
                          help="display: as a viewer shows the photo (the default of rectify); raw: the stored grid")
         if new_upload(f"pts_{f['id']}", up):
             with shown_errors(f"Import {up.name}"):
-                path = os.path.join(folder(f["id"], "import"), sup.safe_name(up.name, "points.csv"))
+                path = os.path.join(folder(f["id"], "import"), sup.safe_file_name(up.name, "points.csv"))
                 Path(path).write_bytes(up.getvalue())
                 ps = read_points(path)
                 set_rows(f, sup.rows_from_pointset(ps, f.get("orientation", 1), f.get("raw_size"), frame))
@@ -347,9 +341,6 @@ def section_points(f: dict) -> None:
 # ---------------------------------------------------------------------------- quality
 def live_solution(f: dict):
     """(solution, report, notes) of the current points, or None with fewer than 4."""
-    from rectify.report import solve_report
-    from rectify.solve import SolveSettings, solve
-
     ps, notes = sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"))
     if len(ps.control) < 4 or not f.get("raw_size"):
         return None, None, notes

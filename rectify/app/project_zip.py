@@ -16,13 +16,19 @@ import json
 import os
 import re
 import stat
+import tempfile
 import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
 
 from rectify.app.state import (check_id, clean_rows, is_complete, new_facade, new_project,
-                                 pointset_from_rows, rows_from_pointset, safe_name)
+                                 pointset_from_rows, rows_from_pointset, safe_file_name)
+from rectify.atomic import atomic_path, write_bytes_atomic
 from rectify.errors import InputFileError, SettingsError
+from rectify.formats import read_points
+from rectify.formats.points_csv import write_points_csv
+from rectify.photo import read_header
+from rectify.project import load_project
 
 STATE_FILE = "app/state.json"
 STATE_VERSION = 1
@@ -76,10 +82,6 @@ def project_toml(project: dict, paths: dict) -> str:
 
 def _points_csv(rows) -> str:
     """Our points CSV (as :func:`rectify.formats.points_csv.write_points_csv`) of the complete rows."""
-    import tempfile
-
-    from rectify.formats.points_csv import write_points_csv
-
     ps, _ = pointset_from_rows([r for r in rows if is_complete(r)], source="app")
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "points.csv")
@@ -107,11 +109,11 @@ def project_zip_bytes(project: dict) -> bytes:
             if cam["kind"] == "file" and not data:   # chosen but not uploaded yet
                 cam = {"kind": "none"}
             if cam["kind"] == "file":
-                cam["path"] = f"cameras/{fid}/{safe_name(cam.get('file_name') or 'camera.json')}"
+                cam["path"] = f"cameras/{fid}/{safe_file_name(cam.get('file_name') or 'camera.json')}"
                 z.writestr(cam["path"], data or b"")
             entry["camera"] = cam
             if f.get("photo_bytes"):
-                image = f"photos/{fid}/{safe_name(f['photo_name'] or 'photo.jpg')}"
+                image = f"photos/{fid}/{safe_file_name(f['photo_name'] or 'photo.jpg')}"
                 z.writestr(image, f["photo_bytes"], compress_type=zipfile.ZIP_STORED)  # already compressed
                 points = f"points/{fid}.csv"
                 z.writestr(points, _points_csv(f["rows"]))
@@ -126,8 +128,6 @@ def project_zip_bytes(project: dict) -> bytes:
 
 def save_project_zip(project: dict, path) -> str:
     """Write the project zip to ``path`` atomically (temporary name, then rename)."""
-    from rectify.atomic import write_bytes_atomic
-
     return write_bytes_atomic(path, project_zip_bytes(project))
 
 
@@ -155,8 +155,6 @@ def safe_extract(source, dest) -> list[str]:
     MAX_UNPACKED_BYTES or at a ratio beyond MAX_RATIO (zip bombs). Each file is written
     under a temporary name and renamed.
     """
-    from rectify.atomic import atomic_path
-
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
     try:
@@ -268,10 +266,6 @@ def _from_state(dest: Path) -> dict:
 
 
 def _from_toml(dest: Path) -> tuple[dict, list[str]]:
-    from rectify.photo import read_header
-    from rectify.formats import read_points
-    from rectify.project import load_project
-
     proj = load_project(dest / "project.toml")
     s = proj.settings
     project = new_project(s.name)

@@ -21,7 +21,9 @@ import tempfile
 import streamlit as st
 
 from rectify.app import state as sup
+from rectify.atomic import write_bytes_atomic
 from rectify.errors import RectifyError
+from rectify.photo import apply_orientation, read_photo
 
 ss = st.session_state
 ROLES = ("control", "check", "off")
@@ -98,10 +100,8 @@ def photo_data(f: dict) -> dict | None:
     cache = ss["rectify_cache"].get(f["id"])
     if cache and cache["token"] == f["photo_token"]:
         return cache
-    from rectify.atomic import write_bytes_atomic
-    from rectify.photo import apply_orientation, read_photo
 
-    path = os.path.join(folder(f["id"], "photo"), sup.safe_name(f["photo_name"] or "photo.jpg"))
+    path = os.path.join(folder(f["id"], "photo"), sup.safe_file_name(f["photo_name"] or "photo.jpg"))
     write_bytes_atomic(path, f["photo_bytes"])
     photo = read_photo(path)
     display = apply_orientation(photo.image, photo.exif_orientation)

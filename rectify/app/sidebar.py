@@ -78,7 +78,7 @@ def sidebar(samples: Path) -> None:
         st.header("Save / load")
         with shown_errors("Save"):
             st.download_button("Save project (.zip)", project_zip_bytes(p),
-                               f"{sup.safe_name(p['name'], 'project')}.zip", "application/zip", key="save_zip",
+                               f"{sup.safe_file_name(p['name'], 'project')}.zip", "application/zip", key="save_zip",
                                on_click="ignore")
         up = st.file_uploader("Load project (.zip)", type=["zip"], key="load_zip")
         if new_upload("project_zip", up):

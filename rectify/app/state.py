@@ -38,7 +38,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from rectify.atomic import write_bytes_atomic
 from rectify.errors import PointsError, SettingsError
+from rectify.formats import read_points
+from rectify.formats.camera_files import read_camera
+from rectify.photo import display_to_raw, raw_to_display, read_header
+from rectify.points import ControlPoint, PointSet
+from rectify.project import check_facade_id
+from rectify.writers.raster_view import downsample, to_uint8
 
 POINT_COLUMNS = ("id", "X", "Y", "role", "x_px", "y_px")
 OVERVIEW_MAX_SIDE = 1600
@@ -138,8 +145,6 @@ def photo_to_loupe(uv, shown_size, loupe: Loupe) -> np.ndarray:
 
 def overview_image(display_image: np.ndarray, max_side: int = OVERVIEW_MAX_SIDE) -> np.ndarray:
     """The 8-bit RGB overview (longest side <= max_side) of a BGR / grey photo as displayed."""
-    from rectify.writers.raster_view import downsample, to_uint8
-
     small = to_uint8(downsample(display_image, max_side))
     if small.ndim == 2:
         return cv2.cvtColor(small, cv2.COLOR_GRAY2RGB)
@@ -227,7 +232,9 @@ def place_pending(f: dict, uv) -> dict | None:
 
 
 # ---------------------------------------------------------------------------- points table
-def _cell_number(value, row: int, col: str) -> float | None:
+def cell_number(value, row: int, col: str) -> float | None:
+    """A table cell as a float (a decimal comma accepted), None when empty; PointsError naming
+    the row and column otherwise."""
     if value is None or (isinstance(value, str) and not value.strip()):
         return None
     if isinstance(value, str):
@@ -255,7 +262,7 @@ def clean_rows(records) -> list[dict]:
     for i, rec in enumerate(records, 1):
         pid = rec.get("id")
         pid = "" if pid is None or (isinstance(pid, float) and math.isnan(pid)) else str(pid).strip()
-        row = {"id": pid, **{c: _cell_number(rec.get(c), i, c) for c in ("X", "Y", "x_px", "y_px")}}
+        row = {"id": pid, **{c: cell_number(rec.get(c), i, c) for c in ("X", "Y", "x_px", "y_px")}}
         role = rec.get("role")
         row["role"] = (str(role).strip().lower() if isinstance(role, str) and role.strip() else "control")
         if not pid and all(row[c] is None for c in ("X", "Y", "x_px", "y_px")):
@@ -278,9 +285,6 @@ def pointset_from_rows(rows, orientation: int = 1, raw_size=None, source: str = 
     Rows lacking pixels or X, Y are left out with a note; a row without id, an unknown
     role or a duplicate id raises PointsError naming it.
     """
-    from rectify.photo import display_to_raw
-    from rectify.points import ControlPoint, PointSet
-
     pts, notes = [], []
     for i, r in enumerate(rows, 1):
         if not r["id"]:
@@ -298,8 +302,6 @@ def pointset_from_rows(rows, orientation: int = 1, raw_size=None, source: str = 
 
 def rows_from_pointset(points, orientation: int = 1, raw_size=None, frame: str = "display") -> list[dict]:
     """Table rows (display frame) from a PointSet whose pixels are in ``frame``."""
-    from rectify.photo import raw_to_display
-
     rows = []
     for p in points:
         u, v = p.u, p.v
@@ -429,9 +431,6 @@ def camera_from_choice(cam: dict, raw_size, folder):
     """BrownCamera or None for the facade's camera choice {"kind": "none" | "preset" |
     "file", ...}; an uploaded calibration is written to ``folder`` and read by
     :func:`rectify.formats.camera_files.read_camera` (format detected from the content)."""
-    from rectify.atomic import write_bytes_atomic
-    from rectify.formats.camera_files import read_camera
-
     kind = cam.get("kind", "none")
     if kind == "none":
         return None
@@ -439,7 +438,7 @@ def camera_from_choice(cam: dict, raw_size, folder):
         return read_camera(f"preset:{cam['preset']}", image_size=tuple(raw_size) if raw_size else None)
     if kind == "file":
         os.makedirs(folder, exist_ok=True)
-        path = os.path.join(folder, safe_name(cam.get("file_name") or "camera.json"))
+        path = os.path.join(folder, safe_file_name(cam.get("file_name") or "camera.json"))
         write_bytes_atomic(path, cam.get("file_bytes") or b"")
         return read_camera(path, image_size=tuple(raw_size) if raw_size else None)
     raise SettingsError(f"camera choice {kind!r}: use none, preset or file")
@@ -452,8 +451,6 @@ def residual_vectors(solution, report: dict, orientation: int = 1, share: float 
 
     Returns [{id, role, start (2,), end (2,), residual_m, verdict}] in display pixels.
     """
-    from rectify.photo import raw_to_display
-
     entries = [(e, "control") for e in report.get("control", [])] + [(e, "check") for e in report.get("check", [])]
     if not entries:
         return []
@@ -483,9 +480,6 @@ def new_facade(fid: str) -> dict:
 def facade_from_files(fid: str, photo_path, points_path=None, camera_path=None, frame: str = "display") -> dict:
     """A session facade from files on disk (the sample, tests): photo, optional points
     (in ``frame``) and optional calibration file."""
-    from rectify.photo import read_header
-    from rectify.formats import read_points
-
     f = new_facade(check_id(fid))
     w, h, orientation = read_header(photo_path)
     f.update(photo_name=os.path.basename(photo_path), photo_bytes=Path(photo_path).read_bytes(),
@@ -506,8 +500,6 @@ def new_project(name: str = "project") -> dict:
 
 def check_id(fid: str) -> str:
     """A valid facade id (letters, digits, _ - .) or SettingsError saying why not."""
-    from rectify.project import check_facade_id
-
     fid = str(fid).strip()
     why = check_facade_id(fid)
     if why:
@@ -515,7 +507,7 @@ def check_id(fid: str) -> str:
     return fid
 
 
-def safe_name(name: str, default: str = "file") -> str:
+def safe_file_name(name: str, default: str = "file") -> str:
     """A file name reduced to letters, digits, '_', '-' and '.' (never a path)."""
     base = re.sub(r"[^A-Za-z0-9_.\-]+", "_", os.path.basename(str(name).replace("\\", "/"))).strip("._")
     return base[:100] or default
