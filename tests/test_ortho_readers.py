@@ -1,0 +1,108 @@
+"""Readers of meshes and point clouds (rectify.ortho.readers): round trips and bad files."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rectify.errors import InputFileError
+from rectify.ortho.readers import cloud_info, iter_cloud, read_mesh
+from rectify.synthetic.relief import relief_scene
+
+
+@pytest.fixture(scope="module")
+def cloud():
+    rng = np.random.default_rng(0)
+    xyz = rng.uniform([1000, 2000, 50], [1008, 2003, 56], (5000, 3))
+    rgb = rng.integers(0, 256, (5000, 3)).astype(np.uint8)
+    return xyz, rgb
+
+
+def write_las(path, xyz, rgb):
+    import laspy
+
+    las = laspy.create(point_format=2, file_version="1.2")
+    las.header.scales = [0.0001] * 3
+    las.header.offsets = xyz.min(axis=0) if len(xyz) else [0.0, 0.0, 0.0]
+    las.x, las.y, las.z = xyz.T
+    las.red, las.green, las.blue = (rgb.astype(np.uint16) * 257).T
+    las.write(str(path))
+
+
+def write_e57(path, xyz, rgb):
+    import pye57
+
+    e = pye57.E57(str(path), mode="w")
+    e.write_scan_raw({"cartesianX": xyz[:, 0], "cartesianY": xyz[:, 1], "cartesianZ": xyz[:, 2],
+                      "colorRed": rgb[:, 0], "colorGreen": rgb[:, 1], "colorBlue": rgb[:, 2]})
+    e.close()
+
+
+def write_ply(path, xyz, rgb):
+    from plyfile import PlyData, PlyElement
+
+    v = np.empty(len(xyz), [("x", "f8"), ("y", "f8"), ("z", "f8"), ("red", "u1"), ("green", "u1"), ("blue", "u1")])
+    v["x"], v["y"], v["z"] = xyz.T
+    v["red"], v["green"], v["blue"] = rgb.T
+    PlyData([PlyElement.describe(v, "vertex")]).write(str(path))
+
+
+@pytest.mark.parametrize("ext,writer,tol", [(".las", write_las, 1e-4), (".laz", write_las, 1e-4),
+                                            # pye57 writes cartesianX/Y/Z as float32 (61 um at 2 km)
+                                            (".e57", write_e57, 1.3e-4), (".ply", write_ply, 1e-9)])
+def test_cloud_round_trip_in_chunks(tmp_path, cloud, ext, writer, tol):
+    xyz, rgb = cloud
+    path = tmp_path / f"scan{ext}"
+    writer(path, xyz, rgb)
+    info = cloud_info(path)
+    assert info.count == len(xyz) and info.has_colour
+    chunks = list(iter_cloud(path, chunk_points=1500))
+    assert [len(c[0]) for c in chunks] == [1500, 1500, 1500, 500]
+    got = np.concatenate([c[0] for c in chunks])
+    col = np.concatenate([c[1] for c in chunks])
+    assert np.abs(got - xyz).max() <= tol
+    assert np.array_equal(col, rgb)
+
+
+def test_bad_clouds_are_refused(tmp_path, cloud):
+    empty = tmp_path / "empty.las"
+    write_las(empty, cloud[0][:0], cloud[1][:0])
+    with pytest.raises(InputFileError, match="no points"):
+        list(iter_cloud(empty))
+    for name, data in (("junk.las", b"LASF" + b"\x00" * 50), ("junk.ply", b"ply\nformat nonsense\n"),
+                       ("junk.e57", b"not an e57 file at all" * 10), ("zero.laz", b"")):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(InputFileError, match=name):
+            list(iter_cloud(tmp_path / name))
+    with pytest.raises(InputFileError, match="unknown point cloud format"):
+        (tmp_path / "a.xyz").write_text("1 2 3\n")
+        cloud_info(tmp_path / "a.xyz")
+
+
+@pytest.mark.parametrize("ext", [".ply", ".obj", ".glb"])
+def test_mesh_round_trip(tmp_path, ext):
+    mesh = relief_scene().mesh()
+    mesh.vertices = mesh.vertices + [1000.0, 2000.0, 50.0]
+    path = tmp_path / f"facade{ext}"
+    if ext == ".glb":     # glTF is Y-up: (E, N, H) -> (x, y, z) = (E, H, -N)
+        V = np.asarray(mesh.vertices)
+        mesh.vertices = np.column_stack([V[:, 0], V[:, 2], -V[:, 1]])
+    mesh.export(path)
+    m = read_mesh(path)
+    assert len(m.faces) == 162
+    ref = relief_scene().mesh()
+    got = np.sort(np.round(m.vertices - [1000.0, 2000.0, 50.0], 4), axis=0)
+    want = np.sort(np.round(np.asarray(ref.vertices), 4), axis=0)
+    if ext == ".obj":   # OBJ export merges duplicate vertices
+        got, want = np.unique(got, axis=0), np.unique(want, axis=0)
+    assert np.allclose(got, want, atol=1e-4)
+
+
+def test_bad_meshes_are_refused(tmp_path):
+    (tmp_path / "x.obj").write_text("v 0 0 0\nv 1 0 0\n")
+    with pytest.raises(InputFileError, match="no triangles"):
+        read_mesh(tmp_path / "x.obj")
+    (tmp_path / "x.glb").write_bytes(b"glTF" + b"\x02" * 40)
+    with pytest.raises(InputFileError, match="x.glb"):
+        read_mesh(tmp_path / "x.glb")
+    with pytest.raises(InputFileError, match="no such"):
+        read_mesh(tmp_path / "missing.ply")
