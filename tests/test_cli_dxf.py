@@ -5,43 +5,29 @@ from __future__ import annotations
 import json
 import os
 
-import cv2
 import ezdxf
 import numpy as np
 import pytest
 import rasterio
-from click.testing import CliRunner
 
-from rectify.actions import RasterSettings, load_inputs, rectify_photo
+from rectify.actions import RasterSettings, rectify_photo
 from rectify.settings import SolveSettings
-from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
-from rectify.cli.dxf import command as dxf_command
 from rectify.elements import Element, Elements
 from rectify.formats.geojson import read_geojson, write_geojson
 from rectify.formats.shapefile import read_shapefile, write_shapefile
-from rectify.synthetic import make_points, oblique_scene, write_points_csv
-
-if "dxf" not in cli.commands:   # until the lead registers the subcommand
-    cli.add_command(dxf_command, "dxf")
+from helpers import every_other, invoke
 
 
 def run(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
+    return invoke(cli, *args)
 
 
 @pytest.fixture(scope="module")
-def rectified(tmp_path_factory):
-    root = tmp_path_factory.mktemp("clidxf")
-    texture, shot = oblique_scene(yaw_deg=20, pitch_deg=5, image_size=(800, 600), distortion="mild", seed=5)
-    cv2.imwrite(str(root / "west.png"), shot.render(texture, supersample=2))
-    ids = list(texture.targets)
-    rows = make_points(shot, dict(zip(ids, texture.target_xy(ids))),
-                       ["control" if k % 3 else "check" for k in range(len(ids))], noise_px=0.2, seed=2)
-    write_points_csv(root / "west.csv", rows)
-    write_camera(shot.camera, root / "camera.json", "json")
+def rectified(facade_photo):
+    root, inputs = facade_photo("west", yaw_deg=20, seed=5, roles=every_other("check", "control", step=3),
+                                points_seed=2)
     # What `rectify image --gsd 0.02 --scale 1:100 -o out` does, called as the library action.
-    inputs = load_inputs(root / "west.csv", root / "camera.json", image_path=root / "west.png")
     rectify_photo(inputs, root / "out", RasterSettings(gsd_m=0.02, formats=("tif", "png")),
                   SolveSettings(scale="1:100"))
     els = Elements((

@@ -13,33 +13,24 @@ import rasterio
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rectify.actions import RasterSettings, load_inputs, rectify_photo
+from rectify.actions import RasterSettings, rectify_photo
 from rectify.settings import SolveSettings
-from rectify.formats.camera_files import write_camera
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import InputFileError, SettingsError
-from rectify.synthetic import make_points, oblique_scene, write_points_csv
 from rectify.writers.dxf import (APPID, INVALID_LAYER_CHARS, OWN_LAYERS, dxf_layer_names, grid_from_report,
                                  nice_number, parse_xdata, write_facade_dxf, xdata_tags)
+from helpers import every_other
 
 BLUNDER = "T03"
 
 
 @pytest.fixture(scope="module")
-def rectified(tmp_path_factory):
+def rectified(facade_photo):
     """An 800x600 oblique photo of a 12 m x 8 m facade, rectified twice at 20 mm: with the
     blunder in T03 flagged (fixed extent) and with it dropped (automatic extent, whose
     bounds are not round numbers)."""
-    root = tmp_path_factory.mktemp("dxf")
-    texture, shot = oblique_scene(yaw_deg=25, pitch_deg=5, image_size=(800, 600), distortion="mild", seed=3)
-    cv2.imwrite(str(root / "east.png"), shot.render(texture, supersample=2))
-    ids = list(texture.targets)
-    roles = ["control" if k % 2 == 0 else "check" for k in range(len(ids))]
-    rows = make_points(shot, dict(zip(ids, texture.target_xy(ids))), roles, noise_px=0.2, seed=1)
-    next(r for r in rows if r["id"] == BLUNDER)["X"] += 0.25
-    write_points_csv(root / "east.csv", rows)
-    write_camera(shot.camera, root / "camera.json", "json")
-    inputs = load_inputs(root / "east.csv", root / "camera.json", image_path=root / "east.png")
+    root, inputs = facade_photo("east", yaw_deg=25, seed=3, roles=every_other(), points_seed=1,
+                                shift_m={BLUNDER: (0.25, 0.0)})
     out = {}
     for name, raster, drop in (("flagged", RasterSettings(gsd_m=0.02, extent=(0, 0, 12, 8), formats=("tif", "png")),
                                 False),

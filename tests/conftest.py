@@ -1,0 +1,29 @@
+"""Fixtures shared by several test files (plain helper functions are in helpers.py)."""
+from __future__ import annotations
+
+import pytest
+
+from helpers import write_facade_photo
+from rectify.actions import load_inputs
+from rectify.model.assemble import build_model
+from test_model_support import box
+
+
+@pytest.fixture(scope="session")
+def facade_photo(tmp_path_factory):
+    """Factory: ``facade_photo(stem, **scene) -> (root, inputs)``. Writes the photo, points
+    and camera of :func:`helpers.write_facade_photo` into a fresh folder and loads them as
+    `rectify image` does (photo ``<stem>.png``, points ``<stem>.csv``, ``camera.json``)."""
+    def make(stem: str, **scene):
+        root = tmp_path_factory.mktemp(stem)
+        write_facade_photo(root, stem, **scene)
+        return root, load_inputs(root / f"{stem}.csv", root / "camera.json", image_path=root / f"{stem}.png")
+    return make
+
+
+@pytest.fixture(scope="session")
+def box_model():
+    """The synthetic 4-facade box of test_model_support and its model:
+    (building, rasters, targets, model). Exporters only read the model."""
+    building, rasters, targets = box()
+    return building, rasters, targets, build_model(building, rasters)

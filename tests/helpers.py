@@ -1,0 +1,58 @@
+"""Plain helpers shared by several test files (fixtures are in conftest.py).
+
+Import them as ``from helpers import ...``: pytest puts tests/ on sys.path because it
+holds conftest.py and no __init__.py (the default "prepend" import mode).
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from click.testing import CliRunner, Result
+
+from rectify.formats.camera_files import write_camera
+from rectify.synthetic import make_points, oblique_scene, write_points_csv
+
+
+def invoke(command, *args, **kwargs) -> Result:
+    """Run a click command or group in-process as a shell would, every argument str()-ed
+    (paths and numbers may be passed as they are); returns click's Result (exit_code,
+    output, stdout, stderr, exception)."""
+    return CliRunner().invoke(command, [str(a) for a in args], **kwargs)
+
+
+def rot(axis: str, deg: float) -> np.ndarray:
+    """(3, 3) right-handed rotation by ``deg`` degrees about the x, y or z axis."""
+    a = np.radians(deg)
+    c, s = np.cos(a), np.sin(a)
+    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+
+
+def every_other(kind: str = "control", other: str = "check", step: int = 2):
+    """Roles for n points: ``kind`` for every ``step``-th point from the first, ``other`` for the rest."""
+    return lambda n: [kind if k % step == 0 else other for k in range(n)]
+
+
+def write_facade_photo(root, stem: str, *, yaw_deg: float, seed: int, roles, points_seed: int,
+                       image_size=(800, 600), distortion: str = "mild", noise_px: float = 0.2,
+                       shift_m: dict | None = None):
+    """A 12 m x 8 m synthetic facade photographed obliquely (pitch 5 deg): writes
+    ``root/<stem>.png`` (rendered at supersample 2), ``root/<stem>.csv`` (its targets with
+    ``noise_px`` marking noise, roles from ``roles(n)``) and ``root/camera.json``.
+
+    shift_m : {target id: (dX, dY)} added to the surveyed X, Y (a blunder).
+    Returns (texture, shot, rows)."""
+    texture, shot = oblique_scene(yaw_deg=yaw_deg, pitch_deg=5, image_size=image_size, distortion=distortion,
+                                  seed=seed)
+    cv2.imwrite(str(root / f"{stem}.png"), shot.render(texture, supersample=2))
+    ids = list(texture.targets)
+    rows = make_points(shot, dict(zip(ids, texture.target_xy(ids))), roles(len(ids)), noise_px=noise_px,
+                       seed=points_seed)
+    for row in rows:
+        dx, dy = (shift_m or {}).get(row["id"], (0.0, 0.0))
+        row["X"] += dx
+        row["Y"] += dy
+    write_points_csv(root / f"{stem}.csv", rows)
+    write_camera(shot.camera, root / "camera.json", "json")
+    return texture, shot, rows
