@@ -127,7 +127,7 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
 
 def _read_header(path: str, max_pixels: float) -> tuple[int, int, int]:
     """(width, height, exif_orientation) from the header only, with the size cap."""
-    from PIL import Image, UnidentifiedImageError
+    from PIL import Image, UnidentifiedImageError  # Pillow loads only when a header is read (start-up time)
 
     with _PIL_LOCK:
         saved = Image.MAX_IMAGE_PIXELS

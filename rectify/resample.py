@@ -58,6 +58,7 @@ import cv2
 import numpy as np
 from affine import Affine
 
+from rectify.camera import FOLD_MARGIN
 from rectify.errors import ImageError, SettingsError
 
 INTERPOLATIONS = {
@@ -130,7 +131,6 @@ def _fold_radius(camera) -> float:
     r = float(getattr(camera, "invertible_radius", math.inf))
     if math.isinf(r):
         return math.inf
-    from rectify.camera import FOLD_MARGIN
     return FOLD_MARGIN * r
 
 

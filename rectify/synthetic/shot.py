@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from rectify.atomic import write_text_atomic
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, PointsError, SettingsError
 from rectify.synthetic.texture import FacadeTexture, facade_texture
@@ -342,7 +343,7 @@ def undistort_grid(cam, us: np.ndarray, vs: np.ndarray, step: int = 8) -> tuple[
     if kv < 1 or ku < 1 or not cok.all():
         x = uv + np.nan
     else:
-        from scipy.interpolate import RectBivariateSpline
+        from scipy.interpolate import RectBivariateSpline  # scipy is slow to import; only distorted renders need it
         x = uv + np.stack([RectBivariateSpline(vs[iv], us[iu], corr[..., k], kx=kv, ky=ku)(vs, us).ravel()
                            for k in range(2)], axis=1)
     good = np.isfinite(x).all(axis=1)
@@ -458,7 +459,6 @@ def points_csv_text(rows, decimals_px: int | None = None, decimals_m: int | None
 
 def write_points_csv(path, rows, decimals_px: int | None = None, decimals_m: int | None = None) -> str:
     """Write :func:`make_points` rows as a points CSV (atomically); return the path."""
-    from rectify.atomic import write_text_atomic
     return write_text_atomic(path, points_csv_text(rows, decimals_px, decimals_m))
 
 

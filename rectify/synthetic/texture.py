@@ -120,13 +120,6 @@ def facade_texture(width_m: float = 12.0, height_m: float = 8.0, px_per_m: float
         raise SettingsError(f"facade_texture: {W}x{H} px is too large for cv2.remap; lower px_per_m")
     width_m, height_m = W / ppm, H / ppm  # the raster defines the extent exactly
     rng = np.random.default_rng(seed)
-
-    def rect(x0, y0, x1, y1, bgr):  # fill a rectangle given in facade metres
-        c0, c1 = max(0, int(round(x0 * ppm))), max(0, int(round(x1 * ppm)))
-        r0, r1 = max(0, int(round((height_m - y1) * ppm))), max(0, int(round((height_m - y0) * ppm)))
-        img[r0:r1, c0:c1] = bgr
-        return img[r0:r1, c0:c1]
-
     # plaster: warm ochre with large stains, medium mottling and fine grain
     shade = (0.06 * _noise(rng, H, W, 1.5 * ppm) + 0.035 * _noise(rng, H, W, 0.2 * ppm)
              + 0.03 * _noise(rng, H, W, 0.03 * ppm))
@@ -134,43 +127,10 @@ def facade_texture(width_m: float = 12.0, height_m: float = 8.0, px_per_m: float
     img[:] = (168.0, 196.0, 220.0)
     cols, floors = window_grid(width_m, height_m)
     fh = height_m / floors
-    # ground storey in brick: running bond 0.25 x 0.075 m, 10 mm joints, a tint per brick
-    Y = height_m - (np.arange(H) + 0.5) / ppm
-    X = (np.arange(W) + 0.5) / ppm
-    course = np.floor(Y / 0.075).astype(np.int64)[:, None]
-    shifted = X[None, :] + (course % 2) * 0.125
-    tint = rng.uniform(0.8, 1.15, size=4096).astype(np.float32)[(course * 131 + np.floor(shifted / 0.25).astype(
-        np.int64) * 7919) % 4096]
-    brick = (Y < fh)[:, None] & np.ones((1, W), bool)
-    joint = brick & (((Y % 0.075)[:, None] < 0.010) | ((shifted % 0.25) < 0.010))
-    img[brick] = (np.array([58.0, 78.0, 150.0], np.float32) * tint[..., None])[brick]
-    img[joint] = (180.0, 188.0, 192.0)
-    rect(0, 0, width_m, 0.45, (150.0, 158.0, 162.0))  # stone plinth, 0.9 m blocks
-    rect(0, 0.435, width_m, 0.45, (100.0, 105.0, 110.0))
-    for x in np.arange(0.9, width_m, 0.9):
-        rect(x, 0, x + 0.012, 0.45, (95.0, 100.0, 104.0))
-    for k in range(1, floors):  # string courses with a shadow line below
-        rect(0, k * fh - 0.06, width_m, k * fh + 0.06, (200.0, 215.0, 228.0))
-        rect(0, k * fh - 0.09, width_m, k * fh - 0.06, (110.0, 125.0, 140.0))
-    for q, y in enumerate(np.arange(fh, height_m, 0.3)):  # quoins on the upper storeys
-        wq = 0.45 if q % 2 == 0 else 0.3
-        for x0, x1 in ((0, wq), (width_m - wq, width_m)):
-            rect(x0, y, x1, y + 0.3, (190.0, 205.0, 215.0))
-            rect(x0, y, x1, y + 0.01, (120.0, 130.0, 140.0))
-    # windows: white frame, glass with a sky reflection, mullion and transom, sill, lintel shadow
-    ww, wh, fr = min(1.1, 0.45 * width_m / len(cols)), min(1.45, 0.55 * fh), 0.07
-    for k in range(floors):
-        y0 = k * fh + 0.33 * fh
-        for x in cols:
-            x0, x1 = x - ww / 2, x + ww / 2
-            rect(x0 - 0.06, y0 - 0.08, x1 + 0.06, y0, (205.0, 210.0, 212.0))
-            rect(x0, y0 + wh, x1, y0 + wh + 0.03, (120.0, 135.0, 150.0))
-            rect(x0, y0, x1, y0 + wh, (238.0, 240.0, 240.0))
-            g = rect(x0 + fr, y0 + fr, x1 - fr, y0 + wh - fr, 0.0)
-            sky = np.linspace(1.3, 0.7, len(g), dtype=np.float32)[:, None, None]  # reflection
-            g[:] = np.array([95.0, 78.0, 62.0], np.float32) * sky
-            rect(x - fr / 2, y0, x + fr / 2, y0 + wh, (238.0, 240.0, 240.0))
-            rect(x0, y0 + 0.67 * wh - fr / 2, x1, y0 + 0.67 * wh + fr / 2, (238.0, 240.0, 240.0))
+    _paint_brick_storey(img, rng, ppm, height_m, fh)
+    rect = _rect_painter(img, ppm, height_m)
+    _paint_stonework(rect, width_m, height_m, floors, fh)
+    _paint_windows(rect, cols, floors, fh, width_m)
     img *= (1.0 + shade)[..., None]
     img += rng.normal(0.0, GRAIN, size=(H, W, 1)).astype(np.float32)  # pixel grain
     # targets last, on top of everything
@@ -185,6 +145,66 @@ def facade_texture(width_m: float = 12.0, height_m: float = 8.0, px_per_m: float
     transform = Affine.translation(0.0, height_m) @ Affine.scale(1.0 / ppm, -1.0 / ppm)
     return FacadeTexture(image=image, transform=transform, targets=targets, width_m=width_m,
                          height_m=height_m, px_per_m=ppm, target_radius_m=float(target_radius_m))
+
+
+def _rect_painter(img: np.ndarray, ppm: float, height_m: float):
+    """rect(x0, y0, x1, y1, bgr): fill a rectangle given in facade metres into ``img`` and
+    return that view of it."""
+    def rect(x0, y0, x1, y1, bgr):
+        c0, c1 = max(0, int(round(x0 * ppm))), max(0, int(round(x1 * ppm)))
+        r0, r1 = max(0, int(round((height_m - y1) * ppm))), max(0, int(round((height_m - y0) * ppm)))
+        img[r0:r1, c0:c1] = bgr
+        return img[r0:r1, c0:c1]
+    return rect
+
+
+def _paint_brick_storey(img: np.ndarray, rng, ppm: float, height_m: float, fh: float) -> None:
+    """The ground storey (height fh) in brick: running bond 0.25 x 0.075 m, 10 mm joints,
+    a tint per brick (from ``rng``)."""
+    H, W = img.shape[:2]
+    Y = height_m - (np.arange(H) + 0.5) / ppm
+    X = (np.arange(W) + 0.5) / ppm
+    course = np.floor(Y / 0.075).astype(np.int64)[:, None]
+    shifted = X[None, :] + (course % 2) * 0.125
+    tint = rng.uniform(0.8, 1.15, size=4096).astype(np.float32)[(course * 131 + np.floor(shifted / 0.25).astype(
+        np.int64) * 7919) % 4096]
+    brick = (Y < fh)[:, None] & np.ones((1, W), bool)
+    joint = brick & (((Y % 0.075)[:, None] < 0.010) | ((shifted % 0.25) < 0.010))
+    img[brick] = (np.array([58.0, 78.0, 150.0], np.float32) * tint[..., None])[brick]
+    img[joint] = (180.0, 188.0, 192.0)
+
+
+def _paint_stonework(rect, width_m: float, height_m: float, floors: int, fh: float) -> None:
+    """Stone plinth in 0.9 m blocks, string courses with a shadow line, quoins on the upper storeys."""
+    rect(0, 0, width_m, 0.45, (150.0, 158.0, 162.0))  # stone plinth, 0.9 m blocks
+    rect(0, 0.435, width_m, 0.45, (100.0, 105.0, 110.0))
+    for x in np.arange(0.9, width_m, 0.9):
+        rect(x, 0, x + 0.012, 0.45, (95.0, 100.0, 104.0))
+    for k in range(1, floors):  # string courses with a shadow line below
+        rect(0, k * fh - 0.06, width_m, k * fh + 0.06, (200.0, 215.0, 228.0))
+        rect(0, k * fh - 0.09, width_m, k * fh - 0.06, (110.0, 125.0, 140.0))
+    for q, y in enumerate(np.arange(fh, height_m, 0.3)):  # quoins on the upper storeys
+        wq = 0.45 if q % 2 == 0 else 0.3
+        for x0, x1 in ((0, wq), (width_m - wq, width_m)):
+            rect(x0, y, x1, y + 0.3, (190.0, 205.0, 215.0))
+            rect(x0, y, x1, y + 0.01, (120.0, 130.0, 140.0))
+
+
+def _paint_windows(rect, cols, floors: int, fh: float, width_m: float) -> None:
+    """Windows: white frame, glass with a sky reflection, mullion and transom, sill, lintel shadow."""
+    ww, wh, fr = min(1.1, 0.45 * width_m / len(cols)), min(1.45, 0.55 * fh), 0.07
+    for k in range(floors):
+        y0 = k * fh + 0.33 * fh
+        for x in cols:
+            x0, x1 = x - ww / 2, x + ww / 2
+            rect(x0 - 0.06, y0 - 0.08, x1 + 0.06, y0, (205.0, 210.0, 212.0))
+            rect(x0, y0 + wh, x1, y0 + wh + 0.03, (120.0, 135.0, 150.0))
+            rect(x0, y0, x1, y0 + wh, (238.0, 240.0, 240.0))
+            g = rect(x0 + fr, y0 + fr, x1 - fr, y0 + wh - fr, 0.0)
+            sky = np.linspace(1.3, 0.7, len(g), dtype=np.float32)[:, None, None]  # reflection
+            g[:] = np.array([95.0, 78.0, 62.0], np.float32) * sky
+            rect(x - fr / 2, y0, x + fr / 2, y0 + wh, (238.0, 240.0, 240.0))
+            rect(x0, y0 + 0.67 * wh - fr / 2, x1, y0 + 0.67 * wh + fr / 2, (238.0, 240.0, 240.0))
 
 
 def _draw_targets(img, targets, ppm, height_m, radius_m, sub=8) -> list:
@@ -260,7 +280,6 @@ def find_targets(image, approx_px, radius_px, strict: bool = True, blur: float =
     if len(approx) == 0:
         return out
     radius = np.broadcast_to(np.asarray(radius_px, np.float64), (len(approx),))
-    h, w = gray.shape
     ok = np.zeros(len(approx), bool)
     grads = {}
     for i, q in enumerate(approx):
@@ -271,35 +290,54 @@ def find_targets(image, approx_px, radius_px, strict: bool = True, blur: float =
             sm = cv2.GaussianBlur(gray, (0, 0), sigma)
             grads[sigma] = (cv2.Sobel(sm, cv2.CV_32F, 1, 0, ksize=1, scale=0.5).astype(np.float64),
                             cv2.Sobel(sm, cv2.CV_32F, 0, 1, ksize=1, scale=0.5).astype(np.float64))
-        gx, gy = grads[sigma]
-        # biweight (1 - d^2/rho^2)^2: compact and smooth, so moving the integer window
-        # with q changes nothing and the fixed-point iteration converges
-        rho = max(3.0, window * radius[i])
-        R = int(math.ceil(rho)) + 1
-        step = np.inf
-        for _ in range(100):
-            c0, r0 = int(round(q[0])) - R, int(round(q[1])) - R
-            if c0 < 1 or r0 < 1 or c0 + 2 * R + 1 > w - 1 or r0 + 2 * R + 1 > h - 1:
-                break
-            px_, py_ = np.meshgrid(np.arange(c0, c0 + 2 * R + 1), np.arange(r0, r0 + 2 * R + 1))
-            wt = np.maximum(0.0, 1.0 - ((px_ - q[0]) ** 2 + (py_ - q[1]) ** 2) / (rho * rho)) ** 2
-            a, b = gx[r0:r0 + 2 * R + 1, c0:c0 + 2 * R + 1], gy[r0:r0 + 2 * R + 1, c0:c0 + 2 * R + 1]
-            axx, axy, ayy = (wt * a * a).sum(), (wt * a * b).sum(), (wt * b * b).sum()
-            bx = (wt * (a * a * px_ + a * b * py_)).sum()
-            by = (wt * (a * b * px_ + b * b * py_)).sum()
-            det = axx * ayy - axy * axy
-            if not det > 1e-12 * (axx + ayy) ** 2:
-                break
-            qn = np.array([(ayy * bx - axy * by) / det, (axx * by - axy * bx) / det])
-            step = np.hypot(*(qn - q))
-            q = qn
-            if step < 1e-7:
-                break
+        out[i], step = _saddle_point(q, *grads[sigma], max(3.0, window * radius[i]))
         ok[i] = step < 1e-4
-        out[i] = q
-    # verify: a quadrant target has a strong second angular harmonic on a ring around it
-    ang = np.linspace(0, 2 * np.pi, 32, endpoint=False)
     ok &= np.hypot(*(out - approx).T) <= np.maximum(2.0, 0.5 * radius)
+    ok &= _looks_like_target(gray, out, radius, ok)
+    if strict and not ok.all():
+        bad = np.flatnonzero(~ok)
+        where = ", ".join(f"#{i} near ({approx[i, 0]:.1f}, {approx[i, 1]:.1f})" for i in bad[:8])
+        raise ImageError(f"no quadrant target found at {len(bad)} position(s): {where}; check the approximate "
+                         f"positions (within a third of the radius) and radius_px")
+    out[~ok] = np.nan
+    return out
+
+
+def _saddle_point(q: np.ndarray, gx: np.ndarray, gy: np.ndarray, rho: float) -> tuple[np.ndarray, float]:
+    """(refined q (2,), last step px) of the Foerstner fixed point from ``q``, with the
+    blurred gradients gx, gy and biweight radius rho (see :func:`find_targets`); the
+    step stays inf when the window leaves the image or the normal matrix is singular."""
+    h, w = gx.shape
+    # biweight (1 - d^2/rho^2)^2: compact and smooth, so moving the integer window
+    # with q changes nothing and the fixed-point iteration converges
+    R = int(math.ceil(rho)) + 1
+    step = np.inf
+    for _ in range(100):
+        c0, r0 = int(round(q[0])) - R, int(round(q[1])) - R
+        if c0 < 1 or r0 < 1 or c0 + 2 * R + 1 > w - 1 or r0 + 2 * R + 1 > h - 1:
+            break
+        px_, py_ = np.meshgrid(np.arange(c0, c0 + 2 * R + 1), np.arange(r0, r0 + 2 * R + 1))
+        wt = np.maximum(0.0, 1.0 - ((px_ - q[0]) ** 2 + (py_ - q[1]) ** 2) / (rho * rho)) ** 2
+        a, b = gx[r0:r0 + 2 * R + 1, c0:c0 + 2 * R + 1], gy[r0:r0 + 2 * R + 1, c0:c0 + 2 * R + 1]
+        axx, axy, ayy = (wt * a * a).sum(), (wt * a * b).sum(), (wt * b * b).sum()
+        bx = (wt * (a * a * px_ + a * b * py_)).sum()
+        by = (wt * (a * b * px_ + b * b * py_)).sum()
+        det = axx * ayy - axy * axy
+        if not det > 1e-12 * (axx + ayy) ** 2:
+            break
+        qn = np.array([(ayy * bx - axy * by) / det, (axx * by - axy * bx) / det])
+        step = np.hypot(*(qn - q))
+        q = qn
+        if step < 1e-7:
+            break
+    return q, step
+
+
+def _looks_like_target(gray: np.ndarray, out: np.ndarray, radius: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """(N,) bool: which found centres ``out`` (where ``ok``) show a quadrant target, a strong
+    second angular harmonic with real contrast on a ring of 0.6 r around them."""
+    ok = ok.copy()
+    ang = np.linspace(0, 2 * np.pi, 32, endpoint=False)
     for i in np.flatnonzero(ok):
         ring_r = max(1.5, 0.6 * radius[i])
         mx = (out[i, 0] + ring_r * np.cos(ang)).astype(np.float32)[None]
@@ -308,10 +346,4 @@ def find_targets(image, approx_px, radius_px, strict: bool = True, blur: float =
         span = float(ring.max() - ring.min())
         a2 = abs(np.mean(ring * np.exp(2j * ang)))
         ok[i] = span > 40.0 and a2 > 0.25 * span
-    if strict and not ok.all():
-        bad = np.flatnonzero(~ok)
-        where = ", ".join(f"#{i} near ({approx[i, 0]:.1f}, {approx[i, 1]:.1f})" for i in bad[:8])
-        raise ImageError(f"no quadrant target found at {len(bad)} position(s): {where}; check the approximate "
-                         f"positions (within a third of the radius) and radius_px")
-    out[~ok] = np.nan
-    return out
+    return ok
