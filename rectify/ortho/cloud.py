@@ -2,7 +2,10 @@
 
 Each point is projected along the facade normal onto the output grid (facade frame of
 :mod:`rectify.pose`); in each pixel the point with the largest Z (the outermost, what an
-observer looking along -normal sees) gives the colour and the depth. Chunks of points
+observer looking along -normal sees) gives the depth; the colour is the mean of the
+points of that pixel lying within ``band`` of it (a second pass over the chunks), so an
+edge inside a pixel comes out as the area-weighted mix a camera would record instead of
+one point's colour. Chunks of points
 come from :func:`rectify.ortho.readers.iter_cloud`; only the grid-sized buffers are kept
 (depth float32, colour 3 x uint8, count uint32: 11 bytes per output pixel).
 
@@ -14,7 +17,7 @@ report (percentiles) and to its own raster.
 """
 from __future__ import annotations
 
-from typing import Iterable
+from typing import Callable, Iterable
 
 import cv2
 import numpy as np
@@ -39,6 +42,7 @@ class CloudSplat:
         self.zbuf = np.full(n, -np.inf, np.float32)
         self.rgb = np.zeros((n, 3), np.uint8)
         self.count = np.zeros(n, np.uint32)
+        self.rgb_sum = None
         self.n_points = 0
         self.n_in_grid = 0
         self.has_colour = True
@@ -66,9 +70,36 @@ class CloudSplat:
             payload = np.ascontiguousarray(rgb[ok][:, ::-1])          # RGB -> BGR
         splat_max(self.zbuf, pix, Z[ok].astype(np.float32), payload, self.rgb if payload is not None else None)
 
+    def _pixels(self, xyz):
+        XY, Z = self.plane.to_plane(xyz)
+        t = self.grid.transform
+        col = np.floor((XY[:, 0] - t.c) / t.a).astype(np.int64)
+        row = np.floor((XY[:, 1] - t.f) / t.e).astype(np.int64)
+        ok = (col >= 0) & (col < self.grid.width) & (row >= 0) & (row < self.grid.height)
+        return row[ok] * self.grid.width + col[ok], Z[ok], ok
+
+    def add_colour(self, xyz: np.ndarray, rgb: np.ndarray | None, band_m: float) -> None:
+        """Second pass: sum the colours of points within ``band_m`` of their pixel's outermost."""
+        if rgb is None:
+            return
+        if self.rgb_sum is None:
+            self.rgb_sum = np.zeros((len(self.zbuf), 4), np.float32)
+        pix, Z, ok = self._pixels(xyz)
+        top = Z >= self.zbuf[pix] - band_m
+        c = rgb[ok][top][:, ::-1].astype(np.float32)
+        p = pix[top]
+        for k in range(3):
+            np.add.at(self.rgb_sum[:, k], p, c[:, k])
+        np.add.at(self.rgb_sum[:, 3], p, 1.0)
+
     def result(self, fill_gap_px: int = DEFAULT_FILL_GAP_PX) -> OrthoRaster:
         """The orthophoto (image, valid, depth, density) after bounded hole filling."""
         g = self.grid
+        if self.rgb_sum is not None:
+            n = self.rgb_sum[:, 3]
+            has = n > 0
+            self.rgb[has] = np.clip(np.rint(self.rgb_sum[has, :3] / n[has, None]), 0, 255).astype(np.uint8)
+            self.rgb_sum = None
         z = self.zbuf.reshape(g.shape)
         img = self.rgb.reshape(g.shape + (3,))
         covered = np.isfinite(z)
@@ -119,10 +150,19 @@ def fill_holes(z: np.ndarray, img: np.ndarray, covered: np.ndarray, gap_px: int)
     return n - int(todo.sum())
 
 
-def cloud_ortho(chunks: Iterable, plane: FacadePlane, grid: OutputGrid,
-                fill_gap_px: int = DEFAULT_FILL_GAP_PX) -> tuple[OrthoRaster, CloudSplat]:
-    """Splat all chunks (xyz E, N, H, rgb) and return (orthophoto, the splat with its bounds)."""
+def cloud_ortho(chunks: Iterable | Callable[[], Iterable], plane: FacadePlane, grid: OutputGrid,
+                fill_gap_px: int = DEFAULT_FILL_GAP_PX, band_m: float | None = None) -> tuple[OrthoRaster, CloudSplat]:
+    """Splat all chunks (xyz E, N, H, rgb) and return (orthophoto, the splat with its bounds).
+
+    chunks : a re-iterable (list) or a function returning a fresh iterator: it is read twice
+        (depth, then colour). band_m : colour band below the outermost point (default 2 GSD,
+        at least 5 mm); 0 takes the outermost point's colour alone (one pass)."""
+    band = max(0.005, 2.0 * grid.gsd) if band_m is None else float(band_m)
+    fresh = chunks if callable(chunks) else (lambda: chunks)
     splat = CloudSplat(plane, grid)
-    for xyz, rgb in chunks:
+    for xyz, rgb in fresh():
         splat.add(xyz, rgb)
+    if band > 0 and splat.has_colour:
+        for xyz, rgb in fresh():
+            splat.add_colour(xyz, rgb, band)
     return splat.result(fill_gap_px), splat
