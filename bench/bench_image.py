@@ -34,6 +34,9 @@ import sys
 import time
 from pathlib import Path
 
+# numpy, OpenCV and rectify are imported inside the functions on purpose: the driver
+# process stays small, because on Linux a child's ru_maxrss starts from the parent's
+# resident size at fork/exec, and every case runs in its own child.
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO))
@@ -243,13 +246,7 @@ def main(argv=None) -> int:
     work = cache / "work"
     work.mkdir(parents=True, exist_ok=True)
     if args.case == "prepare":
-        inputs = make_inputs(cache)
-        import cv2
-        import numpy as np
-        inputs["two_pass"] = write_two_pass(inputs, cache)
-        inputs["cli"] = cli_command(inputs, cache)
-        inputs["versions"] = f"OpenCV {cv2.__version__}, numpy {np.__version__}"
-        (cache / "inputs.json").write_text(json.dumps(inputs))
+        prepare(cache)
         return 0
     if args.case:
         inputs = json.loads((cache / "inputs.json").read_text())
@@ -261,19 +258,35 @@ def main(argv=None) -> int:
     if rc != 0:
         raise SystemExit(f"preparing the inputs failed: {err.strip()[-2000:]}")
     inputs = json.loads((cache / "inputs.json").read_text())
-    mb = lambda n: n / 2 ** 20  # noqa: E731
-    photo_mb = mb(W * H * 3)
-    gw, gh = (int(x) for x in inputs["grid"].split("x"))
-    out_mb = mb(gw * gh * 3)
-    rows, notes = [], []
+    notes = []
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
     if "d" in cases and inputs["cli"] is None:
         cases.remove("d")
         notes.append("(d) skipped: `rectify image --help` failed (the CLI is not installed yet).")
+    results, failed = run_all(cases, inputs, me, cache, args.repeat, notes)
+    text = "\n".join(report_lines(summarise(cases, results, failed), results, inputs, args.repeat, notes)) + "\n"
+    print(text)
+    Path(args.out).write_text(text)
+    return 0
+
+
+def prepare(cache: Path) -> None:
+    """Make (once) the photo, the two-pass script and the CLI command; write inputs.json."""
+    inputs = make_inputs(cache)
+    import cv2
+    import numpy as np
+    inputs["two_pass"] = write_two_pass(inputs, cache)
+    inputs["cli"] = cli_command(inputs, cache)
+    inputs["versions"] = f"OpenCV {cv2.__version__}, numpy {np.__version__}"
+    (cache / "inputs.json").write_text(json.dumps(inputs))
+
+
+def run_all(cases: list[str], inputs: dict, me: list[str], cache: Path, repeat: int, notes: list):
+    """({case: [run dicts]}, failed cases): every case ``repeat`` times, each in its own process."""
     results = {name: [] for name in cases}
     failed = set()
     # Interleaved (a b c d a b c d ...) so that load from other work hits every case alike.
-    for _ in range(args.repeat):
+    for _ in range(repeat):
         for name in cases:
             if name in failed:
                 continue
@@ -296,6 +309,11 @@ def main(argv=None) -> int:
             else:
                 run = json.loads(out.strip().splitlines()[-1])
             results[name].append({**run, "peak_mb": peak})
+    return results, failed
+
+
+def summarise(cases: list[str], results: dict, failed: set) -> list[tuple]:
+    """(name, median, min, CPU, peak MB, note) per case that ran; failed ones leave ``results``."""
     rows = []
     for name in cases:
         runs = results.get(name)
@@ -311,13 +329,21 @@ def main(argv=None) -> int:
             extra = f" (script body {statistics.median(r['inner'] for r in runs):.2f} s)"
         rows.append((name, med, best, cpu, peak, extra))
         print(f"{name}: {med:.3f} s (min {best:.3f}, cpu {cpu:.2f}), peak {peak:.0f} MB{extra}", file=sys.stderr)
+    return rows
 
+
+def report_lines(rows: list[tuple], results: dict, inputs: dict, repeat: int, notes: list) -> list[str]:
+    """The Markdown of bench/results.md."""
+    mb = lambda n: n / 2 ** 20  # noqa: E731
+    photo_mb = mb(W * H * 3)
+    gw, gh = (int(x) for x in inputs["grid"].split("x"))
+    out_mb = mb(gw * gh * 3)
     floor = results.get("a") and statistics.median(r["time"] for r in results["a"])
     floor3 = results.get("a3") and statistics.median(r["time"] for r in results["a3"])
     lines = [
         f"Photo {W}x{H} (40 MP) JPEG q95 -> output {inputs['grid']} at GSD {inputs['gsd']:.5f} m; "
         f"{os.cpu_count()} cores, {platform.machine()}, Python {platform.python_version()}, "
-        f"{inputs['versions']}; median of {args.repeat} runs, each in its own process; "
+        f"{inputs['versions']}; median of {repeat} runs, each in its own process; "
         f"load average {os.getloadavg()[0]:.1f} at the end (other work on the machine slows every case).",
         "",
         "| case | wall time, median (s) | min (s) | CPU (s) | median vs floor | peak RSS (MB) |",
@@ -340,10 +366,7 @@ def main(argv=None) -> int:
         d = statistics.median(r["time"] for r in results["d"])
         lines.append(f"End to end: `rectify image` / two-pass script = {d / c:.2f}.")
     lines += [f"Note: {n}" for n in notes]
-    text = "\n".join(lines) + "\n"
-    print(text)
-    Path(args.out).write_text(text)
-    return 0
+    return lines
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ import numpy as np
 
 from rectify.errors import DegenerateError, PointsError
 
-__all__ = ["ProjectiveTransform", "COLLINEAR_TOL", "COND_MAX"]
+__all__ = ["ProjectiveTransform", "COLLINEAR_TOL", "COND_MAX", "hartley_normalisation", "apply_homography", "dlt"]
 
 #: Three points count as collinear when the distance of one from the line through the
 #: other two is below this fraction of their longest side (and likewise for the spread
@@ -89,7 +89,7 @@ def hartley_normalisation(pts: np.ndarray) -> np.ndarray:
     return np.array([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
 
 
-def _apply_h(H: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def apply_homography(H: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Map (N, 2) points by the (3, 3) matrix H; return (N, 2) images and (N,) denominators."""
     w = H[2, 0] * pts[:, 0] + H[2, 1] * pts[:, 1] + H[2, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -100,7 +100,7 @@ def _apply_h(H: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _jac_h(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """(N, 2, 8) derivatives of the mapped points by h11..h32 (h33 = 1 held fixed)."""
-    XY, w = _apply_h(H, pts)
+    XY, w = apply_homography(H, pts)
     u, v = pts[:, 0] / w, pts[:, 1] / w
     one = 1.0 / w
     zero = np.zeros_like(u)
@@ -114,7 +114,7 @@ def _h_matrix(h8: np.ndarray) -> np.ndarray:
     return np.append(h8, 1.0).reshape(3, 3)
 
 
-def _dlt(p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
+def dlt(p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
     """Weighted DLT on normalised points p -> q; sw (N, 2) square-root weights per row."""
     n = len(p)
     A = np.zeros((2 * n, 9))
@@ -136,7 +136,7 @@ def _dlt(p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
 def _levenberg_marquardt(H0: np.ndarray, p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
     """Minimise sum((sw * (H(p) - q))^2) over h11..h32 (normalised coordinates)."""
     def cost_of(H):
-        r = ((_apply_h(H, p)[0] - q) * sw).ravel()
+        r = ((apply_homography(H, p)[0] - q) * sw).ravel()
         c = r @ r
         return (r, c) if np.isfinite(c) else (r, np.inf)
 
@@ -231,7 +231,7 @@ class ProjectiveTransform:
         same (they come out on the other side of the facade); callers mask them.
         """
         pts = np.asarray(uv, dtype=float)
-        XY = _apply_h(self.params, np.atleast_2d(pts))[0]
+        XY = apply_homography(self.params, np.atleast_2d(pts))[0]
         return XY[0] if pts.ndim == 1 else XY
 
     def residuals(self, src_px, dst_m) -> np.ndarray:
@@ -281,7 +281,7 @@ class ProjectiveTransform:
         """(N, 2, 2) d(X, Y)/d(u, v) in metres per pixel at (N, 2) pixels."""
         pts = np.atleast_2d(np.asarray(uv, dtype=float))
         P = self.params
-        XY, w = _apply_h(P, pts)
+        XY, w = apply_homography(P, pts)
         J = np.empty((len(pts), 2, 2))
         for row in range(2):
             for col in range(2):
@@ -297,13 +297,13 @@ class ProjectiveTransform:
         fit of 4 points, or built from params).
         """
         pts = np.atleast_2d(np.asarray(uv, dtype=float))
-        XY = _apply_h(self.params, pts)[0]
+        XY = apply_homography(self.params, pts)[0]
         if self.covariance is None:
             return XY, None
         if self._normalised is not None:
             Ts, Td, cov_h = self._normalised
             Hn = Td @ self.params @ np.linalg.inv(Ts)
-            J = _jac_h(Hn / Hn[2, 2], _apply_h(Ts, pts)[0])
+            J = _jac_h(Hn / Hn[2, 2], apply_homography(Ts, pts)[0])
             cov = np.einsum("nik,kl,njl->nij", J, cov_h, J) / Td[0, 0] ** 2
         else:
             J = self.jacobian_params(pts)
@@ -384,11 +384,11 @@ def _estimate(src: np.ndarray, dst: np.ndarray, W: np.ndarray, ids: list[str]) -
     collinear points, near-singular normal equations or a fold between the points."""
     n = len(src)
     Ts, Td = hartley_normalisation(src), hartley_normalisation(dst)
-    p, q = _apply_h(Ts, src)[0], _apply_h(Td, dst)[0]
+    p, q = apply_homography(Ts, src)[0], apply_homography(Td, dst)[0]
     for pts, what in ((p, "pixel"), (q, "facade")):
         _check_collinear(pts, ids, what)
     sw = np.sqrt(W)
-    Hn = _levenberg_marquardt(_dlt(p, q, sw), p, q, sw)
+    Hn = _levenberg_marquardt(dlt(p, q, sw), p, q, sw)
     J = _jac_h(Hn, p)
     Jw = (J * sw[:, :, None]).reshape(-1, 8)
     N = Jw.T @ Jw

@@ -22,13 +22,16 @@ import json
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
+from PIL import Image
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # run from a checkout without installing
 
 from rectify import synthetic as S  # noqa: E402
 from rectify.atomic import write_bytes_atomic, write_text_atomic  # noqa: E402
+from rectify.formats.camera_files import write_camera  # noqa: E402
 
 SEED = 20240
 WIDTH_M, HEIGHT_M = 12.0, 8.0
@@ -58,7 +61,6 @@ def build():
 
 def encode_jpeg(photo_bgr: np.ndarray, quality: int = 92) -> bytes:
     """JPEG bytes with the synthetic label in the COM segment and EXIF ImageDescription."""
-    from PIL import Image
     im = Image.fromarray(np.ascontiguousarray(photo_bgr[..., ::-1]))
     exif = Image.Exif()
     exif[0x010E] = LABEL          # ImageDescription
@@ -75,8 +77,6 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    import cv2
-    from rectify.formats.camera_files import write_camera
 
     texture, shot = build()
     cam = shot.camera

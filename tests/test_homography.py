@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rectify.errors import DegenerateError, PointsError, RectifyError
-from rectify.homography import ProjectiveTransform, _apply_h, _dlt, hartley_normalisation
+from rectify.homography import ProjectiveTransform, apply_homography, dlt, hartley_normalisation
 
 DATA = Path(__file__).parent / "data"
 FACADE = (20.0, 12.0)            # metres
@@ -48,7 +48,7 @@ def random_view(rng):
 
 
 def project(H, XY):
-    return _apply_h(H, np.asarray(XY, float))[0]
+    return apply_homography(H, np.asarray(XY, float))[0]
 
 
 def spread_points(rng, n):
@@ -160,7 +160,7 @@ def test_real_chessboard_agrees_with_opencv_and_distortion_matters():
 def _dlt_params(uv, XY, w=None):
     Ts, Td = hartley_normalisation(uv), hartley_normalisation(XY)
     sw = np.ones((len(uv), 2)) if w is None else np.sqrt(np.column_stack([w, w]))
-    Hn = _dlt(_apply_h(Ts, uv)[0], _apply_h(Td, XY)[0], sw)
+    Hn = dlt(apply_homography(Ts, uv)[0], apply_homography(Td, XY)[0], sw)
     return np.linalg.inv(Td) @ Hn @ Ts
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rectify.model.assemble import GREY_BGR, build_model
-from rectify.model.preview import VIEWS, _view_axes, export_preview, render_preview, render_view
+from rectify.model.preview import VIEWS, view_axes, export_preview, render_preview, render_view
 from test_model_support import box
 
 
@@ -19,7 +19,7 @@ def model():
 def _to_px(model, P, az, size, scale):
     """The renderer's projection, restated: orthographic, centred on the model's bounds."""
     W, H = size
-    c, right, up = _view_axes(az, 30.0)
+    c, right, up = view_axes(az, 30.0)
     v = np.vstack([s.vertices for s in model.surfaces])
     p = np.column_stack([v @ right, v @ up])
     centre = (p.min(axis=0) + p.max(axis=0)) / 2

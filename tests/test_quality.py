@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from rectify.errors import SettingsError
-from rectify.homography import ProjectiveTransform, _apply_h
+from rectify.homography import ProjectiveTransform, apply_homography
 from rectify.quality import (
     CE90_FACTOR, NSSDA95_FACTOR, adjust, check_residuals, drop_outliers, residual_stats,
 )
@@ -38,7 +38,7 @@ def scene(rng, n=10, sigma=0.002):
     H = metres_to_pixels(rng)
     XY = np.vstack([CORNERS + rng.uniform(0, 1.5, (4, 2)) * [[1, 1], [-1, 1], [-1, -1], [1, -1]],
                     rng.uniform([0, 0], FACADE, (n - 4, 2))])
-    uv = _apply_h(H, XY)[0]
+    uv = apply_homography(H, XY)[0]
     return uv, XY, XY + rng.normal(0, 1, XY.shape) * sigma, [f"P{i + 1}" for i in range(n)]
 
 
@@ -188,7 +188,7 @@ def test_point_that_cannot_be_left_out():
     rng = np.random.default_rng(18)
     H = metres_to_pixels(rng)
     XY = np.array([[0, 0], [10, 0], [20, 0], [0, 12], [20, 12.0]])
-    uv = _apply_h(H, XY)[0]
+    uv = apply_homography(H, XY)[0]
     for loo in ("refit", "linear"):
         adj = adjust(uv, XY + rng.normal(0, 0.002, XY.shape), list("ABCDE"), loo=loo)
         bad = ~np.isfinite(adj.loo_residuals).all(axis=1)
@@ -245,7 +245,7 @@ def test_check_points_are_independent_of_the_fit():
     H = metres_to_pixels(rng)
     XY = np.vstack([CORNERS, rng.uniform([0, 0], FACADE, (8, 2))])
     obs = XY + rng.normal(0, 0.002, XY.shape)
-    uv = _apply_h(H, XY)[0]
+    uv = apply_homography(H, XY)[0]
     adj = adjust(uv[:8], obs[:8])
     v = check_residuals(adj.transform, uv[8:], obs[8:])
     np.testing.assert_allclose(v, adj.transform(uv[8:]) - obs[8:])

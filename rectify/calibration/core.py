@@ -290,7 +290,8 @@ def calibrate_from_corners(corners: Sequence[np.ndarray | None], image_size: tup
     used, mode, (K, D, std, errors) = fit.used, fit.fix_k3, fit.calibration
     rms_all = float(np.sqrt(np.mean(np.concatenate(errors) ** 2)))
     w, h = (int(x) for x in image_size)
-    label = name or f"{'ChArUco' if kind == 'charuco' else 'chessboard'} calibration ({len(used)} views, RMS {rms_all:.2f} px)"
+    label = name or (f"{'ChArUco' if kind == 'charuco' else 'chessboard'} calibration ({len(used)} views, "
+                     f"RMS {rms_all:.2f} px)")
     camera = BrownCamera(width=w, height=h, fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
                          k1=D[0], k2=D[1], p1=D[2], p2=D[3], k3=0.0 if mode else D[4], name=label)
     std_d = {key: float(val) for key, val in zip(_PARAMS, std)}

@@ -33,7 +33,7 @@ ELEVATION_DEG = 30.0
 _LIGHT = np.array([-0.4, -0.7, 0.6]) / np.linalg.norm([-0.4, -0.7, 0.6])
 
 
-def _view_axes(azimuth_deg: float, elevation_deg: float):
+def view_axes(azimuth_deg: float, elevation_deg: float):
     """(to_camera, right, screen_up) unit vectors in site (E, N, Z)."""
     a, e = math.radians(azimuth_deg), math.radians(elevation_deg)
     c = np.array([math.sin(a) * math.cos(e), math.cos(a) * math.cos(e), math.sin(e)])
@@ -63,7 +63,7 @@ def render_view(model, azimuth_deg: float, size: tuple[int, int], elevation_deg:
     """
     W, H = size
     ss = 2  # supersampling
-    c, right, sup = _view_axes(azimuth_deg, elevation_deg)
+    c, right, sup = view_axes(azimuth_deg, elevation_deg)
     allv = np.vstack([s.vertices for s in model.surfaces]) - model.origin
     proj = np.column_stack([allv @ right, allv @ sup])
     lo, hi = proj.min(axis=0), proj.max(axis=0)
@@ -174,7 +174,7 @@ def render_preview(model, width: int = 1600) -> np.ndarray:
     # a common scale: fit the larger of the two views into its panel
     spans = []
     for _, az in VIEWS:
-        c, right, sup = _view_axes(az, ELEVATION_DEG)
+        c, right, sup = view_axes(az, ELEVATION_DEG)
         v = np.vstack([s.vertices for s in model.surfaces]) - model.origin
         p = np.column_stack([v @ right, v @ sup])
         spans.append(p.max(axis=0) - p.min(axis=0))
