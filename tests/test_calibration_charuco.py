@@ -5,20 +5,18 @@ from __future__ import annotations
 
 import json
 
-import click
 import cv2
 import numpy as np
 import pytest
 from affine import Affine
-from click.testing import CliRunner
 
 from rectify.calibration.charuco import (calibrate_charuco, dictionary_names, find_charuco_corners, get_dictionary,
                                        make_board, parse_charuco)
 from rectify.formats.camera_files import read_camera
-from rectify.cli import RectifyGroup, cli
-from rectify.cli.calibrate import command
+from rectify.cli import cli
 from rectify.errors import CameraError, InputFileError, RectifyError, SettingsError
 from rectify.synthetic import FacadeTexture, SyntheticShot, make_camera
+from helpers import invoke
 
 BOARD, SQUARE, MARKER = (9, 7), 0.04, 0.03          # squares; 8x6 = 48 inner corners, 31 markers
 PPM, MARGIN = 1500.0, 0.02                           # texture pixels per metre, white margin (m)
@@ -119,15 +117,9 @@ def test_corner_ids_give_object_points(views):
 
 
 def test_cli_writes_yaml(views, wall, tmp_path):
-    @click.group(cls=RectifyGroup)
-    def group():
-        """The calibrate command under rectify's error handling."""
-
-    group.add_command(command, "calibrate")
     yml, rep = tmp_path / "camera.yml", tmp_path / "calibration.json"
-    r = CliRunner().invoke(group, ["calibrate", *views, wall, "--charuco", "9x7", "--square", "0.04", "--marker",
-                                   "0.03", "--dictionary", "DICT_5X5_100", "-o", str(yml), "--report", str(rep),
-                                   "--coverage", str(tmp_path / "cov.png")])
+    r = invoke(cli, "calibrate", *views, wall, "--charuco", "9x7", "--square", "0.04", "--marker", "0.03",
+               "--dictionary", "DICT_5X5_100", "-o", yml, "--report", rep, "--coverage", tmp_path / "cov.png")
     assert r.exit_code == 0, r.output + r.stderr
     assert "ChArUco board 9x7" in r.stdout and "dropped: no ChArUco board found" in r.stdout
     assert "wall.png" in r.stderr
@@ -150,7 +142,7 @@ def test_cli_writes_yaml(views, wall, tmp_path):
     (["--charuco", "11x11", "--marker", "0.03", "--dictionary", "DICT_4X4_50"], "only 50"),
 ])
 def test_cli_errors_are_one_line(views, tmp_path, args, needle):
-    r = CliRunner().invoke(cli, ["calibrate", views[0], "--square", "0.04", *args, "-o", str(tmp_path / "c.yml")])
+    r = invoke(cli, "calibrate", views[0], "--square", "0.04", *args, "-o", tmp_path / "c.yml")
     assert r.exit_code == 2, r.output
     err = r.stderr.strip()
     assert "\n" not in err and "Traceback" not in err and needle in err, err
@@ -186,5 +178,5 @@ def test_names():
 def test_registered_in_rectify():
     if "calibrate" not in cli.commands:
         pytest.skip("rectify.cli does not register `calibrate` yet")
-    r = CliRunner().invoke(cli, ["calibrate", "--help"])
+    r = invoke(cli, "calibrate", "--help")
     assert r.exit_code == 0 and "--charuco" in r.output and "--dictionary" in r.output

@@ -11,25 +11,15 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
-from click.testing import CliRunner
 
-from rectify.cli import RectifyGroup, cli
-from rectify.cli.batch import command
+from rectify.cli import cli
+from helpers import invoke
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 
 
-def _group():
-    # The lead registers `batch` in rectify.cli; until then test it in the same kind of group.
-    if "batch" in cli.commands:
-        return cli
-    group = RectifyGroup("rectify")
-    group.add_command(command, "batch")
-    return group
-
-
 def run(*args):
-    return CliRunner().invoke(_group(), ["batch", *map(str, args)])
+    return invoke(cli, "batch", *args)
 
 
 # ---- the contract check's project() (../shared/tools/contract_check.py), on tests/data

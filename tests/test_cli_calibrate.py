@@ -5,31 +5,21 @@ import glob
 import json
 import os
 
-import click
 import cv2
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from rectify.calibration.core import board_points
 from rectify.formats.camera_files import read_camera
-from rectify.cli import RectifyGroup, cli
-from rectify.cli.calibrate import command
+from rectify.cli import cli
+from helpers import invoke
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 VIEWS = sorted(glob.glob(os.path.join(DATA, "left0*.jpg")))
 
 
-@click.group(cls=RectifyGroup)
-def group():
-    """The calibrate command under the same error handling as `rectify` (before registration)."""
-
-
-group.add_command(command, "calibrate")
-
-
-def run(*args, root=group):
-    return CliRunner().invoke(root, [str(a) for a in args])
+def run(*args):
+    return invoke(cli, *args)
 
 
 def test_writes_all_outputs(tmp_path):
@@ -67,8 +57,7 @@ def test_output_usable_with_camera_option(tmp_path):
         for k in range(54)]
     pts = tmp_path / "left01.csv"
     pts.write_text("\n".join(lines) + "\n")
-    r = CliRunner().invoke(cli, ["solve", "--points", str(pts), "--size", "640x480", "--camera", str(cam_path),
-                                 "--json", str(tmp_path / "rep.json")])
+    r = run("solve", "--points", pts, "--size", "640x480", "--camera", cam_path, "--json", tmp_path / "rep.json")
     assert r.exit_code == 0, r.output + r.stderr
     rep = json.loads((tmp_path / "rep.json").read_text())
     assert rep["camera"]["calibrated"] and rep["rmse_check_m"] < 4e-4
@@ -102,5 +91,5 @@ def test_errors_are_one_line(tmp_path, args, needle):
 def test_registered_in_rectify():
     if "calibrate" not in cli.commands:
         pytest.skip("rectify.cli does not register `calibrate` yet (the lead does)")
-    r = CliRunner().invoke(cli, ["calibrate", "--help"])
+    r = run("calibrate", "--help")
     assert r.exit_code == 0 and "--board" in r.output

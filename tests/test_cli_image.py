@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
-from click.testing import CliRunner
 
 from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.synthetic import find_targets, make_points, oblique_scene, write_points_csv
 from rectify.writers.raster_view import read_world_file
+from helpers import invoke
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 
@@ -39,7 +39,7 @@ def facade(tmp_path_factory):
 
 
 def run(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
+    return invoke(cli, *args)
 
 
 def test_outputs_georeferenced_and_targets_in_place(facade, tmp_path):

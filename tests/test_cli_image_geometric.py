@@ -8,11 +8,11 @@ import os
 import cv2
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.synthetic import oblique_scene
+from helpers import invoke
 from test_geometric import H, W, window_block
 
 
@@ -44,7 +44,7 @@ def shot_files(tmp_path_factory):
 
 
 def run(*args):
-    return CliRunner().invoke(cli, [str(a) for a in args])
+    return invoke(cli, *args)
 
 
 def test_lines_and_one_known_length(shot_files, tmp_path):

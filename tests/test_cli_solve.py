@@ -5,11 +5,11 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.synthetic import SyntheticShot, make_camera, make_points, write_points_csv
+from helpers import invoke
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +28,7 @@ def project(tmp_path_factory):
 
 
 def run(*args):
-    result = CliRunner().invoke(cli, [str(a) for a in args])
-    return result
+    return invoke(cli, *args)
 
 
 def assert_one_line_error(result, *needles):

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, SettingsError
@@ -11,6 +10,7 @@ from rectify.formats.lines_csv import lines_csv_text, read_lines, write_lines_cs
 from rectify.geometric import KnownDistance, solve_from_lines
 from rectify.geometric.detect import line_proposal, merge_collinear, propose_lines
 from rectify.synthetic import oblique_scene
+from helpers import invoke
 
 SIZE = (1200, 900)
 
@@ -108,16 +108,15 @@ def test_cli_lines(tmp_path, rendered):
     _, shot, image = rendered
     cv2.imwrite(str(tmp_path / "wall.png"), image)
     write_camera(shot.camera, tmp_path / "cam.json", "json")
-    r = CliRunner().invoke(command, [str(tmp_path / "wall.png"), "--camera", str(tmp_path / "cam.json"),
-                                     "-o", str(tmp_path / "lines.csv"), "--preview", str(tmp_path / "prev.png"),
-                                     "--max-lines", "12"])
+    r = invoke(command, tmp_path / "wall.png", "--camera", tmp_path / "cam.json", "-o", tmp_path / "lines.csv",
+               "--preview", tmp_path / "prev.png", "--max-lines", 12)
     assert r.exit_code == 0, r.output
     assert "horizontal" in r.output and "raw photo pixels" in r.output
     lines = read_lines(tmp_path / "lines.csv")
     assert 4 <= len(lines) <= 12
     assert cv2.imread(str(tmp_path / "prev.png")).shape[:2] == image.shape[:2]
     cv2.imwrite(str(tmp_path / "blank.png"), np.zeros((200, 300), np.uint8))
-    r = CliRunner().invoke(command, [str(tmp_path / "blank.png")])
+    r = invoke(command, tmp_path / "blank.png")
     assert r.exit_code != 0 and "by hand" in str(r.exception) + r.output
 
 

@@ -6,11 +6,11 @@ import os
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from rectify.cli.model import command
 from rectify.errors import InputFileError, SettingsError
 from rectify.writers.geotiff import write_geotiff
+from helpers import invoke
 from test_model_support import HEIGHT, IDS, make_raster
 
 
@@ -41,7 +41,7 @@ def write_batch_output(folder, ids=IDS, planes=None):
 
 
 def run(*args):
-    return CliRunner().invoke(command, [str(a) for a in args])
+    return invoke(command, *args)
 
 
 def test_writes_every_format(tmp_path):
