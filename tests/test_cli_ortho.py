@@ -1,0 +1,124 @@
+"""``rectify ortho`` through click's CliRunner: outputs, report, and one-line errors (exit 2,
+nothing written)."""
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import rasterio
+from click.testing import CliRunner
+
+from rectify.cli import cli
+from rectify.synthetic import find_targets
+from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
+from rectify.writers.raster_view import read_world_file
+from test_ortho_readers import write_las
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ortho")
+    scene, shot, wp = relief_scene(), relief_shot("mild"), world_plane(30.0)
+    cv2.imwrite(str(d / "photo.png"), scene.render(shot, supersample=1))
+    (d / "cam.json").write_text(json.dumps(shot.camera.to_dict()))
+    mesh = scene.mesh()
+    mesh.vertices = facade_to_world(mesh.vertices, wp)
+    mesh.export(d / "facade.ply")
+    ids = list(scene.targets)
+    XYZ = scene.target_xyz(ids)
+    uv = shot.project(XYZ)[0]
+    ENH = facade_to_world(XYZ, wp)
+    rows = ["id,E,N,H,x_px,y_px,role"] + [
+        f"{i},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},{u[0]:.3f},{u[1]:.3f},{'check' if i in ('W9', 'B4') else 'control'}"
+        for i, e, u in zip(ids, ENH, uv)]
+    (d / "pts.csv").write_text("\n".join(rows) + "\n")
+    corners = facade_to_world(np.array([[0, 0, 0], [8, 0, 0], [0, 6, 0], [4, 0, 0]], float), wp)
+    (d / "frame.csv").write_text("id,E,N,H\n" + "\n".join(
+        f"{n},{c[0]},{c[1]},{c[2]}" for n, c in zip(("A", "B", "C", "M"), corners)) + "\n")
+    shifted = ENH + [5.0, -3.0, 2.0]
+    (d / "far.csv").write_text("id,E,N,H,x_px,y_px\n" + "\n".join(
+        f"{i},{e[0]},{e[1]},{e[2]},{u[0]},{u[1]}" for i, e, u in zip(ids, shifted, uv)) + "\n")
+    P, rgb = scene.sample_cloud(400_000, seed=5)
+    write_las(d / "scan.laz", facade_to_world(P, wp), rgb)
+    return d, scene, wp
+
+
+def _run(args):
+    return CliRunner().invoke(cli, ["ortho"] + [str(a) for a in args])
+
+
+def test_mesh_and_photo(files, tmp_path):
+    d, scene, wp = files
+    out = tmp_path / "out"
+    r = _run(["--mesh", d / "facade.ply", "--photo", d / "photo.png", "--camera", d / "cam.json",
+              "--points", d / "pts.csv", "--plane", "W1,W3,W6", "--gsd", "0.005", "--extent", "0,0,7.2,5.2",
+              "-o", out])
+    assert r.exit_code == 0, r.output
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["facade.ortho.depth.tif", "facade.ortho.report.json", "facade.ortho.tfw", "facade.ortho.tif"]
+    rep = json.loads((out / "facade.ortho.report.json").read_text())
+    assert np.allclose(rep["plane"]["normal"], wp.normal, atol=1e-3)
+    assert rep["plane"]["origin"] == pytest.approx(list(facade_to_world([[0.4, 0.4, 0.0]], wp)[0]), abs=1e-3)
+    assert rep["resection"]["n_control"] == 12 and rep["resection"]["statistics_check"]["rmse_r"] < 0.003
+    with rasterio.open(out / "facade.ortho.tif") as ds:
+        assert ds.count == 4 and ds.res == (0.005, 0.005)
+        img = np.transpose(ds.read([3, 2, 1]), (1, 2, 0)).copy()
+        assert read_world_file(out / "facade.ortho.tfw") == ds.transform
+    with rasterio.open(out / "facade.ortho.depth.tif") as ds:
+        depth = ds.read(1)
+        assert ds.dtypes[0] == "float32" and np.nanmax(depth) == pytest.approx(1.0, abs=1e-4)
+    # frame origin at W1: balcony-front target B3 (3.4, 1.2) is at (3.0, 0.8) in it
+    approx = np.array([[3.0 / 0.005 - 0.5, (5.2 - 0.8) / 0.005 - 0.5]])
+    found = find_targets(img, approx, 16)[0]
+    assert np.hypot(*(found - approx[0])) < 1.0
+    assert "orthophoto 1440x1040 px" in r.output
+
+
+def test_cloud_with_plane_from_three_triples(files, tmp_path):
+    d, _, wp = files
+    c = facade_to_world(np.array([[0, 0, 0], [8, 0, 0], [0, 6, 0]], float), wp).ravel()
+    out = tmp_path / "cloud"
+    r = _run(["--cloud", d / "scan.laz", "--plane", ",".join(f"{v:.6f}" for v in c), "--scale", "1:100",
+              "--extent", "0,0,8,6", "-o", out])
+    assert r.exit_code == 0, r.output
+    rep = json.loads((out / "scan.ortho.report.json").read_text())
+    assert rep["grid"]["gsd_m"] == pytest.approx(0.01)           # design GSD of 1:100
+    assert rep["coverage"]["density_per_m2"]["median"] > 1000
+    assert (out / "scan.ortho.density.tif").exists()
+
+
+@pytest.mark.parametrize("case,match", [
+    ("collinear", "collinear"),
+    ("extent", "does not cover the extent"),
+    ("far", "not in the same coordinate system"),
+    ("empty", "no points"),
+    ("corrupt", "cannot read the PLY"),
+    ("both", "exactly one of --mesh"),
+])
+def test_errors_one_line_exit_2_nothing_written(files, tmp_path, case, match):
+    d, _, _ = files
+    out = tmp_path / "out"
+    base = ["--gsd", "0.01", "-o", out]
+    if case == "collinear":
+        args = ["--mesh", d / "facade.ply", "--points", d / "frame.csv", "--plane", "A,B,M"]
+    elif case == "extent":
+        args = ["--mesh", d / "facade.ply", "--points", d / "frame.csv", "--plane", "A,B,C",
+                "--extent", "-2,0,8,6"]
+    elif case == "far":
+        args = ["--mesh", d / "facade.ply", "--points", d / "far.csv", "--plane-fit"]
+    elif case == "empty":
+        write_las(tmp_path / "empty.las", np.zeros((0, 3)), np.zeros((0, 3), np.uint8))
+        args = ["--cloud", tmp_path / "empty.las", "--plane-fit"]
+    elif case == "corrupt":
+        (tmp_path / "bad.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 10\n"
+                                           b"property float x\nend_header\n\x00\x01")
+        args = ["--cloud", tmp_path / "bad.ply", "--plane-fit"]
+    else:
+        args = ["--mesh", d / "facade.ply", "--cloud", d / "scan.laz", "--plane-fit"]
+    r = _run(args + base)
+    assert r.exit_code == 2, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rectify: error:") and match in lines[0], r.output
+    assert not out.exists() or not any(out.iterdir())
