@@ -30,7 +30,6 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import hashlib
-import html
 import json
 import os
 import shutil
@@ -47,7 +46,9 @@ from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
 from rectify.project import FacadeEntry, Project
+from rectify.report import FACADE_STATUSES, facade_row, project_report
 from rectify.settings import BatchOptions, RasterSettings, SolveSettings
+from rectify.writers.project_html import render_project_html
 from rectify.writers.report_json import write_report_json
 
 STATE_FILE = ".rectify-state.json"
@@ -55,7 +56,7 @@ STAGING_PREFIX = ".partial-"
 PROJECT_REPORT = "project.report"
 MODEL_DIR = "model"
 MODEL_STEM = "model"   # OUTDIR/model/model.glb ..., as `rectify model` names them
-STATUSES = ("ok", "skipped", "failed")
+STATUSES = FACADE_STATUSES
 RACY_NS = 3_000_000_000        # 3 s: coarser than any common file system's timestamps (FAT: 2 s)
 DASK_CONNECT_TIMEOUT = "20s"   # waiting for a scheduler that is starting up, not for a typo
 DASK_MISSING = "Dask is not installed: pip install 'rectify[cluster]'"   # the optional extra
@@ -495,114 +496,8 @@ def build_building_model(project: Project, out_dir: str, results, *, force: bool
 
 
 # ---------------------------------------------------------------------------- reports
-def facade_row(facade: FacadeEntry, result: FacadeResult) -> dict:
-    """One row of the project report. Lengths in metres; paths relative to OUTDIR (POSIX)."""
-    r = result.report or {}
-    g = r.get("gsd_map") or {}
-    raster = r.get("raster") or {}
-    scale = r.get("scale") or {}
-    fid = facade.id
-    has = set(result.files)
-    link = lambda name: f"{fid}/{name}" if name in has else None  # noqa: E731
-    return {
-        "id": fid, "status": result.status, "error": result.error,
-        "photos": len(facade.photos), "mosaic": facade.is_mosaic,
-        "n_control": r.get("n_control"), "n_check": r.get("n_check"),
-        "rmse_control_m": r.get("rmse_control_m"), "rmse_check_m": r.get("rmse_check_m"),
-        "ce90_m": r.get("ce90_m"), "accuracy_from": r.get("accuracy_from"),
-        "tolerance_m": r.get("tolerance_m"), "tolerance_rule": r.get("tolerance_rule"),
-        "verdict": r.get("verdict"),
-        "gsd_m": raster.get("gsd_m"), "design_gsd_m": g.get("design_gsd_m", scale.get("design_gsd_m")),
-        "share_meeting_design": g.get("share_meeting_design"),
-        "report_json": link(f"{fid}.report.json"), "report_html": link(f"{fid}.report.html"),
-        "raster": link(f"{fid}.tif"), "dxf": link(f"{fid}.dxf"), "files": [f"{fid}/{n}" for n in result.files],
-        "warnings": len(r.get("warnings") or ()), "seconds": round(result.seconds, 3),
-    }
-
-
-def project_report(run: ProjectRun) -> dict:
-    """The project report dict (written as ``project.report.json``)."""
-    p = run.project
-    rows = [facade_row(f, r) for f, r in zip(p.facades, run.results)]
-    count = lambda key, val: sum(1 for row in rows if row[key] == val)  # noqa: E731
-    s = p.settings
-    return {
-        "rectify_version": __version__,
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "project": {"name": s.name, "file": p.path, "scale": s.scale, "tolerance": s.tolerance,
-                    "graphical_error_mm": s.graphical_error_mm, "gsd_m": s.gsd_m},
-        "out_dir": run.out_dir,
-        "summary": {"facades": len(rows), **{k: count("status", k) for k in STATUSES},
-                    "pass": count("verdict", "pass"), "fail": count("verdict", "fail")},
-        "facades": rows,
-        "model": run.model,
-        "notes": list(p.notes),
-    }
-
-
 def write_project_report(out_dir: str, report: dict) -> list[str]:
     """Write ``project.report.json`` and ``project.report.html`` atomically; return the paths."""
     base = os.path.join(out_dir, PROJECT_REPORT)
     return [write_report_json(base + ".json", report),
             write_text_atomic(base + ".html", render_project_html(report, out_dir))]
-
-
-def _mm(v) -> str:
-    return "&ndash;" if not isinstance(v, (int, float)) or isinstance(v, bool) else f"{v * 1e3:.1f}"
-
-
-def _model_preview_html(files, out_dir: str | None) -> str:
-    """The 3D model's preview picture, embedded (the page stays one self-contained file)."""
-    import base64
-
-    name = next((f for f in files if f.endswith(".preview.png")), None)
-    if name is None or out_dir is None or not os.path.isfile(os.path.join(out_dir, name)):
-        return ""
-    with open(os.path.join(out_dir, name), "rb") as fh:
-        data = base64.b64encode(fh.read()).decode("ascii")
-    return (f'<figure><img alt="3D model preview" style="max-width:100%" src="data:image/png;base64,{data}">'
-            "<figcaption>The textured 3D model (preview)</figcaption></figure>")
-
-
-def render_project_html(report: dict, out_dir: str | None = None) -> str:
-    """A self-contained HTML page: the project table with links to the facade reports and,
-    when the 3D model was built, its preview picture (read from ``out_dir``)."""
-    esc = lambda v: html.escape("" if v is None else str(v), quote=True)  # noqa: E731
-    head = ("Facade", "Status", "Photos", "Control", "Check", "RMSE control mm", "RMSE check mm",
-            "Tolerance mm", "Verdict", "GSD mm", "Meets design GSD", "Report")
-    body = []
-    for row in report["facades"]:
-        share = row["share_meeting_design"]
-        link = (f'<a href="{esc(row["report_html"])}">report</a>' if row["report_html"] else "")
-        if row["report_json"]:
-            link += f' &middot; <a href="{esc(row["report_json"])}">json</a>'
-        cells = [esc(row["id"]) + (" (mosaic)" if row["mosaic"] else ""), esc(row["status"]), str(row["photos"]),
-                 esc(row["n_control"]), esc(row["n_check"]), _mm(row["rmse_control_m"]), _mm(row["rmse_check_m"]),
-                 _mm(row["tolerance_m"]), esc(row["verdict"] or ""), _mm(row["gsd_m"]),
-                 "&ndash;" if share is None else f"{100 * share:.0f} %", link]
-        cls = "failed" if row["status"] == "failed" else ("fail" if row["verdict"] == "fail" else "")
-        body.append(f'<tr class="{cls}">' + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-        if row["error"]:
-            body.append(f'<tr class="failed"><td></td><td colspan="{len(head) - 1}">{esc(row["error"])}</td></tr>')
-    s, p, m = report["summary"], report["project"], report.get("model") or {}
-    model = "" if m.get("status") in (None, "none") else (
-        f"<p>3D model: {esc(m['status'])} {esc(m.get('note') or m.get('error') or '')} "
-        + " ".join(f'<a href="{esc(f)}">{esc(f)}</a>' for f in m.get("files", [])) + "</p>"
-        + _model_preview_html(m.get("files", []), out_dir))
-    notes = "".join(f"<li>{esc(n)}</li>" for n in report.get("notes", []))
-    return "".join([
-        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">',
-        f"<title>Project report &ndash; {esc(p['name'])}</title><style>",
-        "body{font:14px system-ui,sans-serif;margin:24px;color:#1f2933}table{border-collapse:collapse}",
-        "th,td{padding:4px 8px;border-bottom:1px solid #e4e7eb;text-align:right}th{background:#f1f4f7}",
-        "td:first-child,td:nth-child(2),th:first-child{text-align:left}tr.fail td{background:#fdecec}",
-        "tr.failed td{background:#fde2e2;color:#8a1c1c}.meta{color:#52606d}</style></head><body>",
-        f"<h1>Project report &ndash; {esc(p['name'])}</h1>",
-        f'<p class="meta">rectify {esc(report["rectify_version"])} &middot; {esc(report["created"])} &middot; '
-        f"{esc(p['file'])} &middot; scale {esc(p['scale']) if p['scale'] else '&ndash;'} &middot; "
-        f"tolerance {esc(p['tolerance'])}</p>",
-        f"<p>{s['facades']} facades: {s['ok']} rectified, {s['skipped']} up to date, {s['failed']} failed; "
-        f"verdict pass {s['pass']}, fail {s['fail']}.</p>",
-        "<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>", "".join(body), "</table>",
-        model, f"<ul>{notes}</ul>" if notes else "", "</body></html>\n",
-    ])

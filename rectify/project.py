@@ -14,6 +14,7 @@ The schema, as documented for users, is :data:`SCHEMA_MARKDOWN` (also returned b
 """
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import os
@@ -252,6 +253,12 @@ class Project:
     def camera_spec(self, photo: PhotoEntry) -> str | None:
         cam = self.camera(photo.camera)
         return None if cam is None else cam.spec
+
+    def without_dxf(self) -> Project:
+        """This project with "dxf" taken out of its output formats (the raster formats kept)."""
+        s = self.settings
+        formats = tuple(f for f in (s.formats or DEFAULT_FORMATS) if f != "dxf")
+        return dataclasses.replace(self, settings=dataclasses.replace(s, formats=formats))
 
     def raster_settings(self, facade: FacadeEntry) -> RasterSettings:
         """The :class:`rectify.settings.RasterSettings` of one facade."""

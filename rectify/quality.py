@@ -214,55 +214,19 @@ def adjust(src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *,
     if loo not in ("auto", "refit", "linear"):
         raise SettingsError(f"loo must be 'auto', 'refit' or 'linear', got {loo!r}")
     refit = loo == "refit" or (loo == "auto" and n <= LOO_REFIT_MAX)
-    loo_v = None
-    omega_i = np.full(n, np.nan)
+    loo_v, omega_i = None, np.full(n, np.nan)
     if n - 1 < 4:
         notes.append(f"leave-one-out residuals need at least 5 control points; {n} given")
     elif refit:
-        loo_v = np.full((n, 2), np.nan)
-        for i in range(n):
-            keep = np.arange(n) != i
-            try:
-                ti = ProjectiveTransform.from_estimate(src[keep], dst[keep], weights=W[keep],
-                                                       ids=[ids[k] for k in np.flatnonzero(keep)])
-            except DegenerateError as exc:
-                notes.append(f"without point {ids[i]} the other points cannot fix the transform "
-                             f"({exc}); it cannot be checked or tested")
-                continue
-            loo_v[i] = ti(src[i:i + 1])[0] - dst[i]
-            vi = ti(src[keep]) - dst[keep]
-            omega_i[i] = float((W[keep] * vi * vi).sum())
+        loo_v, omega_i = _loo_refit(src, dst, W, ids, notes)
     else:
-        # Linear model: deleted residual W_i^-1 Q_vv,ii^-1 v_i, and removing the point
-        # lowers v'Wv by v_i' Q_vv,ii^-1 v_i. A point with a singular block (redundancy
-        # near 0) is essential: nothing else checks it.
-        loo_v = np.full((n, 2), np.nan)
-        ok = np.linalg.det(Qvv * W[:, None, :]) > 1e-10
-        Qi = np.linalg.inv(np.where(ok[:, None, None], Qvv, np.eye(2)))
-        loo_v[ok] = (np.einsum("nij,nj->ni", Qi, v) / W)[ok]
-        omega_i[ok] = omega - np.einsum("ni,nij,nj->n", v, Qi, v)[ok]
-        for i in np.flatnonzero(~ok):
-            notes.append(f"without point {ids[i]} the other points cannot fix the transform; "
-                         "it cannot be checked or tested")
-
+        loo_v, omega_i = _loo_linear(v, W, Qvv, omega, ids, notes)
     snoop = None
     if r < 3:
         notes.append(f"the blunder test needs redundancy >= 3 (at least 6 control points); "
                      f"redundancy is {r} with {n} points")
     else:
-        d2 = r - 2
-        diff = np.clip(omega - omega_i, 0.0, None)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            F = np.where(omega_i > 0, (diff / 2) / (omega_i / d2), np.where(diff > 0, np.inf, 0.0))
-        F = np.where(np.isnan(omega_i), np.nan, F)
-        a_pt = alpha / n
-        crit = float(f2_isf(a_pt, d2))
-        p = f2_sf(F, d2)
-        flagged = np.nan_to_num(F, nan=-1.0) > crit
-        snoop = SnoopingTest(alpha=alpha, alpha_point=a_pt, dof=(2, d2), critical_value=crit,
-                             statistic=_frozen(F), p_value=_frozen(p),
-                             flagged=np.array(flagged, dtype=bool))
-        snoop.flagged.flags.writeable = False
+        snoop = _snooping(omega, omega_i, r, n, alpha)
     return Adjustment(
         transform=t, ids=ids, src_px=_frozen(src), dst_m=_frozen(dst), weights=t.weights,
         residuals=_frozen(v), residual_norm=_frozen(np.hypot(v[:, 0], v[:, 1])),
@@ -270,6 +234,58 @@ def adjust(src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *,
         redundancy_numbers=_frozen(r_i), loo_residuals=None if loo_v is None else _frozen(loo_v),
         snooping=snoop, notes=tuple(notes),
     )
+
+
+def _loo_refit(src, dst, W, ids, notes: list) -> tuple[np.ndarray, np.ndarray]:
+    """Leave-one-out residuals (N, 2) and v'Wv (N,) of the fits without each point, by refitting."""
+    n = len(src)
+    loo_v, omega_i = np.full((n, 2), np.nan), np.full(n, np.nan)
+    for i in range(n):
+        keep = np.arange(n) != i
+        try:
+            ti = ProjectiveTransform.from_estimate(src[keep], dst[keep], weights=W[keep],
+                                                   ids=[ids[k] for k in np.flatnonzero(keep)])
+        except DegenerateError as exc:
+            notes.append(f"without point {ids[i]} the other points cannot fix the transform "
+                         f"({exc}); it cannot be checked or tested")
+            continue
+        loo_v[i] = ti(src[i:i + 1])[0] - dst[i]
+        vi = ti(src[keep]) - dst[keep]
+        omega_i[i] = float((W[keep] * vi * vi).sum())
+    return loo_v, omega_i
+
+
+def _loo_linear(v, W, Qvv, omega: float, ids, notes: list) -> tuple[np.ndarray, np.ndarray]:
+    """The same from the residual cofactors of the one fit (linear model): deleted residual
+    W_i^-1 Q_vv,ii^-1 v_i, and removing the point lowers v'Wv by v_i' Q_vv,ii^-1 v_i. A
+    point with a singular block (redundancy near 0) is essential: nothing else checks it."""
+    n = len(v)
+    loo_v, omega_i = np.full((n, 2), np.nan), np.full(n, np.nan)
+    ok = np.linalg.det(Qvv * W[:, None, :]) > 1e-10
+    Qi = np.linalg.inv(np.where(ok[:, None, None], Qvv, np.eye(2)))
+    loo_v[ok] = (np.einsum("nij,nj->ni", Qi, v) / W)[ok]
+    omega_i[ok] = omega - np.einsum("ni,nij,nj->n", v, Qi, v)[ok]
+    for i in np.flatnonzero(~ok):
+        notes.append(f"without point {ids[i]} the other points cannot fix the transform; "
+                     "it cannot be checked or tested")
+    return loo_v, omega_i
+
+
+def _snooping(omega: float, omega_i: np.ndarray, r: int, n: int, alpha: float) -> SnoopingTest:
+    """The F-test of point removal (module docstring) for every point, Bonferroni over n."""
+    d2 = r - 2
+    diff = np.clip(omega - omega_i, 0.0, None)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        F = np.where(omega_i > 0, (diff / 2) / (omega_i / d2), np.where(diff > 0, np.inf, 0.0))
+    F = np.where(np.isnan(omega_i), np.nan, F)
+    a_pt = alpha / n
+    crit = float(f2_isf(a_pt, d2))
+    p = f2_sf(F, d2)
+    flagged = np.nan_to_num(F, nan=-1.0) > crit
+    snoop = SnoopingTest(alpha=alpha, alpha_point=a_pt, dof=(2, d2), critical_value=crit,
+                         statistic=_frozen(F), p_value=_frozen(p), flagged=np.array(flagged, dtype=bool))
+    snoop.flagged.flags.writeable = False
+    return snoop
 
 
 def drop_outliers(src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *,

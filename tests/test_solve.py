@@ -1,15 +1,18 @@
 """rectify.solve: the whole metric core on synthetic facades with exact ground truth."""
 from __future__ import annotations
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
 
 from rectify.camera import BrownCamera
-from rectify.errors import CameraError, PointsError, SettingsError
+from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
 from rectify.points import ControlPoint, PointSet
-from rectify.report import solve_report
-from rectify.solve import SolveSettings, solve
+from rectify.report import point_entry, point_from_entry, report_points, solve_report
+from rectify.settings import Interpolation, OutputFormat, RasterSettings, SolveSettings
+from rectify.solve import solve
 from rectify.synthetic import SyntheticShot, make_camera, make_points
 
 STRONG = {"k1": -0.32, "k2": 0.12, "p1": 0.0008, "p2": -0.0005, "k3": -0.02}
@@ -236,3 +239,53 @@ def test_locate_beyond_the_fold_of_a_real_calibration():
     assert abs(loc["mid"]["X"] - 6.0) < 1e-6 and abs(loc["mid"]["Y"] - 4.0) < 1e-6
     assert loc["corner"]["X"] is None and "calibration" in loc["corner"]["note"]
     assert any("folds" in w for w in sol.warnings)
+
+
+def test_point_records_carry_the_fit_and_round_trip_through_the_report():
+    """One PointResult per point from the adjustment; the report entry reads back to the same
+    record (less what the report does not hold: the undistorted pixel and stated precision)."""
+    cam, shot = scene()
+    XY = grid_xy()
+    rows = rows_for(shot, XY, set(range(0, 35, 3)), noise_px=0.2, noise_m=0.002, seed=3)
+    next(r for r in rows if r["id"] == "P13")["X"] += 0.25
+    sol = solve(pointset(rows), cam, (1600, 1200), SolveSettings(scale="1:50", drop_outliers=True))
+    roles = [r.role for r in sol.results]
+    assert roles == sorted(roles, key=["control", "check", "dropped"].index)
+    control = sol.results_of("control")
+    assert [r.id for r in control] == list(sol.adjustment.ids)
+    np.testing.assert_array_equal([r.residual for r in control], sol.adjustment.residuals)
+    np.testing.assert_array_equal([r.undistorted for r in control], sol.adjustment.src_px)
+    np.testing.assert_array_equal([r.residual for r in sol.results_of("check")], sol.check_residuals)
+    (drop,) = sol.results_of("dropped")
+    assert drop.id == "P13" and drop.reason.startswith("point P13 removed")
+    report = solve_report(sol)
+    back = report_points(report)
+    plain = [dataclasses.replace(r, undistorted=None, sigma_px=None, sigma_m=None) for r in sol.results]
+    assert back == plain
+    assert [point_entry(r) for r in back] == report["control"] + report["check"] + report["dropped"]
+    with pytest.raises(InputFileError, match="control point 'P1' has no 'residual_x_m'"):
+        point_from_entry({k: v for k, v in report["control"][0].items() if k != "residual_x_m"}, "control")
+
+
+def test_settings_are_checked_when_made():
+    with pytest.raises(SettingsError, match="alpha"):
+        SolveSettings(alpha=2.0)
+    with pytest.raises(SettingsError, match="scale"):
+        SolveSettings(scale="1:x")
+    with pytest.raises(SettingsError, match="tolerance"):
+        SolveSettings(tolerance="lots")
+    with pytest.raises(SettingsError, match="output format bmp"):
+        RasterSettings(formats=("tif", "bmp"))
+    with pytest.raises(SettingsError, match="--antialias 'maybe'"):
+        RasterSettings(antialias="maybe")
+    with pytest.raises(SettingsError, match="--dxf-units"):
+        RasterSettings(dxf_units="ft")
+    with pytest.raises(SettingsError, match="--gsd"):
+        RasterSettings(gsd_m=-0.01)
+    r = RasterSettings(interpolation="lanczos", formats=("png", "tif"), antialias="off")
+    assert r.interpolation is Interpolation.LANCZOS and r.interpolation == "lanczos"
+    assert r.formats == (OutputFormat.PNG, OutputFormat.TIF) and r.views == ("png",)
+    assert r.antialias.resampler_value is False
+    assert SolveSettings(scale="1:50").for_raster(RasterSettings()).gsd_m == pytest.approx(0.005)
+    with pytest.raises(SettingsError, match="--gsd METRES"):
+        SolveSettings().for_raster(RasterSettings())

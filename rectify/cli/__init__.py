@@ -10,6 +10,7 @@ import sys
 
 import click
 
+from rectify.cli import batch, calibrate, dxf, image, lines, model, ortho, plan, sheet, solve
 from rectify.errors import RectifyError
 
 
@@ -30,16 +31,8 @@ def cli():
     """Metric photo-planes of building facades from single photos."""
 
 
-def _register() -> None:
-    # Subcommand modules import only click at module level (the library is imported inside
-    # each command), so registering all of them keeps `rectify --help` quick.
-    from rectify.cli import batch, calibrate, dxf, image, lines, model, ortho, plan, solve
-
-    for module in (solve, plan, image, dxf, batch, model, calibrate, lines, ortho):
-        cli.add_command(module.command, module.__name__.rsplit(".", 1)[1])
-
-
-_register()
+for _module in (solve, plan, image, dxf, sheet, batch, model, calibrate, lines, ortho):
+    cli.add_command(_module.command, _module.__name__.rsplit(".", 1)[1])
 
 
 def main(argv=None):

@@ -5,10 +5,12 @@ import importlib.util
 import sys
 
 import click
+from tqdm import tqdm
 
-
-def _mm(v) -> str:
-    return "-" if v is None else f"{v * 1e3:.1f}"
+from rectify.batch import DASK_MISSING, run_project
+from rectify.errors import SettingsError
+from rectify.project import load_project
+from rectify.writers.numbers import millimetres
 
 
 def print_summary(run) -> None:
@@ -21,8 +23,8 @@ def print_summary(run) -> None:
     for r in rows:
         pts = "-" if r["n_control"] is None else f"{r['n_control']}/{r['n_check']}"
         share = "-" if r["share_meeting_design"] is None else f"{100 * r['share_meeting_design']:.0f} %"
-        echo(f"{r['id']:<{width}}  {r['status']:<7} {r['photos']:>6} {pts:>8} {_mm(r['rmse_control_m']):>9} "
-             f"{_mm(r['rmse_check_m']):>9} {_mm(r['tolerance_m']):>7} {r['verdict'] or '-':<7} {share:>7}")
+        echo(f"{r['id']:<{width}}  {r['status']:<7} {r['photos']:>6} {pts:>8} {millimetres(r['rmse_control_m']):>9} "
+             f"{millimetres(r['rmse_check_m']):>9} {millimetres(r['tolerance_m']):>7} {r['verdict'] or '-':<7} {share:>7}")
     for r in rows:
         if r["error"]:
             echo(f"rectify: error: facade {r['id']}: {r['error']}", err=True)
@@ -62,19 +64,13 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
     written is skipped. Exit code 2 when an input is bad or a facade failed (the others
     are still done), 1 with --strict when a verdict is 'fail', else 0.
     """
-    from tqdm import tqdm
-
-    from rectify.batch import DASK_MISSING, run_project
-    from rectify.errors import SettingsError
-    from rectify.project import load_project
-
     if jobs is not None and scheduler is not None:
         raise SettingsError("give --jobs (local processes) or --scheduler (a Dask cluster), not both")
     if scheduler is not None and importlib.util.find_spec("distributed") is None:   # before any output is made
         raise SettingsError(DASK_MISSING)
     project = load_project(project_file)
     if no_dxf:
-        project = without_dxf(project)
+        project = project.without_dxf()
     with tqdm(total=len(project.facades), unit="facade", desc="facades", leave=False,
               disable=True if no_progress else None) as bar:
         def progress(result, done, total):
@@ -86,14 +82,3 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
     code = run.exit_code(strict)
     if code:
         sys.exit(code)
-
-
-def without_dxf(project):
-    """The project with "dxf" taken out of its output formats (the raster formats kept)."""
-    import dataclasses
-
-    from rectify.actions import DEFAULT_FORMATS
-
-    s = project.settings
-    formats = tuple(f for f in (s.formats or DEFAULT_FORMATS) if f != "dxf")
-    return dataclasses.replace(project, settings=dataclasses.replace(s, formats=formats))

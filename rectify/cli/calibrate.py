@@ -3,6 +3,14 @@ from __future__ import annotations
 
 import click
 
+from rectify.calibration.charuco import DEFAULT_DICTIONARY, calibrate_charuco, parse_charuco
+from rectify.calibration.chessboard import calibrate_chessboard, parse_board
+from rectify.calibration.core import write_coverage_png
+from rectify.errors import SettingsError
+from rectify.formats.camera_files import write_camera
+from rectify.photo import read_photo
+from rectify.writers.report_json import write_report_json
+
 
 @click.command(short_help="Calibrate a camera from chessboard or ChArUco photos (OpenCV YAML, JSON, Metashape XML).")
 @click.argument("images", nargs=-1, metavar="IMAGES...")
@@ -44,16 +52,8 @@ def command(images, board, charuco, square_m, marker_m, dictionary, legacy_charu
     outlier and recalibrates. Prints a table of the views and the parameters with their
     standard deviations, and warns when the corners cover too little of the frame.
     """
-    from rectify.calibration.chessboard import calibrate_chessboard, parse_board
-    from rectify.calibration.core import write_coverage_png
-    from rectify.formats.camera_files import write_camera
-
-    from rectify.errors import SettingsError
-
     k3 = {"auto": "auto", "yes": True, "no": False}[fix_k3]
     if charuco is not None:
-        from rectify.calibration.charuco import DEFAULT_DICTIONARY, calibrate_charuco, parse_charuco
-
         if board is not None:
             raise SettingsError("--board and --charuco exclude each other: --board gives a chessboard's inner "
                                 "corners, --charuco a ChArUco board's squares")
@@ -76,14 +76,10 @@ def command(images, board, charuco, square_m, marker_m, dictionary, legacy_charu
             write_camera(result.camera, path, fmt)
             written.append(path)
     if coverage_path:
-        from rectify.photo import read_photo
-
         background = read_photo(result.used[0].path).image
         write_coverage_png(result, coverage_path, background)
         written.append(coverage_path)
     if report_path:
-        from rectify.writers.report_json import write_report_json
-
         write_report_json(report_path, result.to_dict())
         written.append(report_path)
     for note in result.notes:

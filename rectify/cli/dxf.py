@@ -5,55 +5,9 @@ import os
 
 import click
 
+from rectify import actions
 from rectify.errors import SettingsError
-
-
-def facade_dxf_from_report(report_path, out_path=None, *, elements=None, image_path=None, no_image=False,
-                           **options) -> dict:
-    """Write the DXF of an already rectified facade from its ``<stem>.report.json``.
-
-    out_path : default ``<stem>.dxf`` beside the report. elements : Elements or None.
-    image_path : the underlay (default: the PNG, else the JPEG, listed in the report's
-        raster.files, beside the report); when its world file exists it must agree with
-        the report's grid (else the image belongs to another run). no_image : no underlay.
-    options : units, absolute_image_path, residual_exaggeration, dxfversion
-        (:func:`rectify.writers.dxf.write_facade_dxf`).
-    Returns {"path", "image", "grid", "report"}.
-    """
-    import json
-
-    from rectify.errors import InputFileError
-    from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
-    from rectify.writers.raster_view import read_world_file, world_file_path
-
-    report_path = os.fspath(report_path)
-    try:
-        with open(report_path, encoding="utf-8") as fh:
-            report = json.load(fh)
-    except FileNotFoundError:
-        raise InputFileError(f"report {report_path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputFileError(f"report {report_path}: cannot be read as JSON ({exc})") from None
-    grid = grid_from_report(report, report_path)
-    folder = os.path.dirname(os.path.abspath(report_path))
-    name = os.path.basename(report_path)
-    stem = name[: -len(".report.json")] if name.endswith(".report.json") else os.path.splitext(name)[0]
-    out_path = os.fspath(out_path) if out_path else os.path.join(folder, f"{stem}.dxf")
-    image = None
-    if not no_image:
-        image = os.fspath(image_path) if image_path else underlay_from_report(report, folder)
-        if image is None:
-            raise InputFileError(f"{report_path} lists no PNG or JPEG of the raster; give --image or --no-image")
-        if not os.path.isfile(image):
-            raise InputFileError(f"underlay image {image}: no such file; give --image or --no-image")
-        if os.path.exists(world_file_path(image)):
-            t = read_world_file(image)
-            err = max(abs(a - b) for a, b in zip(tuple(t)[:6], tuple(grid.transform)[:6]))
-            if err > 1e-9 * max(1.0, abs(grid.transform.c), abs(grid.transform.f)):
-                raise InputFileError(f"the world file of {image} does not match the raster grid in "
-                                     f"{report_path}: the image belongs to another run")
-    write_facade_dxf(out_path, report, grid, image, elements=elements, facade=stem, **options)
-    return {"path": out_path, "image": image, "grid": grid, "report": report}
+from rectify.formats import read_elements
 
 
 def _summary(elements) -> str:
@@ -99,11 +53,6 @@ def command(report, elements_path, units, image_path, no_image, absolute_image_p
         (and shapefiles) in facade metres; ids from rectify's XDATA, else a text inside
         the polygon, else <LAYER>-<n>.
     """
-    from rectify.formats import read_elements
-    from rectify.formats.dxf_elements import read_dxf_elements
-    from rectify.formats.geojson import write_geojson
-    from rectify.formats.shapefile import write_shapefile
-
     if bool(report) == bool(import_path):
         raise SettingsError("give either REPORT.json (draw a DXF) or --import DRAWING.dxf (read one), not "
                             + ("both" if report else "neither"))
@@ -115,14 +64,8 @@ def command(report, elements_path, units, image_path, no_image, absolute_image_p
         if out_path and os.path.splitext(out_path)[1].lower() not in (".geojson", ".json"):
             raise SettingsError(f"-o {out_path}: with --import the output is GeoJSON (.geojson); "
                                 "shapefiles go to --shapefile STEM")
-        elements = read_dxf_elements(import_path, units=units)
-        stem = os.path.splitext(import_path)[0]
-        out = out_path or stem + ".geojson"
-        write_geojson(elements, out, name=os.path.basename(stem))
-        written = [out]
-        if shapefile_stem:
-            written += [p for p in write_shapefile(elements, shapefile_stem, os.path.basename(stem))
-                        if p.endswith(".shp")]
+        elements, written = actions.elements_from_dxf(import_path, out_path, shapefile_stem=shapefile_stem,
+                                                      units=units)
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
         click.echo(f"read {_summary(elements)} from {import_path}")
@@ -134,14 +77,14 @@ def command(report, elements_path, units, image_path, no_image, absolute_image_p
     if shapefile_stem and not elements_path:
         raise SettingsError("--shapefile needs --elements (or --import)")
     elements = read_elements(elements_path) if elements_path else None
-    done = facade_dxf_from_report(report, out_path, elements=elements, image_path=image_path, no_image=no_image,
-                                  units=units or "m", absolute_image_path=absolute_image_path,
-                                  residual_exaggeration=exaggeration, dxfversion=dxf_version)
+    done = actions.facade_dxf_from_report(report, out_path, elements=elements, image_path=image_path,
+                                          no_image=no_image, units=units or "m",
+                                          absolute_image_path=absolute_image_path,
+                                          residual_exaggeration=exaggeration, dxfversion=dxf_version,
+                                          shapefile_stem=shapefile_stem)
     if elements is not None:
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
-    if shapefile_stem:
-        write_shapefile(elements, shapefile_stem, os.path.splitext(os.path.basename(done["path"]))[0])
     r = done["report"]
     image = os.path.basename(done["image"]) if done["image"] else "none"
     click.echo(f"wrote {done['path']} ({units or 'm'}; image {image}; "

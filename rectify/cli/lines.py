@@ -4,6 +4,10 @@ from __future__ import annotations
 import click
 
 from rectify.cli.options import camera_option
+from rectify.formats.camera_files import read_camera
+from rectify.formats.lines_csv import write_lines_csv
+from rectify.geometric.detect import line_proposal, write_preview
+from rectify.photo import read_photo
 
 
 @click.command(short_help="Propose horizontal and vertical facade lines from detected line segments.")
@@ -27,11 +31,6 @@ def command(photo, camera, csv_path, preview_path, max_lines, min_length):
     EXIF orientation not applied). Check the proposal (--preview) and delete lines that are
     not on the facade plane before using it.
     """
-    from rectify.formats.camera_files import read_camera
-    from rectify.formats.lines_csv import write_lines_csv
-    from rectify.geometric.detect import line_proposal, write_preview
-    from rectify.photo import read_photo
-
     ph = read_photo(photo)
     cam = None if camera is None else read_camera(camera, image_size=(ph.width, ph.height))
     result = line_proposal(ph.image, cam, min_length_px=min_length, max_lines=max_lines,

@@ -1,7 +1,18 @@
 """``rectify model``: assemble the rectified facades of a project into a textured 3D model."""
 from __future__ import annotations
 
+import json
+import os
+
 import click
+
+from rectify.batch import run_project
+from rectify.errors import InputFileError, SettingsError
+from rectify.facade_plane import FacadePlane
+from rectify.model import DEFAULT_FORMATS, export_model
+from rectify.model.assemble import FacadeRaster, build_model
+from rectify.project import load_project
+from rectify.writers.report_json import write_report_json
 
 
 @click.command(short_help="Textured 3D model of the [building]: GLB, COLLADA (SketchUp), OBJ, 3D DXF, preview.")
@@ -27,19 +38,10 @@ def command(project_file, out_dir, rectified_dir, formats, max_texture_px, textu
     GeoTIFF (and, for facades surveyed in 3D, its plane from the facade report). Writes OUTDIR/<stem>.glb,
     .dae, .obj + .mtl, .dxf, texture images, <stem>.preview.png and <stem>.report.json.
     """
-    import os
-
-    from rectify.model import DEFAULT_FORMATS, export_model
-    from rectify.model.assemble import build_model
-    from rectify.project import load_project
-    from rectify.writers.report_json import write_report_json
-
     project = load_project(project_file)
     if rectified_dir is None:
         # Bring the facades up to date first (facades whose inputs did not change are
         # skipped by their content hash), so `rectify model` alone gives a current model.
-        from rectify.batch import run_project
-
         run = run_project(project)
         failed = [r for r in run.results if r.status == "failed"]
         for r in failed:
@@ -63,20 +65,10 @@ def load_rectified(project, rectified_dir=None) -> dict:
     without a GeoTIFF is left out (build_model then refuses, or greys it with
     --allow-missing).
     """
-    import json
-    import os
-
-    from rectify.errors import InputFileError, SettingsError
-    from rectify.facade_plane import FacadePlane
-    from rectify.model.assemble import FacadeRaster
-    from rectify.model.building import Building
-
     building = project.building
     if building is None:
         raise SettingsError(f"{project.path}: no [building] table; add one to build a 3D model "
                             "(see the README, \"3D model\")")
-    if not isinstance(building, Building):  # pragma: no cover - only without rectify.model
-        raise SettingsError(f"{project.path}: the [building] table was not validated")
     root = os.path.abspath(rectified_dir) if rectified_dir else project.settings.output
     if not os.path.isdir(root):
         raise InputFileError(f"{root}: no rectified facades found (folder missing); run "

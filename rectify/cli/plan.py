@@ -3,7 +3,10 @@ from __future__ import annotations
 
 import click
 
-from rectify.cli.options import camera_option, graphical_error_option, scale_option
+from rectify.cli.options import camera_option, graphical_error_option, parse_size, scale_option
+from rectify.errors import SettingsError
+from rectify.formats.camera_files import read_camera
+from rectify.tolerance import gsd_look_angle_m, plan
 
 
 @click.command(short_help="Plan a survey: E_GR, design GSD, maximum shooting distance.")
@@ -17,10 +20,6 @@ def command(camera, scale, graphical_error_mm, look_angle, size):
     """Graphical error E_GR = 0.2 mm x N (eq. 12), design GSD = E_GR / 2, maximum distance
     d = c x GSD / pixel size = f_px x GSD (eq. 14), and with a look angle theta the GSD
     p R / (f cos theta)."""
-    from rectify.formats.camera_files import read_camera
-    from rectify.cli.options import parse_size
-    from rectify.errors import SettingsError
-    from rectify.tolerance import gsd_look_angle_m, plan
 
     if camera is None or scale is None:
         raise SettingsError("rectify plan needs --camera FILE|preset:NAME and --scale 1:N")

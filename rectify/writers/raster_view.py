@@ -27,7 +27,7 @@ import numpy as np
 from affine import Affine
 
 from rectify.atomic import atomic_path, write_text_atomic
-from rectify.errors import OutputError
+from rectify.errors import InputFileError, OutputError
 
 #: Longest side (pixels) of the previews embedded in the HTML report.
 MAX_SIDE = 1600
@@ -83,12 +83,8 @@ def read_world_file(path: str | os.PathLike) -> Affine:
         with open(path, encoding="ascii") as fh:
             vals = [float(x) for x in fh.read().split()]
     except (OSError, UnicodeDecodeError, ValueError) as exc:
-        from rectify.errors import InputFileError
-
         raise InputFileError(f"cannot read world file {path}: {exc}; it must hold six numbers") from exc
     if len(vals) != 6:
-        from rectify.errors import InputFileError
-
         raise InputFileError(f"world file {path} holds {len(vals)} numbers, expected 6 (A D B E C F)")
     a, d, b, e, c, f = vals
     centre_to_corner = Affine.translation(-0.5, -0.5)
