@@ -36,7 +36,7 @@ import numpy as np
 
 from rectify.calibration.core import (SUBPIX_CRITERIA, WINDOW_FRACTION, WINDOW_HALF_MAX, WINDOW_HALF_MIN,
                                       CalibrationResult, calibrate_from_corners, calibration_photos,
-                                      check_photos_and_window)
+                                      check_photos_and_window, grid_size, parse_grid_size)
 from rectify.errors import CameraError, SettingsError
 
 #: Fewest ChArUco corners a view needs (fewer do not constrain a pose and the intrinsics well).
@@ -69,13 +69,8 @@ def make_board(board: tuple[int, int], square_m: float, marker_m: float, diction
                legacy: bool = False):
     """A checked ``cv2.aruco.CharucoBoard``: board = (columns, rows) of squares (>= 3 each),
     0 < marker_m < square_m metres, a dictionary with enough markers."""
-    try:
-        cols, rows = (int(x) for x in board)
-    except (TypeError, ValueError):
-        raise SettingsError(f"ChArUco board {board!r}: give the squares as (columns, rows), e.g. 7x5") from None
-    if cols < 3 or rows < 3:
-        raise SettingsError(f"ChArUco board {cols}x{rows}: give the number of squares (at least 3x3), not the "
-                            "inner corners")
+    cols, rows = grid_size(board, "ChArUco board", "the squares as (columns, rows), e.g. 7x5",
+                           "give the number of squares (at least 3x3), not the inner corners")
     for label, val in (("square", square_m), ("marker", marker_m)):
         if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
             raise SettingsError(f"{label} size {val!r}: give the side in metres, e.g. "
@@ -179,10 +174,5 @@ def calibrate_charuco(paths: Sequence[str | os.PathLike], board: tuple[int, int]
 
 def parse_charuco(text: str) -> tuple[int, int]:
     """``"7x5"`` -> (7, 5) squares (columns x rows); SettingsError otherwise."""
-    try:
-        cols, rows = (int(p) for p in str(text).lower().replace("*", "x").split("x"))
-    except ValueError:
-        raise SettingsError(f"--charuco {text!r}: give the squares as COLUMNSxROWS, e.g. 7x5") from None
-    if cols < 3 or rows < 3:
-        raise SettingsError(f"--charuco {cols}x{rows}: give the number of squares (at least 3x3)")
-    return cols, rows
+    cols, rows = parse_grid_size(text, "--charuco", "the squares as COLUMNSxROWS, e.g. 7x5")
+    return grid_size((cols, rows), "--charuco", "", "give the number of squares (at least 3x3)")

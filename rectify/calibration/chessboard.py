@@ -40,8 +40,7 @@ import numpy as np
 
 from rectify.calibration.core import (SUBPIX_CRITERIA, WINDOW_FRACTION, WINDOW_HALF_MAX, WINDOW_HALF_MIN,
                                       CalibrationResult, calibrate_from_corners, calibration_photos,
-                                      check_board, check_photos_and_window)
-from rectify.errors import SettingsError
+                                      check_board, check_photos_and_window, parse_grid_size)
 
 #: Views with a larger side are searched for the board on a copy reduced to this size
 #: (findChessboardCorners slows down with the square of the size); corners are refined
@@ -120,8 +119,4 @@ def calibrate_chessboard(paths: Sequence[str | os.PathLike], board: tuple[int, i
 
 def parse_board(text: str) -> tuple[int, int]:
     """``"9x6"`` -> (9, 6) inner corners (columns x rows); SettingsError otherwise."""
-    try:
-        cols, rows = (int(p) for p in str(text).lower().replace("*", "x").split("x"))
-    except ValueError:
-        raise SettingsError(f"--board {text!r}: give the inner corners as COLUMNSxROWS, e.g. 9x6") from None
-    return check_board((cols, rows), 1.0)[0]
+    return check_board(parse_grid_size(text, "--board", "the inner corners as COLUMNSxROWS, e.g. 9x6"), 1.0)[0]

@@ -144,15 +144,32 @@ def board_points(board: tuple[int, int], square_m: float) -> np.ndarray:
     return obj
 
 
-def check_board(board, square_m) -> tuple[tuple[int, int], float]:
-    """(columns, rows) of inner corners and the square side in metres, checked."""
+def grid_size(board, what: str, give: str, too_small: str) -> tuple[int, int]:
+    """(columns, rows) of ``board``, two whole numbers of at least 3; SettingsError otherwise:
+    "<what> <board>: give <give>" when they are not numbers, "<what> CxR: <too_small>"."""
     try:
         cols, rows = (int(x) for x in board)
     except (TypeError, ValueError):
-        raise SettingsError(f"board {board!r}: give the inner corners as (columns, rows), e.g. 9x6") from None
+        raise SettingsError(f"{what} {board!r}: give {give}") from None
     if cols < 3 or rows < 3:
-        raise SettingsError(f"board {cols}x{rows}: a chessboard needs at least 3x3 inner corners (count the "
-                            "corners where four squares meet, not the squares)")
+        raise SettingsError(f"{what} {cols}x{rows}: {too_small}")
+    return cols, rows
+
+
+def parse_grid_size(text: str, option: str, give: str) -> tuple[int, int]:
+    """``"9x6"`` (or ``9*6``) -> (9, 6); SettingsError "<option> <text>: give <give>" otherwise."""
+    try:
+        cols, rows = (int(p) for p in str(text).lower().replace("*", "x").split("x"))
+    except ValueError:
+        raise SettingsError(f"{option} {text!r}: give {give}") from None
+    return cols, rows
+
+
+def check_board(board, square_m) -> tuple[tuple[int, int], float]:
+    """(columns, rows) of inner corners and the square side in metres, checked."""
+    cols, rows = grid_size(board, "board", "the inner corners as (columns, rows), e.g. 9x6",
+                           "a chessboard needs at least 3x3 inner corners (count the corners where four "
+                           "squares meet, not the squares)")
     if not (isinstance(square_m, (int, float)) and math.isfinite(square_m) and square_m > 0):
         raise SettingsError(f"square size {square_m!r}: give the side of one square in metres, e.g. 0.025")
     return (cols, rows), float(square_m)
