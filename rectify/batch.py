@@ -42,6 +42,7 @@ from rectify.actions import load_inputs, rectify_photo
 from rectify.atomic import write_text_atomic
 from rectify.errors import InputFileError, OutputError, RectifyError, SettingsError
 from rectify.facade_plane import FacadePlane
+from rectify.model import DEFAULT_FORMATS as MODEL_FORMATS
 from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
@@ -501,3 +502,69 @@ def write_project_report(out_dir: str, report: dict) -> list[str]:
     base = os.path.join(out_dir, PROJECT_REPORT)
     return [write_report_json(base + ".json", report),
             write_text_atomic(base + ".html", render_project_html(report, out_dir))]
+
+
+# ---------------------------------------------------------------------------- rectify model
+def load_rectified(project, rectified_dir=None) -> dict:
+    """facade id -> FacadeRaster for every facade the [building] uses that was rectified.
+
+    Looks for DIR/<id>/<id>.tif (the layout of `rectify batch`) and takes the facade's
+    plane from DIR/<id>/<id>.report.json when its points were surveyed in 3D. A facade
+    without a GeoTIFF is left out (build_model then refuses, or greys it with
+    --allow-missing).
+    """
+    building = project.building
+    if building is None:
+        raise SettingsError(f"{project.path}: no [building] table; add one to build a 3D model "
+                            "(see the README, \"3D model\")")
+    root = os.path.abspath(rectified_dir) if rectified_dir else project.settings.output
+    if not os.path.isdir(root):
+        raise InputFileError(f"{root}: no rectified facades found (folder missing); run "
+                             f"`rectify batch {project.path}` first or give --rectified DIR")
+    out = {}
+    for fid in building.facade_ids:
+        tif = os.path.join(root, fid, f"{fid}.tif")
+        if not os.path.isfile(tif):
+            continue
+        plane = None
+        report = os.path.join(root, fid, f"{fid}.report.json")
+        if os.path.isfile(report):
+            try:
+                with open(report, encoding="utf-8") as fh:
+                    data = json.load(fh)
+            except (OSError, ValueError) as err:
+                raise InputFileError(f"{report}: cannot read the facade report ({err})") from None
+            if isinstance(data, dict) and data.get("plane"):
+                plane = FacadePlane.from_dict(data["plane"], report)
+        out[fid] = FacadeRaster(tif, plane=plane)
+    missing = [f for f in building.facade_ids if f not in out]
+    if missing and not out:
+        raise InputFileError(f"{root}: none of the facades {', '.join(missing)} has a rectified GeoTIFF "
+                             f"(<id>/<id>.tif); run `rectify batch {project.path}` first")
+    return out
+
+
+def build_project_model(project: Project, out_dir, *, rectified_dir=None, formats=(), max_texture_px: int = 8192,
+                        texture_format: str = "jpg", stem: str = "model", allow_missing: bool = False,
+                        on_failed=None):
+    """``rectify model``: the 3D model of the project's [building] written to ``out_dir``;
+    returns (model, file names written, the report last).
+
+    Without ``rectified_dir`` the facades are first brought up to date in the project's
+    output folder (:func:`run_project`; unchanged facades are skipped), and ``on_failed``
+    (optional callable(FacadeResult)) hears of each facade that failed. ``formats``:
+    rectify.model formats (default all); ``allow_missing``: grey walls for facades without
+    a rectified raster instead of an error.
+    """
+    if rectified_dir is None:
+        for r in run_project(project).results:
+            if r.status == "failed" and on_failed:
+                on_failed(r)
+    facades = load_rectified(project, rectified_dir)
+    model = build_model(project.building, facades, max_texture_px, texture_format=texture_format,
+                        missing="grey" if allow_missing else "error")
+    os.makedirs(out_dir, exist_ok=True)
+    files = export_model(model, out_dir, stem=stem, formats=tuple(formats) or MODEL_FORMATS)
+    files.append(f"{stem}.report.json")
+    write_report_json(os.path.join(out_dir, f"{stem}.report.json"), model.report(files))
+    return model, files

@@ -1,18 +1,10 @@
 """``rectify model``: assemble the rectified facades of a project into a textured 3D model."""
 from __future__ import annotations
 
-import json
-import os
-
 import click
 
-from rectify.batch import run_project
-from rectify.errors import InputFileError, SettingsError
-from rectify.facade_plane import FacadePlane
-from rectify.model import DEFAULT_FORMATS, export_model
-from rectify.model.assemble import FacadeRaster, build_model
+from rectify.batch import build_project_model
 from rectify.project import load_project
-from rectify.writers.report_json import write_report_json
 
 
 @click.command(short_help="Textured 3D model of the [building]: GLB, COLLADA (SketchUp), OBJ, 3D DXF, preview.")
@@ -38,62 +30,15 @@ def command(project_file, out_dir, rectified_dir, formats, max_texture_px, textu
     GeoTIFF (and, for facades surveyed in 3D, its plane from the facade report). Writes OUTDIR/<stem>.glb,
     .dae, .obj + .mtl, .dxf, texture images, <stem>.preview.png and <stem>.report.json.
     """
-    project = load_project(project_file)
-    if rectified_dir is None:
-        # Bring the facades up to date first (facades whose inputs did not change are
-        # skipped by their content hash), so `rectify model` alone gives a current model.
-        run = run_project(project)
-        failed = [r for r in run.results if r.status == "failed"]
-        for r in failed:
-            click.echo(f"warning: facade {r.id} failed: {r.error}", err=True)
-    facades = load_rectified(project, rectified_dir)
-    model = build_model(project.building, facades, max_texture_px, texture_format=texture_format,
-                        missing="grey" if allow_missing else "error")
-    os.makedirs(out_dir, exist_ok=True)
-    files = export_model(model, out_dir, stem=stem, formats=tuple(formats) or DEFAULT_FORMATS)
-    files.append(f"{stem}.report.json")
-    write_report_json(os.path.join(out_dir, f"{stem}.report.json"), model.report(files))
+    def warn_failed(result):
+        click.echo(f"warning: facade {result.id} failed: {result.error}", err=True)
+
+    model, files = build_project_model(load_project(project_file), out_dir, rectified_dir=rectified_dir,
+                                       formats=tuple(formats), max_texture_px=max_texture_px,
+                                       texture_format=texture_format, stem=stem, allow_missing=allow_missing,
+                                       on_failed=warn_failed)
     print_model(model)
     click.echo(f"wrote {', '.join(files)} to {out_dir}")
-
-
-def load_rectified(project, rectified_dir=None) -> dict:
-    """facade id -> FacadeRaster for every facade the [building] uses that was rectified.
-
-    Looks for DIR/<id>/<id>.tif (the layout of `rectify batch`) and takes the facade's
-    plane from DIR/<id>/<id>.report.json when its points were surveyed in 3D. A facade
-    without a GeoTIFF is left out (build_model then refuses, or greys it with
-    --allow-missing).
-    """
-    building = project.building
-    if building is None:
-        raise SettingsError(f"{project.path}: no [building] table; add one to build a 3D model "
-                            "(see the README, \"3D model\")")
-    root = os.path.abspath(rectified_dir) if rectified_dir else project.settings.output
-    if not os.path.isdir(root):
-        raise InputFileError(f"{root}: no rectified facades found (folder missing); run "
-                             f"`rectify batch {project.path}` first or give --rectified DIR")
-    out = {}
-    for fid in building.facade_ids:
-        tif = os.path.join(root, fid, f"{fid}.tif")
-        if not os.path.isfile(tif):
-            continue
-        plane = None
-        report = os.path.join(root, fid, f"{fid}.report.json")
-        if os.path.isfile(report):
-            try:
-                with open(report, encoding="utf-8") as fh:
-                    data = json.load(fh)
-            except (OSError, ValueError) as err:
-                raise InputFileError(f"{report}: cannot read the facade report ({err})") from None
-            if isinstance(data, dict) and data.get("plane"):
-                plane = FacadePlane.from_dict(data["plane"], report)
-        out[fid] = FacadeRaster(tif, plane=plane)
-    missing = [f for f in building.facade_ids if f not in out]
-    if missing and not out:
-        raise InputFileError(f"{root}: none of the facades {', '.join(missing)} has a rectified GeoTIFF "
-                             f"(<id>/<id>.tif); run `rectify batch {project.path}` first")
-    return out
 
 
 def print_model(model) -> None:

@@ -50,6 +50,8 @@ import math
 import os
 import unicodedata
 
+from affine import Affine
+
 from rectify.atomic import atomic_path
 from rectify.errors import InputFileError, OutputError, SettingsError
 from rectify.grid import OutputGrid
@@ -191,7 +193,7 @@ class _Sheet:
         return paper_mm * self.mpm * self.f
 
     def text(self, s, x, y, layer, size_mm=_TEXT_MM, align="LEFT", **attribs):
-        from ezdxf.enums import TextEntityAlignment
+        from ezdxf.enums import TextEntityAlignment   # ezdxf: imported on demand, see build_facade_dxf
 
         t = self.msp.add_text(_one_line(s), height=self.h(size_mm),
                               dxfattribs={"layer": layer, "style": "RECTIFY", **attribs})
@@ -333,7 +335,7 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
                      residual_exaggeration: float | None = None, dxfversion: str = "R2010",
                      facade: str | None = None):
     """The drawing of :func:`write_facade_dxf` as an ezdxf document (not saved)."""
-    import ezdxf
+    import ezdxf   # heavy (about 0.3 s to import): only when a drawing is made
     from ezdxf import zoom
 
 
@@ -387,7 +389,7 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
 
 
 def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bool, units: str) -> None:
-    from ezdxf.math import Vec3
+    from ezdxf.math import Vec3   # ezdxf: imported on demand, see build_facade_dxf
 
 
     image_path = os.fspath(image_path)
@@ -458,8 +460,6 @@ def write_facade_dxf(path, report: dict, grid, image_path: str | None, *, elemen
 
 def grid_from_report(report: dict, source: str = "report"):
     """The OutputGrid of ``report["raster"]`` (extent, gsd_m, width, height)."""
-    from affine import Affine
-
 
     raster = report.get("raster") if isinstance(report, dict) else None
     if not raster:

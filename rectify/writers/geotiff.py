@@ -77,7 +77,7 @@ def local_crs_wkt(name: str) -> str:
 
 def local_crs(name: str):
     """The :class:`rasterio.crs.CRS` of :func:`local_crs_wkt`."""
-    from rasterio.crs import CRS
+    from rasterio.crs import CRS   # rasterio (GDAL) is heavy to import: only when a GeoTIFF is written
 
     return CRS.from_wkt(local_crs_wkt(name))
 
@@ -163,7 +163,7 @@ class GeoTiffWriter:
 
     # -- context manager -------------------------------------------------------------
     def __enter__(self) -> "GeoTiffWriter":
-        import rasterio
+        import rasterio   # heavy (GDAL): only when a GeoTIFF is written
         from rasterio.enums import ColorInterp
 
         stack = contextlib.ExitStack()
