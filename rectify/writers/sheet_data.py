@@ -1,0 +1,219 @@
+"""What a drawing sheet shows, read from a ``rectify image`` report (:mod:`rectify.writers.sheet_pdf`).
+
+- :func:`sheet_points`: one record per point (control, dropped, check) from the report;
+- :func:`read_raster_image`: the rectified image beside the report (PNG, JPEG or GeoTIFF);
+- :func:`report_gsd_map`: the GSD map over the raster, recomputed from the report's camera
+  and transform (the report keeps only its summary);
+- :func:`title_fields`: the title block's texts (verdicts, accuracy, tolerance, camera).
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from affine import Affine
+
+from rectify.camera import BrownCamera
+from rectify.errors import InputFileError, RectifyError, SettingsError
+from rectify.grid import OutputGrid
+from rectify.gsd_map import GsdMap, gsd_map
+from rectify.homography import ProjectiveTransform
+from rectify.tolerance import parse_scale
+
+RASTER_PREFERENCE = ((".png",), (".jpg", ".jpeg"), (".tif", ".tiff"))
+
+
+@dataclass(frozen=True)
+class SheetPoint:
+    """A surveyed point as the sheet draws it (facade metres; residuals fitted - surveyed, m)."""
+
+    id: str
+    role: str            # "control", "check" or "dropped"
+    X: float
+    Y: float
+    vx: float | None
+    vy: float | None
+    v: float | None
+    loo: float | None
+    flag: str
+
+
+def _num(v):
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
+
+def sheet_points(report: dict) -> list[SheetPoint]:
+    """Control, dropped and check points of a report, in that order."""
+    out = []
+    for role in ("control", "dropped", "check"):
+        for e in report.get(role) or []:
+            X, Y = _num(e.get("X")), _num(e.get("Y"))
+            if X is None or Y is None:
+                continue
+            flags = []
+            if role == "dropped":
+                flags.append("blunder, dropped")
+            elif e.get("outlier"):
+                flags.append("OUTLIER")
+            if e.get("verdict") == "fail":
+                flags.append("over tolerance")
+            out.append(SheetPoint(str(e.get("id", "?")), role, X, Y, _num(e.get("residual_x_m")),
+                                  _num(e.get("residual_y_m")), _num(e.get("residual_m")),
+                                  _num(e.get("loo_residual_m")), ", ".join(flags)))
+    return out
+
+
+def raster_grid(report: dict, source: str) -> OutputGrid:
+    """The OutputGrid of ``report["raster"]``; InputFileError without a raster section."""
+    raster = report.get("raster") if isinstance(report, dict) else None
+    if not raster:
+        raise InputFileError(f"{source} has no 'raster' section (a solve report?); give the "
+                             "<stem>.report.json written by `rectify image`")
+    try:
+        x0, y0, x1, y1 = (float(v) for v in raster["extent"])
+        gsd, width, height = float(raster["gsd_m"]), int(raster["width"]), int(raster["height"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputFileError(f"{source}: the raster section is incomplete or malformed ({exc})") from None
+    if not (gsd > 0 and width > 0 and height > 0):
+        raise InputFileError(f"{source}: raster {width} x {height} px at {gsd} m is empty")
+    grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(gsd, -gsd), width, height)
+    if max(abs(a - b) for a, b in zip(grid.extent, (x0, y0, x1, y1))) > 1e-6 * max(1.0, abs(x1), abs(y1)):
+        raise InputFileError(f"{source}: raster extent {x0:g},{y0:g},{x1:g},{y1:g} does not match "
+                             f"{width}x{height} px at {gsd:g} m")
+    return grid
+
+
+def raster_image_path(report: dict, folder: str, source: str) -> str:
+    """The rectified image listed in the report's raster.files: PNG, else JPEG, else GeoTIFF."""
+    files = [str(f) for f in (report.get("raster") or {}).get("files") or []]
+    for exts in RASTER_PREFERENCE:
+        for name in files:
+            if os.path.splitext(name)[1].lower() in exts:
+                path = os.path.join(folder, name)
+                if not os.path.isfile(path):
+                    raise InputFileError(f"{source} lists the image {name}, but {path} does not exist; "
+                                         "keep the report beside its images or give --image")
+                return path
+    raise InputFileError(f"{source} lists no PNG, JPEG or GeoTIFF of the raster; give --image")
+
+
+def read_raster_image(path: str, grid: OutputGrid) -> np.ndarray:
+    """(h, w, 3) RGB or (h, w, 4) RGBA uint8 of the rectified image; must be grid's size.
+
+    PNG and JPEG by OpenCV; a GeoTIFF by rasterio (which reads every compression GDAL has),
+    its mask as alpha. 16-bit images are scaled to 8 bits.
+    """
+    ext = os.path.splitext(path)[1].lower()
+    if ext in (".tif", ".tiff"):
+        img = _read_geotiff(path)
+    else:
+        raw = cv2.imread(path, cv2.IMREAD_UNCHANGED | cv2.IMREAD_IGNORE_ORIENTATION)
+        if raw is None:
+            raise InputFileError(f"image {path}: cannot be read as an image")
+        if raw.ndim == 2:
+            raw = cv2.cvtColor(raw, cv2.COLOR_GRAY2BGR)
+        img = cv2.cvtColor(raw, cv2.COLOR_BGRA2RGBA if raw.shape[2] == 4 else cv2.COLOR_BGR2RGB)
+    if img.dtype != np.uint8:
+        img = (img.astype(np.float64) / np.iinfo(img.dtype).max * 255.0 + 0.5).astype(np.uint8)
+    if img.shape[:2] != (grid.height, grid.width):
+        raise InputFileError(f"image {path} is {img.shape[1]} x {img.shape[0]} px but the report's raster is "
+                             f"{grid.width} x {grid.height} px: the image belongs to another run")
+    return img
+
+
+def _read_geotiff(path: str) -> np.ndarray:
+    import rasterio   # heavy third-party import, only for a GeoTIFF underlay
+
+    try:
+        with rasterio.open(path) as ds:
+            bands = ds.read()
+            mask = ds.dataset_mask()
+    except rasterio.errors.RasterioIOError as exc:
+        raise InputFileError(f"image {path}: cannot be read ({exc})") from None
+    img = np.moveaxis(bands, 0, -1)
+    if img.shape[2] == 1:
+        img = np.repeat(img, 3, axis=2)
+    img = img[:, :, :3] if img.shape[2] >= 3 else img
+    if (mask == 0).any():
+        alpha = mask.astype(img.dtype) if img.dtype == np.uint8 else (mask > 0).astype(img.dtype) * np.iinfo(
+            img.dtype).max
+        img = np.dstack([img, alpha])
+    return np.ascontiguousarray(img)
+
+
+def report_gsd_map(report: dict, grid: OutputGrid) -> GsdMap | None:
+    """The GSD map over the raster from the report's camera model and transform; None when the
+    report lacks them (a mosaic's report, a report of another version)."""
+    try:
+        model = (report.get("camera") or {}).get("model")
+        camera = BrownCamera.from_dict(model) if model else None
+        image = report.get("image") or {}
+        size = (int(image["width"]), int(image["height"])) if camera is None else None
+        transform = ProjectiveTransform(report["homography"])
+        step = max(4, int(math.ceil(max(grid.width, grid.height) / 200)))   # ~200 cells across
+        return gsd_map(camera, transform, grid, step, image_size=size)
+    except (RectifyError, KeyError, TypeError, ValueError):
+        return None
+
+
+def _mm(v) -> str:
+    return "-" if v is None else f"{v * 1000:.1f} mm"
+
+
+def resolution_text(report: dict) -> tuple[str | None, str]:
+    """(verdict, sentence) on resolution: the report's own resolution verdict ("pass", "fail"
+    or "none") when it has one; otherwise None and the GSD map's figures against the design
+    GSD, stated without a verdict."""
+    res = report.get("resolution")
+    if isinstance(res, dict) and res.get("verdict") in ("pass", "fail", "none"):
+        return res["verdict"], str(res.get("note") or res.get("rule") or f"resolution {res['verdict']}")
+    g = report.get("gsd_map") or {}
+    design = g.get("design_gsd_m") or (report.get("scale") or {}).get("design_gsd_m")
+    if g.get("median_m") is None:
+        return None, "no GSD map in the report"
+    spread = (f"source GSD {_mm(g.get('min_m'))} to {_mm(g.get('max_m'))}, median {_mm(g.get('median_m'))}"
+              f" (output raster {_mm(_num((report.get('raster') or {}).get('gsd_m')))})")
+    if not design or g.get("share_meeting_design") is None:
+        return None, spread + "; no design GSD (the report has no drawing scale)"
+    share = float(g["share_meeting_design"])
+    return None, f"{spread}; design GSD {_mm(design)}: {100 * share:.0f} % of the seen facade meets it"
+
+
+def title_fields(report: dict) -> dict:
+    """Texts of the title block (all str)."""
+    cam = report.get("camera") or {}
+    model = cam.get("model") or {}
+    calib = "calibrated" if cam.get("calibrated") else "not calibrated (nominal focal length)"
+    size = f"{model.get('width')} x {model.get('height')} px" if model.get("width") else ""
+    camera = "; ".join(s for s in (str(cam.get("name") or "unnamed camera"), calib, size,
+                                   str(cam.get("note") or "")) if s)
+    verdict = str(report.get("verdict") or "none")
+    tol = report.get("tolerance_m")
+    rule = str(report.get("tolerance_rule") or "")
+    tolerance = f"{tol * 1000:.1f} mm ({rule})" if isinstance(tol, (int, float)) else "none (no scale or tolerance)"
+    res_verdict, res_text = resolution_text(report)
+    return {
+        "camera": camera,
+        "control": f"{report.get('n_control', 0)} points, RMSE {_mm(_num(report.get('rmse_control_m')))}",
+        "check": (f"{report.get('n_check', 0)} points, RMSE {_mm(_num(report.get('rmse_check_m')))}"
+                  if report.get("n_check") else "none"),
+        "tolerance": tolerance,
+        "verdict": verdict,
+        "resolution_verdict": res_verdict,      # None: the report has no resolution verdict
+        "resolution": res_text,
+        "date": str(report.get("created") or "")[:10],
+        "report_version": str(report.get("rectify_version") or "?"),
+        "gsd": _mm(_num((report.get("raster") or {}).get("gsd_m"))),
+    }
+
+
+def check_scale(report: dict, scale) -> float:
+    """The drawing scale's denominator: ``scale`` (1:N text or number) or the report's."""
+    if scale is None:
+        scale = (report.get("scale") or {}).get("denominator")
+        if scale is None:
+            raise SettingsError("the report has no drawing scale; give --scale 1:N")
+    return parse_scale(scale)

@@ -1,0 +1,199 @@
+"""The PDF drawing sheet (rectify.writers.sheet_pdf, sheet_layout, sheet_data): read back with pypdf.
+
+The sample facade is rectified once (`rectify image` on samples/, 1:50, 5 mm), then its
+report is drawn. The image's placement matrix on paper is checked against its pixel size
+and GSD: 1 facade metre must be exactly 1000/N mm on paper (the issue asks 0.2 %).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pypdf import PdfReader
+
+from helpers import invoke
+from rectify.cli import cli
+from rectify.errors import SettingsError
+from rectify.writers.sheet_data import raster_grid, report_gsd_map, resolution_text, sheet_points
+from rectify.writers.sheet_layout import (MM_PER_PT, OVERLAP_MM, PAPER_SIZES_MM, oriented, parse_paper,
+                                          residual_exaggeration, tile_facade)
+from rectify.writers.sheet_pdf import sheet_from_report
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLES = ROOT / "samples"
+
+
+@pytest.fixture(scope="module")
+def sample_report(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sheet")
+    r = invoke(cli, "image", SAMPLES / "facade.jpg", "--points", SAMPLES / "facade_points.csv",
+               "--camera", SAMPLES / "camera.json", "--scale", "1:50", "--no-dxf", "-o", out)
+    assert r.exit_code == 0, r.output
+    return out / "facade.report.json"
+
+
+def _mat_mul(a, b):
+    """PDF matrices [a b c d e f]: a then b (row vector convention)."""
+    return [a[0] * b[0] + a[1] * b[2], a[0] * b[1] + a[1] * b[3],
+            a[2] * b[0] + a[3] * b[2], a[2] * b[1] + a[3] * b[3],
+            a[4] * b[0] + a[5] * b[2] + b[4], a[4] * b[1] + a[5] * b[3] + b[5]]
+
+
+def image_placements(page) -> list[tuple[list[float], int, int]]:
+    """(CTM at the Do, /Width, /Height) of every image XObject painted on a page."""
+    from pypdf.generic import ContentStream
+
+    xobjects = page["/Resources"].get("/XObject", {})
+    ctm, stack, out = [1, 0, 0, 1, 0, 0], [], []
+    for operands, op in ContentStream(page.get_contents(), page.pdf).operations:
+        if op == b"q":
+            stack.append(list(ctm))
+        elif op == b"Q":
+            ctm = stack.pop()
+        elif op == b"cm":
+            ctm = _mat_mul([float(v) for v in operands], ctm)
+        elif op == b"Do":
+            xo = xobjects[operands[0]].get_object()
+            if xo.get("/Subtype") == "/Image":
+                out.append((ctm, int(xo["/Width"]), int(xo["/Height"])))
+    return out
+
+
+def test_paper_and_orientation():
+    assert parse_paper("a3") == PAPER_SIZES_MM["A3"]
+    assert parse_paper("500x350mm") == (500.0, 350.0)
+    assert oriented((297.0, 420.0), "landscape") == (420.0, 297.0)
+    assert oriented((420.0, 297.0), "portrait") == (297.0, 420.0)
+    for bad in ("A7", "50x50", "huge", "9000x300mm"):
+        with pytest.raises(SettingsError):
+            parse_paper(bad)
+    with pytest.raises(SettingsError):
+        oriented((297.0, 420.0), "sideways")
+
+
+def test_tiling_never_shrinks_and_covers_the_facade():
+    extent = (-0.3, -0.2, 24.7, 15.8)            # 25 m x 16 m at 1:20 on A3: many sheets
+    t = tile_facade(extent, 20, PAPER_SIZES_MM["A3"], "auto")
+    assert t.mm_per_m == 50.0 and len(t.tiles) == t.rows * t.cols > 1
+    d = t.frame.drawing
+    for tile in t.tiles:
+        X0, Y0, X1, Y1 = tile.extent
+        assert (X1 - X0) * t.mm_per_m <= d.w + 1e-9 and (Y1 - Y0) * t.mm_per_m <= d.h + 1e-9
+        x0, y0 = t.to_paper(tile, X0, Y0)
+        x1, y1 = t.to_paper(tile, X1, Y1)
+        assert d.x0 - 1e-9 <= x0 < x1 <= d.x1 + 1e-9 and d.y0 - 1e-9 <= y0 < y1 <= d.y1 + 1e-9
+        assert math.isclose(x1 - x0, (X1 - X0) * 50.0) and math.isclose(y1 - y0, (Y1 - Y0) * 50.0)
+    xs = sorted({tile.extent[0] for tile in t.tiles}), sorted({tile.extent[2] for tile in t.tiles})
+    assert math.isclose(xs[0][0], extent[0]) and math.isclose(xs[1][-1], extent[2])
+    for a, b in zip(xs[1][:-1], xs[0][1:]):           # neighbours overlap by OVERLAP_MM on paper
+        assert math.isclose((a - b) * t.mm_per_m, OVERLAP_MM)
+    one = tile_facade((0, 0, 5, 3), 50, PAPER_SIZES_MM["A3"])
+    assert len(one.tiles) == 1 and one.overlap_m == 0
+    with pytest.raises(SettingsError, match="sheets"):
+        tile_facade((0, 0, 200, 100), 1, PAPER_SIZES_MM["A4"])
+
+
+def test_residual_exaggeration_keeps_vectors_readable():
+    k = residual_exaggeration(0.0055, 50)
+    assert k == 50 and 0.0055 * k * 1000 / 50 <= 8.0
+    assert residual_exaggeration(0.0, 50) == 1.0
+
+
+def test_image_placed_at_true_scale(sample_report, tmp_path):
+    res = sheet_from_report(sample_report, tmp_path / "s.pdf", paper="A3", scale="1:50")
+    report = json.loads(sample_report.read_text())
+    gsd, N = report["raster"]["gsd_m"], 50.0
+    reader = PdfReader(tmp_path / "s.pdf")
+    assert len(reader.pages) == res.pages == 2
+    (ctm, w_px, h_px), = image_placements(reader.pages[0])
+    assert (w_px, h_px) == (report["raster"]["width"], report["raster"]["height"])
+    width_mm, height_mm = ctm[0] * MM_PER_PT, ctm[3] * MM_PER_PT
+    expect_w, expect_h = w_px * gsd * 1000 / N, h_px * gsd * 1000 / N
+    err = max(abs(width_mm / expect_w - 1), abs(height_mm / expect_h - 1))
+    print(f"placement scale error {err:.2e}")
+    assert err < 0.002, err                           # measured: < 1e-12
+    assert ctm[1] == 0 and ctm[2] == 0
+    # the image's top-left corner is where the tiling puts facade point (X0, Y1)
+    tile = res.tiling.tiles[0]
+    x_mm, y_mm = res.tiling.to_paper(tile, report["raster"]["extent"][0], report["raster"]["extent"][3])
+    # PDF numbers carry 6 significant digits: 1e-3 mm
+    assert abs(ctm[4] * MM_PER_PT - x_mm) < 1e-3 and abs((ctm[5] * MM_PER_PT + height_mm) - y_mm) < 1e-3
+    assert "1:50" in reader.pages[0].extract_text()
+
+
+def test_split_over_sheets_when_too_big(sample_report, tmp_path):
+    res = sheet_from_report(sample_report, tmp_path / "s.pdf", paper="A4", scale="1:20")
+    report = json.loads(sample_report.read_text())
+    gsd = report["raster"]["gsd_m"]
+    n = len(res.tiling.tiles)
+    assert n > 1 and res.pages > n
+    reader = PdfReader(tmp_path / "s.pdf")
+    covered = np.zeros((report["raster"]["height"], report["raster"]["width"]), bool)
+    for page, placement in zip(reader.pages[:n], res.placements):
+        (ctm, w_px, h_px), = image_placements(page)
+        assert (w_px, h_px) == (placement.cols[1] - placement.cols[0], placement.rows[1] - placement.rows[0])
+        assert abs(ctm[0] * MM_PER_PT / (w_px * gsd * 1000 / 20) - 1) < 0.002
+        assert abs(ctm[3] * MM_PER_PT / (h_px * gsd * 1000 / 20) - 1) < 0.002
+        covered[placement.rows[0]:placement.rows[1], placement.cols[0]:placement.cols[1]] = True
+        text = page.extract_text()
+        assert f"{placement.sheet} of {n}" in text and "key plan" in text
+    assert covered.all()
+
+
+def test_fonts_embedded(sample_report, tmp_path):
+    sheet_from_report(sample_report, tmp_path / "s.pdf", paper="A3")
+    reader = PdfReader(tmp_path / "s.pdf")
+    fonts = {}
+    for page in reader.pages:
+        for name, ref in page["/Resources"]["/Font"].items():
+            fonts[name] = ref.get_object()
+    assert fonts
+    for font in fonts.values():
+        descendants = font.get("/DescendantFonts")
+        f = descendants[0].get_object() if descendants else font
+        assert "/FontFile2" in f["/FontDescriptor"].get_object(), font
+
+
+def test_gsd_map_recomputed_from_the_report(sample_report):
+    report = json.loads(sample_report.read_text())
+    gmap = report_gsd_map(report, raster_grid(report, "report"))
+    assert gmap is not None
+    summary = gmap.summary(report["gsd_map"]["design_gsd_m"])
+    assert abs(summary["median_m"] / report["gsd_map"]["median_m"] - 1) < 0.02
+    assert abs(summary["min_m"] / report["gsd_map"]["min_m"] - 1) < 0.02
+    verdict, text = resolution_text(report)
+    assert verdict is None and "design GSD 5.0 mm" in text
+
+
+def test_points_and_flags(sample_report):
+    report = json.loads(sample_report.read_text())
+    pts = sheet_points(report)
+    assert [p.role for p in pts].count("control") == report["n_control"]
+    assert [p.role for p in pts].count("check") == report["n_check"]
+    report["control"][0]["outlier"] = True
+    assert sheet_points(report)[0].flag == "OUTLIER"
+
+
+@pytest.mark.skipif(shutil.which("pdftoppm") is None, reason="pdftoppm (poppler-utils) is not installed")
+def test_renders_with_poppler(sample_report, tmp_path):
+    res = sheet_from_report(sample_report, tmp_path / "s.pdf", paper="A3", project="Sample survey")
+    subprocess.run(["pdftoppm", "-r", "50", "-png", str(tmp_path / "s.pdf"), str(tmp_path / "page")], check=True,
+                   capture_output=True)
+    import cv2
+
+    pages = sorted(tmp_path.glob("page-*.png"))
+    assert len(pages) == res.pages
+    img = cv2.imread(str(pages[0]))
+    h, w = img.shape[:2]
+    assert abs(w / h - 420 / 297) < 0.01                 # A3 landscape
+    b = res.placements[0].box_mm
+    px = 50 / 25.4
+    inside = img[int(h - b.y1 * px) + 3:int(h - b.y0 * px) - 3, int(b.x0 * px) + 3:int(b.x1 * px) - 3]
+    assert inside.std() > 20 and abs(float(inside.mean()) - 255) > 30   # the photo is there, not blank
+    assert os.path.getsize(tmp_path / "s.pdf") < 20e6
