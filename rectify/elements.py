@@ -27,6 +27,7 @@ from typing import Any, Iterator, Mapping
 import numpy as np
 
 from rectify.errors import ElementsError
+from rectify.geometry import signed_area
 from rectify.ids import first_repeat
 
 KINDS = ("polygon", "line")
@@ -64,12 +65,6 @@ def _json_value(value, what: str):
     if isinstance(value, Mapping):
         return {str(k): _json_value(v, what) for k, v in value.items()}
     raise ElementsError(f"{what}: a {type(value).__name__} cannot be stored; use text, numbers, lists or objects")
-
-
-def signed_area(ring: np.ndarray) -> float:
-    """Shoelace area of a ring (M, 2) without the closing vertex: > 0 counter-clockwise (Y up)."""
-    x, y = ring[:, 0], ring[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
 def points_in_polygon(points: np.ndarray, ring: np.ndarray) -> np.ndarray:

@@ -12,8 +12,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from rectify.elements import Element, Elements, points_in_polygon, signed_area
+from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import ElementsError, InputFileError, SettingsError
+from rectify.geometry import signed_area
 from rectify.writers.dxf import APPID, OWN_LAYERS, parse_xdata
 
 
