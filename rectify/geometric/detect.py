@@ -229,6 +229,63 @@ def _refine(seg, v, max_residual_px, T):
     return v, inl, res
 
 
+# ============================================================================ clipping to the photo
+CLIP_SAMPLES = 65      # samples along a segment to find the part whose photo image lies in the frame
+CLIP_BISECTIONS = 40   # bisection steps per cut end: to 2**-40 of the segment's length
+
+
+def clip_to_photo(seg: np.ndarray, width: int, height: int, camera: BrownCamera | None = None) -> np.ndarray:
+    """Clip undistorted segments to the part whose photo image lies inside the photo.
+
+    seg : (N, 4) float -- undistorted px (u1, v1, u2, v2) (photo px when camera is None)
+    width, height : photo size, px; inside is [0, width - 1] x [0, height - 1], pixel
+        centres at integers (OpenCV), so every end point lies on a pixel of the photo
+    camera : distorts the segment to photo px (its straight line is a curve there)
+    Returns (N, 4) undistorted px: a segment wholly inside unchanged (bit for bit); one
+    that crosses the frame cut along itself where its photo image crosses the frame (the
+    longest inside run of CLIP_SAMPLES samples, each cut end refined by bisection, keeping
+    the inside bracket); NaN where no sample lies inside.
+    """
+    seg = np.asarray(seg, np.float64).reshape(-1, 4)
+    distort = camera.distort if camera is not None and camera.has_distortion else (lambda x: x)
+
+    def point_at(rows, t):                      # (1 - t) p + t q: exactly p at t = 0 and q at t = 1
+        return (1.0 - t)[..., None] * seg[rows, :2] + t[..., None] * seg[rows, 2:]
+
+    def inside(rows: np.ndarray, t: np.ndarray) -> np.ndarray:    # rows (k,), t (k, m) -> (k, m) bool
+        q = np.asarray(distort(point_at(rows[:, None], t).reshape(-1, 2))).reshape(t.shape + (2,))
+        return (q[..., 0] >= 0) & (q[..., 0] <= width - 1) & (q[..., 1] >= 0) & (q[..., 1] <= height - 1)
+
+    t = np.linspace(0.0, 1.0, CLIP_SAMPLES)
+    ok = inside(np.arange(len(seg)), np.broadcast_to(t, (len(seg), CLIP_SAMPLES)))
+    rows, t_in, t_out = [], [], []                       # one entry per end to cut
+    out = seg.copy()
+    for i in np.flatnonzero(~ok.all(axis=1)):
+        edges = np.flatnonzero(np.diff(np.r_[0, ok[i].astype(np.int8), 0]))   # run starts, run ends
+        if not len(edges):
+            out[i] = np.nan
+            continue
+        k = int(np.argmax(edges[1::2] - edges[::2]))
+        first, last = int(edges[2 * k]), int(edges[2 * k + 1]) - 1          # inside samples
+        for j, (a, b) in enumerate(((first, first - 1), (last, last + 1))):
+            if 0 <= b < CLIP_SAMPLES:
+                rows.append((i, j))
+                t_in.append(t[a])
+                t_out.append(t[b])
+            else:
+                out[i, 2 * j:2 * j + 2] = point_at(i, t[a])
+    if rows:
+        idx = np.array([r for r, _ in rows])
+        t_in, t_out = np.array(t_in), np.array(t_out)
+        for _ in range(CLIP_BISECTIONS):
+            mid = 0.5 * (t_in + t_out)
+            good = inside(idx, mid[:, None])[:, 0]
+            t_in, t_out = np.where(good, mid, t_in), np.where(good, t_out, mid)
+        for (i, j), tt in zip(rows, t_in):
+            out[i, 2 * j:2 * j + 2] = point_at(i, tt)
+    return out
+
+
 def _horizontal_angle(v: np.ndarray, centre: np.ndarray, disp: np.ndarray) -> float:
     """Degrees (0..90) between the image horizontal (as displayed) and the direction to VP v."""
     d = disp @ (v[:2] - v[2] * centre)
@@ -301,6 +358,10 @@ def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
     if _horizontal_angle(v2, centre, disp) < _horizontal_angle(v1, centre, disp):
         fam.reverse()
     (vh, inh, resh), (vv, inv_, resv) = fam
+    # LSD and the joint lines may reach past the frame; rectify image refuses such ends (issue 15)
+    seg = clip_to_photo(seg, w_img, h_img, cam)
+    length = np.nan_to_num(np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]), nan=0.0)
+    inh, inv_ = inh & (length >= min_len), inv_ & (length >= min_len)
     n_h, n_v = int(inh.sum()), int(inv_.sum())
     if n_h < 2 or n_v < 2:
         raise ImageError(fail.format(n_h, n_v))
