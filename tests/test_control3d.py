@@ -1,0 +1,61 @@
+"""Relief and 3D control sections of a solved photo (rectify.control3d)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rectify.camera import BrownCamera
+from rectify.control3d import relief_for_solution, resection_for_solution, solution_pose
+from rectify.formats import read_points
+from rectify.settings import SolveSettings
+from rectify.solve import solve
+from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
+
+CHECK = ("W9", "W10", "W4")
+
+
+def _solve(tmp_path, ids, camera=True, noise=0.3, seed=0):
+    scene, shot, wp = relief_scene(), relief_shot("moderate"), world_plane(30.0)
+    XYZ = scene.target_xyz(ids)
+    uv = shot.project(XYZ)[0] + np.random.default_rng(seed).normal(0, noise, (len(ids), 2))
+    ENH = facade_to_world(XYZ, wp)
+    rows = ["id,x_px,y_px,E,N,H,role"] + [
+        f"{i},{u[0]:.4f},{u[1]:.4f},{e[0]:.5f},{e[1]:.5f},{e[2]:.5f},{'check' if i in CHECK else 'control'}"
+        for i, u, e in zip(ids, uv, ENH)]
+    path = tmp_path / "pts.csv"
+    path.write_text("\n".join(rows) + "\n")
+    cam = shot.camera if camera else None
+    return solve(read_points(path), cam, (1600, 1200), SolveSettings(tolerance="5mm"))
+
+
+def test_off_plane_control_chooses_the_resection_and_it_is_clearly_better(tmp_path):
+    ids = [i for i in relief_scene().targets]
+    sol = _solve(tmp_path, ids)
+    c3 = resection_for_solution(sol)
+    s = c3.section
+    print("homography check RMSE", s["homography"]["rmse_check_m"], "resection", s["resection"]["rmse_check_m"])
+    assert c3.chosen and s["used"] == "resection" and s["max_out_of_plane_m"] > 0.3
+    assert s["resection"]["rmse_check_m"] < 0.3 * s["homography"]["rmse_check_m"]
+    assert s["resection"]["rmse_check_m"] < 0.005
+
+
+def test_planar_control_keeps_the_homography(tmp_path):
+    ids = [i for i in relief_scene().targets if i.startswith("W")]
+    sol = _solve(tmp_path, ids)
+    c3 = resection_for_solution(sol)
+    assert not c3.chosen and c3.section["used"] == "homography"
+    assert c3.section["resection"]["rmse_check_m"] <= 1.5 * c3.section["homography"]["rmse_check_m"]
+
+
+def test_relief_section_of_a_solution(tmp_path):
+    ids = [i for i in relief_scene().targets if i.startswith("W")]
+    sol = _solve(tmp_path, ids, noise=0.0)
+    pose = solution_pose(sol)
+    assert pose.distance_m == pytest.approx(10.0, abs=0.01)
+    s = relief_for_solution(sol)
+    assert s["pose_known"] and s["tolerance_m"] == pytest.approx(0.005)
+    assert "proud of the plane are out of tolerance" in s["sentence"]
+    nocam = _solve(tmp_path, ids, camera=False)
+    assert relief_for_solution(nocam)["pose_known"] is False
+    assert resection_for_solution(nocam) is None
+    assert solution_pose(nocam) is None and not BrownCamera.uncalibrated(10, 10).calibrated
