@@ -1,14 +1,18 @@
 """rectify.solve: the whole metric core on synthetic facades with exact ground truth."""
 from __future__ import annotations
 
+import copy
 import dataclasses
+import json
 
 import cv2
 import numpy as np
 import pytest
 
+from rectify.actions import output_grid, raster_report, write_products
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
+from rectify.gsd_map import gsd_map
 from rectify.points import ControlPoint, PointSet
 from rectify.report import point_entry, point_from_entry, report_points, solve_report
 from rectify.settings import Interpolation, OutputFormat, RasterSettings, SolveSettings
@@ -289,3 +293,21 @@ def test_settings_are_checked_when_made():
     assert SolveSettings(scale="1:50").for_raster(RasterSettings()).gsd_m == pytest.approx(0.005)
     with pytest.raises(SettingsError, match="--gsd METRES"):
         SolveSettings().for_raster(RasterSettings())
+
+
+def test_write_products_leaves_the_report_it_is_given(tmp_path):
+    cam, shot = scene()
+    sol = solve(pointset(rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3, 31})), cam, (1600, 1200),
+                SolveSettings(scale="1:50"))
+    raster = RasterSettings(gsd_m=0.05, formats=("tif", "png"))
+    grid = output_grid(sol, raster, 0.05)
+    data, valid = np.zeros(grid.shape + (3,), np.uint8), np.zeros(grid.shape, bool)
+    report = raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.transform, grid))
+    before = copy.deepcopy(report)
+    files = write_products(tmp_path, "f", data, valid, grid, report, raster)
+    assert report == before
+    written = json.loads((tmp_path / "f.report.json").read_text())
+    assert written["raster"]["files"] == files == ["f.tif", "f.png", "f.pgw", "f.dxf", "f.report.json",
+                                                   "f.report.html"]
+    assert written["warnings"][len(report["warnings"]):] == [
+        "the output raster sees no part of the photo: check the extent"]
