@@ -56,3 +56,18 @@ def write_facade_photo(root, stem: str, *, yaw_deg: float, seed: int, roles, poi
     write_points_csv(root / f"{stem}.csv", rows)
     write_camera(shot.camera, root / "camera.json", "json")
     return texture, shot, rows
+
+
+def facade_view(yaw=0.0, pitch=0.0, roll=0.0, dist=20.0, f=3000.0, size=(4000, 3000), target=(10.0, 6.0)):
+    """Pinhole camera (no distortion) looking at ``target`` on the facade from ``dist`` metres.
+
+    Returns (params (3,3) pixels->metres with [2,2] = 1, H (3,3) metres->pixels).
+    World: facade plane Z = 0, X right, Y up, Z towards the viewer; camera x right,
+    y down, z forward, so the unrotated camera has R0 = diag(1, -1, -1); angles in degrees.
+    """
+    K = np.array([[f, 0, (size[0] - 1) / 2], [0, f, (size[1] - 1) / 2], [0, 0, 1.0]])
+    R = rot("z", roll) @ rot("x", pitch) @ rot("y", yaw) @ np.diag([1.0, -1.0, -1.0])
+    C = np.array([target[0], target[1], 0.0]) - dist * (R.T @ np.array([0, 0, 1.0]))
+    H = K @ np.column_stack([R[:, 0], R[:, 1], -R @ C])
+    P = np.linalg.inv(H)
+    return P / P[2, 2], H

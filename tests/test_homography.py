@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from rectify.errors import DegenerateError, PointsError, RectifyError
 from rectify.homography import ProjectiveTransform, apply_homography, dlt, hartley_normalisation
+from helpers import facade_view
 
 DATA = Path(__file__).parent / "data"
 FACADE = (20.0, 12.0)            # metres
@@ -19,32 +20,8 @@ CORNERS = np.array([[0.0, 0.0], [FACADE[0], 0.0], [FACADE[0], FACADE[1]], [0.0, 
 
 
 # ------------------------------------------------------------------ synthetic views
-def _rot(axis: str, deg: float) -> np.ndarray:
-    a = np.radians(deg)
-    c, s = np.cos(a), np.sin(a)
-    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
-            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
-            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
-
-
-def view(yaw=0.0, pitch=0.0, roll=0.0, dist=20.0, f=3000.0, size=(4000, 3000)):
-    """Pinhole camera looking at the facade centre from outside.
-
-    Returns (params (3,3) pixels->metres with [2,2] = 1, H (3,3) metres->pixels).
-    World: facade plane Z = 0, X right, Y up, Z towards the viewer; camera x right,
-    y down, z forward, so the unrotated camera has R0 = diag(1, -1, -1).
-    """
-    K = np.array([[f, 0, (size[0] - 1) / 2], [0, f, (size[1] - 1) / 2], [0, 0, 1.0]])
-    R = _rot("z", roll) @ _rot("x", pitch) @ _rot("y", yaw) @ np.diag([1.0, -1.0, -1.0])
-    target = np.array([FACADE[0] / 2, FACADE[1] / 2, 0.0])
-    C = target - dist * (R.T @ np.array([0, 0, 1.0]))
-    H = K @ np.column_stack([R[:, 0], R[:, 1], -R @ C])
-    P = np.linalg.inv(H)
-    return P / P[2, 2], H
-
-
 def random_view(rng):
-    return view(rng.uniform(-35, 35), rng.uniform(-25, 25), rng.uniform(-10, 10), rng.uniform(15, 30))
+    return facade_view(rng.uniform(-35, 35), rng.uniform(-25, 25), rng.uniform(-10, 10), rng.uniform(15, 30))
 
 
 def project(H, XY):
@@ -90,7 +67,7 @@ def test_recovers_known_homography_noise_free():
 
 def test_fronto_parallel_view_has_expected_parameters():
     # f = 3000 px at 20 m: 1/150 m per pixel, u right = X right, v down = Y down.
-    P, H = view(dist=20.0)
+    P, H = facade_view(dist=20.0)
     uv = project(H, CORNERS)
     t = ProjectiveTransform.from_estimate(uv, CORNERS)
     a = t.params
@@ -185,7 +162,11 @@ def test_minimises_object_space_residuals():
         J = t.jacobian_params(uv)
         grad = np.einsum("nik,ni,n->k", J, v, w)
         scale = np.sqrt(np.einsum("nik,n->k", J**2, w) * (w[:, None] * v * v).sum())
-        assert np.all(np.abs(grad) <= 1e-8 * scale)
+        # The LM stops once a step no longer lowers the cost measurably. The cost's rounding noise
+        # is ~2 eps |q| / |v| relative (normalised q ~ 1.4, residuals v ~ 2e-3): ~3e-13, and a
+        # minimum located to that noise has |grad_k| <= sqrt(3e-13) scale_k ~ 5e-7 scale_k
+        # (800 random trials: at most 9e-8). A wrong weighting or Jacobian gives O(0.1) or more.
+        assert np.all(np.abs(grad) <= 1e-6 * scale)
         Hcv, _ = cv2.findHomography(uv, obs, 0)
         ours = _wss(t.params, uv, obs, w)
         assert ours <= _wss(Hcv, uv, obs, w) * (1 + 1e-9)
@@ -221,7 +202,7 @@ def test_covariance_matches_monte_carlo():
     """Parameter and located-point covariance against 400 noisy fits of one configuration,
     with unequal weights (which also checks the weight normalisation)."""
     rng = np.random.default_rng(6)
-    P, H = view(yaw=30, pitch=-15, roll=5, dist=25)
+    P, H = facade_view(yaw=30, pitch=-15, roll=5, dist=25)
     XY = spread_points(rng, 8)
     uv = project(H, XY)
     sig = np.tile([0.002, 0.006], 4)
@@ -263,7 +244,16 @@ def test_weights_per_point_or_coordinate_and_scale_free():
     w = rng.uniform(0.5, 4, 9)
     a = ProjectiveTransform.from_estimate(uv, obs, weights=w)
     b = ProjectiveTransform.from_estimate(uv, obs, weights=np.column_stack([w, w]) * 1e4)
-    np.testing.assert_allclose(a.params, b.params, rtol=1e-10, atol=1e-15)
+    # Two LM runs on the same cost (the weights differ by rounding only) each stop where the cost
+    # stops decreasing measurably (relative rounding noise ~1e-13 with 3 mm residuals), which
+    # locates every parameter to sqrt(1e-13 * redundancy) ~ 1e-6 of its standard deviation:
+    # 300 random seeds differ by at most 1.1e-6 sd (4e-10, up to 1.2e-7, relative, so an rtol
+    # would have to be loose for large parameters). Per-coordinate weights or a weight scale
+    # that changed the estimate would move it by O(1) sd.
+    sd = np.append(np.sqrt(np.diag(a.covariance)), 0.0).reshape(3, 3)
+    assert np.all(np.abs(a.params - b.params) <= 1e-5 * sd)
+    # sigma0 is flat at the minimum (second order in the parameters: < 1e-12 relative);
+    # the covariance is first order (parameters to ~1e-7 relative: < 1e-7 seen).
     assert a.sigma0 == pytest.approx(b.sigma0, rel=1e-9)
     np.testing.assert_allclose(a.covariance, b.covariance, rtol=1e-6, atol=1e-30)
     assert a.weights.mean() == pytest.approx(1.0)
@@ -274,7 +264,7 @@ def test_weights_per_point_or_coordinate_and_scale_free():
 
 
 def test_exact_fit_of_four_points_has_no_statistics():
-    P, H = view(yaw=20)
+    P, H = facade_view(yaw=20)
     t = ProjectiveTransform.from_estimate(project(H, CORNERS), CORNERS + 0.01)
     assert t.redundancy == 0 and t.sigma0 is None and t.covariance is None
     xy, cov = t.locate(project(H, CORNERS))
@@ -283,7 +273,7 @@ def test_exact_fit_of_four_points_has_no_statistics():
 
 
 def test_residual_sign_is_computed_minus_observed():
-    P, H = view(yaw=10)
+    P, H = facade_view(yaw=10)
     XY = np.vstack([CORNERS, [[10, 6]]])
     uv = project(H, XY)
     obs = XY.copy()
@@ -296,7 +286,7 @@ def test_residual_sign_is_computed_minus_observed():
 
 # ------------------------------------------------------------------ derivatives and geometry
 def test_jacobians_match_finite_differences():
-    P, H = view(yaw=25, pitch=10, roll=3)
+    P, H = facade_view(yaw=25, pitch=10, roll=3)
     t = ProjectiveTransform(P)
     uv = project(H, np.array([[1.0, 2.0], [15, 9], [19, 1]]))
     Jp = t.jacobian_points(uv)
@@ -317,7 +307,7 @@ def test_jacobians_match_finite_differences():
 
 
 def test_horizon_in_front_and_inverse():
-    P, H = view(pitch=-40, dist=12)           # steep upward view: horizon near the photo
+    P, H = facade_view(pitch=-40, dist=12)           # steep upward view: horizon near the photo
     t = ProjectiveTransform(P)
     a7, a8, one = t.horizon
     assert one == 1.0
@@ -341,7 +331,7 @@ def test_horizon_in_front_and_inverse():
 def test_photo_origin_behind_the_horizon():
     """When pixel (0, 0) is beyond the horizon line, a7 u + a8 v + 1 is negative in front;
     in_front, orientation and the inverse must follow the control points' side."""
-    P, H = view(yaw=35, pitch=10)
+    P, H = facade_view(yaw=35, pitch=10)
     uv = project(H, np.vstack([CORNERS, [[10, 6]]]))
     t0 = ProjectiveTransform(P)
     a7, a8, _ = t0.horizon
@@ -367,7 +357,7 @@ def test_photo_origin_behind_the_horizon():
 
 
 def test_mirrored_fit_is_allowed_but_reported():
-    P, H = view(yaw=15)
+    P, H = facade_view(yaw=15)
     XY = np.vstack([CORNERS, [[10, 6]]])
     uv = project(H, XY)
     t = ProjectiveTransform.from_estimate(uv, XY * [-1, 1])
@@ -378,7 +368,7 @@ def test_mirrored_fit_is_allowed_but_reported():
 
 
 def test_single_point_call_and_shapes():
-    t = ProjectiveTransform(view()[0])
+    t = ProjectiveTransform(facade_view()[0])
     uv = np.array([100.0, 200.0])
     assert t(uv).shape == (2,)
     np.testing.assert_allclose(t(uv), t(uv[None])[0])
@@ -393,7 +383,7 @@ def test_single_point_call_and_shapes():
 # ------------------------------------------------------------------ degenerate input
 def _good(n=6, seed=8):
     rng = np.random.default_rng(seed)
-    P, H = view(yaw=20, pitch=5)
+    P, H = facade_view(yaw=20, pitch=5)
     XY = spread_points(rng, n)
     return project(H, XY), XY, [f"P{i + 1}" for i in range(n)], H
 
@@ -438,7 +428,7 @@ def test_duplicate_ids_and_bad_weights():
 @pytest.mark.parametrize("side", ["pixel", "facade"])
 def test_three_collinear_among_four(side):
     # collinear on one side only, so that the message names the right one
-    P, H = view(yaw=20)
+    P, H = facade_view(yaw=20)
     XY = np.array([[0, 0], [10, 3], [20, 0], [8, 10.0]])
     uv = project(H, XY)
     if side == "pixel":
@@ -450,7 +440,7 @@ def test_three_collinear_among_four(side):
 
 
 def test_all_points_on_one_line():
-    P, H = view(yaw=20)
+    P, H = facade_view(yaw=20)
     XY = np.column_stack([np.linspace(0, 20, 7), 0.05 * np.sin(np.arange(7))])
     with pytest.raises(DegenerateError, match="all 7 control points lie nearly on one straight line"):
         ProjectiveTransform.from_estimate(project(H, XY), XY)
@@ -458,7 +448,7 @@ def test_all_points_on_one_line():
 
 def test_near_singular_configuration():
     # 4 points on one line plus 1 off it fix only 7 of the 8 parameters
-    P, H = view(yaw=20)
+    P, H = facade_view(yaw=20)
     XY = np.array([[0, 0], [5, 0], [11, 0], [20, 0], [7, 8.0]])
     with pytest.raises(DegenerateError, match="spread the control points over the facade"):
         ProjectiveTransform.from_estimate(project(H, XY), XY)
@@ -484,7 +474,7 @@ def test_errors_are_rectify_errors():
        dist=st.floats(3, 80), pts=st.lists(st.tuples(st.floats(0, 3999), st.floats(0, 2999)),
                                             min_size=1, max_size=20))
 def test_inverse_of_forward_is_identity(yaw, pitch, roll, dist, pts):
-    t = ProjectiveTransform(view(yaw, pitch, roll, dist)[0])
+    t = ProjectiveTransform(facade_view(yaw, pitch, roll, dist)[0])
     uv = np.array(pts)
     uv = uv[t.in_front(uv)]
     back = t.inverse(t(uv))

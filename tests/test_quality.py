@@ -11,26 +11,16 @@ from rectify.homography import ProjectiveTransform, apply_homography
 from rectify.quality import (
     CE90_FACTOR, NSSDA95_FACTOR, adjust, check_residuals, drop_outliers, residual_stats,
 )
+from helpers import facade_view
 
 FACADE = (20.0, 12.0)
 CORNERS = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 12.0], [0.0, 12.0]])
 
 
-def _rot(axis, deg):
-    a = np.radians(deg)
-    c, s = np.cos(a), np.sin(a)
-    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
-            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
-            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
-
-
 def metres_to_pixels(rng, f=3000.0):
     """(3, 3) homography facade metres -> pixels of a random pinhole view from outside."""
-    K = np.array([[f, 0, 1999.5], [0, f, 1499.5], [0, 0, 1.0]])
-    R = (_rot("z", rng.uniform(-10, 10)) @ _rot("x", rng.uniform(-25, 25))
-         @ _rot("y", rng.uniform(-35, 35)) @ np.diag([1.0, -1.0, -1.0]))
-    C = np.array([10.0, 6.0, 0.0]) - rng.uniform(15, 30) * (R.T @ [0, 0, 1.0])
-    return K @ np.column_stack([R[:, 0], R[:, 1], -R @ C])
+    roll, pitch, yaw = rng.uniform(-10, 10), rng.uniform(-25, 25), rng.uniform(-35, 35)
+    return facade_view(yaw, pitch, roll, rng.uniform(15, 30), f=f)[1]
 
 
 def scene(rng, n=10, sigma=0.002):
@@ -129,7 +119,12 @@ def test_loo_residuals_equal_explicit_refit():
     for i in range(8):
         keep = np.arange(8) != i
         t = ProjectiveTransform.from_estimate(uv[keep], obs[keep], weights=w[keep])
-        np.testing.assert_allclose(adj.loo_residuals[i], t(uv[i:i + 1])[0] - obs[i], atol=1e-12)
+        # adjust() refits with the weights normalised over all 8 points, this with 7: the same
+        # cost, two LM runs, each locating the minimum to ~1e-6 of the parameters' standard
+        # deviations (see test_homography's scale-free test), so the predictions agree to ~1e-6
+        # of their standard deviation (seen: up to 1.7e-10 m against 1.4-6.8 mm; 1e-12 m was one machine's).
+        xy, cov = t.locate(uv[i:i + 1])
+        np.testing.assert_allclose(adj.loo_residuals[i], xy[0] - obs[i], atol=1e-5 * np.sqrt(np.trace(cov[0])))
 
 
 def test_cofactors_linearise_the_refits():

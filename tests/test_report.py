@@ -19,6 +19,7 @@ from rectify.gsd_map import gsd_map
 from rectify.homography import ProjectiveTransform
 from rectify.writers.report_html import downsample, render_report_html, write_report_html
 from rectify.writers.report_json import report_json_text, to_jsonable, write_report_json
+from helpers import rot
 
 W, H, F, D = 640, 480, 800.0, 10.0
 EVIL = "<script>alert('x')</script>"
@@ -173,9 +174,7 @@ def test_one_residual_vector_per_point_scaled_to_8_percent(parts):
 def test_vectors_are_projected_through_an_oblique_transform():
     """A rolled, oblique view: d(px)/d(m) is neither diagonal nor symmetric; the drawn vector must
     equal the directional derivative of H^-1 along the residual (finite differences, independent)."""
-    a, r = math.radians(35), math.radians(20)
-    Rz = np.array([[math.cos(r), -math.sin(r), 0], [math.sin(r), math.cos(r), 0], [0, 0, 1]])
-    Ry = np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+    Rz, Ry = rot("z", 20), rot("y", 35)
     K = np.array([[F, 0, W / 2], [0, F, H / 2], [0, 0, 1]])
     flip = np.diag([1.0, -1.0, 1.0])               # facade Y up, camera y down
     Rm = Rz @ Ry @ flip
