@@ -36,13 +36,15 @@ points of a merged segment distorted back with the camera), the frame
 from __future__ import annotations
 
 import math
+import os
 from typing import NamedTuple, Sequence
 
 import cv2
 import numpy as np
 
+from rectify.atomic import write_bytes_atomic
 from rectify.camera import BrownCamera
-from rectify.errors import ImageError, SettingsError
+from rectify.errors import ImageError, OutputError, SettingsError
 from rectify.geometric.inputs import FacadeLine
 from rectify.geometric.lines import vanishing_point
 from rectify.homography import hartley_normalisation
@@ -317,18 +319,7 @@ def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
     if not (max_residual_px > 0):
         raise SettingsError(f"max_residual_px must be positive, got {max_residual_px}")
     cam = camera.fit_to_image(w_img, h_img) if camera is not None else None
-
-    raw, detector = detect_segments(grey)
-    raw = raw[np.hypot(raw[:, 2] - raw[:, 0], raw[:, 3] - raw[:, 1]) >= max(4.0, min_len / 4)]
-    n_segments = len(raw)
-    seg = raw
-    if cam is not None and cam.has_distortion and len(raw):
-        ends = raw.reshape(-1, 2)
-        ok = cam.valid_distorted(ends).reshape(-1, 2).all(axis=1)   # beyond the fold: no undistortion
-        seg = cam.undistort(raw[ok].reshape(-1, 2)).reshape(-1, 4)
-    seg = merge_collinear(seg, MERGE_GAP_FRACTION * diag) if len(seg) else seg.reshape(0, 4)
-    length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
-    seg, length = seg[length >= min_len], length[length >= min_len]
+    seg, length, n_segments, detector = _merged_segments(grey, cam, min_len, diag)
     n_merged = len(seg)
     fail = (f"found {{}} line(s) horizontal and {{}} vertical on the facade among {n_segments} detected "
             f"segments (at least 2 of each, {min_len:.0f} px or longer, are needed); {HAND_HINT}, or lower "
@@ -336,8 +327,40 @@ def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
     if n_merged < 4:
         raise ImageError(fail.format(0, 0) if n_merged == 0 else
                          f"only {n_merged} straight line(s) of {min_len:.0f} px or longer in the photo; {HAND_HINT}")
+    (vh, inh, resh), (vv, inv_, resv) = _two_families(seg, length, cam, max_residual_px, orientation,
+                                                      np.random.default_rng(seed), fail, (w_img, h_img))
+    # LSD and the joint lines may reach past the frame; rectify image refuses such ends (issue 15)
+    seg = clip_to_photo(seg, w_img, h_img, cam)
+    length = np.nan_to_num(np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]), nan=0.0)
+    inh, inv_ = inh & (length >= min_len), inv_ & (length >= min_len)
+    n_h, n_v = int(inh.sum()), int(inv_.sum())
+    if n_h < 2 or n_v < 2:
+        raise ImageError(fail.format(n_h, n_v))
+    lines, residual = _longest_lines(seg, length, (inh, resh), (inv_, resv), int(max_lines), cam)
+    return LineProposal(lines, detector, n_segments, n_merged, {"h": vh, "v": vv}, residual,
+                        {"h": n_h, "v": n_v})
 
-    rng = np.random.default_rng(seed)
+
+def _merged_segments(grey: np.ndarray, cam, min_len: float, diag: float):
+    """(segments (N, 4) undistorted px, their lengths, number detected, detector name): the
+    detected segments (ends beyond the fold dropped), undistorted, merged, min_len or longer."""
+    raw, detector = detect_segments(grey)
+    raw = raw[np.hypot(raw[:, 2] - raw[:, 0], raw[:, 3] - raw[:, 1]) >= max(4.0, min_len / 4)]
+    seg = raw
+    if cam is not None and cam.has_distortion and len(raw):
+        ends = raw.reshape(-1, 2)
+        ok = cam.valid_distorted(ends).reshape(-1, 2).all(axis=1)   # beyond the fold: no undistortion
+        seg = cam.undistort(raw[ok].reshape(-1, 2)).reshape(-1, 4)
+    seg = merge_collinear(seg, MERGE_GAP_FRACTION * diag) if len(seg) else seg.reshape(0, 4)
+    length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
+    return seg[length >= min_len], length[length >= min_len], len(raw), detector
+
+
+def _two_families(seg, length, cam, max_residual_px: float, orientation: int, rng, fail: str, size):
+    """((vp, inliers, residuals) of the horizontal family, the same of the vertical one):
+    two vanishing points by RANSAC and refinement, the second among the segments the first
+    does not explain; "horizontal" is the one nearer the displayed photo's horizontal."""
+    w_img, h_img = size
     K_inv = np.linalg.inv(cam.K) if cam is not None and cam.calibrated else None
     T = hartley_normalisation(np.vstack([seg[:, :2], seg[:, 2:]]))
     v1 = _ransac_vp(seg, length, rng)
@@ -357,21 +380,19 @@ def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
     fam = [(v1, in1, res1), (v2, in2, res2)]
     if _horizontal_angle(v2, centre, disp) < _horizontal_angle(v1, centre, disp):
         fam.reverse()
-    (vh, inh, resh), (vv, inv_, resv) = fam
-    # LSD and the joint lines may reach past the frame; rectify image refuses such ends (issue 15)
-    seg = clip_to_photo(seg, w_img, h_img, cam)
-    length = np.nan_to_num(np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]), nan=0.0)
-    inh, inv_ = inh & (length >= min_len), inv_ & (length >= min_len)
-    n_h, n_v = int(inh.sum()), int(inv_.sum())
-    if n_h < 2 or n_v < 2:
-        raise ImageError(fail.format(n_h, n_v))
+    return fam
 
-    # the longest of each family: half of max_lines each, what one family cannot use to the other
+
+def _longest_lines(seg, length, horizontal, vertical, max_lines: int, cam):
+    """(FacadeLine list in raw photo px, residuals per family): the longest of each family,
+    half of max_lines each, what one family cannot use going to the other.
+    horizontal, vertical : (inliers (N,) bool, residuals (N,)) of each family."""
+    (inh, resh), (inv_, resv) = horizontal, vertical
     ih = np.flatnonzero(inh)[np.argsort(-length[inh])]
     iv = np.flatnonzero(inv_)[np.argsort(-length[inv_])]
-    half = int(max_lines) // 2
-    take_h = min(len(ih), max(half, int(max_lines) - len(iv)))
-    take_v = min(len(iv), int(max_lines) - take_h)
+    half = max_lines // 2
+    take_h = min(len(ih), max(half, max_lines - len(iv)))
+    take_v = min(len(iv), max_lines - take_h)
     chosen = {"h": list(ih[:take_h]), "v": list(iv[:take_v])}
     lines, residual = [], {}
     for d, res in (("h", resh), ("v", resv)):
@@ -382,8 +403,7 @@ def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
         for k, e in enumerate(photo, 1):
             lines.append(FacadeLine(f"{d}{k:02d}", float(e[0]), float(e[1]), float(e[2]), float(e[3]), d))
         residual[d] = res[idx]
-    return LineProposal(lines, detector, n_segments, n_merged, {"h": vh, "v": vv}, residual,
-                        {"h": n_h, "v": n_v})
+    return lines, residual
 
 
 def propose_lines(image: np.ndarray, camera: BrownCamera | None = None, *, min_length_px: float | None = None,
@@ -413,11 +433,6 @@ def draw_lines(image: np.ndarray, lines: Sequence[FacadeLine], thickness: int | 
 
 def write_preview(path, image: np.ndarray, lines: Sequence[FacadeLine]) -> str:
     """Write :func:`draw_lines` as PNG/JPEG (by extension) atomically; return the path."""
-    import os
-
-    from rectify.atomic import write_bytes_atomic
-    from rectify.errors import OutputError
-
     ext = os.path.splitext(os.fspath(path))[1].lower() or ".png"
     ok, buf = cv2.imencode(ext, draw_lines(image, lines))
     if not ok:
