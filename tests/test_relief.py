@@ -102,3 +102,18 @@ def test_element_depth_checks(case):
     bad = Elements((Element("x", "l", "line", [(0, 0), (1, 1)], {"depth_m": "deep"}),))
     with pytest.raises(ElementsError, match="depth_m"):
         element_checks(bad, relief)
+
+
+def test_html_section(case):
+    from rectify.writers.report_relief import allowance_image, relief_html
+
+    _, _, pose, _, _ = case
+    els = Elements((Element("balcony-1", "balcony", "polygon", [(2.9, 0.6), (5.1, 0.6), (5.1, 1.8), (2.9, 1.8)],
+                            {"depth_m": 1.0}),))
+    s = relief_section(pose, TOL, (0.0, 0.0, 8.0, 6.0), els)
+    anchor, title, html = relief_html(s, els)
+    assert (anchor, title) == ("relief", "Relief") and html.startswith('<section id="relief">')
+    assert "data:image/png;base64," in html and "balcony-1" in html and 'stroke="#c00"' in html
+    img, s_px = allowance_image(s)
+    assert img.shape == (360, 480, 3) and s_px == pytest.approx(8.0 / 480)
+    assert NO_POSE_NOTE[:40] in relief_html(relief_section(None, TOL, (0, 0, 8, 6)))[2]

@@ -136,14 +136,31 @@ class ReliefScene:
             Z[inside] = d
         return Z
 
-    def mesh(self):
-        """trimesh.Trimesh of all faces (two triangles per rectangle), facade frame."""
+    def mesh(self, cell_m: float | None = None):
+        """trimesh.Trimesh of all faces, facade frame: two triangles per rectangle, or with
+        ``cell_m`` each rectangle cut into a grid of cells of at most that size (a dense mesh
+        like a photogrammetric one, e.g. 5 M faces at 7 mm)."""
         import trimesh  # heavy optional import, only where a mesh is built
 
-        V = np.concatenate([r.corners() for r in self.rects])
-        base = 4 * np.arange(len(self.rects))[:, None]
-        F = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]])
-        return trimesh.Trimesh(vertices=V, faces=F, process=False)
+        if cell_m is None:
+            V = np.concatenate([r.corners() for r in self.rects])
+            base = 4 * np.arange(len(self.rects))[:, None]
+            F = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]])
+            return trimesh.Trimesh(vertices=V, faces=F, process=False)
+        Vs, Fs, n0 = [], [], 0
+        for r in self.rects:
+            c = r.corners()
+            na = max(1, int(np.ceil(np.linalg.norm(c[1] - c[0]) / cell_m)))
+            nb = max(1, int(np.ceil(np.linalg.norm(c[3] - c[0]) / cell_m)))
+            a, b = np.meshgrid(np.linspace(0, 1, na + 1), np.linspace(0, 1, nb + 1), indexing="ij")
+            V = c[0] + a.reshape(-1, 1) * (c[1] - c[0]) + b.reshape(-1, 1) * (c[3] - c[0])
+            i, j = np.meshgrid(np.arange(na), np.arange(nb), indexing="ij")
+            q = (i * (nb + 1) + j).ravel()
+            F = np.concatenate([np.stack([q, q + nb + 1, q + nb + 2], 1), np.stack([q, q + nb + 2, q + 1], 1)])
+            Vs.append(V)
+            Fs.append(F + n0)
+            n0 += len(V)
+        return trimesh.Trimesh(vertices=np.concatenate(Vs), faces=np.concatenate(Fs), process=False)
 
     # ------------------------------------------------------------------ colour
     def shade(self, P: np.ndarray, axis: np.ndarray) -> np.ndarray:
