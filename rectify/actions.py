@@ -160,7 +160,8 @@ def product_warnings(valid, raster: RasterSettings) -> list[str]:
 def _write_rasters(path, stem: str, data, valid, grid, report: dict, raster: RasterSettings) -> list[str]:
     files = []
     if OutputFormat.TIF in raster.formats:
-        write_geotiff(path(".tif"), grid, data, valid, tags=tags_from_report(report), crs_name=f"facade {stem}")
+        write_geotiff(path(".tif"), grid, data, valid, tags=tags_from_report(report), crs_name=f"facade {stem}",
+                      compress=raster.compress, cog=raster.cog)
         files.append(f"{stem}.tif")
     for fmt in raster.views:
         files.extend(os.path.basename(f) for f in write_view(path(f".{fmt}"), data, valid, grid, fmt))

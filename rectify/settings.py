@@ -50,6 +50,16 @@ class OutputFormat(enum.StrEnum):
     JPG = "jpg"
 
 
+class Compression(enum.StrEnum):
+    """GeoTIFF compression (:data:`rectify.writers.geotiff.COMPRESSIONS`; README, issue 15)."""
+
+    DEFLATE = "deflate"
+    LZW = "lzw"
+    ZSTD = "zstd"
+    JPEG = "jpeg"
+    NONE = "none"
+
+
 class DxfUnits(enum.StrEnum):
     """Drawing units of the DXF: metres or millimetres."""
 
@@ -183,6 +193,8 @@ class RasterSettings:
     dxf : also write the CAD drawing ``<stem>.dxf`` (image underlay, points, residuals,
         frame; units ``dxf_units``; the image referenced by an absolute path with
         ``dxf_absolute_image_path``)
+    compress : :class:`Compression` of the GeoTIFF (default deflate: every reader has it)
+    cog : write the GeoTIFF as a Cloud-Optimised GeoTIFF with overviews
 
     Text values are turned into the enum members; a bad one raises SettingsError.
     The drawing elements are data, not settings: they are passed beside these
@@ -199,6 +211,8 @@ class RasterSettings:
     dxf: bool = True
     dxf_units: DxfUnits = DxfUnits.M
     dxf_absolute_image_path: bool = False
+    compress: Compression = Compression.DEFLATE
+    cog: bool = False
 
     def __post_init__(self):
         put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731  (frozen)
@@ -209,6 +223,7 @@ class RasterSettings:
         put("formats", tuple(OutputFormat(f) for f in formats))
         put("antialias", choice(Antialias, self.antialias, "--antialias"))
         put("dxf_units", choice(DxfUnits, self.dxf_units, "--dxf-units"))
+        put("compress", choice(Compression, self.compress, "--compress"))
         if self.interpolation is not None:
             put("interpolation", choice(Interpolation, self.interpolation, "--interp"))
         if self.gsd_m is not None:

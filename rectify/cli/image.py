@@ -49,6 +49,10 @@ from rectify.settings import SolveSettings
 @click.option("--format", "formats", multiple=True, type=click.Choice(["tif", "png", "jpg"]),
               help="Outputs to write (repeatable). Default: tif and jpg (PNG is lossless and transparent "
                    "but slow to encode for large rasters).")
+@click.option("--compress", type=click.Choice(["deflate", "lzw", "zstd", "jpeg", "none"]), default="deflate",
+              show_default=True, help="GeoTIFF compression: deflate and lzw every TIFF reader opens; zstd is "
+                                      "smaller but GDAL-only (not OpenCV, Pillow, Photoshop); jpeg is lossy.")
+@click.option("--cog", is_flag=True, help="Write the GeoTIFF as a Cloud-Optimised GeoTIFF with overviews.")
 @click.option("--force", is_flag=True, help="Allow an output larger than the size limit.")
 @click.option("--no-dxf", is_flag=True, help="Do not write the CAD drawing <stem>.dxf.")
 @click.option("--dxf-units", type=click.Choice(["m", "mm"]), default="m", show_default=True,
@@ -61,8 +65,8 @@ from rectify.settings import SolveSettings
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
 @common_solve_options
 def command(photo, points_path, lines_path, pixels_path, distances, rectangle, distances_path, line_sigma_px,
-            check_path, points_frame, gsd, extent, interpolation, antialias, formats, force, no_dxf, dxf_units,
-            dxf_absolute_image_path, elements_path, out_dir, camera, scale, graphical_error_mm, tolerance,
+            check_path, points_frame, gsd, extent, interpolation, antialias, formats, compress, cog, force, no_dxf,
+            dxf_units, dxf_absolute_image_path, elements_path, out_dir, camera, scale, graphical_error_mm, tolerance,
             drop_outliers, strict):
     """Rectify PHOTO onto the facade plane with one resampling.
 
@@ -87,7 +91,7 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
     raster = actions.RasterSettings(gsd_m=gsd, extent=parse_extent(extent), interpolation=interpolation,
                                     antialias=antialias, formats=tuple(formats) or actions.DEFAULT_FORMATS,
                                     force=force, dxf=not no_dxf, dxf_units=dxf_units,
-                                    dxf_absolute_image_path=dxf_absolute_image_path)
+                                    dxf_absolute_image_path=dxf_absolute_image_path, compress=compress, cog=cog)
     settings = SolveSettings(scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance,
                              drop_outliers=drop_outliers)
     geo_in = None if points_path else actions.GeometricInputs(

@@ -2,9 +2,15 @@
 
 What is written (measured choices, see ``bench/`` and issue 3):
 
-- Tiled 512 x 512, ``COMPRESS=ZSTD``, ``ZSTD_LEVEL=1``, ``PREDICTOR=2``,
-  ``NUM_THREADS=ALL_CPUS``, ``BIGTIFF=IF_SAFER``. DEFLATE costs 7-9 s on a 40 MP
-  image; ZSTD level 1 about 0.4 s for ~2 % more bytes.
+- Tiled 512 x 512, ``NUM_THREADS=ALL_CPUS``, ``BIGTIFF=IF_SAFER``; compression
+  (:data:`COMPRESSIONS`, issue 15) by default ``COMPRESS=DEFLATE``, ``ZLEVEL=1``,
+  ``PREDICTOR=2``: as fast as ZSTD level 1 and readable by every TIFF reader
+  (OpenCV's wheels, Pillow, Photoshop and CAD programs cannot read ZSTD). ``lzw``
+  (+ predictor) is the oldest lossless choice, ``zstd`` the smallest and fastest for
+  GDAL-based programs only, ``jpeg`` lossy (8-bit only; the alpha band becomes an
+  internal 1-bit mask, which GDAL readers apply), ``none`` uncompressed.
+- ``cog=True``: a Cloud-Optimised GeoTIFF (GDAL's COG driver) with overviews, for web
+  viewers; the same compression, written from a plain GeoTIFF on close.
 - ``INTERLEAVE=BAND``: measured on a 40 MP RGBA image, 0.37 s / 67 MB against
   0.58 s / 80 MB for pixel interleave (the nearly constant alpha band then
   compresses to almost nothing). Every TIFF reader built on libtiff/GDAL reads it.
@@ -42,7 +48,7 @@ import numpy as np
 
 from rectify import __version__
 from rectify.atomic import atomic_path
-from rectify.errors import OutputError
+from rectify.errors import OutputError, SettingsError
 
 #: Block size of the tiled GeoTIFF (pixels).
 TILE = 512
@@ -55,9 +61,18 @@ FACADE_CRS_NOTE = (
 )
 
 _CREATION_OPTIONS = dict(
-    tiled=True, blockxsize=TILE, blockysize=TILE, compress="ZSTD", zstd_level=1,
-    predictor=2, num_threads="ALL_CPUS", bigtiff="IF_SAFER", interleave="band",
+    tiled=True, blockxsize=TILE, blockysize=TILE, num_threads="ALL_CPUS", bigtiff="IF_SAFER", interleave="band",
 )
+
+#: GDAL creation options of each ``compress`` choice (issue 15 measured them on 40 MP RGB).
+COMPRESSIONS = {
+    "deflate": dict(compress="DEFLATE", zlevel=1, predictor=2),
+    "lzw": dict(compress="LZW", predictor=2),
+    "zstd": dict(compress="ZSTD", zstd_level=1, predictor=2),
+    "jpeg": dict(compress="JPEG", jpeg_quality=90),
+    "none": dict(compress="NONE"),
+}
+DEFAULT_COMPRESSION = "deflate"
 
 _DTYPES = {np.dtype("uint8"), np.dtype("uint16"), np.dtype("float32")}
 
@@ -130,6 +145,8 @@ class GeoTiffWriter:
     crs_name : str or None -- name of the local engineering CRS (the facade's name);
         None writes no CRS.
     bgr : bool -- colour data is in OpenCV's BGR order (default) and is written as RGB.
+    compress : one of :data:`COMPRESSIONS` (default ``"deflate"``).
+    cog : bool -- write a Cloud-Optimised GeoTIFF with overviews.
 
     Use::
 
@@ -141,7 +158,8 @@ class GeoTiffWriter:
     """
 
     def __init__(self, path, grid, count: int = 3, dtype="uint8", alpha: bool = True,
-                 tags: dict | None = None, crs_name: str | None = "facade plane", *, bgr: bool = True):
+                 tags: dict | None = None, crs_name: str | None = "facade plane", *, bgr: bool = True,
+                 compress: str = DEFAULT_COMPRESSION, cog: bool = False):
         self.path = os.fspath(path)
         self.grid = grid
         self.width, self.height = int(grid.width), int(grid.height)
@@ -154,6 +172,9 @@ class GeoTiffWriter:
         if self.dtype not in _DTYPES:
             raise ValueError(f"dtype must be uint8, uint16 or float32, got {self.dtype}")
         self.alpha = bool(alpha) and self.dtype.kind == "u"
+        self.compress, self.cog = _check_compression(compress, self.dtype), bool(cog)
+        # lossy JPEG would blur the alpha band's 0/255 edge: validity goes to a 1-bit mask instead
+        self.mask_alpha = self.alpha and self.compress == "jpeg"
         self.opaque = np.iinfo(self.dtype).max if self.dtype.kind == "u" else None
         self.tags = dict(tags or {})
         self.crs_name = crs_name
@@ -169,20 +190,27 @@ class GeoTiffWriter:
         stack = contextlib.ExitStack()
         try:
             tmp = stack.enter_context(atomic_path(self.path))
-            nbands = self.count + (1 if self.alpha else 0)
+            nbands = self.count + (1 if self.alpha and not self.mask_alpha else 0)
+            options = dict(_CREATION_OPTIONS, **COMPRESSIONS[self.compress])
+            if self.compress == "jpeg" and self.count == 3:
+                options.update(interleave="pixel", photometric="YCBCR")   # what JPEG-in-TIFF readers expect
             profile = dict(driver="GTiff", width=self.width, height=self.height, count=nbands,
-                           dtype=self.dtype.name, transform=self.grid.transform, **_CREATION_OPTIONS)
+                           dtype=self.dtype.name, transform=self.grid.transform, **options)
             if self.crs_name is not None:
                 profile["crs"] = local_crs(self.crs_name)
             if self.dtype.kind == "f":
                 profile["nodata"] = float("nan")
             if self.width * self.height * nbands * self.dtype.itemsize > 2**32 * 0.9:
                 profile["bigtiff"] = "YES"  # IF_SAFER guesses from the uncompressed size; be explicit
+            if self.cog:                          # a plain GeoTIFF first, copied to COG on close
+                plain = tmp + ".plain.tif"
+                stack.push(_cog_on_exit(plain, tmp, self.compress))
+                tmp = plain
             ds = stack.enter_context(rasterio.open(tmp, "w", **profile))
             colour = [ColorInterp.gray] if self.count == 1 else [ColorInterp.red, ColorInterp.green,
                                                                   ColorInterp.blue]
             names = ["grey"] if self.count == 1 else ["red", "green", "blue"]
-            if self.alpha:
+            if self.alpha and not self.mask_alpha:
                 colour.append(ColorInterp.alpha)
                 names.append("alpha (0 = outside the photo)")
             ds.colorinterp = colour
@@ -242,7 +270,8 @@ class GeoTiffWriter:
                 raise ValueError(f"valid mask has shape {valid.shape}, expected {(h, w)}")
             if valid.all():
                 valid = None
-        buf = np.empty((self.count + (1 if self.alpha else 0), h, w), self.dtype)
+        band_alpha = self.alpha and not self.mask_alpha
+        buf = np.empty((self.count + (1 if band_alpha else 0), h, w), self.dtype)
         order = [2, 1, 0] if (self.count == 3 and self.bgr) else list(range(self.count))
         for band, ch in enumerate(order):
             buf[band] = data[:, :, ch]
@@ -252,7 +281,7 @@ class GeoTiffWriter:
         elif valid is not None:
             # alpha = all bits set where valid, 0 elsewhere; AND-ing the colour bands with
             # it zeroes them outside (measured 3x faster than boolean indexing on 40 MP)
-            mask = buf[-1] if self.alpha else np.empty((h, w), self.dtype)
+            mask = buf[-1] if band_alpha else np.empty((h, w), self.dtype)
             if self.dtype == np.uint8:
                 np.negative(valid.view(np.uint8), out=mask)        # 1 -> 255 (wraps), 0 -> 0
             else:
@@ -260,27 +289,67 @@ class GeoTiffWriter:
                 mask *= self.opaque
             for band in range(self.count):
                 cv2.bitwise_and(buf[band], mask, dst=buf[band])
-        elif self.alpha:
+        elif band_alpha:
             buf[-1].fill(self.opaque)
         self._ds.write(buf, window=Window(col0, row0, w, h))
+        if self.mask_alpha:
+            self._ds.write_mask(np.full((h, w), 255, np.uint8) if valid is None else valid.view(np.uint8) * 255,
+                                window=Window(col0, row0, w, h))
+
+
+def _check_compression(compress, dtype: np.dtype) -> str:
+    name = str(compress).lower()
+    if name not in COMPRESSIONS:
+        raise SettingsError(f"GeoTIFF compression {compress!r}: choose from {', '.join(COMPRESSIONS)}")
+    if name == "jpeg" and dtype != np.uint8:
+        raise SettingsError(f"JPEG compression needs 8-bit data, the raster is {dtype}; use deflate, lzw or zstd")
+    return name
+
+
+#: COG driver options of each ``compress`` choice (the COG driver names them differently).
+_COG_OPTIONS = {
+    "deflate": dict(compress="DEFLATE", level=1, predictor="YES"),
+    "lzw": dict(compress="LZW", predictor="YES"),
+    "zstd": dict(compress="ZSTD", level=1, predictor="YES"),
+    "jpeg": dict(compress="JPEG", quality=90),
+    "none": dict(compress="NONE"),
+}
+
+
+def _cog_on_exit(plain: str, dst: str, compress: str):
+    """An ExitStack exit callback: copy ``plain`` to a COG at ``dst`` (no exception) and remove it."""
+    def finish(exc_type, exc, tb) -> bool:
+        try:
+            if exc_type is None:
+                import rasterio.shutil   # heavy (GDAL): only when a GeoTIFF is written
+
+                rasterio.shutil.copy(plain, dst, driver="COG", blocksize=TILE, overviews="AUTO",
+                                     resampling="AVERAGE", num_threads="ALL_CPUS", bigtiff="IF_SAFER",
+                                     **_COG_OPTIONS[compress])
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(plain)
+        return False
+    return finish
 
 
 def write_geotiff(path, grid, data: np.ndarray, valid: np.ndarray | None = None, *,
                   tags: dict | None = None, crs_name: str | None = "facade plane",
-                  alpha: bool = True, bgr: bool = True, strip_rows: int = 4 * TILE) -> str:
+                  alpha: bool = True, bgr: bool = True, strip_rows: int = 4 * TILE,
+                  compress: str = DEFAULT_COMPRESSION, cog: bool = False) -> str:
     """Write a whole array as a GeoTIFF (see :class:`GeoTiffWriter`); return the path.
 
     data : (grid.height, grid.width[, 3]) uint8/uint16/float32, BGR if colour.
     valid : (grid.height, grid.width) bool or None.
     The array is written in strips of ``strip_rows`` rows so that the band-planar copy
-    stays small.
+    stays small. compress, cog : as for :class:`GeoTiffWriter`.
     """
     data = np.asarray(data)
     if data.shape[:2] != (int(grid.height), int(grid.width)):
         raise ValueError(f"data has shape {data.shape[:2]}, the grid is {(grid.height, grid.width)}")
     count = 1 if data.ndim == 2 else data.shape[2]
     with GeoTiffWriter(path, grid, count, data.dtype, alpha=alpha, tags=tags, crs_name=crs_name,
-                       bgr=bgr) as writer:
+                       bgr=bgr, compress=compress, cog=cog) as writer:
         for r0 in range(0, data.shape[0], strip_rows):
             r1 = min(data.shape[0], r0 + strip_rows)
             writer.write_tile(r0, 0, data[r0:r1], None if valid is None else valid[r0:r1])
