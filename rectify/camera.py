@@ -33,6 +33,8 @@ from numbers import Integral, Real
 
 import numpy as np
 
+from rectify.bounds import (MAX_DISTORTION, MAX_FOCAL_PX, MAX_IMAGE_SIDE_PX, MAX_PIXEL,
+                            check_bounded)
 from rectify.errors import CameraError, PointsError
 
 #: Round-trip tolerance of :meth:`BrownCamera.undistort`, photo pixels.
@@ -45,6 +47,10 @@ FOLD_MARGIN = 0.999
 
 _S_MAX = 1e4  # largest r² searched for a fold
 _FLOAT_FIELDS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "skew")
+# (bound, unit) of each field (rectify.bounds); the distortion terms take MAX_DISTORTION
+_FIELD_BOUNDS = {"fx": (MAX_FOCAL_PX, "px"), "fy": (MAX_FOCAL_PX, "px"), "cx": (MAX_PIXEL, "px"),
+                 "cy": (MAX_PIXEL, "px"), "skew": (MAX_PIXEL, "px")}
+MAX_OPTICS_MM = 1e4   # bound of pixel_size_mm and focal_mm (a 10 m lens)
 _OPTIONAL_FLOAT_FIELDS = ("pixel_size_mm", "focal_mm")
 JSON_FORMAT = "rectify-camera"
 JSON_VERSION = 1
@@ -109,12 +115,14 @@ class BrownCamera:
             val = getattr(self, key)
             if isinstance(val, bool) or not isinstance(val, Integral) or val <= 0:
                 raise CameraError(f"{label}: {key} must be a positive whole number of pixels, got {val!r}")
+            check_bounded(val, MAX_IMAGE_SIDE_PX, f"{label}: {key}", CameraError, unit="px")
             object.__setattr__(self, key, int(val))
         for key in _FLOAT_FIELDS:
             val = getattr(self, key)
             if isinstance(val, bool) or not isinstance(val, Real) or not math.isfinite(val):
                 raise CameraError(f"{label}: {key} must be a finite number, got {val!r}")
-            object.__setattr__(self, key, float(val))
+            limit, unit = _FIELD_BOUNDS.get(key, (MAX_DISTORTION, ""))
+            object.__setattr__(self, key, check_bounded(val, limit, f"{label}: {key}", CameraError, unit=unit))
         for key in ("fx", "fy"):
             if getattr(self, key) <= 0:
                 raise CameraError(f"{label}: {key} must be positive (pixels), got {getattr(self, key)!r}")
@@ -124,7 +132,8 @@ class BrownCamera:
                 continue
             if isinstance(val, bool) or not isinstance(val, Real) or not math.isfinite(val) or val <= 0:
                 raise CameraError(f"{label}: {key} must be a positive number or absent, got {val!r}")
-            object.__setattr__(self, key, float(val))
+            object.__setattr__(self, key, check_bounded(val, MAX_OPTICS_MM, f"{label}: {key}", CameraError,
+                                                        unit="mm"))
         if not isinstance(self.name, str):
             raise CameraError(f"camera name must be text, got {self.name!r}")
         if not isinstance(self.calibrated, bool):

@@ -381,6 +381,9 @@ def load_project(path: str | os.PathLike) -> Project:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SettingsError(f"{file}: not valid TOML: {err}") from None
+    except (ValueError, RecursionError) as err:   # a 4,300-digit integer; arrays nested too deeply
+        raise SettingsError(f"{file}: cannot be read as a project ({str(err).split(':')[0] or type(err).__name__}); "
+                            "fix the file") from None
     root = os.path.dirname(path)
 
     top = _StrictTable(data, "the top level", file, ("project", "camera", "facade", "building"))

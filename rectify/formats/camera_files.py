@@ -36,6 +36,7 @@ import defusedxml.ElementTree as SafeET
 import numpy as np
 
 from rectify.atomic import write_bytes_atomic
+from rectify.bounds import MAX_IMAGE_SIDE_PX, NumberOutOfBounds, check_bounded, json_int
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, InputFileError, OutputError
 from rectify.formats.text import MAX_TEXT_BYTES, read_capped_bytes
@@ -146,7 +147,11 @@ def read_camera(spec: str | os.PathLike, image_size: tuple[int, int] | None = No
         return _from_filestorage(text, path, image_size)
     if head.startswith("{"):
         try:
-            obj = json.loads(text, parse_constant=lambda c: _bad_constant(path, c))
+            obj = json.loads(text, parse_constant=lambda c: _bad_constant(path, c), parse_int=json_int)
+        except NumberOutOfBounds as err:
+            raise CameraError(f"{path}: the JSON holds {err}; no calibration value needs that, fix the file") from None
+        except RecursionError:
+            raise CameraError(f"{path}: the JSON is nested too deeply to be a calibration") from None
         except json.JSONDecodeError as err:
             raise CameraError(f"{path}: invalid JSON at line {err.lineno}, column {err.colno}: {err.msg}") from None
         if isinstance(obj, dict) and "camera_matrix" in obj and "format" not in obj:
@@ -194,7 +199,7 @@ def _number(path: Path, key: str, text, integer: bool = False) -> float | int:
     if integer:
         if val != int(val) or val <= 0:
             raise CameraError(f"{path}: <{key}> must be a positive whole number of pixels, got {s!r}")
-        return int(val)
+        return int(check_bounded(val, MAX_IMAGE_SIDE_PX, f"{path}: <{key}>", CameraError, unit="px"))
     return val
 
 
@@ -335,9 +340,10 @@ def _from_filestorage(text: str, path: Path, image_size) -> BrownCamera:
             node = fs.getNode(key)
             if node.isNone():
                 break
-            if not (node.isInt() or node.isReal()) or node.real() != int(node.real()) or node.real() <= 0:
-                raise CameraError(f"{path}: {key!r} must be a positive whole number of pixels")
-            size.append(int(node.real()))
+            val = node.real() if node.isInt() or node.isReal() else math.nan
+            if not math.isfinite(val) or val != int(val) or val <= 0:
+                raise CameraError(f"{path}: {key!r} must be a positive whole number of pixels, got {val!r}")
+            size.append(int(check_bounded(val, MAX_IMAGE_SIDE_PX, f"{path}: {key!r}", CameraError, unit="px")))
     finally:
         fs.release()
     if len(size) != 2:

@@ -7,18 +7,21 @@ else from a text inside it, else generated.
 """
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from rectify.bounds import MAX_COORDINATE_M, bound_text
 from rectify.elements import Element, Elements, points_in_polygon
-from rectify.errors import ElementsError, InputFileError, SettingsError
+from rectify.errors import ElementsError, InputFileError, RectifyError, SettingsError
 from rectify.geometry import signed_area
 from rectify.writers.dxf import APPID, OWN_LAYERS, parse_xdata
 
 
-def _drawing_units(doc, units: str | None, path: str) -> float:
+def _drawing_units(insunits, units: str | None, path: str) -> float:
     from ezdxf import units as dxf_units  # imported where used: ezdxf costs 0.7 s at start-up
 
     if units is not None:
@@ -26,7 +29,10 @@ def _drawing_units(doc, units: str | None, path: str) -> float:
         if units not in factors:
             raise SettingsError(f"units {units!r}: use m, cm or mm")
         return factors[units]
-    code = int(doc.header.get("$INSUNITS", 0))
+    code = insunits if isinstance(insunits, int) and not isinstance(insunits, bool) else -1
+    if code == -1:
+        raise ElementsError(f"{path}: the drawing's units $INSUNITS = {_excerpt(insunits)} is not a unit code; "
+                            "give --units m or mm")
     if code == 0:
         raise ElementsError(f"{path}: the drawing has no units ($INSUNITS = 0); say which (--units m or mm)")
     try:
@@ -96,9 +102,20 @@ def read_dxf_elements(path, units: str | None = None) -> Elements:
     ``Elements.notes``.
     """
     path = os.fspath(path)
-    doc, unit = _open_drawing(path, units)
     notes: list[str] = []
-    polys, texts = _walk_entities(doc, unit, notes)
+    with _ezdxf_log_as_notes(notes):
+        doc, unit = _open_drawing(path, units)
+        try:
+            polys, texts = _walk_entities(doc, unit, notes)
+        except RectifyError:
+            raise
+        except (IndexError, KeyError, AttributeError, TypeError, ValueError, OverflowError) as exc:
+            # ezdxf's recover mode lets malformed entities through; they fail on first access
+            # (DXFAttributeError is an AttributeError, DXFValueError a ValueError)
+            raise InputFileError(f"{path}: cannot be read as a DXF drawing: an entity is malformed "
+                                 f"({type(exc).__name__}: {_excerpt(exc)}); save it again from the CAD "
+                                 "program (DXF R2010 or later)") from None
+    _check_coordinates(path, polys, texts)
     used: set[str] = set()
     ids = _ids_from_xdata(polys, used, notes)
     _ids_from_texts(polys, texts, ids, used, notes)
@@ -110,6 +127,48 @@ def read_dxf_elements(path, units: str | None = None) -> Elements:
     return Elements(tuple(items), source=path, notes=tuple(notes))
 
 
+def _excerpt(exc: Exception, limit: int = 80) -> str:
+    text = " ".join(str(exc).split())
+    return repr(text if len(text) <= limit else text[:limit] + "...")
+
+
+@contextlib.contextmanager
+def _ezdxf_log_as_notes(notes: list[str], limit: int = 5):
+    """What ezdxf logs while reading (recovered values, skipped handles) goes into ``notes``,
+    not to stderr through logging's last-resort handler."""
+    logger = logging.getLogger("ezdxf")
+    records: list[str] = []
+
+    class _Collect(logging.Handler):
+        def emit(self, record):
+            records.append(record.getMessage())
+
+    handler, propagate = _Collect(logging.WARNING), logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+        if records:
+            more = f" and {len(records) - limit} more" if len(records) > limit else ""
+            notes.append("ezdxf repaired the drawing while reading: " + "; ".join(records[:limit]) + more)
+
+
+def _check_coordinates(path: str, polys: list[_Drawn], texts: list[_Label]) -> None:
+    """ElementsError naming the entity for a vertex or text beyond the coordinate bound (rectify.bounds)."""
+    for poly in polys:
+        if not (np.abs(poly.xy) <= MAX_COORDINATE_M).all():
+            raise ElementsError(f"{path}: entity {poly.entity.dxf.handle} on layer {poly.layer} has a vertex "
+                                f"beyond the bound of ±{bound_text(MAX_COORDINATE_M, 'm')} for facade "
+                                "coordinates (or not finite); check the drawing units or fix the entity")
+    for label in texts:
+        if not (np.abs(label.pos) <= MAX_COORDINATE_M).all():
+            raise ElementsError(f"{path}: the text {label.text[:40]!r} on layer {label.layer} lies beyond the "
+                                f"bound of ±{bound_text(MAX_COORDINATE_M, 'm')} for facade coordinates")
+
+
 def _open_drawing(path: str, units: str | None):
     """(ezdxf document, metres per drawing unit) of the DXF at ``path``."""
     import ezdxf  # imported where used: it costs 0.7 s at start-up
@@ -119,9 +178,12 @@ def _open_drawing(path: str, units: str | None):
         raise InputFileError(f"drawing {path}: no such file")
     try:
         doc, _ = recover.readfile(path)
-    except (OSError, ezdxf.DXFStructureError, UnicodeDecodeError, ValueError) as exc:
-        raise InputFileError(f"{path}: cannot be read as a DXF drawing ({exc})") from None
-    return doc, _drawing_units(doc, units, path)
+        code = doc.header.get("$INSUNITS", 0)
+    except (OSError, ezdxf.DXFError, UnicodeDecodeError, ValueError, IndexError, KeyError, AttributeError,
+            TypeError, RecursionError) as exc:
+        raise InputFileError(f"{path}: cannot be read as a DXF drawing ({type(exc).__name__}: "
+                             f"{_excerpt(exc)})") from None
+    return doc, _drawing_units(code, units, path)
 
 
 def _original_layer_names(doc) -> dict[str, str]:

@@ -14,12 +14,14 @@ whose .prj carries the same local CRS as the GeoTIFF.
 from __future__ import annotations
 
 import json
+import math
 import os
 from typing import Any
 
 import numpy as np
 
 from rectify.atomic import write_text_atomic
+from rectify.bounds import MAX_COORDINATE_M, NumberOutOfBounds, bound_text, json_int
 from rectify.elements import Element, Elements
 from rectify.errors import ElementsError, InputFileError
 from rectify.formats.text import read_text
@@ -37,8 +39,26 @@ def _positions(coords, where: str) -> np.ndarray:
     for k, p in enumerate(coords):
         if len(p) < 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p):
             raise ElementsError(f"{where}: position {k} is {p!r}, expected [X, Y] numbers in metres")
-        out[k] = p[0], p[1]   # a Z value, if any, is dropped: elements lie in the facade plane
+        try:
+            out[k] = p[0], p[1]   # a Z value, if any, is dropped: elements lie in the facade plane
+        except OverflowError:     # an integer beyond float range
+            out[k] = math.inf, math.inf
+    bad = np.flatnonzero(~(np.abs(out) <= MAX_COORDINATE_M).all(axis=1))
+    if bad.size:
+        k = int(bad[0])
+        raise ElementsError(f"{where}: position {k} is {_short_position(coords[k])}, beyond the bound of "
+                            f"±{bound_text(MAX_COORDINATE_M, 'm')} for facade coordinates (or not finite); "
+                            "fix the file (a wrong unit?)")
     return out
+
+
+def _short_position(p) -> str:
+    def one(v) -> str:
+        try:
+            return f"{float(v):.6g}"
+        except OverflowError:   # an integer beyond float range
+            return "an integer beyond 1e308"
+    return f"[{', '.join(one(v) for v in p[:2])}]"
 
 
 def _feature_geometry(geom, where: str) -> tuple[str, np.ndarray]:
@@ -127,7 +147,9 @@ def read_geojson(path) -> Elements:
     path = os.fspath(path)
     text = read_text(path, "GeoJSON elements", max_bytes=MAX_GEOJSON_BYTES)
     try:
-        data = json.loads(text)
+        data = json.loads(text, parse_int=json_int)
+    except NumberOutOfBounds as exc:
+        raise InputFileError(f"{path}: the GeoJSON holds {exc}; no coordinate needs that, fix the file") from None
     except json.JSONDecodeError as exc:
         raise InputFileError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
     except RecursionError:
