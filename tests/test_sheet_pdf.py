@@ -197,3 +197,17 @@ def test_renders_with_poppler(sample_report, tmp_path):
     inside = img[int(h - b.y1 * px) + 3:int(h - b.y0 * px) - 3, int(b.x0 * px) + 3:int(b.x1 * px) - 3]
     assert inside.std() > 20 and abs(float(inside.mean()) - 255) > 30   # the photo is there, not blank
     assert os.path.getsize(tmp_path / "s.pdf") < 20e6
+
+
+def test_relief_allowance_page_when_the_report_has_one(sample_report, tmp_path):
+    report = json.loads(sample_report.read_text())
+    plain = sheet_from_report(sample_report, tmp_path / "plain.pdf", paper="A3").pages
+    report["relief"] = {"pose_known": True, "distance_m": 14.0, "foot_point_m": [4.0, 1.5], "look_angle_deg": 18.0,
+                        "extent_m": report["raster"]["extent"], "tolerance_m": 0.01,
+                        "sentence": "relief up to 10 mm is within the tolerance of 10 mm everywhere"}
+    path = tmp_path / "relief.report.json"
+    path.write_text(json.dumps(report))
+    res = sheet_from_report(path, tmp_path / "r.pdf", paper="A3", image_path=sample_report.parent / "facade.jpg")
+    assert res.pages == plain + 1
+    text = PdfReader(tmp_path / "r.pdf").pages[-1].extract_text()
+    assert "Relief allowance" in text and "camera foot point" in text and "10 cm" in text

@@ -11,7 +11,9 @@ import numpy as np
 from PIL import Image
 from reportlab.lib.utils import ImageReader
 
+from rectify.relief import REFERENCE_DEPTHS_M
 from rectify.writers import sheet_draw as d
+from rectify.writers.report_relief import allowance_image
 from rectify.writers.sheet_layout import Box, SheetFrame, grid_values, nice_ceil
 
 COLUMNS = (("id", 24.0, "left"), ("role", 16.0, "left"), ("X m", 18.0, "right"), ("Y m", 18.0, "right"),
@@ -107,6 +109,14 @@ def draw_points_pages(c, frame: SheetFrame, report: dict, points, gsd, *, title:
         gsd_picture(c, Box(b.x0 + 5, b.y0 + 6, b.x1 - 5, b.y1 - 16), report, gsd, points)
         c.showPage()
         pages += 1
+    relief = report.get("relief")
+    if isinstance(relief, dict) and relief.get("pose_known") and relief.get("tolerance_m"):
+        d.start_page(c)
+        d.rect(c, b, 0.5)
+        d.text(c, f"Relief allowance: {title}", b.x0 + 5, b.y1 - 8, 3.4, bold=True)
+        relief_picture(c, Box(b.x0 + 5, b.y0 + 6, b.x1 - 5, b.y1 - 16), relief, points)
+        c.showPage()
+        pages += 1
     return pages
 
 
@@ -199,3 +209,58 @@ def _gsd_key(c, box: Box, lo: float, hi: float, design, report: dict) -> None:
         txt = (f"min {g['min_m'] * 1000:.1f}, median {g['median_m'] * 1000:.1f}, max {g['max_m'] * 1000:.1f} mm"
                + ("" if share is None else f"; {100 * share:.0f} % of the seen facade at or under the design GSD"))
         d.text(c, txt, box.x0, y - 7.5, 2.0)
+
+
+def relief_picture(c, box: Box, section: dict, points) -> None:
+    """The report's relief allowance (tolerance x D / rho) over the facade, with the camera's
+    foot point and rings at the reference depths (:func:`rectify.writers.report_relief.allowance_image`)."""
+    d.fit_text(c, f"{section.get('sentence', '')}. Camera {section['distance_m']:.2f} m from the plane, "
+                  f"look angle {section.get('look_angle_deg', 0.0):.1f} deg; allowance = tolerance x D / rho "
+                  "(how far off the plane a detail may stand and stay within the tolerance); dashed rings: "
+                  "the allowance is the depth written on them.", Box(box.x0 - 1.2, box.y1 - 16, box.x1, box.y1), 2.2)
+    bgr, _ = allowance_image(section, 600)
+    X0, Y0, X1, Y1 = section["extent_m"]
+    area = Box(box.x0 + 8, box.y0 + 14, box.x1 - 2, box.y1 - 20)
+    k = min(area.w / (X1 - X0), area.h / (Y1 - Y0))
+    ox, oy = area.x0, area.y1 - (Y1 - Y0) * k
+
+    def p(X, Y):
+        return ox + (X - X0) * k, oy + (Y - Y0) * k
+
+    a, b = p(X0, Y0), p(X1, Y1)
+    c.drawImage(ImageReader(Image.fromarray(np.ascontiguousarray(bgr[:, :, ::-1]), "RGB")), a[0], a[1],
+                b[0] - a[0], b[1] - a[1])
+    c.saveState()
+    clip = c.beginPath()
+    clip.rect(a[0], a[1], b[0] - a[0], b[1] - a[1])
+    c.clipPath(clip, stroke=0, fill=0)
+    fx, fy = section["foot_point_m"]
+    cx, cy = p(fx, fy)
+    for depth in REFERENCE_DEPTHS_M:
+        r = section["tolerance_m"] * section["distance_m"] / depth * k
+        if r < 2 * (area.w + area.h):
+            c.setDash([2, 1.2], 0)
+            c.setLineWidth(0.2)
+            c.setStrokeColorRGB(0.2, 0.2, 0.2)
+            c.circle(cx, cy, r, stroke=1, fill=0)
+            c.setDash([], 0)
+            d.text(c, f"{100 * depth:g} cm", cx + r * 0.7071, cy + r * 0.7071, 1.9, halo=True)
+    c.setFillColorRGB(0, 0, 0)
+    c.circle(cx, cy, 0.9, stroke=0, fill=1)
+    d.text(c, "camera foot point", cx + 1.5, cy - 0.7, 1.9, halo=True)
+    for q in points:
+        x, y = p(q.X, q.Y)
+        d.point_symbol(c, q.role, x, y, 1.6)
+    c.restoreState()
+    d.rect(c, Box(a[0], a[1], b[0], b[1]), 0.25)
+    step = nice_ceil(15.0 / k)
+    for X in grid_values(X0, X1, step):
+        x, _ = p(X, Y0)
+        d.line(c, x, a[1], x, a[1] - 1.5, 0.2)
+        d.text(c, f"{X:g}", x, a[1] - 4.0, 1.9, align="centre")
+    for Y in grid_values(Y0, Y1, step):
+        _, y = p(X0, Y)
+        d.line(c, a[0], y, a[0] - 1.5, y, 0.2)
+        d.text(c, f"{Y:g}", a[0] - 2.5, y - 0.7, 1.9, align="right")
+    d.text(c, "colour: red = little relief allowed (1 cm), yellow, green = 1 m or more (log scale)",
+           area.x0, a[1] - 9.0, 2.0)
