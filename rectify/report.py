@@ -25,7 +25,7 @@ from rectify import __version__
 from rectify.errors import InputFileError
 from rectify.quality import residual_stats
 from rectify.resample import DEFAULT_INTERPOLATION
-from rectify.solve import PointResult, Solution
+from rectify.solve import LocatedPoint, PointResult, Solution
 
 #: Statuses of a facade in a project run.
 FACADE_STATUSES = ("ok", "skipped", "failed")
@@ -76,6 +76,15 @@ def point_from_entry(entry: dict, role: str, source: str = "report") -> PointRes
     except (KeyError, TypeError) as exc:
         pid = entry.get("id") if isinstance(entry, dict) else None
         raise InputFileError(f"{source}: {role} point {pid!r} has no {exc} (not a rectify report entry)") from None
+
+
+def located_entry(p: LocatedPoint) -> dict:
+    """The report entry of a located pixel (``note`` only when it does not see the facade)."""
+    entry = {"id": p.id, "x_px": p.pixel[0], "y_px": p.pixel[1], "X": p.X, "Y": p.Y,
+             "sigma_X": p.sigma_X, "sigma_Y": p.sigma_Y}
+    if p.note is not None:
+        entry["note"] = p.note
+    return entry
 
 
 def report_points(report: dict, source: str = "report") -> list[PointResult]:
@@ -143,7 +152,7 @@ def solve_report(solution: Solution) -> dict:
         "verdict": sol.verdict,
         "warnings": list(sol.warnings),
         "notes": list(adj.notes),
-        "located": list(sol.located),
+        "located": [located_entry(p) for p in sol.located],
         "plane": None if sol.points.plane is None else sol.points.plane.to_dict(),
     }
 

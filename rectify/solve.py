@@ -82,6 +82,21 @@ class PointResult:
         return float(np.hypot(*self.residual))
 
 
+@dataclass(frozen=True)
+class LocatedPoint:
+    """A photo pixel mapped to the facade (``--locate``): pixel (u, v) raw photo pixels;
+    X, Y metres and their precision sigma_X, sigma_Y from the parameter covariance (None
+    without redundancy); X, Y = None with a ``note`` when the pixel does not see the facade."""
+
+    id: str
+    pixel: tuple[float, float]
+    X: float | None
+    Y: float | None
+    sigma_X: float | None = None
+    sigma_Y: float | None = None
+    note: str | None = None
+
+
 def _finite_or_none(x) -> float | None:
     x = float(x)
     return x if np.isfinite(x) else None
@@ -147,7 +162,7 @@ class Solution:
     check_residuals: np.ndarray
     tolerance_m: float | None
     warnings: tuple[str, ...] = ()
-    located: tuple[dict, ...] = ()
+    located: tuple[LocatedPoint, ...] = ()
     image_info: dict = field(default_factory=dict)
 
     @property
@@ -181,7 +196,7 @@ class Solution:
         """The records of one role: "control", "check" or "dropped"."""
         return tuple(r for r in self.results if r.role == role)
 
-    def locate(self, pixels: list[tuple[str, float, float]]) -> list[dict]:
+    def locate(self, pixels: list[tuple[str, float, float]]) -> list[LocatedPoint]:
         """Facade X, Y and their precision for photo pixels measured on the unrectified photo.
 
         pixels : (id, u, v) in raw photo pixels. sigma_X, sigma_Y propagate the parameter
@@ -191,6 +206,7 @@ class Solution:
         A pixel the facade cannot be located at — outside the photo, beyond the
         calibration's fold, or above the facade's horizon — gets X, Y = None and a
         ``note`` saying why, so one stray pixel does not lose the others.
+        Returns one :class:`LocatedPoint` per pixel, in order.
         """
         if not pixels:
             return []
@@ -205,20 +221,17 @@ class Solution:
         front = np.zeros(len(uv), bool)
         front[ok] = self.transform.in_front(uu[ok])
         XY, cov = self.transform.locate(np.where(front[:, None], uu, 0.0))
-        out = []
-        for k, pid in enumerate(ids):
-            entry = {"id": pid, "x_px": float(uv[k, 0]), "y_px": float(uv[k, 1]),
-                     "X": None, "Y": None, "sigma_X": None, "sigma_Y": None}
-            if not front[k]:
-                entry["note"] = (f"outside the {w}x{h} photo" if not inside[k] else
-                                 "beyond the region where the calibration can be inverted" if not ok[k] else
-                                 "above the facade's horizon: this pixel does not see the facade")
-            else:
-                entry.update(X=float(XY[k, 0]), Y=float(XY[k, 1]))
-                if cov is not None:
-                    entry["sigma_X"], entry["sigma_Y"] = (float(np.sqrt(max(cov[k, i, i], 0.0))) for i in (0, 1))
-            out.append(entry)
-        return out
+        notes = [None if front[k] else
+                 f"outside the {w}x{h} photo" if not inside[k] else
+                 "beyond the region where the calibration can be inverted" if not ok[k] else
+                 "above the facade's horizon: this pixel does not see the facade" for k in range(len(ids))]
+        sigma = (np.full((len(ids), 2), np.nan) if cov is None
+                 else np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0)))
+        return [LocatedPoint(id=pid, pixel=(float(uv[k, 0]), float(uv[k, 1])),
+                             X=float(XY[k, 0]) if front[k] else None, Y=float(XY[k, 1]) if front[k] else None,
+                             sigma_X=_finite_or_none(sigma[k, 0]) if front[k] else None,
+                             sigma_Y=_finite_or_none(sigma[k, 1]) if front[k] else None, note=notes[k])
+                for k, pid in enumerate(ids)]
 
 
 def point_weights(points: tuple[ControlPoint, ...], uu: np.ndarray, XY: np.ndarray) -> np.ndarray | None:

@@ -267,9 +267,9 @@ def test_four_points_within_what_the_distances_allow():
         ds, shot, ids, XY, uv = distance_case(QUAD, QUAD_PAIRS, seed=seed)
         sol = solution_from_distances(ds, shot.camera, SIZE, locate=[(i, *uv[k]) for k, i in enumerate(ids)])
         truth = frame_of(XY, XY[ids.index("T19")], XY[ids.index("T24")])
-        got = np.array([[p["X"], p["Y"]] for p in sol.located])
+        got = np.array([[p.X, p.Y] for p in sol.located])
         errors.append(np.hypot(*(got - truth).T))
-        sigmas.append(np.hypot([p["sigma_X"] for p in sol.located], [p["sigma_Y"] for p in sol.located]))
+        sigmas.append(np.hypot([p.sigma_X for p in sol.located], [p.sigma_Y for p in sol.located]))
     errors, sigmas = np.array(errors), np.array(sigmas)
     rms_err = np.sqrt((errors ** 2).mean(axis=0))          # per target, over the Monte Carlo runs
     rms_sig = np.sqrt((sigmas ** 2).mean(axis=0))
