@@ -106,3 +106,10 @@ def test_bad_meshes_are_refused(tmp_path):
         read_mesh(tmp_path / "x.glb")
     with pytest.raises(InputFileError, match="no such"):
         read_mesh(tmp_path / "missing.ply")
+
+
+def test_missing_extra_says_what_to_install(tmp_path, cloud, monkeypatch):
+    write_las(tmp_path / "a.las", *cloud)
+    monkeypatch.setitem(__import__("sys").modules, "laspy", None)
+    with pytest.raises(InputFileError, match=r"pip install 'rectify\[ortho\]'"):
+        cloud_info(tmp_path / "a.las")

@@ -14,6 +14,9 @@ survey system (E, N, H) metres, H up:
   are scaled to 8 bits. :func:`cloud_info` gives the point count and, where the header
   holds them, the bounds without reading the points.
 
+laspy, lazrs, pye57 and plyfile are the optional ``[ortho]`` extra, imported where used;
+without them a cloud is refused with one line saying what to install.
+
 Every failure a user can cause (missing, empty, corrupt or unknown file) raises
 :class:`~rectify.errors.InputFileError` naming the file and what to do.
 """
@@ -55,6 +58,17 @@ class CloudInfo:
     bounds: np.ndarray | None
     has_colour: bool
     source: str
+
+
+def _optional(module: str, what: str):
+    """Import an optional reader (the [ortho] extra) or say how to install it."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise InputFileError(f"reading {what} needs the Python package {module}, which is not installed: "
+                             "pip install 'rectify[ortho]'") from None
 
 
 def _ext(path) -> str:
@@ -113,16 +127,14 @@ def cloud_info(path) -> CloudInfo:
     ext = _ext(path)
     try:
         if ext in (".las", ".laz"):
-            import laspy  # optional dependency of `rectify ortho`
-
+            laspy = _optional("laspy", "LAS/LAZ clouds")
             with laspy.open(path) as f:
                 h = f.header
                 dims = set(h.point_format.dimension_names)
                 return CloudInfo(int(h.point_count), np.array([h.mins, h.maxs], float),
                                  {"red", "green", "blue"} <= dims, path)
         if ext == ".e57":
-            import pye57  # optional dependency of `rectify ortho`
-
+            pye57 = _optional("pye57", "E57 clouds")
             e = pye57.E57(path)
             n, has = 0, True
             for i in range(e.scan_count):
@@ -143,7 +155,7 @@ def cloud_info(path) -> CloudInfo:
 
 
 def _ply_vertices(path):
-    from plyfile import PlyData  # optional dependency of `rectify ortho`
+    PlyData = _optional("plyfile", "PLY clouds").PlyData
 
     try:
         ply = PlyData.read(path, mmap="r")
@@ -201,8 +213,7 @@ def iter_cloud(path, chunk_points: int = DEFAULT_CHUNK) -> Iterator[tuple[np.nda
 
 
 def _iter_las(info, chunk):
-    import laspy  # optional dependency of `rectify ortho`
-
+    laspy = _optional("laspy", "LAS/LAZ clouds")
     with laspy.open(info.source) as f:
         for pts in f.chunk_iterator(chunk):
             xyz = np.column_stack([np.asarray(pts.x), np.asarray(pts.y), np.asarray(pts.z)])
@@ -215,9 +226,7 @@ def _iter_las(info, chunk):
 
 
 def _iter_e57(info, chunk):
-    import pye57  # optional dependency of `rectify ortho`
-
-    e = pye57.E57(info.source)
+    e = _optional("pye57", "E57 clouds").E57(info.source)
     for i in range(e.scan_count):
         data = e.read_scan(i, colors=info.has_colour, ignore_missing_fields=True, transform=True)
         xyz = np.column_stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]]).astype(np.float64)
