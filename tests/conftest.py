@@ -2,11 +2,18 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import settings
 
 from helpers import write_facade_photo
 from rectify.actions import load_inputs
 from rectify.model.assemble import build_model
 from test_model_support import box
+
+# Hypothesis' default 200 ms deadline per example is wall-clock time: on a loaded machine (two
+# xdist workers beside the browser test) a DXF or mesh round trip can take longer. No property
+# test here is about speed, so none may fail for it.
+settings.register_profile("rectify", deadline=None)
+settings.load_profile("rectify")
 
 
 @pytest.fixture(scope="session")

@@ -21,9 +21,9 @@ from test_model_support import (EXTENTS, FOOTPRINT, GSD, HEIGHT, IDS, RADIUS_M, 
 
 
 @pytest.fixture(scope="module")
-def model():
-    building, rasters, targets = box()
-    return build_model(building, rasters), targets
+def model(box_model):
+    *_, targets, m = box_model
+    return m, targets
 
 
 def textured(model, group):
@@ -240,6 +240,9 @@ E0, N0, H0, THETA = 500123.4, 5200456.7, 212.3, math.radians(30)
 R = np.array([[math.cos(THETA), -math.sin(THETA)], [math.sin(THETA), math.cos(THETA)]])
 CORNERS = np.array(FOOTPRINT) @ R.T + [E0, N0]
 SHIFT = (-0.7, 0.4)  # each facade system starts 0.7 m left of its corner and 0.4 m above the base
+#: What "exactly" means for a distance computed from survey coordinates near N0 = 5.2e6 m: their
+#: float64 spacing is 0.93 nm, and a gap or offset taken from them is exact to a few of those.
+SURVEY_ULPS = 8 * np.spacing(N0)
 
 
 def surveyed_setup(offset_south=0.0):
@@ -289,7 +292,7 @@ def test_surveyed_closure_error_is_stated():
     m = build_model(b, rasters)
     gaps = {c["corner"]: c["gap_base_m"] for c in m.closure}
     assert gaps[0] == pytest.approx(0.08) and gaps[1] == pytest.approx(0.08)
-    assert gaps[2] == pytest.approx(0, abs=1e-9) and gaps[3] == pytest.approx(0, abs=1e-9)
+    assert gaps[2] == pytest.approx(0, abs=SURVEY_ULPS) and gaps[3] == pytest.approx(0, abs=SURVEY_ULPS)
     assert any("corner 0" in w and "0.080 m" in w for w in m.warnings)
     # the texture is still where the wall was measured
     s = textured(m, "south")
@@ -298,7 +301,7 @@ def test_surveyed_closure_error_is_stated():
     # fitted instead: the footprint follows the measured wall, closure is zero again
     m2 = build_model(Building.from_table(surveyed_table(), set(IDS), "survey.toml"), rasters)
     d = (m2.footprint[:2] - CORNERS[:2]) @ n[:2]
-    np.testing.assert_allclose(d, 0.08, atol=1e-9)
+    np.testing.assert_allclose(d, 0.08, atol=SURVEY_ULPS)
 
 
 def test_surveyed_wall_needs_a_plane():

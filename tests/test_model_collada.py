@@ -8,15 +8,13 @@ import cv2
 import numpy as np
 import pytest
 
-from rectify.model.assemble import build_model
 from rectify.model.collada import export_collada
-from test_model_support import IDS, RADIUS_M, barycentric_uv, box, facade_to_site, locate_in_texture
+from test_model_support import IDS, RADIUS_M, barycentric_uv, facade_to_site, locate_in_texture
 
 
 @pytest.fixture(scope="module")
-def dae(tmp_path_factory):
-    building, rasters, targets = box()
-    model = build_model(building, rasters)
+def dae(tmp_path_factory, box_model):
+    *_, targets, model = box_model
     folder = tmp_path_factory.mktemp("dae")
     files = export_collada(model, folder / "model.dae")
     return folder, files, model, targets

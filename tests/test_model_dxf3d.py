@@ -8,13 +8,12 @@ import pytest
 from rectify.model.assemble import build_model
 from rectify.model.building import Building
 from rectify.model.dxf3d import export_dxf, layer_name
-from test_model_support import box, box_table
+from test_model_support import box_table
 
 
 @pytest.fixture(scope="module")
-def dxf(tmp_path_factory):
-    building, rasters, _ = box()
-    model = build_model(building, rasters)
+def dxf(tmp_path_factory, box_model):
+    model = box_model[-1]
     path = tmp_path_factory.mktemp("dxf") / "model.dxf"
     assert export_dxf(model, path) == [str(path)]
     return path, model

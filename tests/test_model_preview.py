@@ -7,13 +7,11 @@ import pytest
 
 from rectify.model.assemble import GREY_BGR, build_model
 from rectify.model.preview import VIEWS, view_axes, export_preview, render_preview, render_view
-from test_model_support import box
 
 
 @pytest.fixture(scope="module")
-def model():
-    building, rasters, _ = box()
-    return build_model(building, rasters)
+def model(box_model):
+    return box_model[-1]
 
 
 def _to_px(model, P, az, size, scale):
