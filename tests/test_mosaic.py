@@ -232,16 +232,21 @@ def test_shared_points_reported_and_small(scene, runs):
     assert not any("shared points disagree" in w for w in runs["report"]["warnings"])
 
 
+def _write_rows(path, rows):
+    """Write csv.DictReader rows of a points CSV back (the columns of the first row); returns path."""
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return path
+
+
 def test_shifted_shared_point_is_flagged(scene, tmp_path):
     rows = list(csv.DictReader(open(scene["root"] / "right.csv")))
     shared = set(scene["seen"]["left"]) & set(scene["seen"]["right"])
     moved = next(r for r in rows if r["id"] in shared and r["role"] == "check")
     moved["x_px"] = str(float(moved["x_px"]) + 4.0)          # ~5 cm on the facade
-    path = tmp_path / "right_moved.csv"
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    path = _write_rows(tmp_path / "right_moved.csv", rows)
     report = rectify_mosaic([_inputs(scene, "left"), _inputs(scene, "right", path)], tmp_path / "o",
                             RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)), stem="f", solve_settings=SolveSettings(scale="1:50"))
     flagged = [e for e in report["mosaic"]["shared_points"] if e["exceeds"]]
@@ -263,11 +268,7 @@ def test_same_id_with_other_coordinates_is_not_compared(scene, tmp_path):
         if r["id"] == shared[1]:
             r["Y"] = str(float(r["Y"]) + 0.25)
             r["role"] = "check"
-    path = tmp_path / "right_clash.csv"
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    path = _write_rows(tmp_path / "right_clash.csv", rows)
     report = rectify_mosaic([_inputs(scene, "left"), _inputs(scene, "right", path)], tmp_path / "o",
                             RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)), stem="c", solve_settings=SolveSettings(scale="1:50"))
     ids = {e["id"] for e in report["mosaic"]["shared_points"]}
