@@ -126,7 +126,10 @@ def test_real_chessboard_agrees_with_opencv_and_distortion_matters():
         und32, board32 = f32(und), f32(board)
         Hcv, _ = cv2.findHomography(und32, board32, 0)
         t32 = ProjectiveTransform.from_estimate(und32, board32)
-        # OpenCV stops its refinement a little early: same minimum to 1 um, ours no higher
+        # OpenCV stops its refinement a little early: same minimum to 1 um, ours no higher. Ours
+        # is at the minimum to the cost's rounding noise (eps * 0.2 m / 0.15 mm ~ 3e-13 relative);
+        # OpenCV's early stop leaves its cost 1e-10 to 1e-7 above, and 1e-12 is a few times the
+        # noise, so it holds even if OpenCV converged fully.
         np.testing.assert_allclose(t32(und), ProjectiveTransform(Hcv)(und), atol=1e-6)
         w = np.ones(len(und))
         assert _wss(t32.params, und32, board32, w) <= _wss(Hcv, und32, board32, w) * (1 + 1e-12)

@@ -90,6 +90,8 @@ def test_fused_map_matches_numpy_chain_on_40mp_photo():
                (np.minimum(np.abs(uv[:, 1] + 0.5), np.abs(uv[:, 1] - (h - 0.5))) < 1e-3)
         assert np.array_equal((valid.ravel() > 0)[~edge], ok[~edge])
     print(f"fused map: max deviation {worst:.2e} px")
+    # float32 maps: beyond 4096 px (the P20 is 7296 px wide) a float32 step is 4.9e-4 px, so
+    # rounding alone reaches 2.4e-4 px (3.5e-4 px seen); 1e-3 px is two steps, far below 0.1 px.
     assert worst < 1e-3, f"fused map deviates {worst:.2e} px from camera.distort(H^-1(XY))"
 
 
