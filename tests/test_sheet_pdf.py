@@ -20,7 +20,8 @@ from pypdf import PdfReader
 from helpers import invoke
 from rectify.cli import cli
 from rectify.errors import SettingsError
-from rectify.writers.sheet_data import raster_grid, report_gsd_map, resolution_text, sheet_points
+from rectify.writers.dxf import grid_from_report
+from rectify.writers.sheet_data import report_gsd_map, resolution_text, sheet_points
 from rectify.writers.sheet_layout import (MM_PER_PT, OVERLAP_MM, PAPER_SIZES_MM, oriented, parse_paper,
                                           residual_exaggeration, tile_facade)
 from rectify.writers.sheet_pdf import sheet_from_report
@@ -162,7 +163,7 @@ def test_fonts_embedded(sample_report, tmp_path):
 
 def test_gsd_map_recomputed_from_the_report(sample_report):
     report = json.loads(sample_report.read_text())
-    gmap = report_gsd_map(report, raster_grid(report, "report"))
+    gmap = report_gsd_map(report, grid_from_report(report, "report"))
     assert gmap is not None
     summary = gmap.summary(report["gsd_map"]["design_gsd_m"])
     assert abs(summary["median_m"] / report["gsd_map"]["median_m"] - 1) < 0.02

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from affine import Affine
 
 from rectify.camera import BrownCamera
 from rectify.errors import InputFileError, RectifyError, SettingsError
@@ -64,26 +63,6 @@ def sheet_points(report: dict) -> list[SheetPoint]:
                                   _num(e.get("residual_y_m")), _num(e.get("residual_m")),
                                   _num(e.get("loo_residual_m")), ", ".join(flags)))
     return out
-
-
-def raster_grid(report: dict, source: str) -> OutputGrid:
-    """The OutputGrid of ``report["raster"]``; InputFileError without a raster section."""
-    raster = report.get("raster") if isinstance(report, dict) else None
-    if not raster:
-        raise InputFileError(f"{source} has no 'raster' section (a solve report?); give the "
-                             "<stem>.report.json written by `rectify image`")
-    try:
-        x0, y0, x1, y1 = (float(v) for v in raster["extent"])
-        gsd, width, height = float(raster["gsd_m"]), int(raster["width"]), int(raster["height"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputFileError(f"{source}: the raster section is incomplete or malformed ({exc})") from None
-    if not (gsd > 0 and width > 0 and height > 0):
-        raise InputFileError(f"{source}: raster {width} x {height} px at {gsd} m is empty")
-    grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(gsd, -gsd), width, height)
-    if max(abs(a - b) for a, b in zip(grid.extent, (x0, y0, x1, y1))) > 1e-6 * max(1.0, abs(x1), abs(y1)):
-        raise InputFileError(f"{source}: raster extent {x0:g},{y0:g},{x1:g},{y1:g} does not match "
-                             f"{width}x{height} px at {gsd:g} m")
-    return grid
 
 
 def raster_image_path(report: dict, folder: str, source: str) -> str:

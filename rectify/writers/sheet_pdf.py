@@ -32,9 +32,10 @@ from reportlab.pdfgen.canvas import Canvas
 
 from rectify import __version__
 from rectify.atomic import atomic_path
-from rectify.writers import sheet_draw as d
 from rectify.errors import InputFileError
-from rectify.writers.sheet_data import (check_scale, raster_grid, raster_image_path, read_raster_image,
+from rectify.writers import sheet_draw as d
+from rectify.writers.dxf import grid_from_report
+from rectify.writers.sheet_data import (check_scale, raster_image_path, read_raster_image,
                                         report_gsd_map, sheet_points, title_fields)
 from rectify.writers.sheet_layout import (ORIENTATIONS, Box, Tile, Tiling, grid_step_m, grid_values, oriented,
                                           parse_paper, residual_exaggeration, scale_bar_m, tile_facade)
@@ -171,7 +172,7 @@ def sheet_from_report(report_path, out_path=None, *, paper="A3", orientation: st
     """
     report_path = os.fspath(report_path)
     report = read_report(report_path)
-    grid = raster_grid(report, report_path)
+    grid = grid_from_report(report, report_path)
     size = parse_paper(paper)
     if orientation not in ORIENTATIONS:
         oriented(size, orientation)          # raises the SettingsError naming the choices

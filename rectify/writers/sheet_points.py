@@ -120,6 +120,22 @@ def draw_points_pages(c, frame: SheetFrame, report: dict, points, gsd, *, title:
     return pages
 
 
+def _axes(c, p, extent, k: float) -> None:
+    """Frame and metre ticks (about 15 mm apart) of a small facade picture; p: metres -> mm."""
+    X0, Y0, X1, Y1 = extent
+    a, b = p(X0, Y0), p(X1, Y1)
+    d.rect(c, Box(a[0], a[1], b[0], b[1]), 0.25)
+    step = nice_ceil(15.0 / k)
+    for X in grid_values(X0, X1, step):
+        x, _ = p(X, Y0)
+        d.line(c, x, a[1], x, a[1] - 1.5, 0.2)
+        d.text(c, f"{X:g}", x, a[1] - 4.0, 1.9, align="centre")
+    for Y in grid_values(Y0, Y1, step):
+        _, y = p(X0, Y)
+        d.line(c, a[0], y, a[0] - 1.5, y, 0.2)
+        d.text(c, f"{Y:g}", a[0] - 2.5, y - 0.7, 1.9, align="right")
+
+
 def _gsd_t(v: float, lo: float, hi: float, design: float | None) -> float:
     """Colour position 0..1: with a design GSD, green up to it, yellow to red up to twice it."""
     if design:
@@ -168,16 +184,7 @@ def gsd_picture(c, box: Box, report: dict, gsd, points) -> None:
     a, b = p(X0, Y0), p(X1, Y1)
     d.text(c, "X m", b[0] + 1.0, a[1] - 4.0, 1.9)
     d.text(c, "Y m", a[0] - 2.5, b[1] + 1.5, 1.9, align="right")
-    d.rect(c, Box(a[0], a[1], b[0], b[1]), 0.25)
-    step = nice_ceil(15.0 / k)
-    for X in grid_values(X0, X1, step):
-        x, _ = p(X, Y0)
-        d.line(c, x, a[1], x, a[1] - 1.5, 0.2)
-        d.text(c, f"{X:g}", x, a[1] - 4.0, 1.9, align="centre")
-    for Y in grid_values(Y0, Y1, step):
-        _, y = p(X0, Y)
-        d.line(c, a[0], y, a[0] - 1.5, y, 0.2)
-        d.text(c, f"{Y:g}", a[0] - 2.5, y - 0.7, 1.9, align="right")
+    _axes(c, p, (X0, Y0, X1, Y1), k)
     for q in points:
         x, y = p(q.X, q.Y)
         d.point_symbol(c, q.role, x, y, 1.6)
@@ -252,15 +259,6 @@ def relief_picture(c, box: Box, section: dict, points) -> None:
         x, y = p(q.X, q.Y)
         d.point_symbol(c, q.role, x, y, 1.6)
     c.restoreState()
-    d.rect(c, Box(a[0], a[1], b[0], b[1]), 0.25)
-    step = nice_ceil(15.0 / k)
-    for X in grid_values(X0, X1, step):
-        x, _ = p(X, Y0)
-        d.line(c, x, a[1], x, a[1] - 1.5, 0.2)
-        d.text(c, f"{X:g}", x, a[1] - 4.0, 1.9, align="centre")
-    for Y in grid_values(Y0, Y1, step):
-        _, y = p(X0, Y)
-        d.line(c, a[0], y, a[0] - 1.5, y, 0.2)
-        d.text(c, f"{Y:g}", a[0] - 2.5, y - 0.7, 1.9, align="right")
+    _axes(c, p, (X0, Y0, X1, Y1), k)
     d.text(c, "colour: red = little relief allowed (1 cm), yellow, green = 1 m or more (log scale)",
            area.x0, a[1] - 9.0, 2.0)
