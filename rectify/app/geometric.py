@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from rectify import geometric as geo
-from rectify.app.state import cell_number, is_marked
+from rectify.app.state import cell_number, is_marked, next_free_id
 from rectify.errors import PointsError, SettingsError
 from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance, check_distance_pair
 from rectify.photo import lines_to_raw, pixels_to_raw
@@ -62,11 +62,8 @@ def _number(value, where: str, col: str, *, optional: bool = False, positive: bo
 
 # ---------------------------------------------------------------------------- lines
 def next_line_id(rows) -> str:
-    used = {r.get("id") for r in rows}
-    k = len(rows) + 1
-    while f"L{k}" in used:
-        k += 1
-    return f"L{k}"
+    """L<n>: the first free id from the number of rows + 1."""
+    return next_free_id({r.get("id") for r in rows}, "L", len(rows) + 1)
 
 
 def add_line_click(f: dict, uv, direction: str) -> dict | None:

@@ -332,21 +332,23 @@ def set_point(rows, pid: str, *, X=None, Y=None, role=None, uv=None) -> list[dic
     return rows
 
 
+def next_free_id(used, head: str, start: int = 1, width: int = 1) -> str:
+    """``head`` and the first number from ``start`` (zero-padded to ``width`` digits) that
+    makes an id not in ``used``: the one rule behind the app's new point, line and element ids."""
+    k = start
+    while f"{head}{k:0{width}d}" in used:
+        k += 1
+    return f"{head}{k:0{width}d}"
+
+
 def next_point_id(rows, prefix: str = "P") -> str:
     """A free id: the last id with its trailing number incremented (T09 -> T10), else P1.."""
     used = {r["id"] for r in rows}
     if rows:
         m = re.fullmatch(r"(.*?)(\d+)", rows[-1]["id"])
         if m:
-            head, num = m.group(1), m.group(2)
-            k = int(num) + 1
-            while f"{head}{k:0{len(num)}d}" in used:
-                k += 1
-            return f"{head}{k:0{len(num)}d}"
-    k = 1
-    while f"{prefix}{k}" in used:
-        k += 1
-    return f"{prefix}{k}"
+            return next_free_id(used, m.group(1), int(m.group(2)) + 1, len(m.group(2)))
+    return next_free_id(used, prefix)
 
 
 def rectangle_points(width_m: float, height_m: float, origin=(0.0, 0.0), prefix: str = "R",
@@ -421,9 +423,7 @@ def next_element_id(elements, current: str = "") -> str:
     used = {str(r.get("element")) for r in elements}
     m = re.fullmatch(r"(.*?)(\d+)", str(current).strip())
     head, k, width = (m.group(1), int(m.group(2)) + 1, len(m.group(2))) if m else ("E", 1, 1)
-    while f"{head}{k:0{width}d}" in used:
-        k += 1
-    return f"{head}{k:0{width}d}"
+    return next_free_id(used, head, k, width)
 
 
 # ---------------------------------------------------------------------------- camera, residual vectors
