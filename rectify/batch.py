@@ -48,7 +48,7 @@ from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
 from rectify.project import FacadeEntry, Project
 from rectify.report import FACADE_STATUSES, facade_row, project_report
-from rectify.settings import BatchOptions, RasterSettings, SolveSettings
+from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
 from rectify.writers.project_html import render_project_html
 from rectify.writers.report_json import write_report_json
 
@@ -241,8 +241,7 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
                           points_frame=p.points_frame or task.points_frame) for p in f.photos]
     if len(inputs) == 1:
         return rectify_photo(inputs[0], stage, task.raster, task.solve, stem=f.id)
-    blend = {} if f.blend is None else {"blend": f.blend}
-    return rectify_mosaic(inputs, stage, task.raster, task.solve, stem=f.id, **blend)
+    return rectify_mosaic(inputs, stage, task.raster, task.solve, stem=f.id, blend=f.blend or Blend.FEATHER)
 
 
 def run_facade(task: FacadeTask) -> FacadeResult:
@@ -402,7 +401,7 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
     the output folder cannot be created. Facade errors do not raise: see the results.
     """
     out_dir = os.path.abspath(os.fspath(out_dir if out_dir is not None else project.settings.output))
-    BatchOptions(jobs=jobs, scheduler=scheduler, force=force)   # checks the options before any work
+    opts = BatchOptions(jobs=jobs, scheduler=scheduler, force=force)   # checked before any work
     try:
         os.makedirs(out_dir, exist_ok=True)
     except OSError as err:
@@ -427,7 +426,7 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
         except RectifyError as err:   # an input vanished or became unreadable since loading
             done(FacadeResult(facade.id, "failed", error=str(err)))
             continue
-        stored = None if force else up_to_date(fdir, key, facade.id)
+        stored = None if opts.force else up_to_date(fdir, key, facade.id)
         if stored is not None:
             files = tuple(sorted((read_state(fdir) or {}).get("files", {})))
             done(FacadeResult(facade.id, "skipped", report=stored, files=files))
@@ -435,14 +434,14 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
             tasks.append(make_task(project, facade, out_dir, key, {"hashed_at_ns": hashed_at, "files": seen}))
 
     if tasks:
-        if scheduler is not None:
-            _run_dask(tasks, scheduler, done)
+        if opts.scheduler is not None:
+            _run_dask(tasks, opts.scheduler, done)
         else:
-            n = min(jobs or os.cpu_count() or 1, len(tasks))
+            n = min(opts.jobs or os.cpu_count() or 1, len(tasks))
             _run_local(tasks, done) if n <= 1 else _run_pool(tasks, n, done)
 
     ordered = tuple(results[f.id] for f in project.facades)
-    model = build_building_model(project, out_dir, ordered, force=force)
+    model = build_building_model(project, out_dir, ordered, force=opts.force)
     run = ProjectRun(project=project, out_dir=out_dir, results=ordered, model=model)
     report = project_report(run)
     write_project_report(out_dir, report)

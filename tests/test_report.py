@@ -46,9 +46,9 @@ def make_report(n_control=8, n_check=3, seed=0, verdict="fail"):
         vx, vy = rng.normal(0, 0.004, 2)
         e = {"id": f"P{i}", "x_px": uv[i, 0], "y_px": uv[i, 1], "X": XY[i, 0], "Y": XY[i, 1],
              "residual_x_m": vx, "residual_y_m": vy, "residual_m": math.hypot(vx, vy)}
-        if role == "control":
-            e.update(loo_residual_m=1.4 * e["residual_m"], outlier=False)
         e["verdict"] = "pass" if e["residual_m"] <= tol else "fail"
+        if role == "control":
+            e.update(loo_residual_m=1.4 * e["residual_m"], outlier=False, redundancy_number=0.7)
         return e
 
     control = [entry(i, "control") for i in range(n_control)]
@@ -65,7 +65,9 @@ def make_report(n_control=8, n_check=3, seed=0, verdict="fail"):
         "image": {"path": "/data/north<facade>.jpg", "width": W, "height": H, "exif_orientation": 1},
         "homography": T.params.tolist(), "n_control": n_control, "n_check": n_check,
         "redundancy": 2 * n_control - 8, "sigma0_m": 0.0041,
-        "control": control, "check": check, "dropped": [{"id": "Q9", "reason": "outside the photo"}],
+        "control": control, "check": check, "dropped": [{"id": "Q9", "x_px": 5.0, "y_px": 6.0, "X": 0.5, "Y": 0.5, "residual_x_m": 0.2,
+                                                   "residual_y_m": 0.0, "residual_m": 0.2, "verdict": "fail",
+                                                   "reason": "outside the photo", "loo_residual_m": 0.3}],
         "statistics": {"control": {}, "check": None},
         "rmse_control_m": rms, "rmse_check_m": 0.006 if n_check else None,
         "ce90_m": 1.5175 * rms, "nssda95_m": 1.7308 * rms,

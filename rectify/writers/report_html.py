@@ -127,7 +127,7 @@ def _summary(report: dict, camera, gsd_summary) -> str:
         rows.append(("Photo resolution (GSD map)", f"{100 * gsd_summary['share_meeting_design']:.1f} % of the seen "
                                                    f"facade meets the design GSD"))
     verdict = str(report.get("verdict", "")).lower()
-    n_fail = sum(1 for e, _ in _points(report) if str(e.get("verdict", "")).lower() == "fail")
+    n_fail = sum(1 for p in _points(report) if p.verdict == "fail")
     cls = "pass" if verdict == "pass" else "fail"
     if verdict == "pass":
         text = "PASS &mdash; the facade meets the tolerance"
@@ -152,11 +152,10 @@ def _photo_section(report: dict, photo, camera) -> str:
     pts = _points(report)
     shown = (report.get("mosaic") or {}).get("primary")
     if shown is not None:  # a mosaic: only the points measured on the photo shown here
-        pts = [(e, role) for e, role in pts if e.get("photo", shown) == shown]
-    uv = np.array([[float(e.get("x_px", np.nan)), float(e.get("y_px", np.nan))] for e, _ in pts]).reshape(-1, 2)
-    XY = np.array([[float(e.get("X", np.nan)), float(e.get("Y", np.nan))] for e, _ in pts]).reshape(-1, 2)
-    v = np.array([[float(e.get("residual_x_m") or 0.0), float(e.get("residual_y_m") or 0.0)] for e, _ in pts])
-    v = v.reshape(-1, 2)
+        pts = [p for p in pts if p.photo in (None, shown)]
+    uv = np.array([p.pixel for p in pts], dtype=float).reshape(-1, 2)
+    XY = np.array([(p.X, p.Y) for p in pts], dtype=float).reshape(-1, 2)
+    v = np.array([p.residual for p in pts], dtype=float).reshape(-1, 2)
     how = "projected into the photo through the solved transform" + (" and the lens model" if camera else "")
     Hm = report.get("homography")
     if Hm is not None and len(pts):
@@ -178,14 +177,14 @@ def _photo_section(report: dict, photo, camera) -> str:
     else:
         parts.append(f'<rect x="-0.5" y="-0.5" width="{W_img}" height="{H_img}" fill="#d9dde3"/>')
     vecs, marks, labels = [], [], []
-    for i, (e, role) in enumerate(pts):
+    for i, p in enumerate(pts):
         x, y = uv[i]
         if not (math.isfinite(x) and math.isfinite(y)):
             x = y = -1e6  # keep one vector per point even when a position is missing
-        fail = str(e.get("verdict", "")).lower() == "fail"
+        fail = p.verdict == "fail"
         col = _C_FAIL if fail else _C_PASS
         x2, y2 = x + k * d[i, 0], y + k * d[i, 1]
-        vecs.append(f'<line class="resvec {"fail" if fail else "pass"}" data-id="{esc(e.get("id"))}" '
+        vecs.append(f'<line class="resvec {"fail" if fail else "pass"}" data-id="{esc(p.id)}" '
                     f'x1="{x:.2f}" y1="{y:.2f}" x2="{x2:.2f}" y2="{y2:.2f}" stroke="{col}"/>')
         L = k * lengths[i]
         if L > 3 * u:  # arrowhead, at most 40 % of the vector
@@ -195,20 +194,20 @@ def _photo_section(report: dict, photo, camera) -> str:
             vecs.append(f'<polygon class="arrow" fill="{col}" points="{x2:.2f},{y2:.2f} '
                         f'{bx - 0.45 * hs * uy:.2f},{by + 0.45 * hs * ux:.2f} {bx + 0.45 * hs * uy:.2f},'
                         f'{by - 0.45 * hs * ux:.2f}"/>')
-        marks.append(f'<g>{_marker(role, x, y, 9 * u)}<title>{esc(e.get("id"))} ({role}): |v| = '
-                     f'{float(e.get("residual_m") or 0) * 1000:.2f} mm</title></g>')
-        if e.get("outlier"):
+        marks.append(f'<g>{_marker(p.role, x, y, 9 * u)}<title>{esc(p.id)} ({p.role}): |v| = '
+                     f'{p.residual_m * 1000:.2f} mm</title></g>')
+        if p.outlier:
             marks.append(f'<circle class="outlier" cx="{x:.2f}" cy="{y:.2f}" r="{18 * u:.2f}"/>')
         labels.append(f'<text x="{x + 11 * u:.2f}" y="{y - 8 * u:.2f}" font-size="{15 * u:.1f}"'
-                      f'{" class=" + chr(34) + "bad" + chr(34) if fail or e.get("outlier") else ""}>'
-                      f'{esc(e.get("id"))}{" (outlier)" if e.get("outlier") else ""}</text>')
+                      f'{" class=" + chr(34) + "bad" + chr(34) if fail or p.outlier else ""}>'
+                      f'{esc(p.id)}{" (outlier)" if p.outlier else ""}</text>')
     parts += ['<g class="vectors">', *vecs, '</g><g class="marks">', *marks, '</g><g class="labels">', *labels,
               "</g></svg>"]
     biggest = ""
     if lmax > 0:
         i = int(np.argmax(lengths))
-        biggest = (f" The largest, {float(pts[i][0].get('residual_m') or 0) * 1000:.2f} mm at point "
-                   f"{esc(pts[i][0].get('id'))}, is drawn {100 * k * lmax / W_img:.1f} % of the photo width.")
+        biggest = (f" The largest, {pts[i].residual_m * 1000:.2f} mm at point "
+                   f"{esc(pts[i].id)}, is drawn {100 * k * lmax / W_img:.1f} % of the photo width.")
     caption = (f'<span class="key"><svg viewBox="-10 -10 20 20" width="14" height="14">{_marker("control", 0, 0, 8)}'
                f'</svg> control point <svg viewBox="-10 -10 20 20" width="14" height="14">{_marker("check", 0, 0, 8)}'
                f'</svg> check point <b style="color:{_C_PASS}">&#x2014;</b> residual within tolerance '
@@ -257,11 +256,11 @@ def _rectified(report: dict, rectified) -> str:
         x0, y0, x1, y1 = extent
         ml, mt = 58, 8
         items = []
-        for e, role in _points(report):
-            X, Y = e.get("X"), e.get("Y")
+        for p in _points(report):
+            X, Y = p.X, p.Y
             if _finite(X) and _finite(Y) and x0 <= X <= x1 and y0 <= Y <= y1:
                 px, py = ml + (X - x0) / (x1 - x0) * w, mt + (y1 - Y) / (y1 - y0) * h
-                items.append(f'<g>{_marker(role, px, py, 9)}<title>{esc(e.get("id"))}</title></g>')
+                items.append(f'<g>{_marker(p.role, px, py, 9)}<title>{esc(p.id)}</title></g>')
         overlay = '<g class="marks">' + "".join(items) + "</g>"
     svg = _framed_image(_data_uri(small, "jpg", 85), w, h, extent, overlay, label="rectified facade")
     raster = report.get("raster") or {}
@@ -360,14 +359,14 @@ def _table(head: list[str], rows: list[list[str]], classes: list[str] | None = N
 def _points_table(report: dict) -> str:
     rows, classes = [], []
     pts = _points(report)
-    by_photo = any("photo" in e for e, _ in pts)   # a mosaic: say which photo each point is on
-    for e, role in pts:
-        mm = lambda key: _num(float(e[key]) * 1000, 2) if _finite(e.get(key)) else "&mdash;"  # noqa: E731
-        rows.append([esc(e.get("id"))] + ([esc(e.get("photo"))] if by_photo else []) + [
-                     role, _num(e.get("x_px"), 2), _num(e.get("y_px"), 2), _num(e.get("X"), 4),
-                     _num(e.get("Y"), 4), mm("residual_x_m"), mm("residual_y_m"), mm("residual_m"),
-                     mm("loo_residual_m"), "yes" if e.get("outlier") else "", esc(e.get("verdict"))])
-        classes.append("fail" if str(e.get("verdict", "")).lower() == "fail" else "")
+    by_photo = any(p.photo is not None for p in pts)   # a mosaic: say which photo each point is on
+    mm = functools.partial(millimetres, digits=2, missing="&mdash;")
+    for p in pts:
+        rows.append([esc(p.id)] + ([esc(p.photo)] if by_photo else []) + [
+                     p.role, _num(p.pixel[0], 2), _num(p.pixel[1], 2), _num(p.X, 4), _num(p.Y, 4),
+                     mm(p.residual[0]), mm(p.residual[1]), mm(p.residual_m), mm(p.loo_residual_m),
+                     "yes" if p.outlier else "", esc(p.verdict)])
+        classes.append("fail" if p.verdict == "fail" else "")
     out = ['<section id="points"><h2>Points</h2>', _table(
         ["id"] + (["photo"] if by_photo else []) + [
          "role", "x (px)", "y (px)", "X (m)", "Y (m)", "v<sub>X</sub> (mm)", "v<sub>Y</sub> (mm)",

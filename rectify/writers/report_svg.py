@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from rectify.report import report_points as point_records
+
 NICE = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 C_CONTROL, C_CHECK, C_PASS, C_FAIL = "#1d4ed8", "#c2410c", "#15803d", "#dc2626"
 
@@ -64,10 +66,10 @@ def short_label(text, n: int = 14) -> str:
     return text if len(text) <= n else text[: n - 1] + "\u2026"
 
 
-def report_points(report: dict) -> list[tuple[dict, str]]:
-    """[(point entry, "control" | "check")] of a solve report, control points first."""
-    return ([(e, "control") for e in report.get("control") or []]
-            + [(e, "check") for e in report.get("check") or []])
+def report_points(report: dict) -> list:
+    """The control and check points of a solve report as records (rectify.solve.PointResult),
+    control points first."""
+    return [p for p in point_records(report) if p.role != "dropped"]
 
 
 # ---------------------------------------------------------------------------- symbols, axes, frames
@@ -143,8 +145,8 @@ def residual_chart(report: dict) -> str:
     n = len(pts)
     W, Hh = min(1030, max(560, 90 + 40 * n)), 330
     px0, px1, py0, py1 = 64, W - 16, Hh - 78, 18
-    res = [float(e.get("residual_m") or 0) * 1000 for e, _ in pts]
-    loo = [e.get("loo_residual_m") for e, _ in pts]
+    res = [p.residual_m * 1000 for p in pts]
+    loo = [p.loo_residual_m for p in pts]
     top = max(res + [float(x) * 1000 for x in loo if finite(x)] + ([float(tol) * 1000] if finite(tol) else []))
     top = (top or 1.0) * 1.12
     tick_values = ticks(0.0, top)
@@ -154,20 +156,20 @@ def residual_chart(report: dict) -> str:
            f'aria-label="residual bar chart">', axes(0, n, 0, top, px0, px1, py0, py1, "",
                                                     "residual |v| (mm)", yticks=tick_values)]
     every = max(1, math.ceil(n / 60))
-    for i, ((e, role), r) in enumerate(zip(pts, res)):
+    for i, (p, r) in enumerate(zip(pts, res)):
         x = px0 + i * bw
-        fail = str(e.get("verdict", "")).lower() == "fail"
-        out.append(f'<rect class="bar {role}{" fail" if fail else ""}" x="{x + 0.15 * bw:.1f}" y="{sy(r):.1f}" '
-                   f'width="{0.7 * bw:.1f}" height="{py0 - sy(r):.1f}"><title>{esc(e.get("id"))}: {r:.2f} mm'
+        fail = p.verdict == "fail"
+        out.append(f'<rect class="bar {p.role}{" fail" if fail else ""}" x="{x + 0.15 * bw:.1f}" y="{sy(r):.1f}" '
+                   f'width="{0.7 * bw:.1f}" height="{py0 - sy(r):.1f}"><title>{esc(p.id)}: {r:.2f} mm'
                    f'</title></rect>')
         if finite(loo[i]):
             yl = sy(float(loo[i]) * 1000)
             out.append(f'<path class="loo" d="M{x + 0.5 * bw:.1f} {yl - 4:.1f} l4 4 l-4 4 l-4 -4 z"/>')
-        if e.get("outlier"):
+        if p.outlier:
             out.append(f'<text class="bad" x="{x + 0.5 * bw:.1f}" y="{sy(r) - 5:.1f}" text-anchor="middle">!</text>')
         if i % every == 0:
             out.append(f'<text class="tick" transform="translate({x + 0.5 * bw + 3:.1f},{py0 + 8}) rotate(-60)" '
-                       f'text-anchor="end">{esc(short_label(e.get("id")))}</text>')
+                       f'text-anchor="end">{esc(short_label(p.id))}</text>')
     if finite(tol):
         yt = sy(float(tol) * 1000)
         out.append(f'<line class="tol" x1="{px0}" x2="{px1}" y1="{yt:.1f}" y2="{yt:.1f}"/>'
