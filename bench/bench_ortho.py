@@ -15,6 +15,7 @@ W1,W3,W6 --gsd 0.005`` (resection, two z-buffers of 5 M faces, colouring). Write
 Markdown table to stdout and bench/results_ortho.md.
 
     .venv/bin/python bench/bench_ortho.py [--cache /tmp/rectify_bench_ortho] [--repeat 3] [--points 10000000]
+        [--cases las,laz,mesh]
 """
 from __future__ import annotations
 
@@ -108,10 +109,12 @@ def main() -> None:
     ap.add_argument("--cache", default="/tmp/rectify_bench_ortho")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--points", type=int, default=10_000_000)
+    ap.add_argument("--cases", default="las,laz,mesh", help="comma-separated subset of las, laz, mesh")
     args = ap.parse_args()
     cache = Path(args.cache)
     paths = make_inputs(cache, args.points)
     paths["mesh"] = make_mesh_inputs(cache)
+    paths = {k: v for k, v in paths.items() if k in args.cases.split(",")}
     runs: dict[str, list[dict]] = {k: [] for k in paths}
     for _ in range(args.repeat):
         for k, p in paths.items():
