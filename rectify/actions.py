@@ -37,6 +37,7 @@ from rectify.writers.geotiff import tags_from_report, write_geotiff
 from rectify.writers.raster_view import read_world_file, world_file_path, write_view
 from rectify.writers.report_html import write_report_html
 from rectify.writers.report_json import write_report_json
+from rectify.writers.sheet_pdf import write_facade_sheet
 
 #: Frames a points file can be in (:class:`rectify.settings.PointsFrame`). "display": as a
 #: viewer shows the photo (EXIF orientation applied) — what a person marking points saw,
@@ -204,6 +205,11 @@ def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: 
     warned = with_products(report, warnings=product_warnings(valid, raster))
     files = _write_rasters(path, stem, data, valid, grid, warned, raster)
     files += _write_drawing(path, stem, grid, warned, raster, elements)
+    if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):   # a sheet needs a scale
+        sh = raster.sheet
+        write_facade_sheet(path(".pdf"), warned, data, valid, grid, paper=sh.paper, orientation=sh.orientation,
+                           project=sh.project, facade=stem, elements=elements, gsd=gsd)
+        files.append(f"{stem}.pdf")
     final = with_products(warned, files + [f"{stem}.report.json", f"{stem}.report.html"])
     write_report_json(path(".report.json"), final)
     write_report_html(path(".report.html"), final, photo=photo, camera=camera,

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 from rectify.errors import SettingsError
 from rectify.tolerance import ToleranceRule, design_gsd_m, graphical_error_m, parse_scale
+from rectify.writers.sheet_layout import oriented, parse_paper
 
 
 class Interpolation(enum.StrEnum):
@@ -179,6 +180,24 @@ class SolveSettings:
 
 
 @dataclass(frozen=True)
+class SheetSettings:
+    """The PDF drawing sheet written beside the raster (:func:`rectify.writers.sheet_pdf.write_facade_sheet`).
+
+    paper : "A0".."A4" or "WxHmm"; orientation : "auto", "landscape" or "portrait";
+    project : the project's name for the title block. The scale is the report's.
+    """
+
+    paper: str = "A3"
+    orientation: str = "auto"
+    project: str = ""
+
+    def __post_init__(self):
+        size = parse_paper(self.paper)
+        if self.orientation != "auto":
+            oriented(size, self.orientation)      # SettingsError naming the choices
+
+
+@dataclass(frozen=True)
 class RasterSettings:
     """How the rectified raster is made and written.
 
@@ -195,6 +214,8 @@ class RasterSettings:
         ``dxf_absolute_image_path``)
     compress : :class:`Compression` of the GeoTIFF (default deflate: every reader has it)
     cog : write the GeoTIFF as a Cloud-Optimised GeoTIFF with overviews
+    sheet : :class:`SheetSettings` of the PDF drawing sheet ``<stem>.pdf`` (at the report's
+        drawing scale; none without one), or None for no sheet
 
     Text values are turned into the enum members; a bad one raises SettingsError.
     The drawing elements are data, not settings: they are passed beside these
@@ -213,6 +234,7 @@ class RasterSettings:
     dxf_absolute_image_path: bool = False
     compress: Compression = Compression.DEFLATE
     cog: bool = False
+    sheet: SheetSettings | None = None
 
     def __post_init__(self):
         put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731  (frozen)

@@ -37,8 +37,8 @@ from rectify.writers import sheet_draw as d
 from rectify.writers.dxf import grid_from_report
 from rectify.writers.sheet_data import (check_scale, raster_image_path, read_raster_image,
                                         report_gsd_map, sheet_points, title_fields)
-from rectify.writers.sheet_layout import (ORIENTATIONS, Box, Tile, Tiling, grid_step_m, grid_values, oriented,
-                                          parse_paper, residual_exaggeration, scale_bar_m, tile_facade)
+from rectify.writers.sheet_layout import (ORIENTATIONS, PAPER_SIZES_MM, Box, Tile, Tiling, grid_step_m, grid_values,
+                                          oriented, parse_paper, residual_exaggeration, scale_bar_m, tile_facade)
 from rectify.writers.sheet_points import draw_points_pages
 
 JPEG_QUALITY = 92
@@ -184,12 +184,37 @@ def sheet_from_report(report_path, out_path=None, *, paper="A3", orientation: st
     image = read_raster_image(image_file, grid)
     stem = report_stem(report_path)
     out_path = os.fspath(out_path) if out_path else os.path.join(folder, f"{stem}.pdf")
-    name = str(paper).strip().upper() if str(paper).strip().upper().startswith("A") else ""
+    name = str(paper).strip().upper() if str(paper).strip().upper() in PAPER_SIZES_MM else ""
     return write_sheet_pdf(out_path, report, image, grid, scale=denominator, paper=size, orientation=orientation,
                            paper_name=name, elements=elements, project=project or str(report.get("project") or ""),
                            facade=facade or str(report.get("facade") or stem), exaggeration=exaggeration,
                            gsd=report_gsd_map(report, grid),
                            jpeg=os.path.splitext(image_file)[1].lower() in (".jpg", ".jpeg"))
+
+
+def facade_sheet_image(data: np.ndarray, valid: np.ndarray | None) -> np.ndarray:
+    """(h, w, 3) RGB uint8 for the sheet from a rectified raster: data (h, w[, 3]) BGR or
+    grey, uint8 or uint16; outside the photo (``valid`` False) paper white."""
+    img = np.asarray(data)
+    if img.dtype != np.uint8:
+        img = (img.astype(np.float64) / np.iinfo(img.dtype).max * 255.0 + 0.5).astype(np.uint8)
+    rgb = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB) if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    if valid is not None:
+        rgb[~np.asarray(valid, bool)] = 255
+    return rgb
+
+
+def write_facade_sheet(path, report: dict, data: np.ndarray, valid, grid, *, paper="A3",
+                       orientation: str = "auto", project: str = "", facade: str = "", elements=None,
+                       gsd=None) -> SheetResult:
+    """The sheet of a facade just rectified (``rectify batch``): ``data`` / ``valid`` as
+    :func:`rectify.actions.write_products` has them, at the report's drawing scale,
+    embedded as JPEG (quality 92) with the outside of the photo left paper white.
+    SettingsError when the report has no drawing scale."""
+    return write_sheet_pdf(path, report, facade_sheet_image(data, valid), grid, scale=check_scale(report, None),
+                           paper=parse_paper(paper), orientation=orientation,
+                           paper_name=str(paper).upper() if str(paper).upper() in PAPER_SIZES_MM else "",
+                           elements=elements, project=project, facade=facade, gsd=gsd, jpeg=True)
 
 
 # ============================================================================ the image
