@@ -96,6 +96,7 @@ def test_cloud_with_plane_from_three_triples(files, tmp_path):
     ("empty", "no points"),
     ("corrupt", "cannot read the PLY"),
     ("both", "exactly one of --mesh"),
+    ("mirrored", "other side of this plane"),
 ])
 def test_errors_one_line_exit_2_nothing_written(files, tmp_path, case, match):
     d, _, _ = files
@@ -115,6 +116,9 @@ def test_errors_one_line_exit_2_nothing_written(files, tmp_path, case, match):
         (tmp_path / "bad.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 10\n"
                                            b"property float x\nend_header\n\x00\x01")
         args = ["--cloud", tmp_path / "bad.ply", "--plane-fit"]
+    elif case == "mirrored":
+        args = ["--mesh", d / "facade.ply", "--photo", d / "photo.png", "--camera", d / "cam.json",
+                "--points", d / "pts.csv", "--plane", "W3,W1,W8"]
     else:
         args = ["--mesh", d / "facade.ply", "--cloud", d / "scan.laz", "--plane-fit"]
     r = _run(args + base)

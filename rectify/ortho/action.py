@@ -261,7 +261,10 @@ def make_ortho(settings: OrthoSettings) -> OrthoResult:
     info = None
     if settings.photo:
         res, photo, _, info = _resect_photo(settings, points, plane)
-        if res.pose.distance_m < 0:     # the frame's normal points away from the camera: turn it
+        if res.pose.distance_m < 0:     # the frame's normal points away from the camera
+            if settings.plane:
+                raise SettingsError(f"--plane {settings.plane}: the photo was taken from the other side of this "
+                                    "plane; give the points as bottom-left, bottom-right, top-left seen from outside")
             plane = orient_plane(plane, plane.to_world(np.array([res.pose.C[:2]]), np.array([res.pose.C[2]]))[0])
             res, photo, _, info = _resect_photo(settings, points, plane)
     grid = _grid(settings, plane, data, source)
