@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from rectify.cli import batch, calibrate, dxf, image, lines, model, ortho, plan, sheet, solve
+from rectify.cli import batch, calibrate, dxf, image, lines, model, ortho, plan, sheet, solve, targets
 from rectify.errors import RectifyError
 
 
@@ -31,7 +31,7 @@ def cli():
     """Metric photo-planes of building facades from single photos."""
 
 
-for _module in (solve, plan, image, dxf, sheet, batch, model, calibrate, lines, ortho):
+for _module in (solve, plan, image, dxf, sheet, batch, model, calibrate, lines, ortho, targets):
     cli.add_command(_module.command, _module.__name__.rsplit(".", 1)[1])
 
 

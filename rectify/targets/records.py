@@ -1,0 +1,112 @@
+"""Records of automatic target measurement: one per target, from refinement to the CSV.
+
+Pixels (u, v): raw photo frame, u right, v down, centre of the top-left pixel = (0, 0).
+Facade (X, Y): metres, X right as seen from outside, Y up.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Why a target was not measured (the words the CLI table and the CSV comments use).
+NOT_FOUND = "not found"
+AMBIGUOUS = "ambiguous"
+TOO_SMALL = "too small"
+TOO_OBLIQUE = "too oblique"
+OUTSIDE = "partly outside the photo"
+FOLD = "beyond the lens fold"
+REASONS = (NOT_FOUND, AMBIGUOUS, TOO_SMALL, TOO_OBLIQUE, OUTSIDE, FOLD)
+
+FOUND, SUSPECT, REJECTED = "found", "suspect", "rejected"
+KINDS = ("quadrant", "circle", "coded")
+
+
+@dataclass(frozen=True)
+class Refinement:
+    """What a refiner returns for one target.
+
+    uv : (2,) float photo pixels, or None when nothing was found
+    cov : (2, 2) px^2 covariance of uv from the refinement's own residuals, or None
+    quality : 0..1, how clean the target looked (contrast and fit)
+    reason : one of :data:`REASONS` when uv is None; a note otherwise
+    """
+
+    uv: np.ndarray | None
+    cov: np.ndarray | None = None
+    quality: float = 0.0
+    reason: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return self.uv is not None
+
+    @property
+    def sigma_px(self) -> float | None:
+        """RMS precision per coordinate, sqrt(trace(cov) / 2), pixels."""
+        if self.cov is None:
+            return None
+        return float(np.sqrt(max(np.trace(self.cov), 0.0) / 2.0))
+
+    @classmethod
+    def failed(cls, reason: str) -> "Refinement":
+        return cls(None, None, 0.0, reason)
+
+
+@dataclass(frozen=True)
+class TargetCoord:
+    """One line of a coordinates file: a target's id, facade position and role.
+
+    marker : the coded marker's id, or None for an uncoded target (or when a rule names it)
+    sigma_m : survey precision of X, Y, metres, or None
+    """
+
+    id: str
+    X: float
+    Y: float
+    role: str = "control"
+    marker: int | None = None
+    sigma_m: float | None = None
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class TargetRecord:
+    """The outcome for one target of the coordinates file.
+
+    status : "found" (used), "suspect" (found too far from its prediction; not used) or
+        "rejected" (not measured; ``reason`` says why)
+    kind : "quadrant", "circle" or "coded"; source : "marker", "seed" or "predicted"
+    u, v, sigma_px, quality : the measurement (None when rejected)
+    predicted : (u, v) where the fit expected it, predicted_sigma_px its 1-sigma (major axis)
+    window_px : half-size of the search window used, pixels
+    """
+
+    coord: TargetCoord
+    status: str
+    kind: str | None = None
+    source: str = "predicted"
+    u: float | None = None
+    v: float | None = None
+    sigma_px: float | None = None
+    quality: float | None = None
+    reason: str = ""
+    predicted: tuple[float, float] | None = None
+    predicted_sigma_px: float | None = None
+    window_px: float | None = None
+
+    @property
+    def id(self) -> str:
+        return self.coord.id
+
+    @property
+    def used(self) -> bool:
+        return self.status == FOUND
+
+    def row(self) -> dict:
+        """Plain data for the report and the printed table."""
+        return {"id": self.id, "status": self.status, "kind": self.kind, "source": self.source,
+                "x_px": self.u, "y_px": self.v, "sigma_px": self.sigma_px, "quality": self.quality,
+                "reason": self.reason, "marker": self.coord.marker,
+                "predicted": None if self.predicted is None else list(self.predicted),
+                "predicted_sigma_px": self.predicted_sigma_px}

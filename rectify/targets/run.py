@@ -1,0 +1,77 @@
+"""The library action behind ``rectify targets``: read the inputs, measure, convert frames.
+
+Seeds and the written points may be in the frame a viewer shows ("display", EXIF
+orientation applied; the default everywhere in rectify, since that is what a person
+marking points sees) or the stored pixel grid ("raw"). Measurement itself happens in the
+raw frame, where the calibration is defined.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+
+from rectify.errors import SettingsError
+from rectify.formats.camera_files import read_camera
+from rectify.photo import Photo, display_to_raw, raw_to_display, read_photo
+from rectify.targets.coords import read_coordinates, read_seeds
+from rectify.targets.measure import TargetResult, TargetSettings, measure_targets
+from rectify.targets.records import TargetRecord
+
+FRAMES = ("display", "raw")
+
+
+def parse_targets_spec(spec: str) -> str:
+    """``"aruco:DICT_4X4_50"`` (or ``"apriltag:DICT_APRILTAG_36H11"``, or a bare name) -> the
+    dictionary name. SettingsError for another family."""
+    text = str(spec).strip()
+    family, sep, name = text.partition(":")
+    if not sep:
+        return text
+    if family.strip().lower() not in ("aruco", "apriltag"):
+        raise SettingsError(f"targets {spec!r}: write aruco:DICTIONARY (e.g. aruco:DICT_4X4_50) or "
+                            "apriltag:DICT_APRILTAG_36H11")
+    return name.strip()
+
+
+def measure_photo(photo: str | os.PathLike | Photo, coords_path, *, camera=None, seed_path=None,
+                  settings: TargetSettings = TargetSettings(), frame: str = "display") -> tuple[Photo, TargetResult]:
+    """Read the photo, coordinates, camera and seeds; measure the targets.
+
+    camera : a calibration spec (file or ``preset:NAME``), a BrownCamera, or None
+    frame : "display" or "raw", the frame of the seed pixels
+    returns (photo, result) with the result in raw pixels (:func:`result_in_frame` converts).
+    """
+    if frame not in FRAMES:
+        raise SettingsError(f"points frame {frame!r}: use one of {', '.join(FRAMES)}")
+    coords = read_coordinates(coords_path)
+    seeds = read_seeds(seed_path) if seed_path else []
+    ph = photo if isinstance(photo, Photo) else read_photo(photo)
+    if seeds and frame == "display" and ph.exif_orientation != 1:
+        raw = display_to_raw(np.array([[u, v] for _, u, v, _ in seeds]), ph.exif_orientation, ph.width, ph.height)
+        seeds = [(pid, float(a), float(b), s) for (pid, _, _, s), (a, b) in zip(seeds, raw)]
+    cam = camera
+    if isinstance(camera, (str, os.PathLike)):
+        cam = read_camera(camera, image_size=(ph.width, ph.height))
+    result = measure_targets(ph.image, coords, cam, seeds=seeds, settings=settings, source=ph.path)
+    return ph, result
+
+
+def result_in_frame(result: TargetResult, photo: Photo, frame: str) -> TargetResult:
+    """The result with every pixel (found, predicted) in ``frame`` ("display" or "raw")."""
+    if frame == "raw" or photo.exif_orientation == 1:
+        return result
+    o, w, h = photo.exif_orientation, photo.width, photo.height
+
+    def conv(r: TargetRecord) -> TargetRecord:
+        changes = {}
+        if r.u is not None:
+            (u, v), = raw_to_display(np.array([[r.u, r.v]]), o, w, h)
+            changes.update(u=float(u), v=float(v))
+        if r.predicted is not None:
+            (a, b), = raw_to_display(np.array([r.predicted]), o, w, h)
+            changes["predicted"] = (float(a), float(b))
+        return dataclasses.replace(r, **changes)
+
+    return dataclasses.replace(result, records=tuple(conv(r) for r in result.records))

@@ -1,0 +1,67 @@
+"""Writing an automatic target measurement: the points CSV and the printed table.
+
+The points CSV is the one :func:`rectify.points.read_points` reads:
+``id,x_px,y_px,X,Y,role,sigma_px,sigma_m`` in raw photo pixels (centre of the top-left
+pixel = (0, 0)). Found targets keep the role of the coordinate list, and their sigma_px
+(from the refinement) weights them in the adjustment. Suspects are written with role
+``off`` (measured, not used: set the role back to use one), and every target not found is
+listed in a ``#`` comment line with the reason, so nothing is dropped silently.
+"""
+from __future__ import annotations
+
+from rectify.atomic import write_text_atomic
+from rectify.targets.measure import TargetResult
+from rectify.targets.records import FOUND, SUSPECT
+
+HEADER = "id,x_px,y_px,X,Y,role,sigma_px,sigma_m"
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    s = str(value)
+    if any(c in s for c in ',;\t"\r\n') or s.startswith("#") or s != s.strip():
+        return '"' + s.replace('"', '""') + '"'
+    return s
+
+
+def points_csv_text(result: TargetResult, photo: str = "") -> str:
+    lines = [f"# rectify targets{': ' + photo if photo else ''}. x_px, y_px: raw photo pixels, centre of the "
+             "top-left pixel = (0, 0). sigma_px: precision of the automatic measurement.",
+             "# suspects (found too far from the prediction) have role off; targets not found are listed below.",
+             HEADER]
+    for r in result.records:
+        if r.status in (FOUND, SUSPECT):
+            role = r.coord.role if r.status == FOUND else "off"
+            lines.append(",".join(_cell(v) for v in (r.id, r.u, r.v, float(r.coord.X), float(r.coord.Y), role,
+                                                      r.sigma_px, r.coord.sigma_m)))
+    for r in result.records:
+        if r.status == SUSPECT:
+            lines.append(f"# suspect {r.id}: {r.reason}")
+        elif r.status != FOUND:
+            lines.append(f"# not measured {r.id}: {r.reason}")
+    return "\n".join(lines) + "\n"
+
+
+def write_points(result: TargetResult, path, photo: str = "") -> str:
+    """Write :func:`points_csv_text` atomically; return the path."""
+    return write_text_atomic(path, points_csv_text(result, photo))
+
+
+def table_lines(result: TargetResult) -> list[str]:
+    """The printed table: one line per target (found / suspect / not found) and a summary."""
+    out = [f"{'id':<10} {'status':<9} {'kind':<9} {'x_px':>10} {'y_px':>10} {'sigma_px':>8} {'quality':>7}  note"]
+    for r in result.records:
+        status = "not found" if r.status == "rejected" else r.status
+        xy = ("", "") if r.u is None else (f"{r.u:.2f}", f"{r.v:.2f}")
+        sig = "" if r.sigma_px is None else f"{r.sigma_px:.3f}"
+        q = "" if r.quality is None else f"{r.quality:.2f}"
+        note = r.reason or ("seed" if r.source == "seed" else "")
+        out.append(f"{r.id:<10} {status:<9} {r.kind or '':<9} {xy[0]:>10} {xy[1]:>10} {sig:>8} {q:>7}  {note}")
+    c = result.counts
+    out.append(f"{c['found']} found ({c['automatic']} automatically), {c['suspect']} suspect, "
+               f"{c['rejected']} not found, of {len(result.records)} targets"
+               + ("" if result.rms_px is None else f"; fit RMS {result.rms_px:.2f} px"))
+    return out
