@@ -2,6 +2,10 @@
 ray-cast synthetic facade with relief; side by side with the planar photo-plane."""
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
+import cv2
 import numpy as np
 import pytest
 
@@ -15,6 +19,7 @@ from rectify.synthetic import find_targets
 from rectify.synthetic.relief import relief_scene, relief_shot
 
 GSD = 0.005
+ARTIFACTS = Path(os.environ.get("RECTIFY_TEST_ARTIFACTS") or Path(__file__).parent / "artifacts") / "relief"
 CONTROL = ["W1", "W3", "W6", "W8", "W2", "W7", "W4", "W5", "B1", "B3"]
 CHECK = ["B2", "B4", "W9", "W10"]
 
@@ -79,9 +84,17 @@ def test_planar_photo_plane_misplaces_balcony_targets_by_depth_rho_over_d(case):
     measured = np.hypot(*(got_plane - Xb[:, :2]).T)
     predicted = ReliefAllowance(pose, None).displacement(got_plane, Xb[:, 2])
     ortho_err = np.hypot(*(got_ortho - Xb[:, :2]).T)
-    print("target  depth  photo-plane error  depth*rho/D  orthophoto error (mm)")
-    for i, z, m, p, o in zip(balcony, Xb[:, 2], measured, predicted, ortho_err):
-        print(f"{i:6} {z:5.2f} m {1000 * m:12.1f} {1000 * p:12.1f} {1000 * o:12.2f}")
+    rows = ["| target | depth (m) | photo-plane error (mm) | depth x rho / D (mm) | orthophoto error (mm) |",
+            "| --- | --- | --- | --- | --- |"]
+    rows += [f"| {i} | {z:.2f} | {1000 * m:.1f} | {1000 * p:.1f} | {1000 * o:.2f} |"
+             for i, z, m, p, o in zip(balcony, Xb[:, 2], measured, predicted, ortho_err)]
+    print("\n".join(rows))
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    (ARTIFACTS / "balcony_targets.md").write_text("\n".join(rows) + "\n")
+    side = np.concatenate([np.where(plane_img.valid[..., None], plane_img.image, 255),
+                           np.full((grid.height, 8, 3), 255, np.uint8),
+                           np.where(ortho.valid[..., None], ortho.image, 255)], axis=1)
+    cv2.imwrite(str(ARTIFACTS / "photo_plane_vs_orthophoto.jpg"), side)
     assert np.all(np.abs(measured / predicted - 1) < 0.10)
     assert measured.min() > 20 * GSD and ortho_err.max() < GSD
 
