@@ -32,3 +32,18 @@ def test_long_project_continues_on_more_pages(tmp_path):
     assert len(reader.pages) > 1
     text = "".join(p.extract_text() for p in reader.pages)
     assert all(f"f{i:02d}/f{i:02d}.pdf" in text for i in range(80))
+
+
+def test_unchanged_cover_is_not_rewritten(tmp_path):
+    import os
+
+    path = write_cover_pdf(tmp_path / "c.pdf", project_report(3))
+    first = (tmp_path / "c.pdf").read_bytes()
+    os.utime(path, ns=(1_000_000_000, 1_000_000_000))
+    report = project_report(3)
+    report["facades"][1]["status"] = "skipped"               # up to date on a second run: same cover
+    write_cover_pdf(path, report)
+    assert os.stat(path).st_mtime_ns == 1_000_000_000 and (tmp_path / "c.pdf").read_bytes() == first
+    report["facades"][1]["verdict"] = "fail"
+    write_cover_pdf(path, report)
+    assert os.stat(path).st_mtime_ns != 1_000_000_000

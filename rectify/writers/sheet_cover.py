@@ -7,12 +7,14 @@ Same paper conventions and fonts as the facade sheets (paper mm, Vera embedded).
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 
 from reportlab.pdfgen.canvas import Canvas
 
 from rectify import __version__
-from rectify.atomic import atomic_path
+from rectify.atomic import write_bytes_atomic
 from rectify.writers import sheet_draw as d
 from rectify.writers.sheet_layout import Box, oriented, parse_paper, sheet_frame
 
@@ -30,45 +32,55 @@ def _mm(v) -> str:
 def _row(f: dict) -> list[str]:
     share = f.get("share_meeting_design")
     sheet = next((p for p in f.get("files") or () if p.endswith(".pdf")), "")
-    return [str(f.get("id", "")), str(f.get("status", "")), str(f.get("verdict") or "-").upper(),
+    status = "FAILED" if f.get("status") == "failed" else "done"     # "ok" and "skipped" alike
+    return [str(f.get("id", "")), status, str(f.get("verdict") or "-").upper(),
             "" if f.get("n_control") is None else str(f["n_control"]), _mm(f.get("rmse_control_m")),
             "" if f.get("n_check") is None else str(f["n_check"]), _mm(f.get("rmse_check_m")),
             _mm(f.get("tolerance_m")), _mm(f.get("gsd_m")), "" if share is None else f"{100 * share:.0f} %", sheet]
 
 
 def write_cover_pdf(path, project_report: dict, paper="A3", orientation: str = "landscape") -> str:
-    """Write the cover sheet for ``project_report`` (rectify.report.project_report's dict)."""
+    """Write the cover sheet for ``project_report`` (rectify.report.project_report's dict).
+
+    The PDF is deterministic (reportlab's invariant mode) and an existing file with the same
+    bytes is left alone, so a second run of an unchanged project touches nothing.
+    """
     size = oriented(parse_paper(paper), orientation)
     frame = sheet_frame(*size)
     d.register_fonts()
     p = project_report.get("project") or {}
     rows = [_row(f) for f in project_report.get("facades") or []]
-    with atomic_path(path) as tmp:
-        c = Canvas(tmp, pagesize=(size[0] / d.MM_PER_PT, size[1] / d.MM_PER_PT), pageCompression=1, invariant=1,
-                   initialFontName=d.FONT, initialFontSize=2.5)
-        c.setTitle(f"{p.get('name') or 'project'}: drawing sheets")
-        c.setCreator(f"rectify {__version__}")
-        i, page = 0, 0
-        while True:
-            d.start_page(c)
-            b = frame.border
-            d.rect(c, b, 0.5)
-            d.text(c, str(p.get("name") or "Survey project"), b.x0 + 6, b.y1 - 14, 7.0, bold=True)
-            d.text(c, "Rectified photo-planes: drawing sheets" + (f" (continued, {page + 1})" if page else ""),
-                   b.x0 + 6, b.y1 - 22, 4.0)
-            summary = project_report.get("summary") or {}
-            d.text(c, f"scale {p.get('scale') or '-'}; {summary.get('facades', len(rows))} facades: "
-                      f"{summary.get('pass', 0)} pass, {summary.get('fail', 0)} fail; report "
-                      f"{str(project_report.get('created') or '')[:10]}; rectify {__version__}",
-                   b.x0 + 6, b.y1 - 29, 2.8)
-            i = _table(c, Box(b.x0 + 6, frame.band.y1 + 6, b.x1 - 6, b.y1 - 36), rows, i)
-            _footer(c, frame, p, page)
-            c.showPage()
-            page += 1
-            if i >= len(rows):
-                break
-        c.save()
-    return os.fspath(path)
+    buf = io.BytesIO()
+    c = Canvas(buf, pagesize=(size[0] / d.MM_PER_PT, size[1] / d.MM_PER_PT), pageCompression=1, invariant=1,
+               initialFontName=d.FONT, initialFontSize=2.5)
+    c.setTitle(f"{p.get('name') or 'project'}: drawing sheets")
+    c.setCreator(f"rectify {__version__}")
+    i, page = 0, 0
+    while True:
+        d.start_page(c)
+        b = frame.border
+        d.rect(c, b, 0.5)
+        d.text(c, str(p.get("name") or "Survey project"), b.x0 + 6, b.y1 - 14, 7.0, bold=True)
+        d.text(c, "Rectified photo-planes: drawing sheets" + (f" (continued, {page + 1})" if page else ""),
+               b.x0 + 6, b.y1 - 22, 4.0)
+        summary = project_report.get("summary") or {}
+        d.text(c, f"scale {p.get('scale') or '-'}; {summary.get('facades', len(rows))} facades: "
+                  f"{summary.get('pass', 0)} pass, {summary.get('fail', 0)} fail; report "
+                  f"{str(project_report.get('created') or '')[:10]}; rectify {__version__}",
+               b.x0 + 6, b.y1 - 29, 2.8)
+        i = _table(c, Box(b.x0 + 6, frame.band.y1 + 6, b.x1 - 6, b.y1 - 36), rows, i)
+        _footer(c, frame, p, page)
+        c.showPage()
+        page += 1
+        if i >= len(rows):
+            break
+    c.save()
+    data = buf.getvalue()
+    with contextlib.suppress(OSError):
+        with open(path, "rb") as fh:
+            if fh.read() == data:
+                return os.fspath(path)
+    return write_bytes_atomic(path, data)
 
 
 def _table(c, box: Box, rows: list[list[str]], first: int) -> int:
