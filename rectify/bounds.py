@@ -8,11 +8,14 @@ number against the bound of its kind as it parses it, and the message names the 
 =====================  ===========  ================================================================
 kind                   bound        why this bound
 =====================  ===========  ================================================================
-coordinate (m)         |x| ≤ 1e8    site grids with a zone prefix reach 3.3e7 m (ETRS89/UTM "32"
-                                    eastings), northings 1e7 m; 1e8 m is 2.5 Earth circumferences,
+site coordinate (m)    |E| ≤ 1e8    E, N, H: site grids with a zone prefix reach 3.3e7 m (ETRS89/UTM
+                                    "32" eastings), northings 1e7 m; 1e8 m is 2.5 Earth circumferences
                                     and float64 still resolves 1e-8 m there
-pixel position (px)    |u| ≤ 1e6    ten times the widest photo mosaics; image sizes stop at 1e6
-image size (px)        1 .. 1e6     same
+facade coordinate (m)  |X| ≤ 1e7    X, Y in a facade's own local system (elements, distances too):
+                                    room for any UTM easting/northing pair typed as X, Y
+pixel position (px)    |u| ≤ 1e7    ten times the largest image side (below); a point outside
+                                    the photo is refused later, naming it
+image size (px)        1 .. 1e6     stitched panoramas stay below 1e6 px a side
 focal length (px)      ≤ 1e7        an 800 mm lens on 0.1 µm pixels; real cameras stay below 1e6
 distortion term        |k| ≤ 1e3    OpenCV fisheye-like fits reach tens; beyond 1e3 r⁸ terms at
                                     the frame corner overflow nothing but mean nothing either
@@ -29,8 +32,9 @@ from numbers import Real
 
 from rectify.errors import RectifyError
 
-MAX_COORDINATE_M = 1e8
-MAX_PIXEL = 1e6
+MAX_SITE_M = 1e8
+MAX_FACADE_M = 1e7
+MAX_PIXEL = 1e7
 MAX_IMAGE_SIDE_PX = 1_000_000
 MAX_FOCAL_PX = 1e7
 MAX_DISTORTION = 1e3

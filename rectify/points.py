@@ -221,6 +221,24 @@ class PointSet:
                 "check that the points belong to this photo, in the same size and orientation "
                 "(a rotated or resized photo moves the pixels), or set their role to off")
 
+    def check_distinct(self) -> None:
+        """PointsError naming the file, the ids and lines when two control points share a
+        pixel or a facade position (a copied line, a point marked twice): the transform
+        would be undetermined. Exact repeats; the fit also refuses near repeats, relative
+        to the spread of the points, without knowing the lines."""
+        control = self.control
+        for what, xy in (("pixel", self.uv("control")), ("facade", self.XY("control"))):
+            if len(control) < 2:
+                return
+            _, first, inverse = np.unique(xy, axis=0, return_index=True, return_inverse=True)
+            owner = first[inverse.ravel()]
+            repeats = [(control[owner[k]], control[k]) for k in np.flatnonzero(owner != np.arange(len(control)))]
+            if repeats:
+                listed = "; ".join(f"{a.id} and {b.id}{_lines(a, b)}" for a, b in repeats[:5])
+                more = f" and {len(repeats) - 5} more" if len(repeats) > 5 else ""
+                raise PointsError(f"{_where(self.source)}control points {listed}{more} have the same {what} "
+                                  "position; remove the duplicate line or fix its coordinates")
+
 
 def _where(source: str) -> str:
     return f"{source}: " if source else ""

@@ -282,6 +282,7 @@ def solve(points: PointSet, camera: BrownCamera | None, image_size: tuple[int, i
         warnings.append(f"no tolerance: the rule {settings.tolerance_rule().describe()} needs a "
                         "drawing scale (--scale 1:N); no verdict is given")
     points.check_inside(w, h)
+    points.check_distinct()
 
     control, check = points.control, points.check
     c_ids = [p.id for p in control]

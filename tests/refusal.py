@@ -9,12 +9,15 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import warnings
 from pathlib import Path
 
 from click.testing import CliRunner
 
 from rectify.cli import cli
+
+_FOREIGN_WARNING = re.compile(r"[A-Z]\w*Warning\b|^WARNING\b|^\w+:\d+: ")
 
 
 def run_cli(*args):
@@ -33,8 +36,9 @@ def assert_clean(result, caught, codes=(0, 2)) -> None:
         raise AssertionError(f"uncaught {type(result.exception).__name__}: {result.exception}")
     assert "Traceback" not in text
     assert not caught, caught
-    assert not [ln for ln in result.stderr.splitlines() if "warning" in ln.lower() and
-                not ln.startswith("rectify: error:")], result.stderr
+    # Python warnings (UserWarning, RuntimeWarning ...) and logging's WARNING lines; rectify's
+    # own "warning: ..." lines about the result are part of its output
+    assert not [ln for ln in text.splitlines() if _FOREIGN_WARNING.search(ln)], text
     if result.exit_code == 2:
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1, result.stderr

@@ -43,8 +43,8 @@ def test_camera_fields_bounded():
         BrownCamera(100, 100, 100.0, 100.0, 50.0, 50.0, k3=2e3)
     with pytest.raises(CameraError, match=r"width is .*±1e\+06 px"):
         BrownCamera(2_000_000, 100, 100.0, 100.0, 50.0, 50.0)
-    with pytest.raises(CameraError, match=r"cx is .*±1e\+06 px"):
-        BrownCamera(100, 100, 100.0, 100.0, 5e6, 50.0)
+    with pytest.raises(CameraError, match=r"cx is .*±1e\+07 px"):
+        BrownCamera(100, 100, 100.0, 100.0, 5e7, 50.0)
 
 
 # ------------------------------------------------------------------ F1: integers of > 4300 digits
@@ -106,7 +106,7 @@ def test_f4_geojson_vertex_beyond_bound(tmp_path, rectified_report):
     gj.write_text('{"type":"FeatureCollection","features":[{"type":"Feature","properties":{"id":"w1",'
                   '"layer":"W"},"geometry":{"type":"Polygon","coordinates":[[[0,0],[-1e300,0],[1,1],[0,0]]]}}]}')
     line = assert_refused(["dxf", rectified_report, "--elements", gj, "-o", tmp_path / "x.dxf"], gj,
-                          "±1e+08 m", "features[0]")
+                          "±1e+07 m", "features[0]")
     assert "-1e+300" in line
 
 
@@ -138,7 +138,7 @@ def test_dxf_vertex_beyond_bound(tmp_path):
     doc = ezdxf.new()
     poly = doc.modelspace().add_lwpolyline([(0, 0), (1e200, 0), (1, 1)], close=True, dxfattribs={"layer": "W"})
     doc.saveas(tmp_path / "far.dxf")
-    with pytest.raises(ElementsError, match=rf"entity {poly.dxf.handle} on layer W .*±1e\+08 m"):
+    with pytest.raises(ElementsError, match=rf"entity {poly.dxf.handle} on layer W .*±1e\+07 m"):
         read_dxf_elements(tmp_path / "far.dxf", units="m")
 
 
@@ -150,3 +150,73 @@ def rectified_report(tmp_path_factory):
                         "--scale", "1:50", "--gsd", "0.02", "-o", out)
     assert result.exit_code == 0, result.output + result.stderr
     return next(out.glob("*.report.json"))
+
+
+# ------------------------------------------------------------------ F7: coordinates around 1e200
+@pytest.mark.parametrize("name, text, fragment", [
+    ("far.csv", "id,x_px,y_px,X,Y\na,100,100,0,0\nb,900,100,10,0\nc,900,700,1e200,8e200\nd,100,700,0,8\n",
+     "line 4: column X is 1e+200, beyond the bound of ±1e+07 m"),
+    ("far3d.csv", "id,x_px,y_px,E,N,H\na,100,100,0,0,0\nb,900,100,1e9,0,0\nc,900,700,10,0,8\nd,100,700,0,0,8\n",
+     "line 3: column E is 1000000000.0, beyond the bound of ±1e+08 m"),
+    ("far.points", "mapX,mapY,sourceX,sourceY,enable\n0,0,100,-100,1\n1e200,0,900,-100,1\n10,8,900,-700,1\n"
+     "0,8,100,-700,1\n", "line 3: column mapX is 1e+200"),
+    ("px.csv", "id,x_px,y_px,X,Y\na,100,100,0,0\nb,9e7,100,10,0\nc,900,700,10,8\nd,100,700,0,8\n",
+     "column x_px is 90000000.0, beyond the bound of ±1e+07 px"),
+])
+def test_f7_coordinates_bounded(tmp_path, name, text, fragment):
+    pts = tmp_path / name
+    pts.write_text(text)
+    assert_refused(["solve", "--points", pts, "--size", "2400x1600"], pts, fragment)
+
+
+def test_site_coordinates_with_zone_prefix_solve(tmp_path):
+    """ETRS89/UTM eastings with the zone number in front (32 500 000 m) are within the bounds and solve."""
+    pts = tmp_path / "utm.csv"
+    rows = [("a", 100, 100, 0, 0), ("b", 900, 100, 9, 0), ("c", 900, 700, 9, 10), ("d", 100, 700, 0, 10),
+            ("e", 500, 400, 4.5, 5)]
+    pts.write_text("id,x_px,y_px,E,N,H\n" + "".join(f"{i},{u},{v},{32_512_345.25 + x!r},{5_801_234.5!r},"
+                                                     f"{40.0 + y!r}\n" for i, u, v, x, y in rows))
+    result, caught = run_cli("solve", "--points", pts, "--size", "2400x1600")
+    assert_clean(result, caught, codes=(0,))
+
+
+def test_lines_and_distances_bounded(tmp_path):
+    from rectify.errors import PointsError
+    from rectify.formats.lines_csv import read_distances, read_lines
+
+    lines = tmp_path / "lines.csv"
+    lines.write_text("id,x1_px,y1_px,x2_px,y2_px,direction\nl1,0,0,1e400,0,h\n")
+    with pytest.raises(PointsError, match=r"lines.csv, line 2: column x2_px is inf, not a finite number"):
+        read_lines(lines)
+    dist = tmp_path / "dist.csv"
+    dist.write_text("from,to,distance_m\na,b,5e7\n")
+    with pytest.raises(PointsError, match=r"dist.csv, line 2: column distance_m .*±1e\+07 m"):
+        read_distances(dist)
+
+
+def test_shapefile_vertex_bounded(tmp_path):
+    import shapefile as pyshp
+
+    stem = tmp_path / "far_polygons"
+    with pyshp.Writer(str(stem), shapeType=pyshp.POLYGON) as w:
+        w.field("id", "C")
+        w.field("layer", "C")
+        w.poly([[(0, 0), (3e7, 0), (1, 1), (0, 0)]])
+        w.record("w1", "W")
+    from rectify.formats.shapefile import read_shapefile
+    with pytest.raises(ElementsError, match=r"record 0 \(id 'w1'\): a vertex lies beyond the bound of ±1e\+07 m"):
+        read_shapefile(str(stem) + ".shp")
+
+
+# ------------------------------------------------------------------ duplicate positions name the file
+@pytest.mark.parametrize("name, text, fragment", [
+    ("dup.points", "mapX,mapY,sourceX,sourceY,enable\n0,0,100,-100,1\n10,0,900,-100,1\n10,8,900,-700,1\n"
+     "0,8,100,-700,1\n5,4,100,-700,1\n", "control points p4 and p5 (lines 5 and 6) have the same pixel position"),
+    ("dup.csv", "id,x_px,y_px,X,Y\na,100,100,0,0\nb,900,100,10,0\nc,900,700,10,8\nd,100,700,0,8\ne,500,400,0,8\n",
+     "control points d and e (lines 5 and 6) have the same facade position"),
+])
+def test_duplicate_positions_name_the_file(tmp_path, name, text, fragment):
+    pts = tmp_path / name
+    pts.write_text(text)
+    line = assert_refused(["solve", "--points", pts, "--size", "2400x1600"], pts, fragment)
+    assert line.startswith(f"rectify: error: {pts}: ")

@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from rectify.bounds import MAX_COORDINATE_M, bound_text
+from rectify.bounds import MAX_FACADE_M, bound_text
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import ElementsError, InputFileError, RectifyError, SettingsError
 from rectify.geometry import signed_area
@@ -159,14 +159,14 @@ def _ezdxf_log_as_notes(notes: list[str], limit: int = 5):
 def _check_coordinates(path: str, polys: list[_Drawn], texts: list[_Label]) -> None:
     """ElementsError naming the entity for a vertex or text beyond the coordinate bound (rectify.bounds)."""
     for poly in polys:
-        if not (np.abs(poly.xy) <= MAX_COORDINATE_M).all():
+        if not (np.abs(poly.xy) <= MAX_FACADE_M).all():
             raise ElementsError(f"{path}: entity {poly.entity.dxf.handle} on layer {poly.layer} has a vertex "
-                                f"beyond the bound of ±{bound_text(MAX_COORDINATE_M, 'm')} for facade "
+                                f"beyond the bound of ±{bound_text(MAX_FACADE_M, 'm')} for facade "
                                 "coordinates (or not finite); check the drawing units or fix the entity")
     for label in texts:
-        if not (np.abs(label.pos) <= MAX_COORDINATE_M).all():
+        if not (np.abs(label.pos) <= MAX_FACADE_M).all():
             raise ElementsError(f"{path}: the text {label.text[:40]!r} on layer {label.layer} lies beyond the "
-                                f"bound of ±{bound_text(MAX_COORDINATE_M, 'm')} for facade coordinates")
+                                f"bound of ±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates")
 
 
 def _open_drawing(path: str, units: str | None):

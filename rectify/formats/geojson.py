@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from rectify.atomic import write_text_atomic
-from rectify.bounds import MAX_COORDINATE_M, NumberOutOfBounds, bound_text, json_int
+from rectify.bounds import MAX_FACADE_M, NumberOutOfBounds, bound_text, json_int
 from rectify.elements import Element, Elements
 from rectify.errors import ElementsError, InputFileError
 from rectify.formats.text import read_text
@@ -43,11 +43,11 @@ def _positions(coords, where: str) -> np.ndarray:
             out[k] = p[0], p[1]   # a Z value, if any, is dropped: elements lie in the facade plane
         except OverflowError:     # an integer beyond float range
             out[k] = math.inf, math.inf
-    bad = np.flatnonzero(~(np.abs(out) <= MAX_COORDINATE_M).all(axis=1))
+    bad = np.flatnonzero(~(np.abs(out) <= MAX_FACADE_M).all(axis=1))
     if bad.size:
         k = int(bad[0])
         raise ElementsError(f"{where}: position {k} is {_short_position(coords[k])}, beyond the bound of "
-                            f"±{bound_text(MAX_COORDINATE_M, 'm')} for facade coordinates (or not finite); "
+                            f"±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates (or not finite); "
                             "fix the file (a wrong unit?)")
     return out
 

@@ -18,6 +18,7 @@ import re
 from typing import Sequence
 
 from rectify.atomic import write_text_atomic
+from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, check_bounded
 from rectify.errors import PointsError
 from rectify.formats.text import read_numbered_lines
 from rectify.geometric.inputs import FacadeLine, MeasuredDistance, check_distance_pair
@@ -64,7 +65,8 @@ def _num(name: str, delim: str, lineno: int, row: dict, col: str, optional: bool
         s = s.replace(",", ".")
     if not _NUMBER.fullmatch(s):
         raise PointsError(f"{name}, line {lineno}: column {col} has {s!r}, which is not a number")
-    f = float(s)
+    limit, unit = (MAX_PIXEL, "px") if col.endswith("_px") else (MAX_FACADE_M, "m")
+    f = check_bounded(float(s), limit, f"{name}, line {lineno}: column {col}", PointsError, unit=unit)
     if positive and not f > 0:
         raise PointsError(f"{name}, line {lineno}: {col} must be positive, got {s}")
     return f

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import math
 import os
 import re
 from dataclasses import dataclass
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from rectify.atomic import write_text_atomic
+from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, MAX_SITE_M, check_bounded
 from rectify.errors import PointsError
 from rectify.facade_plane import facade_plane_from_xy, fit_facade_plane
 from rectify.formats.text import read_numbered_lines
@@ -44,6 +44,11 @@ _NONFINITE = re.compile(r"[+-]?(nan|inf|infinity)", re.IGNORECASE)
 
 #: (line number, column -> text, number of fields on the line)
 Row = tuple[int, dict[str, str], int]
+
+#: (bound, unit) of each numeric column (rectify.bounds); other columns are facade metres
+_COLUMN_BOUNDS = {**{c: (MAX_PIXEL, "px") for c in ("x_px", "y_px", "sigma_px", "sourcex", "sourcey", "pixelx",
+                                                    "pixely")},
+                  **{c: (MAX_SITE_M, "m") for c in ("e", "n", "h")}}
 
 
 # ---------------------------------------------------------------------------- the table
@@ -101,10 +106,8 @@ class PointsTable:
             raise PointsError(f"{where} is {s!r}; give a finite number")
         if not _NUMBER.fullmatch(s):
             raise PointsError(f"{where} has {s!r}, which is not a number; write numbers like 12.5 or -3e-2")
-        f = float(s)
-        if not math.isfinite(f):
-            raise PointsError(f"{where} value {s!r} is too large to be finite")
-        return f
+        limit, unit = _COLUMN_BOUNDS.get(col, (MAX_FACADE_M, "m"))
+        return check_bounded(float(s), limit, where, PointsError, unit=unit)
 
     def positive(self, row: Row, col: str) -> float | None:
         """An optional precision: None when empty, else a number > 0."""

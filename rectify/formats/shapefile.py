@@ -22,6 +22,7 @@ import unicodedata
 import numpy as np
 
 from rectify.atomic import atomic_path, write_text_atomic
+from rectify.bounds import MAX_FACADE_M, bound_text
 from rectify.elements import RESERVED_PROPERTIES, Element, Elements
 from rectify.errors import ElementsError, InputFileError, OutputError
 from rectify.ids import first_repeat
@@ -179,9 +180,14 @@ def _record_element(sr, lower: dict[str, str], where: str) -> Element:
                             "part its own record and id")
     props = {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in rec.items()
              if v is not None and v != ""}
+    xy = np.asarray(shape.points, np.float64)
+    xy = xy[:, :2] if xy.ndim == 2 else xy.reshape(-1, 2)
+    if not (np.abs(xy) <= MAX_FACADE_M).all():
+        raise ElementsError(f"{where} (id {eid!r}): a vertex lies beyond the bound of "
+                            f"±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates (or is not finite); "
+                            "fix the shape")
     try:
-        return Element(eid, layer, "polygon" if st == 5 else "line",
-                       np.asarray(shape.points, np.float64)[:, :2], props)
+        return Element(eid, layer, "polygon" if st == 5 else "line", xy, props)
     except ElementsError as exc:
         raise ElementsError(f"{where} (id {eid!r}): {exc}") from None
 
