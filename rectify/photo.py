@@ -35,7 +35,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from rectify.errors import ImageError, InputFileError, PointsError
+from rectify.errors import ImageError, InputFileError, PointsError, RectifyError
 
 #: Largest photo (pixels) decoded by default: 250 MP is beyond any current camera
 #: (a 150 MP medium-format sensor fits) yet far below a decompression bomb.
@@ -44,7 +44,9 @@ DEFAULT_MAX_PIXELS = 250e6
 #: EXIF tag 0x0112.
 EXIF_ORIENTATION_TAG = 0x0112
 
-_SUPPORTED_DTYPES = (np.uint8, np.uint16, np.float32)
+# 32-bit float is not: the PNG/JPEG view, the DXF underlay and the 3D textures have no
+# display range for it (the GeoTIFF writer and the resampler could keep it)
+_SUPPORTED_DTYPES = (np.uint8, np.uint16)
 _PIL_LOCK = threading.Lock()
 
 
@@ -52,13 +54,14 @@ _PIL_LOCK = threading.Lock()
 class Photo:
     """A decoded photo in the raw sensor frame.
 
-    image : (h, w) grey or (h, w, 3) BGR ndarray, uint8 or uint16 (float32 for a
-        floating-point TIFF), the raw sensor frame (EXIF orientation NOT applied)
+    image : (h, w) grey or (h, w, 3) BGR ndarray, uint8 or uint16, the raw sensor frame
+        (EXIF orientation NOT applied)
     path : str — the file it was read from
     width, height : int — raw frame size, pixels
     exif_orientation : int — EXIF orientation 1..8 (1 when absent or invalid)
     dtype : numpy dtype of ``image``
     alpha : (h, w) ndarray or None — the alpha band of a photo that has one
+    notes : what was noticed while reading (a broken EXIF block), for the report
     """
 
     image: np.ndarray
@@ -68,6 +71,7 @@ class Photo:
     exif_orientation: int = 1
     dtype: np.dtype = np.dtype(np.uint8)
     alpha: np.ndarray | None = None
+    notes: tuple[str, ...] = ()
 
     @property
     def bands(self) -> int:
@@ -83,8 +87,9 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
     """Decode ``path`` in its raw sensor frame.
 
     Raises InputFileError for a missing or unreadable file, ImageError for a file that
-    is not an image, is larger than ``max_pixels`` (decompression bomb), or has a pixel
-    type other than 8/16-bit integer or 32-bit float. The file is never modified.
+    is not an image, is larger than ``max_pixels`` (decompression bomb, checked on the
+    header before decoding), stops early (a cut JPEG, PNG or TIFF), or has a pixel type
+    other than 8/16-bit integer (floating point is refused). The file is never modified.
     """
     path = os.fspath(path)
     p = Path(path)
@@ -92,7 +97,7 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
         raise InputFileError(f"photo {path}: no such file")
     if not p.is_file():
         raise InputFileError(f"photo {path}: not a file")
-    width, height, orientation = _read_header(path, max_pixels)
+    width, height, orientation, notes = _read_header(path, max_pixels, complete=True)
 
     image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
     if image is None:
@@ -106,7 +111,8 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
         raise ImageError(f"photo {path}: OpenCV cannot decode it; use a JPEG, PNG or TIFF photo")
     if image.dtype not in _SUPPORTED_DTYPES:
         raise ImageError(f"photo {path}: pixel type {image.dtype} is not supported; "
-                         "use 8 or 16 bit per channel (or 32-bit float TIFF)")
+                         "use 8 or 16 bit per channel (floating-point photos are not supported: "
+                         "convert them to 16 bit)")
     alpha = None
     if image.ndim == 3 and image.shape[2] == 4:
         image, alpha = np.ascontiguousarray(image[:, :, :3]), np.ascontiguousarray(image[:, :, 3])
@@ -122,11 +128,18 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
         raise ImageError(f"photo {path}: header says {width}x{height} pixels but it decodes to {w}x{h}; "
                          "re-save the photo as a plain JPEG/PNG/TIFF")
     return Photo(image=image, path=path, width=w, height=h, exif_orientation=orientation,
-                 dtype=image.dtype, alpha=alpha)
+                 dtype=image.dtype, alpha=alpha, notes=notes)
 
 
-def _read_header(path: str, max_pixels: float) -> tuple[int, int, int]:
-    """(width, height, exif_orientation) from the header only, with the size cap."""
+def _read_header(path: str, max_pixels: float, complete: bool = False) -> tuple[int, int, int, tuple[str, ...]]:
+    """(width, height, exif_orientation, notes) from the header, with the size cap.
+
+    The declared size is checked before anything decodes: Pillow's ``getexif()`` loads
+    a PNG's pixels, so the orientation is read only after the cap, and for a PNG from
+    the chunks already read. ``complete``: also refuse a file whose image data stops
+    early (:func:`_check_complete`). Warnings Pillow raises on a broken EXIF block
+    become ``notes``, never lines on stderr.
+    """
     from PIL import Image, UnidentifiedImageError  # Pillow loads only when a header is read (start-up time)
 
     with _PIL_LOCK:
@@ -135,23 +148,32 @@ def _read_header(path: str, max_pixels: float) -> tuple[int, int, int]:
         # legitimate large photos and with its own message: we check ourselves below.
         Image.MAX_IMAGE_PIXELS = None
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
                 with Image.open(path) as im:  # lazy: reads the header, not the pixels
                     width, height = im.size
-                    try:
-                        orientation = int(im.getexif().get(EXIF_ORIENTATION_TAG, 1))
-                    except Exception:  # a broken EXIF block must not stop the photo
-                        orientation = 1
+                    _check_size(path, width, height, max_pixels)
+                    orientation = _exif_orientation(im)
+                    if complete:
+                        _check_complete(path, im)
+        except RectifyError:
+            raise
         except UnidentifiedImageError:
-            raise ImageError(f"photo {path}: not an image file that can be read (unknown format or corrupt); "
-                             "use a JPEG, PNG or TIFF photo") from None
+            raise ImageError(f"photo {path}: {_unidentified(path)}") from None
         except OSError as exc:
             raise InputFileError(f"photo {path}: cannot read it ({exc})") from None
         except Exception as exc:  # malformed headers raise all kinds of things in Pillow
             raise ImageError(f"photo {path}: the image header is corrupt ({type(exc).__name__}: {exc})") from None
         finally:
             Image.MAX_IMAGE_PIXELS = saved
+    notes = tuple(dict.fromkeys(f"reading the header: {w.message}" for w in caught
+                                if not issubclass(w.category, Image.DecompressionBombWarning)))
+    if orientation not in range(1, 9):
+        orientation = 1
+    return int(width), int(height), orientation, notes
+
+
+def _check_size(path: str, width: int, height: int, max_pixels: float) -> None:
     if width <= 0 or height <= 0:
         raise ImageError(f"photo {path}: the header gives an empty image ({width}x{height})")
     if float(width) * float(height) > max_pixels:
@@ -159,9 +181,93 @@ def _read_header(path: str, max_pixels: float) -> tuple[int, int, int]:
             f"photo {path} is {width}x{height} = {width * height / 1e6:.0f} megapixels, above the limit of "
             f"{max_pixels / 1e6:.0f} megapixels (a safeguard against decompression bombs); "
             "reduce the photo or raise the limit")
-    if orientation not in range(1, 9):
-        orientation = 1
-    return int(width), int(height), orientation
+
+
+def _exif_orientation(im) -> int:
+    """EXIF orientation of an opened Pillow image without decoding its pixels (1 if none)."""
+    from PIL import Image  # Pillow loads only when a header is read (start-up time)
+
+    try:
+        if im.format == "PNG":   # PngImageFile.getexif() decodes the image to find a late eXIf chunk
+            raw = im.info.get("exif")
+            if not raw:
+                return 1
+            exif = Image.Exif()
+            exif.load(raw)
+        else:
+            exif = im.getexif()
+        return int(exif.get(EXIF_ORIENTATION_TAG, 1))
+    except Exception:  # a broken EXIF block must not stop the photo
+        return 1
+
+
+def _check_complete(path: str, im) -> None:
+    """ImageError when the image data of a JPEG, PNG or TIFF stops before its end.
+
+    JPEG: a strict decode at 1/8 scale (Pillow's draft mode, about a sixth of a full
+    decode): libjpeg would fill the missing rows with grey and only print "Premature end
+    of JPEG file". PNG: the chunks up to IEND. TIFF: every strip or tile inside the file.
+    """
+    from PIL import ImageFile  # Pillow loads only when a header is read (start-up time)
+
+    size = os.path.getsize(path)
+    if im.format in ("JPEG", "MPO"):
+        saved, ImageFile.LOAD_TRUNCATED_IMAGES = ImageFile.LOAD_TRUNCATED_IMAGES, False
+        try:
+            im.draft(im.mode, (max(1, im.width // 8), max(1, im.height // 8)))
+            im.load()
+            return
+        except (OSError, SyntaxError, ValueError) as exc:
+            reason = f"{exc}"
+        finally:
+            ImageFile.LOAD_TRUNCATED_IMAGES = saved
+    elif im.format == "PNG":
+        reason = _png_incomplete(path, size)
+    elif im.format == "TIFF":
+        reason = _tiff_incomplete(im, size)
+    else:
+        return
+    if reason:
+        raise ImageError(f"photo {path}: the image data is incomplete ({reason}); the file was cut short "
+                         "(an interrupted copy or download?): copy the photo again")
+
+
+def _png_incomplete(path: str, size: int) -> str:
+    """'' if the chunk chain reaches IEND within the file, else why not."""
+    with open(path, "rb") as fh:
+        pos = 8
+        while pos + 8 <= size:
+            fh.seek(pos)
+            head = fh.read(8)
+            length, kind = int.from_bytes(head[:4], "big"), head[4:]
+            if kind == b"IEND":
+                return ""
+            pos += 12 + length
+        return f"{size} bytes, no IEND chunk"
+
+
+def _tiff_incomplete(im, size: int) -> str:
+    """'' if every strip or tile of the first image lies inside the file, else why not."""
+    tags = im.tag_v2
+    offsets = tags.get(273) or tags.get(324) or ()
+    counts = tags.get(279) or tags.get(325) or ()
+    offsets = (offsets,) if isinstance(offsets, int) else offsets
+    counts = (counts,) if isinstance(counts, int) else counts
+    ends = [int(o) + int(c) for o, c in zip(offsets, counts)]
+    if ends and max(ends) > size:
+        return f"image data up to byte {max(ends)} in a file of {size} bytes"
+    return ""
+
+
+def _unidentified(path: str) -> str:
+    """Why Pillow could not identify the file: a floating-point TIFF gets its own answer."""
+    with open(path, "rb") as fh:
+        head = fh.read(4)
+    if head in (b"II*\x00", b"MM\x00*"):
+        return ("a TIFF that cannot be read: cut short, corrupt, or of a kind Pillow does not know such as "
+                "32-bit floating-point RGB (floating-point photos are not supported: convert them to 8 or 16 "
+                "bit per channel)")
+    return "not an image file that can be read (unknown format or corrupt); use a JPEG, PNG or TIFF photo"
 
 
 # ---- EXIF orientation of point coordinates ------------------------------------------------
@@ -294,4 +400,4 @@ def read_header(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> tuple[int, int,
     path = os.fspath(path)
     if not Path(path).is_file():
         raise InputFileError(f"photo {path}: no such file")
-    return _read_header(path, max_pixels)
+    return _read_header(path, max_pixels)[:3]
