@@ -276,8 +276,7 @@ def make_ortho(settings: OrthoSettings) -> OrthoResult:
         raster = mesh_ortho(V, data.faces, grid, photo=photo, pose=None if res is None else res.pose,
                             colours=data.colours, visibility=settings.visibility, zbuf=zbuf)
     else:
-        raster, _ = cloud_ortho(lambda: iter_cloud(settings.cloud, settings.chunk_points), plane, grid,
-                                settings.fill_gap_px)
+        raster, _ = cloud_ortho(iter_cloud(settings.cloud, settings.chunk_points), plane, grid, settings.fill_gap_px)
         surface = _surface_check(points, plane, grid, np.nan_to_num(raster.depth, nan=np.inf), settings.points)
     if raster.valid.mean() < 0.5:
         notes.append(f"only {100 * raster.valid.mean():.0f} % of the output has data")

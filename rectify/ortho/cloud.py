@@ -3,11 +3,13 @@
 Each point is projected along the facade normal onto the output grid (facade frame of
 :mod:`rectify.pose`); in each pixel the point with the largest Z (the outermost, what an
 observer looking along -normal sees) gives the depth; the colour is the mean of the
-points of that pixel lying within ``band`` of it (a second pass over the chunks), so an
-edge inside a pixel comes out as the area-weighted mix a camera would record instead of
-one point's colour. Chunks of points
+points of that pixel lying within ``band`` of it (kept as a running sum in the same pass,
+restarted when the outermost point rises by more than the band), so an edge inside a
+pixel comes out as the area-weighted mix a camera would record instead of one point's
+colour. Chunks of points
 come from :func:`rectify.ortho.readers.iter_cloud`; only the grid-sized buffers are kept
-(depth float32, colour 3 x uint8, count uint32: 11 bytes per output pixel).
+(depth float32, colour 3 x uint8, count uint32, colour sums 4 x float32: 27 bytes per
+output pixel).
 
 Holes are filled only where they are small: an empty pixel is filled when the
 morphological closing of the covered mask with a (2 g + 1)² square covers it (a hole at
@@ -17,7 +19,7 @@ report (percentiles) and to its own raster.
 """
 from __future__ import annotations
 
-from typing import Callable, Iterable
+from typing import Iterable
 
 import cv2
 import numpy as np
@@ -34,15 +36,18 @@ _SHIFTS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
 class CloudSplat:
-    """Accumulates chunks of points into the z-buffer of ``grid`` (see module docstring)."""
+    """Accumulates chunks of points into the z-buffer of ``grid`` (see module docstring).
 
-    def __init__(self, plane: FacadePlane, grid: OutputGrid):
+    band_m : colour band below the outermost point (metres; 0: the outermost point's colour)."""
+
+    def __init__(self, plane: FacadePlane, grid: OutputGrid, band_m: float = 0.0):
         self.plane, self.grid = plane, grid
         n = grid.width * grid.height
+        self.band = float(band_m)
         self.zbuf = np.full(n, -np.inf, np.float32)
         self.rgb = np.zeros((n, 3), np.uint8)
         self.count = np.zeros(n, np.uint32)
-        self.rgb_sum = None
+        self.rgb_sum = np.zeros((n, 4), np.float32) if self.band > 0 else None
         self.n_points = 0
         self.n_in_grid = 0
         self.has_colour = True
@@ -61,33 +66,23 @@ class CloudSplat:
         row = np.floor((XY[:, 1] - t.f) / t.e).astype(np.int64)
         ok = (col >= 0) & (col < self.grid.width) & (row >= 0) & (row < self.grid.height)
         pix = row[ok] * self.grid.width + col[ok]
+        Z = Z[ok].astype(np.float32)
         self.n_in_grid += int(ok.sum())
         np.add.at(self.count, pix, 1)
         if rgb is None:
             self.has_colour = False
-            payload = None
-        else:
-            payload = np.ascontiguousarray(rgb[ok][:, ::-1])          # RGB -> BGR
-        splat_max(self.zbuf, pix, Z[ok].astype(np.float32), payload, self.rgb if payload is not None else None)
-
-    def _pixels(self, xyz):
-        XY, Z = self.plane.to_plane(xyz)
-        t = self.grid.transform
-        col = np.floor((XY[:, 0] - t.c) / t.a).astype(np.int64)
-        row = np.floor((XY[:, 1] - t.f) / t.e).astype(np.int64)
-        ok = (col >= 0) & (col < self.grid.width) & (row >= 0) & (row < self.grid.height)
-        return row[ok] * self.grid.width + col[ok], Z[ok], ok
-
-    def add_colour(self, xyz: np.ndarray, rgb: np.ndarray | None, band_m: float) -> None:
-        """Second pass: sum the colours of points within ``band_m`` of their pixel's outermost."""
-        if rgb is None:
+        bgr = None if rgb is None else np.ascontiguousarray(rgb[ok][:, ::-1])          # RGB -> BGR
+        if self.rgb_sum is None or bgr is None:
+            splat_max(self.zbuf, pix, Z, bgr, self.rgb if bgr is not None else None)
             return
-        if self.rgb_sum is None:
-            self.rgb_sum = np.zeros((len(self.zbuf), 4), np.float32)
-        pix, Z, ok = self._pixels(xyz)
-        top = Z >= self.zbuf[pix] - band_m
-        c = rgb[ok][top][:, ::-1].astype(np.float32)
-        p = pix[top]
+        # one pass: a running sum of the colours within the band below each pixel's outermost
+        # point so far; when the outermost rises by more than the band, the sum starts again
+        old = self.zbuf[pix]
+        splat_max(self.zbuf, pix, Z)
+        new = self.zbuf[pix]
+        self.rgb_sum[pix[new - old > self.band]] = 0.0
+        top = Z >= new - self.band
+        p, c = pix[top], bgr[top].astype(np.float32)
         for k in range(3):
             np.add.at(self.rgb_sum[:, k], p, c[:, k])
         np.add.at(self.rgb_sum[:, 3], p, 1.0)
@@ -150,19 +145,13 @@ def fill_holes(z: np.ndarray, img: np.ndarray, covered: np.ndarray, gap_px: int)
     return n - int(todo.sum())
 
 
-def cloud_ortho(chunks: Iterable | Callable[[], Iterable], plane: FacadePlane, grid: OutputGrid,
+def cloud_ortho(chunks: Iterable, plane: FacadePlane, grid: OutputGrid,
                 fill_gap_px: int = DEFAULT_FILL_GAP_PX, band_m: float | None = None) -> tuple[OrthoRaster, CloudSplat]:
-    """Splat all chunks (xyz E, N, H, rgb) and return (orthophoto, the splat with its bounds).
-
-    chunks : a re-iterable (list) or a function returning a fresh iterator: it is read twice
-        (depth, then colour). band_m : colour band below the outermost point (default 2 GSD,
-        at least 5 mm); 0 takes the outermost point's colour alone (one pass)."""
+    """Splat all chunks (xyz E, N, H, rgb) in one pass and return (orthophoto, the splat with
+    its bounds). band_m : colour band below the outermost point (default 2 GSD, at least
+    5 mm); 0 takes the outermost point's colour alone."""
     band = max(0.005, 2.0 * grid.gsd) if band_m is None else float(band_m)
-    fresh = chunks if callable(chunks) else (lambda: chunks)
-    splat = CloudSplat(plane, grid)
-    for xyz, rgb in fresh():
+    splat = CloudSplat(plane, grid, band)
+    for xyz, rgb in chunks:
         splat.add(xyz, rgb)
-    if band > 0 and splat.has_colour:
-        for xyz, rgb in fresh():
-            splat.add_colour(xyz, rgb, band)
     return splat.result(fill_gap_px), splat
