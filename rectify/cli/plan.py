@@ -33,9 +33,8 @@ def command(camera, scale, graphical_error_mm, look_angle, size):
          f"{p['graphical_error_m'] * 1e3:.1f} mm")
     echo(f"design GSD        {p['design_gsd_m'] * 1e3:.2f} mm (E_GR / 2)")
     echo(f"max distance      {p['max_distance_m']:.1f} m (facing the facade)")
-    if cam.pixel_size_mm and cam.focal_mm:
-        echo(f"                  = c x GSD / pixel = {cam.focal_mm:g} mm x {p['design_gsd_m'] * 1e3:.2f} mm "
-             f"/ {cam.pixel_size_mm * 1e3:g} um")
+    for line in distance_equation(cam, p["design_gsd_m"]):
+        echo(f"                  {line}")
     if look_angle:
         echo(f"look angle        {look_angle:g} deg: max range {p['max_range_m']:.1f} m along the line of "
              f"sight, {p['max_standoff_m']:.1f} m from the facade")
@@ -44,3 +43,27 @@ def command(camera, scale, graphical_error_mm, look_angle, size):
     cover_w = cam.width * p["design_gsd_m"]
     cover_h = cam.height * p["design_gsd_m"]
     echo(f"one photo at max distance covers about {cover_w:.1f} m x {cover_h:.1f} m of facade")
+
+
+def distance_equation(cam, gsd_m: float) -> list[str]:
+    """'= c x GSD / pixel = ...' lines that evaluate to the distance f_px x GSD printed above.
+
+    The distance uses the calibrated focal length f in pixels, so the equation's c is
+    f x pixel (the principal distance in mm) when the pixel size is stated, else the pixel
+    is c / f. Every operand has six significant digits, so the product agrees with the
+    distance to 1e-5. A nominal focal length that differs from f x pixel by more than 1 %
+    is named (the four cameras of Table 1 all do: the P20 Pro states 3.95 mm and 1.00 um
+    for f = 9700 px).
+    """
+    if cam.pixel_size_mm:
+        pixel_mm, focal_mm, how = cam.pixel_size_mm, cam.fx * cam.pixel_size_mm, "c = f x pixel"
+    elif cam.focal_mm:
+        pixel_mm, focal_mm, how = cam.focal_mm / cam.fx, cam.focal_mm, "pixel = c / f"
+    else:
+        return []
+    lines = [f"= c x GSD / pixel = {focal_mm:.6g} mm x {gsd_m * 1e3:.6g} mm / {pixel_mm * 1e3:.6g} um "
+             f"({how}, f = {cam.fx:g} px)"]
+    if cam.pixel_size_mm and cam.focal_mm and abs(cam.focal_mm / focal_mm - 1) > 0.01:
+        lines.append(f"(the nominal focal length {cam.focal_mm:g} mm differs from f x pixel: the calibration's "
+                     "f is used)")
+    return lines
