@@ -18,9 +18,9 @@ Fonts are TrueType, embedded (:mod:`rectify.writers.sheet_draw`).
 """
 from __future__ import annotations
 
-import io
 import json
 import os
+import tempfile
 from dataclasses import dataclass
 
 import cv2
@@ -32,7 +32,7 @@ from reportlab.pdfgen.canvas import Canvas
 
 from rectify import __version__
 from rectify.atomic import atomic_path
-from rectify.errors import InputFileError
+from rectify.errors import InputFileError, OutputError
 from rectify.writers import sheet_draw as d
 from rectify.writers.dxf import grid_from_report
 from rectify.writers.sheet_data import (check_scale, raster_image_path, read_raster_image,
@@ -115,7 +115,7 @@ class _Job:
 def _write(path, job: _Job) -> SheetResult:
     placements = []
     tiling = job.tiling
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, tempfile.TemporaryDirectory(prefix="rectify-sheet-") as scratch:
         c = Canvas(tmp, pagesize=(tiling.frame.width / d.MM_PER_PT, tiling.frame.height / d.MM_PER_PT),
                    pageCompression=1, invariant=1, initialFontName=d.FONT, initialFontSize=2.5)
         c.setTitle(f"{job.facade or 'facade'}: rectified photo-plane at 1:{tiling.scale:g}")
@@ -124,7 +124,7 @@ def _write(path, job: _Job) -> SheetResult:
         n_pages = len(tiling.tiles)
         for tile in tiling.tiles:
             d.start_page(c)
-            placements.append(_draw_image(c, tiling, tile, job.image, job.grid, job.jpeg))
+            placements.append(_draw_image(c, tiling, tile, job.image, job.grid, job.jpeg, scratch))
             _draw_overlay(c, tiling, tile, job.points, job.elements, job.k)
             _draw_ticks(c, tiling, tile)
             _draw_match_lines(c, tiling, tile)
@@ -229,14 +229,18 @@ def _pixel_window(tile: Tile, grid) -> tuple[int, int, int, int]:
     return max(0, c0), min(grid.width, c1), max(0, r0), min(grid.height, r1)
 
 
-def _image_reader(part: np.ndarray, jpeg: bool) -> ImageReader:
+def _image_source(part: np.ndarray, jpeg: bool, scratch: str, number: int):
+    """What drawImage takes: a JPEG file for ``jpeg`` (reportlab embeds a .jpg file as it is;
+    given pixels it decodes, hashes and re-encodes them, 2 s for 40 MP), else the pixels."""
     if jpeg and part.shape[2] == 3:
-        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(part, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        return ImageReader(io.BytesIO(buf.tobytes()))
+        name = os.path.join(scratch, f"sheet{number}.jpg")
+        if not cv2.imwrite(name, cv2.cvtColor(part, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
+            raise OutputError(f"cannot write the temporary image {name}")
+        return name
     return ImageReader(Image.fromarray(part, "RGBA" if part.shape[2] == 4 else "RGB"))
 
 
-def _draw_image(c, tiling: Tiling, tile: Tile, image: np.ndarray, grid, jpeg: bool) -> Placement:
+def _draw_image(c, tiling: Tiling, tile: Tile, image: np.ndarray, grid, jpeg: bool, scratch: str) -> Placement:
     c0, c1, r0, r1 = _pixel_window(tile, grid)
     t = grid.transform
     # the window's outer pixel edges in facade metres, then on paper (exact scale)
@@ -246,7 +250,7 @@ def _draw_image(c, tiling: Tiling, tile: Tile, image: np.ndarray, grid, jpeg: bo
     part = np.ascontiguousarray(image[r0:r1, c0:c1])
     c.saveState()
     _clip_to_tile(c, tiling, tile)
-    c.drawImage(_image_reader(part, jpeg), box.x0, box.y0, box.w, box.h,
+    c.drawImage(_image_source(part, jpeg, scratch, tile.number), box.x0, box.y0, box.w, box.h,
                 mask="auto" if part.shape[2] == 4 else None)
     c.restoreState()
     return Placement(tile.number, (c0, c1), (r0, r1), box)
