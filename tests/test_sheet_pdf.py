@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pypdf import PdfReader
 
 from helpers import invoke
@@ -98,6 +100,33 @@ def test_tiling_never_shrinks_and_covers_the_facade():
     assert len(one.tiles) == 1 and one.overlap_m == 0
     with pytest.raises(SettingsError, match="sheets"):
         tile_facade((0, 0, 200, 100), 1, PAPER_SIZES_MM["A4"])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.floats(0.5, 60), st.floats(0.5, 40), st.sampled_from([1, 2, 5, 10, 20, 25, 50, 100, 200]),
+       st.sampled_from(sorted(PAPER_SIZES_MM)), st.sampled_from(["auto", "landscape", "portrait"]))
+def test_tiles_cover_the_facade_at_scale(width_m, height_m, scale, paper, orientation):
+    """Property: at any size, scale and paper the sheets cover the facade exactly, each
+    within its drawing area at 1000/N mm per metre, neighbours overlapping OVERLAP_MM."""
+    extent = (-1.0, 2.0, -1.0 + width_m, 2.0 + height_m)
+    try:
+        t = tile_facade(extent, scale, PAPER_SIZES_MM[paper], orientation)
+    except SettingsError as err:
+        assert "sheets" in str(err)
+        return
+    d = t.frame.drawing
+    cols = sorted({(tile.extent[0], tile.extent[2]) for tile in t.tiles})
+    rows = sorted({(tile.extent[1], tile.extent[3]) for tile in t.tiles})
+    assert len(cols) == t.cols and len(rows) == t.rows
+    for spans, full, room in ((cols, (extent[0], extent[2]), d.w), (rows, (extent[1], extent[3]), d.h)):
+        assert math.isclose(spans[0][0], full[0], abs_tol=1e-9) and math.isclose(spans[-1][1], full[1], abs_tol=1e-9)
+        for a, b in zip(spans, spans[1:]):
+            assert math.isclose((a[1] - b[0]) * t.mm_per_m, OVERLAP_MM, rel_tol=1e-9)
+        assert all((b - a) * t.mm_per_m <= room + 1e-9 for a, b in spans)
+    for tile in t.tiles:
+        x0, y0 = t.to_paper(tile, tile.extent[0], tile.extent[1])
+        x1, y1 = t.to_paper(tile, tile.extent[2], tile.extent[3])
+        assert d.x0 - 1e-9 <= x0 and x1 <= d.x1 + 1e-9 and d.y0 - 1e-9 <= y0 and y1 <= d.y1 + 1e-9
 
 
 def test_residual_exaggeration_keeps_vectors_readable():
