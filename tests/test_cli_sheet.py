@@ -97,3 +97,17 @@ def test_bad_paper_scale_and_files(rectified, tmp_path):
     assert "JSON" in one_line_error(run("sheet", tmp_path / "bad.json"))
     assert "sheets" in one_line_error(run("sheet", rep, "--paper", "A4", "--scale", "1:1", "-o", tmp_path / "x.pdf"))
     assert not (tmp_path / "x.pdf").exists()
+
+
+def test_geotiff_underlay(tmp_path):
+    """A GeoTIFF underlay (read by rasterio, its alpha kept) when asked for with --image."""
+    r = run("image", SAMPLES / "facade.jpg", "--points", SAMPLES / "facade_points.csv", "--camera",
+            SAMPLES / "camera.json", "--scale", "1:100", "--extent", "-3,-3,16,11", "--compress", "zstd",
+            "--format", "tif", "--no-dxf",
+            "-o", tmp_path)
+    assert r.exit_code == 0, r.output
+    r = run("sheet", tmp_path / "facade.report.json", "--paper", "A4", "-o", tmp_path / "s.pdf")
+    assert r.exit_code == 0, r.output                      # the report lists only the .tif: it is used
+    page = PdfReader(tmp_path / "s.pdf").pages[0]
+    images = [x.get_object() for x in page["/Resources"]["/XObject"].values()]
+    assert any("/SMask" in x for x in images)              # transparent outside the photo
