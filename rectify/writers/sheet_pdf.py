@@ -334,7 +334,7 @@ def _draw_ticks(c, tiling: Tiling, tile: Tile) -> None:
             d.line(c, x, y, x + 1.8 * s, y, 0.2)
             d.text(c, f"{Y:.{digits}f}", x + 2.8 * s, y, 2.0, align="centre", angle=90)
     d.text(c, "X m", b.x1 + 4.5, b.y0 - 4.2, 2.0)
-    d.text(c, "Y m", b.x0 - 2.8, b.y1 + 5.5, 2.0, align="centre")
+    d.text(c, "Y m", b.x0 - 3.5, b.y1 + 4.4, 2.0, align="centre")
 
 
 def _draw_match_lines(c, tiling: Tiling, tile: Tile) -> None:
