@@ -126,3 +126,19 @@ def test_errors_one_line_exit_2_nothing_written(files, tmp_path, case, match):
     lines = r.output.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rectify: error:") and match in lines[0], r.output
     assert not out.exists() or not any(out.iterdir())
+
+
+def test_facade_ortho_in_the_frame_of_the_photo_plane(files, tmp_path):
+    from rectify.formats import read_points
+    from rectify.ortho.action import facade_ortho
+
+    d, _, wp = files
+    pts = tmp_path / "pp.csv"      # the photo-plane's points file: id,x_px,y_px,E,N,H (wall targets)
+    rows = [r for r in (d / "pts.csv").read_text().splitlines()[1:] if r.startswith("W")]
+    pts.write_text("id,E,N,H,x_px,y_px,role\n" + "\n".join(rows) + "\n")
+    frame = read_points(pts).plane
+    names = facade_ortho(tmp_path / "o", "south", frame=frame, mesh=str(d / "facade.ply"), photo=str(d / "photo.png"),
+                         camera=str(d / "cam.json"), points=str(pts), gsd_m=0.01, extent=(0.0, 0.0, 7.0, 5.0))
+    assert names == ["south.ortho.tif", "south.ortho.tfw", "south.ortho.depth.tif", "south.ortho.report.json"]
+    rep = json.loads((tmp_path / "o" / "south.ortho.report.json").read_text())
+    assert np.allclose(rep["plane"]["origin"], frame.origin) and rep["resection"]["n_control"] == 9   # W9 is a check point

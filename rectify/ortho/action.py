@@ -37,7 +37,7 @@ from rectify.writers.geotiff import write_geotiff
 from rectify.writers.raster_view import write_world_file
 from rectify.writers.report_json import write_report_json
 
-__all__ = ["OrthoSettings", "OrthoResult", "make_ortho", "write_ortho", "OFF_SURFACE_M"]
+__all__ = ["OrthoSettings", "OrthoResult", "make_ortho", "write_ortho", "facade_ortho", "OFF_SURFACE_M"]
 
 #: Control points farther than this from the mesh/cloud surface (along the normal) are
 #: not on it; when all are, the points and the 3D data are in different systems.
@@ -71,10 +71,10 @@ class OrthoSettings:
     max_pixels: float = DEFAULT_MAX_PIXELS
     force: bool = False
 
-    def check(self) -> None:
+    def check(self, frame_given: bool = False) -> None:
         if bool(self.mesh) == bool(self.cloud):
             raise SettingsError("give exactly one of --mesh FILE or --cloud FILE")
-        if sum([bool(self.plane), self.plane_from_points, self.plane_fit]) != 1:
+        if not frame_given and sum([bool(self.plane), self.plane_from_points, self.plane_fit]) != 1:
             raise SettingsError("give exactly one of --plane P1,P2,P3, --plane-from-points or --plane-fit")
         if (self.plane_from_points or (self.plane and "," in self.plane and len(self.plane.split(",")) == 3)) \
                 and not self.points:
@@ -247,22 +247,25 @@ def _resect_photo(settings, points, plane) -> tuple[Resection, np.ndarray, Brown
 
 
 # ---------------------------------------------------------------------- action
-def make_ortho(settings: OrthoSettings) -> OrthoResult:
-    """Compute the orthophoto and its report (writes nothing); see the module docstring."""
-    settings.check()
+def make_ortho(settings: OrthoSettings, frame: FacadePlane | None = None) -> OrthoResult:
+    """Compute the orthophoto and its report (writes nothing); see the module docstring.
+
+    frame : the facade frame, when the caller has it (a project's photo-plane: the plane of
+        its points); then the plane options of ``settings`` are not used."""
+    settings.check(frame_given=frame is not None)
     notes: list[str] = []
     points: tuple[Point3D, ...] = read_points_3d(settings.points) if settings.points else ()
     source = settings.mesh or settings.cloud
     data = read_mesh(settings.mesh) if settings.mesh else settings.cloud
     if settings.cloud:
         cloud_info(settings.cloud)
-    plane = _frame(settings, points, data, notes)
+    plane = frame if frame is not None else _frame(settings, points, data, notes)
     res = photo = None
     info = None
     if settings.photo:
         res, photo, _, info = _resect_photo(settings, points, plane)
         if res.pose.distance_m < 0:     # the frame's normal points away from the camera
-            if settings.plane:
+            if settings.plane or frame is not None:
                 raise SettingsError(f"--plane {settings.plane}: the photo was taken from the other side of this "
                                     "plane; give the points as bottom-left, bottom-right, top-left seen from outside")
             plane = orient_plane(plane, plane.to_world(np.array([res.pose.C[:2]]), np.array([res.pose.C[2]]))[0])
@@ -327,3 +330,18 @@ def write_ortho(result: OrthoResult, out_dir, stem: str) -> list[str]:
     report["outputs"] = [os.path.basename(p) for p in paths] + [os.path.basename(base + ".report.json")]
     paths.append(write_report_json(base + ".report.json", report))
     return paths
+
+
+def facade_ortho(out_dir, stem: str, *, frame: FacadePlane, mesh: str | None = None, cloud: str | None = None,
+                 photo: str | None = None, camera: str | None = None, points: str | None = None,
+                 points_frame: str = "display", gsd_m: float, extent=None) -> list[str]:
+    """A project facade's true orthophoto in the frame of its photo-plane (``frame``: the plane
+    of its E, N, H points), on the photo-plane's grid when ``extent`` is given; writes
+    :func:`write_ortho`'s files as ``<stem>.ortho.*`` and returns their names. A mesh is
+    coloured from ``photo`` when one is given with its camera and points (3D, with pixels)."""
+    coloured = bool(mesh and photo and camera and points)
+    settings = OrthoSettings(mesh=mesh, cloud=cloud, photo=photo if coloured else None,
+                             camera=camera if coloured else None, points=points, points_frame=points_frame,
+                             gsd_m=gsd_m, extent=extent)
+    result = make_ortho(settings, frame=frame)
+    return [os.path.basename(p) for p in write_ortho(result, out_dir, f"{stem}.ortho")]
