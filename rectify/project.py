@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats.camera_files import PRESETS
-from rectify.formats.text import read_text
+from rectify.formats.text import excerpt, read_text
 from rectify.model.building import Building
 from rectify.settings import (DEFAULT_FORMATS, Antialias, Blend, Interpolation, OutputFormat, PointsFrame,
                               RasterSettings, SolveSettings)
@@ -33,7 +33,11 @@ from rectify.tolerance import ToleranceRule, graphical_error_m, parse_scale
 SCHEMA_MARKDOWN = """\
 ### Project file (`rectify batch PROJECT.toml`)
 
-A project is one TOML file. Paths in it are relative to the folder of the project file.
+A project is one TOML file. Paths in it are relative to the folder of the project file
+and must stay inside it: an absolute path, `../` that climbs out, `~` or a symbolic link
+leading out is refused unless `[project] allow_outside = true` or `rectify batch
+--allow-outside` says so (a project received from someone else then cannot read or
+write files elsewhere on your disk).
 Every key is checked: a misspelt key, a value of the wrong type, a missing file, a photo
 naming an undefined camera or two facades with the same id stop the run before any work,
 with a message naming the file, the table and the key.
@@ -54,6 +58,7 @@ scale = "1:50"               # drawing scale; needed unless a gsd is given
 # margin = 0.05              # automatic extent: control/check points plus this share
 # allow_large = false        # allow outputs beyond the size limit
 # output = "rectified"       # output folder when `-o` is not given
+# allow_outside = false      # allow paths outside the project folder (absolute, "../", "~")
 
 [[camera]]
 id = "dslr"
@@ -92,6 +97,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `margin` | number | 0.05 | margin of the automatic extent |
 | | `allow_large` | boolean | false | allow outputs larger than the size limit |
 | | `output` | string (path) | `"rectified"` | output folder when `-o` is not given |
+| | `allow_outside` | boolean | false | allow paths that lead outside the project folder (also `--allow-outside`) |
 | `[[camera]]` | `id` | string | required | referred to by `[[facade.photo]] camera` |
 | | `file` | string (path) | | calibration file; exactly one of `file` and `preset` |
 | | `preset` | string | | `canon-eos-100d`, `pentax-kx`, `huawei-p20-pro`, `xiaomi-mi-4k` |
@@ -270,6 +276,37 @@ class Project:
                               force=s.allow_large, dxf=s.dxf)
 
 
+# ---------------------------------------------------------------------------- paths
+@dataclass(frozen=True)
+class ProjectRoot:
+    """The folder that a project's paths are relative to, and how far they may reach.
+
+    outside : paths may lead anywhere (``--allow-outside`` or ``allow_outside = true``);
+    confine : the project came from someone else (the app's upload): every path must
+    resolve inside ``folder`` -- symbolic links followed -- and ``allow_outside`` is refused.
+    """
+
+    folder: str
+    outside: bool = False
+    confine: bool = False
+
+    def leaves(self, value: str, full: str) -> str | None:
+        """Why the path ``value`` (``full`` once joined to the folder) leads outside, or None."""
+        if value.startswith("~"):
+            return "starts with '~' (a home folder), outside the project folder"
+        if os.path.isabs(value) or os.path.splitdrive(value)[0]:
+            return "is an absolute path, outside the project folder"
+        if not _inside(full, os.path.normpath(self.folder)):
+            return "climbs out of the project folder with '..'"
+        if not _inside(os.path.realpath(full), os.path.realpath(self.folder)):
+            return "leads out of the project folder through a symbolic link"
+        return None
+
+
+def _inside(path: str, folder: str) -> bool:
+    return os.path.commonpath([path, folder]) == folder
+
+
 # ---------------------------------------------------------------------------- strict tables
 _REQUIRED = object()
 
@@ -286,7 +323,8 @@ class _StrictTable:
             if key not in keys:
                 close = difflib.get_close_matches(key, keys, n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise SettingsError(f"{file}: {where}: unknown key {key!r}{hint}; valid keys: {', '.join(keys)}")
+                raise SettingsError(f"{file}: {where}: unknown key {excerpt(key, 40)}{hint}; "
+                                    f"valid keys: {', '.join(keys)}")
 
     def error(self, key: str, text: str) -> SettingsError:
         return SettingsError(f"{self.file}: {self.where} key {key!r}: {text}")
@@ -333,14 +371,20 @@ class _StrictTable:
             raise self.error(key, f"expected a string or a number, got {_kind(value)}")
         return value if isinstance(value, str) else repr(value)
 
-    def path(self, key, root: str, default=_REQUIRED, must_exist: bool = True):
+    def path(self, key, root: ProjectRoot, default=_REQUIRED, must_exist: bool = True):
         if key not in self.data:
             return self._get(key, default)[0]
         value = self.string(key)
-        full = os.path.normpath(os.path.join(root, os.path.expanduser(value)))
+        full = os.path.normpath(os.path.join(root.folder, os.path.expanduser(value) if root.outside else value))
+        why = None if root.outside else root.leaves(value, full)
+        if why:
+            fix = ("an uploaded project may only name its own files" if root.confine else
+                   "move the file into the project folder, or allow it with `allow_outside = true` in "
+                   "[project] or `rectify batch --allow-outside`")
+            raise InputFileError(f"{self.file}: {self.where} key {key!r}: {excerpt(value, 60)} {why}; {fix}")
         if must_exist and not os.path.isfile(full):
             what = "is a folder, not a file" if os.path.isdir(full) else "does not exist"
-            raise InputFileError(f"{self.file}: {self.where} key {key!r}: {value!r} {what} (looked for {full}; "
+            raise InputFileError(f"{self.file}: {self.where} key {key!r}: {excerpt(value, 60)} {what} (looked for {full}; "
                                  "paths are relative to the project file's folder)")
         return full
 
@@ -364,8 +408,13 @@ def _kind(value) -> str:
 
 
 # ---------------------------------------------------------------------------- loader
-def load_project(path: str | os.PathLike) -> Project:
+def load_project(path: str | os.PathLike, *, allow_outside: bool = False, confine: bool = False) -> Project:
     """Read and validate a project file; return a :class:`Project` with absolute paths.
+
+    Every path must stay inside the project file's folder (see :class:`ProjectRoot`)
+    unless ``allow_outside`` (``rectify batch --allow-outside``) or the project's own
+    ``[project] allow_outside = true``; with ``confine`` (a project uploaded to the app)
+    nothing may lead out, symbolic links included, whatever the project says.
 
     Raises InputFileError (the project file or a file it names is missing or unreadable)
     and SettingsError (not TOML, unknown key, wrong type or value, undefined camera,
@@ -384,10 +433,13 @@ def load_project(path: str | os.PathLike) -> Project:
     except (ValueError, RecursionError) as err:   # a 4,300-digit integer; arrays nested too deeply
         raise SettingsError(f"{file}: cannot be read as a project ({str(err).split(':')[0] or type(err).__name__}); "
                             "fix the file") from None
-    root = os.path.dirname(path)
-
     top = _StrictTable(data, "the top level", file, ("project", "camera", "facade", "building"))
-    settings = _settings(_StrictTable(data.get("project", {}), "[project]", file, _PROJECT_KEYS), file, root)
+    ptable = _StrictTable(data.get("project", {}), "[project]", file, _PROJECT_KEYS)
+    own = ptable.boolean("allow_outside")
+    if own and confine:
+        raise ptable.error("allow_outside", "an uploaded project may only name its own files; remove the key")
+    root = ProjectRoot(os.path.dirname(path), outside=(allow_outside or own) and not confine, confine=confine)
+    settings = _settings(ptable, file, root)
     cameras = _cameras(top.array_of_tables("camera", "[[camera]]"), file, root)
     facades = _facades(top.array_of_tables("facade", "[[facade]]"), file, root, {c.id for c in cameras}, settings)
     notes: list[str] = []
@@ -404,10 +456,11 @@ def load_project(path: str | os.PathLike) -> Project:
 
 
 _PROJECT_KEYS = ("name", "scale", "graphical_error_mm", "tolerance", "gsd", "interpolation", "antialias",
-                 "formats", "drop_outliers", "alpha", "points_frame", "margin", "allow_large", "output")
+                 "formats", "drop_outliers", "alpha", "points_frame", "margin", "allow_large", "output",
+                 "allow_outside")
 
 
-def _settings(t: _StrictTable, file: str, root: str) -> ProjectSettings:
+def _settings(t: _StrictTable, file: str, root: ProjectRoot) -> ProjectSettings:
     name = t.string("name", os.path.splitext(os.path.basename(file))[0])
     scale = t.text_or_number("scale", None)
     if scale is not None:
@@ -433,7 +486,7 @@ def _settings(t: _StrictTable, file: str, root: str) -> ProjectSettings:
     margin = t.number("margin", 0.05, positive=False)
     if margin < 0:
         raise t.error("margin", f"must not be negative, got {margin}")
-    output = t.path("output", root, os.path.join(root, DEFAULT_OUTPUT), must_exist=False)
+    output = t.path("output", root, os.path.join(root.folder, DEFAULT_OUTPUT), must_exist=False)
     return ProjectSettings(
         name=name, output=output, scale=scale, graphical_error_mm=ge, tolerance=tolerance,
         gsd_m=t.number("gsd", None), interpolation=t.string("interpolation", None, INTERPOLATIONS),
@@ -450,7 +503,7 @@ def _checked(t: _StrictTable, key: str, fn, *args):
         raise t.error(key, str(err)) from None
 
 
-def _cameras(tables: list, file: str, root: str) -> tuple[CameraEntry, ...]:
+def _cameras(tables: list, file: str, root: ProjectRoot) -> tuple[CameraEntry, ...]:
     out: list[CameraEntry] = []
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
@@ -485,7 +538,7 @@ def check_facade_id(fid: str) -> str | None:
     return None
 
 
-def _facades(tables: list, file: str, root: str, camera_ids: set[str],
+def _facades(tables: list, file: str, root: ProjectRoot, camera_ids: set[str],
              settings: ProjectSettings) -> tuple[FacadeEntry, ...]:
     if not tables:
         raise SettingsError(f"{file}: no [[facade]]: add at least one facade with its [[facade.photo]]")
@@ -531,7 +584,7 @@ def _facades(tables: list, file: str, root: str, camera_ids: set[str],
     return tuple(out)
 
 
-def _photo(data, where: str, file: str, root: str, camera_ids: set[str]) -> PhotoEntry:
+def _photo(data, where: str, file: str, root: ProjectRoot, camera_ids: set[str]) -> PhotoEntry:
     t = _StrictTable(data, where, file, ("image", "points", "camera", "points_frame"))
     camera = t.string("camera", None)
     if camera is not None and camera not in camera_ids:
@@ -549,4 +602,4 @@ def _building(table: dict, facades: tuple[FacadeEntry, ...], file: str):
 
 
 __all__ = ["SCHEMA_MARKDOWN", "schema_markdown", "load_project", "Project", "ProjectSettings", "CameraEntry",
-           "FacadeEntry", "PhotoEntry", "check_facade_id"]
+           "FacadeEntry", "PhotoEntry", "ProjectRoot", "check_facade_id"]

@@ -94,6 +94,7 @@ points_frame = "raw"
 margin = 0
 allow_large = true
 output = "../out"
+allow_outside = true
 
 [[camera]]
 id = "a"

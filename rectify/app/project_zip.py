@@ -95,7 +95,8 @@ def project_zip_bytes(project: dict) -> bytes:
     """The project as a zip: project.toml (usable by ``rectify batch``), photos/, points/,
     cameras/ and app/state.json (the app's own state: unfinished points, elements, loupe)."""
     buf = io.BytesIO()
-    state = {"version": STATE_VERSION, "name": project["name"], "settings": project["settings"],
+    state = {"version": STATE_VERSION, "name": project["name"], "uid": project.get("uid"),
+             "settings": project["settings"],
              "current": project.get("current"), "building_toml": project.get("building_toml") or "",
              "facades": []}
     paths = {}
@@ -229,6 +230,8 @@ def _from_state(dest: Path) -> dict:
     if not isinstance(state, dict) or state.get("version") != STATE_VERSION:
         raise SettingsError(f"project archive: {STATE_FILE} has an unknown version; save it with this app")
     project = new_project(str(state.get("name") or "project"))
+    if isinstance(state.get("uid"), str) and re.fullmatch(r"[0-9a-f]{16}", state["uid"]):
+        project["uid"] = state["uid"]
     project["building_toml"] = str(state.get("building_toml") or "")
     if isinstance(state.get("settings"), dict):
         project["settings"].update({k: v for k, v in state["settings"].items() if k in project["settings"]})
@@ -266,7 +269,7 @@ def _from_state(dest: Path) -> dict:
 
 
 def _from_toml(dest: Path) -> tuple[dict, list[str]]:
-    proj = load_project(dest / "project.toml")
+    proj = load_project(dest / "project.toml", confine=True)   # S1: nothing outside the upload
     s = proj.settings
     project = new_project(s.name)
     project["settings"].update({"scale": s.scale, "graphical_error_mm": s.graphical_error_mm,

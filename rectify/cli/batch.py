@@ -54,7 +54,9 @@ def print_summary(run) -> None:
 @click.option("--strict", is_flag=True, help="Exit with code 1 when a facade's verdict is 'fail'.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (it is off anyway when not on a terminal).")
 @click.option("--no-dxf", is_flag=True, help="Do not write the facades' DXF drawings (overrides [project] formats).")
-def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, no_dxf):
+@click.option("--allow-outside", is_flag=True,
+              help="Allow paths in the project file that lead outside its folder (absolute, '../', '~').")
+def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, no_dxf, allow_outside):
     """Rectify every facade of PROJECT.toml (schema: see the README, "Project file").
 
     Writes OUTDIR/<facade>/<facade>.tif, the PNG/JPEG view with its world file, the DXF
@@ -68,7 +70,7 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
         raise SettingsError("give --jobs (local processes) or --scheduler (a Dask cluster), not both")
     if scheduler is not None and importlib.util.find_spec("distributed") is None:   # before any output is made
         raise SettingsError(DASK_MISSING)
-    project = load_project(project_file)
+    project = load_project(project_file, allow_outside=allow_outside)
     if no_dxf:
         project = project.without_dxf()
     with tqdm(total=len(project.facades), unit="facade", desc="facades", leave=False,

@@ -31,7 +31,7 @@ from rectify.atomic import write_text_atomic
 from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, MAX_SITE_M, check_bounded
 from rectify.errors import PointsError
 from rectify.facade_plane import facade_plane_from_xy, fit_facade_plane
-from rectify.formats.text import read_numbered_lines
+from rectify.formats.text import excerpt, read_numbered_lines
 from rectify.ids import check_new_id
 from rectify.points import MIN_CONTROL, ROLES, ControlPoint, PointSet, require_control
 
@@ -49,6 +49,7 @@ Row = tuple[int, dict[str, str], int]
 _COLUMN_BOUNDS = {**{c: (MAX_PIXEL, "px") for c in ("x_px", "y_px", "sigma_px", "sourcex", "sourcey", "pixelx",
                                                     "pixely")},
                   **{c: (MAX_SITE_M, "m") for c in ("e", "n", "h")}}
+_FACADE_BOUND = (MAX_FACADE_M, "m")
 
 
 # ---------------------------------------------------------------------------- the table
@@ -72,7 +73,9 @@ class PointsTable:
         """PointsError listing the columns found and required when one of ``required`` is missing."""
         missing = [c for c in required if c.lower() not in self.columns]
         if missing:
-            found = ", ".join(self.display[c] for c in self.columns if c) or "none"
+            # Names quoted short and escaped: the "header" may be the first line of any file.
+            names = [excerpt(self.display[c], 16, quote=False) for c in self.columns if c]
+            found = ", ".join(names[:8]) + (f" and {len(names) - 8} more" if len(names) > 8 else "") or "none"
             raise PointsError(
                 f"{self.name}, line {self.header_line}: column(s) {', '.join(missing)} missing; found {found}; "
                 f"required are {', '.join(required)}{alternatives} (names are case-insensitive, "
@@ -93,20 +96,25 @@ class PointsTable:
         return s
 
     def number(self, row: Row, col: str, optional: bool = False) -> float | None:
-        """Parse one numeric cell; None for an empty optional cell."""
+        """Parse one numeric cell within its bound (rectify.bounds); None for an empty optional cell."""
         lineno, values, _ = row
         s = values.get(col, "")
-        if not s and optional:
-            return None
-        s = self.text(row, col)
-        if self.delimiter != "," and _DECIMAL_COMMA.fullmatch(s):
+        if not s:
+            if optional:
+                return None
+            s = self.text(row, col)
+        if self.delimiter != "," and "," in s and _DECIMAL_COMMA.fullmatch(s):
             s = s.replace(",", ".")
+        limit, unit = _COLUMN_BOUNDS.get(col, _FACADE_BOUND)
+        if _NUMBER.fullmatch(s):   # the common case first: 100,000 points read in about a second
+            f = float(s)
+            if -limit <= f <= limit:
+                return f
         where = f"{self.name}, line {lineno}: column {self.label(col)}"
         if _NONFINITE.fullmatch(s):
             raise PointsError(f"{where} is {s!r}; give a finite number")
         if not _NUMBER.fullmatch(s):
             raise PointsError(f"{where} has {s!r}, which is not a number; write numbers like 12.5 or -3e-2")
-        limit, unit = _COLUMN_BOUNDS.get(col, (MAX_FACADE_M, "m"))
         return check_bounded(float(s), limit, where, PointsError, unit=unit)
 
     def positive(self, row: Row, col: str) -> float | None:

@@ -27,6 +27,17 @@ MAX_TEXT_BYTES = 20_000_000
 _LINE_BREAK = re.compile(r"\r\n|\r|\n")
 
 
+def excerpt(text: str, limit: int = 24, *, quote: bool = True) -> str:
+    """A short, escaped quotation of ``text`` for an error message: its ``ascii()`` repr
+    (control and non-ASCII characters escaped; without the quotes when ``quote`` is
+    false), cut to ``limit`` characters with "...". A message may quote a file that was
+    not what it was meant to be (a system file given as points), so it never shows more
+    of it than this."""
+    text = str(text)
+    cut = ascii(text[:limit])
+    return (cut if quote else cut[1:-1]) + ("..." if len(text) > limit else "")
+
+
 def _size(n: int) -> str:
     return f"{n / 1e6:.0f} MB" if n >= 1e6 else f"{n} bytes"
 

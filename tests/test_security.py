@@ -1,0 +1,168 @@
+"""Issue 16, "Security": no file outside the project is read or written unless the user
+says so, uploaded projects are confined, error messages quote no more than a short escaped
+excerpt of a file that was not what it was meant to be, and the batch neither runs code
+from the current folder nor deletes through a symbolic link (those two: test_interrupt.py
+and below)."""
+from __future__ import annotations
+
+import io
+import os
+import zipfile
+
+import pytest
+
+from rectify.app import project_zip as pz
+from rectify.cli import cli
+from rectify.errors import InputFileError, RectifyError, SettingsError
+from rectify.project import load_project
+from helpers import invoke
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+SECRET = "TOPSECRET-" + "q" * 200   # what a system file the project must not reach holds
+
+PROJECT = """\
+[project]
+scale = "1:50"
+{extra}
+
+[[camera]]
+id = "c"
+{camera}
+
+[[facade]]
+id = "south"
+
+[[facade.photo]]
+image = {image}
+points = {points}
+camera = "c"
+"""
+
+
+def project_text(extra="", camera='file = "cam.yml"', image='"photo.jpg"', points='"points.csv"') -> str:
+    return PROJECT.format(extra=extra, camera=camera, image=image, points=points)
+
+
+@pytest.fixture
+def tree(tmp_path):
+    """tmp/proj/{project files} and tmp/secret.csv outside the project folder."""
+    root = tmp_path / "proj"
+    root.mkdir()
+    for name in ("cam.yml", "photo.jpg", "points.csv"):
+        (root / name).write_bytes(b"x")
+    (tmp_path / "secret.csv").write_text(SECRET + "\n")
+    return root
+
+
+def write(root, text):
+    (root / "project.toml").write_text(text)
+    return root / "project.toml"
+
+
+# ---------------------------------------------------------------------------- S4 (library)
+@pytest.mark.parametrize("key, value, why", [
+    ("points", "'../secret.csv'", "climbs out"),
+    ("points", "'{abs}'", "absolute path"),
+    ("image", "'~/photo.jpg'", "'~'"),
+    ("file", "'../secret.csv'", "climbs out"),
+    ("output", "'../../x'", "climbs out"),
+])
+def test_paths_outside_the_project_refused(tree, key, value, why):
+    value = value.format(abs=(tree.parent / "secret.csv").as_posix())
+    kw = {"points": {"points": value}, "image": {"image": value}, "file": {"camera": f"file = {value}"},
+          "output": {"extra": f"output = {value}"}}[key]
+    with pytest.raises(InputFileError) as e:
+        load_project(write(tree, project_text(**kw)))
+    msg = str(e.value)
+    assert f"key {key!r}" in msg and why in msg and "allow_outside = true" in msg and "--allow-outside" in msg
+    assert "\n" not in msg and "TOPSECRET" not in msg
+    assert not (tree.parent.parent / "x").exists()
+
+
+def test_symlink_out_of_the_project_refused(tree):
+    (tree / "link.csv").symlink_to(tree.parent / "secret.csv")
+    with pytest.raises(InputFileError, match="symbolic link"):
+        load_project(write(tree, project_text(points="'link.csv'")))
+    (tree / "sub").symlink_to(tree.parent, target_is_directory=True)
+    with pytest.raises(InputFileError, match="symbolic link"):
+        load_project(write(tree, project_text(points="'sub/secret.csv'")))
+
+
+def test_allowed_outside_by_the_user_or_the_project(tree):
+    text = project_text(points="'../secret.csv'", extra="output = '../out'")
+    p = load_project(write(tree, text), allow_outside=True)
+    assert p.facades[0].photos[0].points == str(tree.parent / "secret.csv")
+    assert p.settings.output == str(tree.parent / "out")
+    p = load_project(write(tree, text.replace("output = '../out'", "output = '../out'\nallow_outside = true")))
+    assert p.settings.output == str(tree.parent / "out")
+    with pytest.raises(SettingsError, match="allow_outside"):
+        load_project(write(tree, project_text(extra="allow_outside = 1")))
+
+
+def test_paths_inside_still_fine(tree):
+    (tree / "sub").mkdir()
+    (tree / "sub" / "p.csv").write_bytes(b"x")
+    p = load_project(write(tree, project_text(points="'sub/../sub/p.csv'", extra="output = 'out/x'")))
+    assert p.facades[0].photos[0].points == str(tree / "sub" / "p.csv")
+    assert p.settings.output == str(tree / "out" / "x")
+
+
+# ---------------------------------------------------------------------------- S4 (CLI)
+def test_cli_batch_refuses_outside_in_one_line(tree, tmp_path):
+    r = invoke(cli, "batch", write(tree, project_text(points="'../secret.csv'")), "--jobs", "1")
+    assert r.exit_code == 2 and "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "'points'" in lines[0] and "--allow-outside" in lines[0]
+    assert "TOPSECRET" not in r.stderr and not (tree / "rectified").exists()
+
+
+def test_error_quotes_a_short_escaped_excerpt_only(tree):
+    """--allow-outside lets the batch read the file; what it prints of it stays short."""
+    (tree.parent / "secret.csv").write_text(SECRET + "\x1b[31m,b\n")
+    (tree / "photo.jpg").write_bytes(open(os.path.join(DATA, "building.jpg"), "rb").read())
+    r = invoke(cli, "batch", write(tree, project_text(points="'../secret.csv'", camera='preset = "pentax-kx"')),
+               "--jobs", "1", "--allow-outside", "-o", tree / "out")
+    assert r.exit_code == 2 and "Traceback" not in r.stderr
+    assert "TOPSECRET-q" in r.stderr                    # a short excerpt names what was found...
+    assert "q" * 20 not in r.stderr and "\x1b" not in r.stderr   # ...never more, never raw
+
+
+# ---------------------------------------------------------------------------- S1 (the app)
+def _zip(members: dict) -> bytes:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for name, data in members.items():
+            z.writestr(name, data)
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("camera, points", [
+    ('file = "/etc/hostname"', '"points.csv"'),
+    ('file = "../x"', '"points.csv"'),
+    ('preset = "pentax-kx"', '"../x"'),
+    ('preset = "pentax-kx"', '"/etc/hostname"'),
+])
+def test_uploaded_project_confined(tmp_path, camera, points):
+    (tmp_path / "x").write_text(SECRET)
+    dest = tmp_path / "unpacked"
+    data = _zip({"project.toml": project_text(camera=camera, points=points),
+                 "photo.jpg": open(os.path.join(DATA, "building.jpg"), "rb").read(), "points.csv": "x"})
+    with pytest.raises(InputFileError, match="uploaded project may only name its own files"):
+        pz.load_project_zip(data, dest)
+    # ...and a project that allows itself more is refused too
+    data = _zip({"project.toml": project_text(extra="allow_outside = true", camera=camera, points=points),
+                 "photo.jpg": b"x", "points.csv": b"x"})
+    with pytest.raises(RectifyError, match="uploaded project"):
+        pz.load_project_zip(data, tmp_path / "again")
+
+
+def test_uploaded_project_symlink_escape(tmp_path):
+    """An unpacked folder reached through a symbolic link (made by someone else on the
+    server) cannot be used to read beside it."""
+    dest = tmp_path / "unpacked"
+    dest.mkdir()
+    (dest / "cams").symlink_to(tmp_path, target_is_directory=True)
+    (tmp_path / "x").write_text(SECRET)
+    data = _zip({"project.toml": project_text(camera='file = "cams/x"'), "photo.jpg": b"x", "points.csv": b"x"})
+    with pytest.raises(InputFileError, match="symbolic link"):
+        pz.load_project_zip(data, dest)
