@@ -33,8 +33,8 @@ from rectify.errors import ElementsError, SettingsError
 from rectify.grid import OutputGrid
 from rectify.pose import CameraPose
 
-__all__ = ["ReliefAllowance", "relief_section", "element_checks", "summary_line", "NO_POSE_NOTE",
-           "REFERENCE_DEPTHS_M"]
+__all__ = ["ReliefAllowance", "relief_section", "element_checks", "summary_line", "section_rasters",
+           "NO_POSE_NOTE", "REFERENCE_DEPTHS_M"]
 
 #: Depths a summary sentence may quote (metres): the first one above the smallest allowance.
 REFERENCE_DEPTHS_M = (0.01, 0.02, 0.04, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0)
@@ -191,6 +191,20 @@ def relief_section(pose: CameraPose | None, tolerance_m: float | None, extent, e
     failed = [c["id"] for c in checks if c["verdict"] == "fail"]
     out["elements_failed"] = failed
     return out
+
+
+def section_rasters(section: dict, grid: OutputGrid, rows: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+    """(allowance, per_10cm) float32 rasters from a report's ``relief`` section (its distance,
+    foot point and tolerance), as :meth:`ReliefAllowance.rasters` gives them."""
+    X, Y = grid.pixel_centres(rows=rows)
+    fx, fy = section["foot_point_m"]
+    D, tol = section["distance_m"], section["tolerance_m"]
+    rho = np.hypot(X - fx, Y - fy)
+    per = (0.1 * rho / D).astype(np.float32)
+    if tol is None:
+        return np.full(X.shape, np.nan, np.float32), per
+    with np.errstate(divide="ignore"):
+        return np.minimum(tol * D / rho, D).astype(np.float32), per
 
 
 def summary_line(section: dict) -> str:

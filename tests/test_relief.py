@@ -117,3 +117,16 @@ def test_html_section(case):
     img, s_px = allowance_image(s)
     assert img.shape == (360, 480, 3) and s_px == pytest.approx(8.0 / 480)
     assert NO_POSE_NOTE[:40] in relief_html(relief_section(None, TOL, (0, 0, 8, 6)))[2]
+
+
+def test_geotiff_from_the_report_section_equals_the_pose_one(case, tmp_path):
+    from rectify.writers.float_tif import relief_geotiff_from_section
+
+    _, _, pose, _, _ = case
+    grid = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, 0.05)
+    a = relief_geotiff(tmp_path / "a.tif", grid, ReliefAllowance(pose, TOL))
+    b = relief_geotiff_from_section(tmp_path / "b.tif", grid, relief_section(pose, TOL, grid.extent))
+    with rasterio.open(a) as da, rasterio.open(b) as db:
+        assert np.array_equal(da.read(), db.read())
+    assert relief_geotiff_from_section(tmp_path / "c.tif", grid, relief_section(None, TOL, grid.extent)) is None
+    assert not (tmp_path / "c.tif").exists()

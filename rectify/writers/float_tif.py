@@ -21,9 +21,10 @@ import numpy as np
 from rectify import __version__
 from rectify.atomic import atomic_path
 from rectify.errors import OutputError
+from rectify.relief import section_rasters
 from rectify.writers.geotiff import FACADE_CRS_NOTE, TILE, local_crs
 
-__all__ = ["write_float_geotiff", "relief_geotiff"]
+__all__ = ["write_float_geotiff", "relief_geotiff", "relief_geotiff_from_section"]
 
 _OPTIONS = dict(tiled=True, blockxsize=TILE, blockysize=TILE, compress="ZSTD", zstd_level=1,
                 predictor=3, num_threads="ALL_CPUS", bigtiff="IF_SAFER", interleave="band")
@@ -73,3 +74,15 @@ def relief_geotiff(path, grid, relief, tags: dict | None = None, crs_name: str |
     t.update(tags or {})
     return write_float_geotiff(path, grid, ["relief allowance (m)", "displacement per 10 cm of relief (m)"],
                                lambda rows: relief.rasters(grid, rows), tags=t, crs_name=crs_name)
+
+
+def relief_geotiff_from_section(path, grid, section: dict | None, crs_name: str | None = "facade plane") -> str | None:
+    """The relief allowance map of a report's ``relief`` section on ``grid`` (bands as
+    :func:`relief_geotiff`); None, and nothing written, when the pose is unknown."""
+    if not section or not section.get("pose_known"):
+        return None
+    t = {"quantity": "relief allowance", "distance_to_plane_m": section["distance_m"],
+         "foot_point_m": "%.4f,%.4f" % tuple(section["foot_point_m"]), "tolerance_m": section["tolerance_m"],
+         "formula": "allowance = tolerance x D / rho; displacement = rho x depth / D"}
+    return write_float_geotiff(path, grid, ["relief allowance (m)", "displacement per 10 cm of relief (m)"],
+                               lambda rows: section_rasters(section, grid, rows), tags=t, crs_name=crs_name)
