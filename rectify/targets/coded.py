@@ -38,7 +38,8 @@ MIN_SIDE_PX = 12.0
 
 def dictionary_names() -> list[str]:
     """The predefined dictionary names OpenCV offers (``DICT_4X4_50`` ... ``DICT_APRILTAG_36H11``)."""
-    return sorted({n.upper() for n in dir(cv2.aruco) if n.startswith("DICT_") and isinstance(getattr(cv2.aruco, n), int)})
+    names = (n for n in dir(cv2.aruco) if n.startswith("DICT_") and isinstance(getattr(cv2.aruco, n), int))
+    return sorted({n.upper() for n in names})
 
 
 def marker_dictionary(name: str):

@@ -66,7 +66,8 @@ def _rows(path) -> tuple[str, list[str], list[tuple[int, dict[str, str]]]]:
 def _need(name: str, cols: list[str], required: tuple[str, ...], what: str) -> None:
     missing = [c for c in required if c.lower() not in cols]
     if missing:
-        raise PointsError(f"{name}, line 1: column(s) {', '.join(missing)} missing (found {', '.join(cols) or 'none'}); "
+        found = ", ".join(cols) or "none"
+        raise PointsError(f"{name}, header line: column(s) {', '.join(missing)} missing (found {found}); "
                           f"a {what} needs {', '.join(required)}; fix the header line")
 
 
@@ -137,7 +138,8 @@ def read_seeds(path) -> list[tuple[str, float, float, float | None]]:
         s = _num(name, lineno, "sigma_px", r.get("sigma_px", ""), optional=True)
         if s is not None and s <= 0:
             raise PointsError(f"{name}, line {lineno}: sigma_px must be positive or empty")
-        out.append((pid, _num(name, lineno, "x_px", r.get("x_px", "")), _num(name, lineno, "y_px", r.get("y_px", "")), s))
+        u = _num(name, lineno, "x_px", r.get("x_px", ""))
+        out.append((pid, u, _num(name, lineno, "y_px", r.get("y_px", "")), s))
     return out
 
 

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rectify.camera import BrownCamera
-from rectify.errors import ImageError, PointsError, SettingsError
+from rectify.errors import CameraError, DegenerateError, ImageError, PointsError, SettingsError
 from rectify.points import ControlPoint, PointSet
 from rectify.targets import circle, quadrant
 from rectify.targets.coded import detect_markers
@@ -237,10 +237,14 @@ def _seeds(run: _Run, seeds: list, source: str) -> None:
             run.found[pid] = _Found(uv, sig * sig * np.eye(2), None, "hand", "seed")
         return
     ids = [p for p, _, _ in pts] + list(run.found)
-    fit = Predictor(np.array([(run.by_id[k].X, run.by_id[k].Y) for k in ids]),
-                    np.array([u for _, u, _ in pts] + [f.uv for f in run.found.values()]),
-                    np.array([s for _, _, s in pts] + [np.sqrt(np.trace(f.cov) / 2) for f in run.found.values()]),
-                    run.camera, ids=ids)
+    try:
+        fit = Predictor(np.array([(run.by_id[k].X, run.by_id[k].Y) for k in ids]),
+                        np.array([u for _, u, _ in pts] + [f.uv for f in run.found.values()]),
+                        np.array([s for _, _, s in pts] + [np.sqrt(np.trace(f.cov) / 2) for f in run.found.values()]),
+                        run.camera, ids=ids)
+    except (DegenerateError, CameraError) as err:
+        raise PointsError(f"{source}: the seeds do not fit one facade plane on this photo ({err}); check that "
+                          "the seeds belong to this photo and name the right targets") from None
     preds = fit.predict(np.array([(run.by_id[p].X, run.by_id[p].Y) for p, _, _ in pts]))
     preds = [dataclasses.replace(p, uv=uv, cov=sig * sig * np.eye(2)) for p, (_, uv, sig) in zip(preds, pts)]
     if run.radius_m is None or run.kind == "auto":
@@ -284,7 +288,11 @@ def _size_and_kind(run: _Run, pts, preds: list[Prediction]) -> None:
 
 
 def _check_fit(run: _Run, source: str) -> None:
-    fit = run.predictor()
+    try:
+        fit = run.predictor()
+    except (DegenerateError, CameraError) as err:
+        raise PointsError(f"{source}: the seeds/markers do not fit one facade plane on this photo ({err}); check "
+                          "that the seeds belong to this photo and name the right targets") from None
     if fit.redundancy <= 0:
         return
     worst = int(np.argmax(fit.normalised_residuals()))

@@ -21,7 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rectify.camera import BrownCamera
-from rectify.homography import ProjectiveTransform, hartley_normalisation
+from rectify.errors import DegenerateError
+from rectify.homography import ProjectiveTransform, apply_homography, hartley_normalisation
 
 #: What a plane + lens model misses on a real photo, pixels (1 sigma, added to each target's
 #: own precision in the prediction fit only): lens calibration residuals, a facade not quite
@@ -61,6 +62,23 @@ class Prediction:
         return self.affine * radius_m
 
 
+def exact_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """(3, 3) the homography through four (4, 2) point pairs: the 8 x 8 linear system
+    u = (h1 x + h2 y + h3) / (h7 x + h8 y + 1), ... solved on Hartley-normalised points."""
+    Ts, Td = hartley_normalisation(src), hartley_normalisation(dst)
+    p, q = apply_homography(Ts, src)[0], apply_homography(Td, dst)[0]
+    M = np.zeros((8, 8))
+    for k, ((x, y), (u, v)) in enumerate(zip(p, q)):
+        M[2 * k] = [x, y, 1, 0, 0, 0, -u * x, -u * y]
+        M[2 * k + 1] = [0, 0, 0, x, y, 1, -v * x, -v * y]
+    try:
+        h = np.linalg.solve(M, q.ravel())
+    except np.linalg.LinAlgError:
+        raise DegenerateError("the four seeds/markers do not determine a homography (three of them on a "
+                              "line?); mark four targets near the corners of the facade") from None
+    return np.linalg.inv(Td) @ np.append(h, 1.0).reshape(3, 3) @ Ts
+
+
 class Predictor:
     """A weighted fit of facade metres -> undistorted pixels through measured targets."""
 
@@ -73,7 +91,11 @@ class Predictor:
         self.ids = list(ids) if ids is not None else [f"#{i + 1}" for i in range(len(self.XY))]
         self.uu = camera.undistort(self.uv, ids=self.ids) if camera.has_distortion else self.uv.copy()
         w = 1.0 / self.sigma ** 2
-        self.transform = ProjectiveTransform.from_estimate(self.XY, self.uu, weights=w, ids=self.ids)
+        if len(self.XY) == 4:
+            # four points determine the homography exactly: no adjustment to iterate
+            self.transform = ProjectiveTransform(exact_homography(self.XY, self.uu))
+        else:
+            self.transform = ProjectiveTransform.from_estimate(self.XY, self.uu, weights=w, ids=self.ids)
         self.residuals = self.transform(self.XY) - self.uu                  # (N, 2) px
         self.redundancy = 2 * len(self.XY) - 8
         chi2 = float((self.residuals ** 2 * w[:, None]).sum())

@@ -16,7 +16,7 @@ with e_p = g_p^T (p - q), and dg is the blur and the central difference applied 
 noise dI. So dq is a linear functional of dI, computed exactly (the adjoint of difference
 and blur applied to the coefficient maps), and its covariance for white noise of the level
 measured around the target (:func:`noise_level`) is sigma_n^2 F F^T, plus a floor
-:data:`FLOOR_PX` for what a noise-free image still leaves (pixel discretisation; measured
+:data:`FLOOR_PX_WINDOW` / window for what a noise-free image still leaves (pixel discretisation; measured
 on rendered targets). tests/test_targets_quadrant.py checks it against the observed error.
 """
 from __future__ import annotations
@@ -33,8 +33,10 @@ from rectify.targets.sampling import inside, quadrant_score
 #: the point symmetry (measured on the OpenCV chessboard views, k1 = -0.29), and on a
 #: checkerboard the neighbouring corners come in.
 MAX_WINDOW_PX = 8.0
-#: Precision floor, pixels: what remains on a noise-free rendered target (discretisation).
-FLOOR_PX = 0.02
+#: Precision floor: what remains on a noise-free rendered target (pixel discretisation of
+#: the edges), FLOOR_PX_WINDOW / window radius pixels (measured on rendered targets: about
+#: 0.03 px at a 3 px window, 0.012 px at 8 px).
+FLOOR_PX_WINDOW = 0.09
 _IMMERKAER = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float64)
 #: A quadrant target shows at least this share of its ring contrast in the 2nd harmonic
 #: (1/pi = 0.32 for square-on quadrants; |sin a| / pi when the view shears them to angle a).
@@ -122,12 +124,13 @@ def refine_saddle(gray: np.ndarray, approx, radius_px: float) -> Refinement:
         return Refinement.failed(NOT_FOUND)
     N = np.array([[axx, axy], [axy, ayy]])
     cov = _propagated_cov(gray, N, wt, gx, gy, pu - q[0], pv - q[1], c0, r0, sigma)
+    cov = cov + (FLOOR_PX_WINDOW / rho) ** 2 * np.eye(2)
     return Refinement(q, 0.5 * (cov + cov.T), float(np.clip(share * np.pi, 0.0, 1.0)))
 
 
 def _propagated_cov(gray, N, wt, gx, gy, du, dv, c0, r0, sigma) -> np.ndarray:
     """(2, 2) px^2: white photo noise propagated linearly through blur, gradient and the
-    normal equations (see the module docstring), plus the :data:`FLOOR_PX` floor."""
+    normal equations (see the module docstring)."""
     # dF = sum_p w_p (e_p I + g_p (p - q)^T) dg_p  =>  dq = N^-1 dF; coefficient maps of dg
     e = gx * du + gy * dv
     Ni = np.linalg.inv(N)
@@ -141,7 +144,7 @@ def _propagated_cov(gray, N, wt, gx, gy, du, dv, c0, r0, sigma) -> np.ndarray:
         rows.append(cv2.GaussianBlur(f, (0, 0), sigma).ravel())
     F = np.stack(rows)
     noise = noise_level(gray, (c0 + gx.shape[1] // 2, r0 + gx.shape[0] // 2), max(gx.shape))
-    cov = noise * noise * (F @ F.T) + FLOOR_PX ** 2 * np.eye(2)
+    cov = noise * noise * (F @ F.T)
     return 0.5 * (cov + cov.T)
 
 
