@@ -172,19 +172,18 @@ def point_symbol(c, role: str, x: float, y: float, size: float = 2.2) -> None:
 def scale_bar(c, x: float, y: float, length_m: float, mm_per_m: float, scale: float) -> float:
     """A scale bar of length_m facade metres with its left end at (x, y) mm; returns its width, mm.
 
-    Five alternating black and white parts, labelled in metres, the scale written below."""
+    Four or five alternating black and white parts, labelled in metres, the scale written below."""
     L = length_m * mm_per_m
-    n = 5
+    lead = round(length_m / 10 ** math.floor(math.log10(length_m)))
+    n = 4 if lead == 2 else 5                      # parts of 1-2-5 lengths: 2 m in 0.5 m, 5 m in 1 m
     h = 1.6
     c.setLineWidth(0.2)
     c.setStrokeColorRGB(*INK)
     for k in range(n):
         c.setFillColorRGB(*((0, 0, 0) if k % 2 == 0 else (1, 1, 1)))
         c.rect(x + k * L / n, y, L / n, h, stroke=1, fill=1)
-    for k in (0, n):
-        v = length_m * k / n
-        label = f"{v:g}" if k else "0"
-        text(c, label, x + k * L / n, y + h + 0.9, 2.0, align="centre")
+    for k in range(n + 1):
+        text(c, f"{length_m * k / n:g}", x + k * L / n, y + h + 0.9, 1.8 if 0 < k < n else 2.0, align="centre")
     text(c, "m", x + L + 2.0, y + h + 0.9, 2.0)
     text(c, f"scale 1:{scale:g}  (1 m = {mm_per_m:g} mm)", x, y - 3.0, 2.0)
     return L
