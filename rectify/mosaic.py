@@ -6,15 +6,24 @@ each photo's automatic extent (:func:`rectify.actions.output_grid`: what it sees
 to its control and check points plus the margin), widened outward to whole multiples of
 the GSD so that rasters made at one GSD share pixel edges. Each output pixel scores
 
-    score_i = cos(theta_i) / gsd_i * min(1, dist_i / FEATHER_PX)    per photo i that sees it
+    score_i = cos(theta_i) / sigma_i * min(1, dist_i / FEATHER_PX)    per photo i that sees it
 
-gsd_i : source GSD (metres per photo pixel, worst direction, :mod:`rectify.gsd_map`),
-    finer is better; it already holds the foreshortening of an oblique view.
+sigma_i : the predicted precision (metres) of a facade point located from photo i there:
+    its fit's parameter covariance propagated to that point, plus one pixel's worth of its
+    source GSD (worst direction, :mod:`rectify.gsd_map`) and the lens model's residual where
+    known (:func:`rectify.mosaic_quality.precision_map`). A finer photo wins where both are
+    solved alike; a poorly solved photo (few or noisy control points) loses its overlap.
 theta_i : view ray against the facade normal, from H and K (:func:`view_cosine`): a
     milder preference for frontal views, as relief off the plane (reveals, cornices) is
     displaced by depth x tan(theta).
 dist_i : output pixels to the edge of the photo's valid mask (cv2.distanceTransform), so
     seams keep clear of photo borders.
+
+Before blending each photo is multiplied by its exposure gains (one per channel), fitted
+on the overlaps in the facade frame with the largest-share photo as reference
+(:func:`rectify.mosaic_quality.exposure_gains`), so a photo 1 EV darker than its
+neighbour leaves no step. The report gives per photo its share, its sigma over the part
+it gave (median and largest) and its gains.
 
 Blend "feather" (default): winner-takes-all labels ``argmax score``, then per photo
 ``w_i = valid_i * ramp_i * (G * [label == i] + 1e-4)``, G a Gaussian of sigma SEAM_PX / 4
@@ -63,6 +72,8 @@ from rectify.atomic import write_bytes_atomic
 from rectify.errors import ImageError, RectifyError, SettingsError
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
+from rectify.mosaic_pictures import PALETTE, contribution_png, contribution_section_html
+from rectify.mosaic_quality import exposure_gains, precision_map
 from rectify.nodata import fill_nan
 from rectify.report import combined_report, mosaic_section, raster_report, with_products
 from rectify.resample import Resampler
@@ -81,11 +92,6 @@ SCORE_STEP = 16
 _EPS = 1e-4
 #: Rows per block for the running sums (bounds the temporaries).
 _BLOCK = 1024
-#: Contribution map colours (RGB), one per photo (Okabe-Ito, colour-blind safe).
-PALETTE = ((0, 114, 178), (230, 159, 0), (0, 158, 115), (204, 121, 167), (86, 180, 233),
-           (213, 94, 0), (240, 228, 66), (0, 0, 0))
-#: Largest side of the contribution map, pixels.
-MAP_SIDE = 800
 BLENDS = tuple(Blend)
 
 
@@ -172,7 +178,9 @@ class _Part:
     name: str
     colour: tuple
     gmap: object = None
-    quality: np.ndarray | None = None    # coarse cos(theta) / gsd, NaN where unseen
+    quality: np.ndarray | None = None    # coarse cos(theta) / sigma, NaN where unseen
+    sigma: np.ndarray | None = None      # coarse predicted sigma (metres), NaN where unseen
+    gain: np.ndarray | None = None       # exposure gain per channel (the photo's order)
     data_info: dict = dataclasses.field(default_factory=dict)
 
 
@@ -198,6 +206,16 @@ def _as_float(data: np.ndarray, channels: int) -> np.ndarray:
     if f.ndim == 2 and channels == 3:
         f = cv2.cvtColor(f, cv2.COLOR_GRAY2BGR)
     return f.reshape(f.shape[:2] + (channels,))
+
+
+def _gained(data: np.ndarray, channels: int, gain: np.ndarray) -> np.ndarray:
+    """float32 (h, w, C) data times its per-channel exposure gain (C,) (a grey photo in a
+    colour mosaic takes the gains' mean)."""
+    f = _as_float(data, channels)
+    if np.all(gain == 1.0):
+        return f
+    f *= gain if len(gain) == channels else np.float32(gain.mean())
+    return f
 
 
 def _push_pull(img: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -272,15 +290,16 @@ def _blend(parts, grid, raster, label, channels, blend, progress):
         part.data_info = {"reduced_by": float(resampler.level_factor), "camera": resampler.camera}
         union |= valid
         mine = label == i
+        gain = np.ones(channels, np.float32) if part.gain is None else part.gain.astype(np.float32)
         if blend == "multiband":
-            mb.add(_push_pull(_as_float(data, channels), valid), mine)
+            mb.add(_push_pull(_gained(data, channels, gain), valid), mine)
             continue
         w = cv2.GaussianBlur(mine.astype(np.float32), (0, 0), sigma)
         w += _EPS
         w *= _ramp(valid.view(np.uint8) * np.uint8(255))
         for r0 in range(0, H, _BLOCK):
             r1 = min(H, r0 + _BLOCK)
-            acc[r0:r1] += w[r0:r1, :, None] * _as_float(data[r0:r1], channels)
+            acc[r0:r1] += w[r0:r1, :, None] * _gained(data[r0:r1], channels, gain)
             wsum[r0:r1] += w[r0:r1]
         del data, valid, w
     if blend == "multiband":
@@ -367,7 +386,7 @@ def _common_format(photos, names) -> tuple[np.dtype, int]:
 
 def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = RasterSettings(),
                    solve_settings: SolveSettings = SolveSettings(), *, stem: str, elements=None,
-                   progress=None, blend: Blend | str = Blend.FEATHER) -> dict:
+                   progress=None, blend: Blend | str = Blend.FEATHER, lens_rms_px=None) -> dict:
     """Rectify several photos of one facade into one photo-plane; return the report.
 
     photos : decoded :class:`PhotoInputs` of the facade (their points share the facade's
@@ -381,6 +400,8 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
     blend : :class:`~rectify.settings.Blend`, "feather" (default) or "multiband".
     solve_settings : the same for all photos; elements : drawn into the DXF (as
         :func:`rectify.actions.rectify_photo`).
+    lens_rms_px : optional, per photo, the lens model's residual (a calibration's
+        reprojection RMS, pixels; None where unknown), added to each photo's precision.
 
     Report: the keys of the single-photo report, over all photos: ``control``, ``check``,
     ``dropped``, ``located`` combine every photo's entries, each with ``photo`` (the
@@ -391,7 +412,10 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
     ``plane`` are those of the photo with the largest share (``mosaic.primary``).
     ``gsd_map`` summarises the source GSD of the contributing photo. ``mosaic`` holds:
     photos [{name, image, points_file, colour, share, n_control, n_check, rmse_control_m,
-    rmse_check_m, verdict, reduced_by, report (its own solve report)}], primary,
+    rmse_check_m, verdict, reduced_by, sigma_m, sigma_max_m (predicted radial sigma of a
+    located point, median and largest over the part the photo gave; None where it has no
+    redundancy), gain (exposure gain per channel, RGB), report (its own solve report)}],
+    exposure {reference, overlaps [{photos, pixels, ratio}]}, primary,
     blend, seam_px, contribution_png (file name), shared_points (see
     :func:`shared_points`), shared_rms_m, shared_tolerance_m.
     """
@@ -408,25 +432,27 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
              for k, (p, n) in enumerate(zip(photos, names))]
     grid = mosaic_grid([p.solution for p in parts], raster, gsd, names)
 
-    for part in parts:
-        sol = part.solution
-        part.gmap = gsd_map(sol.camera, sol.transform, grid, SCORE_STEP)
-        nh, nw = part.gmap.shape
-        t = part.gmap.transform
-        X, Y = np.meshgrid(t.c + t.a * (np.arange(nw) + 0.5), t.f + t.e * (np.arange(nh) + 0.5))
-        cos = view_cosine(sol.camera, sol.transform, np.column_stack([X.ravel(), Y.ravel()]))
-        part.quality = cos.reshape(nh, nw) / part.gmap.values
+    lens = list(lens_rms_px) if lens_rms_px is not None else [None] * len(parts)
+    if len(lens) != len(parts):
+        raise SettingsError(f"lens_rms_px has {len(lens)} values for {len(parts)} photos: give one per photo")
+    for part, lens_px in zip(parts, lens):
+        _score_inputs(part, grid, lens_px)
     label, seen_by = _labels(parts, grid)
+    n_seen = max(int(np.count_nonzero(label >= 0)), 1)
+    shares = [float(np.count_nonzero(label == i)) / n_seen for i in range(len(parts))]
+    gains, overlaps = exposure_gains([p.inputs.photo.image for p in parts], [p.solution for p in parts], grid,
+                                     reference=int(np.argmax(shares)))
+    for part, g in zip(parts, gains):
+        part.gain = g
     blended, valid = _blend(parts, grid, raster, label, channels, blend, progress)
     data = _to_dtype(blended, valid, dtype, channels)
     del blended
 
-    n_seen = max(int(np.count_nonzero(label >= 0)), 1)
-    shares = [float(np.count_nonzero(label == i)) / n_seen for i in range(len(parts))]
     lead = parts[int(np.argmax(shares))]
     gmap = _mosaic_gsd_map(parts, label, grid)
     png_name = f"{stem}.mosaic.png"
     report = _mosaic_report(parts, shares, lead, grid, raster, stem, gmap, gsd, blend, png_name)
+    _precision_report(report["mosaic"], parts, label, overlaps, lead.name)
     picture = contribution_png(label, seen_by, [p.colour for p in parts])
     os.makedirs(out_dir, exist_ok=True)
     write_bytes_atomic(os.path.join(out_dir, png_name), picture)
@@ -435,6 +461,36 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
                            photo=lead.inputs.photo.image, camera=lead.data_info["camera"],
                            gsd=gmap, extra_sections=[section])
     return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
+
+
+def _score_inputs(part, grid, lens_px) -> None:
+    """The photo's coarse GSD map, predicted sigma and score quality cos(theta) / sigma."""
+    sol = part.solution
+    part.gmap = gsd_map(sol.camera, sol.transform, grid, SCORE_STEP)
+    nh, nw = part.gmap.shape
+    t = part.gmap.transform
+    X, Y = np.meshgrid(t.c + t.a * (np.arange(nw) + 0.5), t.f + t.e * (np.arange(nh) + 0.5))
+    XY = np.column_stack([X.ravel(), Y.ravel()])
+    cos = view_cosine(sol.camera, sol.transform, XY)
+    part.sigma = precision_map(sol, part.gmap.values, XY, lens_px).reshape(nh, nw)
+    part.quality = cos.reshape(nh, nw) / part.sigma
+
+
+def _precision_report(mos: dict, parts, label, overlaps, reference: str) -> None:
+    """Per photo sigma over the part it gave and its gains; the overlaps the gains came from."""
+    step = parts[0].gmap.step_px
+    rows = np.minimum(((np.arange(parts[0].gmap.shape[0]) + 0.5) * step).astype(int), label.shape[0] - 1)
+    cols = np.minimum(((np.arange(parts[0].gmap.shape[1]) + 0.5) * step).astype(int), label.shape[1] - 1)
+    cell_label = label[np.ix_(rows, cols)]
+    for i, (part, entry) in enumerate(zip(parts, mos["photos"])):
+        s = part.sigma[(cell_label == i) & np.isfinite(part.sigma)]
+        entry["sigma_m"] = float(np.median(s)) if s.size else None
+        entry["sigma_max_m"] = float(s.max()) if s.size else None
+        entry["gain"] = [float(g) for g in (part.gain[::-1] if len(part.gain) == 3 else part.gain)]
+    mos["exposure"] = {"reference": reference, "method": "per-photo, per-channel gains on the overlaps' means",
+                       "overlaps": [{"photos": [parts[o["a"]].name, parts[o["b"]].name], "pixels": o["pixels"],
+                                     "ratio": o["ratio"][::-1] if len(o["ratio"]) == 3 else o["ratio"]}
+                                    for o in overlaps]}
 
 
 def _mosaic_report(parts, shares, lead, grid, raster, stem: str, gmap, gsd: float, blend, png_name: str) -> dict:
@@ -467,88 +523,3 @@ def _mosaic_gsd_map(parts, label, grid):
     for i, part in enumerate(parts):
         values[cell_label == i] = part.gmap.values[cell_label == i]
     return GsdMap(values=values, transform=g0.transform, step_px=g0.step_px, cell_fraction=g0.cell_fraction)
-
-
-# ---------------------------------------------------------------------------- pictures and HTML
-def contribution_png(label: np.ndarray, seen_by: np.ndarray, colours) -> bytes:
-    """The contribution map as PNG bytes.
-
-    label : (H, W) int, index of the photo each output pixel comes from, -1 for nodata
-    seen_by : (H, W) int, how many photos see the pixel
-    colours : RGB per photo (cycled when there are more photos than colours)
-    Each pixel is drawn in its photo's colour, mixed 40 % with white where several photos
-    see it (the overlap); seams (neighbours from different photos) black, nodata light
-    grey (236); the longest side at most MAP_SIDE pixels.
-    """
-    h, w = label.shape
-    f = min(1.0, MAP_SIDE / max(h, w))
-    size = (max(1, round(w * f)), max(1, round(h * f)))
-    small = cv2.resize(label.astype(np.int16), size, interpolation=cv2.INTER_NEAREST) if f < 1 else label
-    many = (cv2.resize(seen_by.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST) if f < 1 else seen_by) > 1
-    img = np.full(small.shape + (3,), 236, np.uint8)
-    for i in range(int(small.max()) + 1):
-        colour = colours[i % len(colours)]
-        img[(small == i) & ~many] = colour[::-1]                # BGR for OpenCV
-        img[(small == i) & many] = tint(colour)[::-1]
-    # seams: a 3 x 3 neighbourhood holding two photos (and no nodata)
-    cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
-    lo = cv2.erode(small.astype(np.int16), cross)
-    img[(cv2.dilate(small.astype(np.int16), cross) != lo) & (lo >= 0)] = 0
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:  # pragma: no cover - OpenCV encodes any uint8 BGR image
-        raise ImageError("cannot encode the contribution map")
-    return buf.tobytes()
-
-
-def tint(colour) -> tuple[int, int, int]:
-    """The overlap shade of a photo's RGB colour in :func:`contribution_png`."""
-    return tuple(int(np.rint(0.6 * c + 0.4 * 255)) for c in colour)
-
-
-def contribution_section_html(report: dict, png: bytes | str | os.PathLike | None = None) -> str:
-    """``<section id="mosaic">`` for the HTML report: the contribution map (``png``: its bytes
-    or the ``<stem>.mosaic.png`` file, embedded), a per-photo table (colour, share, points,
-    RMSE, verdict) and the shared points' disagreement. Every string from the user is escaped."""
-    import base64
-    from html import escape
-
-    if isinstance(png, (str, os.PathLike)):
-        with open(png, "rb") as fh:
-            png = fh.read()
-    mos = report.get("mosaic") or {}
-    mm = lambda v: "&mdash;" if v is None else f"{1e3 * float(v):.2f}&nbsp;mm"  # noqa: E731
-    out = ['<section id="mosaic"><h2>Mosaic: which photo where</h2>']
-    if png:
-        uri = "data:image/png;base64," + base64.b64encode(png).decode("ascii")
-        out.append(f'<figure><img src="{uri}" alt="contribution map" style="max-width:100%">'
-                   f'<figcaption>Each output pixel in the colour of the photo it comes from (finest source '
-                   f'GSD, least oblique, away from the photo border); lighter: seen by several photos; black: '
-                   f'seams, blended over {escape(str(mos.get("seam_px", "")))} output pixels '
-                   f'({escape(str(mos.get("blend", "")))}). Facade-up is up.</figcaption></figure>')
-    rows = "".join(
-        f'<tr><td><span class="sw" style="background:{escape(p.get("colour", ""))}"></span> '
-        f'{escape(str(p.get("name")))}</td><td>{100 * float(p.get("share") or 0):.1f}&nbsp;%</td>'
-        f'<td>{p.get("n_control")}</td><td>{p.get("n_check")}</td><td>{mm(p.get("rmse_control_m"))}</td>'
-        f'<td>{mm(p.get("rmse_check_m"))}</td><td>{escape(str(p.get("verdict")))}</td></tr>'
-        for p in mos.get("photos", []))
-    out.append('<table class="data"><tr><th>photo</th><th>share</th><th>control</th><th>check</th>'
-               f'<th>RMSE control</th><th>RMSE check</th><th>verdict</th></tr>{rows}</table>')
-    if mos.get("primary"):
-        out.append(f'<p class="note">The photo, residual and points sections show photo '
-                   f'{escape(str(mos["primary"]))} (the largest share) on its photo; the other photos\' points '
-                   f'are listed as photo:id without pixel positions.</p>')
-    shared = mos.get("shared_points") or []
-    if shared:
-        body = "".join(
-            f'<tr class="{"fail" if e.get("exceeds") else ""}"><td>{escape(str(e.get("id")))}</td>'
-            f'<td>{escape(" / ".join(map(str, e.get("photos", []))))}</td><td>{mm(e.get("dX_m"))}</td>'
-            f'<td>{mm(e.get("dY_m"))}</td><td>{mm(e.get("d_m"))}</td>'
-            f'<td>{"exceeds" if e.get("exceeds") else "ok"}</td></tr>' for e in shared)
-        out.append(f'<h3>Points shared by two photos</h3><p>Each photo\'s pixel mapped through its own '
-                   f'transform; RMS disagreement {mm(mos.get("shared_rms_m"))}, tolerance '
-                   f'{mm(mos.get("shared_tolerance_m"))} ({escape(str(mos.get("shared_tolerance_rule", "")))}). '
-                   f'A disagreement shows as a step across the seam.</p><table class="data"><tr><th>id</th>'
-                   f'<th>photos</th><th>dX</th><th>dY</th><th>|d|</th><th></th></tr>{body}</table>')
-    else:
-        out.append('<p class="note">No point is shared by two photos: the photos\' agreement is not checked.</p>')
-    return "".join(out) + "</section>"

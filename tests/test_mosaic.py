@@ -23,8 +23,8 @@ from rectify.actions import RasterSettings, load_inputs, output_grid, raster_sol
 from rectify.settings import SolveSettings
 from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, PointsError, RectifyError, SettingsError
-from rectify.mosaic import (FEATHER_PX, PALETTE, SEAM_PX, contribution_section_html, rectify_mosaic, score_map,
-                            tint, view_cosine)
+from rectify.mosaic import FEATHER_PX, SEAM_PX, rectify_mosaic, score_map, view_cosine
+from rectify.mosaic_pictures import PALETTE, contribution_section_html, tint
 from rectify.solve import solve
 from rectify.synthetic import SyntheticShot, facade_texture, find_targets, make_camera, make_points, write_points_csv
 
@@ -386,3 +386,96 @@ def test_bad_inputs_raise_clear_errors(scene, tmp_path):
                        RasterSettings(gsd_m=GSD), stem="x")
     assert isinstance(info.value, (PointsError, SettingsError, ValueError))
     assert not os.listdir(tmp_path)
+
+
+# ---------------------------------------------------------------------------- precision and exposure
+def _rmse(errors, ids):
+    return float(np.sqrt(np.mean([errors[i] ** 2 for i in ids])))
+
+
+def _singles_and_mosaic(scene, right, out):
+    """Target errors of the mosaic (left + ``right``) and of each photo alone; the report."""
+    raster = RasterSettings(gsd_m=GSD, extent=EXTENT, formats=("tif",))
+    report = rectify_mosaic([_inputs(scene, "left"), right], out / "m", raster, stem="m",
+                            solve_settings=SolveSettings(scale="1:50"))
+    errors = {"mosaic": _target_errors(_read(out / "m" / "m.tif")[0], scene["texture"])}
+    for n, inp in (("left", _inputs(scene, "left")), ("right", right)):
+        rectify_photo(inp, out / n, raster, stem=n, solve_settings=SolveSettings(scale="1:50"))
+        errors[n] = _target_errors(_read(out / n / f"{n}.tif")[0], scene["texture"])
+    return errors, report
+
+
+def test_poorly_solved_photo_gives_way_to_the_better_one(scene, runs, tmp_path):
+    """The right photo solved from 5 control points with 1.5 px noise: its predicted sigma is
+    large, so the overlap goes to the left photo and the mosaic's targets are no worse than
+    the best single photo's on the targets that photo covers."""
+    rows = list(csv.DictReader(open(scene["root"] / "right.csv")))
+    rng = np.random.default_rng(5)
+    keep = {r["id"] for r in rows if r["role"] == "control"}
+    keep = set(sorted(keep)[:5])
+    for r in rows:
+        if r["role"] == "control" and r["id"] not in keep:
+            r["role"] = "check"
+        if r["id"] in keep:
+            r["x_px"], r["y_px"] = (str(float(r[k]) + rng.normal(0.0, 1.5)) for k in ("x_px", "y_px"))
+    right = _inputs(scene, "right", _write_rows(tmp_path / "right_bad.csv", rows))
+    errors, report = _singles_and_mosaic(scene, right, tmp_path)
+    rmse = {n: _rmse(errors[n], errors[n]) for n in NAMES}
+    best = min(NAMES, key=rmse.get)
+    assert best == "left" and rmse["right"] > 5 * rmse["left"], rmse
+    assert _rmse(errors["mosaic"], errors[best]) <= rmse[best]
+    photos = {p["name"]: p for p in report["mosaic"]["photos"]}
+    normal = {p["name"]: p for p in runs["report"]["mosaic"]["photos"]}
+    assert photos["right"]["sigma_m"] > 3 * photos["left"]["sigma_m"]
+    assert photos["right"]["sigma_max_m"] >= photos["right"]["sigma_m"]
+    assert photos["right"]["share"] < normal["right"]["share"] - 0.1
+    assert photos["left"]["share"] + photos["right"]["share"] == pytest.approx(1.0)
+
+
+def test_one_ev_darker_photo_is_balanced(scene, runs, tmp_path):
+    """The right photo at half the brightness: its gain is ~2, the two halves of the mosaic
+    have the true texture's brightness ratio within 3 %, and the targets are as good as
+    the best (normally exposed) single photo's."""
+    dark = (cv2.imread(str(scene["root"] / "right.png")).astype(np.float64) * 0.5).round().astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "right.png"), dark)
+    right = load_inputs(scene["root"] / "right.csv", str(scene["root"] / "right.json"),
+                        image_path=tmp_path / "right.png", points_frame="raw")
+    errors, report = _singles_and_mosaic(scene, right, tmp_path)
+    mos = report["mosaic"]
+    assert mos["exposure"]["reference"] == "left"
+    gains = {p["name"]: p["gain"] for p in mos["photos"]}
+    assert gains["left"] == [1.0, 1.0, 1.0]
+    assert gains["right"] == pytest.approx([2.0] * 3, rel=0.02)
+    assert mos["exposure"]["overlaps"][0]["ratio"] == pytest.approx(gains["right"], rel=1e-5)   # the prior: 1e-6
+    img, valid, _ = _read(tmp_path / "m" / "m.tif")
+    g, t = _grey(img), _grey(scene["truth"])
+    half = np.zeros_like(valid)
+    half[:, :800] = True
+    ratio = (g[valid & half].mean() / t[valid & half].mean()) / (g[valid & ~half].mean() / t[valid & ~half].mean())
+    assert abs(ratio - 1.0) < 0.03, ratio
+    # without the gains the step would be the full 1 EV
+    assert _grey(dark).mean() < 0.51 * _grey(cv2.imread(str(scene["root"] / "right.png"))).mean()
+    # targets: against the normally exposed single photos (the dark photo alone measures its
+    # targets from half the grey levels, which the finder sees as noise of a few 0.001 px)
+    single = {n: _target_errors(runs[n][0], scene["texture"]) for n in NAMES}
+    best = min(NAMES, key=lambda n: _rmse(single[n], single[n]))
+    assert _rmse(errors["mosaic"], single[best]) <= _rmse(single[best], single[best])
+    assert set(errors["mosaic"]) >= set(single["left"]) | set(single["right"])
+
+
+def test_precision_and_gains_reported_for_the_normal_scene(runs):
+    mos = runs["report"]["mosaic"]
+    for p in mos["photos"]:
+        assert 0.001 < p["sigma_m"] <= p["sigma_max_m"] < 0.02
+        assert p["gain"] == [1.0, 1.0, 1.0]      # equal exposure: within the dead band, not applied
+    assert mos["exposure"]["overlaps"][0]["pixels"] > 1000
+
+
+def test_exact_fit_has_unknown_precision(scene):
+    from rectify.mosaic_quality import precision_map
+    left = _inputs(scene, "left")
+    settings, _ = raster_solve_settings(RasterSettings(gsd_m=GSD), SolveSettings(scale="1:50"))
+    four = dataclasses.replace(left.points, points=tuple(p for p in left.points.points if p.role == "control")[:4])
+    sol = solve(four, left.camera, left.image_size, settings)
+    sigma = precision_map(sol, np.array([0.01, np.nan]), np.array([[3.0, 3.0], [4.0, 3.0]]))
+    assert np.isinf(sigma[0]) and np.isnan(sigma[1])
