@@ -123,7 +123,11 @@ def dlt(p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
     A[1::2, 3:5], A[1::2, 5] = p, 1.0
     A[1::2, 6:8], A[1::2, 8] = -q[:, 1:] * p, -q[:, 1]
     A *= sw.reshape(-1, 1)
-    H = np.linalg.svd(A)[2][-1].reshape(3, 3)
+    # Only V is needed: the full SVD would also build U, (2N, 2N), 320 GB for 100,000 points.
+    # The thin one gives min(2N, 9) rows of V': zero rows complete 4 points' 8 equations.
+    if len(A) < 9:
+        A = np.vstack([A, np.zeros((9 - len(A), 9))])
+    H = np.linalg.svd(A, full_matrices=False)[2][-1].reshape(3, 3)
     if abs(H[2, 2]) < 1e-12 * np.abs(H).max():
         # The points' centroid maps to infinity: they cannot all be in front of the camera.
         raise DegenerateError(

@@ -1,0 +1,103 @@
+"""Benchmark: the adjustment and `rectify solve` for 1e3, 1e4 and 1e5 control points.
+
+Not a test (nothing here runs in CI). Each case runs in its own process, so its peak RSS
+(``os.wait4``) is its own; the driver imports nothing of rectify or numpy, because on
+Linux a child's ``ru_maxrss`` starts at the parent's size. Cases:
+
+- ``adjust``: :func:`rectify.quality.adjust` on N points (fit, residual cofactor blocks,
+  redundancy numbers, linear leave-one-out, data snooping), arrays already in memory;
+- ``solve``: ``rectify solve --points N.csv --size 6000x4000 --scale 1:50`` end to end
+  (read the CSV, fit, print one line per point), one point in ten a check point.
+
+Before issue 16 the DLT's full SVD built a (2N, 2N) matrix: 1.6 GB at 5,000 points,
+"Unable to allocate 241 GiB" at 100,000.
+
+    .venv/bin/python bench/bench_scale.py [--sizes 1000,10000,100000] [--repeat 3]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PYTHON = sys.executable
+RECTIFY = str(Path(PYTHON).with_name("rectify"))
+
+_MAKE = """
+import sys
+import numpy as np
+n, path = int(sys.argv[1]), sys.argv[2]
+rng = np.random.default_rng(0)
+uv = np.column_stack([rng.uniform(0, 5999, n), rng.uniform(0, 3999, n)])
+H = np.array([[2e-3, 1e-4, 0.5], [2e-5, -2.1e-3, 9.0], [1e-6, 2e-6, 1.0]])
+w = uv @ H[2, :2] + 1
+XY = np.column_stack([(uv @ H[0, :2] + H[0, 2]) / w, (uv @ H[1, :2] + H[1, 2]) / w])
+XY += rng.normal(0, 0.003, (n, 2))
+with open(path, "w") as f:
+    f.write("id,x_px,y_px,X,Y,role\\n")
+    for i in range(n):
+        role = "check" if i % 10 == 0 else "control"
+        f.write(f"p{i},{uv[i, 0]:.3f},{uv[i, 1]:.3f},{XY[i, 0]:.4f},{XY[i, 1]:.4f},{role}\\n")
+"""
+
+_ADJUST = """
+import sys, time
+import numpy as np
+from rectify.formats import read_points
+from rectify.quality import adjust
+ps = read_points(sys.argv[1])
+uv, XY, ids = ps.uv("control"), ps.XY("control"), [p.id for p in ps.control]
+t = time.perf_counter()
+adjust(uv, XY, ids)
+print(time.perf_counter() - t)
+"""
+
+
+def run(args: list[str]) -> tuple[float, float, float, str]:
+    """(wall s, CPU s, peak RSS MB, stdout) of a child process."""
+    t = time.perf_counter()
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    out = proc.stdout.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"failed: {' '.join(args)}")
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024, out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="1000,10000,100000")
+    ap.add_argument("--repeat", type=int, default=3)
+    a = ap.parse_args()
+    sizes = [int(s) for s in a.sizes.split(",")]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            csv = os.path.join(tmp, f"{n}.csv")
+            subprocess.run([PYTHON, "-c", _MAKE, str(n), csv], check=True)
+            fit, solve = [], []
+            for _ in range(a.repeat):      # interleaved, so load from other work hits both alike
+                wall, cpu, rss, out = run([PYTHON, "-c", _ADJUST, csv])
+                fit.append((float(out.strip()), cpu, rss))
+                solve.append(run([RECTIFY, "solve", "--points", csv, "--size", "6000x4000", "--scale", "1:50"])[:3])
+            rows.append((n, fit, solve))
+    load = os.getloadavg()[0]
+    print(f"2 cores shared, Python {sys.version.split()[0]}; median of {a.repeat} runs; load average "
+          f"{load:.1f} at the end\n")
+    print("| points | adjust (s) | adjust process peak RSS (MB) | rectify solve wall (s) | CPU (s) | peak RSS (MB) |")
+    print("| ---: | ---: | ---: | ---: | ---: | ---: |")
+    for n, fit, solve in rows:
+        med = lambda xs, k: statistics.median(x[k] for x in xs)   # noqa: E731
+        print(f"| {n:,} | {med(fit, 0):.2f} | {med(fit, 2):.0f} | {med(solve, 0):.2f} | {med(solve, 1):.2f} | "
+              f"{med(solve, 2):.0f} |")
+
+
+if __name__ == "__main__":
+    main()
