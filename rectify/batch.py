@@ -31,13 +31,13 @@ import contextlib
 import datetime as _dt
 import hashlib
 import json
+import logging
 import os
-import shutil
-import tempfile
+import stat
 import time
 from dataclasses import asdict, dataclass, field
 
-from rectify import __version__
+from rectify import __version__, staging
 from rectify.actions import load_inputs, rectify_photo
 from rectify.atomic import write_text_atomic
 from rectify.errors import InputFileError, OutputError, RectifyError, SettingsError
@@ -46,6 +46,7 @@ from rectify.model import DEFAULT_FORMATS as MODEL_FORMATS
 from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
+from rectify.pool import run_pool
 from rectify.project import FacadeEntry, Project
 from rectify.report import FACADE_STATUSES, facade_row, project_report
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
@@ -53,7 +54,7 @@ from rectify.writers.project_html import render_project_html
 from rectify.writers.report_json import write_report_json
 
 STATE_FILE = ".rectify-state.json"
-STAGING_PREFIX = ".partial-"
+STAGING_PREFIX = staging.STAGING_PREFIX
 PROJECT_REPORT = "project.report"
 MODEL_DIR = "model"
 MODEL_STEM = "model"   # OUTDIR/model/model.glb ..., as `rectify model` names them
@@ -172,23 +173,21 @@ def read_state(facade_dir: str) -> dict | None:
     return state if isinstance(state, dict) else None
 
 
-def _safe_name(name) -> bool:
-    # A state file is data read back from disk: never let it point outside the facade folder.
-    return (isinstance(name, str) and name and name == os.path.basename(name) and not name.startswith(".")
-            and name not in (os.curdir, os.pardir))
-
-
-def _state_matches(folder: str, key: str) -> dict | None:
-    """The state of ``folder`` when it holds ``key`` and every output it lists still exists
-    with its recorded size; else None."""
+def _state_matches(folder: str, key: str, stem: str) -> dict | None:
+    """The state of ``folder`` when it holds ``key`` and every output it lists is one of
+    ``stem``'s (a state file is data read back from disk: see staging.own_output) and still
+    exists as a regular file with its recorded size; else None."""
+    if os.path.islink(folder):
+        return None
     state = read_state(folder)
     if not state or state.get("key") != key or not isinstance(state.get("files"), dict):
         return None
     for name, size in state["files"].items():
         try:
-            if not _safe_name(name) or os.path.getsize(os.path.join(folder, name)) != size:
+            st = os.lstat(os.path.join(folder, name))
+            if not staging.own_output(name, stem) or not stat.S_ISREG(st.st_mode) or st.st_size != size:
                 return None
-        except OSError:
+        except (OSError, ValueError):
             return None
     return state
 
@@ -196,7 +195,7 @@ def _state_matches(folder: str, key: str) -> dict | None:
 def up_to_date(facade_dir: str, key: str, stem: str) -> dict | None:
     """The stored facade report when the facade's outputs were made from ``key`` and are all
     still there (see :func:`_state_matches`); None when it must be (re)done."""
-    if _state_matches(facade_dir, key) is None:
+    if _state_matches(facade_dir, key, stem) is None:
         return None
     try:
         with open(os.path.join(facade_dir, f"{stem}.report.json"), encoding="utf-8") as fh:
@@ -211,18 +210,14 @@ def _remove_state(facade_dir: str) -> None:
         os.remove(os.path.join(facade_dir, STATE_FILE))
 
 
-def _install(stage: str, facade_dir: str, key: str, hashes: dict | None = None) -> list[str]:
+def _install(stage: str, facade_dir: str, stem: str, key: str, hashes: dict | None = None) -> list[str]:
     """Move every file of ``stage`` into ``facade_dir``, drop outputs of the previous run
-    that this run did not make, and write the state file last. Returns the file names."""
-    names = sorted(n for n in os.listdir(stage) if not n.startswith(".") and os.path.isfile(os.path.join(stage, n)))
+    that this run did not make (only regular files named after ``stem``: see
+    :func:`rectify.staging.install`), and write the state file last. Returns the names."""
     old = read_state(facade_dir) or {}
+    old_files = old.get("files") if isinstance(old.get("files"), dict) else {}
     _remove_state(facade_dir)   # from here until the end, the folder is not "up to date"
-    for name in names:
-        os.replace(os.path.join(stage, name), os.path.join(facade_dir, name))
-    for name in old.get("files", {}) if isinstance(old.get("files"), dict) else ():
-        if _safe_name(name) and name not in names:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(os.path.join(facade_dir, name))
+    names = staging.install(stage, facade_dir, stem, old_files)
     state = {"key": key, "rectify_version": __version__,
              "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
              "files": {n: os.path.getsize(os.path.join(facade_dir, n)) for n in names}}
@@ -252,34 +247,42 @@ def run_facade(task: FacadeTask) -> FacadeResult:
     input paths and write the output folder) runs it unchanged.
     """
     t0 = time.perf_counter()
-    fid, fdir = task.facade.id, task.out_dir
+    fid = task.facade.id
+    fdir = task.out_dir
     try:
-        os.makedirs(fdir, exist_ok=True)
-        for name in os.listdir(fdir):   # left by a killed run of this facade: one task per facade
-            if name.startswith(STAGING_PREFIX):
-                shutil.rmtree(os.path.join(fdir, name), ignore_errors=True)
-        stage = tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=fdir)
+        # A real folder inside OUT, never a symbolic link to elsewhere (see rectify.staging).
+        fdir = staging.real_subfolder(os.path.dirname(task.out_dir), os.path.basename(task.out_dir))
+        staging.remove_leftovers(fdir)   # left by a killed run of this facade: one task per facade
+        stage = staging.new_stage(fdir)
         try:
             report = _rectify(task, stage)
             listed = set((report.get("raster") or {}).get("files") or ())
             missing = sorted(n for n in listed if not os.path.isfile(os.path.join(stage, n)))
             if missing:
                 raise RuntimeError(f"the report lists outputs that were not written: {', '.join(missing)}")
-            files = _install(stage, fdir, task.key, task.hashes)
+            files = _install(stage, fdir, fid, task.key, task.hashes)
         finally:
-            shutil.rmtree(stage, ignore_errors=True)
+            staging.drop_stage(stage)
         return FacadeResult(fid, "ok", report=report, files=tuple(files), seconds=time.perf_counter() - t0)
     except RectifyError as err:
         message = str(err)
     except Exception as err:  # a bug or a resource problem: report it, go on with the others
         message = f"unexpected {type(err).__name__}: {err}"
-    with contextlib.suppress(OSError):
-        _remove_state(fdir)
+    if not os.path.islink(fdir):
+        with contextlib.suppress(OSError):
+            _remove_state(fdir)
     return FacadeResult(fid, "failed", error=message, seconds=time.perf_counter() - t0)
 
 
 # ---------------------------------------------------------------------------- executors
 def _failed(task: FacadeTask, err: BaseException, where: str) -> FacadeResult:
+    """What a facade whose worker failed really became: "ok" when it had been installed
+    (its folder holds the task's key and all its outputs: the worker died, or the cluster
+    was lost, after the work was done), else "failed" with ``where`` and the error."""
+    report = up_to_date(task.out_dir, task.key, task.facade.id)
+    if report is not None:
+        files = tuple(sorted((read_state(task.out_dir) or {}).get("files", {})))
+        return FacadeResult(task.facade.id, "ok", report=report, files=files)
     return FacadeResult(task.facade.id, "failed", error=f"{where}: {type(err).__name__}: {err}")
 
 
@@ -288,75 +291,68 @@ def _run_local(tasks, done):
         done(run_facade(t))
 
 
-#: Imported once by the fork server, so that each worker starts without re-importing them.
-WORKER_PRELOAD = ("rectify.batch", "rectify.actions", "rectify.resample", "rectify.gsd_map",
-                  "rectify.writers.geotiff", "rectify.writers.raster_view", "rectify.writers.report_html")
-
-
-def _pool_context(multiprocessing):
-    """Never plain fork: forking a process that runs threads (OpenCV's pool, a progress bar,
-    a Dask client) can deadlock the child. A fork server is a fresh single-threaded
-    process that imports rectify once and forks the workers from there (POSIX); spawn,
-    a fresh interpreter per worker, elsewhere."""
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(list(WORKER_PRELOAD))
-        return ctx
-    return multiprocessing.get_context("spawn")
-
-
 def _run_pool(tasks, jobs: int, done):
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    ctx = _pool_context(multiprocessing)
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {pool.submit(run_facade, t): t for t in tasks}
-        for fut in as_completed(futures):
-            try:
-                result = fut.result()
-            except Exception as err:  # the worker died (out of memory, killed) or could not start
-                result = _failed(futures[fut], err, "the worker process failed")
-            done(result)
+    run_pool(run_facade, tasks, jobs, done, lambda task, err: _failed(task, err, "the worker process failed"))
 
 
-def _run_dask(tasks, scheduler, done):
-    import queue
-
+@contextlib.contextmanager
+def _quiet_dask():
+    """No dask/distributed/tornado log lines (tracebacks of a lost cluster) on stderr while
+    the batch talks to the cluster: what happened is in each facade's result."""
+    logging.disable(logging.CRITICAL)
     try:
-        from dask.distributed import Client
+        yield
+    finally:
+        logging.disable(logging.NOTSET)
+
+
+def _dask_client(scheduler):
+    """(client, own): a dask.distributed Client connected to ``scheduler`` (an address:
+    ``own`` is True and the caller closes it) or ``scheduler`` itself when it is a Client."""
+    try:
+        from dask.distributed import Client   # the optional [cluster] extra
     except ImportError:
         raise SettingsError(DASK_MISSING) from None
-    own = not hasattr(scheduler, "submit")
-    if own:
-        try:
-            client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT, set_as_default=False)
-        except (OSError, TimeoutError, ValueError) as err:
-            raise SettingsError(f"cannot reach the Dask scheduler {scheduler!r} ({err}); check --scheduler, "
-                                "e.g. tcp://host:8786") from None
-    else:
-        client = scheduler
+    if hasattr(scheduler, "submit"):
+        return scheduler, False
     try:
-        token = os.urandom(4).hex()
-        finished: queue.Queue = queue.Queue()
-        futures = {}
-        for t in tasks:
-            # pure=False and a fresh key: a re-run must run again, not return a cached result.
-            fut = client.submit(run_facade, t, key=f"rectify-facade-{t.facade.id}-{token}", pure=False)
-            futures[fut.key] = (fut, t)
-            # Callbacks run on the client's event loop; the queue hands them to this thread
-            # in completion order (as_completed would need a default client).
-            fut.add_done_callback(lambda f: finished.put(f.key))
-        for _ in range(len(futures)):
-            fut, task = futures[finished.get()]
-            try:
-                result = fut.result()
-            except Exception as err:  # the worker could not run it (rectify not importable, lost worker)
-                result = _failed(task, err, "the Dask worker failed")
-            done(result)
-    finally:
-        if own:
-            client.close()
+        return Client(scheduler, timeout=DASK_CONNECT_TIMEOUT, set_as_default=False), True
+    except (OSError, TimeoutError, ValueError) as err:
+        raise SettingsError(f"cannot reach the Dask scheduler {scheduler!r} ({err}); check --scheduler, "
+                            "e.g. tcp://host:8786") from None
+
+
+def _run_dask(tasks, client, done):
+    import queue
+
+    token = os.urandom(4).hex()
+    finished: queue.Queue = queue.Queue()
+    futures = {}
+    for t in tasks:
+        # pure=False and a fresh key: a re-run must run again, not return a cached result.
+        fut = client.submit(run_facade, t, key=f"rectify-facade-{t.facade.id}-{token}", pure=False)
+        futures[fut.key] = (fut, t)
+        # Callbacks run on the client's event loop; the queue hands them to this thread
+        # in completion order (as_completed would need a default client).
+        fut.add_done_callback(lambda f: finished.put(f.key))
+    left = dict(futures)
+    while left:
+        try:
+            key = finished.get(timeout=2.0)
+        except queue.Empty:
+            if client.status in ("running", "connecting", "newly-created"):
+                continue
+            for fut, task in left.values():   # the client is gone: no callback will come
+                done(_failed(task, ConnectionError(f"the Dask client is {client.status}"), "the Dask cluster was lost"))
+            return
+        if key not in left:
+            continue
+        fut, task = left.pop(key)
+        try:
+            result = fut.result()
+        except Exception as err:  # the worker could not run it (rectify not importable, lost worker)
+            result = _failed(task, err, "the Dask worker failed")
+        done(result)
 
 
 # ---------------------------------------------------------------------------- the run
@@ -387,7 +383,7 @@ class ProjectRun:
 
 
 def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, jobs: int | None = None,
-                scheduler=None, force: bool = False, progress=None) -> ProjectRun:
+                scheduler=None, force: bool = False, progress=None, wait: bool = False) -> ProjectRun:
     """Rectify the facades of ``project`` into ``out_dir`` and write the project report.
 
     out_dir : default ``project.settings.output``
@@ -397,24 +393,32 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
     force : redo facades that are up to date
     progress : optional callable(result: FacadeResult, done: int, total: int), called in
         this process as each facade is skipped or finishes
-    Raises SettingsError for bad arguments or an unreachable scheduler, OutputError when
-    the output folder cannot be created. Facade errors do not raise: see the results.
+    wait : when another run holds the output folder's lock, wait for it instead of
+        raising :class:`rectify.staging.OutputBusyError`
+    Raises SettingsError for bad arguments, an unreachable scheduler (before the output
+    folder is made) or a busy output folder, OutputError when the output folder cannot be
+    created. Facade errors do not raise: see the results. An interrupt (KeyboardInterrupt)
+    stops the workers, removes the staging folders and propagates.
     """
     out_dir = os.path.abspath(os.fspath(out_dir if out_dir is not None else project.settings.output))
     opts = BatchOptions(jobs=jobs, scheduler=scheduler, force=force)   # checked before any work
-    try:
-        os.makedirs(out_dir, exist_ok=True)
-    except OSError as err:
-        raise OutputError(f"cannot create the output folder {out_dir}: {err.strerror or err}") from None
+    with _quiet_dask() if opts.scheduler is not None else contextlib.nullcontext():
+        client, own = _dask_client(opts.scheduler) if opts.scheduler is not None else (None, False)
+        try:
+            try:
+                os.makedirs(out_dir, exist_ok=True)
+            except OSError as err:
+                raise OutputError(f"cannot create the output folder {out_dir}: {err.strerror or err}") from None
+            with staging.OutputLock(out_dir, wait=wait):
+                return _run_locked(project, out_dir, opts, client, progress)
+        finally:
+            if own:
+                with contextlib.suppress(Exception):
+                    client.close()
 
-    total = len(project.facades)
-    results: dict[str, FacadeResult] = {}
 
-    def done(result: FacadeResult) -> None:
-        results[result.id] = result
-        if progress:
-            progress(result, len(results), total)
-
+def _plan(project: Project, out_dir: str, force: bool, done) -> list[FacadeTask]:
+    """The tasks of the facades that must be (re)done; the others are reported to ``done``."""
     tasks = []
     for facade in project.facades:
         fdir = os.path.join(out_dir, facade.id)
@@ -426,19 +430,42 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
         except RectifyError as err:   # an input vanished or became unreadable since loading
             done(FacadeResult(facade.id, "failed", error=str(err)))
             continue
-        stored = None if opts.force else up_to_date(fdir, key, facade.id)
+        stored = None if force else up_to_date(fdir, key, facade.id)
         if stored is not None:
             files = tuple(sorted((read_state(fdir) or {}).get("files", {})))
             done(FacadeResult(facade.id, "skipped", report=stored, files=files))
         else:
             tasks.append(make_task(project, facade, out_dir, key, {"hashed_at_ns": hashed_at, "files": seen}))
+    return tasks
 
-    if tasks:
-        if opts.scheduler is not None:
-            _run_dask(tasks, opts.scheduler, done)
-        else:
+
+def _remove_leftovers(out_dir: str, names) -> None:
+    """Staging folders of killed runs in OUT/<name>/ (real folders only; we hold the lock)."""
+    for name in names:
+        folder = os.path.join(out_dir, name)
+        if os.path.isdir(folder) and not os.path.islink(folder):
+            staging.remove_leftovers(folder)
+
+
+def _run_locked(project: Project, out_dir: str, opts: BatchOptions, client, progress) -> ProjectRun:
+    total = len(project.facades)
+    results: dict[str, FacadeResult] = {}
+
+    def done(result: FacadeResult) -> None:
+        results[result.id] = result
+        if progress:
+            progress(result, len(results), total)
+
+    _remove_leftovers(out_dir, project.facade_ids + (MODEL_DIR,))
+    tasks = _plan(project, out_dir, opts.force, done)
+    try:
+        if tasks and client is not None:
+            _run_dask(tasks, client, done)
+        elif tasks:
             n = min(opts.jobs or os.cpu_count() or 1, len(tasks))
             _run_local(tasks, done) if n <= 1 else _run_pool(tasks, n, done)
+    finally:   # an interrupt, a lost worker or cluster: nothing half-made stays
+        _remove_leftovers(out_dir, [t.facade.id for t in tasks])
 
     ordered = tuple(results[f.id] for f in project.facades)
     model = build_building_model(project, out_dir, ordered, force=opts.force)
@@ -455,10 +482,11 @@ def build_building_model(project: Project, out_dir: str, results, *, force: bool
     COLLADA, OBJ, 3D DXF, preview) and ``model.report.json`` into ``OUTDIR/model/``.
     All of it is in this one function.
 
-    Facades that failed get grey walls (with a warning in the model report) rather than
-    no model. Returns {"status": "none" | "ok" | "skipped" | "failed", "note" | "error",
-    "files", "report"}: "none" without a [building] table; "skipped" when nothing changed
-    since the model was built (a state file as for facades).
+    The model is built from the facades that succeeded (rectified now or up to date); the
+    walls of those that failed are grey, and the result's note names them. With none of
+    them, no model is built. Returns {"status": "none" | "ok" | "skipped" | "failed",
+    "note" | "error", "files", "missing"}: "none" without a [building] table; "skipped"
+    when nothing changed since the model was built (a state file as for facades).
     """
     if project.building_table is None:
         return {"status": "none"}
@@ -469,30 +497,42 @@ def build_building_model(project: Project, out_dir: str, results, *, force: bool
         if r.status in ("ok", "skipped") and os.path.isfile(tif):
             rasters[r.id] = (tif, (r.report or {}).get("plane"))
             keys[r.id] = (read_state(os.path.dirname(tif)) or {}).get("key")
+    wanted = getattr(project.building, "facade_ids", None) or [r.id for r in results]
+    missing = [fid for fid in wanted if fid not in rasters]
+    if missing and len(missing) == len(wanted):
+        return {"status": "failed", "missing": missing,
+                "error": f"not built: none of its facades ({', '.join(missing)}) was rectified"}
+    note = {"note": f"facades {', '.join(missing)} missing (failed): their walls are grey"} if missing else {}
     key = facade_key({"rectify_version": __version__, "building": project.building_table, "facades": keys})
-    state = None if force else _state_matches(model_dir, key)
+    state = None if force else _state_matches(model_dir, key, MODEL_STEM)
     if state is not None:
         return {"status": "skipped", "note": "up to date", "files": [f"{MODEL_DIR}/{n}" for n in sorted(state["files"])]}
     try:
         facades = {fid: FacadeRaster(tif, plane=None if plane is None else FacadePlane.from_dict(plane, tif))
                    for fid, (tif, plane) in rasters.items()}
         model = build_model(project.building, facades, missing="grey")
-        os.makedirs(model_dir, exist_ok=True)
-        stage = tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=model_dir)
+        model_dir = staging.real_subfolder(out_dir, MODEL_DIR)
+        staging.remove_leftovers(model_dir)
+        stage = staging.new_stage(model_dir)
         try:
             names = export_model(model, stage, stem=MODEL_STEM) + [f"{MODEL_STEM}.report.json"]
             write_report_json(os.path.join(stage, f"{MODEL_STEM}.report.json"), model.report(names))
-            files = _install(stage, model_dir, key)
+            files = _install(stage, model_dir, MODEL_STEM, key)
         finally:
-            shutil.rmtree(stage, ignore_errors=True)
+            staging.drop_stage(stage)
     except RectifyError as err:
-        _remove_state(model_dir)
+        _remove_model_state(model_dir)
         return {"status": "failed", "error": str(err)}
     except Exception as err:
-        _remove_state(model_dir)
+        _remove_model_state(model_dir)
         return {"status": "failed", "error": f"unexpected {type(err).__name__}: {err}"}
-    return {"status": "ok", "files": [f"{MODEL_DIR}/{n}" for n in files],
+    return {"status": "ok", "files": [f"{MODEL_DIR}/{n}" for n in files], "missing": missing, **note,
             "warnings": list(getattr(model, "warnings", ()))}
+
+
+def _remove_model_state(model_dir: str) -> None:
+    if os.path.isdir(model_dir) and not os.path.islink(model_dir):
+        _remove_state(model_dir)
 
 
 # ---------------------------------------------------------------------------- reports

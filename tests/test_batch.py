@@ -17,6 +17,7 @@ import rectify.batch as batch
 from rectify.batch import STATE_FILE, run_project
 from rectify.formats.camera_files import write_camera
 from rectify.project import load_project
+from rectify.staging import LOCK_FILE
 from rectify.synthetic import facade_texture, find_targets, make_points, oblique_scene, write_points_csv
 
 SIZE = (600, 450)
@@ -127,10 +128,13 @@ def first(survey, tmp_path_factory):
 
 
 def _files(folder):
-    """relative path -> mtime_ns of every file below ``folder``."""
+    """relative path -> mtime_ns of every file below ``folder`` (not the lock file, which
+    each run rewrites with its pid: rectify.staging.OutputLock)."""
     out = {}
     for dp, _, fs in os.walk(folder):
         for f in fs:
+            if f == LOCK_FILE:
+                continue
             p = os.path.join(dp, f)
             out[os.path.relpath(p, folder)] = os.stat(p).st_mtime_ns
     return out

@@ -56,7 +56,9 @@ def print_summary(run) -> None:
 @click.option("--no-dxf", is_flag=True, help="Do not write the facades' DXF drawings (overrides [project] formats).")
 @click.option("--allow-outside", is_flag=True,
               help="Allow paths in the project file that lead outside its folder (absolute, '../', '~').")
-def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, no_dxf, allow_outside):
+@click.option("--wait", is_flag=True,
+              help="When another rectify batch is writing to OUTDIR, wait for it instead of exiting with code 2.")
+def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, no_dxf, allow_outside, wait):
     """Rectify every facade of PROJECT.toml (schema: see the README, "Project file").
 
     Writes OUTDIR/<facade>/<facade>.tif, the PNG/JPEG view with its world file, the DXF
@@ -64,7 +66,9 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
     .html with one row per facade, and with a [building] table the 3D model in
     OUTDIR/model. A facade whose inputs and settings are unchanged since its outputs were
     written is skipped. Exit code 2 when an input is bad or a facade failed (the others
-    are still done), 1 with --strict when a verdict is 'fail', else 0.
+    are still done) or another batch is writing to OUTDIR (see --wait), 1 with --strict
+    when a verdict is 'fail', 130 on Ctrl-C and 143 on SIGTERM (nothing half-made is left),
+    else 0.
     """
     if jobs is not None and scheduler is not None:
         raise SettingsError("give --jobs (local processes) or --scheduler (a Dask cluster), not both")
@@ -79,7 +83,8 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
             bar.set_postfix_str(f"{result.id} {result.status}", refresh=False)
             bar.update(done - bar.n)
 
-        run = run_project(project, out_dir, jobs=jobs, scheduler=scheduler, force=force, progress=progress)
+        run = run_project(project, out_dir, jobs=jobs, scheduler=scheduler, force=force, progress=progress,
+                          wait=wait)
     print_summary(run)
     code = run.exit_code(strict)
     if code:

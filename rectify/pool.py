@@ -1,0 +1,154 @@
+"""The batch's process pool: safe import path, workers that die with the batch, clean stops.
+
+- **Import path.** A pool started from a folder holding ``concurrent.py`` (or any name of a
+  standard module) must not import it. The fork server and the resource tracker are
+  started with ``PYTHONSAFEPATH=1`` in their environment (no current folder on
+  ``sys.path``; Python >= 3.11) and each worker drops the current folder from the
+  ``sys.path`` it inherits (:func:`worker_init`).
+- **Death with the batch.** A worker's parent is the fork server, which exits when the
+  batch process is gone (its "alive" pipe closes, even on SIGKILL). Each worker asks the
+  kernel for SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)``, Linux) and runs a
+  watchdog thread that notices the batch process is gone (elsewhere too). On SIGTERM,
+  SIGINT or a lost batch a worker removes its staging folder and exits at once, so it
+  never installs a facade for a run that is over.
+- **Stops.** When the batch itself is interrupted (:func:`run_pool` sees a
+  BaseException), it cancels what has not started, terminates the workers, waits for
+  them and re-raises; the caller then removes what they left.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+
+from rectify import staging
+
+#: Imported once by the fork server, so that each worker starts without re-importing them.
+WORKER_PRELOAD = ("rectify.batch", "rectify.actions", "rectify.resample", "rectify.gsd_map",
+                  "rectify.writers.geotiff", "rectify.writers.raster_view", "rectify.writers.report_html")
+WATCH_S = 0.5              # how often a worker checks that the batch process is still there
+STOP_WAIT_S = 20.0         # how long a terminated worker may take before it is killed
+PR_SET_PDEATHSIG = 1       # <linux/prctl.h>
+
+
+def pool_context(multiprocessing):
+    """Never plain fork: forking a process that runs threads (OpenCV's pool, a progress bar,
+    a Dask client) can deadlock the child. A fork server is a fresh single-threaded
+    process that imports rectify once and forks the workers from there (POSIX); spawn,
+    a fresh interpreter per worker, elsewhere."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+@contextlib.contextmanager
+def safe_path_environment():
+    """PYTHONSAFEPATH=1 for the processes started inside (fork server, resource tracker,
+    spawned workers): ``python -c`` would otherwise put the current folder first on their
+    ``sys.path``."""
+    old = os.environ.get("PYTHONSAFEPATH")
+    os.environ["PYTHONSAFEPATH"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("PYTHONSAFEPATH", None)
+        else:
+            os.environ["PYTHONSAFEPATH"] = old
+
+
+# ---------------------------------------------------------------------------- in the worker
+def _exit_now(code: int = 143) -> None:
+    staging.remove_active()
+    os._exit(code)
+
+
+def _on_signal(signum, frame) -> None:
+    _exit_now(128 + signum)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:   # a pid reused by someone else's process: ours is gone
+        return False
+    return True
+
+
+def _watch(batch_pid: int, parent_pid: int) -> None:
+    stop = threading.Event()
+    while not stop.wait(WATCH_S):
+        if os.getppid() != parent_pid or not _alive(batch_pid):
+            _exit_now()
+
+
+def _die_with_parent() -> None:
+    if not sys.platform.startswith("linux"):
+        return
+    with contextlib.suppress(Exception):   # no libc to be found: the watchdog still works
+        import ctypes   # the standard library's FFI, for prctl (no Python binding)
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+
+
+def worker_init(batch_pid: int) -> None:
+    """The pool's initializer, in each worker: safe ``sys.path``, death with the batch,
+    signals that clean up and exit."""
+    here = os.getcwd()
+    sys.path[:] = [p for p in sys.path if p not in ("", ".") and os.path.abspath(p) != here]
+    parent = os.getppid()
+    _die_with_parent()
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+    if os.getppid() != parent or not _alive(batch_pid):   # it died before prctl took effect
+        _exit_now()
+    threading.Thread(target=_watch, args=(batch_pid, parent), name="rectify-watchdog", daemon=True).start()
+
+
+# ---------------------------------------------------------------------------- in the batch
+def _stop_workers(pool) -> None:
+    """Cancel what has not started and terminate the running workers, waiting for them."""
+    # concurrent.futures has no public handle on its processes; _processes (pid -> Process)
+    # has been there since Python 3.2.
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(STOP_WAIT_S)
+            if p.is_alive():
+                p.kill()
+                p.join(STOP_WAIT_S)
+
+
+def run_pool(fn, tasks, jobs: int, done, failed) -> None:
+    """Run ``fn(task)`` for each task on ``jobs`` worker processes, calling ``done(result)``
+    in completion order; a task whose worker died gives ``failed(task, error)``. An
+    interrupt (KeyboardInterrupt, SystemExit) stops the workers and propagates."""
+    import multiprocessing   # the pool's machinery only when a pool is used
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    ctx = pool_context(multiprocessing)
+    with safe_path_environment():
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=worker_init,
+                                   initargs=(os.getpid(),))
+        try:
+            futures = {pool.submit(fn, t): t for t in tasks}
+            for fut in as_completed(futures):
+                try:
+                    result = fut.result()
+                except Exception as err:  # the worker died (out of memory, killed) or could not start
+                    result = failed(futures[fut], err)
+                done(result)
+        except BaseException:
+            _stop_workers(pool)
+            raise
+        pool.shutdown(wait=True)
