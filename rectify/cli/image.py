@@ -1,16 +1,18 @@
 """``rectify image``: rectify one photo into a metric photo-plane (GeoTIFF, PNG/JPEG, report)."""
 from __future__ import annotations
 
+import os
 import sys
 
 import click
 from tqdm import tqdm
 
-from rectify import actions
+from rectify import actions, staging
 from rectify.cli.options import common_solve_options, parse_extent
 from rectify.cli.output import print_solution
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
+from rectify.writers.dxf import retarget_underlay
 from rectify.settings import SolveSettings
 
 
@@ -103,8 +105,14 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
             bar.total = total
             bar.update(done - bar.n)
 
-        report = actions.rectify_image(inputs, out_dir, raster, settings, geometric=geo_in, elements=elements,
-                                       progress=progress)
+        # The whole set is written into a staging folder inside OUTDIR and installed at once:
+        # a failure leaves OUTDIR as it was (rectify.staging).
+        stem = os.path.splitext(os.path.basename(inputs.photo.path))[0]
+        with staging.staged_outputs(out_dir, stem) as stage:
+            report = actions.rectify_image(inputs, stage, raster, settings, geometric=geo_in, elements=elements,
+                                           progress=progress)
+            if dxf_absolute_image_path and not no_dxf:
+                retarget_underlay(os.path.join(stage, f"{stem}.dxf"), stage, os.path.abspath(out_dir))
     print_solution(report)
     r = report["raster"]
     click.echo(f"raster {r['width']}x{r['height']} px at {r['gsd_m'] * 1e3:.2f} mm, extent "

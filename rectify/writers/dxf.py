@@ -486,3 +486,24 @@ def underlay_from_report(report: dict, folder: str) -> str | None:
                 return os.path.join(folder, str(name))
     return None
 
+
+
+def retarget_underlay(path, old_folder: str, new_folder: str) -> str:
+    """Point the absolute image underlay references of the DXF ``path`` that lie in
+    ``old_folder`` at the same names in ``new_folder`` (a drawing written in a staging
+    folder, then installed: rectify.staging); rewritten atomically; return ``path``."""
+    import ezdxf   # heavy: see build_facade_dxf
+
+    path = os.fspath(path)
+    doc = ezdxf.readfile(path)
+    old = os.path.join(os.path.abspath(old_folder), "")
+    changed = False
+    for imagedef in doc.objects.query("IMAGEDEF"):
+        name = imagedef.dxf.filename
+        if name.startswith(old):
+            imagedef.dxf.filename = os.path.join(new_folder, name[len(old):])
+            changed = True
+    if changed:
+        with atomic_path(path) as tmp:
+            doc.saveas(tmp)
+    return path
