@@ -70,6 +70,7 @@ class OrthoSettings:
     visibility: bool = True
     max_pixels: float = DEFAULT_MAX_PIXELS
     force: bool = False
+    require_cover: bool = True
 
     def check(self, frame_given: bool = False) -> None:
         if bool(self.mesh) == bool(self.cloud):
@@ -180,7 +181,9 @@ def _grid(settings, plane, data, source: str) -> OutputGrid:
     else:
         extent = tuple(float(v) for v in settings.extent)
         tol = COVER_TOL_PX * gsd
-        if extent[0] < lo[0] - tol or extent[1] < lo[1] - tol or extent[2] > hi[0] + tol or extent[3] > hi[1] + tol:
+        outside = (extent[0] < lo[0] - tol or extent[1] < lo[1] - tol
+                   or extent[2] > hi[0] + tol or extent[3] > hi[1] + tol)
+        if settings.require_cover and outside:
             raise SettingsError(
                 f"{source} does not cover the extent X {extent[0]:g}..{extent[2]:g}, Y {extent[1]:g}..{extent[3]:g} m: "
                 f"in this facade frame it spans X {lo[0]:.2f}..{hi[0]:.2f}, Y {lo[1]:.2f}..{hi[1]:.2f} m; give an "
@@ -336,12 +339,13 @@ def facade_ortho(out_dir, stem: str, *, frame: FacadePlane, mesh: str | None = N
                  photo: str | None = None, camera: str | None = None, points: str | None = None,
                  points_frame: str = "display", gsd_m: float, extent=None) -> list[str]:
     """A project facade's true orthophoto in the frame of its photo-plane (``frame``: the plane
-    of its E, N, H points), on the photo-plane's grid when ``extent`` is given; writes
+    of its E, N, H points), on the photo-plane's grid when ``extent`` is given (parts of it the
+    data does not cover are nodata, not an error); writes
     :func:`write_ortho`'s files as ``<stem>.ortho.*`` and returns their names. A mesh is
     coloured from ``photo`` when one is given with its camera and points (3D, with pixels)."""
     coloured = bool(mesh and photo and camera and points)
     settings = OrthoSettings(mesh=mesh, cloud=cloud, photo=photo if coloured else None,
                              camera=camera if coloured else None, points=points, points_frame=points_frame,
-                             gsd_m=gsd_m, extent=extent)
+                             gsd_m=gsd_m, extent=extent, require_cover=False)
     result = make_ortho(settings, frame=frame)
     return [os.path.basename(p) for p in write_ortho(result, out_dir, f"{stem}.ortho")]
