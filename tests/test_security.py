@@ -166,3 +166,90 @@ def test_uploaded_project_symlink_escape(tmp_path):
     data = _zip({"project.toml": project_text(camera='file = "cams/x"'), "photo.jpg": b"x", "points.csv": b"x"})
     with pytest.raises(InputFileError, match="symbolic link"):
         pz.load_project_zip(data, dest)
+
+
+# ---------------------------------------------------------------------------- S3 (the batch)
+@pytest.fixture(scope="module")
+def survey(tmp_path_factory):
+    """A one-facade project (synthetic photo, a few seconds at 1:50)."""
+    from helpers import every_other, write_facade_photo
+
+    root = tmp_path_factory.mktemp("s3")
+    write_facade_photo(root, "f", yaw_deg=20, seed=1, roles=every_other(), points_seed=2)
+    (root / "project.toml").write_text('[project]\nscale = "1:50"\nformats = ["tif", "jpg"]\n'
+                                       '[[camera]]\nid = "c"\nfile = "camera.json"\n'
+                                       '[[facade]]\nid = "south"\n[[facade.photo]]\nimage = "f.png"\n'
+                                       'points = "f.csv"\ncamera = "c"\n')
+    return load_project(root / "project.toml")
+
+
+def _plant_state(folder, files):
+    import json
+
+    (folder / ".rectify-state.json").write_text(json.dumps({"key": "planted", "files": files}))
+
+
+def test_batch_never_deletes_through_a_symlinked_facade_folder(survey, tmp_path):
+    from rectify.batch import run_project
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "precious.txt").write_text("keep me")
+    (elsewhere / "south.tif").write_text("not ours either")
+    _plant_state(elsewhere, {"precious.txt": 7, "south.tif": 15})
+    before = sorted(p.name for p in elsewhere.iterdir())
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "south").symlink_to(elsewhere, target_is_directory=True)
+    run = run_project(survey, out, jobs=1)
+    assert run.results[0].status == "failed" and "symbolic link" in run.results[0].error
+    assert sorted(p.name for p in elsewhere.iterdir()) == before      # nothing written or deleted there
+    assert (elsewhere / "precious.txt").read_text() == "keep me"
+    assert (elsewhere / "south.tif").read_text() == "not ours either"
+
+
+def test_batch_deletes_only_its_own_files(survey, tmp_path):
+    """A planted state file in the real facade folder lists other files, names climbing
+    out and a link to a file outside: the batch deletes none of them."""
+    from rectify.batch import run_project
+
+    out = tmp_path / "out"
+    (out / "south").mkdir(parents=True)
+    outside = tmp_path / "outside.txt"
+    outside.write_text("keep me")
+    (out / "south" / "precious.txt").write_text("keep me")
+    (out / "south" / "south_link.txt").symlink_to(outside)
+    (out / "south" / "south.old.txt").write_text("x")   # named like an output of ours: may go
+    _plant_state(out / "south", {"precious.txt": 7, "../outside.txt": 7, "south_link.txt": 7,
+                                 str(outside): 7, "south.old.txt": 1})
+    run = run_project(survey, out, jobs=1)
+    assert run.results[0].status == "ok", run.results[0].error
+    assert (out / "south" / "precious.txt").read_text() == "keep me"
+    assert outside.read_text() == "keep me" and (out / "south" / "south_link.txt").is_symlink()
+    assert not (out / "south" / "south.old.txt").exists()
+    assert (out / "south" / "south.tif").is_file()
+
+
+def test_batch_refuses_a_symlinked_model_folder(tmp_path):
+    from rectify.staging import real_subfolder
+    from rectify.errors import OutputError
+
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "model").symlink_to(tmp_path / "elsewhere", target_is_directory=True)
+    with pytest.raises(OutputError, match="symbolic link"):
+        real_subfolder(str(tmp_path / "out"), "model")
+    assert real_subfolder(str(tmp_path / "out"), "new") == str(tmp_path / "out" / "new")
+
+
+def test_lock_is_exclusive_and_names_the_holder(tmp_path):
+    from rectify.staging import OutputBusyError, OutputLock
+
+    with OutputLock(str(tmp_path)):
+        with pytest.raises(OutputBusyError) as e:
+            with OutputLock(str(tmp_path)):
+                pass
+        assert str(e.value) == (f"another rectify batch is writing to {tmp_path} (pid {os.getpid()}); "
+                                "wait for it or pass --wait")
+    with OutputLock(str(tmp_path)):   # released
+        pass
