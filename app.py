@@ -6,7 +6,8 @@ out the page; its sections are renderers in the rectify package:
 
 - :mod:`rectify.app.session` -- the session state and the helpers every section uses;
 - :mod:`rectify.app.sidebar` -- facades, drawing scale, save / load;
-- :mod:`rectify.app.pages` -- 1 photo and camera, 2 marking, 3 points, 4 quality;
+- :mod:`rectify.app.pages` -- 1 photo and camera, 3 points, 4 quality;
+- :mod:`rectify.app.marking` -- 2 overview, loupe, quality strip, next point, point form;
 - :mod:`rectify.app.modes` -- the mode switch: control points, lines + known length, tape distances;
 - :mod:`rectify.app.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
 
@@ -30,8 +31,9 @@ except ImportError as err:
 
 from rectify.app.modes import live_geometric, section_geometric, section_geometric_quality, section_mode
 from rectify.app.outputs import section_elements, section_project, section_rectify
-from rectify.app.pages import live_quality, section_marking, section_photo, section_points, section_quality
-from rectify.app.session import facade, init_state, photo_data, project, shown_errors, ss
+from rectify.app.marking import advance_loupe, section_marking
+from rectify.app.pages import live_quality, section_photo, section_points, section_quality
+from rectify.app.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
 from rectify.app.sidebar import sidebar
 
 SAMPLES = Path(__file__).with_name("samples")   # the synthetic sample facade
@@ -66,7 +68,8 @@ def main() -> None:
         if pdata is None:
             st.info("Upload the photo of the facade (section 1) to mark points on it.")
         else:
-            section_marking(f, pdata, vectors)
+            advance_loupe(f, sol, pdata["size"])
+            section_marking(f, pdata, vectors, report)
     if quality_error:
         st.subheader("4 · Quality")
         st.error(f"Quality: {quality_error}")
@@ -84,6 +87,7 @@ def main() -> None:
         with rectify_box:
             section_rectify(f, pdata, sol)
     section_project(app_dir=Path(__file__).resolve().parent)
+    record_edits()   # the undo history and the autosave
 
 
 main()

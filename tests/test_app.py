@@ -7,6 +7,7 @@ tests seed what they would have set.
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,9 @@ pytest.importorskip("streamlit")
 from streamlit.testing.v1 import AppTest  # noqa: E402
 
 from rectify.app import state as sup  # noqa: E402
+
+# the autosaves of these sessions go to a folder of their own, never the user's ~/.cache/rectify-app
+os.environ.setdefault("RECTIFY_APP_DATA", tempfile.mkdtemp(prefix="rectify-app-data-"))
 
 ROOT = Path(__file__).resolve().parents[1]
 APP = str(ROOT / "app.py")
@@ -43,6 +47,16 @@ def _texts(at) -> str:
     for kind in ("markdown", "success", "error", "warning", "info", "caption"):
         parts += [str(e.value) for e in getattr(at, kind)]
     return "\n".join(parts)
+
+
+def _w(at, name: str) -> str:
+    """The key of a widget drawn from the project (rectify.app.session.wkey) in the last run."""
+    return f"{name}~{at.session_state['rectify_gen']}"
+
+
+def _form(at, name: str) -> str:
+    """The key of the point form's field ``name`` (id, role, X, Y) as drawn in the last run."""
+    return f"pt_{name}~{at.session_state['rectify_form']['gen']}"
 
 
 def _no_failure(at) -> None:
@@ -98,7 +112,7 @@ def test_bad_input_is_a_message_not_a_traceback():
     _no_failure(at)
     assert any("Quality: points T01, T03, T06 lie nearly on one straight line" in str(e.value) for e in at.error)
     # a bad scale too
-    at.text_input(key="scale").input("1:abc").run()
+    at.text_input(key=_w(at, "scale")).input("1:abc").run()
     _no_failure(at)
     assert any("cannot read the drawing scale '1:abc'" in str(e.value) for e in at.error)
 
@@ -112,14 +126,14 @@ def test_form_saves_the_pending_point():
     at.run()
     _no_failure(at)
     assert "x_px = 384.11, y_px = 148.57" in _texts(at)
-    at.text_input(key="pt_id").input("T01")
-    at.number_input(key="pt_X").set_value(0.2985)
-    at.number_input(key="pt_Y").set_value(7.6996)
+    at.text_input(key=_form(at, "id")).input("T01")
+    at.number_input(key=_form(at, "X")).set_value(0.2985)
+    at.number_input(key=_form(at, "Y")).set_value(7.6996)
     at.button[[b.label for b in at.button].index("Save point")].click().run()
     _no_failure(at)
     rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
     assert rows == [{"id": "T01", "X": 0.2985, "Y": 7.6996, "role": "control", "x_px": 384.11, "y_px": 148.57}]
-    assert at.session_state["pt_id"] == "T02"            # ready for the next point
+    assert at.text_input(key=_form(at, "id")).value == "T02"            # ready for the next point
     assert at.session_state["rectify_project"]["facades"]["sample"]["pending"] is None
     assert "Mark at least 4 control points" in _texts(at)
 
@@ -146,13 +160,13 @@ def test_several_facades_survive_reruns():
     p["facades"]["north"] = sup.new_facade("north")
     at = _app(p)
     at.run()
-    at.selectbox(key="facade_select").select("north").run()
+    at.selectbox(key=_w(at, "facade_select")).select("north").run()
     _no_failure(at)
     at.run()
     assert at.session_state["rectify_project"]["current"] == "north"
     assert "Upload the photo of the facade" in _texts(at)
     assert len(at.session_state["rectify_project"]["facades"]["sample"]["rows"]) == 14   # not lost
-    at.selectbox(key="facade_select").select("sample").run()
+    at.selectbox(key=_w(at, "facade_select")).select("sample").run()
     at.run()
     _no_failure(at)
     assert "Verdict: **PASS**" in _texts(at)
@@ -248,7 +262,7 @@ def test_geometric_modes_solve_rectify_and_download(mode):
     at.run()
     _no_failure(at)
     assert not at.error, [e.value for e in at.error]
-    assert at.radio(key="mode_s").value == mode
+    assert at.radio(key=_w(at, "mode_s")).value == mode
     text = _texts(at)
     assert "Verdict: **PASS**" in text
     if mode == "lines":
@@ -288,7 +302,7 @@ def test_geometric_mode_missing_inputs_and_bad_rows():
     _no_failure(at)
     assert any("point(s) 'T99' are not marked" in str(e.value) for e in at.error)
     # switching the mode keeps the tables (session state)
-    at.radio(key="mode_s").set_value("points").run()
+    at.radio(key=_w(at, "mode_s")).set_value("points").run()
     _no_failure(at)
     f = at.session_state["rectify_project"]["facades"]["s"]
     assert f["mode"] == "points" and len(f["lines"]) == 6

@@ -56,14 +56,15 @@ def artifacts() -> Path:
 
 
 @pytest.fixture(scope="module")
-def server(artifacts):
+def server(artifacts, tmp_path_factory):
     port = _free_port()
+    env = dict(os.environ, RECTIFY_APP_DATA=str(tmp_path_factory.mktemp("app-data")))
     log = open(artifacts / "streamlit.log", "w")
     proc = subprocess.Popen(
         [sys.executable, "-m", "streamlit", "run", str(ROOT / "app.py"), "--server.headless", "true",
          "--server.port", str(port), "--server.address", "127.0.0.1", "--browser.gatherUsageStats", "false",
          "--server.fileWatcherType", "none"],
-        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env)
     url = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 40
@@ -227,3 +228,250 @@ def _flow(page, server, points, artifacts, tmp_path, W, H):
         page.get_by_role("button", name=re.compile(r"^GeoTIFF \(facade1\.tif\)")).click()
     tif = tmp_path / "facade1.tif"
     info.value.save_as(tif)
+
+
+# ---------------------------------------------------------------------------- issue 12: nothing changes silently
+def _page(p, size=(1600, 1000)):
+    browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]}, accept_downloads=True)
+    return browser, page
+
+
+def _run(name, artifacts, body, size=(1600, 1000)):
+    """Run ``body(page)`` in a fresh browser session; a screenshot of the failure otherwise."""
+    with playwright_api.sync_playwright() as p:
+        browser, page = _page(p, size)
+        try:
+            body(page)
+        except BaseException:
+            page.screenshot(path=artifacts / f"failure_{name}.png", full_page=True)
+            raise
+        finally:
+            browser.close()
+
+
+def _uploader(page, label: str):
+    return page.locator('[data-testid="stFileUploader"]').filter(has_text=label).locator('input[type="file"]')
+
+
+def _sample_in(page, server):
+    """A session with the synthetic sample facade (14 marked points, camera) open."""
+    page.goto(server)
+    _wait_text(page, "Upload the photo of the facade")
+    _idle(page)
+    page.get_by_role("button", name="Try the synthetic sample facade").click()
+    _wait_text(page, r"Verdict: PASS")
+    _idle(page)
+
+
+def _mark(page, target, W=2400, H=1600, overview=True):
+    """Click ``target`` (photo px as displayed): on the overview first (unless the loupe is
+    already there), then in the loupe at the enlarged pixel over it. Returns the loupe."""
+    if overview:
+        ov = page.frame_locator(COMPONENT).nth(0).locator("#image")
+        box = ov.bounding_box()
+        shown = (box["width"], box["height"])
+        d = np.floor(sup.photo_to_display(target, shown, (W, H))[0] + 0.5)
+        before = re.search(r"Loupe: \d+ × \d+ photo px from \((-?\d+), (-?\d+)\)", page.inner_text("body"))
+        ov.click(position={"x": float(d[0]), "y": float(d[1])})
+        if before is not None:
+            page.wait_for_function("(t) => !document.body.innerText.includes(t)", arg=before.group(0), timeout=30000)
+        _idle(page)
+    m = _wait_text(page, r"Loupe: (\d+) × \d+ photo px from \((-?\d+), (-?\d+)\), enlarged (\d+)×")
+    n, x0, y0, k = (int(m.group(i)) for i in (1, 2, 3, 4))
+    lp = sup.Loupe(x0, y0, n, k)
+    img = page.frame_locator(COMPONENT).nth(1).locator("#image")
+    box = img.bounding_box()
+    assert round(box["width"]) == lp.size, "the loupe is shown at its own size"
+    dl = np.floor(sup.photo_to_loupe(target, (lp.size, lp.size), lp)[0] + 0.5)
+    assert np.all((dl >= 0) & (dl < lp.size)), f"target {target} is outside the loupe {lp}"
+    img.click(position={"x": float(dl[0]), "y": float(dl[1])})
+    return lp
+
+
+def _export_points(page, tmp_path, name="export.csv") -> dict[str, dict]:
+    """The complete points of the table, through the app's own Export CSV button."""
+    _idle(page)
+    with page.expect_download() as info:
+        page.get_by_role("button", name="Export CSV").click()
+    path = tmp_path / name
+    info.value.save_as(path)
+    lines = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
+    return {r["id"]: r for r in csv.DictReader(lines)}
+
+
+def _input(page, label: str, timeout: float = 30):
+    """The one widget labelled ``label`` (waiting while a rerun still shows the old one beside the new)."""
+    loc = page.get_by_label(label, exact=True)
+    deadline = time.monotonic() + timeout
+    while loc.count() != 1 and time.monotonic() < deadline:
+        page.wait_for_timeout(100)
+    return loc
+
+
+def test_loaded_project_is_what_the_widgets_show_and_keep(server, artifacts, tmp_path):
+    """Issue 12, 1: after loading a zip every widget shows the loaded value and the next click keeps it
+    (a saved 1:20 project came back at 1:50; an open facade1 showed "No camera" and dropped the lens)."""
+    from rectify.app.project_zip import project_zip_bytes
+
+    p = sup.new_project("survey")
+    p["settings"]["scale"] = "1:20"
+    p["facades"]["facade1"] = sup.facade_from_files("facade1", SAMPLES / "facade.jpg", SAMPLES / "facade_points.csv",
+                                                    SAMPLES / "camera.json")
+    p["current"] = "facade1"
+    zpath = tmp_path / "survey.zip"
+    zpath.write_bytes(project_zip_bytes(p))
+
+    def body(page):
+        page.goto(server)
+        _wait_text(page, "Upload the photo of the facade")
+        _idle(page)
+        _uploader(page, "Load project").set_input_files(zpath)
+        _wait_text(page, r"Loaded project survey")
+        _idle(page)
+
+        def shows_the_project():
+            assert _input(page, "Scale 1:N").input_value() == "1:20"
+            assert _input(page, "Project name").input_value() == "survey"
+            assert page.get_by_role("radio", name="Calibration file").is_checked()
+            _wait_text(page, r"synthetic sample camera.*f = 2200\.0 px")
+            _wait_text(page, r"Design GSD\s+2\.0 mm")                  # 1:20, not 1:50
+
+        shows_the_project()
+        page.screenshot(path=artifacts / "10_loaded.png", full_page=True)
+        # the next interactions of any kind: a click on the overview, a widget elsewhere
+        ov = page.frame_locator(COMPONENT).nth(0).locator("#image")
+        ov.click(position={"x": 100, "y": 80})
+        _wait_text(page, r"Loupe: \d+ × \d+ photo px")
+        _idle(page)
+        shows_the_project()
+        _input(page, "Graphical error (mm on paper)").fill("0.2")
+        _input(page, "Graphical error (mm on paper)").press("Enter")
+        _idle(page)
+        shows_the_project()
+
+    _run("load", artifacts, body)
+
+
+def test_point_form_saves_the_Y_it_shows(server, artifacts, tmp_path):
+    """Issue 12, 2: after a point saved with Enter in the Y field, the prefilled form of the next
+    point (coordinates, no pixel yet) saves exactly what it shows."""
+    pts = _sample_points()
+
+    def body(page):
+        page.goto(server)
+        _wait_text(page, "Upload the photo of the facade")
+        _idle(page)
+        _uploader(page, "Photo of the facade").set_input_files(SAMPLES / "facade.jpg")
+        _wait_text(page, "Click the photo to place the loupe")
+        _idle(page)
+        # four points with coordinates but no pixel yet: the corners of a known rectangle
+        page.get_by_role("button", name="Add its 4 corners").click()
+        _wait_text(page, r"Added W1-BL")
+        _idle(page)
+        toggle = page.get_by_text("One click per point", exact=False)
+        if toggle.count():       # the form path (the one-click path is tested below)
+            toggle.first.click()
+            _idle(page)
+        t01 = np.array([float(pts["T01"]["x_px"]), float(pts["T01"]["y_px"])])
+        _mark(page, t01)
+        _wait_text(page, r"at x_px = [\d.]+, y_px = [\d.]+")
+        _idle(page)
+        _input(page, "Point id").fill("T01")
+        _input(page, "X (m)").fill(pts["T01"]["X"])
+        _input(page, "Y (m)").fill(pts["T01"]["Y"])
+        _input(page, "Y (m)").press("Enter")
+        _wait_text(page, r"Point T01 saved")
+        _idle(page)
+        # a loupe click for the first rectangle corner: the form shows its id and coordinates
+        _mark(page, t01 + (8, 6), overview=False)
+        _wait_text(page, r"at x_px = [\d.]+, y_px = [\d.]+")
+        _idle(page)
+        shown = {k: _input(page, k).input_value() for k in ("Point id", "X (m)", "Y (m)")}
+        assert shown == {"Point id": "W1-BL", "X (m)": "0.0000", "Y (m)": "0.0000"}, shown
+        page.get_by_role("button", name="Save point").click()
+        _wait_text(page, r"Point W1-BL saved")
+        rows = _export_points(page, tmp_path)
+        assert float(rows["W1-BL"]["X"]) == 0.0 and float(rows["W1-BL"]["Y"]) == 0.0, rows["W1-BL"]
+        assert float(rows["T01"]["Y"]) == float(pts["T01"]["Y"])
+
+    _run("form_y", artifacts, body)
+
+
+def test_moving_a_check_point_keeps_its_role(server, artifacts, tmp_path):
+    """Issue 12, 3: marking an existing check point again moves its pixel; its role stays."""
+    pts = _sample_points()
+
+    def body(page):
+        _sample_in(page, server)
+        _wait_text(page, r"redundancy 8")
+        target = np.array([float(pts["T09"]["x_px"]), float(pts["T09"]["y_px"])]) + (0.3, -0.2)
+        _mark(page, target)
+        _wait_text(page, r"at x_px = [\d.]+, y_px = [\d.]+")
+        _idle(page)
+        _input(page, "Point id").fill("T09")
+        page.get_by_role("button", name="Save point").click()
+        _wait_text(page, r"Point T09 saved")
+        _idle(page)
+        _wait_text(page, r"redundancy 8")
+        rows = _export_points(page, tmp_path)
+        assert rows["T09"]["role"] == "check"
+        assert abs(float(rows["T09"]["x_px"]) - target[0]) < 0.06 and abs(float(rows["T09"]["y_px"]) - target[1]) < 0.06
+        assert sum(r["role"] == "check" for r in rows.values()) == 6
+        assert rows["T09"]["X"] == pts["T09"]["X"] and rows["T09"]["Y"] == pts["T09"]["Y"]
+
+    _run("move", artifacts, body)
+
+
+def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server, artifacts, tmp_path):
+    """Issue 12, 4: an import merges by id after a preview and a confirm (14 points stay 14); a
+    zero-byte photo and a bad calibration leave everything as it was and say why; undo; reload."""
+    src = (SAMPLES / "facade_points.csv").read_text().splitlines()
+    lines = src[:6]
+    lines[1] = lines[1].replace("0.2985", "0.3000")      # T01's X corrected in the office
+    imp = tmp_path / "five.csv"
+    imp.write_text("\n".join(lines) + "\n")
+    (tmp_path / "empty.jpg").write_bytes(b"")
+    (tmp_path / "bad.xml").write_text("<opencv_storage><camera_matrix>nonsense</camera_matrix></opencv_storage>")
+
+    def body(page):
+        _sample_in(page, server)
+        _uploader(page, "Import points").set_input_files(imp)
+        _wait_text(page, r"Import five\.csv: 0 added, 1 updated \(T01\), 9 not in the file.*4 unchanged")
+        _wait_text(page, r"14 points, 14 with photo position")
+        page.get_by_role("button", name="Apply the import").click()
+        _wait_text(page, r"Imported five\.csv")
+        _idle(page)
+        _wait_text(page, r"14 points, 14 with photo position")
+        rows = _export_points(page, tmp_path, "after_import.csv")
+        assert len(rows) == 14 and rows["T01"]["X"] == "0.3"
+
+        _uploader(page, "Photo of the facade").set_input_files(tmp_path / "empty.jpg")
+        _wait_text(page, r"Photo empty\.jpg: the file is empty \(0 bytes\); the photo in use is unchanged")
+        _wait_text(page, r"facade\.jpg\*?\*?: 2400 × 1600 px")
+        _wait_text(page, r"Verdict: PASS")
+        _uploader(page, "Calibration (OpenCV").set_input_files(tmp_path / "bad.xml")
+        _wait_text(page, r"Calibration bad\.xml: .*the calibration in use \(camera\.json\) is unchanged")
+        assert "/tmp/" not in page.inner_text("body"), "a server path in a message"
+        _wait_text(page, r"synthetic sample camera.*f = 2200\.0 px")
+        _wait_text(page, r"Verdict: PASS")
+        page.screenshot(path=artifacts / "11_failed_uploads.png", full_page=True)
+
+        page.get_by_role("button", name="↶ Undo").click()       # the import, undone
+        _wait_text(page, r"Undone")
+        _idle(page)
+        assert _export_points(page, tmp_path, "undone.csv")["T01"]["X"] == "0.2985"
+        page.get_by_role("button", name="↷ Redo").click()
+        _wait_text(page, r"Redone")
+        _idle(page)
+        assert _export_points(page, tmp_path, "redone.csv")["T01"]["X"] == "0.3"
+
+        page.reload()                                             # a new session: the work is offered back
+        restore = page.get_by_role("button", name=re.compile(r"^Restore project \(2 facades"))   # facade1 and sample
+        restore.first.wait_for(timeout=30000)
+        restore.first.click()
+        _wait_text(page, r"Loaded project project")
+        _wait_text(page, r"14 points, 14 with photo position")
+        assert _export_points(page, tmp_path, "restored.csv")["T01"]["X"] == "0.3"
+
+    _run("import", artifacts, body)

@@ -12,7 +12,7 @@ import pandas as pd
 import streamlit as st
 
 from rectify.app import geometric as geo
-from rectify.app.session import camera_of, photo_data, settings_kwargs, ss
+from rectify.app.session import camera_of, photo_data, settings_kwargs, ss, wkey
 from rectify.errors import RectifyError
 from rectify.solve import SolveSettings
 
@@ -30,7 +30,7 @@ def _editor(f: dict, key: str, columns, dtypes: dict, config: dict) -> list[dict
     if "base" not in ed:
         ed["base"] = [dict(r) for r in f.get(key) or []]
     df = pd.DataFrame(ed["base"], columns=list(columns)).astype(dtypes)
-    edited = st.data_editor(df, key=f"{key}_{f['id']}_{ed['ver']}", num_rows="dynamic", hide_index=True,
+    edited = st.data_editor(df, key=wkey(f"{key}_{f['id']}_{ed['ver']}"), num_rows="dynamic", hide_index=True,
                             width="stretch", column_config=config)
     return [{k: (None if v is pd.NA or (isinstance(v, float) and np.isnan(v)) else v) for k, v in rec.items()}
             for rec in edited.to_dict("records")]
@@ -40,7 +40,7 @@ def section_mode(f: dict) -> str:
     """The mode switch of the facade: control points, lines + known length, tape distances."""
     f.setdefault("mode", "points")
     mode = st.radio("Solve the facade from", list(geo.MODES), format_func=geo.MODES.get, horizontal=True,
-                    index=list(geo.MODES).index(f["mode"]), key=f"mode_{f['id']}",
+                    index=list(geo.MODES).index(f["mode"]), key=wkey(f"mode_{f['id']}"),
                     help="Control points need surveyed X, Y. Without coordinates: mark 2+ horizontal and 2+ "
                          "vertical lines and give one known length (or a rectangle of known size), or tape the "
                          "distances between 4+ marked points.")
@@ -105,20 +105,20 @@ def scale_form(f: dict) -> None:
     fid = f["id"]
     kinds = {"distance": "Known distance between two points", "rectangle": "Rectangle of known size"}
     s["kind"] = st.radio("Scale", list(kinds), format_func=kinds.get, horizontal=True,
-                         index=list(kinds).index(s.get("kind", "distance")), key=f"scale_kind_{fid}")
+                         index=list(kinds).index(s.get("kind", "distance")), key=wkey(f"scale_kind_{fid}"))
     c1, c2, c3 = st.columns(3)
     if s["kind"] == "distance":
-        s["a"] = c1.text_input("from (point id)", value=s.get("a") or "", key=f"scale_a_{fid}")
-        s["b"] = c2.text_input("to (point id)", value=s.get("b") or "", key=f"scale_b_{fid}")
+        s["a"] = c1.text_input("from (point id)", value=s.get("a") or "", key=wkey(f"scale_a_{fid}"))
+        s["b"] = c2.text_input("to (point id)", value=s.get("b") or "", key=wkey(f"scale_b_{fid}"))
         s["metres"] = c3.number_input("distance (m)", min_value=0.0, value=s.get("metres"), format="%.4f",
-                                      key=f"scale_m_{fid}")
+                                      key=wkey(f"scale_m_{fid}"))
         st.caption("The first point becomes the origin; X runs along the horizontal lines.")
     else:
-        s["ids"] = c1.text_input("corner ids P1,P2,P3,P4", value=s.get("ids") or "", key=f"scale_ids_{fid}")
+        s["ids"] = c1.text_input("corner ids P1,P2,P3,P4", value=s.get("ids") or "", key=wkey(f"scale_ids_{fid}"))
         s["width"] = c2.number_input("width (m)", min_value=0.0, value=s.get("width"), format="%.4f",
-                                     key=f"scale_w_{fid}")
+                                     key=wkey(f"scale_w_{fid}"))
         s["height"] = c3.number_input("height (m)", min_value=0.0, value=s.get("height"), format="%.4f",
-                                      key=f"scale_h_{fid}")
+                                      key=wkey(f"scale_h_{fid}"))
 
 
 def _ready(f: dict) -> str | None:

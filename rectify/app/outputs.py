@@ -27,7 +27,7 @@ from rectify.settings import SolveSettings
 from rectify.app import state as sup
 from rectify.app.geometric import solve_geometric
 from rectify.app.project_zip import project_zip_bytes, safe_extract
-from rectify.app.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss
+from rectify.app.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss, wkey
 from rectify.batch import run_project
 from rectify.elements import Element, Elements
 from rectify.errors import RectifyError
@@ -169,9 +169,9 @@ def section_rectify(f: dict, pdata: dict, sol) -> None:
     c1, c2 = st.columns(2)
     ext_text = c1.text_input("Extent x0, y0, x1, y1 (m, empty: automatic)",
                              value=", ".join(f"{v:g}" for v in f["extent"]) if f.get("extent") else "",
-                             key=f"extent_{f['id']}")
+                             key=wkey(f"extent_{f['id']}"))
     formats = c2.multiselect("Raster formats", ["tif", "png", "jpg"], default=s.get("formats") or ["tif", "jpg"],
-                             key="formats")
+                             key=wkey("formats"))
     s["formats"] = list(formats)
     extent = None
     if ext_text.strip():
@@ -266,11 +266,12 @@ def preview_drawing(f: dict, res: dict) -> None:
     c3.selectbox("Kind", sup.ELEMENT_KINDS, key=f"el_kind_{fid}")
     c4.button("Close element", key=f"el_close_{fid}", on_click=close_element, args=(fid,))
     shown = draw_elements(res["preview"], f.get("elements"), ras)
-    width = min(shown.shape[1], 1100)
+    if shown.shape[1] > 1100:   # natural width at most 1100 px, narrower when the column is
+        shown = cv2.resize(shown, (1100, round(shown.shape[0] * 1100 / shown.shape[1])), interpolation=cv2.INTER_AREA)
     if image_clicks is None:
-        st.image(shown, caption="Rectified facade (preview)", width=width)
+        st.image(shown, caption="Rectified facade (preview)", width="content")
         return
-    value = image_clicks(shown, width=width, key=f"preview_{fid}", image_format="JPEG", jpeg_quality=88,
+    value = image_clicks(shown, width="content", key=f"preview_{fid}", image_format="JPEG", jpeg_quality=88,
                          cursor="crosshair")
     click = sup.take_click(ss["rectify_clicks"], f"preview_{fid}", value)
     if click:
@@ -295,7 +296,7 @@ def section_elements(f: dict) -> None:
     ed.setdefault("base", [dict(r) for r in f["elements"]])
     df = pd.DataFrame(ed["base"], columns=cols).astype(
         {"element": "string", "layer": "string", "kind": "string", "X": "float64", "Y": "float64"})
-    edited = st.data_editor(df, key=f"elements_{f['id']}_{ed['ver']}", num_rows="dynamic", hide_index=True,
+    edited = st.data_editor(df, key=wkey(f"elements_{f['id']}_{ed['ver']}"), num_rows="dynamic", hide_index=True,
                             width="stretch", column_config={
                                 "kind": st.column_config.SelectboxColumn("kind", options=["polygon", "line"],
                                                                          default="polygon"),
@@ -331,7 +332,7 @@ def section_project(app_dir: Path) -> None:
     st.dataframe(pd.DataFrame(rows), hide_index=True, width="stretch")
     p["building_toml"] = st.text_area(
         "[building] table for the 3D model (TOML, optional)", value=p.get("building_toml", ""), height=140,
-        key="building_toml", placeholder='footprint = [[0, 0], [12, 0], [12, 6], [0, 6]]   # (E, N) m, '
+        key=wkey("building_toml"), placeholder='footprint = [[0, 0], [12, 0], [12, 6], [0, 6]]   # (E, N) m, '
         'counter-clockwise\nheight = 8.0\n\n[[building.wall]]\nfacade = "south"\nedge = [0, 1]')
     if importlib.util.find_spec("rectify.batch") is None:
         st.info("This version of rectify has no batch module: rectify the facades one by one above.")
@@ -362,8 +363,9 @@ def run_batch(p: dict) -> dict:
     files = {}
     out = Path(run.out_dir)
     for rel in ["project.report.html", "project.report.json"] + list(run.model.get("files", [])):
-        if (out / rel).is_file():
-            files[rel.replace("/", "_")] = (out / rel).read_bytes()
+        if (out / rel).is_file():   # the file's own name (model.glb), its path only when two share it
+            name = os.path.basename(rel) if os.path.basename(rel) not in files else rel.replace("/", "_")
+            files[name] = (out / rel).read_bytes()
     model_files = [rel for rel in run.model.get("files", []) if (out / rel).is_file()]
     if model_files:   # OBJ and DAE need their textures beside them: one archive
         buf = io.BytesIO()

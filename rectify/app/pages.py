@@ -15,25 +15,17 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
+from rectify.app import edits
 from rectify.app import state as sup
-from rectify.app.modes import handle_line_click, line_click_controls
-from rectify.app.session import (LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, camera_of, facade, folder, message,
+from rectify.app.session import (ROLES, camera_of, clean_text, facade, folder, message, wkey,
                                  new_upload, photo_data, set_rows, settings_kwargs, shown_errors, ss)
-from rectify.errors import RectifyError
-from rectify.formats import read_points
+from rectify.errors import RectifyError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
-from rectify.photo import display_to_raw, raw_to_display
 from rectify.report import solve_report
 from rectify.solve import SolveSettings, solve
 from rectify.tolerance import plan
-from rectify.writers.raster_view import to_uint8
-
-try:  # the click component; without it the app still works from the table
-    from streamlit_image_coordinates import streamlit_image_coordinates as image_clicks
-except ImportError:  # pragma: no cover
-    image_clicks = None
 
 
 # ---------------------------------------------------------------------------- photo and camera
@@ -42,17 +34,9 @@ def section_photo(f: dict) -> None:
         c1, c2 = st.columns(2)
         with c1:
             up = st.file_uploader("Photo of the facade (JPEG, PNG, TIFF)", type=["jpg", "jpeg", "png", "tif", "tiff"],
-                                  key=f"photo_up_{f['id']}")
+                                  key=wkey(f"photo_up_{f['id']}"))
             if new_upload(f"photo_{f['id']}", up):
-                old = {k: f.get(k) for k in ("photo_bytes", "photo_name", "photo_token")}
-                f.update(photo_bytes=up.getvalue(), photo_name=up.name, photo_token=secrets.token_hex(8),
-                         loupe=None, pending=None)
-                ss["rectify_results"].pop(f["id"], None)
-                try:
-                    photo_data(f)
-                except RectifyError as e:
-                    f.update(old)
-                    st.error(f"Photo: {e}")
+                take_photo(f, up.name, up.getvalue())
             pd_ = None
             with shown_errors("Photo"):
                 pd_ = photo_data(f)
@@ -64,34 +48,70 @@ def section_photo(f: dict) -> None:
                               "raw sensor frame for the calibration)" if rot != 1 else ""))
                 st.image(pd_["overview"], width=320)
         with c2:
-            cam = f["camera"]
-            kinds = {"none": "No camera (no lens correction)", "preset": "Preset (method paper, Table 1)",
-                     "file": "Calibration file"}
-            kind = st.radio("Camera", list(kinds), format_func=kinds.get, index=list(kinds).index(cam["kind"]),
-                            key=f"cam_kind_{f['id']}")
-            if kind == "preset":
-                names = list(PRESETS)
-                cur = cam.get("preset") if cam.get("preset") in names else names[0]
-                name = st.selectbox("Preset", names, index=names.index(cur), key=f"cam_preset_{f['id']}")
-                f["camera"] = {"kind": "preset", "preset": name}
-            elif kind == "file":
-                if f["camera"]["kind"] != "file":
-                    f["camera"] = {"kind": "file", "file_name": None, "file_bytes": None}
-                cup = st.file_uploader("Calibration (OpenCV YAML/XML, Metashape XML, rectify JSON)",
-                                       key=f"cam_up_{f['id']}")
-                if new_upload(f"cam_{f['id']}", cup):
-                    f["camera"] = {"kind": "file", "file_name": cup.name, "file_bytes": cup.getvalue()}
-                if not f["camera"].get("file_bytes"):
-                    st.info("Upload the calibration file (until then: no lens correction).")
+            camera_box(f)
+
+
+def take_photo(f: dict, name: str, data: bytes) -> bool:
+    """A new photo for ``f`` when it can be read; otherwise the photo in use stays and the page says why."""
+    if not data:
+        st.error(f"Photo {name}: the file is empty (0 bytes); the photo in use is unchanged. Upload the photo "
+                 "again (an interrupted copy?).")
+        return False
+    cand = dict(f, photo_bytes=data, photo_name=name, photo_token=secrets.token_hex(8))
+    try:
+        photo_data(cand)
+    except Exception as e:   # a RectifyError, or anything a decoder raises on a bad file
+        text = clean_text(e) if isinstance(e, RectifyError) else f"cannot read it ({type(e).__name__})"
+        st.error(f"Photo {name}: {text}; the photo in use is unchanged.")
+        return False
+    f.update({k: cand[k] for k in ("photo_bytes", "photo_name", "photo_token", "orientation", "raw_size")},
+             loupe=None, pending=None)
+    ss["rectify_results"].pop(f["id"], None)
+    return True
+
+
+def camera_box(f: dict) -> None:
+    """The camera choice of ``f``, drawn from the project; a calibration file is taken only when it reads."""
+    cam = f["camera"]
+    kinds = {"none": "No camera (no lens correction)", "preset": "Preset (method paper, Table 1)",
+             "file": "Calibration file"}
+    kind = st.radio("Camera", list(kinds), format_func=kinds.get, index=list(kinds).index(cam["kind"]),
+                    key=wkey(f"cam_kind_{f['id']}"))
+    if kind == "preset":
+        names = list(PRESETS)
+        cur = cam.get("preset") if cam.get("preset") in names else names[0]
+        name = st.selectbox("Preset", names, index=names.index(cur), key=wkey(f"cam_preset_{f['id']}"))
+        f["camera"] = {"kind": "preset", "preset": name}
+    elif kind == "file":
+        if f["camera"]["kind"] != "file":
+            f["camera"] = {"kind": "file", "file_name": None, "file_bytes": None}
+        cup = st.file_uploader("Calibration (OpenCV YAML/XML, Metashape XML, rectify JSON)",
+                               key=wkey(f"cam_up_{f['id']}"))
+        if new_upload(f"cam_{f['id']}", cup):
+            cand = {"kind": "file", "file_name": cup.name, "file_bytes": cup.getvalue()}
+            try:
+                if not cand["file_bytes"]:
+                    raise SettingsError(f"{cup.name}: the file is empty (0 bytes)")
+                sup.camera_from_choice(cand, f.get("raw_size"), folder(f["id"], "camera-check"))
+            except RectifyError as e:
+                kept = f["camera"].get("file_name")
+                st.error(f"Calibration {cup.name}: {clean_text(e)}; "
+                         + (f"the calibration in use ({kept}) is unchanged." if kept else "nothing was changed."))
             else:
-                f["camera"] = {"kind": "none"}
-            camera = None
-            with shown_errors("Camera"):
-                camera = camera_of(f)
-                if camera is not None:
-                    st.caption(f"{camera.name}: {camera.width} × {camera.height} px, f = {camera.fx:.1f} px"
-                               + (", with distortion" if camera.has_distortion else ""))
-            plan_panel(camera)
+                f["camera"] = cand
+        if f["camera"].get("file_name"):
+            st.caption(f"Calibration in use: **{f['camera']['file_name']}**")
+        else:
+            st.info("Upload the calibration file (until then: no lens correction).")
+    else:
+        f["camera"] = {"kind": "none"}
+    camera = None
+    with shown_errors("Camera"):
+        camera = camera_of(f)
+        if camera is not None:
+            st.caption(f"{camera.name}: {camera.width} × {camera.height} px, f = {camera.fx:.1f} px"
+                       + (", with distortion" if camera.has_distortion else ""))
+    plan_panel(camera)
 
 
 def plan_panel(camera) -> None:
@@ -113,168 +133,6 @@ def plan_panel(camera) -> None:
             cols[3].metric("Max. distance (normal view)", f"{p['max_distance_m']:.1f} m",
                            help="f_px × design GSD (method paper eq. 14)")
 
-# ---------------------------------------------------------------------------- marking
-def draw_marks(img: np.ndarray, to_img, f: dict, vectors=None, loupe=None, scale: float = 1.0) -> np.ndarray:
-    """Markers of the points (and residual vectors, loupe frame) on an RGB copy.
-
-    to_img : callable (N, 2) display photo px -> (N, 2) pixels of ``img`` (centre convention).
-    """
-    out = np.ascontiguousarray(img.copy())
-    colours = {"control": (29, 78, 216), "check": (194, 65, 12), "off": (120, 120, 120)}
-    size = max(4, int(round(6 * scale)))
-    fix = lambda p: tuple(int(round(c * 16)) for c in p)  # noqa: E731  (cv2 shift=4: 1/16 px)
-    if loupe is not None:
-        a = to_img(np.array([[loupe.x0 - 0.5, loupe.y0 - 0.5]]))[0]
-        b = to_img(np.array([[loupe.x0 + loupe.n - 0.5, loupe.y0 + loupe.n - 0.5]]))[0]
-        cv2.rectangle(out, fix(a), fix(b), (250, 204, 21), 2, cv2.LINE_AA, 4)
-    for r in f["rows"]:
-        if not sup.is_marked(r):
-            continue
-        p = to_img(np.array([[r["x_px"], r["y_px"]]]))[0]
-        c = colours.get(r["role"], colours["off"])
-        q = fix(p)
-        cv2.circle(out, q, size * 16, c, max(1, round(scale * 0.8)), cv2.LINE_AA, 4)
-        cv2.line(out, (q[0] - 2 * size * 16, q[1]), (q[0] + 2 * size * 16, q[1]), c, 1, cv2.LINE_AA, 4)
-        cv2.line(out, (q[0], q[1] - 2 * size * 16), (q[0], q[1] + 2 * size * 16), c, 1, cv2.LINE_AA, 4)
-        cv2.putText(out, r["id"], (int(p[0]) + size + 3, int(p[1]) - size - 3), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.4 * max(scale, 1.0), c, max(1, round(scale * 0.8)), cv2.LINE_AA)
-    for v in vectors or ():
-        a, b = to_img(np.array([v["start"], v["end"]]))
-        colour = (21, 128, 61) if v["verdict"] != "fail" else (220, 38, 38)
-        cv2.arrowedLine(out, fix(a), fix(b), colour, max(2, round(scale)), cv2.LINE_AA, 4, 0.25)
-    for ln in f.get("lines") or () if f.get("mode") == "lines" else ():
-        if None in (ln.get("x1_px"), ln.get("y1_px"), ln.get("x2_px"), ln.get("y2_px")):
-            continue
-        a, b = to_img(np.array([[ln["x1_px"], ln["y1_px"]], [ln["x2_px"], ln["y2_px"]]], float))
-        c = (8, 145, 178) if ln.get("direction") == "h" else (147, 51, 234)
-        cv2.line(out, fix(a), fix(b), c, max(1, round(scale)), cv2.LINE_AA, 4)
-    if f.get("mode") == "lines" and f.get("line_start"):
-        p = fix(to_img(np.array([f["line_start"]]))[0])
-        cv2.drawMarker(out, (p[0] // 16, p[1] // 16), (8, 145, 178), cv2.MARKER_TILTED_CROSS, 3 * size, 2)
-    if f.get("pending"):
-        p = fix(to_img(np.array([f["pending"]]))[0])
-        cv2.drawMarker(out, (p[0] // 16, p[1] // 16), (239, 68, 68), cv2.MARKER_CROSS, 3 * size, 2)
-    return out
-
-
-def section_marking(f: dict, pdata: dict, vectors) -> None:
-    st.subheader("2 · Mark points" + (" and lines" if f.get("mode") == "lines" else ""))
-    W, H = pdata["size"]
-    shown_w = int(ss.get("overview_width", OVERVIEW_PX))
-    left, right = st.columns([shown_w + 10, LOUPE_PX + 40])
-    with left:
-        ov = pdata["overview"]
-        loupe = None
-        if f.get("loupe"):
-            loupe = sup.Loupe(**f["loupe"])
-        # the overview covers the photo edge to edge: overview px <-> photo px by the same rule
-        to_ov = lambda uv: sup.photo_to_display(uv, (ov.shape[1], ov.shape[0]), (W, H))  # noqa: E731
-        shown = draw_marks(ov, to_ov, f, vectors, loupe, scale=ov.shape[1] / shown_w)
-        st.caption("Click the photo to place the loupe (never the full photo: a "
-                   f"{ov.shape[1]} × {ov.shape[0]} px overview of the {W} × {H} px photo).")
-        if image_clicks is None:
-            st.image(shown, width=shown_w)
-            st.warning("streamlit-image-coordinates is not installed: enter pixels in the points table.")
-        else:
-            value = image_clicks(shown, width=shown_w, key=f"overview_{f['id']}", image_format="JPEG",
-                                 jpeg_quality=88, cursor="crosshair")
-            click = sup.take_click(ss["rectify_clicks"], f"overview_{f['id']}", value)
-            if click:
-                centre = sup.display_to_photo(click[:2], click[2:], (W, H))[0]
-                sup.place_loupe(f, centre, (W, H), ss.get("loupe_zoom", 10), LOUPE_PX)
-                st.rerun()
-    with right:
-        ss.setdefault("loupe_zoom", 10)
-        zoom = st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
-        if loupe is None:
-            st.info("Click the overview to open the loupe there.")
-        else:
-            if loupe.k != zoom:
-                loupe = sup.place_loupe(f, (loupe.x0 + loupe.n // 2, loupe.y0 + loupe.n // 2), (W, H), zoom, LOUPE_PX)
-            crop = sup.loupe_crop(pdata["display"], loupe)
-            big = sup.enlarge(rgb8(crop), loupe.k, grid=True)
-            to_lp = lambda uv: sup.photo_to_loupe(uv, (loupe.size, loupe.size), loupe)  # noqa: E731
-            big = draw_marks(big, to_lp, f, None, None, scale=1.5)
-            st.caption(f"Loupe: {loupe.n} × {loupe.n} photo px from ({loupe.x0}, {loupe.y0}), enlarged {loupe.k}× "
-                       f"— a click places the point to 1/{loupe.k} px.")
-            if image_clicks is None:
-                st.image(big, width=loupe.size)
-                value = None
-            else:
-                value = image_clicks(big, width=loupe.size, key=f"loupe_{f['id']}", image_format="PNG",
-                                     png_compression_level=3, cursor="crosshair")
-            click = sup.take_click(ss["rectify_clicks"], f"loupe_{f['id']}", value)
-            if click:
-                uv = sup.loupe_to_photo(click[:2], click[2:], loupe)[0]
-                handle_loupe_click(f, uv, refine=st.session_state.get("refine", False))
-                st.rerun()
-        st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
-        if f.get("mode") == "lines":
-            line_click_controls(f)
-        point_form(f)
-
-
-def rgb8(img: np.ndarray) -> np.ndarray:
-    img = to_uint8(img)
-    return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB) if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-
-
-def handle_loupe_click(f: dict, uv, refine: bool = False) -> None:
-    """A click in the loupe at ``uv`` (display photo px): refined to the corner on the raw
-    photo on request, then the pending point (rectify.app.state.place_pending)."""
-    uv = np.asarray(uv, float)
-    if refine:
-        w, h = f["raw_size"]
-        try:
-            raw = display_to_raw([uv], f["orientation"], w, h)[0]
-            raw = sup.refine_corner(photo_data(f)["photo"].image, raw)
-            uv = raw_to_display([raw], f["orientation"], w, h)[0]
-        except RectifyError as e:
-            message("warning", f"Refinement: {e}")
-    try:
-        if handle_line_click(f, uv):
-            return
-    except RectifyError as e:
-        message("error", f"Line: {e}")
-        return
-    todo = sup.place_pending(f, uv)
-    if todo is not None:
-        ss["pt_id"], ss["pt_X"], ss["pt_Y"] = todo["id"], todo["X"], todo["Y"]
-        ss["pt_role"] = todo["role"] if todo["role"] in ROLES else "control"
-
-
-def save_point() -> None:
-    """Form callback: the pending pixel and the typed X, Y become a point of the table."""
-    f = facade()
-    pid = (ss.get("pt_id") or "").strip()
-    try:
-        rows = sup.set_point(f["rows"], pid, X=ss.get("pt_X"), Y=ss.get("pt_Y"), role=ss.get("pt_role"),
-                             uv=f.get("pending"))
-    except RectifyError as e:
-        message("error", f"Point: {e}")
-        return
-    set_rows(f, rows)
-    message("success", f"Point {pid} saved" + (" at the marked pixel." if f.get("pending") else " (no pixel yet)."))
-    f["pending"] = None
-    ss["pt_id"], ss["pt_X"], ss["pt_Y"] = sup.next_point_id(rows), None, None
-
-
-def point_form(f: dict) -> None:
-    ss.setdefault("pt_id", sup.next_point_id(f["rows"]))
-    ss.setdefault("pt_role", "control")
-    pend = f.get("pending")
-    with st.form("point_form", clear_on_submit=False):
-        st.markdown("**Point** " + ("(X, Y not needed without coordinates) " if f.get("mode", "points") != "points"
-                                    else "") + (f"at x_px = {pend[0]:.2f}, y_px = {pend[1]:.2f}" if pend
-                                    else "— click in the loupe to place it"))
-        c1, c2 = st.columns(2)
-        c1.text_input("Point id", key="pt_id")
-        c2.selectbox("Role", ROLES, key="pt_role")
-        c1.number_input("X (m)", value=None, format="%.4f", step=0.001, key="pt_X")
-        c2.number_input("Y (m)", value=None, format="%.4f", step=0.001, key="pt_Y")
-        st.form_submit_button("Save point", on_click=save_point, type="primary")
-
-
 # ---------------------------------------------------------------------------- points table
 def section_points(f: dict) -> None:
     st.subheader("3 · Points")
@@ -289,8 +147,8 @@ def section_points(f: dict) -> None:
            "role": st.column_config.SelectboxColumn("role", options=list(ROLES), default="control"),
            "x_px": st.column_config.NumberColumn("x_px", format="%.2f", help="photo pixels as displayed"),
            "y_px": st.column_config.NumberColumn("y_px", format="%.2f")}
-    edited = st.data_editor(df, key=f"points_{f['id']}_{ed['ver']}", num_rows="dynamic", column_config=cfg,
-                            hide_index=True, width="stretch")
+    edited = st.data_editor(df, key=f"points_{f['id']}_{ed['ver']}~{ss.get('rectify_gen', 0)}", num_rows="dynamic",
+                            column_config=cfg, hide_index=True, width="stretch")
     with shown_errors("Points table"):
         rows = sup.clean_rows(edited.to_dict("records"))
         if rows != f["rows"]:
@@ -300,17 +158,7 @@ def section_points(f: dict) -> None:
                "displayed (centre of the top-left pixel = 0, 0); X right, Y up in metres.")
     c1, c2, c3 = st.columns(3)
     with c1:
-        up = st.file_uploader("Import points (CSV or QGIS .points)", type=["csv", "points", "txt"],
-                              key=f"pts_up_{f['id']}")
-        frame = st.radio("Pixel frame of the file", ["display", "raw"], horizontal=True, key=f"pts_frame_{f['id']}",
-                         help="display: as a viewer shows the photo (the default of rectify); raw: the stored grid")
-        if new_upload(f"pts_{f['id']}", up):
-            with shown_errors(f"Import {up.name}"):
-                path = os.path.join(folder(f["id"], "import"), sup.safe_file_name(up.name, "points.csv"))
-                Path(path).write_bytes(up.getvalue())
-                ps = read_points(path)
-                set_rows(f, sup.rows_from_pointset(ps, f.get("orientation", 1), f.get("raw_size"), frame))
-                st.rerun()
+        import_points(f)
     with c2:
         with shown_errors("Export"):
             ps, _ = sup.pointset_from_rows([r for r in f["rows"] if sup.is_complete(r)], source="points table")
@@ -336,6 +184,52 @@ def section_points(f: dict) -> None:
                     set_rows(f, sup.add_rows(f["rows"], sup.rectangle_points(rw, rh, (x0, y0), prefix)))
                     message("info", f"Added {prefix}-BL, -BR, -TR, -TL: click each corner in the loupe and save.")
                     st.rerun()
+
+
+def import_points(f: dict) -> None:
+    """A points file (with or without pixels) merged by id after a preview and a confirm."""
+    up = st.file_uploader("Import points (CSV id,X,Y[,role] or with x_px,y_px; E,N,H; QGIS .points)",
+                          type=["csv", "points", "txt"], key=wkey(f"pts_up_{f['id']}"))
+    frame = st.radio("Pixel frame of the file", ["display", "raw"], horizontal=True, key=f"pts_frame_{f['id']}",
+                     help="display: as a viewer shows the photo (the default of rectify); raw: the stored grid")
+    if new_upload(f"pts_{f['id']}", up):
+        ss.pop(f"rectify_import_{f['id']}", None)
+        try:
+            path = os.path.join(folder(f["id"], "import"), sup.safe_file_name(up.name, "points.csv"))
+            Path(path).write_bytes(up.getvalue())
+            rows, notes = edits.read_point_rows(path, f.get("orientation", 1), f.get("raw_size"), frame)
+        except RectifyError as e:
+            st.error(f"Import {up.name}: {clean_text(e)}; the points are unchanged.")
+        else:
+            ss[f"rectify_import_{f['id']}"] = {"name": up.name, "rows": rows, "notes": notes,
+                                       "preview": edits.merge_preview(f["rows"], rows)}
+    pending = ss.get(f"rectify_import_{f['id']}")
+    if not pending:
+        return
+    with st.container(border=True):
+        st.markdown(f"**Import {pending['name']}**: {edits.describe_merge(pending['preview'])}.")
+        for n in pending["notes"]:
+            st.caption(n)
+        for pid, diff in pending["preview"]["updated"][:12]:
+            st.caption(f"{pid}: " + ", ".join(f"{k} {_short(a)} → {_short(b)}" for k, (a, b) in diff.items()))
+        remove = False
+        if pending["preview"]["removed"]:
+            remove = st.checkbox(f"Also remove the {len(pending['preview']['removed'])} point(s) the file does "
+                                 "not list", value=False, key=f"import_remove_{f['id']}")
+        a, b = st.columns(2)
+        if a.button("Apply the import", type="primary", key=f"import_ok_{f['id']}"):
+            set_rows(f, edits.merge_rows(f["rows"], pending["rows"], remove_missing=remove))
+            ss.pop(f"rectify_import_{f['id']}", None)
+            f["next"] = edits.next_point(f["rows"])
+            message("success", f"Imported {pending['name']}: {edits.describe_merge(pending['preview'])}.")
+            st.rerun()
+        if b.button("Cancel", key=f"import_cancel_{f['id']}"):
+            ss.pop(f"rectify_import_{f['id']}", None)
+            st.rerun()
+
+
+def _short(v) -> str:
+    return "—" if v is None else (f"{v:.4f}" if isinstance(v, float) else str(v))
 
 
 # ---------------------------------------------------------------------------- quality
@@ -390,14 +284,15 @@ def section_quality(f: dict, sol, report, notes) -> None:
         for e in report[kind]:
             rows.append({"id": e["id"], "role": kind, "vX (mm)": e["residual_x_m"] * 1e3,
                          "vY (mm)": e["residual_y_m"] * 1e3, "|v| (mm)": e["residual_m"] * 1e3,
-                         "leave-one-out (mm)": None if e.get("loo_residual_m") is None else e["loo_residual_m"] * 1e3,
+                         "leave-one-out (mm)": ("— (check point)" if kind == "check" else "—")
+                         if e.get("loo_residual_m") is None else f"{e['loo_residual_m'] * 1e3:.1f}",
                          "outlier": bool(e.get("outlier", False)),
                          "vs tolerance": "—" if tol is None else ("pass" if e["verdict"] == "pass" else "FAIL")})
     st.dataframe(pd.DataFrame(rows), hide_index=True, width="stretch",
                  column_config={c: st.column_config.NumberColumn(format="%.1f") for c in
-                                ("vX (mm)", "vY (mm)", "|v| (mm)", "leave-one-out (mm)")})
+                                ("vX (mm)", "vY (mm)", "|v| (mm)")})
     flagged = [e["id"] for e in report["control"] if e.get("outlier")]
     if flagged:
         st.warning(f"Probable blunders (data snooping): {', '.join(flagged)}. Check them in the loupe.")
-    for w in report["warnings"] + list(notes):
+    for w in dict.fromkeys(report["warnings"] + list(notes)):
         st.caption(f"⚠ {w}")

@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import secrets
 import tempfile
 
 import streamlit as st
 
 from rectify.app import state as sup
+from rectify.app.history import History, has_content, write_autosave
+from rectify.app.project_zip import project_zip_bytes
 from rectify.atomic import write_bytes_atomic
 from rectify.errors import RectifyError
 from rectify.photo import apply_orientation, read_photo
@@ -42,6 +45,50 @@ def init_state() -> None:
         ss.setdefault(key, {})
     ss.setdefault("rectify_workdir", tempfile.mkdtemp(prefix="rectify-app-"))
     ss.setdefault("rectify_msgs", [])
+    ss.setdefault("rectify_gen", 0)
+    if "rectify_history" not in ss:
+        ss["rectify_history"] = History()
+        ss["rectify_history"].reset(ss["rectify_project"])
+
+
+# ---------------------------------------------------------------------------- the project is the truth
+def wkey(name: str) -> str:
+    """The key of a widget that shows a value of the project: it changes with the load
+    generation, so that after a load, an undo or a restore the widget is new and shows the
+    project's value (the browser's leftover value of the old widget is never sent back)."""
+    return f"{name}~{ss.get('rectify_gen', 0)}"
+
+
+def replaced() -> None:
+    """The project was replaced from outside its widgets (load, undo, redo, restore): every
+    widget and table editor restarts from it, the derived results are dropped."""
+    ss["rectify_gen"] = ss.get("rectify_gen", 0) + 1
+    for k in ("rectify_editor", "rectify_results"):
+        ss[k] = {}
+    ss.pop("rectify_form", None)
+
+
+def undo() -> None:
+    """Button callback: one step back in the edits of points and settings."""
+    if ss["rectify_history"].undo(project()):
+        replaced()
+        message("info", "Undone.")
+
+
+def redo() -> None:
+    """Button callback: the step undone last, again."""
+    if ss["rectify_history"].redo(project()):
+        replaced()
+        message("info", "Redone.")
+
+
+def record_edits() -> None:
+    """End of a run: the project's edits go into the undo history and, when there is
+    something to lose, into the autosave (:mod:`rectify.app.history`)."""
+    p = project()
+    if ss["rectify_history"].record(p) and has_content(p):
+        with shown_errors("Autosave"):
+            write_autosave(p, project_zip_bytes(p))
 
 
 def project() -> dict:
@@ -71,7 +118,17 @@ def set_rows(f: dict, rows: list[dict]) -> None:
 
 def message(kind: str, text: str) -> None:
     """A message for the next run (callbacks run before the page is drawn)."""
-    ss["rectify_msgs"].append((kind, text))
+    if (kind, clean_text(text)) not in ss["rectify_msgs"]:
+        ss["rectify_msgs"].append((kind, clean_text(text)))
+
+
+def clean_text(text) -> str:
+    """A message without the server's work folder (its temporary paths mean nothing to the user)."""
+    text = str(text)
+    work = ss.get("rectify_workdir")
+    if work:
+        text = re.sub(re.escape(work) + r"[/\\]?(?:[^\s'\"/\\]+[/\\])*", "", text)
+    return re.sub(re.escape(tempfile.gettempdir()) + r"[/\\](?:[^\s'\"/\\]+[/\\])*", "", text)
 
 
 @contextlib.contextmanager
@@ -80,9 +137,9 @@ def shown_errors(what: str):
     try:
         yield
     except RectifyError as e:
-        st.error(f"{what}: {e}")
+        st.error(f"{what}: {clean_text(e)}")
     except Exception as e:  # a bug, but the half-done facade must survive it
-        st.error(f"{what}: unexpected {type(e).__name__}: {e}")
+        st.error(f"{what}: unexpected {type(e).__name__}: {clean_text(e)}")
 
 
 def settings_kwargs(f: dict) -> dict:
@@ -101,7 +158,7 @@ def photo_data(f: dict) -> dict | None:
     if cache and cache["token"] == f["photo_token"]:
         return cache
 
-    path = os.path.join(folder(f["id"], "photo"), sup.safe_file_name(f["photo_name"] or "photo.jpg"))
+    path = os.path.join(folder(f["id"], "photo", f["photo_token"]), sup.safe_file_name(f["photo_name"] or "photo.jpg"))
     write_bytes_atomic(path, f["photo_bytes"])
     photo = read_photo(path)
     display = apply_orientation(photo.image, photo.exif_orientation)

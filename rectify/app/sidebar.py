@@ -1,58 +1,47 @@
 """The app's sidebar: the project's facades, the drawing scale, save and load.
 
 Saving and loading are :func:`rectify.app.project_zip.project_zip_bytes` and
-:func:`rectify.app.project_zip.load_project_zip`; loading replaces the whole session.
+:func:`rectify.app.project_zip.load_project_zip`; loading replaces the project, and every
+widget is drawn anew from it (:func:`rectify.app.session.wkey`). Undo / redo and the
+autosaves offered after a reload are :mod:`rectify.app.history`'s.
 """
 from __future__ import annotations
 
 import tempfile
+import time
 from pathlib import Path
 
 import streamlit as st
 
 from rectify.app import state as sup
+from rectify.app.history import has_content, list_autosaves
 from rectify.app.project_zip import load_project_zip, project_zip_bytes
-from rectify.app.session import OVERVIEW_PX, message, new_upload, project, shown_errors, ss
+from rectify.app.session import (OVERVIEW_PX, clean_text, message, new_upload, project, redo, replaced,
+                                 shown_errors, ss, undo, wkey)
 from rectify.errors import RectifyError
 
 
 def switch_to(fid: str) -> None:
-    """Make ``fid`` the current facade (the selectbox takes it on the rerun)."""
-    project()["current"] = ss["rectify_switch_to"] = fid
-    for k in ("pt_id", "pt_X", "pt_Y", "pt_role"):
-        ss.pop(k, None)
+    """Make ``fid`` the current facade (the facade selectbox is drawn anew with it)."""
+    project()["current"] = fid
+    ss.pop("rectify_form", None)
+    ss["rectify_gen"] = ss.get("rectify_gen", 0) + 1
     st.rerun()
 
 
 def sidebar(samples: Path) -> None:
     """The sidebar; ``samples`` is the folder of the synthetic sample (samples/ beside app.py)."""
     p = project()
-    if "rectify_switch_to" in ss:
-        ss["facade_select"] = ss.pop("rectify_switch_to")
     with st.sidebar:
+        h = ss["rectify_history"]
+        c1, c2 = st.columns(2)
+        c1.button("↶ Undo", key="undo_btn", on_click=undo, disabled=not h.can_undo, width="stretch",
+                  help="Undo the last edit of points, lines, elements or settings (100 steps)")
+        c2.button("↷ Redo", key="redo_btn", on_click=redo, disabled=not h.can_redo, width="stretch")
+        offer_autosaves()
         st.header("Project")
-        p["name"] = st.text_input("Project name", value=p["name"], key="project_name")
-        ids = list(p["facades"])
-        if ss.get("facade_select") not in ids:
-            ss["facade_select"] = p["current"] if p["current"] in ids else ids[0]
-        cur = st.selectbox("Facade", ids, key="facade_select")
-        if cur != p["current"]:
-            switch_to(cur)
-        with st.form("new_facade", clear_on_submit=True):
-            new = st.text_input("New facade id", placeholder="e.g. south")
-            if st.form_submit_button("Add facade"):
-                try:
-                    fid = sup.check_id(new)
-                    if fid.lower() in {i.lower() for i in p["facades"]}:
-                        raise RectifyError(f"facade id {fid!r} is already used")
-                    p["facades"][fid] = sup.new_facade(fid)
-                    switch_to(fid)
-                except RectifyError as e:
-                    st.error(str(e))
-        if len(p["facades"]) > 1 and st.button(f"Remove facade {p['current']}", key="remove_facade"):
-            p["facades"].pop(p["current"])
-            switch_to(next(iter(p["facades"])))
-
+        p["name"] = st.text_input("Project name", value=p["name"], key=wkey("project_name"))
+        facades_box(p)
         sample = Path(samples)
         if (sample / "facade.jpg").is_file() and st.button("Try the synthetic sample facade", key="load_sample",
                                                            help="samples/: photo, camera and 14 surveyed points"):
@@ -61,44 +50,99 @@ def sidebar(samples: Path) -> None:
                 p["facades"][fid] = sup.facade_from_files(fid, sample / "facade.jpg", sample / "facade_points.csv",
                                                           sample / "camera.json")
                 switch_to(fid)
+        scale_box(p["settings"])
+        save_load(p)
 
-        st.header("Drawing scale")
-        s = p["settings"]
-        s["scale"] = st.text_input("Scale 1:N", value=s.get("scale") or "", key="scale") or None
-        s["graphical_error_mm"] = st.number_input("Graphical error (mm on paper)", 0.05, 0.5,
-                                                  float(s.get("graphical_error_mm") or 0.2), 0.05, key="egr_mm")
-        s["tolerance"] = st.text_input("Tolerance rule", value=s.get("tolerance") or "egr", key="tolerance",
-                                       help="egr, 2.5gsd, 12mm or metres")
-        gsd_mm = st.number_input("Output GSD (mm, 0 = design GSD)", 0.0, 1000.0,
-                                 float((s.get("gsd_m") or 0) * 1e3), 0.5, key="gsd_mm")
-        s["gsd_m"] = gsd_mm / 1e3 if gsd_mm > 0 else None
-        ss.setdefault("overview_width", OVERVIEW_PX)
-        st.number_input("Overview width on screen (px)", 300, 1600, step=20, key="overview_width")
 
-        st.header("Save / load")
-        with shown_errors("Save"):
-            st.download_button("Save project (.zip)", project_zip_bytes(p),
-                               f"{sup.safe_file_name(p['name'], 'project')}.zip", "application/zip", key="save_zip",
-                               on_click="ignore")
-        up = st.file_uploader("Load project (.zip)", type=["zip"], key="load_zip")
-        if new_upload("project_zip", up):
-            dest = tempfile.mkdtemp(prefix="load-", dir=ss["rectify_workdir"])
+def facades_box(p: dict) -> None:
+    ids = list(p["facades"])
+    cur = st.selectbox("Facade", ids, index=ids.index(p["current"]) if p["current"] in ids else 0,
+                       key=wkey("facade_select"))
+    if cur != p["current"]:
+        switch_to(cur)
+    with st.form("new_facade", clear_on_submit=True):
+        new = st.text_input("New facade id", placeholder="e.g. south")
+        if st.form_submit_button("Add facade"):
             try:
-                loaded, notes = load_project_zip(up.getvalue(), dest)
+                fid = sup.check_id(new)
+                if fid.lower() in {i.lower() for i in p["facades"]}:
+                    raise RectifyError(f"facade id {fid!r} is already used")
+                p["facades"][fid] = sup.new_facade(fid)
+                switch_to(fid)
             except RectifyError as e:
-                st.error(f"Load project: {e}")
-            else:
-                if not loaded["facades"]:
-                    st.error("Load project: the archive holds no facade")
-                else:
-                    # widgets must show the loaded values, not their own state
-                    for k in [k for k in ss if not str(k).startswith("rectify_") and k != "load_zip"]:
-                        del ss[k]
-                    ss["rectify_project"] = loaded
-                    for k in ("rectify_cache", "rectify_results", "rectify_editor"):
-                        ss[k] = {}
-                    ss["rectify_switch_to"] = loaded["current"]
-                    for n in notes:
-                        message("warning", n)
-                    message("success", f"Loaded project {loaded['name']} ({len(loaded['facades'])} facades).")
-                    st.rerun()
+                st.error(str(e))
+    if len(p["facades"]) > 1 and st.button(f"Remove facade {p['current']}", key="remove_facade"):
+        p["facades"].pop(p["current"])
+        switch_to(next(iter(p["facades"])))
+
+
+def scale_box(s: dict) -> None:
+    """The drawing scale and tolerance: widgets drawn from the project's settings, their
+    values written back into it (keys with the load generation: rectify.app.session.wkey)."""
+    st.header("Drawing scale")
+    s["scale"] = st.text_input("Scale 1:N", value=s.get("scale") or "", key=wkey("scale")) or None
+    s["graphical_error_mm"] = st.number_input("Graphical error (mm on paper)", 0.05, 0.5,
+                                              float(s.get("graphical_error_mm") or 0.2), 0.05, key=wkey("egr_mm"))
+    s["tolerance"] = st.text_input("Tolerance rule", value=s.get("tolerance") or "egr", key=wkey("tolerance"),
+                                   help="egr, 2.5gsd, 12mm or metres")
+    gsd_mm = st.number_input("Output GSD (mm, 0 = design GSD)", 0.0, 1000.0,
+                             float((s.get("gsd_m") or 0) * 1e3), 0.5, key=wkey("gsd_mm"))
+    s["gsd_m"] = gsd_mm / 1e3 if gsd_mm > 0 else None
+    ss.setdefault("overview_width", OVERVIEW_PX)
+    st.number_input("Overview width on screen (px)", 300, 1600, step=20, key="overview_width")
+
+
+def save_load(p: dict) -> None:
+    st.header("Save / load")
+    with shown_errors("Save"):
+        st.download_button("Save project (.zip)", project_zip_bytes(p),
+                           f"{sup.safe_file_name(p['name'], 'project')}.zip", "application/zip", key="save_zip",
+                           on_click="ignore")
+    up = st.file_uploader("Load project (.zip)", type=["zip"], key=wkey("load_zip"))
+    if new_upload("project_zip", up):
+        with shown_errors("Load project"):
+            take_project(up.getvalue(), up.name)
+
+
+def take_project(data: bytes, name: str) -> None:
+    """Replace the session's project by the archive ``data`` (nothing changes when it cannot be read)."""
+    dest = tempfile.mkdtemp(prefix="load-", dir=ss["rectify_workdir"])
+    try:
+        loaded, notes = load_project_zip(data, dest)
+    except RectifyError as e:
+        st.error(f"Load project {name}: {clean_text(e)}; the open project is unchanged.")
+        return
+    if not loaded["facades"]:
+        st.error(f"Load project {name}: the archive holds no facade; the open project is unchanged.")
+        return
+    ss["rectify_project"] = loaded
+    ss["rectify_cache"] = {}
+    replaced()
+    ss["rectify_history"].reset(loaded)
+    for n in notes:
+        message("warning", n)
+    k = len(loaded["facades"])
+    message("success", f"Loaded project {loaded['name']} ({k} facade{'s' if k != 1 else ''}).")
+    st.rerun()
+
+
+def offer_autosaves() -> None:
+    """After a reload (a new session with nothing in it yet): the autosaved projects, to take back."""
+    p = project()
+    if has_content(p) or ss.get("rectify_autosave_seen"):
+        return
+    saves = list_autosaves(exclude_uid=p.get("uid"))
+    if not saves:
+        return
+    with st.container(border=True):
+        st.markdown("**Autosaved projects** (kept on this server)")
+        for k, a in enumerate(saves):
+            label = f"Restore {a['name']} ({a['facades']} facade{'s' if a['facades'] != 1 else ''}, " \
+                    f"{time.strftime('%d %b %H:%M', a['modified'])})"
+            if st.button(label, key=f"restore_{a['uid']}", width="stretch"):
+                ss["rectify_autosave_seen"] = True
+                with shown_errors("Restore"):
+                    take_project(a["path"].read_bytes(), a["name"])
+        if st.button("Start a new project", key="autosave_dismiss", width="stretch"):
+            ss["rectify_autosave_seen"] = True
+            st.rerun()

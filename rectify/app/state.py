@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import secrets
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -493,8 +494,10 @@ def facade_from_files(fid: str, photo_path, points_path=None, camera_path=None, 
 
 
 def new_project(name: str = "project") -> dict:
-    return {"name": name, "settings": {"scale": "1:50", "graphical_error_mm": 0.2, "tolerance": "egr",
-                                       "gsd_m": None, "formats": ["tif", "jpg"]},
+    """A project of the session; ``uid`` names its autosave (:mod:`rectify.app.history`)."""
+    return {"name": name, "uid": secrets.token_hex(8),
+            "settings": {"scale": "1:50", "graphical_error_mm": 0.2, "tolerance": "egr", "gsd_m": None,
+                         "formats": ["tif", "jpg"]},
             "facades": {}, "current": None, "building_toml": ""}
 
 

@@ -1,0 +1,297 @@
+"""Section 2 of the app's page: the overview, the loupe, the quality strip and the point form.
+
+A click on the overview places the loupe; a click in the loupe marks a point. With a
+coordinates list (X, Y without pixels) the click goes straight to the *next point*
+(:func:`rectify.app.edits.next_point`): its pixel is set and nothing else, and once four
+points are solved the loupe moves to where the fit predicts the next one
+(:func:`advance_loupe`), so marking is one click per point. Without a next point the
+click is *pending* and the point form gives it an id and X, Y; the form saves exactly the
+fields the user changed from what it showed (:func:`rectify.app.edits.save_form`).
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import streamlit as st
+
+from rectify.app import edits
+from rectify.app import state as sup
+from rectify.app.modes import handle_line_click, line_click_controls
+from rectify.app.session import LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, facade, message, photo_data, set_rows, ss
+from rectify.errors import RectifyError
+from rectify.photo import display_to_raw, raw_to_display
+from rectify.writers.raster_view import to_uint8
+
+try:  # the click component; without it the app still works from the table
+    from streamlit_image_coordinates import streamlit_image_coordinates as image_clicks
+except ImportError:  # pragma: no cover
+    image_clicks = None
+
+COLOURS = {"control": (29, 78, 216), "check": (194, 65, 12), "off": (120, 120, 120)}
+
+
+def draw_marks(img: np.ndarray, to_img, f: dict, vectors=None, loupe=None, scale: float = 1.0) -> np.ndarray:
+    """Markers of the points (and residual vectors, loupe frame) on an RGB copy.
+
+    to_img : callable (N, 2) display photo px -> (N, 2) pixels of ``img`` (centre convention).
+    """
+    out = np.ascontiguousarray(img.copy())
+    size = max(4, int(round(6 * scale)))
+    fix = lambda p: tuple(int(round(c * 16)) for c in p)  # noqa: E731  (cv2 shift=4: 1/16 px)
+    if loupe is not None:
+        a = to_img(np.array([[loupe.x0 - 0.5, loupe.y0 - 0.5]]))[0]
+        b = to_img(np.array([[loupe.x0 + loupe.n - 0.5, loupe.y0 + loupe.n - 0.5]]))[0]
+        cv2.rectangle(out, fix(a), fix(b), (250, 204, 21), 2, cv2.LINE_AA, 4)
+    for r in f["rows"]:
+        if not sup.is_marked(r):
+            continue
+        p = to_img(np.array([[r["x_px"], r["y_px"]]]))[0]
+        c = COLOURS.get(r["role"], COLOURS["off"])
+        q = fix(p)
+        cv2.circle(out, q, size * 16, c, max(1, round(scale * 0.8)), cv2.LINE_AA, 4)
+        cv2.line(out, (q[0] - 2 * size * 16, q[1]), (q[0] + 2 * size * 16, q[1]), c, 1, cv2.LINE_AA, 4)
+        cv2.line(out, (q[0], q[1] - 2 * size * 16), (q[0], q[1] + 2 * size * 16), c, 1, cv2.LINE_AA, 4)
+        cv2.putText(out, r["id"], (int(p[0]) + size + 3, int(p[1]) - size - 3), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.4 * max(scale, 1.0), c, max(1, round(scale * 0.8)), cv2.LINE_AA)
+    for v in vectors or ():
+        a, b = to_img(np.array([v["start"], v["end"]]))
+        colour = (21, 128, 61) if v["verdict"] != "fail" else (220, 38, 38)
+        cv2.arrowedLine(out, fix(a), fix(b), colour, max(2, round(scale)), cv2.LINE_AA, 4, 0.25)
+    draw_lines(out, to_img, f, fix, size, scale)
+    if f.get("pending"):
+        p = fix(to_img(np.array([f["pending"]]))[0])
+        cv2.drawMarker(out, (p[0] // 16, p[1] // 16), (239, 68, 68), cv2.MARKER_CROSS, 3 * size, 2)
+    return out
+
+
+def draw_lines(out, to_img, f: dict, fix, size: int, scale: float) -> None:
+    """The marked lines (and a line's first end) in lines mode, in place on ``out``."""
+    if f.get("mode") != "lines":
+        return
+    for ln in f.get("lines") or ():
+        if None in (ln.get("x1_px"), ln.get("y1_px"), ln.get("x2_px"), ln.get("y2_px")):
+            continue
+        a, b = to_img(np.array([[ln["x1_px"], ln["y1_px"]], [ln["x2_px"], ln["y2_px"]]], float))
+        c = (8, 145, 178) if ln.get("direction") == "h" else (147, 51, 234)
+        cv2.line(out, fix(a), fix(b), c, max(1, round(scale)), cv2.LINE_AA, 4)
+    if f.get("line_start"):
+        p = fix(to_img(np.array([f["line_start"]]))[0])
+        cv2.drawMarker(out, (p[0] // 16, p[1] // 16), (8, 145, 178), cv2.MARKER_TILTED_CROSS, 3 * size, 2)
+
+
+def rgb8(img: np.ndarray) -> np.ndarray:
+    img = to_uint8(img)
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB) if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+# ---------------------------------------------------------------------------- the section
+def section_marking(f: dict, pdata: dict, vectors, report=None) -> None:
+    st.subheader("2 · Mark points" + (" and lines" if f.get("mode") == "lines" else ""))
+    shown_w = int(ss.get("overview_width", OVERVIEW_PX))
+    left, right = st.columns([shown_w + 10, LOUPE_PX + 40])
+    loupe = sup.Loupe(**f["loupe"]) if f.get("loupe") else None
+    with left:
+        overview(f, pdata, vectors, loupe, shown_w)
+    with right:
+        quality_strip(report, f)
+        ss.setdefault("loupe_zoom", 10)
+        zoom = st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
+        if loupe is None:
+            st.info("Click the overview to open the loupe there.")
+        else:
+            loupe_view(f, pdata, loupe, zoom)
+        st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
+        if f.get("mode") == "lines":
+            line_click_controls(f)
+        next_point_box(f)
+        point_form(f)
+
+
+def overview(f: dict, pdata: dict, vectors, loupe, shown_w: int) -> None:
+    """The overview, drawn at ``shown_w`` CSS px (smaller when the column is narrower)."""
+    W, H = pdata["size"]
+    ov = pdata["overview"]
+    # the overview covers the photo edge to edge: overview px <-> photo px by the same rule
+    to_ov = lambda uv: sup.photo_to_display(uv, (ov.shape[1], ov.shape[0]), (W, H))  # noqa: E731
+    shown = draw_marks(ov, to_ov, f, vectors, loupe, scale=ov.shape[1] / shown_w)
+    if shown.shape[1] > shown_w:   # sent at the size shown: a quarter of the bytes, same clicks
+        shown = cv2.resize(shown, (shown_w, round(shown.shape[0] * shown_w / shown.shape[1])),
+                           interpolation=cv2.INTER_AREA)
+    st.caption("Click the photo to place the loupe (never the full photo: a "
+               f"{ov.shape[1]} × {ov.shape[0]} px overview of the {W} × {H} px photo).")
+    if image_clicks is None:
+        st.image(shown, width="content")
+        st.warning("streamlit-image-coordinates is not installed: enter pixels in the points table.")
+        return
+    value = image_clicks(shown, width="content", key=f"overview_{f['id']}", image_format="JPEG",
+                         jpeg_quality=88, cursor="crosshair")
+    click = sup.take_click(ss["rectify_clicks"], f"overview_{f['id']}", value)
+    if click:
+        centre = sup.display_to_photo(click[:2], click[2:], (W, H))[0]
+        sup.place_loupe(f, centre, (W, H), ss.get("loupe_zoom", 10), LOUPE_PX)
+        st.rerun()
+
+
+def loupe_view(f: dict, pdata: dict, loupe, zoom: int) -> None:
+    W, H = pdata["size"]
+    if loupe.k != zoom:
+        loupe = sup.place_loupe(f, (loupe.x0 + loupe.n // 2, loupe.y0 + loupe.n // 2), (W, H), zoom, LOUPE_PX)
+    crop = sup.loupe_crop(pdata["display"], loupe)
+    big = sup.enlarge(rgb8(crop), loupe.k, grid=True)
+    to_lp = lambda uv: sup.photo_to_loupe(uv, (loupe.size, loupe.size), loupe)  # noqa: E731
+    big = draw_marks(big, to_lp, f, None, None, scale=1.5)
+    st.caption(f"Loupe: {loupe.n} × {loupe.n} photo px from ({loupe.x0}, {loupe.y0}), enlarged {loupe.k}× "
+               f"— a click places the point to 1/{loupe.k} px.")
+    if image_clicks is None:
+        st.image(big, width="content")
+        return
+    value = image_clicks(big, width="content", key=f"loupe_{f['id']}", image_format="PNG",
+                         png_compression_level=1, cursor="crosshair")
+    click = sup.take_click(ss["rectify_clicks"], f"loupe_{f['id']}", value)
+    if click:
+        uv = sup.loupe_to_photo(click[:2], click[2:], loupe)[0]
+        handle_loupe_click(f, uv, refine=st.session_state.get("refine", False))
+        st.rerun()
+
+
+def quality_strip(report, f: dict) -> None:
+    """Verdict, RMSE of control and check points and the worst point, where the user marks."""
+    if report is None:
+        n = sum(sup.is_complete(r) and r["role"] == "control" for r in f["rows"])
+        st.caption(f"Quality: {n} control point(s) marked with X, Y; 4 needed" if n < 4 else "Quality: —")
+        return
+    worst = max(report.get("control", []) + report.get("check", []), key=lambda e: e["residual_m"], default=None)
+    colour = {"pass": "green", "fail": "red"}.get(report.get("verdict"), "orange")
+    verdict = str(report.get("verdict_text") or report.get("verdict") or "none").upper()
+    text = (f":{colour}-background[**{verdict}**] · RMSE control {report['rmse_control_m'] * 1e3:.1f} mm"
+            + (f" · check {report['rmse_check_m'] * 1e3:.1f} mm" if report.get("rmse_check_m") is not None else "")
+            + (f" · worst {worst['id']} {worst['residual_m'] * 1e3:.1f} mm" if worst else "")
+            + f" · r = {report.get('redundancy')}")
+    st.markdown(text)
+
+
+# ---------------------------------------------------------------------------- clicks
+def handle_loupe_click(f: dict, uv, refine: bool = False) -> None:
+    """A click in the loupe at ``uv`` (display photo px): refined to the corner on the raw
+    photo on request; then it marks the next point (its pixel only), or a line end, or
+    becomes the pending pixel of the point form."""
+    uv = np.asarray(uv, float)
+    if refine:
+        w, h = f["raw_size"]
+        try:
+            raw = display_to_raw([uv], f["orientation"], w, h)[0]
+            raw = sup.refine_corner(photo_data(f)["photo"].image, raw)
+            uv = raw_to_display([raw], f["orientation"], w, h)[0]
+        except RectifyError as e:
+            message("warning", f"Refinement: {e}")
+    try:
+        if handle_line_click(f, uv):
+            return
+    except RectifyError as e:
+        message("error", f"Line: {e}")
+        return
+    target = f.get("next")
+    if target and any(r["id"] == target for r in f["rows"]) and ss.get("one_click", True):
+        set_rows(f, edits.move_point(f["rows"], target, uv))
+        f["pending"] = None
+        f["next"] = edits.next_point(f["rows"], after=target)
+        f["advance"] = True
+        message("success", f"Point {target} marked at ({uv[0]:.2f}, {uv[1]:.2f})"
+                + (f"; next: {f['next']}." if f["next"] else "; all points are marked."))
+        return
+    todo = sup.place_pending(f, uv)
+    ss.pop("rectify_form", None)     # the form is drawn anew, prefilled with the point to mark
+    if todo is not None:
+        ss["rectify_form_next"] = todo["id"]
+
+
+def advance_loupe(f: dict, sol, size) -> None:
+    """After a point was marked: the loupe moves to the fit's prediction of the next point."""
+    if not f.pop("advance", False) or sol is None or not f.get("next"):
+        return
+    row = next((r for r in f["rows"] if r["id"] == f["next"]), None)
+    if row is None or row.get("X") is None or row.get("Y") is None:
+        return
+    uv = edits.predicted_pixel(sol, (row["X"], row["Y"]), f.get("orientation", 1))
+    if uv is not None:
+        sup.place_loupe(f, uv, size, ss.get("loupe_zoom", 10), LOUPE_PX)
+
+
+def next_point_box(f: dict) -> None:
+    """Which point the next loupe click marks (a coordinates list: one click per point)."""
+    if f.get("mode", "points") != "points":
+        return
+    with_xy = [r["id"] for r in f["rows"] if r.get("X") is not None and r.get("Y") is not None]
+    if not with_xy:
+        f["next"] = None
+        return
+    if f.get("next") not in with_xy:
+        f["next"] = edits.next_point(f["rows"])
+    options = ["(a new point: use the form)"] + with_xy
+    marked = {r["id"] for r in f["rows"] if sup.is_marked(r)}
+    cur = f.get("next")
+    choice = st.selectbox("Next loupe click marks", options, index=options.index(cur) if cur else 0,
+                          key=f"next_{f['id']}_{cur}_{ss.get('rectify_gen', 0)}",
+                          format_func=lambda i: i if i.startswith("(") else
+                          (f"{i} (marked: a click moves it)" if i in marked else f"{i} — next point"))
+    new = None if choice.startswith("(") else choice
+    if new != cur:
+        f["next"] = new
+        f["advance"] = True
+        st.rerun()
+    st.toggle("One click per point (a loupe click sets the pixel of the point above)", value=True, key="one_click",
+              help="Off: a loupe click only places a pending pixel, and the point form below saves it.")
+    if cur:
+        r = next(r for r in f["rows"] if r["id"] == cur)
+        todo = sum(1 for r_ in f["rows"] if r_["id"] in with_xy and r_["id"] not in marked)
+        st.caption(f"Next: **{cur}** X = {r['X']:.3f}, Y = {r['Y']:.3f} m ({r['role']}); {todo} to mark. "
+                   "A click in the loupe sets its pixel (nothing else).")
+
+
+# ---------------------------------------------------------------------------- the point form
+def form_state(f: dict) -> dict:
+    """The point form's generation and what it shows: drawn anew (new keys) whenever the
+    app prefills it, so the browser never submits values it showed before."""
+    form = ss.get("rectify_form")
+    if form is None or form.get("fid") != f["id"]:
+        pid = ss.pop("rectify_form_next", None) or sup.next_point_id(f["rows"])
+        form = {"fid": f["id"], "gen": ss.get("rectify_form_gen", 0) + 1, "shown": edits.form_prefill(f["rows"], pid)}
+        ss["rectify_form_gen"] = form["gen"]
+        ss["rectify_form"] = form
+    return form
+
+
+def save_point() -> None:
+    """Form callback: the pending pixel and the typed fields become a point of the table."""
+    f = facade()
+    form = ss.get("rectify_form") or {}
+    g = form.get("gen")
+    typed = {k: ss.get(f"pt_{k}~{g}") for k in ("id", "role", "X", "Y")}
+    try:
+        rows = edits.save_form(f["rows"], form.get("shown") or {}, typed, uv=f.get("pending"))
+    except RectifyError as e:
+        message("error", f"Point: {e}")
+        return
+    set_rows(f, rows)
+    pid = str(typed["id"]).strip()
+    message("success", f"Point {pid} saved" + (" at the marked pixel." if f.get("pending") else " (no pixel yet)."))
+    f["pending"] = None
+    ss.pop("rectify_form", None)
+    ss["rectify_form_next"] = sup.next_point_id(rows)
+
+
+def point_form(f: dict) -> None:
+    form = form_state(f)
+    shown, g = form["shown"], form["gen"]
+    pend = f.get("pending")
+    with st.form(f"point_form_{g}", clear_on_submit=False, enter_to_submit=True):
+        st.markdown("**Point** " + ("(X, Y not needed without coordinates) " if f.get("mode", "points") != "points"
+                                    else "") + (f"at x_px = {pend[0]:.2f}, y_px = {pend[1]:.2f}" if pend
+                                    else "— click in the loupe to place it"))
+        c1, c2 = st.columns(2)
+        c1.text_input("Point id", value=shown["id"], key=f"pt_id~{g}")
+        c2.selectbox("Role", ROLES, index=ROLES.index(shown["role"]) if shown["role"] in ROLES else 0,
+                     key=f"pt_role~{g}")
+        c1.number_input("X (m)", value=shown["X"], format="%.4f", step=0.001, key=f"pt_X~{g}")
+        c2.number_input("Y (m)", value=shown["Y"], format="%.4f", step=0.001, key=f"pt_Y~{g}")
+        st.form_submit_button("Save point", on_click=save_point, type="primary")
