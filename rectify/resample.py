@@ -92,6 +92,36 @@ _REMAP_MAX = 32767
 _KERNEL_PAD = 5
 
 
+#: Reduced JPEG decodes (libjpeg DCT scaling) by factor, colour and grey.
+REDUCED_COLOR = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
+REDUCED_GRAYSCALE = {2: cv2.IMREAD_REDUCED_GRAYSCALE_2, 4: cv2.IMREAD_REDUCED_GRAYSCALE_4,
+                     8: cv2.IMREAD_REDUCED_GRAYSCALE_8}
+
+
+def _check_decoded(scale, photo_size, decoded_wh) -> int:
+    if scale not in (1, 2, 4, 8):
+        raise SettingsError(f"decoded_scale {scale!r}: must be 1, 2, 4 or 8")
+    if scale == 1:
+        return 1
+    if photo_size is None:
+        raise SettingsError("a photo decoded at a reduced scale needs photo_size, the raw (width, height)")
+    w, h = (int(v) for v in photo_size)
+    if tuple(decoded_wh) != (-(-w // scale), -(-h // scale)):
+        raise ImageError(f"a {w}x{h} photo decoded at 1/{scale} is {-(-w // scale)}x{-(-h // scale)} pixels, "
+                         f"not {decoded_wh[0]}x{decoded_wh[1]}")
+    return scale
+
+
+def decode_scale(camera, transform, grid, photo_size: tuple[int, int], antialias="auto") -> int:
+    """The coarsest JPEG decode scale (1, 2, 4 or 8) that loses nothing the output needs: the
+    largest s <= the antialias factor :class:`Resampler` would choose for this geometry
+    (1 when it would not antialias)."""
+    w, h = (int(v) for v in photo_size)
+    probe = Resampler(np.zeros((h, w), np.uint8), camera, transform, grid, "nearest", antialias="off")
+    factor = probe._choose_level(antialias)              # geometry only: the zeros are never read
+    return max([s for s in (1, 2, 4, 8) if s <= factor * (1 + 1e-9)])
+
+
 @dataclass(frozen=True, eq=False)
 class Tile:
     """One tile of a rectified raster.
@@ -146,10 +176,16 @@ class Resampler:
     antialias : "auto" | "off" | False | True | float — "auto" reduces the photo when the
         output is coarser than ANTIALIAS_THRESHOLD photo pixels everywhere; True always
         when coarser than 1; a float >= 1 is an explicit reduction factor.
+    decoded_scale, photo_size : ``photo_image`` is the photo decoded at 1/decoded_scale
+        (libjpeg's DCT scaling, :func:`decode_scale`; 1, 2, 4 or 8) of a photo of
+        ``photo_size`` (w, h) raw pixels: ceil(w / s) x ceil(h / s) pixels, reduced pixel k
+        covering raw pixels k s .. (k + 1) s - 1, so raw pixel centre u is at
+        (u + 0.5) / s - 0.5. The rest of the antialias factor (level_factor / s) is then
+        an INTER_AREA box on the reduced image; level_factor must be at least s.
     """
 
     def __init__(self, photo_image, camera, transform, grid, interpolation: str = DEFAULT_INTERPOLATION,
-                 antialias="auto"):
+                 antialias="auto", decoded_scale: int = 1, photo_size: tuple[int, int] | None = None):
         image = np.asarray(photo_image)
         if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
             raise ImageError(f"photo array of shape {image.shape}: expected (h, w) or (h, w, C) with C <= 4")
@@ -158,6 +194,9 @@ class Resampler:
         if interpolation not in INTERPOLATIONS:
             raise SettingsError(f"interpolation {interpolation!r}: choose one of {', '.join(INTERPOLATIONS)}")
         h, w = image.shape[:2]
+        decoded_scale = _check_decoded(decoded_scale, photo_size, (w, h))
+        if decoded_scale > 1:
+            w, h = (int(v) for v in photo_size)
         if camera is not None and (camera.width, camera.height) != (w, h):
             raise ImageError(
                 f"the photo is {w}x{h} pixels but the camera {getattr(camera, 'name', '')!r} is for "
@@ -180,15 +219,21 @@ class Resampler:
         self.opencv_model = camera is None or (camera.k4 == 0.0 and camera.skew == 0.0)
         self.dist = np.zeros(5) if camera is None else (camera.dist_opencv if self.opencv_model else None)
 
+        self.decoded_scale = decoded_scale
         self.level_factor = self._choose_level(antialias)
-        if self.level_factor > 1.0:
+        hr, wr = image.shape[:2]                              # the decoded image
+        if self.level_factor < decoded_scale * (1 - 1e-9):
+            raise SettingsError(f"the photo was decoded at 1/{decoded_scale} but the output needs 1/"
+                                f"{self.level_factor:.3g}: decode it at a finer scale (decode_scale)")
+        if self.level_factor > decoded_scale * (1 + 1e-9):
             wl, hl = max(1, round(w / self.level_factor)), max(1, round(h / self.level_factor))
             self.source = cv2.resize(image, (wl, hl), interpolation=cv2.INTER_AREA)
         else:
-            wl, hl = w, h
+            wl, hl = wr, hr
             self.source = image
-        sx, sy = wl / w, hl / h
-        # u_level = (u + 0.5) sx - 0.5, folded into the camera matrix used for the map.
+        # raw u -> decoded (u + 0.5) / s - 0.5 -> level (u_d + 0.5) wl / wr - 0.5, so
+        # u_level = (u + 0.5) sx - 0.5 with sx = wl / (wr s), folded into the camera matrix.
+        sx, sy = wl / (wr * decoded_scale), hl / (hr * decoded_scale)
         self._A = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
         self._K_src = self._A @ self.K
         self.source_size = (wl, hl)

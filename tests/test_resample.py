@@ -326,3 +326,96 @@ def test_source_wider_than_opencv_remap_limit():
     data, valid = rectify_array(photo, None, transform, grid, "linear", tile=256)
     assert valid.all()
     assert np.array_equal(data, photo[:, 32000:32900])
+
+
+# ---------------------------------------------------------------------------- reduced JPEG decode
+def _phase_shift(a, b, margin=8):
+    """(dx, dy) of b relative to a in pixels: least squares b - a = -(dx a_x + dy a_y) over
+    the interior (one Lucas-Kanade step; exact to first order for shifts well below a pixel)."""
+    ga, gb = (cv2.cvtColor(x, cv2.COLOR_BGR2GRAY).astype(np.float64) for x in (a, b))
+    ax, ay = np.gradient(ga, axis=1), np.gradient(ga, axis=0)
+    inner = (slice(margin, -margin), slice(margin, -margin))
+    A = np.column_stack([ax[inner].ravel(), ay[inner].ravel()])
+    d, *_ = np.linalg.lstsq(A, -(gb - ga)[inner].ravel(), rcond=None)
+    return float(d[0]), float(d[1])
+
+
+@pytest.fixture(scope="module")
+def smooth_jpeg(tmp_path_factory):
+    """A 1003 x 757 JPEG (q95; not a multiple of 8 x 8: partial blocks at the right and
+    bottom) of band-limited texture, so that a DCT-scaled decode and a box average agree."""
+    rng = np.random.default_rng(4)
+    h, w = 757, 1003
+    img = np.zeros((h, w, 3), np.float32)
+    for cell, amp in ((60, 60), (16, 40)):
+        g = rng.standard_normal((h // cell + 3, w // cell + 3, 3)).astype(np.float32)
+        img += amp * cv2.resize(g, (w, h), interpolation=cv2.INTER_CUBIC)
+    path = tmp_path_factory.mktemp("jpeg") / "smooth.jpg"
+    cv2.imwrite(str(path), np.clip(img + 128, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 95])
+    return path
+
+
+@pytest.mark.parametrize("s", [2, 4, 8])
+def test_reduced_decode_is_the_box_average_at_the_stated_centres(smooth_jpeg, s):
+    """cv2.IMREAD_REDUCED_COLOR_s is a box of s x s raw pixels: raw pixel centre u is at
+    (u + 0.5) / s - 0.5 of the reduced image, as full decode + INTER_AREA (no shift)."""
+    from rectify.resample import REDUCED_COLOR
+    full = cv2.imread(str(smooth_jpeg), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+    red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[s] | cv2.IMREAD_IGNORE_ORIENTATION)
+    h, w = full.shape[:2]
+    assert red.shape[:2] == (-(-h // s), -(-w // s))
+    hw, ww = h // s, w // s                        # whole boxes only
+    area = cv2.resize(full[:hw * s, :ww * s], (ww, hw), interpolation=cv2.INTER_AREA)
+    dx, dy = _phase_shift(area, red[:hw, :ww])
+    assert abs(dx) < 0.02 and abs(dy) < 0.02, (dx, dy)
+    diff = red[:hw, :ww].astype(float) - area
+    assert np.sqrt(np.mean(diff ** 2)) < 2.0 and abs(diff.mean()) < 0.5
+
+
+@pytest.mark.parametrize("s", [2, 4])
+def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s):
+    """The same output from the reduced decode (decoded_scale=s) as from the full photo with
+    the same antialias factor: same geometry (phase shift < 0.02 output px), same grey levels."""
+    from rectify.resample import REDUCED_COLOR, decode_scale
+    full = cv2.imread(str(smooth_jpeg), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
+    h, w = full.shape[:2]
+    cam = BrownCamera(width=w, height=h, fx=900.0, fy=900.0, cx=(w - 1) / 2 + 6, cy=(h - 1) / 2 - 4, k1=-0.2, k2=0.05)
+    H = np.array([[0.004, 0.0004, -1.0], [0.0002, -0.004, 2.0], [1e-5, 2e-5, 1.0]])
+    transform = ProjectiveTransform(H)
+    corners = transform(cam.undistort(np.array([[150.0, 120.0], [850.0, 120.0], [850.0, 640.0], [150.0, 640.0]])))
+    x0, y0 = corners.min(axis=0)
+    x1, y1 = corners.max(axis=0)
+    factor = s * 1.3                                  # output pixel ~ 1.3 s photo pixels
+    grid = OutputGrid.from_extent(x0, y0, x1, y1, gsd=factor * 0.004)
+    assert decode_scale(cam, transform, grid, (w, h)) == s
+    red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[s] | cv2.IMREAD_IGNORE_ORIENTATION)
+    rs_full = Resampler(full, cam, transform, grid, "linear")
+    rs_red = Resampler(red, cam, transform, grid, "linear", decoded_scale=s, photo_size=(w, h))
+    assert rs_red.level_factor == pytest.approx(rs_full.level_factor)
+    a, va = rectify_array(full, cam, transform, grid, "linear")
+    b = np.empty_like(a)
+    vb = np.empty(grid.shape, bool)
+    for _ in rs_red.tiles(out=b, out_valid=vb):
+        pass
+    assert np.array_equal(va, vb)
+    inner = cv2.erode(va.astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    r0, c0 = np.argwhere(inner).min(axis=0)
+    r1, c1 = np.argwhere(inner).max(axis=0)
+    box = (slice(r0 + (r1 - r0) // 4, r1 - (r1 - r0) // 4), slice(c0 + (c1 - c0) // 4, c1 - (c1 - c0) // 4))
+    dx, dy = _phase_shift(a[box], b[box])
+    assert abs(dx) < 0.02 and abs(dy) < 0.02, (dx, dy)
+    assert np.sqrt(np.mean((a[inner].astype(float) - b[inner]) ** 2)) < 2.0
+
+
+def test_reduced_decode_refused_when_too_coarse(smooth_jpeg):
+    from rectify.resample import REDUCED_COLOR
+    red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[4])
+    cam = BrownCamera(width=1003, height=757, fx=900.0, fy=900.0, cx=501.0, cy=378.0)
+    transform = ProjectiveTransform(np.array([[0.004, 0, -1.0], [0, -0.004, 2.0], [0, 0, 1.0]]))
+    grid = OutputGrid.from_extent(-0.8, -0.8, 2.5, 1.8, gsd=0.008)           # 2 photo px per output px
+    with pytest.raises(SettingsError, match="decoded at 1/4"):
+        Resampler(red, cam, transform, grid, decoded_scale=4, photo_size=(1003, 757))
+    with pytest.raises(ImageError, match="decoded at 1/2"):
+        Resampler(red, cam, transform, grid, decoded_scale=2, photo_size=(1003, 757))
+    with pytest.raises(SettingsError, match="1, 2, 4 or 8"):
+        Resampler(red, cam, transform, grid, decoded_scale=3, photo_size=(1003, 757))
