@@ -32,7 +32,7 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError
-from rectify.targets.records import AMBIGUOUS, FOLD, NOT_FOUND, OUTSIDE, TOO_SMALL, Refinement
+from rectify.targets.records import FOLD, NOT_FOUND, OUTSIDE, TOO_SMALL, Refinement, closest_in_gate
 from rectify.targets.sampling import inside, sample
 
 #: Perimeter length (pixels) that one independent edge sample spans.
@@ -205,12 +205,7 @@ def search_circle(gray: np.ndarray, predicted, half: int, shape, gate, camera=No
                 ref = refine_circle(gray, cents[k] + (u0, v0), A, camera, horizon)
                 if ref.ok and all(np.hypot(*(ref.uv - f.uv)) > 0.5 * np.sqrt(area / math.pi) for f in found):
                     found.append(ref)
-    if not found:
-        return Refinement.failed(NOT_FOUND)
-    found.sort(key=lambda r: gate(r.uv))
-    if len(found) > 1 and gate(found[1].uv) < 11.8:
-        return Refinement.failed(AMBIGUOUS)
-    return found[0]
+    return closest_in_gate(found, gate)
 
 
 def _fit(edge: np.ndarray, camera: BrownCamera | None, horizon, contrast: float) -> Refinement:

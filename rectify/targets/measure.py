@@ -35,12 +35,10 @@ from rectify.targets import circle, quadrant
 from rectify.targets.coded import detect_markers
 from rectify.targets.coords import MarkerRule, marker_table
 from rectify.targets.predict import Prediction, Predictor
-from rectify.targets.records import (AMBIGUOUS, FOLD, FOUND, NOT_FOUND, OUTSIDE, REJECTED, SUSPECT, TOO_OBLIQUE,
-                                     TOO_SMALL, Refinement, TargetCoord, TargetRecord)
+from rectify.targets.records import (AMBIGUOUS, FOLD, FOUND, GATE_CHI2, NOT_FOUND, OUTSIDE, REJECTED, SUSPECT,
+                                     TOO_OBLIQUE, TOO_SMALL, Refinement, TargetCoord, TargetRecord)
 from rectify.targets.sampling import to_gray
 
-#: chi-square(2) quantile equivalent to 3 sigma in one dimension (99.73 %).
-GATE_CHI2 = 11.83
 KIND_CHOICES = ("auto", "quadrant", "circle")
 #: Precision given to a seed that cannot be refined onto a target (a hand mark), pixels.
 HAND_SIGMA_PX = 0.5

@@ -26,7 +26,7 @@ import math
 import cv2
 import numpy as np
 
-from rectify.targets.records import AMBIGUOUS, NOT_FOUND, OUTSIDE, Refinement
+from rectify.targets.records import NOT_FOUND, OUTSIDE, Refinement, closest_in_gate
 from rectify.targets.sampling import inside, quadrant_score
 
 #: Largest weight window, pixels: over a wider one the lens bends the edges enough to break
@@ -35,8 +35,8 @@ from rectify.targets.sampling import inside, quadrant_score
 MAX_WINDOW_PX = 8.0
 #: Precision floor: what remains on a noise-free rendered target (pixel discretisation of
 #: the edges), FLOOR_PX_WINDOW / window radius pixels (measured on rendered targets: about
-#: 0.03 px at a 3 px window, 0.012 px at 8 px).
-FLOOR_PX_WINDOW = 0.09
+#: 0.02 px at a 3 px window, 0.009 px at 8 px).
+FLOOR_PX_WINDOW = 0.07
 _IMMERKAER = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float64)
 #: A quadrant target shows at least this share of its ring contrast in the 2nd harmonic
 #: (1/pi = 0.32 for square-on quadrants; |sin a| / pi when the view shears them to angle a).
@@ -207,12 +207,7 @@ def search_saddle(gray: np.ndarray, predicted, half: int, radius_px: float, gate
         ref = refine_saddle(gray, cand, radius_px)
         if ref.ok and all(np.hypot(*(ref.uv - f.uv)) > 0.5 * radius_px for f in found):
             found.append(ref)
-    if not found:
-        return Refinement.failed(NOT_FOUND)
-    found.sort(key=lambda r: gate(r.uv))
-    if len(found) > 1 and gate(found[1].uv) < 11.8:
-        return Refinement.failed(AMBIGUOUS)
-    return found[0]
+    return closest_in_gate(found, gate)
 
 
 def ring_radius(gray: np.ndarray, centre, max_px: float) -> float | None:

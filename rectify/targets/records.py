@@ -19,6 +19,9 @@ FOLD = "beyond the lens fold"
 REASONS = (NOT_FOUND, AMBIGUOUS, TOO_SMALL, TOO_OBLIQUE, OUTSIDE, FOLD)
 
 FOUND, SUSPECT, REJECTED = "found", "suspect", "rejected"
+#: chi-square(2) quantile equivalent to 3 sigma in one dimension (99.73 %): the gate of a
+#: measurement about its prediction.
+GATE_CHI2 = 11.83
 KINDS = ("quadrant", "circle", "coded")
 
 
@@ -51,6 +54,17 @@ class Refinement:
     @classmethod
     def failed(cls, reason: str) -> "Refinement":
         return cls(None, None, 0.0, reason)
+
+
+def closest_in_gate(found: list[Refinement], gate) -> Refinement:
+    """The candidate closest to the prediction (``gate``: uv -> squared Mahalanobis distance);
+    "ambiguous" when a second one also lies within the 3-sigma gate, "not found" for none."""
+    if not found:
+        return Refinement.failed(NOT_FOUND)
+    found = sorted(found, key=lambda r: gate(r.uv))
+    if len(found) > 1 and gate(found[1].uv) < GATE_CHI2:
+        return Refinement.failed(AMBIGUOUS)
+    return found[0]
 
 
 @dataclass(frozen=True)
