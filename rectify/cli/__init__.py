@@ -8,13 +8,71 @@ cleaned up on the way out (staging folders, temporary files, worker processes).
 """
 from __future__ import annotations
 
+import importlib
 import signal
 import sys
 
 import click
 
-from rectify.cli import batch, calibrate, dxf, image, lines, model, ortho, plan, sheet, solve, targets
 from rectify.errors import RectifyError
+
+#: The subcommands (module rectify.cli.<name>, its ``command``) and their one-line help.
+#: A command's module is imported only when that command runs (or is looked up): the
+#: modules pull heavy third-party dependencies (OpenCV, rasterio, ezdxf, reportlab,
+#: scipy), and ``rectify --help`` or one command should not wait for all of them.
+#: tests/test_cli_lazy.py checks that each line equals the command's own short_help.
+COMMANDS = {
+    "solve": "Fit the transform from control points; print residuals and verdict.",
+    "plan": "Plan a survey: E_GR, design GSD, maximum shooting distance.",
+    "image": "Rectify a photo: GeoTIFF, PNG/JPEG + world file, JSON and HTML report.",
+    "dxf": "DXF drawing of a rectified facade; or elements of a DXF to GeoJSON/Shapefile.",
+    "sheet": "PDF drawing sheet of a rectified facade at scale, with title block and point table.",
+    "batch": "Rectify every facade of a project file (parallel, skips what is up to date).",
+    "model": "Textured 3D model of the [building]: GLB, COLLADA (SketchUp), OBJ, 3D DXF, preview.",
+    "calibrate": "Calibrate a camera from chessboard or ChArUco photos (OpenCV YAML, JSON, Metashape XML).",
+    "lines": "Propose horizontal and vertical facade lines from detected line segments.",
+    "ortho": "True orthophoto of a facade from a mesh (+ photo) or a coloured point cloud.",
+    "targets": "Find and measure the targets of a photo (coded markers, or from 4 seeds).",
+}
+
+
+class LazyCommands(dict):
+    """name -> click command for the names of :data:`COMMANDS`, each command's module
+    imported on first access (``cli.commands["image"]``), then kept."""
+
+    def __missing__(self, name):
+        if name not in COMMANDS:
+            raise KeyError(name)
+        command = importlib.import_module(f"rectify.cli.{name}").command
+        self[name] = command
+        return command
+
+    def get(self, name, default=None):
+        try:
+            return self[name]
+        except KeyError:
+            return default
+
+    def __contains__(self, name):
+        return name in COMMANDS or dict.__contains__(self, name)
+
+    def _names(self) -> list[str]:
+        return list(COMMANDS) + [n for n in dict.__iter__(self) if n not in COMMANDS]
+
+    def __iter__(self):
+        return iter(self._names())
+
+    def keys(self):
+        return self._names()
+
+    def values(self):
+        return [self[n] for n in self]
+
+    def items(self):
+        return [(n, self[n]) for n in self]
+
+    def __len__(self):
+        return len(self._names())
 
 
 class Terminated(KeyboardInterrupt):
@@ -29,6 +87,19 @@ def _raise_terminated(signum, frame):
 class RectifyGroup(click.Group):
     """A click group that turns user errors into one line and exit code 2, and signals into
     130 (SIGINT) and 143 (SIGTERM)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.commands = LazyCommands(self.commands)
+
+    def format_commands(self, ctx, formatter):
+        """The command list from :data:`COMMANDS`, without importing the commands."""
+        rows = [(name, COMMANDS[name]) for name in self.list_commands(ctx) if name in COMMANDS]
+        rows += [(name, self.commands[name].get_short_help_str()) for name in self.list_commands(ctx)
+                 if name not in COMMANDS]
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
 
     def invoke(self, ctx):
         old = None
@@ -57,9 +128,6 @@ class RectifyGroup(click.Group):
 def cli():
     """Metric photo-planes of building facades from single photos."""
 
-
-for _module in (solve, plan, image, dxf, sheet, batch, model, calibrate, lines, ortho, targets):
-    cli.add_command(_module.command, _module.__name__.rsplit(".", 1)[1])
 
 
 def main(argv=None):
