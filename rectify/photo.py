@@ -25,8 +25,12 @@ before any pixel is decoded.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
+import re
+import sys
+import tempfile
 import threading
 import warnings
 from dataclasses import dataclass
@@ -48,6 +52,9 @@ EXIF_ORIENTATION_TAG = 0x0112
 # display range for it (the GeoTIFF writer and the resampler could keep it)
 _SUPPORTED_DTYPES = (np.uint8, np.uint16)
 _PIL_LOCK = threading.Lock()
+_STDERR_LOCK = threading.Lock()
+#: What libjpeg says of data that decodes to garbage (grey or shifted blocks) rather than failing.
+_CORRUPT_DATA = re.compile(r"Corrupt JPEG data|Premature end of JPEG|Invalid SOS|Bogus|Huffman", re.IGNORECASE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,17 +105,14 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
     if not p.is_file():
         raise InputFileError(f"photo {path}: not a file")
     width, height, orientation, notes = _read_header(path, max_pixels, complete=True)
-
-    image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
-    if image is None:
-        # cv2.imread cannot open some paths (non-ASCII on some platforms): decode the bytes.
-        try:
-            data = np.fromfile(path, dtype=np.uint8)
-        except OSError as exc:
-            raise InputFileError(f"photo {path}: cannot read it ({exc.strerror or exc})") from None
-        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if image is None:
-        raise ImageError(f"photo {path}: OpenCV cannot decode it; use a JPEG, PNG or TIFF photo")
+    image, messages = _decode(path)
+    corrupt = [m for m in messages if _CORRUPT_DATA.search(m)]
+    if image is None or corrupt:
+        said = f" ({ascii((corrupt or messages)[0][:80])[1:-1]})" if messages else ""
+        raise ImageError(f"photo {path}: OpenCV cannot decode it{said}; use a JPEG, PNG or TIFF photo"
+                         if image is None else
+                         f"photo {path}: the image data is corrupt{said}; copy the photo again or re-save it")
+    notes += tuple(f"decoding: {m}" for m in messages)
     if image.dtype not in _SUPPORTED_DTYPES:
         raise ImageError(f"photo {path}: pixel type {image.dtype} is not supported; "
                          "use 8 or 16 bit per channel (floating-point photos are not supported: "
@@ -129,6 +133,47 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
                          "re-save the photo as a plain JPEG/PNG/TIFF")
     return Photo(image=image, path=path, width=w, height=h, exif_orientation=orientation,
                  dtype=image.dtype, alpha=alpha, notes=notes)
+
+
+def _decode(path: str) -> tuple[np.ndarray | None, list[str]]:
+    """(image or None, lines the C decoders printed): libjpeg, libpng and libtiff write
+    warnings such as "Corrupt JPEG data" straight to file descriptor 2, so they are caught
+    there and returned instead of reaching the user's terminal as stray lines."""
+    with _native_stderr() as messages:
+        image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        if image is None:
+            # cv2.imread cannot open some paths (non-ASCII on some platforms): decode the bytes.
+            try:
+                data = np.fromfile(path, dtype=np.uint8)
+            except OSError as exc:
+                raise InputFileError(f"photo {path}: cannot read it ({exc.strerror or exc})") from None
+            image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    return image, messages
+
+
+@contextlib.contextmanager
+def _native_stderr():
+    """Collect what native code writes on fd 2 inside the block (a list, filled on exit).
+
+    One block at a time (a lock): fd 2 belongs to the whole process, so a line another
+    thread writes meanwhile lands in the list too."""
+    messages: list[str] = []
+    with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
+        try:
+            saved = os.dup(2)
+        except OSError:     # no fd 2 at all (a detached service): nothing to catch
+            yield messages
+            return
+        sys.stderr.flush()
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield messages
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read(64_000).decode("utf-8", "replace")
+            messages.extend(line.strip() for line in text.splitlines() if line.strip())
 
 
 def _read_header(path: str, max_pixels: float, complete: bool = False) -> tuple[int, int, int, tuple[str, ...]]:

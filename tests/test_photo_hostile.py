@@ -112,3 +112,20 @@ def test_f11_corrupt_exif_gives_a_note_not_a_warning(tmp_path):
     assert any("Skipping tag 274" in n for n in ph.notes)
     result, caught = run_cli(*image_args(photo, tmp_path / "out"))
     assert_clean(result, caught, codes=(0,))
+
+
+def test_corrupt_jpeg_data_refused_and_libjpeg_kept_off_stderr(tmp_path, capfd):
+    """Bytes flipped inside the scan: libjpeg decodes grey blocks and prints "Corrupt JPEG
+    data" on fd 2; the photo is refused naming the file and nothing reaches stderr."""
+    img = cv2.resize(cv2.imread(str(PHOTO)), (600, 400), interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])
+    data = bytearray(buf.tobytes())
+    sos = data.find(b"\xff\xda")
+    for k in range(sos + 400, sos + 4000, 97):
+        data[k] ^= 0x5A
+    photo = tmp_path / "corrupt.jpg"
+    photo.write_bytes(bytes(data))
+    capfd.readouterr()
+    with pytest.raises(ImageError, match=r"corrupt.jpg: the image data is corrupt \(Corrupt JPEG data"):
+        read_photo(photo)
+    assert capfd.readouterr().err == ""

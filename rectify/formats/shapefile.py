@@ -18,13 +18,15 @@ import json
 import os
 import re
 import unicodedata
+import warnings
 
 import numpy as np
 
 from rectify.atomic import atomic_path, write_text_atomic
 from rectify.bounds import MAX_FACADE_M, bound_text
 from rectify.elements import RESERVED_PROPERTIES, Element, Elements
-from rectify.errors import ElementsError, InputFileError, OutputError
+from rectify.errors import ElementsError, InputFileError, OutputError, RectifyError
+from rectify.formats.text import excerpt
 from rectify.ids import first_repeat
 from rectify.writers.geotiff import local_crs_wkt
 
@@ -156,7 +158,7 @@ def _open_reader(path: str):
     except LookupError:
         return shapefile.Reader(path, encoding="utf-8", encodingErrors="replace")
     except (shapefile.ShapefileException, OSError, ValueError) as exc:
-        raise InputFileError(f"{path}: cannot be read as a shapefile ({exc})") from None
+        raise InputFileError(f"{path}: cannot be read as a shapefile ({excerpt(exc, 80, quote=False)})") from None
 
 
 def _record_element(sr, lower: dict[str, str], where: str) -> Element:
@@ -192,15 +194,33 @@ def _record_element(sr, lower: dict[str, str], where: str) -> Element:
         raise ElementsError(f"{where} (id {eid!r}): {exc}") from None
 
 
-def _read_one_shapefile(path: str) -> list[Element]:
-    with _open_reader(path) as reader:
-        fields = [f[0] for f in reader.fields[1:]]
-        lower = {f.lower(): f for f in fields}
-        for need in RESERVED_PROPERTIES:
-            if need not in lower:
-                raise ElementsError(f"{path}: has no '{need}' attribute (fields: {', '.join(fields)}); "
-                                    "add it in the GIS")
-        return [_record_element(sr, lower, f"{path}: record {i}") for i, sr in enumerate(reader.iterShapeRecords())]
+def _read_one_shapefile(path: str, notes: list[str]) -> list[Element]:
+    """The elements of one .shp (with its .shx, .dbf); what pyshp warns about goes to ``notes``."""
+    import struct
+
+    import shapefile  # pyshp: imported where used, it costs 0.16 s at start-up
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            with _open_reader(path) as reader:
+                fields = [f[0] for f in reader.fields[1:]]
+                lower = {f.lower(): f for f in fields}
+                for need in RESERVED_PROPERTIES:
+                    if need not in lower:
+                        raise ElementsError(f"{path}: has no '{need}' attribute (fields: "
+                                            f"{excerpt(', '.join(fields), 80, quote=False)}); add it in the GIS")
+                # pyshp reads lazily: a damaged file fails here, with whatever its parser meets
+                items = [_record_element(sr, lower, f"{path}: record {i}")
+                         for i, sr in enumerate(reader.iterShapeRecords())]
+        except RectifyError:
+            raise
+        except (shapefile.ShapefileException, struct.error, KeyError, IndexError, ValueError, TypeError, AttributeError, OSError,
+                UnicodeError, EOFError, OverflowError, MemoryError) as exc:
+            raise InputFileError(f"{path}: cannot be read as a shapefile, it is damaged ({type(exc).__name__}: "
+                                 f"{excerpt(exc, 60)}); export it again from the GIS") from None
+    notes.extend(dict.fromkeys(f"{os.path.basename(path)}: {w.message}" for w in caught))
+    return items
 
 
 def read_shapefile(path) -> Elements:
@@ -217,10 +237,11 @@ def read_shapefile(path) -> Elements:
         files = [p for p in shapefile_paths(path).values() if os.path.exists(p)]
         if not files:
             raise InputFileError(f"shapefile {path}: no such file (nor {' or '.join(shapefile_paths(path).values())})")
-    found = [(f, i, e) for f in files for i, e in enumerate(_read_one_shapefile(f))]
+    notes: list[str] = []
+    found = [(f, i, e) for f in files for i, e in enumerate(_read_one_shapefile(f, notes))]
     repeat = first_repeat(e.id for _, _, e in found)
     if repeat is not None:
         (f0, i0, _), (f, i, e) = found[repeat[0]], found[repeat[1]]
         raise ElementsError(f"{f}: record {i} has id {e.id!r}, already used by {f0} record {i0}; "
                             "ids must be unique")
-    return Elements(tuple(e for _, _, e in found), source=" + ".join(files))
+    return Elements(tuple(e for _, _, e in found), source=" + ".join(files), notes=tuple(notes))

@@ -1,0 +1,414 @@
+"""Hypothesis fuzzing of every reader (issue 16): whatever a file holds, a reader returns or
+raises a RectifyError; nothing else escapes, no warning is raised or logged, and the file
+is not modified.
+
+Inputs are mutations of valid files (cells, values and bytes replaced by hostile ones:
+1e400, a 5000-digit integer, NaN, text, nothing) and free-form text, so that most
+examples get past the first check. Seeded (``derandomize=True``) and bounded
+(``max_examples``, 500 in all): the suite runs the same examples everywhere, in about
+15 s; ``RECTIFY_FUZZ_SCALE=10`` runs ten times as many.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import tempfile
+import warnings
+from pathlib import Path
+from xml.sax.saxutils import escape
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from rectify.errors import RectifyError
+from rectify.formats import read_elements, read_points
+from rectify.formats.camera_files import read_camera
+from rectify.formats.lines_csv import read_distances, read_lines
+from rectify.photo import read_header, read_photo
+from rectify.project import load_project
+
+SAMPLES = Path(__file__).resolve().parent.parent / "samples"
+#: RECTIFY_FUZZ_SCALE=10 runs ten times the examples (a deeper run by hand; CI runs 1)
+SCALE = int(os.environ.get("RECTIFY_FUZZ_SCALE", "1"))
+FUZZ = settings(derandomize=True, max_examples=60 * SCALE, deadline=None, database=None,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+# ---------------------------------------------------------------------------- values
+HOSTILE = ["1e400", "-1e300", "1e200", "9" * 5000, "-" + "9" * 4400, "nan", "NaN", "inf", "-Infinity",
+           "0x10", "1_000", "", " ", "1,5", "\u0661\u0662", "1e-400", "0", "-0", "1.7976931348623157e308",
+           "4.9e-324", "1e7", "1e8", "-1e9", "3.3e7", "\x00", "\u202e", '"', "'", "<", "&amp;", "]]>"]
+number_text = st.one_of(st.sampled_from(HOSTILE), st.floats().map(repr),
+                        st.integers(-10 ** 30, 10 ** 30).map(str), st.floats(-1e4, 1e4).map(lambda f: f"{f:.3f}"))
+cell = st.one_of(number_text, st.text(max_size=8))
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else "-"
+
+
+class _Records(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.records: list[str] = []
+
+    def emit(self, record):
+        self.records.append(f"{record.name}: {record.getMessage()}")
+
+
+def survives(read, *paths: Path):
+    """read() returns or raises RectifyError; no warning raised or logged; ``paths`` unchanged."""
+    before = [digest(p) for p in paths]
+    handler = _Records()
+    root = logging.getLogger()
+    root.addHandler(handler)
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                read()
+            except RectifyError as err:
+                text = str(err)
+                assert "\n" not in text.strip(), text
+    finally:
+        root.removeHandler(handler)
+    assert not caught, [f"{w.category.__name__}: {w.message}" for w in caught]
+    assert not handler.records, handler.records
+    assert [digest(p) for p in paths] == before
+
+
+def write(folder: str, name: str, data: bytes | str) -> Path:
+    path = Path(folder) / name
+    path.write_bytes(data if isinstance(data, bytes) else data.encode("utf-8", "surrogatepass"))
+    return path
+
+
+@st.composite
+def mutated_lines(draw, text: str, tokens=cell):
+    """``text`` with a few of its lines' fields replaced, lines dropped or the text cut."""
+    lines = text.splitlines()
+    for _ in range(draw(st.integers(1, 4))):
+        k = draw(st.integers(0, len(lines) - 1))
+        action = draw(st.sampled_from(["field", "field", "field", "drop", "dup", "cut"]))
+        if action == "field":
+            fields = lines[k].split(",")
+            fields[draw(st.integers(0, len(fields) - 1))] = draw(tokens)
+            lines[k] = ",".join(fields)
+        elif action == "drop" and len(lines) > 1:
+            del lines[k]
+        elif action == "dup":
+            lines.insert(k, lines[k])
+        elif action == "cut":
+            lines[k] = lines[k][: draw(st.integers(0, len(lines[k])))]
+    return "\n".join(lines) + draw(st.sampled_from(["\n", "", "\r\n"]))
+
+
+@st.composite
+def mutated_bytes(draw, data: bytes):
+    """``data`` cut short or with a few bytes overwritten (header fields included)."""
+    data = bytearray(data)
+    for _ in range(draw(st.integers(1, 3))):
+        action = draw(st.sampled_from(["cut", "flip", "flip", "splice"]))
+        if action == "cut":
+            data = data[: draw(st.integers(0, len(data)))]
+        elif data:
+            at = draw(st.one_of(st.integers(0, min(64, len(data) - 1)), st.integers(0, len(data) - 1)))
+            chunk = draw(st.binary(min_size=1, max_size=8))
+            if action == "flip":
+                data[at:at + len(chunk)] = chunk
+            else:
+                data[at:at] = chunk
+    return bytes(data)
+
+
+# ---------------------------------------------------------------------------- points
+POINTS_CSV = (SAMPLES / "facade_points.csv").read_text()
+POINTS_3D = ("id,x_px,y_px,E,N,H,sigma_px,sigma_m\nA,100,100,512345.1,5801234.5,40.0,0.5,0.002\n"
+             "B,900,100,512354.1,5801234.5,40.0,,\nC,900,700,512354.1,5801234.6,48.0,,\n"
+             "D,100,700,512345.1,5801234.4,48.0,,\nE,500,400,512349.6,5801234.5,44.0,,0.003\n")
+QGIS = ("#CRS: \nmapX,mapY,sourceX,sourceY,enable,dX,dY,residual\n0,0,100.5,-100.5,1,0,0,0\n"
+        "10,0,900.5,-100.5,1,0,0,0\n10,8,900.5,-700.5,1,0,0,0\n0,8,100.5,-700.5,1,0,0,0\n5,4,500.5,-400.5,0,0,0,0\n")
+COLUMNS = ["id", "x_px", "y_px", "X", "Y", "E", "N", "H", "role", "sigma_px", "sigma_m", "mapX", "mapY",
+           "sourceX", "sourceY", "enable", "pixelX", "extra", ""]
+
+
+@st.composite
+def free_table(draw):
+    delim = draw(st.sampled_from([",", ";", "\t"]))
+    header = draw(st.lists(st.sampled_from(COLUMNS), min_size=1, max_size=9))
+    rows = draw(st.lists(st.lists(cell, max_size=10), max_size=7))
+    return "\n".join(delim.join(r) for r in [header] + rows) + "\n"
+
+
+@FUZZ
+@given(st.one_of(mutated_lines(POINTS_CSV), mutated_lines(POINTS_3D), mutated_lines(QGIS), free_table()),
+       st.sampled_from([0, 4]))
+def test_points_readers(text, min_control):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "points.csv", text)
+
+        def read():
+            ps = read_points(path, min_control=min_control)
+            ps.check_distinct()
+            ps.check_inside(6000, 4000)
+        survives(read, path)
+
+
+LINES = "id,x1_px,y1_px,x2_px,y2_px,direction\nl1,10,20,500,22,h\nl2,12,300,505,310,h\nl3,20,10,25,400,v\n"
+DISTANCES = "from,to,distance_m,sigma_m\nA,B,5.25,0.002\nB,C,3.1,\nA,C,6.0,0.003\n"
+
+
+@FUZZ
+@given(st.one_of(mutated_lines(LINES), mutated_lines(DISTANCES), free_table()))
+def test_lines_and_distances_readers(text):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "lines.csv", text)
+        survives(lambda: read_lines(path), path)
+        survives(lambda: read_distances(path), path)
+
+
+# ---------------------------------------------------------------------------- cameras
+CAMERA = json.loads((SAMPLES / "camera.json").read_text())
+json_value = st.recursive(st.none() | st.booleans() | st.floats() | st.integers(-10 ** 20, 10 ** 20) |
+                          st.text(max_size=6) | st.just("HUGE"),
+                          lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner,
+                                                                                    max_size=3), max_leaves=6)
+
+
+@st.composite
+def camera_json(draw):
+    d = dict(CAMERA)
+    for key in draw(st.lists(st.sampled_from(sorted(CAMERA) + ["k5", "focal", ""]), max_size=3)):
+        if draw(st.booleans()):
+            d[key] = draw(json_value)
+        else:
+            d.pop(key, None)
+    text = json.dumps(d)     # json.dumps writes NaN/Infinity: the reader must refuse them
+    return text.replace('"HUGE"', "9" * 5000)
+
+
+FILESTORAGE = """%YAML:1.0
+---
+image_width: {w}
+image_height: {h}
+camera_matrix: !!opencv-matrix
+   rows: 3
+   cols: 3
+   dt: d
+   data: [ {fx}, 0., {cx}, 0., {fy}, {cy}, 0., 0., 1. ]
+distortion_coefficients: !!opencv-matrix
+   rows: {nd}
+   cols: 1
+   dt: d
+   data: [ {d} ]
+"""
+XML_TAGS = ["width", "height", "f", "fx", "fy", "cx", "cy", "b1", "b2", "k1", "k2", "k3", "k4", "p1", "p2", "p3",
+            "skew", "projection", "date", "resolution", "bogus"]
+
+
+@st.composite
+def camera_text(draw):
+    kind = draw(st.sampled_from(["yaml", "metashape", "lens", "opencv-xml"]))
+    if kind == "yaml":
+        nd = draw(st.sampled_from([4, 5, 8, 14, 3]))
+        vals = {k: draw(st.one_of(number_text, st.sampled_from(["2400", "1600", "2200.", "1200.", "800."])))
+                for k in ("w", "h", "fx", "fy", "cx", "cy")}
+        ds = ", ".join(draw(number_text) if draw(st.booleans()) else "0." for _ in range(nd))
+        return FILESTORAGE.format(nd=nd, d=ds, **vals)
+    if kind == "opencv-xml":
+        return ('<?xml version="1.0"?>\n<opencv_storage>\n<image_width>' + escape(draw(cell)) +
+                '</image_width><image_height>1600</image_height>\n<camera_matrix type_id="opencv-matrix">'
+                '<rows>3</rows><cols>3</cols><dt>d</dt><data>2200. 0. ' + escape(draw(number_text)) +
+                ' 0. 2200. 800. 0. 0. 1.</data></camera_matrix>\n<distortion_coefficients type_id="opencv-matrix">'
+                '<rows>5</rows><cols>1</cols><dt>d</dt><data>' + escape(draw(number_text)) +
+                ' 0. 0. 0. 0.</data></distortion_coefficients>\n</opencv_storage>\n')
+    base = (["width", "height", "f", "cx", "cy", "k1", "p1"] if kind == "metashape"
+            else ["width", "height", "fx", "fy", "cx", "cy", "k1", "p2"])
+    good = {"width": "2400", "height": "1600", "f": "2200", "fx": "2200", "fy": "2200", "cx": "3", "cy": "-2"}
+    tags = base + draw(st.lists(st.sampled_from(XML_TAGS), max_size=2))
+    body = "".join(f"<{t}>{escape(draw(cell) if draw(st.integers(0, 3)) == 0 else good.get(t, '0.01'))}</{t}>"
+                   for t in tags)
+    return f'<?xml version="1.0"?>\n<calibration>{body}</calibration>\n'
+
+
+@FUZZ
+@given(st.one_of(camera_json(), camera_text(), st.text(max_size=60), st.binary(max_size=60)))
+def test_camera_readers(content):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "camera.any", content)
+        survives(lambda: read_camera(path), path)
+        survives(lambda: read_camera(path, image_size=(2400, 1600)), path)
+
+
+# ---------------------------------------------------------------------------- elements
+coordinate = st.one_of(st.floats(-20, 20), st.floats(), st.integers(-10 ** 20, 10 ** 20), st.just("HUGE"),
+                       st.text(max_size=2), st.none())
+
+
+@st.composite
+def geojson_text(draw):
+    features = []
+    for k in range(draw(st.integers(0, 3))):
+        ring = draw(st.lists(st.lists(coordinate, min_size=0, max_size=3), min_size=0, max_size=5))
+        gtype = draw(st.sampled_from(["Polygon", "LineString", "MultiPolygon", "Point", None]))
+        coords = [ring] if gtype in ("Polygon", "MultiLineString") else [[ring]] if gtype == "MultiPolygon" else ring
+        props = {"id": draw(st.one_of(st.just(f"e{k}"), json_value)), "layer": draw(st.one_of(st.just("W"), json_value))}
+        features.append({"type": "Feature", "properties": props, "geometry": {"type": gtype, "coordinates": coords}})
+    doc = {"type": draw(st.sampled_from(["FeatureCollection", "Feature", "x"])), "features": features}
+    return json.dumps(doc).replace('"HUGE"', "9" * 5000)
+
+
+@FUZZ
+@given(st.one_of(geojson_text(), st.text(max_size=40)))
+def test_geojson_reader(text):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "elements.geojson", text)
+        survives(lambda: read_elements(path), path)
+
+
+def _valid_shapefile(folder: Path) -> Path:
+    import shapefile as pyshp
+
+    stem = folder / "el_polygons"
+    with pyshp.Writer(str(stem), shapeType=pyshp.POLYGON) as w:
+        w.field("id", "C")
+        w.field("layer", "C")
+        w.field("note", "N", decimal=3)
+        w.poly([[(0, 0), (3, 0), (3, 2), (0, 0)]])
+        w.record("w1", "WINDOW", 1.5)
+        w.poly([[(5, 0), (6, 0), (6, 1), (5, 0)]])
+        w.record("w2", "DOOR", None)
+    return stem
+
+
+_SHP_DIR = Path(tempfile.mkdtemp(prefix="rectify-fuzz-shp-"))
+_SHP_STEM = _valid_shapefile(_SHP_DIR)
+SHAPEFILE = {ext: _SHP_STEM.with_suffix(ext).read_bytes() for ext in (".shp", ".shx", ".dbf")}
+
+
+@FUZZ
+@given(st.sampled_from(sorted(SHAPEFILE)), st.data())
+def test_shapefile_reader(ext, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = []
+        for e, content in SHAPEFILE.items():
+            paths.append(write(tmp, f"el_polygons{e}", data.draw(mutated_bytes(content)) if e == ext else content))
+        survives(lambda: read_elements(paths[0]), *paths)
+
+
+def _valid_dxf() -> str:
+    import ezdxf
+
+    doc = ezdxf.new("R2010")
+    doc.header["$INSUNITS"] = 6
+    msp = doc.modelspace()
+    msp.add_lwpolyline([(0, 0), (2, 0), (2, 1), (0, 1)], close=True, dxfattribs={"layer": "WINDOW"})
+    msp.add_lwpolyline([(3, 0), (4, 1), (5, 0)], format="xyb", dxfattribs={"layer": "CRACK"})
+    msp.add_text("W7", dxfattribs={"layer": "WINDOW", "insert": (1, 0.5)})
+    msp.add_circle((0, 0), 1)
+    with tempfile.TemporaryDirectory() as tmp:
+        doc.saveas(Path(tmp) / "a.dxf")
+        return (Path(tmp) / "a.dxf").read_text()
+
+
+DXF = _valid_dxf()
+DXF_TOKENS = st.one_of(cell, st.sampled_from(["  0", "  8", " 10", " 20", " 90", " 70", "LWPOLYLINE", "POLYLINE",
+                                              "VERTEX", "SEQEND", "FOOBAR", "ENDSEC", "EOF", "SECTION"]))
+
+
+@st.composite
+def mutated_dxf(draw):
+    lines = DXF.splitlines()
+    start = lines.index("ENTITIES")       # mutate where the elements are, mostly
+    for _ in range(draw(st.integers(1, 5))):
+        k = draw(st.one_of(st.integers(start, len(lines) - 1), st.integers(0, len(lines) - 1)))
+        action = draw(st.sampled_from(["set", "set", "drop", "insert", "cut"]))
+        if action == "set":
+            lines[k] = draw(DXF_TOKENS)
+        elif action == "drop":
+            del lines[k]
+        elif action == "insert":
+            lines.insert(k, draw(DXF_TOKENS))
+        else:
+            lines = lines[:k]
+            break
+    return "\n".join(lines) + "\n"
+
+
+@settings(FUZZ, max_examples=40 * SCALE)
+@given(st.one_of(mutated_dxf(), st.text(max_size=40)), st.sampled_from([None, "m", "mm"]))
+def test_dxf_elements_reader(text, units):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "drawing.dxf", text)
+        survives(lambda: read_elements(path, units=units), path)
+
+
+# ---------------------------------------------------------------------------- project
+PROJECT = """[project]
+name = "fuzz"
+scale = {scale}
+gsd = {gsd}
+tolerance = {tolerance}
+
+[[camera]]
+id = "cam"
+file = {camera}
+
+[[facade]]
+id = {facade}
+photo = "photo.jpg"
+points = "points.csv"
+camera = "cam"
+"""
+toml_value = st.one_of(number_text, st.text(max_size=6).map(json.dumps), st.sampled_from(
+    ['"1:50"', '"1:0"', '"2.5gsd"', "[1, 2]", "{a = 1}", "true", '"../x"', '"/etc/passwd"', '"~/x"', "1979-05-27",
+     '"camera.json"', '"preset:pentax-kx"', '"south"', '"a/b"', '"con"', "0.005", "-1", "inf", "nan"]))
+
+
+@FUZZ
+@given(st.one_of(st.builds(PROJECT.format, scale=toml_value, gsd=toml_value, tolerance=toml_value,
+                           camera=toml_value, facade=toml_value),
+                 st.text(max_size=60)))
+def test_project_reader(text):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "project.toml", text)
+        for name in ("photo.jpg", "points.csv", "camera.json"):
+            write(tmp, name, (SAMPLES / ("facade.jpg" if name == "photo.jpg" else
+                                         "facade_points.csv" if name == "points.csv" else name)).read_bytes())
+        survives(lambda: load_project(path), path)
+
+
+# ---------------------------------------------------------------------------- photos
+def _small_photos() -> dict[str, bytes]:
+    img = cv2.resize(cv2.imread(str(SAMPLES / "facade.jpg")), (60, 40), interpolation=cv2.INTER_AREA)
+    out = {}
+    for ext, params in ((".jpg", [cv2.IMWRITE_JPEG_QUALITY, 80]), (".png", []), (".tif", [])):
+        ok, buf = cv2.imencode(ext, img, params)
+        assert ok
+        out[ext] = buf.tobytes()
+    ok, buf = cv2.imencode(".png", (img[:, :, 0].astype(np.uint16) * 257))
+    out["16.png"] = buf.tobytes()
+    return out
+
+
+PHOTOS = _small_photos()
+
+
+@settings(FUZZ, max_examples=80 * SCALE)
+@given(st.sampled_from(sorted(PHOTOS)), st.data())
+def test_photo_reader(kind, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "photo" + kind[-4:], data.draw(mutated_bytes(PHOTOS[kind])))
+        survives(lambda: read_header(path), path)
+        survives(lambda: read_photo(path), path)
+
+
+@pytest.mark.parametrize("kind", sorted(PHOTOS))
+def test_unmutated_photos_read(kind):
+    with tempfile.TemporaryDirectory() as tmp:
+        ph = read_photo(write(tmp, "photo" + kind[-4:], PHOTOS[kind]))
+        assert (ph.width, ph.height) == (60, 40)
