@@ -78,10 +78,14 @@ def test_f9_bomb_refused_from_the_header_without_decoding(tmp_path):
     bomb = tmp_path / "bomb.png"
     _bomb_png(bomb)
     assert bomb.stat().st_size < 1_000_000
-    # peak memory of a fresh process that only reads the photo: decoding would take 900 MB
+    # peak memory of a fresh process that only reads the photo: decoding would take 900 MB.
+    # VmHWM, not ru_maxrss: Linux carries the parent's peak into ru_maxrss across exec, so after
+    # a heavy test on the same xdist worker ru_maxrss says 1.4 GB for a process that used 70 MB.
     code = ("import resource, sys\nfrom rectify.photo import read_photo\nfrom rectify.errors import ImageError\n"
             "try:\n    read_photo(sys.argv[1])\nexcept ImageError as e:\n    print(e)\n"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+            "try:\n    print(next(int(ln.split()[1]) for ln in open('/proc/self/status') if ln.startswith('VmHWM:')))\n"
+            "except OSError:\n"
+            "    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // (1024 if sys.platform == 'darwin' else 1))\n")
     out = subprocess.run([sys.executable, "-c", code, str(bomb)], capture_output=True, text=True, timeout=120)
     message, peak_kb = out.stdout.strip().splitlines()
     assert "30000x30000 = 900 megapixels, above the limit" in message
