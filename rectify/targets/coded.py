@@ -34,6 +34,8 @@ from rectify.targets.sampling import sample
 FLOOR_PX = 0.005
 #: Smallest marker side detected, photo pixels.
 MIN_SIDE_PX = 12.0
+#: Photos with a longer side than this are decoded at half size first.
+HALF_RES_FROM = 3000
 
 
 def dictionary_names() -> list[str]:
@@ -78,26 +80,45 @@ class MarkerDetection:
         return None if self.cov is None else float(np.sqrt(np.trace(self.cov) / 2.0))
 
 
-def detect_markers(gray: np.ndarray, dictionary: str, camera: BrownCamera | None = None) -> list[MarkerDetection]:
+def detect_markers(gray: np.ndarray, dictionary: str, camera: BrownCamera | None = None,
+                   expected=None) -> list[MarkerDetection]:
     """Find, decode and refine every marker of ``dictionary`` in a grey photo (raw frame).
 
     gray : (H, W) float32 or uint8; camera : undistorts the edges before the line fits.
-    A marker id seen twice is returned twice (the caller refuses it as ambiguous).
+    expected : marker ids the caller looks for; on a photo over :data:`HALF_RES_FROM` px the
+        markers are decoded on the half-size photo first (a third of the time) and the full
+        size is searched only when one of these is missing there. Refinement is always on
+        the full photo. A marker id seen twice is returned twice (the caller refuses it).
     """
     d = marker_dictionary(dictionary)
-    img = np.clip(np.asarray(gray), 0, 255).astype(np.uint8)
+    gray = np.asarray(gray)
+    img = gray if gray.dtype == np.uint8 else cv2.convertScaleAbs(gray)   # saturating, rounded
+    found = None
+    if expected is not None and max(img.shape) > HALF_RES_FROM:
+        h, w = img.shape
+        half = cv2.resize(img, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+        corners, ids = _decode(half, d)
+        sx, sy = w / (w // 2), h / (h // 2)
+        # pixel centres: full = (half + 0.5) * scale - 0.5
+        corners = [(np.asarray(c, np.float64).reshape(4, 2) + 0.5) * (sx, sy) - 0.5 for c in corners]
+        if set(expected) <= set(ids):
+            found = corners, ids
+    if found is None:
+        found = _decode(img, d)
+    n = d.markerSize + 2
+    g = np.asarray(gray, np.float32)
+    return [refine_marker(g, np.asarray(c, np.float64).reshape(4, 2), n, int(mid), camera) for c, mid in zip(*found)]
+
+
+def _decode(img: np.ndarray, d) -> tuple[list, list[int]]:
+    """OpenCV's detection and decoding: ([(4, 2) corners], [ids])."""
     params = cv2.aruco.DetectorParameters()
     params.minMarkerPerimeterRate = 4 * MIN_SIDE_PX / max(img.shape)
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_NONE
     corners, ids, _ = cv2.aruco.ArucoDetector(d, params).detectMarkers(img)
-    out = []
     if ids is None:
-        return out
-    n = d.markerSize + 2
-    g = np.asarray(gray, np.float32)
-    for c, mid in zip(corners, ids.ravel()):
-        out.append(refine_marker(g, np.asarray(c, np.float64).reshape(4, 2), n, int(mid), camera))
-    return out
+        return [], []
+    return list(corners), [int(i) for i in ids.ravel()]
 
 
 def _edge_samples(gray: np.ndarray, corners: np.ndarray, n: int):

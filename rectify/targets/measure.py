@@ -195,7 +195,7 @@ def _markers(run: _Run, source: str) -> None:
         return
     rule = MarkerRule(s.marker_rule) if s.marker_rule else None
     table = marker_table(run.coords, rule)
-    dets = detect_markers(run.gray, s.dictionary, run.camera)
+    dets = detect_markers(run.gray, s.dictionary, run.camera, expected=set(table))
     if not dets and not table:
         return
     seen: dict[str, list] = {}

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -75,3 +76,43 @@ def result_in_frame(result: TargetResult, photo: Photo, frame: str) -> TargetRes
         return dataclasses.replace(r, **changes)
 
     return dataclasses.replace(result, records=tuple(conv(r) for r in result.records))
+
+
+@dataclass(frozen=True)
+class AutoTargets:
+    """Where a photo's control points come from when they are measured automatically.
+
+    coords : the coordinates file (id, X, Y[, role][, marker])
+    targets : coded markers, ``"aruco:DICT_4X4_50"`` (or a bare dictionary name), or None
+    seed : a seed file (id, x_px, y_px) for uncoded targets, or None
+    kind : "auto", "quadrant" or "circle"; marker_rule : e.g. "T{id:02d}"
+    """
+
+    coords: str
+    targets: str | None = None
+    seed: str | None = None
+    kind: str = "auto"
+    marker_rule: str | None = None
+
+    def __post_init__(self):
+        if not self.targets and not self.seed:
+            raise SettingsError(f"coordinates {self.coords}: say how to find the targets: coded markers "
+                                "(--auto-targets DICT / targets = \"aruco:DICT\") or at least four seeds (--seed)")
+
+    def settings(self) -> TargetSettings:
+        return TargetSettings(kind=self.kind, dictionary=parse_targets_spec(self.targets) if self.targets else None,
+                              marker_rule=self.marker_rule)
+
+
+def points_from_targets(photo: Photo, auto: AutoTargets, camera=None, frame: str = "display") -> tuple:
+    """(PointSet in raw pixels, summary dict for the report) of the targets measured on ``photo``.
+
+    The summary: counts (found, automatic, suspect, rejected), the ids not used with their
+    reasons, the notes. Raises what :func:`measure_photo` raises.
+    """
+    _, result = measure_photo(photo, auto.coords, camera=camera, seed_path=auto.seed, settings=auto.settings(),
+                              frame=frame)
+    summary = {"coords": str(auto.coords), "targets": auto.targets, "seed": auto.seed, **result.counts,
+               "not_used": [{"id": r.id, "status": r.status, "reason": r.reason} for r in result.missing()],
+               "notes": list(result.notes)}
+    return result.pointset(source=str(auto.coords)), summary
