@@ -475,3 +475,84 @@ def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server,
         assert _export_points(page, tmp_path, "restored.csv")["T01"]["X"] == "0.3"
 
     _run("import", artifacts, body)
+
+
+# ---------------------------------------------------------------------------- coordinates first, every screen size
+def _inside(page, locator, what: str, size) -> dict:
+    """The element's box, asserting that it lies wholly inside the window (nothing clipped)."""
+    box = locator.bounding_box()
+    assert box is not None, what
+    assert box["x"] >= 0 and box["x"] + box["width"] <= size[0] + 0.5, (what, box, size)
+    return box
+
+
+@pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)], ids=["1366x768", "1920x1080"])
+def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size):
+    """Issue 12, the surveyor's workflow: import id,X,Y,role (no pixels), mark the first four points
+    (overview + loupe), then every further point with ONE click in the loupe, which the app has
+    moved to the point's predicted position; the layout is complete at both screen sizes."""
+    pts = _sample_points()
+    # the four corners first (three points of one row are nearly collinear: no fit from them)
+    pts = {i: pts[i] for i in ("T01", "T06", "T19", "T24", *[i for i in pts if i not in ("T01", "T06", "T19", "T24")])}
+    coords = tmp_path / "survey.csv"
+    coords.write_text("id,X,Y,role\n" + "".join(f"{i},{r['X']},{r['Y']},{r['role']}\n" for i, r in pts.items()))
+    tag = f"{size[0]}x{size[1]}"
+    clicks_after_fourth: list[float] = []
+
+    def body(page):
+        page.goto(server)
+        _wait_text(page, "Upload the photo of the facade")
+        _idle(page)
+        _uploader(page, "Photo of the facade").set_input_files(SAMPLES / "facade.jpg")
+        _wait_text(page, "Click the photo to place the loupe")
+        _idle(page)
+        page.get_by_text("Calibration file", exact=True).click()
+        _idle(page)
+        _uploader(page, "Calibration (OpenCV").set_input_files(SAMPLES / "camera.json")
+        _wait_text(page, r"synthetic sample camera.*f = 2200\.0 px")
+        _idle(page)
+        _uploader(page, "Import points").set_input_files(coords)
+        _wait_text(page, r"Import survey\.csv: 14 added")
+        page.get_by_role("button", name="Apply the import").click()
+        _wait_text(page, r"14 points, 0 with photo position")
+        _idle(page)
+        for k, pid in enumerate(pts, 1):
+            _wait_text(page, rf"Next: {pid} X = ")
+            target = np.array([float(pts[pid]["x_px"]), float(pts[pid]["y_px"])])
+            t0 = time.monotonic()
+            lp = _mark(page, target, overview=k <= 4)     # after the fourth: the loupe is already there
+            m = _wait_text(page, rf"Point {pid} marked at \(([\d.]+), ([\d.]+)\)")
+            if k > 4:
+                clicks_after_fourth.append(time.monotonic() - t0)
+            placed = np.array([float(m.group(1)), float(m.group(2))])
+            assert np.all(np.abs(placed - target) <= 0.5 / lp.k + 0.006), (pid, placed, target)
+            _idle(page)
+            if k == 4:
+                page.screenshot(path=artifacts / f"20_{tag}_four_marked.png")
+        _wait_text(page, r"14 points, 14 with photo position")
+        _wait_text(page, r"Verdict: PASS")
+        # the layout: overview, loupe and quality strip wholly visible in the window
+        page.get_by_text("2 · Mark points").evaluate("e => e.scrollIntoView({block: 'start'})")
+        page.wait_for_timeout(300)
+        comps = page.locator(COMPONENT)
+        for k, what in ((0, "overview"), (1, "loupe")):
+            box = _inside(page, comps.nth(k), what, size)
+            assert box["y"] >= 0 and box["y"] + box["height"] <= size[1] + 0.5, (what, box, "wholly in view")
+        strip = page.get_by_text(re.compile(r"RMSE control [\d.]+ mm · check")).first
+        box = _inside(page, strip, "quality strip", size)
+        assert box["y"] < size[1], "the quality strip is beside the loupe, not far below"
+        page.screenshot(path=artifacts / f"21_{tag}_marking.png")
+        page.get_by_role("button", name="Rectify", exact=True).click()
+        _wait_text(page, r"Rectified in", timeout=90)
+        _idle(page)
+        preview = page.locator(COMPONENT).nth(2)
+        preview.scroll_into_view_if_needed()
+        _inside(page, preview, "rectified preview", size)
+        page.screenshot(path=artifacts / f"22_{tag}_preview.png")
+        page.screenshot(path=artifacts / f"23_{tag}_full.png", full_page=True)
+
+    _run(f"coordinates_first_{tag}", artifacts, body, size)
+    assert len(clicks_after_fourth) == 10
+    with open(artifacts / "timing.txt", "a") as fh:
+        fh.write(f"{tag}: one loupe click -> point marked and shown, median "
+                 f"{np.median(clicks_after_fourth):.2f} s over 10 points\n")

@@ -92,14 +92,18 @@ def section_marking(f: dict, pdata: dict, vectors, report=None) -> None:
     loupe = sup.Loupe(**f["loupe"]) if f.get("loupe") else None
     with left:
         overview(f, pdata, vectors, loupe, shown_w)
-    with right:
+    with right:   # the strip and the loupe first: both in view with the overview at 1366 x 768
         quality_strip(report, f)
+        nxt = next((r for r in f["rows"] if r["id"] == f.get("next")), None) if ss.get("one_click", True) else None
+        if nxt is not None and f.get("mode", "points") == "points":
+            st.caption(f"Next click in the loupe marks **{nxt['id']}** (X {nxt['X']:.3f}, Y {nxt['Y']:.3f} m)")
         ss.setdefault("loupe_zoom", 10)
-        zoom = st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
+        zoom = int(ss["loupe_zoom"])
         if loupe is None:
             st.info("Click the overview to open the loupe there.")
         else:
             loupe_view(f, pdata, loupe, zoom)
+        st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
         st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
         if f.get("mode") == "lines":
             line_click_controls(f)
@@ -140,13 +144,15 @@ def loupe_view(f: dict, pdata: dict, loupe, zoom: int) -> None:
     big = sup.enlarge(rgb8(crop), loupe.k, grid=True)
     to_lp = lambda uv: sup.photo_to_loupe(uv, (loupe.size, loupe.size), loupe)  # noqa: E731
     big = draw_marks(big, to_lp, f, None, None, scale=1.5)
-    st.caption(f"Loupe: {loupe.n} × {loupe.n} photo px from ({loupe.x0}, {loupe.y0}), enlarged {loupe.k}× "
+    caption = (f"Loupe: {loupe.n} × {loupe.n} photo px from ({loupe.x0}, {loupe.y0}), enlarged {loupe.k}× "
                f"— a click places the point to 1/{loupe.k} px.")
     if image_clicks is None:
         st.image(big, width="content")
+        st.caption(caption)
         return
     value = image_clicks(big, width="content", key=f"loupe_{f['id']}", image_format="PNG",
                          png_compression_level=1, cursor="crosshair")
+    st.caption(caption)
     click = sup.take_click(ss["rectify_clicks"], f"loupe_{f['id']}", value)
     if click:
         uv = sup.loupe_to_photo(click[:2], click[2:], loupe)[0]
