@@ -54,10 +54,11 @@ def command(photo, coords_path, camera, dictionary, seed_path, kind, marker_rule
                               marker_rule=marker_rule, target_radius_m=target_size)
     ph, result = measure_photo(photo, coords_path, camera=camera, seed_path=seed_path, settings=settings,
                                frame=points_frame)
-    write_points(result_in_frame(result, ph, points_frame), out_path, photo=str(photo))
+    shown = result_in_frame(result, ph, points_frame)
+    write_points(shown, out_path, photo=str(photo), frame=points_frame)
     if preview_path:
         write_preview(preview_path, ph.image, result)
-    for line in table_lines(result_in_frame(result, ph, points_frame)):
+    for line in table_lines(shown):
         click.echo(line)
     for note in result.notes:
         click.echo(f"note: {note}", err=True)

@@ -1,8 +1,8 @@
 """Writing an automatic target measurement: the points CSV and the printed table.
 
-The points CSV is the one :func:`rectify.points.read_points` reads:
-``id,x_px,y_px,X,Y,role,sigma_px,sigma_m`` in raw photo pixels (centre of the top-left
-pixel = (0, 0)). Found targets keep the role of the coordinate list, and their sigma_px
+The points CSV is the one :func:`rectify.formats.read_points` reads:
+``id,x_px,y_px,X,Y,role,sigma_px,sigma_m``, pixels in the frame the caller converted the
+result to (centre of the top-left pixel = (0, 0)). Found targets keep the role of the coordinate list, and their sigma_px
 (from the refinement) weights them in the adjustment. Suspects are written with role
 ``off`` (measured, not used: set the role back to use one), and every target not found is
 listed in a ``#`` comment line with the reason, so nothing is dropped silently.
@@ -27,8 +27,9 @@ def _cell(value) -> str:
     return s
 
 
-def points_csv_text(result: TargetResult, photo: str = "") -> str:
-    lines = [f"# rectify targets{': ' + photo if photo else ''}. x_px, y_px: raw photo pixels, centre of the "
+def points_csv_text(result: TargetResult, photo: str = "", frame: str = "raw") -> str:
+    seen = "the stored pixel grid (raw)" if frame == "raw" else "the photo as displayed (EXIF orientation applied)"
+    lines = [f"# rectify targets{': ' + photo if photo else ''}. x_px, y_px: pixels of {seen}, centre of the "
              "top-left pixel = (0, 0). sigma_px: precision of the automatic measurement.",
              "# suspects (found too far from the prediction) have role off; targets not found are listed below.",
              HEADER]
@@ -45,9 +46,10 @@ def points_csv_text(result: TargetResult, photo: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_points(result: TargetResult, path, photo: str = "") -> str:
-    """Write :func:`points_csv_text` atomically; return the path."""
-    return write_text_atomic(path, points_csv_text(result, photo))
+def write_points(result: TargetResult, path, photo: str = "", frame: str = "raw") -> str:
+    """Write :func:`points_csv_text` atomically; return the path. ``frame`` names the frame
+    the result's pixels are in ("raw" or "display"), for the header comment."""
+    return write_text_atomic(path, points_csv_text(result, photo, frame))
 
 
 def table_lines(result: TargetResult) -> list[str]:
