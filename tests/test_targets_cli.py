@@ -1,19 +1,24 @@
 """`rectify targets`: points CSV, preview, table, partial results and one-line errors."""
 from __future__ import annotations
 
+import os
+
 import cv2
 import numpy as np
 import pytest
+from PIL import Image
 
 from rectify.cli import cli
 from rectify.formats import read_points
 from rectify.formats.camera_files import write_camera
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
 from rectify.synthetic.targets import with_markers
+from rectify.photo import raw_to_display
 from rectify.targets.coords import MarkerRule, read_coordinates
 from helpers import invoke
 
 SIZE = (1000, 750)
+DATA = os.path.join(os.path.dirname(__file__), "data")
 
 
 @pytest.fixture(scope="module")
@@ -137,3 +142,33 @@ def test_seed_not_in_coordinates(scene, tmp_path):
     r = invoke(cli, "targets", scene["root"] / "photo.png", "--coords", scene["root"] / "coords.csv", "--seed",
                tmp_path / "s.csv", "-o", tmp_path / "p.csv")
     assert_one_line_error(r, "NOPE", "not in the coordinates file")
+
+
+def test_display_frame_seeds_and_points_on_a_rotated_photo(tmp_path):
+    """A photo stored sideways with EXIF orientation 6: seeds marked on the displayed photo
+    give the same targets as raw seeds on the stored grid, written in the frame asked for."""
+    src = cv2.imread(os.path.join(DATA, "left01.jpg"))
+    exif = Image.Exif()
+    exif[0x0112] = 6
+    Image.fromarray(src[:, :, ::-1]).save(tmp_path / "rot.jpg", exif=exif.tobytes(), quality=98)
+    g = cv2.imread(os.path.join(DATA, "left01.jpg"), cv2.IMREAD_GRAYSCALE)
+    ok, c = cv2.findChessboardCorners(g, (9, 6))
+    c = c.reshape(-1, 2)[[0, 8, 45, 53]].astype(float) + 0.3
+    (tmp_path / "c.csv").write_text("id,X,Y\n" + "".join(f"C{j}{i},{i * 0.025},{(5 - j) * 0.025}\n"
+                                                       for j in range(6) for i in range(9)))
+    ids = ["C00", "C08", "C50", "C58"]
+    shown = raw_to_display(c, 6, 640, 480)
+    for name, pts in (("raw", c), ("display", shown)):
+        (tmp_path / f"s_{name}.csv").write_text("id,x_px,y_px\n" + "".join(
+            f"{i},{u},{v}\n" for i, (u, v) in zip(ids, pts)))
+    out = {}
+    for name in ("raw", "display"):
+        r = invoke(cli, "targets", tmp_path / "rot.jpg", "--coords", tmp_path / "c.csv", "--camera",
+                   os.path.join(DATA, "left_intrinsics.yml"), "--seed", tmp_path / f"s_{name}.csv",
+                   "--points-frame", name, "-o", tmp_path / f"p_{name}.csv")
+        assert r.exit_code == 0, r.stderr
+        out[name] = read_points(tmp_path / f"p_{name}.csv")
+    raw = np.array([(p.u, p.v) for p in out["raw"]])
+    disp = np.array([(p.u, p.v) for p in out["display"]])
+    assert len(raw) == 54
+    assert np.allclose(raw_to_display(raw, 6, 640, 480), disp, atol=1e-6)
