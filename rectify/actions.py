@@ -28,7 +28,7 @@ from rectify.gsd_map import gsd_map
 from rectify.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.points import PointSet
 from rectify.report import geometric_section, raster_report, with_products
-from rectify.resample import DEFAULT_INTERPOLATION, Resampler
+from rectify.resample import DEFAULT_INTERPOLATION, Resampler, decode_scale
 from rectify.settings import (DEFAULT_FORMATS, VIEW_FORMATS, OutputFormat, PointsFrame, RasterSettings,
                               SolveSettings, choice)
 from rectify.solve import Solution, solve
@@ -137,8 +137,10 @@ def resample_photo(inputs: PhotoInputs, solution: Solution, grid, raster: Raster
     an optional callable(done_rows, total_rows).
     """
     camera = solution.camera if solution.camera.calibrated else None
-    resampler = Resampler(inputs.photo.image, camera, solution.transform, grid,
-                          raster.interpolation or DEFAULT_INTERPOLATION, raster.antialias.resampler_value)
+    photo = inputs.photo
+    resampler = Resampler(photo.image, camera, solution.transform, grid,
+                          raster.interpolation or DEFAULT_INTERPOLATION, raster.antialias.resampler_value,
+                          decoded_scale=photo.scale, photo_size=(photo.width, photo.height))
     data = np.empty(grid.shape + resampler.source.shape[2:], resampler.source.dtype)
     valid = np.empty(grid.shape, bool)
     for t in resampler.tiles(TILE, out=data, out_valid=valid):   # maps of the next tile built meanwhile
@@ -243,9 +245,9 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
 
     ``extra_report`` keys are added to the report (a geometric rectification's details).
     """
-    if inputs.photo is None:
-        raise SettingsError("rectifying needs the decoded photo (load_inputs(..., decode_image=True))")
     grid = output_grid(solution, raster, gsd)
+    if inputs.photo is None:
+        inputs = decode_for_output(inputs, solution, grid, raster)
     data, valid, resampler = resample_photo(inputs, solution, grid, raster, progress)
     stem = stem or os.path.splitext(os.path.basename(inputs.photo.path))[0]
     gmap = gsd_map(solution.camera, solution.transform, grid)
@@ -254,6 +256,18 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     files = write_products(out_dir, stem, data, valid, grid, report, raster, elements=elements,
                            photo=inputs.photo.image, camera=resampler.camera, gsd=gmap)
     return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
+
+
+def decode_for_output(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings) -> PhotoInputs:
+    """``inputs`` with its photo decoded at the coarsest JPEG scale the output allows
+    (:func:`rectify.resample.decode_scale`: 1/2, 1/4 or 1/8 when every output pixel covers
+    at least that many photo pixels; in full otherwise, and for PNG and TIFF)."""
+    path = inputs.image_info.get("path")
+    if path is None:
+        raise SettingsError("rectifying needs the photo: load_inputs(..., image_path=...)")
+    camera = solution.camera if solution.camera.calibrated else None
+    scale = decode_scale(camera, solution.transform, grid, inputs.image_size, raster.antialias.resampler_value)
+    return dataclasses.replace(inputs, photo=photo_io.read_photo(path, scale=scale))
 
 
 @dataclass(frozen=True)

@@ -79,6 +79,7 @@ class Photo:
     dtype: np.dtype = np.dtype(np.uint8)
     alpha: np.ndarray | None = None
     notes: tuple[str, ...] = ()
+    scale: int = 1
 
     @property
     def bands(self) -> int:
@@ -90,8 +91,15 @@ class Photo:
         return display_size(self.exif_orientation, self.width, self.height)
 
 
-def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
+def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> Photo:
     """Decode ``path`` in its raw sensor frame.
+
+    scale 2, 4 or 8: an 8-bit colour JPEG is decoded at 1/scale by libjpeg's DCT scaling
+    (``cv2.IMREAD_REDUCED_COLOR_<scale>``, far less work than the full decode): ``image``
+    is then ceil(w / scale) x ceil(h / scale), reduced pixel k covering raw pixels
+    k scale .. (k + 1) scale - 1, while ``width``, ``height`` stay the raw size and
+    ``Photo.scale`` says the factor (see :class:`rectify.resample.Resampler`). Any other
+    photo (PNG, TIFF, grey JPEG) is decoded in full, ``Photo.scale`` 1.
 
     Raises InputFileError for a missing or unreadable file, ImageError for a file that
     is not an image, is larger than ``max_pixels`` (decompression bomb, checked on the
@@ -105,7 +113,8 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
     if not p.is_file():
         raise InputFileError(f"photo {path}: not a file")
     width, height, orientation, notes = _read_header(path, max_pixels, complete=True)
-    image, messages = _decode(path)
+    scale = scale if scale in _REDUCED and is_colour_jpeg(path) else 1
+    image, messages = _decode(path, _REDUCED.get(scale, cv2.IMREAD_UNCHANGED))
     corrupt = [m for m in messages if _CORRUPT_DATA.search(m)]
     if image is None or corrupt:
         said = f" ({ascii((corrupt or messages)[0][:80])[1:-1]})" if messages else ""
@@ -127,27 +136,50 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> Photo:
     elif image.ndim == 3 and image.shape[2] != 3:
         raise ImageError(f"photo {path}: {image.shape[2]} bands; expected grey, BGR or BGRA")
     h, w = image.shape[:2]
-    if (w, h) != (width, height):
+    if (w, h) != (-(-width // scale), -(-height // scale)):
         # The header and the decoder disagree: a malformed or multi-image file.
-        raise ImageError(f"photo {path}: header says {width}x{height} pixels but it decodes to {w}x{h}; "
-                         "re-save the photo as a plain JPEG/PNG/TIFF")
-    return Photo(image=image, path=path, width=w, height=h, exif_orientation=orientation,
-                 dtype=image.dtype, alpha=alpha, notes=notes)
+        raise ImageError(f"photo {path}: header says {width}x{height} pixels but it decodes to "
+                         f"{w}x{h}{f' at 1/{scale}' if scale > 1 else ''}; re-save the photo as a plain JPEG/PNG/TIFF")
+    return Photo(image=image, path=path, width=width, height=height, exif_orientation=orientation,
+                 dtype=image.dtype, alpha=alpha, notes=notes, scale=scale)
 
 
-def _decode(path: str) -> tuple[np.ndarray | None, list[str]]:
+#: Reduced JPEG decodes (raw frame: the EXIF orientation is not applied), by factor.
+_REDUCED = {k: flag | cv2.IMREAD_IGNORE_ORIENTATION for k, flag in
+            ((2, cv2.IMREAD_REDUCED_COLOR_2), (4, cv2.IMREAD_REDUCED_COLOR_4), (8, cv2.IMREAD_REDUCED_COLOR_8))}
+
+
+def is_colour_jpeg(path: str) -> bool:
+    """True for a baseline/progressive JPEG of 3 components, 8 bit (from its SOF marker)."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(1 << 16)
+    except OSError:
+        return False
+    if data[:2] != b"\xff\xd8":
+        return False
+    i = 2
+    while i + 9 < len(data) and data[i] == 0xFF:
+        marker, length = data[i + 1], int.from_bytes(data[i + 2:i + 4], "big")
+        if marker in (0xC0, 0xC1, 0xC2):
+            return data[i + 4] == 8 and data[i + 9] == 3
+        i += 2 + length
+    return False
+
+
+def _decode(path: str, flags: int = cv2.IMREAD_UNCHANGED) -> tuple[np.ndarray | None, list[str]]:
     """(image or None, lines the C decoders printed): libjpeg, libpng and libtiff write
     warnings such as "Corrupt JPEG data" straight to file descriptor 2, so they are caught
     there and returned instead of reaching the user's terminal as stray lines."""
     with _native_stderr() as messages:
-        image = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+        image = cv2.imread(path, flags)
         if image is None:
             # cv2.imread cannot open some paths (non-ASCII on some platforms): decode the bytes.
             try:
                 data = np.fromfile(path, dtype=np.uint8)
             except OSError as exc:
                 raise InputFileError(f"photo {path}: cannot read it ({exc.strerror or exc})") from None
-            image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+            image = cv2.imdecode(data, flags) if data.size else None
     return image, messages
 
 

@@ -12,6 +12,7 @@ from rectify.cli.options import common_solve_options, parse_extent
 from rectify.cli.output import print_solution
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
+from rectify.photo import is_colour_jpeg
 from rectify.writers.dxf import retarget_underlay
 from rectify.settings import SolveSettings
 
@@ -99,7 +100,10 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
     geo_in = None if points_path else actions.GeometricInputs(
         pixels_path=pixels_path, lines_path=lines_path, distances=tuple(distances), rectangle=rectangle,
         distances_path=distances_path, line_sigma_px=line_sigma_px, check_path=check_path)
-    inputs = actions.load_inputs(points_path, camera, image_path=photo, points_frame=points_frame)
+    # A colour JPEG is decoded after the solve, at the resolution the output needs
+    # (actions.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
+    inputs = actions.load_inputs(points_path, camera, image_path=photo, points_frame=points_frame,
+                                 decode_image=not is_colour_jpeg(photo))
     with tqdm(total=None, unit="rows", desc="rectifying", leave=False, disable=None) as bar:
         def progress(done, total):
             bar.total = total
@@ -107,7 +111,7 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
 
         # The whole set is written into a staging folder inside OUTDIR and installed at once:
         # a failure leaves OUTDIR as it was (rectify.staging).
-        stem = os.path.splitext(os.path.basename(inputs.photo.path))[0]
+        stem = os.path.splitext(os.path.basename(inputs.image_info["path"]))[0]
         with staging.staged_outputs(out_dir, stem) as stage:
             report = actions.rectify_image(inputs, stage, raster, settings, geometric=geo_in, elements=elements,
                                            progress=progress)

@@ -144,7 +144,9 @@ def _summary(report: dict, camera, gsd_summary) -> str:
 def _photo_section(report: dict, photo, camera) -> str:
     """The photo with points and one residual vector per point."""
     img = report.get("image") or {}
-    if photo is not None:
+    if img.get("width") and img.get("height"):   # raw size: the photo may be a reduced decode
+        W_img, H_img = int(img["width"]), int(img["height"])
+    elif photo is not None:
         H_img, W_img = photo.shape[:2]
     else:
         W_img, H_img = int(img.get("width") or 1000), int(img.get("height") or 750)
