@@ -41,7 +41,10 @@ def assert_clean(result, caught, codes=(0, 2)) -> None:
     assert not [ln for ln in text.splitlines() if _FOREIGN_WARNING.search(ln)], text
     if result.exit_code == 2:
         lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1, result.stderr
+        # click's own usage error (an option value of the wrong type): "Usage: ... / Try ... /
+        # Error: ...", its standard form, no traceback
+        usage = lines and lines[0].startswith("Usage: ") and lines[-1].startswith("Error: ")
+        assert len(lines) == 1 or usage, result.stderr
 
 
 def assert_refused(args, file, *fragments) -> str:
