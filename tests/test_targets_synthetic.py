@@ -171,3 +171,25 @@ def test_circle_centre_is_the_pole_of_the_horizon():
     horizon = np.linalg.inv(H).T @ [0.0, 0.0, 1.0]
     assert np.allclose(centre_image(C, horizon), centre[:2] / centre[2], atol=1e-6)
     assert np.hypot(*(centre_image(C, None) - centre[:2] / centre[2])) > 0.05
+
+
+@pytest.mark.parametrize("settings,reason", [
+    (TargetSettings(min_radius_px=100.0), "too small"),
+    (TargetSettings(min_axis_ratio=0.999), "too oblique"),
+])
+def test_reasons_for_targets_not_measured(uncoded, settings, reason):
+    seeds = [(uncoded["ids"][k], *uncoded["uv"][k], None) for k in (0, 5, 18, 23)]
+    res = measure_targets(uncoded["img"], uncoded["coords"], uncoded["shot"].camera, seeds=seeds, settings=settings)
+    rejected = [r for r in res.records if r.source != "seed"]
+    assert rejected and all(r.status == "rejected" and r.reason == reason for r in rejected)
+    assert res.counts["found"] == 4
+
+
+def test_target_outside_the_photo_is_listed(uncoded):
+    (edge_xy,), _ = uncoded["shot"].photo_to_facade(np.array([[4.0, IMAGE[1] / 2]]))   # 4 px from the left edge
+    coords = list(uncoded["coords"]) + [TargetCoord("FAR", 30.0, 4.0), TargetCoord("EDGE", *edge_xy)]
+    seeds = [(uncoded["ids"][k], *uncoded["uv"][k], None) for k in (0, 5, 18, 23)]
+    res = measure_targets(uncoded["img"], coords, uncoded["shot"].camera, seeds=seeds)
+    far, edge = res.records[-2:]
+    assert far.status == edge.status == "rejected"
+    assert far.reason in ("partly outside the photo", "beyond the lens fold") and edge.reason == "partly outside the photo"

@@ -308,15 +308,15 @@ def _limits(run: _Run, pred: Prediction, kind: str | None) -> str | None:
     if run.radius_m is None:
         return NOT_FOUND
     major, minor = pred.axes_px(run.radius_m)
-    if minor < run.s.min_radius_px:
-        return TOO_SMALL
-    if minor < run.s.min_axis_ratio * major:
-        return TOO_OBLIQUE
     reach = quadrant.margin_px(minor) if kind == "quadrant" else 2.2 * major + 3
     w, h = run.size
     u, v = pred.uv
     if not (reach - 0.5 <= u <= w - 0.5 - reach and reach - 0.5 <= v <= h - 0.5 - reach):
         return OUTSIDE
+    if minor < run.s.min_radius_px:
+        return TOO_SMALL
+    if minor < run.s.min_axis_ratio * major:
+        return TOO_OBLIQUE
     return None
 
 
