@@ -14,6 +14,10 @@ are used as OpenCV p1, p2 here), rectified to an output of about the same size:
       cv2.imwrite PNG with default flags (timed in its own process, start to end)
   d   `rectify image` end to end with its default outputs (subprocess, start to end);
       skipped with a note when `rectify image --help` fails
+  f   the floor of a whole process: cv2.imread, one cv2.remap (linear, maps precomputed and
+      loaded before the clock starts), cv2.imwrite JPEG (the script's own time)
+  c2, d2, f2  the same three for an output much coarser than the photo: the same extent at
+      COARSE_GSD (about 2 photo pixels per output pixel where the photo is coarsest)
 
 Each case runs in a fresh subprocess (3 times; the median wall time is reported) and
 reports its own peak RSS (``ru_maxrss``; for c and d the whole process including the
@@ -42,6 +46,10 @@ REPO = HERE.parent
 sys.path.insert(0, str(REPO))
 
 W, H = 7296, 5472
+#: The coarse case's GSD, metres: the photo's GSD over the bench extent is 3.0-5.3 mm, so
+#: every output pixel covers at least 2 photo pixels (rectify decodes the JPEG at 1/2).
+COARSE_GSD = 0.011
+
 P20 = dict(width=W, height=H, fx=9700.0, fy=9700.0, cx=3797.32, cy=2783.57,
            k1=0.139159, k2=-0.722893, k3=-1.369630, p1=-0.000434, p2=0.001312, name="huawei-p20-pro (bench)")
 
@@ -154,17 +162,54 @@ print(time.perf_counter() - t)
 """
 
 
-def write_two_pass(inputs: dict, cache: Path) -> list[str]:
+FLOOR = """
+import sys, time, cv2, numpy as np
+maps = np.load(sys.argv[3])
+map_u, map_v = maps["u"], maps["v"]
+t = time.perf_counter()
+img = cv2.imread(sys.argv[1])
+res = cv2.remap(img, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+cv2.imwrite(sys.argv[2], res)
+print(time.perf_counter() - t)
+"""
+
+
+def coarse_grid(grid):
+    """The bench extent at COARSE_GSD."""
+    from rectify.grid import OutputGrid
+    x0, y0, x1, y1 = grid.extent
+    return OutputGrid.from_extent(x0, y0, x1, y1, COARSE_GSD)
+
+
+def write_floor(inputs: dict, cache: Path, coarse: bool) -> list[str]:
+    """The floor script and its maps (exact, linear, no antialias); its command line."""
+    import numpy as np
+    from rectify.resample import Resampler
+    cam, shot, transform, grid, _ = scene()
+    grid = coarse_grid(grid) if coarse else grid
+    rs = Resampler(np.zeros((H, W), np.uint8), cam, transform, grid, antialias="off")
+    map_u, map_v, _ = rs.maps(0, 0, grid.height, grid.width)
+    tag = "_coarse" if coarse else ""
+    np.savez(cache / f"floor_maps{tag}.npz", u=map_u, v=map_v)
+    script = cache / "floor.py"
+    script.write_text(FLOOR)
+    return [sys.executable, str(script), inputs["photo"], str(cache / "work" / f"floor{tag}.jpg"),
+            str(cache / f"floor_maps{tag}.npz")]
+
+
+def write_two_pass(inputs: dict, cache: Path, coarse: bool = False) -> list[str]:
     """Write the user's two-pass script; return its command line (it prints its own time)."""
     import numpy as np
     cam, shot, transform, grid, _ = scene()
+    grid = coarse_grid(grid) if coarse else grid
     t = grid.transform
     G = np.array([[t.a, 0, t.c + 0.5 * t.a], [0, t.e, t.f + 0.5 * t.e], [0, 0, 1]])
     M = np.linalg.inv(transform.params) @ G                         # output pixel -> undistorted pixel
-    script = cache / "two_pass.py"
+    tag = "_coarse" if coarse else ""
+    script = cache / f"two_pass{tag}.py"
     script.write_text(TWO_PASS.format(K=cam.K.tolist(), D=cam.dist_opencv.tolist(), M=M.tolist(),
                                       w=grid.width, h=grid.height))
-    return [sys.executable, str(script), inputs["photo"], str(cache / "work" / "two_pass.png")]
+    return [sys.executable, str(script), inputs["photo"], str(cache / "work" / f"two_pass{tag}.png")]
 
 
 def rectify_cli() -> list[str] | None:
@@ -177,13 +222,14 @@ def rectify_cli() -> list[str] | None:
     return cmd if ok else None
 
 
-def cli_command(inputs: dict, cache: Path) -> list[str] | None:
+def cli_command(inputs: dict, cache: Path, coarse: bool = False) -> list[str] | None:
     cmd = rectify_cli()
     if cmd is None:
         return None
+    gsd = COARSE_GSD if coarse else inputs["gsd"]
     return cmd + ["image", inputs["photo"], "--points", inputs["points"], "--points-frame", "raw",
-                  "--camera", inputs["camera"], "--gsd", repr(inputs["gsd"]), "--extent", inputs["extent"],
-                  "-o", str(cache / "work" / "cli_out")]
+                  "--camera", inputs["camera"], "--gsd", repr(gsd), "--extent", inputs["extent"],
+                  "-o", str(cache / "work" / ("cli_out_coarse" if coarse else "cli_out"))]
 
 
 def run_case(name: str, inputs: dict, work: Path) -> dict:
@@ -231,6 +277,10 @@ LABELS = {
     "bm": "(b'') our maps alone (all tiles)",
     "c": "(c) two-pass script: imread, undistort + warpPerspective, imwrite PNG",
     "d": "(d) `rectify image` end to end (default outputs)",
+    "f": "(f) floor, whole process: imread, one linear remap (maps precomputed), imwrite JPEG",
+    "c2": "(c2) coarse output: two-pass script",
+    "d2": "(d2) coarse output: `rectify image` end to end (default outputs)",
+    "f2": "(f2) coarse output: floor (imread, one remap, imwrite JPEG)",
 }
 
 
@@ -238,7 +288,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cache", default="/tmp/rectify_bench")
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--cases", default="a,a3,b,bl,bm,c,d")
+    ap.add_argument("--cases", default="a,a3,b,bl,bm,c,d,f,c2,d2,f2")
     ap.add_argument("--case", help=argparse.SUPPRESS)      # internal: run one case in this process
     ap.add_argument("--out", default=str(HERE / "results.md"))
     args = ap.parse_args(argv)
@@ -260,9 +310,10 @@ def main(argv=None) -> int:
     inputs = json.loads((cache / "inputs.json").read_text())
     notes = []
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
-    if "d" in cases and inputs["cli"] is None:
-        cases.remove("d")
-        notes.append("(d) skipped: `rectify image --help` failed (the CLI is not installed yet).")
+    for name in ("d", "d2"):
+        if name in cases and inputs["cli"] is None:
+            cases.remove(name)
+            notes.append(f"({name}) skipped: `rectify image --help` failed (the CLI is not installed yet).")
     results, failed = run_all(cases, inputs, me, cache, args.repeat, notes)
     text = "\n".join(report_lines(summarise(cases, results, failed), results, inputs, args.repeat, notes)) + "\n"
     print(text)
@@ -276,7 +327,12 @@ def prepare(cache: Path) -> None:
     import cv2
     import numpy as np
     inputs["two_pass"] = write_two_pass(inputs, cache)
+    inputs["two_pass_coarse"] = write_two_pass(inputs, cache, coarse=True)
+    inputs["floor"] = write_floor(inputs, cache, coarse=False)
+    inputs["floor_coarse"] = write_floor(inputs, cache, coarse=True)
     inputs["cli"] = cli_command(inputs, cache)
+    inputs["cli_coarse"] = cli_command(inputs, cache, coarse=True)
+    inputs["coarse_grid"] = "{0.width}x{0.height}".format(coarse_grid(scene()[3]))
     inputs["versions"] = f"OpenCV {cv2.__version__}, numpy {np.__version__}"
     (cache / "inputs.json").write_text(json.dumps(inputs))
 
@@ -290,11 +346,12 @@ def run_all(cases: list[str], inputs: dict, me: list[str], cache: Path, repeat: 
         for name in cases:
             if name in failed:
                 continue
-            if name == "c":
-                cmd = inputs["two_pass"]
-            elif name == "d":
-                shutil.rmtree(cache / "work" / "cli_out", ignore_errors=True)
-                cmd = inputs["cli"]
+            scripts = {"c": "two_pass", "c2": "two_pass_coarse", "f": "floor", "f2": "floor_coarse"}
+            if name in scripts:
+                cmd = inputs[scripts[name]]
+            elif name in ("d", "d2"):
+                shutil.rmtree(cache / "work" / ("cli_out" if name == "d" else "cli_out_coarse"), ignore_errors=True)
+                cmd = inputs["cli" if name == "d" else "cli_coarse"]
             else:
                 cmd = me + ["--case", name]
             wall, peak, cpu, out, err, rc = spawn(cmd)
@@ -302,9 +359,9 @@ def run_all(cases: list[str], inputs: dict, me: list[str], cache: Path, repeat: 
                 notes.append(f"{LABELS[name]}: failed ({rc}): {err.strip()[-500:]}")
                 failed.add(name)
                 continue
-            if name == "c":
+            if name in scripts:
                 run = {"time": wall, "cpu": cpu, "inner": float(out.strip().splitlines()[-1])}
-            elif name == "d":
+            elif name in ("d", "d2"):
                 run = {"time": wall, "cpu": cpu}
             else:
                 run = json.loads(out.strip().splitlines()[-1])
@@ -361,10 +418,19 @@ def report_lines(rows: list[tuple], results: dict, inputs: dict, repeat: int, no
               "not timed); (c) and (d) are whole processes, start-up and imports included. Peak RSS is "
               "per process (os.wait4) and includes the interpreter, numpy and OpenCV, and for (a) the "
               "two whole-image float32 maps."]
-    if "c" in results and "d" in results:
-        c = statistics.median(r["time"] for r in results["c"])
-        d = statistics.median(r["time"] for r in results["d"])
-        lines.append(f"End to end: `rectify image` / two-pass script = {d / c:.2f}.")
+    med = {k: statistics.median(r["time"] for r in v) for k, v in results.items() if v}
+    lo = {k: min(r["time"] for r in v) for k, v in results.items() if v}
+    for d, c, f, what in (("d", "c", "f", f"40 MP -> {inputs['grid']}"),
+                          ("d2", "c2", "f2", f"40 MP -> {inputs.get('coarse_grid')} (coarse)")):
+        if d in med and c in med:
+            line = (f"End to end, {what}: `rectify image` / two-pass script = {med[d] / med[c]:.2f} "
+                    f"(medians; minima {lo[d] / lo[c]:.2f})")
+            if f in med:
+                body = statistics.median(r["inner"] for r in results[f])
+                line += (f", / floor process = {med[d] / med[f]:.2f} (minima {lo[d] / lo[f]:.2f}; the floor "
+                         f"process includes start-up, imports and loading its maps), / floor body "
+                         f"(read + remap + write, {body:.2f} s) = {med[d] / body:.2f}")
+            lines.append(line + ".")
     lines += [f"Note: {n}" for n in notes]
     return lines
 

@@ -6,8 +6,10 @@ Each subcommand calls one of these; they hold the order of the pipeline
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import json
 import os
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -246,6 +248,8 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     ``extra_report`` keys are added to the report (a geometric rectification's details).
     """
     grid = output_grid(solution, raster, gsd)
+    if raster.dxf:
+        _prefetch("ezdxf")
     if inputs.photo is None:
         inputs = decode_for_output(inputs, solution, grid, raster)
     data, valid, resampler = resample_photo(inputs, solution, grid, raster, progress)
@@ -256,6 +260,18 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     files = write_products(out_dir, stem, data, valid, grid, report, raster, elements=elements,
                            photo=inputs.photo.image, camera=resampler.camera, gsd=gmap)
     return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
+
+
+def _prefetch(module: str) -> None:
+    """Import a heavy third-party dependency (ezdxf, for the DXF: about 0.3-0.5 s) in a
+    daemon thread, so that it loads while the photo is decoded and resampled (both release
+    the GIL); the writer's own import then finds it loaded, or waits for it."""
+    def load():
+        try:
+            importlib.import_module(module)
+        except ImportError:    # the writer's own import says what to install
+            pass
+    threading.Thread(target=load, daemon=True, name=f"import {module}").start()
 
 
 def decode_for_output(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings) -> PhotoInputs:
