@@ -5,12 +5,14 @@
   started with ``PYTHONSAFEPATH=1`` in their environment (no current folder on
   ``sys.path``; Python >= 3.11) and each worker drops the current folder from the
   ``sys.path`` it inherits (:func:`worker_init`).
-- **Death with the batch.** A worker's parent is the fork server, which exits when the
-  batch process is gone (its "alive" pipe closes, even on SIGKILL). Each worker asks the
-  kernel for SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)``, Linux) and runs a
-  watchdog thread that notices the batch process is gone (elsewhere too). On SIGTERM,
-  SIGINT or a lost batch a worker removes its staging folder and exits at once, so it
-  never installs a facade for a run that is over.
+- **Death with the batch.** A worker's parent is the fork server, which exits only when
+  every holder of its "alive" pipe is gone -- the batch *and* the workers. So each worker
+  runs a watchdog thread that sees the batch process end (a pidfd on Linux, else a poll;
+  a zombie counts as ended) and asks the kernel for SIGTERM should the fork server die
+  first (``prctl(PR_SET_PDEATHSIG)``). On SIGTERM, SIGINT or a lost batch a worker
+  removes its staging folder and exits at once, so it never installs a facade for a run
+  that is over; then the fork server and the resource tracker see their pipes close and
+  exit too.
 - **Stops.** When the batch itself is interrupted (:func:`run_pool` sees a
   BaseException), it cancels what has not started, terminates the workers, waits for
   them and re-raises; the caller then removes what they left.
@@ -72,20 +74,39 @@ def _on_signal(signum, frame) -> None:
 
 
 def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs: not gone, and not a zombie that its parent has yet to reap (a
+    killed batch stays one while its caller waits for the pipes that workers hold open)."""
     try:
         os.kill(pid, 0)
-    except ProcessLookupError:
+    except (ProcessLookupError, PermissionError):   # gone, or the pid reused by someone else
         return False
-    except PermissionError:   # a pid reused by someone else's process: ours is gone
-        return False
-    return True
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            return fh.read().rsplit(b")", 1)[1].split()[0] not in (b"Z", b"X")
+    except (OSError, IndexError):
+        return True   # no /proc (not Linux): the signal test is all there is
 
 
-def _watch(batch_pid: int, parent_pid: int) -> None:
-    stop = threading.Event()
-    while not stop.wait(WATCH_S):
+def _watch(batch_pid: int, parent_pid: int, pidfd: int | None) -> None:
+    """Exit when the batch process ends. A pidfd (Linux >= 5.3) becomes readable the
+    moment it does; else poll every WATCH_S. The fork server is no guide: it stays up as
+    long as any worker holds its "alive" pipe, and each worker does."""
+    import select   # only in the watchdog thread
+
+    while True:
+        if pidfd is not None:
+            select.select([pidfd], [], [], WATCH_S)
+        else:
+            threading.Event().wait(WATCH_S)
         if os.getppid() != parent_pid or not _alive(batch_pid):
             _exit_now()
+
+
+def _open_pidfd(pid: int) -> int | None:
+    try:
+        return os.pidfd_open(pid)
+    except (AttributeError, OSError):   # not Linux, or a kernel before 5.3
+        return None
 
 
 def _die_with_parent() -> None:
@@ -106,9 +127,11 @@ def worker_init(batch_pid: int) -> None:
     _die_with_parent()
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
+    pidfd = _open_pidfd(batch_pid)
     if os.getppid() != parent or not _alive(batch_pid):   # it died before prctl took effect
         _exit_now()
-    threading.Thread(target=_watch, args=(batch_pid, parent), name="rectify-watchdog", daemon=True).start()
+    threading.Thread(target=_watch, args=(batch_pid, parent, pidfd), name="rectify-watchdog",
+                     daemon=True).start()
 
 
 # ---------------------------------------------------------------------------- in the batch
