@@ -6,7 +6,8 @@ import click
 from rectify.cli.options import camera_option
 from rectify.targets.measure import KIND_CHOICES, TargetSettings
 from rectify.targets.preview import write_preview
-from rectify.targets.run import measure_photo, parse_targets_spec, result_in_frame
+from rectify.targets.coded import parse_targets_spec
+from rectify.targets.run import measure_photo, result_in_frame
 from rectify.targets.write import table_lines, write_points
 
 

@@ -57,6 +57,19 @@ def marker_dictionary(name: str):
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, key))
 
 
+def parse_targets_spec(spec: str) -> str:
+    """``"aruco:DICT_4X4_50"`` (or ``"apriltag:DICT_APRILTAG_36H11"``, or a bare name) -> the
+    dictionary name. SettingsError for another family."""
+    text = str(spec).strip()
+    family, sep, name = text.partition(":")
+    if not sep:
+        return text
+    if family.strip().lower() not in ("aruco", "apriltag"):
+        raise SettingsError(f"targets {spec!r}: write aruco:DICTIONARY (e.g. aruco:DICT_4X4_50) or "
+                            "apriltag:DICT_APRILTAG_36H11")
+    return name.strip()
+
+
 @dataclass(frozen=True)
 class MarkerDetection:
     """One decoded marker.

@@ -16,24 +16,12 @@ import numpy as np
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import read_camera
 from rectify.photo import Photo, display_to_raw, raw_to_display, read_photo
+from rectify.targets.coded import parse_targets_spec
 from rectify.targets.coords import read_coordinates, read_seeds
 from rectify.targets.measure import TargetResult, TargetSettings, measure_targets
 from rectify.targets.records import TargetRecord
 
 FRAMES = ("display", "raw")
-
-
-def parse_targets_spec(spec: str) -> str:
-    """``"aruco:DICT_4X4_50"`` (or ``"apriltag:DICT_APRILTAG_36H11"``, or a bare name) -> the
-    dictionary name. SettingsError for another family."""
-    text = str(spec).strip()
-    family, sep, name = text.partition(":")
-    if not sep:
-        return text
-    if family.strip().lower() not in ("aruco", "apriltag"):
-        raise SettingsError(f"targets {spec!r}: write aruco:DICTIONARY (e.g. aruco:DICT_4X4_50) or "
-                            "apriltag:DICT_APRILTAG_36H11")
-    return name.strip()
 
 
 def measure_photo(photo: str | os.PathLike | Photo, coords_path, *, camera=None, seed_path=None,
