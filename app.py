@@ -29,10 +29,10 @@ try:  # the optional [app] extra: without it, one line naming it instead of a tr
 except ImportError as err:
     raise SystemExit(f"rectify's app needs {err.name}, which is not installed: pip install 'rectify[app]'") from None
 
-from rectify.app.modes import live_geometric, section_geometric, section_geometric_quality, section_mode
+from rectify.app.modes import section_geometric, section_geometric_quality, section_mode
 from rectify.app.outputs import section_elements, section_project, section_rectify
-from rectify.app.marking import advance_loupe, section_marking
-from rectify.app.pages import live_quality, section_photo, section_points, section_quality
+from rectify.app.marking import live_of, section_marking
+from rectify.app.pages import section_photo, section_points, section_quality
 from rectify.app.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
 from rectify.app.sidebar import sidebar
 
@@ -62,14 +62,12 @@ def main() -> None:
         section_points(f)
         if mode != "points":
             section_geometric(f)
-    live = live_quality if mode == "points" else live_geometric
-    sol, report, notes, vectors, quality_error = live(f)
+    sol, report, notes, vectors, quality_error = live_of(f)
     with mark_box:
         if pdata is None:
             st.info("Upload the photo of the facade (section 1) to mark points on it.")
         else:
-            advance_loupe(f, sol, pdata["size"])
-            section_marking(f, pdata, vectors, report)
+            section_marking(f, pdata, vectors)
     if quality_error:
         st.subheader("4 · Quality")
         st.error(f"Quality: {quality_error}")

@@ -281,7 +281,11 @@ def _mark(page, target, W=2400, H=1600, overview=True):
     n, x0, y0, k = (int(m.group(i)) for i in (1, 2, 3, 4))
     lp = sup.Loupe(x0, y0, n, k)
     img = page.frame_locator(COMPONENT).nth(1).locator("#image")
+    deadline = time.monotonic() + 20
     box = img.bounding_box()
+    while (box is None or box["width"] < 1) and time.monotonic() < deadline:   # its frame still loading
+        page.wait_for_timeout(50)
+        box = img.bounding_box()
     assert round(box["width"]) == lp.size, "the loupe is shown at its own size"
     dl = np.floor(sup.photo_to_loupe(target, (lp.size, lp.size), lp)[0] + 0.5)
     assert np.all((dl >= 0) & (dl < lp.size)), f"target {target} is outside the loupe {lp}"

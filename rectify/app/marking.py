@@ -16,8 +16,10 @@ import streamlit as st
 
 from rectify.app import edits
 from rectify.app import state as sup
-from rectify.app.modes import handle_line_click, line_click_controls
-from rectify.app.session import LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, facade, message, photo_data, set_rows, ss
+from rectify.app.modes import handle_line_click, line_click_controls, live_geometric
+from rectify.app.pages import live_quality
+from rectify.app.session import (LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, facade, message, photo_data, project,
+                                 set_rows, ss)
 from rectify.errors import RectifyError
 from rectify.photo import display_to_raw, raw_to_display
 from rectify.writers.raster_view import to_uint8
@@ -85,30 +87,61 @@ def rgb8(img: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- the section
-def section_marking(f: dict, pdata: dict, vectors, report=None) -> None:
+def section_marking(f: dict, pdata: dict, vectors) -> None:
     st.subheader("2 · Mark points" + (" and lines" if f.get("mode") == "lines" else ""))
     shown_w = int(ss.get("overview_width", OVERVIEW_PX))
     left, right = st.columns([shown_w + 10, LOUPE_PX + 40])
     loupe = sup.Loupe(**f["loupe"]) if f.get("loupe") else None
     with left:
         overview(f, pdata, vectors, loupe, shown_w)
-    with right:   # the strip and the loupe first: both in view with the overview at 1366 x 768
-        quality_strip(report, f)
-        nxt = next((r for r in f["rows"] if r["id"] == f.get("next")), None) if ss.get("one_click", True) else None
-        if nxt is not None and f.get("mode", "points") == "points":
-            st.caption(f"Next click in the loupe marks **{nxt['id']}** (X {nxt['X']:.3f}, Y {nxt['Y']:.3f} m)")
-        ss.setdefault("loupe_zoom", 10)
-        zoom = int(ss["loupe_zoom"])
-        if loupe is None:
-            st.info("Click the overview to open the loupe there.")
-        else:
-            loupe_view(f, pdata, loupe, zoom)
-        st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
-        st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
-        if f.get("mode") == "lines":
-            line_click_controls(f)
-        next_point_box(f)
-        point_form(f)
+    with right:
+        marking_panel(f["id"])
+
+
+def live_of(f: dict):
+    """(solution, report, notes, vectors, error) of the facade's current inputs, solved once
+    per change of them (the page and the marking panel share it)."""
+    cam = f["camera"]
+    key = repr((f["id"], f["rows"], f.get("mode"), f.get("lines"), f.get("distances"), f.get("geo_scale"),
+                cam.get("kind"), cam.get("preset"), cam.get("file_name"), len(cam.get("file_bytes") or b""),
+                f.get("photo_token"), f.get("raw_size"), f.get("gsd_m"), project()["settings"]))
+    cached = ss.get("rectify_live")
+    if cached and cached[0] == key:
+        return cached[1]
+    result = (live_quality if f.get("mode", "points") == "points" else live_geometric)(f)
+    ss["rectify_live"] = (key, result)
+    return result
+
+
+def marking_panel(fid: str) -> None:
+    """The loupe, the quality strip, the next point and the point form.
+
+    Not an st.fragment (yet): in Streamlit 1.68 the click component, redrawn by a fragment
+    rerun, sometimes stays an empty 0 px frame in Chromium, so a loupe click reruns the page."""
+    f = project()["facades"].get(fid)
+    pdata = photo_data(f) if f is not None else None
+    if pdata is None:
+        return
+    sol, report = live_of(f)[:2]
+    advance_loupe(f, sol, pdata["size"])
+    loupe = sup.Loupe(**f["loupe"]) if f.get("loupe") else None
+    # the strip and the loupe first: both in view with the overview at 1366 x 768
+    quality_strip(report, f)
+    nxt = next((r for r in f["rows"] if r["id"] == f.get("next")), None) if ss.get("one_click", True) else None
+    if nxt is not None and f.get("mode", "points") == "points":
+        st.caption(f"Next click in the loupe marks **{nxt['id']}** (X {nxt['X']:.3f}, Y {nxt['Y']:.3f} m)")
+    ss.setdefault("loupe_zoom", 10)
+    zoom = int(ss["loupe_zoom"])
+    if loupe is None:
+        st.info("Click the overview to open the loupe there.")
+    else:
+        loupe_view(f, pdata, loupe, zoom)
+    st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
+    st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
+    if f.get("mode") == "lines":
+        line_click_controls(f)
+    next_point_box(f)
+    point_form(f)
 
 
 def overview(f: dict, pdata: dict, vectors, loupe, shown_w: int) -> None:
