@@ -2,6 +2,7 @@
 mutations of valid input files."""
 from __future__ import annotations
 
+import json
 import tempfile
 from pathlib import Path
 
@@ -115,3 +116,24 @@ def mutated_dxf(draw):
             lines = lines[:k]
             break
     return "\n".join(lines) + "\n"
+
+
+PROJECT = """[project]
+name = "fuzz"
+scale = {scale}
+gsd = {gsd}
+tolerance = {tolerance}
+
+[[camera]]
+id = "cam"
+file = {camera}
+
+[[facade]]
+id = {facade}
+photo = "photo.jpg"
+points = "points.csv"
+camera = "cam"
+"""
+toml_value = st.one_of(number_text, st.text(max_size=6).map(json.dumps), st.sampled_from(
+    ['"1:50"', '"1:0"', '"2.5gsd"', "[1, 2]", "{a = 1}", "true", '"../x"', '"/etc/passwd"', '"~/x"', "1979-05-27",
+     '"camera.json"', '"preset:pentax-kx"', '"south"', '"a/b"', '"con"', "0.005", "-1", "inf", "nan"]))

@@ -21,8 +21,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from refusal import assert_clean, run_cli, tree_digest
-from fuzz_strategies import (LINES, POINTS_CSV, QGIS, cell, free_table, mutated_bytes, mutated_dxf, mutated_lines,
-                             number_text)
+from fuzz_strategies import (LINES, POINTS_CSV, PROJECT, QGIS, cell, free_table, mutated_bytes, mutated_dxf,
+                             mutated_lines, number_text, toml_value)
 
 SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 SCALE = int(os.environ.get("RECTIFY_FUZZ_SCALE", "1"))
@@ -195,3 +195,20 @@ def test_hostile_photo_in_a_process(tmp_path, name):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rectify: error: photo ") and "photo.jpg" in lines[0], lines
     assert not out.exists() or not list(out.iterdir())
+
+
+# ---------------------------------------------------------------------------- batch
+@settings(FUZZ, max_examples=10 * SCALE)
+@given(st.builds(PROJECT.format, scale=toml_value, gsd=toml_value, tolerance=toml_value, camera=toml_value,
+                 facade=toml_value))
+def test_batch_project(text):
+    with tempfile.TemporaryDirectory() as tmp:
+        inputs, out = Path(tmp) / "in", Path(tmp) / "out"
+        inputs.mkdir()
+        (inputs / "project.toml").write_text(text)
+        for name, source in (("photo.jpg", IMAGE_INPUTS["photo"]), ("points.csv", IMAGE_INPUTS["points"]),
+                             ("camera.json", IMAGE_INPUTS["camera"])):
+            (inputs / name).write_bytes(source.read_bytes())
+        result = check(["batch", inputs / "project.toml", "-o", out, "--jobs", "1", "--no-progress"], inputs)
+        if result.exit_code == 2 and "project.toml" in result.stderr:   # the project itself refused
+            assert not out.exists() or not list(out.iterdir()), sorted(os.listdir(out))

@@ -25,8 +25,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fuzz_strategies import (DISTANCES, LINES, POINTS_3D, POINTS_CSV, QGIS, cell, free_table, mutated_bytes,
-                             mutated_dxf, mutated_lines, number_text)
+from fuzz_strategies import (DISTANCES, LINES, POINTS_3D, POINTS_CSV, PROJECT, QGIS, cell, free_table,
+                             mutated_bytes, mutated_dxf, mutated_lines, number_text, toml_value)
 from rectify.errors import RectifyError
 from rectify.formats import read_elements, read_points
 from rectify.formats.camera_files import read_camera
@@ -242,27 +242,6 @@ def test_dxf_elements_reader(text, units):
 
 
 # ---------------------------------------------------------------------------- project
-PROJECT = """[project]
-name = "fuzz"
-scale = {scale}
-gsd = {gsd}
-tolerance = {tolerance}
-
-[[camera]]
-id = "cam"
-file = {camera}
-
-[[facade]]
-id = {facade}
-photo = "photo.jpg"
-points = "points.csv"
-camera = "cam"
-"""
-toml_value = st.one_of(number_text, st.text(max_size=6).map(json.dumps), st.sampled_from(
-    ['"1:50"', '"1:0"', '"2.5gsd"', "[1, 2]", "{a = 1}", "true", '"../x"', '"/etc/passwd"', '"~/x"', "1979-05-27",
-     '"camera.json"', '"preset:pentax-kx"', '"south"', '"a/b"', '"con"', "0.005", "-1", "inf", "nan"]))
-
-
 @FUZZ
 @given(st.one_of(st.builds(PROJECT.format, scale=toml_value, gsd=toml_value, tolerance=toml_value,
                            camera=toml_value, facade=toml_value),
