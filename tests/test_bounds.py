@@ -161,11 +161,17 @@ def rectified_report(tmp_path_factory):
      "0,8,100,-700,1\n", "line 3: column mapX is 1e+200"),
     ("px.csv", "id,x_px,y_px,X,Y\na,100,100,0,0\nb,9e7,100,10,0\nc,900,700,10,8\nd,100,700,0,8\n",
      "column x_px is 90000000.0, beyond the bound of ±1e+07 px"),
+    # duplicate positions: the message names the file and the lines, not only the points
+    ("dup.points", "mapX,mapY,sourceX,sourceY,enable\n0,0,100,-100,1\n10,0,900,-100,1\n10,8,900,-700,1\n"
+     "0,8,100,-700,1\n5,4,100,-700,1\n", "control points p4 and p5 (lines 5 and 6) have the same pixel position"),
+    ("dup.csv", "id,x_px,y_px,X,Y\na,100,100,0,0\nb,900,100,10,0\nc,900,700,10,8\nd,100,700,0,8\ne,500,400,0,8\n",
+     "control points d and e (lines 5 and 6) have the same facade position"),
 ])
-def test_f7_coordinates_bounded(tmp_path, name, text, fragment):
+def test_f7_coordinates_bounded_and_duplicates_named(tmp_path, name, text, fragment):
     pts = tmp_path / name
     pts.write_text(text)
-    assert_refused(["solve", "--points", pts, "--size", "2400x1600"], pts, fragment)
+    line = assert_refused(["solve", "--points", pts, "--size", "2400x1600"], pts, fragment)
+    assert line.startswith(f"rectify: error: {pts}")
 
 
 def test_site_coordinates_with_zone_prefix_solve(tmp_path):
@@ -205,17 +211,3 @@ def test_shapefile_vertex_bounded(tmp_path):
     from rectify.formats.shapefile import read_shapefile
     with pytest.raises(ElementsError, match=r"record 0 \(id 'w1'\): a vertex lies beyond the bound of ±1e\+07 m"):
         read_shapefile(str(stem) + ".shp")
-
-
-# ------------------------------------------------------------------ duplicate positions name the file
-@pytest.mark.parametrize("name, text, fragment", [
-    ("dup.points", "mapX,mapY,sourceX,sourceY,enable\n0,0,100,-100,1\n10,0,900,-100,1\n10,8,900,-700,1\n"
-     "0,8,100,-700,1\n5,4,100,-700,1\n", "control points p4 and p5 (lines 5 and 6) have the same pixel position"),
-    ("dup.csv", "id,x_px,y_px,X,Y\na,100,100,0,0\nb,900,100,10,0\nc,900,700,10,8\nd,100,700,0,8\ne,500,400,0,8\n",
-     "control points d and e (lines 5 and 6) have the same facade position"),
-])
-def test_duplicate_positions_name_the_file(tmp_path, name, text, fragment):
-    pts = tmp_path / name
-    pts.write_text(text)
-    line = assert_refused(["solve", "--points", pts, "--size", "2400x1600"], pts, fragment)
-    assert line.startswith(f"rectify: error: {pts}: ")
