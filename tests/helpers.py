@@ -71,3 +71,14 @@ def facade_view(yaw=0.0, pitch=0.0, roll=0.0, dist=20.0, f=3000.0, size=(4000, 3
     H = K @ np.column_stack([R[:, 0], R[:, 1], -R @ C])
     P = np.linalg.inv(H)
     return P / P[2, 2], H
+
+
+def assert_one_line_error(result: Result, *needles: str) -> None:
+    """A user error from the `rectify` group: exit code 2, one line on stderr starting
+    "rectify: error:" and naming every needle, no traceback anywhere."""
+    assert result.exit_code == 2, (result.exit_code, result.output, result.stderr)
+    err = result.stderr.strip()
+    assert err.startswith("rectify: error:") and "\n" not in err, err
+    assert "Traceback" not in result.output + result.stderr
+    for n in needles:
+        assert n in err, (n, err)

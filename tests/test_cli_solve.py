@@ -9,7 +9,7 @@ import pytest
 from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
 from rectify.synthetic import SyntheticShot, make_camera, make_points, write_points_csv
-from helpers import invoke
+from helpers import assert_one_line_error, invoke
 
 
 @pytest.fixture(scope="module")
@@ -29,15 +29,6 @@ def project(tmp_path_factory):
 
 def run(*args):
     return invoke(cli, *args)
-
-
-def assert_one_line_error(result, *needles):
-    assert result.exit_code == 2, (result.exit_code, result.output)
-    err = result.stderr.strip()
-    assert err.startswith("rectify: error:") and "\n" not in err, err
-    assert "Traceback" not in result.output + result.stderr
-    for n in needles:
-        assert n in err, (n, err)
 
 
 def test_solve_prints_table_and_writes_report(project, tmp_path):

@@ -15,7 +15,7 @@ from rectify.synthetic import default_target_layout, facade_texture, oblique_sce
 from rectify.synthetic.targets import with_markers
 from rectify.photo import raw_to_display
 from rectify.targets.coords import MarkerRule, read_coordinates
-from helpers import invoke
+from helpers import assert_one_line_error, invoke
 
 SIZE = (1000, 750)
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -47,15 +47,6 @@ def scene(tmp_path_factory):
     (root / "seeds.csv").write_text("id,x_px,y_px\n" + "".join(f"{ids[k]},{float(uv[k, 0]) + 0.3!r},{float(uv[k, 1]) - 0.2!r}\n"
                                                                for k in (0, 5, 18, 23)))
     return dict(root=root, ids=ids, uv=uv, XY=XY)
-
-
-def assert_one_line_error(result, *needles):
-    assert result.exit_code == 2, (result.exit_code, result.output, result.stderr)
-    err = result.stderr.strip()
-    assert err.startswith("rectify: error:") and "\n" not in err, err
-    assert "Traceback" not in result.output + result.stderr
-    for n in needles:
-        assert n in err, (n, err)
 
 
 def test_seeded_and_coded_targets_written_as_points(scene, tmp_path):
