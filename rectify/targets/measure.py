@@ -180,6 +180,9 @@ def measure_targets(image: np.ndarray, coords: list[TargetCoord], camera: BrownC
         raise PointsError(f"{source}: {len(run.found)} target(s) found from {what}; at least 4 are needed to "
                           "predict the others: mark at least four targets by hand (--seed) or use coded markers")
     _check_fit(run, source)
+    if run.radius_m is None and any(c.id not in run.found for c in run.coords):
+        run.notes.append("the size of the uncoded targets is unknown (no seed on one of them to measure it "
+                         "at): they are not searched for; give seeds or their size (--target-size)")
     iterations = _grow(run)
     _leave_one_out(run)
     result = _result(run, iterations)
@@ -281,8 +284,6 @@ def _size_and_kind(run: _Run, pts, preds: list[Prediction]) -> None:
         run.radius_m = float(np.median(radii))
     if run.kind == "auto" and kinds:
         run.kind_hint = max(set(kinds), key=kinds.count)
-    if run.radius_m is None:
-        run.notes.append("the size of the targets could not be measured at the seeds; give it (--target-size)")
 
 
 def _check_fit(run: _Run, source: str) -> None:
