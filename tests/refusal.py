@@ -13,9 +13,8 @@ import re
 import warnings
 from pathlib import Path
 
-from click.testing import CliRunner
-
 from rectify.cli import cli
+from helpers import invoke
 
 _FOREIGN_WARNING = re.compile(r"[A-Z]\w*Warning\b|^WARNING\b|^\w+:\d+: ")
 
@@ -24,7 +23,7 @@ def run_cli(*args):
     """(click Result, [warning messages]) of ``rectify ARGS``."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = CliRunner().invoke(cli, [str(a) for a in args])
+        result = invoke(cli, *args)
     return result, [f"{w.category.__name__}: {w.message}" for w in caught]
 
 

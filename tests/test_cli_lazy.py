@@ -6,9 +6,8 @@ import json
 import subprocess
 import sys
 
-from click.testing import CliRunner
-
 from rectify.cli import COMMANDS, cli
+from helpers import invoke
 
 HEAVY = ("ezdxf", "rasterio", "reportlab", "scipy", "cv2", "matplotlib", "trimesh")
 
@@ -48,12 +47,12 @@ def test_the_table_is_each_commands_own_help():
         assert command.short_help == short, name
         assert cli.commands[name] is command and name in cli.commands
     assert list(cli.commands) == list(COMMANDS) and len(cli.commands) == len(COMMANDS)
-    result = CliRunner().invoke(cli, ["--help"])
+    result = invoke(cli, "--help")
     assert result.exit_code == 0
     for name in COMMANDS:
         assert f"  {name} " in result.output
 
 
 def test_unknown_command_is_a_usage_error():
-    result = CliRunner().invoke(cli, ["imagee"])
+    result = invoke(cli, "imagee")
     assert result.exit_code == 2 and "No such command" in result.output

@@ -8,12 +8,12 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
-from click.testing import CliRunner
 
 from rectify.cli import cli
 from rectify.synthetic import find_targets
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 from rectify.writers.raster_view import read_world_file
+from helpers import invoke
 from test_ortho_readers import write_las
 
 
@@ -46,7 +46,7 @@ def files(tmp_path_factory):
 
 
 def _run(args):
-    return CliRunner().invoke(cli, ["ortho"] + [str(a) for a in args])
+    return invoke(cli, "ortho", *args)
 
 
 def test_mesh_and_photo(files, tmp_path):

@@ -9,11 +9,11 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
-from click.testing import CliRunner
 
 from rectify.actions import RasterSettings, load_inputs, rectify_photo
 from rectify.cli import cli
 from rectify.photo import is_colour_jpeg, read_photo
+from helpers import invoke
 
 SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 PHOTO, POINTS, CAMERA = SAMPLES / "facade.jpg", SAMPLES / "facade_points.csv", SAMPLES / "camera.json"
@@ -26,8 +26,8 @@ def _tif(path):
 
 @pytest.mark.parametrize("gsd, scale", [(0.05, 4), (0.025, 2)])
 def test_cli_decodes_reduced_and_matches_the_full_decode(tmp_path, gsd, scale):
-    result = CliRunner().invoke(cli, ["image", str(PHOTO), "--points", str(POINTS), "--camera", str(CAMERA),
-                                      "--gsd", str(gsd), "--no-dxf", "-o", str(tmp_path / "cli")])
+    result = invoke(cli, "image", PHOTO, "--points", POINTS, "--camera", CAMERA, "--gsd", gsd, "--no-dxf",
+                    "-o", tmp_path / "cli")
     assert result.exit_code == 0, result.output
     report = json.loads((tmp_path / "cli" / "facade.report.json").read_text())
     assert report["raster"]["reduced_by"] >= scale
