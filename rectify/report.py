@@ -187,6 +187,33 @@ def raster_report(solution: Solution, grid, raster, stem: str, gmap, **extra) ->
     return report
 
 
+def resolution_verdict(report: dict) -> dict | None:
+    """Whether the photo resolves the drawing scale: the share of the seen facade whose GSD
+    (``gsd_map``) does not reach the design GSD, as a verdict to state beside the residuals'.
+
+    Returns None when the report has no GSD map or no design GSD (no drawing scale), else
+    {"sufficient": bool, "share_insufficient": 0..1, "design_gsd_m", "max_gsd_m", "text"}
+    with text e.g. "resolution insufficient for 1:50 on 100 % of the facade (GSD 5.7-12.0 mm,
+    design 5.0 mm)" or "resolution sufficient for 1:50".
+    """
+    g = report.get("gsd_map") or {}
+    share, design = g.get("share_meeting_design"), g.get("design_gsd_m")
+    if share is None or design is None:
+        return None
+    short = max(0.0, 1.0 - float(share))
+    den = (report.get("scale") or {}).get("denominator")
+    target = f"1:{den:g}" if den else f"a GSD of {design * 1e3:.1f} mm"
+    ok = short <= 1e-9
+    if ok:
+        text = f"resolution sufficient for {target}"
+    else:
+        pct = f"{short * 100:.0f} %" if short >= 0.005 else "under 1 %"
+        text = (f"resolution insufficient for {target} on {pct} of the facade (GSD {g['min_m'] * 1e3:.1f}-"
+                f"{g['max_m'] * 1e3:.1f} mm, design {design * 1e3:.1f} mm)")
+    return {"sufficient": ok, "share_insufficient": short, "design_gsd_m": float(design),
+            "max_gsd_m": g.get("max_m"), "text": text}
+
+
 def with_products(report: dict, files=(), warnings=()) -> dict:
     """A new report: ``report`` with ``files`` added to ``raster.files`` and ``warnings``
     to its warnings (``report`` itself is not changed)."""
