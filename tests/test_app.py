@@ -7,6 +7,7 @@ tests seed what they would have set.
 from __future__ import annotations
 
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -264,7 +265,11 @@ def test_geometric_modes_solve_rectify_and_download(mode):
     assert not at.error, [e.value for e in at.error]
     assert at.radio(key=_w(at, "mode_s")).value == mode
     text = _texts(at)
-    assert "Verdict: **PASS**" in text
+    if mode == "lines":       # one known length: nothing checks the scale (issue 12: no PASS without redundancy)
+        assert "Verdict: **not verified — no redundancy, no check points**" in text
+        assert "Verdict: **PASS**" not in text and re.search(r"propagated σ up to [\d.]+ mm", text)
+    else:                     # 10 distances between 5 points: redundancy 2
+        assert "Verdict: **PASS**" in text
     if mode == "lines":
         assert "**Lines**: 6 lines" in text
         assert any(list(d.value.columns) == ["line", "direction", "length (px)", "residual (px)"] for d in at.dataframe)
@@ -366,3 +371,33 @@ def test_elements_drawn_on_the_preview_go_into_the_dxf():
     assert polys, sorted({e.dxf.layer for e in doc.modelspace()})
     got = np.array([p[:2] for p in polys[0].get_points()])
     np.testing.assert_allclose(sorted(map(tuple, got)), sorted((r["X"], r["Y"]) for r in rows), atol=1e-6)
+
+
+def test_line_proposals_offered_and_deleted_before_the_solve():
+    p = _geometric_project("lines")
+    f = p["facades"]["s"]
+    f["lines"] = []
+    at = _app(p)
+    at.run()
+    _no_failure(at)
+    assert "Mark at least 2 horizontal and 2 vertical lines (0 h, 0 v so far)" in _texts(at)
+    at.button(key="propose_s").click().run()
+    _no_failure(at)
+    lines = at.session_state["rectify_project"]["facades"]["s"]["lines"]
+    assert len(lines) >= 4 and {r["direction"] for r in lines} == {"h", "v"}
+    assert [r["id"] for r in lines][:2] == ["A1", "A2"]
+    assert "lines proposed" in _texts(at)
+    drop = [r["id"] for r in lines if r["direction"] == "h"][:1]
+    at.multiselect(key=_w(at, "drop_lines_s")).set_value(drop).run()
+    at.button(key="drop_btn_s").click().run()
+    _no_failure(at)
+    left = at.session_state["rectify_project"]["facades"]["s"]["lines"]
+    assert len(left) == len(lines) - 1 and drop[0] not in {r["id"] for r in left}
+    assert "PASS" not in " ".join(str(e.value) for e in at.success)    # one known length: not verified
+
+
+def test_messages_speak_of_the_apps_controls():
+    from rectify.app.geometric import app_words
+
+    assert app_words("or the camera calibration (--camera)") == "or the camera calibration (the camera choice in section 1)"
+    assert "--" not in app_words("--distance A,B: expected --rectangle")

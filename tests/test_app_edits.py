@@ -173,3 +173,31 @@ def test_autosave_in_the_app_data_folder(tmp_path, monkeypatch):
     saves = hist.list_autosaves()
     assert [(a["uid"], a["name"], a["facades"]) for a in saves] == [("etcpasswd", "h", 1)]
     assert hist.list_autosaves(exclude_uid="etcpasswd") == []
+
+
+def test_resolution_verdict_words():
+    from rectify.report import resolution_verdict
+
+    r = {"scale": {"denominator": 50.0}, "gsd_map": {"design_gsd_m": 0.005, "share_meeting_design": 0.0,
+                                                     "min_m": 0.0057, "median_m": 0.008, "max_m": 0.012}}
+    v = resolution_verdict(r)
+    assert not v["sufficient"] and v["share_insufficient"] == 1.0
+    assert v["text"] == "resolution insufficient for 1:50 on 100 % of the facade (GSD 5.7-12.0 mm, design 5.0 mm)"
+    r["gsd_map"].update(share_meeting_design=1.0, max_m=0.005)
+    assert resolution_verdict(r) == {"sufficient": True, "share_insufficient": 0.0, "design_gsd_m": 0.005,
+                                     "max_gsd_m": 0.005, "text": "resolution sufficient for 1:50"}
+    assert resolution_verdict({"scale": None, "gsd_map": {"design_gsd_m": None}}) is None
+    assert resolution_verdict({}) is None
+
+
+def test_geometric_verdict_is_not_pass_without_redundancy():
+    from rectify.app.geometric import honest_verdict
+
+    lines = {"verdict": "pass", "n_check": 0, "geometric": {"method": "lines"}}
+    v = honest_verdict(lines)
+    assert not v["verified"] and v["text"] == "not verified — no redundancy, no check points"
+    assert honest_verdict(dict(lines, n_check=2))["text"] == "PASS"
+    net = {"verdict": "pass", "n_check": 0, "geometric": {"method": "distances", "redundancy": 0}}
+    assert not honest_verdict(net)["verified"]
+    net["geometric"]["redundancy"] = 2
+    assert honest_verdict(net)["verified"]

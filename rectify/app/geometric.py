@@ -26,9 +26,9 @@ import numpy as np
 
 from rectify import geometric as geo
 from rectify.app.state import cell_number, is_marked, next_free_id
-from rectify.errors import PointsError, SettingsError
+from rectify.errors import PointsError, RectifyError, SettingsError
 from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance, check_distance_pair
-from rectify.photo import lines_to_raw, pixels_to_raw
+from rectify.photo import lines_to_raw, pixels_to_raw, raw_to_display
 
 MODES = {"points": "Control points", "lines": "Lines + known length", "distances": "Tape distances"}
 LINE_COLUMNS = ("id", "x1_px", "y1_px", "x2_px", "y2_px", "direction")
@@ -83,6 +83,21 @@ def add_line_click(f: dict, uv, direction: str) -> dict | None:
     f["lines"] = [dict(r) for r in f.get("lines") or []] + [row]
     f["line_start"] = None
     return row
+
+
+def proposal_rows(lines, orientation: int, raw_size, existing=()) -> list[dict]:
+    """Line rows (display px) of proposed lines (FacadeLine list in the RAW frame, e.g.
+    :func:`rectify.geometric.detect.line_proposal`), with ids A1, A2, ... free in ``existing``."""
+    w, h = (int(x) for x in raw_size)
+    used = {r.get("id") for r in existing}
+    rows = []
+    for ln in lines:
+        ends = raw_to_display(np.array([[ln.u1, ln.v1], [ln.u2, ln.v2]], float), orientation, w, h)
+        pid = next_free_id(used, "A")
+        used.add(pid)
+        rows.append({"id": pid, "x1_px": float(ends[0, 0]), "y1_px": float(ends[0, 1]), "x2_px": float(ends[1, 0]),
+                     "y2_px": float(ends[1, 1]), "direction": ln.direction})
+    return rows
 
 
 def clean_line_rows(records) -> list[dict]:
@@ -224,3 +239,58 @@ def distance_residual_rows(report: dict) -> list[dict]:
                      "sigma (mm)": None if d.get("sigma_m") is None else d["sigma_m"] * 1e3,
                      "normalised": nr})
     return rows
+
+
+# ---------------------------------------------------------------------------- what the page says
+#: CLI options named in library messages -> the app's own controls
+APP_WORDS = {"--camera": "the camera choice in section 1", "--min-length": "the minimum line length",
+             "--distance": "the known distance", "--rectangle": "the rectangle of known size",
+             "--locate": "the located pixels", "--scale": "the drawing scale in the sidebar",
+             "--tolerance": "the tolerance rule in the sidebar", "--gsd": "the output GSD in the sidebar",
+             "--extent": "the extent in section 5", "--exclude-outliers": "the outlier option"}
+
+
+def app_words(text: str) -> str:
+    """A library message with the CLI's option names replaced by the app's controls."""
+    text = str(text)
+    for flag, words in sorted(APP_WORDS.items(), key=lambda kv: -len(kv[0])):
+        text = text.replace(flag, words)
+    return text
+
+
+def propagated_sigma(solution) -> tuple[float, str] | None:
+    """(largest sigma of position in metres, point id) of the solved points located through
+    the transform's covariance (Solution.locate), or None without a covariance."""
+    pixels = [(p.id, p.u, p.v) for p in solution.points]
+    try:
+        located = solution.locate(pixels)
+    except (RectifyError, ValueError, ArithmeticError):
+        return None
+    best = None
+    for p in located:
+        if p.sigma_X is None or p.sigma_Y is None:
+            continue
+        s = float(math.hypot(p.sigma_X, p.sigma_Y))
+        if math.isfinite(s) and (best is None or s > best[0]):
+            best = (s, p.id)
+    return best
+
+
+def honest_verdict(report: dict, solution=None) -> dict:
+    """The verdict of a geometric solve as the page states it.
+
+    Lines fix the directions; the scale (one distance, one rectangle) and a distance net
+    without redundancy are not checked by anything: unless there are check points (or the
+    distances have redundancy) the residuals are zero by construction, so there is no PASS:
+    {"verified": False, "text": "not verified — no redundancy, no check points", "sigma_m"}.
+    """
+    g = report.get("geometric") or {}
+    checks = int(report.get("n_check") or 0)
+    redundancy = int(g.get("redundancy") or 0) if g.get("method") == "distances" else 0
+    sigma = propagated_sigma(solution) if solution is not None else None
+    out = {"verified": checks > 0 or redundancy > 0, "sigma_m": None if sigma is None else sigma[0],
+           "sigma_id": None if sigma is None else sigma[1], "redundancy": redundancy, "n_check": checks}
+    out["text"] = (str(report.get("verdict") or "none").upper() if out["verified"]
+                   else "not verified — no redundancy, no check points")
+    out["sigma_text"] = "" if sigma is None else f"propagated σ up to {sigma[0] * 1e3:.1f} mm ({sigma[1]})"
+    return out

@@ -16,12 +16,14 @@ import streamlit as st
 
 from rectify.app import edits
 from rectify.app import state as sup
+from rectify.app.geometric import honest_verdict
 from rectify.app.modes import handle_line_click, line_click_controls, live_geometric
 from rectify.app.pages import live_quality
 from rectify.app.session import (LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, facade, message, photo_data, project,
                                  set_rows, ss)
 from rectify.errors import RectifyError
 from rectify.photo import display_to_raw, raw_to_display
+from rectify.report import resolution_verdict
 from rectify.writers.raster_view import to_uint8
 
 try:  # the click component; without it the app still works from the table
@@ -201,7 +203,13 @@ def quality_strip(report, f: dict) -> None:
         return
     worst = max(report.get("control", []) + report.get("check", []), key=lambda e: e["residual_m"], default=None)
     colour = {"pass": "green", "fail": "red"}.get(report.get("verdict"), "orange")
-    verdict = str(report.get("verdict_text") or report.get("verdict") or "none").upper()
+    verdict = str(report.get("verdict") or "none").upper()
+    if f.get("mode", "points") != "points" and not honest_verdict(report)["verified"]:
+        colour, verdict = "orange", "NOT VERIFIED"
+    done = (ss["rectify_results"].get(f["id"]) or {}).get("report")
+    res = resolution_verdict(done) if done else None
+    if res is not None and not res["sufficient"]:
+        verdict += " for geometry · resolution insufficient"
     text = (f":{colour}-background[**{verdict}**] · RMSE control {report['rmse_control_m'] * 1e3:.1f} mm"
             + (f" · check {report['rmse_check_m'] * 1e3:.1f} mm" if report.get("rmse_check_m") is not None else "")
             + (f" · worst {worst['id']} {worst['residual_m'] * 1e3:.1f} mm" if worst else "")

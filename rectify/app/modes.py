@@ -12,8 +12,9 @@ import pandas as pd
 import streamlit as st
 
 from rectify.app import geometric as geo
-from rectify.app.session import camera_of, photo_data, settings_kwargs, ss, wkey
+from rectify.app.session import camera_of, message, photo_data, settings_kwargs, shown_errors, ss, wkey
 from rectify.errors import RectifyError
+from rectify.geometric.detect import line_proposal
 from rectify.solve import SolveSettings
 
 
@@ -88,6 +89,7 @@ def section_geometric(f: dict) -> None:
             st.error(f"Lines: {e}")
         n_h = sum(r["direction"] == "h" for r in f["lines"])
         st.caption(f"{n_h} horizontal and {len(f['lines']) - n_h} vertical line(s); at least 2 of each.")
+        proposals(f)
         scale_form(f)
     elif f.get("mode") == "distances":
         st.markdown("**Distances** between marked points (metres; sigma empty = 2 mm, a laser meter). "
@@ -98,6 +100,30 @@ def section_geometric(f: dict) -> None:
                        {"distance_m": num("distance (m)", format="%.4f"), "sigma_m": num("sigma (m)", format="%.4f")})
         f["distances"] = [{k: r.get(k) for k in geo.DISTANCE_COLUMNS} for r in recs
                           if any(r.get(k) not in (None, "") for k in geo.DISTANCE_COLUMNS)]
+
+
+def proposals(f: dict) -> None:
+    """Lines proposed from the photo (rectify.geometric.detect.line_proposal) into the table,
+    and a way to delete lines (ground, canopy, reflections) before the solve."""
+    c1, c2 = st.columns([1, 2])
+    if c1.button("Propose lines from the photo", key=f"propose_{f['id']}",
+                 help="Detects straight edges and keeps the two families of the facade's vanishing points; "
+                      "check them and delete the lines that are not on the facade plane"):
+        with shown_errors("Line proposal"):
+            pdata = photo_data(f)
+            prop = line_proposal(pdata["photo"].image, camera_of(f), orientation=int(f.get("orientation", 1)))
+            rows = geo.proposal_rows(prop.lines, int(f.get("orientation", 1)), f["raw_size"], f.get("lines") or [])
+            set_table(f, "lines", (f.get("lines") or []) + rows)
+            message("info", f"{len(rows)} lines proposed (A1 …, {prop.detector}): delete the ones not on the "
+                    "facade (ground, canopy, reflections) below or in the table, then solve.")
+            st.rerun()
+    ids = [r["id"] for r in f.get("lines") or []]
+    if ids:
+        drop = c2.multiselect("Delete lines", ids, key=wkey(f"drop_lines_{f['id']}"),
+                              placeholder="choose the lines to delete")
+        if drop and c2.button(f"Delete {len(drop)} line(s)", key=f"drop_btn_{f['id']}"):
+            set_table(f, "lines", [r for r in f["lines"] if r["id"] not in drop])
+            st.rerun()
 
 
 def scale_form(f: dict) -> None:
@@ -114,7 +140,13 @@ def scale_form(f: dict) -> None:
                                       key=wkey(f"scale_m_{fid}"))
         st.caption("The first point becomes the origin; X runs along the horizontal lines.")
     else:
-        s["ids"] = c1.text_input("corner ids P1,P2,P3,P4", value=s.get("ids") or "", key=wkey(f"scale_ids_{fid}"))
+        st.caption("Corners in any order: the lower-left corner (as the rectified lines show it) becomes the "
+                   "origin X = 0, Y = 0; the width runs along the horizontal lines, the height along the "
+                   "vertical ones. The corners are checked by nothing else: add check points to verify.")
+        s["ids"] = c1.text_input("corner ids P1,P2,P3,P4", value=s.get("ids") or "", key=wkey(f"scale_ids_{fid}"),
+                                 help="The four marked corners in any order: once the lines are rectified each "
+                                      "corner is recognised by where it lies (lower left, lower right, upper "
+                                      "right, upper left).")
         s["width"] = c2.number_input("width (m)", min_value=0.0, value=s.get("width"), format="%.4f",
                                      key=wkey(f"scale_w_{fid}"))
         s["height"] = c3.number_input("height (m)", min_value=0.0, value=s.get("height"), format="%.4f",
@@ -153,7 +185,7 @@ def live_geometric(f: dict):
                 "points_frame": "display"}
         sol, report, _ = geo.solve_geometric(f, camera_of(f), SolveSettings(**settings_kwargs(f)), info)
     except RectifyError as e:
-        return None, None, [], None, str(e)
+        return None, None, [], None, geo.app_words(e)
     except Exception as e:  # a bug must not lose the page (and the half-done facade)
         return None, None, [], None, f"unexpected {type(e).__name__}: {e}"
     return sol, report, [], None, None
@@ -183,4 +215,4 @@ def section_geometric_quality(f: dict, report, notes) -> None:
                      column_config={c: st.column_config.NumberColumn(format="%.2f")
                                     for c in ("length (px)", "residual (px)")})
         for w in g.get("warnings") or []:
-            st.caption(f"⚠ {w}")
+            st.caption(f"⚠ {geo.app_words(w)}")

@@ -25,7 +25,7 @@ import streamlit as st
 from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, rectify_photo, rectify_solution
 from rectify.settings import SolveSettings
 from rectify.app import state as sup
-from rectify.app.geometric import solve_geometric
+from rectify.app.geometric import honest_verdict, solve_geometric
 from rectify.app.project_zip import project_zip_bytes, safe_extract
 from rectify.app.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss, wkey
 from rectify.batch import run_project
@@ -35,6 +35,7 @@ from rectify.formats.geojson import geojson_text
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.project import load_project
+from rectify.report import resolution_verdict
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
 from rectify.writers.raster_view import downsample
 
@@ -198,7 +199,11 @@ def section_rectify(f: dict, pdata: dict, sol) -> None:
     ras = r["raster"]
     st.success(f"Rectified in {res.get('seconds', 0):.1f} s: {ras['width']} × {ras['height']} px at "
                f"GSD {ras['gsd_m'] * 1e3:.2f} mm, extent X {ras['extent'][0]:.3f} … {ras['extent'][2]:.3f} m, "
-               f"Y {ras['extent'][1]:.3f} … {ras['extent'][3]:.3f} m; verdict {r['verdict'].upper()}.")
+               f"Y {ras['extent'][1]:.3f} … {ras['extent'][3]:.3f} m; verdict {verdict_words(f, r)}.")
+    res_v = resolution_verdict(r)
+    if res_v and not res_v["sufficient"]:
+        st.warning(f"Resolution: {res_v['text']}: take the photo closer or with a longer lens, or draw at a "
+                   "smaller scale.")
     for n in res["notes"]:
         st.caption(n)
     with shown_errors("DXF"):
@@ -213,6 +218,18 @@ def section_rectify(f: dict, pdata: dict, sol) -> None:
     if html_name in res["files"]:
         with st.expander("Report: residuals, distortion, GSD map", expanded=False):
             embed_html(res["files"][html_name].decode("utf-8"), 900)
+
+
+def verdict_words(f: dict, report: dict) -> str:
+    """"PASS for geometry, resolution insufficient for 1:50 on 100 % of the facade ...", and no
+    PASS for a geometric solve that nothing checks (rectify.app.geometric.honest_verdict)."""
+    if f.get("mode", "points") != "points":
+        honest = honest_verdict(report)
+        if not honest["verified"]:
+            return honest["text"]
+    head = str(report.get("verdict") or "none").upper()
+    res = resolution_verdict(report)
+    return head if res is None else f"{head} for geometry, {res['text']}"
 
 
 # ---------------------------------------------------------------------------- drawing on the preview

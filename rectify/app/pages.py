@@ -16,6 +16,7 @@ import pandas as pd
 import streamlit as st
 
 from rectify.app import edits
+from rectify.app import geometric as geo
 from rectify.app import state as sup
 from rectify.app.session import (ROLES, camera_of, clean_text, facade, folder, message, wkey,
                                  new_upload, photo_data, set_rows, settings_kwargs, shown_errors, ss)
@@ -23,7 +24,7 @@ from rectify.errors import RectifyError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
-from rectify.report import solve_report
+from rectify.report import resolution_verdict, solve_report
 from rectify.solve import SolveSettings, solve
 from rectify.tolerance import plan
 
@@ -272,9 +273,20 @@ def section_quality(f: dict, sol, report, notes) -> None:
         st.info(f"Mark at least 4 control points with X, Y ({n} so far) to see residuals and the verdict.")
         return
     tol = report["tolerance_m"]
+    geometric = f.get("mode", "points") != "points"
     verdict = report["verdict"]
-    text = (f"Verdict: **{verdict.upper()}** — tolerance {report['tolerance_rule']}; RMSE control "
-            f"{report['rmse_control_m'] * 1e3:.1f} mm"
+    if geometric:
+        honest = geo.honest_verdict(report, sol)
+        if not honest["verified"]:
+            verdict = "not verified"
+        head = honest["text"]
+    else:
+        head = verdict.upper()
+    res = resolution_verdict(report)
+    text = (f"Verdict: **{head}**" + (f" for geometry, {res['text']}" if res else "")
+            + (f"; {honest['sigma_text']}" if geometric and honest["sigma_text"] else "")
+            + f" — tolerance {report['tolerance_rule']}; RMSE "
+            + ("of the solved points" if geometric else "control") + f" {report['rmse_control_m'] * 1e3:.1f} mm"
             + (f", check {report['rmse_check_m'] * 1e3:.1f} mm" if report["rmse_check_m"] is not None else "")
             + f"; redundancy {report['redundancy']}")
     {"pass": st.success, "fail": st.error}.get(verdict, st.warning)(text if verdict != "none" else
@@ -282,7 +294,9 @@ def section_quality(f: dict, sol, report, notes) -> None:
     rows = []
     for kind in ("control", "check"):
         for e in report[kind]:
-            rows.append({"id": e["id"], "role": kind, "vX (mm)": e["residual_x_m"] * 1e3,
+            role = kind if not geometric or kind == "check" else (
+                "line point (solved)" if f.get("mode") == "lines" else "marked point (solved)")
+            rows.append({"id": e["id"], "role": role, "vX (mm)": e["residual_x_m"] * 1e3,
                          "vY (mm)": e["residual_y_m"] * 1e3, "|v| (mm)": e["residual_m"] * 1e3,
                          "leave-one-out (mm)": ("— (check point)" if kind == "check" else "—")
                          if e.get("loo_residual_m") is None else f"{e['loo_residual_m'] * 1e3:.1f}",
@@ -291,8 +305,8 @@ def section_quality(f: dict, sol, report, notes) -> None:
     st.dataframe(pd.DataFrame(rows), hide_index=True, width="stretch",
                  column_config={c: st.column_config.NumberColumn(format="%.1f") for c in
                                 ("vX (mm)", "vY (mm)", "|v| (mm)")})
-    flagged = [e["id"] for e in report["control"] if e.get("outlier")]
+    flagged = [] if geometric else [e["id"] for e in report["control"] if e.get("outlier")]
     if flagged:
         st.warning(f"Probable blunders (data snooping): {', '.join(flagged)}. Check them in the loupe.")
     for w in dict.fromkeys(report["warnings"] + list(notes)):
-        st.caption(f"⚠ {w}")
+        st.caption(f"⚠ {geo.app_words(w)}")
