@@ -21,6 +21,12 @@ folder inside ``OUTDIR/<id>/`` and moved into place only when all of them exist;
 file is removed before the move and written last (atomically), so an interrupted or
 failed facade has no state file and is redone next time.
 
+The whole run holds the lock of ``OUTDIR`` (:class:`rectify.staging.OutputLock`: a second
+batch into it says so and stops, or waits); it writes and deletes only inside real folders
+of ``OUTDIR`` and only files of its own (:mod:`rectify.staging`); staging folders of a
+killed run are removed at the start; an interrupt stops the workers, removes the staging
+folders and propagates (see :mod:`rectify.pool` for the workers and the Dask cluster).
+
 Then the optional 3D model step (:func:`build_building_model`) and the project report,
 ``OUTDIR/project.report.json`` and ``OUTDIR/project.report.html``: one row per facade
 (see :func:`facade_row`).
@@ -31,7 +37,6 @@ import contextlib
 import datetime as _dt
 import hashlib
 import json
-import logging
 import os
 import stat
 import time
@@ -46,7 +51,7 @@ from rectify.model import DEFAULT_FORMATS as MODEL_FORMATS
 from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
-from rectify.pool import run_pool
+from rectify.pool import dask_client, quiet_logging, run_dask, run_pool
 from rectify.project import FacadeEntry, Project
 from rectify.report import FACADE_STATUSES, facade_row, project_report
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
@@ -283,7 +288,8 @@ def _failed(task: FacadeTask, err: BaseException, where: str) -> FacadeResult:
     if report is not None:
         files = tuple(sorted((read_state(task.out_dir) or {}).get("files", {})))
         return FacadeResult(task.facade.id, "ok", report=report, files=files)
-    return FacadeResult(task.facade.id, "failed", error=f"{where}: {type(err).__name__}: {err}")
+    text = " ".join(str(err).split())   # one line: a cluster's messages span several
+    return FacadeResult(task.facade.id, "failed", error=f"{where}: {type(err).__name__}: {text}")
 
 
 def _run_local(tasks, done):
@@ -295,64 +301,9 @@ def _run_pool(tasks, jobs: int, done):
     run_pool(run_facade, tasks, jobs, done, lambda task, err: _failed(task, err, "the worker process failed"))
 
 
-@contextlib.contextmanager
-def _quiet_dask():
-    """No dask/distributed/tornado log lines (tracebacks of a lost cluster) on stderr while
-    the batch talks to the cluster: what happened is in each facade's result."""
-    logging.disable(logging.CRITICAL)
-    try:
-        yield
-    finally:
-        logging.disable(logging.NOTSET)
-
-
-def _dask_client(scheduler):
-    """(client, own): a dask.distributed Client connected to ``scheduler`` (an address:
-    ``own`` is True and the caller closes it) or ``scheduler`` itself when it is a Client."""
-    try:
-        from dask.distributed import Client   # the optional [cluster] extra
-    except ImportError:
-        raise SettingsError(DASK_MISSING) from None
-    if hasattr(scheduler, "submit"):
-        return scheduler, False
-    try:
-        return Client(scheduler, timeout=DASK_CONNECT_TIMEOUT, set_as_default=False), True
-    except (OSError, TimeoutError, ValueError) as err:
-        raise SettingsError(f"cannot reach the Dask scheduler {scheduler!r} ({err}); check --scheduler, "
-                            "e.g. tcp://host:8786") from None
-
-
 def _run_dask(tasks, client, done):
-    import queue
-
-    token = os.urandom(4).hex()
-    finished: queue.Queue = queue.Queue()
-    futures = {}
-    for t in tasks:
-        # pure=False and a fresh key: a re-run must run again, not return a cached result.
-        fut = client.submit(run_facade, t, key=f"rectify-facade-{t.facade.id}-{token}", pure=False)
-        futures[fut.key] = (fut, t)
-        # Callbacks run on the client's event loop; the queue hands them to this thread
-        # in completion order (as_completed would need a default client).
-        fut.add_done_callback(lambda f: finished.put(f.key))
-    left = dict(futures)
-    while left:
-        try:
-            key = finished.get(timeout=2.0)
-        except queue.Empty:
-            if client.status in ("running", "connecting", "newly-created"):
-                continue
-            for fut, task in left.values():   # the client is gone: no callback will come
-                done(_failed(task, ConnectionError(f"the Dask client is {client.status}"), "the Dask cluster was lost"))
-            return
-        if key not in left:
-            continue
-        fut, task = left.pop(key)
-        try:
-            result = fut.result()
-        except Exception as err:  # the worker could not run it (rectify not importable, lost worker)
-            result = _failed(task, err, "the Dask worker failed")
-        done(result)
+    run_dask(run_facade, tasks, client, done, lambda task, err: _failed(task, err, "the Dask worker failed"),
+             lambda task, err: _failed(task, err, "the Dask cluster was lost"))
 
 
 # ---------------------------------------------------------------------------- the run
@@ -402,8 +353,9 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
     """
     out_dir = os.path.abspath(os.fspath(out_dir if out_dir is not None else project.settings.output))
     opts = BatchOptions(jobs=jobs, scheduler=scheduler, force=force)   # checked before any work
-    with _quiet_dask() if opts.scheduler is not None else contextlib.nullcontext():
-        client, own = _dask_client(opts.scheduler) if opts.scheduler is not None else (None, False)
+    with quiet_logging() if opts.scheduler is not None else contextlib.nullcontext():
+        client, own = (dask_client(opts.scheduler, DASK_CONNECT_TIMEOUT, DASK_MISSING)
+                       if opts.scheduler is not None else (None, False))
         try:
             try:
                 os.makedirs(out_dir, exist_ok=True)

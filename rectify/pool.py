@@ -1,4 +1,5 @@
-"""The batch's process pool: safe import path, workers that die with the batch, clean stops.
+"""The batch's executors: a process pool (safe import path, workers that die with the
+batch, clean stops) and a Dask cluster (quiet, and honest when it is lost).
 
 - **Import path.** A pool started from a folder holding ``concurrent.py`` (or any name of a
   standard module) must not import it. The fork server and the resource tracker are
@@ -16,16 +17,22 @@
 - **Stops.** When the batch itself is interrupted (:func:`run_pool` sees a
   BaseException), it cancels what has not started, terminates the workers, waits for
   them and re-raises; the caller then removes what they left.
+- **Dask.** :func:`dask_client` connects before anything is written; :func:`quiet_logging`
+  keeps dask's log lines (a lost cluster's tracebacks) off stderr; :func:`run_dask` hands
+  a task whose future failed, or that never came back because the client is gone, to the
+  caller, who looks on disk for what really happened.
 """
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import signal
 import sys
 import threading
 
 from rectify import staging
+from rectify.errors import SettingsError
 
 #: Imported once by the fork server, so that each worker starts without re-importing them.
 WORKER_PRELOAD = ("rectify.batch", "rectify.actions", "rectify.resample", "rectify.gsd_map",
@@ -175,3 +182,67 @@ def run_pool(fn, tasks, jobs: int, done, failed) -> None:
             _stop_workers(pool)
             raise
         pool.shutdown(wait=True)
+
+
+# ---------------------------------------------------------------------------- Dask
+@contextlib.contextmanager
+def quiet_logging():
+    """No dask/distributed/tornado log lines (tracebacks of a lost cluster) on stderr while
+    the batch talks to the cluster: what happened is in each facade's result."""
+    logging.disable(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        logging.disable(logging.NOTSET)
+
+
+def dask_client(scheduler, timeout: str, missing: str):
+    """(client, own): a dask.distributed Client connected to ``scheduler`` (an address:
+    ``own`` is True and the caller closes it) or ``scheduler`` itself when it is a Client.
+    SettingsError ``missing`` without Dask, or naming the address when it cannot be reached."""
+    try:
+        from dask.distributed import Client   # the optional [cluster] extra
+    except ImportError:
+        raise SettingsError(missing) from None
+    if hasattr(scheduler, "submit"):
+        return scheduler, False
+    try:
+        return Client(scheduler, timeout=timeout, set_as_default=False), True
+    except (OSError, TimeoutError, ValueError) as err:
+        raise SettingsError(f"cannot reach the Dask scheduler {scheduler!r} ({err}); check --scheduler, "
+                            "e.g. tcp://host:8786") from None
+
+
+def run_dask(fn, tasks, client, done, failed, lost) -> None:
+    """Run ``fn(task)`` for each task on the cluster of ``client``, calling ``done(result)``
+    in completion order; ``failed(task, error)`` for a future that failed, ``lost(task,
+    error)`` for each task left when the client is gone (no callback will come)."""
+    import queue
+
+    token = os.urandom(4).hex()
+    finished: queue.Queue = queue.Queue()
+    left = {}
+    for t in tasks:
+        # pure=False and a fresh key: a re-run must run again, not return a cached result.
+        fut = client.submit(fn, t, key=f"rectify-facade-{t.facade.id}-{token}", pure=False)
+        left[fut.key] = (fut, t)
+        # Callbacks run on the client's event loop; the queue hands them to this thread
+        # in completion order (as_completed would need a default client).
+        fut.add_done_callback(lambda f: finished.put(f.key))
+    while left:
+        try:
+            key = finished.get(timeout=2.0)
+        except queue.Empty:
+            if client.status in ("running", "connecting", "newly-created"):
+                continue
+            for fut, task in left.values():
+                done(lost(task, ConnectionError(f"the Dask client is {client.status}")))
+            return
+        if key not in left:
+            continue
+        fut, task = left.pop(key)
+        try:
+            result = fut.result()
+        except Exception as err:  # the worker could not run it (rectify not importable, lost worker)
+            result = failed(task, err)
+        done(result)

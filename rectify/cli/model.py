@@ -22,7 +22,10 @@ from rectify.project import load_project
 @click.option("--stem", default="model", show_default=True, help="Base name of the model files.")
 @click.option("--allow-missing", is_flag=True,
               help="Make walls grey whose facade has no rectified raster (default: an error).")
-def command(project_file, out_dir, rectified_dir, formats, max_texture_px, texture_format, stem, allow_missing):
+@click.option("--allow-outside", is_flag=True,
+              help="Allow paths in the project file that lead outside its folder (absolute, '../', '~').")
+def command(project_file, out_dir, rectified_dir, formats, max_texture_px, texture_format, stem, allow_missing,
+            allow_outside):
     """Build the 3D model of PROJECT.toml's [building] from its rectified facades.
 
     Without --rectified, first brings the facades up to date in the project's output folder
@@ -33,7 +36,7 @@ def command(project_file, out_dir, rectified_dir, formats, max_texture_px, textu
     def warn_failed(result):
         click.echo(f"warning: facade {result.id} failed: {result.error}", err=True)
 
-    model, files = build_project_model(load_project(project_file), out_dir, rectified_dir=rectified_dir,
+    model, files = build_project_model(load_project(project_file, allow_outside=allow_outside), out_dir, rectified_dir=rectified_dir,
                                        formats=tuple(formats), max_texture_px=max_texture_px,
                                        texture_format=texture_format, stem=stem, allow_missing=allow_missing,
                                        on_failed=warn_failed)
