@@ -253,3 +253,21 @@ def test_lock_is_exclusive_and_names_the_holder(tmp_path):
                                 "wait for it or pass --wait")
     with OutputLock(str(tmp_path)):   # released
         pass
+
+
+@pytest.mark.parametrize("text, reader", [
+    ("id,x_px,y_px,X,Y\np1,{s},2,3,4\n", "points"),
+    ("id,x_px,y_px,X,Y,role\np1,1,2,3,4,{s}\n", "points"),
+    ("mapX,mapY,sourceX,sourceY,enable\n1,2,3,-4,{s}\n", "qgis"),
+    ("id,x1_px,y1_px,x2_px,y2_px,direction\nl1,{s},2,3,4,h\n", "lines"),
+])
+def test_reader_messages_quote_a_short_excerpt(tmp_path, text, reader):
+    from rectify.formats import read_points
+    from rectify.formats.lines_csv import read_lines
+
+    path = tmp_path / ("p.points" if reader == "qgis" else "p.csv")
+    path.write_text(text.format(s=SECRET + "\x1b[2J"))
+    with pytest.raises(RectifyError) as e:
+        read_lines(path) if reader == "lines" else read_points(path)
+    msg = str(e.value)
+    assert "TOPSECRET" in msg and "q" * 40 not in msg and "\x1b" not in msg and "\n" not in msg

@@ -39,7 +39,7 @@ from rectify.atomic import write_bytes_atomic
 from rectify.bounds import MAX_IMAGE_SIDE_PX, NumberOutOfBounds, check_bounded, json_int
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, InputFileError, OutputError
-from rectify.formats.text import MAX_TEXT_BYTES, read_capped_bytes
+from rectify.formats.text import MAX_TEXT_BYTES, excerpt, read_capped_bytes
 
 #: Largest calibration file read: the cap of every text input. A calibration is a few kB,
 #: an OpenCV file with per-view extrinsics a few hundred.
@@ -193,12 +193,12 @@ def _number(path: Path, key: str, text, integer: bool = False) -> float | int:
     try:
         val = float(s)
     except ValueError:
-        raise CameraError(f"{path}: <{key}> must be a number, got {s!r}") from None
+        raise CameraError(f"{path}: <{key}> must be a number, got {excerpt(s, 40)}") from None
     if not math.isfinite(val):
-        raise CameraError(f"{path}: <{key}> is {s!r}, not a finite number; fix the calibration file")
+        raise CameraError(f"{path}: <{key}> is {excerpt(s, 40)}, not a finite number; fix the calibration file")
     if integer:
         if val != int(val) or val <= 0:
-            raise CameraError(f"{path}: <{key}> must be a positive whole number of pixels, got {s!r}")
+            raise CameraError(f"{path}: <{key}> must be a positive whole number of pixels, got {excerpt(s, 40)}")
         return int(check_bounded(val, MAX_IMAGE_SIDE_PX, f"{path}: <{key}>", CameraError, unit="px"))
     return val
 
@@ -232,7 +232,7 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
                               f"{', '.join(sorted(allowed))})")
     proj = children.get("projection")
     if proj is not None and (proj.text or "").strip().lower() != "frame":
-        raise CameraError(f"{path}: projection {(proj.text or '').strip()!r} is not supported; rectify "
+        raise CameraError(f"{path}: projection {excerpt((proj.text or '').strip(), 40)} is not supported; rectify "
                           f"handles frame (pinhole) cameras only")
     if "width" in children and "height" in children:
         width = _number(path, "width", children["width"].text, integer=True)
@@ -342,7 +342,7 @@ def _from_filestorage(text: str, path: Path, image_size) -> BrownCamera:
                 break
             val = node.real() if node.isInt() or node.isReal() else math.nan
             if not math.isfinite(val) or val != int(val) or val <= 0:
-                raise CameraError(f"{path}: {key!r} must be a positive whole number of pixels, got {val!r}")
+                raise CameraError(f"{path}: {key!r} must be a positive whole number of pixels, got {excerpt(val, 40)}")
             size.append(int(check_bounded(val, MAX_IMAGE_SIDE_PX, f"{path}: {key!r}", CameraError, unit="px")))
     finally:
         fs.release()

@@ -20,7 +20,7 @@ from typing import Sequence
 from rectify.atomic import write_text_atomic
 from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, check_bounded
 from rectify.errors import PointsError
-from rectify.formats.text import read_numbered_lines
+from rectify.formats.text import excerpt, read_numbered_lines
 from rectify.geometric.inputs import FacadeLine, MeasuredDistance, check_distance_pair
 from rectify.ids import check_new_id
 
@@ -64,7 +64,7 @@ def _num(name: str, delim: str, lineno: int, row: dict, col: str, optional: bool
     if delim != "," and _DECIMAL_COMMA.fullmatch(s):
         s = s.replace(",", ".")
     if not _NUMBER.fullmatch(s):
-        raise PointsError(f"{name}, line {lineno}: column {col} has {s!r}, which is not a number")
+        raise PointsError(f"{name}, line {lineno}: column {col} has {excerpt(s, 40)}, which is not a number")
     limit, unit = (MAX_PIXEL, "px") if col.endswith("_px") else (MAX_FACADE_M, "m")
     f = check_bounded(float(s), limit, f"{name}, line {lineno}: column {col}", PointsError, unit=unit)
     if positive and not f > 0:
@@ -81,7 +81,7 @@ def read_lines(path) -> list[FacadeLine]:
         lid = check_new_id(row["id"], seen, lineno, f"{name}, line {lineno}", "line")
         d = _DIRECTIONS.get(row["direction"].lower())
         if d is None:
-            raise PointsError(f"{name}, line {lineno}: direction {row['direction']!r} is unknown; write h "
+            raise PointsError(f"{name}, line {lineno}: direction {excerpt(row['direction'], 40)} is unknown; write h "
                               "(horizontal on the facade) or v (vertical)")
         vals = [_num(name, delim, lineno, row, c) for c in cols[1:5]]
         out.append(FacadeLine(lid, *vals, direction=d, line=lineno))

@@ -112,9 +112,9 @@ class PointsTable:
                 return f
         where = f"{self.name}, line {lineno}: column {self.label(col)}"
         if _NONFINITE.fullmatch(s):
-            raise PointsError(f"{where} is {s!r}; give a finite number")
+            raise PointsError(f"{where} is {excerpt(s, 40)}; give a finite number")
         if not _NUMBER.fullmatch(s):
-            raise PointsError(f"{where} has {s!r}, which is not a number; write numbers like 12.5 or -3e-2")
+            raise PointsError(f"{where} has {excerpt(s, 40)}, which is not a number; write numbers like 12.5 or -3e-2")
         return check_bounded(float(s), limit, where, PointsError, unit=unit)
 
     def positive(self, row: Row, col: str) -> float | None:
@@ -122,7 +122,7 @@ class PointsTable:
         f = self.number(row, col, optional=True)
         if f is not None and f <= 0:
             raise PointsError(f"{self.name}, line {row[0]}: {self.label(col)} must be positive, got "
-                              f"{row[1][col]!r}; give a precision > 0 or leave it empty")
+                              f"{excerpt(row[1][col], 40)}; give a precision > 0 or leave it empty")
         return f
 
     def point_id(self, row: Row, first: dict[str, int]) -> str:
@@ -207,7 +207,7 @@ def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> Poin
         lineno, values, _ = row
         role = values.get("role", "").lower() or "control"
         if role not in ROLES:
-            raise PointsError(f"{t.name}, line {lineno}: role {values['role']!r} is unknown; use one of "
+            raise PointsError(f"{t.name}, line {lineno}: role {excerpt(values['role'], 40)} is unknown; use one of "
                               f"{', '.join(ROLES)} (or leave it empty for control)")
         u, v = t.number(row, "x_px"), t.number(row, "y_px")
         enh = tuple(t.number(row, c) for c in ("e", "n", "h")) if has_enh else None

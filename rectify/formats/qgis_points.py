@@ -15,6 +15,7 @@ import os
 from rectify.atomic import write_text_atomic
 from rectify.errors import PointsError
 from rectify.formats.points_csv import PointsTable
+from rectify.formats.text import excerpt
 from rectify.points import MIN_CONTROL, ControlPoint, PointSet, require_control
 
 QGIS_HEADER = "mapX,mapY,sourceX,sourceY,enable,dX,dY,residual"
@@ -34,7 +35,7 @@ def qgis_points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) ->
         lineno, values, _ = row
         enable = values.get("enable", "").lower() or "1"
         if enable not in ("0", "1", "true", "false"):
-            raise PointsError(f"{t.name}, line {lineno}: enable is {values['enable']!r}; use 1 (used) or 0 (off)")
+            raise PointsError(f"{t.name}, line {lineno}: enable is {excerpt(values['enable'], 40)}; use 1 (used) or 0 (off)")
         X, Y = t.number(row, "mapx"), t.number(row, "mapy")
         u, v = t.number(row, sx) - 0.5, -t.number(row, sy) - 0.5
         points.append(ControlPoint(f"p{k}", u, v, X, Y, role="control" if enable in ("1", "true") else "off",
