@@ -292,6 +292,22 @@ def _failed(task: FacadeTask, err: BaseException, where: str) -> FacadeResult:
     return FacadeResult(task.facade.id, "failed", error=f"{where}: {type(err).__name__}: {text}")
 
 
+def longest_first(tasks: list[FacadeTask]) -> list[FacadeTask]:
+    """The tasks by decreasing expected work, the summed size of their photo files (decode
+    and resampling grow with the photo; a mosaic sums its photos), ties in project order:
+    the longest facade starts first instead of running alone at the end while the other
+    workers are idle. A photo that cannot be read counts 0 (its worker reports it)."""
+    def work(task: FacadeTask) -> int:
+        total = 0
+        for photo in task.facade.photos:
+            try:
+                total += os.path.getsize(photo.image)
+            except OSError:
+                pass
+        return total
+    return sorted(tasks, key=work, reverse=True)      # sorted is stable: ties keep their order
+
+
 def _run_local(tasks, done):
     for t in tasks:
         done(run_facade(t))
@@ -409,7 +425,7 @@ def _run_locked(project: Project, out_dir: str, opts: BatchOptions, client, prog
             progress(result, len(results), total)
 
     _remove_leftovers(out_dir, project.facade_ids + (MODEL_DIR,))
-    tasks = _plan(project, out_dir, opts.force, done)
+    tasks = longest_first(_plan(project, out_dir, opts.force, done))
     try:
         if tasks and client is not None:
             _run_dask(tasks, client, done)
