@@ -34,7 +34,7 @@ from rectify.app.outputs import section_elements, section_project, section_recti
 from rectify.app.marking import live_of, section_marking
 from rectify.app.pages import section_photo, section_points, section_quality
 from rectify.app.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
-from rectify.app.sidebar import sidebar
+from rectify.app.sidebar import sidebar, undo_buttons
 
 SAMPLES = Path(__file__).with_name("samples")   # the synthetic sample facade
 
@@ -43,7 +43,7 @@ SAMPLES = Path(__file__).with_name("samples")   # the synthetic sample facade
 def main() -> None:
     st.set_page_config(page_title="rectify – facade photo-planes", page_icon="📐", layout="wide")
     init_state()
-    sidebar(samples=SAMPLES)
+    undo_box = sidebar(samples=SAMPLES)
     f = facade()
     st.title("rectify · metric facade photo-planes")
     st.caption(f"Facade **{f['id']}** of project **{project()['name']}** — photo → 4+ measured points → "
@@ -86,6 +86,7 @@ def main() -> None:
             section_rectify(f, pdata, sol)
     section_project(app_dir=Path(__file__).resolve().parent)
     record_edits()   # the undo history and the autosave
+    undo_buttons(undo_box)
 
 
 main()

@@ -401,3 +401,30 @@ def test_messages_speak_of_the_apps_controls():
 
     assert app_words("or the camera calibration (--camera)") == "or the camera calibration (the camera choice in section 1)"
     assert "--" not in app_words("--distance A,B: expected --rectangle")
+
+
+def test_undo_redo_buttons_and_the_autosave_offered_after_a_reload(tmp_path, monkeypatch):
+    monkeypatch.setenv("RECTIFY_APP_DATA", str(tmp_path))
+    at = _app(_sample_project())
+    at.run()
+    _no_failure(at)
+    at.text_input(key=_w(at, "scale")).input("1:20").run()
+    assert at.session_state["rectify_project"]["settings"]["scale"] == "1:20"
+    assert list((tmp_path / "autosave").glob("*.zip")), "an edit is autosaved"
+    at.button(key="undo_btn").click().run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["scale"] == "1:50"
+    assert at.text_input(key=_w(at, "scale")).value == "1:50"        # the widget shows the project's value
+    at.button(key="redo_btn").click().run()
+    assert at.text_input(key=_w(at, "scale")).value == "1:20"
+    # a reload is a new session: the autosave is offered and restores the project
+    fresh = _app()
+    fresh.run()
+    _no_failure(fresh)
+    restore = [b for b in fresh.button if str(b.label).startswith("Restore test (1 facade")]
+    assert restore, [b.label for b in fresh.button]
+    restore[0].click().run()
+    _no_failure(fresh)
+    p = fresh.session_state["rectify_project"]
+    assert p["settings"]["scale"] == "1:20" and len(p["facades"]["sample"]["rows"]) == 14
+    assert fresh.text_input(key=_w(fresh, "scale")).value == "1:20"

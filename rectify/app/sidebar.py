@@ -29,15 +29,12 @@ def switch_to(fid: str) -> None:
     st.rerun()
 
 
-def sidebar(samples: Path) -> None:
-    """The sidebar; ``samples`` is the folder of the synthetic sample (samples/ beside app.py)."""
+def sidebar(samples: Path):
+    """The sidebar; ``samples`` is the folder of the synthetic sample (samples/ beside app.py).
+    Returns the container at its top that :func:`undo_buttons` fills at the end of the run."""
     p = project()
     with st.sidebar:
-        h = ss["rectify_history"]
-        c1, c2 = st.columns(2)
-        c1.button("↶ Undo", key="undo_btn", on_click=undo, disabled=not h.can_undo, width="stretch",
-                  help="Undo the last edit of points, lines, elements or settings (100 steps)")
-        c2.button("↷ Redo", key="redo_btn", on_click=redo, disabled=not h.can_redo, width="stretch")
+        top = st.container()
         offer_autosaves()
         st.header("Project")
         p["name"] = st.text_input("Project name", value=p["name"], key=wkey("project_name"))
@@ -52,6 +49,17 @@ def sidebar(samples: Path) -> None:
                 switch_to(fid)
         scale_box(p["settings"])
         save_load(p)
+    return top
+
+
+def undo_buttons(box) -> None:
+    """Undo / redo, drawn after the run recorded its edits (so an edit made in this run can be undone now)."""
+    h = ss["rectify_history"]
+    with box:
+        c1, c2 = st.columns(2)
+        c1.button("↶ Undo", key="undo_btn", on_click=undo, disabled=not h.can_undo, width="stretch",
+                  help="Undo the last edit of points, lines, elements or settings (100 steps)")
+        c2.button("↷ Redo", key="redo_btn", on_click=redo, disabled=not h.can_redo, width="stretch")
 
 
 def facades_box(p: dict) -> None:
