@@ -57,6 +57,7 @@ from rectify.report import FACADE_STATUSES, facade_row, project_report
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
 from rectify.writers.project_html import render_project_html
 from rectify.writers.report_json import write_report_json
+from rectify.writers.sheet_cover import write_cover_pdf
 
 STATE_FILE = ".rectify-state.json"
 STAGING_PREFIX = staging.STAGING_PREFIX
@@ -66,6 +67,7 @@ MODEL_STEM = "model"   # OUTDIR/model/model.glb ..., as `rectify model` names th
 STATUSES = FACADE_STATUSES
 RACY_NS = 3_000_000_000        # 3 s: coarser than any common file system's timestamps (FAT: 2 s)
 DASK_CONNECT_TIMEOUT = "20s"   # waiting for a scheduler that is starting up, not for a typo
+COVER_FILE = "project.sheets.pdf"     # the cover of the facades' drawing sheets
 DASK_MISSING = "Dask is not installed: pip install 'rectify[cluster]'"   # the optional extra
 
 
@@ -440,6 +442,8 @@ def _run_locked(project: Project, out_dir: str, opts: BatchOptions, client, prog
     run = ProjectRun(project=project, out_dir=out_dir, results=ordered, model=model)
     report = project_report(run)
     write_project_report(out_dir, report)
+    if project.settings.sheets:        # the facades' sheets are <id>/<id>.pdf, made with their products
+        write_cover_pdf(os.path.join(out_dir, COVER_FILE), report, project.settings.paper)
     return ProjectRun(project=project, out_dir=out_dir, results=ordered, model=model, report=report)
 
 

@@ -26,9 +26,10 @@ from rectify.errors import InputFileError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.text import excerpt, read_text
 from rectify.model.building import Building
-from rectify.settings import (DEFAULT_FORMATS, Antialias, Blend, Interpolation, OutputFormat, PointsFrame,
-                              RasterSettings, SolveSettings)
+from rectify.settings import (DEFAULT_FORMATS, Antialias, Blend, Compression, Interpolation, OutputFormat,
+                              PointsFrame, RasterSettings, SheetSettings, SolveSettings)
 from rectify.tolerance import ToleranceRule, graphical_error_m, parse_scale
+from rectify.writers.sheet_layout import parse_paper
 
 SCHEMA_MARKDOWN = """\
 ### Project file (`rectify batch PROJECT.toml`)
@@ -51,7 +52,11 @@ scale = "1:50"               # drawing scale; needed unless a gsd is given
 # gsd = 0.005                # output pixel size in metres (default: design GSD = E_GR / 2)
 # interpolation = "cubic"    # nearest | linear | cubic | lanczos
 # antialias = "auto"         # auto | on | off
-# formats = ["tif", "jpg", "dxf"]  # any of tif, png, jpg, dxf (default: `rectify image`'s + dxf)
+# formats = ["tif", "jpg", "dxf", "pdf"]  # any of tif, png, jpg, dxf, pdf (default: `rectify image`'s + dxf + pdf)
+# sheet = true               # the PDF drawing sheet per facade and the cover project.sheets.pdf
+# paper = "A3"               # paper of the sheets: A0..A4 or "WxHmm"
+# compress = "deflate"       # GeoTIFF compression: deflate | lzw | zstd | jpeg | none
+# cog = false                # write Cloud-Optimised GeoTIFFs with overviews
 # drop_outliers = false      # exclude control points flagged as blunders and refit
 # alpha = 0.001              # significance level of the blunder test
 # points_frame = "display"   # display | raw: frame of the pixel coordinates in points files
@@ -90,7 +95,11 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `gsd` | number | design GSD | output pixel size in metres |
 | | `interpolation` | string | `"cubic"` | `nearest`, `linear`, `cubic`, `lanczos` |
 | | `antialias` | string | `"auto"` | `auto`, `on`, `off` |
-| | `formats` | list of strings | `rectify image`'s and `dxf` | any of `tif`, `png`, `jpg`, `dxf` (the CAD drawing) |
+| | `formats` | list of strings | `rectify image`'s, `dxf` and `pdf` | any of `tif`, `png`, `jpg`, `dxf` (the CAD drawing), `pdf` (the drawing sheet) |
+| | `sheet` | boolean | true | the PDF drawing sheet `<id>.pdf` at the scale (needs `scale`) and the cover `project.sheets.pdf` |
+| | `paper` | string | `"A3"` | paper of the sheets: `A0`..`A4` or `"WxHmm"` (split over numbered sheets when too big) |
+| | `compress` | string | `"deflate"` | GeoTIFF compression: `deflate`, `lzw`, `zstd`, `jpeg`, `none` (README: who reads which) |
+| | `cog` | boolean | false | Cloud-Optimised GeoTIFFs with overviews |
 | | `drop_outliers` | boolean | false | exclude flagged blunders and refit |
 | | `alpha` | number | 0.001 | significance level of the blunder test |
 | | `points_frame` | string | `"display"` | `display` (as a viewer shows the photo) or `raw` |
@@ -130,7 +139,7 @@ def schema_markdown() -> str:
 INTERPOLATIONS = tuple(m.value for m in Interpolation)
 ANTIALIAS = tuple(m.value for m in Antialias)
 RASTER_FORMATS = tuple(m.value for m in OutputFormat)
-FORMATS = RASTER_FORMATS + ("dxf",)
+FORMATS = RASTER_FORMATS + ("dxf", "pdf")
 POINT_FRAMES = tuple(m.value for m in PointsFrame)
 BLENDS = tuple(m.value for m in Blend)   # rectify.mosaic.rectify_mosaic(blend=...)
 DEFAULT_OUTPUT = "rectified"
@@ -140,7 +149,7 @@ _SAFE_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}$")
 _WINDOWS_DEVICES = {"con", "prn", "aux", "nul", *(f"com{i}" for i in range(1, 10)),
                     *(f"lpt{i}" for i in range(1, 10))}
 #: Names in the output folder that belong to the project, not to a facade.
-RESERVED_IDS = ("model", "project.report.json", "project.report.html")
+RESERVED_IDS = ("model", "project.report.json", "project.report.html", "project.sheets.pdf")
 
 
 # ---------------------------------------------------------------------------- dataclasses
@@ -167,11 +176,20 @@ class ProjectSettings:
     points_frame: str = "display"
     margin: float = 0.05
     allow_large: bool = False
+    sheet: bool = True
+    paper: str = "A3"
+    compress: str = "deflate"
+    cog: bool = False
 
     @property
     def dxf(self) -> bool:
         """Whether each facade also gets its DXF drawing ``<id>.dxf``."""
         return self.formats is None or "dxf" in self.formats
+
+    @property
+    def sheets(self) -> bool:
+        """Whether each facade gets its PDF drawing sheet ``<id>.pdf`` (and the project a cover)."""
+        return self.sheet and (self.formats is None or "pdf" in self.formats)
 
     def solve_settings(self) -> SolveSettings:
         """The :class:`rectify.settings.SolveSettings` of every facade (gsd is the raster's)."""
@@ -263,17 +281,22 @@ class Project:
     def without_dxf(self) -> Project:
         """This project with "dxf" taken out of its output formats (the raster formats kept)."""
         s = self.settings
-        formats = tuple(f for f in (s.formats or DEFAULT_FORMATS) if f != "dxf")
+        formats = tuple(f for f in (s.formats or (*DEFAULT_FORMATS, "pdf")) if f != "dxf")
         return dataclasses.replace(self, settings=dataclasses.replace(s, formats=formats))
+
+    def without_sheet(self) -> Project:
+        """This project without the PDF drawing sheets (``rectify batch --no-sheet``)."""
+        return dataclasses.replace(self, settings=dataclasses.replace(self.settings, sheet=False))
 
     def raster_settings(self, facade: FacadeEntry) -> RasterSettings:
         """The :class:`rectify.settings.RasterSettings` of one facade."""
         s = self.settings
         return RasterSettings(gsd_m=facade.gsd_m if facade.gsd_m is not None else s.gsd_m,
                               extent=facade.extent, interpolation=s.interpolation, antialias=s.antialias,
-                              formats=tuple(f for f in s.formats if f != "dxf") if s.formats
+                              formats=tuple(f for f in s.formats if f not in ("dxf", "pdf")) if s.formats
                               else tuple(DEFAULT_FORMATS), margin=s.margin,
-                              force=s.allow_large, dxf=s.dxf)
+                              force=s.allow_large, dxf=s.dxf, compress=s.compress, cog=s.cog,
+                              sheet=SheetSettings(s.paper, project=s.name) if s.sheets else None)
 
 
 # ---------------------------------------------------------------------------- paths
@@ -457,7 +480,7 @@ def load_project(path: str | os.PathLike, *, allow_outside: bool = False, confin
 
 _PROJECT_KEYS = ("name", "scale", "graphical_error_mm", "tolerance", "gsd", "interpolation", "antialias",
                  "formats", "drop_outliers", "alpha", "points_frame", "margin", "allow_large", "output",
-                 "allow_outside")
+                 "allow_outside", "sheet", "paper", "compress", "cog")
 
 
 def _settings(t: _StrictTable, file: str, root: ProjectRoot) -> ProjectSettings:
@@ -493,7 +516,16 @@ def _settings(t: _StrictTable, file: str, root: ProjectRoot) -> ProjectSettings:
         antialias=t.string("antialias", "auto", ANTIALIAS), formats=formats,
         drop_outliers=t.boolean("drop_outliers"), alpha=alpha,
         points_frame=t.string("points_frame", "display", POINT_FRAMES),
-        margin=margin, allow_large=t.boolean("allow_large"))
+        margin=margin, allow_large=t.boolean("allow_large"), **_output_keys(t))
+
+
+def _output_keys(t: _StrictTable) -> dict:
+    """The sheet, paper, compress and cog keys of ``[project]`` (issue 15)."""
+    paper = t.string("paper", "A3")
+    _checked(t, "paper", parse_paper, paper)
+    return dict(sheet=t.boolean("sheet", True), paper=paper,
+                compress=t.string("compress", "deflate", tuple(m.value for m in Compression)),
+                cog=t.boolean("cog"))
 
 
 def _checked(t: _StrictTable, key: str, fn, *args):

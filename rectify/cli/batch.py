@@ -7,7 +7,7 @@ import sys
 import click
 from tqdm import tqdm
 
-from rectify.batch import DASK_MISSING, run_project
+from rectify.batch import COVER_FILE, DASK_MISSING, run_project
 from rectify.errors import SettingsError
 from rectify.project import load_project
 from rectify.writers.numbers import millimetres
@@ -39,6 +39,8 @@ def print_summary(run) -> None:
     s = run.report["summary"]
     echo(f"{s['facades']} facades: {s['ok']} rectified, {s['skipped']} up to date, {s['failed']} failed; "
          f"project report {run.out_dir}/project.report.html")
+    if run.project.settings.sheets:
+        echo(f"drawing sheets: {run.out_dir}/<facade>/<facade>.pdf, cover {run.out_dir}/{COVER_FILE}")
 
 
 @click.command(short_help="Rectify every facade of a project file (parallel, skips what is up to date).")
@@ -54,11 +56,13 @@ def print_summary(run) -> None:
 @click.option("--strict", is_flag=True, help="Exit with code 1 when a facade's verdict is 'fail'.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (it is off anyway when not on a terminal).")
 @click.option("--no-dxf", is_flag=True, help="Do not write the facades' DXF drawings (overrides [project] formats).")
+@click.option("--no-sheet", is_flag=True, help="Do not write the PDF drawing sheets (overrides [project] sheet).")
 @click.option("--allow-outside", is_flag=True,
               help="Allow paths in the project file that lead outside its folder (absolute, '../', '~').")
 @click.option("--wait", is_flag=True,
               help="When another rectify batch is writing to OUTDIR, wait for it instead of exiting with code 2.")
-def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, no_dxf, allow_outside, wait):
+def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, no_dxf, no_sheet, allow_outside,
+            wait):
     """Rectify every facade of PROJECT.toml (schema: see the README, "Project file").
 
     Writes OUTDIR/<facade>/<facade>.tif, the PNG/JPEG view with its world file, the DXF
@@ -77,6 +81,8 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
     project = load_project(project_file, allow_outside=allow_outside)
     if no_dxf:
         project = project.without_dxf()
+    if no_sheet:
+        project = project.without_sheet()
     with tqdm(total=len(project.facades), unit="facade", desc="facades", leave=False,
               disable=True if no_progress else None) as bar:
         def progress(result, done, total):
