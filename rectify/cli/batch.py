@@ -66,9 +66,9 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
     """Rectify every facade of PROJECT.toml (schema: see the README, "Project file").
 
     Writes OUTDIR/<facade>/<facade>.tif, the PNG/JPEG view with its world file, the DXF
-    drawing and the facade's JSON and HTML reports, plus OUTDIR/project.report.json and
-    .html with one row per facade, and with a [building] table the 3D model in
-    OUTDIR/model. A facade whose inputs and settings are unchanged since its outputs were
+    drawing, the PDF drawing sheet (with a scale) and the facade's JSON and HTML reports,
+    plus OUTDIR/project.report.json and .html with one row per facade, the sheets' cover
+    OUTDIR/project.sheets.pdf, and with a [building] table the 3D model in OUTDIR/model. A facade whose inputs and settings are unchanged since its outputs were
     written is skipped. Exit code 2 when an input is bad or a facade failed (the others
     are still done) or another batch is writing to OUTDIR (see --wait), 1 with --strict
     when a verdict is 'fail', 130 on Ctrl-C and 143 on SIGTERM (nothing half-made is left),
