@@ -34,6 +34,7 @@ from rectify.resample import DEFAULT_INTERPOLATION, Resampler, decode_scale
 from rectify.settings import (DEFAULT_FORMATS, VIEW_FORMATS, OutputFormat, PointsFrame, RasterSettings,
                               SolveSettings, choice)
 from rectify.solve import Solution, solve
+from rectify.targets.run import points_from_targets
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
 from rectify.writers.geotiff import tags_from_report, write_geotiff
 from rectify.writers.raster_view import read_world_file, world_file_path, write_view
@@ -67,13 +68,16 @@ class PhotoInputs:
 
 
 def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, locate_path=None,
-                decode_image: bool = True, points_frame: str = "display") -> PhotoInputs:
+                decode_image: bool = True, points_frame: str = "display", auto_targets=None) -> PhotoInputs:
     """Read the points, the camera and the photo (or its size) of one facade photo.
 
     points_frame : "display" (default) or "raw", the frame the pixel coordinates of the
         points and locate files are in; display-frame points are rotated into the raw
         frame using the photo's EXIF orientation (a no-op for photos without one).
     decode_image : False reads only the photo's header (size, orientation).
+    auto_targets : a :class:`rectify.targets.run.AutoTargets` instead of ``points_path``: the
+        control points are measured on the photo (decoded for it in any case); the report's
+        ``image.targets`` says how many were found automatically and which were not used.
     Inputs are only read, never modified.
     """
     points_frame = choice(PointsFrame, points_frame, "points frame")
@@ -93,14 +97,23 @@ def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, lo
     else:
         width, height = (int(x) for x in size)
 
-    points = None if points_path is None else read_points(points_path)
+    camera = None if camera_spec is None else read_camera(camera_spec, image_size=(width, height))
+    targets = None
+    if auto_targets is not None:
+        if image_path is None:
+            raise SettingsError("targets are measured on the photo: give it (--image PHOTO)")
+        points, targets = points_from_targets(photo or photo_io.read_photo(image_path), auto_targets, camera,
+                                              frame=points_frame)   # raw pixels
+    else:
+        points = None if points_path is None else read_points(points_path)
     locate = read_pixels(locate_path) if locate_path else None
     if points_frame == "display" and orientation != 1:
-        points = points and points_to_raw(points, orientation, width, height)
+        points = points if auto_targets is not None else points and points_to_raw(points, orientation, width, height)
         locate = locate and pixels_to_raw(locate, orientation, width, height)
-    camera = None if camera_spec is None else read_camera(camera_spec, image_size=(width, height))
     info = {"path": None if image_path is None else os.fspath(image_path),
             "exif_orientation": int(orientation), "points_frame": points_frame}
+    if targets is not None:
+        info["targets"] = targets
     return PhotoInputs(points=points, camera=camera, image_size=(width, height), photo=photo,
                        locate=locate, image_info=info)
 

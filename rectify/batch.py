@@ -55,6 +55,7 @@ from rectify.pool import dask_client, quiet_logging, run_dask, run_pool
 from rectify.project import FacadeEntry, Project
 from rectify.report import FACADE_STATUSES, facade_row, project_report
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
+from rectify.targets.run import AutoTargets
 from rectify.writers.project_html import render_project_html
 from rectify.writers.report_json import write_report_json
 from rectify.writers.sheet_cover import write_cover_pdf
@@ -145,11 +146,13 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
     for p in facade.photos:
         cam = project.camera(p.camera)
         photos.append({
-            "image": digest(p.image), "points": digest(p.points),
+            "image": digest(p.image), "points": digest(p.points) if p.points else None,
             # The photo's path is in its report, so a moved photo changes the outputs.
             "image_path": p.image, "points_path": p.points,
             "camera": None if cam is None else (f"preset:{cam.preset}" if cam.preset else digest(cam.file)),
             "points_frame": p.points_frame or s.points_frame,
+            **({"coords": digest(p.coords), "targets": p.targets, "seed": digest(p.seed) if p.seed else None}
+               if p.coords else {}),
         })
     return {"rectify_version": __version__, "facade": facade.id, "raster": asdict(raster),
             "solve": asdict(project.settings.solve_settings()), "blend": facade.blend, "photos": photos}
@@ -240,7 +243,9 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
     return its report."""
     f = task.facade
     inputs = [load_inputs(p.points, task.cameras.get(p.camera) if p.camera else None, image_path=p.image,
-                          points_frame=p.points_frame or task.points_frame) for p in f.photos]
+                          points_frame=p.points_frame or task.points_frame,
+                          auto_targets=AutoTargets(p.coords, p.targets, p.seed) if p.coords else None)
+              for p in f.photos]
     if len(inputs) == 1:
         return rectify_photo(inputs[0], stage, task.raster, task.solve, stem=f.id)
     return rectify_mosaic(inputs, stage, task.raster, task.solve, stem=f.id, blend=f.blend or Blend.FEATHER)

@@ -26,6 +26,7 @@ from rectify.errors import InputFileError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.text import excerpt, read_text
 from rectify.model.building import Building
+from rectify.targets.coded import marker_dictionary, parse_targets_spec
 from rectify.settings import (DEFAULT_FORMATS, Antialias, Blend, Compression, Interpolation, OutputFormat,
                               PointsFrame, RasterSettings, SheetSettings, SolveSettings)
 from rectify.tolerance import ToleranceRule, graphical_error_m, parse_scale
@@ -82,6 +83,9 @@ image = "photos/south_1.jpg"
 points = "points/south_1.csv"
 camera = "dslr"              # a [[camera]] id; leave it out for no distortion correction
 # points_frame = "raw"       # overrides [project] points_frame for this photo
+# coords = "targets.csv"     # instead of points: target coordinates, measured on the photo,
+# targets = "aruco:DICT_4X4_50"  # ... coded markers found with no click,
+# seed = "seed/south_1.csv"  # ... or uncoded targets from four marked by hand
 
 # [building]                 # optional: the 3D box model (see `rectify model`)
 ```
@@ -116,7 +120,10 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `roof` | boolean | false | the facade is a roof plane (3D model) |
 | | `blend` | string | `"feather"` | a mosaic's seams: `feather` or `multiband` |
 | `[[facade.photo]]` | `image` | string (path) | required | the photo |
-| | `points` | string (path) | required | control/check points (CSV or QGIS `.points`) |
+| | `points` | string (path) | required (or `coords`) | control/check points (CSV or QGIS `.points`) |
+| | `coords` | string (path) | none | instead of `points`: target coordinates, measured on the photo (`rectify targets`) |
+| | `targets` | string | none | with `coords`: coded markers, `"aruco:DICT_4X4_50"` (any OpenCV dictionary) |
+| | `seed` | string (path) | none | with `coords`: four or more uncoded targets marked by hand, `id,x_px,y_px` |
 | | `camera` | string | none | a `[[camera]]` id; none: no distortion correction |
 | | `points_frame` | string | `[project] points_frame` | frame of this photo's points |
 | `[building]` | | table | none | checked by the 3D model (`rectify model`) |
@@ -216,9 +223,12 @@ class PhotoEntry:
     """A ``[[facade.photo]]``: absolute paths; ``camera`` is a camera id or None."""
 
     image: str
-    points: str
+    points: str | None
     camera: str | None = None
     points_frame: str | None = None
+    coords: str | None = None     # instead of points: targets measured on the photo
+    targets: str | None = None    # with coords: "aruco:DICT_..." (coded markers)
+    seed: str | None = None       # with coords: hand-marked seeds of uncoded targets
 
 
 @dataclass(frozen=True)
@@ -617,12 +627,28 @@ def _facades(tables: list, file: str, root: ProjectRoot, camera_ids: set[str],
 
 
 def _photo(data, where: str, file: str, root: ProjectRoot, camera_ids: set[str]) -> PhotoEntry:
-    t = _StrictTable(data, where, file, ("image", "points", "camera", "points_frame"))
+    t = _StrictTable(data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed"))
     camera = t.string("camera", None)
     if camera is not None and camera not in camera_ids:
         defined = ", ".join(sorted(camera_ids)) or "none defined"
         raise t.error("camera", f"no [[camera]] with id {camera!r} (cameras: {defined}); define it or "
                                 "leave 'camera' out for no distortion correction")
+    coords, targets, seed = t.path("coords", root, None), t.string("targets", None), t.path("seed", root, None)
+    if coords is None and (targets is not None or seed is not None):
+        raise t.error("targets" if targets is not None else "seed", "goes with 'coords' (the targets' coordinates); "
+                      "add coords = \"targets.csv\"")
+    if coords is not None:
+        if "points" in t.data:
+            raise t.error("points", "give 'points' (marked points) or 'coords' (targets measured on the photo), "
+                                    "not both")
+        if targets is None and seed is None:
+            raise t.error("coords", "say how the targets are found: targets = \"aruco:DICT_4X4_50\" (coded "
+                                    "markers) or seed = \"seed.csv\" (four or more marked by hand)")
+        if targets is not None:
+            _checked(t, "targets", lambda spec: marker_dictionary(parse_targets_spec(spec)), targets)
+        return PhotoEntry(image=t.path("image", root), points=None, camera=camera,
+                          points_frame=t.string("points_frame", None, POINT_FRAMES), coords=coords,
+                          targets=targets, seed=seed)
     return PhotoEntry(image=t.path("image", root), points=t.path("points", root), camera=camera,
                       points_frame=t.string("points_frame", None, POINT_FRAMES))
 

@@ -295,7 +295,17 @@ def facade_row(facade, result) -> dict:
         "report_json": link(f"{fid}.report.json"), "report_html": link(f"{fid}.report.html"),
         "raster": link(f"{fid}.tif"), "dxf": link(f"{fid}.dxf"), "files": [f"{fid}/{n}" for n in result.files],
         "warnings": len(r.get("warnings") or ()), "seconds": round(result.seconds, 3),
+        "targets_auto": targets_found_automatically(r),
     }
+
+
+def targets_found_automatically(report: dict) -> int | None:
+    """How many targets of a facade's photos were measured automatically (rectify.targets),
+    summed over a mosaic's photos; None when no photo had its targets measured."""
+    photos = [p.get("report") or {} for p in (report.get("mosaic") or {}).get("photos", [])] or [report]
+    counts = [((p.get("image") or {}).get("targets") or {}).get("automatic") for p in photos]
+    counts = [c for c in counts if c is not None]
+    return sum(counts) if counts else None
 
 
 def project_report(run) -> dict:

@@ -286,6 +286,9 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
         w, h, orientation = read_header(ph.image)
         f["orientation"], f["raw_size"] = orientation, [w, h]
         frame = ph.points_frame or s.points_frame
+        if ph.points is None:       # coords + targets/seed: measured by rectify batch, not the app
+            raise SettingsError(f"facade {fe.id}: its targets are measured automatically (coords); the app "
+                                "loads marked points only: run `rectify targets` and give points = the CSV it writes")
         f["rows"] = rows_from_pointset(read_points(ph.points), orientation, (w, h), frame)
         cam = proj.camera(ph.camera)
         if cam is None:

@@ -8,7 +8,7 @@ import click
 from tqdm import tqdm
 
 from rectify import actions, staging
-from rectify.cli.options import common_solve_options, parse_extent
+from rectify.cli.options import auto_targets_from, common_solve_options, parse_extent, target_options
 from rectify.cli.output import print_solution
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
@@ -66,11 +66,12 @@ from rectify.settings import SolveSettings
               help="Architectural elements (polygons/lines in facade metres with layer and id) to draw "
                    "into the DXF and export as GeoJSON and Shapefile.")
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
+@target_options
 @common_solve_options
 def command(photo, points_path, lines_path, pixels_path, distances, rectangle, distances_path, line_sigma_px,
             check_path, points_frame, gsd, extent, interpolation, antialias, formats, compress, cog, force, no_dxf,
-            dxf_units, dxf_absolute_image_path, elements_path, out_dir, camera, scale, graphical_error_mm, tolerance,
-            drop_outliers, strict):
+            dxf_units, dxf_absolute_image_path, elements_path, out_dir, coords_path, auto_targets, seed_path,
+            marker_rule, camera, scale, graphical_error_mm, tolerance, drop_outliers, strict):
     """Rectify PHOTO onto the facade plane with one resampling.
 
     For every output pixel: facade X, Y -> inverse transform -> lens distortion -> photo
@@ -83,9 +84,10 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
     (--distances with --pixels).
     """
     geometric = lines_path or distances_path
-    if bool(points_path) == bool(geometric):
-        raise SettingsError("give control points (--points) or, without coordinates, --lines or --distances "
-                            "(exactly one of them)")
+    auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
+    if bool(points_path or auto) == bool(geometric):
+        raise SettingsError("give control points (--points, or --coords for targets measured on the photo) or, "
+                            "without coordinates, --lines or --distances (exactly one of them)")
     elements = None
     if elements_path:   # read first: a bad elements file fails before any work
         elements = read_elements(elements_path)
@@ -97,13 +99,13 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
                                     dxf_absolute_image_path=dxf_absolute_image_path, compress=compress, cog=cog)
     settings = SolveSettings(scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance,
                              drop_outliers=drop_outliers)
-    geo_in = None if points_path else actions.GeometricInputs(
+    geo_in = None if points_path or auto else actions.GeometricInputs(
         pixels_path=pixels_path, lines_path=lines_path, distances=tuple(distances), rectangle=rectangle,
         distances_path=distances_path, line_sigma_px=line_sigma_px, check_path=check_path)
     # A colour JPEG is decoded after the solve, at the resolution the output needs
     # (actions.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
     inputs = actions.load_inputs(points_path, camera, image_path=photo, points_frame=points_frame,
-                                 decode_image=not is_colour_jpeg(photo))
+                                 decode_image=not is_colour_jpeg(photo), auto_targets=auto)
     with tqdm(total=None, unit="rows", desc="rectifying", leave=False, disable=None) as bar:
         def progress(done, total):
             bar.total = total

@@ -4,6 +4,7 @@ from __future__ import annotations
 import click
 
 from rectify.errors import SettingsError
+from rectify.targets.run import AutoTargets
 
 
 def parse_size(text: str | None) -> tuple[int, int] | None:
@@ -54,3 +55,33 @@ def common_solve_options(fn):
                             drop_outliers_option, strict_option]):
         fn = option(fn)
     return fn
+
+
+def target_options(fn):
+    """--coords, --auto-targets, --seed, --marker-rule: control points measured on the photo
+    (:mod:`rectify.targets`) instead of read from --points."""
+    for option in reversed([
+        click.option("--coords", "coords_path", metavar="CSV",
+                     help="Instead of --points: the targets' coordinates id,X,Y[,role][,marker]; they are "
+                          "measured on the photo (see `rectify targets`)."),
+        click.option("--auto-targets", "auto_targets", metavar="DICT",
+                     help="With --coords: coded markers of this dictionary (e.g. DICT_4X4_50), found with no click."),
+        click.option("--seed", "seed_path", metavar="CSV",
+                     help="With --coords: at least four uncoded targets marked by hand, id,x_px,y_px."),
+        click.option("--marker-rule", metavar="TEMPLATE",
+                     help="With --auto-targets: the point id of a marker id, e.g. 'T{id:02d}'."),
+    ]):
+        fn = option(fn)
+    return fn
+
+
+def auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule) -> AutoTargets | None:
+    """The AutoTargets the target options ask for, or None; SettingsError for a wrong mix."""
+    if coords_path is None:
+        if auto_targets or seed_path or marker_rule:
+            raise SettingsError("--auto-targets, --seed and --marker-rule go with --coords (the targets' "
+                                "coordinates); add --coords COORDS.csv")
+        return None
+    if points_path:
+        raise SettingsError("give --points (marked points) or --coords (targets measured on the photo), not both")
+    return AutoTargets(coords_path, auto_targets, seed_path, marker_rule=marker_rule)

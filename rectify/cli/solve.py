@@ -6,15 +6,16 @@ import sys
 import click
 
 from rectify.actions import load_inputs, solve_photo
-from rectify.cli.options import common_solve_options, parse_size
+from rectify.cli.options import auto_targets_from, common_solve_options, parse_size, target_options
 from rectify.cli.output import print_solution
+from rectify.errors import SettingsError
 from rectify.report import solve_report
 from rectify.settings import SolveSettings
 from rectify.writers.report_json import write_report_json
 
 
 @click.command(short_help="Fit the transform from control points; print residuals and verdict.")
-@click.option("--points", "points_path", required=True, metavar="CSV|.points",
+@click.option("--points", "points_path", metavar="CSV|.points",
               help="Control/check points: CSV id,x_px,y_px,X,Y[,role,sigma_px,sigma_m] "
                    "(or E,N,H instead of X,Y), or a QGIS .points file.")
 @click.option("--image", "image_path", metavar="PHOTO", help="The photo (for its size and EXIF orientation).")
@@ -22,9 +23,10 @@ from rectify.writers.report_json import write_report_json
 @click.option("--gsd", type=float, metavar="METRES", help="GSD a 'K gsd' tolerance refers to (default E_GR / 2).")
 @click.option("--locate", "locate_path", metavar="CSV", help="CSV id,x_px,y_px of photo pixels to map to X, Y.")
 @click.option("--json", "json_path", metavar="REPORT.json", help="Write the full report as JSON.")
+@target_options
 @common_solve_options
-def command(points_path, image_path, size, gsd, locate_path, json_path, camera, scale,
-            graphical_error_mm, tolerance, drop_outliers, strict):
+def command(points_path, image_path, size, gsd, locate_path, json_path, coords_path, auto_targets, seed_path,
+            marker_rule, camera, scale, graphical_error_mm, tolerance, drop_outliers, strict):
     """Fit the 8-parameter projective transform of one photo by least squares.
 
     Prints per-point residuals (control points with their leave-one-out residual and
@@ -34,8 +36,12 @@ def command(points_path, image_path, size, gsd, locate_path, json_path, camera, 
     """
     settings = SolveSettings(scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance,
                              gsd_m=gsd, drop_outliers=drop_outliers)
+    auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
+    if points_path is None and auto is None:
+        raise SettingsError("give the control points (--points) or the targets' coordinates (--coords with "
+                            "--auto-targets or --seed, measured on --image)")
     inputs = load_inputs(points_path, camera, image_path=image_path, size=parse_size(size),
-                         locate_path=locate_path, decode_image=False)
+                         locate_path=locate_path, decode_image=False, auto_targets=auto)
     report = solve_report(solve_photo(inputs, settings))
     print_solution(report)
     if json_path:

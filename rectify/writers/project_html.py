@@ -28,7 +28,7 @@ def render_project_html(report: dict, out_dir: str | None = None) -> str:
     when the 3D model was built, its preview picture (read from ``out_dir``)."""
     esc = lambda v: html.escape("" if v is None else str(v), quote=True)  # noqa: E731
     head = ("Facade", "Status", "Photos", "Control", "Check", "RMSE control mm", "RMSE check mm",
-            "Tolerance mm", "Verdict", "GSD mm", "Meets design GSD", "Report")
+            "Tolerance mm", "Verdict", "GSD mm", "Meets design GSD", "Auto targets", "Report")
     body = []
     for row in report["facades"]:
         share = row["share_meeting_design"]
@@ -38,7 +38,8 @@ def render_project_html(report: dict, out_dir: str | None = None) -> str:
         cells = [esc(row["id"]) + (" (mosaic)" if row["mosaic"] else ""), esc(row["status"]), str(row["photos"]),
                  esc(row["n_control"]), esc(row["n_check"]), _mm(row["rmse_control_m"]), _mm(row["rmse_check_m"]),
                  _mm(row["tolerance_m"]), esc(row["verdict"] or ""), _mm(row["gsd_m"]),
-                 "&ndash;" if share is None else f"{100 * share:.0f} %", link]
+                 "&ndash;" if share is None else f"{100 * share:.0f} %",
+                 "&ndash;" if row.get("targets_auto") is None else str(row["targets_auto"]), link]
         cls = "failed" if row["status"] == "failed" else ("fail" if row["verdict"] == "fail" else "")
         body.append(f'<tr class="{cls}">' + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
         if row["error"]:
