@@ -23,8 +23,7 @@ import pytest
 
 from rectify.model.assemble import build_model
 from rectify.model.glb import export_glb, from_gltf_axes, srgb_to_linear, to_gltf_axes
-from test_model_support import (FOOTPRINT, HEIGHT, IDS, RADIUS_M, barycentric_uv, box, facade_to_site,
-                                locate_in_texture)
+from test_model_support import FOOTPRINT, HEIGHT, IDS, RADIUS_M, barycentric_uv, facade_to_site, locate_in_texture
 
 JS = os.path.join(os.path.dirname(__file__), "js")
 
@@ -56,9 +55,8 @@ def validate(validator, path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def glb(tmp_path_factory):
-    building, rasters, targets = box()
-    model = build_model(building, rasters)
+def glb(tmp_path_factory, box_model):
+    *_, targets, model = box_model
     path = tmp_path_factory.mktemp("glb") / "model.glb"
     assert export_glb(model, path) == [str(path)]
     return path, model, targets

@@ -6,15 +6,13 @@ import os
 import numpy as np
 import pytest
 
-from rectify.model.assemble import build_model
 from rectify.model.obj import export_obj
-from test_model_support import IDS, RADIUS_M, barycentric_uv, box, facade_to_site, locate_in_texture
+from test_model_support import IDS, RADIUS_M, barycentric_uv, facade_to_site, locate_in_texture
 
 
 @pytest.fixture(scope="module")
-def obj(tmp_path_factory):
-    building, rasters, targets = box()
-    model = build_model(building, rasters)
+def obj(tmp_path_factory, box_model):
+    *_, targets, model = box_model
     folder = tmp_path_factory.mktemp("obj")
     files = export_obj(model, folder / "model.obj")
     return folder, files, model, targets
