@@ -55,6 +55,8 @@ _PIL_LOCK = threading.Lock()
 _STDERR_LOCK = threading.Lock()
 #: What libjpeg says of data that decodes to garbage (grey or shifted blocks) rather than failing.
 _CORRUPT_DATA = re.compile(r"Corrupt JPEG data|Premature end of JPEG|Invalid SOS|Bogus|Huffman", re.IGNORECASE)
+#: What libjpeg says when the file ends before the image does (it then fills the rest grey).
+_PREMATURE_END = re.compile(r"Premature end of JPEG file", re.IGNORECASE)
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,6 +117,9 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
     width, height, orientation, notes = _read_header(path, max_pixels, complete=True)
     scale = scale if scale in _REDUCED and is_colour_jpeg(path) else 1
     image, messages = _decode(path, _REDUCED.get(scale, cv2.IMREAD_UNCHANGED))
+    if any(_PREMATURE_END.search(m) for m in messages) or (image is None and _jpeg_cut(path)):
+        raise ImageError(f"photo {path}: the image data is incomplete (libjpeg: premature end of the JPEG "
+                         "file); the file was cut short (an interrupted copy or download?): copy the photo again")
     corrupt = [m for m in messages if _CORRUPT_DATA.search(m)]
     if image is None or corrupt:
         said = f" ({ascii((corrupt or messages)[0][:80])[1:-1]})" if messages else ""
@@ -281,24 +286,14 @@ def _exif_orientation(im) -> int:
 def _check_complete(path: str, im) -> None:
     """ImageError when the image data of a JPEG, PNG or TIFF stops before its end.
 
-    JPEG: a strict decode at 1/8 scale (Pillow's draft mode, about a sixth of a full
-    decode): libjpeg would fill the missing rows with grey and only print "Premature end
-    of JPEG file". PNG: the chunks up to IEND. TIFF: every strip or tile inside the file.
+    JPEG: nothing here, no second decode (a strict 1/8 decode cost 0.3-0.4 s on a 40 MP
+    photo): libjpeg fills the missing rows with grey and prints "Premature end of JPEG
+    file", which :func:`read_photo` catches on fd 2 during its one decode (and
+    :func:`_jpeg_cut` when the decoder gives up altogether). PNG: the chunks up to IEND.
+    TIFF: every strip or tile inside the file.
     """
-    from PIL import ImageFile  # Pillow loads only when a header is read (start-up time)
-
     size = os.path.getsize(path)
-    if im.format in ("JPEG", "MPO"):
-        saved, ImageFile.LOAD_TRUNCATED_IMAGES = ImageFile.LOAD_TRUNCATED_IMAGES, False
-        try:
-            im.draft(im.mode, (max(1, im.width // 8), max(1, im.height // 8)))
-            im.load()
-            return
-        except (OSError, SyntaxError, ValueError) as exc:
-            reason = f"{exc}"
-        finally:
-            ImageFile.LOAD_TRUNCATED_IMAGES = saved
-    elif im.format == "PNG":
+    if im.format == "PNG":
         reason = _png_incomplete(path, size)
     elif im.format == "TIFF":
         reason = _tiff_incomplete(im, size)
@@ -307,6 +302,20 @@ def _check_complete(path: str, im) -> None:
     if reason:
         raise ImageError(f"photo {path}: the image data is incomplete ({reason}); the file was cut short "
                          "(an interrupted copy or download?): copy the photo again")
+
+
+def _jpeg_cut(path: str) -> bool:
+    """True for a JPEG (FFD8 first) that does not end with the end-of-image marker FFD9
+    once trailing padding (00/FF bytes) is stripped. Only asked when the decoder failed: a
+    camera's trailer after the EOI (a motion photo's video) makes it True for a whole file."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(2)
+            fh.seek(max(0, os.path.getsize(path) - 4096))
+            tail = fh.read().rstrip(b"\x00").rstrip(b"\xff")
+    except OSError:
+        return False
+    return head == b"\xff\xd8" and not tail.endswith(b"\xff\xd9")
 
 
 def _png_incomplete(path: str, size: int) -> str:
