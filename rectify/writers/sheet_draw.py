@@ -10,10 +10,6 @@ from __future__ import annotations
 import math
 import os
 
-import reportlab
-from reportlab.lib.utils import simpleSplit
-from reportlab.pdfbase import pdfmetrics
-from reportlab.pdfbase.ttfonts import TTFont
 
 from rectify.writers.sheet_layout import MM_PER_PT, Box
 
@@ -30,6 +26,10 @@ PT_PER_MM = 1.0 / MM_PER_PT
 
 def register_fonts() -> None:
     """Register Vera / Vera Bold (TrueType, from reportlab's own fonts folder) once."""
+    import reportlab   # reportlab: ~0.1 s to import, only when a sheet is drawn (start-up of `rectify image`)
+    from reportlab.pdfbase import pdfmetrics
+    from reportlab.pdfbase.ttfonts import TTFont
+
     if FONT in pdfmetrics.getRegisteredFontNames():
         return
     folder = os.path.join(os.path.dirname(reportlab.__file__), "fonts")
@@ -45,6 +45,8 @@ def start_page(c) -> None:
 
 
 def text_width(s: str, size_mm: float, bold: bool = False) -> float:
+    from reportlab.pdfbase import pdfmetrics   # heavy third-party: see register_fonts
+
     return pdfmetrics.stringWidth(s, FONT_BOLD if bold else FONT, size_mm)
 
 
@@ -53,7 +55,7 @@ def text(c, s: str, x: float, y: float, size: float = 2.5, *, bold: bool = False
     """One line of text at (x, y) mm (baseline); align left|centre|right; optional white halo
     (for labels over the photo)."""
     font = FONT_BOLD if bold else FONT
-    w = pdfmetrics.stringWidth(s, font, size)
+    w = text_width(s, size, bold=bold)
     dx = {"left": 0.0, "centre": -w / 2, "right": -w}[align]
     c.saveState()
     c.translate(x, y)
@@ -81,6 +83,8 @@ def fit_text(c, s: str, box: Box, size: float = 2.5, *, bold: bool = False, min_
              pad: float = 1.2, rgb=INK, top: float | None = None) -> None:
     """Text inside ``box``: wrapped to its width, shrunk down to min_size to fit its height.
     ``top`` : baseline of the first line (default: one line below the box's top)."""
+    from reportlab.lib.utils import simpleSplit   # heavy third-party: see register_fonts
+
     font = FONT_BOLD if bold else FONT
     width = box.w - 2 * pad
     size_now = size

@@ -26,9 +26,6 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from PIL import Image
-from reportlab import rl_config
-from reportlab.lib.utils import ImageReader
-from reportlab.pdfgen.canvas import Canvas
 
 from rectify import __version__
 from rectify.atomic import atomic_path
@@ -84,6 +81,8 @@ def write_sheet_pdf(path, report: dict, image: np.ndarray, grid, *, scale: float
     fields = title_fields(report)
     sheet_name = paper_name or f"{tiling.frame.width:g} x {tiling.frame.height:g} mm"
     sheet_name += " landscape" if tiling.frame.width > tiling.frame.height else " portrait"
+    from reportlab import rl_config   # reportlab, ~0.1 s to import: only when a sheet is drawn (start-up)
+
     d.register_fonts()
     # reportlab's ASCII85 wrapping of images is pure Python without its optional C accelerator
     # (rl_accel) and adds a quarter to the size: write binary streams
@@ -113,6 +112,8 @@ class _Job:
 
 
 def _write(path, job: _Job) -> SheetResult:
+    from reportlab.pdfgen.canvas import Canvas   # heavy third-party: only when a sheet is drawn (start-up)
+
     placements = []
     tiling = job.tiling
     with atomic_path(path) as tmp, tempfile.TemporaryDirectory(prefix="rectify-sheet-") as scratch:
@@ -237,6 +238,8 @@ def _image_source(part: np.ndarray, jpeg: bool, scratch: str, number: int):
         if not cv2.imwrite(name, cv2.cvtColor(part, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
             raise OutputError(f"cannot write the temporary image {name}")
         return name
+    from reportlab.lib.utils import ImageReader   # heavy third-party: only when a sheet is drawn (start-up)
+
     return ImageReader(Image.fromarray(part, "RGBA" if part.shape[2] == 4 else "RGB"))
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 from PIL import Image
-from reportlab.lib.utils import ImageReader
 
 from rectify.relief import REFERENCE_DEPTHS_M
 from rectify.writers import sheet_draw as d
@@ -145,6 +144,8 @@ def _gsd_t(v: float, lo: float, hi: float, design: float | None) -> float:
 
 def gsd_picture(c, box: Box, report: dict, gsd, points) -> None:
     """The GSD map as coloured cells in facade metres, with its colour key and the points."""
+    from reportlab.lib.utils import ImageReader   # reportlab, ~0.1 s to import: only when drawn (start-up)
+
     design = ((report.get("gsd_map") or {}).get("design_gsd_m") or (report.get("scale") or {}).get("design_gsd_m"))
     vals = gsd.values
     seen = np.isfinite(vals)
@@ -221,6 +222,8 @@ def _gsd_key(c, box: Box, lo: float, hi: float, design, report: dict) -> None:
 def relief_picture(c, box: Box, section: dict, points) -> None:
     """The report's relief allowance (tolerance x D / rho) over the facade, with the camera's
     foot point and rings at the reference depths (:func:`rectify.writers.report_relief.allowance_image`)."""
+    from reportlab.lib.utils import ImageReader   # reportlab, ~0.1 s to import: only when drawn (start-up)
+
     d.fit_text(c, f"{section.get('sentence', '')}. Camera {section['distance_m']:.2f} m from the plane, "
                   f"look angle {section.get('look_angle_deg', 0.0):.1f} deg; allowance = tolerance x D / rho "
                   "(how far off the plane a detail may stand and stay within the tolerance); dashed rings: "
