@@ -34,3 +34,14 @@ def box_model():
     (building, rasters, targets, model). Exporters only read the model."""
     building, rasters, targets = box()
     return building, rasters, targets, build_model(building, rasters)
+
+
+@pytest.fixture(scope="session")
+def box_export(tmp_path_factory, box_model):
+    """Factory: ``box_export(exporter, name) -> (folder, files, model, targets)``: the box model
+    written by ``exporter(model, folder / name)`` into a fresh folder; ``files`` is what it returns."""
+    def export(exporter, name: str):
+        *_, targets, model = box_model
+        folder = tmp_path_factory.mktemp(name.replace(".", "_"))
+        return folder, exporter(model, folder / name), model, targets
+    return export

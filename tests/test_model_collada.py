@@ -13,11 +13,8 @@ from test_model_support import IDS, RADIUS_M, barycentric_uv, facade_to_site, lo
 
 
 @pytest.fixture(scope="module")
-def dae(tmp_path_factory, box_model):
-    *_, targets, model = box_model
-    folder = tmp_path_factory.mktemp("dae")
-    files = export_collada(model, folder / "model.dae")
-    return folder, files, model, targets
+def dae(box_export):
+    return box_export(export_collada, "model.dae")
 
 
 def test_files_beside_with_relative_paths(dae):

@@ -11,11 +11,8 @@ from test_model_support import IDS, RADIUS_M, barycentric_uv, facade_to_site, lo
 
 
 @pytest.fixture(scope="module")
-def obj(tmp_path_factory, box_model):
-    *_, targets, model = box_model
-    folder = tmp_path_factory.mktemp("obj")
-    files = export_obj(model, folder / "model.obj")
-    return folder, files, model, targets
+def obj(box_export):
+    return box_export(export_obj, "model.obj")
 
 
 def test_files(obj):
