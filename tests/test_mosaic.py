@@ -1,4 +1,4 @@
-"""Two-photo facade mosaics on a synthetic facade with known truth (rectify/mosaic.py).
+"""Two-photo facade mosaics on a synthetic facade with known truth (rectify/mosaic/compose.py).
 
 The scene: a 16 m x 6 m facade with 24 quadrant targets, photographed from the left and
 from the right (900 x 600 px; mild and moderate distortion, different positions), each
@@ -23,8 +23,8 @@ from rectify.actions import RasterSettings, load_inputs, output_grid, raster_sol
 from rectify.settings import SolveSettings
 from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, PointsError, RectifyError, SettingsError
-from rectify.mosaic import FEATHER_PX, SEAM_PX, rectify_mosaic, score_map, view_cosine
-from rectify.mosaic_pictures import PALETTE, contribution_section_html, tint
+from rectify.mosaic.compose import FEATHER_PX, SEAM_PX, rectify_mosaic, score_map, view_cosine
+from rectify.mosaic.pictures import PALETTE, contribution_section_html, tint
 from rectify.solve import solve
 from rectify.synthetic import SyntheticShot, facade_texture, find_targets, make_camera, make_points, write_points_csv
 
@@ -472,7 +472,7 @@ def test_precision_and_gains_reported_for_the_normal_scene(runs):
 
 
 def test_exact_fit_has_unknown_precision(scene):
-    from rectify.mosaic_quality import precision_map
+    from rectify.mosaic.quality import precision_map
     left = _inputs(scene, "left")
     settings, _ = raster_solve_settings(RasterSettings(gsd_m=GSD), SolveSettings(scale="1:50"))
     four = dataclasses.replace(left.points, points=tuple(p for p in left.points.points if p.role == "control")[:4])

@@ -11,7 +11,7 @@ the GSD so that rasters made at one GSD share pixel edges. Each output pixel sco
 sigma_i : the predicted precision (metres) of a facade point located from photo i there:
     its fit's parameter covariance propagated to that point, plus one pixel's worth of its
     source GSD (worst direction, :mod:`rectify.gsd_map`) and the lens model's residual where
-    known (:func:`rectify.mosaic_quality.precision_map`). A finer photo wins where both are
+    known (:func:`rectify.mosaic.quality.precision_map`). A finer photo wins where both are
     solved alike; a poorly solved photo (few or noisy control points) loses its overlap.
 theta_i : view ray against the facade normal, from H and K (:func:`view_cosine`): a
     milder preference for frontal views, as relief off the plane (reveals, cornices) is
@@ -21,7 +21,7 @@ dist_i : output pixels to the edge of the photo's valid mask (cv2.distanceTransf
 
 Before blending each photo is multiplied by its exposure gains (one per channel), fitted
 on the overlaps in the facade frame with the largest-share photo as reference
-(:func:`rectify.mosaic_quality.exposure_gains`), so a photo 1 EV darker than its
+(:func:`rectify.mosaic.quality.exposure_gains`), so a photo 1 EV darker than its
 neighbour leaves no step. The report gives per photo its share, its sigma over the part
 it gave (median and largest) and its gains.
 
@@ -72,8 +72,8 @@ from rectify.atomic import write_bytes_atomic
 from rectify.errors import ImageError, RectifyError, SettingsError
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
-from rectify.mosaic_pictures import PALETTE, contribution_png, contribution_section_html
-from rectify.mosaic_quality import exposure_gains, precision_map
+from rectify.mosaic.pictures import PALETTE, contribution_png, contribution_section_html
+from rectify.mosaic.quality import exposure_gains, precision_map
 from rectify.nodata import fill_nan
 from rectify.report import combined_report, mosaic_section, raster_report, with_products
 from rectify.resample import Resampler

@@ -1,0 +1,13 @@
+"""Mosaics: several photos of one facade resampled once onto a common grid.
+
+- :mod:`rectify.mosaic.compose` -- :func:`rectify_mosaic`: solve each photo, choose per pixel
+  the photo that locates the facade best, feather the seams, write the products;
+- :mod:`rectify.mosaic.quality` -- each photo's predicted precision over the grid and the
+  exposure gains fitted on the overlaps;
+- :mod:`rectify.mosaic.pictures` -- the contribution map and its report section.
+"""
+from __future__ import annotations
+
+from rectify.mosaic.compose import rectify_mosaic, shared_points
+
+__all__ = ["rectify_mosaic", "shared_points"]
