@@ -175,30 +175,53 @@ def product_warnings(valid, raster: RasterSettings) -> list[str]:
     return out
 
 
-def _write_rasters(path, stem: str, data, valid, grid, report: dict, raster: RasterSettings) -> list[str]:
-    files = []
+def _write_rasters(path, stem: str, data, valid, grid, report: dict, raster: RasterSettings):
+    """(file names, the GeoTIFF's writer still running in its thread or None): the views are
+    written here, the GeoTIFF (the longest write) goes on meanwhile."""
+    files, geotiff = [], None
     if OutputFormat.TIF in raster.formats:
-        write_geotiff(path(".tif"), grid, data, valid, tags=tags_from_report(report), crs_name=f"facade {stem}",
-                      compress=raster.compress, cog=raster.cog)
+        geotiff = _InThread(write_geotiff, path(".tif"), grid, data, valid, tags=tags_from_report(report),
+                            crs_name=f"facade {stem}", compress=raster.compress, cog=raster.cog)
         files.append(f"{stem}.tif")
-    for fmt in raster.views:
-        files.extend(os.path.basename(f) for f in write_view(path(f".{fmt}"), data, valid, grid, fmt))
-    return files
+    try:
+        for fmt in raster.views:
+            files.extend(os.path.basename(f) for f in write_view(path(f".{fmt}"), data, valid, grid, fmt))
+    except BaseException:
+        if geotiff is not None:
+            geotiff.wait()
+        raise
+    return files, geotiff
 
 
-def _write_drawing(path, stem: str, grid, report: dict, raster: RasterSettings, elements) -> list[str]:
-    files = []
+def _start_drawing(path, stem: str, grid, report: dict, raster: RasterSettings, elements, geotiff):
+    """(file names, the writer to wait for): the DXF is written in a thread once the GeoTIFF
+    (``geotiff``, running or None) is complete, so that both overlap the reports; the
+    elements' GeoJSON and Shapefile are written here."""
+    files, tail = [], geotiff
     if raster.dxf:
         view = path(f".{raster.views[0]}") if raster.views else None
-        write_facade_dxf(path(".dxf"), report, grid, view, elements=elements, units=raster.dxf_units,
-                         absolute_image_path=raster.dxf_absolute_image_path, facade=stem)
+        tail = _InThread(_after, geotiff, write_facade_dxf, path(".dxf"), report, grid, view, elements=elements,
+                         units=raster.dxf_units, absolute_image_path=raster.dxf_absolute_image_path, facade=stem)
         files.append(f"{stem}.dxf")
-    if elements is not None and len(elements):
-        write_geojson(elements, path(".elements.geojson"), name=stem)
-        files.append(f"{stem}.elements.geojson")
-        files.extend(os.path.basename(p) for p in write_shapefile(elements, path("_elements"),
-                                                                  crs_name=f"facade {stem}"))
-    return files
+    try:
+        if elements is not None and len(elements):
+            write_geojson(elements, path(".elements.geojson"), name=stem)
+            files.append(f"{stem}.elements.geojson")
+            files.extend(os.path.basename(p) for p in write_shapefile(elements, path("_elements"),
+                                                                      crs_name=f"facade {stem}"))
+    except BaseException:
+        if tail is not None:
+            tail.wait()
+        raise
+    return files, tail
+
+
+def _after(first, fn, *args, **kwargs) -> None:
+    """``fn(*args, **kwargs)`` once ``first`` (an :class:`_InThread` or None) has finished
+    without error; its error instead, if it raised."""
+    if first is not None:
+        first.join()
+    fn(*args, **kwargs)
 
 
 def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: RasterSettings, *,
@@ -220,18 +243,53 @@ def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: 
     os.makedirs(out_dir, exist_ok=True)
     path = lambda ext: os.path.join(out_dir, f"{stem}{ext}")  # noqa: E731
     warned = with_products(report, warnings=product_warnings(valid, raster))
-    files = _write_rasters(path, stem, data, valid, grid, warned, raster)
-    files += _write_drawing(path, stem, grid, warned, raster, elements)
-    if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):   # a sheet needs a scale
-        sh = raster.sheet
-        write_facade_sheet(path(".pdf"), warned, data, valid, grid, paper=sh.paper, orientation=sh.orientation,
-                           project=sh.project, facade=stem, elements=elements, gsd=gsd)
-        files.append(f"{stem}.pdf")
-    final = with_products(warned, files + [f"{stem}.report.json", f"{stem}.report.html"])
-    write_report_json(path(".report.json"), final)
-    write_report_html(path(".report.html"), final, photo=photo, camera=camera,
-                      rectified=(data, valid, grid), gsd=gsd, title=stem, extra_sections=extra_sections)
+    files, geotiff = _write_rasters(path, stem, data, valid, grid, warned, raster)
+    tail = geotiff   # the last of the writers in threads: the GeoTIFF, then the DXF
+    try:   # the side outputs while the GeoTIFF is written (GDAL's compression releases the GIL)
+        drawing, tail = _start_drawing(path, stem, grid, warned, raster, elements, geotiff)
+        files += drawing
+        if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):   # a sheet needs a scale
+            sh = raster.sheet
+            write_facade_sheet(path(".pdf"), warned, data, valid, grid, paper=sh.paper,
+                               orientation=sh.orientation, project=sh.project, facade=stem, elements=elements,
+                               gsd=gsd)
+            files.append(f"{stem}.pdf")
+        final = with_products(warned, files + [f"{stem}.report.json", f"{stem}.report.html"])
+        write_report_json(path(".report.json"), final)
+        write_report_html(path(".report.html"), final, photo=photo, camera=camera,
+                          rectified=(data, valid, grid), gsd=gsd, title=stem, extra_sections=extra_sections)
+    except BaseException:
+        if tail is not None:
+            tail.wait()    # the writers' temporary files are gone before the caller drops the folder
+        raise
+    if tail is not None:
+        tail.join()        # returns once the GeoTIFF and the DXF are complete; raises what they raised
     return list(final["raster"]["files"])
+
+
+class _InThread:
+    """``fn(*args, **kwargs)`` run in a thread of its own; :meth:`join` waits and raises what
+    it raised, :meth:`wait` waits and returns it (or None)."""
+
+    def __init__(self, fn, *args, **kwargs):
+        self._error: BaseException | None = None
+
+        def run():
+            try:
+                fn(*args, **kwargs)
+            except BaseException as exc:   # handed to the caller by join()
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name=f"rectify {fn.__name__}")
+        self._thread.start()
+
+    def wait(self) -> BaseException | None:
+        self._thread.join()
+        return self._error
+
+    def join(self) -> None:
+        if self.wait() is not None:
+            raise self._error
 
 
 def rectify_photo(inputs: PhotoInputs, out_dir, raster: RasterSettings = RasterSettings(),
