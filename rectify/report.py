@@ -66,7 +66,8 @@ def point_from_entry(entry: dict, role: str, source: str = "report") -> PointRes
     try:
         return PointResult(
             id=str(entry["id"]), role=role, pixel=(entry["x_px"], entry["y_px"]), X=entry["X"], Y=entry["Y"],
-            residual=(entry["residual_x_m"], entry["residual_y_m"]), verdict=entry["verdict"],
+            residual=(entry["residual_x_m"], entry["residual_y_m"]),
+            residual_m=float(np.hypot(entry["residual_x_m"], entry["residual_y_m"])), verdict=entry["verdict"],
             out_of_plane_m=entry.get("out_of_plane_m"),    # only for points surveyed in 3D
             loo_residual_m=entry["loo_residual_m"] if role != "check" else None,
             outlier=bool(entry["outlier"]) if role == "control" else False,

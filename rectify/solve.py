@@ -44,6 +44,8 @@ class PointResult:
         lens distortion (None when not known, e.g. read back from a report file)
     X, Y : the surveyed facade coordinates, metres
     residual : (vX, vY) metres, fitted - surveyed (a dropped point: in the fit that flagged it)
+    residual_m : |v| metres, np.hypot of ``residual`` (given, not derived per record, so that
+        100,000 records come from one vectorised np.hypot)
     verdict : "pass" | "fail" | "none" against the tolerance (a dropped point: its
         left-out residual)
     out_of_plane_m : distance off the fitted facade plane for 3D input, else None
@@ -63,6 +65,7 @@ class PointResult:
     X: float
     Y: float
     residual: tuple[float, float]
+    residual_m: float
     verdict: str
     undistorted: tuple[float, float] | None = None
     out_of_plane_m: float | None = None
@@ -75,11 +78,6 @@ class PointResult:
     sigma_px: float | None = None
     sigma_m: float | None = None
     photo: str | None = None
-
-    @property
-    def residual_m(self) -> float:
-        """|v| in metres."""
-        return float(np.hypot(*self.residual))
 
 
 @dataclass(frozen=True)
@@ -102,42 +100,60 @@ def _finite_or_none(x) -> float | None:
     return x if np.isfinite(x) else None
 
 
+def _norms(v) -> list[float]:
+    """|v| of each row of (N, 2) ``v``, as Python floats."""
+    v = np.asarray(v, float).reshape(-1, 2)
+    return np.hypot(v[:, 0], v[:, 1]).tolist()
+
+
+def _finite_list(x, n: int) -> list[float | None]:
+    """(n,) ``x`` as Python floats, None where not finite (all None when ``x`` is None)."""
+    if x is None:
+        return [None] * n
+    x = np.asarray(x, float).reshape(n)
+    return [v if ok else None for v, ok in zip(x.tolist(), np.isfinite(x).tolist())]
+
+
 def point_results(points: PointSet, camera: BrownCamera, adjustment: Adjustment, check_ids, check_residuals,
                   verdict) -> tuple[PointResult, ...]:
     """The records of every control, check and dropped point, in that order.
 
     adjustment : the fit (its rows are the control points it kept); check_ids (M,) and
     check_residuals (M, 2) metres; verdict : callable(|v| metres) -> "pass" | "fail" | "none".
+    The per-point numbers are computed as arrays first (100,000 points in a fraction of a
+    second); each record then only collects its row.
     """
     adj = adjustment
     by_id = {p.id: p for p in points}
 
-    def record(p: ControlPoint, role: str, v, norm: float, **more) -> PointResult:
+    def record(p: ControlPoint, role: str, v, norm: float, judged: float, **more) -> PointResult:
+        """``norm`` = |v|; ``judged``: the |v| the verdict is about (a dropped point: its LOO)."""
         return PointResult(id=p.id, role=role, pixel=(p.u, p.v), X=p.X, Y=p.Y,
-                           residual=(float(v[0]), float(v[1])), verdict=verdict(norm),
+                           residual=(v[0], v[1]), residual_m=norm, verdict=verdict(judged),
                            out_of_plane_m=p.out_of_plane_m, sigma_px=p.sigma_px, sigma_m=p.sigma_m, **more)
 
-    flagged, loo, snoop = set(adj.flagged_ids), adj.loo_residuals, adj.snooping
-    out = []
-    for k, pid in enumerate(adj.ids):
-        v = adj.residuals[k]
-        out.append(record(
-            by_id[pid], "control", v, float(np.hypot(*v)), undistorted=tuple(float(x) for x in adj.src_px[k]),
-            loo_residual_m=None if loo is None or not np.all(np.isfinite(loo[k])) else float(np.hypot(*loo[k])),
-            outlier=pid in flagged, tested=snoop is not None,
-            test_statistic=None if snoop is None else _finite_or_none(snoop.statistic[k]),
-            redundancy_number=float(adj.redundancy_numbers[k])))
+    n, snoop = adj.n, adj.snooping
+    loo = adj.loo_residuals
+    loo_m = ([None] * n if loo is None else
+             _finite_list(np.where(np.isfinite(loo).all(axis=1), np.hypot(loo[:, 0], loo[:, 1]), np.nan), n))
+    stat = _finite_list(None if snoop is None else snoop.statistic, n)
+    flagged = set(adj.flagged_ids)
+    rows = zip(adj.ids, adj.residuals.tolist(), _norms(adj.residuals), adj.src_px.tolist(), loo_m, stat,
+               np.asarray(adj.redundancy_numbers, float).tolist())
+    out = [record(by_id[pid], "control", v, norm, norm, undistorted=tuple(uu), loo_residual_m=lo,
+                  outlier=pid in flagged, tested=snoop is not None, test_statistic=st, redundancy_number=rn)
+           for pid, v, norm, uu, lo, st, rn in rows]
     check_ids = list(check_ids)
     if check_ids:
         uu = camera.undistort(np.array([[by_id[i].u, by_id[i].v] for i in check_ids], float), ids=check_ids)
-        for k, pid in enumerate(check_ids):
-            v = check_residuals[k]
-            out.append(record(by_id[pid], "check", v, float(np.hypot(*v)),
-                              undistorted=tuple(float(x) for x in uu[k])))
+        k_res = np.asarray(check_residuals, float).reshape(-1, 2)
+        out += [record(by_id[pid], "check", v, norm, norm, undistorted=tuple(u))
+                for pid, v, norm, u in zip(check_ids, k_res.tolist(), _norms(k_res), uu.tolist())]
     for d in adj.dropped:
         loo_norm = float(np.hypot(*d.loo_residual_m))
-        out.append(record(by_id[d.id], "dropped", d.residual_m, loo_norm, loo_residual_m=loo_norm,
-                          reason=d.describe()))
+        v = [float(x) for x in d.residual_m]
+        out.append(record(by_id[d.id], "dropped", v, float(np.hypot(*v)), loo_norm,
+                          loo_residual_m=loo_norm, reason=d.describe()))
     return tuple(out)
 
 

@@ -12,6 +12,7 @@ import subprocess
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from rectify.camera import BrownCamera
 from rectify.grid import OutputGrid
@@ -119,6 +120,40 @@ def test_json_full_report_round_trip_and_refuses_unknown_types(tmp_path):
     with pytest.raises(TypeError):
         write_report_json(tmp_path / "bad.json", {"x": object()})
     assert os.listdir(tmp_path) == []             # nothing half-written
+
+
+# The text report_json_text writes in one pass (a list of 50+ flat records through the C
+# encoder, the rest directly) must be the text json.dumps(to_jsonable(...), indent=2) writes.
+_TRICKY = st.sampled_from([", ", "a, ", "}, {", "x}, {y", '", "', '"}, {"', "\\", "\\\"", "\n", "\u00e9",
+                           "\u20ac", "\U0001f600", "\x00", "\u2028", "id", "residual_m"])
+_text = st.one_of(_TRICKY, st.text(max_size=6))
+_scalar = st.one_of(st.none(), st.booleans(), st.integers(-10 ** 30, 10 ** 30), st.floats(), _text,
+                    st.floats().map(np.float64), st.integers(-1000, 1000).map(np.int32), st.booleans().map(np.bool_))
+_plain = st.one_of(st.none(), st.booleans(), st.integers(-10 ** 30, 10 ** 30), st.floats(allow_nan=False), _text)
+_record = st.one_of(st.dictionaries(_text, _plain, min_size=1, max_size=6),          # the C encoder's case
+                    st.dictionaries(st.one_of(_text, st.integers(0, 3)), _scalar, max_size=6))
+_records = st.lists(_record, min_size=1, max_size=4).map(lambda rs: rs * (50 // len(rs) + 1))   # 50+ records
+_value = st.recursive(_scalar, lambda inner: st.one_of(st.lists(inner, max_size=4), st.tuples(inner, inner),
+                                                       st.dictionaries(_text, inner, max_size=4)), max_leaves=12)
+
+
+def _reference_text(obj) -> str:
+    return json.dumps(to_jsonable(obj), indent=2, ensure_ascii=False, allow_nan=False) + "\n"
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(st.dictionaries(_text, st.one_of(_value, _records), max_size=5))
+def test_json_text_equals_the_standard_encoder(report):
+    assert report_json_text(report) == _reference_text(report)
+
+
+def test_json_text_of_a_solve_report_equals_the_standard_encoder():
+    rep = make_report(n_control=120, n_check=40)
+    rep["control"][7]["id"] = 'a, "}, {"b": ", '             # a string holding the separators
+    rep["check"][3]["residual_m"] = float("nan")              # a NaN: null, the list the slow way
+    rep["extra"] = [{"id": f"p{i}", "v": np.float64(i / 7), "ok": bool(i % 2)} for i in range(60)]
+    assert report_json_text(rep) == _reference_text(rep)
+    assert json.loads(report_json_text(rep))["control"][7]["id"] == 'a, "}, {"b": ", '
 
 
 # ------------------------------------------------------------------------------ HTML

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+import heapq
 
 import click
 
@@ -10,27 +11,68 @@ from rectify.writers.numbers import millimetres
 
 _mm = functools.partial(millimetres, width=6)
 
+#: Up to this many points, the table lists every point (control, dropped, check); above it,
+#: a summary and the :data:`WORST_LISTED` largest residuals (the JSON report has them all).
+FULL_TABLE_MAX = 100
+WORST_LISTED = 20
+
+
+def _control_row(e: dict) -> str:
+    flag = "OUTLIER" if e["outlier"] else ""
+    if e["verdict"] == "fail":
+        flag = (flag + " over tolerance").strip()
+    return (f"{e['id']:<12} {'control':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
+            f"{_mm(e['residual_m']):>7} {_mm(e['loo_residual_m']):>7}  {flag}")
+
+
+def _dropped_row(e: dict) -> str:
+    return f"{e['id']:<12} {'dropped':<8} {'':>7} {'':>7} {'':>7} {_mm(e['loo_residual_m']):>7}  blunder"
+
+
+def _check_row(e: dict) -> str:
+    flag = "over tolerance" if e["verdict"] == "fail" else ""
+    return (f"{e['id']:<12} {'check':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
+            f"{_mm(e['residual_m']):>7} {'':>7}  {flag}")
+
+
+_ROWS = {"control": _control_row, "dropped": _dropped_row, "check": _check_row}
+
+
+def _size(e: dict, role: str) -> float:
+    """How large a point's error is, for ranking: |v|, or for a dropped point its
+    leave-one-out residual (it has no residual in the final fit)."""
+    x = e["loo_residual_m"] if role == "dropped" else e["residual_m"]
+    return float("-inf") if x is None else x
+
+
+def point_table(r: dict) -> list[str]:
+    """The lines of the residual table: every point (control, dropped, check) when there are
+    at most :data:`FULL_TABLE_MAX`, else a summary line, the :data:`WORST_LISTED` largest
+    residuals (largest first) and a line saying how many more the JSON report lists."""
+    header = f"{'id':<12} {'role':<8} {'vX mm':>7} {'vY mm':>7} {'|v| mm':>7} {'LOO mm':>7}  flag"
+    roles = ("control", "dropped", "check")
+    n = sum(len(r[role]) for role in roles)
+    if n <= FULL_TABLE_MAX:
+        return [header] + [_ROWS[role](e) for role in roles for e in r[role]]
+    worst = heapq.nlargest(WORST_LISTED, ((_size(e, role), role, e) for role in roles for e in r[role]),
+                           key=lambda t: t[0])
+    over = sum(1 for role in ("control", "check") for e in r[role] if e["verdict"] == "fail")
+    flagged = sum(1 for e in r["control"] if e["outlier"])
+    summary = (f"{n:,} points: {over:,} over tolerance, {flagged:,} flagged OUTLIER, {len(r['dropped']):,} dropped; "
+               f"the {len(worst)} largest residuals:")
+    more = f"... {n - len(worst):,} more points in the JSON report (--json REPORT.json)"
+    return [summary, header] + [_ROWS[role](e) for _, role, e in worst] + [more]
+
 
 def print_solution(r: dict) -> None:
-    """Print the residual table, the statistics and the verdict of a solve report."""
+    """Print the residual table (:func:`point_table`), the statistics and the verdict of a
+    solve report."""
     echo = click.echo
     cam = r["camera"]
     echo(f"points  {r['points_file']}  ({r['n_control']} control, {r['n_check']} check)")
     echo(f"camera  {cam['name'] or '-'}: {cam['note']}")
     echo("")
-    echo(f"{'id':<12} {'role':<8} {'vX mm':>7} {'vY mm':>7} {'|v| mm':>7} {'LOO mm':>7}  flag")
-    for e in r["control"]:
-        flag = "OUTLIER" if e["outlier"] else ""
-        if e["verdict"] == "fail":
-            flag = (flag + " over tolerance").strip()
-        echo(f"{e['id']:<12} {'control':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
-             f"{_mm(e['residual_m']):>7} {_mm(e['loo_residual_m']):>7}  {flag}")
-    for e in r["dropped"]:
-        echo(f"{e['id']:<12} {'dropped':<8} {'':>7} {'':>7} {'':>7} {_mm(e['loo_residual_m']):>7}  blunder")
-    for e in r["check"]:
-        flag = "over tolerance" if e["verdict"] == "fail" else ""
-        echo(f"{e['id']:<12} {'check':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
-             f"{_mm(e['residual_m']):>7} {'':>7}  {flag}")
+    echo("\n".join(point_table(r)))
     echo("")
     s0 = r["sigma0_m"]
     echo(f"redundancy {r['redundancy']}, sigma0 {_mm(s0).strip()} mm")
