@@ -17,6 +17,7 @@ import numpy as np
 from rectify import geometric as geo
 from rectify import photo as photo_io
 from rectify.camera import BrownCamera
+from rectify.control3d import relief_for_solution
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats import read_points
 from rectify.formats.camera_files import read_camera
@@ -36,10 +37,12 @@ from rectify.settings import (DEFAULT_FORMATS, VIEW_FORMATS, OutputFormat, Point
 from rectify.solve import Solution, solve
 from rectify.targets.run import points_from_targets
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
+from rectify.writers.float_tif import relief_geotiff_from_section
 from rectify.writers.geotiff import tags_from_report, write_geotiff
 from rectify.writers.raster_view import read_world_file, world_file_path, write_view
 from rectify.writers.report_html import write_report_html
 from rectify.writers.report_json import write_report_json
+from rectify.writers.report_relief import relief_html
 from rectify.writers.sheet_pdf import write_facade_sheet
 
 #: Frames a points file can be in (:class:`rectify.settings.PointsFrame`). "display": as a
@@ -328,8 +331,10 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     gmap = gsd_map(solution.camera, solution.transform, grid)
     report = dict(raster_report(solution, grid, raster, stem, gmap, reduced_by=resampler.level_factor),
                   **(extra_report or {}))
+    report = _with_relief(report, solution, out_dir, stem, grid, raster, elements)
     files = write_products(out_dir, stem, data, valid, grid, report, raster, elements=elements,
-                           photo=inputs.photo.image, camera=resampler.camera, gsd=gmap)
+                           photo=inputs.photo.image, camera=resampler.camera, gsd=gmap,
+                           extra_sections=(relief_html(report["relief"], elements),))
     return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
 
 
@@ -355,6 +360,20 @@ def decode_for_output(inputs: PhotoInputs, solution: Solution, grid, raster: Ras
     camera = solution.camera if solution.camera.calibrated else None
     scale = decode_scale(camera, solution.transform, grid, inputs.image_size, raster.antialias.resampler_value)
     return dataclasses.replace(inputs, photo=photo_io.read_photo(path, scale=scale))
+
+
+def _with_relief(report: dict, solution: Solution, out_dir, stem: str, grid, raster: RasterSettings,
+                 elements) -> dict:
+    """The report's ``relief`` section over the raster (with the elements' depth checks), and
+    ``<stem>.relief.tif`` beside the GeoTIFF when the pose is known (rectify.relief)."""
+    report = dict(report, relief=relief_for_solution(solution, grid.extent, elements))
+    if OutputFormat.TIF not in raster.formats:
+        return report
+    os.makedirs(out_dir, exist_ok=True)
+    if relief_geotiff_from_section(os.path.join(out_dir, f"{stem}.relief.tif"), grid, report["relief"],
+                                   crs_name=f"facade {stem}"):
+        report = with_products(report, [f"{stem}.relief.tif"])
+    return report
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from rectify import __version__
+from rectify.control3d import relief_for_solution
 from rectify.errors import InputFileError
 from rectify.quality import residual_stats
 from rectify.resample import DEFAULT_INTERPOLATION
@@ -155,6 +156,8 @@ def solve_report(solution: Solution) -> dict:
         "notes": list(adj.notes),
         "located": [located_entry(p) for p in sol.located],
         "plane": None if sol.points.plane is None else sol.points.plane.to_dict(),
+        "relief": relief_for_solution(sol),
+        "resection": sol.control3d,
     }
 
 
@@ -185,6 +188,7 @@ def raster_report(solution: Solution, grid, raster, stem: str, gmap, **extra) ->
                         "extent": [x0, y0, x1, y1], "width": grid.width, "height": grid.height,
                         "files": [], **extra}
     report["gsd_map"] = gmap.summary(solution.settings.design_gsd_m() or grid.gsd)
+    report["relief"] = relief_for_solution(solution, grid.extent)
     return report
 
 

@@ -24,6 +24,7 @@ from functools import cached_property
 import numpy as np
 
 from rectify.camera import BrownCamera
+from rectify.control3d import resection_for_solution
 from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
@@ -180,10 +181,14 @@ class Solution:
     warnings: tuple[str, ...] = ()
     located: tuple[LocatedPoint, ...] = ()
     image_info: dict = field(default_factory=dict)
+    control3d: dict | None = None
+    photo_plane: ProjectiveTransform | None = None
 
     @property
     def transform(self) -> ProjectiveTransform:
-        return self.adjustment.transform
+        """The photo-plane: the resected camera's projection onto the plane when 3D control
+        chose it (``control3d``), else the adjustment's homography."""
+        return self.photo_plane if self.photo_plane is not None else self.adjustment.transform
 
     def point_verdict(self, residual_m: float) -> str:
         if self.tolerance_m is None:
@@ -332,7 +337,21 @@ def solve(points: PointSet, camera: BrownCamera | None, image_size: tuple[int, i
     sol = Solution(points=points, camera=camera, image_size=(w, h), settings=settings,
                    adjustment=adj, check_ids=k_ids, check_residuals=k_res, tolerance_m=tol,
                    warnings=tuple(warnings), image_info=dict(image_info or {}))
+    sol = _with_resection(sol, k_uu if check else None)
     if locate:
         sol = dataclasses.replace(sol, located=tuple(sol.locate(locate)))
     return sol
+
+
+def _with_resection(sol: Solution, k_uu) -> Solution:
+    """3D control with a calibrated camera: the resection compared with the homography
+    (:mod:`rectify.control3d`), and used for the photo-plane when the points are not coplanar."""
+    c3 = resection_for_solution(sol, sol.settings.alpha)
+    if c3 is None:
+        return sol
+    if not c3.chosen:
+        return dataclasses.replace(sol, control3d=c3.section)
+    k_res = sol.check_residuals if k_uu is None else check_residuals(c3.transform, k_uu, sol.points.XY("check"))
+    return dataclasses.replace(sol, control3d=c3.section, photo_plane=c3.transform, check_residuals=k_res,
+                               warnings=sol.warnings + ("3D control: " + c3.section["reason"],))
 

@@ -59,3 +59,45 @@ def test_relief_section_of_a_solution(tmp_path):
     assert relief_for_solution(nocam)["pose_known"] is False
     assert resection_for_solution(nocam) is None
     assert solution_pose(nocam) is None and not BrownCamera.uncalibrated(10, 10).calibrated
+
+
+def test_solve_uses_the_resection_for_off_plane_control(tmp_path):
+    ids = list(relief_scene().targets)
+    sol = _solve(tmp_path, ids)
+    assert sol.control3d["used"] == "resection"
+    assert sol.photo_plane is not None and sol.transform is sol.photo_plane
+    # check points (wall) now come out of the resected camera's photo-plane
+    assert np.hypot(*sol.check_residuals.T).max() < 0.5 * sol.control3d["homography"]["rmse_check_m"] + 0.02
+    assert any(w.startswith("3D control: ") for w in sol.warnings)
+    planar = _solve(tmp_path, [i for i in ids if i.startswith("W")])
+    assert planar.control3d["used"] == "homography" and planar.photo_plane is None
+
+
+def test_every_report_states_the_relief_allowance(tmp_path):
+    import json
+
+    import cv2
+    from click.testing import CliRunner
+
+    from rectify.cli import cli
+    from rectify.report import solve_report
+
+    ids = [i for i in relief_scene().targets if i.startswith("W")]
+    sol = _solve(tmp_path, ids, noise=0.0)
+    rep = solve_report(sol)
+    assert rep["relief"]["pose_known"] and rep["resection"]["used"] == "homography"
+    scene, shot = relief_scene(), relief_shot("moderate")
+    cv2.imwrite(str(tmp_path / "photo.png"), scene.render(shot, supersample=1))
+    (tmp_path / "cam.json").write_text(json.dumps(shot.camera.to_dict()))
+    r = CliRunner().invoke(cli, ["image", str(tmp_path / "photo.png"), "--points", str(tmp_path / "pts.csv"),
+                                 "--camera", str(tmp_path / "cam.json"),
+                                 "--gsd", "0.02", "--tolerance", "5mm", "-o", str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    assert "relief: relief up to" in r.output and "proud of the plane are out of tolerance" in r.output
+    out = tmp_path / "out"
+    report = json.loads((out / "photo.report.json").read_text())
+    assert "photo.relief.tif" in report["raster"]["files"] and (out / "photo.relief.tif").exists()
+    assert report["relief"]["extent_m"] == report["raster"]["extent"]
+    assert '<section id="relief">' in (out / "photo.report.html").read_text()
+    nocam = _solve(tmp_path, ids, camera=False)
+    assert solve_report(nocam)["relief"]["pose_known"] is False

@@ -6,6 +6,7 @@ import heapq
 
 import click
 
+from rectify.relief import summary_line
 from rectify.writers.numbers import millimetres
 
 
@@ -89,6 +90,14 @@ def print_solution(r: dict) -> None:
         sx = "-" if loc["sigma_X"] is None else f"{loc['sigma_X'] * 1e3:.1f}"
         sy = "-" if loc["sigma_Y"] is None else f"{loc['sigma_Y'] * 1e3:.1f}"
         echo(f"located {loc['id']}: X {loc['X']:.4f} m, Y {loc['Y']:.4f} m (sigma {sx} / {sy} mm)")
+    if r.get("resection"):
+        s = r["resection"]
+        if "resection" in s:
+            h, k = s["homography"]["rmse_check_m"], s["resection"]["rmse_check_m"]
+            echo(f"3D control: {s['used']} used; check RMSE homography {_mm(h).strip()} mm, "
+                 f"resection {_mm(k).strip()} mm")
+    if r.get("relief"):
+        echo(summary_line(r["relief"]))
     for w in r["warnings"] + r.get("notes", []):
         echo(f"warning: {w}", err=True)
     if r["verdict"] == "none":
