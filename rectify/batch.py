@@ -51,9 +51,10 @@ from rectify.model import DEFAULT_FORMATS as MODEL_FORMATS
 from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
+from rectify.ortho.action import facade_ortho
 from rectify.pool import dask_client, quiet_logging, run_dask, run_pool
 from rectify.project import FacadeEntry, Project
-from rectify.report import FACADE_STATUSES, facade_row, project_report
+from rectify.report import FACADE_STATUSES, facade_row, project_report, with_products
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
 from rectify.targets.run import AutoTargets
 from rectify.writers.project_html import render_project_html
@@ -154,8 +155,10 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
             **({"coords": digest(p.coords), "targets": p.targets, "seed": digest(p.seed) if p.seed else None}
                if p.coords else {}),
         })
+    three_d = {k: digest(v) for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud)) if v}
     return {"rectify_version": __version__, "facade": facade.id, "raster": asdict(raster),
-            "solve": asdict(project.settings.solve_settings()), "blend": facade.blend, "photos": photos}
+            "solve": asdict(project.settings.solve_settings()), "blend": facade.blend, "photos": photos,
+            **three_d}
 
 
 def facade_key(inputs: dict) -> str:
@@ -247,8 +250,25 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
                           auto_targets=AutoTargets(p.coords, p.targets, p.seed) if p.coords else None)
               for p in f.photos]
     if len(inputs) == 1:
-        return rectify_photo(inputs[0], stage, task.raster, task.solve, stem=f.id)
-    return rectify_mosaic(inputs, stage, task.raster, task.solve, stem=f.id, blend=f.blend or Blend.FEATHER)
+        report = rectify_photo(inputs[0], stage, task.raster, task.solve, stem=f.id)
+    else:
+        report = rectify_mosaic(inputs, stage, task.raster, task.solve, stem=f.id, blend=f.blend or Blend.FEATHER)
+    if f.mesh or f.cloud:
+        report = _orthophoto(task, inputs[0], report, stage)
+    return report
+
+
+def _orthophoto(task: FacadeTask, first, report: dict, stage: str) -> dict:
+    """The facade's true orthophoto (``mesh`` or ``cloud``) in its photo-plane's frame and grid."""
+    f, p = task.facade, task.facade.photos[0]
+    if first.points is None or first.points.plane is None:
+        raise SettingsError(f"facade {f.id}: a mesh or cloud needs the photo's points in E, N, H (the facade "
+                            "plane in the survey system); its points file gives X, Y only")
+    r = report["raster"]
+    names = facade_ortho(stage, f.id, frame=first.points.plane, mesh=f.mesh, cloud=f.cloud, photo=p.image,
+                         camera=task.cameras.get(p.camera) if p.camera else None, points=p.points,
+                         points_frame=p.points_frame or task.points_frame, gsd_m=r["gsd_m"], extent=tuple(r["extent"]))
+    return with_products(report, names)
 
 
 def run_facade(task: FacadeTask) -> FacadeResult:

@@ -77,6 +77,8 @@ id = "south"                 # letters, digits, "_", "-", "."; names the output 
 # gsd = 0.01                 # this facade's output pixel size (overrides [project] gsd)
 # roof = false               # a roof plane (for the 3D model)
 # blend = "feather"          # mosaics: feather | multiband
+# mesh = "3d/south.ply"      # also a true orthophoto from a mesh (coloured by the photo) ...
+# cloud = "3d/south.laz"     # ... or from a coloured point cloud (E, N, H points needed)
 
 [[facade.photo]]             # one photo: a single-photo facade; several: a mosaic
 image = "photos/south_1.jpg"
@@ -119,6 +121,8 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `gsd` | number | `[project] gsd` | this facade's output pixel size in metres |
 | | `roof` | boolean | false | the facade is a roof plane (3D model) |
 | | `blend` | string | `"feather"` | a mosaic's seams: `feather` or `multiband` |
+| | `mesh` | string (path) | none | facade mesh (PLY, OBJ, GLB; E, N, H): also writes `<id>.ortho.*`, the true orthophoto coloured by the photo |
+| | `cloud` | string (path) | none | coloured point cloud (LAS, LAZ, E57, PLY): also writes `<id>.ortho.*` |
 | `[[facade.photo]]` | `image` | string (path) | required | the photo |
 | | `points` | string (path) | required (or `coords`) | control/check points (CSV or QGIS `.points`) |
 | | `coords` | string (path) | none | instead of `points`: target coordinates, measured on the photo (`rectify targets`) |
@@ -242,6 +246,8 @@ class FacadeEntry:
     gsd_m: float | None = None
     roof: bool = False
     blend: str | None = None
+    mesh: str | None = None
+    cloud: str | None = None
 
     @property
     def is_mosaic(self) -> bool:
@@ -589,7 +595,7 @@ def _facades(tables: list, file: str, root: ProjectRoot, camera_ids: set[str],
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
         where = f"[[facade]] #{k}" + (f" (id {ident!r})" if ident else "")
-        t = _StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo"))
+        t = _StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud"))
         fid = t.string("id")
         why = check_facade_id(fid)
         if why:
@@ -621,8 +627,11 @@ def _facades(tables: list, file: str, root: ProjectRoot, camera_ids: set[str],
         blend = t.string("blend", None, BLENDS)
         if blend is not None and len(photos) < 2:
             raise t.error("blend", "applies to a mosaic (a facade with several [[facade.photo]]); remove it")
+        mesh, cloud = t.path("mesh", root, None), t.path("cloud", root, None)
+        if mesh and cloud:
+            raise t.error("cloud", "give a mesh or a cloud for the orthophoto, not both")
         out.append(FacadeEntry(id=fid, photos=photos, extent=extent, gsd_m=gsd, roof=t.boolean("roof"),
-                               blend=blend))
+                               blend=blend, mesh=mesh, cloud=cloud))
     return tuple(out)
 
 

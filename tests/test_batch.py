@@ -299,8 +299,8 @@ def test_changed_inputs_and_settings(survey, tmp_path, monkeypatch):
     (proj / "project.toml").write_text(text)
     run = run_project(load_project(proj / "project.toml"), out, jobs=1)
     assert _status(run) == {"north": "ok", "east": "ok"}
-    assert sorted(os.listdir(out / "north")) == sorted([STATE_FILE, "north.tif", "north.report.json",
-                                                        "north.report.html"])
+    assert sorted(os.listdir(out / "north")) == sorted([STATE_FILE, "north.tif", "north.relief.tif",
+                                                        "north.report.json", "north.report.html"])
 
 
 # ---------------------------------------------------------------------------- failures
