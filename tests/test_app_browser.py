@@ -296,8 +296,12 @@ def _mark(page, target, W=2400, H=1600, overview=True):
 def _export_points(page, tmp_path, name="export.csv") -> dict[str, dict]:
     """The complete points of the table, through the app's own Export CSV button."""
     _idle(page)
+    button = page.get_by_role("button", name="Export CSV")
+    deadline = time.monotonic() + 30
+    while button.count() != 1 and time.monotonic() < deadline:    # a rerun still shows the old one too
+        page.wait_for_timeout(100)
     with page.expect_download() as info:
-        page.get_by_role("button", name="Export CSV").click()
+        button.click()
     path = tmp_path / name
     info.value.save_as(path)
     lines = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
@@ -521,7 +525,7 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
         _wait_text(page, r"14 points, 0 with photo position")
         _idle(page)
         for k, pid in enumerate(pts, 1):
-            _wait_text(page, rf"Next: {pid} X = ")
+            _wait_text(page, rf"Next click in the loupe marks {pid} \(X ")
             target = np.array([float(pts[pid]["x_px"]), float(pts[pid]["y_px"])])
             t0 = time.monotonic()
             lp = _mark(page, target, overview=k <= 4)     # after the fourth: the loupe is already there

@@ -20,7 +20,7 @@ from rectify.app.geometric import honest_verdict
 from rectify.app.modes import handle_line_click, line_click_controls, live_geometric
 from rectify.app.pages import live_quality
 from rectify.app.session import (LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, facade, message, photo_data, project,
-                                 set_rows, ss)
+                                 record_edits, set_rows, ss)
 from rectify.errors import RectifyError
 from rectify.photo import display_to_raw, raw_to_display
 from rectify.report import resolution_verdict
@@ -98,6 +98,10 @@ def section_marking(f: dict, pdata: dict, vectors) -> None:
         overview(f, pdata, vectors, loupe, shown_w)
     with right:
         marking_panel(f["id"])
+        if f.get("mode") == "lines":
+            line_click_controls(f)
+        next_point_box(f)
+        point_form(f)
 
 
 def live_of(f: dict):
@@ -115,17 +119,20 @@ def live_of(f: dict):
     return result
 
 
+@st.fragment
 def marking_panel(fid: str) -> None:
-    """The loupe, the quality strip, the next point and the point form.
-
-    Not an st.fragment (yet): in Streamlit 1.68 the click component, redrawn by a fragment
-    rerun, sometimes stays an empty 0 px frame in Chromium, so a loupe click reruns the page."""
+    """The quality strip and the loupe: while one click marks one point after another, a
+    click in the loupe reruns only this panel (st.fragment); the page (overview marks,
+    tables, section 4) follows on the next full run, at the latest when every point is marked."""
     f = project()["facades"].get(fid)
     pdata = photo_data(f) if f is not None else None
     if pdata is None:
         return
     sol, report = live_of(f)[:2]
     advance_loupe(f, sol, pdata["size"])
+    for kind, text in ss["rectify_msgs"]:     # messages of this panel's own reruns
+        getattr(st, kind)(text)
+    ss["rectify_msgs"] = []
     loupe = sup.Loupe(**f["loupe"]) if f.get("loupe") else None
     # the strip and the loupe first: both in view with the overview at 1366 x 768
     quality_strip(report, f)
@@ -140,10 +147,7 @@ def marking_panel(fid: str) -> None:
         loupe_view(f, pdata, loupe, zoom)
     st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
     st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
-    if f.get("mode") == "lines":
-        line_click_controls(f)
-    next_point_box(f)
-    point_form(f)
+    record_edits()      # a fragment rerun ends here: its edits go into the history and the autosave
 
 
 def overview(f: dict, pdata: dict, vectors, loupe, shown_w: int) -> None:
@@ -185,14 +189,20 @@ def loupe_view(f: dict, pdata: dict, loupe, zoom: int) -> None:
         st.image(big, width="content")
         st.caption(caption)
         return
-    value = image_clicks(big, width="content", key=f"loupe_{f['id']}", image_format="PNG",
-                         png_compression_level=1, cursor="crosshair")
+    # a new component for each place of the loupe (redrawn in place by a fragment rerun, the
+    # component stayed an empty frame in Chromium)
+    key = f"loupe_{f['id']}_{loupe.x0}_{loupe.y0}_{loupe.k}"
+    value = image_clicks(big, width=loupe.size, key=key, image_format="PNG", png_compression_level=1,
+                         cursor="crosshair")
     st.caption(caption)
-    click = sup.take_click(ss["rectify_clicks"], f"loupe_{f['id']}", value)
+    click = sup.take_click(ss["rectify_clicks"], key, value)
     if click:
         uv = sup.loupe_to_photo(click[:2], click[2:], loupe)[0]
         handle_loupe_click(f, uv, refine=st.session_state.get("refine", False))
-        st.rerun()
+        # the panel alone while one click marks one point after another; the whole page for a
+        # pending pixel (the point form), a line, and once every point is marked
+        quick = f.get("next") and not f.get("pending") and f.get("mode", "points") == "points"
+        st.rerun(scope="fragment" if quick else "app")
 
 
 def quality_strip(report, f: dict) -> None:
