@@ -35,6 +35,7 @@ from rectify.app.marking import live_of, section_marking
 from rectify.app.pages import section_photo, section_points, section_quality
 from rectify.app.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
 from rectify.app.sidebar import sidebar, undo_buttons
+from rectify.app.targets import section_targets
 
 SAMPLES = Path(__file__).with_name("samples")   # the synthetic sample facade
 
@@ -68,6 +69,7 @@ def main() -> None:
             st.info("Upload the photo of the facade (section 1) to mark points on it.")
         else:
             section_marking(f, pdata, vectors)
+            section_targets(f, pdata)   # "Measure all targets" and its review (rectify.app.targets)
     if quality_error:
         st.subheader("4 · Quality")
         st.error(f"Quality: {quality_error}")
