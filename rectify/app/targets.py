@@ -53,11 +53,13 @@ def seeds_from_rows(rows, orientation: int = 1, raw_size=None) -> list[tuple]:
     return [(r["id"], float(u), float(v), None) for r, (u, v) in zip(marked, uv)]
 
 
-def can_measure(rows, dictionary: str | None) -> tuple[bool, str]:
-    """(whether "Measure all targets" can run, why not): coded markers need nothing marked,
-    uncoded targets need four marked points with X, Y."""
+def can_measure(rows, dictionary: str | None, marker_rule: str | None = None) -> tuple[bool, str]:
+    """(whether "Measure all targets" can run, why not): coded markers need nothing marked
+    but a rule naming a marker's point, uncoded targets need four marked points with X, Y."""
     if not coords_from_rows(rows):
         return False, "the points table has no point with X, Y: import the targets' coordinates first"
+    if dictionary and not (marker_rule or "").strip():
+        return False, "say which point a marker is: its point id from the marker id, e.g. T{id:02d}"
     n = len(seeds_from_rows(rows))
     if dictionary or n >= MIN_SEEDS:
         return True, ""
@@ -205,7 +207,7 @@ def section_targets(f: dict, pdata: dict) -> None:
         kind = c2.selectbox("Uncoded kind", list(KIND_CHOICES), key=f"targets_kind_{f['id']}")
         rule = c3.text_input("Point id of marker", value="", placeholder="T{id:02d}", key=f"targets_rule_{f['id']}",
                              help="e.g. T{id:02d}: marker 7 is point T07", disabled=dictionary is None)
-        ok, why = can_measure(f["rows"], dictionary)
+        ok, why = can_measure(f["rows"], dictionary, rule)
         st.button("Measure all targets", key=f"targets_measure_{f['id']}", disabled=not ok, help=why or None,
                   on_click=_run_measure, args=(f, pdata, dictionary, kind, rule))
         if why:
