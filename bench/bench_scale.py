@@ -6,8 +6,10 @@ Linux a child's ``ru_maxrss`` starts at the parent's size. Cases:
 
 - ``adjust``: :func:`rectify.quality.adjust` on N points (fit, residual cofactor blocks,
   redundancy numbers, linear leave-one-out, data snooping), arrays already in memory;
-- ``solve``: ``rectify solve --points N.csv --size 6000x4000 --scale 1:50`` end to end
-  (read the CSV, fit, print one line per point), one point in ten a check point.
+- ``solve``: ``rectify solve --points N.csv --size 6000x4000 --scale 1:50 --json R.json`` end
+  to end (read the CSV, fit, build the records and the report, print the summary and the 20
+  largest residuals, write the JSON report), one point in ten a check point. The points come
+  from rectify.synthetic (an oblique shot, 0.5 px and 3 mm of noise).
 
 Before issue 16 the DLT's full SVD built a (2N, 2N) matrix: 1.6 GB at 5,000 points,
 "Unable to allocate 241 GiB" at 100,000.
@@ -32,18 +34,14 @@ RECTIFY = str(Path(PYTHON).with_name("rectify"))
 _MAKE = """
 import sys
 import numpy as np
+from rectify.synthetic.shot import make_points, oblique_scene, write_points_csv
 n, path = int(sys.argv[1]), sys.argv[2]
+# a 6000 x 4000 photo 30 degrees off the normal of a 12 x 8 m facade, no lens distortion
+_, shot = oblique_scene(30.0, 5.0, image_size=(6000, 4000), distortion="none", px_per_m=20)
 rng = np.random.default_rng(0)
-uv = np.column_stack([rng.uniform(0, 5999, n), rng.uniform(0, 3999, n)])
-H = np.array([[2e-3, 1e-4, 0.5], [2e-5, -2.1e-3, 9.0], [1e-6, 2e-6, 1.0]])
-w = uv @ H[2, :2] + 1
-XY = np.column_stack([(uv @ H[0, :2] + H[0, 2]) / w, (uv @ H[1, :2] + H[1, 2]) / w])
-XY += rng.normal(0, 0.003, (n, 2))
-with open(path, "w") as f:
-    f.write("id,x_px,y_px,X,Y,role\\n")
-    for i in range(n):
-        role = "check" if i % 10 == 0 else "control"
-        f.write(f"p{i},{uv[i, 0]:.3f},{uv[i, 1]:.3f},{XY[i, 0]:.4f},{XY[i, 1]:.4f},{role}\\n")
+XY = np.column_stack([rng.uniform(0.5, 11.5, n), rng.uniform(0.5, 7.5, n)])
+roles = ["check" if i % 10 == 0 else "control" for i in range(n)]
+write_points_csv(path, make_points(shot, XY, roles, noise_px=0.5, noise_m=0.003, seed=1), 3, 4)
 """
 
 _ADJUST = """
@@ -86,12 +84,13 @@ def main() -> None:
             for _ in range(a.repeat):      # interleaved, so load from other work hits both alike
                 wall, cpu, rss, out = run([PYTHON, "-c", _ADJUST, csv])
                 fit.append((float(out.strip()), cpu, rss))
-                solve.append(run([RECTIFY, "solve", "--points", csv, "--size", "6000x4000", "--scale", "1:50"])[:3])
+                solve.append(run([RECTIFY, "solve", "--points", csv, "--size", "6000x4000", "--scale", "1:50",
+                                  "--json", os.path.join(tmp, f"{n}.report.json")])[:3])
             rows.append((n, fit, solve))
     load = os.getloadavg()[0]
     print(f"2 cores shared, Python {sys.version.split()[0]}; median of {a.repeat} runs; load average "
           f"{load:.1f} at the end\n")
-    print("| points | adjust (s) | adjust process peak RSS (MB) | rectify solve wall (s) | CPU (s) | peak RSS (MB) |")
+    print("| points | adjust (s) | adjust process peak RSS (MB) | rectify solve --json wall (s) | CPU (s) | peak RSS (MB) |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: |")
     for n, fit, solve in rows:
         med = lambda xs, k: statistics.median(x[k] for x in xs)   # noqa: E731

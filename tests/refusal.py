@@ -39,11 +39,9 @@ def assert_clean(result, caught, codes=(0, 2)) -> None:
     # own "warning: ..." lines about the result are part of its output
     assert not [ln for ln in text.splitlines() if _FOREIGN_WARNING.search(ln)], text
     if result.exit_code == 2:
+        # click's own usage errors (an option value of the wrong type) too: one line
         lines = result.stderr.strip().splitlines()
-        # click's own usage error (an option value of the wrong type): "Usage: ... / Try ... /
-        # Error: ...", its standard form, no traceback
-        usage = lines and lines[0].startswith("Usage: ") and lines[-1].startswith("Error: ")
-        assert len(lines) == 1 or usage, result.stderr
+        assert len(lines) == 1 and lines[0].startswith("rectify: error: "), result.stderr
 
 
 def assert_refused(args, file, *fragments) -> str:

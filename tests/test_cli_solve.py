@@ -147,3 +147,43 @@ def test_real_chessboard_four_corners_fifty_checks(tmp_path, view):
     assert len(a["check"]) == 50
     assert a["rmse_check_m"] < 0.0004 and b["rmse_check_m"] > 0.001, (a["rmse_check_m"], b["rmse_check_m"])
     assert a["verdict"] == "pass"      # 1:5 -> E_GR = 1 mm
+
+
+@pytest.mark.parametrize("args, needles", [
+    (["solve", "--points", "p.csv", "--size", "10x10", "--gsd", "abc"], ["'abc' is not a valid float",
+                                                                         "(see rectify solve --help)"]),
+    (["solve", "--bogus", "1"], ["No such option '--bogus'", "(see rectify solve --help)"]),
+    (["plan", "--scale"], ["'--scale' requires an argument", "(see rectify plan --help)"]),
+    (["--bogus"], ["No such option '--bogus'", "(see rectify --help)"]),
+    (["sovle"], ["No such command 'sovle'", "(see rectify --help)"]),
+])
+def test_click_usage_errors_are_one_line(args, needles):
+    """Issue 16: click's own usage errors (wrong type, missing value, unknown option or command)
+    end like every user error -- one line on stderr, exit 2 -- not click's Usage / Try / Error."""
+    r = invoke(cli, *args, prog_name="rectify")
+    assert_one_line_error(r, *needles)
+    assert "Usage:" not in r.output + r.stderr
+
+
+def test_many_points_print_a_summary_and_the_worst(tmp_path):
+    """Above 100 points the table is a summary line, the 20 largest residuals (largest first)
+    and how many more the JSON report lists; the JSON report has every point."""
+    cam = make_camera(1600, 1200, 1300.0, cx=812.0, cy=590.0)
+    shot = SyntheticShot.look_at(cam, C=(2.0, 3.5, 14.0), target=(6.0, 4.0))
+    rng = np.random.default_rng(3)
+    XY = np.column_stack([rng.uniform(1, 11, 150), rng.uniform(1, 7, 150)])
+    roles = ["check" if i % 5 == 0 else "control" for i in range(150)]
+    write_points_csv(tmp_path / "p.csv", make_points(shot, XY, roles, noise_px=0.3, seed=2))
+    r = run("solve", "--points", tmp_path / "p.csv", "--size", "1600x1200", "--scale", "1:50",
+            "--json", tmp_path / "r.json")
+    assert r.exit_code == 0, r.output + r.stderr
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert len(rep["control"]) + len(rep["check"]) == 150
+    lines = r.output.splitlines()
+    at = next(i for i, ln in enumerate(lines) if ln.startswith("150 points: "))
+    assert lines[at].endswith("the 20 largest residuals:") and lines[at + 1].startswith("id ")
+    table = lines[at + 2:at + 22]
+    worst = sorted(rep["control"] + rep["check"], key=lambda e: -e["residual_m"])[:20]
+    assert [ln.split()[0] for ln in table] == [e["id"] for e in worst]
+    assert lines[at + 22] == "... 130 more points in the JSON report (--json REPORT.json)"
+    assert sum(1 for ln in lines if ln.split()[:1] in ([e["id"]] for e in rep["control"] + rep["check"])) == 20

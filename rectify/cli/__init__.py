@@ -84,6 +84,31 @@ def _raise_terminated(signum, frame):
     raise Terminated()
 
 
+class OneLineUsageError(click.ClickException):
+    """A user error click finds itself (an option value of the wrong type, a missing argument,
+    an unknown option or command) as rectify's one line on stderr, ``rectify: error: <message>
+    (see rectify <cmd> --help)``, exit code 2 -- instead of click's three lines (Usage / Try /
+    Error)."""
+
+    exit_code = 2
+
+    def __init__(self, err: click.ClickException, command_path: str = "rectify"):
+        super().__init__(" ".join(err.format_message().split("\n")))
+        ctx = getattr(err, "ctx", None)   # None for some parser errors (an option without its value)
+        self.command_path = command_path if ctx is None else ctx.command_path
+
+    def show(self, file=None) -> None:
+        click.echo(f"rectify: error: {self.message} (see {self.command_path} --help)", file=file, err=True)
+
+
+#: click >= 8.2 shows the help of a group called without a command as this error: kept as it is.
+_NO_ARGS_IS_HELP = getattr(click.exceptions, "NoArgsIsHelpError", ())
+
+
+def _one_line(err: click.ClickException, command_path: str = "rectify") -> click.ClickException:
+    return err if isinstance(err, (OneLineUsageError, _NO_ARGS_IS_HELP)) else OneLineUsageError(err, command_path)
+
+
 class RectifyGroup(click.Group):
     """A click group that turns user errors into one line and exit code 2, and signals into
     130 (SIGINT) and 143 (SIGTERM)."""
@@ -101,6 +126,13 @@ class RectifyGroup(click.Group):
             with formatter.section("Commands"):
                 formatter.write_dl(rows)
 
+    def make_context(self, info_name, args, parent=None, **extra):
+        """The group's context; an error in the group's own arguments (an unknown option) as one line."""
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.ClickException as err:
+            raise _one_line(err) from None
+
     def invoke(self, ctx):
         old = None
         try:
@@ -112,6 +144,8 @@ class RectifyGroup(click.Group):
         except RectifyError as err:
             click.echo(f"rectify: error: {err}", err=True)
             sys.exit(2)
+        except click.ClickException as err:   # a subcommand's usage error: one line, exit 2
+            raise _one_line(err, " ".join(filter(None, [ctx.command_path, ctx.invoked_subcommand]))) from None
         except Terminated:
             click.echo("rectify: terminated", err=True)
             sys.exit(128 + signal.SIGTERM)
