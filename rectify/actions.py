@@ -87,13 +87,13 @@ def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, lo
     if image_path is None and size is None:
         raise SettingsError("give the photo (--image PHOTO) or its size (--size WIDTHxHEIGHT)")
     photo = None
-    orientation = 1
+    orientation, notes = 1, ()
     if image_path is not None:
         if decode_image:
             photo = photo_io.read_photo(image_path)
-            width, height, orientation = photo.width, photo.height, photo.exif_orientation
+            width, height, orientation, notes = photo.width, photo.height, photo.exif_orientation, photo.notes
         else:
-            width, height, orientation = photo_io.read_header(image_path)
+            width, height, orientation, notes = photo_io.read_header_notes(image_path)
         if size is not None and tuple(size) != (width, height):
             raise SettingsError(f"--size {size[0]}x{size[1]} does not match the photo {image_path} "
                                 f"({width}x{height}); leave --size out when the photo is given")
@@ -117,6 +117,8 @@ def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, lo
             "exif_orientation": int(orientation), "points_frame": points_frame}
     if targets is not None:
         info["targets"] = targets
+    if notes:   # what reading the photo noticed (a broken EXIF block, decoder messages): the report's notes
+        info["notes"] = list(notes)
     return PhotoInputs(points=points, camera=camera, image_size=(width, height), photo=photo,
                        locate=locate, image_info=info)
 

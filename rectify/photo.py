@@ -483,7 +483,13 @@ def read_header(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> tuple[int, int,
 
     Same checks and errors as :func:`read_photo` for a missing file or an oversized image.
     """
+    return read_header_notes(path, max_pixels)[:3]
+
+
+def read_header_notes(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> tuple[int, int, int, tuple[str, ...]]:
+    """(width, height, exif_orientation, notes) as :func:`read_header`, with what reading the
+    header noticed (a broken EXIF block) as ``notes`` for the report, as ``Photo.notes``."""
     path = os.fspath(path)
     if not Path(path).is_file():
         raise InputFileError(f"photo {path}: no such file")
-    return _read_header(path, max_pixels)[:3]
+    return _read_header(path, max_pixels)

@@ -130,13 +130,15 @@ def solve_report(solution: Solution) -> dict:
     sol, adj, s = solution, solution.adjustment, solution.settings
     by_role = {role: sol.results_of(role) for role in POINT_ROLES}
     rule = s.tolerance_rule()
+    image = {k: v for k, v in sol.image_info.items() if k != "notes"}
+    photo_notes = [f"photo {image.get('path')}: {n}" for n in sol.image_info.get("notes", ())]
     return {
         "rectify_version": __version__,
         "created": _now(),
         "points_file": sol.points.source,
         "frame": "raw",
         "camera": _camera_section(sol.camera),
-        "image": {"width": sol.image_size[0], "height": sol.image_size[1], **sol.image_info},
+        "image": {"width": sol.image_size[0], "height": sol.image_size[1], **image},
         "homography": sol.transform.params.tolist(),
         "homography_note": "maps undistorted photo pixels (u right, v down, centre of the top-left "
                            "pixel = (0, 0)) to facade metres (X right, Y up)",
@@ -153,7 +155,7 @@ def solve_report(solution: Solution) -> dict:
         else rule.describe(),
         "verdict": sol.verdict,
         "warnings": list(sol.warnings),
-        "notes": list(adj.notes),
+        "notes": list(adj.notes) + photo_notes,     # the photo's: load_inputs puts them in image_info
         "located": [located_entry(p) for p in sol.located],
         "plane": None if sol.points.plane is None else sol.points.plane.to_dict(),
         "relief": relief_for_solution(sol),

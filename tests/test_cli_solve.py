@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -187,3 +188,24 @@ def test_many_points_print_a_summary_and_the_worst(tmp_path):
     assert [ln.split()[0] for ln in table] == [e["id"] for e in worst]
     assert lines[at + 22] == "... 130 more points in the JSON report (--json REPORT.json)"
     assert sum(1 for ln in lines if ln.split()[:1] in ([e["id"]] for e in rep["control"] + rep["check"])) == 20
+
+
+def test_photo_notes_reach_the_report(tmp_path):
+    """Issue 16: what reading the photo noticed (here Pillow's note on a broken EXIF block,
+    captured as Photo.notes, never a warning line) reaches the report's notes."""
+    samples = Path(__file__).resolve().parent.parent / "samples"
+    data = (samples / "facade.jpg").read_bytes()
+    exif = b"Exif\x00\x00MM\x00\x2a\x00\x00\x00\x08\x00\x05\x01\x12\x00\x03\xff\xff\xff\xff" + b"\xff" * 40
+    photo = tmp_path / "bad_exif.jpg"
+    photo.write_bytes(data[:2] + b"\xff\xe1" + (len(exif) + 2).to_bytes(2, "big") + exif + data[2:])
+    r = run("solve", "--points", samples / "facade_points.csv", "--image", photo, "--camera",
+            samples / "camera.json", "--json", tmp_path / "r.json")
+    assert r.exit_code == 0, r.output + r.stderr
+    rep = json.loads((tmp_path / "r.json").read_text())
+    (note,) = [n for n in rep["notes"] if "Skipping tag 274" in n]
+    assert note.startswith(f"photo {photo}: reading the header: ")
+    assert "notes" not in rep["image"] and rep["image"]["path"] == str(photo)
+    assert "UserWarning" not in r.stderr and f"warning: {note}" in r.stderr
+    clean = run("solve", "--points", samples / "facade_points.csv", "--image", samples / "facade.jpg",
+                "--camera", samples / "camera.json", "--json", tmp_path / "c.json")
+    assert clean.exit_code == 0 and not json.loads((tmp_path / "c.json").read_text())["notes"]
