@@ -188,3 +188,28 @@ def test_self_intersection():
     assert self_intersection(L_SHAPE) is None
     assert self_intersection([(0, 0), (2, 2), (2, 0), (0, 2)]) == (0, 2)
     assert self_intersection([(0, 0), (4, 0), (4, 4), (2, 0), (0, 4)]) is not None   # touches an edge
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"footprint": [[0, 0], [1e200, 0], [12, 8], [0, 8]]}, "key 'footprint': point #1 is 1e+200, beyond the bound of ±1e+08 m"),
+    ({"footprint": [[0, 0], [12, -10 ** 400], [12, 8], [0, 8]]}, "key 'footprint': point #1 is"),
+    ({"footprint": [[0, 0], [12, 0], [12, math.inf], [0, 8]]}, "not a finite number"),
+    ({"base": -1e300}, "key 'base' is -1e+300, beyond the bound of ±1e+08 m"),
+    ({"height": 1e30}, "key 'height' is 1e+30, beyond the bound of ±1e+07 m"),
+    ({"wall": [{"facade": "south", "edge": [0, 1], "x_offset": 10 ** 400}]}, "key 'x_offset' is"),
+])
+def test_site_coordinates_are_bounded(change, needle):
+    """Issue 16 (F7 for the [building] table): a footprint corner or base is a site coordinate
+    (rectify.bounds.MAX_SITE_M), heights and offsets facade lengths (MAX_FACADE_M); beyond,
+    or not finite, one SettingsError naming the file, the key and the bound."""
+    t = dict(box_table(), **change)
+    with pytest.raises(SettingsError, match="site/project.toml") as err:
+        load(t)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+    assert len(str(err.value)) < 300
+
+
+def test_utm_footprint_within_the_bound():
+    t = box_table()
+    t["footprint"] = [[32512345.0 + x, 5801234.0 + y] for x, y in t["footprint"]]
+    assert load(t).footprint[0] == (32512345.0, 5801234.0)

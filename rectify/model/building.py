@@ -49,6 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rectify.bounds import MAX_FACADE_M, MAX_SITE_M, check_bounded
 from rectify.errors import SettingsError
 from rectify.geometry import signed_area
 
@@ -164,29 +165,37 @@ class _Where:
     def __init__(self, source: str, table: str):
         self.source, self.table = source, table
 
-    def __call__(self, key: str | None, msg: str) -> SettingsError:
+    def label(self, key: str | None) -> str:
         pre = f"{self.source}: " if self.source else ""
-        k = f" key '{key}'" if key else ""
-        return SettingsError(f"{pre}{self.table}{k}: {msg}")
+        return f"{pre}{self.table}{f' key {key!r}' if key else ''}"
+
+    def __call__(self, key: str | None, msg: str) -> SettingsError:
+        return SettingsError(f"{self.label(key)}: {msg}")
 
 
-def _number(where, key, v, *, positive=False) -> float:
-    if not _is_number(v) or not math.isfinite(v):
-        raise where(key, f"must be a number (metres), got {v!r}")
-    if positive and v <= 0:
-        raise where(key, f"must be positive, got {v!r}")
-    return float(v)
+def _number(where, key, v, *, positive=False, limit: float = MAX_FACADE_M) -> float:
+    """A length in metres within ``limit`` (rectify.bounds: MAX_SITE_M for site coordinates,
+    MAX_FACADE_M for lengths in a facade's own system)."""
+    if not _is_number(v):
+        raise where(key, f"must be a number (metres), got {_short(v)}")
+    return check_bounded(v, limit, where.label(key), SettingsError, unit="m", positive=positive)
 
 
-def _points(where, key, v, min_n: int) -> tuple[tuple[float, float], ...]:
+def _short(v) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _points(where, key, v, min_n: int, limit: float = MAX_FACADE_M) -> tuple[tuple[float, float], ...]:
+    """[x, y] pairs in metres, each coordinate within ``limit`` (as :func:`_number`)."""
     if not isinstance(v, (list, tuple)) or len(v) < min_n:
-        raise where(key, f"must be a list of at least {min_n} [x, y] pairs, got {v!r}")
+        raise where(key, f"must be a list of at least {min_n} [x, y] pairs, got {_short(v)}")
     out = []
     for k, pt in enumerate(v):
-        if (not isinstance(pt, (list, tuple)) or len(pt) != 2 or not all(_is_number(c) for c in pt)
-                or not all(math.isfinite(c) for c in pt)):
-            raise where(key, f"point #{k} is {pt!r}; each point must be [x, y], two finite numbers in metres")
-        out.append((float(pt[0]), float(pt[1])))
+        if not isinstance(pt, (list, tuple)) or len(pt) != 2 or not all(_is_number(c) for c in pt):
+            raise where(key, f"point #{k} is {_short(pt)}; each point must be [x, y], two finite numbers in metres")
+        out.append(tuple(check_bounded(c, limit, f"{where.label(key)}: point #{k}", SettingsError, unit="m")
+                         for c in pt))
     return tuple(out)
 
 
@@ -300,7 +309,7 @@ class Building:
         if "height" not in table:
             raise where("height", "is missing; give the eaves height above base in metres, e.g. height = 12.0")
         height = _number(where, "height", table["height"], positive=True)
-        base = _number(where, "base", table.get("base", 0.0))
+        base = _number(where, "base", table.get("base", 0.0), limit=MAX_SITE_M)
         roof = table.get("roof", "flat")
         if roof not in ROOF_KINDS:
             raise where("roof", f"must be one of {list(ROOF_KINDS)}, got {roof!r}")
@@ -315,7 +324,7 @@ class Building:
 
         footprint = None
         if "footprint" in table:
-            footprint = _points(where, "footprint", table["footprint"], 3)
+            footprint = _points(where, "footprint", table["footprint"], 3, limit=MAX_SITE_M)
             _check_polygon(where, "footprint", footprint, "footprint")
             if signed_area(footprint) < 0:
                 raise where("footprint", "corners are clockwise seen from above; list them counter-clockwise "
