@@ -137,3 +137,51 @@ camera = "cam"
 toml_value = st.one_of(number_text, st.text(max_size=6).map(json.dumps), st.sampled_from(
     ['"1:50"', '"1:0"', '"2.5gsd"', "[1, 2]", "{a = 1}", "true", '"../x"', '"/etc/passwd"', '"~/x"', "1979-05-27",
      '"camera.json"', '"preset:pentax-kx"', '"south"', '"a/b"', '"con"', "0.005", "-1", "inf", "nan"]))
+
+# ---------------------------------------------------------------------------- [building]
+#: A project that loads (the [building] test mutates only its [building] table)
+PROJECT_SOUTH = """[project]
+name = "fuzz"
+scale = "1:50"
+
+[[camera]]
+id = "cam"
+file = "camera.json"
+
+[[facade]]
+id = "south"
+
+[[facade.photo]]
+image = "photo.jpg"
+points = "points.csv"
+camera = "cam"
+"""
+BUILDING = """
+[building]
+footprint = {footprint}
+height = {height}
+base = {base}
+
+[[building.wall]]
+facade = "south"
+edge = {edge}
+x_offset = {x_offset}
+"""
+#: TOML numbers (and a few non-numbers) for site coordinates: UTM-sized, beyond the bounds,
+#: long integers, infinities
+toml_coordinate = st.one_of(
+    st.sampled_from(["0", "12", "8", "-0.0", "32512345.5", "5801234.25", "1e8", "1.0000001e8", "1e200", "-1e300",
+                     "1e400", "inf", "-inf", "nan", "9" * 400, "-" + "9" * 5000, "true", '"12"', "[]"]),
+    st.floats(-1e9, 1e9).map(repr), st.integers(-10 ** 30, 10 ** 30).map(str))
+toml_footprint = st.one_of(
+    st.lists(st.tuples(toml_coordinate, toml_coordinate), max_size=6).map(
+        lambda pts: "[" + ", ".join(f"[{x}, {y}]" for x, y in pts) + "]"),
+    st.lists(st.tuples(toml_coordinate, toml_coordinate), min_size=4, max_size=4).map(
+        lambda pts: "[[0, 0], [12, 0], [12, 8], [0, 8]]" if not pts else
+        "[" + ", ".join(f"[{x}, {y}]" for x, y in [("0", "0"), pts[1], ("12", "8"), ("0", "8")]) + "]"),
+    toml_value)
+project_with_building = st.builds(
+    lambda footprint, height, base, edge, x_offset: PROJECT_SOUTH + BUILDING.format(footprint=footprint, height=height, base=base, edge=edge, x_offset=x_offset),
+    toml_footprint, st.one_of(toml_coordinate, st.just("6.0")), st.one_of(toml_coordinate, st.just("0")),
+    st.sampled_from(["[0, 1]", "[1, 0]", "[0, 2]", "[3, 0]", "[0, 99999999999999999999]", "[]", '"a"']),
+    st.one_of(toml_coordinate, st.just("0.5")))

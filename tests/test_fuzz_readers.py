@@ -26,7 +26,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fuzz_strategies import (DISTANCES, LINES, POINTS_3D, POINTS_CSV, PROJECT, QGIS, cell, free_table,
-                             mutated_bytes, mutated_dxf, mutated_lines, number_text, toml_value)
+                             mutated_bytes, mutated_dxf, mutated_lines, number_text, PROJECT_SOUTH,
+                             project_with_building, toml_value)
 from rectify.errors import RectifyError
 from rectify.formats import read_elements, read_points
 from rectify.formats.camera_files import read_camera
@@ -253,6 +254,35 @@ def test_project_reader(text):
             write(tmp, name, (SAMPLES / ("facade.jpg" if name == "photo.jpg" else
                                          "facade_points.csv" if name == "points.csv" else name)).read_bytes())
         survives(lambda: load_project(path), path)
+
+
+@FUZZ
+@given(project_with_building)
+def test_project_building_reader(text):
+    """The [building] table (footprint, height, base, a wall's edge and x_offset) with hostile
+    numbers: loaded, or refused in one line (issue 16: site coordinates bounded)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "project.toml", text)
+        write(tmp, "photo.jpg", (SAMPLES / "facade.jpg").read_bytes())
+        write(tmp, "points.csv", (SAMPLES / "facade_points.csv").read_bytes())
+        write(tmp, "camera.json", (SAMPLES / "camera.json").read_bytes())
+        survives(lambda: load_project(path), path)
+
+
+def test_project_building_beyond_the_bound_is_refused():
+    text = PROJECT_SOUTH + '\n[building]\nfootprint = [[0, 0], [1e200, 0], [12, 8], [0, 8]]\nheight = 6.0\n'
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, src in (("photo.jpg", "facade.jpg"), ("points.csv", "facade_points.csv"),
+                          ("camera.json", "camera.json")):
+            write(tmp, name, (SAMPLES / src).read_bytes())
+        assert load_project(write(tmp, "project.toml", PROJECT_SOUTH)).facades[0].id == "south"   # it loads
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "project.toml", text)
+        for name, src in (("photo.jpg", "facade.jpg"), ("points.csv", "facade_points.csv"),
+                          ("camera.json", "camera.json")):
+            write(tmp, name, (SAMPLES / src).read_bytes())
+        with pytest.raises(RectifyError, match=r"footprint.*point #1 is 1e\+200, beyond the bound of ±1e\+08 m"):
+            load_project(path)
 
 
 # ---------------------------------------------------------------------------- photos
