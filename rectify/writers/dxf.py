@@ -29,11 +29,16 @@ What :func:`write_facade_dxf` draws, in facade coordinates (X right, Y up; DESIG
   "0" or "Defpoints", or with another element layer ignoring case (DXF names are
   case-insensitive), get a suffix ``_2``, ``_3``. The original name is kept in the
   layer's description and in its XDATA.
+- ``RELIEF_OUT_OF_TOLERANCE``: elements whose ``depth_m`` displaces them by more than the
+  tolerance (the report's ``relief`` section, :func:`rectify.relief.element_checks`): their
+  outline once more, in red, and a TEXT "id: relief d mm > tol mm" below the label point;
+  both carry XDATA ``rectify:relief`` (id, depth_m, displacement_m, allowance_m,
+  tolerance_m). The element itself stays on its own layer, unchanged.
 
 XDATA (application "RECTIFY") makes the drawing readable by
 :func:`rectify.formats.dxf_elements.read_dxf_elements`:
 a marker string (``rectify:element``, ``rectify:label``, ``rectify:point``,
-``rectify:residual``, ``rectify:layer``) followed by fields
+``rectify:residual``, ``rectify:layer``, ``rectify:relief``) followed by fields
 ``{ name, type, text... }`` (1002 braces; 1000 name; 1070 type: 0 text, 1 text given as
 a JSON string because it holds control characters, 2 a JSON value such as a number; the
 text is split into 1000 strings of at most 255 bytes). Elements carry id, layer, kind
@@ -62,9 +67,10 @@ from rectify.writers.numbers import millimetres
 APPID = "RECTIFY"
 LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER = "RECT_IMAGE", "CONTROL", "CONTROL_OUTLIER"
 LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME = "CHECK", "RESIDUALS", "FRAME"
-OWN_LAYERS = (LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER, LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME)
+LAYER_RELIEF = "RELIEF_OUT_OF_TOLERANCE"
+OWN_LAYERS = (LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER, LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME, LAYER_RELIEF)
 _LAYER_COLOURS = {LAYER_IMAGE: 7, LAYER_CONTROL: 3, LAYER_OUTLIER: 1, LAYER_CHECK: 5, LAYER_RESIDUALS: 6,
-                  LAYER_FRAME: 7}
+                  LAYER_FRAME: 7, LAYER_RELIEF: 1}
 _ELEMENT_COLOURS = (140, 4, 210, 92, 232, 172, 52, 112, 190, 62)   # none of the point colours
 FAIL_COLOUR = 30   # orange: a point over tolerance
 #: units -> ($INSUNITS code, drawing units per metre)
@@ -330,6 +336,26 @@ def _draw_elements(sheet: _Sheet, elements) -> None:
         _xdata(t, "label", [("id", e.id)], f"element {e.id}")
 
 
+def _draw_relief_flags(sheet: _Sheet, report: dict, elements) -> None:
+    """Elements out of tolerance by their depth (report["relief"]["elements"]) on LAYER_RELIEF."""
+    relief = report.get("relief") or {}
+    failed = {c["id"]: c for c in relief.get("elements") or () if c.get("verdict") == "fail"}
+    tol = relief.get("tolerance_m")
+    for e in elements:
+        check = failed.get(e.id)
+        if check is None:
+            continue
+        fields = [("id", e.id), ("depth_m", check["depth_m"]), ("displacement_m", check["displacement_m"]),
+                  ("allowance_m", check.get("allowance_m")), ("tolerance_m", tol)]
+        pl = sheet.poly(e.coords, LAYER_RELIEF, e.kind == "polygon")
+        _xdata(pl, "relief", fields, f"element {e.id}")
+        lx, ly = e.label_point()
+        text = f"{e.id}: relief {millimetres(check['displacement_m'])} mm > {millimetres(tol)} mm"
+        t = sheet.text(_one_line(text), lx, ly - 1.5 * _TEXT_MM * sheet.mpm, LAYER_RELIEF, _LABEL_MM,
+                       align="MIDDLE_CENTER")
+        _xdata(t, "relief", fields, f"element {e.id}")
+
+
 def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, *, elements=None,
                      units: str = "m", absolute_image_path: bool = False,
                      residual_exaggeration: float | None = None, dxfversion: str = "R2010",
@@ -380,6 +406,7 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
     bounds = _draw_frame(sheet, report, grid, facade, k, note)
     if elements is not None and len(elements):
         _draw_elements(sheet, elements)
+        _draw_relief_flags(sheet, report, elements)
     lo, hi = sheet.p(bounds[0], bounds[1]), sheet.p(bounds[2], bounds[3])
     # ezdxf copies the modelspace extents into $EXTMIN / $EXTMAX when it saves.
     sheet.msp.dxf.extmin = (*lo, 0.0)
