@@ -57,7 +57,8 @@ def test_mesh_and_photo(files, tmp_path):
               "-o", out])
     assert r.exit_code == 0, r.output
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["facade.ortho.depth.tif", "facade.ortho.report.json", "facade.ortho.tfw", "facade.ortho.tif"]
+    assert names == ["facade.ortho.depth.tif", "facade.ortho.dxf", "facade.ortho.pgw", "facade.ortho.png",
+                     "facade.ortho.report.html", "facade.ortho.report.json", "facade.ortho.tfw", "facade.ortho.tif"]
     rep = json.loads((out / "facade.ortho.report.json").read_text())
     assert np.allclose(rep["plane"]["normal"], wp.normal, atol=1e-3)
     assert rep["plane"]["origin"] == pytest.approx(list(facade_to_world([[0.4, 0.4, 0.0]], wp)[0]), abs=1e-3)
@@ -139,6 +140,38 @@ def test_facade_ortho_in_the_frame_of_the_photo_plane(files, tmp_path):
     frame = read_points(pts).plane
     names = facade_ortho(tmp_path / "o", "south", frame=frame, mesh=str(d / "facade.ply"), photo=str(d / "photo.png"),
                          camera=str(d / "cam.json"), points=str(pts), gsd_m=0.01, extent=(0.0, 0.0, 7.0, 5.0))
-    assert names == ["south.ortho.tif", "south.ortho.tfw", "south.ortho.depth.tif", "south.ortho.report.json"]
+    assert names == ["south.ortho.tif", "south.ortho.tfw", "south.ortho.depth.tif", "south.ortho.png",
+                     "south.ortho.pgw", "south.ortho.dxf", "south.ortho.report.json", "south.ortho.report.html"]
     rep = json.loads((tmp_path / "o" / "south.ortho.report.json").read_text())
     assert np.allclose(rep["plane"]["origin"], frame.origin) and rep["resection"]["n_control"] == 9   # W9 is a check point
+
+
+def test_dxf_and_html_report_like_rectify_image(files, tmp_path):
+    """The same products as ``rectify image``: the DXF has the PNG view as underlay exactly on
+    the GeoTIFF's grid, and the HTML report states the plane and the coverage."""
+    import ezdxf
+
+    d, _, wp = files
+    out = tmp_path / "out"
+    r = _run(["--mesh", d / "facade.ply", "--points", d / "frame.csv", "--plane", "A,B,C", "--gsd", "0.02",
+              "--extent", "0,0,8,6", "-o", out])
+    assert r.exit_code == 0, r.output
+    rep = json.loads((out / "facade.ortho.report.json").read_text())
+    assert {"facade.ortho.dxf", "facade.ortho.png", "facade.ortho.pgw", "facade.ortho.report.html"} <= set(rep["outputs"])
+    assert all((out / n).is_file() for n in rep["outputs"])
+    with rasterio.open(out / "facade.ortho.tif") as ds:
+        transform, size = ds.transform, (ds.width, ds.height)
+    assert read_world_file(out / "facade.ortho.pgw") == transform
+    doc = ezdxf.readfile(out / "facade.ortho.dxf")
+    assert not doc.audit().has_errors
+    (image,) = doc.modelspace().query("IMAGE")
+    assert image.dxf.layer == "RECT_IMAGE" and image.image_def.dxf.filename == "facade.ortho.png"
+    assert tuple(image.dxf.insert)[:2] == pytest.approx((transform.c, transform.f - size[1] * 0.02))
+    assert tuple(image.dxf.u_pixel)[:2] == (0.02, 0.0) and tuple(image.image_def.dxf.image_size)[:2] == size
+    frame = [e for e in doc.modelspace().query("LWPOLYLINE") if e.dxf.layer == "FRAME"]
+    assert any(np.allclose(sorted((x, y) for x, y, *_ in f.get_points()), [(0, 0), (0, 6), (8, 0), (8, 6)])
+               for f in frame)
+    page = (out / "facade.ortho.report.html").read_text()
+    assert '<section id="ortho">' in page and "True orthophoto" in page
+    origin = ", ".join(f"{x:.4f}" for x in rep["plane"]["origin"])
+    assert origin in page and f"{100 * rep['coverage']['valid_fraction']:.1f} %" in page

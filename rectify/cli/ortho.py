@@ -38,9 +38,10 @@ def command(mesh, cloud, photo, camera, points_path, points_frame, plane, plane_
             scale, graphical_error_mm, extent, fill_gap_px, no_visibility, force, out_dir):
     """Project every visible surface point of a mesh or cloud orthogonally onto the facade plane.
 
-    Writes <stem>.tif (RGB + alpha) with its world file, <stem>.depth.tif (metres off the
-    plane, float32), <stem>.density.tif for a cloud, and <stem>.report.json with the
-    plane (origin, x_axis, y_axis, normal in E, N, H) into OUTDIR.
+    Writes <stem>.tif (RGB + alpha) with its world file, <stem>.png with its world file,
+    <stem>.depth.tif (metres off the plane, float32), <stem>.density.tif for a cloud,
+    <stem>.dxf (the drawing, PNG underlay), <stem>.report.json with the plane (origin,
+    x_axis, y_axis, normal in E, N, H) and <stem>.report.html into OUTDIR.
     """
     settings = OrthoSettings(mesh=mesh, cloud=cloud, photo=photo, camera=camera, points=points_path,
                              points_frame=points_frame, plane=plane, plane_from_points=plane_from_points,

@@ -4,13 +4,15 @@ or a coloured point cloud, with its report, and the writing of its outputs.
 :func:`make_ortho` does all the work and writes nothing, so every error a user can cause
 (a plane from collinear points, data that does not cover the extent, control points off
 the mesh, an empty or corrupt file) is raised before a file exists; :func:`write_ortho`
-then writes the GeoTIFF (RGB + alpha) with its world file, the depth raster (float32,
-metres off the plane), the density raster for a cloud, and the JSON report, each under a
-temporary name renamed when complete.
+then writes the GeoTIFF (RGB + alpha) with its world file, the PNG view with its world file,
+the depth raster (float32, metres off the plane), the density raster for a cloud, the DXF
+photo-plane drawing (PNG underlay on the orthophoto's grid), and the JSON and HTML reports,
+the same products as ``rectify image``, each under a temporary name renamed when complete.
 """
 from __future__ import annotations
 
 import datetime as _dt
+import html
 import math
 import os
 from dataclasses import dataclass, field
@@ -32,9 +34,11 @@ from rectify.photo import display_to_raw, read_photo
 from rectify.pose import Resection, resect
 from rectify.quality import residual_stats
 from rectify.tolerance import design_gsd_m, parse_scale
+from rectify.writers.dxf import write_facade_dxf
 from rectify.writers.float_tif import write_float_geotiff
 from rectify.writers.geotiff import write_geotiff
-from rectify.writers.raster_view import write_world_file
+from rectify.writers.raster_view import write_view, write_world_file
+from rectify.writers.report_html import write_report_html
 from rectify.writers.report_json import write_report_json
 
 __all__ = ["OrthoSettings", "OrthoResult", "make_ortho", "write_ortho", "facade_ortho", "OFF_SURFACE_M"]
@@ -313,8 +317,9 @@ def _report(settings, plane, grid, raster, resection_info, surface, notes, sourc
 
 
 def write_ortho(result: OrthoResult, out_dir, stem: str) -> list[str]:
-    """Write <stem>.tif (+ .tfw), <stem>.depth.tif, <stem>.density.tif (cloud) and
-    <stem>.report.json into out_dir (created); returns the paths."""
+    """Write <stem>.tif (+ .tfw), <stem>.png (+ .pgw), <stem>.depth.tif, <stem>.density.tif
+    (cloud), <stem>.dxf, <stem>.report.json and <stem>.report.html into out_dir (created);
+    returns the paths."""
     os.makedirs(out_dir, exist_ok=True)
     r, grid = result.raster, result.raster.grid
     base = os.path.join(os.fspath(out_dir), stem)
@@ -329,10 +334,45 @@ def write_ortho(result: OrthoResult, out_dir, stem: str) -> list[str]:
         paths.append(write_float_geotiff(base + ".density.tif", grid, ["points per square metre"],
                                          lambda rows: [r.density[rows]], tags={"quantity": "point density"},
                                          crs_name=stem))
+    paths.extend(write_view(base + ".png", r.image, r.valid, grid, "png"))
     report = dict(result.report)
-    report["outputs"] = [os.path.basename(p) for p in paths] + [os.path.basename(base + ".report.json")]
+    shown = _as_image_report(report, grid)
+    paths.append(write_facade_dxf(base + ".dxf", shown, grid, base + ".png", facade=stem))
+    report["outputs"] = [os.path.basename(p) for p in paths] + [os.path.basename(base + ext)
+                                                                for ext in (".report.json", ".report.html")]
     paths.append(write_report_json(base + ".report.json", report))
+    shown["outputs"] = shown["raster"]["files"] = report["outputs"]
+    paths.append(write_report_html(base + ".report.html", shown, rectified=(r.image, r.valid, grid), title=stem,
+                                   extra_sections=(_ortho_section(report),)))
     return paths
+
+
+def _as_image_report(report: dict, grid: OutputGrid) -> dict:
+    """The report with the keys the drawing and the HTML report read as ``rectify image``
+    writes them: the scale as {"denominator": N} (or None), the raster's GSD and extent."""
+    scale = report.get("scale")
+    return dict(report, scale={"denominator": parse_scale(scale), "text": scale} if scale else None,
+                raster={"gsd_m": grid.gsd, "extent": list(grid.extent), "width": grid.width, "height": grid.height,
+                        "files": []})
+
+
+def _ortho_section(report: dict) -> tuple[str, str, str]:
+    """The HTML report's section on the orthophoto: frame, coverage, depth, photo pose."""
+    pl, cov = report["plane"], report["coverage"]
+    fmt = lambda v: ", ".join(f"{x:.4f}" for x in v)  # noqa: E731
+    rows = [("source", report["source"]["mesh"] or report["source"]["cloud"]),
+            ("plane origin (E, N, H)", fmt(pl["origin"])), ("X axis", fmt(pl["x_axis"])),
+            ("Y axis", fmt(pl["y_axis"])), ("normal", fmt(pl["normal"])),
+            ("with data", f"{100 * cov['valid_fraction']:.1f} %")]
+    if report["depth_range_m"]:
+        rows.append(("depth off the plane", "{:+.3f} .. {:+.3f} m".format(*report["depth_range_m"])))
+    res = report.get("resection")
+    if res:
+        rows.append(("photo pose", f"resection on {res['n_control']} points, camera "
+                                   f"{res['pose']['distance_to_plane_m']:.2f} m from the plane"))
+    rows += [("note", n) for n in report["notes"]]
+    body = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows)
+    return "ortho", "Orthophoto", f'<section id="ortho"><h2>True orthophoto</h2><table>{body}</table></section>'
 
 
 def facade_ortho(out_dir, stem: str, *, frame: FacadePlane, mesh: str | None = None, cloud: str | None = None,
