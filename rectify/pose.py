@@ -43,7 +43,7 @@ import numpy as np
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, DegenerateError, PointsError, SettingsError
 from rectify.homography import ProjectiveTransform
-from rectify.quality import SnoopingTest, f2_isf, f2_sf, residual_stats
+from rectify.quality import SnoopingTest, data_snooping, residual_stats
 
 __all__ = ["CameraPose", "Resection", "pose_from_homography", "resect", "MIN_RESECTION_POINTS"]
 
@@ -443,20 +443,6 @@ def _loo(P, q, camera, ids, W, p_full):
     return loo_px, loo_m, omega_i, notes
 
 
-def _snooping(omega, omega_i, r, n, alpha) -> SnoopingTest:
-    d2 = r - 2
-    diff = np.clip(omega - omega_i, 0.0, None)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        F = np.where(omega_i > 0, (diff / 2) / (omega_i / d2), np.where(diff > 0, np.inf, 0.0))
-    F = np.where(np.isnan(omega_i), np.nan, F)
-    a_pt = alpha / n
-    crit = float(f2_isf(a_pt, d2))
-    flagged = np.nan_to_num(F, nan=-1.0) > crit
-    flagged.flags.writeable = False
-    return SnoopingTest(alpha=alpha, alpha_point=a_pt, dof=(2, d2), critical_value=crit,
-                        statistic=_frozen(F), p_value=_frozen(f2_sf(F, d2)), flagged=flagged)
-
-
 def resect(XYZ, uv, camera: BrownCamera, ids: Sequence[str] | None = None, weights=None, *,
            alpha: float = 0.001, loo: bool = True) -> Resection:
     """Resect the camera from N >= 4 control points known in 3D.
@@ -502,7 +488,7 @@ def resect(XYZ, uv, camera: BrownCamera, ids: Sequence[str] | None = None, weigh
         loo_px, loo_m, omega_i, more = _loo(P, q, camera, ids, W, p)
         notes += more
         if r >= 3:
-            snoop = _snooping(omega, omega_i, r, n, float(alpha))
+            snoop = data_snooping(omega, omega_i, r, n, float(alpha))
     if snoop is None:
         notes.append(f"the blunder test needs redundancy >= 3 (5 control points) and the leave-one-out "
                      f"fits; redundancy is {r} with {n} points")

@@ -38,7 +38,7 @@ from rectify.homography import ProjectiveTransform
 
 __all__ = [
     "CE90_FACTOR", "NSSDA95_FACTOR", "Adjustment", "SnoopingTest", "DroppedPoint",
-    "adjust", "drop_outliers", "residual_stats", "check_residuals",
+    "adjust", "drop_outliers", "residual_stats", "check_residuals", "data_snooping",
 ]
 
 #: CE90 = 1.5175 x RMSE_r: radius holding 90 % of a circular normal error
@@ -226,7 +226,7 @@ def adjust(src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *,
         notes.append(f"the blunder test needs redundancy >= 3 (at least 6 control points); "
                      f"redundancy is {r} with {n} points")
     else:
-        snoop = _snooping(omega, omega_i, r, n, alpha)
+        snoop = data_snooping(omega, omega_i, r, n, alpha)
     return Adjustment(
         transform=t, ids=ids, src_px=_frozen(src), dst_m=_frozen(dst), weights=t.weights,
         residuals=_frozen(v), residual_norm=_frozen(np.hypot(v[:, 0], v[:, 1])),
@@ -271,8 +271,12 @@ def _loo_linear(v, W, Qvv, omega: float, ids, notes: list) -> tuple[np.ndarray, 
     return loo_v, omega_i
 
 
-def _snooping(omega: float, omega_i: np.ndarray, r: int, n: int, alpha: float) -> SnoopingTest:
-    """The F-test of point removal (module docstring) for every point, Bonferroni over n."""
+def data_snooping(omega: float, omega_i: np.ndarray, r: int, n: int, alpha: float) -> SnoopingTest:
+    """The F-test of point removal (module docstring) for every point, Bonferroni over n.
+
+    omega : weighted sum of squared residuals of the fit with all n points, redundancy r;
+    omega_i : (n,) the same without point i (NaN: not computable); alpha : family-wise level.
+    Also used by the resection (:func:`rectify.pose.resect`)."""
     d2 = r - 2
     diff = np.clip(omega - omega_i, 0.0, None)
     with np.errstate(divide="ignore", invalid="ignore"):
