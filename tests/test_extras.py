@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import pkgutil
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -70,20 +71,24 @@ def test_core_modules_import_without_the_extras():
 
 
 def _project(tmp_path) -> str:
+    """A project of the sample photo with its files inside the project folder (paths outside
+    it are refused unless allowed, rectify.project)."""
+    for name in ("camera.json", "facade.jpg", "facade_points.csv"):
+        shutil.copyfile(os.path.join(SAMPLES, name), tmp_path / name)
     path = tmp_path / "p.toml"
-    path.write_text(f'''[project]
+    path.write_text('''[project]
 scale = "1:50"
 
 [[camera]]
 id = "c"
-file = {os.path.join(SAMPLES, "camera.json")!r}
+file = "camera.json"
 
 [[facade]]
 id = "south"
 
 [[facade.photo]]
-image = {os.path.join(SAMPLES, "facade.jpg")!r}
-points = {os.path.join(SAMPLES, "facade_points.csv")!r}
+image = "facade.jpg"
+points = "facade_points.csv"
 camera = "c"
 ''')
     return str(path)
