@@ -14,6 +14,12 @@ Linux a child's ``ru_maxrss`` starts at the parent's size. Cases:
 Before issue 16 the DLT's full SVD built a (2N, 2N) matrix: 1.6 GB at 5,000 points,
 "Unable to allocate 241 GiB" at 100,000.
 
+``rectify solve --json`` of 100,000 points (2 cores shared, load 6-12, so CPU is the figure
+to compare): 16.1 s CPU and 537 MB peak before the per-point work was vectorised (a record
+built with scalar numpy calls per point, one printed line per point, json's pure-Python
+indent encoder), 10.5 s CPU and 363 MB after; of those 10.5 s, the reader takes ~2.5, the
+adjustment ~2.6 (the rest: start-up, the 100,000 records and report entries, the JSON text).
+
     .venv/bin/python bench/bench_scale.py [--sizes 1000,10000,100000] [--repeat 3]
 """
 from __future__ import annotations
@@ -90,7 +96,8 @@ def main() -> None:
     load = os.getloadavg()[0]
     print(f"2 cores shared, Python {sys.version.split()[0]}; median of {a.repeat} runs; load average "
           f"{load:.1f} at the end\n")
-    print("| points | adjust (s) | adjust process peak RSS (MB) | rectify solve --json wall (s) | CPU (s) | peak RSS (MB) |")
+    print("| points | adjust (s) | adjust process peak RSS (MB) | rectify solve --json wall (s) | CPU (s) "
+          "| peak RSS (MB) |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: |")
     for n, fit, solve in rows:
         med = lambda xs, k: statistics.median(x[k] for x in xs)   # noqa: E731

@@ -181,7 +181,8 @@ toml_footprint = st.one_of(
         "[" + ", ".join(f"[{x}, {y}]" for x, y in [("0", "0"), pts[1], ("12", "8"), ("0", "8")]) + "]"),
     toml_value)
 project_with_building = st.builds(
-    lambda footprint, height, base, edge, x_offset: PROJECT_SOUTH + BUILDING.format(footprint=footprint, height=height, base=base, edge=edge, x_offset=x_offset),
+    lambda footprint, height, base, edge, x_offset: PROJECT_SOUTH + BUILDING.format(
+        footprint=footprint, height=height, base=base, edge=edge, x_offset=x_offset),
     toml_footprint, st.one_of(toml_coordinate, st.just("6.0")), st.one_of(toml_coordinate, st.just("0")),
     st.sampled_from(["[0, 1]", "[1, 0]", "[0, 2]", "[3, 0]", "[0, 99999999999999999999]", "[]", '"a"']),
     st.one_of(toml_coordinate, st.just("0.5")))

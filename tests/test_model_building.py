@@ -191,7 +191,8 @@ def test_self_intersection():
 
 
 @pytest.mark.parametrize("change, needle", [
-    ({"footprint": [[0, 0], [1e200, 0], [12, 8], [0, 8]]}, "key 'footprint': point #1 is 1e+200, beyond the bound of ±1e+08 m"),
+    ({"footprint": [[0, 0], [1e200, 0], [12, 8], [0, 8]]},
+     "key 'footprint': point #1 is 1e+200, beyond the bound of ±1e+08 m"),
     ({"footprint": [[0, 0], [12, -10 ** 400], [12, 8], [0, 8]]}, "key 'footprint': point #1 is"),
     ({"footprint": [[0, 0], [12, 0], [12, math.inf], [0, 8]]}, "not a finite number"),
     ({"base": -1e300}, "key 'base' is -1e+300, beyond the bound of ±1e+08 m"),
