@@ -33,6 +33,7 @@ from rectify.app.modes import section_geometric, section_geometric_quality, sect
 from rectify.app.outputs import section_elements, section_project, section_rectify
 from rectify.app.marking import live_of, section_marking
 from rectify.app.pages import section_photo, section_points, section_quality
+from rectify.app.relief import section_relief
 from rectify.app.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
 from rectify.app.sidebar import sidebar, undo_buttons
 from rectify.app.targets import section_targets
@@ -77,6 +78,7 @@ def main() -> None:
         section_geometric_quality(f, report, notes)
     else:
         section_quality(f, sol, report, notes)
+        section_relief(report)   # the relief allowance map (rectify.app.relief)
         if mode != "points":
             section_geometric_quality(f, report, notes)
     # drawn in page order, filled in data order: the elements table's edits count first
