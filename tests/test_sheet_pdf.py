@@ -140,7 +140,9 @@ def test_image_placed_at_true_scale(sample_report, tmp_path):
     report = json.loads(sample_report.read_text())
     gsd, N = report["raster"]["gsd_m"], 50.0
     reader = PdfReader(tmp_path / "s.pdf")
-    assert len(reader.pages) == res.pages == 2
+    # the drawing, the point table, and the relief-allowance page (the sample's camera is calibrated)
+    relief_page = bool((report.get("relief") or {}).get("pose_known"))
+    assert len(reader.pages) == res.pages == 2 + relief_page
     (ctm, w_px, h_px), = image_placements(reader.pages[0])
     assert (w_px, h_px) == (report["raster"]["width"], report["raster"]["height"])
     width_mm, height_mm = ctm[0] * MM_PER_PT, ctm[3] * MM_PER_PT
@@ -231,7 +233,11 @@ def test_renders_with_poppler(sample_report, tmp_path):
 
 def test_relief_allowance_page_when_the_report_has_one(sample_report, tmp_path):
     report = json.loads(sample_report.read_text())
-    plain = sheet_from_report(sample_report, tmp_path / "plain.pdf", paper="A3").pages
+    report.pop("relief", None)   # every calibrated report states it now: the plain sheet is made without
+    plain_path = tmp_path / "plain.report.json"
+    plain_path.write_text(json.dumps(report))
+    plain = sheet_from_report(plain_path, tmp_path / "plain.pdf", paper="A3",
+                              image_path=sample_report.parent / "facade.jpg").pages
     report["relief"] = {"pose_known": True, "distance_m": 14.0, "foot_point_m": [4.0, 1.5], "look_angle_deg": 18.0,
                         "extent_m": report["raster"]["extent"], "tolerance_m": 0.01,
                         "sentence": "relief up to 10 mm is within the tolerance of 10 mm everywhere"}

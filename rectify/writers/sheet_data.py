@@ -67,7 +67,14 @@ def sheet_points(report: dict) -> list[SheetPoint]:
 
 def raster_image_path(report: dict, folder: str, source: str) -> str:
     """The rectified image listed in the report's raster.files: PNG, else JPEG, else GeoTIFF."""
-    files = [str(f) for f in (report.get("raster") or {}).get("files") or []]
+    raster = report.get("raster") or {}
+    files = [str(f) for f in raster.get("files") or []]
+    # Only the photo-plane itself: not the side rasters beside it (<stem>.relief.tif, a mosaic's
+    # <stem>.mosaic.png), whose stems are longer than the photo-plane's.
+    stems = [os.path.splitext(f)[0] for f in files]
+    main = os.path.splitext(os.path.basename(str(raster["path"])))[0] if raster.get("path") else \
+        min(stems, key=len, default=None)
+    files = [f for f, s in zip(files, stems) if s == main]
     for exts in RASTER_PREFERENCE:
         for name in files:
             if os.path.splitext(name)[1].lower() in exts:
