@@ -262,21 +262,17 @@ def test_minimal_report_without_pictures(tmp_path):
     assert page.count('class="resvec') == 4
 
 
-def test_large_photo_is_reduced_fast(tmp_path, parts):
-    """A 40 MP photo and a 40 MP output: the page stays small (everything downsampled)."""
-    import time
-
+def test_large_photo_is_reduced(tmp_path, parts):
+    """A 40 MP photo and a 40 MP output: the page stays small (everything downsampled).
+    How fast it is written is measured in bench/, not asserted here (shared, noisy machines)."""
     cam, T, *_ = parts
     big = np.zeros((5472, 7296, 3), np.uint8)
     big[::64] = 255
     assert downsample(big).shape == (1200, 1600, 3)
     rep = make_report()
     rep["image"].update(width=7296, height=5472)
-    t0 = time.perf_counter()
     write_report_html(tmp_path / "r.html", rep, photo=big, camera=None, rectified=(big, None))
-    elapsed = time.perf_counter() - t0
     assert os.path.getsize(tmp_path / "r.html") < 4e6
-    assert elapsed < 3.0                       # measured ~0.1 s; generous for a loaded CI machine
 
 
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
