@@ -191,6 +191,7 @@ def raster_report(solution: Solution, grid, raster, stem: str, gmap, **extra) ->
                         "files": [], **extra}
     report["gsd_map"] = gmap.summary(solution.settings.design_gsd_m() or grid.gsd)
     report["relief"] = relief_for_solution(solution, grid.extent)
+    report["resolution"] = resolution_verdict(report)
     return report
 
 
@@ -199,7 +200,8 @@ def resolution_verdict(report: dict) -> dict | None:
     (``gsd_map``) does not reach the design GSD, as a verdict to state beside the residuals'.
 
     Returns None when the report has no GSD map or no design GSD (no drawing scale), else
-    {"sufficient": bool, "share_insufficient": 0..1, "design_gsd_m", "max_gsd_m", "text"}
+    {"verdict": "pass" | "fail", "sufficient": bool, "share_insufficient": 0..1, "design_gsd_m",
+    "max_gsd_m", "text"} (the report's ``resolution`` section, see :func:`raster_report`)
     with text e.g. "resolution insufficient for 1:50 on 100 % of the facade (GSD 5.7-12.0 mm,
     design 5.0 mm)" or "resolution sufficient for 1:50".
     """
@@ -217,8 +219,8 @@ def resolution_verdict(report: dict) -> dict | None:
         pct = f"{short * 100:.0f} %" if short >= 0.005 else "under 1 %"
         text = (f"resolution insufficient for {target} on {pct} of the facade (GSD {g['min_m'] * 1e3:.1f}-"
                 f"{g['max_m'] * 1e3:.1f} mm, design {design * 1e3:.1f} mm)")
-    return {"sufficient": ok, "share_insufficient": short, "design_gsd_m": float(design),
-            "max_gsd_m": g.get("max_m"), "text": text}
+    return {"verdict": "pass" if ok else "fail", "sufficient": ok, "share_insufficient": short,
+            "design_gsd_m": float(design), "max_gsd_m": g.get("max_m"), "text": text}
 
 
 def with_products(report: dict, files=(), warnings=()) -> dict:

@@ -193,3 +193,25 @@ def test_graffiti_real_pair(tmp_path):
     ncc = np.corrcoef(a, b)[0, 1]
     print(f"graffiti NCC {ncc:.4f}")
     assert ncc > 0.84, ncc
+
+
+SAMPLES = os.path.join(os.path.dirname(__file__), "..", "samples")
+
+
+@pytest.mark.parametrize("scale, sufficient", [("1:50", False), ("1:200", True)])
+def test_resolution_is_part_of_the_verdict(tmp_path, scale, sufficient):
+    """The sample's photo resolves 5.7-12 mm: not enough for 1:50 (design GSD 5 mm) anywhere,
+    enough for 1:200 (20 mm) everywhere. The CLI, the JSON and the HTML report all say so."""
+    r = invoke(cli, "image", os.path.join(SAMPLES, "facade.jpg"), "--points",
+               os.path.join(SAMPLES, "facade_points.csv"), "--camera", os.path.join(SAMPLES, "camera.json"),
+               "--scale", scale, "--no-dxf", "-o", tmp_path)
+    assert r.exit_code == 0, r.output
+    report = json.loads((tmp_path / "facade.report.json").read_text())
+    res = report["resolution"]
+    g = report["gsd_map"]
+    assert res["sufficient"] is sufficient and res["verdict"] == ("pass" if sufficient else "fail")
+    assert res["share_insufficient"] == pytest.approx(1.0 - g["share_meeting_design"])
+    line = next(ln for ln in r.output.splitlines() if ln.startswith("verdict:"))
+    assert "for geometry" in line and f"resolution {'sufficient' if sufficient else 'insufficient'} for {scale}" in line
+    html = (tmp_path / "facade.report.html").read_text()
+    assert 'id="resolution"' in html and ("insufficient" in html) is not sufficient

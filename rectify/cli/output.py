@@ -103,4 +103,7 @@ def print_solution(r: dict) -> None:
     if r["verdict"] == "none":
         echo("verdict: none (no tolerance: give --scale 1:N or --tolerance as a length)")
     else:
-        echo(f"verdict: {r['verdict'].upper()} (tolerance {r['tolerance_rule']})")
+        res = r.get("resolution")   # with a raster: does the photo resolve the drawing scale?
+        geometry = " for geometry" if res else ""
+        echo(f"verdict: {r['verdict'].upper()}{geometry} (tolerance {r['tolerance_rule']})"
+             + (f"; {res['text']}" if res else ""))

@@ -136,8 +136,13 @@ def _summary(report: dict, camera, gsd_summary) -> str:
     else:
         text = "FAIL &mdash; the facade does not meet the tolerance"
     body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows)
+    res = report.get("resolution")   # stated as plainly as the geometry's verdict
+    res_banner = (f'<div class="verdict {"pass" if res["sufficient"] else "fail"}" id="resolution">'
+                  f'{esc(res["text"][0].upper() + res["text"][1:])}</div>' if res else "")
+    if res:
+        text = text.replace("PASS &mdash;", "PASS for geometry &mdash;").replace("FAIL &mdash;", "FAIL for geometry &mdash;")
     return (f'<section id="summary"><div class="verdict {cls}" id="verdict">{text}'
-            f'<span>tolerance {_mm(report.get("tolerance_m"))}</span></div>'
+            f'<span>tolerance {_mm(report.get("tolerance_m"))}</span></div>{res_banner}'
             f'<h2>Summary</h2><table class="kv">{body}</table></section>')
 
 

@@ -155,7 +155,7 @@ def resolution_text(report: dict) -> tuple[str | None, str]:
     GSD, stated without a verdict."""
     res = report.get("resolution")
     if isinstance(res, dict) and res.get("verdict") in ("pass", "fail", "none"):
-        return res["verdict"], str(res.get("note") or res.get("rule") or f"resolution {res['verdict']}")
+        return res["verdict"], str(res.get("text") or f"resolution {res['verdict']}")
     g = report.get("gsd_map") or {}
     design = g.get("design_gsd_m") or (report.get("scale") or {}).get("design_gsd_m")
     if g.get("median_m") is None:
