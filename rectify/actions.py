@@ -43,7 +43,7 @@ from rectify.writers.raster_view import read_world_file, world_file_path, write_
 from rectify.writers.report_html import write_report_html
 from rectify.writers.report_json import write_report_json
 from rectify.writers.report_relief import relief_html
-from rectify.writers.sheet_pdf import write_facade_sheet
+from rectify.writers.sheet.pdf import write_facade_sheet
 
 #: Frames a points file can be in (:class:`rectify.settings.PointsFrame`). "display": as a
 #: viewer shows the photo (EXIF orientation applied) — what a person marking points saw,

@@ -59,7 +59,7 @@ from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
 from rectify.targets.run import AutoTargets
 from rectify.writers.project_html import render_project_html
 from rectify.writers.report_json import write_report_json
-from rectify.writers.sheet_cover import write_cover_pdf
+from rectify.writers.sheet.cover import write_cover_pdf
 
 STATE_FILE = ".rectify-state.json"
 STAGING_PREFIX = staging.STAGING_PREFIX

@@ -30,7 +30,7 @@ from rectify.targets.coded import marker_dictionary, parse_targets_spec
 from rectify.settings import (DEFAULT_FORMATS, Antialias, Blend, Compression, Interpolation, OutputFormat,
                               PointsFrame, RasterSettings, SheetSettings, SolveSettings)
 from rectify.tolerance import ToleranceRule, graphical_error_m, parse_scale
-from rectify.writers.sheet_layout import parse_paper
+from rectify.writers.sheet.layout import parse_paper
 
 SCHEMA_MARKDOWN = """\
 ### Project file (`rectify batch PROJECT.toml`)

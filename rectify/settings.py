@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from rectify.errors import SettingsError
 from rectify.tolerance import ToleranceRule, design_gsd_m, graphical_error_m, parse_scale
-from rectify.writers.sheet_layout import oriented, parse_paper
+from rectify.writers.sheet.layout import oriented, parse_paper
 
 
 class Interpolation(enum.StrEnum):
@@ -181,7 +181,7 @@ class SolveSettings:
 
 @dataclass(frozen=True)
 class SheetSettings:
-    """The PDF drawing sheet written beside the raster (:func:`rectify.writers.sheet_pdf.write_facade_sheet`).
+    """The PDF drawing sheet written beside the raster (:func:`rectify.writers.sheet.pdf.write_facade_sheet`).
 
     paper : "A0".."A4" or "WxHmm"; orientation : "auto", "landscape" or "portrait";
     project : the project's name for the title block. The scale is the report's.

@@ -1,9 +1,9 @@
-"""The cover sheet of a project's drawing sheets (rectify.writers.sheet_cover)."""
+"""The cover sheet of a project's drawing sheets (rectify.writers.sheet.cover)."""
 from __future__ import annotations
 
 from pypdf import PdfReader
 
-from rectify.writers.sheet_cover import write_cover_pdf
+from rectify.writers.sheet.cover import write_cover_pdf
 
 
 def project_report(n: int) -> dict:

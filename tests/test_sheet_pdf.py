@@ -1,4 +1,4 @@
-"""The PDF drawing sheet (rectify.writers.sheet_pdf, sheet_layout, sheet_data): read back with pypdf.
+"""The PDF drawing sheet (rectify.writers.sheet.pdf, sheet_layout, sheet_data): read back with pypdf.
 
 The sample facade is rectified once (`rectify image` on samples/, 1:50, 5 mm), then its
 report is drawn. The image's placement matrix on paper is checked against its pixel size
@@ -23,10 +23,10 @@ from helpers import invoke
 from rectify.cli import cli
 from rectify.errors import SettingsError
 from rectify.writers.dxf import grid_from_report
-from rectify.writers.sheet_data import report_gsd_map, resolution_text, sheet_points
-from rectify.writers.sheet_layout import (MM_PER_PT, OVERLAP_MM, PAPER_SIZES_MM, oriented, parse_paper,
+from rectify.writers.sheet.data import report_gsd_map, resolution_text, sheet_points
+from rectify.writers.sheet.layout import (MM_PER_PT, OVERLAP_MM, PAPER_SIZES_MM, oriented, parse_paper,
                                           residual_exaggeration, tile_facade)
-from rectify.writers.sheet_pdf import sheet_from_report
+from rectify.writers.sheet.pdf import sheet_from_report
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"

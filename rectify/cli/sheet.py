@@ -4,7 +4,7 @@ from __future__ import annotations
 import click
 
 from rectify.formats import read_elements
-from rectify.writers.sheet_pdf import sheet_from_report
+from rectify.writers.sheet.pdf import sheet_from_report
 
 
 @click.command(short_help="PDF drawing sheet of a rectified facade at scale, with title block and point table.")

@@ -1,4 +1,4 @@
-"""Paper, scale and tiling of a drawing sheet (the maths of :mod:`rectify.writers.sheet_pdf`).
+"""Paper, scale and tiling of a drawing sheet (the maths of :mod:`rectify.writers.sheet.pdf`).
 
 Paper coordinates are millimetres with the origin at the bottom-left corner of the sheet,
 x to the right and y up (PDF's convention, in mm instead of points). Facade coordinates

@@ -1,6 +1,6 @@
 """The drawing sheet of a rectified facade at a stated scale, as PDF (issue 15).
 
-``write_sheet_pdf`` draws, per sheet (:mod:`rectify.writers.sheet_layout` splits a facade
+``write_sheet_pdf`` draws, per sheet (:mod:`rectify.writers.sheet.layout` splits a facade
 that does not fit into numbered sheets; it is never shrunk):
 
 - the rectified image at true scale: one facade metre is exactly ``1000 / N`` mm on paper.
@@ -13,8 +13,8 @@ that does not fit into numbered sheets; it is never shrunk):
   (project, facade, date, scale, camera and calibration, points and RMSE, tolerance and
   rule, verdicts on geometry and resolution, software version).
 
-Then a page with the point table (:mod:`rectify.writers.sheet_points`) and the GSD picture.
-Fonts are TrueType, embedded (:mod:`rectify.writers.sheet_draw`).
+Then a page with the point table (:mod:`rectify.writers.sheet.points`) and the GSD picture.
+Fonts are TrueType, embedded (:mod:`rectify.writers.sheet.draw`).
 """
 from __future__ import annotations
 
@@ -30,13 +30,13 @@ from PIL import Image
 from rectify import __version__
 from rectify.atomic import atomic_path
 from rectify.errors import InputFileError, OutputError
-from rectify.writers import sheet_draw as d
+from rectify.writers.sheet import draw as d
 from rectify.writers.dxf import grid_from_report
-from rectify.writers.sheet_data import (check_scale, raster_image_path, read_raster_image,
+from rectify.writers.sheet.data import (check_scale, raster_image_path, read_raster_image,
                                         report_gsd_map, sheet_points, title_fields)
-from rectify.writers.sheet_layout import (ORIENTATIONS, PAPER_SIZES_MM, Box, Tile, Tiling, grid_step_m, grid_values,
+from rectify.writers.sheet.layout import (ORIENTATIONS, PAPER_SIZES_MM, Box, Tile, Tiling, grid_step_m, grid_values,
                                           oriented, parse_paper, residual_exaggeration, scale_bar_m, tile_facade)
-from rectify.writers.sheet_points import draw_points_pages
+from rectify.writers.sheet.points import draw_points_pages
 
 JPEG_QUALITY = 92
 

@@ -1,4 +1,4 @@
-"""Drawing primitives of the PDF sheet (:mod:`rectify.writers.sheet_pdf`), on a reportlab canvas.
+"""Drawing primitives of the PDF sheet (:mod:`rectify.writers.sheet.pdf`), on a reportlab canvas.
 
 Every function works in paper millimetres: the page's canvas is scaled once
 (:func:`start_page`), so a length here is a length on the printed sheet. Text uses Bitstream
@@ -11,7 +11,7 @@ import math
 import os
 
 
-from rectify.writers.sheet_layout import MM_PER_PT, Box
+from rectify.writers.sheet.layout import MM_PER_PT, Box
 
 FONT, FONT_BOLD = "RectifySans", "RectifySans-Bold"
 INK = (0.0, 0.0, 0.0)

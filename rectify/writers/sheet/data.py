@@ -1,4 +1,4 @@
-"""What a drawing sheet shows, read from a ``rectify image`` report (:mod:`rectify.writers.sheet_pdf`).
+"""What a drawing sheet shows, read from a ``rectify image`` report (:mod:`rectify.writers.sheet.pdf`).
 
 - :func:`sheet_points`: one record per point (control, dropped, check) from the report;
 - :func:`read_raster_image`: the rectified image beside the report (PNG, JPEG or GeoTIFF);

@@ -1,6 +1,6 @@
 """The cover sheet of a survey project's drawing sheets (PDF), from the project report.
 
-``rectify batch`` writes one sheet per facade (:mod:`rectify.writers.sheet_pdf`,
+``rectify batch`` writes one sheet per facade (:mod:`rectify.writers.sheet.pdf`,
 ``<id>/<id>.pdf``) and this cover ``project.sheets.pdf``: the project, the drawing scale,
 and one row per facade with its verdict, accuracy, GSD and the file of its sheet.
 Same paper conventions and fonts as the facade sheets (paper mm, Vera embedded).
@@ -15,8 +15,8 @@ from reportlab.pdfgen.canvas import Canvas
 
 from rectify import __version__
 from rectify.atomic import write_bytes_atomic
-from rectify.writers import sheet_draw as d
-from rectify.writers.sheet_layout import Box, oriented, parse_paper, sheet_frame
+from rectify.writers.sheet import draw as d
+from rectify.writers.sheet.layout import Box, oriented, parse_paper, sheet_frame
 
 COLUMNS = (("facade", 34.0, "left"), ("status", 20.0, "left"), ("verdict", 18.0, "left"),
            ("control", 16.0, "right"), ("RMSE c. mm", 20.0, "right"), ("check", 14.0, "right"),

@@ -1,7 +1,7 @@
-"""The sheet's second page: point table, accuracy figures and the GSD picture (:mod:`rectify.writers.sheet_pdf`).
+"""The sheet's second page: point table, accuracy figures and the GSD picture (:mod:`rectify.writers.sheet.pdf`).
 
 Same paper as the drawing sheets, paper millimetres (the canvas is scaled by
-:func:`rectify.writers.sheet_draw.start_page`). The table runs on over more pages when it
+:func:`rectify.writers.sheet.draw.start_page`). The table runs on over more pages when it
 is long; the GSD picture goes to the right of the table, or on its own page on a narrow
 sheet.
 """
@@ -11,9 +11,9 @@ import numpy as np
 from PIL import Image
 
 from rectify.relief import REFERENCE_DEPTHS_M
-from rectify.writers import sheet_draw as d
+from rectify.writers.sheet import draw as d
 from rectify.writers.report_relief import allowance_image
-from rectify.writers.sheet_layout import Box, SheetFrame, grid_values, nice_ceil
+from rectify.writers.sheet.layout import Box, SheetFrame, grid_values, nice_ceil
 
 COLUMNS = (("id", 24.0, "left"), ("role", 16.0, "left"), ("X m", 18.0, "right"), ("Y m", 18.0, "right"),
            ("vX mm", 15.0, "right"), ("vY mm", 15.0, "right"), ("|v| mm", 15.0, "right"),
