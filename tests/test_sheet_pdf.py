@@ -199,6 +199,9 @@ def test_gsd_map_recomputed_from_the_report(sample_report):
     summary = gmap.summary(report["gsd_map"]["design_gsd_m"])
     assert abs(summary["median_m"] / report["gsd_map"]["median_m"] - 1) < 0.02
     assert abs(summary["min_m"] / report["gsd_map"]["min_m"] - 1) < 0.02
+    verdict, text = resolution_text(report)     # the report's own verdict: 5.7-12 mm against 5 mm
+    assert verdict == "fail" and "insufficient for 1:50" in text and "design 5.0 mm" in text
+    report.pop("resolution")                   # an older report: the figures, stated without a verdict
     verdict, text = resolution_text(report)
     assert verdict is None and "design GSD 5.0 mm" in text
 
