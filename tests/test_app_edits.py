@@ -184,7 +184,7 @@ def test_resolution_verdict_words():
     assert not v["sufficient"] and v["share_insufficient"] == 1.0
     assert v["text"] == "resolution insufficient for 1:50 on 100 % of the facade (GSD 5.7-12.0 mm, design 5.0 mm)"
     r["gsd_map"].update(share_meeting_design=1.0, max_m=0.005)
-    assert resolution_verdict(r) == {"sufficient": True, "share_insufficient": 0.0, "design_gsd_m": 0.005,
+    assert resolution_verdict(r) == {"verdict": "pass", "sufficient": True, "share_insufficient": 0.0, "design_gsd_m": 0.005,
                                      "max_gsd_m": 0.005, "text": "resolution sufficient for 1:50"}
     assert resolution_verdict({"scale": None, "gsd_map": {"design_gsd_m": None}}) is None
     assert resolution_verdict({}) is None
