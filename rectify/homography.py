@@ -41,6 +41,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from rectify.errors import DegenerateError, PointsError
+from rectify.lsq import levenberg_marquardt
 
 __all__ = ["ProjectiveTransform", "COLLINEAR_TOL", "COND_MAX", "hartley_normalisation", "apply_homography", "dlt"]
 
@@ -139,43 +140,18 @@ def dlt(p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
 
 def _levenberg_marquardt(H0: np.ndarray, p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
     """Minimise sum((sw * (H(p) - q))^2) over h11..h32 (normalised coordinates)."""
-    def cost_of(H):
-        r = ((apply_homography(H, p)[0] - q) * sw).ravel()
-        c = r @ r
-        return (r, c) if np.isfinite(c) else (r, np.inf)
-
-    h = H0.ravel()[:8].copy()
-    r, cost = cost_of(H0)
-    lam = 1e-3
-    for _ in range(_MAX_ITER):
-        H = _h_matrix(h)
-        J = (_jac_h(H, p) * sw[:, :, None]).reshape(-1, 8)
-        A, g = J.T @ J, J.T @ r
-        damp = np.diag(np.diag(A)) + 1e-30 * np.eye(8)
-        while True:
-            try:
-                step = np.linalg.solve(A + lam * damp, -g)
-            except np.linalg.LinAlgError:
-                step = None
-            if step is not None:
-                r_new, cost_new = cost_of(_h_matrix(h + step))
-                if cost_new <= cost:
-                    break
-            lam *= 10.0
-            if lam > 1e12:          # no descent direction left: at the minimum
-                return _h_matrix(h)
-        h = h + step
-        drop = cost - cost_new
-        r, cost = r_new, cost_new
+    def converged(h, step, lam, drop, cost):
         # A tiny decrease only means convergence for a (nearly) Gauss-Newton step; a
         # heavily damped step may be small because of the damping.
-        if np.linalg.norm(step) <= 1e-14 * (1.0 + np.linalg.norm(h)) or (lam <= 1e-2 and drop <= 1e-16 * cost):
-            return _h_matrix(h)
-        lam = max(lam / 10.0, 1e-12)
-    raise DegenerateError(
-        f"the least-squares adjustment did not converge in {_MAX_ITER} iterations; "
-        "check the control points for gross errors"
-    )
+        return bool(np.linalg.norm(step) <= 1e-14 * (1.0 + np.linalg.norm(h))
+                    or (lam <= 1e-2 and drop <= 1e-16 * cost))
+
+    h = levenberg_marquardt(
+        H0.ravel()[:8], lambda h: ((apply_homography(_h_matrix(h), p)[0] - q) * sw).ravel(),
+        lambda h: (_jac_h(_h_matrix(h), p) * sw[:, :, None]).reshape(-1, 8), converged, max_iter=_MAX_ITER,
+        failure=f"the least-squares adjustment did not converge in {_MAX_ITER} iterations; "
+                "check the control points for gross errors")
+    return _h_matrix(h)
 
 
 class ProjectiveTransform:

@@ -43,6 +43,7 @@ import numpy as np
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, DegenerateError, PointsError, SettingsError
 from rectify.homography import ProjectiveTransform
+from rectify.lsq import levenberg_marquardt
 from rectify.quality import SnoopingTest, data_snooping, residual_stats
 
 __all__ = ["CameraPose", "Resection", "pose_from_homography", "resect", "MIN_RESECTION_POINTS"]
@@ -287,38 +288,15 @@ def _jacobian(p, P, q, camera, scale):
 def _levenberg_marquardt(p0, P, q, camera, W, scale):
     sw = np.sqrt(W)
 
-    def cost_of(p):
-        r = (_residuals(p, P, q, camera) * sw).ravel()
-        c = float(r @ r)
-        return r, (c if np.isfinite(c) else np.inf)
+    def converged(p, step, lam, drop, cost):
+        return bool(np.abs(step[:3]).max() < 1e-12 and np.abs(step[3:]).max() < 1e-12 * scale or (
+            lam <= 1e-2 and drop <= 1e-15 * max(cost, 1e-300)))
 
-    p = p0.copy()
-    r, cost = cost_of(p)
-    lam = 1e-3
-    for _ in range(_MAX_ITER):
-        J = (_jacobian(p, P, q, camera, scale) * sw[:, :, None]).reshape(-1, 6)
-        A, g = J.T @ J, J.T @ r
-        damp = np.diag(np.diag(A)) + 1e-30 * np.eye(6)
-        while True:
-            try:
-                step = np.linalg.solve(A + lam * damp, -g)
-            except np.linalg.LinAlgError:
-                step = None
-            if step is not None:
-                r_new, cost_new = cost_of(p + step)
-                if cost_new <= cost:
-                    break
-            lam *= 10.0
-            if lam > 1e12:
-                return p
-        drop = cost - cost_new
-        p, r, cost = p + step, r_new, cost_new
-        if np.abs(step[:3]).max() < 1e-12 and np.abs(step[3:]).max() < 1e-12 * scale or (
-                lam <= 1e-2 and drop <= 1e-15 * max(cost, 1e-300)):
-            return p
-        lam = max(lam / 10.0, 1e-12)
-    raise DegenerateError(f"the resection did not converge in {_MAX_ITER} iterations; check the control "
-                          "points for gross errors")
+    return levenberg_marquardt(
+        p0, lambda p: (_residuals(p, P, q, camera) * sw).ravel(),
+        lambda p: (_jacobian(p, P, q, camera, scale) * sw[:, :, None]).reshape(-1, 6), converged,
+        max_iter=_MAX_ITER, failure=f"the resection did not converge in {_MAX_ITER} iterations; check the "
+                                    "control points for gross errors")
 
 
 def _start(P, q, camera: BrownCamera, ids) -> np.ndarray:
