@@ -142,7 +142,6 @@ def test_image_unmutated_writes_its_products():
         assert {p.suffix for p in out.iterdir()} >= {".tif", ".jpg", ".jgw", ".dxf", ".json", ".html"}
 
 
-@pytest.mark.xfail(reason="F12 staging, issue 16 part B", strict=False)
 def test_image_failing_late_leaves_nothing_in_out():
     """A failure after the raster (here: an elements file that does not parse, read only for
     the DXF) must leave -o as it was; it takes staging of the whole set (F12)."""
