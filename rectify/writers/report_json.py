@@ -99,6 +99,15 @@ def _records_text(items, newline: str) -> str | None:
     return f"[{inner}{{{field}{text}{inner}}}{newline}]"
 
 
+def _append_value(v, indent: str, out: list) -> None:
+    """One value of an object or array: a plain scalar's text at once, anything else recursively."""
+    text = _SCALAR_TEXT.get(type(v))
+    if text is not None:
+        out.append(text(v))
+    else:
+        _append_json(v, indent, out)
+
+
 def _append_json(obj: Any, newline: str, out: list[str]) -> None:
     """Append to ``out`` the text of ``obj`` exactly as ``json.dumps(to_jsonable(obj), indent=2,
     ensure_ascii=False)`` writes it, nested where ``newline`` (a line break and the current
@@ -122,11 +131,7 @@ def _append_json(obj: Any, newline: str, out: list[str]) -> None:
             out.append(sep)
             out.append(encode_basestring(k))
             out.append(": ")
-            text = _SCALAR_TEXT.get(type(v))
-            if text is not None:
-                out.append(text(v))
-            else:
-                _append_json(v, inner, out)
+            _append_value(v, inner, out)
             sep = "," + inner
         out.append(newline + "}")
     elif kind is list or kind is tuple:
@@ -141,11 +146,7 @@ def _append_json(obj: Any, newline: str, out: list[str]) -> None:
         sep = "[" + inner
         for v in obj:
             out.append(sep)
-            text = _SCALAR_TEXT.get(type(v))
-            if text is not None:
-                out.append(text(v))
-            else:
-                _append_json(v, inner, out)
+            _append_value(v, inner, out)
             sep = "," + inner
         out.append(newline + "]")
     else:
