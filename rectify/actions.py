@@ -30,6 +30,8 @@ from rectify.grid import OutputGrid, auto_extent
 from rectify.gsd_map import gsd_map
 from rectify.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.points import PointSet
+from rectify.products import product_warnings, resample_into, write_resampled
+from rectify.relief import raster_grid as relief_raster_grid
 from rectify.report import geometric_section, raster_report, with_products
 from rectify.resample import DEFAULT_INTERPOLATION, Resampler, decode_scale
 from rectify.settings import (DEFAULT_FORMATS, VIEW_FORMATS, OutputFormat, PointsFrame, RasterSettings,
@@ -38,12 +40,8 @@ from rectify.solve import Solution, solve
 from rectify.targets.run import points_from_targets
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
 from rectify.writers.float_tif import relief_geotiff_from_section
-from rectify.writers.geotiff import tags_from_report, write_geotiff
-from rectify.writers.raster_view import read_world_file, world_file_path, write_view
-from rectify.writers.report_html import write_report_html
-from rectify.writers.report_json import write_report_json
+from rectify.writers.raster_view import read_world_file, world_file_path
 from rectify.writers.report_relief import relief_html
-from rectify.writers.sheet.pdf import write_facade_sheet
 
 #: Frames a points file can be in (:class:`rectify.settings.PointsFrame`). "display": as a
 #: viewer shows the photo (EXIF orientation applied) — what a person marking points saw,
@@ -149,6 +147,15 @@ def raster_solve_settings(raster: RasterSettings,
     return settings, settings.gsd_m
 
 
+def photo_resampler(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings) -> Resampler:
+    """The :class:`rectify.resample.Resampler` of one solved photo (decoded) onto ``grid``."""
+    camera = solution.camera if solution.camera.calibrated else None
+    photo = inputs.photo
+    return Resampler(photo.image, camera, solution.transform, grid,
+                     raster.interpolation or DEFAULT_INTERPOLATION, raster.antialias.resampler_value,
+                     decoded_scale=photo.scale, photo_size=(photo.width, photo.height))
+
+
 def resample_photo(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings,
                    progress=None):
     """Resample one solved photo onto ``grid`` (one interpolation, tile by tile).
@@ -156,145 +163,11 @@ def resample_photo(inputs: PhotoInputs, solution: Solution, grid, raster: Raster
     Returns (data (H, W[, C]) photo dtype, valid (H, W) bool, resampler). ``progress`` is
     an optional callable(done_rows, total_rows).
     """
-    camera = solution.camera if solution.camera.calibrated else None
-    photo = inputs.photo
-    resampler = Resampler(photo.image, camera, solution.transform, grid,
-                          raster.interpolation or DEFAULT_INTERPOLATION, raster.antialias.resampler_value,
-                          decoded_scale=photo.scale, photo_size=(photo.width, photo.height))
+    resampler = photo_resampler(inputs, solution, grid, raster)
     data = np.empty(grid.shape + resampler.source.shape[2:], resampler.source.dtype)
     valid = np.empty(grid.shape, bool)
-    for t in resampler.tiles(TILE, out=data, out_valid=valid):   # maps of the next tile built meanwhile
-        if progress and t.col0 + t.width == grid.width:
-            progress(t.row0 + t.height, grid.height)
+    resample_into(resampler, data, valid, TILE, progress=progress)
     return data, valid, resampler
-
-
-def product_warnings(valid, raster: RasterSettings) -> list[str]:
-    """Warnings about the products themselves: a raster that sees nothing of the photo, a
-    DXF without an image underlay."""
-    out = []
-    if not valid.any():
-        out.append("the output raster sees no part of the photo: check the extent")
-    if raster.dxf and not raster.views:
-        out.append("the DXF has no image underlay: write a PNG or JPEG view too")
-    return out
-
-
-def _write_rasters(path, stem: str, data, valid, grid, report: dict, raster: RasterSettings):
-    """(file names, the GeoTIFF's writer still running in its thread or None): the views are
-    written here, the GeoTIFF (the longest write) goes on meanwhile."""
-    files, geotiff = [], None
-    if OutputFormat.TIF in raster.formats:
-        geotiff = _InThread(write_geotiff, path(".tif"), grid, data, valid, tags=tags_from_report(report),
-                            crs_name=f"facade {stem}", compress=raster.compress, cog=raster.cog)
-        files.append(f"{stem}.tif")
-    try:
-        for fmt in raster.views:
-            files.extend(os.path.basename(f) for f in write_view(path(f".{fmt}"), data, valid, grid, fmt))
-    except BaseException:
-        if geotiff is not None:
-            geotiff.wait()
-        raise
-    return files, geotiff
-
-
-def _start_drawing(path, stem: str, grid, report: dict, raster: RasterSettings, elements, geotiff):
-    """(file names, the writer to wait for): the DXF is written in a thread once the GeoTIFF
-    (``geotiff``, running or None) is complete, so that both overlap the reports; the
-    elements' GeoJSON and Shapefile are written here."""
-    files, tail = [], geotiff
-    if raster.dxf:
-        view = path(f".{raster.views[0]}") if raster.views else None
-        tail = _InThread(_after, geotiff, write_facade_dxf, path(".dxf"), report, grid, view, elements=elements,
-                         units=raster.dxf_units, absolute_image_path=raster.dxf_absolute_image_path, facade=stem)
-        files.append(f"{stem}.dxf")
-    try:
-        if elements is not None and len(elements):
-            write_geojson(elements, path(".elements.geojson"), name=stem)
-            files.append(f"{stem}.elements.geojson")
-            files.extend(os.path.basename(p) for p in write_shapefile(elements, path("_elements"),
-                                                                      crs_name=f"facade {stem}"))
-    except BaseException:
-        if tail is not None:
-            tail.wait()
-        raise
-    return files, tail
-
-
-def _after(first, fn, *args, **kwargs) -> None:
-    """``fn(*args, **kwargs)`` once ``first`` (an :class:`_InThread` or None) has finished
-    without error; its error instead, if it raised."""
-    if first is not None:
-        first.join()
-    fn(*args, **kwargs)
-
-
-def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: RasterSettings, *,
-                   elements=None, photo=None, camera=None, gsd=None, extra_sections=()) -> list[str]:
-    """Write the rectified raster and its reports; return the file names listed in the
-    written report (``report["raster"]["files"]`` first, then those written here).
-
-    ``<stem>.tif`` (GeoTIFF, tiled, ZSTD, alpha), ``<stem>.png|.jpg`` + world file,
-    ``<stem>.dxf`` (with the view as underlay) and the elements' GeoJSON/Shapefile,
-    ``<stem>.report.json`` and ``<stem>.report.html`` in ``out_dir`` (created if needed),
-    as ``raster`` (formats, dxf) asks; ``elements`` (rectify.elements.Elements or None) are
-    drawn into the DXF and exported as ``<stem>.elements.geojson`` and Shapefile.
-    ``photo`` (raw photo array), ``camera`` (BrownCamera or None) and ``gsd`` (GsdMap)
-    feed the pictures of the HTML report; ``extra_sections`` are more report sections
-    (see :func:`rectify.writers.report_html.write_report_html`). Every file is written
-    under a temporary name and renamed. ``report`` is not changed: the written one is
-    :func:`rectify.report.with_products` of it, the files and :func:`product_warnings`.
-    """
-    os.makedirs(out_dir, exist_ok=True)
-    path = lambda ext: os.path.join(out_dir, f"{stem}{ext}")  # noqa: E731
-    warned = with_products(report, warnings=product_warnings(valid, raster))
-    files, geotiff = _write_rasters(path, stem, data, valid, grid, warned, raster)
-    tail = geotiff   # the last of the writers in threads: the GeoTIFF, then the DXF
-    try:   # the side outputs while the GeoTIFF is written (GDAL's compression releases the GIL)
-        drawing, tail = _start_drawing(path, stem, grid, warned, raster, elements, geotiff)
-        files += drawing
-        if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):   # a sheet needs a scale
-            sh = raster.sheet
-            write_facade_sheet(path(".pdf"), warned, data, valid, grid, paper=sh.paper,
-                               orientation=sh.orientation, project=sh.project, facade=stem, elements=elements,
-                               gsd=gsd)
-            files.append(f"{stem}.pdf")
-        final = with_products(warned, files + [f"{stem}.report.json", f"{stem}.report.html"])
-        write_report_json(path(".report.json"), final)
-        write_report_html(path(".report.html"), final, photo=photo, camera=camera,
-                          rectified=(data, valid, grid), gsd=gsd, title=stem, extra_sections=extra_sections)
-    except BaseException:
-        if tail is not None:
-            tail.wait()    # the writers' temporary files are gone before the caller drops the folder
-        raise
-    if tail is not None:
-        tail.join()        # returns once the GeoTIFF and the DXF are complete; raises what they raised
-    return list(final["raster"]["files"])
-
-
-class _InThread:
-    """``fn(*args, **kwargs)`` run in a thread of its own; :meth:`join` waits and raises what
-    it raised, :meth:`wait` waits and returns it (or None)."""
-
-    def __init__(self, fn, *args, **kwargs):
-        self._error: BaseException | None = None
-
-        def run():
-            try:
-                fn(*args, **kwargs)
-            except BaseException as exc:   # handed to the caller by join()
-                self._error = exc
-
-        self._thread = threading.Thread(target=run, name=f"rectify {fn.__name__}")
-        self._thread.start()
-
-    def wait(self) -> BaseException | None:
-        self._thread.join()
-        return self._error
-
-    def join(self) -> None:
-        if self.wait() is not None:
-            raise self._error
 
 
 def rectify_photo(inputs: PhotoInputs, out_dir, raster: RasterSettings = RasterSettings(),
@@ -328,15 +201,16 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
         _prefetch("ezdxf")
     if inputs.photo is None:
         inputs = decode_for_output(inputs, solution, grid, raster)
-    data, valid, resampler = resample_photo(inputs, solution, grid, raster, progress)
+    resampler = photo_resampler(inputs, solution, grid, raster)
     stem = stem or os.path.splitext(os.path.basename(inputs.photo.path))[0]
     gmap = gsd_map(solution.camera, solution.transform, grid)
     report = dict(raster_report(solution, grid, raster, stem, gmap, reduced_by=resampler.level_factor),
                   **(extra_report or {}))
     report = _with_relief(report, solution, out_dir, stem, grid, raster, elements)
-    files = write_products(out_dir, stem, data, valid, grid, report, raster, elements=elements,
-                           photo=inputs.photo.image, camera=resampler.camera, gsd=gmap,
-                           extra_sections=(relief_html(report["relief"], elements),))
+    # The GeoTIFF is compressed band by band while the next band is resampled (rectify.products).
+    files, _, valid = write_resampled(out_dir, stem, resampler, grid, report, raster, tile=TILE, progress=progress,
+                                      elements=elements, photo=inputs.photo.image, camera=resampler.camera,
+                                      gsd=gmap, extra_sections=(relief_html(report["relief"], elements),))
     return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
 
 
@@ -372,8 +246,8 @@ def _with_relief(report: dict, solution: Solution, out_dir, stem: str, grid, ras
     if OutputFormat.TIF not in raster.formats:
         return report
     os.makedirs(out_dir, exist_ok=True)
-    if relief_geotiff_from_section(os.path.join(out_dir, f"{stem}.relief.tif"), grid, report["relief"],
-                                   crs_name=f"facade {stem}"):
+    if relief_geotiff_from_section(os.path.join(out_dir, f"{stem}.relief.tif"), relief_raster_grid(grid),
+                                   report["relief"], crs_name=f"facade {stem}"):
         report = with_products(report, [f"{stem}.relief.tif"])
     return report
 

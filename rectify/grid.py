@@ -133,6 +133,14 @@ class OutputGrid:
         t = self.transform
         return np.column_stack([(XY[:, 0] - t.c) / t.a - 0.5, (XY[:, 1] - t.f) / t.e - 0.5])
 
+    def coarsened(self, factor: int) -> "OutputGrid":
+        """The grid at ``factor`` x the GSD over the same top-left corner, enlarged to whole
+        pixels (its extent covers this one's; each coarse pixel holds factor^2 of these)."""
+        if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
+            raise SettingsError(f"grid coarsening factor {factor!r}: must be a whole number >= 1")
+        k = int(factor)
+        return OutputGrid(self.transform @ Affine.scale(k, k), -(-self.width // k), -(-self.height // k))
+
     def window(self, row0: int, col0: int, height: int, width: int) -> "OutputGrid":
         """The sub-grid of a tile (same GSD), e.g. for writing or testing one tile."""
         return OutputGrid(self.transform @ Affine.translation(col0, row0), width, height)

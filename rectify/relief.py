@@ -34,10 +34,16 @@ from rectify.grid import OutputGrid
 from rectify.pose import CameraPose
 
 __all__ = ["ReliefAllowance", "relief_section", "element_checks", "summary_line", "section_rasters",
-           "NO_POSE_NOTE", "REFERENCE_DEPTHS_M"]
+           "raster_grid", "NO_POSE_NOTE", "REFERENCE_DEPTHS_M", "RASTER_MAX_SIDE"]
 
 #: Depths a summary sentence may quote (metres): the first one above the smallest allowance.
 REFERENCE_DEPTHS_M = (0.01, 0.02, 0.04, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0)
+#: Longest side (pixels) of the relief allowance raster beside a photo-plane. The map is
+#: smooth (1 / rho and rho from one foot point), so a coarse grid holds it: at 1024 px the
+#: cell is 1/1024 of the extent, and the allowance changes across one cell by that over
+#: rho/extent, e.g. 0.3 % where rho is a third of the extent. Sampling the photo-plane's
+#: full grid (40 MP) cost 2.8 s and 160 MB for no information.
+RASTER_MAX_SIDE = 1024
 NO_POSE_NOTE = ("the camera pose is unknown without a calibrated camera, so the relief allowance (how far "
                 "off the plane objects may stand and stay within tolerance) cannot be given: anything not "
                 "on the facade plane is displaced by an unknown amount")
@@ -205,6 +211,12 @@ def section_rasters(section: dict, grid: OutputGrid, rows: slice = slice(None)) 
         return np.full(X.shape, np.nan, np.float32), per
     with np.errstate(divide="ignore"):
         return np.minimum(tol * D / rho, D).astype(np.float32), per
+
+
+def raster_grid(grid: OutputGrid, max_side: int = RASTER_MAX_SIDE) -> OutputGrid:
+    """The grid of the relief raster beside a photo-plane on ``grid``: the same top-left
+    corner at a whole multiple of its GSD, no side longer than ``max_side`` pixels."""
+    return grid.coarsened(max(1, -(-max(grid.width, grid.height) // int(max_side))))
 
 
 def summary_line(section: dict) -> str:

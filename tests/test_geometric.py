@@ -13,6 +13,7 @@ from rectify.geometric import (FacadeLine, KnownDistance, KnownRectangle, Measur
                                solution_from_distances, solution_from_lines, solve_from_distances,
                                solve_from_lines)
 from rectify.points import ControlPoint, PointSet
+from rectify.products import write_products
 from rectify.photo import raw_to_display
 from rectify.solve import SolveSettings
 from rectify.synthetic import oblique_scene, window_grid
@@ -383,9 +384,8 @@ def test_rendered_photo_through_the_raster_pipeline(tmp_path):
     data, valid, resampler = actions.resample_photo(inputs, sol, grid, raster)
     report = actions.raster_report(sol, grid, raster, "south", gsd_map(sol.camera, sol.transform, grid))
     report["geometric"] = rect.info
-    files = actions.write_products(tmp_path, "south", data, valid, grid, report,
-                                   actions.RasterSettings(formats=("tif",), dxf=False), photo=photo,
-                                   camera=resampler.camera)
+    files = write_products(tmp_path, "south", data, valid, grid, report,
+                           actions.RasterSettings(formats=("tif",), dxf=False), photo=photo, camera=resampler.camera)
     assert "south.tif" in files and json.loads((tmp_path / "south.report.json").read_text())["geometric"]
     rel = XY - XY[a]
     t = grid.transform

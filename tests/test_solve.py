@@ -9,7 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from rectify.actions import output_grid, raster_report, write_products
+from rectify.actions import output_grid, raster_report
+from rectify.products import write_products
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
 from rectify.gsd_map import gsd_map

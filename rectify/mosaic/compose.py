@@ -66,8 +66,7 @@ import os
 import cv2
 import numpy as np
 
-from rectify.actions import (TILE, PhotoInputs, RasterSettings, output_grid, product_warnings, raster_solve_settings,
-                             resample_photo, write_products)
+from rectify.actions import TILE, PhotoInputs, RasterSettings, output_grid, raster_solve_settings, resample_photo
 from rectify.atomic import write_bytes_atomic
 from rectify.errors import ImageError, RectifyError, SettingsError
 from rectify.grid import OutputGrid
@@ -75,6 +74,7 @@ from rectify.gsd_map import GsdMap, gsd_map
 from rectify.mosaic.pictures import PALETTE, contribution_png, contribution_section_html
 from rectify.mosaic.quality import exposure_gains, precision_map
 from rectify.nodata import fill_nan
+from rectify.products import product_warnings, write_products
 from rectify.report import combined_report, mosaic_section, raster_report, with_products
 from rectify.resample import Resampler
 from rectify.settings import Blend, SolveSettings, choice

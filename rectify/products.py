@@ -1,0 +1,278 @@
+"""Writing the products of one photo-plane: the GeoTIFF, the views, the DXF, the elements
+and the reports, overlapped where the work allows.
+
+The longest writes are the GeoTIFF's compression and the resampling itself; both release
+the GIL (GDAL and OpenCV work in C++ threads). So:
+
+- :func:`write_resampled` opens the GeoTIFF *before* resampling and hands it each band of
+  output rows as soon as the resampler has filled it: DEFLATE of band k runs in a thread
+  while band k + 1 is resampled (issue 15, section 4);
+- :func:`write_products` (the data already in memory, e.g. a mosaic) writes the GeoTIFF in
+  a thread while the views and reports are written in the caller's;
+- either way the DXF is written in a thread once the GeoTIFF is complete, and the call
+  returns only once every writer has finished, raising what failed. A writer that fails
+  leaves no temporary file (:mod:`rectify.atomic`).
+"""
+from __future__ import annotations
+
+import os
+import queue
+import threading
+
+import numpy as np
+
+from rectify.formats.geojson import write_geojson
+from rectify.formats.shapefile import write_shapefile
+from rectify.report import with_products
+from rectify.settings import OutputFormat, RasterSettings
+from rectify.writers.dxf import write_facade_dxf
+from rectify.writers.geotiff import GeoTiffWriter, tags_from_report, write_geotiff
+from rectify.writers.raster_view import world_file_path, write_view
+from rectify.writers.report_html import write_report_html
+from rectify.writers.report_json import write_report_json
+from rectify.writers.sheet.pdf import write_facade_sheet
+
+__all__ = ["write_products", "write_resampled", "resample_into", "product_warnings", "InThread"]
+
+
+def product_warnings(valid, raster: RasterSettings) -> list[str]:
+    """Warnings about the products themselves: a raster that sees nothing of the photo, a
+    DXF without an image underlay."""
+    out = []
+    if not valid.any():
+        out.append("the output raster sees no part of the photo: check the extent")
+    if raster.dxf and not raster.views:
+        out.append("the DXF has no image underlay: write a PNG or JPEG view too")
+    return out
+
+
+class InThread:
+    """``fn(*args, **kwargs)`` run in a thread of its own; :meth:`join` waits and raises what
+    it raised, :meth:`wait` waits and returns it (or None)."""
+
+    def __init__(self, fn, *args, **kwargs):
+        self._error: BaseException | None = None
+
+        def run():
+            try:
+                fn(*args, **kwargs)
+            except BaseException as exc:   # handed to the caller by join()
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name=f"rectify {fn.__name__}")
+        self._thread.start()
+
+    def wait(self) -> BaseException | None:
+        self._thread.join()
+        return self._error
+
+    def join(self) -> None:
+        if self.wait() is not None:
+            raise self._error
+
+
+class _Abort(Exception):
+    """Raised inside the streaming GeoTIFF writer when its producer failed: the ``with``
+    block of :class:`GeoTiffWriter` then removes the temporary file."""
+
+
+class _GeoTiffStream:
+    """A GeoTIFF written in a thread from bands of rows of ``data`` / ``valid`` as the
+    producer reports them complete (:meth:`rows_done`); :meth:`finish` closes it,
+    :meth:`abort` drops it. ``join`` / ``wait`` as :class:`InThread`."""
+
+    def __init__(self, path, grid, data, valid, **writer_options):
+        self._rows: queue.SimpleQueue = queue.SimpleQueue()
+        count = 1 if data.ndim == 2 else data.shape[2]
+        self._thread = InThread(self._write, path, grid, data, valid, count, writer_options)
+
+    def _write(self, path, grid, data, valid, count, options) -> None:
+        with GeoTiffWriter(path, grid, count, data.dtype, **options) as writer:
+            while (rows := self._rows.get()) is not None:
+                if rows is _Abort:
+                    raise _Abort()
+                writer.write_tile(rows.start, 0, data[rows], valid[rows])
+
+    def rows_done(self, r0: int, r1: int) -> None:
+        self._rows.put(slice(r0, r1))
+
+    def finish(self) -> None:
+        self._rows.put(None)
+
+    def abort(self) -> None:
+        self._rows.put(_Abort)
+        self._thread.wait()
+
+    def join(self) -> None:
+        self._thread.join()
+
+    def wait(self) -> BaseException | None:
+        return self._thread.wait()
+
+
+def _geotiff_options(stem: str, report: dict, raster: RasterSettings) -> dict:
+    return dict(tags=tags_from_report(report), crs_name=f"facade {stem}", compress=raster.compress,
+                cog=raster.cog)
+
+
+def resample_into(resampler, data, valid, tile: int, *, on_rows=None, progress=None) -> None:
+    """Resample every tile of ``resampler`` into ``data`` / ``valid`` (whole-grid arrays);
+    as each band of tile rows is complete, ``on_rows(r0, r1)`` and
+    ``progress(done_rows, total_rows)`` are called (both optional)."""
+    grid = resampler.grid
+    for t in resampler.tiles(tile, out=data, out_valid=valid):   # maps of the next tile built meanwhile
+        if t.col0 + t.width == grid.width:                       # the last tile of a band of rows
+            if on_rows is not None:
+                on_rows(t.row0, t.row0 + t.height)
+            if progress:
+                progress(t.row0 + t.height, grid.height)
+
+
+def write_resampled(out_dir, stem: str, resampler, grid, report: dict, raster: RasterSettings, *,
+                    tile: int, progress=None, **products) -> tuple[list[str], object, object]:
+    """Resample ``resampler`` (a :class:`rectify.resample.Resampler` on ``grid``) tile by
+    tile, writing the GeoTIFF band by band as the tiles are done, then the other products
+    as :func:`write_products` (``products``: its keyword arguments).
+
+    Returns (file names as :func:`write_products`, data, valid).
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    data = np.empty(grid.shape + resampler.source.shape[2:], resampler.source.dtype)
+    valid = np.empty(grid.shape, bool)
+    stream = None
+    if OutputFormat.TIF in raster.formats:
+        stream = _GeoTiffStream(os.path.join(out_dir, f"{stem}.tif"), grid, data, valid,
+                                **_geotiff_options(stem, report, raster))
+    try:
+        resample_into(resampler, data, valid, tile, on_rows=None if stream is None else stream.rows_done,
+                       progress=progress)
+    except BaseException:
+        if stream is not None:
+            stream.abort()
+        raise
+    if stream is not None:
+        stream.finish()
+    files = write_products(out_dir, stem, data, valid, grid, report, raster, geotiff=stream, **products)
+    return files, data, valid
+
+
+class _Writers:
+    """The writers of one set of products running in threads. A writer may wait for others
+    (the DXF for the GeoTIFF and the view it references); :meth:`wait` waits for all of
+    them, :meth:`join` too and then raises the first error."""
+
+    def __init__(self):
+        self._all: list = []
+
+    def add(self, writer):
+        self._all.append(writer)
+        return writer
+
+    def start(self, fn, *args, after=(), **kwargs) -> InThread:
+        """``fn(*args, **kwargs)`` in a thread, once the writers ``after`` (or None) finished."""
+        return self.add(InThread(_after, tuple(w for w in after if w is not None), fn, *args, **kwargs))
+
+    def wait(self) -> None:
+        for w in self._all:
+            w.wait()
+
+    def join(self) -> None:
+        errors = [w.wait() for w in self._all]
+        for error in errors:
+            if error is not None:
+                raise error
+
+
+def _after(first, fn, *args, **kwargs) -> None:
+    """``fn(*args, **kwargs)`` once the writers ``first`` have finished without error; the
+    first one's error instead, if one raised."""
+    for w in first:
+        w.join()
+    fn(*args, **kwargs)
+
+
+def _write_views(path, data, valid, grid, formats) -> None:
+    for fmt in formats:
+        write_view(path(f".{fmt}"), data, valid, grid, fmt)
+
+
+def _start_rasters(writers: _Writers, path, stem: str, data, valid, grid, report: dict, raster: RasterSettings,
+                   geotiff):
+    """(file names, the GeoTIFF's writer, the views' writer), each None when not asked for:
+    the GeoTIFF (``geotiff`` when it is already under way, :func:`write_resampled`) and
+    the PNG/JPEG views with their world files, each in a thread."""
+    files, views = [], None
+    if OutputFormat.TIF in raster.formats:
+        if geotiff is None:
+            geotiff = writers.start(write_geotiff, path(".tif"), grid, data, valid,
+                                    **_geotiff_options(stem, report, raster))
+        files.append(f"{stem}.tif")
+    if raster.views:
+        views = writers.start(_write_views, path, data, valid, grid, raster.views)
+        for fmt in raster.views:
+            files += [f"{stem}.{fmt}", os.path.basename(world_file_path(path(f".{fmt}")))]
+    return files, geotiff, views
+
+
+def _start_drawing(writers: _Writers, path, stem: str, grid, report: dict, raster: RasterSettings, elements,
+                   after) -> list[str]:
+    """File names: the DXF, written in a thread once the writers ``after`` (the GeoTIFF
+    and the view it shows) are complete, and the elements' GeoJSON and Shapefile,
+    written here."""
+    files = []
+    if raster.dxf:
+        view = path(f".{raster.views[0]}") if raster.views else None
+        writers.start(write_facade_dxf, path(".dxf"), report, grid, view, elements=elements, units=raster.dxf_units,
+                      absolute_image_path=raster.dxf_absolute_image_path, facade=stem, after=after)
+        files.append(f"{stem}.dxf")
+    if elements is not None and len(elements):
+        write_geojson(elements, path(".elements.geojson"), name=stem)
+        files.append(f"{stem}.elements.geojson")
+        files.extend(os.path.basename(p) for p in write_shapefile(elements, path("_elements"),
+                                                                  crs_name=f"facade {stem}"))
+    return files
+
+
+def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: RasterSettings, *,
+                   elements=None, photo=None, camera=None, gsd=None, extra_sections=(),
+                   geotiff=None) -> list[str]:
+    """Write the rectified raster and its reports; return the file names listed in the
+    written report (``report["raster"]["files"]`` first, then those written here).
+
+    ``<stem>.tif`` (GeoTIFF, tiled, DEFLATE, alpha), ``<stem>.png|.jpg`` + world file,
+    ``<stem>.dxf`` (with the view as underlay) and the elements' GeoJSON/Shapefile,
+    ``<stem>.report.json`` and ``<stem>.report.html`` in ``out_dir`` (created if needed),
+    as ``raster`` (formats, dxf) asks; ``elements`` (rectify.elements.Elements or None) are
+    drawn into the DXF and exported as ``<stem>.elements.geojson`` and Shapefile.
+    ``photo`` (raw photo array), ``camera`` (BrownCamera or None) and ``gsd`` (GsdMap)
+    feed the pictures of the HTML report; ``extra_sections`` are more report sections
+    (see :func:`rectify.writers.report_html.write_report_html`). ``geotiff``: the
+    GeoTIFF's writer already under way (:func:`write_resampled`), or None to start one.
+    Every file is written under a temporary name and renamed. ``report`` is not changed:
+    the written one is :func:`rectify.report.with_products` of it, the files and
+    :func:`product_warnings`.
+    """
+    os.makedirs(out_dir, exist_ok=True)
+    path = lambda ext: os.path.join(out_dir, f"{stem}{ext}")  # noqa: E731
+    writers = _Writers()
+    if geotiff is not None:
+        writers.add(geotiff)
+    try:   # the side outputs while the GeoTIFF and the views are written (their encoders release the GIL)
+        warned = with_products(report, warnings=product_warnings(valid, raster))
+        files, geotiff, views = _start_rasters(writers, path, stem, data, valid, grid, warned, raster, geotiff)
+        files += _start_drawing(writers, path, stem, grid, warned, raster, elements, after=(geotiff, views))
+        if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):   # a sheet needs a scale
+            sh = raster.sheet
+            write_facade_sheet(path(".pdf"), warned, data, valid, grid, paper=sh.paper,
+                               orientation=sh.orientation, project=sh.project, facade=stem, elements=elements,
+                               gsd=gsd)
+            files.append(f"{stem}.pdf")
+        final = with_products(warned, files + [f"{stem}.report.json", f"{stem}.report.html"])
+        write_report_json(path(".report.json"), final)
+        write_report_html(path(".report.html"), final, photo=photo, camera=camera,
+                          rectified=(data, valid, grid), gsd=gsd, title=stem, extra_sections=extra_sections)
+    except BaseException:
+        writers.wait()    # the writers' temporary files are gone before the caller drops the folder
+        raise
+    writers.join()        # returns once the GeoTIFF, the views and the DXF are complete; raises what they raised
+    return list(final["raster"]["files"])
