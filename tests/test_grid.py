@@ -136,3 +136,24 @@ def test_auto_extent_refuses_a_photo_that_does_not_see_the_points():
     tex, shot = synthetic.frontal_scene(12, 8, image_size=(400, 300), distortion="none", fill=0.7)
     with pytest.raises(SettingsError, match="--extent"):
         auto_extent(_transform(shot), shot.camera, np.array([[100.0, 100.0], [110.0, 105.0]]))
+
+
+@pytest.mark.parametrize("factor", [1, 2, 7, 1024])
+def test_coarsened_grid_keeps_the_corner_and_covers_the_extent(factor):
+    g = OutputGrid.from_extent(13.786, 1.684, 36.150, 18.920, 0.00311)
+    c = g.coarsened(factor)
+    assert c.gsd == pytest.approx(factor * g.gsd, rel=1e-12)
+    assert (c.transform.c, c.transform.f) == (g.transform.c, g.transform.f)
+    assert c.width == -(-g.width // factor) and c.height == -(-g.height // factor)
+    x0, y0, x1, y1 = c.extent
+    gx0, gy0, gx1, gy1 = g.extent
+    assert x0 == gx0 and y1 == gy1 and gx1 <= x1 < gx1 + factor * g.gsd and gy0 - factor * g.gsd < y0 <= gy0
+    # the centre of coarse pixel (0, 0) is the centre of the first factor x factor block
+    X, Y = c.pixel_centres(rows=slice(0, 1), cols=slice(0, 1))
+    assert (X[0, 0], Y[0, 0]) == pytest.approx((gx0 + factor * g.gsd / 2, gy1 - factor * g.gsd / 2))
+
+
+@pytest.mark.parametrize("factor", [0, -2, 1.5, True])
+def test_coarsened_refuses_a_factor_that_is_not_a_whole_number(factor):
+    with pytest.raises(SettingsError, match="coarsening factor"):
+        OutputGrid.from_extent(0, 0, 1, 1, 0.1).coarsened(factor)

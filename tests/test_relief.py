@@ -130,3 +130,22 @@ def test_geotiff_from_the_report_section_equals_the_pose_one(case, tmp_path):
         assert np.array_equal(da.read(), db.read())
     assert relief_geotiff_from_section(tmp_path / "c.tif", grid, relief_section(None, TOL, grid.extent)) is None
     assert not (tmp_path / "c.tif").exists()
+
+
+def test_relief_raster_grid_is_coarse_and_exact_at_its_cell_centres(case):
+    from rectify.relief import RASTER_MAX_SIDE, raster_grid, section_rasters
+
+    _, _, pose, _, _ = case
+    fine = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, 0.001)           # 8000 x 6000 px
+    coarse = raster_grid(fine)
+    assert max(coarse.width, coarse.height) <= RASTER_MAX_SIDE < max(fine.width, fine.height)
+    assert coarse.gsd == pytest.approx(8 * fine.gsd) and coarse.transform.c == fine.transform.c
+    small = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, 0.02)           # already small: kept as it is
+    assert raster_grid(small) == small
+    section = relief_section(pose, TOL, fine.extent)
+    allow, per = section_rasters(section, coarse)
+    X, Y = coarse.pixel_centres()
+    relief = ReliefAllowance(pose, TOL)
+    rho = relief.rho(np.column_stack([X.ravel(), Y.ravel()])).reshape(X.shape)
+    assert np.allclose(per, 0.1 * rho / pose.distance_m, rtol=1e-6)
+    assert np.allclose(allow, np.minimum(TOL * pose.distance_m / rho, pose.distance_m), rtol=1e-6)
