@@ -91,6 +91,16 @@ _REMAP_MAX = 32767
 #: Kernel half-width of the widest interpolation (Lanczos-4) plus one, for source crops.
 _KERNEL_PAD = 5
 
+#: Default bound (full-resolution photo pixels) on the error of the interpolated source maps
+#: against the exact float64 chain; 0 builds every map pixel by pixel.
+MAP_TOLERANCE = 0.01
+#: Node spacings (output pixels) tried for the interpolated maps, coarsest first.
+NODE_SPACINGS = (32, 16, 8, 4, 2)
+#: Safety factor on the measured interpolation error (see Resampler._node_plan).
+_NODE_SAFETY = 2.0
+#: Tiles smaller than this (pixels) are mapped exactly: the node plan would cost more.
+_MIN_NODE_PIXELS = 64 * 64
+
 
 #: Reduced JPEG decodes (libjpeg DCT scaling) by factor, colour and grey.
 REDUCED_COLOR = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
@@ -182,10 +192,14 @@ class Resampler:
         covering raw pixels k s .. (k + 1) s - 1, so raw pixel centre u is at
         (u + 0.5) / s - 0.5. The rest of the antialias factor (level_factor / s) is then
         an INTER_AREA box on the reduced image; level_factor must be at least s.
+    map_tolerance : float — bound (full-resolution photo pixels) on the error of the source
+        maps when they are interpolated from a coarse grid of nodes (MAP_TOLERANCE); 0: exact
+        per-pixel maps everywhere. :attr:`node_spacings` records each tile's choice.
     """
 
     def __init__(self, photo_image, camera, transform, grid, interpolation: str = DEFAULT_INTERPOLATION,
-                 antialias="auto", decoded_scale: int = 1, photo_size: tuple[int, int] | None = None):
+                 antialias="auto", decoded_scale: int = 1, photo_size: tuple[int, int] | None = None,
+                 map_tolerance: float = MAP_TOLERANCE):
         image = np.asarray(photo_image)
         if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
             raise ImageError(f"photo array of shape {image.shape}: expected (h, w) or (h, w, C) with C <= 4")
@@ -207,6 +221,11 @@ class Resampler:
         self.grid = grid
         self.interpolation = interpolation
         self.photo_size = (w, h)
+        if not (isinstance(map_tolerance, (int, float)) and 0.0 <= map_tolerance < 1.0):
+            raise SettingsError(f"map_tolerance {map_tolerance!r}: a number of photo pixels in [0, 1)")
+        self.map_tolerance = float(map_tolerance)
+        #: (row0, col0) -> node spacing of the tile's maps (1: exact per pixel), filled by :meth:`maps`
+        self.node_spacings: dict[tuple[int, int], int] = {}
 
         H = np.asarray(transform.params, dtype=np.float64)
         # Hinv as the exact matrix inverse: then Hinv [X, Y, 1] = [u, v, 1] / s with s the
@@ -310,35 +329,114 @@ class Resampler:
             valid = np.full((height, width), 255, np.uint8)
         return map_u, map_v, valid
 
-    def _maps(self, row0: int, col0: int, height: int, width: int):
-        """As :meth:`maps`, but valid is None when the whole tile is valid."""
+    def _maps(self, row0: int, col0: int, height: int, width: int, buffers: _Buffers | None = None):
+        """As :meth:`maps`, but valid is None when the whole tile is valid; the maps and the
+        mask are written into ``buffers`` when given (reused from tile to tile)."""
+        buffers = buffers or _Buffers(reuse=False)
         M = self.tile_matrix(row0, col0)
         N = self._Kinv @ M                                   # tile px -> (s x, s y, s), normalised
-        if self.opencv_model:
-            R = np.linalg.inv(N)
-            map_u, map_v = cv2.initUndistortRectifyMap(self._K_src, self.dist, R, np.eye(3),
-                                                       (int(width), int(height)), cv2.CV_32FC1)
-            cone = self._cone_mask(N, height, width)
+        s, nodes_u, nodes_v, _ = self._node_plan(M, N, height, width)
+        self.node_spacings[(row0, col0)] = s
+        if s > 1:
+            # Inside the cone over the whole node region (checked by the plan): no cone mask.
+            map_u = _upsample(nodes_u, s, height, width, buffers.get("u", nodes_u.shape, s))
+            map_v = _upsample(nodes_v, s, height, width, buffers.get("v", nodes_v.shape, s))
+            cone = None
+            delta = self.map_tolerance * min(self._A[0, 0], self._A[1, 1])
         else:
-            map_u, map_v, cone = self._numpy_maps(M, height, width)
-            if cv2.countNonZero(cone) == cone.size:
-                cone = None
-        wl, hl = self.source_size
-        if cone is None and self._border_inside(map_u, map_v):
+            map_u, map_v, cone = self._exact_maps(M, N, height, width, buffers)
+            delta = 4.0 * float(np.spacing(np.float32(max(self.source_size))))   # float32 rounding
+        return map_u, map_v, self._validity(M, map_u, map_v, cone, delta, buffers)
+
+    def _exact_maps(self, M: np.ndarray, N: np.ndarray, height: int, width: int, buffers: _Buffers | None = None):
+        """(map_u, map_v, cone) per pixel; cone None when the whole grid is in the cone."""
+        if self.opencv_model:
+            size = (int(height), int(width))
+            kw = {} if buffers is None else {"map1": buffers.get("u", size), "map2": buffers.get("v", size)}
+            map_u, map_v = cv2.initUndistortRectifyMap(self._K_src, self.dist, np.linalg.inv(N), np.eye(3),
+                                                       size[::-1], cv2.CV_32FC1, **kw)
+            return map_u, map_v, self._cone_mask(N, height, width)
+        map_u, map_v, cone = self._numpy_maps(M, height, width)
+        return map_u, map_v, (None if cv2.countNonZero(cone) == cone.size else cone)
+
+    def node_spacing(self, row0: int, col0: int, height: int, width: int) -> tuple[int, float]:
+        """(s, bound) for one tile: its maps are interpolated from nodes every s output pixels
+        with an error below ``bound`` full-resolution photo pixels; s = 1: exact per pixel."""
+        M = self.tile_matrix(row0, col0)
+        s, _, _, bound = self._node_plan(M, self._Kinv @ M, height, width)
+        return s, bound
+
+    def _node_plan(self, M: np.ndarray, N: np.ndarray, height: int, width: int):
+        """(s, nodes_u, nodes_v, bound): the coarsest node spacing s of NODE_SPACINGS whose
+        bilinear interpolation stays within ``map_tolerance``, measured on this tile.
+
+        Nodes k = 0 .. n+1 sit at tile pixel (k - 1) s + (s - 1) / 2 (one node of margin each
+        side, so that :func:`_upsample` interpolates the border pixels and never clamps). The
+        exact map is evaluated at half that spacing, which gives the nodes and every cell's edge
+        midpoints and centre. For the quadratic part of the map the bilinear error over a
+        cell, a (x (s - x) f_xx + y (s - y) f_yy) / 2, is largest at those midpoints, so
+        their measured error is that part's maximum exactly; the higher-order terms are a
+        fraction of it (the map is analytic inside the cone, whose node region is checked
+        convex-wise by its corners) and are covered by the factor _NODE_SAFETY. Float32
+        rounding of the upsampled values (two ulp) is added. Tiles crossing the fold or the
+        horizon, or too small to gain, are exact (s = 1).
+        """
+        sx_min = min(self._A[0, 0], self._A[1, 1])
+        budget = self.map_tolerance * sx_min                  # in level pixels
+        if budget <= 0 or height * width < _MIN_NODE_PIXELS:
+            return 1, None, None, 0.0
+        predicted = None
+        for s in (s for s in NODE_SPACINGS if 2 * s <= min(height, width)):
+            if predicted is not None and _NODE_SAFETY * predicted[0] * (s / predicted[1]) ** 2 >= budget:
+                continue                                      # error ~ s^2: hopeless without measuring
+            nr, nc = -(-height // s) + 2, -(-width // s) + 2
+            o = (s - 1) / 2 - s
+            S = np.array([[s / 2, 0.0, o], [0.0, s / 2, o], [0.0, 0.0, 1.0]])   # half-node index -> tile px
+            fr, fc = 2 * nr - 1, 2 * nc - 1
+            if not self._cone_test(N @ S, np.array([0.0, fc - 1, 0, fc - 1]), np.array([0.0, 0, fr - 1, fr - 1])).all():
+                continue
+            fine_u, fine_v, cone = self._exact_maps(M @ S, N @ S, fr, fc)
+            if cone is not None:                              # the numpy path's own fold test
+                continue
+            err, top = _midpoint_error(fine_u, fine_v)
+            bound = _NODE_SAFETY * err + 2.0 * float(np.spacing(np.float32(top)))
+            if bound < budget:                                # False for NaN
+                return s, fine_u[::2, ::2].copy(), fine_v[::2, ::2].copy(), bound / sx_min
+            predicted = (err, s)
+        return 1, None, None, 0.0
+
+    def _validity(self, M, map_u, map_v, cone, delta: float, buffers: _Buffers) -> np.ndarray | None:
+        """uint8 mask (None: all valid) of a tile whose maps are within ``delta`` level pixels
+        of the exact chain. Pixels whose map lies within delta of the photo edge are decided
+        by the float64 chain (:meth:`_chain`), so that the mask is that of
+        :meth:`source_points` and does not depend on the node spacing or the tiling."""
+        if cone is None and self._border_inside(map_u, map_v, delta):
             # Inside the fold the map is one-to-one and continuous, so the tile's image is the
             # region its border encloses: border inside the (convex) photo => all inside.
-            return map_u, map_v, None
-        valid = cv2.inRange(map_u, -0.5, wl - 0.5)
-        cv2.bitwise_and(valid, cv2.inRange(map_v, -0.5, hl - 0.5), dst=valid)
+            return None
+        hu, hv = self.source_size[0] - 0.5, self.source_size[1] - 0.5
+        inner, near, tmp = (buffers.get(k, map_u.shape, dtype=np.uint8) for k in ("valid", "near", "tmp"))
+        cv2.inRange(map_u, -0.5 + delta, hu - delta, dst=inner)
+        cv2.bitwise_and(inner, cv2.inRange(map_v, -0.5 + delta, hv - delta, dst=tmp), dst=inner)
+        cv2.inRange(map_u, -0.5 - delta, hu + delta, dst=near)
+        cv2.bitwise_and(near, cv2.inRange(map_v, -0.5 - delta, hv + delta, dst=tmp), dst=near)
         if cone is not None:
-            cv2.bitwise_and(valid, cone, dst=valid)
-        return map_u, map_v, valid
+            cv2.bitwise_and(inner, cone, dst=inner)
+            cv2.bitwise_and(near, cone, dst=near)
+        cv2.bitwise_xor(near, inner, dst=near)               # within delta of an edge
+        pts = cv2.findNonZero(near)
+        if pts is not None:
+            c, r = pts.reshape(-1, 2).T
+            u, v, ok = self._chain(M, c.astype(np.float64), r.astype(np.float64))
+            ok &= (u >= -0.5) & (u <= hu) & (v >= -0.5) & (v <= hv)
+            inner[r[ok], c[ok]] = 255
+        return inner
 
-    def _border_inside(self, map_u: np.ndarray, map_v: np.ndarray) -> bool:
+    def _border_inside(self, map_u: np.ndarray, map_v: np.ndarray, delta: float = 0.0) -> bool:
         wl, hl = self.source_size
         for m, hi in ((map_u, wl - 0.5), (map_v, hl - 0.5)):
             for edge in (m[0], m[-1], m[:, 0], m[:, -1]):
-                if not (edge.min() >= -0.5 and edge.max() <= hi):   # False for NaN as well
+                if not (edge.min() >= -0.5 + delta and edge.max() <= hi - delta):   # False for NaN as well
                     return False
         return True
 
@@ -361,6 +459,21 @@ class Resampler:
         r = np.arange(height, dtype=np.float64)[:, None]
         return self._cone_test(N, c, r).astype(np.uint8) * np.uint8(255)
 
+    def _chain(self, M: np.ndarray, c: np.ndarray, r: np.ndarray):
+        """float64 chain for tile pixels (c, r) (1-D arrays): (u, v) in level pixels and
+        ok (in front and inside the fold), through camera.distort as :meth:`source_points`."""
+        q = np.stack([c, r, np.ones(c.size)], axis=1) @ M.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv_u = q[:, :2] / q[:, 2:3]
+        ok = q[:, 2] > 0
+        if self.camera is not None:
+            ok &= np.asarray(self.camera.valid_undistorted(uv_u), dtype=bool)
+            uv_u = np.asarray(self.camera.distort(uv_u), dtype=np.float64)
+        uv = uv_u @ self._A[:2, :2].T + self._A[:2, 2]
+        with np.errstate(invalid="ignore"):
+            ok &= np.isfinite(uv).all(axis=1)
+        return uv[:, 0], uv[:, 1], ok
+
     def _numpy_maps(self, M: np.ndarray, height: int, width: int, rows_per_chunk: int = 256):
         """float64 chain via camera.distort, for models OpenCV cannot hold (k4, skew)."""
         map_u = np.empty((height, width), np.float32)
@@ -370,14 +483,9 @@ class Resampler:
         for r0 in range(0, height, rows_per_chunk):
             r1 = min(height, r0 + rows_per_chunk)
             C, R = np.meshgrid(c, np.arange(r0, r1, dtype=np.float64))
-            q = np.stack([C.ravel(), R.ravel(), np.ones(C.size)], axis=1) @ M.T
-            with np.errstate(divide="ignore", invalid="ignore"):
-                uv_u = q[:, :2] / q[:, 2:3]
-            ok = (q[:, 2] > 0) & np.asarray(self.camera.valid_undistorted(uv_u), dtype=bool)
-            uv = np.asarray(self.camera.distort(uv_u), dtype=np.float64)
-            uv = uv @ self._A[:2, :2].T + self._A[:2, 2]
-            map_u[r0:r1] = uv[:, 0].reshape(r1 - r0, width)
-            map_v[r0:r1] = uv[:, 1].reshape(r1 - r0, width)
+            u, v, ok = self._chain(M, C.ravel(), R.ravel())
+            map_u[r0:r1] = u.reshape(r1 - r0, width)
+            map_v[r0:r1] = v.reshape(r1 - r0, width)
             cone[r0:r1] = (ok.reshape(r1 - r0, width)).astype(np.uint8) * np.uint8(255)
         return map_u, map_v, cone
 
@@ -452,17 +560,61 @@ class Resampler:
         if out is not None and (out.shape[:2] != self.grid.shape or out.dtype != self.source.dtype):
             raise SettingsError(f"out array {out.shape} {out.dtype}: expected {self.grid.shape} {self.source.dtype}")
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="rectify-maps") as pool:
-            pending = pool.submit(self._maps, *windows[0])
+            # two sets of map buffers: tile i is remapped from one while tile i + 1's maps fill the other
+            buffers = (_Buffers(), _Buffers())
+            pending = pool.submit(self._maps, *windows[0], buffers[0])
             try:
                 for i, (r, c, h, w) in enumerate(windows):
                     maps = pending.result()
                     if i + 1 < len(windows):
-                        pending = pool.submit(self._maps, *windows[i + 1])
+                        pending = pool.submit(self._maps, *windows[i + 1], buffers[(i + 1) % 2])
                     d = None if out is None else out[r:r + h, c:c + w]
                     m = None if out_valid is None else out_valid[r:r + h, c:c + w]
                     yield self.tile(r, c, h, w, out=d, out_valid=m, maps=maps)
             finally:
                 pending.cancel()
+
+
+def _midpoint_error(fine_u: np.ndarray, fine_v: np.ndarray) -> tuple[float, float]:
+    """(largest |exact - bilinear| (hypot of u and v) at the edge midpoints and centres of
+    the cells, largest |value|) of a map sampled at half the node spacing (nodes: the even
+    rows and columns). NaN when the map is not finite."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        f = np.stack([fine_u, fine_v]).astype(np.float64)
+        n = f[:, ::2, ::2]
+        across = 0.5 * (n[:, :, :-1] + n[:, :, 1:])          # bilinear at the horizontal edges' midpoints
+        down = 0.5 * (n[:, :-1] + n[:, 1:])
+        centre = 0.5 * (across[:, :-1] + across[:, 1:])
+        worst = max(float((e * e).sum(axis=0).max()) for e in
+                    (f[:, ::2, 1::2] - across, f[:, 1::2, ::2] - down, f[:, 1::2, 1::2] - centre))
+        return math.sqrt(worst) if worst >= 0 else math.nan, float(np.abs(f).max())
+
+
+def _upsample(nodes: np.ndarray, s: int, height: int, width: int, dst: np.ndarray | None = None) -> np.ndarray:
+    """Bilinear map at every tile pixel from nodes at (k - 1) s + (s - 1) / 2: cv2.resize by
+    exactly s puts dst x at src (x + 0.5) / s - 0.5, i.e. tile pixel x - s (float32 weights)."""
+    big = cv2.resize(nodes, (nodes.shape[1] * s, nodes.shape[0] * s), dst=dst, interpolation=cv2.INTER_LINEAR)
+    return big[s:s + height, s:s + width]
+
+
+class _Buffers:
+    """Arrays reused from tile to tile, by name: a fresh multi-megabyte array costs its page
+    faults (measured: 2.5 ms for a 4 MB float32 map, about a third of building it)."""
+
+    def __init__(self, reuse: bool = True):
+        self.reuse = reuse
+        self._flat: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, shape: tuple[int, int], scale: int = 1, dtype=np.float32) -> np.ndarray:
+        """A C-contiguous (shape * scale) array; its contents are undefined."""
+        shape = (shape[0] * scale, shape[1] * scale)
+        n = shape[0] * shape[1]
+        if not self.reuse:
+            return np.empty(shape, dtype)
+        flat = self._flat.get(name)
+        if flat is None or flat.size < n or flat.dtype != dtype:
+            flat = self._flat[name] = np.empty(n, dtype)
+        return flat[:n].reshape(shape)
 
 
 def _check_tile(tile) -> int:
@@ -472,27 +624,30 @@ def _check_tile(tile) -> int:
 
 
 def rectify_tiles(photo_image, camera, transform, grid, interpolation: str = DEFAULT_INTERPOLATION,
-                  tile: int = DEFAULT_TILE, antialias="auto") -> Iterator[Tile]:
+                  tile: int = DEFAULT_TILE, antialias="auto", map_tolerance: float = MAP_TOLERANCE) -> Iterator[Tile]:
     """Rectify tile by tile: an iterator of :class:`Tile` in row-major order.
 
     photo_image : (h, w) or (h, w, C) uint8/uint16/float32 — raw sensor frame
     camera : BrownCamera of the photo's size, or None (no distortion)
     transform : ProjectiveTransform — undistorted photo pixels -> facade metres
     grid : OutputGrid — the output raster
+    map_tolerance : photo pixels, see :class:`Resampler`
     Memory: the photo (plus a reduced level when antialiasing) and one tile.
     """
     _check_tile(tile)
-    return Resampler(photo_image, camera, transform, grid, interpolation, antialias).tiles(tile)
+    return Resampler(photo_image, camera, transform, grid, interpolation, antialias,
+                     map_tolerance=map_tolerance).tiles(tile)
 
 
 def rectify_array(photo_image, camera, transform, grid, interpolation: str = DEFAULT_INTERPOLATION,
-                  tile: int = DEFAULT_TILE, antialias="auto") -> tuple[np.ndarray, np.ndarray]:
+                  tile: int = DEFAULT_TILE, antialias="auto",
+                  map_tolerance: float = MAP_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
     """Rectify the whole grid: (data (H, W[, C]) photo dtype, valid (H, W) bool).
 
     The output is allocated once and filled tile by tile (remap writes into it).
     """
     tile = _check_tile(tile)
-    rs = Resampler(photo_image, camera, transform, grid, interpolation, antialias)
+    rs = Resampler(photo_image, camera, transform, grid, interpolation, antialias, map_tolerance=map_tolerance)
     data = np.empty(grid.shape + rs.source.shape[2:], rs.source.dtype)
     valid = np.empty(grid.shape, bool)
     for _ in rs.tiles(tile, out=data, out_valid=valid):
