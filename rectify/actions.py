@@ -6,10 +6,12 @@ Each subcommand calls one of these; they hold the order of the pipeline
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import json
 import os
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -199,18 +201,26 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     grid = output_grid(solution, raster, gsd)
     if raster.dxf:
         _prefetch("ezdxf")
-    if inputs.photo is None:
-        inputs = decode_for_output(inputs, solution, grid, raster)
+    if OutputFormat.TIF in raster.formats:
+        _prefetch("rasterio")
+    stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or inputs.photo.path))[0]
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="rectify-decode") as pool:
+        decoding = None if inputs.photo is not None else pool.submit(decode_for_output, inputs, solution, grid, raster)
+        # meanwhile (libjpeg releases the GIL): the GSD map and the relief section
+        gmap = gsd_map(solution.camera, solution.transform, grid)
+        relief = relief_for_solution(solution, grid.extent, elements)
+        if decoding is not None:
+            inputs = decoding.result()
     resampler = photo_resampler(inputs, solution, grid, raster)
-    stem = stem or os.path.splitext(os.path.basename(inputs.photo.path))[0]
-    gmap = gsd_map(solution.camera, solution.transform, grid)
     report = dict(raster_report(solution, grid, raster, stem, gmap, reduced_by=resampler.level_factor),
-                  **(extra_report or {}))
-    report = _with_relief(report, solution, out_dir, stem, grid, raster, elements)
+                  **(extra_report or {}), relief=relief)
+    side = _relief_raster_writer(out_dir, stem, grid, relief, raster)
+    report = with_products(report, [f"{stem}.relief.tif"] if side else [])
     # The GeoTIFF is compressed band by band while the next band is resampled (rectify.products).
     files, _, valid = write_resampled(out_dir, stem, resampler, grid, report, raster, tile=TILE, progress=progress,
-                                      elements=elements, photo=inputs.photo.image, camera=resampler.camera,
-                                      gsd=gmap, extra_sections=(relief_html(report["relief"], elements),))
+                                      side_writers=side, elements=elements, photo=inputs.photo.image,
+                                      camera=resampler.camera, gsd=gmap,
+                                      extra_sections=(relief_html(relief, elements),))
     return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
 
 
@@ -238,18 +248,14 @@ def decode_for_output(inputs: PhotoInputs, solution: Solution, grid, raster: Ras
     return dataclasses.replace(inputs, photo=photo_io.read_photo(path, scale=scale))
 
 
-def _with_relief(report: dict, solution: Solution, out_dir, stem: str, grid, raster: RasterSettings,
-                 elements) -> dict:
-    """The report's ``relief`` section over the raster (with the elements' depth checks), and
-    ``<stem>.relief.tif`` beside the GeoTIFF when the pose is known (rectify.relief)."""
-    report = dict(report, relief=relief_for_solution(solution, grid.extent, elements))
-    if OutputFormat.TIF not in raster.formats:
-        return report
-    os.makedirs(out_dir, exist_ok=True)
-    if relief_geotiff_from_section(os.path.join(out_dir, f"{stem}.relief.tif"), relief_raster_grid(grid),
-                                   report["relief"], crs_name=f"facade {stem}"):
-        report = with_products(report, [f"{stem}.relief.tif"])
-    return report
+def _relief_raster_writer(out_dir, stem: str, grid, relief: dict, raster: RasterSettings) -> list:
+    """[the writer of ``<stem>.relief.tif``] beside the GeoTIFF when the pose is known
+    (rectify.relief), on a coarse grid over the raster's extent; [] when it is not written."""
+    if OutputFormat.TIF not in raster.formats or not relief.get("pose_known"):
+        return []
+    path = os.path.join(out_dir, f"{stem}.relief.tif")
+    return [functools.partial(relief_geotiff_from_section, path, relief_raster_grid(grid), relief,
+                              crs_name=f"facade {stem}")]
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,8 @@ class InThread:
             except BaseException as exc:   # handed to the caller by join()
                 self._error = exc
 
-        self._thread = threading.Thread(target=run, name=f"rectify {fn.__name__}")
+        name = getattr(fn, "__name__", None) or getattr(getattr(fn, "func", None), "__name__", "writer")  # a partial
+        self._thread = threading.Thread(target=run, name=f"rectify {name}")
         self._thread.start()
 
     def wait(self) -> BaseException | None:
@@ -129,30 +130,36 @@ def resample_into(resampler, data, valid, tile: int, *, on_rows=None, progress=N
 
 
 def write_resampled(out_dir, stem: str, resampler, grid, report: dict, raster: RasterSettings, *,
-                    tile: int, progress=None, **products) -> tuple[list[str], object, object]:
+                    tile: int, progress=None, side_writers=(), **products) -> tuple[list[str], object, object]:
     """Resample ``resampler`` (a :class:`rectify.resample.Resampler` on ``grid``) tile by
     tile, writing the GeoTIFF band by band as the tiles are done, then the other products
-    as :func:`write_products` (``products``: its keyword arguments).
+    as :func:`write_products` (``products``: its keyword arguments). ``side_writers``:
+    callables that write more files (already named in ``report``), run in threads from
+    the start.
 
     Returns (file names as :func:`write_products`, data, valid).
     """
     os.makedirs(out_dir, exist_ok=True)
     data = np.empty(grid.shape + resampler.source.shape[2:], resampler.source.dtype)
     valid = np.empty(grid.shape, bool)
+    running = [InThread(fn) for fn in side_writers]
     stream = None
-    if OutputFormat.TIF in raster.formats:
-        stream = _GeoTiffStream(os.path.join(out_dir, f"{stem}.tif"), grid, data, valid,
-                                **_geotiff_options(stem, report, raster))
     try:
+        if OutputFormat.TIF in raster.formats:
+            stream = _GeoTiffStream(os.path.join(out_dir, f"{stem}.tif"), grid, data, valid,
+                                    **_geotiff_options(stem, report, raster))
         resample_into(resampler, data, valid, tile, on_rows=None if stream is None else stream.rows_done,
-                       progress=progress)
+                      progress=progress)
     except BaseException:
         if stream is not None:
             stream.abort()
+        for w in running:
+            w.wait()
         raise
     if stream is not None:
         stream.finish()
-    files = write_products(out_dir, stem, data, valid, grid, report, raster, geotiff=stream, **products)
+    files = write_products(out_dir, stem, data, valid, grid, report, raster, geotiff=stream, running=running,
+                           **products)
     return files, data, valid
 
 
@@ -235,7 +242,7 @@ def _start_drawing(writers: _Writers, path, stem: str, grid, report: dict, raste
 
 def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: RasterSettings, *,
                    elements=None, photo=None, camera=None, gsd=None, extra_sections=(),
-                   geotiff=None) -> list[str]:
+                   geotiff=None, running=()) -> list[str]:
     """Write the rectified raster and its reports; return the file names listed in the
     written report (``report["raster"]["files"]`` first, then those written here).
 
@@ -247,7 +254,8 @@ def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: 
     ``photo`` (raw photo array), ``camera`` (BrownCamera or None) and ``gsd`` (GsdMap)
     feed the pictures of the HTML report; ``extra_sections`` are more report sections
     (see :func:`rectify.writers.report_html.write_report_html`). ``geotiff``: the
-    GeoTIFF's writer already under way (:func:`write_resampled`), or None to start one.
+    GeoTIFF's writer already under way (:func:`write_resampled`), or None to start one;
+    ``running``: other writers already under way, waited for as these.
     Every file is written under a temporary name and renamed. ``report`` is not changed:
     the written one is :func:`rectify.report.with_products` of it, the files and
     :func:`product_warnings`.
@@ -255,8 +263,9 @@ def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: 
     os.makedirs(out_dir, exist_ok=True)
     path = lambda ext: os.path.join(out_dir, f"{stem}{ext}")  # noqa: E731
     writers = _Writers()
-    if geotiff is not None:
-        writers.add(geotiff)
+    for w in (geotiff, *running):
+        if w is not None:
+            writers.add(w)
     try:   # the side outputs while the GeoTIFF and the views are written (their encoders release the GIL)
         warned = with_products(report, warnings=product_warnings(valid, raster))
         files, geotiff, views = _start_rasters(writers, path, stem, data, valid, grid, warned, raster, geotiff)

@@ -5,9 +5,9 @@ import importlib.util
 import sys
 
 import click
-from tqdm import tqdm
 
 from rectify.batch import COVER_FILE, DASK_MISSING, run_project
+from rectify.cli.output import progress_bar
 from rectify.errors import SettingsError
 from rectify.project import load_project
 from rectify.writers.numbers import millimetres
@@ -83,8 +83,8 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
         project = project.without_dxf()
     if no_sheet:
         project = project.without_sheet()
-    with tqdm(total=len(project.facades), unit="facade", desc="facades", leave=False,
-              disable=True if no_progress else None) as bar:
+    with progress_bar(total=len(project.facades), unit="facade", desc="facades", leave=False,
+                      disable=True if no_progress else None) as bar:
         def progress(result, done, total):
             bar.set_postfix_str(f"{result.id} {result.status}", refresh=False)
             bar.update(done - bar.n)

@@ -5,11 +5,10 @@ import os
 import sys
 
 import click
-from tqdm import tqdm
 
 from rectify import actions, staging
 from rectify.cli.options import auto_targets_from, common_solve_options, parse_extent, target_options
-from rectify.cli.output import print_solution
+from rectify.cli.output import print_solution, progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
 from rectify.photo import is_colour_jpeg
@@ -106,7 +105,7 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
     # (actions.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
     inputs = actions.load_inputs(points_path, camera, image_path=photo, points_frame=points_frame,
                                  decode_image=not is_colour_jpeg(photo), auto_targets=auto)
-    with tqdm(total=None, unit="rows", desc="rectifying", leave=False, disable=None) as bar:
+    with progress_bar(total=None, unit="rows", desc="rectifying", leave=False) as bar:
         def progress(done, total):
             bar.total = total
             bar.update(done - bar.n)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import functools
 import heapq
+import sys
 
 import click
 
@@ -11,6 +12,33 @@ from rectify.writers.numbers import millimetres
 
 
 _mm = functools.partial(millimetres, width=6)
+
+
+class _NoBar:
+    """What a disabled tqdm bar does: counts, draws nothing."""
+    n, total = 0, None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        return False
+
+    def update(self, k: int = 1) -> None:
+        self.n += k
+
+    def set_postfix_str(self, *args, **kwargs) -> None:
+        pass
+
+
+def progress_bar(*, disable: bool | None = None, **kwargs):
+    """A tqdm progress bar on a terminal (``disable=None``: only when stderr is one, as tqdm
+    decides), else a stand-in that draws nothing; tqdm is imported only for a real bar
+    (its import reads package metadata: ~60 ms of every run otherwise)."""
+    if disable or (disable is None and not sys.stderr.isatty()):
+        return _NoBar()
+    from tqdm import tqdm   # third-party, ~60 ms: only when a bar is drawn
+    return tqdm(disable=disable, **kwargs)
 
 #: Up to this many points, the table lists every point (control, dropped, check); above it,
 #: a summary and the :data:`WORST_LISTED` largest residuals (the JSON report has them all).
