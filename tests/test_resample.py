@@ -14,7 +14,7 @@ from rectify.camera import BrownCamera
 from rectify.errors import ImageError, SettingsError
 from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
-from rectify.resample import DEFAULT_INTERPOLATION, Resampler, rectify_array, rectify_tiles
+from rectify.resample import DEFAULT_INTERPOLATION, MAP_TOLERANCE, Resampler, rectify_array, rectify_tiles
 
 DATA = Path(__file__).parent / "data"
 
@@ -62,13 +62,16 @@ def texture_truth(tex, grid):
 
 # ---- the fused map ------------------------------------------------------------------------
 
-def test_fused_map_matches_numpy_chain_on_40mp_photo():
+@pytest.mark.parametrize("tolerance, bound", [(0.0, 1e-3), (MAP_TOLERANCE, MAP_TOLERANCE)])
+def test_fused_map_matches_numpy_chain_on_40mp_photo(tolerance, bound):
+    """Exact maps (map_tolerance 0) within float32 rounding; the default maps, interpolated
+    from nodes, within MAP_TOLERANCE."""
     cam = BrownCamera(**P20, name="huawei-p20-pro")
     shot = synthetic.SyntheticShot.look_at(cam, C=(2.0, 1.0, 12.0), target=(4.5, 3.0))
     transform = ProjectiveTransform(shot.homography_px_to_m())
     grid = OutputGrid.from_extent(-1.0, -1.0, 9.0, 7.0, 0.002)          # 5000 x 4000
     photo = np.zeros((cam.height, cam.width), np.uint8)                 # maps only: no pixels needed
-    rs = Resampler(photo, cam, transform, grid, antialias="off")
+    rs = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=tolerance)
     assert rs.opencv_model
     worst = 0.0
     w, h = cam.width, cam.height
@@ -92,7 +95,9 @@ def test_fused_map_matches_numpy_chain_on_40mp_photo():
     print(f"fused map: max deviation {worst:.2e} px")
     # float32 maps: beyond 4096 px (the P20 is 7296 px wide) a float32 step is 4.9e-4 px, so
     # rounding alone reaches 2.4e-4 px (3.5e-4 px seen); 1e-3 px is two steps, far below 0.1 px.
-    assert worst < 1e-3, f"fused map deviates {worst:.2e} px from camera.distort(H^-1(XY))"
+    assert worst < bound, f"fused map deviates {worst:.2e} px from camera.distort(H^-1(XY))"
+    spacings = set(rs.node_spacings.values())
+    assert spacings == {1} if tolerance == 0 else min(spacings) > 1, spacings
 
 
 def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
@@ -101,8 +106,8 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
     transform = ProjectiveTransform(shot.homography_px_to_m())
     grid = OutputGrid.from_extent(-1, -1, 5, 4, 0.02)
     photo = np.zeros((240, 320), np.uint8)
-    fast = Resampler(photo, cam, transform, grid, antialias="off")
-    slow = Resampler(photo, cam, transform, grid, antialias="off")
+    fast = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=0)
+    slow = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=0)
     slow.opencv_model = False                                         # force the numpy path
     a, b = fast.maps(10, 20, 100, 150), slow.maps(10, 20, 100, 150)
     np.testing.assert_allclose(a[0], b[0], atol=1e-3)
@@ -110,30 +115,50 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
     assert np.array_equal(a[2], b[2])
 
     odd = dataclasses.replace(cam, k4=0.01, skew=0.8)
-    rs = Resampler(photo, odd, transform, grid, antialias="off")
-    assert not rs.opencv_model
-    map_u, map_v, valid = rs.maps(0, 0, grid.height, grid.width)
-    uv, ok = rs.source_points(all_pixels(grid.height, grid.width))
+    uv, ok = Resampler(photo, odd, transform, grid).source_points(all_pixels(grid.height, grid.width))
     assert ok.any()
-    assert np.abs(map_u.ravel()[ok] - uv[ok, 0]).max() < 1e-3
-    assert np.abs(map_v.ravel()[ok] - uv[ok, 1]).max() < 1e-3
+    for tolerance, bound in ((0.0, 1e-3), (MAP_TOLERANCE, MAP_TOLERANCE)):
+        rs = Resampler(photo, odd, transform, grid, antialias="off", map_tolerance=tolerance)
+        assert not rs.opencv_model
+        map_u, map_v, valid = rs.maps(0, 0, grid.height, grid.width)
+        assert np.abs(map_u.ravel()[ok] - uv[ok, 0]).max() < bound
+        assert np.abs(map_v.ravel()[ok] - uv[ok, 1]).max() < bound
+        assert np.array_equal(valid.ravel() > 0, ok)
+    # the numpy path interpolates from nodes too, where the tile is inside the fold
+    assert rs.node_spacings[(0, 0)] == 1                               # this grid crosses the fold
+    s, bound = rs.node_spacing(10, 20, 100, 150)
+    assert s > 1 and bound < MAP_TOLERANCE
+    map_u, map_v, valid = rs.maps(10, 20, 100, 150)
+    uv, ok = rs.source_points(all_pixels(100, 150, 10, 20))
+    assert 0.3 < ok.mean() < 1 and np.array_equal(valid.ravel() > 0, ok)
+    assert np.hypot(map_u.ravel() - uv[:, 0], map_v.ravel() - uv[:, 1])[ok].max() < bound
 
 
 def test_tiles_agree_with_the_whole(scene):
     tex, shot, photo, transform, grid = scene
-    whole, valid = rectify_array(photo, shot.camera, transform, grid, tile=1024)
+    whole, valid = rectify_array(photo, shot.camera, transform, grid, tile=1024, map_tolerance=0)
     # assembling the iterator's tiles gives the array bit for bit
     assembled = np.zeros_like(whole)
     seen = np.zeros(grid.shape, bool)
-    for t in rectify_tiles(photo, shot.camera, transform, grid, tile=1024):
+    for t in rectify_tiles(photo, shot.camera, transform, grid, tile=1024, map_tolerance=0):
         assembled[t.window] = t.data
         seen[t.window] = t.valid
     assert np.array_equal(assembled, whole) and np.array_equal(seen, valid)
     # small tiles (many edges) differ at most by one float32 ulp of the map: <= 1 grey level
-    small, valid_small = rectify_array(photo, shot.camera, transform, grid, tile=48)
+    small, valid_small = rectify_array(photo, shot.camera, transform, grid, tile=48, map_tolerance=0)
     assert np.array_equal(valid_small, valid)
     diff = np.abs(small.astype(int) - whole.astype(int))
     assert diff.max() <= 1 and (diff > 0).mean() < 1e-3
+    # interpolated maps (the default) differ from those by < MAP_TOLERANCE px: the same mask,
+    # and grey levels within that shift times the photo's steepest gradient, plus rounding
+    rs = Resampler(photo, shot.camera, transform, grid)
+    interp, valid_i = rectify_array(photo, shot.camera, transform, grid, tile=1024)
+    assert max(rs.node_spacing(*w)[0] for w in rs.windows(1024)) > 1
+    assert np.array_equal(valid_i, valid)
+    gy, gx = np.gradient(photo.astype(float), axis=(0, 1))[:2]
+    steepest = float(np.hypot(gx, gy).max())
+    diff = np.abs(interp.astype(int) - whole.astype(int))
+    assert diff.max() <= 2 * MAP_TOLERANCE * steepest + 1 and diff.mean() < 0.1
 
 
 # ---- nodata ---------------------------------------------------------------------------------
