@@ -322,7 +322,15 @@ def main(argv=None) -> int:
 
 
 def prepare(cache: Path) -> None:
-    """Make (once) the photo, the two-pass script and the CLI command; write inputs.json."""
+    """Make (once) the photo, the two-pass script and the CLI command; write inputs.json.
+
+    rectify's modules are byte-compiled first, as ``pip install`` does for a regular
+    install: with an editable install and ``PYTHONDONTWRITEBYTECODE`` set (as on this
+    machine) every run would otherwise compile ~150 modules at start-up (~0.2 s), which a
+    user's installed copy never does, while OpenCV and numpy come compiled."""
+    import compileall
+    import rectify
+    compileall.compile_dir(os.path.dirname(rectify.__file__), quiet=1)
     inputs = make_inputs(cache)
     import cv2
     import numpy as np
