@@ -174,6 +174,28 @@ def _fold_radius(camera) -> float:
     return FOLD_MARGIN * r
 
 
+def _sure_radius(camera, rho: float, cap: float = 10.0, n: int = 256) -> float:
+    """Normalised radius below which ``camera.valid_undistorted`` holds at every angle.
+
+    Without tangential terms the Jacobian determinant is g'(r) g(r) / r > 0 up to the fold,
+    so that is rho. With them the 2-D map can fold a little earlier (measured: from 0.992 rho
+    at p1 = p2 = 0.002 with k1 = -0.3): sample n radii up to rho (or ``cap`` for a lens
+    without a radial fold) at n angles, and keep 0.98 of the last radius valid all round.
+    Pixels between this radius and rho are tested one by one (:meth:`Resampler._cone_mask`).
+    """
+    if camera is None or (camera.p1 == 0.0 and camera.p2 == 0.0):
+        return rho
+    top = min(rho, cap)
+    r = top * np.arange(1, n + 1) / n
+    t = 2 * np.pi * np.arange(n) / n
+    x, y = (r[:, None] * np.cos(t)[None, :]), (r[:, None] * np.sin(t)[None, :])
+    uv = np.stack([x, y, np.ones_like(x)], axis=-1) @ np.asarray(camera.K, np.float64).T
+    ok = np.asarray(camera.valid_undistorted(uv[..., :2].reshape(-1, 2)), bool).reshape(n, n).all(axis=1)
+    bad = np.flatnonzero(~ok)
+    last = top if bad.size == 0 else (0.0 if bad[0] == 0 else float(r[bad[0] - 1]))
+    return 0.98 * last
+
+
 class Resampler:
     """Everything that is fixed for one rectification: photo (or its reduced level),
     camera, transform and grid. Build maps and tiles from it.
@@ -235,6 +257,7 @@ class Resampler:
         self.K = np.eye(3) if camera is None else np.asarray(camera.K, dtype=np.float64)
         self._Kinv = np.linalg.inv(self.K)
         self.rho = _fold_radius(camera)
+        self._rho_sure: float | None = None                   # _sure_radius, on first use
         self.opencv_model = camera is None or (camera.k4 == 0.0 and camera.skew == 0.0)
         self.dist = np.zeros(5) if camera is None else (camera.dist_opencv if self.opencv_model else None)
 
@@ -355,7 +378,7 @@ class Resampler:
             kw = {} if buffers is None else {"map1": buffers.get("u", size), "map2": buffers.get("v", size)}
             map_u, map_v = cv2.initUndistortRectifyMap(self._K_src, self.dist, np.linalg.inv(N), np.eye(3),
                                                        size[::-1], cv2.CV_32FC1, **kw)
-            return map_u, map_v, self._cone_mask(N, height, width)
+            return map_u, map_v, self._cone_mask(M, N, height, width)
         map_u, map_v, cone = self._numpy_maps(M, height, width)
         return map_u, map_v, (None if cv2.countNonZero(cone) == cone.size else cone)
 
@@ -440,24 +463,38 @@ class Resampler:
                     return False
         return True
 
-    def _cone_test(self, N: np.ndarray, c: np.ndarray, r: np.ndarray) -> np.ndarray:
+    @property
+    def rho_sure(self) -> float:
+        """Normalised radius inside which every point is valid (:func:`_sure_radius`)."""
+        if self._rho_sure is None:
+            self._rho_sure = _sure_radius(self.camera, self.rho)
+        return self._rho_sure
+
+    def _cone_test(self, N: np.ndarray, c: np.ndarray, r: np.ndarray, rho: float | None = None) -> np.ndarray:
+        """In front and inside radius ``rho`` (default :attr:`rho_sure`) for tile pixels (c, r)."""
+        rho = self.rho_sure if rho is None else rho
         x = N[0, 0] * c + N[0, 1] * r + N[0, 2]
         y = N[1, 0] * c + N[1, 1] * r + N[1, 2]
         W = N[2, 0] * c + N[2, 1] * r + N[2, 2]
-        if math.isinf(self.rho):
+        if math.isinf(rho):
             return W > 0
-        return (W > 0) & (x * x + y * y < (self.rho * W) ** 2)
+        return (W > 0) & (x * x + y * y < (rho * W) ** 2)
 
-    def _cone_mask(self, N: np.ndarray, height: int, width: int) -> np.ndarray | None:
-        """None when the whole tile is in front and inside the fold (convexity: test the
-        corners), else a (height, width) uint8 mask."""
+    def _cone_mask(self, M: np.ndarray, N: np.ndarray, height: int, width: int) -> np.ndarray | None:
+        """None when the whole tile is in front and inside :attr:`rho_sure` (convexity: test
+        the corners), else a (height, width) uint8 mask; pixels between rho_sure and rho are
+        decided by ``camera.valid_undistorted`` as in :meth:`source_points`."""
         cc = np.array([0.0, width - 1.0, 0.0, width - 1.0])
         rr = np.array([0.0, 0.0, height - 1.0, height - 1.0])
         if self._cone_test(N, cc, rr).all():
             return None
         c = np.arange(width, dtype=np.float64)[None, :]
         r = np.arange(height, dtype=np.float64)[:, None]
-        return self._cone_test(N, c, r).astype(np.uint8) * np.uint8(255)
+        sure = self._cone_test(N, c, r)
+        if self.rho_sure < self.rho:
+            rows, cols = np.nonzero(self._cone_test(N, c, r, self.rho) & ~sure)
+            sure[rows, cols] = self._chain(M, cols.astype(np.float64), rows.astype(np.float64))[2]
+        return sure.astype(np.uint8) * np.uint8(255)
 
     def _chain(self, M: np.ndarray, c: np.ndarray, r: np.ndarray):
         """float64 chain for tile pixels (c, r) (1-D arrays): (u, v) in level pixels and
@@ -516,7 +553,8 @@ class Resampler:
             valid[...] = True
         else:
             np.greater(valid8, 0, out=valid)
-            data[~valid] = 0
+            # zero the nodata pixels; numpy's data[~valid] = 0 takes 27 ms on a 1024^2 RGB tile
+            cv2.bitwise_and(data, 0, dst=data, mask=cv2.bitwise_not(valid8))
         return Tile(row0, col0, data, valid)
 
     def _source_for(self, map_u, map_v, valid8):
