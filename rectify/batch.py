@@ -52,9 +52,10 @@ from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
 from rectify.ortho.action import facade_ortho
-from rectify.pool import dask_client, quiet_logging, run_dask, run_pool
+from rectify.pool import dask_client, quiet_logging, run_dask, run_pool, start_forkserver
 from rectify.project import FacadeEntry, Project
 from rectify.report import FACADE_STATUSES, facade_row, project_report, with_products
+from rectify.schedule import longest_first
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
 from rectify.targets.run import AutoTargets
 from rectify.writers.project_html import render_project_html
@@ -319,29 +320,16 @@ def _failed(task: FacadeTask, err: BaseException, where: str) -> FacadeResult:
     return FacadeResult(task.facade.id, "failed", error=f"{where}: {type(err).__name__}: {text}")
 
 
-def longest_first(tasks: list[FacadeTask]) -> list[FacadeTask]:
-    """The tasks by decreasing expected work, the summed size of their photo files (decode
-    and resampling grow with the photo; a mosaic sums its photos), ties in project order:
-    the longest facade starts first instead of running alone at the end while the other
-    workers are idle. A photo that cannot be read counts 0 (its worker reports it)."""
-    def work(task: FacadeTask) -> int:
-        total = 0
-        for photo in task.facade.photos:
-            try:
-                total += os.path.getsize(photo.image)
-            except OSError:
-                pass
-        return total
-    return sorted(tasks, key=work, reverse=True)      # sorted is stable: ties keep their order
-
-
 def _run_local(tasks, done):
     for t in tasks:
         done(run_facade(t))
 
 
 def _run_pool(tasks, jobs: int, done):
-    run_pool(run_facade, tasks, jobs, done, lambda task, err: _failed(task, err, "the worker process failed"))
+    """The tasks on ``jobs`` workers, longest first; the shortest one in this process while
+    the workers start (see :func:`rectify.pool.run_pool`)."""
+    run_pool(run_facade, tasks[:-1], min(jobs, len(tasks) - 1), done,
+             lambda task, err: _failed(task, err, "the worker process failed"), local=tasks[-1])
 
 
 def _run_dask(tasks, client, done):
@@ -412,8 +400,10 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
                     client.close()
 
 
-def _plan(project: Project, out_dir: str, force: bool, done) -> list[FacadeTask]:
-    """The tasks of the facades that must be (re)done; the others are reported to ``done``."""
+def _plan(project: Project, out_dir: str, force: bool, done, first=None) -> list[FacadeTask]:
+    """The tasks of the facades that must be (re)done; the others are reported to ``done``.
+    ``first``: called once, when the first facade to do is found (to start the workers'
+    fork server while the others are hashed)."""
     tasks = []
     for facade in project.facades:
         fdir = os.path.join(out_dir, facade.id)
@@ -430,6 +420,8 @@ def _plan(project: Project, out_dir: str, force: bool, done) -> list[FacadeTask]
             files = tuple(sorted((read_state(fdir) or {}).get("files", {})))
             done(FacadeResult(facade.id, "skipped", report=stored, files=files))
         else:
+            if not tasks and first is not None:
+                first()
             tasks.append(make_task(project, facade, out_dir, key, {"hashed_at_ns": hashed_at, "files": seen}))
     return tasks
 
@@ -452,12 +444,14 @@ def _run_locked(project: Project, out_dir: str, opts: BatchOptions, client, prog
             progress(result, len(results), total)
 
     _remove_leftovers(out_dir, project.facade_ids + (MODEL_DIR,))
-    tasks = longest_first(_plan(project, out_dir, opts.force, done))
+    jobs = min(opts.jobs or os.cpu_count() or 1, total)
+    pool = client is None and jobs > 1
+    tasks = longest_first(_plan(project, out_dir, opts.force, done, first=start_forkserver if pool else None))
     try:
         if tasks and client is not None:
             _run_dask(tasks, client, done)
         elif tasks:
-            n = min(opts.jobs or os.cpu_count() or 1, len(tasks))
+            n = min(jobs, len(tasks))
             _run_local(tasks, done) if n <= 1 else _run_pool(tasks, n, done)
     finally:   # an interrupt, a lost worker or cluster: nothing half-made stays
         _remove_leftovers(out_dir, [t.facade.id for t in tasks])

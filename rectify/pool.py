@@ -159,10 +159,40 @@ def _stop_workers(pool) -> None:
                 p.join(STOP_WAIT_S)
 
 
-def run_pool(fn, tasks, jobs: int, done, failed) -> None:
+def start_forkserver() -> None:
+    """Start the fork server now, without waiting for it (POSIX; else nothing): it imports
+    :data:`WORKER_PRELOAD` while this process goes on planning, so that the workers fork
+    from a ready server instead of after it. The first worker's start would otherwise
+    wait for it; a later :func:`run_pool` uses the same server."""
+    import multiprocessing   # the pool's machinery only when a pool is used
+    from multiprocessing import forkserver
+
+    if pool_context(multiprocessing).get_start_method() != "forkserver":
+        return
+    with safe_path_environment():
+        forkserver.ensure_running()
+
+
+def _submit_all(pool, fn, tasks, futures: dict, refused: list, stop: threading.Event) -> None:
+    """Submit the tasks in order (in a thread: the first submit waits for the fork server
+    and the first worker to start); a task the pool refuses (it broke, or was shut down by
+    a stop) goes to ``refused`` with the error."""
+    for t in tasks:
+        if stop.is_set():
+            return
+        try:
+            futures[pool.submit(fn, t)] = t
+        except Exception as err:  # BrokenProcessPool (a worker could not start), RuntimeError (shut down)
+            refused.append((t, err))
+
+
+def run_pool(fn, tasks, jobs: int, done, failed, local=None) -> None:
     """Run ``fn(task)`` for each task on ``jobs`` worker processes, calling ``done(result)``
-    in completion order; a task whose worker died gives ``failed(task, error)``. An
-    interrupt (KeyboardInterrupt, SystemExit) stops the workers and propagates."""
+    in completion order (always in this thread); a task whose worker died gives
+    ``failed(task, error)``. ``local``: one more task that this process runs itself while
+    the workers start (their start-up would otherwise leave this core idle), before it
+    collects theirs. An interrupt (KeyboardInterrupt, SystemExit) stops the workers and
+    propagates."""
     import multiprocessing   # the pool's machinery only when a pool is used
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -170,8 +200,18 @@ def run_pool(fn, tasks, jobs: int, done, failed) -> None:
     with safe_path_environment():
         pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=worker_init,
                                    initargs=(os.getpid(),))
+        futures: dict = {}
+        refused: list = []
+        stop = threading.Event()
+        submitter = threading.Thread(target=_submit_all, args=(pool, fn, tasks, futures, refused, stop),
+                                     name="rectify-submit", daemon=True)
         try:
-            futures = {pool.submit(fn, t): t for t in tasks}
+            submitter.start()
+            if local is not None:
+                done(fn(local))
+            submitter.join()
+            for task, err in refused:
+                done(failed(task, err))
             for fut in as_completed(futures):
                 try:
                     result = fut.result()
@@ -179,6 +219,8 @@ def run_pool(fn, tasks, jobs: int, done, failed) -> None:
                     result = failed(futures[fut], err)
                 done(result)
         except BaseException:
+            stop.set()
+            submitter.join()   # a submit under way ends when its worker has started (no worker is missed)
             _stop_workers(pool)
             raise
         pool.shutdown(wait=True)
