@@ -19,13 +19,25 @@ Fast path (DESIGN.md, "OpenCV 5"): the whole chain for one tile is one call of
 With newK = I and R^-1 = K^-1 · H^-1 · G, where G (3x3) is the affine from tile
 pixel (c, r) to facade (X, Y) of that pixel's centre, x' y' are exactly the normalised
 undistorted coordinates of the chain above, so the map is output pixel -> photo pixel.
-The maps are float32 (OpenCV computes in double): agreement with the float64 numpy
-chain is about half a float32 ulp: 3.5e-4 px at most over a 7296 x 5472 photo of the
-Huawei P20 Pro (tests/test_resample.py checks < 1e-3 px).
-A tile computed with a different tile offset may differ by one float32 ulp in the map.
+Exact maps are float32 (OpenCV computes in double): within about half a float32 ulp of
+the float64 numpy chain, 3.5e-4 px at most over a 7296 x 5472 photo of the Huawei P20 Pro
+(tests/test_resample.py checks < 1e-3 px); another tile offset may change one ulp.
 
 Cameras OpenCV cannot hold (k4 = r^8, skew) take a numpy float64 path through
 ``camera.distort`` per tile.
+
+Interpolated maps (the default): most tiles evaluate the exact map above (either path) only
+on nodes every s output pixels and interpolate it bilinearly to every pixel
+(:mod:`rectify.source_maps`). s is the coarsest of NODE_SPACINGS whose error, measured on
+that tile at every cell's edge midpoints and centre, doubled, plus float32 rounding, stays
+under ``map_tolerance`` (MAP_TOLERANCE = 0.01 full-resolution photo pixels). Tiles whose
+node region crosses the horizon or reaches the fold, tiles under 64 x 64 pixels, and tiles
+where no spacing passes (e.g. an output many times coarser than the photo without
+antialiasing) are exact: s = 1 (:attr:`Resampler.node_spacings`). On the bench (P20, 25
+degrees oblique, 7191 x 5542 px out) s = 16 on 40 tiles of 1024^2 and 8 on 8, the map
+within 3.2e-3 px of the float64 chain at every pixel, for ~1.8 ms a tile instead of ~5 ms;
+tests/test_resample_maps.py checks every pixel of bench, near-fold, oblique, affine and
+random-camera grids against :meth:`Resampler.source_points` within each tile's bound.
 
 Nodata: an output pixel is valid only if (a) its facade point is in front of the
 camera (W > 0: OpenCV divides by W whatever its sign, so points behind the horizon
@@ -35,11 +47,17 @@ the photo), and (c) its source lies on the photo, u in [-0.5, w - 0.5], v in [-0
 h - 0.5]. Invalid pixels are 0 in ``data`` and False in ``valid``; they are never
 stretched edge. We remap with BORDER_REPLICATE so that valid pixels within the outer
 half pixel or the kernel radius of the photo edge are not darkened by a constant
-border, and then zero the invalid ones from the explicit mask.
+border, and then zero the invalid ones from the explicit mask. The mask is that of
+:meth:`Resampler.source_points` pixel for pixel, whatever the node spacing or the tiling:
+pixels whose map lies within the map's error bound of the photo edge (0.01 px when
+interpolated, four float32 ulp when exact) are decided by the float64 chain.
 
 (a) and (b) together are {p : ||(x, y)|| <= rho * W} with (x, y, W) = K^-1 H^-1 G p,
 a second-order cone in output pixels, hence convex: when the four corner pixels of a
-tile satisfy it, the whole tile does, and no per-pixel test is needed.
+tile satisfy it, the whole tile does, and no per-pixel test is needed. With tangential
+terms the 2-D map can fold slightly inside rho; the cone test then uses the smaller
+``rho_sure`` (sampled, with a 2 % margin) and the pixels between the two radii are decided
+by ``camera.valid_undistorted``.
 
 Antialiasing: when an output pixel covers more than ANTIALIAS_THRESHOLD photo pixels
 everywhere, the photo is first reduced by that factor with INTER_AREA (box average)
@@ -58,8 +76,17 @@ import cv2
 import numpy as np
 from affine import Affine
 
-from rectify.camera import FOLD_MARGIN
 from rectify.errors import ImageError, SettingsError
+from rectify.source_maps import (
+    MIN_NODE_PIXELS,
+    NODE_SPACINGS,
+    MapBuffers,
+    fold_radius,
+    interpolation_bound,
+    node_grid,
+    sure_radius,
+    upsample_nodes,
+)
 
 INTERPOLATIONS = {
     "nearest": cv2.INTER_NEAREST,
@@ -94,12 +121,6 @@ _KERNEL_PAD = 5
 #: Default bound (full-resolution photo pixels) on the error of the interpolated source maps
 #: against the exact float64 chain; 0 builds every map pixel by pixel.
 MAP_TOLERANCE = 0.01
-#: Node spacings (output pixels) tried for the interpolated maps, coarsest first.
-NODE_SPACINGS = (32, 16, 8, 4, 2)
-#: Safety factor on the measured interpolation error (see Resampler._node_plan).
-_NODE_SAFETY = 2.0
-#: Tiles smaller than this (pixels) are mapped exactly: the node plan would cost more.
-_MIN_NODE_PIXELS = 64 * 64
 
 
 #: Reduced JPEG decodes (libjpeg DCT scaling) by factor, colour and grey.
@@ -164,38 +185,6 @@ def _affine_matrix(t: Affine) -> np.ndarray:
     return np.array([[t.a, t.b, t.c], [t.d, t.e, t.f], [0.0, 0.0, 1.0]])
 
 
-def _fold_radius(camera) -> float:
-    """rho: normalised undistorted radius below which the lens model is one-to-one."""
-    if camera is None:
-        return math.inf
-    r = float(getattr(camera, "invertible_radius", math.inf))
-    if math.isinf(r):
-        return math.inf
-    return FOLD_MARGIN * r
-
-
-def _sure_radius(camera, rho: float, cap: float = 10.0, n: int = 256) -> float:
-    """Normalised radius below which ``camera.valid_undistorted`` holds at every angle.
-
-    Without tangential terms the Jacobian determinant is g'(r) g(r) / r > 0 up to the fold,
-    so that is rho. With them the 2-D map can fold a little earlier (measured: from 0.992 rho
-    at p1 = p2 = 0.002 with k1 = -0.3): sample n radii up to rho (or ``cap`` for a lens
-    without a radial fold) at n angles, and keep 0.98 of the last radius valid all round.
-    Pixels between this radius and rho are tested one by one (:meth:`Resampler._cone_mask`).
-    """
-    if camera is None or (camera.p1 == 0.0 and camera.p2 == 0.0):
-        return rho
-    top = min(rho, cap)
-    r = top * np.arange(1, n + 1) / n
-    t = 2 * np.pi * np.arange(n) / n
-    x, y = (r[:, None] * np.cos(t)[None, :]), (r[:, None] * np.sin(t)[None, :])
-    uv = np.stack([x, y, np.ones_like(x)], axis=-1) @ np.asarray(camera.K, np.float64).T
-    ok = np.asarray(camera.valid_undistorted(uv[..., :2].reshape(-1, 2)), bool).reshape(n, n).all(axis=1)
-    bad = np.flatnonzero(~ok)
-    last = top if bad.size == 0 else (0.0 if bad[0] == 0 else float(r[bad[0] - 1]))
-    return 0.98 * last
-
-
 class Resampler:
     """Everything that is fixed for one rectification: photo (or its reduced level),
     camera, transform and grid. Build maps and tiles from it.
@@ -256,8 +245,8 @@ class Resampler:
         self._Mi = sign * np.linalg.inv(H)                    # facade -> (s u, s v, s), s > 0 in front
         self.K = np.eye(3) if camera is None else np.asarray(camera.K, dtype=np.float64)
         self._Kinv = np.linalg.inv(self.K)
-        self.rho = _fold_radius(camera)
-        self._rho_sure: float | None = None                   # _sure_radius, on first use
+        self.rho = fold_radius(camera)
+        self._rho_sure: float | None = None                   # sure_radius, on first use
         self.opencv_model = camera is None or (camera.k4 == 0.0 and camera.skew == 0.0)
         self.dist = np.zeros(5) if camera is None else (camera.dist_opencv if self.opencv_model else None)
 
@@ -352,18 +341,18 @@ class Resampler:
             valid = np.full((height, width), 255, np.uint8)
         return map_u, map_v, valid
 
-    def _maps(self, row0: int, col0: int, height: int, width: int, buffers: _Buffers | None = None):
+    def _maps(self, row0: int, col0: int, height: int, width: int, buffers: MapBuffers | None = None):
         """As :meth:`maps`, but valid is None when the whole tile is valid; the maps and the
         mask are written into ``buffers`` when given (reused from tile to tile)."""
-        buffers = buffers or _Buffers(reuse=False)
+        buffers = buffers or MapBuffers(reuse=False)
         M = self.tile_matrix(row0, col0)
         N = self._Kinv @ M                                   # tile px -> (s x, s y, s), normalised
         s, nodes_u, nodes_v, _ = self._node_plan(M, N, height, width)
         self.node_spacings[(row0, col0)] = s
         if s > 1:
             # Inside the cone over the whole node region (checked by the plan): no cone mask.
-            map_u = _upsample(nodes_u, s, height, width, buffers.get("u", nodes_u.shape, s))
-            map_v = _upsample(nodes_v, s, height, width, buffers.get("v", nodes_v.shape, s))
+            map_u = upsample_nodes(nodes_u, s, height, width, buffers.get("u", nodes_u.shape, s))
+            map_v = upsample_nodes(nodes_v, s, height, width, buffers.get("v", nodes_v.shape, s))
             cone = None
             delta = self.map_tolerance * min(self._A[0, 0], self._A[1, 1])
         else:
@@ -371,7 +360,7 @@ class Resampler:
             delta = 4.0 * float(np.spacing(np.float32(max(self.source_size))))   # float32 rounding
         return map_u, map_v, self._validity(M, map_u, map_v, cone, delta, buffers)
 
-    def _exact_maps(self, M: np.ndarray, N: np.ndarray, height: int, width: int, buffers: _Buffers | None = None):
+    def _exact_maps(self, M: np.ndarray, N: np.ndarray, height: int, width: int, buffers: MapBuffers | None = None):
         """(map_u, map_v, cone) per pixel; cone None when the whole grid is in the cone."""
         if self.opencv_model:
             size = (int(height), int(width))
@@ -391,44 +380,32 @@ class Resampler:
 
     def _node_plan(self, M: np.ndarray, N: np.ndarray, height: int, width: int):
         """(s, nodes_u, nodes_v, bound): the coarsest node spacing s of NODE_SPACINGS whose
-        bilinear interpolation stays within ``map_tolerance``, measured on this tile.
-
-        Nodes k = 0 .. n+1 sit at tile pixel (k - 1) s + (s - 1) / 2 (one node of margin each
-        side, so that :func:`_upsample` interpolates the border pixels and never clamps). The
-        exact map is evaluated at half that spacing, which gives the nodes and every cell's edge
-        midpoints and centre. For the quadratic part of the map the bilinear error over a
-        cell, a (x (s - x) f_xx + y (s - y) f_yy) / 2, is largest at those midpoints, so
-        their measured error is that part's maximum exactly; the higher-order terms are a
-        fraction of it (the map is analytic inside the cone, whose node region is checked
-        convex-wise by its corners) and are covered by the factor _NODE_SAFETY. Float32
-        rounding of the upsampled values (two ulp) is added. Tiles crossing the fold or the
-        horizon, or too small to gain, are exact (s = 1).
+        bilinear interpolation stays within ``map_tolerance`` (full-resolution photo pixels),
+        measured on this tile (rectify.source_maps). The node region (the tile and one node
+        of margin) must lie inside the sure cone (corners: convexity), where the map is
+        analytic and one-to-one; else, for small tiles, and where no spacing passes: s = 1.
         """
         sx_min = min(self._A[0, 0], self._A[1, 1])
         budget = self.map_tolerance * sx_min                  # in level pixels
-        if budget <= 0 or height * width < _MIN_NODE_PIXELS:
+        if budget <= 0 or height * width < MIN_NODE_PIXELS:
             return 1, None, None, 0.0
         predicted = None
         for s in (s for s in NODE_SPACINGS if 2 * s <= min(height, width)):
-            if predicted is not None and _NODE_SAFETY * predicted[0] * (s / predicted[1]) ** 2 >= budget:
-                continue                                      # error ~ s^2: hopeless without measuring
-            nr, nc = -(-height // s) + 2, -(-width // s) + 2
-            o = (s - 1) / 2 - s
-            S = np.array([[s / 2, 0.0, o], [0.0, s / 2, o], [0.0, 0.0, 1.0]])   # half-node index -> tile px
-            fr, fc = 2 * nr - 1, 2 * nc - 1
+            if predicted is not None and predicted[0] * (s / predicted[1]) ** 2 >= budget:
+                continue                                      # error ~ s^2: fails without measuring
+            S, fr, fc = node_grid(s, height, width)
             if not self._cone_test(N @ S, np.array([0.0, fc - 1, 0, fc - 1]), np.array([0.0, 0, fr - 1, fr - 1])).all():
                 continue
             fine_u, fine_v, cone = self._exact_maps(M @ S, N @ S, fr, fc)
             if cone is not None:                              # the numpy path's own fold test
                 continue
-            err, top = _midpoint_error(fine_u, fine_v)
-            bound = _NODE_SAFETY * err + 2.0 * float(np.spacing(np.float32(top)))
+            bound = interpolation_bound(fine_u, fine_v)
             if bound < budget:                                # False for NaN
                 return s, fine_u[::2, ::2].copy(), fine_v[::2, ::2].copy(), bound / sx_min
-            predicted = (err, s)
+            predicted = (bound, s)
         return 1, None, None, 0.0
 
-    def _validity(self, M, map_u, map_v, cone, delta: float, buffers: _Buffers) -> np.ndarray | None:
+    def _validity(self, M, map_u, map_v, cone, delta: float, buffers: MapBuffers) -> np.ndarray | None:
         """uint8 mask (None: all valid) of a tile whose maps are within ``delta`` level pixels
         of the exact chain. Pixels whose map lies within delta of the photo edge are decided
         by the float64 chain (:meth:`_chain`), so that the mask is that of
@@ -465,9 +442,9 @@ class Resampler:
 
     @property
     def rho_sure(self) -> float:
-        """Normalised radius inside which every point is valid (:func:`_sure_radius`)."""
+        """Normalised radius inside which every point is valid (:func:`~rectify.source_maps.sure_radius`)."""
         if self._rho_sure is None:
-            self._rho_sure = _sure_radius(self.camera, self.rho)
+            self._rho_sure = sure_radius(self.camera, self.rho)
         return self._rho_sure
 
     def _cone_test(self, N: np.ndarray, c: np.ndarray, r: np.ndarray, rho: float | None = None) -> np.ndarray:
@@ -599,7 +576,7 @@ class Resampler:
             raise SettingsError(f"out array {out.shape} {out.dtype}: expected {self.grid.shape} {self.source.dtype}")
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="rectify-maps") as pool:
             # two sets of map buffers: tile i is remapped from one while tile i + 1's maps fill the other
-            buffers = (_Buffers(), _Buffers())
+            buffers = (MapBuffers(), MapBuffers())
             pending = pool.submit(self._maps, *windows[0], buffers[0])
             try:
                 for i, (r, c, h, w) in enumerate(windows):
@@ -611,48 +588,6 @@ class Resampler:
                     yield self.tile(r, c, h, w, out=d, out_valid=m, maps=maps)
             finally:
                 pending.cancel()
-
-
-def _midpoint_error(fine_u: np.ndarray, fine_v: np.ndarray) -> tuple[float, float]:
-    """(largest |exact - bilinear| (hypot of u and v) at the edge midpoints and centres of
-    the cells, largest |value|) of a map sampled at half the node spacing (nodes: the even
-    rows and columns). NaN when the map is not finite."""
-    with np.errstate(invalid="ignore", over="ignore"):
-        f = np.stack([fine_u, fine_v]).astype(np.float64)
-        n = f[:, ::2, ::2]
-        across = 0.5 * (n[:, :, :-1] + n[:, :, 1:])          # bilinear at the horizontal edges' midpoints
-        down = 0.5 * (n[:, :-1] + n[:, 1:])
-        centre = 0.5 * (across[:, :-1] + across[:, 1:])
-        worst = max(float((e * e).sum(axis=0).max()) for e in
-                    (f[:, ::2, 1::2] - across, f[:, 1::2, ::2] - down, f[:, 1::2, 1::2] - centre))
-        return math.sqrt(worst) if worst >= 0 else math.nan, float(np.abs(f).max())
-
-
-def _upsample(nodes: np.ndarray, s: int, height: int, width: int, dst: np.ndarray | None = None) -> np.ndarray:
-    """Bilinear map at every tile pixel from nodes at (k - 1) s + (s - 1) / 2: cv2.resize by
-    exactly s puts dst x at src (x + 0.5) / s - 0.5, i.e. tile pixel x - s (float32 weights)."""
-    big = cv2.resize(nodes, (nodes.shape[1] * s, nodes.shape[0] * s), dst=dst, interpolation=cv2.INTER_LINEAR)
-    return big[s:s + height, s:s + width]
-
-
-class _Buffers:
-    """Arrays reused from tile to tile, by name: a fresh multi-megabyte array costs its page
-    faults (measured: 2.5 ms for a 4 MB float32 map, about a third of building it)."""
-
-    def __init__(self, reuse: bool = True):
-        self.reuse = reuse
-        self._flat: dict[str, np.ndarray] = {}
-
-    def get(self, name: str, shape: tuple[int, int], scale: int = 1, dtype=np.float32) -> np.ndarray:
-        """A C-contiguous (shape * scale) array; its contents are undefined."""
-        shape = (shape[0] * scale, shape[1] * scale)
-        n = shape[0] * shape[1]
-        if not self.reuse:
-            return np.empty(shape, dtype)
-        flat = self._flat.get(name)
-        if flat is None or flat.size < n or flat.dtype != dtype:
-            flat = self._flat[name] = np.empty(n, dtype)
-        return flat[:n].reshape(shape)
 
 
 def _check_tile(tile) -> int:

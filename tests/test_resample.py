@@ -14,7 +14,13 @@ from rectify.camera import BrownCamera
 from rectify.errors import ImageError, SettingsError
 from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
-from rectify.resample import DEFAULT_INTERPOLATION, MAP_TOLERANCE, Resampler, rectify_array, rectify_tiles
+from rectify.resample import (
+    DEFAULT_INTERPOLATION,
+    MAP_TOLERANCE,
+    Resampler,
+    rectify_array,
+    rectify_tiles,
+)
 
 DATA = Path(__file__).parent / "data"
 
