@@ -29,8 +29,10 @@ import numpy as np
 
 from rectify.camera import FOLD_MARGIN
 
-#: Node spacings (output pixels) tried for the interpolated maps, coarsest first.
-NODE_SPACINGS = (32, 16, 8, 4, 2)
+#: Node spacings (output pixels) tried for the interpolated maps, coarsest first. Coarser
+#: than 16 would gain nothing: upsampling costs the same for any s, and the half-node grid
+#: at s = 16 is already ~70 x 70 for a 1024^2 tile; each spacing tried costs ~0.4 ms.
+NODE_SPACINGS = (16, 8, 4, 2)
 #: Factor on the error measured at the cells' midpoints (module docstring).
 NODE_SAFETY = 2.0
 #: Tiles smaller than this (pixels) are mapped exactly: the node plan would cost more.

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from rectify import synthetic
 from rectify.camera import BrownCamera
-from rectify.grid import OutputGrid
+from rectify.grid import OutputGrid, auto_extent
 from rectify.homography import ProjectiveTransform
 from rectify.resample import MAP_TOLERANCE, NODE_SPACINGS, Resampler
 
@@ -58,12 +58,14 @@ def check_grid(rs: Resampler, tile: int = 1024, tolerance: float = MAP_TOLERANCE
 
 def bench_scene():
     """bench/bench_image.py's scene(): 25 degrees oblique to a 30 m x 20 m facade, the grid
-    over what the photo sees at about the photo's GSD (7191 x 5542 px)."""
+    over what the photo sees within its 9 control points at about the photo's GSD
+    (7191 x 5542 px)."""
     cam = BrownCamera(**P20_BENCH)
     shot = synthetic.SyntheticShot.from_angles(cam, C=(10.0, 8.0, 30.0), yaw_deg=25.0, pitch_deg=3.0)
     transform = ProjectiveTransform(shot.homography_px_to_m())
-    corners = transform(cam.undistort(np.array([[0.0, 0.0], [7295.0, 0.0], [7295.0, 5471.0], [0.0, 5471.0]])))
-    (x0, y0), (x1, y1) = corners.min(axis=0), corners.max(axis=0)
+    frac = np.array([(fu, fv) for fu in (0.1, 0.5, 0.9) for fv in (0.1, 0.5, 0.9)])
+    ctrl = transform(cam.undistort(frac * [cam.width, cam.height]))
+    x0, y0, x1, y1 = auto_extent(transform, cam, ctrl, margin=0.0)
     gsd = round(float(np.sqrt((x1 - x0) * (y1 - y0) / (cam.width * cam.height))), 5)
     return cam, transform, OutputGrid.from_extent(x0, y0, x1, y1, gsd)
 
