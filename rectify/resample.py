@@ -69,6 +69,7 @@ of the geometry.
 from __future__ import annotations
 
 import math
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Iterator
@@ -238,6 +239,8 @@ class Resampler:
         self.map_tolerance = float(map_tolerance)
         #: (row0, col0) -> node spacing of the tile's maps (1: exact per pixel), filled by :meth:`maps`
         self.node_spacings: dict[tuple[int, int], int] = {}
+        self._public = MapBuffers(shared=True)                # for maps(): reused once the caller lets go
+        self._public_lock = threading.Lock()
 
         H = np.asarray(transform.params, dtype=np.float64)
         # Hinv as the exact matrix inverse: then Hinv [X, Y, 1] = [u, v, 1] / s with s the
@@ -335,11 +338,14 @@ class Resampler:
         """Source maps of one tile, addressing :attr:`source` (the photo or its reduced level).
 
         Returns (map_u, map_v) (height, width) float32 and valid (height, width) uint8
-        (255 valid, 0 nodata).
+        (255 valid, 0 nodata). Their memory is reused by a later call only once no view of
+        them is alive, so arrays the caller keeps are never overwritten.
         """
-        map_u, map_v, valid = self._maps(row0, col0, height, width)
-        if valid is None:
-            valid = np.full((height, width), 255, np.uint8)
+        with self._public_lock:                               # one user of the shared buffers at a time
+            map_u, map_v, valid = self._maps(row0, col0, height, width, self._public)
+            if valid is None:
+                valid = self._public.get("valid", (height, width), dtype=np.uint8)
+                valid.fill(255)
         return map_u, map_v, valid
 
     def _maps(self, row0: int, col0: int, height: int, width: int, buffers: MapBuffers | None = None):

@@ -23,6 +23,7 @@ s output pixels and interpolate bilinearly to every pixel:
 from __future__ import annotations
 
 import math
+import sys
 
 import cv2
 import numpy as np
@@ -108,10 +109,16 @@ def upsample_nodes(nodes: np.ndarray, s: int, height: int, width: int, dst: np.n
 
 class MapBuffers:
     """Arrays reused from tile to tile, by name: a fresh multi-megabyte array costs its page
-    faults (measured: 2.5 ms for a 4 MB float32 map, about a third of building it exactly)."""
+    faults (measured: 2.5 ms for a 4 MB float32 map, about a third of building it exactly).
 
-    def __init__(self, reuse: bool = True):
-        self.reuse = reuse
+    reuse : False — a fresh array every time.
+    shared : the arrays are handed to callers who may keep them: one is reused only when no
+        view of it is alive any more (its reference count, as numpy's ``resize(refcheck=True)``
+        checks), else a fresh one replaces it.
+    """
+
+    def __init__(self, reuse: bool = True, shared: bool = False):
+        self.reuse, self.shared = reuse, shared
         self._flat: dict[str, np.ndarray] = {}
 
     def get(self, name: str, shape: tuple[int, int], scale: int = 1, dtype=np.float32) -> np.ndarray:
@@ -121,6 +128,8 @@ class MapBuffers:
         if not self.reuse:
             return np.empty(shape, dtype)
         flat = self._flat.get(name)
-        if flat is None or flat.size < n or flat.dtype != dtype:
+        # references to a free buffer: the dict's, ``flat``'s and getrefcount's argument
+        if (flat is None or flat.size < n or flat.dtype != dtype
+                or (self.shared and sys.getrefcount(flat) > 3)):
             flat = self._flat[name] = np.empty(n, dtype)
         return flat[:n].reshape(shape)

@@ -182,3 +182,17 @@ def test_random_cameras_and_views(k1, k2, k3, p1, p2, f, yaw, pitch, dist, zoom)
                                   centre[1] + half, gsd)
     rs = Resampler(np.zeros((900, 1200), np.uint8), cam, transform, grid, antialias="off")
     check_grid(rs, tile=320)
+
+
+def test_maps_kept_by_the_caller_are_never_overwritten():
+    # maps() reuses its arrays only once the caller has let go of them
+    cam, transform, grid = bench_scene()
+    rs = Resampler(np.zeros((cam.height, cam.width), np.uint8), cam, transform, grid, antialias="off")
+    first = rs.maps(0, 0, 1024, 1024)
+    kept = [a.copy() for a in first]
+    for row0, col0 in ((1024, 1024), (0, 0), (2048, 0)):
+        later = rs.maps(row0, col0, 1024, 1024)
+        assert not any(np.shares_memory(a, b) for a in first for b in later)
+    assert all(np.array_equal(a, b) for a, b in zip(first, kept))
+    again = rs.maps(0, 0, 1024, 1024)
+    assert all(np.array_equal(a, b) for a, b in zip(again, kept))
