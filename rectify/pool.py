@@ -34,9 +34,17 @@ import threading
 from rectify import staging
 from rectify.errors import SettingsError
 
-#: Imported once by the fork server, so that each worker starts without re-importing them.
+#: Imported once by the fork server, so that each worker starts without re-importing them:
+#: rectify's modules, and the heavy third-party ones that a facade's default outputs import
+#: on demand (GeoTIFF: rasterio; DXF: ezdxf; PDF sheet: reportlab; headers: Pillow), about
+#: 0.4 s a worker otherwise. The server's start-up is longer by as much, but the batch
+#: process runs a facade meanwhile (:func:`run_pool` ``local``). A module that is not
+#: installed is skipped by the server.
 WORKER_PRELOAD = ("rectify.batch", "rectify.actions", "rectify.resample", "rectify.gsd_map",
-                  "rectify.writers.geotiff", "rectify.writers.raster_view", "rectify.writers.report_html")
+                  "rectify.writers.geotiff", "rectify.writers.raster_view", "rectify.writers.report_html",
+                  "rasterio", "rasterio.crs", "rasterio.enums", "rasterio.shutil", "rasterio.windows",
+                  "ezdxf", "ezdxf.enums", "ezdxf.math", "reportlab.lib.utils", "reportlab.pdfbase.ttfonts",
+                  "reportlab.pdfgen.canvas", "PIL.Image")
 WATCH_S = 0.5              # how often a worker checks that the batch process is still there
 STOP_WAIT_S = 20.0         # how long a terminated worker may take before it is killed
 PR_SET_PDEATHSIG = 1       # <linux/prctl.h>
