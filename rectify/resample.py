@@ -35,8 +35,8 @@ node region crosses the horizon or reaches the fold, tiles under 64 x 64 pixels,
 where no spacing passes (e.g. an output many times coarser than the photo without
 antialiasing) are exact: s = 1 (:attr:`Resampler.node_spacings`). On the bench (P20, 25
 degrees oblique, 7191 x 5542 px out) s = 16 on 40 tiles of 1024^2 and 8 on 8, the map
-within 3.2e-3 px of the float64 chain at every pixel, for 2.9 ms of CPU a tile instead of
-4.8 ms (both with the map buffers reused from tile to tile, which saves another ~5 ms);
+within 3.2e-3 px of the float64 chain at every pixel, for 1.4-2.9 ms of CPU a tile instead
+of 4.1-4.8 ms (both with the map buffers reused from tile to tile, which saves another ~5 ms);
 tests/test_resample_maps.py checks every pixel of bench, near-fold, oblique, affine and
 random-camera grids against :meth:`Resampler.source_points` within each tile's bound.
 

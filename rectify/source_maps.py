@@ -31,9 +31,12 @@ import numpy as np
 from rectify.camera import FOLD_MARGIN
 
 #: Node spacings (output pixels) tried for the interpolated maps, coarsest first. Coarser
-#: than 16 would gain nothing: upsampling costs the same for any s, and the half-node grid
-#: at s = 16 is already ~70 x 70 for a 1024^2 tile; each spacing tried costs ~0.4 ms.
-NODE_SPACINGS = (16, 8, 4, 2)
+#: than 16 gains nothing (upsampling costs the same for any s; the half-node grid of a
+#: 1024^2 tile is already 131^2). Finer than 8 loses: measured on a 1024^2 bench tile, trying
+#: s costs 0.4 ms at 16, 0.9 ms at 8, 12 ms at 4 and 40 ms at 2, against 5.3 ms for the
+#: exact map, and below s = 8 the bound is mostly float32 rounding anyway (2.3e-3 px at 8,
+#: 1.3e-3 at 4). Tiles that need finer nodes are mapped exactly.
+NODE_SPACINGS = (16, 8)
 #: Factor on the error measured at the cells' midpoints (module docstring).
 NODE_SAFETY = 2.0
 #: Tiles smaller than this (pixels) are mapped exactly: the node plan would cost more.

@@ -103,7 +103,7 @@ def test_fused_map_matches_numpy_chain_on_40mp_photo(tolerance, bound):
     # rounding alone reaches 2.4e-4 px (3.5e-4 px seen); 1e-3 px is two steps, far below 0.1 px.
     assert worst < bound, f"fused map deviates {worst:.2e} px from camera.distort(H^-1(XY))"
     spacings = set(rs.node_spacings.values())
-    assert spacings == {1} if tolerance == 0 else min(spacings) > 1, spacings
+    assert spacings == {1} if tolerance == 0 else max(spacings) > 1, spacings
 
 
 def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
@@ -130,14 +130,22 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
         assert np.abs(map_u.ravel()[ok] - uv[ok, 0]).max() < bound
         assert np.abs(map_v.ravel()[ok] - uv[ok, 1]).max() < bound
         assert np.array_equal(valid.ravel() > 0, ok)
-    # the numpy path interpolates from nodes too, where the tile is inside the fold
+    # the numpy path interpolates from nodes too, where the node region is inside the fold
+    # and the output fine enough (here 3.3 output pixels per photo pixel)
     assert rs.node_spacings[(0, 0)] == 1                               # this grid crosses the fold
-    s, bound = rs.node_spacing(10, 20, 100, 150)
-    assert s > 1 and bound < MAP_TOLERANCE
-    map_u, map_v, valid = rs.maps(10, 20, 100, 150)
-    uv, ok = rs.source_points(all_pixels(100, 150, 10, 20))
-    assert 0.3 < ok.mean() < 1 and np.array_equal(valid.ravel() > 0, ok)
-    assert np.hypot(map_u.ravel() - uv[:, 0], map_v.ravel() - uv[:, 1])[ok].max() < bound
+    fine = OutputGrid.from_extent(-1, -1, 5, 4, 0.005)
+    rs = Resampler(photo, odd, transform, fine, antialias="off")
+    interpolated = 0
+    for row0, col0, th, tw in rs.windows(256):
+        s, bound = rs.node_spacing(row0, col0, th, tw)
+        map_u, map_v, valid = rs.maps(row0, col0, th, tw)
+        uv, ok = rs.source_points(all_pixels(th, tw, row0, col0))
+        assert np.array_equal(valid.ravel() > 0, ok)
+        if s > 1 and ok.any():
+            interpolated += 1
+            assert bound < MAP_TOLERANCE
+            assert np.hypot(map_u.ravel() - uv[:, 0], map_v.ravel() - uv[:, 1])[ok].max() < bound
+    assert interpolated > 10
 
 
 def test_tiles_agree_with_the_whole(scene):
@@ -155,15 +163,18 @@ def test_tiles_agree_with_the_whole(scene):
     assert np.array_equal(valid_small, valid)
     diff = np.abs(small.astype(int) - whole.astype(int))
     assert diff.max() <= 1 and (diff > 0).mean() < 1e-3
-    # interpolated maps (the default) differ from those by < MAP_TOLERANCE px: the same mask,
-    # and grey levels within that shift times the photo's steepest gradient, plus rounding
-    rs = Resampler(photo, shot.camera, transform, grid)
-    interp, valid_i = rectify_array(photo, shot.camera, transform, grid, tile=1024)
-    assert max(rs.node_spacing(*w)[0] for w in rs.windows(1024)) > 1
-    assert np.array_equal(valid_i, valid)
+    # interpolated maps (the default; on this grid at one texture pixel, fine enough for
+    # nodes) differ from exact ones by < MAP_TOLERANCE px: the same mask, and grey levels
+    # within that shift times the photo's steepest gradient, plus rounding
+    grid1 = OutputGrid.from_extent(0, 0, tex.width_m, tex.height_m, 1 / tex.px_per_m)
+    exact, valid_e = rectify_array(photo, shot.camera, transform, grid1, map_tolerance=0)
+    interp, valid_i = rectify_array(photo, shot.camera, transform, grid1)
+    rs = Resampler(photo, shot.camera, transform, grid1)
+    assert max(rs.node_spacing(*w)[0] for w in rs.windows()) > 1
+    assert np.array_equal(valid_i, valid_e)
     gy, gx = np.gradient(photo.astype(float), axis=(0, 1))[:2]
     steepest = float(np.hypot(gx, gy).max())
-    diff = np.abs(interp.astype(int) - whole.astype(int))
+    diff = np.abs(interp.astype(int) - exact.astype(int))
     assert diff.max() <= 2 * MAP_TOLERANCE * steepest + 1 and diff.mean() < 0.1
 
 

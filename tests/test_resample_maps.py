@@ -79,16 +79,17 @@ def test_bench_camera_whole_grid_within_tolerance():
 
 
 def test_strong_distortion_near_its_fold():
-    # g(r) = r (1 - 0.3 r^2) folds at r = 1.054; the photo's corners reach r = 1.0 and the grid
-    # reaches far beyond what the photo sees, so tiles cross the fold and the photo edge.
+    # g(r) = r (1 - 0.3 r^2) folds at r = 1.054; the photo's corners reach r = 1.0. The grid
+    # (the photo's top-right quarter and far beyond, at two output pixels per photo pixel)
+    # runs from the photo's centre region across its edge to beyond the fold.
     cam = BrownCamera(width=1600, height=1200, fx=800.0, fy=800.0, cx=799.5, cy=599.5, k1=-0.3)
     assert 1.0 < cam.invertible_radius < 1.1
     shot = synthetic.SyntheticShot.from_angles(cam, C=(0.0, 0.0, 2.0), yaw_deg=5.0)
     transform = ProjectiveTransform(shot.homography_px_to_m())
-    grid = OutputGrid.from_extent(-3.2, -2.6, 3.2, 2.6, 0.0025)            # 2560 x 2080
+    grid = OutputGrid.from_extent(0.8, 0.4, 3.2, 2.6, 0.00125)             # 1920 x 1760
     rs = Resampler(np.zeros((1200, 1600), np.uint8), cam, transform, grid, antialias="off")
-    folded = ~cam.valid_undistorted(transform.inverse(np.array([[3.1, 2.5], [-3.1, -2.5]])))
-    assert folded.all(), "test set-up: the grid's corners lie beyond the fold"
+    folded = ~cam.valid_undistorted(transform.inverse(np.array([[3.1, 2.5]])))
+    assert folded.all(), "test set-up: the grid's far corner lies beyond the fold"
     worst, spacings = check_grid(rs, tile=512)
     print(f"k1 = -0.3: max map error {worst:.2e} px, spacings {spacings}")
     assert spacings.get(1, 0) > 0 and sum(n for s, n in spacings.items() if s > 1) > 0
@@ -107,7 +108,7 @@ def test_oblique_view():
     assert fp.max() > 10 * fp.min(), "test set-up: a strongly oblique view"
     worst, spacings = check_grid(rs, tile=512)
     print(f"oblique: max map error {worst:.2e} px, spacings {spacings}")
-    assert len([s for s in spacings if s > 1]) >= 2            # the spacing follows the curvature
+    assert 1 in spacings and max(spacings) > 1                 # the spacing follows the curvature
 
 
 def test_affine_maps_are_interpolated_at_the_coarsest_spacing_exactly():
