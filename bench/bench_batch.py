@@ -24,6 +24,12 @@ descendant it, or a waited-for descendant, reaped; so ``RUSAGE_CHILDREN`` after 
 before is the user + system CPU time of the **whole process tree** of the run, counted by
 the kernel, every thread included. The wall time is the batch process's, start to exit.
 
+**Other work on the machine.** Before each run the driver waits (up to ``--patience`` s) for
+a second in which the machine is busy less than ``--quiet-share`` of its cores, and it
+reads /proc/stat around each run: the machine's busy time minus the tree's CPU is what
+other processes used meanwhile. Another user's work inflates the wall time, not the CPU
+time, so the table gives all runs and, apart, the quiet ones (others below the share).
+
 The target reads wall(--jobs 2) <= 1.1 x CPU(--jobs 2 run, whole tree) / cores; the table
 gives that ratio for every run and the --jobs 1 CPU time beside it (more CPU with 2 workers
 than with 1 is work added by running in parallel: start-up, contention, oversubscription).
@@ -158,6 +164,20 @@ def machine_busy() -> float:
     return (sum(ticks[:8]) - ticks[3] - ticks[4]) / os.sysconf("SC_CLK_TCK")
 
 
+def wait_quiet(share: float, patience: float) -> float:
+    """Wait (at most ``patience`` s) until the machine was busy less than ``share`` of its
+    cores over one second; return the share seen last."""
+    cores = os.cpu_count() or 1
+    end = time.monotonic() + patience
+    while True:
+        b0 = machine_busy()
+        time.sleep(1.0)
+        seen = (machine_busy() - b0) / cores
+        if seen < share or time.monotonic() > end:
+            return seen
+        time.sleep(2.0)
+
+
 def run(cmd: list[str]) -> tuple[float, float, float, float, int, str]:
     """(wall s of the batch, CPU s of the batch process alone, CPU s of its whole process
     tree, CPU s of everything else on the machine meanwhile, exit code, stderr tail). The
@@ -204,6 +224,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "results_batch.md"))
     ap.add_argument("--quiet-share", type=float, default=0.05,
                     help="a run is 'quiet' when other processes used less than this share of the cores")
+    ap.add_argument("--patience", type=float, default=120.0,
+                    help="before each run, wait up to this many seconds for the machine to be quiet")
     ap.add_argument("--note", default="", help="a sentence for the table's caption (what changed)")
     args = ap.parse_args(argv)
     become_subreaper()
@@ -219,6 +241,7 @@ def main(argv=None) -> int:
     for _ in range(args.repeat):
         for j in jobs:
             out = work / f"out{j}"
+            wait_quiet(args.quiet_share, args.patience)
             wall, own, total, others, rc, err = run(base + ["batch", str(project), "-o", str(out), "--force",
                                                             "--no-progress", "--jobs", str(j)])
             if rc != 0:
