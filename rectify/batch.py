@@ -402,8 +402,8 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
 
 def _plan(project: Project, out_dir: str, force: bool, done, first=None) -> list[FacadeTask]:
     """The tasks of the facades that must be (re)done; the others are reported to ``done``.
-    ``first``: called once, when the first facade to do is found (to start the workers'
-    fork server while the others are hashed)."""
+    ``first``: called once, when a second facade to do is found (a pool will be used: its
+    fork server starts while the others are hashed)."""
     tasks = []
     for facade in project.facades:
         fdir = os.path.join(out_dir, facade.id)
@@ -420,7 +420,7 @@ def _plan(project: Project, out_dir: str, force: bool, done, first=None) -> list
             files = tuple(sorted((read_state(fdir) or {}).get("files", {})))
             done(FacadeResult(facade.id, "skipped", report=stored, files=files))
         else:
-            if not tasks and first is not None:
+            if len(tasks) == 1 and first is not None:
                 first()
             tasks.append(make_task(project, facade, out_dir, key, {"hashed_at_ns": hashed_at, "files": seen}))
     return tasks
