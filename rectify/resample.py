@@ -346,6 +346,7 @@ class Resampler:
             if valid is None:
                 valid = self._public.get("valid", (height, width), dtype=np.uint8)
                 valid.fill(255)
+            self._public.drop("near", "tmp")                  # the validity's scratch: not kept
         return map_u, map_v, valid
 
     def _maps(self, row0: int, col0: int, height: int, width: int, buffers: MapBuffers | None = None):

@@ -136,3 +136,8 @@ class MapBuffers:
                 or (self.shared and sys.getrefcount(flat) > 3)):
             flat = self._flat[name] = np.empty(n, dtype)
         return flat[:n].reshape(shape)
+
+    def drop(self, *names: str) -> None:
+        """Forget these buffers (temporaries not worth keeping between calls)."""
+        for name in names:
+            self._flat.pop(name, None)
