@@ -294,7 +294,7 @@ def test_image_failing_rerun_leaves_the_folder_as_it_was(photo, tmp_path, monkey
     """A rerun at another GSD that fails after its raster and view are written (the DXF
     writer fails) leaves the earlier run's set whole and alone: no 10 mm raster beside a
     5 mm report and DXF."""
-    from rectify import actions
+    from rectify import products
     from rectify.cli import cli
     from rectify.errors import OutputError
     from helpers import invoke
@@ -308,7 +308,7 @@ def test_image_failing_rerun_leaves_the_folder_as_it_was(photo, tmp_path, monkey
         assert os.path.exists(os.path.join(os.path.dirname(path), "f.tif"))   # after the raster
         raise OutputError(f"cannot write {path}: disk full")
 
-    monkeypatch.setattr(actions, "write_facade_dxf", failing_dxf)
+    monkeypatch.setattr(products, "write_facade_dxf", failing_dxf)
     r = invoke(cli, *image_args(photo, out, "--gsd", "0.01"))
     assert r.exit_code == 2 and "disk full" in r.stderr and r.exception is not None
     assert snapshot(out) == before
