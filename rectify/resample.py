@@ -115,6 +115,10 @@ DEFAULT_TILE = 1024
 #: many photo pixels (linear scale, sqrt of the area ratio).
 ANTIALIAS_THRESHOLD = 1.5
 
+#: "auto" antialiasing on a reduced JPEG decode (1/s): when the level it needs is at most
+#: this factor above s, the decoded image is used as it is.
+DECODED_CLOSE_ENOUGH = 1.1
+
 #: cv2.remap refuses sources (and destinations) of SHRT_MAX pixels or more per side.
 _REMAP_MAX = 32767
 #: Kernel half-width of the widest interpolation (Lanczos-4) plus one, for source crops.
@@ -256,6 +260,10 @@ class Resampler:
 
         self.decoded_scale = decoded_scale
         self.level_factor = self._choose_level(antialias)
+        if antialias == "auto" and decoded_scale <= self.level_factor <= decoded_scale * DECODED_CLOSE_ENOUGH:
+            # The reduced decode is within 10 % of the level: a box over at most 1.1 of its
+            # pixels (weights <= 0.1 on the neighbours) is not worth its cost (0.15 s on 10 MP).
+            self.level_factor = float(decoded_scale)
         hr, wr = image.shape[:2]                              # the decoded image
         if self.level_factor < decoded_scale * (1 - 1e-9):
             raise SettingsError(f"the photo was decoded at 1/{decoded_scale} but the output needs 1/"

@@ -414,11 +414,13 @@ def test_reduced_decode_is_the_box_average_at_the_stated_centres(smooth_jpeg, s)
     assert np.sqrt(np.mean(diff ** 2)) < 2.0 and abs(diff.mean()) < 0.5
 
 
-@pytest.mark.parametrize("s", [2, 4])
-def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s):
-    """The same output from the reduced decode (decoded_scale=s) as from the full photo with
-    the same antialias factor: same geometry (phase shift < 0.02 output px), same grey levels."""
-    from rectify.resample import REDUCED_COLOR, decode_scale
+@pytest.mark.parametrize("s, over", [(2, 1.05), (4, 1.05), (2, 1.3), (4, 1.3)])
+def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s, over):
+    """The same output from the reduced decode (decoded_scale=s) as from the full photo:
+    same geometry (phase shift < 0.02 output px), same grey levels. Where the level the
+    output needs is within DECODED_CLOSE_ENOUGH of the decode's, no further box filter is
+    applied; beyond, the same antialias factor as the full photo's."""
+    from rectify.resample import DECODED_CLOSE_ENOUGH, REDUCED_COLOR, decode_scale
     full = cv2.imread(str(smooth_jpeg), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     h, w = full.shape[:2]
     cam = BrownCamera(width=w, height=h, fx=900.0, fy=900.0, cx=(w - 1) / 2 + 6, cy=(h - 1) / 2 - 4, k1=-0.2, k2=0.05)
@@ -427,13 +429,18 @@ def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s):
     corners = transform(cam.undistort(np.array([[150.0, 120.0], [850.0, 120.0], [850.0, 640.0], [150.0, 640.0]])))
     x0, y0 = corners.min(axis=0)
     x1, y1 = corners.max(axis=0)
-    factor = s * 1.3                                  # output pixel ~ 1.3 s photo pixels
-    grid = OutputGrid.from_extent(x0, y0, x1, y1, gsd=factor * 0.004)
+    probe = OutputGrid.from_extent(x0, y0, x1, y1, gsd=0.004)
+    fp = Resampler(full, cam, transform, probe, "nearest", antialias="off").footprint().min()
+    grid = OutputGrid.from_extent(x0, y0, x1, y1, gsd=0.004 * s * over / fp)   # the finest output pixel: over x s
     assert decode_scale(cam, transform, grid, (w, h)) == s
     red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[s] | cv2.IMREAD_IGNORE_ORIENTATION)
     rs_full = Resampler(full, cam, transform, grid, "linear")
     rs_red = Resampler(red, cam, transform, grid, "linear", decoded_scale=s, photo_size=(w, h))
-    assert rs_red.level_factor == pytest.approx(rs_full.level_factor)
+    if over < DECODED_CLOSE_ENOUGH:
+        assert rs_full.level_factor <= DECODED_CLOSE_ENOUGH * s, "test set-up: the level must be close to s"
+        assert rs_red.level_factor == s and rs_red.source is red        # the decoded image as it is
+    else:
+        assert rs_red.level_factor == pytest.approx(rs_full.level_factor)
     a, va = rectify_array(full, cam, transform, grid, "linear")
     b = np.empty_like(a)
     vb = np.empty(grid.shape, bool)
