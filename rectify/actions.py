@@ -199,14 +199,15 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     ``extra_report`` keys are added to the report (a geometric rectification's details).
     """
     grid = output_grid(solution, raster, gsd)
-    if raster.dxf:
-        _prefetch("ezdxf")
-    if OutputFormat.TIF in raster.formats:
-        _prefetch("rasterio")
     stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or inputs.photo.path))[0]
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="rectify-decode") as pool:
         decoding = None if inputs.photo is not None else pool.submit(decode_for_output, inputs, solution, grid, raster)
-        # meanwhile (libjpeg releases the GIL): the GSD map and the relief section
+        # meanwhile (libjpeg releases the GIL): the writers' heavy imports, the GSD map and the
+        # relief section; the imports start after the decode, whose start needs the GIL
+        if raster.dxf:
+            _prefetch("ezdxf")
+        if OutputFormat.TIF in raster.formats:
+            _prefetch("rasterio")
         gmap = gsd_map(solution.camera, solution.transform, grid)
         relief = relief_for_solution(solution, grid.extent, elements)
         if decoding is not None:
