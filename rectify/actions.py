@@ -202,14 +202,11 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or inputs.photo.path))[0]
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="rectify-decode") as pool:
         decoding = None if inputs.photo is not None else pool.submit(decode_for_output, inputs, solution, grid, raster)
-        # meanwhile (libjpeg releases the GIL): the writers' heavy imports, the GSD map and the
-        # relief section; the imports start after the decode, whose start needs the GIL
-        if raster.dxf:
-            _prefetch("ezdxf")
-        if OutputFormat.TIF in raster.formats:
-            _prefetch("rasterio")
+        # meanwhile (libjpeg releases the GIL): the GSD map, the relief section and the writers'
+        # heavy imports, these last (the decode's own start needs the GIL for a moment)
         gmap = gsd_map(solution.camera, solution.transform, grid)
         relief = relief_for_solution(solution, grid.extent, elements)
+        _prefetch(*(["rasterio"] if OutputFormat.TIF in raster.formats else []), *(["ezdxf"] if raster.dxf else []))
         if decoding is not None:
             inputs = decoding.result()
     resampler = photo_resampler(inputs, solution, grid, raster)
@@ -225,16 +222,20 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
 
 
-def _prefetch(module: str) -> None:
-    """Import a heavy third-party dependency (ezdxf, for the DXF: about 0.3-0.5 s) in a
-    daemon thread, so that it loads while the photo is decoded and resampled (both release
-    the GIL); the writer's own import then finds it loaded, or waits for it."""
+def _prefetch(*modules: str) -> None:
+    """Import heavy third-party dependencies (ezdxf for the DXF, about 0.3-0.5 s; rasterio
+    for the GeoTIFF) one after the other in a daemon thread, so that they load while the
+    photo is decoded and resampled (both release the GIL); a writer's own import then finds
+    its module loaded, or waits for it. One thread, not one each: fewer threads contending
+    for the GIL with the Python around the decode."""
     def load():
-        try:
-            importlib.import_module(module)
-        except ImportError:    # the writer's own import says what to install
-            pass
-    threading.Thread(target=load, daemon=True, name=f"import {module}").start()
+        for module in modules:
+            try:
+                importlib.import_module(module)
+            except ImportError:    # the writer's own import says what to install
+                pass
+    if modules:
+        threading.Thread(target=load, daemon=True, name=f"import {', '.join(modules)}").start()
 
 
 def decode_for_output(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings) -> PhotoInputs:
