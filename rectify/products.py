@@ -8,9 +8,10 @@ the GIL (GDAL and OpenCV work in C++ threads). So:
   output rows as soon as the resampler has filled it: DEFLATE of band k runs in a thread
   while band k + 1 is resampled (issue 15, section 4);
 - :func:`write_products` (the data already in memory, e.g. a mosaic) writes the GeoTIFF in
-  a thread while the views and reports are written in the caller's;
-- either way the DXF is written in a thread once the GeoTIFF is complete, and the call
-  returns only once every writer has finished, raising what failed. A writer that fails
+  a thread;
+- either way the PNG/JPEG views are encoded in a thread while the reports are written in
+  the caller's, the DXF in a thread once the GeoTIFF and the view it shows are complete,
+  and the call returns only once every writer has finished, raising what failed. A writer that fails
   leaves no temporary file (:mod:`rectify.atomic`).
 """
 from __future__ import annotations
