@@ -212,6 +212,7 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
     resampler = photo_resampler(inputs, solution, grid, raster)
     report = dict(raster_report(solution, grid, raster, stem, gmap, reduced_by=resampler.level_factor),
                   **(extra_report or {}), relief=relief)
+    report = _with_decoder_notes(report, inputs, solution)
     side = _relief_raster_writer(out_dir, stem, grid, relief, raster)
     report = with_products(report, [f"{stem}.relief.tif"] if side else [])
     # The GeoTIFF is compressed band by band while the next band is resampled (rectify.products).
@@ -220,6 +221,14 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
                                       camera=resampler.camera, gsd=gmap,
                                       extra_sections=(relief_html(relief, elements),))
     return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
+
+
+def _with_decoder_notes(report: dict, inputs: PhotoInputs, solution: Solution) -> dict:
+    """The report with what the decoder said about the photo (libjpeg's warnings) when it
+    was decoded after the solve (:func:`decode_for_output`), as the solve's notes say them."""
+    known = set(solution.image_info.get("notes", ()))
+    new = [f"photo {inputs.image_info.get('path')}: {n}" for n in inputs.photo.notes if n not in known]
+    return dict(report, notes=list(report["notes"]) + new) if new else report
 
 
 def _prefetch(*modules: str) -> None:

@@ -66,3 +66,20 @@ def test_read_photo_scale(tmp_path):
     cv2.imwrite(str(grey), cv2.imread(str(PHOTO), cv2.IMREAD_GRAYSCALE))
     assert not is_colour_jpeg(grey) and not is_colour_jpeg(png) and is_colour_jpeg(PHOTO)
     assert read_photo(grey, scale=2).image.shape == (1600, 2400)
+
+
+@pytest.mark.parametrize("gsd", [0.05, 0.01])      # decoded at 1/4 after the solve; in full
+def test_what_the_decoder_said_reaches_the_report(tmp_path, gsd):
+    """libjpeg's warnings during the decode after the solve are notes of the report, once."""
+    data = bytearray(PHOTO.read_bytes())
+    i = data.find(b"JFIF\x00")
+    assert i > 0, "test set-up: the sample has a JFIF header"
+    data[i + 5] = 3                                   # JFIF 3.01: libjpeg warns, and decodes
+    bad = tmp_path / "facade.jpg"
+    bad.write_bytes(bytes(data))
+    result = invoke(cli, "image", bad, "--points", POINTS, "--camera", CAMERA, "--gsd", gsd, "--no-dxf",
+                    "-o", tmp_path / "out")
+    assert result.exit_code == 0, result.output
+    notes = json.loads((tmp_path / "out" / "facade.report.json").read_text())["notes"]
+    said = [n for n in notes if "JFIF revision" in n]
+    assert len(said) == 1 and said[0].startswith(f"photo {bad}: decoding: "), notes
