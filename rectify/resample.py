@@ -262,7 +262,7 @@ class Resampler:
         self.level_factor = self._choose_level(antialias)
         if antialias == "auto" and decoded_scale <= self.level_factor <= decoded_scale * DECODED_CLOSE_ENOUGH:
             # The reduced decode is within 10 % of the level: a box over at most 1.1 of its
-            # pixels (weights <= 0.1 on the neighbours) is not worth its cost (0.15 s on 10 MP).
+            # pixels (weights <= 0.1 on the neighbours) is not worth its cost (0.03-0.06 s on 10 MP).
             self.level_factor = float(decoded_scale)
         hr, wr = image.shape[:2]                              # the decoded image
         if self.level_factor < decoded_scale * (1 - 1e-9):
