@@ -32,7 +32,7 @@ from rectify.grid import OutputGrid, auto_extent
 from rectify.gsd_map import gsd_map
 from rectify.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.points import PointSet
-from rectify.products import product_warnings, resample_into, write_resampled
+from rectify.products import product_warnings, write_resampled
 from rectify.relief import raster_grid as relief_raster_grid
 from rectify.report import geometric_section, raster_report, with_products
 from rectify.resample import DEFAULT_INTERPOLATION, Resampler, decode_scale
@@ -166,9 +166,8 @@ def resample_photo(inputs: PhotoInputs, solution: Solution, grid, raster: Raster
     an optional callable(done_rows, total_rows).
     """
     resampler = photo_resampler(inputs, solution, grid, raster)
-    data = np.empty(grid.shape + resampler.source.shape[2:], resampler.source.dtype)
-    valid = np.empty(grid.shape, bool)
-    resample_into(resampler, data, valid, TILE, progress=progress)
+    data, valid = resampler.empty_output()
+    resampler.fill(data, valid, TILE, progress=progress)
     return data, valid, resampler
 
 

@@ -20,8 +20,6 @@ import os
 import queue
 import threading
 
-import numpy as np
-
 from rectify.formats.geojson import write_geojson
 from rectify.formats.shapefile import write_shapefile
 from rectify.report import with_products
@@ -33,7 +31,7 @@ from rectify.writers.report_html import write_report_html
 from rectify.writers.report_json import write_report_json
 from rectify.writers.sheet.pdf import write_facade_sheet
 
-__all__ = ["write_products", "write_resampled", "resample_into", "product_warnings", "InThread"]
+__all__ = ["write_products", "write_resampled", "product_warnings", "InThread"]
 
 
 def product_warnings(valid, raster: RasterSettings) -> list[str]:
@@ -117,19 +115,6 @@ def _geotiff_options(stem: str, report: dict, raster: RasterSettings) -> dict:
                 cog=raster.cog)
 
 
-def resample_into(resampler, data, valid, tile: int, *, on_rows=None, progress=None) -> None:
-    """Resample every tile of ``resampler`` into ``data`` / ``valid`` (whole-grid arrays);
-    as each band of tile rows is complete, ``on_rows(r0, r1)`` and
-    ``progress(done_rows, total_rows)`` are called (both optional)."""
-    grid = resampler.grid
-    for t in resampler.tiles(tile, out=data, out_valid=valid):   # maps of the next tile built meanwhile
-        if t.col0 + t.width == grid.width:                       # the last tile of a band of rows
-            if on_rows is not None:
-                on_rows(t.row0, t.row0 + t.height)
-            if progress:
-                progress(t.row0 + t.height, grid.height)
-
-
 def write_resampled(out_dir, stem: str, resampler, grid, report: dict, raster: RasterSettings, *,
                     tile: int, progress=None, side_writers=(), **products) -> tuple[list[str], object, object]:
     """Resample ``resampler`` (a :class:`rectify.resample.Resampler` on ``grid``) tile by
@@ -141,16 +126,14 @@ def write_resampled(out_dir, stem: str, resampler, grid, report: dict, raster: R
     Returns (file names as :func:`write_products`, data, valid).
     """
     os.makedirs(out_dir, exist_ok=True)
-    data = np.empty(grid.shape + resampler.source.shape[2:], resampler.source.dtype)
-    valid = np.empty(grid.shape, bool)
+    data, valid = resampler.empty_output()
     running = [InThread(fn) for fn in side_writers]
     stream = None
     try:
         if OutputFormat.TIF in raster.formats:
             stream = _GeoTiffStream(os.path.join(out_dir, f"{stem}.tif"), grid, data, valid,
                                     **_geotiff_options(stem, report, raster))
-        resample_into(resampler, data, valid, tile, on_rows=None if stream is None else stream.rows_done,
-                      progress=progress)
+        resampler.fill(data, valid, tile, on_rows=None if stream is None else stream.rows_done, progress=progress)
     except BaseException:
         if stream is not None:
             stream.abort()

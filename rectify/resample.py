@@ -605,6 +605,24 @@ class Resampler:
             finally:
                 pending.cancel()
 
+    def empty_output(self) -> tuple[np.ndarray, np.ndarray]:
+        """(data (H, W[, C]) source dtype, valid (H, W) bool): whole-grid arrays, not yet
+        filled, for :meth:`fill`."""
+        return (np.empty(self.grid.shape + self.source.shape[2:], self.source.dtype),
+                np.empty(self.grid.shape, bool))
+
+    def fill(self, data: np.ndarray, valid: np.ndarray, tile: int = DEFAULT_TILE, *, on_rows=None,
+             progress=None) -> None:
+        """Rectify every tile into ``data`` / ``valid`` (:meth:`empty_output`); as each band
+        of tile rows is complete, ``on_rows(r0, r1)`` and ``progress(done_rows, total_rows)``
+        are called (both optional)."""
+        for t in self.tiles(tile, out=data, out_valid=valid):
+            if t.col0 + t.width == self.grid.width:                  # the last tile of a band of rows
+                if on_rows is not None:
+                    on_rows(t.row0, t.row0 + t.height)
+                if progress:
+                    progress(t.row0 + t.height, self.grid.height)
+
 
 def _check_tile(tile) -> int:
     if isinstance(tile, bool) or not isinstance(tile, (int, np.integer)) or tile < 16 or tile >= _REMAP_MAX:
@@ -637,8 +655,6 @@ def rectify_array(photo_image, camera, transform, grid, interpolation: str = DEF
     """
     tile = _check_tile(tile)
     rs = Resampler(photo_image, camera, transform, grid, interpolation, antialias, map_tolerance=map_tolerance)
-    data = np.empty(grid.shape + rs.source.shape[2:], rs.source.dtype)
-    valid = np.empty(grid.shape, bool)
-    for _ in rs.tiles(tile, out=data, out_valid=valid):
-        pass
+    data, valid = rs.empty_output()
+    rs.fill(data, valid, tile)
     return data, valid

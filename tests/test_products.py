@@ -76,7 +76,7 @@ def _resampled_case(raster, size=(1600, 1200)):
 
 def test_streamed_geotiff_equals_the_resampled_raster(tmp_path):
     from rectify.actions import photo_resampler
-    from rectify.products import resample_into, write_resampled
+    from rectify.products import write_resampled
 
     raster = RasterSettings(gsd_m=0.02, formats=("tif", "jpg"), extent=(-6.0, -4.0, 18.0, 12.0))  # beyond the photo
     inputs, sol, grid, report = _resampled_case(raster)
@@ -87,7 +87,7 @@ def test_streamed_geotiff_equals_the_resampled_raster(tmp_path):
     assert files[:3] == ["f.tif", "f.jpg", "f.jgw"] and (tmp_path / "f.jgw").exists()
     assert [r for r, _ in done] == sorted({min(r + 256, grid.height) for r in range(0, grid.height, 256)})
     ref, ref_valid = np.empty_like(data), np.empty_like(valid)     # the same tiles, nothing written
-    resample_into(photo_resampler(inputs, sol, grid, raster), ref, ref_valid, 256)
+    photo_resampler(inputs, sol, grid, raster).fill(ref, ref_valid, 256)
     assert np.array_equal(data, ref) and np.array_equal(valid, ref_valid) and 0 < valid.mean() < 1
     with rasterio.open(tmp_path / "f.tif") as ds:
         rgba = ds.read()
