@@ -205,7 +205,7 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
         # heavy imports, these last (the decode's own start needs the GIL for a moment)
         gmap = gsd_map(solution.camera, solution.transform, grid)
         relief = relief_for_solution(solution, grid.extent, elements)
-        _prefetch(*(["rasterio"] if OutputFormat.TIF in raster.formats else []), *(["ezdxf"] if raster.dxf else []))
+        prefetch_imports(*(["rasterio"] if OutputFormat.TIF in raster.formats else []), *(["ezdxf"] if raster.dxf else []))
         if decoding is not None:
             inputs = decoding.result()
     resampler = photo_resampler(inputs, solution, grid, raster)
@@ -230,12 +230,12 @@ def _with_decoder_notes(report: dict, inputs: PhotoInputs, solution: Solution) -
     return dict(report, notes=list(report["notes"]) + new) if new else report
 
 
-def _prefetch(*modules: str) -> None:
+def prefetch_imports(*modules: str) -> None:
     """Import heavy third-party dependencies (ezdxf for the DXF, about 0.3-0.5 s; rasterio
-    for the GeoTIFF) one after the other in a daemon thread, so that they load while the
-    photo is decoded and resampled (both release the GIL); a writer's own import then finds
-    its module loaded, or waits for it. One thread, not one each: fewer threads contending
-    for the GIL with the Python around the decode."""
+    for the GeoTIFF; trimesh for a batch's model step) one after the other in a daemon
+    thread, so that they load while other work releases the GIL (the photo's decode and
+    resampling, a batch's facades); the user's own import then finds its module loaded, or
+    waits for it. One thread, not one each: fewer threads contending for the GIL."""
     def load():
         for module in modules:
             try:

@@ -39,12 +39,11 @@ import hashlib
 import json
 import os
 import stat
-import threading
 import time
 from dataclasses import asdict, dataclass, field
 
 from rectify import __version__, staging
-from rectify.actions import load_inputs, rectify_photo
+from rectify.actions import load_inputs, prefetch_imports, rectify_photo
 from rectify.atomic import write_text_atomic
 from rectify.errors import InputFileError, OutputError, RectifyError, SettingsError
 from rectify.facade_plane import FacadePlane
@@ -449,7 +448,9 @@ def _run_locked(project: Project, out_dir: str, opts: BatchOptions, client, prog
     pool = client is None and jobs > 1
     tasks = longest_first(_plan(project, out_dir, opts.force, done, first=start_forkserver if pool else None))
     if tasks and project.building_table is not None:
-        _prefetch_model_imports()
+        # trimesh, the model exporters' heavy import (0.7-1.5 s, measured: the model step of 4
+        # walls of 20 MP facades 6.2 s -> 5.2 s), loads while the facades run
+        prefetch_imports("trimesh")
     try:
         if tasks and client is not None:
             _run_dask(tasks, client, done)
@@ -470,16 +471,6 @@ def _run_locked(project: Project, out_dir: str, opts: BatchOptions, client, prog
 
 
 # ---------------------------------------------------------------------------- 3D model
-def _prefetch_model_imports() -> None:
-    """Import trimesh, the heavy third-party dependency of the model's exporters (0.7-1.5 s,
-    measured: the model step of 4 walls of 20 MP facades 6.2 s -> 5.2 s), in a daemon
-    thread while the facades run: the model step comes after the last of them, on one core."""
-    def load():
-        with contextlib.suppress(ImportError):   # the exporter's own import says what to install
-            import trimesh  # noqa: F401  (heavy third-party: loaded here for the model step)
-    threading.Thread(target=load, daemon=True, name="import trimesh").start()
-
-
 def build_building_model(project: Project, out_dir: str, results, *, force: bool = False) -> dict:
     """The 3D model step, after the facades: assemble the ``[building]`` model from the
     facade GeoTIFFs and write every format of :func:`rectify.model.export_model` (GLB,
