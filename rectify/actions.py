@@ -34,7 +34,7 @@ from rectify.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.points import PointSet
 from rectify.products import product_warnings, write_resampled
 from rectify.relief import raster_grid as relief_raster_grid
-from rectify.report import geometric_section, raster_report, with_products
+from rectify.report import geometric_section, photo_note_lines, raster_report, with_products
 from rectify.resample import DEFAULT_INTERPOLATION, Resampler, decode_scale
 from rectify.settings import (DEFAULT_FORMATS, VIEW_FORMATS, OutputFormat, PointsFrame, RasterSettings,
                               SolveSettings, choice)
@@ -226,7 +226,7 @@ def _with_decoder_notes(report: dict, inputs: PhotoInputs, solution: Solution) -
     """The report with what the decoder said about the photo (libjpeg's warnings) when it
     was decoded after the solve (:func:`decode_for_output`), as the solve's notes say them."""
     known = set(solution.image_info.get("notes", ()))
-    new = [f"photo {inputs.image_info.get('path')}: {n}" for n in inputs.photo.notes if n not in known]
+    new = photo_note_lines(inputs.image_info.get("path"), [n for n in inputs.photo.notes if n not in known])
     return dict(report, notes=list(report["notes"]) + new) if new else report
 
 

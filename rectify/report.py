@@ -125,13 +125,18 @@ def _scale_section(s) -> dict | None:
                                      "graphical_error_m": s.egr_m(), "design_gsd_m": s.design_gsd_m()}
 
 
+def photo_note_lines(path, notes) -> list[str]:
+    """What reading a photo noticed (its header, its decoder), as lines of a report's notes."""
+    return [f"photo {path}: {n}" for n in notes]
+
+
 def solve_report(solution: Solution) -> dict:
     """The solve report of one photo as plain JSON-ready data (keys documented in the README)."""
     sol, adj, s = solution, solution.adjustment, solution.settings
     by_role = {role: sol.results_of(role) for role in POINT_ROLES}
     rule = s.tolerance_rule()
     image = {k: v for k, v in sol.image_info.items() if k != "notes"}
-    photo_notes = [f"photo {image.get('path')}: {n}" for n in sol.image_info.get("notes", ())]
+    photo_notes = photo_note_lines(image.get("path"), sol.image_info.get("notes", ()))
     return {
         "rectify_version": __version__,
         "created": _now(),
