@@ -54,7 +54,7 @@ from rectify.mosaic import rectify_mosaic
 from rectify.ortho.action import facade_ortho
 from rectify.pool import dask_client, quiet_logging, run_dask, run_pool, start_forkserver
 from rectify.project import FacadeEntry, Project
-from rectify.report import FACADE_STATUSES, facade_row, project_report, with_products
+from rectify.report import FACADE_STATUSES, project_report, with_products
 from rectify.schedule import longest_first
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
 from rectify.targets.run import AutoTargets

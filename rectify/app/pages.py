@@ -10,8 +10,6 @@ import os
 import secrets
 from pathlib import Path
 
-import cv2
-import numpy as np
 import pandas as pd
 import streamlit as st
 
