@@ -58,7 +58,7 @@ class InThread:
             except BaseException as exc:   # handed to the caller by join()
                 self._error = exc
 
-        name = getattr(fn, "__name__", None) or getattr(getattr(fn, "func", None), "__name__", "writer")  # a partial
+        name = getattr(fn, "func", fn).__name__        # a functools.partial names its function
         self._thread = threading.Thread(target=run, name=f"rectify {name}")
         self._thread.start()
 
