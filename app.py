@@ -19,6 +19,7 @@ Session state (never lost on a rerun): ``rectify_project`` holds the project (fa
 with photo bytes, camera choice, points rows in the DISPLAY frame, elements, loupe);
 everything else in the session is derived from it and rebuilt when missing.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -29,16 +30,16 @@ try:  # the optional [app] extra: without it, one line naming it instead of a tr
 except ImportError as err:
     raise SystemExit(f"rectify's app needs {err.name}, which is not installed: pip install 'rectify[app]'") from None
 
+from rectify.app.marking import live_of, section_marking
 from rectify.app.modes import section_geometric, section_geometric_quality, section_mode
 from rectify.app.outputs import section_elements, section_project, section_rectify
-from rectify.app.marking import live_of, section_marking
 from rectify.app.pages import section_photo, section_points, section_quality
 from rectify.app.relief import section_relief
 from rectify.app.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
 from rectify.app.sidebar import sidebar, undo_buttons
 from rectify.app.targets import section_targets
 
-SAMPLES = Path(__file__).with_name("samples")   # the synthetic sample facade
+SAMPLES = Path(__file__).with_name("samples")  # the synthetic sample facade
 
 
 # ---------------------------------------------------------------------------- page
@@ -48,8 +49,10 @@ def main() -> None:
     undo_box = sidebar(samples=SAMPLES)
     f = facade()
     st.title("rectify · metric facade photo-planes")
-    st.caption(f"Facade **{f['id']}** of project **{project()['name']}** — photo → 4+ measured points → "
-               "residuals and verdict → rectified GeoTIFF, DXF and report.")
+    st.caption(
+        f"Facade **{f['id']}** of project **{project()['name']}** — photo → 4+ measured points → "
+        "residuals and verdict → rectified GeoTIFF, DXF and report."
+    )
     for kind, text in ss["rectify_msgs"]:
         getattr(st, kind)(text)
     ss["rectify_msgs"] = []
@@ -70,7 +73,7 @@ def main() -> None:
             st.info("Upload the photo of the facade (section 1) to mark points on it.")
         else:
             section_marking(f, pdata, vectors)
-            section_targets(f, pdata)   # "Measure all targets" and its review (rectify.app.targets)
+            section_targets(f, pdata)  # "Measure all targets" and its review (rectify.app.targets)
     if quality_error:
         st.subheader("4 · Quality")
         st.error(f"Quality: {quality_error}")
@@ -78,7 +81,7 @@ def main() -> None:
         section_geometric_quality(f, report, notes)
     else:
         section_quality(f, sol, report, notes)
-        section_relief(report)   # the relief allowance map (rectify.app.relief)
+        section_relief(report)  # the relief allowance map (rectify.app.relief)
         if mode != "points":
             section_geometric_quality(f, report, notes)
     # drawn in page order, filled in data order: the elements table's edits count first
@@ -89,7 +92,7 @@ def main() -> None:
         with rectify_box:
             section_rectify(f, pdata, sol)
     section_project(app_dir=Path(__file__).resolve().parent)
-    record_edits()   # the undo history and the autosave
+    record_edits()  # the undo history and the autosave
     undo_buttons(undo_box)
 
 

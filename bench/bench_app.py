@@ -9,6 +9,7 @@ Prints medians and writes nothing else. Not a test: nothing asserts a time.
 
     .venv/bin/python bench/bench_app.py [--size 1366x768]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -25,18 +26,44 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from test_app_browser import (CHROMIUM, CHROMIUM_ARGS, _free_port, _idle, _mark,  # noqa: E402
-                              _sample_points, _uploader, _wait_text)
 from playwright.sync_api import sync_playwright  # noqa: E402
+from test_app_browser import (  # noqa: E402
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    COMPONENT,
+    _free_port,
+    _idle,
+    _mark,
+    _sample_points,
+    _uploader,
+    _wait_text,
+)
 
 
 def start_server(data_dir: str):
     port = _free_port()
     env = dict(os.environ, RECTIFY_APP_DATA=data_dir)
-    proc = subprocess.Popen([sys.executable, "-m", "streamlit", "run", str(ROOT / "app.py"), "--server.headless",
-                             "true", "--server.port", str(port), "--server.address", "127.0.0.1",
-                             "--server.fileWatcherType", "none"], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "streamlit",
+            "run",
+            str(ROOT / "app.py"),
+            "--server.headless",
+            "true",
+            "--server.port",
+            str(port),
+            "--server.address",
+            "127.0.0.1",
+            "--server.fileWatcherType",
+            "none",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
@@ -85,7 +112,8 @@ def run(size: tuple[int, int], tmp: Path) -> dict:
                 _wait_text(page, rf"Point {pid} marked at")
                 _idle(page, timeout=60)
                 out["overview + loupe (first four points)" if k <= 4 else "one loupe click (points 5-14)"].append(
-                    time.monotonic() - t0)
+                    time.monotonic() - t0
+                )
             browser.close()
     finally:
         proc.terminate()
@@ -120,11 +148,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         res = run(size, Path(tmp))
     load = os.getloadavg()[0]
-    print(f"viewport {a.size}, {os.cpu_count()} cores, load average {load:.1f}; click -> point shown with the "
-          "updated residuals (run finished)")
+    print(
+        f"viewport {a.size}, {os.cpu_count()} cores, load average {load:.1f}; click -> point shown with the "
+        "updated residuals (run finished)"
+    )
     for k, v in res.items():
-        print(f"{k}: median {statistics.median(v):.2f} s, "
-              f"min {min(v):.2f} s, max {max(v):.2f} s over {len(v)} clicks")
+        print(f"{k}: median {statistics.median(v):.2f} s, min {min(v):.2f} s, max {max(v):.2f} s over {len(v)} clicks")
 
 
 if __name__ == "__main__":

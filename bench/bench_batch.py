@@ -37,6 +37,7 @@ Writes a Markdown table to stdout and bench/results_batch.md.
 
     .venv/bin/python bench/bench_batch.py [--repeat 3] [--jobs 1,2] [--work /tmp/rectify_bench_batch20]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -54,12 +55,19 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-W, H = 5472, 3648                       # 20 MP
+W, H = 5472, 3648  # 20 MP
 FX = 5000.0
-PR_SET_CHILD_SUBREAPER = 36             # <linux/prctl.h>
+PR_SET_CHILD_SUBREAPER = 36  # <linux/prctl.h>
 #: (yaw deg, pitch deg, camera distance m, output pixels per photo pixel) of the single-photo facades.
-SINGLES = ((0.0, 2.0, 20.0, 1.0), (12.0, 4.0, 22.0, 0.75), (20.0, 3.0, 18.0, 0.9), (-15.0, 5.0, 24.0, 0.6),
-           (5.0, 0.0, 16.0, 0.5), (25.0, 6.0, 21.0, 0.8), (-8.0, 2.0, 19.0, 0.35))
+SINGLES = (
+    (0.0, 2.0, 20.0, 1.0),
+    (12.0, 4.0, 22.0, 0.75),
+    (20.0, 3.0, 18.0, 0.9),
+    (-15.0, 5.0, 24.0, 0.6),
+    (5.0, 0.0, 16.0, 0.5),
+    (25.0, 6.0, 21.0, 0.8),
+    (-8.0, 2.0, 19.0, 0.35),
+)
 #: The mosaic: two photos from either side, and its output pixels per photo pixel (of one photo).
 MOSAIC = ((-6.0, 12.0), (6.0, -12.0))
 MOSAIC_SCALE = 1.0
@@ -68,14 +76,16 @@ ROLES = ["control", "control", "control", "control", "check", "control", "contro
 
 # ---- the inputs (made once) -------------------------------------------------------------------
 
+
 def write_photo(path: Path, seed: int) -> None:
     import cv2
     import numpy as np
+
     if path.exists():
         return
     rng = np.random.default_rng(seed)
     img = np.zeros((H, W, 3), np.float32)
-    for cell, amp in ((400, 60), (60, 40), (8, 25)):     # coarse to fine texture
+    for cell, amp in ((400, 60), (60, 40), (8, 25)):  # coarse to fine texture
         g = rng.standard_normal((H // cell + 2, W // cell + 2, 3)).astype(np.float32)
         img += amp * cv2.resize(g, (W, H), interpolation=cv2.INTER_CUBIC)
     img += 8 * rng.standard_normal((H, W, 3)).astype(np.float32)
@@ -88,6 +98,7 @@ def write_photo(path: Path, seed: int) -> None:
 def shot_points(cam, C, yaw: float, pitch: float, prefix: str):
     """(shot, point rows, facade XY of the points) of a photo taken from ``C``."""
     import numpy as np
+
     from rectify import synthetic
     from rectify.homography import ProjectiveTransform
 
@@ -103,6 +114,7 @@ def output_gsd(cam, transforms, XYs, scale: float) -> float:
     """The GSD that gives ``scale`` x (one photo's pixels) output pixels over the automatic
     extent (the points plus 5 %) of the facade's photos."""
     import numpy as np
+
     from rectify.grid import auto_extent
 
     boxes = [auto_extent(t, cam, xy, margin=0.05) for t, xy in zip(transforms, XYs)]
@@ -119,16 +131,34 @@ def make_project(work: Path) -> Path:
     work.mkdir(parents=True, exist_ok=True)
     cam = synthetic.make_camera(W, H, FX, distortion="mild", name="bench 20 MP")
     write_camera(cam, work / "camera.json", "json")
-    lines = ['[project]', 'name = "batch bench: 8 facades of 20 MP photos"', 'scale = "1:50"',
-             'points_frame = "raw"', '', '[[camera]]', 'id = "c"', 'file = "camera.json"', '']
+    lines = [
+        "[project]",
+        'name = "batch bench: 8 facades of 20 MP photos"',
+        'scale = "1:50"',
+        'points_frame = "raw"',
+        "",
+        "[[camera]]",
+        'id = "c"',
+        'file = "camera.json"',
+        "",
+    ]
     seed = 0
     for k, (yaw, pitch, dist, scale) in enumerate(SINGLES):
         fid, seed = f"f{k + 1}", seed + 1
         write_photo(work / f"{fid}.jpg", seed)
         _, rows, XY, tr = shot_points(cam, (0.0, 6.0, dist), yaw, pitch, "P")
         synthetic.write_points_csv(work / f"{fid}.csv", rows)
-        lines += ['[[facade]]', f'id = "{fid}"', f'gsd = {output_gsd(cam, [tr], [XY], scale)}', '',
-                  '[[facade.photo]]', f'image = "{fid}.jpg"', f'points = "{fid}.csv"', 'camera = "c"', '']
+        lines += [
+            "[[facade]]",
+            f'id = "{fid}"',
+            f"gsd = {output_gsd(cam, [tr], [XY], scale)}",
+            "",
+            "[[facade.photo]]",
+            f'image = "{fid}.jpg"',
+            f'points = "{fid}.csv"',
+            'camera = "c"',
+            "",
+        ]
     trs, XYs, photos = [], [], []
     for j, (x, yaw) in enumerate(MOSAIC):
         name, seed = f"m{j + 1}", seed + 1
@@ -137,8 +167,8 @@ def make_project(work: Path) -> Path:
         synthetic.write_points_csv(work / f"{name}.csv", rows)
         trs.append(tr)
         XYs.append(XY)
-        photos += ['[[facade.photo]]', f'image = "{name}.jpg"', f'points = "{name}.csv"', 'camera = "c"', '']
-    lines += ['[[facade]]', 'id = "mosaic"', f'gsd = {output_gsd(cam, trs, XYs, MOSAIC_SCALE)}', ''] + photos
+        photos += ["[[facade.photo]]", f'image = "{name}.jpg"', f'points = "{name}.csv"', 'camera = "c"', ""]
+    lines += ["[[facade]]", 'id = "mosaic"', f"gsd = {output_gsd(cam, trs, XYs, MOSAIC_SCALE)}", ""] + photos
     path = work / "project.toml"
     path.write_text("\n".join(lines))
     return path
@@ -146,11 +176,14 @@ def make_project(work: Path) -> Path:
 
 # ---- one run ----------------------------------------------------------------------------------
 
+
 def become_subreaper() -> None:
     libc = ctypes.CDLL(None, use_errno=True)
     if libc.prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) != 0:
-        raise SystemExit(f"prctl(PR_SET_CHILD_SUBREAPER) failed ({os.strerror(ctypes.get_errno())}): "
-                         "this bench needs Linux to count the CPU of the pool's processes")
+        raise SystemExit(
+            f"prctl(PR_SET_CHILD_SUBREAPER) failed ({os.strerror(ctypes.get_errno())}): "
+            "this bench needs Linux to count the CPU of the pool's processes"
+        )
 
 
 def cpu_of(usage) -> float:
@@ -190,7 +223,7 @@ def run(cmd: list[str]) -> tuple[float, float, float, float, int, str]:
         _, status, usage = os.wait4(p.pid, 0)
         wall = time.perf_counter() - t0
         p.returncode = os.waitstatus_to_exitcode(status)
-        while True:                  # the fork server, resource tracker, workers: all of them
+        while True:  # the fork server, resource tracker, workers: all of them
             try:
                 os.wait()
             except ChildProcessError:
@@ -212,8 +245,10 @@ def facade_seconds(out: Path) -> dict:
 def summary_row(j: int, rs: list, cores: int) -> str:
     ratios = [w / (t / cores) for w, _, t, _ in rs]
     med = lambda k: statistics.median(r[k] for r in rs)  # noqa: E731
-    return (f"| {j} | {len(rs)} | {med(0):.2f} | {min(r[0] for r in rs):.2f} | {med(1):.2f} | {med(2):.2f} | "
-            f"{med(3):.2f} | {statistics.median(ratios):.3f} | {min(ratios):.3f} |")
+    return (
+        f"| {j} | {len(rs)} | {med(0):.2f} | {min(r[0] for r in rs):.2f} | {med(1):.2f} | {med(2):.2f} | "
+        f"{med(3):.2f} | {statistics.median(ratios):.3f} | {min(ratios):.3f} |"
+    )
 
 
 def main(argv=None) -> int:
@@ -222,10 +257,18 @@ def main(argv=None) -> int:
     ap.add_argument("--jobs", default="1,2", help="comma-separated --jobs values (default 1,2)")
     ap.add_argument("--work", default="/tmp/rectify_bench_batch20")
     ap.add_argument("--out", default=str(HERE / "results_batch.md"))
-    ap.add_argument("--quiet-share", type=float, default=0.05,
-                    help="a run is 'quiet' when other processes used less than this share of the cores")
-    ap.add_argument("--patience", type=float, default=120.0,
-                    help="before each run, wait up to this many seconds for the machine to be quiet")
+    ap.add_argument(
+        "--quiet-share",
+        type=float,
+        default=0.05,
+        help="a run is 'quiet' when other processes used less than this share of the cores",
+    )
+    ap.add_argument(
+        "--patience",
+        type=float,
+        default=120.0,
+        help="before each run, wait up to this many seconds for the machine to be quiet",
+    )
     ap.add_argument("--note", default="", help="a sentence for the table's caption (what changed)")
     args = ap.parse_args(argv)
     become_subreaper()
@@ -242,32 +285,49 @@ def main(argv=None) -> int:
         for j in jobs:
             out = work / f"out{j}"
             wait_quiet(args.quiet_share, args.patience)
-            wall, own, total, others, rc, err = run(base + ["batch", str(project), "-o", str(out), "--force",
-                                                            "--no-progress", "--jobs", str(j)])
+            wall, own, total, others, rc, err = run(
+                base + ["batch", str(project), "-o", str(out), "--force", "--no-progress", "--jobs", str(j)]
+            )
             if rc != 0:
                 raise SystemExit(f"rectify batch --jobs {j} failed ({rc}): {err}")
             runs[j].append((wall, own, total, others))
-            line = (f"jobs {j}: wall {wall:.2f} s, CPU: batch process {own:.2f} s, whole tree {total:.2f} s, "
-                    f"other processes {others:.2f} s; wall / (CPU / {cores}) = {wall / (total / cores):.3f}; "
-                    "facades (s): " + ", ".join(f"{k} {v:.1f}" for k, v in facade_seconds(out).items()))
+            line = (
+                f"jobs {j}: wall {wall:.2f} s, CPU: batch process {own:.2f} s, whole tree {total:.2f} s, "
+                f"other processes {others:.2f} s; wall / (CPU / {cores}) = {wall / (total / cores):.3f}; "
+                "facades (s): " + ", ".join(f"{k} {v:.1f}" for k, v in facade_seconds(out).items())
+            )
             log.append(line)
             print(line, file=sys.stderr)
     load1 = os.getloadavg()
     quiet = {j: [r for r in rs if r[3] < args.quiet_share * cores * r[0]] for j, rs in runs.items()}
-    head = ("| jobs | runs | wall, median (s) | min (s) | CPU of the batch process, median (s) | "
-            "CPU of the whole tree, median (s) | CPU of other processes meanwhile, median (s) | "
-            "wall / (CPU / cores), median | min |")
+    head = (
+        "| jobs | runs | wall, median (s) | min (s) | CPU of the batch process, median (s) | "
+        "CPU of the whole tree, median (s) | CPU of other processes meanwhile, median (s) | "
+        "wall / (CPU / cores), median | min |"
+    )
     rule = "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
-    lines = [f"8 facades of 20 MP photos (5472 x 3648 JPEG; 7 single-photo facades with outputs of 7-20 MP "
-             f"and, last in the project, a 2-photo mosaic of 20 MP output), default outputs, `rectify batch "
-             f"--force`; {cores} cores; {args.repeat} runs each, interleaved; load average "
-             f"{load0[0]:.2f} / {load0[1]:.2f} / {load0[2]:.2f} (1 / 5 / 15 min) before, {load1[0]:.2f} / "
-             f"{load1[1]:.2f} / {load1[2]:.2f} after. CPU = user + system time of the whole process tree "
-             "(batch, fork server, workers; subreaper, see the docstring); other processes' CPU from "
-             "/proc/stat. " + args.note, "", "All runs:", "", head, rule]
+    lines = [
+        f"8 facades of 20 MP photos (5472 x 3648 JPEG; 7 single-photo facades with outputs of 7-20 MP "
+        f"and, last in the project, a 2-photo mosaic of 20 MP output), default outputs, `rectify batch "
+        f"--force`; {cores} cores; {args.repeat} runs each, interleaved; load average "
+        f"{load0[0]:.2f} / {load0[1]:.2f} / {load0[2]:.2f} (1 / 5 / 15 min) before, {load1[0]:.2f} / "
+        f"{load1[1]:.2f} / {load1[2]:.2f} after. CPU = user + system time of the whole process tree "
+        "(batch, fork server, workers; subreaper, see the docstring); other processes' CPU from "
+        "/proc/stat. " + args.note,
+        "",
+        "All runs:",
+        "",
+        head,
+        rule,
+    ]
     lines += [summary_row(j, runs[j], cores) for j in jobs]
-    lines += ["", f"Quiet runs only (other processes below {100 * args.quiet_share:.0f} % of the cores):", "",
-              head, rule]
+    lines += [
+        "",
+        f"Quiet runs only (other processes below {100 * args.quiet_share:.0f} % of the cores):",
+        "",
+        head,
+        rule,
+    ]
     lines += [summary_row(j, quiet[j], cores) if quiet[j] else f"| {j} | 0 | | | | | | | |" for j in jobs]
     lines += ["", "Each run:", "", "```"] + log + ["```"]
     text = "\n".join(lines) + "\n"

@@ -25,6 +25,7 @@ interpreter and imports). Writes a Markdown table to stdout and to bench/results
 
     .venv/bin/python bench/bench_image.py [--cache /tmp/rectify_bench] [--repeat 3] [--cases a,b,c,d]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,17 +51,31 @@ W, H = 7296, 5472
 #: every output pixel covers at least 2 photo pixels (rectify decodes the JPEG at 1/2).
 COARSE_GSD = 0.011
 
-P20 = dict(width=W, height=H, fx=9700.0, fy=9700.0, cx=3797.32, cy=2783.57,
-           k1=0.139159, k2=-0.722893, k3=-1.369630, p1=-0.000434, p2=0.001312, name="huawei-p20-pro (bench)")
+P20 = dict(
+    width=W,
+    height=H,
+    fx=9700.0,
+    fy=9700.0,
+    cx=3797.32,
+    cy=2783.57,
+    k1=0.139159,
+    k2=-0.722893,
+    k3=-1.369630,
+    p1=-0.000434,
+    p2=0.001312,
+    name="huawei-p20-pro (bench)",
+)
 
 
 # ---- the scene ------------------------------------------------------------------------------
+
 
 def scene():
     """(camera, transform px->m, grid, control XY) of the bench: the camera 25 degrees
     oblique to a 30 m x 20 m facade, the output grid over what the photo sees at a GSD
     that gives about 40 MP."""
     import numpy as np
+
     from rectify import synthetic
     from rectify.camera import BrownCamera
     from rectify.grid import OutputGrid, auto_extent
@@ -85,6 +100,7 @@ def make_inputs(cache: Path) -> dict:
     """Write (once) the photo, the camera and the points into ``cache``."""
     import cv2
     import numpy as np
+
     from rectify import synthetic
     from rectify.formats.camera_files import write_camera
 
@@ -93,10 +109,10 @@ def make_inputs(cache: Path) -> dict:
     if not photo.exists():
         rng = np.random.default_rng(0)
         img = np.zeros((H, W, 3), np.float32)
-        for cell, amp in ((400, 60), (60, 40), (8, 25)):   # coarse to fine texture
+        for cell, amp in ((400, 60), (60, 40), (8, 25)):  # coarse to fine texture
             g = rng.standard_normal((H // cell + 2, W // cell + 2, 3)).astype(np.float32)
             img += amp * cv2.resize(g, (W, H), interpolation=cv2.INTER_CUBIC)
-        img += 8 * rng.standard_normal((H, W, 3)).astype(np.float32)   # sensor noise / grain
+        img += 8 * rng.standard_normal((H, W, 3)).astype(np.float32)  # sensor noise / grain
         img = np.clip(img + 128, 0, 255).astype(np.uint8)
         cv2.imwrite(str(photo), img, [cv2.IMWRITE_JPEG_QUALITY, 95])
     cam, shot, transform, grid, ctrl = scene()
@@ -106,11 +122,18 @@ def make_inputs(cache: Path) -> dict:
     points = cache / "points.csv"
     synthetic.write_points_csv(points, rows)
     x0, y0, x1, y1 = grid.extent
-    return {"photo": str(photo), "camera": str(camera), "points": str(points), "gsd": grid.gsd,
-            "extent": f"{x0!r},{y0!r},{x1!r},{y1!r}", "grid": f"{grid.width}x{grid.height}"}
+    return {
+        "photo": str(photo),
+        "camera": str(camera),
+        "points": str(points),
+        "gsd": grid.gsd,
+        "extent": f"{x0!r},{y0!r},{x1!r},{y1!r}",
+        "grid": f"{grid.width}x{grid.height}",
+    }
 
 
 # ---- the cases (each runs in its own process) -----------------------------------------------
+
 
 def timed(fn) -> tuple[float, float]:
     """(wall s, CPU s of all threads) of fn()."""
@@ -121,17 +144,21 @@ def timed(fn) -> tuple[float, float]:
 
 def case_floor(inputs: dict, interp: str) -> tuple[float, float]:
     import cv2
+
     from rectify.resample import INTERPOLATIONS, Resampler
+
     cam, shot, transform, grid, _ = scene()
     photo = cv2.imread(inputs["photo"], cv2.IMREAD_UNCHANGED)
     rs = Resampler(photo, cam, transform, grid, antialias="off")
-    map_u, map_v, _ = rs.maps(0, 0, grid.height, grid.width)          # precomputed: not timed
+    map_u, map_v, _ = rs.maps(0, 0, grid.height, grid.width)  # precomputed: not timed
     return timed(lambda: cv2.remap(photo, map_u, map_v, INTERPOLATIONS[interp], borderMode=cv2.BORDER_CONSTANT))
 
 
 def case_ours(inputs: dict, interp: str | None) -> tuple[float, float]:
     import cv2
+
     from rectify.resample import DEFAULT_INTERPOLATION, rectify_array
+
     cam, shot, transform, grid, _ = scene()
     photo = cv2.imread(inputs["photo"], cv2.IMREAD_UNCHANGED)
     return timed(lambda: rectify_array(photo, cam, transform, grid, interp or DEFAULT_INTERPOLATION))
@@ -139,7 +166,9 @@ def case_ours(inputs: dict, interp: str | None) -> tuple[float, float]:
 
 def case_maps(inputs: dict) -> tuple[float, float]:
     import numpy as np
+
     from rectify.resample import DEFAULT_TILE, Resampler
+
     cam, shot, transform, grid, _ = scene()
     rs = Resampler(np.zeros((H, W), np.uint8), cam, transform, grid, antialias="off")
 
@@ -147,6 +176,7 @@ def case_maps(inputs: dict) -> tuple[float, float]:
         for row0 in range(0, grid.height, DEFAULT_TILE):
             for col0 in range(0, grid.width, DEFAULT_TILE):
                 rs.maps(row0, col0, min(DEFAULT_TILE, grid.height - row0), min(DEFAULT_TILE, grid.width - col0))
+
     return timed(all_maps)
 
 
@@ -177,6 +207,7 @@ print(time.perf_counter() - t)
 def coarse_grid(grid):
     """The bench extent at COARSE_GSD."""
     from rectify.grid import OutputGrid
+
     x0, y0, x1, y1 = grid.extent
     return OutputGrid.from_extent(x0, y0, x1, y1, COARSE_GSD)
 
@@ -184,7 +215,9 @@ def coarse_grid(grid):
 def write_floor(inputs: dict, cache: Path, coarse: bool) -> list[str]:
     """The floor script and its maps (exact, linear, no antialias); its command line."""
     import numpy as np
+
     from rectify.resample import Resampler
+
     cam, shot, transform, grid, _ = scene()
     grid = coarse_grid(grid) if coarse else grid
     rs = Resampler(np.zeros((H, W), np.uint8), cam, transform, grid, antialias="off")
@@ -193,22 +226,29 @@ def write_floor(inputs: dict, cache: Path, coarse: bool) -> list[str]:
     np.savez(cache / f"floor_maps{tag}.npz", u=map_u, v=map_v)
     script = cache / "floor.py"
     script.write_text(FLOOR)
-    return [sys.executable, str(script), inputs["photo"], str(cache / "work" / f"floor{tag}.jpg"),
-            str(cache / f"floor_maps{tag}.npz")]
+    return [
+        sys.executable,
+        str(script),
+        inputs["photo"],
+        str(cache / "work" / f"floor{tag}.jpg"),
+        str(cache / f"floor_maps{tag}.npz"),
+    ]
 
 
 def write_two_pass(inputs: dict, cache: Path, coarse: bool = False) -> list[str]:
     """Write the user's two-pass script; return its command line (it prints its own time)."""
     import numpy as np
+
     cam, shot, transform, grid, _ = scene()
     grid = coarse_grid(grid) if coarse else grid
     t = grid.transform
     G = np.array([[t.a, 0, t.c + 0.5 * t.a], [0, t.e, t.f + 0.5 * t.e], [0, 0, 1]])
-    M = np.linalg.inv(transform.params) @ G                         # output pixel -> undistorted pixel
+    M = np.linalg.inv(transform.params) @ G  # output pixel -> undistorted pixel
     tag = "_coarse" if coarse else ""
     script = cache / f"two_pass{tag}.py"
-    script.write_text(TWO_PASS.format(K=cam.K.tolist(), D=cam.dist_opencv.tolist(), M=M.tolist(),
-                                      w=grid.width, h=grid.height))
+    script.write_text(
+        TWO_PASS.format(K=cam.K.tolist(), D=cam.dist_opencv.tolist(), M=M.tolist(), w=grid.width, h=grid.height)
+    )
     return [sys.executable, str(script), inputs["photo"], str(cache / "work" / f"two_pass{tag}.png")]
 
 
@@ -227,9 +267,22 @@ def cli_command(inputs: dict, cache: Path, coarse: bool = False) -> list[str] | 
     if cmd is None:
         return None
     gsd = COARSE_GSD if coarse else inputs["gsd"]
-    return cmd + ["image", inputs["photo"], "--points", inputs["points"], "--points-frame", "raw",
-                  "--camera", inputs["camera"], "--gsd", repr(gsd), "--extent", inputs["extent"],
-                  "-o", str(cache / "work" / ("cli_out_coarse" if coarse else "cli_out"))]
+    return cmd + [
+        "image",
+        inputs["photo"],
+        "--points",
+        inputs["points"],
+        "--points-frame",
+        "raw",
+        "--camera",
+        inputs["camera"],
+        "--gsd",
+        repr(gsd),
+        "--extent",
+        inputs["extent"],
+        "-o",
+        str(cache / "work" / ("cli_out_coarse" if coarse else "cli_out")),
+    ]
 
 
 def run_case(name: str, inputs: dict, work: Path) -> dict:
@@ -238,6 +291,7 @@ def run_case(name: str, inputs: dict, work: Path) -> dict:
         t = case_floor(inputs, "linear")
     elif name == "a3":
         from rectify.resample import DEFAULT_INTERPOLATION
+
         t = case_floor(inputs, DEFAULT_INTERPOLATION)
     elif name == "b":
         t = case_ours(inputs, None)
@@ -257,6 +311,7 @@ def spawn(cmd: list[str]) -> tuple[float, float, float, str, str, int]:
     Linux a child's ru_maxrss starts from the parent's resident size at fork/exec.
     """
     import tempfile
+
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
         p = subprocess.Popen(cmd, stdout=out, stderr=err, text=True)
@@ -289,7 +344,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default="/tmp/rectify_bench")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--cases", default="a,a3,b,bl,bm,c,d,f,c2,d2,f2")
-    ap.add_argument("--case", help=argparse.SUPPRESS)      # internal: run one case in this process
+    ap.add_argument("--case", help=argparse.SUPPRESS)  # internal: run one case in this process
     ap.add_argument("--out", default=str(HERE / "results.md"))
     args = ap.parse_args(argv)
     cache = Path(args.cache)
@@ -329,11 +384,14 @@ def prepare(cache: Path) -> None:
     machine) every run would otherwise compile ~150 modules at start-up (~0.2 s), which a
     user's installed copy never does, while OpenCV and numpy come compiled."""
     import compileall
+
     import rectify
+
     compileall.compile_dir(os.path.dirname(rectify.__file__), quiet=1)
     inputs = make_inputs(cache)
     import cv2
     import numpy as np
+
     inputs["two_pass"] = write_two_pass(inputs, cache)
     inputs["two_pass_coarse"] = write_two_pass(inputs, cache, coarse=True)
     inputs["floor"] = write_floor(inputs, cache, coarse=False)
@@ -399,7 +457,7 @@ def summarise(cases: list[str], results: dict, failed: set) -> list[tuple]:
 
 def report_lines(rows: list[tuple], results: dict, inputs: dict, repeat: int, notes: list) -> list[str]:
     """The Markdown of bench/results.md."""
-    mb = lambda n: n / 2 ** 20  # noqa: E731
+    mb = lambda n: n / 2**20  # noqa: E731
     photo_mb = mb(W * H * 3)
     gw, gh = (int(x) for x in inputs["grid"].split("x"))
     out_mb = mb(gw * gh * 3)
@@ -421,23 +479,32 @@ def report_lines(rows: list[tuple], results: dict, inputs: dict, repeat: int, no
             if name == "b" and floor3:
                 ratio += f" ({med / floor3:.2f}x cubic floor)"
         lines.append(f"| {LABELS[name]}{extra} | {med:.2f} | {best:.2f} | {cpu:.2f} | {ratio} | {peak:.0f} |")
-    lines += ["", f"Input {photo_mb:.0f} MB + output {out_mb:.0f} MB (8-bit BGR): the 3x memory target is "
-              f"{3 * (photo_mb + out_mb):.0f} MB. Times of (a)-(b'') are the operation alone (photo decoded, "
-              "not timed); (c) and (d) are whole processes, start-up and imports included. Peak RSS is "
-              "per process (os.wait4) and includes the interpreter, numpy and OpenCV, and for (a) the "
-              "two whole-image float32 maps."]
+    lines += [
+        "",
+        f"Input {photo_mb:.0f} MB + output {out_mb:.0f} MB (8-bit BGR): the 3x memory target is "
+        f"{3 * (photo_mb + out_mb):.0f} MB. Times of (a)-(b'') are the operation alone (photo decoded, "
+        "not timed); (c) and (d) are whole processes, start-up and imports included. Peak RSS is "
+        "per process (os.wait4) and includes the interpreter, numpy and OpenCV, and for (a) the "
+        "two whole-image float32 maps.",
+    ]
     med = {k: statistics.median(r["time"] for r in v) for k, v in results.items() if v}
     lo = {k: min(r["time"] for r in v) for k, v in results.items() if v}
-    for d, c, f, what in (("d", "c", "f", f"40 MP -> {inputs['grid']}"),
-                          ("d2", "c2", "f2", f"40 MP -> {inputs.get('coarse_grid')} (coarse)")):
+    for d, c, f, what in (
+        ("d", "c", "f", f"40 MP -> {inputs['grid']}"),
+        ("d2", "c2", "f2", f"40 MP -> {inputs.get('coarse_grid')} (coarse)"),
+    ):
         if d in med and c in med:
-            line = (f"End to end, {what}: `rectify image` / two-pass script = {med[d] / med[c]:.2f} "
-                    f"(medians; minima {lo[d] / lo[c]:.2f})")
+            line = (
+                f"End to end, {what}: `rectify image` / two-pass script = {med[d] / med[c]:.2f} "
+                f"(medians; minima {lo[d] / lo[c]:.2f})"
+            )
             if f in med:
                 body = statistics.median(r["inner"] for r in results[f])
-                line += (f", / floor process = {med[d] / med[f]:.2f} (minima {lo[d] / lo[f]:.2f}; the floor "
-                         f"process includes start-up, imports and loading its maps), / floor body "
-                         f"(read + remap + write, {body:.2f} s) = {med[d] / body:.2f}")
+                line += (
+                    f", / floor process = {med[d] / med[f]:.2f} (minima {lo[d] / lo[f]:.2f}; the floor "
+                    f"process includes start-up, imports and loading its maps), / floor body "
+                    f"(read + remap + write, {body:.2f} s) = {med[d] / body:.2f}"
+                )
             lines.append(line + ".")
     lines += [f"Note: {n}" for n in notes]
     return lines

@@ -14,6 +14,7 @@ texture pixels it covers):
 
     .venv/bin/python bench/bench_interpolation.py      (about a minute)
 """
+
 from __future__ import annotations
 
 import sys
@@ -53,8 +54,12 @@ def two_pass(photo, cam, transform, grid):
     t = grid.transform
     G = np.array([[t.a, 0, t.c + 0.5 * t.a], [0, t.e, t.f + 0.5 * t.e], [0, 0, 1]])
     und = cv2.undistort(photo, cam.K, cam.dist_opencv)
-    return cv2.warpPerspective(und, np.linalg.inv(transform.params) @ G, (grid.width, grid.height),
-                               flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+    return cv2.warpPerspective(
+        und,
+        np.linalg.inv(transform.params) @ G,
+        (grid.width, grid.height),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+    )
 
 
 SCENES = {
@@ -66,17 +71,16 @@ SCENES = {
 def main() -> int:
     rows = []
     for label, kw in SCENES.items():
-        tex, shot = synthetic.oblique_scene(width_m=6, height_m=4, image_size=(1200, 900),
-                                            target_radius_m=0.12, **kw)
+        tex, shot = synthetic.oblique_scene(width_m=6, height_m=4, image_size=(1200, 900), target_radius_m=0.12, **kw)
         t0 = time.perf_counter()
         photo = shot.render(tex, supersample=3)
         print(f"{label}: rendered in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
         transform = ProjectiveTransform(shot.homography_px_to_m())
         photo_gsd = float(np.median(shot.gsd(tex.target_xy())))
-        for k in (1, 2, 3):   # output GSD in texture pixels (the texture has ~2x the photo's resolution)
+        for k in (1, 2, 3):  # output GSD in texture pixels (the texture has ~2x the photo's resolution)
             gsd = k / tex.px_per_m
             grid = OutputGrid.from_extent(0, 0, tex.width_m, tex.height_m, gsd)
-            truth = truth_at(tex, k)[:grid.height, :grid.width]
+            truth = truth_at(tex, k)[: grid.height, : grid.width]
             rel = gsd / photo_gsd
             tpx = grid.xy_to_colrow(tex.target_xy())
             radius = tex.target_radius_m / gsd
@@ -89,10 +93,21 @@ def main() -> int:
                 found = synthetic.find_targets(data, tpx, radius, strict=False)
                 err = np.hypot(*(found - tpx).T)
                 rmse = float(np.sqrt(np.mean((data[m].astype(float) - truth[m].astype(float)) ** 2)))
-                rows.append((label, f"{rel:.1f}x", name, ncc(data, truth, m), rmse,
-                             float(np.sqrt(np.nanmean(err ** 2))), float(np.nanmax(err))))
-    lines = ["| scene | output GSD / photo GSD | interpolation | NCC | RMSE (grey) | target RMS (px) | target max (px) |",
-             "| --- | ---: | --- | ---: | ---: | ---: | ---: |"]
+                rows.append(
+                    (
+                        label,
+                        f"{rel:.1f}x",
+                        name,
+                        ncc(data, truth, m),
+                        rmse,
+                        float(np.sqrt(np.nanmean(err**2))),
+                        float(np.nanmax(err)),
+                    )
+                )
+    lines = [
+        "| scene | output GSD / photo GSD | interpolation | NCC | RMSE (grey) | target RMS (px) | target max (px) |",
+        "| --- | ---: | --- | ---: | ---: | ---: | ---: |",
+    ]
     for r in rows:
         lines.append(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.4f} | {r[4]:.2f} | {r[5]:.3f} | {r[6]:.3f} |")
     print("\n".join(lines))

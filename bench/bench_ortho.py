@@ -17,6 +17,7 @@ Markdown table to stdout and bench/results_ortho.md.
     .venv/bin/python bench/bench_ortho.py [--cache /tmp/rectify_bench_ortho] [--repeat 3] [--points 10000000]
         [--cases las,laz,mesh]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,8 +50,8 @@ las.header.scales = [0.0001] * 3
 las.header.offsets = np.floor(W.min(axis=0))
 las.x, las.y, las.z = W[:, 0], W[:, 1], W[:, 2]
 las.red, las.green, las.blue = (rgb.astype(np.uint16) * 257).T
-las.write({str(paths['las'])!r})
-las.write({str(paths['laz'])!r})
+las.write({str(paths["las"])!r})
+las.write({str(paths["laz"])!r})
 """
     cache.mkdir(parents=True, exist_ok=True)
     subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)
@@ -86,8 +87,24 @@ def command(kind: str, path: Path, out: Path) -> list[str]:
     exe = str(Path(sys.executable).with_name("rectify"))
     if kind == "mesh":
         d = path.parent
-        return [exe, "ortho", "--mesh", str(path), "--photo", str(d / "photo.png"), "--camera", str(d / "cam.json"),
-                "--points", str(d / "pts.csv"), "--plane", "W1,W3,W6", "--gsd", "0.005", "-o", str(out)]
+        return [
+            exe,
+            "ortho",
+            "--mesh",
+            str(path),
+            "--photo",
+            str(d / "photo.png"),
+            "--camera",
+            str(d / "cam.json"),
+            "--points",
+            str(d / "pts.csv"),
+            "--plane",
+            "W1,W3,W6",
+            "--gsd",
+            "0.005",
+            "-o",
+            str(out),
+        ]
     return [exe, "ortho", "--cloud", str(path), "--plane-fit", "--gsd", "0.005", "-o", str(out)]
 
 
@@ -100,8 +117,12 @@ def run_case(kind: str, path: Path, out: Path) -> dict:
     text = proc.stdout.read().decode()
     if os.waitstatus_to_exitcode(status) != 0:
         raise SystemExit(f"{' '.join(cmd)} failed:\n{text}")
-    return {"wall": wall, "cpu": ru.ru_utime + ru.ru_stime, "rss_mb": ru.ru_maxrss / 1024.0,
-            "summary": text.splitlines()[0]}
+    return {
+        "wall": wall,
+        "cpu": ru.ru_utime + ru.ru_stime,
+        "rss_mb": ru.ru_maxrss / 1024.0,
+        "summary": text.splitlines()[0],
+    }
 
 
 def main() -> None:
@@ -120,16 +141,24 @@ def main() -> None:
         for k, p in paths.items():
             runs[k].append(run_case(k, p, cache / f"out_{k}"))
     load = os.getloadavg()[0]
-    head = (f"{args.points / 1e6:.0f} M points (LAS, LAZ) and 5.1 M faces + a 1600 x 1200 photo (mesh), 8 x 6 m "
-            f"facade with relief, GSD 5 mm; {os.cpu_count()} cores, "
-            f"{platform.machine()}, Python {platform.python_version()}; median of {args.repeat} runs, each its own "
-            f"process; load average {load:.1f} at the end")
-    lines = [head, "", "| input | size (MB) | wall time, median (s) | min (s) | CPU (s) | peak RSS (MB) | output |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+    head = (
+        f"{args.points / 1e6:.0f} M points (LAS, LAZ) and 5.1 M faces + a 1600 x 1200 photo (mesh), 8 x 6 m "
+        f"facade with relief, GSD 5 mm; {os.cpu_count()} cores, "
+        f"{platform.machine()}, Python {platform.python_version()}; median of {args.repeat} runs, each its own "
+        f"process; load average {load:.1f} at the end"
+    )
+    lines = [
+        head,
+        "",
+        "| input | size (MB) | wall time, median (s) | min (s) | CPU (s) | peak RSS (MB) | output |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
     for k, rs in runs.items():
-        lines.append(f"| {k.upper()} | {paths[k].stat().st_size / 1e6:.0f} | {statistics.median(r['wall'] for r in rs):.1f} "
-                     f"| {min(r['wall'] for r in rs):.1f} | {statistics.median(r['cpu'] for r in rs):.1f} | "
-                     f"{max(r['rss_mb'] for r in rs):.0f} | {rs[0]['summary']} |")
+        lines.append(
+            f"| {k.upper()} | {paths[k].stat().st_size / 1e6:.0f} | {statistics.median(r['wall'] for r in rs):.1f} "
+            f"| {min(r['wall'] for r in rs):.1f} | {statistics.median(r['cpu'] for r in rs):.1f} | "
+            f"{max(r['rss_mb'] for r in rs):.0f} | {rs[0]['summary']} |"
+        )
     text = "\n".join(lines) + "\n"
     print(text)
     (HERE / "results_ortho.md").write_text("# rectify ortho: 10 M-point cloud, 5 M-face mesh\n\n" + text)

@@ -22,6 +22,7 @@ adjustment ~2.6 (the rest: start-up, the 100,000 records and report entries, the
 
     .venv/bin/python bench/bench_scale.py [--sizes 1000,10000,100000] [--repeat 3]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -87,22 +88,42 @@ def main() -> None:
             csv = os.path.join(tmp, f"{n}.csv")
             subprocess.run([PYTHON, "-c", _MAKE, str(n), csv], check=True)
             fit, solve = [], []
-            for _ in range(a.repeat):      # interleaved, so load from other work hits both alike
+            for _ in range(a.repeat):  # interleaved, so load from other work hits both alike
                 wall, cpu, rss, out = run([PYTHON, "-c", _ADJUST, csv])
                 fit.append((float(out.strip()), cpu, rss))
-                solve.append(run([RECTIFY, "solve", "--points", csv, "--size", "6000x4000", "--scale", "1:50",
-                                  "--json", os.path.join(tmp, f"{n}.report.json")])[:3])
+                solve.append(
+                    run(
+                        [
+                            RECTIFY,
+                            "solve",
+                            "--points",
+                            csv,
+                            "--size",
+                            "6000x4000",
+                            "--scale",
+                            "1:50",
+                            "--json",
+                            os.path.join(tmp, f"{n}.report.json"),
+                        ]
+                    )[:3]
+                )
             rows.append((n, fit, solve))
     load = os.getloadavg()[0]
-    print(f"2 cores shared, Python {sys.version.split()[0]}; median of {a.repeat} runs; load average "
-          f"{load:.1f} at the end\n")
-    print("| points | adjust (s) | adjust process peak RSS (MB) | rectify solve --json wall (s) | CPU (s) "
-          "| peak RSS (MB) |")
+    print(
+        f"2 cores shared, Python {sys.version.split()[0]}; median of {a.repeat} runs; load average "
+        f"{load:.1f} at the end\n"
+    )
+    print(
+        "| points | adjust (s) | adjust process peak RSS (MB) | rectify solve --json wall (s) | CPU (s) "
+        "| peak RSS (MB) |"
+    )
     print("| ---: | ---: | ---: | ---: | ---: | ---: |")
     for n, fit, solve in rows:
-        med = lambda xs, k: statistics.median(x[k] for x in xs)   # noqa: E731
-        print(f"| {n:,} | {med(fit, 0):.2f} | {med(fit, 2):.0f} | {med(solve, 0):.2f} | {med(solve, 1):.2f} | "
-              f"{med(solve, 2):.0f} |")
+        med = lambda xs, k: statistics.median(x[k] for x in xs)  # noqa: E731
+        print(
+            f"| {n:,} | {med(fit, 0):.2f} | {med(fit, 2):.0f} | {med(solve, 0):.2f} | {med(solve, 1):.2f} | "
+            f"{med(solve, 2):.0f} |"
+        )
 
 
 if __name__ == "__main__":

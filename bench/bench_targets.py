@@ -14,6 +14,7 @@ bench/results_targets.md.
 
     .venv/bin/python bench/bench_targets.py
 """
+
 from __future__ import annotations
 
 import argparse
@@ -43,17 +44,29 @@ def prepare(cache: str):
     os.makedirs(cache, exist_ok=True)
     lay = layout()
     ids, XY = list(lay), np.array(list(lay.values()))
-    _, shot = oblique_scene(yaw_deg=30.0, image_size=SIZE, distortion="moderate",
-                            texture=facade_texture(12.0, 8.0, 50.0, targets={}))
+    _, shot = oblique_scene(
+        yaw_deg=30.0, image_size=SIZE, distortion="moderate", texture=facade_texture(12.0, 8.0, 50.0, targets={})
+    )
     cases = {}
     for case in ("quadrant", "circle", "coded"):
         path = os.path.join(cache, f"{case}.jpg")
         if not os.path.exists(path):
-            base = facade_texture(12.0, 8.0, 400.0, seed=3, targets=lay if case == "quadrant" else {},
-                                  target_radius_m=RADIUS_M, labels=False)
-            tex = {"quadrant": lambda t: t, "circle": lambda t: with_circles(t, lay, RADIUS_M),
-                   "coded": lambda t: with_markers(t, {p: (k, *xy) for k, (p, xy) in enumerate(lay.items())},
-                                                   2.5 * RADIUS_M)}[case](base)
+            base = facade_texture(
+                12.0,
+                8.0,
+                400.0,
+                seed=3,
+                targets=lay if case == "quadrant" else {},
+                target_radius_m=RADIUS_M,
+                labels=False,
+            )
+            tex = {
+                "quadrant": lambda t: t,
+                "circle": lambda t: with_circles(t, lay, RADIUS_M),
+                "coded": lambda t: with_markers(
+                    t, {p: (k, *xy) for k, (p, xy) in enumerate(lay.items())}, 2.5 * RADIUS_M
+                ),
+            }[case](base)
             t0 = time.perf_counter()
             img = shot.render(tex, supersample=1)
             rng = np.random.default_rng(1)
@@ -71,8 +84,9 @@ def run_case(case: str, path: str, shot, ids, XY, runs: int) -> dict:
     uv, _ = shot.project(XY)
     coords = [TargetCoord(i, *xy) for i, xy in zip(ids, XY)]
     seeds = [] if case == "coded" else [(ids[k], *(uv[k] + 0.3), None) for k in (0, 5, 24, 29)]
-    settings = TargetSettings(dictionary="DICT_4X4_50", marker_rule="T{id:02d}") if case == "coded" else \
-        TargetSettings()
+    settings = (
+        TargetSettings(dictionary="DICT_4X4_50", marker_rule="T{id:02d}") if case == "coded" else TargetSettings()
+    )
     wall, cpu = [], []
     for _ in range(runs):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -82,21 +96,35 @@ def run_case(case: str, path: str, shot, ids, XY, runs: int) -> dict:
     e = np.array([[r.u - uv[k, 0], r.v - uv[k, 1]] for k, r in enumerate(res.records) if r.status == FOUND])
     s = np.array([r.sigma_px for r in res.records if r.status == FOUND])
     across = 2 * RADIUS_M / shot.gsd(XY) * (1.25 if case == "coded" else 1.0)
-    return {"case": case, "found": res.counts["found"], "decode": decode, "wall": float(np.median(wall)),
-            "min": float(np.min(wall)), "cpu": float(np.median(cpu)), "rmse": float(np.sqrt(np.mean(e ** 2))),
-            "sigma": float(np.sqrt(np.mean(s ** 2))), "across": (float(across.min()), float(across.max()))}
+    return {
+        "case": case,
+        "found": res.counts["found"],
+        "decode": decode,
+        "wall": float(np.median(wall)),
+        "min": float(np.min(wall)),
+        "cpu": float(np.median(cpu)),
+        "rmse": float(np.sqrt(np.mean(e**2))),
+        "sigma": float(np.sqrt(np.mean(s**2))),
+        "across": (float(across.min()), float(across.max())),
+    }
 
 
 def report(rows: list[dict]) -> str:
-    lines = [f"Photo {SIZE[0]}x{SIZE[1]} ({SIZE[0] * SIZE[1] / 1e6:.0f} MP) JPEG q95, 30 targets, "
-             f"{os.cpu_count()} cores, {platform.machine()}, Python {platform.python_version()}, OpenCV "
-             f"{cv2.__version__}; load average {os.getloadavg()[0]:.1f} at the end.", "",
-             "| case | found | measure, median (s) | min (s) | CPU (s) | JPEG decode (s) | targets across (px) "
-             "| RMSE per coord (px) | RMS sigma_px |", "| --- | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: |"]
+    lines = [
+        f"Photo {SIZE[0]}x{SIZE[1]} ({SIZE[0] * SIZE[1] / 1e6:.0f} MP) JPEG q95, 30 targets, "
+        f"{os.cpu_count()} cores, {platform.machine()}, Python {platform.python_version()}, OpenCV "
+        f"{cv2.__version__}; load average {os.getloadavg()[0]:.1f} at the end.",
+        "",
+        "| case | found | measure, median (s) | min (s) | CPU (s) | JPEG decode (s) | targets across (px) "
+        "| RMSE per coord (px) | RMS sigma_px |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | --- | ---: | ---: |",
+    ]
     for r in rows:
-        lines.append(f"| {r['case']} | {r['found']}/30 | {r['wall']:.2f} | {r['min']:.2f} | {r['cpu']:.2f} | "
-                     f"{r['decode']:.2f} | {r['across'][0]:.0f}-{r['across'][1]:.0f} | {r['rmse']:.3f} | "
-                     f"{r['sigma']:.3f} |")
+        lines.append(
+            f"| {r['case']} | {r['found']}/30 | {r['wall']:.2f} | {r['min']:.2f} | {r['cpu']:.2f} | "
+            f"{r['decode']:.2f} | {r['across'][0]:.0f}-{r['across'][1]:.0f} | {r['rmse']:.3f} | "
+            f"{r['sigma']:.3f} |"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -1,4 +1,5 @@
 """``python -m rectify`` is the ``rectify`` command."""
+
 from rectify.cli import main
 
 main()

@@ -3,6 +3,7 @@
 Each subcommand calls one of these; they hold the order of the pipeline
 (load -> camera -> estimate -> quality -> resample -> write) and nothing else.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -36,8 +37,13 @@ from rectify.products import product_warnings, write_resampled
 from rectify.relief import raster_grid as relief_raster_grid
 from rectify.report import geometric_section, photo_note_lines, raster_report, with_products
 from rectify.resample import DEFAULT_INTERPOLATION, Resampler, decode_scale
-from rectify.settings import (DEFAULT_FORMATS, VIEW_FORMATS, OutputFormat, PointsFrame, RasterSettings,
-                              SolveSettings, choice)
+from rectify.settings import (
+    OutputFormat,
+    PointsFrame,
+    RasterSettings,
+    SolveSettings,
+    choice,
+)
 from rectify.solve import Solution, solve
 from rectify.targets.run import points_from_targets
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
@@ -62,6 +68,7 @@ class PhotoInputs:
     locate : (id, u, v) raw pixels to locate, or None; image_info : path, orientation and
     the frame the points were given in, for the report.
     """
+
     points: PointSet | None
     camera: BrownCamera | None
     image_size: tuple[int, int]
@@ -70,8 +77,17 @@ class PhotoInputs:
     image_info: dict = field(default_factory=dict)
 
 
-def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, locate_path=None,
-                decode_image: bool = True, points_frame: str = "display", auto_targets=None) -> PhotoInputs:
+def load_inputs(
+    points_path,
+    camera_spec=None,
+    *,
+    image_path=None,
+    size=None,
+    locate_path=None,
+    decode_image: bool = True,
+    points_frame: str = "display",
+    auto_targets=None,
+) -> PhotoInputs:
     """Read the points, the camera and the photo (or its size) of one facade photo.
 
     points_frame : "display" (default) or "raw", the frame the pixel coordinates of the
@@ -95,8 +111,10 @@ def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, lo
         else:
             width, height, orientation, notes = photo_io.read_header_notes(image_path)
         if size is not None and tuple(size) != (width, height):
-            raise SettingsError(f"--size {size[0]}x{size[1]} does not match the photo {image_path} "
-                                f"({width}x{height}); leave --size out when the photo is given")
+            raise SettingsError(
+                f"--size {size[0]}x{size[1]} does not match the photo {image_path} "
+                f"({width}x{height}); leave --size out when the photo is given"
+            )
     else:
         width, height = (int(x) for x in size)
 
@@ -105,28 +123,34 @@ def load_inputs(points_path, camera_spec=None, *, image_path=None, size=None, lo
     if auto_targets is not None:
         if image_path is None:
             raise SettingsError("targets are measured on the photo: give it (--image PHOTO)")
-        points, targets = points_from_targets(photo or photo_io.read_photo(image_path), auto_targets, camera,
-                                              frame=points_frame)   # raw pixels
+        points, targets = points_from_targets(
+            photo or photo_io.read_photo(image_path), auto_targets, camera, frame=points_frame
+        )  # raw pixels
     else:
         points = None if points_path is None else read_points(points_path)
     locate = read_pixels(locate_path) if locate_path else None
     if points_frame == "display" and orientation != 1:
         points = points if auto_targets is not None else points and points_to_raw(points, orientation, width, height)
         locate = locate and pixels_to_raw(locate, orientation, width, height)
-    info = {"path": None if image_path is None else os.fspath(image_path),
-            "exif_orientation": int(orientation), "points_frame": points_frame}
+    info = {
+        "path": None if image_path is None else os.fspath(image_path),
+        "exif_orientation": int(orientation),
+        "points_frame": points_frame,
+    }
     if targets is not None:
         info["targets"] = targets
-    if notes:   # what reading the photo noticed (a broken EXIF block, decoder messages): the report's notes
+    if notes:  # what reading the photo noticed (a broken EXIF block, decoder messages): the report's notes
         info["notes"] = list(notes)
-    return PhotoInputs(points=points, camera=camera, image_size=(width, height), photo=photo,
-                       locate=locate, image_info=info)
+    return PhotoInputs(
+        points=points, camera=camera, image_size=(width, height), photo=photo, locate=locate, image_info=info
+    )
 
 
 def solve_photo(inputs: PhotoInputs, settings: SolveSettings = SolveSettings()) -> Solution:
     """:func:`rectify.solve.solve` on loaded inputs."""
-    return solve(inputs.points, inputs.camera, inputs.image_size, settings,
-                 image_info=inputs.image_info, locate=inputs.locate)
+    return solve(
+        inputs.points, inputs.camera, inputs.image_size, settings, image_info=inputs.image_info, locate=inputs.locate
+    )
 
 
 def output_grid(solution: Solution, raster: RasterSettings, gsd_m: float):
@@ -141,8 +165,9 @@ def output_grid(solution: Solution, raster: RasterSettings, gsd_m: float):
     return OutputGrid.from_extent(*extent, gsd=gsd_m, force=raster.force)
 
 
-def raster_solve_settings(raster: RasterSettings,
-                          settings: SolveSettings = SolveSettings()) -> tuple[SolveSettings, float]:
+def raster_solve_settings(
+    raster: RasterSettings, settings: SolveSettings = SolveSettings()
+) -> tuple[SolveSettings, float]:
     """``settings`` with its "k x GSD" tolerance referred to the raster's GSD, and that GSD
     (:meth:`rectify.settings.SolveSettings.for_raster`)."""
     settings = settings.for_raster(raster)
@@ -153,13 +178,19 @@ def photo_resampler(inputs: PhotoInputs, solution: Solution, grid, raster: Raste
     """The :class:`rectify.resample.Resampler` of one solved photo (decoded) onto ``grid``."""
     camera = solution.camera if solution.camera.calibrated else None
     photo = inputs.photo
-    return Resampler(photo.image, camera, solution.transform, grid,
-                     raster.interpolation or DEFAULT_INTERPOLATION, raster.antialias.resampler_value,
-                     decoded_scale=photo.scale, photo_size=(photo.width, photo.height))
+    return Resampler(
+        photo.image,
+        camera,
+        solution.transform,
+        grid,
+        raster.interpolation or DEFAULT_INTERPOLATION,
+        raster.antialias.resampler_value,
+        decoded_scale=photo.scale,
+        photo_size=(photo.width, photo.height),
+    )
 
 
-def resample_photo(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings,
-                   progress=None):
+def resample_photo(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings, progress=None):
     """Resample one solved photo onto ``grid`` (one interpolation, tile by tile).
 
     Returns (data (H, W[, C]) photo dtype, valid (H, W) bool, resampler). ``progress`` is
@@ -171,9 +202,16 @@ def resample_photo(inputs: PhotoInputs, solution: Solution, grid, raster: Raster
     return data, valid, resampler
 
 
-def rectify_photo(inputs: PhotoInputs, out_dir, raster: RasterSettings = RasterSettings(),
-                  solve_settings: SolveSettings = SolveSettings(), *, elements=None,
-                  stem: str | None = None, progress=None) -> dict:
+def rectify_photo(
+    inputs: PhotoInputs,
+    out_dir,
+    raster: RasterSettings = RasterSettings(),
+    solve_settings: SolveSettings = SolveSettings(),
+    *,
+    elements=None,
+    stem: str | None = None,
+    progress=None,
+) -> dict:
     """Solve, resample once and write the photo-plane of one photo; return the report.
 
     Writes into ``out_dir``, named after the photo's stem (see :func:`write_products`).
@@ -184,15 +222,24 @@ def rectify_photo(inputs: PhotoInputs, out_dir, raster: RasterSettings = RasterS
     if inputs.points is None:
         raise SettingsError("rectify_photo needs control points; see geometric_solution for lines or distances")
     settings, gsd = raster_solve_settings(raster, solve_settings)
-    solution = solve(inputs.points, inputs.camera, inputs.image_size, settings,
-                     image_info=inputs.image_info, locate=inputs.locate)
-    return rectify_solution(inputs, solution, out_dir, raster, gsd, elements=elements, stem=stem,
-                            progress=progress)
+    solution = solve(
+        inputs.points, inputs.camera, inputs.image_size, settings, image_info=inputs.image_info, locate=inputs.locate
+    )
+    return rectify_solution(inputs, solution, out_dir, raster, gsd, elements=elements, stem=stem, progress=progress)
 
 
-def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: RasterSettings, gsd: float, *,
-                     elements=None, stem: str | None = None, progress=None,
-                     extra_report: dict | None = None) -> dict:
+def rectify_solution(
+    inputs: PhotoInputs,
+    solution: Solution,
+    out_dir,
+    raster: RasterSettings,
+    gsd: float,
+    *,
+    elements=None,
+    stem: str | None = None,
+    progress=None,
+    extra_report: dict | None = None,
+) -> dict:
     """Grid, resample once, and write the products of an already solved photo.
 
     ``extra_report`` keys are added to the report (a geometric rectification's details).
@@ -205,21 +252,38 @@ def rectify_solution(inputs: PhotoInputs, solution: Solution, out_dir, raster: R
         # heavy imports, these last (the decode's own start needs the GIL for a moment)
         gmap = gsd_map(solution.camera, solution.transform, grid)
         relief = relief_for_solution(solution, grid.extent, elements)
-        prefetch_imports(*(["rasterio"] if OutputFormat.TIF in raster.formats else []), *(["ezdxf"] if raster.dxf else []))
+        prefetch_imports(
+            *(["rasterio"] if OutputFormat.TIF in raster.formats else []), *(["ezdxf"] if raster.dxf else [])
+        )
         if decoding is not None:
             inputs = decoding.result()
     resampler = photo_resampler(inputs, solution, grid, raster)
-    report = dict(raster_report(solution, grid, raster, stem, gmap, reduced_by=resampler.level_factor),
-                  **(extra_report or {}), relief=relief)
+    report = dict(
+        raster_report(solution, grid, raster, stem, gmap, reduced_by=resampler.level_factor),
+        **(extra_report or {}),
+        relief=relief,
+    )
     report = _with_decoder_notes(report, inputs, solution)
     side = _relief_raster_writer(out_dir, stem, grid, relief, raster)
     report = with_products(report, [f"{stem}.relief.tif"] if side else [])
     # The GeoTIFF is compressed band by band while the next band is resampled (rectify.products).
-    files, _, valid = write_resampled(out_dir, stem, resampler, grid, report, raster, tile=TILE, progress=progress,
-                                      side_writers=side, elements=elements, photo=inputs.photo.image,
-                                      camera=resampler.camera, gsd=gmap,
-                                      extra_sections=(relief_html(relief, elements),))
-    return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
+    files, _, valid = write_resampled(
+        out_dir,
+        stem,
+        resampler,
+        grid,
+        report,
+        raster,
+        tile=TILE,
+        progress=progress,
+        side_writers=side,
+        elements=elements,
+        photo=inputs.photo.image,
+        camera=resampler.camera,
+        gsd=gmap,
+        extra_sections=(relief_html(relief, elements),),
+    )
+    return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
 
 
 def _with_decoder_notes(report: dict, inputs: PhotoInputs, solution: Solution) -> dict:
@@ -236,12 +300,14 @@ def prefetch_imports(*modules: str) -> None:
     thread, so that they load while other work releases the GIL (the photo's decode and
     resampling, a batch's facades); the user's own import then finds its module loaded, or
     waits for it. One thread, not one each: fewer threads contending for the GIL."""
+
     def load():
         for module in modules:
             try:
                 importlib.import_module(module)
-            except ImportError:    # the writer's own import says what to install
+            except ImportError:  # the writer's own import says what to install
                 pass
+
     if modules:
         threading.Thread(target=load, daemon=True, name=f"import {', '.join(modules)}").start()
 
@@ -264,8 +330,11 @@ def _relief_raster_writer(out_dir, stem: str, grid, relief: dict, raster: Raster
     if OutputFormat.TIF not in raster.formats or not relief.get("pose_known"):
         return []
     path = os.path.join(out_dir, f"{stem}.relief.tif")
-    return [functools.partial(relief_geotiff_from_section, path, relief_raster_grid(grid), relief,
-                              crs_name=f"facade {stem}")]
+    return [
+        functools.partial(
+            relief_geotiff_from_section, path, relief_raster_grid(grid), relief, crs_name=f"facade {stem}"
+        )
+    ]
 
 
 @dataclass(frozen=True)
@@ -278,6 +347,7 @@ class GeometricInputs:
     distances_path : CSV from,to,distance_m[,sigma_m] (trilateration instead of lines)
     check_path : optional points CSV whose points are all used as check points
     """
+
     pixels_path: str | None = None
     lines_path: str | None = None
     distances: tuple[str, ...] = ()
@@ -309,10 +379,19 @@ def geometric_solution(inputs: PhotoInputs, geo_in: GeometricInputs, settings: S
         elif geo_in.distances:
             scale = [geo.parse_known_distance(t, pixels) for t in geo_in.distances]
         else:
-            raise SettingsError("lines fix the shape only: give a known length (--distance A,B,METRES) or a "
-                                "rectangle of known size (--rectangle P1,P2,P3,P4,WIDTH,HEIGHT)")
-        result = geo.solve_from_lines(lines, inputs.camera, (w, h), scale, sigma_px=geo_in.line_sigma_px,
-                                      orientation=orientation, source=geo_in.lines_path)
+            raise SettingsError(
+                "lines fix the shape only: give a known length (--distance A,B,METRES) or a "
+                "rectangle of known size (--rectangle P1,P2,P3,P4,WIDTH,HEIGHT)"
+            )
+        result = geo.solve_from_lines(
+            lines,
+            inputs.camera,
+            (w, h),
+            scale,
+            sigma_px=geo_in.line_sigma_px,
+            orientation=orientation,
+            source=geo_in.lines_path,
+        )
         check = None
         if geo_in.check_path:
             raw = read_points(geo_in.check_path, min_control=0)
@@ -320,38 +399,55 @@ def geometric_solution(inputs: PhotoInputs, geo_in: GeometricInputs, settings: S
                 raw = points_to_raw(raw, orientation, w, h)
             # A check point that is also a scale point is exact by construction: leave it out.
             used = {p.id for p in result.points}
-            check = dataclasses.replace(raw, points=tuple(dataclasses.replace(p, role="check") for p in raw
-                                                          if p.id not in used))
-        sol = geo.solution_from_lines(result, inputs.camera, (w, h), settings, check=check,
-                                      image_info=inputs.image_info, locate=inputs.locate)
+            check = dataclasses.replace(
+                raw, points=tuple(dataclasses.replace(p, role="check") for p in raw if p.id not in used)
+            )
+        sol = geo.solution_from_lines(
+            result, inputs.camera, (w, h), settings, check=check, image_info=inputs.image_info, locate=inputs.locate
+        )
     elif geo_in.distances_path:
         if not pixels:
             raise SettingsError("--distances needs the marked points (--pixels id,x_px,y_px)")
         measured = read_distances(geo_in.distances_path)
         named = {i for d in measured for i in (d.a, d.b)}
         # Marks no distance refers to take no part (a marks file may serve several uses).
-        result = geo.solve_from_distances([p for p in pixels if p[0] in named], measured, inputs.camera,
-                                          (w, h), orientation=orientation, source=geo_in.distances_path)
-        sol = geo.solution_from_distances(result, inputs.camera, (w, h), settings,
-                                          image_info=inputs.image_info, locate=inputs.locate)
+        result = geo.solve_from_distances(
+            [p for p in pixels if p[0] in named],
+            measured,
+            inputs.camera,
+            (w, h),
+            orientation=orientation,
+            source=geo_in.distances_path,
+        )
+        sol = geo.solution_from_distances(
+            result, inputs.camera, (w, h), settings, image_info=inputs.image_info, locate=inputs.locate
+        )
     else:
         raise SettingsError("give control points (--points), lines (--lines) or distances (--distances)")
     return sol, {"geometric": geometric_section(result)}
 
 
-def rectify_image(inputs: PhotoInputs, out_dir, raster: RasterSettings = RasterSettings(),
-                  solve_settings: SolveSettings = SolveSettings(), *, geometric: GeometricInputs | None = None,
-                  elements=None, stem: str | None = None, progress=None) -> dict:
+def rectify_image(
+    inputs: PhotoInputs,
+    out_dir,
+    raster: RasterSettings = RasterSettings(),
+    solve_settings: SolveSettings = SolveSettings(),
+    *,
+    geometric: GeometricInputs | None = None,
+    elements=None,
+    stem: str | None = None,
+    progress=None,
+) -> dict:
     """``rectify image``: the photo-plane of one photo from its control points
     (:func:`rectify_photo`) or, given ``geometric``, from lines or measured distances
     (:func:`geometric_solution`, the report with its ``geometric`` section); return the report."""
     if geometric is None:
-        return rectify_photo(inputs, out_dir, raster, solve_settings, elements=elements, stem=stem,
-                             progress=progress)
+        return rectify_photo(inputs, out_dir, raster, solve_settings, elements=elements, stem=stem, progress=progress)
     settings, gsd = raster_solve_settings(raster, solve_settings)
     solution, extra = geometric_solution(inputs, geometric, settings)
-    return rectify_solution(inputs, solution, out_dir, raster, gsd, elements=elements, stem=stem,
-                            progress=progress, extra_report=extra)
+    return rectify_solution(
+        inputs, solution, out_dir, raster, gsd, elements=elements, stem=stem, progress=progress, extra_report=extra
+    )
 
 
 # ---------------------------------------------------------------------------- rectify dxf
@@ -377,15 +473,26 @@ def _checked_underlay(report: dict, report_path: str, grid, folder: str, image_p
         t = read_world_file(image)
         err = max(abs(a - b) for a, b in zip(tuple(t)[:6], tuple(grid.transform)[:6]))
         if err > 1e-9 * max(1.0, abs(grid.transform.c), abs(grid.transform.f)):
-            raise InputFileError(f"the world file of {image} does not match the raster grid in "
-                                 f"{report_path}: the image belongs to another run")
+            raise InputFileError(
+                f"the world file of {image} does not match the raster grid in "
+                f"{report_path}: the image belongs to another run"
+            )
     return image
 
 
-def facade_dxf_from_report(report_path, out_path=None, *, elements=None, image_path=None, no_image=False,
-                           units: str = "m", absolute_image_path: bool = False,
-                           residual_exaggeration: float | None = None, dxfversion: str = "R2010",
-                           shapefile_stem=None) -> dict:
+def facade_dxf_from_report(
+    report_path,
+    out_path=None,
+    *,
+    elements=None,
+    image_path=None,
+    no_image=False,
+    units: str = "m",
+    absolute_image_path: bool = False,
+    residual_exaggeration: float | None = None,
+    dxfversion: str = "R2010",
+    shapefile_stem=None,
+) -> dict:
     """``rectify dxf REPORT.json``: write the DXF of an already rectified facade from its
     ``<stem>.report.json``.
 
@@ -406,9 +513,18 @@ def facade_dxf_from_report(report_path, out_path=None, *, elements=None, image_p
     stem = name[: -len(".report.json")] if name.endswith(".report.json") else os.path.splitext(name)[0]
     out_path = os.fspath(out_path) if out_path else os.path.join(folder, f"{stem}.dxf")
     image = None if no_image else _checked_underlay(report, report_path, grid, folder, image_path)
-    write_facade_dxf(out_path, report, grid, image, elements=elements, facade=stem, units=units,
-                     absolute_image_path=absolute_image_path, residual_exaggeration=residual_exaggeration,
-                     dxfversion=dxfversion)
+    write_facade_dxf(
+        out_path,
+        report,
+        grid,
+        image,
+        elements=elements,
+        facade=stem,
+        units=units,
+        absolute_image_path=absolute_image_path,
+        residual_exaggeration=residual_exaggeration,
+        dxfversion=dxfversion,
+    )
     if shapefile_stem:
         write_shapefile(elements, shapefile_stem, os.path.splitext(os.path.basename(out_path))[0])
     return {"path": out_path, "image": image, "grid": grid, "report": report}
@@ -425,6 +541,5 @@ def elements_from_dxf(drawing_path, out_path=None, *, shapefile_stem=None, units
     write_geojson(elements, out, name=os.path.basename(stem))
     written = [out]
     if shapefile_stem:
-        written += [p for p in write_shapefile(elements, shapefile_stem, os.path.basename(stem))
-                    if p.endswith(".shp")]
+        written += [p for p in write_shapefile(elements, shapefile_stem, os.path.basename(stem)) if p.endswith(".shp")]
     return elements, written

@@ -16,6 +16,7 @@ because some libraries pick a format from it, and starts with a dot so that file
 browsers and globbing (``*.tif``) skip it. GDAL may leave a PAM sidecar
 (``<tmp>.aux.xml``) beside the temporary file; it is moved or removed with it.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -74,8 +75,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         os.close(fd)
     except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}; "
-                          "check the folder's permissions and free space") from exc
+        raise OutputError(
+            f"cannot write {path}: {exc.strerror or exc}; check the folder's permissions and free space"
+        ) from exc
     try:
         yield tmp
         if not os.path.exists(tmp):
@@ -86,8 +88,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[str]:
         for ext in SIDECARS:
             _remove_quietly(tmp + ext)
         if isinstance(exc, OSError) and not isinstance(exc, RectifyError):
-            raise OutputError(f"cannot write {path}: {exc.strerror or exc}; "
-                              "check the folder's permissions and free space") from exc
+            raise OutputError(
+                f"cannot write {path}: {exc.strerror or exc}; check the folder's permissions and free space"
+            ) from exc
         raise
     for ext in SIDECARS:
         if os.path.exists(tmp + ext):

@@ -31,6 +31,7 @@ Then the optional 3D model step (:func:`build_building_model`) and the project r
 ``OUTDIR/project.report.json`` and ``OUTDIR/project.report.html``: one row per facade
 (see :func:`facade_row`).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -66,12 +67,12 @@ STATE_FILE = ".rectify-state.json"
 STAGING_PREFIX = staging.STAGING_PREFIX
 PROJECT_REPORT = "project.report"
 MODEL_DIR = "model"
-MODEL_STEM = "model"   # OUTDIR/model/model.glb ..., as `rectify model` names them
+MODEL_STEM = "model"  # OUTDIR/model/model.glb ..., as `rectify model` names them
 STATUSES = FACADE_STATUSES
-RACY_NS = 3_000_000_000        # 3 s: coarser than any common file system's timestamps (FAT: 2 s)
-DASK_CONNECT_TIMEOUT = "20s"   # waiting for a scheduler that is starting up, not for a typo
-COVER_FILE = "project.sheets.pdf"     # the cover of the facades' drawing sheets
-DASK_MISSING = "Dask is not installed: pip install 'rectify[cluster]'"   # the optional extra
+RACY_NS = 3_000_000_000  # 3 s: coarser than any common file system's timestamps (FAT: 2 s)
+DASK_CONNECT_TIMEOUT = "20s"  # waiting for a scheduler that is starting up, not for a typo
+COVER_FILE = "project.sheets.pdf"  # the cover of the facades' drawing sheets
+DASK_MISSING = "Dask is not installed: pip install 'rectify[cluster]'"  # the optional extra
 
 
 # ---------------------------------------------------------------------------- tasks
@@ -124,8 +125,13 @@ def _sha256_file(path: str, cache: dict | None = None, seen: dict | None = None)
         files = (cache or {}).get("files") or {}
         old = files.get(path) if isinstance(files, dict) else None
         hashed_at = (cache or {}).get("hashed_at_ns")
-        if (isinstance(old, list) and len(old) == 3 and old[:2] == [st.st_size, st.st_mtime_ns]
-                and isinstance(hashed_at, int) and st.st_mtime_ns < hashed_at - RACY_NS):
+        if (
+            isinstance(old, list)
+            and len(old) == 3
+            and old[:2] == [st.st_size, st.st_mtime_ns]
+            and isinstance(hashed_at, int)
+            and st.st_mtime_ns < hashed_at - RACY_NS
+        ):
             digest = str(old[2])
         else:
             with open(path, "rb") as fh:
@@ -137,8 +143,7 @@ def _sha256_file(path: str, cache: dict | None = None, seen: dict | None = None)
     return digest
 
 
-def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = None,
-                  seen: dict | None = None) -> dict:
+def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = None, seen: dict | None = None) -> dict:
     """The plain data the facade key is computed from: content hashes of its files (see
     :func:`_sha256_file` for ``cache`` and ``seen``), its effective settings, the version."""
     s = project.settings
@@ -147,19 +152,32 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
     photos = []
     for p in facade.photos:
         cam = project.camera(p.camera)
-        photos.append({
-            "image": digest(p.image), "points": digest(p.points) if p.points else None,
-            # The photo's path is in its report, so a moved photo changes the outputs.
-            "image_path": p.image, "points_path": p.points,
-            "camera": None if cam is None else (f"preset:{cam.preset}" if cam.preset else digest(cam.file)),
-            "points_frame": p.points_frame or s.points_frame,
-            **({"coords": digest(p.coords), "targets": p.targets, "seed": digest(p.seed) if p.seed else None}
-               if p.coords else {}),
-        })
+        photos.append(
+            {
+                "image": digest(p.image),
+                "points": digest(p.points) if p.points else None,
+                # The photo's path is in its report, so a moved photo changes the outputs.
+                "image_path": p.image,
+                "points_path": p.points,
+                "camera": None if cam is None else (f"preset:{cam.preset}" if cam.preset else digest(cam.file)),
+                "points_frame": p.points_frame or s.points_frame,
+                **(
+                    {"coords": digest(p.coords), "targets": p.targets, "seed": digest(p.seed) if p.seed else None}
+                    if p.coords
+                    else {}
+                ),
+            }
+        )
     three_d = {k: digest(v) for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud)) if v}
-    return {"rectify_version": __version__, "facade": facade.id, "raster": asdict(raster),
-            "solve": asdict(project.settings.solve_settings()), "blend": facade.blend, "photos": photos,
-            **three_d}
+    return {
+        "rectify_version": __version__,
+        "facade": facade.id,
+        "raster": asdict(raster),
+        "solve": asdict(project.settings.solve_settings()),
+        "blend": facade.blend,
+        "photos": photos,
+        **three_d,
+    }
 
 
 def facade_key(inputs: dict) -> str:
@@ -168,12 +186,18 @@ def facade_key(inputs: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def make_task(project: Project, facade: FacadeEntry, out_dir: str, key: str,
-              hashes: dict | None = None) -> FacadeTask:
+def make_task(project: Project, facade: FacadeEntry, out_dir: str, key: str, hashes: dict | None = None) -> FacadeTask:
     cams = {p.camera: project.camera(p.camera).spec for p in facade.photos if p.camera is not None}
-    return FacadeTask(facade=facade, cameras=cams, raster=project.raster_settings(facade),
-                      solve=project.settings.solve_settings(), points_frame=project.settings.points_frame,
-                      out_dir=os.path.join(out_dir, facade.id), key=key, hashes=dict(hashes or {}))
+    return FacadeTask(
+        facade=facade,
+        cameras=cams,
+        raster=project.raster_settings(facade),
+        solve=project.settings.solve_settings(),
+        points_frame=project.settings.points_frame,
+        out_dir=os.path.join(out_dir, facade.id),
+        key=key,
+        hashes=dict(hashes or {}),
+    )
 
 
 # ---------------------------------------------------------------------------- state
@@ -230,11 +254,14 @@ def _install(stage: str, facade_dir: str, stem: str, key: str, hashes: dict | No
     :func:`rectify.staging.install`), and write the state file last. Returns the names."""
     old = read_state(facade_dir) or {}
     old_files = old.get("files") if isinstance(old.get("files"), dict) else {}
-    _remove_state(facade_dir)   # from here until the end, the folder is not "up to date"
+    _remove_state(facade_dir)  # from here until the end, the folder is not "up to date"
     names = staging.install(stage, facade_dir, stem, old_files)
-    state = {"key": key, "rectify_version": __version__,
-             "written": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-             "files": {n: os.path.getsize(os.path.join(facade_dir, n)) for n in names}}
+    state = {
+        "key": key,
+        "rectify_version": __version__,
+        "written": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "files": {n: os.path.getsize(os.path.join(facade_dir, n)) for n in names},
+    }
     if hashes:
         state["hashes"] = hashes
     write_text_atomic(os.path.join(facade_dir, STATE_FILE), json.dumps(state, indent=2) + "\n")
@@ -246,10 +273,16 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
     """Write the facade's products (the DXF too, as its raster settings say) into ``stage``;
     return its report."""
     f = task.facade
-    inputs = [load_inputs(p.points, task.cameras.get(p.camera) if p.camera else None, image_path=p.image,
-                          points_frame=p.points_frame or task.points_frame,
-                          auto_targets=AutoTargets(p.coords, p.targets, p.seed) if p.coords else None)
-              for p in f.photos]
+    inputs = [
+        load_inputs(
+            p.points,
+            task.cameras.get(p.camera) if p.camera else None,
+            image_path=p.image,
+            points_frame=p.points_frame or task.points_frame,
+            auto_targets=AutoTargets(p.coords, p.targets, p.seed) if p.coords else None,
+        )
+        for p in f.photos
+    ]
     if len(inputs) == 1:
         report = rectify_photo(inputs[0], stage, task.raster, task.solve, stem=f.id)
     else:
@@ -263,12 +296,24 @@ def _orthophoto(task: FacadeTask, first, report: dict, stage: str) -> dict:
     """The facade's true orthophoto (``mesh`` or ``cloud``) in its photo-plane's frame and grid."""
     f, p = task.facade, task.facade.photos[0]
     if first.points is None or first.points.plane is None:
-        raise SettingsError(f"facade {f.id}: a mesh or cloud needs the photo's points in E, N, H (the facade "
-                            "plane in the survey system); its points file gives X, Y only")
+        raise SettingsError(
+            f"facade {f.id}: a mesh or cloud needs the photo's points in E, N, H (the facade "
+            "plane in the survey system); its points file gives X, Y only"
+        )
     r = report["raster"]
-    names = facade_ortho(stage, f.id, frame=first.points.plane, mesh=f.mesh, cloud=f.cloud, photo=p.image,
-                         camera=task.cameras.get(p.camera) if p.camera else None, points=p.points,
-                         points_frame=p.points_frame or task.points_frame, gsd_m=r["gsd_m"], extent=tuple(r["extent"]))
+    names = facade_ortho(
+        stage,
+        f.id,
+        frame=first.points.plane,
+        mesh=f.mesh,
+        cloud=f.cloud,
+        photo=p.image,
+        camera=task.cameras.get(p.camera) if p.camera else None,
+        points=p.points,
+        points_frame=p.points_frame or task.points_frame,
+        gsd_m=r["gsd_m"],
+        extent=tuple(r["extent"]),
+    )
     return with_products(report, names)
 
 
@@ -285,7 +330,7 @@ def run_facade(task: FacadeTask) -> FacadeResult:
     try:
         # A real folder inside OUT, never a symbolic link to elsewhere (see rectify.staging).
         fdir = staging.real_subfolder(os.path.dirname(task.out_dir), os.path.basename(task.out_dir))
-        staging.remove_leftovers(fdir)   # left by a killed run of this facade: one task per facade
+        staging.remove_leftovers(fdir)  # left by a killed run of this facade: one task per facade
         stage = staging.new_stage(fdir)
         try:
             report = _rectify(task, stage)
@@ -316,7 +361,7 @@ def _failed(task: FacadeTask, err: BaseException, where: str) -> FacadeResult:
     if report is not None:
         files = tuple(sorted((read_state(task.out_dir) or {}).get("files", {})))
         return FacadeResult(task.facade.id, "ok", report=report, files=files)
-    text = " ".join(str(err).split())   # one line: a cluster's messages span several
+    text = " ".join(str(err).split())  # one line: a cluster's messages span several
     return FacadeResult(task.facade.id, "failed", error=f"{where}: {type(err).__name__}: {text}")
 
 
@@ -328,13 +373,25 @@ def _run_local(tasks, done):
 def _run_pool(tasks, jobs: int, done):
     """The tasks on ``jobs`` workers, longest first; the shortest one in this process while
     the workers start (see :func:`rectify.pool.run_pool`)."""
-    run_pool(run_facade, tasks[:-1], min(jobs, len(tasks) - 1), done,
-             lambda task, err: _failed(task, err, "the worker process failed"), local=tasks[-1])
+    run_pool(
+        run_facade,
+        tasks[:-1],
+        min(jobs, len(tasks) - 1),
+        done,
+        lambda task, err: _failed(task, err, "the worker process failed"),
+        local=tasks[-1],
+    )
 
 
 def _run_dask(tasks, client, done):
-    run_dask(run_facade, tasks, client, done, lambda task, err: _failed(task, err, "the Dask worker failed"),
-             lambda task, err: _failed(task, err, "the Dask cluster was lost"))
+    run_dask(
+        run_facade,
+        tasks,
+        client,
+        done,
+        lambda task, err: _failed(task, err, "the Dask worker failed"),
+        lambda task, err: _failed(task, err, "the Dask cluster was lost"),
+    )
 
 
 # ---------------------------------------------------------------------------- the run
@@ -364,8 +421,16 @@ class ProjectRun:
         return 0
 
 
-def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, jobs: int | None = None,
-                scheduler=None, force: bool = False, progress=None, wait: bool = False) -> ProjectRun:
+def run_project(
+    project: Project,
+    out_dir: str | os.PathLike | None = None,
+    *,
+    jobs: int | None = None,
+    scheduler=None,
+    force: bool = False,
+    progress=None,
+    wait: bool = False,
+) -> ProjectRun:
     """Rectify the facades of ``project`` into ``out_dir`` and write the project report.
 
     out_dir : default ``project.settings.output``
@@ -383,10 +448,13 @@ def run_project(project: Project, out_dir: str | os.PathLike | None = None, *, j
     stops the workers, removes the staging folders and propagates.
     """
     out_dir = os.path.abspath(os.fspath(out_dir if out_dir is not None else project.settings.output))
-    opts = BatchOptions(jobs=jobs, scheduler=scheduler, force=force)   # checked before any work
+    opts = BatchOptions(jobs=jobs, scheduler=scheduler, force=force)  # checked before any work
     with quiet_logging() if opts.scheduler is not None else contextlib.nullcontext():
-        client, own = (dask_client(opts.scheduler, DASK_CONNECT_TIMEOUT, DASK_MISSING)
-                       if opts.scheduler is not None else (None, False))
+        client, own = (
+            dask_client(opts.scheduler, DASK_CONNECT_TIMEOUT, DASK_MISSING)
+            if opts.scheduler is not None
+            else (None, False)
+        )
         try:
             try:
                 os.makedirs(out_dir, exist_ok=True)
@@ -412,7 +480,7 @@ def _plan(project: Project, out_dir: str, force: bool, done, first=None) -> list
         hashed_at = time.time_ns()
         try:
             key = facade_key(facade_inputs(project, facade, cache if isinstance(cache, dict) else None, seen))
-        except RectifyError as err:   # an input vanished or became unreadable since loading
+        except RectifyError as err:  # an input vanished or became unreadable since loading
             done(FacadeResult(facade.id, "failed", error=str(err)))
             continue
         stored = None if force else up_to_date(fdir, key, facade.id)
@@ -457,7 +525,7 @@ def _run_locked(project: Project, out_dir: str, opts: BatchOptions, client, prog
         elif tasks:
             n = min(jobs, len(tasks))
             _run_local(tasks, done) if n <= 1 else _run_pool(tasks, n, done)
-    finally:   # an interrupt, a lost worker or cluster: nothing half-made stays
+    finally:  # an interrupt, a lost worker or cluster: nothing half-made stays
         _remove_leftovers(out_dir, [t.facade.id for t in tasks])
 
     ordered = tuple(results[f.id] for f in project.facades)
@@ -465,7 +533,7 @@ def _run_locked(project: Project, out_dir: str, opts: BatchOptions, client, prog
     run = ProjectRun(project=project, out_dir=out_dir, results=ordered, model=model)
     report = project_report(run)
     write_project_report(out_dir, report)
-    if project.settings.sheets:        # the facades' sheets are <id>/<id>.pdf, made with their products
+    if project.settings.sheets:  # the facades' sheets are <id>/<id>.pdf, made with their products
         write_cover_pdf(os.path.join(out_dir, COVER_FILE), report, project.settings.paper)
     return ProjectRun(project=project, out_dir=out_dir, results=ordered, model=model, report=report)
 
@@ -495,16 +563,25 @@ def build_building_model(project: Project, out_dir: str, results, *, force: bool
     wanted = getattr(project.building, "facade_ids", None) or [r.id for r in results]
     missing = [fid for fid in wanted if fid not in rasters]
     if missing and len(missing) == len(wanted):
-        return {"status": "failed", "missing": missing,
-                "error": f"not built: none of its facades ({', '.join(missing)}) was rectified"}
+        return {
+            "status": "failed",
+            "missing": missing,
+            "error": f"not built: none of its facades ({', '.join(missing)}) was rectified",
+        }
     note = {"note": f"facades {', '.join(missing)} missing (failed): their walls are grey"} if missing else {}
     key = facade_key({"rectify_version": __version__, "building": project.building_table, "facades": keys})
     state = None if force else _state_matches(model_dir, key, MODEL_STEM)
     if state is not None:
-        return {"status": "skipped", "note": "up to date", "files": [f"{MODEL_DIR}/{n}" for n in sorted(state["files"])]}
+        return {
+            "status": "skipped",
+            "note": "up to date",
+            "files": [f"{MODEL_DIR}/{n}" for n in sorted(state["files"])],
+        }
     try:
-        facades = {fid: FacadeRaster(tif, plane=None if plane is None else FacadePlane.from_dict(plane, tif))
-                   for fid, (tif, plane) in rasters.items()}
+        facades = {
+            fid: FacadeRaster(tif, plane=None if plane is None else FacadePlane.from_dict(plane, tif))
+            for fid, (tif, plane) in rasters.items()
+        }
         model = build_model(project.building, facades, missing="grey")
         model_dir = staging.real_subfolder(out_dir, MODEL_DIR)
         staging.remove_leftovers(model_dir)
@@ -521,8 +598,13 @@ def build_building_model(project: Project, out_dir: str, results, *, force: bool
     except Exception as err:
         _remove_model_state(model_dir)
         return {"status": "failed", "error": f"unexpected {type(err).__name__}: {err}"}
-    return {"status": "ok", "files": [f"{MODEL_DIR}/{n}" for n in files], "missing": missing, **note,
-            "warnings": list(getattr(model, "warnings", ()))}
+    return {
+        "status": "ok",
+        "files": [f"{MODEL_DIR}/{n}" for n in files],
+        "missing": missing,
+        **note,
+        "warnings": list(getattr(model, "warnings", ())),
+    }
 
 
 def _remove_model_state(model_dir: str) -> None:
@@ -534,8 +616,10 @@ def _remove_model_state(model_dir: str) -> None:
 def write_project_report(out_dir: str, report: dict) -> list[str]:
     """Write ``project.report.json`` and ``project.report.html`` atomically; return the paths."""
     base = os.path.join(out_dir, PROJECT_REPORT)
-    return [write_report_json(base + ".json", report),
-            write_text_atomic(base + ".html", render_project_html(report, out_dir))]
+    return [
+        write_report_json(base + ".json", report),
+        write_text_atomic(base + ".html", render_project_html(report, out_dir)),
+    ]
 
 
 # ---------------------------------------------------------------------------- rectify model
@@ -549,12 +633,15 @@ def load_rectified(project, rectified_dir=None) -> dict:
     """
     building = project.building
     if building is None:
-        raise SettingsError(f"{project.path}: no [building] table; add one to build a 3D model "
-                            "(see the README, \"3D model\")")
+        raise SettingsError(
+            f'{project.path}: no [building] table; add one to build a 3D model (see the README, "3D model")'
+        )
     root = os.path.abspath(rectified_dir) if rectified_dir else project.settings.output
     if not os.path.isdir(root):
-        raise InputFileError(f"{root}: no rectified facades found (folder missing); run "
-                             f"`rectify batch {project.path}` first or give --rectified DIR")
+        raise InputFileError(
+            f"{root}: no rectified facades found (folder missing); run "
+            f"`rectify batch {project.path}` first or give --rectified DIR"
+        )
     out = {}
     for fid in building.facade_ids:
         tif = os.path.join(root, fid, f"{fid}.tif")
@@ -573,14 +660,25 @@ def load_rectified(project, rectified_dir=None) -> dict:
         out[fid] = FacadeRaster(tif, plane=plane)
     missing = [f for f in building.facade_ids if f not in out]
     if missing and not out:
-        raise InputFileError(f"{root}: none of the facades {', '.join(missing)} has a rectified GeoTIFF "
-                             f"(<id>/<id>.tif); run `rectify batch {project.path}` first")
+        raise InputFileError(
+            f"{root}: none of the facades {', '.join(missing)} has a rectified GeoTIFF "
+            f"(<id>/<id>.tif); run `rectify batch {project.path}` first"
+        )
     return out
 
 
-def build_project_model(project: Project, out_dir, *, rectified_dir=None, formats=(), max_texture_px: int = 8192,
-                        texture_format: str = "jpg", stem: str = "model", allow_missing: bool = False,
-                        on_failed=None):
+def build_project_model(
+    project: Project,
+    out_dir,
+    *,
+    rectified_dir=None,
+    formats=(),
+    max_texture_px: int = 8192,
+    texture_format: str = "jpg",
+    stem: str = "model",
+    allow_missing: bool = False,
+    on_failed=None,
+):
     """``rectify model``: the 3D model of the project's [building] written to ``out_dir``;
     returns (model, file names written, the report last).
 
@@ -595,8 +693,13 @@ def build_project_model(project: Project, out_dir, *, rectified_dir=None, format
             if r.status == "failed" and on_failed:
                 on_failed(r)
     facades = load_rectified(project, rectified_dir)
-    model = build_model(project.building, facades, max_texture_px, texture_format=texture_format,
-                        missing="grey" if allow_missing else "error")
+    model = build_model(
+        project.building,
+        facades,
+        max_texture_px,
+        texture_format=texture_format,
+        missing="grey" if allow_missing else "error",
+    )
     os.makedirs(out_dir, exist_ok=True)
     files = export_model(model, out_dir, stem=stem, formats=tuple(formats) or MODEL_FORMATS)
     files.append(f"{stem}.report.json")

@@ -25,6 +25,7 @@ Integers are also limited in *length*: Python refuses to convert a literal of mo
 4,300 digits (``ValueError: Exceeds the limit``). :func:`json_int` is the ``parse_int``
 hook for ``json.loads`` that refuses long literals before any conversion.
 """
+
 from __future__ import annotations
 
 import math
@@ -51,8 +52,9 @@ def bound_text(limit: float, unit: str = "") -> str:
     return f"{limit:g}{' ' + unit if unit else ''}"
 
 
-def check_bounded(value, limit: float, what: str, error: type[RectifyError], *, unit: str = "",
-                  positive: bool = False) -> float:
+def check_bounded(
+    value, limit: float, what: str, error: type[RectifyError], *, unit: str = "", positive: bool = False
+) -> float:
     """``float(value)`` if it is a finite real with |value| ≤ limit (and > 0 when ``positive``).
 
     what : the file, line and column or key, for the message ("pts.csv, line 4: column X")
@@ -62,20 +64,22 @@ def check_bounded(value, limit: float, what: str, error: type[RectifyError], *, 
         raise error(f"{what} must be a number, got {value!r}")
     try:
         f = float(value)
-    except OverflowError:   # an int too large for a float
+    except OverflowError:  # an int too large for a float
         f = math.inf
     if not math.isfinite(f):
         raise error(f"{what} is {_short(value)}, not a finite number; fix the file")
     if abs(f) > limit:
-        raise error(f"{what} is {_short(value)}, beyond the bound of ±{bound_text(limit, unit)} for this "
-                    "kind of number; fix the file (a wrong unit or a corrupted value?)")
+        raise error(
+            f"{what} is {_short(value)}, beyond the bound of ±{bound_text(limit, unit)} for this "
+            "kind of number; fix the file (a wrong unit or a corrupted value?)"
+        )
     if positive and not f > 0:
         raise error(f"{what} must be positive, got {_short(value)}")
     return f
 
 
 def _short(value) -> str:
-    if isinstance(value, int) and value.bit_length() > 600:   # str() of a huge int is slow or refused
+    if isinstance(value, int) and value.bit_length() > 600:  # str() of a huge int is slow or refused
         return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
     s = repr(value)
     return s if len(s) <= 40 else s[:37] + "..."

@@ -24,6 +24,7 @@ of the method paper folds at r = 0.94, g = 0.79, while its corners lie at distor
 radius 0.98). Beyond the fold a photo point has no undistorted preimage on the valid
 branch; such points are refused, and rasters mask them (:meth:`valid_undistorted`).
 """
+
 from __future__ import annotations
 
 import math
@@ -33,8 +34,7 @@ from numbers import Integral, Real
 
 import numpy as np
 
-from rectify.bounds import (MAX_DISTORTION, MAX_FOCAL_PX, MAX_IMAGE_SIDE_PX, MAX_PIXEL,
-                            check_bounded)
+from rectify.bounds import MAX_DISTORTION, MAX_FOCAL_PX, MAX_IMAGE_SIDE_PX, MAX_PIXEL, check_bounded
 from rectify.errors import CameraError, PointsError
 
 #: Round-trip tolerance of :meth:`BrownCamera.undistort`, photo pixels.
@@ -48,9 +48,14 @@ FOLD_MARGIN = 0.999
 _S_MAX = 1e4  # largest r² searched for a fold
 _FLOAT_FIELDS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "skew")
 # (bound, unit) of each field (rectify.bounds); the distortion terms take MAX_DISTORTION
-_FIELD_BOUNDS = {"fx": (MAX_FOCAL_PX, "px"), "fy": (MAX_FOCAL_PX, "px"), "cx": (MAX_PIXEL, "px"),
-                 "cy": (MAX_PIXEL, "px"), "skew": (MAX_PIXEL, "px")}
-MAX_OPTICS_MM = 1e4   # bound of pixel_size_mm and focal_mm (a 10 m lens)
+_FIELD_BOUNDS = {
+    "fx": (MAX_FOCAL_PX, "px"),
+    "fy": (MAX_FOCAL_PX, "px"),
+    "cx": (MAX_PIXEL, "px"),
+    "cy": (MAX_PIXEL, "px"),
+    "skew": (MAX_PIXEL, "px"),
+}
+MAX_OPTICS_MM = 1e4  # bound of pixel_size_mm and focal_mm (a 10 m lens)
 _OPTIONAL_FLOAT_FIELDS = ("pixel_size_mm", "focal_mm")
 JSON_FORMAT = "rectify-camera"
 JSON_VERSION = 1
@@ -132,8 +137,7 @@ class BrownCamera:
                 continue
             if isinstance(val, bool) or not isinstance(val, Real) or not math.isfinite(val) or val <= 0:
                 raise CameraError(f"{label}: {key} must be a positive number or absent, got {val!r}")
-            object.__setattr__(self, key, check_bounded(val, MAX_OPTICS_MM, f"{label}: {key}", CameraError,
-                                                        unit="mm"))
+            object.__setattr__(self, key, check_bounded(val, MAX_OPTICS_MM, f"{label}: {key}", CameraError, unit="mm"))
         if not isinstance(self.name, str):
             raise CameraError(f"camera name must be text, got {self.name!r}")
         if not isinstance(self.calibrated, bool):
@@ -141,14 +145,22 @@ class BrownCamera:
 
     # ------------------------------------------------------------------ constructors
     @classmethod
-    def uncalibrated(cls, width: int, height: int) -> "BrownCamera":
+    def uncalibrated(cls, width: int, height: int) -> BrownCamera:
         """A nominal pinhole camera for a photo without calibration: no distortion,
         fx = fy = max(width, height) (a normal lens; only its ratio to the photo matters
         for a plane-to-plane homography), principal point at the frame centre."""
-        return cls(width=width, height=height, fx=float(max(width, height)), fy=float(max(width, height)),
-                   cx=(width - 1) / 2.0, cy=(height - 1) / 2.0, name="none", calibrated=False)
+        return cls(
+            width=width,
+            height=height,
+            fx=float(max(width, height)),
+            fy=float(max(width, height)),
+            cx=(width - 1) / 2.0,
+            cy=(height - 1) / 2.0,
+            name="none",
+            calibrated=False,
+        )
 
-    def fit_to_image(self, width: int, height: int) -> "BrownCamera":
+    def fit_to_image(self, width: int, height: int) -> BrownCamera:
         """The calibration for a photo of ``width`` x ``height`` pixels.
 
         Returns ``self`` when the size matches. A photo with the same aspect ratio is taken
@@ -166,19 +178,35 @@ class BrownCamera:
             sx, sy = width / W, height / H
             pix = None if self.pixel_size_mm is None else self.pixel_size_mm * 2.0 / (sx + sy)
             return BrownCamera(
-                width=width, height=height, fx=self.fx * sx, fy=self.fy * sy,
-                cx=(self.cx + 0.5) * sx - 0.5, cy=(self.cy + 0.5) * sy - 0.5,
-                k1=self.k1, k2=self.k2, p1=self.p1, p2=self.p2, k3=self.k3, k4=self.k4,
-                skew=self.skew * sx, name=f"{self.name} (scaled to {width}x{height})",
-                calibrated=self.calibrated, pixel_size_mm=pix, focal_mm=self.focal_mm)
+                width=width,
+                height=height,
+                fx=self.fx * sx,
+                fy=self.fy * sy,
+                cx=(self.cx + 0.5) * sx - 0.5,
+                cy=(self.cy + 0.5) * sy - 0.5,
+                k1=self.k1,
+                k2=self.k2,
+                p1=self.p1,
+                p2=self.p2,
+                k3=self.k3,
+                k4=self.k4,
+                skew=self.skew * sx,
+                name=f"{self.name} (scaled to {width}x{height})",
+                calibrated=self.calibrated,
+                pixel_size_mm=pix,
+                focal_mm=self.focal_mm,
+            )
         hint = ""
         if abs(W * width / H - height) <= 1.0 or (width, height) == (H, W):
-            hint = (" The photo looks rotated by 90 degrees: load its raw sensor frame (ignore the EXIF "
-                    "orientation) so it matches the calibration.")
+            hint = (
+                " The photo looks rotated by 90 degrees: load its raw sensor frame (ignore the EXIF "
+                "orientation) so it matches the calibration."
+            )
         raise CameraError(
             f"the photo is {width}x{height} pixels but the calibration {self.name!r} is for {W}x{H} "
             f"with a different aspect ratio (a cropped photo cannot reuse it).{hint} Use the uncropped "
-            f"photo or a calibration made for this size.")
+            f"photo or a calibration made for this size."
+        )
 
     # ------------------------------------------------------------------ OpenCV view
     @property
@@ -197,7 +225,8 @@ class BrownCamera:
         if self.k4 != 0.0 or self.skew != 0.0:
             raise CameraError(
                 f"camera {self.name!r} has k4 = {self.k4!r} (r^8) or skew = {self.skew!r}, which OpenCV's "
-                f"distortion model cannot hold; use rectify's own distort/undistort for this camera")
+                f"distortion model cannot hold; use rectify's own distort/undistort for this camera"
+            )
         return np.array([self.k1, self.k2, self.p1, self.p2, self.k3])
 
     @property
@@ -396,16 +425,24 @@ class BrownCamera:
         if not ok.all():
             nan = np.flatnonzero(reason == "not a finite number")
             if len(nan):
-                raise PointsError(f"photo coordinates of point(s) {_describe_points(nan, pts, ids)} are not "
-                                  f"finite numbers; fix them in the points file")
+                raise PointsError(
+                    f"photo coordinates of point(s) {_describe_points(nan, pts, ids)} are not "
+                    f"finite numbers; fix them in the points file"
+                )
             bad = np.flatnonzero(~ok)
-            lim = "" if math.isinf(self.distorted_limit) else (
-                f" (the calibration folds at about {self.distorted_limit * self.fx:.0f} px from the "
-                f"principal point ({self.cx:.1f}, {self.cy:.1f}))")
+            lim = (
+                ""
+                if math.isinf(self.distorted_limit)
+                else (
+                    f" (the calibration folds at about {self.distorted_limit * self.fx:.0f} px from the "
+                    f"principal point ({self.cx:.1f}, {self.cy:.1f}))"
+                )
+            )
             raise CameraError(
                 f"point(s) {_describe_points(bad, pts, ids)} cannot be undistorted with the calibration "
                 f"{self.name!r}: they lie beyond where the calibration is valid{lim}. Remove these points, "
-                f"or use a calibration that covers the frame corners")
+                f"or use a calibration that covers the frame corners"
+            )
         return uv_u.reshape(*lead, 2)
 
     # ------------------------------------------------------------------ reporting
@@ -424,10 +461,12 @@ class BrownCamera:
         if frac == 0.0:
             return None
         pct = f"{100 * frac:.1f}" if frac >= 0.001 else "less than 0.1"
-        return (f"calibration {self.name or 'camera'} folds at radius {self.distorted_limit * self.fx:.0f} px "
-                f"(photo pixels from the principal point; undistorted radius "
-                f"{self.invertible_radius * self.fx:.0f} px); {pct} % of the frame cannot be undistorted "
-                f"and will be masked")
+        return (
+            f"calibration {self.name or 'camera'} folds at radius {self.distorted_limit * self.fx:.0f} px "
+            f"(photo pixels from the principal point; undistorted radius "
+            f"{self.invertible_radius * self.fx:.0f} px); {pct} % of the frame cannot be undistorted "
+            f"and will be masked"
+        )
 
     def radial_curve(self, n: int = 200) -> tuple[np.ndarray, np.ndarray]:
         """Radial distortion curve as Agisoft reports plot it.
@@ -438,8 +477,9 @@ class BrownCamera:
         radius of the farthest frame corner, or, when that corner lies beyond the fold,
         to the larger of its distorted radius and the fold radius (so the fold shows).
         """
-        corners = np.array([[0, 0], [self.width - 1, 0], [0, self.height - 1],
-                            [self.width - 1, self.height - 1]], dtype=float)
+        corners = np.array(
+            [[0, 0], [self.width - 1, 0], [0, self.height - 1], [self.width - 1, self.height - 1]], dtype=float
+        )
         xc, yc = self._to_normalised(corners)
         rd = float(np.hypot(xc, yc).max())
         if math.isinf(self.distorted_limit) or rd < FOLD_MARGIN * self.distorted_limit:
@@ -468,7 +508,7 @@ class BrownCamera:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict, source: str = "") -> "BrownCamera":
+    def from_dict(cls, d: dict, source: str = "") -> BrownCamera:
         """Inverse of :meth:`to_dict`. Rejects unknown keys, missing required keys and wrong
         types with CameraError naming the key (and ``source``, the file, when given)."""
         where = f"{source}: " if source else ""
@@ -477,13 +517,16 @@ class BrownCamera:
         if d.get("format") != JSON_FORMAT:
             raise CameraError(f"{where}key 'format' must be {JSON_FORMAT!r}, got {d.get('format')!r}")
         if d.get("version") != JSON_VERSION or isinstance(d.get("version"), bool):
-            raise CameraError(f"{where}key 'version' must be {JSON_VERSION}, got {d.get('version')!r}; "
-                              f"this file was written by a different version of rectify")
+            raise CameraError(
+                f"{where}key 'version' must be {JSON_VERSION}, got {d.get('version')!r}; "
+                f"this file was written by a different version of rectify"
+            )
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known - {"format", "version"})
         if unknown:
-            raise CameraError(f"{where}unknown key(s) {', '.join(map(repr, unknown))}; "
-                              f"known keys: {', '.join(sorted(known))}")
+            raise CameraError(
+                f"{where}unknown key(s) {', '.join(map(repr, unknown))}; known keys: {', '.join(sorted(known))}"
+            )
         missing = [k for k in ("width", "height", "fx", "fy", "cx", "cy") if k not in d]
         if missing:
             raise CameraError(f"{where}missing required key(s) {', '.join(map(repr, missing))}")

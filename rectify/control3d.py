@@ -15,6 +15,7 @@
 Facade frame: (X, Y) of :mod:`rectify.points` (the plane fitted to E, N, H), Z = the
 point's signed distance from that plane (``out_of_plane_m``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -49,8 +50,13 @@ def solution_pose(solution) -> CameraPose | None:
 def relief_for_solution(solution, extent=None, elements=None, pose: CameraPose | None = None) -> dict:
     """The report's ``relief`` section for a solved photo (see :mod:`rectify.relief`)."""
     pose = pose if pose is not None else solution_pose(solution)
-    return relief_section(pose, solution.tolerance_m, extent or control_extent(solution), elements,
-                          camera_calibrated=solution.camera.calibrated)
+    return relief_section(
+        pose,
+        solution.tolerance_m,
+        extent or control_extent(solution),
+        elements,
+        camera_calibrated=solution.camera.calibrated,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,8 +80,12 @@ def resection_for_solution(solution, alpha: float = 0.001) -> Control3D | None:
     pts = solution.points
     used = set(solution.adjustment.ids)
     control = [p for p in pts.control if p.id in used]
-    if (not solution.camera.calibrated or pts.plane is None or len(control) < MIN_RESECTION_POINTS
-            or any(p.out_of_plane_m is None for p in control)):
+    if (
+        not solution.camera.calibrated
+        or pts.plane is None
+        or len(control) < MIN_RESECTION_POINTS
+        or any(p.out_of_plane_m is None for p in control)
+    ):
         return None
     cam = solution.camera
     try:
@@ -83,8 +93,11 @@ def resection_for_solution(solution, alpha: float = 0.001) -> Control3D | None:
     except RectifyError as exc:
         return Control3D({"used": "homography", "reason": f"the resection failed: {exc}"}, None, None, False)
     check = [p for p in pts.check]
-    res_check = res.object_residuals(_xyz(check), [(p.u, p.v) for p in check], [p.id for p in check]) if check \
+    res_check = (
+        res.object_residuals(_xyz(check), [(p.u, p.v) for p in check], [p.id for p in check])
+        if check
         else np.zeros((0, 2))
+    )
     off = max(abs(p.out_of_plane_m) for p in control)
     tol = solution.tolerance_m
     limit = tol if tol is not None else 2.0 * (solution.adjustment.sigma0_m or 0.0)
@@ -92,15 +105,25 @@ def resection_for_solution(solution, alpha: float = 0.001) -> Control3D | None:
     h_check = solution.check_residuals
     section = {
         "used": "resection" if chosen else "homography",
-        "reason": (f"the control points are up to {1000 * off:.1f} mm off the plane, more than the "
-                   f"{'tolerance' if tol is not None else '2 sigma0 limit'} of {1000 * limit:.1f} mm: the "
-                   "camera is resected in 3D and the photo-plane is its projection onto the plane") if chosen else
-                  (f"the control points are coplanar within {1000 * limit:.1f} mm (largest {1000 * off:.1f} mm): "
-                   "the homography of the plane is used"),
+        "reason": (
+            f"the control points are up to {1000 * off:.1f} mm off the plane, more than the "
+            f"{'tolerance' if tol is not None else '2 sigma0 limit'} of {1000 * limit:.1f} mm: the "
+            "camera is resected in 3D and the photo-plane is its projection onto the plane"
+        )
+        if chosen
+        else (
+            f"the control points are coplanar within {1000 * limit:.1f} mm (largest {1000 * off:.1f} mm): "
+            "the homography of the plane is used"
+        ),
         "max_out_of_plane_m": off,
-        "homography": {"rmse_control_m": residual_stats(solution.adjustment.residuals)["rmse_r"],
-                       "rmse_check_m": residual_stats(h_check)["rmse_r"] if len(h_check) else None},
-        "resection": dict(res.to_dict(), rmse_check_m=residual_stats(res_check)["rmse_r"] if len(check) else None,
-                          check=[{"id": p.id, "residual_m": float(np.hypot(*v))} for p, v in zip(check, res_check)]),
+        "homography": {
+            "rmse_control_m": residual_stats(solution.adjustment.residuals)["rmse_r"],
+            "rmse_check_m": residual_stats(h_check)["rmse_r"] if len(h_check) else None,
+        },
+        "resection": dict(
+            res.to_dict(),
+            rmse_check_m=residual_stats(res_check)["rmse_r"] if len(check) else None,
+            check=[{"id": p.id, "residual_m": float(np.hypot(*v))} for p, v in zip(check, res_check)],
+        ),
     }
     return Control3D(section, res, res.pose.plane_transform(0.0), chosen)

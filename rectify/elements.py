@@ -16,13 +16,15 @@ vertex, **counter-clockwise** (RFC 7946's rule for exterior rings), starting at 
 vertex they were given with; so a clockwise ring is stored with the order of all but
 its first vertex reversed. Self-intersection is not checked.
 """
+
 from __future__ import annotations
 
 import math
 import types
 import unicodedata
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Iterator, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -123,7 +125,7 @@ class Element:
             if not abs(area) > 1e-12 * scale:
                 raise ElementsError(f"element {eid}: the polygon has zero area (collinear or repeated vertices)")
             if area < 0:
-                xy = np.vstack([xy[:1], xy[:0:-1]])   # counter-clockwise, same first vertex
+                xy = np.vstack([xy[:1], xy[:0:-1]])  # counter-clockwise, same first vertex
         elif len(xy) < 2:
             raise ElementsError(f"element {eid}: a line needs at least 2 vertices, got {len(xy)}")
         xy.setflags(write=False)
@@ -137,8 +139,12 @@ class Element:
         object.__setattr__(self, "properties", types.MappingProxyType(props))
 
     def __eq__(self, other) -> bool:
-        return (isinstance(other, Element) and (self.id, self.layer, self.kind) == (other.id, other.layer, other.kind)
-                and np.array_equal(self.coords, other.coords) and dict(self.properties) == dict(other.properties))
+        return (
+            isinstance(other, Element)
+            and (self.id, self.layer, self.kind) == (other.id, other.layer, other.kind)
+            and np.array_equal(self.coords, other.coords)
+            and dict(self.properties) == dict(other.properties)
+        )
 
     __hash__ = None  # mutable-looking contents (array, mapping): not hashable
 
@@ -162,8 +168,9 @@ class Element:
             return xy[k] + t * (xy[k + 1] - xy[k])
         a = xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1]
         area = a.sum() / 2
-        c = np.array([((xy[:, 0] + np.roll(xy[:, 0], -1)) * a).sum(),
-                      ((xy[:, 1] + np.roll(xy[:, 1], -1)) * a).sum()]) / (6 * area)
+        c = np.array(
+            [((xy[:, 0] + np.roll(xy[:, 0], -1)) * a).sum(), ((xy[:, 1] + np.roll(xy[:, 1], -1)) * a).sum()]
+        ) / (6 * area)
         if points_in_polygon(c, xy)[0]:
             return c
         for y in (c[1], 0.5 * (xy[:, 1].min() + xy[:, 1].max())):
@@ -196,8 +203,10 @@ class Elements:
         repeat = first_repeat(e.id for e in items)
         if repeat is not None:
             first, again = repeat
-            raise ElementsError(f"{_where(self.source)}element id {items[again].id!r} is used twice (elements "
-                                f"{first} and {again}); ids must be unique: renumber one of them")
+            raise ElementsError(
+                f"{_where(self.source)}element id {items[again].id!r} is used twice (elements "
+                f"{first} and {again}); ids must be unique: renumber one of them"
+            )
         object.__setattr__(self, "items", items)
         object.__setattr__(self, "notes", tuple(self.notes))
 

@@ -5,6 +5,7 @@ content, ``OSError`` for unreadable files), as rasterio does. Messages are writt
 the person at the keyboard: they name the file, the line or point, and what to do.
 The CLI prints ``str(error)`` as one line and exits 2; the app shows it.
 """
+
 from __future__ import annotations
 
 

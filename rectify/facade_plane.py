@@ -34,10 +34,12 @@ file written by :func:`rectify.formats.points_csv.write_points_csv`, or a facade
 own), it recovers the plane by orthogonal Procrustes and reports how far each X, Y is from
 being the orthogonal projection of its E, N, H.
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -73,8 +75,10 @@ def _as_array(a: Any, name: str, ncols: int, source: str = "") -> np.ndarray:
         raise PointsError(f"{_prefix(source)}{name} must have shape (N, {ncols}), got {arr.shape}")
     bad = ~np.isfinite(arr).all(axis=1)
     if bad.any():
-        raise PointsError(f"{_prefix(source)}{name} has NaN or infinite values in row(s) "
-                          f"{np.flatnonzero(bad).tolist()}; give finite coordinates")
+        raise PointsError(
+            f"{_prefix(source)}{name} has NaN or infinite values in row(s) "
+            f"{np.flatnonzero(bad).tolist()}; give finite coordinates"
+        )
     return arr
 
 
@@ -118,8 +122,9 @@ class FacadePlane:
             object.__setattr__(self, name, arr)
         R = self.rotation
         if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-            raise PointsError("facade plane: x_axis, y_axis, normal must be orthonormal and "
-                              "right-handed (normal = x_axis × y_axis)")
+            raise PointsError(
+                "facade plane: x_axis, y_axis, normal must be orthonormal and right-handed (normal = x_axis × y_axis)"
+            )
         for name in ("rms_m", "max_abs_m"):
             value = float(getattr(self, name))
             if not np.isfinite(value) or value < 0:
@@ -131,7 +136,8 @@ class FacadePlane:
         if not isinstance(other, FacadePlane):
             return NotImplemented
         return all(np.array_equal(getattr(self, k), getattr(other, k)) for k in _AXES) and (
-            (self.rms_m, self.max_abs_m, self.n_points) == (other.rms_m, other.max_abs_m, other.n_points))
+            (self.rms_m, self.max_abs_m, self.n_points) == (other.rms_m, other.max_abs_m, other.n_points)
+        )
 
     def __hash__(self) -> int:
         return hash(tuple(getattr(self, k).tobytes() for k in _AXES) + (self.rms_m, self.max_abs_m))
@@ -169,12 +175,13 @@ class FacadePlane:
     def to_dict(self) -> dict:
         """Plain JSON-ready dict: origin, axes and normal as lists, rms/max in metres."""
         d: dict[str, Any] = {k: [float(x) for x in getattr(self, k)] for k in _AXES}
-        d.update(rms_m=self.rms_m, max_abs_m=self.max_abs_m, n_points=self.n_points,
-                 inclination_deg=self.inclination_deg)
+        d.update(
+            rms_m=self.rms_m, max_abs_m=self.max_abs_m, n_points=self.n_points, inclination_deg=self.inclination_deg
+        )
         return d
 
     @classmethod
-    def from_dict(cls, d: dict, source: str = "") -> "FacadePlane":
+    def from_dict(cls, d: dict, source: str = "") -> FacadePlane:
         """Inverse of :meth:`to_dict` (``inclination_deg`` is derived and ignored)."""
         where = _prefix(source) + "facade plane"
         if not isinstance(d, dict):
@@ -199,15 +206,15 @@ class FacadePlane:
 def _plane_axes(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Right-handed (x_axis, y_axis, normal) for a unit normal of either sign."""
     if abs(float(normal @ UP)) > HORIZONTAL_COS:
-        x = EAST - (EAST @ normal) * normal          # |EAST·normal| < 0.2: never degenerate
+        x = EAST - (EAST @ normal) * normal  # |EAST·normal| < 0.2: never degenerate
         x /= np.linalg.norm(x)
         y = np.cross(normal, x)
         if y @ NORTH < 0:
             y = -y
     else:
-        y = UP - (UP @ normal) * normal              # steepest ascent within the plane
+        y = UP - (UP @ normal) * normal  # steepest ascent within the plane
         y /= np.linalg.norm(y)
-        x = np.cross(y, normal)                      # horizontal: y and normal span a vertical plane
+        x = np.cross(y, normal)  # horizontal: y and normal span a vertical plane
         x /= np.linalg.norm(x)
     return x, y, np.cross(x, y)
 
@@ -221,19 +228,22 @@ def _photo_is_mirrored(XY: np.ndarray, uv: np.ndarray, ids, source: str) -> bool
     uvc = uv - uv.mean(axis=0)
     s = np.linalg.svd(uvc, compute_uv=False)
     if s[0] == 0 or s[1] <= COLLINEAR_RATIO * s[0]:
-        raise PointsError(f"{_prefix(source)}the photo positions of the points {_names(ids, range(len(uv)))} "
-                          "are collinear, so they cannot tell which side of the facade was photographed; "
-                          "measure points that are not on one line")
+        raise PointsError(
+            f"{_prefix(source)}the photo positions of the points {_names(ids, range(len(uv)))} "
+            "are collinear, so they cannot tell which side of the facade was photographed; "
+            "measure points that are not on one line"
+        )
     At, *_ = np.linalg.lstsq(uvc, XY - XY.mean(axis=0), rcond=None)
     det = float(np.linalg.det(At))
     if abs(det) <= 1e-12 * float(np.sum(At * At)):
-        raise PointsError(f"{_prefix(source)}the photo positions of the points do not match their 3D layout "
-                          "(the affine fit is singular); check that the pixels belong to these points")
+        raise PointsError(
+            f"{_prefix(source)}the photo positions of the points do not match their 3D layout "
+            "(the affine fit is singular); check that the pixels belong to these points"
+        )
     return det > 0
 
 
-def fit_facade_plane(ENH: Any, uv: Any = None, *, ids: Sequence[str] | None = None,
-                     source: str = "") -> FacadePlane:
+def fit_facade_plane(ENH: Any, uv: Any = None, *, ids: Sequence[str] | None = None, source: str = "") -> FacadePlane:
     """Fit a facade plane and its 2D system to surveyed points.
 
     ENH : (N, 3) float — metres, survey system (E, N, H), H up; N >= 3, not collinear
@@ -252,19 +262,25 @@ def fit_facade_plane(ENH: Any, uv: Any = None, *, ids: Sequence[str] | None = No
     if ids is not None and len(ids) != n:
         raise PointsError(f"{_prefix(source)}{len(ids)} ids for {n} points")
     if n < 3:
-        raise PointsError(f"{_prefix(source)}a facade plane needs at least 3 surveyed points (E, N, H), "
-                          f"got {n}; survey more points on the facade")
+        raise PointsError(
+            f"{_prefix(source)}a facade plane needs at least 3 surveyed points (E, N, H), "
+            f"got {n}; survey more points on the facade"
+        )
     centroid = P.mean(axis=0)
     Q = P - centroid
     _, s, vt = np.linalg.svd(Q, full_matrices=False)
     if s[0] == 0 or s[1] <= COLLINEAR_RATIO * s[0]:
-        raise PointsError(f"{_prefix(source)}the surveyed points {_names(ids, range(n))} are collinear "
-                          "(or coincide), so they do not define a facade plane; survey points that are "
-                          "spread over the facade, not on one line")
+        raise PointsError(
+            f"{_prefix(source)}the surveyed points {_names(ids, range(n))} are collinear "
+            "(or coincide), so they do not define a facade plane; survey points that are "
+            "spread over the facade, not on one line"
+        )
     if s[2] > NOT_PLANAR_RATIO * s[1]:
-        raise PointsError(f"{_prefix(source)}the surveyed points do not lie on a plane: their spread out of "
-                          f"the best plane (RMS {s[2] / np.sqrt(n):.3f} m) is comparable to the spread within "
-                          f"it (RMS {s[1] / np.sqrt(n):.3f} m); use only the points of one facade")
+        raise PointsError(
+            f"{_prefix(source)}the surveyed points do not lie on a plane: their spread out of "
+            f"the best plane (RMS {s[2] / np.sqrt(n):.3f} m) is comparable to the spread within "
+            f"it (RMS {s[1] / np.sqrt(n):.3f} m); use only the points of one facade"
+        )
     x, y, normal = _plane_axes(vt[2])
     XY = Q @ np.stack([x, y]).T
     if uv is not None:
@@ -279,12 +295,14 @@ def fit_facade_plane(ENH: Any, uv: Any = None, *, ids: Sequence[str] | None = No
         XY[:, 0] = -XY[:, 0]
     d = Q @ normal
     origin = centroid + XY[:, 0].min() * x + XY[:, 1].min() * y
-    return FacadePlane(origin, x, y, normal, rms_m=float(np.sqrt(np.mean(d * d))),
-                       max_abs_m=float(np.abs(d).max()), n_points=n)
+    return FacadePlane(
+        origin, x, y, normal, rms_m=float(np.sqrt(np.mean(d * d))), max_abs_m=float(np.abs(d).max()), n_points=n
+    )
 
 
-def facade_plane_from_xy(ENH: Any, XY: Any, fit: Any = None, *, ids: Sequence[str] | None = None,
-                         source: str = "") -> tuple[FacadePlane, np.ndarray]:
+def facade_plane_from_xy(
+    ENH: Any, XY: Any, fit: Any = None, *, ids: Sequence[str] | None = None, source: str = ""
+) -> tuple[FacadePlane, np.ndarray]:
     """Recover the facade plane from points given both in 3D and in facade coordinates.
 
     Solves min Σ |XY_i - M (P_i - o)|² over M (2, 3) with orthonormal rows (orthogonal
@@ -308,17 +326,19 @@ def facade_plane_from_xy(ENH: Any, XY: Any, fit: Any = None, *, ids: Sequence[st
     if n < 3:
         raise PointsError(f"{_prefix(source)}a facade plane needs at least 3 points, got {n}")
     Pm, Fm = P.mean(axis=0), F.mean(axis=0)
-    C = (P - Pm).T @ (F - Fm)                              # (3, 2)
+    C = (P - Pm).T @ (F - Fm)  # (3, 2)
     U, S, Vt = np.linalg.svd(C, full_matrices=False)
     s_xy = np.linalg.svd(F - Fm, compute_uv=False)
     if s_xy[0] == 0 or s_xy[1] <= COLLINEAR_RATIO * s_xy[0] or S[1] <= COLLINEAR_RATIO * S[0]:
-        raise PointsError(f"{_prefix(source)}the points {_names(ids, range(n))} are collinear in X, Y or in "
-                          "E, N, H, so they do not define the facade plane; use points spread over the facade")
-    Mt = U @ Vt                                             # (3, 2): columns x_axis, y_axis
+        raise PointsError(
+            f"{_prefix(source)}the points {_names(ids, range(n))} are collinear in X, Y or in "
+            "E, N, H, so they do not define the facade plane; use points spread over the facade"
+        )
+    Mt = U @ Vt  # (3, 2): columns x_axis, y_axis
     x, y = Mt[:, 0], Mt[:, 1]
     normal = np.cross(x, y)
     normal /= np.linalg.norm(normal)
-    y = np.cross(normal, x)                                 # re-orthogonalise against rounding
+    y = np.cross(normal, x)  # re-orthogonalise against rounding
     x = x / np.linalg.norm(x)
     y = y / np.linalg.norm(y)
     offset = float(np.mean(P[mask] @ normal) - Pm @ normal)
@@ -326,6 +346,13 @@ def facade_plane_from_xy(ENH: Any, XY: Any, fit: Any = None, *, ids: Sequence[st
     rel = P - origin
     d = rel[mask] @ normal
     misfit = np.hypot(*(F - rel @ np.stack([x, y]).T).T)
-    plane = FacadePlane(origin, x, y, normal, rms_m=float(np.sqrt(np.mean(d * d))),
-                        max_abs_m=float(np.abs(d).max()), n_points=int(mask.sum()))
+    plane = FacadePlane(
+        origin,
+        x,
+        y,
+        normal,
+        rms_m=float(np.sqrt(np.mean(d * d))),
+        max_abs_m=float(np.abs(d).max()),
+        n_points=int(mask.sum()),
+    )
     return plane, misfit

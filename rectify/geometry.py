@@ -1,5 +1,6 @@
 """Plane polygon helpers shared by the drawing elements (:mod:`rectify.elements`) and the
 building model (:mod:`rectify.model`); they know nothing of either."""
+
 from __future__ import annotations
 
 import numpy as np

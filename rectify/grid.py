@@ -10,6 +10,7 @@ Conventions (DESIGN.md, "Coordinate conventions"):
 - The same object defines the GeoTIFF transform, the world file, the DXF image
   placement and texture coordinates, so there is exactly one place that rounds.
 """
+
 from __future__ import annotations
 
 import math
@@ -46,7 +47,9 @@ class OutputGrid:
         if not isinstance(self.transform, Affine):
             raise SettingsError(f"OutputGrid.transform must be an affine.Affine, got {type(self.transform).__name__}")
         if int(self.width) != self.width or int(self.height) != self.height or self.width < 1 or self.height < 1:
-            raise SettingsError(f"output grid size {self.width}x{self.height}: width and height must be positive integers")
+            raise SettingsError(
+                f"output grid size {self.width}x{self.height}: width and height must be positive integers"
+            )
         t = self.transform
         if not (t.b == 0 and t.d == 0 and t.a > 0 and t.e < 0 and abs(t.a + t.e) <= 1e-12 * t.a):
             raise SettingsError(f"output grid transform {tuple(self.transform)[:6]} is not north-up with square pixels")
@@ -55,8 +58,16 @@ class OutputGrid:
 
     # ---- constructors ---------------------------------------------------------------
     @classmethod
-    def from_extent(cls, x0: float, y0: float, x1: float, y1: float, gsd: float,
-                    max_pixels: float = DEFAULT_MAX_PIXELS, force: bool = False) -> "OutputGrid":
+    def from_extent(
+        cls,
+        x0: float,
+        y0: float,
+        x1: float,
+        y1: float,
+        gsd: float,
+        max_pixels: float = DEFAULT_MAX_PIXELS,
+        force: bool = False,
+    ) -> OutputGrid:
         """Grid whose outer pixel edges lie on the bounds (X0 left edge, Y1 top edge).
 
         width = (x1 - x0) / gsd and height = (y1 - y0) / gsd pixels. When that is not a
@@ -75,14 +86,16 @@ class OutputGrid:
         if x1 <= x0 or y1 <= y0:
             raise SettingsError(
                 f"extent X0,Y0,X1,Y1 = {x0:g},{y0:g},{x1:g},{y1:g}: has zero or negative area; "
-                "give X0 < X1 and Y0 < Y1 in facade metres (Y up)")
+                "give X0 < X1 and Y0 < Y1 in facade metres (Y up)"
+            )
         width = _whole_pixels((x1 - x0) / gsd)
         height = _whole_pixels((y1 - y0) / gsd)
         n = float(width) * float(height)
         if n > max_pixels and not force:
             raise SettingsError(
                 f"output of {width}x{height} = {n / 1e6:.1f} megapixels at GSD {gsd:g} m exceeds the limit of "
-                f"{max_pixels / 1e6:.0f} megapixels; pass --force or a larger GSD")
+                f"{max_pixels / 1e6:.0f} megapixels; pass --force or a larger GSD"
+            )
         transform = Affine.translation(float(x0), float(y1)) @ Affine.scale(float(gsd), -float(gsd))
         return cls(transform, width, height)
 
@@ -122,7 +135,9 @@ class OutputGrid:
         t = self.transform
         X = t.c + t.a * (c + 0.5)
         Y = t.f + t.e * (r + 0.5)
-        return np.broadcast_to(X[None, :], (r.size, c.size)).copy(), np.broadcast_to(Y[:, None], (r.size, c.size)).copy()
+        return np.broadcast_to(X[None, :], (r.size, c.size)).copy(), np.broadcast_to(
+            Y[:, None], (r.size, c.size)
+        ).copy()
 
     def xy_to_colrow(self, XY: np.ndarray) -> np.ndarray:
         """Facade metres (N, 2) -> fractional (col, row) in the pixel-centre convention.
@@ -133,7 +148,7 @@ class OutputGrid:
         t = self.transform
         return np.column_stack([(XY[:, 0] - t.c) / t.a - 0.5, (XY[:, 1] - t.f) / t.e - 0.5])
 
-    def coarsened(self, factor: int) -> "OutputGrid":
+    def coarsened(self, factor: int) -> OutputGrid:
         """The grid at ``factor`` x the GSD over the same top-left corner, enlarged to whole
         pixels (its extent covers this one's; each coarse pixel holds factor^2 of these)."""
         if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
@@ -141,7 +156,7 @@ class OutputGrid:
         k = int(factor)
         return OutputGrid(self.transform @ Affine.scale(k, k), -(-self.width // k), -(-self.height // k))
 
-    def window(self, row0: int, col0: int, height: int, width: int) -> "OutputGrid":
+    def window(self, row0: int, col0: int, height: int, width: int) -> OutputGrid:
         """The sub-grid of a tile (same GSD), e.g. for writing or testing one tile."""
         return OutputGrid(self.transform @ Affine.translation(col0, row0), width, height)
 
@@ -154,6 +169,7 @@ def _whole_pixels(n: float) -> int:
 
 
 # ---- automatic extent -------------------------------------------------------------------
+
 
 def _border_pixels(width: int, height: int, n_per_side: int) -> np.ndarray:
     """Points along the outer edge of the photo ([-0.5, w-0.5] x [-0.5, h-0.5]), in order."""
@@ -174,9 +190,16 @@ def front_sign(transform) -> float:
     return -1.0 if getattr(transform, "front_sign", 1) < 0 else 1.0
 
 
-def auto_extent(transform_px_to_m, camera, control_XY, margin: float = 0.05, *,
-                margin_m: float | None = None, photo_size: tuple[int, int] | None = None,
-                n_per_side: int = 256) -> tuple[float, float, float, float]:
+def auto_extent(
+    transform_px_to_m,
+    camera,
+    control_XY,
+    margin: float = 0.05,
+    *,
+    margin_m: float | None = None,
+    photo_size: tuple[int, int] | None = None,
+    n_per_side: int = 256,
+) -> tuple[float, float, float, float]:
     """The part of the facade the photo sees, clipped to the control points plus a margin.
 
     transform_px_to_m : ProjectiveTransform — undistorted photo pixels -> facade metres.
@@ -251,5 +274,6 @@ def auto_extent(transform_px_to_m, camera, control_XY, margin: float = 0.05, *,
     if not (x1 > x0 and y1 > y0):
         raise SettingsError(
             "the photo does not see the area of the control points (check the camera and the points): "
-            "give --extent X0,Y0,X1,Y1")
+            "give --extent X0,Y0,X1,Y1"
+        )
     return (float(x0), float(y0), float(x1), float(y1))

@@ -20,6 +20,7 @@ A facade point is *seen* when it lies in front of the camera (``transform.in_fro
 inside the calibration's invertible region (``camera.valid_undistorted``) and inside
 the photo frame [-0.5, w - 0.5] x [-0.5, h - 0.5]; elsewhere the map is NaN.
 """
+
 from __future__ import annotations
 
 import math
@@ -104,8 +105,7 @@ def photo_jacobian(camera, transform, XY, image_size: tuple[int, int] | None = N
     if camera is not None and getattr(camera, "has_distortion", False):
         seen &= np.asarray(camera.valid_undistorted(np.where(seen[:, None], uv_u, 0.0)), dtype=bool)
     with np.errstate(invalid="ignore"):
-        seen &= ((uv[:, 0] >= -0.5) & (uv[:, 0] <= width - 0.5)
-                 & (uv[:, 1] >= -0.5) & (uv[:, 1] <= height - 0.5))
+        seen &= (uv[:, 0] >= -0.5) & (uv[:, 0] <= width - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= height - 0.5)
     return np.where(seen[:, None], uv, np.nan), J, seen
 
 
@@ -175,8 +175,13 @@ class GsdMap:
         seen = self.seen
         vals = self.values[seen]
         wts = self.cell_fraction[seen]
-        out = {"design_gsd_m": None if design_gsd_m is None else float(design_gsd_m),
-               "share_meeting_design": None, "min_m": None, "median_m": None, "max_m": None}
+        out = {
+            "design_gsd_m": None if design_gsd_m is None else float(design_gsd_m),
+            "share_meeting_design": None,
+            "min_m": None,
+            "median_m": None,
+            "max_m": None,
+        }
         if vals.size == 0:
             return out
         out.update(min_m=float(vals.min()), median_m=float(np.median(vals)), max_m=float(vals.max()))

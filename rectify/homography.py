@@ -32,11 +32,13 @@ for an observation of average weight): redundancy r = 2n - 8, sigma0 = sqrt(v'Wv
 parameter covariance sigma0^2 (J'WJ)^-1 and the residual cofactor blocks
 Q_vv = W^-1 - J (J'WJ)^-1 J' used by data snooping (:mod:`rectify.quality`).
 """
+
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from itertools import combinations
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -140,17 +142,21 @@ def dlt(p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
 
 def _levenberg_marquardt(H0: np.ndarray, p: np.ndarray, q: np.ndarray, sw: np.ndarray) -> np.ndarray:
     """Minimise sum((sw * (H(p) - q))^2) over h11..h32 (normalised coordinates)."""
+
     def converged(h, step, lam, drop, cost):
         # A tiny decrease only means convergence for a (nearly) Gauss-Newton step; a
         # heavily damped step may be small because of the damping.
-        return bool(np.linalg.norm(step) <= 1e-14 * (1.0 + np.linalg.norm(h))
-                    or (lam <= 1e-2 and drop <= 1e-16 * cost))
+        return bool(np.linalg.norm(step) <= 1e-14 * (1.0 + np.linalg.norm(h)) or (lam <= 1e-2 and drop <= 1e-16 * cost))
 
     h = levenberg_marquardt(
-        H0.ravel()[:8], lambda h: ((apply_homography(_h_matrix(h), p)[0] - q) * sw).ravel(),
-        lambda h: (_jac_h(_h_matrix(h), p) * sw[:, :, None]).reshape(-1, 8), converged, max_iter=_MAX_ITER,
+        H0.ravel()[:8],
+        lambda h: ((apply_homography(_h_matrix(h), p)[0] - q) * sw).ravel(),
+        lambda h: (_jac_h(_h_matrix(h), p) * sw[:, :, None]).reshape(-1, 8),
+        converged,
+        max_iter=_MAX_ITER,
         failure=f"the least-squares adjustment did not converge in {_MAX_ITER} iterations; "
-                "check the control points for gross errors")
+        "check the control points for gross errors",
+    )
     return _h_matrix(h)
 
 
@@ -219,7 +225,7 @@ class ProjectiveTransform:
         return self(_points(src_px, "src_px")) - _points(dst_m, "dst_m")
 
     @property
-    def inverse(self) -> "ProjectiveTransform":
+    def inverse(self) -> ProjectiveTransform:
         """The transform from facade metres back to undistorted pixels (no covariance)."""
         Hi = np.linalg.inv(self.params)
         # H [u,v,1] = w [X,Y,1]  =>  H^-1 [X,Y,1] = [u,v,1] / w: the inverse denominator has
@@ -292,7 +298,7 @@ class ProjectiveTransform:
 
     # ------------------------------------------------------------------ estimation
     @classmethod
-    def from_estimate(cls, src_px, dst_m, weights=None, ids: Sequence[str] | None = None) -> "ProjectiveTransform":
+    def from_estimate(cls, src_px, dst_m, weights=None, ids: Sequence[str] | None = None) -> ProjectiveTransform:
         """Least-squares projective transform from N >= 4 control points.
 
         Parameters
@@ -379,7 +385,7 @@ def _estimate(src: np.ndarray, dst: np.ndarray, W: np.ndarray, ids: list[str]) -
             "equations: most of them lie close to one line); spread the control points over "
             "the facade, with 4 of them near its corners"
         )
-    w_n = p @ Hn[2, :2] + 1.0          # denominators; +1 at the centroid by construction
+    w_n = p @ Hn[2, :2] + 1.0  # denominators; +1 at the centroid by construction
     if (w_n <= 0).any():
         raise DegenerateError(
             f"the best-fitting transform folds the photo between points {_names(ids, w_n > 0)} "
@@ -406,7 +412,7 @@ def _set_statistics(t: ProjectiveTransform, fit: _Fit, src: np.ndarray, dst: np.
     if r > 0:
         t.sigma0 = float(np.sqrt((W * v * v).sum() / r))
         s_d = fit.Td[0, 0]
-        cov_h = (t.sigma0 * s_d) ** 2 * Qxx          # normalised-object units
+        cov_h = (t.sigma0 * s_d) ** 2 * Qxx  # normalised-object units
         G = _dparams_dh(fit.Hn, fit.Ts, fit.Td)
         cov = G @ cov_h @ G.T
         cov = 0.5 * (cov + cov.T)

@@ -4,9 +4,11 @@ Two shapes of the same rule: :func:`first_repeat` looks at a finished collection
 :func:`check_new_id` at one row of a file or table as it is read (so the message names the
 line of the repeat and of the first use).
 """
+
 from __future__ import annotations
 
-from typing import Any, Hashable, Iterable
+from collections.abc import Hashable, Iterable
+from typing import Any
 
 from rectify.errors import PointsError, RectifyError
 
@@ -24,8 +26,15 @@ def first_repeat(ids: Iterable[Hashable]) -> tuple[int, int] | None:
     return None
 
 
-def check_new_id(value: str, seen: dict[str, Any], here: Any, where: str, thing: str,
-                 earlier: str = "was already used on line", error: type[RectifyError] = PointsError) -> str:
+def check_new_id(
+    value: str,
+    seen: dict[str, Any],
+    here: Any,
+    where: str,
+    thing: str,
+    earlier: str = "was already used on line",
+    error: type[RectifyError] = PointsError,
+) -> str:
     """Refuse an empty id or one used before; record it in ``seen`` (id -> ``here``); return it.
 
     where : "file, line N" or "table, row N", how the message names this one;

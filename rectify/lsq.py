@@ -7,6 +7,7 @@ it does and lowered tenfold after; no descent direction left (damping above 1e12
 minimum. When a step counts as converged is the caller's rule (``converged``), because it
 depends on the parameters' units.
 """
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -16,16 +17,22 @@ import numpy as np
 from rectify.errors import DegenerateError
 
 
-def levenberg_marquardt(x0: np.ndarray, residuals: Callable[[np.ndarray], np.ndarray],
-                        jacobian: Callable[[np.ndarray], np.ndarray],
-                        converged: Callable[[np.ndarray, np.ndarray, float, float, float], bool], *,
-                        max_iter: int, failure: str) -> np.ndarray:
+def levenberg_marquardt(
+    x0: np.ndarray,
+    residuals: Callable[[np.ndarray], np.ndarray],
+    jacobian: Callable[[np.ndarray], np.ndarray],
+    converged: Callable[[np.ndarray, np.ndarray, float, float, float], bool],
+    *,
+    max_iter: int,
+    failure: str,
+) -> np.ndarray:
     """Minimise ``sum(residuals(x)**2)`` from ``x0`` (k,).
 
     residuals : x -> (m,) weighted residuals; jacobian : x -> (m, k) their derivatives
     converged : (x, step, damping, cost drop, cost) -> bool, asked after each accepted step
     failure : the DegenerateError message when ``max_iter`` steps do not converge
     """
+
     def cost_of(x):
         r = residuals(x)
         c = float(r @ r)
@@ -48,7 +55,7 @@ def levenberg_marquardt(x0: np.ndarray, residuals: Callable[[np.ndarray], np.nda
                 if cost_new <= cost:
                     break
             lam *= 10.0
-            if lam > 1e12:          # no descent direction left: at the minimum
+            if lam > 1e12:  # no descent direction left: at the minimum
                 return x
         drop = cost - cost_new
         x, r, cost = x + step, r_new, cost_new

@@ -3,6 +3,7 @@
 The GSD map and the mosaic's quality map are sampled on a coarse grid and NaN where no
 photo sees the facade; drawing or upsampling them needs a value in every cell.
 """
+
 from __future__ import annotations
 
 import cv2

@@ -23,6 +23,7 @@ Untrusted input (the app may run on a shared server): the header is read first w
 Pillow, which is lazy, and an image with more than ``max_pixels`` pixels is refused
 before any pixel is decoded.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -118,19 +119,25 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
     scale = scale if scale in _REDUCED and is_colour_jpeg(path) else 1
     image, messages = _decode(path, _REDUCED.get(scale, cv2.IMREAD_UNCHANGED))
     if any(_PREMATURE_END.search(m) for m in messages) or (image is None and _jpeg_cut(path)):
-        raise ImageError(f"photo {path}: the image data is incomplete (libjpeg: premature end of the JPEG "
-                         "file); the file was cut short (an interrupted copy or download?): copy the photo again")
+        raise ImageError(
+            f"photo {path}: the image data is incomplete (libjpeg: premature end of the JPEG "
+            "file); the file was cut short (an interrupted copy or download?): copy the photo again"
+        )
     corrupt = [m for m in messages if _CORRUPT_DATA.search(m)]
     if image is None or corrupt:
         said = f" ({ascii((corrupt or messages)[0][:80])[1:-1]})" if messages else ""
-        raise ImageError(f"photo {path}: OpenCV cannot decode it{said}; use a JPEG, PNG or TIFF photo"
-                         if image is None else
-                         f"photo {path}: the image data is corrupt{said}; copy the photo again or re-save it")
+        raise ImageError(
+            f"photo {path}: OpenCV cannot decode it{said}; use a JPEG, PNG or TIFF photo"
+            if image is None
+            else f"photo {path}: the image data is corrupt{said}; copy the photo again or re-save it"
+        )
     notes += tuple(f"decoding: {m}" for m in messages)
     if image.dtype not in _SUPPORTED_DTYPES:
-        raise ImageError(f"photo {path}: pixel type {image.dtype} is not supported; "
-                         "use 8 or 16 bit per channel (floating-point photos are not supported: "
-                         "convert them to 16 bit)")
+        raise ImageError(
+            f"photo {path}: pixel type {image.dtype} is not supported; "
+            "use 8 or 16 bit per channel (floating-point photos are not supported: "
+            "convert them to 16 bit)"
+        )
     alpha = None
     if image.ndim == 3 and image.shape[2] == 4:
         image, alpha = np.ascontiguousarray(image[:, :, :3]), np.ascontiguousarray(image[:, :, 3])
@@ -143,15 +150,28 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
     h, w = image.shape[:2]
     if (w, h) != (-(-width // scale), -(-height // scale)):
         # The header and the decoder disagree: a malformed or multi-image file.
-        raise ImageError(f"photo {path}: header says {width}x{height} pixels but it decodes to "
-                         f"{w}x{h}{f' at 1/{scale}' if scale > 1 else ''}; re-save the photo as a plain JPEG/PNG/TIFF")
-    return Photo(image=image, path=path, width=width, height=height, exif_orientation=orientation,
-                 dtype=image.dtype, alpha=alpha, notes=notes, scale=scale)
+        raise ImageError(
+            f"photo {path}: header says {width}x{height} pixels but it decodes to "
+            f"{w}x{h}{f' at 1/{scale}' if scale > 1 else ''}; re-save the photo as a plain JPEG/PNG/TIFF"
+        )
+    return Photo(
+        image=image,
+        path=path,
+        width=width,
+        height=height,
+        exif_orientation=orientation,
+        dtype=image.dtype,
+        alpha=alpha,
+        notes=notes,
+        scale=scale,
+    )
 
 
 #: Reduced JPEG decodes (raw frame: the EXIF orientation is not applied), by factor.
-_REDUCED = {k: flag | cv2.IMREAD_IGNORE_ORIENTATION for k, flag in
-            ((2, cv2.IMREAD_REDUCED_COLOR_2), (4, cv2.IMREAD_REDUCED_COLOR_4), (8, cv2.IMREAD_REDUCED_COLOR_8))}
+_REDUCED = {
+    k: flag | cv2.IMREAD_IGNORE_ORIENTATION
+    for k, flag in ((2, cv2.IMREAD_REDUCED_COLOR_2), (4, cv2.IMREAD_REDUCED_COLOR_4), (8, cv2.IMREAD_REDUCED_COLOR_8))
+}
 
 
 def is_colour_jpeg(path: str) -> bool:
@@ -165,7 +185,7 @@ def is_colour_jpeg(path: str) -> bool:
         return False
     i = 2
     while i + 9 < len(data) and data[i] == 0xFF:
-        marker, length = data[i + 1], int.from_bytes(data[i + 2:i + 4], "big")
+        marker, length = data[i + 1], int.from_bytes(data[i + 2 : i + 4], "big")
         if marker in (0xC0, 0xC1, 0xC2):
             return data[i + 4] == 8 and data[i + 9] == 3
         i += 2 + length
@@ -198,7 +218,7 @@ def _native_stderr():
     with _STDERR_LOCK, tempfile.TemporaryFile() as sink:
         try:
             saved = os.dup(2)
-        except OSError:     # no fd 2 at all (a detached service): nothing to catch
+        except OSError:  # no fd 2 at all (a detached service): nothing to catch
             yield messages
             return
         sys.stderr.flush()
@@ -248,8 +268,13 @@ def _read_header(path: str, max_pixels: float, complete: bool = False) -> tuple[
             raise ImageError(f"photo {path}: the image header is corrupt ({type(exc).__name__}: {exc})") from None
         finally:
             Image.MAX_IMAGE_PIXELS = saved
-    notes = tuple(dict.fromkeys(f"reading the header: {w.message}" for w in caught
-                                if not issubclass(w.category, Image.DecompressionBombWarning)))
+    notes = tuple(
+        dict.fromkeys(
+            f"reading the header: {w.message}"
+            for w in caught
+            if not issubclass(w.category, Image.DecompressionBombWarning)
+        )
+    )
     if orientation not in range(1, 9):
         orientation = 1
     return int(width), int(height), orientation, notes
@@ -262,7 +287,8 @@ def _check_size(path: str, width: int, height: int, max_pixels: float) -> None:
         raise ImageError(
             f"photo {path} is {width}x{height} = {width * height / 1e6:.0f} megapixels, above the limit of "
             f"{max_pixels / 1e6:.0f} megapixels (a safeguard against decompression bombs); "
-            "reduce the photo or raise the limit")
+            "reduce the photo or raise the limit"
+        )
 
 
 def _exif_orientation(im) -> int:
@@ -270,7 +296,7 @@ def _exif_orientation(im) -> int:
     from PIL import Image  # Pillow loads only when a header is read (start-up time)
 
     try:
-        if im.format == "PNG":   # PngImageFile.getexif() decodes the image to find a late eXIf chunk
+        if im.format == "PNG":  # PngImageFile.getexif() decodes the image to find a late eXIf chunk
             raw = im.info.get("exif")
             if not raw:
                 return 1
@@ -300,8 +326,10 @@ def _check_complete(path: str, im) -> None:
     else:
         return
     if reason:
-        raise ImageError(f"photo {path}: the image data is incomplete ({reason}); the file was cut short "
-                         "(an interrupted copy or download?): copy the photo again")
+        raise ImageError(
+            f"photo {path}: the image data is incomplete ({reason}); the file was cut short "
+            "(an interrupted copy or download?): copy the photo again"
+        )
 
 
 def _jpeg_cut(path: str) -> bool:
@@ -350,13 +378,16 @@ def _unidentified(path: str) -> str:
     with open(path, "rb") as fh:
         head = fh.read(4)
     if head in (b"II*\x00", b"MM\x00*"):
-        return ("a TIFF that cannot be read: cut short, corrupt, or of a kind Pillow does not know such as "
-                "32-bit floating-point RGB (floating-point photos are not supported: convert them to 8 or 16 "
-                "bit per channel)")
+        return (
+            "a TIFF that cannot be read: cut short, corrupt, or of a kind Pillow does not know such as "
+            "32-bit floating-point RGB (floating-point photos are not supported: convert them to 8 or 16 "
+            "bit per channel)"
+        )
     return "not an image file that can be read (unknown format or corrupt); use a JPEG, PNG or TIFF photo"
 
 
 # ---- EXIF orientation of point coordinates ------------------------------------------------
+
 
 def display_size(orientation: int, raw_width: int, raw_height: int) -> tuple[int, int]:
     """(width, height) of the displayed photo: swapped for orientations 5..8."""
@@ -395,8 +426,14 @@ def raw_to_display(uv, orientation: int, raw_width: int, raw_height: int) -> np.
     u, v = pts[:, 0], pts[:, 1]
     W1, H1 = raw_width - 1.0, raw_height - 1.0
     table = {
-        1: (u, v), 2: (W1 - u, v), 3: (W1 - u, H1 - v), 4: (u, H1 - v),
-        5: (v, u), 6: (H1 - v, u), 7: (H1 - v, W1 - u), 8: (v, W1 - u),
+        1: (u, v),
+        2: (W1 - u, v),
+        3: (W1 - u, H1 - v),
+        4: (u, H1 - v),
+        5: (v, u),
+        6: (H1 - v, u),
+        7: (H1 - v, W1 - u),
+        8: (v, W1 - u),
     }
     return np.column_stack(table[orientation])
 
@@ -412,8 +449,14 @@ def display_to_raw(uv, orientation: int, raw_width: int, raw_height: int) -> np.
     a, b = pts[:, 0], pts[:, 1]  # display (u', v')
     W1, H1 = raw_width - 1.0, raw_height - 1.0
     table = {
-        1: (a, b), 2: (W1 - a, b), 3: (W1 - a, H1 - b), 4: (a, H1 - b),
-        5: (b, a), 6: (b, H1 - a), 7: (W1 - b, H1 - a), 8: (W1 - b, a),
+        1: (a, b),
+        2: (W1 - a, b),
+        3: (W1 - a, H1 - b),
+        4: (a, H1 - b),
+        5: (b, a),
+        6: (b, H1 - a),
+        7: (W1 - b, H1 - a),
+        8: (W1 - b, a),
     }
     return np.column_stack(table[orientation])
 
@@ -430,8 +473,7 @@ def pixels_to_raw(pixels, orientation: int, raw_width: int, raw_height: int) -> 
     pixels = list(pixels)
     if not pixels:
         return []
-    uv = display_to_raw(np.array([[u, v] for _, u, v in pixels], dtype=np.float64), orientation,
-                        raw_width, raw_height)
+    uv = display_to_raw(np.array([[u, v] for _, u, v in pixels], dtype=np.float64), orientation, raw_width, raw_height)
     return [(pid, float(a), float(b)) for (pid, _, _), (a, b) in zip(pixels, uv)]
 
 
@@ -448,8 +490,9 @@ def lines_to_raw(lines, orientation: int, raw_width: int, raw_height: int) -> li
     displayed photo -> the same lines in raw sensor pixels."""
     if orientation == 1 or not lines:
         return list(lines)
-    ends = display_to_raw(np.array([[ln.u1, ln.v1, ln.u2, ln.v2] for ln in lines]).reshape(-1, 2),
-                          orientation, raw_width, raw_height).reshape(-1, 4)
+    ends = display_to_raw(
+        np.array([[ln.u1, ln.v1, ln.u2, ln.v2] for ln in lines]).reshape(-1, 2), orientation, raw_width, raw_height
+    ).reshape(-1, 4)
     return [dataclasses.replace(ln, u1=e[0], v1=e[1], u2=e[2], v2=e[3]) for ln, e in zip(lines, ends)]
 
 

@@ -12,12 +12,14 @@ The files live in :mod:`rectify.formats`: our CSV (:mod:`rectify.formats.points_
 QGIS georeferencer ``.points`` (:mod:`rectify.formats.qgis_points`), and
 :func:`rectify.formats.read_points`, which tells them apart by the header line.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
-from typing import Any, Iterator, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -58,10 +60,13 @@ class ControlPoint:
     enh: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        if not isinstance(self.id, str) or not self.id or self.id != self.id.strip() or (
-                "\n" in self.id or "\r" in self.id):
-            raise PointsError(f"point id {self.id!r} must be non-empty text without surrounding spaces "
-                              "or line breaks")
+        if (
+            not isinstance(self.id, str)
+            or not self.id
+            or self.id != self.id.strip()
+            or ("\n" in self.id or "\r" in self.id)
+        ):
+            raise PointsError(f"point id {self.id!r} must be non-empty text without surrounding spaces or line breaks")
         if self.role not in ROLES:
             raise PointsError(f"point {self.id}: role {self.role!r} is unknown; use one of {', '.join(ROLES)}")
         for name in ("u", "v", "X", "Y"):
@@ -110,13 +115,13 @@ class PointSet:
         repeat = first_repeat(p.id for p in pts)
         if repeat is not None:
             first, again = pts[repeat[0]], pts[repeat[1]]
-            raise PointsError(f"{_where(self.source)}point id {again.id!r} is used twice"
-                              f"{_lines(first, again)}; ids must be unique")
+            raise PointsError(
+                f"{_where(self.source)}point id {again.id!r} is used twice{_lines(first, again)}; ids must be unique"
+            )
         object.__setattr__(self, "points", pts)
 
     @classmethod
-    def from_arrays(cls, uv: Any, XY: Any, ids: Any = None, roles: Any = None,
-                    source: str = "") -> "PointSet":
+    def from_arrays(cls, uv: Any, XY: Any, ids: Any = None, roles: Any = None, source: str = "") -> PointSet:
         """Build from uv (N, 2) pixels and XY (N, 2) metres; ids default to p1..pN."""
         uv, XY = np.asarray(uv, dtype=float), np.asarray(XY, dtype=float)
         if uv.ndim != 2 or uv.shape[1] != 2 or XY.shape != uv.shape:
@@ -126,8 +131,7 @@ class PointSet:
         roles = ["control"] * n if roles is None else list(roles)
         if len(ids) != n or len(roles) != n:
             raise PointsError(f"{n} points need {n} ids and {n} roles, got {len(ids)} and {len(roles)}")
-        return cls(tuple(ControlPoint(i, *a, *b, role=r) for i, a, b, r in zip(ids, uv, XY, roles)),
-                   source=source)
+        return cls(tuple(ControlPoint(i, *a, *b, role=r) for i, a, b, r in zip(ids, uv, XY, roles)), source=source)
 
     def __len__(self) -> int:
         return len(self.points)
@@ -178,7 +182,7 @@ class PointSet:
             raise PointsError(f"{_where(self.source)}points {', '.join(missing)} have no E, N, H")
         return np.array([p.enh for p in pts], dtype=float).reshape(-1, 3)
 
-    def with_roles(self, mapping: Mapping[str, str]) -> "PointSet":
+    def with_roles(self, mapping: Mapping[str, str]) -> PointSet:
         """Copy with the roles of some points changed (role names case-insensitive).
 
         The facade plane is *not* refitted, so X, Y of every point stay as they were and
@@ -187,14 +191,17 @@ class PointSet:
         """
         unknown = [k for k in mapping if k not in set(self.ids)]
         if unknown:
-            raise PointsError(f"{_where(self.source)}no point(s) with id {', '.join(map(str, unknown))}; "
-                              f"the ids are {', '.join(self.ids)}")
+            raise PointsError(
+                f"{_where(self.source)}no point(s) with id {', '.join(map(str, unknown))}; "
+                f"the ids are {', '.join(self.ids)}"
+            )
         new = {}
         for k, role in mapping.items():
             r = str(role).strip().lower()
             if r not in ROLES:
-                raise PointsError(f"{_where(self.source)}point {k}: role {role!r} is unknown; use one of "
-                                  f"{', '.join(ROLES)}")
+                raise PointsError(
+                    f"{_where(self.source)}point {k}: role {role!r} is unknown; use one of {', '.join(ROLES)}"
+                )
             new[k] = r
         pts = tuple(dataclasses.replace(p, role=new[p.id]) if p.id in new else p for p in self.points)
         out = dataclasses.replace(self, points=pts)
@@ -209,17 +216,22 @@ class PointSet:
         """
         if int(width) != width or int(height) != height or width <= 0 or height <= 0:
             raise PointsError(f"image size must be positive whole pixels, got {width} x {height}")
-        outside = [p for p in self.points if p.role != "off" and not (
-            -0.5 <= p.u <= width - 0.5 and -0.5 <= p.v <= height - 0.5)]
+        outside = [
+            p
+            for p in self.points
+            if p.role != "off" and not (-0.5 <= p.u <= width - 0.5 and -0.5 <= p.v <= height - 0.5)
+        ]
         if outside:
-            listed = "; ".join(f"{p.id} (x_px={p.u:g}, y_px={p.v:g}"
-                               + (f", line {p.line})" if p.line else ")") for p in outside[:20])
+            listed = "; ".join(
+                f"{p.id} (x_px={p.u:g}, y_px={p.v:g}" + (f", line {p.line})" if p.line else ")") for p in outside[:20]
+            )
             more = f" and {len(outside) - 20} more" if len(outside) > 20 else ""
             raise PointsError(
                 f"{_where(self.source)}{len(outside)} point(s) lie outside the {int(width)} x {int(height)} px "
                 f"photo (x_px from -0.5 to {width - 0.5:g}, y_px from -0.5 to {height - 0.5:g}): {listed}{more}; "
                 "check that the points belong to this photo, in the same size and orientation "
-                "(a rotated or resized photo moves the pixels), or set their role to off")
+                "(a rotated or resized photo moves the pixels), or set their role to off"
+            )
 
     def check_distinct(self) -> None:
         """PointsError naming the file, the ids and lines when two control points share a
@@ -236,8 +248,10 @@ class PointSet:
             if repeats:
                 listed = "; ".join(f"{a.id} and {b.id}{_lines(a, b)}" for a, b in repeats[:5])
                 more = f" and {len(repeats) - 5} more" if len(repeats) > 5 else ""
-                raise PointsError(f"{_where(self.source)}control points {listed}{more} have the same {what} "
-                                  "position; remove the duplicate line or fix its coordinates")
+                raise PointsError(
+                    f"{_where(self.source)}control points {listed}{more} have the same {what} "
+                    "position; remove the duplicate line or fix its coordinates"
+                )
 
 
 def _where(source: str) -> str:
@@ -248,12 +262,12 @@ def _lines(a: ControlPoint, b: ControlPoint) -> str:
     return f" (lines {a.line} and {b.line})" if a.line and b.line else ""
 
 
-def require_control(points: tuple[ControlPoint, ...], source: str, after: str = "",
-                    minimum: int = MIN_CONTROL) -> None:
+def require_control(points: tuple[ControlPoint, ...], source: str, after: str = "", minimum: int = MIN_CONTROL) -> None:
     """PointsError counting the roles when fewer than ``minimum`` control points are given."""
     count = {r: sum(p.role == r for p in points) for r in ROLES}
     if count["control"] < minimum:
         raise PointsError(
             f"{_where(source)}{after}{count['control']} control point(s) found ({count['check']} check, "
             f"{count['off']} off); at least {MIN_CONTROL} control points are needed (check points do not "
-            "count); add control points or change roles")
+            "count); add control points or change roles"
+        )

@@ -22,6 +22,7 @@ batch, clean stops) and a Dask cluster (quiet, and honest when it is lost).
   a task whose future failed, or that never came back because the client is gone, to the
   caller, who looks on disk for what really happened.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -40,14 +41,30 @@ from rectify.errors import SettingsError
 #: 0.4 s a worker otherwise. The server's start-up is longer by as much, but the batch
 #: process runs a facade meanwhile (:func:`run_pool` ``local``). A module that is not
 #: installed is skipped by the server.
-WORKER_PRELOAD = ("rectify.batch", "rectify.actions", "rectify.resample", "rectify.gsd_map",
-                  "rectify.writers.geotiff", "rectify.writers.raster_view", "rectify.writers.report_html",
-                  "rasterio", "rasterio.crs", "rasterio.enums", "rasterio.shutil", "rasterio.windows",
-                  "ezdxf", "ezdxf.enums", "ezdxf.math", "reportlab.lib.utils", "reportlab.pdfbase.ttfonts",
-                  "reportlab.pdfgen.canvas", "PIL.Image")
-WATCH_S = 0.5              # how often a worker checks that the batch process is still there
-STOP_WAIT_S = 20.0         # how long a terminated worker may take before it is killed
-PR_SET_PDEATHSIG = 1       # <linux/prctl.h>
+WORKER_PRELOAD = (
+    "rectify.batch",
+    "rectify.actions",
+    "rectify.resample",
+    "rectify.gsd_map",
+    "rectify.writers.geotiff",
+    "rectify.writers.raster_view",
+    "rectify.writers.report_html",
+    "rasterio",
+    "rasterio.crs",
+    "rasterio.enums",
+    "rasterio.shutil",
+    "rasterio.windows",
+    "ezdxf",
+    "ezdxf.enums",
+    "ezdxf.math",
+    "reportlab.lib.utils",
+    "reportlab.pdfbase.ttfonts",
+    "reportlab.pdfgen.canvas",
+    "PIL.Image",
+)
+WATCH_S = 0.5  # how often a worker checks that the batch process is still there
+STOP_WAIT_S = 20.0  # how long a terminated worker may take before it is killed
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
 def pool_context(multiprocessing):
@@ -93,20 +110,20 @@ def _alive(pid: int) -> bool:
     killed batch stays one while its caller waits for the pipes that workers hold open)."""
     try:
         os.kill(pid, 0)
-    except (ProcessLookupError, PermissionError):   # gone, or the pid reused by someone else
+    except (ProcessLookupError, PermissionError):  # gone, or the pid reused by someone else
         return False
     try:
         with open(f"/proc/{pid}/stat", "rb") as fh:
             return fh.read().rsplit(b")", 1)[1].split()[0] not in (b"Z", b"X")
     except (OSError, IndexError):
-        return True   # no /proc (not Linux): the signal test is all there is
+        return True  # no /proc (not Linux): the signal test is all there is
 
 
 def _watch(batch_pid: int, parent_pid: int, pidfd: int | None) -> None:
     """Exit when the batch process ends. A pidfd (Linux >= 5.3) becomes readable the
     moment it does; else poll every WATCH_S. The fork server is no guide: it stays up as
     long as any worker holds its "alive" pipe, and each worker does."""
-    import select   # only in the watchdog thread
+    import select  # only in the watchdog thread
 
     while True:
         if pidfd is not None:
@@ -120,15 +137,16 @@ def _watch(batch_pid: int, parent_pid: int, pidfd: int | None) -> None:
 def _open_pidfd(pid: int) -> int | None:
     try:
         return os.pidfd_open(pid)
-    except (AttributeError, OSError):   # not Linux, or a kernel before 5.3
+    except (AttributeError, OSError):  # not Linux, or a kernel before 5.3
         return None
 
 
 def _die_with_parent() -> None:
     if not sys.platform.startswith("linux"):
         return
-    with contextlib.suppress(Exception):   # no libc to be found: the watchdog still works
-        import ctypes   # the standard library's FFI, for prctl (no Python binding)
+    with contextlib.suppress(Exception):  # no libc to be found: the watchdog still works
+        import ctypes  # the standard library's FFI, for prctl (no Python binding)
+
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
 
@@ -143,10 +161,9 @@ def worker_init(batch_pid: int) -> None:
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
     pidfd = _open_pidfd(batch_pid)
-    if os.getppid() != parent or not _alive(batch_pid):   # it died before prctl took effect
+    if os.getppid() != parent or not _alive(batch_pid):  # it died before prctl took effect
         _exit_now()
-    threading.Thread(target=_watch, args=(batch_pid, parent, pidfd), name="rectify-watchdog",
-                     daemon=True).start()
+    threading.Thread(target=_watch, args=(batch_pid, parent, pidfd), name="rectify-watchdog", daemon=True).start()
 
 
 # ---------------------------------------------------------------------------- in the batch
@@ -172,7 +189,7 @@ def start_forkserver() -> None:
     :data:`WORKER_PRELOAD` while this process goes on planning, so that the workers fork
     from a ready server instead of after it. The first worker's start would otherwise
     wait for it; a later :func:`run_pool` uses the same server."""
-    import multiprocessing   # the pool's machinery only when a pool is used
+    import multiprocessing  # the pool's machinery only when a pool is used
     from multiprocessing import forkserver
 
     if pool_context(multiprocessing).get_start_method() != "forkserver":
@@ -201,18 +218,18 @@ def run_pool(fn, tasks, jobs: int, done, failed, local=None) -> None:
     the workers start (their start-up would otherwise leave this core idle), before it
     collects theirs. An interrupt (KeyboardInterrupt, SystemExit) stops the workers and
     propagates."""
-    import multiprocessing   # the pool's machinery only when a pool is used
+    import multiprocessing  # the pool's machinery only when a pool is used
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = pool_context(multiprocessing)
     with safe_path_environment():
-        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=worker_init,
-                                   initargs=(os.getpid(),))
+        pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(),))
         futures: dict = {}
         refused: list = []
         stop = threading.Event()
-        submitter = threading.Thread(target=_submit_all, args=(pool, fn, tasks, futures, refused, stop),
-                                     name="rectify-submit", daemon=True)
+        submitter = threading.Thread(
+            target=_submit_all, args=(pool, fn, tasks, futures, refused, stop), name="rectify-submit", daemon=True
+        )
         try:
             submitter.start()
             if local is not None:
@@ -228,7 +245,7 @@ def run_pool(fn, tasks, jobs: int, done, failed, local=None) -> None:
                 done(result)
         except BaseException:
             stop.set()
-            submitter.join()   # a submit under way ends when its worker has started (no worker is missed)
+            submitter.join()  # a submit under way ends when its worker has started (no worker is missed)
             _stop_workers(pool)
             raise
         pool.shutdown(wait=True)
@@ -251,7 +268,7 @@ def dask_client(scheduler, timeout: str, missing: str):
     ``own`` is True and the caller closes it) or ``scheduler`` itself when it is a Client.
     SettingsError ``missing`` without Dask, or naming the address when it cannot be reached."""
     try:
-        from dask.distributed import Client   # the optional [cluster] extra
+        from dask.distributed import Client  # the optional [cluster] extra
     except ImportError:
         raise SettingsError(missing) from None
     if hasattr(scheduler, "submit"):
@@ -259,8 +276,9 @@ def dask_client(scheduler, timeout: str, missing: str):
     try:
         return Client(scheduler, timeout=timeout, set_as_default=False), True
     except (OSError, TimeoutError, ValueError) as err:
-        raise SettingsError(f"cannot reach the Dask scheduler {scheduler!r} ({err}); check --scheduler, "
-                            "e.g. tcp://host:8786") from None
+        raise SettingsError(
+            f"cannot reach the Dask scheduler {scheduler!r} ({err}); check --scheduler, e.g. tcp://host:8786"
+        ) from None
 
 
 def run_dask(fn, tasks, client, done, failed, lost) -> None:
@@ -285,7 +303,7 @@ def run_dask(fn, tasks, client, done, failed, lost) -> None:
         except queue.Empty:
             if client.status in ("running", "connecting", "newly-created"):
                 continue
-            for fut, task in left.values():
+            for _fut, task in left.values():
                 done(lost(task, ConnectionError(f"the Dask client is {client.status}")))
             return
         if key not in left:

@@ -31,11 +31,12 @@ residual is also given in object space: the observed ray cut with the plane para
 the facade through the point (metres on the facade at that point's depth), the quantity
 a homography's residuals measure.
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import cv2
 import numpy as np
@@ -189,8 +190,10 @@ class CameraPose:
 
 def _require_calibrated(camera: BrownCamera | None) -> BrownCamera:
     if camera is None or not camera.calibrated:
-        raise CameraError("the camera pose needs a calibrated camera (--camera): with a nominal camera "
-                          "the focal length, and with it the distance to the facade, is unknown")
+        raise CameraError(
+            "the camera pose needs a calibrated camera (--camera): with a nominal camera "
+            "the focal length, and with it the distance to the facade, is unknown"
+        )
     return camera
 
 
@@ -204,10 +207,10 @@ def pose_from_homography(transform: ProjectiveTransform, camera: BrownCamera, co
     Raises CameraError for an uncalibrated camera.
     """
     camera = _require_calibrated(camera)
-    G = np.linalg.inv(np.asarray(transform.params, np.float64))       # metres -> undistorted px
+    G = np.linalg.inv(np.asarray(transform.params, np.float64))  # metres -> undistorted px
     M = np.linalg.solve(camera.K, G)
     U, S, Vt = np.linalg.svd(M[:, :2], full_matrices=False)
-    Q = U @ Vt                                                       # polar factor: orthonormal columns
+    Q = U @ Vt  # polar factor: orthonormal columns
     s = float(S.mean())
     r1, r2, t = Q[:, 0], Q[:, 1], M[:, 2] / s
     pts = np.zeros((1, 2)) if control_XY is None else np.asarray(control_XY, np.float64).reshape(-1, 2)
@@ -220,12 +223,16 @@ def pose_from_homography(transform: ProjectiveTransform, camera: BrownCamera, co
     notes = []
     ratio = float(S[0] / S[1])
     if ratio > 1.02:
-        notes.append(f"the homography is not a perspective view of the plane with this calibration "
-                     f"(column norms differ by {100 * (ratio - 1):.1f} %): check the camera file belongs to "
-                     f"the photo and the control coordinates are in metres")
+        notes.append(
+            f"the homography is not a perspective view of the plane with this calibration "
+            f"(column norms differ by {100 * (ratio - 1):.1f} %): check the camera file belongs to "
+            f"the photo and the control coordinates are in metres"
+        )
     if C[2] < 0:
-        notes.append("the camera comes out behind the facade plane: the fit is mirrored "
-                     "(X runs right-to-left as seen in the photo)")
+        notes.append(
+            "the camera comes out behind the facade plane: the fit is mirrored "
+            "(X runs right-to-left as seen in the photo)"
+        )
     return CameraPose(R, C, camera, "homography", notes=tuple(notes))
 
 
@@ -234,8 +241,7 @@ def _check_inputs(XYZ, uv, ids, weights):
     P = np.asarray(XYZ, np.float64)
     q = np.asarray(uv, np.float64)
     if P.ndim != 2 or P.shape[1] != 3 or q.shape != (len(P), 2):
-        raise PointsError(f"resection needs (N, 3) facade points and (N, 2) photo pixels, "
-                          f"got {P.shape} and {q.shape}")
+        raise PointsError(f"resection needs (N, 3) facade points and (N, 2) photo pixels, got {P.shape} and {q.shape}")
     n = len(P)
     ids = [f"#{i + 1}" for i in range(n)] if ids is None else [str(i) for i in ids]
     if len(ids) != n or len(set(ids)) != n:
@@ -244,12 +250,15 @@ def _check_inputs(XYZ, uv, ids, weights):
     if bad.any():
         raise PointsError(f"points {', '.join(ids[i] for i in np.flatnonzero(bad))} have NaN coordinates")
     if n < MIN_RESECTION_POINTS:
-        raise DegenerateError(f"a resection needs at least {MIN_RESECTION_POINTS} control points with "
-                              f"E, N, H; {n} given")
+        raise DegenerateError(
+            f"a resection needs at least {MIN_RESECTION_POINTS} control points with E, N, H; {n} given"
+        )
     s = np.linalg.svd(P - P.mean(axis=0), compute_uv=False)
     if s[1] <= 1e-3 * s[0]:
-        raise DegenerateError(f"the control points {', '.join(ids)} lie on one line in 3D; a resection "
-                              "needs points spread over the facade")
+        raise DegenerateError(
+            f"the control points {', '.join(ids)} lie on one line in 3D; a resection "
+            "needs points spread over the facade"
+        )
     if weights is None:
         W = np.ones((n, 2))
     else:
@@ -270,7 +279,7 @@ def _residuals(p: np.ndarray, P: np.ndarray, q: np.ndarray, camera: BrownCamera)
         x, y = Pc[:, 0] / z, Pc[:, 1] / z
     uu = np.stack([K[0, 0] * x + K[0, 1] * y + K[0, 2], K[1, 1] * y + K[1, 2]], axis=1)
     out = camera.distort(uu) - q
-    out[~(z > 0)] = 1e6   # behind the camera: a huge residual, never a solution
+    out[~(z > 0)] = 1e6  # behind the camera: a huge residual, never a solution
     return out
 
 
@@ -289,14 +298,20 @@ def _levenberg_marquardt(p0, P, q, camera, W, scale):
     sw = np.sqrt(W)
 
     def converged(p, step, lam, drop, cost):
-        return bool(np.abs(step[:3]).max() < 1e-12 and np.abs(step[3:]).max() < 1e-12 * scale or (
-            lam <= 1e-2 and drop <= 1e-15 * max(cost, 1e-300)))
+        return bool(
+            np.abs(step[:3]).max() < 1e-12
+            and np.abs(step[3:]).max() < 1e-12 * scale
+            or (lam <= 1e-2 and drop <= 1e-15 * max(cost, 1e-300))
+        )
 
     return levenberg_marquardt(
-        p0, lambda p: (_residuals(p, P, q, camera) * sw).ravel(),
-        lambda p: (_jacobian(p, P, q, camera, scale) * sw[:, :, None]).reshape(-1, 6), converged,
-        max_iter=_MAX_ITER, failure=f"the resection did not converge in {_MAX_ITER} iterations; check the "
-                                    "control points for gross errors")
+        p0,
+        lambda p: (_residuals(p, P, q, camera) * sw).ravel(),
+        lambda p: (_jacobian(p, P, q, camera, scale) * sw[:, :, None]).reshape(-1, 6),
+        converged,
+        max_iter=_MAX_ITER,
+        failure=f"the resection did not converge in {_MAX_ITER} iterations; check the control points for gross errors",
+    )
 
 
 def _start(P, q, camera: BrownCamera, ids) -> np.ndarray:
@@ -304,11 +319,14 @@ def _start(P, q, camera: BrownCamera, ids) -> np.ndarray:
     uu = camera.undistort(q, ids=ids)
     c = P.mean(axis=0)
     Pc = np.ascontiguousarray(P - c, dtype=np.float64)
-    ok, rvec, tvec = cv2.solvePnP(Pc, np.ascontiguousarray(uu, dtype=np.float64), camera.K, None,
-                                  flags=cv2.SOLVEPNP_SQPNP)
+    ok, rvec, tvec = cv2.solvePnP(
+        Pc, np.ascontiguousarray(uu, dtype=np.float64), camera.K, None, flags=cv2.SOLVEPNP_SQPNP
+    )
     if not ok:
-        raise DegenerateError("OpenCV's solvePnP found no camera pose for these control points; check "
-                              "that the pixels belong to the E, N, H of the same points")
+        raise DegenerateError(
+            "OpenCV's solvePnP found no camera pose for these control points; check "
+            "that the pixels belong to the E, N, H of the same points"
+        )
     R = _rotation(rvec)
     C = -R.T @ tvec.ravel() + c
     return np.concatenate([rvec.ravel(), C])
@@ -379,19 +397,31 @@ class Resection:
         """JSON-ready: the pose, sigma0, per-point residuals, LOO and the blunder test."""
         points = []
         for k, pid in enumerate(self.ids):
-            e = {"id": pid, "residual_px": float(self.residual_norm_px[k]),
-                 "residual_x_m": float(self.residuals_m[k, 0]), "residual_y_m": float(self.residuals_m[k, 1]),
-                 "residual_m": float(np.hypot(*self.residuals_m[k])), "Z_m": float(self.XYZ[k, 2]),
-                 "redundancy_number": float(self.redundancy_numbers[k])}
+            e = {
+                "id": pid,
+                "residual_px": float(self.residual_norm_px[k]),
+                "residual_x_m": float(self.residuals_m[k, 0]),
+                "residual_y_m": float(self.residuals_m[k, 1]),
+                "residual_m": float(np.hypot(*self.residuals_m[k])),
+                "Z_m": float(self.XYZ[k, 2]),
+                "redundancy_number": float(self.redundancy_numbers[k]),
+            }
             if self.loo_residuals_m is not None and np.isfinite(self.loo_residuals_m[k]).all():
                 e["loo_residual_m"] = float(np.hypot(*self.loo_residuals_m[k]))
             if self.snooping is not None and np.isfinite(self.snooping.statistic[k]):
                 e["test_statistic"] = float(self.snooping.statistic[k])
                 e["outlier"] = bool(self.snooping.flagged[k])
             points.append(e)
-        return {"pose": self.pose.to_dict(), "n_control": self.n, "redundancy": self.redundancy,
-                "sigma0_px": self.sigma0_px, "statistics": self.stats(), "control": points,
-                "flagged": list(self.flagged_ids), "notes": list(self.notes)}
+        return {
+            "pose": self.pose.to_dict(),
+            "n_control": self.n,
+            "redundancy": self.redundancy,
+            "sigma0_px": self.sigma0_px,
+            "statistics": self.stats(),
+            "control": points,
+            "flagged": list(self.flagged_ids),
+            "notes": list(self.notes),
+        }
 
 
 def _frozen(a):
@@ -413,16 +443,24 @@ def _loo(P, q, camera, ids, W, p_full):
         except DegenerateError as exc:
             notes.append(f"without point {ids[i]} the other points cannot fix the camera ({exc})")
             continue
-        loo_px[i] = _residuals(pi, P[i:i + 1], q[i:i + 1], camera)[0]
+        loo_px[i] = _residuals(pi, P[i : i + 1], q[i : i + 1], camera)[0]
         vi = _residuals(pi, P[keep], q[keep], camera)
         omega_i[i] = float((W[keep] * vi * vi).sum())
         pose_i = CameraPose(_rotation(pi[:3]), pi[3:], camera, "resection")
-        loo_m[i] = pose_i.intersect(camera.undistort(q[i:i + 1]), P[i, 2])[0] - P[i, :2]
+        loo_m[i] = pose_i.intersect(camera.undistort(q[i : i + 1]), P[i, 2])[0] - P[i, :2]
     return loo_px, loo_m, omega_i, notes
 
 
-def resect(XYZ, uv, camera: BrownCamera, ids: Sequence[str] | None = None, weights=None, *,
-           alpha: float = 0.001, loo: bool = True) -> Resection:
+def resect(
+    XYZ,
+    uv,
+    camera: BrownCamera,
+    ids: Sequence[str] | None = None,
+    weights=None,
+    *,
+    alpha: float = 0.001,
+    loo: bool = True,
+) -> Resection:
     """Resect the camera from N >= 4 control points known in 3D.
 
     XYZ : (N, 3) facade frame metres (X, Y, Z off the plane) — e.g. ``plane.to_plane(ENH)``
@@ -451,7 +489,7 @@ def resect(XYZ, uv, camera: BrownCamera, ids: Sequence[str] | None = None, weigh
     except np.linalg.LinAlgError:
         raise DegenerateError("the control points do not fix the camera (singular normal equations)") from None
     sigma0 = float(np.sqrt(omega / r)) if r > 0 else None
-    cov = None if sigma0 is None else sigma0 ** 2 * Qxx
+    cov = None if sigma0 is None else sigma0**2 * Qxx
     JQJ = np.einsum("nik,kl,njl->nij", J, Qxx, J)
     Qvv = -JQJ
     Qvv[:, 0, 0] += 1.0 / W[:, 0]
@@ -468,11 +506,23 @@ def resect(XYZ, uv, camera: BrownCamera, ids: Sequence[str] | None = None, weigh
         if r >= 3:
             snoop = data_snooping(omega, omega_i, r, n, float(alpha))
     if snoop is None:
-        notes.append(f"the blunder test needs redundancy >= 3 (5 control points) and the leave-one-out "
-                     f"fits; redundancy is {r} with {n} points")
-    return Resection(pose=pose, ids=tuple(ids), XYZ=_frozen(P), uv=_frozen(q), residuals_px=_frozen(v),
-                     residual_norm_px=_frozen(np.hypot(v[:, 0], v[:, 1])), residuals_m=_frozen(v_m),
-                     sigma0_px=sigma0, redundancy=r, redundancy_numbers=_frozen(r_i),
-                     loo_residuals_px=None if loo_px is None else _frozen(loo_px),
-                     loo_residuals_m=None if loo_m is None else _frozen(loo_m), snooping=snoop,
-                     notes=tuple(notes))
+        notes.append(
+            f"the blunder test needs redundancy >= 3 (5 control points) and the leave-one-out "
+            f"fits; redundancy is {r} with {n} points"
+        )
+    return Resection(
+        pose=pose,
+        ids=tuple(ids),
+        XYZ=_frozen(P),
+        uv=_frozen(q),
+        residuals_px=_frozen(v),
+        residual_norm_px=_frozen(np.hypot(v[:, 0], v[:, 1])),
+        residuals_m=_frozen(v_m),
+        sigma0_px=sigma0,
+        redundancy=r,
+        redundancy_numbers=_frozen(r_i),
+        loo_residuals_px=None if loo_px is None else _frozen(loo_px),
+        loo_residuals_m=None if loo_m is None else _frozen(loo_m),
+        snooping=snoop,
+        notes=tuple(notes),
+    )

@@ -14,6 +14,7 @@ the GIL (GDAL and OpenCV work in C++ threads). So:
   and the call returns only once every writer has finished, raising what failed. A writer that fails
   leaves no temporary file (:mod:`rectify.atomic`).
 """
+
 from __future__ import annotations
 
 import os
@@ -55,10 +56,10 @@ class InThread:
         def run():
             try:
                 fn(*args, **kwargs)
-            except BaseException as exc:   # handed to the caller by join()
+            except BaseException as exc:  # handed to the caller by join()
                 self._error = exc
 
-        name = getattr(fn, "func", fn).__name__        # a functools.partial names its function
+        name = getattr(fn, "func", fn).__name__  # a functools.partial names its function
         self._thread = threading.Thread(target=run, name=f"rectify {name}")
         self._thread.start()
 
@@ -111,12 +112,22 @@ class _GeoTiffStream:
 
 
 def _geotiff_options(stem: str, report: dict, raster: RasterSettings) -> dict:
-    return dict(tags=tags_from_report(report), crs_name=f"facade {stem}", compress=raster.compress,
-                cog=raster.cog)
+    return dict(tags=tags_from_report(report), crs_name=f"facade {stem}", compress=raster.compress, cog=raster.cog)
 
 
-def write_resampled(out_dir, stem: str, resampler, grid, report: dict, raster: RasterSettings, *,
-                    tile: int, progress=None, side_writers=(), **products) -> tuple[list[str], object, object]:
+def write_resampled(
+    out_dir,
+    stem: str,
+    resampler,
+    grid,
+    report: dict,
+    raster: RasterSettings,
+    *,
+    tile: int,
+    progress=None,
+    side_writers=(),
+    **products,
+) -> tuple[list[str], object, object]:
     """Resample ``resampler`` (a :class:`rectify.resample.Resampler` on ``grid``) tile by
     tile, writing the GeoTIFF band by band as the tiles are done, then the other products
     as :func:`write_products` (``products``: its keyword arguments). ``side_writers``:
@@ -131,8 +142,9 @@ def write_resampled(out_dir, stem: str, resampler, grid, report: dict, raster: R
     stream = None
     try:
         if OutputFormat.TIF in raster.formats:
-            stream = _GeoTiffStream(os.path.join(out_dir, f"{stem}.tif"), grid, data, valid,
-                                    **_geotiff_options(stem, report, raster))
+            stream = _GeoTiffStream(
+                os.path.join(out_dir, f"{stem}.tif"), grid, data, valid, **_geotiff_options(stem, report, raster)
+            )
         resampler.fill(data, valid, tile, on_rows=None if stream is None else stream.rows_done, progress=progress)
     except BaseException:
         if stream is not None:
@@ -142,8 +154,9 @@ def write_resampled(out_dir, stem: str, resampler, grid, report: dict, raster: R
         raise
     if stream is not None:
         stream.finish()
-    files = write_products(out_dir, stem, data, valid, grid, report, raster, geotiff=stream, running=running,
-                           **products)
+    files = write_products(
+        out_dir, stem, data, valid, grid, report, raster, geotiff=stream, running=running, **products
+    )
     return files, data, valid
 
 
@@ -187,16 +200,18 @@ def _write_views(path, data, valid, grid, formats) -> None:
         write_view(path(f".{fmt}"), data, valid, grid, fmt)
 
 
-def _start_rasters(writers: _Writers, path, stem: str, data, valid, grid, report: dict, raster: RasterSettings,
-                   geotiff):
+def _start_rasters(
+    writers: _Writers, path, stem: str, data, valid, grid, report: dict, raster: RasterSettings, geotiff
+):
     """(file names, the GeoTIFF's writer, the views' writer), each None when not asked for:
     the GeoTIFF (``geotiff`` when it is already under way, :func:`write_resampled`) and
     the PNG/JPEG views with their world files, each in a thread."""
     files, views = [], None
     if OutputFormat.TIF in raster.formats:
         if geotiff is None:
-            geotiff = writers.start(write_geotiff, path(".tif"), grid, data, valid,
-                                    **_geotiff_options(stem, report, raster))
+            geotiff = writers.start(
+                write_geotiff, path(".tif"), grid, data, valid, **_geotiff_options(stem, report, raster)
+            )
         files.append(f"{stem}.tif")
     if raster.views:
         views = writers.start(_write_views, path, data, valid, grid, raster.views)
@@ -205,28 +220,54 @@ def _start_rasters(writers: _Writers, path, stem: str, data, valid, grid, report
     return files, geotiff, views
 
 
-def _start_drawing(writers: _Writers, path, stem: str, grid, report: dict, raster: RasterSettings, elements,
-                   after) -> list[str]:
+def _start_drawing(
+    writers: _Writers, path, stem: str, grid, report: dict, raster: RasterSettings, elements, after
+) -> list[str]:
     """File names: the DXF, written in a thread once the writers ``after`` (the GeoTIFF
     and the view it shows) are complete, and the elements' GeoJSON and Shapefile,
     written here."""
     files = []
     if raster.dxf:
         view = path(f".{raster.views[0]}") if raster.views else None
-        writers.start(write_facade_dxf, path(".dxf"), report, grid, view, elements=elements, units=raster.dxf_units,
-                      absolute_image_path=raster.dxf_absolute_image_path, facade=stem, after=after)
+        writers.start(
+            write_facade_dxf,
+            path(".dxf"),
+            report,
+            grid,
+            view,
+            elements=elements,
+            units=raster.dxf_units,
+            absolute_image_path=raster.dxf_absolute_image_path,
+            facade=stem,
+            after=after,
+        )
         files.append(f"{stem}.dxf")
     if elements is not None and len(elements):
         write_geojson(elements, path(".elements.geojson"), name=stem)
         files.append(f"{stem}.elements.geojson")
-        files.extend(os.path.basename(p) for p in write_shapefile(elements, path("_elements"),
-                                                                  crs_name=f"facade {stem}"))
+        files.extend(
+            os.path.basename(p) for p in write_shapefile(elements, path("_elements"), crs_name=f"facade {stem}")
+        )
     return files
 
 
-def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: RasterSettings, *,
-                   elements=None, photo=None, camera=None, gsd=None, extra_sections=(),
-                   geotiff=None, running=()) -> list[str]:
+def write_products(
+    out_dir,
+    stem: str,
+    data,
+    valid,
+    grid,
+    report: dict,
+    raster: RasterSettings,
+    *,
+    elements=None,
+    photo=None,
+    camera=None,
+    gsd=None,
+    extra_sections=(),
+    geotiff=None,
+    running=(),
+) -> list[str]:
     """Write the rectified raster and its reports; return the file names listed in the
     written report (``report["raster"]["files"]`` first, then those written here).
 
@@ -250,22 +291,40 @@ def write_products(out_dir, stem: str, data, valid, grid, report: dict, raster: 
     for w in (geotiff, *running):
         if w is not None:
             writers.add(w)
-    try:   # the side outputs while the GeoTIFF and the views are written (their encoders release the GIL)
+    try:  # the side outputs while the GeoTIFF and the views are written (their encoders release the GIL)
         warned = with_products(report, warnings=product_warnings(valid, raster))
         files, geotiff, views = _start_rasters(writers, path, stem, data, valid, grid, warned, raster, geotiff)
         files += _start_drawing(writers, path, stem, grid, warned, raster, elements, after=(geotiff, views))
-        if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):   # a sheet needs a scale
+        if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):  # a sheet needs a scale
             sh = raster.sheet
-            write_facade_sheet(path(".pdf"), warned, data, valid, grid, paper=sh.paper,
-                               orientation=sh.orientation, project=sh.project, facade=stem, elements=elements,
-                               gsd=gsd)
+            write_facade_sheet(
+                path(".pdf"),
+                warned,
+                data,
+                valid,
+                grid,
+                paper=sh.paper,
+                orientation=sh.orientation,
+                project=sh.project,
+                facade=stem,
+                elements=elements,
+                gsd=gsd,
+            )
             files.append(f"{stem}.pdf")
         final = with_products(warned, files + [f"{stem}.report.json", f"{stem}.report.html"])
         write_report_json(path(".report.json"), final)
-        write_report_html(path(".report.html"), final, photo=photo, camera=camera,
-                          rectified=(data, valid, grid), gsd=gsd, title=stem, extra_sections=extra_sections)
+        write_report_html(
+            path(".report.html"),
+            final,
+            photo=photo,
+            camera=camera,
+            rectified=(data, valid, grid),
+            gsd=gsd,
+            title=stem,
+            extra_sections=extra_sections,
+        )
     except BaseException:
-        writers.wait()    # the writers' temporary files are gone before the caller drops the folder
+        writers.wait()  # the writers' temporary files are gone before the caller drops the folder
         raise
-    writers.join()        # returns once the GeoTIFF, the views and the DXF are complete; raises what they raised
+    writers.join()  # returns once the GeoTIFF, the views and the DXF are complete; raises what they raised
     return list(final["raster"]["files"])

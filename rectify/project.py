@@ -12,6 +12,7 @@ broken photo fails only its own facade.
 The schema, as documented for users, is :data:`SCHEMA_MARKDOWN` (also returned by
 :func:`schema_markdown`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -26,9 +27,19 @@ from rectify.errors import InputFileError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.text import excerpt, read_text
 from rectify.model.building import Building
+from rectify.settings import (
+    DEFAULT_FORMATS,
+    Antialias,
+    Blend,
+    Compression,
+    Interpolation,
+    OutputFormat,
+    PointsFrame,
+    RasterSettings,
+    SheetSettings,
+    SolveSettings,
+)
 from rectify.targets.coded import marker_dictionary, parse_targets_spec
-from rectify.settings import (DEFAULT_FORMATS, Antialias, Blend, Compression, Interpolation, OutputFormat,
-                              PointsFrame, RasterSettings, SheetSettings, SolveSettings)
 from rectify.tolerance import ToleranceRule, graphical_error_m, parse_scale
 from rectify.writers.sheet.layout import parse_paper
 
@@ -152,13 +163,12 @@ ANTIALIAS = tuple(m.value for m in Antialias)
 RASTER_FORMATS = tuple(m.value for m in OutputFormat)
 FORMATS = RASTER_FORMATS + ("dxf", "pdf")
 POINT_FRAMES = tuple(m.value for m in PointsFrame)
-BLENDS = tuple(m.value for m in Blend)   # rectify.mosaic.rectify_mosaic(blend=...)
+BLENDS = tuple(m.value for m in Blend)  # rectify.mosaic.rectify_mosaic(blend=...)
 DEFAULT_OUTPUT = "rectified"
 
 #: Facade ids name folders and files on every platform: a conservative portable set.
 _SAFE_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]{0,63}$")
-_WINDOWS_DEVICES = {"con", "prn", "aux", "nul", *(f"com{i}" for i in range(1, 10)),
-                    *(f"lpt{i}" for i in range(1, 10))}
+_WINDOWS_DEVICES = {"con", "prn", "aux", "nul", *(f"com{i}" for i in range(1, 10)), *(f"lpt{i}" for i in range(1, 10))}
 #: Names in the output folder that belong to the project, not to a facade.
 RESERVED_IDS = ("model", "project.report.json", "project.report.html", "project.sheets.pdf")
 
@@ -204,8 +214,13 @@ class ProjectSettings:
 
     def solve_settings(self) -> SolveSettings:
         """The :class:`rectify.settings.SolveSettings` of every facade (gsd is the raster's)."""
-        return SolveSettings(scale=self.scale, graphical_error_mm=self.graphical_error_mm,
-                             tolerance=self.tolerance, drop_outliers=self.drop_outliers, alpha=self.alpha)
+        return SolveSettings(
+            scale=self.scale,
+            graphical_error_mm=self.graphical_error_mm,
+            tolerance=self.tolerance,
+            drop_outliers=self.drop_outliers,
+            alpha=self.alpha,
+        )
 
 
 @dataclass(frozen=True)
@@ -230,9 +245,9 @@ class PhotoEntry:
     points: str | None
     camera: str | None = None
     points_frame: str | None = None
-    coords: str | None = None     # instead of points: targets measured on the photo
-    targets: str | None = None    # with coords: "aruco:DICT_..." (coded markers)
-    seed: str | None = None       # with coords: hand-marked seeds of uncoded targets
+    coords: str | None = None  # instead of points: targets measured on the photo
+    targets: str | None = None  # with coords: "aruco:DICT_..." (coded markers)
+    seed: str | None = None  # with coords: hand-marked seeds of uncoded targets
 
 
 @dataclass(frozen=True)
@@ -307,12 +322,19 @@ class Project:
     def raster_settings(self, facade: FacadeEntry) -> RasterSettings:
         """The :class:`rectify.settings.RasterSettings` of one facade."""
         s = self.settings
-        return RasterSettings(gsd_m=facade.gsd_m if facade.gsd_m is not None else s.gsd_m,
-                              extent=facade.extent, interpolation=s.interpolation, antialias=s.antialias,
-                              formats=tuple(f for f in s.formats if f not in ("dxf", "pdf")) if s.formats
-                              else tuple(DEFAULT_FORMATS), margin=s.margin,
-                              force=s.allow_large, dxf=s.dxf, compress=s.compress, cog=s.cog,
-                              sheet=SheetSettings(s.paper, project=s.name) if s.sheets else None)
+        return RasterSettings(
+            gsd_m=facade.gsd_m if facade.gsd_m is not None else s.gsd_m,
+            extent=facade.extent,
+            interpolation=s.interpolation,
+            antialias=s.antialias,
+            formats=tuple(f for f in s.formats if f not in ("dxf", "pdf")) if s.formats else tuple(DEFAULT_FORMATS),
+            margin=s.margin,
+            force=s.allow_large,
+            dxf=s.dxf,
+            compress=s.compress,
+            cog=s.cog,
+            sheet=SheetSettings(s.paper, project=s.name) if s.sheets else None,
+        )
 
 
 # ---------------------------------------------------------------------------- paths
@@ -362,8 +384,9 @@ class _StrictTable:
             if key not in keys:
                 close = difflib.get_close_matches(key, keys, n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise SettingsError(f"{file}: {where}: unknown key {excerpt(key, 40)}{hint}; "
-                                    f"valid keys: {', '.join(keys)}")
+                raise SettingsError(
+                    f"{file}: {where}: unknown key {excerpt(key, 40)}{hint}; valid keys: {', '.join(keys)}"
+                )
 
     def error(self, key: str, text: str) -> SettingsError:
         return SettingsError(f"{self.file}: {self.where} key {key!r}: {text}")
@@ -417,14 +440,19 @@ class _StrictTable:
         full = os.path.normpath(os.path.join(root.folder, os.path.expanduser(value) if root.outside else value))
         why = None if root.outside else root.leaves(value, full)
         if why:
-            fix = ("an uploaded project may only name its own files" if root.confine else
-                   "move the file into the project folder, or allow it with `allow_outside = true` in "
-                   "[project] or `rectify batch --allow-outside`")
+            fix = (
+                "an uploaded project may only name its own files"
+                if root.confine
+                else "move the file into the project folder, or allow it with `allow_outside = true` in "
+                "[project] or `rectify batch --allow-outside`"
+            )
             raise InputFileError(f"{self.file}: {self.where} key {key!r}: {excerpt(value, 60)} {why}; {fix}")
         if must_exist and not os.path.isfile(full):
             what = "is a folder, not a file" if os.path.isdir(full) else "does not exist"
-            raise InputFileError(f"{self.file}: {self.where} key {key!r}: {excerpt(value, 60)} {what} (looked for {full}; "
-                                 "paths are relative to the project file's folder)")
+            raise InputFileError(
+                f"{self.file}: {self.where} key {key!r}: {excerpt(value, 60)} {what} (looked for {full}; "
+                "paths are relative to the project file's folder)"
+            )
         return full
 
     def array_of_tables(self, key, header: str) -> list:
@@ -432,14 +460,19 @@ class _StrictTable:
         if not given:
             return []
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            raise self.error(key, f"expected an array of tables (write {header} for each entry), "
-                                  f"got {_kind(value)}")
+            raise self.error(key, f"expected an array of tables (write {header} for each entry), got {_kind(value)}")
         return value
 
 
 def _kind(value) -> str:
-    names = {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "an array",
-             dict: "a table"}
+    names = {
+        bool: "a boolean",
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "an array",
+        dict: "a table",
+    }
     text = names.get(type(value), type(value).__name__)
     if isinstance(value, (bool, int, float)) or (isinstance(value, str) and len(value) < 40):
         text += f" ({value!r})"
@@ -463,15 +496,17 @@ def load_project(path: str | os.PathLike, *, allow_outside: bool = False, confin
     """
     path = os.path.abspath(os.fspath(path))
     file = os.fspath(path)
-    text = read_text(path, "project", content_error=SettingsError,
-                     hint="give the .toml file of the project (UTF-8 text)")
+    text = read_text(
+        path, "project", content_error=SettingsError, hint="give the .toml file of the project (UTF-8 text)"
+    )
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise SettingsError(f"{file}: not valid TOML: {err}") from None
-    except (ValueError, RecursionError) as err:   # a 4,300-digit integer; arrays nested too deeply
-        raise SettingsError(f"{file}: cannot be read as a project ({str(err).split(':')[0] or type(err).__name__}); "
-                            "fix the file") from None
+    except (ValueError, RecursionError) as err:  # a 4,300-digit integer; arrays nested too deeply
+        raise SettingsError(
+            f"{file}: cannot be read as a project ({str(err).split(':')[0] or type(err).__name__}); fix the file"
+        ) from None
     top = _StrictTable(data, "the top level", file, ("project", "camera", "facade", "building"))
     ptable = _StrictTable(data.get("project", {}), "[project]", file, _PROJECT_KEYS)
     own = ptable.boolean("allow_outside")
@@ -490,13 +525,38 @@ def load_project(path: str | os.PathLike, *, allow_outside: bool = False, confin
         building, note = _building(table, facades, file)
         if note:
             notes.append(note)
-    return Project(path=path, settings=settings, cameras=cameras, facades=facades, building=building,
-                   building_table=table, notes=tuple(notes))
+    return Project(
+        path=path,
+        settings=settings,
+        cameras=cameras,
+        facades=facades,
+        building=building,
+        building_table=table,
+        notes=tuple(notes),
+    )
 
 
-_PROJECT_KEYS = ("name", "scale", "graphical_error_mm", "tolerance", "gsd", "interpolation", "antialias",
-                 "formats", "drop_outliers", "alpha", "points_frame", "margin", "allow_large", "output",
-                 "allow_outside", "sheet", "paper", "compress", "cog")
+_PROJECT_KEYS = (
+    "name",
+    "scale",
+    "graphical_error_mm",
+    "tolerance",
+    "gsd",
+    "interpolation",
+    "antialias",
+    "formats",
+    "drop_outliers",
+    "alpha",
+    "points_frame",
+    "margin",
+    "allow_large",
+    "output",
+    "allow_outside",
+    "sheet",
+    "paper",
+    "compress",
+    "cog",
+)
 
 
 def _settings(t: _StrictTable, file: str, root: ProjectRoot) -> ProjectSettings:
@@ -527,21 +587,34 @@ def _settings(t: _StrictTable, file: str, root: ProjectRoot) -> ProjectSettings:
         raise t.error("margin", f"must not be negative, got {margin}")
     output = t.path("output", root, os.path.join(root.folder, DEFAULT_OUTPUT), must_exist=False)
     return ProjectSettings(
-        name=name, output=output, scale=scale, graphical_error_mm=ge, tolerance=tolerance,
-        gsd_m=t.number("gsd", None), interpolation=t.string("interpolation", None, INTERPOLATIONS),
-        antialias=t.string("antialias", "auto", ANTIALIAS), formats=formats,
-        drop_outliers=t.boolean("drop_outliers"), alpha=alpha,
+        name=name,
+        output=output,
+        scale=scale,
+        graphical_error_mm=ge,
+        tolerance=tolerance,
+        gsd_m=t.number("gsd", None),
+        interpolation=t.string("interpolation", None, INTERPOLATIONS),
+        antialias=t.string("antialias", "auto", ANTIALIAS),
+        formats=formats,
+        drop_outliers=t.boolean("drop_outliers"),
+        alpha=alpha,
         points_frame=t.string("points_frame", "display", POINT_FRAMES),
-        margin=margin, allow_large=t.boolean("allow_large"), **_output_keys(t))
+        margin=margin,
+        allow_large=t.boolean("allow_large"),
+        **_output_keys(t),
+    )
 
 
 def _output_keys(t: _StrictTable) -> dict:
     """The sheet, paper, compress and cog keys of ``[project]`` (issue 15)."""
     paper = t.string("paper", "A3")
     _checked(t, "paper", parse_paper, paper)
-    return dict(sheet=t.boolean("sheet", True), paper=paper,
-                compress=t.string("compress", "deflate", tuple(m.value for m in Compression)),
-                cog=t.boolean("cog"))
+    return dict(
+        sheet=t.boolean("sheet", True),
+        paper=paper,
+        compress=t.string("compress", "deflate", tuple(m.value for m in Compression)),
+        cog=t.boolean("cog"),
+    )
 
 
 def _checked(t: _StrictTable, key: str, fn, *args):
@@ -555,17 +628,21 @@ def _cameras(tables: list, file: str, root: ProjectRoot) -> tuple[CameraEntry, .
     out: list[CameraEntry] = []
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
-        t = _StrictTable(data, f"[[camera]] #{k}" + (f" (id {ident!r})" if ident else ""), file, ("id", "file", "preset"))
+        t = _StrictTable(
+            data, f"[[camera]] #{k}" + (f" (id {ident!r})" if ident else ""), file, ("id", "file", "preset")
+        )
         cid = t.string("id")
         if any(c.id == cid for c in out):
             raise t.error("id", f"camera id {cid!r} is defined twice; give each [[camera]] its own id")
         if ("file" in data) == ("preset" in data):
-            raise SettingsError(f"{file}: {t.where}: give exactly one of the keys 'file' (a calibration file) "
-                                "and 'preset' (a camera preset)")
+            raise SettingsError(
+                f"{file}: {t.where}: give exactly one of the keys 'file' (a calibration file) "
+                "and 'preset' (a camera preset)"
+            )
         preset = None
         if "preset" in data:
             preset = t.string("preset").strip().lower()
-            preset = preset[len("preset:"):] if preset.startswith("preset:") else preset
+            preset = preset[len("preset:") :] if preset.startswith("preset:") else preset
             if preset not in PRESETS:
                 raise t.error("preset", f"unknown camera preset {preset!r}; presets: {', '.join(PRESETS)}")
         out.append(CameraEntry(id=cid, file=t.path("file", root, None), preset=preset))
@@ -575,8 +652,10 @@ def _cameras(tables: list, file: str, root: ProjectRoot) -> tuple[CameraEntry, .
 def check_facade_id(fid: str) -> str | None:
     """Why ``fid`` cannot name a facade's output folder and files, or None when it can."""
     if not _SAFE_ID.match(fid):
-        return ("use 1-64 letters, digits, '_', '-' or '.', starting with a letter or digit "
-                "(it names the output folder and files)")
+        return (
+            "use 1-64 letters, digits, '_', '-' or '.', starting with a letter or digit "
+            "(it names the output folder and files)"
+        )
     if fid.endswith("."):
         return "it must not end with '.' (Windows drops the dot from file names)"
     if fid.split(".")[0].lower() in _WINDOWS_DEVICES:
@@ -586,8 +665,9 @@ def check_facade_id(fid: str) -> str | None:
     return None
 
 
-def _facades(tables: list, file: str, root: ProjectRoot, camera_ids: set[str],
-             settings: ProjectSettings) -> tuple[FacadeEntry, ...]:
+def _facades(
+    tables: list, file: str, root: ProjectRoot, camera_ids: set[str], settings: ProjectSettings
+) -> tuple[FacadeEntry, ...]:
     if not tables:
         raise SettingsError(f"{file}: no [[facade]]: add at least one facade with its [[facade.photo]]")
     out: list[FacadeEntry] = []
@@ -608,9 +688,11 @@ def _facades(tables: list, file: str, root: ProjectRoot, camera_ids: set[str],
         extent = None
         if "extent" in data:
             value = data["extent"]
-            if (not isinstance(value, list) or len(value) != 4
-                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                               for v in value)):
+            if (
+                not isinstance(value, list)
+                or len(value) != 4
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+            ):
                 raise t.error("extent", f"expected four numbers [x0, y0, x1, y1] in metres, got {_kind(value)}")
             x0, y0, x1, y1 = (float(v) for v in value)
             if not (x1 > x0 and y1 > y0):
@@ -618,10 +700,14 @@ def _facades(tables: list, file: str, root: ProjectRoot, camera_ids: set[str],
             extent = (x0, y0, x1, y1)
         gsd = t.number("gsd", None)
         if settings.scale is None and settings.gsd_m is None and gsd is None:
-            raise SettingsError(f"{file}: {where}: no output pixel size: give [project] scale (e.g. \"1:50\"), "
-                                "[project] gsd or this facade's gsd (metres)")
-        photos = tuple(_photo(p, f"{where} [[facade.photo]] #{j}", file, root, camera_ids)
-                       for j, p in enumerate(t.array_of_tables("photo", "[[facade.photo]]"), 1))
+            raise SettingsError(
+                f'{file}: {where}: no output pixel size: give [project] scale (e.g. "1:50"), '
+                "[project] gsd or this facade's gsd (metres)"
+            )
+        photos = tuple(
+            _photo(p, f"{where} [[facade.photo]] #{j}", file, root, camera_ids)
+            for j, p in enumerate(t.array_of_tables("photo", "[[facade.photo]]"), 1)
+        )
         if not photos:
             raise SettingsError(f"{file}: {where}: no [[facade.photo]]; add the photo with its image and points")
         blend = t.string("blend", None, BLENDS)
@@ -630,8 +716,18 @@ def _facades(tables: list, file: str, root: ProjectRoot, camera_ids: set[str],
         mesh, cloud = t.path("mesh", root, None), t.path("cloud", root, None)
         if mesh and cloud:
             raise t.error("cloud", "give a mesh or a cloud for the orthophoto, not both")
-        out.append(FacadeEntry(id=fid, photos=photos, extent=extent, gsd_m=gsd, roof=t.boolean("roof"),
-                               blend=blend, mesh=mesh, cloud=cloud))
+        out.append(
+            FacadeEntry(
+                id=fid,
+                photos=photos,
+                extent=extent,
+                gsd_m=gsd,
+                roof=t.boolean("roof"),
+                blend=blend,
+                mesh=mesh,
+                cloud=cloud,
+            )
+        )
     return tuple(out)
 
 
@@ -640,33 +736,61 @@ def _photo(data, where: str, file: str, root: ProjectRoot, camera_ids: set[str])
     camera = t.string("camera", None)
     if camera is not None and camera not in camera_ids:
         defined = ", ".join(sorted(camera_ids)) or "none defined"
-        raise t.error("camera", f"no [[camera]] with id {camera!r} (cameras: {defined}); define it or "
-                                "leave 'camera' out for no distortion correction")
+        raise t.error(
+            "camera",
+            f"no [[camera]] with id {camera!r} (cameras: {defined}); define it or "
+            "leave 'camera' out for no distortion correction",
+        )
     coords, targets, seed = t.path("coords", root, None), t.string("targets", None), t.path("seed", root, None)
     if coords is None and (targets is not None or seed is not None):
-        raise t.error("targets" if targets is not None else "seed", "goes with 'coords' (the targets' coordinates); "
-                      "add coords = \"targets.csv\"")
+        raise t.error(
+            "targets" if targets is not None else "seed",
+            "goes with 'coords' (the targets' coordinates); add coords = \"targets.csv\"",
+        )
     if coords is not None:
         if "points" in t.data:
-            raise t.error("points", "give 'points' (marked points) or 'coords' (targets measured on the photo), "
-                                    "not both")
+            raise t.error(
+                "points", "give 'points' (marked points) or 'coords' (targets measured on the photo), not both"
+            )
         if targets is None and seed is None:
-            raise t.error("coords", "say how the targets are found: targets = \"aruco:DICT_4X4_50\" (coded "
-                                    "markers) or seed = \"seed.csv\" (four or more marked by hand)")
+            raise t.error(
+                "coords",
+                'say how the targets are found: targets = "aruco:DICT_4X4_50" (coded '
+                'markers) or seed = "seed.csv" (four or more marked by hand)',
+            )
         if targets is not None:
             _checked(t, "targets", lambda spec: marker_dictionary(parse_targets_spec(spec)), targets)
-        return PhotoEntry(image=t.path("image", root), points=None, camera=camera,
-                          points_frame=t.string("points_frame", None, POINT_FRAMES), coords=coords,
-                          targets=targets, seed=seed)
-    return PhotoEntry(image=t.path("image", root), points=t.path("points", root), camera=camera,
-                      points_frame=t.string("points_frame", None, POINT_FRAMES))
+        return PhotoEntry(
+            image=t.path("image", root),
+            points=None,
+            camera=camera,
+            points_frame=t.string("points_frame", None, POINT_FRAMES),
+            coords=coords,
+            targets=targets,
+            seed=seed,
+        )
+    return PhotoEntry(
+        image=t.path("image", root),
+        points=t.path("points", root),
+        camera=camera,
+        points_frame=t.string("points_frame", None, POINT_FRAMES),
+    )
 
 
 def _building(table: dict, facades: tuple[FacadeEntry, ...], file: str):
     """(Building, note): the table checked by rectify.model; an error in it propagates."""
-    return Building.from_table(table, [f.id for f in facades], file,
-                               roof_ids=[f.id for f in facades if f.roof]), None
+    return Building.from_table(table, [f.id for f in facades], file, roof_ids=[f.id for f in facades if f.roof]), None
 
 
-__all__ = ["SCHEMA_MARKDOWN", "schema_markdown", "load_project", "Project", "ProjectSettings", "CameraEntry",
-           "FacadeEntry", "PhotoEntry", "ProjectRoot", "check_facade_id"]
+__all__ = [
+    "SCHEMA_MARKDOWN",
+    "schema_markdown",
+    "load_project",
+    "Project",
+    "ProjectSettings",
+    "CameraEntry",
+    "FacadeEntry",
+    "PhotoEntry",
+    "ProjectRoot",
+    "check_facade_id",
+]

@@ -25,11 +25,12 @@ homography. The test needs r >= 3 (6 control points). With ``alpha`` the overall
 (family-wise) significance, each point is tested at alpha / n (Bonferroni), so a clean
 set of points is wrongly flagged with probability at most alpha.
 """
+
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -37,8 +38,16 @@ from rectify.errors import DegenerateError, PointsError, SettingsError
 from rectify.homography import ProjectiveTransform
 
 __all__ = [
-    "CE90_FACTOR", "NSSDA95_FACTOR", "Adjustment", "SnoopingTest", "DroppedPoint",
-    "adjust", "drop_outliers", "residual_stats", "check_residuals", "data_snooping",
+    "CE90_FACTOR",
+    "NSSDA95_FACTOR",
+    "Adjustment",
+    "SnoopingTest",
+    "DroppedPoint",
+    "adjust",
+    "drop_outliers",
+    "residual_stats",
+    "check_residuals",
+    "data_snooping",
 ]
 
 #: CE90 = 1.5175 x RMSE_r: radius holding 90 % of a circular normal error
@@ -66,10 +75,10 @@ class SnoopingTest:
     flagged : (N,) bool — F_i > critical_value.
     """
 
-    alpha: float                 # overall significance (family-wise)
-    alpha_point: float           # alpha / n, the level of each point's test
-    dof: tuple[int, int]         # (2, r - 2)
-    critical_value: float        # F quantile at 1 - alpha_point
+    alpha: float  # overall significance (family-wise)
+    alpha_point: float  # alpha / n, the level of each point's test
+    dof: tuple[int, int]  # (2, r - 2)
+    critical_value: float  # F quantile at 1 - alpha_point
     statistic: np.ndarray
     p_value: np.ndarray
     flagged: np.ndarray
@@ -87,17 +96,19 @@ class DroppedPoint:
     """A control point that :func:`drop_outliers` removed, with the evidence."""
 
     id: str
-    round: int                   # 1 for the first point removed
-    residual_m: tuple[float, float]   # (vX, vY) in the fit that flagged it
-    loo_residual_m: tuple[float, float]   # its residual when left out of the fit
-    statistic: float             # F_i
+    round: int  # 1 for the first point removed
+    residual_m: tuple[float, float]  # (vX, vY) in the fit that flagged it
+    loo_residual_m: tuple[float, float]  # its residual when left out of the fit
+    statistic: float  # F_i
     critical_value: float
     p_value: float
 
     def describe(self) -> str:
-        return (f"point {self.id} removed as a blunder: F = {self.statistic:.1f} > "
-                f"{self.critical_value:.1f} (p = {self.p_value:.2g}), left-out residual "
-                f"{1000 * float(np.hypot(*self.loo_residual_m)):.1f} mm")
+        return (
+            f"point {self.id} removed as a blunder: F = {self.statistic:.1f} > "
+            f"{self.critical_value:.1f} (p = {self.p_value:.2g}), left-out residual "
+            f"{1000 * float(np.hypot(*self.loo_residual_m)):.1f} mm"
+        )
 
 
 @dataclass(frozen=True)
@@ -177,8 +188,9 @@ def _check_alpha(alpha: float) -> float:
     return alpha
 
 
-def adjust(src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *,
-           alpha: float = 0.001, loo: str = "auto") -> Adjustment:
+def adjust(
+    src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *, alpha: float = 0.001, loo: str = "auto"
+) -> Adjustment:
     """Fit the transform to N control points and compute the quality figures.
 
     Parameters
@@ -206,8 +218,10 @@ def adjust(src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *,
     omega = float((W * v * v).sum())
     notes: list[str] = []
     if t.orientation < 0:
-        notes.append("the fit is mirrored (X runs right-to-left as seen in the photo); "
-                     "check the sign of X or whether the photo was flipped")
+        notes.append(
+            "the fit is mirrored (X runs right-to-left as seen in the photo); "
+            "check the sign of X or whether the photo was flipped"
+        )
     Qvv = t.cofactor_residuals
     r_i = np.einsum("nii->n", Qvv * W[:, None, :])
 
@@ -223,16 +237,26 @@ def adjust(src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *,
         loo_v, omega_i = _loo_linear(v, W, Qvv, omega, ids, notes)
     snoop = None
     if r < 3:
-        notes.append(f"the blunder test needs redundancy >= 3 (at least 6 control points); "
-                     f"redundancy is {r} with {n} points")
+        notes.append(
+            f"the blunder test needs redundancy >= 3 (at least 6 control points); redundancy is {r} with {n} points"
+        )
     else:
         snoop = data_snooping(omega, omega_i, r, n, alpha)
     return Adjustment(
-        transform=t, ids=ids, src_px=_frozen(src), dst_m=_frozen(dst), weights=t.weights,
-        residuals=_frozen(v), residual_norm=_frozen(np.hypot(v[:, 0], v[:, 1])),
-        sigma0_m=t.sigma0, redundancy=r, covariance=t.covariance,
-        redundancy_numbers=_frozen(r_i), loo_residuals=None if loo_v is None else _frozen(loo_v),
-        snooping=snoop, notes=tuple(notes),
+        transform=t,
+        ids=ids,
+        src_px=_frozen(src),
+        dst_m=_frozen(dst),
+        weights=t.weights,
+        residuals=_frozen(v),
+        residual_norm=_frozen(np.hypot(v[:, 0], v[:, 1])),
+        sigma0_m=t.sigma0,
+        redundancy=r,
+        covariance=t.covariance,
+        redundancy_numbers=_frozen(r_i),
+        loo_residuals=None if loo_v is None else _frozen(loo_v),
+        snooping=snoop,
+        notes=tuple(notes),
     )
 
 
@@ -243,13 +267,16 @@ def _loo_refit(src, dst, W, ids, notes: list) -> tuple[np.ndarray, np.ndarray]:
     for i in range(n):
         keep = np.arange(n) != i
         try:
-            ti = ProjectiveTransform.from_estimate(src[keep], dst[keep], weights=W[keep],
-                                                   ids=[ids[k] for k in np.flatnonzero(keep)])
+            ti = ProjectiveTransform.from_estimate(
+                src[keep], dst[keep], weights=W[keep], ids=[ids[k] for k in np.flatnonzero(keep)]
+            )
         except DegenerateError as exc:
-            notes.append(f"without point {ids[i]} the other points cannot fix the transform "
-                         f"({exc}); it cannot be checked or tested")
+            notes.append(
+                f"without point {ids[i]} the other points cannot fix the transform "
+                f"({exc}); it cannot be checked or tested"
+            )
             continue
-        loo_v[i] = ti(src[i:i + 1])[0] - dst[i]
+        loo_v[i] = ti(src[i : i + 1])[0] - dst[i]
         vi = ti(src[keep]) - dst[keep]
         omega_i[i] = float((W[keep] * vi * vi).sum())
     return loo_v, omega_i
@@ -266,8 +293,9 @@ def _loo_linear(v, W, Qvv, omega: float, ids, notes: list) -> tuple[np.ndarray, 
     loo_v[ok] = (np.einsum("nij,nj->ni", Qi, v) / W)[ok]
     omega_i[ok] = omega - np.einsum("ni,nij,nj->n", v, Qi, v)[ok]
     for i in np.flatnonzero(~ok):
-        notes.append(f"without point {ids[i]} the other points cannot fix the transform; "
-                     "it cannot be checked or tested")
+        notes.append(
+            f"without point {ids[i]} the other points cannot fix the transform; it cannot be checked or tested"
+        )
     return loo_v, omega_i
 
 
@@ -286,14 +314,29 @@ def data_snooping(omega: float, omega_i: np.ndarray, r: int, n: int, alpha: floa
     crit = float(f2_isf(a_pt, d2))
     p = f2_sf(F, d2)
     flagged = np.nan_to_num(F, nan=-1.0) > crit
-    snoop = SnoopingTest(alpha=alpha, alpha_point=a_pt, dof=(2, d2), critical_value=crit,
-                         statistic=_frozen(F), p_value=_frozen(p), flagged=np.array(flagged, dtype=bool))
+    snoop = SnoopingTest(
+        alpha=alpha,
+        alpha_point=a_pt,
+        dof=(2, d2),
+        critical_value=crit,
+        statistic=_frozen(F),
+        p_value=_frozen(p),
+        flagged=np.array(flagged, dtype=bool),
+    )
     snoop.flagged.flags.writeable = False
     return snoop
 
 
-def drop_outliers(src_px, dst_m, ids: Sequence[str] | None = None, weights=None, *,
-                  alpha: float = 0.001, min_points: int = 5, loo: str = "auto") -> Adjustment:
+def drop_outliers(
+    src_px,
+    dst_m,
+    ids: Sequence[str] | None = None,
+    weights=None,
+    *,
+    alpha: float = 0.001,
+    min_points: int = 5,
+    loo: str = "auto",
+) -> Adjustment:
     """Adjust, remove the most significant flagged point, and repeat until none is flagged.
 
     Stops when no point is flagged, when the test is no longer possible (r < 3), or when
@@ -316,28 +359,38 @@ def drop_outliers(src_px, dst_m, ids: Sequence[str] | None = None, weights=None,
     notes: list[str] = []
     while True:
         idx = np.flatnonzero(keep)
-        adj = adjust(src[idx], dst[idx], [all_ids[k] for k in idx],
-                     None if w_all is None else w_all[idx], alpha=alpha, loo=loo)
+        adj = adjust(
+            src[idx], dst[idx], [all_ids[k] for k in idx], None if w_all is None else w_all[idx], alpha=alpha, loo=loo
+        )
         worst = adj.snooping.worst if adj.snooping is not None else None
         if worst is None:
             break
         if len(idx) - 1 < min_points:
-            notes.append(f"point {adj.ids[worst]} is flagged (F = {adj.snooping.statistic[worst]:.1f} > "
-                         f"{adj.snooping.critical_value:.1f}) but kept: removing it would leave "
-                         f"{len(idx) - 1} points, fewer than {min_points}; measure more control points")
+            notes.append(
+                f"point {adj.ids[worst]} is flagged (F = {adj.snooping.statistic[worst]:.1f} > "
+                f"{adj.snooping.critical_value:.1f}) but kept: removing it would leave "
+                f"{len(idx) - 1} points, fewer than {min_points}; measure more control points"
+            )
             break
         s = adj.snooping
-        dropped.append(DroppedPoint(
-            id=adj.ids[worst], round=len(dropped) + 1,
-            residual_m=tuple(float(x) for x in adj.residuals[worst]),
-            loo_residual_m=tuple(float(x) for x in adj.loo_residuals[worst]),
-            statistic=float(s.statistic[worst]), critical_value=s.critical_value,
-            p_value=float(s.p_value[worst])))
+        dropped.append(
+            DroppedPoint(
+                id=adj.ids[worst],
+                round=len(dropped) + 1,
+                residual_m=tuple(float(x) for x in adj.residuals[worst]),
+                loo_residual_m=tuple(float(x) for x in adj.loo_residuals[worst]),
+                statistic=float(s.statistic[worst]),
+                critical_value=s.critical_value,
+                p_value=float(s.p_value[worst]),
+            )
+        )
         keep[idx[worst]] = False
     if dropped and len(dropped) > 0.2 * n:
-        notes.append(f"{len(dropped)} of {n} control points were removed as blunders; that many "
-                     "suggests a systematic problem (wrong camera, points in the wrong frame, "
-                     "a non-planar facade) rather than isolated mistakes")
+        notes.append(
+            f"{len(dropped)} of {n} control points were removed as blunders; that many "
+            "suggests a systematic problem (wrong camera, points in the wrong frame, "
+            "a non-planar facade) rather than isolated mistakes"
+        )
     return dataclasses.replace(adj, dropped=tuple(dropped), notes=adj.notes + tuple(notes))
 
 
@@ -392,9 +445,15 @@ def residual_stats(residuals) -> dict:
 
     return {
         "n": n,
-        "mean_x": float(v[:, 0].mean()), "mean_y": float(v[:, 1].mean()), "mean_r": float(r.mean()),
-        "std_x": std(v[:, 0]), "std_y": std(v[:, 1]), "std_r": std(r),
-        "rmse_x": rmse_x, "rmse_y": rmse_y, "rmse_r": rmse_r,
+        "mean_x": float(v[:, 0].mean()),
+        "mean_y": float(v[:, 1].mean()),
+        "mean_r": float(r.mean()),
+        "std_x": std(v[:, 0]),
+        "std_y": std(v[:, 1]),
+        "std_r": std(r),
+        "rmse_x": rmse_x,
+        "rmse_y": rmse_y,
+        "rmse_r": rmse_r,
         "max_r": float(r.max()),
         "ce90": CE90_FACTOR * rmse_r,
         "nssda95": NSSDA95_FACTOR * rmse_r,

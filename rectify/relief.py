@@ -21,6 +21,7 @@ the report says so.
 Elements (:mod:`rectify.elements`) may carry a ``depth_m`` property (metres off the plane,
 + proud, - recessed): each one is checked with the displacement at its farthest vertex.
 """
+
 from __future__ import annotations
 
 import math
@@ -33,8 +34,17 @@ from rectify.errors import ElementsError, SettingsError
 from rectify.grid import OutputGrid
 from rectify.pose import CameraPose
 
-__all__ = ["ReliefAllowance", "relief_section", "element_checks", "summary_line", "section_rasters",
-           "raster_grid", "NO_POSE_NOTE", "REFERENCE_DEPTHS_M", "RASTER_MAX_SIDE"]
+__all__ = [
+    "ReliefAllowance",
+    "relief_section",
+    "element_checks",
+    "summary_line",
+    "section_rasters",
+    "raster_grid",
+    "NO_POSE_NOTE",
+    "REFERENCE_DEPTHS_M",
+    "RASTER_MAX_SIDE",
+]
 
 #: Depths a summary sentence may quote (metres): the first one above the smallest allowance.
 REFERENCE_DEPTHS_M = (0.01, 0.02, 0.04, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0)
@@ -44,9 +54,11 @@ REFERENCE_DEPTHS_M = (0.01, 0.02, 0.04, 0.05, 0.1, 0.2, 0.25, 0.5, 1.0, 2.0)
 #: rho/extent, e.g. 0.3 % where rho is a third of the extent. Sampling the photo-plane's
 #: full grid (40 MP) cost 2.8 s and 160 MB for no information.
 RASTER_MAX_SIDE = 1024
-NO_POSE_NOTE = ("the camera pose is unknown without a calibrated camera, so the relief allowance (how far "
-                "off the plane objects may stand and stay within tolerance) cannot be given: anything not "
-                "on the facade plane is displaced by an unknown amount")
+NO_POSE_NOTE = (
+    "the camera pose is unknown without a calibrated camera, so the relief allowance (how far "
+    "off the plane objects may stand and stay within tolerance) cannot be given: anything not "
+    "on the facade plane is displaced by an unknown amount"
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,8 +74,10 @@ class ReliefAllowance:
 
     def __post_init__(self):
         if not self.pose.distance_m > 0:
-            raise SettingsError(f"relief allowance: the camera is {self.pose.distance_m:.3f} m from the plane, "
-                                "on the wrong side (a mirrored fit); the allowance is undefined")
+            raise SettingsError(
+                f"relief allowance: the camera is {self.pose.distance_m:.3f} m from the plane, "
+                "on the wrong side (a mirrored fit); the allowance is undefined"
+            )
         if self.tolerance_m is not None and not (math.isfinite(self.tolerance_m) and self.tolerance_m > 0):
             raise SettingsError(f"relief allowance: tolerance {self.tolerance_m!r} m must be positive")
 
@@ -112,32 +126,44 @@ class ReliefAllowance:
         """Range of the allowance over the extent and one sentence (see :func:`summary_line`)."""
         near, far = self.rho_range(extent)
         D, fx, fy = self.D, *self.pose.foot_xy
-        out = {"pose_known": True, "distance_m": D, "foot_point_m": [fx, fy],
-               "look_angle_deg": self.pose.look_angle_deg, "extent_m": [float(v) for v in extent],
-               "rho_range_m": [near, far], "tolerance_m": self.tolerance_m,
-               "displacement_per_10cm_m": [0.1 * near / D, 0.1 * far / D],
-               "formula": "allowance = tolerance x D / rho; displacement = rho x depth / D"}
+        out = {
+            "pose_known": True,
+            "distance_m": D,
+            "foot_point_m": [fx, fy],
+            "look_angle_deg": self.pose.look_angle_deg,
+            "extent_m": [float(v) for v in extent],
+            "rho_range_m": [near, far],
+            "tolerance_m": self.tolerance_m,
+            "displacement_per_10cm_m": [0.1 * near / D, 0.1 * far / D],
+            "formula": "allowance = tolerance x D / rho; displacement = rho x depth / D",
+        }
         if self.tolerance_m is None:
             out["allowance_range_m"] = None
-            out["sentence"] = (f"camera {D:.2f} m from the plane: relief is displaced by up to "
-                               f"{1000 * 0.1 * far / D:.1f} mm per 10 cm of depth; no tolerance was given")
+            out["sentence"] = (
+                f"camera {D:.2f} m from the plane: relief is displaced by up to "
+                f"{1000 * 0.1 * far / D:.1f} mm per 10 cm of depth; no tolerance was given"
+            )
             return out
         tol = self.tolerance_m
         lo = tol * D / far if far > 0 else math.inf
-        hi = tol * D / near if near > 0 else None          # None: unbounded at the foot point
+        hi = tol * D / near if near > 0 else None  # None: unbounded at the foot point
         out["allowance_range_m"] = [lo, hi]
         h = next((d for d in REFERENCE_DEPTHS_M if d > lo), None)
         if h is None:
-            out["sentence"] = (f"relief up to {lo:.2f} m off the plane stays within the tolerance of "
-                               f"{1000 * tol:.0f} mm everywhere on this photo-plane")
+            out["sentence"] = (
+                f"relief up to {lo:.2f} m off the plane stays within the tolerance of "
+                f"{1000 * tol:.0f} mm everywhere on this photo-plane"
+            )
         else:
             rr = tol * D / h
             out["reference_depth_m"], out["reference_radius_m"] = h, rr
             where = f"X < {fx - rr:.1f} m or X > {fx + rr:.1f} m at Y = {fy:.1f} m"
-            out["sentence"] = (f"relief up to {1000 * lo:.0f} mm is within the tolerance of {1000 * tol:.0f} mm "
-                               f"everywhere; objects more than {_cm(h)} proud of the plane are out of tolerance "
-                               f"beyond {rr:.1f} m from the camera's foot point (X = {fx:.1f} m, Y = {fy:.1f} m; "
-                               f"{where})")
+            out["sentence"] = (
+                f"relief up to {1000 * lo:.0f} mm is within the tolerance of {1000 * tol:.0f} mm "
+                f"everywhere; objects more than {_cm(h)} proud of the plane are out of tolerance "
+                f"beyond {rr:.1f} m from the camera's foot point (X = {fx:.1f} m, Y = {fy:.1f} m; "
+                f"{where})"
+            )
         return out
 
 
@@ -154,8 +180,10 @@ def _depth_of(e) -> float | None:
     except ValueError:
         d = None
     if d is None or not math.isfinite(d):
-        raise ElementsError(f"element {e.id}: depth_m must be a number of metres off the facade plane "
-                            f"(+ proud, - recessed), got {value!r}")
+        raise ElementsError(
+            f"element {e.id}: depth_m must be a number of metres off the facade plane "
+            f"(+ proud, - recessed), got {value!r}"
+        )
     return d
 
 
@@ -169,10 +197,15 @@ def element_checks(elements: Elements | None, relief: ReliefAllowance) -> list[d
             continue
         disp = relief.displacement(e.coords, depth)
         k = int(np.argmax(disp))
-        entry = {"id": e.id, "layer": e.layer, "depth_m": depth, "displacement_m": float(disp[k]),
-                 "at_m": [float(v) for v in e.coords[k]]}
+        entry = {
+            "id": e.id,
+            "layer": e.layer,
+            "depth_m": depth,
+            "displacement_m": float(disp[k]),
+            "at_m": [float(v) for v in e.coords[k]],
+        }
         if relief.tolerance_m is not None:
-            entry["allowance_m"] = float(relief.allowance(e.coords[k:k + 1])[0])
+            entry["allowance_m"] = float(relief.allowance(e.coords[k : k + 1])[0])
             entry["verdict"] = "pass" if disp[k] <= relief.tolerance_m else "fail"
         else:
             entry["verdict"] = "none"
@@ -180,15 +213,23 @@ def element_checks(elements: Elements | None, relief: ReliefAllowance) -> list[d
     return out
 
 
-def relief_section(pose: CameraPose | None, tolerance_m: float | None, extent, elements: Elements | None = None,
-                   camera_calibrated: bool = True) -> dict:
+def relief_section(
+    pose: CameraPose | None,
+    tolerance_m: float | None,
+    extent,
+    elements: Elements | None = None,
+    camera_calibrated: bool = True,
+) -> dict:
     """The report's ``relief`` section: the allowance range and sentence, element checks,
     or — without a pose — a note saying that the pose is unknown."""
     if pose is None or not camera_calibrated:
         return {"pose_known": False, "note": NO_POSE_NOTE, "elements": []}
     if not pose.distance_m > 0:
-        return {"pose_known": False, "note": "the fit is mirrored (the camera comes out behind the plane); "
-                                             "the relief allowance is undefined", "elements": []}
+        return {
+            "pose_known": False,
+            "note": "the fit is mirrored (the camera comes out behind the plane); the relief allowance is undefined",
+            "elements": [],
+        }
     relief = ReliefAllowance(pose, tolerance_m)
     out = relief.summary(extent)
     out["source"] = pose.source

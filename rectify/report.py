@@ -13,6 +13,7 @@ A point appears in a report as the dict :func:`point_entry` makes of its
 the DXF of a report file), so the pair round-trips. Nothing here writes a file or
 changes a dict it is given.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -34,15 +35,24 @@ POINT_ROLES = ("control", "check", "dropped")
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 # ---------------------------------------------------------------------------- points
 def point_entry(r: PointResult) -> dict:
     """The report entry of one point; its keys depend on the role (README, "Report")."""
     vx, vy = r.residual
-    entry = {"id": r.id, "x_px": r.pixel[0], "y_px": r.pixel[1], "X": r.X, "Y": r.Y,
-             "residual_x_m": vx, "residual_y_m": vy, "residual_m": r.residual_m, "verdict": r.verdict}
+    entry = {
+        "id": r.id,
+        "x_px": r.pixel[0],
+        "y_px": r.pixel[1],
+        "X": r.X,
+        "Y": r.Y,
+        "residual_x_m": vx,
+        "residual_y_m": vy,
+        "residual_m": r.residual_m,
+        "verdict": r.verdict,
+    }
     if r.out_of_plane_m is not None:
         entry["out_of_plane_m"] = r.out_of_plane_m
     if r.role == "control":
@@ -66,15 +76,23 @@ def point_from_entry(entry: dict, role: str, source: str = "report") -> PointRes
     """
     try:
         return PointResult(
-            id=str(entry["id"]), role=role, pixel=(entry["x_px"], entry["y_px"]), X=entry["X"], Y=entry["Y"],
+            id=str(entry["id"]),
+            role=role,
+            pixel=(entry["x_px"], entry["y_px"]),
+            X=entry["X"],
+            Y=entry["Y"],
             residual=(entry["residual_x_m"], entry["residual_y_m"]),
-            residual_m=float(np.hypot(entry["residual_x_m"], entry["residual_y_m"])), verdict=entry["verdict"],
-            out_of_plane_m=entry.get("out_of_plane_m"),    # only for points surveyed in 3D
+            residual_m=float(np.hypot(entry["residual_x_m"], entry["residual_y_m"])),
+            verdict=entry["verdict"],
+            out_of_plane_m=entry.get("out_of_plane_m"),  # only for points surveyed in 3D
             loo_residual_m=entry["loo_residual_m"] if role != "check" else None,
             outlier=bool(entry["outlier"]) if role == "control" else False,
-            tested="test_statistic" in entry, test_statistic=entry.get("test_statistic"),
+            tested="test_statistic" in entry,
+            test_statistic=entry.get("test_statistic"),
             redundancy_number=entry["redundancy_number"] if role == "control" else None,
-            reason=entry["reason"] if role == "dropped" else None, photo=entry.get("photo"))
+            reason=entry["reason"] if role == "dropped" else None,
+            photo=entry.get("photo"),
+        )
     except (KeyError, TypeError) as exc:
         pid = entry.get("id") if isinstance(entry, dict) else None
         raise InputFileError(f"{source}: {role} point {pid!r} has no {exc} (not a rectify report entry)") from None
@@ -82,8 +100,15 @@ def point_from_entry(entry: dict, role: str, source: str = "report") -> PointRes
 
 def located_entry(p: LocatedPoint) -> dict:
     """The report entry of a located pixel (``note`` only when it does not see the facade)."""
-    entry = {"id": p.id, "x_px": p.pixel[0], "y_px": p.pixel[1], "X": p.X, "Y": p.Y,
-             "sigma_X": p.sigma_X, "sigma_Y": p.sigma_Y}
+    entry = {
+        "id": p.id,
+        "x_px": p.pixel[0],
+        "y_px": p.pixel[1],
+        "X": p.X,
+        "Y": p.Y,
+        "sigma_X": p.sigma_X,
+        "sigma_Y": p.sigma_Y,
+    }
     if p.note is not None:
         entry["note"] = p.note
     return entry
@@ -100,9 +125,13 @@ def _camera_section(cam) -> dict:
         "name": cam.name,
         "calibrated": cam.calibrated,
         "model": cam.to_dict() if cam.calibrated else None,
-        "note": ("distortion corrected with the Brown model" if cam.calibrated and cam.has_distortion
-                 else "calibrated camera without distortion terms" if cam.calibrated
-                 else "no camera given: no distortion correction"),
+        "note": (
+            "distortion corrected with the Brown model"
+            if cam.calibrated and cam.has_distortion
+            else "calibrated camera without distortion terms"
+            if cam.calibrated
+            else "no camera given: no distortion correction"
+        ),
     }
 
 
@@ -110,19 +139,29 @@ def _accuracy(control: list, check: list) -> dict:
     """statistics, RMSE, CE90 and NSSDA keys from (N, 2) residual lists (check points preferred)."""
     cstats = residual_stats(np.array(control, float).reshape(-1, 2))
     kstats = residual_stats(np.array(check, float).reshape(-1, 2)) if len(check) else None
-    accuracy = kstats or cstats   # independent check points when there are any
-    return {"statistics": {"control": cstats, "check": kstats},
-            "rmse_control_m": cstats["rmse_r"],
-            "rmse_check_m": None if kstats is None else kstats["rmse_r"],
-            "accuracy_from": "check" if kstats else "control",
-            "ce90_m": accuracy["ce90"],
-            "nssda95_m": accuracy["nssda95"]}
+    accuracy = kstats or cstats  # independent check points when there are any
+    return {
+        "statistics": {"control": cstats, "check": kstats},
+        "rmse_control_m": cstats["rmse_r"],
+        "rmse_check_m": None if kstats is None else kstats["rmse_r"],
+        "accuracy_from": "check" if kstats else "control",
+        "ce90_m": accuracy["ce90"],
+        "nssda95_m": accuracy["nssda95"],
+    }
 
 
 def _scale_section(s) -> dict | None:
     den = s.denominator()
-    return None if den is None else {"denominator": den, "graphical_error_mm": s.graphical_error_mm,
-                                     "graphical_error_m": s.egr_m(), "design_gsd_m": s.design_gsd_m()}
+    return (
+        None
+        if den is None
+        else {
+            "denominator": den,
+            "graphical_error_mm": s.graphical_error_mm,
+            "graphical_error_m": s.egr_m(),
+            "design_gsd_m": s.design_gsd_m(),
+        }
+    )
 
 
 def photo_note_lines(path, notes) -> list[str]:
@@ -146,7 +185,7 @@ def solve_report(solution: Solution) -> dict:
         "image": {"width": sol.image_size[0], "height": sol.image_size[1], **image},
         "homography": sol.transform.params.tolist(),
         "homography_note": "maps undistorted photo pixels (u right, v down, centre of the top-left "
-                           "pixel = (0, 0)) to facade metres (X right, Y up)",
+        "pixel = (0, 0)) to facade metres (X right, Y up)",
         "n_control": adj.n,
         "n_check": len(sol.check_ids),
         "redundancy": adj.redundancy,
@@ -156,11 +195,12 @@ def solve_report(solution: Solution) -> dict:
         "scale": _scale_section(s),
         "gsd_m": s.reference_gsd_m(),
         "tolerance_m": sol.tolerance_m,
-        "tolerance_rule": rule.describe(s.egr_m(), s.reference_gsd_m()) if sol.tolerance_m is not None
+        "tolerance_rule": rule.describe(s.egr_m(), s.reference_gsd_m())
+        if sol.tolerance_m is not None
         else rule.describe(),
         "verdict": sol.verdict,
         "warnings": list(sol.warnings),
-        "notes": list(adj.notes) + photo_notes,     # the photo's: load_inputs puts them in image_info
+        "notes": list(adj.notes) + photo_notes,  # the photo's: load_inputs puts them in image_info
         "located": [located_entry(p) for p in sol.located],
         "plane": None if sol.points.plane is None else sol.points.plane.to_dict(),
         "relief": relief_for_solution(sol),
@@ -173,7 +213,7 @@ def geometric_section(result) -> dict:
     vanishing points, line and scale residuals, Monte Carlo) or from distances (a
     DistanceSolution: its info without the covariance, plus the distance table)."""
     info = result.info
-    if hasattr(result, "residuals"):   # DistanceSolution
+    if hasattr(result, "residuals"):  # DistanceSolution
         return dict({k: v for k, v in info.items() if k != "covariance_m2"}, distances=result.residuals)
     return info
 
@@ -191,9 +231,15 @@ def raster_report(solution: Solution, grid, raster, stem: str, gmap, **extra) ->
     report = solve_report(solution)
     report["interpolation"] = raster.interpolation or DEFAULT_INTERPOLATION
     x0, y0, x1, y1 = grid.extent
-    report["raster"] = {"path": f"{stem}.tif" if "tif" in raster.formats else None, "gsd_m": grid.gsd,
-                        "extent": [x0, y0, x1, y1], "width": grid.width, "height": grid.height,
-                        "files": [], **extra}
+    report["raster"] = {
+        "path": f"{stem}.tif" if "tif" in raster.formats else None,
+        "gsd_m": grid.gsd,
+        "extent": [x0, y0, x1, y1],
+        "width": grid.width,
+        "height": grid.height,
+        "files": [],
+        **extra,
+    }
     report["gsd_map"] = gmap.summary(solution.settings.design_gsd_m() or grid.gsd)
     report["relief"] = relief_for_solution(solution, grid.extent)
     report["resolution"] = resolution_verdict(report)
@@ -222,10 +268,18 @@ def resolution_verdict(report: dict) -> dict | None:
         text = f"resolution sufficient for {target}"
     else:
         pct = f"{short * 100:.0f} %" if short >= 0.005 else "under 1 %"
-        text = (f"resolution insufficient for {target} on {pct} of the facade (GSD {g['min_m'] * 1e3:.1f}-"
-                f"{g['max_m'] * 1e3:.1f} mm, design {design * 1e3:.1f} mm)")
-    return {"verdict": "pass" if ok else "fail", "sufficient": ok, "share_insufficient": short,
-            "design_gsd_m": float(design), "max_gsd_m": g.get("max_m"), "text": text}
+        text = (
+            f"resolution insufficient for {target} on {pct} of the facade (GSD {g['min_m'] * 1e3:.1f}-"
+            f"{g['max_m'] * 1e3:.1f} mm, design {design * 1e3:.1f} mm)"
+        )
+    return {
+        "verdict": "pass" if ok else "fail",
+        "sufficient": ok,
+        "share_insufficient": short,
+        "design_gsd_m": float(design),
+        "max_gsd_m": g.get("max_m"),
+        "text": text,
+    }
 
 
 def with_products(report: dict, files=(), warnings=()) -> dict:
@@ -251,8 +305,10 @@ def combined_report(base: dict, names, solutions) -> tuple[dict, list[dict]]:
     photo fails; warnings and notes are prefixed by the photo.
     """
     reports = [solve_report(sol) for sol in solutions]
-    tagged = {role: [dataclasses.replace(r, photo=name) for name, sol in zip(names, solutions)
-                     for r in sol.results_of(role)] for role in POINT_ROLES}
+    tagged = {
+        role: [dataclasses.replace(r, photo=name) for name, sol in zip(names, solutions) for r in sol.results_of(role)]
+        for role in POINT_ROLES
+    }
     rep = dict(base)
     for role in POINT_ROLES:
         rep[role] = [point_entry(r) for r in tagged[role]]
@@ -269,19 +325,46 @@ def combined_report(base: dict, names, solutions) -> tuple[dict, list[dict]]:
     return rep, reports
 
 
-def mosaic_section(photos: list[dict], reports, *, primary: str, blend: str, seam_px: int, contribution_png: str,
-                   shared: list[dict], tolerance_m: float, tolerance_rule: str) -> dict:
+def mosaic_section(
+    photos: list[dict],
+    reports,
+    *,
+    primary: str,
+    blend: str,
+    seam_px: int,
+    contribution_png: str,
+    shared: list[dict],
+    tolerance_m: float,
+    tolerance_rule: str,
+) -> dict:
     """The ``mosaic`` key. photos : per photo {name, image, colour, share, reduced_by};
     reports : each photo's solve report; shared : :func:`rectify.mosaic.shared_points` entries."""
     return {
-        "photos": [dict(name=p["name"], image=p["image"], points_file=r["points_file"], colour=p["colour"],
-                        share=p["share"], n_control=r["n_control"], n_check=r["n_check"],
-                        rmse_control_m=r["rmse_control_m"], rmse_check_m=r["rmse_check_m"], verdict=r["verdict"],
-                        reduced_by=p["reduced_by"], report=r) for p, r in zip(photos, reports)],
-        "primary": primary, "blend": blend, "seam_px": seam_px, "contribution_png": contribution_png,
+        "photos": [
+            dict(
+                name=p["name"],
+                image=p["image"],
+                points_file=r["points_file"],
+                colour=p["colour"],
+                share=p["share"],
+                n_control=r["n_control"],
+                n_check=r["n_check"],
+                rmse_control_m=r["rmse_control_m"],
+                rmse_check_m=r["rmse_check_m"],
+                verdict=r["verdict"],
+                reduced_by=p["reduced_by"],
+                report=r,
+            )
+            for p, r in zip(photos, reports)
+        ],
+        "primary": primary,
+        "blend": blend,
+        "seam_px": seam_px,
+        "contribution_png": contribution_png,
         "shared_points": shared,
         "shared_rms_m": float(np.sqrt(np.mean([e["d_m"] ** 2 for e in shared]))) if shared else None,
-        "shared_tolerance_m": float(tolerance_m), "shared_tolerance_rule": tolerance_rule,
+        "shared_tolerance_m": float(tolerance_m),
+        "shared_tolerance_rule": tolerance_rule,
     }
 
 
@@ -289,26 +372,38 @@ def mosaic_section(photos: list[dict], reports, *, primary: str, blend: str, sea
 def facade_row(facade, result) -> dict:
     """One row of the project report: ``facade`` a rectify.project.FacadeEntry, ``result`` a
     rectify.batch.FacadeResult. Lengths in metres; paths relative to OUTDIR (POSIX)."""
-    r = result.report or {}          # a failed facade has no report
-    g = r.get("gsd_map") or {}       # a report read back from an older run may lack these
+    r = result.report or {}  # a failed facade has no report
+    g = r.get("gsd_map") or {}  # a report read back from an older run may lack these
     raster = r.get("raster") or {}
     scale = r.get("scale") or {}
     fid = facade.id
     has = set(result.files)
     link = lambda name: f"{fid}/{name}" if name in has else None  # noqa: E731
     return {
-        "id": fid, "status": result.status, "error": result.error,
-        "photos": len(facade.photos), "mosaic": facade.is_mosaic,
-        "n_control": r.get("n_control"), "n_check": r.get("n_check"),
-        "rmse_control_m": r.get("rmse_control_m"), "rmse_check_m": r.get("rmse_check_m"),
-        "ce90_m": r.get("ce90_m"), "accuracy_from": r.get("accuracy_from"),
-        "tolerance_m": r.get("tolerance_m"), "tolerance_rule": r.get("tolerance_rule"),
+        "id": fid,
+        "status": result.status,
+        "error": result.error,
+        "photos": len(facade.photos),
+        "mosaic": facade.is_mosaic,
+        "n_control": r.get("n_control"),
+        "n_check": r.get("n_check"),
+        "rmse_control_m": r.get("rmse_control_m"),
+        "rmse_check_m": r.get("rmse_check_m"),
+        "ce90_m": r.get("ce90_m"),
+        "accuracy_from": r.get("accuracy_from"),
+        "tolerance_m": r.get("tolerance_m"),
+        "tolerance_rule": r.get("tolerance_rule"),
         "verdict": r.get("verdict"),
-        "gsd_m": raster.get("gsd_m"), "design_gsd_m": g.get("design_gsd_m", scale.get("design_gsd_m")),
+        "gsd_m": raster.get("gsd_m"),
+        "design_gsd_m": g.get("design_gsd_m", scale.get("design_gsd_m")),
         "share_meeting_design": g.get("share_meeting_design"),
-        "report_json": link(f"{fid}.report.json"), "report_html": link(f"{fid}.report.html"),
-        "raster": link(f"{fid}.tif"), "dxf": link(f"{fid}.dxf"), "files": [f"{fid}/{n}" for n in result.files],
-        "warnings": len(r.get("warnings") or ()), "seconds": round(result.seconds, 3),
+        "report_json": link(f"{fid}.report.json"),
+        "report_html": link(f"{fid}.report.html"),
+        "raster": link(f"{fid}.tif"),
+        "dxf": link(f"{fid}.dxf"),
+        "files": [f"{fid}/{n}" for n in result.files],
+        "warnings": len(r.get("warnings") or ()),
+        "seconds": round(result.seconds, 3),
         "targets_auto": targets_found_automatically(r),
     }
 
@@ -331,11 +426,21 @@ def project_report(run) -> dict:
     return {
         "rectify_version": __version__,
         "created": _now(),
-        "project": {"name": s.name, "file": p.path, "scale": s.scale, "tolerance": s.tolerance,
-                    "graphical_error_mm": s.graphical_error_mm, "gsd_m": s.gsd_m},
+        "project": {
+            "name": s.name,
+            "file": p.path,
+            "scale": s.scale,
+            "tolerance": s.tolerance,
+            "graphical_error_mm": s.graphical_error_mm,
+            "gsd_m": s.gsd_m,
+        },
         "out_dir": run.out_dir,
-        "summary": {"facades": len(rows), **{k: count("status", k) for k in FACADE_STATUSES},
-                    "pass": count("verdict", "pass"), "fail": count("verdict", "fail")},
+        "summary": {
+            "facades": len(rows),
+            **{k: count("status", k) for k in FACADE_STATUSES},
+            "pass": count("verdict", "pass"),
+            "fail": count("verdict", "fail"),
+        },
         "facades": rows,
         "model": run.model,
         "notes": list(p.notes),

@@ -66,13 +66,14 @@ and the maps address the reduced level, u_level = (u + 0.5) * s - 0.5 (pixel-cen
 convention), which is folded into K. This is an area filter, not a second resampling
 of the geometry.
 """
+
 from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Iterator
 
 import cv2
 import numpy as np
@@ -131,8 +132,11 @@ MAP_TOLERANCE = 0.01
 
 #: Reduced JPEG decodes (libjpeg DCT scaling) by factor, colour and grey.
 REDUCED_COLOR = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
-REDUCED_GRAYSCALE = {2: cv2.IMREAD_REDUCED_GRAYSCALE_2, 4: cv2.IMREAD_REDUCED_GRAYSCALE_4,
-                     8: cv2.IMREAD_REDUCED_GRAYSCALE_8}
+REDUCED_GRAYSCALE = {
+    2: cv2.IMREAD_REDUCED_GRAYSCALE_2,
+    4: cv2.IMREAD_REDUCED_GRAYSCALE_4,
+    8: cv2.IMREAD_REDUCED_GRAYSCALE_8,
+}
 
 
 def _check_decoded(scale, photo_size, decoded_wh) -> int:
@@ -144,8 +148,10 @@ def _check_decoded(scale, photo_size, decoded_wh) -> int:
         raise SettingsError("a photo decoded at a reduced scale needs photo_size, the raw (width, height)")
     w, h = (int(v) for v in photo_size)
     if tuple(decoded_wh) != (-(-w // scale), -(-h // scale)):
-        raise ImageError(f"a {w}x{h} photo decoded at 1/{scale} is {-(-w // scale)}x{-(-h // scale)} pixels, "
-                         f"not {decoded_wh[0]}x{decoded_wh[1]}")
+        raise ImageError(
+            f"a {w}x{h} photo decoded at 1/{scale} is {-(-w // scale)}x{-(-h // scale)} pixels, "
+            f"not {decoded_wh[0]}x{decoded_wh[1]}"
+        )
     return scale
 
 
@@ -155,7 +161,7 @@ def decode_scale(camera, transform, grid, photo_size: tuple[int, int], antialias
     (1 when it would not antialias)."""
     w, h = (int(v) for v in photo_size)
     probe = Resampler(np.zeros((h, w), np.uint8), camera, transform, grid, "nearest", antialias="off")
-    factor = probe._choose_level(antialias)              # geometry only: the zeros are never read
+    factor = probe._choose_level(antialias)  # geometry only: the zeros are never read
     return max([s for s in (1, 2, 4, 8) if s <= factor * (1 + 1e-9)])
 
 
@@ -214,9 +220,18 @@ class Resampler:
         per-pixel maps everywhere. :attr:`node_spacings` records each tile's choice.
     """
 
-    def __init__(self, photo_image, camera, transform, grid, interpolation: str = DEFAULT_INTERPOLATION,
-                 antialias="auto", decoded_scale: int = 1, photo_size: tuple[int, int] | None = None,
-                 map_tolerance: float = MAP_TOLERANCE):
+    def __init__(
+        self,
+        photo_image,
+        camera,
+        transform,
+        grid,
+        interpolation: str = DEFAULT_INTERPOLATION,
+        antialias="auto",
+        decoded_scale: int = 1,
+        photo_size: tuple[int, int] | None = None,
+        map_tolerance: float = MAP_TOLERANCE,
+    ):
         image = np.asarray(photo_image)
         if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
             raise ImageError(f"photo array of shape {image.shape}: expected (h, w) or (h, w, C) with C <= 4")
@@ -231,7 +246,8 @@ class Resampler:
         if camera is not None and (camera.width, camera.height) != (w, h):
             raise ImageError(
                 f"the photo is {w}x{h} pixels but the camera {getattr(camera, 'name', '')!r} is for "
-                f"{camera.width}x{camera.height}; scale it with camera.fit_to_image(width, height)")
+                f"{camera.width}x{camera.height}; scale it with camera.fit_to_image(width, height)"
+            )
         self.photo = image
         self.camera = camera
         self.transform = transform
@@ -243,18 +259,18 @@ class Resampler:
         self.map_tolerance = float(map_tolerance)
         #: (row0, col0) -> node spacing of the tile's maps (1: exact per pixel), filled by :meth:`maps`
         self.node_spacings: dict[tuple[int, int], int] = {}
-        self._public = MapBuffers(shared=True)                # for maps(): reused once the caller lets go
+        self._public = MapBuffers(shared=True)  # for maps(): reused once the caller lets go
         self._public_lock = threading.Lock()
 
         H = np.asarray(transform.params, dtype=np.float64)
         # Hinv as the exact matrix inverse: then Hinv [X, Y, 1] = [u, v, 1] / s with s the
         # denominator of H, whose sign on the photographed side is transform.front_sign.
         sign = float(getattr(transform, "front_sign", 1.0))
-        self._Mi = sign * np.linalg.inv(H)                    # facade -> (s u, s v, s), s > 0 in front
+        self._Mi = sign * np.linalg.inv(H)  # facade -> (s u, s v, s), s > 0 in front
         self.K = np.eye(3) if camera is None else np.asarray(camera.K, dtype=np.float64)
         self._Kinv = np.linalg.inv(self.K)
         self.rho = fold_radius(camera)
-        self._rho_sure: float | None = None                   # sure_radius, on first use
+        self._rho_sure: float | None = None  # sure_radius, on first use
         self.opencv_model = camera is None or (camera.k4 == 0.0 and camera.skew == 0.0)
         self.dist = np.zeros(5) if camera is None else (camera.dist_opencv if self.opencv_model else None)
 
@@ -264,10 +280,12 @@ class Resampler:
             # The reduced decode is within 10 % of the level: a box over at most 1.1 of its
             # pixels (weights <= 0.1 on the neighbours) is not worth its cost (0.03-0.06 s on 10 MP).
             self.level_factor = float(decoded_scale)
-        hr, wr = image.shape[:2]                              # the decoded image
+        hr, wr = image.shape[:2]  # the decoded image
         if self.level_factor < decoded_scale * (1 - 1e-9):
-            raise SettingsError(f"the photo was decoded at 1/{decoded_scale} but the output needs 1/"
-                                f"{self.level_factor:.3g}: decode it at a finer scale (decode_scale)")
+            raise SettingsError(
+                f"the photo was decoded at 1/{decoded_scale} but the output needs 1/"
+                f"{self.level_factor:.3g}: decode it at a finer scale (decode_scale)"
+            )
         if self.level_factor > decoded_scale * (1 + 1e-9):
             wl, hl = max(1, round(w / self.level_factor)), max(1, round(h / self.level_factor))
             self.source = cv2.resize(image, (wl, hl), interpolation=cv2.INTER_AREA)
@@ -330,14 +348,16 @@ class Resampler:
             return 1.0
         if isinstance(antialias, (int, float)) and not isinstance(antialias, bool):
             if not (math.isfinite(antialias) and antialias >= 1.0):
-                raise SettingsError(f"antialias factor {antialias!r}: must be a number >= 1 (photo pixels per output pixel)")
+                raise SettingsError(
+                    f"antialias factor {antialias!r}: must be a number >= 1 (photo pixels per output pixel)"
+                )
             return float(antialias)
         if antialias not in ("auto", True, "on"):
             raise SettingsError(f"antialias {antialias!r}: use 'auto', 'off' or a reduction factor >= 1")
         fp = self.footprint()
         if fp.size == 0:
             return 1.0
-        smallest = float(fp.min())   # reduce no part of the facade below its output resolution
+        smallest = float(fp.min())  # reduce no part of the facade below its output resolution
         threshold = 1.0 if antialias is True or antialias == "on" else ANTIALIAS_THRESHOLD
         return smallest if smallest > threshold else 1.0
 
@@ -349,12 +369,12 @@ class Resampler:
         (255 valid, 0 nodata). Their memory is reused by a later call only once no view of
         them is alive, so arrays the caller keeps are never overwritten.
         """
-        with self._public_lock:                               # one user of the shared buffers at a time
+        with self._public_lock:  # one user of the shared buffers at a time
             map_u, map_v, valid = self._maps(row0, col0, height, width, self._public)
             if valid is None:
                 valid = self._public.get("valid", (height, width), dtype=np.uint8)
                 valid.fill(255)
-            self._public.drop("near", "tmp")                  # the validity's scratch: not kept
+            self._public.drop("near", "tmp")  # the validity's scratch: not kept
         return map_u, map_v, valid
 
     def _maps(self, row0: int, col0: int, height: int, width: int, buffers: MapBuffers | None = None):
@@ -362,7 +382,7 @@ class Resampler:
         mask are written into ``buffers`` when given (reused from tile to tile)."""
         buffers = buffers or MapBuffers(reuse=False)
         M = self.tile_matrix(row0, col0)
-        N = self._Kinv @ M                                   # tile px -> (s x, s y, s), normalised
+        N = self._Kinv @ M  # tile px -> (s x, s y, s), normalised
         s, nodes_u, nodes_v, _ = self._node_plan(M, N, height, width)
         self.node_spacings[(row0, col0)] = s
         if s > 1:
@@ -373,7 +393,7 @@ class Resampler:
             delta = self.map_tolerance * min(self._A[0, 0], self._A[1, 1])
         else:
             map_u, map_v, cone = self._exact_maps(M, N, height, width, buffers)
-            delta = 4.0 * float(np.spacing(np.float32(max(self.source_size))))   # float32 rounding
+            delta = 4.0 * float(np.spacing(np.float32(max(self.source_size))))  # float32 rounding
         return map_u, map_v, self._validity(M, map_u, map_v, cone, delta, buffers)
 
     def _exact_maps(self, M: np.ndarray, N: np.ndarray, height: int, width: int, buffers: MapBuffers | None = None):
@@ -381,8 +401,9 @@ class Resampler:
         if self.opencv_model:
             size = (int(height), int(width))
             kw = {} if buffers is None else {"map1": buffers.get("u", size), "map2": buffers.get("v", size)}
-            map_u, map_v = cv2.initUndistortRectifyMap(self._K_src, self.dist, np.linalg.inv(N), np.eye(3),
-                                                       size[::-1], cv2.CV_32FC1, **kw)
+            map_u, map_v = cv2.initUndistortRectifyMap(
+                self._K_src, self.dist, np.linalg.inv(N), np.eye(3), size[::-1], cv2.CV_32FC1, **kw
+            )
             return map_u, map_v, self._cone_mask(M, N, height, width)
         map_u, map_v, cone = self._numpy_maps(M, height, width)
         return map_u, map_v, (None if cv2.countNonZero(cone) == cone.size else cone)
@@ -402,21 +423,21 @@ class Resampler:
         analytic and one-to-one; else, for small tiles, and where no spacing passes: s = 1.
         """
         sx_min = min(self._A[0, 0], self._A[1, 1])
-        budget = self.map_tolerance * sx_min                  # in level pixels
+        budget = self.map_tolerance * sx_min  # in level pixels
         if budget <= 0 or height * width < MIN_NODE_PIXELS:
             return 1, None, None, 0.0
         predicted = None
         for s in (s for s in NODE_SPACINGS if 2 * s <= min(height, width)):
             if predicted is not None and predicted[0] * (s / predicted[1]) ** 2 >= budget:
-                continue                                      # error ~ s^2: fails without measuring
+                continue  # error ~ s^2: fails without measuring
             S, fr, fc = node_grid(s, height, width)
             if not self._cone_test(N @ S, np.array([0.0, fc - 1, 0, fc - 1]), np.array([0.0, 0, fr - 1, fr - 1])).all():
                 continue
             fine_u, fine_v, cone = self._exact_maps(M @ S, N @ S, fr, fc)
-            if cone is not None:                              # the numpy path's own fold test
+            if cone is not None:  # the numpy path's own fold test
                 continue
             bound = interpolation_bound(fine_u, fine_v)
-            if bound < budget:                                # False for NaN
+            if bound < budget:  # False for NaN
                 return s, fine_u[::2, ::2].copy(), fine_v[::2, ::2].copy(), bound / sx_min
             predicted = (bound, s)
         return 1, None, None, 0.0
@@ -439,7 +460,7 @@ class Resampler:
         if cone is not None:
             cv2.bitwise_and(inner, cone, dst=inner)
             cv2.bitwise_and(near, cone, dst=near)
-        cv2.bitwise_xor(near, inner, dst=near)               # within delta of an edge
+        cv2.bitwise_xor(near, inner, dst=near)  # within delta of an edge
         pts = cv2.findNonZero(near)
         if pts is not None:
             c, r = pts.reshape(-1, 2).T
@@ -452,7 +473,7 @@ class Resampler:
         wl, hl = self.source_size
         for m, hi in ((map_u, wl - 0.5), (map_v, hl - 0.5)):
             for edge in (m[0], m[-1], m[:, 0], m[:, -1]):
-                if not (edge.min() >= -0.5 + delta and edge.max() <= hi - delta):   # False for NaN as well
+                if not (edge.min() >= -0.5 + delta and edge.max() <= hi - delta):  # False for NaN as well
                     return False
         return True
 
@@ -520,8 +541,16 @@ class Resampler:
         return map_u, map_v, cone
 
     # ------------------------------------------------------------------ pixels
-    def tile(self, row0: int, col0: int, height: int, width: int, out: np.ndarray | None = None,
-             out_valid: np.ndarray | None = None, maps=None) -> Tile:
+    def tile(
+        self,
+        row0: int,
+        col0: int,
+        height: int,
+        width: int,
+        out: np.ndarray | None = None,
+        out_valid: np.ndarray | None = None,
+        maps=None,
+    ) -> Tile:
         """Rectify one tile; write into ``out``/``out_valid`` views when given.
 
         maps : the tile's ``_maps`` result when computed ahead (see :meth:`tiles`).
@@ -540,8 +569,7 @@ class Resampler:
             valid[...] = False
             return Tile(row0, col0, data, valid)
         src, map_u, map_v = self._source_for(map_u, map_v, valid8)
-        cv2.remap(src, map_u, map_v, INTERPOLATIONS[self.interpolation], dst=data,
-                  borderMode=cv2.BORDER_REPLICATE)
+        cv2.remap(src, map_u, map_v, INTERPOLATIONS[self.interpolation], dst=data, borderMode=cv2.BORDER_REPLICATE)
         if n_valid == height * width:
             valid[...] = True
         else:
@@ -565,7 +593,8 @@ class Resampler:
         if u1 - u0 >= _REMAP_MAX or v1 - v0 >= _REMAP_MAX:
             raise ImageError(
                 f"one output tile reads {u1 - u0}x{v1 - v0} photo pixels, beyond OpenCV's limit of "
-                f"{_REMAP_MAX - 1}; use a smaller tile or a coarser GSD with antialiasing")
+                f"{_REMAP_MAX - 1}; use a smaller tile or a coarser GSD with antialiasing"
+            )
         # Invalid pixels may hold wild values; park them inside the crop (they are zeroed later).
         map_u = np.where(sel, map_u - u0, 0).astype(np.float32)
         map_v = np.where(sel, map_v - v0, 0).astype(np.float32)
@@ -575,11 +604,15 @@ class Resampler:
         """(row0, col0, height, width) of every tile, row-major."""
         tile = _check_tile(tile)
         g = self.grid
-        return [(r, c, min(tile, g.height - r), min(tile, g.width - c))
-                for r in range(0, g.height, tile) for c in range(0, g.width, tile)]
+        return [
+            (r, c, min(tile, g.height - r), min(tile, g.width - c))
+            for r in range(0, g.height, tile)
+            for c in range(0, g.width, tile)
+        ]
 
-    def tiles(self, tile: int = DEFAULT_TILE, out: np.ndarray | None = None,
-              out_valid: np.ndarray | None = None) -> Iterator[Tile]:
+    def tiles(
+        self, tile: int = DEFAULT_TILE, out: np.ndarray | None = None, out_valid: np.ndarray | None = None
+    ) -> Iterator[Tile]:
         """All tiles of the grid in row-major order.
 
         out, out_valid : optional whole-grid arrays ((H, W[, C]) source dtype, (H, W) bool);
@@ -599,8 +632,8 @@ class Resampler:
                     maps = pending.result()
                     if i + 1 < len(windows):
                         pending = pool.submit(self._maps, *windows[i + 1], buffers[(i + 1) % 2])
-                    d = None if out is None else out[r:r + h, c:c + w]
-                    m = None if out_valid is None else out_valid[r:r + h, c:c + w]
+                    d = None if out is None else out[r : r + h, c : c + w]
+                    m = None if out_valid is None else out_valid[r : r + h, c : c + w]
                     yield self.tile(r, c, h, w, out=d, out_valid=m, maps=maps)
             finally:
                 pending.cancel()
@@ -608,16 +641,16 @@ class Resampler:
     def empty_output(self) -> tuple[np.ndarray, np.ndarray]:
         """(data (H, W[, C]) source dtype, valid (H, W) bool): whole-grid arrays, not yet
         filled, for :meth:`fill`."""
-        return (np.empty(self.grid.shape + self.source.shape[2:], self.source.dtype),
-                np.empty(self.grid.shape, bool))
+        return (np.empty(self.grid.shape + self.source.shape[2:], self.source.dtype), np.empty(self.grid.shape, bool))
 
-    def fill(self, data: np.ndarray, valid: np.ndarray, tile: int = DEFAULT_TILE, *, on_rows=None,
-             progress=None) -> None:
+    def fill(
+        self, data: np.ndarray, valid: np.ndarray, tile: int = DEFAULT_TILE, *, on_rows=None, progress=None
+    ) -> None:
         """Rectify every tile into ``data`` / ``valid`` (:meth:`empty_output`); as each band
         of tile rows is complete, ``on_rows(r0, r1)`` and ``progress(done_rows, total_rows)``
         are called (both optional)."""
         for t in self.tiles(tile, out=data, out_valid=valid):
-            if t.col0 + t.width == self.grid.width:                  # the last tile of a band of rows
+            if t.col0 + t.width == self.grid.width:  # the last tile of a band of rows
                 if on_rows is not None:
                     on_rows(t.row0, t.row0 + t.height)
                 if progress:
@@ -630,8 +663,16 @@ def _check_tile(tile) -> int:
     return int(tile)
 
 
-def rectify_tiles(photo_image, camera, transform, grid, interpolation: str = DEFAULT_INTERPOLATION,
-                  tile: int = DEFAULT_TILE, antialias="auto", map_tolerance: float = MAP_TOLERANCE) -> Iterator[Tile]:
+def rectify_tiles(
+    photo_image,
+    camera,
+    transform,
+    grid,
+    interpolation: str = DEFAULT_INTERPOLATION,
+    tile: int = DEFAULT_TILE,
+    antialias="auto",
+    map_tolerance: float = MAP_TOLERANCE,
+) -> Iterator[Tile]:
     """Rectify tile by tile: an iterator of :class:`Tile` in row-major order.
 
     photo_image : (h, w) or (h, w, C) uint8/uint16/float32 — raw sensor frame
@@ -642,13 +683,21 @@ def rectify_tiles(photo_image, camera, transform, grid, interpolation: str = DEF
     Memory: the photo (plus a reduced level when antialiasing) and one tile.
     """
     _check_tile(tile)
-    return Resampler(photo_image, camera, transform, grid, interpolation, antialias,
-                     map_tolerance=map_tolerance).tiles(tile)
+    return Resampler(photo_image, camera, transform, grid, interpolation, antialias, map_tolerance=map_tolerance).tiles(
+        tile
+    )
 
 
-def rectify_array(photo_image, camera, transform, grid, interpolation: str = DEFAULT_INTERPOLATION,
-                  tile: int = DEFAULT_TILE, antialias="auto",
-                  map_tolerance: float = MAP_TOLERANCE) -> tuple[np.ndarray, np.ndarray]:
+def rectify_array(
+    photo_image,
+    camera,
+    transform,
+    grid,
+    interpolation: str = DEFAULT_INTERPOLATION,
+    tile: int = DEFAULT_TILE,
+    antialias="auto",
+    map_tolerance: float = MAP_TOLERANCE,
+) -> tuple[np.ndarray, np.ndarray]:
     """Rectify the whole grid: (data (H, W[, C]) photo dtype, valid (H, W) bool).
 
     The output is allocated once and filled tile by tile (remap writes into it).

@@ -15,6 +15,7 @@ exposure, blending). In units of a photo pixel: :data:`OUTPUT_WEIGHT` and
 :data:`MOSAIC_WEIGHT`. Only the order matters, so the estimate needs to be right within a
 factor, not exactly; a true orthophoto (``mesh``, ``cloud``) is not counted.
 """
+
 from __future__ import annotations
 
 import math
@@ -66,7 +67,7 @@ def output_pixels(task, photo_px: list[int]) -> float:
     if gsd and box:
         area = (box[2] - box[0]) * (box[3] - box[1])
         if math.isfinite(area) and area > 0:
-            return area / gsd ** 2
+            return area / gsd**2
     return float(max(photo_px, default=0))
 
 
@@ -81,4 +82,4 @@ def facade_work(task) -> float:
 def longest_first(tasks: list) -> list:
     """The tasks by decreasing :func:`facade_work`, ties in their given (project) order."""
     work = {id(t): facade_work(t) for t in tasks}
-    return sorted(tasks, key=lambda t: work[id(t)], reverse=True)     # sorted is stable
+    return sorted(tasks, key=lambda t: work[id(t)], reverse=True)  # sorted is stable

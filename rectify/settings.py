@@ -9,6 +9,7 @@ Choices are :class:`enum.StrEnum` members: they compare equal to, format as and 
 to their text value (``Interpolation.CUBIC == "cubic"``), so reports and project files keep
 the strings they always had. A settings object takes either the member or its text.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -134,8 +135,11 @@ class SolveSettings:
         graphical_error_m(1.0, self.graphical_error_mm)
         ToleranceRule.parse(self.tolerance)
         if self.gsd_m is not None:
-            if isinstance(self.gsd_m, bool) or not isinstance(self.gsd_m, (int, float)) or not (
-                    math.isfinite(self.gsd_m) and self.gsd_m > 0):
+            if (
+                isinstance(self.gsd_m, bool)
+                or not isinstance(self.gsd_m, (int, float))
+                or not (math.isfinite(self.gsd_m) and self.gsd_m > 0)
+            ):
                 raise SettingsError(f"--gsd must be a positive length in metres, got {self.gsd_m}")
         alpha = self.alpha
         if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0.0 < alpha < 1.0:
@@ -194,7 +198,7 @@ class SheetSettings:
     def __post_init__(self):
         size = parse_paper(self.paper)
         if self.orientation != "auto":
-            oriented(size, self.orientation)      # SettingsError naming the choices
+            oriented(size, self.orientation)  # SettingsError naming the choices
 
 
 @dataclass(frozen=True)
@@ -252,8 +256,11 @@ class RasterSettings:
             put("gsd_m", _positive_length(self.gsd_m, "--gsd"))
         if self.extent is not None:
             put("extent", _extent(self.extent))
-        if isinstance(self.margin, bool) or not isinstance(self.margin, (int, float)) or not (
-                math.isfinite(self.margin) and self.margin >= 0):
+        if (
+            isinstance(self.margin, bool)
+            or not isinstance(self.margin, (int, float))
+            or not (math.isfinite(self.margin) and self.margin >= 0)
+        ):
             raise SettingsError(f"margin {self.margin!r}: must be a number >= 0 (a share of the extent)")
 
     @property

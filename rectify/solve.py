@@ -15,6 +15,7 @@ object-space variance is sigma_m^2 + (s_i sigma_px)^2, with s_i the local scale 
 per pixel at the point (from an unweighted first fit); missing values default to
 :data:`DEFAULT_SIGMA_PX` and :data:`DEFAULT_SIGMA_M`.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -30,7 +31,7 @@ from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
 from rectify.settings import SolveSettings
 
-DEFAULT_SIGMA_PX = 0.5   # pixels: a point marked by hand on a sharp target
+DEFAULT_SIGMA_PX = 0.5  # pixels: a point marked by hand on a sharp target
 DEFAULT_SIGMA_M = 0.003  # metres: a reflectorless total-station shot (the paper's R-325N: 3 mm)
 
 
@@ -115,8 +116,9 @@ def _finite_list(x, n: int) -> list[float | None]:
     return [v if ok else None for v, ok in zip(x.tolist(), np.isfinite(x).tolist())]
 
 
-def point_results(points: PointSet, camera: BrownCamera, adjustment: Adjustment, check_ids, check_residuals,
-                  verdict) -> tuple[PointResult, ...]:
+def point_results(
+    points: PointSet, camera: BrownCamera, adjustment: Adjustment, check_ids, check_residuals, verdict
+) -> tuple[PointResult, ...]:
     """The records of every control, check and dropped point, in that order.
 
     adjustment : the fit (its rows are the control points it kept); check_ids (M,) and
@@ -129,32 +131,71 @@ def point_results(points: PointSet, camera: BrownCamera, adjustment: Adjustment,
 
     def record(p: ControlPoint, role: str, v, norm: float, judged: float, **more) -> PointResult:
         """``norm`` = |v|; ``judged``: the |v| the verdict is about (a dropped point: its LOO)."""
-        return PointResult(id=p.id, role=role, pixel=(p.u, p.v), X=p.X, Y=p.Y,
-                           residual=(v[0], v[1]), residual_m=norm, verdict=verdict(judged),
-                           out_of_plane_m=p.out_of_plane_m, sigma_px=p.sigma_px, sigma_m=p.sigma_m, **more)
+        return PointResult(
+            id=p.id,
+            role=role,
+            pixel=(p.u, p.v),
+            X=p.X,
+            Y=p.Y,
+            residual=(v[0], v[1]),
+            residual_m=norm,
+            verdict=verdict(judged),
+            out_of_plane_m=p.out_of_plane_m,
+            sigma_px=p.sigma_px,
+            sigma_m=p.sigma_m,
+            **more,
+        )
 
     n, snoop = adj.n, adj.snooping
     loo = adj.loo_residuals
-    loo_m = ([None] * n if loo is None else
-             _finite_list(np.where(np.isfinite(loo).all(axis=1), np.hypot(loo[:, 0], loo[:, 1]), np.nan), n))
+    loo_m = (
+        [None] * n
+        if loo is None
+        else _finite_list(np.where(np.isfinite(loo).all(axis=1), np.hypot(loo[:, 0], loo[:, 1]), np.nan), n)
+    )
     stat = _finite_list(None if snoop is None else snoop.statistic, n)
     flagged = set(adj.flagged_ids)
-    rows = zip(adj.ids, adj.residuals.tolist(), _norms(adj.residuals), adj.src_px.tolist(), loo_m, stat,
-               np.asarray(adj.redundancy_numbers, float).tolist())
-    out = [record(by_id[pid], "control", v, norm, norm, undistorted=tuple(uu), loo_residual_m=lo,
-                  outlier=pid in flagged, tested=snoop is not None, test_statistic=st, redundancy_number=rn)
-           for pid, v, norm, uu, lo, st, rn in rows]
+    rows = zip(
+        adj.ids,
+        adj.residuals.tolist(),
+        _norms(adj.residuals),
+        adj.src_px.tolist(),
+        loo_m,
+        stat,
+        np.asarray(adj.redundancy_numbers, float).tolist(),
+    )
+    out = [
+        record(
+            by_id[pid],
+            "control",
+            v,
+            norm,
+            norm,
+            undistorted=tuple(uu),
+            loo_residual_m=lo,
+            outlier=pid in flagged,
+            tested=snoop is not None,
+            test_statistic=st,
+            redundancy_number=rn,
+        )
+        for pid, v, norm, uu, lo, st, rn in rows
+    ]
     check_ids = list(check_ids)
     if check_ids:
         uu = camera.undistort(np.array([[by_id[i].u, by_id[i].v] for i in check_ids], float), ids=check_ids)
         k_res = np.asarray(check_residuals, float).reshape(-1, 2)
-        out += [record(by_id[pid], "check", v, norm, norm, undistorted=tuple(u))
-                for pid, v, norm, u in zip(check_ids, k_res.tolist(), _norms(k_res), uu.tolist())]
+        out += [
+            record(by_id[pid], "check", v, norm, norm, undistorted=tuple(u))
+            for pid, v, norm, u in zip(check_ids, k_res.tolist(), _norms(k_res), uu.tolist())
+        ]
     for d in adj.dropped:
         loo_norm = float(np.hypot(*d.loo_residual_m))
         v = [float(x) for x in d.residual_m]
-        out.append(record(by_id[d.id], "dropped", v, float(np.hypot(*v)), loo_norm,
-                          loo_residual_m=loo_norm, reason=d.describe()))
+        out.append(
+            record(
+                by_id[d.id], "dropped", v, float(np.hypot(*v)), loo_norm, loo_residual_m=loo_norm, reason=d.describe()
+            )
+        )
     return tuple(out)
 
 
@@ -197,21 +238,21 @@ class Solution:
 
     @property
     def verdict(self) -> str:
-        """"pass" when every control and check point is within tolerance (and, for 3D
+        """ "pass" when every control and check point is within tolerance (and, for 3D
         input, within tolerance of the facade plane), "fail" otherwise, "none" without a
         tolerance."""
         if self.tolerance_m is None:
             return "none"
         norms = [r.residual_m for r in self.results if r.role != "dropped"]
-        planar = [abs(p.out_of_plane_m) for p in self.points if p.out_of_plane_m is not None
-                  and p.role != "off"]
+        planar = [abs(p.out_of_plane_m) for p in self.points if p.out_of_plane_m is not None and p.role != "off"]
         return "pass" if max(norms + planar) <= self.tolerance_m else "fail"
 
     @cached_property
     def results(self) -> tuple[PointResult, ...]:
         """The per-point records (:func:`point_results`), built once per Solution."""
-        return point_results(self.points, self.camera, self.adjustment, self.check_ids, self.check_residuals,
-                             self.point_verdict)
+        return point_results(
+            self.points, self.camera, self.adjustment, self.check_ids, self.check_residuals, self.point_verdict
+        )
 
     def results_of(self, role: str) -> tuple[PointResult, ...]:
         """The records of one role: "control", "check" or "dropped"."""
@@ -242,17 +283,33 @@ class Solution:
         front = np.zeros(len(uv), bool)
         front[ok] = self.transform.in_front(uu[ok])
         XY, cov = self.transform.locate(np.where(front[:, None], uu, 0.0))
-        notes = [None if front[k] else
-                 f"outside the {w}x{h} photo" if not inside[k] else
-                 "beyond the region where the calibration can be inverted" if not ok[k] else
-                 "above the facade's horizon: this pixel does not see the facade" for k in range(len(ids))]
-        sigma = (np.full((len(ids), 2), np.nan) if cov is None
-                 else np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0)))
-        return [LocatedPoint(id=pid, pixel=(float(uv[k, 0]), float(uv[k, 1])),
-                             X=float(XY[k, 0]) if front[k] else None, Y=float(XY[k, 1]) if front[k] else None,
-                             sigma_X=_finite_or_none(sigma[k, 0]) if front[k] else None,
-                             sigma_Y=_finite_or_none(sigma[k, 1]) if front[k] else None, note=notes[k])
-                for k, pid in enumerate(ids)]
+        notes = [
+            None
+            if front[k]
+            else f"outside the {w}x{h} photo"
+            if not inside[k]
+            else "beyond the region where the calibration can be inverted"
+            if not ok[k]
+            else "above the facade's horizon: this pixel does not see the facade"
+            for k in range(len(ids))
+        ]
+        sigma = (
+            np.full((len(ids), 2), np.nan)
+            if cov is None
+            else np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
+        )
+        return [
+            LocatedPoint(
+                id=pid,
+                pixel=(float(uv[k, 0]), float(uv[k, 1])),
+                X=float(XY[k, 0]) if front[k] else None,
+                Y=float(XY[k, 1]) if front[k] else None,
+                sigma_X=_finite_or_none(sigma[k, 0]) if front[k] else None,
+                sigma_Y=_finite_or_none(sigma[k, 1]) if front[k] else None,
+                note=notes[k],
+            )
+            for k, pid in enumerate(ids)
+        ]
 
 
 def point_weights(points: tuple[ControlPoint, ...], uu: np.ndarray, XY: np.ndarray) -> np.ndarray | None:
@@ -263,16 +320,22 @@ def point_weights(points: tuple[ControlPoint, ...], uu: np.ndarray, XY: np.ndarr
     if all(p.sigma_px is None and p.sigma_m is None for p in points):
         return None
     first = ProjectiveTransform.from_estimate(uu, XY, ids=[p.id for p in points])
-    J = first.jacobian_points(uu)                      # (N, 2, 2) metres per pixel
-    scale = np.sqrt(np.abs(np.linalg.det(J)))           # local metres per pixel
+    J = first.jacobian_points(uu)  # (N, 2, 2) metres per pixel
+    scale = np.sqrt(np.abs(np.linalg.det(J)))  # local metres per pixel
     s_px = np.array([DEFAULT_SIGMA_PX if p.sigma_px is None else p.sigma_px for p in points])
     s_m = np.array([DEFAULT_SIGMA_M if p.sigma_m is None else p.sigma_m for p in points])
-    return 1.0 / (s_m ** 2 + (scale * s_px) ** 2)
+    return 1.0 / (s_m**2 + (scale * s_px) ** 2)
 
 
-def solve(points: PointSet, camera: BrownCamera | None, image_size: tuple[int, int],
-          settings: SolveSettings = SolveSettings(), *, image_info: dict | None = None,
-          locate: list[tuple[str, float, float]] | None = None) -> Solution:
+def solve(
+    points: PointSet,
+    camera: BrownCamera | None,
+    image_size: tuple[int, int],
+    settings: SolveSettings = SolveSettings(),
+    *,
+    image_info: dict | None = None,
+    locate: list[tuple[str, float, float]] | None = None,
+) -> Solution:
     """Fit the projective transform of one photo and judge it.
 
     points : the photo's points (raw photo pixels, facade metres)
@@ -292,16 +355,20 @@ def solve(points: PointSet, camera: BrownCamera | None, image_size: tuple[int, i
         warnings.append("no camera given: lens distortion is not corrected, so residuals include it")
     else:
         if (camera.width, camera.height) != (w, h):
-            warnings.append(f"the calibration is for {camera.width}x{camera.height} px and the photo is "
-                            f"{w}x{h} px: the calibration was scaled to the resized photo")
+            warnings.append(
+                f"the calibration is for {camera.width}x{camera.height} px and the photo is "
+                f"{w}x{h} px: the calibration was scaled to the resized photo"
+            )
         camera = camera.fit_to_image(w, h)
         folded = camera.coverage_warning()
         if folded:
             warnings.append(folded)
-    tol = settings.tolerance_m()   # validates scale and tolerance before any work
+    tol = settings.tolerance_m()  # validates scale and tolerance before any work
     if tol is None:
-        warnings.append(f"no tolerance: the rule {settings.tolerance_rule().describe()} needs a "
-                        "drawing scale (--scale 1:N); no verdict is given")
+        warnings.append(
+            f"no tolerance: the rule {settings.tolerance_rule().describe()} needs a "
+            "drawing scale (--scale 1:N); no verdict is given"
+        )
     points.check_inside(w, h)
     points.check_distinct()
 
@@ -315,8 +382,10 @@ def solve(points: PointSet, camera: BrownCamera | None, image_size: tuple[int, i
     if adj.dropped:
         warnings.append("excluded as blunders: " + "; ".join(d.describe() for d in adj.dropped))
     elif adj.flagged_ids:
-        warnings.append(f"data snooping flags {', '.join(adj.flagged_ids)} as probable blunders "
-                        "(kept in the fit; --drop-outliers excludes them)")
+        warnings.append(
+            f"data snooping flags {', '.join(adj.flagged_ids)} as probable blunders "
+            "(kept in the fit; --drop-outliers excludes them)"
+        )
 
     k_ids = tuple(p.id for p in check)
     if check:
@@ -324,19 +393,30 @@ def solve(points: PointSet, camera: BrownCamera | None, image_size: tuple[int, i
         k_res = check_residuals(adj.transform, k_uu, points.XY("check"))
     else:
         k_res = np.zeros((0, 2))
-        warnings.append("no check points: accuracy figures come from the control points, which "
-                        "took part in the fit and look better than the truth")
+        warnings.append(
+            "no check points: accuracy figures come from the control points, which "
+            "took part in the fit and look better than the truth"
+        )
     if tol is not None:
-        far = [p for p in points if p.role != "off" and p.out_of_plane_m is not None
-               and abs(p.out_of_plane_m) > tol]
+        far = [p for p in points if p.role != "off" and p.out_of_plane_m is not None and abs(p.out_of_plane_m) > tol]
         if far:
-            warnings.append("the facade is not planar enough for a 2D photo-plane at this tolerance: "
-                            + ", ".join(f"{p.id} is {p.out_of_plane_m * 1e3:+.1f} mm off the plane"
-                                        for p in far))
+            warnings.append(
+                "the facade is not planar enough for a 2D photo-plane at this tolerance: "
+                + ", ".join(f"{p.id} is {p.out_of_plane_m * 1e3:+.1f} mm off the plane" for p in far)
+            )
 
-    sol = Solution(points=points, camera=camera, image_size=(w, h), settings=settings,
-                   adjustment=adj, check_ids=k_ids, check_residuals=k_res, tolerance_m=tol,
-                   warnings=tuple(warnings), image_info=dict(image_info or {}))
+    sol = Solution(
+        points=points,
+        camera=camera,
+        image_size=(w, h),
+        settings=settings,
+        adjustment=adj,
+        check_ids=k_ids,
+        check_residuals=k_res,
+        tolerance_m=tol,
+        warnings=tuple(warnings),
+        image_info=dict(image_info or {}),
+    )
     sol = _with_resection(sol, k_uu if check else None)
     if locate:
         sol = dataclasses.replace(sol, located=tuple(sol.locate(locate)))
@@ -352,6 +432,10 @@ def _with_resection(sol: Solution, k_uu) -> Solution:
     if not c3.chosen:
         return dataclasses.replace(sol, control3d=c3.section)
     k_res = sol.check_residuals if k_uu is None else check_residuals(c3.transform, k_uu, sol.points.XY("check"))
-    return dataclasses.replace(sol, control3d=c3.section, photo_plane=c3.transform, check_residuals=k_res,
-                               warnings=sol.warnings + ("3D control: " + c3.section["reason"],))
-
+    return dataclasses.replace(
+        sol,
+        control3d=c3.section,
+        photo_plane=c3.transform,
+        check_residuals=k_res,
+        warnings=sol.warnings + ("3D control: " + c3.section["reason"],),
+    )

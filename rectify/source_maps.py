@@ -20,6 +20,7 @@ s output pixels and interpolate bilinearly to every pixel:
   higher-order terms and the measurement's own float32 rounding, and adds two ulp for the
   float32 upsampling.
 """
+
 from __future__ import annotations
 
 import math
@@ -92,11 +93,13 @@ def interpolation_bound(fine_u: np.ndarray, fine_v: np.ndarray) -> float:
     with np.errstate(invalid="ignore", over="ignore"):
         f = np.stack([fine_u, fine_v]).astype(np.float64)
         n = f[:, ::2, ::2]
-        across = 0.5 * (n[:, :, :-1] + n[:, :, 1:])          # bilinear at the horizontal edges' midpoints
+        across = 0.5 * (n[:, :, :-1] + n[:, :, 1:])  # bilinear at the horizontal edges' midpoints
         down = 0.5 * (n[:, :-1] + n[:, 1:])
         centre = 0.5 * (across[:, :-1] + across[:, 1:])
-        worst = max(float((e * e).sum(axis=0).max()) for e in
-                    (f[:, ::2, 1::2] - across, f[:, 1::2, ::2] - down, f[:, 1::2, 1::2] - centre))
+        worst = max(
+            float((e * e).sum(axis=0).max())
+            for e in (f[:, ::2, 1::2] - across, f[:, 1::2, ::2] - down, f[:, 1::2, 1::2] - centre)
+        )
         top = float(np.abs(f).max())
     if not (worst >= 0 and math.isfinite(top)):
         return math.nan
@@ -107,7 +110,7 @@ def upsample_nodes(nodes: np.ndarray, s: int, height: int, width: int, dst: np.n
     """(height, width) float32 bilinear map at every tile pixel from the nodes of
     :func:`node_grid` (the even rows and columns); ``dst``: an (rows s, cols s) buffer."""
     big = cv2.resize(nodes, (nodes.shape[1] * s, nodes.shape[0] * s), dst=dst, interpolation=cv2.INTER_LINEAR)
-    return big[s:s + height, s:s + width]
+    return big[s : s + height, s : s + width]
 
 
 class MapBuffers:
@@ -132,8 +135,7 @@ class MapBuffers:
             return np.empty(shape, dtype)
         flat = self._flat.get(name)
         # references to a free buffer: the dict's, ``flat``'s and getrefcount's argument
-        if (flat is None or flat.size < n or flat.dtype != dtype
-                or (self.shared and sys.getrefcount(flat) > 3)):
+        if flat is None or flat.size < n or flat.dtype != dtype or (self.shared and sys.getrefcount(flat) > 3):
             flat = self._flat[name] = np.empty(n, dtype)
         return flat[:n].reshape(shape)
 

@@ -17,6 +17,7 @@ batches never write to one output folder at the same time.
 ``ACTIVE`` holds the staging folders this process has open; a signal handler that must
 exit at once removes them with :func:`remove_active` (see rectify.pool).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -32,7 +33,7 @@ from rectify.errors import OutputError, SettingsError
 
 STAGING_PREFIX = ".partial-"
 LOCK_FILE = ".rectify.lock"
-MAX_REPORT_BYTES = 50_000_000   # an earlier run's report, read for its list of files
+MAX_REPORT_BYTES = 50_000_000  # an earlier run's report, read for its list of files
 #: Staging folders this process has created and not yet removed.
 ACTIVE: set[str] = set()
 
@@ -54,8 +55,10 @@ def real_subfolder(parent: str, name: str) -> str:
         raise OutputError(f"cannot create the folder {path}: {err.strerror or err}") from None
     st = os.lstat(path)
     if stat.S_ISLNK(st.st_mode):
-        raise OutputError(f"{path} is a symbolic link; rectify writes only into real folders inside "
-                          f"{parent}: remove the link (its target is left alone)")
+        raise OutputError(
+            f"{path} is a symbolic link; rectify writes only into real folders inside "
+            f"{parent}: remove the link (its target is left alone)"
+        )
     if not stat.S_ISDIR(st.st_mode):
         raise OutputError(f"{path} is a file, not a folder; move it away so that the outputs can go there")
     return path
@@ -64,9 +67,14 @@ def real_subfolder(parent: str, name: str) -> str:
 def own_output(name, stem: str) -> bool:
     """Whether ``name`` (read back from a state file or an old report) can be one of the
     outputs named after ``stem``: a plain name ``<stem>.*`` or ``<stem>_*``, nothing hidden."""
-    return (isinstance(name, str) and name == os.path.basename(name) and not name.startswith(".")
-            and name not in (os.curdir, os.pardir) and "\x00" not in name
-            and (name.startswith(stem + ".") or name.startswith(stem + "_")))
+    return (
+        isinstance(name, str)
+        and name == os.path.basename(name)
+        and not name.startswith(".")
+        and name not in (os.curdir, os.pardir)
+        and "\x00" not in name
+        and (name.startswith(stem + ".") or name.startswith(stem + "_"))
+    )
 
 
 def remove_own_file(folder: str, name: str) -> None:
@@ -86,7 +94,7 @@ def _remove_tree(path: str) -> None:
     except FileNotFoundError:
         return
     if stat.S_ISDIR(st.st_mode):
-        shutil.rmtree(path, ignore_errors=True)   # rmtree never follows links inside
+        shutil.rmtree(path, ignore_errors=True)  # rmtree never follows links inside
     else:
         with contextlib.suppress(OSError):
             os.remove(path)
@@ -95,7 +103,7 @@ def _remove_tree(path: str) -> None:
 def _stage_owner_alive(name: str) -> bool:
     """Whether the process that made the staging folder ``name`` (``.partial-<pid>-...``)
     still runs; False for a name without a pid."""
-    pid = name[len(STAGING_PREFIX):].split("-", 1)[0]
+    pid = name[len(STAGING_PREFIX) :].split("-", 1)[0]
     if not pid.isdigit():
         return False
     if int(pid) == os.getpid():
@@ -145,8 +153,9 @@ def remove_active() -> None:
 
 def staged_files(stage: str) -> list[str]:
     """The names of the regular files written into ``stage`` (hidden temporaries left out)."""
-    return sorted(n for n in os.listdir(stage)
-                  if not n.startswith(".") and stat.S_ISREG(os.lstat(os.path.join(stage, n)).st_mode))
+    return sorted(
+        n for n in os.listdir(stage) if not n.startswith(".") and stat.S_ISREG(os.lstat(os.path.join(stage, n)).st_mode)
+    )
 
 
 def install(stage: str, folder: str, stem: str, old_files=()) -> list[str]:
@@ -219,7 +228,7 @@ class OutputLock:
 
     def __enter__(self) -> OutputLock:
         try:
-            import fcntl   # POSIX only: without it there is no lock (Windows)
+            import fcntl  # POSIX only: without it there is no lock (Windows)
         except ImportError:
             return self
         flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
@@ -238,9 +247,10 @@ class OutputLock:
                 if not self.wait:
                     holder = self._holder()
                     os.close(fd)
-                    raise OutputBusyError(f"another rectify batch is writing to {self.out_dir} ({holder}); "
-                                          "wait for it or pass --wait") from None
-                time.sleep(self.poll_s)   # polled, so that Ctrl-C stops the wait at once
+                    raise OutputBusyError(
+                        f"another rectify batch is writing to {self.out_dir} ({holder}); wait for it or pass --wait"
+                    ) from None
+                time.sleep(self.poll_s)  # polled, so that Ctrl-C stops the wait at once
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self.fd = fd
@@ -250,5 +260,5 @@ class OutputLock:
         if self.fd is not None:
             with contextlib.suppress(OSError):
                 os.ftruncate(self.fd, 0)
-            os.close(self.fd)   # closing releases the flock
+            os.close(self.fd)  # closing releases the flock
             self.fd = None

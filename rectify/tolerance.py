@@ -16,21 +16,33 @@ Planning (eqs. 13-14, with the focal length in pixels f_px = c / pixel size):
   the line of sight. This is the GSD in the direction of the tilt at the image centre;
   across the tilt it stays R / f_px.
 """
+
 from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
 from rectify.errors import PointsError, SettingsError
 
 __all__ = [
-    "parse_scale", "graphical_error_m", "design_gsd_m", "ToleranceRule", "parse_tolerance",
-    "Verdict", "verdict", "focal_px", "gsd_m", "max_distance_m", "gsd_look_angle_m",
-    "max_range_look_angle_m", "gsd_from_extent_m", "plan",
+    "parse_scale",
+    "graphical_error_m",
+    "design_gsd_m",
+    "ToleranceRule",
+    "parse_tolerance",
+    "Verdict",
+    "verdict",
+    "focal_px",
+    "gsd_m",
+    "max_distance_m",
+    "gsd_look_angle_m",
+    "max_range_look_angle_m",
+    "gsd_from_extent_m",
+    "plan",
 ]
 
 #: Accepted range of the drawing's graphical error in millimetres on paper. The usual
@@ -51,12 +63,10 @@ def parse_scale(text) -> float:
     else:
         m = _SCALE_RE.match(str(text))
         if not m:
-            raise SettingsError(
-                f"cannot read the drawing scale {text!r}: write it as 1:50, 1/50 or 50")
+            raise SettingsError(f"cannot read the drawing scale {text!r}: write it as 1:50, 1/50 or 50")
         den = float(m.group("den").replace(",", "."))
     if not math.isfinite(den) or den < 1:
-        raise SettingsError(
-            f"the drawing scale denominator must be at least 1 (1:1), got {text!r}; write e.g. 1:50")
+        raise SettingsError(f"the drawing scale denominator must be at least 1 (1:1), got {text!r}; write e.g. 1:50")
     return den
 
 
@@ -66,7 +76,8 @@ def _check_graphical_error(graphical_error_mm: float) -> float:
     if not (math.isfinite(e) and lo <= e <= hi):
         raise SettingsError(
             f"graphical error {graphical_error_mm} mm is outside {lo}-{hi} mm; the usual value is "
-            "0.2 mm on paper (0.1 mm for demanding drawings), given in millimetres")
+            "0.2 mm on paper (0.1 mm for demanding drawings), given in millimetres"
+        )
     return e
 
 
@@ -87,7 +98,9 @@ def design_gsd_m(denominator: float, graphical_error_mm: float = 0.2) -> float:
 # ------------------------------------------------------------------ tolerance rules
 _RULE_RE = re.compile(
     r"^\s*(?P<num>(?:\d+(?:\.\d*)?|\.\d+)(?:e[-+]?\d+)?)?\s*(?:[x*\u00d7]\s*)?"
-    r"(?P<unit>gsd|e_?gr|mm|cm|m)?\s*$", re.IGNORECASE)
+    r"(?P<unit>gsd|e_?gr|mm|cm|m)?\s*$",
+    re.IGNORECASE,
+)
 _UNIT_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 
 
@@ -114,11 +127,12 @@ class ToleranceRule:
             raise SettingsError(f"a tolerance factor must be positive, got {self.factor!r}")
 
     @classmethod
-    def parse(cls, text: str) -> "ToleranceRule":
+    def parse(cls, text: str) -> ToleranceRule:
         m = _RULE_RE.match(str(text))
         if not m or (m.group("num") is None and m.group("unit") is None):
             raise SettingsError(
-                f"cannot read the tolerance {text!r}: write e.g. 2.5gsd, egr, 12mm, 1.2cm or 0.012 (metres)")
+                f"cannot read the tolerance {text!r}: write e.g. 2.5gsd, egr, 12mm, 1.2cm or 0.012 (metres)"
+            )
         num = None if m.group("num") is None else float(m.group("num"))
         unit = (m.group("unit") or "").lower().replace("_", "")
         if unit in ("gsd", "egr"):
@@ -128,7 +142,8 @@ class ToleranceRule:
         if not unit and num >= 1.0:
             raise SettingsError(
                 f"a tolerance of {num:g} m is implausible for a facade; a bare number is in metres, "
-                f"so write {num:g}mm or {num:g}cm if that is what you meant")
+                f"so write {num:g}mm or {num:g}cm if that is what you meant"
+            )
         return cls(kind="length", value_m=num * _UNIT_M.get(unit, 1.0))
 
     def tolerance_m(self, egr_m: float | None = None, gsd_m: float | None = None) -> float:
@@ -137,8 +152,11 @@ class ToleranceRule:
             return float(self.value_m)
         need, val = ("GSD", gsd_m) if self.kind == "gsd" else ("E_GR", egr_m)
         if val is None:
-            hint = ("give the output GSD (--gsd) or the drawing scale" if self.kind == "gsd"
-                    else "give the drawing scale (e.g. --scale 1:50)")
+            hint = (
+                "give the output GSD (--gsd) or the drawing scale"
+                if self.kind == "gsd"
+                else "give the drawing scale (e.g. --scale 1:50)"
+            )
             raise SettingsError(f"the tolerance {self.describe()} needs the {need}: {hint}")
         if not (math.isfinite(val) and val > 0):
             raise SettingsError(f"{need} must be a positive length in metres, got {val!r}")
@@ -173,8 +191,8 @@ class Verdict:
     tolerance_m: float
     ids: tuple[str, ...]
     roles: tuple[str, ...]
-    residual_m: np.ndarray      # (N,) |v| in metres
-    passed: np.ndarray          # (N,) bool
+    residual_m: np.ndarray  # (N,) |v| in metres
+    passed: np.ndarray  # (N,) bool
 
     @property
     def overall(self) -> str:
@@ -194,13 +212,17 @@ class Verdict:
         tol = self.tolerance_m * 1e3
         if self.overall == "pass":
             return f"pass: all {len(self.ids)} points within {tol:.1f} mm (worst {wid}: {wr * 1e3:.1f} mm)"
-        bad = ", ".join(f"{i} ({self.roles[k]}, {self.residual_m[k] * 1e3:.1f} mm)"
-                        for k, i in enumerate(self.ids) if not self.passed[k])
+        bad = ", ".join(
+            f"{i} ({self.roles[k]}, {self.residual_m[k] * 1e3:.1f} mm)"
+            for k, i in enumerate(self.ids)
+            if not self.passed[k]
+        )
         return f"fail: {len(self.failed_ids)} of {len(self.ids)} points exceed {tol:.1f} mm: {bad}"
 
 
-def verdict(residual_norms, tolerance_m: float, ids: Sequence[str] | None = None,
-            roles: Sequence[str] | None = None) -> Verdict:
+def verdict(
+    residual_norms, tolerance_m: float, ids: Sequence[str] | None = None, roles: Sequence[str] | None = None
+) -> Verdict:
     """Judge (N,) residual lengths |v| in metres against ``tolerance_m``.
 
     ids / roles : optional point ids and roles ("control", "check") for the report.
@@ -227,8 +249,7 @@ def verdict(residual_norms, tolerance_m: float, ids: Sequence[str] | None = None
 
 
 # ------------------------------------------------------------------ planning
-def focal_px(f_px: float | None = None, focal_mm: float | None = None,
-             pixel_size_mm: float | None = None) -> float:
+def focal_px(f_px: float | None = None, focal_mm: float | None = None, pixel_size_mm: float | None = None) -> float:
     """Focal length in pixels: f_px, or focal_mm / pixel_size_mm (c / CCD pixel size).
 
     If both are given they must agree within 2 %.
@@ -238,7 +259,9 @@ def focal_px(f_px: float | None = None, focal_mm: float | None = None,
         if focal_mm is None or pixel_size_mm is None:
             raise SettingsError("give both the focal length and the pixel size in mm, or the focal length in pixels")
         if not (focal_mm > 0 and pixel_size_mm > 0):
-            raise SettingsError(f"focal length and pixel size must be positive, got {focal_mm} mm and {pixel_size_mm} mm")
+            raise SettingsError(
+                f"focal length and pixel size must be positive, got {focal_mm} mm and {pixel_size_mm} mm"
+            )
         from_mm = float(focal_mm) / float(pixel_size_mm)
     if f_px is None:
         if from_mm is None:
@@ -250,7 +273,8 @@ def focal_px(f_px: float | None = None, focal_mm: float | None = None,
     if from_mm is not None and abs(from_mm - f) > 0.02 * f:
         raise SettingsError(
             f"focal length {f:.0f} px disagrees with {focal_mm} mm / {pixel_size_mm} mm = {from_mm:.0f} px; "
-            "give one of them")
+            "give one of them"
+        )
     return f
 
 
@@ -268,20 +292,28 @@ def _cos_look(theta_deg: float) -> float:
     return math.cos(math.radians(t))
 
 
-def gsd_m(distance_m: float, f_px: float | None = None, *, focal_mm: float | None = None,
-          pixel_size_mm: float | None = None) -> float:
+def gsd_m(
+    distance_m: float, f_px: float | None = None, *, focal_mm: float | None = None, pixel_size_mm: float | None = None
+) -> float:
     """GSD in metres at a distance for a view normal to the facade: d / f_px (eq. 13)."""
     return _positive(distance_m, "the distance") / focal_px(f_px, focal_mm, pixel_size_mm)
 
 
-def max_distance_m(gsd_m: float, f_px: float | None = None, *, focal_mm: float | None = None,
-                   pixel_size_mm: float | None = None) -> float:
+def max_distance_m(
+    gsd_m: float, f_px: float | None = None, *, focal_mm: float | None = None, pixel_size_mm: float | None = None
+) -> float:
     """Largest distance in metres giving at most ``gsd_m``, normal view: f_px x GSD (eq. 14)."""
     return _positive(gsd_m, "the GSD") * focal_px(f_px, focal_mm, pixel_size_mm)
 
 
-def gsd_look_angle_m(distance_m: float, f_px: float | None = None, theta_deg: float = 0.0, *,
-                     focal_mm: float | None = None, pixel_size_mm: float | None = None) -> float:
+def gsd_look_angle_m(
+    distance_m: float,
+    f_px: float | None = None,
+    theta_deg: float = 0.0,
+    *,
+    focal_mm: float | None = None,
+    pixel_size_mm: float | None = None,
+) -> float:
     """GSD in metres with a look angle: R / (f_px cos theta) (ref. 001 eq. 3).
 
     distance_m is the range R along the line of sight; theta_deg the angle between the
@@ -290,8 +322,14 @@ def gsd_look_angle_m(distance_m: float, f_px: float | None = None, theta_deg: fl
     return gsd_m(distance_m, f_px, focal_mm=focal_mm, pixel_size_mm=pixel_size_mm) / _cos_look(theta_deg)
 
 
-def max_range_look_angle_m(gsd_m: float, f_px: float | None = None, theta_deg: float = 0.0, *,
-                           focal_mm: float | None = None, pixel_size_mm: float | None = None) -> float:
+def max_range_look_angle_m(
+    gsd_m: float,
+    f_px: float | None = None,
+    theta_deg: float = 0.0,
+    *,
+    focal_mm: float | None = None,
+    pixel_size_mm: float | None = None,
+) -> float:
     """Largest range R (along the line of sight) with GSD <= gsd_m at look angle theta:
     f_px x GSD x cos theta."""
     return max_distance_m(gsd_m, f_px, focal_mm=focal_mm, pixel_size_mm=pixel_size_mm) * _cos_look(theta_deg)
@@ -303,9 +341,14 @@ def gsd_from_extent_m(extent_m: float, pixels: int) -> float:
     return _positive(extent_m, "the facade length") / _positive(pixels, "the number of pixels")
 
 
-def plan(camera_f_px: float | None, denominator, graphical_error_mm: float = 0.2,
-         look_angle_deg: float = 0.0, focal_mm: float | None = None,
-         pixel_size_mm: float | None = None) -> dict:
+def plan(
+    camera_f_px: float | None,
+    denominator,
+    graphical_error_mm: float = 0.2,
+    look_angle_deg: float = 0.0,
+    focal_mm: float | None = None,
+    pixel_size_mm: float | None = None,
+) -> dict:
     """Survey plan for a drawing scale (all lengths in metres).
 
     Returns a dict with ``denominator``, ``graphical_error_mm``, ``graphical_error_m``

@@ -13,6 +13,7 @@ or a target detector would, and their facade coordinates get ~2 mm of simulated 
 noise. truth.json keeps the exact answer: pose, homography, true and measured target
 positions. Deterministic: the same seed gives the same files.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -51,10 +52,19 @@ LABEL = "SYNTHETIC facade rendered by rectify samples/make_sample.py (not a real
 
 def build():
     """(texture, shot) of the sample scene."""
-    texture = S.facade_texture(WIDTH_M, HEIGHT_M, px_per_m=TEXTURE_PX_PER_M, seed=SEED,
-                               target_radius_m=TARGET_RADIUS_M)
-    _, shot = S.oblique_scene(YAW_DEG, PITCH_DEG, ROLL_DEG, WIDTH_M, HEIGHT_M, image_size=PHOTO,
-                              distortion=LENS, focal=FOCAL, fill=0.86, texture=texture)
+    texture = S.facade_texture(WIDTH_M, HEIGHT_M, px_per_m=TEXTURE_PX_PER_M, seed=SEED, target_radius_m=TARGET_RADIUS_M)
+    _, shot = S.oblique_scene(
+        YAW_DEG,
+        PITCH_DEG,
+        ROLL_DEG,
+        WIDTH_M,
+        HEIGHT_M,
+        image_size=PHOTO,
+        distortion=LENS,
+        focal=FOCAL,
+        fill=0.86,
+        texture=texture,
+    )
     named = dataclasses.replace(shot.camera, name="synthetic sample camera (samples/make_sample.py)")
     return texture, S.SyntheticShot(named, shot.R, shot.C, meta=dict(shot.meta))
 
@@ -63,7 +73,7 @@ def encode_jpeg(photo_bgr: np.ndarray, quality: int = 92) -> bytes:
     """JPEG bytes with the synthetic label in the COM segment and EXIF ImageDescription."""
     im = Image.fromarray(np.ascontiguousarray(photo_bgr[..., ::-1]))
     exif = Image.Exif()
-    exif[0x010E] = LABEL          # ImageDescription
+    exif[0x010E] = LABEL  # ImageDescription
     exif[0x0131] = "rectify make_sample.py"  # Software
     buf = io.BytesIO()
     im.save(buf, "JPEG", quality=quality, comment=LABEL.encode("ascii"), exif=exif.tobytes())
@@ -95,8 +105,15 @@ def main(argv=None) -> int:
     uv_true, _ = shot.project(XY)
     radius = TARGET_RADIUS_M / S.gsd_truth(shot, XY)
     uv_meas = S.find_targets(seen, uv_true, radius)
-    rows = S.make_points(shot, ids, ["control"] * len(CONTROL) + ["check"] * len(CHECK), texture=texture,
-                         uv=uv_meas, noise_m=SURVEY_NOISE_M, seed=SEED)
+    rows = S.make_points(
+        shot,
+        ids,
+        ["control"] * len(CONTROL) + ["check"] * len(CHECK),
+        texture=texture,
+        uv=uv_meas,
+        noise_m=SURVEY_NOISE_M,
+        seed=SEED,
+    )
     write_text_atomic(out / "facade_points.csv", S.points_csv_text(rows, decimals_px=3, decimals_m=4))
 
     all_ids = list(texture.targets)
@@ -117,32 +134,52 @@ def main(argv=None) -> int:
             "facade_m": "X right along the facade seen from outside, Y up; facade plane Z = 0, camera at Z > 0",
             "camera_frame": "OpenCV: x_cam = R (X - C); rvec/tvec for cv2.projectPoints",
         },
-        "facade": {"width_m": texture.width_m, "height_m": texture.height_m,
-                   "texture_px_per_m": texture.px_per_m, "target_radius_m": TARGET_RADIUS_M,
-                   "target": "4-quadrant circle; the centre is the saddle point"},
+        "facade": {
+            "width_m": texture.width_m,
+            "height_m": texture.height_m,
+            "texture_px_per_m": texture.px_per_m,
+            "target_radius_m": TARGET_RADIUS_M,
+            "target": "4-quadrant circle; the centre is the saddle point",
+        },
         "camera": cam.to_dict(),
-        "pose": {"C_m": shot.C.tolist(), "R": shot.R.tolist(), "rvec": shot.rvec.tolist(),
-                 "tvec": shot.tvec.tolist(), "yaw_deg": YAW_DEG, "pitch_deg": PITCH_DEG, "roll_deg": ROLL_DEG},
+        "pose": {
+            "C_m": shot.C.tolist(),
+            "R": shot.R.tolist(),
+            "rvec": shot.rvec.tolist(),
+            "tvec": shot.tvec.tolist(),
+            "yaw_deg": YAW_DEG,
+            "pitch_deg": PITCH_DEG,
+            "roll_deg": ROLL_DEG,
+        },
         "homography_px_to_m": shot.homography_px_to_m().tolist(),
         "homography_m_to_px": shot.homography_m_to_px().tolist(),
         "render": {"supersample": args.supersample, "sensor_noise_sigma": 1.5, "jpeg_quality": 92},
-        "points_file": {"file": "facade_points.csv", "survey_noise_sigma_m": SURVEY_NOISE_M,
-                        "control": CONTROL, "check": CHECK,
-                        "measurement_error_px": {"max": float(err.max()),
-                                                 "rms": float(np.sqrt(np.mean(err ** 2)))}},
+        "points_file": {
+            "file": "facade_points.csv",
+            "survey_noise_sigma_m": SURVEY_NOISE_M,
+            "control": CONTROL,
+            "check": CHECK,
+            "measurement_error_px": {"max": float(err.max()), "rms": float(np.sqrt(np.mean(err**2)))},
+        },
         "targets": {
-            t: {"X": float(all_xy[i, 0]), "Y": float(all_xy[i, 1]),
-                "u": float(uv_all[i, 0]), "v": float(uv_all[i, 1]),
-                "u_undistorted": float(uvu_all[i, 0]), "v_undistorted": float(uvu_all[i, 1]),
+            t: {
+                "X": float(all_xy[i, 0]),
+                "Y": float(all_xy[i, 1]),
+                "u": float(uv_all[i, 0]),
+                "v": float(uv_all[i, 1]),
+                "u_undistorted": float(uvu_all[i, 0]),
+                "v_undistorted": float(uvu_all[i, 1]),
                 "in_photo": bool(front[i] and 0 <= uv_all[i, 0] <= PHOTO[0] - 1 and 0 <= uv_all[i, 1] <= PHOTO[1] - 1),
                 "gsd_m": float(gsd_all[i]),
-                **({"u_measured": float(meas[t][0]), "v_measured": float(meas[t][1])} if t in meas else {})}
-            for i, t in enumerate(all_ids)},
+                **({"u_measured": float(meas[t][0]), "v_measured": float(meas[t][1])} if t in meas else {}),
+            }
+            for i, t in enumerate(all_ids)
+        },
     }
     write_text_atomic(out / "truth.json", json.dumps(truth, indent=1) + "\n")
     for name in ("facade.jpg", "camera.json", "facade_points.csv", "truth.json"):
         print(f"{out / name}: {(out / name).stat().st_size:,} bytes")
-    print(f"target measurement error: max {err.max():.3f} px, rms {np.sqrt(np.mean(err ** 2)):.3f} px")
+    print(f"target measurement error: max {err.max():.3f} px, rms {np.sqrt(np.mean(err**2)):.3f} px")
     return 0
 
 

@@ -3,6 +3,7 @@
 Import them as ``from helpers import ...``: pytest puts tests/ on sys.path because it
 holds conftest.py and no __init__.py (the default "prepend" import mode).
 """
+
 from __future__ import annotations
 
 import cv2
@@ -24,9 +25,11 @@ def rot(axis: str, deg: float) -> np.ndarray:
     """(3, 3) right-handed rotation by ``deg`` degrees about the x, y or z axis."""
     a = np.radians(deg)
     c, s = np.cos(a), np.sin(a)
-    return {"x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
-            "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
-            "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
+    return {
+        "x": np.array([[1, 0, 0], [0, c, -s], [0, s, c]]),
+        "y": np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]]),
+        "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]),
+    }[axis]
 
 
 def every_other(kind: str = "control", other: str = "check", step: int = 2):
@@ -34,21 +37,31 @@ def every_other(kind: str = "control", other: str = "check", step: int = 2):
     return lambda n: [kind if k % step == 0 else other for k in range(n)]
 
 
-def write_facade_photo(root, stem: str, *, yaw_deg: float, seed: int, roles, points_seed: int,
-                       image_size=(800, 600), distortion: str = "mild", noise_px: float = 0.2,
-                       shift_m: dict | None = None):
+def write_facade_photo(
+    root,
+    stem: str,
+    *,
+    yaw_deg: float,
+    seed: int,
+    roles,
+    points_seed: int,
+    image_size=(800, 600),
+    distortion: str = "mild",
+    noise_px: float = 0.2,
+    shift_m: dict | None = None,
+):
     """A 12 m x 8 m synthetic facade photographed obliquely (pitch 5 deg): writes
     ``root/<stem>.png`` (rendered at supersample 2), ``root/<stem>.csv`` (its targets with
     ``noise_px`` marking noise, roles from ``roles(n)``) and ``root/camera.json``.
 
     shift_m : {target id: (dX, dY)} added to the surveyed X, Y (a blunder).
     Returns (texture, shot, rows)."""
-    texture, shot = oblique_scene(yaw_deg=yaw_deg, pitch_deg=5, image_size=image_size, distortion=distortion,
-                                  seed=seed)
+    texture, shot = oblique_scene(yaw_deg=yaw_deg, pitch_deg=5, image_size=image_size, distortion=distortion, seed=seed)
     cv2.imwrite(str(root / f"{stem}.png"), shot.render(texture, supersample=2))
     ids = list(texture.targets)
-    rows = make_points(shot, dict(zip(ids, texture.target_xy(ids))), roles(len(ids)), noise_px=noise_px,
-                       seed=points_seed)
+    rows = make_points(
+        shot, dict(zip(ids, texture.target_xy(ids))), roles(len(ids)), noise_px=noise_px, seed=points_seed
+    )
     for row in rows:
         dx, dy = (shift_m or {}).get(row["id"], (0.0, 0.0))
         row["X"] += dx

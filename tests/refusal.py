@@ -5,6 +5,7 @@ Python warning recorded ("always", so a warning already shown elsewhere in the s
 not missed); :func:`assert_refused` checks the ending the issue asks for: exit 2, one line
 on stderr that names the file, no traceback, no warning.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -13,8 +14,9 @@ import re
 import warnings
 from pathlib import Path
 
-from rectify.cli import cli
 from helpers import invoke
+
+from rectify.cli import cli
 
 _FOREIGN_WARNING = re.compile(r"[A-Z]\w*Warning\b|^WARNING\b|^\w+:\d+: ")
 
@@ -59,7 +61,8 @@ def assert_refused(args, file, *fragments) -> str:
 def tree_digest(root) -> dict[str, str]:
     """{relative path: sha256} of every file under ``root`` (inputs must stay unchanged)."""
     root = Path(root)
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
-
-
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }

@@ -4,6 +4,7 @@ AppTest cannot click the image components (overview, loupe): their handlers are 
 functions (rectify.app.state.place_loupe / place_pending, tested there), and these
 tests seed what they would have set.
 """
+
 from __future__ import annotations
 
 import os
@@ -37,8 +38,11 @@ def _app(project=None) -> AppTest:
 def _sample_project(points: bool = True, camera: bool = True) -> dict:
     p = sup.new_project("test")
     p["facades"]["sample"] = sup.facade_from_files(
-        "sample", SAMPLES / "facade.jpg", SAMPLES / "facade_points.csv" if points else None,
-        SAMPLES / "camera.json" if camera else None)
+        "sample",
+        SAMPLES / "facade.jpg",
+        SAMPLES / "facade_points.csv" if points else None,
+        SAMPLES / "camera.json" if camera else None,
+    )
     p["current"] = "sample"
     return p
 
@@ -86,13 +90,19 @@ def test_seeded_sample_shows_verdict_and_rectifies():
     _no_failure(at)
     assert not at.error, [e.value for e in at.error]
     labels = [b.proto.label for b in at.get("download_button")]
-    for expected in ("GeoTIFF (sample.tif)", "JPEG (sample.jpg)", "JPEG world file (sample.jgw)",
-                     "HTML report (sample.report.html)", "DXF drawing (sample.dxf)", "points CSV (sample_points.csv)"):
+    for expected in (
+        "GeoTIFF (sample.tif)",
+        "JPEG (sample.jpg)",
+        "JPEG world file (sample.jgw)",
+        "HTML report (sample.report.html)",
+        "DXF drawing (sample.dxf)",
+        "points CSV (sample_points.csv)",
+    ):
         assert expected in labels, (expected, labels)
     res = at.session_state["rectify_results"]["sample"]
     assert res["report"]["verdict"] == "pass"
     with MemoryFile(res["files"]["sample.tif"]) as mem, mem.open() as ds:
-        assert ds.res == pytest.approx((0.005, 0.005))     # design GSD of 1:50
+        assert ds.res == pytest.approx((0.005, 0.005))  # design GSD of 1:50
         x0, y0, x1, y1 = res["report"]["raster"]["extent"]
         assert ds.bounds.left == pytest.approx(x0) and ds.bounds.top == pytest.approx(y1)
     # the rerun after rectifying keeps everything (session state)
@@ -104,7 +114,7 @@ def test_seeded_sample_shows_verdict_and_rectifies():
 def test_bad_input_is_a_message_not_a_traceback():
     p = _sample_project()
     rows = p["facades"]["sample"]["rows"]
-    for k, r in enumerate(rows[:4]):      # four control points on one line
+    for k, r in enumerate(rows[:4]):  # four control points on one line
         r.update(x_px=100.0 + 50 * k, y_px=200.0 + 25 * k, X=float(k), Y=0.0, role="control")
     for r in rows[4:]:
         r["role"] = "off"
@@ -134,7 +144,7 @@ def test_form_saves_the_pending_point():
     _no_failure(at)
     rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
     assert rows == [{"id": "T01", "X": 0.2985, "Y": 7.6996, "role": "control", "x_px": 384.11, "y_px": 148.57}]
-    assert at.text_input(key=_form(at, "id")).value == "T02"            # ready for the next point
+    assert at.text_input(key=_form(at, "id")).value == "T02"  # ready for the next point
     assert at.session_state["rectify_project"]["facades"]["sample"]["pending"] is None
     assert "Mark at least 4 control points" in _texts(at)
 
@@ -149,8 +159,12 @@ def test_rectangle_adds_four_points_and_the_form_prefills():
     at.button[[b.label for b in at.button].index("Add its 4 corners")].click().run()
     _no_failure(at)
     rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
-    assert [(r["id"], r["X"], r["Y"]) for r in rows] == [("W3-BL", 0, 0), ("W3-BR", 1.2, 0), ("W3-TR", 1.2, 2.0),
-                                                         ("W3-TL", 0, 2.0)]
+    assert [(r["id"], r["X"], r["Y"]) for r in rows] == [
+        ("W3-BL", 0, 0),
+        ("W3-BR", 1.2, 0),
+        ("W3-TR", 1.2, 2.0),
+        ("W3-TL", 0, 2.0),
+    ]
     # a click in the loupe now prefills the first corner still to be marked
     todo = sup.place_pending(at.session_state["rectify_project"]["facades"]["sample"], (10, 20))
     assert todo == {"id": "W3-BL", "X": 0.0, "Y": 0.0, "role": "control"}
@@ -166,7 +180,7 @@ def test_several_facades_survive_reruns():
     at.run()
     assert at.session_state["rectify_project"]["current"] == "north"
     assert "Upload the photo of the facade" in _texts(at)
-    assert len(at.session_state["rectify_project"]["facades"]["sample"]["rows"]) == 14   # not lost
+    assert len(at.session_state["rectify_project"]["facades"]["sample"]["rows"]) == 14  # not lost
     at.selectbox(key=_w(at, "facade_select")).select("sample").run()
     at.run()
     _no_failure(at)
@@ -179,9 +193,12 @@ def test_elements_geojson_and_batch(tmp_path, monkeypatch):
     p = _sample_project()
     p["facades"]["sample"]["elements"] = [
         {"element": "w1", "layer": "window", "kind": "polygon", "X": x, "Y": y}
-        for x, y in ((1.0, 1.0), (2.2, 1.0), (2.2, 3.0), (1.0, 3.0))]
-    p["building_toml"] = ('footprint = [[0, 0], [12, 0], [12, 6], [0, 6]]\nheight = 8.0\n\n'
-                          '[[building.wall]]\nfacade = "sample"\nedge = [0, 1]\n')
+        for x, y in ((1.0, 1.0), (2.2, 1.0), (2.2, 3.0), (1.0, 3.0))
+    ]
+    p["building_toml"] = (
+        "footprint = [[0, 0], [12, 0], [12, 6], [0, 6]]\nheight = 8.0\n\n"
+        '[[building.wall]]\nfacade = "sample"\nedge = [0, 1]\n'
+    )
     at = _app(p)
     at.run()
     _no_failure(at)
@@ -193,7 +210,7 @@ def test_elements_geojson_and_batch(tmp_path, monkeypatch):
     res = at.session_state["rectify_batch"]
     assert [(r["facade"], r["status"], r["verdict"]) for r in res["rows"]] == [("sample", "ok", "pass")]
     assert "project.report.html" in res["files"]
-    assert res["model"]["status"] in ("ok", "skipped"), res["model"]   # the [building] table was used
+    assert res["model"]["status"] in ("ok", "skipped"), res["model"]  # the [building] table was used
     assert res["model"]["status"] != "failed"
     if res["model"]["status"] == "ok":
         assert "model.zip" in res["files"] and any(n.endswith(".glb") for n in res["files"])
@@ -201,8 +218,11 @@ def test_elements_geojson_and_batch(tmp_path, monkeypatch):
         assert os.path.isfile(os.path.join(ROOT, "rectify", "data", "model-viewer.min.js"))
         assert "viewer (<model-viewer>) is not installed here" not in _texts(at)
         # without the script the preview image and a note stand in
-        monkeypatch.setattr(os.path, "isfile", lambda p, _isfile=os.path.isfile: (
-            False if str(p).endswith("model-viewer.min.js") else _isfile(p)))
+        monkeypatch.setattr(
+            os.path,
+            "isfile",
+            lambda p, _isfile=os.path.isfile: False if str(p).endswith("model-viewer.min.js") else _isfile(p),
+        )
         at.run()
         _no_failure(at)
         assert "viewer (<model-viewer>) is not installed here" in _texts(at)
@@ -220,7 +240,7 @@ def test_sample_button_and_exif_orientation(tmp_path):
 
     # the same photo stored rotated, with EXIF orientation 6 (a viewer turns it back):
     # points marked on the displayed photo give the same fit, in the raw frame
-    raw = Image.open(SAMPLES / "facade.jpg").transpose(Image.Transpose.ROTATE_90)   # 1600 x 2400
+    raw = Image.open(SAMPLES / "facade.jpg").transpose(Image.Transpose.ROTATE_90)  # 1600 x 2400
     exif = Image.Exif()
     exif[0x0112] = 6
     raw.save(tmp_path / "rotated.jpg", quality=95, exif=exif)
@@ -235,7 +255,7 @@ def test_sample_button_and_exif_orientation(tmp_path):
         # no lens correction here: the verdict fails (shown as an error), nothing else may
         assert [str(e.value)[:13] for e in at.error] == ["Verdict: **FA"]
         f = at.session_state["rectify_project"]["facades"]["f"]
-        assert at.session_state["rectify_cache"]["f"]["size"] == (2400, 1600)     # shown as displayed
+        assert at.session_state["rectify_cache"]["f"]["size"] == (2400, 1600)  # shown as displayed
         at.button(key="rectify_btn").click().run()
         _no_failure(at)
         results[name] = (f["orientation"], f["raw_size"], at.session_state["rectify_results"]["f"]["report"])
@@ -265,10 +285,10 @@ def test_geometric_modes_solve_rectify_and_download(mode):
     assert not at.error, [e.value for e in at.error]
     assert at.radio(key=_w(at, "mode_s")).value == mode
     text = _texts(at)
-    if mode == "lines":       # one known length: nothing checks the scale (issue 12: no PASS without redundancy)
+    if mode == "lines":  # one known length: nothing checks the scale (issue 12: no PASS without redundancy)
         assert "Verdict: **not verified — no redundancy, no check points**" in text
         assert "Verdict: **PASS**" not in text and re.search(r"propagated σ up to [\d.]+ mm", text)
-    else:                     # 10 distances between 5 points: redundancy 2
+    else:  # 10 distances between 5 points: redundancy 2
         assert "Verdict: **PASS**" in text
     if mode == "lines":
         assert "**Lines**: 6 lines" in text
@@ -280,7 +300,12 @@ def test_geometric_modes_solve_rectify_and_download(mode):
     _no_failure(at)
     assert not at.error, [e.value for e in at.error]
     labels = [b.proto.label for b in at.get("download_button")]
-    for expected in ("GeoTIFF (s.tif)", "HTML report (s.report.html)", "DXF drawing (s.dxf)", "points CSV (s_points.csv)"):
+    for expected in (
+        "GeoTIFF (s.tif)",
+        "HTML report (s.report.html)",
+        "DXF drawing (s.dxf)",
+        "points CSV (s_points.csv)",
+    ):
         assert expected in labels, (expected, labels)
     res = at.session_state["rectify_results"]["s"]
     assert res["report"]["geometric"]["method"]
@@ -325,6 +350,7 @@ def test_loupe_clicks_in_lines_mode_add_a_line():
     ss = at.session_state
     ss["click_target"], ss["line_dir"] = "line end", "v"
     import rectify.app.modes as modes
+
     saved = modes.ss
     modes.ss = ss
     try:
@@ -332,8 +358,14 @@ def test_loupe_clicks_in_lines_mode_add_a_line():
         assert handle_line_click(f, (1001.0, 1200.0))
     finally:
         modes.ss = saved
-    assert f["lines"][-1] == {"id": "L7", "x1_px": 1000.0, "y1_px": 300.0, "x2_px": 1001.0, "y2_px": 1200.0,
-                              "direction": "v"}
+    assert f["lines"][-1] == {
+        "id": "L7",
+        "x1_px": 1000.0,
+        "y1_px": 300.0,
+        "x2_px": 1001.0,
+        "y2_px": 1200.0,
+        "direction": "v",
+    }
     at.run()
     _no_failure(at)
     assert "3 horizontal and 4 vertical line(s)" in _texts(at)
@@ -366,6 +398,7 @@ def test_elements_drawn_on_the_preview_go_into_the_dxf():
     assert "Elements GeoJSON" in [b.proto.label for b in at.get("download_button")]
     dxf = at.session_state["rectify_results"]["sample"]["files"]["sample.dxf"]
     import io
+
     doc = ezdxf.read(io.StringIO(dxf.decode("utf-8", errors="replace")))
     polys = [e for e in doc.modelspace() if e.dxftype() == "LWPOLYLINE" and "window" in e.dxf.layer.lower()]
     assert polys, sorted({e.dxf.layer for e in doc.modelspace()})
@@ -393,13 +426,16 @@ def test_line_proposals_offered_and_deleted_before_the_solve():
     _no_failure(at)
     left = at.session_state["rectify_project"]["facades"]["s"]["lines"]
     assert len(left) == len(lines) - 1 and drop[0] not in {r["id"] for r in left}
-    assert "PASS" not in " ".join(str(e.value) for e in at.success)    # one known length: not verified
+    assert "PASS" not in " ".join(str(e.value) for e in at.success)  # one known length: not verified
 
 
 def test_messages_speak_of_the_apps_controls():
     from rectify.app.geometric import app_words
 
-    assert app_words("or the camera calibration (--camera)") == "or the camera calibration (the camera choice in section 1)"
+    assert (
+        app_words("or the camera calibration (--camera)")
+        == "or the camera calibration (the camera choice in section 1)"
+    )
     assert "--" not in app_words("--distance A,B: expected --rectangle")
 
 
@@ -414,7 +450,7 @@ def test_undo_redo_buttons_and_the_autosave_offered_after_a_reload(tmp_path, mon
     at.button(key="undo_btn").click().run()
     _no_failure(at)
     assert at.session_state["rectify_project"]["settings"]["scale"] == "1:50"
-    assert at.text_input(key=_w(at, "scale")).value == "1:50"        # the widget shows the project's value
+    assert at.text_input(key=_w(at, "scale")).value == "1:50"  # the widget shows the project's value
     at.button(key="redo_btn").click().run()
     assert at.text_input(key=_w(at, "scale")).value == "1:20"
     # a reload is a new session: the autosave is offered and restores the project

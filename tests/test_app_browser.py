@@ -7,6 +7,7 @@ functions (rectify.app.state), so the test proves the whole chain: displayed pix
 photo pixel -> loupe -> point -> fit -> raster. Screenshots of the main screens go to
 ``tests/artifacts/browser/`` (or $RECTIFY_TEST_ARTIFACTS).
 """
+
 from __future__ import annotations
 
 import csv
@@ -28,16 +29,25 @@ from rectify.app import state as sup
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 #: Must match the defaults in rectify/app_session.py (OVERVIEW_PX, LOUPE_PX, zoom 10).
 OVERVIEW_PX, LOUPE_PX, ZOOM = 560, 400, 10
 #: Corners and edges of the sample facade: enough for a fit with redundancy 2.
 CLICKED = ("T01", "T06", "T13", "T19", "T24")
 COMPONENT = 'iframe[title="streamlit_image_coordinates.streamlit_image_coordinates"]'
 
-playwright_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed "
-                                     "(pip install playwright; it uses Debian's chromium, no browser download)")
+playwright_api = pytest.importorskip(
+    "playwright.sync_api",
+    reason="playwright is not installed (pip install playwright; it uses Debian's chromium, no browser download)",
+)
 if not os.path.exists(CHROMIUM):
     pytest.skip(f"{CHROMIUM} is missing (apt-get install chromium)", allow_module_level=True)
 
@@ -51,7 +61,7 @@ def _free_port() -> int:
 @pytest.fixture(scope="module")
 def artifacts() -> Path:
     path = Path(os.environ.get("RECTIFY_TEST_ARTIFACTS") or ROOT / "tests" / "artifacts") / "browser"
-    path.mkdir(parents=True, exist_ok=True)   # overwritten file by file: runs may overlap
+    path.mkdir(parents=True, exist_ok=True)  # overwritten file by file: runs may overlap
     return path
 
 
@@ -61,10 +71,28 @@ def server(artifacts, tmp_path_factory):
     env = dict(os.environ, RECTIFY_APP_DATA=str(tmp_path_factory.mktemp("app-data")))
     log = open(artifacts / "streamlit.log", "w")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "streamlit", "run", str(ROOT / "app.py"), "--server.headless", "true",
-         "--server.port", str(port), "--server.address", "127.0.0.1", "--browser.gatherUsageStats", "false",
-         "--server.fileWatcherType", "none"],
-        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, env=env)
+        [
+            sys.executable,
+            "-m",
+            "streamlit",
+            "run",
+            str(ROOT / "app.py"),
+            "--server.headless",
+            "true",
+            "--server.port",
+            str(port),
+            "--server.address",
+            "127.0.0.1",
+            "--browser.gatherUsageStats",
+            "false",
+            "--server.fileWatcherType",
+            "none",
+        ],
+        cwd=ROOT,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=env,
+    )
     url = f"http://127.0.0.1:{port}"
     try:
         deadline = time.monotonic() + 40
@@ -110,7 +138,9 @@ def _idle(page, timeout: float = 60):
     page.wait_for_timeout(250)
     page.wait_for_function(
         "() => { const w = document.querySelector('[data-testid=\"stStatusWidget\"]');"
-        " return !w || !/Running/i.test(w.innerText); }", timeout=timeout * 1000)
+        " return !w || !/Running/i.test(w.innerText); }",
+        timeout=timeout * 1000,
+    )
 
 
 def test_photo_to_geotiff_in_browser(server, artifacts, tmp_path):
@@ -139,7 +169,7 @@ def test_photo_to_geotiff_in_browser(server, artifacts, tmp_path):
         assert (ds.width, ds.height) == (2400, 1600)
         assert ds.transform.almost_equals(Affine.translation(0, 8) @ Affine.scale(0.005, -0.005), precision=1e-9)
         img = ds.read()
-    rgb = np.moveaxis(img[:3], 0, -1)[..., ::-1].copy()    # BGR for find_targets (grey conversion)
+    rgb = np.moveaxis(img[:3], 0, -1)[..., ::-1].copy()  # BGR for find_targets (grey conversion)
     truth = json.loads((SAMPLES / "truth.json").read_text())["targets"]
     ids = [t for t in ("T08", "T09", "T11", "T15", "T16", "T20")]
     XY = np.array([[truth[t]["X"], truth[t]["Y"]] for t in ids])
@@ -148,8 +178,9 @@ def test_photo_to_geotiff_in_browser(server, artifacts, tmp_path):
     err_m = np.hypot(*(found - expected_px).T) * 0.005
     # check points the fit never saw, 2 mm survey noise on the 5 clicked points: 1:50 tolerance
     assert err_m.max() < 0.010, dict(zip(ids, err_m.round(4)))
-    (artifacts / "timing.txt").write_text(f"browser flow {time.monotonic() - t_start:.1f} s\n"
-                                          f"check-point errors (m): {dict(zip(ids, err_m.round(4)))}\n")
+    (artifacts / "timing.txt").write_text(
+        f"browser flow {time.monotonic() - t_start:.1f} s\ncheck-point errors (m): {dict(zip(ids, err_m.round(4)))}\n"
+    )
 
 
 def _flow(page, server, points, artifacts, tmp_path, W, H):
@@ -160,14 +191,16 @@ def _flow(page, server, points, artifacts, tmp_path, W, H):
     page.screenshot(path=artifacts / "01_start.png", full_page=True)
 
     # 1. photo and camera
-    page.locator('[data-testid="stFileUploader"]').filter(has_text="Photo of the facade") \
-        .locator('input[type="file"]').set_input_files(SAMPLES / "facade.jpg")
+    page.locator('[data-testid="stFileUploader"]').filter(has_text="Photo of the facade").locator(
+        'input[type="file"]'
+    ).set_input_files(SAMPLES / "facade.jpg")
     _wait_text(page, "Click the photo to place the loupe")
     _idle(page)
     page.get_by_text("Calibration file", exact=True).click()
     _idle(page)
-    page.locator('[data-testid="stFileUploader"]').filter(has_text="Calibration (OpenCV") \
-        .locator('input[type="file"]').set_input_files(SAMPLES / "camera.json")
+    page.locator('[data-testid="stFileUploader"]').filter(has_text="Calibration (OpenCV").locator(
+        'input[type="file"]'
+    ).set_input_files(SAMPLES / "camera.json")
     _wait_text(page, r"synthetic sample camera.*f = 2200\.0 px")
     _idle(page)
     page.screenshot(path=artifacts / "02_photo_camera.png", full_page=True)
@@ -198,7 +231,7 @@ def _flow(page, server, points, artifacts, tmp_path, W, H):
         placed = np.array([float(m.group(1)), float(m.group(2))])
         assert np.all(np.abs(placed - target) <= 0.5 / ZOOM + 0.005), (pid, placed, target)
         _idle(page)
-        _input(page, "Point id").fill(pid)        # exact: not "Point id of marker" (targets)
+        _input(page, "Point id").fill(pid)  # exact: not "Point id of marker" (targets)
         _input(page, "X (m)").fill(row["X"])
         _input(page, "Y (m)").fill(row["Y"])
         page.get_by_role("button", name="Save point").click()
@@ -284,7 +317,7 @@ def _mark(page, target, W=2400, H=1600, overview=True):
     img = page.frame_locator(COMPONENT).nth(1).locator("#image")
     deadline = time.monotonic() + 20
     box = img.bounding_box()
-    while (box is None or box["width"] < 1) and time.monotonic() < deadline:   # its frame still loading
+    while (box is None or box["width"] < 1) and time.monotonic() < deadline:  # its frame still loading
         page.wait_for_timeout(50)
         box = img.bounding_box()
     assert round(box["width"]) == lp.size, "the loupe is shown at its own size"
@@ -299,7 +332,7 @@ def _export_points(page, tmp_path, name="export.csv") -> dict[str, dict]:
     _idle(page)
     button = page.get_by_role("button", name="Export CSV")
     deadline = time.monotonic() + 30
-    while button.count() != 1 and time.monotonic() < deadline:    # a rerun still shows the old one too
+    while button.count() != 1 and time.monotonic() < deadline:  # a rerun still shows the old one too
         page.wait_for_timeout(100)
     with page.expect_download() as info:
         button.click()
@@ -325,8 +358,9 @@ def test_loaded_project_is_what_the_widgets_show_and_keep(server, artifacts, tmp
 
     p = sup.new_project("survey")
     p["settings"]["scale"] = "1:20"
-    p["facades"]["facade1"] = sup.facade_from_files("facade1", SAMPLES / "facade.jpg", SAMPLES / "facade_points.csv",
-                                                    SAMPLES / "camera.json")
+    p["facades"]["facade1"] = sup.facade_from_files(
+        "facade1", SAMPLES / "facade.jpg", SAMPLES / "facade_points.csv", SAMPLES / "camera.json"
+    )
     p["current"] = "facade1"
     zpath = tmp_path / "survey.zip"
     zpath.write_bytes(project_zip_bytes(p))
@@ -344,7 +378,7 @@ def test_loaded_project_is_what_the_widgets_show_and_keep(server, artifacts, tmp
             assert _input(page, "Project name").input_value() == "survey"
             assert page.get_by_role("radio", name="Calibration file").is_checked()
             _wait_text(page, r"synthetic sample camera.*f = 2200\.0 px")
-            _wait_text(page, r"Design GSD\s+2\.0 mm")                  # 1:20, not 1:50
+            _wait_text(page, r"Design GSD\s+2\.0 mm")  # 1:20, not 1:50
 
         shows_the_project()
         page.screenshot(path=artifacts / "10_loaded.png", full_page=True)
@@ -379,7 +413,7 @@ def test_point_form_saves_the_Y_it_shows(server, artifacts, tmp_path):
         _wait_text(page, r"Added W1-BL")
         _idle(page)
         toggle = page.get_by_text("One click per point", exact=False)
-        if toggle.count():       # the form path (the one-click path is tested below)
+        if toggle.count():  # the form path (the one-click path is tested below)
             toggle.first.click()
             _idle(page)
         t01 = np.array([float(pts["T01"]["x_px"]), float(pts["T01"]["y_px"])])
@@ -437,7 +471,7 @@ def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server,
     zero-byte photo and a bad calibration leave everything as it was and say why; undo; reload."""
     src = (SAMPLES / "facade_points.csv").read_text().splitlines()
     lines = src[:6]
-    lines[1] = lines[1].replace("0.2985", "0.3000")      # T01's X corrected in the office
+    lines[1] = lines[1].replace("0.2985", "0.3000")  # T01's X corrected in the office
     imp = tmp_path / "five.csv"
     imp.write_text("\n".join(lines) + "\n")
     (tmp_path / "empty.jpg").write_bytes(b"")
@@ -466,7 +500,7 @@ def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server,
         _wait_text(page, r"Verdict: PASS")
         page.screenshot(path=artifacts / "11_failed_uploads.png", full_page=True)
 
-        page.get_by_role("button", name="↶ Undo").click()       # the import, undone
+        page.get_by_role("button", name="↶ Undo").click()  # the import, undone
         _wait_text(page, r"Undone")
         _idle(page)
         assert _export_points(page, tmp_path, "undone.csv")["T01"]["X"] == "0.2985"
@@ -475,8 +509,8 @@ def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server,
         _idle(page)
         assert _export_points(page, tmp_path, "redone.csv")["T01"]["X"] == "0.3"
 
-        page.reload()                                             # a new session: the work is offered back
-        restore = page.get_by_role("button", name=re.compile(r"^Restore project \(2 facades"))   # facade1 and sample
+        page.reload()  # a new session: the work is offered back
+        restore = page.get_by_role("button", name=re.compile(r"^Restore project \(2 facades"))  # facade1 and sample
         restore.first.wait_for(timeout=30000)
         restore.first.click()
         _wait_text(page, r"Loaded project project")
@@ -529,7 +563,7 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
             _wait_text(page, rf"Next click in the loupe marks {pid} \(X ")
             target = np.array([float(pts[pid]["x_px"]), float(pts[pid]["y_px"])])
             t0 = time.monotonic()
-            lp = _mark(page, target, overview=k <= 4)     # after the fourth: the loupe is already there
+            lp = _mark(page, target, overview=k <= 4)  # after the fourth: the loupe is already there
             m = _wait_text(page, rf"Point {pid} marked at \(([\d.]+), ([\d.]+)\)")
             if k > 4:
                 clicks_after_fourth.append(time.monotonic() - t0)
@@ -563,5 +597,7 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
     _run(f"coordinates_first_{tag}", artifacts, body, size)
     assert len(clicks_after_fourth) == 10
     with open(artifacts / "timing.txt", "a") as fh:
-        fh.write(f"{tag}: one loupe click -> point marked and shown, median "
-                 f"{np.median(clicks_after_fourth):.2f} s over 10 points\n")
+        fh.write(
+            f"{tag}: one loupe click -> point marked and shown, median "
+            f"{np.median(clicks_after_fourth):.2f} s over 10 points\n"
+        )

@@ -1,6 +1,7 @@
 """rectify.app.edits and rectify.app.history: the plain logic behind "nothing changes that the
 user did not change" (issue 12): imports merged by id, the point form, clicks, undo / redo,
 the autosave, and the coordinates-first reading of points files."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,12 +31,15 @@ def test_coordinates_only_qgis_and_enh(tmp_path):
     q.write_text("mapX,mapY,sourceX,sourceY,enable\n1.5,2.5,0,0,1\n3.0,4.0,0,0,0\n")
     rows, _ = edits.read_point_rows(q)
     assert rows == [_row("p1", 1.5, 2.5), _row("p2", 3.0, 4.0, "off")]
-    e = tmp_path / "ts.csv"      # a wall along East, 3 m high: X = E - mean, Y = H - mean
+    e = tmp_path / "ts.csv"  # a wall along East, 3 m high: X = E - mean, Y = H - mean
     e.write_text("id,E,N,H\nA,100,200,10\nB,110,200,10\nC,110,200,13\nD,100,200,13\n")
     rows, notes = edits.read_point_rows(e)
     XY = np.array([[r["X"], r["Y"]] for r in rows])
-    assert np.allclose(np.diff(XY[:, 0])[[0]], 10.0) and np.allclose(XY[2] - XY[1], [0, 3]) or \
-        np.allclose(np.hypot(*(XY[1] - XY[0])), 10.0)
+    assert (
+        np.allclose(np.diff(XY[:, 0])[[0]], 10.0)
+        and np.allclose(XY[2] - XY[1], [0, 3])
+        or np.allclose(np.hypot(*(XY[1] - XY[0])), 10.0)
+    )
     assert np.isclose(np.hypot(*(XY[2] - XY[0])), np.hypot(10, 3))
     assert all(r["x_px"] is None for r in rows) and "plane fitted to E, N, H" in notes[0]
 
@@ -66,7 +70,7 @@ def test_merge_preview_and_merge_by_id():
     assert pv["updated"] == [("B", {"Y": (2, 2.5), "role": ("check", "control")})]
     rows = edits.merge_rows(cur, new)
     assert [r["id"] for r in rows] == ["A", "B", "C", "D"]
-    assert rows[1] == _row("B", 2, 2.5, "control", 6, 6)           # pixels kept
+    assert rows[1] == _row("B", 2, 2.5, "control", 6, 6)  # pixels kept
     assert [r["id"] for r in edits.merge_rows(cur, new, remove_missing=True)] == ["A", "B", "D"]
     assert "1 added (D), 1 updated (B), 1 not in the file (C), 1 unchanged" == edits.describe_merge(pv)
 
@@ -99,7 +103,7 @@ def test_move_point_changes_the_pixel_only_and_next_point():
         edits.move_point(rows, "Z", (1, 1))
     assert edits.next_point(rows) == "B"
     assert edits.next_point(rows, after="B") == "C"
-    assert edits.next_point(rows, after="C") == "B"       # wraps around; D has no X, Y
+    assert edits.next_point(rows, after="C") == "B"  # wraps around; D has no X, Y
     assert edits.next_point([_row("A", 1, 1, u=1, v=1)]) is None
 
 
@@ -114,10 +118,10 @@ def test_predicted_pixel_is_where_the_fit_puts_the_point():
     ps = read_points(samples / "facade_points.csv")
     cam = read_camera(samples / "camera.json", image_size=(2400, 1600))
     sol = solve(ps, cam, (2400, 1600), SolveSettings(scale="1:50"))
-    for p in ps:        # the check points too: 2 mm survey noise at 5 mm per pixel
+    for p in ps:  # the check points too: 2 mm survey noise at 5 mm per pixel
         uv = edits.predicted_pixel(sol, (p.X, p.Y))
         assert np.hypot(uv[0] - p.u, uv[1] - p.v) < 1.5, p.id
-    assert edits.predicted_pixel(sol, (1e3, 1e3)) is None      # far outside the photo
+    assert edits.predicted_pixel(sol, (1e3, 1e3)) is None  # far outside the photo
 
 
 def _project():
@@ -136,7 +140,7 @@ def test_history_undo_redo_fifty_steps_and_volatile_fields():
         p["settings"]["scale"] = f"1:{k + 10}"
         p["facades"]["f1"]["rows"][0]["X"] = float(k)
         assert h.record(p)
-    p["facades"]["f1"]["loupe"] = {"x0": 1, "y0": 2, "n": 40, "k": 10}   # the eye, not an edit
+    p["facades"]["f1"]["loupe"] = {"x0": 1, "y0": 2, "n": 40, "k": 10}  # the eye, not an edit
     assert not h.record(p)
     for k in range(59, 4, -1):
         assert p["facades"]["f1"]["rows"][0]["X"] == k
@@ -145,7 +149,7 @@ def test_history_undo_redo_fifty_steps_and_volatile_fields():
     for _ in range(10):
         assert h.redo(p)
     assert p["facades"]["f1"]["rows"][0]["X"] == 14.0
-    p["facades"]["f1"]["rows"][0]["X"] = -1.0     # a new edit clears the redo steps
+    p["facades"]["f1"]["rows"][0]["X"] = -1.0  # a new edit clears the redo steps
     assert h.record(p) and not h.can_redo
 
 
@@ -166,7 +170,7 @@ def test_autosave_in_the_app_data_folder(tmp_path, monkeypatch):
     monkeypatch.setenv("RECTIFY_APP_DATA", str(tmp_path))
     p = _project()
     assert hist.has_content(p) and not hist.has_content(sup.new_project())
-    p["uid"] = "../../etc/passwd"       # never a path from a file
+    p["uid"] = "../../etc/passwd"  # never a path from a file
     path = hist.write_autosave(p, project_zip_bytes(p))
     assert path.parent == tmp_path / "autosave" and path.name == "etcpasswd.zip"
     (tmp_path / "autosave" / "junk.zip").write_bytes(b"not a zip")
@@ -178,14 +182,28 @@ def test_autosave_in_the_app_data_folder(tmp_path, monkeypatch):
 def test_resolution_verdict_words():
     from rectify.report import resolution_verdict
 
-    r = {"scale": {"denominator": 50.0}, "gsd_map": {"design_gsd_m": 0.005, "share_meeting_design": 0.0,
-                                                     "min_m": 0.0057, "median_m": 0.008, "max_m": 0.012}}
+    r = {
+        "scale": {"denominator": 50.0},
+        "gsd_map": {
+            "design_gsd_m": 0.005,
+            "share_meeting_design": 0.0,
+            "min_m": 0.0057,
+            "median_m": 0.008,
+            "max_m": 0.012,
+        },
+    }
     v = resolution_verdict(r)
     assert not v["sufficient"] and v["share_insufficient"] == 1.0
     assert v["text"] == "resolution insufficient for 1:50 on 100 % of the facade (GSD 5.7-12.0 mm, design 5.0 mm)"
     r["gsd_map"].update(share_meeting_design=1.0, max_m=0.005)
-    assert resolution_verdict(r) == {"verdict": "pass", "sufficient": True, "share_insufficient": 0.0, "design_gsd_m": 0.005,
-                                     "max_gsd_m": 0.005, "text": "resolution sufficient for 1:50"}
+    assert resolution_verdict(r) == {
+        "verdict": "pass",
+        "sufficient": True,
+        "share_insufficient": 0.0,
+        "design_gsd_m": 0.005,
+        "max_gsd_m": 0.005,
+        "text": "resolution sufficient for 1:50",
+    }
     assert resolution_verdict({"scale": None, "gsd_map": {"design_gsd_m": None}}) is None
     assert resolution_verdict({}) is None
 

@@ -1,4 +1,5 @@
 """rectify.app.geometric: the app's tables -> the library's geometric inputs, and the solve."""
+
 from __future__ import annotations
 
 import math
@@ -21,17 +22,43 @@ def sample_facade(mode: str) -> dict:
     xy = {r["id"]: r for r in f["rows"]}
     f["mode"] = mode
     if mode == "lines":
-        pairs = [("T01", "T06", "h"), ("T19", "T24", "h"), ("T13", "T18", "h"),
-                 ("T01", "T19", "v"), ("T06", "T24", "v"), ("T03", "T15", "v")]
-        f["lines"] = [{"id": f"{a}-{b}", "x1_px": xy[a]["x_px"], "y1_px": xy[a]["y_px"], "x2_px": xy[b]["x_px"],
-                       "y2_px": xy[b]["y_px"], "direction": d} for a, b, d in pairs]
-        f["geo_scale"] = {**geo.default_scale(), "a": "T19", "b": "T24",
-                          "metres": round(xy["T24"]["X"] - xy["T19"]["X"], 4)}
+        pairs = [
+            ("T01", "T06", "h"),
+            ("T19", "T24", "h"),
+            ("T13", "T18", "h"),
+            ("T01", "T19", "v"),
+            ("T06", "T24", "v"),
+            ("T03", "T15", "v"),
+        ]
+        f["lines"] = [
+            {
+                "id": f"{a}-{b}",
+                "x1_px": xy[a]["x_px"],
+                "y1_px": xy[a]["y_px"],
+                "x2_px": xy[b]["x_px"],
+                "y2_px": xy[b]["y_px"],
+                "direction": d,
+            }
+            for a, b, d in pairs
+        ]
+        f["geo_scale"] = {
+            **geo.default_scale(),
+            "a": "T19",
+            "b": "T24",
+            "metres": round(xy["T24"]["X"] - xy["T19"]["X"], 4),
+        }
     else:
         ids = ["T19", "T24", "T06", "T01", "T22"]
-        f["distances"] = [{"from": a, "to": b, "sigma_m": 0.002,
-                           "distance_m": round(math.hypot(xy[a]["X"] - xy[b]["X"], xy[a]["Y"] - xy[b]["Y"]), 4)}
-                          for i, a in enumerate(ids) for b in ids[i + 1:]]
+        f["distances"] = [
+            {
+                "from": a,
+                "to": b,
+                "sigma_m": 0.002,
+                "distance_m": round(math.hypot(xy[a]["X"] - xy[b]["X"], xy[a]["Y"] - xy[b]["Y"]), 4),
+            }
+            for i, a in enumerate(ids)
+            for b in ids[i + 1 :]
+        ]
     return f
 
 
@@ -67,10 +94,13 @@ def test_clicked_line_in_the_raw_frame():
 
 
 def test_line_table_errors_name_the_row():
-    recs = [{"id": "a", "x1_px": 1, "y1_px": 2, "x2_px": 3, "y2_px": 4, "direction": "H"},
-            {"id": None, "x1_px": None, "y1_px": None, "x2_px": None, "y2_px": None, "direction": None}]
-    assert geo.clean_line_rows(recs) == [{"id": "a", "x1_px": 1.0, "y1_px": 2.0, "x2_px": 3.0, "y2_px": 4.0,
-                                          "direction": "h"}]
+    recs = [
+        {"id": "a", "x1_px": 1, "y1_px": 2, "x2_px": 3, "y2_px": 4, "direction": "H"},
+        {"id": None, "x1_px": None, "y1_px": None, "x2_px": None, "y2_px": None, "direction": None},
+    ]
+    assert geo.clean_line_rows(recs) == [
+        {"id": "a", "x1_px": 1.0, "y1_px": 2.0, "x2_px": 3.0, "y2_px": 4.0, "direction": "h"}
+    ]
     with pytest.raises(PointsError, match="lines table, row 2: direction 'q'"):
         geo.clean_line_rows([recs[0], {**recs[0], "direction": "q"}])
     with pytest.raises(PointsError, match="lines table, row 1: y2_px = 'abc' is not a number"):
@@ -96,25 +126,31 @@ def test_scale_from_form():
 
 
 def test_pixels_of_marked_points_in_the_raw_frame():
-    rows = [{"id": "A", "X": None, "Y": None, "role": "control", "x_px": 10.0, "y_px": 20.0},
-            {"id": "B", "X": 1.0, "Y": 2.0, "role": "control", "x_px": None, "y_px": None}]
+    rows = [
+        {"id": "A", "X": None, "Y": None, "role": "control", "x_px": 10.0, "y_px": 20.0},
+        {"id": "B", "X": 1.0, "Y": 2.0, "role": "control", "x_px": None, "y_px": None},
+    ]
     assert geo.pixels_from_rows(rows) == [("A", 10.0, 20.0)]
-    assert geo.pixels_from_rows(rows, 3, (100, 50)) == [("A", 89.0, 29.0)]     # rotated 180 degrees
+    assert geo.pixels_from_rows(rows, 3, (100, 50)) == [("A", 89.0, 29.0)]  # rotated 180 degrees
 
 
 # ---------------------------------------------------------------------------- distances
 def test_distance_table_to_measured_distances():
-    recs = [{"from": "A", "to": "B", "distance_m": 3.2, "sigma_m": None},
-            {"from": " B ", "to": "C", "distance_m": "2,5", "sigma_m": 0.003},
-            {"from": None, "to": None, "distance_m": float("nan"), "sigma_m": None}]
+    recs = [
+        {"from": "A", "to": "B", "distance_m": 3.2, "sigma_m": None},
+        {"from": " B ", "to": "C", "distance_m": "2,5", "sigma_m": 0.003},
+        {"from": None, "to": None, "distance_m": float("nan"), "sigma_m": None},
+    ]
     out = geo.distances_from_rows(recs)
     assert out == [MeasuredDistance("A", "B", 3.2, None, line=1), MeasuredDistance("B", "C", 2.5, 0.003, line=2)]
-    assert geo.distances_from_rows(geo.distance_rows(out)) == out      # round trip
-    bad = [({"from": "A", "to": "A", "distance_m": 1}, "row 1: a distance from A to itself"),
-            ({"from": "A", "to": "", "distance_m": 1}, "row 1: from and to must name two marked points"),
-            ({"from": "A", "to": "B", "distance_m": -1}, "row 1: distance_m must be positive"),
-            ({"from": "A", "to": "B", "distance_m": "x"}, "row 1: distance_m = 'x' is not a number"),
-            ({"from": "A", "to": "B", "distance_m": None}, "row 1: distance_m is empty")]
+    assert geo.distances_from_rows(geo.distance_rows(out)) == out  # round trip
+    bad = [
+        ({"from": "A", "to": "A", "distance_m": 1}, "row 1: a distance from A to itself"),
+        ({"from": "A", "to": "", "distance_m": 1}, "row 1: from and to must name two marked points"),
+        ({"from": "A", "to": "B", "distance_m": -1}, "row 1: distance_m must be positive"),
+        ({"from": "A", "to": "B", "distance_m": "x"}, "row 1: distance_m = 'x' is not a number"),
+        ({"from": "A", "to": "B", "distance_m": None}, "row 1: distance_m is empty"),
+    ]
     for rec, msg in bad:
         with pytest.raises(PointsError, match="distances table, " + msg):
             geo.distances_from_rows([rec])

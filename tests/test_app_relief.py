@@ -1,5 +1,6 @@
 """The app's relief section (rectify.app.relief): map and sentence from a live report's
 relief section, "pose unknown" without a calibrated camera."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,12 +8,12 @@ import pytest
 
 pytest.importorskip("streamlit")
 
-from rectify.app.relief import relief_view   # noqa: E402
-from rectify.homography import ProjectiveTransform   # noqa: E402
-from rectify.pose import pose_from_homography   # noqa: E402
-from rectify.relief import NO_POSE_NOTE, relief_section   # noqa: E402
-from rectify.synthetic.relief import relief_scene, relief_shot   # noqa: E402
-from rectify.writers.report_relief import allowance_image   # noqa: E402
+from rectify.app.relief import relief_view  # noqa: E402
+from rectify.homography import ProjectiveTransform  # noqa: E402
+from rectify.pose import pose_from_homography  # noqa: E402
+from rectify.relief import NO_POSE_NOTE, relief_section  # noqa: E402
+from rectify.synthetic.relief import relief_scene, relief_shot  # noqa: E402
+from rectify.writers.report_relief import allowance_image  # noqa: E402
 
 
 def test_map_and_sentence_with_a_pose():
@@ -50,8 +51,9 @@ def test_the_page_shows_the_section(camera):
     root = Path(__file__).resolve().parents[1]
     samples = root / "samples"
     p = sup.new_project("test")
-    p["facades"]["sample"] = sup.facade_from_files("sample", samples / "facade.jpg", samples / "facade_points.csv",
-                                                   samples / "camera.json" if camera else None)
+    p["facades"]["sample"] = sup.facade_from_files(
+        "sample", samples / "facade.jpg", samples / "facade_points.csv", samples / "camera.json" if camera else None
+    )
     p["current"] = "sample"
     at = AppTest.from_file(str(root / "app.py"), default_timeout=120)
     at.session_state["rectify_project"] = p

@@ -1,4 +1,5 @@
 """rectify.app.state: click mapping, loupe, points table, rectangle, project zip."""
+
 from __future__ import annotations
 
 import io
@@ -41,13 +42,18 @@ def test_display_mapping_per_axis():
 def test_photo_edges_are_the_shown_edges():
     # the left edge of CSS pixel 0 (d = -0.5) is the left edge of photo pixel 0 (u = -0.5)
     np.testing.assert_array_equal(sup.display_to_photo([[-0.5, -0.5]], (600, 400), (2400, 1600)), [[-0.5, -0.5]])
-    np.testing.assert_array_equal(sup.display_to_photo([[599.5, 399.5]], (600, 400), (2400, 1600)),
-                                  [[2399.5, 1599.5]])
+    np.testing.assert_array_equal(sup.display_to_photo([[599.5, 399.5]], (600, 400), (2400, 1600)), [[2399.5, 1599.5]])
 
 
 @settings(max_examples=200, deadline=None)
-@given(W=st.integers(1, 12000), H=st.integers(1, 12000), w=st.integers(1, 3000), h=st.integers(1, 3000),
-       fu=st.floats(0, 1), fv=st.floats(0, 1))
+@given(
+    W=st.integers(1, 12000),
+    H=st.integers(1, 12000),
+    w=st.integers(1, 3000),
+    h=st.integers(1, 3000),
+    fu=st.floats(0, 1),
+    fv=st.floats(0, 1),
+)
 def test_display_round_trip(W, H, w, h, fu, fv):
     uv = np.array([[fu * W - 0.5, fv * H - 0.5]])
     back = sup.display_to_photo(sup.photo_to_display(uv, (w, h), (W, H)), (w, h), (W, H))
@@ -71,8 +77,10 @@ def test_loupe_window_centre_and_borders():
     # the pixel holding the centre is the middle of the window
     assert lp.x0 + lp.n // 2 == 100 and lp.y0 + lp.n // 2 == 51
     # at the borders the window shifts inside the photo
-    assert (sup.loupe_window((1, 2), (2400, 1600), 40, 10).x0, sup.loupe_window((1, 2), (2400, 1600), 40, 10).y0) \
-        == (0, 0)
+    assert (sup.loupe_window((1, 2), (2400, 1600), 40, 10).x0, sup.loupe_window((1, 2), (2400, 1600), 40, 10).y0) == (
+        0,
+        0,
+    )
     far = sup.loupe_window((2399.4, 1599.4), (2400, 1600), 40, 10)
     assert (far.x0, far.y0) == (2360, 1560)
     # a photo smaller than the window is centred in it
@@ -107,7 +115,7 @@ def test_enlarge_nearest_with_grid():
     assert grid[0, 7] == 200 // 2 + 40 and grid[5, 2] == 100 // 2 + 40 and grid[3, 5] == 200 // 2 + 40
     np.testing.assert_array_equal(grid[1:5, 6:10], 200)
     np.testing.assert_array_equal(grid[6:10, 6:10], 255)
-    assert grid[0, 0] == 40 and grid[1, 1] == 0   # the grid is visible on black too
+    assert grid[0, 0] == 40 and grid[1, 1] == 0  # the grid is visible on black too
     assert np.array_equal(sup.enlarge(crop, 2, grid=True), sup.enlarge(crop, 2, grid=False))  # too small for a grid
 
 
@@ -118,13 +126,20 @@ def test_loupe_to_photo_known_values():
     # the centre of enlarged pixel (k/2 within photo pixel j) is the photo pixel centre j
     np.testing.assert_allclose(sup.loupe_to_photo([[5 * 10 + 4.5, 0]], (400, 400), lp)[0, 0], 85.0)
     # a loupe shown at half size still maps to the same photo pixels
-    np.testing.assert_allclose(sup.loupe_to_photo([[99, 49]], (200, 200), lp), [[80 + 99.5 * 0.2 - 0.5,
-                                                                                 31 + 49.5 * 0.2 - 0.5]])
+    np.testing.assert_allclose(
+        sup.loupe_to_photo([[99, 49]], (200, 200), lp), [[80 + 99.5 * 0.2 - 0.5, 31 + 49.5 * 0.2 - 0.5]]
+    )
 
 
 @settings(max_examples=200, deadline=None)
-@given(x0=st.integers(-50, 5000), y0=st.integers(-50, 5000), n=st.integers(3, 120), k=st.integers(1, 32),
-       fu=st.floats(0, 1), fv=st.floats(0, 1))
+@given(
+    x0=st.integers(-50, 5000),
+    y0=st.integers(-50, 5000),
+    n=st.integers(3, 120),
+    k=st.integers(1, 32),
+    fu=st.floats(0, 1),
+    fv=st.floats(0, 1),
+)
 def test_loupe_round_trip_and_resolution(x0, y0, n, k, fu, fv):
     lp = sup.Loupe(x0, y0, n, k)
     uv = np.array([[x0 - 0.5 + fu * n, y0 - 0.5 + fv * n]])
@@ -137,10 +152,10 @@ def test_loupe_round_trip_and_resolution(x0, y0, n, k, fu, fv):
 
 def test_overview_image_is_small_rgb():
     bgr = np.zeros((3000, 4000, 3), np.uint8)
-    bgr[..., 0] = 255   # blue in BGR
+    bgr[..., 0] = 255  # blue in BGR
     ov = sup.overview_image(bgr, max_side=1600)
     assert ov.shape == (1200, 1600, 3) and ov.dtype == np.uint8
-    assert ov[0, 0].tolist() == [0, 0, 255]    # RGB
+    assert ov[0, 0].tolist() == [0, 0, 255]  # RGB
     grey16 = np.full((100, 50), 65535, np.uint16)
     ov = sup.overview_image(grey16)
     assert ov.shape == (100, 50, 3) and ov.dtype == np.uint8 and ov.max() == 255
@@ -148,7 +163,7 @@ def test_overview_image_is_small_rgb():
 
 def test_refine_corner_finds_a_saddle():
     img = np.zeros((60, 60), np.float32)
-    cu, cv = 30.3, 27.6   # saddle of a checker corner, sub-pixel
+    cu, cv = 30.3, 27.6  # saddle of a checker corner, sub-pixel
     yy, xx = np.mgrid[0:60, 0:60].astype(np.float64)
     # a smooth (band-limited) quadrant pattern whose saddle is exactly (cu, cv)
     img[:] = 125 + 95 * np.tanh((xx - cu) / 1.2) * np.tanh((yy - cv) / 1.2)
@@ -158,10 +173,10 @@ def test_refine_corner_finds_a_saddle():
     assert np.hypot(*(sup.refine_corner(colour, (31, 28)) - (cu, cv))) < 0.15
     with pytest.raises(PointsError, match="too close to the photo edge"):
         sup.refine_corner(img, (1, 1))
-    with pytest.raises(PointsError, match="no corner found"):   # a flat patch
+    with pytest.raises(PointsError, match="no corner found"):  # a flat patch
         sup.refine_corner(np.full((60, 60), 100, np.float32), (30, 30))
     edge = (125 + 95 * np.tanh((xx - cu) / 1.2)).astype(np.float32)
-    with pytest.raises(PointsError, match="no corner found"):   # a straight edge
+    with pytest.raises(PointsError, match="no corner found"):  # a straight edge
         sup.refine_corner(edge, (30, 30))
 
 
@@ -171,20 +186,22 @@ def test_take_click_once_per_event():
     assert sup.take_click(seen, "a", None) is None
     v = {"x": 3, "y": 4, "width": 100, "height": 50, "unix_time": 17}
     assert sup.take_click(seen, "a", v) == (3.0, 4.0, 100.0, 50.0)
-    assert sup.take_click(seen, "a", v) is None          # the same click on the next rerun
-    assert sup.take_click(seen, "b", v) is not None      # another component
+    assert sup.take_click(seen, "a", v) is None  # the same click on the next rerun
+    assert sup.take_click(seen, "b", v) is not None  # another component
     assert sup.take_click(seen, "a", {**v, "unix_time": 18}) is not None
 
 
 def test_clean_rows_and_pointset():
     import pandas as pd
 
-    df = pd.DataFrame([
-        {"id": " A ", "X": 1.0, "Y": 2.0, "role": "Control", "x_px": 10.0, "y_px": 20.0},
-        {"id": "B", "X": "3,5", "Y": "4", "role": None, "x_px": 11, "y_px": 21},
-        {"id": "C", "X": 5.0, "Y": 6.0, "role": "check", "x_px": None, "y_px": None},
-        {"id": None, "X": None, "Y": None, "role": None, "x_px": None, "y_px": None},
-    ])
+    df = pd.DataFrame(
+        [
+            {"id": " A ", "X": 1.0, "Y": 2.0, "role": "Control", "x_px": 10.0, "y_px": 20.0},
+            {"id": "B", "X": "3,5", "Y": "4", "role": None, "x_px": 11, "y_px": 21},
+            {"id": "C", "X": 5.0, "Y": 6.0, "role": "check", "x_px": None, "y_px": None},
+            {"id": None, "X": None, "Y": None, "role": None, "x_px": None, "y_px": None},
+        ]
+    )
     rows = sup.clean_rows(df.to_dict("records"))
     assert [r["id"] for r in rows] == ["A", "B", "C"]
     assert rows[0]["role"] == "control" and rows[1]["role"] == "control" and rows[1]["X"] == 3.5
@@ -220,7 +237,7 @@ def test_set_point_and_next_id():
     rows = sup.set_point([], "T09", X=1, Y=2, uv=(3.5, 4.5))
     assert rows == [{"id": "T09", "X": 1.0, "Y": 2.0, "role": "control", "x_px": 3.5, "y_px": 4.5}]
     rows2 = sup.set_point(rows, "T09", uv=(5, 6))
-    assert rows2[0]["X"] == 1.0 and rows2[0]["x_px"] == 5.0 and rows[0]["x_px"] == 3.5   # a copy
+    assert rows2[0]["X"] == 1.0 and rows2[0]["x_px"] == 5.0 and rows[0]["x_px"] == 3.5  # a copy
     assert sup.next_point_id(rows) == "T10"
     assert sup.next_point_id([]) == "P1"
     assert sup.next_point_id([{"id": "W1-TL"}, {"id": "P1"}, {"id": "x"}]) == "P2"
@@ -236,7 +253,7 @@ def test_rectangle_points():
     assert all(r["x_px"] is None and r["role"] == "control" for r in rows)
     xy = np.array([(r["X"], r["Y"]) for r in rows])
     area = 0.5 * np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1])
-    assert area == pytest.approx(1.2 * 2.1)   # counter-clockwise, the measured size
+    assert area == pytest.approx(1.2 * 2.1)  # counter-clockwise, the measured size
     for bad in ((0, 1), (-1, 1), (1, math.nan), (math.inf, 1)):
         with pytest.raises(SettingsError):
             sup.rectangle_points(*bad)
@@ -279,7 +296,7 @@ def test_project_zip_round_trip(tmp_path):
     p = _project_with_sample()
     path = tmp_path / "proj.zip"
     pz.save_project_zip(p, path)
-    assert not [x for x in tmp_path.iterdir() if x.name != "proj.zip"]   # no temporary left behind
+    assert not [x for x in tmp_path.iterdir() if x.name != "proj.zip"]  # no temporary left behind
     loaded, notes = pz.load_project_zip(path.read_bytes(), tmp_path / "unpacked")
     assert notes == []
     assert loaded["name"] == "Test project" and loaded["current"] == "south"
@@ -304,11 +321,11 @@ def test_project_toml_is_a_batch_project(tmp_path):
     p["settings"]["tolerance"] = "egr"
     pz.safe_extract(pz.project_zip_bytes(p), tmp_path)
     proj = load_project(tmp_path / "project.toml")
-    assert proj.facade_ids == ("south",)                     # north has no photo yet
+    assert proj.facade_ids == ("south",)  # north has no photo yet
     ph = proj.facades[0].photos[0]
     assert Path(ph.image).read_bytes() == (SAMPLES / "facade.jpg").read_bytes()
     assert proj.camera_spec(ph).endswith("camera.json")
-    assert read_points(ph.points).ids == read_points(SAMPLES / "facade_points.csv").ids   # "todo" left out
+    assert read_points(ph.points).ids == read_points(SAMPLES / "facade_points.csv").ids  # "todo" left out
     # a zip with only project.toml (made by hand for `rectify batch`) loads too
     with zipfile.ZipFile(tmp_path / "plain.zip", "w") as z:
         for rel in ("project.toml", "points/south.csv", "photos/south/facade.jpg", "cameras/south/camera.json"):
@@ -331,14 +348,15 @@ def _zip(members: dict, symlink: str | None = None) -> bytes:
     return buf.getvalue()
 
 
-@pytest.mark.parametrize("name", ["../evil.txt", "a/../../evil.txt", "/etc/evil", "C:/evil.txt", "\\\\evil.txt",
-                                  "a\\..\\..\\evil.txt"])
+@pytest.mark.parametrize(
+    "name", ["../evil.txt", "a/../../evil.txt", "/etc/evil", "C:/evil.txt", "\\\\evil.txt", "a\\..\\..\\evil.txt"]
+)
 def test_zip_slip_refused(tmp_path, name):
     dest = tmp_path / "dest"
     with pytest.raises(InputFileError, match="outside the project folder"):
         pz.safe_extract(_zip({"project.toml": "x", name: "pwned"}), dest)
     assert not (tmp_path / "evil.txt").exists()
-    assert not any(dest.rglob("*"))       # nothing written, not even the harmless member
+    assert not any(dest.rglob("*"))  # nothing written, not even the harmless member
 
 
 def test_zip_symlink_bomb_and_garbage_refused(tmp_path):
@@ -379,8 +397,9 @@ def test_camera_from_choice(tmp_path):
     cam = sup.camera_from_choice({"kind": "preset", "preset": "canon-eos-100d"}, None, tmp_path)
     assert cam.calibrated and cam.width == 3872
     data = (SAMPLES / "camera.json").read_bytes()
-    cam = sup.camera_from_choice({"kind": "file", "file_name": "../cam.json", "file_bytes": data}, (2400, 1600),
-                                 tmp_path / "c")
+    cam = sup.camera_from_choice(
+        {"kind": "file", "file_name": "../cam.json", "file_bytes": data}, (2400, 1600), tmp_path / "c"
+    )
     assert cam.fx == 2200.0 and (tmp_path / "c" / "cam.json").is_file()
     with pytest.raises(RectifyError):
         sup.camera_from_choice({"kind": "file", "file_name": "x.json", "file_bytes": b"{nonsense"}, None, tmp_path)
@@ -395,7 +414,7 @@ def test_refine_corner_on_the_sample_targets():
     from rectify.formats import read_points
 
     for p in read_points(SAMPLES / "facade_points.csv"):
-        clicked = (round(p.u) + 1, round(p.v) - 1)      # a click a pixel or two off the centre
+        clicked = (round(p.u) + 1, round(p.v) - 1)  # a click a pixel or two off the centre
         found = sup.refine_corner(photo, clicked)
         assert np.hypot(*(found - (p.u, p.v))) < 0.25, (p.id, found, (p.u, p.v))
 
@@ -406,27 +425,44 @@ RASTER = {"extent": [-0.5, 0.2, 11.5, 8.2], "gsd_m": 0.005, "width": 2400, "heig
 
 def test_preview_to_facade_known_values():
     # the raster shown at its own size: CSS pixel (0, 0) is the centre of the top-left pixel
-    np.testing.assert_allclose(sup.preview_to_facade([[0, 0], [2399, 1599]], (2400, 1600), RASTER),
-                               [[-0.5 + 0.0025, 8.2 - 0.0025], [11.5 - 0.0025, 0.2 + 0.0025]], atol=1e-12)
+    np.testing.assert_allclose(
+        sup.preview_to_facade([[0, 0], [2399, 1599]], (2400, 1600), RASTER),
+        [[-0.5 + 0.0025, 8.2 - 0.0025], [11.5 - 0.0025, 0.2 + 0.0025]],
+        atol=1e-12,
+    )
     # shown 600 px wide (4 raster px per CSS px): CSS pixel 0 covers raster [0, 4) -> centre col 1.5
-    np.testing.assert_allclose(sup.preview_to_facade([[0, 0], [300, 200]], (600, 400), RASTER),
-                               [[-0.5 + 2 * 0.005, 8.2 - 2 * 0.005], [-0.5 + 1202 * 0.005, 8.2 - 802 * 0.005]],
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        sup.preview_to_facade([[0, 0], [300, 200]], (600, 400), RASTER),
+        [[-0.5 + 2 * 0.005, 8.2 - 2 * 0.005], [-0.5 + 1202 * 0.005, 8.2 - 802 * 0.005]],
+        atol=1e-12,
+    )
     # the outer edges of the shown image are the raster's extent
-    np.testing.assert_allclose(sup.preview_to_facade([[-0.5, -0.5], [599.5, 399.5]], (600, 400), RASTER),
-                               [[-0.5, 8.2], [11.5, 0.2]], atol=1e-12)
+    np.testing.assert_allclose(
+        sup.preview_to_facade([[-0.5, -0.5], [599.5, 399.5]], (600, 400), RASTER),
+        [[-0.5, 8.2], [11.5, 0.2]],
+        atol=1e-12,
+    )
 
 
 @settings(max_examples=200, deadline=None)
-@given(W=st.integers(1, 20000), H=st.integers(1, 20000), w=st.integers(1, 2000), h=st.integers(1, 2000),
-       gsd=st.floats(1e-4, 0.5), x0=st.floats(-1e3, 1e3), y1=st.floats(-1e3, 1e3), fu=st.floats(0, 1),
-       fv=st.floats(0, 1))
+@given(
+    W=st.integers(1, 20000),
+    H=st.integers(1, 20000),
+    w=st.integers(1, 2000),
+    h=st.integers(1, 2000),
+    gsd=st.floats(1e-4, 0.5),
+    x0=st.floats(-1e3, 1e3),
+    y1=st.floats(-1e3, 1e3),
+    fu=st.floats(0, 1),
+    fv=st.floats(0, 1),
+)
 def test_preview_round_trip(W, H, w, h, gsd, x0, y1, fu, fv):
     raster = {"extent": [x0, y1 - H * gsd, x0 + W * gsd, y1], "gsd_m": gsd, "width": W, "height": H}
     XY = np.array([[x0 + fu * W * gsd, y1 - fv * H * gsd]])
     d = sup.facade_to_preview(XY, (w, h), raster)
-    np.testing.assert_allclose(sup.preview_to_facade(d, (w, h), raster), XY, rtol=0,
-                               atol=1e-9 * (1 + abs(x0) + abs(y1) + max(W, H) * gsd))
+    np.testing.assert_allclose(
+        sup.preview_to_facade(d, (w, h), raster), XY, rtol=0, atol=1e-9 * (1 + abs(x0) + abs(y1) + max(W, H) * gsd)
+    )
     # and a click maps into the footprint of its CSS pixel on the facade
     di = np.clip(np.round(d), 0, [w - 1, h - 1])
     c = sup.preview_to_facade(di, (w, h), raster)[0]
@@ -436,8 +472,10 @@ def test_preview_round_trip(W, H, w, h, gsd, x0, y1, fu, fv):
 def test_add_vertex_and_next_element_id():
     rows = sup.add_vertex([], "W1", "windows", "polygon", (1.0, 2.0))
     rows = sup.add_vertex(rows, "W1", " ", "polygon", np.array([3.0, 4.0]))
-    assert rows == [{"element": "W1", "layer": "windows", "kind": "polygon", "X": 1.0, "Y": 2.0},
-                    {"element": "W1", "layer": "elements", "kind": "polygon", "X": 3.0, "Y": 4.0}]
+    assert rows == [
+        {"element": "W1", "layer": "windows", "kind": "polygon", "X": 1.0, "Y": 2.0},
+        {"element": "W1", "layer": "elements", "kind": "polygon", "X": 3.0, "Y": 4.0},
+    ]
     assert sup.next_element_id(rows, "W1") == "W2"
     assert sup.next_element_id(rows + [{"element": "W2"}], "W1") == "W3"
     assert sup.next_element_id([]) == "E1"

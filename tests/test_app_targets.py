@@ -1,9 +1,11 @@
 """The app's "Measure all targets" (rectify.app.targets, issue 13): the plain functions on a
 synthetic photo of quadrant targets with exact truth, and one AppTest run on the sample."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_app import _app, _no_failure, _sample_project  # the app under AppTest, its autosave folder
 
 from rectify.app import state as sup
 from rectify.app.history import History
@@ -11,7 +13,6 @@ from rectify.app.targets import accept, can_measure, measure_rows, proposals_fro
 from rectify.photo import raw_to_display
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
 from rectify.synthetic.targets import with_markers
-from test_app import _app, _no_failure, _sample_project   # the app under AppTest, its autosave folder
 
 RADIUS_M = 0.14
 SEEDS = ("T01", "T06", "T19", "T24")
@@ -22,8 +23,12 @@ def scene():
     """Quadrant targets over a 12 x 8 m facade, photographed obliquely through a distorted
     camera, 2 grey levels of noise; rows: all targets with X, Y, four marked by hand (0.4 px)."""
     layout = default_target_layout(12.0, 8.0, inset_m=0.45)
-    _, shot = oblique_scene(yaw_deg=25.0, image_size=(1200, 900), distortion="moderate",
-                            texture=facade_texture(12.0, 8.0, 150.0, targets={}))
+    _, shot = oblique_scene(
+        yaw_deg=25.0,
+        image_size=(1200, 900),
+        distortion="moderate",
+        texture=facade_texture(12.0, 8.0, 150.0, targets={}),
+    )
     tex = facade_texture(12.0, 8.0, 150.0, seed=1, targets=layout, target_radius_m=RADIUS_M, labels=False)
     rng = np.random.default_rng(3)
     clean = shot.render(tex)
@@ -110,7 +115,7 @@ def test_measure_needs_four_marked_points_unless_coded(scene):
     rows = [dict(r, x_px=None, y_px=None) if r["id"] == "T01" else r for r in _rows(scene)]
     ok, why = can_measure(rows, None)
     assert not ok and "1 more" in why
-    assert not can_measure(rows, "DICT_4X4_50")[0]        # which point is marker 7?
+    assert not can_measure(rows, "DICT_4X4_50")[0]  # which point is marker 7?
     assert can_measure(rows, "DICT_4X4_50", "T{id:02d}") == (True, "")
 
 
@@ -135,17 +140,19 @@ def test_app_measures_all_targets_on_the_sample():
 
 def test_coded_markers_need_no_click():
     markers = {f"M{k}": (k, 1.0 + 2.0 * (k % 6), 2.0 + 4.0 * (k // 6)) for k in range(12)}
-    _, shot = oblique_scene(yaw_deg=20.0, image_size=(900, 675), distortion="mild",
-                            texture=facade_texture(12.0, 8.0, 100.0, targets={}))
+    _, shot = oblique_scene(
+        yaw_deg=20.0, image_size=(900, 675), distortion="mild", texture=facade_texture(12.0, 8.0, 100.0, targets={})
+    )
     img = shot.render(with_markers(facade_texture(12.0, 8.0, 100.0, targets={}, labels=False), markers, 0.5))
-    rows = [{"id": pid, "X": x, "Y": y, "role": "control", "x_px": None, "y_px": None}
-            for pid, (_, x, y) in markers.items()]
+    rows = [
+        {"id": pid, "X": x, "Y": y, "role": "control", "x_px": None, "y_px": None} for pid, (_, x, y) in markers.items()
+    ]
     assert can_measure(rows, "aruco:DICT_4X4_50", "M{id}") == (True, "")
     result = measure_rows(img, rows, shot.camera, dictionary="aruco:DICT_4X4_50", marker_rule="M{id}")
     props = proposals_from_result(result, rows)
     assert [p["status"] for p in props] == ["found"] * 12
     uv, _ = shot.project(np.array([[x, y] for _, x, y in markers.values()]))
     err = np.hypot(*(np.array([[p["x_px"], p["y_px"]] for p in props]) - uv).T)
-    assert np.sqrt(np.mean(err ** 2)) < 0.1, err
+    assert np.sqrt(np.mean(err**2)) < 0.1, err
     new_rows, decided = accept(rows, props)
     assert all(sup.is_complete(r) for r in new_rows)

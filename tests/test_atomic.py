@@ -1,4 +1,5 @@
 """rectify.atomic: outputs appear complete or not at all."""
+
 from __future__ import annotations
 
 import os
@@ -16,7 +17,7 @@ def _listing(folder) -> list[str]:
 def test_success_renames_into_place(tmp_path):
     target = tmp_path / "out.tif"
     with atomic_path(target) as tmp:
-        assert os.path.dirname(tmp) == str(tmp_path)      # same folder: rename is atomic
+        assert os.path.dirname(tmp) == str(tmp_path)  # same folder: rename is atomic
         assert tmp.endswith(".tif") and os.path.basename(tmp).startswith(".")
         assert os.path.exists(tmp) and not target.exists()
         with open(tmp, "wb") as fh:
@@ -110,5 +111,5 @@ def test_concurrent_temp_names_differ(tmp_path):
         assert t1 != t2
         open(t1, "w").write("1")
         open(t2, "w").write("2")
-    assert (tmp_path / "a.txt").read_text() == "1"   # t1's exit ran last
+    assert (tmp_path / "a.txt").read_text() == "1"  # t1's exit ran last
     assert _listing(tmp_path) == ["a.txt"]

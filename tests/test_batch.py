@@ -1,6 +1,7 @@
 """`rectify.batch` on a synthetic survey rendered with known cameras: outputs, accuracy
 against the truth and OpenCV, skipping, --force, a broken facade, and the same outputs
 in-process, in a process pool and on a Dask cluster."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -21,7 +22,7 @@ from rectify.staging import LOCK_FILE
 from rectify.synthetic import facade_texture, find_targets, make_points, oblique_scene, write_points_csv
 
 SIZE = (600, 450)
-GSD = 0.01   # design GSD of 1:100
+GSD = 0.01  # design GSD of 1:100
 HAS_MOSAIC = True
 try:
     import rectify.mosaic  # noqa: F401
@@ -92,18 +93,37 @@ def build_survey(root):
     (root / "photos").mkdir(parents=True)
     (root / "points").mkdir()
     truth = {}
-    tex, shot = oblique_scene(yaw_deg=25, pitch_deg=5, width_m=6, height_m=4, image_size=SIZE,
-                              distortion="moderate", seed=1, targets=_targets(6, 4, 4, 3), px_per_m=60)
+    tex, shot = oblique_scene(
+        yaw_deg=25,
+        pitch_deg=5,
+        width_m=6,
+        height_m=4,
+        image_size=SIZE,
+        distortion="moderate",
+        seed=1,
+        targets=_targets(6, 4, 4, 3),
+        px_per_m=60,
+    )
     write_camera(shot.camera, root / "cam_a.json", "json")
     truth["north"] = (tex, [shot], _shoot(root, "north", tex, shot))
-    tex, shot = oblique_scene(yaw_deg=-20, pitch_deg=3, width_m=6, height_m=4, image_size=SIZE,
-                              distortion="none", seed=2, targets=_targets(6, 4, 4, 3), px_per_m=60)
+    tex, shot = oblique_scene(
+        yaw_deg=-20,
+        pitch_deg=3,
+        width_m=6,
+        height_m=4,
+        image_size=SIZE,
+        distortion="none",
+        seed=2,
+        targets=_targets(6, 4, 4, 3),
+        px_per_m=60,
+    )
     truth["east"] = (tex, [shot], _shoot(root, "east", tex, shot))
     tex = facade_texture(8, 4, 60, seed=3, targets=_targets(8, 4, 5, 3))
     rows, shots = [], []
     for name, yaw in (("wall_left", 22), ("wall_right", -22)):
-        _, shot = oblique_scene(yaw_deg=yaw, pitch_deg=4, width_m=8, height_m=4, image_size=SIZE,
-                                distortion="moderate", texture=tex)
+        _, shot = oblique_scene(
+            yaw_deg=yaw, pitch_deg=4, width_m=8, height_m=4, image_size=SIZE, distortion="moderate", texture=tex
+        )
         shots.append(shot)
         rows.append(_shoot(root, name, tex, shot))
     truth["wall"] = (tex, shots, rows)
@@ -155,7 +175,7 @@ def test_layout_and_project_report(first):
         names = set(os.listdir(out / fid))
         assert {f"{fid}.tif", f"{fid}.dxf", f"{fid}.report.json", f"{fid}.report.html", STATE_FILE} <= names, names
         assert {f"{fid}.jpg", f"{fid}.jgw"} <= names or {f"{fid}.png", f"{fid}.pgw"} <= names
-        assert not [n for n in names if n.startswith(".") and n != STATE_FILE], names   # no staging left
+        assert not [n for n in names if n.startswith(".") and n != STATE_FILE], names  # no staging left
         state = json.loads((out / fid / STATE_FILE).read_text())
         assert set(state["files"]) == names - {STATE_FILE}
     if not HAS_MOSAIC:
@@ -198,14 +218,18 @@ def test_accuracy_against_truth_and_opencv(first, survey):
         cam = shot.camera
         if fid == "north":
             K = np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1]])
-            uv = cv2.undistortPoints(uv.reshape(-1, 1, 2), K, np.array([cam.k1, cam.k2, cam.p1, cam.p2, cam.k3]),
-                                     P=K, criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12)
-                                     ).reshape(-1, 2)
+            uv = cv2.undistortPoints(
+                uv.reshape(-1, 1, 2),
+                K,
+                np.array([cam.k1, cam.k2, cam.p1, cam.p2, cam.k3]),
+                P=K,
+                criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-12),
+            ).reshape(-1, 2)
         H, _ = cv2.findHomography(uv[ctl], XY[ctl], 0)
         res = cv2.perspectiveTransform(uv[~ctl].reshape(-1, 1, 2), H).reshape(-1, 2) - XY[~ctl]
-        rmse = float(np.sqrt(np.mean(np.sum(res ** 2, axis=1))))
+        rmse = float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
         assert rep["rmse_check_m"] == pytest.approx(rmse, rel=0.02, abs=2e-5), fid
-        assert rep["rmse_check_m"] < 0.3 * GSD, fid      # targets found to ~0.1 px of a ~14 mm pixel
+        assert rep["rmse_check_m"] < 0.3 * GSD, fid  # targets found to ~0.1 px of a ~14 mm pixel
         assert rep["n_control"] == ctl.sum() and rep["n_check"] == (~ctl).sum()
         # The targets in the rectified GeoTIFF lie where the truth says.
         with rasterio.open(out / fid / f"{fid}.tif") as ds:
@@ -232,7 +256,7 @@ def test_second_run_skips_everything(first, survey):
     assert {r.id for r in run2.results if r.status == "skipped"} == ok
     after = _files(out)
     facade_files = {k: v for k, v in before.items() if not k.startswith("project.report")}
-    assert {k: after[k] for k in facade_files} == facade_files     # not one output was touched
+    assert {k: after[k] for k in facade_files} == facade_files  # not one output was touched
     for r1, r2 in zip(run1.results, run2.results):
         if r1.status == "ok":
             assert r2.report["rmse_check_m"] == r1.report["rmse_check_m"] and r2.seconds == 0
@@ -245,7 +269,7 @@ def test_force_redoes_and_copies_stay_up_to_date(first, survey, tmp_path):
     _, project, _ = survey
     north = dataclasses.replace(project, facades=project.facades[:1])
     copy = tmp_path / "copy"
-    shutil.copytree(out, copy)               # a copied output folder is still up to date
+    shutil.copytree(out, copy)  # a copied output folder is still up to date
     assert _status(run_project(north, copy, jobs=1)) == {"north": "skipped"}
     before = os.stat(copy / "north" / "north.tif").st_mtime_ns
     assert _status(run_project(north, copy, jobs=1, force=True)) == {"north": "ok"}
@@ -265,7 +289,7 @@ def test_changed_inputs_and_settings(survey, tmp_path, monkeypatch):
     shutil.copytree(root, proj)
     text = (proj / "project.toml").read_text()
     # Only the single-photo facades, to stay quick.
-    (proj / "project.toml").write_text(text[:text.index('[[facade]]\nid = "wall"')])
+    (proj / "project.toml").write_text(text[: text.index('[[facade]]\nid = "wall"')])
     out = tmp_path / "out"
     assert _status(run_project(load_project(proj / "project.toml"), out, jobs=1)) == {"north": "ok", "east": "ok"}
     # New content in one points file (same name): only that facade is redone.
@@ -295,12 +319,15 @@ def test_changed_inputs_and_settings(survey, tmp_path, monkeypatch):
     assert _status(run_project(north, out, jobs=1)) == {"north": "skipped"}
     # A setting that changes the outputs redoes every facade, and outputs it no longer
     # makes are removed.
-    text = (proj / "project.toml").read_text().replace('tolerance = "2.5gsd"', 'tolerance = "2.5gsd"\nformats = ["tif"]')
+    text = (
+        (proj / "project.toml").read_text().replace('tolerance = "2.5gsd"', 'tolerance = "2.5gsd"\nformats = ["tif"]')
+    )
     (proj / "project.toml").write_text(text)
     run = run_project(load_project(proj / "project.toml"), out, jobs=1)
     assert _status(run) == {"north": "ok", "east": "ok"}
-    assert sorted(os.listdir(out / "north")) == sorted([STATE_FILE, "north.tif", "north.relief.tif",
-                                                        "north.report.json", "north.report.html"])
+    assert sorted(os.listdir(out / "north")) == sorted(
+        [STATE_FILE, "north.tif", "north.relief.tif", "north.report.json", "north.report.html"]
+    )
 
 
 # ---------------------------------------------------------------------------- failures
@@ -309,7 +336,7 @@ def test_corrupted_photo_fails_only_its_facade(survey, tmp_path):
     proj = tmp_path / "proj"
     shutil.copytree(root, proj)
     good = (proj / "photos" / "east.png").read_bytes()
-    (proj / "photos" / "east.png").write_bytes(good[:200])     # a truncated PNG
+    (proj / "photos" / "east.png").write_bytes(good[:200])  # a truncated PNG
     project = load_project(proj / "project.toml")
     project = dataclasses.replace(project, facades=project.facades[:2])
     out = tmp_path / "out"
@@ -319,7 +346,7 @@ def test_corrupted_photo_fails_only_its_facade(survey, tmp_path):
     assert "east.png" in east.error and "unexpected" not in east.error, east.error
     assert run.exit_code() == 2 and run.exit_code(strict=True) == 2
     assert (out / "north" / "north.tif").is_file()
-    assert not (out / "east").exists() or os.listdir(out / "east") == []      # nothing half-written
+    assert not (out / "east").exists() or os.listdir(out / "east") == []  # nothing half-written
     row = run.report["facades"][1]
     assert row["status"] == "failed" and "east.png" in row["error"] and row["report_html"] is None
     assert "east.png" in (out / "project.report.html").read_text()
@@ -352,7 +379,7 @@ def test_unexpected_error_is_contained(survey, tmp_path, monkeypatch):
     run = run_project(project, out, jobs=1)
     assert _status(run) == {"north": "ok", "east": "failed"}
     assert run.results[1].error == "unexpected ZeroDivisionError: boom"
-    assert os.listdir(out / "east") == []            # the staging folder went with the error
+    assert os.listdir(out / "east") == []  # the staging folder went with the error
 
 
 def test_bad_arguments(survey, tmp_path):
@@ -408,8 +435,9 @@ def test_dask_cluster_gives_the_same_outputs(first, survey, tmp_path):
     _, project, _ = survey
     # One in-process worker thread: quick to start on 2 cores. The scheduler address is
     # passed as a string, as `--scheduler tcp://host:8786` would be.
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
         run = run_project(project, tmp_path / "dask", scheduler=cluster.scheduler_address)
     assert _status(run) == _status(run1)
     _same_outputs(out1, tmp_path / "dask", [r.id for r in run1.results if r.status == "ok"])

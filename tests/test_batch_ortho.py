@@ -1,4 +1,5 @@
 """``mesh = ...`` / ``cloud = ...`` in a project facade: rectify batch writes its true orthophoto."""
+
 from __future__ import annotations
 
 import json
@@ -6,12 +7,12 @@ import json
 import cv2
 import numpy as np
 import pytest
+from test_ortho_readers import write_las
 
 from rectify.batch import run_project
 from rectify.errors import SettingsError
 from rectify.project import load_project
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
-from test_ortho_readers import write_las
 
 
 @pytest.fixture(scope="module")
@@ -28,15 +29,21 @@ def project_dir(tmp_path_factory):
     ids = list(scene.targets)
     XYZ = scene.target_xyz(ids)
     uv, ENH = shot.project(XYZ)[0], facade_to_world(XYZ, wp)
-    (d / "south.csv").write_text("id,x_px,y_px,E,N,H,role\n" + "\n".join(
-        f"{i},{u[0]:.3f},{u[1]:.3f},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},{'check' if i == 'W9' else 'control'}"
-        for i, u, e in zip(ids, uv, ENH) if i.startswith("W")) + "\n")
+    (d / "south.csv").write_text(
+        "id,x_px,y_px,E,N,H,role\n"
+        + "\n".join(
+            f"{i},{u[0]:.3f},{u[1]:.3f},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},{'check' if i == 'W9' else 'control'}"
+            for i, u, e in zip(ids, uv, ENH)
+            if i.startswith("W")
+        )
+        + "\n"
+    )
     return d
 
 
 def _toml(d, extra: str) -> str:
     path = d / f"p{abs(hash(extra))}.toml"
-    path.write_text(f'''[project]
+    path.write_text(f"""[project]
 scale = "1:100"
 formats = ["tif"]
 
@@ -53,7 +60,7 @@ image = "south.png"
 points = "south.csv"
 camera = "c"
 points_frame = "raw"
-''')
+""")
     return str(path)
 
 
@@ -66,7 +73,9 @@ def test_batch_writes_the_orthophoto_in_the_photo_plane_frame(project_dir, tmp_p
     assert {"south.tif", "south.ortho.tif", "south.ortho.depth.tif", "south.ortho.report.json"} <= files
     ortho = json.loads((tmp_path / "out" / "south" / "south.ortho.report.json").read_text())
     plane = res.report["plane"]
-    assert np.allclose(ortho["plane"]["origin"], plane["origin"]) and np.allclose(ortho["plane"]["normal"], plane["normal"])
+    assert np.allclose(ortho["plane"]["origin"], plane["origin"]) and np.allclose(
+        ortho["plane"]["normal"], plane["normal"]
+    )
     assert ortho["grid"]["extent_m"] == pytest.approx(res.report["raster"]["extent"])
     assert ortho["depth_range_m"][1] == pytest.approx(1.0, abs=0.01)
 

@@ -1,5 +1,6 @@
 """`rectify batch`: one PDF drawing sheet per facade plus a cover, the project keys sheet, paper,
 compress and cog, and --no-sheet (issue 15)."""
+
 from __future__ import annotations
 
 import json
@@ -8,9 +9,9 @@ from pathlib import Path
 
 import pytest
 import rasterio
+from helpers import invoke
 from pypdf import PdfReader
 
-from helpers import invoke
 from rectify.cli import cli
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
@@ -20,10 +21,12 @@ def make_project(root: Path, extra: str = "") -> Path:
     for name in ("facade.jpg", "facade_points.csv", "camera.json"):
         shutil.copy(SAMPLES / name, root / name)
     (root / "project.toml").write_text(
-        '[project]\nname = "Sheet survey"\nscale = "1:50"\ngsd = 0.01\n' + extra +
-        '\n[[camera]]\nid = "cam"\nfile = "camera.json"\n'
+        '[project]\nname = "Sheet survey"\nscale = "1:50"\ngsd = 0.01\n'
+        + extra
+        + '\n[[camera]]\nid = "cam"\nfile = "camera.json"\n'
         '\n[[facade]]\nid = "south"\n\n[[facade.photo]]\nimage = "facade.jpg"\npoints = "facade_points.csv"\n'
-        'camera = "cam"\n')
+        'camera = "cam"\n'
+    )
     return root / "project.toml"
 
 
@@ -70,11 +73,12 @@ def test_formats_with_pdf_and_paper(tmp_path):
     names = {p.name for p in (out / "south").iterdir()}
     assert "south.pdf" in names and "south.jpg" not in names and "south.dxf" not in names
     w, h = (float(v) for v in PdfReader(out / "south" / "south.pdf").pages[0].mediabox[2:])
-    assert abs(max(w, h) * 25.4 / 72 - 594) < 0.5                    # A2
+    assert abs(max(w, h) * 25.4 / 72 - 594) < 0.5  # A2
 
 
-@pytest.mark.parametrize("extra, key", [('paper = "A9"\n', "paper"), ('compress = "brotli"\n', "compress"),
-                                        ("sheet = 1\n", "sheet")])
+@pytest.mark.parametrize(
+    "extra, key", [('paper = "A9"\n', "paper"), ('compress = "brotli"\n', "compress"), ("sheet = 1\n", "sheet")]
+)
 def test_bad_keys(tmp_path, extra, key):
     r = batch(make_project(tmp_path, extra), tmp_path / "out")
     assert r.exit_code == 2

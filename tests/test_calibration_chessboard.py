@@ -1,5 +1,6 @@
 """Chessboard calibration: the shipped left01..07 views against OpenCV's 13-view reference,
 held-out views rectified with rectify.solve, a synthetic camera with known truth, and bad input."""
+
 from __future__ import annotations
 
 import glob
@@ -10,18 +11,24 @@ import numpy as np
 import pytest
 
 from rectify.calibration.chessboard import calibrate_chessboard, parse_board
-from rectify.calibration.core import (CalibrationResult, board_points, calibrate_from_corners, coverage_grid,
-                                      coverage_image, write_coverage_png)
+from rectify.calibration.core import (
+    CalibrationResult,
+    board_points,
+    calibrate_from_corners,
+    coverage_grid,
+    coverage_image,
+    write_coverage_png,
+)
 from rectify.camera import BrownCamera
-from rectify.formats.camera_files import read_camera, write_camera
 from rectify.errors import CameraError, ImageError, InputFileError, RectifyError, SettingsError
+from rectify.formats.camera_files import read_camera, write_camera
 from rectify.points import PointSet
 from rectify.solve import solve
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 VIEWS = sorted(glob.glob(os.path.join(DATA, "left0*.jpg")))
 BOARD, SQUARE = (9, 6), 0.025
-OUTER = (0, 8, 45, 53)   # the board's four outer corners in OpenCV's row-by-row order
+OUTER = (0, 8, 45, 53)  # the board's four outer corners in OpenCV's row-by-row order
 
 
 @pytest.fixture(scope="module")
@@ -45,13 +52,13 @@ def check_rmse(camera: BrownCamera | None, corners: np.ndarray) -> float:
     roles = ["control" if k in OUTER else "check" for k in range(len(corners))]
     ps = PointSet.from_arrays(corners, board_points(BOARD, SQUARE)[:, :2].astype(float), roles=roles)
     sol = solve(ps, camera, (640, 480))
-    return float(np.sqrt((sol.check_residuals ** 2).sum(axis=1).mean()))
+    return float(np.sqrt((sol.check_residuals**2).sum(axis=1).mean()))
 
 
 def test_all_views_used_and_rms_low(result):
     assert len(result.used) == 7 and result.dropped == ()
     assert all(v.found and len(v.corners) == 54 for v in result.per_view)
-    assert result.rms_px < 0.6                       # the 13-view reference: 0.39 px
+    assert result.rms_px < 0.6  # the 13-view reference: 0.39 px
     assert all(v.rms_px < 0.4 for v in result.per_view)
     assert result.camera.width == 640 and result.camera.height == 480
     assert set(result.std) == {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"}
@@ -73,7 +80,7 @@ def test_matches_reference(result, reference):
     r_max = np.hypot((corners[:, 0] - cam.cx) / cam.fx, (corners[:, 1] - cam.cy) / cam.fy).max()
     r = np.linspace(0.0, r_max, 60)
     assert np.abs(radial_px(cam, r) - radial_px(ref, r)).max() < 1.0
-    assert abs(radial_px(ref, r[-1:])[0]) > 15       # ... where the lens displaces by 20 px
+    assert abs(radial_px(ref, r[-1:])[0]) > 15  # ... where the lens displaces by 20 px
 
 
 def test_k3_decided_by_significance(result):
@@ -98,8 +105,8 @@ def test_held_out_views_as_good_as_reference(result, reference):
     ours, ref, none = map(np.array, (ours, ref, none))
     assert ours.mean() <= 1.5 * ref.mean(), (ours, ref)
     assert (ours <= 1.5 * ref + 5e-5).all(), (ours, ref)
-    assert 1e-4 < ours.mean() < 3.5e-4                 # about 0.2 mm on a 200 x 125 mm board
-    assert none.mean() > 4 * ours.mean()               # without the calibration: ~1.8 mm
+    assert 1e-4 < ours.mean() < 3.5e-4  # about 0.2 mm on a 200 x 125 mm board
+    assert none.mean() > 4 * ours.mean()  # without the calibration: ~1.8 mm
 
 
 def test_auto_window_beats_5x5(result):
@@ -136,7 +143,7 @@ def test_view_without_board_is_dropped_and_reported(tmp_path, result):
 def test_outlier_view_is_dropped(result):
     corners = [v.corners.copy() for v in result.per_view]
     rng = np.random.default_rng(3)
-    corners[2] += rng.normal(0.0, 2.0, corners[2].shape)   # a blurred / moved view
+    corners[2] += rng.normal(0.0, 2.0, corners[2].shape)  # a blurred / moved view
     res = calibrate_from_corners(corners, (640, 480), BOARD, SQUARE, paths=VIEWS)
     assert [v.name for v in res.dropped] == ["left03.jpg"]
     assert "outlier" in res.dropped[0].reason and res.dropped[0].rms_px > 1.0
@@ -144,8 +151,9 @@ def test_outlier_view_is_dropped(result):
     assert res.camera.fx == pytest.approx(result.camera.fx, rel=0.01)
 
 
-def synthetic_views(cam: BrownCamera, n: int = 12, noise: float = 0.1, seed: int = 0, spread: float = 1.0,
-                    depth=(0.35, 0.55)):
+def synthetic_views(
+    cam: BrownCamera, n: int = 12, noise: float = 0.1, seed: int = 0, spread: float = 1.0, depth=(0.35, 0.55)
+):
     """Board corners projected through ``cam`` at n random tilted poses (truth known)."""
     rng = np.random.default_rng(seed)
     obj = board_points(BOARD, SQUARE).astype(np.float64)
@@ -153,8 +161,7 @@ def synthetic_views(cam: BrownCamera, n: int = 12, noise: float = 0.1, seed: int
     views = []
     while len(views) < n:
         rvec = rng.uniform(-0.6, 0.6, 3) * np.array([1, 1, 0.5])
-        tvec = np.array([rng.uniform(-0.12, 0.12) * spread, rng.uniform(-0.08, 0.08) * spread,
-                         rng.uniform(*depth)])
+        tvec = np.array([rng.uniform(-0.12, 0.12) * spread, rng.uniform(-0.08, 0.08) * spread, rng.uniform(*depth)])
         uv = cv2.projectPoints(obj, rvec, tvec, cam.K, cam.dist_opencv)[0].reshape(-1, 2)
         if (uv.min(axis=0) > 5).all() and (uv.max(axis=0) < [cam.width - 5, cam.height - 5]).all():
             views.append(uv + rng.normal(0.0, noise, uv.shape))
@@ -181,7 +188,7 @@ def test_poor_coverage_warns_and_is_drawn(tmp_path):
     assert any("cover only" in w for w in res.warnings)
     img = coverage_image(res)
     assert img.shape == (480, 640, 3) and img.dtype == np.uint8
-    corner_cell = img[5:50, 5:60].reshape(-1, 3).mean(axis=0)   # uncovered top-left cell: tinted red
+    corner_cell = img[5:50, 5:60].reshape(-1, 3).mean(axis=0)  # uncovered top-left cell: tinted red
     assert corner_cell[2] > corner_cell[1] + 20
     out = write_coverage_png(res, tmp_path / "cov.png")
     assert cv2.imread(out).shape == (480, 640, 3)
@@ -194,7 +201,7 @@ def test_coverage_grid():
 
 
 def test_shipped_views_coverage(result):
-    assert 0.5 < result.coverage < 0.9   # the boards never reach the left edge of the frame
+    assert 0.5 < result.coverage < 0.9  # the boards never reach the left edge of the frame
     assert result.coverage_cells[:, 0].sum() == 0
 
 
@@ -234,7 +241,7 @@ def test_large_photo_is_searched_reduced_and_refined_in_full():
 
     g = cv2.imread(VIEWS[0], cv2.IMREAD_GRAYSCALE)
     c, win = find_corners(g, BOARD)
-    big = cv2.resize(g, (1920, 1440), interpolation=cv2.INTER_CUBIC)   # above DETECT_MAX_SIDE
+    big = cv2.resize(g, (1920, 1440), interpolation=cv2.INTER_CUBIC)  # above DETECT_MAX_SIDE
     cb, win_b = find_corners(big, BOARD)
     assert cb.shape == (54, 2) and win_b > win
     back = (cb + 0.5) / 3.0 - 0.5

@@ -4,6 +4,7 @@ References are independent of the code under test: cv2.projectPoints for the for
 model, cv2.undistortPoints (converged) for the inverse, and numeric derivatives for
 the fold radius.
 """
+
 from __future__ import annotations
 
 import math
@@ -18,17 +19,64 @@ from rectify.camera import BrownCamera
 from rectify.errors import CameraError, PointsError
 
 # strong barrel that stays monotonic: g'(r) = 1 - 0.9 r² + 0.5 r⁴ > 0 for all r
-STRONG = BrownCamera(4000, 3000, 3000.0, 3000.0, 1999.5, 1499.5, k1=-0.3, k2=0.1,
-                     p1=4e-4, p2=-3e-4, name="strong")
+STRONG = BrownCamera(4000, 3000, 3000.0, 3000.0, 1999.5, 1499.5, k1=-0.3, k2=0.1, p1=4e-4, p2=-3e-4, name="strong")
 # Table 1 of the method paper, typed in here independently of rectify.formats.camera_files
-PENTAX = BrownCamera(4288, 2848, 2860.0, 2860.0, 1944.79, 1325.43, k1=-0.095007, k2=0.119014,
-                     k3=-0.250438, p1=0.000683, p2=0.000335, name="pentax-kx")
-XIAOMI = BrownCamera(3840, 2160, 2532.0, 2532.0, 2004.76, 1482.53, k1=0.120684, k2=-0.188559,
-                     k3=0.009318, p1=-0.000698, p2=0.001328, name="xiaomi-mi-4k")
-HUAWEI = BrownCamera(7296, 5472, 9700.0, 9700.0, 3797.32, 2783.57, k1=0.139159, k2=-0.722893,
-                     k3=-1.369630, p1=-0.000434, p2=0.001312, name="huawei-p20-pro")
-CANON = BrownCamera(3872, 2592, 2831.0, 2831.0, 1938.57, 1329.66, k1=-0.092700, k2=0.069329,
-                    k3=-0.026744, p1=0.000487, p2=0.000146, name="canon-eos-100d")
+PENTAX = BrownCamera(
+    4288,
+    2848,
+    2860.0,
+    2860.0,
+    1944.79,
+    1325.43,
+    k1=-0.095007,
+    k2=0.119014,
+    k3=-0.250438,
+    p1=0.000683,
+    p2=0.000335,
+    name="pentax-kx",
+)
+XIAOMI = BrownCamera(
+    3840,
+    2160,
+    2532.0,
+    2532.0,
+    2004.76,
+    1482.53,
+    k1=0.120684,
+    k2=-0.188559,
+    k3=0.009318,
+    p1=-0.000698,
+    p2=0.001328,
+    name="xiaomi-mi-4k",
+)
+HUAWEI = BrownCamera(
+    7296,
+    5472,
+    9700.0,
+    9700.0,
+    3797.32,
+    2783.57,
+    k1=0.139159,
+    k2=-0.722893,
+    k3=-1.369630,
+    p1=-0.000434,
+    p2=0.001312,
+    name="huawei-p20-pro",
+)
+CANON = BrownCamera(
+    3872,
+    2592,
+    2831.0,
+    2831.0,
+    1938.57,
+    1329.66,
+    k1=-0.092700,
+    k2=0.069329,
+    k3=-0.026744,
+    p1=0.000487,
+    p2=0.000146,
+    name="canon-eos-100d",
+)
 
 
 def frame_grid(cam: BrownCamera, n: int = 161) -> np.ndarray:
@@ -110,7 +158,7 @@ def test_agrees_with_converged_opencv_and_beats_its_default_five_iterations():
     err_ours = np.hypot(*(STRONG.distort(ours) - grid).T)
     err_default = np.hypot(*(STRONG.distort(cv_default) - grid).T)
     corners = [0, 200, len(grid) - 201, len(grid) - 1]
-    assert err_default[corners].min() > 0.1       # measured ~0.25 px at the corners
+    assert err_default[corners].min() > 0.1  # measured ~0.25 px at the corners
     assert err_default.max() > 1e4 * err_ours.max()
 
 
@@ -119,8 +167,9 @@ def test_opencv_fixed_point_is_far_off_near_a_fold():
     grid = frame_grid(XIAOMI, 161)
     grid = grid[XIAOMI.valid_distorted(grid)]
     ours = XIAOMI.undistort(grid)
-    cv_default = cv2.undistortPoints(grid.reshape(-1, 1, 2), XIAOMI.K, XIAOMI.dist_opencv, None, None,
-                                     XIAOMI.K).reshape(-1, 2)
+    cv_default = cv2.undistortPoints(
+        grid.reshape(-1, 1, 2), XIAOMI.K, XIAOMI.dist_opencv, None, None, XIAOMI.K
+    ).reshape(-1, 2)
     assert np.hypot(*(XIAOMI.distort(ours) - grid).T).max() < 1e-6
     assert np.hypot(*(XIAOMI.distort(cv_default) - grid).T).max() > 1.0  # measured ~14 px
 
@@ -199,8 +248,21 @@ def test_tangential_fold_is_masked_even_without_radial_fold():
 
 # ---------------------------------------------------------------------------- resize
 def test_fit_to_image_scales_about_pixel_corners():
-    cam = BrownCamera(4000, 3000, 3200.0, 3190.0, 2010.3, 1488.8, k1=-0.12, k2=0.05, p1=3e-4, p2=-2e-4,
-                      skew=1.5, name="big", pixel_size_mm=0.004)
+    cam = BrownCamera(
+        4000,
+        3000,
+        3200.0,
+        3190.0,
+        2010.3,
+        1488.8,
+        k1=-0.12,
+        k2=0.05,
+        p1=3e-4,
+        p2=-2e-4,
+        skew=1.5,
+        name="big",
+        pixel_size_mm=0.004,
+    )
     small = cam.fit_to_image(2000, 1500)
     rng = np.random.default_rng(4)
     scene = np.column_stack([rng.uniform(-0.5, 0.5, (500, 2)), np.ones(500)]) * rng.uniform(2, 30, (500, 1))
@@ -222,13 +284,21 @@ def test_fit_to_image_refuses_other_aspect_ratio():
 
 # ---------------------------------------------------------------------------- property
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
-@given(k1=st.floats(-0.4, 0.4), k2=st.floats(-0.4, 0.4), k3=st.floats(-0.4, 0.4), k4=st.floats(-0.1, 0.1),
-       p1=st.floats(-2e-3, 2e-3), p2=st.floats(-2e-3, 2e-3), skew=st.floats(-3, 3),
-       f=st.floats(400, 6000), aspect=st.floats(0.98, 1.02),
-       x=st.floats(-1.0, 1.0), y=st.floats(-0.8, 0.8))
+@given(
+    k1=st.floats(-0.4, 0.4),
+    k2=st.floats(-0.4, 0.4),
+    k3=st.floats(-0.4, 0.4),
+    k4=st.floats(-0.1, 0.1),
+    p1=st.floats(-2e-3, 2e-3),
+    p2=st.floats(-2e-3, 2e-3),
+    skew=st.floats(-3, 3),
+    f=st.floats(400, 6000),
+    aspect=st.floats(0.98, 1.02),
+    x=st.floats(-1.0, 1.0),
+    y=st.floats(-0.8, 0.8),
+)
 def test_property_round_trip_inside_valid_region(k1, k2, k3, k4, p1, p2, skew, f, aspect, x, y):
-    cam = BrownCamera(4000, 3000, f, f * aspect, 2003.0, 1497.0, k1=k1, k2=k2, k3=k3, k4=k4, p1=p1, p2=p2,
-                      skew=skew)
+    cam = BrownCamera(4000, 3000, f, f * aspect, 2003.0, 1497.0, k1=k1, k2=k2, k3=k3, k4=k4, p1=p1, p2=p2, skew=skew)
     uv_u = np.array([[cam.fx * x + skew * y + cam.cx, cam.fy * y + cam.cy]])
     assume(cam.valid_undistorted(uv_u)[0])
     uv = cam.distort(uv_u)
@@ -253,10 +323,17 @@ def test_uncalibrated():
     assert (cam.fx, cam.fy, cam.cx, cam.cy, cam.calibrated) == (868.0, 868.0, 433.5, 299.5, False)
 
 
-@pytest.mark.parametrize("kwargs, key", [
-    (dict(fx=0.0), "fx"), (dict(cy=float("nan")), "cy"), (dict(width=0), "width"),
-    (dict(height=10.5), "height"), (dict(k2=float("inf")), "k2"), (dict(pixel_size_mm=-1.0), "pixel_size_mm"),
-])
+@pytest.mark.parametrize(
+    "kwargs, key",
+    [
+        (dict(fx=0.0), "fx"),
+        (dict(cy=float("nan")), "cy"),
+        (dict(width=0), "width"),
+        (dict(height=10.5), "height"),
+        (dict(k2=float("inf")), "k2"),
+        (dict(pixel_size_mm=-1.0), "pixel_size_mm"),
+    ],
+)
 def test_constructor_rejects_bad_values(kwargs, key):
     base = dict(width=100, height=80, fx=100.0, fy=100.0, cx=49.5, cy=39.5)
     with pytest.raises(CameraError, match=key):
@@ -264,15 +341,37 @@ def test_constructor_rejects_bad_values(kwargs, key):
 
 
 def test_dict_round_trip_and_strict_keys():
-    cam = BrownCamera(4000, 3000, 3200.1, 3190.2, 2010.3, 1488.8, k1=-0.12, k2=0.05, k3=0.01, k4=-0.002,
-                      p1=3e-4, p2=-2e-4, skew=1.5, name="x", pixel_size_mm=0.004, focal_mm=12.0)
+    cam = BrownCamera(
+        4000,
+        3000,
+        3200.1,
+        3190.2,
+        2010.3,
+        1488.8,
+        k1=-0.12,
+        k2=0.05,
+        k3=0.01,
+        k4=-0.002,
+        p1=3e-4,
+        p2=-2e-4,
+        skew=1.5,
+        name="x",
+        pixel_size_mm=0.004,
+        focal_mm=12.0,
+    )
     d = cam.to_dict()
     assert d["format"] == "rectify-camera" and d["version"] == 1
     assert BrownCamera.from_dict(d) == cam
     with pytest.raises(CameraError, match="'colour'"):
         BrownCamera.from_dict({**d, "colour": 1})
-    for key, bad in [("fx", "3200"), ("width", 4000.0), ("calibrated", "yes"), ("name", 3), ("k1", True),
-                     ("focal_mm", "12")]:
+    for key, bad in [
+        ("fx", "3200"),
+        ("width", 4000.0),
+        ("calibrated", "yes"),
+        ("name", 3),
+        ("k1", True),
+        ("focal_mm", "12"),
+    ]:
         with pytest.raises(CameraError, match=f"'{key}'"):
             BrownCamera.from_dict({**d, key: bad}, source="cam.json")
     with pytest.raises(CameraError, match="cam.json.*'fy'"):

@@ -1,5 +1,6 @@
 """`rectify batch` end to end on the real chessboard photos, with the project file of the
 shared contract check (two facades and a [building] table)."""
+
 from __future__ import annotations
 
 import csv
@@ -11,9 +12,9 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
+from helpers import invoke
 
 from rectify.cli import cli
-from helpers import invoke
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 
@@ -27,8 +28,9 @@ def chessboard(view):
     g = cv2.imread(os.path.join(DATA, view), cv2.IMREAD_GRAYSCALE)
     ok, c = cv2.findChessboardCorners(g, (9, 6))
     assert ok, f"no chessboard in {view}"
-    c = cv2.cornerSubPix(g, c, (5, 5), (-1, -1),
-                         (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)).reshape(-1, 2)
+    c = cv2.cornerSubPix(
+        g, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
+    ).reshape(-1, 2)
     obj = np.array([[j * 0.025, (5 - i) * 0.025] for i in range(6) for j in range(9)])
     return c, obj, g.shape[::-1]
 
@@ -44,16 +46,35 @@ def write_points(path, px, obj, control):
 def project(root):
     os.makedirs(os.path.join(root, "photos"), exist_ok=True)
     shutil.copy(os.path.join(DATA, "left_intrinsics.yml"), os.path.join(root, "cam.yml"))
-    lines = ['[project]', 'name = "Chessboards"', 'scale = "1:5"', '', '[[camera]]', 'id = "c"', 'file = "cam.yml"', '']
+    lines = ["[project]", 'name = "Chessboards"', 'scale = "1:5"', "", "[[camera]]", 'id = "c"', 'file = "cam.yml"', ""]
     for v in ("left01", "left03"):
         px, obj, _ = chessboard(v + ".jpg")
         shutil.copy(os.path.join(DATA, v + ".jpg"), os.path.join(root, "photos", v + ".jpg"))
         write_points(os.path.join(root, v + ".csv"), px, obj, {0, 8, 45, 53})
-        lines += ['[[facade]]', f'id = "f_{v}"', '', '[[facade.photo]]', f'image = "photos/{v}.jpg"',
-                  'camera = "c"', f'points = "{v}.csv"', '']
-    lines += ['[building]', 'footprint = [[0, 0], [0.2, 0], [0.2, 0.2], [0, 0.2]]', 'height = 0.125', '',
-              '[[building.wall]]', 'facade = "f_left01"', 'edge = [0, 1]', '',
-              '[[building.wall]]', 'facade = "f_left03"', 'edge = [1, 2]', '']
+        lines += [
+            "[[facade]]",
+            f'id = "f_{v}"',
+            "",
+            "[[facade.photo]]",
+            f'image = "photos/{v}.jpg"',
+            'camera = "c"',
+            f'points = "{v}.csv"',
+            "",
+        ]
+    lines += [
+        "[building]",
+        "footprint = [[0, 0], [0.2, 0], [0.2, 0.2], [0, 0.2]]",
+        "height = 0.125",
+        "",
+        "[[building.wall]]",
+        'facade = "f_left01"',
+        "edge = [0, 1]",
+        "",
+        "[[building.wall]]",
+        'facade = "f_left03"',
+        "edge = [1, 2]",
+        "",
+    ]
     open(os.path.join(root, "project.toml"), "w").write("\n".join(lines))
     return os.path.join(root, "project.toml")
 
@@ -76,7 +97,7 @@ def test_contract_project(proj, tmp_path):
     for fid in ("f_left01", "f_left03"):
         assert any(fid in os.path.relpath(t, out) for t in tifs), tifs
         tif = out / fid / f"{fid}.tif"
-        with rasterio.open(tif) as ds:      # 1:5 -> E_GR 1 mm, design GSD 0.5 mm
+        with rasterio.open(tif) as ds:  # 1:5 -> E_GR 1 mm, design GSD 0.5 mm
             assert ds.transform.a == pytest.approx(0.0005) and ds.transform.e == pytest.approx(-0.0005)
         assert fid in r.output
     rep = json.loads((out / "project.report.json").read_text())
@@ -86,7 +107,7 @@ def test_contract_project(proj, tmp_path):
         assert row["n_control"] == 4 and row["n_check"] == 50 and row["rmse_check_m"] < 0.0005
         assert row["tolerance_m"] == pytest.approx(0.001) and row["verdict"] == "pass"
     assert rep["model"]["status"] in ("ok", "skipped"), rep["model"]
-    if rep["model"]["status"] == "ok":      # rectify.model is there: the [building] was built
+    if rep["model"]["status"] == "ok":  # rectify.model is there: the [building] was built
         assert {"model/model.glb", "model/model.report.json"} <= set(rep["model"]["files"])
         assert (out / "model" / "model.glb").is_file() and "3D model: ok" in r.output
         page = (out / "project.report.html").read_text()
@@ -119,7 +140,7 @@ def test_strict_verdict(proj, tmp_path):
     strict = proj.replace("project.toml", "strict.toml")
     # 0.1 mm is below the chessboard's 0.25 mm check RMSE: both facades fail their tolerance.
     text = open(proj).read().replace('scale = "1:5"', 'scale = "1:5"\ntolerance = "0.1mm"', 1)
-    open(strict, "w").write(text[:text.index("[building]")])
+    open(strict, "w").write(text[: text.index("[building]")])
     out = tmp_path / "s"
     r = run(strict, "-o", out, "--jobs", "1")
     assert r.exit_code == 0, r.stderr
@@ -146,7 +167,7 @@ def test_default_output_folder_and_force(proj, tmp_path):
     root = tmp_path / "p"
     shutil.copytree(os.path.dirname(proj), root)
     text = (root / "project.toml").read_text()
-    (root / "project.toml").write_text(text[:text.index("[building]")])
+    (root / "project.toml").write_text(text[: text.index("[building]")])
     r = run(root / "project.toml", "--jobs", "1")
     assert r.exit_code == 0, r.stderr
     assert (root / "rectified" / "f_left01" / "f_left01.tif").is_file()
@@ -154,10 +175,13 @@ def test_default_output_folder_and_force(proj, tmp_path):
     assert r.exit_code == 0 and "2 rectified" in r.output
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--jobs", "2", "--scheduler", "tcp://127.0.0.1:1"], "not both"),
-    (["--jobs", "0"], "--jobs"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--jobs", "2", "--scheduler", "tcp://127.0.0.1:1"], "not both"),
+        (["--jobs", "0"], "--jobs"),
+    ],
+)
 def test_bad_options(proj, tmp_path, args, needle):
     r = run(proj, "-o", tmp_path / "o", *args)
     assert r.exit_code == 2 and needle in r.stderr, r.stderr
@@ -169,5 +193,4 @@ def test_no_dxf(proj, tmp_path):
     r = run(proj, "-o", out, "--jobs", "1", "--no-dxf")
     assert r.exit_code == 0, r.output + r.stderr
     names = [n for _, _, fs in os.walk(out) for n in fs]
-    assert any(n.endswith(".tif") for n in names) and not any(n.endswith(".dxf") and "model" not in n
-                                                               for n in names)
+    assert any(n.endswith(".tif") for n in names) and not any(n.endswith(".dxf") and "model" not in n for n in names)

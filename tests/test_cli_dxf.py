@@ -1,5 +1,6 @@
 """`rectify dxf`: a facade rectified as by `rectify image` drawn as DXF, and a drawing's
 elements carried back to GeoJSON and Shapefile."""
+
 from __future__ import annotations
 
 import json
@@ -9,14 +10,14 @@ import ezdxf
 import numpy as np
 import pytest
 import rasterio
+from helpers import every_other, invoke
 
 from rectify.actions import RasterSettings, rectify_photo
-from rectify.settings import SolveSettings
 from rectify.cli import cli
 from rectify.elements import Element, Elements
 from rectify.formats.geojson import read_geojson, write_geojson
 from rectify.formats.shapefile import read_shapefile, write_shapefile
-from helpers import every_other, invoke
+from rectify.settings import SolveSettings
 
 
 def run(*args):
@@ -25,16 +26,20 @@ def run(*args):
 
 @pytest.fixture(scope="module")
 def rectified(facade_photo):
-    root, inputs = facade_photo("west", yaw_deg=20, seed=5, roles=every_other("check", "control", step=3),
-                                points_seed=2)
+    root, inputs = facade_photo(
+        "west", yaw_deg=20, seed=5, roles=every_other("check", "control", step=3), points_seed=2
+    )
     # What `rectify image --gsd 0.02 --scale 1:100 -o out` does, called as the library action.
-    rectify_photo(inputs, root / "out", RasterSettings(gsd_m=0.02, formats=("tif", "png")),
-                  SolveSettings(scale="1:100"))
-    els = Elements((
-        Element("W 1", "Fenster/Window", "polygon", [(1, 1), (2, 1), (2, 3), (1, 3)], {"state": "good"}),
-        Element("S§2", "stone", "polygon", [(3, 0.2), (3.6, 0.2), (3.6, 0.5), (3, 0.5)]),
-        Element("R1", "railing", "line", [(5, 2), (7, 2), (7, 2.5)]),
-    ))
+    rectify_photo(
+        inputs, root / "out", RasterSettings(gsd_m=0.02, formats=("tif", "png")), SolveSettings(scale="1:100")
+    )
+    els = Elements(
+        (
+            Element("W 1", "Fenster/Window", "polygon", [(1, 1), (2, 1), (2, 3), (1, 3)], {"state": "good"}),
+            Element("S§2", "stone", "polygon", [(3, 0.2), (3.6, 0.2), (3.6, 0.5), (3, 0.5)]),
+            Element("R1", "railing", "line", [(5, 2), (7, 2), (7, 2.5)]),
+        )
+    )
     write_geojson(els, root / "elements.geojson")
     return root, els
 
@@ -69,7 +74,7 @@ def test_units_mm_absolute_path_and_out_elsewhere(rectified, tmp_path):
     assert doc.header["$INSUNITS"] == 4
     (image,) = doc.modelspace().query("IMAGE")
     assert image.image_def.dxf.filename == str(root / "out" / "west.png")
-    assert image.dxf.u_pixel.x == pytest.approx(20.0)    # 20 mm pixels in a millimetre drawing
+    assert image.dxf.u_pixel.x == pytest.approx(20.0)  # 20 mm pixels in a millimetre drawing
     r = run("dxf", root / "out" / "west.report.json", "-o", tmp_path / "rel.dxf", "--exaggeration", 100)
     assert r.exit_code == 0, r.stderr
     name = ezdxf.readfile(tmp_path / "rel.dxf").objects.query("IMAGEDEF")[0].dxf.filename
@@ -79,13 +84,22 @@ def test_units_mm_absolute_path_and_out_elsewhere(rectified, tmp_path):
 def test_import_to_geojson_and_shapefile(rectified, tmp_path):
     root, els = rectified
     drawing = tmp_path / "west.dxf"
-    r = run("dxf", root / "out" / "west.report.json", "--elements", root / "elements.geojson", "-o", drawing,
-            "--units", "mm")
+    r = run(
+        "dxf",
+        root / "out" / "west.report.json",
+        "--elements",
+        root / "elements.geojson",
+        "-o",
+        drawing,
+        "--units",
+        "mm",
+    )
     assert r.exit_code == 0, r.stderr
     # Somebody adds a window in CAD, with its label, on the window layer.
     doc = ezdxf.readfile(drawing)
-    doc.modelspace().add_lwpolyline([(8000, 1000), (9000, 1000), (9000, 3000), (8000, 3000)], close=True,
-                                    dxfattribs={"layer": "Fenster_Window"})
+    doc.modelspace().add_lwpolyline(
+        [(8000, 1000), (9000, 1000), (9000, 3000), (8000, 3000)], close=True, dxfattribs={"layer": "Fenster_Window"}
+    )
     doc.modelspace().add_text("W 9", dxfattribs={"layer": "Fenster_Window", "insert": (8200, 2000), "height": 100})
     doc.saveas(drawing)
     r = run("dxf", "--import", drawing, "--shapefile", tmp_path / "west")
@@ -93,7 +107,7 @@ def test_import_to_geojson_and_shapefile(rectified, tmp_path):
     assert "4 elements (3 polygons, 1 lines)" in r.output
     got = read_geojson(tmp_path / "west.geojson")
     assert got.ids == ("W 1", "S§2", "R1", "W 9")
-    assert got["W 9"].layer == "Fenster/Window"       # the original layer name, from the layer's XDATA
+    assert got["W 9"].layer == "Fenster/Window"  # the original layer name, from the layer's XDATA
     assert got["W 9"].coords.tolist() == [[8, 1], [9, 1], [9, 3], [8, 3]]
     for e in els:
         assert np.abs(got[e.id].coords - e.coords).max() < 1e-9 and got[e.id].layer == e.layer
@@ -106,30 +120,52 @@ def test_elements_from_a_shapefile(rectified, tmp_path):
     write_shapefile(els, tmp_path / "e")
     r = run("dxf", root / "out" / "west.report.json", "--elements", tmp_path / "e", "-o", tmp_path / "s.dxf")
     assert r.exit_code == 0, r.stderr
-    assert len([p for p in ezdxf.readfile(tmp_path / "s.dxf").modelspace().query("LWPOLYLINE")
-                if p.dxf.layer in ("stone", "railing", "Fenster_Window")]) == 3
+    assert (
+        len(
+            [
+                p
+                for p in ezdxf.readfile(tmp_path / "s.dxf").modelspace().query("LWPOLYLINE")
+                if p.dxf.layer in ("stone", "railing", "Fenster_Window")
+            ]
+        )
+        == 3
+    )
 
 
-@pytest.mark.parametrize("args, needles", [
-    ([], ["REPORT.json", "--import"]),
-    (["{report}", "--import", "x.dxf"], ["both"]),
-    (["{solve_report}"], ["no 'raster' section", "rectify image"]),
-    (["{report}", "--image", "{root}/nothere.png"], ["nothere.png", "no such file"]),
-    (["{report}", "--elements", "{bad}"], ["bad.geojson", "features[0]", "'Point'"]),
-    (["{report}", "--shapefile", "x"], ["--elements"]),
-    (["--import", "{root}/missing.dxf"], ["missing.dxf", "no such file"]),
-    (["--import", "{root}/x.dxf", "--no-image"], ["--no-image"]),
-    (["--import", "{root}/x.dxf", "-o", "e.shp"], ["GeoJSON", "--shapefile"]),
-    (["{report}", "-o", "drawing.dwg"], ["drawing.dwg", ".dxf"]),
-])
+@pytest.mark.parametrize(
+    "args, needles",
+    [
+        ([], ["REPORT.json", "--import"]),
+        (["{report}", "--import", "x.dxf"], ["both"]),
+        (["{solve_report}"], ["no 'raster' section", "rectify image"]),
+        (["{report}", "--image", "{root}/nothere.png"], ["nothere.png", "no such file"]),
+        (["{report}", "--elements", "{bad}"], ["bad.geojson", "features[0]", "'Point'"]),
+        (["{report}", "--shapefile", "x"], ["--elements"]),
+        (["--import", "{root}/missing.dxf"], ["missing.dxf", "no such file"]),
+        (["--import", "{root}/x.dxf", "--no-image"], ["--no-image"]),
+        (["--import", "{root}/x.dxf", "-o", "e.shp"], ["GeoJSON", "--shapefile"]),
+        (["{report}", "-o", "drawing.dwg"], ["drawing.dwg", ".dxf"]),
+    ],
+)
 def test_errors_are_one_line(rectified, tmp_path, args, needles):
     root, _ = rectified
     solve = tmp_path / "solve.report.json"
     solve.write_text(json.dumps({"control": [], "verdict": "pass"}))
     bad = tmp_path / "bad.geojson"
-    bad.write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {"id": "p", "layer": "L"},
-         "geometry": {"type": "Point", "coordinates": [0, 0]}}]}))
+    bad.write_text(
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "properties": {"id": "p", "layer": "L"},
+                        "geometry": {"type": "Point", "coordinates": [0, 0]},
+                    }
+                ],
+            }
+        )
+    )
     subs = {"report": root / "out" / "west.report.json", "solve_report": solve, "root": root, "bad": bad}
     r = run("dxf", *[a.format(**subs) for a in args])
     assert r.exit_code == 2, r.output

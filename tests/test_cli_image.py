@@ -1,5 +1,6 @@
 """`rectify image` end to end on a facade rendered through a known distorted camera,
 and on the real graffiti pair."""
+
 from __future__ import annotations
 
 import json
@@ -9,12 +10,12 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
+from helpers import invoke
 
-from rectify.formats.camera_files import write_camera
 from rectify.cli import cli
+from rectify.formats.camera_files import write_camera
 from rectify.synthetic import find_targets, make_points, oblique_scene, write_points_csv
 from rectify.writers.raster_view import read_world_file
-from helpers import invoke
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 
@@ -46,9 +47,25 @@ def test_outputs_georeferenced_and_targets_in_place(facade, tmp_path):
     root, texture, shot, rows = facade
     out = tmp_path / "out"
     gsd = 0.01
-    r = run("image", root / "south.png", "--points", root / "south.csv", "--camera", root / "camera.json",
-            "--gsd", gsd, "--extent=0,0,12,8", "--scale", "1:100", "--format", "tif", "--format", "png",
-            "-o", out)
+    r = run(
+        "image",
+        root / "south.png",
+        "--points",
+        root / "south.csv",
+        "--camera",
+        root / "camera.json",
+        "--gsd",
+        gsd,
+        "--extent=0,0,12,8",
+        "--scale",
+        "1:100",
+        "--format",
+        "tif",
+        "--format",
+        "png",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output + r.stderr
     names = set(os.listdir(out))
     assert {"south.tif", "south.png", "south.pgw", "south.report.json", "south.report.html"} <= names
@@ -58,7 +75,7 @@ def test_outputs_georeferenced_and_targets_in_place(facade, tmp_path):
         assert (ds.width, ds.height) == (1200, 800)
         t = ds.transform
         assert (t.a, t.e, t.c, t.f) == pytest.approx((gsd, -gsd, 0.0, 8.0), abs=1e-12)
-        img = ds.read([3, 2, 1]).transpose(1, 2, 0)   # RGB bands -> BGR
+        img = ds.read([3, 2, 1]).transpose(1, 2, 0)  # RGB bands -> BGR
         alpha = ds.read(4)
         assert ds.tags()["verdict"] in ("pass", "fail")
     # World file of the PNG: the same grid, stated at the centre of the top-left pixel.
@@ -91,8 +108,21 @@ def test_outputs_georeferenced_and_targets_in_place(facade, tmp_path):
 def test_nodata_outside_the_photo(facade, tmp_path):
     root, *_ = facade
     out = tmp_path / "wide"
-    r = run("image", root / "south.png", "--points", root / "south.csv", "--camera", root / "camera.json",
-            "--gsd", 0.05, "--extent=-30,-20,40,30", "--format", "tif", "-o", out)
+    r = run(
+        "image",
+        root / "south.png",
+        "--points",
+        root / "south.csv",
+        "--camera",
+        root / "camera.json",
+        "--gsd",
+        0.05,
+        "--extent=-30,-20,40,30",
+        "--format",
+        "tif",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.stderr
     with rasterio.open(out / "wide.tif" if (out / "wide.tif").exists() else out / "south.tif") as ds:
         alpha = ds.read(ds.count)
@@ -104,14 +134,26 @@ def test_nodata_outside_the_photo(facade, tmp_path):
 def test_automatic_extent_covers_control_points(facade, tmp_path):
     root, texture, shot, rows = facade
     out = tmp_path / "auto"
-    r = run("image", root / "south.png", "--points", root / "south.csv", "--camera", root / "camera.json",
-            "--scale", "1:100", "--format", "jpg", "-o", out)
+    r = run(
+        "image",
+        root / "south.png",
+        "--points",
+        root / "south.csv",
+        "--camera",
+        root / "camera.json",
+        "--scale",
+        "1:100",
+        "--format",
+        "jpg",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.stderr
     rep = json.loads((out / "south.report.json").read_text())
     x0, y0, x1, y1 = rep["raster"]["extent"]
     XY = np.array([[p["X"], p["Y"]] for p in rep["control"] + rep["check"]])
     assert x0 <= XY[:, 0].min() and x1 >= XY[:, 0].max() and y0 <= XY[:, 1].min() and y1 >= XY[:, 1].max()
-    assert rep["raster"]["gsd_m"] == pytest.approx(0.01)   # design GSD of 1:100
+    assert rep["raster"]["gsd_m"] == pytest.approx(0.01)  # design GSD of 1:100
     assert {"south.jpg", "south.jgw"} <= set(os.listdir(out))
     assert "south.tif" not in os.listdir(out)
 
@@ -121,21 +163,36 @@ def test_default_outputs(facade, tmp_path):
     r = run("image", root / "south.png", "--points", root / "south.csv", "--gsd", 0.02, "-o", tmp_path)
     assert r.exit_code == 0, r.stderr
     assert {"south.tif", "south.jpg", "south.jgw", "south.dxf", "south.report.json", "south.report.html"} <= set(
-        os.listdir(tmp_path))
-    r = run("image", root / "south.png", "--points", root / "south.csv", "--gsd", 0.02, "--no-dxf", "-o", tmp_path / "n")
+        os.listdir(tmp_path)
+    )
+    r = run(
+        "image", root / "south.png", "--points", root / "south.csv", "--gsd", 0.02, "--no-dxf", "-o", tmp_path / "n"
+    )
     assert r.exit_code == 0 and "south.dxf" not in os.listdir(tmp_path / "n")
 
 
-@pytest.mark.parametrize("extra, needles", [
-    (["--gsd", "0.01", "--extent=3,3,3,5"], ["extent"]),
-    (["--gsd", "0.00001"], ["--force"]),
-    (["--scale", "1:50", "--interp", "lanczos", "--extent=0,0,1,x"], ["--extent"]),
-    ([], ["--gsd", "--scale"]),
-])
+@pytest.mark.parametrize(
+    "extra, needles",
+    [
+        (["--gsd", "0.01", "--extent=3,3,3,5"], ["extent"]),
+        (["--gsd", "0.00001"], ["--force"]),
+        (["--scale", "1:50", "--interp", "lanczos", "--extent=0,0,1,x"], ["--extent"]),
+        ([], ["--gsd", "--scale"]),
+    ],
+)
 def test_bad_settings_one_line(facade, tmp_path, extra, needles):
     root, *_ = facade
-    r = run("image", root / "south.png", "--points", root / "south.csv", "--camera", root / "camera.json",
-            *extra, "-o", tmp_path / "o")
+    r = run(
+        "image",
+        root / "south.png",
+        "--points",
+        root / "south.csv",
+        "--camera",
+        root / "camera.json",
+        *extra,
+        "-o",
+        tmp_path / "o",
+    )
     assert r.exit_code == 2, r.output
     err = r.stderr.strip()
     assert "\n" not in err and "Traceback" not in err
@@ -152,8 +209,18 @@ def test_bad_photos_one_line(facade, tmp_path):
     assert r.exit_code == 2 and "broken.jpg" in r.stderr
     square = tmp_path / "square.png"
     cv2.imwrite(str(square), np.zeros((900, 900, 3), np.uint8))
-    r = run("image", square, "--points", root / "south.csv", "--camera", root / "camera.json",
-            "--gsd", 0.01, "-o", tmp_path / "o")
+    r = run(
+        "image",
+        square,
+        "--points",
+        root / "south.csv",
+        "--camera",
+        root / "camera.json",
+        "--gsd",
+        0.01,
+        "-o",
+        tmp_path / "o",
+    )
     assert r.exit_code == 2 and "900x900" in r.stderr.replace(" x ", "x"), r.stderr
     r = run("image", tmp_path / "nothere.jpg", "--points", root / "south.csv", "--gsd", 0.01, "-o", tmp_path / "o")
     assert r.exit_code == 2 and "nothere.jpg" in r.stderr
@@ -162,8 +229,18 @@ def test_bad_photos_one_line(facade, tmp_path):
 def test_inputs_not_modified(facade, tmp_path):
     root, *_ = facade
     before = {p: (root / p).read_bytes() for p in ("south.png", "south.csv", "camera.json")}
-    run("image", root / "south.png", "--points", root / "south.csv", "--camera", root / "camera.json",
-        "--gsd", 0.02, "-o", tmp_path / "o")
+    run(
+        "image",
+        root / "south.png",
+        "--points",
+        root / "south.csv",
+        "--camera",
+        root / "camera.json",
+        "--gsd",
+        0.02,
+        "-o",
+        tmp_path / "o",
+    )
     assert before == {p: (root / p).read_bytes() for p in before}
 
 
@@ -178,11 +255,11 @@ def test_graffiti_real_pair(tmp_path):
     gsd = 0.001
     XY = np.c_[(u1[:, 0] + 0.5) * gsd, (640 - (u1[:, 1] + 0.5)) * gsd]
     pts = tmp_path / "graf.csv"
-    pts.write_text("id,x_px,y_px,X,Y\n" + "".join(f"g{i},{u3[i,0]},{u3[i,1]},{XY[i,0]},{XY[i,1]}\n"
-                                                 for i in range(len(u1))))
+    pts.write_text(
+        "id,x_px,y_px,X,Y\n" + "".join(f"g{i},{u3[i, 0]},{u3[i, 1]},{XY[i, 0]},{XY[i, 1]}\n" for i in range(len(u1)))
+    )
     out = tmp_path / "g"
-    r = run("image", os.path.join(DATA, "graf3.png"), "--points", pts, "--gsd", gsd, "--extent=0,0,0.8,0.64",
-            "-o", out)
+    r = run("image", os.path.join(DATA, "graf3.png"), "--points", pts, "--gsd", gsd, "--extent=0,0,0.8,0.64", "-o", out)
     assert r.exit_code == 0, r.stderr
     with rasterio.open(out / "graf3.tif") as ds:
         rect = ds.read([3, 2, 1]).transpose(1, 2, 0)
@@ -202,9 +279,20 @@ SAMPLES = os.path.join(os.path.dirname(__file__), "..", "samples")
 def test_resolution_is_part_of_the_verdict(tmp_path, scale, sufficient):
     """The sample's photo resolves 5.7-12 mm: not enough for 1:50 (design GSD 5 mm) anywhere,
     enough for 1:200 (20 mm) everywhere. The CLI, the JSON and the HTML report all say so."""
-    r = invoke(cli, "image", os.path.join(SAMPLES, "facade.jpg"), "--points",
-               os.path.join(SAMPLES, "facade_points.csv"), "--camera", os.path.join(SAMPLES, "camera.json"),
-               "--scale", scale, "--no-dxf", "-o", tmp_path)
+    r = invoke(
+        cli,
+        "image",
+        os.path.join(SAMPLES, "facade.jpg"),
+        "--points",
+        os.path.join(SAMPLES, "facade_points.csv"),
+        "--camera",
+        os.path.join(SAMPLES, "camera.json"),
+        "--scale",
+        scale,
+        "--no-dxf",
+        "-o",
+        tmp_path,
+    )
     assert r.exit_code == 0, r.output
     report = json.loads((tmp_path / "facade.report.json").read_text())
     res = report["resolution"]

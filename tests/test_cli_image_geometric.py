@@ -1,5 +1,6 @@
 """`rectify image` without control points: from lines and a known length, and from tape
 distances, on a synthetic facade with exact truth."""
+
 from __future__ import annotations
 
 import json
@@ -8,19 +9,20 @@ import os
 import cv2
 import numpy as np
 import pytest
-
-from rectify.formats.camera_files import write_camera
-from rectify.cli import cli
-from rectify.synthetic import oblique_scene
 from helpers import invoke
 from test_geometric import H, W, window_block
+
+from rectify.cli import cli
+from rectify.formats.camera_files import write_camera
+from rectify.synthetic import oblique_scene
 
 
 @pytest.fixture(scope="module")
 def shot_files(tmp_path_factory):
     root = tmp_path_factory.mktemp("geo")
-    texture, shot = oblique_scene(yaw_deg=30, pitch_deg=5, width_m=W, height_m=H, image_size=(1000, 750),
-                                  distortion="moderate", px_per_m=20)
+    texture, shot = oblique_scene(
+        yaw_deg=30, pitch_deg=5, width_m=W, height_m=H, image_size=(1000, 750), distortion="moderate", px_per_m=20
+    )
     cv2.imwrite(str(root / "wall.png"), shot.render(texture, supersample=1))
     write_camera(shot.camera, root / "cam.json", "json")
     rng = np.random.default_rng(7)
@@ -35,10 +37,12 @@ def shot_files(tmp_path_factory):
     uv = shot.project(XY)[0]
     with open(root / "marks.csv", "w") as fh:
         fh.write("id,x_px,y_px\n" + "".join(f"{i},{u},{v}\n" for i, (u, v) in zip(ids, uv)))
-    origin = XY[ids.index("T19")]          # the datum of --distance T19,T24: T19 at (0, 0), X along the row
+    origin = XY[ids.index("T19")]  # the datum of --distance T19,T24: T19 at (0, 0), X along the row
     with open(root / "check.csv", "w") as fh:
-        fh.write("id,x_px,y_px,X,Y,role\n" + "".join(
-            f"{i},{u},{v},{x - origin[0]},{y - origin[1]},check\n" for i, (u, v), (x, y) in zip(ids, uv, XY)))
+        fh.write(
+            "id,x_px,y_px,X,Y,role\n"
+            + "".join(f"{i},{u},{v},{x - origin[0]},{y - origin[1]},check\n" for i, (u, v), (x, y) in zip(ids, uv, XY))
+        )
     d = float(np.hypot(*(XY[ids.index("T24")] - origin)))
     return root, ids, XY, d
 
@@ -49,12 +53,31 @@ def run(*args):
 
 def test_lines_and_one_known_length(shot_files, tmp_path):
     root, ids, XY, d = shot_files
-    r = run("image", root / "wall.png", "--camera", root / "cam.json", "--lines", root / "lines.csv",
-            "--pixels", root / "marks.csv", "--distance", f"T19,T24,{d}", "--check", root / "check.csv",
-            "--gsd", 0.02, "--scale", "1:100", "--format", "tif", "-o", tmp_path)
+    r = run(
+        "image",
+        root / "wall.png",
+        "--camera",
+        root / "cam.json",
+        "--lines",
+        root / "lines.csv",
+        "--pixels",
+        root / "marks.csv",
+        "--distance",
+        f"T19,T24,{d}",
+        "--check",
+        root / "check.csv",
+        "--gsd",
+        0.02,
+        "--scale",
+        "1:100",
+        "--format",
+        "tif",
+        "-o",
+        tmp_path,
+    )
     assert r.exit_code == 0, r.output + r.stderr
     rep = json.loads((tmp_path / "wall.report.json").read_text())
-    assert "geometric" in rep and rep["n_check"] == len(ids) - 2   # T19, T24 set the scale
+    assert "geometric" in rep and rep["n_check"] == len(ids) - 2  # T19, T24 set the scale
     # Check targets within 1 % of the facade size (the issue's bar); measured far better.
     assert max(e["residual_m"] for e in rep["check"]) < 0.01 * W
     assert rep["rmse_check_m"] < 0.03
@@ -63,17 +86,37 @@ def test_lines_and_one_known_length(shot_files, tmp_path):
 
 def test_lines_need_a_scale_and_exclude_points(shot_files, tmp_path):
     root, *_ = shot_files
-    r = run("image", root / "wall.png", "--camera", root / "cam.json", "--lines", root / "lines.csv",
-            "--gsd", 0.02, "-o", tmp_path)
+    r = run(
+        "image",
+        root / "wall.png",
+        "--camera",
+        root / "cam.json",
+        "--lines",
+        root / "lines.csv",
+        "--gsd",
+        0.02,
+        "-o",
+        tmp_path,
+    )
     assert r.exit_code == 2 and "--distance" in r.stderr and "\n" not in r.stderr.strip()
-    r = run("image", root / "wall.png", "--points", root / "check.csv", "--lines", root / "lines.csv",
-            "--gsd", 0.02, "-o", tmp_path)
+    r = run(
+        "image",
+        root / "wall.png",
+        "--points",
+        root / "check.csv",
+        "--lines",
+        root / "lines.csv",
+        "--gsd",
+        0.02,
+        "-o",
+        tmp_path,
+    )
     assert r.exit_code == 2 and "exactly one" in r.stderr
 
 
 def test_tape_distances(shot_files, tmp_path):
     root, ids, XY, _ = shot_files
-    names = ["T19", "T24", "T05", "T01"]          # a quadrilateral over the facade: sides and diagonals
+    names = ["T19", "T24", "T05", "T01"]  # a quadrilateral over the facade: sides and diagonals
     P = {n: XY[ids.index(n)] for n in names}
     rng = np.random.default_rng(3)
     with open(root / "tape.csv", "w") as fh:
@@ -82,8 +125,24 @@ def test_tape_distances(shot_files, tmp_path):
             for b in range(a + 1, 4):
                 dist = np.hypot(*(P[names[a]] - P[names[b]])) + rng.normal(0, 0.002)
                 fh.write(f"{names[a]},{names[b]},{dist},0.002\n")
-    r = run("image", root / "wall.png", "--camera", root / "cam.json", "--distances", root / "tape.csv",
-            "--pixels", root / "marks.csv", "--gsd", 0.02, "--scale", "1:100", "--format", "jpg", "-o", tmp_path)
+    r = run(
+        "image",
+        root / "wall.png",
+        "--camera",
+        root / "cam.json",
+        "--distances",
+        root / "tape.csv",
+        "--pixels",
+        root / "marks.csv",
+        "--gsd",
+        0.02,
+        "--scale",
+        "1:100",
+        "--format",
+        "jpg",
+        "-o",
+        tmp_path,
+    )
     assert r.exit_code == 0, r.output + r.stderr
     rep = json.loads((tmp_path / "wall.report.json").read_text())
     assert len(rep["geometric"]["distances"]) == 6

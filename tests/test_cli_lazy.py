@@ -1,4 +1,5 @@
 """The command group loads only the invoked command's module (rectify/cli/__init__.py)."""
+
 from __future__ import annotations
 
 import importlib
@@ -6,8 +7,9 @@ import json
 import subprocess
 import sys
 
-from rectify.cli import COMMANDS, cli
 from helpers import invoke
+
+from rectify.cli import COMMANDS, cli
 
 HEAVY = ("ezdxf", "rasterio", "reportlab", "scipy", "cv2", "matplotlib", "trimesh")
 
@@ -24,8 +26,13 @@ print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in {heavy} or 
 
 def _modules_after(*args) -> set[str]:
     """The heavy third-party and rectify.cli.* modules imported by ``rectify ARGS`` (own process)."""
-    out = subprocess.run([sys.executable, "-c", PROBE.format(heavy=set(HEAVY)), *args], capture_output=True,
-                         text=True, check=True, timeout=120).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE.format(heavy=set(HEAVY)), *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+    ).stdout
     return set(json.loads(out.strip().splitlines()[-1]))
 
 
@@ -36,8 +43,11 @@ def test_help_imports_no_command_and_no_heavy_dependency():
 
 def test_one_command_loads_only_its_module():
     loaded = _modules_after("plan", "--help")
-    assert {m for m in loaded if m.startswith("rectify.cli.")} <= {"rectify.cli.plan", "rectify.cli.options",
-                                                                   "rectify.cli.output"}, loaded
+    assert {m for m in loaded if m.startswith("rectify.cli.")} <= {
+        "rectify.cli.plan",
+        "rectify.cli.options",
+        "rectify.cli.output",
+    }, loaded
     assert "rectify.cli.plan" in loaded
 
 

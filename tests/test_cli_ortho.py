@@ -1,5 +1,6 @@
 """``rectify ortho`` through click's CliRunner: outputs, report, and one-line errors (exit 2,
 nothing written)."""
+
 from __future__ import annotations
 
 import json
@@ -8,13 +9,13 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
+from helpers import invoke
+from test_ortho_readers import write_las
 
 from rectify.cli import cli
 from rectify.synthetic import find_targets
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 from rectify.writers.raster_view import read_world_file
-from helpers import invoke
-from test_ortho_readers import write_las
 
 
 @pytest.fixture(scope="module")
@@ -32,14 +33,19 @@ def files(tmp_path_factory):
     ENH = facade_to_world(XYZ, wp)
     rows = ["id,E,N,H,x_px,y_px,role"] + [
         f"{i},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},{u[0]:.3f},{u[1]:.3f},{'check' if i in ('W9', 'B4') else 'control'}"
-        for i, e, u in zip(ids, ENH, uv)]
+        for i, e, u in zip(ids, ENH, uv)
+    ]
     (d / "pts.csv").write_text("\n".join(rows) + "\n")
     corners = facade_to_world(np.array([[0, 0, 0], [8, 0, 0], [0, 6, 0], [4, 0, 0]], float), wp)
-    (d / "frame.csv").write_text("id,E,N,H\n" + "\n".join(
-        f"{n},{c[0]},{c[1]},{c[2]}" for n, c in zip(("A", "B", "C", "M"), corners)) + "\n")
+    (d / "frame.csv").write_text(
+        "id,E,N,H\n" + "\n".join(f"{n},{c[0]},{c[1]},{c[2]}" for n, c in zip(("A", "B", "C", "M"), corners)) + "\n"
+    )
     shifted = ENH + [5.0, -3.0, 2.0]
-    (d / "far.csv").write_text("id,E,N,H,x_px,y_px\n" + "\n".join(
-        f"{i},{e[0]},{e[1]},{e[2]},{u[0]},{u[1]}" for i, e, u in zip(ids, shifted, uv)) + "\n")
+    (d / "far.csv").write_text(
+        "id,E,N,H,x_px,y_px\n"
+        + "\n".join(f"{i},{e[0]},{e[1]},{e[2]},{u[0]},{u[1]}" for i, e, u in zip(ids, shifted, uv))
+        + "\n"
+    )
     P, rgb = scene.sample_cloud(400_000, seed=5)
     write_las(d / "scan.laz", facade_to_world(P, wp), rgb)
     return d, scene, wp
@@ -52,13 +58,38 @@ def _run(args):
 def test_mesh_and_photo(files, tmp_path):
     d, scene, wp = files
     out = tmp_path / "out"
-    r = _run(["--mesh", d / "facade.ply", "--photo", d / "photo.png", "--camera", d / "cam.json",
-              "--points", d / "pts.csv", "--plane", "W1,W3,W6", "--gsd", "0.005", "--extent", "0,0,7.2,5.2",
-              "-o", out])
+    r = _run(
+        [
+            "--mesh",
+            d / "facade.ply",
+            "--photo",
+            d / "photo.png",
+            "--camera",
+            d / "cam.json",
+            "--points",
+            d / "pts.csv",
+            "--plane",
+            "W1,W3,W6",
+            "--gsd",
+            "0.005",
+            "--extent",
+            "0,0,7.2,5.2",
+            "-o",
+            out,
+        ]
+    )
     assert r.exit_code == 0, r.output
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["facade.ortho.depth.tif", "facade.ortho.dxf", "facade.ortho.pgw", "facade.ortho.png",
-                     "facade.ortho.report.html", "facade.ortho.report.json", "facade.ortho.tfw", "facade.ortho.tif"]
+    assert names == [
+        "facade.ortho.depth.tif",
+        "facade.ortho.dxf",
+        "facade.ortho.pgw",
+        "facade.ortho.png",
+        "facade.ortho.report.html",
+        "facade.ortho.report.json",
+        "facade.ortho.tfw",
+        "facade.ortho.tif",
+    ]
     rep = json.loads((out / "facade.ortho.report.json").read_text())
     assert np.allclose(rep["plane"]["normal"], wp.normal, atol=1e-3)
     assert rep["plane"]["origin"] == pytest.approx(list(facade_to_world([[0.4, 0.4, 0.0]], wp)[0]), abs=1e-3)
@@ -81,24 +112,39 @@ def test_cloud_with_plane_from_three_triples(files, tmp_path):
     d, _, wp = files
     c = facade_to_world(np.array([[0, 0, 0], [8, 0, 0], [0, 6, 0]], float), wp).ravel()
     out = tmp_path / "cloud"
-    r = _run(["--cloud", d / "scan.laz", "--plane", ",".join(f"{v:.6f}" for v in c), "--scale", "1:100",
-              "--extent", "0,0,8,6", "-o", out])
+    r = _run(
+        [
+            "--cloud",
+            d / "scan.laz",
+            "--plane",
+            ",".join(f"{v:.6f}" for v in c),
+            "--scale",
+            "1:100",
+            "--extent",
+            "0,0,8,6",
+            "-o",
+            out,
+        ]
+    )
     assert r.exit_code == 0, r.output
     rep = json.loads((out / "scan.ortho.report.json").read_text())
-    assert rep["grid"]["gsd_m"] == pytest.approx(0.01)           # design GSD of 1:100
+    assert rep["grid"]["gsd_m"] == pytest.approx(0.01)  # design GSD of 1:100
     assert rep["coverage"]["density_per_m2"]["median"] > 1000
     assert (out / "scan.ortho.density.tif").exists()
 
 
-@pytest.mark.parametrize("case,match", [
-    ("collinear", "collinear"),
-    ("extent", "does not cover the extent"),
-    ("far", "not in the same coordinate system"),
-    ("empty", "no points"),
-    ("corrupt", "cannot read the PLY"),
-    ("both", "exactly one of --mesh"),
-    ("mirrored", "other side of this plane"),
-])
+@pytest.mark.parametrize(
+    "case,match",
+    [
+        ("collinear", "collinear"),
+        ("extent", "does not cover the extent"),
+        ("far", "not in the same coordinate system"),
+        ("empty", "no points"),
+        ("corrupt", "cannot read the PLY"),
+        ("both", "exactly one of --mesh"),
+        ("mirrored", "other side of this plane"),
+    ],
+)
 def test_errors_one_line_exit_2_nothing_written(files, tmp_path, case, match):
     d, _, _ = files
     out = tmp_path / "out"
@@ -106,20 +152,30 @@ def test_errors_one_line_exit_2_nothing_written(files, tmp_path, case, match):
     if case == "collinear":
         args = ["--mesh", d / "facade.ply", "--points", d / "frame.csv", "--plane", "A,B,M"]
     elif case == "extent":
-        args = ["--mesh", d / "facade.ply", "--points", d / "frame.csv", "--plane", "A,B,C",
-                "--extent", "-2,0,8,6"]
+        args = ["--mesh", d / "facade.ply", "--points", d / "frame.csv", "--plane", "A,B,C", "--extent", "-2,0,8,6"]
     elif case == "far":
         args = ["--mesh", d / "facade.ply", "--points", d / "far.csv", "--plane-fit"]
     elif case == "empty":
         write_las(tmp_path / "empty.las", np.zeros((0, 3)), np.zeros((0, 3), np.uint8))
         args = ["--cloud", tmp_path / "empty.las", "--plane-fit"]
     elif case == "corrupt":
-        (tmp_path / "bad.ply").write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 10\n"
-                                           b"property float x\nend_header\n\x00\x01")
+        (tmp_path / "bad.ply").write_bytes(
+            b"ply\nformat binary_little_endian 1.0\nelement vertex 10\nproperty float x\nend_header\n\x00\x01"
+        )
         args = ["--cloud", tmp_path / "bad.ply", "--plane-fit"]
     elif case == "mirrored":
-        args = ["--mesh", d / "facade.ply", "--photo", d / "photo.png", "--camera", d / "cam.json",
-                "--points", d / "pts.csv", "--plane", "W3,W1,W8"]
+        args = [
+            "--mesh",
+            d / "facade.ply",
+            "--photo",
+            d / "photo.png",
+            "--camera",
+            d / "cam.json",
+            "--points",
+            d / "pts.csv",
+            "--plane",
+            "W3,W1,W8",
+        ]
     else:
         args = ["--mesh", d / "facade.ply", "--cloud", d / "scan.laz", "--plane-fit"]
     r = _run(args + base)
@@ -134,16 +190,35 @@ def test_facade_ortho_in_the_frame_of_the_photo_plane(files, tmp_path):
     from rectify.ortho.action import facade_ortho
 
     d, _, wp = files
-    pts = tmp_path / "pp.csv"      # the photo-plane's points file: id,x_px,y_px,E,N,H (wall targets)
+    pts = tmp_path / "pp.csv"  # the photo-plane's points file: id,x_px,y_px,E,N,H (wall targets)
     rows = [r for r in (d / "pts.csv").read_text().splitlines()[1:] if r.startswith("W")]
     pts.write_text("id,E,N,H,x_px,y_px,role\n" + "\n".join(rows) + "\n")
     frame = read_points(pts).plane
-    names = facade_ortho(tmp_path / "o", "south", frame=frame, mesh=str(d / "facade.ply"), photo=str(d / "photo.png"),
-                         camera=str(d / "cam.json"), points=str(pts), gsd_m=0.01, extent=(0.0, 0.0, 7.0, 5.0))
-    assert names == ["south.ortho.tif", "south.ortho.tfw", "south.ortho.depth.tif", "south.ortho.png",
-                     "south.ortho.pgw", "south.ortho.dxf", "south.ortho.report.json", "south.ortho.report.html"]
+    names = facade_ortho(
+        tmp_path / "o",
+        "south",
+        frame=frame,
+        mesh=str(d / "facade.ply"),
+        photo=str(d / "photo.png"),
+        camera=str(d / "cam.json"),
+        points=str(pts),
+        gsd_m=0.01,
+        extent=(0.0, 0.0, 7.0, 5.0),
+    )
+    assert names == [
+        "south.ortho.tif",
+        "south.ortho.tfw",
+        "south.ortho.depth.tif",
+        "south.ortho.png",
+        "south.ortho.pgw",
+        "south.ortho.dxf",
+        "south.ortho.report.json",
+        "south.ortho.report.html",
+    ]
     rep = json.loads((tmp_path / "o" / "south.ortho.report.json").read_text())
-    assert np.allclose(rep["plane"]["origin"], frame.origin) and rep["resection"]["n_control"] == 9   # W9 is a check point
+    assert (
+        np.allclose(rep["plane"]["origin"], frame.origin) and rep["resection"]["n_control"] == 9
+    )  # W9 is a check point
 
 
 def test_dxf_and_html_report_like_rectify_image(files, tmp_path):
@@ -153,11 +228,27 @@ def test_dxf_and_html_report_like_rectify_image(files, tmp_path):
 
     d, _, wp = files
     out = tmp_path / "out"
-    r = _run(["--mesh", d / "facade.ply", "--points", d / "frame.csv", "--plane", "A,B,C", "--gsd", "0.02",
-              "--extent", "0,0,8,6", "-o", out])
+    r = _run(
+        [
+            "--mesh",
+            d / "facade.ply",
+            "--points",
+            d / "frame.csv",
+            "--plane",
+            "A,B,C",
+            "--gsd",
+            "0.02",
+            "--extent",
+            "0,0,8,6",
+            "-o",
+            out,
+        ]
+    )
     assert r.exit_code == 0, r.output
     rep = json.loads((out / "facade.ortho.report.json").read_text())
-    assert {"facade.ortho.dxf", "facade.ortho.png", "facade.ortho.pgw", "facade.ortho.report.html"} <= set(rep["outputs"])
+    assert {"facade.ortho.dxf", "facade.ortho.png", "facade.ortho.pgw", "facade.ortho.report.html"} <= set(
+        rep["outputs"]
+    )
     assert all((out / n).is_file() for n in rep["outputs"])
     with rasterio.open(out / "facade.ortho.tif") as ds:
         transform, size = ds.transform, (ds.width, ds.height)
@@ -169,8 +260,9 @@ def test_dxf_and_html_report_like_rectify_image(files, tmp_path):
     assert tuple(image.dxf.insert)[:2] == pytest.approx((transform.c, transform.f - size[1] * 0.02))
     assert tuple(image.dxf.u_pixel)[:2] == (0.02, 0.0) and tuple(image.image_def.dxf.image_size)[:2] == size
     frame = [e for e in doc.modelspace().query("LWPOLYLINE") if e.dxf.layer == "FRAME"]
-    assert any(np.allclose(sorted((x, y) for x, y, *_ in f.get_points()), [(0, 0), (0, 6), (8, 0), (8, 6)])
-               for f in frame)
+    assert any(
+        np.allclose(sorted((x, y) for x, y, *_ in f.get_points()), [(0, 0), (0, 6), (8, 0), (8, 6)]) for f in frame
+    )
     page = (out / "facade.ortho.report.html").read_text()
     assert '<section id="ortho">' in page and "True orthophoto" in page
     origin = ", ".join(f"{x:.4f}" for x in rep["plane"]["origin"])

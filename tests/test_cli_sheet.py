@@ -1,4 +1,5 @@
 """`rectify sheet REPORT.json`: the PDF drawing sheet from the command line, and its errors."""
+
 from __future__ import annotations
 
 import json
@@ -6,9 +7,9 @@ import shutil
 from pathlib import Path
 
 import pytest
+from helpers import invoke
 from pypdf import PdfReader
 
-from helpers import invoke
 from rectify.cli import cli
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,8 +23,21 @@ def run(*args):
 @pytest.fixture(scope="module")
 def rectified(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("cli_sheet")
-    r = run("image", SAMPLES / "facade.jpg", "--points", SAMPLES / "facade_points.csv", "--camera",
-            SAMPLES / "camera.json", "--scale", "1:50", "--format", "png", "--no-dxf", "-o", out)
+    r = run(
+        "image",
+        SAMPLES / "facade.jpg",
+        "--points",
+        SAMPLES / "facade_points.csv",
+        "--camera",
+        SAMPLES / "camera.json",
+        "--scale",
+        "1:50",
+        "--format",
+        "png",
+        "--no-dxf",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     return out
 
@@ -37,15 +51,43 @@ def one_line_error(r) -> str:
 
 def test_sheet_with_elements(rectified, tmp_path):
     elements = tmp_path / "e.geojson"
-    elements.write_text(json.dumps({"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {"id": "W1", "layer": "windows"},
-         "geometry": {"type": "Polygon", "coordinates": [[[0.7, 0.5], [1.7, 0.5], [1.7, 2.0], [0.7, 2.0],
-                                                          [0.7, 0.5]]]}},
-        {"type": "Feature", "properties": {"id": "C1", "layer": "cornice"},
-         "geometry": {"type": "LineString", "coordinates": [[0.0, 5.3], [12.0, 5.3]]}}]}))
+    elements.write_text(
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {
+                        "type": "Feature",
+                        "properties": {"id": "W1", "layer": "windows"},
+                        "geometry": {
+                            "type": "Polygon",
+                            "coordinates": [[[0.7, 0.5], [1.7, 0.5], [1.7, 2.0], [0.7, 2.0], [0.7, 0.5]]],
+                        },
+                    },
+                    {
+                        "type": "Feature",
+                        "properties": {"id": "C1", "layer": "cornice"},
+                        "geometry": {"type": "LineString", "coordinates": [[0.0, 5.3], [12.0, 5.3]]},
+                    },
+                ],
+            }
+        )
+    )
     out = tmp_path / "facade.pdf"
-    r = run("sheet", rectified / "facade.report.json", "--paper", "A3", "--scale", "1:50", "--elements", elements,
-            "--project", "Test survey", "-o", out)
+    r = run(
+        "sheet",
+        rectified / "facade.report.json",
+        "--paper",
+        "A3",
+        "--scale",
+        "1:50",
+        "--elements",
+        elements,
+        "--project",
+        "Test survey",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     assert "1 sheet of 420 x 297 mm at 1:50" in r.output
     reader = PdfReader(out)
@@ -71,8 +113,19 @@ def test_sheet_split_message(rectified, tmp_path):
 
 def test_report_without_raster(tmp_path):
     out = tmp_path / "solve.json"
-    r = run("solve", "--points", SAMPLES / "facade_points.csv", "--camera", SAMPLES / "camera.json",
-            "--size", "2400x1600", "--scale", "1:50", "--json", out)
+    r = run(
+        "solve",
+        "--points",
+        SAMPLES / "facade_points.csv",
+        "--camera",
+        SAMPLES / "camera.json",
+        "--size",
+        "2400x1600",
+        "--scale",
+        "1:50",
+        "--json",
+        out,
+    )
     assert r.exit_code == 0, r.output
     line = one_line_error(run("sheet", out, "-o", tmp_path / "x.pdf"))
     assert "raster" in line and "rectify image" in line
@@ -101,13 +154,28 @@ def test_bad_paper_scale_and_files(rectified, tmp_path):
 
 def test_geotiff_underlay(tmp_path):
     """A GeoTIFF underlay (read by rasterio, its alpha kept) when asked for with --image."""
-    r = run("image", SAMPLES / "facade.jpg", "--points", SAMPLES / "facade_points.csv", "--camera",
-            SAMPLES / "camera.json", "--scale", "1:100", "--extent", "-3,-3,16,11", "--compress", "zstd",
-            "--format", "tif", "--no-dxf",
-            "-o", tmp_path)
+    r = run(
+        "image",
+        SAMPLES / "facade.jpg",
+        "--points",
+        SAMPLES / "facade_points.csv",
+        "--camera",
+        SAMPLES / "camera.json",
+        "--scale",
+        "1:100",
+        "--extent",
+        "-3,-3,16,11",
+        "--compress",
+        "zstd",
+        "--format",
+        "tif",
+        "--no-dxf",
+        "-o",
+        tmp_path,
+    )
     assert r.exit_code == 0, r.output
     r = run("sheet", tmp_path / "facade.report.json", "--paper", "A4", "-o", tmp_path / "s.pdf")
-    assert r.exit_code == 0, r.output                      # the report lists only the .tif: it is used
+    assert r.exit_code == 0, r.output  # the report lists only the .tif: it is used
     page = PdfReader(tmp_path / "s.pdf").pages[0]
     images = [x.get_object() for x in page["/Resources"]["/XObject"].values()]
-    assert any("/SMask" in x for x in images)              # transparent outside the photo
+    assert any("/SMask" in x for x in images)  # transparent outside the photo

@@ -1,4 +1,5 @@
 """`rectify solve` and `rectify plan`: output, report keys, exit codes, one-line errors."""
+
 from __future__ import annotations
 
 import json
@@ -6,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from rectify.formats.camera_files import write_camera
-from rectify.cli import cli
-from rectify.synthetic import SyntheticShot, make_camera, make_points, write_points_csv
 from helpers import assert_one_line_error, invoke
+
+from rectify.cli import cli
+from rectify.formats.camera_files import write_camera
+from rectify.synthetic import SyntheticShot, make_camera, make_points, write_points_csv
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +36,21 @@ def run(*args):
 def test_solve_prints_table_and_writes_report(project, tmp_path):
     root, rows = project
     rep_path = tmp_path / "r.json"
-    r = run("solve", "--points", root / "points.csv", "--camera", root / "camera.yml", "--size", "1600x1200",
-            "--scale", "1:50", "--locate", root / "locate.csv", "--json", rep_path)
+    r = run(
+        "solve",
+        "--points",
+        root / "points.csv",
+        "--camera",
+        root / "camera.yml",
+        "--size",
+        "1600x1200",
+        "--scale",
+        "1:50",
+        "--locate",
+        root / "locate.csv",
+        "--json",
+        rep_path,
+    )
     assert r.exit_code == 0, r.output + r.stderr
     assert "verdict: PASS" in r.output
     for e in rows[:3]:
@@ -51,22 +65,34 @@ def test_solve_prints_table_and_writes_report(project, tmp_path):
 
 def test_strict_fail_exits_1(project):
     root, _ = project
-    args = ["solve", "--points", root / "points.csv", "--camera", root / "camera.yml", "--size", "1600x1200",
-            "--tolerance", "0.01mm"]
+    args = [
+        "solve",
+        "--points",
+        root / "points.csv",
+        "--camera",
+        root / "camera.yml",
+        "--size",
+        "1600x1200",
+        "--tolerance",
+        "0.01mm",
+    ]
     assert run(*args).exit_code == 0
     r = run(*args, "--strict")
     assert r.exit_code == 1 and "verdict: FAIL" in r.output
 
 
-@pytest.mark.parametrize("content, needles", [
-    ("id,x_px,y_px,X\na,1,2,3\n", ["points.csv", "Y"]),
-    ("id,x_px,y_px,X,Y\na,1,2,0,0\nb,3,4,1,0\nc,9,9,1,1\n", ["points.csv", "4"]),
-    ("id,x_px,y_px,X,Y\na,1,2,0,0\na,3,4,1,0\nc,9,9,1,1\nd,100,3,0,1\n", ["points.csv", "a"]),
-    ("id,x_px,y_px,X,Y\na,1,2,0,0\nb,x,4,1,0\nc,9,9,1,1\nd,100,3,0,1\n", ["points.csv", "line 3"]),
-    ("id,x_px,y_px,X,Y\na,1,2,0,0\nb,nan,4,1,0\nc,9,9,1,1\nd,100,3,0,1\n", ["points.csv", "line 3"]),
-    ("id,x_px,y_px,X,Y\na,10,10,0,0\nb,5000,10,1,0\nc,90,90,1,1\nd,10,90,0,1\n", ["b", "outside"]),
-    ("id,x_px,y_px,X,Y\na,10,10,0,0\nb,20,20,1,1\nc,30,30,2,2\nd,10,90,0,1\n", ["a, b, c", "straight line"]),
-])
+@pytest.mark.parametrize(
+    "content, needles",
+    [
+        ("id,x_px,y_px,X\na,1,2,3\n", ["points.csv", "Y"]),
+        ("id,x_px,y_px,X,Y\na,1,2,0,0\nb,3,4,1,0\nc,9,9,1,1\n", ["points.csv", "4"]),
+        ("id,x_px,y_px,X,Y\na,1,2,0,0\na,3,4,1,0\nc,9,9,1,1\nd,100,3,0,1\n", ["points.csv", "a"]),
+        ("id,x_px,y_px,X,Y\na,1,2,0,0\nb,x,4,1,0\nc,9,9,1,1\nd,100,3,0,1\n", ["points.csv", "line 3"]),
+        ("id,x_px,y_px,X,Y\na,1,2,0,0\nb,nan,4,1,0\nc,9,9,1,1\nd,100,3,0,1\n", ["points.csv", "line 3"]),
+        ("id,x_px,y_px,X,Y\na,10,10,0,0\nb,5000,10,1,0\nc,90,90,1,1\nd,10,90,0,1\n", ["b", "outside"]),
+        ("id,x_px,y_px,X,Y\na,10,10,0,0\nb,20,20,1,1\nc,30,30,2,2\nd,10,90,0,1\n", ["a, b, c", "straight line"]),
+    ],
+)
 def test_bad_points_one_line_exit_2(tmp_path, content, needles):
     p = tmp_path / "points.csv"
     p.write_text(content)
@@ -84,11 +110,13 @@ def test_bad_options_and_files(project, tmp_path):
     bad_cam = tmp_path / "cam.yml"
     bad_cam.write_text("%YAML:1.0\n---\nfoo: 1\n")
     assert_one_line_error(run("solve", "--points", pts, "--size", "1600x1200", "--camera", bad_cam), "cam.yml")
-    assert_one_line_error(run("solve", "--points", pts, "--size", "1600x1200", "--camera", "preset:nope"),
-                          "canon-eos-100d")
+    assert_one_line_error(
+        run("solve", "--points", pts, "--size", "1600x1200", "--camera", "preset:nope"), "canon-eos-100d"
+    )
     # A calibration for another aspect ratio.
-    assert_one_line_error(run("solve", "--points", pts, "--size", "1600x1600", "--camera", root / "camera.yml"),
-                          "1600x1200")
+    assert_one_line_error(
+        run("solve", "--points", pts, "--size", "1600x1600", "--camera", root / "camera.yml"), "1600x1200"
+    )
 
 
 def test_drop_outliers_names_the_blunder(project, tmp_path):
@@ -103,8 +131,20 @@ def test_drop_outliers_names_the_blunder(project, tmp_path):
     r = run("solve", "--points", p, "--camera", root / "camera.yml", "--size", "1600x1200", "--scale", "1:50")
     assert r.exit_code == 0
     assert "OUTLIER" in next(line for line in r.output.splitlines() if line.startswith(blunder_id + " "))
-    r = run("solve", "--points", p, "--camera", root / "camera.yml", "--size", "1600x1200", "--scale", "1:50",
-            "--drop-outliers", "--json", tmp_path / "d.json")
+    r = run(
+        "solve",
+        "--points",
+        p,
+        "--camera",
+        root / "camera.yml",
+        "--size",
+        "1600x1200",
+        "--scale",
+        "1:50",
+        "--drop-outliers",
+        "--json",
+        tmp_path / "d.json",
+    )
     rep = json.loads((tmp_path / "d.json").read_text())
     assert [d["id"] for d in rep["dropped"]] == [blunder_id]
 
@@ -132,32 +172,56 @@ def test_real_chessboard_four_corners_fifty_checks(tmp_path, view):
     g = cv2.imread(os.path.join(data, view), cv2.IMREAD_GRAYSCALE)
     ok, c = cv2.findChessboardCorners(g, (9, 6))
     assert ok
-    c = cv2.cornerSubPix(g, c, (5, 5), (-1, -1),
-                         (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)).reshape(-1, 2)
+    c = cv2.cornerSubPix(
+        g, c, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
+    ).reshape(-1, 2)
     obj = [(j * 0.025, (5 - i) * 0.025) for i in range(6) for j in range(9)]
     pts = tmp_path / "board.csv"
-    pts.write_text("id,x_px,y_px,X,Y,role\n" + "".join(
-        f"c{k},{c[k, 0]},{c[k, 1]},{obj[k][0]},{obj[k][1]},{'control' if k in (0, 8, 45, 53) else 'check'}\n"
-        for k in range(54)))
+    pts.write_text(
+        "id,x_px,y_px,X,Y,role\n"
+        + "".join(
+            f"c{k},{c[k, 0]},{c[k, 1]},{obj[k][0]},{obj[k][1]},{'control' if k in (0, 8, 45, 53) else 'check'}\n"
+            for k in range(54)
+        )
+    )
     photo = os.path.join(data, view)
     with_cam, without = tmp_path / "cam.json", tmp_path / "none.json"
-    assert run("solve", "--points", pts, "--image", photo, "--camera", os.path.join(data, "left_intrinsics.yml"),
-               "--scale", "1:5", "--json", with_cam).exit_code == 0
+    assert (
+        run(
+            "solve",
+            "--points",
+            pts,
+            "--image",
+            photo,
+            "--camera",
+            os.path.join(data, "left_intrinsics.yml"),
+            "--scale",
+            "1:5",
+            "--json",
+            with_cam,
+        ).exit_code
+        == 0
+    )
     assert run("solve", "--points", pts, "--image", photo, "--json", without).exit_code == 0
     a, b = json.loads(with_cam.read_text()), json.loads(without.read_text())
     assert len(a["check"]) == 50
     assert a["rmse_check_m"] < 0.0004 and b["rmse_check_m"] > 0.001, (a["rmse_check_m"], b["rmse_check_m"])
-    assert a["verdict"] == "pass"      # 1:5 -> E_GR = 1 mm
+    assert a["verdict"] == "pass"  # 1:5 -> E_GR = 1 mm
 
 
-@pytest.mark.parametrize("args, needles", [
-    (["solve", "--points", "p.csv", "--size", "10x10", "--gsd", "abc"], ["'abc' is not a valid float",
-                                                                         "(see rectify solve --help)"]),
-    (["solve", "--bogus", "1"], ["No such option '--bogus'", "(see rectify solve --help)"]),
-    (["plan", "--scale"], ["'--scale' requires an argument", "(see rectify plan --help)"]),
-    (["--bogus"], ["No such option '--bogus'", "(see rectify --help)"]),
-    (["sovle"], ["No such command 'sovle'", "(see rectify --help)"]),
-])
+@pytest.mark.parametrize(
+    "args, needles",
+    [
+        (
+            ["solve", "--points", "p.csv", "--size", "10x10", "--gsd", "abc"],
+            ["'abc' is not a valid float", "(see rectify solve --help)"],
+        ),
+        (["solve", "--bogus", "1"], ["No such option '--bogus'", "(see rectify solve --help)"]),
+        (["plan", "--scale"], ["'--scale' requires an argument", "(see rectify plan --help)"]),
+        (["--bogus"], ["No such option '--bogus'", "(see rectify --help)"]),
+        (["sovle"], ["No such command 'sovle'", "(see rectify --help)"]),
+    ],
+)
 def test_click_usage_errors_are_one_line(args, needles):
     """Issue 16: click's own usage errors (wrong type, missing value, unknown option or command)
     end like every user error -- one line on stderr, exit 2 -- not click's Usage / Try / Error."""
@@ -175,15 +239,16 @@ def test_many_points_print_a_summary_and_the_worst(tmp_path):
     XY = np.column_stack([rng.uniform(1, 11, 150), rng.uniform(1, 7, 150)])
     roles = ["check" if i % 5 == 0 else "control" for i in range(150)]
     write_points_csv(tmp_path / "p.csv", make_points(shot, XY, roles, noise_px=0.3, seed=2))
-    r = run("solve", "--points", tmp_path / "p.csv", "--size", "1600x1200", "--scale", "1:50",
-            "--json", tmp_path / "r.json")
+    r = run(
+        "solve", "--points", tmp_path / "p.csv", "--size", "1600x1200", "--scale", "1:50", "--json", tmp_path / "r.json"
+    )
     assert r.exit_code == 0, r.output + r.stderr
     rep = json.loads((tmp_path / "r.json").read_text())
     assert len(rep["control"]) + len(rep["check"]) == 150
     lines = r.output.splitlines()
     at = next(i for i, ln in enumerate(lines) if ln.startswith("150 points: "))
     assert lines[at].endswith("the 20 largest residuals:") and lines[at + 1].startswith("id ")
-    table = lines[at + 2:at + 22]
+    table = lines[at + 2 : at + 22]
     worst = sorted(rep["control"] + rep["check"], key=lambda e: -e["residual_m"])[:20]
     assert [ln.split()[0] for ln in table] == [e["id"] for e in worst]
     assert lines[at + 22] == "... 130 more points in the JSON report (--json REPORT.json)"
@@ -198,14 +263,32 @@ def test_photo_notes_reach_the_report(tmp_path):
     exif = b"Exif\x00\x00MM\x00\x2a\x00\x00\x00\x08\x00\x05\x01\x12\x00\x03\xff\xff\xff\xff" + b"\xff" * 40
     photo = tmp_path / "bad_exif.jpg"
     photo.write_bytes(data[:2] + b"\xff\xe1" + (len(exif) + 2).to_bytes(2, "big") + exif + data[2:])
-    r = run("solve", "--points", samples / "facade_points.csv", "--image", photo, "--camera",
-            samples / "camera.json", "--json", tmp_path / "r.json")
+    r = run(
+        "solve",
+        "--points",
+        samples / "facade_points.csv",
+        "--image",
+        photo,
+        "--camera",
+        samples / "camera.json",
+        "--json",
+        tmp_path / "r.json",
+    )
     assert r.exit_code == 0, r.output + r.stderr
     rep = json.loads((tmp_path / "r.json").read_text())
     (note,) = [n for n in rep["notes"] if "Skipping tag 274" in n]
     assert note.startswith(f"photo {photo}: reading the header: ")
     assert "notes" not in rep["image"] and rep["image"]["path"] == str(photo)
     assert "UserWarning" not in r.stderr and f"warning: {note}" in r.stderr
-    clean = run("solve", "--points", samples / "facade_points.csv", "--image", samples / "facade.jpg",
-                "--camera", samples / "camera.json", "--json", tmp_path / "c.json")
+    clean = run(
+        "solve",
+        "--points",
+        samples / "facade_points.csv",
+        "--image",
+        samples / "facade.jpg",
+        "--camera",
+        samples / "camera.json",
+        "--json",
+        tmp_path / "c.json",
+    )
     assert clean.exit_code == 0 and not json.loads((tmp_path / "c.json").read_text())["notes"]

@@ -1,4 +1,5 @@
 """Relief and 3D control sections of a solved photo (rectify.control3d)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -21,7 +22,8 @@ def _solve(tmp_path, ids, camera=True, noise=0.3, seed=0):
     ENH = facade_to_world(XYZ, wp)
     rows = ["id,x_px,y_px,E,N,H,role"] + [
         f"{i},{u[0]:.4f},{u[1]:.4f},{e[0]:.5f},{e[1]:.5f},{e[2]:.5f},{'check' if i in CHECK else 'control'}"
-        for i, u, e in zip(ids, uv, ENH)]
+        for i, u, e in zip(ids, uv, ENH)
+    ]
     path = tmp_path / "pts.csv"
     path.write_text("\n".join(rows) + "\n")
     cam = shot.camera if camera else None
@@ -89,9 +91,23 @@ def test_every_report_states_the_relief_allowance(tmp_path):
     scene, shot = relief_scene(), relief_shot("moderate")
     cv2.imwrite(str(tmp_path / "photo.png"), scene.render(shot, supersample=1))
     (tmp_path / "cam.json").write_text(json.dumps(shot.camera.to_dict()))
-    r = CliRunner().invoke(cli, ["image", str(tmp_path / "photo.png"), "--points", str(tmp_path / "pts.csv"),
-                                 "--camera", str(tmp_path / "cam.json"),
-                                 "--gsd", "0.02", "--tolerance", "5mm", "-o", str(tmp_path / "out")])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "image",
+            str(tmp_path / "photo.png"),
+            "--points",
+            str(tmp_path / "pts.csv"),
+            "--camera",
+            str(tmp_path / "cam.json"),
+            "--gsd",
+            "0.02",
+            "--tolerance",
+            "5mm",
+            "-o",
+            str(tmp_path / "out"),
+        ],
+    )
     assert r.exit_code == 0, r.output
     assert "relief: relief up to" in r.output and "proud of the plane are out of tolerance" in r.output
     out = tmp_path / "out"

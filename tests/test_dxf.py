@@ -1,5 +1,6 @@
 """DXF photo-plane drawings: a real (synthetic) rectification drawn, reloaded, audited and
 measured against the GeoTIFF it belongs to."""
+
 from __future__ import annotations
 
 import math
@@ -10,16 +11,25 @@ import ezdxf
 import numpy as np
 import pytest
 import rasterio
+from helpers import every_other
 from hypothesis import given
 from hypothesis import strategies as st
 
 from rectify.actions import RasterSettings, rectify_photo
-from rectify.settings import SolveSettings
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import InputFileError, SettingsError
-from rectify.writers.dxf import (APPID, INVALID_LAYER_CHARS, OWN_LAYERS, dxf_layer_names, grid_from_report,
-                                 nice_number, parse_xdata, write_facade_dxf, xdata_tags)
-from helpers import every_other
+from rectify.settings import SolveSettings
+from rectify.writers.dxf import (
+    APPID,
+    INVALID_LAYER_CHARS,
+    OWN_LAYERS,
+    dxf_layer_names,
+    grid_from_report,
+    nice_number,
+    parse_xdata,
+    write_facade_dxf,
+    xdata_tags,
+)
 
 BLUNDER = "T03"
 
@@ -29,12 +39,14 @@ def rectified(facade_photo):
     """An 800x600 oblique photo of a 12 m x 8 m facade, rectified twice at 20 mm: with the
     blunder in T03 flagged (fixed extent) and with it dropped (automatic extent, whose
     bounds are not round numbers)."""
-    root, inputs = facade_photo("east", yaw_deg=25, seed=3, roles=every_other(), points_seed=1,
-                                shift_m={BLUNDER: (0.25, 0.0)})
+    root, inputs = facade_photo(
+        "east", yaw_deg=25, seed=3, roles=every_other(), points_seed=1, shift_m={BLUNDER: (0.25, 0.0)}
+    )
     out = {}
-    for name, raster, drop in (("flagged", RasterSettings(gsd_m=0.02, extent=(0, 0, 12, 8), formats=("tif", "png")),
-                                False),
-                               ("dropped", RasterSettings(gsd_m=0.02, formats=("tif", "png")), True)):
+    for name, raster, drop in (
+        ("flagged", RasterSettings(gsd_m=0.02, extent=(0, 0, 12, 8), formats=("tif", "png")), False),
+        ("dropped", RasterSettings(gsd_m=0.02, formats=("tif", "png")), True),
+    ):
         folder = root / name
         report = rectify_photo(inputs, folder, raster, SolveSettings(scale="1:100", drop_outliers=drop))
         out[name] = (folder, report, grid_from_report(report))
@@ -42,14 +54,16 @@ def rectified(facade_photo):
 
 
 def elements() -> Elements:
-    return Elements((
-        Element("W-1", "Window", "polygon", [(1, 1), (2.2, 1), (2.2, 2.8), (1, 2.8)], {"glass": "float"}),
-        Element("W-2", "Window", "polygon", [(4, 1), (5.2, 1), (5.2, 2.8), (4, 2.8)]),
-        Element("ü:1/2", 'Stone "lime" <old>', "polygon", [(6, 0), (9, 0), (9, 3), (8, 3), (8, 1), (6, 1)]),
-        Element("D1", "door", "polygon", [(10, 0), (11, 0), (11, 2.2), (10, 2.2)]),
-        Element("DP1", "Downpipe", "line", [(11.8, 0), (11.8, 7.9)]),
-        Element("D2", "DOOR", "polygon", [(7, 4), (8, 4), (8, 6), (7, 6)]),   # same layer name, other case
-    ))
+    return Elements(
+        (
+            Element("W-1", "Window", "polygon", [(1, 1), (2.2, 1), (2.2, 2.8), (1, 2.8)], {"glass": "float"}),
+            Element("W-2", "Window", "polygon", [(4, 1), (5.2, 1), (5.2, 2.8), (4, 2.8)]),
+            Element("ü:1/2", 'Stone "lime" <old>', "polygon", [(6, 0), (9, 0), (9, 3), (8, 3), (8, 1), (6, 1)]),
+            Element("D1", "door", "polygon", [(10, 0), (11, 0), (11, 2.2), (10, 2.2)]),
+            Element("DP1", "Downpipe", "line", [(11.8, 0), (11.8, 7.9)]),
+            Element("D2", "DOOR", "polygon", [(7, 4), (8, 4), (8, 6), (7, 6)]),  # same layer name, other case
+        )
+    )
 
 
 def on(msp, layer, dxftype):
@@ -73,7 +87,7 @@ def test_image_sits_exactly_on_the_geotiff_grid(rectified, tmp_path, case):
     assert doc.header["$INSUNITS"] == 6 and doc.header["$MEASUREMENT"] == 1 and doc.dxfversion == "AC1024"
     (image,) = doc.modelspace().query("IMAGE")
     assert image.dxf.layer == "RECT_IMAGE"
-    assert image.image_def.dxf.filename == "east.png"          # beside the DXF: its name only
+    assert image.image_def.dxf.filename == "east.png"  # beside the DXF: its name only
     assert tuple(image.image_def.dxf.image_size)[:2] == (grid.width, grid.height)
     with rasterio.open(folder / "east.tif") as ds:
         t, w, h = ds.transform, ds.width, ds.height
@@ -123,12 +137,24 @@ def test_layers_points_residuals_and_frame(rectified):
     assert any(f"exaggerated {k:g} x" in t.dxf.text for t in on(msp, "RESIDUALS", "TEXT"))
 
     frame = " | ".join(t.dxf.text for t in on(msp, "FRAME", "TEXT"))
-    for needle in ("counts", "1:100", "20.0 mm", f"{report['rmse_control_m'] * 1e3:.1f} mm",
-                   f"{report['rmse_check_m'] * 1e3:.1f} mm", f"{report['tolerance_m'] * 1e3:.1f} mm",
-                   report["verdict"].upper(), report["created"][:10], f"exaggerated {k:g} x", "2 m"):
+    for needle in (
+        "counts",
+        "1:100",
+        "20.0 mm",
+        f"{report['rmse_control_m'] * 1e3:.1f} mm",
+        f"{report['rmse_check_m'] * 1e3:.1f} mm",
+        f"{report['tolerance_m'] * 1e3:.1f} mm",
+        report["verdict"].upper(),
+        report["created"][:10],
+        f"exaggerated {k:g} x",
+        "2 m",
+    ):
         assert needle in frame, needle
-    extent = [p for p in on(msp, "FRAME", "LWPOLYLINE")
-              if sorted(map(tuple, np.round(np.array(p.get_points("xy")), 9))) == [(0, 0), (0, 8), (12, 0), (12, 8)]]
+    extent = [
+        p
+        for p in on(msp, "FRAME", "LWPOLYLINE")
+        if sorted(map(tuple, np.round(np.array(p.get_points("xy")), 9))) == [(0, 0), (0, 8), (12, 0), (12, 8)]
+    ]
     assert len(extent) == 1 and extent[0].closed
 
 
@@ -151,8 +177,13 @@ def test_elements_with_ids_on_sanitised_layers(rectified):
     doc = reload(path)
     msp = doc.modelspace()
     names = dxf_layer_names(els.layers)
-    assert names == {"Window": "Window", 'Stone "lime" <old>': "Stone _lime_ _old_", "door": "door",
-                     "Downpipe": "Downpipe", "DOOR": "DOOR_2"}
+    assert names == {
+        "Window": "Window",
+        'Stone "lime" <old>': "Stone _lime_ _old_",
+        "door": "door",
+        "Downpipe": "Downpipe",
+        "DOOR": "DOOR_2",
+    }
     for orig, name in names.items():
         layer = doc.layers.get(name)
         assert not set(name) & INVALID_LAYER_CHARS
@@ -162,8 +193,11 @@ def test_elements_with_ids_on_sanitised_layers(rectified):
         texts = on(msp, name, "TEXT")
         assert len(texts) == len(polylines)
     for e in els:
-        (pl,) = [p for p in msp.query("LWPOLYLINE") if p.has_xdata(APPID)
-                 and parse_xdata(p.get_xdata(APPID))[1].get("id") == e.id]
+        (pl,) = [
+            p
+            for p in msp.query("LWPOLYLINE")
+            if p.has_xdata(APPID) and parse_xdata(p.get_xdata(APPID))[1].get("id") == e.id
+        ]
         marker, fields = parse_xdata(pl.get_xdata(APPID))
         assert marker == "element" and fields == {"id": e.id, "layer": e.layer, "kind": e.kind, **e.properties}
         assert pl.closed == (e.kind == "polygon") and pl.dxf.layer == names[e.layer]
@@ -172,14 +206,15 @@ def test_elements_with_ids_on_sanitised_layers(rectified):
         pos = np.array(label.dxf.align_point)[:2]
         assert parse_xdata(label.get_xdata(APPID)) == ("label", {"id": e.id})
         if e.kind == "polygon":
-            assert points_in_polygon(pos, e.coords)[0]   # also for the L-shaped stone
+            assert points_in_polygon(pos, e.coords)[0]  # also for the L-shaped stone
 
 
 def test_millimetres_scale_everything_by_1000(rectified):
     folder, report, grid = rectified["dropped"]
     m = reload(write_facade_dxf(folder / "m.dxf", report, grid, str(folder / "east.png"), elements=elements()))
-    mm = reload(write_facade_dxf(folder / "mm.dxf", report, grid, str(folder / "east.png"), elements=elements(),
-                                 units="mm"))
+    mm = reload(
+        write_facade_dxf(folder / "mm.dxf", report, grid, str(folder / "east.png"), elements=elements(), units="mm")
+    )
     assert (mm.header["$INSUNITS"], mm.header["$MEASUREMENT"]) == (4, 1)
     a, b = list(m.modelspace()), list(mm.modelspace())
     assert [e.dxftype() for e in a] == [e.dxftype() for e in b] and len(a) > 150
@@ -222,35 +257,59 @@ def test_image_paths_relative_absolute_and_checked(rectified, tmp_path):
 
 def test_bad_options(rectified, tmp_path):
     folder, report, grid = rectified["flagged"]
-    for kwargs, needle in ((dict(units="cm"), "'cm'"), (dict(dxfversion="R12"), "R12"),
-                           (dict(residual_exaggeration=-2), "-2")):
+    for kwargs, needle in (
+        (dict(units="cm"), "'cm'"),
+        (dict(dxfversion="R12"), "R12"),
+        (dict(residual_exaggeration=-2), "-2"),
+    ):
         with pytest.raises(SettingsError, match=needle):
             write_facade_dxf(tmp_path / "x.dxf", report, grid, None, **kwargs)
     with pytest.raises(InputFileError, match="no 'raster' section"):
         grid_from_report({"control": []})
-    doc = reload(write_facade_dxf(tmp_path / "k.dxf", report, grid, None, residual_exaggeration=500,
-                                  dxfversion="R2013"))
+    doc = reload(
+        write_facade_dxf(tmp_path / "k.dxf", report, grid, None, residual_exaggeration=500, dxfversion="R2013")
+    )
     assert doc.dxfversion == "AC1027"
     assert any("exaggerated 500 x" in t.dxf.text for t in doc.modelspace().query("TEXT"))
 
 
 def test_layer_names_sanitised():
     names = dxf_layer_names(["a/b", "a_b", "A/B", "control", "Defpoints", "0", " sp ", "x" * 300, "tab\there", "ok"])
-    assert list(names.values()) == ["a_b", "a_b_2", "A_B_3", "control_2", "Defpoints_2", "0_2", "sp", "x" * 255,
-                                    "tab_here", "ok"]
+    assert list(names.values()) == [
+        "a_b",
+        "a_b_2",
+        "A_B_3",
+        "control_2",
+        "Defpoints_2",
+        "0_2",
+        "sp",
+        "x" * 255,
+        "tab_here",
+        "ok",
+    ]
     assert len({n.lower() for n in names.values()}) == len(names)
 
 
-@given(st.lists(st.tuples(st.text(st.characters(blacklist_categories=("Cc", "Cs", "Zl", "Zp")), min_size=1,
-                                  max_size=8),
-                          st.one_of(st.text(st.characters(blacklist_categories=("Cs",)), max_size=700),
-                                    st.integers(-2**40, 2**40), st.floats(allow_nan=False, allow_infinity=False),
-                                    st.booleans(), st.none(), st.lists(st.integers(), max_size=3))),
-                max_size=5))
+@given(
+    st.lists(
+        st.tuples(
+            st.text(st.characters(blacklist_categories=("Cc", "Cs", "Zl", "Zp")), min_size=1, max_size=8),
+            st.one_of(
+                st.text(st.characters(blacklist_categories=("Cs",)), max_size=700),
+                st.integers(-(2**40), 2**40),
+                st.floats(allow_nan=False, allow_infinity=False),
+                st.booleans(),
+                st.none(),
+                st.lists(st.integers(), max_size=3),
+            ),
+        ),
+        max_size=5,
+    )
+)
 def test_xdata_codec_round_trip(fields):
     tags = xdata_tags("element", fields)
     assert all(len(str(v).encode("utf-8")) <= 255 for c, v in tags if c == 1000)
-    assert not any(ch in str(v) for _, v in tags for ch in "\r\n")   # a line break would corrupt the DXF
+    assert not any(ch in str(v) for _, v in tags for ch in "\r\n")  # a line break would corrupt the DXF
     marker, back = parse_xdata(tags)
     assert marker == "element" and back == dict(fields)
 

@@ -1,4 +1,5 @@
 """Elements out of tolerance by their depth (the report's relief section) flagged in the DXF."""
+
 from __future__ import annotations
 
 import ezdxf
@@ -27,12 +28,15 @@ def drawn(tmp_path_factory):
     Xw = scene.target_xyz(wall)
     H = ProjectiveTransform.from_estimate(shot.camera.undistort(shot.project(Xw)[0]), Xw[:, :2])
     pose = pose_from_homography(H, shot.camera, Xw[:, :2])
-    els = Elements((
-        Element("balcony-1", "balcony", "polygon", [(2.9, 0.6), (5.1, 0.6), (5.1, 1.8), (2.9, 1.8)],
-                {"depth_m": 1.0}),
-        Element("plaque", "detail", "polygon", [(1.9, 1.6), (2.1, 1.6), (2.1, 1.8)], {"depth_m": "0,02"}),
-        Element("pipe", "downpipe", "line", [(0.1, 0.0), (0.1, 6.0)]),
-    ))
+    els = Elements(
+        (
+            Element(
+                "balcony-1", "balcony", "polygon", [(2.9, 0.6), (5.1, 0.6), (5.1, 1.8), (2.9, 1.8)], {"depth_m": 1.0}
+            ),
+            Element("plaque", "detail", "polygon", [(1.9, 1.6), (2.1, 1.6), (2.1, 1.8)], {"depth_m": "0,02"}),
+            Element("pipe", "downpipe", "line", [(0.1, 0.0), (0.1, 6.0)]),
+        )
+    )
     relief = relief_section(pose, TOL, EXTENT, els)
     assert relief["elements_failed"] == ["balcony-1"]
     report = {"tolerance_m": TOL, "scale": {"denominator": 50}, "relief": relief}
@@ -50,7 +54,7 @@ def test_out_of_tolerance_element_on_the_relief_layer_with_its_displacement(draw
     msp = doc.modelspace()
     polys = [e for e in msp.query("LWPOLYLINE") if e.dxf.layer == LAYER_RELIEF]
     texts = [e for e in msp.query("TEXT") if e.dxf.layer == LAYER_RELIEF]
-    assert len(polys) == 1 and len(texts) == 1          # only the balcony: the plaque passes
+    assert len(polys) == 1 and len(texts) == 1  # only the balcony: the plaque passes
     outline = [(x, y) for x, y, *_ in polys[0].get_points()]
     assert np.allclose(outline, els[0].coords) and polys[0].closed
     for ent in (polys[0], texts[0]):
@@ -74,7 +78,10 @@ def test_flags_are_not_read_back_as_elements(drawn):
 
 def test_no_flag_without_failing_elements(drawn, tmp_path):
     path, relief, els = drawn
-    report = {"tolerance_m": TOL, "relief": dict(relief, elements=[dict(c, verdict="pass") for c in relief["elements"]])}
+    report = {
+        "tolerance_m": TOL,
+        "relief": dict(relief, elements=[dict(c, verdict="pass") for c in relief["elements"]]),
+    }
     grid = OutputGrid.from_extent(*EXTENT, 0.02)
     out = write_facade_dxf(tmp_path / "ok.dxf", report, grid, None, elements=els)
     msp = ezdxf.readfile(out).modelspace()

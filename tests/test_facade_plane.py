@@ -1,4 +1,5 @@
 """Tests for rectify.facade_plane: synthetic facades with a known pose and photos of them."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,8 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rectify.errors import PointsError, RectifyError
-from rectify.facade_plane import (HORIZONTAL_COS, FacadePlane, facade_plane_from_xy,
-                                  fit_facade_plane)
+from rectify.facade_plane import HORIZONTAL_COS, FacadePlane, facade_plane_from_xy, fit_facade_plane
 
 UP = np.array([0.0, 0.0, 1.0])
 EAST = np.array([1.0, 0.0, 0.0])
@@ -27,7 +27,7 @@ def wall_axes(azimuth_deg, lean_deg=0.0):
     y its line of steepest ascent leaning ``lean_deg`` from vertical, n = x × y."""
     a = np.radians(azimuth_deg)
     x = np.array([np.sin(a), np.cos(a), 0.0])
-    out = np.cross(x, UP)                     # horizontal, perpendicular to x
+    out = np.cross(x, UP)  # horizontal, perpendicular to x
     t = np.radians(lean_deg)
     y = np.cos(t) * UP + np.sin(t) * out
     return x, y, np.cross(x, y)
@@ -43,8 +43,8 @@ def facade_points(x, y, n=12, seed=0, width=20.0, height=12.0):
 def look_at(centre, target, image_up, f=1500.0, size=(4000, 3000), roll_deg=0.0):
     """Pinhole camera -> function world (N, 3) -> photo pixels (N, 2) (u right, v down)."""
     z = unit(np.asarray(target, float) - centre)
-    yd = -unit(image_up - (image_up @ z) * z)             # image down
-    xr = np.cross(yd, z)                                  # image right; (xr, yd, z) right-handed
+    yd = -unit(image_up - (image_up @ z) * z)  # image down
+    xr = np.cross(yd, z)  # image right; (xr, yd, z) right-handed
     r = np.radians(roll_deg)
     xr, yd = np.cos(r) * xr + np.sin(r) * yd, -np.sin(r) * xr + np.cos(r) * yd
     R = np.stack([xr, yd, z])
@@ -54,6 +54,7 @@ def look_at(centre, target, image_up, f=1500.0, size=(4000, 3000), roll_deg=0.0)
         c = (np.asarray(P, float) - centre) @ R.T
         assert (c[:, 2] > 0).all(), "synthetic points behind the camera"
         return np.c_[f * c[:, 0] / c[:, 2] + cx, f * c[:, 1] / c[:, 2] + cy]
+
     return project
 
 
@@ -70,6 +71,7 @@ def close(a, b, tol=1e-9):
 
 # --------------------------------------------------------------------- vertical walls
 
+
 @pytest.mark.parametrize("azimuth", [0.0, 30.0, 90.0, 135.0, 180.0, 251.3, 359.0])
 def test_vertical_wall_photographed_from_outside(azimuth):
     x, y, n = wall_axes(azimuth)
@@ -80,7 +82,7 @@ def test_vertical_wall_photographed_from_outside(azimuth):
     close(plane.y_axis, UP)
     close(plane.normal, n)
     got, d = plane.to_plane(P)
-    close(got, XY - XY.min(axis=0))          # rigid motion: the origin moves to (min X, min Y)
+    close(got, XY - XY.min(axis=0))  # rigid motion: the origin moves to (min X, min Y)
     close(d, 0.0)
     assert plane.rms_m < 1e-9 and plane.max_abs_m < 1e-9 and plane.n_points == len(P)
     assert (plane.normal @ (cam - plane.origin)) > 0, "normal points towards the viewer"
@@ -93,7 +95,7 @@ def test_vertical_wall_photographed_from_inside_is_not_mirrored(azimuth):
     P, XY = facade_points(x, y, seed=3)
     uv, cam = photo_from_side(P, n, -1)
     plane = fit_facade_plane(P, uv)
-    close(plane.x_axis, -x)                  # as seen from the camera's side, X runs the other way
+    close(plane.x_axis, -x)  # as seen from the camera's side, X runs the other way
     close(plane.normal, -n)
     got, _ = plane.to_plane(P)
     close(got, np.c_[XY[:, 0].max() - XY[:, 0], XY[:, 1] - XY[:, 1].min()])
@@ -114,7 +116,7 @@ def test_x_runs_left_to_right_in_the_photo(side, roll):
     plane = fit_facade_plane(P, uv)
     X = plane.to_plane(P)[0][:5, 0]
     if roll == 0.0:
-        order = np.argsort(uv[:5, 0])            # left to right in the photo
+        order = np.argsort(uv[:5, 0])  # left to right in the photo
         assert (np.diff(X[order]) > 0).all()
     # rolling the camera never mirrors: the same axes for every roll
     ref = fit_facade_plane(P, look_at(cam, centre, UP)(P))
@@ -131,7 +133,7 @@ def test_without_photo_x_points_east_and_order_does_not_matter():
         again = fit_facade_plane(P[::-1])
         close(again.x_axis, plane.x_axis)
         close(again.origin, plane.origin)
-    x, y, n = wall_axes(180.0)                  # runs exactly north-south: X points north
+    x, y, n = wall_axes(180.0)  # runs exactly north-south: X points north
     P, _ = facade_points(x, y, seed=6)
     plane = fit_facade_plane(P)
     close(plane.x_axis, NORTH)
@@ -142,12 +144,13 @@ def test_near_vertical_wall_keeps_y_in_the_fitted_plane():
     P, XY = facade_points(x, y, seed=8)
     uv, _ = photo_from_side(P, n)
     plane = fit_facade_plane(P, uv)
-    close(plane.y_axis, y)                      # up projected into the leaning plane, not (0, 0, 1)
+    close(plane.y_axis, y)  # up projected into the leaning plane, not (0, 0, 1)
     assert abs(plane.x_axis @ UP) < 1e-12
     close(plane.to_plane(P)[0], XY - XY.min(axis=0))
 
 
 # --------------------------------------------------------------- tilted planes, roofs
+
 
 @pytest.mark.parametrize("lean", [-30.0, 20.0, 45.0, 70.0, 75.0])
 def test_tilted_plane_y_runs_up_the_steepest_line(lean):
@@ -164,13 +167,13 @@ def test_tilted_plane_y_runs_up_the_steepest_line(lean):
 
 
 def test_roof_seen_from_above_uses_east_and_north():
-    tilt = np.radians(8.0)                       # slopes gently up to the east: the steepest
-    x, y = np.array([np.cos(tilt), 0.0, np.sin(tilt)]), NORTH   # line is not Y here
+    tilt = np.radians(8.0)  # slopes gently up to the east: the steepest
+    x, y = np.array([np.cos(tilt), 0.0, np.sin(tilt)]), NORTH  # line is not Y here
     assert abs(np.cross(x, y) @ UP) > HORIZONTAL_COS
     P, XY = facade_points(x, y, seed=12)
     n = np.cross(x, y)
     centre = P.mean(axis=0)
-    uv = look_at(centre + 40 * UP, centre, NORTH)(P)   # drone looking down, north up in the photo
+    uv = look_at(centre + 40 * UP, centre, NORTH)(P)  # drone looking down, north up in the photo
     plane = fit_facade_plane(P, uv)
     close(plane.x_axis, x)
     close(plane.y_axis, NORTH)
@@ -201,6 +204,7 @@ def test_roof_with_skew_slope_projects_east():
 
 # ------------------------------------------------------------ out-of-plane distances
 
+
 def test_known_offsets_from_the_plane_are_recovered():
     x, y, n = wall_axes(210.0)
     P, XY = facade_points(x, y, n=15, seed=21)
@@ -216,7 +220,7 @@ def test_known_offsets_from_the_plane_are_recovered():
     got_xy, got_d = plane.to_plane(P + d[:, None] * n)
     close(got_d, d)
     close(got_xy, XY - XY.min(axis=0))
-    assert plane.rms_m == pytest.approx(np.sqrt(np.mean(d ** 2)), rel=1e-9)
+    assert plane.rms_m == pytest.approx(np.sqrt(np.mean(d**2)), rel=1e-9)
     assert plane.max_abs_m == pytest.approx(np.abs(d).max(), rel=1e-9)
     # and to_world puts them back where they were
     close(plane.to_world(got_xy, got_d), P + d[:, None] * n)
@@ -232,18 +236,21 @@ def test_utm_sized_coordinates():
 
 # ---------------------------------------------------------------- degenerate input
 
-@pytest.mark.parametrize("ENH, match", [
-    (np.zeros((2, 3)), "at least 3"),
-    (np.c_[np.arange(5.0), 2 * np.arange(5.0), np.full(5, 3.0)], "collinear"),
-    (np.ones((4, 3)), "collinear"),
-    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [np.nan, 0, 1]]), "NaN"),
-    (np.zeros((4, 2)), "shape"),
-    (np.random.default_rng(1).normal(size=(30, 3)), "do not lie on a plane"),
-])
+
+@pytest.mark.parametrize(
+    "ENH, match",
+    [
+        (np.zeros((2, 3)), "at least 3"),
+        (np.c_[np.arange(5.0), 2 * np.arange(5.0), np.full(5, 3.0)], "collinear"),
+        (np.ones((4, 3)), "collinear"),
+        (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [np.nan, 0, 1]]), "NaN"),
+        (np.zeros((4, 2)), "shape"),
+        (np.random.default_rng(1).normal(size=(30, 3)), "do not lie on a plane"),
+    ],
+)
 def test_degenerate_points_are_refused(ENH, match):
     with pytest.raises(PointsError, match=match) as info:
-        fit_facade_plane(ENH, ids=[f"q{i}" for i in range(len(ENH))] if len(ENH) == 5 else None,
-                         source="wall.csv")
+        fit_facade_plane(ENH, ids=[f"q{i}" for i in range(len(ENH))] if len(ENH) == 5 else None, source="wall.csv")
     assert isinstance(info.value, RectifyError) and "wall.csv" in str(info.value)
     if "collinear" in match and len(ENH) == 5:
         assert "q0" in str(info.value) and "q4" in str(info.value)
@@ -259,6 +266,7 @@ def test_bad_photo_positions_are_refused():
 
 
 # -------------------------------------------------------------- round trips, dicts
+
 
 @st.composite
 def planes(draw):
@@ -319,7 +327,7 @@ def test_plane_from_xy_recovers_the_fitted_plane_and_flags_misfits():
         close(getattr(got, k), getattr(ref, k), tol=1e-9)
     assert got.rms_m == pytest.approx(ref.rms_m, rel=1e-9)
     bad = XY.copy()
-    bad[4] += [0.0, 0.05]                      # one X, Y edited by 5 cm
+    bad[4] += [0.0, 0.05]  # one X, Y edited by 5 cm
     _, misfit = facade_plane_from_xy(P, bad)
     assert int(np.argmax(misfit)) == 4 and misfit[4] > 0.03
     with pytest.raises(PointsError, match="collinear"):

@@ -8,6 +8,7 @@ Fixtures in tests/data/cameras/ were written by hand for these tests (no real ca
 metashape_frame.xml, agisoft_lens.xml, opencv_camera.xml (8 terms, rational ones zero)
 and billion_laughs.xml (an entity-expansion bomb).
 """
+
 from __future__ import annotations
 
 import json
@@ -24,8 +25,8 @@ from hypothesis import strategies as st
 
 import rectify.formats.camera_files as camera_io
 from rectify.camera import BrownCamera
-from rectify.formats.camera_files import PRESETS, WRITE_FORMATS, read_camera, write_camera
 from rectify.errors import CameraError, InputFileError, OutputError
+from rectify.formats.camera_files import PRESETS, WRITE_FORMATS, read_camera, write_camera
 
 DATA = Path(__file__).parent / "data"
 CAMS = DATA / "cameras"
@@ -100,12 +101,15 @@ def test_agisoft_lens_reader_matches_lens_formula():
     assert np.abs(ours(cam, xy) - agisoft_lens_project(p, xy)).max() < 1e-6
 
 
-@pytest.mark.parametrize("key, table", [
-    ("pentax-kx", (4288, 2848, 2860, 1944.79, 1325.43, -0.095007, 0.119014, -0.250438, 0.000683, 0.000335)),
-    ("huawei-p20-pro", (7296, 5472, 9700, 3797.32, 2783.57, 0.139159, -0.722893, -1.369630, -0.000434, 0.001312)),
-    ("canon-eos-100d", (3872, 2592, 2831, 1938.57, 1329.66, -0.092700, 0.069329, -0.026744, 0.000487, 0.000146)),
-    ("xiaomi-mi-4k", (3840, 2160, 2532, 2004.76, 1482.53, 0.120684, -0.188559, 0.009318, -0.000698, 0.001328)),
-])
+@pytest.mark.parametrize(
+    "key, table",
+    [
+        ("pentax-kx", (4288, 2848, 2860, 1944.79, 1325.43, -0.095007, 0.119014, -0.250438, 0.000683, 0.000335)),
+        ("huawei-p20-pro", (7296, 5472, 9700, 3797.32, 2783.57, 0.139159, -0.722893, -1.369630, -0.000434, 0.001312)),
+        ("canon-eos-100d", (3872, 2592, 2831, 1938.57, 1329.66, -0.092700, 0.069329, -0.026744, 0.000487, 0.000146)),
+        ("xiaomi-mi-4k", (3840, 2160, 2532, 2004.76, 1482.53, 0.120684, -0.188559, 0.009318, -0.000698, 0.001328)),
+    ],
+)
 def test_presets_match_table1_with_agisoft_lens_formula(key, table):
     w, h, f, cx, cy, k1, k2, k3, P1, P2 = table
     p = dict(fx=f, fy=f, cx=cx, cy=cy, skew=0.0, k1=k1, k2=k2, k3=k3, p1=P1, p2=P2)
@@ -149,10 +153,13 @@ distortion_coefficients: !!opencv-matrix
 @pytest.mark.parametrize("n", [4, 5, 8, 12, 14])
 def test_opencv_yaml_reader_matches_project_points(tmp_path, n):
     d = np.zeros(n)
-    d[:min(n, 5)] = [-0.21, 0.16, -1.3e-4, 2.0e-3, -0.05][:min(n, 5)]
+    d[: min(n, 5)] = [-0.21, 0.16, -1.3e-4, 2.0e-3, -0.05][: min(n, 5)]
     f = tmp_path / "cam.yml"
-    f.write_text(OPENCV_YAML.format(w=1920, h=1080, fx=1809.2, fy=1782.8, cx=962.6, cy=495.8, n=n,
-                                    dist=", ".join(repr(float(v)) for v in d)))
+    f.write_text(
+        OPENCV_YAML.format(
+            w=1920, h=1080, fx=1809.2, fy=1782.8, cx=962.6, cy=495.8, n=n, dist=", ".join(repr(float(v)) for v in d)
+        )
+    )
     cam = read_camera(f)
     K = np.array([[1809.2, 0, 962.6], [0, 1782.8, 495.8], [0, 0, 1]])
     xy = scene_points(seed=3)
@@ -182,8 +189,24 @@ def test_opencv_json_filestorage_is_read(tmp_path):
 
 
 def test_rectify_json_reader_matches_documented_model(tmp_path):
-    p = dict(format="rectify-camera", version=1, width=5000, height=3500, fx=3900.5, fy=3898.25, cx=2490.0,
-             cy=1760.5, k1=-0.1, k2=0.04, k3=-0.01, k4=0.002, p1=2e-4, p2=-1e-4, skew=1.25, name="cam A")
+    p = dict(
+        format="rectify-camera",
+        version=1,
+        width=5000,
+        height=3500,
+        fx=3900.5,
+        fy=3898.25,
+        cx=2490.0,
+        cy=1760.5,
+        k1=-0.1,
+        k2=0.04,
+        k3=-0.01,
+        k4=0.002,
+        p1=2e-4,
+        p2=-1e-4,
+        skew=1.25,
+        name="cam A",
+    )
     (tmp_path / "a.txt").write_text(json.dumps(p))
     cam = read_camera(tmp_path / "a.txt")
     assert cam.name == "cam A"
@@ -197,8 +220,15 @@ def test_left_intrinsics_yml():
     assert cam.fx == pytest.approx(5.3591573396163199e02, rel=1e-15)
     assert cam.cy == pytest.approx(2.3557082909788173e02, rel=1e-15)
     assert cam.dist_opencv.tolist() == pytest.approx(
-        [-2.6637260909660682e-01, -3.8588898922304653e-02, 1.7831947042852964e-03,
-         -2.8122100441115472e-04, 2.3839153080878486e-01], rel=1e-15)
+        [
+            -2.6637260909660682e-01,
+            -3.8588898922304653e-02,
+            1.7831947042852964e-03,
+            -2.8122100441115472e-04,
+            2.3839153080878486e-01,
+        ],
+        rel=1e-15,
+    )
 
 
 def test_format_comes_from_content_not_extension(tmp_path):
@@ -210,8 +240,21 @@ def test_format_comes_from_content_not_extension(tmp_path):
 
 # ---------------------------------------------------------------------------- writers
 def test_written_metashape_file_obeys_metashape_formula(tmp_path):
-    cam = BrownCamera(5472, 3648, 3650.5, 3648.25, 2741.0, 1819.5, k1=-0.05, k2=0.02, k3=-0.003, k4=0.0007,
-                      p1=1.5e-4, p2=-2.5e-4, skew=0.8)
+    cam = BrownCamera(
+        5472,
+        3648,
+        3650.5,
+        3648.25,
+        2741.0,
+        1819.5,
+        k1=-0.05,
+        k2=0.02,
+        k3=-0.003,
+        k4=0.0007,
+        p1=1.5e-4,
+        p2=-2.5e-4,
+        skew=0.8,
+    )
     path = write_camera(cam, tmp_path / "m.xml", "metashape-xml")
     p = xml_params(path)
     xy = scene_points(seed=6)
@@ -235,16 +278,38 @@ def _close(a: BrownCamera, b: BrownCamera):
 
 
 @settings(max_examples=40, deadline=None)
-@given(w=st.integers(100, 9000), aspect=st.floats(0.5, 1.0), f=st.floats(100, 20000), fy_ratio=st.floats(0.95, 1.05),
-       cx=st.floats(-0.1, 0.1), cy=st.floats(-0.1, 0.1), k=st.lists(st.floats(-1, 1), min_size=4, max_size=4),
-       p=st.lists(st.floats(-0.01, 0.01), min_size=2, max_size=2), skew=st.floats(-5, 5),
-       fmt=st.sampled_from(WRITE_FORMATS))
+@given(
+    w=st.integers(100, 9000),
+    aspect=st.floats(0.5, 1.0),
+    f=st.floats(100, 20000),
+    fy_ratio=st.floats(0.95, 1.05),
+    cx=st.floats(-0.1, 0.1),
+    cy=st.floats(-0.1, 0.1),
+    k=st.lists(st.floats(-1, 1), min_size=4, max_size=4),
+    p=st.lists(st.floats(-0.01, 0.01), min_size=2, max_size=2),
+    skew=st.floats(-5, 5),
+    fmt=st.sampled_from(WRITE_FORMATS),
+)
 def test_write_read_round_trip(w, aspect, f, fy_ratio, cx, cy, k, p, skew, fmt):
     h = max(1, int(w * aspect))
     opencv = fmt.startswith("opencv")
-    cam = BrownCamera(w, h, f, f * fy_ratio, (w - 1) / 2 + cx * w, (h - 1) / 2 + cy * h, k1=k[0], k2=k[1],
-                      k3=k[2], k4=0.0 if opencv else k[3] * 0.1, p1=p[0], p2=p[1], skew=0.0 if opencv else skew,
-                      name="written", pixel_size_mm=0.0043)
+    cam = BrownCamera(
+        w,
+        h,
+        f,
+        f * fy_ratio,
+        (w - 1) / 2 + cx * w,
+        (h - 1) / 2 + cy * h,
+        k1=k[0],
+        k2=k[1],
+        k3=k[2],
+        k4=0.0 if opencv else k[3] * 0.1,
+        p1=p[0],
+        p2=p[1],
+        skew=0.0 if opencv else skew,
+        name="written",
+        pixel_size_mm=0.0043,
+    )
     with tempfile.TemporaryDirectory() as d:
         path = write_camera(cam, Path(d) / "cam.out", fmt)
         back = read_camera(path)
@@ -285,33 +350,49 @@ GOOD_MS = (CAMS / "metashape_frame.xml").read_text()
 GOOD_YML = OPENCV_YAML.format(w=640, h=480, fx=500.0, fy=500.0, cx=319.5, cy=239.5, n=5, dist="0.1, 0, 0, 0, 0")
 
 
-@pytest.mark.parametrize("name, text, exc, words", [
-    ("no_k.yml", GOOD_YML.split("camera_matrix")[0], CameraError, "camera_matrix"),
-    ("no_d.yml", GOOD_YML.split("distortion_coefficients")[0], CameraError, "distortion_coefficients"),
-    ("abc.yml", GOOD_YML.replace("0.1, 0,", "0.1, abc,"), CameraError, "not a number"),
-    ("nan.yml", GOOD_YML.replace("0.1, 0,", "0.1, .nan,"), CameraError, "NaN"),
-    ("six.yml", GOOD_YML.replace("cols: 5", "cols: 6").replace("0.1, 0,", "0.1, 0, 0,"), CameraError, "6 terms"),
-    ("rational.yml", GOOD_YML.replace("cols: 5", "cols: 8").replace("0.1, 0, 0, 0, 0 ]", "0.1, 0, 0, 0, 0, 0.2, 0, 0 ]"),
-     CameraError, "RATIONAL"),
-    ("kbad.yml", GOOD_YML.replace("0., 0., 1. ]", "0., 0., 2. ]"), CameraError, "camera matrix"),
-    ("wfloat.yml", GOOD_YML.replace("image_width: 640", "image_width: 640.5"), CameraError, "image_width"),
-    ("broken.yml", GOOD_YML.replace("data: [ 0.1, 0, 0, 0, 0 ]", "data: [ 0.1, 0 0"), CameraError, "parse"),
-    ("abc.xml", GOOD_MS.replace("<f>4104.25</f>", "<f>abc</f>"), CameraError, "<f>"),
-    ("nan.xml", GOOD_MS.replace("<k1>-0.0851</k1>", "<k1>nan</k1>"), CameraError, "<k1>"),
-    ("p3.xml", GOOD_MS.replace("<date>", "<p3>0.1</p3><date>"), CameraError, "P3"),
-    ("k5.xml", GOOD_MS.replace("<date>", "<k5>0.1</k5><date>"), CameraError, "<k5>"),
-    ("fisheye.xml", GOOD_MS.replace(">frame<", ">fisheye<"), CameraError, "fisheye"),
-    ("now.xml", GOOD_MS.replace("<width>6000</width>", ""), CameraError, "<width>"),
-    ("twice.xml", GOOD_MS.replace("<date>", "<k1>0</k1><date>"), CameraError, "twice"),
-    ("both.xml", GOOD_MS.replace("<date>", "<fx>1</fx><date>"), CameraError, "both"),
-    ("cut.xml", GOOD_MS[:200], CameraError, "malformed XML"),
-    ("root.xml", "<?xml version='1.0'?><camera><f>1</f></camera>", InputFileError, "<camera>"),
-    ("nan.json", '{"format": "rectify-camera", "version": 1, "width": 10, "height": 8, "fx": NaN}',
-     CameraError, "NaN"),
-    ("key.json", '{"format": "rectify-camera", "version": 1, "width": 10, "height": 8, "fx": 9, "fy": 9,'
-     ' "cx": 4.5, "cy": 3.5, "kappa": 1}', CameraError, "'kappa'"),
-    ("hello.txt", "hello world\n", InputFileError, "supported"),
-])
+@pytest.mark.parametrize(
+    "name, text, exc, words",
+    [
+        ("no_k.yml", GOOD_YML.split("camera_matrix")[0], CameraError, "camera_matrix"),
+        ("no_d.yml", GOOD_YML.split("distortion_coefficients")[0], CameraError, "distortion_coefficients"),
+        ("abc.yml", GOOD_YML.replace("0.1, 0,", "0.1, abc,"), CameraError, "not a number"),
+        ("nan.yml", GOOD_YML.replace("0.1, 0,", "0.1, .nan,"), CameraError, "NaN"),
+        ("six.yml", GOOD_YML.replace("cols: 5", "cols: 6").replace("0.1, 0,", "0.1, 0, 0,"), CameraError, "6 terms"),
+        (
+            "rational.yml",
+            GOOD_YML.replace("cols: 5", "cols: 8").replace("0.1, 0, 0, 0, 0 ]", "0.1, 0, 0, 0, 0, 0.2, 0, 0 ]"),
+            CameraError,
+            "RATIONAL",
+        ),
+        ("kbad.yml", GOOD_YML.replace("0., 0., 1. ]", "0., 0., 2. ]"), CameraError, "camera matrix"),
+        ("wfloat.yml", GOOD_YML.replace("image_width: 640", "image_width: 640.5"), CameraError, "image_width"),
+        ("broken.yml", GOOD_YML.replace("data: [ 0.1, 0, 0, 0, 0 ]", "data: [ 0.1, 0 0"), CameraError, "parse"),
+        ("abc.xml", GOOD_MS.replace("<f>4104.25</f>", "<f>abc</f>"), CameraError, "<f>"),
+        ("nan.xml", GOOD_MS.replace("<k1>-0.0851</k1>", "<k1>nan</k1>"), CameraError, "<k1>"),
+        ("p3.xml", GOOD_MS.replace("<date>", "<p3>0.1</p3><date>"), CameraError, "P3"),
+        ("k5.xml", GOOD_MS.replace("<date>", "<k5>0.1</k5><date>"), CameraError, "<k5>"),
+        ("fisheye.xml", GOOD_MS.replace(">frame<", ">fisheye<"), CameraError, "fisheye"),
+        ("now.xml", GOOD_MS.replace("<width>6000</width>", ""), CameraError, "<width>"),
+        ("twice.xml", GOOD_MS.replace("<date>", "<k1>0</k1><date>"), CameraError, "twice"),
+        ("both.xml", GOOD_MS.replace("<date>", "<fx>1</fx><date>"), CameraError, "both"),
+        ("cut.xml", GOOD_MS[:200], CameraError, "malformed XML"),
+        ("root.xml", "<?xml version='1.0'?><camera><f>1</f></camera>", InputFileError, "<camera>"),
+        (
+            "nan.json",
+            '{"format": "rectify-camera", "version": 1, "width": 10, "height": 8, "fx": NaN}',
+            CameraError,
+            "NaN",
+        ),
+        (
+            "key.json",
+            '{"format": "rectify-camera", "version": 1, "width": 10, "height": 8, "fx": 9, "fy": 9,'
+            ' "cx": 4.5, "cy": 3.5, "kappa": 1}',
+            CameraError,
+            "'kappa'",
+        ),
+        ("hello.txt", "hello world\n", InputFileError, "supported"),
+    ],
+)
 def test_malformed_files_name_the_file(tmp_path, name, text, exc, words):
     path = tmp_path / name
     path.write_text(text)

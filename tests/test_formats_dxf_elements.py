@@ -1,5 +1,6 @@
 """Tests for rectify.formats.dxf_elements (and read_elements by extension): facade elements
 drawn in a DXF, from rectify's own drawing and from a hand-made one."""
+
 from __future__ import annotations
 
 import ezdxf
@@ -15,11 +16,13 @@ from rectify.writers.dxf import write_facade_dxf
 
 
 def sample() -> Elements:
-    return Elements((
-        Element("W1", "window", "polygon", [(1, 1), (2, 1), (2, 2.5), (1, 2.5)], {"note": "sash\nrotten", "n": 3}),
-        Element("S-ü/1", "stone <lime>", "polygon", [(3, 1), (5, 1), (5, 3), (4, 3), (4, 2), (3, 2)]),
-        Element("P1", "downpipe", "line", [(6, 0), (6, 7.5), (6.2, 7.8)], {"material": "zinc"}),
-    ))
+    return Elements(
+        (
+            Element("W1", "window", "polygon", [(1, 1), (2, 1), (2, 2.5), (1, 2.5)], {"note": "sash\nrotten", "n": 3}),
+            Element("S-ü/1", "stone <lime>", "polygon", [(3, 1), (5, 1), (5, 3), (4, 3), (4, 2), (3, 2)]),
+            Element("P1", "downpipe", "line", [(6, 0), (6, 7.5), (6.2, 7.8)], {"material": "zinc"}),
+        )
+    )
 
 
 # ---------------------------------------------------------------- DXF import
@@ -43,18 +46,23 @@ def test_dxf_import_of_our_drawing_restores_everything(tmp_path):
 def test_dxf_import_of_a_hand_made_drawing(tmp_path):
     """Polylines drawn in CAD: ids from texts inside, generated ids, mm units, arcs, copies,
     rectify's own layers and other entity types ignored."""
-    doc = ezdxf.new("R2010", units=4)   # millimetres
+    doc = ezdxf.new("R2010", units=4)  # millimetres
     msp = doc.modelspace()
     for name in ("Window", "Pipe", "CONTROL"):
         doc.layers.add(name)
-    msp.add_lwpolyline([(1000, 1000), (2000, 1000), (2000, 2000), (1000, 2000)], close=True,
-                       dxfattribs={"layer": "Window"})
+    msp.add_lwpolyline(
+        [(1000, 1000), (2000, 1000), (2000, 2000), (1000, 2000)], close=True, dxfattribs={"layer": "Window"}
+    )
     msp.add_text("W-7", height=100, dxfattribs={"layer": "Window", "insert": (1200, 1500)})
     # Closed by snapping the last vertex onto the first, no text: a generated id.
     msp.add_lwpolyline([(3000, 1000), (4000, 1000), (4000, 2000), (3000, 1000)], dxfattribs={"layer": "Window"})
     # An arched window head (bulge): flattened.
-    msp.add_lwpolyline([(5000, 1000, 0, 0, 0), (6000, 1000, 0, 0, 1), (6000, 2000, 0, 0, 0), (5000, 2000, 0, 0, 0)],
-                       format="xyseb", close=True, dxfattribs={"layer": "Window"})
+    msp.add_lwpolyline(
+        [(5000, 1000, 0, 0, 0), (6000, 1000, 0, 0, 1), (6000, 2000, 0, 0, 0), (5000, 2000, 0, 0, 0)],
+        format="xyseb",
+        close=True,
+        dxfattribs={"layer": "Window"},
+    )
     msp.add_lwpolyline([(7000, 0), (7000, 5000)], dxfattribs={"layer": "Pipe"})
     msp.add_lwpolyline([(0, 0), (100, 0), (100, 100)], close=True, dxfattribs={"layer": "CONTROL"})  # ours: ignored
     msp.add_circle((0, 0), 10, dxfattribs={"layer": "Window"})
@@ -66,7 +74,7 @@ def test_dxf_import_of_a_hand_made_drawing(tmp_path):
     assert els["W-7"].coords.tolist() == [[1, 1], [2, 1], [2, 2], [1, 2]]
     assert els["Window-1"].kind == "polygon" and len(els["Window-1"].coords) == 3
     arch = els["Window-2"].coords
-    assert len(arch) > 10 and arch[:, 0].max() == pytest.approx(6.5, abs=5e-4)   # semicircle of radius 0.5 m
+    assert len(arch) > 10 and arch[:, 0].max() == pytest.approx(6.5, abs=5e-4)  # semicircle of radius 0.5 m
     assert els["Pipe-1"].kind == "line" and els["Pipe-1"].coords.tolist() == [[7, 0], [7, 5]]
     assert any("CIRCLE" in n for n in els.notes) and any("flattened" in n for n in els.notes)
     assert read_dxf_elements(tmp_path / "hand.dxf", units="m")["W-7"].coords.max() == 2000
@@ -83,7 +91,7 @@ def test_dxf_import_copied_element_gets_a_new_id_and_moved_layer_wins(tmp_path):
     copy.translate(5, 0, 0)
     msp.add_entity(copy)
     pipe = next(e for e in msp.query("LWPOLYLINE") if e.dxf.layer == "downpipe")
-    pipe.dxf.layer = "window"          # the user moved the pipe to the window layer
+    pipe.dxf.layer = "window"  # the user moved the pipe to the window layer
     doc.saveas(path)
     back = read_dxf_elements(path)
     assert back["W1"].coords.tolist() == els["W1"].coords.tolist()

@@ -1,4 +1,5 @@
 """Tests for rectify.formats.geojson: facade elements as GeoJSON, round trip and refusals."""
+
 from __future__ import annotations
 
 import json
@@ -11,11 +12,13 @@ from rectify.formats.geojson import read_geojson, write_geojson
 
 
 def sample() -> Elements:
-    return Elements((
-        Element("W1", "window", "polygon", [(1, 1), (2, 1), (2, 2.5), (1, 2.5)], {"note": "sash\nrotten", "n": 3}),
-        Element("S-ü/1", "stone <lime>", "polygon", [(3, 1), (5, 1), (5, 3), (4, 3), (4, 2), (3, 2)]),
-        Element("P1", "downpipe", "line", [(6, 0), (6, 7.5), (6.2, 7.8)], {"material": "zinc"}),
-    ))
+    return Elements(
+        (
+            Element("W1", "window", "polygon", [(1, 1), (2, 1), (2, 2.5), (1, 2.5)], {"note": "sash\nrotten", "n": 3}),
+            Element("S-ü/1", "stone <lime>", "polygon", [(3, 1), (5, 1), (5, 3), (4, 3), (4, 2), (3, 2)]),
+            Element("P1", "downpipe", "line", [(6, 0), (6, 7.5), (6.2, 7.8)], {"material": "zinc"}),
+        )
+    )
 
 
 def write_json(path, obj):
@@ -49,36 +52,73 @@ def test_geojson_round_trip_exact(tmp_path):
 
 
 def test_geojson_accepts_single_part_multi_feature_id_and_z(tmp_path):
-    p = write_json(tmp_path / "q.geojson", fc(
-        {"type": "Feature", "id": 7, "properties": {"layer": "door"},
-         "geometry": {"type": "MultiPolygon", "coordinates": [[[[0, 0, 5], [1, 0, 5], [1, 2, 5], [0, 0, 5]]]]}},
-        feat({"type": "MultiLineString", "coordinates": [[[0, 0], [0, 1]]]}, id="r", layer="rail", height=1.1),
-    ))
+    p = write_json(
+        tmp_path / "q.geojson",
+        fc(
+            {
+                "type": "Feature",
+                "id": 7,
+                "properties": {"layer": "door"},
+                "geometry": {"type": "MultiPolygon", "coordinates": [[[[0, 0, 5], [1, 0, 5], [1, 2, 5], [0, 0, 5]]]]},
+            },
+            feat({"type": "MultiLineString", "coordinates": [[[0, 0], [0, 1]]]}, id="r", layer="rail", height=1.1),
+        ),
+    )
     els = read_geojson(p)
     assert els.ids == ("7", "r")
     assert els["7"].coords.tolist() == [[0, 0], [1, 0], [1, 2]]
     assert els["r"].kind == "line" and els["r"].properties == {"height": 1.1}
 
 
-@pytest.mark.parametrize("content, needles", [
-    ('{"type": "FeatureCollection", "features": [', ["not valid JSON", "line 1"]),
-    (fc(feat(poly([[0, 0], [1, 0], [1, 1]]), id="a", layer="L"), feat(poly([[0, 0], [1, 0], [1, 1]]), layer="L")),
-     ["features[1]", "no 'id'"]),
-    (fc(feat(poly([[0, 0], [1, 0], [1, 1]]), id="a")), ["features[0]", "'a'", "no 'layer'"]),
-    (fc(feat(poly([[0, 0], [1, 0], [1, 1]]), id="a", layer="L"), feat(poly([[0, 0], [2, 0], [2, 1]]), id="b",
-                                                                      layer="L"),
-        feat(poly([[0, 0], [3, 0], [3, 1]]), id="a", layer="M")), ["features[0] and features[2]", "'a'"]),
-    (fc(feat({"type": "Point", "coordinates": [1, 2]}, id="p", layer="L")),
-     ["features[0]", "'Point'", "not supported"]),
-    (fc(feat({"type": "MultiPolygon", "coordinates": [[[[0, 0], [1, 0], [1, 1]]], [[[5, 5], [6, 5], [6, 6]]]]},
-             id="m", layer="L")), ["features[0]", "2 parts"]),
-    (fc(feat({"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 4]], [[1, 1], [2, 1], [2, 2]]]},
-             id="h", layer="L")), ["hole"]),
-    (fc(feat(poly([[0, 0], [1, 0]]), id="t", layer="L")), ["features[0]", "at least 3"]),
-    (fc(feat(poly([[0, 0], [1, "x"], [1, 1]]), id="t", layer="L")), ["features[0]", "position 1"]),
-    (fc(feat(None, id="g", layer="L")), ["features[0]", "no geometry"]),
-    ({"type": "Polygon", "coordinates": []}, ["FeatureCollection"]),
-])
+@pytest.mark.parametrize(
+    "content, needles",
+    [
+        ('{"type": "FeatureCollection", "features": [', ["not valid JSON", "line 1"]),
+        (
+            fc(
+                feat(poly([[0, 0], [1, 0], [1, 1]]), id="a", layer="L"), feat(poly([[0, 0], [1, 0], [1, 1]]), layer="L")
+            ),
+            ["features[1]", "no 'id'"],
+        ),
+        (fc(feat(poly([[0, 0], [1, 0], [1, 1]]), id="a")), ["features[0]", "'a'", "no 'layer'"]),
+        (
+            fc(
+                feat(poly([[0, 0], [1, 0], [1, 1]]), id="a", layer="L"),
+                feat(poly([[0, 0], [2, 0], [2, 1]]), id="b", layer="L"),
+                feat(poly([[0, 0], [3, 0], [3, 1]]), id="a", layer="M"),
+            ),
+            ["features[0] and features[2]", "'a'"],
+        ),
+        (
+            fc(feat({"type": "Point", "coordinates": [1, 2]}, id="p", layer="L")),
+            ["features[0]", "'Point'", "not supported"],
+        ),
+        (
+            fc(
+                feat(
+                    {"type": "MultiPolygon", "coordinates": [[[[0, 0], [1, 0], [1, 1]]], [[[5, 5], [6, 5], [6, 6]]]]},
+                    id="m",
+                    layer="L",
+                )
+            ),
+            ["features[0]", "2 parts"],
+        ),
+        (
+            fc(
+                feat(
+                    {"type": "Polygon", "coordinates": [[[0, 0], [4, 0], [4, 4]], [[1, 1], [2, 1], [2, 2]]]},
+                    id="h",
+                    layer="L",
+                )
+            ),
+            ["hole"],
+        ),
+        (fc(feat(poly([[0, 0], [1, 0]]), id="t", layer="L")), ["features[0]", "at least 3"]),
+        (fc(feat(poly([[0, 0], [1, "x"], [1, 1]]), id="t", layer="L")), ["features[0]", "position 1"]),
+        (fc(feat(None, id="g", layer="L")), ["features[0]", "no geometry"]),
+        ({"type": "Polygon", "coordinates": []}, ["FeatureCollection"]),
+    ],
+)
 def test_bad_geojson_names_file_and_feature(tmp_path, content, needles):
     p = tmp_path / "bad.geojson"
     p.write_text(content if isinstance(content, str) else json.dumps(content))
@@ -92,8 +132,10 @@ def test_bad_geojson_names_file_and_feature(tmp_path, content, needles):
 
 def test_nan_coordinates_and_missing_file(tmp_path):
     p = tmp_path / "nan.geojson"
-    p.write_text('{"type":"FeatureCollection","features":[{"type":"Feature","properties":{"id":"a","layer":"L"},'
-                 '"geometry":{"type":"LineString","coordinates":[[0,0],[NaN,1]]}}]}')
+    p.write_text(
+        '{"type":"FeatureCollection","features":[{"type":"Feature","properties":{"id":"a","layer":"L"},'
+        '"geometry":{"type":"LineString","coordinates":[[0,0],[NaN,1]]}}]}'
+    )
     with pytest.raises(ElementsError, match=r"nan.geojson: features\[0\].*not finite"):
         read_geojson(p)
     with pytest.raises(InputFileError, match="no such file"):

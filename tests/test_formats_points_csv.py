@@ -1,4 +1,5 @@
 """Tests for rectify.formats.points_csv (and read_points): our CSV files, errors, round trips, 3D points."""
+
 from __future__ import annotations
 
 import os
@@ -50,12 +51,15 @@ def test_read_basic_csv(tmp_path):
     assert ps.source.endswith("points.csv")
 
 
-@pytest.mark.parametrize("text", [
-    " ID ; X_PX ; Y_PX ; x ; y\nA;1,5;2;0;0\nB;3;4;1;0\nC;5;6;1;1\nD;7;9;0;1\n",
-    "id\tx_px\ty_px\tX\tY\nA\t1.5\t2\t0\t0\nB\t3\t4\t1\t0\nC\t5\t6\t1\t1\nD\t7\t9\t0\t1\n",
-    "\ufeffid, x_px, y_px, X, Y\r\nA, 1.5, 2, 0, 0\r\nB, 3, 4, 1, 0\r\nC, 5, 6, 1, 1\r\nD, 7, 9, 0, 1\r\n",
-    'Y,X,y_px,x_px,id,note\n0,0,2,1.5,"A",x\n0,1,4,3,B,\n1,1,6,5,C,\n1,0,9,7,D,"a, b"\n',
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        " ID ; X_PX ; Y_PX ; x ; y\nA;1,5;2;0;0\nB;3;4;1;0\nC;5;6;1;1\nD;7;9;0;1\n",
+        "id\tx_px\ty_px\tX\tY\nA\t1.5\t2\t0\t0\nB\t3\t4\t1\t0\nC\t5\t6\t1\t1\nD\t7\t9\t0\t1\n",
+        "\ufeffid, x_px, y_px, X, Y\r\nA, 1.5, 2, 0, 0\r\nB, 3, 4, 1, 0\r\nC, 5, 6, 1, 1\r\nD, 7, 9, 0, 1\r\n",
+        'Y,X,y_px,x_px,id,note\n0,0,2,1.5,"A",x\n0,1,4,3,B,\n1,1,6,5,C,\n1,0,9,7,D,"a, b"\n',
+    ],
+)
 def test_delimiters_case_order_bom_and_decimal_comma(tmp_path, text):
     ps = read_points(write(tmp_path, text))
     assert ps.ids == ("A", "B", "C", "D")
@@ -66,29 +70,34 @@ def test_delimiters_case_order_bom_and_decimal_comma(tmp_path, text):
 GOOD_TAIL = "B,3,4,1,0\nC,5,6,1,1\nD,7,9,0,1\nE,8,9,2,1\n"
 
 
-@pytest.mark.parametrize("text, needles", [
-    ("", ["empty"]),
-    ("# only a comment\n\n", ["only comments"]),
-    ("id,x_px,X,Y\nA,1,0,0\n", ["line 1", "y_px", "missing", "found id, x_px, X, Y", "required"]),
-    ("P1,10,20,0,0\nP2,30,20,1,0\n", ["line 1", "looks like data", "header"]),
-    ("id,x_px,y_px\nA,1,2\n", ["line 1", "X, Y", "E, N, H"]),
-    ("id,x_px,y_px,X,Y\n", ["no points"]),
-    ("id,x_px,y_px,X,Y\nA,1,abc,0,0\n" + GOOD_TAIL, ["line 2", "y_px", "'abc'", "not a number"]),
-    ("id,x_px,y_px,X,Y\nA,1,2,nan,0\n" + GOOD_TAIL, ["line 2", "X", "finite"]),
-    ("id,x_px,y_px,X,Y\nA,1,2,0,-inf\n" + GOOD_TAIL, ["line 2", "Y", "finite"]),
-    ("id,x_px,y_px,X,Y\nA,1,2,0,1e999\n" + GOOD_TAIL, ["line 2", "finite"]),
-    ("id,x_px,y_px,X,Y\n,1,2,0,0\n" + GOOD_TAIL, ["line 2", "id is empty"]),
-    ("id,x_px,y_px,X,Y\nA,1,2,0,0\n" + GOOD_TAIL + "B,1,1,1,1\n", ["line 7", "'B'", "line 3", "unique"]),
-    ("id,x_px,y_px,X,Y,role\nA,1,2,0,0,chek\n" + GOOD_TAIL, ["line 2", "'chek'", "control, check, off"]),
-    ("id,x_px,y_px,X,Y,sigma_px\nA,1,2,0,0,0\n" + GOOD_TAIL, ["line 2", "sigma_px", "positive"]),
-    ("id,x_px,y_px,X,Y,sigma_m\nA,1,2,0,0,-0.01\n" + GOOD_TAIL, ["line 2", "sigma_m", "positive"]),
-    ("id,x_px,y_px,X,Y\nA,1,2,0,0,5\n" + GOOD_TAIL, ["line 2", "6 values", "5 columns", "decimal comma"]),
-    ("id,x_px,y_px,X,Y\nA,1,2,0\n" + GOOD_TAIL, ["line 2", "Y", "empty", "4 values"]),
-    ("id,x_px,y_px,X,Y,role\nA,1,2,0,0,check\nB,3,4,1,0\nC,5,6,1,1\nD,7,9,0,1,off\nE,1,1,1,1\n",
-     ["3 control point", "1 check", "1 off", "at least 4", "check points do not count"]),
-    ("id,x_px,y_px,X,Y,x\nA,1,2,0,0,0\n", ["line 1", "x", "more than once"]),
-    ('id,x_px,y_px,X,Y\n"A,1,2,0,0\n' + GOOD_TAIL, ["line 2"]),
-])
+@pytest.mark.parametrize(
+    "text, needles",
+    [
+        ("", ["empty"]),
+        ("# only a comment\n\n", ["only comments"]),
+        ("id,x_px,X,Y\nA,1,0,0\n", ["line 1", "y_px", "missing", "found id, x_px, X, Y", "required"]),
+        ("P1,10,20,0,0\nP2,30,20,1,0\n", ["line 1", "looks like data", "header"]),
+        ("id,x_px,y_px\nA,1,2\n", ["line 1", "X, Y", "E, N, H"]),
+        ("id,x_px,y_px,X,Y\n", ["no points"]),
+        ("id,x_px,y_px,X,Y\nA,1,abc,0,0\n" + GOOD_TAIL, ["line 2", "y_px", "'abc'", "not a number"]),
+        ("id,x_px,y_px,X,Y\nA,1,2,nan,0\n" + GOOD_TAIL, ["line 2", "X", "finite"]),
+        ("id,x_px,y_px,X,Y\nA,1,2,0,-inf\n" + GOOD_TAIL, ["line 2", "Y", "finite"]),
+        ("id,x_px,y_px,X,Y\nA,1,2,0,1e999\n" + GOOD_TAIL, ["line 2", "finite"]),
+        ("id,x_px,y_px,X,Y\n,1,2,0,0\n" + GOOD_TAIL, ["line 2", "id is empty"]),
+        ("id,x_px,y_px,X,Y\nA,1,2,0,0\n" + GOOD_TAIL + "B,1,1,1,1\n", ["line 7", "'B'", "line 3", "unique"]),
+        ("id,x_px,y_px,X,Y,role\nA,1,2,0,0,chek\n" + GOOD_TAIL, ["line 2", "'chek'", "control, check, off"]),
+        ("id,x_px,y_px,X,Y,sigma_px\nA,1,2,0,0,0\n" + GOOD_TAIL, ["line 2", "sigma_px", "positive"]),
+        ("id,x_px,y_px,X,Y,sigma_m\nA,1,2,0,0,-0.01\n" + GOOD_TAIL, ["line 2", "sigma_m", "positive"]),
+        ("id,x_px,y_px,X,Y\nA,1,2,0,0,5\n" + GOOD_TAIL, ["line 2", "6 values", "5 columns", "decimal comma"]),
+        ("id,x_px,y_px,X,Y\nA,1,2,0\n" + GOOD_TAIL, ["line 2", "Y", "empty", "4 values"]),
+        (
+            "id,x_px,y_px,X,Y,role\nA,1,2,0,0,check\nB,3,4,1,0\nC,5,6,1,1\nD,7,9,0,1,off\nE,1,1,1,1\n",
+            ["3 control point", "1 check", "1 off", "at least 4", "check points do not count"],
+        ),
+        ("id,x_px,y_px,X,Y,x\nA,1,2,0,0,0\n", ["line 1", "x", "more than once"]),
+        ('id,x_px,y_px,X,Y\n"A,1,2,0,0\n' + GOOD_TAIL, ["line 2"]),
+    ],
+)
 def test_bad_files_are_refused_with_file_line_and_advice(tmp_path, text, needles):
     path = write(tmp_path, text, name="facade_a.csv")
     with pytest.raises(PointsError) as info:
@@ -133,11 +142,21 @@ def test_check_inside_names_line_numbers(tmp_path):
 
 # ----------------------------------------------------------------- CSV round trip
 
-ids_st = st.text(st.characters(codec="utf-8", categories=("L", "N", "P", "S", "Zs")), min_size=1,
-                 max_size=12).map(str.strip).filter(bool)
+ids_st = (
+    st.text(st.characters(codec="utf-8", categories=("L", "N", "P", "S", "Zs")), min_size=1, max_size=12)
+    .map(str.strip)
+    .filter(bool)
+)
 num = st.floats(-1e7, 1e7, allow_nan=False)
-point_st = st.tuples(num, num, num, num, st.sampled_from(["control", "check", "off"]),
-                     st.none() | st.floats(1e-6, 100), st.none() | st.floats(1e-6, 100))
+point_st = st.tuples(
+    num,
+    num,
+    num,
+    num,
+    st.sampled_from(["control", "check", "off"]),
+    st.none() | st.floats(1e-6, 100),
+    st.none() | st.floats(1e-6, 100),
+)
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -145,8 +164,10 @@ point_st = st.tuples(num, num, num, num, st.sampled_from(["control", "check", "o
 def test_points_csv_round_trip(tmp_path, ids, data):
     rows = [data.draw(point_st) for _ in ids]
     roles = ["control"] * 4 + [r[4] for r in rows[4:]]
-    pts = tuple(ControlPoint(i, r[0], r[1], r[2], r[3], role=role, sigma_px=r[5], sigma_m=r[6])
-                for i, r, role in zip(ids, rows, roles))
+    pts = tuple(
+        ControlPoint(i, r[0], r[1], r[2], r[3], role=role, sigma_px=r[5], sigma_m=r[6])
+        for i, r, role in zip(ids, rows, roles)
+    )
     ps = PointSet(pts, source="mem")
     path = tmp_path / "rt.csv"
     write_points_csv(ps, path)
@@ -172,8 +193,11 @@ def test_write_is_atomic_and_replaces(tmp_path):
 
 
 def test_id_starting_with_hash_survives(tmp_path):
-    ps = PointSet.from_arrays(np.eye(4, 2) + [[0, 0]] * 4 + np.arange(4)[:, None],
-                              np.arange(8.0).reshape(4, 2), ids=["#1", 'a "q"', "b;c", "d,e"])
+    ps = PointSet.from_arrays(
+        np.eye(4, 2) + [[0, 0]] * 4 + np.arange(4)[:, None],
+        np.arange(8.0).reshape(4, 2),
+        ids=["#1", 'a "q"', "b;c", "d,e"],
+    )
     write_points_csv(ps, tmp_path / "h.csv")
     assert read_points(tmp_path / "h.csv").ids == ps.ids
 
@@ -192,18 +216,24 @@ def test_qgis_writes_check_points_disabled(tmp_path):
 
 # ----------------------------------------------------------------------- pixels
 
+
 def test_read_pixels(tmp_path):
     got = read_pixels(write(tmp_path, "ID,X_PX,Y_PX,comment\n# a\nw1, 10.5 ,20,left\nw2,30,40\n"))
     assert got == [("w1", 10.5, 20.0), ("w2", 30.0, 40.0)]
     assert read_pixels(write(tmp_path, BASIC))[0] == ("P1", 10.5, 20.25)
-    for text, needle in [("id,x_px\nw1,1\n", "y_px"), ("id,x_px,y_px\nw1,1,2\nw1,3,4\n", "line 3.*line 2"),
-                         ("id,x_px,y_px\nw1,1,inf\n", "line 2.*finite"), ("id,x_px,y_px\n", "no points"),
-                         ("id;x_px;y_px\nw1;1;2,3,4\n", "line 2.*not a number")]:
+    for text, needle in [
+        ("id,x_px\nw1,1\n", "y_px"),
+        ("id,x_px,y_px\nw1,1,2\nw1,3,4\n", "line 3.*line 2"),
+        ("id,x_px,y_px\nw1,1,inf\n", "line 2.*finite"),
+        ("id,x_px,y_px\n", "no points"),
+        ("id;x_px;y_px\nw1;1;2,3,4\n", "line 2.*not a number"),
+    ]:
         with pytest.raises(PointsError, match=needle):
             read_pixels(write(tmp_path, text, name="px.csv"))
 
 
 # ------------------------------------------------------------- surveyed 3D points
+
 
 def survey(azimuth=35.0, inside=False, n=8, seed=0):
     """A vertical wall in site coordinates and an upright photo of it from outside (or inside).
@@ -229,25 +259,26 @@ def enh_csv(P, uv, roles=None, extra=""):
     roles = roles or ["control"] * len(P)
     return "id,x_px,y_px,E,N,H,role\n" + "".join(
         f"s{i},{float(u)!r},{float(v)!r},{float(e)!r},{float(n)!r},{float(h)!r},{r}\n"
-        for i, ((u, v), (e, n, h), r) in enumerate(zip(uv, P, roles)))
+        for i, ((u, v), (e, n, h), r) in enumerate(zip(uv, P, roles))
+    )
 
 
 @pytest.mark.parametrize("inside", [False, True])
 def test_enh_points_get_facade_coordinates(tmp_path, inside):
     P, XY, uv, normal = survey(inside=inside)
-    P[7] += 0.5 * normal                       # a blunder 0.5 m in front of the wall, switched off
+    P[7] += 0.5 * normal  # a blunder 0.5 m in front of the wall, switched off
     roles = ["control"] * 6 + ["check", "off"]
     ps = read_points(write(tmp_path, enh_csv(P, uv, roles)))
-    assert ps.plane is not None and ps.plane.n_points == 7   # the off point is not fitted
+    assert ps.plane is not None and ps.plane.n_points == 7  # the off point is not fitted
     # X runs left to right as seen by the camera; origin at the leftmost / lowest fitted point
     X = XY[:7, 0].max() - XY[:, 0] if inside else XY[:, 0] - XY[:7, 0].min()
     np.testing.assert_allclose(ps.XY("all"), np.c_[X, XY[:, 1] - XY[:7, 1].min()], rtol=0, atol=1e-9)
     d = [p.out_of_plane_m for p in ps]
     np.testing.assert_allclose(d[:7], 0, atol=1e-9)
-    assert d[7] == pytest.approx(-0.5 if inside else 0.5, abs=1e-9)   # the normal points to the camera
+    assert d[7] == pytest.approx(-0.5 if inside else 0.5, abs=1e-9)  # the normal points to the camera
     assert ps.get("s0").enh == tuple(P[0])
     assert ps.ENH("check").shape == (1, 3)
-    ref = fit_facade_plane(P[:7], uv[:7])      # the plane facade_plane fits to control + check points
+    ref = fit_facade_plane(P[:7], uv[:7])  # the plane facade_plane fits to control + check points
     np.testing.assert_allclose(ps.XY("all"), ref.to_plane(P)[0], rtol=0, atol=1e-12)
 
 
@@ -255,7 +286,7 @@ def test_enh_round_trip_keeps_x_y_even_after_roles_change(tmp_path):
     P, XY, uv, _ = survey(n=10, seed=3)
     P = P + np.random.default_rng(1).normal(0, 0.004, P.shape)
     ps = read_points(write(tmp_path, enh_csv(P, uv)))
-    changed = ps.with_roles({"s2": "off", "s3": "check"})   # plane not refitted: X, Y stay
+    changed = ps.with_roles({"s2": "off", "s3": "check"})  # plane not refitted: X, Y stay
     for original in (ps, changed):
         write_points_csv(original, tmp_path / "rt.csv")
         text = (tmp_path / "rt.csv").read_text()
@@ -264,8 +295,11 @@ def test_enh_round_trip_keeps_x_y_even_after_roles_change(tmp_path):
         assert [dataclass_tuple(p) for p in back] == [dataclass_tuple(p) for p in original]
         # the plane's offset along its normal is refitted to the current control and check
         # points: exact when the roles are unchanged, a fraction of a millimetre otherwise
-        np.testing.assert_allclose([p.out_of_plane_m for p in back], [p.out_of_plane_m for p in original],
-                                   atol=1e-9 if original is ps else 2e-4)
+        np.testing.assert_allclose(
+            [p.out_of_plane_m for p in back],
+            [p.out_of_plane_m for p in original],
+            atol=1e-9 if original is ps else 2e-4,
+        )
         for k in ("origin", "x_axis", "y_axis", "normal"):
             np.testing.assert_allclose(getattr(back.plane, k), getattr(ps.plane, k), atol=1e-9)
 
@@ -275,8 +309,8 @@ def test_enh_and_xy_inconsistent_are_refused(tmp_path):
     ps = read_points(write(tmp_path, enh_csv(P, uv)))
     write_points_csv(ps, tmp_path / "both.csv")
     lines = (tmp_path / "both.csv").read_text().splitlines()
-    f = lines[5].split(",")                         # point s3 on line 6
-    f[7] = repr(float(f[7]) + 0.05)                 # its Y edited by 5 cm
+    f = lines[5].split(",")  # point s3 on line 6
+    f[7] = repr(float(f[7]) + 0.05)  # its Y edited by 5 cm
     lines[5] = ",".join(f)
     (tmp_path / "both.csv").write_text("\n".join(lines) + "\n")
     with pytest.raises(PointsError) as info:
@@ -294,10 +328,13 @@ def test_enh_and_xy_inconsistent_are_refused(tmp_path):
         read_points(tmp_path / "both.csv")
 
 
-@pytest.mark.parametrize("edit, needle", [
-    (lambda P: P[:, :1] * [[1, 1, 0]] + [[0, 0, 5]], "collinear"),         # all on one line
-    (lambda P: P, None),
-])
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda P: P[:, :1] * [[1, 1, 0]] + [[0, 0, 5]], "collinear"),  # all on one line
+        (lambda P: P, None),
+    ],
+)
 def test_enh_degenerate_plane_names_the_file(tmp_path, edit, needle):
     P, XY, uv, _ = survey(n=6)
     path = write(tmp_path, enh_csv(edit(P), uv), name="wall3d.csv")

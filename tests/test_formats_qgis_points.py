@@ -1,5 +1,6 @@
 """Tests for rectify.formats.qgis_points: QGIS georeferencer .points files, the half-pixel
 convention, errors and round trips."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -54,11 +55,18 @@ def test_qgis_convention_matches_rasterio_for_a_flipped_identity_grid():
         assert (sx, sy) == (p.u + 0.5, -(p.v + 0.5))
 
 
-@pytest.mark.parametrize("header", ["mapX,mapY,sourceX,sourceY,enable",
-                                    "mapX,mapY,pixelX,pixelY,enable,dX,dY,residual"])
+@pytest.mark.parametrize(
+    "header", ["mapX,mapY,sourceX,sourceY,enable", "mapX,mapY,pixelX,pixelY,enable,dX,dY,residual"]
+)
 def test_qgis_without_residuals_legacy_names_and_any_extension(tmp_path, header):
-    text = header + "\n" + "".join(f"{x},{y},{sx},{sy},1" + (",0,0,0" if "dX" in header else "") + "\n"
-                                   for x, y, sx, sy in [(0, 0, 1, -1), (1, 0, 9, -1), (1, 1, 9, -9), (0, 1, 1, -9)])
+    text = (
+        header
+        + "\n"
+        + "".join(
+            f"{x},{y},{sx},{sy},1" + (",0,0,0" if "dX" in header else "") + "\n"
+            for x, y, sx, sy in [(0, 0, 1, -1), (1, 0, 9, -1), (1, 1, 9, -9), (0, 1, 1, -9)]
+        )
+    )
     ps = read_points(write(tmp_path, text, name="gcps.txt"))
     np.testing.assert_array_equal(ps.uv(), [[0.5, 0.5], [8.5, 0.5], [8.5, 8.5], [0.5, 8.5]])
 
@@ -69,15 +77,24 @@ def test_qgis_errors(tmp_path):
     with pytest.raises(PointsError, match="line 2: enable"):
         read_points(write(tmp_path, "mapX,mapY,sourceX,sourceY,enable\n0,0,1,-1,yes\n", name="q.points"))
     with pytest.raises(PointsError, match="negate sourceY"):
-        read_points(write(tmp_path, "mapX,mapY,sourceX,sourceY,enable\n" + "0,0,1,1,1\n1,0,9,1,1\n"
-                          "1,1,9,9,1\n0,1,1,9,1\n", name="q.points"))
+        read_points(
+            write(
+                tmp_path,
+                "mapX,mapY,sourceX,sourceY,enable\n" + "0,0,1,1,1\n1,0,9,1,1\n1,1,9,9,1\n0,1,1,9,1\n",
+                name="q.points",
+            )
+        )
     with pytest.raises(PointsError, match="3 control point"):
         read_points(write(tmp_path, QGIS.replace("0,7,0.5,-700.5,1", "0,7,0.5,-700.5,0"), name="q.points"))
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.lists(st.tuples(st.floats(-0.5, 20000), st.floats(-0.5, 20000), num, num, st.booleans()),
-                min_size=4, max_size=15), st.none() | st.just('PROJCRS["local"]'))
+@given(
+    st.lists(
+        st.tuples(st.floats(-0.5, 20000), st.floats(-0.5, 20000), num, num, st.booleans()), min_size=4, max_size=15
+    ),
+    st.none() | st.just('PROJCRS["local"]'),
+)
 def test_qgis_round_trip(tmp_path, rows, crs):
     roles = ["control"] * 4 + ["control" if r[4] else "off" for r in rows[4:]]
     ps = PointSet.from_arrays([r[:2] for r in rows], [r[2:4] for r in rows], roles=roles)

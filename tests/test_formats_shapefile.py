@@ -1,4 +1,5 @@
 """Tests for rectify.formats.shapefile: facade elements as ESRI Shapefiles (pyshp)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -11,11 +12,13 @@ from rectify.formats.shapefile import dbf_field_names, read_shapefile, shapefile
 
 
 def sample() -> Elements:
-    return Elements((
-        Element("W1", "window", "polygon", [(1, 1), (2, 1), (2, 2.5), (1, 2.5)], {"note": "sash\nrotten", "n": 3}),
-        Element("S-ü/1", "stone <lime>", "polygon", [(3, 1), (5, 1), (5, 3), (4, 3), (4, 2), (3, 2)]),
-        Element("P1", "downpipe", "line", [(6, 0), (6, 7.5), (6.2, 7.8)], {"material": "zinc"}),
-    ))
+    return Elements(
+        (
+            Element("W1", "window", "polygon", [(1, 1), (2, 1), (2, 2.5), (1, 2.5)], {"note": "sash\nrotten", "n": 3}),
+            Element("S-ü/1", "stone <lime>", "polygon", [(3, 1), (5, 1), (5, 3), (4, 3), (4, 2), (3, 2)]),
+            Element("P1", "downpipe", "line", [(6, 0), (6, 7.5), (6.2, 7.8)], {"material": "zinc"}),
+        )
+    )
 
 
 # ---------------------------------------------------------------- Shapefile
@@ -29,21 +32,25 @@ def test_shapefile_round_trip_files_orientation_and_crs(tmp_path):
     with shapefile.Reader(str(tmp_path / "south_polygons.shp")) as r:
         assert r.shapeType == shapefile.POLYGON and len(r) == 2
         ring = np.array(r.shape(0).points)
-        assert np.array_equal(ring[0], ring[-1]) and signed_area(ring[:-1]) < 0   # clockwise, as ESRI wants
+        assert np.array_equal(ring[0], ring[-1]) and signed_area(ring[:-1]) < 0  # clockwise, as ESRI wants
         assert [f[0] for f in r.fields[1:]] == ["id", "layer", "note", "n"]
-    back = read_shapefile(tmp_path / "south")        # the stem reads both sets
+    back = read_shapefile(tmp_path / "south")  # the stem reads both sets
     assert sorted(back.ids) == sorted(els.ids)
     for e in els:
         b = back[e.id]
         assert (b.layer, b.kind) == (e.layer, e.kind) and np.array_equal(b.coords, e.coords)
-    assert back["W1"].properties == {"note": "sash\nrotten", "n": "3"}   # text, as documented
+    assert back["W1"].properties == {"note": "sash\nrotten", "n": "3"}  # text, as documented
     assert read_shapefile(tmp_path / "south_lines.shp").ids == ("P1",)
 
 
 def test_shapefile_limits_and_field_names(tmp_path):
     assert dbf_field_names(["restoration_note", "restoration_date", "Höhe", "1st", "ID"]) == {
-        "restoration_note": "restoratio", "restoration_date": "restorat_2", "Höhe": "Hohe", "1st": "f1st",
-        "ID": "ID_2"}
+        "restoration_note": "restoratio",
+        "restoration_date": "restorat_2",
+        "Höhe": "Hohe",
+        "1st": "f1st",
+        "ID": "ID_2",
+    }
     long = Elements((Element("a", "L", "line", [(0, 0), (1, 1)], {"note": "x" * 300}),))
     with pytest.raises(ElementsError, match="element a: note is 300 bytes.*254"):
         write_shapefile(long, tmp_path / "long")

@@ -1,4 +1,5 @@
 """Tests for rectify.formats.text: the one capped, line-numbered reader of text inputs."""
+
 from __future__ import annotations
 
 import os
@@ -6,13 +7,19 @@ import os
 import pytest
 
 from rectify.errors import InputFileError, PointsError, RectifyError
-from rectify.formats.text import (MAX_TEXT_BYTES, decode_text, numbered_lines, read_capped_bytes, read_numbered_lines,
-                                  read_text)
+from rectify.formats.text import (
+    MAX_TEXT_BYTES,
+    decode_text,
+    numbered_lines,
+    read_capped_bytes,
+    read_numbered_lines,
+    read_text,
+)
 
 
 def test_cap_is_checked_before_reading_and_names_the_file(tmp_path):
     p = tmp_path / "big.csv"
-    with open(p, "wb") as fh:           # a sparse file: large on stat, nothing to read
+    with open(p, "wb") as fh:  # a sparse file: large on stat, nothing to read
         fh.truncate(MAX_TEXT_BYTES + 1)
     with pytest.raises(InputFileError, match=r"big\.csv: 20 MB is too large for a points file \(limit 20 MB\)"):
         read_text(p, "points")
@@ -29,7 +36,7 @@ def test_cap_holds_for_a_stream_without_a_size(tmp_path):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     pid = os.fork()
-    if pid == 0:                         # the writer: more than the cap, then exit
+    if pid == 0:  # the writer: more than the cap, then exit
         with open(fifo, "wb") as fh:
             try:
                 fh.write(b"y" * 1000)
@@ -61,7 +68,7 @@ def test_binary_and_undecodable_files_are_refused(tmp_path):
     with pytest.raises(InputFileError, match=r"latin\.csv: is not UTF-8 text \(byte 11\).*save it as UTF-8"):
         read_text(latin, "points")
     assert read_text(latin, "points", latin1_fallback=True) == "id\nFenster-ä\n"
-    with pytest.raises(InputFileError, match="binary"):          # the fallback never reads binary as text
+    with pytest.raises(InputFileError, match="binary"):  # the fallback never reads binary as text
         read_text(png, "points", latin1_fallback=True)
 
 
@@ -73,7 +80,7 @@ def test_missing_file_and_folder(tmp_path):
     with pytest.raises(InputFileError, match="is a folder, not a lines file; give the file itself"):
         read_text(tmp_path, "lines")
     err = pytest.raises(InputFileError, read_text, tmp_path, "lines", content_error=PointsError).value
-    assert isinstance(err, RectifyError) and isinstance(err, OSError)   # a folder is not bad content
+    assert isinstance(err, RectifyError) and isinstance(err, OSError)  # a folder is not bad content
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root reads files without read permission")

@@ -8,6 +8,7 @@ examples get past the first check. Seeded (``derandomize=True``) and bounded
 (``max_examples``, 500 in all): the suite runs the same examples everywhere, in about
 15 s; ``RECTIFY_FUZZ_SCALE=10`` runs ten times as many.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -22,12 +23,26 @@ from xml.sax.saxutils import escape
 import cv2
 import numpy as np
 import pytest
+from fuzz_strategies import (
+    DISTANCES,
+    LINES,
+    POINTS_3D,
+    POINTS_CSV,
+    PROJECT,
+    PROJECT_SOUTH,
+    QGIS,
+    cell,
+    free_table,
+    mutated_bytes,
+    mutated_dxf,
+    mutated_lines,
+    number_text,
+    project_with_building,
+    toml_value,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fuzz_strategies import (DISTANCES, LINES, POINTS_3D, POINTS_CSV, PROJECT, QGIS, cell, free_table,
-                             mutated_bytes, mutated_dxf, mutated_lines, number_text, PROJECT_SOUTH,
-                             project_with_building, toml_value)
 from rectify.errors import RectifyError
 from rectify.formats import read_elements, read_points
 from rectify.formats.camera_files import read_camera
@@ -38,8 +53,14 @@ from rectify.project import load_project
 SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 #: RECTIFY_FUZZ_SCALE=10 runs ten times the examples (a deeper run by hand; CI runs 1)
 SCALE = int(os.environ.get("RECTIFY_FUZZ_SCALE", "1"))
-FUZZ = settings(derandomize=True, max_examples=60 * SCALE, deadline=None, database=None,
-                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+FUZZ = settings(
+    derandomize=True,
+    max_examples=60 * SCALE,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+
 
 def digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else "-"
@@ -83,8 +104,10 @@ def write(folder: str, name: str, data: bytes | str) -> Path:
 
 # ---------------------------------------------------------------------------- points
 @FUZZ
-@given(st.one_of(mutated_lines(POINTS_CSV), mutated_lines(POINTS_3D), mutated_lines(QGIS), free_table()),
-       st.sampled_from([0, 4]))
+@given(
+    st.one_of(mutated_lines(POINTS_CSV), mutated_lines(POINTS_3D), mutated_lines(QGIS), free_table()),
+    st.sampled_from([0, 4]),
+)
 def test_points_readers(text, min_control):
     with tempfile.TemporaryDirectory() as tmp:
         path = write(tmp, "points.csv", text)
@@ -93,6 +116,7 @@ def test_points_readers(text, min_control):
             ps = read_points(path, min_control=min_control)
             ps.check_distinct()
             ps.check_inside(6000, 4000)
+
         survives(read, path)
 
 
@@ -107,10 +131,11 @@ def test_lines_and_distances_readers(text):
 
 # ---------------------------------------------------------------------------- cameras
 CAMERA = json.loads((SAMPLES / "camera.json").read_text())
-json_value = st.recursive(st.none() | st.booleans() | st.floats() | st.integers(-10 ** 20, 10 ** 20) |
-                          st.text(max_size=6) | st.just("HUGE"),
-                          lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner,
-                                                                                    max_size=3), max_leaves=6)
+json_value = st.recursive(
+    st.none() | st.booleans() | st.floats() | st.integers(-(10**20), 10**20) | st.text(max_size=6) | st.just("HUGE"),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=4), inner, max_size=3),
+    max_leaves=6,
+)
 
 
 @st.composite
@@ -121,7 +146,7 @@ def camera_json(draw):
             d[key] = draw(json_value)
         else:
             d.pop(key, None)
-    text = json.dumps(d)     # json.dumps writes NaN/Infinity: the reader must refuse them
+    text = json.dumps(d)  # json.dumps writes NaN/Infinity: the reader must refuse them
     return text.replace('"HUGE"', "9" * 5000)
 
 
@@ -140,8 +165,29 @@ distortion_coefficients: !!opencv-matrix
    dt: d
    data: [ {d} ]
 """
-XML_TAGS = ["width", "height", "f", "fx", "fy", "cx", "cy", "b1", "b2", "k1", "k2", "k3", "k4", "p1", "p2", "p3",
-            "skew", "projection", "date", "resolution", "bogus"]
+XML_TAGS = [
+    "width",
+    "height",
+    "f",
+    "fx",
+    "fy",
+    "cx",
+    "cy",
+    "b1",
+    "b2",
+    "k1",
+    "k2",
+    "k3",
+    "k4",
+    "p1",
+    "p2",
+    "p3",
+    "skew",
+    "projection",
+    "date",
+    "resolution",
+    "bogus",
+]
 
 
 @st.composite
@@ -149,23 +195,34 @@ def camera_text(draw):
     kind = draw(st.sampled_from(["yaml", "metashape", "lens", "opencv-xml"]))
     if kind == "yaml":
         nd = draw(st.sampled_from([4, 5, 8, 14, 3]))
-        vals = {k: draw(st.one_of(number_text, st.sampled_from(["2400", "1600", "2200.", "1200.", "800."])))
-                for k in ("w", "h", "fx", "fy", "cx", "cy")}
+        vals = {
+            k: draw(st.one_of(number_text, st.sampled_from(["2400", "1600", "2200.", "1200.", "800."])))
+            for k in ("w", "h", "fx", "fy", "cx", "cy")
+        }
         ds = ", ".join(draw(number_text) if draw(st.booleans()) else "0." for _ in range(nd))
         return FILESTORAGE.format(nd=nd, d=ds, **vals)
     if kind == "opencv-xml":
-        return ('<?xml version="1.0"?>\n<opencv_storage>\n<image_width>' + escape(draw(cell)) +
-                '</image_width><image_height>1600</image_height>\n<camera_matrix type_id="opencv-matrix">'
-                '<rows>3</rows><cols>3</cols><dt>d</dt><data>2200. 0. ' + escape(draw(number_text)) +
-                ' 0. 2200. 800. 0. 0. 1.</data></camera_matrix>\n<distortion_coefficients type_id="opencv-matrix">'
-                '<rows>5</rows><cols>1</cols><dt>d</dt><data>' + escape(draw(number_text)) +
-                ' 0. 0. 0. 0.</data></distortion_coefficients>\n</opencv_storage>\n')
-    base = (["width", "height", "f", "cx", "cy", "k1", "p1"] if kind == "metashape"
-            else ["width", "height", "fx", "fy", "cx", "cy", "k1", "p2"])
+        return (
+            '<?xml version="1.0"?>\n<opencv_storage>\n<image_width>'
+            + escape(draw(cell))
+            + '</image_width><image_height>1600</image_height>\n<camera_matrix type_id="opencv-matrix">'
+            "<rows>3</rows><cols>3</cols><dt>d</dt><data>2200. 0. "
+            + escape(draw(number_text))
+            + ' 0. 2200. 800. 0. 0. 1.</data></camera_matrix>\n<distortion_coefficients type_id="opencv-matrix">'
+            "<rows>5</rows><cols>1</cols><dt>d</dt><data>"
+            + escape(draw(number_text))
+            + " 0. 0. 0. 0.</data></distortion_coefficients>\n</opencv_storage>\n"
+        )
+    base = (
+        ["width", "height", "f", "cx", "cy", "k1", "p1"]
+        if kind == "metashape"
+        else ["width", "height", "fx", "fy", "cx", "cy", "k1", "p2"]
+    )
     good = {"width": "2400", "height": "1600", "f": "2200", "fx": "2200", "fy": "2200", "cx": "3", "cy": "-2"}
     tags = base + draw(st.lists(st.sampled_from(XML_TAGS), max_size=2))
-    body = "".join(f"<{t}>{escape(draw(cell) if draw(st.integers(0, 3)) == 0 else good.get(t, '0.01'))}</{t}>"
-                   for t in tags)
+    body = "".join(
+        f"<{t}>{escape(draw(cell) if draw(st.integers(0, 3)) == 0 else good.get(t, '0.01'))}</{t}>" for t in tags
+    )
     return f'<?xml version="1.0"?>\n<calibration>{body}</calibration>\n'
 
 
@@ -179,8 +236,9 @@ def test_camera_readers(content):
 
 
 # ---------------------------------------------------------------------------- elements
-coordinate = st.one_of(st.floats(-20, 20), st.floats(), st.integers(-10 ** 20, 10 ** 20), st.just("HUGE"),
-                       st.text(max_size=2), st.none())
+coordinate = st.one_of(
+    st.floats(-20, 20), st.floats(), st.integers(-(10**20), 10**20), st.just("HUGE"), st.text(max_size=2), st.none()
+)
 
 
 @st.composite
@@ -190,7 +248,10 @@ def geojson_text(draw):
         ring = draw(st.lists(st.lists(coordinate, min_size=0, max_size=3), min_size=0, max_size=5))
         gtype = draw(st.sampled_from(["Polygon", "LineString", "MultiPolygon", "Point", None]))
         coords = [ring] if gtype in ("Polygon", "MultiLineString") else [[ring]] if gtype == "MultiPolygon" else ring
-        props = {"id": draw(st.one_of(st.just(f"e{k}"), json_value)), "layer": draw(st.one_of(st.just("W"), json_value))}
+        props = {
+            "id": draw(st.one_of(st.just(f"e{k}"), json_value)),
+            "layer": draw(st.one_of(st.just("W"), json_value)),
+        }
         features.append({"type": "Feature", "properties": props, "geometry": {"type": gtype, "coordinates": coords}})
     doc = {"type": draw(st.sampled_from(["FeatureCollection", "Feature", "x"])), "features": features}
     return json.dumps(doc).replace('"HUGE"', "9" * 5000)
@@ -244,15 +305,26 @@ def test_dxf_elements_reader(text, units):
 
 # ---------------------------------------------------------------------------- project
 @FUZZ
-@given(st.one_of(st.builds(PROJECT.format, scale=toml_value, gsd=toml_value, tolerance=toml_value,
-                           camera=toml_value, facade=toml_value),
-                 st.text(max_size=60)))
+@given(
+    st.one_of(
+        st.builds(
+            PROJECT.format, scale=toml_value, gsd=toml_value, tolerance=toml_value, camera=toml_value, facade=toml_value
+        ),
+        st.text(max_size=60),
+    )
+)
 def test_project_reader(text):
     with tempfile.TemporaryDirectory() as tmp:
         path = write(tmp, "project.toml", text)
         for name in ("photo.jpg", "points.csv", "camera.json"):
-            write(tmp, name, (SAMPLES / ("facade.jpg" if name == "photo.jpg" else
-                                         "facade_points.csv" if name == "points.csv" else name)).read_bytes())
+            write(
+                tmp,
+                name,
+                (
+                    SAMPLES
+                    / ("facade.jpg" if name == "photo.jpg" else "facade_points.csv" if name == "points.csv" else name)
+                ).read_bytes(),
+            )
         survives(lambda: load_project(path), path)
 
 
@@ -270,16 +342,22 @@ def test_project_building_reader(text):
 
 
 def test_project_building_beyond_the_bound_is_refused():
-    text = PROJECT_SOUTH + '\n[building]\nfootprint = [[0, 0], [1e200, 0], [12, 8], [0, 8]]\nheight = 6.0\n'
+    text = PROJECT_SOUTH + "\n[building]\nfootprint = [[0, 0], [1e200, 0], [12, 8], [0, 8]]\nheight = 6.0\n"
     with tempfile.TemporaryDirectory() as tmp:
-        for name, src in (("photo.jpg", "facade.jpg"), ("points.csv", "facade_points.csv"),
-                          ("camera.json", "camera.json")):
+        for name, src in (
+            ("photo.jpg", "facade.jpg"),
+            ("points.csv", "facade_points.csv"),
+            ("camera.json", "camera.json"),
+        ):
             write(tmp, name, (SAMPLES / src).read_bytes())
-        assert load_project(write(tmp, "project.toml", PROJECT_SOUTH)).facades[0].id == "south"   # it loads
+        assert load_project(write(tmp, "project.toml", PROJECT_SOUTH)).facades[0].id == "south"  # it loads
     with tempfile.TemporaryDirectory() as tmp:
         path = write(tmp, "project.toml", text)
-        for name, src in (("photo.jpg", "facade.jpg"), ("points.csv", "facade_points.csv"),
-                          ("camera.json", "camera.json")):
+        for name, src in (
+            ("photo.jpg", "facade.jpg"),
+            ("points.csv", "facade_points.csv"),
+            ("camera.json", "camera.json"),
+        ):
             write(tmp, name, (SAMPLES / src).read_bytes())
         with pytest.raises(RectifyError, match=r"footprint.*point #1 is 1e\+200, beyond the bound of ±1e\+08 m"):
             load_project(path)

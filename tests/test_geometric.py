@@ -1,4 +1,5 @@
 """Rectification from lines and from measured distances, on synthetic facades with exact truth."""
+
 from __future__ import annotations
 
 import itertools
@@ -8,13 +9,22 @@ import numpy as np
 import pytest
 
 from rectify.errors import DegenerateError, PointsError, SettingsError
-from rectify.geometric import (FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance, geometric_report,
-                               parse_known_distance, parse_rectangle,
-                               solution_from_distances, solution_from_lines, solve_from_distances,
-                               solve_from_lines)
+from rectify.geometric import (
+    FacadeLine,
+    KnownDistance,
+    KnownRectangle,
+    MeasuredDistance,
+    geometric_report,
+    parse_known_distance,
+    parse_rectangle,
+    solution_from_distances,
+    solution_from_lines,
+    solve_from_distances,
+    solve_from_lines,
+)
+from rectify.photo import raw_to_display
 from rectify.points import ControlPoint, PointSet
 from rectify.products import write_products
-from rectify.photo import raw_to_display
 from rectify.solve import SolveSettings
 from rectify.synthetic import oblique_scene, window_grid
 from rectify.writers.report_json import report_json_text
@@ -25,8 +35,16 @@ SIZE = (1600, 1200)
 
 def scene(distortion="strong", yaw=35.0, pitch=5.0, roll=0.0):
     # a coarse texture: nothing is rendered, only projected
-    return oblique_scene(yaw_deg=yaw, pitch_deg=pitch, roll_deg=roll, width_m=W, height_m=H, image_size=SIZE,
-                         distortion=distortion, px_per_m=10)
+    return oblique_scene(
+        yaw_deg=yaw,
+        pitch_deg=pitch,
+        roll_deg=roll,
+        width_m=W,
+        height_m=H,
+        image_size=SIZE,
+        distortion=distortion,
+        px_per_m=10,
+    )
 
 
 def window_block():
@@ -38,10 +56,10 @@ def window_block():
     xl, xr = cols[0] - ww / 2, cols[-1] + ww / 2
     yb, yt = 0.33 * fh, (floors - 1) * fh + 0.33 * fh + wh
     segs = []
-    for k in range(floors):   # window heads and sills of a storey, marked from the first to the last window
+    for k in range(floors):  # window heads and sills of a storey, marked from the first to the last window
         y0 = k * fh + 0.33 * fh
         segs += [((xl, y0), (xr, y0), "h"), ((xl, y0 + wh), (xr, y0 + wh), "h")]
-    for x in cols:            # jambs of a column of windows, marked from the lowest to the highest
+    for x in cols:  # jambs of a column of windows, marked from the lowest to the highest
         segs += [((x - ww / 2, yb), (x - ww / 2, yt), "v"), ((x + ww / 2, yb), (x + ww / 2, yt), "v")]
     return segs, np.array([[xl, yb], [xr, yb], [xr, yt], [xl, yt]])
 
@@ -74,23 +92,29 @@ def line_case(distortion, use_camera, scale, noise_px=0.5, seed=1, **kw):
     lines = marked_lines(shot, noise_px, rng)
     ids, XY, uv = targets(texture, shot)
     if scale == "distance":
-        a, b = ids.index("T19"), ids.index("T24")            # bottom row, left and right end
-        sb = KnownDistance(tuple(uv[a] + rng.normal(0, noise_px, 2)), tuple(uv[b] + rng.normal(0, noise_px, 2)),
-                           float(np.hypot(*(XY[b] - XY[a]))))
+        a, b = ids.index("T19"), ids.index("T24")  # bottom row, left and right end
+        sb = KnownDistance(
+            tuple(uv[a] + rng.normal(0, noise_px, 2)),
+            tuple(uv[b] + rng.normal(0, noise_px, 2)),
+            float(np.hypot(*(XY[b] - XY[a]))),
+        )
         origin = XY[a]
     elif scale == "distances":
-        a, b, c = ids.index("T19"), ids.index("T24"), ids.index("T01")   # along the bottom, up the left side
-        n = lambda k: tuple(uv[k] + rng.normal(0, noise_px, 2))          # noqa: E731
-        pa = n(a)                                                        # one marked point A
-        sb = [KnownDistance(pa, n(b), float(np.hypot(*(XY[b] - XY[a])))),
-              KnownDistance(pa, n(c), float(np.hypot(*(XY[c] - XY[a]))), ids=("A", "C"))]
+        a, b, c = ids.index("T19"), ids.index("T24"), ids.index("T01")  # along the bottom, up the left side
+        n = lambda k: tuple(uv[k] + rng.normal(0, noise_px, 2))  # noqa: E731
+        pa = n(a)  # one marked point A
+        sb = [
+            KnownDistance(pa, n(b), float(np.hypot(*(XY[b] - XY[a])))),
+            KnownDistance(pa, n(c), float(np.hypot(*(XY[c] - XY[a]))), ids=("A", "C")),
+        ]
         origin = XY[a]
     else:
         _, rect_xy = window_block()
         uvr = shot.project(rect_xy)[0] + rng.normal(0, noise_px, (4, 2))
-        order = [2, 0, 3, 1]                                 # any order will do
-        sb = KnownRectangle(tuple(map(tuple, uvr[order])), float(rect_xy[1, 0] - rect_xy[0, 0]),
-                            float(rect_xy[3, 1] - rect_xy[0, 1]))
+        order = [2, 0, 3, 1]  # any order will do
+        sb = KnownRectangle(
+            tuple(map(tuple, uvr[order])), float(rect_xy[1, 0] - rect_xy[0, 0]), float(rect_xy[3, 1] - rect_xy[0, 1])
+        )
         origin = rect_xy[0]
     camera = shot.camera if use_camera else None
     rect = solve_from_lines(lines, camera, SIZE, sb, sigma_px=max(noise_px, 0.1), n_samples=100)
@@ -99,9 +123,16 @@ def line_case(distortion, use_camera, scale, noise_px=0.5, seed=1, **kw):
     return err, np.sqrt(cov[:, 0, 0] + cov[:, 1, 1]), rect
 
 
-@pytest.mark.parametrize("distortion, use_camera, scale", [
-    ("strong", True, "distance"), ("none", True, "distance"), ("none", False, "rectangle"),
-    ("strong", True, "rectangle"), ("none", False, "distances")])
+@pytest.mark.parametrize(
+    "distortion, use_camera, scale",
+    [
+        ("strong", True, "distance"),
+        ("none", True, "distance"),
+        ("none", False, "rectangle"),
+        ("strong", True, "rectangle"),
+        ("none", False, "distances"),
+    ],
+)
 def test_exact_lines_give_the_exact_facade(distortion, use_camera, scale):
     err, _, rect = line_case(distortion, use_camera, scale, noise_px=0.0)
     assert err.max() < 1e-6
@@ -109,17 +140,20 @@ def test_exact_lines_give_the_exact_facade(distortion, use_camera, scale):
     assert rect.transform.orientation == 1
 
 
-@pytest.mark.parametrize("distortion, use_camera, scale", [
-    ("strong", True, "distance"),       # distortion removed first, K gives the aspect
-    ("none", True, "distance"),
-    ("none", False, "rectangle"),       # no camera at all: the rectangle gives the aspect
-    ("strong", True, "rectangle"),
-    ("none", False, "distances"),       # no camera: a second distance in the other direction
-])
+@pytest.mark.parametrize(
+    "distortion, use_camera, scale",
+    [
+        ("strong", True, "distance"),  # distortion removed first, K gives the aspect
+        ("none", True, "distance"),
+        ("none", False, "rectangle"),  # no camera at all: the rectangle gives the aspect
+        ("strong", True, "rectangle"),
+        ("none", False, "distances"),  # no camera: a second distance in the other direction
+    ],
+)
 def test_noisy_lines_place_targets_well_within_one_percent(distortion, use_camera, scale):
     err, sigma, rect = line_case(distortion, use_camera, scale, noise_px=0.5)
-    assert err.max() < 0.005 * W, err.max()        # the goal is 1 % of the facade size
-    assert (err < 4 * sigma + 1e-3).all()          # and the predicted precision is honest
+    assert err.max() < 0.005 * W, err.max()  # the goal is 1 % of the facade size
+    assert (err < 4 * sigma + 1e-3).all()  # and the predicted precision is honest
     assert rect.info["monte_carlo"]["samples"] == 100
 
 
@@ -129,7 +163,7 @@ def test_undistortion_matters():
     assert without.max() > 3 * with_cam.max()
     bent = rect.info["line_rms_px"]
     straight = line_case("strong", True, "rectangle")[2].info["line_rms_px"]
-    assert bent["h"] > 2 * straight["h"] and bent["v"] > 2 * straight["v"]   # the residuals show it
+    assert bent["h"] > 2 * straight["h"] and bent["v"] > 2 * straight["v"]  # the residuals show it
     assert any("no calibrated camera" in w for w in rect.info["warnings"])
 
 
@@ -142,8 +176,11 @@ def test_monte_carlo_sigma_matches_the_spread():
     for seed in range(16):
         rng = np.random.default_rng(100 + seed)
         lines = marked_lines(shot, 1.0, rng)
-        sb = KnownDistance(tuple(uv[a] + rng.normal(0, 1.0, 2)), tuple(uv[b] + rng.normal(0, 1.0, 2)),
-                           float(np.hypot(*(XY[b] - XY[a]))))
+        sb = KnownDistance(
+            tuple(uv[a] + rng.normal(0, 1.0, 2)),
+            tuple(uv[b] + rng.normal(0, 1.0, 2)),
+            float(np.hypot(*(XY[b] - XY[a]))),
+        )
         rect = solve_from_lines(lines, shot.camera, SIZE, sb, sigma_px=1.0, n_samples=150, seed=seed)
         XYp, cov = located(rect, shot.camera, uv[[ids.index("T01"), ids.index("T06")]])
         runs.append(XYp)
@@ -167,7 +204,7 @@ def test_rolled_camera_with_exif_orientation():
     assert np.abs(located(good, shot.camera, uv)[0] + XY[a] - XY).max() < 1e-6
     wrong = solve_from_lines(lines, shot.camera, SIZE, sb, orientation=14 - orient, n_samples=0)  # 6 <-> 8
     assert np.abs(located(wrong, shot.camera, uv)[0] + XY[a] - XY).max() > 1.0
-    assert good.transform.orientation == wrong.transform.orientation == 1   # never mirrored
+    assert good.transform.orientation == wrong.transform.orientation == 1  # never mirrored
     upright = solve_from_lines(lines, shot.camera, SIZE, sb, orientation=1, n_samples=0)
     assert upright.transform.orientation == 1
 
@@ -181,15 +218,16 @@ def test_report_from_lines_with_check_points():
     sb = KnownDistance(tuple(uv[a]), tuple(uv[b]), float(np.hypot(*(XY[b] - XY[a]))), ids=("T19a", "T24a"))
     rect = solve_from_lines(lines, shot.camera, SIZE, sb, n_samples=60)
     check = PointSet(tuple(ControlPoint(i, *uv[k], *(XY[k] - XY[a]), role="check") for k, i in enumerate(ids)))
-    sol = solution_from_lines(rect, shot.camera, SIZE, SolveSettings(scale="1:200"), check=check,
-                              locate=[("T01", *uv[0])])
+    sol = solution_from_lines(
+        rect, shot.camera, SIZE, SolveSettings(scale="1:200"), check=check, locate=[("T01", *uv[0])]
+    )
     rep = geometric_report(sol, rect)
     assert rep["n_check"] == len(ids) and rep["n_control"] == 2 * len(lines) + 2
     assert rep["rmse_check_m"] < 0.02 and rep["rmse_control_m"] < 1e-9
     assert rep["located"][0]["sigma_X"] > 0 and rep["geometric"]["method"] == "lines"
     assert len(rep["geometric"]["lines"]) == len(lines)
     assert rep["verdict"] in ("pass", "fail")
-    json.loads(report_json_text(rep))                      # JSON-ready
+    json.loads(report_json_text(rep))  # JSON-ready
     no_check = solution_from_lines(rect, shot.camera, SIZE)
     assert any("no check points" in w for w in no_check.warnings)
 
@@ -204,7 +242,7 @@ def test_line_errors():
     with pytest.raises(PointsError, match="at least 2 of each"):
         solve_from_lines(hs + vs[:1], shot.camera, SIZE, sb)
     with pytest.raises(DegenerateError, match="aspect ratio"):
-        solve_from_lines(lines, None, SIZE, sb)           # uncalibrated: one distance is not enough
+        solve_from_lines(lines, None, SIZE, sb)  # uncalibrated: one distance is not enough
     relabelled = [FacadeLine(ln.id, ln.u1, ln.v1, ln.u2, ln.v2, "v") for ln in hs[:2]]
     with pytest.raises(DegenerateError, match="same vanishing point"):
         solve_from_lines(hs[2:4] + relabelled, shot.camera, SIZE, sb)
@@ -218,7 +256,7 @@ def test_line_errors():
     with pytest.raises(SettingsError, match="scale_by"):
         solve_from_lines(lines, shot.camera, SIZE, 12.0)
     with pytest.raises(DegenerateError, match="rectangle"):
-        corners = tuple(map(tuple, uv[[0, 1, 2, 3]]))      # four targets on one row: no rectangle
+        corners = tuple(map(tuple, uv[[0, 1, 2, 3]]))  # four targets on one row: no rectangle
         solve_from_lines(lines, None, SIZE, KnownRectangle(corners, 2.0, 1.0))
 
 
@@ -245,7 +283,7 @@ def distance_case(names, pairs=None, noise_m=0.002, seed=0, blunder=None, distor
     return ds, shot, ids, XY, uv
 
 
-QUAD = ["T19", "T24", "T06", "T01"]    # the four outer targets: bottom left, bottom right, top right, top left
+QUAD = ["T19", "T24", "T06", "T01"]  # the four outer targets: bottom left, bottom right, top right, top left
 QUAD_PAIRS = [("T19", "T24"), ("T24", "T06"), ("T06", "T01"), ("T01", "T19"), ("T19", "T06"), ("T24", "T01")]
 
 
@@ -255,7 +293,7 @@ def test_four_points_six_distances_exact():
     got = ds.points.XY("control")
     assert np.abs(got - truth[[ids.index(n) for n in QUAD]]).max() < 1e-6
     assert ds.info["datum"] == ["T19", "T24"] and ds.info["redundancy"] == 1
-    assert got[2, 1] > 0 and got[3, 1] > 0            # the upper side has Y up: not mirrored
+    assert got[2, 1] > 0 and got[3, 1] > 0  # the upper side has Y up: not mirrored
     sol = solution_from_distances(ds, shot.camera, SIZE)
     assert sol.transform.orientation == 1
 
@@ -272,13 +310,13 @@ def test_four_points_within_what_the_distances_allow():
         errors.append(np.hypot(*(got - truth).T))
         sigmas.append(np.hypot([p.sigma_X for p in sol.located], [p.sigma_Y for p in sol.located]))
     errors, sigmas = np.array(errors), np.array(sigmas)
-    rms_err = np.sqrt((errors ** 2).mean(axis=0))          # per target, over the Monte Carlo runs
-    rms_sig = np.sqrt((sigmas ** 2).mean(axis=0))
-    datum = rms_sig < 1e-6                                 # A = (0, 0) exactly
+    rms_err = np.sqrt((errors**2).mean(axis=0))  # per target, over the Monte Carlo runs
+    rms_sig = np.sqrt((sigmas**2).mean(axis=0))
+    datum = rms_sig < 1e-6  # A = (0, 0) exactly
     assert datum.sum() == 1 and rms_err[datum].max() < 1e-6
     rms_err, rms_sig = rms_err[~datum], rms_sig[~datum]
     assert (rms_err / rms_sig > 0.5).all() and (rms_err / rms_sig < 1.6).all(), rms_err / rms_sig
-    assert errors.max() < 5 * 0.002 * 4                    # never more than a few times the noise, scaled
+    assert errors.max() < 5 * 0.002 * 4  # never more than a few times the noise, scaled
     assert rms_err.max() < 0.006
 
 
@@ -311,7 +349,7 @@ def test_distance_errors():
     d = {frozenset(p): float(np.hypot(*(XY[ids.index(p[0])] - XY[ids.index(p[1])]))) for p in QUAD_PAIRS}
     md = [MeasuredDistance(a, b, d[frozenset((a, b))]) for a, b in QUAD_PAIRS]
     with pytest.raises(DegenerateError, match="at least 5 distances"):
-        solve_from_distances(pix, md[:4])                       # four sides, no diagonal
+        solve_from_distances(pix, md[:4])  # four sides, no diagonal
     with pytest.raises(PointsError, match="T99"):
         solve_from_distances(pix, md + [MeasuredDistance("T19", "T99", 3.0)])
     with pytest.raises(PointsError, match="fewer than 2 distances"):
@@ -321,13 +359,16 @@ def test_distance_errors():
     pix6 = [(n, *uv[ids.index(n)]) for n in six]
     dd = lambda a, b: float(np.hypot(*(XY[ids.index(a)] - XY[ids.index(b)])))  # noqa: E731
     hinge = [MeasuredDistance(a, b, dd(a, b)) for a, b in QUAD_PAIRS] + [
-        MeasuredDistance(a, b, dd(a, b)) for a, b in (("T06", "T03"), ("T06", "T04"), ("T03", "T04"))]
+        MeasuredDistance(a, b, dd(a, b)) for a, b in (("T06", "T03"), ("T06", "T04"), ("T03", "T04"))
+    ]
     with pytest.raises(DegenerateError, match="do not fix the shape"):
         solve_from_distances(pix6, hinge)
     # three points on one line: trilateration works, the normal equations are singular
     line3 = [("P1", 100.0, 500.0), ("P2", 400.0, 500.0), ("P3", 700.0, 500.0), ("P4", 400.0, 200.0)]
-    md3 = [MeasuredDistance(a, b, v) for a, b, v in (("P1", "P2", 3.0), ("P2", "P3", 3.0), ("P1", "P3", 6.0),
-                                                      ("P1", "P4", 4.0), ("P3", "P4", 4.0))]
+    md3 = [
+        MeasuredDistance(a, b, v)
+        for a, b, v in (("P1", "P2", 3.0), ("P2", "P3", 3.0), ("P1", "P3", 6.0), ("P1", "P4", 4.0), ("P3", "P4", 4.0))
+    ]
     with pytest.raises(DegenerateError, match="do not fix the shape"):
         solve_from_distances(line3, md3)
 
@@ -366,8 +407,9 @@ def test_rendered_photo_through_the_raster_pipeline(tmp_path):
     from rectify.photo import Photo
     from rectify.synthetic import find_targets
 
-    texture, shot = oblique_scene(yaw_deg=30, pitch_deg=5, image_size=(800, 600), distortion="strong", seed=4,
-                                  target_radius_m=0.2)   # large targets: ~9 px in this small photo
+    texture, shot = oblique_scene(
+        yaw_deg=30, pitch_deg=5, image_size=(800, 600), distortion="strong", seed=4, target_radius_m=0.2
+    )  # large targets: ~9 px in this small photo
     photo = shot.render(texture, supersample=1)
     rng = np.random.default_rng(0)
     lines = marked_lines(shot, 0.3, rng)
@@ -377,15 +419,28 @@ def test_rendered_photo_through_the_raster_pipeline(tmp_path):
     rect = solve_from_lines(lines, shot.camera, (800, 600), sb, sigma_px=0.3)
     gsd = 0.02
     sol = solution_from_lines(rect, shot.camera, (800, 600), SolveSettings(scale="1:200", gsd_m=gsd))
-    inputs = actions.PhotoInputs(points=sol.points, camera=shot.camera, image_size=(800, 600),
-                                 photo=Photo(image=photo, path="south.png", width=800, height=600))
+    inputs = actions.PhotoInputs(
+        points=sol.points,
+        camera=shot.camera,
+        image_size=(800, 600),
+        photo=Photo(image=photo, path="south.png", width=800, height=600),
+    )
     raster = actions.RasterSettings(gsd_m=gsd, extent=(-0.5, -0.5, 11.5, 7.6))
     grid = actions.output_grid(sol, raster, gsd)
     data, valid, resampler = actions.resample_photo(inputs, sol, grid, raster)
     report = actions.raster_report(sol, grid, raster, "south", gsd_map(sol.camera, sol.transform, grid))
     report["geometric"] = rect.info
-    files = write_products(tmp_path, "south", data, valid, grid, report,
-                           actions.RasterSettings(formats=("tif",), dxf=False), photo=photo, camera=resampler.camera)
+    files = write_products(
+        tmp_path,
+        "south",
+        data,
+        valid,
+        grid,
+        report,
+        actions.RasterSettings(formats=("tif",), dxf=False),
+        photo=photo,
+        camera=resampler.camera,
+    )
     assert "south.tif" in files and json.loads((tmp_path / "south.report.json").read_text())["geometric"]
     rel = XY - XY[a]
     t = grid.transform
@@ -394,13 +449,13 @@ def test_rendered_photo_through_the_raster_pipeline(tmp_path):
     err_m = np.hypot(*(found - approx).T) * gsd
     ok = np.isfinite(err_m)
     assert ok.sum() >= 0.8 * len(ids)
-    assert np.median(err_m[ok]) < 0.01 and err_m[ok].max() < 0.02   # 0.2 % of the facade width
+    assert np.median(err_m[ok]) < 0.01 and err_m[ok].max() < 0.02  # 0.2 % of the facade width
 
 
 def test_line_residuals_estimate_the_marking_precision():
     rects = [line_case("none", True, "distance", noise_px=1.0, seed=s)[2] for s in range(6)]
     est = [r.info["sigma_px_estimated"] for r in rects]
-    assert 0.8 < np.mean(est) < 1.2, est          # the end points had 1 px noise
+    assert 0.8 < np.mean(est) < 1.2, est  # the end points had 1 px noise
     rect = rects[0]
     assert all(ln["residual_px"] >= 0 for ln in rect.info["lines"])
     # a line that is not horizontal on the facade, labelled "h": the residuals betray it

@@ -1,16 +1,17 @@
 """Line proposals from detected segments (rectify.geometric.detect), on a rendered synthetic facade."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import invoke
 
-from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, SettingsError
+from rectify.formats.camera_files import write_camera
 from rectify.formats.lines_csv import lines_csv_text, read_lines, write_lines_csv
 from rectify.geometric import KnownDistance, solve_from_lines
 from rectify.geometric.detect import line_proposal, merge_collinear, propose_lines
 from rectify.synthetic import oblique_scene
-from helpers import invoke
 
 SIZE = (1200, 900)
 
@@ -95,8 +96,11 @@ def test_csv_round_trip(tmp_path, proposal):
     path = write_lines_csv(tmp_path / "lines.csv", proposal.lines, decimals=6)
     back = read_lines(path)
     assert [(ln.id, ln.direction) for ln in back] == [(ln.id, ln.direction) for ln in proposal.lines]
-    np.testing.assert_allclose([[ln.u1, ln.v1, ln.u2, ln.v2] for ln in back],
-                               [[ln.u1, ln.v1, ln.u2, ln.v2] for ln in proposal.lines], atol=1e-6)
+    np.testing.assert_allclose(
+        [[ln.u1, ln.v1, ln.u2, ln.v2] for ln in back],
+        [[ln.u1, ln.v1, ln.u2, ln.v2] for ln in proposal.lines],
+        atol=1e-6,
+    )
     assert lines_csv_text([]).count("\n") == 2
 
 
@@ -108,8 +112,18 @@ def test_cli_lines(tmp_path, rendered):
     _, shot, image = rendered
     cv2.imwrite(str(tmp_path / "wall.png"), image)
     write_camera(shot.camera, tmp_path / "cam.json", "json")
-    r = invoke(command, tmp_path / "wall.png", "--camera", tmp_path / "cam.json", "-o", tmp_path / "lines.csv",
-               "--preview", tmp_path / "prev.png", "--max-lines", 12)
+    r = invoke(
+        command,
+        tmp_path / "wall.png",
+        "--camera",
+        tmp_path / "cam.json",
+        "-o",
+        tmp_path / "lines.csv",
+        "--preview",
+        tmp_path / "prev.png",
+        "--max-lines",
+        12,
+    )
     assert r.exit_code == 0, r.output
     assert "horizontal" in r.output and "raw photo pixels" in r.output
     lines = read_lines(tmp_path / "lines.csv")

@@ -1,4 +1,5 @@
 """rectify.writers.geotiff: transform, bands, alpha, tags, compression, CRS, atomicity."""
+
 from __future__ import annotations
 
 import os
@@ -11,8 +12,7 @@ from rasterio.enums import ColorInterp
 
 from rectify import __version__
 from rectify.grid import OutputGrid
-from rectify.writers.geotiff import (FACADE_CRS_NOTE, GeoTiffWriter, local_crs_wkt, tags_from_report,
-                                     write_geotiff)
+from rectify.writers.geotiff import FACADE_CRS_NOTE, GeoTiffWriter, local_crs_wkt, tags_from_report, write_geotiff
 from rectify.writers.raster_view import read_world_file, write_view
 
 
@@ -27,18 +27,24 @@ def image(grid):
     rng = np.random.default_rng(1)
     data = rng.integers(1, 255, (grid.height, grid.width, 3), dtype=np.uint8)
     valid = np.ones(grid.shape, bool)
-    valid[:, :137] = False          # a band of nodata on the left
-    valid[650:, 900:] = False       # and a corner
+    valid[:, :137] = False  # a band of nodata on the left
+    valid[650:, 900:] = False  # and a corner
     return data, valid
 
 
 def test_tiles_of_any_size_round_trip(tmp_path, grid, image):
     data, valid = image
     path = tmp_path / "f.tif"
-    tags = {"scale": "1:50", "gsd_m": 0.002, "tolerance_m": 0.01, "verdict": "pass",
-            "rmse_control_m": 0.0031, "rmse_check_m": None}
+    tags = {
+        "scale": "1:50",
+        "gsd_m": 0.002,
+        "tolerance_m": 0.01,
+        "verdict": "pass",
+        "rmse_control_m": 0.0031,
+        "rmse_check_m": None,
+    }
     with GeoTiffWriter(path, grid, 3, "uint8", tags=tags, crs_name="North facade") as w:
-        for r0 in range(0, grid.height, 300):           # tiles that straddle the blocks
+        for r0 in range(0, grid.height, 300):  # tiles that straddle the blocks
             for c0 in range(0, grid.width, 333):
                 r1, c1 = min(grid.height, r0 + 300), min(grid.width, c0 + 333)
                 w.write_tile(r0, c0, data[r0:r1, c0:c1], valid[r0:r1, c0:c1])
@@ -57,9 +63,9 @@ def test_tiles_of_any_size_round_trip(tmp_path, grid, image):
     np.testing.assert_array_equal(rgba[2][valid], data[..., 0][valid])
     np.testing.assert_array_equal(rgba[3], np.where(valid, 255, 0))
     assert not rgba[:3, ~valid].any()
-    assert st["COMPRESSION"] == "DEFLATE" and st["PREDICTOR"] == "2"    # the default since issue 15
+    assert st["COMPRESSION"] == "DEFLATE" and st["PREDICTOR"] == "2"  # the default since issue 15
     assert t["scale"] == "1:50" and float(t["gsd_m"]) == 0.002 and t["verdict"] == "pass"
-    assert float(t["rmse_control_m"]) == 0.0031 and "rmse_check_m" not in t   # None is left out
+    assert float(t["rmse_control_m"]) == 0.0031 and "rmse_check_m" not in t  # None is left out
     assert t["rectify_version"] == __version__ and t["facade_crs"] == FACADE_CRS_NOTE
     assert t["TIFFTAG_SOFTWARE"] == f"rectify {__version__}"
     # local engineering CRS: the name and the metre unit survive the round trip
@@ -73,11 +79,11 @@ def test_whole_array_matches_tiles_and_unwritten_pixels_are_transparent(tmp_path
     a, b = tmp_path / "a.tif", tmp_path / "b.tif"
     write_geotiff(a, grid, data, valid, strip_rows=256)
     with GeoTiffWriter(b, grid, 3, "uint8") as w:
-        w.write_tile(0, 0, data[:512], valid[:512])     # the rest is never written
+        w.write_tile(0, 0, data[:512], valid[:512])  # the rest is never written
     with rasterio.open(a) as da, rasterio.open(b) as db:
         A, B = da.read(), db.read()
     np.testing.assert_array_equal(A[:, :512], B[:, :512])
-    assert not B[:, 512:].any()                          # alpha 0: transparent, not stretched
+    assert not B[:, 512:].any()  # alpha 0: transparent, not stretched
 
 
 def test_uint16_float32_and_grey(tmp_path, grid):
@@ -96,7 +102,7 @@ def test_uint16_float32_and_grey(tmp_path, grid):
     with rasterio.open(tmp_path / "grey.tif") as ds:
         assert ds.count == 2 and ds.colorinterp == (ColorInterp.gray, ColorInterp.alpha)
         np.testing.assert_array_equal(ds.read(1), g)
-        assert ds.crs is None                            # crs_name=None: no CRS at all
+        assert ds.crs is None  # crs_name=None: no CRS at all
         assert ds.read(2).min() == 255
     f = rng.random(grid.shape + (3,), dtype=np.float32)
     write_geotiff(tmp_path / "f.tif", grid, f, v)
@@ -161,15 +167,21 @@ def test_crs_name_is_sanitised_for_wkt():
 
 
 def test_tags_from_report():
-    report = {"scale": {"denominator": 50.0, "graphical_error_m": 0.01, "design_gsd_m": 0.005},
-              "gsd_m": 0.005, "tolerance_m": 0.0125, "tolerance_rule": "2.5 x GSD", "verdict": "fail",
-              "rmse_control_m": np.float64(0.004), "rmse_check_m": float("nan"),
-              "raster": {"gsd_m": 0.004, "extent": [0, 0, 1, 1]}}
+    report = {
+        "scale": {"denominator": 50.0, "graphical_error_m": 0.01, "design_gsd_m": 0.005},
+        "gsd_m": 0.005,
+        "tolerance_m": 0.0125,
+        "tolerance_rule": "2.5 x GSD",
+        "verdict": "fail",
+        "rmse_control_m": np.float64(0.004),
+        "rmse_check_m": float("nan"),
+        "raster": {"gsd_m": 0.004, "extent": [0, 0, 1, 1]},
+    }
     tags = tags_from_report(report)
     assert tags["scale"] == "1:50" and tags["design_gsd_m"] == "0.005"
-    assert tags["gsd_m"] == "0.004"          # the raster's GSD, not the solve's design value
+    assert tags["gsd_m"] == "0.004"  # the raster's GSD, not the solve's design value
     assert tags["verdict"] == "fail" and tags["rmse_control_m"] == "0.004"
-    assert "rmse_check_m" not in tags        # NaN is left out
+    assert "rmse_check_m" not in tags  # NaN is left out
     assert tags_from_report({"verdict": "pass"}) == {"verdict": "pass"}
 
 

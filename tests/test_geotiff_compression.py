@@ -1,4 +1,5 @@
 """GeoTIFF compression choices and COG (issue 15): the default opens in OpenCV, Pillow and rasterio."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,9 +9,9 @@ import numpy as np
 import pytest
 import rasterio
 from affine import Affine
+from helpers import invoke
 from PIL import Image
 
-from helpers import invoke
 from rectify.cli import cli
 from rectify.errors import SettingsError
 from rectify.grid import OutputGrid
@@ -41,10 +42,10 @@ def test_default_is_deflate_and_every_reader_opens_it(raster, tmp_path):
         assert st["COMPRESSION"] == "DEFLATE" and st["PREDICTOR"] == "2"
         rgba = ds.read()
     np.testing.assert_array_equal(rgba[:3].transpose(1, 2, 0)[valid], data[..., ::-1][valid])
-    bgr = cv2.imread(path, cv2.IMREAD_COLOR)                    # OpenCV's wheels: no ZSTD, but DEFLATE
+    bgr = cv2.imread(path, cv2.IMREAD_COLOR)  # OpenCV's wheels: no ZSTD, but DEFLATE
     assert bgr is not None and bgr.shape == data.shape
     np.testing.assert_array_equal(bgr[valid], data[valid])
-    with Image.open(path) as im:                                 # Pillow (libtiff)
+    with Image.open(path) as im:  # Pillow (libtiff)
         im.load()
         arr = np.asarray(im)
     assert arr.shape == (grid.height, grid.width, 4)
@@ -64,7 +65,7 @@ def test_each_compression_round_trips(raster, tmp_path, compress):
         assert ds.transform == grid.transform
     np.testing.assert_array_equal(mask, valid)
     diff = np.abs(rgb[valid].astype(int) - data[..., ::-1][valid].astype(int))
-    if compress == "jpeg":   # lossy, quality 90, YCbCr 4:2:0: about what OpenCV's JPEG at 90 loses
+    if compress == "jpeg":  # lossy, quality 90, YCbCr 4:2:0: about what OpenCV's JPEG at 90 loses
         ok, buf = cv2.imencode(".jpg", data, [cv2.IMWRITE_JPEG_QUALITY, 90])
         ref = np.abs(cv2.imdecode(buf, cv2.IMREAD_COLOR)[valid].astype(int) - data[valid].astype(int))
         assert diff.mean() < 1.2 * ref.mean(), (diff.mean(), ref.mean())
@@ -87,26 +88,52 @@ def test_bad_compression(raster, tmp_path):
 def test_cog_is_valid_with_overviews(raster, tmp_path, compress):
     cogeo = pytest.importorskip("rio_cogeo.cogeo")
     grid, data, valid = raster
-    path = write_geotiff(tmp_path / "f.tif", grid, data, valid, compress=compress, cog=True,
-                         tags={"verdict": "pass"})
+    path = write_geotiff(tmp_path / "f.tif", grid, data, valid, compress=compress, cog=True, tags={"verdict": "pass"})
     is_valid, errors, _ = cogeo.cog_validate(path)
     assert is_valid, errors
     with rasterio.open(path) as ds:
         assert ds.overviews(1) and ds.tags()["verdict"] == "pass" and ds.transform == grid.transform
         assert ds.tags(ns="IMAGE_STRUCTURE")["LAYOUT"] == "COG"
         np.testing.assert_array_equal(ds.dataset_mask() > 0, valid)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.tif"]     # the plain GeoTIFF is gone
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.tif"]  # the plain GeoTIFF is gone
 
 
 def test_cli_compress_and_cog(tmp_path):
     cogeo = pytest.importorskip("rio_cogeo.cogeo")
-    r = invoke(cli, "image", SAMPLES / "facade.jpg", "--points", SAMPLES / "facade_points.csv", "--camera",
-               SAMPLES / "camera.json", "--gsd", "0.01", "--compress", "lzw", "--cog", "--format", "tif",
-               "--no-dxf", "-o", tmp_path)
+    r = invoke(
+        cli,
+        "image",
+        SAMPLES / "facade.jpg",
+        "--points",
+        SAMPLES / "facade_points.csv",
+        "--camera",
+        SAMPLES / "camera.json",
+        "--gsd",
+        "0.01",
+        "--compress",
+        "lzw",
+        "--cog",
+        "--format",
+        "tif",
+        "--no-dxf",
+        "-o",
+        tmp_path,
+    )
     assert r.exit_code == 0, r.output
     assert cogeo.cog_validate(str(tmp_path / "facade.tif"))[0]
     with rasterio.open(tmp_path / "facade.tif") as ds:
         assert ds.tags(ns="IMAGE_STRUCTURE")["COMPRESSION"] == "LZW"
-    r = invoke(cli, "image", SAMPLES / "facade.jpg", "--points", SAMPLES / "facade_points.csv",
-               "--gsd", "0.01", "--compress", "brotli", "-o", tmp_path / "x")
+    r = invoke(
+        cli,
+        "image",
+        SAMPLES / "facade.jpg",
+        "--points",
+        SAMPLES / "facade_points.csv",
+        "--gsd",
+        "0.01",
+        "--compress",
+        "brotli",
+        "-o",
+        tmp_path / "x",
+    )
     assert r.exit_code == 2 and "brotli" in r.output

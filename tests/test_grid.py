@@ -1,4 +1,5 @@
 """rectify.grid: output raster grid (corner convention) and the automatic extent."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,9 +40,9 @@ def test_fractional_extent_enlarges_right_and_bottom():
     g = OutputGrid.from_extent(0.0, 0.0, 1.005, 0.503, 0.01)
     assert (g.width, g.height) == (101, 51)
     x0, y0, x1, y1 = g.extent
-    assert x0 == 0.0 and y1 == 0.503                  # the left and top edges stay put
+    assert x0 == 0.0 and y1 == 0.503  # the left and top edges stay put
     assert x1 == pytest.approx(1.01) and y0 == pytest.approx(0.503 - 0.51)
-    assert x1 >= 1.005 and y0 <= 0.0                 # it covers what was asked
+    assert x1 >= 1.005 and y0 <= 0.0  # it covers what was asked
 
 
 @pytest.mark.parametrize("bounds", [(0, 0, 0, 1), (0, 0, 1, 0), (1, 0, 0, 1), (0, 1, 1, 0)])
@@ -63,7 +64,7 @@ def test_absurd_size_refused_unless_forced():
     msg = str(err.value)
     assert "100000x100000" in msg and f"{DEFAULT_MAX_PIXELS / 1e6:.0f} megapixels" in msg
     assert "--force" in msg and "larger GSD" in msg
-    g = OutputGrid.from_extent(0, 0, 10, 10, 0.0001, force=True)   # no pixels are allocated
+    g = OutputGrid.from_extent(0, 0, 10, 10, 0.0001, force=True)  # no pixels are allocated
     assert g.width == 100_000
     with pytest.raises(SettingsError):
         OutputGrid.from_extent(0, 0, 1, 1, 0.01, max_pixels=1000)
@@ -71,7 +72,7 @@ def test_absurd_size_refused_unless_forced():
 
 def test_grid_validates_itself():
     with pytest.raises(SettingsError):
-        OutputGrid(Affine.translation(0, 1) @ Affine.scale(0.01, 0.01), 10, 10)   # south-up
+        OutputGrid(Affine.translation(0, 1) @ Affine.scale(0.01, 0.01), 10, 10)  # south-up
     with pytest.raises(SettingsError):
         OutputGrid(Affine.translation(0, 1) @ Affine.scale(0.01, -0.02), 10, 10)  # not square
     with pytest.raises(SettingsError):
@@ -81,6 +82,7 @@ def test_grid_validates_itself():
 
 
 # ---- automatic extent --------------------------------------------------------------------
+
 
 def _transform(shot):
     return ProjectiveTransform(shot.homography_px_to_m())
@@ -104,10 +106,14 @@ def test_auto_extent_clips_to_what_the_photo_sees():
     # independent reference: the facade points of the photo's outer edge, by ray tracing
     w, h = shot.camera.width, shot.camera.height
     t = np.linspace(0, 1, 200)
-    border = np.vstack([np.column_stack([t * w - 0.5, np.full_like(t, -0.5)]),
-                        np.column_stack([t * w - 0.5, np.full_like(t, h - 0.5)]),
-                        np.column_stack([np.full_like(t, -0.5), t * h - 0.5]),
-                        np.column_stack([np.full_like(t, w - 0.5), t * h - 0.5])])
+    border = np.vstack(
+        [
+            np.column_stack([t * w - 0.5, np.full_like(t, -0.5)]),
+            np.column_stack([t * w - 0.5, np.full_like(t, h - 0.5)]),
+            np.column_stack([np.full_like(t, -0.5), t * h - 0.5]),
+            np.column_stack([np.full_like(t, w - 0.5), t * h - 0.5]),
+        ]
+    )
     XY, hit = shot.photo_to_facade(border)
     assert hit.all()
     assert (x0, y0, x1, y1) == pytest.approx((*XY.min(axis=0), *XY.max(axis=0)), abs=0.01)

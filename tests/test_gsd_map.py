@@ -1,4 +1,5 @@
 """rectify.gsd_map: effective photo resolution over the facade, against exact answers."""
+
 from __future__ import annotations
 
 import math
@@ -37,7 +38,8 @@ def oblique(yaw_deg=40.0, distortion=True):
     view /= np.linalg.norm(view)
     C = target - 8.0 * view
     z = view
-    x = np.cross(z, [0, 1, 0]); x /= np.linalg.norm(x)
+    x = np.cross(z, [0, 1, 0])
+    x /= np.linalg.norm(x)
     y = np.cross(z, x)
     R = np.stack([x, y, z])
     K = np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1]])
@@ -65,7 +67,7 @@ def test_frontal_camera_gsd_is_d_over_f_everywhere():
 def test_unseen_facade_is_nan_and_the_frame_edge_is_exact():
     d = 10.0
     cam, T = frontal(d, X0=0.0, Y0=0.0)
-    half_w = (W / 2) * d / F                      # the photo spans X in [-4, 4] (to the pixel edge)
+    half_w = (W / 2) * d / F  # the photo spans X in [-4, 4] (to the pixel edge)
     grid = OutputGrid.from_extent(-8.0, -1.0, 8.0, 1.0, 0.05)
     gm = gsd_map(cam, T, grid, step_px=1)
     X = (grid.transform @ (np.arange(grid.width) + 0.5, np.zeros(grid.width)))[0]
@@ -73,7 +75,7 @@ def test_unseen_facade_is_nan_and_the_frame_edge_is_exact():
     np.testing.assert_array_equal(seen_cols, np.abs(X) <= half_w + 1e-9)
     assert 0.45 < gm.seen_fraction < 0.55
     s = gm.summary(1.0)
-    assert s["share_meeting_design"] == 1.0       # of the seen facade, not of the grid
+    assert s["share_meeting_design"] == 1.0  # of the seen facade, not of the grid
 
 
 def test_eq3_gsd_at_the_principal_point_of_a_tilted_view():
@@ -84,7 +86,7 @@ def test_eq3_gsd_at_the_principal_point_of_a_tilted_view():
     z = R[2]
     t = -C[2] / z[2]
     P = C + t * z
-    theta = math.acos(abs(z[2]))                  # angle between the view and the facade normal
+    theta = math.acos(abs(z[2]))  # angle between the view and the facade normal
     g = gsd_at(cam, T, P[None, :2])[0]
     # with fx != fy the worst direction uses the smaller focal length
     assert g == pytest.approx(t / (min(cam.fx, cam.fy) * math.cos(theta)), rel=2e-3)
@@ -95,16 +97,18 @@ def test_oblique_distorted_against_finite_differences():
     rng = np.random.default_rng(0)
     XY = rng.uniform([-3, -2], [9, 6], (400, 2))
     uv, J, seen = photo_jacobian(cam, T, XY)
-    assert 50 < seen.sum() < 400                  # some of these points are outside the frame
+    assert 50 < seen.sum() < 400  # some of these points are outside the frame
     Hinv = np.linalg.inv(T.params)
 
-    def chain(p):                                 # XY -> undistorted px -> photo px, independently
+    def chain(p):  # XY -> undistorted px -> photo px, independently
         q = np.column_stack([p, np.ones(len(p))]) @ Hinv.T
         return cam.distort(q[:, :2] / q[:, 2:])
 
     h = 1e-4
-    Jfd = np.stack([(chain(XY + [h, 0]) - chain(XY - [h, 0])) / (2 * h),
-                    (chain(XY + [0, h]) - chain(XY - [0, h])) / (2 * h)], axis=2)
+    Jfd = np.stack(
+        [(chain(XY + [h, 0]) - chain(XY - [h, 0])) / (2 * h), (chain(XY + [0, h]) - chain(XY - [0, h])) / (2 * h)],
+        axis=2,
+    )
     np.testing.assert_allclose(J[seen], Jfd[seen], rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(uv[seen], chain(XY[seen]), atol=1e-9)
     g = gsd_at(cam, T, XY)
@@ -119,8 +123,8 @@ def test_against_synthetic_gsd_truth():
     T = ProjectiveTransform(shot.homography_px_to_m())
     grid = OutputGrid.from_extent(0.0, 0.0, 12.0, 8.0, 0.02)
     gm = gsd_map(shot.camera, T, grid, step_px=8)
-    c = (np.arange(gm.values.shape[1]) * 8 + 4)
-    r = (np.arange(gm.values.shape[0]) * 8 + 4)
+    c = np.arange(gm.values.shape[1]) * 8 + 4
+    r = np.arange(gm.values.shape[0]) * 8 + 4
     C, Rr = np.meshgrid(np.minimum(c, grid.width), np.minimum(r, grid.height))
     XY = np.column_stack([(grid.transform.c + grid.gsd * C).ravel(), (grid.transform.f - grid.gsd * Rr).ravel()])
     truth = S.gsd_truth(shot, XY).reshape(gm.values.shape)
@@ -144,7 +148,7 @@ def test_points_behind_the_camera_are_unseen():
     assert np.isfinite(uv_u).all()
     assert not T.in_front(uv_u[:2]).any() and T.in_front(uv_u[2:]).all()
     g = gsd_at(cam, T, XY)
-    assert np.isnan(g[:2]).all() and g[3] > 100 * g[2] > 0   # resolution collapses toward the horizon
+    assert np.isnan(g[:2]).all() and g[3] > 100 * g[2] > 0  # resolution collapses toward the horizon
 
 
 def test_camera_none_needs_the_photo_size_and_matches_no_distortion():
@@ -159,7 +163,7 @@ def test_camera_none_needs_the_photo_size_and_matches_no_distortion():
 
 def test_cell_fraction_weights_partial_edge_cells():
     cam, T = frontal(8.0)
-    grid = OutputGrid.from_extent(0.5, 0.5, 0.5 + 0.01 * 70, 0.5 + 0.01 * 45, 0.01)   # 70 x 45 px
+    grid = OutputGrid.from_extent(0.5, 0.5, 0.5 + 0.01 * 70, 0.5 + 0.01 * 45, 0.01)  # 70 x 45 px
     gm = gsd_map(cam, T, grid, step_px=32)
     assert gm.values.shape == (2, 3)
     np.testing.assert_allclose(gm.cell_fraction, np.outer([1, 13 / 32], [1, 1, 6 / 32]))
@@ -174,5 +178,4 @@ def test_summary_when_nothing_is_seen():
     cam, T = frontal(8.0, X0=0.0, Y0=0.0)
     grid = OutputGrid.from_extent(100.0, 100.0, 101.0, 101.0, 0.1)
     s = gsd_map(cam, T, grid).summary(0.01)
-    assert s == {"design_gsd_m": 0.01, "share_meeting_design": None, "min_m": None, "median_m": None,
-                 "max_m": None}
+    assert s == {"design_gsd_m": 0.01, "share_meeting_design": None, "min_m": None, "median_m": None, "max_m": None}

@@ -1,5 +1,6 @@
 """Tests for rectify.homography: known answers from synthetic camera poses, OpenCV as an
 independent reference, Monte Carlo for the covariance, every degenerate input, round trips."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -7,15 +8,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from helpers import facade_view
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rectify.errors import DegenerateError, PointsError, RectifyError
 from rectify.homography import ProjectiveTransform, apply_homography, dlt, hartley_normalisation
-from helpers import facade_view
 
 DATA = Path(__file__).parent / "data"
-FACADE = (20.0, 12.0)            # metres
+FACADE = (20.0, 12.0)  # metres
 CORNERS = np.array([[0.0, 0.0], [FACADE[0], 0.0], [FACADE[0], FACADE[1]], [0.0, FACADE[1]]])
 
 
@@ -114,8 +115,9 @@ def test_real_chessboard_agrees_with_opencv_and_distortion_matters():
         g = cv2.imread(str(DATA / f"left0{k}.jpg"), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION)
         ok, c = cv2.findChessboardCorners(g, (9, 6))
         assert ok
-        c = cv2.cornerSubPix(g, c.astype(np.float32), (5, 5), (-1, -1),
-                             (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4))
+        c = cv2.cornerSubPix(
+            g, c.astype(np.float32), (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+        )
         raw = np.asarray(c, float).reshape(-1, 2)
         und = cv2.undistortPoints(raw.reshape(-1, 1, 2), K, D, P=K, criteria=crit).reshape(-1, 2)
         t = ProjectiveTransform.from_estimate(und, board)
@@ -174,7 +176,7 @@ def test_minimises_object_space_residuals():
         ours = _wss(t.params, uv, obs, w)
         assert ours <= _wss(Hcv, uv, obs, w) * (1 + 1e-9)
         assert ours < _wss(_dlt_params(uv, obs, w), uv, obs, w)
-        if trial % 2:            # weighted: strictly better than the unweighted OpenCV fit
+        if trial % 2:  # weighted: strictly better than the unweighted OpenCV fit
             assert ours < _wss(Hcv, uv, obs, w) * (1 - 1e-6)
 
 
@@ -210,7 +212,7 @@ def test_covariance_matches_monte_carlo():
     uv = project(H, XY)
     sig = np.tile([0.002, 0.006], 4)
     w = 1 / sig**2
-    probe_m = np.array([[10, 6], [0, 0], [20, 12], [26, 15.0]])   # the last is outside the points
+    probe_m = np.array([[10, 6], [0, 0], [20, 12], [26, 15.0]])  # the last is outside the points
     probe = project(H, probe_m)
     est, loc, covs, loc_covs, s0 = [], [], [], [], []
     for _ in range(400):
@@ -222,7 +224,7 @@ def test_covariance_matches_monte_carlo():
         loc_covs.append(c)
         s0.append(t.sigma0)
     est, loc = np.array(est), np.array(loc)
-    Sigma = np.mean(covs, axis=0)               # E[sigma0^2] (J'WJ)^-1 = true covariance
+    Sigma = np.mean(covs, axis=0)  # E[sigma0^2] (J'WJ)^-1 = true covariance
     # Mahalanobis distance of the 8 parameters: mean 8 (s.e. 0.2 with 400 trials)
     d = est - P.ravel()[:8]
     m2 = np.einsum("ti,ij,tj->t", d, np.linalg.inv(Sigma), d)
@@ -280,7 +282,7 @@ def test_residual_sign_is_computed_minus_observed():
     XY = np.vstack([CORNERS, [[10, 6]]])
     uv = project(H, XY)
     obs = XY.copy()
-    obs[4, 0] += 0.05       # observed too far right -> computed - observed < 0
+    obs[4, 0] += 0.05  # observed too far right -> computed - observed < 0
     t = ProjectiveTransform.from_estimate(uv, obs)
     v = t.residuals(uv, obs)
     assert v[4, 0] < -0.01
@@ -310,7 +312,7 @@ def test_jacobians_match_finite_differences():
 
 
 def test_horizon_in_front_and_inverse():
-    P, H = facade_view(pitch=-40, dist=12)           # steep upward view: horizon near the photo
+    P, H = facade_view(pitch=-40, dist=12)  # steep upward view: horizon near the photo
     t = ProjectiveTransform(P)
     a7, a8, one = t.horizon
     assert one == 1.0
@@ -338,9 +340,9 @@ def test_photo_origin_behind_the_horizon():
     uv = project(H, np.vstack([CORNERS, [[10, 6]]]))
     t0 = ProjectiveTransform(P)
     a7, a8, _ = t0.horizon
-    on_line = -np.array([a7, a8]) / (a7**2 + a8**2)         # foot of the origin on the line
+    on_line = -np.array([a7, a8]) / (a7**2 + a8**2)  # foot of the origin on the line
     beyond = on_line + 0.5 * (on_line - uv.mean(axis=0))
-    shifted = uv - beyond                                      # pixel origin moved beyond the line
+    shifted = uv - beyond  # pixel origin moved beyond the line
     XY = np.vstack([CORNERS, [[10, 6]]])
     t = ProjectiveTransform.from_estimate(shifted, XY)
     assert t.front_sign == -1
@@ -435,9 +437,9 @@ def test_three_collinear_among_four(side):
     XY = np.array([[0, 0], [10, 3], [20, 0], [8, 10.0]])
     uv = project(H, XY)
     if side == "pixel":
-        uv[1] = (uv[0] + uv[2]) / 2 + [0.0, 5.0]       # 5 px off a ~3000 px line
+        uv[1] = (uv[0] + uv[2]) / 2 + [0.0, 5.0]  # 5 px off a ~3000 px line
     else:
-        XY[1] = [10, 0.02]                               # 2 cm off a 20 m line
+        XY[1] = [10, 0.02]  # 2 cm off a 20 m line
     with pytest.raises(DegenerateError, match=f"points A, B, C lie nearly on one straight line in the {side}"):
         ProjectiveTransform.from_estimate(uv, XY, ids=["A", "B", "C", "D"])
 
@@ -459,7 +461,7 @@ def test_near_singular_configuration():
 
 def test_points_on_both_sides_of_the_horizon():
     # a transform that folds the photo: exact data, so the fit finds it
-    P = np.array([[0.005, 0.0, 0.0], [0.0, -0.005, 12.0], [1 / 4000, 0.0, 1.0]])   # horizon u = -4000
+    P = np.array([[0.005, 0.0, 0.0], [0.0, -0.005, 12.0], [1 / 4000, 0.0, 1.0]])  # horizon u = -4000
     uv = np.array([[0, 0], [3000, 0], [3000, 2000], [0, 2000], [1500, 1000], [-6000, 800.0]])
     XY = ProjectiveTransform(P)(uv)
     ids = ["a", "b", "c", "d", "e", "far"]
@@ -473,9 +475,13 @@ def test_errors_are_rectify_errors():
 
 # ------------------------------------------------------------------ properties
 @settings(max_examples=60, deadline=None)
-@given(yaw=st.floats(-50, 50), pitch=st.floats(-40, 40), roll=st.floats(-180, 180),
-       dist=st.floats(3, 80), pts=st.lists(st.tuples(st.floats(0, 3999), st.floats(0, 2999)),
-                                            min_size=1, max_size=20))
+@given(
+    yaw=st.floats(-50, 50),
+    pitch=st.floats(-40, 40),
+    roll=st.floats(-180, 180),
+    dist=st.floats(3, 80),
+    pts=st.lists(st.tuples(st.floats(0, 3999), st.floats(0, 2999)), min_size=1, max_size=20),
+)
 def test_inverse_of_forward_is_identity(yaw, pitch, roll, dist, pts):
     t = ProjectiveTransform(facade_view(yaw, pitch, roll, dist)[0])
     uv = np.array(pts)

@@ -1,4 +1,5 @@
 """Tests for rectify.ids: the one unique-id check."""
+
 from __future__ import annotations
 
 import pytest
@@ -23,6 +24,5 @@ def test_check_new_id_records_and_refuses():
     with pytest.raises(PointsError, match=r"^f\.csv, line 6: the id is empty; give every point a name$"):
         check_new_id("", seen, 6, "f.csv, line 6", "point")
     with pytest.raises(ElementsError, match="lines table, row 3: id 'P1' is already used in row 2"):
-        check_new_id("P1", seen, 3, "lines table, row 3", "line", earlier="is already used in row",
-                     error=ElementsError)
+        check_new_id("P1", seen, 3, "lines table, row 3", "line", earlier="is already used in row", error=ElementsError)
     assert seen == {"P1": 2}

@@ -7,6 +7,7 @@ The commands run as a user runs them: the ``rectify`` console script in a subpro
 a working folder of its own. Every wait is a poll with a generous deadline (a loaded
 2-core machine), never a sleep taken as an assertion.
 """
+
 from __future__ import annotations
 
 import json
@@ -23,15 +24,15 @@ import cv2
 import ezdxf
 import pytest
 import rasterio
+from helpers import every_other, write_facade_photo
 
 from rectify.batch import STATE_FILE
 from rectify.staging import STAGING_PREFIX
-from helpers import every_other, write_facade_photo
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="signals and /proc: Linux")
 
 RECTIFY = str(Path(sys.executable).with_name("rectify"))
-DEADLINE_S = 240.0      # for anything to happen on a loaded machine
+DEADLINE_S = 240.0  # for anything to happen on a loaded machine
 FACADES = ("a", "b", "c")
 
 PROJECT = """\
@@ -61,8 +62,10 @@ def make_project(root: Path, photo: Path, facades=FACADES) -> Path:
     root.mkdir(parents=True, exist_ok=True)
     for name in ("f.png", "f.csv", "camera.json"):
         shutil.copy(photo / name, root / name)
-    body = "".join(f'\n[[facade]]\nid = "{f}"\n[[facade.photo]]\nimage = "f.png"\npoints = "f.csv"\ncamera = "c"\n'
-                   for f in facades)
+    body = "".join(
+        f'\n[[facade]]\nid = "{f}"\n[[facade.photo]]\nimage = "f.png"\npoints = "f.csv"\ncamera = "c"\n'
+        for f in facades
+    )
     walls = "".join(f'\n[[building.wall]]\nfacade = "{f}"\nedge = [{k}, {k + 1}]\n' for k, f in enumerate(facades))
     (root / "project.toml").write_text(PROJECT.format(facades=body, walls=walls))
     return root / "project.toml"
@@ -76,8 +79,9 @@ class Run:
         self.tag = uuid.uuid4().hex
         env = dict(os.environ, RECTIFY_TEST_TAG=self.tag)
         env.pop("PYTHONSAFEPATH", None)
-        self.proc = subprocess.Popen([RECTIFY, *map(str, args)], cwd=cwd, env=env, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True)
+        self.proc = subprocess.Popen(
+            [RECTIFY, *map(str, args)], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
 
     def wait(self, timeout=DEADLINE_S):
         out, err = self.proc.communicate(timeout=timeout)
@@ -170,9 +174,9 @@ def rerun_completes(project: Path, out: Path, cwd: Path):
 
 # ---------------------------------------------------------------------------- batch kills
 KILL_POINTS = {
-    "starting": lambda out: stages(out),                                   # a facade is being written
-    "installed": lambda out: any(installed(out, f) for f in FACADES),     # one facade done
-    "model": lambda out: stages(out / "model"),                            # the 3D model step
+    "starting": lambda out: stages(out),  # a facade is being written
+    "installed": lambda out: any(installed(out, f) for f in FACADES),  # one facade done
+    "model": lambda out: stages(out / "model"),  # the 3D model step
 }
 
 
@@ -181,14 +185,13 @@ def test_batch_sigkill(photo, tmp_path, moment):
     project = make_project(tmp_path / "proj", photo)
     out = tmp_path / "out"
     run = Run(["batch", project, "-o", out, "--jobs", "2", "--no-progress"], tmp_path)
-    poll(lambda: KILL_POINTS[moment](out) or run.proc.poll() is not None, f"the batch to reach {moment!r}",
-         every=0.01)
+    poll(lambda: KILL_POINTS[moment](out) or run.proc.poll() is not None, f"the batch to reach {moment!r}", every=0.01)
     assert run.proc.poll() is None, "the batch ended before the moment to kill it"
     run.signal(signal.SIGKILL)
     run.wait()
-    no_survivors(run)            # workers, fork server and resource tracker die with it
+    no_survivors(run)  # workers, fork server and resource tracker die with it
     check_whole(out)
-    for fid in FACADES:          # a facade folder with a state file holds its whole set
+    for fid in FACADES:  # a facade folder with a state file holds its whole set
         if installed(out, fid):
             state = json.loads((out / fid / STATE_FILE).read_text())
             assert all((out / fid / n).stat().st_size == size for n, size in state["files"].items())
@@ -223,14 +226,15 @@ def test_second_batch_refused_then_waits(photo, tmp_path):
     second = Run(["batch", project, "-o", out, "--jobs", "1", "--no-progress"], tmp_path)
     rc, stdout, stderr = second.wait()
     assert rc == 2 and stdout == ""
-    assert stderr.strip().splitlines() == [f"rectify: error: another rectify batch is writing to {out} "
-                                           f"(pid {first.proc.pid}); wait for it or pass --wait"]
+    assert stderr.strip().splitlines() == [
+        f"rectify: error: another rectify batch is writing to {out} (pid {first.proc.pid}); wait for it or pass --wait"
+    ]
     waiting = Run(["batch", project, "-o", out, "--jobs", "1", "--no-progress", "--wait"], tmp_path)
     rc1, _, err1 = first.wait()
     rc2, out2, err2 = waiting.wait()
     assert rc1 == 0, err1
     assert rc2 == 0, err2
-    assert "0 rectified, 3 up to date, 0 failed" in out2    # it ran after the first, not beside it
+    assert "0 rectified, 3 up to date, 0 failed" in out2  # it ran after the first, not beside it
     assert not stages(out)
     check_whole(out)
 
@@ -240,9 +244,10 @@ def test_pool_does_not_import_from_the_working_folder(photo, tmp_path):
     project = make_project(tmp_path / "proj", photo, facades=("a", "b"))
     work = tmp_path / "work"
     work.mkdir()
-    for name in ("concurrent", "selectors", "rectify_marker"):   # names the pool's processes import
-        (work / f"{name}.py").write_text(f"open({str(work / ('IMPORTED-' + name))!r}, 'w').close()\n"
-                                         "raise ImportError('planted module')\n")
+    for name in ("concurrent", "selectors", "rectify_marker"):  # names the pool's processes import
+        (work / f"{name}.py").write_text(
+            f"open({str(work / ('IMPORTED-' + name))!r}, 'w').close()\nraise ImportError('planted module')\n"
+        )
     run = Run(["batch", project, "-o", tmp_path / "out", "--jobs", "2", "--no-progress"], work)
     rc, stdout, stderr = run.wait()
     assert rc == 0, stderr
@@ -253,8 +258,19 @@ def test_pool_does_not_import_from_the_working_folder(photo, tmp_path):
 
 # ---------------------------------------------------------------------------- rectify image
 def image_args(photo: Path, out: Path, *extra):
-    return ["image", photo / "f.png", "--points", photo / "f.csv", "--camera", photo / "camera.json",
-            "--scale", "1:50", "-o", out, *extra]
+    return [
+        "image",
+        photo / "f.png",
+        "--points",
+        photo / "f.csv",
+        "--camera",
+        photo / "camera.json",
+        "--scale",
+        "1:50",
+        "-o",
+        out,
+        *extra,
+    ]
 
 
 def snapshot(folder: Path) -> dict:
@@ -268,15 +284,18 @@ def test_image_killed_leaves_the_earlier_set(photo, tmp_path, how):
     assert rc == 0, err
     before = snapshot(out)
     run = Run(image_args(photo, out, "--gsd", "0.004", "--format", "png"), tmp_path)
-    poll(lambda: list(out.glob(f"{STAGING_PREFIX}*/*")) or run.proc.poll() is not None,
-         "the rerun to write into its staging folder", every=0.01)
+    poll(
+        lambda: list(out.glob(f"{STAGING_PREFIX}*/*")) or run.proc.poll() is not None,
+        "the rerun to write into its staging folder",
+        every=0.01,
+    )
     assert run.proc.poll() is None
     sig = {"sigkill": signal.SIGKILL, "sigterm": signal.SIGTERM, "sigint": signal.SIGINT}[how]
     run.signal(sig)
     rc, _, err = run.wait()
     no_survivors(run)
     visible = {k: v for k, v in snapshot(out).items() if not k.startswith(".")}
-    assert visible == before                              # the earlier set, untouched
+    assert visible == before  # the earlier set, untouched
     check_whole(out)
     if how != "sigkill":
         assert rc == (143 if how == "sigterm" else 130), err
@@ -285,7 +304,7 @@ def test_image_killed_leaves_the_earlier_set(photo, tmp_path, how):
     rc, _, err = Run(image_args(photo, out, "--gsd", "0.01", "--format", "png"), tmp_path).wait()
     assert rc == 0, err
     names = set(os.listdir(out))
-    assert names == {"f.png", "f.pgw", "f.dxf", "f.report.json", "f.report.html"}, names   # no tif, jpg, jgw
+    assert names == {"f.png", "f.pgw", "f.dxf", "f.report.json", "f.report.html"}, names  # no tif, jpg, jgw
     report = json.loads((out / "f.report.json").read_text())
     assert report["raster"]["gsd_m"] == pytest.approx(0.01)
 
@@ -294,10 +313,11 @@ def test_image_failing_rerun_leaves_the_folder_as_it_was(photo, tmp_path, monkey
     """A rerun at another GSD that fails after its raster and view are written (the DXF
     writer fails) leaves the earlier run's set whole and alone: no 10 mm raster beside a
     5 mm report and DXF."""
+    from helpers import invoke
+
     from rectify import products
     from rectify.cli import cli
     from rectify.errors import OutputError
-    from helpers import invoke
 
     out = tmp_path / "out"
     r = invoke(cli, *image_args(photo, out))
@@ -305,7 +325,7 @@ def test_image_failing_rerun_leaves_the_folder_as_it_was(photo, tmp_path, monkey
     before = snapshot(out)
 
     def failing_dxf(path, *args, **kwargs):
-        assert os.path.exists(os.path.join(os.path.dirname(path), "f.tif"))   # after the raster
+        assert os.path.exists(os.path.join(os.path.dirname(path), "f.tif"))  # after the raster
         raise OutputError(f"cannot write {path}: disk full")
 
     monkeypatch.setattr(products, "write_facade_dxf", failing_dxf)

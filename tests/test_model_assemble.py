@@ -1,4 +1,5 @@
 """rectify/model/assemble.py: geometry, texture coordinates, grey parts, roof, surveyed walls."""
+
 from __future__ import annotations
 
 import math
@@ -7,6 +8,20 @@ import cv2
 import numpy as np
 import pytest
 from affine import Affine
+from test_model_support import (
+    EXTENTS,
+    FOOTPRINT,
+    GSD,
+    HEIGHT,
+    IDS,
+    RADIUS_M,
+    barycentric_uv,
+    box,
+    box_table,
+    facade_to_site,
+    locate_in_texture,
+    make_raster,
+)
 
 from rectify.errors import SettingsError
 from rectify.facade_plane import FacadePlane
@@ -16,8 +31,6 @@ from rectify.model.assemble import build_model, split_by_extent
 from rectify.model.building import Building
 from rectify.model.raster import GREY_BGR, FacadeRaster
 from rectify.writers.geotiff import write_geotiff
-from test_model_support import (EXTENTS, FOOTPRINT, GSD, HEIGHT, IDS, RADIUS_M, barycentric_uv, box, box_table,
-                                facade_to_site, locate_in_texture, make_raster)
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +67,7 @@ def test_walls_match_footprint_and_height(model):
         t = (Pj - Pi) / np.linalg.norm(Pj - Pi)
         along = (v[:, :2] - Pi) @ t
         off = (v[:, :2] - Pi) @ np.array([t[1], -t[0]])
-        assert np.abs(off).max() < 1e-9                            # in the wall's vertical plane
+        assert np.abs(off).max() < 1e-9  # in the wall's vertical plane
         assert along.min() == pytest.approx(0, abs=1e-9)
         assert along.max() == pytest.approx(np.linalg.norm(Pj - Pi), abs=1e-9)
         assert v[:, 2].min() == pytest.approx(0, abs=1e-9) and v[:, 2].max() == pytest.approx(HEIGHT, abs=1e-9)
@@ -87,7 +100,7 @@ def test_texture_coordinates_place_targets(model):
         XY = np.array(list(targets[fid].values()))
         err = target_errors_gsd(s, facade_to_site(fid, XY))
         worst = max(worst, float(err.max()))
-    assert worst < 0.5, worst       # the issue asks for 2 GSD
+    assert worst < 0.5, worst  # the issue asks for 2 GSD
 
 
 def test_uv_uses_the_rasters_affine():
@@ -95,8 +108,8 @@ def test_uv_uses_the_rasters_affine():
     building, rasters, _ = box()
     m = build_model(building, rasters)
     s = textured(m, "south")
-    grid = rasters["south"].grid                              # extent -0.2, -0.1, 12.3, 6.2 m
-    col, row = (grid.xy_to_colrow(s.facade_xy) + 0.5).T       # corner based, whole raster
+    grid = rasters["south"].grid  # extent -0.2, -0.1, 12.3, 6.2 m
+    col, row = (grid.xy_to_colrow(s.facade_xy) + 0.5).T  # corner based, whole raster
     w, h = s.texture.size
     # the window starts at the wall's top-left corner X = 0, Y = 6: 10 px right, 10 px down
     np.testing.assert_allclose(s.uv[:, 0] * w, col - 10, atol=1e-9)
@@ -135,7 +148,7 @@ def test_texture_downsampling_is_recorded():
     south = next(w for w in m.walls if w["name"] == "south")
     assert south["texture_px"] == [400, 200] and south["downsample"] == pytest.approx(400 / 600)
     west = next(w for w in m.walls if w["name"] == "west")
-    assert west["texture_px"] == [400, 300] and west["downsample"] == 1.0       # 400 px: not reduced
+    assert west["texture_px"] == [400, 300] and west["downsample"] == 1.0  # 400 px: not reduced
     # still in place: within half a texel of the reduced texture
     s = textured(m, "south")
     err = target_errors_gsd(s, facade_to_site("south", np.array(list(targets["south"].values()))))
@@ -145,17 +158,22 @@ def test_texture_downsampling_is_recorded():
 
 def test_gable_outline_and_grey_walls():
     gable = [[0, 0], [8, 0], [8, 6], [4, 9], [0, 6]]
-    t = box_table(wall=[{"facade": "south", "edge": [0, 1]},
-                        {"edge": [1, 2], "outline": gable},
-                        {"facade": "west", "edge": [3, 0], "height": 4.5}], roof="none")
+    t = box_table(
+        wall=[
+            {"facade": "south", "edge": [0, 1]},
+            {"edge": [1, 2], "outline": gable},
+            {"facade": "west", "edge": [3, 0], "height": 4.5},
+        ],
+        roof="none",
+    )
     b = Building.from_table(t, set(IDS), "gable.toml")
     _, rasters, _ = box()
     m = build_model(b, {k: rasters[k] for k in ("south", "west")})
     east = [s for s in m.surfaces if s.group == "edge 1-2"]
     assert len(east) == 1 and east[0].texture is None
     assert east[0].area_m2 == pytest.approx(48 + 12)
-    assert np.isclose(east[0].vertices, [12, 4, 9]).all(axis=1).any()         # the apex
-    assert [s.group for s in m.surfaces if s.group == "edge 2-3"]              # no wall entry: grey
+    assert np.isclose(east[0].vertices, [12, 4, 9]).all(axis=1).any()  # the apex
+    assert [s.group for s in m.surfaces if s.group == "edge 2-3"]  # no wall entry: grey
     west = [s for s in m.surfaces if s.group == "west"]
     assert max(s.vertices[:, 2].max() for s in west) == pytest.approx(4.5)
     assert not [s for s in m.surfaces if s.kind == "roof"]
@@ -185,7 +203,7 @@ def test_concave_footprint_roof():
 
 def test_textured_roof_in_plan_coordinates():
     """A roof facade without a plane is rectified in plan (E, N): X = E, Y = N."""
-    image, valid, _, _ = make_raster("south")                     # 12.5 x 6.3 m of targets
+    image, valid, _, _ = make_raster("south")  # 12.5 x 6.3 m of targets
     x0, y0, x1, y1 = EXTENTS["south"]
     # place it on the roof: plan E = facade X, N = facade Y + 1
     grid = OutputGrid(Affine.translation(x0, y1 + 1.0) @ Affine.scale(GSD, -GSD), image.shape[1], image.shape[0])
@@ -196,7 +214,7 @@ def test_textured_roof_in_plan_coordinates():
     parts = [s for s in m.surfaces if s.kind == "roof"]
     tex = next(s for s in parts if s.texture is not None)
     assert sum(s.area_m2 for s in parts) == pytest.approx(96)
-    assert m.roof["textured_share"] == pytest.approx((12 * (7.2 - 0.9)) / 96)   # N from 0.9 to 7.2
+    assert m.roof["textured_share"] == pytest.approx((12 * (7.2 - 0.9)) / 96)  # N from 0.9 to 7.2
     XY = np.array(list(targets["south"].values()))
     P = np.column_stack([XY[:, 0], XY[:, 1] + 1.0, np.full(len(XY), HEIGHT)])
     inside = (P[:, 1] < 8) & (P[:, 0] < 12)
@@ -258,13 +276,16 @@ def surveyed_setup(offset_south=0.0):
         shifted = OutputGrid(Affine.translation(-SHIFT[0], -SHIFT[1]) @ grid.transform, grid.width, grid.height)
         rasters[fid] = FacadeRaster((image, valid, shifted), plane=planes[fid])
         XY = np.array(list(tg.values()))
-        truth[fid] = np.column_stack([Pi + XY[:, :1] * t[:2], H0 + XY[:, 1]])   # wall-local -> survey
+        truth[fid] = np.column_stack([Pi + XY[:, :1] * t[:2], H0 + XY[:, 1]])  # wall-local -> survey
     return planes, rasters, truth
 
 
 def surveyed_table(footprint=None):
-    t = {"height": HEIGHT, "base": H0,
-         "wall": [{"facade": f, "edge": [k, (k + 1) % 4], "placement": "surveyed"} for k, f in enumerate(IDS)]}
+    t = {
+        "height": HEIGHT,
+        "base": H0,
+        "wall": [{"facade": f, "edge": [k, (k + 1) % 4], "placement": "surveyed"} for k, f in enumerate(IDS)],
+    }
     if footprint is not None:
         t["footprint"] = footprint
     return t
@@ -277,7 +298,7 @@ def test_surveyed_walls_fit_the_footprint_and_place_textures():
     assert m.footprint_fitted
     np.testing.assert_allclose(m.footprint, CORNERS, atol=1e-6)
     assert max(max(c["gap_base_m"], c["gap_top_m"]) for c in m.closure) < 1e-6
-    assert m.origin[0] > 5e5 and m.origin[1] > 5e6 and m.origin[2] == H0     # large: a local origin
+    assert m.origin[0] > 5e5 and m.origin[1] > 5e6 and m.origin[2] == H0  # large: a local origin
     for fid in IDS:
         parts = [s for s in m.surfaces if s.group == fid]
         assert sum(s.area_m2 for s in parts) == pytest.approx((12 if fid in ("south", "north") else 8) * HEIGHT)
@@ -287,7 +308,7 @@ def test_surveyed_walls_fit_the_footprint_and_place_textures():
 
 
 def test_surveyed_closure_error_is_stated():
-    planes, rasters, truth = surveyed_setup(offset_south=0.08)   # south wall measured 8 cm out
+    planes, rasters, truth = surveyed_setup(offset_south=0.08)  # south wall measured 8 cm out
     b = Building.from_table(surveyed_table(CORNERS.tolist()), set(IDS), "survey.toml")
     m = build_model(b, rasters)
     gaps = {c["corner"]: c["gap_base_m"] for c in m.closure}
@@ -351,8 +372,11 @@ def test_reader_dtypes_grey_and_nan():
     ref = textured(build_model(b, {"east": (image, valid, grid)}), "east").texture.image.astype(int)
     f = image.astype(np.float32) / 255
     f[~valid] = np.nan
-    for variant, vmask, max_px in (((image.astype(np.uint16) * 257), valid, 8192), (f, None, 8192),
-                                   (image, valid, 100)):
+    for variant, vmask, max_px in (
+        ((image.astype(np.uint16) * 257), valid, 8192),
+        (f, None, 8192),
+        (image, valid, 100),
+    ):
         m = build_model(b, {"east": (variant, vmask, grid)}, max_px)
         tex = textured(m, "east").texture.image.astype(int)
         if max_px == 8192:

@@ -1,4 +1,5 @@
 """rectify/model/building.py: strict validation of [building] and the polygon helpers."""
+
 from __future__ import annotations
 
 import copy
@@ -8,11 +9,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_model_support import IDS, box_table
 
 from rectify.errors import SettingsError
 from rectify.geometry import signed_area
 from rectify.model.building import Building, self_intersection, triangulate
-from test_model_support import IDS, box_table
 
 FACADES = set(IDS) | {"roof", "gable"}
 
@@ -51,18 +52,21 @@ def test_outline_normalised_counter_clockwise():
 def _wall(k=0, **kw):
     def f(t):
         t["wall"][k].update(kw)
+
     return f
 
 
 def _set(**kw):
     def f(t):
         t.update(kw)
+
     return f
 
 
 def _drop(key):
     def f(t):
         del t[key]
+
     return f
 
 
@@ -151,8 +155,24 @@ def test_not_a_table():
 
 # ---- polygon helpers ------------------------------------------------------------------
 L_SHAPE = [(0, 0), (10, 0), (10, 4), (4, 4), (4, 9), (0, 9)]
-COMB = [(0, 0), (9, 0), (9, 5), (8, 5), (8, 1), (6, 1), (6, 5), (5, 5), (5, 1), (3, 1), (3, 5), (2, 5), (2, 1),
-        (1, 1), (1, 5), (0, 5)]
+COMB = [
+    (0, 0),
+    (9, 0),
+    (9, 5),
+    (8, 5),
+    (8, 1),
+    (6, 1),
+    (6, 5),
+    (5, 5),
+    (5, 1),
+    (3, 1),
+    (3, 5),
+    (2, 5),
+    (2, 1),
+    (1, 1),
+    (1, 5),
+    (0, 5),
+]
 
 
 @pytest.mark.parametrize("poly", [L_SHAPE, COMB, L_SHAPE[::-1], [(0, 0), (5, 0), (10, 0), (10, 3), (0, 3)]])
@@ -160,19 +180,26 @@ def test_triangulate_concave_polygons(poly):
     p = np.array(poly, float)
     tris = triangulate(p)
     areas = [signed_area(p[t]) for t in tris]
-    assert all(a > 0 for a in areas)                       # every triangle counter-clockwise
+    assert all(a > 0 for a in areas)  # every triangle counter-clockwise
     assert sum(areas) == pytest.approx(abs(signed_area(p)), rel=1e-12)
     assert len(tris) <= len(p) - 2
     # independent check: each triangle's centroid is inside the polygon (cv2 point test)
     import cv2
+
     for t in tris:
         c = p[t].mean(axis=0)
         assert cv2.pointPolygonTest(p.astype(np.float32), (float(c[0]), float(c[1])), False) > 0
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.tuples(st.floats(0.2, 10.0), st.floats(0, 2 * math.pi)), min_size=3, max_size=14,
-                unique_by=lambda t: round(t[1], 2)))
+@given(
+    st.lists(
+        st.tuples(st.floats(0.2, 10.0), st.floats(0, 2 * math.pi)),
+        min_size=3,
+        max_size=14,
+        unique_by=lambda t: round(t[1], 2),
+    )
+)
 def test_triangulate_star_polygons(polar):
     """Random polygons sorted by angle (simple ones kept): the triangles tile the polygon."""
     polar = sorted(polar, key=lambda t: t[1])
@@ -187,18 +214,23 @@ def test_triangulate_star_polygons(polar):
 def test_self_intersection():
     assert self_intersection(L_SHAPE) is None
     assert self_intersection([(0, 0), (2, 2), (2, 0), (0, 2)]) == (0, 2)
-    assert self_intersection([(0, 0), (4, 0), (4, 4), (2, 0), (0, 4)]) is not None   # touches an edge
+    assert self_intersection([(0, 0), (4, 0), (4, 4), (2, 0), (0, 4)]) is not None  # touches an edge
 
 
-@pytest.mark.parametrize("change, needle", [
-    ({"footprint": [[0, 0], [1e200, 0], [12, 8], [0, 8]]},
-     "key 'footprint': point #1 is 1e+200, beyond the bound of ±1e+08 m"),
-    ({"footprint": [[0, 0], [12, -10 ** 400], [12, 8], [0, 8]]}, "key 'footprint': point #1 is"),
-    ({"footprint": [[0, 0], [12, 0], [12, math.inf], [0, 8]]}, "not a finite number"),
-    ({"base": -1e300}, "key 'base' is -1e+300, beyond the bound of ±1e+08 m"),
-    ({"height": 1e30}, "key 'height' is 1e+30, beyond the bound of ±1e+07 m"),
-    ({"wall": [{"facade": "south", "edge": [0, 1], "x_offset": 10 ** 400}]}, "key 'x_offset' is"),
-])
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        (
+            {"footprint": [[0, 0], [1e200, 0], [12, 8], [0, 8]]},
+            "key 'footprint': point #1 is 1e+200, beyond the bound of ±1e+08 m",
+        ),
+        ({"footprint": [[0, 0], [12, -(10**400)], [12, 8], [0, 8]]}, "key 'footprint': point #1 is"),
+        ({"footprint": [[0, 0], [12, 0], [12, math.inf], [0, 8]]}, "not a finite number"),
+        ({"base": -1e300}, "key 'base' is -1e+300, beyond the bound of ±1e+08 m"),
+        ({"height": 1e30}, "key 'height' is 1e+30, beyond the bound of ±1e+07 m"),
+        ({"wall": [{"facade": "south", "edge": [0, 1], "x_offset": 10**400}]}, "key 'x_offset' is"),
+    ],
+)
 def test_site_coordinates_are_bounded(change, needle):
     """Issue 16 (F7 for the [building] table): a footprint corner or base is a site coordinate
     (rectify.bounds.MAX_SITE_M), heights and offsets facade lengths (MAX_FACADE_M); beyond,

@@ -1,4 +1,5 @@
 """rectify/cli/model.py: `rectify model PROJECT.toml -o OUTDIR` on a batch output folder."""
+
 from __future__ import annotations
 
 import json
@@ -6,12 +7,12 @@ import os
 
 import numpy as np
 import pytest
+from helpers import invoke
+from test_model_support import HEIGHT, IDS, make_raster
 
 from rectify.cli.model import command
 from rectify.errors import InputFileError, SettingsError
 from rectify.writers.geotiff import write_geotiff
-from helpers import invoke
-from test_model_support import HEIGHT, IDS, make_raster
 
 
 def write_project(root, building: str | None = None, facades=IDS) -> str:
@@ -22,9 +23,9 @@ def write_project(root, building: str | None = None, facades=IDS) -> str:
     for fid in facades:
         text += f'[[facade]]\nid = "{fid}"\n[[facade.photo]]\nimage = "photo.jpg"\npoints = "points.csv"\n\n'
     if building is None:
-        building = (f"[building]\nfootprint = [[0, 0], [12, 0], [12, 8], [0, 8]]\nheight = {HEIGHT}\n"
-                    + "".join(f'[[building.wall]]\nfacade = "{f}"\nedge = [{k}, {(k + 1) % 4}]\n'
-                              for k, f in enumerate(IDS)))
+        building = f"[building]\nfootprint = [[0, 0], [12, 0], [12, 8], [0, 8]]\nheight = {HEIGHT}\n" + "".join(
+            f'[[building.wall]]\nfacade = "{f}"\nedge = [{k}, {(k + 1) % 4}]\n' for k, f in enumerate(IDS)
+        )
     path = root / "project.toml"
     path.write_text(text + building)
     return str(path)
@@ -46,13 +47,20 @@ def run(*args):
 
 def test_writes_every_format(tmp_path):
     project = write_project(tmp_path)
-    write_batch_output(tmp_path / "rectified")          # the project's default output folder
+    write_batch_output(tmp_path / "rectified")  # the project's default output folder
     out = tmp_path / "model"
     r = run(project, "-o", out)
     assert r.exit_code == 0, r.output + repr(r.exception)
     names = set(os.listdir(out))
-    expected = {"model.glb", "model.dae", "model.obj", "model.mtl", "model.dxf", "model.preview.png",
-                "model.report.json"} | {f"model_{i}.jpg" for i in IDS}
+    expected = {
+        "model.glb",
+        "model.dae",
+        "model.obj",
+        "model.mtl",
+        "model.dxf",
+        "model.preview.png",
+        "model.report.json",
+    } | {f"model_{i}.jpg" for i in IDS}
     assert names == expected
     report = json.loads((out / "model.report.json").read_text())
     assert sorted(report["files"]) == sorted(expected)
@@ -65,11 +73,27 @@ def test_options_formats_texture_and_reduction(tmp_path):
     project = write_project(tmp_path)
     write_batch_output(tmp_path / "batch")
     out = tmp_path / "m"
-    r = run(project, "-o", out, "--rectified", tmp_path / "batch", "--format", "glb", "--format", "obj",
-            "--max-texture", 300, "--texture-format", "png", "--stem", "house")
+    r = run(
+        project,
+        "-o",
+        out,
+        "--rectified",
+        tmp_path / "batch",
+        "--format",
+        "glb",
+        "--format",
+        "obj",
+        "--max-texture",
+        300,
+        "--texture-format",
+        "png",
+        "--stem",
+        "house",
+    )
     assert r.exit_code == 0, r.output + repr(r.exception)
     assert set(os.listdir(out)) == {"house.glb", "house.obj", "house.mtl", "house.report.json"} | {
-        f"house_{i}.png" for i in IDS}
+        f"house_{i}.png" for i in IDS
+    }
     assert "reduced x0.500" in r.output
 
 
@@ -89,8 +113,7 @@ def test_errors(tmp_path):
     assert r.exit_code == 0, repr(r.exception)
     assert "warning: facade 'north' has no rectified raster" in r.output
 
-    bad = write_project(tmp_path, building="[building]\nfootprint = [[0, 0], [0, 8], [12, 8], [12, 0]]\n"
-                                            "height = 6\n")
+    bad = write_project(tmp_path, building="[building]\nfootprint = [[0, 0], [0, 8], [12, 8], [12, 0]]\nheight = 6\n")
     r = run(bad, "-o", tmp_path / "o")
     assert isinstance(r.exception, SettingsError) and "clockwise" in str(r.exception)
     assert "project.toml" in str(r.exception)
@@ -100,9 +123,10 @@ def test_surveyed_planes_from_the_facade_reports(tmp_path):
     from test_model_assemble import CORNERS, H0, surveyed_setup
 
     planes, rasters, _ = surveyed_setup()
-    building = (f"[building]\nheight = {HEIGHT}\nbase = {H0}\n"
-                + "".join(f'[[building.wall]]\nfacade = "{f}"\nedge = [{k}, {(k + 1) % 4}]\n'
-                          'placement = "surveyed"\n' for k, f in enumerate(IDS)))
+    building = f"[building]\nheight = {HEIGHT}\nbase = {H0}\n" + "".join(
+        f'[[building.wall]]\nfacade = "{f}"\nedge = [{k}, {(k + 1) % 4}]\nplacement = "surveyed"\n'
+        for k, f in enumerate(IDS)
+    )
     project = write_project(tmp_path, building=building)
     folder = tmp_path / "rectified"
     for fid in IDS:

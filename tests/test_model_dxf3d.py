@@ -1,14 +1,15 @@
 """rectify/model/dxf3d.py: 3DFACEs on per-wall layers, ezdxf audit clean."""
+
 from __future__ import annotations
 
 import ezdxf
 import numpy as np
 import pytest
+from test_model_support import box_table
 
 from rectify.model.assemble import build_model
 from rectify.model.building import Building
 from rectify.model.dxf3d import export_dxf, layer_name
-from test_model_support import box_table
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ The validator is the npm package ``gltf-validator`` pinned in tests/js/package.j
 the test is skipped, saying why, only when node/npm are missing or npm cannot reach the
 registry.
 """
+
 from __future__ import annotations
 
 import fcntl
@@ -20,10 +21,10 @@ import cv2
 import numpy as np
 import pygltflib
 import pytest
+from test_model_support import FOOTPRINT, HEIGHT, IDS, RADIUS_M, barycentric_uv, facade_to_site, locate_in_texture
 
 from rectify.model.assemble import build_model
 from rectify.model.glb import export_glb, from_gltf_axes, srgb_to_linear, to_gltf_axes
-from test_model_support import FOOTPRINT, HEIGHT, IDS, RADIUS_M, barycentric_uv, facade_to_site, locate_in_texture
 
 JS = os.path.join(os.path.dirname(__file__), "js")
 
@@ -38,11 +39,12 @@ def validator():
         if npm is None:
             pytest.skip("npm is not installed: cannot install gltf-validator")
         lock_path = os.path.join(tempfile.gettempdir(), "rectify-gltf-validator.lock")
-        with open(lock_path, "w") as lock:   # pytest-xdist workers install once
+        with open(lock_path, "w") as lock:  # pytest-xdist workers install once
             fcntl.flock(lock, fcntl.LOCK_EX)
             if not os.path.isdir(os.path.join(JS, "node_modules", "gltf-validator")):
-                r = subprocess.run([npm, "ci", "--prefix", JS, "--no-audit", "--no-fund"], capture_output=True,
-                                   text=True, timeout=300)
+                r = subprocess.run(
+                    [npm, "ci", "--prefix", JS, "--no-audit", "--no-fund"], capture_output=True, text=True, timeout=300
+                )
                 if r.returncode != 0:
                     pytest.skip(f"npm could not install gltf-validator (registry unreachable?): {r.stderr[-400:]}")
     return [node, os.path.join(JS, "validate_gltf.mjs")]
@@ -110,7 +112,7 @@ def read_back(path):
                 uv = _positions(g, blob, p.attributes.TEXCOORD_0)
                 src = g.images[g.textures[mat.pbrMetallicRoughness.baseColorTexture.index].source]
                 view = g.bufferViews[src.bufferView]
-                data = blob[view.byteOffset:view.byteOffset + view.byteLength]
+                data = blob[view.byteOffset : view.byteOffset + view.byteLength]
                 image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
             prims.append((enz, tris, uv, image, mat))
         out[mesh.name] = prims
@@ -132,8 +134,8 @@ def test_wall_dimensions_match_footprint_and_height(glb):
         off = np.abs((v[:, :2] - Pi) @ [t[1], -t[0]]).max()
         worst = max(worst, abs(length - np.linalg.norm(Pj - Pi)), abs(height - HEIGHT), off, abs(along.min()))
     print(f"GLB wall dimension error: {worst * 1e3:.4f} mm")
-    assert worst < 0.01                      # the issue: 1 cm
-    assert worst < 1e-5                      # float32 at 12 m
+    assert worst < 0.01  # the issue: 1 cm
+    assert worst < 1e-5  # float32 at 12 m
     roof = np.vstack([p[0] for p in meshes["roof"]])
     np.testing.assert_allclose(roof[:, 2], HEIGHT, atol=1e-6)
 
@@ -154,10 +156,12 @@ def test_textures_place_targets_on_the_walls(glb):
         err_gsd = np.hypot(*(found - (uvs * [w, h] - 0.5)).T) * tex.gsd_m / tex.raster_gsd_m
         errors.extend(err_gsd)
     errors = np.array(errors)
-    print(f"GLB target placement: max {errors.max():.3f} GSD, RMS {np.sqrt(np.mean(errors ** 2)):.3f} GSD "
-          f"over {len(errors)} targets")
+    print(
+        f"GLB target placement: max {errors.max():.3f} GSD, RMS {np.sqrt(np.mean(errors**2)):.3f} GSD "
+        f"over {len(errors)} targets"
+    )
     assert np.isfinite(errors).all()
-    assert errors.max() < 2.0                # the issue: 2 GSD
+    assert errors.max() < 2.0  # the issue: 2 GSD
     assert errors.max() < 0.5
 
 
@@ -183,7 +187,7 @@ def test_axes_round_trip_and_local_origin():
     o = np.array([500000.0, 5200000.0, 0.0])
     np.testing.assert_allclose(to_gltf_axes(p[1:]), [[1.0, 3.0, -2.0]])
     np.testing.assert_allclose(from_gltf_axes(to_gltf_axes(p, o), o), p)
-    assert np.linalg.det(np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]])) == 1   # a rotation: winding kept
+    assert np.linalg.det(np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]])) == 1  # a rotation: winding kept
 
 
 def test_trimesh_reads_it(glb):
@@ -192,9 +196,15 @@ def test_trimesh_reads_it(glb):
     path, _, _ = glb
     scene = trimesh.load(str(path))
     lo, hi = scene.bounds
-    np.testing.assert_allclose(hi - lo, [12.0, 6.0, 8.0], atol=1e-5)   # x = E, y = Z, z = -N
-    assert sum(isinstance(getattr(gm.visual, "material", None), trimesh.visual.material.PBRMaterial)
-               and gm.visual.material.baseColorTexture is not None for gm in scene.geometry.values()) == 4
+    np.testing.assert_allclose(hi - lo, [12.0, 6.0, 8.0], atol=1e-5)  # x = E, y = Z, z = -N
+    assert (
+        sum(
+            isinstance(getattr(gm.visual, "material", None), trimesh.visual.material.PBRMaterial)
+            and gm.visual.material.baseColorTexture is not None
+            for gm in scene.geometry.values()
+        )
+        == 4
+    )
 
 
 def test_complex_model_validates(validator, tmp_path):
@@ -205,8 +215,9 @@ def test_complex_model_validates(validator, tmp_path):
     from rectify.model.building import Building
 
     _, rasters, _ = surveyed_setup(offset_south=0.03)
-    model = build_model(Building.from_table(surveyed_table(CORNERS.tolist()), set(IDS), "s.toml"), rasters,
-                        max_texture_px=300)
+    model = build_model(
+        Building.from_table(surveyed_table(CORNERS.tolist()), set(IDS), "s.toml"), rasters, max_texture_px=300
+    )
     assert model.origin[0] > 0
     path = tmp_path / "survey.glb"
     export_glb(model, path)
@@ -215,4 +226,4 @@ def test_complex_model_validates(validator, tmp_path):
     g, meshes = read_back(path)
     assert g.asset.extras["site_origin_ENZ"] == list(model.origin)
     v = np.vstack([p[0] for prims in meshes.values() for p in prims])
-    assert np.abs(v).max() < 100                       # float32 positions stay small
+    assert np.abs(v).max() < 100  # float32 positions stay small

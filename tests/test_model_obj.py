@@ -1,13 +1,14 @@
 """rectify/model/obj.py: OBJ + MTL + textures reload with trimesh, white diffuse, vt from the Affine."""
+
 from __future__ import annotations
 
 import os
 
 import numpy as np
 import pytest
+from test_model_support import IDS, RADIUS_M, barycentric_uv, facade_to_site, locate_in_texture
 
 from rectify.model.obj import export_obj
-from test_model_support import IDS, RADIUS_M, barycentric_uv, facade_to_site, locate_in_texture
 
 
 @pytest.fixture(scope="module")
@@ -51,10 +52,11 @@ def test_trimesh_reloads_with_textures_and_targets(obj):
         h, w = image.shape[:2]
         # which wall: the one whose plane the mesh lies in
         used = g.vertices[np.unique(g.faces)]
-        fid = next(f for f in IDS if np.allclose(
-            (used[:, :2] - facade_to_site(f, [[0, 0]])[0, :2]) @ _normal(f), 0, atol=1e-6))
+        fid = next(
+            f for f in IDS if np.allclose((used[:, :2] - facade_to_site(f, [[0, 0]])[0, :2]) @ _normal(f), 0, atol=1e-6)
+        )
         uv = g.visual.uv.copy()
-        uv[:, 1] = 1 - uv[:, 1]                      # OBJ's vt has its origin at the bottom
+        uv[:, 1] = 1 - uv[:, 1]  # OBJ's vt has its origin at the bottom
         P = facade_to_site(fid, np.array(list(targets[fid].values())))
         uvs = barycentric_uv(g.vertices, g.faces, uv, P)
         tex = next(s.texture for s in model.surfaces if s.group == fid and s.texture is not None)

@@ -1,4 +1,5 @@
 """rectify/model/preview.py: the oblique preview shows the textures where the walls are."""
+
 from __future__ import annotations
 
 import cv2
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from rectify.model.assemble import GREY_BGR, build_model
-from rectify.model.preview import VIEWS, view_axes, export_preview, render_preview, render_view
+from rectify.model.preview import VIEWS, export_preview, render_preview, render_view, view_axes
 
 
 @pytest.fixture(scope="module")
@@ -31,14 +32,18 @@ def test_views_show_walls_facing_them(model):
     ne = render_view(model, VIEWS[1][1], size, scale=scale)
     assert sw.shape == (600, 800, 3)
     # south wall centre (6, 0, 3) is textured (brick/plaster, not flat grey or white) from the SW
-    for img, P, textured in ((sw, [6, 0, 1.5], True), (sw, [0, 4, 1.5], True), (ne, [12, 0.5, 3], False),
-                             (ne, [6, 8, 1.5], True)):
+    for img, P, textured in (
+        (sw, [6, 0, 1.5], True),
+        (sw, [0, 4, 1.5], True),
+        (ne, [12, 0.5, 3], False),
+        (ne, [6, 8, 1.5], True),
+    ):
         x, y = _to_px(model, P, VIEWS[0][1] if img is sw else VIEWS[1][1], size, scale)
-        patch = img[int(y) - 4:int(y) + 5, int(x) - 4:int(x) + 5].reshape(-1, 3).astype(float)
+        patch = img[int(y) - 4 : int(y) + 5, int(x) - 4 : int(x) + 5].reshape(-1, 3).astype(float)
         spread = patch.std(axis=0).max() + np.abs(patch.mean(axis=0)[2] - patch.mean(axis=0)[0])
         if textured:
-            assert spread > 8, P          # brick or plaster: colour and texture
-        else:                             # the east wall's grey strip (X 0..1 m of the wall)
+            assert spread > 8, P  # brick or plaster: colour and texture
+        else:  # the east wall's grey strip (X 0..1 m of the wall)
             g = np.array(GREY_BGR, float)
             assert np.abs(patch.mean(axis=0) / g - patch.mean(axis=0)[0] / g[0]).max() < 0.02, P
             assert patch.std(axis=0).max() < 2, P
@@ -52,7 +57,7 @@ def test_preview_png(model, tmp_path):
     path = tmp_path / "model.preview.png"
     assert export_preview(model, path, width=1200) == [str(path)]
     back = cv2.imread(str(path))
-    np.testing.assert_array_equal(back, img)                  # PNG is lossless; rendering deterministic
+    np.testing.assert_array_equal(back, img)  # PNG is lossless; rendering deterministic
     # both panels have content
     left, right = img[:, :600], img[:, 600:]
     assert (left < 250).any(axis=2).mean() > 0.2 and (right < 250).any(axis=2).mean() > 0.2
@@ -64,13 +69,12 @@ def test_depth_buffer_shows_a_gable_above_the_roof():
     from rectify.model.building import Building
 
     gable = [[0, 0], [8, 0], [8, 6], [4, 9], [0, 6]]
-    t = {"footprint": [[0, 0], [12, 0], [12, 8], [0, 8]], "height": 6.0,
-         "wall": [{"edge": [1, 2], "outline": gable}]}
+    t = {"footprint": [[0, 0], [12, 0], [12, 8], [0, 8]], "height": 6.0, "wall": [{"edge": [1, 2], "outline": gable}]}
     m = build_model(Building.from_table(t, set(), "g.toml"), {})
     size, scale = (800, 600), 40.0
     img = render_view(m, VIEWS[1][1], size, scale=scale)
-    x, y = _to_px(m, [12, 4, 8], VIEWS[1][1], size, scale)          # inside the gable triangle
-    wall = np.array(GREY_BGR) * 0.78                                 # the east wall faces away from the light
+    x, y = _to_px(m, [12, 4, 8], VIEWS[1][1], size, scale)  # inside the gable triangle
+    wall = np.array(GREY_BGR) * 0.78  # the east wall faces away from the light
     assert np.abs(img[int(round(y)), int(round(x))] - wall).max() <= 2
-    x, y = _to_px(m, [6, 4, 6], VIEWS[1][1], size, scale)           # the roof, in front of nothing
+    x, y = _to_px(m, [6, 4, 6], VIEWS[1][1], size, scale)  # the roof, in front of nothing
     assert img[int(round(y)), int(round(x))][0] > wall[0] + 10

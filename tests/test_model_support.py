@@ -12,6 +12,7 @@ Truth is computed here independently of the library: for wall k running from cor
 to P_j, a facade point (X, Y) sits at (E, N) = P_i + (X - x_offset) (P_j - P_i)/|P_j - P_i|,
 Z = Y.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,13 +25,17 @@ from rectify.synthetic import facade_texture, find_targets
 
 FOOTPRINT = [[0.0, 0.0], [12.0, 0.0], [12.0, 8.0], [0.0, 8.0]]
 HEIGHT = 6.0
-PPM = 50.0                 # raster pixels per metre: GSD 2 cm
+PPM = 50.0  # raster pixels per metre: GSD 2 cm
 GSD = 1.0 / PPM
-RADIUS_M = 0.15            # target radius
+RADIUS_M = 0.15  # target radius
 IDS = ("south", "east", "north", "west")
 #: facade extent of each raster (x0, y0, x1, y1) metres; the east one is narrower than its wall
-EXTENTS = {"south": (-0.2, -0.1, 12.3, 6.2), "east": (1.0, -0.1, 6.0, 6.2),
-           "north": (-0.3, -0.2, 12.2, 6.1), "west": (-0.1, -0.1, 8.2, 6.3)}
+EXTENTS = {
+    "south": (-0.2, -0.1, 12.3, 6.2),
+    "east": (1.0, -0.1, 6.0, 6.2),
+    "north": (-0.3, -0.2, 12.2, 6.1),
+    "west": (-0.1, -0.1, 8.2, 6.3),
+}
 
 
 def wall_targets(fid: str) -> dict:
@@ -38,28 +43,33 @@ def wall_targets(fid: str) -> dict:
     x0, _, x1, _ = EXTENTS[fid]
     lo, hi = max(0.0, x0) + 0.6, min(x1, 12.0 if fid in ("south", "north") else 8.0) - 0.6
     frac = [(0.07, 0.12), (0.93, 0.17), (0.51, 0.49), (0.13, 0.83), (0.77, 0.88), (0.33, 0.61)]
-    return {f"{fid[0].upper()}{k + 1}": (lo + fx * (hi - lo), 0.5 + fy * (HEIGHT - 1.0))
-            for k, (fx, fy) in enumerate(frac)}
+    return {
+        f"{fid[0].upper()}{k + 1}": (lo + fx * (hi - lo), 0.5 + fy * (HEIGHT - 1.0)) for k, (fx, fy) in enumerate(frac)
+    }
 
 
 def make_raster(fid: str, seed: int = 0):
     """(image BGR uint8, valid (H, W) bool, OutputGrid, targets dict) of one synthetic facade."""
     x0, y0, x1, y1 = EXTENTS[fid]
     tex_targets = {k: (X - x0, Y - y0) for k, (X, Y) in wall_targets(fid).items()}
-    tex = facade_texture(x1 - x0, y1 - y0, px_per_m=PPM, seed=seed, targets=tex_targets,
-                         target_radius_m=RADIUS_M, labels=False)
+    tex = facade_texture(
+        x1 - x0, y1 - y0, px_per_m=PPM, seed=seed, targets=tex_targets, target_radius_m=RADIUS_M, labels=False
+    )
     grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(GSD, -GSD), tex.image.shape[1], tex.image.shape[0])
     valid = np.ones(grid.shape, bool)
     if fid == "east":
-        valid[:40, -60:] = False   # top-right corner without photo (0.8 m x 1.2 m)
+        valid[:40, -60:] = False  # top-right corner without photo (0.8 m x 1.2 m)
     image = tex.image.copy()
-    image[~valid] = 0              # as rectify's GeoTIFF writer stores it
+    image[~valid] = 0  # as rectify's GeoTIFF writer stores it
     return image, valid, grid, wall_targets(fid)
 
 
 def box_table(**over) -> dict:
-    table = {"footprint": FOOTPRINT, "height": HEIGHT,
-             "wall": [{"facade": fid, "edge": [k, (k + 1) % 4]} for k, fid in enumerate(IDS)]}
+    table = {
+        "footprint": FOOTPRINT,
+        "height": HEIGHT,
+        "wall": [{"facade": fid, "edge": [k, (k + 1) % 4]} for k, fid in enumerate(IDS)],
+    }
     table.update(over)
     return table
 

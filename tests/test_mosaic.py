@@ -7,6 +7,7 @@ are its targets as found by find_targets in that photo; the targets seen by both
 shared points. The true facade in the output grid is the texture box-averaged 2 x 2
 (texture 200 px/m, output GSD 10 mm, grid edges on texture pixel edges).
 """
+
 from __future__ import annotations
 
 import csv
@@ -20,11 +21,11 @@ import pytest
 import rasterio
 
 from rectify.actions import RasterSettings, load_inputs, output_grid, raster_solve_settings, rectify_photo
-from rectify.settings import SolveSettings
-from rectify.formats.camera_files import write_camera
 from rectify.errors import ImageError, PointsError, RectifyError, SettingsError
+from rectify.formats.camera_files import write_camera
 from rectify.mosaic.compose import FEATHER_PX, SEAM_PX, rectify_mosaic, score_map, view_cosine
 from rectify.mosaic.pictures import PALETTE, contribution_section_html, tint
+from rectify.settings import SolveSettings
 from rectify.solve import solve
 from rectify.synthetic import SyntheticShot, facade_texture, find_targets, make_camera, make_points, write_points_csv
 
@@ -42,8 +43,10 @@ def _shot(C, look, distortion, w=900, h=600):
 def scene(tmp_path_factory):
     root = tmp_path_factory.mktemp("mosaic")
     texture = facade_texture(16.0, 6.0, 200.0, seed=3)
-    shots = {"left": _shot((3.4, 2.6, 9.0), (5.0, 3.0), "mild"),
-             "right": _shot((12.8, 3.3, 9.5), (11.2, 3.0), "moderate")}
+    shots = {
+        "left": _shot((3.4, 2.6, 9.0), (5.0, 3.0), "mild"),
+        "right": _shot((12.8, 3.3, 9.5), (11.2, 3.0), "moderate"),
+    }
     seen = {}
     for name, shot in shots.items():
         photo = shot.render(texture, supersample=2)
@@ -64,8 +67,9 @@ def scene(tmp_path_factory):
 
 def _inputs(scene, name, points=None):
     r = scene["root"]
-    return load_inputs(points or r / f"{name}.csv", str(r / f"{name}.json"), image_path=r / f"{name}.png",
-                       points_frame="raw")
+    return load_inputs(
+        points or r / f"{name}.csv", str(r / f"{name}.json"), image_path=r / f"{name}.png", points_frame="raw"
+    )
 
 
 def _read(path):
@@ -79,11 +83,19 @@ def runs(scene, tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
     raster = RasterSettings(gsd_m=GSD, extent=EXTENT, formats=("tif", "png"))
     calls = []
-    report = rectify_mosaic([_inputs(scene, n) for n in NAMES], out / "m", raster, stem="south", solve_settings=SolveSettings(scale="1:50"),
-                            progress=lambda done, total: calls.append((done, total)))
+    report = rectify_mosaic(
+        [_inputs(scene, n) for n in NAMES],
+        out / "m",
+        raster,
+        stem="south",
+        solve_settings=SolveSettings(scale="1:50"),
+        progress=lambda done, total: calls.append((done, total)),
+    )
     res = {"mosaic": _read(out / "m" / "south.tif"), "report": report, "dir": out / "m", "progress": calls}
     for n in NAMES:
-        res[f"report_{n}"] = rectify_photo(_inputs(scene, n), out / n, raster, stem=n, solve_settings=SolveSettings(scale="1:50"))
+        res[f"report_{n}"] = rectify_photo(
+            _inputs(scene, n), out / n, raster, stem=n, solve_settings=SolveSettings(scale="1:50")
+        )
         res[n] = _read(out / n / f"{n}.tif")
     return res
 
@@ -146,8 +158,9 @@ def test_automatic_extent_is_the_union_snapped_to_the_gsd(scene, tmp_path):
     raster = RasterSettings(gsd_m=GSD, formats=("tif",))
     report = rectify_mosaic(photos, tmp_path, raster, stem="auto", solve_settings=SolveSettings(scale="1:50"))
     settings, gsd = raster_solve_settings(raster, SolveSettings(scale="1:50"))
-    singles = np.array([output_grid(solve(p.points, p.camera, p.image_size, settings), raster, gsd).extent
-                        for p in photos])
+    singles = np.array(
+        [output_grid(solve(p.points, p.camera, p.image_size, settings), raster, gsd).extent for p in photos]
+    )
     x0, y0, x1, y1 = report["raster"]["extent"]
     assert x0 <= singles[:, 0].min() < x0 + GSD and y0 <= singles[:, 1].min() < y0 + GSD
     assert x1 - GSD < singles[:, 2].max() <= x1 and y1 - GSD < singles[:, 3].max() <= y1
@@ -165,8 +178,9 @@ def test_seams_correlate_with_the_truth_at_least_as_well(scene, runs):
         img, valid, _ = runs[n]
         assert _ncc(mosaic, truth, valid) >= _ncc(img, truth, valid) - 2e-4, n
     # The seam band: +-SEAM_PX/2 around the seams of the contribution map (half resolution).
-    seams = cv2.resize((_contribution(runs).max(axis=2) == 0).astype(np.uint8), (1600, 600),
-                       interpolation=cv2.INTER_NEAREST)
+    seams = cv2.resize(
+        (_contribution(runs).max(axis=2) == 0).astype(np.uint8), (1600, 600), interpolation=cv2.INTER_NEAREST
+    )
     band = (cv2.dilate(seams, np.ones((SEAM_PX + 1, SEAM_PX + 1), np.uint8)) > 0) & runs["left"][1] & runs["right"][1]
     assert band.sum() > 5000
     assert _ncc(mosaic, truth, band) >= min(_ncc(runs[n][0], truth, band) for n in NAMES)
@@ -183,15 +197,21 @@ def test_away_from_seams_each_pixel_is_its_photo(runs):
     mosaic = runs["mosaic"][0].astype(int)
     for k, n in enumerate(NAMES):
         mine = (np.all(img == PALETTE[k][::-1], axis=2) | np.all(img == tint(PALETTE[k])[::-1], axis=2)) & ~near
-        mine = cv2.erode(mine.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0   # half-resolution map edges
+        mine = cv2.erode(mine.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0  # half-resolution map edges
         assert mine.sum() > 100_000
         diff = np.abs(mosaic[mine] - runs[n][0][mine].astype(int))
         assert diff.max() <= 1 and (diff == 0).mean() > 0.99, (n, diff.max(), (diff == 0).mean())
 
 
 def test_multiband_blend_keeps_targets(scene, runs, tmp_path):
-    report = rectify_mosaic([_inputs(scene, n) for n in NAMES], tmp_path, RasterSettings(gsd_m=GSD, extent=EXTENT),
-                            stem="mb", solve_settings=SolveSettings(scale="1:50"), blend="multiband")
+    report = rectify_mosaic(
+        [_inputs(scene, n) for n in NAMES],
+        tmp_path,
+        RasterSettings(gsd_m=GSD, extent=EXTENT),
+        stem="mb",
+        solve_settings=SolveSettings(scale="1:50"),
+        blend="multiband",
+    )
     img, valid, _ = _read(tmp_path / "mb.tif")
     assert report["mosaic"]["blend"] == "multiband"
     assert np.array_equal(valid, runs["mosaic"][1])
@@ -226,7 +246,7 @@ def test_shared_points_reported_and_small(scene, runs):
         assert (e["dX_m"], e["dY_m"]) == pytest.approx(tuple(d_ref[k]), abs=2e-5)
         assert e["d_m"] == pytest.approx(np.hypot(*d_ref[k]), abs=2e-5)
         assert e["d_m"] < 0.003 and not e["exceeds"]
-    assert mos["shared_rms_m"] == pytest.approx(np.sqrt(np.mean(np.sum(d_ref ** 2, axis=1))), abs=2e-5)
+    assert mos["shared_rms_m"] == pytest.approx(np.sqrt(np.mean(np.sum(d_ref**2, axis=1))), abs=2e-5)
     assert mos["shared_rms_m"] < 0.002
     assert mos["shared_tolerance_m"] == pytest.approx(runs["report"]["tolerance_m"])
     assert not any("shared points disagree" in w for w in runs["report"]["warnings"])
@@ -245,10 +265,15 @@ def test_shifted_shared_point_is_flagged(scene, tmp_path):
     rows = list(csv.DictReader(open(scene["root"] / "right.csv")))
     shared = set(scene["seen"]["left"]) & set(scene["seen"]["right"])
     moved = next(r for r in rows if r["id"] in shared and r["role"] == "check")
-    moved["x_px"] = str(float(moved["x_px"]) + 4.0)          # ~5 cm on the facade
+    moved["x_px"] = str(float(moved["x_px"]) + 4.0)  # ~5 cm on the facade
     path = _write_rows(tmp_path / "right_moved.csv", rows)
-    report = rectify_mosaic([_inputs(scene, "left"), _inputs(scene, "right", path)], tmp_path / "o",
-                            RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)), stem="f", solve_settings=SolveSettings(scale="1:50"))
+    report = rectify_mosaic(
+        [_inputs(scene, "left"), _inputs(scene, "right", path)],
+        tmp_path / "o",
+        RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)),
+        stem="f",
+        solve_settings=SolveSettings(scale="1:50"),
+    )
     flagged = [e for e in report["mosaic"]["shared_points"] if e["exceeds"]]
     assert [e["id"] for e in flagged] == [moved["id"]]
     assert 0.03 < flagged[0]["d_m"] < 0.08
@@ -263,14 +288,19 @@ def test_same_id_with_other_coordinates_is_not_compared(scene, tmp_path):
     for r in rows:
         if r["id"] == shared[0]:
             r["X"] = str(float(r["X"]) + 0.5)
-            r["role"] = "off"                     # keep the solve unaffected
+            r["role"] = "off"  # keep the solve unaffected
     for r in rows:
         if r["id"] == shared[1]:
             r["Y"] = str(float(r["Y"]) + 0.25)
             r["role"] = "check"
     path = _write_rows(tmp_path / "right_clash.csv", rows)
-    report = rectify_mosaic([_inputs(scene, "left"), _inputs(scene, "right", path)], tmp_path / "o",
-                            RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)), stem="c", solve_settings=SolveSettings(scale="1:50"))
+    report = rectify_mosaic(
+        [_inputs(scene, "left"), _inputs(scene, "right", path)],
+        tmp_path / "o",
+        RasterSettings(gsd_m=0.02, extent=EXTENT, formats=("tif",)),
+        stem="c",
+        solve_settings=SolveSettings(scale="1:50"),
+    )
     ids = {e["id"] for e in report["mosaic"]["shared_points"]}
     assert shared[0] not in ids and shared[1] not in ids and ids == set(shared[2:])
     assert any(shared[1] in w and "not compared" in w for w in report["warnings"])
@@ -290,7 +320,7 @@ def test_contribution_map_two_colours_and_shares(runs):
     light = [tuple(tint(PALETTE[k])[::-1]) for k in range(2)]
     assert colours <= set(own) | set(light) | {(0, 0, 0), (236, 236, 236)}, colours
     counts = [int(np.all(img == c, axis=2).sum()) for c in own + light]
-    assert all(n > 1000 for n in counts), counts            # each photo alone and in the overlap
+    assert all(n > 1000 for n in counts), counts  # each photo alone and in the overlap
     # the shares are the label areas: left's colour to the left of right's
     left_cols = np.nonzero(np.all(img == own[0], axis=2) | np.all(img == light[0], axis=2))[1]
     right_cols = np.nonzero(np.all(img == own[1], axis=2) | np.all(img == light[1], axis=2))[1]
@@ -310,7 +340,7 @@ def test_report_keeps_the_single_photo_keys(scene, runs):
     assert report["n_check"] == sum(runs[f"report_{n}"]["n_check"] for n in NAMES)
     assert {e["photo"] for e in report["check"]} == set(NAMES)
     v = np.array([[e["residual_x_m"], e["residual_y_m"]] for n in NAMES for e in runs[f"report_{n}"]["check"]])
-    assert report["rmse_check_m"] == pytest.approx(np.sqrt((v ** 2).sum(axis=1).mean()))
+    assert report["rmse_check_m"] == pytest.approx(np.sqrt((v**2).sum(axis=1).mean()))
     assert report["verdict"] == "pass" and all(p["verdict"] == "pass" for p in mos["photos"])
     for k, n in enumerate(NAMES):
         assert mos["photos"][k]["rmse_check_m"] == pytest.approx(runs[f"report_{n}"]["rmse_check_m"])
@@ -318,8 +348,14 @@ def test_report_keeps_the_single_photo_keys(scene, runs):
     # files on disk: the products of one photo plus the contribution map; JSON = returned report
     names = set(os.listdir(runs["dir"]))
     assert set(report["raster"]["files"]) <= names
-    assert {"south.tif", "south.png", "south.pgw", "south.report.json", "south.report.html",
-            "south.mosaic.png"} <= names
+    assert {
+        "south.tif",
+        "south.png",
+        "south.pgw",
+        "south.report.json",
+        "south.report.html",
+        "south.mosaic.png",
+    } <= names
     assert not [n for n in names if n.startswith(".")]
     assert json.loads((runs["dir"] / "south.report.json").read_text()) == json.loads(json.dumps(report))
     html = (runs["dir"] / "south.report.html").read_text()
@@ -343,8 +379,9 @@ def test_view_cosine_matches_the_scene(scene):
     shot = scene["shots"]["left"]
     XY = np.array([[1.0, 1.0], [8.0, 3.0], [12.0, 5.0]])
 
-    class T:   # the exact transform of the shot
+    class T:  # the exact transform of the shot
         params = shot.homography_px_to_m()
+
     P = np.c_[XY, np.zeros(3)]
     ray = P - shot.C
     expected = np.abs(ray[:, 2]) / np.linalg.norm(ray, axis=1)
@@ -363,7 +400,7 @@ def test_seam_keeps_clear_of_a_better_photos_border():
     assert (sb[:, :150] == -1).all() and (sa >= 0).all()
     first_b = np.argmax(sb > sa, axis=1)
     assert np.all(np.abs(first_b - (150 + FEATHER_PX / 2)) <= 1.5), first_b
-    assert np.all(sb[:, 150 + FEATHER_PX + 2:] == 2.0)
+    assert np.all(sb[:, 150 + FEATHER_PX + 2 :] == 2.0)
 
 
 # ---------------------------------------------------------------------------- errors
@@ -374,16 +411,28 @@ def test_bad_inputs_raise_clear_errors(scene, tmp_path):
     with pytest.raises(SettingsError, match="blend"):
         rectify_mosaic([left], tmp_path, RasterSettings(gsd_m=GSD), stem="x", blend="median")
     with pytest.raises(SettingsError, match="right.*decoded"):
-        rectify_mosaic([left, dataclasses.replace(_inputs(scene, "right"), photo=None)], tmp_path,
-                       RasterSettings(gsd_m=GSD), stem="x")
+        rectify_mosaic(
+            [left, dataclasses.replace(_inputs(scene, "right"), photo=None)],
+            tmp_path,
+            RasterSettings(gsd_m=GSD),
+            stem="x",
+        )
     deep = dataclasses.replace(left.photo, image=left.photo.image.astype(np.uint16) * 257)
     with pytest.raises(ImageError, match="bit depth"):
-        rectify_mosaic([left, dataclasses.replace(_inputs(scene, "right"), photo=deep)], tmp_path,
-                       RasterSettings(gsd_m=GSD), stem="x")
+        rectify_mosaic(
+            [left, dataclasses.replace(_inputs(scene, "right"), photo=deep)],
+            tmp_path,
+            RasterSettings(gsd_m=GSD),
+            stem="x",
+        )
     few = dataclasses.replace(left.points, points=left.points.points[:3])
     with pytest.raises(RectifyError, match="mosaic photo right") as info:
-        rectify_mosaic([left, dataclasses.replace(_inputs(scene, "right"), points=few)], tmp_path,
-                       RasterSettings(gsd_m=GSD), stem="x")
+        rectify_mosaic(
+            [left, dataclasses.replace(_inputs(scene, "right"), points=few)],
+            tmp_path,
+            RasterSettings(gsd_m=GSD),
+            stem="x",
+        )
     assert isinstance(info.value, (PointsError, SettingsError, ValueError))
     assert not os.listdir(tmp_path)
 
@@ -396,8 +445,9 @@ def _rmse(errors, ids):
 def _singles_and_mosaic(scene, right, out):
     """Target errors of the mosaic (left + ``right``) and of each photo alone; the report."""
     raster = RasterSettings(gsd_m=GSD, extent=EXTENT, formats=("tif",))
-    report = rectify_mosaic([_inputs(scene, "left"), right], out / "m", raster, stem="m",
-                            solve_settings=SolveSettings(scale="1:50"))
+    report = rectify_mosaic(
+        [_inputs(scene, "left"), right], out / "m", raster, stem="m", solve_settings=SolveSettings(scale="1:50")
+    )
     errors = {"mosaic": _target_errors(_read(out / "m" / "m.tif")[0], scene["texture"])}
     for n, inp in (("left", _inputs(scene, "left")), ("right", right)):
         rectify_photo(inp, out / n, raster, stem=n, solve_settings=SolveSettings(scale="1:50"))
@@ -438,15 +488,19 @@ def test_one_ev_darker_photo_is_balanced(scene, runs, tmp_path):
     the best (normally exposed) single photo's."""
     dark = (cv2.imread(str(scene["root"] / "right.png")).astype(np.float64) * 0.5).round().astype(np.uint8)
     cv2.imwrite(str(tmp_path / "right.png"), dark)
-    right = load_inputs(scene["root"] / "right.csv", str(scene["root"] / "right.json"),
-                        image_path=tmp_path / "right.png", points_frame="raw")
+    right = load_inputs(
+        scene["root"] / "right.csv",
+        str(scene["root"] / "right.json"),
+        image_path=tmp_path / "right.png",
+        points_frame="raw",
+    )
     errors, report = _singles_and_mosaic(scene, right, tmp_path)
     mos = report["mosaic"]
     assert mos["exposure"]["reference"] == "left"
     gains = {p["name"]: p["gain"] for p in mos["photos"]}
     assert gains["left"] == [1.0, 1.0, 1.0]
     assert gains["right"] == pytest.approx([2.0] * 3, rel=0.02)
-    assert mos["exposure"]["overlaps"][0]["ratio"] == pytest.approx(gains["right"], rel=1e-5)   # the prior: 1e-6
+    assert mos["exposure"]["overlaps"][0]["ratio"] == pytest.approx(gains["right"], rel=1e-5)  # the prior: 1e-6
     img, valid, _ = _read(tmp_path / "m" / "m.tif")
     g, t = _grey(img), _grey(scene["truth"])
     half = np.zeros_like(valid)
@@ -467,12 +521,13 @@ def test_precision_and_gains_reported_for_the_normal_scene(runs):
     mos = runs["report"]["mosaic"]
     for p in mos["photos"]:
         assert 0.001 < p["sigma_m"] <= p["sigma_max_m"] < 0.02
-        assert p["gain"] == [1.0, 1.0, 1.0]      # equal exposure: within the dead band, not applied
+        assert p["gain"] == [1.0, 1.0, 1.0]  # equal exposure: within the dead band, not applied
     assert mos["exposure"]["overlaps"][0]["pixels"] > 1000
 
 
 def test_exact_fit_has_unknown_precision(scene):
     from rectify.mosaic.quality import precision_map
+
     left = _inputs(scene, "left")
     settings, _ = raster_solve_settings(RasterSettings(gsd_m=GSD), SolveSettings(scale="1:50"))
     four = dataclasses.replace(left.points, points=tuple(p for p in left.points.points if p.role == "control")[:4])

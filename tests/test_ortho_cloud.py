@@ -1,5 +1,6 @@
 """True orthophoto of a coloured point cloud (rectify.ortho.cloud) against the synthetic
 facade with relief: targets, depth, bounded hole filling, density."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,7 +20,7 @@ def case():
     P, rgb = scene.sample_cloud(3_000_000, seed=3)
     W = facade_to_world(P, wp)
     grid = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, GSD)
-    chunks = [(W[a:a + 250_000], rgb[a:a + 250_000]) for a in range(0, len(W), 250_000)]
+    chunks = [(W[a : a + 250_000], rgb[a : a + 250_000]) for a in range(0, len(W), 250_000)]
     ortho, splat = cloud_ortho(chunks, wp, grid, fill_gap_px=2)
     return scene, wp, P, rgb, W, grid, ortho, splat
 
@@ -45,20 +46,20 @@ def test_depth_and_density(case):
     assert ok.mean() > 0.97
     assert ortho.stats["points"] == 3_000_000 and ortho.stats["points_in_extent"] == 3_000_000
     d = ortho.stats["density_per_m2"]
-    assert 30_000 < d["median"] < 70_000          # 3 M points on 63.6 m² of faces: ~47 000 per m²
+    assert 30_000 < d["median"] < 70_000  # 3 M points on 63.6 m² of faces: ~47 000 per m²
     assert ortho.density.dtype == np.float32
     assert np.isclose(ortho.density.sum() * GSD * GSD, 3_000_000)
 
 
 def test_holes_are_filled_only_up_to_the_gap(case):
     _, wp, P, rgb, W, grid, _, _ = case
-    gap = (np.abs(P[:, 0] - 0.3) < 0.015) & (P[:, 2] == 0)          # a 3 cm slot through the wall
-    big = (np.abs(P[:, 0] - 7.3) < 0.15) & (P[:, 2] == 0)           # a 30 cm hole
+    gap = (np.abs(P[:, 0] - 0.3) < 0.015) & (P[:, 2] == 0)  # a 3 cm slot through the wall
+    big = (np.abs(P[:, 0] - 7.3) < 0.15) & (P[:, 2] == 0)  # a 30 cm hole
     keep = ~(gap | big)
     ortho, _ = cloud_ortho([(W[keep], rgb[keep])], wp, grid, fill_gap_px=2)
-    col = lambda x: int((x - grid.transform.c) / GSD)                # noqa: E731
-    assert ortho.valid[:, col(0.3)].mean() > 0.99                     # 3 px wide: filled
-    assert ortho.valid[:, col(7.3)].mean() < 0.01                     # 30 px wide: left empty
+    col = lambda x: int((x - grid.transform.c) / GSD)  # noqa: E731
+    assert ortho.valid[:, col(0.3)].mean() > 0.99  # 3 px wide: filled
+    assert ortho.valid[:, col(7.3)].mean() < 0.01  # 30 px wide: left empty
     none, _ = cloud_ortho([(W[keep], rgb[keep])], wp, grid, fill_gap_px=0)
     assert none.valid[:, col(0.3)].mean() < 0.2 and none.stats["filled_pixels"] == 0
     assert ortho.stats["filled_pixels"] > none.stats["filled_pixels"]

@@ -1,4 +1,5 @@
 """3D points file of rectify ortho (rectify.ortho.control)."""
+
 from __future__ import annotations
 
 import pytest
@@ -9,8 +10,10 @@ from rectify.ortho.control import enh_of, read_points_3d
 
 def test_points_with_and_without_pixels(tmp_path):
     p = tmp_path / "p.csv"
-    p.write_text("# survey of 2026-12-18\nID; e; N; H; x_px; y_px; role\nA;1000,5;2000;50;;;\n"
-                 "B;1008;2000.25;50.1;812.5;300;check\n\nC;1000;2000;56;10;20;off\n")
+    p.write_text(
+        "# survey of 2026-12-18\nID; e; N; H; x_px; y_px; role\nA;1000,5;2000;50;;;\n"
+        "B;1008;2000.25;50.1;812.5;300;check\n\nC;1000;2000;56;10;20;off\n"
+    )
     pts = read_points_3d(p)
     assert [q.id for q in pts] == ["A", "B", "C"]
     assert pts[0].enh == (1000.5, 2000.0, 50.0) and pts[0].uv is None and pts[0].role == "control"
@@ -20,14 +23,17 @@ def test_points_with_and_without_pixels(tmp_path):
         enh_of(pts, ["Z"], "p.csv")
 
 
-@pytest.mark.parametrize("text,match", [
-    ("id,E,N\nA,1,2\n", "missing column"),
-    ("id,E,N,H\nA,1,2,x\n", "line 2: H = 'x' is not a number"),
-    ("id,E,N,H\nA,1,2,3\nA,1,2,4\n", "used twice"),
-    ("id,E,N,H,role\nA,1,2,3,maybe\n", "role 'maybe'"),
-    ("id,E,N,H\n", "no points follow"),
-    ("", "empty"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("id,E,N\nA,1,2\n", "missing column"),
+        ("id,E,N,H\nA,1,2,x\n", "line 2: H = 'x' is not a number"),
+        ("id,E,N,H\nA,1,2,3\nA,1,2,4\n", "used twice"),
+        ("id,E,N,H,role\nA,1,2,3,maybe\n", "role 'maybe'"),
+        ("id,E,N,H\n", "no points follow"),
+        ("", "empty"),
+    ],
+)
 def test_bad_points_files(tmp_path, text, match):
     p = tmp_path / "p.csv"
     p.write_text(text)

@@ -1,4 +1,5 @@
 """Facade frame of an orthophoto (rectify.ortho.frame)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,7 +33,7 @@ def test_robust_fit_finds_the_wall_not_the_balconies():
     W = facade_to_world(P, wp)
     p = fit_plane_robust(W, towards=("direction", wp.normal))
     assert np.degrees(np.arccos(min(1.0, abs(p.normal @ wp.normal)))) < 0.05
-    assert abs((p.origin - wp.origin) @ wp.normal) < 0.005     # the wall, not pulled towards the balconies
+    assert abs((p.origin - wp.origin) @ wp.normal) < 0.005  # the wall, not pulled towards the balconies
     assert p.normal @ wp.normal > 0 and np.allclose(p.y_axis, [0, 0, 1], atol=1e-3)
     # a plain least-squares plane passes through the centroid, which relief moves off the wall
     assert abs(float(np.mean((W - wp.origin) @ wp.normal))) > 0.02

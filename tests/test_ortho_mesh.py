@@ -1,5 +1,6 @@
 """True orthophoto of a mesh coloured from a resected photo (rectify.ortho.mesh), against the
 ray-cast synthetic facade with relief; side by side with the planar photo-plane."""
+
 from __future__ import annotations
 
 import os
@@ -31,7 +32,7 @@ def case():
     rng = np.random.default_rng(7)
     ids = list(scene.targets)
     XYZ = scene.target_xyz(ids)
-    uv = shot.project(XYZ)[0] + rng.normal(0.0, 0.2, (len(ids), 2))     # marking noise
+    uv = shot.project(XYZ)[0] + rng.normal(0.0, 0.2, (len(ids), 2))  # marking noise
     by = dict(zip(ids, range(len(ids))))
     c = [by[i] for i in CONTROL]
     res = resect(XYZ[c], uv[c], shot.camera, CONTROL)
@@ -74,8 +75,7 @@ def test_planar_photo_plane_misplaces_balcony_targets_by_depth_rho_over_d(case):
     H = ProjectiveTransform.from_estimate(uw, Xw[:, :2])
     pose = pose_from_homography(H, shot.camera, Xw[:, :2])
     flat_V = np.array([[0, 0, 0], [8, 0, 0], [8, 6, 0], [0, 6, 0]], float)
-    plane_img = mesh_ortho(flat_V, np.array([[0, 1, 2], [0, 2, 3]]), grid, photo=photo, pose=pose,
-                           visibility=False)
+    plane_img = mesh_ortho(flat_V, np.array([[0, 1, 2], [0, 2, 3]]), grid, photo=photo, pose=pose, visibility=False)
     balcony = [i for i in scene.targets if i.startswith("B")]
     Xb = scene.target_xyz(balcony)
     drawn = H(shot.camera.undistort(shot.project(Xb)[0]))
@@ -84,16 +84,25 @@ def test_planar_photo_plane_misplaces_balcony_targets_by_depth_rho_over_d(case):
     measured = np.hypot(*(got_plane - Xb[:, :2]).T)
     predicted = ReliefAllowance(pose, None).displacement(got_plane, Xb[:, 2])
     ortho_err = np.hypot(*(got_ortho - Xb[:, :2]).T)
-    rows = ["| target | depth (m) | photo-plane error (mm) | depth x rho / D (mm) | orthophoto error (mm) |",
-            "| --- | --- | --- | --- | --- |"]
-    rows += [f"| {i} | {z:.2f} | {1000 * m:.1f} | {1000 * p:.1f} | {1000 * o:.2f} |"
-             for i, z, m, p, o in zip(balcony, Xb[:, 2], measured, predicted, ortho_err)]
+    rows = [
+        "| target | depth (m) | photo-plane error (mm) | depth x rho / D (mm) | orthophoto error (mm) |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    rows += [
+        f"| {i} | {z:.2f} | {1000 * m:.1f} | {1000 * p:.1f} | {1000 * o:.2f} |"
+        for i, z, m, p, o in zip(balcony, Xb[:, 2], measured, predicted, ortho_err)
+    ]
     print("\n".join(rows))
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     (ARTIFACTS / "balcony_targets.md").write_text("\n".join(rows) + "\n")
-    side = np.concatenate([np.where(plane_img.valid[..., None], plane_img.image, 255),
-                           np.full((grid.height, 8, 3), 255, np.uint8),
-                           np.where(ortho.valid[..., None], ortho.image, 255)], axis=1)
+    side = np.concatenate(
+        [
+            np.where(plane_img.valid[..., None], plane_img.image, 255),
+            np.full((grid.height, 8, 3), 255, np.uint8),
+            np.where(ortho.valid[..., None], ortho.image, 255),
+        ],
+        axis=1,
+    )
     cv2.imwrite(str(ARTIFACTS / "photo_plane_vs_orthophoto.jpg"), side)
     assert np.all(np.abs(measured / predicted - 1) < 0.10)
     assert measured.min() > 20 * GSD and ortho_err.max() < GSD
@@ -110,7 +119,7 @@ def test_unseen_parts_are_nodata_by_ray_casting_truth(case):
     P = np.column_stack([X, Y, Z])
     d = P - shot.C
     t, _, _ = scene.cast(shot.C, d)
-    seen_truth = t >= 1.0 - 1e-3          # the first hit is the point itself (t = 1)
+    seen_truth = t >= 1.0 - 1e-3  # the first hit is the point itself (t = 1)
     agree = np.mean(seen_truth == ortho.valid[rows, cols])
     hidden = ~seen_truth
     print(f"visibility agrees with ray casting at {100 * agree:.2f} % of pixels; {100 * hidden.mean():.1f} % hidden")
@@ -124,4 +133,4 @@ def test_depth_raster_matches_the_surface(case):
     truth = scene.surface_z(np.column_stack([X.ravel(), Y.ravel()])).reshape(X.shape)
     ok = np.abs(ortho.depth - truth) < 1e-3
     assert ortho.depth.dtype == np.float32
-    assert ok.mean() > 0.995         # all but pixel centres on an edge of a reveal or balcony
+    assert ok.mean() > 0.995  # all but pixel centres on an edge of a reveal or balcony

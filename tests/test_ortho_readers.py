@@ -1,4 +1,5 @@
 """Readers of meshes and point clouds (rectify.ortho.readers): round trips and bad files."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,8 +33,16 @@ def write_e57(path, xyz, rgb):
     import pye57
 
     e = pye57.E57(str(path), mode="w")
-    e.write_scan_raw({"cartesianX": xyz[:, 0], "cartesianY": xyz[:, 1], "cartesianZ": xyz[:, 2],
-                      "colorRed": rgb[:, 0], "colorGreen": rgb[:, 1], "colorBlue": rgb[:, 2]})
+    e.write_scan_raw(
+        {
+            "cartesianX": xyz[:, 0],
+            "cartesianY": xyz[:, 1],
+            "cartesianZ": xyz[:, 2],
+            "colorRed": rgb[:, 0],
+            "colorGreen": rgb[:, 1],
+            "colorBlue": rgb[:, 2],
+        }
+    )
     e.close()
 
 
@@ -46,9 +55,16 @@ def write_ply(path, xyz, rgb):
     PlyData([PlyElement.describe(v, "vertex")]).write(str(path))
 
 
-@pytest.mark.parametrize("ext,writer,tol", [(".las", write_las, 1e-4), (".laz", write_las, 1e-4),
-                                            # pye57 writes cartesianX/Y/Z as float32 (61 um at 2 km)
-                                            (".e57", write_e57, 1.3e-4), (".ply", write_ply, 1e-9)])
+@pytest.mark.parametrize(
+    "ext,writer,tol",
+    [
+        (".las", write_las, 1e-4),
+        (".laz", write_las, 1e-4),
+        # pye57 writes cartesianX/Y/Z as float32 (61 um at 2 km)
+        (".e57", write_e57, 1.3e-4),
+        (".ply", write_ply, 1e-9),
+    ],
+)
 def test_cloud_round_trip_in_chunks(tmp_path, cloud, ext, writer, tol):
     xyz, rgb = cloud
     path = tmp_path / f"scan{ext}"
@@ -68,8 +84,12 @@ def test_bad_clouds_are_refused(tmp_path, cloud):
     write_las(empty, cloud[0][:0], cloud[1][:0])
     with pytest.raises(InputFileError, match="no points"):
         list(iter_cloud(empty))
-    for name, data in (("junk.las", b"LASF" + b"\x00" * 50), ("junk.ply", b"ply\nformat nonsense\n"),
-                       ("junk.e57", b"not an e57 file at all" * 10), ("zero.laz", b"")):
+    for name, data in (
+        ("junk.las", b"LASF" + b"\x00" * 50),
+        ("junk.ply", b"ply\nformat nonsense\n"),
+        ("junk.e57", b"not an e57 file at all" * 10),
+        ("zero.laz", b""),
+    ):
         (tmp_path / name).write_bytes(data)
         with pytest.raises(InputFileError, match=name):
             list(iter_cloud(tmp_path / name))
@@ -83,7 +103,7 @@ def test_mesh_round_trip(tmp_path, ext):
     mesh = relief_scene().mesh()
     mesh.vertices = mesh.vertices + [1000.0, 2000.0, 50.0]
     path = tmp_path / f"facade{ext}"
-    if ext == ".glb":     # glTF is Y-up: (E, N, H) -> (x, y, z) = (E, H, -N)
+    if ext == ".glb":  # glTF is Y-up: (E, N, H) -> (x, y, z) = (E, H, -N)
         V = np.asarray(mesh.vertices)
         mesh.vertices = np.column_stack([V[:, 0], V[:, 2], -V[:, 1]])
     mesh.export(path)
@@ -92,7 +112,7 @@ def test_mesh_round_trip(tmp_path, ext):
     ref = relief_scene().mesh()
     got = np.sort(np.round(m.vertices - [1000.0, 2000.0, 50.0], 4), axis=0)
     want = np.sort(np.round(np.asarray(ref.vertices), 4), axis=0)
-    if ext == ".obj":   # OBJ export merges duplicate vertices
+    if ext == ".obj":  # OBJ export merges duplicate vertices
         got, want = np.unique(got, axis=0), np.unique(want, axis=0)
     assert np.allclose(got, want, atol=1e-4)
 

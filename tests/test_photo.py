@@ -1,4 +1,5 @@
 """rectify.photo: raw-frame decoding, EXIF orientation of points, decompression bombs."""
+
 from __future__ import annotations
 
 import hashlib
@@ -80,7 +81,7 @@ def test_no_exif_is_orientation_1_and_file_untouched(tmp_path):
 
 
 def test_16_bit_grey_and_alpha(tmp_path):
-    grey16 = (np.arange(H * W, dtype=np.uint16).reshape(H, W) * 40)
+    grey16 = np.arange(H * W, dtype=np.uint16).reshape(H, W) * 40
     cv2.imwrite(str(tmp_path / "g16.png"), grey16)
     photo = read_photo(tmp_path / "g16.png")
     assert photo.dtype == np.uint16 and photo.image.shape == (H, W) and photo.bands == 1
@@ -115,8 +116,9 @@ def test_decompression_bomb_refused_before_decoding(tmp_path, monkeypatch):
     ihdr = struct.pack(">IIBBBBB", 100_000, 100_000, 8, 2, 0, 0, 0)
     idat = zlib.compress(b"\x00" * 1000)
     bomb = tmp_path / "bomb.png"
-    bomb.write_bytes(b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", idat)
-                     + _png_chunk(b"IEND", b""))
+    bomb.write_bytes(
+        b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", idat) + _png_chunk(b"IEND", b"")
+    )
 
     def no_decode(*a, **k):
         raise AssertionError("the bomb was decoded")

@@ -1,5 +1,6 @@
 """rectify.photo against hostile photos (issue 16, F8-F11): a cut JPEG/PNG/TIFF, a PNG bomb
 that declares 30000 x 30000 pixels, floating-point TIFFs, a corrupt EXIF block."""
+
 from __future__ import annotations
 
 import struct
@@ -11,8 +12,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from refusal import assert_clean, assert_refused, run_cli
 
-from refusal import assert_refused, assert_clean, run_cli
 from rectify.errors import ImageError
 from rectify.photo import read_header, read_photo
 
@@ -21,8 +22,20 @@ PHOTO = SAMPLES / "facade.jpg"
 
 
 def image_args(photo, out):
-    return ["image", photo, "--points", SAMPLES / "facade_points.csv", "--camera", SAMPLES / "camera.json",
-            "--scale", "1:50", "--gsd", "0.02", "-o", out]
+    return [
+        "image",
+        photo,
+        "--points",
+        SAMPLES / "facade_points.csv",
+        "--camera",
+        SAMPLES / "camera.json",
+        "--scale",
+        "1:50",
+        "--gsd",
+        "0.02",
+        "-o",
+        out,
+    ]
 
 
 @pytest.mark.parametrize("cut", [1000, 5000, 300_000])
@@ -36,11 +49,14 @@ def test_f8_truncated_jpeg_refused(tmp_path, cut):
     assert not out.exists() or not any(out.iterdir())
 
 
-@pytest.mark.parametrize("ext, writer, fragment", [
-    ("png", "cv2", "no IEND chunk"),
-    ("tif", "pillow", "image data up to byte"),        # Pillow writes the directory before the strips
-    ("tif", "cv2", "cut short"),                       # OpenCV writes it after them: the header is gone
-])
+@pytest.mark.parametrize(
+    "ext, writer, fragment",
+    [
+        ("png", "cv2", "no IEND chunk"),
+        ("tif", "pillow", "image data up to byte"),  # Pillow writes the directory before the strips
+        ("tif", "cv2", "cut short"),  # OpenCV writes it after them: the header is gone
+    ],
+)
 def test_f8_truncated_png_and_tiff_refused(tmp_path, ext, writer, fragment):
     from PIL import Image
 
@@ -66,12 +82,18 @@ def test_complete_photo_still_reads():
 
 def _bomb_png(path: Path, side: int = 30000) -> None:
     """A PNG of zeros declaring side x side grey pixels: about 875 KB on disk."""
+
     def chunk(kind, data):
         return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+
     comp, row = zlib.compressobj(9), b"\x00" * (side + 1)
     idat = b"".join(comp.compress(row) for _ in range(side)) + comp.flush()
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", side, side, 8, 0, 0, 0, 0))
-                     + chunk(b"IDAT", idat) + chunk(b"IEND", b""))
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", side, side, 8, 0, 0, 0, 0))
+        + chunk(b"IDAT", idat)
+        + chunk(b"IEND", b"")
+    )
 
 
 def test_f9_bomb_refused_from_the_header_without_decoding(tmp_path):
@@ -81,11 +103,13 @@ def test_f9_bomb_refused_from_the_header_without_decoding(tmp_path):
     # peak memory of a fresh process that only reads the photo: decoding would take 900 MB.
     # VmHWM, not ru_maxrss: Linux carries the parent's peak into ru_maxrss across exec, so after
     # a heavy test on the same xdist worker ru_maxrss says 1.4 GB for a process that used 70 MB.
-    code = ("import resource, sys\nfrom rectify.photo import read_photo\nfrom rectify.errors import ImageError\n"
-            "try:\n    read_photo(sys.argv[1])\nexcept ImageError as e:\n    print(e)\n"
-            "try:\n    print(next(int(ln.split()[1]) for ln in open('/proc/self/status') if ln.startswith('VmHWM:')))\n"
-            "except OSError:\n"
-            "    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // (1024 if sys.platform == 'darwin' else 1))\n")
+    code = (
+        "import resource, sys\nfrom rectify.photo import read_photo\nfrom rectify.errors import ImageError\n"
+        "try:\n    read_photo(sys.argv[1])\nexcept ImageError as e:\n    print(e)\n"
+        "try:\n    print(next(int(ln.split()[1]) for ln in open('/proc/self/status') if ln.startswith('VmHWM:')))\n"
+        "except OSError:\n"
+        "    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // (1024 if sys.platform == 'darwin' else 1))\n"
+    )
     out = subprocess.run([sys.executable, "-c", code, str(bomb)], capture_output=True, text=True, timeout=120)
     message, peak_kb = out.stdout.strip().splitlines()
     assert "30000x30000 = 900 megapixels, above the limit" in message

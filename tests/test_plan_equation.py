@@ -1,5 +1,6 @@
 """`rectify plan` prints the distance equation with operands that evaluate to the distance
 beside it (issue 16: '48.5 m = 3.95 mm x 5.00 mm / 1 um' was 19.75 m)."""
+
 from __future__ import annotations
 
 import json
@@ -7,8 +8,8 @@ import re
 from pathlib import Path
 
 import pytest
-
 from refusal import assert_clean, run_cli
+
 from rectify.formats.camera_files import PRESETS
 
 EQUATION = re.compile(r"= c x GSD / pixel = (?P<c>[\d.e+-]+) mm x (?P<gsd>[\d.e+-]+) mm / (?P<p>[\d.e+-]+) um")

@@ -1,4 +1,5 @@
 """Tests for rectify.points: the ControlPoint / PointSet model (roles, validation, check_inside)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,14 +8,17 @@ import pytest
 from rectify.errors import PointsError
 from rectify.points import ControlPoint, PointSet
 
-
 # ------------------------------------------------------------------ check_inside
 
+
 def test_check_inside_uses_pixel_edges(tmp_path):
-    ps = PointSet.from_arrays([[-0.5, -0.5], [99.5, 49.5], [50, 20], [0, 49.5], [3, 3], [200, -3]],
-                              np.zeros((6, 2)) + np.arange(6)[:, None],
-                              roles=["control", "control", "control", "control", "check", "off"], source="f.csv")
-    ps.check_inside(100, 50)                    # the off point outside is not checked
+    ps = PointSet.from_arrays(
+        [[-0.5, -0.5], [99.5, 49.5], [50, 20], [0, 49.5], [3, 3], [200, -3]],
+        np.zeros((6, 2)) + np.arange(6)[:, None],
+        roles=["control", "control", "control", "control", "check", "off"],
+        source="f.csv",
+    )
+    ps.check_inside(100, 50)  # the off point outside is not checked
     bad = ps.with_roles({"p6": "check"})
     with pytest.raises(PointsError) as info:
         bad.check_inside(100, 50)
@@ -23,16 +27,17 @@ def test_check_inside_uses_pixel_edges(tmp_path):
         assert needle in msg
     assert "p1" not in msg and "p2" not in msg
     with pytest.raises(PointsError, match="outside"):
-        ps.check_inside(99, 50)                 # p2 at u = 99.5 > 98.5
+        ps.check_inside(99, 50)  # p2 at u = 99.5 > 98.5
 
 
 # --------------------------------------------------------------- objects, roles
+
 
 def test_with_roles_and_validation():
     ps = PointSet.from_arrays(np.arange(10.0).reshape(5, 2), np.arange(10.0).reshape(5, 2) * 2)
     out = ps.with_roles({"p2": "CHECK"})
     assert [p.role for p in out] == ["control", "check", "control", "control", "control"]
-    assert [p.role for p in ps] == ["control"] * 5            # original unchanged
+    assert [p.role for p in ps] == ["control"] * 5  # original unchanged
     with pytest.raises(PointsError, match="no point"):
         ps.with_roles({"zz": "off"})
     with pytest.raises(PointsError, match="control, check, off"):

@@ -2,6 +2,7 @@
 server starts ahead of the pool, one task runs in the batch process while the workers
 start, every result reaches ``done`` in the batch's main thread, a dead worker is a failed
 task, an interrupt in the local task stops the workers."""
+
 from __future__ import annotations
 
 import os
@@ -16,17 +17,18 @@ from rectify import pool
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork server and /proc: Linux")
 
-DEADLINE_S = 120.0      # a loaded 2-core machine
+DEADLINE_S = 120.0  # a loaded 2-core machine
 
 
 # ---- task functions (top level: the workers import this module by name) ----------------------
+
 
 def whoami(x):
     return x, os.getpid(), os.getppid(), "ezdxf" in sys.modules
 
 
 def die_on_two(x):
-    if x == 2:   # a worker killed (out of memory, say); the batch process runs task 0
+    if x == 2:  # a worker killed (out of memory, say); the batch process runs task 0
         os._exit(3)
     return x, os.getpid()
 
@@ -47,6 +49,7 @@ def wait_or_sleep(arg):
 
 
 # ---- helpers ---------------------------------------------------------------------------------
+
 
 def _children_named(name: str) -> list[int]:
     """Pids of this process's children whose command line mentions ``name``."""
@@ -88,13 +91,14 @@ def _collect(fn, tasks, jobs, local):
 
 # ---- tests -----------------------------------------------------------------------------------
 
+
 def test_fork_server_starts_ahead_and_the_workers_fork_from_it():
     pool.start_forkserver()
     servers = _children_named("multiprocessing.forkserver")
-    assert len(servers) == 1                       # started now, without a pool (or earlier in this process)
+    assert len(servers) == 1  # started now, without a pool (or earlier in this process)
     results, _, _ = _collect(whoami, [1, 2, 3], 2, None)
     assert {ppid for _, _, ppid, _ in results} == set(servers)
-    pool.start_forkserver()                        # again: the same server
+    pool.start_forkserver()  # again: the same server
     assert _children_named("multiprocessing.forkserver") == servers
 
 
@@ -104,13 +108,13 @@ def test_local_task_runs_here_the_others_in_workers_every_result_in_the_main_thr
     pid = {x: p for x, p, *_ in results}
     assert pid[0] == os.getpid()
     assert all(pid[k] != os.getpid() for k in (1, 2, 3, 4, 5))
-    assert len({pid[k] for k in (1, 2, 3, 4, 5)}) <= 2       # two workers
+    assert len({pid[k] for k in (1, 2, 3, 4, 5)}) <= 2  # two workers
     assert all(t is threading.main_thread() for t in threads)
 
 
 def test_workers_start_with_the_heavy_modules_already_imported():
     results, _, _ = _collect(whoami, [1, 2], 2, None)
-    assert all(preloaded for *_, preloaded in results)          # ezdxf: imported once, by the fork server
+    assert all(preloaded for *_, preloaded in results)  # ezdxf: imported once, by the fork server
 
 
 def test_a_dead_worker_fails_its_task_and_every_task_is_reported_once():
@@ -126,7 +130,7 @@ def test_interrupt_in_the_local_task_stops_the_workers(tmp_path):
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
         _collect(wait_or_sleep, tasks, 2, (str(tmp_path), 0, os.getpid()))
-    assert time.monotonic() - t0 < DEADLINE_S / 2            # not after the workers' sleep
+    assert time.monotonic() - t0 < DEADLINE_S / 2  # not after the workers' sleep
     pids = [int(p.read_text()) for p in tmp_path.glob("*.pid")]
     assert len(pids) == 2
     end = time.monotonic() + DEADLINE_S

@@ -1,4 +1,5 @@
 """Camera pose from K^-1 H and by resection (rectify.pose), against synthetic ground truth."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -52,7 +53,7 @@ def test_pose_from_noisy_homography_is_orthonormal_and_close(scene, shot):
     uu = shot.camera.undistort(_observe(shot, XYZ, 0.3, rng))
     pose = pose_from_homography(ProjectiveTransform.from_estimate(uu, XYZ[:, :2]), shot.camera, XYZ[:, :2])
     assert np.allclose(pose.R @ pose.R.T, np.eye(3), atol=1e-12) and np.linalg.det(pose.R) > 0
-    assert np.linalg.norm(pose.C - shot.C) < 0.05      # 0.3 px noise at 10 m, f = 1500 px
+    assert np.linalg.norm(pose.C - shot.C) < 0.05  # 0.3 px noise at 10 m, f = 1500 px
     # the pose reproduces the plane: its homography maps the control pixels like the fit
     assert np.abs(pose.plane_transform()(uu) - XYZ[:, :2]).max() < 0.01
 
@@ -73,7 +74,7 @@ def test_resection_exact_and_statistics(scene, shot):
     assert res.redundancy_numbers.sum() == pytest.approx(res.redundancy, rel=1e-6)
     rng = np.random.default_rng(2)
     noisy = resect(XYZ, _observe(shot, XYZ, 0.5, rng), shot.camera, ids)
-    assert 0.25 < noisy.sigma0_px < 0.9        # estimates the 0.5 px of noise (22 dof)
+    assert 0.25 < noisy.sigma0_px < 0.9  # estimates the 0.5 px of noise (22 dof)
     assert noisy.pose.covariance.shape == (6, 6)
     assert noisy.loo_residuals_m.shape == (len(ids), 2)
     assert noisy.flagged_ids == ()
@@ -88,7 +89,7 @@ def test_resection_flags_a_blunder(scene, shot):
     res = resect(XYZ, uv, shot.camera, ids)
     assert res.flagged_ids == ("B2",)
     k = ids.index("B2")
-    assert np.hypot(*res.loo_residuals_m[k]) > 0.08     # ~14 px at ~6.7 mm/px
+    assert np.hypot(*res.loo_residuals_m[k]) > 0.08  # ~14 px at ~6.7 mm/px
 
 
 def test_resection_refuses_degenerate_input(scene, shot):
@@ -129,4 +130,4 @@ def test_resection_check_rmse_with_off_plane_control_is_clearly_lower(scene, sho
     rmse_h, rmse_r = _check_rmse(scene, shot, control, check, 0.3, range(10))
     print(f"off-plane control: check RMSE homography {1000 * rmse_h:.2f} mm, resection {1000 * rmse_r:.2f} mm")
     assert rmse_r < 0.3 * rmse_h
-    assert rmse_h > 0.01    # the homography is biased by the balcony points (cm)
+    assert rmse_h > 0.01  # the homography is biased by the balcony points (cm)

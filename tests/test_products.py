@@ -1,6 +1,7 @@
 """write_products writes the GeoTIFF in a thread while the view, DXF and reports are written
 (issue 15 section 4): whatever fails, the call returns only once the GeoTIFF's writer has
 finished, and raises what failed."""
+
 from __future__ import annotations
 
 import threading
@@ -9,20 +10,21 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
+from test_solve import grid_xy, pointset, rows_for, scene
 
 from rectify.actions import output_grid, raster_report
-from rectify.products import write_products
 from rectify.errors import RectifyError
 from rectify.gsd_map import gsd_map
+from rectify.products import write_products
 from rectify.settings import RasterSettings, SolveSettings
 from rectify.solve import solve
-from test_solve import grid_xy, pointset, rows_for, scene
 
 
 def _products(raster):
     cam, shot = scene()
-    sol = solve(pointset(rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3, 31})), cam, (1600, 1200),
-                SolveSettings(scale="1:50"))
+    sol = solve(
+        pointset(rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3, 31})), cam, (1600, 1200), SolveSettings(scale="1:50")
+    )
     grid = output_grid(sol, raster, 0.05)
     data, valid = np.full(grid.shape + (3,), 90, np.uint8), np.ones(grid.shape, bool)
     return data, valid, grid, raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.transform, grid))
@@ -35,7 +37,7 @@ def _writer_threads():
 def test_geotiff_failure_raised_after_the_side_outputs(tmp_path):
     raster = RasterSettings(gsd_m=0.05, formats=("tif", "png"))
     data, valid, grid, report = _products(raster)
-    (tmp_path / "f.tif").mkdir()           # the GeoTIFF cannot be renamed into place
+    (tmp_path / "f.tif").mkdir()  # the GeoTIFF cannot be renamed into place
     (tmp_path / "f.tif" / "x").write_text("x")
     with pytest.raises((RectifyError, OSError)):
         write_products(tmp_path, "f", data, valid, grid, report, raster)
@@ -46,16 +48,17 @@ def test_geotiff_failure_raised_after_the_side_outputs(tmp_path):
 def test_side_output_failure_waits_for_the_geotiff(tmp_path):
     raster = RasterSettings(gsd_m=0.05, formats=("tif", "png"))
     data, valid, grid, report = _products(raster)
-    (tmp_path / "f.report.json").mkdir()   # the JSON report cannot be renamed into place
+    (tmp_path / "f.report.json").mkdir()  # the JSON report cannot be renamed into place
     (tmp_path / "f.report.json" / "x").write_text("x")
     with pytest.raises((RectifyError, OSError)):
         write_products(tmp_path, "f", data, valid, grid, report, raster)
     assert not _writer_threads()
-    with rasterio.open(tmp_path / "f.tif") as ds:     # complete: the writer finished before the raise
+    with rasterio.open(tmp_path / "f.tif") as ds:  # complete: the writer finished before the raise
         assert ds.read(1).shape == grid.shape
 
 
 # ---- write_resampled: the GeoTIFF is written band by band while the resampling goes on ----
+
 
 def _resampled_case(raster, size=(1600, 1200)):
     """A textured photo of the solved scene, its inputs, solution, grid and report."""
@@ -65,10 +68,15 @@ def _resampled_case(raster, size=(1600, 1200)):
     cam, shot = scene()
     sol = solve(pointset(rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3, 31})), cam, size, SolveSettings(scale="1:50"))
     rng = np.random.default_rng(3)
-    image = cv2.resize(rng.integers(0, 256, (size[1] // 8, size[0] // 8, 3), dtype=np.uint8), size,
-                       interpolation=cv2.INTER_CUBIC)
-    inputs = PhotoInputs(points=sol.points, camera=cam, image_size=size,
-                         photo=Photo(image=image, path="f.png", width=size[0], height=size[1]))
+    image = cv2.resize(
+        rng.integers(0, 256, (size[1] // 8, size[0] // 8, 3), dtype=np.uint8), size, interpolation=cv2.INTER_CUBIC
+    )
+    inputs = PhotoInputs(
+        points=sol.points,
+        camera=cam,
+        image_size=size,
+        photo=Photo(image=image, path="f.png", width=size[0], height=size[1]),
+    )
     grid = output_grid(sol, raster, raster.gsd_m)
     report = raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.transform, grid))
     return inputs, sol, grid, report
@@ -80,18 +88,26 @@ def test_streamed_geotiff_equals_the_resampled_raster(tmp_path):
 
     raster = RasterSettings(gsd_m=0.02, formats=("tif", "jpg"), extent=(-6.0, -4.0, 18.0, 12.0))  # beyond the photo
     inputs, sol, grid, report = _resampled_case(raster)
-    assert grid.height > 2 * 256 and grid.width > 256            # several bands of tiles
+    assert grid.height > 2 * 256 and grid.width > 256  # several bands of tiles
     done = []
-    files, data, valid = write_resampled(tmp_path, "f", photo_resampler(inputs, sol, grid, raster), grid, report,
-                                         raster, tile=256, progress=lambda r, n: done.append((r, n)))
+    files, data, valid = write_resampled(
+        tmp_path,
+        "f",
+        photo_resampler(inputs, sol, grid, raster),
+        grid,
+        report,
+        raster,
+        tile=256,
+        progress=lambda r, n: done.append((r, n)),
+    )
     assert files[:3] == ["f.tif", "f.jpg", "f.jgw"] and (tmp_path / "f.jgw").exists()
     assert [r for r, _ in done] == sorted({min(r + 256, grid.height) for r in range(0, grid.height, 256)})
-    ref, ref_valid = np.empty_like(data), np.empty_like(valid)     # the same tiles, nothing written
+    ref, ref_valid = np.empty_like(data), np.empty_like(valid)  # the same tiles, nothing written
     photo_resampler(inputs, sol, grid, raster).fill(ref, ref_valid, 256)
     assert np.array_equal(data, ref) and np.array_equal(valid, ref_valid) and 0 < valid.mean() < 1
     with rasterio.open(tmp_path / "f.tif") as ds:
         rgba = ds.read()
-    assert np.array_equal(rgba[:3], ref[:, :, ::-1].transpose(2, 0, 1))   # BGR written as RGB, every band
+    assert np.array_equal(rgba[:3], ref[:, :, ::-1].transpose(2, 0, 1))  # BGR written as RGB, every band
     assert np.array_equal(rgba[3] > 0, ref_valid)
     assert not _writer_threads()
 
@@ -103,15 +119,23 @@ def test_a_failure_while_resampling_leaves_no_geotiff_and_no_thread(tmp_path):
     raster = RasterSettings(gsd_m=0.01, formats=("tif", "png"))
     inputs, sol, grid, report = _resampled_case(raster)
 
-    def interrupted(rows, total):      # as Ctrl-C half way through would
+    def interrupted(rows, total):  # as Ctrl-C half way through would
         if rows > total // 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        write_resampled(tmp_path, "f", photo_resampler(inputs, sol, grid, raster), grid, report, raster,
-                        tile=256, progress=interrupted)
+        write_resampled(
+            tmp_path,
+            "f",
+            photo_resampler(inputs, sol, grid, raster),
+            grid,
+            report,
+            raster,
+            tile=256,
+            progress=interrupted,
+        )
     assert not _writer_threads()
-    assert list(tmp_path.iterdir()) == []                  # no GeoTIFF, no temporary file
+    assert list(tmp_path.iterdir()) == []  # no GeoTIFF, no temporary file
 
 
 def test_views_and_dxf_in_threads_are_complete_when_the_call_returns(tmp_path):

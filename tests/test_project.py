@@ -1,4 +1,5 @@
 """The project file loader: schema, strict validation, paths relative to the project file."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -7,9 +8,8 @@ import os
 import pytest
 
 from rectify.errors import InputFileError, RectifyError, SettingsError
+from rectify.project import _PROJECT_KEYS, SCHEMA_MARKDOWN, check_facade_id, load_project, schema_markdown
 from rectify.settings import SolveSettings
-from rectify.project import (SCHEMA_MARKDOWN, _PROJECT_KEYS, check_facade_id, load_project,
-                             schema_markdown)
 
 MINIMAL = """\
 [project]
@@ -33,8 +33,14 @@ points = "points/south_1.csv"
 @pytest.fixture
 def root(tmp_path):
     """A project folder with the files MINIMAL names (contents are not read by the loader)."""
-    for rel in ("cameras/pentax.xml", "photos/south_1.jpg", "points/south_1.csv", "photos/east.jpg",
-                "points/east.csv", "cam2.yml"):
+    for rel in (
+        "cameras/pentax.xml",
+        "photos/south_1.jpg",
+        "points/south_1.csv",
+        "photos/east.jpg",
+        "points/east.csv",
+        "cam2.yml",
+    ):
         p = tmp_path / rel
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(b"x")
@@ -52,14 +58,14 @@ def refused(root, text, exc=SettingsError):
     with pytest.raises(exc) as info:
         load_project(path)
     msg = str(info.value)
-    assert "project.toml" in msg, msg      # every message names the file
+    assert "project.toml" in msg, msg  # every message names the file
     assert "\n" not in msg
     return msg
 
 
 # ---------------------------------------------------------------------------- valid files
 def test_minimal_issue_example(root, tmp_path_factory, monkeypatch):
-    monkeypatch.chdir(tmp_path_factory.mktemp("elsewhere"))   # paths are relative to the file, not the cwd
+    monkeypatch.chdir(tmp_path_factory.mktemp("elsewhere"))  # paths are relative to the file, not the cwd
     p = load_project(write(root, MINIMAL))
     assert p.settings.name == "Case study" and p.settings.scale == "1:50"
     assert p.settings.tolerance == "egr" and p.settings.graphical_error_mm == 0.2
@@ -79,7 +85,10 @@ def test_minimal_issue_example(root, tmp_path_factory, monkeypatch):
 def test_every_key(root):
     from rectify.actions import DEFAULT_FORMATS
 
-    p = load_project(write(root, """
+    p = load_project(
+        write(
+            root,
+            """
 [project]
 scale = 100
 graphical_error_mm = 0.1
@@ -124,9 +133,11 @@ id = "East-2"
 image = "./photos/east.jpg"
 points = "points/../points/east.csv"
 camera = "b"
-"""))
+""",
+        )
+    )
     s = p.settings
-    assert s.name == "project"                       # default: the file's stem
+    assert s.name == "project"  # default: the file's stem
     assert (s.scale, s.graphical_error_mm, s.tolerance, s.gsd_m) == ("100", 0.1, "0.012", 0.004)
     assert (s.interpolation, s.antialias, s.formats, s.dxf) == ("lanczos", "off", ("tif", "png"), False)
     assert (s.drop_outliers, s.alpha, s.points_frame, s.margin, s.allow_large) == (True, 0.01, "raw", 0.0, True)
@@ -141,16 +152,26 @@ camera = "b"
     assert east.photos[0].points == str(root / "points" / "east.csv")
     assert p.camera_spec(south.photos[1]) is None
     r = p.raster_settings(south)
-    assert (r.gsd_m, r.extent, r.interpolation, r.antialias, r.formats, r.margin, r.force) == \
-        (0.01, south.extent, "lanczos", "off", ("tif", "png"), 0.0, True)
+    assert (r.gsd_m, r.extent, r.interpolation, r.antialias, r.formats, r.margin, r.force) == (
+        0.01,
+        south.extent,
+        "lanczos",
+        "off",
+        ("tif", "png"),
+        0.0,
+        True,
+    )
     assert p.raster_settings(east).gsd_m == 0.004 and p.raster_settings(east).extent is None
-    assert p.settings.solve_settings() == SolveSettings(scale="100", graphical_error_mm=0.1, tolerance="0.012",
-                                                        drop_outliers=True, alpha=0.01)
+    assert p.settings.solve_settings() == SolveSettings(
+        scale="100", graphical_error_mm=0.1, tolerance="0.012", drop_outliers=True, alpha=0.01
+    )
     # Without formats the defaults of `rectify image` apply.
     q = load_project(write(root, MINIMAL, "q.toml"))
     assert q.raster_settings(q.facades[0]).formats == tuple(DEFAULT_FORMATS) and q.settings.dxf
     # "dxf" is batch's own output: not passed on to the raster.
-    d = load_project(write(root, MINIMAL.replace('scale = "1:50"', 'scale = "1:50"\nformats = ["dxf", "png"]'), "d.toml"))
+    d = load_project(
+        write(root, MINIMAL.replace('scale = "1:50"', 'scale = "1:50"\nformats = ["dxf", "png"]'), "d.toml")
+    )
     assert d.settings.dxf and d.raster_settings(d.facades[0]).formats == ("png",)
 
 
@@ -170,14 +191,22 @@ def test_facade_gsd_replaces_scale(root):
 
 
 # ---------------------------------------------------------------------------- unknown keys
-@pytest.mark.parametrize("old, new, table, key, suggestion", [
-    ('scale = "1:50"', 'scale = "1:50"\nscael = 3', "[project]", "scael", "scale"),
-    ('file = "cameras/pentax.xml"', 'file = "cameras/pentax.xml"\nfocal = 3', "[[camera]] #1 (id 'dslr')",
-     "focal", None),
-    ('id = "south"', 'id = "south"\nextnt = [0, 0, 1, 1]', "[[facade]] #1 (id 'south')", "extnt", "extent"),
-    ('image = "photos/south_1.jpg"', 'imgae = "photos/south_1.jpg"', "[[facade.photo]] #1", "imgae", "image"),
-    ("[project]", "[projcet]\nx = 1\n[project]", "the top level", "projcet", "project"),
-])
+@pytest.mark.parametrize(
+    "old, new, table, key, suggestion",
+    [
+        ('scale = "1:50"', 'scale = "1:50"\nscael = 3', "[project]", "scael", "scale"),
+        (
+            'file = "cameras/pentax.xml"',
+            'file = "cameras/pentax.xml"\nfocal = 3',
+            "[[camera]] #1 (id 'dslr')",
+            "focal",
+            None,
+        ),
+        ('id = "south"', 'id = "south"\nextnt = [0, 0, 1, 1]', "[[facade]] #1 (id 'south')", "extnt", "extent"),
+        ('image = "photos/south_1.jpg"', 'imgae = "photos/south_1.jpg"', "[[facade.photo]] #1", "imgae", "image"),
+        ("[project]", "[projcet]\nx = 1\n[project]", "the top level", "projcet", "project"),
+    ],
+)
 def test_unknown_key_named_with_table(root, old, new, table, key, suggestion):
     msg = refused(root, MINIMAL.replace(old, new, 1))
     assert f"unknown key {key!r}" in msg and table in msg, msg
@@ -186,44 +215,47 @@ def test_unknown_key_named_with_table(root, old, new, table, key, suggestion):
 
 
 # ---------------------------------------------------------------------------- wrong types and values
-@pytest.mark.parametrize("old, new, needles", [
-    ('scale = "1:50"', "scale = true", ["[project]", "'scale'", "string or a number"]),
-    ('scale = "1:50"', 'scale = "1:0"', ["'scale'", "at least 1"]),
-    ('scale = "1:50"', 'scale = "fifty"', ["'scale'", "1:50"]),
-    ('scale = "1:50"', 'scale = "1:50"\ngraphical_error_mm = "0.2"', ["'graphical_error_mm'", "number"]),
-    ('scale = "1:50"', 'scale = "1:50"\ngraphical_error_mm = 2', ["'graphical_error_mm'", "0.05-0.5"]),
-    ('scale = "1:50"', 'scale = "1:50"\ntolerance = "lots"', ["'tolerance'", "2.5gsd"]),
-    ('scale = "1:50"', 'scale = "1:50"\ntolerance = 12', ["'tolerance'", "12mm"]),
-    ('scale = "1:50"', 'scale = "1:50"\ngsd = -0.01', ["'gsd'", "positive"]),
-    ('scale = "1:50"', 'scale = "1:50"\ngsd = "5mm"', ["'gsd'", "number"]),
-    ('scale = "1:50"', 'scale = "1:50"\nformats = "tif"', ["'formats'", "array of strings"]),
-    ('scale = "1:50"', 'scale = "1:50"\nformats = ["tiff"]', ["'formats'", "tiff", "tif, png, jpg"]),
-    ('scale = "1:50"', 'scale = "1:50"\nformats = []', ["'formats'"]),
-    ('scale = "1:50"', 'scale = "1:50"\nformats = ["dxf"]', ["'formats'", "raster format"]),
-    ('scale = "1:50"', 'scale = "1:50"\ndrop_outliers = "yes"', ["'drop_outliers'", "true or false"]),
-    ('scale = "1:50"', 'scale = "1:50"\ninterpolation = "bicubic"', ["'interpolation'", "cubic"]),
-    ('scale = "1:50"', 'scale = "1:50"\nantialias = true', ["'antialias'", "string"]),
-    ('scale = "1:50"', 'scale = "1:50"\npoints_frame = "rotated"', ["'points_frame'", "display, raw"]),
-    ('scale = "1:50"', 'scale = "1:50"\nalpha = 0.7', ["'alpha'", "0.5"]),
-    ('scale = "1:50"', 'scale = "1:50"\nmargin = -0.1', ["'margin'", "negative"]),
-    ('name = "Case study"', "name = 5", ["'name'", "string"]),
-    ('name = "Case study"', 'name = ""', ["'name'", "non-empty"]),
-    ('id = "dslr"', "id = 3", ["[[camera]] #1", "'id'", "string"]),
-    ('id = "south"', "id = 5", ["[[facade]] #1", "'id'"]),
-    ('id = "south"', 'id = "south"\nextent = [0, 0, 1]', ["'extent'", "four numbers"]),
-    ('id = "south"', 'id = "south"\nextent = [0, 0, "a", 1]', ["'extent'", "four numbers"]),
-    ('id = "south"', 'id = "south"\nextent = [2, 0, 1, 1]', ["'extent'", "x1 > x0"]),
-    ('id = "south"', 'id = "south"\nroof = 1', ["'roof'", "true or false"]),
-    ('id = "south"', 'id = "south"\ngsd = 0', ["'gsd'", "positive"]),
-    ('id = "south"', 'id = "south"\nblend = "average"', ["'blend'", "feather, multiband"]),
-    ('id = "south"', 'id = "south"\nblend = "feather"', ["'blend'", "mosaic"]),
-    ('image = "photos/south_1.jpg"', "image = 5", ["[[facade.photo]] #1", "'image'", "string"]),
-    ('camera = "dslr"', "camera = 1", ["'camera'", "string"]),
-    ('camera = "dslr"', 'camera = "dslr"\npoints_frame = "up"', ["'points_frame'"]),
-    ("[[camera]]", "[camera]", ["'camera'", "[[camera]]"]),
-    ("[[facade.photo]]", "[facade.photo]", ["'photo'", "[[facade.photo]]"]),
-    ("[project]", 'project = "x"\n[projectx]', ["unknown key 'projectx'"]),
-])
+@pytest.mark.parametrize(
+    "old, new, needles",
+    [
+        ('scale = "1:50"', "scale = true", ["[project]", "'scale'", "string or a number"]),
+        ('scale = "1:50"', 'scale = "1:0"', ["'scale'", "at least 1"]),
+        ('scale = "1:50"', 'scale = "fifty"', ["'scale'", "1:50"]),
+        ('scale = "1:50"', 'scale = "1:50"\ngraphical_error_mm = "0.2"', ["'graphical_error_mm'", "number"]),
+        ('scale = "1:50"', 'scale = "1:50"\ngraphical_error_mm = 2', ["'graphical_error_mm'", "0.05-0.5"]),
+        ('scale = "1:50"', 'scale = "1:50"\ntolerance = "lots"', ["'tolerance'", "2.5gsd"]),
+        ('scale = "1:50"', 'scale = "1:50"\ntolerance = 12', ["'tolerance'", "12mm"]),
+        ('scale = "1:50"', 'scale = "1:50"\ngsd = -0.01', ["'gsd'", "positive"]),
+        ('scale = "1:50"', 'scale = "1:50"\ngsd = "5mm"', ["'gsd'", "number"]),
+        ('scale = "1:50"', 'scale = "1:50"\nformats = "tif"', ["'formats'", "array of strings"]),
+        ('scale = "1:50"', 'scale = "1:50"\nformats = ["tiff"]', ["'formats'", "tiff", "tif, png, jpg"]),
+        ('scale = "1:50"', 'scale = "1:50"\nformats = []', ["'formats'"]),
+        ('scale = "1:50"', 'scale = "1:50"\nformats = ["dxf"]', ["'formats'", "raster format"]),
+        ('scale = "1:50"', 'scale = "1:50"\ndrop_outliers = "yes"', ["'drop_outliers'", "true or false"]),
+        ('scale = "1:50"', 'scale = "1:50"\ninterpolation = "bicubic"', ["'interpolation'", "cubic"]),
+        ('scale = "1:50"', 'scale = "1:50"\nantialias = true', ["'antialias'", "string"]),
+        ('scale = "1:50"', 'scale = "1:50"\npoints_frame = "rotated"', ["'points_frame'", "display, raw"]),
+        ('scale = "1:50"', 'scale = "1:50"\nalpha = 0.7', ["'alpha'", "0.5"]),
+        ('scale = "1:50"', 'scale = "1:50"\nmargin = -0.1', ["'margin'", "negative"]),
+        ('name = "Case study"', "name = 5", ["'name'", "string"]),
+        ('name = "Case study"', 'name = ""', ["'name'", "non-empty"]),
+        ('id = "dslr"', "id = 3", ["[[camera]] #1", "'id'", "string"]),
+        ('id = "south"', "id = 5", ["[[facade]] #1", "'id'"]),
+        ('id = "south"', 'id = "south"\nextent = [0, 0, 1]', ["'extent'", "four numbers"]),
+        ('id = "south"', 'id = "south"\nextent = [0, 0, "a", 1]', ["'extent'", "four numbers"]),
+        ('id = "south"', 'id = "south"\nextent = [2, 0, 1, 1]', ["'extent'", "x1 > x0"]),
+        ('id = "south"', 'id = "south"\nroof = 1', ["'roof'", "true or false"]),
+        ('id = "south"', 'id = "south"\ngsd = 0', ["'gsd'", "positive"]),
+        ('id = "south"', 'id = "south"\nblend = "average"', ["'blend'", "feather, multiband"]),
+        ('id = "south"', 'id = "south"\nblend = "feather"', ["'blend'", "mosaic"]),
+        ('image = "photos/south_1.jpg"', "image = 5", ["[[facade.photo]] #1", "'image'", "string"]),
+        ('camera = "dslr"', "camera = 1", ["'camera'", "string"]),
+        ('camera = "dslr"', 'camera = "dslr"\npoints_frame = "up"', ["'points_frame'"]),
+        ("[[camera]]", "[camera]", ["'camera'", "[[camera]]"]),
+        ("[[facade.photo]]", "[facade.photo]", ["'photo'", "[[facade.photo]]"]),
+        ("[project]", 'project = "x"\n[projectx]', ["unknown key 'projectx'"]),
+    ],
+)
 def test_wrong_types_and_values(root, old, new, needles):
     msg = refused(root, MINIMAL.replace(old, new, 1))
     for n in needles:
@@ -235,19 +267,22 @@ def test_required_keys(root):
     assert "'points' is required" in refused(root, MINIMAL.replace('points = "points/south_1.csv"\n', ""))
     assert "'image' is required" in refused(root, MINIMAL.replace('image = "photos/south_1.jpg"\n', ""))
     assert "'id' is required" in refused(root, MINIMAL.replace('id = "dslr"\n', ""))
-    msg = refused(root, MINIMAL[:MINIMAL.index("[[facade]]")])
+    msg = refused(root, MINIMAL[: MINIMAL.index("[[facade]]")])
     assert "no [[facade]]" in msg
-    msg = refused(root, MINIMAL[:MINIMAL.index("[[facade.photo]]")])
+    msg = refused(root, MINIMAL[: MINIMAL.index("[[facade.photo]]")])
     assert "no [[facade.photo]]" in msg and "'south'" in msg
 
 
 # ---------------------------------------------------------------------------- files and references
-@pytest.mark.parametrize("old, new, key", [
-    ('image = "photos/south_1.jpg"', 'image = "photos/nothere.jpg"', "image"),
-    ('points = "points/south_1.csv"', 'points = "points/nothere.csv"', "points"),
-    ('file = "cameras/pentax.xml"', 'file = "cameras/nothere.xml"', "file"),
-    ('image = "photos/south_1.jpg"', 'image = "photos"', "image"),
-])
+@pytest.mark.parametrize(
+    "old, new, key",
+    [
+        ('image = "photos/south_1.jpg"', 'image = "photos/nothere.jpg"', "image"),
+        ('points = "points/south_1.csv"', 'points = "points/nothere.csv"', "points"),
+        ('file = "cameras/pentax.xml"', 'file = "cameras/nothere.xml"', "file"),
+        ('image = "photos/south_1.jpg"', 'image = "photos"', "image"),
+    ],
+)
 def test_missing_files(root, old, new, key):
     msg = refused(root, MINIMAL.replace(old, new), InputFileError)
     assert f"key {key!r}" in msg
@@ -287,15 +322,32 @@ def test_camera_file_or_preset(root):
 
 
 def test_duplicate_facade_ids(root):
-    photo = MINIMAL[MINIMAL.index("[[facade]]"):]
+    photo = MINIMAL[MINIMAL.index("[[facade]]") :]
     msg = refused(root, MINIMAL + "\n" + photo)
     assert "[[facade]] #2" in msg and "same id" in msg
     msg = refused(root, MINIMAL + "\n" + photo.replace('"south"', '"South"'))
     assert "differ only in case" in msg and "'south'" in msg
 
 
-@pytest.mark.parametrize("fid", ["../up", "a/b", "a\\\\b", "a b", ".hidden", "-x", "x.", "con", "NUL.txt",
-                                 "model", "project.report.json", "", "x" * 65, "façade"])
+@pytest.mark.parametrize(
+    "fid",
+    [
+        "../up",
+        "a/b",
+        "a\\\\b",
+        "a b",
+        ".hidden",
+        "-x",
+        "x.",
+        "con",
+        "NUL.txt",
+        "model",
+        "project.report.json",
+        "",
+        "x" * 65,
+        "façade",
+    ],
+)
 def test_unsafe_facade_ids(root, fid):
     msg = refused(root, MINIMAL.replace('id = "south"', f'id = "{fid}"'))
     assert "[[facade]] #1" in msg and "'id'" in msg
@@ -340,10 +392,8 @@ def test_schema_documents_every_key():
     assert doc == SCHEMA_MARKDOWN and doc.startswith("### Project file")
     for key in _PROJECT_KEYS + ("id", "file", "preset", "extent", "roof", "blend", "image", "points", "camera"):
         assert f"`{key}`" in doc, key
-    for choice in (project.INTERPOLATIONS + project.ANTIALIAS + project.FORMATS + project.POINT_FRAMES
-                   + project.BLENDS):
+    for choice in project.INTERPOLATIONS + project.ANTIALIAS + project.FORMATS + project.POINT_FRAMES + project.BLENDS:
         assert choice in doc
-
 
 
 def test_schema_example_loads(tmp_path):

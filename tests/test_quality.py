@@ -1,17 +1,23 @@
 """Tests for rectify.quality: blunder detection and its false-alarm rate, leave-one-out
 residuals against explicit refits, the residual cofactors, statistics by hand."""
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import facade_view
 from scipy import stats
 
 from rectify.errors import SettingsError
 from rectify.homography import ProjectiveTransform, apply_homography
 from rectify.quality import (
-    CE90_FACTOR, NSSDA95_FACTOR, adjust, check_residuals, drop_outliers, residual_stats,
+    CE90_FACTOR,
+    NSSDA95_FACTOR,
+    adjust,
+    check_residuals,
+    drop_outliers,
+    residual_stats,
 )
-from helpers import facade_view
 
 FACADE = (20.0, 12.0)
 CORNERS = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 12.0], [0.0, 12.0]])
@@ -26,8 +32,12 @@ def metres_to_pixels(rng, f=3000.0):
 def scene(rng, n=10, sigma=0.002):
     """(uv (n,2) exact pixels, XY (n,2) true metres, observed XY with N(0, sigma) noise, ids)."""
     H = metres_to_pixels(rng)
-    XY = np.vstack([CORNERS + rng.uniform(0, 1.5, (4, 2)) * [[1, 1], [-1, 1], [-1, -1], [1, -1]],
-                    rng.uniform([0, 0], FACADE, (n - 4, 2))])
+    XY = np.vstack(
+        [
+            CORNERS + rng.uniform(0, 1.5, (4, 2)) * [[1, 1], [-1, 1], [-1, -1], [1, -1]],
+            rng.uniform([0, 0], FACADE, (n - 4, 2)),
+        ]
+    )
     uv = apply_homography(H, XY)[0]
     return uv, XY, XY + rng.normal(0, 1, XY.shape) * sigma, [f"P{i + 1}" for i in range(n)]
 
@@ -93,7 +103,7 @@ def test_drop_outliers_stops_before_too_few_points():
     kept = drop_outliers(uv, obs, ids, min_points=7)
     assert kept.dropped == () and kept.n == 7
     assert "P5 is flagged" in " ".join(kept.notes) and "fewer than 7" in " ".join(kept.notes)
-    res = drop_outliers(uv, obs, ids)              # default: may go down to 5 points
+    res = drop_outliers(uv, obs, ids)  # default: may go down to 5 points
     assert [d.id for d in res.dropped] == ["P5"] and res.n == 6 and res.flagged_ids == ()
     # with 5 points left the test is no longer possible, and the adjustment says so
     five = drop_outliers(uv[:5], obs[:5], ids[:5])
@@ -123,7 +133,7 @@ def test_loo_residuals_equal_explicit_refit():
         # cost, two LM runs, each locating the minimum to ~1e-6 of the parameters' standard
         # deviations (see test_homography's scale-free test), so the predictions agree to ~1e-6
         # of their standard deviation (seen: up to 1.7e-10 m against 1.4-6.8 mm; 1e-12 m was one machine's).
-        xy, cov = t.locate(uv[i:i + 1])
+        xy, cov = t.locate(uv[i : i + 1])
         np.testing.assert_allclose(adj.loo_residuals[i], xy[0] - obs[i], atol=1e-5 * np.sqrt(np.trace(cov[0])))
 
 

@@ -1,4 +1,5 @@
 """rectify.writers.raster_view: PNG/JPEG views and world files (pixel-centre convention)."""
+
 from __future__ import annotations
 
 import os
@@ -13,13 +14,19 @@ from hypothesis import strategies as st
 
 from rectify.errors import InputFileError
 from rectify.grid import OutputGrid
-from rectify.writers.raster_view import (encode_view, read_world_file, world_file_path, world_file_text,
-                                         write_view, write_world_file)
+from rectify.writers.raster_view import (
+    encode_view,
+    read_world_file,
+    world_file_path,
+    world_file_text,
+    write_view,
+    write_world_file,
+)
 
 
 @pytest.fixture
 def grid():
-    return OutputGrid.from_extent(0.0, 0.0, 0.8, 0.64, 0.001)   # the graffiti contract: 800 x 640
+    return OutputGrid.from_extent(0.0, 0.0, 0.8, 0.64, 0.001)  # the graffiti contract: 800 x 640
 
 
 @pytest.fixture
@@ -39,7 +46,7 @@ def test_world_file_holds_the_centre_of_the_top_left_pixel(tmp_path, grid, image
     a, d, b, e, c, f = (float(x) for x in lines)
     assert (a, d, b, e) == (0.001, 0.0, 0.0, -0.001)
     assert abs(c - 0.0005) < 1e-12 and abs(f - 0.6395) < 1e-12
-    assert not any("e" in x.lower() for x in lines)          # no exponent notation for CAD readers
+    assert not any("e" in x.lower() for x in lines)  # no exponent notation for CAD readers
     assert read_world_file(tmp_path / "graf3.png") == grid.transform
 
 
@@ -66,7 +73,7 @@ def test_png_alpha_from_valid(tmp_path, grid, image):
     back = cv2.imread(str(tmp_path / "v.png"), cv2.IMREAD_UNCHANGED)
     assert back.shape == data.shape[:2] + (4,)
     np.testing.assert_array_equal(back[..., 3], np.where(valid, 255, 0))
-    np.testing.assert_array_equal(back[..., :3][valid], data[valid])    # lossless, BGR kept
+    np.testing.assert_array_equal(back[..., :3][valid], data[valid])  # lossless, BGR kept
     assert not back[..., :3][~valid].any()
 
 
@@ -97,11 +104,11 @@ def test_16_bit_png_and_jpeg(tmp_path, grid, image):
 
 def test_jpeg_fills_nodata_with_white(tmp_path, grid, image):
     data, valid = image
-    data = np.full_like(data, 40)                            # flat: JPEG is nearly exact
+    data = np.full_like(data, 40)  # flat: JPEG is nearly exact
     write_view(tmp_path / "v.jpg", data, valid, grid)
     jpg = cv2.imread(str(tmp_path / "v.jpg"))
     inner_nodata = np.zeros_like(valid)
-    inner_nodata[:, :40] = True                              # away from the block edge at col 50
+    inner_nodata[:, :40] = True  # away from the block edge at col 50
     inner_nodata[600:] = False
     assert jpg[inner_nodata].min() >= 250
     assert np.abs(jpg[100:500, 100:700].astype(int) - 40).max() <= 2

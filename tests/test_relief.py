@@ -1,4 +1,5 @@
 """Relief allowance (rectify.relief) and its GeoTIFF (rectify.writers.float_tif)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -29,7 +30,7 @@ def case():
     pose = pose_from_homography(H, cam, Xw[:, :2])
     balcony = [i for i in scene.targets if i.startswith("B")]
     Xb = scene.target_xyz(balcony)
-    drawn = H(cam.undistort(shot.project(Xb)[0]))       # where the photo-plane draws them
+    drawn = H(cam.undistort(shot.project(Xb)[0]))  # where the photo-plane draws them
     return scene, shot, pose, Xb, drawn
 
 
@@ -39,7 +40,7 @@ def test_displacement_formula_is_exact_at_balcony_targets(case):
     measured = np.hypot(*(drawn - Xb[:, :2]).T)
     predicted = relief.displacement(drawn, Xb[:, 2])
     print("balcony targets: measured", np.round(1000 * measured, 1), "mm, predicted", np.round(1000 * predicted, 1))
-    assert np.all(measured > 0.1)                       # 0.5-1 m proud at rho 1.6-3 m, D = 10 m
+    assert np.all(measured > 0.1)  # 0.5-1 m proud at rho 1.6-3 m, D = 10 m
     assert np.allclose(predicted, measured, rtol=1e-6)
 
 
@@ -55,7 +56,7 @@ def test_allowance_map_agrees_with_measured_displacement_within_10_percent(case,
         assert ds.tags()["quantity"] == "relief allowance"
     cr = np.rint(grid.xy_to_colrow(drawn)).astype(int)
     a = allowance[cr[:, 1], cr[:, 0]]
-    predicted = TOL * Xb[:, 2] / a                      # depth x tol / allowance = depth x rho / D
+    predicted = TOL * Xb[:, 2] / a  # depth x tol / allowance = depth x rho / D
     measured = np.hypot(*(drawn - Xb[:, :2]).T)
     ratio = predicted / measured
     print("map / measured at balcony targets:", np.round(ratio, 4))
@@ -69,7 +70,7 @@ def test_summary_sentence_and_range(case):
     D, (fx, fy) = pose.distance_m, pose.foot_xy
     far = max(np.hypot(x - fx, y - fy) for x in (0, 8) for y in (0, 6))
     assert s["allowance_range_m"][0] == pytest.approx(TOL * D / far)
-    assert s["allowance_range_m"][1] is None             # foot point inside the extent
+    assert s["allowance_range_m"][1] is None  # foot point inside the extent
     h = s["reference_depth_m"]
     assert s["reference_radius_m"] == pytest.approx(TOL * D / h)
     assert f"more than {100 * h:g} cm proud" in s["sentence"]
@@ -85,17 +86,21 @@ def test_no_pose_says_so():
 def test_element_depth_checks(case):
     _, _, pose, _, _ = case
     relief = ReliefAllowance(pose, TOL)
-    els = Elements((
-        Element("balcony-1", "balcony", "polygon", [(2.9, 0.6), (5.1, 0.6), (5.1, 1.8), (2.9, 1.8)],
-                {"depth_m": 1.0}),
-        Element("plaque", "detail", "polygon", [(1.9, 1.6), (2.1, 1.6), (2.1, 1.8)], {"depth_m": "0,02"}),
-        Element("pipe", "downpipe", "line", [(0.1, 0.0), (0.1, 6.0)]),
-    ))
+    els = Elements(
+        (
+            Element(
+                "balcony-1", "balcony", "polygon", [(2.9, 0.6), (5.1, 0.6), (5.1, 1.8), (2.9, 1.8)], {"depth_m": 1.0}
+            ),
+            Element("plaque", "detail", "polygon", [(1.9, 1.6), (2.1, 1.6), (2.1, 1.8)], {"depth_m": "0,02"}),
+            Element("pipe", "downpipe", "line", [(0.1, 0.0), (0.1, 6.0)]),
+        )
+    )
     checks = {c["id"]: c for c in element_checks(els, relief)}
     assert set(checks) == {"balcony-1", "plaque"}
     assert checks["balcony-1"]["verdict"] == "fail"
     assert checks["balcony-1"]["displacement_m"] == pytest.approx(
-        float(relief.displacement(np.array([checks["balcony-1"]["at_m"]]), 1.0)[0]))
+        float(relief.displacement(np.array([checks["balcony-1"]["at_m"]]), 1.0)[0])
+    )
     assert checks["plaque"]["verdict"] == "pass" and checks["plaque"]["depth_m"] == 0.02
     s = relief_section(pose, TOL, (0, 0, 8, 6), els)
     assert s["elements_failed"] == ["balcony-1"]
@@ -108,8 +113,13 @@ def test_html_section(case):
     from rectify.writers.report_relief import allowance_image, relief_html
 
     _, _, pose, _, _ = case
-    els = Elements((Element("balcony-1", "balcony", "polygon", [(2.9, 0.6), (5.1, 0.6), (5.1, 1.8), (2.9, 1.8)],
-                            {"depth_m": 1.0}),))
+    els = Elements(
+        (
+            Element(
+                "balcony-1", "balcony", "polygon", [(2.9, 0.6), (5.1, 0.6), (5.1, 1.8), (2.9, 1.8)], {"depth_m": 1.0}
+            ),
+        )
+    )
     s = relief_section(pose, TOL, (0.0, 0.0, 8.0, 6.0), els)
     anchor, title, html = relief_html(s, els)
     assert (anchor, title) == ("relief", "Relief") and html.startswith('<section id="relief">')
@@ -136,11 +146,11 @@ def test_relief_raster_grid_is_coarse_and_exact_at_its_cell_centres(case):
     from rectify.relief import RASTER_MAX_SIDE, raster_grid, section_rasters
 
     _, _, pose, _, _ = case
-    fine = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, 0.001)           # 8000 x 6000 px
+    fine = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, 0.001)  # 8000 x 6000 px
     coarse = raster_grid(fine)
     assert max(coarse.width, coarse.height) <= RASTER_MAX_SIDE < max(fine.width, fine.height)
     assert coarse.gsd == pytest.approx(8 * fine.gsd) and coarse.transform.c == fine.transform.c
-    small = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, 0.02)           # already small: kept as it is
+    small = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, 0.02)  # already small: kept as it is
     assert raster_grid(small) == small
     section = relief_section(pose, TOL, fine.extent)
     allow, per = section_rasters(section, coarse)

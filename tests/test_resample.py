@@ -1,4 +1,5 @@
 """rectify.resample: the one resampling, its fused map, nodata masks, antialiasing."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -25,8 +26,19 @@ from rectify.resample import (
 DATA = Path(__file__).parent / "data"
 
 # Huawei P20 Pro of the method paper's Table 1 (Agisoft P1, P2 used as OpenCV p1, p2 here).
-P20 = dict(width=7296, height=5472, fx=9700.0, fy=9700.0, cx=3647.5, cy=2735.5,
-           k1=0.139159, k2=-0.722893, k3=-1.369630, p1=-0.000434, p2=0.001312)
+P20 = dict(
+    width=7296,
+    height=5472,
+    fx=9700.0,
+    fy=9700.0,
+    cx=3647.5,
+    cy=2735.5,
+    k1=0.139159,
+    k2=-0.722893,
+    k3=-1.369630,
+    p1=-0.000434,
+    p2=0.001312,
+)
 
 
 def ncc(a, b, mask):
@@ -45,8 +57,9 @@ def all_pixels(h, w, row0=0, col0=0):
 @pytest.fixture(scope="module")
 def scene():
     """A 640x480 photo of a 4 m x 3 m facade with targets, 30 degrees oblique, strong distortion."""
-    tex, shot = synthetic.oblique_scene(yaw_deg=30, width_m=4, height_m=3, image_size=(640, 480),
-                                        distortion="strong", target_radius_m=0.12)
+    tex, shot = synthetic.oblique_scene(
+        yaw_deg=30, width_m=4, height_m=3, image_size=(640, 480), distortion="strong", target_radius_m=0.12
+    )
     photo = shot.render(tex, supersample=2)
     transform = ProjectiveTransform(shot.homography_px_to_m())
     gsd = 2 / tex.px_per_m  # 2 texture pixels: about the photo's GSD at the facade centre
@@ -63,10 +76,11 @@ def texture_truth(tex, grid):
     h, w = tex.image.shape[:2]
     img = cv2.copyMakeBorder(tex.image, 0, -(-h // k) * k - h, 0, -(-w // k) * k - w, cv2.BORDER_REPLICATE)
     small = cv2.resize(img, (img.shape[1] // k, img.shape[0] // k), interpolation=cv2.INTER_AREA)
-    return small[:grid.height, :grid.width]
+    return small[: grid.height, : grid.width]
 
 
 # ---- the fused map ------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("tolerance, bound", [(0.0, 1e-3), (MAP_TOLERANCE, MAP_TOLERANCE)])
 def test_fused_map_matches_numpy_chain_on_40mp_photo(tolerance, bound):
@@ -75,28 +89,38 @@ def test_fused_map_matches_numpy_chain_on_40mp_photo(tolerance, bound):
     cam = BrownCamera(**P20, name="huawei-p20-pro")
     shot = synthetic.SyntheticShot.look_at(cam, C=(2.0, 1.0, 12.0), target=(4.5, 3.0))
     transform = ProjectiveTransform(shot.homography_px_to_m())
-    grid = OutputGrid.from_extent(-1.0, -1.0, 9.0, 7.0, 0.002)          # 5000 x 4000
-    photo = np.zeros((cam.height, cam.width), np.uint8)                 # maps only: no pixels needed
+    grid = OutputGrid.from_extent(-1.0, -1.0, 9.0, 7.0, 0.002)  # 5000 x 4000
+    photo = np.zeros((cam.height, cam.width), np.uint8)  # maps only: no pixels needed
     rs = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=tolerance)
     assert rs.opencv_model
     worst = 0.0
     w, h = cam.width, cam.height
     # first tile, an interior tile, and the partial tiles at the right and bottom edges
-    for row0, col0, th, tw in [(0, 0, 1024, 1024), (2048, 2048, 1024, 1024),
-                               (3072, 4096, 928, 904), (0, 4096, 1024, 904)]:
+    for row0, col0, th, tw in [
+        (0, 0, 1024, 1024),
+        (2048, 2048, 1024, 1024),
+        (3072, 4096, 928, 904),
+        (0, 4096, 1024, 904),
+    ]:
         map_u, map_v, valid = rs.maps(row0, col0, th, tw)
         # independent chain: pixel centres -> H^-1 -> Brown forward model, float64
         X, Y = grid.pixel_centres(slice(row0, row0 + th), slice(col0, col0 + tw))
         uv_u = transform.inverse(np.column_stack([X.ravel(), Y.ravel()]))
         uv = cam.distort(uv_u)
-        ok = (cam.valid_undistorted(uv_u) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5)
-              & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5))
+        ok = (
+            cam.valid_undistorted(uv_u)
+            & (uv[:, 0] >= -0.5)
+            & (uv[:, 0] <= w - 0.5)
+            & (uv[:, 1] >= -0.5)
+            & (uv[:, 1] <= h - 0.5)
+        )
         assert ok.sum() > 0.3 * ok.size
         err = np.hypot(map_u.ravel()[ok] - uv[ok, 0], map_v.ravel()[ok] - uv[ok, 1])
         worst = max(worst, float(err.max()))
         # validity agrees except within float32 rounding of the photo edge
-        edge = (np.minimum(np.abs(uv[:, 0] + 0.5), np.abs(uv[:, 0] - (w - 0.5))) < 1e-3) | \
-               (np.minimum(np.abs(uv[:, 1] + 0.5), np.abs(uv[:, 1] - (h - 0.5))) < 1e-3)
+        edge = (np.minimum(np.abs(uv[:, 0] + 0.5), np.abs(uv[:, 0] - (w - 0.5))) < 1e-3) | (
+            np.minimum(np.abs(uv[:, 1] + 0.5), np.abs(uv[:, 1] - (h - 0.5))) < 1e-3
+        )
         assert np.array_equal((valid.ravel() > 0)[~edge], ok[~edge])
     print(f"fused map: max deviation {worst:.2e} px")
     # float32 maps: beyond 4096 px (the P20 is 7296 px wide) a float32 step is 4.9e-4 px, so
@@ -114,7 +138,7 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
     photo = np.zeros((240, 320), np.uint8)
     fast = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=0)
     slow = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=0)
-    slow.opencv_model = False                                         # force the numpy path
+    slow.opencv_model = False  # force the numpy path
     a, b = fast.maps(10, 20, 100, 150), slow.maps(10, 20, 100, 150)
     np.testing.assert_allclose(a[0], b[0], atol=1e-3)
     np.testing.assert_allclose(a[1], b[1], atol=1e-3)
@@ -132,7 +156,7 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
         assert np.array_equal(valid.ravel() > 0, ok)
     # the numpy path interpolates from nodes too, where the node region is inside the fold
     # and the output fine enough (here 3.3 output pixels per photo pixel)
-    assert rs.node_spacings[(0, 0)] == 1                               # this grid crosses the fold
+    assert rs.node_spacings[(0, 0)] == 1  # this grid crosses the fold
     fine = OutputGrid.from_extent(-1, -1, 5, 4, 0.005)
     rs = Resampler(photo, odd, transform, fine, antialias="off")
     interpolated = 0
@@ -180,11 +204,12 @@ def test_tiles_agree_with_the_whole(scene):
 
 # ---- nodata ---------------------------------------------------------------------------------
 
+
 def test_nodata_outside_the_photo_is_never_stretched_edge():
     cam = synthetic.make_camera(200, 150, 220.0, distortion="moderate")
     shot = synthetic.SyntheticShot.from_angles(cam, C=(3.0, 2.0, 4.0), yaw_deg=15)
     transform = ProjectiveTransform(shot.homography_px_to_m())
-    grid = OutputGrid.from_extent(-3, -3, 9, 7, 0.05)                  # far more than the photo sees
+    grid = OutputGrid.from_extent(-3, -3, 9, 7, 0.05)  # far more than the photo sees
     photo = np.full((150, 200), 50000, np.uint16)
     for interp in ("nearest", "linear", "cubic", "lanczos"):
         data, valid = rectify_array(photo, cam, transform, grid, interp, tile=64)
@@ -208,7 +233,7 @@ def test_behind_the_horizon_is_nodata():
     q = np.column_stack([all_pixels(*grid.shape) + 0.5, np.ones(grid.width * grid.height)])
     X = q.copy()
     X[:, :2] = np.column_stack([grid.transform.c + grid.gsd * q[:, 0], grid.transform.f - grid.gsd * q[:, 1]])
-    p = X @ np.linalg.inv(transform.params).T                          # (s u, s v, s)
+    p = X @ np.linalg.inv(transform.params).T  # (s u, s v, s)
     behind = transform.front_sign * p[:, 2] < 0
     uv = p[:, :2] / p[:, 2:]
     lands = behind & (uv[:, 0] > 0) & (uv[:, 0] < 299) & (uv[:, 1] > 0) & (uv[:, 1] < 199)
@@ -238,6 +263,7 @@ def test_beyond_the_lens_fold_is_nodata():
 
 # ---- image quality --------------------------------------------------------------------------
 
+
 def test_synthetic_targets_and_correlation_beat_two_pass(scene):
     tex, shot, photo, transform, grid = scene
     cam = shot.camera
@@ -250,11 +276,16 @@ def test_synthetic_targets_and_correlation_beat_two_pass(scene):
     assert err.max() < 0.15, f"targets off by up to {err.max():.3f} output px"
 
     # the two-pass pipeline a user would write: undistort, then warp (two interpolations)
-    G = np.array([[grid.gsd, 0, grid.transform.c + 0.5 * grid.gsd],
-                  [0, -grid.gsd, grid.transform.f - 0.5 * grid.gsd], [0, 0, 1]])
+    G = np.array(
+        [[grid.gsd, 0, grid.transform.c + 0.5 * grid.gsd], [0, -grid.gsd, grid.transform.f - 0.5 * grid.gsd], [0, 0, 1]]
+    )
     und = cv2.undistort(photo, cam.K, cam.dist_opencv)
-    two = cv2.warpPerspective(und, np.linalg.inv(transform.params) @ G, (grid.width, grid.height),
-                              flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+    two = cv2.warpPerspective(
+        und,
+        np.linalg.inv(transform.params) @ G,
+        (grid.width, grid.height),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+    )
     truth = texture_truth(tex, grid)
     inner = valid.copy()
     inner[:4], inner[-4:], inner[:, :4], inner[:, -4:] = False, False, False, False  # two-pass edges are black
@@ -263,7 +294,7 @@ def test_synthetic_targets_and_correlation_beat_two_pass(scene):
     found2 = synthetic.find_targets(two, truth_px, tex.target_radius_m / grid.gsd)
     err2 = np.hypot(*(found2 - truth_px).T)
     # both are at the ~0.03 px noise of the target finder; ours must not be worse than that
-    assert np.sqrt(np.mean(err ** 2)) <= np.sqrt(np.mean(err2 ** 2)) + 0.02, (err, err2)
+    assert np.sqrt(np.mean(err**2)) <= np.sqrt(np.mean(err2**2)) + 0.02, (err, err2)
 
 
 def test_default_interpolation_is_the_measured_best(scene):
@@ -285,7 +316,7 @@ def test_graffiti_real_pair():
     fs.release()
     # "facade" = graf1's pixel grid with Y up: (X, Y) = (u1, -v1), 1 unit per pixel
     F = np.diag([1.0, -1.0, 1.0])
-    P = F @ np.linalg.inv(H13)                     # graf3 pixel -> facade
+    P = F @ np.linalg.inv(H13)  # graf3 pixel -> facade
     sign = 1 if (P[2] @ [400.0, 320.0, 1.0]) / P[2, 2] > 0 else -1
     transform = ProjectiveTransform(P, front_sign=sign)
     h, w = g1.shape
@@ -302,6 +333,7 @@ def test_graffiti_real_pair():
 
 
 # ---- antialiasing ---------------------------------------------------------------------------
+
 
 def _noise_photo_and_transform(n=512, mm_per_px=1.0):
     photo = (np.random.default_rng(3).random((n, n)) * 255).astype(np.uint8)
@@ -323,7 +355,7 @@ def test_antialias_removes_aliasing_for_coarse_output():
     rmse_smooth = np.sqrt(np.mean((smooth - truth) ** 2))
     assert Resampler(photo, None, transform, grid).level_factor == pytest.approx(4.0)
     assert rmse_smooth < 0.1 * rmse_plain, (rmse_smooth, rmse_plain)
-    assert rmse_smooth < 1.0                        # level pixels are hit at their centres
+    assert rmse_smooth < 1.0  # level pixels are hit at their centres
 
 
 def test_antialias_factor_keeps_geometry():
@@ -344,6 +376,7 @@ def test_antialias_factor_keeps_geometry():
 
 
 # ---- input checks and limits ----------------------------------------------------------------
+
 
 def test_bad_input_refused(scene):
     tex, shot, photo, transform, grid = scene
@@ -402,16 +435,17 @@ def test_reduced_decode_is_the_box_average_at_the_stated_centres(smooth_jpeg, s)
     """cv2.IMREAD_REDUCED_COLOR_s is a box of s x s raw pixels: raw pixel centre u is at
     (u + 0.5) / s - 0.5 of the reduced image, as full decode + INTER_AREA (no shift)."""
     from rectify.resample import REDUCED_COLOR
+
     full = cv2.imread(str(smooth_jpeg), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[s] | cv2.IMREAD_IGNORE_ORIENTATION)
     h, w = full.shape[:2]
     assert red.shape[:2] == (-(-h // s), -(-w // s))
-    hw, ww = h // s, w // s                        # whole boxes only
-    area = cv2.resize(full[:hw * s, :ww * s], (ww, hw), interpolation=cv2.INTER_AREA)
+    hw, ww = h // s, w // s  # whole boxes only
+    area = cv2.resize(full[: hw * s, : ww * s], (ww, hw), interpolation=cv2.INTER_AREA)
     dx, dy = _phase_shift(area, red[:hw, :ww])
     assert abs(dx) < 0.02 and abs(dy) < 0.02, (dx, dy)
     diff = red[:hw, :ww].astype(float) - area
-    assert np.sqrt(np.mean(diff ** 2)) < 2.0 and abs(diff.mean()) < 0.5
+    assert np.sqrt(np.mean(diff**2)) < 2.0 and abs(diff.mean()) < 0.5
 
 
 @pytest.mark.parametrize("s, over", [(2, 1.05), (4, 1.05), (2, 1.3), (4, 1.3)])
@@ -421,6 +455,7 @@ def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s, ov
     output needs is within DECODED_CLOSE_ENOUGH of the decode's, no further box filter is
     applied; beyond, the same antialias factor as the full photo's."""
     from rectify.resample import DECODED_CLOSE_ENOUGH, REDUCED_COLOR, decode_scale
+
     full = cv2.imread(str(smooth_jpeg), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     h, w = full.shape[:2]
     cam = BrownCamera(width=w, height=h, fx=900.0, fy=900.0, cx=(w - 1) / 2 + 6, cy=(h - 1) / 2 - 4, k1=-0.2, k2=0.05)
@@ -431,14 +466,14 @@ def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s, ov
     x1, y1 = corners.max(axis=0)
     probe = OutputGrid.from_extent(x0, y0, x1, y1, gsd=0.004)
     fp = Resampler(full, cam, transform, probe, "nearest", antialias="off").footprint().min()
-    grid = OutputGrid.from_extent(x0, y0, x1, y1, gsd=0.004 * s * over / fp)   # the finest output pixel: over x s
+    grid = OutputGrid.from_extent(x0, y0, x1, y1, gsd=0.004 * s * over / fp)  # the finest output pixel: over x s
     assert decode_scale(cam, transform, grid, (w, h)) == s
     red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[s] | cv2.IMREAD_IGNORE_ORIENTATION)
     rs_full = Resampler(full, cam, transform, grid, "linear")
     rs_red = Resampler(red, cam, transform, grid, "linear", decoded_scale=s, photo_size=(w, h))
     if over < DECODED_CLOSE_ENOUGH:
         assert rs_full.level_factor <= DECODED_CLOSE_ENOUGH * s, "test set-up: the level must be close to s"
-        assert rs_red.level_factor == s and rs_red.source is red        # the decoded image as it is
+        assert rs_red.level_factor == s and rs_red.source is red  # the decoded image as it is
     else:
         assert rs_red.level_factor == pytest.approx(rs_full.level_factor)
     a, va = rectify_array(full, cam, transform, grid, "linear")
@@ -458,10 +493,11 @@ def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s, ov
 
 def test_reduced_decode_refused_when_too_coarse(smooth_jpeg):
     from rectify.resample import REDUCED_COLOR
+
     red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[4])
     cam = BrownCamera(width=1003, height=757, fx=900.0, fy=900.0, cx=501.0, cy=378.0)
     transform = ProjectiveTransform(np.array([[0.004, 0, -1.0], [0, -0.004, 2.0], [0, 0, 1.0]]))
-    grid = OutputGrid.from_extent(-0.8, -0.8, 2.5, 1.8, gsd=0.008)           # 2 photo px per output px
+    grid = OutputGrid.from_extent(-0.8, -0.8, 2.5, 1.8, gsd=0.008)  # 2 photo px per output px
     with pytest.raises(SettingsError, match="decoded at 1/4"):
         Resampler(red, cam, transform, grid, decoded_scale=4, photo_size=(1003, 757))
     with pytest.raises(ImageError, match="decoded at 1/2"):

@@ -5,6 +5,7 @@ Every test compares every pixel of every tile of its grid with ``Resampler.sourc
 full-resolution photo pixels: the error stays under ``map_tolerance`` and the validity mask
 is the chain's, pixel for pixel.
 """
+
 from __future__ import annotations
 
 import math
@@ -23,8 +24,19 @@ from rectify.resample import MAP_TOLERANCE, NODE_SPACINGS, Resampler
 
 # The bench camera (bench/bench_image.py): Huawei P20 Pro of the method paper, off-centre
 # principal point, Agisoft P1 P2 as OpenCV p1 p2.
-P20_BENCH = dict(width=7296, height=5472, fx=9700.0, fy=9700.0, cx=3797.32, cy=2783.57,
-                 k1=0.139159, k2=-0.722893, k3=-1.369630, p1=-0.000434, p2=0.001312)
+P20_BENCH = dict(
+    width=7296,
+    height=5472,
+    fx=9700.0,
+    fy=9700.0,
+    cx=3797.32,
+    cy=2783.57,
+    k1=0.139159,
+    k2=-0.722893,
+    k3=-1.369630,
+    p1=-0.000434,
+    p2=0.001312,
+)
 
 
 def all_pixels(h, w, row0=0, col0=0):
@@ -36,7 +48,7 @@ def check_grid(rs: Resampler, tile: int = 1024, tolerance: float = MAP_TOLERANCE
     """(largest map error in full-resolution photo pixels over every valid pixel of every
     tile, {node spacing: number of tiles}); asserts the masks equal the exact chain's."""
     (wl, hl), (w, h) = rs.source_size, rs.photo_size
-    sx, sy = wl / w, hl / h                    # level = (raw + 0.5) s - 0.5 (decoded_scale 1)
+    sx, sy = wl / w, hl / h  # level = (raw + 0.5) s - 0.5 (decoded_scale 1)
     worst, spacings = 0.0, {}
     for row0, col0, th, tw in rs.windows(tile):
         map_u, map_v, valid = rs.maps(row0, col0, th, tw)
@@ -75,7 +87,7 @@ def test_bench_camera_whole_grid_within_tolerance():
     rs = Resampler(np.zeros((cam.height, cam.width), np.uint8), cam, transform, grid, antialias="off")
     worst, spacings = check_grid(rs)
     print(f"bench grid {grid.width}x{grid.height}: max map error {worst:.2e} px, spacings {spacings}")
-    assert 1 not in spacings and max(spacings) >= 8        # every tile interpolated, coarsely
+    assert 1 not in spacings and max(spacings) >= 8  # every tile interpolated, coarsely
 
 
 def test_strong_distortion_near_its_fold():
@@ -86,7 +98,7 @@ def test_strong_distortion_near_its_fold():
     assert 1.0 < cam.invertible_radius < 1.1
     shot = synthetic.SyntheticShot.from_angles(cam, C=(0.0, 0.0, 2.0), yaw_deg=5.0)
     transform = ProjectiveTransform(shot.homography_px_to_m())
-    grid = OutputGrid.from_extent(0.8, 0.4, 3.2, 2.6, 0.00125)             # 1920 x 1760
+    grid = OutputGrid.from_extent(0.8, 0.4, 3.2, 2.6, 0.00125)  # 1920 x 1760
     rs = Resampler(np.zeros((1200, 1600), np.uint8), cam, transform, grid, antialias="off")
     folded = ~cam.valid_undistorted(transform.inverse(np.array([[3.1, 2.5]])))
     assert folded.all(), "test set-up: the grid's far corner lies beyond the fold"
@@ -108,20 +120,20 @@ def test_oblique_view():
     assert fp.max() > 10 * fp.min(), "test set-up: a strongly oblique view"
     worst, spacings = check_grid(rs, tile=512)
     print(f"oblique: max map error {worst:.2e} px, spacings {spacings}")
-    assert 1 in spacings and max(spacings) > 1                 # the spacing follows the curvature
+    assert 1 in spacings and max(spacings) > 1  # the spacing follows the curvature
 
 
 def test_affine_maps_are_interpolated_at_the_coarsest_spacing_exactly():
     # No camera, an affine transform: the map is linear, bilinear interpolation is exact, so
     # any misplaced node (half a pixel off, or a clamped border) would show as a ~0.5 px error.
     photo = np.zeros((3000, 4000), np.uint8)
-    A = np.array([[0.0021, 0.0003, 1.0], [0.0002, -0.0019, 8.0], [0.0, 0.0, 1.0]])   # px -> m
+    A = np.array([[0.0021, 0.0003, 1.0], [0.0002, -0.0019, 8.0], [0.0, 0.0, 1.0]])  # px -> m
     transform = ProjectiveTransform(A)
     grid = OutputGrid(Affine.translation(1.3, 7.9) @ Affine.scale(0.0023, -0.0023), 3000, 2100)
     rs = Resampler(photo, None, transform, grid, antialias="off")
     worst, spacings = check_grid(rs, tile=1000)
     assert set(spacings) == {max(NODE_SPACINGS)}
-    assert worst < 1e-3, worst                                             # float32 rounding only
+    assert worst < 1e-3, worst  # float32 rounding only
 
 
 def test_interpolation_refused_where_it_cannot_meet_the_tolerance():
@@ -162,25 +174,35 @@ def test_map_tolerance_checked():
     cam, transform, grid = bench_scene()
     photo = np.zeros((cam.height, cam.width), np.uint8)
     from rectify.errors import SettingsError
+
     for bad in (-0.1, 1.5, math.nan, "0.01"):
         with pytest.raises(SettingsError, match="map_tolerance"):
             Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=bad)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(k1=st.floats(-0.3, 0.2), k2=st.floats(-0.3, 0.3), k3=st.floats(-0.5, 0.5),
-       p1=st.floats(-0.002, 0.002), p2=st.floats(-0.002, 0.002), f=st.floats(500.0, 2500.0),
-       yaw=st.floats(-60.0, 60.0), pitch=st.floats(-30.0, 30.0), dist=st.floats(2.0, 20.0),
-       zoom=st.floats(0.3, 3.0))
+@given(
+    k1=st.floats(-0.3, 0.2),
+    k2=st.floats(-0.3, 0.3),
+    k3=st.floats(-0.5, 0.5),
+    p1=st.floats(-0.002, 0.002),
+    p2=st.floats(-0.002, 0.002),
+    f=st.floats(500.0, 2500.0),
+    yaw=st.floats(-60.0, 60.0),
+    pitch=st.floats(-30.0, 30.0),
+    dist=st.floats(2.0, 20.0),
+    zoom=st.floats(0.3, 3.0),
+)
 def test_random_cameras_and_views(k1, k2, k3, p1, p2, f, yaw, pitch, dist, zoom):
     cam = BrownCamera(width=1200, height=900, fx=f, fy=f, cx=611.0, cy=441.0, k1=k1, k2=k2, k3=k3, p1=p1, p2=p2)
     shot = synthetic.SyntheticShot.from_angles(cam, C=(0.0, 0.0, dist), yaw_deg=yaw, pitch_deg=pitch)
     transform = ProjectiveTransform(shot.homography_px_to_m())
     centre = transform(np.array([[611.0, 441.0]]))[0]
-    gsd = dist / f * zoom                                  # about `zoom` photo pixels per output pixel
+    gsd = dist / f * zoom  # about `zoom` photo pixels per output pixel
     half = 350 * gsd
-    grid = OutputGrid.from_extent(centre[0] - 1.3 * half, centre[1] - half, centre[0] + 1.3 * half,
-                                  centre[1] + half, gsd)
+    grid = OutputGrid.from_extent(
+        centre[0] - 1.3 * half, centre[1] - half, centre[0] + 1.3 * half, centre[1] + half, gsd
+    )
     rs = Resampler(np.zeros((900, 1200), np.uint8), cam, transform, grid, antialias="off")
     check_grid(rs, tile=320)
 

@@ -8,12 +8,13 @@ Jacobian (the projector J (J'WJ)^-1 J'W does not depend on how the 8 parameters 
 scaled). The DLT's thin SVD is checked against the full one it replaced. Timing and
 memory for 1e3..1e5 points: bench/bench_scale.py.
 """
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from rectify.homography import ProjectiveTransform, dlt, hartley_normalisation, apply_homography
+from rectify.homography import ProjectiveTransform, apply_homography, dlt, hartley_normalisation
 from rectify.quality import adjust
 
 H_TRUE = np.array([[2e-3, 1e-4, 0.5], [2e-5, -2.1e-3, 9.0], [1e-6, 2e-6, 1.0]])
@@ -33,34 +34,33 @@ def dense_cofactors(t: ProjectiveTransform, uv: np.ndarray) -> np.ndarray:
     W = t.weights.reshape(-1)
     J = t.jacobian_params(uv).reshape(-1, 8)
     Jw = J * np.sqrt(W)[:, None]
-    Jw = Jw / np.linalg.norm(Jw, axis=0)            # equilibrate: same column space
-    Q, _ = np.linalg.qr(Jw)                          # (2n, 8)
-    hat_w = Q @ Q.T                                  # the dense hat matrix of the weighted model
+    Jw = Jw / np.linalg.norm(Jw, axis=0)  # equilibrate: same column space
+    Q, _ = np.linalg.qr(Jw)  # (2n, 8)
+    hat_w = Q @ Q.T  # the dense hat matrix of the weighted model
     s = 1.0 / np.sqrt(W)
     return np.diag(1.0 / W) - s[:, None] * hat_w * s[None, :]
 
 
 @pytest.mark.parametrize("seed", range(30))
 def test_blocks_equal_the_dense_computation(seed):
-    n = 8 + 2 * seed                                 # 8 .. 66 points
+    n = 8 + 2 * seed  # 8 .. 66 points
     uv, XY, weights = random_set(n, seed)
     adj = adjust(uv, XY, weights=weights, loo="linear")
     t, W = adj.transform, adj.weights
     Qd = dense_cofactors(t, uv)
-    blocks = np.stack([Qd[2 * i:2 * i + 2, 2 * i:2 * i + 2] for i in range(n)])
+    blocks = np.stack([Qd[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] for i in range(n)])
     np.testing.assert_allclose(t.cofactor_residuals, blocks, rtol=1e-9, atol=1e-9 * np.abs(blocks).max())
     r_dense = np.einsum("nii->n", blocks * W[:, None, :])
     np.testing.assert_allclose(adj.redundancy_numbers, r_dense, rtol=1e-9, atol=1e-12)
     assert adj.redundancy_numbers.sum() == pytest.approx(2 * n - 8, rel=1e-9)
     v = adj.residuals
     loo_dense = np.stack([np.linalg.solve(blocks[i], v[i]) / W[i] for i in range(n)])
-    np.testing.assert_allclose(adj.loo_residuals, loo_dense, rtol=1e-9,
-                               atol=1e-9 * np.abs(loo_dense).max())
+    np.testing.assert_allclose(adj.loo_residuals, loo_dense, rtol=1e-9, atol=1e-9 * np.abs(loo_dense).max())
 
 
 @pytest.mark.parametrize("seed", range(30))
 def test_thin_svd_dlt_equals_the_full_svd(seed):
-    uv, XY, weights = random_set(4 + seed, seed)        # 4 points: 8 equations for 9 unknowns
+    uv, XY, weights = random_set(4 + seed, seed)  # 4 points: 8 equations for 9 unknowns
     Ts, Td = hartley_normalisation(uv), hartley_normalisation(XY)
     p, q = apply_homography(Ts, uv)[0], apply_homography(Td, XY)[0]
     sw = np.sqrt(weights)
@@ -72,7 +72,7 @@ def test_thin_svd_dlt_equals_the_full_svd(seed):
     A[1::2, 6:8], A[1::2, 8] = -q[:, 1:] * p, -q[:, 1]
     A *= sw.reshape(-1, 1)
     # the design matrix of the DLT as before issue 16, solved as before: the full SVD
-    full = np.linalg.svd(A)[2][-1].reshape(3, 3)      # builds the (2n, 2n) U
+    full = np.linalg.svd(A)[2][-1].reshape(3, 3)  # builds the (2n, 2n) U
     np.testing.assert_allclose(dlt(p, q, sw), full / full[2, 2], rtol=1e-10, atol=1e-12)
 
 

@@ -3,6 +3,7 @@ says so, uploaded projects are confined, error messages quote no more than a sho
 excerpt of a file that was not what it was meant to be, and the batch neither runs code
 from the current folder nor deletes through a symbolic link (those two: test_interrupt.py
 and below)."""
+
 from __future__ import annotations
 
 import io
@@ -10,15 +11,15 @@ import os
 import zipfile
 
 import pytest
+from helpers import invoke
 
 from rectify.app import project_zip as pz
 from rectify.cli import cli
 from rectify.errors import InputFileError, RectifyError, SettingsError
 from rectify.project import load_project
-from helpers import invoke
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
-SECRET = "TOPSECRET-" + "q" * 200   # what a system file the project must not reach holds
+SECRET = "TOPSECRET-" + "q" * 200  # what a system file the project must not reach holds
 
 PROJECT = """\
 [project]
@@ -60,17 +61,24 @@ def write(root, text):
 
 
 # ---------------------------------------------------------------------------- S4 (library)
-@pytest.mark.parametrize("key, value, why", [
-    ("points", "'../secret.csv'", "climbs out"),
-    ("points", "'{abs}'", "absolute path"),
-    ("image", "'~/photo.jpg'", "'~'"),
-    ("file", "'../secret.csv'", "climbs out"),
-    ("output", "'../../x'", "climbs out"),
-])
+@pytest.mark.parametrize(
+    "key, value, why",
+    [
+        ("points", "'../secret.csv'", "climbs out"),
+        ("points", "'{abs}'", "absolute path"),
+        ("image", "'~/photo.jpg'", "'~'"),
+        ("file", "'../secret.csv'", "climbs out"),
+        ("output", "'../../x'", "climbs out"),
+    ],
+)
 def test_paths_outside_the_project_refused(tree, key, value, why):
     value = value.format(abs=(tree.parent / "secret.csv").as_posix())
-    kw = {"points": {"points": value}, "image": {"image": value}, "file": {"camera": f"file = {value}"},
-          "output": {"extra": f"output = {value}"}}[key]
+    kw = {
+        "points": {"points": value},
+        "image": {"image": value},
+        "file": {"camera": f"file = {value}"},
+        "output": {"extra": f"output = {value}"},
+    }[key]
     with pytest.raises(InputFileError) as e:
         load_project(write(tree, project_text(**kw)))
     msg = str(e.value)
@@ -120,11 +128,19 @@ def test_error_quotes_a_short_escaped_excerpt_only(tree):
     """--allow-outside lets the batch read the file; what it prints of it stays short."""
     (tree.parent / "secret.csv").write_text(SECRET + "\x1b[31m,b\n")
     (tree / "photo.jpg").write_bytes(open(os.path.join(DATA, "building.jpg"), "rb").read())
-    r = invoke(cli, "batch", write(tree, project_text(points="'../secret.csv'", camera='preset = "pentax-kx"')),
-               "--jobs", "1", "--allow-outside", "-o", tree / "out")
+    r = invoke(
+        cli,
+        "batch",
+        write(tree, project_text(points="'../secret.csv'", camera='preset = "pentax-kx"')),
+        "--jobs",
+        "1",
+        "--allow-outside",
+        "-o",
+        tree / "out",
+    )
     assert r.exit_code == 2 and "Traceback" not in r.stderr
-    assert "TOPSECRET-q" in r.stderr                    # a short excerpt names what was found...
-    assert "q" * 20 not in r.stderr and "\x1b" not in r.stderr   # ...never more, never raw
+    assert "TOPSECRET-q" in r.stderr  # a short excerpt names what was found...
+    assert "q" * 20 not in r.stderr and "\x1b" not in r.stderr  # ...never more, never raw
 
 
 # ---------------------------------------------------------------------------- S1 (the app)
@@ -136,22 +152,35 @@ def _zip(members: dict) -> bytes:
     return buf.getvalue()
 
 
-@pytest.mark.parametrize("camera, points", [
-    ('file = "/etc/hostname"', '"points.csv"'),
-    ('file = "../x"', '"points.csv"'),
-    ('preset = "pentax-kx"', '"../x"'),
-    ('preset = "pentax-kx"', '"/etc/hostname"'),
-])
+@pytest.mark.parametrize(
+    "camera, points",
+    [
+        ('file = "/etc/hostname"', '"points.csv"'),
+        ('file = "../x"', '"points.csv"'),
+        ('preset = "pentax-kx"', '"../x"'),
+        ('preset = "pentax-kx"', '"/etc/hostname"'),
+    ],
+)
 def test_uploaded_project_confined(tmp_path, camera, points):
     (tmp_path / "x").write_text(SECRET)
     dest = tmp_path / "unpacked"
-    data = _zip({"project.toml": project_text(camera=camera, points=points),
-                 "photo.jpg": open(os.path.join(DATA, "building.jpg"), "rb").read(), "points.csv": "x"})
+    data = _zip(
+        {
+            "project.toml": project_text(camera=camera, points=points),
+            "photo.jpg": open(os.path.join(DATA, "building.jpg"), "rb").read(),
+            "points.csv": "x",
+        }
+    )
     with pytest.raises(InputFileError, match="uploaded project may only name its own files"):
         pz.load_project_zip(data, dest)
     # ...and a project that allows itself more is refused too
-    data = _zip({"project.toml": project_text(extra="allow_outside = true", camera=camera, points=points),
-                 "photo.jpg": b"x", "points.csv": b"x"})
+    data = _zip(
+        {
+            "project.toml": project_text(extra="allow_outside = true", camera=camera, points=points),
+            "photo.jpg": b"x",
+            "points.csv": b"x",
+        }
+    )
     with pytest.raises(RectifyError, match="uploaded project"):
         pz.load_project_zip(data, tmp_path / "again")
 
@@ -176,10 +205,12 @@ def survey(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("s3")
     write_facade_photo(root, "f", yaw_deg=20, seed=1, roles=every_other(), points_seed=2)
-    (root / "project.toml").write_text('[project]\nscale = "1:50"\nformats = ["tif", "jpg"]\n'
-                                       '[[camera]]\nid = "c"\nfile = "camera.json"\n'
-                                       '[[facade]]\nid = "south"\n[[facade.photo]]\nimage = "f.png"\n'
-                                       'points = "f.csv"\ncamera = "c"\n')
+    (root / "project.toml").write_text(
+        '[project]\nscale = "1:50"\nformats = ["tif", "jpg"]\n'
+        '[[camera]]\nid = "c"\nfile = "camera.json"\n'
+        '[[facade]]\nid = "south"\n[[facade.photo]]\nimage = "f.png"\n'
+        'points = "f.csv"\ncamera = "c"\n'
+    )
     return load_project(root / "project.toml")
 
 
@@ -203,7 +234,7 @@ def test_batch_never_deletes_through_a_symlinked_facade_folder(survey, tmp_path)
     (out / "south").symlink_to(elsewhere, target_is_directory=True)
     run = run_project(survey, out, jobs=1)
     assert run.results[0].status == "failed" and "symbolic link" in run.results[0].error
-    assert sorted(p.name for p in elsewhere.iterdir()) == before      # nothing written or deleted there
+    assert sorted(p.name for p in elsewhere.iterdir()) == before  # nothing written or deleted there
     assert (elsewhere / "precious.txt").read_text() == "keep me"
     assert (elsewhere / "south.tif").read_text() == "not ours either"
 
@@ -219,9 +250,11 @@ def test_batch_deletes_only_its_own_files(survey, tmp_path):
     outside.write_text("keep me")
     (out / "south" / "precious.txt").write_text("keep me")
     (out / "south" / "south_link.txt").symlink_to(outside)
-    (out / "south" / "south.old.txt").write_text("x")   # named like an output of ours: may go
-    _plant_state(out / "south", {"precious.txt": 7, "../outside.txt": 7, "south_link.txt": 7,
-                                 str(outside): 7, "south.old.txt": 1})
+    (out / "south" / "south.old.txt").write_text("x")  # named like an output of ours: may go
+    _plant_state(
+        out / "south",
+        {"precious.txt": 7, "../outside.txt": 7, "south_link.txt": 7, str(outside): 7, "south.old.txt": 1},
+    )
     run = run_project(survey, out, jobs=1)
     assert run.results[0].status == "ok", run.results[0].error
     assert (out / "south" / "precious.txt").read_text() == "keep me"
@@ -231,8 +264,8 @@ def test_batch_deletes_only_its_own_files(survey, tmp_path):
 
 
 def test_batch_refuses_a_symlinked_model_folder(tmp_path):
-    from rectify.staging import real_subfolder
     from rectify.errors import OutputError
+    from rectify.staging import real_subfolder
 
     (tmp_path / "elsewhere").mkdir()
     (tmp_path / "out").mkdir()
@@ -249,18 +282,22 @@ def test_lock_is_exclusive_and_names_the_holder(tmp_path):
         with pytest.raises(OutputBusyError) as e:
             with OutputLock(str(tmp_path)):
                 pass
-        assert str(e.value) == (f"another rectify batch is writing to {tmp_path} (pid {os.getpid()}); "
-                                "wait for it or pass --wait")
-    with OutputLock(str(tmp_path)):   # released
+        assert str(e.value) == (
+            f"another rectify batch is writing to {tmp_path} (pid {os.getpid()}); wait for it or pass --wait"
+        )
+    with OutputLock(str(tmp_path)):  # released
         pass
 
 
-@pytest.mark.parametrize("text, reader", [
-    ("id,x_px,y_px,X,Y\np1,{s},2,3,4\n", "points"),
-    ("id,x_px,y_px,X,Y,role\np1,1,2,3,4,{s}\n", "points"),
-    ("mapX,mapY,sourceX,sourceY,enable\n1,2,3,-4,{s}\n", "qgis"),
-    ("id,x1_px,y1_px,x2_px,y2_px,direction\nl1,{s},2,3,4,h\n", "lines"),
-])
+@pytest.mark.parametrize(
+    "text, reader",
+    [
+        ("id,x_px,y_px,X,Y\np1,{s},2,3,4\n", "points"),
+        ("id,x_px,y_px,X,Y,role\np1,1,2,3,4,{s}\n", "points"),
+        ("mapX,mapY,sourceX,sourceY,enable\n1,2,3,-4,{s}\n", "qgis"),
+        ("id,x1_px,y1_px,x2_px,y2_px,direction\nl1,{s},2,3,4,h\n", "lines"),
+    ],
+)
 def test_reader_messages_quote_a_short_excerpt(tmp_path, text, reader):
     from rectify.formats import read_points
     from rectify.formats.lines_csv import read_lines

@@ -1,4 +1,5 @@
 """The cover sheet of a project's drawing sheets (rectify.writers.sheet.cover)."""
+
 from __future__ import annotations
 
 from pypdf import PdfReader
@@ -7,12 +8,27 @@ from rectify.writers.sheet.cover import write_cover_pdf
 
 
 def project_report(n: int) -> dict:
-    return {"created": "2026-12-18T04:00:00+00:00", "project": {"name": "Case study", "scale": "1:50", "file": "p.toml"},
-            "summary": {"facades": n, "pass": n - 1, "fail": 1},
-            "facades": [{"id": f"f{i:02d}", "status": "done", "verdict": "fail" if i == 0 else "pass",
-                         "n_control": 8, "rmse_control_m": 0.0015, "n_check": 6, "rmse_check_m": 0.0037,
-                         "tolerance_m": 0.01, "gsd_m": 0.005, "share_meeting_design": 0.4,
-                         "files": [f"f{i:02d}/f{i:02d}.tif", f"f{i:02d}/f{i:02d}.pdf"]} for i in range(n)]}
+    return {
+        "created": "2026-12-18T04:00:00+00:00",
+        "project": {"name": "Case study", "scale": "1:50", "file": "p.toml"},
+        "summary": {"facades": n, "pass": n - 1, "fail": 1},
+        "facades": [
+            {
+                "id": f"f{i:02d}",
+                "status": "done",
+                "verdict": "fail" if i == 0 else "pass",
+                "n_control": 8,
+                "rmse_control_m": 0.0015,
+                "n_check": 6,
+                "rmse_check_m": 0.0037,
+                "tolerance_m": 0.01,
+                "gsd_m": 0.005,
+                "share_meeting_design": 0.4,
+                "files": [f"f{i:02d}/f{i:02d}.tif", f"f{i:02d}/f{i:02d}.pdf"],
+            }
+            for i in range(n)
+        ],
+    }
 
 
 def test_cover_lists_every_facade_and_its_sheet(tmp_path):
@@ -20,7 +36,7 @@ def test_cover_lists_every_facade_and_its_sheet(tmp_path):
     reader = PdfReader(tmp_path / "c.pdf")
     assert len(reader.pages) == 1
     w, h = (float(v) for v in reader.pages[0].mediabox[2:])
-    assert w > h                                          # A3 landscape
+    assert w > h  # A3 landscape
     text = reader.pages[0].extract_text()
     for s in ("Case study", "1:50", "f00/f00.pdf", "f02/f02.pdf", "FAIL", "PASS", "3.7"):
         assert s in text, s
@@ -41,7 +57,7 @@ def test_unchanged_cover_is_not_rewritten(tmp_path):
     first = (tmp_path / "c.pdf").read_bytes()
     os.utime(path, ns=(1_000_000_000, 1_000_000_000))
     report = project_report(3)
-    report["facades"][1]["status"] = "skipped"               # up to date on a second run: same cover
+    report["facades"][1]["status"] = "skipped"  # up to date on a second run: same cover
     write_cover_pdf(path, report)
     assert os.stat(path).st_mtime_ns == 1_000_000_000 and (tmp_path / "c.pdf").read_bytes() == first
     report["facades"][1]["verdict"] = "fail"

@@ -4,6 +4,7 @@ The sample facade is rectified once (`rectify image` on samples/, 1:50, 5 mm), t
 report is drawn. The image's placement matrix on paper is checked against its pixel size
 and GSD: 1 facade metre must be exactly 1000/N mm on paper (the issue asks 0.2 %).
 """
+
 from __future__ import annotations
 
 import json
@@ -15,17 +16,24 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import invoke
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pypdf import PdfReader
 
-from helpers import invoke
 from rectify.cli import cli
 from rectify.errors import SettingsError
 from rectify.writers.dxf import grid_from_report
 from rectify.writers.sheet.data import report_gsd_map, resolution_text, sheet_points
-from rectify.writers.sheet.layout import (MM_PER_PT, OVERLAP_MM, PAPER_SIZES_MM, oriented, parse_paper,
-                                          residual_exaggeration, tile_facade)
+from rectify.writers.sheet.layout import (
+    MM_PER_PT,
+    OVERLAP_MM,
+    PAPER_SIZES_MM,
+    oriented,
+    parse_paper,
+    residual_exaggeration,
+    tile_facade,
+)
 from rectify.writers.sheet.pdf import sheet_from_report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,17 +43,34 @@ SAMPLES = ROOT / "samples"
 @pytest.fixture(scope="module")
 def sample_report(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("sheet")
-    r = invoke(cli, "image", SAMPLES / "facade.jpg", "--points", SAMPLES / "facade_points.csv",
-               "--camera", SAMPLES / "camera.json", "--scale", "1:50", "--no-dxf", "-o", out)
+    r = invoke(
+        cli,
+        "image",
+        SAMPLES / "facade.jpg",
+        "--points",
+        SAMPLES / "facade_points.csv",
+        "--camera",
+        SAMPLES / "camera.json",
+        "--scale",
+        "1:50",
+        "--no-dxf",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.output
     return out / "facade.report.json"
 
 
 def _mat_mul(a, b):
     """PDF matrices [a b c d e f]: a then b (row vector convention)."""
-    return [a[0] * b[0] + a[1] * b[2], a[0] * b[1] + a[1] * b[3],
-            a[2] * b[0] + a[3] * b[2], a[2] * b[1] + a[3] * b[3],
-            a[4] * b[0] + a[5] * b[2] + b[4], a[4] * b[1] + a[5] * b[3] + b[5]]
+    return [
+        a[0] * b[0] + a[1] * b[2],
+        a[0] * b[1] + a[1] * b[3],
+        a[2] * b[0] + a[3] * b[2],
+        a[2] * b[1] + a[3] * b[3],
+        a[4] * b[0] + a[5] * b[2] + b[4],
+        a[4] * b[1] + a[5] * b[3] + b[5],
+    ]
 
 
 def image_placements(page) -> list[tuple[list[float], int, int]]:
@@ -81,7 +106,7 @@ def test_paper_and_orientation():
 
 
 def test_tiling_never_shrinks_and_covers_the_facade():
-    extent = (-0.3, -0.2, 24.7, 15.8)            # 25 m x 16 m at 1:20 on A3: many sheets
+    extent = (-0.3, -0.2, 24.7, 15.8)  # 25 m x 16 m at 1:20 on A3: many sheets
     t = tile_facade(extent, 20, PAPER_SIZES_MM["A3"], "auto")
     assert t.mm_per_m == 50.0 and len(t.tiles) == t.rows * t.cols > 1
     d = t.frame.drawing
@@ -94,7 +119,7 @@ def test_tiling_never_shrinks_and_covers_the_facade():
         assert math.isclose(x1 - x0, (X1 - X0) * 50.0) and math.isclose(y1 - y0, (Y1 - Y0) * 50.0)
     xs = sorted({tile.extent[0] for tile in t.tiles}), sorted({tile.extent[2] for tile in t.tiles})
     assert math.isclose(xs[0][0], extent[0]) and math.isclose(xs[1][-1], extent[2])
-    for a, b in zip(xs[1][:-1], xs[0][1:]):           # neighbours overlap by OVERLAP_MM on paper
+    for a, b in zip(xs[1][:-1], xs[0][1:]):  # neighbours overlap by OVERLAP_MM on paper
         assert math.isclose((a - b) * t.mm_per_m, OVERLAP_MM)
     one = tile_facade((0, 0, 5, 3), 50, PAPER_SIZES_MM["A3"])
     assert len(one.tiles) == 1 and one.overlap_m == 0
@@ -103,8 +128,13 @@ def test_tiling_never_shrinks_and_covers_the_facade():
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.floats(0.5, 60), st.floats(0.5, 40), st.sampled_from([1, 2, 5, 10, 20, 25, 50, 100, 200]),
-       st.sampled_from(sorted(PAPER_SIZES_MM)), st.sampled_from(["auto", "landscape", "portrait"]))
+@given(
+    st.floats(0.5, 60),
+    st.floats(0.5, 40),
+    st.sampled_from([1, 2, 5, 10, 20, 25, 50, 100, 200]),
+    st.sampled_from(sorted(PAPER_SIZES_MM)),
+    st.sampled_from(["auto", "landscape", "portrait"]),
+)
 def test_tiles_cover_the_facade_at_scale(width_m, height_m, scale, paper, orientation):
     """Property: at any size, scale and paper the sheets cover the facade exactly, each
     within its drawing area at 1000/N mm per metre, neighbours overlapping OVERLAP_MM."""
@@ -143,13 +173,13 @@ def test_image_placed_at_true_scale(sample_report, tmp_path):
     # the drawing, the point table, and the relief-allowance page (the sample's camera is calibrated)
     relief_page = bool((report.get("relief") or {}).get("pose_known"))
     assert len(reader.pages) == res.pages == 2 + relief_page
-    (ctm, w_px, h_px), = image_placements(reader.pages[0])
+    ((ctm, w_px, h_px),) = image_placements(reader.pages[0])
     assert (w_px, h_px) == (report["raster"]["width"], report["raster"]["height"])
     width_mm, height_mm = ctm[0] * MM_PER_PT, ctm[3] * MM_PER_PT
     expect_w, expect_h = w_px * gsd * 1000 / N, h_px * gsd * 1000 / N
     err = max(abs(width_mm / expect_w - 1), abs(height_mm / expect_h - 1))
     print(f"placement scale error {err:.2e}")
-    assert err < 0.002, err                           # measured: < 1e-12
+    assert err < 0.002, err  # measured: < 1e-12
     assert ctm[1] == 0 and ctm[2] == 0
     # the image's top-left corner is where the tiling puts facade point (X0, Y1)
     tile = res.tiling.tiles[0]
@@ -168,11 +198,11 @@ def test_split_over_sheets_when_too_big(sample_report, tmp_path):
     reader = PdfReader(tmp_path / "s.pdf")
     covered = np.zeros((report["raster"]["height"], report["raster"]["width"]), bool)
     for page, placement in zip(reader.pages[:n], res.placements):
-        (ctm, w_px, h_px), = image_placements(page)
+        ((ctm, w_px, h_px),) = image_placements(page)
         assert (w_px, h_px) == (placement.cols[1] - placement.cols[0], placement.rows[1] - placement.rows[0])
         assert abs(ctm[0] * MM_PER_PT / (w_px * gsd * 1000 / 20) - 1) < 0.002
         assert abs(ctm[3] * MM_PER_PT / (h_px * gsd * 1000 / 20) - 1) < 0.002
-        covered[placement.rows[0]:placement.rows[1], placement.cols[0]:placement.cols[1]] = True
+        covered[placement.rows[0] : placement.rows[1], placement.cols[0] : placement.cols[1]] = True
         text = page.extract_text()
         assert f"{placement.sheet} of {n}" in text and "key plan" in text
     assert covered.all()
@@ -199,9 +229,9 @@ def test_gsd_map_recomputed_from_the_report(sample_report):
     summary = gmap.summary(report["gsd_map"]["design_gsd_m"])
     assert abs(summary["median_m"] / report["gsd_map"]["median_m"] - 1) < 0.02
     assert abs(summary["min_m"] / report["gsd_map"]["min_m"] - 1) < 0.02
-    verdict, text = resolution_text(report)     # the report's own verdict: 5.7-12 mm against 5 mm
+    verdict, text = resolution_text(report)  # the report's own verdict: 5.7-12 mm against 5 mm
     assert verdict == "fail" and "insufficient for 1:50" in text and "design 5.0 mm" in text
-    report.pop("resolution")                   # an older report: the figures, stated without a verdict
+    report.pop("resolution")  # an older report: the figures, stated without a verdict
     verdict, text = resolution_text(report)
     assert verdict is None and "design GSD 5.0 mm" in text
 
@@ -218,32 +248,42 @@ def test_points_and_flags(sample_report):
 @pytest.mark.skipif(shutil.which("pdftoppm") is None, reason="pdftoppm (poppler-utils) is not installed")
 def test_renders_with_poppler(sample_report, tmp_path):
     res = sheet_from_report(sample_report, tmp_path / "s.pdf", paper="A3", project="Sample survey")
-    subprocess.run(["pdftoppm", "-r", "50", "-png", str(tmp_path / "s.pdf"), str(tmp_path / "page")], check=True,
-                   capture_output=True)
+    subprocess.run(
+        ["pdftoppm", "-r", "50", "-png", str(tmp_path / "s.pdf"), str(tmp_path / "page")],
+        check=True,
+        capture_output=True,
+    )
     import cv2
 
     pages = sorted(tmp_path.glob("page-*.png"))
     assert len(pages) == res.pages
     img = cv2.imread(str(pages[0]))
     h, w = img.shape[:2]
-    assert abs(w / h - 420 / 297) < 0.01                 # A3 landscape
+    assert abs(w / h - 420 / 297) < 0.01  # A3 landscape
     b = res.placements[0].box_mm
     px = 50 / 25.4
-    inside = img[int(h - b.y1 * px) + 3:int(h - b.y0 * px) - 3, int(b.x0 * px) + 3:int(b.x1 * px) - 3]
-    assert inside.std() > 20 and abs(float(inside.mean()) - 255) > 30   # the photo is there, not blank
+    inside = img[int(h - b.y1 * px) + 3 : int(h - b.y0 * px) - 3, int(b.x0 * px) + 3 : int(b.x1 * px) - 3]
+    assert inside.std() > 20 and abs(float(inside.mean()) - 255) > 30  # the photo is there, not blank
     assert os.path.getsize(tmp_path / "s.pdf") < 20e6
 
 
 def test_relief_allowance_page_when_the_report_has_one(sample_report, tmp_path):
     report = json.loads(sample_report.read_text())
-    report.pop("relief", None)   # every calibrated report states it now: the plain sheet is made without
+    report.pop("relief", None)  # every calibrated report states it now: the plain sheet is made without
     plain_path = tmp_path / "plain.report.json"
     plain_path.write_text(json.dumps(report))
-    plain = sheet_from_report(plain_path, tmp_path / "plain.pdf", paper="A3",
-                              image_path=sample_report.parent / "facade.jpg").pages
-    report["relief"] = {"pose_known": True, "distance_m": 14.0, "foot_point_m": [4.0, 1.5], "look_angle_deg": 18.0,
-                        "extent_m": report["raster"]["extent"], "tolerance_m": 0.01,
-                        "sentence": "relief up to 10 mm is within the tolerance of 10 mm everywhere"}
+    plain = sheet_from_report(
+        plain_path, tmp_path / "plain.pdf", paper="A3", image_path=sample_report.parent / "facade.jpg"
+    ).pages
+    report["relief"] = {
+        "pose_known": True,
+        "distance_m": 14.0,
+        "foot_point_m": [4.0, 1.5],
+        "look_angle_deg": 18.0,
+        "extent_m": report["raster"]["extent"],
+        "tolerance_m": 0.01,
+        "sentence": "relief up to 10 mm is within the tolerance of 10 mm everywhere",
+    }
     path = tmp_path / "relief.report.json"
     path.write_text(json.dumps(report))
     res = sheet_from_report(path, tmp_path / "r.pdf", paper="A3", image_path=sample_report.parent / "facade.jpg")
@@ -256,17 +296,18 @@ def test_sheet_written_with_the_products(tmp_path):
     from rectify import actions
     from rectify.settings import RasterSettings, SheetSettings, SolveSettings
 
-    inputs = actions.load_inputs(SAMPLES / "facade_points.csv", SAMPLES / "camera.json",
-                                 image_path=SAMPLES / "facade.jpg")
+    inputs = actions.load_inputs(
+        SAMPLES / "facade_points.csv", SAMPLES / "camera.json", image_path=SAMPLES / "facade.jpg"
+    )
     raster = RasterSettings(gsd_m=0.01, dxf=False, sheet=SheetSettings("A3", "landscape", "Survey"))
     report = actions.rectify_photo(inputs, tmp_path, raster, SolveSettings(scale="1:100"))
     assert "facade.pdf" in report["raster"]["files"]
     page = PdfReader(tmp_path / "facade.pdf").pages[0]
-    (ctm, w_px, h_px), = image_placements(page)
+    ((ctm, w_px, h_px),) = image_placements(page)
     assert (w_px, h_px) == (report["raster"]["width"], report["raster"]["height"])
     assert abs(ctm[0] * MM_PER_PT / (w_px * 0.01 * 1000 / 100) - 1) < 0.002
     assert "Survey" in page.extract_text()
     no_scale = actions.rectify_photo(inputs, tmp_path / "n", raster, SolveSettings())
-    assert "facade.pdf" not in no_scale["raster"]["files"]         # no drawing scale: no sheet
+    assert "facade.pdf" not in no_scale["raster"]["files"]  # no drawing scale: no sheet
     with pytest.raises(SettingsError, match="paper"):
         SheetSettings("A9")

@@ -1,4 +1,5 @@
 """rectify.solve: the whole metric core on synthetic facades with exact ground truth."""
+
 from __future__ import annotations
 
 import copy
@@ -10,11 +11,10 @@ import numpy as np
 import pytest
 
 from rectify.actions import output_grid, raster_report
-from rectify.products import write_products
-from rectify.camera import BrownCamera
 from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
 from rectify.gsd_map import gsd_map
 from rectify.points import ControlPoint, PointSet
+from rectify.products import write_products
 from rectify.report import point_entry, point_from_entry, report_points, solve_report
 from rectify.settings import Interpolation, OutputFormat, RasterSettings, SolveSettings
 from rectify.solve import solve
@@ -35,8 +35,10 @@ def grid_xy(nx=7, ny=5, w=12.0, h=8.0, inset=0.8):
 
 
 def pointset(rows):
-    return PointSet(tuple(ControlPoint(id=r["id"], u=r["x_px"], v=r["y_px"], X=r["X"], Y=r["Y"],
-                                       role=r["role"]) for r in rows), source="synthetic")
+    return PointSet(
+        tuple(ControlPoint(id=r["id"], u=r["x_px"], v=r["y_px"], X=r["X"], Y=r["Y"], role=r["role"]) for r in rows),
+        source="synthetic",
+    )
 
 
 def rows_for(shot, XY, control_idx, noise_px=0.0, noise_m=0.0, seed=0):
@@ -71,7 +73,10 @@ def test_at_least_as_accurate_as_opencv_two_step():
         ours.append(np.sqrt(np.mean(np.sum((sol.transform(cam.undistort(ck)) - truth) ** 2, 1))))
         c_px = np.array([[r["x_px"], r["y_px"]] for r in rows if r["role"] == "control"])
         c_xy = np.array([[r["X"], r["Y"]] for r in rows if r["role"] == "control"])
-        und = lambda p: cv2.undistortPoints(p.reshape(-1, 1, 2), cam.K, cam.dist_opencv, P=cam.K).reshape(-1, 2)
+
+        def und(p):
+            return cv2.undistortPoints(p.reshape(-1, 1, 2), cam.K, cam.dist_opencv, P=cam.K).reshape(-1, 2)
+
         H, _ = cv2.findHomography(und(c_px), c_xy, 0)
         pred = cv2.perspectiveTransform(und(ck).reshape(-1, 1, 2), H).reshape(-1, 2)
         theirs.append(np.sqrt(np.mean(np.sum((pred - truth) ** 2, 1))))
@@ -169,8 +174,9 @@ def test_stated_precision_weights_the_fit():
     rows = rows_for(shot, grid_xy(), set(range(0, 35, 3)), noise_px=0.1, seed=2)
     rows[0]["X"] += 0.02
     base = pointset(rows)
-    loose = PointSet(tuple(ControlPoint(**{**p.__dict__, "sigma_m": 0.05 if p.id == "P1" else 0.002})
-                           for p in base), source="w")
+    loose = PointSet(
+        tuple(ControlPoint(**{**p.__dict__, "sigma_m": 0.05 if p.id == "P1" else 0.002}) for p in base), source="w"
+    )
     v_equal = solve_report(solve(base, cam, (1600, 1200)))["control"][0]["residual_m"]
     v_weighted = solve_report(solve(loose, cam, (1600, 1200)))["control"][0]["residual_m"]
     assert v_weighted > v_equal
@@ -180,8 +186,20 @@ def test_report_has_contract_keys():
     cam, shot = scene()
     rows = rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3})
     rep = solve_report(solve(pointset(rows), cam, (1600, 1200), SolveSettings(scale="1:50")))
-    for key in ("homography", "sigma0_m", "redundancy", "control", "check", "rmse_control_m", "rmse_check_m",
-                "tolerance_m", "verdict", "located", "ce90_m", "nssda95_m"):
+    for key in (
+        "homography",
+        "sigma0_m",
+        "redundancy",
+        "control",
+        "check",
+        "rmse_control_m",
+        "rmse_check_m",
+        "tolerance_m",
+        "verdict",
+        "located",
+        "ce90_m",
+        "nssda95_m",
+    ):
         assert key in rep
     assert rep["redundancy"] == 2 * 6 - 8
     for e in rep["control"]:
@@ -203,8 +221,12 @@ def test_surveyed_3d_points_give_plane_pose_and_flag_non_planar(tmp_path):
     lines = ["id,x_px,y_px,E,N,H,role"]
     for k, r in enumerate(rows):
         off = 0.05 if k == 15 else 0.0
-        P = np.array([1000.0, 2000.0, 100.0]) + r["X"] * e_dir + np.array([0, 0, r["Y"]]) \
+        P = (
+            np.array([1000.0, 2000.0, 100.0])
+            + r["X"] * e_dir
+            + np.array([0, 0, r["Y"]])
             + off * np.array([np.sin(az), -np.cos(az), 0.0])
+        )
         lines.append(f"{r['id']},{r['x_px']},{r['y_px']},{P[0]},{P[1]},{P[2]},{r['role']}")
     path = tmp_path / "enh.csv"
     path.write_text("\n".join(lines) + "\n")
@@ -219,8 +241,7 @@ def test_locate_reports_pixels_it_cannot_place_without_losing_the_others():
     cam, shot = scene()
     rows = rows_for(shot, grid_xy(), set(range(0, 35, 2)), noise_px=0.2, seed=6)
     px, _ = shot.project(np.array([[6.0, 4.0]]))
-    sol = solve(pointset(rows), cam, (1600, 1200),
-                locate=[("ok", *px[0]), ("off", 1700.0, 10.0), ("sky", 800.0, -0.4)])
+    sol = solve(pointset(rows), cam, (1600, 1200), locate=[("ok", *px[0]), ("off", 1700.0, 10.0), ("sky", 800.0, -0.4)])
     loc = {e["id"]: e for e in solve_report(sol)["located"]}
     assert abs(loc["ok"]["X"] - 6.0) < 0.01 and loc["ok"]["sigma_X"] > 0
     assert loc["off"]["X"] is None and "outside" in loc["off"]["note"]
@@ -238,8 +259,7 @@ def test_locate_beyond_the_fold_of_a_real_calibration():
     XY = grid_xy(5, 4, inset=2.5)
     rows = rows_for(shot, XY, set(range(12)))
     mid, _ = shot.project(np.array([[6.0, 4.0]]))
-    sol = solve(pointset(rows), cam, (cam.width, cam.height),
-                locate=[("mid", *mid[0]), ("corner", 0.0, 0.0)])
+    sol = solve(pointset(rows), cam, (cam.width, cam.height), locate=[("mid", *mid[0]), ("corner", 0.0, 0.0)])
     loc = {e["id"]: e for e in solve_report(sol)["located"]}
     assert abs(loc["mid"]["X"] - 6.0) < 1e-6 and abs(loc["mid"]["Y"] - 4.0) < 1e-6
     assert loc["corner"]["X"] is None and "calibration" in loc["corner"]["note"]
@@ -298,8 +318,9 @@ def test_settings_are_checked_when_made():
 
 def test_write_products_leaves_the_report_it_is_given(tmp_path):
     cam, shot = scene()
-    sol = solve(pointset(rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3, 31})), cam, (1600, 1200),
-                SolveSettings(scale="1:50"))
+    sol = solve(
+        pointset(rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3, 31})), cam, (1600, 1200), SolveSettings(scale="1:50")
+    )
     raster = RasterSettings(gsd_m=0.05, formats=("tif", "png"))
     grid = output_grid(sol, raster, 0.05)
     data, valid = np.zeros(grid.shape + (3,), np.uint8), np.zeros(grid.shape, bool)
@@ -308,7 +329,7 @@ def test_write_products_leaves_the_report_it_is_given(tmp_path):
     files = write_products(tmp_path, "f", data, valid, grid, report, raster)
     assert report == before
     written = json.loads((tmp_path / "f.report.json").read_text())
-    assert written["raster"]["files"] == files == ["f.tif", "f.png", "f.pgw", "f.dxf", "f.report.json",
-                                                   "f.report.html"]
-    assert written["warnings"][len(report["warnings"]):] == [
-        "the output raster sees no part of the photo: check the extent"]
+    assert written["raster"]["files"] == files == ["f.tif", "f.png", "f.pgw", "f.dxf", "f.report.json", "f.report.html"]
+    assert written["warnings"][len(report["warnings"]) :] == [
+        "the output raster sees no part of the photo: check the extent"
+    ]

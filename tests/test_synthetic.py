@@ -4,6 +4,7 @@ References are independent where possible: cv2.projectPoints for the projection,
 the camera's own undistort and finite differences for the inverse and the GSD, and
 the texture itself for the renderer.
 """
+
 from __future__ import annotations
 
 import csv
@@ -22,8 +23,9 @@ SMALL = (640, 480)
 @pytest.fixture(scope="module")
 def strong():
     """Oblique 12 x 8 m facade, strong lens, 640 x 480 photo, large targets."""
-    return S.oblique_scene(yaw_deg=35, pitch_deg=6, roll_deg=3, image_size=SMALL, distortion="strong",
-                           target_radius_m=0.25)
+    return S.oblique_scene(
+        yaw_deg=35, pitch_deg=6, roll_deg=3, image_size=SMALL, distortion="strong", target_radius_m=0.25
+    )
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +46,14 @@ def facade_grid(shot, n=15):
 # ---------------------------------------------------------------- geometry
 @pytest.mark.parametrize("distortion", ["none", "mild", "strong"])
 def test_project_matches_opencv(distortion):
-    _, shot = S.oblique_scene(yaw_deg=30, pitch_deg=8, roll_deg=-5, image_size=SMALL, distortion=distortion,
-                              texture=S.facade_texture(1, 1, 10, targets={}))
+    _, shot = S.oblique_scene(
+        yaw_deg=30,
+        pitch_deg=8,
+        roll_deg=-5,
+        image_size=SMALL,
+        distortion=distortion,
+        texture=S.facade_texture(1, 1, 10, targets={}),
+    )
     XY = facade_grid(shot)
     XYZ = np.hstack([XY, np.zeros((len(XY), 1))])
     ref, _ = cv2.projectPoints(XYZ, shot.rvec, shot.tvec, shot.camera.K, shot.camera.dist_opencv)
@@ -90,8 +98,9 @@ def test_homography_is_exact(strong):
     back = shot.camera.undistort(uv)
     p = np.hstack([back, np.ones((len(back), 1))]) @ H.T
     np.testing.assert_allclose(p[:, :2] / p[:, 2:], XY, atol=1e-7, rtol=0)
-    np.testing.assert_allclose(H @ shot.homography_m_to_px() / (H @ shot.homography_m_to_px())[2, 2], np.eye(3),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        H @ shot.homography_m_to_px() / (H @ shot.homography_m_to_px())[2, 2], np.eye(3), atol=1e-12
+    )
 
 
 def test_photo_to_facade_inverts_project(strong):
@@ -119,13 +128,16 @@ def test_gsd_truth():
     shot = S.SyntheticShot.from_angles(cam, (2.0, 1.5, 10.0))
     np.testing.assert_allclose(S.gsd_truth(shot, [[2.0, 1.5]]), [0.01], rtol=1e-12)
     # oblique and distorted: largest singular value of finite-difference d(XY)/d(uv)
-    _, shot = S.oblique_scene(yaw_deg=40, image_size=SMALL, distortion="strong",
-                              texture=S.facade_texture(1, 1, 10, targets={}))
+    _, shot = S.oblique_scene(
+        yaw_deg=40, image_size=SMALL, distortion="strong", texture=S.facade_texture(1, 1, 10, targets={})
+    )
     XY = facade_grid(shot, 6)
     uv, _ = shot.project(XY)
     h = 1e-3
-    J = np.stack([(shot.photo_to_facade(uv + d)[0] - shot.photo_to_facade(uv - d)[0]) / (2 * h)
-                  for d in ([h, 0], [0, h])], axis=-1)
+    J = np.stack(
+        [(shot.photo_to_facade(uv + d)[0] - shot.photo_to_facade(uv - d)[0]) / (2 * h) for d in ([h, 0], [0, h])],
+        axis=-1,
+    )
     ref = np.linalg.svd(J, compute_uv=False)[:, 0]
     np.testing.assert_allclose(S.gsd_truth(shot, XY), ref, rtol=1e-6)
     # the near side of the facade is sampled finer than the far side
@@ -150,8 +162,7 @@ def test_texture_conventions_and_seed():
     assert tex.transform @ (0, 0) == (0.0, 3.0) and tex.transform @ (200, 150) == (4.0, 0.0)
     XY = tex.target_xy()
     c, r = tex.xy_to_px(XY).T
-    np.testing.assert_allclose(np.array([tex.transform @ (ci + 0.5, ri + 0.5) for ci, ri in zip(c, r)]), XY,
-                               atol=1e-12)
+    np.testing.assert_allclose(np.array([tex.transform @ (ci + 0.5, ri + 0.5) for ci, ri in zip(c, r)]), XY, atol=1e-12)
     assert len(tex.targets) >= 4 and list(tex.targets)[0] == "T01"
     # corner targets exist, all targets inside the facade
     assert XY[:, 0].min() < 0.5 and XY[:, 0].max() > 3.5 and XY[:, 1].min() < 0.5 and XY[:, 1].max() > 2.5
@@ -187,8 +198,13 @@ def test_rendered_targets_land_on_projection(scene, request):
     XY = tex.target_xy()
     uv, front = shot.project(XY)
     radius = tex.target_radius_m / S.gsd_truth(shot, XY)
-    inside = front & (uv[:, 0] > 2 * radius) & (uv[:, 0] < 639 - 2 * radius) & (uv[:, 1] > 2 * radius) & (
-        uv[:, 1] < 479 - 2 * radius)
+    inside = (
+        front
+        & (uv[:, 0] > 2 * radius)
+        & (uv[:, 0] < 639 - 2 * radius)
+        & (uv[:, 1] > 2 * radius)
+        & (uv[:, 1] < 479 - 2 * radius)
+    )
     assert inside.sum() >= 15
     found = S.find_targets(photo, uv[inside] + 0.7, radius[inside])
     err = np.hypot(*(found - uv[inside]).T)
@@ -270,8 +286,22 @@ def test_points_csv_reads_with_rectify_points(strong, tmp_path):
 # ---------------------------------------------------------------- other cameras
 def test_distortion_jacobian_with_k4_and_skew():
     from rectify.camera import BrownCamera
-    cam = BrownCamera(width=800, height=600, fx=700.0, fy=690.0, cx=400.3, cy=301.0, k1=-0.3, k2=0.1,
-                      k3=-0.01, k4=0.002, p1=1e-3, p2=-2e-3, skew=3.0)
+
+    cam = BrownCamera(
+        width=800,
+        height=600,
+        fx=700.0,
+        fy=690.0,
+        cx=400.3,
+        cy=301.0,
+        k1=-0.3,
+        k2=0.1,
+        k3=-0.01,
+        k4=0.002,
+        p1=1e-3,
+        p2=-2e-3,
+        skew=3.0,
+    )
     uv = np.random.default_rng(0).uniform(0, 800, (50, 2))
     h = 1e-4
     ref = np.stack([(cam.distort(uv + d) - cam.distort(uv - d)) / (2 * h) for d in ([h, 0], [0, h])], axis=-1)
@@ -307,12 +337,14 @@ def test_shipped_sample_is_consistent():
     """samples/ (made by samples/make_sample.py) agrees with its own truth.json."""
     import json
     from pathlib import Path
+
     folder = Path(__file__).resolve().parents[1] / "samples"
     if not (folder / "truth.json").exists():
         pytest.skip("samples/ not generated")
     truth = json.loads((folder / "truth.json").read_text())
     assert truth["synthetic"] is True
     from rectify.formats.camera_files import read_camera
+
     cam = read_camera(folder / "camera.json")
     assert "synthetic" in cam.name and (cam.width, cam.height) == (2400, 1600)
     assert (folder / "facade.jpg").stat().st_size < 2 * 1024 * 1024

@@ -7,6 +7,7 @@ cornerSubPix runs with an 11 x 11 window (winSize 5): its 5 x 5 window is noisie
 JPEG views. Independent evidence: a plane fitted through the 54 undistorted corners leaves
 0.39 px RMS with the 5 x 5 window, 0.20 px with 11 x 11 and about 0.18 px with ours.
 """
+
 from __future__ import annotations
 
 import glob
@@ -36,8 +37,9 @@ def _plane_rms(camera, uv: np.ndarray) -> float:
     obj = np.array([(c.X, c.Y) for c in COORDS])
     uu = camera.undistort(uv)
     H, _ = cv2.findHomography(obj, uu, 0)
-    return float(np.sqrt(np.mean(np.sum((cv2.perspectiveTransform(obj.reshape(-1, 1, 2), H).reshape(-1, 2) - uu) ** 2,
-                                        axis=1))))
+    return float(
+        np.sqrt(np.mean(np.sum((cv2.perspectiveTransform(obj.reshape(-1, 1, 2), H).reshape(-1, 2) - uu) ** 2, axis=1)))
+    )
 
 
 @pytest.fixture(scope="module")

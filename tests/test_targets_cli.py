@@ -1,4 +1,5 @@
 """`rectify targets`: points CSV, preview, table, partial results and one-line errors."""
+
 from __future__ import annotations
 
 import os
@@ -6,16 +7,16 @@ import os
 import cv2
 import numpy as np
 import pytest
+from helpers import assert_one_line_error, invoke
 from PIL import Image
 
 from rectify.cli import cli
 from rectify.formats import read_points
 from rectify.formats.camera_files import write_camera
+from rectify.photo import raw_to_display
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
 from rectify.synthetic.targets import with_markers
-from rectify.photo import raw_to_display
 from rectify.targets.coords import MarkerRule, read_coordinates
-from helpers import assert_one_line_error, invoke
 
 SIZE = (1000, 750)
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -27,10 +28,12 @@ def scene(tmp_path_factory):
     root = tmp_path_factory.mktemp("targets")
     layout = default_target_layout(12.0, 8.0, inset_m=0.45)
     markers = {f"M{k}": (k, 1.2 + 2.0 * k, 4.0) for k in range(6)}
-    _, shot = oblique_scene(yaw_deg=25.0, image_size=SIZE, distortion="mild",
-                            texture=facade_texture(12.0, 8.0, 120.0, targets={}))
-    tex = with_markers(facade_texture(12.0, 8.0, 120.0, targets=layout, target_radius_m=0.16, labels=False),
-                       markers, 0.4)
+    _, shot = oblique_scene(
+        yaw_deg=25.0, image_size=SIZE, distortion="mild", texture=facade_texture(12.0, 8.0, 120.0, targets={})
+    )
+    tex = with_markers(
+        facade_texture(12.0, 8.0, 120.0, targets=layout, target_radius_m=0.16, labels=False), markers, 0.4
+    )
     rng = np.random.default_rng(2)
     img = np.clip(shot.render(tex) + rng.normal(0, 2.0, (SIZE[1], SIZE[0], 3)), 0, 255).astype(np.uint8)
     cv2.imwrite(str(root / "photo.png"), img)
@@ -40,20 +43,38 @@ def scene(tmp_path_factory):
     ids = list(layout) + list(markers)
     XY = np.array(list(layout.values()) + [m[1:] for m in markers.values()])
     uv, _ = shot.project(XY)
-    lines = ["id,X,Y,role,marker"] + [f"{i},{float(x)!r},{float(y)!r},{'check' if k % 4 == 3 else 'control'},"
-                                      f"{markers[i][0] if i in markers else ''}" for k, (i, (x, y)) in
-                                      enumerate(zip(ids, XY))]
+    lines = ["id,X,Y,role,marker"] + [
+        f"{i},{float(x)!r},{float(y)!r},{'check' if k % 4 == 3 else 'control'},{markers[i][0] if i in markers else ''}"
+        for k, (i, (x, y)) in enumerate(zip(ids, XY))
+    ]
     (root / "coords.csv").write_text("\n".join(lines) + "\n")
-    (root / "seeds.csv").write_text("id,x_px,y_px\n" + "".join(f"{ids[k]},{float(uv[k, 0]) + 0.3!r},{float(uv[k, 1]) - 0.2!r}\n"
-                                                               for k in (0, 5, 18, 23)))
+    (root / "seeds.csv").write_text(
+        "id,x_px,y_px\n"
+        + "".join(f"{ids[k]},{float(uv[k, 0]) + 0.3!r},{float(uv[k, 1]) - 0.2!r}\n" for k in (0, 5, 18, 23))
+    )
     return dict(root=root, ids=ids, uv=uv, XY=XY)
 
 
 def test_seeded_and_coded_targets_written_as_points(scene, tmp_path):
     root = scene["root"]
     out, prev = tmp_path / "points.csv", tmp_path / "targets.png"
-    r = invoke(cli, "targets", root / "photo.png", "--coords", root / "coords.csv", "--camera", root / "camera.yml",
-               "--seed", root / "seeds.csv", "--aruco", "aruco:DICT_4X4_50", "-o", out, "--preview", prev)
+    r = invoke(
+        cli,
+        "targets",
+        root / "photo.png",
+        "--coords",
+        root / "coords.csv",
+        "--camera",
+        root / "camera.yml",
+        "--seed",
+        root / "seeds.csv",
+        "--aruco",
+        "aruco:DICT_4X4_50",
+        "-o",
+        out,
+        "--preview",
+        prev,
+    )
     assert r.exit_code == 0, r.output + r.stderr
     assert "30 found (26 automatically), 0 suspect, 0 not found, of 30 targets" in r.output
     pts = read_points(out)
@@ -73,8 +94,21 @@ def test_partial_result_lists_the_missing(scene, tmp_path):
     coords = tmp_path / "coords.csv"
     coords.write_text((root / "coords.csv").read_text() + "FAR,40.0,4.0,control,\nM9,6.0,6.5,control,9\n")
     out = tmp_path / "points.csv"
-    r = invoke(cli, "targets", root / "photo.png", "--coords", coords, "--camera", root / "camera.yml",
-               "--seed", root / "seeds.csv", "--aruco", "DICT_4X4_50", "-o", out)
+    r = invoke(
+        cli,
+        "targets",
+        root / "photo.png",
+        "--coords",
+        coords,
+        "--camera",
+        root / "camera.yml",
+        "--seed",
+        root / "seeds.csv",
+        "--aruco",
+        "DICT_4X4_50",
+        "-o",
+        out,
+    )
     assert r.exit_code == 0, r.stderr
     text = out.read_text()
     assert "# not measured FAR:" in text and "# not measured M9: not found" in text
@@ -95,43 +129,101 @@ def test_marker_rule_joins_marker_ids(tmp_path):
 
 def test_unknown_dictionary(scene, tmp_path):
     root = scene["root"]
-    r = invoke(cli, "targets", root / "photo.png", "--coords", root / "coords.csv", "--aruco", "DICT_9X9_7",
-               "-o", tmp_path / "p.csv")
+    r = invoke(
+        cli,
+        "targets",
+        root / "photo.png",
+        "--coords",
+        root / "coords.csv",
+        "--aruco",
+        "DICT_9X9_7",
+        "-o",
+        tmp_path / "p.csv",
+    )
     assert_one_line_error(r, "DICT_9X9_7", "DICT_4X4_50", "DICT_APRILTAG_36H11")
 
 
 def test_coordinates_without_ids(scene, tmp_path):
     (tmp_path / "c.csv").write_text("X,Y\n1,2\n3,4\n")
-    r = invoke(cli, "targets", scene["root"] / "photo.png", "--coords", tmp_path / "c.csv", "--seed",
-               scene["root"] / "seeds.csv", "-o", tmp_path / "p.csv")
+    r = invoke(
+        cli,
+        "targets",
+        scene["root"] / "photo.png",
+        "--coords",
+        tmp_path / "c.csv",
+        "--seed",
+        scene["root"] / "seeds.csv",
+        "-o",
+        tmp_path / "p.csv",
+    )
     assert_one_line_error(r, "c.csv", "id")
 
 
 def test_seeds_that_do_not_belong_to_the_photo(scene, tmp_path):
     rng = np.random.default_rng(5)
     ids = scene["ids"]
-    (tmp_path / "s.csv").write_text("id,x_px,y_px\n" + "".join(
-        f"{ids[k]},{rng.uniform(0, SIZE[0])},{rng.uniform(0, SIZE[1])}\n" for k in (0, 3, 5, 12, 18, 23)))
-    r = invoke(cli, "targets", scene["root"] / "photo.png", "--coords", scene["root"] / "coords.csv", "--seed",
-               tmp_path / "s.csv", "-o", tmp_path / "p.csv")
+    (tmp_path / "s.csv").write_text(
+        "id,x_px,y_px\n"
+        + "".join(f"{ids[k]},{rng.uniform(0, SIZE[0])},{rng.uniform(0, SIZE[1])}\n" for k in (0, 3, 5, 12, 18, 23))
+    )
+    r = invoke(
+        cli,
+        "targets",
+        scene["root"] / "photo.png",
+        "--coords",
+        scene["root"] / "coords.csv",
+        "--seed",
+        tmp_path / "s.csv",
+        "-o",
+        tmp_path / "p.csv",
+    )
     assert_one_line_error(r, "do not fit", "belong to this photo")
 
 
 def test_photo_without_targets(scene, tmp_path):
     root = scene["root"]
-    r = invoke(cli, "targets", root / "blank.png", "--coords", root / "coords.csv", "--camera", root / "camera.yml",
-               "--seed", root / "seeds.csv", "-o", tmp_path / "p.csv")
+    r = invoke(
+        cli,
+        "targets",
+        root / "blank.png",
+        "--coords",
+        root / "coords.csv",
+        "--camera",
+        root / "camera.yml",
+        "--seed",
+        root / "seeds.csv",
+        "-o",
+        tmp_path / "p.csv",
+    )
     assert_one_line_error(r, "blank.png", "no target was found")
-    r = invoke(cli, "targets", root / "blank.png", "--coords", root / "coords.csv", "--aruco", "DICT_4X4_50",
-               "-o", tmp_path / "p.csv")
+    r = invoke(
+        cli,
+        "targets",
+        root / "blank.png",
+        "--coords",
+        root / "coords.csv",
+        "--aruco",
+        "DICT_4X4_50",
+        "-o",
+        tmp_path / "p.csv",
+    )
     assert_one_line_error(r, "blank.png", "0 target(s) found")
     assert not (tmp_path / "p.csv").exists()
 
 
 def test_seed_not_in_coordinates(scene, tmp_path):
     (tmp_path / "s.csv").write_text("id,x_px,y_px\nNOPE,10,10\n")
-    r = invoke(cli, "targets", scene["root"] / "photo.png", "--coords", scene["root"] / "coords.csv", "--seed",
-               tmp_path / "s.csv", "-o", tmp_path / "p.csv")
+    r = invoke(
+        cli,
+        "targets",
+        scene["root"] / "photo.png",
+        "--coords",
+        scene["root"] / "coords.csv",
+        "--seed",
+        tmp_path / "s.csv",
+        "-o",
+        tmp_path / "p.csv",
+    )
     assert_one_line_error(r, "NOPE", "not in the coordinates file")
 
 
@@ -145,18 +237,32 @@ def test_display_frame_seeds_and_points_on_a_rotated_photo(tmp_path):
     g = cv2.imread(os.path.join(DATA, "left01.jpg"), cv2.IMREAD_GRAYSCALE)
     ok, c = cv2.findChessboardCorners(g, (9, 6))
     c = c.reshape(-1, 2)[[0, 8, 45, 53]].astype(float) + 0.3
-    (tmp_path / "c.csv").write_text("id,X,Y\n" + "".join(f"C{j}{i},{i * 0.025},{(5 - j) * 0.025}\n"
-                                                       for j in range(6) for i in range(9)))
+    (tmp_path / "c.csv").write_text(
+        "id,X,Y\n" + "".join(f"C{j}{i},{i * 0.025},{(5 - j) * 0.025}\n" for j in range(6) for i in range(9))
+    )
     ids = ["C00", "C08", "C50", "C58"]
     shown = raw_to_display(c, 6, 640, 480)
     for name, pts in (("raw", c), ("display", shown)):
-        (tmp_path / f"s_{name}.csv").write_text("id,x_px,y_px\n" + "".join(
-            f"{i},{u},{v}\n" for i, (u, v) in zip(ids, pts)))
+        (tmp_path / f"s_{name}.csv").write_text(
+            "id,x_px,y_px\n" + "".join(f"{i},{u},{v}\n" for i, (u, v) in zip(ids, pts))
+        )
     out = {}
     for name in ("raw", "display"):
-        r = invoke(cli, "targets", tmp_path / "rot.jpg", "--coords", tmp_path / "c.csv", "--camera",
-                   os.path.join(DATA, "left_intrinsics.yml"), "--seed", tmp_path / f"s_{name}.csv",
-                   "--points-frame", name, "-o", tmp_path / f"p_{name}.csv")
+        r = invoke(
+            cli,
+            "targets",
+            tmp_path / "rot.jpg",
+            "--coords",
+            tmp_path / "c.csv",
+            "--camera",
+            os.path.join(DATA, "left_intrinsics.yml"),
+            "--seed",
+            tmp_path / f"s_{name}.csv",
+            "--points-frame",
+            name,
+            "-o",
+            tmp_path / f"p_{name}.csv",
+        )
         assert r.exit_code == 0, r.stderr
         out[name] = read_points(tmp_path / f"p_{name}.csv")
     raw = np.array([(p.u, p.v) for p in out["raw"]])

@@ -1,6 +1,7 @@
 """Automatic targets inside the pipeline: `rectify image` / `rectify solve` with --coords
 (coded markers: no click; uncoded targets: four seeds) and `rectify batch` with a project
 whose photos give `coords` + `targets` or `seed` instead of `points` (issue 13)."""
+
 from __future__ import annotations
 
 import json
@@ -8,8 +9,8 @@ import os
 import shutil
 
 import cv2
-import numpy as np
 import pytest
+from helpers import invoke
 
 from rectify.cli import cli
 from rectify.errors import SettingsError
@@ -17,7 +18,6 @@ from rectify.formats.camera_files import write_camera
 from rectify.project import load_project
 from rectify.synthetic import facade_texture, oblique_scene
 from rectify.synthetic.targets import with_markers
-from helpers import invoke
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 MARKERS = {f"M{k}": (k, 1.0 + 2.0 * (k % 6), 2.0 + 4.0 * (k // 6)) for k in range(12)}
@@ -28,29 +28,50 @@ def site(tmp_path_factory):
     """A project folder: a synthetic facade with 12 ArUco markers, the chessboard view left01
     with its 54 corners as uncoded targets and four seeds, the two cameras."""
     root = tmp_path_factory.mktemp("site")
-    _, shot = oblique_scene(yaw_deg=20.0, image_size=(900, 675), distortion="mild",
-                            texture=facade_texture(12.0, 8.0, 100.0, targets={}))
+    _, shot = oblique_scene(
+        yaw_deg=20.0, image_size=(900, 675), distortion="mild", texture=facade_texture(12.0, 8.0, 100.0, targets={})
+    )
     tex = with_markers(facade_texture(12.0, 8.0, 100.0, targets={}, labels=False), MARKERS, 0.5)
     cv2.imwrite(str(root / "coded.png"), shot.render(tex))
     write_camera(shot.camera, root / "coded.yml", "opencv-yaml")
-    (root / "coded.csv").write_text("id,X,Y,role,marker\n" + "".join(
-        f"{pid},{x},{y},{'check' if k % 4 == 1 else 'control'},{m}\n"
-        for k, (pid, (m, x, y)) in enumerate(MARKERS.items())))
+    (root / "coded.csv").write_text(
+        "id,X,Y,role,marker\n"
+        + "".join(
+            f"{pid},{x},{y},{'check' if k % 4 == 1 else 'control'},{m}\n"
+            for k, (pid, (m, x, y)) in enumerate(MARKERS.items())
+        )
+    )
     shutil.copy(os.path.join(DATA, "left01.jpg"), root / "board.jpg")
     shutil.copy(os.path.join(DATA, "left_intrinsics.yml"), root / "board.yml")
     g = cv2.imread(str(root / "board.jpg"), cv2.IMREAD_GRAYSCALE)
     ok, c = cv2.findChessboardCorners(g, (9, 6))
     c = c.reshape(-1, 2)
-    (root / "board.csv").write_text("id,X,Y\n" + "".join(f"C{j}{i},{i * 0.025},{(5 - j) * 0.025}\n"
-                                                        for j in range(6) for i in range(9)))
-    (root / "seed.csv").write_text("id,x_px,y_px\n" + "".join(f"C{k // 9}{k % 9},{c[k, 0] + 0.3},{c[k, 1] - 0.3}\n"
-                                                             for k in (0, 8, 45, 53)))
+    (root / "board.csv").write_text(
+        "id,X,Y\n" + "".join(f"C{j}{i},{i * 0.025},{(5 - j) * 0.025}\n" for j in range(6) for i in range(9))
+    )
+    (root / "seed.csv").write_text(
+        "id,x_px,y_px\n" + "".join(f"C{k // 9}{k % 9},{c[k, 0] + 0.3},{c[k, 1] - 0.3}\n" for k in (0, 8, 45, 53))
+    )
     return root
 
 
 def test_image_from_coded_markers_with_no_click(site, tmp_path):
-    r = invoke(cli, "image", site / "coded.png", "--coords", site / "coded.csv", "--auto-targets", "DICT_4X4_50",
-               "--camera", site / "coded.yml", "--gsd", "0.02", "--no-dxf", "-o", tmp_path)
+    r = invoke(
+        cli,
+        "image",
+        site / "coded.png",
+        "--coords",
+        site / "coded.csv",
+        "--auto-targets",
+        "DICT_4X4_50",
+        "--camera",
+        site / "coded.yml",
+        "--gsd",
+        "0.02",
+        "--no-dxf",
+        "-o",
+        tmp_path,
+    )
     assert r.exit_code == 0, r.output + r.stderr
     assert (tmp_path / "coded.tif").is_file()
     rep = json.loads((tmp_path / "coded.report.json").read_text())
@@ -60,8 +81,20 @@ def test_image_from_coded_markers_with_no_click(site, tmp_path):
 
 
 def test_solve_from_four_seeds(site, tmp_path):
-    r = invoke(cli, "solve", "--image", site / "board.jpg", "--coords", site / "board.csv", "--seed", site / "seed.csv",
-               "--camera", site / "board.yml", "--json", tmp_path / "r.json")
+    r = invoke(
+        cli,
+        "solve",
+        "--image",
+        site / "board.jpg",
+        "--coords",
+        site / "board.csv",
+        "--seed",
+        site / "seed.csv",
+        "--camera",
+        site / "board.yml",
+        "--json",
+        tmp_path / "r.json",
+    )
     assert r.exit_code == 0, r.output + r.stderr
     rep = json.loads((tmp_path / "r.json").read_text())
     assert rep["n_control"] == 54
@@ -69,12 +102,15 @@ def test_solve_from_four_seeds(site, tmp_path):
     assert rep["rmse_control_m"] < 0.0005
 
 
-@pytest.mark.parametrize("args,needle", [
-    (("--points", "{root}/coded.csv", "--coords", "{root}/coded.csv", "--auto-targets", "DICT_4X4_50"), "--points"),
-    (("--coords", "{root}/coded.csv"), "--seed"),
-    (("--seed", "{root}/seed.csv"), "--coords"),
-    (("--coords", "{root}/coded.csv", "--auto-targets", "DICT_5X5_7"), "DICT_4X4_50"),
-])
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (("--points", "{root}/coded.csv", "--coords", "{root}/coded.csv", "--auto-targets", "DICT_4X4_50"), "--points"),
+        (("--coords", "{root}/coded.csv"), "--seed"),
+        (("--seed", "{root}/seed.csv"), "--coords"),
+        (("--coords", "{root}/coded.csv", "--auto-targets", "DICT_5X5_7"), "DICT_4X4_50"),
+    ],
+)
 def test_solve_target_options_one_line_errors(site, tmp_path, args, needle):
     args = [a.format(root=site) for a in args]
     r = invoke(cli, "solve", "--image", site / "coded.png", *args)
@@ -84,18 +120,24 @@ def test_solve_target_options_one_line_errors(site, tmp_path, args, needle):
 
 
 def _project(site, photos: str) -> str:
-    text = ('[project]\nname = "Targets"\ngsd = 0.01\n\n[[camera]]\nid = "coded"\nfile = "coded.yml"\n\n'
-            '[[camera]]\nid = "board"\nfile = "board.yml"\n\n' + photos)
+    text = (
+        '[project]\nname = "Targets"\ngsd = 0.01\n\n[[camera]]\nid = "coded"\nfile = "coded.yml"\n\n'
+        '[[camera]]\nid = "board"\nfile = "board.yml"\n\n' + photos
+    )
     path = os.path.join(site, "project.toml")
     with open(path, "w") as fh:
         fh.write(text)
     return path
 
 
-CODED = ('[[facade]]\nid = "coded"\n\n[[facade.photo]]\nimage = "coded.png"\ncamera = "coded"\n'
-         'coords = "coded.csv"\ntargets = "aruco:DICT_4X4_50"\n\n')
-BOARD = ('[[facade]]\nid = "board"\ngsd = 0.0005\n\n[[facade.photo]]\nimage = "board.jpg"\ncamera = "board"\n'
-         'coords = "board.csv"\nseed = "seed.csv"\n\n')
+CODED = (
+    '[[facade]]\nid = "coded"\n\n[[facade.photo]]\nimage = "coded.png"\ncamera = "coded"\n'
+    'coords = "coded.csv"\ntargets = "aruco:DICT_4X4_50"\n\n'
+)
+BOARD = (
+    '[[facade]]\nid = "board"\ngsd = 0.0005\n\n[[facade.photo]]\nimage = "board.jpg"\ncamera = "board"\n'
+    'coords = "board.csv"\nseed = "seed.csv"\n\n'
+)
 
 
 def test_batch_measures_targets_and_reports_them(site, tmp_path):
@@ -109,12 +151,15 @@ def test_batch_measures_targets_and_reports_them(site, tmp_path):
     assert "Auto targets" in (tmp_path / "out" / "project.report.html").read_text()
 
 
-@pytest.mark.parametrize("photo,needle", [
-    ('image = "coded.png"\npoints = "coded.csv"\ncoords = "coded.csv"\ntargets = "DICT_4X4_50"\n', "points"),
-    ('image = "coded.png"\ncoords = "coded.csv"\n', "seed"),
-    ('image = "coded.png"\ncoords = "coded.csv"\ntargets = "aruco:DICT_1X1_1"\n', "DICT_4X4_50"),
-    ('image = "coded.png"\ntargets = "aruco:DICT_4X4_50"\n', "coords"),
-])
+@pytest.mark.parametrize(
+    "photo,needle",
+    [
+        ('image = "coded.png"\npoints = "coded.csv"\ncoords = "coded.csv"\ntargets = "DICT_4X4_50"\n', "points"),
+        ('image = "coded.png"\ncoords = "coded.csv"\n', "seed"),
+        ('image = "coded.png"\ncoords = "coded.csv"\ntargets = "aruco:DICT_1X1_1"\n', "DICT_4X4_50"),
+        ('image = "coded.png"\ntargets = "aruco:DICT_4X4_50"\n', "coords"),
+    ],
+)
 def test_project_photo_target_keys_validated(site, photo, needle):
     path = _project(site, '[[facade]]\nid = "f"\n\n[[facade.photo]]\n' + photo)
     with pytest.raises(SettingsError, match=needle):

@@ -7,18 +7,19 @@ its centre. Acceptance (issue 13): RMSE <= 0.1 px for targets >= 15 px across, n
 identification, sigma_px within a factor 1.5 of the observed error, and check-point RMSE
 after automatic measurement no worse than with hand marking (0.4 px noise).
 """
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from rectify.points import ControlPoint, PointSet
 from rectify.solve import solve
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
 from rectify.synthetic.targets import with_circles, with_markers
 from rectify.targets.circle import centre_image, fit_conic
 from rectify.targets.measure import TargetSettings, measure_targets
 from rectify.targets.records import FOUND, TargetCoord
-from rectify.points import ControlPoint, PointSet
 
 RADIUS_M = 0.14
 NOISE = 2.0
@@ -38,8 +39,9 @@ def uncoded():
     quad = {k: layout[k] for k in ids[0::2]}
     dark = {k: layout[k] for k in ids[1::4]}
     light = {k: layout[k] for k in ids[3::4]}
-    _, shot = oblique_scene(yaw_deg=30.0, image_size=IMAGE, distortion="moderate", texture=facade_texture(
-        12.0, 8.0, 150.0, targets={}))
+    _, shot = oblique_scene(
+        yaw_deg=30.0, image_size=IMAGE, distortion="moderate", texture=facade_texture(12.0, 8.0, 150.0, targets={})
+    )
     tex = facade_texture(12.0, 8.0, 150.0, seed=1, targets=quad, target_radius_m=RADIUS_M, labels=False)
     tex = with_circles(with_circles(tex, dark, RADIUS_M), light, RADIUS_M, light_disc=True)
     img = _noisy(shot.render(tex), 5)
@@ -65,7 +67,7 @@ def coded():
     layout = default_target_layout(12.0, 8.0, inset_m=0.45)
     ids = [f"T{k:02d}" for k in range(len(layout))]
     markers = {pid: (k, *xy) for k, (pid, xy) in enumerate(zip(ids, layout.values()))}
-    markers["stray"] = (40, 6.0, 1.2)          # a marker on the wall that is not in the list
+    markers["stray"] = (40, 6.0, 1.2)  # a marker on the wall that is not in the list
     tex0, shot = oblique_scene(yaw_deg=35.0, image_size=IMAGE, distortion="moderate", targets={})
     tex = with_markers(tex0, markers, 2.2 * RADIUS_M)
     img = _noisy(shot.render(tex), 6)
@@ -96,10 +98,18 @@ def test_uncoded_all_found_and_kinds_told_apart(uncoded, uncoded_result):
 
 
 def test_no_false_identification(uncoded, uncoded_result, coded):
-    for data, res in ((uncoded, uncoded_result),
-                      (coded, measure_targets(coded["img"], coded["coords"], coded["shot"].camera,
-                                              settings=TargetSettings(dictionary="DICT_4X4_50",
-                                                                      marker_rule="T{id:02d}")))):
+    for data, res in (
+        (uncoded, uncoded_result),
+        (
+            coded,
+            measure_targets(
+                coded["img"],
+                coded["coords"],
+                coded["shot"].camera,
+                settings=TargetSettings(dictionary="DICT_4X4_50", marker_rule="T{id:02d}"),
+            ),
+        ),
+    ):
         for k, r in enumerate(res.records):
             if r.u is not None:
                 assert np.hypot(r.u - data["uv"][k, 0], r.v - data["uv"][k, 1]) < 1.0, r.id
@@ -109,15 +119,19 @@ def test_no_false_identification(uncoded, uncoded_result, coded):
 def test_uncoded_rmse_and_sigma(uncoded, uncoded_result, kind):
     e, s = _errors(uncoded_result, uncoded, kind)
     assert len(e) >= 6
-    rmse = float(np.sqrt(np.mean(e ** 2)))                 # per coordinate
-    sigma = float(np.sqrt(np.mean(s ** 2)))
+    rmse = float(np.sqrt(np.mean(e**2)))  # per coordinate
+    sigma = float(np.sqrt(np.mean(s**2)))
     assert rmse <= 0.1
     assert 1 / 1.5 <= rmse / sigma <= 1.5, (rmse, sigma)
 
 
 def test_coded_markers_rmse_sigma_and_stray_marker(coded):
-    res = measure_targets(coded["img"], coded["coords"], coded["shot"].camera,
-                          settings=TargetSettings(dictionary="DICT_4X4_50", marker_rule="T{id:02d}"))
+    res = measure_targets(
+        coded["img"],
+        coded["coords"],
+        coded["shot"].camera,
+        settings=TargetSettings(dictionary="DICT_4X4_50", marker_rule="T{id:02d}"),
+    )
     assert res.counts["found"] == len(coded["ids"])
     assert res.unmatched_markers == (40,)
     e, s = [], []
@@ -134,13 +148,19 @@ def test_coded_markers_rmse_sigma_and_stray_marker(coded):
 def test_check_rmse_not_worse_than_hand_marking(uncoded, uncoded_result):
     auto = uncoded_result.pointset()
     rng = np.random.default_rng(11)
-    hand = PointSet(tuple(ControlPoint(p.id, *(uncoded["uv"][uncoded["ids"].index(p.id)] + rng.normal(0, 0.4, 2)),
-                                       p.X, p.Y, role=p.role) for p in auto))
+    hand = PointSet(
+        tuple(
+            ControlPoint(
+                p.id, *(uncoded["uv"][uncoded["ids"].index(p.id)] + rng.normal(0, 0.4, 2)), p.X, p.Y, role=p.role
+            )
+            for p in auto
+        )
+    )
     size = uncoded["shot"].camera.width, uncoded["shot"].camera.height
 
     def check_rmse(points):
         sol = solve(points, uncoded["shot"].camera, size)
-        return float(np.sqrt(np.mean(np.sum(sol.check_residuals ** 2, axis=1))))
+        return float(np.sqrt(np.mean(np.sum(sol.check_residuals**2, axis=1))))
 
     assert len(auto.check) >= 6
     assert check_rmse(auto) <= check_rmse(hand)
@@ -162,7 +182,7 @@ def test_target_off_its_coordinates_is_not_used(uncoded):
 def test_circle_centre_is_the_pole_of_the_horizon():
     """Known answer: a circle seen through a homography; the pole of the vanishing line is the
     image of its centre, the ellipse centre is not."""
-    H = np.array([[80.0, 10.0, 300.0], [5.0, -70.0, 400.0], [0.02, 0.004, 1.0]])   # metres -> px
+    H = np.array([[80.0, 10.0, 300.0], [5.0, -70.0, 400.0], [0.02, 0.004, 1.0]])  # metres -> px
     t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
     circle = np.stack([2.0 + 0.8 * np.cos(t), 1.0 + 0.8 * np.sin(t), np.ones_like(t)], 1) @ H.T
     pts = circle[:, :2] / circle[:, 2:]
@@ -173,10 +193,13 @@ def test_circle_centre_is_the_pole_of_the_horizon():
     assert np.hypot(*(centre_image(C, None) - centre[:2] / centre[2])) > 0.05
 
 
-@pytest.mark.parametrize("settings,reason", [
-    (TargetSettings(min_radius_px=100.0), "too small"),
-    (TargetSettings(min_axis_ratio=0.999), "too oblique"),
-])
+@pytest.mark.parametrize(
+    "settings,reason",
+    [
+        (TargetSettings(min_radius_px=100.0), "too small"),
+        (TargetSettings(min_axis_ratio=0.999), "too oblique"),
+    ],
+)
 def test_reasons_for_targets_not_measured(uncoded, settings, reason):
     seeds = [(uncoded["ids"][k], *uncoded["uv"][k], None) for k in (0, 5, 18, 23)]
     res = measure_targets(uncoded["img"], uncoded["coords"], uncoded["shot"].camera, seeds=seeds, settings=settings)
@@ -186,10 +209,12 @@ def test_reasons_for_targets_not_measured(uncoded, settings, reason):
 
 
 def test_target_outside_the_photo_is_listed(uncoded):
-    (edge_xy,), _ = uncoded["shot"].photo_to_facade(np.array([[4.0, IMAGE[1] / 2]]))   # 4 px from the left edge
+    (edge_xy,), _ = uncoded["shot"].photo_to_facade(np.array([[4.0, IMAGE[1] / 2]]))  # 4 px from the left edge
     coords = list(uncoded["coords"]) + [TargetCoord("FAR", 30.0, 4.0), TargetCoord("EDGE", *edge_xy)]
     seeds = [(uncoded["ids"][k], *uncoded["uv"][k], None) for k in (0, 5, 18, 23)]
     res = measure_targets(uncoded["img"], coords, uncoded["shot"].camera, seeds=seeds)
     far, edge = res.records[-2:]
     assert far.status == edge.status == "rejected"
-    assert far.reason in ("partly outside the photo", "beyond the lens fold") and edge.reason == "partly outside the photo"
+    assert (
+        far.reason in ("partly outside the photo", "beyond the lens fold") and edge.reason == "partly outside the photo"
+    )

@@ -1,5 +1,6 @@
 """Tests for rectify.tolerance: the paper's numbers (eqs. 12-14, case studies), the look
 angle GSD of reference 001, parsing, and the verdict rule."""
+
 from __future__ import annotations
 
 import math
@@ -11,8 +12,19 @@ from hypothesis import strategies as st
 
 from rectify.errors import PointsError, SettingsError
 from rectify.tolerance import (
-    ToleranceRule, design_gsd_m, focal_px, graphical_error_m, gsd_from_extent_m, gsd_look_angle_m,
-    gsd_m, max_distance_m, max_range_look_angle_m, parse_scale, parse_tolerance, plan, verdict,
+    ToleranceRule,
+    design_gsd_m,
+    focal_px,
+    graphical_error_m,
+    gsd_from_extent_m,
+    gsd_look_angle_m,
+    gsd_m,
+    max_distance_m,
+    max_range_look_angle_m,
+    parse_scale,
+    parse_tolerance,
+    plan,
+    verdict,
 )
 
 
@@ -54,12 +66,23 @@ def test_graphical_error_range():
     assert graphical_error_m(50, 0.05) == pytest.approx(0.0025)
 
 
-@pytest.mark.parametrize("text, kind, factor, value", [
-    ("2.5gsd", "gsd", 2.5, None), ("2.5 x GSD", "gsd", 2.5, None), ("2.5*gsd", "gsd", 2.5, None),
-    ("gsd", "gsd", 1.0, None), ("egr", "egr", 1.0, None), ("E_GR", "egr", 1.0, None),
-    ("1.5egr", "egr", 1.5, None), ("0.012", "length", 1.0, 0.012), ("12mm", "length", 1.0, 0.012),
-    ("1.2cm", "length", 1.0, 0.012), ("0.012m", "length", 1.0, 0.012), ("12 mm", "length", 1.0, 0.012),
-])
+@pytest.mark.parametrize(
+    "text, kind, factor, value",
+    [
+        ("2.5gsd", "gsd", 2.5, None),
+        ("2.5 x GSD", "gsd", 2.5, None),
+        ("2.5*gsd", "gsd", 2.5, None),
+        ("gsd", "gsd", 1.0, None),
+        ("egr", "egr", 1.0, None),
+        ("E_GR", "egr", 1.0, None),
+        ("1.5egr", "egr", 1.5, None),
+        ("0.012", "length", 1.0, 0.012),
+        ("12mm", "length", 1.0, 0.012),
+        ("1.2cm", "length", 1.0, 0.012),
+        ("0.012m", "length", 1.0, 0.012),
+        ("12 mm", "length", 1.0, 0.012),
+    ],
+)
 def test_tolerance_rule_parse(text, kind, factor, value):
     r = ToleranceRule.parse(text)
     assert r.kind == kind and r.factor == pytest.approx(factor)
@@ -87,7 +110,7 @@ def test_tolerance_rule_needs_its_quantity():
 
 def test_verdict_rule():
     v = verdict([0.004, 0.0125, 0.0126], 0.0125, ids=["A", "B", "C"], roles=["control", "control", "check"])
-    assert list(v.passed) == [True, True, False]          # equal to the tolerance passes
+    assert list(v.passed) == [True, True, False]  # equal to the tolerance passes
     assert v.overall == "fail" and v.failed_ids == ("C",)
     assert v.worst == ("C", pytest.approx(0.0126))
     assert "C (check, 12.6 mm)" in v.describe()
@@ -129,11 +152,11 @@ def test_look_angle_gsd_matches_a_projected_pixel():
     f, R, theta = 3000.0, 20.0, 35.0
     t = math.radians(theta)
     # camera on the normal plane, looking at the facade origin; facade is the line z = 0
-    C = np.array([R * math.sin(t), R * math.cos(t)])       # (x along facade, z out of facade)
+    C = np.array([R * math.sin(t), R * math.cos(t)])  # (x along facade, z out of facade)
     axis = -C / R
-    right = np.array([axis[1], -axis[0]])                     # perpendicular image direction
+    right = np.array([axis[1], -axis[0]])  # perpendicular image direction
 
-    def hit(px):                                              # ray through image offset px
+    def hit(px):  # ray through image offset px
         d = axis + (px / f) * right
         s = -C[1] / d[1]
         return C[0] + s * d[0]

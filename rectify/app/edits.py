@@ -17,6 +17,7 @@ or click in the loupe, written so that nothing changes that the user did not cha
 Rows are those of :mod:`rectify.app.state` ({id, X, Y, role, x_px, y_px}, pixels in the
 photo as displayed).
 """
+
 from __future__ import annotations
 
 import math
@@ -57,19 +58,22 @@ def read_point_rows(path, orientation: int = 1, raw_size=None, frame: str = "dis
         return rows_from_pointset(read_points(path, min_control=0), orientation, raw_size, frame), []
     if {"e", "n", "h"} <= cols and not {"x", "y"} <= cols:
         return _enh_rows(t)
-    t.require_columns(["id", "X", "Y"], alternatives=" (facade metres), or E, N, H (surveyed metres); "
-                      "x_px, y_px are optional")
+    t.require_columns(
+        ["id", "X", "Y"], alternatives=" (facade metres), or E, N, H (surveyed metres); x_px, y_px are optional"
+    )
     return _coordinate_rows(t, "x", "y"), []
 
 
 def _role(t, row) -> str:
     lineno, values, _ = row
-    if "enable" in t.columns and "role" not in t.columns:     # QGIS: enable 0 = not used
+    if "enable" in t.columns and "role" not in t.columns:  # QGIS: enable 0 = not used
         return "off" if (values.get("enable") or "1").strip().lower() in ("0", "false") else "control"
     role = (values.get("role") or "").strip().lower() or "control"
     if role not in ROLES:
-        raise PointsError(f"{t.name}, line {lineno}: role {values['role']!r} is unknown; use one of "
-                          f"{', '.join(ROLES)} (or leave it empty for control)")
+        raise PointsError(
+            f"{t.name}, line {lineno}: role {values['role']!r} is unknown; use one of "
+            f"{', '.join(ROLES)} (or leave it empty for control)"
+        )
     return role
 
 
@@ -80,8 +84,16 @@ def _coordinate_rows(t, xcol: str, ycol: str) -> list[dict]:
     rows = []
     for k, row in enumerate(t.rows, 1):
         pid = t.point_id(row, first) if "id" in t.columns else f"p{k}"
-        rows.append({"id": pid, "X": t.number(row, xcol), "Y": t.number(row, ycol), "role": _role(t, row),
-                     "x_px": None, "y_px": None})
+        rows.append(
+            {
+                "id": pid,
+                "X": t.number(row, xcol),
+                "Y": t.number(row, ycol),
+                "role": _role(t, row),
+                "x_px": None,
+                "y_px": None,
+            }
+        )
     return rows
 
 
@@ -94,11 +106,15 @@ def _enh_rows(t) -> tuple[list[dict], list[str]]:
     ENH = np.array([[t.number(row, c) for c in ("e", "n", "h")] for row in t.rows])
     plane = fit_facade_plane(ENH, ids=ids, source=t.name)
     XY = plane.to_plane(ENH)[0]
-    rows = [{"id": pid, "X": float(xy[0]), "Y": float(xy[1]), "role": _role(t, row), "x_px": None, "y_px": None}
-            for pid, xy, row in zip(ids, XY, t.rows)]
-    note = (f"{t.name}: X, Y are the points' coordinates in a plane fitted to E, N, H (rms "
-            f"{plane.rms_m * 1e3:.1f} mm); X runs with a positive East component: if the facade faces south "
-            "that is to the right, otherwise check the drawing's direction")
+    rows = [
+        {"id": pid, "X": float(xy[0]), "Y": float(xy[1]), "role": _role(t, row), "x_px": None, "y_px": None}
+        for pid, xy, row in zip(ids, XY, t.rows)
+    ]
+    note = (
+        f"{t.name}: X, Y are the points' coordinates in a plane fitted to E, N, H (rms "
+        f"{plane.rms_m * 1e3:.1f} mm); X runs with a positive East component: if the facade faces south "
+        "that is to the right, otherwise check the drawing's direction"
+    )
     return rows, [note]
 
 
@@ -141,12 +157,16 @@ def merge_rows(current, incoming, remove_missing: bool = False) -> list[dict]:
 
 def describe_merge(preview: dict) -> str:
     """One line for the confirm box: '3 added (T15, ...), 2 updated, 1 removed (T02)'."""
+
     def ids(xs):
         return "" if not xs else " (" + ", ".join(xs[:8]) + (", …" if len(xs) > 8 else "") + ")"
+
     up = [i for i, _ in preview["updated"]]
-    return (f"{len(preview['added'])} added{ids(preview['added'])}, {len(up)} updated{ids(up)}, "
-            f"{len(preview['removed'])} not in the file{ids(preview['removed'])}, "
-            f"{len(preview['unchanged'])} unchanged")
+    return (
+        f"{len(preview['added'])} added{ids(preview['added'])}, {len(up)} updated{ids(up)}, "
+        f"{len(preview['removed'])} not in the file{ids(preview['removed'])}, "
+        f"{len(preview['unchanged'])} unchanged"
+    )
 
 
 # ---------------------------------------------------------------------------- the point form, clicks

@@ -18,6 +18,7 @@ A facade (``f``, see :func:`rectify.app.state.new_facade`) keeps
 
 and the marked points (ids and pixels; X, Y not needed) are the rows of its points table.
 """
+
 from __future__ import annotations
 
 import math
@@ -78,8 +79,14 @@ def add_line_click(f: dict, uv, direction: str) -> dict | None:
     if not start:
         f["line_start"] = [u, v]
         return None
-    row = {"id": next_line_id(f.get("lines") or []), "x1_px": float(start[0]), "y1_px": float(start[1]),
-           "x2_px": u, "y2_px": v, "direction": d}
+    row = {
+        "id": next_line_id(f.get("lines") or []),
+        "x1_px": float(start[0]),
+        "y1_px": float(start[1]),
+        "x2_px": u,
+        "y2_px": v,
+        "direction": d,
+    }
     f["lines"] = [dict(r) for r in f.get("lines") or []] + [row]
     f["line_start"] = None
     return row
@@ -95,8 +102,16 @@ def proposal_rows(lines, orientation: int, raw_size, existing=()) -> list[dict]:
         ends = raw_to_display(np.array([[ln.u1, ln.v1], [ln.u2, ln.v2]], float), orientation, w, h)
         pid = next_free_id(used, "A")
         used.add(pid)
-        rows.append({"id": pid, "x1_px": float(ends[0, 0]), "y1_px": float(ends[0, 1]), "x2_px": float(ends[1, 0]),
-                     "y2_px": float(ends[1, 1]), "direction": ln.direction})
+        rows.append(
+            {
+                "id": pid,
+                "x1_px": float(ends[0, 0]),
+                "y1_px": float(ends[0, 1]),
+                "x2_px": float(ends[1, 0]),
+                "y2_px": float(ends[1, 1]),
+                "direction": ln.direction,
+            }
+        )
     return rows
 
 
@@ -112,8 +127,9 @@ def clean_line_rows(records) -> list[dict]:
         where = f"lines table, row {i}"
         d = DIRECTIONS.get(dtext)
         if d is None:
-            raise PointsError(f"{where}: direction {dtext or '(empty)'!r}; write h (horizontal on the facade) "
-                              "or v (vertical)")
+            raise PointsError(
+                f"{where}: direction {dtext or '(empty)'!r}; write h (horizontal on the facade) or v (vertical)"
+            )
         nums = [_number(v, where, c) for v, c in zip(vals, LINE_COLUMNS[1:5])]
         rows.append({"id": lid, **dict(zip(LINE_COLUMNS[1:5], nums)), "direction": d})
     return rows
@@ -148,8 +164,10 @@ def _lookup(pixels, ids, what: str) -> list[tuple[float, float]]:
     table = {p[0]: (p[1], p[2]) for p in pixels}
     missing = [i for i in ids if i not in table]
     if missing:
-        raise SettingsError(f"{what}: point(s) {', '.join(repr(i) for i in missing)} are not marked; the marked "
-                            f"points are {', '.join(table) or 'none'}")
+        raise SettingsError(
+            f"{what}: point(s) {', '.join(repr(i) for i in missing)} are not marked; the marked "
+            f"points are {', '.join(table) or 'none'}"
+        )
     return [table[i] for i in ids]
 
 
@@ -184,16 +202,29 @@ def distances_from_rows(records) -> list:
             continue
         where = f"distances table, row {i}"
         check_distance_pair(a, b, seen, i, where, "in row")
-        out.append(MeasuredDistance(a, b, _number(rec.get("distance_m"), where, "distance_m", positive=True),
-                                    _number(rec.get("sigma_m"), where, "sigma_m", optional=True, positive=True),
-                                    line=i))
+        out.append(
+            MeasuredDistance(
+                a,
+                b,
+                _number(rec.get("distance_m"), where, "distance_m", positive=True),
+                _number(rec.get("sigma_m"), where, "sigma_m", optional=True, positive=True),
+                line=i,
+            )
+        )
     return out
 
 
 def distance_rows(measured) -> list[dict]:
     """Inverse of :func:`distances_from_rows`: table rows of MeasuredDistance objects."""
-    return [{"from": d.a, "to": d.b, "distance_m": float(d.distance_m),
-             "sigma_m": None if d.sigma_m is None else float(d.sigma_m)} for d in measured]
+    return [
+        {
+            "from": d.a,
+            "to": d.b,
+            "distance_m": float(d.distance_m),
+            "sigma_m": None if d.sigma_m is None else float(d.sigma_m),
+        }
+        for d in measured
+    ]
 
 
 # ---------------------------------------------------------------------------- solve
@@ -211,17 +242,26 @@ def solve_geometric(f: dict, camera, settings, image_info: dict | None = None, s
     if mode == "lines":
         lines = lines_from_rows(f.get("lines") or [], orientation, (w, h))
         scale = scale_from_form(f.get("geo_scale") or default_scale(), pixels)
-        result = geo.solve_from_lines(lines, camera, (w, h), scale, sigma_px=sigma_px, orientation=orientation,
-                                      source="lines table")
+        result = geo.solve_from_lines(
+            lines, camera, (w, h), scale, sigma_px=sigma_px, orientation=orientation, source="lines table"
+        )
         sol = geo.solution_from_lines(result, camera, (w, h), settings, image_info=image_info)
     elif mode == "distances":
         measured = distances_from_rows(f.get("distances") or [])
         if len(measured) < 5:
-            raise PointsError(f"distances table: {len(measured)} distance(s); four points need at least the four "
-                              "sides and one diagonal (better both)")
+            raise PointsError(
+                f"distances table: {len(measured)} distance(s); four points need at least the four "
+                "sides and one diagonal (better both)"
+            )
         named = {i for d in measured for i in (d.a, d.b)}
-        result = geo.solve_from_distances([p for p in pixels if p[0] in named], measured, camera, (w, h),
-                                          orientation=orientation, source="distances table")
+        result = geo.solve_from_distances(
+            [p for p in pixels if p[0] in named],
+            measured,
+            camera,
+            (w, h),
+            orientation=orientation,
+            source="distances table",
+        )
         sol = geo.solution_from_distances(result, camera, (w, h), settings, image_info=image_info)
     else:
         raise SettingsError(f"mode {mode!r} is not geometric; use lines or distances")
@@ -234,20 +274,34 @@ def distance_residual_rows(report: dict) -> list[dict]:
     rows = []
     for d in (report.get("geometric") or {}).get("distances") or []:
         nr = d.get("normalised_residual")
-        rows.append({"from": d["from"], "to": d["to"], "measured (m)": d["measured_m"],
-                     "adjusted (m)": d["adjusted_m"], "residual (mm)": d["residual_m"] * 1e3,
-                     "sigma (mm)": None if d.get("sigma_m") is None else d["sigma_m"] * 1e3,
-                     "normalised": nr})
+        rows.append(
+            {
+                "from": d["from"],
+                "to": d["to"],
+                "measured (m)": d["measured_m"],
+                "adjusted (m)": d["adjusted_m"],
+                "residual (mm)": d["residual_m"] * 1e3,
+                "sigma (mm)": None if d.get("sigma_m") is None else d["sigma_m"] * 1e3,
+                "normalised": nr,
+            }
+        )
     return rows
 
 
 # ---------------------------------------------------------------------------- what the page says
 #: CLI options named in library messages -> the app's own controls
-APP_WORDS = {"--camera": "the camera choice in section 1", "--min-length": "the minimum line length",
-             "--distance": "the known distance", "--rectangle": "the rectangle of known size",
-             "--locate": "the located pixels", "--scale": "the drawing scale in the sidebar",
-             "--tolerance": "the tolerance rule in the sidebar", "--gsd": "the output GSD in the sidebar",
-             "--extent": "the extent in section 5", "--exclude-outliers": "the outlier option"}
+APP_WORDS = {
+    "--camera": "the camera choice in section 1",
+    "--min-length": "the minimum line length",
+    "--distance": "the known distance",
+    "--rectangle": "the rectangle of known size",
+    "--locate": "the located pixels",
+    "--scale": "the drawing scale in the sidebar",
+    "--tolerance": "the tolerance rule in the sidebar",
+    "--gsd": "the output GSD in the sidebar",
+    "--extent": "the extent in section 5",
+    "--exclude-outliers": "the outlier option",
+}
 
 
 def app_words(text: str) -> str:
@@ -288,9 +342,17 @@ def honest_verdict(report: dict, solution=None) -> dict:
     checks = int(report.get("n_check") or 0)
     redundancy = int(g.get("redundancy") or 0) if g.get("method") == "distances" else 0
     sigma = propagated_sigma(solution) if solution is not None else None
-    out = {"verified": checks > 0 or redundancy > 0, "sigma_m": None if sigma is None else sigma[0],
-           "sigma_id": None if sigma is None else sigma[1], "redundancy": redundancy, "n_check": checks}
-    out["text"] = (str(report.get("verdict") or "none").upper() if out["verified"]
-                   else "not verified — no redundancy, no check points")
+    out = {
+        "verified": checks > 0 or redundancy > 0,
+        "sigma_m": None if sigma is None else sigma[0],
+        "sigma_id": None if sigma is None else sigma[1],
+        "redundancy": redundancy,
+        "n_check": checks,
+    }
+    out["text"] = (
+        str(report.get("verdict") or "none").upper()
+        if out["verified"]
+        else "not verified — no redundancy, no check points"
+    )
     out["sigma_text"] = "" if sigma is None else f"propagated σ up to {sigma[0] * 1e3:.1f} mm ({sigma[1]})"
     return out

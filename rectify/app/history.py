@@ -10,6 +10,7 @@ The autosave is the project zip (:mod:`rectify.app.project_zip`) written into a 
 folder: $RECTIFY_APP_DATA, else ~/.cache/rectify-app (never a path that came from an
 upload), one file per project named by the project's uid, offered back after a reload.
 """
+
 from __future__ import annotations
 
 import copy
@@ -30,10 +31,15 @@ HISTORY_STEPS = 100
 
 def snapshot(project: dict) -> dict:
     """The user's data of ``project`` (a deep copy; bytes shared)."""
-    return {"name": project["name"], "settings": copy.deepcopy(project["settings"]),
-            "building_toml": project.get("building_toml") or "",
-            "facades": {fid: {k: copy.deepcopy(v) for k, v in f.items() if k not in VOLATILE}
-                        for fid, f in project["facades"].items()}}
+    return {
+        "name": project["name"],
+        "settings": copy.deepcopy(project["settings"]),
+        "building_toml": project.get("building_toml") or "",
+        "facades": {
+            fid: {k: copy.deepcopy(v) for k, v in f.items() if k not in VOLATILE}
+            for fid, f in project["facades"].items()
+        },
+    }
 
 
 def restore(project: dict, snap: dict) -> None:
@@ -68,7 +74,7 @@ class History:
         if self.past and self.past[-1] == snap:
             return False
         self.past.append(snap)
-        del self.past[:-(self.steps + 1)]
+        del self.past[: -(self.steps + 1)]
         self.future.clear()
         return True
 
@@ -112,8 +118,10 @@ def app_data_dir() -> Path:
 
 def has_content(project: dict) -> bool:
     """Whether there is anything to lose: a photo, a point, a line, a distance or an element."""
-    return any(f.get("photo_bytes") or f.get("rows") or f.get("lines") or f.get("distances") or f.get("elements")
-               for f in project["facades"].values())
+    return any(
+        f.get("photo_bytes") or f.get("rows") or f.get("lines") or f.get("distances") or f.get("elements")
+        for f in project["facades"].values()
+    )
 
 
 def autosave_path(project: dict) -> Path:
@@ -142,8 +150,17 @@ def list_autosaves(exclude_uid: str | None = None, limit: int = 5) -> list[dict]
         name, facades = _autosave_label(p)
         if name is None:
             continue
-        out.append({"path": p, "uid": p.stem, "mtime": st.st_mtime, "size": st.st_size, "name": name,
-                    "facades": facades, "modified": time.localtime(st.st_mtime)})
+        out.append(
+            {
+                "path": p,
+                "uid": p.stem,
+                "mtime": st.st_mtime,
+                "size": st.st_size,
+                "name": name,
+                "facades": facades,
+                "modified": time.localtime(st.st_mtime),
+            }
+        )
     return sorted(out, key=lambda d: -d["mtime"])[:limit]
 
 

@@ -8,6 +8,7 @@ points are solved the loupe moves to where the fit predicts the next one
 click is *pending* and the point form gives it an id and X, Y; the form saves exactly the
 fields the user changed from what it showed (:func:`rectify.app.edits.save_form`).
 """
+
 from __future__ import annotations
 
 import cv2
@@ -19,8 +20,19 @@ from rectify.app import state as sup
 from rectify.app.geometric import honest_verdict
 from rectify.app.modes import handle_line_click, line_click_controls, live_geometric
 from rectify.app.pages import live_quality
-from rectify.app.session import (LOUPE_PX, OVERVIEW_PX, ROLES, ZOOMS, facade, message, photo_data, project,
-                                 record_edits, set_rows, ss)
+from rectify.app.session import (
+    LOUPE_PX,
+    OVERVIEW_PX,
+    ROLES,
+    ZOOMS,
+    facade,
+    message,
+    photo_data,
+    project,
+    record_edits,
+    set_rows,
+    ss,
+)
 from rectify.errors import RectifyError
 from rectify.photo import display_to_raw, raw_to_display
 from rectify.report import resolution_verdict
@@ -55,8 +67,16 @@ def draw_marks(img: np.ndarray, to_img, f: dict, vectors=None, loupe=None, scale
         cv2.circle(out, q, size * 16, c, max(1, round(scale * 0.8)), cv2.LINE_AA, 4)
         cv2.line(out, (q[0] - 2 * size * 16, q[1]), (q[0] + 2 * size * 16, q[1]), c, 1, cv2.LINE_AA, 4)
         cv2.line(out, (q[0], q[1] - 2 * size * 16), (q[0], q[1] + 2 * size * 16), c, 1, cv2.LINE_AA, 4)
-        cv2.putText(out, r["id"], (int(p[0]) + size + 3, int(p[1]) - size - 3), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.4 * max(scale, 1.0), c, max(1, round(scale * 0.8)), cv2.LINE_AA)
+        cv2.putText(
+            out,
+            r["id"],
+            (int(p[0]) + size + 3, int(p[1]) - size - 3),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4 * max(scale, 1.0),
+            c,
+            max(1, round(scale * 0.8)),
+            cv2.LINE_AA,
+        )
     for v in vectors or ():
         a, b = to_img(np.array([v["start"], v["end"]]))
         colour = (21, 128, 61) if v["verdict"] != "fail" else (220, 38, 38)
@@ -108,9 +128,24 @@ def live_of(f: dict):
     """(solution, report, notes, vectors, error) of the facade's current inputs, solved once
     per change of them (the page and the marking panel share it)."""
     cam = f["camera"]
-    key = repr((f["id"], f["rows"], f.get("mode"), f.get("lines"), f.get("distances"), f.get("geo_scale"),
-                cam.get("kind"), cam.get("preset"), cam.get("file_name"), len(cam.get("file_bytes") or b""),
-                f.get("photo_token"), f.get("raw_size"), f.get("gsd_m"), project()["settings"]))
+    key = repr(
+        (
+            f["id"],
+            f["rows"],
+            f.get("mode"),
+            f.get("lines"),
+            f.get("distances"),
+            f.get("geo_scale"),
+            cam.get("kind"),
+            cam.get("preset"),
+            cam.get("file_name"),
+            len(cam.get("file_bytes") or b""),
+            f.get("photo_token"),
+            f.get("raw_size"),
+            f.get("gsd_m"),
+            project()["settings"],
+        )
+    )
     cached = ss.get("rectify_live")
     if cached and cached[0] == key:
         return cached[1]
@@ -130,7 +165,7 @@ def marking_panel(fid: str) -> None:
         return
     sol, report = live_of(f)[:2]
     advance_loupe(f, sol, pdata["size"])
-    for kind, text in ss["rectify_msgs"]:     # messages of this panel's own reruns
+    for kind, text in ss["rectify_msgs"]:  # messages of this panel's own reruns
         getattr(st, kind)(text)
     ss["rectify_msgs"] = []
     loupe = sup.Loupe(**f["loupe"]) if f.get("loupe") else None
@@ -147,7 +182,7 @@ def marking_panel(fid: str) -> None:
         loupe_view(f, pdata, loupe, zoom)
     st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
     st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
-    record_edits()      # a fragment rerun ends here: its edits go into the history and the autosave
+    record_edits()  # a fragment rerun ends here: its edits go into the history and the autosave
 
 
 def overview(f: dict, pdata: dict, vectors, loupe, shown_w: int) -> None:
@@ -157,17 +192,21 @@ def overview(f: dict, pdata: dict, vectors, loupe, shown_w: int) -> None:
     # the overview covers the photo edge to edge: overview px <-> photo px by the same rule
     to_ov = lambda uv: sup.photo_to_display(uv, (ov.shape[1], ov.shape[0]), (W, H))  # noqa: E731
     shown = draw_marks(ov, to_ov, f, vectors, loupe, scale=ov.shape[1] / shown_w)
-    if shown.shape[1] > shown_w:   # sent at the size shown: a quarter of the bytes, same clicks
-        shown = cv2.resize(shown, (shown_w, round(shown.shape[0] * shown_w / shown.shape[1])),
-                           interpolation=cv2.INTER_AREA)
-    st.caption("Click the photo to place the loupe (never the full photo: a "
-               f"{ov.shape[1]} × {ov.shape[0]} px overview of the {W} × {H} px photo).")
+    if shown.shape[1] > shown_w:  # sent at the size shown: a quarter of the bytes, same clicks
+        shown = cv2.resize(
+            shown, (shown_w, round(shown.shape[0] * shown_w / shown.shape[1])), interpolation=cv2.INTER_AREA
+        )
+    st.caption(
+        "Click the photo to place the loupe (never the full photo: a "
+        f"{ov.shape[1]} × {ov.shape[0]} px overview of the {W} × {H} px photo)."
+    )
     if image_clicks is None:
         st.image(shown, width="content")
         st.warning("streamlit-image-coordinates is not installed: enter pixels in the points table.")
         return
-    value = image_clicks(shown, width="content", key=f"overview_{f['id']}", image_format="JPEG",
-                         jpeg_quality=88, cursor="crosshair")
+    value = image_clicks(
+        shown, width="content", key=f"overview_{f['id']}", image_format="JPEG", jpeg_quality=88, cursor="crosshair"
+    )
     click = sup.take_click(ss["rectify_clicks"], f"overview_{f['id']}", value)
     if click:
         centre = sup.display_to_photo(click[:2], click[2:], (W, H))[0]
@@ -183,8 +222,10 @@ def loupe_view(f: dict, pdata: dict, loupe, zoom: int) -> None:
     big = sup.enlarge(rgb8(crop), loupe.k, grid=True)
     to_lp = lambda uv: sup.photo_to_loupe(uv, (loupe.size, loupe.size), loupe)  # noqa: E731
     big = draw_marks(big, to_lp, f, None, None, scale=1.5)
-    caption = (f"Loupe: {loupe.n} × {loupe.n} photo px from ({loupe.x0}, {loupe.y0}), enlarged {loupe.k}× "
-               f"— a click places the point to 1/{loupe.k} px.")
+    caption = (
+        f"Loupe: {loupe.n} × {loupe.n} photo px from ({loupe.x0}, {loupe.y0}), enlarged {loupe.k}× "
+        f"— a click places the point to 1/{loupe.k} px."
+    )
     if image_clicks is None:
         st.image(big, width="content")
         st.caption(caption)
@@ -192,8 +233,9 @@ def loupe_view(f: dict, pdata: dict, loupe, zoom: int) -> None:
     # a new component for each place of the loupe (redrawn in place by a fragment rerun, the
     # component stayed an empty frame in Chromium)
     key = f"loupe_{f['id']}_{loupe.x0}_{loupe.y0}_{loupe.k}"
-    value = image_clicks(big, width=loupe.size, key=key, image_format="PNG", png_compression_level=1,
-                         cursor="crosshair")
+    value = image_clicks(
+        big, width=loupe.size, key=key, image_format="PNG", png_compression_level=1, cursor="crosshair"
+    )
     st.caption(caption)
     click = sup.take_click(ss["rectify_clicks"], key, value)
     if click:
@@ -220,10 +262,12 @@ def quality_strip(report, f: dict) -> None:
     res = resolution_verdict(done) if done else None
     if res is not None and not res["sufficient"]:
         verdict += " for geometry · resolution insufficient"
-    text = (f":{colour}-background[**{verdict}**] · RMSE control {report['rmse_control_m'] * 1e3:.1f} mm"
-            + (f" · check {report['rmse_check_m'] * 1e3:.1f} mm" if report.get("rmse_check_m") is not None else "")
-            + (f" · worst {worst['id']} {worst['residual_m'] * 1e3:.1f} mm" if worst else "")
-            + f" · r = {report.get('redundancy')}")
+    text = (
+        f":{colour}-background[**{verdict}**] · RMSE control {report['rmse_control_m'] * 1e3:.1f} mm"
+        + (f" · check {report['rmse_check_m'] * 1e3:.1f} mm" if report.get("rmse_check_m") is not None else "")
+        + (f" · worst {worst['id']} {worst['residual_m'] * 1e3:.1f} mm" if worst else "")
+        + f" · r = {report.get('redundancy')}"
+    )
     st.markdown(text)
 
 
@@ -253,11 +297,14 @@ def handle_loupe_click(f: dict, uv, refine: bool = False) -> None:
         f["pending"] = None
         f["next"] = edits.next_point(f["rows"], after=target)
         f["advance"] = True
-        message("success", f"Point {target} marked at ({uv[0]:.2f}, {uv[1]:.2f})"
-                + (f"; next: {f['next']}." if f["next"] else "; all points are marked."))
+        message(
+            "success",
+            f"Point {target} marked at ({uv[0]:.2f}, {uv[1]:.2f})"
+            + (f"; next: {f['next']}." if f["next"] else "; all points are marked."),
+        )
         return
     todo = sup.place_pending(f, uv)
-    ss.pop("rectify_form", None)     # the form is drawn anew, prefilled with the point to mark
+    ss.pop("rectify_form", None)  # the form is drawn anew, prefilled with the point to mark
     if todo is not None:
         ss["rectify_form_next"] = todo["id"]
 
@@ -287,22 +334,33 @@ def next_point_box(f: dict) -> None:
     options = ["(a new point: use the form)"] + with_xy
     marked = {r["id"] for r in f["rows"] if sup.is_marked(r)}
     cur = f.get("next")
-    choice = st.selectbox("Next loupe click marks", options, index=options.index(cur) if cur else 0,
-                          key=f"next_{f['id']}_{cur}_{ss.get('rectify_gen', 0)}",
-                          format_func=lambda i: i if i.startswith("(") else
-                          (f"{i} (marked: a click moves it)" if i in marked else f"{i} — next point"))
+    choice = st.selectbox(
+        "Next loupe click marks",
+        options,
+        index=options.index(cur) if cur else 0,
+        key=f"next_{f['id']}_{cur}_{ss.get('rectify_gen', 0)}",
+        format_func=lambda i: (
+            i if i.startswith("(") else (f"{i} (marked: a click moves it)" if i in marked else f"{i} — next point")
+        ),
+    )
     new = None if choice.startswith("(") else choice
     if new != cur:
         f["next"] = new
         f["advance"] = True
         st.rerun()
-    st.toggle("One click per point (a loupe click sets the pixel of the point above)", value=True, key="one_click",
-              help="Off: a loupe click only places a pending pixel, and the point form below saves it.")
+    st.toggle(
+        "One click per point (a loupe click sets the pixel of the point above)",
+        value=True,
+        key="one_click",
+        help="Off: a loupe click only places a pending pixel, and the point form below saves it.",
+    )
     if cur:
         r = next(r for r in f["rows"] if r["id"] == cur)
         todo = sum(1 for r_ in f["rows"] if r_["id"] in with_xy and r_["id"] not in marked)
-        st.caption(f"Next: **{cur}** X = {r['X']:.3f}, Y = {r['Y']:.3f} m ({r['role']}); {todo} to mark. "
-                   "A click in the loupe sets its pixel (nothing else).")
+        st.caption(
+            f"Next: **{cur}** X = {r['X']:.3f}, Y = {r['Y']:.3f} m ({r['role']}); {todo} to mark. "
+            "A click in the loupe sets its pixel (nothing else)."
+        )
 
 
 # ---------------------------------------------------------------------------- the point form
@@ -342,13 +400,16 @@ def point_form(f: dict) -> None:
     shown, g = form["shown"], form["gen"]
     pend = f.get("pending")
     with st.form(f"point_form_{g}", clear_on_submit=False, enter_to_submit=True):
-        st.markdown("**Point** " + ("(X, Y not needed without coordinates) " if f.get("mode", "points") != "points"
-                                    else "") + (f"at x_px = {pend[0]:.2f}, y_px = {pend[1]:.2f}" if pend
-                                    else "— click in the loupe to place it"))
+        st.markdown(
+            "**Point** "
+            + ("(X, Y not needed without coordinates) " if f.get("mode", "points") != "points" else "")
+            + (f"at x_px = {pend[0]:.2f}, y_px = {pend[1]:.2f}" if pend else "— click in the loupe to place it")
+        )
         c1, c2 = st.columns(2)
         c1.text_input("Point id", value=shown["id"], key=f"pt_id~{g}")
-        c2.selectbox("Role", ROLES, index=ROLES.index(shown["role"]) if shown["role"] in ROLES else 0,
-                     key=f"pt_role~{g}")
+        c2.selectbox(
+            "Role", ROLES, index=ROLES.index(shown["role"]) if shown["role"] in ROLES else 0, key=f"pt_role~{g}"
+        )
         c1.number_input("X (m)", value=shown["X"], format="%.4f", step=0.001, key=f"pt_X~{g}")
         c2.number_input("Y (m)", value=shown["Y"], format="%.4f", step=0.001, key=f"pt_Y~{g}")
         st.form_submit_button("Save point", on_click=save_point, type="primary")

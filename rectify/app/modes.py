@@ -5,6 +5,7 @@ mode switch, the lines / scale / distances inputs, the live solve and its qualit
 tables. The conversions of the tables to the library's inputs and the solve are the
 plain functions of :mod:`rectify.app.geometric`; the maths is :mod:`rectify.geometric`'s.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -31,20 +32,34 @@ def _editor(f: dict, key: str, columns, dtypes: dict, config: dict) -> list[dict
     if "base" not in ed:
         ed["base"] = [dict(r) for r in f.get(key) or []]
     df = pd.DataFrame(ed["base"], columns=list(columns)).astype(dtypes)
-    edited = st.data_editor(df, key=wkey(f"{key}_{f['id']}_{ed['ver']}"), num_rows="dynamic", hide_index=True,
-                            width="stretch", column_config=config)
-    return [{k: (None if v is pd.NA or (isinstance(v, float) and np.isnan(v)) else v) for k, v in rec.items()}
-            for rec in edited.to_dict("records")]
+    edited = st.data_editor(
+        df,
+        key=wkey(f"{key}_{f['id']}_{ed['ver']}"),
+        num_rows="dynamic",
+        hide_index=True,
+        width="stretch",
+        column_config=config,
+    )
+    return [
+        {k: (None if v is pd.NA or (isinstance(v, float) and np.isnan(v)) else v) for k, v in rec.items()}
+        for rec in edited.to_dict("records")
+    ]
 
 
 def section_mode(f: dict) -> str:
     """The mode switch of the facade: control points, lines + known length, tape distances."""
     f.setdefault("mode", "points")
-    mode = st.radio("Solve the facade from", list(geo.MODES), format_func=geo.MODES.get, horizontal=True,
-                    index=list(geo.MODES).index(f["mode"]), key=wkey(f"mode_{f['id']}"),
-                    help="Control points need surveyed X, Y. Without coordinates: mark 2+ horizontal and 2+ "
-                         "vertical lines and give one known length (or a rectangle of known size), or tape the "
-                         "distances between 4+ marked points.")
+    mode = st.radio(
+        "Solve the facade from",
+        list(geo.MODES),
+        format_func=geo.MODES.get,
+        horizontal=True,
+        index=list(geo.MODES).index(f["mode"]),
+        key=wkey(f"mode_{f['id']}"),
+        help="Control points need surveyed X, Y. Without coordinates: mark 2+ horizontal and 2+ "
+        "vertical lines and give one known length (or a rectangle of known size), or tape the "
+        "distances between 4+ marked points.",
+    )
     if mode != f["mode"]:
         f["mode"] = mode
         ss["rectify_results"].pop(f["id"], None)
@@ -54,10 +69,20 @@ def section_mode(f: dict) -> str:
 def line_click_controls(f: dict) -> None:
     """In lines mode: what a loupe click marks (a line end or a point) and the direction."""
     c1, c2 = st.columns(2)
-    c1.radio("A loupe click marks", ["line end", "point"], horizontal=True, key="click_target",
-             help="Two clicks make one line; points (with ids) carry the known length.")
-    c2.radio("Direction of the next line", ["h", "v"], horizontal=True, key="line_dir",
-             format_func={"h": "h (horizontal)", "v": "v (vertical)"}.get)
+    c1.radio(
+        "A loupe click marks",
+        ["line end", "point"],
+        horizontal=True,
+        key="click_target",
+        help="Two clicks make one line; points (with ids) carry the known length.",
+    )
+    c2.radio(
+        "Direction of the next line",
+        ["h", "v"],
+        horizontal=True,
+        key="line_dir",
+        format_func={"h": "h (horizontal)", "v": "v (vertical)"}.get,
+    )
     if f.get("line_start"):
         u, v = f["line_start"]
         st.caption(f"Line started at ({u:.2f}, {v:.2f}): click its other end.")
@@ -79,10 +104,16 @@ def section_geometric(f: dict) -> None:
     if f.get("mode") == "lines":
         st.markdown("**Lines** (display px; h = horizontal on the facade, v = vertical; two loupe clicks add one)")
         num = st.column_config.NumberColumn
-        recs = _editor(f, "lines", geo.LINE_COLUMNS,
-                       {"id": "string", "direction": "string", **{c: "float64" for c in geo.LINE_COLUMNS[1:5]}},
-                       {"direction": st.column_config.SelectboxColumn("direction", options=["h", "v"], default="h"),
-                        **{c: num(c, format="%.2f") for c in geo.LINE_COLUMNS[1:5]}})
+        recs = _editor(
+            f,
+            "lines",
+            geo.LINE_COLUMNS,
+            {"id": "string", "direction": "string", **{c: "float64" for c in geo.LINE_COLUMNS[1:5]}},
+            {
+                "direction": st.column_config.SelectboxColumn("direction", options=["h", "v"], default="h"),
+                **{c: num(c, format="%.2f") for c in geo.LINE_COLUMNS[1:5]},
+            },
+        )
         try:
             f["lines"] = geo.clean_line_rows(recs)
         except RectifyError as e:
@@ -92,35 +123,51 @@ def section_geometric(f: dict) -> None:
         proposals(f)
         scale_form(f)
     elif f.get("mode") == "distances":
-        st.markdown("**Distances** between marked points (metres; sigma empty = 2 mm, a laser meter). "
-                    "List the bottom edge first: its first point is the origin, the second lies on +X.")
+        st.markdown(
+            "**Distances** between marked points (metres; sigma empty = 2 mm, a laser meter). "
+            "List the bottom edge first: its first point is the origin, the second lies on +X."
+        )
         num = st.column_config.NumberColumn
-        recs = _editor(f, "distances", geo.DISTANCE_COLUMNS,
-                       {"from": "string", "to": "string", "distance_m": "float64", "sigma_m": "float64"},
-                       {"distance_m": num("distance (m)", format="%.4f"), "sigma_m": num("sigma (m)", format="%.4f")})
-        f["distances"] = [{k: r.get(k) for k in geo.DISTANCE_COLUMNS} for r in recs
-                          if any(r.get(k) not in (None, "") for k in geo.DISTANCE_COLUMNS)]
+        recs = _editor(
+            f,
+            "distances",
+            geo.DISTANCE_COLUMNS,
+            {"from": "string", "to": "string", "distance_m": "float64", "sigma_m": "float64"},
+            {"distance_m": num("distance (m)", format="%.4f"), "sigma_m": num("sigma (m)", format="%.4f")},
+        )
+        f["distances"] = [
+            {k: r.get(k) for k in geo.DISTANCE_COLUMNS}
+            for r in recs
+            if any(r.get(k) not in (None, "") for k in geo.DISTANCE_COLUMNS)
+        ]
 
 
 def proposals(f: dict) -> None:
     """Lines proposed from the photo (rectify.geometric.detect.line_proposal) into the table,
     and a way to delete lines (ground, canopy, reflections) before the solve."""
     c1, c2 = st.columns([1, 2])
-    if c1.button("Propose lines from the photo", key=f"propose_{f['id']}",
-                 help="Detects straight edges and keeps the two families of the facade's vanishing points; "
-                      "check them and delete the lines that are not on the facade plane"):
+    if c1.button(
+        "Propose lines from the photo",
+        key=f"propose_{f['id']}",
+        help="Detects straight edges and keeps the two families of the facade's vanishing points; "
+        "check them and delete the lines that are not on the facade plane",
+    ):
         with shown_errors("Line proposal"):
             pdata = photo_data(f)
             prop = line_proposal(pdata["photo"].image, camera_of(f), orientation=int(f.get("orientation", 1)))
             rows = geo.proposal_rows(prop.lines, int(f.get("orientation", 1)), f["raw_size"], f.get("lines") or [])
             set_table(f, "lines", (f.get("lines") or []) + rows)
-            message("info", f"{len(rows)} lines proposed (A1 …, {prop.detector}): delete the ones not on the "
-                    "facade (ground, canopy, reflections) below or in the table, then solve.")
+            message(
+                "info",
+                f"{len(rows)} lines proposed (A1 …, {prop.detector}): delete the ones not on the "
+                "facade (ground, canopy, reflections) below or in the table, then solve.",
+            )
             st.rerun()
     ids = [r["id"] for r in f.get("lines") or []]
     if ids:
-        drop = c2.multiselect("Delete lines", ids, key=wkey(f"drop_lines_{f['id']}"),
-                              placeholder="choose the lines to delete")
+        drop = c2.multiselect(
+            "Delete lines", ids, key=wkey(f"drop_lines_{f['id']}"), placeholder="choose the lines to delete"
+        )
         if drop and c2.button(f"Delete {len(drop)} line(s)", key=f"drop_btn_{f['id']}"):
             set_table(f, "lines", [r for r in f["lines"] if r["id"] not in drop])
             st.rerun()
@@ -130,27 +177,42 @@ def scale_form(f: dict) -> None:
     s = f.setdefault("geo_scale", geo.default_scale())
     fid = f["id"]
     kinds = {"distance": "Known distance between two points", "rectangle": "Rectangle of known size"}
-    s["kind"] = st.radio("Scale", list(kinds), format_func=kinds.get, horizontal=True,
-                         index=list(kinds).index(s.get("kind", "distance")), key=wkey(f"scale_kind_{fid}"))
+    s["kind"] = st.radio(
+        "Scale",
+        list(kinds),
+        format_func=kinds.get,
+        horizontal=True,
+        index=list(kinds).index(s.get("kind", "distance")),
+        key=wkey(f"scale_kind_{fid}"),
+    )
     c1, c2, c3 = st.columns(3)
     if s["kind"] == "distance":
         s["a"] = c1.text_input("from (point id)", value=s.get("a") or "", key=wkey(f"scale_a_{fid}"))
         s["b"] = c2.text_input("to (point id)", value=s.get("b") or "", key=wkey(f"scale_b_{fid}"))
-        s["metres"] = c3.number_input("distance (m)", min_value=0.0, value=s.get("metres"), format="%.4f",
-                                      key=wkey(f"scale_m_{fid}"))
+        s["metres"] = c3.number_input(
+            "distance (m)", min_value=0.0, value=s.get("metres"), format="%.4f", key=wkey(f"scale_m_{fid}")
+        )
         st.caption("The first point becomes the origin; X runs along the horizontal lines.")
     else:
-        st.caption("Corners in any order: the lower-left corner (as the rectified lines show it) becomes the "
-                   "origin X = 0, Y = 0; the width runs along the horizontal lines, the height along the "
-                   "vertical ones. The corners are checked by nothing else: add check points to verify.")
-        s["ids"] = c1.text_input("corner ids P1,P2,P3,P4", value=s.get("ids") or "", key=wkey(f"scale_ids_{fid}"),
-                                 help="The four marked corners in any order: once the lines are rectified each "
-                                      "corner is recognised by where it lies (lower left, lower right, upper "
-                                      "right, upper left).")
-        s["width"] = c2.number_input("width (m)", min_value=0.0, value=s.get("width"), format="%.4f",
-                                     key=wkey(f"scale_w_{fid}"))
-        s["height"] = c3.number_input("height (m)", min_value=0.0, value=s.get("height"), format="%.4f",
-                                      key=wkey(f"scale_h_{fid}"))
+        st.caption(
+            "Corners in any order: the lower-left corner (as the rectified lines show it) becomes the "
+            "origin X = 0, Y = 0; the width runs along the horizontal lines, the height along the "
+            "vertical ones. The corners are checked by nothing else: add check points to verify."
+        )
+        s["ids"] = c1.text_input(
+            "corner ids P1,P2,P3,P4",
+            value=s.get("ids") or "",
+            key=wkey(f"scale_ids_{fid}"),
+            help="The four marked corners in any order: once the lines are rectified each "
+            "corner is recognised by where it lies (lower left, lower right, upper "
+            "right, upper left).",
+        )
+        s["width"] = c2.number_input(
+            "width (m)", min_value=0.0, value=s.get("width"), format="%.4f", key=wkey(f"scale_w_{fid}")
+        )
+        s["height"] = c3.number_input(
+            "height (m)", min_value=0.0, value=s.get("height"), format="%.4f", key=wkey(f"scale_h_{fid}")
+        )
 
 
 def _ready(f: dict) -> str | None:
@@ -169,8 +231,10 @@ def _ready(f: dict) -> str | None:
             return "Give the rectangle: four marked point ids, its width and height in metres."
         return None
     if len(f.get("distances") or []) < 5:
-        return (f"Enter at least 5 distances between 4 marked points ({len(f.get('distances') or [])} so far): "
-                "the four sides and the diagonals.")
+        return (
+            f"Enter at least 5 distances between 4 marked points ({len(f.get('distances') or [])} so far): "
+            "the four sides and the diagonals."
+        )
     return None
 
 
@@ -181,8 +245,11 @@ def live_geometric(f: dict):
         return None, None, [why], None, None
     try:
         pdata = photo_data(f)
-        info = {"path": pdata["path"] if pdata else None, "exif_orientation": f.get("orientation", 1),
-                "points_frame": "display"}
+        info = {
+            "path": pdata["path"] if pdata else None,
+            "exif_orientation": f.get("orientation", 1),
+            "points_frame": "display",
+        }
         sol, report, _ = geo.solve_geometric(f, camera_of(f), SolveSettings(**settings_kwargs(f)), info)
     except RectifyError as e:
         return None, None, [], None, geo.app_words(e)
@@ -200,19 +267,36 @@ def section_geometric_quality(f: dict, report, notes) -> None:
     g = report.get("geometric") or {}
     if f["mode"] == "distances":
         st.markdown(f"**Distances**: sigma0 {g.get('sigma0') or 0:.2f}, redundancy {g.get('redundancy')}")
-        st.dataframe(pd.DataFrame(geo.distance_residual_rows(report)), hide_index=True, width="stretch",
-                     column_config={c: st.column_config.NumberColumn(format="%.2f")
-                                    for c in ("residual (mm)", "sigma (mm)", "normalised")})
+        st.dataframe(
+            pd.DataFrame(geo.distance_residual_rows(report)),
+            hide_index=True,
+            width="stretch",
+            column_config={
+                c: st.column_config.NumberColumn(format="%.2f") for c in ("residual (mm)", "sigma (mm)", "normalised")
+            },
+        )
     else:
         rms = g.get("line_rms_px") or {}
-        st.markdown(f"**Lines**: {len(g.get('lines') or [])} lines; RMS off their vanishing point "
-                    + ", ".join(f"{k} {v:.2f} px" for k, v in rms.items())
-                    + (f"; orthogonality {g['orthogonality_deg']:.3f}°" if g.get("orthogonality_deg") is not None
-                       else ""))
-        st.dataframe(pd.DataFrame([{"line": ln["id"], "direction": ln["direction"], "length (px)": ln["length_px"],
-                                    "residual (px)": ln["residual_px"]} for ln in g.get("lines") or []]),
-                     hide_index=True, width="stretch",
-                     column_config={c: st.column_config.NumberColumn(format="%.2f")
-                                    for c in ("length (px)", "residual (px)")})
+        st.markdown(
+            f"**Lines**: {len(g.get('lines') or [])} lines; RMS off their vanishing point "
+            + ", ".join(f"{k} {v:.2f} px" for k, v in rms.items())
+            + (f"; orthogonality {g['orthogonality_deg']:.3f}°" if g.get("orthogonality_deg") is not None else "")
+        )
+        st.dataframe(
+            pd.DataFrame(
+                [
+                    {
+                        "line": ln["id"],
+                        "direction": ln["direction"],
+                        "length (px)": ln["length_px"],
+                        "residual (px)": ln["residual_px"],
+                    }
+                    for ln in g.get("lines") or []
+                ]
+            ),
+            hide_index=True,
+            width="stretch",
+            column_config={c: st.column_config.NumberColumn(format="%.2f") for c in ("length (px)", "residual (px)")},
+        )
         for w in g.get("warnings") or []:
             st.caption(f"⚠ {geo.app_words(w)}")

@@ -4,6 +4,7 @@ the project (all facades, batch, 3D model).
 Each action is one library call (:func:`rectify.actions.rectify_photo`,
 :func:`rectify.batch.run_project`); the files it writes are offered as downloads.
 """
+
 from __future__ import annotations
 
 import base64
@@ -23,7 +24,6 @@ import pandas as pd
 import streamlit as st
 
 from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, rectify_photo, rectify_solution
-from rectify.settings import SolveSettings
 from rectify.app import state as sup
 from rectify.app.geometric import honest_verdict, solve_geometric
 from rectify.app.project_zip import project_zip_bytes, safe_extract
@@ -36,6 +36,7 @@ from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.project import load_project
 from rectify.report import resolution_verdict
+from rectify.settings import SolveSettings
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
 from rectify.writers.raster_view import downsample
 
@@ -44,13 +45,36 @@ try:  # the click component; without it the preview is only shown
 except ImportError:  # pragma: no cover
     image_clicks = None
 
-MIME = {".tif": "image/tiff", ".png": "image/png", ".jpg": "image/jpeg", ".html": "text/html",
-        ".json": "application/json", ".csv": "text/csv", ".dxf": "image/vnd.dxf", ".geojson": "application/geo+json",
-        ".glb": "model/gltf-binary", ".zip": "application/zip"}
-LABELS = {".tif": "GeoTIFF", ".png": "PNG", ".jpg": "JPEG", ".pgw": "PNG world file", ".jgw": "JPEG world file",
-          ".tfw": "TIFF world file", ".dxf": "DXF drawing", ".html": "HTML report", ".json": "JSON report",
-          ".csv": "points CSV", ".points": "QGIS .points", ".geojson": "elements GeoJSON", ".glb": "3D model GLB",
-          ".dae": "3D model COLLADA", ".obj": "3D model OBJ", ".zip": "archive"}
+MIME = {
+    ".tif": "image/tiff",
+    ".png": "image/png",
+    ".jpg": "image/jpeg",
+    ".html": "text/html",
+    ".json": "application/json",
+    ".csv": "text/csv",
+    ".dxf": "image/vnd.dxf",
+    ".geojson": "application/geo+json",
+    ".glb": "model/gltf-binary",
+    ".zip": "application/zip",
+}
+LABELS = {
+    ".tif": "GeoTIFF",
+    ".png": "PNG",
+    ".jpg": "JPEG",
+    ".pgw": "PNG world file",
+    ".jgw": "JPEG world file",
+    ".tfw": "TIFF world file",
+    ".dxf": "DXF drawing",
+    ".html": "HTML report",
+    ".json": "JSON report",
+    ".csv": "points CSV",
+    ".points": "QGIS .points",
+    ".geojson": "elements GeoJSON",
+    ".glb": "3D model GLB",
+    ".dae": "3D model COLLADA",
+    ".obj": "3D model OBJ",
+    ".zip": "archive",
+}
 
 
 # ---------------------------------------------------------------------------- rectify
@@ -61,13 +85,21 @@ def elements_of(f: dict):
         eid = str(r.get("element") or "").strip()
         if not eid or r.get("X") is None or r.get("Y") is None:
             continue
-        g = groups.setdefault(eid, {"layer": str(r.get("layer") or "elements").strip() or "elements",
-                                    "kind": r.get("kind") or "polygon", "xy": []})
+        g = groups.setdefault(
+            eid,
+            {
+                "layer": str(r.get("layer") or "elements").strip() or "elements",
+                "kind": r.get("kind") or "polygon",
+                "xy": [],
+            },
+        )
         g["xy"].append((float(r["X"]), float(r["Y"])))
     # an element still being drawn (a polygon of 1-2 vertices, a line of 1) is left out until complete
     done = {eid: g for eid, g in groups.items() if len(g["xy"]) >= (3 if g["kind"] == "polygon" else 2)}
-    return Elements(tuple(Element(eid, g["layer"], g["kind"], np.array(g["xy"])) for eid, g in done.items()),
-                    source="elements table")
+    return Elements(
+        tuple(Element(eid, g["layer"], g["kind"], np.array(g["xy"])) for eid, g in done.items()),
+        source="elements table",
+    )
 
 
 def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
@@ -77,16 +109,21 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     geometric solve (:func:`rectify.app.geometric.solve_geometric`) and
     :func:`rectify.actions.rectify_solution`."""
     geometric = f.get("mode", "points") != "points"
-    ps, notes = (None, []) if geometric else sup.pointset_from_rows(f["rows"], f.get("orientation", 1),
-                                                                    f.get("raw_size"))
+    ps, notes = (
+        (None, []) if geometric else sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"))
+    )
     out = folder(f["id"], "out")
     shutil.rmtree(out, ignore_errors=True)
     os.makedirs(out)
     kw = settings_kwargs(f)
     gsd = kw.pop("gsd_m")
-    inputs = PhotoInputs(points=ps, camera=camera_of(f), image_size=tuple(f["raw_size"]), photo=pdata["photo"],
-                         image_info={"path": pdata["path"], "exif_orientation": f.get("orientation", 1),
-                                     "points_frame": "display"})
+    inputs = PhotoInputs(
+        points=ps,
+        camera=camera_of(f),
+        image_size=tuple(f["raw_size"]),
+        photo=pdata["photo"],
+        image_info={"path": pdata["path"], "exif_orientation": f.get("orientation", 1), "points_frame": "display"},
+    )
     raster = RasterSettings(gsd_m=gsd, extent=extent, formats=tuple(formats))
     if geometric:
         settings, gsd_r = raster_solve_settings(raster, SolveSettings(**kw))
@@ -111,11 +148,13 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
             img = cv2.imread(os.path.join(out, n), cv2.IMREAD_UNCHANGED)
             if img is not None:
                 img = downsample(img, 1400)
-                preview = cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA if img.shape[-1] == 4 else cv2.COLOR_BGR2RGB) \
-                    if img.ndim == 3 else cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+                preview = (
+                    cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA if img.shape[-1] == 4 else cv2.COLOR_BGR2RGB)
+                    if img.ndim == 3
+                    else cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+                )
             break
-    return {"report": report, "files": files, "notes": notes, "preview": preview,
-            "elements_sig": elements_sig(f)}
+    return {"report": report, "files": files, "notes": notes, "preview": preview, "elements_sig": elements_sig(f)}
 
 
 def write_dxf(f: dict, report: dict, out: str) -> list[str]:
@@ -127,16 +166,24 @@ def write_dxf(f: dict, report: dict, out: str) -> list[str]:
     except RectifyError as e:
         els = None
         notes.append(f"Elements left out of the DXF: {e}")
-    write_facade_dxf(os.path.join(out, f"{f['id']}.dxf"), report, grid_from_report(report),
-                     underlay_from_report(report, out), elements=els if els else None, facade=f["id"])
+    write_facade_dxf(
+        os.path.join(out, f"{f['id']}.dxf"),
+        report,
+        grid_from_report(report),
+        underlay_from_report(report, out),
+        elements=els if els else None,
+        facade=f["id"],
+    )
     return notes
 
 
 def elements_sig(f: dict) -> tuple:
     """What the DXF's elements depend on, comparable across reruns."""
     num = lambda v: None if v is None else float(v)  # noqa: E731
-    return tuple((str(r.get("element")), str(r.get("layer")), str(r.get("kind")), num(r.get("X")), num(r.get("Y")))
-                 for r in f.get("elements") or ())
+    return tuple(
+        (str(r.get("element")), str(r.get("layer")), str(r.get("kind")), num(r.get("X")), num(r.get("Y")))
+        for r in f.get("elements") or ()
+    )
 
 
 def refresh_dxf(f: dict, res: dict) -> None:
@@ -156,23 +203,35 @@ def download_buttons(files: dict, fid: str, key: str) -> None:
     for i, (name, data) in enumerate(files.items()):
         ext = os.path.splitext(name)[1].lower()
         label = f"{LABELS.get(ext, ext)} ({name})"
-        cols[i % 4].download_button(label, data, file_name=name, mime=MIME.get(ext, "application/octet-stream"),
-                                    key=f"dl_{key}_{fid}_{name}", on_click="ignore")
+        cols[i % 4].download_button(
+            label,
+            data,
+            file_name=name,
+            mime=MIME.get(ext, "application/octet-stream"),
+            key=f"dl_{key}_{fid}_{name}",
+            on_click="ignore",
+        )
 
 
 def section_rectify(f: dict, pdata: dict, sol) -> None:
     st.subheader("5 · Rectify and download")
     if sol is None:
-        st.info("Rectifying needs at least 4 control points with photo position and X, Y."
-                if f.get("mode", "points") == "points" else "Rectifying needs a solved facade (section 4).")
+        st.info(
+            "Rectifying needs at least 4 control points with photo position and X, Y."
+            if f.get("mode", "points") == "points"
+            else "Rectifying needs a solved facade (section 4)."
+        )
         return
     s = project()["settings"]
     c1, c2 = st.columns(2)
-    ext_text = c1.text_input("Extent x0, y0, x1, y1 (m, empty: automatic)",
-                             value=", ".join(f"{v:g}" for v in f["extent"]) if f.get("extent") else "",
-                             key=wkey(f"extent_{f['id']}"))
-    formats = c2.multiselect("Raster formats", ["tif", "png", "jpg"], default=s.get("formats") or ["tif", "jpg"],
-                             key=wkey("formats"))
+    ext_text = c1.text_input(
+        "Extent x0, y0, x1, y1 (m, empty: automatic)",
+        value=", ".join(f"{v:g}" for v in f["extent"]) if f.get("extent") else "",
+        key=wkey(f"extent_{f['id']}"),
+    )
+    formats = c2.multiselect(
+        "Raster formats", ["tif", "png", "jpg"], default=s.get("formats") or ["tif", "jpg"], key=wkey("formats")
+    )
     s["formats"] = list(formats)
     extent = None
     if ext_text.strip():
@@ -197,13 +256,16 @@ def section_rectify(f: dict, pdata: dict, sol) -> None:
         return
     r = res["report"]
     ras = r["raster"]
-    st.success(f"Rectified in {res.get('seconds', 0):.1f} s: {ras['width']} × {ras['height']} px at "
-               f"GSD {ras['gsd_m'] * 1e3:.2f} mm, extent X {ras['extent'][0]:.3f} … {ras['extent'][2]:.3f} m, "
-               f"Y {ras['extent'][1]:.3f} … {ras['extent'][3]:.3f} m; verdict {verdict_words(f, r)}.")
+    st.success(
+        f"Rectified in {res.get('seconds', 0):.1f} s: {ras['width']} × {ras['height']} px at "
+        f"GSD {ras['gsd_m'] * 1e3:.2f} mm, extent X {ras['extent'][0]:.3f} … {ras['extent'][2]:.3f} m, "
+        f"Y {ras['extent'][1]:.3f} … {ras['extent'][3]:.3f} m; verdict {verdict_words(f, r)}."
+    )
     res_v = resolution_verdict(r)
     if res_v and not res_v["sufficient"]:
-        st.warning(f"Resolution: {res_v['text']}: take the photo closer or with a longer lens, or draw at a "
-                   "smaller scale.")
+        st.warning(
+            f"Resolution: {res_v['text']}: take the photo closer or with a longer lens, or draw at a smaller scale."
+        )
     for n in res["notes"]:
         st.caption(n)
     with shown_errors("DXF"):
@@ -221,7 +283,7 @@ def section_rectify(f: dict, pdata: dict, sol) -> None:
 
 
 def verdict_words(f: dict, report: dict) -> str:
-    """"PASS for geometry, resolution insufficient for 1:50 on 100 % of the facade ...", and no
+    """ "PASS for geometry, resolution insufficient for 1:50 on 100 % of the facade ...", and no
     PASS for a geometric solve that nothing checks (rectify.app.geometric.honest_verdict)."""
     if f.get("mode", "points") != "points":
         honest = honest_verdict(report)
@@ -259,12 +321,19 @@ def draw_elements(img: np.ndarray, elements, raster: dict) -> np.ndarray:
             groups.setdefault(str(r["element"]), (r.get("kind") or "polygon", []))[1].append((r["X"], r["Y"]))
     for eid, (kind, xy) in groups.items():
         px = np.round(sup.facade_to_preview(np.array(xy, float), size, raster) * 16).astype(np.int32)
-        cv2.polylines(out, [px.reshape(-1, 1, 2)], kind == "polygon" and len(px) > 2, (220, 38, 38), 2,
-                      cv2.LINE_AA, 4)
+        cv2.polylines(out, [px.reshape(-1, 1, 2)], kind == "polygon" and len(px) > 2, (220, 38, 38), 2, cv2.LINE_AA, 4)
         for q in px:
             cv2.circle(out, tuple(int(c) for c in q), 3 * 16, (250, 204, 21), -1, cv2.LINE_AA, 4)
-        cv2.putText(out, eid, (int(px[0][0]) // 16 + 5, int(px[0][1]) // 16 - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
-                    (220, 38, 38), 1, cv2.LINE_AA)
+        cv2.putText(
+            out,
+            eid,
+            (int(px[0][0]) // 16 + 5, int(px[0][1]) // 16 - 5),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5,
+            (220, 38, 38),
+            1,
+            cv2.LINE_AA,
+        )
     return out
 
 
@@ -273,8 +342,10 @@ def preview_drawing(f: dict, res: dict) -> None:
     :func:`rectify.app.state.preview_to_facade`) to the current element."""
     fid = f["id"]
     ras = res["report"]["raster"]
-    st.markdown("**Draw architectural elements**: each click on the preview adds a vertex to the current "
-                "element (section 6 lists them); *Close element* starts the next one.")
+    st.markdown(
+        "**Draw architectural elements**: each click on the preview adds a vertex to the current "
+        "element (section 6 lists them); *Close element* starts the next one."
+    )
     ss.setdefault(f"el_id_{fid}", sup.next_element_id(f.get("elements") or []))
     ss.setdefault(f"el_layer_{fid}", "windows")
     c1, c2, c3, c4 = st.columns(4)
@@ -283,20 +354,28 @@ def preview_drawing(f: dict, res: dict) -> None:
     c3.selectbox("Kind", sup.ELEMENT_KINDS, key=f"el_kind_{fid}")
     c4.button("Close element", key=f"el_close_{fid}", on_click=close_element, args=(fid,))
     shown = draw_elements(res["preview"], f.get("elements"), ras)
-    if shown.shape[1] > 1100:   # natural width at most 1100 px, narrower when the column is
+    if shown.shape[1] > 1100:  # natural width at most 1100 px, narrower when the column is
         shown = cv2.resize(shown, (1100, round(shown.shape[0] * 1100 / shown.shape[1])), interpolation=cv2.INTER_AREA)
     if image_clicks is None:
         st.image(shown, caption="Rectified facade (preview)", width="content")
         return
-    value = image_clicks(shown, width="content", key=f"preview_{fid}", image_format="JPEG", jpeg_quality=88,
-                         cursor="crosshair")
+    value = image_clicks(
+        shown, width="content", key=f"preview_{fid}", image_format="JPEG", jpeg_quality=88, cursor="crosshair"
+    )
     click = sup.take_click(ss["rectify_clicks"], f"preview_{fid}", value)
     if click:
         XY = sup.preview_to_facade(click[:2], click[2:], ras)[0]
         try:
-            set_elements(f, sup.add_vertex(f.get("elements") or [], ss.get(f"el_id_{fid}") or "",
-                                           ss.get(f"el_layer_{fid}") or "elements",
-                                           ss.get(f"el_kind_{fid}") or "polygon", XY))
+            set_elements(
+                f,
+                sup.add_vertex(
+                    f.get("elements") or [],
+                    ss.get(f"el_id_{fid}") or "",
+                    ss.get(f"el_layer_{fid}") or "elements",
+                    ss.get(f"el_kind_{fid}") or "polygon",
+                    XY,
+                ),
+            )
         except RectifyError as e:
             message("error", f"Element: {e}")
         st.rerun()
@@ -305,24 +384,35 @@ def preview_drawing(f: dict, res: dict) -> None:
 # ---------------------------------------------------------------------------- elements
 def section_elements(f: dict) -> None:
     st.subheader("6 · Architectural elements")
-    st.caption("Polygons (or lines) in facade metres, one vertex per row; rows with the same element id form one "
-               "element; click the rectified preview (section 5) to add vertices. They go into the GeoJSON and into the DXF "
-               "drawing of section 5.")
+    st.caption(
+        "Polygons (or lines) in facade metres, one vertex per row; rows with the same element id form one "
+        "element; click the rectified preview (section 5) to add vertices. They go into the GeoJSON and into the DXF "
+        "drawing of section 5."
+    )
     cols = ["element", "layer", "kind", "X", "Y"]
     ed = ss["rectify_editor"].setdefault(("el", f["id"]), {"ver": 0})
     ed.setdefault("base", [dict(r) for r in f["elements"]])
     df = pd.DataFrame(ed["base"], columns=cols).astype(
-        {"element": "string", "layer": "string", "kind": "string", "X": "float64", "Y": "float64"})
-    edited = st.data_editor(df, key=wkey(f"elements_{f['id']}_{ed['ver']}"), num_rows="dynamic", hide_index=True,
-                            width="stretch", column_config={
-                                "kind": st.column_config.SelectboxColumn("kind", options=["polygon", "line"],
-                                                                         default="polygon"),
-                                "X": st.column_config.NumberColumn("X (m)", format="%.3f"),
-                                "Y": st.column_config.NumberColumn("Y (m)", format="%.3f")})
+        {"element": "string", "layer": "string", "kind": "string", "X": "float64", "Y": "float64"}
+    )
+    edited = st.data_editor(
+        df,
+        key=wkey(f"elements_{f['id']}_{ed['ver']}"),
+        num_rows="dynamic",
+        hide_index=True,
+        width="stretch",
+        column_config={
+            "kind": st.column_config.SelectboxColumn("kind", options=["polygon", "line"], default="polygon"),
+            "X": st.column_config.NumberColumn("X (m)", format="%.3f"),
+            "Y": st.column_config.NumberColumn("Y (m)", format="%.3f"),
+        },
+    )
     recs = []
     for rec in edited.to_dict("records"):
-        clean = {k: (None if (v is None or (isinstance(v, float) and np.isnan(v)) or v is pd.NA) else v)
-                 for k, v in rec.items()}
+        clean = {
+            k: (None if (v is None or (isinstance(v, float) and np.isnan(v)) or v is pd.NA) else v)
+            for k, v in rec.items()
+        }
         if any(clean[k] is not None for k in cols):
             recs.append(clean)
     f["elements"] = recs
@@ -331,9 +421,15 @@ def section_elements(f: dict) -> None:
     with shown_errors("Elements"):
         els = elements_of(f)
         st.caption(f"{len(els)} element(s) on layer(s) {', '.join(els.layers) or '—'}.")
-        st.download_button("Elements GeoJSON", geojson_text(els, name=f["id"]).encode("utf-8"),
-                           f"{f['id']}_elements.geojson", "application/geo+json", key=f"dl_geojson_{f['id']}",
-                           on_click="ignore")
+        st.download_button(
+            "Elements GeoJSON",
+            geojson_text(els, name=f["id"]).encode("utf-8"),
+            f"{f['id']}_elements.geojson",
+            "application/geo+json",
+            key=f"dl_geojson_{f['id']}",
+            on_click="ignore",
+        )
+
 
 # ---------------------------------------------------------------------------- project, batch, model
 def section_project(app_dir: Path) -> None:
@@ -342,15 +438,24 @@ def section_project(app_dir: Path) -> None:
     st.subheader("7 · Project: all facades, batch and 3D model")
     rows = []
     for fid, f in p["facades"].items():
-        rows.append({"facade": fid, "photo": f.get("photo_name") or "—",
-                     "points": sum(sup.is_complete(r) for r in f["rows"]),
-                     "camera": f["camera"].get("preset") or f["camera"].get("file_name") or "none",
-                     "rectified": "yes" if fid in ss["rectify_results"] else "no"})
+        rows.append(
+            {
+                "facade": fid,
+                "photo": f.get("photo_name") or "—",
+                "points": sum(sup.is_complete(r) for r in f["rows"]),
+                "camera": f["camera"].get("preset") or f["camera"].get("file_name") or "none",
+                "rectified": "yes" if fid in ss["rectify_results"] else "no",
+            }
+        )
     st.dataframe(pd.DataFrame(rows), hide_index=True, width="stretch")
     p["building_toml"] = st.text_area(
-        "[building] table for the 3D model (TOML, optional)", value=p.get("building_toml", ""), height=140,
-        key=wkey("building_toml"), placeholder='footprint = [[0, 0], [12, 0], [12, 6], [0, 6]]   # (E, N) m, '
-        'counter-clockwise\nheight = 8.0\n\n[[building.wall]]\nfacade = "south"\nedge = [0, 1]')
+        "[building] table for the 3D model (TOML, optional)",
+        value=p.get("building_toml", ""),
+        height=140,
+        key=wkey("building_toml"),
+        placeholder="footprint = [[0, 0], [12, 0], [12, 6], [0, 6]]   # (E, N) m, "
+        'counter-clockwise\nheight = 8.0\n\n[[building.wall]]\nfacade = "south"\nedge = [0, 1]',
+    )
     if importlib.util.find_spec("rectify.batch") is None:
         st.info("This version of rectify has no batch module: rectify the facades one by one above.")
         return
@@ -375,16 +480,18 @@ def run_batch(p: dict) -> dict:
     data = project_zip_bytes(p)
     safe_extract(data, root)
     run = run_project(load_project(Path(root, "project.toml")), os.path.join(root, "out"), jobs=1)
-    rows = [{"facade": r.id, "status": r.status, "verdict": (r.report or {}).get("verdict", "—"),
-             "error": r.error or ""} for r in run.results]
+    rows = [
+        {"facade": r.id, "status": r.status, "verdict": (r.report or {}).get("verdict", "—"), "error": r.error or ""}
+        for r in run.results
+    ]
     files = {}
     out = Path(run.out_dir)
     for rel in ["project.report.html", "project.report.json"] + list(run.model.get("files", [])):
-        if (out / rel).is_file():   # the file's own name (model.glb), its path only when two share it
+        if (out / rel).is_file():  # the file's own name (model.glb), its path only when two share it
             name = os.path.basename(rel) if os.path.basename(rel) not in files else rel.replace("/", "_")
             files[name] = (out / rel).read_bytes()
     model_files = [rel for rel in run.model.get("files", []) if (out / rel).is_file()]
-    if model_files:   # OBJ and DAE need their textures beside them: one archive
+    if model_files:  # OBJ and DAE need their textures beside them: one archive
         buf = io.BytesIO()
         with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
             for rel in model_files:
@@ -407,8 +514,11 @@ def model_viewer_js(app_dir: Path) -> str | None:
     install beside app.py (in ``app_dir``). None when there is none (no CDN is reachable
     offline)."""
     here = Path(app_dir)
-    for cand in (os.environ.get("RECTIFY_MODEL_VIEWER_JS"), here / "rectify" / "data" / "model-viewer.min.js",
-                 here / "node_modules" / "@google" / "model-viewer" / "dist" / "model-viewer.min.js"):
+    for cand in (
+        os.environ.get("RECTIFY_MODEL_VIEWER_JS"),
+        here / "rectify" / "data" / "model-viewer.min.js",
+        here / "node_modules" / "@google" / "model-viewer" / "dist" / "model-viewer.min.js",
+    ):
         if cand and os.path.isfile(cand):
             return str(cand)
     return None
@@ -423,12 +533,17 @@ def show_model(files: dict, app_dir: Path) -> None:
     if js and len(files[glb]) < 30e6:
         src = "data:model/gltf-binary;base64," + base64.b64encode(files[glb]).decode()
         script = Path(js).read_text(encoding="utf-8")
-        embed_html(f'<html><body style="margin:0"><script type="module">{script}</script><model-viewer '
-                   f'src="{html.escape(src)}" camera-controls auto-rotate style="width:100%;height:480px">'
-                   "</model-viewer></body></html>", 500)
+        embed_html(
+            f'<html><body style="margin:0"><script type="module">{script}</script><model-viewer '
+            f'src="{html.escape(src)}" camera-controls auto-rotate style="width:100%;height:480px">'
+            "</model-viewer></body></html>",
+            500,
+        )
         return
     preview = next((n for n in files if n.endswith(".png") and "preview" in n), None)
     if preview:
         st.image(io.BytesIO(files[preview]), caption="3D model (preview image)")
-    st.caption("The interactive 3D viewer (<model-viewer>) is not installed here: download the GLB and open it in a "
-               "glTF viewer or Blender.")
+    st.caption(
+        "The interactive 3D viewer (<model-viewer>) is not installed here: download the GLB and open it in a "
+        "glTF viewer or Blender."
+    )

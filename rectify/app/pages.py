@@ -4,6 +4,7 @@ Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app.session`
 call the library once per action; the click mapping, loupe and points table are the
 plain functions of :mod:`rectify.app.state`.
 """
+
 from __future__ import annotations
 
 import os
@@ -16,8 +17,21 @@ import streamlit as st
 from rectify.app import edits
 from rectify.app import geometric as geo
 from rectify.app import state as sup
-from rectify.app.session import (ROLES, camera_of, clean_text, facade, folder, message, wkey,
-                                 new_upload, photo_data, set_rows, settings_kwargs, shown_errors, ss)
+from rectify.app.session import (
+    ROLES,
+    camera_of,
+    clean_text,
+    facade,
+    folder,
+    message,
+    new_upload,
+    photo_data,
+    set_rows,
+    settings_kwargs,
+    shown_errors,
+    ss,
+    wkey,
+)
 from rectify.errors import RectifyError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.points_csv import write_points_csv
@@ -32,8 +46,11 @@ def section_photo(f: dict) -> None:
     with st.expander("1 · Photo and camera", expanded=True):
         c1, c2 = st.columns(2)
         with c1:
-            up = st.file_uploader("Photo of the facade (JPEG, PNG, TIFF)", type=["jpg", "jpeg", "png", "tif", "tiff"],
-                                  key=wkey(f"photo_up_{f['id']}"))
+            up = st.file_uploader(
+                "Photo of the facade (JPEG, PNG, TIFF)",
+                type=["jpg", "jpeg", "png", "tif", "tiff"],
+                key=wkey(f"photo_up_{f['id']}"),
+            )
             if new_upload(f"photo_{f['id']}", up):
                 take_photo(f, up.name, up.getvalue())
             pd_ = None
@@ -42,9 +59,15 @@ def section_photo(f: dict) -> None:
             if pd_:
                 w, h = pd_["size"]
                 rot = f["orientation"]
-                st.caption(f"**{f['photo_name']}**: {w} × {h} px as displayed"
-                           + (f" (EXIF orientation {rot}: points are stored as seen and converted to the "
-                              "raw sensor frame for the calibration)" if rot != 1 else ""))
+                st.caption(
+                    f"**{f['photo_name']}**: {w} × {h} px as displayed"
+                    + (
+                        f" (EXIF orientation {rot}: points are stored as seen and converted to the "
+                        "raw sensor frame for the calibration)"
+                        if rot != 1
+                        else ""
+                    )
+                )
                 st.image(pd_["overview"], width=320)
         with c2:
             camera_box(f)
@@ -53,18 +76,23 @@ def section_photo(f: dict) -> None:
 def take_photo(f: dict, name: str, data: bytes) -> bool:
     """A new photo for ``f`` when it can be read; otherwise the photo in use stays and the page says why."""
     if not data:
-        st.error(f"Photo {name}: the file is empty (0 bytes); the photo in use is unchanged. Upload the photo "
-                 "again (an interrupted copy?).")
+        st.error(
+            f"Photo {name}: the file is empty (0 bytes); the photo in use is unchanged. Upload the photo "
+            "again (an interrupted copy?)."
+        )
         return False
     cand = dict(f, photo_bytes=data, photo_name=name, photo_token=secrets.token_hex(8))
     try:
         photo_data(cand)
-    except Exception as e:   # a RectifyError, or anything a decoder raises on a bad file
+    except Exception as e:  # a RectifyError, or anything a decoder raises on a bad file
         text = clean_text(e) if isinstance(e, RectifyError) else f"cannot read it ({type(e).__name__})"
         st.error(f"Photo {name}: {text}; the photo in use is unchanged.")
         return False
-    f.update({k: cand[k] for k in ("photo_bytes", "photo_name", "photo_token", "orientation", "raw_size")},
-             loupe=None, pending=None)
+    f.update(
+        {k: cand[k] for k in ("photo_bytes", "photo_name", "photo_token", "orientation", "raw_size")},
+        loupe=None,
+        pending=None,
+    )
     ss["rectify_results"].pop(f["id"], None)
     return True
 
@@ -72,10 +100,18 @@ def take_photo(f: dict, name: str, data: bytes) -> bool:
 def camera_box(f: dict) -> None:
     """The camera choice of ``f``, drawn from the project; a calibration file is taken only when it reads."""
     cam = f["camera"]
-    kinds = {"none": "No camera (no lens correction)", "preset": "Preset (method paper, Table 1)",
-             "file": "Calibration file"}
-    kind = st.radio("Camera", list(kinds), format_func=kinds.get, index=list(kinds).index(cam["kind"]),
-                    key=wkey(f"cam_kind_{f['id']}"))
+    kinds = {
+        "none": "No camera (no lens correction)",
+        "preset": "Preset (method paper, Table 1)",
+        "file": "Calibration file",
+    }
+    kind = st.radio(
+        "Camera",
+        list(kinds),
+        format_func=kinds.get,
+        index=list(kinds).index(cam["kind"]),
+        key=wkey(f"cam_kind_{f['id']}"),
+    )
     if kind == "preset":
         names = list(PRESETS)
         cur = cam.get("preset") if cam.get("preset") in names else names[0]
@@ -84,8 +120,9 @@ def camera_box(f: dict) -> None:
     elif kind == "file":
         if f["camera"]["kind"] != "file":
             f["camera"] = {"kind": "file", "file_name": None, "file_bytes": None}
-        cup = st.file_uploader("Calibration (OpenCV YAML/XML, Metashape XML, rectify JSON)",
-                               key=wkey(f"cam_up_{f['id']}"))
+        cup = st.file_uploader(
+            "Calibration (OpenCV YAML/XML, Metashape XML, rectify JSON)", key=wkey(f"cam_up_{f['id']}")
+        )
         if new_upload(f"cam_{f['id']}", cup):
             cand = {"kind": "file", "file_name": cup.name, "file_bytes": cup.getvalue()}
             try:
@@ -94,8 +131,10 @@ def camera_box(f: dict) -> None:
                 sup.camera_from_choice(cand, f.get("raw_size"), folder(f["id"], "camera-check"))
             except RectifyError as e:
                 kept = f["camera"].get("file_name")
-                st.error(f"Calibration {cup.name}: {clean_text(e)}; "
-                         + (f"the calibration in use ({kept}) is unchanged." if kept else "nothing was changed."))
+                st.error(
+                    f"Calibration {cup.name}: {clean_text(e)}; "
+                    + (f"the calibration in use ({kept}) is unchanged." if kept else "nothing was changed.")
+                )
             else:
                 f["camera"] = cand
         if f["camera"].get("file_name"):
@@ -108,8 +147,10 @@ def camera_box(f: dict) -> None:
     with shown_errors("Camera"):
         camera = camera_of(f)
         if camera is not None:
-            st.caption(f"{camera.name}: {camera.width} × {camera.height} px, f = {camera.fx:.1f} px"
-                       + (", with distortion" if camera.has_distortion else ""))
+            st.caption(
+                f"{camera.name}: {camera.width} × {camera.height} px, f = {camera.fx:.1f} px"
+                + (", with distortion" if camera.has_distortion else "")
+            )
     plan_panel(camera)
 
 
@@ -125,12 +166,19 @@ def plan_panel(camera) -> None:
         cols = st.columns(2) + st.columns(2)
         cols[0].metric("Graphical error E_GR", f"{settings.egr_m() * 1e3:.1f} mm")
         cols[1].metric("Design GSD", f"{settings.design_gsd_m() * 1e3:.1f} mm")
-        cols[2].metric("Tolerance", "—" if tol is None else f"{tol * 1e3:.1f} mm",
-                       help=settings.tolerance_rule().describe(settings.egr_m(), settings.reference_gsd_m()))
+        cols[2].metric(
+            "Tolerance",
+            "—" if tol is None else f"{tol * 1e3:.1f} mm",
+            help=settings.tolerance_rule().describe(settings.egr_m(), settings.reference_gsd_m()),
+        )
         if camera is not None:
             p = plan(camera.fx, s["scale"], s["graphical_error_mm"])
-            cols[3].metric("Max. distance (normal view)", f"{p['max_distance_m']:.1f} m",
-                           help="f_px × design GSD (method paper eq. 14)")
+            cols[3].metric(
+                "Max. distance (normal view)",
+                f"{p['max_distance_m']:.1f} m",
+                help="f_px × design GSD (method paper eq. 14)",
+            )
+
 
 # ---------------------------------------------------------------------------- points table
 def section_points(f: dict) -> None:
@@ -139,22 +187,33 @@ def section_points(f: dict) -> None:
     if "base" not in ed:
         ed["base"] = [dict(r) for r in f["rows"]]
     df = pd.DataFrame(ed["base"], columns=list(sup.POINT_COLUMNS)).astype(
-        {"id": "string", "role": "string", "X": "float64", "Y": "float64", "x_px": "float64", "y_px": "float64"})
-    cfg = {"id": st.column_config.TextColumn("id", required=True),
-           "X": st.column_config.NumberColumn("X (m)", format="%.4f"),
-           "Y": st.column_config.NumberColumn("Y (m)", format="%.4f"),
-           "role": st.column_config.SelectboxColumn("role", options=list(ROLES), default="control"),
-           "x_px": st.column_config.NumberColumn("x_px", format="%.2f", help="photo pixels as displayed"),
-           "y_px": st.column_config.NumberColumn("y_px", format="%.2f")}
-    edited = st.data_editor(df, key=f"points_{f['id']}_{ed['ver']}~{ss.get('rectify_gen', 0)}", num_rows="dynamic",
-                            column_config=cfg, hide_index=True, width="stretch")
+        {"id": "string", "role": "string", "X": "float64", "Y": "float64", "x_px": "float64", "y_px": "float64"}
+    )
+    cfg = {
+        "id": st.column_config.TextColumn("id", required=True),
+        "X": st.column_config.NumberColumn("X (m)", format="%.4f"),
+        "Y": st.column_config.NumberColumn("Y (m)", format="%.4f"),
+        "role": st.column_config.SelectboxColumn("role", options=list(ROLES), default="control"),
+        "x_px": st.column_config.NumberColumn("x_px", format="%.2f", help="photo pixels as displayed"),
+        "y_px": st.column_config.NumberColumn("y_px", format="%.2f"),
+    }
+    edited = st.data_editor(
+        df,
+        key=f"points_{f['id']}_{ed['ver']}~{ss.get('rectify_gen', 0)}",
+        num_rows="dynamic",
+        column_config=cfg,
+        hide_index=True,
+        width="stretch",
+    )
     with shown_errors("Points table"):
         rows = sup.clean_rows(edited.to_dict("records"))
         if rows != f["rows"]:
             f["rows"] = rows
     n_marked = sum(sup.is_complete(r) for r in f["rows"])
-    st.caption(f"{len(f['rows'])} points, {n_marked} with photo position and X, Y. Pixels are in the photo as "
-               "displayed (centre of the top-left pixel = 0, 0); X right, Y up in metres.")
+    st.caption(
+        f"{len(f['rows'])} points, {n_marked} with photo position and X, Y. Pixels are in the photo as "
+        "displayed (centre of the top-left pixel = 0, 0); X right, Y up in metres."
+    )
     c1, c2, c3 = st.columns(3)
     with c1:
         import_points(f)
@@ -165,10 +224,22 @@ def section_points(f: dict) -> None:
                 d = folder(f["id"], "export")
                 write_points_csv(ps, os.path.join(d, "points.csv"))
                 write_qgis_points(ps, os.path.join(d, "points.points"))
-                st.download_button("Export CSV", Path(d, "points.csv").read_bytes(), f"{f['id']}_points.csv",
-                                   "text/csv", key=f"exp_csv_{f['id']}", on_click="ignore")
-                st.download_button("Export QGIS .points", Path(d, "points.points").read_bytes(),
-                                   f"{f['id']}.points", "text/plain", key=f"exp_qgis_{f['id']}", on_click="ignore")
+                st.download_button(
+                    "Export CSV",
+                    Path(d, "points.csv").read_bytes(),
+                    f"{f['id']}_points.csv",
+                    "text/csv",
+                    key=f"exp_csv_{f['id']}",
+                    on_click="ignore",
+                )
+                st.download_button(
+                    "Export QGIS .points",
+                    Path(d, "points.points").read_bytes(),
+                    f"{f['id']}.points",
+                    "text/plain",
+                    key=f"exp_qgis_{f['id']}",
+                    on_click="ignore",
+                )
     with c3:
         with st.form(f"rect_{f['id']}"):
             st.markdown("**Rectangle of known size** (e.g. a window measured with a laser meter)")
@@ -187,10 +258,18 @@ def section_points(f: dict) -> None:
 
 def import_points(f: dict) -> None:
     """A points file (with or without pixels) merged by id after a preview and a confirm."""
-    up = st.file_uploader("Import points (CSV id,X,Y[,role] or with x_px,y_px; E,N,H; QGIS .points)",
-                          type=["csv", "points", "txt"], key=wkey(f"pts_up_{f['id']}"))
-    frame = st.radio("Pixel frame of the file", ["display", "raw"], horizontal=True, key=f"pts_frame_{f['id']}",
-                     help="display: as a viewer shows the photo (the default of rectify); raw: the stored grid")
+    up = st.file_uploader(
+        "Import points (CSV id,X,Y[,role] or with x_px,y_px; E,N,H; QGIS .points)",
+        type=["csv", "points", "txt"],
+        key=wkey(f"pts_up_{f['id']}"),
+    )
+    frame = st.radio(
+        "Pixel frame of the file",
+        ["display", "raw"],
+        horizontal=True,
+        key=f"pts_frame_{f['id']}",
+        help="display: as a viewer shows the photo (the default of rectify); raw: the stored grid",
+    )
     if new_upload(f"pts_{f['id']}", up):
         ss.pop(f"rectify_import_{f['id']}", None)
         try:
@@ -200,8 +279,12 @@ def import_points(f: dict) -> None:
         except RectifyError as e:
             st.error(f"Import {up.name}: {clean_text(e)}; the points are unchanged.")
         else:
-            ss[f"rectify_import_{f['id']}"] = {"name": up.name, "rows": rows, "notes": notes,
-                                       "preview": edits.merge_preview(f["rows"], rows)}
+            ss[f"rectify_import_{f['id']}"] = {
+                "name": up.name,
+                "rows": rows,
+                "notes": notes,
+                "preview": edits.merge_preview(f["rows"], rows),
+            }
     pending = ss.get(f"rectify_import_{f['id']}")
     if not pending:
         return
@@ -213,8 +296,11 @@ def import_points(f: dict) -> None:
             st.caption(f"{pid}: " + ", ".join(f"{k} {_short(a)} → {_short(b)}" for k, (a, b) in diff.items()))
         remove = False
         if pending["preview"]["removed"]:
-            remove = st.checkbox(f"Also remove the {len(pending['preview']['removed'])} point(s) the file does "
-                                 "not list", value=False, key=f"import_remove_{f['id']}")
+            remove = st.checkbox(
+                f"Also remove the {len(pending['preview']['removed'])} point(s) the file does not list",
+                value=False,
+                key=f"import_remove_{f['id']}",
+            )
         a, b = st.columns(2)
         if a.button("Apply the import", type="primary", key=f"import_ok_{f['id']}"):
             set_rows(f, edits.merge_rows(f["rows"], pending["rows"], remove_missing=remove))
@@ -239,8 +325,11 @@ def live_solution(f: dict):
         return None, None, notes
     camera = camera_of(f)
     pdata = photo_data(f)
-    info = {"path": pdata["path"] if pdata else None, "exif_orientation": f.get("orientation", 1),
-            "points_frame": "display"}
+    info = {
+        "path": pdata["path"] if pdata else None,
+        "exif_orientation": f.get("orientation", 1),
+        "points_frame": "display",
+    }
     sol = solve(ps, camera, tuple(f["raw_size"]), SolveSettings(**settings_kwargs(f)), image_info=info)
     return sol, solve_report(sol), notes
 
@@ -281,28 +370,47 @@ def section_quality(f: dict, sol, report, notes) -> None:
     else:
         head = verdict.upper()
     res = resolution_verdict(report)
-    text = (f"Verdict: **{head}**" + (f" for geometry, {res['text']}" if res else "")
-            + (f"; {honest['sigma_text']}" if geometric and honest["sigma_text"] else "")
-            + f" — tolerance {report['tolerance_rule']}; RMSE "
-            + ("of the solved points" if geometric else "control") + f" {report['rmse_control_m'] * 1e3:.1f} mm"
-            + (f", check {report['rmse_check_m'] * 1e3:.1f} mm" if report["rmse_check_m"] is not None else "")
-            + f"; redundancy {report['redundancy']}")
-    {"pass": st.success, "fail": st.error}.get(verdict, st.warning)(text if verdict != "none" else
-                                                                    "Verdict: none (no drawing scale). " + text)
+    text = (
+        f"Verdict: **{head}**"
+        + (f" for geometry, {res['text']}" if res else "")
+        + (f"; {honest['sigma_text']}" if geometric and honest["sigma_text"] else "")
+        + f" — tolerance {report['tolerance_rule']}; RMSE "
+        + ("of the solved points" if geometric else "control")
+        + f" {report['rmse_control_m'] * 1e3:.1f} mm"
+        + (f", check {report['rmse_check_m'] * 1e3:.1f} mm" if report["rmse_check_m"] is not None else "")
+        + f"; redundancy {report['redundancy']}"
+    )
+    {"pass": st.success, "fail": st.error}.get(verdict, st.warning)(
+        text if verdict != "none" else "Verdict: none (no drawing scale). " + text
+    )
     rows = []
     for kind in ("control", "check"):
         for e in report[kind]:
-            role = kind if not geometric or kind == "check" else (
-                "line point (solved)" if f.get("mode") == "lines" else "marked point (solved)")
-            rows.append({"id": e["id"], "role": role, "vX (mm)": e["residual_x_m"] * 1e3,
-                         "vY (mm)": e["residual_y_m"] * 1e3, "|v| (mm)": e["residual_m"] * 1e3,
-                         "leave-one-out (mm)": ("— (check point)" if kind == "check" else "—")
-                         if e.get("loo_residual_m") is None else f"{e['loo_residual_m'] * 1e3:.1f}",
-                         "outlier": bool(e.get("outlier", False)),
-                         "vs tolerance": "—" if tol is None else ("pass" if e["verdict"] == "pass" else "FAIL")})
-    st.dataframe(pd.DataFrame(rows), hide_index=True, width="stretch",
-                 column_config={c: st.column_config.NumberColumn(format="%.1f") for c in
-                                ("vX (mm)", "vY (mm)", "|v| (mm)")})
+            role = (
+                kind
+                if not geometric or kind == "check"
+                else ("line point (solved)" if f.get("mode") == "lines" else "marked point (solved)")
+            )
+            rows.append(
+                {
+                    "id": e["id"],
+                    "role": role,
+                    "vX (mm)": e["residual_x_m"] * 1e3,
+                    "vY (mm)": e["residual_y_m"] * 1e3,
+                    "|v| (mm)": e["residual_m"] * 1e3,
+                    "leave-one-out (mm)": ("— (check point)" if kind == "check" else "—")
+                    if e.get("loo_residual_m") is None
+                    else f"{e['loo_residual_m'] * 1e3:.1f}",
+                    "outlier": bool(e.get("outlier", False)),
+                    "vs tolerance": "—" if tol is None else ("pass" if e["verdict"] == "pass" else "FAIL"),
+                }
+            )
+    st.dataframe(
+        pd.DataFrame(rows),
+        hide_index=True,
+        width="stretch",
+        column_config={c: st.column_config.NumberColumn(format="%.1f") for c in ("vX (mm)", "vY (mm)", "|v| (mm)")},
+    )
     flagged = [] if geometric else [e["id"] for e in report["control"] if e.get("outlier")]
     if flagged:
         st.warning(f"Probable blunders (data snooping): {', '.join(flagged)}. Check them in the loupe.")

@@ -9,6 +9,7 @@ through :func:`rectify.project.load_project`.
 
 The session data it stores (facades, points rows) is that of :mod:`rectify.app.state`.
 """
+
 from __future__ import annotations
 
 import io
@@ -21,8 +22,16 @@ import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
 
-from rectify.app.state import (check_id, clean_rows, is_complete, new_facade, new_project,
-                                 pointset_from_rows, rows_from_pointset, safe_file_name)
+from rectify.app.state import (
+    check_id,
+    clean_rows,
+    is_complete,
+    new_facade,
+    new_project,
+    pointset_from_rows,
+    rows_from_pointset,
+    safe_file_name,
+)
 from rectify.atomic import atomic_path, write_bytes_atomic
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats import read_points
@@ -35,7 +44,7 @@ STATE_VERSION = 1
 #: Caps when unpacking an uploaded project archive (it may come from anyone).
 MAX_MEMBERS = 2000
 MAX_UNPACKED_BYTES = 4 << 30
-MAX_RATIO = 200          # uncompressed / compressed per member: beyond it, a zip bomb
+MAX_RATIO = 200  # uncompressed / compressed per member: beyond it, a zip bomb
 
 
 def _toml(v) -> str:
@@ -53,10 +62,19 @@ def project_toml(project: dict, paths: dict) -> str:
     photo. ``paths`` : facade id -> {"image", "points", "camera_file" | None,
     "camera_preset" | None}, paths inside the zip."""
     s = project["settings"]
-    lines = ["# Written by the rectify app. Points are in the display frame of each photo.", "[project]",
-             f"name = {_toml(project['name'])}", 'points_frame = "display"']
-    for key, name in (("scale", "scale"), ("graphical_error_mm", "graphical_error_mm"),
-                      ("tolerance", "tolerance"), ("gsd_m", "gsd"), ("formats", "formats")):
+    lines = [
+        "# Written by the rectify app. Points are in the display frame of each photo.",
+        "[project]",
+        f"name = {_toml(project['name'])}",
+        'points_frame = "display"',
+    ]
+    for key, name in (
+        ("scale", "scale"),
+        ("graphical_error_mm", "graphical_error_mm"),
+        ("tolerance", "tolerance"),
+        ("gsd_m", "gsd"),
+        ("formats", "formats"),
+    ):
         if s.get(key) not in (None, "", []):
             lines.append(f"{name} = {_toml(s[key])}")
     for fid, p in paths.items():
@@ -75,7 +93,7 @@ def project_toml(project: dict, paths: dict) -> str:
         if p.get("camera_preset") or p.get("camera_file"):
             lines.append(f"camera = {_toml(fid + '-camera')}")
     body = (project.get("building_toml") or "").strip()
-    if body:   # the 3D model's table, as the user typed it (checked by rectify.project)
+    if body:  # the 3D model's table, as the user typed it (checked by rectify.project)
         lines += ["", body if body.startswith("[building") else "[building]\n" + body]
     return "\n".join(lines) + "\n"
 
@@ -95,19 +113,40 @@ def project_zip_bytes(project: dict) -> bytes:
     """The project as a zip: project.toml (usable by ``rectify batch``), photos/, points/,
     cameras/ and app/state.json (the app's own state: unfinished points, elements, loupe)."""
     buf = io.BytesIO()
-    state = {"version": STATE_VERSION, "name": project["name"], "uid": project.get("uid"),
-             "settings": project["settings"],
-             "current": project.get("current"), "building_toml": project.get("building_toml") or "",
-             "facades": []}
+    state = {
+        "version": STATE_VERSION,
+        "name": project["name"],
+        "uid": project.get("uid"),
+        "settings": project["settings"],
+        "current": project.get("current"),
+        "building_toml": project.get("building_toml") or "",
+        "facades": [],
+    }
     paths = {}
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         for fid, f in project["facades"].items():
-            entry = {k: f.get(k) for k in ("id", "orientation", "raw_size", "rows", "elements", "loupe",
-                                           "extent", "gsd_m", "photo_name", "mode", "lines", "line_start",
-                                           "geo_scale", "distances")}
+            entry = {
+                k: f.get(k)
+                for k in (
+                    "id",
+                    "orientation",
+                    "raw_size",
+                    "rows",
+                    "elements",
+                    "loupe",
+                    "extent",
+                    "gsd_m",
+                    "photo_name",
+                    "mode",
+                    "lines",
+                    "line_start",
+                    "geo_scale",
+                    "distances",
+                )
+            }
             cam = dict(f["camera"])
             data = cam.pop("file_bytes", None)
-            if cam["kind"] == "file" and not data:   # chosen but not uploaded yet
+            if cam["kind"] == "file" and not data:  # chosen but not uploaded yet
                 cam = {"kind": "none"}
             if cam["kind"] == "file":
                 cam["path"] = f"cameras/{fid}/{safe_file_name(cam.get('file_name') or 'camera.json')}"
@@ -119,8 +158,12 @@ def project_zip_bytes(project: dict) -> bytes:
                 points = f"points/{fid}.csv"
                 z.writestr(points, _points_csv(f["rows"]))
                 entry["photo"] = image
-                paths[fid] = {"image": image, "points": points, "camera_file": cam.get("path"),
-                              "camera_preset": cam.get("preset") if cam["kind"] == "preset" else None}
+                paths[fid] = {
+                    "image": image,
+                    "points": points,
+                    "camera_file": cam.get("path"),
+                    "camera_preset": cam.get("preset") if cam["kind"] == "preset" else None,
+                }
             state["facades"].append(entry)
         z.writestr("project.toml", project_toml(project, paths))
         z.writestr(STATE_FILE, json.dumps(state, indent=1))
@@ -137,14 +180,15 @@ def _member_path(name: str, dest: Path) -> Path:
     leave ``dest``: absolute paths, drive letters, '..', backslash tricks."""
     norm = name.replace("\\", "/")
     parts = PurePosixPath(norm).parts
-    if (norm.startswith("/") or re.match(r"^[A-Za-z]:", norm) or ".." in parts or "\x00" in norm
-            or not parts):
-        raise InputFileError(f"project archive: member {name!r} points outside the project folder; "
-                             "refusing to unpack this archive")
+    if norm.startswith("/") or re.match(r"^[A-Za-z]:", norm) or ".." in parts or "\x00" in norm or not parts:
+        raise InputFileError(
+            f"project archive: member {name!r} points outside the project folder; refusing to unpack this archive"
+        )
     target = (dest / Path(*parts)).resolve()
     if not target.is_relative_to(dest.resolve()):
-        raise InputFileError(f"project archive: member {name!r} points outside the project folder; "
-                             "refusing to unpack this archive")
+        raise InputFileError(
+            f"project archive: member {name!r} points outside the project folder; refusing to unpack this archive"
+        )
     return target
 
 
@@ -173,8 +217,9 @@ def safe_extract(source, dest) -> list[str]:
                 raise InputFileError(f"project archive: member {info.filename!r} is a symbolic link; refusing it")
             total += info.file_size
             if total > MAX_UNPACKED_BYTES or info.file_size > MAX_RATIO * max(info.compress_size, 1024):
-                raise InputFileError("project archive: it would unpack to far more than it holds (a zip bomb?); "
-                                     "refusing it")
+                raise InputFileError(
+                    "project archive: it would unpack to far more than it holds (a zip bomb?); refusing it"
+                )
             plan.append((info, target))
         names = []
         for info, target in plan:
@@ -187,9 +232,10 @@ def safe_extract(source, dest) -> list[str]:
                     left = info.file_size
                     while chunk := src.read(1 << 20):
                         left -= len(chunk)
-                        if left < 0:   # the header lied about the size
-                            raise InputFileError(f"project archive: member {info.filename!r} is larger than "
-                                                 "its header says; refusing it")
+                        if left < 0:  # the header lied about the size
+                            raise InputFileError(
+                                f"project archive: member {info.filename!r} is larger than its header says; refusing it"
+                            )
                         out.write(chunk)
             except (zipfile.BadZipFile, zlib.error) as e:
                 raise InputFileError(f"project archive: member {info.filename!r} is corrupt ({e})") from None
@@ -243,7 +289,7 @@ def _from_state(dest: Path) -> dict:
                 f[key] = entry[key]
         if entry.get("mode") in ("points", "lines", "distances"):
             f["mode"] = entry["mode"]
-        for key in ("lines", "distances"):   # geometric modes (rectify.app.geometric)
+        for key in ("lines", "distances"):  # geometric modes (rectify.app.geometric)
             f[key] = [dict(r) for r in entry.get(key) or [] if isinstance(r, dict)]
         if isinstance(entry.get("geo_scale"), dict):
             f["geo_scale"].update({k: v for k, v in entry["geo_scale"].items() if k in f["geo_scale"]})
@@ -253,8 +299,11 @@ def _from_state(dest: Path) -> dict:
             f["photo_bytes"] = _read_member(dest, entry["photo"], f"photo of facade {fid}")
         cam = entry.get("camera") or {"kind": "none"}
         if cam.get("kind") == "file":
-            cam = {"kind": "file", "file_name": cam.get("file_name") or "camera.json",
-                   "file_bytes": _read_member(dest, cam.get("path"), f"calibration of facade {fid}")}
+            cam = {
+                "kind": "file",
+                "file_name": cam.get("file_name") or "camera.json",
+                "file_bytes": _read_member(dest, cam.get("path"), f"calibration of facade {fid}"),
+            }
         elif cam.get("kind") == "preset":
             cam = {"kind": "preset", "preset": str(cam.get("preset"))}
         else:
@@ -269,12 +318,18 @@ def _from_state(dest: Path) -> dict:
 
 
 def _from_toml(dest: Path) -> tuple[dict, list[str]]:
-    proj = load_project(dest / "project.toml", confine=True)   # S1: nothing outside the upload
+    proj = load_project(dest / "project.toml", confine=True)  # S1: nothing outside the upload
     s = proj.settings
     project = new_project(s.name)
-    project["settings"].update({"scale": s.scale, "graphical_error_mm": s.graphical_error_mm,
-                                "tolerance": s.tolerance, "gsd_m": s.gsd_m,
-                                "formats": list(s.formats or ("tif", "jpg"))})
+    project["settings"].update(
+        {
+            "scale": s.scale,
+            "graphical_error_mm": s.graphical_error_mm,
+            "tolerance": s.tolerance,
+            "gsd_m": s.gsd_m,
+            "formats": list(s.formats or ("tif", "jpg")),
+        }
+    )
     notes = []
     for fe in proj.facades:
         f = new_facade(fe.id)
@@ -286,9 +341,11 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
         w, h, orientation = read_header(ph.image)
         f["orientation"], f["raw_size"] = orientation, [w, h]
         frame = ph.points_frame or s.points_frame
-        if ph.points is None:       # coords + targets/seed: measured by rectify batch, not the app
-            raise SettingsError(f"facade {fe.id}: its targets are measured automatically (coords); the app "
-                                "loads marked points only: run `rectify targets` and give points = the CSV it writes")
+        if ph.points is None:  # coords + targets/seed: measured by rectify batch, not the app
+            raise SettingsError(
+                f"facade {fe.id}: its targets are measured automatically (coords); the app "
+                "loads marked points only: run `rectify targets` and give points = the CSV it writes"
+            )
         f["rows"] = rows_from_pointset(read_points(ph.points), orientation, (w, h), frame)
         cam = proj.camera(ph.camera)
         if cam is None:
@@ -296,8 +353,11 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
         elif cam.preset:
             f["camera"] = {"kind": "preset", "preset": cam.preset}
         else:
-            f["camera"] = {"kind": "file", "file_name": os.path.basename(cam.file),
-                           "file_bytes": Path(cam.file).read_bytes()}
+            f["camera"] = {
+                "kind": "file",
+                "file_name": os.path.basename(cam.file),
+                "file_bytes": Path(cam.file).read_bytes(),
+            }
         f["extent"], f["gsd_m"] = (list(fe.extent) if fe.extent else None), fe.gsd_m
         project["facades"][fe.id] = f
     project["current"] = next(iter(project["facades"]), None)

@@ -7,6 +7,7 @@ when the pose and a tolerance are known, and the element depth checks;
 :func:`section_relief` draws it. Without a calibrated camera the pose is unknown and the
 section says so instead of drawing a map.
 """
+
 from __future__ import annotations
 
 import streamlit as st
@@ -28,12 +29,19 @@ def relief_view(report: dict | None) -> dict:
     if section.get("tolerance_m"):
         image, s = allowance_image(section)
         x0, y0, x1, y1 = section["extent_m"]
-        caption = (f"Largest relief within the tolerance of {1000 * section['tolerance_m']:.0f} mm over "
-                   f"X {x0:.1f}..{x1:.1f} m, Y {y0:.1f}..{y1:.1f} m ({1000 * s:.0f} mm per pixel): red 1 cm or "
-                   f"less, green 1 m or more; camera foot point X = {section['foot_point_m'][0]:.2f} m, "
-                   f"Y = {section['foot_point_m'][1]:.2f} m, {section['distance_m']:.2f} m from the plane")
-    return {"known": True, "text": section["sentence"][:1].upper() + section["sentence"][1:] + ".",
-            "image": image, "caption": caption, "failed": list(section.get("elements_failed") or [])}
+        caption = (
+            f"Largest relief within the tolerance of {1000 * section['tolerance_m']:.0f} mm over "
+            f"X {x0:.1f}..{x1:.1f} m, Y {y0:.1f}..{y1:.1f} m ({1000 * s:.0f} mm per pixel): red 1 cm or "
+            f"less, green 1 m or more; camera foot point X = {section['foot_point_m'][0]:.2f} m, "
+            f"Y = {section['foot_point_m'][1]:.2f} m, {section['distance_m']:.2f} m from the plane"
+        )
+    return {
+        "known": True,
+        "text": section["sentence"][:1].upper() + section["sentence"][1:] + ".",
+        "image": image,
+        "caption": caption,
+        "failed": list(section.get("elements_failed") or []),
+    }
 
 
 def section_relief(report: dict | None) -> None:

@@ -11,6 +11,7 @@ and a pending facade switch (``rectify_switch_to``).
 Also the helpers every section of the page uses: errors shown as messages, new uploads.
 Streamlit only: the maths and the file formats are the library's.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -30,8 +31,8 @@ from rectify.photo import apply_orientation, read_photo
 
 ss = st.session_state
 ROLES = ("control", "check", "off")
-LOUPE_PX = 400            # CSS px of the loupe; n x k ~ this
-OVERVIEW_PX = 560         # default CSS width of the overview
+LOUPE_PX = 400  # CSS px of the loupe; n x k ~ this
+OVERVIEW_PX = 560  # default CSS width of the overview
 ZOOMS = (4, 6, 8, 10, 12, 16, 20)
 
 
@@ -144,8 +145,12 @@ def shown_errors(what: str):
 
 def settings_kwargs(f: dict) -> dict:
     s = project()["settings"]
-    return {"scale": s.get("scale") or None, "graphical_error_mm": float(s.get("graphical_error_mm") or 0.2),
-            "tolerance": s.get("tolerance") or "egr", "gsd_m": f.get("gsd_m") or s.get("gsd_m") or None}
+    return {
+        "scale": s.get("scale") or None,
+        "graphical_error_mm": float(s.get("graphical_error_mm") or 0.2),
+        "tolerance": s.get("tolerance") or "egr",
+        "gsd_m": f.get("gsd_m") or s.get("gsd_m") or None,
+    }
 
 
 # ---------------------------------------------------------------------------- derived: photo, camera, uploads
@@ -163,8 +168,14 @@ def photo_data(f: dict) -> dict | None:
     photo = read_photo(path)
     display = apply_orientation(photo.image, photo.exif_orientation)
     f["orientation"], f["raw_size"] = int(photo.exif_orientation), [photo.width, photo.height]
-    cache = {"token": f["photo_token"], "photo": photo, "path": path, "display": display,
-             "overview": sup.overview_image(display), "size": (display.shape[1], display.shape[0])}
+    cache = {
+        "token": f["photo_token"],
+        "photo": photo,
+        "path": path,
+        "display": display,
+        "overview": sup.overview_image(display),
+        "size": (display.shape[1], display.shape[0]),
+    }
     ss["rectify_cache"][f["id"]] = cache
     return cache
 
@@ -174,8 +185,13 @@ def camera_of(f: dict):
     cam = f["camera"]
     if cam.get("kind") == "file" and not cam.get("file_bytes"):
         return None
-    key = (cam.get("kind"), cam.get("preset"), cam.get("file_name"), len(cam.get("file_bytes") or b""),
-           tuple(f.get("raw_size") or ()))
+    key = (
+        cam.get("kind"),
+        cam.get("preset"),
+        cam.get("file_name"),
+        len(cam.get("file_bytes") or b""),
+        tuple(f.get("raw_size") or ()),
+    )
     cached = ss["rectify_cache"].get(("camera", f["id"]))
     if cached and cached[0] == key:
         return cached[1]

@@ -5,6 +5,7 @@ Saving and loading are :func:`rectify.app.project_zip.project_zip_bytes` and
 widget is drawn anew from it (:func:`rectify.app.session.wkey`). Undo / redo and the
 autosaves offered after a reload are :mod:`rectify.app.history`'s.
 """
+
 from __future__ import annotations
 
 import tempfile
@@ -16,8 +17,19 @@ import streamlit as st
 from rectify.app import state as sup
 from rectify.app.history import has_content, list_autosaves
 from rectify.app.project_zip import load_project_zip, project_zip_bytes
-from rectify.app.session import (OVERVIEW_PX, clean_text, message, new_upload, project, redo, replaced,
-                                 shown_errors, ss, undo, wkey)
+from rectify.app.session import (
+    OVERVIEW_PX,
+    clean_text,
+    message,
+    new_upload,
+    project,
+    redo,
+    replaced,
+    shown_errors,
+    ss,
+    undo,
+    wkey,
+)
 from rectify.errors import RectifyError
 
 
@@ -40,12 +52,14 @@ def sidebar(samples: Path):
         p["name"] = st.text_input("Project name", value=p["name"], key=wkey("project_name"))
         facades_box(p)
         sample = Path(samples)
-        if (sample / "facade.jpg").is_file() and st.button("Try the synthetic sample facade", key="load_sample",
-                                                           help="samples/: photo, camera and 14 surveyed points"):
+        if (sample / "facade.jpg").is_file() and st.button(
+            "Try the synthetic sample facade", key="load_sample", help="samples/: photo, camera and 14 surveyed points"
+        ):
             fid = next(i for i in ("sample", *(f"sample{k}" for k in range(2, 99))) if i not in p["facades"])
             with shown_errors("Sample"):
-                p["facades"][fid] = sup.facade_from_files(fid, sample / "facade.jpg", sample / "facade_points.csv",
-                                                          sample / "camera.json")
+                p["facades"][fid] = sup.facade_from_files(
+                    fid, sample / "facade.jpg", sample / "facade_points.csv", sample / "camera.json"
+                )
                 switch_to(fid)
         scale_box(p["settings"])
         save_load(p)
@@ -57,15 +71,22 @@ def undo_buttons(box) -> None:
     h = ss["rectify_history"]
     with box:
         c1, c2 = st.columns(2)
-        c1.button("↶ Undo", key="undo_btn", on_click=undo, disabled=not h.can_undo, width="stretch",
-                  help="Undo the last edit of points, lines, elements or settings (100 steps)")
+        c1.button(
+            "↶ Undo",
+            key="undo_btn",
+            on_click=undo,
+            disabled=not h.can_undo,
+            width="stretch",
+            help="Undo the last edit of points, lines, elements or settings (100 steps)",
+        )
         c2.button("↷ Redo", key="redo_btn", on_click=redo, disabled=not h.can_redo, width="stretch")
 
 
 def facades_box(p: dict) -> None:
     ids = list(p["facades"])
-    cur = st.selectbox("Facade", ids, index=ids.index(p["current"]) if p["current"] in ids else 0,
-                       key=wkey("facade_select"))
+    cur = st.selectbox(
+        "Facade", ids, index=ids.index(p["current"]) if p["current"] in ids else 0, key=wkey("facade_select")
+    )
     if cur != p["current"]:
         switch_to(cur)
     with st.form("new_facade", clear_on_submit=True):
@@ -89,12 +110,15 @@ def scale_box(s: dict) -> None:
     values written back into it (keys with the load generation: rectify.app.session.wkey)."""
     st.header("Drawing scale")
     s["scale"] = st.text_input("Scale 1:N", value=s.get("scale") or "", key=wkey("scale")) or None
-    s["graphical_error_mm"] = st.number_input("Graphical error (mm on paper)", 0.05, 0.5,
-                                              float(s.get("graphical_error_mm") or 0.2), 0.05, key=wkey("egr_mm"))
-    s["tolerance"] = st.text_input("Tolerance rule", value=s.get("tolerance") or "egr", key=wkey("tolerance"),
-                                   help="egr, 2.5gsd, 12mm or metres")
-    gsd_mm = st.number_input("Output GSD (mm, 0 = design GSD)", 0.0, 1000.0,
-                             float((s.get("gsd_m") or 0) * 1e3), 0.5, key=wkey("gsd_mm"))
+    s["graphical_error_mm"] = st.number_input(
+        "Graphical error (mm on paper)", 0.05, 0.5, float(s.get("graphical_error_mm") or 0.2), 0.05, key=wkey("egr_mm")
+    )
+    s["tolerance"] = st.text_input(
+        "Tolerance rule", value=s.get("tolerance") or "egr", key=wkey("tolerance"), help="egr, 2.5gsd, 12mm or metres"
+    )
+    gsd_mm = st.number_input(
+        "Output GSD (mm, 0 = design GSD)", 0.0, 1000.0, float((s.get("gsd_m") or 0) * 1e3), 0.5, key=wkey("gsd_mm")
+    )
     s["gsd_m"] = gsd_mm / 1e3 if gsd_mm > 0 else None
     ss.setdefault("overview_width", OVERVIEW_PX)
     st.number_input("Overview width on screen (px)", 300, 1600, step=20, key="overview_width")
@@ -103,9 +127,14 @@ def scale_box(s: dict) -> None:
 def save_load(p: dict) -> None:
     st.header("Save / load")
     with shown_errors("Save"):
-        st.download_button("Save project (.zip)", project_zip_bytes(p),
-                           f"{sup.safe_file_name(p['name'], 'project')}.zip", "application/zip", key="save_zip",
-                           on_click="ignore")
+        st.download_button(
+            "Save project (.zip)",
+            project_zip_bytes(p),
+            f"{sup.safe_file_name(p['name'], 'project')}.zip",
+            "application/zip",
+            key="save_zip",
+            on_click="ignore",
+        )
     up = st.file_uploader("Load project (.zip)", type=["zip"], key=wkey("load_zip"))
     if new_upload("project_zip", up):
         with shown_errors("Load project"):
@@ -144,9 +173,11 @@ def offer_autosaves() -> None:
         return
     with st.container(border=True):
         st.markdown("**Autosaved projects** (kept on this server)")
-        for k, a in enumerate(saves):
-            label = f"Restore {a['name']} ({a['facades']} facade{'s' if a['facades'] != 1 else ''}, " \
-                    f"{time.strftime('%d %b %H:%M', a['modified'])})"
+        for _k, a in enumerate(saves):
+            label = (
+                f"Restore {a['name']} ({a['facades']} facade{'s' if a['facades'] != 1 else ''}, "
+                f"{time.strftime('%d %b %H:%M', a['modified'])})"
+            )
             if st.button(label, key=f"restore_{a['uid']}", width="stretch"):
                 ss["rectify_autosave_seen"] = True
                 with shown_errors("Restore"):

@@ -27,6 +27,7 @@ s = photo pixels per CSS pixel (photo size / shown size, per axis)
 (Chromium rounds a fractional pointer position to the nearest whole offsetX, so a click
 is good to +-0.5 CSS px = +-0.5 s photo px; in the loupe s = 1/k.)
 """
+
 from __future__ import annotations
 
 import math
@@ -115,7 +116,7 @@ def loupe_crop(image: np.ndarray, loupe: Loupe, fill: int = 128) -> np.ndarray:
     xa, ya = max(loupe.x0, 0), max(loupe.y0, 0)
     xb, yb = min(loupe.x0 + loupe.n, w), min(loupe.y0 + loupe.n, h)
     if xb > xa and yb > ya:
-        out[ya - loupe.y0:yb - loupe.y0, xa - loupe.x0:xb - loupe.x0] = image[ya:yb, xa:xb]
+        out[ya - loupe.y0 : yb - loupe.y0, xa - loupe.x0 : xb - loupe.x0] = image[ya:yb, xa:xb]
     return out
 
 
@@ -165,21 +166,27 @@ def refine_corner(gray: np.ndarray, uv, half_window: int = 5) -> np.ndarray:
     xa, ya = int(max(math.floor(u) - r, 0)), int(max(math.floor(v) - r, 0))
     xb, yb = int(min(math.floor(u) + r + 2, w)), int(min(math.floor(v) + r + 2, h))
     crop = np.ascontiguousarray(gray[ya:yb, xa:xb], dtype=np.float32)
-    if crop.ndim == 3:   # a colour photo: only the crop is converted
+    if crop.ndim == 3:  # a colour photo: only the crop is converted
         crop = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY)
     edge = half_window + 1
     if not (edge <= u <= w - 1 - edge and edge <= v <= h - 1 - edge) or min(crop.shape[:2]) < 2 * half_window + 5:
-        raise PointsError(f"point ({u:.1f}, {v:.1f}) is too close to the photo edge to refine; "
-                          "place it by hand in the loupe")
+        raise PointsError(
+            f"point ({u:.1f}, {v:.1f}) is too close to the photo edge to refine; place it by hand in the loupe"
+        )
     start = np.array([[u - xa, v - ya]], np.float32)
     crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 50, 1e-3)
     found = cv2.cornerSubPix(crop, start.copy(), (half_window, half_window), (-1, -1), crit)
     local = np.asarray(found, float).reshape(-1, 2)[0]
     found = local + (xa, ya)
-    if not _is_corner(crop, local, half_window) or not np.all(np.isfinite(found)) \
-            or np.hypot(*(found - (u, v))) > half_window:
-        raise PointsError(f"no corner found within {half_window} px of ({u:.1f}, {v:.1f}); click closer "
-                          "to the target centre, or place the point by hand")
+    if (
+        not _is_corner(crop, local, half_window)
+        or not np.all(np.isfinite(found))
+        or np.hypot(*(found - (u, v))) > half_window
+    ):
+        raise PointsError(
+            f"no corner found within {half_window} px of ({u:.1f}, {v:.1f}); click closer "
+            "to the target centre, or place the point by hand"
+        )
     return found
 
 
@@ -188,7 +195,7 @@ def _is_corner(gray: np.ndarray, uv, half_window: int) -> bool:
     target), not one (an edge) or none (a flat patch): the structure tensor's smaller
     eigenvalue is at least a tenth of the larger one, and there is contrast at all."""
     x, y = (int(round(c)) for c in uv)
-    win = gray[max(y - half_window, 0):y + half_window + 1, max(x - half_window, 0):x + half_window + 1]
+    win = gray[max(y - half_window, 0) : y + half_window + 1, max(x - half_window, 0) : x + half_window + 1]
     if min(win.shape) < 3:
         return False
     gy, gx = np.gradient(win.astype(np.float64))
@@ -247,7 +254,7 @@ def cell_number(value, row: int, col: str) -> float | None:
     try:
         f = float(value)
     except (TypeError, ValueError):
-        return None     # pandas' missing values (NA, NaT)
+        return None  # pandas' missing values (NA, NaT)
     if math.isnan(f):
         return None
     if not math.isfinite(f):
@@ -265,7 +272,7 @@ def clean_rows(records) -> list[dict]:
         pid = "" if pid is None or (isinstance(pid, float) and math.isnan(pid)) else str(pid).strip()
         row = {"id": pid, **{c: cell_number(rec.get(c), i, c) for c in ("X", "Y", "x_px", "y_px")}}
         role = rec.get("role")
-        row["role"] = (str(role).strip().lower() if isinstance(role, str) and role.strip() else "control")
+        row["role"] = str(role).strip().lower() if isinstance(role, str) and role.strip() else "control"
         if not pid and all(row[c] is None for c in ("X", "Y", "x_px", "y_px")):
             continue
         rows.append(row)
@@ -291,8 +298,9 @@ def pointset_from_rows(rows, orientation: int = 1, raw_size=None, source: str = 
         if not r["id"]:
             raise PointsError(f"{source}, row {i}: the id is empty; give every point a name")
         if not is_complete(r):
-            notes.append(f"{r['id']}: " + ("not marked on the photo yet" if not is_marked(r) else "no X, Y yet")
-                         + ", left out")
+            notes.append(
+                f"{r['id']}: " + ("not marked on the photo yet" if not is_marked(r) else "no X, Y yet") + ", left out"
+            )
             continue
         u, v = r["x_px"], r["y_px"]
         if orientation != 1:
@@ -352,8 +360,9 @@ def next_point_id(rows, prefix: str = "P") -> str:
     return next_free_id(used, prefix)
 
 
-def rectangle_points(width_m: float, height_m: float, origin=(0.0, 0.0), prefix: str = "R",
-                     role: str = "control") -> list[dict]:
+def rectangle_points(
+    width_m: float, height_m: float, origin=(0.0, 0.0), prefix: str = "R", role: str = "control"
+) -> list[dict]:
     """Four rows for the corners of a rectangle of known size in the facade plane (e.g. a
     window measured with a laser distance meter): ids <prefix>-BL, -BR, -TR, -TL
     (bottom-left, counter-clockwise), X, Y in metres from ``origin`` (the bottom-left
@@ -364,8 +373,7 @@ def rectangle_points(width_m: float, height_m: float, origin=(0.0, 0.0), prefix:
     x0, y0 = (float(c) for c in origin)
     prefix = str(prefix).strip() or "R"
     corners = (("BL", x0, y0), ("BR", x0 + w, y0), ("TR", x0 + w, y0 + h), ("TL", x0, y0 + h))
-    return [{"id": f"{prefix}-{c}", "X": X, "Y": Y, "role": role, "x_px": None, "y_px": None}
-            for c, X, Y in corners]
+    return [{"id": f"{prefix}-{c}", "X": X, "Y": Y, "role": role, "x_px": None, "y_px": None} for c, X, Y in corners]
 
 
 def add_rows(rows, new) -> list[dict]:
@@ -415,8 +423,9 @@ def add_vertex(elements, element: str, layer: str, kind: str, XY) -> list[dict]:
     if kind not in ELEMENT_KINDS:
         raise SettingsError(f"element kind {kind!r}: use polygon or line")
     X, Y = (float(c) for c in _xy(XY)[0])
-    return [dict(r) for r in elements] + [{"element": eid, "layer": str(layer).strip() or "elements",
-                                           "kind": kind, "X": X, "Y": Y}]
+    return [dict(r) for r in elements] + [
+        {"element": eid, "layer": str(layer).strip() or "elements", "kind": kind, "X": X, "Y": Y}
+    ]
 
 
 def next_element_id(elements, current: str = "") -> str:
@@ -464,18 +473,41 @@ def residual_vectors(solution, report: dict, orientation: int = 1, share: float 
     f = share * w / longest if longest > 0 else 0.0
     start = raw_to_display(uv, orientation, w, h)
     end = raw_to_display(uv + f * delta, orientation, w, h)
-    return [{"id": e["id"], "role": role, "start": start[i], "end": end[i], "residual_m": e["residual_m"],
-             "verdict": e.get("verdict", "none")} for i, (e, role) in enumerate(entries)]
+    return [
+        {
+            "id": e["id"],
+            "role": role,
+            "start": start[i],
+            "end": end[i],
+            "residual_m": e["residual_m"],
+            "verdict": e.get("verdict", "none"),
+        }
+        for i, (e, role) in enumerate(entries)
+    ]
 
 
 # ---------------------------------------------------------------------------- facades in the session
 def new_facade(fid: str) -> dict:
     """A facade of the session (plain data: everything in it goes into the project zip)."""
-    return {"id": fid, "photo_name": None, "photo_bytes": None, "orientation": 1, "raw_size": None,
-            "camera": {"kind": "none"}, "rows": [], "elements": [], "loupe": None, "pending": None,
-            "extent": None, "gsd_m": None, "mode": "points", "lines": [], "line_start": None,
-            "geo_scale": {"kind": "distance", "a": "", "b": "", "metres": None, "ids": "", "width": None,
-                          "height": None}, "distances": []}
+    return {
+        "id": fid,
+        "photo_name": None,
+        "photo_bytes": None,
+        "orientation": 1,
+        "raw_size": None,
+        "camera": {"kind": "none"},
+        "rows": [],
+        "elements": [],
+        "loupe": None,
+        "pending": None,
+        "extent": None,
+        "gsd_m": None,
+        "mode": "points",
+        "lines": [],
+        "line_start": None,
+        "geo_scale": {"kind": "distance", "a": "", "b": "", "metres": None, "ids": "", "width": None, "height": None},
+        "distances": [],
+    }
 
 
 def facade_from_files(fid: str, photo_path, points_path=None, camera_path=None, frame: str = "display") -> dict:
@@ -483,22 +515,39 @@ def facade_from_files(fid: str, photo_path, points_path=None, camera_path=None, 
     (in ``frame``) and optional calibration file."""
     f = new_facade(check_id(fid))
     w, h, orientation = read_header(photo_path)
-    f.update(photo_name=os.path.basename(photo_path), photo_bytes=Path(photo_path).read_bytes(),
-             orientation=orientation, raw_size=[w, h])
+    f.update(
+        photo_name=os.path.basename(photo_path),
+        photo_bytes=Path(photo_path).read_bytes(),
+        orientation=orientation,
+        raw_size=[w, h],
+    )
     if points_path is not None:
         f["rows"] = rows_from_pointset(read_points(points_path), orientation, (w, h), frame)
     if camera_path is not None:
-        f["camera"] = {"kind": "file", "file_name": os.path.basename(camera_path),
-                       "file_bytes": Path(camera_path).read_bytes()}
+        f["camera"] = {
+            "kind": "file",
+            "file_name": os.path.basename(camera_path),
+            "file_bytes": Path(camera_path).read_bytes(),
+        }
     return f
 
 
 def new_project(name: str = "project") -> dict:
     """A project of the session; ``uid`` names its autosave (:mod:`rectify.app.history`)."""
-    return {"name": name, "uid": secrets.token_hex(8),
-            "settings": {"scale": "1:50", "graphical_error_mm": 0.2, "tolerance": "egr", "gsd_m": None,
-                         "formats": ["tif", "jpg"]},
-            "facades": {}, "current": None, "building_toml": ""}
+    return {
+        "name": name,
+        "uid": secrets.token_hex(8),
+        "settings": {
+            "scale": "1:50",
+            "graphical_error_mm": 0.2,
+            "tolerance": "egr",
+            "gsd_m": None,
+            "formats": ["tif", "jpg"],
+        },
+        "facades": {},
+        "current": None,
+        "building_toml": "",
+    }
 
 
 def check_id(fid: str) -> str:
@@ -514,4 +563,3 @@ def safe_file_name(name: str, default: str = "file") -> str:
     """A file name reduced to letters, digits, '_', '-' and '.' (never a path)."""
     base = re.sub(r"[^A-Za-z0-9_.\-]+", "_", os.path.basename(str(name).replace("\\", "/"))).strip("._")
     return base[:100] or default
-

@@ -14,6 +14,7 @@ as they are.
 per-point accept / reject and "show in loupe" (the loupe moves onto the target and the
 next loupe click moves that point).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,8 +39,11 @@ MIN_SEEDS = 4
 # ---------------------------------------------------------------------------- plain: inputs
 def coords_from_rows(rows) -> list[TargetCoord]:
     """The targets to measure: every row with an id and X, Y (its role kept)."""
-    return [TargetCoord(r["id"], float(r["X"]), float(r["Y"]), role=r.get("role") or "control", line=i)
-            for i, r in enumerate(rows, 1) if r.get("id") and r.get("X") is not None and r.get("Y") is not None]
+    return [
+        TargetCoord(r["id"], float(r["X"]), float(r["Y"]), role=r.get("role") or "control", line=i)
+        for i, r in enumerate(rows, 1)
+        if r.get("id") and r.get("X") is not None and r.get("Y") is not None
+    ]
 
 
 def seeds_from_rows(rows, orientation: int = 1, raw_size=None) -> list[tuple]:
@@ -66,19 +70,35 @@ def can_measure(rows, dictionary: str | None, marker_rule: str | None = None) ->
     return False, f"mark {MIN_SEEDS - n} more target(s) by hand (4 are needed to predict the others)"
 
 
-def measure_rows(image_raw: np.ndarray, rows, camera=None, *, orientation: int = 1, raw_size=None,
-                 dictionary: str | None = None, kind: str = "auto", marker_rule: str | None = None,
-                 source: str = "photo"):
+def measure_rows(
+    image_raw: np.ndarray,
+    rows,
+    camera=None,
+    *,
+    orientation: int = 1,
+    raw_size=None,
+    dictionary: str | None = None,
+    kind: str = "auto",
+    marker_rule: str | None = None,
+    source: str = "photo",
+):
     """Measure the targets of ``rows`` on the raw photo ``image_raw``: the library's
     :class:`~rectify.targets.measure.TargetResult` (raw pixels). The marked rows are the
     seeds; ``dictionary`` (e.g. "DICT_4X4_50" or "aruco:DICT_4X4_50") finds coded markers,
     named by ``marker_rule`` (e.g. "T{id:02d}"). Raises what the library raises."""
     if raw_size is None:
         raw_size = (image_raw.shape[1], image_raw.shape[0])
-    settings = TargetSettings(kind=kind, dictionary=parse_targets_spec(dictionary) if dictionary else None,
-                              marker_rule=marker_rule or None)
-    return measure_targets(image_raw, coords_from_rows(rows), camera,
-                           seeds=seeds_from_rows(rows, orientation, raw_size), settings=settings, source=source)
+    settings = TargetSettings(
+        kind=kind, dictionary=parse_targets_spec(dictionary) if dictionary else None, marker_rule=marker_rule or None
+    )
+    return measure_targets(
+        image_raw,
+        coords_from_rows(rows),
+        camera,
+        seeds=seeds_from_rows(rows, orientation, raw_size),
+        settings=settings,
+        source=source,
+    )
 
 
 # ---------------------------------------------------------------------------- plain: proposals
@@ -107,10 +127,22 @@ def proposals_from_result(result, rows, orientation: int = 1, raw_size=None) -> 
         dx = dy = None
         if uv is not None and pred is not None:
             dx, dy = uv[0] - pred[0], uv[1] - pred[1]
-        out.append({"id": rec.id, "status": status, "kind": rec.kind, "source": rec.source,
-                    "x_px": None if uv is None else uv[0], "y_px": None if uv is None else uv[1],
-                    "sigma_px": rec.sigma_px, "dx": dx, "dy": dy, "reason": rec.reason,
-                    "was": current.get(rec.id), "decision": None})
+        out.append(
+            {
+                "id": rec.id,
+                "status": status,
+                "kind": rec.kind,
+                "source": rec.source,
+                "x_px": None if uv is None else uv[0],
+                "y_px": None if uv is None else uv[1],
+                "sigma_px": rec.sigma_px,
+                "dx": dx,
+                "dy": dy,
+                "reason": rec.reason,
+                "was": current.get(rec.id),
+                "decision": None,
+            }
+        )
     return out
 
 
@@ -140,11 +172,22 @@ def reject(proposals, ids) -> list[dict]:
 
 def review_table(proposals) -> list[dict]:
     """The rows of the review table: id, status, dx, dy, sigma, reason, decision."""
+
     def r3(x):
         return None if x is None else round(float(x), 3)
-    return [{"id": p["id"], "status": p["status"], "dx_px": r3(p["dx"]), "dy_px": r3(p["dy"]),
-             "sigma_px": r3(p["sigma_px"]), "reason": p["reason"], "decision": p["decision"] or ""}
-            for p in proposals]
+
+    return [
+        {
+            "id": p["id"],
+            "status": p["status"],
+            "dx_px": r3(p["dx"]),
+            "dy_px": r3(p["dy"]),
+            "sigma_px": r3(p["sigma_px"]),
+            "reason": p["reason"],
+            "decision": p["decision"] or "",
+        }
+        for p in proposals
+    ]
 
 
 def counts(proposals) -> dict:
@@ -160,17 +203,28 @@ def _run_measure(f: dict, pdata: dict, dictionary, kind: str, rule: str) -> None
     """Button callback: measure all targets of the facade, keep the proposals for review."""
     store = _store(f)
     try:
-        result = measure_rows(pdata["photo"].image, f["rows"], camera_of(f), orientation=f.get("orientation", 1),
-                              raw_size=tuple(f["raw_size"]), dictionary=dictionary, kind=kind,
-                              marker_rule=rule, source=f.get("photo_name") or "photo")
+        result = measure_rows(
+            pdata["photo"].image,
+            f["rows"],
+            camera_of(f),
+            orientation=f.get("orientation", 1),
+            raw_size=tuple(f["raw_size"]),
+            dictionary=dictionary,
+            kind=kind,
+            marker_rule=rule,
+            source=f.get("photo_name") or "photo",
+        )
     except RectifyError as e:
         message("error", f"Measure all targets: {e}")
         return
     store["proposals"] = proposals_from_result(result, f["rows"], f.get("orientation", 1), tuple(f["raw_size"]))
     store["notes"] = list(result.notes)
     c = counts(store["proposals"])
-    message("success", f"Targets measured: {c['found']} found, {c['suspect']} suspect, {c[NOT_FOUND]} not found. "
-            "Review them below, then accept.")
+    message(
+        "success",
+        f"Targets measured: {c['found']} found, {c['suspect']} suspect, {c[NOT_FOUND]} not found. "
+        "Review them below, then accept.",
+    )
 
 
 def _accept(f: dict, ids=None) -> None:
@@ -198,18 +252,33 @@ def _show(f: dict, pdata: dict, pid: str) -> None:
 
 
 def section_targets(f: dict, pdata: dict) -> None:
-    """"Measure all targets", then the review list (accept, reject, show in loupe)."""
+    """ "Measure all targets", then the review list (accept, reject, show in loupe)."""
     with st.expander("Measure all targets automatically", expanded=bool(_store(f)["proposals"])):
         c1, c2, c3 = st.columns(3)
-        coded = c1.selectbox("Targets", ["uncoded (from 4 marked points)"] + [f"coded: {d}" for d in DICTIONARIES],
-                             key=f"targets_dict_{f['id']}")
+        coded = c1.selectbox(
+            "Targets",
+            ["uncoded (from 4 marked points)"] + [f"coded: {d}" for d in DICTIONARIES],
+            key=f"targets_dict_{f['id']}",
+        )
         dictionary = coded.split(": ", 1)[1] if coded.startswith("coded: ") else None
         kind = c2.selectbox("Uncoded kind", list(KIND_CHOICES), key=f"targets_kind_{f['id']}")
-        rule = c3.text_input("Point id of marker", value="", placeholder="T{id:02d}", key=f"targets_rule_{f['id']}",
-                             help="e.g. T{id:02d}: marker 7 is point T07", disabled=dictionary is None)
+        rule = c3.text_input(
+            "Point id of marker",
+            value="",
+            placeholder="T{id:02d}",
+            key=f"targets_rule_{f['id']}",
+            help="e.g. T{id:02d}: marker 7 is point T07",
+            disabled=dictionary is None,
+        )
         ok, why = can_measure(f["rows"], dictionary, rule)
-        st.button("Measure all targets", key=f"targets_measure_{f['id']}", disabled=not ok, help=why or None,
-                  on_click=_run_measure, args=(f, pdata, dictionary, kind, rule))
+        st.button(
+            "Measure all targets",
+            key=f"targets_measure_{f['id']}",
+            disabled=not ok,
+            help=why or None,
+            on_click=_run_measure,
+            args=(f, pdata, dictionary, kind, rule),
+        )
         if why:
             st.caption(why)
         _review(f, pdata)
@@ -223,11 +292,21 @@ def _review(f: dict, pdata: dict) -> None:
     for note in store["notes"]:
         st.caption(f"note: {note}")
     st.dataframe(pd.DataFrame(review_table(props)), hide_index=True, width="stretch")
-    st.button("Accept all found", key=f"targets_accept_all_{f['id']}", on_click=_accept, args=(f,),
-              disabled=not any(p["status"] == "found" for p in props if p["decision"] is None))
+    st.button(
+        "Accept all found",
+        key=f"targets_accept_all_{f['id']}",
+        on_click=_accept,
+        args=(f,),
+        disabled=not any(p["status"] == "found" for p in props if p["decision"] is None),
+    )
     pid = st.selectbox("Target", [p["id"] for p in props], key=f"targets_pick_{f['id']}")
     b1, b2, b3 = st.columns(3)
     b1.button("Accept", key=f"targets_accept_{f['id']}", on_click=_accept, args=(f, [pid]))
     b2.button("Reject", key=f"targets_reject_{f['id']}", on_click=_reject, args=(f, [pid]))
-    b3.button("Show in loupe", key=f"targets_show_{f['id']}", on_click=_show, args=(f, pdata, pid),
-              help="the loupe moves onto the target; a click in the loupe then moves this point")
+    b3.button(
+        "Show in loupe",
+        key=f"targets_show_{f['id']}",
+        on_click=_show,
+        args=(f, pdata, pid),
+        help="the loupe moves onto the target; a click in the loupe then moves this point",
+    )

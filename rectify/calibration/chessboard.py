@@ -29,18 +29,28 @@ automatic window (11x11 .. 17x17 here) 0.22 mm / 0.18 px; 0.45 x spacing breaks 
 
 Pixel convention: OpenCV, centre of the top-left pixel = (0, 0), the raw sensor frame.
 """
+
 from __future__ import annotations
 
 import math
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
 
-from rectify.calibration.core import (SUBPIX_CRITERIA, WINDOW_FRACTION, WINDOW_HALF_MAX, WINDOW_HALF_MIN,
-                                      CalibrationResult, calibrate_from_corners, calibration_photos,
-                                      check_board, check_photos_and_window, parse_grid_size)
+from rectify.calibration.core import (
+    SUBPIX_CRITERIA,
+    WINDOW_FRACTION,
+    WINDOW_HALF_MAX,
+    WINDOW_HALF_MIN,
+    CalibrationResult,
+    calibrate_from_corners,
+    calibration_photos,
+    check_board,
+    check_photos_and_window,
+    parse_grid_size,
+)
 
 #: Views with a larger side are searched for the board on a copy reduced to this size
 #: (findChessboardCorners slows down with the square of the size); corners are refined
@@ -62,8 +72,9 @@ def auto_window(corners: np.ndarray, board: tuple[int, int]) -> int:
     return int(np.clip(half, WINDOW_HALF_MIN, WINDOW_HALF_MAX))
 
 
-def find_corners(gray: np.ndarray, board: tuple[int, int], window: int | None = None
-                 ) -> tuple[np.ndarray | None, int | None]:
+def find_corners(
+    gray: np.ndarray, board: tuple[int, int], window: int | None = None
+) -> tuple[np.ndarray | None, int | None]:
     """Inner chessboard corners of one grey 8-bit image.
 
     gray : (H, W) uint8; board : (columns, rows) of inner corners
@@ -74,8 +85,7 @@ def find_corners(gray: np.ndarray, board: tuple[int, int], window: int | None = 
     h, w = gray.shape[:2]
     s = min(1.0, DETECT_MAX_SIDE / max(h, w))
     small = gray if s == 1.0 else cv2.resize(gray, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)
-    ok, c = cv2.findChessboardCorners(small, board, flags=cv2.CALIB_CB_ADAPTIVE_THRESH
-                                      | cv2.CALIB_CB_NORMALIZE_IMAGE)
+    ok, c = cv2.findChessboardCorners(small, board, flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
     if not ok:  # the sector-based detector copes better with blur and glare
         ok, c = cv2.findChessboardCornersSB(small, board, flags=cv2.CALIB_CB_NORMALIZE_IMAGE)
     if not ok or c is None:
@@ -84,16 +94,24 @@ def find_corners(gray: np.ndarray, board: tuple[int, int], window: int | None = 
     if s != 1.0:  # pixel-centre aware scaling back to the full photo
         c = (c + 0.5) * np.array([w / small.shape[1], h / small.shape[0]]) - 0.5
     half = auto_window(c, board) if window is None else (int(window) - 1) // 2
-    refined = cv2.cornerSubPix(gray, c.astype(np.float32).reshape(-1, 1, 2), (half, half), (-1, -1),
-                               SUBPIX_CRITERIA)
+    refined = cv2.cornerSubPix(gray, c.astype(np.float32).reshape(-1, 1, 2), (half, half), (-1, -1), SUBPIX_CRITERIA)
     return np.asarray(refined, np.float64).reshape(-1, 2), 2 * half + 1
 
 
 # ---------------------------------------------------------------------------- calibration
-def calibrate_chessboard(paths: Sequence[str | os.PathLike], board: tuple[int, int] = (9, 6),
-                         square_m: float = 0.025, *, window: int | None = None, fix_k3: bool | str = "auto",
-                         outlier_factor: float = 3.0, min_views: int = 3, min_coverage: float = 0.6,
-                         name: str | None = None, progress=None) -> CalibrationResult:
+def calibrate_chessboard(
+    paths: Sequence[str | os.PathLike],
+    board: tuple[int, int] = (9, 6),
+    square_m: float = 0.025,
+    *,
+    window: int | None = None,
+    fix_k3: bool | str = "auto",
+    outlier_factor: float = 3.0,
+    min_views: int = 3,
+    min_coverage: float = 0.6,
+    name: str | None = None,
+    progress=None,
+) -> CalibrationResult:
     """Calibrate a camera from photos of a flat chessboard.
 
     paths : photos (all of one camera and size; raw sensor frame is used)
@@ -108,13 +126,23 @@ def calibrate_chessboard(paths: Sequence[str | os.PathLike], board: tuple[int, i
     board, square_m = check_board(board, square_m)
     paths = check_photos_and_window(paths, window, "chessboard")
     corners, windows = [], []
-    for gray, size in calibration_photos(paths, progress):
+    for gray, size in calibration_photos(paths, progress):  # noqa: B007 (the last size is used below)
         c, win = find_corners(gray, board, window)
         corners.append(c)
         windows.append(win)
-    return calibrate_from_corners(corners, size, board, square_m, paths=paths, windows=windows, fix_k3=fix_k3,
-                                  outlier_factor=outlier_factor, min_views=min_views,
-                                  min_coverage=min_coverage, name=name)
+    return calibrate_from_corners(
+        corners,
+        size,
+        board,
+        square_m,
+        paths=paths,
+        windows=windows,
+        fix_k3=fix_k3,
+        outlier_factor=outlier_factor,
+        min_views=min_views,
+        min_coverage=min_coverage,
+        name=name,
+    )
 
 
 def parse_board(text: str) -> tuple[int, int]:

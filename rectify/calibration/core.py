@@ -4,12 +4,13 @@ loop, OpenCV's calibration with outlier views dropped and the k3 policy, the fra
 coverage and the result records. The method is described in
 :mod:`rectify.calibration.chessboard`.
 """
+
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import cv2
 import numpy as np
@@ -60,9 +61,16 @@ class ViewResult:
         return os.path.basename(self.path)
 
     def to_dict(self) -> dict:
-        return {"path": self.path, "found": self.found, "used": self.used, "reason": self.reason,
-                "corners": None if self.corners is None else len(self.corners), "window": self.window,
-                "rms_px": self.rms_px, "max_px": self.max_px}
+        return {
+            "path": self.path,
+            "found": self.found,
+            "used": self.used,
+            "reason": self.reason,
+            "corners": None if self.corners is None else len(self.corners),
+            "window": self.window,
+            "rms_px": self.rms_px,
+            "max_px": self.max_px,
+        }
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,30 +116,46 @@ class CalibrationResult:
             win = "-" if v.window is None else f"{v.window}x{v.window}"
             rms = "-" if v.rms_px is None else f"{v.rms_px:.3f}"
             mx = "-" if v.max_px is None else f"{v.max_px:.3f}"
-            lines.append(f"{v.name:<{width}}  {n:>7}  {win:>6}  {rms:>6}  {mx:>6}  "
-                         + ("used" if v.used else f"dropped: {v.reason}"))
+            lines.append(
+                f"{v.name:<{width}}  {n:>7}  {win:>6}  {rms:>6}  {mx:>6}  "
+                + ("used" if v.used else f"dropped: {v.reason}")
+            )
         c, s = self.camera, self.std
         n_used = len(self.used)
-        lines += ["", f"overall RMS {self.rms_px:.3f} px over {n_used} view(s), "
-                      f"{sum(len(v.corners) for v in self.used)} corners; "
-                      f"{'ChArUco board' if self.kind == 'charuco' else 'board'} {self.board[0]}x{self.board[1]}"
-                      f"{' squares' if self.kind == 'charuco' else ''}, "
-                      f"squares {self.square_m * 1000:g} mm; image {c.width}x{c.height} px"]
+        lines += [
+            "",
+            f"overall RMS {self.rms_px:.3f} px over {n_used} view(s), "
+            f"{sum(len(v.corners) for v in self.used)} corners; "
+            f"{'ChArUco board' if self.kind == 'charuco' else 'board'} {self.board[0]}x{self.board[1]}"
+            f"{' squares' if self.kind == 'charuco' else ''}, "
+            f"squares {self.square_m * 1000:g} mm; image {c.width}x{c.height} px",
+        ]
         for key in _PARAMS:
             fixed = " (fixed)" if key == "k3" and self.fixed_k3 else ""
             lines.append(f"  {key:<3} {getattr(c, key):>14.6f}  +- {s.get(key, 0.0):.6f}{fixed}")
-        lines.append(f"frame coverage {100 * self.coverage:.0f} % of {self.coverage_cells.shape[1]}x"
-                     f"{self.coverage_cells.shape[0]} cells")
+        lines.append(
+            f"frame coverage {100 * self.coverage:.0f} % of {self.coverage_cells.shape[1]}x"
+            f"{self.coverage_cells.shape[0]} cells"
+        )
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
         """JSON-ready calibration report (the camera in rectify's camera JSON form)."""
-        return {"camera": self.camera.to_dict(), "kind": self.kind, "rms_px": self.rms_px, "std": dict(self.std),
-                "fixed_k3": self.fixed_k3, "board": list(self.board), "square_m": self.square_m,
-                "image_size": list(self.image_size), "coverage": self.coverage,
-                "coverage_cells": self.coverage_cells.astype(int).tolist(),
-                "views": [v.to_dict() for v in self.per_view],
-                "warnings": list(self.warnings), "notes": list(self.notes)}
+        return {
+            "camera": self.camera.to_dict(),
+            "kind": self.kind,
+            "rms_px": self.rms_px,
+            "std": dict(self.std),
+            "fixed_k3": self.fixed_k3,
+            "board": list(self.board),
+            "square_m": self.square_m,
+            "image_size": list(self.image_size),
+            "coverage": self.coverage,
+            "coverage_cells": self.coverage_cells.astype(int).tolist(),
+            "views": [v.to_dict() for v in self.per_view],
+            "warnings": list(self.warnings),
+            "notes": list(self.notes),
+        }
 
 
 # ---------------------------------------------------------------------------- board
@@ -167,9 +191,12 @@ def parse_grid_size(text: str, option: str, give: str) -> tuple[int, int]:
 
 def check_board(board, square_m) -> tuple[tuple[int, int], float]:
     """(columns, rows) of inner corners and the square side in metres, checked."""
-    cols, rows = grid_size(board, "board", "the inner corners as (columns, rows), e.g. 9x6",
-                           "a chessboard needs at least 3x3 inner corners (count the corners where four "
-                           "squares meet, not the squares)")
+    cols, rows = grid_size(
+        board,
+        "board",
+        "the inner corners as (columns, rows), e.g. 9x6",
+        "a chessboard needs at least 3x3 inner corners (count the corners where four squares meet, not the squares)",
+    )
     if not (isinstance(square_m, (int, float)) and math.isfinite(square_m) and square_m > 0):
         raise SettingsError(f"square size {square_m!r}: give the side of one square in metres, e.g. 0.025")
     return (cols, rows), float(square_m)
@@ -186,8 +213,7 @@ def gray_image(photo) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- coverage
-def coverage_grid(points: np.ndarray, image_size: tuple[int, int], columns: int = COVERAGE_COLUMNS
-                  ) -> np.ndarray:
+def coverage_grid(points: np.ndarray, image_size: tuple[int, int], columns: int = COVERAGE_COLUMNS) -> np.ndarray:
     """(rows, columns) bool: cells of the frame holding at least one of ``points`` (M, 2) px.
     rows = round(columns x height / width), at least 1; row 0 is the top of the frame."""
     w, h = image_size
@@ -232,8 +258,9 @@ def coverage_image(result: CalibrationResult, background: np.ndarray | None = No
         for u, vv in v.corners:
             cv2.circle(img, (int(round(u)), int(round(vv))), 2 * scale, col, -1, cv2.LINE_AA)
     text = f"coverage {100 * result.coverage:.0f} % ({len(result.used)} views)"
-    cv2.putText(img, text, (8 * scale, 22 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (255, 255, 255),
-                scale, cv2.LINE_AA)
+    cv2.putText(
+        img, text, (8 * scale, 22 * scale), cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (255, 255, 255), scale, cv2.LINE_AA
+    )
     return img
 
 
@@ -253,31 +280,48 @@ def _calibrate(objs, corners, image_size, fix_k3: bool):
     imgs = [c.astype(np.float32).reshape(-1, 1, 2) for c in corners]
     try:
         _, K, D, rvecs, tvecs, std_in, _, _ = cv2.calibrateCameraExtended(
-            [np.asarray(o, np.float32).reshape(-1, 1, 3) for o in objs], imgs, tuple(image_size), None, None,
-            flags=flags)
+            [np.asarray(o, np.float32).reshape(-1, 1, 3) for o in objs],
+            imgs,
+            tuple(image_size),
+            None,
+            None,
+            flags=flags,
+        )
     except cv2.error as err:
-        raise CameraError(f"OpenCV could not calibrate from these views ({str(err).strip().splitlines()[-1]}); "
-                          "use more views with the board at different angles") from None
+        raise CameraError(
+            f"OpenCV could not calibrate from these views ({str(err).strip().splitlines()[-1]}); "
+            "use more views with the board at different angles"
+        ) from None
     D = np.asarray(D, float).ravel()[:5]
-    std9 = np.asarray(std_in, float).ravel()[:9]   # fx fy cx cy k1 k2 p1 p2 k3 (then terms we do not fit)
+    std9 = np.asarray(std_in, float).ravel()[:9]  # fx fy cx cy k1 k2 p1 p2 k3 (then terms we do not fit)
     errors = []
     for obj, c, rv, tv in zip(objs, corners, rvecs, tvecs):
         proj = cv2.projectPoints(np.asarray(obj, np.float32), rv, tv, K, D)[0].reshape(-1, 2)
         errors.append(np.hypot(*(proj - c).T))
     if not (np.isfinite(K).all() and np.isfinite(D).all()):
-        raise CameraError("the calibration did not converge (non-finite result); use more views with the "
-                          "board at different angles")
+        raise CameraError(
+            "the calibration did not converge (non-finite result); use more views with the board at different angles"
+        )
     return K, D, std9, errors
 
 
-def calibrate_from_corners(corners: Sequence[np.ndarray | None], image_size: tuple[int, int],
-                           board: tuple[int, int] = (9, 6), square_m: float = 0.025, *,
-                           paths: Sequence[str] | None = None, windows: Sequence[int | None] | None = None,
-                           fix_k3: bool | str = "auto", outlier_factor: float = 3.0, min_views: int = 3,
-                           min_coverage: float = 0.6, name: str | None = None,
-                           object_points: Sequence[np.ndarray | None] | None = None,
-                           missing: Sequence[str | None] | None = None, kind: str = "chessboard"
-                           ) -> CalibrationResult:
+def calibrate_from_corners(
+    corners: Sequence[np.ndarray | None],
+    image_size: tuple[int, int],
+    board: tuple[int, int] = (9, 6),
+    square_m: float = 0.025,
+    *,
+    paths: Sequence[str] | None = None,
+    windows: Sequence[int | None] | None = None,
+    fix_k3: bool | str = "auto",
+    outlier_factor: float = 3.0,
+    min_views: int = 3,
+    min_coverage: float = 0.6,
+    name: str | None = None,
+    object_points: Sequence[np.ndarray | None] | None = None,
+    missing: Sequence[str | None] | None = None,
+    kind: str = "chessboard",
+) -> CalibrationResult:
     """Calibrate from detected corners (the core of
     :func:`rectify.calibration.chessboard.calibrate_chessboard` and
     :func:`rectify.calibration.charuco.calibrate_charuco`).
@@ -301,33 +345,67 @@ def calibrate_from_corners(corners: Sequence[np.ndarray | None], image_size: tup
     objs = _check_views(corners, board, square_m, paths, fix_k3, outlier_factor, min_views, object_points)
     missing = [None] * n if missing is None else list(missing)
     reasons = {k: missing[k] or f"no {board[0]}x{board[1]} board found" for k in range(n) if corners[k] is None}
-    fit = _fit_without_outliers(objs, corners, image_size, fix_k3 if isinstance(fix_k3, bool) else False,
-                                outlier_factor, min_views, reasons)
+    fit = _fit_without_outliers(
+        objs, corners, image_size, fix_k3 if isinstance(fix_k3, bool) else False, outlier_factor, min_views, reasons
+    )
     notes = _apply_k3_policy(fit, objs, corners, image_size) if fix_k3 == "auto" else []
     used, mode, (K, D, std, errors) = fit.used, fit.fix_k3, fit.calibration
     rms_all = float(np.sqrt(np.mean(np.concatenate(errors) ** 2)))
     w, h = (int(x) for x in image_size)
-    label = name or (f"{'ChArUco' if kind == 'charuco' else 'chessboard'} calibration ({len(used)} views, "
-                     f"RMS {rms_all:.2f} px)")
-    camera = BrownCamera(width=w, height=h, fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
-                         k1=D[0], k2=D[1], p1=D[2], p2=D[3], k3=0.0 if mode else D[4], name=label)
+    label = name or (
+        f"{'ChArUco' if kind == 'charuco' else 'chessboard'} calibration ({len(used)} views, RMS {rms_all:.2f} px)"
+    )
+    camera = BrownCamera(
+        width=w,
+        height=h,
+        fx=K[0, 0],
+        fy=K[1, 1],
+        cx=K[0, 2],
+        cy=K[1, 2],
+        k1=D[0],
+        k2=D[1],
+        p1=D[2],
+        p2=D[3],
+        k3=0.0 if mode else D[4],
+        name=label,
+    )
     std_d = {key: float(val) for key, val in zip(_PARAMS, std)}
     if mode:
         std_d["k3"] = 0.0
     views = []
     for k in range(n):
         rm, mx = fit.stats.get(k, (None, None))
-        views.append(ViewResult(path=paths[k], found=corners[k] is not None,
-                                corners=None if corners[k] is None else np.asarray(corners[k], float),
-                                window=windows[k], rms_px=rm, max_px=mx, used=k in used,
-                                reason=reasons.get(k, "")))
+        views.append(
+            ViewResult(
+                path=paths[k],
+                found=corners[k] is not None,
+                corners=None if corners[k] is None else np.asarray(corners[k], float),
+                window=windows[k],
+                rms_px=rm,
+                max_px=mx,
+                used=k in used,
+                reason=reasons.get(k, ""),
+            )
+        )
     cells = coverage_grid(np.vstack([corners[k] for k in used]), (w, h))
     dropped = tuple(v for v in views if not v.used)
     warnings = _calibration_warnings(dropped, cells, min_coverage, len(used), camera, std_d, rms_all)
-    return CalibrationResult(camera=camera, rms_px=rms_all, per_view=tuple(views), dropped=dropped,
-                             coverage=float(cells.mean()), coverage_cells=cells, std=std_d, fixed_k3=bool(mode),
-                             board=board, square_m=square_m, image_size=(w, h), warnings=tuple(warnings),
-                             notes=tuple(notes), kind=kind)
+    return CalibrationResult(
+        camera=camera,
+        rms_px=rms_all,
+        per_view=tuple(views),
+        dropped=dropped,
+        coverage=float(cells.mean()),
+        coverage_cells=cells,
+        std=std_d,
+        fixed_k3=bool(mode),
+        board=board,
+        square_m=square_m,
+        image_size=(w, h),
+        warnings=tuple(warnings),
+        notes=tuple(notes),
+        kind=kind,
+    )
 
 
 def _check_views(corners, board, square_m, paths, fix_k3, outlier_factor, min_views, object_points) -> list:
@@ -341,14 +419,17 @@ def _check_views(corners, board, square_m, paths, fix_k3, outlier_factor, min_vi
     found = [k for k in range(n) if corners[k] is not None]
     if len(found) < max(1, min_views):
         missing = ", ".join(os.path.basename(paths[k]) for k in range(n) if corners[k] is None) or "none"
-        raise CameraError(f"the {board[0]}x{board[1]} board was found in {len(found)} of {n} photos (not found "
-                          f"in: {missing}); at least {min_views} views are needed; check --board (inner "
-                          "corners, columns x rows) and photograph the whole board")
+        raise CameraError(
+            f"the {board[0]}x{board[1]} board was found in {len(found)} of {n} photos (not found "
+            f"in: {missing}); at least {min_views} views are needed; check --board (inner "
+            "corners, columns x rows) and photograph the whole board"
+        )
     if object_points is None:
         return [board_points(board, square_m)] * n
     objs = [None if o is None else np.asarray(o, np.float32).reshape(-1, 3) for o in object_points]
-    if len(objs) != n or any(corners[k] is not None and (objs[k] is None or len(objs[k]) != len(corners[k]))
-                             for k in range(n)):
+    if len(objs) != n or any(
+        corners[k] is not None and (objs[k] is None or len(objs[k]) != len(corners[k])) for k in range(n)
+    ):
         raise SettingsError("object_points must give one (N, 3) array per view, as long as its corners")
     return objs
 
@@ -364,22 +445,22 @@ class _Fit:
     stats: dict
 
 
-def _fit_without_outliers(objs, corners, image_size, fix_k3: bool, outlier_factor: float, min_views: int,
-                          reasons: dict) -> _Fit:
+def _fit_without_outliers(
+    objs, corners, image_size, fix_k3: bool, outlier_factor: float, min_views: int, reasons: dict
+) -> _Fit:
     """Calibrate on the views with corners, dropping the worst view while its RMS exceeds
     ``outlier_factor`` x the median (and OUTLIER_FLOOR_PX); ``reasons`` gets why."""
     used = [k for k in range(len(corners)) if corners[k] is not None]
     stats: dict[int, tuple[float, float]] = {}
     while True:
         K, D, std, errors = _calibrate([objs[k] for k in used], [corners[k] for k in used], image_size, fix_k3)
-        rms = {k: float(np.sqrt(np.mean(e ** 2))) for k, e in zip(used, errors)}
+        rms = {k: float(np.sqrt(np.mean(e**2))) for k, e in zip(used, errors)}
         stats.update({k: (rms[k], float(e.max())) for k, e in zip(used, errors)})
         med = float(np.median(list(rms.values())))
         worst = max(used, key=lambda k: rms[k])
         limit = max(outlier_factor * med, OUTLIER_FLOOR_PX)
         if rms[worst] > limit and len(used) > min_views:
-            reasons[worst] = (f"outlier: RMS {rms[worst]:.2f} px > {outlier_factor:g} x median "
-                              f"{med:.2f} px")
+            reasons[worst] = f"outlier: RMS {rms[worst]:.2f} px > {outlier_factor:g} x median {med:.2f} px"
             used.remove(worst)
             continue
         return _Fit(used, fix_k3, (K, D, std, errors), stats)
@@ -395,14 +476,17 @@ def _apply_k3_policy(fit: _Fit, objs, corners, image_size) -> list[str]:
     used = fit.used
     fit.fix_k3 = True
     fit.calibration = _calibrate([objs[k] for k in used], [corners[k] for k in used], image_size, True)
-    fit.stats.update({k: (float(np.sqrt(np.mean(e ** 2))), float(e.max())) for k, e in zip(used, fit.calibration[3])})
-    return [f"k3 = {k3:.3f} +- {s3:.3f} is not significant with {len(used)} views: fixed to 0 "
-            "(CALIB_FIX_K3), because a free k3 fits noise and extrapolates badly toward "
-            "the frame corners"]
+    fit.stats.update({k: (float(np.sqrt(np.mean(e**2))), float(e.max())) for k, e in zip(used, fit.calibration[3])})
+    return [
+        f"k3 = {k3:.3f} +- {s3:.3f} is not significant with {len(used)} views: fixed to 0 "
+        "(CALIB_FIX_K3), because a free k3 fits noise and extrapolates badly toward "
+        "the frame corners"
+    ]
 
 
-def _calibration_warnings(dropped, cells, min_coverage: float, n_used: int, camera: BrownCamera, std_d: dict,
-                          rms_all: float) -> list[str]:
+def _calibration_warnings(
+    dropped, cells, min_coverage: float, n_used: int, camera: BrownCamera, std_d: dict, rms_all: float
+) -> list[str]:
     """Sentences for the user: dropped views, frame coverage, too few views, a poorly
     determined focal length, a high reprojection RMS."""
     coverage = float(cells.mean())
@@ -410,18 +494,24 @@ def _calibration_warnings(dropped, cells, min_coverage: float, n_used: int, came
     if dropped:
         warnings.append("views not used: " + "; ".join(f"{v.name} ({v.reason})" for v in dropped))
     if coverage < min_coverage:
-        warnings.append(f"the corners cover only {100 * coverage:.0f} % of the frame ({cells.shape[1]}x"
-                        f"{cells.shape[0]} cells; aim for {100 * min_coverage:.0f} % or more): distortion is "
-                        "extrapolated where no corner was seen; add views with the board near the edges and "
-                        "corners of the frame")
+        warnings.append(
+            f"the corners cover only {100 * coverage:.0f} % of the frame ({cells.shape[1]}x"
+            f"{cells.shape[0]} cells; aim for {100 * min_coverage:.0f} % or more): distortion is "
+            "extrapolated where no corner was seen; add views with the board near the edges and "
+            "corners of the frame"
+        )
     if n_used < 5:
         warnings.append(f"only {n_used} views: use 10 or more, with the board tilted in different directions")
     if std_d["fx"] > 0.01 * camera.fx:
-        warnings.append(f"the focal length is poorly determined (fx = {camera.fx:.1f} +- {std_d['fx']:.1f} px): "
-                        "tilt the board by 20-45 degrees in some views")
+        warnings.append(
+            f"the focal length is poorly determined (fx = {camera.fx:.1f} +- {std_d['fx']:.1f} px): "
+            "tilt the board by 20-45 degrees in some views"
+        )
     if rms_all > 1.0:
-        warnings.append(f"overall reprojection RMS {rms_all:.2f} px is high: check for motion blur, a board "
-                        "that is not flat, or a wrong --board")
+        warnings.append(
+            f"overall reprojection RMS {rms_all:.2f} px is high: check for motion blur, a board "
+            "that is not flat, or a wrong --board"
+        )
     return warnings
 
 
@@ -435,8 +525,10 @@ def check_photos_and_window(paths, window, board_kind: str) -> list[str]:
     if not paths:
         raise InputFileError(f"no calibration photos given; pass the {board_kind} photos (e.g. board*.jpg)")
     if window is not None and (int(window) != window or window < 3 or window % 2 == 0):
-        raise SettingsError(f"corner window {window!r}: give an odd number of pixels >= 3 (e.g. 11), or "
-                            "leave it out for the automatic size")
+        raise SettingsError(
+            f"corner window {window!r}: give an odd number of pixels >= 3 (e.g. 11), or "
+            "leave it out for the automatic size"
+        )
     return paths
 
 
@@ -449,9 +541,11 @@ def calibration_photos(paths: list[str], progress=None):
         if size is None:
             size = (photo.width, photo.height)
         elif (photo.width, photo.height) != size:
-            raise ImageError(f"photo {path} is {photo.width}x{photo.height} px but {paths[0]} is "
-                             f"{size[0]}x{size[1]}: all calibration photos must come from one camera at one "
-                             "image size (raw sensor frame)")
+            raise ImageError(
+                f"photo {path} is {photo.width}x{photo.height} px but {paths[0]} is "
+                f"{size[0]}x{size[1]}: all calibration photos must come from one camera at one "
+                "image size (raw sensor frame)"
+            )
         yield gray_image(photo), size
         if progress:
             progress(k + 1, len(paths))

@@ -6,6 +6,7 @@ code 2, with no traceback. An interrupt is not a failed verdict (1) nor a bad in
 SIGINT (Ctrl-C) exits 130 and SIGTERM 143, as a shell reports them, after the library has
 cleaned up on the way out (staging folders, temporary files, worker processes).
 """
+
 from __future__ import annotations
 
 import importlib
@@ -94,7 +95,7 @@ class OneLineUsageError(click.ClickException):
 
     def __init__(self, err: click.ClickException, command_path: str = "rectify"):
         super().__init__(" ".join(err.format_message().split("\n")))
-        ctx = getattr(err, "ctx", None)   # None for some parser errors (an option without its value)
+        ctx = getattr(err, "ctx", None)  # None for some parser errors (an option without its value)
         self.command_path = command_path if ctx is None else ctx.command_path
 
     def show(self, file=None) -> None:
@@ -120,8 +121,9 @@ class RectifyGroup(click.Group):
     def format_commands(self, ctx, formatter):
         """The command list from :data:`COMMANDS`, without importing the commands."""
         rows = [(name, COMMANDS[name]) for name in self.list_commands(ctx) if name in COMMANDS]
-        rows += [(name, self.commands[name].get_short_help_str()) for name in self.list_commands(ctx)
-                 if name not in COMMANDS]
+        rows += [
+            (name, self.commands[name].get_short_help_str()) for name in self.list_commands(ctx) if name not in COMMANDS
+        ]
         if rows:
             with formatter.section("Commands"):
                 formatter.write_dl(rows)
@@ -137,14 +139,14 @@ class RectifyGroup(click.Group):
         old = None
         try:
             old = signal.signal(signal.SIGTERM, _raise_terminated)
-        except ValueError:   # not the main thread (an embedding program): leave SIGTERM alone
+        except ValueError:  # not the main thread (an embedding program): leave SIGTERM alone
             pass
         try:
             return super().invoke(ctx)
         except RectifyError as err:
             click.echo(f"rectify: error: {err}", err=True)
             sys.exit(2)
-        except click.ClickException as err:   # a subcommand's usage error: one line, exit 2
+        except click.ClickException as err:  # a subcommand's usage error: one line, exit 2
             raise _one_line(err, " ".join(filter(None, [ctx.command_path, ctx.invoked_subcommand]))) from None
         except Terminated:
             click.echo("rectify: terminated", err=True)
@@ -161,7 +163,6 @@ class RectifyGroup(click.Group):
 @click.version_option(package_name="rectify")
 def cli():
     """Metric photo-planes of building facades from single photos."""
-
 
 
 def main(argv=None):

@@ -1,4 +1,5 @@
 """``rectify calibrate``: calibrate a camera from photos of a chessboard or a ChArUco board."""
+
 from __future__ import annotations
 
 import click
@@ -14,36 +15,101 @@ from rectify.writers.report_json import write_report_json
 
 @click.command(short_help="Calibrate a camera from chessboard or ChArUco photos (OpenCV YAML, JSON, Metashape XML).")
 @click.argument("images", nargs=-1, metavar="IMAGES...")
-@click.option("--board", metavar="COLSxROWS",
-              help="Inner corners of the chessboard (where four squares meet), columns x rows. [default: 9x6]")
-@click.option("--charuco", metavar="COLSxROWS",
-              help="Calibrate from a ChArUco board instead: its squares, columns x rows (e.g. 7x5); "
-                   "needs --marker. Not with --board.")
-@click.option("--square", "square_m", type=float, required=True, metavar="METRES",
-              help="Side of one square in metres, e.g. 0.025.")
-@click.option("--marker", "marker_m", type=float, metavar="METRES",
-              help="ChArUco: side of one ArUco marker in metres (smaller than --square), e.g. 0.03.")
-@click.option("--dictionary", metavar="NAME",
-              help="ChArUco: the predefined ArUco dictionary the board was printed with. [default: DICT_5X5_100]")
-@click.option("--legacy-charuco", is_flag=True,
-              help="ChArUco: the marker layout of boards made with OpenCV before 4.6 (even number of rows).")
-@click.option("-o", "--out", "yaml_path", metavar="camera.yml",
-              help="Write the calibration as OpenCV YAML (usable with --camera).")
+@click.option(
+    "--board",
+    metavar="COLSxROWS",
+    help="Inner corners of the chessboard (where four squares meet), columns x rows. [default: 9x6]",
+)
+@click.option(
+    "--charuco",
+    metavar="COLSxROWS",
+    help="Calibrate from a ChArUco board instead: its squares, columns x rows (e.g. 7x5); "
+    "needs --marker. Not with --board.",
+)
+@click.option(
+    "--square",
+    "square_m",
+    type=float,
+    required=True,
+    metavar="METRES",
+    help="Side of one square in metres, e.g. 0.025.",
+)
+@click.option(
+    "--marker",
+    "marker_m",
+    type=float,
+    metavar="METRES",
+    help="ChArUco: side of one ArUco marker in metres (smaller than --square), e.g. 0.03.",
+)
+@click.option(
+    "--dictionary",
+    metavar="NAME",
+    help="ChArUco: the predefined ArUco dictionary the board was printed with. [default: DICT_5X5_100]",
+)
+@click.option(
+    "--legacy-charuco",
+    is_flag=True,
+    help="ChArUco: the marker layout of boards made with OpenCV before 4.6 (even number of rows).",
+)
+@click.option(
+    "-o",
+    "--out",
+    "yaml_path",
+    metavar="camera.yml",
+    help="Write the calibration as OpenCV YAML (usable with --camera).",
+)
 @click.option("--json", "json_path", metavar="camera.json", help="Write the calibration as rectify camera JSON.")
 @click.option("--metashape", "metashape_path", metavar="camera.xml", help="Write a Metashape calibration XML.")
-@click.option("--coverage", "coverage_path", metavar="coverage.png",
-              help="Draw the corners of all views over the frame, uncovered cells in red.")
-@click.option("--report", "report_path", metavar="calibration.json",
-              help="Write the full calibration report (views, errors, coverage) as JSON.")
-@click.option("--window", type=int, metavar="PIXELS",
-              help="Corner refinement window (odd). Default: a quarter of the corner spacing (ChArUco: within "
-                   "the white gap to the markers), 5..17 px.")
-@click.option("--fix-k3", type=click.Choice(["auto", "yes", "no"]), default="auto", show_default=True,
-              help="Fix the r^6 term k3 to 0; auto fixes it unless it is significant.")
-@click.option("--outlier-factor", type=float, default=3.0, show_default=True,
-              help="Drop a view whose RMS exceeds this times the median RMS.")
-def command(images, board, charuco, square_m, marker_m, dictionary, legacy_charuco, yaml_path, json_path,
-            metashape_path, coverage_path, report_path, window, fix_k3, outlier_factor):
+@click.option(
+    "--coverage",
+    "coverage_path",
+    metavar="coverage.png",
+    help="Draw the corners of all views over the frame, uncovered cells in red.",
+)
+@click.option(
+    "--report",
+    "report_path",
+    metavar="calibration.json",
+    help="Write the full calibration report (views, errors, coverage) as JSON.",
+)
+@click.option(
+    "--window",
+    type=int,
+    metavar="PIXELS",
+    help="Corner refinement window (odd). Default: a quarter of the corner spacing (ChArUco: within "
+    "the white gap to the markers), 5..17 px.",
+)
+@click.option(
+    "--fix-k3",
+    type=click.Choice(["auto", "yes", "no"]),
+    default="auto",
+    show_default=True,
+    help="Fix the r^6 term k3 to 0; auto fixes it unless it is significant.",
+)
+@click.option(
+    "--outlier-factor",
+    type=float,
+    default=3.0,
+    show_default=True,
+    help="Drop a view whose RMS exceeds this times the median RMS.",
+)
+def command(
+    images,
+    board,
+    charuco,
+    square_m,
+    marker_m,
+    dictionary,
+    legacy_charuco,
+    yaml_path,
+    json_path,
+    metashape_path,
+    coverage_path,
+    report_path,
+    window,
+    fix_k3,
+    outlier_factor,
+):
     """Calibrate the Brown model (k1, k2, p1, p2, k3) from chessboard photos IMAGES
     (or ChArUco board photos: --charuco 7x5 --square 0.04 --marker 0.03).
 
@@ -55,20 +121,38 @@ def command(images, board, charuco, square_m, marker_m, dictionary, legacy_charu
     k3 = {"auto": "auto", "yes": True, "no": False}[fix_k3]
     if charuco is not None:
         if board is not None:
-            raise SettingsError("--board and --charuco exclude each other: --board gives a chessboard's inner "
-                                "corners, --charuco a ChArUco board's squares")
+            raise SettingsError(
+                "--board and --charuco exclude each other: --board gives a chessboard's inner "
+                "corners, --charuco a ChArUco board's squares"
+            )
         if marker_m is None:
             raise SettingsError("--charuco needs --marker, the side of one ArUco marker in metres (e.g. 0.03)")
-        result = calibrate_charuco(list(images), parse_charuco(charuco), square_m, marker_m,
-                                   dictionary or DEFAULT_DICTIONARY, legacy=legacy_charuco, window=window,
-                                   fix_k3=k3, outlier_factor=outlier_factor)
+        result = calibrate_charuco(
+            list(images),
+            parse_charuco(charuco),
+            square_m,
+            marker_m,
+            dictionary or DEFAULT_DICTIONARY,
+            legacy=legacy_charuco,
+            window=window,
+            fix_k3=k3,
+            outlier_factor=outlier_factor,
+        )
     else:
-        extra = [name for name, val in (("--marker", marker_m), ("--dictionary", dictionary),
-                                        ("--legacy-charuco", legacy_charuco or None)) if val is not None]
+        extra = [
+            name
+            for name, val in (
+                ("--marker", marker_m),
+                ("--dictionary", dictionary),
+                ("--legacy-charuco", legacy_charuco or None),
+            )
+            if val is not None
+        ]
         if extra:
             raise SettingsError(f"{', '.join(extra)} only apply to a ChArUco board: add --charuco COLSxROWS")
-        result = calibrate_chessboard(list(images), parse_board(board or "9x6"), square_m, window=window,
-                                      fix_k3=k3, outlier_factor=outlier_factor)
+        result = calibrate_chessboard(
+            list(images), parse_board(board or "9x6"), square_m, window=window, fix_k3=k3, outlier_factor=outlier_factor
+        )
     click.echo(result.summary())
     written = []
     for path, fmt in ((yaml_path, "opencv-yaml"), (json_path, "json"), (metashape_path, "metashape-xml")):

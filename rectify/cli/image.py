@@ -1,4 +1,5 @@
 """``rectify image``: rectify one photo into a metric photo-plane (GeoTIFF, PNG/JPEG, report)."""
+
 from __future__ import annotations
 
 import os
@@ -12,65 +13,164 @@ from rectify.cli.output import print_solution, progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
 from rectify.photo import is_colour_jpeg
-from rectify.writers.dxf import retarget_underlay
 from rectify.settings import SolveSettings
+from rectify.writers.dxf import retarget_underlay
 
 
 @click.command(short_help="Rectify a photo: GeoTIFF, PNG/JPEG + world file, JSON and HTML report.")
 @click.argument("photo", metavar="PHOTO")
-@click.option("--points", "points_path", metavar="CSV|.points",
-              help="Control/check points (see `rectify solve --help`). Or, without coordinates, "
-                   "--lines or --distances.")
-@click.option("--lines", "lines_path", metavar="CSV",
-              help="Lines horizontal/vertical on the facade: id,x1_px,y1_px,x2_px,y2_px,direction (h|v); "
-                   "at least two of each. Needs a scale: --distance or --rectangle.")
-@click.option("--pixels", "pixels_path", metavar="CSV",
-              help="Marked points id,x_px,y_px named by --distance, --rectangle or --distances.")
-@click.option("--distance", "distances", multiple=True, metavar="A,B,METRES[,SIGMA]",
-              help="A known length between two marked points (repeatable); A is the origin, X along AB.")
-@click.option("--rectangle", metavar="P1,P2,P3,P4,W,H",
-              help="Four marked corners of a rectangle of known width and height (metres).")
-@click.option("--distances", "distances_path", metavar="CSV",
-              help="Measured distances from,to,distance_m[,sigma_m] between marked points (tape, laser "
-                   "meter): plane coordinates by trilateration, then the usual least squares.")
-@click.option("--line-sigma-px", type=float, default=1.0, show_default=True,
-              help="Precision of the marked line end points, pixels (propagated to the result).")
-@click.option("--check", "check_path", metavar="CSV",
-              help="With --lines: points CSV whose points all serve as check points.")
-@click.option("--points-frame", type=click.Choice(["display", "raw"]), default="display", show_default=True,
-              help="Frame of the pixel coordinates: as a viewer shows the photo (EXIF orientation "
-                   "applied) or the stored pixel grid.")
+@click.option(
+    "--points",
+    "points_path",
+    metavar="CSV|.points",
+    help="Control/check points (see `rectify solve --help`). Or, without coordinates, --lines or --distances.",
+)
+@click.option(
+    "--lines",
+    "lines_path",
+    metavar="CSV",
+    help="Lines horizontal/vertical on the facade: id,x1_px,y1_px,x2_px,y2_px,direction (h|v); "
+    "at least two of each. Needs a scale: --distance or --rectangle.",
+)
+@click.option(
+    "--pixels",
+    "pixels_path",
+    metavar="CSV",
+    help="Marked points id,x_px,y_px named by --distance, --rectangle or --distances.",
+)
+@click.option(
+    "--distance",
+    "distances",
+    multiple=True,
+    metavar="A,B,METRES[,SIGMA]",
+    help="A known length between two marked points (repeatable); A is the origin, X along AB.",
+)
+@click.option(
+    "--rectangle",
+    metavar="P1,P2,P3,P4,W,H",
+    help="Four marked corners of a rectangle of known width and height (metres).",
+)
+@click.option(
+    "--distances",
+    "distances_path",
+    metavar="CSV",
+    help="Measured distances from,to,distance_m[,sigma_m] between marked points (tape, laser "
+    "meter): plane coordinates by trilateration, then the usual least squares.",
+)
+@click.option(
+    "--line-sigma-px",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="Precision of the marked line end points, pixels (propagated to the result).",
+)
+@click.option(
+    "--check", "check_path", metavar="CSV", help="With --lines: points CSV whose points all serve as check points."
+)
+@click.option(
+    "--points-frame",
+    type=click.Choice(["display", "raw"]),
+    default="display",
+    show_default=True,
+    help="Frame of the pixel coordinates: as a viewer shows the photo (EXIF orientation "
+    "applied) or the stored pixel grid.",
+)
 @click.option("--gsd", type=float, metavar="METRES", help="Output pixel size (default: design GSD of --scale).")
-@click.option("--extent", metavar="X0,Y0,X1,Y1",
-              help="Output extent in facade metres (outer pixel edges). Default: what the photo sees, "
-                   "clipped to the control and check points plus 5 %.")
-@click.option("--interp", "interpolation", type=click.Choice(["nearest", "linear", "cubic", "lanczos"]),
-              help="Interpolation (default: cubic, chosen by measurement).")
-@click.option("--antialias", type=click.Choice(["auto", "on", "off"]), default="auto", show_default=True,
-              help="Reduce the photo first when the output is much coarser than the photo.")
-@click.option("--format", "formats", multiple=True, type=click.Choice(["tif", "png", "jpg"]),
-              help="Outputs to write (repeatable). Default: tif and jpg (PNG is lossless and transparent "
-                   "but slow to encode for large rasters).")
-@click.option("--compress", type=click.Choice(["deflate", "lzw", "zstd", "jpeg", "none"]), default="deflate",
-              show_default=True, help="GeoTIFF compression: deflate and lzw every TIFF reader opens; zstd is "
-                                      "smaller but GDAL-only (not OpenCV, Pillow, Photoshop); jpeg is lossy.")
+@click.option(
+    "--extent",
+    metavar="X0,Y0,X1,Y1",
+    help="Output extent in facade metres (outer pixel edges). Default: what the photo sees, "
+    "clipped to the control and check points plus 5 %.",
+)
+@click.option(
+    "--interp",
+    "interpolation",
+    type=click.Choice(["nearest", "linear", "cubic", "lanczos"]),
+    help="Interpolation (default: cubic, chosen by measurement).",
+)
+@click.option(
+    "--antialias",
+    type=click.Choice(["auto", "on", "off"]),
+    default="auto",
+    show_default=True,
+    help="Reduce the photo first when the output is much coarser than the photo.",
+)
+@click.option(
+    "--format",
+    "formats",
+    multiple=True,
+    type=click.Choice(["tif", "png", "jpg"]),
+    help="Outputs to write (repeatable). Default: tif and jpg (PNG is lossless and transparent "
+    "but slow to encode for large rasters).",
+)
+@click.option(
+    "--compress",
+    type=click.Choice(["deflate", "lzw", "zstd", "jpeg", "none"]),
+    default="deflate",
+    show_default=True,
+    help="GeoTIFF compression: deflate and lzw every TIFF reader opens; zstd is "
+    "smaller but GDAL-only (not OpenCV, Pillow, Photoshop); jpeg is lossy.",
+)
 @click.option("--cog", is_flag=True, help="Write the GeoTIFF as a Cloud-Optimised GeoTIFF with overviews.")
 @click.option("--force", is_flag=True, help="Allow an output larger than the size limit.")
 @click.option("--no-dxf", is_flag=True, help="Do not write the CAD drawing <stem>.dxf.")
-@click.option("--dxf-units", type=click.Choice(["m", "mm"]), default="m", show_default=True,
-              help="Drawing units of the DXF (architects often draw in millimetres).")
-@click.option("--dxf-absolute-image-path", is_flag=True,
-              help="Reference the DXF's image underlay by absolute path (some CAD programs need it).")
-@click.option("--elements", "elements_path", metavar="GEOJSON|SHP|DXF",
-              help="Architectural elements (polygons/lines in facade metres with layer and id) to draw "
-                   "into the DXF and export as GeoJSON and Shapefile.")
+@click.option(
+    "--dxf-units",
+    type=click.Choice(["m", "mm"]),
+    default="m",
+    show_default=True,
+    help="Drawing units of the DXF (architects often draw in millimetres).",
+)
+@click.option(
+    "--dxf-absolute-image-path",
+    is_flag=True,
+    help="Reference the DXF's image underlay by absolute path (some CAD programs need it).",
+)
+@click.option(
+    "--elements",
+    "elements_path",
+    metavar="GEOJSON|SHP|DXF",
+    help="Architectural elements (polygons/lines in facade metres with layer and id) to draw "
+    "into the DXF and export as GeoJSON and Shapefile.",
+)
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
 @target_options
 @common_solve_options
-def command(photo, points_path, lines_path, pixels_path, distances, rectangle, distances_path, line_sigma_px,
-            check_path, points_frame, gsd, extent, interpolation, antialias, formats, compress, cog, force, no_dxf,
-            dxf_units, dxf_absolute_image_path, elements_path, out_dir, coords_path, auto_targets, seed_path,
-            marker_rule, camera, scale, graphical_error_mm, tolerance, drop_outliers, strict):
+def command(
+    photo,
+    points_path,
+    lines_path,
+    pixels_path,
+    distances,
+    rectangle,
+    distances_path,
+    line_sigma_px,
+    check_path,
+    points_frame,
+    gsd,
+    extent,
+    interpolation,
+    antialias,
+    formats,
+    compress,
+    cog,
+    force,
+    no_dxf,
+    dxf_units,
+    dxf_absolute_image_path,
+    elements_path,
+    out_dir,
+    coords_path,
+    auto_targets,
+    seed_path,
+    marker_rule,
+    camera,
+    scale,
+    graphical_error_mm,
+    tolerance,
+    drop_outliers,
+    strict,
+):
     """Rectify PHOTO onto the facade plane with one resampling.
 
     For every output pixel: facade X, Y -> inverse transform -> lens distortion -> photo
@@ -85,27 +185,56 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
     geometric = lines_path or distances_path
     auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
     if bool(points_path or auto) == bool(geometric):
-        raise SettingsError("give control points (--points, or --coords for targets measured on the photo) or, "
-                            "without coordinates, --lines or --distances (exactly one of them)")
+        raise SettingsError(
+            "give control points (--points, or --coords for targets measured on the photo) or, "
+            "without coordinates, --lines or --distances (exactly one of them)"
+        )
     elements = None
-    if elements_path:   # read first: a bad elements file fails before any work
+    if elements_path:  # read first: a bad elements file fails before any work
         elements = read_elements(elements_path)
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
-    raster = actions.RasterSettings(gsd_m=gsd, extent=parse_extent(extent), interpolation=interpolation,
-                                    antialias=antialias, formats=tuple(formats) or actions.DEFAULT_FORMATS,
-                                    force=force, dxf=not no_dxf, dxf_units=dxf_units,
-                                    dxf_absolute_image_path=dxf_absolute_image_path, compress=compress, cog=cog)
-    settings = SolveSettings(scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance,
-                             drop_outliers=drop_outliers)
-    geo_in = None if points_path or auto else actions.GeometricInputs(
-        pixels_path=pixels_path, lines_path=lines_path, distances=tuple(distances), rectangle=rectangle,
-        distances_path=distances_path, line_sigma_px=line_sigma_px, check_path=check_path)
+    raster = actions.RasterSettings(
+        gsd_m=gsd,
+        extent=parse_extent(extent),
+        interpolation=interpolation,
+        antialias=antialias,
+        formats=tuple(formats) or actions.DEFAULT_FORMATS,
+        force=force,
+        dxf=not no_dxf,
+        dxf_units=dxf_units,
+        dxf_absolute_image_path=dxf_absolute_image_path,
+        compress=compress,
+        cog=cog,
+    )
+    settings = SolveSettings(
+        scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance, drop_outliers=drop_outliers
+    )
+    geo_in = (
+        None
+        if points_path or auto
+        else actions.GeometricInputs(
+            pixels_path=pixels_path,
+            lines_path=lines_path,
+            distances=tuple(distances),
+            rectangle=rectangle,
+            distances_path=distances_path,
+            line_sigma_px=line_sigma_px,
+            check_path=check_path,
+        )
+    )
     # A colour JPEG is decoded after the solve, at the resolution the output needs
     # (actions.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
-    inputs = actions.load_inputs(points_path, camera, image_path=photo, points_frame=points_frame,
-                                 decode_image=not is_colour_jpeg(photo), auto_targets=auto)
+    inputs = actions.load_inputs(
+        points_path,
+        camera,
+        image_path=photo,
+        points_frame=points_frame,
+        decode_image=not is_colour_jpeg(photo),
+        auto_targets=auto,
+    )
     with progress_bar(total=None, unit="rows", desc="rectifying", leave=False) as bar:
+
         def progress(done, total):
             bar.total = total
             bar.update(done - bar.n)
@@ -114,20 +243,26 @@ def command(photo, points_path, lines_path, pixels_path, distances, rectangle, d
         # a failure leaves OUTDIR as it was (rectify.staging).
         stem = os.path.splitext(os.path.basename(inputs.image_info["path"]))[0]
         with staging.staged_outputs(out_dir, stem) as stage:
-            report = actions.rectify_image(inputs, stage, raster, settings, geometric=geo_in, elements=elements,
-                                           progress=progress)
+            report = actions.rectify_image(
+                inputs, stage, raster, settings, geometric=geo_in, elements=elements, progress=progress
+            )
             if dxf_absolute_image_path and not no_dxf:
                 retarget_underlay(os.path.join(stage, f"{stem}.dxf"), stage, os.path.abspath(out_dir))
     print_solution(report)
     r = report["raster"]
-    click.echo(f"raster {r['width']}x{r['height']} px at {r['gsd_m'] * 1e3:.2f} mm, extent "
-               + ", ".join(f"{v:.3f}" for v in r["extent"]) + " m")
+    click.echo(
+        f"raster {r['width']}x{r['height']} px at {r['gsd_m'] * 1e3:.2f} mm, extent "
+        + ", ".join(f"{v:.3f}" for v in r["extent"])
+        + " m"
+    )
     g = report.get("gsd_map") or {}
     if g.get("share_meeting_design") is not None:
-        which = "design" if report.get("scale") else "output"   # without a scale: the raster's GSD
-        click.echo(f"source GSD {g['min_m'] * 1e3:.1f}-{g['max_m'] * 1e3:.1f} mm; "
-                   f"{100 * g['share_meeting_design']:.0f} % of the facade meets the {which} GSD "
-                   f"{g['design_gsd_m'] * 1e3:.1f} mm")
+        which = "design" if report.get("scale") else "output"  # without a scale: the raster's GSD
+        click.echo(
+            f"source GSD {g['min_m'] * 1e3:.1f}-{g['max_m'] * 1e3:.1f} mm; "
+            f"{100 * g['share_meeting_design']:.0f} % of the facade meets the {which} GSD "
+            f"{g['design_gsd_m'] * 1e3:.1f} mm"
+        )
     click.echo(f"wrote {', '.join(r['files'])} to {out_dir}")
     if strict and report["verdict"] == "fail":
         sys.exit(1)

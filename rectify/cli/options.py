@@ -1,4 +1,5 @@
 """Options shared by several subcommands, defined once."""
+
 from __future__ import annotations
 
 import click
@@ -34,25 +35,38 @@ def parse_extent(text: str | None) -> tuple[float, float, float, float] | None:
 
 
 camera_option = click.option(
-    "--camera", "camera", metavar="FILE|preset:NAME",
+    "--camera",
+    "camera",
+    metavar="FILE|preset:NAME",
     help="Calibration (OpenCV YAML/XML, Metashape XML, Agisoft Lens XML, rectify JSON) or a preset "
-         "(preset:canon-eos-100d, preset:pentax-kx, preset:huawei-p20-pro, preset:xiaomi-mi-4k). "
-         "Omitted: no distortion correction.")
+    "(preset:canon-eos-100d, preset:pentax-kx, preset:huawei-p20-pro, preset:xiaomi-mi-4k). "
+    "Omitted: no distortion correction.",
+)
 scale_option = click.option("--scale", metavar="1:N", help="Scale of representation, e.g. 1:50.")
 graphical_error_option = click.option(
-    "--graphical-error-mm", type=float, default=0.2, show_default=True,
-    help="Graphical error of the drawing in mm (0.1-0.2); E_GR = this x scale denominator.")
+    "--graphical-error-mm",
+    type=float,
+    default=0.2,
+    show_default=True,
+    help="Graphical error of the drawing in mm (0.1-0.2); E_GR = this x scale denominator.",
+)
 tolerance_option = click.option(
-    "--tolerance", default="egr", show_default=True, metavar="egr|K gsd|METRES",
-    help="Tolerance for residuals: 'egr' (graphical error), '2.5gsd', or a length such as 0.01 or 12mm.")
+    "--tolerance",
+    default="egr",
+    show_default=True,
+    metavar="egr|K gsd|METRES",
+    help="Tolerance for residuals: 'egr' (graphical error), '2.5gsd', or a length such as 0.01 or 12mm.",
+)
 drop_outliers_option = click.option(
-    "--drop-outliers", is_flag=True, help="Exclude control points flagged by data snooping and refit.")
+    "--drop-outliers", is_flag=True, help="Exclude control points flagged by data snooping and refit."
+)
 strict_option = click.option("--strict", is_flag=True, help="Exit with code 1 when the verdict is 'fail'.")
 
 
 def common_solve_options(fn):
-    for option in reversed([camera_option, scale_option, graphical_error_option, tolerance_option,
-                            drop_outliers_option, strict_option]):
+    for option in reversed(
+        [camera_option, scale_option, graphical_error_option, tolerance_option, drop_outliers_option, strict_option]
+    ):
         fn = option(fn)
     return fn
 
@@ -60,17 +74,34 @@ def common_solve_options(fn):
 def target_options(fn):
     """--coords, --auto-targets, --seed, --marker-rule: control points measured on the photo
     (:mod:`rectify.targets`) instead of read from --points."""
-    for option in reversed([
-        click.option("--coords", "coords_path", metavar="CSV",
-                     help="Instead of --points: the targets' coordinates id,X,Y[,role][,marker]; they are "
-                          "measured on the photo (see `rectify targets`)."),
-        click.option("--auto-targets", "auto_targets", metavar="DICT",
-                     help="With --coords: coded markers of this dictionary (e.g. DICT_4X4_50), found with no click."),
-        click.option("--seed", "seed_path", metavar="CSV",
-                     help="With --coords: at least four uncoded targets marked by hand, id,x_px,y_px."),
-        click.option("--marker-rule", metavar="TEMPLATE",
-                     help="With --auto-targets: the point id of a marker id, e.g. 'T{id:02d}'."),
-    ]):
+    for option in reversed(
+        [
+            click.option(
+                "--coords",
+                "coords_path",
+                metavar="CSV",
+                help="Instead of --points: the targets' coordinates id,X,Y[,role][,marker]; they are "
+                "measured on the photo (see `rectify targets`).",
+            ),
+            click.option(
+                "--auto-targets",
+                "auto_targets",
+                metavar="DICT",
+                help="With --coords: coded markers of this dictionary (e.g. DICT_4X4_50), found with no click.",
+            ),
+            click.option(
+                "--seed",
+                "seed_path",
+                metavar="CSV",
+                help="With --coords: at least four uncoded targets marked by hand, id,x_px,y_px.",
+            ),
+            click.option(
+                "--marker-rule",
+                metavar="TEMPLATE",
+                help="With --auto-targets: the point id of a marker id, e.g. 'T{id:02d}'.",
+            ),
+        ]
+    ):
         fn = option(fn)
     return fn
 
@@ -79,8 +110,10 @@ def auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_
     """The AutoTargets the target options ask for, or None; SettingsError for a wrong mix."""
     if coords_path is None:
         if auto_targets or seed_path or marker_rule:
-            raise SettingsError("--auto-targets, --seed and --marker-rule go with --coords (the targets' "
-                                "coordinates); add --coords COORDS.csv")
+            raise SettingsError(
+                "--auto-targets, --seed and --marker-rule go with --coords (the targets' "
+                "coordinates); add --coords COORDS.csv"
+            )
         return None
     if points_path:
         raise SettingsError("give --points (marked points) or --coords (targets measured on the photo), not both")

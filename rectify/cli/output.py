@@ -1,4 +1,5 @@
 """Readable terminal output of a solve report (the report dict of rectify.solve)."""
+
 from __future__ import annotations
 
 import functools
@@ -10,12 +11,12 @@ import click
 from rectify.relief import summary_line
 from rectify.writers.numbers import millimetres
 
-
 _mm = functools.partial(millimetres, width=6)
 
 
 class _NoBar:
     """What a disabled tqdm bar does: counts, draws nothing."""
+
     n, total = 0, None
 
     def __enter__(self):
@@ -37,8 +38,10 @@ def progress_bar(*, disable: bool | None = None, **kwargs):
     (its import reads package metadata: ~60 ms of every run otherwise)."""
     if disable or (disable is None and not sys.stderr.isatty()):
         return _NoBar()
-    from tqdm import tqdm   # third-party, ~60 ms: only when a bar is drawn
+    from tqdm import tqdm  # third-party, ~60 ms: only when a bar is drawn
+
     return tqdm(disable=disable, **kwargs)
+
 
 #: Up to this many points, the table lists every point (control, dropped, check); above it,
 #: a summary and the :data:`WORST_LISTED` largest residuals (the JSON report has them all).
@@ -50,8 +53,10 @@ def _control_row(e: dict) -> str:
     flag = "OUTLIER" if e["outlier"] else ""
     if e["verdict"] == "fail":
         flag = (flag + " over tolerance").strip()
-    return (f"{e['id']:<12} {'control':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
-            f"{_mm(e['residual_m']):>7} {_mm(e['loo_residual_m']):>7}  {flag}")
+    return (
+        f"{e['id']:<12} {'control':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
+        f"{_mm(e['residual_m']):>7} {_mm(e['loo_residual_m']):>7}  {flag}"
+    )
 
 
 def _dropped_row(e: dict) -> str:
@@ -60,8 +65,10 @@ def _dropped_row(e: dict) -> str:
 
 def _check_row(e: dict) -> str:
     flag = "over tolerance" if e["verdict"] == "fail" else ""
-    return (f"{e['id']:<12} {'check':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
-            f"{_mm(e['residual_m']):>7} {'':>7}  {flag}")
+    return (
+        f"{e['id']:<12} {'check':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
+        f"{_mm(e['residual_m']):>7} {'':>7}  {flag}"
+    )
 
 
 _ROWS = {"control": _control_row, "dropped": _dropped_row, "check": _check_row}
@@ -83,12 +90,15 @@ def point_table(r: dict) -> list[str]:
     n = sum(len(r[role]) for role in roles)
     if n <= FULL_TABLE_MAX:
         return [header] + [_ROWS[role](e) for role in roles for e in r[role]]
-    worst = heapq.nlargest(WORST_LISTED, ((_size(e, role), role, e) for role in roles for e in r[role]),
-                           key=lambda t: t[0])
+    worst = heapq.nlargest(
+        WORST_LISTED, ((_size(e, role), role, e) for role in roles for e in r[role]), key=lambda t: t[0]
+    )
     over = sum(1 for role in ("control", "check") for e in r[role] if e["verdict"] == "fail")
     flagged = sum(1 for e in r["control"] if e["outlier"])
-    summary = (f"{n:,} points: {over:,} over tolerance, {flagged:,} flagged OUTLIER, {len(r['dropped']):,} dropped; "
-               f"the {len(worst)} largest residuals:")
+    summary = (
+        f"{n:,} points: {over:,} over tolerance, {flagged:,} flagged OUTLIER, {len(r['dropped']):,} dropped; "
+        f"the {len(worst)} largest residuals:"
+    )
     more = f"... {n - len(worst):,} more points in the JSON report (--json REPORT.json)"
     return [summary, header] + [_ROWS[role](e) for _, role, e in worst] + [more]
 
@@ -109,8 +119,10 @@ def print_solution(r: dict) -> None:
     if r["rmse_check_m"] is not None:
         line += f", check {_mm(r['rmse_check_m']).strip()} mm"
     echo(line)
-    echo(f"CE90 {_mm(r['ce90_m']).strip()} mm, NSSDA 95 % {_mm(r['nssda95_m']).strip()} mm "
-         f"(from {r['accuracy_from']} points, assuming circular normal errors)")
+    echo(
+        f"CE90 {_mm(r['ce90_m']).strip()} mm, NSSDA 95 % {_mm(r['nssda95_m']).strip()} mm "
+        f"(from {r['accuracy_from']} points, assuming circular normal errors)"
+    )
     for loc in r["located"]:
         if loc["X"] is None:
             echo(f"located {loc['id']}: not on the facade ({loc.get('note', '')})")
@@ -122,8 +134,10 @@ def print_solution(r: dict) -> None:
         s = r["resection"]
         if "resection" in s:
             h, k = s["homography"]["rmse_check_m"], s["resection"]["rmse_check_m"]
-            echo(f"3D control: {s['used']} used; check RMSE homography {_mm(h).strip()} mm, "
-                 f"resection {_mm(k).strip()} mm")
+            echo(
+                f"3D control: {s['used']} used; check RMSE homography {_mm(h).strip()} mm, "
+                f"resection {_mm(k).strip()} mm"
+            )
     if r.get("relief"):
         echo(summary_line(r["relief"]))
     for w in r["warnings"] + r.get("notes", []):
@@ -131,7 +145,9 @@ def print_solution(r: dict) -> None:
     if r["verdict"] == "none":
         echo("verdict: none (no tolerance: give --scale 1:N or --tolerance as a length)")
     else:
-        res = r.get("resolution")   # with a raster: does the photo resolve the drawing scale?
+        res = r.get("resolution")  # with a raster: does the photo resolve the drawing scale?
         geometry = " for geometry" if res else ""
-        echo(f"verdict: {r['verdict'].upper()}{geometry} (tolerance {r['tolerance_rule']})"
-             + (f"; {res['text']}" if res else ""))
+        echo(
+            f"verdict: {r['verdict'].upper()}{geometry} (tolerance {r['tolerance_rule']})"
+            + (f"; {res['text']}" if res else "")
+        )

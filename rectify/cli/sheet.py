@@ -1,4 +1,5 @@
 """``rectify sheet``: the drawing sheet (PDF) of a rectified facade at a stated scale."""
+
 from __future__ import annotations
 
 import click
@@ -10,17 +11,32 @@ from rectify.writers.sheet.pdf import sheet_from_report
 @click.command(short_help="PDF drawing sheet of a rectified facade at scale, with title block and point table.")
 @click.argument("report", metavar="REPORT.json")
 @click.option("--paper", default="A3", show_default=True, metavar="A0..A4|WxHmm", help="Paper size.")
-@click.option("--orientation", type=click.Choice(["auto", "landscape", "portrait"]), default="auto",
-              show_default=True, help="auto: the one needing fewer sheets.")
+@click.option(
+    "--orientation",
+    type=click.Choice(["auto", "landscape", "portrait"]),
+    default="auto",
+    show_default=True,
+    help="auto: the one needing fewer sheets.",
+)
 @click.option("--scale", metavar="1:N", help="Drawing scale (default: the report's).")
 @click.option("--elements", "elements_path", metavar="GEOJSON|SHP|DXF", help="Elements to draw, with their ids.")
 @click.option("--project", default="", help="Project name for the title block (default: the report's).")
 @click.option("--facade", default=None, help="Facade name for the title block (default: the report's stem).")
-@click.option("--image", "image_path", metavar="PNG|JPEG|TIF",
-              help="The rectified image (default: the one listed in the report, beside it).")
-@click.option("--exaggeration", type=float, metavar="K",
-              help="Residual vectors drawn K times their size (default: automatic, stated on the sheet).")
-@click.option("-o", "--out", "out_path", metavar="facade.pdf", help="Output PDF (default: <stem>.pdf beside the report).")
+@click.option(
+    "--image",
+    "image_path",
+    metavar="PNG|JPEG|TIF",
+    help="The rectified image (default: the one listed in the report, beside it).",
+)
+@click.option(
+    "--exaggeration",
+    type=float,
+    metavar="K",
+    help="Residual vectors drawn K times their size (default: automatic, stated on the sheet).",
+)
+@click.option(
+    "-o", "--out", "out_path", metavar="facade.pdf", help="Output PDF (default: <stem>.pdf beside the report)."
+)
 def command(report, paper, orientation, scale, elements_path, project, facade, image_path, exaggeration, out_path):
     """Draw REPORT.json's rectified image at true scale (1 m = 1000/N mm on paper) with a
     coordinate grid in facade metres, scale bar, up arrow, control and check points with
@@ -29,10 +45,21 @@ def command(report, paper, orientation, scale, elements_path, project, facade, i
     is split over numbered sheets with overlaps, match lines and a key plan, never shrunk.
     """
     elements = read_elements(elements_path) if elements_path else None
-    result = sheet_from_report(report, out_path, paper=paper, orientation=orientation, scale=scale,
-                               elements=elements, project=project, facade=facade, image_path=image_path,
-                               exaggeration=exaggeration)
+    result = sheet_from_report(
+        report,
+        out_path,
+        paper=paper,
+        orientation=orientation,
+        scale=scale,
+        elements=elements,
+        project=project,
+        facade=facade,
+        image_path=image_path,
+        exaggeration=exaggeration,
+    )
     t = result.tiling
     how = "1 sheet" if len(t.tiles) == 1 else f"{len(t.tiles)} sheets ({t.rows} x {t.cols}, key plan on each)"
-    click.echo(f"wrote {result.path}: {how} of {t.frame.width:g} x {t.frame.height:g} mm at 1:{t.scale:g}, "
-               f"{result.pages} pages in all; residuals drawn x {result.exaggeration:g}")
+    click.echo(
+        f"wrote {result.path}: {how} of {t.frame.width:g} x {t.frame.height:g} mm at 1:{t.scale:g}, "
+        f"{result.pages} pages in all; residuals drawn x {result.exaggeration:g}"
+    )

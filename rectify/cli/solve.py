@@ -1,4 +1,5 @@
 """``rectify solve``: fit the transform of one photo and print residuals and the verdict."""
+
 from __future__ import annotations
 
 import sys
@@ -15,9 +16,13 @@ from rectify.writers.report_json import write_report_json
 
 
 @click.command(short_help="Fit the transform from control points; print residuals and verdict.")
-@click.option("--points", "points_path", metavar="CSV|.points",
-              help="Control/check points: CSV id,x_px,y_px,X,Y[,role,sigma_px,sigma_m] "
-                   "(or E,N,H instead of X,Y), or a QGIS .points file.")
+@click.option(
+    "--points",
+    "points_path",
+    metavar="CSV|.points",
+    help="Control/check points: CSV id,x_px,y_px,X,Y[,role,sigma_px,sigma_m] "
+    "(or E,N,H instead of X,Y), or a QGIS .points file.",
+)
 @click.option("--image", "image_path", metavar="PHOTO", help="The photo (for its size and EXIF orientation).")
 @click.option("--size", metavar="WxH", help="Photo size in pixels when the photo itself is not given.")
 @click.option("--gsd", type=float, metavar="METRES", help="GSD a 'K gsd' tolerance refers to (default E_GR / 2).")
@@ -25,8 +30,24 @@ from rectify.writers.report_json import write_report_json
 @click.option("--json", "json_path", metavar="REPORT.json", help="Write the full report as JSON.")
 @target_options
 @common_solve_options
-def command(points_path, image_path, size, gsd, locate_path, json_path, coords_path, auto_targets, seed_path,
-            marker_rule, camera, scale, graphical_error_mm, tolerance, drop_outliers, strict):
+def command(
+    points_path,
+    image_path,
+    size,
+    gsd,
+    locate_path,
+    json_path,
+    coords_path,
+    auto_targets,
+    seed_path,
+    marker_rule,
+    camera,
+    scale,
+    graphical_error_mm,
+    tolerance,
+    drop_outliers,
+    strict,
+):
     """Fit the 8-parameter projective transform of one photo by least squares.
 
     Prints per-point residuals (control points with their leave-one-out residual and
@@ -34,14 +55,24 @@ def command(points_path, image_path, size, gsd, locate_path, json_path, coords_p
     verdict. Exit code 0 on success (also for a 'fail' verdict unless --strict), 2 for
     bad input.
     """
-    settings = SolveSettings(scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance,
-                             gsd_m=gsd, drop_outliers=drop_outliers)
+    settings = SolveSettings(
+        scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance, gsd_m=gsd, drop_outliers=drop_outliers
+    )
     auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
     if points_path is None and auto is None:
-        raise SettingsError("give the control points (--points) or the targets' coordinates (--coords with "
-                            "--auto-targets or --seed, measured on --image)")
-    inputs = load_inputs(points_path, camera, image_path=image_path, size=parse_size(size),
-                         locate_path=locate_path, decode_image=False, auto_targets=auto)
+        raise SettingsError(
+            "give the control points (--points) or the targets' coordinates (--coords with "
+            "--auto-targets or --seed, measured on --image)"
+        )
+    inputs = load_inputs(
+        points_path,
+        camera,
+        image_path=image_path,
+        size=parse_size(size),
+        locate_path=locate_path,
+        decode_image=False,
+        auto_targets=auto,
+    )
     report = solve_report(solve_photo(inputs, settings))
     print_solution(report)
     if json_path:

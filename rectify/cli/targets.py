@@ -1,44 +1,96 @@
 """``rectify targets``: measure the survey targets of a photo automatically."""
+
 from __future__ import annotations
 
 import click
 
 from rectify.cli.options import camera_option
+from rectify.targets.coded import parse_targets_spec
 from rectify.targets.measure import KIND_CHOICES, TargetSettings
 from rectify.targets.preview import write_preview
-from rectify.targets.coded import parse_targets_spec
 from rectify.targets.run import measure_photo, result_in_frame
 from rectify.targets.write import table_lines, write_points
 
 
 @click.command(short_help="Find and measure the targets of a photo (coded markers, or from 4 seeds).")
 @click.argument("photo", metavar="PHOTO")
-@click.option("--coords", "coords_path", required=True, metavar="CSV",
-              help="The targets: id,X,Y[,role][,marker][,sigma_m] in facade metres (no pixels needed).")
+@click.option(
+    "--coords",
+    "coords_path",
+    required=True,
+    metavar="CSV",
+    help="The targets: id,X,Y[,role][,marker][,sigma_m] in facade metres (no pixels needed).",
+)
 @camera_option
-@click.option("--aruco", "dictionary", metavar="DICT",
-              help="Coded markers of this dictionary (DICT_4X4_50, DICT_APRILTAG_36H11, ...; "
-                   "aruco:DICT also accepted), found and identified with no seed.")
-@click.option("--seed", "seed_path", metavar="CSV",
-              help="At least four targets marked by hand: id,x_px,y_px[,sigma_px]. The others are "
-                   "predicted from them, searched for and refined.")
-@click.option("--kind", type=click.Choice(KIND_CHOICES), default="auto", show_default=True,
-              help="Uncoded targets: quadrant (checker) or circle (disc on a ring); auto tells them apart.")
-@click.option("--marker-rule", metavar="TEMPLATE",
-              help="Point id of a marker id, e.g. 'T{id:02d}' (marker 7 is point T07); a marker column "
-                   "in the coordinates wins.")
-@click.option("--target-size", "target_size", type=float, metavar="METRES",
-              help="Radius of the uncoded targets' disc, metres (default: measured at the seeds).")
-@click.option("--points-frame", type=click.Choice(["display", "raw"]), default="display", show_default=True,
-              help="Frame of the seed pixels and of the written points: as a viewer shows the photo "
-                   "(EXIF orientation applied) or the stored pixel grid.")
-@click.option("-o", "--out", "out_path", required=True, metavar="points.csv",
-              help="The points CSV id,x_px,y_px,X,Y,role,sigma_px,sigma_m (suspects with role off, "
-                   "targets not found listed as comments).")
-@click.option("--preview", "preview_path", metavar="targets.png",
-              help="Also draw each target's search window, found centre and id over the photo.")
-def command(photo, coords_path, camera, dictionary, seed_path, kind, marker_rule, target_size, points_frame,
-            out_path, preview_path):
+@click.option(
+    "--aruco",
+    "dictionary",
+    metavar="DICT",
+    help="Coded markers of this dictionary (DICT_4X4_50, DICT_APRILTAG_36H11, ...; "
+    "aruco:DICT also accepted), found and identified with no seed.",
+)
+@click.option(
+    "--seed",
+    "seed_path",
+    metavar="CSV",
+    help="At least four targets marked by hand: id,x_px,y_px[,sigma_px]. The others are "
+    "predicted from them, searched for and refined.",
+)
+@click.option(
+    "--kind",
+    type=click.Choice(KIND_CHOICES),
+    default="auto",
+    show_default=True,
+    help="Uncoded targets: quadrant (checker) or circle (disc on a ring); auto tells them apart.",
+)
+@click.option(
+    "--marker-rule",
+    metavar="TEMPLATE",
+    help="Point id of a marker id, e.g. 'T{id:02d}' (marker 7 is point T07); a marker column in the coordinates wins.",
+)
+@click.option(
+    "--target-size",
+    "target_size",
+    type=float,
+    metavar="METRES",
+    help="Radius of the uncoded targets' disc, metres (default: measured at the seeds).",
+)
+@click.option(
+    "--points-frame",
+    type=click.Choice(["display", "raw"]),
+    default="display",
+    show_default=True,
+    help="Frame of the seed pixels and of the written points: as a viewer shows the photo "
+    "(EXIF orientation applied) or the stored pixel grid.",
+)
+@click.option(
+    "-o",
+    "--out",
+    "out_path",
+    required=True,
+    metavar="points.csv",
+    help="The points CSV id,x_px,y_px,X,Y,role,sigma_px,sigma_m (suspects with role off, "
+    "targets not found listed as comments).",
+)
+@click.option(
+    "--preview",
+    "preview_path",
+    metavar="targets.png",
+    help="Also draw each target's search window, found centre and id over the photo.",
+)
+def command(
+    photo,
+    coords_path,
+    camera,
+    dictionary,
+    seed_path,
+    kind,
+    marker_rule,
+    target_size,
+    points_frame,
+    out_path,
+    preview_path,
+):
     """Measure the targets listed in the coordinates file on PHOTO.
 
     Coded markers (--aruco) are found and identified anywhere on the photo; their centre is
@@ -51,10 +103,15 @@ def command(photo, coords_path, camera, dictionary, seed_path, kind, marker_rule
     Writes the points CSV for `rectify solve/image --points` with sigma_px from the
     refinement, prints a table (found / suspect / not found per id). Exit 2 on bad input.
     """
-    settings = TargetSettings(kind=kind, dictionary=parse_targets_spec(dictionary) if dictionary else None,
-                              marker_rule=marker_rule, target_radius_m=target_size)
-    ph, result = measure_photo(photo, coords_path, camera=camera, seed_path=seed_path, settings=settings,
-                               frame=points_frame)
+    settings = TargetSettings(
+        kind=kind,
+        dictionary=parse_targets_spec(dictionary) if dictionary else None,
+        marker_rule=marker_rule,
+        target_radius_m=target_size,
+    )
+    ph, result = measure_photo(
+        photo, coords_path, camera=camera, seed_path=seed_path, settings=settings, frame=points_frame
+    )
     shown = result_in_frame(result, ph, points_frame)
     write_points(shown, out_path, photo=str(photo), frame=points_frame)
     if preview_path:

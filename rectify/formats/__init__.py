@@ -18,10 +18,11 @@ module                 format                                      read / write
 :func:`read_points` tells our CSV from QGIS ``.points`` by the header line, whatever the
 extension; :func:`read_elements` picks the reader by the extension (:data:`ELEMENT_READERS`).
 """
+
 from __future__ import annotations
 
 import os
-from typing import Callable
+from collections.abc import Callable
 
 from rectify.elements import Elements
 from rectify.errors import InputFileError
@@ -48,7 +49,7 @@ def read_elements(path, units: str | None = None) -> Elements:
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in ELEMENT_READERS and any(os.path.exists(p) for p in shapefile_paths(path).values()):
-        ext = ".shp"   # the stem of a <stem>_polygons.shp / <stem>_lines.shp pair
+        ext = ".shp"  # the stem of a <stem>_polygons.shp / <stem>_lines.shp pair
     if ext not in ELEMENT_READERS:
         raise InputFileError(f"elements file {path}: unknown type; give a .geojson, .shp or .dxf file")
     return ELEMENT_READERS[ext](path, units=units)

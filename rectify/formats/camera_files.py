@@ -21,6 +21,7 @@ Files are untrusted (the app may run on a shared server): XML is parsed with def
 (entity declarations are refused), files are size-capped (:mod:`rectify.formats.text`),
 nothing read is evaluated.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -45,8 +46,13 @@ from rectify.formats.text import MAX_TEXT_BYTES, excerpt, read_capped_bytes
 #: an OpenCV file with per-view extrinsics a few hundred.
 MAX_FILE_BYTES = MAX_TEXT_BYTES
 WRITE_FORMATS = ("json", "opencv-yaml", "opencv-xml", "metashape-xml")
-READ_FORMATS = ("preset:NAME", "rectify camera JSON", "OpenCV FileStorage YAML/XML/JSON",
-                "Metashape calibration XML", "Agisoft Lens / PhotoScan calibration XML")
+READ_FORMATS = (
+    "preset:NAME",
+    "rectify camera JSON",
+    "OpenCV FileStorage YAML/XML/JSON",
+    "Metashape calibration XML",
+    "Agisoft Lens / PhotoScan calibration XML",
+)
 _EXTENSIONS = {".json": "json", ".yml": "opencv-yaml", ".yaml": "opencv-yaml", ".xml": "opencv-xml"}
 
 # ---------------------------------------------------------------------------- presets
@@ -55,8 +61,34 @@ _EXTENSIONS = {".json": "json", ".yml": "opencv-yaml", ".yaml": "opencv-yaml", "
 # name: (width, height, f_px, cx, cy, k1, k2, k3, P1, P2, pixel_um, focal_mm)
 _TABLE1 = {
     "pentax-kx": (4288, 2848, 2860, 1944.79, 1325.43, -0.095007, 0.119014, -0.250438, 0.000683, 0.000335, 5.49, 18.0),
-    "huawei-p20-pro": (7296, 5472, 9700, 3797.32, 2783.57, 0.139159, -0.722893, -1.369630, -0.000434, 0.001312, 1.00, 3.95),
-    "canon-eos-100d": (3872, 2592, 2831, 1938.57, 1329.66, -0.092700, 0.069329, -0.026744, 0.000487, 0.000146, 4.29, 18.0),
+    "huawei-p20-pro": (
+        7296,
+        5472,
+        9700,
+        3797.32,
+        2783.57,
+        0.139159,
+        -0.722893,
+        -1.369630,
+        -0.000434,
+        0.001312,
+        1.00,
+        3.95,
+    ),
+    "canon-eos-100d": (
+        3872,
+        2592,
+        2831,
+        1938.57,
+        1329.66,
+        -0.092700,
+        0.069329,
+        -0.026744,
+        0.000487,
+        0.000146,
+        4.29,
+        18.0,
+    ),
     "xiaomi-mi-4k": (3840, 2160, 2532, 2004.76, 1482.53, 0.120684, -0.188559, 0.009318, -0.000698, 0.001328, 4.54, 3.5),
 }
 
@@ -72,9 +104,22 @@ def agisoft_lens_to_camera(p: dict, width: int, height: int, name: str = "") -> 
     below the principal point's own calibration uncertainty). ``p`` keys: fx, fy, cx, cy
     and optionally skew, k1, k2, k3, k4, p1, p2.
     """
-    return BrownCamera(width=width, height=height, fx=p["fx"], fy=p["fy"], cx=p["cx"], cy=p["cy"],
-                       k1=p.get("k1", 0.0), k2=p.get("k2", 0.0), k3=p.get("k3", 0.0), k4=p.get("k4", 0.0),
-                       p1=p.get("p1", 0.0), p2=p.get("p2", 0.0), skew=p.get("skew", 0.0), name=name)
+    return BrownCamera(
+        width=width,
+        height=height,
+        fx=p["fx"],
+        fy=p["fy"],
+        cx=p["cx"],
+        cy=p["cy"],
+        k1=p.get("k1", 0.0),
+        k2=p.get("k2", 0.0),
+        k3=p.get("k3", 0.0),
+        k4=p.get("k4", 0.0),
+        p1=p.get("p1", 0.0),
+        p2=p.get("p2", 0.0),
+        skew=p.get("skew", 0.0),
+        name=name,
+    )
 
 
 def metashape_to_camera(p: dict, width: int, height: int, name: str = "") -> BrownCamera:
@@ -88,25 +133,48 @@ def metashape_to_camera(p: dict, width: int, height: int, name: str = "") -> Bro
     ``p`` keys: f and optionally cx, cy, b1, b2, k1..k4, p1, p2 (Metashape's names).
     """
     g = lambda k: p.get(k, 0.0)  # noqa: E731 - Metashape omits parameters it did not fit
-    return BrownCamera(width=width, height=height, fx=p["f"] + g("b1"), fy=p["f"],
-                       cx=width / 2.0 + g("cx") - 0.5, cy=height / 2.0 + g("cy") - 0.5,
-                       k1=g("k1"), k2=g("k2"), k3=g("k3"), k4=g("k4"), p1=g("p2"), p2=g("p1"),
-                       skew=g("b2"), name=name)
+    return BrownCamera(
+        width=width,
+        height=height,
+        fx=p["f"] + g("b1"),
+        fy=p["f"],
+        cx=width / 2.0 + g("cx") - 0.5,
+        cy=height / 2.0 + g("cy") - 0.5,
+        k1=g("k1"),
+        k2=g("k2"),
+        k3=g("k3"),
+        k4=g("k4"),
+        p1=g("p2"),
+        p2=g("p1"),
+        skew=g("b2"),
+        name=name,
+    )
 
 
 def camera_to_metashape(camera: BrownCamera) -> dict:
     """Inverse of :func:`metashape_to_camera`: Metashape's parameter names and frame."""
-    return {"width": camera.width, "height": camera.height, "f": camera.fy,
-            "cx": camera.cx + 0.5 - camera.width / 2.0, "cy": camera.cy + 0.5 - camera.height / 2.0,
-            "b1": camera.fx - camera.fy, "b2": camera.skew,
-            "k1": camera.k1, "k2": camera.k2, "k3": camera.k3, "k4": camera.k4,
-            "p1": camera.p2, "p2": camera.p1}
+    return {
+        "width": camera.width,
+        "height": camera.height,
+        "f": camera.fy,
+        "cx": camera.cx + 0.5 - camera.width / 2.0,
+        "cy": camera.cy + 0.5 - camera.height / 2.0,
+        "b1": camera.fx - camera.fy,
+        "b2": camera.skew,
+        "k1": camera.k1,
+        "k2": camera.k2,
+        "k3": camera.k3,
+        "k4": camera.k4,
+        "p1": camera.p2,
+        "p2": camera.p1,
+    }
 
 
 def _make_preset(key: str) -> BrownCamera:
     w, h, f, cx, cy, k1, k2, k3, P1, P2, pix_um, focal = _TABLE1[key]
-    cam = agisoft_lens_to_camera(dict(fx=f, fy=f, cx=cx, cy=cy, k1=k1, k2=k2, k3=k3, p1=P1, p2=P2),
-                                 w, h, name=f"preset:{key}")
+    cam = agisoft_lens_to_camera(
+        dict(fx=f, fy=f, cx=cx, cy=cy, k1=k1, k2=k2, k3=k3, p1=P1, p2=P2), w, h, name=f"preset:{key}"
+    )
     return dataclasses.replace(cam, pixel_size_mm=pix_um / 1000.0, focal_mm=focal)
 
 
@@ -116,8 +184,9 @@ PRESETS: dict[str, BrownCamera] = {key: _make_preset(key) for key in _TABLE1}
 def _preset(name: str) -> BrownCamera:
     key = name.strip().lower()
     if key not in PRESETS:
-        raise InputFileError(f"unknown camera preset {name!r}; valid presets: "
-                             + ", ".join(f"preset:{k}" for k in PRESETS))
+        raise InputFileError(
+            f"unknown camera preset {name!r}; valid presets: " + ", ".join(f"preset:{k}" for k in PRESETS)
+        )
     return PRESETS[key]
 
 
@@ -134,10 +203,14 @@ def read_camera(spec: str | os.PathLike, image_size: tuple[int, int] | None = No
     CameraError (malformed or unsupported content), naming the file.
     """
     if isinstance(spec, str) and spec.strip().lower().startswith("preset:"):
-        return _preset(spec.strip()[len("preset:"):])
+        return _preset(spec.strip()[len("preset:") :])
     path = Path(spec)
-    data = read_capped_bytes(path, "calibration", max_bytes=MAX_FILE_BYTES,
-                             hint=f"for a preset write preset:NAME, one of {', '.join(PRESETS)}")
+    data = read_capped_bytes(
+        path,
+        "calibration",
+        max_bytes=MAX_FILE_BYTES,
+        hint=f"for a preset write preset:NAME, one of {', '.join(PRESETS)}",
+    )
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -166,10 +239,13 @@ def read_camera(spec: str | os.PathLike, image_size: tuple[int, int] | None = No
             return _from_filestorage(text, path, image_size)
         if root.tag == "calibration":
             return _from_agisoft_xml(root, path)
-        raise InputFileError(f"{path}: XML with root <{root.tag}> is not a known calibration format; "
-                             f"supported: {', '.join(READ_FORMATS)}")
-    raise InputFileError(f"{path}: unknown calibration format (content not recognised); "
-                         f"supported: {', '.join(READ_FORMATS)}")
+        raise InputFileError(
+            f"{path}: XML with root <{root.tag}> is not a known calibration format; "
+            f"supported: {', '.join(READ_FORMATS)}"
+        )
+    raise InputFileError(
+        f"{path}: unknown calibration format (content not recognised); supported: {', '.join(READ_FORMATS)}"
+    )
 
 
 def _bad_constant(path: Path, constant: str):
@@ -180,8 +256,10 @@ def _parse_xml(data: bytes, path: Path) -> ET.Element:
     try:
         return SafeET.fromstring(data)
     except defusedxml.DefusedXmlException as err:
-        raise CameraError(f"{path}: the XML declares entities or external references ({type(err).__name__}); "
-                          f"calibration files never need them, refusing it as unsafe") from None
+        raise CameraError(
+            f"{path}: the XML declares entities or external references ({type(err).__name__}); "
+            f"calibration files never need them, refusing it as unsafe"
+        ) from None
     except ET.ParseError as err:
         line, col = getattr(err, "position", (0, 0))
         raise CameraError(f"{path}: malformed XML at line {line}, column {col}: {err}") from None
@@ -216,8 +294,9 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
             raise CameraError(f"{path}: element <{child.tag}> appears twice in <calibration>")
         children[child.tag] = child
     if "f" in children and "fx" in children:
-        raise CameraError(f"{path}: <calibration> has both <f> (Metashape) and <fx> (Agisoft Lens); "
-                          f"cannot tell which model it is")
+        raise CameraError(
+            f"{path}: <calibration> has both <f> (Metashape) and <fx> (Agisoft Lens); cannot tell which model it is"
+        )
     if "f" in children:
         kind, params, required = "Metashape", _METASHAPE_PARAMS, ("f",)
     elif "fx" in children:
@@ -227,13 +306,17 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
     allowed = set(params) | set(_XML_METADATA) | {"projection", "width", "height", "resolution"}
     for tag in children:
         if tag not in allowed:
-            raise CameraError(f"{path}: unknown element <{tag}> in the {kind} calibration; rectify does not "
-                              f"know what it means and will not drop it silently (known: "
-                              f"{', '.join(sorted(allowed))})")
+            raise CameraError(
+                f"{path}: unknown element <{tag}> in the {kind} calibration; rectify does not "
+                f"know what it means and will not drop it silently (known: "
+                f"{', '.join(sorted(allowed))})"
+            )
     proj = children.get("projection")
     if proj is not None and (proj.text or "").strip().lower() != "frame":
-        raise CameraError(f"{path}: projection {excerpt((proj.text or '').strip(), 40)} is not supported; rectify "
-                          f"handles frame (pinhole) cameras only")
+        raise CameraError(
+            f"{path}: projection {excerpt((proj.text or '').strip(), 40)} is not supported; rectify "
+            f"handles frame (pinhole) cameras only"
+        )
     if "width" in children and "height" in children:
         width = _number(path, "width", children["width"].text, integer=True)
         height = _number(path, "height", children["height"].text, integer=True)
@@ -242,8 +325,10 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
         width = _number(path, "resolution width", res.get("width"), integer=True)
         height = _number(path, "resolution height", res.get("height"), integer=True)
     else:
-        raise CameraError(f"{path}: the {kind} calibration has no <width> and <height>; add them (the "
-                          f"image size the calibration was made for)")
+        raise CameraError(
+            f"{path}: the {kind} calibration has no <width> and <height>; add them (the "
+            f"image size the calibration was made for)"
+        )
     for key in required:
         if key not in children:
             raise CameraError(f"{path}: the {kind} calibration has no <{key}>")
@@ -251,8 +336,10 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
     if kind == "Metashape":
         for key in ("p3", "p4"):
             if p.get(key, 0.0) != 0.0:
-                raise CameraError(f"{path}: Metashape term {key.upper()} = {p[key]!r} (tangential multiplier) "
-                                  f"is not supported; recalibrate without P3/P4 or fix them to zero")
+                raise CameraError(
+                    f"{path}: Metashape term {key.upper()} = {p[key]!r} (tangential multiplier) "
+                    f"is not supported; recalibrate without P3/P4 or fix them to zero"
+                )
         convert = metashape_to_camera
     else:
         convert = agisoft_lens_to_camera
@@ -263,9 +350,11 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
 
 
 # OpenCV coefficient order and the CALIB_* flag that produced each group we cannot model
-_OPENCV_EXTRA = ((5, 8, "rational terms k4, k5, k6 (CALIB_RATIONAL_MODEL)"),
-                 (8, 12, "thin-prism terms s1..s4 (CALIB_THIN_PRISM_MODEL)"),
-                 (12, 14, "tilt terms tau_x, tau_y (CALIB_TILTED_MODEL)"))
+_OPENCV_EXTRA = (
+    (5, 8, "rational terms k4, k5, k6 (CALIB_RATIONAL_MODEL)"),
+    (8, 12, "thin-prism terms s1..s4 (CALIB_THIN_PRISM_MODEL)"),
+    (12, 14, "tilt terms tau_x, tau_y (CALIB_TILTED_MODEL)"),
+)
 
 
 def _fs_numbers(node, key: str, path: Path) -> tuple[np.ndarray, tuple[int, int] | None]:
@@ -314,8 +403,10 @@ def _from_filestorage(text: str, path: Path, image_size) -> BrownCamera:
     try:
         kname, knode = _fs_first(fs, ("camera_matrix", "cameraMatrix"))
         if knode is None:
-            raise CameraError(f"{path}: no 'camera_matrix' node; an OpenCV calibration needs camera_matrix "
-                              f"and distortion_coefficients")
+            raise CameraError(
+                f"{path}: no 'camera_matrix' node; an OpenCV calibration needs camera_matrix "
+                f"and distortion_coefficients"
+            )
         K, _ = _fs_numbers(knode, kname, path)
         if K.size != 9:
             raise CameraError(f"{path}: {kname!r} must be 3x3, it holds {K.size} numbers")
@@ -325,16 +416,19 @@ def _from_filestorage(text: str, path: Path, image_size) -> BrownCamera:
             raise CameraError(f"{path}: {kname!r} is not a camera matrix [[fx, s, cx], [0, fy, cy], [0, 0, 1]]")
         dname, dnode = _fs_first(fs, ("distortion_coefficients", "dist_coeffs", "distCoeffs"))
         if dnode is None:
-            raise CameraError(f"{path}: no 'distortion_coefficients' node (write [0, 0, 0, 0, 0] for a lens "
-                              f"without distortion)")
+            raise CameraError(
+                f"{path}: no 'distortion_coefficients' node (write [0, 0, 0, 0, 0] for a lens without distortion)"
+            )
         D, _ = _fs_numbers(dnode, dname, path)
         if D.size not in (4, 5, 8, 12, 14):
             raise CameraError(f"{path}: {dname!r} has {D.size} terms; OpenCV uses 4, 5, 8, 12 or 14")
         D = np.concatenate([D, np.zeros(14 - D.size)])
         for lo, hi, what in _OPENCV_EXTRA:
             if np.any(D[lo:hi] != 0.0):
-                raise CameraError(f"{path}: non-zero {what} = {D[lo:hi].tolist()} are not supported; "
-                                  f"recalibrate with the standard 5-term model (k1 k2 p1 p2 k3)")
+                raise CameraError(
+                    f"{path}: non-zero {what} = {D[lo:hi].tolist()} are not supported; "
+                    f"recalibrate with the standard 5-term model (k1 k2 p1 p2 k3)"
+                )
         size = []
         for key in ("image_width", "image_height"):
             node = fs.getNode(key)
@@ -348,13 +442,28 @@ def _from_filestorage(text: str, path: Path, image_size) -> BrownCamera:
         fs.release()
     if len(size) != 2:
         if image_size is None:
-            raise CameraError(f"{path}: the calibration does not say which image size it belongs to "
-                              f"(no image_width/image_height); add these nodes or give the photo size "
-                              f"(image_size=(width, height))")
+            raise CameraError(
+                f"{path}: the calibration does not say which image size it belongs to "
+                f"(no image_width/image_height); add these nodes or give the photo size "
+                f"(image_size=(width, height))"
+            )
         size = [int(image_size[0]), int(image_size[1])]
     try:
-        return BrownCamera(width=size[0], height=size[1], fx=K[0, 0], fy=K[1, 1], cx=K[0, 2], cy=K[1, 2],
-                           skew=K[0, 1], k1=D[0], k2=D[1], p1=D[2], p2=D[3], k3=D[4], name=str(path))
+        return BrownCamera(
+            width=size[0],
+            height=size[1],
+            fx=K[0, 0],
+            fy=K[1, 1],
+            cx=K[0, 2],
+            cy=K[1, 2],
+            skew=K[0, 1],
+            k1=D[0],
+            k2=D[1],
+            p1=D[2],
+            p2=D[3],
+            k3=D[4],
+            name=str(path),
+        )
     except CameraError as err:
         raise CameraError(f"{path}: {err}") from None
 
@@ -362,9 +471,11 @@ def _from_filestorage(text: str, path: Path, image_size) -> BrownCamera:
 # ---------------------------------------------------------------------------- writing
 def _to_filestorage(camera: BrownCamera, fmt: str, path: Path) -> bytes:
     if camera.k4 != 0.0 or camera.skew != 0.0:
-        raise CameraError(f"{path}: camera {camera.name!r} has k4 (r^8) = {camera.k4!r} or skew = "
-                          f"{camera.skew!r}, which OpenCV files cannot hold (OpenCV's k4 is a rational "
-                          f"term); write json or metashape-xml instead")
+        raise CameraError(
+            f"{path}: camera {camera.name!r} has k4 (r^8) = {camera.k4!r} or skew = "
+            f"{camera.skew!r}, which OpenCV files cannot hold (OpenCV's k4 is a rational "
+            f"term); write json or metashape-xml instead"
+        )
     ext = ".yml" if fmt == "opencv-yaml" else ".xml"
     fs = cv2.FileStorage(ext, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
     fs.write("image_width", camera.width)
@@ -398,8 +509,10 @@ def write_camera(camera: BrownCamera, path: str | os.PathLike, fmt: str | None =
     if fmt is None:
         fmt = _EXTENSIONS.get(path.suffix.lower())
         if fmt is None:
-            raise OutputError(f"{path}: cannot tell the calibration format from the extension "
-                              f"{path.suffix!r}; give one of: {', '.join(WRITE_FORMATS)}")
+            raise OutputError(
+                f"{path}: cannot tell the calibration format from the extension "
+                f"{path.suffix!r}; give one of: {', '.join(WRITE_FORMATS)}"
+            )
     if fmt not in WRITE_FORMATS:
         raise OutputError(f"{path}: unknown calibration format {fmt!r}; supported: {', '.join(WRITE_FORMATS)}")
     if fmt == "json":
@@ -408,5 +521,5 @@ def write_camera(camera: BrownCamera, path: str | os.PathLike, fmt: str | None =
         data = _to_metashape_xml(camera)
     else:
         data = _to_filestorage(camera, fmt, path)
-    write_bytes_atomic(path, data)   # temp name + rename, normal file permissions
+    write_bytes_atomic(path, data)  # temp name + rename, normal file permissions
     return path

@@ -5,6 +5,7 @@ polyline outside rectify's own layers is an element, its id, layer name and prop
 taken from the RECTIFY XDATA that the writer attached (:func:`rectify.writers.dxf.parse_xdata`),
 else from a text inside it, else generated.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -31,15 +32,17 @@ def _drawing_units(insunits, units: str | None, path: str) -> float:
         return factors[units]
     code = insunits if isinstance(insunits, int) and not isinstance(insunits, bool) else -1
     if code == -1:
-        raise ElementsError(f"{path}: the drawing's units $INSUNITS = {_excerpt(insunits)} is not a unit code; "
-                            "give --units m or mm")
+        raise ElementsError(
+            f"{path}: the drawing's units $INSUNITS = {_excerpt(insunits)} is not a unit code; give --units m or mm"
+        )
     if code == 0:
         raise ElementsError(f"{path}: the drawing has no units ($INSUNITS = 0); say which (--units m or mm)")
     try:
         return dxf_units.conversion_factor(code, 6)
     except (TypeError, ValueError):
-        raise ElementsError(f"{path}: drawing units $INSUNITS = {code} cannot be converted to metres; "
-                            "give --units") from None
+        raise ElementsError(
+            f"{path}: drawing units $INSUNITS = {code} cannot be converted to metres; give --units"
+        ) from None
 
 
 def _rectify_xdata(entity) -> tuple[str | None, dict]:
@@ -69,17 +72,17 @@ class _Drawn(NamedTuple):
     """A polyline of the drawing that may become an element."""
 
     entity: Any
-    layer: str          # the DXF layer name
-    xy: np.ndarray      # (N, 2) metres
+    layer: str  # the DXF layer name
+    xy: np.ndarray  # (N, 2) metres
     closed: bool
-    fields: dict        # its RECTIFY element XDATA, else {}
+    fields: dict  # its RECTIFY element XDATA, else {}
 
 
 class _Label(NamedTuple):
     """A TEXT or MTEXT that may name the polygon it lies in."""
 
-    layer: str          # the DXF layer name, lower case
-    pos: np.ndarray     # (2,) metres
+    layer: str  # the DXF layer name, lower case
+    pos: np.ndarray  # (2,) metres
     text: str
 
 
@@ -112,9 +115,11 @@ def read_dxf_elements(path, units: str | None = None) -> Elements:
         except (IndexError, KeyError, AttributeError, TypeError, ValueError, OverflowError) as exc:
             # ezdxf's recover mode lets malformed entities through; they fail on first access
             # (DXFAttributeError is an AttributeError, DXFValueError a ValueError)
-            raise InputFileError(f"{path}: cannot be read as a DXF drawing: an entity is malformed "
-                                 f"({type(exc).__name__}: {_excerpt(exc)}); save it again from the CAD "
-                                 "program (DXF R2010 or later)") from None
+            raise InputFileError(
+                f"{path}: cannot be read as a DXF drawing: an entity is malformed "
+                f"({type(exc).__name__}: {_excerpt(exc)}); save it again from the CAD "
+                "program (DXF R2010 or later)"
+            ) from None
     _check_coordinates(path, polys, texts)
     used: set[str] = set()
     ids = _ids_from_xdata(polys, used, notes)
@@ -122,8 +127,9 @@ def read_dxf_elements(path, units: str | None = None) -> Elements:
     items = _elements(polys, ids, used, _original_layer_names(doc), notes)
     generated = sum(1 for eid in ids if eid is None)
     if generated:
-        notes.append(f"{generated} element(s) had no id (no RECTIFY XDATA and no text inside): "
-                     "ids <LAYER>-<n> were generated")
+        notes.append(
+            f"{generated} element(s) had no id (no RECTIFY XDATA and no text inside): ids <LAYER>-<n> were generated"
+        )
     return Elements(tuple(items), source=path, notes=tuple(notes))
 
 
@@ -160,13 +166,17 @@ def _check_coordinates(path: str, polys: list[_Drawn], texts: list[_Label]) -> N
     """ElementsError naming the entity for a vertex or text beyond the coordinate bound (rectify.bounds)."""
     for poly in polys:
         if not (np.abs(poly.xy) <= MAX_FACADE_M).all():
-            raise ElementsError(f"{path}: entity {poly.entity.dxf.handle} on layer {poly.layer} has a vertex "
-                                f"beyond the bound of ±{bound_text(MAX_FACADE_M, 'm')} for facade "
-                                "coordinates (or not finite); check the drawing units or fix the entity")
+            raise ElementsError(
+                f"{path}: entity {poly.entity.dxf.handle} on layer {poly.layer} has a vertex "
+                f"beyond the bound of ±{bound_text(MAX_FACADE_M, 'm')} for facade "
+                "coordinates (or not finite); check the drawing units or fix the entity"
+            )
     for label in texts:
         if not (np.abs(label.pos) <= MAX_FACADE_M).all():
-            raise ElementsError(f"{path}: the text {label.text[:40]!r} on layer {label.layer} lies beyond the "
-                                f"bound of ±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates")
+            raise ElementsError(
+                f"{path}: the text {label.text[:40]!r} on layer {label.layer} lies beyond the "
+                f"bound of ±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates"
+            )
 
 
 def _open_drawing(path: str, units: str | None):
@@ -179,10 +189,20 @@ def _open_drawing(path: str, units: str | None):
     try:
         doc, _ = recover.readfile(path)
         code = doc.header.get("$INSUNITS", 0)
-    except (OSError, ezdxf.DXFError, UnicodeDecodeError, ValueError, IndexError, KeyError, AttributeError,
-            TypeError, RecursionError) as exc:
-        raise InputFileError(f"{path}: cannot be read as a DXF drawing ({type(exc).__name__}: "
-                             f"{_excerpt(exc)})") from None
+    except (
+        OSError,
+        ezdxf.DXFError,
+        UnicodeDecodeError,
+        ValueError,
+        IndexError,
+        KeyError,
+        AttributeError,
+        TypeError,
+        RecursionError,
+    ) as exc:
+        raise InputFileError(
+            f"{path}: cannot be read as a DXF drawing ({type(exc).__name__}: {_excerpt(exc)})"
+        ) from None
     return doc, _drawing_units(code, units, path)
 
 
@@ -216,8 +236,12 @@ def _walk_entities(doc, unit: float, notes: list[str]) -> tuple[list[_Drawn], li
             xy, closed, arcs = _polyline_coords(ent, unit)
             marker, fields = _rectify_xdata(ent)
             fields = fields if marker == "element" else {}
-            if not closed and len(xy) > 3 and np.allclose(xy[0], xy[-1], rtol=0, atol=1e-9) \
-                    and fields.get("kind") != "line":
+            if (
+                not closed
+                and len(xy) > 3
+                and np.allclose(xy[0], xy[-1], rtol=0, atol=1e-9)
+                and fields.get("kind") != "line"
+            ):
                 closed, xy = True, xy[:-1]
             if arcs:
                 notes.append(f"entity {ent.dxf.handle} on layer {lname}: arcs flattened to 0.5 mm")
@@ -225,8 +249,10 @@ def _walk_entities(doc, unit: float, notes: list[str]) -> tuple[list[_Drawn], li
         else:
             skipped[dxftype] = skipped.get(dxftype, 0) + 1
     if skipped:
-        notes.append("not read (only polylines are elements; explode blocks first): "
-                     + ", ".join(f"{n} {t}" for t, n in sorted(skipped.items())))
+        notes.append(
+            "not read (only polylines are elements; explode blocks first): "
+            + ", ".join(f"{n} {t}" for t, n in sorted(skipped.items()))
+        )
     return polys, texts
 
 
@@ -236,8 +262,9 @@ def _ids_from_xdata(polys: list[_Drawn], used: set[str], notes: list[str]) -> li
     for p in polys:
         eid = p.fields.get("id")
         if isinstance(eid, str) and eid in used:
-            notes.append(f"entity {p.entity.dxf.handle} on layer {p.layer} repeats id {eid!r} (a copy?): "
-                         "given a new id")
+            notes.append(
+                f"entity {p.entity.dxf.handle} on layer {p.layer} repeats id {eid!r} (a copy?): given a new id"
+            )
             eid = None
         if isinstance(eid, str):
             used.add(eid)
@@ -245,8 +272,9 @@ def _ids_from_xdata(polys: list[_Drawn], used: set[str], notes: list[str]) -> li
     return ids
 
 
-def _ids_from_texts(polys: list[_Drawn], texts: list[_Label], ids: list[str | None], used: set[str],
-                    notes: list[str]) -> None:
+def _ids_from_texts(
+    polys: list[_Drawn], texts: list[_Label], ids: list[str | None], used: set[str], notes: list[str]
+) -> None:
     """Name polygons without an id by the text inside them (``ids`` and ``used`` updated).
 
     Each text goes to the innermost polygon on its layer without an id that contains it
@@ -259,10 +287,21 @@ def _ids_from_texts(polys: list[_Drawn], texts: list[_Label], ids: list[str | No
     areas = np.array([abs(signed_area(polys[k].xy)) for k in open_])
     owner: dict[int, list] = {}
     for tl, pos, text in texts:
-        near = np.flatnonzero((layers == tl) & (boxes[:, 0] <= pos[0]) & (pos[0] <= boxes[:, 2])
-                              & (boxes[:, 1] <= pos[1]) & (pos[1] <= boxes[:, 3]))
-        inside = next((open_[j] for j in near[np.argsort(areas[near], kind="stable")]
-                       if points_in_polygon(pos, polys[open_[j]].xy)[0]), None)
+        near = np.flatnonzero(
+            (layers == tl)
+            & (boxes[:, 0] <= pos[0])
+            & (pos[0] <= boxes[:, 2])
+            & (boxes[:, 1] <= pos[1])
+            & (pos[1] <= boxes[:, 3])
+        )
+        inside = next(
+            (
+                open_[j]
+                for j in near[np.argsort(areas[near], kind="stable")]
+                if points_in_polygon(pos, polys[open_[j]].xy)[0]
+            ),
+            None,
+        )
         if inside is not None:
             owner.setdefault(inside, []).append((pos, text))
     for k, cands in owner.items():
@@ -276,8 +315,9 @@ def _ids_from_texts(polys: list[_Drawn], texts: list[_Label], ids: list[str | No
         used.add(text)
 
 
-def _elements(polys: list[_Drawn], ids: list[str | None], used: set[str], originals: dict[str, str],
-              notes: list[str]) -> list[Element]:
+def _elements(
+    polys: list[_Drawn], ids: list[str | None], used: set[str], originals: dict[str, str], notes: list[str]
+) -> list[Element]:
     """The Elements, ids ``<LAYER>-<n>`` generated where ``ids`` has None; degenerate ones skipped (noted)."""
     items, counters = [], {}
     for p, eid in zip(polys, ids):

@@ -11,6 +11,7 @@ none; the coordinates are local facade metres): QGIS takes such a file as WGS 84
 the layer's CRS to the raster's, or use the shapefile (:mod:`rectify.formats.shapefile`),
 whose .prj carries the same local CRS as the GeoTIFF.
 """
+
 from __future__ import annotations
 
 import json
@@ -40,15 +41,17 @@ def _positions(coords, where: str) -> np.ndarray:
         if len(p) < 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p):
             raise ElementsError(f"{where}: position {k} is {p!r}, expected [X, Y] numbers in metres")
         try:
-            out[k] = p[0], p[1]   # a Z value, if any, is dropped: elements lie in the facade plane
-        except OverflowError:     # an integer beyond float range
+            out[k] = p[0], p[1]  # a Z value, if any, is dropped: elements lie in the facade plane
+        except OverflowError:  # an integer beyond float range
             out[k] = math.inf, math.inf
     bad = np.flatnonzero(~(np.abs(out) <= MAX_FACADE_M).all(axis=1))
     if bad.size:
         k = int(bad[0])
-        raise ElementsError(f"{where}: position {k} is {_short_position(coords[k])}, beyond the bound of "
-                            f"±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates (or not finite); "
-                            "fix the file (a wrong unit?)")
+        raise ElementsError(
+            f"{where}: position {k} is {_short_position(coords[k])}, beyond the bound of "
+            f"±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates (or not finite); "
+            "fix the file (a wrong unit?)"
+        )
     return out
 
 
@@ -56,8 +59,9 @@ def _short_position(p) -> str:
     def one(v) -> str:
         try:
             return f"{float(v):.6g}"
-        except OverflowError:   # an integer beyond float range
+        except OverflowError:  # an integer beyond float range
             return "an integer beyond 1e308"
+
     return f"[{', '.join(one(v) for v in p[:2])}]"
 
 
@@ -71,20 +75,26 @@ def _feature_geometry(geom, where: str) -> tuple[str, np.ndarray]:
         if not isinstance(coords, list):
             raise ElementsError(f"{where}: {gtype} coordinates must be a list of parts")
         if len(coords) != 1:
-            raise ElementsError(f"{where}: is a {gtype} of {len(coords)} parts; give each part its own "
-                                "feature and id (QGIS: Vector > Geometry Tools > Multipart to Singleparts)")
+            raise ElementsError(
+                f"{where}: is a {gtype} of {len(coords)} parts; give each part its own "
+                "feature and id (QGIS: Vector > Geometry Tools > Multipart to Singleparts)"
+            )
         gtype, coords = gtype[5:], coords[0]
     if gtype == "Polygon":
         if not isinstance(coords, list) or not coords:
             raise ElementsError(f"{where}: a Polygon needs one ring of [X, Y] positions")
         if len(coords) > 1:
-            raise ElementsError(f"{where}: the polygon has {len(coords) - 1} hole(s); holes are not "
-                                "supported: draw the hole as an element of its own")
+            raise ElementsError(
+                f"{where}: the polygon has {len(coords) - 1} hole(s); holes are not "
+                "supported: draw the hole as an element of its own"
+            )
         return "polygon", _positions(coords[0], where)
     if gtype == "LineString":
         return "line", _positions(coords, where)
-    raise ElementsError(f"{where}: geometry type {gtype!r} is not supported; elements are Polygon or "
-                        "LineString (or a single-part MultiPolygon / MultiLineString)")
+    raise ElementsError(
+        f"{where}: geometry type {gtype!r} is not supported; elements are Polygon or "
+        "LineString (or a single-part MultiPolygon / MultiLineString)"
+    )
 
 
 def _features(data, where0: str) -> list:
@@ -131,8 +141,10 @@ def elements_from_geojson(data, source: str = "") -> Elements:
     items = [_element(feat, f"{where0}: features[{i}]") for i, feat in enumerate(_features(data, where0))]
     repeat = first_repeat(e.id for e in items)
     if repeat is not None:
-        raise ElementsError(f"{where0}: features[{repeat[0]}] and features[{repeat[1]}] both have id "
-                            f"{items[repeat[1]].id!r}; ids must be unique: renumber one of them")
+        raise ElementsError(
+            f"{where0}: features[{repeat[0]}] and features[{repeat[1]}] both have id "
+            f"{items[repeat[1]].id!r}; ids must be unique: renumber one of them"
+        )
     return Elements(tuple(items), source=source)
 
 
@@ -160,10 +172,16 @@ def read_geojson(path) -> Elements:
 def element_feature(element: Element) -> dict:
     """The element as a GeoJSON Feature dict (polygon ring closed)."""
     coords = element.closed_coords.tolist()
-    geometry = ({"type": "Polygon", "coordinates": [coords]} if element.kind == "polygon"
-                else {"type": "LineString", "coordinates": coords})
-    return {"type": "Feature", "geometry": geometry,
-            "properties": {"id": element.id, "layer": element.layer, **element.properties}}
+    geometry = (
+        {"type": "Polygon", "coordinates": [coords]}
+        if element.kind == "polygon"
+        else {"type": "LineString", "coordinates": coords}
+    )
+    return {
+        "type": "Feature",
+        "geometry": geometry,
+        "properties": {"id": element.id, "layer": element.layer, **element.properties},
+    }
 
 
 def geojson_text(elements: Elements, name: str | None = None) -> str:

@@ -11,11 +11,12 @@ lines skipped; a decimal comma is accepted with ';' or tab):
 Pixels are raw photo pixels, centre of the top-left pixel = (0, 0). The marked points of a
 distances rectification are a pixels CSV (:func:`rectify.formats.points_csv.read_pixels`).
 """
+
 from __future__ import annotations
 
 import csv
 import re
-from typing import Sequence
+from collections.abc import Sequence
 
 from rectify.atomic import write_text_atomic
 from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, check_bounded
@@ -41,12 +42,14 @@ def _read_csv(path, required: Sequence[str], optional: Sequence[str], kind: str)
     cols = [c.strip().lower() for c in next(csv.reader([header], delimiter=delim))]
     missing = [c for c in required if c not in cols]
     if missing:
-        raise PointsError(f"{name}, line {hline}: column(s) {', '.join(missing)} missing; the header must name "
-                          f"{example}" + (f"[,{','.join(optional)}]" if optional else ""))
+        raise PointsError(
+            f"{name}, line {hline}: column(s) {', '.join(missing)} missing; the header must name "
+            f"{example}" + (f"[,{','.join(optional)}]" if optional else "")
+        )
     rows = []
     for lineno, t in lines[1:]:
         values = [v.strip() for v in next(csv.reader([t], delimiter=delim))]
-        if len(values) > len(cols) and any(values[len(cols):]):
+        if len(values) > len(cols) and any(values[len(cols) :]):
             raise PointsError(f"{name}, line {lineno}: {len(values)} values but the header names {len(cols)} columns")
         rows.append((lineno, dict(zip(cols, values + [""] * (len(cols) - len(values))))))
     if not rows:
@@ -54,8 +57,9 @@ def _read_csv(path, required: Sequence[str], optional: Sequence[str], kind: str)
     return name, delim, rows
 
 
-def _num(name: str, delim: str, lineno: int, row: dict, col: str, optional: bool = False,
-         positive: bool = False) -> float | None:
+def _num(
+    name: str, delim: str, lineno: int, row: dict, col: str, optional: bool = False, positive: bool = False
+) -> float | None:
     s = row.get(col, "")
     if not s:
         if optional:
@@ -81,8 +85,10 @@ def read_lines(path) -> list[FacadeLine]:
         lid = check_new_id(row["id"], seen, lineno, f"{name}, line {lineno}", "line")
         d = _DIRECTIONS.get(row["direction"].lower())
         if d is None:
-            raise PointsError(f"{name}, line {lineno}: direction {excerpt(row['direction'], 40)} is unknown; write h "
-                              "(horizontal on the facade) or v (vertical)")
+            raise PointsError(
+                f"{name}, line {lineno}: direction {excerpt(row['direction'], 40)} is unknown; write h "
+                "(horizontal on the facade) or v (vertical)"
+            )
         vals = [_num(name, delim, lineno, row, c) for c in cols[1:5]]
         out.append(FacadeLine(lid, *vals, direction=d, line=lineno))
     return out
@@ -95,18 +101,28 @@ def read_distances(path) -> list[MeasuredDistance]:
     for lineno, row in rows:
         a, b = row["from"], row["to"]
         check_distance_pair(a, b, seen, lineno, f"{name}, line {lineno}", "on line")
-        out.append(MeasuredDistance(a, b, _num(name, delim, lineno, row, "distance_m", positive=True),
-                                    _num(name, delim, lineno, row, "sigma_m", optional=True, positive=True),
-                                    line=lineno))
+        out.append(
+            MeasuredDistance(
+                a,
+                b,
+                _num(name, delim, lineno, row, "distance_m", positive=True),
+                _num(name, delim, lineno, row, "sigma_m", optional=True, positive=True),
+                line=lineno,
+            )
+        )
     return out
 
 
 def lines_csv_text(lines: Sequence[FacadeLine], decimals: int = 3) -> str:
     """The lines CSV that :func:`read_lines` reads (raw photo px)."""
-    rows = ["# proposed by rectify lines; raw photo pixels, centre of the top-left pixel = (0, 0)",
-            ",".join(LINE_COLUMNS)]
-    rows += [f"{ln.id},{ln.u1:.{decimals}f},{ln.v1:.{decimals}f},{ln.u2:.{decimals}f},{ln.v2:.{decimals}f},"
-             f"{ln.direction}" for ln in lines]
+    rows = [
+        "# proposed by rectify lines; raw photo pixels, centre of the top-left pixel = (0, 0)",
+        ",".join(LINE_COLUMNS),
+    ]
+    rows += [
+        f"{ln.id},{ln.u1:.{decimals}f},{ln.v1:.{decimals}f},{ln.u2:.{decimals}f},{ln.v2:.{decimals}f},{ln.direction}"
+        for ln in lines
+    ]
     return "\n".join(rows) + "\n"
 
 

@@ -16,6 +16,7 @@ given after checking they are the projection of E, N, H into one plane.
 A file that is not UTF-8 is read as Latin-1 (Excel on Windows; only ids can be affected).
 Files are read, never modified; outputs are written to a temporary name and renamed.
 """
+
 from __future__ import annotations
 
 import csv
@@ -46,9 +47,10 @@ _NONFINITE = re.compile(r"[+-]?(nan|inf|infinity)", re.IGNORECASE)
 Row = tuple[int, dict[str, str], int]
 
 #: (bound, unit) of each numeric column (rectify.bounds); other columns are facade metres
-_COLUMN_BOUNDS = {**{c: (MAX_PIXEL, "px") for c in ("x_px", "y_px", "sigma_px", "sourcex", "sourcey", "pixelx",
-                                                    "pixely")},
-                  **{c: (MAX_SITE_M, "m") for c in ("e", "n", "h")}}
+_COLUMN_BOUNDS = {
+    **{c: (MAX_PIXEL, "px") for c in ("x_px", "y_px", "sigma_px", "sourcex", "sourcey", "pixelx", "pixely")},
+    **{c: (MAX_SITE_M, "m") for c in ("e", "n", "h")},
+}
 _FACADE_BOUND = (MAX_FACADE_M, "m")
 
 
@@ -79,7 +81,8 @@ class PointsTable:
             raise PointsError(
                 f"{self.name}, line {self.header_line}: column(s) {', '.join(missing)} missing; found {found}; "
                 f"required are {', '.join(required)}{alternatives} (names are case-insensitive, "
-                "separated by ',', ';' or tab); fix the header line")
+                "separated by ',', ';' or tab); fix the header line"
+            )
 
     def label(self, col: str) -> str:
         """The column's name as the header wrote it."""
@@ -90,8 +93,11 @@ class PointsTable:
         lineno, values, nfields = row
         s = values.get(col, "")
         if not s:
-            short = (f" (the line has {nfields} values, the header names {len(self.columns)} columns)"
-                     if nfields < len(self.columns) else "")
+            short = (
+                f" (the line has {nfields} values, the header names {len(self.columns)} columns)"
+                if nfields < len(self.columns)
+                else ""
+            )
             raise PointsError(f"{self.name}, line {lineno}: column {self.label(col)} is empty{short}; give a value")
         return s
 
@@ -106,7 +112,7 @@ class PointsTable:
         if self.delimiter != "," and "," in s and _DECIMAL_COMMA.fullmatch(s):
             s = s.replace(",", ".")
         limit, unit = _COLUMN_BOUNDS.get(col, _FACADE_BOUND)
-        if _NUMBER.fullmatch(s):   # the common case first: 100,000 points read in about a second
+        if _NUMBER.fullmatch(s):  # the common case first: 100,000 points read in about a second
             f = float(s)
             if -limit <= f <= limit:
                 return f
@@ -121,8 +127,10 @@ class PointsTable:
         """An optional precision: None when empty, else a number > 0."""
         f = self.number(row, col, optional=True)
         if f is not None and f <= 0:
-            raise PointsError(f"{self.name}, line {row[0]}: {self.label(col)} must be positive, got "
-                              f"{excerpt(row[1][col], 40)}; give a precision > 0 or leave it empty")
+            raise PointsError(
+                f"{self.name}, line {row[0]}: {self.label(col)} must be positive, got "
+                f"{excerpt(row[1][col], 40)}; give a precision > 0 or leave it empty"
+            )
         return f
 
     def point_id(self, row: Row, first: dict[str, int]) -> str:
@@ -133,14 +141,18 @@ class PointsTable:
 
 def _read_lines(path: Any) -> tuple[str, list[tuple[int, str]]]:
     """(file name, [(line number, text)]) without blank and '#' lines; InputFileError if unreadable."""
-    name, text, lines = read_numbered_lines(path, "points", content_error=PointsError, latin1_fallback=True,
-                                            hint="give a CSV or .points file")
+    name, text, lines = read_numbered_lines(
+        path, "points", content_error=PointsError, latin1_fallback=True, hint="give a CSV or .points file"
+    )
     if not text.strip():
-        raise PointsError(f"{name}: the file is empty; it needs a header line such as id,x_px,y_px,X,Y "
-                          "and one line per point")
+        raise PointsError(
+            f"{name}: the file is empty; it needs a header line such as id,x_px,y_px,X,Y and one line per point"
+        )
     if not lines:
-        raise PointsError(f"{name}: the file has only comments; it needs a header line such as "
-                          "id,x_px,y_px,X,Y and one line per point")
+        raise PointsError(
+            f"{name}: the file has only comments; it needs a header line such as "
+            "id,x_px,y_px,X,Y and one line per point"
+        )
     return name, lines
 
 
@@ -152,32 +164,39 @@ def read_points_table(path: str | os.PathLike) -> PointsTable:
     fields = [_split(name, header_line, header, delimiter)]
     columns = [c.lower() for c in fields[0]]
     if any(_NUMBER.fullmatch(c) for c in columns):
-        raise PointsError(f"{name}, line {header_line}: this line looks like data, but the first line must "
-                          "name the columns, e.g. id,x_px,y_px,X,Y; put a header line first")
+        raise PointsError(
+            f"{name}, line {header_line}: this line looks like data, but the first line must "
+            "name the columns, e.g. id,x_px,y_px,X,Y; put a header line first"
+        )
     dupes = sorted({c for c in columns if c and columns.count(c) > 1})
     if dupes:
-        raise PointsError(f"{name}, line {header_line}: column(s) {', '.join(dupes)} appear more than once "
-                          "in the header; keep one of each")
+        raise PointsError(
+            f"{name}, line {header_line}: column(s) {', '.join(dupes)} appear more than once "
+            "in the header; keep one of each"
+        )
     rows = []
     for lineno, text in lines[1:]:
         values = _split(name, lineno, text, delimiter)
-        extra = values[len(columns):]
+        extra = values[len(columns) :]
         if any(extra):
             hint = " (a decimal comma? use '.' for decimals, or ';' between columns)" if delimiter == "," else ""
-            raise PointsError(f"{name}, line {lineno}: {len(values)} values but the header (line {header_line}) "
-                              f"names {len(columns)} columns{hint}; fix the line or the header")
+            raise PointsError(
+                f"{name}, line {lineno}: {len(values)} values but the header (line {header_line}) "
+                f"names {len(columns)} columns{hint}; fix the line or the header"
+            )
         rows.append((lineno, dict(zip(columns, values + [""] * (len(columns) - len(values)))), len(values)))
     return PointsTable(name, delimiter, columns, dict(zip(columns, fields[0])), header_line, rows)
 
 
 def _split(name: str, lineno: int, text: str, delimiter: str) -> list[str]:
-    if '"' not in text:   # what the csv module would do without quotes, five times faster
+    if '"' not in text:  # what the csv module would do without quotes, five times faster
         return [f.strip() for f in text.split(delimiter)]
     try:
         return [f.strip() for f in next(csv.reader([text], delimiter=delimiter, strict=True))]
     except csv.Error as e:
-        raise PointsError(f"{name}, line {lineno}: cannot split the line into columns ({e}); "
-                          "check the quotes") from None
+        raise PointsError(
+            f"{name}, line {lineno}: cannot split the line into columns ({e}); check the quotes"
+        ) from None
 
 
 # ---------------------------------------------------------------------------- reading
@@ -197,8 +216,9 @@ def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> Poin
     elif has_xy:
         t.require_columns(base + ["X", "Y"])
     else:
-        t.require_columns(base + ["X", "Y"], alternatives=" (facade metres), or E, N, H (surveyed "
-                          "metres) instead of X, Y")
+        t.require_columns(
+            base + ["X", "Y"], alternatives=" (facade metres), or E, N, H (surveyed metres) instead of X, Y"
+        )
     if not t.rows:
         raise PointsError(f"{t.name}: the file has a header but no points; add one line per point")
     points, given, first = [], [], {}
@@ -207,17 +227,30 @@ def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> Poin
         lineno, values, _ = row
         role = values.get("role", "").lower() or "control"
         if role not in ROLES:
-            raise PointsError(f"{t.name}, line {lineno}: role {excerpt(values['role'], 40)} is unknown; use one of "
-                              f"{', '.join(ROLES)} (or leave it empty for control)")
+            raise PointsError(
+                f"{t.name}, line {lineno}: role {excerpt(values['role'], 40)} is unknown; use one of "
+                f"{', '.join(ROLES)} (or leave it empty for control)"
+            )
         u, v = t.number(row, "x_px"), t.number(row, "y_px")
         enh = tuple(t.number(row, c) for c in ("e", "n", "h")) if has_enh else None
         X = t.number(row, "x", optional=has_enh) if has_xy else None
         Y = t.number(row, "y", optional=has_enh) if has_xy else None
         if (X is None) != (Y is None):
             raise PointsError(f"{t.name}, line {lineno}: give both X and Y or neither")
-        points.append(ControlPoint(pid, u, v, X if X is not None else 0.0, Y if Y is not None else 0.0,
-                                   role=role, sigma_px=t.positive(row, "sigma_px"),
-                                   sigma_m=t.positive(row, "sigma_m"), line=lineno, enh=enh))
+        points.append(
+            ControlPoint(
+                pid,
+                u,
+                v,
+                X if X is not None else 0.0,
+                Y if Y is not None else 0.0,
+                role=role,
+                sigma_px=t.positive(row, "sigma_px"),
+                sigma_m=t.positive(row, "sigma_m"),
+                line=lineno,
+                enh=enh,
+            )
+        )
         given.append(X is not None)
     pts = tuple(points)
     require_control(pts, t.name, minimum=min_control)
@@ -233,9 +266,11 @@ def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]
     ids = [p.id for p in pts]
     if any(given) and not all(given):
         p = pts[given.index(False)] if given[0] else pts[given.index(True)]
-        raise PointsError(f"{t.name}, line {p.line}: some points give X, Y and others do not; with E, N, H "
-                          "either give X, Y on every line or leave the X, Y columns out (they are then "
-                          "computed from a plane fitted to E, N, H)")
+        raise PointsError(
+            f"{t.name}, line {p.line}: some points give X, Y and others do not; with E, N, H "
+            "either give X, Y on every line or leave the X, Y columns out (they are then "
+            "computed from a plane fitted to E, N, H)"
+        )
     if all(given):
         XY = np.array([(p.X, p.Y) for p in pts])
         plane, misfit = facade_plane_from_xy(ENH, XY, used, ids=ids, source=t.name)
@@ -245,14 +280,18 @@ def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]
             raise PointsError(
                 f"{t.name}: both X, Y and E, N, H are given but they disagree: X, Y are not the projection "
                 f"of E, N, H into one facade plane ({listed}; tolerance {XY_CONSISTENCY_M} m); keep only "
-                "one set of columns (delete X, Y to have them computed from E, N, H) or correct the points")
+                "one set of columns (delete X, Y to have them computed from E, N, H) or correct the points"
+            )
     else:
-        plane = fit_facade_plane(ENH[used], np.array([(p.u, p.v) for p in pts])[used],
-                                 ids=[i for i, k in zip(ids, used) if k], source=t.name)
+        plane = fit_facade_plane(
+            ENH[used], np.array([(p.u, p.v) for p in pts])[used], ids=[i for i, k in zip(ids, used) if k], source=t.name
+        )
         XY = plane.to_plane(ENH)[0]
     d = plane.to_plane(ENH)[1]
-    pts = tuple(dataclasses.replace(p, X=float(xy[0]), Y=float(xy[1]), out_of_plane_m=float(di))
-                for p, xy, di in zip(pts, XY, d))
+    pts = tuple(
+        dataclasses.replace(p, X=float(xy[0]), Y=float(xy[1]), out_of_plane_m=float(di))
+        for p, xy, di in zip(pts, XY, d)
+    )
     return PointSet(pts, source=t.name, plane=plane)
 
 
@@ -295,13 +334,16 @@ def write_points_csv(pointset: PointSet, path: str | os.PathLike) -> None:
     with_enh = [p.enh is not None for p in pts]
     if any(with_enh) and not all(with_enh):
         where = f"{pointset.source}: " if pointset.source else ""
-        raise PointsError(f"{where}some points have E, N, H and others do not; "
-                          "a points file holds either kind, not both")
+        raise PointsError(
+            f"{where}some points have E, N, H and others do not; a points file holds either kind, not both"
+        )
     enh = bool(pts) and all(with_enh)
     header = ["id", "x_px", "y_px"] + (["E", "N", "H"] if enh else []) + ["X", "Y", "role", "sigma_px", "sigma_m"]
-    lines = ["# rectify control points. x_px, y_px: photo pixels, centre of the top-left pixel = (0, 0), "
-             "x right, y down. X, Y: facade metres, X right as seen from outside, Y up.",
-             ",".join(header)]
+    lines = [
+        "# rectify control points. x_px, y_px: photo pixels, centre of the top-left pixel = (0, 0), "
+        "x right, y down. X, Y: facade metres, X right as seen from outside, Y up.",
+        ",".join(header),
+    ]
     for p in pts:
         row = [p.id, p.u, p.v] + (list(p.enh) if enh else []) + [p.X, p.Y, p.role, p.sigma_px, p.sigma_m]
         lines.append(",".join(_field(v) for v in row))

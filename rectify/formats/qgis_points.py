@@ -8,6 +8,7 @@ origin at the top-left *corner* and counts rows negative, so
 pixel = (0, 0)). mapX, mapY are X, Y; ``enable = 0`` is role "off"; QGIS has no ids, so
 points are named p1, p2, ... in file order.
 """
+
 from __future__ import annotations
 
 import os
@@ -35,16 +36,21 @@ def qgis_points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) ->
         lineno, values, _ = row
         enable = values.get("enable", "").lower() or "1"
         if enable not in ("0", "1", "true", "false"):
-            raise PointsError(f"{t.name}, line {lineno}: enable is {excerpt(values['enable'], 40)}; use 1 (used) or 0 (off)")
+            raise PointsError(
+                f"{t.name}, line {lineno}: enable is {excerpt(values['enable'], 40)}; use 1 (used) or 0 (off)"
+            )
         X, Y = t.number(row, "mapx"), t.number(row, "mapy")
         u, v = t.number(row, sx) - 0.5, -t.number(row, sy) - 0.5
-        points.append(ControlPoint(f"p{k}", u, v, X, Y, role="control" if enable in ("1", "true") else "off",
-                                   line=lineno))
+        points.append(
+            ControlPoint(f"p{k}", u, v, X, Y, role="control" if enable in ("1", "true") else "off", line=lineno)
+        )
     sy = t.label(sy)
     if points and all(p.v < -0.5 for p in points):
-        raise PointsError(f"{t.name}: every {sy} is positive, but QGIS writes the rows of an image without "
-                          f"georeferencing as negative numbers ({sy} = -(row + 0.5)); this file was written "
-                          f"for a georeferenced raster or by another tool: negate {sy}")
+        raise PointsError(
+            f"{t.name}: every {sy} is positive, but QGIS writes the rows of an image without "
+            f"georeferencing as negative numbers ({sy} = -(row + 0.5)); this file was written "
+            f"for a georeferenced raster or by another tool: negate {sy}"
+        )
     pts = tuple(points)
     require_control(pts, t.name, minimum=min_control)
     return PointSet(pts, source=t.name)

@@ -11,6 +11,7 @@ clash), so those names do not come back unchanged. Values other than text are wr
 JSON text and read back as text; trailing spaces and NUL characters are lost (dBase pads
 with them); an empty field reads as "no such property" (so None and "" are not kept apart).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -66,7 +67,7 @@ def _dbf_text(value) -> str:
     if value is None:
         return ""
     text = value if isinstance(value, str) else json.dumps(value, ensure_ascii=False, allow_nan=False)
-    return text.rstrip(" \x00")   # dBase pads with these: they would not come back anyway
+    return text.rstrip(" \x00")  # dBase pads with these: they would not come back anyway
 
 
 # ---------------------------------------------------------------------------- writing
@@ -79,8 +80,10 @@ def _attribute_table(items: tuple[Element, ...]) -> tuple[list[str], list[list[s
         lengths = [len(r[j].encode("utf-8")) for r in rows]
         worst = int(np.argmax(lengths))
         if lengths[worst] > DBF_MAX_BYTES:
-            raise ElementsError(f"element {items[worst].id}: {label} is {lengths[worst]} bytes long; a "
-                                f"shapefile holds at most {DBF_MAX_BYTES}: shorten it (the GeoJSON keeps it)")
+            raise ElementsError(
+                f"element {items[worst].id}: {label} is {lengths[worst]} bytes long; a "
+                f"shapefile holds at most {DBF_MAX_BYTES}: shorten it (the GeoJSON keeps it)"
+            )
         widths.append(max(1, max(lengths)))
     return keys, rows, widths
 
@@ -95,14 +98,18 @@ def _write_set(shp: str, kind: str, items: tuple[Element, ...], crs_name: str) -
     with contextlib.ExitStack() as stack:
         tmp = {ext: stack.enter_context(atomic_path(base + ext)) for ext in (".shp", ".shx", ".dbf")}
         fhs = {ext: stack.enter_context(open(p, "wb")) for ext, p in tmp.items()}
-        w = shapefile.Writer(shp=fhs[".shp"], shx=fhs[".shx"], dbf=fhs[".dbf"],
-                             shapeType=shapefile.POLYGON if kind == "polygon" else shapefile.POLYLINE,
-                             encoding="utf-8")
+        w = shapefile.Writer(
+            shp=fhs[".shp"],
+            shx=fhs[".shx"],
+            dbf=fhs[".dbf"],
+            shapeType=shapefile.POLYGON if kind == "polygon" else shapefile.POLYLINE,
+            encoding="utf-8",
+        )
         for label, width in zip(["id", "layer"] + [names[k] for k in keys], widths):
             w.field(label, "C", size=width)
         for e, row in zip(items, rows):
             if kind == "polygon":
-                ring = e.closed_coords[::-1]   # shapefile outer rings are clockwise
+                ring = e.closed_coords[::-1]  # shapefile outer rings are clockwise
                 w.poly([ring.tolist()])
             else:
                 w.line([e.coords.tolist()])
@@ -173,21 +180,22 @@ def _record_element(sr, lower: dict[str, str], where: str) -> Element:
     if not layer:
         raise ElementsError(f"{where} (id {eid!r}): has no layer")
     shape = sr.shape
-    st = shape.shapeType % 10   # 5/15/25 polygon, 3/13/23 polyline (Z, M ignored)
+    st = shape.shapeType % 10  # 5/15/25 polygon, 3/13/23 polyline (Z, M ignored)
     if st not in (3, 5):
-        raise ElementsError(f"{where} (id {eid!r}): shape type {shape.shapeTypeName} is not a "
-                            "polygon or polyline")
+        raise ElementsError(f"{where} (id {eid!r}): shape type {shape.shapeTypeName} is not a polygon or polyline")
     if len(shape.parts) != 1:
-        raise ElementsError(f"{where} (id {eid!r}): has {len(shape.parts)} parts (or holes); give each "
-                            "part its own record and id")
-    props = {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in rec.items()
-             if v is not None and v != ""}
+        raise ElementsError(
+            f"{where} (id {eid!r}): has {len(shape.parts)} parts (or holes); give each part its own record and id"
+        )
+    props = {k: (v.isoformat() if hasattr(v, "isoformat") else v) for k, v in rec.items() if v is not None and v != ""}
     xy = np.asarray(shape.points, np.float64)
     xy = xy[:, :2] if xy.ndim == 2 else xy.reshape(-1, 2)
     if not (np.abs(xy) <= MAX_FACADE_M).all():
-        raise ElementsError(f"{where} (id {eid!r}): a vertex lies beyond the bound of "
-                            f"±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates (or is not finite); "
-                            "fix the shape")
+        raise ElementsError(
+            f"{where} (id {eid!r}): a vertex lies beyond the bound of "
+            f"±{bound_text(MAX_FACADE_M, 'm')} for facade coordinates (or is not finite); "
+            "fix the shape"
+        )
     try:
         return Element(eid, layer, "polygon" if st == 5 else "line", xy, props)
     except ElementsError as exc:
@@ -208,17 +216,34 @@ def _read_one_shapefile(path: str, notes: list[str]) -> list[Element]:
                 lower = {f.lower(): f for f in fields}
                 for need in RESERVED_PROPERTIES:
                     if need not in lower:
-                        raise ElementsError(f"{path}: has no '{need}' attribute (fields: "
-                                            f"{excerpt(', '.join(fields), 80, quote=False)}); add it in the GIS")
+                        raise ElementsError(
+                            f"{path}: has no '{need}' attribute (fields: "
+                            f"{excerpt(', '.join(fields), 80, quote=False)}); add it in the GIS"
+                        )
                 # pyshp reads lazily: a damaged file fails here, with whatever its parser meets
-                items = [_record_element(sr, lower, f"{path}: record {i}")
-                         for i, sr in enumerate(reader.iterShapeRecords())]
+                items = [
+                    _record_element(sr, lower, f"{path}: record {i}") for i, sr in enumerate(reader.iterShapeRecords())
+                ]
         except RectifyError:
             raise
-        except (shapefile.ShapefileException, struct.error, KeyError, IndexError, ValueError, TypeError, AttributeError, OSError,
-                UnicodeError, EOFError, OverflowError, MemoryError) as exc:
-            raise InputFileError(f"{path}: cannot be read as a shapefile, it is damaged ({type(exc).__name__}: "
-                                 f"{excerpt(exc, 60)}); export it again from the GIS") from None
+        except (
+            shapefile.ShapefileException,
+            struct.error,
+            KeyError,
+            IndexError,
+            ValueError,
+            TypeError,
+            AttributeError,
+            OSError,
+            UnicodeError,
+            EOFError,
+            OverflowError,
+            MemoryError,
+        ) as exc:
+            raise InputFileError(
+                f"{path}: cannot be read as a shapefile, it is damaged ({type(exc).__name__}: "
+                f"{excerpt(exc, 60)}); export it again from the GIS"
+            ) from None
     notes.extend(dict.fromkeys(f"{os.path.basename(path)}: {w.message}" for w in caught))
     return items
 
@@ -242,6 +267,5 @@ def read_shapefile(path) -> Elements:
     repeat = first_repeat(e.id for _, _, e in found)
     if repeat is not None:
         (f0, i0, _), (f, i, e) = found[repeat[0]], found[repeat[1]]
-        raise ElementsError(f"{f}: record {i} has id {e.id!r}, already used by {f0} record {i0}; "
-                            "ids must be unique")
+        raise ElementsError(f"{f}: record {i} has id {e.id!r}, already used by {f0} record {i0}; ids must be unique")
     return Elements(tuple(e for _, _, e in found), source=" + ".join(files), notes=tuple(notes))

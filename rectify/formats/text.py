@@ -12,6 +12,7 @@ same things the same way, with the file named:
 ``content_error`` is :class:`InputFileError` unless a format has always reported these as
 bad content of its own kind (points and lines CSV: :class:`~rectify.errors.PointsError`).
 """
+
 from __future__ import annotations
 
 import os
@@ -42,8 +43,14 @@ def _size(n: int) -> str:
     return f"{n / 1e6:.0f} MB" if n >= 1e6 else f"{n} bytes"
 
 
-def read_capped_bytes(path: str | os.PathLike, kind: str, *, max_bytes: int = MAX_TEXT_BYTES,
-                      content_error: type[RectifyError] = InputFileError, hint: str = "") -> bytes:
+def read_capped_bytes(
+    path: str | os.PathLike,
+    kind: str,
+    *,
+    max_bytes: int = MAX_TEXT_BYTES,
+    content_error: type[RectifyError] = InputFileError,
+    hint: str = "",
+) -> bytes:
     """The bytes of a file of at most ``max_bytes``, or an error naming the file.
 
     kind : what the file should be, for messages ("points", "camera calibration" ...)
@@ -77,8 +84,15 @@ def read_capped_bytes(path: str | os.PathLike, kind: str, *, max_bytes: int = MA
     return data
 
 
-def decode_text(data: bytes, name: str, kind: str, *, content_error: type[RectifyError] = InputFileError,
-                latin1_fallback: bool = False, hint: str = "") -> str:
+def decode_text(
+    data: bytes,
+    name: str,
+    kind: str,
+    *,
+    content_error: type[RectifyError] = InputFileError,
+    latin1_fallback: bool = False,
+    hint: str = "",
+) -> str:
     """UTF-8 text of ``data`` with a byte-order mark removed.
 
     latin1_fallback : read text that is not UTF-8 as Latin-1 (spreadsheets on Windows save
@@ -94,30 +108,49 @@ def decode_text(data: bytes, name: str, kind: str, *, content_error: type[Rectif
     except UnicodeDecodeError as err:
         if latin1_fallback:
             return data.decode("latin-1")
-        raise content_error(f"{name}: is not UTF-8 text (byte {err.start}), so not a {kind} file; "
-                            "save it as UTF-8") from None
+        raise content_error(
+            f"{name}: is not UTF-8 text (byte {err.start}), so not a {kind} file; save it as UTF-8"
+        ) from None
 
 
-def read_text(path: str | os.PathLike, kind: str, *, max_bytes: int = MAX_TEXT_BYTES,
-              content_error: type[RectifyError] = InputFileError, latin1_fallback: bool = False,
-              hint: str = "") -> str:
+def read_text(
+    path: str | os.PathLike,
+    kind: str,
+    *,
+    max_bytes: int = MAX_TEXT_BYTES,
+    content_error: type[RectifyError] = InputFileError,
+    latin1_fallback: bool = False,
+    hint: str = "",
+) -> str:
     """The text of a capped UTF-8 file (:func:`read_capped_bytes` then :func:`decode_text`)."""
     data = read_capped_bytes(path, kind, max_bytes=max_bytes, content_error=content_error, hint=hint)
-    return decode_text(data, str(Path(os.fspath(path))), kind, content_error=content_error,
-                       latin1_fallback=latin1_fallback, hint=hint)
+    return decode_text(
+        data, str(Path(os.fspath(path))), kind, content_error=content_error, latin1_fallback=latin1_fallback, hint=hint
+    )
 
 
 def numbered_lines(text: str, comment: str | None = "#") -> list[tuple[int, str]]:
     """[(line number from 1, line)] of ``text`` without blank lines and, unless ``comment``
     is None, lines starting with it (after spaces). Any of \\r\\n, \\r, \\n ends a line."""
-    return [(i, t) for i, t in enumerate(_LINE_BREAK.split(text), start=1)
-            if t.strip() and not (comment and t.strip().startswith(comment))]
+    return [
+        (i, t)
+        for i, t in enumerate(_LINE_BREAK.split(text), start=1)
+        if t.strip() and not (comment and t.strip().startswith(comment))
+    ]
 
 
-def read_numbered_lines(path: str | os.PathLike, kind: str, *, max_bytes: int = MAX_TEXT_BYTES,
-                        content_error: type[RectifyError] = InputFileError, latin1_fallback: bool = False,
-                        hint: str = "", comment: str | None = "#") -> tuple[str, str, list[tuple[int, str]]]:
+def read_numbered_lines(
+    path: str | os.PathLike,
+    kind: str,
+    *,
+    max_bytes: int = MAX_TEXT_BYTES,
+    content_error: type[RectifyError] = InputFileError,
+    latin1_fallback: bool = False,
+    hint: str = "",
+    comment: str | None = "#",
+) -> tuple[str, str, list[tuple[int, str]]]:
     """(file name, whole text, numbered lines) of a capped text file (:func:`numbered_lines`)."""
-    text = read_text(path, kind, max_bytes=max_bytes, content_error=content_error,
-                     latin1_fallback=latin1_fallback, hint=hint)
+    text = read_text(
+        path, kind, max_bytes=max_bytes, content_error=content_error, latin1_fallback=latin1_fallback, hint=hint
+    )
     return str(Path(os.fspath(path))), text, numbered_lines(text, comment)

@@ -33,11 +33,13 @@ The lines returned carry their end points in raw photo pixels (the undistorted e
 points of a merged segment distorted back with the camera), the frame
 :func:`rectify.formats.lines_csv.read_lines` and :func:`solve_from_lines` take.
 """
+
 from __future__ import annotations
 
 import math
 import os
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -50,7 +52,7 @@ from rectify.geometric.lines import vanishing_point
 from rectify.homography import hartley_normalisation
 from rectify.photo import display_matrix
 
-MIN_LENGTH_FRACTION = 0.03     # default min_length_px: 3 % of the image diagonal
+MIN_LENGTH_FRACTION = 0.03  # default min_length_px: 3 % of the image diagonal
 MERGE_ANGLE_DEG = 1.5
 MERGE_OFFSET_PX = 1.5
 MERGE_GAP_FRACTION = 0.10
@@ -102,7 +104,7 @@ def detect_segments(grey: np.ndarray) -> tuple[np.ndarray, str]:
     """(N, 4) float64 segments (u1, v1, u2, v2) in photo px, and the detector's name."""
     try:
         lsd = cv2.createLineSegmentDetector(cv2.LSD_REFINE_STD)
-    except (cv2.error, AttributeError):   # builds where LSD is missing (patent era) or stubbed
+    except (cv2.error, AttributeError):  # builds where LSD is missing (patent era) or stubbed
         lsd = None
     if lsd is not None:
         found = lsd.detect(grey)[0]
@@ -122,16 +124,17 @@ def _tls_line(pts: np.ndarray, w: np.ndarray):
     return c, Vt[0]
 
 
-def merge_collinear(seg: np.ndarray, max_gap_px: float, angle_deg: float = MERGE_ANGLE_DEG,
-                    offset_px: float = MERGE_OFFSET_PX) -> np.ndarray:
+def merge_collinear(
+    seg: np.ndarray, max_gap_px: float, angle_deg: float = MERGE_ANGLE_DEG, offset_px: float = MERGE_OFFSET_PX
+) -> np.ndarray:
     """Join collinear fragments. seg (N, 4) px -> (M, 4) px, M <= N, longest first."""
     seg = np.asarray(seg, np.float64).reshape(-1, 4)
     cos_tol = math.cos(math.radians(angle_deg))
-    for _ in range(3):                       # a joint segment may now reach further fragments
+    for _ in range(3):  # a joint segment may now reach further fragments
         length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
         order = np.argsort(-length)
         groups: list[list[int]] = []
-        lines: list[tuple[np.ndarray, np.ndarray, float, float]] = []   # centroid, dir, t_min, t_max
+        lines: list[tuple[np.ndarray, np.ndarray, float, float]] = []  # centroid, dir, t_min, t_max
         for i in order:
             p, q = seg[i, :2], seg[i, 2:]
             d = (q - p) / length[i]
@@ -182,8 +185,7 @@ def _angle_to_vp(seg: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(cross, dot))
 
 
-def _ransac_vp(seg, length, rng, K_inv=None, other=None, angle_deg=RANSAC_ANGLE_DEG,
-               iterations=RANSAC_ITERATIONS):
+def _ransac_vp(seg, length, rng, K_inv=None, other=None, angle_deg=RANSAC_ANGLE_DEG, iterations=RANSAC_ITERATIONS):
     """Best VP (3,) of seg (N, 4) by inlier length; None when there are fewer than 2 segments.
     With K_inv and other (a VP), hypotheses not orthogonal to other are skipped."""
     n = len(seg)
@@ -232,8 +234,8 @@ def _refine(seg, v, max_residual_px, T):
 
 
 # ============================================================================ clipping to the photo
-CLIP_SAMPLES = 65      # samples along a segment to find the part whose photo image lies in the frame
-CLIP_BISECTIONS = 40   # bisection steps per cut end: to 2**-40 of the segment's length
+CLIP_SAMPLES = 65  # samples along a segment to find the part whose photo image lies in the frame
+CLIP_BISECTIONS = 40  # bisection steps per cut end: to 2**-40 of the segment's length
 
 
 def clip_to_photo(seg: np.ndarray, width: int, height: int, camera: BrownCamera | None = None) -> np.ndarray:
@@ -251,31 +253,31 @@ def clip_to_photo(seg: np.ndarray, width: int, height: int, camera: BrownCamera 
     seg = np.asarray(seg, np.float64).reshape(-1, 4)
     distort = camera.distort if camera is not None and camera.has_distortion else (lambda x: x)
 
-    def point_at(rows, t):                      # (1 - t) p + t q: exactly p at t = 0 and q at t = 1
+    def point_at(rows, t):  # (1 - t) p + t q: exactly p at t = 0 and q at t = 1
         return (1.0 - t)[..., None] * seg[rows, :2] + t[..., None] * seg[rows, 2:]
 
-    def inside(rows: np.ndarray, t: np.ndarray) -> np.ndarray:    # rows (k,), t (k, m) -> (k, m) bool
+    def inside(rows: np.ndarray, t: np.ndarray) -> np.ndarray:  # rows (k,), t (k, m) -> (k, m) bool
         q = np.asarray(distort(point_at(rows[:, None], t).reshape(-1, 2))).reshape(t.shape + (2,))
         return (q[..., 0] >= 0) & (q[..., 0] <= width - 1) & (q[..., 1] >= 0) & (q[..., 1] <= height - 1)
 
     t = np.linspace(0.0, 1.0, CLIP_SAMPLES)
     ok = inside(np.arange(len(seg)), np.broadcast_to(t, (len(seg), CLIP_SAMPLES)))
-    rows, t_in, t_out = [], [], []                       # one entry per end to cut
+    rows, t_in, t_out = [], [], []  # one entry per end to cut
     out = seg.copy()
     for i in np.flatnonzero(~ok.all(axis=1)):
-        edges = np.flatnonzero(np.diff(np.r_[0, ok[i].astype(np.int8), 0]))   # run starts, run ends
+        edges = np.flatnonzero(np.diff(np.r_[0, ok[i].astype(np.int8), 0]))  # run starts, run ends
         if not len(edges):
             out[i] = np.nan
             continue
         k = int(np.argmax(edges[1::2] - edges[::2]))
-        first, last = int(edges[2 * k]), int(edges[2 * k + 1]) - 1          # inside samples
+        first, last = int(edges[2 * k]), int(edges[2 * k + 1]) - 1  # inside samples
         for j, (a, b) in enumerate(((first, first - 1), (last, last + 1))):
             if 0 <= b < CLIP_SAMPLES:
                 rows.append((i, j))
                 t_in.append(t[a])
                 t_out.append(t[b])
             else:
-                out[i, 2 * j:2 * j + 2] = point_at(i, t[a])
+                out[i, 2 * j : 2 * j + 2] = point_at(i, t[a])
     if rows:
         idx = np.array([r for r, _ in rows])
         t_in, t_out = np.array(t_in), np.array(t_out)
@@ -284,7 +286,7 @@ def clip_to_photo(seg: np.ndarray, width: int, height: int, camera: BrownCamera 
             good = inside(idx, mid[:, None])[:, 0]
             t_in, t_out = np.where(good, mid, t_in), np.where(good, t_out, mid)
         for (i, j), tt in zip(rows, t_in):
-            out[i, 2 * j:2 * j + 2] = point_at(i, tt)
+            out[i, 2 * j : 2 * j + 2] = point_at(i, tt)
     return out
 
 
@@ -295,9 +297,16 @@ def _horizontal_angle(v: np.ndarray, centre: np.ndarray, disp: np.ndarray) -> fl
 
 
 # ============================================================================ the proposal
-def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_length_px: float | None = None,
-                  max_lines: int = 40, max_residual_px: float = MAX_RESIDUAL_PX, orientation: int = 1,
-                  seed: int = 0) -> LineProposal:
+def line_proposal(
+    image: np.ndarray,
+    camera: BrownCamera | None = None,
+    *,
+    min_length_px: float | None = None,
+    max_lines: int = 40,
+    max_residual_px: float = MAX_RESIDUAL_PX,
+    orientation: int = 1,
+    seed: int = 0,
+) -> LineProposal:
     """Detect line segments in a raw photo and propose facade lines (see the module docstring).
 
     image : (h, w) grey or (h, w, 3) BGR, raw sensor frame (any of uint8, uint16, float)
@@ -321,14 +330,20 @@ def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
     cam = camera.fit_to_image(w_img, h_img) if camera is not None else None
     seg, length, n_segments, detector = _merged_segments(grey, cam, min_len, diag)
     n_merged = len(seg)
-    fail = (f"found {{}} line(s) horizontal and {{}} vertical on the facade among {n_segments} detected "
-            f"segments (at least 2 of each, {min_len:.0f} px or longer, are needed); {HAND_HINT}, or lower "
-            f"--min-length")
+    fail = (
+        f"found {{}} line(s) horizontal and {{}} vertical on the facade among {n_segments} detected "
+        f"segments (at least 2 of each, {min_len:.0f} px or longer, are needed); {HAND_HINT}, or lower "
+        f"--min-length"
+    )
     if n_merged < 4:
-        raise ImageError(fail.format(0, 0) if n_merged == 0 else
-                         f"only {n_merged} straight line(s) of {min_len:.0f} px or longer in the photo; {HAND_HINT}")
-    (vh, inh, resh), (vv, inv_, resv) = _two_families(seg, length, cam, max_residual_px, orientation,
-                                                      np.random.default_rng(seed), fail, (w_img, h_img))
+        raise ImageError(
+            fail.format(0, 0)
+            if n_merged == 0
+            else f"only {n_merged} straight line(s) of {min_len:.0f} px or longer in the photo; {HAND_HINT}"
+        )
+    (vh, inh, resh), (vv, inv_, resv) = _two_families(
+        seg, length, cam, max_residual_px, orientation, np.random.default_rng(seed), fail, (w_img, h_img)
+    )
     # LSD and the joint lines may reach past the frame; rectify image refuses such ends (issue 15)
     seg = clip_to_photo(seg, w_img, h_img, cam)
     length = np.nan_to_num(np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]), nan=0.0)
@@ -337,8 +352,7 @@ def line_proposal(image: np.ndarray, camera: BrownCamera | None = None, *, min_l
     if n_h < 2 or n_v < 2:
         raise ImageError(fail.format(n_h, n_v))
     lines, residual = _longest_lines(seg, length, (inh, resh), (inv_, resv), int(max_lines), cam)
-    return LineProposal(lines, detector, n_segments, n_merged, {"h": vh, "v": vv}, residual,
-                        {"h": n_h, "v": n_v})
+    return LineProposal(lines, detector, n_segments, n_merged, {"h": vh, "v": vv}, residual, {"h": n_h, "v": n_v})
 
 
 def _merged_segments(grey: np.ndarray, cam, min_len: float, diag: float):
@@ -349,7 +363,7 @@ def _merged_segments(grey: np.ndarray, cam, min_len: float, diag: float):
     seg = raw
     if cam is not None and cam.has_distortion and len(raw):
         ends = raw.reshape(-1, 2)
-        ok = cam.valid_distorted(ends).reshape(-1, 2).all(axis=1)   # beyond the fold: no undistortion
+        ok = cam.valid_distorted(ends).reshape(-1, 2).all(axis=1)  # beyond the fold: no undistortion
         seg = cam.undistort(raw[ok].reshape(-1, 2)).reshape(-1, 4)
     seg = merge_collinear(seg, MERGE_GAP_FRACTION * diag) if len(seg) else seg.reshape(0, 4)
     length = np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1])
@@ -365,7 +379,7 @@ def _two_families(seg, length, cam, max_residual_px: float, orientation: int, rn
     T = hartley_normalisation(np.vstack([seg[:, :2], seg[:, 2:]]))
     v1 = _ransac_vp(seg, length, rng)
     v1, in1, res1 = _refine(seg, v1, max_residual_px, T)
-    rest = ~in1 & (_angle_to_vp(seg, v1) >= 2 * RANSAC_ANGLE_DEG)   # not near-inliers of the first VP either
+    rest = ~in1 & (_angle_to_vp(seg, v1) >= 2 * RANSAC_ANGLE_DEG)  # not near-inliers of the first VP either
     idx_rest = np.flatnonzero(rest)
     v2 = _ransac_vp(seg[idx_rest], length[idx_rest], rng, K_inv, v1)
     if v2 is None or in1.sum() < 2:
@@ -406,15 +420,21 @@ def _longest_lines(seg, length, horizontal, vertical, max_lines: int, cam):
     return lines, residual
 
 
-def propose_lines(image: np.ndarray, camera: BrownCamera | None = None, *, min_length_px: float | None = None,
-                  max_lines: int = 40, **kw) -> list[FacadeLine]:
+def propose_lines(
+    image: np.ndarray,
+    camera: BrownCamera | None = None,
+    *,
+    min_length_px: float | None = None,
+    max_lines: int = 40,
+    **kw,
+) -> list[FacadeLine]:
     """Facade lines "h"/"v" proposed from the photo's line segments, raw photo px
     (:func:`line_proposal`'s ``lines``; same arguments)."""
     return line_proposal(image, camera, min_length_px=min_length_px, max_lines=max_lines, **kw).lines
 
 
 # ============================================================================ output
-H_BGR, V_BGR = (0, 140, 255), (255, 80, 0)     # orange horizontals, blue verticals
+H_BGR, V_BGR = (0, 140, 255), (255, 80, 0)  # orange horizontals, blue verticals
 
 
 def draw_lines(image: np.ndarray, lines: Sequence[FacadeLine], thickness: int | None = None) -> np.ndarray:
@@ -426,8 +446,16 @@ def draw_lines(image: np.ndarray, lines: Sequence[FacadeLine], thickness: int | 
         c = H_BGR if ln.direction == "h" else V_BGR
         p, q = (int(round(ln.u1)), int(round(ln.v1))), (int(round(ln.u2)), int(round(ln.v2)))
         cv2.line(out, p, q, c, t, cv2.LINE_AA)
-        cv2.putText(out, ln.id, ((p[0] + q[0]) // 2 + 3, (p[1] + q[1]) // 2 - 3), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.4 * t, c, max(1, t // 2), cv2.LINE_AA)
+        cv2.putText(
+            out,
+            ln.id,
+            ((p[0] + q[0]) // 2 + 3, (p[1] + q[1]) // 2 - 3),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4 * t,
+            c,
+            max(1, t // 2),
+            cv2.LINE_AA,
+        )
     return out
 
 

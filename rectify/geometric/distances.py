@@ -8,11 +8,13 @@ residuals, redundancy numbers, normalised residuals and sigma0 per distance. The
 coordinates then go into the usual control point solve (:func:`solution_from_distances`),
 whose transform covariance also carries the distances' covariance.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -47,7 +49,7 @@ def _circle_point(pa, pb, ra, rb, sign):
     """Point at distances ra from pa and rb from pb on the side ``sign`` (+1 left of pa->pb)."""
     d = float(np.hypot(*(pb - pa)))
     x = (d * d + ra * ra - rb * rb) / (2 * d)
-    y = math.sqrt(max(ra * ra - x * x, 0.0))   # circles that miss: the closest point; the adjustment shows it
+    y = math.sqrt(max(ra * ra - x * x, 0.0))  # circles that miss: the closest point; the adjustment shows it
     ex = (pb - pa) / d
     ey = np.array([-ex[1], ex[0]])
     return pa + x * ex + sign * y * ey
@@ -60,19 +62,25 @@ def _check_distances(table: dict, distances: list, where: str) -> None:
     for d in distances:
         for pid in (d.a, d.b):
             if pid not in table:
-                raise PointsError(f"{where}distance {d.a}-{d.b}{f' (line {d.line})' if d.line else ''} names point "
-                                  f"{pid!r}, which is not in the points file ({', '.join(ids)})")
+                raise PointsError(
+                    f"{where}distance {d.a}-{d.b}{f' (line {d.line})' if d.line else ''} names point "
+                    f"{pid!r}, which is not in the points file ({', '.join(ids)})"
+                )
     count = {i: sum(i in (d.a, d.b) for d in distances) for i in ids}
     lonely = [i for i in ids if count[i] < 2]
     if lonely:
-        raise PointsError(f"{where}point(s) {', '.join(lonely)} have fewer than 2 distances; each point needs at "
-                          "least two distances to placed points (remove unmeasured points from the points file)")
+        raise PointsError(
+            f"{where}point(s) {', '.join(lonely)} have fewer than 2 distances; each point needs at "
+            "least two distances to placed points (remove unmeasured points from the points file)"
+        )
     n, m = len(ids), len(distances)
     if n < 4:
         raise PointsError(f"{where}{n} points given; at least 4 are needed for a projective rectification")
     if m < 2 * n - 3:
-        raise DegenerateError(f"{where}{n} points need at least {2 * n - 3} distances to fix their shape, {m} given; "
-                              "for a quadrilateral measure the four sides and both diagonals")
+        raise DegenerateError(
+            f"{where}{n} points need at least {2 * n - 3} distances to fix their shape, {m} given; "
+            "for a quadrilateral measure the four sides and both diagonals"
+        )
 
 
 def _best_placement(ids, P: dict, dist: dict, img: np.ndarray, index: dict):
@@ -105,8 +113,10 @@ def _trilaterate(ids, dist: dict, img: np.ndarray, a_id: str, b_id: str, where: 
         best = _best_placement(ids, P, dist, img, index)
         if best is None:
             left = [i for i in ids if i not in P]
-            raise DegenerateError(f"{where}the distances do not fix the shape: point(s) {', '.join(left)} cannot be "
-                                  "placed, each needs distances to two points that are fixed by the others")
+            raise DegenerateError(
+                f"{where}the distances do not fix the shape: point(s) {', '.join(left)} cannot be "
+                "placed, each needs distances to two points that are fixed by the others"
+            )
         _, pid, qa, qb = best
         pa, pb, pp = img[index[qa]], img[index[qb]], img[index[pid]]
         side = 1.0 if (pb - pa)[0] * (pp - pa)[1] - (pb - pa)[1] * (pp - pa)[0] > 0 else -1.0
@@ -129,14 +139,15 @@ class _Network(NamedTuple):
     Qvv: np.ndarray
 
 
-def _adjust_network(X: np.ndarray, ia: np.ndarray, ib: np.ndarray, obs: np.ndarray, sig: np.ndarray,
-                    fixed: list[int], where: str) -> _Network:
+def _adjust_network(
+    X: np.ndarray, ia: np.ndarray, ib: np.ndarray, obs: np.ndarray, sig: np.ndarray, fixed: list[int], where: str
+) -> _Network:
     """Gauss-Newton on the distances obs (M,) between points ia, ib with sigmas sig,
     from the positions X (N, 2); ``fixed`` coordinate indices (2k: X_k, 2k+1: Y_k) are held."""
     n, m = len(X), len(obs)
     free = np.ones(2 * n, bool)
     free[fixed] = False
-    Wt = 1.0 / sig ** 2
+    Wt = 1.0 / sig**2
 
     def jac(X):
         diff = X[ia] - X[ib]
@@ -153,8 +164,10 @@ def _adjust_network(X: np.ndarray, ia: np.ndarray, ib: np.ndarray, obs: np.ndarr
         N = J.T @ (J * Wt[:, None])
         dn = 1.0 / np.sqrt(np.diag(N))
         if not np.isfinite(dn).all() or np.linalg.cond(N * np.outer(dn, dn)) > 1e10:
-            raise DegenerateError(f"{where}the distances do not fix the shape of the points (a flexible network: "
-                                  "measure diagonals as well as sides, and avoid three points on a line)")
+            raise DegenerateError(
+                f"{where}the distances do not fix the shape of the points (a flexible network: "
+                "measure diagonals as well as sides, and avoid three points on a line)"
+            )
         step = np.linalg.solve(N, J.T @ (Wt * (obs - L)))
         x = X.ravel().copy()
         x[free] += step
@@ -176,9 +189,19 @@ def _distance_table(distances: list, net: _Network, sig: np.ndarray) -> list[dic
     table_out = []
     for k, d in enumerate(distances):
         norm = float(net.v[k] / math.sqrt(net.Qvv[k, k])) if r_i[k] > 1e-6 else None
-        table_out.append({"from": d.a, "to": d.b, "measured_m": d.distance_m, "adjusted_m": float(net.L[k]),
-                          "residual_m": float(net.v[k]), "sigma_m": float(sig[k]), "redundancy_number": float(r_i[k]),
-                          "normalised_residual": norm, "line": d.line})
+        table_out.append(
+            {
+                "from": d.a,
+                "to": d.b,
+                "measured_m": d.distance_m,
+                "adjusted_m": float(net.L[k]),
+                "residual_m": float(net.v[k]),
+                "sigma_m": float(sig[k]),
+                "redundancy_number": float(r_i[k]),
+                "normalised_residual": norm,
+                "line": d.line,
+            }
+        )
     return table_out
 
 
@@ -188,17 +211,27 @@ def _distance_notes(table_out: list[dict], r: int) -> list[str]:
     if r == 0:
         notes.append("no redundant distance: the shape is not checked; measure more distances (e.g. both diagonals)")
     worst = int(np.nanargmax([abs(t["normalised_residual"] or 0.0) for t in table_out]))
-    if r > 0 and abs(table_out[worst]["normalised_residual"] or 0.0) > 3.29:   # 0.1 % two-sided
+    if r > 0 and abs(table_out[worst]["normalised_residual"] or 0.0) > 3.29:  # 0.1 % two-sided
         t = table_out[worst]
-        notes.append(f"distance {t['from']}-{t['to']} has a normalised residual of {t['normalised_residual']:.1f} "
-                     f"({1000 * t['residual_m']:+.1f} mm): probably a gross error; measure it again")
+        notes.append(
+            f"distance {t['from']}-{t['to']} has a normalised residual of {t['normalised_residual']:.1f} "
+            f"({1000 * t['residual_m']:+.1f} mm): probably a gross error; measure it again"
+        )
     return notes
 
 
-def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: BrownCamera | None = None,
-                         image_size: tuple[int, int] | None = None, *, datum: tuple[str, str] | None = None,
-                         default_sigma_m: float = DEFAULT_DISTANCE_SIGMA_M, orientation: int = 1,
-                         roles: dict | None = None, source: str = "") -> DistanceSolution:
+def solve_from_distances(
+    pixels,
+    distances: Sequence[MeasuredDistance],
+    camera: BrownCamera | None = None,
+    image_size: tuple[int, int] | None = None,
+    *,
+    datum: tuple[str, str] | None = None,
+    default_sigma_m: float = DEFAULT_DISTANCE_SIGMA_M,
+    orientation: int = 1,
+    roles: dict | None = None,
+    source: str = "",
+) -> DistanceSolution:
     """Facade coordinates of marked points from distances measured between them.
 
     pixels : [(id, u, v)] raw photo pixels (:func:`rectify.formats.points_csv.read_pixels`)
@@ -222,7 +255,7 @@ def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: 
         uv = cam.undistort(uv, ids=ids) if cam.has_distortion else uv
     disp = display_matrix(orientation) if image_size is not None else np.diag([1.0, 1.0])
     shown = uv @ disp.T
-    img = shown * np.array([1.0, -1.0])       # displayed photo with y up: orientation as on the facade
+    img = shown * np.array([1.0, -1.0])  # displayed photo with y up: orientation as on the facade
     index = {pid: k for k, pid in enumerate(ids)}
     sig = np.array([d.sigma_m or default_sigma_m for d in distances])
     dist = {frozenset((d.a, d.b)): d.distance_m for d in distances}
@@ -230,27 +263,51 @@ def solve_from_distances(pixels, distances: Sequence[MeasuredDistance], camera: 
     if frozenset((a_id, b_id)) not in dist:
         raise PointsError(f"{where}datum {a_id}-{b_id}: no distance was measured between these points")
     if datum is None and shown[index[a_id], 0] > shown[index[b_id], 0]:
-        a_id, b_id = b_id, a_id                 # X runs to the right
+        a_id, b_id = b_id, a_id  # X runs to the right
     X = _trilaterate(ids, dist, img, a_id, b_id, where)
     # unknowns: all coordinates except A (x, y) and B (y)
-    net = _adjust_network(X, np.array([index[d.a] for d in distances]), np.array([index[d.b] for d in distances]),
-                          np.array([d.distance_m for d in distances]), sig,
-                          [2 * index[a_id], 2 * index[a_id] + 1, 2 * index[b_id] + 1], where)
+    net = _adjust_network(
+        X,
+        np.array([index[d.a] for d in distances]),
+        np.array([index[d.b] for d in distances]),
+        np.array([d.distance_m for d in distances]),
+        sig,
+        [2 * index[a_id], 2 * index[a_id] + 1, 2 * index[b_id] + 1],
+        where,
+    )
     r = net.r
     sigma0 = float(np.sqrt((net.Wt * net.v * net.v).sum() / r)) if r > 0 else None
     cov = np.zeros((2 * n, 2 * n))
-    cov[np.ix_(net.free, net.free)] = net.Qxx   # a-priori: the stated sigmas (r is often 1 or 2)
+    cov[np.ix_(net.free, net.free)] = net.Qxx  # a-priori: the stated sigmas (r is often 1 or 2)
     table_out = _distance_table(distances, net, sig)
     roles = roles or {}
     unknown = sorted(set(roles) - set(ids))
     if unknown:
         raise PointsError(f"{where}roles given for unknown point(s) {', '.join(unknown)}")
-    pts = tuple(ControlPoint(pid, float(table[pid][0]), float(table[pid][1]), float(net.X[k, 0]),
-                             float(net.X[k, 1]), role=roles.get(pid, "control")) for k, pid in enumerate(ids))
+    pts = tuple(
+        ControlPoint(
+            pid,
+            float(table[pid][0]),
+            float(table[pid][1]),
+            float(net.X[k, 0]),
+            float(net.X[k, 1]),
+            role=roles.get(pid, "control"),
+        )
+        for k, pid in enumerate(ids)
+    )
     s_pt = np.sqrt(np.maximum(np.diag(cov).reshape(n, 2), 0.0))
-    info = {"method": "distances", "datum": [a_id, b_id], "n_points": n, "n_distances": m, "redundancy": r,
-            "sigma0": sigma0, "covariance_m2": cov, "ids": ids,
-            "sigma_m": {pid: s_pt[k].tolist() for k, pid in enumerate(ids)}, "notes": _distance_notes(table_out, r)}
+    info = {
+        "method": "distances",
+        "datum": [a_id, b_id],
+        "n_points": n,
+        "n_distances": m,
+        "redundancy": r,
+        "sigma0": sigma0,
+        "covariance_m2": cov,
+        "ids": ids,
+        "sigma_m": {pid: s_pt[k].tolist() for k, pid in enumerate(ids)},
+        "notes": _distance_notes(table_out, r),
+    }
     return DistanceSolution(PointSet(pts, source=source), table_out, info)
 
 
@@ -272,8 +329,15 @@ def propagated_covariance(uu: np.ndarray, XY: np.ndarray, cov_xy: np.ndarray, we
     return 0.5 * (C + C.T)
 
 
-def solution_from_distances(dsol: DistanceSolution, camera: BrownCamera | None, image_size, settings=None, *,
-                            image_info: dict | None = None, locate=None):
+def solution_from_distances(
+    dsol: DistanceSolution,
+    camera: BrownCamera | None,
+    image_size,
+    settings=None,
+    *,
+    image_info: dict | None = None,
+    locate=None,
+):
     """:func:`rectify.solve.solve` on the trilaterated points, with the transform covariance
     increased by the distances' covariance (:func:`propagated_covariance`), so that located
     points carry the precision the distances allow (also with exactly 4 points)."""

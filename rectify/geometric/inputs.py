@@ -6,11 +6,12 @@ Their files are read by :mod:`rectify.formats.lines_csv` (lines, distances) and
 :func:`rectify.formats.points_csv.read_pixels` (points ``id,x_px,y_px``).
 Pixels are raw photo pixels, centre of the top-left pixel = (0, 0).
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from rectify.errors import PointsError, SettingsError
 
@@ -85,8 +86,10 @@ def check_distance_pair(a: str, b: str, seen: dict, here, where: str, earlier: s
         raise PointsError(f"{where}: a distance from {a} to itself")
     key = frozenset((a, b))
     if key in seen:
-        raise PointsError(f"{where}: distance {a}-{b} is already given {earlier} {seen[key]}; give each pair "
-                          "once (average repeated measurements)")
+        raise PointsError(
+            f"{where}: distance {a}-{b} is already given {earlier} {seen[key]}; give each pair "
+            "once (average repeated measurements)"
+        )
     seen[key] = here
 
 
@@ -94,8 +97,10 @@ def _pixel_lookup(pixels, ids: Sequence[str], what: str) -> list[tuple[float, fl
     table = {p[0]: (float(p[1]), float(p[2])) for p in pixels}
     missing = [i for i in ids if i not in table]
     if missing:
-        raise SettingsError(f"{what}: point(s) {', '.join(missing)} are not in the points file; the points are "
-                            f"{', '.join(table) or 'none'}")
+        raise SettingsError(
+            f"{what}: point(s) {', '.join(missing)} are not in the points file; the points are "
+            f"{', '.join(table) or 'none'}"
+        )
     return [table[i] for i in ids]
 
 
@@ -109,8 +114,9 @@ def parse_known_distance(text: str, pixels) -> KnownDistance:
     except (ValueError, IndexError):
         ok = False
     if not ok:
-        raise SettingsError(f"--distance {text!r}: expected A,B,METRES[,SIGMA_M] with A and B point ids, "
-                            "e.g. A,B,12.30")
+        raise SettingsError(
+            f"--distance {text!r}: expected A,B,METRES[,SIGMA_M] with A and B point ids, e.g. A,B,12.30"
+        )
     a, b = _pixel_lookup(pixels, parts[:2], f"--distance {text}")
     return KnownDistance(a, b, d, s, ids=(parts[0], parts[1]))
 
@@ -125,5 +131,4 @@ def parse_rectangle(text: str, pixels) -> KnownRectangle:
         ok = False
     if not ok:
         raise SettingsError(f"--rectangle {text!r}: expected P1,P2,P3,P4,WIDTH,HEIGHT (four point ids, metres)")
-    return KnownRectangle(tuple(_pixel_lookup(pixels, parts[:4], f"--rectangle {text}")), w, h,
-                          ids=tuple(parts[:4]))
+    return KnownRectangle(tuple(_pixel_lookup(pixels, parts[:4], f"--rectangle {text}")), w, h, ids=tuple(parts[:4]))

@@ -29,11 +29,13 @@ Uncertainty: Monte Carlo over the marked pixels (N(0, sigma_px) on every end poi
 scale point, seeded) gives the covariance of a1..a8, so located points get sigma_X, sigma_Y.
 :func:`solution_from_lines` wraps the result in a :class:`rectify.solve.Solution`.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -46,7 +48,7 @@ from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, check_residuals
 from rectify.solve import Solution, SolveSettings
 
-DEFAULT_SIGMA_PX = 1.0          # pixels: a line end or corner marked by hand
+DEFAULT_SIGMA_PX = 1.0  # pixels: a line end or corner marked by hand
 MC_SAMPLES = 200
 MIN_LINE_PX = 5.0
 
@@ -65,7 +67,7 @@ def vanishing_point(seg: np.ndarray, T: np.ndarray):
     v = np.linalg.solve(T, Vt[-1])
     v /= np.linalg.norm(v)
     mid = np.c_[(seg[:, :2] + seg[:, 2:]) / 2, np.ones(n)]
-    through = np.cross(mid, v)           # the line through each midpoint and the vanishing point
+    through = np.cross(mid, v)  # the line through each midpoint and the vanishing point
     res = np.abs(np.einsum("ij,ij->i", through, np.c_[seg[:, :2], np.ones(n)])) / np.hypot(*through[:, :2].T)
     return v, res, float(s[1] / s[0])
 
@@ -87,7 +89,7 @@ def _facade_axes(vh: np.ndarray, vv: np.ndarray, K):
     dh, dv = dh / np.linalg.norm(dh), dv / np.linalg.norm(dv)
     ortho = 90.0 - math.degrees(math.acos(min(1.0, abs(float(dh @ dv)))))
     U, _, Vt = np.linalg.svd(np.column_stack([dh, dv]), full_matrices=False)
-    R = U @ Vt                       # closest orthonormal pair spanning the same plane
+    R = U @ Vt  # closest orthonormal pair spanning the same plane
     return K @ R[:, 0], K @ R[:, 1], ortho
 
 
@@ -95,7 +97,7 @@ def _unmirrored_axes(h: np.ndarray, w: np.ndarray, o: np.ndarray, disp: np.ndarr
     """(h, w) with signs such that +Y points up in the displayed photo at the origin pixel
     ``o`` and (X, Y) is not mirrored; disp : (2, 2) raw -> display directions."""
     axis = lambda vec: disp @ (vec[:2] - vec[2] * o[:2])  # noqa: E731 - image direction at o, displayed
-    if axis(w)[1] > 0:                    # +Y must point up in the displayed photo
+    if axis(w)[1] > 0:  # +Y must point up in the displayed photo
         w = -w
     ex, ey = axis(h), axis(w)
     if ex[0] * ey[1] - ex[1] * ey[0] > 0:  # (X, Y) with v down: an unmirrored view has det < 0
@@ -107,15 +109,19 @@ def _aspect_scales(delta: np.ndarray, d: np.ndarray) -> tuple[float, float]:
     """(sx, sy) fitting the known distances d (K,) to the affine facade offsets delta (K, 2)
     without a calibration: linear least squares on sx^2, sy^2, then Gauss-Newton on
     d_k - sqrt((sx dx)^2 + (sy dy)^2)."""
-    M = delta ** 2 / (d ** 2)[:, None]
+    M = delta**2 / (d**2)[:, None]
     sv = np.linalg.svd(M, compute_uv=False)
     if sv[-1] < 1e-3 * sv[0]:
-        raise DegenerateError("the known distances all run in one direction, so they cannot fix the aspect "
-                              "ratio; add one that is mostly horizontal and one mostly vertical")
+        raise DegenerateError(
+            "the known distances all run in one direction, so they cannot fix the aspect "
+            "ratio; add one that is mostly horizontal and one mostly vertical"
+        )
     s2 = np.linalg.lstsq(M, np.ones(len(d)), rcond=None)[0]
     if not (s2 > 0).all():
-        raise DegenerateError("the known distances contradict each other (no aspect ratio fits them); "
-                              "check the distances and their points")
+        raise DegenerateError(
+            "the known distances contradict each other (no aspect ratio fits them); "
+            "check the distances and their points"
+        )
     sx, sy = np.sqrt(s2)
     for _ in range(10):
         pred = np.hypot(sx * delta[:, 0], sy * delta[:, 1])
@@ -138,9 +144,11 @@ def _scale_by_distances(Gi: np.ndarray, pairs, K):
         sx = sy = float(d @ L / (L @ L))
     else:
         if len(pairs) < 2:
-            raise DegenerateError("without a calibrated camera one known distance cannot fix the aspect ratio "
-                                  "of the facade; give a rectangle of known width and height, a second "
-                                  "distance in the other direction, or the camera calibration (--camera)")
+            raise DegenerateError(
+                "without a calibrated camera one known distance cannot fix the aspect ratio "
+                "of the facade; give a rectangle of known width and height, a second "
+                "distance in the other direction, or the camera calibration (--camera)"
+            )
         sx, sy = _aspect_scales(delta, d)
     return np.diag([sx, sy, 1.0]) @ Gi, np.hypot(sx * delta[:, 0], sy * delta[:, 1]) - d
 
@@ -152,11 +160,13 @@ def _scale_by_rectangle(Gi: np.ndarray, corners: np.ndarray, W: float, Hh: float
     ang = np.degrees(np.arctan2(*(q - q.mean(axis=0))[:, ::-1].T)) % 360.0
     quad = (ang // 90).astype(int)  # 0: upper right, 1: upper left, 2: lower left, 3: lower right
     if sorted(quad) != [0, 1, 2, 3]:
-        raise DegenerateError("the four rectangle corners do not form a rectangle with horizontal and vertical "
-                              "sides (as the lines define them); check the corners")
+        raise DegenerateError(
+            "the four rectangle corners do not form a rectangle with horizontal and vertical "
+            "sides (as the lines define them); check the corners"
+        )
     target = {0: (W, Hh), 1: (0.0, Hh), 2: (0.0, 0.0), 3: (W, 0.0)}
     XY = np.array([target[k] for k in quad])
-    if K is not None:               # X = s x' + tx, Y = s y' + ty
+    if K is not None:  # X = s x' + tx, Y = s y' + ty
         A = np.zeros((8, 3))
         A[:4, 0], A[:4, 1], A[4:, 0], A[4:, 2] = q[:, 0], 1.0, q[:, 1], 1.0
         s, tx, ty = np.linalg.lstsq(A, np.r_[XY[:, 0], XY[:, 1]], rcond=None)[0]
@@ -180,12 +190,15 @@ def _lines_homography(hseg, vseg, K, scale, disp, ids=None):
     vv, res_v, cond_v = vanishing_point(vseg, T)
     for cond, fam in ((cond_h, "horizontal"), (cond_v, "vertical")):
         if cond < 1e-6:
-            raise DegenerateError(f"the {fam} lines all lie on one straight line; mark lines at different "
-                                  "heights (horizontal) or positions (vertical) of the facade")
+            raise DegenerateError(
+                f"the {fam} lines all lie on one straight line; mark lines at different "
+                "heights (horizontal) or positions (vertical) of the facade"
+            )
     Tvh, Tvv = T @ vh, T @ vv
     if np.linalg.norm(np.cross(Tvh / np.linalg.norm(Tvh), Tvv / np.linalg.norm(Tvv))) < 1e-3:
-        raise DegenerateError("the horizontal and the vertical lines meet in the same vanishing point; check the "
-                              "h/v labels of the lines")
+        raise DegenerateError(
+            "the horizontal and the vertical lines meet in the same vanishing point; check the h/v labels of the lines"
+        )
     h, w, ortho = _facade_axes(vh, vv, K)
     o = np.append(scale[1][0][0] if scale[0] == "distance" else np.mean(scale[1], axis=0), 1.0)
     h, w = _unmirrored_axes(h, w, o, disp)
@@ -233,12 +246,14 @@ class _Marks:
         """:func:`_lines_homography` of the undistorted marks uu (like ``raw``), the scale
         lengths multiplied by ``factor`` (per distance, or (width, height); None: 1)."""
         nl = len(self.lines)
-        seg = np.c_[uu[:nl], uu[nl:2 * nl]]
-        s = uu[2 * nl:]
+        seg = np.c_[uu[:nl], uu[nl : 2 * nl]]
+        s = uu[2 * nl :]
         if self.kind == "distance":
             f = np.ones(len(self.scale)) if factor is None else factor
-            sc = ("distance", [(s[i], s[j], d.distance_m * f[k])
-                               for k, ((i, j), d) in enumerate(zip(self.pairs, self.scale))])
+            sc = (
+                "distance",
+                [(s[i], s[j], d.distance_m * f[k]) for k, ((i, j), d) in enumerate(zip(self.pairs, self.scale))],
+            )
         else:
             f = (1.0, 1.0) if factor is None else factor
             sc = ("rectangle", s, self.scale.width_m * f[0], self.scale.height_m * f[1])
@@ -258,12 +273,16 @@ def _check_lines(lines: list, sigma_px: float, source: str) -> tuple[int, int]:
     n_h = sum(ln.direction == "h" for ln in lines)
     n_v = len(lines) - n_h
     if n_h < 2 or n_v < 2:
-        raise PointsError(f"{source + ': ' if source else ''}{n_h} horizontal and {n_v} vertical line(s) given; "
-                          "at least 2 of each are needed (lines that are horizontal and vertical on the facade)")
+        raise PointsError(
+            f"{source + ': ' if source else ''}{n_h} horizontal and {n_v} vertical line(s) given; "
+            "at least 2 of each are needed (lines that are horizontal and vertical on the facade)"
+        )
     for ln in lines:
         if math.hypot(ln.u2 - ln.u1, ln.v2 - ln.v1) < MIN_LINE_PX:
-            raise PointsError(f"line {ln.id}{f' (line {ln.line})' if ln.line else ''} is shorter than "
-                              f"{MIN_LINE_PX:g} px; mark the whole edge")
+            raise PointsError(
+                f"line {ln.id}{f' (line {ln.line})' if ln.line else ''} is shorter than "
+                f"{MIN_LINE_PX:g} px; mark the whole edge"
+            )
     if not (sigma_px > 0):
         raise SettingsError(f"sigma_px must be positive, got {sigma_px}")
     return n_h, n_v
@@ -320,9 +339,18 @@ def _monte_carlo(marks: _Marks, uu: np.ndarray, undistort, sigma_px: float, n_sa
     return samples, failed
 
 
-def solve_from_lines(lines: Sequence[FacadeLine], camera: BrownCamera | None, image_size: tuple[int, int],
-                     scale_by, *, sigma_px: float = DEFAULT_SIGMA_PX, n_samples: int = MC_SAMPLES, seed: int = 0,
-                     orientation: int = 1, source: str = "") -> LineRectification:
+def solve_from_lines(
+    lines: Sequence[FacadeLine],
+    camera: BrownCamera | None,
+    image_size: tuple[int, int],
+    scale_by,
+    *,
+    sigma_px: float = DEFAULT_SIGMA_PX,
+    n_samples: int = MC_SAMPLES,
+    seed: int = 0,
+    orientation: int = 1,
+    source: str = "",
+) -> LineRectification:
     """Rectify a facade from horizontal and vertical lines plus a scale.
 
     lines : at least 2 with direction "h" and 2 with "v", raw photo pixels
@@ -341,10 +369,17 @@ def solve_from_lines(lines: Sequence[FacadeLine], camera: BrownCamera | None, im
     n_h, n_v = _check_lines(lines, sigma_px, source)
     scale, kind, sp, sp_ids, pairs = _scale_points(scale_by)
     raw_lines = np.array([[ln.u1, ln.v1, ln.u2, ln.v2] for ln in lines], float)
-    marks = _Marks(lines=lines, raw=np.vstack([raw_lines[:, :2], raw_lines[:, 2:], sp]),
-                   ids=[f"{ln.id}.1" for ln in lines] + [f"{ln.id}.2" for ln in lines] + sp_ids,
-                   is_h=np.array([ln.direction == "h" for ln in lines]), kind=kind, scale=scale, pairs=pairs,
-                   K=cam.K if cam is not None and cam.calibrated else None, disp=display_matrix(orientation))
+    marks = _Marks(
+        lines=lines,
+        raw=np.vstack([raw_lines[:, :2], raw_lines[:, 2:], sp]),
+        ids=[f"{ln.id}.1" for ln in lines] + [f"{ln.id}.2" for ln in lines] + sp_ids,
+        is_h=np.array([ln.direction == "h" for ln in lines]),
+        kind=kind,
+        scale=scale,
+        pairs=pairs,
+        K=cam.K if cam is not None and cam.calibrated else None,
+        disp=display_matrix(orientation),
+    )
 
     def undistort(pts, ids=None):
         return pts if cam is None or not cam.has_distortion else cam.undistort(pts, ids=ids)
@@ -353,16 +388,21 @@ def solve_from_lines(lines: Sequence[FacadeLine], camera: BrownCamera | None, im
     H, det = marks.homography(uu)
     den = np.c_[uu, np.ones(len(uu))] @ H[2]
     if not ((den > 0).all() or (den < 0).all()):
-        raise DegenerateError("the vanishing line of the facade crosses the marked lines; check the h/v labels "
-                              "and that all lines lie on the facade plane")
+        raise DegenerateError(
+            "the vanishing line of the facade crosses the marked lines; check the h/v labels "
+            "and that all lines lie on the facade plane"
+        )
     transform = ProjectiveTransform(H, front_sign=int(np.sign(den[0])))
     samples, failed = _monte_carlo(marks, uu, undistort, sigma_px, n_samples, seed)
     if len(samples) >= 20:
-        transform = ProjectiveTransform(H, covariance=np.cov(np.array(samples), rowvar=False),
-                                        front_sign=transform.front_sign)
+        transform = ProjectiveTransform(
+            H, covariance=np.cov(np.array(samples), rowvar=False), front_sign=transform.front_sign
+        )
     XY = transform(uu)
-    pts = tuple(ControlPoint(pid, float(p[0]), float(p[1]), float(q[0]), float(q[1]))
-                for pid, p, q in zip(marks.ids, marks.raw, XY))
+    pts = tuple(
+        ControlPoint(pid, float(p[0]), float(p[1]), float(q[0]), float(q[1]))
+        for pid, p, q in zip(marks.ids, marks.raw, XY)
+    )
     try:
         points = PointSet(pts, source=source)
     except PointsError as err:
@@ -383,51 +423,77 @@ def _lines_info(marks: _Marks, uu: np.ndarray, det: dict, counts, sigma_px: floa
     per_line = [None] * nl
     for r, i in zip(res, order):
         ln = lines[i]
-        per_line[i] = {"id": ln.id, "direction": ln.direction, "length_px": float(np.hypot(*(uu[i] - uu[nl + i]))),
-                       "residual_px": float(r)}
-    dof = n_h + n_v - 4                         # each family's vanishing point takes 2
+        per_line[i] = {
+            "id": ln.id,
+            "direction": ln.direction,
+            "length_px": float(np.hypot(*(uu[i] - uu[nl + i]))),
+            "residual_px": float(r),
+        }
+    dof = n_h + n_v - 4  # each family's vanishing point takes 2
     # a line's end point residual is (e1 - e2) / 2 of the end points' offsets: variance sigma^2 / 2
-    sigma_est = float(np.sqrt(2.0 * (res ** 2).sum() / dof)) if dof > 0 else None
+    sigma_est = float(np.sqrt(2.0 * (res**2).sum() / dof)) if dof > 0 else None
     return {
-        "method": "lines", "calibrated": marks.K is not None, "n_lines": {"h": int(n_h), "v": int(n_v)},
+        "method": "lines",
+        "calibrated": marks.K is not None,
+        "n_lines": {"h": int(n_h), "v": int(n_v)},
         "vanishing_points": {"h": det["vp_h"].tolist(), "v": det["vp_v"].tolist()},
         "vanishing_points_note": "homogeneous undistorted pixels (unit norm); third component 0 = at infinity",
         "lines": per_line,
-        "line_rms_px": {"h": float(np.sqrt(np.mean(det["residual_h_px"] ** 2))),
-                        "v": float(np.sqrt(np.mean(det["residual_v_px"] ** 2)))},
+        "line_rms_px": {
+            "h": float(np.sqrt(np.mean(det["residual_h_px"] ** 2))),
+            "v": float(np.sqrt(np.mean(det["residual_v_px"] ** 2))),
+        },
         "orthogonality_deg": det["orthogonality_deg"],
         "scale": {"kind": marks.kind, "ids": sp_ids, "residuals_m": det["scale_residuals_m"].tolist()},
-        "sigma_px": float(sigma_px), "sigma_px_estimated": sigma_est,
+        "sigma_px": float(sigma_px),
+        "sigma_px_estimated": sigma_est,
         "monte_carlo": {"samples": n_used, "failed": failed, "seed": seed},
-        "warnings": _lines_warnings(sigma_est, dof, sigma_px, det["orthogonality_deg"], failed, n_samples,
-                                    marks.K is None),
+        "warnings": _lines_warnings(
+            sigma_est, dof, sigma_px, det["orthogonality_deg"], failed, n_samples, marks.K is None
+        ),
     }
 
 
-def _lines_warnings(sigma_est, dof: int, sigma_px: float, ortho, failed: int, n_samples: int,
-                    uncalibrated: bool) -> list[str]:
+def _lines_warnings(
+    sigma_est, dof: int, sigma_px: float, ortho, failed: int, n_samples: int, uncalibrated: bool
+) -> list[str]:
     """Sentences for the user: lines that miss their vanishing points, calibrated
     directions far from orthogonal, fragile Monte Carlo, no calibration."""
     warnings = []
     if sigma_est is not None and dof >= 4 and sigma_est > 3.0 * sigma_px:
-        warnings.append(f"the lines miss their vanishing points by more than sigma_px = {sigma_px:g} px suggests "
-                        f"(estimated {sigma_est:.2f} px): a line is mislabelled, not straight on the facade, or "
-                        "the lens distortion is not corrected")
+        warnings.append(
+            f"the lines miss their vanishing points by more than sigma_px = {sigma_px:g} px suggests "
+            f"(estimated {sigma_est:.2f} px): a line is mislabelled, not straight on the facade, or "
+            "the lens distortion is not corrected"
+        )
     if ortho is not None and abs(ortho) > 3.0:
-        warnings.append(f"with the calibration the horizontal and vertical lines are {90 - ortho:.1f} "
-                        "degrees apart instead of 90: check the lines, their labels and the calibration")
+        warnings.append(
+            f"with the calibration the horizontal and vertical lines are {90 - ortho:.1f} "
+            "degrees apart instead of 90: check the lines, their labels and the calibration"
+        )
     if failed > 0.05 * max(1, n_samples):
-        warnings.append(f"{failed} of {n_samples} Monte Carlo samples were degenerate: the geometry is fragile; "
-                        "mark longer lines farther apart")
+        warnings.append(
+            f"{failed} of {n_samples} Monte Carlo samples were degenerate: the geometry is fragile; "
+            "mark longer lines farther apart"
+        )
     if uncalibrated:
-        warnings.append("no calibrated camera: lens distortion is not removed and the aspect ratio comes from "
-                        "the scale input only")
+        warnings.append(
+            "no calibrated camera: lens distortion is not removed and the aspect ratio comes from the scale input only"
+        )
     return warnings
 
 
 # ============================================================================ solution
-def solution_from_lines(rect: LineRectification, camera: BrownCamera | None, image_size, settings=None, *,
-                        check: PointSet | None = None, image_info: dict | None = None, locate=None):
+def solution_from_lines(
+    rect: LineRectification,
+    camera: BrownCamera | None,
+    image_size,
+    settings=None,
+    *,
+    check: PointSet | None = None,
+    image_info: dict | None = None,
+    locate=None,
+):
     """A :class:`rectify.solve.Solution` for a line-based rectification, so that the usual
     report, raster and verdict follow. The virtual control points have zero residuals by
     construction (reported as such, redundancy 0); accuracy comes from ``check`` points
@@ -445,22 +511,49 @@ def solution_from_lines(rect: LineRectification, camera: BrownCamera | None, ima
     ctrl = points.control
     uu = cam.undistort(points.uv("control"), ids=[p.id for p in ctrl])
     v = t(uu) - points.XY("control")
-    adj = Adjustment(transform=t, ids=tuple(p.id for p in ctrl), src_px=uu, dst_m=points.XY("control"),
-                     weights=np.ones((len(ctrl), 2)), residuals=v, residual_norm=np.hypot(*v.T),
-                     sigma0_m=None, redundancy=0, covariance=t.covariance, redundancy_numbers=np.zeros(len(ctrl)),
-                     loo_residuals=None, snooping=None,
-                     notes=("control points are virtual (line end points and scale points mapped by the line-based "
-                            "transform): their residuals are zero by construction",))
+    adj = Adjustment(
+        transform=t,
+        ids=tuple(p.id for p in ctrl),
+        src_px=uu,
+        dst_m=points.XY("control"),
+        weights=np.ones((len(ctrl), 2)),
+        residuals=v,
+        residual_norm=np.hypot(*v.T),
+        sigma0_m=None,
+        redundancy=0,
+        covariance=t.covariance,
+        redundancy_numbers=np.zeros(len(ctrl)),
+        loo_residuals=None,
+        snooping=None,
+        notes=(
+            "control points are virtual (line end points and scale points mapped by the line-based "
+            "transform): their residuals are zero by construction",
+        ),
+    )
     k_ids = tuple(p.id for p in points.check)
-    k_res = (check_residuals(t, cam.undistort(points.uv("check"), ids=list(k_ids)), points.XY("check"))
-             if k_ids else np.zeros((0, 2)))
+    k_res = (
+        check_residuals(t, cam.undistort(points.uv("check"), ids=list(k_ids)), points.XY("check"))
+        if k_ids
+        else np.zeros((0, 2))
+    )
     warnings = list(rect.info.get("warnings", []))
     if not k_ids:
-        warnings.append("no check points: the residuals of the virtual control points are zero by construction, "
-                        "so the verdict says nothing about accuracy; see sigma_X, sigma_Y of located points")
-    sol = Solution(points=points, camera=cam, image_size=(w, h), settings=settings, adjustment=adj,
-                   check_ids=k_ids, check_residuals=k_res, tolerance_m=tol, warnings=tuple(warnings),
-                   image_info=dict(image_info or {}))
+        warnings.append(
+            "no check points: the residuals of the virtual control points are zero by construction, "
+            "so the verdict says nothing about accuracy; see sigma_X, sigma_Y of located points"
+        )
+    sol = Solution(
+        points=points,
+        camera=cam,
+        image_size=(w, h),
+        settings=settings,
+        adjustment=adj,
+        check_ids=k_ids,
+        check_residuals=k_res,
+        tolerance_m=tol,
+        warnings=tuple(warnings),
+        image_info=dict(image_info or {}),
+    )
     if locate:
         sol = dataclasses.replace(sol, located=tuple(sol.locate(locate)))
     return sol

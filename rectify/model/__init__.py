@@ -20,6 +20,7 @@ Library entry points (the CLI ``rectify model`` and ``rectify batch`` call these
 
 Importing this package is cheap: the exporters (and pycollada, ezdxf) load when used.
 """
+
 from __future__ import annotations
 
 import importlib

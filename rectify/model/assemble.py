@@ -28,6 +28,7 @@ extent without photo (alpha 0) are composited onto the same grey in the texture,
 exporters need no alpha. Textures larger than ``max_texture_px`` on a side are reduced
 (area average) and the factor is recorded per wall.
 """
+
 from __future__ import annotations
 
 import math
@@ -43,6 +44,7 @@ from rectify.geometry import signed_area
 from rectify.grid import OutputGrid
 from rectify.model.building import Building, check_wall_plane, fit_footprint, point_on_plane, triangulate
 from rectify.model.raster import GREY_BGR, FacadeRaster, as_facade_raster
+
 #: Default largest texture side, pixels (GPUs and SketchUp handle 8192).
 MAX_TEXTURE_PX = 8192
 #: Plan coordinates beyond this (metres) are moved to a local origin by the exporters,
@@ -104,7 +106,7 @@ class Texture:
         ok, buf = cv2.imencode(ext, self.image, params)
         if not ok:
             raise SettingsError(f"could not encode texture {self.name} as {ext}")
-        self.__dict__["_encoded"] = buf.tobytes()   # a cache, not state: frozen otherwise
+        self.__dict__["_encoded"] = buf.tobytes()  # a cache, not state: frozen otherwise
         return self.__dict__["_encoded"]
 
     @property
@@ -192,13 +194,16 @@ class Model:
         return {
             "footprint": [[float(e), float(n)] for e, n in self.footprint],
             "footprint_fitted": self.footprint_fitted,
-            "base_m": self.base, "height_m": self.height,
+            "base_m": self.base,
+            "height_m": self.height,
             "origin": [float(c) for c in self.origin],
             "coordinates": "site E, N, Z metres (Z up); glTF is converted to Y-up (x=E, y=Z, z=-N); "
-                           "mesh formats are written relative to 'origin'",
-            "walls": [dict(w) for w in self.walls], "roof": dict(self.roof) if self.roof else None,
+            "mesh formats are written relative to 'origin'",
+            "walls": [dict(w) for w in self.walls],
+            "roof": dict(self.roof) if self.roof else None,
             "closure": [dict(c) for c in self.closure],
-            "warnings": list(self.warnings), "files": [str(f) for f in files],
+            "warnings": list(self.warnings),
+            "files": [str(f) for f in files],
         }
 
 
@@ -299,7 +304,7 @@ def _surface(name, group, kind, polys, frame: _Frame, texture=None) -> Surface |
 def _window(grid: OutputGrid, bbox) -> tuple[int, int, int, int]:
     """Whole raster pixels (col0, row0, col1, row1) covering bbox (x0, y0, x1, y1) metres."""
     corners = np.array([[x, y] for x in (bbox[0], bbox[2]) for y in (bbox[1], bbox[3])])
-    cols, rows = (grid.xy_to_colrow(corners) + 0.5).T   # corner-based (col, row) of the same Affine
+    cols, rows = (grid.xy_to_colrow(corners) + 0.5).T  # corner-based (col, row) of the same Affine
     eps = 1e-6
     c0 = max(0, int(math.floor(min(cols) + eps)))
     r0 = max(0, int(math.floor(min(rows) + eps)))
@@ -308,7 +313,7 @@ def _window(grid: OutputGrid, bbox) -> tuple[int, int, int, int]:
     return c0, r0, max(c1, c0 + 1), max(r1, r0 + 1)
 
 
-def _textured(name, group, kind, tris_xy, frame, raster: FacadeRaster | None, texturing: "_Texturing", tex_name):
+def _textured(name, group, kind, tris_xy, frame, raster: FacadeRaster | None, texturing: _Texturing, tex_name):
     """Surfaces (textured part, grey part) of one wall or roof, and the report fields."""
     info: dict = {"textured_share": 0.0}
     if raster is None:
@@ -329,11 +334,23 @@ def _textured(name, group, kind, tris_xy, frame, raster: FacadeRaster | None, te
         w, h = max(1, int(round(wc * s))), max(1, int(round(hc * s)))
         image, photo_share = raster.read((c0, r0, c1, r1), (w, h), texturing.grey_bgr)
         transform = grid.transform @ Affine.translation(c0, r0) @ Affine.scale(wc / w, hc / h)
-        tex = Texture(name=tex_name, image=image, transform=transform, downsample=w / wc,
-                      raster_gsd_m=grid.gsd, photo_share=photo_share, format=texturing.fmt)
+        tex = Texture(
+            name=tex_name,
+            image=image,
+            transform=transform,
+            downsample=w / wc,
+            raster_gsd_m=grid.gsd,
+            photo_share=photo_share,
+            format=texturing.fmt,
+        )
         surfaces.append(_surface(name, group, kind, inside, frame, tex))
-        info.update(texture_px=[w, h], raster_window_px=[wc, hc], downsample=w / wc, texture_gsd_m=tex.gsd_m,
-                    photo_share=photo_share)
+        info.update(
+            texture_px=[w, h],
+            raster_window_px=[wc, hc],
+            downsample=w / wc,
+            texture_gsd_m=tex.gsd_m,
+            photo_share=photo_share,
+        )
     else:
         info["note"] = "the facade raster does not overlap this surface: check x_offset and the extent"
     if outside:
@@ -358,8 +375,15 @@ def safe_name(text: str) -> str:
 
 
 # ================================================================ build
-def build_model(building: Building, facades: Mapping[str, object], max_texture_px: int = MAX_TEXTURE_PX, *,
-                texture_format: str = "jpg", missing: str = "error", grey_bgr=GREY_BGR) -> Model:
+def build_model(
+    building: Building,
+    facades: Mapping[str, object],
+    max_texture_px: int = MAX_TEXTURE_PX,
+    *,
+    texture_format: str = "jpg",
+    missing: str = "error",
+    grey_bgr=GREY_BGR,
+) -> Model:
     """Assemble the model.
 
     building : :class:`~rectify.model.building.Building`.
@@ -392,10 +416,19 @@ def build_model(building: Building, facades: Mapping[str, object], max_texture_p
     if building.roof == "flat":
         parts, roof = _flat_roof(building, fp, rasters, texturing)
         surfaces.extend(parts)
-    return Model(surfaces=tuple(surfaces), footprint=fp, base=building.base, height=building.height,
-                 origin=_local_origin(surfaces, building.base), walls=tuple(walls), closure=tuple(closure),
-                 roof=roof, footprint_fitted=fitted, warnings=tuple(warnings),
-                 grey_bgr=tuple(int(c) for c in grey_bgr))
+    return Model(
+        surfaces=tuple(surfaces),
+        footprint=fp,
+        base=building.base,
+        height=building.height,
+        origin=_local_origin(surfaces, building.base),
+        walls=tuple(walls),
+        closure=tuple(closure),
+        roof=roof,
+        footprint_fitted=fitted,
+        warnings=tuple(warnings),
+        grey_bgr=tuple(int(c) for c in grey_bgr),
+    )
 
 
 @dataclass(frozen=True)
@@ -425,9 +458,11 @@ def _facade_rasters(building: Building, facades: Mapping[str, object], missing: 
     planes = {fid: r.plane for fid, r in rasters.items() if r is not None and r.plane is not None}
     for w in building.walls:
         if w.placement == "surveyed" and w.facade not in planes:
-            raise SettingsError(f"{src}: [[building.wall]] #{w.index + 1} (facade '{w.facade}') has placement = "
-                                "\"surveyed\" but the facade has no surveyed plane; give its control points in "
-                                "3D (E, N, H) or use placement = \"footprint\"")
+            raise SettingsError(
+                f"{src}: [[building.wall]] #{w.index + 1} (facade '{w.facade}') has placement = "
+                '"surveyed" but the facade has no surveyed plane; give its control points in '
+                '3D (E, N, H) or use placement = "footprint"'
+            )
     return rasters, planes
 
 
@@ -437,16 +472,23 @@ def _surveyed_frame(plane, wall, fp_i, fp_j, base: float, h: float, warnings: li
     check_wall_plane(plane, wall.facade)
     normal = np.asarray(plane.normal, float)
     edge = fp_j - fp_i
-    if float(normal[:2] @ [edge[1], -edge[0]]) < 0:   # outside is right of i -> j (CCW footprint)
+    if float(normal[:2] @ [edge[1], -edge[0]]) < 0:  # outside is right of i -> j (CCW footprint)
         # every facade point is still placed where it was measured; only the side
         # the surface shows (and its winding) is turned outwards
         normal = -normal
-        warnings.append(f"the surveyed plane of facade '{wall.facade}' faces into the building "
-                        "(was it photographed from outside?); the wall is shown outwards")
-    frame = _Frame(np.asarray(plane.origin, float), np.asarray(plane.x_axis, float),
-                   np.asarray(plane.y_axis, float), normal)
-    corner_pts = [point_on_plane(plane, fp_i, base), point_on_plane(plane, fp_j, base),
-                  point_on_plane(plane, fp_j, base + h), point_on_plane(plane, fp_i, base + h)]
+        warnings.append(
+            f"the surveyed plane of facade '{wall.facade}' faces into the building "
+            "(was it photographed from outside?); the wall is shown outwards"
+        )
+    frame = _Frame(
+        np.asarray(plane.origin, float), np.asarray(plane.x_axis, float), np.asarray(plane.y_axis, float), normal
+    )
+    corner_pts = [
+        point_on_plane(plane, fp_i, base),
+        point_on_plane(plane, fp_j, base),
+        point_on_plane(plane, fp_j, base + h),
+        point_on_plane(plane, fp_i, base + h),
+    ]
     rect = plane.to_plane(np.array(corner_pts))[0]
     outline = np.asarray(wall.outline) if wall.outline else rect
     return frame, outline, (corner_pts[0], corner_pts[1], corner_pts[3], corner_pts[2])
@@ -459,22 +501,31 @@ def _footprint_frame(wall, fp_i, fp_j, base: float, h: float):
     x0 = wall.x_offset if wall is not None else 0.0
     up = np.array([0.0, 0.0, 1.0])
     frame = _Frame(np.array([fp_i[0], fp_i[1], base]) - x0 * t, t, up, np.array([t[1], -t[0], 0.0]))
-    outline = (np.asarray(wall.outline) if wall is not None and wall.outline
-               else np.array([[x0, 0.0], [x0 + L, 0.0], [x0 + L, h], [x0, h]]))
+    outline = (
+        np.asarray(wall.outline)
+        if wall is not None and wall.outline
+        else np.array([[x0, 0.0], [x0 + L, 0.0], [x0 + L, h], [x0, h]])
+    )
     P = [np.array([*fp_i, base]), np.array([*fp_j, base])]
     return frame, outline, (P[0], P[1], P[0] + h * up, P[1] + h * up)
 
 
-def _wall(building: Building, k: int, fp: np.ndarray, rasters: dict, planes: dict, texturing: _Texturing,
-          warnings: list):
+def _wall(
+    building: Building, k: int, fp: np.ndarray, rasters: dict, planes: dict, texturing: _Texturing, warnings: list
+):
     """(surfaces, report row, corners) of the wall on footprint edge k -> k + 1."""
     i, j = k, (k + 1) % len(fp)
     wall = building.wall_on_edge(k)
     name = wall.name if wall is not None else f"edge {i}-{j}"
-    h = (wall.height if wall is not None and wall.height is not None else building.height)
+    h = wall.height if wall is not None and wall.height is not None else building.height
     raster = rasters.get(wall.facade) if wall is not None and wall.facade is not None else None
-    row = {"name": name, "facade": wall.facade if wall else None, "edge": [i, j],
-           "length_m": float(np.linalg.norm(fp[j] - fp[i])), "placement": wall.placement if wall else "footprint"}
+    row = {
+        "name": name,
+        "facade": wall.facade if wall else None,
+        "edge": [i, j],
+        "length_m": float(np.linalg.norm(fp[j] - fp[i])),
+        "placement": wall.placement if wall else "footprint",
+    }
     if wall is not None and wall.placement == "surveyed":
         plane = planes[wall.facade]
         frame, outline, corners = _surveyed_frame(plane, wall, fp[i], fp[j], building.base, h, warnings)
@@ -482,15 +533,19 @@ def _wall(building: Building, k: int, fp: np.ndarray, rasters: dict, planes: dic
     else:
         frame, outline, corners = _footprint_frame(wall, fp[i], fp[j], building.base, h)
     tris = [outline[t] for t in triangulate(outline)]
-    parts, info = _textured(name, name, "wall", tris, frame, raster, texturing,
-                            unique_name(safe_name(name), texturing.names))
+    parts, info = _textured(
+        name, name, "wall", tris, frame, raster, texturing, unique_name(safe_name(name), texturing.names)
+    )
     ys = outline[:, 1]
-    row.update(height_m=float(ys.max() - ys.min()), area_m2=abs(signed_area(outline)),
-               outline=wall is not None and wall.outline is not None, **info)
+    row.update(
+        height_m=float(ys.max() - ys.min()),
+        area_m2=abs(signed_area(outline)),
+        outline=wall is not None and wall.outline is not None,
+        **info,
+    )
     if raster is not None:
         ex = raster.grid.extent
-        row["raster_beyond_wall_m"] = max(0.0, float(outline[:, 0].min() - ex[0]),
-                                          float(ex[2] - outline[:, 0].max()))
+        row["raster_beyond_wall_m"] = max(0.0, float(outline[:, 0].min() - ex[0]), float(ex[2] - outline[:, 0].max()))
     return [s for s in parts if s is not None], row, corners
 
 
@@ -505,12 +560,22 @@ def _closure(fp: np.ndarray, walls: list, ends: list, warnings: list) -> list[di
         gap_top = float(np.linalg.norm((prev[3] - nxt[2])[:2]))
         d1, d2 = fp[k] - fp[k - 1], fp[(k + 1) % n] - fp[k]
         angle = 180.0 - math.degrees(math.atan2(d1[0] * d2[1] - d1[1] * d2[0], d1 @ d2))
-        closure.append({"corner": k, "E": float(fp[k][0]), "N": float(fp[k][1]), "interior_angle_deg": angle,
-                        "walls": [walls[k - 1]["name"], walls[k]["name"]], "gap_base_m": gap_base,
-                        "gap_top_m": gap_top})
+        closure.append(
+            {
+                "corner": k,
+                "E": float(fp[k][0]),
+                "N": float(fp[k][1]),
+                "interior_angle_deg": angle,
+                "walls": [walls[k - 1]["name"], walls[k]["name"]],
+                "gap_base_m": gap_base,
+                "gap_top_m": gap_top,
+            }
+        )
         if max(gap_base, gap_top) > CLOSURE_WARN_M:
-            warnings.append(f"walls '{walls[k - 1]['name']}' and '{walls[k]['name']}' miss each other at corner "
-                            f"{k} by {gap_base:.3f} m at the base and {gap_top:.3f} m at the top")
+            warnings.append(
+                f"walls '{walls[k - 1]['name']}' and '{walls[k]['name']}' miss each other at corner "
+                f"{k} by {gap_base:.3f} m at the base and {gap_top:.3f} m at the top"
+            )
     return closure
 
 
@@ -521,22 +586,25 @@ def _flat_roof(building: Building, fp: np.ndarray, rasters: dict, texturing: _Te
     raster = rasters.get(building.roof_facade) if building.roof_facade else None
     plane = raster.plane if raster is not None else None
     if plane is None:
-        frame = _Frame(np.array([0.0, 0.0, top]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
-                       np.array([0, 0, 1.0]))
+        frame = _Frame(np.array([0.0, 0.0, top]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
         outline = fp.copy()
     else:
         # facade (X, Y) of the roof plane -> the point at Z = top that projects onto it
         o, x, y, nn = (np.asarray(getattr(plane, a), float) for a in ("origin", "x_axis", "y_axis", "normal"))
         if abs(nn[2]) < 0.5:
-            raise SettingsError(f"{building.source or '[building]'}: roof facade '{building.roof_facade}' has a "
-                                f"surveyed plane inclined {plane.inclination_deg:.0f} deg; a flat roof needs a "
-                                "near-horizontal one")
-        frame = _Frame(o + (top - o[2]) / nn[2] * nn, x - x[2] / nn[2] * nn, y - y[2] / nn[2] * nn,
-                       np.array([0, 0, 1.0]))
+            raise SettingsError(
+                f"{building.source or '[building]'}: roof facade '{building.roof_facade}' has a "
+                f"surveyed plane inclined {plane.inclination_deg:.0f} deg; a flat roof needs a "
+                "near-horizontal one"
+            )
+        frame = _Frame(
+            o + (top - o[2]) / nn[2] * nn, x - x[2] / nn[2] * nn, y - y[2] / nn[2] * nn, np.array([0, 0, 1.0])
+        )
         outline = plane.to_plane(np.column_stack([fp, np.full(len(fp), top)]))[0]
     tris = [outline[t] for t in triangulate(outline)]
-    parts, info = _textured("roof", "roof", "roof", tris, frame, raster, texturing,
-                            unique_name("roof", texturing.names))
+    parts, info = _textured(
+        "roof", "roof", "roof", tris, frame, raster, texturing, unique_name("roof", texturing.names)
+    )
     roof = {"facade": building.roof_facade, "Z_m": top, "area_m2": abs(signed_area(fp)), **info}
     return [s for s in parts if s is not None], roof
 

@@ -41,6 +41,7 @@ out of range, a clockwise or self-intersecting footprint, non-positive heights) 
 :class:`~rectify.errors.SettingsError` naming the file, the table and the key. It also
 holds the small polygon helpers (area, simplicity, ear clipping) the assembly uses.
 """
+
 from __future__ import annotations
 
 import math
@@ -68,20 +69,29 @@ PLACEMENTS = ("footprint", "surveyed")
 # ---------------------------------------------------------------- polygon helpers
 def _segments_cross(a, b, c, d, eps: float) -> bool:
     """True if closed segments ab and cd intersect (touching included)."""
+
     def orient(p, q, r):
         return (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
 
     def on_seg(p, q, r):  # r collinear with pq: is it within the box of pq?
-        return (min(p[0], q[0]) - eps <= r[0] <= max(p[0], q[0]) + eps
-                and min(p[1], q[1]) - eps <= r[1] <= max(p[1], q[1]) + eps)
+        return (
+            min(p[0], q[0]) - eps <= r[0] <= max(p[0], q[0]) + eps
+            and min(p[1], q[1]) - eps <= r[1] <= max(p[1], q[1]) + eps
+        )
 
     scale = max(1.0, float(np.abs(np.array([a, b, c, d])).max()))
     tol = eps * scale
     o1, o2, o3, o4 = orient(a, b, c), orient(a, b, d), orient(c, d, a), orient(c, d, b)
-    if ((o1 > tol and o2 < -tol) or (o1 < -tol and o2 > tol)) and ((o3 > tol and o4 < -tol) or (o3 < -tol and o4 > tol)):
+    if ((o1 > tol and o2 < -tol) or (o1 < -tol and o2 > tol)) and (
+        (o3 > tol and o4 < -tol) or (o3 < -tol and o4 > tol)
+    ):
         return True
-    return ((abs(o1) <= tol and on_seg(a, b, c)) or (abs(o2) <= tol and on_seg(a, b, d))
-            or (abs(o3) <= tol and on_seg(c, d, a)) or (abs(o4) <= tol and on_seg(c, d, b)))
+    return (
+        (abs(o1) <= tol and on_seg(a, b, c))
+        or (abs(o2) <= tol and on_seg(a, b, d))
+        or (abs(o3) <= tol and on_seg(c, d, a))
+        or (abs(o4) <= tol and on_seg(c, d, b))
+    )
 
 
 def self_intersection(poly) -> tuple[int, int] | None:
@@ -194,8 +204,9 @@ def _points(where, key, v, min_n: int, limit: float = MAX_FACADE_M) -> tuple[tup
     for k, pt in enumerate(v):
         if not isinstance(pt, (list, tuple)) or len(pt) != 2 or not all(_is_number(c) for c in pt):
             raise where(key, f"point #{k} is {_short(pt)}; each point must be [x, y], two finite numbers in metres")
-        out.append(tuple(check_bounded(c, limit, f"{where.label(key)}: point #{k}", SettingsError, unit="m")
-                         for c in pt))
+        out.append(
+            tuple(check_bounded(c, limit, f"{where.label(key)}: point #{k}", SettingsError, unit="m") for c in pt)
+        )
     return tuple(out)
 
 
@@ -208,8 +219,11 @@ def _check_polygon(where, key, pts, what: str) -> None:
     hit = self_intersection(p)
     if hit is not None:
         i, j = hit
-        raise where(key, f"{what} is self-intersecting: edge {i}-{(i + 1) % n} touches or crosses edge "
-                         f"{j}-{(j + 1) % n}; list the corners in order around the polygon")
+        raise where(
+            key,
+            f"{what} is self-intersecting: edge {i}-{(i + 1) % n} touches or crosses edge "
+            f"{j}-{(j + 1) % n}; list the corners in order around the polygon",
+        )
     if abs(signed_area(p)) < 1e-9:
         raise where(key, f"{what} has zero area")
 
@@ -287,8 +301,9 @@ class Building:
 
     # ---- loading --------------------------------------------------------------------
     @classmethod
-    def from_table(cls, table: dict, facade_ids: Iterable[str], source: str = "", *,
-                   roof_ids: Iterable[str] | None = None) -> "Building":
+    def from_table(
+        cls, table: dict, facade_ids: Iterable[str], source: str = "", *, roof_ids: Iterable[str] | None = None
+    ) -> Building:
         """Validate a parsed ``[building]`` table (a dict from ``tomllib``).
 
         table : the ``[building]`` table; facade_ids : every ``[[facade]]`` id of the
@@ -317,19 +332,25 @@ class Building:
         if roof_facade is not None:
             _check_facade_ref(where, "roof_facade", roof_facade, ids)
             if roofs is not None and roof_facade not in roofs:
-                raise where("roof_facade", f"facade '{roof_facade}' is not marked roof = true in its [[facade]] "
-                                           "table; a roof is textured from a nadir photo")
+                raise where(
+                    "roof_facade",
+                    f"facade '{roof_facade}' is not marked roof = true in its [[facade]] "
+                    "table; a roof is textured from a nadir photo",
+                )
             if roof != "flat":
-                raise where("roof_facade", f"a textured roof needs roof = \"flat\", got roof = {roof!r}")
+                raise where("roof_facade", f'a textured roof needs roof = "flat", got roof = {roof!r}')
 
         footprint = None
         if "footprint" in table:
             footprint = _points(where, "footprint", table["footprint"], 3, limit=MAX_SITE_M)
             _check_polygon(where, "footprint", footprint, "footprint")
             if signed_area(footprint) < 0:
-                raise where("footprint", "corners are clockwise seen from above; list them counter-clockwise "
-                                         "(reverse the order), so that each wall's outside is on the right of "
-                                         "its edge")
+                raise where(
+                    "footprint",
+                    "corners are clockwise seen from above; list them counter-clockwise "
+                    "(reverse the order), so that each wall's outside is on the right of "
+                    "its edge",
+                )
 
         raw_walls = table.get("wall", [])
         if isinstance(raw_walls, dict):
@@ -344,24 +365,41 @@ class Building:
         for w in walls:
             wh = _Where(source, _wall_label(w.index, w.facade))
             if w.edge[0] in seen:
-                raise wh("edge", f"edge {list(w.edge)} already has wall #{seen[w.edge[0]].index + 1}; one wall "
-                                 "per edge (mosaic the facades of one wall first)")
+                raise wh(
+                    "edge",
+                    f"edge {list(w.edge)} already has wall #{seen[w.edge[0]].index + 1}; one wall "
+                    "per edge (mosaic the facades of one wall first)",
+                )
             seen[w.edge[0]] = w
             if w.facade is not None:
                 if w.facade in used:
-                    raise wh("facade", f"facade '{w.facade}' is already on wall #{used[w.facade].index + 1}; "
-                                       "a facade textures one wall")
+                    raise wh(
+                        "facade",
+                        f"facade '{w.facade}' is already on wall #{used[w.facade].index + 1}; "
+                        "a facade textures one wall",
+                    )
                 used[w.facade] = w
         if footprint is None:
             missing = [k for k in range(n) if k not in seen or seen[k].placement != "surveyed"]
             if not walls or missing:
                 edges = ", ".join(f"[{k}, {(k + 1) % max(n, 1)}]" for k in missing) or "all"
-                raise where("footprint", "is missing; it may be left out only when every edge has a wall with "
-                                         f"placement = \"surveyed\" (edges without one: {edges}); give the "
-                                         "footprint corners (E, N) in metres")
+                raise where(
+                    "footprint",
+                    "is missing; it may be left out only when every edge has a wall with "
+                    f'placement = "surveyed" (edges without one: {edges}); give the '
+                    "footprint corners (E, N) in metres",
+                )
         walls.sort(key=lambda w: w.edge[0])
-        return cls(footprint=footprint, n_corners=n, height=height, walls=tuple(walls), base=base, roof=roof,
-                   roof_facade=roof_facade, source=source)
+        return cls(
+            footprint=footprint,
+            n_corners=n,
+            height=height,
+            walls=tuple(walls),
+            base=base,
+            roof=roof,
+            roof_facade=roof_facade,
+            source=source,
+        )
 
 
 def _wall_label(k: int, facade) -> str:
@@ -390,8 +428,11 @@ def _wall(source, k, w, n, footprint, ids, roofs, roof_facade) -> Wall:
     if "edge" not in w:
         raise where("edge", "is missing; give the footprint edge [i, i + 1] the wall stands on")
     edge = w["edge"]
-    if (not isinstance(edge, (list, tuple)) or len(edge) != 2
-            or not all(isinstance(c, int) and not isinstance(c, bool) for c in edge)):
+    if (
+        not isinstance(edge, (list, tuple))
+        or len(edge) != 2
+        or not all(isinstance(c, int) and not isinstance(c, bool) for c in edge)
+    ):
         raise where("edge", f"must be two corner indices [i, j] (integers), got {edge!r}")
     i, j = edge
     if not (0 <= i < n and 0 <= j < n):
@@ -399,11 +440,17 @@ def _wall(source, k, w, n, footprint, ids, roofs, roof_facade) -> Wall:
         raise where("edge", f"{list(edge)} is out of range: {what}, numbered 0 to {n - 1}")
     if j != (i + 1) % n:
         if i == (j + 1) % n:
-            raise where("edge", f"{list(edge)} runs clockwise; facade X runs to the right as seen from outside, "
-                                f"which is from corner {j} to corner {i} of a counter-clockwise footprint: "
-                                f"write edge = [{j}, {i}]")
-        raise where("edge", f"{list(edge)} is not a footprint edge; an edge joins neighbouring corners "
-                            f"[i, i + 1] (the last one is [{n - 1}, 0])")
+            raise where(
+                "edge",
+                f"{list(edge)} runs clockwise; facade X runs to the right as seen from outside, "
+                f"which is from corner {j} to corner {i} of a counter-clockwise footprint: "
+                f"write edge = [{j}, {i}]",
+            )
+        raise where(
+            "edge",
+            f"{list(edge)} is not a footprint edge; an edge joins neighbouring corners "
+            f"[i, i + 1] (the last one is [{n - 1}, 0])",
+        )
     placement = w.get("placement", "footprint")
     if placement not in PLACEMENTS:
         raise where("placement", f"must be one of {list(PLACEMENTS)}, got {placement!r}")
@@ -411,8 +458,10 @@ def _wall(source, k, w, n, footprint, ids, roofs, roof_facade) -> Wall:
         if facade is None:
             raise where("placement", "a surveyed wall needs a facade whose control points are in 3D (E, N, H)")
         if "x_offset" in w:
-            raise where("x_offset", "has no meaning with placement = \"surveyed\" (facade X comes from the "
-                                    "surveyed plane); remove it")
+            raise where(
+                "x_offset",
+                'has no meaning with placement = "surveyed" (facade X comes from the surveyed plane); remove it',
+            )
     x_offset = _number(where, "x_offset", w.get("x_offset", 0.0))
     height = None
     if "height" in w:
@@ -433,11 +482,15 @@ def _wall(source, k, w, n, footprint, ids, roofs, roof_facade) -> Wall:
             xs = [p[0] for p in outline]
             lo, hi = x_offset, x_offset + length
             if min(xs) < lo - LENGTH_TOL or max(xs) > hi + LENGTH_TOL or min(ys) < -LENGTH_TOL:
-                raise where("outline", f"spans X {min(xs):g} to {max(xs):g}, Y from {min(ys):g} m, but the wall "
-                                       f"runs from X = {lo:g} to {hi:g} (x_offset + edge length {length:.3f} m) "
-                                       "and starts at Y = 0; give the outline in facade metres")
-    return Wall(facade=facade, edge=(i, j), x_offset=x_offset, height=height, outline=outline,
-                placement=placement, index=k)
+                raise where(
+                    "outline",
+                    f"spans X {min(xs):g} to {max(xs):g}, Y from {min(ys):g} m, but the wall "
+                    f"runs from X = {lo:g} to {hi:g} (x_offset + edge length {length:.3f} m) "
+                    "and starts at Y = 0; give the outline in facade metres",
+                )
+    return Wall(
+        facade=facade, edge=(i, j), x_offset=x_offset, height=height, outline=outline, placement=placement, index=k
+    )
 
 
 # ---------------------------------------------------------------- surveyed walls
@@ -468,8 +521,10 @@ def point_on_plane(plane, EN, z: float) -> np.ndarray:
 def check_wall_plane(plane, name: str) -> None:
     """SettingsError unless the plane is steeper than 45 deg (a wall, not a roof)."""
     if plane.inclination_deg < 45.0:
-        raise SettingsError(f"facade '{name}': its surveyed plane is inclined {plane.inclination_deg:.0f} deg from "
-                            "horizontal, so it cannot be a wall with placement = \"surveyed\"; is it a roof?")
+        raise SettingsError(
+            f"facade '{name}': its surveyed plane is inclined {plane.inclination_deg:.0f} deg from "
+            'horizontal, so it cannot be a wall with placement = "surveyed"; is it a roof?'
+        )
 
 
 def fit_footprint(building: Building, planes: Mapping[str, object]) -> np.ndarray:
@@ -486,8 +541,10 @@ def fit_footprint(building: Building, planes: Mapping[str, object]) -> np.ndarra
         wall = building.wall_on_edge(k)
         plane = planes.get(wall.facade) if wall is not None else None
         if plane is None:
-            raise SettingsError(f"{src}[building] key 'footprint': is missing, and the wall on edge "
-                                f"[{k}, {(k + 1) % n}] has no surveyed plane to fit it from")
+            raise SettingsError(
+                f"{src}[building] key 'footprint': is missing, and the wall on edge "
+                f"[{k}, {(k + 1) % n}] has no surveyed plane to fit it from"
+            )
         check_wall_plane(plane, wall.facade)
         lines.append((plane_level_line(plane, building.base), wall.facade))
     corners = []
@@ -496,15 +553,19 @@ def fit_footprint(building: Building, planes: Mapping[str, object]) -> np.ndarra
         (p2, d2), b = lines[k]
         cross = d1[0] * d2[1] - d1[1] * d2[0]
         if abs(cross) < math.sin(math.radians(MIN_CORNER_ANGLE_DEG)):
-            raise SettingsError(f"{src}facades '{a}' and '{b}' are nearly parallel "
-                                f"({math.degrees(math.asin(min(1.0, abs(cross)))):.1f} deg), so corner {k} of the "
-                                "footprint cannot be fitted from their planes; give the footprint")
+            raise SettingsError(
+                f"{src}facades '{a}' and '{b}' are nearly parallel "
+                f"({math.degrees(math.asin(min(1.0, abs(cross)))):.1f} deg), so corner {k} of the "
+                "footprint cannot be fitted from their planes; give the footprint"
+            )
         r = p2[:2] - p1[:2]
         t = (r[0] * d2[1] - r[1] * d2[0]) / cross
         corners.append(p1[:2] + t * d1[:2])
     fp = np.array(corners)
     if signed_area(fp) <= 0 or self_intersection(fp) is not None:
-        raise SettingsError(f"{src}the surveyed walls' planes do not close into a counter-clockwise "
-                            "footprint; check that the walls' edges follow each other counter-clockwise from above "
-                            "and that each facade was photographed from outside")
+        raise SettingsError(
+            f"{src}the surveyed walls' planes do not close into a counter-clockwise "
+            "footprint; check that the walls' edges follow each other counter-clockwise from above "
+            "and that each facade was photographed from outside"
+        )
     return fp

@@ -14,6 +14,7 @@ trimesh's DAE exporter drops textures, hence pycollada. What is written:
   (``<stem>_<texture>.jpg``), so the folder can be moved as a whole.
 - COLLADA texture coordinates have (0, 0) at the image's bottom-left: t = 1 - v.
 """
+
 from __future__ import annotations
 
 import io
@@ -76,8 +77,7 @@ def collada_document(model, texture_names: dict[int, str]):
             image = material.CImage(base + "-image", texture_names[id(tex)])
             surf = material.Surface(base + "-surface", image)
             sampler = material.Sampler2D(base + "-sampler", surf)
-            eff = material.Effect(base + "-effect", [surf, sampler], "lambert",
-                                  diffuse=material.Map(sampler, "UVSET0"))
+            eff = material.Effect(base + "-effect", [surf, sampler], "lambert", diffuse=material.Map(sampler, "UVSET0"))
             mat = material.Material(base + "-material", name, eff)
             doc.images.append(image)
             doc.effects.append(eff)
@@ -96,8 +96,10 @@ def collada_document(model, texture_names: dict[int, str]):
             # one <geometry> per surface: a COLLADA <mesh> has a single <vertices>
             sid = _xml_id(f"{gid}-{k}", used)
             v = (s.vertices - model.origin).astype(np.float64)
-            srcs = [source.FloatSource(sid + "-positions", v.ravel(), ("X", "Y", "Z")),
-                    source.FloatSource(sid + "-normals", np.asarray(s.normal, float), ("X", "Y", "Z"))]
+            srcs = [
+                source.FloatSource(sid + "-positions", v.ravel(), ("X", "Y", "Z")),
+                source.FloatSource(sid + "-normals", np.asarray(s.normal, float), ("X", "Y", "Z")),
+            ]
             inputs = source.InputList()
             inputs.addInput(0, "VERTEX", "#" + sid + "-positions")
             inputs.addInput(1, "NORMAL", "#" + sid + "-normals")
@@ -107,8 +109,9 @@ def collada_document(model, texture_names: dict[int, str]):
                 srcs.append(source.FloatSource(sid + "-uv", st.ravel(), ("S", "T")))
                 inputs.addInput(2, "TEXCOORD", "#" + sid + "-uv", set="0")
                 cols.append(s.triangles)
-                bind = scene.MaterialNode("material", texture_material(s.texture, s.name),
-                                          inputs=[("UVSET0", "TEXCOORD", "0")])
+                bind = scene.MaterialNode(
+                    "material", texture_material(s.texture, s.name), inputs=[("UVSET0", "TEXCOORD", "0")]
+                )
             else:
                 bind = scene.MaterialNode("material", grey_material(), inputs=[])
             geom = geometry.Geometry(doc, sid + "-geometry", s.name, srcs)

@@ -11,6 +11,7 @@
   invisible, so CAD shows the wall outlines only.
 - The document passes ``ezdxf`` audit without errors (tested).
 """
+
 from __future__ import annotations
 
 import os
@@ -51,6 +52,7 @@ def dxf_document(model):
         textured = any(s.texture is not None for s in surfaces)
         colour = 8 if surfaces[0].kind == "roof" else (7 if textured else 9)
         doc.layers.add(name, color=colour)
+
         # an edge is on the wall's outline if only one triangle of the whole wall has it
         def key(p, q):
             a, b = tuple(np.round(p, 6)), tuple(np.round(q, 6))

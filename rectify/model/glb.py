@@ -24,6 +24,7 @@ is a :class:`pygltflib.GLTF2`, and pygltflib writes the GLB container (header, J
 BIN chunks, 4-byte alignment). Only the binary data of the accessors and images is
 laid out here, one bufferView each, in the single buffer of the BIN chunk.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -50,8 +51,11 @@ def from_gltf_axes(xyz: np.ndarray, origin=(0.0, 0.0, 0.0)) -> np.ndarray:
     return np.column_stack([p[:, 0], -p[:, 2], p[:, 1]]) + np.asarray(origin, dtype=np.float64)
 
 
-_COMPONENT = {np.dtype(np.float32): gl.FLOAT, np.dtype(np.uint16): gl.UNSIGNED_SHORT,
-              np.dtype(np.uint32): gl.UNSIGNED_INT}
+_COMPONENT = {
+    np.dtype(np.float32): gl.FLOAT,
+    np.dtype(np.uint16): gl.UNSIGNED_SHORT,
+    np.dtype(np.uint32): gl.UNSIGNED_INT,
+}
 
 
 class _Blob:
@@ -63,15 +67,16 @@ class _Blob:
 
     def view(self, data: bytes, target: int | None = None) -> int:
         self.data.extend(b"\0" * (-len(self.data) % 4))
-        self.gltf.bufferViews.append(gl.BufferView(buffer=0, byteOffset=len(self.data), byteLength=len(data),
-                                                   target=target))
+        self.gltf.bufferViews.append(
+            gl.BufferView(buffer=0, byteOffset=len(self.data), byteLength=len(data), target=target)
+        )
         self.data.extend(data)
         return len(self.gltf.bufferViews) - 1
 
     def accessor(self, arr: np.ndarray, kind: str, target: int, minmax: bool = False) -> int:
         view = self.view(np.ascontiguousarray(arr).tobytes(), target)
         acc = gl.Accessor(bufferView=view, componentType=_COMPONENT[arr.dtype], count=int(arr.shape[0]), type=kind)
-        if minmax:   # required for POSITION
+        if minmax:  # required for POSITION
             acc.min = [float(x) for x in arr.min(axis=0)]
             acc.max = [float(x) for x in arr.max(axis=0)]
         self.gltf.accessors.append(acc)
@@ -107,49 +112,80 @@ class _Materials:
     def for_surface(self, s) -> int:
         if s.texture is None:
             if self.grey is None:
-                self.grey = self._add(gl.Material(name="grey", doubleSided=False,
-                                                  pbrMetallicRoughness=_pbr(baseColorFactor=self.grey_factor)))
+                self.grey = self._add(
+                    gl.Material(
+                        name="grey", doubleSided=False, pbrMetallicRoughness=_pbr(baseColorFactor=self.grey_factor)
+                    )
+                )
             return self.grey
         key = id(s.texture)
         if key not in self.texture_index:
             g = self.gltf
             if not g.samplers:
-                g.samplers.append(gl.Sampler(magFilter=gl.LINEAR, minFilter=gl.LINEAR_MIPMAP_LINEAR,
-                                             wrapS=gl.CLAMP_TO_EDGE, wrapT=gl.CLAMP_TO_EDGE))
-            g.images.append(gl.Image(name=s.texture.name, bufferView=self.blob.view(s.texture.encode()),
-                                     mimeType=s.texture.mime_type))
+                g.samplers.append(
+                    gl.Sampler(
+                        magFilter=gl.LINEAR,
+                        minFilter=gl.LINEAR_MIPMAP_LINEAR,
+                        wrapS=gl.CLAMP_TO_EDGE,
+                        wrapT=gl.CLAMP_TO_EDGE,
+                    )
+                )
+            g.images.append(
+                gl.Image(
+                    name=s.texture.name, bufferView=self.blob.view(s.texture.encode()), mimeType=s.texture.mime_type
+                )
+            )
             g.textures.append(gl.Texture(sampler=0, source=len(g.images) - 1, name=s.texture.name))
             self.texture_index[key] = len(g.textures) - 1
-        return self._add(gl.Material(name=s.name, doubleSided=False, pbrMetallicRoughness=_pbr(
-            baseColorTexture=gl.TextureInfo(index=self.texture_index[key]))))
+        return self._add(
+            gl.Material(
+                name=s.name,
+                doubleSided=False,
+                pbrMetallicRoughness=_pbr(baseColorTexture=gl.TextureInfo(index=self.texture_index[key])),
+            )
+        )
 
 
 def _primitive(s, origin, blob: _Blob, materials: _Materials) -> gl.Primitive:
     pos = to_gltf_axes(s.vertices, origin).astype(np.float32)
     nrm = np.repeat(to_gltf_axes(s.normal[None]).astype(np.float32), len(pos), axis=0)
-    attrs = gl.Attributes(POSITION=blob.accessor(pos, gl.VEC3, gl.ARRAY_BUFFER, minmax=True),
-                          NORMAL=blob.accessor(nrm, gl.VEC3, gl.ARRAY_BUFFER))
+    attrs = gl.Attributes(
+        POSITION=blob.accessor(pos, gl.VEC3, gl.ARRAY_BUFFER, minmax=True),
+        NORMAL=blob.accessor(nrm, gl.VEC3, gl.ARRAY_BUFFER),
+    )
     if s.texture is not None:
         attrs.TEXCOORD_0 = blob.accessor(s.uv.astype(np.float32), gl.VEC2, gl.ARRAY_BUFFER)
     idx = s.triangles.reshape(-1).astype(np.uint16 if len(pos) < 65535 else np.uint32)
-    return gl.Primitive(attributes=attrs, indices=blob.accessor(idx, gl.SCALAR, gl.ELEMENT_ARRAY_BUFFER),
-                        material=materials.for_surface(s), mode=gl.TRIANGLES)
+    return gl.Primitive(
+        attributes=attrs,
+        indices=blob.accessor(idx, gl.SCALAR, gl.ELEMENT_ARRAY_BUFFER),
+        material=materials.for_surface(s),
+        mode=gl.TRIANGLES,
+    )
 
 
 def gltf_document(model) -> gl.GLTF2:
     """The :class:`pygltflib.GLTF2` of a :class:`~rectify.model.assemble.Model`, its
     binary blob set (``binary_blob()``), ready for ``save_to_bytes``."""
-    gltf = gl.GLTF2(asset=gl.Asset(version="2.0", generator=f"rectify {__version__}", extras={
-        "site_origin_ENZ": [float(c) for c in model.origin],
-        "axes": "x = E - E0, y = Z - Z0, z = -(N - N0); metres"}))
+    gltf = gl.GLTF2(
+        asset=gl.Asset(
+            version="2.0",
+            generator=f"rectify {__version__}",
+            extras={
+                "site_origin_ENZ": [float(c) for c in model.origin],
+                "axes": "x = E - E0, y = Z - Z0, z = -(N - N0); metres",
+            },
+        )
+    )
     blob = _Blob(gltf)
     materials = _Materials(gltf, blob, model.grey_bgr)
     groups: dict[str, list] = {}
     for s in model.surfaces:
         groups.setdefault(s.group, []).append(s)
     for group, surfaces in groups.items():
-        gltf.meshes.append(gl.Mesh(name=group, primitives=[_primitive(s, model.origin, blob, materials)
-                                                           for s in surfaces]))
+        gltf.meshes.append(
+            gl.Mesh(name=group, primitives=[_primitive(s, model.origin, blob, materials) for s in surfaces])
+        )
         gltf.nodes.append(gl.Node(name=group, mesh=len(gltf.meshes) - 1))
     gltf.nodes.append(gl.Node(name="building", children=list(range(len(gltf.nodes)))))
     gltf.scenes = [gl.Scene(name="site", nodes=[len(gltf.nodes) - 1])]

@@ -26,6 +26,7 @@ and 5.2.5, both checked) are worked around here, measured on this model:
   coordinates (the tests' box in model order: faces refer to vt 28 of 18). The textured
   surfaces are therefore written first, then the grey ones.
 """
+
 from __future__ import annotations
 
 import os
@@ -52,10 +53,10 @@ class _MtlMaterial(SimpleMaterial):
 
     def __init__(self, name: str, kd, map_kd: str | None = None):
         super().__init__()
-        self.name = name   # set here: SimpleMaterial's name argument is not in every trimesh 4.x
+        self.name = name  # set here: SimpleMaterial's name argument is not in every trimesh 4.x
         self.kd, self.map_kd = tuple(kd), map_kd
 
-    def __hash__(self):   # trimesh de-duplicates materials by hash
+    def __hash__(self):  # trimesh de-duplicates materials by hash
         return hash(("rectify-mtl", self.name))
 
     def to_obj(self, name=None):
@@ -74,14 +75,15 @@ def obj_scene(model, texture_names: dict[int, str]) -> trimesh.Scene:
     mat_used: set = {"grey"}
     used: set = set()
     scene = trimesh.Scene()
-    names = {id(s): unique_name(safe_name(s.name), used) for s in model.surfaces}   # in model order
-    for s in sorted(model.surfaces, key=lambda s: s.texture is None):   # stable: textured first
+    names = {id(s): unique_name(safe_name(s.name), used) for s in model.surfaces}  # in model order
+    for s in sorted(model.surfaces, key=lambda s: s.texture is None):  # stable: textured first
         visual = None
         if s.texture is not None:
             key = id(s.texture)
             if key not in materials:
-                materials[key] = _MtlMaterial(unique_name("tex_" + safe_name(s.texture.name), mat_used),
-                                              (1.0, 1.0, 1.0), texture_names[key])
+                materials[key] = _MtlMaterial(
+                    unique_name("tex_" + safe_name(s.texture.name), mat_used), (1.0, 1.0, 1.0), texture_names[key]
+                )
             uv = np.column_stack([s.uv[:, 0], 1.0 - s.uv[:, 1]])
             visual = TextureVisuals(uv=uv, material=materials[key])
         else:
@@ -94,11 +96,20 @@ def obj_scene(model, texture_names: dict[int, str]) -> trimesh.Scene:
 def obj_text(model, mtl_name: str, texture_names: dict[int, str]) -> tuple[str, str]:
     """(OBJ text, MTL text) written by trimesh; ``texture_names``: id(texture) -> file name."""
     o = model.origin
-    header = (f"rectify {__version__}: textured building model\n"
-              f"# site coordinates E, N, Z in metres (Z up) minus origin {o[0]:g} {o[1]:g} {o[2]:g}")
-    text, files = trimesh_export_obj(obj_scene(model, texture_names), include_normals=True, include_color=False,
-                                     include_texture=True, return_texture=True, write_texture=False,
-                                     mtl_name=mtl_name, header=header)
+    header = (
+        f"rectify {__version__}: textured building model\n"
+        f"# site coordinates E, N, Z in metres (Z up) minus origin {o[0]:g} {o[1]:g} {o[2]:g}"
+    )
+    text, files = trimesh_export_obj(
+        obj_scene(model, texture_names),
+        include_normals=True,
+        include_color=False,
+        include_texture=True,
+        return_texture=True,
+        write_texture=False,
+        mtl_name=mtl_name,
+        header=header,
+    )
     return text, files[mtl_name].decode("utf-8")
 
 

@@ -17,6 +17,7 @@ horizon.
 
 Picture coordinates only: this module writes a PNG, it measures nothing.
 """
+
 from __future__ import annotations
 
 import math
@@ -55,8 +56,14 @@ def _edges(surfaces):
     return [np.array(k) for k, n in count.items() if n == 1]
 
 
-def render_view(model, azimuth_deg: float, size: tuple[int, int], elevation_deg: float = ELEVATION_DEG,
-                scale: float | None = None, label: str = "") -> np.ndarray:
+def render_view(
+    model,
+    azimuth_deg: float,
+    size: tuple[int, int],
+    elevation_deg: float = ELEVATION_DEG,
+    scale: float | None = None,
+    label: str = "",
+) -> np.ndarray:
     """One axonometric view, (h, w, 3) uint8 BGR on white.
 
     size : (width, height) pixels; scale : pixels per metre (default: fit the model).
@@ -69,8 +76,9 @@ def render_view(model, azimuth_deg: float, size: tuple[int, int], elevation_deg:
     lo, hi = proj.min(axis=0), proj.max(axis=0)
     margin = 0.08
     if scale is None:
-        scale = min(W * (1 - 2 * margin) / max(hi[0] - lo[0], 1e-9), H * (1 - 2 * margin - 0.06) / max(
-            hi[1] - lo[1], 1e-9))
+        scale = min(
+            W * (1 - 2 * margin) / max(hi[0] - lo[0], 1e-9), H * (1 - 2 * margin - 0.06) / max(hi[1] - lo[1], 1e-9)
+        )
     centre = (lo + hi) / 2
     s2 = scale * ss
 
@@ -80,7 +88,7 @@ def render_view(model, azimuth_deg: float, size: tuple[int, int], elevation_deg:
         return np.column_stack([(x - centre[0]) * s2 + W * ss / 2, (centre[1] - y) * s2 + H * ss / 2 + 0.03 * H * ss])
 
     canvas = np.full((H * ss, W * ss, 3), 255, np.uint8)
-    zbuf = np.full((H * ss, W * ss), -np.inf, np.float32)   # depth towards the camera, metres
+    zbuf = np.full((H * ss, W * ss), -np.inf, np.float32)  # depth towards the camera, metres
     visible = [s for s in model.surfaces if float(s.normal @ c) > 1e-6]
     for s in visible:
         _paint_surface(canvas, zbuf, s, to_px(s.vertices), c, model)
@@ -105,14 +113,12 @@ def _paint_surface(canvas: np.ndarray, zbuf: np.ndarray, s, px: np.ndarray, c: n
     H2, W2 = canvas.shape[:2]
     shade = 0.78 + 0.22 * max(0.0, float(s.normal @ _LIGHT))
     mask = np.zeros(canvas.shape[:2], np.uint8)
-    cv2.fillPoly(mask, [np.round(px[t] * 16).astype(np.int32) for t in s.triangles], 255,
-                 lineType=cv2.LINE_8, shift=4)
+    cv2.fillPoly(mask, [np.round(px[t] * 16).astype(np.int32) for t in s.triangles], 255, lineType=cv2.LINE_8, shift=4)
     ys, xs = np.nonzero(mask)
     if len(xs) == 0:
         return
     # orthographic view of a plane: depth is affine in picture coordinates
-    coef = np.linalg.lstsq(np.column_stack([px, np.ones(len(px))]),
-                           (s.vertices - model.origin) @ c, rcond=None)[0]
+    coef = np.linalg.lstsq(np.column_stack([px, np.ones(len(px))]), (s.vertices - model.origin) @ c, rcond=None)[0]
     depth = (coef[0] * xs + coef[1] * ys + coef[2]).astype(np.float32)
     near = depth > zbuf[ys, xs]
     ys, xs = ys[near], xs[near]
@@ -120,9 +126,9 @@ def _paint_surface(canvas: np.ndarray, zbuf: np.ndarray, s, px: np.ndarray, c: n
     if s.texture is not None:
         img = s.texture.image
         w, h = s.texture.size
-        src = np.column_stack([s.uv * [w, h], np.ones(len(px))])   # texel corners
-        A = np.linalg.lstsq(src, px, rcond=None)[0].T                 # (2, 3): texels -> picture
-        k = float(np.linalg.svd(A[:, :2], compute_uv=False).max())    # picture px per texel
+        src = np.column_stack([s.uv * [w, h], np.ones(len(px))])  # texel corners
+        A = np.linalg.lstsq(src, px, rcond=None)[0].T  # (2, 3): texels -> picture
+        k = float(np.linalg.svd(A[:, :2], compute_uv=False).max())  # picture px per texel
         if k < 0.5:  # reduce the texture first: warpAffine would alias
             f = max(k * 1.5, 1.0 / max(w, h))
             nw, nh = max(1, int(round(w * f))), max(1, int(round(h * f)))
@@ -131,19 +137,19 @@ def _paint_surface(canvas: np.ndarray, zbuf: np.ndarray, s, px: np.ndarray, c: n
         # warpAffine maps pixel centres: picture = A (texel centre + 0.5) -> shift by 0.5 px
         M = A.copy()
         M[:, 2] += A[:, :2] @ [0.5, 0.5] - 0.5
-        warped = cv2.warpAffine(img, M, (W2, H2), flags=cv2.INTER_LINEAR,
-                                borderMode=cv2.BORDER_REPLICATE)
+        warped = cv2.warpAffine(img, M, (W2, H2), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         canvas[ys, xs] = (warped[ys, xs].astype(np.float32) * shade).astype(np.uint8)
     else:
         canvas[ys, xs] = (np.array(model.grey_bgr, np.float32) * shade).astype(np.uint8)
 
 
-def _draw_edges(canvas: np.ndarray, zbuf: np.ndarray, groups: dict, to_px, c: np.ndarray, origin: np.ndarray,
-                tol: float, ss: int) -> None:
+def _draw_edges(
+    canvas: np.ndarray, zbuf: np.ndarray, groups: dict, to_px, c: np.ndarray, origin: np.ndarray, tol: float, ss: int
+) -> None:
     """The outline edges of each wall group, only where visible: ``tol`` metres of depth
     keep edges shared with a nearer surface visible; ss = supersampling (line width)."""
     H2, W2 = canvas.shape[:2]
-    for group, surfaces in groups.items():
+    for _group, surfaces in groups.items():
         for e in _edges(surfaces):
             a, b = to_px(e)
             n = max(2, int(np.hypot(*(b - a))) + 1)
@@ -155,7 +161,7 @@ def _draw_edges(canvas: np.ndarray, zbuf: np.ndarray, groups: dict, to_px, c: np
             # draw the visible runs only (hidden edges stay hidden)
             edges = np.flatnonzero(np.diff(np.r_[0, seen.astype(np.int8), 0]))
             for r0, r1 in zip(edges[::2], edges[1::2]):
-                run = np.round(pts[r0:max(r1, r0 + 2)] * 16).astype(np.int32)
+                run = np.round(pts[r0 : max(r1, r0 + 2)] * 16).astype(np.int32)
                 cv2.polylines(canvas, [run], False, (60, 60, 60), ss, cv2.LINE_AA, shift=4)
 
 

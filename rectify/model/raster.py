@@ -5,6 +5,7 @@ area-averaged to the texture size, and composites it onto grey where there is no
 rasterio is imported when a GeoTIFF is read (it is slow to import and not needed for
 arrays).
 """
+
 from __future__ import annotations
 
 import os
@@ -47,8 +48,10 @@ class FacadeRaster:
                 raise SettingsError("FacadeRaster source must be a GeoTIFF path or (image, valid, grid)") from None
             image = np.asarray(image)
             if not isinstance(grid, OutputGrid) or image.shape[:2] != grid.shape:
-                raise SettingsError(f"FacadeRaster: image of shape {image.shape[:2]} does not match the grid "
-                                    f"{getattr(grid, 'shape', grid)}")
+                raise SettingsError(
+                    f"FacadeRaster: image of shape {image.shape[:2]} does not match the grid "
+                    f"{getattr(grid, 'shape', grid)}"
+                )
             if valid is not None and np.asarray(valid).shape != grid.shape:
                 raise SettingsError(f"FacadeRaster: valid mask of shape {np.shape(valid)} does not match the grid")
             self.path = None
@@ -69,8 +72,9 @@ class FacadeRaster:
         except SettingsError as exc:
             raise InputFileError(f"{self.path}: not a rectified facade raster ({exc})") from None
 
-    def read(self, window: tuple[int, int, int, int], size: tuple[int, int],
-             grey_bgr=GREY_BGR) -> tuple[np.ndarray, float]:
+    def read(
+        self, window: tuple[int, int, int, int], size: tuple[int, int], grey_bgr=GREY_BGR
+    ) -> tuple[np.ndarray, float]:
         """Pixels (col0, row0, col1, row1) of the raster, area-averaged to ``size``
         (width, height), composited onto grey where there is no photo.
 
@@ -95,7 +99,7 @@ class FacadeRaster:
                 v = finite if v is None else v & finite
                 img = np.nan_to_num(img)
         if v is not None and not v.all():
-            img = img * (v if img.ndim == 2 else v[..., None]).astype(img.dtype)   # premultiplied
+            img = img * (v if img.ndim == 2 else v[..., None]).astype(img.dtype)  # premultiplied
         alpha = None if v is None else v.astype(np.uint8) * np.uint8(255)
         if tuple(size) != (c1 - c0, r1 - r0):
             img = cv2.resize(np.ascontiguousarray(img), tuple(size), interpolation=cv2.INTER_AREA)
@@ -119,7 +123,7 @@ class FacadeRaster:
             win = Window(c0, r0, c1 - c0, r1 - r0)
             # area average when reducing; rectify's writer stores colour 0 without photo,
             # so the averaged colour is premultiplied by the averaged alpha
-            bands = colour[::-1] if len(colour) == 3 else colour          # GeoTIFF RGB -> BGR
+            bands = colour[::-1] if len(colour) == 3 else colour  # GeoTIFF RGB -> BGR
             data = ds.read(bands, window=win, out_shape=(len(bands), h, w), resampling=Resampling.average)
             alpha = None
             if alpha_band is not None:
@@ -152,13 +156,13 @@ def _composite(colour: np.ndarray, alpha: np.ndarray | None, grey_bgr, strip: in
     grey = np.asarray(grey_bgr, np.float32)
     out = np.empty((h, w, 3), np.uint8)
     for r0 in range(0, h, strip):
-        c = colour[r0:r0 + strip].astype(np.float32) * cs
+        c = colour[r0 : r0 + strip].astype(np.float32) * cs
         if c.ndim == 2:
             c = c[..., None]
         if alpha is not None:
-            a = alpha[r0:r0 + strip].astype(np.float32) * a_scale
+            a = alpha[r0 : r0 + strip].astype(np.float32) * a_scale
             c = c + (1.0 - a[..., None]) * grey
-        out[r0:r0 + strip] = np.clip(np.rint(c), 0, 255)
+        out[r0 : r0 + strip] = np.clip(np.rint(c), 0, 255)
     share = 1.0 if alpha is None else float(alpha.mean() * a_scale)
     return out, share
 

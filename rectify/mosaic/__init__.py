@@ -6,6 +6,7 @@
   exposure gains fitted on the overlaps;
 - :mod:`rectify.mosaic.pictures` -- the contribution map and its report section.
 """
+
 from __future__ import annotations
 
 from rectify.mosaic.compose import rectify_mosaic, shared_points

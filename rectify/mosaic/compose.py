@@ -58,6 +58,7 @@ sum w_i data_i and sum w_i (4 C + 4 bytes) and one resampled photo with its weig
 (C + 13 bytes). Peak about 5 C + 20 bytes per output pixel: 35 for RGB, 175 MB for a
 5-megapixel mosaic. Multi-band keeps pyramids of the sums (4/3 of them).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -135,7 +136,7 @@ def _upsample(coarse: np.ndarray, step: int, shape) -> np.ndarray:
     output pixel x to cell coordinate (x + 0.5) / step - 0.5, which is that sampling."""
     nh, nw = coarse.shape
     up = cv2.resize(coarse, (nw * step, nh * step), interpolation=cv2.INTER_LINEAR)
-    return np.ascontiguousarray(up[:shape[0], :shape[1]])
+    return np.ascontiguousarray(up[: shape[0], : shape[1]])
 
 
 def _valid_mask(part, grid) -> np.ndarray:
@@ -148,7 +149,7 @@ def _valid_mask(part, grid) -> np.ndarray:
     for r0 in range(0, grid.height, TILE):
         for c0 in range(0, grid.width, TILE):
             th, tw = min(TILE, grid.height - r0), min(TILE, grid.width - c0)
-            out[r0:r0 + th, c0:c0 + tw] = rs.maps(r0, c0, th, tw)[2]
+            out[r0 : r0 + th, c0 : c0 + tw] = rs.maps(r0, c0, th, tw)[2]
     return out
 
 
@@ -178,9 +179,9 @@ class _Part:
     name: str
     colour: tuple
     gmap: object = None
-    quality: np.ndarray | None = None    # coarse cos(theta) / sigma, NaN where unseen
-    sigma: np.ndarray | None = None      # coarse predicted sigma (metres), NaN where unseen
-    gain: np.ndarray | None = None       # exposure gain per channel (the photo's order)
+    quality: np.ndarray | None = None  # coarse cos(theta) / sigma, NaN where unseen
+    sigma: np.ndarray | None = None  # coarse predicted sigma (metres), NaN where unseen
+    gain: np.ndarray | None = None  # exposure gain per channel (the photo's order)
     data_info: dict = dataclasses.field(default_factory=dict)
 
 
@@ -340,20 +341,36 @@ def shared_points(parts, tolerance_m: float) -> tuple[list[dict], list[str]]:
             for pid in [k for k in mapped[a] if k in mapped[b]]:
                 (pa, xa), (pb, xb) = mapped[a][pid], mapped[b][pid]
                 if abs(pa.X - pb.X) > 1e-6 or abs(pa.Y - pb.Y) > 1e-6:
-                    warn.append(f"point {pid} has X, Y = {pa.X:.4f}, {pa.Y:.4f} in {parts[a].name} and "
-                                f"{pb.X:.4f}, {pb.Y:.4f} in {parts[b].name}: not compared as a shared point; "
-                                "rename one if they are different points, else correct the coordinates")
+                    warn.append(
+                        f"point {pid} has X, Y = {pa.X:.4f}, {pa.Y:.4f} in {parts[a].name} and "
+                        f"{pb.X:.4f}, {pb.Y:.4f} in {parts[b].name}: not compared as a shared point; "
+                        "rename one if they are different points, else correct the coordinates"
+                    )
                     continue
                 d = xa - xb
-                out.append({"id": pid, "photos": [parts[a].name, parts[b].name], "X": pa.X, "Y": pa.Y,
-                            "X_a": float(xa[0]), "Y_a": float(xa[1]), "X_b": float(xb[0]), "Y_b": float(xb[1]),
-                            "dX_m": float(d[0]), "dY_m": float(d[1]), "d_m": float(np.hypot(*d)),
-                            "exceeds": bool(np.hypot(*d) > tolerance_m)})
+                out.append(
+                    {
+                        "id": pid,
+                        "photos": [parts[a].name, parts[b].name],
+                        "X": pa.X,
+                        "Y": pa.Y,
+                        "X_a": float(xa[0]),
+                        "Y_a": float(xa[1]),
+                        "X_b": float(xb[0]),
+                        "Y_b": float(xb[1]),
+                        "dX_m": float(d[0]),
+                        "dY_m": float(d[1]),
+                        "d_m": float(np.hypot(*d)),
+                        "exceeds": bool(np.hypot(*d) > tolerance_m),
+                    }
+                )
     bad = [e for e in out if e["exceeds"]]
     if bad:
-        warn.append(f"shared points disagree between photos by more than {tolerance_m * 1e3:.1f} mm: "
-                    + ", ".join(f"{e['id']} ({' / '.join(e['photos'])}: {e['d_m'] * 1e3:.1f} mm)" for e in bad)
-                    + "; check their marking in both photos")
+        warn.append(
+            f"shared points disagree between photos by more than {tolerance_m * 1e3:.1f} mm: "
+            + ", ".join(f"{e['id']} ({' / '.join(e['photos'])}: {e['d_m'] * 1e3:.1f} mm)" for e in bad)
+            + "; check their marking in both photos"
+        )
     return out, warn
 
 
@@ -368,8 +385,14 @@ def _names(photos) -> list[str]:
 
 def _solve_one(inputs: PhotoInputs, settings, name: str):
     try:
-        return solve(inputs.points, inputs.camera, inputs.image_size, settings, image_info=inputs.image_info,
-                     locate=inputs.locate)
+        return solve(
+            inputs.points,
+            inputs.camera,
+            inputs.image_size,
+            settings,
+            image_info=inputs.image_info,
+            locate=inputs.locate,
+        )
     except RectifyError as exc:
         raise type(exc)(f"mosaic photo {name}: {exc}") from exc
 
@@ -377,16 +400,27 @@ def _solve_one(inputs: PhotoInputs, settings, name: str):
 def _common_format(photos, names) -> tuple[np.dtype, int]:
     dtypes = {np.dtype(p.photo.image.dtype) for p in photos}
     if len(dtypes) > 1:
-        raise ImageError("the photos of a mosaic must have the same bit depth: "
-                         + ", ".join(f"{n} is {p.photo.image.dtype}" for n, p in zip(names, photos))
-                         + "; convert them to one depth first")
+        raise ImageError(
+            "the photos of a mosaic must have the same bit depth: "
+            + ", ".join(f"{n} is {p.photo.image.dtype}" for n, p in zip(names, photos))
+            + "; convert them to one depth first"
+        )
     channels = 3 if any(p.photo.image.ndim == 3 for p in photos) else 1
     return dtypes.pop(), channels
 
 
-def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = RasterSettings(),
-                   solve_settings: SolveSettings = SolveSettings(), *, stem: str, elements=None,
-                   progress=None, blend: Blend | str = Blend.FEATHER, lens_rms_px=None) -> dict:
+def rectify_mosaic(
+    photos: list[PhotoInputs],
+    out_dir,
+    raster: RasterSettings = RasterSettings(),
+    solve_settings: SolveSettings = SolveSettings(),
+    *,
+    stem: str,
+    elements=None,
+    progress=None,
+    blend: Blend | str = Blend.FEATHER,
+    lens_rms_px=None,
+) -> dict:
     """Rectify several photos of one facade into one photo-plane; return the report.
 
     photos : decoded :class:`PhotoInputs` of the facade (their points share the facade's
@@ -428,8 +462,10 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
             raise SettingsError(f"mosaic photo {name}: needs the decoded photo (load_inputs(..., decode_image=True))")
     dtype, channels = _common_format(photos, names)
     settings, gsd = raster_solve_settings(raster, solve_settings)
-    parts = [_Part(p, _solve_one(p, settings, n), n, PALETTE[k % len(PALETTE)])
-             for k, (p, n) in enumerate(zip(photos, names))]
+    parts = [
+        _Part(p, _solve_one(p, settings, n), n, PALETTE[k % len(PALETTE)])
+        for k, (p, n) in enumerate(zip(photos, names))
+    ]
     grid = mosaic_grid([p.solution for p in parts], raster, gsd, names)
 
     lens = list(lens_rms_px) if lens_rms_px is not None else [None] * len(parts)
@@ -440,8 +476,9 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
     label, seen_by = _labels(parts, grid)
     n_seen = max(int(np.count_nonzero(label >= 0)), 1)
     shares = [float(np.count_nonzero(label == i)) / n_seen for i in range(len(parts))]
-    gains, overlaps = exposure_gains([p.inputs.photo.image for p in parts], [p.solution for p in parts], grid,
-                                     reference=int(np.argmax(shares)))
+    gains, overlaps = exposure_gains(
+        [p.inputs.photo.image for p in parts], [p.solution for p in parts], grid, reference=int(np.argmax(shares))
+    )
     for part, g in zip(parts, gains):
         part.gain = g
     blended, valid = _blend(parts, grid, raster, label, channels, blend, progress)
@@ -457,10 +494,21 @@ def rectify_mosaic(photos: list[PhotoInputs], out_dir, raster: RasterSettings = 
     os.makedirs(out_dir, exist_ok=True)
     write_bytes_atomic(os.path.join(out_dir, png_name), picture)
     section = ("mosaic", "Mosaic", contribution_section_html(report, picture))
-    files = write_products(out_dir, stem, data, valid, grid, report, raster, elements=elements,
-                           photo=lead.inputs.photo.image, camera=lead.data_info["camera"],
-                           gsd=gmap, extra_sections=[section])
-    return with_products(report, files[len(report["raster"]["files"]):], product_warnings(valid, raster))
+    files = write_products(
+        out_dir,
+        stem,
+        data,
+        valid,
+        grid,
+        report,
+        raster,
+        elements=elements,
+        photo=lead.inputs.photo.image,
+        camera=lead.data_info["camera"],
+        gsd=gmap,
+        extra_sections=[section],
+    )
+    return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
 
 
 def _score_inputs(part, grid, lens_px) -> None:
@@ -487,29 +535,58 @@ def _precision_report(mos: dict, parts, label, overlaps, reference: str) -> None
         entry["sigma_m"] = float(np.median(s)) if s.size else None
         entry["sigma_max_m"] = float(s.max()) if s.size else None
         entry["gain"] = [float(g) for g in (part.gain[::-1] if len(part.gain) == 3 else part.gain)]
-    mos["exposure"] = {"reference": reference, "method": "per-photo, per-channel gains on the overlaps' means",
-                       "overlaps": [{"photos": [parts[o["a"]].name, parts[o["b"]].name], "pixels": o["pixels"],
-                                     "ratio": o["ratio"][::-1] if len(o["ratio"]) == 3 else o["ratio"]}
-                                    for o in overlaps]}
+    mos["exposure"] = {
+        "reference": reference,
+        "method": "per-photo, per-channel gains on the overlaps' means",
+        "overlaps": [
+            {
+                "photos": [parts[o["a"]].name, parts[o["b"]].name],
+                "pixels": o["pixels"],
+                "ratio": o["ratio"][::-1] if len(o["ratio"]) == 3 else o["ratio"],
+            }
+            for o in overlaps
+        ],
+    }
 
 
 def _mosaic_report(parts, shares, lead, grid, raster, stem: str, gmap, gsd: float, blend, png_name: str) -> dict:
     """The mosaic's report before its products are written (files: the contribution map)."""
     base = raster_report(lead.solution, grid, raster, stem, gmap, reduced_by=lead.data_info["reduced_by"])
     report, reports = combined_report(base, [p.name for p in parts], [p.solution for p in parts])
-    report["homography_note"] += (f"; the transform of photo {lead.name}, the one with the largest share of the "
-                                  "mosaic (each photo's own is in mosaic.photos[i].report.homography)")
+    report["homography_note"] += (
+        f"; the transform of photo {lead.name}, the one with the largest share of the "
+        "mosaic (each photo's own is in mosaic.photos[i].report.homography)"
+    )
     tol, tol_rule = lead.solution.tolerance_m, "the facade's tolerance"
     if tol is None:
         tol, tol_rule = 2.5 * gsd, "2.5 x the output GSD (no tolerance without a drawing scale)"
     shared, shared_warn = shared_points(parts, tol)
-    report["warnings"] += shared_warn + [f"{p.name} contributes nothing to the mosaic: the other photos see its "
-                                         "part of the facade better" for p, sh in zip(parts, shares) if sh == 0]
-    photos = [{"name": p.name, "image": p.inputs.image_info.get("path"), "colour": "#%02x%02x%02x" % p.colour,
-               "share": sh, "reduced_by": p.data_info["reduced_by"]} for p, sh in zip(parts, shares)]
-    report["mosaic"] = mosaic_section(photos, reports, primary=lead.name, blend=blend, seam_px=SEAM_PX,
-                                      contribution_png=png_name, shared=shared, tolerance_m=tol,
-                                      tolerance_rule=tol_rule)
+    report["warnings"] += shared_warn + [
+        f"{p.name} contributes nothing to the mosaic: the other photos see its part of the facade better"
+        for p, sh in zip(parts, shares)
+        if sh == 0
+    ]
+    photos = [
+        {
+            "name": p.name,
+            "image": p.inputs.image_info.get("path"),
+            "colour": "#%02x%02x%02x" % p.colour,
+            "share": sh,
+            "reduced_by": p.data_info["reduced_by"],
+        }
+        for p, sh in zip(parts, shares)
+    ]
+    report["mosaic"] = mosaic_section(
+        photos,
+        reports,
+        primary=lead.name,
+        blend=blend,
+        seam_px=SEAM_PX,
+        contribution_png=png_name,
+        shared=shared,
+        tolerance_m=tol,
+        tolerance_rule=tol_rule,
+    )
     return with_products(report, [png_name])
 
 

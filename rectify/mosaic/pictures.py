@@ -1,5 +1,6 @@
 """The pictures of a mosaic: the contribution map (which photo where) and its HTML section
 (:mod:`rectify.mosaic`)."""
+
 from __future__ import annotations
 
 import base64
@@ -12,10 +13,19 @@ import numpy as np
 from rectify.errors import ImageError
 
 #: Contribution map colours (RGB), one per photo (Okabe-Ito, colour-blind safe).
-PALETTE = ((0, 114, 178), (230, 159, 0), (0, 158, 115), (204, 121, 167), (86, 180, 233),
-           (213, 94, 0), (240, 228, 66), (0, 0, 0))
+PALETTE = (
+    (0, 114, 178),
+    (230, 159, 0),
+    (0, 158, 115),
+    (204, 121, 167),
+    (86, 180, 233),
+    (213, 94, 0),
+    (240, 228, 66),
+    (0, 0, 0),
+)
 #: Largest side of the contribution map, pixels.
 MAP_SIDE = 800
+
 
 def contribution_png(label: np.ndarray, seen_by: np.ndarray, colours) -> bytes:
     """The contribution map as PNG bytes.
@@ -35,7 +45,7 @@ def contribution_png(label: np.ndarray, seen_by: np.ndarray, colours) -> bytes:
     img = np.full(small.shape + (3,), 236, np.uint8)
     for i in range(int(small.max()) + 1):
         colour = colours[i % len(colours)]
-        img[(small == i) & ~many] = colour[::-1]                # BGR for OpenCV
+        img[(small == i) & ~many] = colour[::-1]  # BGR for OpenCV
         img[(small == i) & many] = tint(colour)[::-1]
     # seams: a 3 x 3 neighbourhood holding two photos (and no nodata)
     cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
@@ -72,36 +82,47 @@ def contribution_section_html(report: dict, png: bytes | str | os.PathLike | Non
     out = ['<section id="mosaic"><h2>Mosaic: which photo where</h2>']
     if png:
         uri = "data:image/png;base64," + base64.b64encode(png).decode("ascii")
-        out.append(f'<figure><img src="{uri}" alt="contribution map" style="max-width:100%">'
-                   f'<figcaption>Each output pixel in the colour of the photo it comes from (the smallest '
-                   f'predicted &sigma; of a located point, least oblique, away from the photo border); lighter: seen by several photos; black: '
-                   f'seams, blended over {escape(str(mos.get("seam_px", "")))} output pixels '
-                   f'({escape(str(mos.get("blend", "")))}). Facade-up is up.</figcaption></figure>')
+        out.append(
+            f'<figure><img src="{uri}" alt="contribution map" style="max-width:100%">'
+            f"<figcaption>Each output pixel in the colour of the photo it comes from (the smallest "
+            f"predicted &sigma; of a located point, least oblique, away from the photo border); lighter: seen by several photos; black: "
+            f"seams, blended over {escape(str(mos.get('seam_px', '')))} output pixels "
+            f"({escape(str(mos.get('blend', '')))}). Facade-up is up.</figcaption></figure>"
+        )
     rows = "".join(
         f'<tr><td><span class="sw" style="background:{escape(p.get("colour", ""))}"></span> '
-        f'{escape(str(p.get("name")))}</td><td>{100 * float(p.get("share") or 0):.1f}&nbsp;%</td>'
-        f'<td>{mm(p.get("sigma_m"))}</td><td>{_gain(p.get("gain"))}</td>'
-        f'<td>{p.get("n_control")}</td><td>{p.get("n_check")}</td><td>{mm(p.get("rmse_control_m"))}</td>'
-        f'<td>{mm(p.get("rmse_check_m"))}</td><td>{escape(str(p.get("verdict")))}</td></tr>'
-        for p in mos.get("photos", []))
-    out.append('<table class="data"><tr><th>photo</th><th>share</th><th>&sigma; there</th><th>gain</th><th>control</th><th>check</th>'
-               f'<th>RMSE control</th><th>RMSE check</th><th>verdict</th></tr>{rows}</table>')
+        f"{escape(str(p.get('name')))}</td><td>{100 * float(p.get('share') or 0):.1f}&nbsp;%</td>"
+        f"<td>{mm(p.get('sigma_m'))}</td><td>{_gain(p.get('gain'))}</td>"
+        f"<td>{p.get('n_control')}</td><td>{p.get('n_check')}</td><td>{mm(p.get('rmse_control_m'))}</td>"
+        f"<td>{mm(p.get('rmse_check_m'))}</td><td>{escape(str(p.get('verdict')))}</td></tr>"
+        for p in mos.get("photos", [])
+    )
+    out.append(
+        '<table class="data"><tr><th>photo</th><th>share</th><th>&sigma; there</th><th>gain</th><th>control</th><th>check</th>'
+        f"<th>RMSE control</th><th>RMSE check</th><th>verdict</th></tr>{rows}</table>"
+    )
     if mos.get("primary"):
-        out.append(f'<p class="note">The photo, residual and points sections show photo '
-                   f'{escape(str(mos["primary"]))} (the largest share) on its photo; the other photos\' points '
-                   f'are listed as photo:id without pixel positions.</p>')
+        out.append(
+            f'<p class="note">The photo, residual and points sections show photo '
+            f"{escape(str(mos['primary']))} (the largest share) on its photo; the other photos' points "
+            f"are listed as photo:id without pixel positions.</p>"
+        )
     shared = mos.get("shared_points") or []
     if shared:
         body = "".join(
             f'<tr class="{"fail" if e.get("exceeds") else ""}"><td>{escape(str(e.get("id")))}</td>'
-            f'<td>{escape(" / ".join(map(str, e.get("photos", []))))}</td><td>{mm(e.get("dX_m"))}</td>'
-            f'<td>{mm(e.get("dY_m"))}</td><td>{mm(e.get("d_m"))}</td>'
-            f'<td>{"exceeds" if e.get("exceeds") else "ok"}</td></tr>' for e in shared)
-        out.append(f'<h3>Points shared by two photos</h3><p>Each photo\'s pixel mapped through its own '
-                   f'transform; RMS disagreement {mm(mos.get("shared_rms_m"))}, tolerance '
-                   f'{mm(mos.get("shared_tolerance_m"))} ({escape(str(mos.get("shared_tolerance_rule", "")))}). '
-                   f'A disagreement shows as a step across the seam.</p><table class="data"><tr><th>id</th>'
-                   f'<th>photos</th><th>dX</th><th>dY</th><th>|d|</th><th></th></tr>{body}</table>')
+            f"<td>{escape(' / '.join(map(str, e.get('photos', []))))}</td><td>{mm(e.get('dX_m'))}</td>"
+            f"<td>{mm(e.get('dY_m'))}</td><td>{mm(e.get('d_m'))}</td>"
+            f"<td>{'exceeds' if e.get('exceeds') else 'ok'}</td></tr>"
+            for e in shared
+        )
+        out.append(
+            f"<h3>Points shared by two photos</h3><p>Each photo's pixel mapped through its own "
+            f"transform; RMS disagreement {mm(mos.get('shared_rms_m'))}, tolerance "
+            f"{mm(mos.get('shared_tolerance_m'))} ({escape(str(mos.get('shared_tolerance_rule', '')))}). "
+            f'A disagreement shows as a step across the seam.</p><table class="data"><tr><th>id</th>'
+            f"<th>photos</th><th>dX</th><th>dY</th><th>|d|</th><th></th></tr>{body}</table>"
+        )
     else:
         out.append('<p class="note">No point is shared by two photos: the photos\' agreement is not checked.</p>')
     return "".join(out) + "</section>"

@@ -34,6 +34,7 @@ re-scaling would only re-quantise the photo). This is OpenCV's GainCompensator /
 ChannelsCompensator model (the facade frame instead of the panorama's), solved exactly
 for the ratios rather than with its sigma_N / sigma_g prior.
 """
+
 from __future__ import annotations
 
 import math
@@ -118,7 +119,7 @@ def exposure_gains(images, solutions, grid: OutputGrid, reference: int) -> tuple
     A = np.vstack(rows + [np.eye(n)[k] for k in range(n)])
     rhs = np.vstack(rhs + [np.zeros(C)] * n)
     w = np.sqrt(np.array(weights + [prior] * n))
-    keep = np.arange(n) != reference                      # log g_ref = 0: drop its column
+    keep = np.arange(n) != reference  # log g_ref = 0: drop its column
     sol, *_ = np.linalg.lstsq(A[:, keep] * w[:, None], rhs * w[:, None], rcond=None)
     gains[keep] = np.exp(sol)
     gains[np.all(np.abs(gains - 1.0) < GAIN_DEADBAND, axis=1)] = 1.0

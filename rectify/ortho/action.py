@@ -9,6 +9,7 @@ the depth raster (float32, metres off the plane), the density raster for a cloud
 photo-plane drawing (PNG underlay on the orthophoto's grid), and the JSON and HTML reports,
 the same products as ``rectify image``, each under a temporary name renamed when complete.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -81,12 +82,15 @@ class OrthoSettings:
             raise SettingsError("give exactly one of --mesh FILE or --cloud FILE")
         if not frame_given and sum([bool(self.plane), self.plane_from_points, self.plane_fit]) != 1:
             raise SettingsError("give exactly one of --plane P1,P2,P3, --plane-from-points or --plane-fit")
-        if (self.plane_from_points or (self.plane and "," in self.plane and len(self.plane.split(",")) == 3)) \
-                and not self.points:
+        if (
+            self.plane_from_points or (self.plane and "," in self.plane and len(self.plane.split(",")) == 3)
+        ) and not self.points:
             raise SettingsError("--plane-from-points and --plane A,B,C (point ids) need --points")
         if self.photo and not (self.mesh and self.camera and self.points):
-            raise SettingsError("--photo colours a mesh: it needs --mesh, --camera and --points (3D control "
-                                "points with x_px, y_px marked on the photo)")
+            raise SettingsError(
+                "--photo colours a mesh: it needs --mesh, --camera and --points (3D control "
+                "points with x_px, y_px marked on the photo)"
+            )
         if (self.gsd_m is None) == (self.scale is None):
             raise SettingsError("give exactly one of --gsd METRES or --scale 1:N")
         if self.gsd_m is not None and not (math.isfinite(self.gsd_m) and self.gsd_m > 0):
@@ -95,8 +99,11 @@ class OrthoSettings:
             raise SettingsError(f"--fill-gap {self.fill_gap_px}: must be 0 or more pixels")
 
     def gsd(self) -> float:
-        return float(self.gsd_m) if self.gsd_m is not None else design_gsd_m(parse_scale(self.scale),
-                                                                             self.graphical_error_mm)
+        return (
+            float(self.gsd_m)
+            if self.gsd_m is not None
+            else design_gsd_m(parse_scale(self.scale), self.graphical_error_mm)
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,8 +129,10 @@ def _parse_plane(text: str, points, source: str) -> FacadePlane:
     except ValueError:
         nums = []
     if len(nums) != 9 or not all(math.isfinite(v) for v in nums):
-        raise SettingsError(f"--plane {text!r}: give three point ids of --points (P1,P2,P3) or three E,N,H "
-                            "triples as nine numbers E1,N1,H1,E2,N2,H2,E3,N3,H3")
+        raise SettingsError(
+            f"--plane {text!r}: give three point ids of --points (P1,P2,P3) or three E,N,H "
+            "triples as nine numbers E1,N1,H1,E2,N2,H2,E3,N3,H3"
+        )
     P = np.array(nums).reshape(3, 3)
     return plane_from_three(*P, source="--plane")
 
@@ -153,12 +162,18 @@ def _frame(settings: OrthoSettings, points, data, notes: list) -> FacadePlane:
     if settings.plane_from_points:
         use = [p for p in points if p.role != "off"]
         uv = [p.uv for p in use]
-        return fit_facade_plane(np.array([p.enh for p in use]), None if any(u is None for u in uv) else np.array(uv),
-                                ids=[p.id for p in use], source=settings.points)
+        return fit_facade_plane(
+            np.array([p.enh for p in use]),
+            None if any(u is None for u in uv) else np.array(uv),
+            ids=[p.id for p in use],
+            source=settings.points,
+        )
     P, towards = _sample_surface(data, settings)
     if towards is None:
-        notes.append("the plane was fitted to the cloud, which does not say which side is outside: X has a "
-                     "positive East component; give --plane P1,P2,P3 to fix the frame")
+        notes.append(
+            "the plane was fitted to the cloud, which does not say which side is outside: X has a "
+            "positive East component; give --plane P1,P2,P3 to fix the frame"
+        )
     return fit_plane_robust(P, source=settings.cloud or settings.mesh, towards=towards)
 
 
@@ -185,13 +200,15 @@ def _grid(settings, plane, data, source: str) -> OutputGrid:
     else:
         extent = tuple(float(v) for v in settings.extent)
         tol = COVER_TOL_PX * gsd
-        outside = (extent[0] < lo[0] - tol or extent[1] < lo[1] - tol
-                   or extent[2] > hi[0] + tol or extent[3] > hi[1] + tol)
+        outside = (
+            extent[0] < lo[0] - tol or extent[1] < lo[1] - tol or extent[2] > hi[0] + tol or extent[3] > hi[1] + tol
+        )
         if settings.require_cover and outside:
             raise SettingsError(
                 f"{source} does not cover the extent X {extent[0]:g}..{extent[2]:g}, Y {extent[1]:g}..{extent[3]:g} m: "
                 f"in this facade frame it spans X {lo[0]:.2f}..{hi[0]:.2f}, Y {lo[1]:.2f}..{hi[1]:.2f} m; give an "
-                "--extent inside it, or check the plane (--plane) and that the data is the facade's")
+                "--extent inside it, or check the plane (--plane) and that the data is the facade's"
+            )
     return OutputGrid.from_extent(*extent, gsd, max_pixels=settings.max_pixels, force=settings.force)
 
 
@@ -209,9 +226,11 @@ def _surface_check(points, plane: FacadePlane, grid: OutputGrid, depth: np.ndarr
     far = ~(np.abs(off) <= OFF_SURFACE_M)
     if far.all():
         med = np.nanmedian(np.abs(off)) if np.isfinite(off).any() else float(np.abs(Z).max())
-        raise PointsError(f"{source}: none of the {len(points)} points lies on the surface of the 3D data (typically "
-                          f"{med:.2f} m off it, or outside it): the points and the mesh/cloud are not in the same "
-                          "coordinate system; transform one into the other's system")
+        raise PointsError(
+            f"{source}: none of the {len(points)} points lies on the surface of the 3D data (typically "
+            f"{med:.2f} m off it, or outside it): the points and the mesh/cloud are not in the same "
+            "coordinate system; transform one into the other's system"
+        )
     return [{"id": p.id, "off_surface_m": None if not np.isfinite(o) else float(o)} for p, o in zip(points, off)]
 
 
@@ -224,8 +243,10 @@ def _resect_photo(settings, points, plane) -> tuple[Resection, np.ndarray, Brown
     ctrl = [p for p in marked if p.role == "control"]
     check = [p for p in marked if p.role == "check"]
     if len(ctrl) < 4:
-        raise PointsError(f"{settings.points}: {len(ctrl)} control points have x_px, y_px; the photo's pose needs "
-                          "at least 4 (6 or more for the blunder test)")
+        raise PointsError(
+            f"{settings.points}: {len(ctrl)} control points have x_px, y_px; the photo's pose needs "
+            "at least 4 (6 or more for the blunder test)"
+        )
 
     def frame_uv(pts):
         uv = np.array([p.uv for p in pts], float).reshape(-1, 2)
@@ -247,8 +268,11 @@ def _resect_photo(settings, points, plane) -> tuple[Resection, np.ndarray, Brown
     if image.ndim == 2:
         image = np.repeat(image[..., None], 3, axis=2)
     if image.dtype != np.uint8:
-        image = (image / 257.0).round().astype(np.uint8) if image.dtype == np.uint16 else \
-            np.clip(image, 0, 255).astype(np.uint8)
+        image = (
+            (image / 257.0).round().astype(np.uint8)
+            if image.dtype == np.uint16
+            else np.clip(image, 0, 255).astype(np.uint8)
+        )
     info["photo"] = {"path": photo.path, "width": w, "height": h, "camera": camera.name}
     return res, image, camera, info
 
@@ -271,10 +295,12 @@ def make_ortho(settings: OrthoSettings, frame: FacadePlane | None = None) -> Ort
     info = None
     if settings.photo:
         res, photo, _, info = _resect_photo(settings, points, plane)
-        if res.pose.distance_m < 0:     # the frame's normal points away from the camera
+        if res.pose.distance_m < 0:  # the frame's normal points away from the camera
             if settings.plane or frame is not None:
-                raise SettingsError(f"--plane {settings.plane}: the photo was taken from the other side of this "
-                                    "plane; give the points as bottom-left, bottom-right, top-left seen from outside")
+                raise SettingsError(
+                    f"--plane {settings.plane}: the photo was taken from the other side of this "
+                    "plane; give the points as bottom-left, bottom-right, top-left seen from outside"
+                )
             plane = orient_plane(plane, plane.to_world(np.array([res.pose.C[:2]]), np.array([res.pose.C[2]]))[0])
             res, photo, _, info = _resect_photo(settings, points, plane)
     grid = _grid(settings, plane, data, source)
@@ -283,8 +309,16 @@ def make_ortho(settings: OrthoSettings, frame: FacadePlane | None = None) -> Ort
         V = np.column_stack([XY, Z])
         zbuf, _ = surface_depth(V, data.faces, grid)
         surface = _surface_check(points, plane, grid, zbuf, settings.points)
-        raster = mesh_ortho(V, data.faces, grid, photo=photo, pose=None if res is None else res.pose,
-                            colours=data.colours, visibility=settings.visibility, zbuf=zbuf)
+        raster = mesh_ortho(
+            V,
+            data.faces,
+            grid,
+            photo=photo,
+            pose=None if res is None else res.pose,
+            colours=data.colours,
+            visibility=settings.visibility,
+            zbuf=zbuf,
+        )
     else:
         raster, _ = cloud_ortho(iter_cloud(settings.cloud, settings.chunk_points), plane, grid, settings.fill_gap_px)
         surface = _surface_check(points, plane, grid, np.nan_to_num(raster.depth, nan=np.inf), settings.points)
@@ -298,13 +332,12 @@ def _report(settings, plane, grid, raster, resection_info, surface, notes, sourc
     d = raster.depth[np.isfinite(raster.depth)]
     return {
         "rectify_version": __version__,
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "kind": "true orthophoto",
-        "source": {"mesh": settings.mesh, "cloud": settings.cloud, "photo": settings.photo,
-                   "points": settings.points},
+        "source": {"mesh": settings.mesh, "cloud": settings.cloud, "photo": settings.photo, "points": settings.points},
         "plane": plane.to_dict(),
         "plane_note": "facade frame in the survey system (E, N, H): X = x_axis, Y = y_axis, depth along normal "
-                      "(towards the viewer); the orthophoto looks along -normal",
+        "(towards the viewer); the orthophoto looks along -normal",
         "grid": {"gsd_m": grid.gsd, "extent_m": list(grid.extent), "width": grid.width, "height": grid.height},
         "scale": settings.scale,
         "coverage": {"valid_fraction": float(raster.valid.mean()), **raster.stats},
@@ -323,27 +356,52 @@ def write_ortho(result: OrthoResult, out_dir, stem: str) -> list[str]:
     os.makedirs(out_dir, exist_ok=True)
     r, grid = result.raster, result.raster.grid
     base = os.path.join(os.fspath(out_dir), stem)
-    tags = {"gsd_m": grid.gsd, "kind": "true orthophoto", "plane_origin_ENH": ",".join(
-        f"{v:.4f}" for v in result.plane.origin)}
+    tags = {
+        "gsd_m": grid.gsd,
+        "kind": "true orthophoto",
+        "plane_origin_ENH": ",".join(f"{v:.4f}" for v in result.plane.origin),
+    }
     paths = [write_geotiff(base + ".tif", grid, r.image, r.valid, tags=tags, crs_name=stem)]
     paths.append(write_world_file(base + ".tif", grid.transform))
-    paths.append(write_float_geotiff(base + ".depth.tif", grid, ["depth off the facade plane (m)"],
-                                     lambda rows: [r.depth[rows]], tags={"quantity": "depth, metres along the "
-                                                                                    "normal"}, crs_name=stem))
+    paths.append(
+        write_float_geotiff(
+            base + ".depth.tif",
+            grid,
+            ["depth off the facade plane (m)"],
+            lambda rows: [r.depth[rows]],
+            tags={"quantity": "depth, metres along the normal"},
+            crs_name=stem,
+        )
+    )
     if r.density is not None:
-        paths.append(write_float_geotiff(base + ".density.tif", grid, ["points per square metre"],
-                                         lambda rows: [r.density[rows]], tags={"quantity": "point density"},
-                                         crs_name=stem))
+        paths.append(
+            write_float_geotiff(
+                base + ".density.tif",
+                grid,
+                ["points per square metre"],
+                lambda rows: [r.density[rows]],
+                tags={"quantity": "point density"},
+                crs_name=stem,
+            )
+        )
     paths.extend(write_view(base + ".png", r.image, r.valid, grid, "png"))
     report = dict(result.report)
     shown = _as_image_report(report, grid)
     paths.append(write_facade_dxf(base + ".dxf", shown, grid, base + ".png", facade=stem))
-    report["outputs"] = [os.path.basename(p) for p in paths] + [os.path.basename(base + ext)
-                                                                for ext in (".report.json", ".report.html")]
+    report["outputs"] = [os.path.basename(p) for p in paths] + [
+        os.path.basename(base + ext) for ext in (".report.json", ".report.html")
+    ]
     paths.append(write_report_json(base + ".report.json", report))
     shown["outputs"] = shown["raster"]["files"] = report["outputs"]
-    paths.append(write_report_html(base + ".report.html", shown, rectified=(r.image, r.valid, grid), title=stem,
-                                   extra_sections=(_ortho_section(report),)))
+    paths.append(
+        write_report_html(
+            base + ".report.html",
+            shown,
+            rectified=(r.image, r.valid, grid),
+            title=stem,
+            extra_sections=(_ortho_section(report),),
+        )
+    )
     return paths
 
 
@@ -351,41 +409,77 @@ def _as_image_report(report: dict, grid: OutputGrid) -> dict:
     """The report with the keys the drawing and the HTML report read as ``rectify image``
     writes them: the scale as {"denominator": N} (or None), the raster's GSD and extent."""
     scale = report.get("scale")
-    return dict(report, scale={"denominator": parse_scale(scale), "text": scale} if scale else None,
-                raster={"gsd_m": grid.gsd, "extent": list(grid.extent), "width": grid.width, "height": grid.height,
-                        "files": []})
+    return dict(
+        report,
+        scale={"denominator": parse_scale(scale), "text": scale} if scale else None,
+        raster={
+            "gsd_m": grid.gsd,
+            "extent": list(grid.extent),
+            "width": grid.width,
+            "height": grid.height,
+            "files": [],
+        },
+    )
 
 
 def _ortho_section(report: dict) -> tuple[str, str, str]:
     """The HTML report's section on the orthophoto: frame, coverage, depth, photo pose."""
     pl, cov = report["plane"], report["coverage"]
     fmt = lambda v: ", ".join(f"{x:.4f}" for x in v)  # noqa: E731
-    rows = [("source", report["source"]["mesh"] or report["source"]["cloud"]),
-            ("plane origin (E, N, H)", fmt(pl["origin"])), ("X axis", fmt(pl["x_axis"])),
-            ("Y axis", fmt(pl["y_axis"])), ("normal", fmt(pl["normal"])),
-            ("with data", f"{100 * cov['valid_fraction']:.1f} %")]
+    rows = [
+        ("source", report["source"]["mesh"] or report["source"]["cloud"]),
+        ("plane origin (E, N, H)", fmt(pl["origin"])),
+        ("X axis", fmt(pl["x_axis"])),
+        ("Y axis", fmt(pl["y_axis"])),
+        ("normal", fmt(pl["normal"])),
+        ("with data", f"{100 * cov['valid_fraction']:.1f} %"),
+    ]
     if report["depth_range_m"]:
         rows.append(("depth off the plane", "{:+.3f} .. {:+.3f} m".format(*report["depth_range_m"])))
     res = report.get("resection")
     if res:
-        rows.append(("photo pose", f"resection on {res['n_control']} points, camera "
-                                   f"{res['pose']['distance_to_plane_m']:.2f} m from the plane"))
+        rows.append(
+            (
+                "photo pose",
+                f"resection on {res['n_control']} points, camera "
+                f"{res['pose']['distance_to_plane_m']:.2f} m from the plane",
+            )
+        )
     rows += [("note", n) for n in report["notes"]]
     body = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows)
     return "ortho", "Orthophoto", f'<section id="ortho"><h2>True orthophoto</h2><table>{body}</table></section>'
 
 
-def facade_ortho(out_dir, stem: str, *, frame: FacadePlane, mesh: str | None = None, cloud: str | None = None,
-                 photo: str | None = None, camera: str | None = None, points: str | None = None,
-                 points_frame: str = "display", gsd_m: float, extent=None) -> list[str]:
+def facade_ortho(
+    out_dir,
+    stem: str,
+    *,
+    frame: FacadePlane,
+    mesh: str | None = None,
+    cloud: str | None = None,
+    photo: str | None = None,
+    camera: str | None = None,
+    points: str | None = None,
+    points_frame: str = "display",
+    gsd_m: float,
+    extent=None,
+) -> list[str]:
     """A project facade's true orthophoto in the frame of its photo-plane (``frame``: the plane
     of its E, N, H points), on the photo-plane's grid when ``extent`` is given (parts of it the
     data does not cover are nodata, not an error); writes
     :func:`write_ortho`'s files as ``<stem>.ortho.*`` and returns their names. A mesh is
     coloured from ``photo`` when one is given with its camera and points (3D, with pixels)."""
     coloured = bool(mesh and photo and camera and points)
-    settings = OrthoSettings(mesh=mesh, cloud=cloud, photo=photo if coloured else None,
-                             camera=camera if coloured else None, points=points, points_frame=points_frame,
-                             gsd_m=gsd_m, extent=extent, require_cover=False)
+    settings = OrthoSettings(
+        mesh=mesh,
+        cloud=cloud,
+        photo=photo if coloured else None,
+        camera=camera if coloured else None,
+        points=points,
+        points_frame=points_frame,
+        gsd_m=gsd_m,
+        extent=extent,
+        require_cover=False,
+    )
     result = make_ortho(settings, frame=frame)
     return [os.path.basename(p) for p in write_ortho(result, out_dir, f"{stem}.ortho")]

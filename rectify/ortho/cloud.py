@@ -17,9 +17,10 @@ most about 2 g pixels wide), by taking the outermost of its covered neighbours, 
 most. Larger gaps stay nodata. The density map (points per m² per pixel) goes to the
 report (percentiles) and to its own raster.
 """
+
 from __future__ import annotations
 
-from typing import Iterable
+from collections.abc import Iterable
 
 import cv2
 import numpy as np
@@ -71,7 +72,7 @@ class CloudSplat:
         np.add.at(self.count, pix, 1)
         if rgb is None:
             self.has_colour = False
-        bgr = None if rgb is None else np.ascontiguousarray(rgb[ok][:, ::-1])          # RGB -> BGR
+        bgr = None if rgb is None else np.ascontiguousarray(rgb[ok][:, ::-1])  # RGB -> BGR
         if self.rgb_sum is None or bgr is None:
             splat_max(self.zbuf, pix, Z, bgr, self.rgb if bgr is not None else None)
             return
@@ -105,13 +106,25 @@ class CloudSplat:
         if not self.has_colour:
             img[:] = 0
         d = density[covered]
-        stats = {"points": self.n_points, "points_in_extent": self.n_in_grid, "pixels": int(g.width * g.height),
-                 "covered_pixels": int(covered.sum()), "filled_pixels": int(filled), "valid_pixels": int(valid.sum()),
-                 "fill_gap_px": int(fill_gap_px), "colour": "points" if self.has_colour else "none",
-                 "points_per_pixel_mean": float(self.n_in_grid / max(1, covered.sum())),
-                 "density_per_m2": None if not len(d) else {
-                     "p5": float(np.percentile(d, 5)), "median": float(np.median(d)),
-                     "p95": float(np.percentile(d, 95)), "mean": float(d.mean())}}
+        stats = {
+            "points": self.n_points,
+            "points_in_extent": self.n_in_grid,
+            "pixels": int(g.width * g.height),
+            "covered_pixels": int(covered.sum()),
+            "filled_pixels": int(filled),
+            "valid_pixels": int(valid.sum()),
+            "fill_gap_px": int(fill_gap_px),
+            "colour": "points" if self.has_colour else "none",
+            "points_per_pixel_mean": float(self.n_in_grid / max(1, covered.sum())),
+            "density_per_m2": None
+            if not len(d)
+            else {
+                "p5": float(np.percentile(d, 5)),
+                "median": float(np.median(d)),
+                "p95": float(np.percentile(d, 95)),
+                "mean": float(d.mean()),
+            },
+        }
         return OrthoRaster(g, img, valid, depth, density, stats)
 
 
@@ -121,8 +134,9 @@ def fill_holes(z: np.ndarray, img: np.ndarray, covered: np.ndarray, gap_px: int)
     if gap <= 0 or covered.all() or not covered.any():
         return 0
     kernel = np.ones((2 * gap + 1, 2 * gap + 1), np.uint8)
-    closed = cv2.morphologyEx(covered.astype(np.uint8), cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_CONSTANT,
-                              borderValue=0).astype(bool)
+    closed = cv2.morphologyEx(
+        covered.astype(np.uint8), cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0
+    ).astype(bool)
     todo = closed & ~covered
     n = int(todo.sum())
     H, W = z.shape
@@ -134,10 +148,10 @@ def fill_holes(z: np.ndarray, img: np.ndarray, covered: np.ndarray, gap_px: int)
         zp = np.pad(z, 1, constant_values=-np.inf)
         ip = np.pad(img, ((1, 1), (1, 1), (0, 0)))
         for dr, dc in _SHIFTS:
-            zs = zp[1 + dr:1 + dr + H, 1 + dc:1 + dc + W]
+            zs = zp[1 + dr : 1 + dr + H, 1 + dc : 1 + dc + W]
             better = zs > best
             best[better] = zs[better]
-            bcol[better] = ip[1 + dr:1 + dr + H, 1 + dc:1 + dc + W][better]
+            bcol[better] = ip[1 + dr : 1 + dr + H, 1 + dc : 1 + dc + W][better]
         now = todo & np.isfinite(best)
         z[now] = best[now]
         img[now] = bcol[now]
@@ -145,8 +159,13 @@ def fill_holes(z: np.ndarray, img: np.ndarray, covered: np.ndarray, gap_px: int)
     return n - int(todo.sum())
 
 
-def cloud_ortho(chunks: Iterable, plane: FacadePlane, grid: OutputGrid,
-                fill_gap_px: int = DEFAULT_FILL_GAP_PX, band_m: float | None = None) -> tuple[OrthoRaster, CloudSplat]:
+def cloud_ortho(
+    chunks: Iterable,
+    plane: FacadePlane,
+    grid: OutputGrid,
+    fill_gap_px: int = DEFAULT_FILL_GAP_PX,
+    band_m: float | None = None,
+) -> tuple[OrthoRaster, CloudSplat]:
     """Splat all chunks (xyz E, N, H, rgb) in one pass and return (orthophoto, the splat with
     its bounds). band_m : colour band below the outermost point (default 2 GSD, at least
     5 mm); 0 takes the outermost point's colour alone."""

@@ -9,6 +9,7 @@ starting with '#' are skipped. A point without pixels still serves to define the
 same column vocabulary as :mod:`rectify.points`, without its requirement that every
 point has pixels.
 """
+
 from __future__ import annotations
 
 import csv
@@ -69,8 +70,10 @@ def read_points_3d(path) -> tuple[Point3D, ...]:
     need = ["id", "e", "n", "h"]
     missing = [c for c in need if c not in names]
     if missing:
-        raise PointsError(f"{path}, line {head_line}: missing column(s) {', '.join(m.upper() if m != 'id' else m for m in missing)}; "
-                          "the header needs id, E, N, H (and x_px, y_px for points marked on the photo)")
+        raise PointsError(
+            f"{path}, line {head_line}: missing column(s) {', '.join(m.upper() if m != 'id' else m for m in missing)}; "
+            "the header needs id, E, N, H (and x_px, y_px for points marked on the photo)"
+        )
     col = {n: i for i, n in enumerate(names)}
     has_px = "x_px" in col and "y_px" in col
     out, seen = [], {}
@@ -101,6 +104,8 @@ def enh_of(points, ids, source: str) -> np.ndarray:
     by = {p.id: p for p in points}
     missing = [i for i in ids if i not in by]
     if missing:
-        raise PointsError(f"{source}: no point(s) {', '.join(missing)} in the points file; --plane names three "
-                          "point ids of --points or gives three E,N,H triples")
+        raise PointsError(
+            f"{source}: no point(s) {', '.join(missing)} in the points file; --plane names three "
+            "point ids of --points or gives three E,N,H triples"
+        )
     return np.array([by[i].enh for i in ids], np.float64)

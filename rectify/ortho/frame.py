@@ -14,6 +14,7 @@ seen from outside, Y up, the normal towards the viewer).
   :func:`rectify.facade_plane.fit_facade_plane` (Y = steepest ascent for a wall), the
   normal's sign from ``towards`` (e.g. the camera or the outward mesh normals).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,9 +40,11 @@ def plane_from_three(P1, P2, P3, *, names=("P1", "P2", "P3"), source: str = "") 
     lab, lac = np.linalg.norm(ab), np.linalg.norm(ac)
     cross = np.cross(ab, ac)
     if lab == 0 or lac == 0 or np.linalg.norm(cross) <= COLLINEAR_SINE * lab * lac:
-        raise PointsError(f"{where}the plane points {', '.join(names)} are collinear (or coincide), so they do "
-                          "not define a facade plane; give three points that span the facade, e.g. its "
-                          "bottom-left, bottom-right and top-left corners")
+        raise PointsError(
+            f"{where}the plane points {', '.join(names)} are collinear (or coincide), so they do "
+            "not define a facade plane; give three points that span the facade, e.g. its "
+            "bottom-left, bottom-right and top-left corners"
+        )
     x = ab / lab
     normal = cross / np.linalg.norm(cross)
     y = np.cross(normal, x)
@@ -57,12 +60,20 @@ def orient_plane(plane: FacadePlane, towards) -> FacadePlane:
         side = float((np.asarray(towards, float) - plane.origin) @ plane.normal)
     if side >= 0:
         return plane
-    return FacadePlane(plane.origin, -plane.x_axis, plane.y_axis, -plane.normal, rms_m=plane.rms_m,
-                       max_abs_m=plane.max_abs_m, n_points=plane.n_points)
+    return FacadePlane(
+        plane.origin,
+        -plane.x_axis,
+        plane.y_axis,
+        -plane.normal,
+        rms_m=plane.rms_m,
+        max_abs_m=plane.max_abs_m,
+        n_points=plane.n_points,
+    )
 
 
-def fit_plane_robust(P, *, band_m: float = 0.05, max_points: int = 200_000, seed: int = 0,
-                     source: str = "", towards=None) -> FacadePlane:
+def fit_plane_robust(
+    P, *, band_m: float = 0.05, max_points: int = 200_000, seed: int = 0, source: str = "", towards=None
+) -> FacadePlane:
     """Fit the dominant plane (the wall) of surface points P (N, 3) E, N, H metres.
 
     band_m : smallest half-width of the band of inliers (metres); the band is
@@ -91,6 +102,13 @@ def fit_plane_robust(P, *, band_m: float = 0.05, max_points: int = 200_000, seed
         # origin again at the lowest, leftmost inlier in the (possibly flipped) frame
         XY = plane.to_plane(P[keep])[0]
         origin = plane.origin + XY[:, 0].min() * plane.x_axis + XY[:, 1].min() * plane.y_axis
-        plane = FacadePlane(origin, plane.x_axis, plane.y_axis, plane.normal, rms_m=plane.rms_m,
-                            max_abs_m=plane.max_abs_m, n_points=plane.n_points)
+        plane = FacadePlane(
+            origin,
+            plane.x_axis,
+            plane.y_axis,
+            plane.normal,
+            rms_m=plane.rms_m,
+            max_abs_m=plane.max_abs_m,
+            n_points=plane.n_points,
+        )
     return plane

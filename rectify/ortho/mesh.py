@@ -16,6 +16,7 @@ Steps (frames of :mod:`rectify.pose`: facade X, Y, Z; Z towards the viewer):
 Work is done in strips of output rows, so memory is a few arrays of one strip plus the
 depth raster and the camera's z-buffer.
 """
+
 from __future__ import annotations
 
 import math
@@ -28,14 +29,22 @@ from rectify.grid import OutputGrid
 from rectify.ortho.raster import rasterise_max
 from rectify.pose import CameraPose
 
-__all__ = ["OrthoRaster", "grid_colrow", "surface_depth", "CameraDepth", "camera_depth", "mesh_ortho",
-           "VIS_ABS_M", "VIS_REL"]
+__all__ = [
+    "OrthoRaster",
+    "grid_colrow",
+    "surface_depth",
+    "CameraDepth",
+    "camera_depth",
+    "mesh_ortho",
+    "VIS_ABS_M",
+    "VIS_REL",
+]
 
 #: Visibility tolerance: a point is seen when no surface lies more than this in front of it.
 VIS_ABS_M = 0.02
 VIS_REL = 0.002
 _STRIP = 512
-_REMAP_COLS = 16384   # cv2.remap needs fewer than 32767 columns
+_REMAP_COLS = 16384  # cv2.remap needs fewer than 32767 columns
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,10 +98,14 @@ def _undistorted_frame(camera, margin: float = 4.0) -> tuple[float, float, float
     """Bounding box of the photo's border in undistorted pixels (valid part only)."""
     w, h = camera.width, camera.height
     t = np.linspace(0.0, 1.0, 200)
-    border = np.concatenate([np.column_stack([t * (w - 1), np.zeros_like(t)]),
-                             np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
-                             np.column_stack([np.zeros_like(t), t * (h - 1)]),
-                             np.column_stack([np.full_like(t, w - 1), t * (h - 1)])])
+    border = np.concatenate(
+        [
+            np.column_stack([t * (w - 1), np.zeros_like(t)]),
+            np.column_stack([t * (w - 1), np.full_like(t, h - 1)]),
+            np.column_stack([np.zeros_like(t), t * (h - 1)]),
+            np.column_stack([np.full_like(t, w - 1), t * (h - 1)]),
+        ]
+    )
     ok = camera.valid_distorted(border)
     uu = camera.undistort(border[ok]) if ok.any() else border
     lo, hi = uu.min(axis=0) - margin, uu.max(axis=0) + margin
@@ -121,8 +134,14 @@ def _sample_photo(photo: np.ndarray, uv: np.ndarray, ok: np.ndarray, shape, inte
     out = np.zeros((h, w, 3), np.uint8)
     for c0 in range(0, w, _REMAP_COLS):
         c1 = min(w, c0 + _REMAP_COLS)
-        out[:, c0:c1] = cv2.remap(photo, np.ascontiguousarray(mx[:, c0:c1]), np.ascontiguousarray(my[:, c0:c1]),
-                                  interpolation, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        out[:, c0:c1] = cv2.remap(
+            photo,
+            np.ascontiguousarray(mx[:, c0:c1]),
+            np.ascontiguousarray(my[:, c0:c1]),
+            interpolation,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )
     out[~ok.reshape(h, w)] = 0
     return out
 
@@ -164,14 +183,23 @@ def _colour_vertices_strip(colours, V_frame, faces, fid, grid, rows):
     w0 = ((c[:, 0] - b[:, 0]) * (py - b[:, 1]) - (c[:, 1] - b[:, 1]) * (px - b[:, 0])) / area
     w1 = ((a[:, 0] - c[:, 0]) * (py - c[:, 1]) - (a[:, 1] - c[:, 1]) * (px - c[:, 0])) / area
     w2 = 1.0 - w0 - w1
-    col = (w0[:, None] * colours[F[:, 0]] + w1[:, None] * colours[F[:, 1]] + w2[:, None] * colours[F[:, 2]])
+    col = w0[:, None] * colours[F[:, 0]] + w1[:, None] * colours[F[:, 1]] + w2[:, None] * colours[F[:, 2]]
     img[r_idx, c_idx] = np.clip(np.rint(col), 0, 255).astype(np.uint8)
     return img, ok
 
 
-def mesh_ortho(V_frame: np.ndarray, faces: np.ndarray, grid: OutputGrid, *, photo: np.ndarray | None = None,
-               pose: CameraPose | None = None, colours: np.ndarray | None = None,
-               interpolation: int = cv2.INTER_CUBIC, visibility: bool = True, zbuf=None) -> OrthoRaster:
+def mesh_ortho(
+    V_frame: np.ndarray,
+    faces: np.ndarray,
+    grid: OutputGrid,
+    *,
+    photo: np.ndarray | None = None,
+    pose: CameraPose | None = None,
+    colours: np.ndarray | None = None,
+    interpolation: int = cv2.INTER_CUBIC,
+    visibility: bool = True,
+    zbuf=None,
+) -> OrthoRaster:
     """Orthophoto of a mesh given in the facade frame (V (N, 3) X, Y, Z metres).
 
     photo + pose : colour from the photo (BGR uint8, raw sensor frame) with the visibility
@@ -199,8 +227,9 @@ def mesh_ortho(V_frame: np.ndarray, faces: np.ndarray, grid: OutputGrid, *, phot
             image[rows], valid[rows] = img, ok
             occluded += n_occ
             outside += n_out
-        stats.update(colour="photo", occluded_pixels=occluded, outside_photo_pixels=outside,
-                     visibility_test=bool(visibility))
+        stats.update(
+            colour="photo", occluded_pixels=occluded, outside_photo_pixels=outside, visibility_test=bool(visibility)
+        )
     elif colours is not None:
         for r0 in range(0, grid.height, _STRIP):
             rows = slice(r0, min(grid.height, r0 + _STRIP))
@@ -212,7 +241,8 @@ def mesh_ortho(V_frame: np.ndarray, faces: np.ndarray, grid: OutputGrid, *, phot
             g = np.clip(np.rint(255 * (np.nan_to_num(depth, nan=lo) - lo) / max(hi - lo, 1e-9)), 0, 255)
             image[:] = g.astype(np.uint8)[..., None]
         valid = has_surface
-        stats.update(colour="none: the image shows the depth as grey (near = bright); give --photo "
-                            "or a mesh with vertex colours")
+        stats.update(
+            colour="none: the image shows the depth as grey (near = bright); give --photo or a mesh with vertex colours"
+        )
     stats["valid_pixels"] = int(valid.sum())
     return OrthoRaster(grid, image, valid, depth, None, stats)

@@ -18,6 +18,7 @@ area in the raster) cover nothing.
 Work is bounded: small triangles are expanded to their bounding-box pixels in chunks of
 at most ``max_samples`` candidates; a triangle with a large box is done alone in strips.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -37,7 +38,7 @@ def _update(zbuf, fid, pix, val, face):
     winner is written after the maximum is known (ties: any of them)."""
     if not len(pix):
         return
-    np.maximum.at(zbuf, pix, val)   # numpy >= 1.25: a fast unbuffered loop (sorting is 10x slower)
+    np.maximum.at(zbuf, pix, val)  # numpy >= 1.25: a fast unbuffered loop (sorting is 10x slower)
     if fid is not None:
         win = val >= zbuf[pix]
         fid[pix[win]] = face[win]
@@ -81,7 +82,7 @@ def rasterise_max(xy, value, faces, shape, *, face_ids: bool = False, max_sample
     fid = np.full(height * width, -1, np.int32) if face_ids else None
     step = max(1, max_samples // SMALL_BOX)
     for f0 in range(0, len(faces), step):
-        F = faces[f0:f0 + step]
+        F = faces[f0 : f0 + step]
         x, y, v = xy[F, 0], xy[F, 1], value[F]
         ok = np.isfinite(x).all(1) & np.isfinite(y).all(1) & np.isfinite(v).all(1)
         with np.errstate(invalid="ignore"):
@@ -98,12 +99,14 @@ def rasterise_max(xy, value, faces, shape, *, face_ids: bool = False, max_sample
         small = nk <= SMALL_BOX
         s = np.flatnonzero(small)
         if len(s):
-            pix, val, face = _candidates(x[idx[s]], y[idx[s]], v[idx[s]], f0 + idx[s], c0[s], r0[s], bw[s], nk[s],
-                                         width, height)
+            pix, val, face = _candidates(
+                x[idx[s]], y[idx[s]], v[idx[s]], f0 + idx[s], c0[s], r0[s], bw[s], nk[s], width, height
+            )
             _update(zbuf, fid, pix, val, face)
         for j in np.flatnonzero(~small):
-            _large(zbuf, fid, x[idx[j]], y[idx[j]], v[idx[j]], f0 + idx[j], c0[j], c1[j], r0[j], r1[j], width,
-                   max_samples)
+            _large(
+                zbuf, fid, x[idx[j]], y[idx[j]], v[idx[j]], f0 + idx[j], c0[j], c1[j], r0[j], r1[j], width, max_samples
+            )
     zbuf = zbuf.reshape(height, width)
     return zbuf, (fid.reshape(height, width) if face_ids else None)
 

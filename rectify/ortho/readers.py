@@ -20,18 +20,27 @@ without them a cloud is refused with one line saying what to install.
 Every failure a user can cause (missing, empty, corrupt or unknown file) raises
 :class:`~rectify.errors.InputFileError` naming the file and what to do.
 """
+
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import numpy as np
 
 from rectify.errors import InputFileError
 
-__all__ = ["MeshData", "CloudInfo", "read_mesh", "cloud_info", "iter_cloud", "MESH_EXTENSIONS",
-           "CLOUD_EXTENSIONS", "DEFAULT_CHUNK"]
+__all__ = [
+    "MeshData",
+    "CloudInfo",
+    "read_mesh",
+    "cloud_info",
+    "iter_cloud",
+    "MESH_EXTENSIONS",
+    "CLOUD_EXTENSIONS",
+    "DEFAULT_CHUNK",
+]
 
 MESH_EXTENSIONS = (".ply", ".obj", ".glb", ".gltf")
 CLOUD_EXTENSIONS = (".las", ".laz", ".e57", ".ply")
@@ -67,8 +76,9 @@ def _optional(module: str, what: str):
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise InputFileError(f"reading {what} needs the Python package {module}, which is not installed: "
-                             "pip install 'rectify[ortho]'") from None
+        raise InputFileError(
+            f"reading {what} needs the Python package {module}, which is not installed: pip install 'rectify[ortho]'"
+        ) from None
 
 
 def _ext(path) -> str:
@@ -99,13 +109,16 @@ def read_mesh(path) -> MeshData:
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many kinds for a corrupt file
-        raise InputFileError(f"{path}: cannot read the mesh ({type(exc).__name__}: {exc}); check that it is "
-                             f"a valid {ext[1:].upper()} file") from None
+        raise InputFileError(
+            f"{path}: cannot read the mesh ({type(exc).__name__}: {exc}); check that it is "
+            f"a valid {ext[1:].upper()} file"
+        ) from None
     faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
     V = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), np.float64).reshape(-1, 3)
     if len(faces) == 0 or len(V) < 3:
-        raise InputFileError(f"{path}: the mesh has no triangles (a point cloud? use --cloud); export the "
-                             "facade as a triangle mesh")
+        raise InputFileError(
+            f"{path}: the mesh has no triangles (a point cloud? use --cloud); export the facade as a triangle mesh"
+        )
     if not np.isfinite(V).all():
         raise InputFileError(f"{path}: the mesh has vertices that are not finite numbers")
     if faces.min() < 0 or faces.max() >= len(V):
@@ -157,8 +170,9 @@ def cloud_info(path) -> CloudInfo:
             with laspy.open(path) as f:
                 h = f.header
                 dims = set(h.point_format.dimension_names)
-                return CloudInfo(int(h.point_count), np.array([h.mins, h.maxs], float),
-                                 {"red", "green", "blue"} <= dims, path)
+                return CloudInfo(
+                    int(h.point_count), np.array([h.mins, h.maxs], float), {"red", "green", "blue"} <= dims, path
+                )
         if ext == ".e57":
             pye57 = _optional("pye57", "E57 clouds")
             e = pye57.E57(path)
@@ -175,8 +189,10 @@ def cloud_info(path) -> CloudInfo:
     except InputFileError:
         raise
     except Exception as exc:
-        raise InputFileError(f"{path}: cannot read the point cloud ({type(exc).__name__}: {exc}); check that "
-                             f"it is a valid {ext[1:].upper()} file") from None
+        raise InputFileError(
+            f"{path}: cannot read the point cloud ({type(exc).__name__}: {exc}); check that "
+            f"it is a valid {ext[1:].upper()} file"
+        ) from None
     raise InputFileError(f"{path}: unknown point cloud format {ext!r}; give a .las, .laz, .e57 or .ply file")
 
 
@@ -186,8 +202,9 @@ def _ply_vertices(path):
     try:
         ply = PlyData.read(path, mmap="r")
     except Exception as exc:
-        raise InputFileError(f"{path}: cannot read the PLY file ({type(exc).__name__}: {exc}); check that it "
-                             "is a valid PLY file") from None
+        raise InputFileError(
+            f"{path}: cannot read the PLY file ({type(exc).__name__}: {exc}); check that it is a valid PLY file"
+        ) from None
     if "vertex" not in ply:
         raise InputFileError(f"{path}: the PLY file has no vertex element: no points")
     v = ply["vertex"]
@@ -234,8 +251,9 @@ def iter_cloud(path, chunk_points: int = DEFAULT_CHUNK) -> Iterator[tuple[np.nda
     except InputFileError:
         raise
     except Exception as exc:
-        raise InputFileError(f"{info.source}: the point cloud is corrupt ({type(exc).__name__}: {exc}); "
-                             "export it again") from None
+        raise InputFileError(
+            f"{info.source}: the point cloud is corrupt ({type(exc).__name__}: {exc}); export it again"
+        ) from None
 
 
 def _iter_las(info, chunk):
@@ -246,8 +264,9 @@ def _iter_las(info, chunk):
             _check_chunk(info.source, xyz)
             rgb = None
             if info.has_colour:
-                rgb = np.column_stack([_to_u8(np.asarray(pts.red)), _to_u8(np.asarray(pts.green)),
-                                       _to_u8(np.asarray(pts.blue))])
+                rgb = np.column_stack(
+                    [_to_u8(np.asarray(pts.red)), _to_u8(np.asarray(pts.green)), _to_u8(np.asarray(pts.blue))]
+                )
             yield xyz, rgb
 
 
@@ -261,15 +280,15 @@ def _iter_e57(info, chunk):
             rgb = np.column_stack([_to_u8(data["colorRed"]), _to_u8(data["colorGreen"]), _to_u8(data["colorBlue"])])
         del data
         for a in range(0, len(xyz), chunk):
-            _check_chunk(info.source, xyz[a:a + chunk])
-            yield xyz[a:a + chunk], None if rgb is None else rgb[a:a + chunk]
+            _check_chunk(info.source, xyz[a : a + chunk])
+            yield xyz[a : a + chunk], None if rgb is None else rgb[a : a + chunk]
 
 
 def _iter_ply(info, chunk):
     v = _ply_vertices(info.source)
     names = _ply_colour_names(v.data.dtype.names)
     for a in range(0, len(v.data), chunk):
-        d = v.data[a:a + chunk]
+        d = v.data[a : a + chunk]
         xyz = np.column_stack([d["x"], d["y"], d["z"]]).astype(np.float64)
         _check_chunk(info.source, xyz)
         rgb = None if names is None else np.column_stack([_to_u8(d[n]) for n in names])

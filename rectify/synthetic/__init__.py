@@ -14,18 +14,55 @@ distance, and control-point files. Import from here; the parts are
   rows and files (:func:`make_points`, :func:`write_points_csv`) and the scene builders
   :func:`oblique_scene`, :func:`frontal_scene`.
 """
+
 from __future__ import annotations
 
-from rectify.synthetic.shot import (DISTORTIONS, GROUND_BGR, SKY_BGR, SyntheticShot, distortion_jacobian,
-                                    frontal_scene, gsd_truth, make_camera, make_points, oblique_scene,
-                                    points_csv_text, undistort_grid, write_points_csv)
-from rectify.synthetic.texture import (GRAIN, TARGET_BLACK, TARGET_WHITE, FacadeTexture, default_target_layout,
-                                       facade_texture, find_targets, window_grid)
+from rectify.synthetic.shot import (
+    DISTORTIONS,
+    GROUND_BGR,
+    SKY_BGR,
+    SyntheticShot,
+    distortion_jacobian,
+    frontal_scene,
+    gsd_truth,
+    make_camera,
+    make_points,
+    oblique_scene,
+    points_csv_text,
+    undistort_grid,
+    write_points_csv,
+)
+from rectify.synthetic.texture import (
+    GRAIN,
+    TARGET_BLACK,
+    TARGET_WHITE,
+    FacadeTexture,
+    default_target_layout,
+    facade_texture,
+    find_targets,
+    window_grid,
+)
 
 __all__ = [
-    "FacadeTexture", "facade_texture", "default_target_layout", "find_targets",
-    "make_camera", "DISTORTIONS", "SyntheticShot", "gsd_truth", "distortion_jacobian", "undistort_grid",
+    "FacadeTexture",
+    "facade_texture",
+    "default_target_layout",
+    "find_targets",
+    "make_camera",
+    "DISTORTIONS",
+    "SyntheticShot",
+    "gsd_truth",
+    "distortion_jacobian",
+    "undistort_grid",
     "window_grid",
-    "make_points", "points_csv_text", "write_points_csv", "oblique_scene", "frontal_scene",
-    "TARGET_BLACK", "TARGET_WHITE", "GRAIN", "SKY_BGR", "GROUND_BGR",
+    "make_points",
+    "points_csv_text",
+    "write_points_csv",
+    "oblique_scene",
+    "frontal_scene",
+    "TARGET_BLACK",
+    "TARGET_WHITE",
+    "GRAIN",
+    "SKY_BGR",
+    "GROUND_BGR",
 ]

@@ -13,6 +13,7 @@ facade texture at their (X, Y), so a target at (X, Y) on a balcony front is pain
 :func:`facade_to_world` places the frame in a survey system (E, N, H) for tests with 3D
 control, as a total station would measure it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -70,8 +71,12 @@ def _box_faces(x0, y0, x1, y1, z0, z1, outward: bool) -> list[Rect]:
     """The faces of a box seen from outside (``outward``: a balcony) or the inside of a
     recess open towards +Z (a window reveal: pane at z0, jambs, sill, head)."""
     s = 1 if outward else -1
-    faces = [Rect(0, x0, (y0, z0), (y1, z1), -s), Rect(0, x1, (y0, z0), (y1, z1), s),
-             Rect(1, y0, (x0, z0), (x1, z1), -s), Rect(1, y1, (x0, z0), (x1, z1), s)]
+    faces = [
+        Rect(0, x0, (y0, z0), (y1, z1), -s),
+        Rect(0, x1, (y0, z0), (y1, z1), s),
+        Rect(1, y0, (x0, z0), (x1, z1), -s),
+        Rect(1, y1, (x0, z0), (x1, z1), s),
+    ]
     faces.append(Rect(2, z1, (x0, y0), (x1, y1), 1) if outward else Rect(2, z0, (x0, y0), (x1, y1), 1))
     return faces
 
@@ -127,8 +132,9 @@ class ReliefScene:
     def surface_z(self, XY) -> np.ndarray:
         """(N,) Z of the surface seen orthogonally (from +Z) at facade XY; NaN off the facade."""
         XY = np.asarray(XY, np.float64).reshape(-1, 2)
-        Z = np.where((XY[:, 0] >= 0) & (XY[:, 0] <= self.width_m) & (XY[:, 1] >= 0)
-                     & (XY[:, 1] <= self.height_m), 0.0, np.nan)
+        Z = np.where(
+            (XY[:, 0] >= 0) & (XY[:, 0] <= self.width_m) & (XY[:, 1] >= 0) & (XY[:, 1] <= self.height_m), 0.0, np.nan
+        )
         for x0, y0, x1, y1, d in self.windows:
             Z[(XY[:, 0] > x0) & (XY[:, 0] < x1) & (XY[:, 1] > y0) & (XY[:, 1] < y1)] = -d
         for x0, y0, x1, y1, d in self.balconies:
@@ -170,18 +176,22 @@ class ReliefScene:
         Y[axis == 1] += Z[axis == 1]
         t = self.texture
         cr = t.xy_to_px(np.stack([X, Y], axis=1)).astype(np.float32)
-        n, width = len(cr), 4096          # cv2.remap wants fewer than 32767 rows
+        n, width = len(cr), 4096  # cv2.remap wants fewer than 32767 rows
         pad = np.zeros(((-n) % width, 2), np.float32)
         m = np.concatenate([cr, pad]).reshape(-1, width, 2)
-        out = cv2.remap(t.image, m[..., 0], m[..., 1], cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE).reshape(-1, 3)[:n].astype(np.float32)
+        out = (
+            cv2.remap(t.image, m[..., 0], m[..., 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            .reshape(-1, 3)[:n]
+            .astype(np.float32)
+        )
         out[axis == 0] *= 0.6
         out[axis == 1] *= 0.8
         return out
 
     # ------------------------------------------------------------------ rays
-    def cast(self, C: np.ndarray, d: np.ndarray, uu: np.ndarray | None = None,
-             boxes: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def cast(
+        self, C: np.ndarray, d: np.ndarray, uu: np.ndarray | None = None, boxes: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rays from C (3,) along d (N, 3) -> (t (N,) inf for a miss, hit point (N, 3), axis (N,)).
 
         uu, boxes : optional undistorted pixels (N, 2) of the rays and each rectangle's
@@ -206,7 +216,9 @@ class ReliefScene:
                 t = (r.c - C[r.axis]) / dd[:, r.axis]
                 pa = C[a] + t * dd[:, a]
                 pb = C[b] + t * dd[:, b]
-                hit = (t > 1e-9) & (t < best[idx]) & (pa >= r.lo[0]) & (pa <= r.hi[0]) & (pb >= r.lo[1]) & (pb <= r.hi[1])
+                hit = (
+                    (t > 1e-9) & (t < best[idx]) & (pa >= r.lo[0]) & (pa <= r.hi[0]) & (pb >= r.lo[1]) & (pb <= r.hi[1])
+                )
                 sel = np.arange(n)[idx][hit]
                 best[sel] = t[hit]
                 axis[sel] = r.axis
@@ -285,9 +297,11 @@ def _undistortion_spline(cam, us: np.ndarray, vs_all: np.ndarray, step: int = 8)
     from scipy.interpolate import RectBivariateSpline  # scipy: only for rendering
 
     if not cam.has_distortion:
+
         def identity(vs):
             uu, vv = np.meshgrid(us, vs)
             return np.stack([uu.ravel(), vv.ravel()], axis=1), np.ones(uu.size, bool)
+
         return identity
     iu = np.unique(np.r_[np.arange(0, len(us), step), len(us) - 1])
     iv = np.unique(np.r_[np.arange(0, len(vs_all), step), len(vs_all) - 1])
@@ -304,23 +318,47 @@ def _undistortion_spline(cam, us: np.ndarray, vs_all: np.ndarray, step: int = 8)
         out = np.stack([uu.ravel() + splines[0](vs, us).ravel(), vv.ravel() + splines[1](vs, us).ravel()], axis=1)
         good = bad_spline(vs, us).ravel() == 0
         return out, good & cam.valid_undistorted(out)
+
     return undistort
 
 
-def relief_scene(width_m: float = 8.0, height_m: float = 6.0, px_per_m: float = 200.0, seed: int = 0,
-                 target_radius_m: float = 0.08) -> ReliefScene:
+def relief_scene(
+    width_m: float = 8.0, height_m: float = 6.0, px_per_m: float = 200.0, seed: int = 0, target_radius_m: float = 0.08
+) -> ReliefScene:
     """The standard test facade: 8 x 6 m, four windows with 0.2-0.3 m reveals, two balconies
     0.5 and 1.0 m proud, 10 wall targets and 2 targets on each balcony front."""
-    windows = ((1.0, 3.6, 2.2, 5.2, 0.25), (5.8, 3.6, 7.0, 5.2, 0.3), (1.0, 0.9, 2.2, 2.3, 0.2),
-               (5.8, 0.9, 7.0, 2.3, 0.25))
+    windows = (
+        (1.0, 3.6, 2.2, 5.2, 0.25),
+        (5.8, 3.6, 7.0, 5.2, 0.3),
+        (1.0, 0.9, 2.2, 2.3, 0.2),
+        (5.8, 0.9, 7.0, 2.3, 0.25),
+    )
     balconies = ((2.9, 3.2, 5.1, 4.4, 0.5), (2.9, 0.6, 5.1, 1.8, 1.0))
-    targets = {"W1": (0.4, 0.4, 0.0), "W2": (4.0, 0.3, 0.0), "W3": (7.6, 0.4, 0.0), "W4": (0.4, 3.0, 0.0),
-               "W5": (7.6, 3.0, 0.0), "W6": (0.4, 5.6, 0.0), "W7": (4.0, 5.6, 0.0), "W8": (7.6, 5.6, 0.0),
-               "W9": (4.0, 2.5, 0.0), "W10": (2.6, 2.9, 0.0),
-               "B1": (3.4, 3.8, 0.5), "B2": (4.6, 3.8, 0.5), "B3": (3.4, 1.2, 1.0), "B4": (4.6, 1.2, 1.0)}
-    tex = facade_texture(width_m, height_m, px_per_m=px_per_m, seed=seed,
-                         targets={k: v[:2] for k, v in targets.items()}, target_radius_m=target_radius_m,
-                         labels=False)
+    targets = {
+        "W1": (0.4, 0.4, 0.0),
+        "W2": (4.0, 0.3, 0.0),
+        "W3": (7.6, 0.4, 0.0),
+        "W4": (0.4, 3.0, 0.0),
+        "W5": (7.6, 3.0, 0.0),
+        "W6": (0.4, 5.6, 0.0),
+        "W7": (4.0, 5.6, 0.0),
+        "W8": (7.6, 5.6, 0.0),
+        "W9": (4.0, 2.5, 0.0),
+        "W10": (2.6, 2.9, 0.0),
+        "B1": (3.4, 3.8, 0.5),
+        "B2": (4.6, 3.8, 0.5),
+        "B3": (3.4, 1.2, 1.0),
+        "B4": (4.6, 1.2, 1.0),
+    }
+    tex = facade_texture(
+        width_m,
+        height_m,
+        px_per_m=px_per_m,
+        seed=seed,
+        targets={k: v[:2] for k, v in targets.items()},
+        target_radius_m=target_radius_m,
+        labels=False,
+    )
     return ReliefScene(width_m, height_m, windows, balconies, targets, tex)
 
 
@@ -339,8 +377,9 @@ def facade_to_world(XYZ, plane: FacadePlane) -> np.ndarray:
     return plane.to_world(P[:, :2], P[:, 2])
 
 
-def relief_shot(distortion: str = "moderate", C=(2.0, 1.7, 10.0), target=(4.0, 3.0), size=(1600, 1200),
-                f_px: float = 1500.0) -> SyntheticShot:
+def relief_shot(
+    distortion: str = "moderate", C=(2.0, 1.7, 10.0), target=(4.0, 3.0), size=(1600, 1200), f_px: float = 1500.0
+) -> SyntheticShot:
     """The standard camera for :func:`relief_scene`: 1600 x 1200 px, f = 1500 px, 10 m in front
     of the wall, left of and below the centre, looking at the facade's middle (about 16 deg
     off square), Brown distortion ``distortion`` (a key of ``DISTORTIONS``)."""

@@ -16,6 +16,7 @@ A rendered photo is sampled, not drawn: every photo pixel is integrated over a
 (to round-off), turned into a ray, intersected with the facade and looked up in a
 mip-mapped texture (:func:`rectify.synthetic.texture.facade_texture`).
 """
+
 from __future__ import annotations
 
 import csv
@@ -43,14 +44,29 @@ DISTORTIONS = {
 
 
 # ====================================================================== camera and pose
-def make_camera(width: int, height: int, fx: float, fy: float | None = None, cx: float | None = None,
-                cy: float | None = None, distortion: str | dict = "none", name: str = "synthetic") -> BrownCamera:
+def make_camera(
+    width: int,
+    height: int,
+    fx: float,
+    fy: float | None = None,
+    cx: float | None = None,
+    cy: float | None = None,
+    distortion: str | dict = "none",
+    name: str = "synthetic",
+) -> BrownCamera:
     """A BrownCamera; ``distortion`` is a key of :data:`DISTORTIONS` or a dict of coefficients.
     The principal point defaults to the frame centre ((w-1)/2, (h-1)/2)."""
     coeffs = dict(DISTORTIONS[distortion]) if isinstance(distortion, str) else dict(distortion)
-    return BrownCamera(width=int(width), height=int(height), fx=float(fx), fy=float(fy if fy is not None else fx),
-                       cx=float((width - 1) / 2 if cx is None else cx),
-                       cy=float((height - 1) / 2 if cy is None else cy), name=name, **coeffs)
+    return BrownCamera(
+        width=int(width),
+        height=int(height),
+        fx=float(fx),
+        fy=float(fy if fy is not None else fx),
+        cx=float((width - 1) / 2 if cx is None else cx),
+        cy=float((height - 1) / 2 if cy is None else cy),
+        name=name,
+        **coeffs,
+    )
 
 
 def _axes_from_direction(d, up=(0.0, 1.0, 0.0), roll_deg: float = 0.0) -> np.ndarray:
@@ -79,9 +95,9 @@ def distortion_jacobian(cam, uv_u: np.ndarray, parts: bool = False):
     s = x * x + y * y
     R = 1 + s * (k1 + s * (k2 + s * (k3 + s * k4)))
     dR = k1 + s * (2 * k2 + s * (3 * k3 + s * 4 * k4))
-    a = R + 2 * x * x * dR + 2 * p1 * y + 6 * p2 * x   # d x_d / d x
-    b = 2 * x * y * dR + 2 * p1 * x + 2 * p2 * y      # d x_d / d y = d y_d / d x
-    d = R + 2 * y * y * dR + 6 * p1 * y + 2 * p2 * x   # d y_d / d y
+    a = R + 2 * x * x * dR + 2 * p1 * y + 6 * p2 * x  # d x_d / d x
+    b = 2 * x * y * dR + 2 * p1 * x + 2 * p2 * y  # d x_d / d y = d y_d / d x
+    d = R + 2 * y * y * dR + 6 * p1 * y + 2 * p2 * x  # d y_d / d y
     # pixels: A Jn A^-1 with A = [[fx, sk], [0, fy]]
     j11 = a + sk * b / fx
     j12 = (fx * b + sk * d) / fy - (a + sk * b / fx) * sk / fy
@@ -150,15 +166,16 @@ class SyntheticShot:
 
     # ---------------------------------------------------------------- constructors
     @classmethod
-    def look_at(cls, camera, C, target, up=(0.0, 1.0, 0.0), roll_deg: float = 0.0, **kw) -> "SyntheticShot":
+    def look_at(cls, camera, C, target, up=(0.0, 1.0, 0.0), roll_deg: float = 0.0, **kw) -> SyntheticShot:
         """Camera at ``C`` (3,) metres looking at ``target`` ((X, Y) on the facade or (X, Y, Z))."""
         t = np.zeros(3)
-        t[:len(target)] = target
+        t[: len(target)] = target
         return cls(camera, _axes_from_direction(t - np.asarray(C, float), up, roll_deg), C, **kw)
 
     @classmethod
-    def from_angles(cls, camera, C, yaw_deg: float = 0.0, pitch_deg: float = 0.0, roll_deg: float = 0.0,
-                    **kw) -> "SyntheticShot":
+    def from_angles(
+        cls, camera, C, yaw_deg: float = 0.0, pitch_deg: float = 0.0, roll_deg: float = 0.0, **kw
+    ) -> SyntheticShot:
         """Yaw turns the view toward +X (right), pitch up, roll about the optical axis;
         (0, 0, 0) looks straight at the facade (-Z) with image up = facade up."""
         a, b = math.radians(yaw_deg), math.radians(pitch_deg)
@@ -276,7 +293,7 @@ class SyntheticShot:
             XY, hit, d = self._trace(None, uv_u, ok)
             col = (inv.a * XY[:, 0] + inv.b * XY[:, 1] + inv.c).reshape(shape)
             row = (inv.d * XY[:, 0] + inv.e * XY[:, 1] + inv.f).reshape(shape)
-            on = (hit.reshape(shape) & (col >= 0) & (col <= tw) & (row >= 0) & (row <= th))
+            on = hit.reshape(shape) & (col >= 0) & (col <= tw) & (row >= 0) & (row <= th)
             col, row = np.where(on, col, -10.0), np.where(on, row, -10.0)
             # sample spacing in texture pixels (worst direction, exact) -> mip level
             # (one sample per photo pixel is enough for a blend weight, and keeps chunks identical)
@@ -290,10 +307,9 @@ class SyntheticShot:
                 wk = np.maximum(0.0, 1.0 - np.abs(lam - k)).astype(np.float32)
                 if not wk.any():
                     continue
-                f = 2.0 ** -k
+                f = 2.0**-k
                 mx, my = (col * f - 0.5).astype(np.float32), (row * f - 0.5).astype(np.float32)
-                samp += wk[..., None] * cv2.remap(levels[k], mx, my, cv2.INTER_LINEAR,
-                                                  borderMode=cv2.BORDER_REPLICATE)
+                samp += wk[..., None] * cv2.remap(levels[k], mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             samp = samp.reshape(-1, 3)
             below = d[:, 1] < 0  # off the facade: rays pointing down see the ground plane
             off = ~on.ravel()
@@ -344,8 +360,10 @@ def undistort_grid(cam, us: np.ndarray, vs: np.ndarray, step: int = 8) -> tuple[
         x = uv + np.nan
     else:
         from scipy.interpolate import RectBivariateSpline  # scipy is slow to import; only distorted renders need it
-        x = uv + np.stack([RectBivariateSpline(vs[iv], us[iu], corr[..., k], kx=kv, ky=ku)(vs, us).ravel()
-                           for k in range(2)], axis=1)
+
+        x = uv + np.stack(
+            [RectBivariateSpline(vs[iv], us[iu], corr[..., k], kx=kv, ky=ku)(vs, us).ravel() for k in range(2)], axis=1
+        )
     good = np.isfinite(x).all(axis=1)
     x[~good] = uv[~good]
     res = np.full(len(uv), np.inf)
@@ -398,9 +416,18 @@ def _gsd_at(shot: SyntheticShot, uv_u: np.ndarray, include_distortion: bool = Tr
     return np.sqrt(0.5 * (t + np.sqrt(np.maximum(t * t - 4 * det * det, 0.0))))
 
 
-def make_points(shot: SyntheticShot, points, roles="control", noise_px: float = 0.0, noise_m: float = 0.0,
-                seed: int = 0, texture: FacadeTexture | None = None, uv=None, ids=None,
-                require_inside: bool = True) -> list[dict]:
+def make_points(
+    shot: SyntheticShot,
+    points,
+    roles="control",
+    noise_px: float = 0.0,
+    noise_m: float = 0.0,
+    seed: int = 0,
+    texture: FacadeTexture | None = None,
+    uv=None,
+    ids=None,
+    require_inside: bool = True,
+) -> list[dict]:
     """Control/check point rows as in a rectify points CSV.
 
     points : (N, 2) XY metres, a dict id -> (X, Y), or a sequence of target ids of ``texture``
@@ -437,23 +464,44 @@ def make_points(shot: SyntheticShot, points, roles="control", noise_px: float = 
     rng = np.random.default_rng(seed)
     d_px = rng.normal(0.0, noise_px, (n, 2)) if noise_px > 0 else np.zeros((n, 2))
     d_m = rng.normal(0.0, noise_m, (n, 2)) if noise_m > 0 else np.zeros((n, 2))
-    return [{"id": ids[i], "x_px": float(meas[i, 0] + d_px[i, 0]), "y_px": float(meas[i, 1] + d_px[i, 1]),
-             "X": float(XY[i, 0] + d_m[i, 0]), "Y": float(XY[i, 1] + d_m[i, 1]), "role": roles[i],
-             "u_true": float(true_uv[i, 0]), "v_true": float(true_uv[i, 1]),
-             "X_true": float(XY[i, 0]), "Y_true": float(XY[i, 1])} for i in range(n)]
+    return [
+        {
+            "id": ids[i],
+            "x_px": float(meas[i, 0] + d_px[i, 0]),
+            "y_px": float(meas[i, 1] + d_px[i, 1]),
+            "X": float(XY[i, 0] + d_m[i, 0]),
+            "Y": float(XY[i, 1] + d_m[i, 1]),
+            "role": roles[i],
+            "u_true": float(true_uv[i, 0]),
+            "v_true": float(true_uv[i, 1]),
+            "X_true": float(XY[i, 0]),
+            "Y_true": float(XY[i, 1]),
+        }
+        for i in range(n)
+    ]
 
 
 def points_csv_text(rows, decimals_px: int | None = None, decimals_m: int | None = None) -> str:
     """CSV text ``id,x_px,y_px,X,Y,role`` (the rectify.points format). Numbers are written
     exactly (shortest round-trip repr) unless a number of decimals is given."""
+
     def fmt(val, dec):
         return repr(float(val)) if dec is None else f"{float(val):.{dec}f}"
+
     buf = io.StringIO()
     wr = csv.writer(buf, lineterminator="\n")
     wr.writerow(["id", "x_px", "y_px", "X", "Y", "role"])
     for r in rows:
-        wr.writerow([r["id"], fmt(r["x_px"], decimals_px), fmt(r["y_px"], decimals_px),
-                     fmt(r["X"], decimals_m), fmt(r["Y"], decimals_m), r.get("role", "control")])
+        wr.writerow(
+            [
+                r["id"],
+                fmt(r["x_px"], decimals_px),
+                fmt(r["y_px"], decimals_px),
+                fmt(r["X"], decimals_m),
+                fmt(r["Y"], decimals_m),
+                r.get("role", "control"),
+            ]
+        )
     return buf.getvalue()
 
 
@@ -463,18 +511,29 @@ def write_points_csv(path, rows, decimals_px: int | None = None, decimals_m: int
 
 
 # ====================================================================== scenes
-def oblique_scene(yaw_deg: float = 35.0, pitch_deg: float = 5.0, roll_deg: float = 0.0, width_m: float = 12.0,
-                  height_m: float = 8.0, image_size=(1600, 1200), distortion="moderate", focal: float = 1.0,
-                  fill: float = 0.85, px_per_m: float | None = None, seed: int = 0, targets=None,
-                  target_radius_m: float = 0.1, texture: FacadeTexture | None = None):
+def oblique_scene(
+    yaw_deg: float = 35.0,
+    pitch_deg: float = 5.0,
+    roll_deg: float = 0.0,
+    width_m: float = 12.0,
+    height_m: float = 8.0,
+    image_size=(1600, 1200),
+    distortion="moderate",
+    focal: float = 1.0,
+    fill: float = 0.85,
+    px_per_m: float | None = None,
+    seed: int = 0,
+    targets=None,
+    target_radius_m: float = 0.1,
+    texture: FacadeTexture | None = None,
+):
     """(texture, shot): a camera looking at the facade centre from ``yaw_deg`` to the left
     (it turns right toward +X) and ``pitch_deg`` below, backed off until the facade's
     distorted image spans ``fill`` of the frame. fx = fy = focal * image width, principal
     point slightly off-centre (so a code that assumes the centre is caught).
     px_per_m defaults to twice the photo's resolution at the facade centre."""
     w, h = int(image_size[0]), int(image_size[1])
-    cam = make_camera(w, h, focal * w, cx=(w - 1) / 2 + 0.013 * w, cy=(h - 1) / 2 - 0.011 * h,
-                      distortion=distortion)
+    cam = make_camera(w, h, focal * w, cx=(w - 1) / 2 + 0.013 * w, cy=(h - 1) / 2 - 0.011 * h, distortion=distortion)
     centre = np.array([width_m / 2, height_m / 2, 0.0])
     a, b = math.radians(yaw_deg), math.radians(pitch_deg)
     view = np.array([math.sin(a) * math.cos(b), math.sin(b), -math.cos(a) * math.cos(b)])
@@ -496,7 +555,6 @@ def oblique_scene(yaw_deg: float = 35.0, pitch_deg: float = 5.0, roll_deg: float
     return texture, shot
 
 
-def frontal_scene(width_m: float = 12.0, height_m: float = 8.0, image_size=(1600, 1200), distortion="moderate",
-                  **kw):
+def frontal_scene(width_m: float = 12.0, height_m: float = 8.0, image_size=(1600, 1200), distortion="moderate", **kw):
     """(texture, shot): as :func:`oblique_scene` with the camera square on to the facade centre."""
     return oblique_scene(0.0, 0.0, 0.0, width_m, height_m, image_size, distortion, **kw)

@@ -17,6 +17,7 @@ The truth of every target is its centre in metres; its photo pixel is
 ``shot.project(XY)`` (the image of the centre, which for a circle is *not* the centre of
 the imaged ellipse).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -49,7 +50,7 @@ def _overlap(lo: np.ndarray, hi: np.ndarray, a: float, b: float) -> np.ndarray:
 
 def _patch_bounds(texture: FacadeTexture, X: float, Y: float, half_px: float, what: str):
     ppm, (H, W) = texture.px_per_m, texture.image.shape[:2]
-    cu, cv_ = X * ppm, (texture.height_m - Y) * ppm        # corner-based texture coordinates
+    cu, cv_ = X * ppm, (texture.height_m - Y) * ppm  # corner-based texture coordinates
     c0, c1 = int(math.floor(cu - half_px)) - 1, int(math.ceil(cu + half_px)) + 1
     r0, r1 = int(math.floor(cv_ - half_px)) - 1, int(math.ceil(cv_ + half_px)) + 1
     if c0 < 0 or r0 < 0 or c1 > W or r1 > H:
@@ -57,8 +58,14 @@ def _patch_bounds(texture: FacadeTexture, X: float, Y: float, half_px: float, wh
     return cu, cv_, c0, c1, r0, r1
 
 
-def with_markers(texture: FacadeTexture, markers: dict, size_m: float, dictionary: str = "DICT_4X4_50",
-                 black: float = TARGET_BLACK, white: float = TARGET_WHITE) -> FacadeTexture:
+def with_markers(
+    texture: FacadeTexture,
+    markers: dict,
+    size_m: float,
+    dictionary: str = "DICT_4X4_50",
+    black: float = TARGET_BLACK,
+    white: float = TARGET_WHITE,
+) -> FacadeTexture:
     """A copy of ``texture`` with coded markers painted on.
 
     markers : dict point id -> (marker id, X, Y) — the marker centred at (X, Y) metres
@@ -71,19 +78,19 @@ def with_markers(texture: FacadeTexture, markers: dict, size_m: float, dictionar
     for pid, (mid, X, Y) in markers.items():
         cells = marker_cells(dictionary, mid)
         n = len(cells)
-        cell = size_m * ppm / n                                   # texture pixels per cell
+        cell = size_m * ppm / n  # texture pixels per cell
         cu, cv_, c0, c1, r0, r1 = _patch_bounds(texture, X, Y, (n / 2 + 1) * cell, f"marker {pid}")
         cols, rows = np.arange(c0, c1, dtype=float), np.arange(r0, r1, dtype=float)
         edges_u = cu + (np.arange(n + 1) - n / 2) * cell
         edges_v = cv_ + (np.arange(n + 1) - n / 2) * cell
         ox = np.stack([_overlap(cols, cols + 1, a, b) for a, b in zip(edges_u[:-1], edges_u[1:])])
         oy = np.stack([_overlap(rows, rows + 1, a, b) for a, b in zip(edges_v[:-1], edges_v[1:])])
-        inside = np.outer(oy.sum(0), ox.sum(0))                    # share of each pixel in the marker
+        inside = np.outer(oy.sum(0), ox.sum(0))  # share of each pixel in the marker
         level = black * inside + (white - black) * (oy.T @ cells @ ox)
-        qz = (n / 2 + 1) * cell                                    # white quiet zone, one cell wide
+        qz = (n / 2 + 1) * cell  # white quiet zone, one cell wide
         quiet = np.outer(_overlap(rows, rows + 1, cv_ - qz, cv_ + qz), _overlap(cols, cols + 1, cu - qz, cu + qz))
         patch = img[r0:r1, c0:c1]
-        value = level + white * (quiet - inside)                   # quiet zone where not marker
+        value = level + white * (quiet - inside)  # quiet zone where not marker
         patch[:] = patch * (1 - quiet[..., None]) + value[..., None]
         targets[str(pid)] = (float(X), float(Y))
     out = np.clip(np.rint(img), 0, 255).astype(np.uint8)
@@ -104,8 +111,14 @@ def _disc_coverage(ju: np.ndarray, jv: np.ndarray, radius: float) -> np.ndarray:
     return cover
 
 
-def with_circles(texture: FacadeTexture, circles: dict, radius_m: float, light_disc: bool = False,
-                 black: float = TARGET_BLACK, white: float = TARGET_WHITE) -> FacadeTexture:
+def with_circles(
+    texture: FacadeTexture,
+    circles: dict,
+    radius_m: float,
+    light_disc: bool = False,
+    black: float = TARGET_BLACK,
+    white: float = TARGET_WHITE,
+) -> FacadeTexture:
     """A copy of ``texture`` with circular targets painted on.
 
     circles : dict point id -> (X, Y) metres, the circle centres

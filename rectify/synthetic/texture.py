@@ -13,6 +13,7 @@ Targets are 4-quadrant circles: their centre is a saddle point, which a projecti
 and a smooth lens keep a saddle point, so :func:`find_targets` measures the projected
 centre without the perspective bias of a blob centroid.
 """
+
 from __future__ import annotations
 
 import math
@@ -99,8 +100,15 @@ def window_grid(width_m: float, height_m: float) -> tuple[list, int]:
     return [pitch * (i + 0.5) for i in range(ncol)], floors
 
 
-def facade_texture(width_m: float = 12.0, height_m: float = 8.0, px_per_m: float = 200.0, seed: int = 0,
-                   targets: dict | None = None, target_radius_m: float = 0.1, labels: bool = True) -> FacadeTexture:
+def facade_texture(
+    width_m: float = 12.0,
+    height_m: float = 8.0,
+    px_per_m: float = 200.0,
+    seed: int = 0,
+    targets: dict | None = None,
+    target_radius_m: float = 0.1,
+    labels: bool = True,
+) -> FacadeTexture:
     """Draw a facade: plaster with noise, a brick ground storey, a stone plinth, quoins,
     string courses, framed windows, per-pixel grain, and 4-quadrant survey targets.
 
@@ -112,8 +120,9 @@ def facade_texture(width_m: float = 12.0, height_m: float = 8.0, px_per_m: float
     Deterministic for a given ``seed``.
     """
     if not (width_m > 0 and height_m > 0 and px_per_m > 0):
-        raise SettingsError(f"facade_texture: width_m, height_m, px_per_m must be positive, "
-                            f"got {width_m}, {height_m}, {px_per_m}")
+        raise SettingsError(
+            f"facade_texture: width_m, height_m, px_per_m must be positive, got {width_m}, {height_m}, {px_per_m}"
+        )
     ppm = float(px_per_m)
     W, H = int(round(width_m * ppm)), int(round(height_m * ppm))
     if max(W, H) >= 32000:  # cv2.remap refuses sources beyond SHRT_MAX
@@ -121,8 +130,11 @@ def facade_texture(width_m: float = 12.0, height_m: float = 8.0, px_per_m: float
     width_m, height_m = W / ppm, H / ppm  # the raster defines the extent exactly
     rng = np.random.default_rng(seed)
     # plaster: warm ochre with large stains, medium mottling and fine grain
-    shade = (0.06 * _noise(rng, H, W, 1.5 * ppm) + 0.035 * _noise(rng, H, W, 0.2 * ppm)
-             + 0.03 * _noise(rng, H, W, 0.03 * ppm))
+    shade = (
+        0.06 * _noise(rng, H, W, 1.5 * ppm)
+        + 0.035 * _noise(rng, H, W, 0.2 * ppm)
+        + 0.03 * _noise(rng, H, W, 0.03 * ppm)
+    )
     img = np.empty((H, W, 3), np.float32)
     img[:] = (168.0, 196.0, 220.0)
     cols, floors = window_grid(width_m, height_m)
@@ -139,22 +151,32 @@ def facade_texture(width_m: float = 12.0, height_m: float = 8.0, px_per_m: float
     targets = {str(k): (float(v[0]), float(v[1])) for k, v in dict(targets).items()}
     texts = _draw_targets(img, targets, ppm, height_m, target_radius_m)
     image = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    for text, org, scale in (texts if labels else []):
-        cv2.putText(image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (30, 30, 30),
-                    max(1, int(round(scale * 2))), cv2.LINE_AA)
+    for text, org, scale in texts if labels else []:
+        cv2.putText(
+            image, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (30, 30, 30), max(1, int(round(scale * 2))), cv2.LINE_AA
+        )
     transform = Affine.translation(0.0, height_m) @ Affine.scale(1.0 / ppm, -1.0 / ppm)
-    return FacadeTexture(image=image, transform=transform, targets=targets, width_m=width_m,
-                         height_m=height_m, px_per_m=ppm, target_radius_m=float(target_radius_m))
+    return FacadeTexture(
+        image=image,
+        transform=transform,
+        targets=targets,
+        width_m=width_m,
+        height_m=height_m,
+        px_per_m=ppm,
+        target_radius_m=float(target_radius_m),
+    )
 
 
 def _rect_painter(img: np.ndarray, ppm: float, height_m: float):
     """rect(x0, y0, x1, y1, bgr): fill a rectangle given in facade metres into ``img`` and
     return that view of it."""
+
     def rect(x0, y0, x1, y1, bgr):
         c0, c1 = max(0, int(round(x0 * ppm))), max(0, int(round(x1 * ppm)))
         r0, r1 = max(0, int(round((height_m - y1) * ppm))), max(0, int(round((height_m - y0) * ppm)))
         img[r0:r1, c0:c1] = bgr
         return img[r0:r1, c0:c1]
+
     return rect
 
 
@@ -166,8 +188,9 @@ def _paint_brick_storey(img: np.ndarray, rng, ppm: float, height_m: float, fh: f
     X = (np.arange(W) + 0.5) / ppm
     course = np.floor(Y / 0.075).astype(np.int64)[:, None]
     shifted = X[None, :] + (course % 2) * 0.125
-    tint = rng.uniform(0.8, 1.15, size=4096).astype(np.float32)[(course * 131 + np.floor(shifted / 0.25).astype(
-        np.int64) * 7919) % 4096]
+    tint = rng.uniform(0.8, 1.15, size=4096).astype(np.float32)[
+        (course * 131 + np.floor(shifted / 0.25).astype(np.int64) * 7919) % 4096
+    ]
     brick = (Y < fh)[:, None] & np.ones((1, W), bool)
     joint = brick & (((Y % 0.075)[:, None] < 0.010) | ((shifted % 0.25) < 0.010))
     img[brick] = (np.array([58.0, 78.0, 150.0], np.float32) * tint[..., None])[brick]
@@ -252,8 +275,9 @@ def _draw_targets(img, targets, ppm, height_m, radius_m, sub=8) -> list:
     return texts
 
 
-def find_targets(image, approx_px, radius_px, strict: bool = True, blur: float = 0.12,
-                 window: float = 0.75) -> np.ndarray:
+def find_targets(
+    image, approx_px, radius_px, strict: bool = True, blur: float = 0.12, window: float = 0.75
+) -> np.ndarray:
     """Sub-pixel centres of quadrant targets near ``approx_px``.
 
     image : (H, W) or (H, W, 3) uint8/float photo or raster
@@ -288,8 +312,10 @@ def find_targets(image, approx_px, radius_px, strict: bool = True, blur: float =
         sigma = round(float(np.clip(blur * radius[i], 1.0, 3.0)), 1)
         if sigma not in grads:  # one blurred gradient field per distinct blur
             sm = cv2.GaussianBlur(gray, (0, 0), sigma)
-            grads[sigma] = (cv2.Sobel(sm, cv2.CV_32F, 1, 0, ksize=1, scale=0.5).astype(np.float64),
-                            cv2.Sobel(sm, cv2.CV_32F, 0, 1, ksize=1, scale=0.5).astype(np.float64))
+            grads[sigma] = (
+                cv2.Sobel(sm, cv2.CV_32F, 1, 0, ksize=1, scale=0.5).astype(np.float64),
+                cv2.Sobel(sm, cv2.CV_32F, 0, 1, ksize=1, scale=0.5).astype(np.float64),
+            )
         out[i], step = _saddle_point(q, *grads[sigma], max(3.0, window * radius[i]))
         ok[i] = step < 1e-4
     ok &= np.hypot(*(out - approx).T) <= np.maximum(2.0, 0.5 * radius)
@@ -297,8 +323,10 @@ def find_targets(image, approx_px, radius_px, strict: bool = True, blur: float =
     if strict and not ok.all():
         bad = np.flatnonzero(~ok)
         where = ", ".join(f"#{i} near ({approx[i, 0]:.1f}, {approx[i, 1]:.1f})" for i in bad[:8])
-        raise ImageError(f"no quadrant target found at {len(bad)} position(s): {where}; check the approximate "
-                         f"positions (within a third of the radius) and radius_px")
+        raise ImageError(
+            f"no quadrant target found at {len(bad)} position(s): {where}; check the approximate "
+            f"positions (within a third of the radius) and radius_px"
+        )
     out[~ok] = np.nan
     return out
 
@@ -318,7 +346,7 @@ def _saddle_point(q: np.ndarray, gx: np.ndarray, gy: np.ndarray, rho: float) -> 
             break
         px_, py_ = np.meshgrid(np.arange(c0, c0 + 2 * R + 1), np.arange(r0, r0 + 2 * R + 1))
         wt = np.maximum(0.0, 1.0 - ((px_ - q[0]) ** 2 + (py_ - q[1]) ** 2) / (rho * rho)) ** 2
-        a, b = gx[r0:r0 + 2 * R + 1, c0:c0 + 2 * R + 1], gy[r0:r0 + 2 * R + 1, c0:c0 + 2 * R + 1]
+        a, b = gx[r0 : r0 + 2 * R + 1, c0 : c0 + 2 * R + 1], gy[r0 : r0 + 2 * R + 1, c0 : c0 + 2 * R + 1]
         axx, axy, ayy = (wt * a * a).sum(), (wt * a * b).sum(), (wt * b * b).sum()
         bx = (wt * (a * a * px_ + a * b * py_)).sum()
         by = (wt * (a * b * px_ + b * b * py_)).sum()

@@ -23,6 +23,7 @@ points the centre of a fitted circle has variance 2 s^2 / K per coordinate, with
 residual. Edge samples closer than :data:`EDGE_CORRELATION_PX` along the rim share their
 pixels, so K counts at most one sample per that length of perimeter.
 """
+
 from __future__ import annotations
 
 import math
@@ -68,20 +69,24 @@ def _blob(gray: np.ndarray, c: np.ndarray, A: np.ndarray, disc: float, ring: flo
     expected ellipse around c (A: image of the unit disc)."""
     half = int(math.ceil(1.6 * np.linalg.svd(A, compute_uv=False)[0])) + 1
     c0, r0 = int(round(c[0])) - half, int(round(c[1])) - half
-    sub = gray[r0:r0 + 2 * half + 1, c0:c0 + 2 * half + 1].astype(np.float64)
+    sub = gray[r0 : r0 + 2 * half + 1, c0 : c0 + 2 * half + 1].astype(np.float64)
     pu, pv = np.meshgrid(np.arange(c0, c0 + sub.shape[1], dtype=float), np.arange(r0, r0 + sub.shape[0], dtype=float))
     cover = np.clip((sub - ring) / (disc - ring), 0.0, 1.0)
     Ai = np.linalg.inv(A)
     x = Ai[0, 0] * (pu - c[0]) + Ai[0, 1] * (pv - c[1])
     y = Ai[1, 0] * (pu - c[0]) + Ai[1, 1] * (pv - c[1])
-    cover *= x * x + y * y <= 1.6 ** 2
+    cover *= x * x + y * y <= 1.6**2
     m = cover.sum()
     if not m > 0:
         return None
     mu = np.array([(cover * pu).sum() / m, (cover * pv).sum() / m])
     du, dv = pu - mu[0], pv - mu[1]
-    S = np.array([[(cover * du * du).sum(), (cover * du * dv).sum()],
-                  [(cover * du * dv).sum(), (cover * dv * dv).sum()]]) / m
+    S = (
+        np.array(
+            [[(cover * du * du).sum(), (cover * du * dv).sum()], [(cover * du * dv).sum(), (cover * dv * dv).sum()]]
+        )
+        / m
+    )
     return mu, S
 
 
@@ -93,17 +98,17 @@ def _edge_points(gray, mu, S, disc, ring) -> np.ndarray:
     k = int(np.clip(perim / 0.7, 24, 720))
     ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
     d = np.stack([np.cos(ang), np.sin(ang)], 1)
-    rad = 1.0 / np.sqrt(np.einsum("ki,ij,kj->k", d, Si, d))          # ellipse radius per ray
-    t = np.linspace(0.55, 1.45, 91)                                   # along the ray, x radius
+    rad = 1.0 / np.sqrt(np.einsum("ki,ij,kj->k", d, Si, d))  # ellipse radius per ray
+    t = np.linspace(0.55, 1.45, 91)  # along the ray, x radius
     pts = mu + (rad[:, None, None] * t[None, :, None]) * d[:, None, :]
     prof = sample(gray, pts)
     mid = 0.5 * (disc + ring)
-    s = np.sign(disc - ring) * (prof - mid)                          # > 0 inside the disc
+    s = np.sign(disc - ring) * (prof - mid)  # > 0 inside the disc
     out = []
     for i in range(k):
         cross = np.flatnonzero((s[i, :-1] > 0) & (s[i, 1:] <= 0))
         if len(cross) != 1:
-            continue                                                 # no clean single edge
+            continue  # no clean single edge
         j = cross[0]
         f = s[i, j] / (s[i, j] - s[i, j + 1])
         out.append(mu + rad[i] * (t[j] + f * (t[j + 1] - t[j])) * d[i])
@@ -143,8 +148,9 @@ def centre_image(C: np.ndarray, horizon: np.ndarray | None) -> np.ndarray | None
     return p[:2] / p[2]
 
 
-def refine_circle(gray: np.ndarray, approx, radius_px, camera: BrownCamera | None = None,
-                  horizon: np.ndarray | None = None) -> Refinement:
+def refine_circle(
+    gray: np.ndarray, approx, radius_px, camera: BrownCamera | None = None, horizon: np.ndarray | None = None
+) -> Refinement:
     """Image of the centre of the circular target near ``approx``.
 
     gray : (H, W) float32 grey photo (raw frame); approx : (u, v) within about r/2
@@ -163,7 +169,7 @@ def refine_circle(gray: np.ndarray, approx, radius_px, camera: BrownCamera | Non
     disc, ring, spread = _levels(gray, c, A)
     if abs(disc - ring) < MIN_CONTRAST or spread > 0.25 * abs(disc - ring):
         return Refinement.failed(NOT_FOUND)
-    for _ in range(3):                      # centroid, twice re-centred
+    for _ in range(3):  # centroid, twice re-centred
         blob = _blob(gray, c, A, disc, ring)
         if blob is None:
             return Refinement.failed(NOT_FOUND)
@@ -192,7 +198,7 @@ def search_circle(gray: np.ndarray, predicted, half: int, shape, gate, camera=No
     area = math.pi * abs(np.linalg.det(A))
     h, w = gray.shape
     u0, v0 = max(0, int(predicted[0]) - half), max(0, int(predicted[1]) - half)
-    sub = gray[v0:min(h, int(predicted[1]) + half + 1), u0:min(w, int(predicted[0]) + half + 1)]
+    sub = gray[v0 : min(h, int(predicted[1]) + half + 1), u0 : min(w, int(predicted[0]) + half + 1)]
     if min(sub.shape) < 8:
         return Refinement.failed(NOT_FOUND)
     sub8 = np.clip(sub, 0, 255).astype(np.uint8)
@@ -232,7 +238,7 @@ def _fit(edge: np.ndarray, camera: BrownCamera | None, horizon, contrast: float)
     span = np.ptp(edge_u[keep], axis=0).max()
     k_eff = min(keep.sum(), math.pi * span / EDGE_CORRELATION_PX)
     rms = float(np.sqrt(np.mean(d * d)))
-    var = 2.0 * rms * rms / k_eff + FLOOR_PX ** 2
+    var = 2.0 * rms * rms / k_eff + FLOOR_PX**2
     quality = float(np.clip(contrast / 150.0, 0.0, 1.0) * keep.mean() * np.clip(1.0 - rms / 0.5, 0.0, 1.0))
     return Refinement(np.asarray(uv, float), var * np.eye(2), quality)
 

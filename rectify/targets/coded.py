@@ -19,6 +19,7 @@ RMS residual of its K points, t their positions along the line from the centroid
 propagate to the centre through the intersections (numerical Jacobian), plus a floor
 :data:`FLOOR_PX`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -65,8 +66,9 @@ def parse_targets_spec(spec: str) -> str:
     if not sep:
         return text
     if family.strip().lower() not in ("aruco", "apriltag"):
-        raise SettingsError(f"targets {spec!r}: write aruco:DICTIONARY (e.g. aruco:DICT_4X4_50) or "
-                            "apriltag:DICT_APRILTAG_36H11")
+        raise SettingsError(
+            f"targets {spec!r}: write aruco:DICTIONARY (e.g. aruco:DICT_4X4_50) or apriltag:DICT_APRILTAG_36H11"
+        )
     return name.strip()
 
 
@@ -93,8 +95,9 @@ class MarkerDetection:
         return None if self.cov is None else float(np.sqrt(np.trace(self.cov) / 2.0))
 
 
-def detect_markers(gray: np.ndarray, dictionary: str, camera: BrownCamera | None = None,
-                   expected=None) -> list[MarkerDetection]:
+def detect_markers(
+    gray: np.ndarray, dictionary: str, camera: BrownCamera | None = None, expected=None
+) -> list[MarkerDetection]:
     """Find, decode and refine every marker of ``dictionary`` in a grey photo (raw frame).
 
     gray : (H, W) float32 or uint8; camera : undistorts the edges before the line fits.
@@ -105,7 +108,7 @@ def detect_markers(gray: np.ndarray, dictionary: str, camera: BrownCamera | None
     """
     d = marker_dictionary(dictionary)
     gray = np.asarray(gray)
-    img = gray if gray.dtype == np.uint8 else cv2.convertScaleAbs(gray)   # saturating, rounded
+    img = gray if gray.dtype == np.uint8 else cv2.convertScaleAbs(gray)  # saturating, rounded
     found = None
     if expected is not None and max(img.shape) > HALF_RES_FROM:
         h, w = img.shape
@@ -139,7 +142,7 @@ def _edge_samples(gray: np.ndarray, corners: np.ndarray, n: int):
     square = np.array([[0, 0], [n, 0], [n, n], [0, n]], np.float64)
     H = cv2.getPerspectiveTransform(square.astype(np.float32), corners.astype(np.float32)).astype(np.float64)
 
-    def to_px(m):                                       # marker units (cells) -> photo pixels
+    def to_px(m):  # marker units (cells) -> photo pixels
         m = np.asarray(m, np.float64)
         p = np.concatenate([m, np.ones(m.shape[:-1] + (1,))], -1) @ H.T
         return p[..., :2] / p[..., 2:]
@@ -147,7 +150,7 @@ def _edge_samples(gray: np.ndarray, corners: np.ndarray, n: int):
     side = float(np.mean(np.hypot(*(np.roll(corners, -1, 0) - corners).T)))
     k = max(6, int(side * (n - 1.2) / n))
     t = np.linspace(0.6, n - 0.6, k)
-    s = np.linspace(-0.6, 0.6, 61)                       # across the edge, cells: out -> in
+    s = np.linspace(-0.6, 0.6, 61)  # across the edge, cells: out -> in
     # edge k runs from corner k to corner k+1; inward normal in marker units
     starts = square
     dirs = (np.roll(square, -1, 0) - square) / n
@@ -158,9 +161,9 @@ def _edge_samples(gray: np.ndarray, corners: np.ndarray, n: int):
     edges = []
     for e in range(4):
         m = starts[e] + t[:, None, None] * dirs[e] + s[None, :, None] * inward[e]
-        px = to_px(m)                                                 # (k, 61, 2) out -> in
-        white_share = (sample(gray, px) - b) / (w - b)                # 1 outside, 0 inside
-        step = np.hypot(*np.diff(px, axis=1).transpose(2, 0, 1))      # (k, 60) pixels
+        px = to_px(m)  # (k, 61, 2) out -> in
+        white_share = (sample(gray, px) - b) / (w - b)  # 1 outside, 0 inside
+        step = np.hypot(*np.diff(px, axis=1).transpose(2, 0, 1))  # (k, 60) pixels
         length = step.sum(1)
         # area of white along the profile = distance of the edge from the profile's start;
         # exact for a blurred step (any symmetric blur), unlike a mid-level crossing of
@@ -179,11 +182,12 @@ def _fit_line(pts: np.ndarray):
     d = vt[0]
     resid = (pts - m) @ vt[1]
     t = (pts - m) @ d
-    return m, d, float(np.sqrt((resid ** 2).sum() / max(len(pts) - 2, 1))), float((t ** 2).sum())
+    return m, d, float(np.sqrt((resid**2).sum() / max(len(pts) - 2, 1))), float((t**2).sum())
 
 
 def _centre_of(lines) -> tuple[np.ndarray, np.ndarray]:
     """(corners (4, 2), centre (2,)) from four lines given as (point, direction)."""
+
     def meet(a, b):
         (pa, da), (pb, db) = a, b
         A = np.array([da, -db]).T
@@ -195,12 +199,13 @@ def _centre_of(lines) -> tuple[np.ndarray, np.ndarray]:
     return corners, centre
 
 
-def refine_marker(gray: np.ndarray, corners: np.ndarray, n: int, marker_id: int,
-                  camera: BrownCamera | None) -> MarkerDetection:
+def refine_marker(
+    gray: np.ndarray, corners: np.ndarray, n: int, marker_id: int, camera: BrownCamera | None
+) -> MarkerDetection:
     """Refine a detected marker's corners by edge-line fits and take its centre."""
     distorted = camera is not None and camera.has_distortion
     lines, side, quality = None, 0.0, 0.0
-    for _ in range(2):                                   # second pass from the refined corners
+    for _ in range(2):  # second pass from the refined corners
         edges, contrast, side = _edge_samples(gray, corners, n)
         if min(len(e) for e in edges) < 4:
             return MarkerDetection(marker_id, corners, None, None, 0.0, side, "edges not found")
@@ -223,7 +228,7 @@ def _centre_cov(fits, counts) -> np.ndarray:
     """(2, 2) px^2 covariance of the centre from the four line fits (see module docstring)."""
     base = [(f[0], f[1]) for f in fits]
     c0 = _centre_of(base)[1]
-    cov = FLOOR_PX ** 2 * np.eye(2)
+    cov = FLOOR_PX**2 * np.eye(2)
     for k, ((m, d, s, tt), K) in enumerate(zip(fits, counts)):
         normal = np.array([-d[1], d[0]])
         for delta, var in ((("offset"), s * s / K), (("angle"), s * s / max(tt, 1e-12))):

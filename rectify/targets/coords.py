@@ -12,6 +12,7 @@ Marker ids join the coordinate list through the ``marker`` column, or a rule tha
 a marker id into a point id: a text with one ``{id}`` field and an optional integer format,
 e.g. ``T{id:02d}`` (marker 7 is point T07) or ``{id}``. The column wins over the rule.
 """
+
 from __future__ import annotations
 
 import csv
@@ -49,8 +50,11 @@ def _rows(path) -> tuple[str, list[str], list[tuple[int, dict[str, str]]]]:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
         text = data.decode("latin-1")
-    lines = [(i, t) for i, t in enumerate(re.split(r"\r\n|\r|\n", text), start=1)
-             if t.strip() and not t.strip().startswith("#")]
+    lines = [
+        (i, t)
+        for i, t in enumerate(re.split(r"\r\n|\r|\n", text), start=1)
+        if t.strip() and not t.strip().startswith("#")
+    ]
     if not lines:
         raise PointsError(f"{name}: the file is empty; it needs a header line such as id,X,Y and one line per point")
     head_line, head = lines[0]
@@ -67,8 +71,10 @@ def _need(name: str, cols: list[str], required: tuple[str, ...], what: str) -> N
     missing = [c for c in required if c.lower() not in cols]
     if missing:
         found = ", ".join(cols) or "none"
-        raise PointsError(f"{name}, header line: column(s) {', '.join(missing)} missing (found {found}); "
-                          f"a {what} needs {', '.join(required)}; fix the header line")
+        raise PointsError(
+            f"{name}, header line: column(s) {', '.join(missing)} missing (found {found}); "
+            f"a {what} needs {', '.join(required)}; fix the header line"
+        )
 
 
 def _num(name: str, lineno: int, col: str, text: str, optional: bool = False) -> float | None:
@@ -91,8 +97,9 @@ def _ids(name: str, rows) -> list[str]:
         if not pid:
             raise PointsError(f"{name}, line {lineno}: the id is empty; give every point a name")
         if pid in seen:
-            raise PointsError(f"{name}, line {lineno}: id {pid!r} was already used on line {seen[pid]}; "
-                              "ids must be unique")
+            raise PointsError(
+                f"{name}, line {lineno}: id {pid!r} was already used on line {seen[pid]}; ids must be unique"
+            )
         seen[pid] = lineno
         out.append(pid)
     return out
@@ -112,18 +119,31 @@ def read_coordinates(path) -> list[TargetCoord]:
         marker = None
         if r.get("marker"):
             if not re.fullmatch(r"\d+", r["marker"]):
-                raise PointsError(f"{name}, line {lineno}: marker {r['marker']!r} must be a whole number (the "
-                                  "coded marker's id) or empty")
+                raise PointsError(
+                    f"{name}, line {lineno}: marker {r['marker']!r} must be a whole number (the "
+                    "coded marker's id) or empty"
+                )
             marker = int(r["marker"])
             if marker in markers:
-                raise PointsError(f"{name}, line {lineno}: marker {marker} is already given to point "
-                                  f"{markers[marker]}; each marker belongs to one point")
+                raise PointsError(
+                    f"{name}, line {lineno}: marker {marker} is already given to point "
+                    f"{markers[marker]}; each marker belongs to one point"
+                )
             markers[marker] = pid
         sigma_m = _num(name, lineno, "sigma_m", r.get("sigma_m", ""), optional=True)
         if sigma_m is not None and sigma_m <= 0:
             raise PointsError(f"{name}, line {lineno}: sigma_m must be positive or empty")
-        out.append(TargetCoord(pid, _num(name, lineno, "X", r.get("x", "")), _num(name, lineno, "Y", r.get("y", "")),
-                               role, marker, sigma_m, lineno))
+        out.append(
+            TargetCoord(
+                pid,
+                _num(name, lineno, "X", r.get("x", "")),
+                _num(name, lineno, "Y", r.get("y", "")),
+                role,
+                marker,
+                sigma_m,
+                lineno,
+            )
+        )
     return out
 
 
@@ -153,8 +173,10 @@ class MarkerRule:
     def __init__(self, template: str):
         fields = [f for f in string.Formatter().parse(template) if f[1] is not None]
         if len(fields) != 1 or fields[0][1] != "id" or fields[0][3] or not _SPEC.fullmatch(fields[0][2] or ""):
-            raise SettingsError(f"marker rule {template!r}: give a text with one {{id}} field and an optional "
-                                "integer format, e.g. T{id:02d} or M{id}")
+            raise SettingsError(
+                f"marker rule {template!r}: give a text with one {{id}} field and an optional "
+                "integer format, e.g. T{id:02d} or M{id}"
+            )
         self.template = template
 
     def __call__(self, marker_id: int) -> str:
@@ -166,7 +188,7 @@ def marker_table(coords: list[TargetCoord], rule: MarkerRule | None) -> dict[int
     table = {c.marker: c.id for c in coords if c.marker is not None}
     if rule is not None:
         by_id = {c.id for c in coords if c.marker is None}
-        for m in range(0, 1024):            # the largest predefined dictionaries hold 1000 ids
+        for m in range(0, 1024):  # the largest predefined dictionaries hold 1000 ids
             pid = rule(m)
             if pid in by_id and m not in table:
                 table[m] = pid

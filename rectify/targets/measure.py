@@ -20,6 +20,7 @@ The loop (issue 13):
 Every target of the list ends as one :class:`~rectify.targets.records.TargetRecord`:
 found (used), suspect, or rejected with a reason.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -35,8 +36,21 @@ from rectify.targets import circle, quadrant
 from rectify.targets.coded import detect_markers
 from rectify.targets.coords import MarkerRule, marker_table
 from rectify.targets.predict import Prediction, Predictor
-from rectify.targets.records import (AMBIGUOUS, FOLD, FOUND, GATE_CHI2, NOT_FOUND, OUTSIDE, REJECTED, SUSPECT,
-                                     TOO_OBLIQUE, TOO_SMALL, Refinement, TargetCoord, TargetRecord)
+from rectify.targets.records import (
+    AMBIGUOUS,
+    FOLD,
+    FOUND,
+    GATE_CHI2,
+    NOT_FOUND,
+    OUTSIDE,
+    REJECTED,
+    SUSPECT,
+    TOO_OBLIQUE,
+    TOO_SMALL,
+    Refinement,
+    TargetCoord,
+    TargetRecord,
+)
 from rectify.targets.sampling import to_gray
 
 KIND_CHOICES = ("auto", "quadrant", "circle")
@@ -102,8 +116,13 @@ class TargetResult:
     def pointset(self, source: str = "") -> PointSet:
         """The used targets as control/check points (role from the coordinate list), with
         sigma_px from the refinement as their weight."""
-        pts = [ControlPoint(r.id, r.u, r.v, r.coord.X, r.coord.Y, role=r.coord.role, sigma_px=r.sigma_px,
-                            sigma_m=r.coord.sigma_m) for r in self.records if r.status == FOUND]
+        pts = [
+            ControlPoint(
+                r.id, r.u, r.v, r.coord.X, r.coord.Y, role=r.coord.role, sigma_px=r.sigma_px, sigma_m=r.coord.sigma_m
+            )
+            for r in self.records
+            if r.status == FOUND
+        ]
         return PointSet(tuple(pts), source=source)
 
     def missing(self) -> list[TargetRecord]:
@@ -148,9 +167,20 @@ class _Run:
             return TargetRecord(c, status, **kw)
         sig = float(np.sqrt(np.trace(f.cov) / 2.0))
         pred = None if f.pred is None else (float(f.pred.uv[0]), float(f.pred.uv[1]))
-        return TargetRecord(c, status, f.kind, f.source, float(f.uv[0]), float(f.uv[1]), sig,
-                            None if f.quality is None else round(float(f.quality), 3), kw.get("reason", ""), pred,
-                            None if f.pred is None else f.pred.sigma_major, f.window)
+        return TargetRecord(
+            c,
+            status,
+            f.kind,
+            f.source,
+            float(f.uv[0]),
+            float(f.uv[1]),
+            sig,
+            None if f.quality is None else round(float(f.quality), 3),
+            kw.get("reason", ""),
+            pred,
+            None if f.pred is None else f.pred.sigma_major,
+            f.window,
+        )
 
     def predictor(self, exclude: str | None = None) -> Predictor:
         ids = [k for k in self.found if k != exclude]
@@ -160,8 +190,15 @@ class _Run:
         return Predictor(XY, uv, sig, self.camera, ids=ids)
 
 
-def measure_targets(image: np.ndarray, coords: list[TargetCoord], camera: BrownCamera | None = None, *,
-                    seeds=(), settings: TargetSettings = TargetSettings(), source: str = "photo") -> TargetResult:
+def measure_targets(
+    image: np.ndarray,
+    coords: list[TargetCoord],
+    camera: BrownCamera | None = None,
+    *,
+    seeds=(),
+    settings: TargetSettings = TargetSettings(),
+    source: str = "photo",
+) -> TargetResult:
     """Measure the targets of ``coords`` on ``image`` (raw frame, grey or BGR).
 
     seeds : [(id, u, v, sigma_px or None)] hand-marked raw pixels of some targets
@@ -177,18 +214,24 @@ def measure_targets(image: np.ndarray, coords: list[TargetCoord], camera: BrownC
     _seeds(run, list(seeds), source)
     if len(run.found) < 4:
         what = "markers of " + settings.dictionary if settings.dictionary else "seeds"
-        raise PointsError(f"{source}: {len(run.found)} target(s) found from {what}; at least 4 are needed to "
-                          "predict the others: mark at least four targets by hand (--seed) or use coded markers")
+        raise PointsError(
+            f"{source}: {len(run.found)} target(s) found from {what}; at least 4 are needed to "
+            "predict the others: mark at least four targets by hand (--seed) or use coded markers"
+        )
     _check_fit(run, source)
     if run.radius_m is None and any(c.id not in run.found for c in run.coords):
-        run.notes.append("the size of the uncoded targets is unknown (no seed on one of them to measure it "
-                         "at): they are not searched for; give seeds or their size (--target-size)")
+        run.notes.append(
+            "the size of the uncoded targets is unknown (no seed on one of them to measure it "
+            "at): they are not searched for; give seeds or their size (--target-size)"
+        )
     iterations = _grow(run)
     _leave_one_out(run)
     result = _result(run, iterations)
     if not any(r.status != REJECTED and r.source != "seed" for r in result.records) and not run.refined_seeds:
-        raise ImageError(f"{source}: no target was found on the photo (no seed lies on a target and none was "
-                         "found where the seeds predict them); check the photo, the seeds and --kind")
+        raise ImageError(
+            f"{source}: no target was found on the photo (no seed lies on a target and none was "
+            "found where the seeds predict them); check the photo, the seeds and --kind"
+        )
     return result
 
 
@@ -212,16 +255,19 @@ def _markers(run: _Run, source: str) -> None:
         if len(ds) > 1:
             run.failed[pid] = run.record(pid, REJECTED, kind="coded", source="marker", reason=AMBIGUOUS)
         elif ds[0].centre is None:
-            run.failed[pid] = run.record(pid, REJECTED, kind="coded", source="marker",
-                                         reason=FOLD if "fold" in ds[0].reason else NOT_FOUND)
+            run.failed[pid] = run.record(
+                pid, REJECTED, kind="coded", source="marker", reason=FOLD if "fold" in ds[0].reason else NOT_FOUND
+            )
         else:
             d = ds[0]
             run.found[pid] = _Found(d.centre, d.cov, d.quality, "coded", "marker")
     if not dets:
         run.notes.append(f"no marker of {s.dictionary} was found on the photo")
     if run.unmatched:
-        run.notes.append(f"marker(s) {', '.join(map(str, sorted(run.unmatched)))} are on the photo but no point "
-                         "of the coordinates names them (marker column or --marker-rule)")
+        run.notes.append(
+            f"marker(s) {', '.join(map(str, sorted(run.unmatched)))} are on the photo but no point "
+            "of the coordinates names them (marker column or --marker-rule)"
+        )
 
 
 def _seeds(run: _Run, seeds: list, source: str) -> None:
@@ -229,23 +275,30 @@ def _seeds(run: _Run, seeds: list, source: str) -> None:
     if unknown:
         raise PointsError(f"seed(s) {', '.join(unknown)} are not in the coordinates file; seeds name targets of it")
     pts = [(pid, np.array([u, v], float), (sig or HAND_SIGMA_PX)) for pid, u, v, sig in seeds if pid not in run.found]
-    for pid, uv, sig in pts:
+    for pid, uv, _sig in pts:
         if not (-0.5 <= uv[0] <= run.size[0] - 0.5 and -0.5 <= uv[1] <= run.size[1] - 0.5):
-            raise PointsError(f"{source}: seed {pid} at ({uv[0]:g}, {uv[1]:g}) lies outside the "
-                              f"{run.size[0]}x{run.size[1]} photo; the seeds do not belong to this photo")
+            raise PointsError(
+                f"{source}: seed {pid} at ({uv[0]:g}, {uv[1]:g}) lies outside the "
+                f"{run.size[0]}x{run.size[1]} photo; the seeds do not belong to this photo"
+            )
     if not pts or len(run.found) + len(pts) < 4:
         for pid, uv, sig in pts:
             run.found[pid] = _Found(uv, sig * sig * np.eye(2), None, "hand", "seed")
         return
     ids = [p for p, _, _ in pts] + list(run.found)
     try:
-        fit = Predictor(np.array([(run.by_id[k].X, run.by_id[k].Y) for k in ids]),
-                        np.array([u for _, u, _ in pts] + [f.uv for f in run.found.values()]),
-                        np.array([s for _, _, s in pts] + [np.sqrt(np.trace(f.cov) / 2) for f in run.found.values()]),
-                        run.camera, ids=ids)
+        fit = Predictor(
+            np.array([(run.by_id[k].X, run.by_id[k].Y) for k in ids]),
+            np.array([u for _, u, _ in pts] + [f.uv for f in run.found.values()]),
+            np.array([s for _, _, s in pts] + [np.sqrt(np.trace(f.cov) / 2) for f in run.found.values()]),
+            run.camera,
+            ids=ids,
+        )
     except (DegenerateError, CameraError) as err:
-        raise PointsError(f"{source}: the seeds do not fit one facade plane on this photo ({err}); check that "
-                          "the seeds belong to this photo and name the right targets") from None
+        raise PointsError(
+            f"{source}: the seeds do not fit one facade plane on this photo ({err}); check that "
+            "the seeds belong to this photo and name the right targets"
+        ) from None
     preds = fit.predict(np.array([(run.by_id[p].X, run.by_id[p].Y) for p, _, _ in pts]))
     preds = [dataclasses.replace(p, uv=uv, cov=sig * sig * np.eye(2)) for p, (_, uv, sig) in zip(preds, pts)]
     if run.radius_m is None or run.kind == "auto":
@@ -259,15 +312,16 @@ def _seeds(run: _Run, seeds: list, source: str) -> None:
             run.refined_seeds += 1
         else:
             run.found[pid] = _Found(uv, sig * sig * np.eye(2), None, "hand", "seed")
-            run.notes.append(f"seed {pid} could not be refined onto a target; its hand position is used "
-                             f"(sigma {sig:g} px)")
+            run.notes.append(
+                f"seed {pid} could not be refined onto a target; its hand position is used (sigma {sig:g} px)"
+            )
 
 
 def _size_and_kind(run: _Run, pts, preds: list[Prediction]) -> None:
     """Measure the targets' radius (metres) and kind at the seeds (median and majority)."""
     radii, kinds = [], []
-    for (pid, uv, sig), pred in zip(pts, preds):
-        scale = math.sqrt(abs(np.linalg.det(pred.affine)))                # px per metre
+    for (_pid, uv, _sig), pred in zip(pts, preds):
+        scale = math.sqrt(abs(np.linalg.det(pred.affine)))  # px per metre
         if run.kind in ("auto", "quadrant"):
             ref = quadrant.refine_saddle(run.gray, uv, 6.0)
             r = quadrant.ring_radius(run.gray, ref.uv, 0.1 * max(run.size)) if ref.ok else None
@@ -290,16 +344,20 @@ def _check_fit(run: _Run, source: str) -> None:
     try:
         fit = run.predictor()
     except (DegenerateError, CameraError) as err:
-        raise PointsError(f"{source}: the seeds/markers do not fit one facade plane on this photo ({err}); check "
-                          "that the seeds belong to this photo and name the right targets") from None
+        raise PointsError(
+            f"{source}: the seeds/markers do not fit one facade plane on this photo ({err}); check "
+            "that the seeds belong to this photo and name the right targets"
+        ) from None
     if fit.redundancy <= 0:
         return
     worst = int(np.argmax(fit.normalised_residuals()))
     limit = max(5.0, 10.0 * float(np.median(fit.sigma)))
     if fit.rms_px > limit:
-        raise PointsError(f"{source}: the seeds/markers do not fit one facade plane on this photo (RMS "
-                          f"{fit.rms_px:.1f} px, worst {fit.ids[worst]} {np.hypot(*fit.residuals[worst]):.1f} px); "
-                          "check that the seeds belong to this photo and name the right targets")
+        raise PointsError(
+            f"{source}: the seeds/markers do not fit one facade plane on this photo (RMS "
+            f"{fit.rms_px:.1f} px, worst {fit.ids[worst]} {np.hypot(*fit.residuals[worst]):.1f} px); "
+            "check that the seeds belong to this photo and name the right targets"
+        )
 
 
 def _limits(run: _Run, pred: Prediction, kind: str | None) -> str | None:
@@ -402,8 +460,9 @@ def _grow(run: _Run) -> int:
             c, pred = todo[k], preds[k]
             why = _limits(run, pred, run.kind_hint or run.kind)
             if why is not None:
-                run.failed[c.id] = run.record(c.id, REJECTED, reason=why,
-                                              predicted=(float(pred.uv[0]), float(pred.uv[1])))
+                run.failed[c.id] = run.record(
+                    c.id, REJECTED, reason=why, predicted=(float(pred.uv[0]), float(pred.uv[1]))
+                )
                 continue
             if 3.0 * pred.sigma_major > run.s.max_window_px and new:
                 continue
@@ -414,9 +473,13 @@ def _grow(run: _Run) -> int:
             elif status == SUSPECT:
                 suspects[c.id] = (f, reason)
             else:
-                run.failed[c.id] = run.record(c.id, REJECTED, reason=reason,
-                                              predicted=(float(pred.uv[0]), float(pred.uv[1])),
-                                              predicted_sigma_px=pred.sigma_major)
+                run.failed[c.id] = run.record(
+                    c.id,
+                    REJECTED,
+                    reason=reason,
+                    predicted=(float(pred.uv[0]), float(pred.uv[1])),
+                    predicted_sigma_px=pred.sigma_major,
+                )
         if not new:
             break
     run.suspects = suspects
@@ -434,8 +497,10 @@ def _leave_one_out(run: _Run) -> None:
             break
         pid = fit.ids[k]
         f = run.found.pop(pid)
-        run.suspects[pid] = (f, f"{dist[k]:.2f} px from the fit of the others (test {stat[k]:.1f} > "
-                                f"{GATE_CHI2:.1f}, 3 sigma)")
+        run.suspects[pid] = (
+            f,
+            f"{dist[k]:.2f} px from the fit of the others (test {stat[k]:.1f} > {GATE_CHI2:.1f}, 3 sigma)",
+        )
 
 
 def _result(run: _Run, iterations: int) -> TargetResult:
@@ -451,5 +516,6 @@ def _result(run: _Run, iterations: int) -> TargetResult:
         else:
             records.append(run.record(c.id, REJECTED, reason=NOT_FOUND))
     rms = run.predictor().rms_px if len(run.found) >= 4 else None
-    return TargetResult(tuple(records), run.size, tuple(sorted(set(run.unmatched))), run.radius_m, rms,
-                        iterations, tuple(run.notes))
+    return TargetResult(
+        tuple(records), run.size, tuple(sorted(set(run.unmatched))), run.radius_m, rms, iterations, tuple(run.notes)
+    )

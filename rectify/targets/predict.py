@@ -14,6 +14,7 @@ points (r = 0), and an a-posteriori s > 1 (the targets fit worse than their sigm
 widens every prediction. Computed in Hartley-normalised units for conditioning. The lens
 (undistorted -> photo pixels) is propagated with its numerical Jacobian.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -74,8 +75,10 @@ def exact_homography(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     try:
         h = np.linalg.solve(M, q.ravel())
     except np.linalg.LinAlgError:
-        raise DegenerateError("the four seeds/markers do not determine a homography (three of them on a "
-                              "line?); mark four targets near the corners of the facade") from None
+        raise DegenerateError(
+            "the four seeds/markers do not determine a homography (three of them on a "
+            "line?); mark four targets near the corners of the facade"
+        ) from None
     return np.linalg.inv(Td) @ np.append(h, 1.0).reshape(3, 3) @ Ts
 
 
@@ -86,26 +89,26 @@ class Predictor:
         self.XY = np.asarray(XY, np.float64).reshape(-1, 2)
         self.uv = np.asarray(uv, np.float64).reshape(-1, 2)
         self.model_sigma_px = float(model_sigma_px)
-        self.sigma = np.sqrt(np.asarray(sigma_px, np.float64).reshape(-1) ** 2 + model_sigma_px ** 2)
+        self.sigma = np.sqrt(np.asarray(sigma_px, np.float64).reshape(-1) ** 2 + model_sigma_px**2)
         self.camera = camera
         self.ids = list(ids) if ids is not None else [f"#{i + 1}" for i in range(len(self.XY))]
         self.uu = camera.undistort(self.uv, ids=self.ids) if camera.has_distortion else self.uv.copy()
-        w = 1.0 / self.sigma ** 2
+        w = 1.0 / self.sigma**2
         if len(self.XY) == 4:
             # four points determine the homography exactly: no adjustment to iterate
             self.transform = ProjectiveTransform(exact_homography(self.XY, self.uu))
         else:
             self.transform = ProjectiveTransform.from_estimate(self.XY, self.uu, weights=w, ids=self.ids)
-        self.residuals = self.transform(self.XY) - self.uu                  # (N, 2) px
+        self.residuals = self.transform(self.XY) - self.uu  # (N, 2) px
         self.redundancy = 2 * len(self.XY) - 8
-        chi2 = float((self.residuals ** 2 * w[:, None]).sum())
+        chi2 = float((self.residuals**2 * w[:, None]).sum())
         self.s2 = max(1.0, chi2 / self.redundancy) if self.redundancy > 0 else 1.0
-        self.rms_px = float(np.sqrt(np.mean(self.residuals ** 2))) if len(self.XY) else 0.0
+        self.rms_px = float(np.sqrt(np.mean(self.residuals**2))) if len(self.XY) else 0.0
         # normalised units: p = Ts XY, q = Td uu
         self.Ts, self.Td = hartley_normalisation(self.XY), hartley_normalisation(self.uu)
         Hn = self.Td @ self.transform.params @ np.linalg.inv(self.Ts)
         self._tn = ProjectiveTransform(Hn / Hn[2, 2])
-        A = self._tn.jacobian_params(self._norm_xy(self.XY))                # (N, 2, 8)
+        A = self._tn.jacobian_params(self._norm_xy(self.XY))  # (N, 2, 8)
         wn = w / self.Td[0, 0] ** 2
         self._A, self._wn = A, wn
         N = np.einsum("nik,n,nil->kl", A, wn, A)
@@ -130,10 +133,10 @@ class Predictor:
         uu = self.transform(XY)
         B = self._tn.jacobian_params(self._norm_xy(XY))
         cov_u = self.s2 * np.einsum("mik,kl,mjl->mij", B, self._Qn, B) / self.Td[0, 0] ** 2
-        Jm = self.transform.jacobian_points(XY)                             # px per metre
+        Jm = self.transform.jacobian_points(XY)  # px per metre
         if sigma_m is not None:
             sm = np.nan_to_num(np.asarray(sigma_m, np.float64), nan=0.0)
-            cov_u = cov_u + (sm ** 2)[:, None, None] * np.einsum("mik,mjk->mij", Jm, Jm)
+            cov_u = cov_u + (sm**2)[:, None, None] * np.einsum("mik,mjk->mij", Jm, Jm)
         front = self.transform.in_front(XY)
         valid = front & (self.camera.valid_undistorted(uu) if self.camera.has_distortion else True)
         uv = self.camera.distort(uu)
@@ -159,7 +162,7 @@ class Predictor:
     def gate_cov(self, pred: Prediction, meas_cov: np.ndarray) -> np.ndarray:
         """(2, 2) px^2 expected scatter of a measurement about its prediction: the prediction's
         covariance plus the measurement's own and what the model misses, scaled by s^2."""
-        return pred.cov + self.s2 * (meas_cov + self.model_sigma_px ** 2 * np.eye(2))
+        return pred.cov + self.s2 * (meas_cov + self.model_sigma_px**2 * np.eye(2))
 
     def leave_one_out(self) -> tuple[np.ndarray, np.ndarray]:
         """((N,) test statistic, (N,) pixels): each target against the fit of all the others.
@@ -175,7 +178,7 @@ class Predictor:
         if self.redundancy <= 2:
             return stat, dist
         sd = self.Td[0, 0]
-        v = -self.residuals * sd                                   # observed - fitted, normalised
+        v = -self.residuals * sd  # observed - fitted, normalised
         C = 1.0 / self._wn
         quad = np.zeros(n)
         for i in range(n):

@@ -5,6 +5,7 @@ Each target is drawn where it was looked for and where it was found: the search 
 prediction of a target not found, and its id. A large photo is shrunk to at most
 :data:`MAX_SIDE` pixels on its long side first, so the picture stays quick to write.
 """
+
 from __future__ import annotations
 
 import cv2
@@ -34,7 +35,7 @@ def draw_preview(image: np.ndarray, result: TargetResult) -> np.ndarray:
     size = max(6, int(round(max(img.shape[:2]) / 150)))
     thick = max(1, size // 6)
 
-    def px(u, v):                      # photo pixel -> preview pixel (centre convention kept)
+    def px(u, v):  # photo pixel -> preview pixel (centre convention kept)
         return int(round((u + 0.5) * f - 0.5)), int(round((v + 0.5) * f - 0.5))
 
     for r in result.records:
@@ -51,8 +52,9 @@ def draw_preview(image: np.ndarray, result: TargetResult) -> np.ndarray:
             cv2.drawMarker(img, (x, y), colour, cv2.MARKER_TILTED_CROSS, 2 * size, thick + 1)
         else:
             continue
-        cv2.putText(img, r.id, (x + size, y - size), cv2.FONT_HERSHEY_SIMPLEX, size / 14.0, colour, thick + 1,
-                    cv2.LINE_AA)
+        cv2.putText(
+            img, r.id, (x + size, y - size), cv2.FONT_HERSHEY_SIMPLEX, size / 14.0, colour, thick + 1, cv2.LINE_AA
+        )
     return img
 
 

@@ -19,6 +19,7 @@ measured around the target (:func:`noise_level`) is sigma_n^2 F F^T, plus a floo
 :data:`FLOOR_PX_WINDOW` / window for what a noise-free image still leaves (pixel discretisation; measured
 on rendered targets). tests/test_targets_quadrant.py checks it against the observed error.
 """
+
 from __future__ import annotations
 
 import math
@@ -77,7 +78,7 @@ def _patch(gray: np.ndarray, centre, half: int, sigma: float):
     h, w = gray.shape
     if c0 - pad < 0 or r0 - pad < 0 or c0 + 2 * half + 1 + pad > w or r0 + 2 * half + 1 + pad > h:
         return None
-    sub = gray[r0 - pad:r0 + 2 * half + 1 + pad, c0 - pad:c0 + 2 * half + 1 + pad]
+    sub = gray[r0 - pad : r0 + 2 * half + 1 + pad, c0 - pad : c0 + 2 * half + 1 + pad]
     sm = cv2.GaussianBlur(sub, (0, 0), sigma)
     gx = cv2.Sobel(sm, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)[pad:-pad, pad:-pad].astype(np.float64)
     gy = cv2.Sobel(sm, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)[pad:-pad, pad:-pad].astype(np.float64)
@@ -134,11 +135,11 @@ def _propagated_cov(gray, N, wt, gx, gy, du, dv, c0, r0, sigma) -> np.ndarray:
     # dF = sum_p w_p (e_p I + g_p (p - q)^T) dg_p  =>  dq = N^-1 dF; coefficient maps of dg
     e = gx * du + gy * dv
     Ni = np.linalg.inv(N)
-    cx = wt * (e + gx * du), wt * (gx * dv)          # d(F_x) / d(gx), d(F_x) / d(gy)
-    cy = wt * (gy * du), wt * (e + gy * dv)          # d(F_y) / d(gx), d(F_y) / d(gy)
+    cx = wt * (e + gx * du), wt * (gx * dv)  # d(F_x) / d(gx), d(F_x) / d(gy)
+    cy = wt * (gy * du), wt * (e + gy * dv)  # d(F_y) / d(gx), d(F_y) / d(gy)
     rows = []
     for a, b in ((Ni[0, 0], Ni[0, 1]), (Ni[1, 0], Ni[1, 1])):
-        kx, ky = a * cx[0] + b * cy[0], a * cx[1] + b * cy[1]   # coefficients of gx, gy in dq
+        kx, ky = a * cx[0] + b * cy[0], a * cx[1] + b * cy[1]  # coefficients of gx, gy in dq
         # adjoint of (central difference o Gaussian blur): -D^T then the symmetric blur
         f = -cv2.Sobel(kx, cv2.CV_64F, 1, 0, ksize=1, scale=0.5) - cv2.Sobel(ky, cv2.CV_64F, 0, 1, ksize=1, scale=0.5)
         rows.append(cv2.GaussianBlur(f, (0, 0), sigma).ravel())
@@ -154,7 +155,7 @@ def noise_level(gray: np.ndarray, centre, size: int) -> float:
     half = max(8, int(size))
     h, w = gray.shape
     c0, r0 = max(0, int(centre[0]) - half), max(0, int(centre[1]) - half)
-    sub = gray[r0:min(h, int(centre[1]) + half + 1), c0:min(w, int(centre[0]) + half + 1)].astype(np.float64)
+    sub = gray[r0 : min(h, int(centre[1]) + half + 1), c0 : min(w, int(centre[0]) + half + 1)].astype(np.float64)
     if min(sub.shape) < 3:
         return 0.0
     resp = cv2.filter2D(sub, cv2.CV_64F, _IMMERKAER)[1:-1, 1:-1]
@@ -173,7 +174,7 @@ def saddle_candidates(gray: np.ndarray, centre, half: int, radius_px: float, lim
     h, w = gray.shape
     c0, r0 = int(round(centre[0])) - patch_half, int(round(centre[1])) - patch_half
     c0, r0 = max(0, c0), max(0, r0)
-    sub = gray[r0:min(h, r0 + 2 * patch_half + 1), c0:min(w, c0 + 2 * patch_half + 1)]
+    sub = gray[r0 : min(h, r0 + 2 * patch_half + 1), c0 : min(w, c0 + 2 * patch_half + 1)]
     if min(sub.shape) < 5:
         return []
     sm = cv2.GaussianBlur(sub, (0, 0), sigma)
@@ -187,8 +188,11 @@ def saddle_candidates(gray: np.ndarray, centre, half: int, radius_px: float, lim
     out = []
     for k in order:
         p = np.array([uu[k] + c0, vv[k] + r0], float)
-        if abs(p[0] - centre[0]) <= half and abs(p[1] - centre[1]) <= half and all(
-                np.hypot(*(p - o)) > 0.5 * radius_px for o in out):
+        if (
+            abs(p[0] - centre[0]) <= half
+            and abs(p[1] - centre[1]) <= half
+            and all(np.hypot(*(p - o)) > 0.5 * radius_px for o in out)
+        ):
             out.append(p)
         if len(out) >= limit:
             break
@@ -220,6 +224,6 @@ def ring_radius(gray: np.ndarray, centre, max_px: float) -> float | None:
         if span >= MIN_CONTRAST and share >= 0.2:
             best = r
         elif best is not None or r > 8.0:
-            break                        # the pattern ended (or never started near the centre)
+            break  # the pattern ended (or never started near the centre)
         r *= 1.15
     return best

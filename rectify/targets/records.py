@@ -3,6 +3,7 @@
 Pixels (u, v): raw photo frame, u right, v down, centre of the top-left pixel = (0, 0).
 Facade (X, Y): metres, X right as seen from outside, Y up.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -52,7 +53,7 @@ class Refinement:
         return float(np.sqrt(max(np.trace(self.cov), 0.0) / 2.0))
 
     @classmethod
-    def failed(cls, reason: str) -> "Refinement":
+    def failed(cls, reason: str) -> Refinement:
         return cls(None, None, 0.0, reason)
 
 
@@ -119,8 +120,17 @@ class TargetRecord:
 
     def row(self) -> dict:
         """Plain data for the report and the printed table."""
-        return {"id": self.id, "status": self.status, "kind": self.kind, "source": self.source,
-                "x_px": self.u, "y_px": self.v, "sigma_px": self.sigma_px, "quality": self.quality,
-                "reason": self.reason, "marker": self.coord.marker,
-                "predicted": None if self.predicted is None else list(self.predicted),
-                "predicted_sigma_px": self.predicted_sigma_px}
+        return {
+            "id": self.id,
+            "status": self.status,
+            "kind": self.kind,
+            "source": self.source,
+            "x_px": self.u,
+            "y_px": self.v,
+            "sigma_px": self.sigma_px,
+            "quality": self.quality,
+            "reason": self.reason,
+            "marker": self.coord.marker,
+            "predicted": None if self.predicted is None else list(self.predicted),
+            "predicted_sigma_px": self.predicted_sigma_px,
+        }

@@ -5,6 +5,7 @@ orientation applied; the default everywhere in rectify, since that is what a per
 marking points sees) or the stored pixel grid ("raw"). Measurement itself happens in the
 raw frame, where the calibration is defined.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,8 +25,15 @@ from rectify.targets.records import TargetRecord
 FRAMES = ("display", "raw")
 
 
-def measure_photo(photo: str | os.PathLike | Photo, coords_path, *, camera=None, seed_path=None,
-                  settings: TargetSettings = TargetSettings(), frame: str = "display") -> tuple[Photo, TargetResult]:
+def measure_photo(
+    photo: str | os.PathLike | Photo,
+    coords_path,
+    *,
+    camera=None,
+    seed_path=None,
+    settings: TargetSettings = TargetSettings(),
+    frame: str = "display",
+) -> tuple[Photo, TargetResult]:
     """Read the photo, coordinates, camera and seeds; measure the targets.
 
     camera : a calibration spec (file or ``preset:NAME``), a BrownCamera, or None
@@ -56,10 +64,10 @@ def result_in_frame(result: TargetResult, photo: Photo, frame: str) -> TargetRes
     def conv(r: TargetRecord) -> TargetRecord:
         changes = {}
         if r.u is not None:
-            (u, v), = raw_to_display(np.array([[r.u, r.v]]), o, w, h)
+            ((u, v),) = raw_to_display(np.array([[r.u, r.v]]), o, w, h)
             changes.update(u=float(u), v=float(v))
         if r.predicted is not None:
-            (a, b), = raw_to_display(np.array([r.predicted]), o, w, h)
+            ((a, b),) = raw_to_display(np.array([r.predicted]), o, w, h)
             changes["predicted"] = (float(a), float(b))
         return dataclasses.replace(r, **changes)
 
@@ -84,12 +92,17 @@ class AutoTargets:
 
     def __post_init__(self):
         if not self.targets and not self.seed:
-            raise SettingsError(f"coordinates {self.coords}: say how to find the targets: coded markers "
-                                "(--auto-targets DICT / targets = \"aruco:DICT\") or at least four seeds (--seed)")
+            raise SettingsError(
+                f"coordinates {self.coords}: say how to find the targets: coded markers "
+                '(--auto-targets DICT / targets = "aruco:DICT") or at least four seeds (--seed)'
+            )
 
     def settings(self) -> TargetSettings:
-        return TargetSettings(kind=self.kind, dictionary=parse_targets_spec(self.targets) if self.targets else None,
-                              marker_rule=self.marker_rule)
+        return TargetSettings(
+            kind=self.kind,
+            dictionary=parse_targets_spec(self.targets) if self.targets else None,
+            marker_rule=self.marker_rule,
+        )
 
 
 def points_from_targets(photo: Photo, auto: AutoTargets, camera=None, frame: str = "display") -> tuple:
@@ -98,9 +111,15 @@ def points_from_targets(photo: Photo, auto: AutoTargets, camera=None, frame: str
     The summary: counts (found, automatic, suspect, rejected), the ids not used with their
     reasons, the notes. Raises what :func:`measure_photo` raises.
     """
-    _, result = measure_photo(photo, auto.coords, camera=camera, seed_path=auto.seed, settings=auto.settings(),
-                              frame=frame)
-    summary = {"coords": str(auto.coords), "targets": auto.targets, "seed": auto.seed, **result.counts,
-               "not_used": [{"id": r.id, "status": r.status, "reason": r.reason} for r in result.missing()],
-               "notes": list(result.notes)}
+    _, result = measure_photo(
+        photo, auto.coords, camera=camera, seed_path=auto.seed, settings=auto.settings(), frame=frame
+    )
+    summary = {
+        "coords": str(auto.coords),
+        "targets": auto.targets,
+        "seed": auto.seed,
+        **result.counts,
+        "not_used": [{"id": r.id, "status": r.status, "reason": r.reason} for r in result.missing()],
+        "notes": list(result.notes),
+    }
     return result.pointset(source=str(auto.coords)), summary

@@ -3,6 +3,7 @@
 Pixels (u, v): u right, v down, the centre of the top-left pixel is (0, 0) (OpenCV), in
 the photo's raw frame. Grey values are float32 in the photo's own range (0-255 for 8 bit).
 """
+
 from __future__ import annotations
 
 import cv2
@@ -24,7 +25,7 @@ def to_gray(image: np.ndarray) -> np.ndarray:
         raise ImageError(f"expected a grey or BGR photo, got an array of shape {np.shape(image)}")
     gray = img.astype(np.float32)
     if img.dtype == np.uint16:
-        gray *= 255.0 / 65535.0      # thresholds below are in 8-bit grey levels
+        gray *= 255.0 / 65535.0  # thresholds below are in 8-bit grey levels
     return gray
 
 
@@ -38,8 +39,9 @@ def sample(gray: np.ndarray, pts: np.ndarray) -> np.ndarray:
     out = np.empty(len(flat), np.float64)
     step = 30000
     for k in range(0, len(flat), step):
-        out[k:k + step] = cv2.remap(gray, mx[:, k:k + step], my[:, k:k + step], cv2.INTER_LINEAR,
-                                    borderMode=cv2.BORDER_REPLICATE).ravel()
+        out[k : k + step] = cv2.remap(
+            gray, mx[:, k : k + step], my[:, k : k + step], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        ).ravel()
     return out.reshape(pts.shape[:-1])
 
 

@@ -7,6 +7,7 @@ result to (centre of the top-left pixel = (0, 0)). Found targets keep the role o
 ``off`` (measured, not used: set the role back to use one), and every target not found is
 listed in a ``#`` comment line with the reason, so nothing is dropped silently.
 """
+
 from __future__ import annotations
 
 from rectify.atomic import write_text_atomic
@@ -29,15 +30,21 @@ def _cell(value) -> str:
 
 def points_csv_text(result: TargetResult, photo: str = "", frame: str = "raw") -> str:
     seen = "the stored pixel grid (raw)" if frame == "raw" else "the photo as displayed (EXIF orientation applied)"
-    lines = [f"# rectify targets{': ' + photo if photo else ''}. x_px, y_px: pixels of {seen}, centre of the "
-             "top-left pixel = (0, 0). sigma_px: precision of the automatic measurement.",
-             "# suspects (found too far from the prediction) have role off; targets not found are listed below.",
-             HEADER]
+    lines = [
+        f"# rectify targets{': ' + photo if photo else ''}. x_px, y_px: pixels of {seen}, centre of the "
+        "top-left pixel = (0, 0). sigma_px: precision of the automatic measurement.",
+        "# suspects (found too far from the prediction) have role off; targets not found are listed below.",
+        HEADER,
+    ]
     for r in result.records:
         if r.status in (FOUND, SUSPECT):
             role = r.coord.role if r.status == FOUND else "off"
-            lines.append(",".join(_cell(v) for v in (r.id, r.u, r.v, float(r.coord.X), float(r.coord.Y), role,
-                                                      r.sigma_px, r.coord.sigma_m)))
+            lines.append(
+                ",".join(
+                    _cell(v)
+                    for v in (r.id, r.u, r.v, float(r.coord.X), float(r.coord.Y), role, r.sigma_px, r.coord.sigma_m)
+                )
+            )
     for r in result.records:
         if r.status == SUSPECT:
             lines.append(f"# suspect {r.id}: {r.reason}")
@@ -63,7 +70,9 @@ def table_lines(result: TargetResult) -> list[str]:
         note = r.reason or ("seed" if r.source == "seed" else "")
         out.append(f"{r.id:<10} {status:<9} {r.kind or '':<9} {xy[0]:>10} {xy[1]:>10} {sig:>8} {q:>7}  {note}")
     c = result.counts
-    out.append(f"{c['found']} found ({c['automatic']} automatically), {c['suspect']} suspect, "
-               f"{c['rejected']} not found, of {len(result.records)} targets"
-               + ("" if result.rms_px is None else f"; fit RMS {result.rms_px:.2f} px"))
+    out.append(
+        f"{c['found']} found ({c['automatic']} automatically), {c['suspect']} suspect, "
+        f"{c['rejected']} not found, of {len(result.records)} targets"
+        + ("" if result.rms_px is None else f"; fit RMS {result.rms_px:.2f} px")
+    )
     return out

@@ -46,6 +46,7 @@ and every property.
 
 Every file is checked with ``doc.audit()`` before it is written (atomically).
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -69,17 +70,24 @@ LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER = "RECT_IMAGE", "CONTROL", "CONTROL_OU
 LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME = "CHECK", "RESIDUALS", "FRAME"
 LAYER_RELIEF = "RELIEF_OUT_OF_TOLERANCE"
 OWN_LAYERS = (LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER, LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME, LAYER_RELIEF)
-_LAYER_COLOURS = {LAYER_IMAGE: 7, LAYER_CONTROL: 3, LAYER_OUTLIER: 1, LAYER_CHECK: 5, LAYER_RESIDUALS: 6,
-                  LAYER_FRAME: 7, LAYER_RELIEF: 1}
-_ELEMENT_COLOURS = (140, 4, 210, 92, 232, 172, 52, 112, 190, 62)   # none of the point colours
-FAIL_COLOUR = 30   # orange: a point over tolerance
+_LAYER_COLOURS = {
+    LAYER_IMAGE: 7,
+    LAYER_CONTROL: 3,
+    LAYER_OUTLIER: 1,
+    LAYER_CHECK: 5,
+    LAYER_RESIDUALS: 6,
+    LAYER_FRAME: 7,
+    LAYER_RELIEF: 1,
+}
+_ELEMENT_COLOURS = (140, 4, 210, 92, 232, 172, 52, 112, 190, 62)  # none of the point colours
+FAIL_COLOUR = 30  # orange: a point over tolerance
 #: units -> ($INSUNITS code, drawing units per metre)
 UNITS = {"m": (6, 1.0), "mm": (4, 1000.0)}
 DXF_VERSIONS = ("R2010", "R2013", "R2018")
 INVALID_LAYER_CHARS = set('<>/\\":;?*|=`')
 MAX_LAYER_NAME = 255
-_XDATA_CHUNK = 255      # bytes per 1000 string (AutoCAD's limit)
-_XDATA_MAX = 16000      # bytes of XDATA per entity (AutoCAD allows 16 kB)
+_XDATA_CHUNK = 255  # bytes per 1000 string (AutoCAD's limit)
+_XDATA_MAX = 16000  # bytes of XDATA per entity (AutoCAD allows 16 kB)
 # Paper sizes in millimetres at the drawing scale.
 _TEXT_MM, _LABEL_MM, _MARK_MM, _GAP_MM = 2.5, 2.0, 1.5, 10.0
 
@@ -92,14 +100,18 @@ def _one_line(text) -> str:
 
 def dxf_layer_name(name: str) -> str:
     """One layer name made valid for DXF (see the module docstring); never empty."""
-    s = "".join("_" if ch in INVALID_LAYER_CHARS or unicodedata.category(ch)[0] == "C"
-                or unicodedata.category(ch) in ("Zl", "Zp") else ch for ch in str(name))
+    s = "".join(
+        "_"
+        if ch in INVALID_LAYER_CHARS or unicodedata.category(ch)[0] == "C" or unicodedata.category(ch) in ("Zl", "Zp")
+        else ch
+        for ch in str(name)
+    )
     return s.strip()[:MAX_LAYER_NAME].strip() or "_"
 
 
 def dxf_layer_names(layers) -> dict[str, str]:
     """Element layer -> unique DXF layer name, in order of first appearance."""
-    taken = {n.lower() for n in OWN_LAYERS} | {"0", "defpoints"}   # 0: the default layer of every drawing
+    taken = {n.lower() for n in OWN_LAYERS} | {"0", "defpoints"}  # 0: the default layer of every drawing
     out: dict[str, str] = {}
     for layer in layers:
         if layer in out:
@@ -108,7 +120,7 @@ def dxf_layer_names(layers) -> dict[str, str]:
         name, n = base, 1
         while name.lower() in taken:
             n += 1
-            name = f"{base[:MAX_LAYER_NAME - len(str(n)) - 1]}_{n}"
+            name = f"{base[: MAX_LAYER_NAME - len(str(n)) - 1]}_{n}"
         taken.add(name.lower())
         out[layer] = name
     return out
@@ -165,15 +177,17 @@ def parse_xdata(tags) -> tuple[str | None, dict]:
             fields[name] = text if kind == 0 else json.loads(text)
     except (IndexError, ValueError, TypeError):
         return None, {}
-    return str(tags[0][1])[len("rectify:"):], fields
+    return str(tags[0][1])[len("rectify:") :], fields
 
 
 def _xdata(entity, marker: str, fields, what: str) -> None:
     tags = xdata_tags(marker, fields)
     size = sum(len(str(v).encode("utf-8")) + 4 for _, v in tags)
     if size > _XDATA_MAX:
-        raise OutputError(f"{what}: its properties take {size} bytes, more than the {_XDATA_MAX} bytes a DXF "
-                          "entity can carry as XDATA; shorten them (the GeoJSON keeps them)")
+        raise OutputError(
+            f"{what}: its properties take {size} bytes, more than the {_XDATA_MAX} bytes a DXF "
+            "entity can carry as XDATA; shorten them (the GeoJSON keeps them)"
+        )
     entity.set_xdata(APPID, tags)
 
 
@@ -181,8 +195,8 @@ def _xdata(entity, marker: str, fields, what: str) -> None:
 def nice_number(x: float) -> float:
     """The largest 1, 2 or 5 x 10^n not above ``x`` > 0 (scale bars, exaggeration factors)."""
     e = math.floor(math.log10(x))
-    m = max(s for s in (1, 2, 5, 10) if s <= x / 10 ** e * (1 + 1e-12))
-    return m * 10.0 ** e
+    m = max(s for s in (1, 2, 5, 10) if s <= x / 10**e * (1 + 1e-12))
+    return m * 10.0**e
 
 
 class _Sheet:
@@ -199,10 +213,11 @@ class _Sheet:
         return paper_mm * self.mpm * self.f
 
     def text(self, s, x, y, layer, size_mm=_TEXT_MM, align="LEFT", **attribs):
-        from ezdxf.enums import TextEntityAlignment   # ezdxf: imported on demand, see build_facade_dxf
+        from ezdxf.enums import TextEntityAlignment  # ezdxf: imported on demand, see build_facade_dxf
 
-        t = self.msp.add_text(_one_line(s), height=self.h(size_mm),
-                              dxfattribs={"layer": layer, "style": "RECTIFY", **attribs})
+        t = self.msp.add_text(
+            _one_line(s), height=self.h(size_mm), dxfattribs={"layer": layer, "style": "RECTIFY", **attribs}
+        )
         t.set_placement(self.p(x, y), align=TextEntityAlignment[align])
         return t
 
@@ -210,8 +225,9 @@ class _Sheet:
         return self.msp.add_line(self.p(*a), self.p(*b), dxfattribs={"layer": layer, **attribs})
 
     def poly(self, xy, layer, closed, **attribs):
-        return self.msp.add_lwpolyline([self.p(x, y) for x, y in xy], close=closed,
-                                       dxfattribs={"layer": layer, **attribs})
+        return self.msp.add_lwpolyline(
+            [self.p(x, y) for x, y in xy], close=closed, dxfattribs={"layer": layer, **attribs}
+        )
 
     def rect(self, x0, y0, x1, y1, layer, **attribs):
         return self.poly([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], layer, True, **attribs)
@@ -233,7 +249,7 @@ def _draw_points(sheet: _Sheet, points, k: float) -> None:
     r = _MARK_MM * sheet.mpm
     for p in points:
         if not all(isinstance(c, (int, float)) and math.isfinite(c) for c in (p.X, p.Y)):
-            continue   # e.g. a point of a geometric (lines / distances) solution without facade X, Y
+            continue  # e.g. a point of a geometric (lines / distances) solution without facade X, Y
         X, Y, layer = float(p.X), float(p.Y), _layer_of(p)
         extra = {"color": FAIL_COLOUR} if p.verdict == "fail" and layer != LAYER_OUTLIER else {}
         pt = sheet.msp.add_point(sheet.p(X, Y), dxfattribs={"layer": layer, **extra})
@@ -250,8 +266,12 @@ def _draw_points(sheet: _Sheet, points, k: float) -> None:
         sheet.text(label, X + 1.2 * r, Y + 1.2 * r, layer, _LABEL_MM, **extra)
         vx, vy = p.residual
         ln = sheet.line((X, Y), (X + k * vx, Y + k * vy), LAYER_RESIDUALS, **extra)
-        _xdata(ln, "residual", [("id", p.id), ("role", status), ("vx_m", vx), ("vy_m", vy),
-                                 ("exaggeration", k)], f"residual {p.id}")
+        _xdata(
+            ln,
+            "residual",
+            [("id", p.id), ("role", status), ("vx_m", vx), ("vy_m", vy), ("exaggeration", k)],
+            f"residual {p.id}",
+        )
 
 
 _mm = functools.partial(millimetres, unit=" mm")
@@ -271,18 +291,27 @@ def _draw_frame(sheet: _Sheet, report: dict, grid, facade: str, k: float, image_
     sheet.rect(x0, top - hb, x0 + length, top, LAYER_FRAME)
     for i in range(0, nseg, 2):
         a, b = x0 + i * seg, x0 + (i + 1) * seg
-        sheet.msp.add_solid([sheet.p(a, top - hb), sheet.p(b, top - hb), sheet.p(a, top), sheet.p(b, top)],
-                            dxfattribs={"layer": LAYER_FRAME})
+        sheet.msp.add_solid(
+            [sheet.p(a, top - hb), sheet.p(b, top - hb), sheet.p(a, top), sheet.p(b, top)],
+            dxfattribs={"layer": LAYER_FRAME},
+        )
     for i in (0, nseg):
         value = i * seg
-        sheet.text(f"{value:g} m" if i else "0", x0 + value, top - hb - 1.0 * mpm, LAYER_FRAME, _LABEL_MM,
-                   align="TOP_CENTER")
+        sheet.text(
+            f"{value:g} m" if i else "0", x0 + value, top - hb - 1.0 * mpm, LAYER_FRAME, _LABEL_MM, align="TOP_CENTER"
+        )
     # Below it, one line each: the residual legend (on the residual layer, so that it hides
     # with the vectors) and a note on the image; then the title block. Stacked, so nothing
     # overlaps however narrow the facade is.
     y = top - hb - 6.0 * mpm
-    sheet.text(f"Residual vectors (fitted - surveyed) exaggerated {k:g} x: 1 mm drawn as {k:g} mm",
-               x0, y, LAYER_RESIDUALS, _LABEL_MM, align="TOP_LEFT")
+    sheet.text(
+        f"Residual vectors (fitted - surveyed) exaggerated {k:g} x: 1 mm drawn as {k:g} mm",
+        x0,
+        y,
+        LAYER_RESIDUALS,
+        _LABEL_MM,
+        align="TOP_LEFT",
+    )
     if image_note:
         y -= 4.0 * mpm
         sheet.text(image_note, x0, y, LAYER_FRAME, _LABEL_MM, align="TOP_LEFT")
@@ -297,13 +326,20 @@ def _draw_frame(sheet: _Sheet, report: dict, grid, facade: str, k: float, image_
         ("GSD", _mm((report.get("raster") or {}).get("gsd_m", grid.gsd))),
         ("RMSE control", f"{_mm(report.get('rmse_control_m'))} ({n_ctl} points)"),
         ("RMSE check", f"{_mm(report.get('rmse_check_m'))} ({n_chk} points)" if n_chk else "no check points"),
-        ("Tolerance", f"{_mm(report.get('tolerance_m'))} ({report.get('tolerance_rule', '')})"
-         if report.get("tolerance_m") is not None else "none"),
+        (
+            "Tolerance",
+            f"{_mm(report.get('tolerance_m'))} ({report.get('tolerance_rule', '')})"
+            if report.get("tolerance_m") is not None
+            else "none",
+        ),
         ("Verdict", str(report.get("verdict", "none")).upper()),
         ("Residuals", f"exaggerated {k:g} x"),
         ("Units", ("millimetres" if sheet.f == 1000 else "metres") + ", facade plane: X right, Y up"),
-        ("Date", str(report.get("created") or _dt.date.today().isoformat())[:10]
-         + f"   rectify {report.get('rectify_version', '')}"),
+        (
+            "Date",
+            str(report.get("created") or _dt.date.today().isoformat())[:10]
+            + f"   rectify {report.get('rectify_version', '')}",
+        ),
     ]
     width, row_h, col = 110 * mpm, 5 * mpm, 28 * mpm
     bx0, bx1, by1 = x1 - width, x1, top
@@ -315,8 +351,15 @@ def _draw_frame(sheet: _Sheet, report: dict, grid, facade: str, k: float, image_
         if i:
             sheet.line((bx0, by1 - i * row_h), (bx1, by1 - i * row_h), LAYER_FRAME)
         sheet.text(label, bx0 + 1.5 * mpm, y, LAYER_FRAME, _TEXT_MM, align="MIDDLE_LEFT")
-        sheet.text(value, bx0 + col + 1.5 * mpm, y, LAYER_FRAME, _TEXT_MM, align="MIDDLE_LEFT",
-                   **({"color": 1} if label == "Verdict" and value == "FAIL" else {}))
+        sheet.text(
+            value,
+            bx0 + col + 1.5 * mpm,
+            y,
+            LAYER_FRAME,
+            _TEXT_MM,
+            align="MIDDLE_LEFT",
+            **({"color": 1} if label == "Verdict" and value == "FAIL" else {}),
+        )
     return (min(x0, bx0), by0 - 2 * mpm, max(x1, bx1), y1 + 5 * mpm)
 
 
@@ -329,8 +372,12 @@ def _draw_elements(sheet: _Sheet, elements) -> None:
     for e in elements:
         name = names[e.layer]
         pl = sheet.poly(e.coords, name, e.kind == "polygon")
-        _xdata(pl, "element", [("id", e.id), ("layer", e.layer), ("kind", e.kind), *e.properties.items()],
-               f"element {e.id}")
+        _xdata(
+            pl,
+            "element",
+            [("id", e.id), ("layer", e.layer), ("kind", e.kind), *e.properties.items()],
+            f"element {e.id}",
+        )
         lx, ly = e.label_point()
         t = sheet.text(e.id, lx, ly, name, _TEXT_MM, align="MIDDLE_CENTER")
         _xdata(t, "label", [("id", e.id)], f"element {e.id}")
@@ -345,25 +392,39 @@ def _draw_relief_flags(sheet: _Sheet, report: dict, elements) -> None:
         check = failed.get(e.id)
         if check is None:
             continue
-        fields = [("id", e.id), ("depth_m", check["depth_m"]), ("displacement_m", check["displacement_m"]),
-                  ("allowance_m", check.get("allowance_m")), ("tolerance_m", tol)]
+        fields = [
+            ("id", e.id),
+            ("depth_m", check["depth_m"]),
+            ("displacement_m", check["displacement_m"]),
+            ("allowance_m", check.get("allowance_m")),
+            ("tolerance_m", tol),
+        ]
         pl = sheet.poly(e.coords, LAYER_RELIEF, e.kind == "polygon")
         _xdata(pl, "relief", fields, f"element {e.id}")
         lx, ly = e.label_point()
         text = f"{e.id}: relief {millimetres(check['displacement_m'])} mm > {millimetres(tol)} mm"
-        t = sheet.text(_one_line(text), lx, ly - 1.5 * _TEXT_MM * sheet.mpm, LAYER_RELIEF, _LABEL_MM,
-                       align="MIDDLE_CENTER")
+        t = sheet.text(
+            _one_line(text), lx, ly - 1.5 * _TEXT_MM * sheet.mpm, LAYER_RELIEF, _LABEL_MM, align="MIDDLE_CENTER"
+        )
         _xdata(t, "relief", fields, f"element {e.id}")
 
 
-def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, *, elements=None,
-                     units: str = "m", absolute_image_path: bool = False,
-                     residual_exaggeration: float | None = None, dxfversion: str = "R2010",
-                     facade: str | None = None):
+def build_facade_dxf(
+    report: dict,
+    grid,
+    image_path: str | None,
+    dxf_path: str,
+    *,
+    elements=None,
+    units: str = "m",
+    absolute_image_path: bool = False,
+    residual_exaggeration: float | None = None,
+    dxfversion: str = "R2010",
+    facade: str | None = None,
+):
     """The drawing of :func:`write_facade_dxf` as an ezdxf document (not saved)."""
-    import ezdxf   # heavy (about 0.3 s to import): only when a drawing is made
+    import ezdxf  # heavy (about 0.3 s to import): only when a drawing is made
     from ezdxf import zoom
-
 
     if units not in UNITS:
         raise SettingsError(f"DXF units {units!r}: use 'm' or 'mm'")
@@ -376,8 +437,11 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
     size_m = max(x1 - x0, y1 - y0)
     if residual_exaggeration is None:
         k = _auto_exaggeration(points, size_m)
-    elif not (isinstance(residual_exaggeration, (int, float)) and math.isfinite(residual_exaggeration)
-              and residual_exaggeration > 0):
+    elif not (
+        isinstance(residual_exaggeration, (int, float))
+        and math.isfinite(residual_exaggeration)
+        and residual_exaggeration > 0
+    ):
         raise SettingsError(f"residual exaggeration {residual_exaggeration!r}: must be a positive number")
     else:
         k = float(residual_exaggeration)
@@ -416,16 +480,17 @@ def build_facade_dxf(report: dict, grid, image_path: str | None, dxf_path: str, 
 
 
 def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bool, units: str) -> None:
-    from ezdxf.math import Vec3   # ezdxf: imported on demand, see build_facade_dxf
-
+    from ezdxf.math import Vec3  # ezdxf: imported on demand, see build_facade_dxf
 
     image_path = os.fspath(image_path)
     if not os.path.isfile(image_path):
         raise InputFileError(f"underlay image {image_path}: no such file; write the PNG/JPEG of the raster first")
     w, h, _ = read_header(image_path, max_pixels=math.inf)
     if (w, h) != (grid.width, grid.height):
-        raise InputFileError(f"underlay image {image_path} is {w}x{h} px but the raster grid is "
-                             f"{grid.width}x{grid.height} px: it is not this raster's image")
+        raise InputFileError(
+            f"underlay image {image_path} is {w}x{h} px but the raster grid is "
+            f"{grid.width}x{grid.height} px: it is not this raster's image"
+        )
     folder = os.path.dirname(os.path.abspath(dxf_path))
     full = os.path.abspath(image_path)
     if absolute:
@@ -435,16 +500,21 @@ def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bo
     else:
         try:
             name = os.path.relpath(full, folder)
-        except ValueError:   # another drive (Windows): only an absolute path can reach it
+        except ValueError:  # another drive (Windows): only an absolute path can reach it
             name = full
     g = grid.gsd * sheet.f
     x0, y0, _, _ = grid.extent
     sheet.doc.set_raster_variables(frame=0, quality=1, units=units)
-    image_def = sheet.doc.add_image_def(filename=name, size_in_pixel=(grid.width, grid.height),
-                                        name=os.path.splitext(os.path.basename(full))[0])
+    image_def = sheet.doc.add_image_def(
+        filename=name, size_in_pixel=(grid.width, grid.height), name=os.path.splitext(os.path.basename(full))[0]
+    )
     image_def.dxf.pixel_size = (g, g)
-    image = sheet.msp.add_image(image_def, insert=sheet.p(x0, y0), size_in_units=(grid.width * g, grid.height * g),
-                                dxfattribs={"layer": LAYER_IMAGE})
+    image = sheet.msp.add_image(
+        image_def,
+        insert=sheet.p(x0, y0),
+        size_in_units=(grid.width * g, grid.height * g),
+        dxfattribs={"layer": LAYER_IMAGE},
+    )
     # add_image derives the pixel vectors by division and a rotation (cos 90 deg != 0):
     # state them exactly, so the image lands on the GeoTIFF grid to the last bit.
     image.dxf.u_pixel = Vec3(g, 0.0, 0.0)
@@ -452,9 +522,19 @@ def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bo
     image.dxf.flags = image.SHOW_IMAGE | image.SHOW_IMAGE_WHEN_NOT_ALIGNED | image.USE_TRANSPARENCY
 
 
-def write_facade_dxf(path, report: dict, grid, image_path: str | None, *, elements=None, units: str = "m",
-                     absolute_image_path: bool = False, residual_exaggeration: float | None = None,
-                     dxfversion: str = "R2010", facade: str | None = None) -> str:
+def write_facade_dxf(
+    path,
+    report: dict,
+    grid,
+    image_path: str | None,
+    *,
+    elements=None,
+    units: str = "m",
+    absolute_image_path: bool = False,
+    residual_exaggeration: float | None = None,
+    dxfversion: str = "R2010",
+    facade: str | None = None,
+) -> str:
     """Write the DXF photo-plane drawing of one rectified facade; return ``path``.
 
     report : the image report (control, check, dropped, scale, rmse_*, tolerance_m,
@@ -473,13 +553,25 @@ def write_facade_dxf(path, report: dict, grid, image_path: str | None, *, elemen
     OutputError. Written under a temporary name and renamed.
     """
     path = os.fspath(path)
-    doc = build_facade_dxf(report, grid, image_path, path, elements=elements, units=units,
-                           absolute_image_path=absolute_image_path, residual_exaggeration=residual_exaggeration,
-                           dxfversion=dxfversion, facade=facade)
+    doc = build_facade_dxf(
+        report,
+        grid,
+        image_path,
+        path,
+        elements=elements,
+        units=units,
+        absolute_image_path=absolute_image_path,
+        residual_exaggeration=residual_exaggeration,
+        dxfversion=dxfversion,
+        facade=facade,
+    )
     auditor = doc.audit()
     if auditor.has_errors:
-        raise OutputError(f"cannot write {path}: the DXF fails its audit ("
-                          + "; ".join(str(e.message) for e in auditor.errors[:3]) + ")")
+        raise OutputError(
+            f"cannot write {path}: the DXF fails its audit ("
+            + "; ".join(str(e.message) for e in auditor.errors[:3])
+            + ")"
+        )
     with atomic_path(path) as tmp:
         doc.saveas(tmp)
     return path
@@ -490,8 +582,10 @@ def grid_from_report(report: dict, source: str = "report"):
 
     raster = report.get("raster") if isinstance(report, dict) else None
     if not raster:
-        raise InputFileError(f"{source} has no 'raster' section: it is a solve report; run `rectify image` "
-                             "first and give its <stem>.report.json")
+        raise InputFileError(
+            f"{source} has no 'raster' section: it is a solve report; run `rectify image` "
+            "first and give its <stem>.report.json"
+        )
     try:
         x0, y0, x1, y1 = (float(v) for v in raster["extent"])
         gsd, width, height = float(raster["gsd_m"]), int(raster["width"]), int(raster["height"])
@@ -499,8 +593,9 @@ def grid_from_report(report: dict, source: str = "report"):
         raise InputFileError(f"{source}: raster section is incomplete or malformed ({exc})") from None
     grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(gsd, -gsd), width, height)
     if max(abs(a - b) for a, b in zip(grid.extent, (x0, y0, x1, y1))) > 1e-6 * max(1.0, abs(x1), abs(y1)):
-        raise InputFileError(f"{source}: raster extent {x0:g},{y0:g},{x1:g},{y1:g} does not match "
-                             f"{width}x{height} px at {gsd:g} m")
+        raise InputFileError(
+            f"{source}: raster extent {x0:g},{y0:g},{x1:g},{y1:g} does not match {width}x{height} px at {gsd:g} m"
+        )
     return grid
 
 
@@ -514,12 +609,11 @@ def underlay_from_report(report: dict, folder: str) -> str | None:
     return None
 
 
-
 def retarget_underlay(path, old_folder: str, new_folder: str) -> str:
     """Point the absolute image underlay references of the DXF ``path`` that lie in
     ``old_folder`` at the same names in ``new_folder`` (a drawing written in a staging
     folder, then installed: rectify.staging); rewritten atomically; return ``path``."""
-    import ezdxf   # heavy: see build_facade_dxf
+    import ezdxf  # heavy: see build_facade_dxf
 
     path = os.fspath(path)
     doc = ezdxf.readfile(path)
@@ -528,7 +622,7 @@ def retarget_underlay(path, old_folder: str, new_folder: str) -> str:
     for imagedef in doc.objects.query("IMAGEDEF"):
         name = imagedef.dxf.filename
         if name.startswith(old):
-            imagedef.dxf.filename = os.path.join(new_folder, name[len(old):])
+            imagedef.dxf.filename = os.path.join(new_folder, name[len(old) :])
             changed = True
     if changed:
         with atomic_path(path) as tmp:

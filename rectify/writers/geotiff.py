@@ -36,6 +36,7 @@ What is written (measured choices, see ``bench/`` and issue 3):
 The file is written under a temporary name (:mod:`rectify.atomic`) and renamed when
 the ``with`` block ends without an exception; otherwise it is removed.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -61,7 +62,12 @@ FACADE_CRS_NOTE = (
 )
 
 _CREATION_OPTIONS = dict(
-    tiled=True, blockxsize=TILE, blockysize=TILE, num_threads="ALL_CPUS", bigtiff="IF_SAFER", interleave="band",
+    tiled=True,
+    blockxsize=TILE,
+    blockysize=TILE,
+    num_threads="ALL_CPUS",
+    bigtiff="IF_SAFER",
+    interleave="band",
 )
 
 #: GDAL creation options of each ``compress`` choice (issue 15 measured them on 40 MP RGB).
@@ -86,13 +92,14 @@ def _ascii_name(name: str) -> str:
 
 def local_crs_wkt(name: str) -> str:
     """WKT1 of the local engineering CRS of one facade (metres, X east = right, Y north = up)."""
-    return (f'LOCAL_CS["{_ascii_name(name)}",LOCAL_DATUM["facade plane",0],UNIT["metre",1],'
-            'AXIS["X",EAST],AXIS["Y",NORTH]]')
+    return (
+        f'LOCAL_CS["{_ascii_name(name)}",LOCAL_DATUM["facade plane",0],UNIT["metre",1],AXIS["X",EAST],AXIS["Y",NORTH]]'
+    )
 
 
 def local_crs(name: str):
     """The :class:`rasterio.crs.CRS` of :func:`local_crs_wkt`."""
-    from rasterio.crs import CRS   # rasterio (GDAL) is heavy to import: only when a GeoTIFF is written
+    from rasterio.crs import CRS  # rasterio (GDAL) is heavy to import: only when a GeoTIFF is written
 
     return CRS.from_wkt(local_crs_wkt(name))
 
@@ -117,8 +124,16 @@ def tags_from_report(report: dict) -> dict[str, str]:
         tags["scale"] = f"1:{float(scale['denominator']):g}"
         if scale.get("design_gsd_m") is not None:
             tags["design_gsd_m"] = scale["design_gsd_m"]
-    for key in ("gsd_m", "tolerance_m", "tolerance_rule", "verdict", "rmse_control_m", "rmse_check_m",
-                "ce90_m", "nssda95_m"):
+    for key in (
+        "gsd_m",
+        "tolerance_m",
+        "tolerance_rule",
+        "verdict",
+        "rmse_control_m",
+        "rmse_check_m",
+        "ce90_m",
+        "nssda95_m",
+    ):
         value = report.get(key)
         if value is not None and _fmt_tag(value) != "":
             tags[key] = value
@@ -157,9 +172,20 @@ class GeoTiffWriter:
     Pixels never written are 0 with alpha 0 (transparent).
     """
 
-    def __init__(self, path, grid, count: int = 3, dtype="uint8", alpha: bool = True,
-                 tags: dict | None = None, crs_name: str | None = "facade plane", *, bgr: bool = True,
-                 compress: str = DEFAULT_COMPRESSION, cog: bool = False):
+    def __init__(
+        self,
+        path,
+        grid,
+        count: int = 3,
+        dtype="uint8",
+        alpha: bool = True,
+        tags: dict | None = None,
+        crs_name: str | None = "facade plane",
+        *,
+        bgr: bool = True,
+        compress: str = DEFAULT_COMPRESSION,
+        cog: bool = False,
+    ):
         self.path = os.fspath(path)
         self.grid = grid
         self.width, self.height = int(grid.width), int(grid.height)
@@ -183,8 +209,8 @@ class GeoTiffWriter:
         self._ds = None
 
     # -- context manager -------------------------------------------------------------
-    def __enter__(self) -> "GeoTiffWriter":
-        import rasterio   # heavy (GDAL): only when a GeoTIFF is written
+    def __enter__(self) -> GeoTiffWriter:
+        import rasterio  # heavy (GDAL): only when a GeoTIFF is written
         from rasterio.enums import ColorInterp
 
         stack = contextlib.ExitStack()
@@ -193,22 +219,28 @@ class GeoTiffWriter:
             nbands = self.count + (1 if self.alpha and not self.mask_alpha else 0)
             options = dict(_CREATION_OPTIONS, **COMPRESSIONS[self.compress])
             if self.compress == "jpeg" and self.count == 3:
-                options.update(interleave="pixel", photometric="YCBCR")   # what JPEG-in-TIFF readers expect
-            profile = dict(driver="GTiff", width=self.width, height=self.height, count=nbands,
-                           dtype=self.dtype.name, transform=self.grid.transform, **options)
+                options.update(interleave="pixel", photometric="YCBCR")  # what JPEG-in-TIFF readers expect
+            profile = dict(
+                driver="GTiff",
+                width=self.width,
+                height=self.height,
+                count=nbands,
+                dtype=self.dtype.name,
+                transform=self.grid.transform,
+                **options,
+            )
             if self.crs_name is not None:
                 profile["crs"] = local_crs(self.crs_name)
             if self.dtype.kind == "f":
                 profile["nodata"] = float("nan")
             if self.width * self.height * nbands * self.dtype.itemsize > 2**32 * 0.9:
                 profile["bigtiff"] = "YES"  # IF_SAFER guesses from the uncompressed size; be explicit
-            if self.cog:                          # a plain GeoTIFF first, copied to COG on close
+            if self.cog:  # a plain GeoTIFF first, copied to COG on close
                 plain = tmp + ".plain.tif"
                 stack.push(_cog_on_exit(plain, tmp, self.compress))
                 tmp = plain
             ds = stack.enter_context(rasterio.open(tmp, "w", **profile))
-            colour = [ColorInterp.gray] if self.count == 1 else [ColorInterp.red, ColorInterp.green,
-                                                                  ColorInterp.blue]
+            colour = [ColorInterp.gray] if self.count == 1 else [ColorInterp.red, ColorInterp.green, ColorInterp.blue]
             names = ["grey"] if self.count == 1 else ["red", "green", "blue"]
             if self.alpha and not self.mask_alpha:
                 colour.append(ColorInterp.alpha)
@@ -216,8 +248,11 @@ class GeoTiffWriter:
             ds.colorinterp = colour
             for i, name in enumerate(names, start=1):
                 ds.set_band_description(i, name)
-            tags = {"rectify_version": __version__, "facade_crs": FACADE_CRS_NOTE,
-                    "TIFFTAG_SOFTWARE": f"rectify {__version__}"}
+            tags = {
+                "rectify_version": __version__,
+                "facade_crs": FACADE_CRS_NOTE,
+                "TIFFTAG_SOFTWARE": f"rectify {__version__}",
+            }
             # GDAL drops empty tags anyway: leave out None / NaN instead of writing ""
             tags.update({str(k): _fmt_tag(v) for k, v in self.tags.items() if _fmt_tag(v) != ""})
             ds.update_tags(**tags)
@@ -260,8 +295,9 @@ class GeoTiffWriter:
         if data.dtype != self.dtype:
             raise ValueError(f"tile dtype {data.dtype} differs from the writer's {self.dtype}")
         if row0 < 0 or col0 < 0 or row0 + h > self.height or col0 + w > self.width:
-            raise ValueError(f"tile rows {row0}:{row0 + h}, cols {col0}:{col0 + w} lie outside the "
-                             f"{self.height} x {self.width} grid")
+            raise ValueError(
+                f"tile rows {row0}:{row0 + h}, cols {col0}:{col0 + w} lie outside the {self.height} x {self.width} grid"
+            )
         if h == 0 or w == 0:
             return
         if valid is not None:
@@ -283,7 +319,7 @@ class GeoTiffWriter:
             # it zeroes them outside (measured 3x faster than boolean indexing on 40 MP)
             mask = buf[-1] if band_alpha else np.empty((h, w), self.dtype)
             if self.dtype == np.uint8:
-                np.negative(valid.view(np.uint8), out=mask)        # 1 -> 255 (wraps), 0 -> 0
+                np.negative(valid.view(np.uint8), out=mask)  # 1 -> 255 (wraps), 0 -> 0
             else:
                 mask[...] = valid.view(np.uint8)
                 mask *= self.opaque
@@ -293,8 +329,10 @@ class GeoTiffWriter:
             buf[-1].fill(self.opaque)
         self._ds.write(buf, window=Window(col0, row0, w, h))
         if self.mask_alpha:
-            self._ds.write_mask(np.full((h, w), 255, np.uint8) if valid is None else valid.view(np.uint8) * 255,
-                                window=Window(col0, row0, w, h))
+            self._ds.write_mask(
+                np.full((h, w), 255, np.uint8) if valid is None else valid.view(np.uint8) * 255,
+                window=Window(col0, row0, w, h),
+            )
 
 
 def _check_compression(compress, dtype: np.dtype) -> str:
@@ -318,25 +356,45 @@ _COG_OPTIONS = {
 
 def _cog_on_exit(plain: str, dst: str, compress: str):
     """An ExitStack exit callback: copy ``plain`` to a COG at ``dst`` (no exception) and remove it."""
+
     def finish(exc_type, exc, tb) -> bool:
         try:
             if exc_type is None:
-                import rasterio.shutil   # heavy (GDAL): only when a GeoTIFF is written
+                import rasterio.shutil  # heavy (GDAL): only when a GeoTIFF is written
 
-                rasterio.shutil.copy(plain, dst, driver="COG", blocksize=TILE, overviews="AUTO",
-                                     resampling="AVERAGE", num_threads="ALL_CPUS", bigtiff="IF_SAFER",
-                                     **_COG_OPTIONS[compress])
+                rasterio.shutil.copy(
+                    plain,
+                    dst,
+                    driver="COG",
+                    blocksize=TILE,
+                    overviews="AUTO",
+                    resampling="AVERAGE",
+                    num_threads="ALL_CPUS",
+                    bigtiff="IF_SAFER",
+                    **_COG_OPTIONS[compress],
+                )
         finally:
             with contextlib.suppress(FileNotFoundError):
                 os.remove(plain)
         return False
+
     return finish
 
 
-def write_geotiff(path, grid, data: np.ndarray, valid: np.ndarray | None = None, *,
-                  tags: dict | None = None, crs_name: str | None = "facade plane",
-                  alpha: bool = True, bgr: bool = True, strip_rows: int = 4 * TILE,
-                  compress: str = DEFAULT_COMPRESSION, cog: bool = False) -> str:
+def write_geotiff(
+    path,
+    grid,
+    data: np.ndarray,
+    valid: np.ndarray | None = None,
+    *,
+    tags: dict | None = None,
+    crs_name: str | None = "facade plane",
+    alpha: bool = True,
+    bgr: bool = True,
+    strip_rows: int = 4 * TILE,
+    compress: str = DEFAULT_COMPRESSION,
+    cog: bool = False,
+) -> str:
     """Write a whole array as a GeoTIFF (see :class:`GeoTiffWriter`); return the path.
 
     data : (grid.height, grid.width[, 3]) uint8/uint16/float32, BGR if colour.
@@ -348,8 +406,9 @@ def write_geotiff(path, grid, data: np.ndarray, valid: np.ndarray | None = None,
     if data.shape[:2] != (int(grid.height), int(grid.width)):
         raise ValueError(f"data has shape {data.shape[:2]}, the grid is {(grid.height, grid.width)}")
     count = 1 if data.ndim == 2 else data.shape[2]
-    with GeoTiffWriter(path, grid, count, data.dtype, alpha=alpha, tags=tags, crs_name=crs_name,
-                       bgr=bgr, compress=compress, cog=cog) as writer:
+    with GeoTiffWriter(
+        path, grid, count, data.dtype, alpha=alpha, tags=tags, crs_name=crs_name, bgr=bgr, compress=compress, cog=cog
+    ) as writer:
         for r0 in range(0, data.shape[0], strip_rows):
             r1 = min(data.shape[0], r0 + strip_rows)
             writer.write_tile(r0, 0, data[r0:r1], None if valid is None else valid[r0:r1])

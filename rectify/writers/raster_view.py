@@ -17,6 +17,7 @@ default flags, measured as the fastest (about 2 s for 40 MP RGB; an alpha channe
 adds ~1 s, so a fully valid image is written without one); JPEG uses quality 95
 (~0.25 s for 40 MP).
 """
+
 from __future__ import annotations
 
 import base64
@@ -145,8 +146,15 @@ def encode_view(data: np.ndarray, valid: np.ndarray | None, fmt: str = "png") ->
     return buf
 
 
-def write_view(path: str | os.PathLike, data: np.ndarray, valid: np.ndarray | None, grid,
-               fmt: str | None = None, *, tfw: bool = False) -> list[str]:
+def write_view(
+    path: str | os.PathLike,
+    data: np.ndarray,
+    valid: np.ndarray | None,
+    grid,
+    fmt: str | None = None,
+    *,
+    tfw: bool = False,
+) -> list[str]:
     """Write a PNG or JPEG view of the rectified raster and its world file.
 
     Parameters

@@ -16,6 +16,7 @@ Photos are reduced to at most 1600 px by point sampling to twice that size (a st
 view) and ``cv2.resize(INTER_AREA)`` (see :func:`downsample`): a 40 MP photo and a
 40 MP output together take about 0.1 s.
 """
+
 from __future__ import annotations
 
 import functools
@@ -32,11 +33,20 @@ from rectify.gsd_map import chain_jacobian
 from rectify.nodata import fill_nan
 from rectify.writers.numbers import millimetres
 from rectify.writers.raster_view import data_uri as _data_uri
-from rectify.writers.raster_view import downsample, to_uint8 as _to_u8
-from rectify.writers.report_svg import C_FAIL as _C_FAIL, C_PASS as _C_PASS
-from rectify.writers.report_svg import distortion_chart as _distortion, esc, finite as _finite, fmt_tick as _fmt_tick
-from rectify.writers.report_svg import framed_image as _framed_image, nice_floor as _nice_floor, point_marker as _marker
-from rectify.writers.report_svg import report_points as _points, residual_chart as _residual_chart, ticks as _ticks
+from rectify.writers.raster_view import downsample
+from rectify.writers.raster_view import to_uint8 as _to_u8
+from rectify.writers.report_svg import C_FAIL as _C_FAIL
+from rectify.writers.report_svg import C_PASS as _C_PASS
+from rectify.writers.report_svg import distortion_chart as _distortion
+from rectify.writers.report_svg import esc
+from rectify.writers.report_svg import finite as _finite
+from rectify.writers.report_svg import fmt_tick as _fmt_tick
+from rectify.writers.report_svg import framed_image as _framed_image
+from rectify.writers.report_svg import nice_floor as _nice_floor
+from rectify.writers.report_svg import point_marker as _marker
+from rectify.writers.report_svg import report_points as _points
+from rectify.writers.report_svg import residual_chart as _residual_chart
+from rectify.writers.report_svg import ticks as _ticks
 
 #: The largest residual vector is drawn about this share of the photo width.
 VECTOR_SHARE = 0.08
@@ -63,8 +73,13 @@ def _ramp(t: np.ndarray, stops) -> np.ndarray:
 
 _RAMP_GOOD = [(0.0, (8, 64, 129)), (0.5, (43, 140, 190)), (1.0, (168, 221, 181))]
 _RAMP_BAD = [(0.0, (254, 217, 118)), (0.5, (253, 141, 60)), (1.0, (165, 15, 21))]
-_RAMP_SEQ = [(0.0, (68, 1, 84)), (0.25, (59, 82, 139)), (0.5, (33, 145, 140)),
-             (0.75, (94, 201, 98)), (1.0, (253, 231, 37))]
+_RAMP_SEQ = [
+    (0.0, (68, 1, 84)),
+    (0.25, (59, 82, 139)),
+    (0.5, (33, 145, 140)),
+    (0.75, (94, 201, 98)),
+    (1.0, (253, 231, 37)),
+]
 
 
 # ---------------------------------------------------------------------------- sections
@@ -91,41 +106,73 @@ def _summary(report: dict, camera, gsd_summary) -> str:
         dist = "no &mdash; the calibration has no distortion terms"
     size = f"{img.get('width', '?')} &times; {img.get('height', '?')} px"
     rows = [
-        ("Photo", f"{esc(os.path.basename(str(img.get('path') or '')) or '(in memory)')} ({size}, "
-                  f"EXIF orientation {esc(img.get('exif_orientation', 1))}, {esc(report.get('frame', 'raw'))} frame)"),
+        (
+            "Photo",
+            f"{esc(os.path.basename(str(img.get('path') or '')) or '(in memory)')} ({size}, "
+            f"EXIF orientation {esc(img.get('exif_orientation', 1))}, {esc(report.get('frame', 'raw'))} frame)",
+        ),
         ("Control points file", esc(report.get("points_file"))),
-        ("Camera", f"{esc(cam.get('name') or (getattr(camera, 'name', '') if camera else 'none'))}"
-                   f" &mdash; {'calibrated' if cam.get('calibrated', camera is not None) else 'not calibrated'}"
-                   + (f"<br><small>{esc(cam.get('note'))}</small>" if cam.get("note") else "")),
+        (
+            "Camera",
+            f"{esc(cam.get('name') or (getattr(camera, 'name', '') if camera else 'none'))}"
+            f" &mdash; {'calibrated' if cam.get('calibrated', camera is not None) else 'not calibrated'}"
+            + (f"<br><small>{esc(cam.get('note'))}</small>" if cam.get("note") else ""),
+        ),
         ("Lens distortion corrected", dist),
-        ("Points", f"{esc(report.get('n_control', len(report.get('control') or [])))} control, "
-                   f"{esc(report.get('n_check', len(report.get('check') or [])))} check, "
-                   f"{len(report.get('dropped') or [])} dropped"),
-        ("Transform", f"8-parameter projective, redundancy r = {esc(report.get('redundancy'))}, "
-                      f"&sigma;<sub>0</sub> = {_mm(report.get('sigma0_m'))}"),
+        (
+            "Points",
+            f"{esc(report.get('n_control', len(report.get('control') or [])))} control, "
+            f"{esc(report.get('n_check', len(report.get('check') or [])))} check, "
+            f"{len(report.get('dropped') or [])} dropped",
+        ),
+        (
+            "Transform",
+            f"8-parameter projective, redundancy r = {esc(report.get('redundancy'))}, "
+            f"&sigma;<sub>0</sub> = {_mm(report.get('sigma0_m'))}",
+        ),
         ("RMSE control points", _mm(report.get("rmse_control_m"))),
-        ("RMSE check points", _mm(report.get("rmse_check_m")) if report.get("rmse_check_m") is not None
-         else "&mdash; (no check points)"),
-        (f"CE90 (circular error 90 %, 1.5175 &times; RMSE<sub>r</sub>{_basis(report, 'ce90_m', 1.5175)})",
-         _mm(report.get("ce90_m"))),
-        (f"NSSDA horizontal accuracy at 95 % (1.7308 &times; RMSE<sub>r</sub>{_basis(report, 'nssda95_m', 1.7308)})",
-         _mm(report.get("nssda95_m"))),
+        (
+            "RMSE check points",
+            _mm(report.get("rmse_check_m")) if report.get("rmse_check_m") is not None else "&mdash; (no check points)",
+        ),
+        (
+            f"CE90 (circular error 90 %, 1.5175 &times; RMSE<sub>r</sub>{_basis(report, 'ce90_m', 1.5175)})",
+            _mm(report.get("ce90_m")),
+        ),
+        (
+            f"NSSDA horizontal accuracy at 95 % (1.7308 &times; RMSE<sub>r</sub>{_basis(report, 'nssda95_m', 1.7308)})",
+            _mm(report.get("nssda95_m")),
+        ),
     ]
     if scale:
-        rows.append(("Drawing scale", f"1:{float(scale.get('denominator', float('nan'))):g}, graphical error "
-                                      f"{_mm(scale.get('graphical_error_m'))}, design GSD {_mm(scale.get('design_gsd_m'))}"))
+        rows.append(
+            (
+                "Drawing scale",
+                f"1:{float(scale.get('denominator', float('nan'))):g}, graphical error "
+                f"{_mm(scale.get('graphical_error_m'))}, design GSD {_mm(scale.get('design_gsd_m'))}",
+            )
+        )
     rows.append(("Tolerance", f"{_mm(report.get('tolerance_m'))} &mdash; {esc(report.get('tolerance_rule'))}"))
     if raster:
         ext = raster.get("extent") or []
-        rows.append(("Rectified raster", f"{esc(os.path.basename(str(raster.get('path', ''))))}: "
-                                         f"{esc(raster.get('width'))} &times; {esc(raster.get('height'))} px at GSD "
-                                         f"{_mm(raster.get('gsd_m'), digits=3)}, extent "
-                                         + ", ".join(_num(v, 3) for v in ext) + " m"
-                                         + (f", {esc(report.get('interpolation'))} interpolation"
-                                            if report.get("interpolation") else "")))
+        rows.append(
+            (
+                "Rectified raster",
+                f"{esc(os.path.basename(str(raster.get('path', ''))))}: "
+                f"{esc(raster.get('width'))} &times; {esc(raster.get('height'))} px at GSD "
+                f"{_mm(raster.get('gsd_m'), digits=3)}, extent "
+                + ", ".join(_num(v, 3) for v in ext)
+                + " m"
+                + (f", {esc(report.get('interpolation'))} interpolation" if report.get("interpolation") else ""),
+            )
+        )
     if gsd_summary and gsd_summary.get("share_meeting_design") is not None:
-        rows.append(("Photo resolution (GSD map)", f"{100 * gsd_summary['share_meeting_design']:.1f} % of the seen "
-                                                   f"facade meets the design GSD"))
+        rows.append(
+            (
+                "Photo resolution (GSD map)",
+                f"{100 * gsd_summary['share_meeting_design']:.1f} % of the seen facade meets the design GSD",
+            )
+        )
     verdict = str(report.get("verdict", "")).lower()
     n_fail = sum(1 for p in _points(report) if p.verdict == "fail")
     cls = "pass" if verdict == "pass" else "fail"
@@ -136,20 +183,28 @@ def _summary(report: dict, camera, gsd_summary) -> str:
     else:
         text = "FAIL &mdash; the facade does not meet the tolerance"
     body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows)
-    res = report.get("resolution")   # stated as plainly as the geometry's verdict
-    res_banner = (f'<div class="verdict {"pass" if res["sufficient"] else "fail"}" id="resolution">'
-                  f'{esc(res["text"][0].upper() + res["text"][1:])}</div>' if res else "")
+    res = report.get("resolution")  # stated as plainly as the geometry's verdict
+    res_banner = (
+        f'<div class="verdict {"pass" if res["sufficient"] else "fail"}" id="resolution">'
+        f"{esc(res['text'][0].upper() + res['text'][1:])}</div>"
+        if res
+        else ""
+    )
     if res:
-        text = text.replace("PASS &mdash;", "PASS for geometry &mdash;").replace("FAIL &mdash;", "FAIL for geometry &mdash;")
-    return (f'<section id="summary"><div class="verdict {cls}" id="verdict">{text}'
-            f'<span>tolerance {_mm(report.get("tolerance_m"))}</span></div>{res_banner}'
-            f'<h2>Summary</h2><table class="kv">{body}</table></section>')
+        text = text.replace("PASS &mdash;", "PASS for geometry &mdash;").replace(
+            "FAIL &mdash;", "FAIL for geometry &mdash;"
+        )
+    return (
+        f'<section id="summary"><div class="verdict {cls}" id="verdict">{text}'
+        f"<span>tolerance {_mm(report.get('tolerance_m'))}</span></div>{res_banner}"
+        f'<h2>Summary</h2><table class="kv">{body}</table></section>'
+    )
 
 
 def _photo_section(report: dict, photo, camera) -> str:
     """The photo with points and one residual vector per point."""
     img = report.get("image") or {}
-    if img.get("width") and img.get("height"):   # raw size: the photo may be a reduced decode
+    if img.get("width") and img.get("height"):  # raw size: the photo may be a reduced decode
         W_img, H_img = int(img["width"]), int(img["height"])
     elif photo is not None:
         H_img, W_img = photo.shape[:2]
@@ -175,12 +230,16 @@ def _photo_section(report: dict, photo, camera) -> str:
     lengths = np.hypot(d[:, 0], d[:, 1]) if len(d) else np.zeros(0)
     lmax = float(lengths.max()) if lengths.size else 0.0
     k = _nice_floor(VECTOR_SHARE * W_img / lmax) if lmax > 0 else 1.0
-    parts = [f'<svg class="photo" viewBox="-0.5 -0.5 {W_img} {H_img}" xmlns="http://www.w3.org/2000/svg" '
-             f'role="img" aria-label="photo with points">']
+    parts = [
+        f'<svg class="photo" viewBox="-0.5 -0.5 {W_img} {H_img}" xmlns="http://www.w3.org/2000/svg" '
+        f'role="img" aria-label="photo with points">'
+    ]
     if photo is not None:
         small = _to_u8(downsample(photo))
-        parts.append(f'<image href="{_data_uri(small, "jpg", 82)}" x="-0.5" y="-0.5" width="{W_img}" '
-                     f'height="{H_img}" preserveAspectRatio="none"/>')
+        parts.append(
+            f'<image href="{_data_uri(small, "jpg", 82)}" x="-0.5" y="-0.5" width="{W_img}" '
+            f'height="{H_img}" preserveAspectRatio="none"/>'
+        )
     else:
         parts.append(f'<rect x="-0.5" y="-0.5" width="{W_img}" height="{H_img}" fill="#d9dde3"/>')
     vecs, marks, labels = [], [], []
@@ -191,40 +250,61 @@ def _photo_section(report: dict, photo, camera) -> str:
         fail = p.verdict == "fail"
         col = _C_FAIL if fail else _C_PASS
         x2, y2 = x + k * d[i, 0], y + k * d[i, 1]
-        vecs.append(f'<line class="resvec {"fail" if fail else "pass"}" data-id="{esc(p.id)}" '
-                    f'x1="{x:.2f}" y1="{y:.2f}" x2="{x2:.2f}" y2="{y2:.2f}" stroke="{col}"/>')
+        vecs.append(
+            f'<line class="resvec {"fail" if fail else "pass"}" data-id="{esc(p.id)}" '
+            f'x1="{x:.2f}" y1="{y:.2f}" x2="{x2:.2f}" y2="{y2:.2f}" stroke="{col}"/>'
+        )
         L = k * lengths[i]
         if L > 3 * u:  # arrowhead, at most 40 % of the vector
             hs = min(12 * u, 0.4 * L)
             ux, uy = (x2 - x) / L, (y2 - y) / L
             bx, by = x2 - hs * ux, y2 - hs * uy
-            vecs.append(f'<polygon class="arrow" fill="{col}" points="{x2:.2f},{y2:.2f} '
-                        f'{bx - 0.45 * hs * uy:.2f},{by + 0.45 * hs * ux:.2f} {bx + 0.45 * hs * uy:.2f},'
-                        f'{by - 0.45 * hs * ux:.2f}"/>')
-        marks.append(f'<g>{_marker(p.role, x, y, 9 * u)}<title>{esc(p.id)} ({p.role}): |v| = '
-                     f'{p.residual_m * 1000:.2f} mm</title></g>')
+            vecs.append(
+                f'<polygon class="arrow" fill="{col}" points="{x2:.2f},{y2:.2f} '
+                f"{bx - 0.45 * hs * uy:.2f},{by + 0.45 * hs * ux:.2f} {bx + 0.45 * hs * uy:.2f},"
+                f'{by - 0.45 * hs * ux:.2f}"/>'
+            )
+        marks.append(
+            f"<g>{_marker(p.role, x, y, 9 * u)}<title>{esc(p.id)} ({p.role}): |v| = "
+            f"{p.residual_m * 1000:.2f} mm</title></g>"
+        )
         if p.outlier:
             marks.append(f'<circle class="outlier" cx="{x:.2f}" cy="{y:.2f}" r="{18 * u:.2f}"/>')
-        labels.append(f'<text x="{x + 11 * u:.2f}" y="{y - 8 * u:.2f}" font-size="{15 * u:.1f}"'
-                      f'{" class=" + chr(34) + "bad" + chr(34) if fail or p.outlier else ""}>'
-                      f'{esc(p.id)}{" (outlier)" if p.outlier else ""}</text>')
-    parts += ['<g class="vectors">', *vecs, '</g><g class="marks">', *marks, '</g><g class="labels">', *labels,
-              "</g></svg>"]
+        labels.append(
+            f'<text x="{x + 11 * u:.2f}" y="{y - 8 * u:.2f}" font-size="{15 * u:.1f}"'
+            f"{' class=' + chr(34) + 'bad' + chr(34) if fail or p.outlier else ''}>"
+            f"{esc(p.id)}{' (outlier)' if p.outlier else ''}</text>"
+        )
+    parts += [
+        '<g class="vectors">',
+        *vecs,
+        '</g><g class="marks">',
+        *marks,
+        '</g><g class="labels">',
+        *labels,
+        "</g></svg>",
+    ]
     biggest = ""
     if lmax > 0:
         i = int(np.argmax(lengths))
-        biggest = (f" The largest, {pts[i].residual_m * 1000:.2f} mm at point "
-                   f"{esc(pts[i].id)}, is drawn {100 * k * lmax / W_img:.1f} % of the photo width.")
-    caption = (f'<span class="key"><svg viewBox="-10 -10 20 20" width="14" height="14">{_marker("control", 0, 0, 8)}'
-               f'</svg> control point <svg viewBox="-10 -10 20 20" width="14" height="14">{_marker("check", 0, 0, 8)}'
-               f'</svg> check point <b style="color:{_C_PASS}">&#x2014;</b> residual within tolerance '
-               f'<b style="color:{_C_FAIL}">&#x2014;</b> beyond tolerance '
-               f'<span style="color:{_C_FAIL}">&#9711;</span> outlier (data snooping)</span><br>'
-               f"Residual vectors (computed &minus; given facade position) start at the marked pixel, {how}, "
-               f"and are <b>exaggerated &times;{k:g}</b>.{biggest}"
-               + ("" if photo is not None else " The photo was not available: points on a blank frame."))
-    return (f'<section id="photo"><h2>Photo, points and residual vectors</h2><figure>{"".join(parts)}'
-            f'<figcaption>{caption}</figcaption></figure></section>')
+        biggest = (
+            f" The largest, {pts[i].residual_m * 1000:.2f} mm at point "
+            f"{esc(pts[i].id)}, is drawn {100 * k * lmax / W_img:.1f} % of the photo width."
+        )
+    caption = (
+        f'<span class="key"><svg viewBox="-10 -10 20 20" width="14" height="14">{_marker("control", 0, 0, 8)}'
+        f'</svg> control point <svg viewBox="-10 -10 20 20" width="14" height="14">{_marker("check", 0, 0, 8)}'
+        f'</svg> check point <b style="color:{_C_PASS}">&#x2014;</b> residual within tolerance '
+        f'<b style="color:{_C_FAIL}">&#x2014;</b> beyond tolerance '
+        f'<span style="color:{_C_FAIL}">&#9711;</span> outlier (data snooping)</span><br>'
+        f"Residual vectors (computed &minus; given facade position) start at the marked pixel, {how}, "
+        f"and are <b>exaggerated &times;{k:g}</b>.{biggest}"
+        + ("" if photo is not None else " The photo was not available: points on a blank frame.")
+    )
+    return (
+        f'<section id="photo"><h2>Photo, points and residual vectors</h2><figure>{"".join(parts)}'
+        f"<figcaption>{caption}</figcaption></figure></section>"
+    )
 
 
 def _display_size(w: int, h: int, max_w: float = 950, max_h: float = 620) -> tuple[float, float]:
@@ -267,17 +347,30 @@ def _rectified(report: dict, rectified) -> str:
             X, Y = p.X, p.Y
             if _finite(X) and _finite(Y) and x0 <= X <= x1 and y0 <= Y <= y1:
                 px, py = ml + (X - x0) / (x1 - x0) * w, mt + (y1 - Y) / (y1 - y0) * h
-                items.append(f'<g>{_marker(p.role, px, py, 9)}<title>{esc(p.id)}</title></g>')
+                items.append(f"<g>{_marker(p.role, px, py, 9)}<title>{esc(p.id)}</title></g>")
         overlay = '<g class="marks">' + "".join(items) + "</g>"
     svg = _framed_image(_data_uri(small, "jpg", 85), w, h, extent, overlay, label="rectified facade")
     raster = report.get("raster") or {}
-    cap = (f"Output grid {esc(raster.get('width', np.shape(data)[1]))} &times; "
-           f"{esc(raster.get('height', np.shape(data)[0]))} px"
-           + (f" at {_mm(raster.get('gsd_m'), digits=3)} per pixel" if raster.get("gsd_m") else "")
-           + (", extent X " + _num(extent[0], 3) + " to " + _num(extent[2], 3) + " m, Y " + _num(extent[1], 3)
-              + " to " + _num(extent[3], 3) + " m" if extent else "")
-           + ". Facade-up is up; grey: no photo (transparent in the GeoTIFF and PNG). Symbols: the given "
-             "positions of the control and check points.")
+    cap = (
+        f"Output grid {esc(raster.get('width', np.shape(data)[1]))} &times; "
+        f"{esc(raster.get('height', np.shape(data)[0]))} px"
+        + (f" at {_mm(raster.get('gsd_m'), digits=3)} per pixel" if raster.get("gsd_m") else "")
+        + (
+            ", extent X "
+            + _num(extent[0], 3)
+            + " to "
+            + _num(extent[2], 3)
+            + " m, Y "
+            + _num(extent[1], 3)
+            + " to "
+            + _num(extent[3], 3)
+            + " m"
+            if extent
+            else ""
+        )
+        + ". Facade-up is up; grey: no photo (transparent in the GeoTIFF and PNG). Symbols: the given "
+        "positions of the control and check points."
+    )
     return head + f"<figure>{svg}<figcaption>{cap}</figcaption></figure></section>"
 
 
@@ -330,63 +423,129 @@ def _gsd(gsd, report: dict, valid=None) -> tuple[str, dict | None]:
     cols = _gsd_colours(np.linspace(lo, hi, n), lo, hi, dmm)
     LH, top = 240, 12
     sy = lambda x: top + LH - (x - lo) / (hi - lo) * LH  # noqa: E731
-    leg = [f'<svg class="legend" viewBox="0 0 150 {LH + 40}" xmlns="http://www.w3.org/2000/svg" role="img" '
-           f'aria-label="GSD legend">']
+    leg = [
+        f'<svg class="legend" viewBox="0 0 150 {LH + 40}" xmlns="http://www.w3.org/2000/svg" role="img" '
+        f'aria-label="GSD legend">'
+    ]
     for i, c in enumerate(cols):
         y0 = top + LH - (i + 1) * LH / n
-        leg.append(f'<rect x="10" y="{y0:.2f}" width="22" height="{LH / n + 0.6:.2f}" '
-                   f'fill="rgb({c[0]},{c[1]},{c[2]})"/>')
+        leg.append(
+            f'<rect x="10" y="{y0:.2f}" width="22" height="{LH / n + 0.6:.2f}" fill="rgb({c[0]},{c[1]},{c[2]})"/>'
+        )
     for tk in _ticks(lo, hi, 5):
         if dmm is not None and abs(tk - dmm) < 0.07 * (hi - lo):
             continue  # the design label takes this place
-        leg.append(f'<line class="tk" x1="32" x2="37" y1="{sy(tk):.1f}" y2="{sy(tk):.1f}"/>'
-                   f'<text class="tick" x="40" y="{sy(tk) + 4:.1f}">{_fmt_tick(tk)}</text>')
+        leg.append(
+            f'<line class="tk" x1="32" x2="37" y1="{sy(tk):.1f}" y2="{sy(tk):.1f}"/>'
+            f'<text class="tick" x="40" y="{sy(tk) + 4:.1f}">{_fmt_tick(tk)}</text>'
+        )
     if dmm is not None and lo <= dmm <= hi:
-        leg.append(f'<line class="design" x1="4" x2="40" y1="{sy(dmm):.1f}" y2="{sy(dmm):.1f}"/>'
-                   f'<text class="designt" x="42" y="{sy(dmm) + 4:.1f}">{dmm:.3g} design</text>')
+        leg.append(
+            f'<line class="design" x1="4" x2="40" y1="{sy(dmm):.1f}" y2="{sy(dmm):.1f}"/>'
+            f'<text class="designt" x="42" y="{sy(dmm) + 4:.1f}">{dmm:.3g} design</text>'
+        )
     leg.append(f'<text class="axis" x="10" y="{LH + top + 22}">mm per photo pixel</text></svg>')
     share = summ.get("share_meeting_design")
-    text = (f"<b>{100 * share:.1f} %</b> of the facade seen by the photo meets the design GSD of {dmm:.3g} mm "
-            if share is not None else "No design GSD (no drawing scale given). ")
-    cap = (text + f"(effective photo resolution, worst direction, 1/&sigma;<sub>min</sub> of d(photo px)/d(X, Y): "
-           f"min {lo:.3g}, median {summ['median_m'] * 1000:.3g}, max {hi:.3g} mm per photo pixel; cells of "
-           f"{gsd.step_px} output pixels, interpolated; transparent: not seen). The planning formula is GSD = p R / (f cos &theta;).")
-    return (head + f'<figure><div class="gsdrow">{svg}{"".join(leg)}</div><figcaption>{cap}</figcaption>'
-            f'</figure></section>', summ)
+    text = (
+        f"<b>{100 * share:.1f} %</b> of the facade seen by the photo meets the design GSD of {dmm:.3g} mm "
+        if share is not None
+        else "No design GSD (no drawing scale given). "
+    )
+    cap = (
+        text + f"(effective photo resolution, worst direction, 1/&sigma;<sub>min</sub> of d(photo px)/d(X, Y): "
+        f"min {lo:.3g}, median {summ['median_m'] * 1000:.3g}, max {hi:.3g} mm per photo pixel; cells of "
+        f"{gsd.step_px} output pixels, interpolated; transparent: not seen). The planning formula is GSD = p R / (f cos &theta;)."
+    )
+    return (
+        head + f'<figure><div class="gsdrow">{svg}{"".join(leg)}</div><figcaption>{cap}</figcaption>'
+        f"</figure></section>",
+        summ,
+    )
 
 
 def _table(head: list[str], rows: list[list[str]], classes: list[str] | None = None) -> str:
     """A data table; cells are already escaped / formatted."""
     classes = classes or [""] * len(rows)
-    return ('<table class="data"><tr>' + "".join(f"<th>{h}</th>" for h in head) + "</tr>"
-            + "".join(f'<tr class="{c}">' + "".join(f"<td>{x}</td>" for x in r) + "</tr>"
-                      for r, c in zip(rows, classes)) + "</table>")
+    return (
+        '<table class="data"><tr>'
+        + "".join(f"<th>{h}</th>" for h in head)
+        + "</tr>"
+        + "".join(f'<tr class="{c}">' + "".join(f"<td>{x}</td>" for x in r) + "</tr>" for r, c in zip(rows, classes))
+        + "</table>"
+    )
 
 
 def _points_table(report: dict) -> str:
     rows, classes = [], []
     pts = _points(report)
-    by_photo = any(p.photo is not None for p in pts)   # a mosaic: say which photo each point is on
+    by_photo = any(p.photo is not None for p in pts)  # a mosaic: say which photo each point is on
     mm = functools.partial(millimetres, digits=2, missing="&mdash;")
     for p in pts:
-        rows.append([esc(p.id)] + ([esc(p.photo)] if by_photo else []) + [
-                     p.role, _num(p.pixel[0], 2), _num(p.pixel[1], 2), _num(p.X, 4), _num(p.Y, 4),
-                     mm(p.residual[0]), mm(p.residual[1]), mm(p.residual_m), mm(p.loo_residual_m),
-                     "yes" if p.outlier else "", esc(p.verdict)])
+        rows.append(
+            [esc(p.id)]
+            + ([esc(p.photo)] if by_photo else [])
+            + [
+                p.role,
+                _num(p.pixel[0], 2),
+                _num(p.pixel[1], 2),
+                _num(p.X, 4),
+                _num(p.Y, 4),
+                mm(p.residual[0]),
+                mm(p.residual[1]),
+                mm(p.residual_m),
+                mm(p.loo_residual_m),
+                "yes" if p.outlier else "",
+                esc(p.verdict),
+            ]
+        )
         classes.append("fail" if p.verdict == "fail" else "")
-    out = ['<section id="points"><h2>Points</h2>', _table(
-        ["id"] + (["photo"] if by_photo else []) + [
-         "role", "x (px)", "y (px)", "X (m)", "Y (m)", "v<sub>X</sub> (mm)", "v<sub>Y</sub> (mm)",
-         "|v| (mm)", "LOO (mm)", "outlier", "verdict"], rows, classes)]
+    out = [
+        '<section id="points"><h2>Points</h2>',
+        _table(
+            ["id"]
+            + (["photo"] if by_photo else [])
+            + [
+                "role",
+                "x (px)",
+                "y (px)",
+                "X (m)",
+                "Y (m)",
+                "v<sub>X</sub> (mm)",
+                "v<sub>Y</sub> (mm)",
+                "|v| (mm)",
+                "LOO (mm)",
+                "outlier",
+                "verdict",
+            ],
+            rows,
+            classes,
+        ),
+    ]
     if report.get("dropped"):
-        out += ["<h3>Dropped points</h3>", _table(["id", "reason"], [[esc(d.get("id")), esc(d.get("reason"))]
-                                                                     for d in report["dropped"]])]
+        out += [
+            "<h3>Dropped points</h3>",
+            _table(["id", "reason"], [[esc(d.get("id")), esc(d.get("reason"))] for d in report["dropped"]]),
+        ]
     if report.get("located"):
         sig = lambda v: _num(v * 1000, 2) if _finite(v) else "&mdash;"  # noqa: E731
-        out += ["<h3>Located points</h3>", _table(
-            ["id", "x (px)", "y (px)", "X (m)", "Y (m)", "&sigma;<sub>X</sub> (mm)", "&sigma;<sub>Y</sub> (mm)"],
-            [[esc(p.get("id")), _num(p.get("x_px"), 2), _num(p.get("y_px"), 2), _num(p.get("X"), 4),
-              _num(p.get("Y"), 4), sig(p.get("sigma_X")), sig(p.get("sigma_Y"))] for p in report["located"]])]
+        out += [
+            "<h3>Located points</h3>",
+            _table(
+                ["id", "x (px)", "y (px)", "X (m)", "Y (m)", "&sigma;<sub>X</sub> (mm)", "&sigma;<sub>Y</sub> (mm)"],
+                [
+                    [
+                        esc(p.get("id")),
+                        _num(p.get("x_px"), 2),
+                        _num(p.get("y_px"), 2),
+                        _num(p.get("X"), 4),
+                        _num(p.get("Y"), 4),
+                        sig(p.get("sigma_X")),
+                        sig(p.get("sigma_Y")),
+                    ]
+                    for p in report["located"]
+                ],
+            ),
+        ]
     return "".join(out) + "</section>"
 
 
@@ -439,36 +598,71 @@ section{break-inside:avoid}nav{display:none}}
 """
 
 
-def render_report_html(report: dict, *, photo: np.ndarray | None = None, camera=None, rectified=None,
-                       gsd=None, title: str | None = None, extra_sections=()) -> str:
+def render_report_html(
+    report: dict,
+    *,
+    photo: np.ndarray | None = None,
+    camera=None,
+    rectified=None,
+    gsd=None,
+    title: str | None = None,
+    extra_sections=(),
+) -> str:
     """The report page as a string (see :func:`write_report_html`)."""
     img = report.get("image") or {}
     name = title or os.path.splitext(os.path.basename(str(img.get("path") or report.get("points_file") or "")))[0]
     photo_html = _photo_section(report, photo, camera)
     gsd_html, gsd_summary = _gsd(gsd, report, None if rectified is None else rectified[1])
-    nav = "".join(f'<a href="#{k}">{v}</a>' for k, v in (
-        ("summary", "Summary"), ("photo", "Photo"), ("residuals", "Residuals"), ("distortion", "Distortion"),
-        ("rectified", "Rectified"), ("gsd", "GSD map"), *((a, t) for a, t, _ in extra_sections),
-        ("points", "Points"), ("warnings", "Warnings")))
+    nav = "".join(
+        f'<a href="#{k}">{v}</a>'
+        for k, v in (
+            ("summary", "Summary"),
+            ("photo", "Photo"),
+            ("residuals", "Residuals"),
+            ("distortion", "Distortion"),
+            ("rectified", "Rectified"),
+            ("gsd", "GSD map"),
+            *((a, t) for a, t, _ in extra_sections),
+            ("points", "Points"),
+            ("warnings", "Warnings"),
+        )
+    )
     created = report.get("created") or time.strftime("%Y-%m-%dT%H:%M:%S")
-    return "".join([
-        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        f"<title>Rectification report &ndash; {esc(name)}</title><style>{_CSS}</style></head><body><main>",
-        f'<header><h1>Rectification report &ndash; {esc(name)}</h1><div class="meta">rectify '
-        f'{esc(report.get("rectify_version", __version__))} &middot; {esc(created)} &middot; facade plane '
-        f"coordinates X right, Y up, metres</div><nav>{nav}</nav></header>",
-        _summary(report, camera, gsd_summary), photo_html, _residual_chart(report), _distortion(camera),
-        _rectified(report, rectified), gsd_html, *(h for _, _, h in extra_sections), _points_table(report),
-        _warnings(report),
-        f"<footer>Written by rectify {esc(__version__)}. Residuals are computed &minus; given facade coordinates. "
-        f"CE90 and NSSDA figures assume circular normal errors (NSSDA, FGDC-STD-007.3-1998).</footer>",
-        "</main></body></html>\n",
-    ])
+    return "".join(
+        [
+            '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">',
+            '<meta name="viewport" content="width=device-width, initial-scale=1">',
+            f"<title>Rectification report &ndash; {esc(name)}</title><style>{_CSS}</style></head><body><main>",
+            f'<header><h1>Rectification report &ndash; {esc(name)}</h1><div class="meta">rectify '
+            f"{esc(report.get('rectify_version', __version__))} &middot; {esc(created)} &middot; facade plane "
+            f"coordinates X right, Y up, metres</div><nav>{nav}</nav></header>",
+            _summary(report, camera, gsd_summary),
+            photo_html,
+            _residual_chart(report),
+            _distortion(camera),
+            _rectified(report, rectified),
+            gsd_html,
+            *(h for _, _, h in extra_sections),
+            _points_table(report),
+            _warnings(report),
+            f"<footer>Written by rectify {esc(__version__)}. Residuals are computed &minus; given facade coordinates. "
+            f"CE90 and NSSDA figures assume circular normal errors (NSSDA, FGDC-STD-007.3-1998).</footer>",
+            "</main></body></html>\n",
+        ]
+    )
 
 
-def write_report_html(path, report: dict, *, photo: np.ndarray | None = None, camera=None,
-                      rectified=None, gsd=None, title: str | None = None, extra_sections=()) -> str:
+def write_report_html(
+    path,
+    report: dict,
+    *,
+    photo: np.ndarray | None = None,
+    camera=None,
+    rectified=None,
+    gsd=None,
+    title: str | None = None,
+    extra_sections=(),
+) -> str:
     """Write the self-contained HTML report; return the path.
 
     Parameters
@@ -485,5 +679,9 @@ def write_report_html(path, report: dict, *, photo: np.ndarray | None = None, ca
     extra_sections : (anchor, nav title, ``<section id=anchor>`` html) tuples inserted before
         the points table (the mosaic's contribution map, for one).
     """
-    return write_text_atomic(path, render_report_html(report, photo=photo, camera=camera, rectified=rectified,
-                                                      gsd=gsd, title=title, extra_sections=extra_sections))
+    return write_text_atomic(
+        path,
+        render_report_html(
+            report, photo=photo, camera=camera, rectified=rectified, gsd=gsd, title=title, extra_sections=extra_sections
+        ),
+    )

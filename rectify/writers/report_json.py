@@ -5,6 +5,7 @@ lists, NaN and infinities become ``null`` (JSON has no NaN; Python's ``json`` wo
 write the invalid token ``NaN``), tuples become lists, paths and datetimes become
 strings, dataclasses become dicts. Written atomically, UTF-8, indent 2.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -63,12 +64,17 @@ def _float_text(x: float) -> str:
 
 
 #: The text of a plain scalar by its exact type, as ``json`` writes it (``ensure_ascii=False``).
-_SCALAR_TEXT = {str: encode_basestring, float: _float_text, int: int.__repr__,
-                bool: lambda b: "true" if b else "false", type(None): lambda _: "null"}
+_SCALAR_TEXT = {
+    str: encode_basestring,
+    float: _float_text,
+    int: int.__repr__,
+    bool: lambda b: "true" if b else "false",
+    type(None): lambda _: "null",
+}
 
 
-_RECORDS_MIN = 50                               # list length from which _records_text is tried
-_ONE_LINE = json.JSONEncoder(ensure_ascii=False, allow_nan=False)   # the C encoder (it has no indent)
+_RECORDS_MIN = 50  # list length from which _records_text is tried
+_ONE_LINE = json.JSONEncoder(ensure_ascii=False, allow_nan=False)  # the C encoder (it has no indent)
 
 
 def _records_text(items, newline: str) -> str | None:
@@ -86,7 +92,7 @@ def _records_text(items, newline: str) -> str | None:
     for d in items:
         if type(d) is not dict or not d or not all(map(plain, map(type, d.values()))):
             return None
-    if not all(type(k) is str for k in set().union(*items)):   # to_jsonable writes str(key)
+    if not all(type(k) is str for k in set().union(*items)):  # to_jsonable writes str(key)
         return None
     try:
         text = _ONE_LINE.encode(items)
@@ -150,7 +156,7 @@ def _append_json(obj: Any, newline: str, out: list[str]) -> None:
             sep = "," + inner
         out.append(newline + "]")
     else:
-        plain = to_jsonable(obj)    # plain types; a str subclass (a StrEnum) comes back as it is
+        plain = to_jsonable(obj)  # plain types; a str subclass (a StrEnum) comes back as it is
         if isinstance(plain, str):
             out.append(encode_basestring(plain))
         else:

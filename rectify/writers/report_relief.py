@@ -8,6 +8,7 @@ recomputed from the report's ``relief`` section (foot point, D, tolerance, exten
 allowed) to green, with rings at the reference depths of :data:`rectify.relief.REFERENCE_DEPTHS_M`
 and the camera's foot point marked. Facade up is up (Y up), as on the photo-plane.
 """
+
 from __future__ import annotations
 
 from html import escape as esc
@@ -47,19 +48,26 @@ def relief_html(section: dict | None, elements=None) -> tuple[str, str, str]:
     if not section or not section.get("pose_known"):
         note = (section or {}).get("note", "no relief allowance was computed")
         return "relief", "Relief", head + f"<p>{esc(note)}</p></section>"
-    parts = [head, f"<p>{esc(section['sentence'])}.</p>",
-             f"<p>Camera {section['distance_m']:.2f} m from the plane, foot point X = {section['foot_point_m'][0]:.2f} m, "
-             f"Y = {section['foot_point_m'][1]:.2f} m, look angle {section['look_angle_deg']:.1f}&deg;; pose from "
-             f"the {esc(section.get('source', 'fit'))}. Allowance = tolerance &times; D / &rho;, displacement = "
-             f"&rho; &times; depth / D.</p>"]
+    parts = [
+        head,
+        f"<p>{esc(section['sentence'])}.</p>",
+        f"<p>Camera {section['distance_m']:.2f} m from the plane, foot point X = {section['foot_point_m'][0]:.2f} m, "
+        f"Y = {section['foot_point_m'][1]:.2f} m, look angle {section['look_angle_deg']:.1f}&deg;; pose from "
+        f"the {esc(section.get('source', 'fit'))}. Allowance = tolerance &times; D / &rho;, displacement = "
+        f"&rho; &times; depth / D.</p>",
+    ]
     if section.get("tolerance_m"):
         parts.append(_map_svg(section, elements))
-    rows = [f"<tr class=\"{'fail' if c['verdict'] == 'fail' else ''}\"><td>{esc(c['id'])}</td><td>{esc(c['layer'])}</td>"
-            f"<td>{1000 * c['depth_m']:.0f}</td><td>{1000 * c['displacement_m']:.1f}</td><td>{esc(c['verdict'])}</td></tr>"
-            for c in section.get("elements", [])]
+    rows = [
+        f'<tr class="{"fail" if c["verdict"] == "fail" else ""}"><td>{esc(c["id"])}</td><td>{esc(c["layer"])}</td>'
+        f"<td>{1000 * c['depth_m']:.0f}</td><td>{1000 * c['displacement_m']:.1f}</td><td>{esc(c['verdict'])}</td></tr>"
+        for c in section.get("elements", [])
+    ]
     if rows:
-        parts.append('<table class="data"><tr><th>element</th><th>layer</th><th>depth mm</th>'
-                     '<th>displacement mm</th><th>verdict</th></tr>' + "".join(rows) + "</table>")
+        parts.append(
+            '<table class="data"><tr><th>element</th><th>layer</th><th>depth mm</th>'
+            "<th>displacement mm</th><th>verdict</th></tr>" + "".join(rows) + "</table>"
+        )
     parts.append("</section>")
     return "relief", "Relief", "".join(parts)
 
@@ -73,22 +81,27 @@ def _map_svg(section: dict, elements) -> str:
     def px(X, Y):
         return (X - x0) / s, (y1 - Y) / s
 
-    out = [f'<svg viewBox="0 0 {w} {h}" width="{w}" height="{h}" xmlns="http://www.w3.org/2000/svg" '
-           f'class="relief-map"><image href="{data_uri(img, "png")}" width="{w}" height="{h}"/>']
+    out = [
+        f'<svg viewBox="0 0 {w} {h}" width="{w}" height="{h}" xmlns="http://www.w3.org/2000/svg" '
+        f'class="relief-map"><image href="{data_uri(img, "png")}" width="{w}" height="{h}"/>'
+    ]
     cx, cy = px(fx, fy)
     for d in REFERENCE_DEPTHS_M:
         rr = section["tolerance_m"] * section["distance_m"] / d / s
         if rr < 2 * (w + h):
-            out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="{rr:.1f}" fill="none" stroke="#333" '
-                       f'stroke-width="0.8" stroke-dasharray="4 3"><title>{100 * d:g} cm allowed inside</title>'
-                       f'</circle>')
+            out.append(
+                f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="{rr:.1f}" fill="none" stroke="#333" '
+                f'stroke-width="0.8" stroke-dasharray="4 3"><title>{100 * d:g} cm allowed inside</title>'
+                f"</circle>"
+            )
     flagged = set(section.get("elements_failed", []))
     for e in elements or ():
         pts = " ".join("%.1f,%.1f" % px(X, Y) for X, Y in e.coords)
         tag = "polygon" if e.kind == "polygon" else "polyline"
         col = "#c00" if e.id in flagged else "#1f3a93"
-        out.append(f'<{tag} points="{pts}" fill="none" stroke="{col}" stroke-width="1.5"><title>{esc(e.id)}</title>'
-                   f'</{tag}>')
+        out.append(
+            f'<{tag} points="{pts}" fill="none" stroke="{col}" stroke-width="1.5"><title>{esc(e.id)}</title></{tag}>'
+        )
     out.append(f'<circle cx="{cx:.1f}" cy="{cy:.1f}" r="4" fill="#000"><title>camera foot point</title></circle>')
     out.append("</svg>")
     return "".join(out)

@@ -6,6 +6,7 @@
   and transform (the report keeps only its summary);
 - :func:`title_fields`: the title block's texts (verdicts, accuracy, tolerance, camera).
 """
+
 from __future__ import annotations
 
 import math
@@ -30,7 +31,7 @@ class SheetPoint:
     """A surveyed point as the sheet draws it (facade metres; residuals fitted - surveyed, m)."""
 
     id: str
-    role: str            # "control", "check" or "dropped"
+    role: str  # "control", "check" or "dropped"
     X: float
     Y: float
     vx: float | None
@@ -59,9 +60,19 @@ def sheet_points(report: dict) -> list[SheetPoint]:
                 flags.append("OUTLIER")
             if e.get("verdict") == "fail":
                 flags.append("over tolerance")
-            out.append(SheetPoint(str(e.get("id", "?")), role, X, Y, _num(e.get("residual_x_m")),
-                                  _num(e.get("residual_y_m")), _num(e.get("residual_m")),
-                                  _num(e.get("loo_residual_m")), ", ".join(flags)))
+            out.append(
+                SheetPoint(
+                    str(e.get("id", "?")),
+                    role,
+                    X,
+                    Y,
+                    _num(e.get("residual_x_m")),
+                    _num(e.get("residual_y_m")),
+                    _num(e.get("residual_m")),
+                    _num(e.get("loo_residual_m")),
+                    ", ".join(flags),
+                )
+            )
     return out
 
 
@@ -72,16 +83,21 @@ def raster_image_path(report: dict, folder: str, source: str) -> str:
     # Only the photo-plane itself: not the side rasters beside it (<stem>.relief.tif, a mosaic's
     # <stem>.mosaic.png), whose stems are longer than the photo-plane's.
     stems = [os.path.splitext(f)[0] for f in files]
-    main = os.path.splitext(os.path.basename(str(raster["path"])))[0] if raster.get("path") else \
-        min(stems, key=len, default=None)
+    main = (
+        os.path.splitext(os.path.basename(str(raster["path"])))[0]
+        if raster.get("path")
+        else min(stems, key=len, default=None)
+    )
     files = [f for f, s in zip(files, stems) if s == main]
     for exts in RASTER_PREFERENCE:
         for name in files:
             if os.path.splitext(name)[1].lower() in exts:
                 path = os.path.join(folder, name)
                 if not os.path.isfile(path):
-                    raise InputFileError(f"{source} lists the image {name}, but {path} does not exist; "
-                                         "keep the report beside its images or give --image")
+                    raise InputFileError(
+                        f"{source} lists the image {name}, but {path} does not exist; "
+                        "keep the report beside its images or give --image"
+                    )
                 return path
     raise InputFileError(f"{source} lists no PNG, JPEG or GeoTIFF of the raster; give --image")
 
@@ -105,13 +121,15 @@ def read_raster_image(path: str, grid: OutputGrid) -> np.ndarray:
     if img.dtype != np.uint8:
         img = (img.astype(np.float64) / np.iinfo(img.dtype).max * 255.0 + 0.5).astype(np.uint8)
     if img.shape[:2] != (grid.height, grid.width):
-        raise InputFileError(f"image {path} is {img.shape[1]} x {img.shape[0]} px but the report's raster is "
-                             f"{grid.width} x {grid.height} px: the image belongs to another run")
+        raise InputFileError(
+            f"image {path} is {img.shape[1]} x {img.shape[0]} px but the report's raster is "
+            f"{grid.width} x {grid.height} px: the image belongs to another run"
+        )
     return img
 
 
 def _read_geotiff(path: str) -> np.ndarray:
-    import rasterio   # heavy third-party import, only for a GeoTIFF underlay
+    import rasterio  # heavy third-party import, only for a GeoTIFF underlay
 
     try:
         with rasterio.open(path) as ds:
@@ -124,8 +142,9 @@ def _read_geotiff(path: str) -> np.ndarray:
         img = np.repeat(img, 3, axis=2)
     img = img[:, :, :3] if img.shape[2] >= 3 else img
     if (mask == 0).any():
-        alpha = mask.astype(img.dtype) if img.dtype == np.uint8 else (mask > 0).astype(img.dtype) * np.iinfo(
-            img.dtype).max
+        alpha = (
+            mask.astype(img.dtype) if img.dtype == np.uint8 else (mask > 0).astype(img.dtype) * np.iinfo(img.dtype).max
+        )
         img = np.dstack([img, alpha])
     return np.ascontiguousarray(img)
 
@@ -139,7 +158,7 @@ def report_gsd_map(report: dict, grid: OutputGrid) -> GsdMap | None:
         image = report.get("image") or {}
         size = (int(image["width"]), int(image["height"])) if camera is None else None
         transform = ProjectiveTransform(report["homography"])
-        step = max(4, int(math.ceil(max(grid.width, grid.height) / 200)))   # ~200 cells across
+        step = max(4, int(math.ceil(max(grid.width, grid.height) / 200)))  # ~200 cells across
         return gsd_map(camera, transform, grid, step, image_size=size)
     except (RectifyError, KeyError, TypeError, ValueError):
         return None
@@ -160,8 +179,10 @@ def resolution_text(report: dict) -> tuple[str | None, str]:
     design = g.get("design_gsd_m") or (report.get("scale") or {}).get("design_gsd_m")
     if g.get("median_m") is None:
         return None, "no GSD map in the report"
-    spread = (f"source GSD {_mm(g.get('min_m'))} to {_mm(g.get('max_m'))}, median {_mm(g.get('median_m'))}"
-              f" (output raster {_mm(_num((report.get('raster') or {}).get('gsd_m')))})")
+    spread = (
+        f"source GSD {_mm(g.get('min_m'))} to {_mm(g.get('max_m'))}, median {_mm(g.get('median_m'))}"
+        f" (output raster {_mm(_num((report.get('raster') or {}).get('gsd_m')))})"
+    )
     if not design or g.get("share_meeting_design") is None:
         return None, spread + "; no design GSD (the report has no drawing scale)"
     share = float(g["share_meeting_design"])
@@ -174,8 +195,9 @@ def title_fields(report: dict) -> dict:
     model = cam.get("model") or {}
     calib = "calibrated" if cam.get("calibrated") else "not calibrated (nominal focal length)"
     size = f"{model.get('width')} x {model.get('height')} px" if model.get("width") else ""
-    camera = "; ".join(s for s in (str(cam.get("name") or "unnamed camera"), calib, size,
-                                   str(cam.get("note") or "")) if s)
+    camera = "; ".join(
+        s for s in (str(cam.get("name") or "unnamed camera"), calib, size, str(cam.get("note") or "")) if s
+    )
     verdict = str(report.get("verdict") or "none")
     tol = report.get("tolerance_m")
     rule = str(report.get("tolerance_rule") or "")
@@ -184,11 +206,14 @@ def title_fields(report: dict) -> dict:
     return {
         "camera": camera,
         "control": f"{report.get('n_control', 0)} points, RMSE {_mm(_num(report.get('rmse_control_m')))}",
-        "check": (f"{report.get('n_check', 0)} points, RMSE {_mm(_num(report.get('rmse_check_m')))}"
-                  if report.get("n_check") else "none"),
+        "check": (
+            f"{report.get('n_check', 0)} points, RMSE {_mm(_num(report.get('rmse_check_m')))}"
+            if report.get("n_check")
+            else "none"
+        ),
         "tolerance": tolerance,
         "verdict": verdict,
-        "resolution_verdict": res_verdict,      # None: the report has no resolution verdict
+        "resolution_verdict": res_verdict,  # None: the report has no resolution verdict
         "resolution": res_text,
         "date": str(report.get("created") or "")[:10],
         "report_version": str(report.get("rectify_version") or "?"),

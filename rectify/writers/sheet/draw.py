@@ -5,11 +5,11 @@ Every function works in paper millimetres: the page's canvas is scaled once
 Vera, the TrueType font shipped inside reportlab, embedded (subset) in the PDF: no system
 font is needed and the sheet looks the same in every viewer.
 """
+
 from __future__ import annotations
 
 import math
 import os
-
 
 from rectify.writers.sheet.layout import MM_PER_PT, Box
 
@@ -26,7 +26,7 @@ PT_PER_MM = 1.0 / MM_PER_PT
 
 def register_fonts() -> None:
     """Register Vera / Vera Bold (TrueType, from reportlab's own fonts folder) once."""
-    import reportlab   # reportlab: ~0.1 s to import, only when a sheet is drawn (start-up of `rectify image`)
+    import reportlab  # reportlab: ~0.1 s to import, only when a sheet is drawn (start-up of `rectify image`)
     from reportlab.pdfbase import pdfmetrics
     from reportlab.pdfbase.ttfonts import TTFont
 
@@ -45,13 +45,24 @@ def start_page(c) -> None:
 
 
 def text_width(s: str, size_mm: float, bold: bool = False) -> float:
-    from reportlab.pdfbase import pdfmetrics   # heavy third-party: see register_fonts
+    from reportlab.pdfbase import pdfmetrics  # heavy third-party: see register_fonts
 
     return pdfmetrics.stringWidth(s, FONT_BOLD if bold else FONT, size_mm)
 
 
-def text(c, s: str, x: float, y: float, size: float = 2.5, *, bold: bool = False, align: str = "left",
-         rgb=INK, angle: float = 0.0, halo: bool = False) -> None:
+def text(
+    c,
+    s: str,
+    x: float,
+    y: float,
+    size: float = 2.5,
+    *,
+    bold: bool = False,
+    align: str = "left",
+    rgb=INK,
+    angle: float = 0.0,
+    halo: bool = False,
+) -> None:
     """One line of text at (x, y) mm (baseline); align left|centre|right; optional white halo
     (for labels over the photo)."""
     font = FONT_BOLD if bold else FONT
@@ -61,7 +72,7 @@ def text(c, s: str, x: float, y: float, size: float = 2.5, *, bold: bool = False
     c.translate(x, y)
     if angle:
         c.rotate(angle)
-    if halo:                                  # render mode is graphics state: keep it inside q ... Q
+    if halo:  # render mode is graphics state: keep it inside q ... Q
         c.saveState()
         c.setStrokeColorRGB(1, 1, 1)
         c.setLineWidth(0.25 * size)
@@ -79,11 +90,21 @@ def text(c, s: str, x: float, y: float, size: float = 2.5, *, bold: bool = False
     c.restoreState()
 
 
-def fit_text(c, s: str, box: Box, size: float = 2.5, *, bold: bool = False, min_size: float = 1.6,
-             pad: float = 1.2, rgb=INK, top: float | None = None) -> None:
+def fit_text(
+    c,
+    s: str,
+    box: Box,
+    size: float = 2.5,
+    *,
+    bold: bool = False,
+    min_size: float = 1.6,
+    pad: float = 1.2,
+    rgb=INK,
+    top: float | None = None,
+) -> None:
     """Text inside ``box``: wrapped to its width, shrunk down to min_size to fit its height.
     ``top`` : baseline of the first line (default: one line below the box's top)."""
-    from reportlab.lib.utils import simpleSplit   # heavy third-party: see register_fonts
+    from reportlab.lib.utils import simpleSplit  # heavy third-party: see register_fonts
 
     font = FONT_BOLD if bold else FONT
     width = box.w - 2 * pad
@@ -179,7 +200,7 @@ def scale_bar(c, x: float, y: float, length_m: float, mm_per_m: float, scale: fl
     Four or five alternating black and white parts, labelled in metres, the scale written below."""
     L = length_m * mm_per_m
     lead = round(length_m / 10 ** math.floor(math.log10(length_m)))
-    n = 4 if lead == 2 else 5                      # parts of 1-2-5 lengths: 2 m in 0.5 m, 5 m in 1 m
+    n = 4 if lead == 2 else 5  # parts of 1-2-5 lengths: 2 m in 0.5 m, 5 m in 1 m
     h = 1.6
     c.setLineWidth(0.2)
     c.setStrokeColorRGB(*INK)
@@ -228,8 +249,9 @@ def key_plan(c, box: Box, facade, tiles, current: int) -> None:
         a, b = p(t.extent[0], t.extent[1]), p(t.extent[2], t.extent[3])
         fill = (0.75, 0.75, 0.75) if t.number == current else None
         rect(c, Box(a[0], a[1], b[0], b[1]), 0.15, fill=fill)
-        text(c, str(t.number), (a[0] + b[0]) / 2, (a[1] + b[1]) / 2 - 0.7, 2.0, align="centre",
-             bold=t.number == current)
+        text(
+            c, str(t.number), (a[0] + b[0]) / 2, (a[1] + b[1]) / 2 - 0.7, 2.0, align="centre", bold=t.number == current
+        )
     a, b = p(X0, Y0), p(X1, Y1)
     rect(c, Box(a[0], a[1], b[0], b[1]), 0.35)
     text(c, "key plan (sheets)", box.x0 + box.w / 2, box.y1 - 2.4, 2.0, align="centre", bold=True)

@@ -14,6 +14,7 @@ Sheet layout (ISO 5457 margins: 20 mm on the left for binding, 10 mm elsewhere):
 - ``drawing``: the rest of the frame less a margin for the grid's tick labels; the
   facade (or one tile of it) is drawn here at scale.
 """
+
 from __future__ import annotations
 
 import math
@@ -23,14 +24,19 @@ from dataclasses import dataclass
 from rectify.errors import SettingsError
 
 #: ISO 216 A series, (short side, long side) in mm.
-PAPER_SIZES_MM = {"A0": (841.0, 1189.0), "A1": (594.0, 841.0), "A2": (420.0, 594.0),
-                  "A3": (297.0, 420.0), "A4": (210.0, 297.0)}
+PAPER_SIZES_MM = {
+    "A0": (841.0, 1189.0),
+    "A1": (594.0, 841.0),
+    "A2": (420.0, 594.0),
+    "A3": (297.0, 420.0),
+    "A4": (210.0, 297.0),
+}
 MM_PER_PT = 25.4 / 72.0
-MARGIN_LEFT_MM, MARGIN_MM = 20.0, 10.0      # ISO 5457: binding edge, other edges
-LABEL_MARGIN_MM = 7.0                       # room for the grid's tick labels around the drawing
-TITLE_W_MM, TITLE_H_MM = 180.0, 62.0        # ISO 7200 title block width; our fields' height
-SIDE_MIN_W_MM = 110.0                       # legend, scale bar and key plan beside the title block
-OVERLAP_MM = 10.0                           # paper overlap between neighbouring sheets
+MARGIN_LEFT_MM, MARGIN_MM = 20.0, 10.0  # ISO 5457: binding edge, other edges
+LABEL_MARGIN_MM = 7.0  # room for the grid's tick labels around the drawing
+TITLE_W_MM, TITLE_H_MM = 180.0, 62.0  # ISO 7200 title block width; our fields' height
+SIDE_MIN_W_MM = 110.0  # legend, scale bar and key plan beside the title block
+OVERLAP_MM = 10.0  # paper overlap between neighbouring sheets
 MAX_SHEETS = 200
 ORIENTATIONS = ("auto", "landscape", "portrait")
 _SIZE_RE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*[x×]\s*(\d+(?:\.\d+)?)\s*(mm)?\s*$", re.IGNORECASE)
@@ -53,7 +59,7 @@ class Box:
     def h(self) -> float:
         return self.y1 - self.y0
 
-    def inset(self, d: float) -> "Box":
+    def inset(self, d: float) -> Box:
         return Box(self.x0 + d, self.y0 + d, self.x1 - d, self.y1 - d)
 
 
@@ -107,8 +113,9 @@ def sheet_frame(width: float, height: float) -> SheetFrame:
     """The layout of a width x height mm sheet; SettingsError when it is too small to draw on."""
     border = Box(MARGIN_LEFT_MM, MARGIN_MM, width - MARGIN_MM, height - MARGIN_MM)
     if border.w < TITLE_W_MM:
-        raise SettingsError(f"paper {width:g} x {height:g} mm is too narrow for the {TITLE_W_MM:g} mm title "
-                            f"block; use A4 or larger")
+        raise SettingsError(
+            f"paper {width:g} x {height:g} mm is too narrow for the {TITLE_W_MM:g} mm title block; use A4 or larger"
+        )
     title = Box(border.x1 - TITLE_W_MM, border.y0, border.x1, border.y0 + TITLE_H_MM)
     if title.x0 - border.x0 >= SIDE_MIN_W_MM:
         side = Box(border.x0, border.y0, title.x0, title.y1)
@@ -118,11 +125,13 @@ def sheet_frame(width: float, height: float) -> SheetFrame:
         side = Box(border.x0, title.y1, border.x1, title.y1 + 34.0)
         band = Box(border.x0, border.y0, border.x1, side.y1)
         spare = Box(border.x0, border.y0, title.x0, title.y1) if title.x0 - border.x0 >= 40 else None
-    drawing = Box(border.x0 + LABEL_MARGIN_MM, band.y1 + LABEL_MARGIN_MM,
-                  border.x1 - LABEL_MARGIN_MM, border.y1 - LABEL_MARGIN_MM)
+    drawing = Box(
+        border.x0 + LABEL_MARGIN_MM, band.y1 + LABEL_MARGIN_MM, border.x1 - LABEL_MARGIN_MM, border.y1 - LABEL_MARGIN_MM
+    )
     if drawing.w < 40 or drawing.h < 40:
-        raise SettingsError(f"paper {width:g} x {height:g} mm leaves no room to draw beside the title block; "
-                            "use a larger paper")
+        raise SettingsError(
+            f"paper {width:g} x {height:g} mm leaves no room to draw beside the title block; use a larger paper"
+        )
     return SheetFrame(width, height, border, band, title, side, drawing, spare)
 
 
@@ -164,8 +173,10 @@ class Tiling:
 
     def to_paper(self, tile: Tile, X, Y):
         """Facade metres -> paper mm on ``tile``'s sheet (numbers or numpy arrays)."""
-        return (tile.origin_mm[0] + (X - tile.extent[0]) * self.mm_per_m,
-                tile.origin_mm[1] - (tile.extent[3] - Y) * self.mm_per_m)
+        return (
+            tile.origin_mm[0] + (X - tile.extent[0]) * self.mm_per_m,
+            tile.origin_mm[1] - (tile.extent[3] - Y) * self.mm_per_m,
+        )
 
     def neighbours(self, tile: Tile) -> dict[str, Tile]:
         """The tiles right, left, above and below ``tile`` (keys "right", "left", "up", "down")."""
@@ -208,9 +219,11 @@ def tile_facade(extent, scale: float, paper: tuple[float, float], orientation: s
     else:
         best = _tiling((X0, Y0, X1, Y1), scale, oriented(paper, orientation))
     if len(best.tiles) > MAX_SHEETS:
-        raise SettingsError(f"the facade ({X1 - X0:.2f} x {Y1 - Y0:.2f} m) at 1:{scale:g} would need "
-                            f"{len(best.tiles)} sheets of {best.frame.width:g} x {best.frame.height:g} mm "
-                            f"(at most {MAX_SHEETS}); choose a smaller scale (larger N) or a larger paper")
+        raise SettingsError(
+            f"the facade ({X1 - X0:.2f} x {Y1 - Y0:.2f} m) at 1:{scale:g} would need "
+            f"{len(best.tiles)} sheets of {best.frame.width:g} x {best.frame.height:g} mm "
+            f"(at most {MAX_SHEETS}); choose a smaller scale (larger N) or a larger paper"
+        )
     return best
 
 
@@ -231,7 +244,7 @@ def _tiling(extent, scale: float, size: tuple[float, float]) -> Tiling:
     if overlap >= 0.5 * min(room_x, room_y):
         raise SettingsError(f"paper {size[0]:g} x {size[1]:g} mm is too small to split the facade on")
     cols = _split(X0, X1, room_x, overlap)
-    rows = _split(Y0, Y1, room_y, overlap)[::-1]          # row 0 is the top of the facade
+    rows = _split(Y0, Y1, room_y, overlap)[::-1]  # row 0 is the top of the facade
     tiles = []
     for r, (ty0, ty1) in enumerate(rows):
         for c, (tx0, tx1) in enumerate(cols):
@@ -245,15 +258,15 @@ def _tiling(extent, scale: float, size: tuple[float, float]) -> Tiling:
 def nice_floor(x: float) -> float:
     """The largest 1, 2 or 5 x 10^n not above x > 0."""
     e = math.floor(math.log10(x))
-    m = max(s for s in (1, 2, 5, 10) if s <= x / 10 ** e * (1 + 1e-12))
-    return m * 10.0 ** e
+    m = max(s for s in (1, 2, 5, 10) if s <= x / 10**e * (1 + 1e-12))
+    return m * 10.0**e
 
 
 def nice_ceil(x: float) -> float:
     """The smallest 1, 2 or 5 x 10^n not below x > 0."""
     e = math.floor(math.log10(x))
-    m = min(s for s in (1, 2, 5, 10) if s >= x / 10 ** e * (1 - 1e-12))
-    return m * 10.0 ** e
+    m = min(s for s in (1, 2, 5, 10) if s >= x / 10**e * (1 - 1e-12))
+    return m * 10.0**e
 
 
 def grid_step_m(scale: float, min_spacing_mm: float = 20.0) -> float:

@@ -16,6 +16,7 @@ that does not fit into numbered sheets; it is never shrunk):
 Then a page with the point table (:mod:`rectify.writers.sheet.points`) and the GSD picture.
 Fonts are TrueType, embedded (:mod:`rectify.writers.sheet.draw`).
 """
+
 from __future__ import annotations
 
 import json
@@ -30,12 +31,30 @@ from PIL import Image
 from rectify import __version__
 from rectify.atomic import atomic_path
 from rectify.errors import InputFileError, OutputError
-from rectify.writers.sheet import draw as d
 from rectify.writers.dxf import grid_from_report
-from rectify.writers.sheet.data import (check_scale, raster_image_path, read_raster_image,
-                                        report_gsd_map, sheet_points, title_fields)
-from rectify.writers.sheet.layout import (ORIENTATIONS, PAPER_SIZES_MM, Box, Tile, Tiling, grid_step_m, grid_values,
-                                          oriented, parse_paper, residual_exaggeration, scale_bar_m, tile_facade)
+from rectify.writers.sheet import draw as d
+from rectify.writers.sheet.data import (
+    check_scale,
+    raster_image_path,
+    read_raster_image,
+    report_gsd_map,
+    sheet_points,
+    title_fields,
+)
+from rectify.writers.sheet.layout import (
+    ORIENTATIONS,
+    PAPER_SIZES_MM,
+    Box,
+    Tile,
+    Tiling,
+    grid_step_m,
+    grid_values,
+    oriented,
+    parse_paper,
+    residual_exaggeration,
+    scale_bar_m,
+    tile_facade,
+)
 from rectify.writers.sheet.points import draw_points_pages
 
 JPEG_QUALITY = 92
@@ -46,9 +65,9 @@ class Placement:
     """Where one sheet put its part of the image: pixel window and paper rectangle (mm)."""
 
     sheet: int
-    cols: tuple[int, int]           # [c0, c1) image columns
-    rows: tuple[int, int]           # [r0, r1) image rows
-    box_mm: Box                     # paper rectangle of those pixels' outer edges
+    cols: tuple[int, int]  # [c0, c1) image columns
+    rows: tuple[int, int]  # [r0, r1) image rows
+    box_mm: Box  # paper rectangle of those pixels' outer edges
 
 
 @dataclass(frozen=True)
@@ -62,10 +81,23 @@ class SheetResult:
     placements: tuple[Placement, ...]
 
 
-def write_sheet_pdf(path, report: dict, image: np.ndarray, grid, *, scale: float, paper: tuple[float, float],
-                    orientation: str = "auto", paper_name: str = "", elements=None, project: str = "",
-                    facade: str = "", exaggeration: float | None = None, gsd=None,
-                    jpeg: bool = False) -> SheetResult:
+def write_sheet_pdf(
+    path,
+    report: dict,
+    image: np.ndarray,
+    grid,
+    *,
+    scale: float,
+    paper: tuple[float, float],
+    orientation: str = "auto",
+    paper_name: str = "",
+    elements=None,
+    project: str = "",
+    facade: str = "",
+    exaggeration: float | None = None,
+    gsd=None,
+    jpeg: bool = False,
+) -> SheetResult:
     """Write the sheet(s) of one facade to ``path`` (atomically).
 
     report : the ``rectify image`` report dict; image : (h, w, 3|4) RGB(A) uint8, the
@@ -81,15 +113,16 @@ def write_sheet_pdf(path, report: dict, image: np.ndarray, grid, *, scale: float
     fields = title_fields(report)
     sheet_name = paper_name or f"{tiling.frame.width:g} x {tiling.frame.height:g} mm"
     sheet_name += " landscape" if tiling.frame.width > tiling.frame.height else " portrait"
-    from reportlab import rl_config   # reportlab, ~0.1 s to import: only when a sheet is drawn (start-up)
+    from reportlab import rl_config  # reportlab, ~0.1 s to import: only when a sheet is drawn (start-up)
 
     d.register_fonts()
     # reportlab's ASCII85 wrapping of images is pure Python without its optional C accelerator
     # (rl_accel) and adds a quarter to the size: write binary streams
     a85, rl_config.useA85 = rl_config.useA85, 0
     try:
-        return _write(path, _Job(report, image, grid, tiling, points, k, fields, project, facade, sheet_name,
-                                 gsd, jpeg, elements))
+        return _write(
+            path, _Job(report, image, grid, tiling, points, k, fields, project, facade, sheet_name, gsd, jpeg, elements)
+        )
     finally:
         rl_config.useA85 = a85
 
@@ -112,13 +145,19 @@ class _Job:
 
 
 def _write(path, job: _Job) -> SheetResult:
-    from reportlab.pdfgen.canvas import Canvas   # heavy third-party: only when a sheet is drawn (start-up)
+    from reportlab.pdfgen.canvas import Canvas  # heavy third-party: only when a sheet is drawn (start-up)
 
     placements = []
     tiling = job.tiling
     with atomic_path(path) as tmp, tempfile.TemporaryDirectory(prefix="rectify-sheet-") as scratch:
-        c = Canvas(tmp, pagesize=(tiling.frame.width / d.MM_PER_PT, tiling.frame.height / d.MM_PER_PT),
-                   pageCompression=1, invariant=1, initialFontName=d.FONT, initialFontSize=2.5)
+        c = Canvas(
+            tmp,
+            pagesize=(tiling.frame.width / d.MM_PER_PT, tiling.frame.height / d.MM_PER_PT),
+            pageCompression=1,
+            invariant=1,
+            initialFontName=d.FONT,
+            initialFontSize=2.5,
+        )
         c.setTitle(f"{job.facade or 'facade'}: rectified photo-plane at 1:{tiling.scale:g}")
         c.setAuthor(job.project or "")
         c.setCreator(f"rectify {__version__}")
@@ -159,9 +198,19 @@ def report_stem(report_path) -> str:
     return name[: -len(".report.json")] if name.endswith(".report.json") else os.path.splitext(name)[0]
 
 
-def sheet_from_report(report_path, out_path=None, *, paper="A3", orientation: str = "auto", scale=None,
-                      elements=None, project: str = "", facade: str | None = None, image_path=None,
-                      exaggeration: float | None = None) -> SheetResult:
+def sheet_from_report(
+    report_path,
+    out_path=None,
+    *,
+    paper="A3",
+    orientation: str = "auto",
+    scale=None,
+    elements=None,
+    project: str = "",
+    facade: str | None = None,
+    image_path=None,
+    exaggeration: float | None = None,
+) -> SheetResult:
     """Write the PDF sheet of an already rectified facade from its ``<stem>.report.json``.
 
     out_path : default ``<stem>.pdf`` beside the report. paper : "A0".."A4" or "WxHmm".
@@ -176,7 +225,7 @@ def sheet_from_report(report_path, out_path=None, *, paper="A3", orientation: st
     grid = grid_from_report(report, report_path)
     size = parse_paper(paper)
     if orientation not in ORIENTATIONS:
-        oriented(size, orientation)          # raises the SettingsError naming the choices
+        oriented(size, orientation)  # raises the SettingsError naming the choices
     denominator = check_scale(report, scale)
     folder = os.path.dirname(os.path.abspath(report_path))
     image_file = os.fspath(image_path) if image_path else raster_image_path(report, folder, report_path)
@@ -186,11 +235,22 @@ def sheet_from_report(report_path, out_path=None, *, paper="A3", orientation: st
     stem = report_stem(report_path)
     out_path = os.fspath(out_path) if out_path else os.path.join(folder, f"{stem}.pdf")
     name = str(paper).strip().upper() if str(paper).strip().upper() in PAPER_SIZES_MM else ""
-    return write_sheet_pdf(out_path, report, image, grid, scale=denominator, paper=size, orientation=orientation,
-                           paper_name=name, elements=elements, project=project or str(report.get("project") or ""),
-                           facade=facade or str(report.get("facade") or stem), exaggeration=exaggeration,
-                           gsd=report_gsd_map(report, grid),
-                           jpeg=os.path.splitext(image_file)[1].lower() in (".jpg", ".jpeg"))
+    return write_sheet_pdf(
+        out_path,
+        report,
+        image,
+        grid,
+        scale=denominator,
+        paper=size,
+        orientation=orientation,
+        paper_name=name,
+        elements=elements,
+        project=project or str(report.get("project") or ""),
+        facade=facade or str(report.get("facade") or stem),
+        exaggeration=exaggeration,
+        gsd=report_gsd_map(report, grid),
+        jpeg=os.path.splitext(image_file)[1].lower() in (".jpg", ".jpeg"),
+    )
 
 
 def facade_sheet_image(data: np.ndarray, valid: np.ndarray | None) -> np.ndarray:
@@ -205,17 +265,39 @@ def facade_sheet_image(data: np.ndarray, valid: np.ndarray | None) -> np.ndarray
     return rgb
 
 
-def write_facade_sheet(path, report: dict, data: np.ndarray, valid, grid, *, paper="A3",
-                       orientation: str = "auto", project: str = "", facade: str = "", elements=None,
-                       gsd=None) -> SheetResult:
+def write_facade_sheet(
+    path,
+    report: dict,
+    data: np.ndarray,
+    valid,
+    grid,
+    *,
+    paper="A3",
+    orientation: str = "auto",
+    project: str = "",
+    facade: str = "",
+    elements=None,
+    gsd=None,
+) -> SheetResult:
     """The sheet of a facade just rectified (``rectify batch``): ``data`` / ``valid`` as
     :func:`rectify.actions.write_products` has them, at the report's drawing scale,
     embedded as JPEG (quality 92) with the outside of the photo left paper white.
     SettingsError when the report has no drawing scale."""
-    return write_sheet_pdf(path, report, facade_sheet_image(data, valid), grid, scale=check_scale(report, None),
-                           paper=parse_paper(paper), orientation=orientation,
-                           paper_name=str(paper).upper() if str(paper).upper() in PAPER_SIZES_MM else "",
-                           elements=elements, project=project, facade=facade, gsd=gsd, jpeg=True)
+    return write_sheet_pdf(
+        path,
+        report,
+        facade_sheet_image(data, valid),
+        grid,
+        scale=check_scale(report, None),
+        paper=parse_paper(paper),
+        orientation=orientation,
+        paper_name=str(paper).upper() if str(paper).upper() in PAPER_SIZES_MM else "",
+        elements=elements,
+        project=project,
+        facade=facade,
+        gsd=gsd,
+        jpeg=True,
+    )
 
 
 # ============================================================================ the image
@@ -238,7 +320,7 @@ def _image_source(part: np.ndarray, jpeg: bool, scratch: str, number: int):
         if not cv2.imwrite(name, cv2.cvtColor(part, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
             raise OutputError(f"cannot write the temporary image {name}")
         return name
-    from reportlab.lib.utils import ImageReader   # heavy third-party: only when a sheet is drawn (start-up)
+    from reportlab.lib.utils import ImageReader  # heavy third-party: only when a sheet is drawn (start-up)
 
     return ImageReader(Image.fromarray(part, "RGBA" if part.shape[2] == 4 else "RGB"))
 
@@ -253,8 +335,14 @@ def _draw_image(c, tiling: Tiling, tile: Tile, image: np.ndarray, grid, jpeg: bo
     part = np.ascontiguousarray(image[r0:r1, c0:c1])
     c.saveState()
     _clip_to_tile(c, tiling, tile)
-    c.drawImage(_image_source(part, jpeg, scratch, tile.number), box.x0, box.y0, box.w, box.h,
-                mask="auto" if part.shape[2] == 4 else None)
+    c.drawImage(
+        _image_source(part, jpeg, scratch, tile.number),
+        box.x0,
+        box.y0,
+        box.w,
+        box.h,
+        mask="auto" if part.shape[2] == 4 else None,
+    )
     c.restoreState()
     return Placement(tile.number, (c0, c1), (r0, r1), box)
 
@@ -285,8 +373,15 @@ def _draw_overlay(c, tiling: Tiling, tile: Tile, points, elements, k: float) -> 
             xe, ye = tiling.to_paper(tile, p.X + k * p.vx, p.Y + k * p.vy)
             d.arrow(c, x, y, xe, ye, 0.25, d.RESIDUAL_RGB)
         d.point_symbol(c, p.role, x, y)
-        d.text(c, p.id, x + 1.6, y + 1.2, 2.0, halo=True,
-               rgb={"control": d.CONTROL_RGB, "check": d.CHECK_RGB}.get(p.role, d.OUTLIER_RGB))
+        d.text(
+            c,
+            p.id,
+            x + 1.6,
+            y + 1.2,
+            2.0,
+            halo=True,
+            rgb={"control": d.CONTROL_RGB, "check": d.CHECK_RGB}.get(p.role, d.OUTLIER_RGB),
+        )
     c.restoreState()
 
 
@@ -350,14 +445,30 @@ def _draw_match_lines(c, tiling: Tiling, tile: Tile) -> None:
             x, _ = tiling.to_paper(tile, X0 if key == "right" else X1, Y0)
             d.line(c, x, b.y0, x, b.y1, 0.3, d.INK, dash)
             label = f"sheet {other.number} {'>' if key == 'right' else '<'}"
-            d.text(c, label, x + (1.2 if key == "right" else -1.2), (b.y0 + b.y1) / 2 + (4 if key == "right" else -4),
-                   2.2, bold=True, halo=True, align="left" if key == "right" else "right")
+            d.text(
+                c,
+                label,
+                x + (1.2 if key == "right" else -1.2),
+                (b.y0 + b.y1) / 2 + (4 if key == "right" else -4),
+                2.2,
+                bold=True,
+                halo=True,
+                align="left" if key == "right" else "right",
+            )
         else:
             _, y = tiling.to_paper(tile, X0, Y0 if key == "up" else Y1)
             d.line(c, b.x0, y, b.x1, y, 0.3, d.INK, dash)
             label = f"sheet {other.number} {'^' if key == 'up' else 'v'}"
-            d.text(c, label, (b.x0 + b.x1) / 2, y + (1.2 if key == "up" else -3.0), 2.2, bold=True, halo=True,
-                   align="centre")
+            d.text(
+                c,
+                label,
+                (b.x0 + b.x1) / 2,
+                y + (1.2 if key == "up" else -3.0),
+                2.2,
+                bold=True,
+                halo=True,
+                align="centre",
+            )
 
 
 # ============================================================================ the band
@@ -371,8 +482,11 @@ def _draw_side(c, tiling: Tiling, tile: Tile, k: float, elements) -> None:
     legend = Box(s.x0, s.y0, s.x1 - key_w, s.y1)
     x, y = legend.x0 + 3, legend.y1 - 4.5
     d.text(c, "Legend", x, y, 2.4, bold=True)
-    rows = [("control", "control point (in the fit), id"), ("check", "check point (not in the fit), id"),
-            ("dropped", "blunder dropped from the fit")]
+    rows = [
+        ("control", "control point (in the fit), id"),
+        ("check", "check point (not in the fit), id"),
+        ("dropped", "blunder dropped from the fit"),
+    ]
     col_w = (legend.w - 6) / 2
     for i, (role, label) in enumerate(rows):
         yy = y - 4.5 - 4.0 * i
@@ -380,8 +494,9 @@ def _draw_side(c, tiling: Tiling, tile: Tile, k: float, elements) -> None:
         d.text(c, label, x + 4.5, yy, 2.0)
     yy = y - 4.5 - 4.0 * len(rows)
     d.arrow(c, x, yy + 0.7, x + 6, yy + 0.7, 0.25, d.RESIDUAL_RGB)
-    d.text(c, f"residual (fitted - surveyed) x {k:g}: 1 mm drawn = {tiling.scale / k:g} mm on the facade",
-           x + 8, yy, 2.0)
+    d.text(
+        c, f"residual (fitted - surveyed) x {k:g}: 1 mm drawn = {tiling.scale / k:g} mm on the facade", x + 8, yy, 2.0
+    )
     yy -= 4.0
     d.haloed_line(c, x - 0.5, yy + 0.7, x + 2.5, yy + 0.7, 0.15)
     d.haloed_line(c, x + 1.0, yy - 0.8, x + 1.0, yy + 2.2, 0.15)
@@ -389,12 +504,18 @@ def _draw_side(c, tiling: Tiling, tile: Tile, k: float, elements) -> None:
     if elements is not None:
         yy -= 4.0
         d.line(c, x - 0.5, yy + 0.7, x + 3.5, yy + 0.7, 0.3, d.ELEMENT_RGB)
-        d.text(c, f"drawn element, id ({len(elements)} from {os.path.basename(elements.source) or 'file'})",
-               x + 4.5, yy, 2.0)
+        d.text(
+            c,
+            f"drawn element, id ({len(elements)} from {os.path.basename(elements.source) or 'file'})",
+            x + 4.5,
+            yy,
+            2.0,
+        )
     bar_x = x + col_w + 4 if legend.w > 150 else x
     bar_y = legend.y0 + 8.0
-    length = d.scale_bar(c, bar_x, bar_y, scale_bar_m(tiling.scale, min(60.0, legend.w - 30)),
-                         tiling.mm_per_m, tiling.scale)
+    length = d.scale_bar(
+        c, bar_x, bar_y, scale_bar_m(tiling.scale, min(60.0, legend.w - 30)), tiling.mm_per_m, tiling.scale
+    )
     d.up_arrow(c, min(bar_x + length + 14, legend.x1 - 6), bar_y, 10.0)
     if split:
         where = Box(s.x1 - key_w, s.y0, s.x1, s.y1) if spare is None else spare
@@ -431,12 +552,22 @@ def _draw_title(c, tiling: Tiling, tile: Tile, f: dict, project: str, facade: st
     d.field(c, box(3, 0, 55), "control points", f["control"], 2.3)
     d.field(c, box(3, 55, 110), "check points", f["check"], 2.3)
     d.field(c, box(3, 110, 180), "tolerance and rule", f["tolerance"], 2.3)
-    d.field(c, box(4, 0, 45), "verdict: geometry", f["verdict"].upper(), 4.2, bold=True,
-            rgb=_verdict_rgb(f["verdict"]))
+    d.field(c, box(4, 0, 45), "verdict: geometry", f["verdict"].upper(), 4.2, bold=True, rgb=_verdict_rgb(f["verdict"]))
     rv = f["resolution_verdict"]
-    d.field(c, box(4, 45, 180), "resolution: no verdict in the report, stated" if rv is None else
-            f"verdict: resolution  {rv.upper()}", f["resolution"], 2.2, rgb=d.INK if rv is None else _verdict_rgb(rv))
+    d.field(
+        c,
+        box(4, 45, 180),
+        "resolution: no verdict in the report, stated" if rv is None else f"verdict: resolution  {rv.upper()}",
+        f["resolution"],
+        2.2,
+        rgb=d.INK if rv is None else _verdict_rgb(rv),
+    )
     d.field(c, box(5, 0, 70), "software", f"rectify {__version__} (report: rectify {f['report_version']})", 2.2)
     d.field(c, box(5, 70, 115), "raster GSD", f["gsd"], 2.2)
-    d.field(c, box(5, 115, 180), "overlap between sheets",
-            f"{tiling.overlap_m * tiling.mm_per_m:g} mm on paper" if n > 1 else "single sheet", 2.2)
+    d.field(
+        c,
+        box(5, 115, 180),
+        "overlap between sheets",
+        f"{tiling.overlap_m * tiling.mm_per_m:g} mm on paper" if n > 1 else "single sheet",
+        2.2,
+    )

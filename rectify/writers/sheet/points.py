@@ -5,19 +5,28 @@ Same paper as the drawing sheets, paper millimetres (the canvas is scaled by
 is long; the GSD picture goes to the right of the table, or on its own page on a narrow
 sheet.
 """
+
 from __future__ import annotations
 
 import numpy as np
 from PIL import Image
 
 from rectify.relief import REFERENCE_DEPTHS_M
-from rectify.writers.sheet import draw as d
 from rectify.writers.report_relief import allowance_image
+from rectify.writers.sheet import draw as d
 from rectify.writers.sheet.layout import Box, SheetFrame, grid_values, nice_ceil
 
-COLUMNS = (("id", 24.0, "left"), ("role", 16.0, "left"), ("X m", 18.0, "right"), ("Y m", 18.0, "right"),
-           ("vX mm", 15.0, "right"), ("vY mm", 15.0, "right"), ("|v| mm", 15.0, "right"),
-           ("LOO mm", 15.0, "right"), ("flag", 34.0, "left"))
+COLUMNS = (
+    ("id", 24.0, "left"),
+    ("role", 16.0, "left"),
+    ("X m", 18.0, "right"),
+    ("Y m", 18.0, "right"),
+    ("vX mm", 15.0, "right"),
+    ("vY mm", 15.0, "right"),
+    ("|v| mm", 15.0, "right"),
+    ("LOO mm", 15.0, "right"),
+    ("flag", 34.0, "left"),
+)
 ROW_MM = 4.2
 TABLE_W = sum(w for _, w, _ in COLUMNS)
 PICTURE_MIN_W = 100.0
@@ -35,16 +44,22 @@ def _stat_lines(report: dict) -> list[str]:
     st = report.get("statistics") or {}
     out = []
     s0 = report.get("sigma0_m")
-    out.append(f"redundancy r = {report.get('redundancy', '-')}, a-posteriori sigma0 = "
-               f"{'-' if s0 is None else f'{s0 * 1000:.2f} mm'}")
+    out.append(
+        f"redundancy r = {report.get('redundancy', '-')}, a-posteriori sigma0 = "
+        f"{'-' if s0 is None else f'{s0 * 1000:.2f} mm'}"
+    )
     for role in ("control", "check"):
         s = st.get(role) or {}
         if s.get("n"):
-            out.append(f"{role}: n = {s['n']}, RMSE X {_mm(s.get('rmse_x'), 2)}, Y {_mm(s.get('rmse_y'), 2)}, "
-                       f"radial {_mm(s.get('rmse_r'), 2)} mm, max |v| {_mm(s.get('max_r'), 2)} mm")
+            out.append(
+                f"{role}: n = {s['n']}, RMSE X {_mm(s.get('rmse_x'), 2)}, Y {_mm(s.get('rmse_y'), 2)}, "
+                f"radial {_mm(s.get('rmse_r'), 2)} mm, max |v| {_mm(s.get('max_r'), 2)} mm"
+            )
     if report.get("ce90_m") is not None:
-        out.append(f"CE90 {_mm(report['ce90_m'], 2)} mm, NSSDA 95 % {_mm(report.get('nssda95_m'), 2)} mm "
-                   f"(from {report.get('accuracy_from', '-')} points, circular normal errors assumed)")
+        out.append(
+            f"CE90 {_mm(report['ce90_m'], 2)} mm, NSSDA 95 % {_mm(report.get('nssda95_m'), 2)} mm "
+            f"(from {report.get('accuracy_from', '-')} points, circular normal errors assumed)"
+        )
     for w in list(report.get("warnings") or [])[:4]:
         out.append(f"warning: {w}")
     return out
@@ -144,9 +159,9 @@ def _gsd_t(v: float, lo: float, hi: float, design: float | None) -> float:
 
 def gsd_picture(c, box: Box, report: dict, gsd, points) -> None:
     """The GSD map as coloured cells in facade metres, with its colour key and the points."""
-    from reportlab.lib.utils import ImageReader   # reportlab, ~0.1 s to import: only when drawn (start-up)
+    from reportlab.lib.utils import ImageReader  # reportlab, ~0.1 s to import: only when drawn (start-up)
 
-    design = ((report.get("gsd_map") or {}).get("design_gsd_m") or (report.get("scale") or {}).get("design_gsd_m"))
+    design = (report.get("gsd_map") or {}).get("design_gsd_m") or (report.get("scale") or {}).get("design_gsd_m")
     vals = gsd.values
     seen = np.isfinite(vals)
     if not seen.any():
@@ -155,9 +170,13 @@ def gsd_picture(c, box: Box, report: dict, gsd, points) -> None:
     lo, hi = float(np.nanmin(vals)), float(np.nanmax(vals))
     X0, Y0, X1, Y1 = gsd.extent
     d.text(c, "Photo resolution over the facade (GSD map)", box.x0, box.y1 - 4, 2.8, bold=True)
-    d.fit_text(c, "effective GSD of the photo, worst direction (1 / smallest singular value of "
-                  "d(photo px)/d(X, Y)), per cell of the output raster", Box(box.x0 - 1.2, box.y1 - 14,
-                                                                               box.x1, box.y1 - 5), 2.1)
+    d.fit_text(
+        c,
+        "effective GSD of the photo, worst direction (1 / smallest singular value of "
+        "d(photo px)/d(X, Y)), per cell of the output raster",
+        Box(box.x0 - 1.2, box.y1 - 14, box.x1, box.y1 - 5),
+        2.1,
+    )
     area = Box(box.x0 + 8, box.y0 + 22, box.x1 - 2, box.y1 - 16)
     k = min(area.w / (X1 - X0), area.h / (Y1 - Y0))
     ox, oy = area.x0, area.y1 - (Y1 - Y0) * k
@@ -198,8 +217,12 @@ def _gsd_key(c, box: Box, lo: float, hi: float, design, report: dict) -> None:
     x = box.x0
     if design:
         stops = [design] + [design * (1 + f) for f in (0.25, 0.5, 1.0)]
-        labels = [f"<= {design * 1000:.1f} mm (design)", f"{stops[1] * 1000:.1f}", f"{stops[2] * 1000:.1f}",
-                  f">= {stops[3] * 1000:.1f} mm"]
+        labels = [
+            f"<= {design * 1000:.1f} mm (design)",
+            f"{stops[1] * 1000:.1f}",
+            f"{stops[2] * 1000:.1f}",
+            f">= {stops[3] * 1000:.1f} mm",
+        ]
     else:
         stops = [lo + (hi - lo) * f / (n - 1) for f in range(n)]
         labels = [f"{s * 1000:.1f}" for s in stops]
@@ -214,20 +237,26 @@ def _gsd_key(c, box: Box, lo: float, hi: float, design, report: dict) -> None:
     g = report.get("gsd_map") or {}
     if g.get("median_m") is not None:
         share = g.get("share_meeting_design")
-        txt = (f"min {g['min_m'] * 1000:.1f}, median {g['median_m'] * 1000:.1f}, max {g['max_m'] * 1000:.1f} mm"
-               + ("" if share is None else f"; {100 * share:.0f} % of the seen facade at or under the design GSD"))
+        txt = f"min {g['min_m'] * 1000:.1f}, median {g['median_m'] * 1000:.1f}, max {g['max_m'] * 1000:.1f} mm" + (
+            "" if share is None else f"; {100 * share:.0f} % of the seen facade at or under the design GSD"
+        )
         d.text(c, txt, box.x0, y - 7.5, 2.0)
 
 
 def relief_picture(c, box: Box, section: dict, points) -> None:
     """The report's relief allowance (tolerance x D / rho) over the facade, with the camera's
     foot point and rings at the reference depths (:func:`rectify.writers.report_relief.allowance_image`)."""
-    from reportlab.lib.utils import ImageReader   # reportlab, ~0.1 s to import: only when drawn (start-up)
+    from reportlab.lib.utils import ImageReader  # reportlab, ~0.1 s to import: only when drawn (start-up)
 
-    d.fit_text(c, f"{section.get('sentence', '')}. Camera {section['distance_m']:.2f} m from the plane, "
-                  f"look angle {section.get('look_angle_deg', 0.0):.1f} deg; allowance = tolerance x D / rho "
-                  "(how far off the plane a detail may stand and stay within the tolerance); dashed rings: "
-                  "the allowance is the depth written on them.", Box(box.x0 - 1.2, box.y1 - 16, box.x1, box.y1), 2.2)
+    d.fit_text(
+        c,
+        f"{section.get('sentence', '')}. Camera {section['distance_m']:.2f} m from the plane, "
+        f"look angle {section.get('look_angle_deg', 0.0):.1f} deg; allowance = tolerance x D / rho "
+        "(how far off the plane a detail may stand and stay within the tolerance); dashed rings: "
+        "the allowance is the depth written on them.",
+        Box(box.x0 - 1.2, box.y1 - 16, box.x1, box.y1),
+        2.2,
+    )
     bgr, _ = allowance_image(section, 600)
     X0, Y0, X1, Y1 = section["extent_m"]
     area = Box(box.x0 + 8, box.y0 + 14, box.x1 - 2, box.y1 - 20)
@@ -238,8 +267,9 @@ def relief_picture(c, box: Box, section: dict, points) -> None:
         return ox + (X - X0) * k, oy + (Y - Y0) * k
 
     a, b = p(X0, Y0), p(X1, Y1)
-    c.drawImage(ImageReader(Image.fromarray(np.ascontiguousarray(bgr[:, :, ::-1]), "RGB")), a[0], a[1],
-                b[0] - a[0], b[1] - a[1])
+    c.drawImage(
+        ImageReader(Image.fromarray(np.ascontiguousarray(bgr[:, :, ::-1]), "RGB")), a[0], a[1], b[0] - a[0], b[1] - a[1]
+    )
     c.saveState()
     clip = c.beginPath()
     clip.rect(a[0], a[1], b[0] - a[0], b[1] - a[1])
@@ -263,5 +293,10 @@ def relief_picture(c, box: Box, section: dict, points) -> None:
         d.point_symbol(c, q.role, x, y, 1.6)
     c.restoreState()
     _axes(c, p, (X0, Y0, X1, Y1), k)
-    d.text(c, "colour: red = little relief allowed (1 cm), yellow, green = 1 m or more (log scale)",
-           area.x0, a[1] - 9.0, 2.0)
+    d.text(
+        c,
+        "colour: red = little relief allowed (1 cm), yellow, green = 1 m or more (log scale)",
+        area.x0,
+        a[1] - 9.0,
+        2.0,
+    )
