@@ -4,12 +4,12 @@ A thin layer over the library (DESIGN.md): it keeps the facades of a project in 
 session, shows them, and calls one library function per action. This script only lays
 out the page; its sections are renderers in the rectify package:
 
-- :mod:`rectify.app.session` -- the session state and the helpers every section uses;
-- :mod:`rectify.app.sidebar` -- facades, drawing scale, save / load;
-- :mod:`rectify.app.pages` -- 1 photo and camera, 3 points, 4 quality;
-- :mod:`rectify.app.marking` -- 2 overview, loupe, quality strip, next point, point form;
-- :mod:`rectify.app.modes` -- the mode switch: control points, lines + known length, tape distances;
-- :mod:`rectify.app.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
+- :mod:`rectify.app.ui.session` -- the session state and the helpers every section uses;
+- :mod:`rectify.app.ui.sidebar` -- facades, drawing scale, save / load;
+- :mod:`rectify.app.ui.pages` -- 1 photo and camera, 3 points, 4 quality;
+- :mod:`rectify.app.ui.marking` -- 2 overview, loupe, quality strip, next point, point form;
+- :mod:`rectify.app.ui.modes` -- the mode switch: control points, lines + known length, tape distances;
+- :mod:`rectify.app.ui.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
 
 The mapping of clicks to photo pixels, the loupe and the points table are plain
 functions in :mod:`rectify.app.state`, the project archive is :mod:`rectify.app.project_zip`
@@ -26,18 +26,18 @@ from pathlib import Path
 
 try:  # the optional [app] extra: without it, one line naming it instead of a traceback
     import streamlit as st
-    import streamlit_image_coordinates  # noqa: F401  (the click component of rectify.app.pages)
+    import streamlit_image_coordinates  # noqa: F401  (the click component of rectify.app.ui.pages)
 except ImportError as err:
     raise SystemExit(f"rectify's app needs {err.name}, which is not installed: pip install 'rectify[app]'") from None
 
-from rectify.app.marking import live_of, section_marking
-from rectify.app.modes import section_geometric, section_geometric_quality, section_mode
-from rectify.app.outputs import section_elements, section_project, section_rectify
-from rectify.app.pages import section_photo, section_points, section_quality
-from rectify.app.relief import section_relief
-from rectify.app.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
-from rectify.app.sidebar import sidebar, undo_buttons
-from rectify.app.targets import section_targets
+from rectify.app.ui.marking import live_of, section_marking
+from rectify.app.ui.modes import section_geometric, section_geometric_quality, section_mode
+from rectify.app.ui.outputs import section_elements, section_project, section_rectify
+from rectify.app.ui.pages import section_photo, section_points, section_quality
+from rectify.app.ui.relief import section_relief
+from rectify.app.ui.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
+from rectify.app.ui.sidebar import sidebar, undo_buttons
+from rectify.app.ui.targets import section_targets
 
 SAMPLES = Path(__file__).with_name("samples")  # the synthetic sample facade
 
@@ -73,7 +73,7 @@ def main() -> None:
             st.info("Upload the photo of the facade (section 1) to mark points on it.")
         else:
             section_marking(f, pdata, vectors)
-            section_targets(f, pdata)  # "Measure all targets" and its review (rectify.app.targets)
+            section_targets(f, pdata)  # "Measure all targets" and its review (rectify.app.ui.targets)
     if quality_error:
         st.subheader("4 · Quality")
         st.error(f"Quality: {quality_error}")
@@ -81,7 +81,7 @@ def main() -> None:
         section_geometric_quality(f, report, notes)
     else:
         section_quality(f, sol, report, notes)
-        section_relief(report)  # the relief allowance map (rectify.app.relief)
+        section_relief(report)  # the relief allowance map (rectify.app.ui.relief)
         if mode != "points":
             section_geometric_quality(f, report, notes)
     # drawn in page order, filled in data order: the elements table's edits count first

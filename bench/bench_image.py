@@ -145,7 +145,7 @@ def timed(fn) -> tuple[float, float]:
 def case_floor(inputs: dict, interp: str) -> tuple[float, float]:
     import cv2
 
-    from rectify.resample import INTERPOLATIONS, Resampler
+    from rectify.resample.resampler import INTERPOLATIONS, Resampler
 
     cam, shot, transform, grid, _ = scene()
     photo = cv2.imread(inputs["photo"], cv2.IMREAD_UNCHANGED)
@@ -157,7 +157,7 @@ def case_floor(inputs: dict, interp: str) -> tuple[float, float]:
 def case_ours(inputs: dict, interp: str | None) -> tuple[float, float]:
     import cv2
 
-    from rectify.resample import DEFAULT_INTERPOLATION, rectify_array
+    from rectify.resample.resampler import DEFAULT_INTERPOLATION, rectify_array
 
     cam, shot, transform, grid, _ = scene()
     photo = cv2.imread(inputs["photo"], cv2.IMREAD_UNCHANGED)
@@ -167,7 +167,7 @@ def case_ours(inputs: dict, interp: str | None) -> tuple[float, float]:
 def case_maps(inputs: dict) -> tuple[float, float]:
     import numpy as np
 
-    from rectify.resample import DEFAULT_TILE, Resampler
+    from rectify.resample.resampler import DEFAULT_TILE, Resampler
 
     cam, shot, transform, grid, _ = scene()
     rs = Resampler(np.zeros((H, W), np.uint8), cam, transform, grid, antialias="off")
@@ -216,7 +216,7 @@ def write_floor(inputs: dict, cache: Path, coarse: bool) -> list[str]:
     """The floor script and its maps (exact, linear, no antialias); its command line."""
     import numpy as np
 
-    from rectify.resample import Resampler
+    from rectify.resample.resampler import Resampler
 
     cam, shot, transform, grid, _ = scene()
     grid = coarse_grid(grid) if coarse else grid
@@ -290,7 +290,7 @@ def run_case(name: str, inputs: dict, work: Path) -> dict:
     if name == "a":
         t = case_floor(inputs, "linear")
     elif name == "a3":
-        from rectify.resample import DEFAULT_INTERPOLATION
+        from rectify.resample.resampler import DEFAULT_INTERPOLATION
 
         t = case_floor(inputs, DEFAULT_INTERPOLATION)
     elif name == "b":

@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from rectify import synthetic  # noqa: E402
 from rectify.grid import OutputGrid  # noqa: E402
 from rectify.homography import ProjectiveTransform  # noqa: E402
-from rectify.resample import INTERPOLATIONS, rectify_array  # noqa: E402
+from rectify.resample.resampler import INTERPOLATIONS, rectify_array  # noqa: E402
 
 
 def ncc(a, b, m):

@@ -18,25 +18,22 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rectify import geometric as geo
-from rectify import photo as photo_io
 from rectify.camera import BrownCamera
-from rectify.control3d import relief_for_solution
 from rectify.errors import InputFileError, SettingsError
+from rectify.formats import photo as photo_io
 from rectify.formats import read_points
 from rectify.formats.camera_files import read_camera
 from rectify.formats.dxf_elements import read_dxf_elements
 from rectify.formats.geojson import write_geojson
 from rectify.formats.lines_csv import read_distances, read_lines
+from rectify.formats.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.formats.points_csv import read_pixels
 from rectify.formats.shapefile import write_shapefile
 from rectify.grid import OutputGrid, auto_extent
 from rectify.gsd_map import gsd_map
-from rectify.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.points import PointSet
-from rectify.products import product_warnings, write_resampled
-from rectify.relief import raster_grid as relief_raster_grid
 from rectify.report import geometric_section, photo_note_lines, raster_report, with_products
-from rectify.resample import DEFAULT_INTERPOLATION, Resampler, decode_scale
+from rectify.resample.resampler import DEFAULT_INTERPOLATION, Resampler, decode_scale
 from rectify.settings import (
     OutputFormat,
     PointsFrame,
@@ -45,9 +42,12 @@ from rectify.settings import (
     choice,
 )
 from rectify.solve import Solution, solve
+from rectify.spatial.control3d import relief_for_solution
+from rectify.spatial.relief import raster_grid as relief_raster_grid
 from rectify.targets.run import points_from_targets
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
 from rectify.writers.float_tif import relief_geotiff_from_section
+from rectify.writers.products import product_warnings, write_resampled
 from rectify.writers.raster_view import read_world_file, world_file_path
 from rectify.writers.report_relief import relief_html
 
@@ -175,7 +175,7 @@ def raster_solve_settings(
 
 
 def photo_resampler(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings) -> Resampler:
-    """The :class:`rectify.resample.Resampler` of one solved photo (decoded) onto ``grid``."""
+    """The :class:`rectify.resample.resampler.Resampler` of one solved photo (decoded) onto ``grid``."""
     camera = solution.camera if solution.camera.calibrated else None
     photo = inputs.photo
     return Resampler(
@@ -266,7 +266,7 @@ def rectify_solution(
     report = _with_decoder_notes(report, inputs, solution)
     side = _relief_raster_writer(out_dir, stem, grid, relief, raster)
     report = with_products(report, [f"{stem}.relief.tif"] if side else [])
-    # The GeoTIFF is compressed band by band while the next band is resampled (rectify.products).
+    # The GeoTIFF is compressed band by band while the next band is resampled (rectify.writers.products).
     files, _, valid = write_resampled(
         out_dir,
         stem,
@@ -314,7 +314,7 @@ def prefetch_imports(*modules: str) -> None:
 
 def decode_for_output(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings) -> PhotoInputs:
     """``inputs`` with its photo decoded at the coarsest JPEG scale the output allows
-    (:func:`rectify.resample.decode_scale`: 1/2, 1/4 or 1/8 when every output pixel covers
+    (:func:`rectify.resample.resampler.decode_scale`: 1/2, 1/4 or 1/8 when every output pixel covers
     at least that many photo pixels; in full otherwise, and for PNG and TIFF)."""
     path = inputs.image_info.get("path")
     if path is None:
@@ -326,7 +326,7 @@ def decode_for_output(inputs: PhotoInputs, solution: Solution, grid, raster: Ras
 
 def _relief_raster_writer(out_dir, stem: str, grid, relief: dict, raster: RasterSettings) -> list:
     """[the writer of ``<stem>.relief.tif``] beside the GeoTIFF when the pose is known
-    (rectify.relief), on a coarse grid over the raster's extent; [] when it is not written."""
+    (rectify.spatial.relief), on a coarse grid over the raster's extent; [] when it is not written."""
     if OutputFormat.TIF not in raster.formats or not relief.get("pose_known"):
         return []
     path = os.path.join(out_dir, f"{stem}.relief.tif")

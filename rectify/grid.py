@@ -14,6 +14,7 @@ Conventions (DESIGN.md, "Coordinate conventions"):
 from __future__ import annotations
 
 import math
+import unicodedata
 from dataclasses import dataclass
 
 import numpy as np
@@ -277,3 +278,17 @@ def auto_extent(
             "give --extent X0,Y0,X1,Y1"
         )
     return (float(x0), float(y0), float(x1), float(y1))
+
+
+def _ascii_name(name: str) -> str:
+    """A CRS name GeoTIFF can hold: ASCII, no quotes or brackets (they would break the WKT)."""
+    s = unicodedata.normalize("NFKD", str(name)).encode("ascii", "ignore").decode("ascii")
+    s = "".join(ch if ch.isprintable() and ch not in '"[]' else " " for ch in s).strip()
+    return " ".join(s.split()) or "facade plane"
+
+
+def local_crs_wkt(name: str) -> str:
+    """WKT1 of the local engineering CRS of one facade (metres, X east = right, Y north = up)."""
+    return (
+        f'LOCAL_CS["{_ascii_name(name)}",LOCAL_DATUM["facade plane",0],UNIT["metre",1],AXIS["X",EAST],AXIS["Y",NORTH]]'
+    )

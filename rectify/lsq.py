@@ -1,5 +1,5 @@
 """Levenberg-Marquardt for the small weighted least-squares problems of rectify: the
-homography's 8 parameters (:mod:`rectify.homography`) and a resection's 6 (:mod:`rectify.pose`).
+homography's 8 parameters (:mod:`rectify.homography`) and a resection's 6 (:mod:`rectify.spatial.pose`).
 
 One loop, so both adjustments damp, accept and stop the same way: Marquardt's scaled damping
 (diag of JᵀJ), a step accepted only when the cost does not rise, the damping raised tenfold until

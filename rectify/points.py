@@ -6,7 +6,7 @@ Conventions (DESIGN.md):
   top-left pixel is (0, 0) (OpenCV), in the frame of the photo the points were marked on;
 - facade (X, Y): metres, X right along the facade as seen from outside, Y up;
 - surveyed 3D (E, N, H): metres in the building's survey system, H up. A facade plane is
-  fitted (:mod:`rectify.facade_plane`) and X, Y are the points' orthogonal projections.
+  fitted (:mod:`rectify.spatial.facade_plane`) and X, Y are the points' orthogonal projections.
 
 The files live in :mod:`rectify.formats`: our CSV (:mod:`rectify.formats.points_csv`),
 QGIS georeferencer ``.points`` (:mod:`rectify.formats.qgis_points`), and
@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from rectify.errors import PointsError
-from rectify.facade_plane import FacadePlane
 from rectify.ids import first_repeat
+from rectify.spatial.facade_plane import FacadePlane
 
 ROLES = ("control", "check", "off")
 MIN_CONTROL = 4

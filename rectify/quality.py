@@ -304,7 +304,7 @@ def data_snooping(omega: float, omega_i: np.ndarray, r: int, n: int, alpha: floa
 
     omega : weighted sum of squared residuals of the fit with all n points, redundancy r;
     omega_i : (n,) the same without point i (NaN: not computable); alpha : family-wise level.
-    Also used by the resection (:func:`rectify.pose.resect`)."""
+    Also used by the resection (:func:`rectify.spatial.pose.resect`)."""
     d2 = r - 2
     diff = np.clip(omega - omega_i, 0.0, None)
     with np.errstate(divide="ignore", invalid="ignore"):

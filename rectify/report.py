@@ -6,7 +6,7 @@
   the warnings of writing them;
 - :func:`geometric_section` -- the ``geometric`` key of a rectification from lines or distances;
 - :func:`mosaic_report` -- several photos of one facade (rectify.mosaic);
-- :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch).
+- :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch.runner).
 
 A point appears in a report as the dict :func:`point_entry` makes of its
 :class:`~rectify.solve.PointResult`; :func:`point_from_entry` reads it back (for drawing
@@ -23,11 +23,11 @@ import math
 import numpy as np
 
 from rectify import __version__
-from rectify.control3d import relief_for_solution
 from rectify.errors import InputFileError
 from rectify.quality import residual_stats
-from rectify.resample import DEFAULT_INTERPOLATION
+from rectify.resample.resampler import DEFAULT_INTERPOLATION
 from rectify.solve import LocatedPoint, PointResult, Solution
+from rectify.spatial.control3d import relief_for_solution
 
 #: Statuses of a facade in a project run.
 FACADE_STATUSES = ("ok", "skipped", "failed")
@@ -370,8 +370,8 @@ def mosaic_section(
 
 # ---------------------------------------------------------------------------- project
 def facade_row(facade, result) -> dict:
-    """One row of the project report: ``facade`` a rectify.project.FacadeEntry, ``result`` a
-    rectify.batch.FacadeResult. Lengths in metres; paths relative to OUTDIR (POSIX)."""
+    """One row of the project report: ``facade`` a rectify.batch.project.FacadeEntry, ``result`` a
+    rectify.batch.runner.FacadeResult. Lengths in metres; paths relative to OUTDIR (POSIX)."""
     r = result.report or {}  # a failed facade has no report
     g = r.get("gsd_map") or {}  # a report read back from an older run may lack these
     raster = r.get("raster") or {}
@@ -418,7 +418,7 @@ def targets_found_automatically(report: dict) -> int | None:
 
 
 def project_report(run) -> dict:
-    """The project report dict of a rectify.batch.ProjectRun (written as ``project.report.json``)."""
+    """The project report dict of a rectify.batch.runner.ProjectRun (written as ``project.report.json``)."""
     p = run.project
     rows = [facade_row(f, r) for f, r in zip(p.facades, run.results)]
     count = lambda key, val: sum(1 for row in rows if row[key] == val)  # noqa: E731

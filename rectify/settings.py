@@ -18,12 +18,12 @@ import math
 from dataclasses import dataclass
 
 from rectify.errors import SettingsError
+from rectify.paper import oriented, parse_paper
 from rectify.tolerance import ToleranceRule, design_gsd_m, graphical_error_m, parse_scale
-from rectify.writers.sheet.layout import oriented, parse_paper
 
 
 class Interpolation(enum.StrEnum):
-    """How the photo is sampled (rectify.resample.INTERPOLATIONS)."""
+    """How the photo is sampled (rectify.resample.resampler.INTERPOLATIONS)."""
 
     NEAREST = "nearest"
     LINEAR = "linear"
@@ -40,7 +40,7 @@ class Antialias(enum.StrEnum):
 
     @property
     def resampler_value(self):
-        """What :class:`rectify.resample.Resampler` takes: "auto", True or False."""
+        """What :class:`rectify.resample.resampler.Resampler` takes: "auto", True or False."""
         return {"auto": "auto", "on": True, "off": False}[self.value]
 
 
@@ -280,7 +280,7 @@ def _extent(extent) -> tuple[float, float, float, float]:
 
 @dataclass(frozen=True)
 class BatchOptions:
-    """How :func:`rectify.batch.run_project` runs the facades.
+    """How :func:`rectify.batch.runner.run_project` runs the facades.
 
     jobs : worker processes (None: all cores; 1 runs in this process)
     scheduler : a Dask scheduler address ("tcp://host:8786") or a dask.distributed Client

@@ -25,11 +25,11 @@ from functools import cached_property
 import numpy as np
 
 from rectify.camera import BrownCamera
-from rectify.control3d import resection_for_solution
 from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
 from rectify.settings import SolveSettings
+from rectify.spatial.control3d import resection_for_solution
 
 DEFAULT_SIGMA_PX = 0.5  # pixels: a point marked by hand on a sharp target
 DEFAULT_SIGMA_M = 0.003  # metres: a reflectorless total-station shot (the paper's R-325N: 3 mm)
@@ -425,7 +425,7 @@ def solve(
 
 def _with_resection(sol: Solution, k_uu) -> Solution:
     """3D control with a calibrated camera: the resection compared with the homography
-    (:mod:`rectify.control3d`), and used for the photo-plane when the points are not coplanar."""
+    (:mod:`rectify.spatial.control3d`), and used for the photo-plane when the points are not coplanar."""
     c3 = resection_for_solution(sol, sol.settings.alpha)
     if c3 is None:
         return sol

@@ -55,7 +55,7 @@ def _texts(at) -> str:
 
 
 def _w(at, name: str) -> str:
-    """The key of a widget drawn from the project (rectify.app.session.wkey) in the last run."""
+    """The key of a widget drawn from the project (rectify.app.ui.session.wkey) in the last run."""
     return f"{name}~{at.session_state['rectify_gen']}"
 
 
@@ -189,7 +189,7 @@ def test_several_facades_survive_reruns():
 
 def test_elements_geojson_and_batch(tmp_path, monkeypatch):
     pytest.importorskip("rectify.elements")
-    pytest.importorskip("rectify.batch")
+    pytest.importorskip("rectify.batch.runner")
     p = _sample_project()
     p["facades"]["sample"]["elements"] = [
         {"element": "w1", "layer": "window", "kind": "polygon", "X": x, "Y": y}
@@ -340,7 +340,7 @@ def test_geometric_mode_missing_inputs_and_bad_rows():
 
 
 def test_loupe_clicks_in_lines_mode_add_a_line():
-    from rectify.app.modes import handle_line_click
+    from rectify.app.ui.modes import handle_line_click
 
     p = _geometric_project("lines")
     at = _app(p)
@@ -349,7 +349,7 @@ def test_loupe_clicks_in_lines_mode_add_a_line():
     # what a loupe click does in lines mode (AppTest cannot click the component)
     ss = at.session_state
     ss["click_target"], ss["line_dir"] = "line end", "v"
-    import rectify.app.modes as modes
+    import rectify.app.ui.modes as modes
 
     saved = modes.ss
     modes.ss = ss

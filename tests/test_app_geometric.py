@@ -77,7 +77,7 @@ def test_two_clicks_make_a_line():
 
 
 def test_clicked_line_in_the_raw_frame():
-    from rectify.photo import display_to_raw
+    from rectify.formats.photo import display_to_raw
 
     f = sup.new_facade("f")
     geo.add_line_click(f, (100.0, 50.0), "h")

@@ -1,4 +1,4 @@
-"""The app's relief section (rectify.app.relief): map and sentence from a live report's
+"""The app's relief section (rectify.app.ui.relief): map and sentence from a live report's
 relief section, "pose unknown" without a calibrated camera."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ import pytest
 
 pytest.importorskip("streamlit")
 
-from rectify.app.relief import relief_view  # noqa: E402
+from rectify.app.ui.relief import relief_view  # noqa: E402
 from rectify.homography import ProjectiveTransform  # noqa: E402
-from rectify.pose import pose_from_homography  # noqa: E402
-from rectify.relief import NO_POSE_NOTE, relief_section  # noqa: E402
+from rectify.spatial.pose import pose_from_homography  # noqa: E402
+from rectify.spatial.relief import NO_POSE_NOTE, relief_section  # noqa: E402
 from rectify.synthetic.relief import relief_scene, relief_shot  # noqa: E402
 from rectify.writers.report_relief import allowance_image  # noqa: E402
 

@@ -221,7 +221,7 @@ def test_clean_rows_and_pointset():
 
 
 def test_rows_in_display_frame_become_raw_points():
-    from rectify.photo import raw_to_display
+    from rectify.formats.photo import raw_to_display
 
     rows = [{"id": "A", "X": 0.0, "Y": 0.0, "role": "control", "x_px": 10.0, "y_px": 5.0}]
     ps, _ = sup.pointset_from_rows(rows, orientation=6, raw_size=(40, 30))
@@ -309,8 +309,8 @@ def test_project_zip_round_trip(tmp_path):
 
 
 def test_project_toml_is_a_batch_project(tmp_path):
+    from rectify.batch.project import load_project
     from rectify.formats import read_points
-    from rectify.project import load_project
 
     p = _project_with_sample()
     p["settings"]["tolerance"] = 'a "quoted" rule\\ \x7f'

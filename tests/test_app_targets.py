@@ -1,4 +1,4 @@
-"""The app's "Measure all targets" (rectify.app.targets, issue 13): the plain functions on a
+"""The app's "Measure all targets" (rectify.app.ui.targets, issue 13): the plain functions on a
 synthetic photo of quadrant targets with exact truth, and one AppTest run on the sample."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from test_app import _app, _no_failure, _sample_project  # the app under AppTest
 
 from rectify.app import state as sup
 from rectify.app.history import History
-from rectify.app.targets import accept, can_measure, measure_rows, proposals_from_result, reject, review_table
-from rectify.photo import raw_to_display
+from rectify.app.ui.targets import accept, can_measure, measure_rows, proposals_from_result, reject, review_table
+from rectify.formats.photo import raw_to_display
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
 from rectify.synthetic.targets import with_markers
 

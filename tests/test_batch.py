@@ -1,4 +1,4 @@
-"""`rectify.batch` on a synthetic survey rendered with known cameras: outputs, accuracy
+"""`rectify.batch.runner` on a synthetic survey rendered with known cameras: outputs, accuracy
 against the truth and OpenCV, skipping, --force, a broken facade, and the same outputs
 in-process, in a process pool and on a Dask cluster."""
 
@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import rasterio
 
-import rectify.batch as batch
-from rectify.batch import STATE_FILE, run_project
+import rectify.batch.runner as batch
+from rectify.batch.project import load_project
+from rectify.batch.runner import STATE_FILE, run_project
 from rectify.formats.camera_files import write_camera
-from rectify.project import load_project
-from rectify.staging import LOCK_FILE
 from rectify.synthetic import facade_texture, find_targets, make_points, oblique_scene, write_points_csv
+from rectify.writers.staging import LOCK_FILE
 
 SIZE = (600, 450)
 GSD = 0.01  # design GSD of 1:100
@@ -149,7 +149,7 @@ def first(survey, tmp_path_factory):
 
 def _files(folder):
     """relative path -> mtime_ns of every file below ``folder`` (not the lock file, which
-    each run rewrites with its pid: rectify.staging.OutputLock)."""
+    each run rewrites with its pid: rectify.writers.staging.OutputLock)."""
     out = {}
     for dp, _, fs in os.walk(folder):
         for f in fs:

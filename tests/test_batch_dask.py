@@ -14,11 +14,11 @@ from pathlib import Path
 import pytest
 from test_interrupt import FACADES, Run, make_project, no_survivors, photo, poll, stages  # noqa: F401
 
-import rectify.batch as batch
-from rectify.batch import STATE_FILE, run_project
+import rectify.batch.runner as batch
+from rectify.batch.project import load_project
+from rectify.batch.runner import STATE_FILE, run_project
 from rectify.errors import SettingsError
-from rectify.project import load_project
-from rectify.staging import STAGING_PREFIX
+from rectify.writers.staging import STAGING_PREFIX
 
 pytest.importorskip("dask.distributed")
 DASK = str(Path(sys.executable).with_name("dask"))

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from test_ortho_readers import write_las
 
-from rectify.batch import run_project
+from rectify.batch.project import load_project
+from rectify.batch.runner import run_project
 from rectify.errors import SettingsError
-from rectify.project import load_project
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 
 

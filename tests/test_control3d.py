@@ -1,4 +1,4 @@
-"""Relief and 3D control sections of a solved photo (rectify.control3d)."""
+"""Relief and 3D control sections of a solved photo (rectify.spatial.control3d)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from rectify.camera import BrownCamera
-from rectify.control3d import relief_for_solution, resection_for_solution, solution_pose
 from rectify.formats import read_points
 from rectify.settings import SolveSettings
 from rectify.solve import solve
+from rectify.spatial.control3d import relief_for_solution, resection_for_solution, solution_pose
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 
 CHECK = ("W9", "W10", "W4")

@@ -8,12 +8,13 @@ import pytest
 
 from rectify.elements import Element, Elements
 from rectify.formats.dxf_elements import read_dxf_elements
+from rectify.formats.dxf_xdata import APPID, LAYER_RELIEF, OWN_LAYERS, parse_xdata
 from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
-from rectify.pose import pose_from_homography
-from rectify.relief import relief_section
+from rectify.spatial.pose import pose_from_homography
+from rectify.spatial.relief import relief_section
 from rectify.synthetic.relief import relief_scene, relief_shot
-from rectify.writers.dxf import APPID, LAYER_RELIEF, OWN_LAYERS, parse_xdata, write_facade_dxf
+from rectify.writers.dxf import write_facade_dxf
 
 TOL = 0.01
 EXTENT = (0.0, 0.0, 8.0, 6.0)

@@ -18,9 +18,9 @@ import tomllib
 import pytest
 
 import rectify
-from rectify.batch import DASK_MISSING, run_project
+from rectify.batch.project import load_project
+from rectify.batch.runner import DASK_MISSING, run_project
 from rectify.errors import SettingsError
-from rectify.project import load_project
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SAMPLES = os.path.join(ROOT, "samples")
@@ -77,7 +77,7 @@ def test_core_modules_import_without_the_extras():
 
 def _project(tmp_path) -> str:
     """A project of the sample photo with its files inside the project folder (paths outside
-    it are refused unless allowed, rectify.project)."""
+    it are refused unless allowed, rectify.batch.project)."""
     for name in ("camera.json", "facade.jpg", "facade_points.csv"):
         shutil.copyfile(os.path.join(SAMPLES, name), tmp_path / name)
     path = tmp_path / "p.toml"

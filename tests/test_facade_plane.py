@@ -1,4 +1,4 @@
-"""Tests for rectify.facade_plane: synthetic facades with a known pose and photos of them."""
+"""Tests for rectify.spatial.facade_plane: synthetic facades with a known pose and photos of them."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rectify.errors import PointsError, RectifyError
-from rectify.facade_plane import HORIZONTAL_COS, FacadePlane, facade_plane_from_xy, fit_facade_plane
+from rectify.spatial.facade_plane import HORIZONTAL_COS, FacadePlane, facade_plane_from_xy, fit_facade_plane
 
 UP = np.array([0.0, 0.0, 1.0])
 EAST = np.array([1.0, 0.0, 0.0])

@@ -10,11 +10,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rectify.errors import InputFileError, OutputError, PointsError, RectifyError
-from rectify.facade_plane import fit_facade_plane
 from rectify.formats import read_points
 from rectify.formats.points_csv import read_pixels, write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.points import ControlPoint, PointSet
+from rectify.spatial.facade_plane import fit_facade_plane
 
 BASIC = """\
 # facade A, measured 2024-05-01

@@ -3,7 +3,7 @@
 the inputs are unchanged, and a command that fails leaves nothing in its output folder.
 
 Commands run in-process through click's CliRunner (with every Python warning recorded;
-rectify.photo catches what the C decoders print on fd 2). A few fixed hostile photos run
+rectify.formats.photo catches what the C decoders print on fd 2). A few fixed hostile photos run
 as real processes, where anything that reaches the terminal would show. Seeded and
 bounded like tests/test_fuzz_readers.py (``RECTIFY_FUZZ_SCALE`` multiplies the examples).
 """

@@ -43,12 +43,12 @@ from fuzz_strategies import (
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from rectify.batch.project import load_project
 from rectify.errors import RectifyError
 from rectify.formats import read_elements, read_points
 from rectify.formats.camera_files import read_camera
 from rectify.formats.lines_csv import read_distances, read_lines
-from rectify.photo import read_header, read_photo
-from rectify.project import load_project
+from rectify.formats.photo import read_header, read_photo
 
 SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 #: RECTIFY_FUZZ_SCALE=10 runs ten times the examples (a deeper run by hand; CI runs 1)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from rectify.errors import DegenerateError, PointsError, SettingsError
+from rectify.formats.photo import raw_to_display
 from rectify.geometric import (
     FacadeLine,
     KnownDistance,
@@ -22,11 +23,10 @@ from rectify.geometric import (
     solve_from_distances,
     solve_from_lines,
 )
-from rectify.photo import raw_to_display
 from rectify.points import ControlPoint, PointSet
-from rectify.products import write_products
 from rectify.solve import SolveSettings
 from rectify.synthetic import oblique_scene, window_grid
+from rectify.writers.products import write_products
 from rectify.writers.report_json import report_json_text
 
 W, H = 12.0, 8.0
@@ -390,7 +390,7 @@ def test_parse_options():
 
 
 def test_lines_to_raw_round_trip():
-    from rectify.photo import lines_to_raw
+    from rectify.formats.photo import lines_to_raw
 
     lines = [FacadeLine("a", 10.0, 20.0, 300.0, 40.0, "h")]
     assert lines_to_raw(lines, 1, 640, 480) == lines
@@ -403,8 +403,8 @@ def test_rendered_photo_through_the_raster_pipeline(tmp_path):
     """A rendered photo rectified from lines + one distance with the library's resampling:
     the targets land where the truth says (relative to the datum point A)."""
     from rectify import actions
+    from rectify.formats.photo import Photo
     from rectify.gsd_map import gsd_map
-    from rectify.photo import Photo
     from rectify.synthetic import find_targets
 
     texture, shot = oblique_scene(

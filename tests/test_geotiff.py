@@ -11,8 +11,8 @@ from affine import Affine
 from rasterio.enums import ColorInterp
 
 from rectify import __version__
-from rectify.grid import OutputGrid
-from rectify.writers.geotiff import FACADE_CRS_NOTE, GeoTiffWriter, local_crs_wkt, tags_from_report, write_geotiff
+from rectify.grid import OutputGrid, local_crs_wkt
+from rectify.writers.geotiff import FACADE_CRS_NOTE, GeoTiffWriter, tags_from_report, write_geotiff
 from rectify.writers.raster_view import read_world_file, write_view
 
 

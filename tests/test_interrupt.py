@@ -26,8 +26,8 @@ import pytest
 import rasterio
 from helpers import every_other, write_facade_photo
 
-from rectify.batch import STATE_FILE
-from rectify.staging import STAGING_PREFIX
+from rectify.batch.runner import STATE_FILE
+from rectify.writers.staging import STAGING_PREFIX
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="signals and /proc: Linux")
 
@@ -315,9 +315,9 @@ def test_image_failing_rerun_leaves_the_folder_as_it_was(photo, tmp_path, monkey
     5 mm report and DXF."""
     from helpers import invoke
 
-    from rectify import products
     from rectify.cli import cli
     from rectify.errors import OutputError
+    from rectify.writers import products
 
     out = tmp_path / "out"
     r = invoke(cli, *image_args(photo, out))

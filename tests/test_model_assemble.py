@@ -24,12 +24,12 @@ from test_model_support import (
 )
 
 from rectify.errors import SettingsError
-from rectify.facade_plane import FacadePlane
 from rectify.geometry import signed_area
 from rectify.grid import OutputGrid
 from rectify.model.assemble import build_model, split_by_extent
 from rectify.model.building import Building
 from rectify.model.raster import GREY_BGR, FacadeRaster
+from rectify.spatial.facade_plane import FacadePlane
 from rectify.writers.geotiff import write_geotiff
 
 

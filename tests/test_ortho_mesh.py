@@ -13,9 +13,9 @@ import pytest
 from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
 from rectify.ortho.mesh import mesh_ortho
-from rectify.pose import pose_from_homography, resect
 from rectify.quality import residual_stats
-from rectify.relief import ReliefAllowance
+from rectify.spatial.pose import pose_from_homography, resect
+from rectify.spatial.relief import ReliefAllowance
 from rectify.synthetic import find_targets
 from rectify.synthetic.relief import relief_scene, relief_shot
 

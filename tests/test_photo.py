@@ -1,4 +1,4 @@
-"""rectify.photo: raw-frame decoding, EXIF orientation of points, decompression bombs."""
+"""rectify.formats.photo: raw-frame decoding, EXIF orientation of points, decompression bombs."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from PIL import Image
 
 from rectify.errors import ImageError, InputFileError, RectifyError
-from rectify.photo import apply_orientation, display_size, display_to_raw, raw_to_display, read_photo
+from rectify.formats.photo import apply_orientation, display_size, display_to_raw, raw_to_display, read_photo
 
 W, H = 50, 30
 

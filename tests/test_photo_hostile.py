@@ -1,4 +1,4 @@
-"""rectify.photo against hostile photos (issue 16, F8-F11): a cut JPEG/PNG/TIFF, a PNG bomb
+"""rectify.formats.photo against hostile photos (issue 16, F8-F11): a cut JPEG/PNG/TIFF, a PNG bomb
 that declares 30000 x 30000 pixels, floating-point TIFFs, a corrupt EXIF block."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import pytest
 from refusal import assert_clean, assert_refused, run_cli
 
 from rectify.errors import ImageError
-from rectify.photo import read_header, read_photo
+from rectify.formats.photo import read_header, read_photo
 
 SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 PHOTO = SAMPLES / "facade.jpg"
@@ -104,7 +104,7 @@ def test_f9_bomb_refused_from_the_header_without_decoding(tmp_path):
     # VmHWM, not ru_maxrss: Linux carries the parent's peak into ru_maxrss across exec, so after
     # a heavy test on the same xdist worker ru_maxrss says 1.4 GB for a process that used 70 MB.
     code = (
-        "import resource, sys\nfrom rectify.photo import read_photo\nfrom rectify.errors import ImageError\n"
+        "import resource, sys\nfrom rectify.formats.photo import read_photo\nfrom rectify.errors import ImageError\n"
         "try:\n    read_photo(sys.argv[1])\nexcept ImageError as e:\n    print(e)\n"
         "try:\n    print(next(int(ln.split()[1]) for ln in open('/proc/self/status') if ln.startswith('VmHWM:')))\n"
         "except OSError:\n"

@@ -1,4 +1,4 @@
-"""rectify.pool's process pool (issue 15, "rectify batch keeps the machine busy"): the fork
+"""rectify.batch.pool's process pool (issue 15, "rectify batch keeps the machine busy"): the fork
 server starts ahead of the pool, one task runs in the batch process while the workers
 start, every result reaches ``done`` in the batch's main thread, a dead worker is a failed
 task, an interrupt in the local task stops the workers."""
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from rectify import pool
+from rectify.batch import pool
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="fork server and /proc: Linux")
 

@@ -1,4 +1,4 @@
-"""Camera pose from K^-1 H and by resection (rectify.pose), against synthetic ground truth."""
+"""Camera pose from K^-1 H and by resection (rectify.spatial.pose), against synthetic ground truth."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import pytest
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, DegenerateError
 from rectify.homography import ProjectiveTransform
-from rectify.pose import pose_from_homography, resect
 from rectify.quality import adjust, check_residuals, residual_stats
+from rectify.spatial.pose import pose_from_homography, resect
 from rectify.synthetic.relief import relief_scene, relief_shot
 
 

@@ -15,9 +15,9 @@ from test_solve import grid_xy, pointset, rows_for, scene
 from rectify.actions import output_grid, raster_report
 from rectify.errors import RectifyError
 from rectify.gsd_map import gsd_map
-from rectify.products import write_products
 from rectify.settings import RasterSettings, SolveSettings
 from rectify.solve import solve
+from rectify.writers.products import write_products
 
 
 def _products(raster):
@@ -63,7 +63,7 @@ def test_side_output_failure_waits_for_the_geotiff(tmp_path):
 def _resampled_case(raster, size=(1600, 1200)):
     """A textured photo of the solved scene, its inputs, solution, grid and report."""
     from rectify.actions import PhotoInputs
-    from rectify.photo import Photo
+    from rectify.formats.photo import Photo
 
     cam, shot = scene()
     sol = solve(pointset(rows_for(shot, grid_xy(), {0, 6, 28, 34, 17, 3, 31})), cam, size, SolveSettings(scale="1:50"))
@@ -84,7 +84,7 @@ def _resampled_case(raster, size=(1600, 1200)):
 
 def test_streamed_geotiff_equals_the_resampled_raster(tmp_path):
     from rectify.actions import photo_resampler
-    from rectify.products import write_resampled
+    from rectify.writers.products import write_resampled
 
     raster = RasterSettings(gsd_m=0.02, formats=("tif", "jpg"), extent=(-6.0, -4.0, 18.0, 12.0))  # beyond the photo
     inputs, sol, grid, report = _resampled_case(raster)
@@ -114,7 +114,7 @@ def test_streamed_geotiff_equals_the_resampled_raster(tmp_path):
 
 def test_a_failure_while_resampling_leaves_no_geotiff_and_no_thread(tmp_path):
     from rectify.actions import photo_resampler
-    from rectify.products import write_resampled
+    from rectify.writers.products import write_resampled
 
     raster = RasterSettings(gsd_m=0.01, formats=("tif", "png"))
     inputs, sol, grid, report = _resampled_case(raster)

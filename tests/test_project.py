@@ -7,8 +7,8 @@ import os
 
 import pytest
 
+from rectify.batch.project import _PROJECT_KEYS, SCHEMA_MARKDOWN, check_facade_id, load_project, schema_markdown
 from rectify.errors import InputFileError, RectifyError, SettingsError
-from rectify.project import _PROJECT_KEYS, SCHEMA_MARKDOWN, check_facade_id, load_project, schema_markdown
 from rectify.settings import SolveSettings
 
 MINIMAL = """\
@@ -83,7 +83,7 @@ def test_minimal_issue_example(root, tmp_path_factory, monkeypatch):
 
 
 def test_every_key(root):
-    from rectify.actions import DEFAULT_FORMATS
+    from rectify.settings import DEFAULT_FORMATS
 
     p = load_project(
         write(
@@ -386,7 +386,7 @@ def test_building_must_be_a_table(root):
 
 # ---------------------------------------------------------------------------- documentation
 def test_schema_documents_every_key():
-    from rectify import project
+    from rectify.batch import project
 
     doc = schema_markdown()
     assert doc == SCHEMA_MARKDOWN and doc.startswith("### Project file")

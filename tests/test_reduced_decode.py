@@ -14,7 +14,7 @@ from helpers import invoke
 
 from rectify.actions import RasterSettings, load_inputs, rectify_photo
 from rectify.cli import cli
-from rectify.photo import is_colour_jpeg, read_photo
+from rectify.formats.photo import is_colour_jpeg, read_photo
 
 SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 PHOTO, POINTS, CAMERA = SAMPLES / "facade.jpg", SAMPLES / "facade_points.csv", SAMPLES / "camera.json"

@@ -1,4 +1,4 @@
-"""Relief allowance (rectify.relief) and its GeoTIFF (rectify.writers.float_tif)."""
+"""Relief allowance (rectify.spatial.relief) and its GeoTIFF (rectify.writers.float_tif)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ from rectify.elements import Element, Elements
 from rectify.errors import ElementsError
 from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
-from rectify.pose import pose_from_homography
-from rectify.relief import NO_POSE_NOTE, ReliefAllowance, element_checks, relief_section, summary_line
+from rectify.spatial.pose import pose_from_homography
+from rectify.spatial.relief import NO_POSE_NOTE, ReliefAllowance, element_checks, relief_section, summary_line
 from rectify.synthetic.relief import relief_scene, relief_shot
 from rectify.writers.float_tif import relief_geotiff
 
@@ -143,7 +143,7 @@ def test_geotiff_from_the_report_section_equals_the_pose_one(case, tmp_path):
 
 
 def test_relief_raster_grid_is_coarse_and_exact_at_its_cell_centres(case):
-    from rectify.relief import RASTER_MAX_SIDE, raster_grid, section_rasters
+    from rectify.spatial.relief import RASTER_MAX_SIDE, raster_grid, section_rasters
 
     _, _, pose, _, _ = case
     fine = OutputGrid.from_extent(0.0, 0.0, 8.0, 6.0, 0.001)  # 8000 x 6000 px

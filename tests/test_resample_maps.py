@@ -1,4 +1,4 @@
-"""rectify.resample: source maps interpolated from coarse nodes, against the exact float64 chain.
+"""rectify.resample.resampler: source maps interpolated from coarse nodes, against the exact float64 chain.
 
 Every test compares every pixel of every tile of its grid with ``Resampler.source_points``
 (float64, camera.distort), the maps brought back from the level they address to
@@ -20,7 +20,7 @@ from rectify import synthetic
 from rectify.camera import BrownCamera
 from rectify.grid import OutputGrid, auto_extent
 from rectify.homography import ProjectiveTransform
-from rectify.resample import MAP_TOLERANCE, NODE_SPACINGS, Resampler
+from rectify.resample.resampler import MAP_TOLERANCE, NODE_SPACINGS, Resampler
 
 # The bench camera (bench/bench_image.py): Huawei P20 Pro of the method paper, off-centre
 # principal point, Agisoft P1 P2 as OpenCV p1 p2.

@@ -1,4 +1,4 @@
-"""rectify batch schedules the longest facade first (rectify.schedule): the cost of a facade
+"""rectify batch schedules the longest facade first (rectify.batch.schedule): the cost of a facade
 from its photos' headers (pixels, never decoded), the photo count and its output pixels."""
 
 from __future__ import annotations
@@ -7,9 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
-from rectify import schedule
-from rectify.batch import FacadeTask
-from rectify.project import FacadeEntry, PhotoEntry
+from rectify.batch.project import FacadeEntry, PhotoEntry
+from rectify.batch import schedule
+from rectify.batch.runner import FacadeTask
 from rectify.settings import RasterSettings, SolveSettings
 from rectify.synthetic import points_csv_text
 

@@ -14,9 +14,9 @@ import pytest
 from helpers import invoke
 
 from rectify.app import project_zip as pz
+from rectify.batch.project import load_project
 from rectify.cli import cli
 from rectify.errors import InputFileError, RectifyError, SettingsError
-from rectify.project import load_project
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 SECRET = "TOPSECRET-" + "q" * 200  # what a system file the project must not reach holds
@@ -221,7 +221,7 @@ def _plant_state(folder, files):
 
 
 def test_batch_never_deletes_through_a_symlinked_facade_folder(survey, tmp_path):
-    from rectify.batch import run_project
+    from rectify.batch.runner import run_project
 
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
@@ -242,7 +242,7 @@ def test_batch_never_deletes_through_a_symlinked_facade_folder(survey, tmp_path)
 def test_batch_deletes_only_its_own_files(survey, tmp_path):
     """A planted state file in the real facade folder lists other files, names climbing
     out and a link to a file outside: the batch deletes none of them."""
-    from rectify.batch import run_project
+    from rectify.batch.runner import run_project
 
     out = tmp_path / "out"
     (out / "south").mkdir(parents=True)
@@ -265,7 +265,7 @@ def test_batch_deletes_only_its_own_files(survey, tmp_path):
 
 def test_batch_refuses_a_symlinked_model_folder(tmp_path):
     from rectify.errors import OutputError
-    from rectify.staging import real_subfolder
+    from rectify.writers.staging import real_subfolder
 
     (tmp_path / "elsewhere").mkdir()
     (tmp_path / "out").mkdir()
@@ -276,7 +276,7 @@ def test_batch_refuses_a_symlinked_model_folder(tmp_path):
 
 
 def test_lock_is_exclusive_and_names_the_holder(tmp_path):
-    from rectify.staging import OutputBusyError, OutputLock
+    from rectify.writers.staging import OutputBusyError, OutputLock
 
     with OutputLock(str(tmp_path)):
         with pytest.raises(OutputBusyError) as e:

@@ -23,17 +23,10 @@ from pypdf import PdfReader
 
 from rectify.cli import cli
 from rectify.errors import SettingsError
+from rectify.paper import PAPER_SIZES_MM, oriented, parse_paper
 from rectify.writers.dxf import grid_from_report
 from rectify.writers.sheet.data import report_gsd_map, resolution_text, sheet_points
-from rectify.writers.sheet.layout import (
-    MM_PER_PT,
-    OVERLAP_MM,
-    PAPER_SIZES_MM,
-    oriented,
-    parse_paper,
-    residual_exaggeration,
-    tile_facade,
-)
+from rectify.writers.sheet.layout import MM_PER_PT, OVERLAP_MM, residual_exaggeration, tile_facade
 from rectify.writers.sheet.pdf import sheet_from_report
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,11 +14,11 @@ from rectify.actions import output_grid, raster_report
 from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
 from rectify.gsd_map import gsd_map
 from rectify.points import ControlPoint, PointSet
-from rectify.products import write_products
 from rectify.report import point_entry, point_from_entry, report_points, solve_report
 from rectify.settings import Interpolation, OutputFormat, RasterSettings, SolveSettings
 from rectify.solve import solve
 from rectify.synthetic import SyntheticShot, make_camera, make_points
+from rectify.writers.products import write_products
 
 STRONG = {"k1": -0.32, "k2": 0.12, "p1": 0.0008, "p2": -0.0005, "k3": -0.02}
 

@@ -13,7 +13,7 @@ from PIL import Image
 from rectify.cli import cli
 from rectify.formats import read_points
 from rectify.formats.camera_files import write_camera
-from rectify.photo import raw_to_display
+from rectify.formats.photo import raw_to_display
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
 from rectify.synthetic.targets import with_markers
 from rectify.targets.coords import MarkerRule, read_coordinates

@@ -12,10 +12,10 @@ import cv2
 import pytest
 from helpers import invoke
 
+from rectify.batch.project import load_project
 from rectify.cli import cli
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import write_camera
-from rectify.project import load_project
 from rectify.synthetic import facade_texture, oblique_scene
 from rectify.synthetic.targets import with_markers
 

@@ -26,12 +26,12 @@ import numpy as np
 
 from rectify.app.state import clean_rows, is_marked, rows_from_pointset
 from rectify.errors import PointsError
-from rectify.facade_plane import fit_facade_plane
 from rectify.formats import read_points
+from rectify.formats.photo import raw_to_display
 from rectify.formats.points_csv import read_points_table
 from rectify.formats.qgis_points import is_qgis_table
-from rectify.photo import raw_to_display
 from rectify.points import ROLES
+from rectify.spatial.facade_plane import fit_facade_plane
 
 FIELDS = ("X", "Y", "role", "x_px", "y_px")
 

@@ -28,8 +28,8 @@ import numpy as np
 from rectify import geometric as geo
 from rectify.app.state import cell_number, is_marked, next_free_id
 from rectify.errors import PointsError, RectifyError, SettingsError
+from rectify.formats.photo import lines_to_raw, pixels_to_raw, raw_to_display
 from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance, check_distance_pair
-from rectify.photo import lines_to_raw, pixels_to_raw, raw_to_display
 
 MODES = {"points": "Control points", "lines": "Lines + known length", "distances": "Tape distances"}
 LINE_COLUMNS = ("id", "x1_px", "y1_px", "x2_px", "y2_px", "direction")

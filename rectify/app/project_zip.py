@@ -5,7 +5,7 @@ Saved atomically (:func:`save_project_zip`) and unpacked only inside its own fol
 ``rectify batch`` layout (project.toml, photos/, points/, cameras/) the archive holds
 ``app/state.json``, the app's own state (unfinished points, elements, loupe), from which
 :func:`load_project_zip` restores a session exactly; an archive without it is read
-through :func:`rectify.project.load_project`.
+through :func:`rectify.batch.project.load_project`.
 
 The session data it stores (facades, points rows) is that of :mod:`rectify.app.state`.
 """
@@ -33,11 +33,11 @@ from rectify.app.state import (
     safe_file_name,
 )
 from rectify.atomic import atomic_path, write_bytes_atomic
+from rectify.batch.project import load_project
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats import read_points
+from rectify.formats.photo import read_header
 from rectify.formats.points_csv import write_points_csv
-from rectify.photo import read_header
-from rectify.project import load_project
 
 STATE_FILE = "app/state.json"
 STATE_VERSION = 1
@@ -58,7 +58,7 @@ def _toml(v) -> str:
 
 
 def project_toml(project: dict, paths: dict) -> str:
-    """project.toml (the schema of :mod:`rectify.project`) for the facades that have a
+    """project.toml (the schema of :mod:`rectify.batch.project`) for the facades that have a
     photo. ``paths`` : facade id -> {"image", "points", "camera_file" | None,
     "camera_preset" | None}, paths inside the zip."""
     s = project["settings"]
@@ -93,7 +93,7 @@ def project_toml(project: dict, paths: dict) -> str:
         if p.get("camera_preset") or p.get("camera_file"):
             lines.append(f"camera = {_toml(fid + '-camera')}")
     body = (project.get("building_toml") or "").strip()
-    if body:  # the 3D model's table, as the user typed it (checked by rectify.project)
+    if body:  # the 3D model's table, as the user typed it (checked by rectify.batch.project)
         lines += ["", body if body.startswith("[building") else "[building]\n" + body]
     return "\n".join(lines) + "\n"
 
@@ -248,7 +248,7 @@ def load_project_zip(source, dest) -> tuple[dict, list[str]]:
 
     An archive saved by the app restores everything from app/state.json; any other
     archive with a project.toml (``rectify batch``'s schema) is read with
-    :func:`rectify.project.load_project`, taking the first photo of each facade.
+    :func:`rectify.batch.project.load_project`, taking the first photo of each facade.
     """
     dest = Path(dest)
     names = safe_extract(source, dest)

@@ -15,7 +15,7 @@ and unpacked only inside its own folder) is :mod:`rectify.app.project_zip`; its 
 re-exported here (``app_support.load_project_zip`` etc.) for the app and older callers.
 
 Pixel conventions. Photo pixels (u, v) are those of the photo *as displayed* (EXIF
-orientation applied; :func:`rectify.photo.display_to_raw` converts to the raw frame the
+orientation applied; :func:`rectify.formats.photo.display_to_raw` converts to the raw frame the
 library works in), u right, v down, the centre of the top-left pixel = (0, 0).
 ``streamlit-image-coordinates`` reports a click as ``MouseEvent.offsetX/offsetY``: whole
 CSS pixels d of the image as shown, plus the shown ``width`` and ``height``. A pointer at
@@ -41,12 +41,12 @@ import cv2
 import numpy as np
 
 from rectify.atomic import write_bytes_atomic
+from rectify.batch.project import check_facade_id
 from rectify.errors import PointsError, SettingsError
 from rectify.formats import read_points
 from rectify.formats.camera_files import read_camera
-from rectify.photo import display_to_raw, raw_to_display, read_header
+from rectify.formats.photo import display_to_raw, raw_to_display, read_header
 from rectify.points import ControlPoint, PointSet
-from rectify.project import check_facade_id
 from rectify.writers.raster_view import downsample, to_uint8
 
 POINT_COLUMNS = ("id", "X", "Y", "role", "x_px", "y_px")

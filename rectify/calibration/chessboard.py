@@ -2,7 +2,7 @@
 
 Pipeline (:func:`calibrate_chessboard`):
 
-1. Read every photo in its raw sensor frame (:func:`rectify.photo.read_photo`; the EXIF
+1. Read every photo in its raw sensor frame (:func:`rectify.formats.photo.read_photo`; the EXIF
    orientation is *not* applied, because the calibration belongs to the sensor).
 2. Find the board's inner corners (:func:`find_corners`): ``cv2.findChessboardCorners``
    (``findChessboardCornersSB`` when it fails), on a reduced copy of a large photo, then

@@ -18,7 +18,7 @@ import numpy as np
 from rectify.atomic import write_bytes_atomic
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, ImageError, InputFileError, SettingsError
-from rectify.photo import read_photo
+from rectify.formats.photo import read_photo
 
 #: A view is never an outlier while its RMS is below this (noise-free synthetic views
 #: have tiny RMS, and 3 x a tiny median means nothing).

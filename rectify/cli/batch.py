@@ -7,10 +7,10 @@ import sys
 
 import click
 
-from rectify.batch import COVER_FILE, DASK_MISSING, run_project
+from rectify.batch.project import load_project
+from rectify.batch.runner import COVER_FILE, DASK_MISSING, run_project
 from rectify.cli.output import progress_bar
 from rectify.errors import SettingsError
-from rectify.project import load_project
 from rectify.writers.numbers import millimetres
 
 

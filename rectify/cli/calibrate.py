@@ -9,7 +9,7 @@ from rectify.calibration.chessboard import calibrate_chessboard, parse_board
 from rectify.calibration.core import write_coverage_png
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import write_camera
-from rectify.photo import read_photo
+from rectify.formats.photo import read_photo
 from rectify.writers.report_json import write_report_json
 
 

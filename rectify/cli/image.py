@@ -7,13 +7,14 @@ import sys
 
 import click
 
-from rectify import actions, staging
+from rectify import actions
 from rectify.cli.options import auto_targets_from, common_solve_options, parse_extent, target_options
 from rectify.cli.output import print_solution, progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
-from rectify.photo import is_colour_jpeg
-from rectify.settings import SolveSettings
+from rectify.formats.photo import is_colour_jpeg
+from rectify.settings import DEFAULT_FORMATS, SolveSettings
+from rectify.writers import staging
 from rectify.writers.dxf import retarget_underlay
 
 
@@ -199,7 +200,7 @@ def command(
         extent=parse_extent(extent),
         interpolation=interpolation,
         antialias=antialias,
-        formats=tuple(formats) or actions.DEFAULT_FORMATS,
+        formats=tuple(formats) or DEFAULT_FORMATS,
         force=force,
         dxf=not no_dxf,
         dxf_units=dxf_units,
@@ -240,7 +241,7 @@ def command(
             bar.update(done - bar.n)
 
         # The whole set is written into a staging folder inside OUTDIR and installed at once:
-        # a failure leaves OUTDIR as it was (rectify.staging).
+        # a failure leaves OUTDIR as it was (rectify.writers.staging).
         stem = os.path.splitext(os.path.basename(inputs.image_info["path"]))[0]
         with staging.staged_outputs(out_dir, stem) as stage:
             report = actions.rectify_image(

@@ -7,8 +7,8 @@ import click
 from rectify.cli.options import camera_option
 from rectify.formats.camera_files import read_camera
 from rectify.formats.lines_csv import write_lines_csv
+from rectify.formats.photo import read_photo
 from rectify.geometric.detect import line_proposal, write_preview
-from rectify.photo import read_photo
 
 
 @click.command(short_help="Propose horizontal and vertical facade lines from detected line segments.")

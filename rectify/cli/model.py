@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import click
 
-from rectify.batch import build_project_model
-from rectify.project import load_project
+from rectify.batch.project import load_project
+from rectify.batch.runner import build_project_model
 
 
 @click.command(short_help="Textured 3D model of the [building]: GLB, COLLADA (SketchUp), OBJ, 3D DXF, preview.")

@@ -8,7 +8,7 @@ import sys
 
 import click
 
-from rectify.relief import summary_line
+from rectify.spatial.relief import summary_line
 from rectify.writers.numbers import millimetres
 
 _mm = functools.partial(millimetres, width=6)

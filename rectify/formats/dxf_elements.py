@@ -2,7 +2,7 @@
 
 The inverse of the element side of :func:`rectify.writers.dxf.write_facade_dxf`: every
 polyline outside rectify's own layers is an element, its id, layer name and properties
-taken from the RECTIFY XDATA that the writer attached (:func:`rectify.writers.dxf.parse_xdata`),
+taken from the RECTIFY XDATA that the writer attached (:func:`rectify.formats.dxf_xdata.parse_xdata`),
 else from a text inside it, else generated.
 """
 
@@ -18,8 +18,8 @@ import numpy as np
 from rectify.bounds import MAX_FACADE_M, bound_text
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import ElementsError, InputFileError, RectifyError, SettingsError
+from rectify.formats.dxf_xdata import APPID, OWN_LAYERS, parse_xdata
 from rectify.geometry import signed_area
-from rectify.writers.dxf import APPID, OWN_LAYERS, parse_xdata
 
 
 def _drawing_units(insunits, units: str | None, path: str) -> float:

@@ -31,10 +31,10 @@ import numpy as np
 from rectify.atomic import write_text_atomic
 from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, MAX_SITE_M, check_bounded
 from rectify.errors import PointsError
-from rectify.facade_plane import facade_plane_from_xy, fit_facade_plane
 from rectify.formats.text import excerpt, read_numbered_lines
 from rectify.ids import check_new_id
 from rectify.points import MIN_CONTROL, ROLES, ControlPoint, PointSet, require_control
+from rectify.spatial.facade_plane import facade_plane_from_xy, fit_facade_plane
 
 #: X, Y given together with E, N, H must be their projection into one plane within this.
 XY_CONSISTENCY_M = 1e-3

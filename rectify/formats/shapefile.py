@@ -28,8 +28,8 @@ from rectify.bounds import MAX_FACADE_M, bound_text
 from rectify.elements import RESERVED_PROPERTIES, Element, Elements
 from rectify.errors import ElementsError, InputFileError, OutputError, RectifyError
 from rectify.formats.text import excerpt
+from rectify.grid import local_crs_wkt
 from rectify.ids import first_repeat
-from rectify.writers.geotiff import local_crs_wkt
 
 #: Longest text a dBase character field holds (bytes).
 DBF_MAX_BYTES = 254

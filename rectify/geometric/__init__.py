@@ -4,7 +4,7 @@ Import from here; the parts are
 
 - :mod:`rectify.geometric.inputs` -- the inputs (:class:`FacadeLine`, :class:`KnownDistance`,
   :class:`KnownRectangle`, :class:`MeasuredDistance`) and the ``--distance`` / ``--rectangle``
-  parsers (marked pixels and lines from the displayed to the raw frame: :mod:`rectify.photo`);
+  parsers (marked pixels and lines from the displayed to the raw frame: :mod:`rectify.formats.photo`);
 - :mod:`rectify.geometric.lines` -- vanishing points -> homography
   (:func:`solve_from_lines`, :func:`solution_from_lines`);
 - :mod:`rectify.geometric.distances` -- trilateration and adjustment of distances

@@ -47,10 +47,10 @@ import numpy as np
 from rectify.atomic import write_bytes_atomic
 from rectify.camera import BrownCamera
 from rectify.errors import ImageError, OutputError, SettingsError
+from rectify.formats.photo import display_matrix
 from rectify.geometric.inputs import FacadeLine
 from rectify.geometric.lines import vanishing_point
 from rectify.homography import hartley_normalisation
-from rectify.photo import display_matrix
 
 MIN_LENGTH_FRACTION = 0.03  # default min_length_px: 3 % of the image diagonal
 MERGE_ANGLE_DEG = 1.5

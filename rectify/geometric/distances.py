@@ -20,9 +20,9 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import DegenerateError, PointsError
+from rectify.formats.photo import display_matrix
 from rectify.geometric.inputs import MeasuredDistance
 from rectify.homography import ProjectiveTransform
-from rectify.photo import display_matrix
 from rectify.points import ControlPoint, PointSet
 from rectify.solve import SolveSettings, point_weights, solve
 

@@ -1,6 +1,6 @@
 """Inputs of a rectification without surveyed coordinates (:mod:`rectify.geometric`):
 marked lines, known distances and rectangles, measured distances, and their command-line
-parsers (the EXIF orientation of marked pixels: :mod:`rectify.photo`).
+parsers (the EXIF orientation of marked pixels: :mod:`rectify.formats.photo`).
 
 Their files are read by :mod:`rectify.formats.lines_csv` (lines, distances) and
 :func:`rectify.formats.points_csv.read_pixels` (points ``id,x_px,y_px``).

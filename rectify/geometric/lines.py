@@ -41,9 +41,9 @@ import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, DegenerateError, PointsError, SettingsError
+from rectify.formats.photo import display_matrix
 from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle
 from rectify.homography import ProjectiveTransform, hartley_normalisation
-from rectify.photo import display_matrix
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, check_residuals
 from rectify.solve import Solution, SolveSettings

@@ -29,7 +29,7 @@ Schema (TOML)::
     placement = "footprint"  # "footprint" (default) | "surveyed"
 
 ``placement = "surveyed"``: the facade's control points were given in 3D (E, N, H), so
-its :class:`~rectify.facade_plane.FacadePlane` is known and the wall is built in that
+its :class:`~rectify.spatial.facade_plane.FacadePlane` is known and the wall is built in that
 plane, where it was measured, with facade X, Y taken from the plane (``x_offset`` then
 has no meaning and is refused). When *every* footprint edge has a surveyed wall, the
 ``footprint`` may be left out: its corners are then the intersections of neighbouring

@@ -27,7 +27,7 @@ class FacadeRaster:
     source : path of the rectified GeoTIFF, or a tuple (image, valid, grid) with image
         (H, W) or (H, W, 3) BGR uint8/uint16/float32, valid (H, W) bool or None (all
         valid), grid :class:`~rectify.grid.OutputGrid` (facade metres).
-    plane : :class:`~rectify.facade_plane.FacadePlane` or None.
+    plane : :class:`~rectify.spatial.facade_plane.FacadePlane` or None.
 
     Colour conversion: uint16 is scaled by 255/65535; float32 by 255 if its values lie in
     [0, 1], else clipped to [0, 255]. A GeoTIFF's alpha band (or NaN for float32) marks

@@ -75,11 +75,11 @@ from rectify.gsd_map import GsdMap, gsd_map
 from rectify.mosaic.pictures import PALETTE, contribution_png, contribution_section_html
 from rectify.mosaic.quality import exposure_gains, precision_map
 from rectify.nodata import fill_nan
-from rectify.products import product_warnings, write_products
 from rectify.report import combined_report, mosaic_section, raster_report, with_products
-from rectify.resample import Resampler
+from rectify.resample.resampler import Resampler
 from rectify.settings import Blend, SolveSettings, choice
 from rectify.solve import solve
+from rectify.writers.products import product_warnings, write_products
 
 #: Width of the seam transition, output pixels (2 % -> 98 % of the weight).
 SEAM_PX = 32

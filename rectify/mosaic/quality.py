@@ -44,7 +44,7 @@ import numpy as np
 from affine import Affine
 
 from rectify.grid import OutputGrid
-from rectify.resample import Resampler
+from rectify.resample.resampler import Resampler
 
 #: Precision of a pixel position in the resampled image (interpolation, pointing), photo pixels.
 PIXEL_SIGMA_PX = 0.3

@@ -1,7 +1,7 @@
 """True orthophoto of a coloured point cloud: orthographic splat with a z-buffer.
 
 Each point is projected along the facade normal onto the output grid (facade frame of
-:mod:`rectify.pose`); in each pixel the point with the largest Z (the outermost, what an
+:mod:`rectify.spatial.pose`); in each pixel the point with the largest Z (the outermost, what an
 observer looking along -normal sees) gives the depth; the colour is the mean of the
 points of that pixel lying within ``band`` of it (kept as a running sum in the same pass,
 restarted when the outermost point rises by more than the band), so an edge inside a
@@ -25,10 +25,10 @@ from collections.abc import Iterable
 import cv2
 import numpy as np
 
-from rectify.facade_plane import FacadePlane
 from rectify.grid import OutputGrid
 from rectify.ortho.mesh import OrthoRaster
 from rectify.ortho.raster import splat_max
+from rectify.spatial.facade_plane import FacadePlane
 
 __all__ = ["CloudSplat", "cloud_ortho", "fill_holes", "DEFAULT_FILL_GAP_PX"]
 

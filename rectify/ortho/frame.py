@@ -1,7 +1,7 @@
 """The facade frame of an orthophoto: from three points, from control points, or fitted.
 
-Conventions as :mod:`rectify.facade_plane`: (E, N, H) survey metres in, a
-:class:`~rectify.facade_plane.FacadePlane` out (origin, x_axis, y_axis, normal; X right as
+Conventions as :mod:`rectify.spatial.facade_plane`: (E, N, H) survey metres in, a
+:class:`~rectify.spatial.facade_plane.FacadePlane` out (origin, x_axis, y_axis, normal; X right as
 seen from outside, Y up, the normal towards the viewer).
 
 - :func:`plane_from_three`: P1 is the origin, X runs from P1 towards P2, Y lies in the
@@ -11,7 +11,7 @@ seen from outside, Y up, the normal towards the viewer).
   total-least-squares fit is pulled towards balconies; the fit is repeated on the points
   within a band around the plane (median absolute distance based, at least ``band_m``)
   until the set stops changing, so the dominant plane (the wall) wins. Axes by
-  :func:`rectify.facade_plane.fit_facade_plane` (Y = steepest ascent for a wall), the
+  :func:`rectify.spatial.facade_plane.fit_facade_plane` (Y = steepest ascent for a wall), the
   normal's sign from ``towards`` (e.g. the camera or the outward mesh normals).
 """
 
@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from rectify.errors import PointsError
-from rectify.facade_plane import FacadePlane, fit_facade_plane
+from rectify.spatial.facade_plane import FacadePlane, fit_facade_plane
 
 __all__ = ["plane_from_three", "fit_plane_robust", "orient_plane", "COLLINEAR_SINE"]
 

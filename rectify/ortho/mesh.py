@@ -1,7 +1,7 @@
 """True orthophoto of a mesh: every output pixel is the mesh point seen orthogonally from
 the facade plane, coloured from a photo through its pose and lens, or from vertex colours.
 
-Steps (frames of :mod:`rectify.pose`: facade X, Y, Z; Z towards the viewer):
+Steps (frames of :mod:`rectify.spatial.pose`: facade X, Y, Z; Z towards the viewer):
 
 1. vertices to the facade frame; :func:`rectify.ortho.raster.rasterise_max` of Z over the
    output grid: the largest Z at each pixel centre is the surface an observer looking
@@ -27,7 +27,7 @@ import numpy as np
 
 from rectify.grid import OutputGrid
 from rectify.ortho.raster import rasterise_max
-from rectify.pose import CameraPose
+from rectify.spatial.pose import CameraPose
 
 __all__ = [
     "OrthoRaster",

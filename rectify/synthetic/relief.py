@@ -3,7 +3,7 @@ proud of the wall, window reveals recessed into it, survey targets on the wall a
 balcony fronts; its exact mesh, a sampled coloured point cloud, and photos of it rendered
 by ray casting through a posed Brown camera.
 
-Frame: the facade frame of :mod:`rectify.pose`: X right, Y up, Z off the wall plane
+Frame: the facade frame of :mod:`rectify.spatial.pose`: X right, Y up, Z off the wall plane
 (Z = 0) towards the viewer. The scene is a set of axis-aligned rectangles, so every ray is
 cut with every rectangle exactly (no mesh, no rasteriser: an independent reference for
 :mod:`rectify.ortho`). Faces facing +Z (wall, window panes, balcony fronts) carry the
@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from rectify.facade_plane import FacadePlane
+from rectify.spatial.facade_plane import FacadePlane
 from rectify.synthetic.shot import SyntheticShot, make_camera, undistort_grid
 from rectify.synthetic.texture import FacadeTexture, facade_texture
 

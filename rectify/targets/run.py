@@ -16,7 +16,7 @@ import numpy as np
 
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import read_camera
-from rectify.photo import Photo, display_to_raw, raw_to_display, read_photo
+from rectify.formats.photo import Photo, display_to_raw, raw_to_display, read_photo
 from rectify.targets.coded import parse_targets_spec
 from rectify.targets.coords import read_coordinates, read_seeds
 from rectify.targets.measure import TargetResult, TargetSettings, measure_targets

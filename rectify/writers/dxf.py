@@ -30,7 +30,7 @@ What :func:`write_facade_dxf` draws, in facade coordinates (X right, Y up; DESIG
   case-insensitive), get a suffix ``_2``, ``_3``. The original name is kept in the
   layer's description and in its XDATA.
 - ``RELIEF_OUT_OF_TOLERANCE``: elements whose ``depth_m`` displaces them by more than the
-  tolerance (the report's ``relief`` section, :func:`rectify.relief.element_checks`): their
+  tolerance (the report's ``relief`` section, :func:`rectify.spatial.relief.element_checks`): their
   outline once more, in red, and a TEXT "id: relief d mm > tol mm" below the label point;
   both carry XDATA ``rectify:relief`` (id, depth_m, displacement_m, allowance_m,
   tolerance_m). The element itself stays on its own layer, unchanged.
@@ -51,25 +51,33 @@ from __future__ import annotations
 
 import datetime as _dt
 import functools
-import json
 import math
 import os
-import unicodedata
 
 from affine import Affine
 
 from rectify.atomic import atomic_path
 from rectify.errors import InputFileError, OutputError, SettingsError
+from rectify.formats.dxf_xdata import (
+    APPID,
+    LAYER_CHECK,
+    LAYER_CONTROL,
+    LAYER_FRAME,
+    LAYER_IMAGE,
+    LAYER_OUTLIER,
+    LAYER_RELIEF,
+    LAYER_RESIDUALS,
+    OWN_LAYERS,
+    XDATA_MAX,
+    dxf_layer_names,
+    one_line,
+    xdata_tags,
+)
+from rectify.formats.photo import read_header
 from rectify.grid import OutputGrid
-from rectify.photo import read_header
 from rectify.report import report_points
 from rectify.writers.numbers import millimetres
 
-APPID = "RECTIFY"
-LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER = "RECT_IMAGE", "CONTROL", "CONTROL_OUTLIER"
-LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME = "CHECK", "RESIDUALS", "FRAME"
-LAYER_RELIEF = "RELIEF_OUT_OF_TOLERANCE"
-OWN_LAYERS = (LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER, LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME, LAYER_RELIEF)
 _LAYER_COLOURS = {
     LAYER_IMAGE: 7,
     LAYER_CONTROL: 3,
@@ -84,108 +92,16 @@ FAIL_COLOUR = 30  # orange: a point over tolerance
 #: units -> ($INSUNITS code, drawing units per metre)
 UNITS = {"m": (6, 1.0), "mm": (4, 1000.0)}
 DXF_VERSIONS = ("R2010", "R2013", "R2018")
-INVALID_LAYER_CHARS = set('<>/\\":;?*|=`')
-MAX_LAYER_NAME = 255
-_XDATA_CHUNK = 255  # bytes per 1000 string (AutoCAD's limit)
-_XDATA_MAX = 16000  # bytes of XDATA per entity (AutoCAD allows 16 kB)
 # Paper sizes in millimetres at the drawing scale.
 _TEXT_MM, _LABEL_MM, _MARK_MM, _GAP_MM = 2.5, 2.0, 1.5, 10.0
-
-
-# ============================================================================ names and XDATA
-def _one_line(text) -> str:
-    """Text safe for a DXF TEXT: control characters and line breaks become spaces."""
-    return "".join(" " if unicodedata.category(ch) in ("Cc", "Cs", "Zl", "Zp") else ch for ch in str(text))
-
-
-def dxf_layer_name(name: str) -> str:
-    """One layer name made valid for DXF (see the module docstring); never empty."""
-    s = "".join(
-        "_"
-        if ch in INVALID_LAYER_CHARS or unicodedata.category(ch)[0] == "C" or unicodedata.category(ch) in ("Zl", "Zp")
-        else ch
-        for ch in str(name)
-    )
-    return s.strip()[:MAX_LAYER_NAME].strip() or "_"
-
-
-def dxf_layer_names(layers) -> dict[str, str]:
-    """Element layer -> unique DXF layer name, in order of first appearance."""
-    taken = {n.lower() for n in OWN_LAYERS} | {"0", "defpoints"}  # 0: the default layer of every drawing
-    out: dict[str, str] = {}
-    for layer in layers:
-        if layer in out:
-            continue
-        base = dxf_layer_name(layer)
-        name, n = base, 1
-        while name.lower() in taken:
-            n += 1
-            name = f"{base[: MAX_LAYER_NAME - len(str(n)) - 1]}_{n}"
-        taken.add(name.lower())
-        out[layer] = name
-    return out
-
-
-def _chunks(text: str) -> list[str]:
-    out, cur, size = [], [], 0
-    for ch in text:
-        n = len(ch.encode("utf-8"))
-        if size + n > _XDATA_CHUNK:
-            out.append("".join(cur))
-            cur, size = [], 0
-        cur.append(ch)
-        size += n
-    out.append("".join(cur))
-    return out
-
-
-def xdata_tags(marker: str, fields) -> list[tuple[int, object]]:
-    """XDATA tags for ``fields`` [(name, value), ...] after the marker ``rectify:<marker>``."""
-    tags: list[tuple[int, object]] = [(1000, f"rectify:{marker}")]
-    for name, value in fields:
-        name = str(name)
-        if len(name.encode("utf-8")) > _XDATA_CHUNK or _one_line(name) != name:
-            raise OutputError(f"property name {name[:40]!r}...: too long or not one line for DXF XDATA; rename it")
-        if isinstance(value, str):
-            bad = any(unicodedata.category(ch) in ("Cc", "Cs", "Zl", "Zp") for ch in value)
-            kind, text = (1, json.dumps(value)) if bad else (0, value)
-        else:
-            kind, text = 2, json.dumps(value, ensure_ascii=True, allow_nan=False)
-        tags += [(1002, "{"), (1000, name), (1070, kind)] + [(1000, c) for c in _chunks(text)]
-        tags.append((1002, "}"))
-    return tags
-
-
-def parse_xdata(tags) -> tuple[str | None, dict]:
-    """(marker, {name: value}) of RECTIFY XDATA written by :func:`xdata_tags`; (None, {}) otherwise."""
-    tags = [(t[0], t[1]) for t in tags]
-    if not tags or tags[0][0] != 1000 or not str(tags[0][1]).startswith("rectify:"):
-        return None, {}
-    fields, k = {}, 1
-    try:
-        while k < len(tags):
-            if tags[k] != (1002, "{"):
-                return None, {}
-            name, kind = str(tags[k + 1][1]), int(tags[k + 2][1])
-            k += 3
-            parts = []
-            while tags[k] != (1002, "}"):
-                parts.append(str(tags[k][1]))
-                k += 1
-            k += 1
-            text = "".join(parts)
-            fields[name] = text if kind == 0 else json.loads(text)
-    except (IndexError, ValueError, TypeError):
-        return None, {}
-    return str(tags[0][1])[len("rectify:") :], fields
 
 
 def _xdata(entity, marker: str, fields, what: str) -> None:
     tags = xdata_tags(marker, fields)
     size = sum(len(str(v).encode("utf-8")) + 4 for _, v in tags)
-    if size > _XDATA_MAX:
+    if size > XDATA_MAX:
         raise OutputError(
-            f"{what}: its properties take {size} bytes, more than the {_XDATA_MAX} bytes a DXF "
+            f"{what}: its properties take {size} bytes, more than the {XDATA_MAX} bytes a DXF "
             "entity can carry as XDATA; shorten them (the GeoJSON keeps them)"
         )
     entity.set_xdata(APPID, tags)
@@ -216,7 +132,7 @@ class _Sheet:
         from ezdxf.enums import TextEntityAlignment  # ezdxf: imported on demand, see build_facade_dxf
 
         t = self.msp.add_text(
-            _one_line(s), height=self.h(size_mm), dxfattribs={"layer": layer, "style": "RECTIFY", **attribs}
+            one_line(s), height=self.h(size_mm), dxfattribs={"layer": layer, "style": "RECTIFY", **attribs}
         )
         t.set_placement(self.p(x, y), align=TextEntityAlignment[align])
         return t
@@ -367,7 +283,7 @@ def _draw_elements(sheet: _Sheet, elements) -> None:
     names = dxf_layer_names(elements.layers)
     for i, (orig, name) in enumerate(names.items()):
         layer = sheet.doc.layers.add(name, color=_ELEMENT_COLOURS[i % len(_ELEMENT_COLOURS)])
-        layer.description = _one_line(orig)
+        layer.description = one_line(orig)
         _xdata(layer, "layer", [("layer", orig)], f"layer {orig}")
     for e in elements:
         name = names[e.layer]
@@ -404,7 +320,7 @@ def _draw_relief_flags(sheet: _Sheet, report: dict, elements) -> None:
         lx, ly = e.label_point()
         text = f"{e.id}: relief {millimetres(check['displacement_m'])} mm > {millimetres(tol)} mm"
         t = sheet.text(
-            _one_line(text), lx, ly - 1.5 * _TEXT_MM * sheet.mpm, LAYER_RELIEF, _LABEL_MM, align="MIDDLE_CENTER"
+            one_line(text), lx, ly - 1.5 * _TEXT_MM * sheet.mpm, LAYER_RELIEF, _LABEL_MM, align="MIDDLE_CENTER"
         )
         _xdata(t, "relief", fields, f"element {e.id}")
 
@@ -612,7 +528,7 @@ def underlay_from_report(report: dict, folder: str) -> str | None:
 def retarget_underlay(path, old_folder: str, new_folder: str) -> str:
     """Point the absolute image underlay references of the DXF ``path`` that lie in
     ``old_folder`` at the same names in ``new_folder`` (a drawing written in a staging
-    folder, then installed: rectify.staging); rewritten atomically; return ``path``."""
+    folder, then installed: rectify.writers.staging); rewritten atomically; return ``path``."""
     import ezdxf  # heavy: see build_facade_dxf
 
     path = os.fspath(path)

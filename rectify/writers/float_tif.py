@@ -22,7 +22,7 @@ import numpy as np
 from rectify import __version__
 from rectify.atomic import atomic_path
 from rectify.errors import OutputError
-from rectify.relief import section_rasters
+from rectify.spatial.relief import section_rasters
 from rectify.writers.geotiff import FACADE_CRS_NOTE, TILE, local_crs
 
 __all__ = ["write_float_geotiff", "relief_geotiff", "relief_geotiff_from_section"]

@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import unicodedata
 from typing import Any
 
 import cv2
@@ -50,6 +49,7 @@ import numpy as np
 from rectify import __version__
 from rectify.atomic import atomic_path
 from rectify.errors import OutputError, SettingsError
+from rectify.grid import local_crs_wkt
 
 #: Block size of the tiled GeoTIFF (pixels).
 TILE = 512
@@ -81,20 +81,6 @@ COMPRESSIONS = {
 DEFAULT_COMPRESSION = "deflate"
 
 _DTYPES = {np.dtype("uint8"), np.dtype("uint16"), np.dtype("float32")}
-
-
-def _ascii_name(name: str) -> str:
-    """A CRS name GeoTIFF can hold: ASCII, no quotes or brackets (they would break the WKT)."""
-    s = unicodedata.normalize("NFKD", str(name)).encode("ascii", "ignore").decode("ascii")
-    s = "".join(ch if ch.isprintable() and ch not in '"[]' else " " for ch in s).strip()
-    return " ".join(s.split()) or "facade plane"
-
-
-def local_crs_wkt(name: str) -> str:
-    """WKT1 of the local engineering CRS of one facade (metres, X east = right, Y north = up)."""
-    return (
-        f'LOCAL_CS["{_ascii_name(name)}",LOCAL_DATUM["facade plane",0],UNIT["metre",1],AXIS["X",EAST],AXIS["Y",NORTH]]'
-    )
 
 
 def local_crs(name: str):

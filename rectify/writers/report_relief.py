@@ -5,7 +5,7 @@ elements drawn over it, the summary sentence and the element checks.
 :func:`rectify.writers.report_html.write_report_html`'s ``extra_sections``. The map is
 recomputed from the report's ``relief`` section (foot point, D, tolerance, extent):
 ``allowance = tol D / rho`` on a grid of at most 480 px, coloured from red (little relief
-allowed) to green, with rings at the reference depths of :data:`rectify.relief.REFERENCE_DEPTHS_M`
+allowed) to green, with rings at the reference depths of :data:`rectify.spatial.relief.REFERENCE_DEPTHS_M`
 and the camera's foot point marked. Facade up is up (Y up), as on the photo-plane.
 """
 
@@ -15,7 +15,7 @@ from html import escape as esc
 
 import numpy as np
 
-from rectify.relief import REFERENCE_DEPTHS_M
+from rectify.spatial.relief import REFERENCE_DEPTHS_M
 from rectify.writers.raster_view import data_uri
 
 __all__ = ["relief_html", "allowance_image"]

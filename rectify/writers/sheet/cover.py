@@ -16,8 +16,9 @@ from reportlab.pdfgen.canvas import Canvas
 
 from rectify import __version__
 from rectify.atomic import write_bytes_atomic
+from rectify.paper import oriented, parse_paper
 from rectify.writers.sheet import draw as d
-from rectify.writers.sheet.layout import Box, oriented, parse_paper, sheet_frame
+from rectify.writers.sheet.layout import Box, sheet_frame
 
 COLUMNS = (
     ("facade", 34.0, "left"),

@@ -18,19 +18,11 @@ Sheet layout (ISO 5457 margins: 20 mm on the left for binding, 10 mm elsewhere):
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 
 from rectify.errors import SettingsError
+from rectify.paper import oriented
 
-#: ISO 216 A series, (short side, long side) in mm.
-PAPER_SIZES_MM = {
-    "A0": (841.0, 1189.0),
-    "A1": (594.0, 841.0),
-    "A2": (420.0, 594.0),
-    "A3": (297.0, 420.0),
-    "A4": (210.0, 297.0),
-}
 MM_PER_PT = 25.4 / 72.0
 MARGIN_LEFT_MM, MARGIN_MM = 20.0, 10.0  # ISO 5457: binding edge, other edges
 LABEL_MARGIN_MM = 7.0  # room for the grid's tick labels around the drawing
@@ -38,8 +30,6 @@ TITLE_W_MM, TITLE_H_MM = 180.0, 62.0  # ISO 7200 title block width; our fields' 
 SIDE_MIN_W_MM = 110.0  # legend, scale bar and key plan beside the title block
 OVERLAP_MM = 10.0  # paper overlap between neighbouring sheets
 MAX_SHEETS = 200
-ORIENTATIONS = ("auto", "landscape", "portrait")
-_SIZE_RE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*[x×]\s*(\d+(?:\.\d+)?)\s*(mm)?\s*$", re.IGNORECASE)
 
 
 @dataclass(frozen=True)
@@ -61,33 +51,6 @@ class Box:
 
     def inset(self, d: float) -> Box:
         return Box(self.x0 + d, self.y0 + d, self.x1 - d, self.y1 - d)
-
-
-def parse_paper(text) -> tuple[float, float]:
-    """Paper size (width, height) mm from "A0".."A4" (portrait, short side first) or "WxH[mm]".
-
-    The orientation is applied later (:func:`oriented`). Raises SettingsError otherwise.
-    """
-    key = str(text).strip().upper()
-    if key in PAPER_SIZES_MM:
-        return PAPER_SIZES_MM[key]
-    m = _SIZE_RE.match(str(text))
-    if not m:
-        raise SettingsError(f"paper {text!r}: give A0, A1, A2, A3, A4 or a size in mm such as 500x350mm")
-    w, h = float(m.group(1)), float(m.group(2))
-    if not (100.0 <= min(w, h) and max(w, h) <= 5000.0):
-        raise SettingsError(f"paper {text!r}: each side must be between 100 and 5000 mm")
-    return w, h
-
-
-def oriented(size: tuple[float, float], orientation: str) -> tuple[float, float]:
-    """(width, height) mm of the paper turned to "landscape" (wide) or "portrait" (tall)."""
-    a, b = sorted(size)
-    if orientation == "landscape":
-        return b, a
-    if orientation == "portrait":
-        return a, b
-    raise SettingsError(f"orientation {orientation!r}: use one of {', '.join(ORIENTATIONS)}")
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from PIL import Image
 from rectify import __version__
 from rectify.atomic import atomic_path
 from rectify.errors import InputFileError, OutputError
+from rectify.paper import ORIENTATIONS, PAPER_SIZES_MM, oriented, parse_paper
 from rectify.writers.dxf import grid_from_report
 from rectify.writers.sheet import draw as d
 from rectify.writers.sheet.data import (
@@ -42,15 +43,11 @@ from rectify.writers.sheet.data import (
     title_fields,
 )
 from rectify.writers.sheet.layout import (
-    ORIENTATIONS,
-    PAPER_SIZES_MM,
     Box,
     Tile,
     Tiling,
     grid_step_m,
     grid_values,
-    oriented,
-    parse_paper,
     residual_exaggeration,
     scale_bar_m,
     tile_facade,

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image
 
-from rectify.relief import REFERENCE_DEPTHS_M
+from rectify.spatial.relief import REFERENCE_DEPTHS_M
 from rectify.writers.report_relief import allowance_image
 from rectify.writers.sheet import draw as d
 from rectify.writers.sheet.layout import Box, SheetFrame, grid_values, nice_ceil

@@ -18,9 +18,9 @@ import streamlit as st
 from rectify.app import edits
 from rectify.app import state as sup
 from rectify.app.geometric import honest_verdict
-from rectify.app.modes import handle_line_click, line_click_controls, live_geometric
-from rectify.app.pages import live_quality
-from rectify.app.session import (
+from rectify.app.ui.modes import handle_line_click, line_click_controls, live_geometric
+from rectify.app.ui.pages import live_quality
+from rectify.app.ui.session import (
     LOUPE_PX,
     OVERVIEW_PX,
     ROLES,
@@ -34,7 +34,7 @@ from rectify.app.session import (
     ss,
 )
 from rectify.errors import RectifyError
-from rectify.photo import display_to_raw, raw_to_display
+from rectify.formats.photo import display_to_raw, raw_to_display
 from rectify.report import resolution_verdict
 from rectify.writers.raster_view import to_uint8
 

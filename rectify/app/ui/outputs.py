@@ -2,7 +2,7 @@
 the project (all facades, batch, 3D model).
 
 Each action is one library call (:func:`rectify.actions.rectify_photo`,
-:func:`rectify.batch.run_project`); the files it writes are offered as downloads.
+:func:`rectify.batch.runner.run_project`); the files it writes are offered as downloads.
 """
 
 from __future__ import annotations
@@ -27,14 +27,14 @@ from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, 
 from rectify.app import state as sup
 from rectify.app.geometric import honest_verdict, solve_geometric
 from rectify.app.project_zip import project_zip_bytes, safe_extract
-from rectify.app.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss, wkey
-from rectify.batch import run_project
+from rectify.app.ui.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss, wkey
+from rectify.batch.project import load_project
+from rectify.batch.runner import run_project
 from rectify.elements import Element, Elements
 from rectify.errors import RectifyError
 from rectify.formats.geojson import geojson_text
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
-from rectify.project import load_project
 from rectify.report import resolution_verdict
 from rectify.settings import SolveSettings
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
@@ -456,7 +456,7 @@ def section_project(app_dir: Path) -> None:
         placeholder="footprint = [[0, 0], [12, 0], [12, 6], [0, 6]]   # (E, N) m, "
         'counter-clockwise\nheight = 8.0\n\n[[building.wall]]\nfacade = "south"\nedge = [0, 1]',
     )
-    if importlib.util.find_spec("rectify.batch") is None:
+    if importlib.util.find_spec("rectify.batch.runner") is None:
         st.info("This version of rectify has no batch module: rectify the facades one by one above.")
         return
     if st.button("Run batch (and 3D model)", key="batch_btn"):
@@ -475,7 +475,7 @@ def section_project(app_dir: Path) -> None:
 
 
 def run_batch(p: dict) -> dict:
-    """Write the project (zip layout) to a folder and run rectify.batch on it."""
+    """Write the project (zip layout) to a folder and run rectify.batch.runner on it."""
     root = tempfile.mkdtemp(prefix="batch-", dir=ss["rectify_workdir"])
     data = project_zip_bytes(p)
     safe_extract(data, root)

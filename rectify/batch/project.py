@@ -6,7 +6,7 @@ exist, a photo naming an undefined camera, two facades with the same id, or a fa
 that is unsafe as a file name is an error (:class:`~rectify.errors.SettingsError`, or
 :class:`~rectify.errors.InputFileError` for files) that names the project file, the table
 and the key. Paths are relative to the project file's folder. Nothing is decoded here:
-photos, points and calibrations are read when a facade is rectified (rectify.batch), so a
+photos, points and calibrations are read when a facade is rectified (rectify.batch.runner), so a
 broken photo fails only its own facade.
 
 The schema, as documented for users, is :data:`SCHEMA_MARKDOWN` (also returned by
@@ -27,6 +27,7 @@ from rectify.errors import InputFileError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.text import excerpt, read_text
 from rectify.model.building import Building
+from rectify.paper import parse_paper
 from rectify.settings import (
     DEFAULT_FORMATS,
     Antialias,
@@ -41,7 +42,6 @@ from rectify.settings import (
 )
 from rectify.targets.coded import marker_dictionary, parse_targets_spec
 from rectify.tolerance import ToleranceRule, graphical_error_m, parse_scale
-from rectify.writers.sheet.layout import parse_paper
 
 SCHEMA_MARKDOWN = """\
 ### Project file (`rectify batch PROJECT.toml`)
@@ -179,7 +179,7 @@ class ProjectSettings:
     """The ``[project]`` table. Lengths in metres except ``graphical_error_mm``.
 
     output : absolute path of the default output folder.
-    formats : None means the defaults of ``rectify image`` (rectify.actions.DEFAULT_FORMATS)
+    formats : None means the defaults of ``rectify image`` (rectify.settings.DEFAULT_FORMATS)
         plus "dxf" (the CAD drawing, rectify.writers.dxf).
     """
 

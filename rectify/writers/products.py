@@ -128,7 +128,7 @@ def write_resampled(
     side_writers=(),
     **products,
 ) -> tuple[list[str], object, object]:
-    """Resample ``resampler`` (a :class:`rectify.resample.Resampler` on ``grid``) tile by
+    """Resample ``resampler`` (a :class:`rectify.resample.resampler.Resampler` on ``grid``) tile by
     tile, writing the GeoTIFF band by band as the tiles are done, then the other products
     as :func:`write_products` (``products``: its keyword arguments). ``side_writers``:
     callables that write more files (already named in ``report``), run in threads from

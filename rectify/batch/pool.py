@@ -32,8 +32,8 @@ import signal
 import sys
 import threading
 
-from rectify import staging
 from rectify.errors import SettingsError
+from rectify.writers import staging
 
 #: Imported once by the fork server, so that each worker starts without re-importing them:
 #: rectify's modules, and the heavy third-party ones that a facade's default outputs import
@@ -42,9 +42,9 @@ from rectify.errors import SettingsError
 #: process runs a facade meanwhile (:func:`run_pool` ``local``). A module that is not
 #: installed is skipped by the server.
 WORKER_PRELOAD = (
-    "rectify.batch",
+    "rectify.batch.runner",
     "rectify.actions",
-    "rectify.resample",
+    "rectify.resample.resampler",
     "rectify.gsd_map",
     "rectify.writers.geotiff",
     "rectify.writers.raster_view",

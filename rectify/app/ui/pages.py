@@ -1,6 +1,6 @@
 """Sections 1-4 of the app's page: photo and camera, marking, points table, quality.
 
-Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app.session`) that
+Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app.ui.session`) that
 call the library once per action; the click mapping, loupe and points table are the
 plain functions of :mod:`rectify.app.state`.
 """
@@ -17,7 +17,7 @@ import streamlit as st
 from rectify.app import edits
 from rectify.app import geometric as geo
 from rectify.app import state as sup
-from rectify.app.session import (
+from rectify.app.ui.session import (
     ROLES,
     camera_of,
     clean_text,

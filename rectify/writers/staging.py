@@ -15,7 +15,7 @@ folder as it was. What it deletes is only what it wrote itself (:func:`own_outpu
 batches never write to one output folder at the same time.
 
 ``ACTIVE`` holds the staging folders this process has open; a signal handler that must
-exit at once removes them with :func:`remove_active` (see rectify.pool).
+exit at once removes them with :func:`remove_active` (see rectify.batch.pool).
 """
 
 from __future__ import annotations

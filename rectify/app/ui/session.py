@@ -27,7 +27,7 @@ from rectify.app.history import History, has_content, write_autosave
 from rectify.app.project_zip import project_zip_bytes
 from rectify.atomic import write_bytes_atomic
 from rectify.errors import RectifyError
-from rectify.photo import apply_orientation, read_photo
+from rectify.formats.photo import apply_orientation, read_photo
 
 ss = st.session_state
 ROLES = ("control", "check", "off")

@@ -101,7 +101,7 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
     (``cv2.IMREAD_REDUCED_COLOR_<scale>``, far less work than the full decode): ``image``
     is then ceil(w / scale) x ceil(h / scale), reduced pixel k covering raw pixels
     k scale .. (k + 1) scale - 1, while ``width``, ``height`` stay the raw size and
-    ``Photo.scale`` says the factor (see :class:`rectify.resample.Resampler`). Any other
+    ``Photo.scale`` says the factor (see :class:`rectify.resample.resampler.Resampler`). Any other
     photo (PNG, TIFF, grey JPEG) is decoded in full, ``Photo.scale`` 1.
 
     Raises InputFileError for a missing or unreadable file, ImageError for a file that

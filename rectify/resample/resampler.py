@@ -28,7 +28,7 @@ Cameras OpenCV cannot hold (k4 = r^8, skew) take a numpy float64 path through
 
 Interpolated maps (the default): most tiles evaluate the exact map above (either path) only
 on nodes every s output pixels and interpolate it bilinearly to every pixel
-(:mod:`rectify.source_maps`). s is the coarsest of NODE_SPACINGS whose error, measured on
+(:mod:`rectify.resample.source_maps`). s is the coarsest of NODE_SPACINGS whose error, measured on
 that tile at every cell's edge midpoints and centre, doubled, plus float32 rounding, stays
 under ``map_tolerance`` (MAP_TOLERANCE = 0.01 full-resolution photo pixels). Tiles whose
 node region crosses the horizon or reaches the fold, tiles under 64 x 64 pixels, and tiles
@@ -80,7 +80,7 @@ import numpy as np
 from affine import Affine
 
 from rectify.errors import ImageError, SettingsError
-from rectify.source_maps import (
+from rectify.resample.source_maps import (
     MIN_NODE_PIXELS,
     NODE_SPACINGS,
     MapBuffers,
@@ -418,7 +418,7 @@ class Resampler:
     def _node_plan(self, M: np.ndarray, N: np.ndarray, height: int, width: int):
         """(s, nodes_u, nodes_v, bound): the coarsest node spacing s of NODE_SPACINGS whose
         bilinear interpolation stays within ``map_tolerance`` (full-resolution photo pixels),
-        measured on this tile (rectify.source_maps). The node region (the tile and one node
+        measured on this tile (rectify.resample.source_maps). The node region (the tile and one node
         of margin) must lie inside the sure cone (corners: convexity), where the map is
         analytic and one-to-one; else, for small tiles, and where no spacing passes: s = 1.
         """
@@ -479,7 +479,7 @@ class Resampler:
 
     @property
     def rho_sure(self) -> float:
-        """Normalised radius inside which every point is valid (:func:`~rectify.source_maps.sure_radius`)."""
+        """Normalised radius inside which every point is valid (:func:`~rectify.resample.source_maps.sure_radius`)."""
         if self._rho_sure is None:
             self._rho_sure = sure_radius(self.camera, self.rho)
         return self._rho_sure

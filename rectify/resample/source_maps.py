@@ -1,6 +1,6 @@
 """Source maps from a coarse grid of nodes, and where the lens model is sure to be one-to-one.
 
-:class:`rectify.resample.Resampler` maps every output pixel to the photo. Building that map
+:class:`rectify.resample.resampler.Resampler` maps every output pixel to the photo. Building that map
 exactly costs about 0.8x a linear remap of the tile, yet inside the fold and in front of the
 camera the map is analytic and smooth, so most tiles compute it exactly only on nodes every
 s output pixels and interpolate bilinearly to every pixel:

@@ -22,7 +22,7 @@ import math
 
 from rectify.errors import RectifyError
 from rectify.formats import read_points
-from rectify.photo import read_header
+from rectify.formats.photo import read_header
 
 #: Cost of one output pixel for each photo resampled onto it, in photo pixels (decoded).
 OUTPUT_WEIGHT = 1.7

@@ -1,6 +1,6 @@
 """The app's geometric modes: lines + a known length, or tape distances (no coordinates).
 
-Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app.session`): the
+Renderers of one facade ``f`` (a dict of the session, :mod:`rectify.app.ui.session`): the
 mode switch, the lines / scale / distances inputs, the live solve and its quality
 tables. The conversions of the tables to the library's inputs and the solve are the
 plain functions of :mod:`rectify.app.geometric`; the maths is :mod:`rectify.geometric`'s.
@@ -13,7 +13,7 @@ import pandas as pd
 import streamlit as st
 
 from rectify.app import geometric as geo
-from rectify.app.session import camera_of, message, photo_data, settings_kwargs, shown_errors, ss, wkey
+from rectify.app.ui.session import camera_of, message, photo_data, settings_kwargs, shown_errors, ss, wkey
 from rectify.errors import RectifyError
 from rectify.geometric.detect import line_proposal
 from rectify.solve import SolveSettings

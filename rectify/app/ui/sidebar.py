@@ -2,7 +2,7 @@
 
 Saving and loading are :func:`rectify.app.project_zip.project_zip_bytes` and
 :func:`rectify.app.project_zip.load_project_zip`; loading replaces the project, and every
-widget is drawn anew from it (:func:`rectify.app.session.wkey`). Undo / redo and the
+widget is drawn anew from it (:func:`rectify.app.ui.session.wkey`). Undo / redo and the
 autosaves offered after a reload are :mod:`rectify.app.history`'s.
 """
 
@@ -17,7 +17,7 @@ import streamlit as st
 from rectify.app import state as sup
 from rectify.app.history import has_content, list_autosaves
 from rectify.app.project_zip import load_project_zip, project_zip_bytes
-from rectify.app.session import (
+from rectify.app.ui.session import (
     OVERVIEW_PX,
     clean_text,
     message,
@@ -107,7 +107,7 @@ def facades_box(p: dict) -> None:
 
 def scale_box(s: dict) -> None:
     """The drawing scale and tolerance: widgets drawn from the project's settings, their
-    values written back into it (keys with the load generation: rectify.app.session.wkey)."""
+    values written back into it (keys with the load generation: rectify.app.ui.session.wkey)."""
     st.header("Drawing scale")
     s["scale"] = st.text_input("Scale 1:N", value=s.get("scale") or "", key=wkey("scale")) or None
     s["graphical_error_mm"] = st.number_input(

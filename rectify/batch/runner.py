@@ -1,6 +1,6 @@
 """Run a survey project: rectify every facade, skip what is up to date, report the project.
 
-:func:`run_project` takes a loaded :class:`~rectify.project.Project` and, for each facade,
+:func:`run_project` takes a loaded :class:`~rectify.batch.project.Project` and, for each facade,
 
 1. computes its **key**: a SHA-256 over the content of its inputs (photos, points files,
    calibration files; preset names), every setting that affects its outputs (the
@@ -21,11 +21,11 @@ folder inside ``OUTDIR/<id>/`` and moved into place only when all of them exist;
 file is removed before the move and written last (atomically), so an interrupted or
 failed facade has no state file and is redone next time.
 
-The whole run holds the lock of ``OUTDIR`` (:class:`rectify.staging.OutputLock`: a second
+The whole run holds the lock of ``OUTDIR`` (:class:`rectify.writers.staging.OutputLock`: a second
 batch into it says so and stops, or waits); it writes and deletes only inside real folders
-of ``OUTDIR`` and only files of its own (:mod:`rectify.staging`); staging folders of a
+of ``OUTDIR`` and only files of its own (:mod:`rectify.writers.staging`); staging folders of a
 killed run are removed at the start; an interrupt stops the workers, removes the staging
-folders and propagates (see :mod:`rectify.pool` for the workers and the Dask cluster).
+folders and propagates (see :mod:`rectify.batch.pool` for the workers and the Dask cluster).
 
 Then the optional 3D model step (:func:`build_building_model`) and the project report,
 ``OUTDIR/project.report.json`` and ``OUTDIR/project.report.html``: one row per facade
@@ -43,22 +43,23 @@ import stat
 import time
 from dataclasses import asdict, dataclass, field
 
-from rectify import __version__, staging
+from rectify import __version__
 from rectify.actions import load_inputs, prefetch_imports, rectify_photo
 from rectify.atomic import write_text_atomic
+from rectify.batch.pool import dask_client, quiet_logging, run_dask, run_pool, start_forkserver
+from rectify.batch.project import FacadeEntry, Project
+from rectify.batch.schedule import longest_first
 from rectify.errors import InputFileError, OutputError, RectifyError, SettingsError
-from rectify.facade_plane import FacadePlane
 from rectify.model import DEFAULT_FORMATS as MODEL_FORMATS
 from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
 from rectify.ortho.action import facade_ortho
-from rectify.pool import dask_client, quiet_logging, run_dask, run_pool, start_forkserver
-from rectify.project import FacadeEntry, Project
 from rectify.report import FACADE_STATUSES, project_report, with_products
-from rectify.schedule import longest_first
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
+from rectify.spatial.facade_plane import FacadePlane
 from rectify.targets.run import AutoTargets
+from rectify.writers import staging
 from rectify.writers.project_html import render_project_html
 from rectify.writers.report_json import write_report_json
 from rectify.writers.sheet.cover import write_cover_pdf
@@ -251,7 +252,7 @@ def _remove_state(facade_dir: str) -> None:
 def _install(stage: str, facade_dir: str, stem: str, key: str, hashes: dict | None = None) -> list[str]:
     """Move every file of ``stage`` into ``facade_dir``, drop outputs of the previous run
     that this run did not make (only regular files named after ``stem``: see
-    :func:`rectify.staging.install`), and write the state file last. Returns the names."""
+    :func:`rectify.writers.staging.install`), and write the state file last. Returns the names."""
     old = read_state(facade_dir) or {}
     old_files = old.get("files") if isinstance(old.get("files"), dict) else {}
     _remove_state(facade_dir)  # from here until the end, the folder is not "up to date"
@@ -328,7 +329,7 @@ def run_facade(task: FacadeTask) -> FacadeResult:
     fid = task.facade.id
     fdir = task.out_dir
     try:
-        # A real folder inside OUT, never a symbolic link to elsewhere (see rectify.staging).
+        # A real folder inside OUT, never a symbolic link to elsewhere (see rectify.writers.staging).
         fdir = staging.real_subfolder(os.path.dirname(task.out_dir), os.path.basename(task.out_dir))
         staging.remove_leftovers(fdir)  # left by a killed run of this facade: one task per facade
         stage = staging.new_stage(fdir)
@@ -372,7 +373,7 @@ def _run_local(tasks, done):
 
 def _run_pool(tasks, jobs: int, done):
     """The tasks on ``jobs`` workers, longest first; the shortest one in this process while
-    the workers start (see :func:`rectify.pool.run_pool`)."""
+    the workers start (see :func:`rectify.batch.pool.run_pool`)."""
     run_pool(
         run_facade,
         tasks[:-1],
@@ -441,7 +442,7 @@ def run_project(
     progress : optional callable(result: FacadeResult, done: int, total: int), called in
         this process as each facade is skipped or finishes
     wait : when another run holds the output folder's lock, wait for it instead of
-        raising :class:`rectify.staging.OutputBusyError`
+        raising :class:`rectify.writers.staging.OutputBusyError`
     Raises SettingsError for bad arguments, an unreachable scheduler (before the output
     folder is made) or a busy output folder, OutputError when the output folder cannot be
     created. Facade errors do not raise: see the results. An interrupt (KeyboardInterrupt)

@@ -1,7 +1,7 @@
 """The app's relief section: the relief allowance map of the live solve.
 
 :func:`relief_view` (plain, testable) turns the live report's ``relief`` section
-(:func:`rectify.relief.relief_section`) into what is shown: the summary sentence, the
+(:func:`rectify.spatial.relief.relief_section`) into what is shown: the summary sentence, the
 allowance picture of :func:`rectify.writers.report_relief.allowance_image` (BGR, facade up)
 when the pose and a tolerance are known, and the element depth checks;
 :func:`section_relief` draws it. Without a calibrated camera the pose is unknown and the
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import streamlit as st
 
-from rectify.relief import NO_POSE_NOTE
+from rectify.spatial.relief import NO_POSE_NOTE
 from rectify.writers.report_relief import allowance_image
 
 __all__ = ["relief_view", "section_relief"]

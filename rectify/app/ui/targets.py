@@ -23,9 +23,9 @@ import streamlit as st
 
 from rectify.app import edits
 from rectify.app import state as sup
-from rectify.app.session import LOUPE_PX, camera_of, message, set_rows, ss
+from rectify.app.ui.session import LOUPE_PX, camera_of, message, set_rows, ss
 from rectify.errors import RectifyError
-from rectify.photo import display_to_raw, raw_to_display
+from rectify.formats.photo import display_to_raw, raw_to_display
 from rectify.targets.coded import parse_targets_spec
 from rectify.targets.measure import KIND_CHOICES, TargetSettings, measure_targets
 from rectify.targets.records import FOUND, SUSPECT, TargetCoord

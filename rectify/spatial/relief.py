@@ -15,7 +15,7 @@ So the largest relief whose displacement stays within the tolerance ``tol`` is
     h_max = tol D / rho        (the relief allowance; infinite at the foot point)
 
 and the displacement per 10 cm of relief is ``0.1 rho / D``. Both need the camera pose,
-i.e. a calibrated camera (:mod:`rectify.pose`); without one the map cannot be drawn and
+i.e. a calibrated camera (:mod:`rectify.spatial.pose`); without one the map cannot be drawn and
 the report says so.
 
 Elements (:mod:`rectify.elements`) may carry a ``depth_m`` property (metres off the plane,
@@ -32,7 +32,7 @@ import numpy as np
 from rectify.elements import Elements
 from rectify.errors import ElementsError, SettingsError
 from rectify.grid import OutputGrid
-from rectify.pose import CameraPose
+from rectify.spatial.pose import CameraPose
 
 __all__ = [
     "ReliefAllowance",

@@ -2,8 +2,8 @@
 ``resection`` sections.
 
 - :func:`solution_pose`: the camera pose of a solved photo: from the homography when the
-  camera is calibrated (:func:`rectify.pose.pose_from_homography`), else None (unknown).
-- :func:`relief_for_solution`: the ``relief`` section (:func:`rectify.relief.relief_section`)
+  camera is calibrated (:func:`rectify.spatial.pose.pose_from_homography`), else None (unknown).
+- :func:`relief_for_solution`: the ``relief`` section (:func:`rectify.spatial.relief.relief_section`)
   over the output extent (default: the control and check points' box).
 - :func:`resection_for_solution`: with a calibrated camera and control points surveyed in
   3D (E, N, H), the camera is resected on the points as they are (off the plane too) and
@@ -24,9 +24,9 @@ import numpy as np
 
 from rectify.errors import RectifyError
 from rectify.homography import ProjectiveTransform
-from rectify.pose import MIN_RESECTION_POINTS, CameraPose, Resection, pose_from_homography, resect
 from rectify.quality import residual_stats
-from rectify.relief import relief_section
+from rectify.spatial.pose import MIN_RESECTION_POINTS, CameraPose, Resection, pose_from_homography, resect
+from rectify.spatial.relief import relief_section
 
 __all__ = ["Control3D", "solution_pose", "relief_for_solution", "resection_for_solution", "control_extent"]
 
@@ -48,7 +48,7 @@ def solution_pose(solution) -> CameraPose | None:
 
 
 def relief_for_solution(solution, extent=None, elements=None, pose: CameraPose | None = None) -> dict:
-    """The report's ``relief`` section for a solved photo (see :mod:`rectify.relief`)."""
+    """The report's ``relief`` section for a solved photo (see :mod:`rectify.spatial.relief`)."""
     pose = pose if pose is not None else solution_pose(solution)
     return relief_section(
         pose,
