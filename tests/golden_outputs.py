@@ -42,6 +42,7 @@ NumPy, Pillow and GDAL versions) equal this machine's, the pixels must be bit-id
 round differently) only shape, dtype and metadata must be equal and the thumbnails agree
 within one grey level (float rasters: 1e-3 of the band's range).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -157,10 +158,15 @@ def build_project(folder: Path) -> None:
     camera = json.loads((SAMPLES / "camera.json").read_text())
     camera.update(width=camera["width"] - CROP_X0, cx=camera["cx"] - CROP_X0, name="sample camera, cropped")
     (folder / "cameras" / "crop.json").write_text(json.dumps(camera, indent=2) + "\n")
-    write_points_subset(folder / "points" / "east_left.csv", lambda _, x: x < 1450,
-                        {"T09": "control", "T16": "control"})
-    write_points_subset(folder / "points" / "east_crop.csv", lambda _, x: x - CROP_X0 >= 40,
-                        {"T09": "control", "T15": "control", "T11": "check", "T16": "check"}, CROP_X0)
+    write_points_subset(
+        folder / "points" / "east_left.csv", lambda _, x: x < 1450, {"T09": "control", "T16": "control"}
+    )
+    write_points_subset(
+        folder / "points" / "east_crop.csv",
+        lambda _, x: x - CROP_X0 >= 40,
+        {"T09": "control", "T15": "control", "T11": "check", "T16": "check"},
+        CROP_X0,
+    )
     (folder / "project.toml").write_text(PROJECT_TOML)
 
 
@@ -238,7 +244,8 @@ def build_relief(folder: Path) -> None:
     ENH = facade_to_world(XYZ, wp)
     rows = ["id,E,N,H,x_px,y_px,role"] + [
         f"{i},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},{u[0]:.3f},{u[1]:.3f},{'check' if i in CHECK_TARGETS else 'control'}"
-        for i, e, u in zip(ids, ENH, uv)]
+        for i, e, u in zip(ids, ENH, uv)
+    ]
     (folder / "pts.csv").write_text("\n".join(rows) + "\n")
     if "ortho_cloud" not in missing_optional():
         P, rgb = scene.sample_cloud(CLOUD_POINTS, seed=5)
@@ -252,8 +259,9 @@ def write_ply(path: Path, xyz: np.ndarray, rgb: np.ndarray | None = None, faces:
     quantisation, unlike LAS), optional uint8 colours, optional triangles. Written here rather
     than by trimesh or plyfile so that the input bytes do not depend on their versions."""
     kind = {"f4": "float", "f8": "double"}[xyz.dtype.str[1:]]
-    fields = [(c, "<" + xyz.dtype.str[1:]) for c in "xyz"] + ([(c, "u1") for c in ("red", "green", "blue")]
-                                                              if rgb is not None else [])
+    fields = [(c, "<" + xyz.dtype.str[1:]) for c in "xyz"] + (
+        [(c, "u1") for c in ("red", "green", "blue")] if rgb is not None else []
+    )
     vertices = np.empty(len(xyz), fields)
     vertices["x"], vertices["y"], vertices["z"] = xyz.T
     if rgb is not None:
@@ -274,26 +282,73 @@ def write_ply(path: Path, xyz: np.ndarray, rgb: np.ndarray | None = None, faces:
 #: name -> (CLI arguments, relative to the run folder; outputs to summarise: folders whose
 #: every file is summarised, or single files). In order: later runs read earlier outputs.
 #: ``@plane`` is replaced by the contents of relief/cloud_plane.txt.
-SOLVE = ["solve", "--points", "sample/facade_points.csv", "--camera", "sample/camera.json",
-         "--image", "sample/facade.jpg", "--scale", "1:50"]
-RELIEF_MESH = ["--mesh", "relief/facade.ply", "--photo", "relief/photo.png", "--camera", "relief/cam.json",
-               "--points", "relief/pts.csv", "--plane", "W1,W3,W6"]
+SOLVE = [
+    "solve",
+    "--points",
+    "sample/facade_points.csv",
+    "--camera",
+    "sample/camera.json",
+    "--image",
+    "sample/facade.jpg",
+    "--scale",
+    "1:50",
+]
+RELIEF_MESH = [
+    "--mesh",
+    "relief/facade.ply",
+    "--photo",
+    "relief/photo.png",
+    "--camera",
+    "relief/cam.json",
+    "--points",
+    "relief/pts.csv",
+    "--plane",
+    "W1,W3,W6",
+]
 RUNS = {
     "plan": (["plan", "--camera", "sample/camera.json", "--scale", "1:50", "--look-angle", "28"], []),
     "solve": (SOLVE + ["--json", "solve.report.json"], ["solve.report.json"]),
-    "solve_locate": (SOLVE + ["--locate", "sample/pixels.csv", "--json", "locate.report.json"],
-                     ["locate.report.json"]),
-    "image": (["image", "sample/facade.jpg", "--points", "sample/facade_points.csv", "--camera",
-               "sample/camera.json", "--scale", "1:50", "-o", "image"], ["image"]),
+    "solve_locate": (SOLVE + ["--locate", "sample/pixels.csv", "--json", "locate.report.json"], ["locate.report.json"]),
+    "image": (
+        [
+            "image",
+            "sample/facade.jpg",
+            "--points",
+            "sample/facade_points.csv",
+            "--camera",
+            "sample/camera.json",
+            "--scale",
+            "1:50",
+            "-o",
+            "image",
+        ],
+        ["image"],
+    ),
     "dxf": (["dxf", "dxf/facade.report.json"], ["dxf/facade.dxf"]),
     "dxf_mm": (["dxf", "image/facade.report.json", "--units", "mm", "-o", "dxf_mm/facade.dxf"], ["dxf_mm"]),
     "sheet": (["sheet", "image/facade.report.json", "-o", "sheet/facade.pdf"], ["sheet"]),
     "batch": (["batch", "project/project.toml", "-o", "batch", "--jobs", "1", "--no-progress"], ["batch"]),
     "model": (["model", "project/project.toml", "-o", "model", "--rectified", "batch"], ["model"]),
-    "ortho_mesh": (["ortho", *RELIEF_MESH, "--gsd", "0.02", "--extent", "0,0,7.2,5.2", "-o", "ortho_mesh"],
-                   ["ortho_mesh"]),
-    "ortho_cloud": (["ortho", "--cloud", "relief/scan.ply", "--plane", "@plane", "--gsd", "0.04",
-                     "--extent", "0,0,8,6", "-o", "ortho_cloud"], ["ortho_cloud"]),
+    "ortho_mesh": (
+        ["ortho", *RELIEF_MESH, "--gsd", "0.02", "--extent", "0,0,7.2,5.2", "-o", "ortho_mesh"],
+        ["ortho_mesh"],
+    ),
+    "ortho_cloud": (
+        [
+            "ortho",
+            "--cloud",
+            "relief/scan.ply",
+            "--plane",
+            "@plane",
+            "--gsd",
+            "0.04",
+            "--extent",
+            "0,0,8,6",
+            "-o",
+            "ortho_cloud",
+        ],
+        ["ortho_cloud"],
+    ),
 }
 
 
@@ -332,7 +387,7 @@ def run_all(root: Path, names=None, seconds: dict | None = None) -> dict[str, di
     root = Path(root)
     build_inputs(root)
     out = {"platform": platform_facts(), "inputs": summarise_inputs(root)}
-    with contextlib.chdir(root):   # relative paths in the outputs are then relative to root
+    with contextlib.chdir(root):  # relative paths in the outputs are then relative to root
         for name, (args, outputs) in RUNS.items():
             if names is not None and name not in names:
                 continue
@@ -347,8 +402,13 @@ def run_all(root: Path, names=None, seconds: dict | None = None) -> dict[str, di
 
 def run_summary(root: Path, args: list[str], result, outputs: list[str]) -> dict:
     """One run: its arguments, exit code, normalised stdout/stderr, and every output file."""
-    summary = {"args": args, "exit_code": result.exit_code, "stdout": normalise_text(result.stdout, root),
-               "stderr": normalise_text(result.stderr, root), "files": {}}
+    summary = {
+        "args": args,
+        "exit_code": result.exit_code,
+        "stdout": normalise_text(result.stdout, root),
+        "stderr": normalise_text(result.stderr, root),
+        "files": {},
+    }
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         summary["exception"] = f"{type(result.exception).__name__}: {result.exception}"
     for rel in outputs:
@@ -369,8 +429,11 @@ def summarise_inputs(root: Path) -> dict[str, dict]:
         if f.suffix.lower() in (".png", ".jpg"):
             out[f.relative_to(root).as_posix()] = image_file_summary(f, thumb=False)
         else:
-            out[f.relative_to(root).as_posix()] = {"kind": "bytes", "size": f.stat().st_size,
-                                                    "sha256": sha256(f.read_bytes())}
+            out[f.relative_to(root).as_posix()] = {
+                "kind": "bytes",
+                "size": f.stat().st_size,
+                "sha256": sha256(f.read_bytes()),
+            }
     return out
 
 
@@ -387,8 +450,7 @@ def normalise_text(text: str | None, root: Path | None = None) -> str:
     if not text:
         return text or ""
     if root is not None:
-        for r in sorted({str(root), str(Path(root).resolve()), Path(root).resolve().as_posix()}, key=len,
-                        reverse=True):
+        for r in sorted({str(root), str(Path(root).resolve()), Path(root).resolve().as_posix()}, key=len, reverse=True):
             text = text.replace(r, ROOT_TOKEN)
     text = _TIMESTAMP.sub("<TIME>", text)
     text = _DATE.sub("<DATE>", text)
@@ -453,9 +515,12 @@ def batch_state_summary(path: Path, root: Path) -> dict:
     and the time stamps."""
     state = json.loads(path.read_text())
     hashes = state.get("hashes", {}).get("files", {})
-    return {"kind": "batch-state", "files": sorted(state.get("files", {})),
-            "inputs": {normalise_text(k, root): [v[0], v[-1]] for k, v in sorted(hashes.items())},
-            "keys": sorted(k for k in state if k not in VOLATILE_KEYS)}
+    return {
+        "kind": "batch-state",
+        "files": sorted(state.get("files", {})),
+        "inputs": {normalise_text(k, root): [v[0], v[-1]] for k, v in sorted(hashes.items())},
+        "keys": sorted(k for k in state if k not in VOLATILE_KEYS),
+    }
 
 
 def text_summary(text: str, root: Path) -> dict:
@@ -502,8 +567,9 @@ def block_means(band: np.ndarray, n: int = THUMB) -> list[list[float | None]]:
     integer = band.dtype.kind in "uib"
     out = []
     for srow, crow in zip(sums, counts):
-        out.append([None if c == 0 else (round(s / c, 2) if integer else float(f"{s / c:.7g}"))
-                    for s, c in zip(srow, crow)])
+        out.append(
+            [None if c == 0 else (round(s / c, 2) if integer else float(f"{s / c:.7g}")) for s, c in zip(srow, crow)]
+        )
     return out
 
 
@@ -541,13 +607,19 @@ def tiff_summary(path: Path) -> dict:
 
     with rasterio.open(path) as ds:
         out = raster_summary(ds.read())
-        out.update(driver=ds.driver, transform=list(ds.transform)[:6], crs=ds.crs.to_wkt() if ds.crs else None,
-                   nodata=None if ds.nodata is None or math.isnan(ds.nodata) else ds.nodata,
-                   nodata_is_nan=ds.nodata is not None and math.isnan(ds.nodata),
-                   colorinterp=[c.name for c in ds.colorinterp], descriptions=list(ds.descriptions),
-                   compression=ds.compression.name if ds.compression else None,
-                   block_shapes=[list(s) for s in ds.block_shapes], overviews=ds.overviews(1),
-                   tags={k: _tag_value(v) for k, v in sorted(ds.tags().items()) if k not in VOLATILE_KEYS})
+        out.update(
+            driver=ds.driver,
+            transform=list(ds.transform)[:6],
+            crs=ds.crs.to_wkt() if ds.crs else None,
+            nodata=None if ds.nodata is None or math.isnan(ds.nodata) else ds.nodata,
+            nodata_is_nan=ds.nodata is not None and math.isnan(ds.nodata),
+            colorinterp=[c.name for c in ds.colorinterp],
+            descriptions=list(ds.descriptions),
+            compression=ds.compression.name if ds.compression else None,
+            block_shapes=[list(s) for s in ds.block_shapes],
+            overviews=ds.overviews(1),
+            tags={k: _tag_value(v) for k, v in sorted(ds.tags().items()) if k not in VOLATILE_KEYS},
+        )
     return out
 
 
@@ -556,7 +628,7 @@ _HANDLE_KEYS = {"handle", "owner"}
 
 
 def _dxf_value(v):
-    if hasattr(v, "x") and hasattr(v, "y"):          # ezdxf Vec2/Vec3
+    if hasattr(v, "x") and hasattr(v, "y"):  # ezdxf Vec2/Vec3
         return [float(c) for c in v]
     if isinstance(v, str):
         return v
@@ -568,8 +640,11 @@ def _dxf_value(v):
 def dxf_entity(e, root: Path) -> dict:
     """One DXF entity: type, layer, its DXF attributes without handles, and what ezdxf keeps
     beside them (polyline vertices, the image's file, XDATA)."""
-    attrs = {k: _dxf_value(v) for k, v in sorted(e.dxfattribs().items())
-             if k not in _HANDLE_KEYS and not k.endswith("_handle")}
+    attrs = {
+        k: _dxf_value(v)
+        for k, v in sorted(e.dxfattribs().items())
+        if k not in _HANDLE_KEYS and not k.endswith("_handle")
+    }
     for k in ("text",):
         if k in attrs:
             attrs[k] = normalise_text(attrs[k], root)
@@ -582,19 +657,23 @@ def dxf_entity(e, root: Path) -> dict:
     elif kind == "MTEXT":
         out["text"] = normalise_text(e.text, root)
     elif kind == "IMAGE" and e.image_def is not None:
-        out["image_def"] = {"filename": normalise_text(e.image_def.dxf.filename, root),
-                            "image_size": _dxf_value(e.image_def.dxf.image_size)}
+        out["image_def"] = {
+            "filename": normalise_text(e.image_def.dxf.filename, root),
+            "image_size": _dxf_value(e.image_def.dxf.image_size),
+        }
     elif kind == "INSERT":
         out["block"] = e.dxf.name
     if e.xdata is not None:
-        out["xdata"] = {app: [[code, _dxf_value(value)] for code, value in tags]
-                        for app, tags in sorted(e.xdata.data.items())}
+        out["xdata"] = {
+            app: [[code, _dxf_value(value)] for code, value in tags] for app, tags in sorted(e.xdata.data.items())
+        }
     return out
 
 
 def _sort_key(entity: dict) -> str:
     """Order-independent: the refactor may write the same entities in another order. Rounded
     to 1e-6 so that the order does not hang on the last bits the comparison forgives."""
+
     def rounded(v):
         if isinstance(v, float):
             return round(v, 6)
@@ -603,6 +682,7 @@ def _sort_key(entity: dict) -> str:
         if isinstance(v, dict):
             return {k: rounded(x) for k, x in v.items()}
         return v
+
     return json.dumps(rounded(entity), sort_keys=True)
 
 
@@ -617,15 +697,21 @@ def dxf_summary(path: Path, root: Path) -> dict:
         if block.name.lower() in ("*model_space", "*paper_space"):
             continue
         blocks[block.name] = sorted((dxf_entity(e, root) for e in block), key=_sort_key)
-    return {"kind": "dxf", "dxfversion": doc.dxfversion, "insunits": doc.header.get("$INSUNITS"),
-            "measurement": doc.header.get("$MEASUREMENT"),
-            "layers": sorted([{"name": la.dxf.name, "color": la.dxf.color, "linetype": la.dxf.linetype}
-                              for la in doc.layers], key=lambda la: la["name"]),
-            "styles": sorted([[s.dxf.name, s.dxf.font] for s in doc.styles]),
-            "appids": sorted(a.dxf.name for a in doc.appids),
-            "entities": sorted((dxf_entity(e, root) for e in doc.modelspace()), key=_sort_key),
-            "paperspace": sorted((dxf_entity(e, root) for e in doc.paperspace()), key=_sort_key),
-            "blocks": blocks}
+    return {
+        "kind": "dxf",
+        "dxfversion": doc.dxfversion,
+        "insunits": doc.header.get("$INSUNITS"),
+        "measurement": doc.header.get("$MEASUREMENT"),
+        "layers": sorted(
+            [{"name": la.dxf.name, "color": la.dxf.color, "linetype": la.dxf.linetype} for la in doc.layers],
+            key=lambda la: la["name"],
+        ),
+        "styles": sorted([[s.dxf.name, s.dxf.font] for s in doc.styles]),
+        "appids": sorted(a.dxf.name for a in doc.appids),
+        "entities": sorted((dxf_entity(e, root) for e in doc.modelspace()), key=_sort_key),
+        "paperspace": sorted((dxf_entity(e, root) for e in doc.paperspace()), key=_sort_key),
+        "blocks": blocks,
+    }
 
 
 # ------------------------------------------------------------------ PDF
@@ -635,8 +721,11 @@ def pdf_summary(path: Path, root: Path) -> dict:
     from pypdf import PdfReader
 
     reader = PdfReader(path)
-    info = {k: normalise_text(str(v), root) for k, v in sorted((reader.metadata or {}).items())
-            if k not in ("/CreationDate", "/ModDate")}
+    info = {
+        k: normalise_text(str(v), root)
+        for k, v in sorted((reader.metadata or {}).items())
+        if k not in ("/CreationDate", "/ModDate")
+    }
     pages = []
     for page in reader.pages:
         box = page.mediabox
@@ -644,10 +733,17 @@ def pdf_summary(path: Path, root: Path) -> dict:
         for image in page.images:
             pixels = np.asarray(image.image)
             # not image.name: reportlab names the XObject by a digest of the image's path
-            images.append({"mode": image.image.mode,
-                           **raster_summary(pixels.transpose(2, 0, 1) if pixels.ndim == 3 else pixels)})
-        pages.append({"size": [float(box.width), float(box.height)], "rotation": page.rotation,
-                      "text": normalise_text(page.extract_text(), root), "images": images})
+            images.append(
+                {"mode": image.image.mode, **raster_summary(pixels.transpose(2, 0, 1) if pixels.ndim == 3 else pixels)}
+            )
+        pages.append(
+            {
+                "size": [float(box.width), float(box.height)],
+                "rotation": page.rotation,
+                "text": normalise_text(page.extract_text(), root),
+                "images": images,
+            }
+        )
     return {"kind": "pdf", "pages": pages, "info": info}
 
 
@@ -668,21 +764,30 @@ def html_summary(path: Path, root: Path) -> dict:
         if mime in ("image/png", "image/jpeg"):
             embedded.append({"mime": mime, **image_bytes_summary(data, thumb=False)})
         else:
-            embedded.append({"mime": mime, "kind": "bytes", "sha256": sha256(normalise_text(
-                data.decode("utf-8", "replace"), root).encode())})
+            embedded.append(
+                {
+                    "mime": mime,
+                    "kind": "bytes",
+                    "sha256": sha256(normalise_text(data.decode("utf-8", "replace"), root).encode()),
+                }
+            )
         return f"data:{mime};#{len(embedded) - 1}"
 
     norm = normalise_text(_DATA_URI.sub(replace, text), root)
     parts = re.split(r"(?=<section)", norm)
-    return {"kind": "html", "sha256": sha256(norm.encode()), "length": len(norm),
-            "sections": [{"start": re.sub(r"\s+", " ", p[:60]), "sha256": sha256(p.encode()), "length": len(p)}
-                         for p in parts],
-            "embedded": embedded}
+    return {
+        "kind": "html",
+        "sha256": sha256(norm.encode()),
+        "length": len(norm),
+        "sections": [
+            {"start": re.sub(r"\s+", " ", p[:60]), "sha256": sha256(p.encode()), "length": len(p)} for p in parts
+        ],
+        "embedded": embedded,
+    }
 
 
 # ------------------------------------------------------------------ GLB
-_GLTF_COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
-                    5126: np.float32}
+_GLTF_COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}
 _GLTF_WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 #: Accessors with up to this many numbers are stored whole (a box model's geometry).
 MAX_ACCESSOR_VALUES = 4096
@@ -694,7 +799,7 @@ def _glb_chunks(data: bytes) -> tuple[dict, bytes]:
     pos, doc, binary = 12, None, b""
     while pos < length:
         size, kind = struct.unpack_from("<I4s", data, pos)
-        chunk = data[pos + 8:pos + 8 + size]
+        chunk = data[pos + 8 : pos + 8 + size]
         if kind == b"JSON":
             doc = json.loads(chunk)
         elif kind == b"BIN\x00":
@@ -729,7 +834,7 @@ def glb_summary(path: Path, root: Path) -> dict:
         if "bufferView" in image:
             view = doc["bufferViews"][image["bufferView"]]
             start = view.get("byteOffset", 0)
-            images.append(image_bytes_summary(binary[start:start + view["byteLength"]]))
+            images.append(image_bytes_summary(binary[start : start + view["byteLength"]]))
     # The packing (offsets and lengths of the buffer views) is left out: it follows from the
     # content compared above, and a JPEG texture's length depends on the JPEG encoder.
     for view in doc.get("bufferViews", []):
@@ -748,8 +853,14 @@ def platform_facts() -> dict:
     import PIL
     import rasterio
 
-    return {"machine": platform.machine(), "system": platform.system(), "opencv": cv2.__version__,
-            "numpy": np.__version__, "pillow": PIL.__version__, "gdal": rasterio.__gdal_version__}
+    return {
+        "machine": platform.machine(),
+        "system": platform.system(),
+        "opencv": cv2.__version__,
+        "numpy": np.__version__,
+        "pillow": PIL.__version__,
+        "gdal": rasterio.__gdal_version__,
+    }
 
 
 # ================================================================== comparison
@@ -764,8 +875,15 @@ def numbers_close(a, b) -> bool:
 
 def _kind(v) -> str:
     """The JSON type of a value; bool before int (bool is an int in Python)."""
-    for kind, types in (("null", type(None)), ("bool", bool), ("int", int), ("float", float), ("str", str),
-                        ("list", list), ("dict", dict)):
+    for kind, types in (
+        ("null", type(None)),
+        ("bool", bool),
+        ("int", int),
+        ("float", float),
+        ("str", str),
+        ("list", list),
+        ("dict", dict),
+    ):
         if isinstance(v, types):
             return kind
     return type(v).__name__
@@ -779,8 +897,9 @@ def _first_line_diff(expected: str, actual: str) -> str:
     return f"expected {len(e)} lines, got {len(a)}" if len(e) != len(a) else "line endings differ"
 
 
-def compare(expected, actual, path: str = "$", strict_rasters: bool = True, diffs: list | None = None,
-            limit: int = 20) -> list[str]:
+def compare(
+    expected, actual, path: str = "$", strict_rasters: bool = True, diffs: list | None = None, limit: int = 20
+) -> list[str]:
     """Differences between two summaries, each "path: expected ..., got ...", depth first, at
     most ``limit``: the first is the first differing JSON path.
 
@@ -825,8 +944,13 @@ def compare_raster_tolerant(expected: dict, actual, path: str, diffs: list) -> N
         diffs.append(f"{path}: expected a raster, got {_short(actual)}")
         return
     skip = {"bands"}
-    compare({k: v for k, v in expected.items() if k not in skip},
-            {k: v for k, v in actual.items() if k not in skip}, path, True, diffs)
+    compare(
+        {k: v for k, v in expected.items() if k not in skip},
+        {k: v for k, v in actual.items() if k not in skip},
+        path,
+        True,
+        diffs,
+    )
     integer = np.dtype(expected["dtype"]).kind in "uib"
     for i, (eb, ab) in enumerate(zip(expected["bands"], actual.get("bands", []))):
         if "thumb" not in eb:
@@ -860,6 +984,7 @@ def load_golden(name: str):
 def dumps_compact(obj, indent: int = 1, width: int = 110) -> str:
     """JSON with one item per line, except containers that fit in ``width`` characters and
     lists of scalars (thumbnail rows, coordinates), which stay on one line: diffable and small."""
+
     def enc(v, level):
         pad, inner = " " * (indent * level), " " * (indent * (level + 1))
         flat = json.dumps(v)
@@ -871,6 +996,7 @@ def dumps_compact(obj, indent: int = 1, width: int = 110) -> str:
         if all(not isinstance(x, (dict, list)) for x in v):
             return flat
         return "[\n" + ",\n".join(inner + enc(x, level + 1) for x in v) + "\n" + pad + "]"
+
     return enc(obj, 0) + "\n"
 
 
@@ -886,8 +1012,10 @@ def record(root: Path) -> None:
     results = run_all(root, seconds=seconds)
     failed = [n for n, r in results.items() if n in RUNS and (r["exit_code"] != 0 or "exception" in r)]
     if failed:
-        raise SystemExit(f"not recorded: runs failed: {failed}: " +
-                         "; ".join(f"{n}: {results[n]['stderr'] or results[n].get('exception')}" for n in failed))
+        raise SystemExit(
+            f"not recorded: runs failed: {failed}: "
+            + "; ".join(f"{n}: {results[n]['stderr'] or results[n].get('exception')}" for n in failed)
+        )
     GOLDEN_DIR.mkdir(parents=True, exist_ok=True)
     for old in GOLDEN_DIR.glob("*.json"):
         old.unlink()

@@ -20,6 +20,7 @@ When an output is meant to change, re-record (see the docstring of golden_output
 All of it takes about 5-10 s on one core; under ``pytest -n 2`` both workers may get some of
 these tests, and then each makes the outputs once.
 """
+
 from __future__ import annotations
 
 import json
@@ -50,8 +51,9 @@ def _skip_if_optional(run: str) -> None:
 def _fail_on(diffs: list[str], what: str) -> None:
     if diffs:
         mode = "bit-identical rasters" if STRICT else "tolerant rasters (other platform)"
-        pytest.fail(f"{what} changed ({mode}); first difference:\n  " + "\n  ".join(diffs) + f"\n{HOW_TO}",
-                    pytrace=False)
+        pytest.fail(
+            f"{what} changed ({mode}); first difference:\n  " + "\n  ".join(diffs) + f"\n{HOW_TO}", pytrace=False
+        )
 
 
 def test_platform():
