@@ -4,6 +4,8 @@
 - :func:`raster_report` -- the solve report plus its raster, GSD map and interpolation
   (``rectify image``), and :func:`with_products`, the same with the files written and
   the warnings of writing them;
+- :func:`ortho_report` -- a true orthophoto (``rectify ortho``), its raster in the same
+  ``raster`` section and the drawing scale in the same ``scale`` section as ``rectify image``;
 - :func:`geometric_section` -- the ``geometric`` key of a rectification from lines or distances;
 - :func:`mosaic_report` -- several photos of one facade (rectify.mosaic);
 - :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch.runner).
@@ -288,6 +290,54 @@ def with_products(report: dict, files=(), warnings=()) -> dict:
     out = dict(report, warnings=list(report["warnings"]) + list(warnings))
     out["raster"] = dict(report["raster"], files=list(report["raster"]["files"]) + list(files))
     return out
+
+
+# ---------------------------------------------------------------------------- true orthophoto
+#: How the facade frame of a true orthophoto is stated in its report.
+ORTHO_PLANE_NOTE = (
+    "facade frame in the survey system (E, N, H): X = x_axis, Y = y_axis, depth along normal "
+    "(towards the viewer); the orthophoto looks along -normal"
+)
+
+
+def ortho_report(settings, plane, grid, ortho, stem: str, *, resection=None, surface=(), notes=()) -> dict:
+    """The report of a true orthophoto (``rectify ortho``), without its files.
+
+    settings : rectify.settings.OrthoSettings; plane : the facade frame (FacadePlane);
+    grid : its OutputGrid; ortho : the rectify.ortho.mesh.OrthoRaster (image, valid, depth
+    (h, w) metres off the plane, NaN where no data, stats); stem : the files' stem
+    (``raster.path`` = ``<stem>.tif``); resection : the photo's resection section or None;
+    surface : per control point {id, off_surface_m}; notes : sentences.
+
+    ``raster`` {path, gsd_m, extent [X0, Y0, X1, Y1] m, width, height, files = []} and
+    ``scale`` (None without a drawing scale) as :func:`raster_report` makes them;
+    ``warnings`` empty, for :func:`with_products`.
+    """
+    d = ortho.depth[np.isfinite(ortho.depth)]
+    x0, y0, x1, y1 = grid.extent
+    return {
+        "rectify_version": __version__,
+        "created": _now(),
+        "kind": "true orthophoto",
+        "source": {"mesh": settings.mesh, "cloud": settings.cloud, "photo": settings.photo, "points": settings.points},
+        "plane": plane.to_dict(),
+        "plane_note": ORTHO_PLANE_NOTE,
+        "raster": {
+            "path": f"{stem}.tif" if "tif" in settings.raster.formats else None,
+            "gsd_m": grid.gsd,
+            "extent": [x0, y0, x1, y1],
+            "width": grid.width,
+            "height": grid.height,
+            "files": [],
+        },
+        "scale": _scale_section(settings.solve),
+        "coverage": {"valid_fraction": float(ortho.valid.mean()), **ortho.stats},
+        "depth_range_m": None if not len(d) else [float(d.min()), float(d.max())],
+        "resection": resection,
+        "control_surface": list(surface),
+        "notes": list(notes),
+        "warnings": [],
+    }
 
 
 # ---------------------------------------------------------------------------- mosaic

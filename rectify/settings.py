@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 from rectify.errors import SettingsError
+from rectify.grid import DEFAULT_MAX_PIXELS
 from rectify.paper import oriented, parse_paper
 from rectify.tolerance import ToleranceRule, design_gsd_m, graphical_error_m, parse_scale
 
@@ -296,3 +297,122 @@ class BatchOptions:
         jobs = self.jobs
         if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
             raise SettingsError(f"--jobs {jobs!r}: give a whole number of processes, at least 1")
+
+
+# ---------------------------------------------------------------------------- rectify ortho
+class OrthoSource(enum.StrEnum):
+    """The 3D data a true orthophoto is made of: a triangle mesh or a coloured point cloud."""
+
+    MESH = "mesh"
+    CLOUD = "cloud"
+
+
+class PlaneMode(enum.StrEnum):
+    """How the facade frame of a true orthophoto is found: from ``--plane`` (three point ids
+    or nine numbers), fitted to the points (``--plane-from-points``) or to the mesh/cloud
+    (``--plane-fit``), or given by the caller (a project's photo-plane: the plane of its points)."""
+
+    PLANE = "plane"
+    FROM_POINTS = "from-points"
+    FIT = "fit"
+    GIVEN = "given"
+
+
+#: Rasters of ``rectify ortho``: the GeoTIFF and the PNG view, the underlay of its drawing.
+ORTHO_FORMATS = (OutputFormat.TIF, OutputFormat.PNG)
+#: Cloud orthophotos fill holes up to about twice this many pixels wide.
+DEFAULT_FILL_GAP_PX = 2
+
+
+def _ortho_raster() -> RasterSettings:
+    return RasterSettings(formats=ORTHO_FORMATS)
+
+
+@dataclass(frozen=True)
+class OrthoSettings:
+    """Options of ``rectify ortho`` (see its help), checked when made.
+
+    mesh, cloud : the 3D data (E, N, H metres), exactly one of them
+    photo, camera, points : the photo that colours a mesh, its calibration and the 3D points
+        (``id,E,N,H[,x_px,y_px][,role]``; pixels in ``points_frame``)
+    plane : ``--plane`` text, "P1,P2,P3" (point ids of ``points``) or nine numbers E,N,H x 3
+    plane_mode : :class:`PlaneMode`; None: from ``plane`` and the two flags below, exactly
+        one of which is given. :attr:`PlaneMode.GIVEN` when the caller passes the frame.
+    plane_from_points, plane_fit : ``--plane-from-points`` / ``--plane-fit`` (init only: they
+        make ``plane_mode``)
+    solve : :class:`SolveSettings` -- the drawing scale (``--scale``, whose design GSD is the
+        output GSD when ``raster.gsd_m`` is not given), graphical error, and the significance
+        level of the photo resection's blunder test
+    raster : :class:`RasterSettings` -- output GSD (exactly one of it and the scale), extent
+        in facade metres (None: the data's), the size limit (``force``) and how the files are
+        written (formats, default :data:`ORTHO_FORMATS`; compression; the DXF)
+    fill_gap_px : cloud hole filling, pixels (0: none)
+    chunk_points : points read at a time from a cloud (None: the reader's default)
+    visibility : mesh + photo, test what the camera sees (False only for comparison)
+    max_pixels : size limit of the output grid
+    require_cover : the data must cover ``raster.extent`` (False: uncovered parts are nodata)
+
+    Raises SettingsError naming the option when made with values that cannot be used.
+    """
+
+    mesh: str | None = None
+    cloud: str | None = None
+    photo: str | None = None
+    camera: str | None = None
+    points: str | None = None
+    points_frame: PointsFrame = PointsFrame.DISPLAY
+    plane: str | None = None
+    plane_mode: PlaneMode | None = None
+    plane_from_points: dataclasses.InitVar[bool] = False
+    plane_fit: dataclasses.InitVar[bool] = False
+    solve: SolveSettings = dataclasses.field(default_factory=SolveSettings)
+    raster: RasterSettings = dataclasses.field(default_factory=_ortho_raster)
+    fill_gap_px: int = DEFAULT_FILL_GAP_PX
+    chunk_points: int | None = None
+    visibility: bool = True
+    max_pixels: float = DEFAULT_MAX_PIXELS
+    require_cover: bool = True
+
+    def __post_init__(self, plane_from_points: bool, plane_fit: bool):
+        put = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731  (frozen)
+        if bool(self.mesh) == bool(self.cloud):
+            raise SettingsError("give exactly one of --mesh FILE or --cloud FILE")
+        put("points_frame", choice(PointsFrame, self.points_frame, "--points-frame"))
+        put("plane_mode", _plane_mode(self.plane_mode, self.plane, plane_from_points, plane_fit))
+        three_ids = self.plane_mode is PlaneMode.PLANE and len(self.plane.split(",")) == 3
+        if (self.plane_mode is PlaneMode.FROM_POINTS or three_ids) and not self.points:
+            raise SettingsError("--plane-from-points and --plane A,B,C (point ids) need --points")
+        if self.photo and not (self.mesh and self.camera and self.points):
+            raise SettingsError(
+                "--photo colours a mesh: it needs --mesh, --camera and --points (3D control "
+                "points with x_px, y_px marked on the photo)"
+            )
+        if (self.raster.gsd_m is None) == (self.solve.scale is None):
+            raise SettingsError("give exactly one of --gsd METRES or --scale 1:N")
+        if isinstance(self.fill_gap_px, bool) or not isinstance(self.fill_gap_px, int) or self.fill_gap_px < 0:
+            raise SettingsError(f"--fill-gap {self.fill_gap_px}: must be 0 or more pixels")
+
+    @property
+    def source_kind(self) -> OrthoSource:
+        return OrthoSource.MESH if self.mesh else OrthoSource.CLOUD
+
+    @property
+    def source(self) -> str:
+        """The path of the mesh or the cloud."""
+        return self.mesh or self.cloud
+
+    def gsd(self) -> float:
+        """The output pixel size in metres: ``raster.gsd_m``, else the design GSD of the scale."""
+        return self.raster.gsd_m if self.raster.gsd_m is not None else self.solve.design_gsd_m()
+
+
+def _plane_mode(mode, plane: str | None, from_points: bool, fit: bool) -> PlaneMode:
+    """The one way of finding the frame that ``mode`` and the options ask for; SettingsError
+    when they ask for none or several."""
+    if mode is not None and choice(PlaneMode, mode, "plane mode") is PlaneMode.GIVEN:
+        return PlaneMode.GIVEN  # the caller's frame: the plane options are not used
+    flags = ((PlaneMode.PLANE, bool(plane)), (PlaneMode.FROM_POINTS, from_points), (PlaneMode.FIT, fit))
+    asked = {m for m, on in flags if on} | ({PlaneMode(mode)} if mode is not None else set())
+    if len(asked) != 1 or (asked == {PlaneMode.PLANE} and not plane):
+        raise SettingsError("give exactly one of --plane P1,P2,P3, --plane-from-points or --plane-fit")
+    return asked.pop()

@@ -76,7 +76,7 @@ def test_batch_writes_the_orthophoto_in_the_photo_plane_frame(project_dir, tmp_p
     assert np.allclose(ortho["plane"]["origin"], plane["origin"]) and np.allclose(
         ortho["plane"]["normal"], plane["normal"]
     )
-    assert ortho["grid"]["extent_m"] == pytest.approx(res.report["raster"]["extent"])
+    assert ortho["raster"]["extent"] == pytest.approx(res.report["raster"]["extent"])
     assert ortho["depth_range_m"][1] == pytest.approx(1.0, abs=0.01)
 
 

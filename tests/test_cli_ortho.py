@@ -128,7 +128,7 @@ def test_cloud_with_plane_from_three_triples(files, tmp_path):
     )
     assert r.exit_code == 0, r.output
     rep = json.loads((out / "scan.ortho.report.json").read_text())
-    assert rep["grid"]["gsd_m"] == pytest.approx(0.01)  # design GSD of 1:100
+    assert rep["raster"]["gsd_m"] == pytest.approx(0.01)  # design GSD of 1:100
     assert rep["coverage"]["density_per_m2"]["median"] > 1000
     assert (out / "scan.ortho.density.tif").exists()
 
@@ -247,9 +247,9 @@ def test_dxf_and_html_report_like_rectify_image(files, tmp_path):
     assert r.exit_code == 0, r.output
     rep = json.loads((out / "facade.ortho.report.json").read_text())
     assert {"facade.ortho.dxf", "facade.ortho.png", "facade.ortho.pgw", "facade.ortho.report.html"} <= set(
-        rep["outputs"]
+        rep["raster"]["files"]
     )
-    assert all((out / n).is_file() for n in rep["outputs"])
+    assert all((out / n).is_file() for n in rep["raster"]["files"])
     with rasterio.open(out / "facade.ortho.tif") as ds:
         transform, size = ds.transform, (ds.width, ds.height)
     assert read_world_file(out / "facade.ortho.pgw") == transform

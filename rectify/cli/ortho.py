@@ -7,7 +7,9 @@ import os
 import click
 
 from rectify.cli.options import parse_extent
-from rectify.ortho.action import OrthoSettings, make_ortho, write_ortho
+from rectify.ortho.action import make_ortho, write_ortho
+from rectify.settings import ORTHO_FORMATS, OrthoSettings, RasterSettings, SolveSettings
+from rectify.writers import staging
 
 
 @click.command(short_help="True orthophoto of a facade from a mesh (+ photo) or a coloured point cloud.")
@@ -94,19 +96,19 @@ def command(
         plane=plane,
         plane_from_points=plane_from_points,
         plane_fit=plane_fit,
-        gsd_m=gsd,
-        scale=scale,
-        graphical_error_mm=graphical_error_mm,
-        extent=parse_extent(extent),
+        solve=SolveSettings(scale=scale, graphical_error_mm=graphical_error_mm),
+        raster=RasterSettings(gsd_m=gsd, extent=parse_extent(extent), force=force, formats=ORTHO_FORMATS),
         fill_gap_px=fill_gap_px,
         visibility=not no_visibility,
-        force=force,
     )
-    result = make_ortho(settings)
-    stem = os.path.splitext(os.path.basename(mesh or cloud))[0] + ".ortho"
-    paths = write_ortho(result, out_dir, stem)
+    stem = os.path.splitext(os.path.basename(settings.source))[0] + ".ortho"
+    result = make_ortho(settings, stem)
+    # The whole set is written into a staging folder inside OUTDIR and installed at once:
+    # a failure leaves OUTDIR as it was (rectify.writers.staging).
+    with staging.staged_outputs(out_dir, stem) as stage:
+        names = write_ortho(result, stage, stem, settings.raster)
     rep = result.report
-    g = rep["grid"]
+    g = rep["raster"]
     click.echo(
         f"orthophoto {g['width']}x{g['height']} px at {1000 * g['gsd_m']:.1f} mm, "
         f"{100 * rep['coverage']['valid_fraction']:.0f} % with data"
@@ -122,5 +124,5 @@ def command(
         )
     for note in rep["notes"]:
         click.echo(f"note: {note}")
-    for p in paths:
-        click.echo(f"wrote {p}")
+    for name in names:
+        click.echo(f"wrote {os.path.join(out_dir, name)}")

@@ -3,107 +3,48 @@ or a coloured point cloud, with its report, and the writing of its outputs.
 
 :func:`make_ortho` does all the work and writes nothing, so every error a user can cause
 (a plane from collinear points, data that does not cover the extent, control points off
-the mesh, an empty or corrupt file) is raised before a file exists; :func:`write_ortho`
-then writes the GeoTIFF (RGB + alpha) with its world file, the PNG view with its world file,
-the depth raster (float32, metres off the plane), the density raster for a cloud, the DXF
-photo-plane drawing (PNG underlay on the orthophoto's grid), and the JSON and HTML reports,
-the same products as ``rectify image``, each under a temporary name renamed when complete.
+the mesh, an empty or corrupt file) is raised before a file exists (and a bad option when
+its :class:`rectify.settings.OrthoSettings` is made); :func:`write_ortho` then writes,
+through the products writer of ``rectify image`` (:func:`rectify.writers.products.write_products`),
+the GeoTIFF (RGB + alpha) with its world file, the depth raster (float32, metres off the
+plane), the density raster for a cloud, the PNG view with its world file, the DXF
+photo-plane drawing (PNG underlay on the orthophoto's grid), and the JSON and HTML reports
+(:func:`rectify.report.ortho_report`), each under a temporary name renamed when complete.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
-import html
 import math
 import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from rectify import __version__
 from rectify.camera import BrownCamera
 from rectify.errors import PointsError, SettingsError
 from rectify.formats.camera_files import read_camera
 from rectify.formats.photo import display_to_raw, read_photo
-from rectify.grid import DEFAULT_MAX_PIXELS, OutputGrid
-from rectify.ortho.cloud import DEFAULT_FILL_GAP_PX, cloud_ortho
+from rectify.grid import OutputGrid
+from rectify.ortho.cloud import cloud_ortho
 from rectify.ortho.control import Point3D, enh_of, read_points_3d
 from rectify.ortho.frame import fit_plane_robust, orient_plane, plane_from_three
 from rectify.ortho.mesh import OrthoRaster, mesh_ortho, surface_depth
 from rectify.ortho.readers import DEFAULT_CHUNK, MeshData, cloud_info, iter_cloud, read_mesh
 from rectify.quality import residual_stats
+from rectify.report import ortho_report
+from rectify.settings import ORTHO_FORMATS, OrthoSettings, PlaneMode, PointsFrame, RasterSettings, SolveSettings
 from rectify.spatial.facade_plane import FacadePlane, fit_facade_plane
 from rectify.spatial.pose import Resection, resect
-from rectify.tolerance import design_gsd_m, parse_scale
-from rectify.writers.dxf import write_facade_dxf
-from rectify.writers.float_tif import write_float_geotiff
-from rectify.writers.geotiff import write_geotiff
-from rectify.writers.raster_view import write_view, write_world_file
-from rectify.writers.report_html import write_report_html
-from rectify.writers.report_json import write_report_json
+from rectify.writers.products import FloatRaster, GeoTiffLabels, write_products
+from rectify.writers.report_ortho import ortho_html
 
-__all__ = ["OrthoSettings", "OrthoResult", "make_ortho", "write_ortho", "facade_ortho", "OFF_SURFACE_M"]
+__all__ = ["OrthoResult", "make_ortho", "write_ortho", "facade_ortho", "OFF_SURFACE_M"]
 
 #: Control points farther than this from the mesh/cloud surface (along the normal) are
 #: not on it; when all are, the points and the 3D data are in different systems.
 OFF_SURFACE_M = 0.5
 #: The data must cover the extent to within this many output pixels at each side.
 COVER_TOL_PX = 2.0
-
-
-@dataclass(frozen=True)
-class OrthoSettings:
-    """Options of ``rectify ortho`` (see its help). Exactly one of mesh / cloud, and one of
-    plane ("A,B,C" point ids or nine numbers E,N,H x 3), plane_from_points, plane_fit."""
-
-    mesh: str | None = None
-    cloud: str | None = None
-    photo: str | None = None
-    camera: str | None = None
-    points: str | None = None
-    points_frame: str = "display"
-    plane: str | None = None
-    plane_from_points: bool = False
-    plane_fit: bool = False
-    gsd_m: float | None = None
-    scale: str | None = None
-    graphical_error_mm: float = 0.2
-    extent: tuple[float, float, float, float] | None = None
-    fill_gap_px: int = DEFAULT_FILL_GAP_PX
-    chunk_points: int = DEFAULT_CHUNK
-    alpha: float = 0.001
-    visibility: bool = True
-    max_pixels: float = DEFAULT_MAX_PIXELS
-    force: bool = False
-    require_cover: bool = True
-
-    def check(self, frame_given: bool = False) -> None:
-        if bool(self.mesh) == bool(self.cloud):
-            raise SettingsError("give exactly one of --mesh FILE or --cloud FILE")
-        if not frame_given and sum([bool(self.plane), self.plane_from_points, self.plane_fit]) != 1:
-            raise SettingsError("give exactly one of --plane P1,P2,P3, --plane-from-points or --plane-fit")
-        if (
-            self.plane_from_points or (self.plane and "," in self.plane and len(self.plane.split(",")) == 3)
-        ) and not self.points:
-            raise SettingsError("--plane-from-points and --plane A,B,C (point ids) need --points")
-        if self.photo and not (self.mesh and self.camera and self.points):
-            raise SettingsError(
-                "--photo colours a mesh: it needs --mesh, --camera and --points (3D control "
-                "points with x_px, y_px marked on the photo)"
-            )
-        if (self.gsd_m is None) == (self.scale is None):
-            raise SettingsError("give exactly one of --gsd METRES or --scale 1:N")
-        if self.gsd_m is not None and not (math.isfinite(self.gsd_m) and self.gsd_m > 0):
-            raise SettingsError(f"--gsd {self.gsd_m}: must be a positive length in metres")
-        if int(self.fill_gap_px) < 0:
-            raise SettingsError(f"--fill-gap {self.fill_gap_px}: must be 0 or more pixels")
-
-    def gsd(self) -> float:
-        return (
-            float(self.gsd_m)
-            if self.gsd_m is not None
-            else design_gsd_m(parse_scale(self.scale), self.graphical_error_mm)
-        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,16 +91,16 @@ def _sample_surface(data, settings: OrthoSettings, n: int = 200_000):
     pts, seen = [], 0
     info = cloud_info(data)
     step = max(1, info.count // n)
-    for xyz, _ in iter_cloud(data, settings.chunk_points):
+    for xyz, _ in iter_cloud(data, _chunk(settings)):
         pts.append(xyz[(np.arange(len(xyz)) + seen) % step == 0])
         seen += len(xyz)
     return np.concatenate(pts), None
 
 
 def _frame(settings: OrthoSettings, points, data, notes: list) -> FacadePlane:
-    if settings.plane:
+    if settings.plane_mode is PlaneMode.PLANE:
         return _parse_plane(settings.plane, points, settings.points or "--plane")
-    if settings.plane_from_points:
+    if settings.plane_mode is PlaneMode.FROM_POINTS:
         use = [p for p in points if p.role != "off"]
         uv = [p.uv for p in use]
         return fit_facade_plane(
@@ -174,7 +115,7 @@ def _frame(settings: OrthoSettings, points, data, notes: list) -> FacadePlane:
             "the plane was fitted to the cloud, which does not say which side is outside: X has a "
             "positive East component; give --plane P1,P2,P3 to fix the frame"
         )
-    return fit_plane_robust(P, source=settings.cloud or settings.mesh, towards=towards)
+    return fit_plane_robust(P, source=settings.source, towards=towards)
 
 
 # ---------------------------------------------------------------------- grid and coverage
@@ -185,7 +126,7 @@ def _data_bounds_xy(plane: FacadePlane, data, settings) -> tuple[np.ndarray, np.
         F = np.column_stack([XY, Z])
         return F.min(axis=0), F.max(axis=0)
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    for xyz, _ in iter_cloud(data, settings.chunk_points):
+    for xyz, _ in iter_cloud(data, _chunk(settings)):
         XY, Z = plane.to_plane(xyz)
         F = np.column_stack([XY, Z])
         lo, hi = np.minimum(lo, F.min(axis=0)), np.maximum(hi, F.max(axis=0))
@@ -195,10 +136,10 @@ def _data_bounds_xy(plane: FacadePlane, data, settings) -> tuple[np.ndarray, np.
 def _grid(settings, plane, data, source: str) -> OutputGrid:
     gsd = settings.gsd()
     lo, hi = _data_bounds_xy(plane, data, settings)
-    if settings.extent is None:
+    if settings.raster.extent is None:
         extent = (lo[0], lo[1], hi[0], hi[1])
     else:
-        extent = tuple(float(v) for v in settings.extent)
+        extent = settings.raster.extent
         tol = COVER_TOL_PX * gsd
         outside = (
             extent[0] < lo[0] - tol or extent[1] < lo[1] - tol or extent[2] > hi[0] + tol or extent[3] > hi[1] + tol
@@ -209,7 +150,7 @@ def _grid(settings, plane, data, source: str) -> OutputGrid:
                 f"in this facade frame it spans X {lo[0]:.2f}..{hi[0]:.2f}, Y {lo[1]:.2f}..{hi[1]:.2f} m; give an "
                 "--extent inside it, or check the plane (--plane) and that the data is the facade's"
             )
-    return OutputGrid.from_extent(*extent, gsd, max_pixels=settings.max_pixels, force=settings.force)
+    return OutputGrid.from_extent(*extent, gsd, max_pixels=settings.max_pixels, force=settings.raster.force)
 
 
 def _surface_check(points, plane: FacadePlane, grid: OutputGrid, depth: np.ndarray, source: str) -> list[dict]:
@@ -250,7 +191,7 @@ def _resect_photo(settings, points, plane) -> tuple[Resection, np.ndarray, Brown
 
     def frame_uv(pts):
         uv = np.array([p.uv for p in pts], float).reshape(-1, 2)
-        if settings.points_frame == "display" and photo.exif_orientation != 1:
+        if settings.points_frame is PointsFrame.DISPLAY and photo.exif_orientation != 1:
             uv = display_to_raw(uv, photo.exif_orientation, w, h)
         return uv
 
@@ -258,7 +199,7 @@ def _resect_photo(settings, points, plane) -> tuple[Resection, np.ndarray, Brown
         XY, Z = plane.to_plane(np.array([p.enh for p in pts]))
         return np.column_stack([XY, Z])
 
-    res = resect(xyz(ctrl), frame_uv(ctrl), camera, [p.id for p in ctrl], alpha=settings.alpha)
+    res = resect(xyz(ctrl), frame_uv(ctrl), camera, [p.id for p in ctrl], alpha=settings.solve.alpha)
     info = res.to_dict()
     if check:
         v = res.object_residuals(xyz(check), frame_uv(check), [p.id for p in check])
@@ -278,32 +219,46 @@ def _resect_photo(settings, points, plane) -> tuple[Resection, np.ndarray, Brown
 
 
 # ---------------------------------------------------------------------- action
-def make_ortho(settings: OrthoSettings, frame: FacadePlane | None = None) -> OrthoResult:
+def _chunk(settings: OrthoSettings) -> int:
+    return DEFAULT_CHUNK if settings.chunk_points is None else settings.chunk_points
+
+
+def _pose_photo(settings: OrthoSettings, points, plane: FacadePlane, given: bool):
+    """(plane, resection, photo (h, w, 3) uint8, resection section) of ``settings.photo``;
+    the frame turned to face the camera when it came from a fit (a plane from ``--plane`` or
+    the caller that faces away is an error)."""
+    res, photo, _, info = _resect_photo(settings, points, plane)
+    if res.pose.distance_m < 0:  # the frame's normal points away from the camera
+        if given:
+            raise SettingsError(
+                f"--plane {settings.plane}: the photo was taken from the other side of this "
+                "plane; give the points as bottom-left, bottom-right, top-left seen from outside"
+            )
+        plane = orient_plane(plane, plane.to_world(np.array([res.pose.C[:2]]), np.array([res.pose.C[2]]))[0])
+        res, photo, _, info = _resect_photo(settings, points, plane)
+    return plane, res, photo, info
+
+
+def make_ortho(settings: OrthoSettings, stem: str, frame: FacadePlane | None = None) -> OrthoResult:
     """Compute the orthophoto and its report (writes nothing); see the module docstring.
 
+    stem : the name of its files (the report's ``raster.path`` is ``<stem>.tif``).
     frame : the facade frame, when the caller has it (a project's photo-plane: the plane of
-        its points); then the plane options of ``settings`` are not used."""
-    settings.check(frame_given=frame is not None)
+        its points); required when, and only used when, ``settings.plane_mode`` is
+        :attr:`PlaneMode.GIVEN`."""
+    if (frame is not None) != (settings.plane_mode is PlaneMode.GIVEN):
+        raise ValueError("make_ortho: pass the frame exactly when settings.plane_mode is PlaneMode.GIVEN")
     notes: list[str] = []
     points: tuple[Point3D, ...] = read_points_3d(settings.points) if settings.points else ()
-    source = settings.mesh or settings.cloud
     data = read_mesh(settings.mesh) if settings.mesh else settings.cloud
     if settings.cloud:
         cloud_info(settings.cloud)
     plane = frame if frame is not None else _frame(settings, points, data, notes)
-    res = photo = None
-    info = None
+    res = photo = info = None
     if settings.photo:
-        res, photo, _, info = _resect_photo(settings, points, plane)
-        if res.pose.distance_m < 0:  # the frame's normal points away from the camera
-            if settings.plane or frame is not None:
-                raise SettingsError(
-                    f"--plane {settings.plane}: the photo was taken from the other side of this "
-                    "plane; give the points as bottom-left, bottom-right, top-left seen from outside"
-                )
-            plane = orient_plane(plane, plane.to_world(np.array([res.pose.C[:2]]), np.array([res.pose.C[2]]))[0])
-            res, photo, _, info = _resect_photo(settings, points, plane)
-    grid = _grid(settings, plane, data, source)
+        given = settings.plane_mode in (PlaneMode.PLANE, PlaneMode.GIVEN)
+        plane, res, photo, info = _pose_photo(settings, points, plane, given)
+    grid = _grid(settings, plane, data, settings.source)
     if isinstance(data, MeshData):
         XY, Z = plane.to_plane(data.vertices)
         V = np.column_stack([XY, Z])
@@ -320,134 +275,58 @@ def make_ortho(settings: OrthoSettings, frame: FacadePlane | None = None) -> Ort
             zbuf=zbuf,
         )
     else:
-        raster, _ = cloud_ortho(iter_cloud(settings.cloud, settings.chunk_points), plane, grid, settings.fill_gap_px)
+        raster, _ = cloud_ortho(iter_cloud(settings.cloud, _chunk(settings)), plane, grid, settings.fill_gap_px)
         surface = _surface_check(points, plane, grid, np.nan_to_num(raster.depth, nan=np.inf), settings.points)
     if raster.valid.mean() < 0.5:
         notes.append(f"only {100 * raster.valid.mean():.0f} % of the output has data")
-    report = _report(settings, plane, grid, raster, info, surface, notes, source)
+    report = ortho_report(settings, plane, grid, raster, stem, resection=info, surface=surface, notes=notes)
     return OrthoResult(raster, plane, report, res, tuple(notes))
 
 
-def _report(settings, plane, grid, raster, resection_info, surface, notes, source) -> dict:
-    d = raster.depth[np.isfinite(raster.depth)]
-    return {
-        "rectify_version": __version__,
-        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-        "kind": "true orthophoto",
-        "source": {"mesh": settings.mesh, "cloud": settings.cloud, "photo": settings.photo, "points": settings.points},
-        "plane": plane.to_dict(),
-        "plane_note": "facade frame in the survey system (E, N, H): X = x_axis, Y = y_axis, depth along normal "
-        "(towards the viewer); the orthophoto looks along -normal",
-        "grid": {"gsd_m": grid.gsd, "extent_m": list(grid.extent), "width": grid.width, "height": grid.height},
-        "scale": settings.scale,
-        "coverage": {"valid_fraction": float(raster.valid.mean()), **raster.stats},
-        "depth_range_m": None if not len(d) else [float(d.min()), float(d.max())],
-        "resection": resection_info,
-        "control_surface": surface,
-        "notes": list(notes),
-        "outputs": [],
-    }
-
-
-def write_ortho(result: OrthoResult, out_dir, stem: str) -> list[str]:
-    """Write <stem>.tif (+ .tfw), <stem>.png (+ .pgw), <stem>.depth.tif, <stem>.density.tif
-    (cloud), <stem>.dxf, <stem>.report.json and <stem>.report.html into out_dir (created);
-    returns the paths."""
-    os.makedirs(out_dir, exist_ok=True)
+def write_ortho(result: OrthoResult, out_dir, stem: str, raster: RasterSettings) -> list[str]:
+    """Write <stem>.tif (+ .tfw), <stem>.depth.tif, <stem>.density.tif (cloud), <stem>.png
+    (+ .pgw), <stem>.dxf, <stem>.report.json and <stem>.report.html into out_dir (created),
+    as ``raster`` (the settings' :attr:`OrthoSettings.raster`) asks; returns the file names
+    in that order, as the written report lists them (``raster.files``)."""
     r, grid = result.raster, result.raster.grid
-    base = os.path.join(os.fspath(out_dir), stem)
-    tags = {
-        "gsd_m": grid.gsd,
-        "kind": "true orthophoto",
-        "plane_origin_ENH": ",".join(f"{v:.4f}" for v in result.plane.origin),
-    }
-    paths = [write_geotiff(base + ".tif", grid, r.image, r.valid, tags=tags, crs_name=stem)]
-    paths.append(write_world_file(base + ".tif", grid.transform))
-    paths.append(
-        write_float_geotiff(
-            base + ".depth.tif",
-            grid,
-            ["depth off the facade plane (m)"],
-            lambda rows: [r.depth[rows]],
-            tags={"quantity": "depth, metres along the normal"},
-            crs_name=stem,
-        )
-    )
-    if r.density is not None:
-        paths.append(
-            write_float_geotiff(
-                base + ".density.tif",
-                grid,
-                ["points per square metre"],
-                lambda rows: [r.density[rows]],
-                tags={"quantity": "point density"},
-                crs_name=stem,
-            )
-        )
-    paths.extend(write_view(base + ".png", r.image, r.valid, grid, "png"))
-    report = dict(result.report)
-    shown = _as_image_report(report, grid)
-    paths.append(write_facade_dxf(base + ".dxf", shown, grid, base + ".png", facade=stem))
-    report["outputs"] = [os.path.basename(p) for p in paths] + [
-        os.path.basename(base + ext) for ext in (".report.json", ".report.html")
-    ]
-    paths.append(write_report_json(base + ".report.json", report))
-    shown["outputs"] = shown["raster"]["files"] = report["outputs"]
-    paths.append(
-        write_report_html(
-            base + ".report.html",
-            shown,
-            rectified=(r.image, r.valid, grid),
-            title=stem,
-            extra_sections=(_ortho_section(report),),
-        )
-    )
-    return paths
-
-
-def _as_image_report(report: dict, grid: OutputGrid) -> dict:
-    """The report with the keys the drawing and the HTML report read as ``rectify image``
-    writes them: the scale as {"denominator": N} (or None), the raster's GSD and extent."""
-    scale = report.get("scale")
-    return dict(
-        report,
-        scale={"denominator": parse_scale(scale), "text": scale} if scale else None,
-        raster={
+    labels = GeoTiffLabels(
+        tags={
             "gsd_m": grid.gsd,
-            "extent": list(grid.extent),
-            "width": grid.width,
-            "height": grid.height,
-            "files": [],
+            "kind": "true orthophoto",
+            "plane_origin_ENH": ",".join(f"{v:.4f}" for v in result.plane.origin),
         },
+        crs_name=stem,
+        world_file=True,
     )
-
-
-def _ortho_section(report: dict) -> tuple[str, str, str]:
-    """The HTML report's section on the orthophoto: frame, coverage, depth, photo pose."""
-    pl, cov = report["plane"], report["coverage"]
-    fmt = lambda v: ", ".join(f"{x:.4f}" for x in v)  # noqa: E731
-    rows = [
-        ("source", report["source"]["mesh"] or report["source"]["cloud"]),
-        ("plane origin (E, N, H)", fmt(pl["origin"])),
-        ("X axis", fmt(pl["x_axis"])),
-        ("Y axis", fmt(pl["y_axis"])),
-        ("normal", fmt(pl["normal"])),
-        ("with data", f"{100 * cov['valid_fraction']:.1f} %"),
+    floats = [
+        FloatRaster(
+            ".depth.tif",
+            ("depth off the facade plane (m)",),
+            lambda rows: [r.depth[rows]],
+            {"quantity": "depth, metres along the normal"},
+        )
     ]
-    if report["depth_range_m"]:
-        rows.append(("depth off the plane", "{:+.3f} .. {:+.3f} m".format(*report["depth_range_m"])))
-    res = report.get("resection")
-    if res:
-        rows.append(
-            (
-                "photo pose",
-                f"resection on {res['n_control']} points, camera "
-                f"{res['pose']['distance_to_plane_m']:.2f} m from the plane",
+    if r.density is not None:
+        floats.append(
+            FloatRaster(
+                ".density.tif",
+                ("points per square metre",),
+                lambda rows: [r.density[rows]],
+                {"quantity": "point density"},
             )
         )
-    rows += [("note", n) for n in report["notes"]]
-    body = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(str(v))}</td></tr>" for k, v in rows)
-    return "ortho", "Orthophoto", f'<section id="ortho"><h2>True orthophoto</h2><table>{body}</table></section>'
+    return write_products(
+        out_dir,
+        stem,
+        r.image,
+        r.valid,
+        grid,
+        result.report,
+        raster,
+        extra_sections=(ortho_html(result.report),),
+        labels=labels,
+        floats=floats,
+    )
 
 
 def facade_ortho(
@@ -460,7 +339,7 @@ def facade_ortho(
     photo: str | None = None,
     camera: str | None = None,
     points: str | None = None,
-    points_frame: str = "display",
+    points_frame: PointsFrame | str = PointsFrame.DISPLAY,
     gsd_m: float,
     extent=None,
 ) -> list[str]:
@@ -477,9 +356,10 @@ def facade_ortho(
         camera=camera if coloured else None,
         points=points,
         points_frame=points_frame,
-        gsd_m=gsd_m,
-        extent=extent,
+        plane_mode=PlaneMode.GIVEN,
+        solve=SolveSettings(),
+        raster=RasterSettings(gsd_m=gsd_m, extent=extent, formats=ORTHO_FORMATS),
         require_cover=False,
     )
-    result = make_ortho(settings, frame=frame)
-    return [os.path.basename(p) for p in write_ortho(result, out_dir, f"{stem}.ortho")]
+    ortho_stem = f"{stem}.ortho"
+    return write_ortho(make_ortho(settings, ortho_stem, frame=frame), out_dir, ortho_stem, settings.raster)

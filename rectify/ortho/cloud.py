@@ -28,11 +28,10 @@ import numpy as np
 from rectify.grid import OutputGrid
 from rectify.ortho.mesh import OrthoRaster
 from rectify.ortho.raster import splat_max
+from rectify.settings import DEFAULT_FILL_GAP_PX
 from rectify.spatial.facade_plane import FacadePlane
 
-__all__ = ["CloudSplat", "cloud_ortho", "fill_holes", "DEFAULT_FILL_GAP_PX"]
-
-DEFAULT_FILL_GAP_PX = 2
+__all__ = ["CloudSplat", "cloud_ortho", "fill_holes"]
 _SHIFTS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 

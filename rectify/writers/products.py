@@ -20,19 +20,49 @@ from __future__ import annotations
 import os
 import queue
 import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 from rectify.formats.geojson import write_geojson
 from rectify.formats.shapefile import write_shapefile
 from rectify.report import with_products
 from rectify.settings import OutputFormat, RasterSettings
 from rectify.writers.dxf import write_facade_dxf
+from rectify.writers.float_tif import write_float_geotiff
 from rectify.writers.geotiff import GeoTiffWriter, tags_from_report, write_geotiff
-from rectify.writers.raster_view import world_file_path, write_view
+from rectify.writers.raster_view import world_file_path, write_view, write_world_file
 from rectify.writers.report_html import write_report_html
 from rectify.writers.report_json import write_report_json
 from rectify.writers.sheet.pdf import write_facade_sheet
 
-__all__ = ["write_products", "write_resampled", "product_warnings", "InThread"]
+__all__ = ["write_products", "write_resampled", "product_warnings", "InThread", "FloatRaster", "GeoTiffLabels"]
+
+
+@dataclass(frozen=True, eq=False)
+class FloatRaster:
+    """A float32 GeoTIFF of a quantity on the raster's grid, written beside it as
+    ``<stem><suffix>`` (:func:`rectify.writers.float_tif.write_float_geotiff`).
+
+    suffix : e.g. ".depth.tif"; bands : the bands' names; strips : ``strips(rows)`` -> one
+    (len(rows), width) float array per band, for a slice of rows; tags : GeoTIFF tags.
+    """
+
+    suffix: str
+    bands: tuple[str, ...]
+    strips: Callable[[slice], Sequence]
+    tags: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class GeoTiffLabels:
+    """What the rasters of a set other than a photo-plane say about themselves (a true
+    orthophoto): ``tags`` of the GeoTIFF instead of those of its report, the name of the
+    local CRS of every GeoTIFF instead of "facade <stem>", and ``world_file``: a
+    ``<stem>.tfw`` beside the GeoTIFF."""
+
+    tags: dict
+    crs_name: str
+    world_file: bool = False
 
 
 def product_warnings(valid, raster: RasterSettings) -> list[str]:
@@ -111,7 +141,9 @@ class _GeoTiffStream:
         return self._thread.wait()
 
 
-def _geotiff_options(stem: str, report: dict, raster: RasterSettings) -> dict:
+def _geotiff_options(stem: str, report: dict, raster: RasterSettings, labels: GeoTiffLabels | None = None) -> dict:
+    if labels is not None:
+        return dict(tags=labels.tags, crs_name=labels.crs_name, compress=raster.compress, cog=raster.cog)
     return dict(tags=tags_from_report(report), crs_name=f"facade {stem}", compress=raster.compress, cog=raster.cog)
 
 
@@ -143,7 +175,11 @@ def write_resampled(
     try:
         if OutputFormat.TIF in raster.formats:
             stream = _GeoTiffStream(
-                os.path.join(out_dir, f"{stem}.tif"), grid, data, valid, **_geotiff_options(stem, report, raster)
+                os.path.join(out_dir, f"{stem}.tif"),
+                grid,
+                data,
+                valid,
+                **_geotiff_options(stem, report, raster, products.get("labels")),
             )
         resampler.fill(data, valid, tile, on_rows=None if stream is None else stream.rows_done, progress=progress)
     except BaseException:
@@ -200,19 +236,40 @@ def _write_views(path, data, valid, grid, formats) -> None:
         write_view(path(f".{fmt}"), data, valid, grid, fmt)
 
 
+def _write_floats(path, grid, floats: Sequence[FloatRaster], crs_name: str) -> None:
+    for f in floats:
+        write_float_geotiff(path(f.suffix), grid, list(f.bands), f.strips, tags=f.tags, crs_name=crs_name)
+
+
 def _start_rasters(
-    writers: _Writers, path, stem: str, data, valid, grid, report: dict, raster: RasterSettings, geotiff
+    writers: _Writers,
+    path,
+    stem: str,
+    data,
+    valid,
+    grid,
+    report: dict,
+    raster: RasterSettings,
+    geotiff,
+    labels: GeoTiffLabels | None = None,
+    floats: Sequence[FloatRaster] = (),
 ):
     """(file names, the GeoTIFF's writer, the views' writer), each None when not asked for:
-    the GeoTIFF (``geotiff`` when it is already under way, :func:`write_resampled`) and
-    the PNG/JPEG views with their world files, each in a thread."""
+    the GeoTIFF (``geotiff`` when it is already under way, :func:`write_resampled`) with
+    the world file ``labels`` ask for, the ``floats`` rasters, and the PNG/JPEG views with
+    their world files, each in a thread."""
     files, views = [], None
+    options = _geotiff_options(stem, report, raster, labels)
     if OutputFormat.TIF in raster.formats:
         if geotiff is None:
-            geotiff = writers.start(
-                write_geotiff, path(".tif"), grid, data, valid, **_geotiff_options(stem, report, raster)
-            )
+            geotiff = writers.start(write_geotiff, path(".tif"), grid, data, valid, **options)
         files.append(f"{stem}.tif")
+        if labels is not None and labels.world_file:
+            write_world_file(path(".tif"), grid.transform)
+            files.append(os.path.basename(world_file_path(path(".tif"))))
+    if floats:
+        writers.start(_write_floats, path, grid, tuple(floats), options["crs_name"])
+        files += [f"{stem}{f.suffix}" for f in floats]
     if raster.views:
         views = writers.start(_write_views, path, data, valid, grid, raster.views)
         for fmt in raster.views:
@@ -267,6 +324,8 @@ def write_products(
     extra_sections=(),
     geotiff=None,
     running=(),
+    labels: GeoTiffLabels | None = None,
+    floats: Sequence[FloatRaster] = (),
 ) -> list[str]:
     """Write the rectified raster and its reports; return the file names listed in the
     written report (``report["raster"]["files"]`` first, then those written here).
@@ -280,7 +339,9 @@ def write_products(
     feed the pictures of the HTML report; ``extra_sections`` are more report sections
     (see :func:`rectify.writers.report_html.write_report_html`). ``geotiff``: the
     GeoTIFF's writer already under way (:func:`write_resampled`), or None to start one;
-    ``running``: other writers already under way, waited for as these.
+    ``running``: other writers already under way, waited for as these. ``labels``
+    (:class:`GeoTiffLabels`): the GeoTIFFs' tags and CRS name when not the report's, and
+    a world file; ``floats``: :class:`FloatRaster` files named after the GeoTIFF.
     Every file is written under a temporary name and renamed. ``report`` is not changed:
     the written one is :func:`rectify.report.with_products` of it, the files and
     :func:`product_warnings`.
@@ -293,7 +354,9 @@ def write_products(
             writers.add(w)
     try:  # the side outputs while the GeoTIFF and the views are written (their encoders release the GIL)
         warned = with_products(report, warnings=product_warnings(valid, raster))
-        files, geotiff, views = _start_rasters(writers, path, stem, data, valid, grid, warned, raster, geotiff)
+        files, geotiff, views = _start_rasters(
+            writers, path, stem, data, valid, grid, warned, raster, geotiff, labels, floats
+        )
         files += _start_drawing(writers, path, stem, grid, warned, raster, elements, after=(geotiff, views))
         if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):  # a sheet needs a scale
             sh = raster.sheet
