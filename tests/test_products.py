@@ -148,3 +148,25 @@ def test_views_and_dxf_in_threads_are_complete_when_the_call_returns(tmp_path):
         assert (tmp_path / name).stat().st_size > 0, name
     png = cv2.imread(str(tmp_path / "f.png"), cv2.IMREAD_UNCHANGED)
     assert png.shape[:2] == grid.shape
+
+
+def test_labels_and_float_rasters_beside_the_geotiff(tmp_path):
+    """A set that is not a photo-plane (a true orthophoto): the GeoTIFF's own tags and CRS
+    name, its world file, and float rasters named after it, listed right after it."""
+    from rectify.writers.products import FloatRaster, GeoTiffLabels
+    from rectify.writers.raster_view import read_world_file
+
+    raster = RasterSettings(gsd_m=0.05, formats=("tif", "png"))
+    data, valid, grid, report = _products(raster)
+    depth = np.arange(grid.width * grid.height, dtype=np.float32).reshape(grid.shape)
+    labels = GeoTiffLabels(tags={"kind": "test"}, crs_name="plane f", world_file=True)
+    floats = [FloatRaster(".depth.tif", ("depth (m)",), lambda rows: [depth[rows]], {"quantity": "depth"})]
+    files = write_products(tmp_path, "f", data, valid, grid, report, raster, labels=labels, floats=floats)
+    assert files[:5] == ["f.tif", "f.tfw", "f.depth.tif", "f.png", "f.pgw"]
+    assert not _writer_threads()
+    with rasterio.open(tmp_path / "f.tif") as ds:
+        assert ds.tags()["kind"] == "test" and "verdict" not in ds.tags() and 'LOCAL_CS["plane f"' in ds.crs.to_wkt()
+        assert read_world_file(tmp_path / "f.tfw") == ds.transform
+    with rasterio.open(tmp_path / "f.depth.tif") as ds:
+        assert ds.tags()["quantity"] == "depth" and ds.descriptions == ("depth (m)",)
+        assert np.array_equal(ds.read(1), depth) and 'LOCAL_CS["plane f"' in ds.crs.to_wkt()

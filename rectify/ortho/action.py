@@ -15,7 +15,6 @@ photo-plane drawing (PNG underlay on the orthophoto's grid), and the JSON and HT
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 
 import numpy as np

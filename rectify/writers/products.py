@@ -13,6 +13,10 @@ the GIL (GDAL and OpenCV work in C++ threads). So:
   the caller's, the DXF in a thread once the GeoTIFF and the view it shows are complete,
   and the call returns only once every writer has finished, raising what failed. A writer that fails
   leaves no temporary file (:mod:`rectify.atomic`).
+
+A set that is not a photo-plane (a true orthophoto, :mod:`rectify.ortho.action`) gives its
+GeoTIFFs' own tags and CRS name and asks for a world file (:class:`GeoTiffLabels`), and
+adds float32 rasters on the same grid (:class:`FloatRaster`), written in a thread too.
 """
 
 from __future__ import annotations
@@ -308,6 +312,28 @@ def _start_drawing(
     return files
 
 
+def _write_sheet(path, stem: str, report: dict, data, valid, grid, raster: RasterSettings, elements, gsd) -> list[str]:
+    """File names: the PDF drawing sheet, when ``raster`` asks for one and the report has a
+    drawing scale (a sheet is drawn at it)."""
+    if raster.sheet is None or not (report.get("scale") or {}).get("denominator"):
+        return []
+    sh = raster.sheet
+    write_facade_sheet(
+        path(".pdf"),
+        report,
+        data,
+        valid,
+        grid,
+        paper=sh.paper,
+        orientation=sh.orientation,
+        project=sh.project,
+        facade=stem,
+        elements=elements,
+        gsd=gsd,
+    )
+    return [f"{stem}.pdf"]
+
+
 def write_products(
     out_dir,
     stem: str,
@@ -358,22 +384,7 @@ def write_products(
             writers, path, stem, data, valid, grid, warned, raster, geotiff, labels, floats
         )
         files += _start_drawing(writers, path, stem, grid, warned, raster, elements, after=(geotiff, views))
-        if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):  # a sheet needs a scale
-            sh = raster.sheet
-            write_facade_sheet(
-                path(".pdf"),
-                warned,
-                data,
-                valid,
-                grid,
-                paper=sh.paper,
-                orientation=sh.orientation,
-                project=sh.project,
-                facade=stem,
-                elements=elements,
-                gsd=gsd,
-            )
-            files.append(f"{stem}.pdf")
+        files += _write_sheet(path, stem, warned, data, valid, grid, raster, elements, gsd)
         final = with_products(warned, files + [f"{stem}.report.json", f"{stem}.report.html"])
         write_report_json(path(".report.json"), final)
         write_report_html(
