@@ -379,7 +379,7 @@ class OrthoSettings:
             raise SettingsError("give exactly one of --mesh FILE or --cloud FILE")
         put("points_frame", choice(PointsFrame, self.points_frame, "--points-frame"))
         put("plane_mode", _plane_mode(self.plane_mode, self.plane, plane_from_points, plane_fit))
-        three_ids = self.plane_mode is PlaneMode.PLANE and len(self.plane.split(",")) == 3
+        three_ids = self.plane_mode is PlaneMode.PLANE and len((self.plane or "").split(",")) == 3
         if (self.plane_mode is PlaneMode.FROM_POINTS or three_ids) and not self.points:
             raise SettingsError("--plane-from-points and --plane A,B,C (point ids) need --points")
         if self.photo and not (self.mesh and self.camera and self.points):
@@ -399,11 +399,15 @@ class OrthoSettings:
     @property
     def source(self) -> str:
         """The path of the mesh or the cloud."""
-        return self.mesh or self.cloud
+        return str(self.mesh or self.cloud)
 
     def gsd(self) -> float:
         """The output pixel size in metres: ``raster.gsd_m``, else the design GSD of the scale."""
-        return self.raster.gsd_m if self.raster.gsd_m is not None else self.solve.design_gsd_m()
+        if self.raster.gsd_m is not None:
+            return self.raster.gsd_m
+        gsd = self.solve.design_gsd_m()
+        assert gsd is not None  # __post_init__: a scale when there is no GSD
+        return gsd
 
 
 def _plane_mode(mode, plane: str | None, from_points: bool, fit: bool) -> PlaneMode:

@@ -267,3 +267,25 @@ def test_dxf_and_html_report_like_rectify_image(files, tmp_path):
     assert '<section id="ortho">' in page and "True orthophoto" in page
     origin = ", ".join(f"{x:.4f}" for x in rep["plane"]["origin"])
     assert origin in page and f"{100 * rep['coverage']['valid_fraction']:.1f} %" in page
+
+
+def test_the_set_is_installed_at_once_replacing_the_previous_one(files, tmp_path):
+    """The files are staged and installed as one set (as ``rectify image``'s): a file of the
+    previous set that this one does not have is removed, nothing hidden is left behind."""
+    d, _, _ = files
+    out = tmp_path / "out"
+    args = ["--mesh", d / "facade.ply", "--points", d / "frame.csv", "--plane", "A,B,C", "--gsd", "0.05", "-o", out]
+    assert _run(args).exit_code == 0
+    rep = json.loads((out / "facade.ortho.report.json").read_text())
+    rep["raster"]["files"].append("facade.ortho.density.tif")  # as if an earlier run had written it
+    (out / "facade.ortho.report.json").write_text(json.dumps(rep))
+    (out / "facade.ortho.density.tif").write_bytes(b"old")
+    (out / "other.tif").write_bytes(b"not ours")
+    r = _run(args)
+    assert r.exit_code == 0, r.output
+    names = sorted(p.name for p in out.iterdir())
+    assert "facade.ortho.density.tif" not in names and "other.tif" in names
+    assert not [n for n in names if n.startswith(".")]
+    assert sorted(json.loads((out / "facade.ortho.report.json").read_text())["raster"]["files"]) == sorted(
+        set(names) - {"other.tif"}
+    )

@@ -98,7 +98,7 @@ def _sample_surface(data, settings: OrthoSettings, n: int = 200_000):
 
 def _frame(settings: OrthoSettings, points, data, notes: list) -> FacadePlane:
     if settings.plane_mode is PlaneMode.PLANE:
-        return _parse_plane(settings.plane, points, settings.points or "--plane")
+        return _parse_plane(settings.plane or "", points, settings.points or "--plane")
     if settings.plane_mode is PlaneMode.FROM_POINTS:
         use = [p for p in points if p.role != "off"]
         uv = [p.uv for p in use]
@@ -305,12 +305,12 @@ def write_ortho(result: OrthoResult, out_dir, stem: str, raster: RasterSettings)
             {"quantity": "depth, metres along the normal"},
         )
     ]
-    if r.density is not None:
+    if (density := r.density) is not None:
         floats.append(
             FloatRaster(
                 ".density.tif",
                 ("points per square metre",),
-                lambda rows: [r.density[rows]],
+                lambda rows: [density[rows]],
                 {"quantity": "point density"},
             )
         )
@@ -338,7 +338,7 @@ def facade_ortho(
     photo: str | None = None,
     camera: str | None = None,
     points: str | None = None,
-    points_frame: PointsFrame | str = PointsFrame.DISPLAY,
+    points_frame: PointsFrame = PointsFrame.DISPLAY,
     gsd_m: float,
     extent=None,
 ) -> list[str]:
