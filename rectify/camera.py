@@ -496,8 +496,8 @@ class BrownCamera:
         else:
             r_end = max(rd, self.invertible_radius)
         r = np.linspace(0.0, r_end, n)
-        s = r * r
-        dr = r * s * (self.k1 + s * (self.k2 + s * (self.k3 + s * self.k4)))
+        r2 = r * r
+        dr = r * r2 * (self.k1 + r2 * (self.k2 + r2 * (self.k3 + r2 * self.k4)))
         return r * self.fx, dr * self.fx
 
     # ------------------------------------------------------------------ serialisation

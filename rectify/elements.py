@@ -146,7 +146,9 @@ class Element:
             and dict(self.properties) == dict(other.properties)
         )
 
-    __hash__ = None  # mutable-looking contents (array, mapping): not hashable
+    # mutable-looking contents (array, mapping): not hashable; typeshed types object.__hash__ as a
+    # method, so it rejects None, the data model's own marker of an unhashable class
+    __hash__ = None  # type: ignore[assignment]
 
     @property
     def closed_coords(self) -> np.ndarray:

@@ -131,7 +131,10 @@ class PointSet:
         roles = ["control"] * n if roles is None else list(roles)
         if len(ids) != n or len(roles) != n:
             raise PointsError(f"{n} points need {n} ids and {n} roles, got {len(ids)} and {len(roles)}")
-        return cls(tuple(ControlPoint(i, *a, *b, role=r) for i, a, b, r in zip(ids, uv, XY, roles)), source=source)
+        return cls(
+            tuple(ControlPoint(i, a[0], a[1], b[0], b[1], role=r) for i, a, b, r in zip(ids, uv, XY, roles)),
+            source=source,
+        )
 
     def __len__(self) -> int:
         return len(self.points)

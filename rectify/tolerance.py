@@ -23,6 +23,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -149,7 +150,7 @@ class ToleranceRule:
     def tolerance_m(self, egr_m: float | None = None, gsd_m: float | None = None) -> float:
         """The tolerance in metres; needs gsd_m for "gsd" rules and egr_m for "egr" rules."""
         if self.kind == "length":
-            return float(self.value_m)
+            return float(cast(float, self.value_m))  # __post_init__ refuses a length rule without value_m
         need, val = ("GSD", gsd_m) if self.kind == "gsd" else ("E_GR", egr_m)
         if val is None:
             hint = (
@@ -165,7 +166,7 @@ class ToleranceRule:
     def describe(self, egr_m: float | None = None, gsd_m: float | None = None) -> str:
         """Text for reports, e.g. "2.5 x GSD = 12.5 mm" (the value only if it is known)."""
         if self.kind == "length":
-            return f"{self.value_m * 1e3:.1f} mm"
+            return f"{cast(float, self.value_m) * 1e3:.1f} mm"  # set: __post_init__ checks it
         name = "GSD" if self.kind == "gsd" else "E_GR"
         head = name if self.factor == 1.0 else f"{self.factor:g} x {name}"
         val = gsd_m if self.kind == "gsd" else egr_m

@@ -125,7 +125,7 @@ def merge_preview(current, incoming) -> dict:
 
     A field the file leaves empty (e.g. the pixels of a coordinates list) is not a change."""
     old = {r["id"]: r for r in current}
-    out = {"added": [], "updated": [], "removed": [], "unchanged": []}
+    out: dict[str, list] = {"added": [], "updated": [], "removed": [], "unchanged": []}
     for r in incoming:
         o = old.get(r["id"])
         if o is None:

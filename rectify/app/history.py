@@ -139,7 +139,7 @@ def write_autosave(project: dict, data: bytes) -> Path:
 def list_autosaves(exclude_uid: str | None = None, limit: int = 5) -> list[dict]:
     """The newest autosaves [{path, uid, name, facades, modified (time.struct_time), size}],
     newest first (files that are no project zip are skipped)."""
-    out = []
+    out: list[dict] = []
     for p in app_data_dir().glob("*.zip"):
         if p.stem == exclude_uid:
             continue

@@ -191,7 +191,7 @@ def calibrate_charuco(
     window) and CameraError (too few views with enough corners).
     """
     cb = make_board(board, square_m, marker_m, dictionary, legacy)
-    board = tuple(int(x) for x in board)
+    board = (int(board[0]), int(board[1]))  # two entries: make_board has checked them
     if not (int(min_corners) == min_corners and min_corners >= 4):
         raise SettingsError(f"min_corners {min_corners!r}: give a whole number >= 4 (default {MIN_CORNERS})")
     paths = check_photos_and_window(paths, window, "ChArUco board")

@@ -125,7 +125,7 @@ class CalibrationResult:
         lines += [
             "",
             f"overall RMS {self.rms_px:.3f} px over {n_used} view(s), "
-            f"{sum(len(v.corners) for v in self.used)} corners; "
+            f"{sum(len(v.corners) for v in self.used if v.corners is not None)} corners; "
             f"{'ChArUco board' if self.kind == 'charuco' else 'board'} {self.board[0]}x{self.board[1]}"
             f"{' squares' if self.kind == 'charuco' else ''}, "
             f"squares {self.square_m * 1000:g} mm; image {c.width}x{c.height} px",
@@ -234,7 +234,7 @@ def coverage_image(result: CalibrationResult, background: np.ndarray | None = No
     w, h = result.image_size
     if background is not None and background.shape[:2] == (h, w):
         bg = background if background.ndim == 3 else cv2.cvtColor(background, cv2.COLOR_GRAY2BGR)
-        img = (0.45 * bg.astype(np.float32)).astype(np.uint8)
+        img: np.ndarray = (0.45 * bg.astype(np.float32)).astype(np.uint8)
     else:
         img = np.full((h, w, 3), 40, np.uint8)
     cells = result.coverage_cells
@@ -253,7 +253,7 @@ def coverage_image(result: CalibrationResult, background: np.ndarray | None = No
         if v.corners is None:
             continue
         hue = int(180 * k / max(1, len(result.per_view)))
-        col = cv2.cvtColor(np.uint8([[[hue, 220, 255]]]), cv2.COLOR_HSV2BGR)[0, 0].tolist()
+        col = cv2.cvtColor(np.array([[[hue, 220, 255]]], np.uint8), cv2.COLOR_HSV2BGR)[0, 0].tolist()
         col = col if v.used else [150, 150, 150]
         for u, vv in v.corners:
             cv2.circle(img, (int(round(u)), int(round(vv))), 2 * scale, col, -1, cv2.LINE_AA)
@@ -279,7 +279,8 @@ def _calibrate(objs, corners, image_size, fix_k3: bool):
     flags = cv2.CALIB_FIX_K3 if fix_k3 else 0
     imgs = [c.astype(np.float32).reshape(-1, 1, 2) for c in corners]
     try:
-        _, K, D, rvecs, tvecs, std_in, _, _ = cv2.calibrateCameraExtended(
+        # the stub wants arrays for cameraMatrix and distCoeffs; None (OpenCV allocates them) is valid
+        _, K, D, rvecs, tvecs, std_in, _, _ = cv2.calibrateCameraExtended(  # type: ignore[call-overload]
             [np.asarray(o, np.float32).reshape(-1, 1, 3) for o in objs],
             imgs,
             tuple(image_size),
@@ -427,9 +428,7 @@ def _check_views(corners, board, square_m, paths, fix_k3, outlier_factor, min_vi
     if object_points is None:
         return [board_points(board, square_m)] * n
     objs = [None if o is None else np.asarray(o, np.float32).reshape(-1, 3) for o in object_points]
-    if len(objs) != n or any(
-        corners[k] is not None and (objs[k] is None or len(objs[k]) != len(corners[k])) for k in range(n)
-    ):
+    if len(objs) != n or any(c is not None and (o is None or len(o) != len(c)) for c, o in zip(corners, objs)):
         raise SettingsError("object_points must give one (N, 3) array per view, as long as its corners")
     return objs
 

@@ -214,8 +214,8 @@ def read_camera(spec: str | os.PathLike, image_size: tuple[int, int] | None = No
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError:
-        text = None
-    head = text.lstrip()[:200] if text is not None else ""
+        text = ""  # not UTF-8: no format's head matches, so the file is reported as unknown
+    head = text.lstrip()[:200]
     if head.startswith("%YAML"):
         return _from_filestorage(text, path, image_size)
     if head.startswith("{"):
@@ -265,7 +265,7 @@ def _parse_xml(data: bytes, path: Path) -> ET.Element:
         raise CameraError(f"{path}: malformed XML at line {line}, column {col}: {err}") from None
 
 
-def _number(path: Path, key: str, text, integer: bool = False) -> float | int:
+def _number(path: Path, key: str, text: str | None) -> float:
     """Parse one numeric value from an XML element text; CameraError naming key and file."""
     s = (text or "").strip()
     try:
@@ -274,11 +274,17 @@ def _number(path: Path, key: str, text, integer: bool = False) -> float | int:
         raise CameraError(f"{path}: <{key}> must be a number, got {excerpt(s, 40)}") from None
     if not math.isfinite(val):
         raise CameraError(f"{path}: <{key}> is {excerpt(s, 40)}, not a finite number; fix the calibration file")
-    if integer:
-        if val != int(val) or val <= 0:
-            raise CameraError(f"{path}: <{key}> must be a positive whole number of pixels, got {excerpt(s, 40)}")
-        return int(check_bounded(val, MAX_IMAGE_SIDE_PX, f"{path}: <{key}>", CameraError, unit="px"))
     return val
+
+
+def _pixels(path: Path, key: str, text: str | None) -> int:
+    """Parse an image side (a positive whole number of pixels) from an XML element text;
+    CameraError naming key and file."""
+    val = _number(path, key, text)
+    if val != int(val) or val <= 0:
+        s = (text or "").strip()
+        raise CameraError(f"{path}: <{key}> must be a positive whole number of pixels, got {excerpt(s, 40)}")
+    return int(check_bounded(val, MAX_IMAGE_SIDE_PX, f"{path}: <{key}>", CameraError, unit="px"))
 
 
 _LENS_PARAMS = ("fx", "fy", "cx", "cy", "skew", "k1", "k2", "k3", "k4", "p1", "p2")
@@ -297,6 +303,8 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
         raise CameraError(
             f"{path}: <calibration> has both <f> (Metashape) and <fx> (Agisoft Lens); cannot tell which model it is"
         )
+    params: tuple[str, ...]
+    required: tuple[str, ...]
     if "f" in children:
         kind, params, required = "Metashape", _METASHAPE_PARAMS, ("f",)
     elif "fx" in children:
@@ -318,12 +326,12 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
             f"handles frame (pinhole) cameras only"
         )
     if "width" in children and "height" in children:
-        width = _number(path, "width", children["width"].text, integer=True)
-        height = _number(path, "height", children["height"].text, integer=True)
+        width = _pixels(path, "width", children["width"].text)
+        height = _pixels(path, "height", children["height"].text)
     elif "resolution" in children:  # Metashape project files: <resolution width=".." height=".."/>
         res = children["resolution"]
-        width = _number(path, "resolution width", res.get("width"), integer=True)
-        height = _number(path, "resolution height", res.get("height"), integer=True)
+        width = _pixels(path, "resolution width", res.get("width"))
+        height = _pixels(path, "resolution height", res.get("height"))
     else:
         raise CameraError(
             f"{path}: the {kind} calibration has no <width> and <height>; add them (the "
@@ -436,7 +444,9 @@ def _from_filestorage(text: str, path: Path, image_size) -> BrownCamera:
                 break
             val = node.real() if node.isInt() or node.isReal() else math.nan
             if not math.isfinite(val) or val != int(val) or val <= 0:
-                raise CameraError(f"{path}: {key!r} must be a positive whole number of pixels, got {excerpt(val, 40)}")
+                raise CameraError(
+                    f"{path}: {key!r} must be a positive whole number of pixels, got {excerpt(str(val), 40)}"
+                )
             size.append(int(check_bounded(val, MAX_IMAGE_SIDE_PX, f"{path}: {key!r}", CameraError, unit="px")))
     finally:
         fs.release()

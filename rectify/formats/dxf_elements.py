@@ -38,7 +38,9 @@ def _drawing_units(insunits, units: str | None, path: str) -> float:
     if code == 0:
         raise ElementsError(f"{path}: the drawing has no units ($INSUNITS = 0); say which (--units m or mm)")
     try:
-        return dxf_units.conversion_factor(code, 6)
+        # ezdxf annotates InsertUnits (an IntEnum) but only indexes its factor table with the value, so the
+        # raw $INSUNITS code is valid; it raises TypeError/ValueError itself for codes it cannot convert
+        return dxf_units.conversion_factor(code, 6)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         raise ElementsError(
             f"{path}: drawing units $INSUNITS = {code} cannot be converted to metres; give --units"
@@ -206,9 +208,10 @@ def _open_drawing(path: str, units: str | None):
     return doc, _drawing_units(code, units, path)
 
 
-def _original_layer_names(doc) -> dict[str, str]:
-    """Lower-case DXF layer name -> the layer name rectify's writer kept in XDATA (else as in the DXF)."""
-    originals = {}
+def _original_layer_names(doc) -> dict[str, str | None]:
+    """Lower-case DXF layer name -> the layer name rectify's writer kept in XDATA (else as in the DXF;
+    None when the XDATA marks the layer but keeps no name)."""
+    originals: dict[str, str | None] = {}
     for layer in doc.layers:
         marker, fields = _rectify_xdata(layer)
         originals[layer.dxf.name.lower()] = fields.get("layer") if marker == "layer" else layer.dxf.name
@@ -316,10 +319,11 @@ def _ids_from_texts(
 
 
 def _elements(
-    polys: list[_Drawn], ids: list[str | None], used: set[str], originals: dict[str, str], notes: list[str]
+    polys: list[_Drawn], ids: list[str | None], used: set[str], originals: dict[str, str | None], notes: list[str]
 ) -> list[Element]:
     """The Elements, ids ``<LAYER>-<n>`` generated where ``ids`` has None; degenerate ones skipped (noted)."""
-    items, counters = [], {}
+    items: list[Element] = []
+    counters: dict[str, int] = {}
     for p, eid in zip(polys, ids):
         layer = originals.get(p.layer.lower()) or p.layer
         if eid is None:

@@ -58,7 +58,9 @@ def dxf_layer_names(layers) -> dict[str, str]:
 
 
 def _chunks(text: str) -> list[str]:
-    out, cur, size = [], [], 0
+    out: list[str] = []
+    cur: list[str] = []
+    size = 0
     for ch in text:
         n = len(ch.encode("utf-8"))
         if size + n > _XDATA_CHUNK:

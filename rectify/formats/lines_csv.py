@@ -57,13 +57,14 @@ def _read_csv(path, required: Sequence[str], optional: Sequence[str], kind: str)
     return name, delim, rows
 
 
-def _num(
-    name: str, delim: str, lineno: int, row: dict, col: str, optional: bool = False, positive: bool = False
-) -> float | None:
+def _optional_num(name: str, delim: str, lineno: int, row: dict, col: str, positive: bool = False) -> float | None:
+    """:func:`_num`, or None when the cell is empty."""
+    return _num(name, delim, lineno, row, col, positive) if row.get(col, "") else None
+
+
+def _num(name: str, delim: str, lineno: int, row: dict, col: str, positive: bool = False) -> float:
     s = row.get(col, "")
     if not s:
-        if optional:
-            return None
         raise PointsError(f"{name}, line {lineno}: column {col} is empty; give a value")
     if delim != "," and _DECIMAL_COMMA.fullmatch(s):
         s = s.replace(",", ".")
@@ -80,7 +81,8 @@ def read_lines(path) -> list[FacadeLine]:
     """Read a lines CSV ``id,x1_px,y1_px,x2_px,y2_px,direction`` (h|v, or horizontal|vertical)."""
     cols = list(LINE_COLUMNS)
     name, delim, rows = _read_csv(path, cols, [], "lines")
-    out, seen = [], {}
+    out: list[FacadeLine] = []
+    seen: dict[str, int] = {}
     for lineno, row in rows:
         lid = check_new_id(row["id"], seen, lineno, f"{name}, line {lineno}", "line")
         d = _DIRECTIONS.get(row["direction"].lower())
@@ -89,15 +91,16 @@ def read_lines(path) -> list[FacadeLine]:
                 f"{name}, line {lineno}: direction {excerpt(row['direction'], 40)} is unknown; write h "
                 "(horizontal on the facade) or v (vertical)"
             )
-        vals = [_num(name, delim, lineno, row, c) for c in cols[1:5]]
-        out.append(FacadeLine(lid, *vals, direction=d, line=lineno))
+        u1, v1, u2, v2 = (_num(name, delim, lineno, row, c) for c in cols[1:5])
+        out.append(FacadeLine(lid, u1, v1, u2, v2, direction=d, line=lineno))
     return out
 
 
 def read_distances(path) -> list[MeasuredDistance]:
     """Read a distances CSV ``from,to,distance_m[,sigma_m]`` (metres)."""
     name, delim, rows = _read_csv(path, ["from", "to", "distance_m"], ["sigma_m"], "distances")
-    out, seen = [], {}
+    out: list[MeasuredDistance] = []
+    seen: dict[frozenset[str], int] = {}
     for lineno, row in rows:
         a, b = row["from"], row["to"]
         check_distance_pair(a, b, seen, lineno, f"{name}, line {lineno}", "on line")
@@ -106,7 +109,7 @@ def read_distances(path) -> list[MeasuredDistance]:
                 a,
                 b,
                 _num(name, delim, lineno, row, "distance_m", positive=True),
-                _num(name, delim, lineno, row, "sigma_m", optional=True, positive=True),
+                _optional_num(name, delim, lineno, row, "sigma_m", positive=True),
                 line=lineno,
             )
         )

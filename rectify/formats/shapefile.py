@@ -165,7 +165,7 @@ def _open_reader(path: str):
     except LookupError:
         return shapefile.Reader(path, encoding="utf-8", encodingErrors="replace")
     except (shapefile.ShapefileException, OSError, ValueError) as exc:
-        raise InputFileError(f"{path}: cannot be read as a shapefile ({excerpt(exc, 80, quote=False)})") from None
+        raise InputFileError(f"{path}: cannot be read as a shapefile ({excerpt(str(exc), 80, quote=False)})") from None
 
 
 def _record_element(sr, lower: dict[str, str], where: str) -> Element:
@@ -242,7 +242,7 @@ def _read_one_shapefile(path: str, notes: list[str]) -> list[Element]:
         ) as exc:
             raise InputFileError(
                 f"{path}: cannot be read as a shapefile, it is damaged ({type(exc).__name__}: "
-                f"{excerpt(exc, 60)}); export it again from the GIS"
+                f"{excerpt(str(exc), 60)}); export it again from the GIS"
             ) from None
     notes.extend(dict.fromkeys(f"{os.path.basename(path)}: {w.message}" for w in caught))
     return items

@@ -71,7 +71,7 @@ _CREATION_OPTIONS = dict(
 )
 
 #: GDAL creation options of each ``compress`` choice (issue 15 measured them on 40 MP RGB).
-COMPRESSIONS = {
+COMPRESSIONS: dict[str, dict[str, str | int]] = {
     "deflate": dict(compress="DEFLATE", zlevel=1, predictor=2),
     "lzw": dict(compress="LZW", predictor=2),
     "zstd": dict(compress="ZSTD", zstd_level=1, predictor=2),
@@ -331,7 +331,7 @@ def _check_compression(compress, dtype: np.dtype) -> str:
 
 
 #: COG driver options of each ``compress`` choice (the COG driver names them differently).
-_COG_OPTIONS = {
+_COG_OPTIONS: dict[str, dict[str, str | int]] = {
     "deflate": dict(compress="DEFLATE", level=1, predictor="YES"),
     "lzw": dict(compress="LZW", predictor="YES"),
     "zstd": dict(compress="ZSTD", level=1, predictor="YES"),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import html
 import math
+from typing import SupportsFloat, TypeGuard
 
 import numpy as np
 
@@ -26,7 +27,7 @@ def esc(value) -> str:
     return html.escape("" if value is None else str(value), quote=True)
 
 
-def finite(v) -> bool:
+def finite(v: object) -> TypeGuard[SupportsFloat]:
     """Whether ``v`` is a finite real number (not a bool, None or a string)."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
 

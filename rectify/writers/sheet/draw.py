@@ -271,5 +271,5 @@ def colour_ramp(t: float) -> tuple[float, float, float]:
     for (t0, c0), (t1, c1) in zip(stops, stops[1:]):
         if t <= t1:
             f = (t - t0) / (t1 - t0)
-            return tuple(a + (b - a) * f for a, b in zip(c0, c1))
+            return (c0[0] + (c1[0] - c0[0]) * f, c0[1] + (c1[1] - c0[1]) * f, c0[2] + (c1[2] - c0[2]) * f)
     return stops[-1][1]

@@ -208,7 +208,7 @@ def _tiling(extent, scale: float, size: tuple[float, float]) -> Tiling:
         raise SettingsError(f"paper {size[0]:g} x {size[1]:g} mm is too small to split the facade on")
     cols = _split(X0, X1, room_x, overlap)
     rows = _split(Y0, Y1, room_y, overlap)[::-1]  # row 0 is the top of the facade
-    tiles = []
+    tiles: list[Tile] = []
     for r, (ty0, ty1) in enumerate(rows):
         for c, (tx0, tx1) in enumerate(cols):
             w_mm, h_mm = (tx1 - tx0) * mm_per_m, (ty1 - ty0) * mm_per_m
