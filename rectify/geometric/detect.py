@@ -111,8 +111,8 @@ def detect_segments(grey: np.ndarray) -> tuple[np.ndarray, str]:
         return (np.zeros((0, 4)) if found is None else found.reshape(-1, 4).astype(np.float64)), "lsd"
     edges = cv2.Canny(cv2.GaussianBlur(grey, (5, 5), 1.0), 50, 150)
     diag = math.hypot(*grey.shape)
-    found = cv2.HoughLinesP(edges, 1, np.pi / 720, 50, minLineLength=0.01 * diag, maxLineGap=3)
-    return (np.zeros((0, 4)) if found is None else found.reshape(-1, 4).astype(np.float64)), "hough"
+    hough = cv2.HoughLinesP(edges, 1, np.pi / 720, 50, minLineLength=0.01 * diag, maxLineGap=3)
+    return (np.zeros((0, 4)) if hough is None else hough.reshape(-1, 4).astype(np.float64)), "hough"
 
 
 # ============================================================================ merging
@@ -280,12 +280,12 @@ def clip_to_photo(seg: np.ndarray, width: int, height: int, camera: BrownCamera 
                 out[i, 2 * j : 2 * j + 2] = point_at(i, t[a])
     if rows:
         idx = np.array([r for r, _ in rows])
-        t_in, t_out = np.array(t_in), np.array(t_out)
+        lo, hi = np.array(t_in), np.array(t_out)  # bisection: lo inside the photo, hi outside
         for _ in range(CLIP_BISECTIONS):
-            mid = 0.5 * (t_in + t_out)
+            mid = 0.5 * (lo + hi)
             good = inside(idx, mid[:, None])[:, 0]
-            t_in, t_out = np.where(good, mid, t_in), np.where(good, t_out, mid)
-        for (i, j), tt in zip(rows, t_in):
+            lo, hi = np.where(good, mid, lo), np.where(good, hi, mid)
+        for (i, j), tt in zip(rows, lo):
             out[i, 2 * j : 2 * j + 2] = point_at(i, tt)
     return out
 

@@ -35,7 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
@@ -237,7 +237,7 @@ class _Marks:
     ids: list
     is_h: np.ndarray
     kind: str
-    scale: object
+    scale: Sequence[KnownDistance] | KnownRectangle
     pairs: list
     K: np.ndarray | None
     disp: np.ndarray
@@ -248,23 +248,28 @@ class _Marks:
         nl = len(self.lines)
         seg = np.c_[uu[:nl], uu[nl : 2 * nl]]
         s = uu[2 * nl :]
+        sc: tuple
         if self.kind == "distance":
-            f = np.ones(len(self.scale)) if factor is None else factor
+            dists = cast(Sequence[KnownDistance], self.scale)  # kind "distance": _scale_points gave a list of them
+            f = np.ones(len(dists)) if factor is None else factor
             sc = (
                 "distance",
-                [(s[i], s[j], d.distance_m * f[k]) for k, ((i, j), d) in enumerate(zip(self.pairs, self.scale))],
+                [(s[i], s[j], d.distance_m * f[k]) for k, ((i, j), d) in enumerate(zip(self.pairs, dists))],
             )
         else:
+            rect = cast(KnownRectangle, self.scale)  # kind "rectangle": _scale_points gave the rectangle
             f = (1.0, 1.0) if factor is None else factor
-            sc = ("rectangle", s, self.scale.width_m * f[0], self.scale.height_m * f[1])
+            sc = ("rectangle", s, rect.width_m * f[0], rect.height_m * f[1])
         return _lines_homography(seg[self.is_h], seg[~self.is_h], self.K, sc, self.disp)
 
     def scale_factor(self, rng):
         """One Monte Carlo draw of the scale lengths' relative error (their stated sigma_m)."""
         if self.kind == "distance":
-            return 1.0 + np.array([rng.normal(0.0, (d.sigma_m or 0.0) / d.distance_m) for d in self.scale])
-        s_m = self.scale.sigma_m or 0.0
-        return 1.0 + rng.normal(0.0, 1.0, 2) * s_m / np.array([self.scale.width_m, self.scale.height_m])
+            dists = cast(Sequence[KnownDistance], self.scale)  # kind "distance": _scale_points gave a list of them
+            return 1.0 + np.array([rng.normal(0.0, (d.sigma_m or 0.0) / d.distance_m) for d in dists])
+        rect = cast(KnownRectangle, self.scale)  # kind "rectangle": _scale_points gave the rectangle
+        s_m = rect.sigma_m or 0.0
+        return 1.0 + rng.normal(0.0, 1.0, 2) * s_m / np.array([rect.width_m, rect.height_m])
 
 
 def _check_lines(lines: list, sigma_px: float, source: str) -> tuple[int, int]:
@@ -319,7 +324,8 @@ def _monte_carlo(marks: _Marks, uu: np.ndarray, undistort, sigma_px: float, n_sa
     """(samples (S, 8) of a1..a8, number of degenerate draws): N(0, sigma_px) on every
     marked pixel and the scale lengths' stated sigma, seeded."""
     rng = np.random.default_rng(seed)
-    samples, failed = [], 0
+    samples: list[np.ndarray] = []
+    failed = 0
     if n_samples <= 0:
         return samples, failed
     raw = marks.raw
@@ -420,7 +426,7 @@ def _lines_info(marks: _Marks, uu: np.ndarray, det: dict, counts, sigma_px: floa
     n_used, failed, n_samples, seed = mc
     res = np.r_[det["residual_h_px"], det["residual_v_px"]]
     order = np.r_[np.flatnonzero(is_h), np.flatnonzero(~is_h)]
-    per_line = [None] * nl
+    per_line: list[dict | None] = [None] * nl
     for r, i in zip(res, order):
         ln = lines[i]
         per_line[i] = {
