@@ -203,23 +203,25 @@ def search_circle(gray: np.ndarray, predicted, half: int, shape, gate, camera=No
         return Refinement.failed(NOT_FOUND)
     sub8 = np.clip(sub, 0, 255).astype(np.uint8)
     _, binary = cv2.threshold(sub8, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-    found = []
+    found: list[Refinement] = []
     for mask in (binary, 255 - binary):
         n, _, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
         for k in range(1, n):
             if 0.4 * area <= stats[k, cv2.CC_STAT_AREA] <= 2.5 * area:
                 ref = refine_circle(gray, cents[k] + (u0, v0), A, camera, horizon)
-                if ref.ok and all(np.hypot(*(ref.uv - f.uv)) > 0.5 * np.sqrt(area / math.pi) for f in found):
+                if ref.uv is not None and all(
+                    np.hypot(*(ref.uv - f.uv)) > 0.5 * np.sqrt(area / math.pi) for f in found
+                ):
                     found.append(ref)
     return closest_in_gate(found, gate)
 
 
 def _fit(edge: np.ndarray, camera: BrownCamera | None, horizon, contrast: float) -> Refinement:
     """Conic fit of photo edge points, the centre's image and its precision."""
-    distorted = camera is not None and camera.has_distortion
-    if distorted:
+    lens = camera if camera is not None and camera.has_distortion else None  # None: no distortion to remove
+    if lens is not None:
         try:
-            edge_u = camera.undistort(edge)
+            edge_u = lens.undistort(edge)
         except CameraError:
             return Refinement.failed(FOLD)
     else:
@@ -234,7 +236,7 @@ def _fit(edge: np.ndarray, camera: BrownCamera | None, horizon, contrast: float)
     cu = centre_image(C, horizon)
     if cu is None:
         return Refinement.failed(NOT_FOUND)
-    uv = camera.distort(cu[None])[0] if distorted else cu
+    uv = lens.distort(cu[None])[0] if lens is not None else cu
     span = np.ptp(edge_u[keep], axis=0).max()
     k_eff = min(keep.sum(), math.pi * span / EDGE_CORRELATION_PX)
     rms = float(np.sqrt(np.mean(d * d)))

@@ -203,22 +203,22 @@ def refine_marker(
     gray: np.ndarray, corners: np.ndarray, n: int, marker_id: int, camera: BrownCamera | None
 ) -> MarkerDetection:
     """Refine a detected marker's corners by edge-line fits and take its centre."""
-    distorted = camera is not None and camera.has_distortion
+    lens = camera if camera is not None and camera.has_distortion else None  # None: no distortion to remove
     lines, side, quality = None, 0.0, 0.0
     for _ in range(2):  # second pass from the refined corners
         edges, contrast, side = _edge_samples(gray, corners, n)
         if min(len(e) for e in edges) < 4:
             return MarkerDetection(marker_id, corners, None, None, 0.0, side, "edges not found")
         try:
-            edges_u = [camera.undistort(e) for e in edges] if distorted else edges
+            edges_u = [lens.undistort(e) for e in edges] if lens is not None else edges
         except CameraError:
             return MarkerDetection(marker_id, corners, None, None, 0.0, side, "beyond the lens fold")
         fits = [_fit_line(e) for e in edges_u]
         lines = [(f[0], f[1]) for f in fits]
         corners_u, centre_u = _centre_of(lines)
-        corners = camera.distort(corners_u) if distorted else corners_u
+        corners = lens.distort(corners_u) if lens is not None else corners_u
     cov = _centre_cov(fits, [len(e) for e in edges_u])
-    centre = camera.distort(centre_u[None])[0] if distorted else centre_u
+    centre = lens.distort(centre_u[None])[0] if lens is not None else centre_u
     rms = float(np.sqrt(np.mean([f[2] ** 2 for f in fits])))
     quality = float(np.clip(contrast / 150.0, 0.0, 1.0) * np.clip(1.0 - rms / 0.5, 0.0, 1.0))
     return MarkerDetection(marker_id, corners, centre, cov, quality, side)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -118,7 +119,14 @@ class TargetResult:
         sigma_px from the refinement as their weight."""
         pts = [
             ControlPoint(
-                r.id, r.u, r.v, r.coord.X, r.coord.Y, role=r.coord.role, sigma_px=r.sigma_px, sigma_m=r.coord.sigma_m
+                r.id,
+                cast(float, r.u),  # a found record holds its measurement (_Run.record sets u, v)
+                cast(float, r.v),
+                r.coord.X,
+                r.coord.Y,
+                role=r.coord.role,
+                sigma_px=r.sigma_px,
+                sigma_m=r.coord.sigma_m,
             )
             for r in self.records
             if r.status == FOUND
@@ -138,6 +146,16 @@ class _Found:
     source: str
     pred: Prediction | None = None
     window: float | None = None
+
+
+def _found(
+    ref: Refinement, kind: str | None, source: str, pred: Prediction | None = None, window: float | None = None
+) -> _Found:
+    """The _Found of a refinement that found its target (``ref.ok``): the refiners set cov
+    whenever they set uv, and _refine_at / _search name the kind whenever uv is set."""
+    return _Found(
+        cast(np.ndarray, ref.uv), cast(np.ndarray, ref.cov), ref.quality, cast(str, kind), source, pred, window
+    )
 
 
 class _Run:
@@ -308,7 +326,7 @@ def _seeds(run: _Run, seeds: list, source: str) -> None:
         if run.radius_m is not None:
             ref, kind = _refine_at(run, uv, pred, fit.horizon)
         if ref.ok and np.hypot(*(ref.uv - uv)) <= max(3.0 * sig, 2.0):
-            run.found[pid] = _Found(ref.uv, ref.cov, ref.quality, kind, "seed")
+            run.found[pid] = _found(ref, kind, "seed")
             run.refined_seeds += 1
         else:
             run.found[pid] = _Found(uv, sig * sig * np.eye(2), None, "hand", "seed")
@@ -432,10 +450,10 @@ def _measure_one(run: _Run, fit: Predictor, pred: Prediction, horizon) -> tuple[
         ref, kind = _search(run, pred, int(math.ceil(window)), gate, horizon)
     if not ref.ok:
         return REJECTED, None, ref.reason or NOT_FOUND
-    f = _Found(ref.uv, ref.cov, ref.quality, kind, "predicted", pred, float(window))
-    if gate(ref.uv, ref.cov) > GATE_CHI2:
-        d = float(np.hypot(*(ref.uv - pred.uv)))
-        spread = math.sqrt(np.linalg.eigvalsh(fit.gate_cov(pred, ref.cov)).max())
+    f = _found(ref, kind, "predicted", pred, float(window))
+    if gate(f.uv, f.cov) > GATE_CHI2:
+        d = float(np.hypot(*(f.uv - pred.uv)))
+        spread = math.sqrt(np.linalg.eigvalsh(fit.gate_cov(pred, f.cov)).max())
         return SUSPECT, f, f"{d:.2f} px from its prediction (sigma {spread:.2f} px)"
     return FOUND, f, ""
 
@@ -467,10 +485,10 @@ def _grow(run: _Run) -> int:
             if 3.0 * pred.sigma_major > run.s.max_window_px and new:
                 continue
             status, f, reason = _measure_one(run, fit, pred, horizon)
-            if status == FOUND:
+            if status == FOUND and f is not None:  # found and suspect targets come with their measurement
                 run.found[c.id] = f
                 new += 1
-            elif status == SUSPECT:
+            elif status == SUSPECT and f is not None:
                 suspects[c.id] = (f, reason)
             else:
                 run.failed[c.id] = run.record(

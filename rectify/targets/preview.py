@@ -30,8 +30,8 @@ def draw_preview(image: np.ndarray, result: TargetResult) -> np.ndarray:
     img = np.ascontiguousarray(img[:, :, :3])
     f = min(1.0, MAX_SIDE / max(img.shape[:2]))
     if f < 1.0:
-        size = (int(round(img.shape[1] * f)), int(round(img.shape[0] * f)))
-        img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+        dsize = (int(round(img.shape[1] * f)), int(round(img.shape[0] * f)))
+        img = cv2.resize(img, dsize, interpolation=cv2.INTER_AREA)
     size = max(6, int(round(max(img.shape[:2]) / 150)))
     thick = max(1, size // 6)
 

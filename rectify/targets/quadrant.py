@@ -185,7 +185,7 @@ def saddle_candidates(gray: np.ndarray, centre, half: int, radius_px: float, lim
     peak = cv2.dilate(s, np.ones((3, 3), np.uint8))
     vv, uu = np.nonzero((s >= peak) & (s > 0.1 * s.max()) & (s > 0))
     order = np.argsort(-s[vv, uu])
-    out = []
+    out: list[np.ndarray] = []
     for k in order:
         p = np.array([uu[k] + c0, vv[k] + r0], float)
         if (
@@ -206,10 +206,10 @@ def search_saddle(gray: np.ndarray, predicted, half: int, radius_px: float, gate
     closest to the prediction wins; a second distinct target within the 3-sigma gate makes
     the result "ambiguous".
     """
-    found = []
+    found: list[Refinement] = []
     for cand in saddle_candidates(gray, predicted, half, radius_px):
         ref = refine_saddle(gray, cand, radius_px)
-        if ref.ok and all(np.hypot(*(ref.uv - f.uv)) > 0.5 * radius_px for f in found):
+        if ref.uv is not None and all(np.hypot(*(ref.uv - f.uv)) > 0.5 * radius_px for f in found):
             found.append(ref)
     return closest_in_gate(found, gate)
 

@@ -62,14 +62,14 @@ def result_in_frame(result: TargetResult, photo: Photo, frame: str) -> TargetRes
     o, w, h = photo.exif_orientation, photo.width, photo.height
 
     def conv(r: TargetRecord) -> TargetRecord:
-        changes = {}
+        u, v, predicted = r.u, r.v, r.predicted
         if r.u is not None:
-            ((u, v),) = raw_to_display(np.array([[r.u, r.v]]), o, w, h)
-            changes.update(u=float(u), v=float(v))
+            ((du, dv),) = raw_to_display(np.array([[r.u, r.v]]), o, w, h)
+            u, v = float(du), float(dv)
         if r.predicted is not None:
             ((a, b),) = raw_to_display(np.array([r.predicted]), o, w, h)
-            changes["predicted"] = (float(a), float(b))
-        return dataclasses.replace(r, **changes)
+            predicted = (float(a), float(b))
+        return dataclasses.replace(r, u=u, v=v, predicted=predicted)
 
     return dataclasses.replace(result, records=tuple(conv(r) for r in result.records))
 
