@@ -224,7 +224,8 @@ class _Frame:
 
 def _split(poly: np.ndarray, axis: int, c: float) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Split a convex polygon (K, 2) by the line coordinate[axis] = c into (below, above)."""
-    below, above = [], []
+    below: list[np.ndarray] = []
+    above: list[np.ndarray] = []
     n = len(poly)
     for k in range(n):
         p, q = poly[k], poly[(k + 1) % n]
@@ -258,12 +259,13 @@ def split_by_extent(triangles_xy: list[np.ndarray], extent) -> tuple[list[np.nda
         rest = np.asarray(tri, dtype=np.float64)
         for axis, c, keep_above in ((0, x0, True), (0, x1, False), (1, y0, True), (1, y1, False)):
             lo, hi = _split(rest, axis, c)
-            out, rest = (lo, hi) if keep_above else (hi, lo)
+            out, kept = (lo, hi) if keep_above else (hi, lo)
             if out is not None:
                 outside.append(out)
-            if rest is None:
+            if kept is None:
                 break
-        if rest is not None:
+            rest = kept
+        else:  # a part of the triangle is left on the inner side of all four lines
             inside.append(rest)
     return inside, outside
 
@@ -271,7 +273,8 @@ def split_by_extent(triangles_xy: list[np.ndarray], extent) -> tuple[list[np.nda
 def _mesh(polys: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Fan-triangulate convex polygons; merge equal vertices. -> (xy (N, 2), tris (M, 3))."""
     index: dict[tuple[float, float], int] = {}
-    xy, tris = [], []
+    xy: list[tuple[float, float]] = []
+    tris: list[tuple[int, int, int]] = []
 
     def vid(p):
         key = (round(float(p[0]), 9) + 0.0, round(float(p[1]), 9) + 0.0)
@@ -382,7 +385,7 @@ def build_model(
     *,
     texture_format: str = "jpg",
     missing: str = "error",
-    grey_bgr=GREY_BGR,
+    grey_bgr: tuple[int, int, int] = GREY_BGR,
 ) -> Model:
     """Assemble the model.
 
@@ -427,7 +430,7 @@ def build_model(
         roof=roof,
         footprint_fitted=fitted,
         warnings=tuple(warnings),
-        grey_bgr=tuple(int(c) for c in grey_bgr),
+        grey_bgr=(int(grey_bgr[0]), int(grey_bgr[1]), int(grey_bgr[2])),
     )
 
 

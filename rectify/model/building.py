@@ -160,7 +160,7 @@ def triangulate(poly) -> np.ndarray:
             else:
                 raise SettingsError("polygon cannot be triangulated: it is not simple")
     if len(idx) == 3 and cross(*idx) > eps:
-        tris.append(tuple(idx))
+        tris.append((idx[0], idx[1], idx[2]))
     return np.array(tris, dtype=np.int64).reshape(-1, 3)
 
 
@@ -200,13 +200,12 @@ def _points(where, key, v, min_n: int, limit: float = MAX_FACADE_M) -> tuple[tup
     """[x, y] pairs in metres, each coordinate within ``limit`` (as :func:`_number`)."""
     if not isinstance(v, (list, tuple)) or len(v) < min_n:
         raise where(key, f"must be a list of at least {min_n} [x, y] pairs, got {_short(v)}")
-    out = []
+    out: list[tuple[float, float]] = []
     for k, pt in enumerate(v):
         if not isinstance(pt, (list, tuple)) or len(pt) != 2 or not all(_is_number(c) for c in pt):
             raise where(key, f"point #{k} is {_short(pt)}; each point must be [x, y], two finite numbers in metres")
-        out.append(
-            tuple(check_bounded(c, limit, f"{where.label(key)}: point #{k}", SettingsError, unit="m") for c in pt)
-        )
+        x, y = (check_bounded(c, limit, f"{where.label(key)}: point #{k}", SettingsError, unit="m") for c in pt)
+        out.append((x, y))
     return tuple(out)
 
 
@@ -539,8 +538,8 @@ def fit_footprint(building: Building, planes: Mapping[str, object]) -> np.ndarra
     lines = []
     for k in range(n):
         wall = building.wall_on_edge(k)
-        plane = planes.get(wall.facade) if wall is not None else None
-        if plane is None:
+        plane = planes.get(wall.facade) if wall is not None and wall.facade is not None else None
+        if wall is None or wall.facade is None or plane is None:
             raise SettingsError(
                 f"{src}[building] key 'footprint': is missing, and the wall on edge "
                 f"[{k}, {(k + 1) % n}] has no surveyed plane to fit it from"

@@ -17,6 +17,7 @@ control, as a total station would measure it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -44,7 +45,8 @@ class Rect:
 
     @property
     def others(self) -> tuple[int, int]:
-        return tuple(a for a in range(3) if a != self.axis)
+        a, b = (a for a in range(3) if a != self.axis)
+        return a, b
 
     def corners(self) -> np.ndarray:
         """(4, 3) corners, counter-clockwise seen from the outward side."""
@@ -203,8 +205,8 @@ class ReliefScene:
             vmin, vmax = float(uu[:, 1].min()), float(uu[:, 1].max())
         with np.errstate(divide="ignore", invalid="ignore"):
             for k, r in enumerate(self.rects):
-                idx = slice(None)
-                if boxes is not None:
+                idx: slice | np.ndarray = slice(None)
+                if boxes is not None and uu is not None:  # culling needs both; it only saves time
                     u0, v0, u1, v1 = boxes[k]
                     if v1 < vmin or v0 > vmax:
                         continue
@@ -238,7 +240,8 @@ class ReliefScene:
     def render(self, shot: SyntheticShot, supersample: int = 2, max_rays: int = 1 << 16) -> np.ndarray:
         """(h, w, 3) uint8 BGR photo of the scene through ``shot`` (its camera with distortion);
         each pixel averages supersample² rays; rays that miss see a uniform background."""
-        cam = shot.camera
+        # duck-typed like SyntheticShot.camera (typed object): width, height, fx, fy, cx, cy, skew, distort
+        cam: Any = shot.camera
         s = int(supersample)
         w, h = int(cam.width), int(cam.height)
         offs = (np.arange(s) + 0.5) / s - 0.5

@@ -296,7 +296,7 @@ def find_targets(
     lattice a smooth integrand needs no interpolation. A ring of samples at 0.6 r must
     then show the two-cycle black/white pattern of a quadrant target with real contrast.
     """
-    gray = np.asarray(image).astype(np.float32)
+    gray: np.ndarray = np.asarray(image).astype(np.float32)
     if gray.ndim == 3:
         gray = cv2.cvtColor(gray, cv2.COLOR_BGR2GRAY)
     approx = np.asarray(approx_px, dtype=np.float64).reshape(-1, 2)
