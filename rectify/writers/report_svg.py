@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import html
 import math
-from typing import SupportsFloat, TypeGuard
+from typing import TypeGuard
 
 import numpy as np
 
@@ -27,8 +27,9 @@ def esc(value) -> str:
     return html.escape("" if value is None else str(value), quote=True)
 
 
-def finite(v: object) -> TypeGuard[SupportsFloat]:
-    """Whether ``v`` is a finite real number (not a bool, None or a string)."""
+def finite(v: object) -> TypeGuard[float]:
+    """Whether ``v`` is a finite real number (not a bool, None or a string); numpy scalars
+    count, and the guard calls them float since they compute like one."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
 
 
