@@ -116,8 +116,9 @@ def output_gsd(cam, transforms, XYs, scale: float) -> float:
     import numpy as np
 
     from rectify.grid import auto_extent
+    from rectify.surface import PlaneSurface
 
-    boxes = [auto_extent(t, cam, xy, margin=0.05) for t, xy in zip(transforms, XYs)]
+    boxes = [auto_extent(PlaneSurface(t), cam, xy, margin=0.05) for t, xy in zip(transforms, XYs)]
     x0, y0 = min(b[0] for b in boxes), min(b[1] for b in boxes)
     x1, y1 = max(b[2] for b in boxes), max(b[3] for b in boxes)
     return round(float(np.sqrt((x1 - x0) * (y1 - y0) / (scale * W * H))), 4)

@@ -80,6 +80,7 @@ def scene():
     from rectify.camera import BrownCamera
     from rectify.grid import OutputGrid, auto_extent
     from rectify.homography import ProjectiveTransform
+    from rectify.surface import PlaneSurface
 
     cam = BrownCamera(**P20)
     shot = synthetic.SyntheticShot.from_angles(cam, C=(10.0, 8.0, 30.0), yaw_deg=25.0, pitch_deg=3.0)
@@ -90,7 +91,7 @@ def scene():
             uv_u = cam.undistort(np.array([[fu * W, fv * H]]))
             ctrl.append(transform(uv_u)[0])
     ctrl = np.array(ctrl)
-    x0, y0, x1, y1 = auto_extent(transform, cam, ctrl, margin=0.0)
+    x0, y0, x1, y1 = auto_extent(PlaneSurface(transform), cam, ctrl, margin=0.0)
     gsd = float(np.sqrt((x1 - x0) * (y1 - y0) / (W * H)))
     grid = OutputGrid.from_extent(x0, y0, x1, y1, round(gsd, 5))
     return cam, shot, transform, grid, ctrl
@@ -146,10 +147,11 @@ def case_floor(inputs: dict, interp: str) -> tuple[float, float]:
     import cv2
 
     from rectify.resample.resampler import INTERPOLATIONS, Resampler
+    from rectify.surface import PlaneSurface
 
     cam, shot, transform, grid, _ = scene()
     photo = cv2.imread(inputs["photo"], cv2.IMREAD_UNCHANGED)
-    rs = Resampler(photo, cam, transform, grid, antialias="off")
+    rs = Resampler(photo, cam, PlaneSurface(transform), grid, antialias="off")
     map_u, map_v, _ = rs.maps(0, 0, grid.height, grid.width)  # precomputed: not timed
     return timed(lambda: cv2.remap(photo, map_u, map_v, INTERPOLATIONS[interp], borderMode=cv2.BORDER_CONSTANT))
 
@@ -158,19 +160,21 @@ def case_ours(inputs: dict, interp: str | None) -> tuple[float, float]:
     import cv2
 
     from rectify.resample.resampler import DEFAULT_INTERPOLATION, rectify_array
+    from rectify.surface import PlaneSurface
 
     cam, shot, transform, grid, _ = scene()
     photo = cv2.imread(inputs["photo"], cv2.IMREAD_UNCHANGED)
-    return timed(lambda: rectify_array(photo, cam, transform, grid, interp or DEFAULT_INTERPOLATION))
+    return timed(lambda: rectify_array(photo, cam, PlaneSurface(transform), grid, interp or DEFAULT_INTERPOLATION))
 
 
 def case_maps(inputs: dict) -> tuple[float, float]:
     import numpy as np
 
     from rectify.resample.resampler import DEFAULT_TILE, Resampler
+    from rectify.surface import PlaneSurface
 
     cam, shot, transform, grid, _ = scene()
-    rs = Resampler(np.zeros((H, W), np.uint8), cam, transform, grid, antialias="off")
+    rs = Resampler(np.zeros((H, W), np.uint8), cam, PlaneSurface(transform), grid, antialias="off")
 
     def all_maps():
         for row0 in range(0, grid.height, DEFAULT_TILE):
@@ -217,10 +221,11 @@ def write_floor(inputs: dict, cache: Path, coarse: bool) -> list[str]:
     import numpy as np
 
     from rectify.resample.resampler import Resampler
+    from rectify.surface import PlaneSurface
 
     cam, shot, transform, grid, _ = scene()
     grid = coarse_grid(grid) if coarse else grid
-    rs = Resampler(np.zeros((H, W), np.uint8), cam, transform, grid, antialias="off")
+    rs = Resampler(np.zeros((H, W), np.uint8), cam, PlaneSurface(transform), grid, antialias="off")
     map_u, map_v, _ = rs.maps(0, 0, grid.height, grid.width)
     tag = "_coarse" if coarse else ""
     np.savez(cache / f"floor_maps{tag}.npz", u=map_u, v=map_v)
@@ -239,11 +244,13 @@ def write_two_pass(inputs: dict, cache: Path, coarse: bool = False) -> list[str]
     """Write the user's two-pass script; return its command line (it prints its own time)."""
     import numpy as np
 
+    from rectify.surface import PlaneSurface
+
     cam, shot, transform, grid, _ = scene()
     grid = coarse_grid(grid) if coarse else grid
     t = grid.transform
     G = np.array([[t.a, 0, t.c + 0.5 * t.a], [0, t.e, t.f + 0.5 * t.e], [0, 0, 1]])
-    M = np.linalg.inv(transform.params) @ G  # output pixel -> undistorted pixel
+    M = PlaneSurface(transform).photo_homography() @ G  # output pixel -> undistorted pixel
     tag = "_coarse" if coarse else ""
     script = cache / f"two_pass{tag}.py"
     script.write_text(

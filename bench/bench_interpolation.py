@@ -30,6 +30,7 @@ from rectify import synthetic  # noqa: E402
 from rectify.grid import OutputGrid  # noqa: E402
 from rectify.homography import ProjectiveTransform  # noqa: E402
 from rectify.resample.resampler import INTERPOLATIONS, rectify_array  # noqa: E402
+from rectify.surface import PlaneSurface
 
 
 def ncc(a, b, m):
@@ -56,7 +57,7 @@ def two_pass(photo, cam, transform, grid):
     und = cv2.undistort(photo, cam.K, cam.dist_opencv)
     return cv2.warpPerspective(
         und,
-        np.linalg.inv(transform.params) @ G,
+        PlaneSurface(transform).photo_homography() @ G,
         (grid.width, grid.height),
         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
     )
@@ -84,7 +85,9 @@ def main() -> int:
             rel = gsd / photo_gsd
             tpx = grid.xy_to_colrow(tex.target_xy())
             radius = tex.target_radius_m / gsd
-            candidates = {name: rectify_array(photo, shot.camera, transform, grid, name) for name in INTERPOLATIONS}
+            candidates = {
+                name: rectify_array(photo, shot.camera, PlaneSurface(transform), grid, name) for name in INTERPOLATIONS
+            }
             ref_valid = candidates["linear"][1].copy()
             ref_valid[:4], ref_valid[-4:], ref_valid[:, :4], ref_valid[:, -4:] = False, False, False, False
             candidates["two-pass (linear x2)"] = (two_pass(photo, shot.camera, transform, grid), ref_valid)

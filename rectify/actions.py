@@ -161,7 +161,7 @@ def output_grid(solution: Solution, raster: RasterSettings, gsd_m: float):
     if extent is None:
         # Check points count too: a surveyor wants to see them on the delivered raster.
         measured = np.vstack([solution.points.XY("control"), solution.points.XY("check")])
-        extent = auto_extent(solution.transform, solution.camera, measured, margin=raster.margin)
+        extent = auto_extent(solution.surface, solution.camera, measured, margin=raster.margin)
     return OutputGrid.from_extent(*extent, gsd=gsd_m, force=raster.force)
 
 
@@ -181,7 +181,7 @@ def photo_resampler(inputs: PhotoInputs, solution: Solution, grid, raster: Raste
     return Resampler(
         photo.image,
         camera,
-        solution.transform,
+        solution.surface,
         grid,
         raster.interpolation or DEFAULT_INTERPOLATION,
         raster.antialias.resampler_value,
@@ -250,7 +250,7 @@ def rectify_solution(
         decoding = None if inputs.photo is not None else pool.submit(decode_for_output, inputs, solution, grid, raster)
         # meanwhile (libjpeg releases the GIL): the GSD map, the relief section and the writers'
         # heavy imports, these last (the decode's own start needs the GIL for a moment)
-        gmap = gsd_map(solution.camera, solution.transform, grid)
+        gmap = gsd_map(solution.camera, solution.surface, grid)
         relief = relief_for_solution(solution, grid.extent, elements)
         prefetch_imports(
             *(["rasterio"] if OutputFormat.TIF in raster.formats else []), *(["ezdxf"] if raster.dxf else [])
@@ -320,7 +320,7 @@ def decode_for_output(inputs: PhotoInputs, solution: Solution, grid, raster: Ras
     if path is None:
         raise SettingsError("rectifying needs the photo: load_inputs(..., image_path=...)")
     camera = solution.camera if solution.camera.calibrated else None
-    scale = decode_scale(camera, solution.transform, grid, inputs.image_size, raster.antialias.resampler_value)
+    scale = decode_scale(camera, solution.surface, grid, inputs.image_size, raster.antialias.resampler_value)
     return dataclasses.replace(inputs, photo=photo_io.read_photo(path, scale=scale))
 
 

@@ -185,14 +185,8 @@ def _border_pixels(width: int, height: int, n_per_side: int) -> np.ndarray:
     return np.vstack(sides)
 
 
-def front_sign(transform) -> float:
-    """Sign of the projective denominator (a7 u + a8 v + 1) on the side the camera sees:
-    ``transform.front_sign`` (the control points' side) when the transform has one, else +1."""
-    return -1.0 if getattr(transform, "front_sign", 1) < 0 else 1.0
-
-
 def auto_extent(
-    transform_px_to_m,
+    surface,
     camera,
     control_XY,
     margin: float = 0.05,
@@ -203,7 +197,7 @@ def auto_extent(
 ) -> tuple[float, float, float, float]:
     """The part of the facade the photo sees, clipped to the control points plus a margin.
 
-    transform_px_to_m : ProjectiveTransform — undistorted photo pixels -> facade metres.
+    surface : Surface — facade metres <-> undistorted photo pixels (:mod:`rectify.surface`).
     camera : BrownCamera or None — None means undistorted pixels == photo pixels, and
         then ``photo_size`` (width, height) is required.
     control_XY : (N, 2) facade metres of the control points.
@@ -211,9 +205,9 @@ def auto_extent(
         (0.05 = 5 %); ``margin_m`` (metres) overrides it when given.
 
     The photo border is sampled densely (``n_per_side`` per side), undistorted, mapped
-    by H. Border points behind the facade's horizon are dropped; where the border
-    crosses the horizon the seen region is unbounded, and the far side of the box is
-    the control extent plus the margin. Returns (x0, y0, x1, y1), metres.
+    to the facade (``surface.footprint``). Border points behind the facade's horizon are
+    dropped; where the border crosses the horizon the seen region is unbounded, and the
+    far side of the box is the control extent plus the margin. Returns (x0, y0, x1, y1), metres.
     Raises SettingsError when the photo does not see the control area.
     """
     XY = np.asarray(control_XY, dtype=np.float64).reshape(-1, 2)
@@ -242,33 +236,9 @@ def auto_extent(
     else:
         uv_u = uv
 
-    H = np.asarray(transform_px_to_m.params, dtype=np.float64)
-    sign = front_sign(transform_px_to_m)
-    hom = np.column_stack([uv_u, np.ones(len(uv_u))]) @ H.T
-    den = hom[:, 2] * sign
-    scale = np.nanmax(np.abs(den)) if np.any(np.isfinite(den)) else 1.0
-    front = np.isfinite(den) & (den > 1e-12 * scale)
-    if not front.any():
+    seen = surface.footprint(uv_u)
+    if not len(seen):
         raise SettingsError("the photo border lies entirely behind the facade's horizon: give --extent X0,Y0,X1,Y1")
-    seen = hom[front, :2] / hom[front, 2:3]
-    if not front.all():
-        # Unbounded: the seen region runs off to the horizon between a front border
-        # point and the next one behind it. Add a point just in front of the horizon
-        # on each such step (den is linear in undistorted pixels) so the box extends
-        # far in that direction, and only there; the control box then clips it.
-        far = []
-        n = len(uv_u)
-        for i in range(n):
-            for j in ((i + 1) % n, (i - 1) % n):
-                if front[i] and not front[j] and np.all(np.isfinite(uv_u[j])):
-                    eps = 1e-6 * scale
-                    t = (den[i] - eps) / (den[i] - den[j])
-                    p = uv_u[i] + t * (uv_u[j] - uv_u[i])
-                    q = H @ np.array([p[0], p[1], 1.0])
-                    if q[2] * sign > 0:
-                        far.append(q[:2] / q[2])
-        if far:
-            seen = np.vstack([seen, np.asarray(far)])
     sx0, sy0 = seen.min(axis=0)
     sx1, sy1 = seen.max(axis=0)
     x0, y0, x1, y1 = max(sx0, bx0), max(sy0, by0), min(sx1, bx1), min(sy1, by1)

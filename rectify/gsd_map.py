@@ -5,18 +5,18 @@ well everywhere: an oblique photo sees its far side at a coarser resolution. Pap
 eq. 3 gives the planning figure GSD = p R / (f cos theta) (pixel pitch p, range R, focal
 length f, look angle theta). Here it is computed exactly for the solved geometry:
 
-    photo px = distort(H^-1 (X, Y))            (the same chain the resampler uses)
+    photo px = distort(surface.to_photo(X, Y)) (the same chain the resampler uses)
     J(X, Y)  = d(photo px) / d(X, Y)           (2 x 2, photo pixels per metre)
     GSD      = 1 / sigma_min(J)                (metres per photo pixel, worst direction)
 
 sigma_min is the smallest singular value: the direction in which one metre of facade
 covers the fewest photo pixels. For a frontal pinhole camera at distance d with focal
-length f pixels, J = (f/d) * diag(1, -1) and GSD = d / f everywhere. d(H^-1)/d(X, Y) is
-analytic; the distortion Jacobian d(photo px)/d(undistorted px) is a central difference
+length f pixels, J = (f/d) * diag(1, -1) and GSD = d / f everywhere. The surface's
+Jacobian is analytic; the distortion Jacobian d(photo px)/d(undistorted px) is a central difference
 of ``camera.distort`` (step 0.25 px: its truncation error, ~h^2/6 times the third
 derivative, is far below 1e-9 relative for real lenses).
 
-A facade point is *seen* when it lies in front of the camera (``transform.in_front``),
+A facade point is *seen* when it lies in front of the camera (``surface.sees``),
 inside the calibration's invertible region (``camera.valid_undistorted``) and inside
 the photo frame [-0.5, w - 0.5] x [-0.5, h - 0.5]; elsewhere the map is NaN.
 """
@@ -42,24 +42,17 @@ def _photo_size(camera, image_size) -> tuple[int, int]:
     return int(camera.width), int(camera.height)
 
 
-def chain_jacobian(camera, params_px_to_m, XY):
-    """The unmasked chain XY -> H^-1 -> distort and its Jacobian.
+def chain_jacobian(camera, surface, XY):
+    """The unmasked chain XY -> surface -> distort and its Jacobian.
 
-    camera : BrownCamera or None; params_px_to_m : (3, 3) undistorted px -> metres;
-    XY : (N, 2) metres. Returns (uv_u (N, 2) undistorted px, w (N,) homogeneous
-    denominator of H^-1, uv (N, 2) photo px, J (N, 2, 2) d(photo px)/d(X, Y)).
+    camera : BrownCamera or None; surface : Surface (facade metres -> undistorted px);
+    XY : (N, 2) metres. Returns (uv_u (N, 2) undistorted px, uv (N, 2) photo px,
+    J (N, 2, 2) d(photo px)/d(X, Y)).
     Nothing is masked: points behind the camera or beyond the fold get numbers too.
     """
-    XY = np.asarray(XY, dtype=np.float64).reshape(-1, 2)
-    P = np.linalg.inv(np.asarray(params_px_to_m, dtype=np.float64))  # metres -> undistorted px
-    hom = XY @ P[:, :2].T + P[:, 2]
-    w = hom[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        uv_u = hom[:, :2] / w[:, None]
-        # d(u)/dX = (P00 - u P20) / w, ... (quotient rule on u = (P0 . x) / (P2 . x))
-        Jh = (P[None, :2, :2] - uv_u[:, :, None] * P[None, 2:3, :2]) / w[:, None, None]
+    uv_u, Jh = surface.to_photo_and_jacobian(XY)
     if camera is None or not getattr(camera, "has_distortion", False):
-        return uv_u, w, uv_u, Jh
+        return uv_u, uv_u, Jh
     finite = np.isfinite(uv_u).all(axis=1)
     base = np.where(finite[:, None], uv_u, 0.0)
     uv = np.asarray(camera.distort(base), dtype=np.float64)
@@ -70,17 +63,16 @@ def chain_jacobian(camera, params_px_to_m, XY):
         e[k] = h
         Jd[:, :, k] = (camera.distort(base + e) - camera.distort(base - e)) / (2 * h)
     uv[~finite] = np.nan
-    return uv_u, w, uv, Jd @ Jh
+    return uv_u, uv, Jd @ Jh
 
 
-def photo_jacobian(camera, transform, XY, image_size: tuple[int, int] | None = None):
+def photo_jacobian(camera, surface, XY, image_size: tuple[int, int] | None = None):
     """Photo position and d(photo px)/d(X, Y) of facade points, with visibility.
 
     Parameters
     ----------
     camera : BrownCamera or None -- None: undistorted pixels are photo pixels.
-    transform : ProjectiveTransform -- undistorted photo px -> facade metres (``params`` (3, 3);
-        ``in_front`` used when present).
+    surface : Surface -- facade metres <-> undistorted photo px (:mod:`rectify.surface`).
     XY : (N, 2) facade metres.
     image_size : (width, height) pixels, default the camera's.
 
@@ -91,17 +83,10 @@ def photo_jacobian(camera, transform, XY, image_size: tuple[int, int] | None = N
     seen : (N,) bool -- in front of the camera, inside the invertible region, inside the frame.
     """
     width, height = _photo_size(camera, image_size)
-    P = np.asarray(transform.params, dtype=np.float64)
-    uv_u, w, uv, J = chain_jacobian(camera, P, XY)
-    seen = np.isfinite(uv_u).all(axis=1) & (np.abs(w) > 0)
-    in_front = getattr(transform, "in_front", None)
-    if in_front is not None:
-        seen &= np.asarray(in_front(np.where(seen[:, None], uv_u, 0.0)), dtype=bool)
-    else:
-        # No control-point side known: take the side of the photo origin as the front.
-        # H^-1 (X, Y, 1) = (u, v, 1) / d with d = a7 u + a8 v + 1 (H applied to (u, v)),
-        # so sign(w) = sign(d), and d at the origin is params[2, 2].
-        seen &= np.sign(w) == np.sign(P[2, 2])
+    uv_u, uv, J = chain_jacobian(camera, surface, XY)
+    # finite undistorted pixels also mean a non-zero denominator
+    seen = np.isfinite(uv_u).all(axis=1)
+    seen &= np.asarray(surface.sees(np.where(seen[:, None], uv_u, 0.0)), dtype=bool)
     if camera is not None and getattr(camera, "has_distortion", False):
         seen &= np.asarray(camera.valid_undistorted(np.where(seen[:, None], uv_u, 0.0)), dtype=bool)
     with np.errstate(invalid="ignore"):
@@ -109,9 +94,9 @@ def photo_jacobian(camera, transform, XY, image_size: tuple[int, int] | None = N
     return np.where(seen[:, None], uv, np.nan), J, seen
 
 
-def gsd_at(camera, transform, XY, image_size: tuple[int, int] | None = None) -> np.ndarray:
+def gsd_at(camera, surface, XY, image_size: tuple[int, int] | None = None) -> np.ndarray:
     """(N,) metres per photo pixel in the worst direction at facade points XY (N, 2); NaN where unseen."""
-    _, J, seen = photo_jacobian(camera, transform, XY, image_size)
+    _, J, seen = photo_jacobian(camera, surface, XY, image_size)
     out = np.full(len(seen), np.nan)
     if seen.any():
         smin = np.linalg.svd(J[seen], compute_uv=False)[:, -1]
@@ -194,11 +179,11 @@ class GsdMap:
         return out
 
 
-def gsd_map(camera, transform, grid, step_px: int = 32, *, image_size: tuple[int, int] | None = None) -> GsdMap:
+def gsd_map(camera, surface, grid, step_px: int = 32, *, image_size: tuple[int, int] | None = None) -> GsdMap:
     """Compute the :class:`GsdMap` of a solved photo over an output grid.
 
     camera : BrownCamera or None -- None means no distortion and needs ``image_size``.
-    transform : ProjectiveTransform -- undistorted photo px -> facade metres.
+    surface : Surface -- facade metres <-> undistorted photo px (:mod:`rectify.surface`).
     grid : OutputGrid -- ``transform`` (Affine, pixel corners -> metres), ``width``, ``height``.
     step_px : int -- coarse cell size in output pixels (32: ~40 000 points for a 40 MP grid).
     image_size : (width, height) of the photo; default the camera's.
@@ -217,6 +202,6 @@ def gsd_map(camera, transform, grid, step_px: int = 32, *, image_size: tuple[int
     t = grid.transform
     C, R = np.meshgrid(cc, rc)
     XY = np.column_stack([(t.a * C + t.b * R + t.c).ravel(), (t.d * C + t.e * R + t.f).ravel()])
-    values = gsd_at(camera, transform, XY, image_size).reshape(nh, nw)
+    values = gsd_at(camera, surface, XY, image_size).reshape(nh, nw)
     frac = np.outer((r1 - r0) / step, (c1 - c0) / step)
     return GsdMap(values=values, transform=t @ Affine.scale(step), step_px=step, cell_fraction=frac)

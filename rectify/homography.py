@@ -27,7 +27,8 @@ Estimation (:meth:`ProjectiveTransform.from_estimate`):
    normalisation of the object side only rescales the cost, so the minimiser is the
    same as in metres.
 
-Statistics (Gauss-Markov model, weights normalised to mean 1 so that sigma0 is metres
+Statistics (:class:`FitStatistics`, returned with the transform by
+:meth:`ProjectiveTransform.fit`; Gauss-Markov model, weights normalised to mean 1 so that sigma0 is metres
 for an observation of average weight): redundancy r = 2n - 8, sigma0 = sqrt(v'Wv / r),
 parameter covariance sigma0^2 (J'WJ)^-1 and the residual cofactor blocks
 Q_vv = W^-1 - J (J'WJ)^-1 J' used by data snooping (:mod:`rectify.quality`).
@@ -37,6 +38,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Sequence
+from dataclasses import dataclass
 from itertools import combinations
 from typing import NamedTuple
 
@@ -45,7 +47,15 @@ import numpy as np
 from rectify.errors import DegenerateError, PointsError
 from rectify.lsq import levenberg_marquardt
 
-__all__ = ["ProjectiveTransform", "COLLINEAR_TOL", "COND_MAX", "hartley_normalisation", "apply_homography", "dlt"]
+__all__ = [
+    "ProjectiveTransform",
+    "FitStatistics",
+    "COLLINEAR_TOL",
+    "COND_MAX",
+    "hartley_normalisation",
+    "apply_homography",
+    "dlt",
+]
 
 #: Three points count as collinear when the distance of one from the line through the
 #: other two is below this fraction of their longest side (and likewise for the spread
@@ -174,13 +184,15 @@ class ProjectiveTransform:
         the photo origin is in front, which is the case for every photo that shows the
         facade up to its corner pixel.
 
-    Attributes set by :meth:`from_estimate`: ``covariance``, ``sigma0`` (metres, None if
-    r = 0), ``redundancy`` (2n - 8), ``cofactor_residuals`` (N, 2, 2) diagonal blocks
-    of Q_vv (unitless; the residual covariance is sigma0^2 Q_vv), ``weights`` (N, 2)
-    normalised to mean 1.
+    normalised_covariance : (T_src (3, 3), T_dst (3, 3), cov_h (8, 8)) or None — the
+        covariance of the parameters in the Hartley-normalised frames of the fit, so that
+        :meth:`locate` propagates it in well-conditioned units (set by :meth:`fit`).
+
+    An immutable value: the statistics of a fit are in the :class:`FitStatistics` that
+    :meth:`fit` returns with it.
     """
 
-    def __init__(self, params, *, covariance=None, front_sign: int = 1):
+    def __init__(self, params, *, covariance=None, front_sign: int = 1, normalised_covariance=None):
         P = np.array(params, dtype=float)
         if P.shape != (3, 3) or not np.isfinite(P).all():
             raise DegenerateError(f"a projective transform needs a finite (3, 3) matrix, got shape {P.shape}")
@@ -197,17 +209,38 @@ class ProjectiveTransform:
                 raise ValueError(f"covariance must have shape (8, 8), got {covariance.shape}")
             covariance.flags.writeable = False
         self.covariance = covariance
-        self.sigma0: float | None = None
-        self.redundancy: int | None = None
-        self.cofactor_residuals: np.ndarray | None = None
-        self.weights: np.ndarray | None = None
         # (T_src, T_dst, covariance of h in normalised units): propagation of the
         # covariance to located points in well-conditioned units.
-        self._normalised: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._normalised: tuple[np.ndarray, np.ndarray, np.ndarray] | None = normalised_covariance
 
     def __repr__(self) -> str:
         a = self.params.ravel()[:8]
         return "ProjectiveTransform(a1..a8=[" + ", ".join(f"{x:.6g}" for x in a) + "])"
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """(8,) a1..a8, the parameters the covariance is about (a copy)."""
+        return self.params.ravel()[:8].copy()
+
+    def as_list(self) -> list[list[float]]:
+        """The (3, 3) params as nested Python floats (the ``homography`` of a report)."""
+        return self.params.tolist()
+
+    def with_covariance(self, covariance) -> ProjectiveTransform:
+        """The same mapping with another (8, 8) parameter covariance (propagated plainly in a1..a8)."""
+        return ProjectiveTransform(self.params, covariance=covariance, front_sign=self.front_sign)
+
+    def conjugate(self, T_src: np.ndarray, T_dst: np.ndarray) -> ProjectiveTransform:
+        """The transform between frames changed by (3, 3) T_src (source) and T_dst (target):
+        T_dst H T_src^-1, scaled to h33 = 1 (no covariance)."""
+        Hn = T_dst @ self.params @ np.linalg.inv(T_src)
+        return ProjectiveTransform(Hn / Hn[2, 2])
+
+    def map_line(self, line) -> np.ndarray:
+        """(3,) the image H^-T l of the source-frame line l = (a, b, c), a x + b y + c = 0
+        (not normalised). The facade's line at infinity (0, 0, 1) of a metres -> pixels
+        transform maps to its vanishing line."""
+        return np.linalg.inv(self.params).T @ np.asarray(line, dtype=float)
 
     # ------------------------------------------------------------------ mapping
     def __call__(self, uv) -> np.ndarray:
@@ -299,7 +332,14 @@ class ProjectiveTransform:
     # ------------------------------------------------------------------ estimation
     @classmethod
     def from_estimate(cls, src_px, dst_m, weights=None, ids: Sequence[str] | None = None) -> ProjectiveTransform:
-        """Least-squares projective transform from N >= 4 control points.
+        """The transform of :meth:`fit` without its statistics (same parameters and errors)."""
+        return cls.fit(src_px, dst_m, weights=weights, ids=ids)[0]
+
+    @classmethod
+    def fit(
+        cls, src_px, dst_m, weights=None, ids: Sequence[str] | None = None
+    ) -> tuple[ProjectiveTransform, FitStatistics]:
+        """Least-squares projective transform from N >= 4 control points, with its statistics.
 
         Parameters
         ----------
@@ -308,6 +348,11 @@ class ProjectiveTransform:
         weights : (N,) or (N, 2) float, optional — relative weights 1/sigma^2, per point
             or per coordinate; normalised to mean 1 (over all 2N coordinates).
         ids : N point names, used in error messages (default "#1".."#N").
+
+        Returns
+        -------
+        (transform, statistics) : the transform (with the parameter covariance when
+            r > 0) and its :class:`FitStatistics`.
 
         Raises
         ------
@@ -328,8 +373,29 @@ class ProjectiveTransform:
                 "a7 u + a8 v + 1 cannot express; crop the photo or choose other control points"
             )
         t = cls(H, front_sign=int(np.sign(c)))
-        _set_statistics(t, fit, src, dst, W)
-        return t
+        stats, normalised = _statistics(t, fit, src, dst, W)
+        if stats.covariance is not None:
+            t = cls(t.params, covariance=stats.covariance, front_sign=t.front_sign, normalised_covariance=normalised)
+        return t, stats
+
+
+@dataclass(frozen=True, eq=False)
+class FitStatistics:
+    """The Gauss-Markov statistics of one fit of :meth:`ProjectiveTransform.fit` (arrays read-only).
+
+    redundancy : r = 2N - 8
+    weights : (N, 2) the relative weights, normalised to mean 1
+    cofactor_residuals : (N, 2, 2) diagonal blocks of Q_vv (unitless; the residual
+        covariance is sigma0^2 Q_vv; zeros when r = 0)
+    sigma0 : a-posteriori sigma0 in metres for an observation of mean weight (None when r = 0)
+    covariance : (8, 8) covariance of a1..a8 (None when r = 0)
+    """
+
+    redundancy: int
+    weights: np.ndarray
+    cofactor_residuals: np.ndarray
+    sigma0: float | None = None
+    covariance: np.ndarray | None = None
 
 
 class _Fit(NamedTuple):
@@ -395,9 +461,10 @@ def _estimate(src: np.ndarray, dst: np.ndarray, W: np.ndarray, ids: list[str]) -
     return _Fit(Hn, Ts, Td, J, N)
 
 
-def _set_statistics(t: ProjectiveTransform, fit: _Fit, src: np.ndarray, dst: np.ndarray, W: np.ndarray) -> None:
-    """The Gauss-Markov statistics of the fit on ``t``: redundancy, weights, residual
-    cofactor blocks Q_vv and, with redundancy, sigma0 and the covariance of a1..a8."""
+def _statistics(t: ProjectiveTransform, fit: _Fit, src: np.ndarray, dst: np.ndarray, W: np.ndarray):
+    """The Gauss-Markov statistics of the fit ``t``: redundancy, weights, residual cofactor
+    blocks Q_vv and, with redundancy, sigma0 and the covariance of a1..a8. Returns
+    (FitStatistics, (T_src, T_dst, normalised covariance) or None)."""
     r = 2 * len(src) - 8
     v = t(src) - dst
     Qxx = np.linalg.inv(fit.N)
@@ -406,21 +473,20 @@ def _set_statistics(t: ProjectiveTransform, fit: _Fit, src: np.ndarray, dst: np.
     Qvv = -JQJ
     Qvv[:, 0, 0] += 1.0 / W[:, 0]
     Qvv[:, 1, 1] += 1.0 / W[:, 1]
-    t.redundancy = r
-    t.weights = W
-    t.cofactor_residuals = Qvv if r > 0 else np.zeros_like(Qvv)
-    if r > 0:
-        t.sigma0 = float(np.sqrt((W * v * v).sum() / r))
-        s_d = fit.Td[0, 0]
-        cov_h = (t.sigma0 * s_d) ** 2 * Qxx  # normalised-object units
-        G = _dparams_dh(fit.Hn, fit.Ts, fit.Td)
-        cov = G @ cov_h @ G.T
-        cov = 0.5 * (cov + cov.T)
-        cov.flags.writeable = False
-        t.covariance = cov
-        t._normalised = (fit.Ts, fit.Td, cov_h)
-    for a in (t.weights, t.cofactor_residuals):
+    cofactors = Qvv if r > 0 else np.zeros_like(Qvv)
+    for a in (W, cofactors):
         a.flags.writeable = False
+    if r <= 0:
+        return FitStatistics(redundancy=r, weights=W, cofactor_residuals=cofactors), None
+    sigma0 = float(np.sqrt((W * v * v).sum() / r))
+    s_d = fit.Td[0, 0]
+    cov_h = (sigma0 * s_d) ** 2 * Qxx  # normalised-object units
+    G = _dparams_dh(fit.Hn, fit.Ts, fit.Td)
+    cov = G @ cov_h @ G.T
+    cov = 0.5 * (cov + cov.T)
+    cov.flags.writeable = False
+    stats = FitStatistics(redundancy=r, weights=W, cofactor_residuals=cofactors, sigma0=sigma0, covariance=cov)
+    return stats, (fit.Ts, fit.Td, cov_h)
 
 
 def _weights(weights, n: int, ids: list[str]) -> np.ndarray:

@@ -131,6 +131,8 @@ class Adjustment:
     snooping : SnoopingTest, or None when r < 3
     dropped : points removed by :func:`drop_outliers`, in order
     notes : plain-language remarks for the report (why a test was not possible ...)
+    cofactor_residuals : (N, 2, 2) diagonal blocks of the residual cofactor matrix Q_vv
+        (unitless; zeros when r = 0; None for a transform not fitted to the points)
     """
 
     transform: ProjectiveTransform
@@ -148,6 +150,7 @@ class Adjustment:
     snooping: SnoopingTest | None
     dropped: tuple[DroppedPoint, ...] = ()
     notes: tuple[str, ...] = ()
+    cofactor_residuals: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -209,11 +212,11 @@ def adjust(
     src = np.asarray(src_px, dtype=float)
     dst = np.asarray(dst_m, dtype=float)
     ids = None if ids is None else [str(i) for i in ids]
-    t = ProjectiveTransform.from_estimate(src, dst, weights=weights, ids=ids)
+    t, fit = ProjectiveTransform.fit(src, dst, weights=weights, ids=ids)
     n = len(src)
     ids = tuple(ids) if ids is not None else tuple(f"#{i + 1}" for i in range(n))
-    W = t.weights
-    r = t.redundancy
+    W = fit.weights
+    r = fit.redundancy
     v = t(src) - dst
     omega = float((W * v * v).sum())
     notes: list[str] = []
@@ -222,7 +225,7 @@ def adjust(
             "the fit is mirrored (X runs right-to-left as seen in the photo); "
             "check the sign of X or whether the photo was flipped"
         )
-    Qvv = t.cofactor_residuals
+    Qvv = fit.cofactor_residuals
     r_i = np.einsum("nii->n", Qvv * W[:, None, :])
 
     if loo not in ("auto", "refit", "linear"):
@@ -247,16 +250,17 @@ def adjust(
         ids=ids,
         src_px=_frozen(src),
         dst_m=_frozen(dst),
-        weights=t.weights,
+        weights=fit.weights,
         residuals=_frozen(v),
         residual_norm=_frozen(np.hypot(v[:, 0], v[:, 1])),
-        sigma0_m=t.sigma0,
+        sigma0_m=fit.sigma0,
         redundancy=r,
-        covariance=t.covariance,
+        covariance=fit.covariance,
         redundancy_numbers=_frozen(r_i),
         loo_residuals=None if loo_v is None else _frozen(loo_v),
         snooping=snoop,
         notes=tuple(notes),
+        cofactor_residuals=fit.cofactor_residuals,
     )
 
 

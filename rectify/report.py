@@ -183,7 +183,7 @@ def solve_report(solution: Solution) -> dict:
         "frame": "raw",
         "camera": _camera_section(sol.camera),
         "image": {"width": sol.image_size[0], "height": sol.image_size[1], **image},
-        "homography": sol.transform.params.tolist(),
+        "homography": sol.transform.as_list(),
         "homography_note": "maps undistorted photo pixels (u right, v down, centre of the top-left "
         "pixel = (0, 0)) to facade metres (X right, Y up)",
         "n_control": adj.n,

@@ -30,6 +30,7 @@ from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
 from rectify.settings import SolveSettings
 from rectify.spatial.control3d import resection_for_solution
+from rectify.surface import PlaneSurface
 
 DEFAULT_SIGMA_PX = 0.5  # pixels: a point marked by hand on a sharp target
 DEFAULT_SIGMA_M = 0.003  # metres: a reflectorless total-station shot (the paper's R-325N: 3 mm)
@@ -205,7 +206,8 @@ class Solution:
 
     camera : the camera fitted to the photo size (uncalibrated when none was given)
     adjustment : the final least-squares fit of the control points
-    transform : undistorted photo pixels -> facade metres (= adjustment.transform)
+    transform : undistorted photo pixels -> facade metres (= adjustment.transform, or the
+        resected photo-plane); surface : the same as a :class:`~rectify.surface.PlaneSurface`
     check_ids, check_residuals : (M,) ids and (M, 2) metres of the check points
     tolerance_m : float | None; verdict : "pass" | "fail" | "none" (no tolerance known)
     results : one :class:`PointResult` per control, check and dropped point (built once)
@@ -230,6 +232,11 @@ class Solution:
         """The photo-plane: the resected camera's projection onto the plane when 3D control
         chose it (``control3d``), else the adjustment's homography."""
         return self.photo_plane if self.photo_plane is not None else self.adjustment.transform
+
+    @cached_property
+    def surface(self) -> PlaneSurface:
+        """The facade surface of :attr:`transform`: facade metres <-> undistorted photo pixels."""
+        return PlaneSurface(self.transform)
 
     def point_verdict(self, residual_m: float) -> str:
         if self.tolerance_m is None:

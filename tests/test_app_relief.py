@@ -12,6 +12,7 @@ from rectify.app.ui.relief import relief_view  # noqa: E402
 from rectify.homography import ProjectiveTransform  # noqa: E402
 from rectify.spatial.pose import pose_from_homography  # noqa: E402
 from rectify.spatial.relief import NO_POSE_NOTE, relief_section  # noqa: E402
+from rectify.surface import PlaneSurface
 from rectify.synthetic.relief import relief_scene, relief_shot  # noqa: E402
 from rectify.writers.report_relief import allowance_image  # noqa: E402
 
@@ -21,7 +22,7 @@ def test_map_and_sentence_with_a_pose():
     wall = [i for i in scene.targets if i.startswith("W")]
     Xw = scene.target_xyz(wall)
     H = ProjectiveTransform.from_estimate(shot.camera.undistort(shot.project(Xw)[0]), Xw[:, :2])
-    section = relief_section(pose_from_homography(H, shot.camera, Xw[:, :2]), 0.01, (0.0, 0.0, 8.0, 6.0))
+    section = relief_section(pose_from_homography(PlaneSurface(H), shot.camera, Xw[:, :2]), 0.01, (0.0, 0.0, 8.0, 6.0))
     view = relief_view({"relief": section})
     assert view["known"] and view["text"].lower().startswith(section["sentence"][:30].lower())
     assert np.array_equal(view["image"], allowance_image(section)[0]) and view["image"].shape == (360, 480, 3)

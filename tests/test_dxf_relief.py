@@ -13,6 +13,7 @@ from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
 from rectify.spatial.pose import pose_from_homography
 from rectify.spatial.relief import relief_section
+from rectify.surface import PlaneSurface
 from rectify.synthetic.relief import relief_scene, relief_shot
 from rectify.writers.dxf import write_facade_dxf
 
@@ -28,7 +29,7 @@ def drawn(tmp_path_factory):
     wall = [i for i in scene.targets if i.startswith("W")]
     Xw = scene.target_xyz(wall)
     H = ProjectiveTransform.from_estimate(shot.camera.undistort(shot.project(Xw)[0]), Xw[:, :2])
-    pose = pose_from_homography(H, shot.camera, Xw[:, :2])
+    pose = pose_from_homography(PlaneSurface(H), shot.camera, Xw[:, :2])
     els = Elements(
         (
             Element(

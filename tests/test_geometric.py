@@ -428,7 +428,7 @@ def test_rendered_photo_through_the_raster_pipeline(tmp_path):
     raster = actions.RasterSettings(gsd_m=gsd, extent=(-0.5, -0.5, 11.5, 7.6))
     grid = actions.output_grid(sol, raster, gsd)
     data, valid, resampler = actions.resample_photo(inputs, sol, grid, raster)
-    report = actions.raster_report(sol, grid, raster, "south", gsd_map(sol.camera, sol.transform, grid))
+    report = actions.raster_report(sol, grid, raster, "south", gsd_map(sol.camera, sol.surface, grid))
     report["geometric"] = rect.info
     files = write_products(
         tmp_path,

@@ -10,6 +10,7 @@ from rectify import synthetic
 from rectify.errors import SettingsError
 from rectify.grid import DEFAULT_MAX_PIXELS, OutputGrid, auto_extent
 from rectify.homography import ProjectiveTransform
+from rectify.surface import PlaneSurface
 
 
 def test_from_extent_edges_on_bounds():
@@ -92,9 +93,9 @@ def test_auto_extent_clips_to_control_plus_margin():
     tex, shot = synthetic.frontal_scene(12, 8, image_size=(400, 300), distortion="moderate", fill=0.7)
     # the photo sees beyond the facade; the control points span [1, 11] x [1, 7]
     ctrl = np.array([[1, 1], [11, 1], [11, 7], [1, 7]], float)
-    ext = auto_extent(_transform(shot), shot.camera, ctrl, margin=0.05)
+    ext = auto_extent(PlaneSurface(_transform(shot)), shot.camera, ctrl, margin=0.05)
     assert ext == pytest.approx((1 - 0.5, 1 - 0.5, 11 + 0.5, 7 + 0.5), abs=1e-9)  # 5 % of 10 m
-    ext = auto_extent(_transform(shot), shot.camera, ctrl, margin_m=0.2)
+    ext = auto_extent(PlaneSurface(_transform(shot)), shot.camera, ctrl, margin_m=0.2)
     assert ext == pytest.approx((0.8, 0.8, 11.2, 7.2), abs=1e-9)
 
 
@@ -102,7 +103,7 @@ def test_auto_extent_clips_to_what_the_photo_sees():
     # fill > 1: the photo shows only the middle of the facade; control points lie beyond it.
     tex, shot = synthetic.frontal_scene(12, 8, image_size=(400, 300), distortion="moderate", fill=1.6)
     ctrl = np.array([[0, 0], [12, 0], [12, 8], [0, 8]], float)
-    x0, y0, x1, y1 = auto_extent(_transform(shot), shot.camera, ctrl)
+    x0, y0, x1, y1 = auto_extent(PlaneSurface(_transform(shot)), shot.camera, ctrl)
     # independent reference: the facade points of the photo's outer edge, by ray tracing
     w, h = shot.camera.width, shot.camera.height
     t = np.linspace(0, 1, 200)
@@ -130,7 +131,7 @@ def test_auto_extent_never_reaches_the_horizon():
     ctrl = np.array([[2.0, 0.5], [8.0, 0.5], [8.0, 3.0], [2.0, 3.0]])
     uv, front = shot.project(ctrl)
     assert front.all() and (uv >= 0).all() and (uv[:, 0] < 400).all() and (uv[:, 1] < 300).all()
-    ext = auto_extent(T, cam, ctrl, margin=0.1)
+    ext = auto_extent(PlaneSurface(T), cam, ctrl, margin=0.1)
     assert np.all(np.isfinite(ext))
     x0, y0, x1, y1 = ext
     # bounded by the control box + 0.6 m, and the far side (+X, toward the horizon) reaches it
@@ -141,7 +142,7 @@ def test_auto_extent_never_reaches_the_horizon():
 def test_auto_extent_refuses_a_photo_that_does_not_see_the_points():
     tex, shot = synthetic.frontal_scene(12, 8, image_size=(400, 300), distortion="none", fill=0.7)
     with pytest.raises(SettingsError, match="--extent"):
-        auto_extent(_transform(shot), shot.camera, np.array([[100.0, 100.0], [110.0, 105.0]]))
+        auto_extent(PlaneSurface(_transform(shot)), shot.camera, np.array([[100.0, 100.0], [110.0, 105.0]]))
 
 
 @pytest.mark.parametrize("factor", [1, 2, 7, 1024])

@@ -56,13 +56,13 @@ def test_recovers_known_homography_noise_free():
             P, H = random_view(rng)
             XY = spread_points(rng, n)
             uv = project(H, XY)
-            t = ProjectiveTransform.from_estimate(uv, XY)
+            t, fit = ProjectiveTransform.fit(uv, XY)
             np.testing.assert_allclose(normalised(t.params, uv, XY), normalised(P, uv, XY), atol=1e-9)
             # element-wise, relative to the largest entry of its row (a7, a8 are 1/px, a3 m)
             assert np.all(np.abs(t.params - P) <= 1e-9 * np.abs(P).max(axis=1, keepdims=True))
             grid = rng.uniform([0, 0], FACADE, (50, 2))
             np.testing.assert_allclose(t(project(H, grid)), grid, atol=1e-9)
-            assert t.redundancy == 2 * n - 8
+            assert fit.redundancy == 2 * n - 8
             assert t.orientation == 1 and t.front_sign == 1
 
 
@@ -216,13 +216,14 @@ def test_covariance_matches_monte_carlo():
     probe = project(H, probe_m)
     est, loc, covs, loc_covs, s0 = [], [], [], [], []
     for _ in range(400):
-        t = ProjectiveTransform.from_estimate(uv, XY + rng.normal(size=XY.shape) * sig[:, None], weights=w)
+        t, fit = ProjectiveTransform.fit(uv, XY + rng.normal(size=XY.shape) * sig[:, None], weights=w)
         xy, c = t.locate(probe)
         est.append(t.params.ravel()[:8])
         loc.append(xy)
         covs.append(t.covariance)
         loc_covs.append(c)
-        s0.append(t.sigma0)
+        np.testing.assert_array_equal(fit.covariance, t.covariance)
+        s0.append(fit.sigma0)
     est, loc = np.array(est), np.array(loc)
     Sigma = np.mean(covs, axis=0)  # E[sigma0^2] (J'WJ)^-1 = true covariance
     # Mahalanobis distance of the 8 parameters: mean 8 (s.e. 0.2 with 400 trials)
@@ -247,8 +248,8 @@ def test_weights_per_point_or_coordinate_and_scale_free():
     uv = project(H, XY)
     obs = XY + rng.normal(0, 0.003, XY.shape)
     w = rng.uniform(0.5, 4, 9)
-    a = ProjectiveTransform.from_estimate(uv, obs, weights=w)
-    b = ProjectiveTransform.from_estimate(uv, obs, weights=np.column_stack([w, w]) * 1e4)
+    a, fa = ProjectiveTransform.fit(uv, obs, weights=w)
+    b, fb = ProjectiveTransform.fit(uv, obs, weights=np.column_stack([w, w]) * 1e4)
     # Two LM runs on the same cost (the weights differ by rounding only) each stop where the cost
     # stops decreasing measurably (relative rounding noise ~1e-13 with 3 mm residuals), which
     # locates every parameter to sqrt(1e-13 * redundancy) ~ 1e-6 of its standard deviation:
@@ -259,19 +260,19 @@ def test_weights_per_point_or_coordinate_and_scale_free():
     assert np.all(np.abs(a.params - b.params) <= 1e-5 * sd)
     # sigma0 is flat at the minimum (second order in the parameters: < 1e-12 relative);
     # the covariance is first order (parameters to ~1e-7 relative: < 1e-7 seen).
-    assert a.sigma0 == pytest.approx(b.sigma0, rel=1e-9)
+    assert fa.sigma0 == pytest.approx(fb.sigma0, rel=1e-9)
     np.testing.assert_allclose(a.covariance, b.covariance, rtol=1e-6, atol=1e-30)
-    assert a.weights.mean() == pytest.approx(1.0)
+    assert fa.weights.mean() == pytest.approx(1.0)
     # unweighted sigma0 is the plain root mean square over the redundancy
-    c = ProjectiveTransform.from_estimate(uv, obs)
+    c, fc = ProjectiveTransform.fit(uv, obs)
     v = c.residuals(uv, obs)
-    assert c.sigma0 == pytest.approx(np.sqrt((v**2).sum() / (2 * 9 - 8)), rel=1e-12)
+    assert fc.sigma0 == pytest.approx(np.sqrt((v**2).sum() / (2 * 9 - 8)), rel=1e-12)
 
 
 def test_exact_fit_of_four_points_has_no_statistics():
     P, H = facade_view(yaw=20)
-    t = ProjectiveTransform.from_estimate(project(H, CORNERS), CORNERS + 0.01)
-    assert t.redundancy == 0 and t.sigma0 is None and t.covariance is None
+    t, fit = ProjectiveTransform.fit(project(H, CORNERS), CORNERS + 0.01)
+    assert fit.redundancy == 0 and fit.sigma0 is None and fit.covariance is None and t.covariance is None
     xy, cov = t.locate(project(H, CORNERS))
     assert cov is None
     np.testing.assert_allclose(xy, CORNERS + 0.01, atol=1e-10)

@@ -27,6 +27,7 @@ from rectify.mosaic.compose import FEATHER_PX, SEAM_PX, rectify_mosaic, score_ma
 from rectify.mosaic.pictures import PALETTE, contribution_section_html, tint
 from rectify.settings import SolveSettings
 from rectify.solve import solve
+from rectify.surface import PlaneSurface
 from rectify.synthetic import SyntheticShot, facade_texture, find_targets, make_camera, make_points, write_points_csv
 
 GSD = 0.01
@@ -385,7 +386,7 @@ def test_view_cosine_matches_the_scene(scene):
     P = np.c_[XY, np.zeros(3)]
     ray = P - shot.C
     expected = np.abs(ray[:, 2]) / np.linalg.norm(ray, axis=1)
-    assert view_cosine(shot.camera, T, XY) == pytest.approx(expected, abs=1e-9)
+    assert view_cosine(shot.camera, PlaneSurface(T), XY) == pytest.approx(expected, abs=1e-9)
 
 
 def test_seam_keeps_clear_of_a_better_photos_border():

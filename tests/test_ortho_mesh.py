@@ -16,6 +16,7 @@ from rectify.ortho.mesh import mesh_ortho
 from rectify.quality import residual_stats
 from rectify.spatial.pose import pose_from_homography, resect
 from rectify.spatial.relief import ReliefAllowance
+from rectify.surface import PlaneSurface
 from rectify.synthetic import find_targets
 from rectify.synthetic.relief import relief_scene, relief_shot
 
@@ -73,7 +74,7 @@ def test_planar_photo_plane_misplaces_balcony_targets_by_depth_rho_over_d(case):
     Xw = scene.target_xyz(wall)
     uw = shot.camera.undistort(uv[[by[i] for i in wall]])
     H = ProjectiveTransform.from_estimate(uw, Xw[:, :2])
-    pose = pose_from_homography(H, shot.camera, Xw[:, :2])
+    pose = pose_from_homography(PlaneSurface(H), shot.camera, Xw[:, :2])
     flat_V = np.array([[0, 0, 0], [8, 0, 0], [8, 6, 0], [0, 6, 0]], float)
     plane_img = mesh_ortho(flat_V, np.array([[0, 1, 2], [0, 2, 3]]), grid, photo=photo, pose=pose, visibility=False)
     balcony = [i for i in scene.targets if i.startswith("B")]

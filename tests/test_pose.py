@@ -10,6 +10,7 @@ from rectify.errors import CameraError, DegenerateError
 from rectify.homography import ProjectiveTransform
 from rectify.quality import adjust, check_residuals, residual_stats
 from rectify.spatial.pose import pose_from_homography, resect
+from rectify.surface import PlaneSurface
 from rectify.synthetic.relief import relief_scene, relief_shot
 
 
@@ -37,7 +38,7 @@ def test_pose_from_homography_matches_truth(scene, shot):
     XYZ = scene.target_xyz(ids)
     uu = shot.camera.undistort(shot.project(XYZ)[0])
     H = ProjectiveTransform.from_estimate(uu, XYZ[:, :2])
-    pose = pose_from_homography(H, shot.camera, XYZ[:, :2])
+    pose = pose_from_homography(PlaneSurface(H), shot.camera, XYZ[:, :2])
     assert np.allclose(pose.C, shot.C, atol=1e-6)
     assert np.allclose(pose.R, shot.R, atol=1e-9)
     assert pose.distance_m == pytest.approx(10.0, abs=1e-6)
@@ -51,7 +52,9 @@ def test_pose_from_noisy_homography_is_orthonormal_and_close(scene, shot):
     ids = _wall_ids(scene)
     XYZ = scene.target_xyz(ids)
     uu = shot.camera.undistort(_observe(shot, XYZ, 0.3, rng))
-    pose = pose_from_homography(ProjectiveTransform.from_estimate(uu, XYZ[:, :2]), shot.camera, XYZ[:, :2])
+    pose = pose_from_homography(
+        PlaneSurface(ProjectiveTransform.from_estimate(uu, XYZ[:, :2])), shot.camera, XYZ[:, :2]
+    )
     assert np.allclose(pose.R @ pose.R.T, np.eye(3), atol=1e-12) and np.linalg.det(pose.R) > 0
     assert np.linalg.norm(pose.C - shot.C) < 0.05  # 0.3 px noise at 10 m, f = 1500 px
     # the pose reproduces the plane: its homography maps the control pixels like the fit
@@ -61,7 +64,7 @@ def test_pose_from_noisy_homography_is_orthonormal_and_close(scene, shot):
 def test_pose_needs_a_calibrated_camera(shot):
     H = ProjectiveTransform(np.linalg.inv(shot.homography_m_to_px()))
     with pytest.raises(CameraError, match="calibrated camera"):
-        pose_from_homography(H, BrownCamera.uncalibrated(1600, 1200))
+        pose_from_homography(PlaneSurface(H), BrownCamera.uncalibrated(1600, 1200))
 
 
 def test_resection_exact_and_statistics(scene, shot):

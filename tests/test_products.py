@@ -27,7 +27,7 @@ def _products(raster):
     )
     grid = output_grid(sol, raster, 0.05)
     data, valid = np.full(grid.shape + (3,), 90, np.uint8), np.ones(grid.shape, bool)
-    return data, valid, grid, raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.transform, grid))
+    return data, valid, grid, raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.surface, grid))
 
 
 def _writer_threads():
@@ -78,7 +78,7 @@ def _resampled_case(raster, size=(1600, 1200)):
         photo=Photo(image=image, path="f.png", width=size[0], height=size[1]),
     )
     grid = output_grid(sol, raster, raster.gsd_m)
-    report = raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.transform, grid))
+    report = raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.surface, grid))
     return inputs, sol, grid, report
 
 

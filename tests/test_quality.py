@@ -145,7 +145,7 @@ def test_cofactors_linearise_the_refits():
     uv, XY, obs, ids = scene(rng, n=10)
     w = rng.uniform(0.5, 3, 10)
     adj = adjust(uv, obs, ids, weights=w)
-    Q = adj.transform.cofactor_residuals
+    Q = adj.cofactor_residuals
     W = adj.weights
     v = adj.residuals
     Qi = np.linalg.inv(Q)
@@ -200,7 +200,7 @@ def test_point_that_cannot_be_left_out():
         assert list(bad) == [False, False, False, True, True]
         assert any("without point D" in s for s in adj.notes)
         # one direction of D's error is checked by nothing: its cofactor block is singular
-        assert np.linalg.det(adj.transform.cofactor_residuals[3]) == pytest.approx(0, abs=1e-9)
+        assert np.linalg.det(adj.cofactor_residuals[3]) == pytest.approx(0, abs=1e-9)
 
 
 def test_mirrored_fit_gets_a_note_and_arrays_are_read_only():

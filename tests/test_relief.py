@@ -12,6 +12,7 @@ from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
 from rectify.spatial.pose import pose_from_homography
 from rectify.spatial.relief import NO_POSE_NOTE, ReliefAllowance, element_checks, relief_section, summary_line
+from rectify.surface import PlaneSurface
 from rectify.synthetic.relief import relief_scene, relief_shot
 from rectify.writers.float_tif import relief_geotiff
 
@@ -27,7 +28,7 @@ def case():
     Xw = scene.target_xyz(wall)
     cam = shot.camera
     H = ProjectiveTransform.from_estimate(cam.undistort(shot.project(Xw)[0]), Xw[:, :2])
-    pose = pose_from_homography(H, cam, Xw[:, :2])
+    pose = pose_from_homography(PlaneSurface(H), cam, Xw[:, :2])
     balcony = [i for i in scene.targets if i.startswith("B")]
     Xb = scene.target_xyz(balcony)
     drawn = H(cam.undistort(shot.project(Xb)[0]))  # where the photo-plane draws them

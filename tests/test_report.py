@@ -21,6 +21,7 @@ from rectify.camera import BrownCamera
 from rectify.grid import OutputGrid
 from rectify.gsd_map import gsd_map
 from rectify.homography import ProjectiveTransform
+from rectify.surface import PlaneSurface
 from rectify.writers.report_html import downsample, render_report_html, write_report_html
 from rectify.writers.report_json import report_json_text, to_jsonable, write_report_json
 
@@ -75,7 +76,7 @@ def make_report(n_control=8, n_check=3, seed=0, verdict="fail"):
         "frame": "raw",
         "camera": {"name": "test-cam", "calibrated": True, "model": cam.to_dict(), "note": "Brown model"},
         "image": {"path": "/data/north<facade>.jpg", "width": W, "height": H, "exif_orientation": 1},
-        "homography": T.params.tolist(),
+        "homography": T.as_list(),
         "n_control": n_control,
         "n_check": n_check,
         "redundancy": 2 * n_control - 8,
@@ -131,7 +132,7 @@ def parts():
     rect = np.full(grid.shape + (3,), 180, np.uint8)
     valid = np.ones(grid.shape, bool)
     valid[:, :40] = False
-    return cam, T, photo, grid, (rect, valid), gsd_map(cam, T, grid)
+    return cam, T, photo, grid, (rect, valid), gsd_map(cam, PlaneSurface(T), grid)
 
 
 # ------------------------------------------------------------------------------ JSON
@@ -309,7 +310,7 @@ def test_vectors_are_projected_through_an_oblique_transform():
     rep = make_report()
     for e in rep["control"] + rep["check"]:
         e["x_px"], e["y_px"] = T.inverse(np.array([e["X"], e["Y"]]))
-    rep["homography"] = T.params.tolist()
+    rep["homography"] = T.as_list()
     page = render_report_html(rep, camera=None)
     lines = re.findall(
         r'class="resvec [a-z]+" data-id="[^"]*" x1="([-\d.]+)" y1="([-\d.]+)" '

@@ -22,6 +22,7 @@ from rectify.resample.resampler import (
     rectify_array,
     rectify_tiles,
 )
+from rectify.surface import PlaneSurface
 
 DATA = Path(__file__).parent / "data"
 
@@ -91,7 +92,7 @@ def test_fused_map_matches_numpy_chain_on_40mp_photo(tolerance, bound):
     transform = ProjectiveTransform(shot.homography_px_to_m())
     grid = OutputGrid.from_extent(-1.0, -1.0, 9.0, 7.0, 0.002)  # 5000 x 4000
     photo = np.zeros((cam.height, cam.width), np.uint8)  # maps only: no pixels needed
-    rs = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=tolerance)
+    rs = Resampler(photo, cam, PlaneSurface(transform), grid, antialias="off", map_tolerance=tolerance)
     assert rs.opencv_model
     worst = 0.0
     w, h = cam.width, cam.height
@@ -136,8 +137,8 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
     transform = ProjectiveTransform(shot.homography_px_to_m())
     grid = OutputGrid.from_extent(-1, -1, 5, 4, 0.02)
     photo = np.zeros((240, 320), np.uint8)
-    fast = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=0)
-    slow = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=0)
+    fast = Resampler(photo, cam, PlaneSurface(transform), grid, antialias="off", map_tolerance=0)
+    slow = Resampler(photo, cam, PlaneSurface(transform), grid, antialias="off", map_tolerance=0)
     slow.opencv_model = False  # force the numpy path
     a, b = fast.maps(10, 20, 100, 150), slow.maps(10, 20, 100, 150)
     np.testing.assert_allclose(a[0], b[0], atol=1e-3)
@@ -145,10 +146,10 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
     assert np.array_equal(a[2], b[2])
 
     odd = dataclasses.replace(cam, k4=0.01, skew=0.8)
-    uv, ok = Resampler(photo, odd, transform, grid).source_points(all_pixels(grid.height, grid.width))
+    uv, ok = Resampler(photo, odd, PlaneSurface(transform), grid).source_points(all_pixels(grid.height, grid.width))
     assert ok.any()
     for tolerance, bound in ((0.0, 1e-3), (MAP_TOLERANCE, MAP_TOLERANCE)):
-        rs = Resampler(photo, odd, transform, grid, antialias="off", map_tolerance=tolerance)
+        rs = Resampler(photo, odd, PlaneSurface(transform), grid, antialias="off", map_tolerance=tolerance)
         assert not rs.opencv_model
         map_u, map_v, valid = rs.maps(0, 0, grid.height, grid.width)
         assert np.abs(map_u.ravel()[ok] - uv[ok, 0]).max() < bound
@@ -158,7 +159,7 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
     # and the output fine enough (here 3.3 output pixels per photo pixel)
     assert rs.node_spacings[(0, 0)] == 1  # this grid crosses the fold
     fine = OutputGrid.from_extent(-1, -1, 5, 4, 0.005)
-    rs = Resampler(photo, odd, transform, fine, antialias="off")
+    rs = Resampler(photo, odd, PlaneSurface(transform), fine, antialias="off")
     interpolated = 0
     for row0, col0, th, tw in rs.windows(256):
         s, bound = rs.node_spacing(row0, col0, th, tw)
@@ -174,16 +175,16 @@ def test_numpy_path_for_k4_and_skew_matches_chain_and_opencv():
 
 def test_tiles_agree_with_the_whole(scene):
     tex, shot, photo, transform, grid = scene
-    whole, valid = rectify_array(photo, shot.camera, transform, grid, tile=1024, map_tolerance=0)
+    whole, valid = rectify_array(photo, shot.camera, PlaneSurface(transform), grid, tile=1024, map_tolerance=0)
     # assembling the iterator's tiles gives the array bit for bit
     assembled = np.zeros_like(whole)
     seen = np.zeros(grid.shape, bool)
-    for t in rectify_tiles(photo, shot.camera, transform, grid, tile=1024, map_tolerance=0):
+    for t in rectify_tiles(photo, shot.camera, PlaneSurface(transform), grid, tile=1024, map_tolerance=0):
         assembled[t.window] = t.data
         seen[t.window] = t.valid
     assert np.array_equal(assembled, whole) and np.array_equal(seen, valid)
     # small tiles (many edges) differ at most by one float32 ulp of the map: <= 1 grey level
-    small, valid_small = rectify_array(photo, shot.camera, transform, grid, tile=48, map_tolerance=0)
+    small, valid_small = rectify_array(photo, shot.camera, PlaneSurface(transform), grid, tile=48, map_tolerance=0)
     assert np.array_equal(valid_small, valid)
     diff = np.abs(small.astype(int) - whole.astype(int))
     assert diff.max() <= 1 and (diff > 0).mean() < 1e-3
@@ -191,9 +192,9 @@ def test_tiles_agree_with_the_whole(scene):
     # nodes) differ from exact ones by < MAP_TOLERANCE px: the same mask, and grey levels
     # within that shift times the photo's steepest gradient, plus rounding
     grid1 = OutputGrid.from_extent(0, 0, tex.width_m, tex.height_m, 1 / tex.px_per_m)
-    exact, valid_e = rectify_array(photo, shot.camera, transform, grid1, map_tolerance=0)
-    interp, valid_i = rectify_array(photo, shot.camera, transform, grid1)
-    rs = Resampler(photo, shot.camera, transform, grid1)
+    exact, valid_e = rectify_array(photo, shot.camera, PlaneSurface(transform), grid1, map_tolerance=0)
+    interp, valid_i = rectify_array(photo, shot.camera, PlaneSurface(transform), grid1)
+    rs = Resampler(photo, shot.camera, PlaneSurface(transform), grid1)
     assert max(rs.node_spacing(*w)[0] for w in rs.windows()) > 1
     assert np.array_equal(valid_i, valid_e)
     gy, gx = np.gradient(photo.astype(float), axis=(0, 1))[:2]
@@ -212,9 +213,9 @@ def test_nodata_outside_the_photo_is_never_stretched_edge():
     grid = OutputGrid.from_extent(-3, -3, 9, 7, 0.05)  # far more than the photo sees
     photo = np.full((150, 200), 50000, np.uint16)
     for interp in ("nearest", "linear", "cubic", "lanczos"):
-        data, valid = rectify_array(photo, cam, transform, grid, interp, tile=64)
+        data, valid = rectify_array(photo, cam, PlaneSurface(transform), grid, interp, tile=64)
         assert data.dtype == np.uint16 and data.shape == grid.shape
-        _, ok = Resampler(photo, cam, transform, grid, interp).source_points(all_pixels(*grid.shape))
+        _, ok = Resampler(photo, cam, PlaneSurface(transform), grid, interp).source_points(all_pixels(*grid.shape))
         assert 0.1 < valid.mean() < 0.9
         assert np.array_equal(valid.ravel(), ok)
         assert np.all(data[~valid] == 0)
@@ -229,11 +230,11 @@ def test_behind_the_horizon_is_nodata():
     transform = ProjectiveTransform(shot.homography_px_to_m())
     grid = OutputGrid.from_extent(-60, -20, 60, 20, 0.25)
     photo = np.full((200, 300), 200, np.uint8)
-    data, valid = rectify_array(photo, None, transform, grid, "linear", tile=128)
+    data, valid = rectify_array(photo, None, PlaneSurface(transform), grid, "linear", tile=128)
     q = np.column_stack([all_pixels(*grid.shape) + 0.5, np.ones(grid.width * grid.height)])
     X = q.copy()
     X[:, :2] = np.column_stack([grid.transform.c + grid.gsd * q[:, 0], grid.transform.f - grid.gsd * q[:, 1]])
-    p = X @ np.linalg.inv(transform.params).T  # (s u, s v, s)
+    p = X @ PlaneSurface(transform).photo_homography().T  # (s u, s v, s)
     behind = transform.front_sign * p[:, 2] < 0
     uv = p[:, :2] / p[:, 2:]
     lands = behind & (uv[:, 0] > 0) & (uv[:, 0] < 299) & (uv[:, 1] > 0) & (uv[:, 1] < 199)
@@ -249,8 +250,8 @@ def test_beyond_the_lens_fold_is_nodata():
     transform = ProjectiveTransform(shot.homography_px_to_m())
     grid = OutputGrid.from_extent(-3, -3, 3, 3, 0.02)
     photo = np.full((200, 300), 99, np.uint8)
-    rs = Resampler(photo, cam, transform, grid, "linear", antialias="off")
-    data, valid = rectify_array(photo, cam, transform, grid, "linear", tile=100, antialias="off")
+    rs = Resampler(photo, cam, PlaneSurface(transform), grid, "linear", antialias="off")
+    data, valid = rectify_array(photo, cam, PlaneSurface(transform), grid, "linear", tile=100, antialias="off")
     X, Y = grid.pixel_centres()
     uv_u = transform.inverse(np.column_stack([X.ravel(), Y.ravel()]))
     folded = ~cam.valid_undistorted(uv_u)
@@ -267,7 +268,7 @@ def test_beyond_the_lens_fold_is_nodata():
 def test_synthetic_targets_and_correlation_beat_two_pass(scene):
     tex, shot, photo, transform, grid = scene
     cam = shot.camera
-    data, valid = rectify_array(photo, cam, transform, grid)
+    data, valid = rectify_array(photo, cam, PlaneSurface(transform), grid)
     assert valid.all()
     truth_xy = tex.target_xy()
     truth_px = grid.xy_to_colrow(truth_xy)
@@ -282,7 +283,7 @@ def test_synthetic_targets_and_correlation_beat_two_pass(scene):
     und = cv2.undistort(photo, cam.K, cam.dist_opencv)
     two = cv2.warpPerspective(
         und,
-        np.linalg.inv(transform.params) @ G,
+        PlaneSurface(transform).photo_homography() @ G,
         (grid.width, grid.height),
         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
     )
@@ -302,7 +303,7 @@ def test_default_interpolation_is_the_measured_best(scene):
     truth = texture_truth(tex, grid)
     score = {}
     for interp in ("nearest", "linear", "cubic"):
-        data, valid = rectify_array(photo, shot.camera, transform, grid, interp)
+        data, valid = rectify_array(photo, shot.camera, PlaneSurface(transform), grid, interp)
         score[interp] = ncc(data, truth, valid)
     assert DEFAULT_INTERPOLATION == "cubic"
     assert score["nearest"] < score["linear"] < score["cubic"], score
@@ -321,14 +322,14 @@ def test_graffiti_real_pair():
     transform = ProjectiveTransform(P, front_sign=sign)
     h, w = g1.shape
     grid = OutputGrid(Affine.translation(-0.5, 0.5) @ Affine.scale(1.0, -1.0), w, h)
-    data, valid = rectify_array(g3, None, transform, grid)
+    data, valid = rectify_array(g3, None, PlaneSurface(transform), grid)
     assert 0.5 < valid.mean() < 1.0
     score = ncc(data, g1, valid)
     assert score > 0.8, score
     # the same in metres at 2 mm per pixel
     grid_m = OutputGrid(Affine.translation(-0.001, 0.001) @ Affine.scale(0.002, -0.002), w, h)
     P_m = np.diag([0.002, 0.002, 1.0]) @ P
-    data_m, valid_m = rectify_array(g3, None, ProjectiveTransform(P_m, front_sign=sign), grid_m)
+    data_m, valid_m = rectify_array(g3, None, PlaneSurface(ProjectiveTransform(P_m, front_sign=sign)), grid_m)
     assert np.abs(data_m.astype(int) - data.astype(int)).max() <= 1 and np.array_equal(valid_m, valid)
 
 
@@ -348,12 +349,12 @@ def test_antialias_removes_aliasing_for_coarse_output():
     grid = OutputGrid.from_extent(-0.5 * s, -(n - 0.5) * s, (n - 0.5) * s, 0.5 * s, 4 * s)  # 4 px per output px
     assert grid.shape == (n // 4, n // 4)
     truth = cv2.resize(photo, (n // 4, n // 4), interpolation=cv2.INTER_AREA).astype(float)  # box average
-    plain, v1 = rectify_array(photo, None, transform, grid, antialias="off")
-    smooth, v2 = rectify_array(photo, None, transform, grid, antialias="auto")
+    plain, v1 = rectify_array(photo, None, PlaneSurface(transform), grid, antialias="off")
+    smooth, v2 = rectify_array(photo, None, PlaneSurface(transform), grid, antialias="auto")
     assert v1.all() and v2.all()
     rmse_plain = np.sqrt(np.mean((plain - truth) ** 2))
     rmse_smooth = np.sqrt(np.mean((smooth - truth) ** 2))
-    assert Resampler(photo, None, transform, grid).level_factor == pytest.approx(4.0)
+    assert Resampler(photo, None, PlaneSurface(transform), grid).level_factor == pytest.approx(4.0)
     assert rmse_smooth < 0.1 * rmse_plain, (rmse_smooth, rmse_plain)
     assert rmse_smooth < 1.0  # level pixels are hit at their centres
 
@@ -365,14 +366,14 @@ def test_antialias_factor_keeps_geometry():
     photo = (127 + 100 * np.sin(xx / 23.0) * np.cos(yy / 31.0)).astype(np.uint8)
     _, transform, s = _noise_photo_and_transform(n)
     grid = OutputGrid.from_extent(-0.5 * s, -(n - 0.5) * s, (n - 0.5) * s, 0.5 * s, 2.5 * s)
-    rs = Resampler(photo, None, transform, grid, antialias="auto")
+    rs = Resampler(photo, None, PlaneSurface(transform), grid, antialias="auto")
     assert rs.level_factor == pytest.approx(2.5)
-    smooth, _ = rectify_array(photo, None, transform, grid, antialias="auto")
-    plain, _ = rectify_array(photo, None, transform, grid, antialias="off")
+    smooth, _ = rectify_array(photo, None, PlaneSurface(transform), grid, antialias="auto")
+    plain, _ = rectify_array(photo, None, PlaneSurface(transform), grid, antialias="off")
     assert np.abs(smooth.astype(int) - plain.astype(int))[5:-5, 5:-5].mean() < 1.5
     # no antialiasing at about the photo's resolution
     grid1 = OutputGrid.from_extent(-0.5 * s, -(n - 0.5) * s, (n - 0.5) * s, 0.5 * s, 1.2 * s)
-    assert Resampler(photo, None, transform, grid1).level_factor == 1.0
+    assert Resampler(photo, None, PlaneSurface(transform), grid1).level_factor == 1.0
 
 
 # ---- input checks and limits ----------------------------------------------------------------
@@ -381,15 +382,15 @@ def test_antialias_factor_keeps_geometry():
 def test_bad_input_refused(scene):
     tex, shot, photo, transform, grid = scene
     with pytest.raises(SettingsError, match="interpolation"):
-        rectify_array(photo, shot.camera, transform, grid, "bicubic")
+        rectify_array(photo, shot.camera, PlaneSurface(transform), grid, "bicubic")
     with pytest.raises(ImageError, match="fit_to_image"):
-        rectify_array(photo[:, :600], shot.camera, transform, grid)
+        rectify_array(photo[:, :600], shot.camera, PlaneSurface(transform), grid)
     with pytest.raises(SettingsError, match="tile"):
-        rectify_array(photo, shot.camera, transform, grid, tile=4)
+        rectify_array(photo, shot.camera, PlaneSurface(transform), grid, tile=4)
     with pytest.raises(ImageError):
-        rectify_array(photo.astype(np.float64), shot.camera, transform, grid)
+        rectify_array(photo.astype(np.float64), shot.camera, PlaneSurface(transform), grid)
     with pytest.raises(SettingsError, match="antialias"):
-        rectify_array(photo, shot.camera, transform, grid, antialias=0.5)
+        rectify_array(photo, shot.camera, PlaneSurface(transform), grid, antialias=0.5)
 
 
 def test_source_wider_than_opencv_remap_limit():
@@ -398,7 +399,7 @@ def test_source_wider_than_opencv_remap_limit():
     photo = np.tile((np.arange(w) % 251).astype(np.uint8), (6, 1))
     transform = ProjectiveTransform(np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, 1]]))
     grid = OutputGrid(Affine.translation(32000 - 0.5, 0.5) @ Affine.scale(1.0, -1.0), 900, 6)
-    data, valid = rectify_array(photo, None, transform, grid, "linear", tile=256)
+    data, valid = rectify_array(photo, None, PlaneSurface(transform), grid, "linear", tile=256)
     assert valid.all()
     assert np.array_equal(data, photo[:, 32000:32900])
 
@@ -465,18 +466,18 @@ def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s, ov
     x0, y0 = corners.min(axis=0)
     x1, y1 = corners.max(axis=0)
     probe = OutputGrid.from_extent(x0, y0, x1, y1, gsd=0.004)
-    fp = Resampler(full, cam, transform, probe, "nearest", antialias="off").footprint().min()
+    fp = Resampler(full, cam, PlaneSurface(transform), probe, "nearest", antialias="off").footprint().min()
     grid = OutputGrid.from_extent(x0, y0, x1, y1, gsd=0.004 * s * over / fp)  # the finest output pixel: over x s
-    assert decode_scale(cam, transform, grid, (w, h)) == s
+    assert decode_scale(cam, PlaneSurface(transform), grid, (w, h)) == s
     red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[s] | cv2.IMREAD_IGNORE_ORIENTATION)
-    rs_full = Resampler(full, cam, transform, grid, "linear")
-    rs_red = Resampler(red, cam, transform, grid, "linear", decoded_scale=s, photo_size=(w, h))
+    rs_full = Resampler(full, cam, PlaneSurface(transform), grid, "linear")
+    rs_red = Resampler(red, cam, PlaneSurface(transform), grid, "linear", decoded_scale=s, photo_size=(w, h))
     if over < DECODED_CLOSE_ENOUGH:
         assert rs_full.level_factor <= DECODED_CLOSE_ENOUGH * s, "test set-up: the level must be close to s"
         assert rs_red.level_factor == s and rs_red.source is red  # the decoded image as it is
     else:
         assert rs_red.level_factor == pytest.approx(rs_full.level_factor)
-    a, va = rectify_array(full, cam, transform, grid, "linear")
+    a, va = rectify_array(full, cam, PlaneSurface(transform), grid, "linear")
     b = np.empty_like(a)
     vb = np.empty(grid.shape, bool)
     for _ in rs_red.tiles(out=b, out_valid=vb):
@@ -499,8 +500,8 @@ def test_reduced_decode_refused_when_too_coarse(smooth_jpeg):
     transform = ProjectiveTransform(np.array([[0.004, 0, -1.0], [0, -0.004, 2.0], [0, 0, 1.0]]))
     grid = OutputGrid.from_extent(-0.8, -0.8, 2.5, 1.8, gsd=0.008)  # 2 photo px per output px
     with pytest.raises(SettingsError, match="decoded at 1/4"):
-        Resampler(red, cam, transform, grid, decoded_scale=4, photo_size=(1003, 757))
+        Resampler(red, cam, PlaneSurface(transform), grid, decoded_scale=4, photo_size=(1003, 757))
     with pytest.raises(ImageError, match="decoded at 1/2"):
-        Resampler(red, cam, transform, grid, decoded_scale=2, photo_size=(1003, 757))
+        Resampler(red, cam, PlaneSurface(transform), grid, decoded_scale=2, photo_size=(1003, 757))
     with pytest.raises(SettingsError, match="1, 2, 4 or 8"):
-        Resampler(red, cam, transform, grid, decoded_scale=3, photo_size=(1003, 757))
+        Resampler(red, cam, PlaneSurface(transform), grid, decoded_scale=3, photo_size=(1003, 757))

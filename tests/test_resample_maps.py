@@ -21,6 +21,7 @@ from rectify.camera import BrownCamera
 from rectify.grid import OutputGrid, auto_extent
 from rectify.homography import ProjectiveTransform
 from rectify.resample.resampler import MAP_TOLERANCE, NODE_SPACINGS, Resampler
+from rectify.surface import PlaneSurface
 
 # The bench camera (bench/bench_image.py): Huawei P20 Pro of the method paper, off-centre
 # principal point, Agisoft P1 P2 as OpenCV p1 p2.
@@ -77,14 +78,14 @@ def bench_scene():
     transform = ProjectiveTransform(shot.homography_px_to_m())
     frac = np.array([(fu, fv) for fu in (0.1, 0.5, 0.9) for fv in (0.1, 0.5, 0.9)])
     ctrl = transform(cam.undistort(frac * [cam.width, cam.height]))
-    x0, y0, x1, y1 = auto_extent(transform, cam, ctrl, margin=0.0)
+    x0, y0, x1, y1 = auto_extent(PlaneSurface(transform), cam, ctrl, margin=0.0)
     gsd = round(float(np.sqrt((x1 - x0) * (y1 - y0) / (cam.width * cam.height))), 5)
     return cam, transform, OutputGrid.from_extent(x0, y0, x1, y1, gsd)
 
 
 def test_bench_camera_whole_grid_within_tolerance():
     cam, transform, grid = bench_scene()
-    rs = Resampler(np.zeros((cam.height, cam.width), np.uint8), cam, transform, grid, antialias="off")
+    rs = Resampler(np.zeros((cam.height, cam.width), np.uint8), cam, PlaneSurface(transform), grid, antialias="off")
     worst, spacings = check_grid(rs)
     print(f"bench grid {grid.width}x{grid.height}: max map error {worst:.2e} px, spacings {spacings}")
     assert 1 not in spacings and max(spacings) >= 8  # every tile interpolated, coarsely
@@ -99,7 +100,7 @@ def test_strong_distortion_near_its_fold():
     shot = synthetic.SyntheticShot.from_angles(cam, C=(0.0, 0.0, 2.0), yaw_deg=5.0)
     transform = ProjectiveTransform(shot.homography_px_to_m())
     grid = OutputGrid.from_extent(0.8, 0.4, 3.2, 2.6, 0.00125)  # 1920 x 1760
-    rs = Resampler(np.zeros((1200, 1600), np.uint8), cam, transform, grid, antialias="off")
+    rs = Resampler(np.zeros((1200, 1600), np.uint8), cam, PlaneSurface(transform), grid, antialias="off")
     folded = ~cam.valid_undistorted(transform.inverse(np.array([[3.1, 2.5]])))
     assert folded.all(), "test set-up: the grid's far corner lies beyond the fold"
     worst, spacings = check_grid(rs, tile=512)
@@ -115,7 +116,7 @@ def test_oblique_view():
     corners = transform(cam.undistort(np.array([[100.0, 100.0], [1900.0, 100.0], [1900.0, 1400.0], [100.0, 1400.0]])))
     (x0, y0), (x1, y1) = corners.min(axis=0), corners.max(axis=0)
     grid = OutputGrid.from_extent(x0, y0, x1, y1, (x1 - x0) / 1800)
-    rs = Resampler(np.zeros((1500, 2000), np.uint8), cam, transform, grid, antialias="off")
+    rs = Resampler(np.zeros((1500, 2000), np.uint8), cam, PlaneSurface(transform), grid, antialias="off")
     fp = rs.footprint()
     assert fp.max() > 10 * fp.min(), "test set-up: a strongly oblique view"
     worst, spacings = check_grid(rs, tile=512)
@@ -130,7 +131,7 @@ def test_affine_maps_are_interpolated_at_the_coarsest_spacing_exactly():
     A = np.array([[0.0021, 0.0003, 1.0], [0.0002, -0.0019, 8.0], [0.0, 0.0, 1.0]])  # px -> m
     transform = ProjectiveTransform(A)
     grid = OutputGrid(Affine.translation(1.3, 7.9) @ Affine.scale(0.0023, -0.0023), 3000, 2100)
-    rs = Resampler(photo, None, transform, grid, antialias="off")
+    rs = Resampler(photo, None, PlaneSurface(transform), grid, antialias="off")
     worst, spacings = check_grid(rs, tile=1000)
     assert set(spacings) == {max(NODE_SPACINGS)}
     assert worst < 1e-3, worst  # float32 rounding only
@@ -140,12 +141,12 @@ def test_interpolation_refused_where_it_cannot_meet_the_tolerance():
     cam, transform, grid = bench_scene()
     photo = np.zeros((cam.height, cam.width), np.uint8)
     # a tolerance below float32 rounding: every tile exact
-    rs = Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=1e-5)
+    rs = Resampler(photo, cam, PlaneSurface(transform), grid, antialias="off", map_tolerance=1e-5)
     assert rs.node_spacing(2048, 2048, 1024, 1024) == (1, 0.0)
     # an output 60x coarser than the photo without antialiasing: the map's curvature per
     # output pixel is 3600x larger, beyond what even 2-pixel nodes interpolate within 0.01 px
     coarse = OutputGrid.from_extent(*grid.extent, grid.gsd * 60)
-    rs = Resampler(photo, cam, transform, coarse, antialias="off")
+    rs = Resampler(photo, cam, PlaneSurface(transform), coarse, antialias="off")
     assert rs.node_spacing(0, 0, coarse.height, coarse.width)[0] == 1
     check_grid(rs, tile=coarse.width)
     # a tile across the facade's horizon (W = 0 inside it): exact, and nodata behind
@@ -153,7 +154,7 @@ def test_interpolation_refused_where_it_cannot_meet_the_tolerance():
     shot = synthetic.SyntheticShot.from_angles(side, C=(0.0, 1.5, 4.0), yaw_deg=75.0)
     along = ProjectiveTransform(shot.homography_px_to_m())
     far = OutputGrid.from_extent(-80, -20, 80, 20, 0.1)
-    rs = Resampler(np.zeros((800, 1200), np.uint8), side, along, far, antialias="off")
+    rs = Resampler(np.zeros((800, 1200), np.uint8), side, PlaneSurface(along), far, antialias="off")
     _, spacings = check_grid(rs, tile=256)
     assert spacings.get(1, 0) > 0
 
@@ -164,7 +165,7 @@ def test_antialiased_level_error_in_full_resolution_pixels():
     # per output pixel for a map curvature L^2 times larger: finer nodes, or exact.
     cam, transform, grid = bench_scene()
     coarse = OutputGrid.from_extent(*grid.extent, grid.gsd * 4)
-    rs = Resampler(np.zeros((cam.height, cam.width), np.uint8), cam, transform, coarse)
+    rs = Resampler(np.zeros((cam.height, cam.width), np.uint8), cam, PlaneSurface(transform), coarse)
     assert rs.level_factor > 2
     worst, spacings = check_grid(rs)
     assert max(spacings) < 8 and worst < MAP_TOLERANCE
@@ -177,7 +178,7 @@ def test_map_tolerance_checked():
 
     for bad in (-0.1, 1.5, math.nan, "0.01"):
         with pytest.raises(SettingsError, match="map_tolerance"):
-            Resampler(photo, cam, transform, grid, antialias="off", map_tolerance=bad)
+            Resampler(photo, cam, PlaneSurface(transform), grid, antialias="off", map_tolerance=bad)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -203,14 +204,14 @@ def test_random_cameras_and_views(k1, k2, k3, p1, p2, f, yaw, pitch, dist, zoom)
     grid = OutputGrid.from_extent(
         centre[0] - 1.3 * half, centre[1] - half, centre[0] + 1.3 * half, centre[1] + half, gsd
     )
-    rs = Resampler(np.zeros((900, 1200), np.uint8), cam, transform, grid, antialias="off")
+    rs = Resampler(np.zeros((900, 1200), np.uint8), cam, PlaneSurface(transform), grid, antialias="off")
     check_grid(rs, tile=320)
 
 
 def test_maps_kept_by_the_caller_are_never_overwritten():
     # maps() reuses its arrays only once the caller has let go of them
     cam, transform, grid = bench_scene()
-    rs = Resampler(np.zeros((cam.height, cam.width), np.uint8), cam, transform, grid, antialias="off")
+    rs = Resampler(np.zeros((cam.height, cam.width), np.uint8), cam, PlaneSurface(transform), grid, antialias="off")
     first = rs.maps(0, 0, 1024, 1024)
     kept = [a.copy() for a in first]
     for row0, col0 in ((1024, 1024), (0, 0), (2048, 0)):

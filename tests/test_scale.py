@@ -29,9 +29,9 @@ def random_set(n: int, seed: int, noise_m: float = 0.003):
     return uv, XY + rng.normal(0, noise_m, (n, 2)), weights
 
 
-def dense_cofactors(t: ProjectiveTransform, uv: np.ndarray) -> np.ndarray:
-    """(2n, 2n) Q_vv = W^-1 - J (J'WJ)^-1 J' (rows X1, Y1, X2, ...), densely."""
-    W = t.weights.reshape(-1)
+def dense_cofactors(t: ProjectiveTransform, weights: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(2n, 2n) Q_vv = W^-1 - J (J'WJ)^-1 J' (rows X1, Y1, X2, ...), densely; weights (n, 2) of the fit."""
+    W = weights.reshape(-1)
     J = t.jacobian_params(uv).reshape(-1, 8)
     Jw = J * np.sqrt(W)[:, None]
     Jw = Jw / np.linalg.norm(Jw, axis=0)  # equilibrate: same column space
@@ -47,9 +47,9 @@ def test_blocks_equal_the_dense_computation(seed):
     uv, XY, weights = random_set(n, seed)
     adj = adjust(uv, XY, weights=weights, loo="linear")
     t, W = adj.transform, adj.weights
-    Qd = dense_cofactors(t, uv)
+    Qd = dense_cofactors(t, W, uv)
     blocks = np.stack([Qd[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] for i in range(n)])
-    np.testing.assert_allclose(t.cofactor_residuals, blocks, rtol=1e-9, atol=1e-9 * np.abs(blocks).max())
+    np.testing.assert_allclose(adj.cofactor_residuals, blocks, rtol=1e-9, atol=1e-9 * np.abs(blocks).max())
     r_dense = np.einsum("nii->n", blocks * W[:, None, :])
     np.testing.assert_allclose(adj.redundancy_numbers, r_dense, rtol=1e-9, atol=1e-12)
     assert adj.redundancy_numbers.sum() == pytest.approx(2 * n - 8, rel=1e-9)

@@ -54,7 +54,7 @@ def test_exact_data_recovers_truth_at_check_points():
     assert sol.adjustment.residual_norm.max() < 1e-7
     assert np.abs(sol.check_residuals).max() < 1e-7
     H_true = shot.homography_px_to_m()
-    np.testing.assert_allclose(sol.transform.params, H_true / H_true[2, 2], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(sol.transform.coefficients, (H_true / H_true[2, 2]).ravel()[:8], rtol=1e-6, atol=1e-9)
     assert sol.verdict == "pass"
 
 
@@ -324,7 +324,7 @@ def test_write_products_leaves_the_report_it_is_given(tmp_path):
     raster = RasterSettings(gsd_m=0.05, formats=("tif", "png"))
     grid = output_grid(sol, raster, 0.05)
     data, valid = np.zeros(grid.shape + (3,), np.uint8), np.zeros(grid.shape, bool)
-    report = raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.transform, grid))
+    report = raster_report(sol, grid, raster, "f", gsd_map(sol.camera, sol.surface, grid))
     before = copy.deepcopy(report)
     files = write_products(tmp_path, "f", data, valid, grid, report, raster)
     assert report == before

@@ -322,8 +322,8 @@ def propagated_covariance(uu: np.ndarray, XY: np.ndarray, cov_xy: np.ndarray, we
     for k in range(2 * n):
         d = np.zeros(2 * n)
         d[k] = eps
-        plus = ProjectiveTransform.from_estimate(uu, XY + d.reshape(n, 2), weights=weights).params.ravel()[:8]
-        minus = ProjectiveTransform.from_estimate(uu, XY - d.reshape(n, 2), weights=weights).params.ravel()[:8]
+        plus = ProjectiveTransform.from_estimate(uu, XY + d.reshape(n, 2), weights=weights).coefficients
+        minus = ProjectiveTransform.from_estimate(uu, XY - d.reshape(n, 2), weights=weights).coefficients
         J[:, k] = (plus - minus) / (2 * eps)
     C = J @ cov_xy @ J.T
     return 0.5 * (C + C.T)
@@ -352,9 +352,7 @@ def solution_from_distances(
     weights = point_weights(tuple(by_id[i] for i in adj.ids), np.asarray(adj.src_px), np.asarray(adj.dst_m))
     extra = propagated_covariance(np.asarray(adj.src_px), np.asarray(adj.dst_m), cov_xy, weights)
     total = extra if t.covariance is None else np.asarray(t.covariance) + extra
-    t2 = ProjectiveTransform(t.params, covariance=total, front_sign=t.front_sign)
-    for attr in ("sigma0", "redundancy", "cofactor_residuals", "weights"):
-        setattr(t2, attr, getattr(t, attr))
+    t2 = t.with_covariance(total)
     adj = dataclasses.replace(adj, transform=t2, covariance=t2.covariance)
     sol = dataclasses.replace(sol, adjustment=adj, warnings=sol.warnings + tuple(dsol.info["notes"]))
     if locate:

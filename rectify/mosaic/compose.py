@@ -97,21 +97,12 @@ BLENDS = tuple(Blend)
 
 
 # ---------------------------------------------------------------------------- geometry
-def view_cosine(camera, transform, XY) -> np.ndarray:
-    """(N,) cos of the angle between the view ray and the facade normal at XY (N, 2) metres.
-
-    With K the camera matrix and H the transform (undistorted px -> metres),
-    M = K^-1 H^-1 = s [r1 r2 t] maps (X, Y, 1) to the ray in the camera frame (Zhang's
-    plane-based calibration), so the normal is n = r1 x r2 and cos = |n . ray| / |ray|.
-    Exact for a calibrated camera; with a nominal K (no camera given) an approximation,
-    which is all a preference needs.
+def view_cosine(camera, surface, XY) -> np.ndarray:
+    """(N,) cos of the angle between the view ray and the facade normal at XY (N, 2) metres
+    (``surface.view_cosine`` with the camera matrix). Exact for a calibrated camera; with a
+    nominal K (no camera given) an approximation, which is all a preference needs.
     """
-    XY = np.asarray(XY, dtype=np.float64).reshape(-1, 2)
-    M = np.linalg.inv(np.asarray(camera.K, dtype=np.float64)) @ np.linalg.inv(np.asarray(transform.params))
-    n = np.cross(M[:, 0], M[:, 1])
-    n /= np.linalg.norm(n)
-    ray = np.column_stack([XY, np.ones(len(XY))]) @ M.T
-    return np.abs(ray @ n) / np.linalg.norm(ray, axis=1)
+    return surface.view_cosine(np.asarray(camera.K, dtype=np.float64), XY)
 
 
 def mosaic_grid(solutions, raster: RasterSettings, gsd_m: float, names=None):
@@ -144,7 +135,7 @@ def _valid_mask(part, grid) -> np.ndarray:
     (no interpolation of pixels: the mask does not depend on the source level)."""
     sol = part.solution
     camera = sol.camera if sol.camera.calibrated else None
-    rs = Resampler(part.inputs.photo.image, camera, sol.transform, grid, "nearest", antialias="off")
+    rs = Resampler(part.inputs.photo.image, camera, sol.surface, grid, "nearest", antialias="off")
     out = np.empty(grid.shape, np.uint8)
     for r0 in range(0, grid.height, TILE):
         for c0 in range(0, grid.width, TILE):
@@ -514,12 +505,12 @@ def rectify_mosaic(
 def _score_inputs(part, grid, lens_px) -> None:
     """The photo's coarse GSD map, predicted sigma and score quality cos(theta) / sigma."""
     sol = part.solution
-    part.gmap = gsd_map(sol.camera, sol.transform, grid, SCORE_STEP)
+    part.gmap = gsd_map(sol.camera, sol.surface, grid, SCORE_STEP)
     nh, nw = part.gmap.shape
     t = part.gmap.transform
     X, Y = np.meshgrid(t.c + t.a * (np.arange(nw) + 0.5), t.f + t.e * (np.arange(nh) + 0.5))
     XY = np.column_stack([X.ravel(), Y.ravel()])
-    cos = view_cosine(sol.camera, sol.transform, XY)
+    cos = view_cosine(sol.camera, sol.surface, XY)
     part.sigma = precision_map(sol, part.gmap.values, XY, lens_px).reshape(nh, nw)
     part.quality = cos.reshape(nh, nw) / part.sigma
 

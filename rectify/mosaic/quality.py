@@ -83,7 +83,7 @@ def coarse_grid(grid: OutputGrid, step: int = GAIN_STEP) -> OutputGrid:
 def _coarse_photo(image, solution, grid):
     """(data (h, w, C) float64, usable (h, w) bool) of one photo on the coarse grid."""
     camera = solution.camera if solution.camera.calibrated else None
-    rs = Resampler(image, camera, solution.transform, grid, "linear", antialias="auto")
+    rs = Resampler(image, camera, solution.surface, grid, "linear", antialias="auto")
     t = rs.tile(0, 0, grid.height, grid.width)
     data, valid = t.data, t.valid
     data = data.astype(np.float64).reshape(grid.shape + (-1,))

@@ -155,12 +155,12 @@ def _check_decoded(scale, photo_size, decoded_wh) -> int:
     return scale
 
 
-def decode_scale(camera, transform, grid, photo_size: tuple[int, int], antialias="auto") -> int:
+def decode_scale(camera, surface, grid, photo_size: tuple[int, int], antialias="auto") -> int:
     """The coarsest JPEG decode scale (1, 2, 4 or 8) that loses nothing the output needs: the
     largest s <= the antialias factor :class:`Resampler` would choose for this geometry
     (1 when it would not antialias)."""
     w, h = (int(v) for v in photo_size)
-    probe = Resampler(np.zeros((h, w), np.uint8), camera, transform, grid, "nearest", antialias="off")
+    probe = Resampler(np.zeros((h, w), np.uint8), camera, surface, grid, "nearest", antialias="off")
     factor = probe._choose_level(antialias)  # geometry only: the zeros are never read
     return max([s for s in (1, 2, 4, 8) if s <= factor * (1 + 1e-9)])
 
@@ -199,11 +199,12 @@ def _affine_matrix(t: Affine) -> np.ndarray:
 
 class Resampler:
     """Everything that is fixed for one rectification: photo (or its reduced level),
-    camera, transform and grid. Build maps and tiles from it.
+    camera, surface and grid. Build maps and tiles from it.
 
     photo_image : (h, w) or (h, w, C) ndarray (uint8, uint16 or float32), raw frame
     camera : BrownCamera or None (None: undistorted pixels == photo pixels)
-    transform : ProjectiveTransform, undistorted photo pixels -> facade metres
+    surface : PlaneSurface (:mod:`rectify.surface`), facade metres -> undistorted photo pixels;
+        the fused OpenCV maps need its 3 x 3 (``photo_homography``)
     grid : OutputGrid
     interpolation : "nearest" | "linear" | "cubic" | "lanczos"
     antialias : "auto" | "off" | False | True | float — "auto" reduces the photo when the
@@ -224,7 +225,7 @@ class Resampler:
         self,
         photo_image,
         camera,
-        transform,
+        surface,
         grid,
         interpolation: str = DEFAULT_INTERPOLATION,
         antialias="auto",
@@ -250,7 +251,7 @@ class Resampler:
             )
         self.photo = image
         self.camera = camera
-        self.transform = transform
+        self.surface = surface
         self.grid = grid
         self.interpolation = interpolation
         self.photo_size = (w, h)
@@ -262,11 +263,8 @@ class Resampler:
         self._public = MapBuffers(shared=True)  # for maps(): reused once the caller lets go
         self._public_lock = threading.Lock()
 
-        H = np.asarray(transform.params, dtype=np.float64)
-        # Hinv as the exact matrix inverse: then Hinv [X, Y, 1] = [u, v, 1] / s with s the
-        # denominator of H, whose sign on the photographed side is transform.front_sign.
-        sign = float(getattr(transform, "front_sign", 1.0))
-        self._Mi = sign * np.linalg.inv(H)  # facade -> (s u, s v, s), s > 0 in front
+        # The exact matrix inverse of the plane's H, oriented: facade -> (s u, s v, s), s > 0 in front.
+        self._Mi = surface.photo_homography(oriented=True)
         self.K = np.eye(3) if camera is None else np.asarray(camera.K, dtype=np.float64)
         self._Kinv = np.linalg.inv(self.K)
         self.rho = fold_radius(camera)
@@ -666,7 +664,7 @@ def _check_tile(tile) -> int:
 def rectify_tiles(
     photo_image,
     camera,
-    transform,
+    surface,
     grid,
     interpolation: str = DEFAULT_INTERPOLATION,
     tile: int = DEFAULT_TILE,
@@ -677,13 +675,13 @@ def rectify_tiles(
 
     photo_image : (h, w) or (h, w, C) uint8/uint16/float32 — raw sensor frame
     camera : BrownCamera of the photo's size, or None (no distortion)
-    transform : ProjectiveTransform — undistorted photo pixels -> facade metres
+    surface : PlaneSurface — facade metres -> undistorted photo pixels
     grid : OutputGrid — the output raster
     map_tolerance : photo pixels, see :class:`Resampler`
     Memory: the photo (plus a reduced level when antialiasing) and one tile.
     """
     _check_tile(tile)
-    return Resampler(photo_image, camera, transform, grid, interpolation, antialias, map_tolerance=map_tolerance).tiles(
+    return Resampler(photo_image, camera, surface, grid, interpolation, antialias, map_tolerance=map_tolerance).tiles(
         tile
     )
 
@@ -691,7 +689,7 @@ def rectify_tiles(
 def rectify_array(
     photo_image,
     camera,
-    transform,
+    surface,
     grid,
     interpolation: str = DEFAULT_INTERPOLATION,
     tile: int = DEFAULT_TILE,
@@ -703,7 +701,7 @@ def rectify_array(
     The output is allocated once and filled tile by tile (remap writes into it).
     """
     tile = _check_tile(tile)
-    rs = Resampler(photo_image, camera, transform, grid, interpolation, antialias, map_tolerance=map_tolerance)
+    rs = Resampler(photo_image, camera, surface, grid, interpolation, antialias, map_tolerance=map_tolerance)
     data, valid = rs.empty_output()
     rs.fill(data, valid, tile)
     return data, valid

@@ -44,7 +44,7 @@ def solution_pose(solution) -> CameraPose | None:
     if not solution.camera.calibrated:
         return None
     XY = np.array([(p.X, p.Y) for p in solution.points.control], float)
-    return pose_from_homography(solution.transform, solution.camera, XY)
+    return pose_from_homography(solution.surface, solution.camera, XY)
 
 
 def relief_for_solution(solution, extent=None, elements=None, pose: CameraPose | None = None) -> dict:

@@ -46,6 +46,7 @@ from rectify.errors import CameraError, DegenerateError, PointsError, SettingsEr
 from rectify.homography import ProjectiveTransform
 from rectify.lsq import levenberg_marquardt
 from rectify.quality import SnoopingTest, data_snooping, residual_stats
+from rectify.surface import PlaneSurface
 
 __all__ = ["CameraPose", "Resection", "pose_from_homography", "resect", "MIN_RESECTION_POINTS"]
 
@@ -197,18 +198,18 @@ def _require_calibrated(camera: BrownCamera | None) -> BrownCamera:
     return camera
 
 
-def pose_from_homography(transform: ProjectiveTransform, camera: BrownCamera, control_XY=None) -> CameraPose:
+def pose_from_homography(surface: PlaneSurface, camera: BrownCamera, control_XY=None) -> CameraPose:
     """Camera pose from a photo-plane fit (see module docstring).
 
-    transform : undistorted pixels -> facade metres (e.g. ``Adjustment.transform``)
+    surface : the facade plane of the fit (e.g. ``Solution.surface``, or
+        ``PlaneSurface(adjustment.transform)``)
     camera : calibrated BrownCamera of the photo (same pixel frame as the fit)
     control_XY : (N, 2) facade metres of points that must lie in front of the camera
         (default: the facade origin)
     Raises CameraError for an uncalibrated camera.
     """
     camera = _require_calibrated(camera)
-    G = np.linalg.inv(np.asarray(transform.params, np.float64))  # metres -> undistorted px
-    M = np.linalg.solve(camera.K, G)
+    M = surface.plane_in_camera(camera.K)
     U, S, Vt = np.linalg.svd(M[:, :2], full_matrices=False)
     Q = U @ Vt  # polar factor: orthonormal columns
     s = float(S.mean())

@@ -106,8 +106,7 @@ class Predictor:
         self.rms_px = float(np.sqrt(np.mean(self.residuals**2))) if len(self.XY) else 0.0
         # normalised units: p = Ts XY, q = Td uu
         self.Ts, self.Td = hartley_normalisation(self.XY), hartley_normalisation(self.uu)
-        Hn = self.Td @ self.transform.params @ np.linalg.inv(self.Ts)
-        self._tn = ProjectiveTransform(Hn / Hn[2, 2])
+        self._tn = self.transform.conjugate(self.Ts, self.Td)
         A = self._tn.jacobian_params(self._norm_xy(self.XY))  # (N, 2, 8)
         wn = w / self.Td[0, 0] ** 2
         self._A, self._wn = A, wn
@@ -122,7 +121,7 @@ class Predictor:
     @property
     def horizon(self) -> np.ndarray:
         """(3,) the facade's vanishing line in undistorted pixels: H^-T (0, 0, 1)."""
-        line = np.linalg.inv(self.transform.params).T @ np.array([0.0, 0.0, 1.0])
+        line = self.transform.map_line(np.array([0.0, 0.0, 1.0]))
         return line / np.abs(line).max()
 
     def predict(self, XY, sigma_m=None) -> list[Prediction]:

@@ -30,7 +30,9 @@ import numpy as np
 from rectify import __version__
 from rectify.atomic import write_text_atomic
 from rectify.gsd_map import chain_jacobian
+from rectify.homography import ProjectiveTransform
 from rectify.nodata import fill_nan
+from rectify.surface import PlaneSurface
 from rectify.writers.numbers import millimetres
 from rectify.writers.raster_view import data_uri as _data_uri
 from rectify.writers.raster_view import downsample
@@ -221,7 +223,7 @@ def _photo_section(report: dict, photo, camera) -> str:
     how = "projected into the photo through the solved transform" + (" and the lens model" if camera else "")
     Hm = report.get("homography")
     if Hm is not None and len(pts):
-        J = chain_jacobian(camera, np.asarray(Hm, dtype=float), XY)[3]
+        J = chain_jacobian(camera, PlaneSurface(ProjectiveTransform(Hm)), XY)[2]
         d = np.einsum("nij,nj->ni", J, v)
     else:  # no transform: facade orientation (X right, Y up)
         d = np.column_stack([v[:, 0], -v[:, 1]])

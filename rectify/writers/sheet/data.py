@@ -21,6 +21,7 @@ from rectify.errors import InputFileError, RectifyError, SettingsError
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
 from rectify.homography import ProjectiveTransform
+from rectify.surface import PlaneSurface
 from rectify.tolerance import parse_scale
 
 RASTER_PREFERENCE = ((".png",), (".jpg", ".jpeg"), (".tif", ".tiff"))
@@ -159,7 +160,7 @@ def report_gsd_map(report: dict, grid: OutputGrid) -> GsdMap | None:
         size = (int(image["width"]), int(image["height"])) if camera is None else None
         transform = ProjectiveTransform(report["homography"])
         step = max(4, int(math.ceil(max(grid.width, grid.height) / 200)))  # ~200 cells across
-        return gsd_map(camera, transform, grid, step, image_size=size)
+        return gsd_map(camera, PlaneSurface(transform), grid, step, image_size=size)
     except (RectifyError, KeyError, TypeError, ValueError):
         return None
 
