@@ -146,7 +146,8 @@ def timed(fn) -> tuple[float, float]:
 def case_floor(inputs: dict, interp: str) -> tuple[float, float]:
     import cv2
 
-    from rectify.resample.resampler import INTERPOLATIONS, Resampler
+    from rectify.resample.resampler import Resampler
+    from rectify.resample.sampling import INTERPOLATIONS
     from rectify.surface import PlaneSurface
 
     cam, shot, transform, grid, _ = scene()
@@ -159,7 +160,8 @@ def case_floor(inputs: dict, interp: str) -> tuple[float, float]:
 def case_ours(inputs: dict, interp: str | None) -> tuple[float, float]:
     import cv2
 
-    from rectify.resample.resampler import DEFAULT_INTERPOLATION, rectify_array
+    from rectify.resample.resampler import rectify_array
+    from rectify.resample.sampling import DEFAULT_INTERPOLATION
     from rectify.surface import PlaneSurface
 
     cam, shot, transform, grid, _ = scene()
@@ -297,7 +299,7 @@ def run_case(name: str, inputs: dict, work: Path) -> dict:
     if name == "a":
         t = case_floor(inputs, "linear")
     elif name == "a3":
-        from rectify.resample.resampler import DEFAULT_INTERPOLATION
+        from rectify.resample.sampling import DEFAULT_INTERPOLATION
 
         t = case_floor(inputs, DEFAULT_INTERPOLATION)
     elif name == "b":

@@ -29,7 +29,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from rectify import synthetic  # noqa: E402
 from rectify.grid import OutputGrid  # noqa: E402
 from rectify.homography import ProjectiveTransform  # noqa: E402
-from rectify.resample.resampler import INTERPOLATIONS, rectify_array  # noqa: E402
+from rectify.resample.resampler import rectify_array  # noqa: E402
+from rectify.resample.sampling import INTERPOLATIONS  # noqa: E402
 from rectify.surface import PlaneSurface
 
 

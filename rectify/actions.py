@@ -33,7 +33,8 @@ from rectify.grid import OutputGrid, auto_extent
 from rectify.gsd_map import gsd_map
 from rectify.points import PointSet
 from rectify.report import geometric_section, photo_note_lines, raster_report, with_products
-from rectify.resample.resampler import DEFAULT_INTERPOLATION, Resampler, decode_scale
+from rectify.resample.resampler import Resampler, decode_scale
+from rectify.resample.sampling import DEFAULT_INTERPOLATION
 from rectify.settings import (
     OutputFormat,
     PointsFrame,

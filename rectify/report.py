@@ -25,7 +25,7 @@ import numpy as np
 from rectify import __version__
 from rectify.errors import InputFileError
 from rectify.quality import residual_stats
-from rectify.resample.resampler import DEFAULT_INTERPOLATION
+from rectify.resample.sampling import DEFAULT_INTERPOLATION
 from rectify.solve import LocatedPoint, PointResult, Solution
 from rectify.spatial.control3d import relief_for_solution
 

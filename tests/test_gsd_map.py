@@ -99,6 +99,7 @@ def test_oblique_distorted_against_finite_differences():
     XY = rng.uniform([-3, -2], [9, 6], (400, 2))
     uv, J, seen = photo_jacobian(cam, PlaneSurface(T), XY)
     assert 50 < seen.sum() < 400  # some of these points are outside the frame
+
     def chain(p):  # XY -> undistorted px -> photo px, independently
         return cam.distort(T.inverse(p))
 

@@ -435,7 +435,7 @@ def smooth_jpeg(tmp_path_factory):
 def test_reduced_decode_is_the_box_average_at_the_stated_centres(smooth_jpeg, s):
     """cv2.IMREAD_REDUCED_COLOR_s is a box of s x s raw pixels: raw pixel centre u is at
     (u + 0.5) / s - 0.5 of the reduced image, as full decode + INTER_AREA (no shift)."""
-    from rectify.resample.resampler import REDUCED_COLOR
+    from rectify.resample.sampling import REDUCED_COLOR
 
     full = cv2.imread(str(smooth_jpeg), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[s] | cv2.IMREAD_IGNORE_ORIENTATION)
@@ -455,7 +455,8 @@ def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s, ov
     same geometry (phase shift < 0.02 output px), same grey levels. Where the level the
     output needs is within DECODED_CLOSE_ENOUGH of the decode's, no further box filter is
     applied; beyond, the same antialias factor as the full photo's."""
-    from rectify.resample.resampler import DECODED_CLOSE_ENOUGH, REDUCED_COLOR, decode_scale
+    from rectify.resample.resampler import decode_scale
+    from rectify.resample.sampling import DECODED_CLOSE_ENOUGH, REDUCED_COLOR
 
     full = cv2.imread(str(smooth_jpeg), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
     h, w = full.shape[:2]
@@ -493,7 +494,7 @@ def test_resampler_on_a_reduced_decode_matches_the_full_photo(smooth_jpeg, s, ov
 
 
 def test_reduced_decode_refused_when_too_coarse(smooth_jpeg):
-    from rectify.resample.resampler import REDUCED_COLOR
+    from rectify.resample.sampling import REDUCED_COLOR
 
     red = cv2.imread(str(smooth_jpeg), REDUCED_COLOR[4])
     cam = BrownCamera(width=1003, height=757, fx=900.0, fy=900.0, cx=501.0, cy=378.0)

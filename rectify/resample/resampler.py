@@ -60,11 +60,11 @@ terms the 2-D map can fold slightly inside rho; the cone test then uses the smal
 ``rho_sure`` (sampled, with a 2 % margin) and the pixels between the two radii are decided
 by ``camera.valid_undistorted``.
 
-Antialiasing: when an output pixel covers more than ANTIALIAS_THRESHOLD photo pixels
-everywhere, the photo is first reduced by that factor with INTER_AREA (box average)
-and the maps address the reduced level, u_level = (u + 0.5) * s - 0.5 (pixel-centre
-convention), which is folded into K. This is an area filter, not a second resampling
-of the geometry.
+Antialiasing (:mod:`rectify.resample.sampling`): when an output pixel covers more than
+ANTIALIAS_THRESHOLD photo pixels everywhere, the photo is first reduced by that factor with
+INTER_AREA (box average) and the maps address the reduced level, u_level = (u + 0.5) * s - 0.5
+(pixel-centre convention), which is folded into K. This is an area filter, not a second
+resampling of the geometry.
 """
 
 from __future__ import annotations
@@ -80,6 +80,14 @@ import numpy as np
 from affine import Affine
 
 from rectify.errors import ImageError, SettingsError
+from rectify.resample.masks import cone_mask, cone_test, validity
+from rectify.resample.sampling import (
+    DECODED_CLOSE_ENOUGH,
+    DEFAULT_INTERPOLATION,
+    INTERPOLATIONS,
+    check_decoded,
+    choose_level,
+)
 from rectify.resample.source_maps import (
     MIN_NODE_PIXELS,
     NODE_SPACINGS,
@@ -91,34 +99,8 @@ from rectify.resample.source_maps import (
     upsample_nodes,
 )
 
-INTERPOLATIONS = {
-    "nearest": cv2.INTER_NEAREST,
-    "linear": cv2.INTER_LINEAR,
-    "cubic": cv2.INTER_CUBIC,
-    "lanczos": cv2.INTER_LANCZOS4,
-}
-
-#: Default interpolation, chosen by measurement (bench/bench_interpolation.py, table in
-#: bench/README.md): synthetic facades photographed through a distorted camera, output GSD
-#: 0.4x-1.3x the photo's, compared with the exact box-averaged texture. Cubic beats linear
-#: in all six cases (NCC +0.002..0.007, RMSE -11..-24 %; oblique 35 deg at 0.8x: NCC
-#: 0.9897 vs 0.9844, RMSE 8.07 vs 10.10 grey levels) and the two-pass pipeline by more
-#: (0.9751, 12.73). Lanczos adds at most +0.002 NCC (0.9909 there) for 4-9x the remap time
-#: of linear where cubic costs 2x (one 40 MP remap, quiet machine: linear 0.11-0.21 s,
-#: cubic 0.24-0.5 s, lanczos 1.1 s). Target centres: within 0.017-0.11 output px for
-#: linear, cubic and lanczos alike (nearest 0.15-0.47 px).
-DEFAULT_INTERPOLATION = "cubic"
-
 #: Square output tiles (pixels). 1024 keeps the two float32 maps at 8 MB a tile.
 DEFAULT_TILE = 1024
-
-#: "auto" antialiasing reduces the photo when every output pixel covers more than this
-#: many photo pixels (linear scale, sqrt of the area ratio).
-ANTIALIAS_THRESHOLD = 1.5
-
-#: "auto" antialiasing on a reduced JPEG decode (1/s): when the level it needs is at most
-#: this factor above s, the decoded image is used as it is.
-DECODED_CLOSE_ENOUGH = 1.1
 
 #: cv2.remap refuses sources (and destinations) of SHRT_MAX pixels or more per side.
 _REMAP_MAX = 32767
@@ -128,31 +110,6 @@ _KERNEL_PAD = 5
 #: Default bound (full-resolution photo pixels) on the error of the interpolated source maps
 #: against the exact float64 chain; 0 builds every map pixel by pixel.
 MAP_TOLERANCE = 0.01
-
-
-#: Reduced JPEG decodes (libjpeg DCT scaling) by factor, colour and grey.
-REDUCED_COLOR = {2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
-REDUCED_GRAYSCALE = {
-    2: cv2.IMREAD_REDUCED_GRAYSCALE_2,
-    4: cv2.IMREAD_REDUCED_GRAYSCALE_4,
-    8: cv2.IMREAD_REDUCED_GRAYSCALE_8,
-}
-
-
-def _check_decoded(scale, photo_size, decoded_wh) -> int:
-    if scale not in (1, 2, 4, 8):
-        raise SettingsError(f"decoded_scale {scale!r}: must be 1, 2, 4 or 8")
-    if scale == 1:
-        return 1
-    if photo_size is None:
-        raise SettingsError("a photo decoded at a reduced scale needs photo_size, the raw (width, height)")
-    w, h = (int(v) for v in photo_size)
-    if tuple(decoded_wh) != (-(-w // scale), -(-h // scale)):
-        raise ImageError(
-            f"a {w}x{h} photo decoded at 1/{scale} is {-(-w // scale)}x{-(-h // scale)} pixels, "
-            f"not {decoded_wh[0]}x{decoded_wh[1]}"
-        )
-    return scale
 
 
 def decode_scale(camera, surface, grid, photo_size: tuple[int, int], antialias="auto") -> int:
@@ -241,7 +198,7 @@ class Resampler:
         if interpolation not in INTERPOLATIONS:
             raise SettingsError(f"interpolation {interpolation!r}: choose one of {', '.join(INTERPOLATIONS)}")
         h, w = image.shape[:2]
-        decoded_scale = _check_decoded(decoded_scale, photo_size, (w, h))
+        decoded_scale = check_decoded(decoded_scale, photo_size, (w, h))
         if decoded_scale > 1:
             w, h = (int(v) for v in photo_size)
         if camera is not None and (camera.width, camera.height) != (w, h):
@@ -342,22 +299,8 @@ class Resampler:
         return uv, front & on & np.isfinite(uv).all(axis=1)
 
     def _choose_level(self, antialias) -> float:
-        if antialias in (False, None, "off", "none", 0):
-            return 1.0
-        if isinstance(antialias, (int, float)) and not isinstance(antialias, bool):
-            if not (math.isfinite(antialias) and antialias >= 1.0):
-                raise SettingsError(
-                    f"antialias factor {antialias!r}: must be a number >= 1 (photo pixels per output pixel)"
-                )
-            return float(antialias)
-        if antialias not in ("auto", True, "on"):
-            raise SettingsError(f"antialias {antialias!r}: use 'auto', 'off' or a reduction factor >= 1")
-        fp = self.footprint()
-        if fp.size == 0:
-            return 1.0
-        smallest = float(fp.min())  # reduce no part of the facade below its output resolution
-        threshold = 1.0 if antialias is True or antialias == "on" else ANTIALIAS_THRESHOLD
-        return smallest if smallest > threshold else 1.0
+        """The antialias factor for ``antialias`` on this geometry (:func:`choose_level`)."""
+        return choose_level(antialias, self.footprint)
 
     # ------------------------------------------------------------------ maps
     def maps(self, row0: int, col0: int, height: int, width: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -392,7 +335,11 @@ class Resampler:
         else:
             map_u, map_v, cone = self._exact_maps(M, N, height, width, buffers)
             delta = 4.0 * float(np.spacing(np.float32(max(self.source_size))))  # float32 rounding
-        return map_u, map_v, self._validity(M, map_u, map_v, cone, delta, buffers)
+        return (
+            map_u,
+            map_v,
+            validity(map_u, map_v, cone, delta, buffers, self.source_size, lambda c, r: self._chain(M, c, r)),
+        )
 
     def _exact_maps(self, M: np.ndarray, N: np.ndarray, height: int, width: int, buffers: MapBuffers | None = None):
         """(map_u, map_v, cone) per pixel; cone None when the whole grid is in the cone."""
@@ -402,7 +349,11 @@ class Resampler:
             map_u, map_v = cv2.initUndistortRectifyMap(
                 self._K_src, self.dist, np.linalg.inv(N), np.eye(3), size[::-1], cv2.CV_32FC1, **kw
             )
-            return map_u, map_v, self._cone_mask(M, N, height, width)
+            return (
+                map_u,
+                map_v,
+                cone_mask(N, height, width, self.rho_sure, self.rho, lambda c, r: self._chain(M, c, r)[2]),
+            )
         map_u, map_v, cone = self._numpy_maps(M, height, width)
         return map_u, map_v, (None if cv2.countNonZero(cone) == cone.size else cone)
 
@@ -429,7 +380,8 @@ class Resampler:
             if predicted is not None and predicted[0] * (s / predicted[1]) ** 2 >= budget:
                 continue  # error ~ s^2: fails without measuring
             S, fr, fc = node_grid(s, height, width)
-            if not self._cone_test(N @ S, np.array([0.0, fc - 1, 0, fc - 1]), np.array([0.0, 0, fr - 1, fr - 1])).all():
+            corners = np.array([0.0, fc - 1, 0, fc - 1]), np.array([0.0, 0, fr - 1, fr - 1])
+            if not cone_test(N @ S, *corners, self.rho_sure).all():
                 continue
             fine_u, fine_v, cone = self._exact_maps(M @ S, N @ S, fr, fc)
             if cone is not None:  # the numpy path's own fold test
@@ -440,73 +392,12 @@ class Resampler:
             predicted = (bound, s)
         return 1, None, None, 0.0
 
-    def _validity(self, M, map_u, map_v, cone, delta: float, buffers: MapBuffers) -> np.ndarray | None:
-        """uint8 mask (None: all valid) of a tile whose maps are within ``delta`` level pixels
-        of the exact chain. Pixels whose map lies within delta of the photo edge are decided
-        by the float64 chain (:meth:`_chain`), so that the mask is that of
-        :meth:`source_points` and does not depend on the node spacing or the tiling."""
-        if cone is None and self._border_inside(map_u, map_v, delta):
-            # Inside the fold the map is one-to-one and continuous, so the tile's image is the
-            # region its border encloses: border inside the (convex) photo => all inside.
-            return None
-        hu, hv = self.source_size[0] - 0.5, self.source_size[1] - 0.5
-        inner, near, tmp = (buffers.get(k, map_u.shape, dtype=np.uint8) for k in ("valid", "near", "tmp"))
-        cv2.inRange(map_u, -0.5 + delta, hu - delta, dst=inner)
-        cv2.bitwise_and(inner, cv2.inRange(map_v, -0.5 + delta, hv - delta, dst=tmp), dst=inner)
-        cv2.inRange(map_u, -0.5 - delta, hu + delta, dst=near)
-        cv2.bitwise_and(near, cv2.inRange(map_v, -0.5 - delta, hv + delta, dst=tmp), dst=near)
-        if cone is not None:
-            cv2.bitwise_and(inner, cone, dst=inner)
-            cv2.bitwise_and(near, cone, dst=near)
-        cv2.bitwise_xor(near, inner, dst=near)  # within delta of an edge
-        pts = cv2.findNonZero(near)
-        if pts is not None:
-            c, r = pts.reshape(-1, 2).T
-            u, v, ok = self._chain(M, c.astype(np.float64), r.astype(np.float64))
-            ok &= (u >= -0.5) & (u <= hu) & (v >= -0.5) & (v <= hv)
-            inner[r[ok], c[ok]] = 255
-        return inner
-
-    def _border_inside(self, map_u: np.ndarray, map_v: np.ndarray, delta: float = 0.0) -> bool:
-        wl, hl = self.source_size
-        for m, hi in ((map_u, wl - 0.5), (map_v, hl - 0.5)):
-            for edge in (m[0], m[-1], m[:, 0], m[:, -1]):
-                if not (edge.min() >= -0.5 + delta and edge.max() <= hi - delta):  # False for NaN as well
-                    return False
-        return True
-
     @property
     def rho_sure(self) -> float:
         """Normalised radius inside which every point is valid (:func:`~rectify.resample.source_maps.sure_radius`)."""
         if self._rho_sure is None:
             self._rho_sure = sure_radius(self.camera, self.rho)
         return self._rho_sure
-
-    def _cone_test(self, N: np.ndarray, c: np.ndarray, r: np.ndarray, rho: float | None = None) -> np.ndarray:
-        """In front and inside radius ``rho`` (default :attr:`rho_sure`) for tile pixels (c, r)."""
-        rho = self.rho_sure if rho is None else rho
-        x = N[0, 0] * c + N[0, 1] * r + N[0, 2]
-        y = N[1, 0] * c + N[1, 1] * r + N[1, 2]
-        W = N[2, 0] * c + N[2, 1] * r + N[2, 2]
-        if math.isinf(rho):
-            return W > 0
-        return (W > 0) & (x * x + y * y < (rho * W) ** 2)
-
-    def _cone_mask(self, M: np.ndarray, N: np.ndarray, height: int, width: int) -> np.ndarray | None:
-        """None when the whole tile is in front and inside :attr:`rho_sure` (convexity: test
-        the corners), else a (height, width) uint8 mask; pixels between rho_sure and rho are
-        decided by ``camera.valid_undistorted`` as in :meth:`source_points`."""
-        cc = np.array([0.0, width - 1.0, 0.0, width - 1.0])
-        rr = np.array([0.0, 0.0, height - 1.0, height - 1.0])
-        if self._cone_test(N, cc, rr).all():
-            return None
-        c = np.arange(width, dtype=np.float64)[None, :]
-        r = np.arange(height, dtype=np.float64)[:, None]
-        sure = self._cone_test(N, c, r)
-        if self.rho_sure < self.rho:
-            rows, cols = np.nonzero(self._cone_test(N, c, r, self.rho) & ~sure)
-            sure[rows, cols] = self._chain(M, cols.astype(np.float64), rows.astype(np.float64))[2]
-        return sure.astype(np.uint8) * np.uint8(255)
 
     def _chain(self, M: np.ndarray, c: np.ndarray, r: np.ndarray):
         """float64 chain for tile pixels (c, r) (1-D arrays): (u, v) in level pixels and
