@@ -22,6 +22,9 @@ import numpy as np
 class Surface(Protocol):
     """Facade metres <-> undistorted photo pixels (see the module docstring for the frames)."""
 
+    #: short name of the kind ("plane", ...), for messages and reports
+    kind: str
+
     def to_photo(self, XY) -> np.ndarray:
         """(N, 2) undistorted photo pixels of (N, 2) facade metres (unmasked)."""
         ...
