@@ -7,7 +7,7 @@ import json
 import cv2
 import numpy as np
 import pytest
-from test_ortho_readers import write_las
+from test_formats_cloud import write_las
 
 from rectify.batch.project import load_project
 from rectify.batch.runner import run_project

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import rasterio
 from helpers import invoke
-from test_ortho_readers import write_las
+from test_formats_cloud import write_las
 
 from rectify.cli import cli
 from rectify.synthetic import find_targets

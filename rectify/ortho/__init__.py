@@ -5,8 +5,9 @@ relief (balconies, cornices, deep reveals) a true orthophoto projects every visi
 surface point orthogonally onto the plane instead:
 
 - :mod:`rectify.ortho.frame` -- the facade frame from three points or a plane fit;
-- :mod:`rectify.ortho.readers` -- meshes (trimesh: PLY, OBJ, GLB) and clouds (laspy: LAS/LAZ,
-  pye57: E57, plyfile: PLY), clouds in chunks;
+- :mod:`rectify.ortho.control` -- the named 3D points of a ``--plane`` (the points file and the
+  mesh and cloud readers are :mod:`rectify.formats.points3d`, :mod:`~rectify.formats.mesh`,
+  :mod:`~rectify.formats.cloud`);
 - :mod:`rectify.ortho.raster` -- the numpy z-buffer rasteriser and the point splat;
 - :mod:`rectify.ortho.mesh` -- mesh seen orthogonally, coloured from a resected photo with
   a visibility test (what the camera could not see is nodata);

@@ -24,13 +24,15 @@ from rectify import __version__
 from rectify.camera import BrownCamera
 from rectify.errors import PointsError, SettingsError
 from rectify.formats.camera_files import read_camera
+from rectify.formats.cloud import DEFAULT_CHUNK, cloud_info, iter_cloud
+from rectify.formats.mesh import MeshData, read_mesh
 from rectify.formats.photo import display_to_raw, read_photo
+from rectify.formats.points3d import Point3D, read_points_3d
 from rectify.grid import DEFAULT_MAX_PIXELS, OutputGrid
 from rectify.ortho.cloud import DEFAULT_FILL_GAP_PX, cloud_ortho
-from rectify.ortho.control import Point3D, enh_of, read_points_3d
+from rectify.ortho.control import enh_of
 from rectify.ortho.frame import fit_plane_robust, orient_plane, plane_from_three
 from rectify.ortho.mesh import OrthoRaster, mesh_ortho, surface_depth
-from rectify.ortho.readers import DEFAULT_CHUNK, MeshData, cloud_info, iter_cloud, read_mesh
 from rectify.quality import residual_stats
 from rectify.spatial.facade_plane import FacadePlane, fit_facade_plane
 from rectify.spatial.pose import Resection, resect

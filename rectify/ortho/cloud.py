@@ -7,7 +7,7 @@ points of that pixel lying within ``band`` of it (kept as a running sum in the s
 restarted when the outermost point rises by more than the band), so an edge inside a
 pixel comes out as the area-weighted mix a camera would record instead of one point's
 colour. Chunks of points
-come from :func:`rectify.ortho.readers.iter_cloud`; only the grid-sized buffers are kept
+come from :func:`rectify.formats.cloud.iter_cloud`; only the grid-sized buffers are kept
 (depth float32, colour 3 x uint8, count uint32, colour sums 4 x float32: 27 bytes per
 output pixel).
 

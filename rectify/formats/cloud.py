@@ -1,12 +1,9 @@
-"""Readers of 3D facade data: meshes (PLY, OBJ, GLB) and point clouds (LAS, LAZ, E57, PLY).
+"""Readers of point clouds (LAS, LAZ, E57, PLY), and the file checks and PLY colour rules
+that :mod:`rectify.formats.mesh` shares.
 
-One function per kind, plain arrays out (the trimesh/exchange habit), coordinates in the
-survey system (E, N, H) metres, H up:
+Coordinates in the survey system (E, N, H) metres, H up, plain arrays out (the
+trimesh/exchange habit):
 
-- :func:`read_mesh` (trimesh): vertices (V, 3), faces (F, 3), optional vertex colours.
-  glTF/GLB is Y-up: ``(x, y, z) -> (E, N, H) = (x, -z, y)``, the inverse of
-  :mod:`rectify.model.glb`'s conversion. A scene of several meshes is concatenated with
-  its node transforms applied.
 - :func:`iter_cloud`: chunks of (xyz (n, 3) float64, rgb (n, 3) uint8 or None), so a cloud
   of 50 M points never sits in memory whole: laspy's chunk iterator for LAS/LAZ (LAZ
   through lazrs), plyfile with a memory map for binary PLY, pye57 one scan at a time for
@@ -31,31 +28,10 @@ import numpy as np
 
 from rectify.errors import InputFileError
 
-__all__ = [
-    "MeshData",
-    "CloudInfo",
-    "read_mesh",
-    "cloud_info",
-    "iter_cloud",
-    "MESH_EXTENSIONS",
-    "CLOUD_EXTENSIONS",
-    "DEFAULT_CHUNK",
-]
+__all__ = ["CloudInfo", "cloud_info", "iter_cloud", "CLOUD_EXTENSIONS", "DEFAULT_CHUNK"]
 
-MESH_EXTENSIONS = (".ply", ".obj", ".glb", ".gltf")
 CLOUD_EXTENSIONS = (".las", ".laz", ".e57", ".ply")
 DEFAULT_CHUNK = 2_000_000
-
-
-@dataclass(frozen=True, eq=False)
-class MeshData:
-    """A triangle mesh: vertices (V, 3) float64 E, N, H metres, faces (F, 3) int64,
-    colours (V, 3) uint8 BGR or None; source: the file."""
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    colours: np.ndarray | None
-    source: str
 
 
 @dataclass(frozen=True)
@@ -81,11 +57,13 @@ def _optional(module: str, what: str):
         ) from None
 
 
-def _ext(path) -> str:
+def file_ext(path) -> str:
+    """The lower-case extension of ``path`` (".las")."""
     return os.path.splitext(os.fspath(path))[1].lower()
 
 
-def _exists(path, what: str) -> str:
+def existing_file(path, what: str) -> str:
+    """``path`` as a string; InputFileError for a missing or empty ``what`` file ("mesh")."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputFileError(f"{path}: no such {what} file; check the path")
@@ -94,76 +72,10 @@ def _exists(path, what: str) -> str:
     return path
 
 
-def read_mesh(path) -> MeshData:
-    """Read a triangle mesh (PLY, OBJ, GLB/glTF) with trimesh; see the module docstring."""
-    path = _exists(path, "mesh")
-    ext = _ext(path)
-    if ext not in MESH_EXTENSIONS:
-        raise InputFileError(f"{path}: unknown mesh format {ext!r}; give a .ply, .obj or .glb file")
-    if ext == ".ply":
-        fast = _read_ply_triangles(path)
-        if fast is not None:
-            return fast
-    import trimesh  # heavy: only where a mesh is read
-
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many kinds for a corrupt file
-        raise InputFileError(
-            f"{path}: cannot read the mesh ({type(exc).__name__}: {exc}); check that it is "
-            f"a valid {ext[1:].upper()} file"
-        ) from None
-    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
-    V = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), np.float64).reshape(-1, 3)
-    if len(faces) == 0 or len(V) < 3:
-        raise InputFileError(
-            f"{path}: the mesh has no triangles (a point cloud? use --cloud); export the facade as a triangle mesh"
-        )
-    if not np.isfinite(V).all():
-        raise InputFileError(f"{path}: the mesh has vertices that are not finite numbers")
-    if faces.min() < 0 or faces.max() >= len(V):
-        raise InputFileError(f"{path}: the mesh's faces refer to vertices that do not exist")
-    if ext in (".glb", ".gltf"):
-        V = np.column_stack([V[:, 0], -V[:, 2], V[:, 1]])
-    colours = None
-    visual = getattr(mesh, "visual", None)
-    try:
-        if visual is not None and visual.kind in ("vertex", "texture"):
-            vc = np.asarray(visual.to_color().vertex_colors if visual.kind == "texture" else visual.vertex_colors)
-            if vc.shape[0] == len(V) and not (vc[:, :3] == vc[0, :3]).all():
-                colours = np.ascontiguousarray(vc[:, [2, 1, 0]], dtype=np.uint8)
-    except Exception:  # a texture trimesh cannot bake: the mesh stays uncoloured
-        colours = None
-    return MeshData(V, faces, colours, path)
-
-
-def _read_ply_triangles(path: str) -> MeshData | None:
-    """A triangle-only PLY read with plyfile's fixed-length lists (a 5 M-face mesh in 0.3 s
-    and 100 MB, where trimesh needs 10 s and 1 GB); None when the file has other polygons
-    or plyfile is missing, and trimesh reads it instead."""
-    try:
-        from plyfile import PlyData  # optional ([ortho]); trimesh reads PLY without it
-    except ImportError:
-        return None
-    try:
-        ply = PlyData.read(path, known_list_len={"face": {"vertex_indices": 3}})
-        v, f = ply["vertex"].data, ply["face"].data
-        F = np.asarray(f["vertex_indices"], np.int64).reshape(-1, 3)
-    except Exception:  # quads, other list names, a corrupt file: let trimesh decide
-        return None
-    V = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
-    if len(F) == 0 or len(V) < 3 or not np.isfinite(V).all() or F.min() < 0 or F.max() >= len(V):
-        return None
-    names = _ply_colour_names(v.dtype.names)
-    colours = None if names is None else np.column_stack([_to_u8(v[n]) for n in names[::-1]])
-    return MeshData(V, F, colours, path)
-
-
-# ====================================================================== clouds
 def cloud_info(path) -> CloudInfo:
     """Point count, header bounds (LAS/LAZ, E57) and whether there are colours."""
-    path = _exists(path, "point cloud")
-    ext = _ext(path)
+    path = existing_file(path, "point cloud")
+    ext = file_ext(path)
     try:
         if ext in (".las", ".laz"):
             laspy = _optional("laspy", "LAS/LAZ clouds")
@@ -185,7 +97,7 @@ def cloud_info(path) -> CloudInfo:
         if ext == ".ply":
             v = _ply_vertices(path)
             names = set(v.data.dtype.names)
-            return CloudInfo(len(v.data), None, bool(_ply_colour_names(names)), path)
+            return CloudInfo(len(v.data), None, bool(ply_colour_names(names)), path)
     except InputFileError:
         raise
     except Exception as exc:
@@ -213,14 +125,16 @@ def _ply_vertices(path):
     return v
 
 
-def _ply_colour_names(names) -> tuple[str, str, str] | None:
+def ply_colour_names(names) -> tuple[str, str, str] | None:
+    """The (red, green, blue) property names among a PLY vertex's ``names``, or None."""
     for trio in (("red", "green", "blue"), ("r", "g", "b"), ("diffuse_red", "diffuse_green", "diffuse_blue")):
         if set(trio) <= set(names):
             return trio
     return None
 
 
-def _to_u8(c: np.ndarray) -> np.ndarray:
+def colour_to_u8(c: np.ndarray) -> np.ndarray:
+    """One colour channel as uint8: floats in 0..1 scaled by 255, 16-bit values shifted down."""
     c = np.asarray(c)
     if c.dtype.kind == "f":
         return np.clip(np.rint(c * (255.0 if c.max(initial=0) <= 1.0 else 1.0)), 0, 255).astype(np.uint8)
@@ -240,7 +154,7 @@ def iter_cloud(path, chunk_points: int = DEFAULT_CHUNK) -> Iterator[tuple[np.nda
     info = cloud_info(path)
     if info.count == 0:
         raise InputFileError(f"{info.source}: the point cloud holds no points")
-    ext = _ext(path)
+    ext = file_ext(path)
     try:
         if ext in (".las", ".laz"):
             yield from _iter_las(info, chunk_points)
@@ -265,7 +179,11 @@ def _iter_las(info, chunk):
             rgb = None
             if info.has_colour:
                 rgb = np.column_stack(
-                    [_to_u8(np.asarray(pts.red)), _to_u8(np.asarray(pts.green)), _to_u8(np.asarray(pts.blue))]
+                    [
+                        colour_to_u8(np.asarray(pts.red)),
+                        colour_to_u8(np.asarray(pts.green)),
+                        colour_to_u8(np.asarray(pts.blue)),
+                    ]
                 )
             yield xyz, rgb
 
@@ -277,7 +195,9 @@ def _iter_e57(info, chunk):
         xyz = np.column_stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]]).astype(np.float64)
         rgb = None
         if info.has_colour:
-            rgb = np.column_stack([_to_u8(data["colorRed"]), _to_u8(data["colorGreen"]), _to_u8(data["colorBlue"])])
+            rgb = np.column_stack(
+                [colour_to_u8(data["colorRed"]), colour_to_u8(data["colorGreen"]), colour_to_u8(data["colorBlue"])]
+            )
         del data
         for a in range(0, len(xyz), chunk):
             _check_chunk(info.source, xyz[a : a + chunk])
@@ -286,10 +206,10 @@ def _iter_e57(info, chunk):
 
 def _iter_ply(info, chunk):
     v = _ply_vertices(info.source)
-    names = _ply_colour_names(v.data.dtype.names)
+    names = ply_colour_names(v.data.dtype.names)
     for a in range(0, len(v.data), chunk):
         d = v.data[a : a + chunk]
         xyz = np.column_stack([d["x"], d["y"], d["z"]]).astype(np.float64)
         _check_chunk(info.source, xyz)
-        rgb = None if names is None else np.column_stack([_to_u8(d[n]) for n in names])
+        rgb = None if names is None else np.column_stack([colour_to_u8(d[n]) for n in names])
         yield xyz, rgb

@@ -1,4 +1,4 @@
-"""Readers of meshes and point clouds (rectify.ortho.readers): round trips and bad files."""
+"""Readers of point clouds (rectify.formats.cloud): round trips and bad files."""
 
 from __future__ import annotations
 
@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from rectify.errors import InputFileError
-from rectify.ortho.readers import cloud_info, iter_cloud, read_mesh
-from rectify.synthetic.relief import relief_scene
+from rectify.formats.cloud import cloud_info, iter_cloud
 
 
 @pytest.fixture(scope="module")
@@ -96,36 +95,6 @@ def test_bad_clouds_are_refused(tmp_path, cloud):
     with pytest.raises(InputFileError, match="unknown point cloud format"):
         (tmp_path / "a.xyz").write_text("1 2 3\n")
         cloud_info(tmp_path / "a.xyz")
-
-
-@pytest.mark.parametrize("ext", [".ply", ".obj", ".glb"])
-def test_mesh_round_trip(tmp_path, ext):
-    mesh = relief_scene().mesh()
-    mesh.vertices = mesh.vertices + [1000.0, 2000.0, 50.0]
-    path = tmp_path / f"facade{ext}"
-    if ext == ".glb":  # glTF is Y-up: (E, N, H) -> (x, y, z) = (E, H, -N)
-        V = np.asarray(mesh.vertices)
-        mesh.vertices = np.column_stack([V[:, 0], V[:, 2], -V[:, 1]])
-    mesh.export(path)
-    m = read_mesh(path)
-    assert len(m.faces) == 162
-    ref = relief_scene().mesh()
-    got = np.sort(np.round(m.vertices - [1000.0, 2000.0, 50.0], 4), axis=0)
-    want = np.sort(np.round(np.asarray(ref.vertices), 4), axis=0)
-    if ext == ".obj":  # OBJ export merges duplicate vertices
-        got, want = np.unique(got, axis=0), np.unique(want, axis=0)
-    assert np.allclose(got, want, atol=1e-4)
-
-
-def test_bad_meshes_are_refused(tmp_path):
-    (tmp_path / "x.obj").write_text("v 0 0 0\nv 1 0 0\n")
-    with pytest.raises(InputFileError, match="no triangles"):
-        read_mesh(tmp_path / "x.obj")
-    (tmp_path / "x.glb").write_bytes(b"glTF" + b"\x02" * 40)
-    with pytest.raises(InputFileError, match="x.glb"):
-        read_mesh(tmp_path / "x.glb")
-    with pytest.raises(InputFileError, match="no such"):
-        read_mesh(tmp_path / "missing.ply")
 
 
 def test_missing_extra_says_what_to_install(tmp_path, cloud, monkeypatch):
