@@ -14,9 +14,10 @@ from rectify.cli import cli
 from rectify.formats import read_points
 from rectify.formats.camera_files import write_camera
 from rectify.formats.photo import raw_to_display
+from rectify.formats.target_coords import read_coordinates
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
 from rectify.synthetic.targets import with_markers
-from rectify.targets.coords import MarkerRule, read_coordinates
+from rectify.targets.coords import MarkerRule
 
 SIZE = (1000, 750)
 DATA = os.path.join(os.path.dirname(__file__), "data")

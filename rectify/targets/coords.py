@@ -1,166 +1,20 @@
-"""The coordinate list of the targets, the seed pixels, and how marker ids join them.
+"""How marker ids join the coordinate list of the targets.
 
-Coordinates file (CSV, header first, '#' lines and blank lines skipped, ',' ';' or tab):
-``id, X, Y`` (facade metres) plus optional ``role`` (control [default], check, off),
-``marker`` (the coded marker's id, a whole number), ``sigma_m``. Pixel columns, if any,
-are ignored: this is the list of what to look for.
-
-Seed file: ``id, x_px, y_px`` (raw photo pixels, centre of the top-left pixel = (0, 0))
-plus optional ``sigma_px``, for targets marked by hand (or from a previous solve).
-
-Marker ids join the coordinate list through the ``marker`` column, or a rule that turns
-a marker id into a point id: a text with one ``{id}`` field and an optional integer format,
-e.g. ``T{id:02d}`` (marker 7 is point T07) or ``{id}``. The column wins over the rule.
+The list itself (and the seed pixels) is read by :mod:`rectify.formats.target_coords`.
+Marker ids join it through its ``marker`` column, or a rule that turns a marker id into a
+point id: a text with one ``{id}`` field and an optional integer format, e.g. ``T{id:02d}``
+(marker 7 is point T07) or ``{id}``. The column wins over the rule.
 """
 
 from __future__ import annotations
 
-import csv
-import math
-import os
 import re
 import string
-from pathlib import Path
 
-from rectify.errors import InputFileError, PointsError, SettingsError
+from rectify.errors import SettingsError
 from rectify.targets.records import TargetCoord
 
-ROLES = ("control", "check", "off")
-MAX_FILE_BYTES = 20_000_000
 _SPEC = re.compile(r"0?\d{0,3}d?")
-
-
-def _rows(path) -> tuple[str, list[str], list[tuple[int, dict[str, str]]]]:
-    """(name, lower-case header, [(line, column -> text)]) of a small CSV file."""
-    p = Path(os.fspath(path))
-    name = str(p)
-    try:
-        if p.stat().st_size > MAX_FILE_BYTES:
-            raise PointsError(f"{name}: far too large for a coordinates file; check that this is the right file")
-        data = p.read_bytes()
-    except FileNotFoundError:
-        raise InputFileError(f"{name}: file not found; check the path") from None
-    except IsADirectoryError:
-        raise InputFileError(f"{name}: is a folder; give the CSV file") from None
-    except OSError as e:
-        raise InputFileError(f"{name}: cannot read it ({e.strerror or e})") from None
-    if b"\x00" in data:
-        raise PointsError(f"{name}: is a binary file, not a CSV file")
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        text = data.decode("latin-1")
-    lines = [
-        (i, t)
-        for i, t in enumerate(re.split(r"\r\n|\r|\n", text), start=1)
-        if t.strip() and not t.strip().startswith("#")
-    ]
-    if not lines:
-        raise PointsError(f"{name}: the file is empty; it needs a header line such as id,X,Y and one line per point")
-    head_line, head = lines[0]
-    delim = next((d for d in ",;\t" if d in head), ",")
-    cols = [c.strip().lower() for c in next(csv.reader([head], delimiter=delim))]
-    rows = []
-    for lineno, t in lines[1:]:
-        vals = [v.strip() for v in next(csv.reader([t], delimiter=delim))]
-        rows.append((lineno, dict(zip(cols, vals + [""] * (len(cols) - len(vals))))))
-    return name, cols, rows
-
-
-def _need(name: str, cols: list[str], required: tuple[str, ...], what: str) -> None:
-    missing = [c for c in required if c.lower() not in cols]
-    if missing:
-        found = ", ".join(cols) or "none"
-        raise PointsError(
-            f"{name}, header line: column(s) {', '.join(missing)} missing (found {found}); "
-            f"a {what} needs {', '.join(required)}; fix the header line"
-        )
-
-
-def _num(name: str, lineno: int, col: str, text: str, optional: bool = False) -> float | None:
-    if not text and optional:
-        return None
-    try:
-        f = float(text.replace(",", ".") if re.fullmatch(r"[+-]?\d*,\d+", text) else text)
-    except ValueError:
-        raise PointsError(f"{name}, line {lineno}: column {col} has {text!r}, which is not a number") from None
-    if not math.isfinite(f):
-        raise PointsError(f"{name}, line {lineno}: column {col} is {text!r}; give a finite number")
-    return f
-
-
-def _ids(name: str, rows) -> list[str]:
-    seen: dict[str, int] = {}
-    out = []
-    for lineno, r in rows:
-        pid = r.get("id", "")
-        if not pid:
-            raise PointsError(f"{name}, line {lineno}: the id is empty; give every point a name")
-        if pid in seen:
-            raise PointsError(
-                f"{name}, line {lineno}: id {pid!r} was already used on line {seen[pid]}; ids must be unique"
-            )
-        seen[pid] = lineno
-        out.append(pid)
-    return out
-
-
-def read_coordinates(path) -> list[TargetCoord]:
-    """Read a coordinates file (module docstring); PointsError naming file and line."""
-    name, cols, rows = _rows(path)
-    _need(name, cols, ("id", "X", "Y"), "coordinates file")
-    if not rows:
-        raise PointsError(f"{name}: the file has a header but no points; add one line per target")
-    out, markers = [], {}
-    for (lineno, r), pid in zip(rows, _ids(name, rows)):
-        role = (r.get("role") or "control").lower()
-        if role not in ROLES:
-            raise PointsError(f"{name}, line {lineno}: role {r['role']!r} is unknown; use one of {', '.join(ROLES)}")
-        marker = None
-        if r.get("marker"):
-            if not re.fullmatch(r"\d+", r["marker"]):
-                raise PointsError(
-                    f"{name}, line {lineno}: marker {r['marker']!r} must be a whole number (the "
-                    "coded marker's id) or empty"
-                )
-            marker = int(r["marker"])
-            if marker in markers:
-                raise PointsError(
-                    f"{name}, line {lineno}: marker {marker} is already given to point "
-                    f"{markers[marker]}; each marker belongs to one point"
-                )
-            markers[marker] = pid
-        sigma_m = _num(name, lineno, "sigma_m", r.get("sigma_m", ""), optional=True)
-        if sigma_m is not None and sigma_m <= 0:
-            raise PointsError(f"{name}, line {lineno}: sigma_m must be positive or empty")
-        out.append(
-            TargetCoord(
-                pid,
-                _num(name, lineno, "X", r.get("x", "")),
-                _num(name, lineno, "Y", r.get("y", "")),
-                role,
-                marker,
-                sigma_m,
-                lineno,
-            )
-        )
-    return out
-
-
-def read_seeds(path) -> list[tuple[str, float, float, float | None]]:
-    """Read seed pixels: [(id, u, v, sigma_px or None)], raw photo pixels."""
-    name, cols, rows = _rows(path)
-    _need(name, cols, ("id", "x_px", "y_px"), "seed file")
-    if not rows:
-        raise PointsError(f"{name}: the file has a header but no seeds; mark at least four targets")
-    out = []
-    for (lineno, r), pid in zip(rows, _ids(name, rows)):
-        s = _num(name, lineno, "sigma_px", r.get("sigma_px", ""), optional=True)
-        if s is not None and s <= 0:
-            raise PointsError(f"{name}, line {lineno}: sigma_px must be positive or empty")
-        u = _num(name, lineno, "x_px", r.get("x_px", ""))
-        out.append((pid, u, _num(name, lineno, "y_px", r.get("y_px", "")), s))
-    return out
 
 
 class MarkerRule:

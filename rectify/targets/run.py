@@ -17,8 +17,8 @@ import numpy as np
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import read_camera
 from rectify.formats.photo import Photo, display_to_raw, raw_to_display, read_photo
+from rectify.formats.target_coords import read_coordinates, read_seeds
 from rectify.targets.coded import parse_targets_spec
-from rectify.targets.coords import read_coordinates, read_seeds
 from rectify.targets.measure import TargetResult, TargetSettings, measure_targets
 from rectify.targets.records import TargetRecord
 
