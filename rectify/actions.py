@@ -29,6 +29,7 @@ from rectify.formats.lines_csv import read_distances, read_lines
 from rectify.formats.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.formats.points_csv import read_pixels
 from rectify.formats.shapefile import write_shapefile
+from rectify.formats.world_file import read_world_file, world_file_path
 from rectify.grid import OutputGrid, auto_extent
 from rectify.gsd_map import gsd_map
 from rectify.points import PointSet
@@ -48,7 +49,6 @@ from rectify.targets.run import points_from_targets
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
 from rectify.writers.float_tif import relief_geotiff_from_section
 from rectify.writers.products import product_warnings, write_resampled
-from rectify.writers.raster_view import read_world_file, world_file_path
 from rectify.writers.report_relief import relief_html
 
 #: Frames a points file can be in (:class:`rectify.settings.PointsFrame`). "display": as a

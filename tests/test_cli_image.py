@@ -14,8 +14,8 @@ from helpers import invoke
 
 from rectify.cli import cli
 from rectify.formats.camera_files import write_camera
+from rectify.formats.world_file import read_world_file
 from rectify.synthetic import find_targets, make_points, oblique_scene, write_points_csv
-from rectify.writers.raster_view import read_world_file
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 

@@ -13,9 +13,9 @@ from helpers import invoke
 from test_formats_cloud import write_las
 
 from rectify.cli import cli
+from rectify.formats.world_file import read_world_file
 from rectify.synthetic import find_targets
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
-from rectify.writers.raster_view import read_world_file
 
 
 @pytest.fixture(scope="module")

@@ -11,9 +11,10 @@ from affine import Affine
 from rasterio.enums import ColorInterp
 
 from rectify import __version__
+from rectify.formats.world_file import read_world_file
 from rectify.grid import OutputGrid, local_crs_wkt
 from rectify.writers.geotiff import FACADE_CRS_NOTE, GeoTiffWriter, tags_from_report, write_geotiff
-from rectify.writers.raster_view import read_world_file, write_view
+from rectify.writers.raster_view import write_view
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""rectify.writers.raster_view: PNG/JPEG views and world files (pixel-centre convention)."""
+"""rectify.writers.raster_view: PNG/JPEG views and the world files beside them (pixel-centre convention)."""
 
 from __future__ import annotations
 
@@ -8,20 +8,10 @@ import cv2
 import numpy as np
 import pytest
 import rasterio
-from affine import Affine
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
-from rectify.errors import InputFileError
+from rectify.formats.world_file import read_world_file
 from rectify.grid import OutputGrid
-from rectify.writers.raster_view import (
-    encode_view,
-    read_world_file,
-    world_file_path,
-    world_file_text,
-    write_view,
-    write_world_file,
-)
+from rectify.writers.raster_view import encode_view, write_view
 
 
 @pytest.fixture
@@ -56,15 +46,6 @@ def test_gdal_reads_the_world_file_to_the_same_transform(tmp_path, grid, image):
         write_view(tmp_path / name, *image, grid)
         with rasterio.open(tmp_path / name) as ds:
             assert ds.transform.almost_equals(grid.transform, precision=1e-12), name
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.floats(1e-5, 10), st.floats(-1e6, 1e6), st.floats(-1e6, 1e6), st.floats(-1e-3, 1e-3))
-def test_world_file_round_trip(gsd, x0, y1, rot):
-    t = Affine(gsd, rot, x0, -rot, -gsd, y1)
-    a, d, b, e, c, f = (float(x) for x in world_file_text(t).split())
-    back = Affine(a, b, c, d, e, f) @ Affine.translation(-0.5, -0.5)
-    assert back.almost_equals(t, precision=1e-9 * max(1.0, abs(x0), abs(y1)))
 
 
 def test_png_alpha_from_valid(tmp_path, grid, image):
@@ -127,9 +108,6 @@ def test_format_from_extension_and_file_names(tmp_path, grid, image):
     files = write_view(tmp_path / "a.jpeg", *image, grid)
     assert files == [str(tmp_path / "a.jpeg"), str(tmp_path / "a.jgw")]
     assert cv2.imread(files[0]) is not None
-    assert world_file_path("x/a.png") == "x/a.pgw"
-    assert world_file_path("x/a.TIF") == "x/a.TFW"
-    assert world_file_path("a.bmp") == "a.bpw"
 
 
 def test_bad_input_leaves_no_file(tmp_path, grid, image):
@@ -141,16 +119,3 @@ def test_bad_input_leaves_no_file(tmp_path, grid, image):
     with pytest.raises(ValueError, match="format"):
         encode_view(data, valid, "gif")
     assert os.listdir(tmp_path) == []
-
-
-def test_read_world_file_errors(tmp_path):
-    (tmp_path / "a.pgw").write_text("1\n0\n0\n")
-    with pytest.raises(InputFileError, match="3 numbers"):
-        read_world_file(tmp_path / "a.pgw")
-    with pytest.raises(InputFileError, match="cannot read"):
-        read_world_file(tmp_path / "missing.png")
-
-
-def test_write_world_file_for_any_image(tmp_path, grid):
-    p = write_world_file(tmp_path / "x.tif", grid.transform)
-    assert p.endswith("x.tfw") and read_world_file(p) == grid.transform

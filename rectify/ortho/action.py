@@ -28,6 +28,7 @@ from rectify.formats.cloud import DEFAULT_CHUNK, cloud_info, iter_cloud
 from rectify.formats.mesh import MeshData, read_mesh
 from rectify.formats.photo import display_to_raw, read_photo
 from rectify.formats.points3d import Point3D, read_points_3d
+from rectify.formats.world_file import write_world_file
 from rectify.grid import DEFAULT_MAX_PIXELS, OutputGrid
 from rectify.ortho.cloud import DEFAULT_FILL_GAP_PX, cloud_ortho
 from rectify.ortho.control import enh_of
@@ -40,7 +41,7 @@ from rectify.tolerance import design_gsd_m, parse_scale
 from rectify.writers.dxf import write_facade_dxf
 from rectify.writers.float_tif import write_float_geotiff
 from rectify.writers.geotiff import write_geotiff
-from rectify.writers.raster_view import write_view, write_world_file
+from rectify.writers.raster_view import write_view
 from rectify.writers.report_html import write_report_html
 from rectify.writers.report_json import write_report_json
 

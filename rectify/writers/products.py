@@ -23,11 +23,12 @@ import threading
 
 from rectify.formats.geojson import write_geojson
 from rectify.formats.shapefile import write_shapefile
+from rectify.formats.world_file import world_file_path
 from rectify.report import with_products
 from rectify.settings import OutputFormat, RasterSettings
 from rectify.writers.dxf import write_facade_dxf
 from rectify.writers.geotiff import GeoTiffWriter, tags_from_report, write_geotiff
-from rectify.writers.raster_view import world_file_path, write_view
+from rectify.writers.raster_view import write_view
 from rectify.writers.report_html import write_report_html
 from rectify.writers.report_json import write_report_json
 from rectify.writers.sheet.pdf import write_facade_sheet
