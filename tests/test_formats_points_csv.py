@@ -130,7 +130,7 @@ def test_inputs_are_never_modified(tmp_path):
     before = (path.read_bytes(), os.stat(path).st_mtime_ns)
     ps = read_points(path)
     ps.with_roles({"P6": "control"})
-    write_points_csv(ps, tmp_path / "copy.csv")
+    write_points_csv(tmp_path / "copy.csv", ps)
     assert (path.read_bytes(), os.stat(path).st_mtime_ns) == before
 
 
@@ -170,7 +170,7 @@ def test_points_csv_round_trip(tmp_path, ids, data):
     )
     ps = PointSet(pts, source="mem")
     path = tmp_path / "rt.csv"
-    write_points_csv(ps, path)
+    write_points_csv(path, ps)
     back = read_points(path)
     strip = [dataclass_tuple(p) for p in back]
     assert strip == [dataclass_tuple(p) for p in ps]
@@ -184,10 +184,10 @@ def test_write_is_atomic_and_replaces(tmp_path):
     ps = read_points(write(tmp_path, BASIC))
     out = tmp_path / "out.csv"
     out.write_text("old")
-    write_points_csv(ps, out)
+    write_points_csv(out, ps)
     assert out.read_text().count("\n") == 8 and sorted(os.listdir(tmp_path)) == ["out.csv", "points.csv"]
     with pytest.raises(OutputError):
-        write_points_csv(ps, tmp_path / "no_such_dir" / "x.csv")
+        write_points_csv(tmp_path / "no_such_dir" / "x.csv", ps)
     with pytest.raises(OutputError):
         write_qgis_points(ps, tmp_path / "no_such_dir" / "x.points")
 
@@ -198,7 +198,7 @@ def test_id_starting_with_hash_survives(tmp_path):
         np.arange(8.0).reshape(4, 2),
         ids=["#1", 'a "q"', "b;c", "d,e"],
     )
-    write_points_csv(ps, tmp_path / "h.csv")
+    write_points_csv(tmp_path / "h.csv", ps)
     assert read_points(tmp_path / "h.csv").ids == ps.ids
 
 
@@ -288,7 +288,7 @@ def test_enh_round_trip_keeps_x_y_even_after_roles_change(tmp_path):
     ps = read_points(write(tmp_path, enh_csv(P, uv)))
     changed = ps.with_roles({"s2": "off", "s3": "check"})  # plane not refitted: X, Y stay
     for original in (ps, changed):
-        write_points_csv(original, tmp_path / "rt.csv")
+        write_points_csv(tmp_path / "rt.csv", original)
         text = (tmp_path / "rt.csv").read_text()
         assert "id,x_px,y_px,E,N,H,X,Y,role,sigma_px,sigma_m" in text
         back = read_points(tmp_path / "rt.csv")
@@ -307,7 +307,7 @@ def test_enh_round_trip_keeps_x_y_even_after_roles_change(tmp_path):
 def test_enh_and_xy_inconsistent_are_refused(tmp_path):
     P, XY, uv, _ = survey(n=8, seed=4)
     ps = read_points(write(tmp_path, enh_csv(P, uv)))
-    write_points_csv(ps, tmp_path / "both.csv")
+    write_points_csv(tmp_path / "both.csv", ps)
     lines = (tmp_path / "both.csv").read_text().splitlines()
     f = lines[5].split(",")  # point s3 on line 6
     f[7] = repr(float(f[7]) + 0.05)  # its Y edited by 5 cm

@@ -17,7 +17,6 @@ import json
 import os
 import re
 import stat
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
@@ -37,7 +36,7 @@ from rectify.batch.project import load_project
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats import read_points
 from rectify.formats.photo import read_header
-from rectify.formats.points_csv import write_points_csv
+from rectify.formats.points_csv import points_csv_text
 
 STATE_FILE = "app/state.json"
 STATE_VERSION = 1
@@ -99,14 +98,9 @@ def project_toml(project: dict, paths: dict) -> str:
 
 
 def _points_csv(rows) -> str:
-    """Our points CSV (as :func:`rectify.formats.points_csv.write_points_csv`) of the complete rows."""
+    """Our points CSV of the complete rows; only the header line when there are none."""
     ps, _ = pointset_from_rows([r for r in rows if is_complete(r)], source="app")
-    with tempfile.TemporaryDirectory() as tmp:
-        path = os.path.join(tmp, "points.csv")
-        if len(ps):
-            write_points_csv(ps, path)
-            return Path(path).read_text(encoding="utf-8")
-    return "id,x_px,y_px,X,Y,role,sigma_px,sigma_m\n"
+    return points_csv_text(ps) if len(ps) else points_csv_text(ps, comments=())
 
 
 def project_zip_bytes(project: dict) -> bytes:

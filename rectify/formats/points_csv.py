@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import os
 import re
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -310,26 +312,39 @@ def read_pixels(path: str | os.PathLike) -> list[tuple[str, float, float]]:
 
 
 # ---------------------------------------------------------------------------- writing
-def _field(value: Any) -> str:
-    """One CSV cell: floats exactly (shortest repr), None empty, text quoted when needed."""
+#: The columns of our points CSV for points without E, N, H, in order.
+POINT_COLUMNS = ("id", "x_px", "y_px", "X", "Y", "role", "sigma_px", "sigma_m")
+
+#: The comment line our points CSV starts with: the pixel and facade conventions.
+POINTS_COMMENT = (
+    "# rectify control points. x_px, y_px: photo pixels, centre of the top-left pixel = (0, 0), "
+    "x right, y down. X, Y: facade metres, X right as seen from outside, Y up."
+)
+
+
+def _cell(value: Any, decimals: int | None = None, number: bool = False) -> str:
+    """The text of one cell, unquoted: ``number`` cells as floats with ``decimals`` (None:
+    exactly, the shortest round-trip repr); other floats exactly, None empty, the rest ``str``."""
+    if number:
+        return repr(float(value)) if decimals is None else f"{float(value):.{decimals}f}"
     if value is None:
         return ""
     if isinstance(value, (float, np.floating)):
         return repr(float(value))
-    s = str(value)
+    return str(value)
+
+
+def _quoted(s: str) -> str:
+    """A cell quoted when a spreadsheet or our reader could split or skip it: a separator
+    (',', ';', tab), a quote or a line break in it, a leading '#', surrounding spaces."""
     if any(c in s for c in ',;\t"\r\n') or s.startswith("#") or s != s.strip():
         return '"' + s.replace('"', '""') + '"'
     return s
 
 
-def write_points_csv(pointset: PointSet, path: str | os.PathLike) -> None:
-    """Write every column :func:`rectify.formats.read_points` reads, so that reading it back
-    gives the same points.
-
-    Columns id, x_px, y_px, [E, N, H,] X, Y, role, sigma_px, sigma_m; E, N, H only when
-    the points have them (then X, Y are written as well and checked on reading). Floats
-    are written exactly (shortest round-trip repr). The file is written atomically.
-    """
+def _pointset_rows(pointset: PointSet) -> tuple[tuple[str, ...], list[dict[str, Any]]]:
+    """(columns, rows) of every column :func:`rectify.formats.read_points` reads; E, N, H
+    only when all points have them. PointsError when some have them and others do not."""
     pts = pointset.points
     with_enh = [p.enh is not None for p in pts]
     if any(with_enh) and not all(with_enh):
@@ -338,13 +353,70 @@ def write_points_csv(pointset: PointSet, path: str | os.PathLike) -> None:
             f"{where}some points have E, N, H and others do not; a points file holds either kind, not both"
         )
     enh = bool(pts) and all(with_enh)
-    header = ["id", "x_px", "y_px"] + (["E", "N", "H"] if enh else []) + ["X", "Y", "role", "sigma_px", "sigma_m"]
-    lines = [
-        "# rectify control points. x_px, y_px: photo pixels, centre of the top-left pixel = (0, 0), "
-        "x right, y down. X, Y: facade metres, X right as seen from outside, Y up.",
-        ",".join(header),
+    columns = POINT_COLUMNS[:3] + (("E", "N", "H") if enh else ()) + POINT_COLUMNS[3:]
+    rows = [
+        {
+            "id": p.id,
+            "x_px": p.u,
+            "y_px": p.v,
+            **(dict(zip("ENH", p.enh)) if enh else {}),
+            "X": p.X,
+            "Y": p.Y,
+            "role": p.role,
+            "sigma_px": p.sigma_px,
+            "sigma_m": p.sigma_m,
+        }
+        for p in pts
     ]
-    for p in pts:
-        row = [p.id, p.u, p.v] + (list(p.enh) if enh else []) + [p.X, p.Y, p.role, p.sigma_px, p.sigma_m]
-        lines.append(",".join(_field(v) for v in row))
-    write_text_atomic(path, "\n".join(lines) + "\n")
+    return columns, rows
+
+
+def points_csv_text(
+    points: PointSet | Iterable[Mapping[str, Any]],
+    columns: Sequence[str] | None = None,
+    *,
+    comments: Sequence[str] = (POINTS_COMMENT,),
+    footer: Sequence[str] = (),
+    decimals: Mapping[str, int | None] | None = None,
+    minimal_quoting: bool = False,
+) -> str:
+    """The text of a points CSV that :func:`rectify.formats.read_points` reads back.
+
+    Parameters
+    ----------
+    points : a PointSet (every column the reader reads: id, x_px, y_px, [E, N, H,] X, Y,
+        role, sigma_px, sigma_m; E, N, H only when the points have them, and then X, Y as
+        well, checked on reading), or rows, each a mapping with every one of ``columns``.
+    columns : the header, in order; default: the PointSet's columns, or
+        :data:`POINT_COLUMNS` for rows.
+    comments : lines before the header (each starting with '#'); default
+        :data:`POINTS_COMMENT`.
+    footer : lines after the points ('#' comments).
+    decimals : column -> number of decimals (None: exactly) of the columns that are numbers
+        written as floats whatever their type; other floats are written exactly (shortest
+        round-trip repr), None as an empty cell.
+    minimal_quoting : quote only the cells the csv module quotes (a comma, a quote, a line
+        break), instead of also a ';', a tab, a leading '#' and surrounding spaces.
+
+    Lines end with "\n", the last one too. Raises PointsError for a PointSet of which some
+    points have E, N, H and others do not.
+    """
+    if isinstance(points, PointSet):
+        default, rows = _pointset_rows(points)
+    else:
+        default, rows = POINT_COLUMNS, points
+    columns = tuple(default if columns is None else columns)
+    decimals = decimals or {}
+    texts = ([_cell(row[c], decimals.get(c), c in decimals) for c in columns] for row in rows)
+    if minimal_quoting:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerows(texts)
+        body = buf.getvalue()
+    else:
+        body = "".join(",".join(_quoted(t) for t in cells) + "\n" for cells in texts)
+    return "".join(line + "\n" for line in (*comments, ",".join(columns))) + body + "".join(f + "\n" for f in footer)
+
+
+def write_points_csv(path: str | os.PathLike, points: PointSet | Iterable[Mapping[str, Any]], **kw) -> str:
+    """Write :func:`points_csv_text` (``kw`` as there) to ``path`` atomically; return the path."""
+    return write_text_atomic(path, points_csv_text(points, **kw))

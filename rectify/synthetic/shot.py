@@ -19,8 +19,6 @@ mip-mapped texture (:func:`rectify.synthetic.texture.facade_texture`).
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from dataclasses import dataclass, field
 
@@ -30,6 +28,7 @@ import numpy as np
 from rectify.atomic import write_text_atomic
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, PointsError, SettingsError
+from rectify.formats.points_csv import points_csv_text as csv_text
 from rectify.synthetic.texture import FacadeTexture, facade_texture
 
 SKY_BGR = (235, 205, 160)
@@ -482,27 +481,16 @@ def make_points(
 
 
 def points_csv_text(rows, decimals_px: int | None = None, decimals_m: int | None = None) -> str:
-    """CSV text ``id,x_px,y_px,X,Y,role`` (the rectify.points format). Numbers are written
+    """CSV text ``id,x_px,y_px,X,Y,role`` (the rectify.points format, no comment line) of
+    :func:`make_points` rows (role "control" when a row has none). Numbers are written
     exactly (shortest round-trip repr) unless a number of decimals is given."""
-
-    def fmt(val, dec):
-        return repr(float(val)) if dec is None else f"{float(val):.{dec}f}"
-
-    buf = io.StringIO()
-    wr = csv.writer(buf, lineterminator="\n")
-    wr.writerow(["id", "x_px", "y_px", "X", "Y", "role"])
-    for r in rows:
-        wr.writerow(
-            [
-                r["id"],
-                fmt(r["x_px"], decimals_px),
-                fmt(r["y_px"], decimals_px),
-                fmt(r["X"], decimals_m),
-                fmt(r["Y"], decimals_m),
-                r.get("role", "control"),
-            ]
-        )
-    return buf.getvalue()
+    return csv_text(
+        ({**r, "role": r.get("role", "control")} for r in rows),
+        ("id", "x_px", "y_px", "X", "Y", "role"),
+        comments=(),
+        decimals={"x_px": decimals_px, "y_px": decimals_px, "X": decimals_m, "Y": decimals_m},
+        minimal_quoting=True,
+    )
 
 
 def write_points_csv(path, rows, decimals_px: int | None = None, decimals_m: int | None = None) -> str:

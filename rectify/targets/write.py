@@ -11,52 +11,46 @@ listed in a ``#`` comment line with the reason, so nothing is dropped silently.
 from __future__ import annotations
 
 from rectify.atomic import write_text_atomic
+from rectify.formats.points_csv import POINT_COLUMNS, points_csv_text
 from rectify.targets.measure import TargetResult
 from rectify.targets.records import FOUND, SUSPECT
 
-HEADER = "id,x_px,y_px,X,Y,role,sigma_px,sigma_m"
 
-
-def _cell(value) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value)
-    s = str(value)
-    if any(c in s for c in ',;\t"\r\n') or s.startswith("#") or s != s.strip():
-        return '"' + s.replace('"', '""') + '"'
-    return s
-
-
-def points_csv_text(result: TargetResult, photo: str = "", frame: str = "raw") -> str:
+def result_csv_text(result: TargetResult, photo: str = "", frame: str = "raw") -> str:
+    """The points CSV of a measurement (module docstring): found and suspect targets as
+    points, the others in comment lines after them."""
     seen = "the stored pixel grid (raw)" if frame == "raw" else "the photo as displayed (EXIF orientation applied)"
-    lines = [
+    comments = (
         f"# rectify targets{': ' + photo if photo else ''}. x_px, y_px: pixels of {seen}, centre of the "
         "top-left pixel = (0, 0). sigma_px: precision of the automatic measurement.",
         "# suspects (found too far from the prediction) have role off; targets not found are listed below.",
-        HEADER,
+    )
+    rows = [
+        {
+            "id": r.id,
+            "x_px": r.u,
+            "y_px": r.v,
+            "X": float(r.coord.X),
+            "Y": float(r.coord.Y),
+            "role": r.coord.role if r.status == FOUND else "off",
+            "sigma_px": r.sigma_px,
+            "sigma_m": r.coord.sigma_m,
+        }
+        for r in result.records
+        if r.status in (FOUND, SUSPECT)
     ]
-    for r in result.records:
-        if r.status in (FOUND, SUSPECT):
-            role = r.coord.role if r.status == FOUND else "off"
-            lines.append(
-                ",".join(
-                    _cell(v)
-                    for v in (r.id, r.u, r.v, float(r.coord.X), float(r.coord.Y), role, r.sigma_px, r.coord.sigma_m)
-                )
-            )
-    for r in result.records:
-        if r.status == SUSPECT:
-            lines.append(f"# suspect {r.id}: {r.reason}")
-        elif r.status != FOUND:
-            lines.append(f"# not measured {r.id}: {r.reason}")
-    return "\n".join(lines) + "\n"
+    footer = [
+        f"# suspect {r.id}: {r.reason}" if r.status == SUSPECT else f"# not measured {r.id}: {r.reason}"
+        for r in result.records
+        if r.status != FOUND
+    ]
+    return points_csv_text(rows, POINT_COLUMNS, comments=comments, footer=footer)
 
 
 def write_points(result: TargetResult, path, photo: str = "", frame: str = "raw") -> str:
-    """Write :func:`points_csv_text` atomically; return the path. ``frame`` names the frame
+    """Write :func:`result_csv_text` atomically; return the path. ``frame`` names the frame
     the result's pixels are in ("raw" or "display"), for the header comment."""
-    return write_text_atomic(path, points_csv_text(result, photo, frame))
+    return write_text_atomic(path, result_csv_text(result, photo, frame))
 
 
 def table_lines(result: TargetResult) -> list[str]:

@@ -138,7 +138,7 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     notes += write_dxf(f, report, out)
     names.append(f"{f['id']}.dxf")
     disp, _ = sup.pointset_from_rows(disp_rows)
-    write_points_csv(disp, os.path.join(out, f"{f['id']}_points.csv"))
+    write_points_csv(os.path.join(out, f"{f['id']}_points.csv"), disp)
     write_qgis_points(disp, os.path.join(out, f"{f['id']}.points"))
     names += [f"{f['id']}_points.csv", f"{f['id']}.points"]
     files = {n: Path(out, n).read_bytes() for n in dict.fromkeys(names) if Path(out, n).is_file()}

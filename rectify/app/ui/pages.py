@@ -222,7 +222,7 @@ def section_points(f: dict) -> None:
             ps, _ = sup.pointset_from_rows([r for r in f["rows"] if sup.is_complete(r)], source="points table")
             if len(ps):
                 d = folder(f["id"], "export")
-                write_points_csv(ps, os.path.join(d, "points.csv"))
+                write_points_csv(os.path.join(d, "points.csv"), ps)
                 write_qgis_points(ps, os.path.join(d, "points.points"))
                 st.download_button(
                     "Export CSV",
