@@ -6,13 +6,21 @@ module                 format                                      read / write
 =====================  ==========================================  ===============================
 ``text``               any text input: size cap, UTF-8, line no.   :func:`~.text.read_text`
 ``camera_files``       camera calibrations (detected by content)   ``read_camera`` / ``write_camera``
-``points_csv``         our control-points CSV, photo-pixels CSV    ``read_pixels`` / ``write_points_csv``
+``points_csv``         our control-points CSV, photo-pixels CSV    ``read_pixels`` / ``points_csv_text``,
+                                                                   ``write_points_csv``
 ``qgis_points``        QGIS georeferencer ``.points``              (:func:`read_points`) / ``write_qgis_points``
+``points3d``           3D points of an orthophoto (id, E, N, H)    ``read_points_3d``
+``target_coords``      target coordinate list, seed pixels         ``read_coordinates``, ``read_seeds``
 ``lines_csv``          lines CSV, distances CSV                    ``read_lines``, ``read_distances`` / ``write_lines_csv``
 ``geojson``            facade elements as GeoJSON                  ``read_geojson`` / ``write_geojson``
 ``shapefile``          facade elements as ESRI Shapefiles          ``read_shapefile`` / ``write_shapefile``
 ``dxf_elements``       facade elements drawn in a DXF              ``read_dxf_elements`` (writer:
                                                                    :mod:`rectify.writers.dxf`)
+``dxf_xdata``          the DXF vocabulary (layers, XDATA)          shared by reader and writer
+``world_file``         world files (.pgw, .jgw, .tfw)              ``read_world_file`` / ``write_world_file``
+``photo``              photos: header, EXIF orientation, pixels    ``read_header``, ``read_photo``
+``mesh``               triangle meshes (PLY, OBJ, GLB/glTF)        ``read_mesh``
+``cloud``              point clouds (LAS, LAZ, E57, PLY)           ``cloud_info``, ``iter_cloud``
 =====================  ==========================================  ===============================
 
 :func:`read_points` tells our CSV from QGIS ``.points`` by the header line, whatever the
