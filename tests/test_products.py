@@ -154,7 +154,7 @@ def test_labels_and_float_rasters_beside_the_geotiff(tmp_path):
     """A set that is not a photo-plane (a true orthophoto): the GeoTIFF's own tags and CRS
     name, its world file, and float rasters named after it, listed right after it."""
     from rectify.writers.products import FloatRaster, GeoTiffLabels
-    from rectify.writers.raster_view import read_world_file
+    from rectify.formats.world_file import read_world_file
 
     raster = RasterSettings(gsd_m=0.05, formats=("tif", "png"))
     data, valid, grid, report = _products(raster)
