@@ -6,6 +6,7 @@ writer (:mod:`rectify.writers.sheet`) alike.
 
 from __future__ import annotations
 
+import enum
 import re
 
 from rectify.errors import SettingsError
@@ -18,7 +19,17 @@ PAPER_SIZES_MM = {
     "A3": (297.0, 420.0),
     "A4": (210.0, 297.0),
 }
-ORIENTATIONS = ("auto", "landscape", "portrait")
+
+
+class PaperOrientation(enum.StrEnum):
+    """How a sheet is turned: "auto" (the one needing fewer sheets), "landscape" or "portrait"."""
+
+    AUTO = "auto"
+    LANDSCAPE = "landscape"
+    PORTRAIT = "portrait"
+
+
+ORIENTATIONS = tuple(m.value for m in PaperOrientation)
 _SIZE_RE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*[x×]\s*(\d+(?:\.\d+)?)\s*(mm)?\s*$", re.IGNORECASE)
 
 

@@ -69,6 +69,28 @@ class DxfUnits(enum.StrEnum):
     MM = "mm"
 
 
+class DxfVersion(enum.StrEnum):
+    """DXF release a drawing is written as (:func:`rectify.writers.dxf.write_facade_dxf`)."""
+
+    R2010 = "R2010"
+    R2013 = "R2013"
+    R2018 = "R2018"
+
+
+class FixK3(enum.StrEnum):
+    """Whether a camera calibration fixes the r^6 term k3 to 0: "auto" (unless it is
+    significant), "yes" or "no"."""
+
+    AUTO = "auto"
+    YES = "yes"
+    NO = "no"
+
+    @property
+    def calibration_value(self):
+        """What :mod:`rectify.calibration` takes as ``fix_k3``: "auto", True or False."""
+        return {"auto": "auto", "yes": True, "no": False}[self.value]
+
+
 class PointsFrame(enum.StrEnum):
     """Frame of the pixel coordinates in a points file: "display" (as a viewer shows the
     photo, EXIF orientation applied: what a person marking points saw) or "raw" (the stored
@@ -99,6 +121,23 @@ def choice(enum_cls: type[enum.StrEnum], value, option: str):
 #: (measured, see bench/); --format png gives a lossless, transparent view.
 DEFAULT_FORMATS = (OutputFormat.TIF, OutputFormat.JPG)
 VIEW_FORMATS = (OutputFormat.PNG, OutputFormat.JPG)
+
+
+def _as_text(value):
+    """A number as its text (scale 50 -> "50", tolerance 0.012 -> "0.012"), a text as it is."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return repr(value)
+    return value
+
+
+def _as_number(value, option: str):
+    """A number, or the number a text spells; None stays None."""
+    if value is None or isinstance(value, bool) or not isinstance(value, str):
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        raise SettingsError(f"{option} {value!r}: expected a number") from None
 
 
 def _positive_length(value, option: str) -> float:
@@ -140,10 +179,42 @@ class SolveSettings:
                 or not isinstance(self.gsd_m, (int, float))
                 or not (math.isfinite(self.gsd_m) and self.gsd_m > 0)
             ):
-                raise SettingsError(f"--gsd must be a positive length in metres, got {self.gsd_m}")
+                raise SettingsError(f"--reference-gsd must be a positive length in metres, got {self.gsd_m}")
         alpha = self.alpha
         if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0.0 < alpha < 1.0:
             raise SettingsError(f"significance level alpha must be between 0 and 1 (e.g. 0.001), got {alpha}")
+
+    @classmethod
+    def from_values(
+        cls,
+        *,
+        scale=None,
+        graphical_error_mm=None,
+        tolerance=None,
+        gsd_m=None,
+        drop_outliers=None,
+        alpha=None,
+    ) -> SolveSettings:
+        """The settings from what a user gave -- on the command line, in a project file or
+        in the app -- with None for a value not given (then the default).
+
+        scale : "1:50", "1/50", "50" or the number N; a number is kept as its text
+        graphical_error_mm : mm on paper, a number or its text
+        tolerance : "egr", "2.5gsd", "12mm", "0.012", or a number in metres (kept as its text)
+        gsd_m : metres, a number or its text; alpha : a number or its text
+
+        The scale and the tolerance rule are parsed here, so a bad value raises
+        SettingsError before any file is read.
+        """
+        given = dict(
+            scale=_as_text(scale),
+            graphical_error_mm=_as_number(graphical_error_mm, "--graphical-error-mm"),
+            tolerance=_as_text(tolerance),
+            gsd_m=_as_number(gsd_m, "--reference-gsd"),
+            drop_outliers=drop_outliers,
+            alpha=_as_number(alpha, "alpha"),
+        )
+        return cls(**{k: v for k, v in given.items() if v is not None})
 
     def denominator(self) -> float | None:
         return None if self.scale is None else parse_scale(self.scale)

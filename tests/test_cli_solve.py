@@ -213,7 +213,7 @@ def test_real_chessboard_four_corners_fifty_checks(tmp_path, view):
     "args, needles",
     [
         (
-            ["solve", "--points", "p.csv", "--size", "10x10", "--gsd", "abc"],
+            ["solve", "--points", "p.csv", "--size", "10x10", "--reference-gsd", "abc"],
             ["'abc' is not a valid float", "(see rectify solve --help)"],
         ),
         (["solve", "--bogus", "1"], ["No such option '--bogus'", "(see rectify solve --help)"]),
@@ -292,3 +292,20 @@ def test_photo_notes_reach_the_report(tmp_path):
         tmp_path / "c.json",
     )
     assert clean.exit_code == 0 and not json.loads((tmp_path / "c.json").read_text())["notes"]
+
+
+def test_solve_reference_gsd_and_its_old_spelling(project, tmp_path):
+    """`solve --reference-gsd` is the GSD of a 'K gsd' tolerance; `--gsd` still works, with one
+    deprecation line on stderr, and gives the same report."""
+    root, _ = project
+    common = ("solve", "--points", root / "points.csv", "--camera", root / "camera.yml", "--size", "1600x1200")
+    new, old = tmp_path / "new.json", tmp_path / "old.json"
+    r = run(*common, "--tolerance", "2.5gsd", "--reference-gsd", "0.004", "--json", new)
+    assert r.exit_code == 0 and "--gsd" not in r.stderr, r.output + r.stderr
+    r = run(*common, "--tolerance", "2.5gsd", "--gsd", "0.004", "--json", old)
+    assert r.exit_code == 0, r.output + r.stderr
+    assert r.stderr.count("rectify solve: --gsd is now --reference-gsd; the old spelling will go") == 1
+    a, b = json.loads(new.read_text()), json.loads(old.read_text())
+    assert a["tolerance_m"] == b["tolerance_m"] == pytest.approx(0.01)
+    r = run(*common, "--gsd", "0.004", "--reference-gsd", "0.004")
+    assert_one_line_error(r, "--reference-gsd only")

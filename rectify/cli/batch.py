@@ -9,6 +9,7 @@ import click
 
 from rectify.batch.project import load_project
 from rectify.batch.runner import COVER_FILE, DASK_MISSING, run_project
+from rectify.cli.options import force_option
 from rectify.cli.output import progress_bar
 from rectify.errors import SettingsError
 from rectify.writers.numbers import millimetres
@@ -71,7 +72,7 @@ def print_summary(run) -> None:
     help="Run on a Dask distributed cluster, e.g. tcp://host:8786. Its workers must be able to "
     "import rectify and read the input and output paths.",
 )
-@click.option("--force", is_flag=True, help="Redo facades whose inputs and settings have not changed.")
+@force_option("Redo facades whose inputs and settings have not changed.")
 @click.option("--strict", is_flag=True, help="Exit with code 1 when a facade's verdict is 'fail'.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (it is off anyway when not on a terminal).")
 @click.option("--no-dxf", is_flag=True, help="Do not write the facades' DXF drawings (overrides [project] formats).")

@@ -7,9 +7,11 @@ import click
 from rectify.calibration.charuco import DEFAULT_DICTIONARY, calibrate_charuco, parse_charuco
 from rectify.calibration.chessboard import calibrate_chessboard, parse_board
 from rectify.calibration.core import write_coverage_png
+from rectify.cli.options import enum_choice
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import write_camera
 from rectify.formats.photo import read_photo
+from rectify.settings import FixK3
 from rectify.writers.report_json import write_report_json
 
 
@@ -81,7 +83,7 @@ from rectify.writers.report_json import write_report_json
 )
 @click.option(
     "--fix-k3",
-    type=click.Choice(["auto", "yes", "no"]),
+    type=enum_choice(FixK3),
     default="auto",
     show_default=True,
     help="Fix the r^6 term k3 to 0; auto fixes it unless it is significant.",
@@ -118,7 +120,7 @@ def command(
     outlier and recalibrates. Prints a table of the views and the parameters with their
     standard deviations, and warns when the corners cover too little of the frame.
     """
-    k3 = {"auto": "auto", "yes": True, "no": False}[fix_k3]
+    k3 = FixK3(fix_k3).calibration_value
     if charuco is not None:
         if board is not None:
             raise SettingsError(

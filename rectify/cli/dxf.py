@@ -7,8 +7,10 @@ import os
 import click
 
 from rectify import actions
+from rectify.cli.options import elements_option, enum_choice, image_option
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
+from rectify.settings import DxfUnits, DxfVersion
 
 
 def _summary(elements) -> str:
@@ -20,24 +22,17 @@ def _summary(elements) -> str:
 
 @click.command(short_help="DXF drawing of a rectified facade; or elements of a DXF to GeoJSON/Shapefile.")
 @click.argument("report", required=False, metavar="[REPORT.json]")
-@click.option(
-    "--elements",
-    "elements_path",
-    metavar="FILE",
-    help="Elements to draw: GeoJSON (.geojson/.json), shapefile (.shp, or the stem of "
+@elements_option(
+    "Elements to draw: GeoJSON (.geojson/.json), shapefile (.shp, or the stem of "
     "<stem>_polygons.shp/<stem>_lines.shp) or DXF.",
+    metavar="FILE",
 )
 @click.option(
     "--units",
-    type=click.Choice(["m", "mm"]),
+    type=enum_choice(DxfUnits),
     help="Drawing units (default m). With --import: the drawing's units when its $INSUNITS is unset or wrong.",
 )
-@click.option(
-    "--image",
-    "image_path",
-    metavar="PNG|JPEG",
-    help="Underlay image (default: the PNG, else JPEG, listed in the report, beside it).",
-)
+@image_option("Underlay image (default: the PNG, else JPEG, listed in the report, beside it).", metavar="PNG|JPEG")
 @click.option("--no-image", is_flag=True, help="Draw without the image underlay.")
 @click.option(
     "--absolute-image-path",
@@ -50,7 +45,7 @@ def _summary(elements) -> str:
     metavar="K",
     help="Scale factor of the residual vectors (default: automatic, stated in the drawing).",
 )
-@click.option("--dxf-version", type=click.Choice(["R2010", "R2013", "R2018"]), default="R2010", show_default=True)
+@click.option("--dxf-version", type=enum_choice(DxfVersion), default=DxfVersion.R2010.value, show_default=True)
 @click.option(
     "--import",
     "import_path",

@@ -8,24 +8,85 @@ import sys
 import click
 
 from rectify import actions
-from rectify.cli.options import auto_targets_from, common_solve_options, parse_extent, target_options
+from rectify.cli.options import (
+    auto_targets_from,
+    common_solve_options,
+    elements_option,
+    enum_choice,
+    force_option,
+    gsd_option,
+    parse_extent,
+    points_frame_option,
+    points_option,
+    target_options,
+)
 from rectify.cli.output import print_solution, progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
 from rectify.formats.photo import is_colour_jpeg
-from rectify.settings import DEFAULT_FORMATS, SolveSettings
+from rectify.settings import (
+    DEFAULT_FORMATS,
+    Antialias,
+    Compression,
+    DxfUnits,
+    Interpolation,
+    OutputFormat,
+    RasterSettings,
+    SolveSettings,
+)
 from rectify.writers import staging
 from rectify.writers.dxf import retarget_underlay
 
 
+def raster_settings(
+    *,
+    gsd,
+    extent,
+    interpolation,
+    antialias,
+    formats,
+    compress,
+    cog,
+    force,
+    no_dxf,
+    dxf_units,
+    dxf_absolute_image_path,
+    **_,
+) -> RasterSettings:
+    """The :class:`RasterSettings` of the command's options (the others ignored)."""
+    return RasterSettings(
+        gsd_m=gsd,
+        extent=parse_extent(extent),
+        interpolation=interpolation,
+        antialias=antialias,
+        formats=tuple(formats) or DEFAULT_FORMATS,
+        force=force,
+        dxf=not no_dxf,
+        dxf_units=dxf_units,
+        dxf_absolute_image_path=dxf_absolute_image_path,
+        compress=compress,
+        cog=cog,
+    )
+
+
+def geometric_inputs(
+    *, pixels_path, lines_path, distances, rectangle, distances_path, line_sigma_px, check_path, **_
+) -> actions.GeometricInputs:
+    """The :class:`rectify.actions.GeometricInputs` of the command's options (the others ignored)."""
+    return actions.GeometricInputs(
+        pixels_path=pixels_path,
+        lines_path=lines_path,
+        distances=tuple(distances),
+        rectangle=rectangle,
+        distances_path=distances_path,
+        line_sigma_px=line_sigma_px,
+        check_path=check_path,
+    )
+
+
 @click.command(short_help="Rectify a photo: GeoTIFF, PNG/JPEG + world file, JSON and HTML report.")
 @click.argument("photo", metavar="PHOTO")
-@click.option(
-    "--points",
-    "points_path",
-    metavar="CSV|.points",
-    help="Control/check points (see `rectify solve --help`). Or, without coordinates, --lines or --distances.",
-)
+@points_option("Control/check points (see `rectify solve --help`). Or, without coordinates, --lines or --distances.")
 @click.option(
     "--lines",
     "lines_path",
@@ -68,15 +129,10 @@ from rectify.writers.dxf import retarget_underlay
 @click.option(
     "--check", "check_path", metavar="CSV", help="With --lines: points CSV whose points all serve as check points."
 )
-@click.option(
-    "--points-frame",
-    type=click.Choice(["display", "raw"]),
-    default="display",
-    show_default=True,
-    help="Frame of the pixel coordinates: as a viewer shows the photo (EXIF orientation "
-    "applied) or the stored pixel grid.",
+@points_frame_option(
+    "Frame of the pixel coordinates: as a viewer shows the photo (EXIF orientation applied) or the stored pixel grid."
 )
-@click.option("--gsd", type=float, metavar="METRES", help="Output pixel size (default: design GSD of --scale).")
+@gsd_option("Output pixel size (default: design GSD of --scale).")
 @click.option(
     "--extent",
     metavar="X0,Y0,X1,Y1",
@@ -86,12 +142,12 @@ from rectify.writers.dxf import retarget_underlay
 @click.option(
     "--interp",
     "interpolation",
-    type=click.Choice(["nearest", "linear", "cubic", "lanczos"]),
+    type=enum_choice(Interpolation),
     help="Interpolation (default: cubic, chosen by measurement).",
 )
 @click.option(
     "--antialias",
-    type=click.Choice(["auto", "on", "off"]),
+    type=enum_choice(Antialias),
     default="auto",
     show_default=True,
     help="Reduce the photo first when the output is much coarser than the photo.",
@@ -100,24 +156,24 @@ from rectify.writers.dxf import retarget_underlay
     "--format",
     "formats",
     multiple=True,
-    type=click.Choice(["tif", "png", "jpg"]),
+    type=enum_choice(OutputFormat),
     help="Outputs to write (repeatable). Default: tif and jpg (PNG is lossless and transparent "
     "but slow to encode for large rasters).",
 )
 @click.option(
     "--compress",
-    type=click.Choice(["deflate", "lzw", "zstd", "jpeg", "none"]),
+    type=enum_choice(Compression),
     default="deflate",
     show_default=True,
     help="GeoTIFF compression: deflate and lzw every TIFF reader opens; zstd is "
     "smaller but GDAL-only (not OpenCV, Pillow, Photoshop); jpeg is lossy.",
 )
 @click.option("--cog", is_flag=True, help="Write the GeoTIFF as a Cloud-Optimised GeoTIFF with overviews.")
-@click.option("--force", is_flag=True, help="Allow an output larger than the size limit.")
+@force_option()
 @click.option("--no-dxf", is_flag=True, help="Do not write the CAD drawing <stem>.dxf.")
 @click.option(
     "--dxf-units",
-    type=click.Choice(["m", "mm"]),
+    type=enum_choice(DxfUnits),
     default="m",
     show_default=True,
     help="Drawing units of the DXF (architects often draw in millimetres).",
@@ -127,51 +183,14 @@ from rectify.writers.dxf import retarget_underlay
     is_flag=True,
     help="Reference the DXF's image underlay by absolute path (some CAD programs need it).",
 )
-@click.option(
-    "--elements",
-    "elements_path",
-    metavar="GEOJSON|SHP|DXF",
-    help="Architectural elements (polygons/lines in facade metres with layer and id) to draw "
-    "into the DXF and export as GeoJSON and Shapefile.",
+@elements_option(
+    "Architectural elements (polygons/lines in facade metres with layer and id) to draw "
+    "into the DXF and export as GeoJSON and Shapefile."
 )
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
 @target_options
 @common_solve_options
-def command(
-    photo,
-    points_path,
-    lines_path,
-    pixels_path,
-    distances,
-    rectangle,
-    distances_path,
-    line_sigma_px,
-    check_path,
-    points_frame,
-    gsd,
-    extent,
-    interpolation,
-    antialias,
-    formats,
-    compress,
-    cog,
-    force,
-    no_dxf,
-    dxf_units,
-    dxf_absolute_image_path,
-    elements_path,
-    out_dir,
-    coords_path,
-    auto_targets,
-    seed_path,
-    marker_rule,
-    camera,
-    scale,
-    graphical_error_mm,
-    tolerance,
-    drop_outliers,
-    strict,
-):
+def command(photo, out_dir, strict, **params):
     """Rectify PHOTO onto the facade plane with one resampling.
 
     For every output pixel: facade X, Y -> inverse transform -> lens distortion -> photo
@@ -183,54 +202,36 @@ def command(
     lines (--lines with --distance or --rectangle) or from measured distances
     (--distances with --pixels).
     """
-    geometric = lines_path or distances_path
-    auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
+    points_path = params["points_path"]
+    geometric = params["lines_path"] or params["distances_path"]
+    auto = auto_targets_from(
+        points_path, params["coords_path"], params["auto_targets"], params["seed_path"], params["marker_rule"]
+    )
     if bool(points_path or auto) == bool(geometric):
         raise SettingsError(
             "give control points (--points, or --coords for targets measured on the photo) or, "
             "without coordinates, --lines or --distances (exactly one of them)"
         )
     elements = None
-    if elements_path:  # read first: a bad elements file fails before any work
-        elements = read_elements(elements_path)
+    if params["elements_path"]:  # read first: a bad elements file fails before any work
+        elements = read_elements(params["elements_path"])
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
-    raster = actions.RasterSettings(
-        gsd_m=gsd,
-        extent=parse_extent(extent),
-        interpolation=interpolation,
-        antialias=antialias,
-        formats=tuple(formats) or DEFAULT_FORMATS,
-        force=force,
-        dxf=not no_dxf,
-        dxf_units=dxf_units,
-        dxf_absolute_image_path=dxf_absolute_image_path,
-        compress=compress,
-        cog=cog,
+    raster = raster_settings(**params)
+    settings = SolveSettings.from_values(
+        scale=params["scale"],
+        graphical_error_mm=params["graphical_error_mm"],
+        tolerance=params["tolerance"],
+        drop_outliers=params["drop_outliers"],
     )
-    settings = SolveSettings(
-        scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance, drop_outliers=drop_outliers
-    )
-    geo_in = (
-        None
-        if points_path or auto
-        else actions.GeometricInputs(
-            pixels_path=pixels_path,
-            lines_path=lines_path,
-            distances=tuple(distances),
-            rectangle=rectangle,
-            distances_path=distances_path,
-            line_sigma_px=line_sigma_px,
-            check_path=check_path,
-        )
-    )
+    geo_in = None if points_path or auto else geometric_inputs(**params)
     # A colour JPEG is decoded after the solve, at the resolution the output needs
     # (actions.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
     inputs = actions.load_inputs(
         points_path,
-        camera,
+        params["camera"],
         image_path=photo,
-        points_frame=points_frame,
+        points_frame=params["points_frame"],
         decode_image=not is_colour_jpeg(photo),
         auto_targets=auto,
     )
@@ -247,9 +248,16 @@ def command(
             report = actions.rectify_image(
                 inputs, stage, raster, settings, geometric=geo_in, elements=elements, progress=progress
             )
-            if dxf_absolute_image_path and not no_dxf:
+            if raster.dxf and raster.dxf_absolute_image_path:
                 retarget_underlay(os.path.join(stage, f"{stem}.dxf"), stage, os.path.abspath(out_dir))
     print_solution(report)
+    print_raster(report, out_dir)
+    if strict and report["verdict"] == "fail":
+        sys.exit(1)
+
+
+def print_raster(report: dict, out_dir: str) -> None:
+    """The raster's size, GSD and extent, the source GSD over the facade and the files written."""
     r = report["raster"]
     click.echo(
         f"raster {r['width']}x{r['height']} px at {r['gsd_m'] * 1e3:.2f} mm, extent "
@@ -265,5 +273,3 @@ def command(
             f"{g['design_gsd_m'] * 1e3:.1f} mm"
         )
     click.echo(f"wrote {', '.join(r['files'])} to {out_dir}")
-    if strict and report["verdict"] == "fail":
-        sys.exit(1)

@@ -6,6 +6,8 @@ import click
 
 from rectify.batch.project import load_project
 from rectify.batch.runner import build_project_model
+from rectify.cli.options import enum_choice
+from rectify.model import ModelFormat, TextureFormat
 
 
 @click.command(short_help="Textured 3D model of the [building]: GLB, COLLADA (SketchUp), OBJ, 3D DXF, preview.")
@@ -22,7 +24,7 @@ from rectify.batch.runner import build_project_model
     "--format",
     "formats",
     multiple=True,
-    type=click.Choice(["glb", "dae", "obj", "dxf", "png"]),
+    type=enum_choice(ModelFormat),
     help="Outputs to write (repeatable; png is the preview). Default: all.",
 )
 @click.option(
@@ -36,7 +38,7 @@ from rectify.batch.runner import build_project_model
 )
 @click.option(
     "--texture-format",
-    type=click.Choice(["jpg", "png"]),
+    type=enum_choice(TextureFormat),
     default="jpg",
     show_default=True,
     help="Encoding of the texture images.",

@@ -2,10 +2,19 @@
 
 from __future__ import annotations
 
+import enum
+
 import click
 
 from rectify.errors import SettingsError
+from rectify.settings import PointsFrame
 from rectify.targets.run import AutoTargets
+
+
+def enum_choice(enum_cls: type[enum.StrEnum]) -> click.Choice:
+    """A click choice of the text values of ``enum_cls``, in the order of its members
+    (case-sensitive, as click's default)."""
+    return click.Choice(tuple(m.value for m in enum_cls))
 
 
 def parse_size(text: str | None) -> tuple[int, int] | None:
@@ -42,7 +51,49 @@ camera_option = click.option(
     "(preset:canon-eos-100d, preset:pentax-kx, preset:huawei-p20-pro, preset:xiaomi-mi-4k). "
     "Omitted: no distortion correction.",
 )
-scale_option = click.option("--scale", metavar="1:N", help="Scale of representation, e.g. 1:50.")
+
+
+def scale_option(help: str = "Scale of representation, e.g. 1:50."):
+    """--scale 1:N, the drawing scale."""
+    return click.option("--scale", metavar="1:N", help=help)
+
+
+def points_option(help: str, metavar: str = "CSV|.points"):
+    """--points, the control/check points file (``points_path``)."""
+    return click.option("--points", "points_path", metavar=metavar, help=help)
+
+
+def points_frame_option(help: str):
+    """--points-frame display|raw: the frame of the pixel coordinates (:class:`PointsFrame`)."""
+    return click.option(
+        "--points-frame",
+        type=enum_choice(PointsFrame),
+        default=PointsFrame.DISPLAY.value,
+        show_default=True,
+        help=help,
+    )
+
+
+def gsd_option(help: str):
+    """--gsd METRES, the output pixel size."""
+    return click.option("--gsd", type=float, metavar="METRES", help=help)
+
+
+def force_option(help: str = "Allow an output larger than the size limit."):
+    """--force, a flag."""
+    return click.option("--force", is_flag=True, help=help)
+
+
+def elements_option(help: str, metavar: str = "GEOJSON|SHP|DXF"):
+    """--elements, the architectural elements file (``elements_path``)."""
+    return click.option("--elements", "elements_path", metavar=metavar, help=help)
+
+
+def image_option(help: str, metavar: str):
+    """--image, an image file (``image_path``)."""
+    return click.option("--image", "image_path", metavar=metavar, help=help)
+
+
 graphical_error_option = click.option(
     "--graphical-error-mm",
     type=float,
@@ -65,7 +116,7 @@ strict_option = click.option("--strict", is_flag=True, help="Exit with code 1 wh
 
 def common_solve_options(fn):
     for option in reversed(
-        [camera_option, scale_option, graphical_error_option, tolerance_option, drop_outliers_option, strict_option]
+        [camera_option, scale_option(), graphical_error_option, tolerance_option, drop_outliers_option, strict_option]
     ):
         fn = option(fn)
     return fn

@@ -6,7 +6,14 @@ import os
 
 import click
 
-from rectify.cli.options import parse_extent
+from rectify.cli.options import (
+    force_option,
+    gsd_option,
+    parse_extent,
+    points_frame_option,
+    points_option,
+    scale_option,
+)
 from rectify.ortho.action import OrthoSettings, make_ortho, write_ortho
 
 
@@ -15,20 +22,12 @@ from rectify.ortho.action import OrthoSettings, make_ortho, write_ortho
 @click.option("--cloud", metavar="SCAN.las|.laz|.e57|.ply", help="Coloured point cloud of the facade.")
 @click.option("--photo", metavar="PHOTO", help="Photo that colours the mesh (needs --camera and --points).")
 @click.option("--camera", metavar="FILE|preset:NAME", help="Calibration of the photo.")
-@click.option(
-    "--points",
-    "points_path",
-    metavar="CSV",
-    help="3D points id,E,N,H[,x_px,y_px][,role]: control of the photo's pose (with pixels), the "
+@points_option(
+    "3D points id,E,N,H[,x_px,y_px][,role]: control of the photo's pose (with pixels), the "
     "plane's points, checks of the mesh's frame.",
+    metavar="CSV",
 )
-@click.option(
-    "--points-frame",
-    type=click.Choice(["display", "raw"]),
-    default="display",
-    show_default=True,
-    help="Frame of the pixel coordinates (as a viewer shows the photo, or the stored grid).",
-)
+@points_frame_option("Frame of the pixel coordinates (as a viewer shows the photo, or the stored grid).")
 @click.option(
     "--plane",
     metavar="P1,P2,P3",
@@ -37,8 +36,8 @@ from rectify.ortho.action import OrthoSettings, make_ortho, write_ortho
 )
 @click.option("--plane-from-points", is_flag=True, help="Facade plane fitted to the --points.")
 @click.option("--plane-fit", is_flag=True, help="Facade plane fitted to the mesh/cloud (the dominant wall).")
-@click.option("--gsd", type=float, metavar="METRES", help="Output pixel size in metres.")
-@click.option("--scale", metavar="1:N", help="Drawing scale: output GSD = design GSD (E_GR / 2).")
+@gsd_option("Output pixel size in metres.")
+@scale_option("Drawing scale: output GSD = design GSD (E_GR / 2).")
 @click.option(
     "--graphical-error-mm",
     type=float,
@@ -56,7 +55,7 @@ from rectify.ortho.action import OrthoSettings, make_ortho, write_ortho
     help="Cloud: fill holes up to about twice this many pixels wide (0: none).",
 )
 @click.option("--no-visibility", is_flag=True, help="Mesh + photo: skip the visibility test (for comparison).")
-@click.option("--force", is_flag=True, help="Allow an output larger than the size limit.")
+@force_option()
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
 def command(
     mesh,

@@ -12,7 +12,7 @@ from rectify.tolerance import gsd_look_angle_m, plan
 
 @click.command(short_help="Plan a survey: E_GR, design GSD, maximum shooting distance.")
 @camera_option
-@scale_option
+@scale_option()
 @graphical_error_option
 @click.option(
     "--look-angle",

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import click
 
+from rectify.cli.options import elements_option, enum_choice, image_option, scale_option
 from rectify.formats import read_elements
+from rectify.paper import PaperOrientation
 from rectify.writers.sheet.pdf import sheet_from_report
 
 
@@ -13,21 +15,16 @@ from rectify.writers.sheet.pdf import sheet_from_report
 @click.option("--paper", default="A3", show_default=True, metavar="A0..A4|WxHmm", help="Paper size.")
 @click.option(
     "--orientation",
-    type=click.Choice(["auto", "landscape", "portrait"]),
+    type=enum_choice(PaperOrientation),
     default="auto",
     show_default=True,
     help="auto: the one needing fewer sheets.",
 )
-@click.option("--scale", metavar="1:N", help="Drawing scale (default: the report's).")
-@click.option("--elements", "elements_path", metavar="GEOJSON|SHP|DXF", help="Elements to draw, with their ids.")
+@scale_option("Drawing scale (default: the report's).")
+@elements_option("Elements to draw, with their ids.")
 @click.option("--project", default="", help="Project name for the title block (default: the report's).")
 @click.option("--facade", default=None, help="Facade name for the title block (default: the report's stem).")
-@click.option(
-    "--image",
-    "image_path",
-    metavar="PNG|JPEG|TIF",
-    help="The rectified image (default: the one listed in the report, beside it).",
-)
+@image_option("The rectified image (default: the one listed in the report, beside it).", metavar="PNG|JPEG|TIF")
 @click.option(
     "--exaggeration",
     type=float,

@@ -7,7 +7,14 @@ import sys
 import click
 
 from rectify.actions import load_inputs, solve_photo
-from rectify.cli.options import auto_targets_from, common_solve_options, parse_size, target_options
+from rectify.cli.options import (
+    auto_targets_from,
+    common_solve_options,
+    image_option,
+    parse_size,
+    points_option,
+    target_options,
+)
 from rectify.cli.output import print_solution
 from rectify.errors import SettingsError
 from rectify.report import solve_report
@@ -16,16 +23,19 @@ from rectify.writers.report_json import write_report_json
 
 
 @click.command(short_help="Fit the transform from control points; print residuals and verdict.")
-@click.option(
-    "--points",
-    "points_path",
-    metavar="CSV|.points",
-    help="Control/check points: CSV id,x_px,y_px,X,Y[,role,sigma_px,sigma_m] "
-    "(or E,N,H instead of X,Y), or a QGIS .points file.",
+@points_option(
+    "Control/check points: CSV id,x_px,y_px,X,Y[,role,sigma_px,sigma_m] "
+    "(or E,N,H instead of X,Y), or a QGIS .points file."
 )
-@click.option("--image", "image_path", metavar="PHOTO", help="The photo (for its size and EXIF orientation).")
+@image_option("The photo (for its size and EXIF orientation).", metavar="PHOTO")
 @click.option("--size", metavar="WxH", help="Photo size in pixels when the photo itself is not given.")
-@click.option("--gsd", type=float, metavar="METRES", help="GSD a 'K gsd' tolerance refers to (default E_GR / 2).")
+@click.option(
+    "--reference-gsd",
+    type=float,
+    metavar="METRES",
+    help="GSD a 'K gsd' tolerance refers to (default E_GR / 2).",
+)
+@click.option("--gsd", "old_gsd", type=float, hidden=True, help="The old spelling of --reference-gsd.")
 @click.option("--locate", "locate_path", metavar="CSV", help="CSV id,x_px,y_px of photo pixels to map to X, Y.")
 @click.option("--json", "json_path", metavar="REPORT.json", help="Write the full report as JSON.")
 @target_options
@@ -34,7 +44,8 @@ def command(
     points_path,
     image_path,
     size,
-    gsd,
+    reference_gsd,
+    old_gsd,
     locate_path,
     json_path,
     coords_path,
@@ -55,8 +66,17 @@ def command(
     verdict. Exit code 0 on success (also for a 'fail' verdict unless --strict), 2 for
     bad input.
     """
-    settings = SolveSettings(
-        scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance, gsd_m=gsd, drop_outliers=drop_outliers
+    if old_gsd is not None:
+        if reference_gsd is not None:
+            raise SettingsError("--gsd is the old spelling of --reference-gsd: give --reference-gsd only")
+        click.echo("rectify solve: --gsd is now --reference-gsd; the old spelling will go", err=True)
+        reference_gsd = old_gsd
+    settings = SolveSettings.from_values(
+        scale=scale,
+        graphical_error_mm=graphical_error_mm,
+        tolerance=tolerance,
+        gsd_m=reference_gsd,
+        drop_outliers=drop_outliers,
     )
     auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
     if points_path is None and auto is None:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import click
 
-from rectify.cli.options import camera_option
+from rectify.cli.options import camera_option, enum_choice, points_frame_option
 from rectify.targets.coded import parse_targets_spec
-from rectify.targets.measure import KIND_CHOICES, TargetSettings
+from rectify.targets.measure import TargetKind, TargetSettings
 from rectify.targets.preview import write_preview
 from rectify.targets.run import measure_photo, result_in_frame
 from rectify.targets.write import table_lines, write_points
@@ -38,7 +38,7 @@ from rectify.targets.write import table_lines, write_points
 )
 @click.option(
     "--kind",
-    type=click.Choice(KIND_CHOICES),
+    type=enum_choice(TargetKind),
     default="auto",
     show_default=True,
     help="Uncoded targets: quadrant (checker) or circle (disc on a ring); auto tells them apart.",
@@ -55,13 +55,9 @@ from rectify.targets.write import table_lines, write_points
     metavar="METRES",
     help="Radius of the uncoded targets' disc, metres (default: measured at the seeds).",
 )
-@click.option(
-    "--points-frame",
-    type=click.Choice(["display", "raw"]),
-    default="display",
-    show_default=True,
-    help="Frame of the seed pixels and of the written points: as a viewer shows the photo "
-    "(EXIF orientation applied) or the stored pixel grid.",
+@points_frame_option(
+    "Frame of the seed pixels and of the written points: as a viewer shows the photo "
+    "(EXIF orientation applied) or the stored pixel grid."
 )
 @click.option(
     "-o",

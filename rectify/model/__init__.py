@@ -23,10 +23,29 @@ Importing this package is cheap: the exporters (and pycollada, ezdxf) load when 
 
 from __future__ import annotations
 
+import enum
 import importlib
 import os
 
 from rectify.errors import SettingsError
+
+
+class ModelFormat(enum.StrEnum):
+    """Files of the 3D model: glTF binary, COLLADA (SketchUp), OBJ, 3D DXF, the preview PNG."""
+
+    GLB = "glb"
+    DAE = "dae"
+    OBJ = "obj"
+    DXF = "dxf"
+    PNG = "png"
+
+
+class TextureFormat(enum.StrEnum):
+    """Encoding of the model's texture images."""
+
+    JPG = "jpg"
+    PNG = "png"
+
 
 #: extension -> (module, function); the registry of exporters.
 EXPORTERS = {
@@ -36,7 +55,7 @@ EXPORTERS = {
     "dxf": ("rectify.model.dxf3d", "export_dxf"),
     "png": ("rectify.model.preview", "export_preview"),
 }
-DEFAULT_FORMATS = ("glb", "dae", "obj", "dxf", "png")
+DEFAULT_FORMATS = tuple(m.value for m in ModelFormat)
 
 
 def exporter(ext: str):

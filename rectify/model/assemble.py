@@ -42,6 +42,7 @@ from affine import Affine
 from rectify.errors import SettingsError
 from rectify.geometry import signed_area
 from rectify.grid import OutputGrid
+from rectify.model import TextureFormat
 from rectify.model.building import Building, check_wall_plane, fit_footprint, point_on_plane, triangulate
 from rectify.model.raster import GREY_BGR, FacadeRaster, as_facade_raster
 
@@ -394,7 +395,7 @@ def build_model(
     missing : "error" (default) raises SettingsError for a facade without raster;
         "grey" makes its wall grey with a warning (a batch where one facade failed).
     """
-    if texture_format not in ("jpg", "png"):
+    if texture_format not in set(TextureFormat):
         raise SettingsError(f"texture format must be 'jpg' or 'png', got {texture_format!r}")
     if not (isinstance(max_texture_px, int) and max_texture_px >= 16):
         raise SettingsError(f"max_texture_px must be an integer >= 16, got {max_texture_px!r}")

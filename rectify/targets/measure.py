@@ -24,6 +24,7 @@ found (used), suspect, or rejected with a reason.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from dataclasses import dataclass
 
@@ -53,7 +54,15 @@ from rectify.targets.records import (
 )
 from rectify.targets.sampling import to_gray
 
-KIND_CHOICES = ("auto", "quadrant", "circle")
+
+class TargetKind(enum.StrEnum):
+    """Uncoded targets: "auto" (told apart per target), "quadrant" (checker) or "circle" (disc on a ring)."""
+
+    AUTO = "auto"
+    QUADRANT = "quadrant"
+    CIRCLE = "circle"
+
+
 #: Precision given to a seed that cannot be refined onto a target (a hand mark), pixels.
 HAND_SIGMA_PX = 0.5
 
@@ -80,8 +89,8 @@ class TargetSettings:
     max_window_px: float = 150.0
 
     def __post_init__(self):
-        if self.kind not in KIND_CHOICES:
-            raise SettingsError(f"target kind {self.kind!r}: use one of {', '.join(KIND_CHOICES)}")
+        if self.kind not in set(TargetKind):
+            raise SettingsError(f"target kind {self.kind!r}: use one of {', '.join(TargetKind)}")
         if self.target_radius_m is not None and not (self.target_radius_m > 0 and math.isfinite(self.target_radius_m)):
             raise SettingsError(f"target size must be a positive length in metres, got {self.target_radius_m}")
 

@@ -76,6 +76,7 @@ from rectify.formats.dxf_xdata import (
 from rectify.formats.photo import read_header
 from rectify.grid import OutputGrid
 from rectify.report import report_points
+from rectify.settings import DxfVersion
 from rectify.writers.numbers import millimetres
 
 _LAYER_COLOURS = {
@@ -91,7 +92,7 @@ _ELEMENT_COLOURS = (140, 4, 210, 92, 232, 172, 52, 112, 190, 62)  # none of the 
 FAIL_COLOUR = 30  # orange: a point over tolerance
 #: units -> ($INSUNITS code, drawing units per metre)
 UNITS = {"m": (6, 1.0), "mm": (4, 1000.0)}
-DXF_VERSIONS = ("R2010", "R2013", "R2018")
+DXF_VERSIONS = tuple(m.value for m in DxfVersion)
 # Paper sizes in millimetres at the drawing scale.
 _TEXT_MM, _LABEL_MM, _MARK_MM, _GAP_MM = 2.5, 2.0, 1.5, 10.0
 

@@ -27,7 +27,7 @@ from rectify.app.ui.session import LOUPE_PX, camera_of, message, set_rows, ss
 from rectify.errors import RectifyError
 from rectify.formats.photo import display_to_raw, raw_to_display
 from rectify.targets.coded import parse_targets_spec
-from rectify.targets.measure import KIND_CHOICES, TargetSettings, measure_targets
+from rectify.targets.measure import TargetKind, TargetSettings, measure_targets
 from rectify.targets.records import FOUND, SUSPECT, TargetCoord
 
 NOT_FOUND = "not found"
@@ -261,7 +261,7 @@ def section_targets(f: dict, pdata: dict) -> None:
             key=f"targets_dict_{f['id']}",
         )
         dictionary = coded.split(": ", 1)[1] if coded.startswith("coded: ") else None
-        kind = c2.selectbox("Uncoded kind", list(KIND_CHOICES), key=f"targets_kind_{f['id']}")
+        kind = c2.selectbox("Uncoded kind", [k.value for k in TargetKind], key=f"targets_kind_{f['id']}")
         rule = c3.text_input(
             "Point id of marker",
             value="",
