@@ -7,7 +7,8 @@ import os
 
 import pytest
 
-from rectify.batch.project import _PROJECT_KEYS, SCHEMA_MARKDOWN, check_facade_id, load_project, schema_markdown
+from rectify.batch.project import _PROJECT_KEYS, check_facade_id, load_project
+from rectify.batch.project_file import SCHEMA_MARKDOWN, schema_markdown
 from rectify.errors import InputFileError, RectifyError, SettingsError
 from rectify.settings import SolveSettings
 
@@ -67,8 +68,8 @@ def refused(root, text, exc=SettingsError):
 def test_minimal_issue_example(root, tmp_path_factory, monkeypatch):
     monkeypatch.chdir(tmp_path_factory.mktemp("elsewhere"))  # paths are relative to the file, not the cwd
     p = load_project(write(root, MINIMAL))
-    assert p.settings.name == "Case study" and p.settings.scale == "1:50"
-    assert p.settings.tolerance == "egr" and p.settings.graphical_error_mm == 0.2
+    assert p.settings.name == "Case study" and p.settings.solve.scale == "1:50"
+    assert p.settings.solve.tolerance == "egr" and p.settings.solve.graphical_error_mm == 0.2
     assert p.settings.output == str(root / "rectified")
     assert p.path == str(root / "project.toml") and p.root == str(root)
     (cam,) = p.cameras
@@ -138,9 +139,10 @@ camera = "b"
     )
     s = p.settings
     assert s.name == "project"  # default: the file's stem
-    assert (s.scale, s.graphical_error_mm, s.tolerance, s.gsd_m) == ("100", 0.1, "0.012", 0.004)
-    assert (s.interpolation, s.antialias, s.formats, s.dxf) == ("lanczos", "off", ("tif", "png"), False)
-    assert (s.drop_outliers, s.alpha, s.points_frame, s.margin, s.allow_large) == (True, 0.01, "raw", 0.0, True)
+    v, r = s.solve, s.raster
+    assert (v.scale, v.graphical_error_mm, v.tolerance, r.gsd_m) == ("100", 0.1, "0.012", 0.004)
+    assert (r.interpolation, r.antialias, s.formats, s.dxf) == ("lanczos", "off", ("tif", "png"), False)
+    assert (v.drop_outliers, v.alpha, s.points_frame, r.margin, r.force) == (True, 0.01, "raw", 0.0, True)
     assert s.output == os.path.normpath(str(root / ".." / "out"))
     assert [c.spec for c in p.cameras] == ["preset:pentax-kx", str(root / "cam2.yml")]
     south, east = p.facades
@@ -162,7 +164,7 @@ camera = "b"
         True,
     )
     assert p.raster_settings(east).gsd_m == 0.004 and p.raster_settings(east).extent is None
-    assert p.settings.solve_settings() == SolveSettings(
+    assert p.settings.solve == SolveSettings(
         scale="100", graphical_error_mm=0.1, tolerance="0.012", drop_outliers=True, alpha=0.01
     )
     # Without formats the defaults of `rectify image` apply.
@@ -178,7 +180,7 @@ camera = "b"
 def test_frozen(root):
     p = load_project(write(root, MINIMAL))
     with pytest.raises(dataclasses.FrozenInstanceError):
-        p.settings.scale = "1:10"
+        p.settings.solve = SolveSettings(scale="1:10")
     with pytest.raises(dataclasses.FrozenInstanceError):
         p.facades[0].id = "x"
 

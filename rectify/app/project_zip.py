@@ -323,10 +323,10 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
     project = new_project(s.name)
     project["settings"].update(
         {
-            "scale": s.scale,
-            "graphical_error_mm": s.graphical_error_mm,
-            "tolerance": s.tolerance,
-            "gsd_m": s.gsd_m,
+            "scale": s.solve.scale,
+            "graphical_error_mm": s.solve.graphical_error_mm,
+            "tolerance": s.solve.tolerance,
+            "gsd_m": s.raster.gsd_m,
             "formats": list(s.formats or ("tif", "jpg")),
         }
     )

@@ -250,7 +250,7 @@ def live_geometric(f: dict):
             "exif_orientation": f.get("orientation", 1),
             "points_frame": "display",
         }
-        sol, report, _ = geo.solve_geometric(f, camera_of(f), SolveSettings(**settings_kwargs(f)), info)
+        sol, report, _ = geo.solve_geometric(f, camera_of(f), SolveSettings.from_values(**settings_kwargs(f)), info)
     except RectifyError as e:
         return None, None, [], None, geo.app_words(e)
     except Exception as e:  # a bug must not lose the page (and the half-done facade)

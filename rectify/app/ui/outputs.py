@@ -126,13 +126,13 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     )
     raster = RasterSettings(gsd_m=gsd, extent=extent, formats=tuple(formats))
     if geometric:
-        settings, gsd_r = raster_solve_settings(raster, SolveSettings(**kw))
+        settings, gsd_r = raster_solve_settings(raster, SolveSettings.from_values(**kw))
         sol, _, extra = solve_geometric(f, inputs.camera, settings, inputs.image_info)
         report = rectify_solution(inputs, sol, out, raster, gsd_r, stem=f["id"], extra_report=extra)
         # the solved points (virtual control points of the lines, trilaterated marks), as displayed
         disp_rows = sup.rows_from_pointset(sol.points, f.get("orientation", 1), f.get("raw_size"), "raw")
     else:
-        report = rectify_photo(inputs, out, raster, SolveSettings(**kw), stem=f["id"])
+        report = rectify_photo(inputs, out, raster, SolveSettings.from_values(**kw), stem=f["id"])
         disp_rows = [r for r in f["rows"] if sup.is_complete(r)]
     names = list(report["raster"]["files"])
     notes += write_dxf(f, report, out)

@@ -161,7 +161,7 @@ def plan_panel(camera) -> None:
         st.info("Set the drawing scale in the sidebar to see the planned GSD and tolerance.")
         return
     with shown_errors("Scale"):
-        settings = SolveSettings(**s)
+        settings = SolveSettings.from_values(**s)
         tol = settings.tolerance_m()
         cols = st.columns(2) + st.columns(2)
         cols[0].metric("Graphical error E_GR", f"{settings.egr_m() * 1e3:.1f} mm")
@@ -330,7 +330,7 @@ def live_solution(f: dict):
         "exif_orientation": f.get("orientation", 1),
         "points_frame": "display",
     }
-    sol = solve(ps, camera, tuple(f["raw_size"]), SolveSettings(**settings_kwargs(f)), image_info=info)
+    sol = solve(ps, camera, tuple(f["raw_size"]), SolveSettings.from_values(**settings_kwargs(f)), image_info=info)
     return sol, solve_report(sol), notes
 
 
