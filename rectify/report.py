@@ -422,17 +422,17 @@ def project_report(run) -> dict:
     p = run.project
     rows = [facade_row(f, r) for f, r in zip(p.facades, run.results)]
     count = lambda key, val: sum(1 for row in rows if row[key] == val)  # noqa: E731
-    s = p.settings
+    s = p.settings.solve
     return {
         "rectify_version": __version__,
         "created": _now(),
         "project": {
-            "name": s.name,
+            "name": p.settings.name,
             "file": p.path,
             "scale": s.scale,
             "tolerance": s.tolerance,
             "graphical_error_mm": s.graphical_error_mm,
-            "gsd_m": s.gsd_m,
+            "gsd_m": p.settings.raster.gsd_m,
         },
         "out_dir": run.out_dir,
         "summary": {

@@ -148,7 +148,8 @@ def _positive_length(value, option: str) -> float:
 
 @dataclass(frozen=True)
 class SolveSettings:
-    """Options of a solve, as given on the command line or in a project file.
+    """Options of a solve, as given on the command line, in a project file or in the app
+    (all three make them with :meth:`from_values`).
 
     scale : "1:N" drawing scale (or the number N), or None (then no graphical-error tolerance)
     graphical_error_mm : drawing error per mm of paper, 0.1-0.2 (E_GR = this x N)
@@ -203,8 +204,8 @@ class SolveSettings:
         tolerance : "egr", "2.5gsd", "12mm", "0.012", or a number in metres (kept as its text)
         gsd_m : metres, a number or its text; alpha : a number or its text
 
-        The scale and the tolerance rule are parsed here, so a bad value raises
-        SettingsError before any file is read.
+        Numbers given as text are read here; the scale and the tolerance rule are parsed as
+        the settings are made, so a bad value raises SettingsError before any file is read.
         """
         given = dict(
             scale=_as_text(scale),

@@ -316,6 +316,22 @@ def test_settings_are_checked_when_made():
         SolveSettings().for_raster(RasterSettings())
 
 
+def test_solve_settings_from_values_one_constructor():
+    """CLI, project file and app make SolveSettings alike: None is the default, numbers given as
+    text are read, a number as scale or tolerance is kept as its text (as a project file gives it)."""
+    assert SolveSettings.from_values() == SolveSettings()
+    assert SolveSettings.from_values(scale=None, graphical_error_mm=None, tolerance=None) == SolveSettings()
+    s = SolveSettings.from_values(scale=100, graphical_error_mm="0.1", tolerance=0.012, gsd_m="0.004", alpha="0.01")
+    assert s == SolveSettings(scale="100", graphical_error_mm=0.1, tolerance="0.012", gsd_m=0.004, alpha=0.01)
+    assert SolveSettings.from_values(scale="1:50", tolerance="2.5gsd").tolerance_m() == pytest.approx(0.0125)
+    with pytest.raises(SettingsError, match="--graphical-error-mm 'x'"):
+        SolveSettings.from_values(graphical_error_mm="x")
+    with pytest.raises(SettingsError, match="scale"):
+        SolveSettings.from_values(scale="1:x")
+    with pytest.raises(SettingsError, match="--reference-gsd"):
+        SolveSettings.from_values(gsd_m=-1.0)
+
+
 def test_write_products_leaves_the_report_it_is_given(tmp_path):
     cam, shot = scene()
     sol = solve(

@@ -161,7 +161,6 @@ def _inside(path: str, folder: str) -> bool:
     return os.path.commonpath([path, folder]) == folder
 
 
-
 # ---------------------------------------------------------------------------- strict tables
 _REQUIRED = object()
 
