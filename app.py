@@ -1,6 +1,6 @@
 """rectify in the browser: ``streamlit run app.py``.
 
-A thin layer over the library (DESIGN.md): it keeps the facades of a project in the
+A thin layer over the library (docs/ARCHITECTURE.md): it keeps the facades of a project in the
 session, shows them, and calls one library function per action. This script only lays
 out the page; its sections are renderers in the rectify package:
 

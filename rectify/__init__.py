@@ -1,7 +1,7 @@
 """rectify: metric photo-planes of building facades from single photos.
 
 Data flows one way: load -> camera -> estimate -> quality -> resample -> writers.
-See DESIGN.md in the shared folder and the README for conventions.
+See docs/ARCHITECTURE.md for the rooms and the conventions, and the README for the commands.
 """
 
 from __future__ import annotations

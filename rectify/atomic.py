@@ -2,7 +2,7 @@
 
 An interrupted run (exception, Ctrl-C, a full disk) must never leave a half-written
 GeoTIFF or report where a user or a CAD program would take it for a finished one
-(DESIGN.md, "Files and errors"). Every writer of rectify therefore writes to a
+(docs/ARCHITECTURE.md, "Conventions"). Every writer of rectify therefore writes to a
 temporary file in the *same folder* as the target -- so that the final
 ``os.replace`` is an atomic rename on one file system -- and renames it only
 when the write has succeeded.

@@ -1,6 +1,6 @@
 """The camera model: Brown distortion in OpenCV form, plus an r^8 term and skew.
 
-Pixel conventions (see DESIGN.md):
+Pixel conventions (see docs/ARCHITECTURE.md):
 
 - **photo pixels** ``(u, v)``: the raw sensor frame, u to the right, v down, the centre
   of the top-left pixel is (0, 0) (OpenCV).

@@ -1,6 +1,6 @@
 """The output raster grid of a rectified facade, and the automatic extent.
 
-Conventions (DESIGN.md, "Coordinate conventions"):
+Conventions (docs/ARCHITECTURE.md, "Conventions"):
 
 - Facade (X, Y) in metres, X to the right along the facade, Y up.
 - The grid is one :class:`affine.Affine`, ``transform = Affine.translation(X_left, Y_top)

@@ -1,6 +1,6 @@
 """Control points: photo pixels paired with facade coordinates (the data model).
 
-Conventions (DESIGN.md):
+Conventions (docs/ARCHITECTURE.md):
 
 - photo pixels (u, v) = columns ``x_px, y_px``: u right, v down, the *centre* of the
   top-left pixel is (0, 0) (OpenCV), in the frame of the photo the points were marked on;

@@ -54,7 +54,7 @@ class OutputFormat(enum.StrEnum):
 
 
 class Compression(enum.StrEnum):
-    """GeoTIFF compression (:data:`rectify.writers.geotiff.COMPRESSIONS`; README, issue 15)."""
+    """GeoTIFF compression (:data:`rectify.writers.geotiff.COMPRESSIONS`; the README's table)."""
 
     DEFLATE = "deflate"
     LZW = "lzw"

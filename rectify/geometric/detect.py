@@ -1,4 +1,4 @@
-"""Propose facade lines from detected line segments (issue 8), for :func:`rectify.geometric.solve_from_lines`.
+"""Propose facade lines from detected line segments, for :func:`rectify.geometric.solve_from_lines`.
 
 Pipeline (:func:`line_proposal`; :func:`propose_lines` returns only the lines):
 
@@ -344,7 +344,7 @@ def line_proposal(
     (vh, inh, resh), (vv, inv_, resv) = _two_families(
         seg, length, cam, max_residual_px, orientation, np.random.default_rng(seed), fail, (w_img, h_img)
     )
-    # LSD and the joint lines may reach past the frame; rectify image refuses such ends (issue 15)
+    # LSD and the joint lines may reach past the frame; rectify image refuses such ends
     seg = clip_to_photo(seg, w_img, h_img, cam)
     length = np.nan_to_num(np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]), nan=0.0)
     inh, inv_ = inh & (length >= min_len), inv_ & (length >= min_len)

@@ -1,4 +1,4 @@
-"""Textured 3D building model: rectified facades assembled on the footprint (issue 6).
+"""Textured 3D building model: rectified facades assembled on the footprint.
 
 Library entry points (the CLI ``rectify model`` and ``rectify batch`` call these):
 

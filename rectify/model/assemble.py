@@ -1,6 +1,6 @@
 """Assemble rectified facades on the building footprint into a textured 3D model.
 
-Coordinates: site (E, N, Z) metres, Z up (DESIGN.md). Exporters convert (glTF to Y-up)
+Coordinates: site (E, N, Z) metres, Z up (docs/ARCHITECTURE.md). Exporters convert (glTF to Y-up)
 and subtract :attr:`Model.origin`; nothing here does.
 
 Every surface (a wall or the roof) is a planar polygon given in its own facade system

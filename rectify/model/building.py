@@ -1,6 +1,6 @@
 """The ``[building]`` table of a project file: footprint, height, walls, roof.
 
-Conventions (DESIGN.md, "Coordinate conventions"):
+Conventions (docs/ARCHITECTURE.md, "Conventions"):
 
 - Site / plan: (E, N) metres, Z up. The footprint lies at ``Z = base`` (default 0).
 - Footprint corners are counter-clockwise seen from above, so walking from corner i to

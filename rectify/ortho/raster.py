@@ -11,7 +11,7 @@ the raster plane). Two uses:
   the attribute (1/z, not z, is affine in the image of a plane: perspective-correct);
   the largest w is the nearest surface.
 
-Pixel centres are at integer (col, row), as for photo pixels (DESIGN.md). A centre on a
+Pixel centres are at integer (col, row), as for photo pixels (docs/ARCHITECTURE.md). A centre on a
 shared edge belongs to both triangles (the max decides). Triangles seen edge-on (zero
 area in the raster) cover nothing.
 

@@ -10,7 +10,7 @@ For every output pixel centre (col, row) of an :class:`~rectify.grid.OutputGrid`
 The photo is never undistorted to an intermediate image and warped again (two
 interpolations blur, and cost twice the time).
 
-Fast path (DESIGN.md, "OpenCV 5"): the whole chain for one tile is one call of
+Fast path (OpenCV 5): the whole chain for one tile is one call of
 ``cv2.initUndistortRectifyMap``. Its documented algorithm for a destination pixel (c, r):
 
     (x, y) = newK^-1 (c, r, 1);  (X, Y, W) = R^-1 (x, y, 1);  x' = X/W, y' = Y/W

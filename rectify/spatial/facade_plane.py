@@ -2,7 +2,7 @@
 
 In the field, points are measured with a total station in one 3D system for the whole
 building: (E, N, H) in metres, H up. Each facade needs its own 2D system (X, Y) in metres,
-X to the right along the facade *as seen from outside*, Y up (see DESIGN.md). This module
+X to the right along the facade *as seen from outside*, Y up (see docs/ARCHITECTURE.md). This module
 fits the plane through a facade's surveyed points and defines that system:
 
 - the plane is the total-least-squares plane: the right singular vector of the centred

@@ -1,6 +1,6 @@
 """Camera pose of a photo: from the fitted homography (calibrated camera) or by resection.
 
-Frames (DESIGN.md):
+Frames (docs/ARCHITECTURE.md):
 
 - **facade frame** (X, Y, Z): metres, X right along the facade as seen from outside, Y up,
   Z = distance from the facade plane along its normal, positive towards the viewer

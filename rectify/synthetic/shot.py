@@ -2,7 +2,7 @@
 pinhole + Brown camera, the rendered photo, the exact homography, the exact ground
 sample distance, control-point files and ready-made scenes.
 
-Conventions (DESIGN.md):
+Conventions (docs/ARCHITECTURE.md):
 
 - facade (X, Y): metres, X right as seen from outside, Y up; the facade is the plane
   Z = 0 and the camera stands outside it, at Z > 0 (+Z points toward the camera).

@@ -1,7 +1,7 @@
 """Synthetic facade textures with survey targets at known metres, and the target finder
 (part of :mod:`rectify.synthetic`).
 
-Conventions (DESIGN.md):
+Conventions (docs/ARCHITECTURE.md):
 
 - facade (X, Y): metres, X right as seen from outside, Y up; the facade is the plane
   Z = 0 and the camera stands outside it, at Z > 0 (+Z points toward the camera).

@@ -1,4 +1,4 @@
-"""Automatic measurement of survey targets on a photo (issue 13).
+"""Automatic measurement of survey targets on a photo.
 
 - :mod:`rectify.targets.coded` -- ArUco / AprilTag markers, found and identified with no seed;
 - :mod:`rectify.targets.quadrant` -- quadrant (checker) targets: saddle point and precision;

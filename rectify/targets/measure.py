@@ -1,6 +1,6 @@
 """Measure every target of a coordinate list on one photo, with no click or four.
 
-The loop (issue 13):
+The loop:
 
 1. Coded markers (``dictionary``) are found and identified over the whole photo; seeds
    (hand-marked pixels) are refined onto the target under them. Together they must be at

@@ -1,6 +1,6 @@
 """DXF photo-plane drawings of a rectified facade (ezdxf).
 
-What :func:`write_facade_dxf` draws, in facade coordinates (X right, Y up; DESIGN.md):
+What :func:`write_facade_dxf` draws, in facade coordinates (X right, Y up; docs/ARCHITECTURE.md):
 
 - ``$INSUNITS`` 6 (metres, default) or 4 (millimetres), ``$MEASUREMENT`` 1 (metric).
   In millimetres *everything* is multiplied by 1000 at the one place coordinates are

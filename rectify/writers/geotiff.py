@@ -1,9 +1,9 @@
 """GeoTIFF writer for rectified facades, tile by tile, in facade metres.
 
-What is written (measured choices, see ``bench/`` and issue 3):
+What is written (measured choices, see ``bench/``):
 
 - Tiled 512 x 512, ``NUM_THREADS=ALL_CPUS``, ``BIGTIFF=IF_SAFER``; compression
-  (:data:`COMPRESSIONS`, issue 15) by default ``COMPRESS=DEFLATE``, ``ZLEVEL=1``,
+  (:data:`COMPRESSIONS`) by default ``COMPRESS=DEFLATE``, ``ZLEVEL=1``,
   ``PREDICTOR=2``: as fast as ZSTD level 1 and readable by every TIFF reader
   (OpenCV's wheels, Pillow, Photoshop and CAD programs cannot read ZSTD). ``lzw``
   (+ predictor) is the oldest lossless choice, ``zstd`` the smallest and fastest for
@@ -19,7 +19,7 @@ What is written (measured choices, see ``bench/`` and issue 3):
   255 / 65535 = valid). Colour values are 0 where alpha is 0. ``float32`` data gets
   no alpha band but ``nodata = NaN``.
 - Transform: ``grid.transform`` (corner of the top-left pixel, facade metres,
-  facade-up is north-up; DESIGN.md).
+  facade-up is north-up; docs/ARCHITECTURE.md).
 - CRS: a local engineering CRS, WKT
   ``LOCAL_CS["<name>",LOCAL_DATUM["facade plane",0],UNIT["metre",1],AXIS["X",EAST],AXIS["Y",NORTH]]``.
   GDAL stores it as a user-defined GeoTIFF model with the name as citation and metre
@@ -70,7 +70,7 @@ _CREATION_OPTIONS = dict(
     interleave="band",
 )
 
-#: GDAL creation options of each ``compress`` choice (issue 15 measured them on 40 MP RGB).
+#: GDAL creation options of each ``compress`` choice (measured on 40 MP RGB, see the README).
 COMPRESSIONS: dict[str, dict[str, str | int]] = {
     "deflate": dict(compress="DEFLATE", zlevel=1, predictor=2),
     "lzw": dict(compress="LZW", predictor=2),

@@ -6,7 +6,7 @@ the GIL (GDAL and OpenCV work in C++ threads). So:
 
 - :func:`write_resampled` opens the GeoTIFF *before* resampling and hands it each band of
   output rows as soon as the resampler has filled it: DEFLATE of band k runs in a thread
-  while band k + 1 is resampled (issue 15, section 4);
+  while band k + 1 is resampled (measured in bench/);
 - :func:`write_products` (the data already in memory, e.g. a mosaic) writes the GeoTIFF in
   a thread;
 - either way the PNG/JPEG views are encoded in a thread while the reports are written in

@@ -1,4 +1,4 @@
-"""The app's "Measure all targets" (issue 13): measure, review, accept or reject.
+"""The app's "Measure all targets": measure, review, accept or reject.
 
 Plain functions (no Streamlit) run the library's automatic measurement
 (:func:`rectify.targets.measure.measure_targets`) on the current facade -- the photo in

@@ -2,7 +2,7 @@
 
 Paper coordinates are millimetres with the origin at the bottom-left corner of the sheet,
 x to the right and y up (PDF's convention, in mm instead of points). Facade coordinates
-are metres, X right and Y up (DESIGN.md). At a drawing scale 1:N one facade metre is
+are metres, X right and Y up (docs/ARCHITECTURE.md). At a drawing scale 1:N one facade metre is
 exactly ``1000 / N`` mm on paper; nothing here ever changes that factor: a facade that
 does not fit the drawing area at 1:N is split over several sheets (:func:`tile_facade`).
 

@@ -1,10 +1,10 @@
-"""The drawing sheet of a rectified facade at a stated scale, as PDF (issue 15).
+"""The drawing sheet of a rectified facade at a stated scale, as PDF.
 
 ``write_sheet_pdf`` draws, per sheet (:mod:`rectify.writers.sheet.layout` splits a facade
 that does not fit into numbered sheets; it is never shrunk):
 
 - the rectified image at true scale: one facade metre is exactly ``1000 / N`` mm on paper.
-  The image is placed by its pixel-corner extent (DESIGN.md: the grid's ``Affine``), so
+  The image is placed by its pixel-corner extent (the grid's ``Affine``, docs/ARCHITECTURE.md), so
   a pixel is ``gsd * 1000 / N`` mm wide;
 - a vector overlay (not in the image): grid crosses and labelled ticks in facade metres,
   control and check symbols with ids, residual vectors at a stated exaggeration, drawn
