@@ -90,7 +90,7 @@ def _id_list(ids: Sequence[str] | None, n: int) -> list[str]:
 
 
 def _names(ids: Sequence[str], mask) -> str:
-    return ", ".join(str(ids[i]) for i in np.flatnonzero(mask))
+    return ", ".join(str(ids[int(i)]) for i in np.flatnonzero(mask))
 
 
 def hartley_normalisation(pts: np.ndarray) -> np.ndarray:
@@ -363,8 +363,8 @@ class ProjectiveTransform:
         PointsError
             wrong shapes, duplicate ids, non-positive weights.
         """
-        src, dst, W, ids = _check_inputs(src_px, dst_m, weights, ids)
-        fit = _estimate(src, dst, W, ids)
+        src, dst, W, names = _check_inputs(src_px, dst_m, weights, ids)
+        fit = _estimate(src, dst, W, names)
         H = np.linalg.inv(fit.Td) @ fit.Hn @ fit.Ts
         c = H[2, 2]
         if abs(c) < 1e-12 * np.abs(H).max():
@@ -409,7 +409,9 @@ class _Fit(NamedTuple):
     N: np.ndarray
 
 
-def _check_inputs(src_px, dst_m, weights, ids):
+def _check_inputs(
+    src_px, dst_m, weights, ids: Sequence[str] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]:
     """(src (N, 2), dst (N, 2), weights (N, 2) of mean 1, ids) after checking shapes, the
     number of points, ids, finite coordinates, weights and duplicate positions."""
     src, dst = _points(src_px, "src_px"), _points(dst_m, "dst_m")

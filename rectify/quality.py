@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -366,23 +367,27 @@ def drop_outliers(
         adj = adjust(
             src[idx], dst[idx], [all_ids[k] for k in idx], None if w_all is None else w_all[idx], alpha=alpha, loo=loo
         )
-        worst = adj.snooping.worst if adj.snooping is not None else None
-        if worst is None:
+        s = adj.snooping
+        worst = s.worst if s is not None else None
+        if s is None or worst is None:
             break
         if len(idx) - 1 < min_points:
             notes.append(
-                f"point {adj.ids[worst]} is flagged (F = {adj.snooping.statistic[worst]:.1f} > "
-                f"{adj.snooping.critical_value:.1f}) but kept: removing it would leave "
+                f"point {adj.ids[worst]} is flagged (F = {s.statistic[worst]:.1f} > "
+                f"{s.critical_value:.1f}) but kept: removing it would leave "
                 f"{len(idx) - 1} points, fewer than {min_points}; measure more control points"
             )
             break
-        s = adj.snooping
+        # a flagged point has a finite F_i, which is computed from its leave-one-out residual
+        loo_v = cast(np.ndarray, adj.loo_residuals)
+        vx, vy = (float(x) for x in adj.residuals[worst])
+        lx, ly = (float(x) for x in loo_v[worst])
         dropped.append(
             DroppedPoint(
                 id=adj.ids[worst],
                 round=len(dropped) + 1,
-                residual_m=tuple(float(x) for x in adj.residuals[worst]),
-                loo_residual_m=tuple(float(x) for x in adj.loo_residuals[worst]),
+                residual_m=(vx, vy),
+                loo_residual_m=(lx, ly),
                 statistic=float(s.statistic[worst]),
                 critical_value=s.critical_value,
                 p_value=float(s.p_value[worst]),

@@ -191,10 +191,16 @@ def point_results(
         ]
     for d in adj.dropped:
         loo_norm = float(np.hypot(*d.loo_residual_m))
-        v = [float(x) for x in d.residual_m]
+        vx, vy = (float(x) for x in d.residual_m)
         out.append(
             record(
-                by_id[d.id], "dropped", v, float(np.hypot(*v)), loo_norm, loo_residual_m=loo_norm, reason=d.describe()
+                by_id[d.id],
+                "dropped",
+                [vx, vy],
+                float(np.hypot(vx, vy)),
+                loo_norm,
+                loo_residual_m=loo_norm,
+                reason=d.describe(),
             )
         )
     return tuple(out)
@@ -405,11 +411,13 @@ def solve(
             "took part in the fit and look better than the truth"
         )
     if tol is not None:
-        far = [p for p in points if p.role != "off" and p.out_of_plane_m is not None and abs(p.out_of_plane_m) > tol]
+        far = [
+            (p.id, off) for p in points if p.role != "off" and (off := p.out_of_plane_m) is not None and abs(off) > tol
+        ]
         if far:
             warnings.append(
                 "the facade is not planar enough for a 2D photo-plane at this tolerance: "
-                + ", ".join(f"{p.id} is {p.out_of_plane_m * 1e3:+.1f} mm off the plane" for p in far)
+                + ", ".join(f"{pid} is {off * 1e3:+.1f} mm off the plane" for pid, off in far)
             )
 
     sol = Solution(

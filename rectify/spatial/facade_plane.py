@@ -37,7 +37,7 @@ being the orthogonal projection of its E, N, H.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -82,7 +82,7 @@ def _as_array(a: Any, name: str, ncols: int, source: str = "") -> np.ndarray:
     return arr
 
 
-def _names(ids: Sequence[str] | None, index: np.ndarray) -> str:
+def _names(ids: Sequence[str] | None, index: Iterable[int]) -> str:
     return ", ".join(str(ids[i]) if ids is not None else f"#{i}" for i in index)
 
 
