@@ -216,8 +216,10 @@ def mesh_ortho(
     depth = np.where(has_surface, zbuf, np.nan).astype(np.float32)
     image = np.zeros(grid.shape + (3,), np.uint8)
     valid = np.zeros(grid.shape, bool)
-    stats = {"pixels": int(grid.width * grid.height), "surface_pixels": int(has_surface.sum())}
+    stats: dict[str, object] = {"pixels": int(grid.width * grid.height), "surface_pixels": int(has_surface.sum())}
     if photo is not None:
+        if pose is None:
+            raise ValueError("mesh_ortho: a photo needs its camera pose (pose=...)")
         cam_depth = camera_depth(pose, V_frame, faces) if visibility else None
         occluded = outside = 0
         for r0 in range(0, grid.height, _STRIP):

@@ -107,8 +107,7 @@ def rasterise_max(xy, value, faces, shape, *, face_ids: bool = False, max_sample
             _large(
                 zbuf, fid, x[idx[j]], y[idx[j]], v[idx[j]], f0 + idx[j], c0[j], c1[j], r0[j], r1[j], width, max_samples
             )
-    zbuf = zbuf.reshape(height, width)
-    return zbuf, (fid.reshape(height, width) if face_ids else None)
+    return zbuf.reshape(height, width), (fid.reshape(height, width) if fid is not None else None)
 
 
 def _large(zbuf, fid, x, y, v, face, c0, c1, r0, r1, width, max_samples):

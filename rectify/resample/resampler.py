@@ -199,7 +199,7 @@ class Resampler:
             raise SettingsError(f"interpolation {interpolation!r}: choose one of {', '.join(INTERPOLATIONS)}")
         h, w = image.shape[:2]
         decoded_scale = check_decoded(decoded_scale, photo_size, (w, h))
-        if decoded_scale > 1:
+        if decoded_scale > 1 and photo_size is not None:  # check_decoded refuses a reduced decode without it
             w, h = (int(v) for v in photo_size)
         if camera is not None and (camera.width, camera.height) != (w, h):
             raise ImageError(
@@ -464,7 +464,8 @@ class Resampler:
         else:
             np.greater(valid8, 0, out=valid)
             # zero the nodata pixels; numpy's data[~valid] = 0 takes 27 ms on a 1024^2 RGB tile
-            cv2.bitwise_and(data, 0, dst=data, mask=cv2.bitwise_not(valid8))
+            # (OpenCV takes the scalar 0 as src2; its stubs only list arrays)
+            cv2.bitwise_and(data, 0, dst=data, mask=cv2.bitwise_not(valid8))  # type: ignore[call-overload]
         return Tile(row0, col0, data, valid)
 
     def _source_for(self, map_u, map_v, valid8):
