@@ -63,6 +63,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from typing import cast
 
 import cv2
 import numpy as np
@@ -70,6 +71,7 @@ import numpy as np
 from rectify.actions import TILE, PhotoInputs, RasterSettings, output_grid, raster_solve_settings, resample_photo
 from rectify.atomic import write_bytes_atomic
 from rectify.errors import ImageError, RectifyError, SettingsError
+from rectify.formats.photo import Photo
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
 from rectify.mosaic.pictures import PALETTE, contribution_png, contribution_section_html
@@ -116,9 +118,9 @@ def mosaic_grid(solutions, raster: RasterSettings, gsd_m: float, names=None):
             ext.append(output_grid(sol, raster, gsd_m).extent)
         except SettingsError as exc:
             raise SettingsError(f"mosaic photo {names[k] if names else k + 1}: {exc}") from exc
-    ext = np.array(ext)
-    lo = np.floor(ext[:, :2].min(axis=0) / gsd_m + 1e-9) * gsd_m
-    hi = np.ceil(ext[:, 2:].max(axis=0) / gsd_m - 1e-9) * gsd_m
+    E = np.array(ext)
+    lo = np.floor(E[:, :2].min(axis=0) / gsd_m + 1e-9) * gsd_m
+    hi = np.ceil(E[:, 2:].max(axis=0) / gsd_m - 1e-9) * gsd_m
     return OutputGrid.from_extent(lo[0], lo[1], hi[0], hi[1], gsd=gsd_m, force=raster.force)
 
 
@@ -135,7 +137,7 @@ def _valid_mask(part, grid) -> np.ndarray:
     (no interpolation of pixels: the mask does not depend on the source level)."""
     sol = part.solution
     camera = sol.camera if sol.camera.calibrated else None
-    rs = Resampler(part.inputs.photo.image, camera, sol.surface, grid, "nearest", antialias="off")
+    rs = Resampler(part.image, camera, sol.surface, grid, "nearest", antialias="off")
     out = np.empty(grid.shape, np.uint8)
     for r0 in range(0, grid.height, TILE):
         for c0 in range(0, grid.width, TILE):
@@ -175,6 +177,11 @@ class _Part:
     gain: np.ndarray | None = None  # exposure gain per channel (the photo's order)
     data_info: dict = dataclasses.field(default_factory=dict)
 
+    @property
+    def image(self) -> np.ndarray:
+        """The decoded photo; :func:`rectify_mosaic` refuses a photo without one (load_inputs reads a Photo)."""
+        return cast(Photo, self.inputs.photo).image
+
 
 def _labels(parts, grid) -> tuple[np.ndarray, np.ndarray]:
     """(label (H, W) int16: index of the best-scored photo, -1 where no photo sees the
@@ -194,7 +201,7 @@ def _labels(parts, grid) -> tuple[np.ndarray, np.ndarray]:
 
 # ---------------------------------------------------------------------------- blending
 def _as_float(data: np.ndarray, channels: int) -> np.ndarray:
-    f = data.astype(np.float32)
+    f: np.ndarray = data.astype(np.float32)
     if f.ndim == 2 and channels == 3:
         f = cv2.cvtColor(f, cv2.COLOR_GRAY2BGR)
     return f.reshape(f.shape[:2] + (channels,))
@@ -214,7 +221,7 @@ def _push_pull(img: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """img (H, W, C) float32 with the pixels outside ``valid`` replaced by a smooth
     extrapolation of the valid ones (pull: mask-weighted pyramid; push: upsample into holes)."""
     m = valid.astype(np.float32)
-    stack = [(img * m[..., None], m)]
+    stack: list[tuple[np.ndarray, np.ndarray]] = [(img * m[..., None], m)]
     while min(stack[-1][1].shape) > 4:
         a, w = stack[-1]
         stack.append((_pyr(cv2.pyrDown, a), cv2.pyrDown(w)))
@@ -248,20 +255,23 @@ class _MultiBand:
 
     def add(self, img: np.ndarray, mask: np.ndarray) -> None:
         g, m = img, mask.astype(np.float32)
-        for lev in range(len(self.sizes)):
-            last = lev + 1 == len(self.sizes)
-            g_next = None if last else _pyr(cv2.pyrDown, g, self.sizes[lev + 1])
-            lap = g if last else g - _pyr(cv2.pyrUp, g_next, self.sizes[lev])
+        last = len(self.sizes) - 1
+        for lev in range(last):
+            g_next = _pyr(cv2.pyrDown, g, self.sizes[lev + 1])
+            lap = g - _pyr(cv2.pyrUp, g_next, self.sizes[lev])
             self.acc[lev] += lap * m[..., None]
             self.wsum[lev] += m
-            if not last:
-                g, m = g_next, _pyr(cv2.pyrDown, m, self.sizes[lev + 1])
+            g, m = g_next, _pyr(cv2.pyrDown, m, self.sizes[lev + 1])
+        self.acc[last] += g * m[..., None]  # the coarsest level keeps the Gaussian itself
+        self.wsum[last] += m
 
     def result(self) -> np.ndarray:
-        out = None
-        for lev in reversed(range(len(self.sizes))):
-            band = self.acc[lev] / np.maximum(self.wsum[lev], 1e-12)[..., None]
-            out = band if out is None else _pyr(cv2.pyrUp, out, self.sizes[lev]) + band
+        def band(lev: int) -> np.ndarray:
+            return self.acc[lev] / np.maximum(self.wsum[lev], 1e-12)[..., None]
+
+        out = band(len(self.sizes) - 1)
+        for lev in reversed(range(len(self.sizes) - 1)):
+            out = _pyr(cv2.pyrUp, out, self.sizes[lev]) + band(lev)
         return out
 
 
@@ -375,6 +385,8 @@ def _names(photos) -> list[str]:
 
 
 def _solve_one(inputs: PhotoInputs, settings, name: str):
+    if inputs.points is None:
+        raise SettingsError(f"mosaic photo {name}: needs control points (a points file)")
     try:
         return solve(
             inputs.points,
@@ -468,7 +480,7 @@ def rectify_mosaic(
     n_seen = max(int(np.count_nonzero(label >= 0)), 1)
     shares = [float(np.count_nonzero(label == i)) / n_seen for i in range(len(parts))]
     gains, overlaps = exposure_gains(
-        [p.inputs.photo.image for p in parts], [p.solution for p in parts], grid, reference=int(np.argmax(shares))
+        [p.image for p in parts], [p.solution for p in parts], grid, reference=int(np.argmax(shares))
     )
     for part, g in zip(parts, gains):
         part.gain = g
@@ -494,7 +506,7 @@ def rectify_mosaic(
         report,
         raster,
         elements=elements,
-        photo=lead.inputs.photo.image,
+        photo=lead.image,
         camera=lead.data_info["camera"],
         gsd=gmap,
         extra_sections=[section],

@@ -59,7 +59,8 @@ def contribution_png(label: np.ndarray, seen_by: np.ndarray, colours) -> bytes:
 
 def tint(colour) -> tuple[int, int, int]:
     """The overlap shade of a photo's RGB colour in :func:`contribution_png`."""
-    return tuple(int(np.rint(0.6 * c + 0.4 * 255)) for c in colour)
+    r, g, b = (int(np.rint(0.6 * c + 0.4 * 255)) for c in colour)
+    return r, g, b
 
 
 def _gain(gain) -> str:

@@ -117,10 +117,10 @@ def exposure_gains(images, solutions, grid: OutputGrid, reference: int) -> tuple
         return gains, overlaps
     prior = GAIN_PRIOR * max(weights)
     A = np.vstack(rows + [np.eye(n)[k] for k in range(n)])
-    rhs = np.vstack(rhs + [np.zeros(C)] * n)
+    B = np.vstack(rhs + [np.zeros(C)] * n)
     w = np.sqrt(np.array(weights + [prior] * n))
     keep = np.arange(n) != reference  # log g_ref = 0: drop its column
-    sol, *_ = np.linalg.lstsq(A[:, keep] * w[:, None], rhs * w[:, None], rcond=None)
+    sol, *_ = np.linalg.lstsq(A[:, keep] * w[:, None], B * w[:, None], rcond=None)
     gains[keep] = np.exp(sol)
     gains[np.all(np.abs(gains - 1.0) < GAIN_DEADBAND, axis=1)] = 1.0
     return gains, overlaps
