@@ -11,6 +11,8 @@ fields the user changed from what it showed (:func:`rectify.app.edits.save_form`
 
 from __future__ import annotations
 
+from typing import cast
+
 import cv2
 import numpy as np
 import streamlit as st
@@ -281,7 +283,8 @@ def handle_loupe_click(f: dict, uv, refine: bool = False) -> None:
         w, h = f["raw_size"]
         try:
             raw = display_to_raw([uv], f["orientation"], w, h)[0]
-            raw = sup.refine_corner(photo_data(f)["photo"].image, raw)
+            pdata = cast(dict, photo_data(f))  # a loupe click comes from the photo section_marking shows
+            raw = sup.refine_corner(pdata["photo"].image, raw)
             uv = raw_to_display([raw], f["orientation"], w, h)[0]
         except RectifyError as e:
             message("warning", f"Refinement: {e}")

@@ -14,7 +14,7 @@ import streamlit as st
 
 from rectify.app import geometric as geo
 from rectify.app.ui.session import camera_of, message, photo_data, settings_kwargs, shown_errors, ss, wkey
-from rectify.errors import RectifyError
+from rectify.errors import ImageError, RectifyError
 from rectify.geometric.detect import line_proposal
 from rectify.solve import SolveSettings
 
@@ -154,6 +154,8 @@ def proposals(f: dict) -> None:
     ):
         with shown_errors("Line proposal"):
             pdata = photo_data(f)
+            if pdata is None:
+                raise ImageError("upload the photo of the facade (section 1) first")
             prop = line_proposal(pdata["photo"].image, camera_of(f), orientation=int(f.get("orientation", 1)))
             rows = geo.proposal_rows(prop.lines, int(f.get("orientation", 1)), f["raw_size"], f.get("lines") or [])
             set_table(f, "lines", (f.get("lines") or []) + rows)
@@ -252,7 +254,7 @@ def live_geometric(f: dict):
         }
         sol, report, _ = geo.solve_geometric(f, camera_of(f), SolveSettings(**settings_kwargs(f)), info)
     except RectifyError as e:
-        return None, None, [], None, geo.app_words(e)
+        return None, None, [], None, geo.app_words(str(e))
     except Exception as e:  # a bug must not lose the page (and the half-done facade)
         return None, None, [], None, f"unexpected {type(e).__name__}: {e}"
     return sol, report, [], None, None

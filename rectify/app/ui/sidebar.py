@@ -136,7 +136,7 @@ def save_load(p: dict) -> None:
             on_click="ignore",
         )
     up = st.file_uploader("Load project (.zip)", type=["zip"], key=wkey("load_zip"))
-    if new_upload("project_zip", up):
+    if up is not None and new_upload("project_zip", up):
         with shown_errors("Load project"):
             take_project(up.getvalue(), up.name)
 
