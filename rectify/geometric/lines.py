@@ -293,7 +293,9 @@ def _check_lines(lines: list, sigma_px: float, source: str) -> tuple[int, int]:
     return n_h, n_v
 
 
-def _scale_points(scale_by):
+def _scale_points(
+    scale_by,
+) -> tuple[Sequence[KnownDistance] | KnownRectangle, str, np.ndarray, list[str], list[tuple[int, int]]]:
     """(scale, kind, points (Ns, 2) px, ids, pairs) of the scale input: each scale point
     once (two distances from A share A); pairs index the points of each distance."""
     if isinstance(scale_by, KnownDistance):
@@ -308,7 +310,8 @@ def _scale_points(scale_by):
     if any(not (d.distance_m > 0) for d in scale_by):
         raise SettingsError("known distances must be positive (metres)")
     where: dict[str, int] = {}
-    pts_sp, pairs = [], []
+    pts_sp: list[np.ndarray] = []
+    pairs: list[tuple[int, int]] = []
     for d in scale_by:
         for pid, px in zip(d.ids, (d.a, d.b)):
             if pid in where and np.hypot(*(np.asarray(px, float) - pts_sp[where[pid]])) > 1e-9:

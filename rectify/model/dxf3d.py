@@ -17,10 +17,14 @@ from __future__ import annotations
 import os
 import re
 from collections import Counter
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rectify.atomic import atomic_path
+
+if TYPE_CHECKING:  # ezdxf loads only when a DXF is written (slow import)
+    from ezdxf.document import Drawing
 
 
 def layer_name(group: str, kind: str) -> str:
@@ -31,7 +35,7 @@ def layer_name(group: str, kind: str) -> str:
     return f"WALL_{text}"
 
 
-def dxf_document(model):
+def dxf_document(model) -> Drawing:
     """An :class:`ezdxf.document.Drawing` of the model."""
     import ezdxf  # loads only when a DXF is written (slow import)
 

@@ -43,7 +43,7 @@ def view_axes(azimuth_deg: float, elevation_deg: float):
     return c, right, np.cross(right, -c)
 
 
-def _edges(surfaces):
+def _edges(surfaces) -> list[np.ndarray]:
     """Outline edges of a group of surfaces: edges used by exactly one triangle."""
     count: dict = {}
     for s in surfaces:

@@ -161,7 +161,7 @@ def _found(
 class _Run:
     """State of one measurement: the photo, the list, what is found and what failed."""
 
-    def __init__(self, image, coords, camera, settings):
+    def __init__(self, image, coords, camera, settings) -> None:
         self.gray = to_gray(image)
         h, w = self.gray.shape
         self.size = (w, h)
