@@ -17,11 +17,12 @@ control, as a total station would measure it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import cv2
 import numpy as np
 
+from rectify.camera import BrownCamera
+from rectify.errors import CameraError
 from rectify.spatial.facade_plane import FacadePlane
 from rectify.synthetic.shot import SyntheticShot, make_camera, undistort_grid
 from rectify.synthetic.texture import FacadeTexture, facade_texture
@@ -240,8 +241,9 @@ class ReliefScene:
     def render(self, shot: SyntheticShot, supersample: int = 2, max_rays: int = 1 << 16) -> np.ndarray:
         """(h, w, 3) uint8 BGR photo of the scene through ``shot`` (its camera with distortion);
         each pixel averages supersample² rays; rays that miss see a uniform background."""
-        # duck-typed like SyntheticShot.camera (typed object): width, height, fx, fy, cx, cy, skew, distort
-        cam: Any = shot.camera
+        cam = shot.camera
+        if not isinstance(cam, BrownCamera):  # the rays need its skew, lens validity and has_distortion
+            raise CameraError(f"a relief scene renders through a BrownCamera, got {type(cam).__name__}")
         s = int(supersample)
         w, h = int(cam.width), int(cam.height)
         offs = (np.arange(s) + 0.5) / s - 0.5
@@ -293,7 +295,7 @@ class ReliefScene:
         return P, rgb
 
 
-def _undistortion_spline(cam, us: np.ndarray, vs_all: np.ndarray, step: int = 8):
+def _undistortion_spline(cam: BrownCamera, us: np.ndarray, vs_all: np.ndarray, step: int = 8):
     """A function vs -> (undistorted pixels of the grid us x vs (N, 2), ok (N,)): the verified
     undistortion on every ``step``-th node of the full sample grid, a bicubic spline of the
     correction in between (within ~1e-6 px, see :func:`rectify.synthetic.shot.undistort_grid`)."""

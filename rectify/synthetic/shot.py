@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -137,16 +138,39 @@ def _undistort_all(cam, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x, ok
 
 
+class ShotCamera(Protocol):
+    """What a :class:`SyntheticShot` needs of its camera: the frame size, the pinhole and the
+    lens. :class:`rectify.camera.BrownCamera` is one; a duck-typed camera may add ``skew``,
+    ``k1``.. ``p2``, ``has_distortion``, ``undistort``, ``valid_distorted`` and
+    ``valid_undistorted`` (each looked up with a default where it is used)."""
+
+    @property
+    def width(self) -> int: ...
+    @property
+    def height(self) -> int: ...
+    @property
+    def fx(self) -> float: ...
+    @property
+    def fy(self) -> float: ...
+    @property
+    def cx(self) -> float: ...
+    @property
+    def cy(self) -> float: ...
+    def distort(self, uv_u: np.ndarray) -> np.ndarray:
+        """(N, 2) undistorted px -> (N, 2) photo px."""
+        ...
+
+
 @dataclass(frozen=True, eq=False)
 class SyntheticShot:
     """A camera at a pose in front of the facade plane Z = 0.
 
-    camera : BrownCamera (or any object with width, height, fx, fy, cx, cy, k1.., distort)
+    camera : BrownCamera (or any :class:`ShotCamera`: width, height, fx, fy, cx, cy, distort)
     R : (3, 3) facade -> camera rotation (rows = camera x right, y down, z forward)
     C : (3,) camera centre, facade metres (Z > 0: outside the facade)
     """
 
-    camera: object
+    camera: ShotCamera
     R: np.ndarray
     C: np.ndarray
     sky_bgr: tuple = SKY_BGR
@@ -318,14 +342,14 @@ class SyntheticShot:
         return out
 
 
-def _mip_levels(texture: FacadeTexture) -> list:
+def _mip_levels(texture: FacadeTexture) -> list[np.ndarray]:
     """[level 0 = texture, level k = 2^k x 2^k box average], float32, cached on the texture.
     Odd sizes are padded by one replicated row/column so every level keeps the corner
     origin: level-k pixel (c, r) covers level-0 corners [c 2^k, (c + 1) 2^k)."""
     cached = texture.__dict__.get("_mips")
     if cached is not None:
         return cached
-    levels = [texture.image.astype(np.float32)]
+    levels: list[np.ndarray] = [texture.image.astype(np.float32)]
     while min(levels[-1].shape[:2]) > 8:
         im = levels[-1]
         im = cv2.copyMakeBorder(im, 0, im.shape[0] % 2, 0, im.shape[1] % 2, cv2.BORDER_REPLICATE)
