@@ -34,6 +34,7 @@ import sys
 import tempfile
 import threading
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -209,7 +210,7 @@ def _decode(path: str, flags: int = cv2.IMREAD_UNCHANGED) -> tuple[np.ndarray | 
 
 
 @contextlib.contextmanager
-def _native_stderr():
+def _native_stderr() -> Iterator[list[str]]:
     """Collect what native code writes on fd 2 inside the block (a list, filled on exit).
 
     One block at a time (a lock): fd 2 belongs to the whole process, so a line another

@@ -68,7 +68,8 @@ def read_points_3d(path) -> tuple[Point3D, ...]:
         )
     col = {n: i for i, n in enumerate(names)}
     has_px = "x_px" in col and "y_px" in col
-    out, seen = [], {}
+    out: list[Point3D] = []
+    seen: dict[str, int] = {}
     for line, ln in rows[1:]:
         f = next(csv.reader(io.StringIO(ln), delimiter=delim))
         f += [""] * (len(names) - len(f))
@@ -78,7 +79,11 @@ def read_points_3d(path) -> tuple[Point3D, ...]:
         if pid in seen:
             raise PointsError(f"{path}, line {line}: point id {pid!r} is used twice (also on line {seen[pid]})")
         seen[pid] = line
-        enh = tuple(_num(f[col[c]], path, line, c.upper()) for c in ("e", "n", "h"))
+        enh = (
+            _num(f[col["e"]], path, line, "E"),
+            _num(f[col["n"]], path, line, "N"),
+            _num(f[col["h"]], path, line, "H"),
+        )
         uv = None
         if has_px and (f[col["x_px"]].strip() or f[col["y_px"]].strip()):
             uv = (_num(f[col["x_px"]], path, line, "x_px"), _num(f[col["y_px"]], path, line, "y_px"))

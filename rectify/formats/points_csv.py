@@ -26,7 +26,7 @@ import os
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
@@ -102,6 +102,11 @@ class PointsTable:
             )
             raise PointsError(f"{self.name}, line {lineno}: column {self.label(col)} is empty{short}; give a value")
         return s
+
+    @overload
+    def number(self, row: Row, col: str, optional: Literal[False] = False) -> float: ...
+    @overload
+    def number(self, row: Row, col: str, optional: bool) -> float | None: ...
 
     def number(self, row: Row, col: str, optional: bool = False) -> float | None:
         """Parse one numeric cell within its bound (rectify.bounds); None for an empty optional cell."""
@@ -223,7 +228,9 @@ def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> Poin
         )
     if not t.rows:
         raise PointsError(f"{t.name}: the file has a header but no points; add one line per point")
-    points, given, first = [], [], {}
+    points: list[ControlPoint] = []
+    given: list[bool] = []
+    first: dict[str, int] = {}
     for row in t.rows:
         pid = t.point_id(row, first)
         lineno, values, _ = row
@@ -234,7 +241,7 @@ def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> Poin
                 f"{', '.join(ROLES)} (or leave it empty for control)"
             )
         u, v = t.number(row, "x_px"), t.number(row, "y_px")
-        enh = tuple(t.number(row, c) for c in ("e", "n", "h")) if has_enh else None
+        enh = (t.number(row, "e"), t.number(row, "n"), t.number(row, "h")) if has_enh else None
         X = t.number(row, "x", optional=has_enh) if has_xy else None
         Y = t.number(row, "y", optional=has_enh) if has_xy else None
         if (X is None) != (Y is None):
@@ -359,7 +366,7 @@ def _pointset_rows(pointset: PointSet) -> tuple[tuple[str, ...], list[dict[str, 
             "id": p.id,
             "x_px": p.u,
             "y_px": p.v,
-            **(dict(zip("ENH", p.enh)) if enh else {}),
+            **(dict(zip("ENH", p.enh)) if enh and p.enh is not None else {}),
             "X": p.X,
             "Y": p.Y,
             "role": p.role,
@@ -401,6 +408,8 @@ def points_csv_text(
     Lines end with "\n", the last one too. Raises PointsError for a PointSet of which some
     points have E, N, H and others do not.
     """
+    default: tuple[str, ...]
+    rows: Iterable[Mapping[str, Any]]
     if isinstance(points, PointSet):
         default, rows = _pointset_rows(points)
     else:

@@ -12,11 +12,10 @@ points are named p1, p2, ... in file order.
 from __future__ import annotations
 
 import os
-from typing import cast
 
 from rectify.atomic import write_text_atomic
 from rectify.errors import PointsError
-from rectify.formats.points_csv import PointsTable, Row
+from rectify.formats.points_csv import PointsTable
 from rectify.formats.text import excerpt
 from rectify.points import MIN_CONTROL, ControlPoint, PointSet, require_control
 
@@ -27,12 +26,6 @@ def is_qgis_table(t: PointsTable) -> bool:
     """Whether the header names QGIS's columns (mapX, mapY and sourceX, sourceY or pixelX, pixelY)."""
     cols = set(t.columns)
     return {"mapx", "mapy"} <= cols and ({"sourcex", "sourcey"} <= cols or {"pixelx", "pixely"} <= cols)
-
-
-def _cell(t: PointsTable, row: Row, col: str) -> float:
-    """The number in a required cell; ``number`` without ``optional`` raises for an empty cell
-    rather than returning None, so the value is known to be a float."""
-    return cast(float, t.number(row, col))
 
 
 def qgis_points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> PointSet:
@@ -46,8 +39,8 @@ def qgis_points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) ->
             raise PointsError(
                 f"{t.name}, line {lineno}: enable is {excerpt(values['enable'], 40)}; use 1 (used) or 0 (off)"
             )
-        X, Y = _cell(t, row, "mapx"), _cell(t, row, "mapy")
-        u, v = _cell(t, row, sx) - 0.5, -_cell(t, row, sy) - 0.5
+        X, Y = t.number(row, "mapx"), t.number(row, "mapy")
+        u, v = t.number(row, sx) - 0.5, -t.number(row, sy) - 0.5
         points.append(
             ControlPoint(f"p{k}", u, v, X, Y, role="control" if enable in ("1", "true") else "off", line=lineno)
         )

@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import math
 import re
+from typing import Literal, overload
 
 from rectify.errors import PointsError
 from rectify.formats.text import read_numbered_lines
@@ -51,6 +52,12 @@ def _need(name: str, cols: list[str], required: tuple[str, ...], what: str) -> N
             f"{name}, header line: column(s) {', '.join(missing)} missing (found {found}); "
             f"a {what} needs {', '.join(required)}; fix the header line"
         )
+
+
+@overload
+def _num(name: str, lineno: int, col: str, text: str, optional: Literal[False] = False) -> float: ...
+@overload
+def _num(name: str, lineno: int, col: str, text: str, optional: bool) -> float | None: ...
 
 
 def _num(name: str, lineno: int, col: str, text: str, optional: bool = False) -> float | None:
@@ -87,7 +94,8 @@ def read_coordinates(path) -> list[TargetCoord]:
     _need(name, cols, ("id", "X", "Y"), "coordinates file")
     if not rows:
         raise PointsError(f"{name}: the file has a header but no points; add one line per target")
-    out, markers = [], {}
+    out: list[TargetCoord] = []
+    markers: dict[int, str] = {}
     for (lineno, r), pid in zip(rows, _ids(name, rows)):
         role = (r.get("role") or "control").lower()
         if role not in ROLES:
@@ -129,7 +137,7 @@ def read_seeds(path) -> list[tuple[str, float, float, float | None]]:
     _need(name, cols, ("id", "x_px", "y_px"), "seed file")
     if not rows:
         raise PointsError(f"{name}: the file has a header but no seeds; mark at least four targets")
-    out = []
+    out: list[tuple[str, float, float, float | None]] = []
     for (lineno, r), pid in zip(rows, _ids(name, rows)):
         s = _num(name, lineno, "sigma_px", r.get("sigma_px", ""), optional=True)
         if s is not None and s <= 0:
