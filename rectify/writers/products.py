@@ -85,7 +85,7 @@ class InThread:
     """``fn(*args, **kwargs)`` run in a thread of its own; :meth:`join` waits and raises what
     it raised, :meth:`wait` waits and returns it (or None)."""
 
-    def __init__(self, fn, *args, **kwargs):
+    def __init__(self, fn, *args, **kwargs) -> None:
         self._error: BaseException | None = None
 
         def run():
@@ -103,8 +103,9 @@ class InThread:
         return self._error
 
     def join(self) -> None:
-        if self.wait() is not None:
-            raise self._error
+        error = self.wait()
+        if error is not None:
+            raise error
 
 
 class _Abort(Exception):
@@ -117,7 +118,7 @@ class _GeoTiffStream:
     producer reports them complete (:meth:`rows_done`); :meth:`finish` closes it,
     :meth:`abort` drops it. ``join`` / ``wait`` as :class:`InThread`."""
 
-    def __init__(self, path, grid, data, valid, **writer_options):
+    def __init__(self, path, grid, data, valid, **writer_options) -> None:
         self._rows: queue.SimpleQueue = queue.SimpleQueue()
         count = 1 if data.ndim == 2 else data.shape[2]
         self._thread = InThread(self._write, path, grid, data, valid, count, writer_options)
@@ -206,7 +207,7 @@ class _Writers:
     (the DXF for the GeoTIFF and the view it references); :meth:`wait` waits for all of
     them, :meth:`join` too and then raises the first error."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._all: list = []
 
     def add(self, writer):

@@ -74,7 +74,10 @@ def encode_view(data: np.ndarray, valid: np.ndarray | None, fmt: str = "png") ->
             # A masked OpenCV op on a copy: ~10x faster than building a white image (measured
             # 0.06 s vs 0.76 s on 40 MP) and one temporary instead of three.
             data = data.copy()
-            cv2.bitwise_or(data, (255, 255, 255, 0), dst=data, mask=np.logical_not(valid).view(np.uint8))
+            # OpenCV takes a scalar for src2; its stubs type src2 as an array only
+            cv2.bitwise_or(  # type: ignore[call-overload]
+                data, (255, 255, 255, 0), dst=data, mask=np.logical_not(valid).view(np.uint8)
+            )
         ok, buf = cv2.imencode(".jpg", data, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     if not ok:
         raise OutputError(f"OpenCV could not encode a {data.shape} {data.dtype} image as {fmt}")
@@ -118,7 +121,7 @@ def write_view(
     buf = encode_view(data, valid, fmt)
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
-            fh.write(memoryview(buf))
+            fh.write(buf.data)  # the array's own memoryview: no copy of the encoded bytes
     files = [path, write_world_file(path, grid.transform)]
     if tfw:
         stem = os.path.splitext(path)[0]
