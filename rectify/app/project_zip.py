@@ -344,7 +344,7 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
         cam = proj.camera(ph.camera)
         if cam is None:
             f["camera"] = {"kind": "none"}
-        elif cam.preset:
+        elif cam.file is None:  # the project reader gives a [[camera]] exactly one of file and preset
             f["camera"] = {"kind": "preset", "preset": cam.preset}
         else:
             f["camera"] = {

@@ -40,7 +40,7 @@ def parse_extent(text: str | None) -> tuple[float, float, float, float] | None:
         values = ()
     if len(values) != 4:
         raise SettingsError(f"--extent {text!r}: expected four numbers X0,Y0,X1,Y1 in metres")
-    return values  # type: ignore[return-value]
+    return values
 
 
 camera_option = click.option(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import heapq
 import sys
+from typing import Literal
 
 import click
 
@@ -19,10 +20,10 @@ class _NoBar:
 
     n, total = 0, None
 
-    def __enter__(self):
+    def __enter__(self) -> _NoBar:
         return self
 
-    def __exit__(self, *exc) -> bool:
+    def __exit__(self, *exc) -> Literal[False]:
         return False
 
     def update(self, k: int = 1) -> None:

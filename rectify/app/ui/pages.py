@@ -51,7 +51,7 @@ def section_photo(f: dict) -> None:
                 type=["jpg", "jpeg", "png", "tif", "tiff"],
                 key=wkey(f"photo_up_{f['id']}"),
             )
-            if new_upload(f"photo_{f['id']}", up):
+            if up is not None and new_upload(f"photo_{f['id']}", up):
                 take_photo(f, up.name, up.getvalue())
             pd_ = None
             with shown_errors("Photo"):
@@ -123,7 +123,7 @@ def camera_box(f: dict) -> None:
         cup = st.file_uploader(
             "Calibration (OpenCV YAML/XML, Metashape XML, rectify JSON)", key=wkey(f"cam_up_{f['id']}")
         )
-        if new_upload(f"cam_{f['id']}", cup):
+        if cup is not None and new_upload(f"cam_{f['id']}", cup):
             cand = {"kind": "file", "file_name": cup.name, "file_bytes": cup.getvalue()}
             try:
                 if not cand["file_bytes"]:
@@ -164,8 +164,9 @@ def plan_panel(camera) -> None:
         settings = SolveSettings.from_values(**s)
         tol = settings.tolerance_m()
         cols = st.columns(2) + st.columns(2)
-        cols[0].metric("Graphical error E_GR", f"{settings.egr_m() * 1e3:.1f} mm")
-        cols[1].metric("Design GSD", f"{settings.design_gsd_m() * 1e3:.1f} mm")
+        egr, design = settings.egr_m(), settings.design_gsd_m()  # known: the scale is given
+        cols[0].metric("Graphical error E_GR", "—" if egr is None else f"{egr * 1e3:.1f} mm")
+        cols[1].metric("Design GSD", "—" if design is None else f"{design * 1e3:.1f} mm")
         cols[2].metric(
             "Tolerance",
             "—" if tol is None else f"{tol * 1e3:.1f} mm",
@@ -270,7 +271,7 @@ def import_points(f: dict) -> None:
         key=f"pts_frame_{f['id']}",
         help="display: as a viewer shows the photo (the default of rectify); raw: the stored grid",
     )
-    if new_upload(f"pts_{f['id']}", up):
+    if up is not None and new_upload(f"pts_{f['id']}", up):
         ss.pop(f"rectify_import_{f['id']}", None)
         try:
             path = os.path.join(folder(f["id"], "import"), sup.safe_file_name(up.name, "points.csv"))
@@ -347,7 +348,7 @@ def live_quality(f: dict):
     except Exception as e:  # a bug must not lose the page (and the half-done facade)
         quality_error = f"unexpected {type(e).__name__}: {e}"
     vectors = None
-    if sol is not None:
+    if sol is not None and report is not None:  # made together by live_solution
         with shown_errors("Residual vectors"):
             vectors = sup.residual_vectors(sol, report, f.get("orientation", 1))
     return sol, report, notes, vectors, quality_error
