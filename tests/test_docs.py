@@ -19,10 +19,12 @@ def _package_sources():
 
 def test_architecture_names_existing_paths():
     text = open(os.path.join(ROOT, "docs", "ARCHITECTURE.md"), encoding="utf-8").read()
-    named = set(re.findall(r"`((?:rectify/|app\.py)[\w/.]*)`", text))
-    named |= {f"rectify/{m}" for m in re.findall(r"`(\w+\.py)`", text)}
-    assert len(named) > 20
-    missing = sorted(p for p in named if not os.path.exists(os.path.join(ROOT, p)))
+    paths = set(re.findall(r"`(rectify/[\w/.]*|app\.py)`", text))
+    # a bare module name in the table of rooms is one of the package's root
+    bare = set(re.findall(r"`(\w+\.py)`", text)) - {"app.py"}
+    assert len(paths) + len(bare) > 20
+    missing = sorted(p for p in paths if not os.path.exists(os.path.join(ROOT, p)))
+    missing += sorted(m for m in bare if not os.path.exists(os.path.join(ROOT, "rectify", m)))
     assert not missing, missing
 
 
