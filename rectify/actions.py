@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import importlib
-import json
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -28,6 +27,7 @@ from rectify.formats.geojson import write_geojson
 from rectify.formats.lines_csv import read_distances, read_lines
 from rectify.formats.photo import lines_to_raw, pixels_to_raw, points_to_raw
 from rectify.formats.points_csv import read_pixels
+from rectify.formats.report_json import Report, grid_from_report, read_report, underlay_from_report
 from rectify.formats.shapefile import write_shapefile
 from rectify.grid import OutputGrid, auto_extent
 from rectify.gsd_map import gsd_map
@@ -45,7 +45,7 @@ from rectify.solve import Solution, solve
 from rectify.spatial.control3d import relief_for_solution
 from rectify.spatial.relief import raster_grid as relief_raster_grid
 from rectify.targets.run import points_from_targets
-from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
+from rectify.writers.dxf import write_facade_dxf
 from rectify.writers.float_tif import relief_geotiff_from_section
 from rectify.writers.products import product_warnings, write_resampled
 from rectify.writers.raster_view import read_world_file, world_file_path
@@ -451,17 +451,7 @@ def rectify_image(
 
 
 # ---------------------------------------------------------------------------- rectify dxf
-def _read_report_json(report_path: str) -> dict:
-    try:
-        with open(report_path, encoding="utf-8") as fh:
-            return json.load(fh)
-    except FileNotFoundError:
-        raise InputFileError(f"report {report_path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputFileError(f"report {report_path}: cannot be read as JSON ({exc})") from None
-
-
-def _checked_underlay(report: dict, report_path: str, grid, folder: str, image_path) -> str:
+def _checked_underlay(report: Report, report_path: str, grid, folder: str, image_path) -> str:
     """The underlay image: ``image_path`` or the view listed in the report; its world file,
     when there is one, must agree with the report's grid."""
     image = os.fspath(image_path) if image_path else underlay_from_report(report, folder)
@@ -506,8 +496,8 @@ def facade_dxf_from_report(
     Returns {"path", "image", "grid", "report"}.
     """
     report_path = os.fspath(report_path)
-    report = _read_report_json(report_path)
-    grid = grid_from_report(report, report_path)
+    report = read_report(report_path)
+    grid = grid_from_report(report)
     folder = os.path.dirname(os.path.abspath(report_path))
     name = os.path.basename(report_path)
     stem = name[: -len(".report.json")] if name.endswith(".report.json") else os.path.splitext(name)[0]
@@ -527,7 +517,7 @@ def facade_dxf_from_report(
     )
     if shapefile_stem:
         write_shapefile(elements, shapefile_stem, os.path.splitext(os.path.basename(out_path))[0])
-    return {"path": out_path, "image": image, "grid": grid, "report": report}
+    return {"path": out_path, "image": image, "grid": grid, "report": report.data}
 
 
 def elements_from_dxf(drawing_path, out_path=None, *, shapefile_stem=None, units: str | None = None):

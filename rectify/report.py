@@ -9,9 +9,9 @@
 - :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch.runner).
 
 A point appears in a report as the dict :func:`point_entry` makes of its
-:class:`~rectify.solve.PointResult`; :func:`point_from_entry` reads it back (for drawing
-the DXF of a report file), so the pair round-trips. Nothing here writes a file or
-changes a dict it is given.
+:class:`~rectify.solve.PointResult`; :func:`rectify.formats.report_json.point_from_entry`
+reads it back (for the writers that read a report file), so the pair round-trips.
+Nothing here writes a file or changes a dict it is given.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import numpy as np
 
 from rectify import __version__
 from rectify.errors import InputFileError
+from rectify.formats.report_json import POINT_ROLES
 from rectify.quality import residual_stats
 from rectify.resample.resampler import DEFAULT_INTERPOLATION
 from rectify.solve import LocatedPoint, PointResult, Solution
@@ -31,7 +32,6 @@ from rectify.spatial.control3d import relief_for_solution
 
 #: Statuses of a facade in a project run.
 FACADE_STATUSES = ("ok", "skipped", "failed")
-POINT_ROLES = ("control", "check", "dropped")
 
 
 def _now() -> str:
@@ -68,36 +68,6 @@ def point_entry(r: PointResult) -> dict:
     return entry
 
 
-def point_from_entry(entry: dict, role: str, source: str = "report") -> PointResult:
-    """The :class:`PointResult` of a report entry made by :func:`point_entry` (the undistorted
-    pixel and the stated precision are not in the report and come back as None).
-
-    Raises InputFileError naming ``source``, the point and the key when the entry lacks one.
-    """
-    try:
-        return PointResult(
-            id=str(entry["id"]),
-            role=role,
-            pixel=(entry["x_px"], entry["y_px"]),
-            X=entry["X"],
-            Y=entry["Y"],
-            residual=(entry["residual_x_m"], entry["residual_y_m"]),
-            residual_m=float(np.hypot(entry["residual_x_m"], entry["residual_y_m"])),
-            verdict=entry["verdict"],
-            out_of_plane_m=entry.get("out_of_plane_m"),  # only for points surveyed in 3D
-            loo_residual_m=entry["loo_residual_m"] if role != "check" else None,
-            outlier=bool(entry["outlier"]) if role == "control" else False,
-            tested="test_statistic" in entry,
-            test_statistic=entry.get("test_statistic"),
-            redundancy_number=entry["redundancy_number"] if role == "control" else None,
-            reason=entry["reason"] if role == "dropped" else None,
-            photo=entry.get("photo"),
-        )
-    except (KeyError, TypeError) as exc:
-        pid = entry.get("id") if isinstance(entry, dict) else None
-        raise InputFileError(f"{source}: {role} point {pid!r} has no {exc} (not a rectify report entry)") from None
-
-
 def located_entry(p: LocatedPoint) -> dict:
     """The report entry of a located pixel (``note`` only when it does not see the facade)."""
     entry = {
@@ -112,11 +82,6 @@ def located_entry(p: LocatedPoint) -> dict:
     if p.note is not None:
         entry["note"] = p.note
     return entry
-
-
-def report_points(report: dict, source: str = "report") -> list[PointResult]:
-    """The control, check and dropped points of a report, as records (missing lists: none)."""
-    return [point_from_entry(e, role, source) for role in POINT_ROLES for e in report.get(role) or []]
 
 
 # ---------------------------------------------------------------------------- one photo

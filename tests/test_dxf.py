@@ -20,7 +20,8 @@ from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats.dxf_xdata import APPID, INVALID_LAYER_CHARS, OWN_LAYERS, dxf_layer_names, parse_xdata, xdata_tags
 from rectify.settings import SolveSettings
-from rectify.writers.dxf import grid_from_report, nice_number, write_facade_dxf
+from rectify.formats.report_json import grid_from_report, report_from_dict
+from rectify.writers.dxf import nice_number, write_facade_dxf
 
 BLUNDER = "T03"
 
@@ -40,7 +41,7 @@ def rectified(facade_photo):
     ):
         folder = root / name
         report = rectify_photo(inputs, folder, raster, SolveSettings(scale="1:100", drop_outliers=drop))
-        out[name] = (folder, report, grid_from_report(report))
+        out[name] = (folder, report, grid_from_report(report_from_dict(report)))
     return out
 
 
@@ -73,7 +74,7 @@ def reload(path):
 def test_image_sits_exactly_on_the_geotiff_grid(rectified, tmp_path, case):
     folder, report, grid = rectified[case]
     path = folder / "east.dxf"
-    write_facade_dxf(path, report, grid, str(folder / "east.png"))
+    write_facade_dxf(path, report_from_dict(report), grid, str(folder / "east.png"))
     doc = reload(path)
     assert doc.header["$INSUNITS"] == 6 and doc.header["$MEASUREMENT"] == 1 and doc.dxfversion == "AC1024"
     (image,) = doc.modelspace().query("IMAGE")
@@ -93,7 +94,7 @@ def test_image_sits_exactly_on_the_geotiff_grid(rectified, tmp_path, case):
 def test_layers_points_residuals_and_frame(rectified):
     folder, report, grid = rectified["flagged"]
     path = folder / "counts.dxf"
-    write_facade_dxf(path, report, grid, str(folder / "east.png"), elements=elements())
+    write_facade_dxf(path, report_from_dict(report), grid, str(folder / "east.png"), elements=elements())
     doc = reload(path)
     msp = doc.modelspace()
     assert set(OWN_LAYERS) <= {layer.dxf.name for layer in doc.layers}
@@ -152,7 +153,7 @@ def test_layers_points_residuals_and_frame(rectified):
 def test_dropped_points_on_the_outlier_layer(rectified):
     folder, report, grid = rectified["dropped"]
     path = folder / "d.dxf"
-    write_facade_dxf(path, report, grid, str(folder / "east.png"))
+    write_facade_dxf(path, report_from_dict(report), grid, str(folder / "east.png"))
     msp = reload(path).modelspace()
     assert [d["id"] for d in report["dropped"]] == [BLUNDER]
     assert {t.dxf.text for t in on(msp, "CONTROL_OUTLIER", "TEXT")} == {f"{BLUNDER} (dropped)"}
@@ -164,7 +165,7 @@ def test_elements_with_ids_on_sanitised_layers(rectified):
     folder, report, grid = rectified["flagged"]
     els = elements()
     path = folder / "el.dxf"
-    write_facade_dxf(path, report, grid, str(folder / "east.png"), elements=els)
+    write_facade_dxf(path, report_from_dict(report), grid, str(folder / "east.png"), elements=els)
     doc = reload(path)
     msp = doc.modelspace()
     names = dxf_layer_names(els.layers)
@@ -202,9 +203,9 @@ def test_elements_with_ids_on_sanitised_layers(rectified):
 
 def test_millimetres_scale_everything_by_1000(rectified):
     folder, report, grid = rectified["dropped"]
-    m = reload(write_facade_dxf(folder / "m.dxf", report, grid, str(folder / "east.png"), elements=elements()))
+    m = reload(write_facade_dxf(folder / "m.dxf", report_from_dict(report), grid, str(folder / "east.png"), elements=elements()))
     mm = reload(
-        write_facade_dxf(folder / "mm.dxf", report, grid, str(folder / "east.png"), elements=elements(), units="mm")
+        write_facade_dxf(folder / "mm.dxf", report_from_dict(report), grid, str(folder / "east.png"), elements=elements(), units="mm")
     )
     assert (mm.header["$INSUNITS"], mm.header["$MEASUREMENT"]) == (4, 1)
     a, b = list(m.modelspace()), list(mm.modelspace())
@@ -229,19 +230,19 @@ def test_image_paths_relative_absolute_and_checked(rectified, tmp_path):
     folder, report, grid = rectified["flagged"]
     sub = tmp_path / "cad"
     sub.mkdir()
-    doc = reload(write_facade_dxf(sub / "a.dxf", report, grid, str(folder / "east.png")))
+    doc = reload(write_facade_dxf(sub / "a.dxf", report_from_dict(report), grid, str(folder / "east.png")))
     name = doc.objects.query("IMAGEDEF")[0].dxf.filename
     assert not os.path.isabs(name) and os.path.samefile(sub / name, folder / "east.png")
-    doc = reload(write_facade_dxf(sub / "b.dxf", report, grid, str(folder / "east.png"), absolute_image_path=True))
+    doc = reload(write_facade_dxf(sub / "b.dxf", report_from_dict(report), grid, str(folder / "east.png"), absolute_image_path=True))
     assert doc.objects.query("IMAGEDEF")[0].dxf.filename == str(folder / "east.png")
 
     cv2.imwrite(str(tmp_path / "small.png"), np.zeros((10, 20, 3), np.uint8))
     with pytest.raises(InputFileError, match=r"small.png is 20x10 px but the raster grid is 600x400"):
-        write_facade_dxf(sub / "c.dxf", report, grid, str(tmp_path / "small.png"))
+        write_facade_dxf(sub / "c.dxf", report_from_dict(report), grid, str(tmp_path / "small.png"))
     with pytest.raises(InputFileError, match="nothere.png: no such file"):
-        write_facade_dxf(sub / "c.dxf", report, grid, str(tmp_path / "nothere.png"))
+        write_facade_dxf(sub / "c.dxf", report_from_dict(report), grid, str(tmp_path / "nothere.png"))
     assert not (sub / "c.dxf").exists() and not [p for p in os.listdir(sub) if p.startswith(".")]
-    doc = reload(write_facade_dxf(sub / "d.dxf", report, grid, None))
+    doc = reload(write_facade_dxf(sub / "d.dxf", report_from_dict(report), grid, None))
     assert not doc.modelspace().query("IMAGE")
     assert any("No image underlay" in t.dxf.text for t in doc.modelspace().query("TEXT"))
 
@@ -254,11 +255,11 @@ def test_bad_options(rectified, tmp_path):
         (dict(residual_exaggeration=-2), "-2"),
     ):
         with pytest.raises(SettingsError, match=needle):
-            write_facade_dxf(tmp_path / "x.dxf", report, grid, None, **kwargs)
+            write_facade_dxf(tmp_path / "x.dxf", report_from_dict(report), grid, None, **kwargs)
     with pytest.raises(InputFileError, match="no 'raster' section"):
-        grid_from_report({"control": []})
+        grid_from_report(report_from_dict({"control": []}))
     doc = reload(
-        write_facade_dxf(tmp_path / "k.dxf", report, grid, None, residual_exaggeration=500, dxfversion="R2013")
+        write_facade_dxf(tmp_path / "k.dxf", report_from_dict(report), grid, None, residual_exaggeration=500, dxfversion="R2013")
     )
     assert doc.dxfversion == "AC1027"
     assert any("exaggerated 500 x" in t.dxf.text for t in doc.modelspace().query("TEXT"))

@@ -9,6 +9,7 @@ import pytest
 from rectify.elements import Element, Elements
 from rectify.formats.dxf_elements import read_dxf_elements
 from rectify.formats.dxf_xdata import APPID, LAYER_RELIEF, OWN_LAYERS, parse_xdata
+from rectify.formats.report_json import report_from_dict
 from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
 from rectify.spatial.pose import pose_from_homography
@@ -43,7 +44,7 @@ def drawn(tmp_path_factory):
     report = {"tolerance_m": TOL, "scale": {"denominator": 50}, "relief": relief}
     grid = OutputGrid.from_extent(*EXTENT, 0.02)
     path = tmp_path_factory.mktemp("dxf_relief") / "wall.dxf"
-    write_facade_dxf(path, report, grid, None, elements=els)
+    write_facade_dxf(path, report_from_dict(report), grid, None, elements=els)
     return path, relief, els
 
 
@@ -84,6 +85,6 @@ def test_no_flag_without_failing_elements(drawn, tmp_path):
         "relief": dict(relief, elements=[dict(c, verdict="pass") for c in relief["elements"]]),
     }
     grid = OutputGrid.from_extent(*EXTENT, 0.02)
-    out = write_facade_dxf(tmp_path / "ok.dxf", report, grid, None, elements=els)
+    out = write_facade_dxf(tmp_path / "ok.dxf", report_from_dict(report), grid, None, elements=els)
     msp = ezdxf.readfile(out).modelspace()
     assert not [e for e in msp if e.dxf.layer == LAYER_RELIEF]

@@ -12,6 +12,7 @@ from rectify.errors import ElementsError, InputFileError
 from rectify.formats import read_elements
 from rectify.formats.dxf_elements import read_dxf_elements
 from rectify.grid import OutputGrid
+from rectify.formats.report_json import report_from_dict
 from rectify.writers.dxf import write_facade_dxf
 
 
@@ -34,7 +35,7 @@ def test_dxf_import_of_our_drawing_restores_everything(tmp_path):
     els = sample()
     for units in ("m", "mm"):
         path = tmp_path / f"f_{units}.dxf"
-        write_facade_dxf(path, {}, _grid(), None, elements=els, units=units)
+        write_facade_dxf(path, report_from_dict({}), _grid(), None, elements=els, units=units)
         back = read_dxf_elements(path)
         assert list(back) == list(els) if units == "m" else back.ids == els.ids
         for e in els:
@@ -83,7 +84,7 @@ def test_dxf_import_of_a_hand_made_drawing(tmp_path):
 def test_dxf_import_copied_element_gets_a_new_id_and_moved_layer_wins(tmp_path):
     els = sample()
     path = tmp_path / "f.dxf"
-    write_facade_dxf(path, {}, _grid(), None, elements=els)
+    write_facade_dxf(path, report_from_dict({}), _grid(), None, elements=els)
     doc = ezdxf.readfile(path)
     msp = doc.modelspace()
     original = next(e for e in msp.query("LWPOLYLINE") if e.dxf.layer == "window")

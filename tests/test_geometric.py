@@ -27,7 +27,7 @@ from rectify.points import ControlPoint, PointSet
 from rectify.solve import SolveSettings
 from rectify.synthetic import oblique_scene, window_grid
 from rectify.writers.products import write_products
-from rectify.writers.report_json import report_json_text
+from rectify.formats.report_json import report_json_text
 
 W, H = 12.0, 8.0
 SIZE = (1600, 1200)

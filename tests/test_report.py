@@ -1,4 +1,4 @@
-"""rectify.writers.report_json and report_html: strict JSON, a self-contained visual page."""
+"""rectify.formats.report_json and report_html: strict JSON, a self-contained visual page."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from rectify.grid import OutputGrid
 from rectify.gsd_map import gsd_map
 from rectify.homography import ProjectiveTransform
 from rectify.writers.report_html import downsample, render_report_html, write_report_html
-from rectify.writers.report_json import report_json_text, to_jsonable, write_report_json
+from rectify.formats.report_json import report_json_text, to_jsonable, write_report_json
 
 W, H, F, D = 640, 480, 800.0, 10.0
 EVIL = "<script>alert('x')</script>"

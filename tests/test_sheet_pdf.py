@@ -24,8 +24,8 @@ from pypdf import PdfReader
 from rectify.cli import cli
 from rectify.errors import SettingsError
 from rectify.paper import PAPER_SIZES_MM, oriented, parse_paper
-from rectify.writers.dxf import grid_from_report
-from rectify.writers.sheet.data import report_gsd_map, resolution_text, sheet_points
+from rectify.formats.report_json import grid_from_report, report_from_dict
+from rectify.writers.sheet.data import point_flag, report_gsd_map, resolution_text, sheet_points
 from rectify.writers.sheet.layout import MM_PER_PT, OVERLAP_MM, residual_exaggeration, tile_facade
 from rectify.writers.sheet.pdf import sheet_from_report
 
@@ -217,25 +217,25 @@ def test_fonts_embedded(sample_report, tmp_path):
 
 def test_gsd_map_recomputed_from_the_report(sample_report):
     report = json.loads(sample_report.read_text())
-    gmap = report_gsd_map(report, grid_from_report(report, "report"))
+    gmap = report_gsd_map(report_from_dict(report), grid_from_report(report_from_dict(report)))
     assert gmap is not None
     summary = gmap.summary(report["gsd_map"]["design_gsd_m"])
     assert abs(summary["median_m"] / report["gsd_map"]["median_m"] - 1) < 0.02
     assert abs(summary["min_m"] / report["gsd_map"]["min_m"] - 1) < 0.02
-    verdict, text = resolution_text(report)  # the report's own verdict: 5.7-12 mm against 5 mm
+    verdict, text = resolution_text(report_from_dict(report))  # the report's own verdict: 5.7-12 mm against 5 mm
     assert verdict == "fail" and "insufficient for 1:50" in text and "design 5.0 mm" in text
     report.pop("resolution")  # an older report: the figures, stated without a verdict
-    verdict, text = resolution_text(report)
+    verdict, text = resolution_text(report_from_dict(report))
     assert verdict is None and "design GSD 5.0 mm" in text
 
 
 def test_points_and_flags(sample_report):
     report = json.loads(sample_report.read_text())
-    pts = sheet_points(report)
+    pts = sheet_points(report_from_dict(report))
     assert [p.role for p in pts].count("control") == report["n_control"]
     assert [p.role for p in pts].count("check") == report["n_check"]
     report["control"][0]["outlier"] = True
-    assert sheet_points(report)[0].flag == "OUTLIER"
+    assert point_flag(sheet_points(report_from_dict(report))[0]) == "OUTLIER"
 
 
 @pytest.mark.skipif(shutil.which("pdftoppm") is None, reason="pdftoppm (poppler-utils) is not installed")

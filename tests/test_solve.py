@@ -14,7 +14,8 @@ from rectify.actions import output_grid, raster_report
 from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
 from rectify.gsd_map import gsd_map
 from rectify.points import ControlPoint, PointSet
-from rectify.report import point_entry, point_from_entry, report_points, solve_report
+from rectify.formats.report_json import point_from_entry, report_points
+from rectify.report import point_entry, solve_report
 from rectify.settings import Interpolation, OutputFormat, RasterSettings, SolveSettings
 from rectify.solve import solve
 from rectify.synthetic import SyntheticShot, make_camera, make_points
@@ -286,7 +287,7 @@ def test_point_records_carry_the_fit_and_round_trip_through_the_report():
     report = solve_report(sol)
     back = report_points(report)
     plain = [dataclasses.replace(r, undistorted=None, sigma_px=None, sigma_m=None) for r in sol.results]
-    assert back == plain
+    assert list(back) == plain
     assert [point_entry(r) for r in back] == report["control"] + report["check"] + report["dropped"]
     with pytest.raises(InputFileError, match="control point 'P1' has no 'residual_x_m'"):
         point_from_entry({k: v for k, v in report["control"][0].items() if k != "residual_x_m"}, "control")

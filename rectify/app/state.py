@@ -46,6 +46,7 @@ from rectify.errors import PointsError, SettingsError
 from rectify.formats import read_points
 from rectify.formats.camera_files import read_camera
 from rectify.formats.photo import display_to_raw, raw_to_display, read_header
+from rectify.formats.report_json import report_from_dict
 from rectify.points import ControlPoint, PointSet
 from rectify.writers.raster_view import downsample, to_uint8
 
@@ -461,11 +462,11 @@ def residual_vectors(solution, report: dict, orientation: int = 1, share: float 
 
     Returns [{id, role, start (2,), end (2,), residual_m, verdict}] in display pixels.
     """
-    entries = [(e, "control") for e in report.get("control", [])] + [(e, "check") for e in report.get("check", [])]
-    if not entries:
+    points = report_from_dict(report).points_of("control", "check")
+    if not points:
         return []
-    uv = np.array([[e["x_px"], e["y_px"]] for e, _ in entries], float)
-    XY = np.array([[e["X"], e["Y"]] for e, _ in entries], float)
+    uv = np.array([p.pixel for p in points], float)
+    XY = np.array([(p.X, p.Y) for p in points], float)
     fitted = solution.camera.distort(solution.transform.inverse(XY))
     delta = uv - fitted
     longest = float(np.max(np.hypot(*delta.T)))
@@ -475,14 +476,14 @@ def residual_vectors(solution, report: dict, orientation: int = 1, share: float 
     end = raw_to_display(uv + f * delta, orientation, w, h)
     return [
         {
-            "id": e["id"],
-            "role": role,
+            "id": p.id,
+            "role": p.role,
             "start": start[i],
             "end": end[i],
-            "residual_m": e["residual_m"],
-            "verdict": e.get("verdict", "none"),
+            "residual_m": p.residual_m,
+            "verdict": p.verdict,
         }
-        for i, (e, role) in enumerate(entries)
+        for i, p in enumerate(points)
     ]
 
 

@@ -61,7 +61,7 @@ from rectify.spatial.facade_plane import FacadePlane
 from rectify.targets.run import AutoTargets
 from rectify.writers import staging
 from rectify.writers.project_html import render_project_html
-from rectify.writers.report_json import write_report_json
+from rectify.formats.report_json import read_json_file, read_report, write_report_json
 from rectify.writers.sheet.cover import write_cover_pdf
 
 STATE_FILE = ".rectify-state.json"
@@ -205,9 +205,8 @@ def make_task(project: Project, facade: FacadeEntry, out_dir: str, key: str, has
 def read_state(facade_dir: str) -> dict | None:
     """The facade's state file as a dict, or None when absent or unreadable."""
     try:
-        with open(os.path.join(facade_dir, STATE_FILE), encoding="utf-8") as fh:
-            state = json.load(fh)
-    except (OSError, ValueError):
+        state = read_json_file(os.path.join(facade_dir, STATE_FILE), "state")
+    except (OSError, RectifyError):
         return None
     return state if isinstance(state, dict) else None
 
@@ -237,11 +236,9 @@ def up_to_date(facade_dir: str, key: str, stem: str) -> dict | None:
     if _state_matches(facade_dir, key, stem) is None:
         return None
     try:
-        with open(os.path.join(facade_dir, f"{stem}.report.json"), encoding="utf-8") as fh:
-            report = json.load(fh)
-    except (OSError, ValueError):
+        return read_report(os.path.join(facade_dir, f"{stem}.report.json")).data
+    except (OSError, RectifyError):
         return None
-    return report if isinstance(report, dict) else None
 
 
 def _remove_state(facade_dir: str) -> None:
@@ -651,12 +648,8 @@ def load_rectified(project, rectified_dir=None) -> dict:
         plane = None
         report = os.path.join(root, fid, f"{fid}.report.json")
         if os.path.isfile(report):
-            try:
-                with open(report, encoding="utf-8") as fh:
-                    data = json.load(fh)
-            except (OSError, ValueError) as err:
-                raise InputFileError(f"{report}: cannot read the facade report ({err})") from None
-            if isinstance(data, dict) and data.get("plane"):
+            data = read_report(report).data
+            if data.get("plane"):
                 plane = FacadePlane.from_dict(data["plane"], report)
         out[fid] = FacadeRaster(tif, plane=plane)
     missing = [f for f in building.facade_ids if f not in out]

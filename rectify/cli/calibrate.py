@@ -10,7 +10,7 @@ from rectify.calibration.core import write_coverage_png
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import write_camera
 from rectify.formats.photo import read_photo
-from rectify.writers.report_json import write_report_json
+from rectify.formats.report_json import write_report_json
 
 
 @click.command(short_help="Calibrate a camera from chessboard or ChArUco photos (OpenCV YAML, JSON, Metashape XML).")

@@ -12,7 +12,7 @@ from rectify.cli.output import print_solution
 from rectify.errors import SettingsError
 from rectify.report import solve_report
 from rectify.settings import SolveSettings
-from rectify.writers.report_json import write_report_json
+from rectify.formats.report_json import write_report_json
 
 
 @click.command(short_help="Fit the transform from control points; print residuals and verdict.")

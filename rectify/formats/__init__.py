@@ -13,6 +13,7 @@ module                 format                                      read / write
 ``shapefile``          facade elements as ESRI Shapefiles          ``read_shapefile`` / ``write_shapefile``
 ``dxf_elements``       facade elements drawn in a DXF              ``read_dxf_elements`` (writer:
                                                                    :mod:`rectify.writers.dxf`)
+``report_json``        the solve / image report ``.report.json``   ``read_report`` / ``write_report_json``
 =====================  ==========================================  ===============================
 
 :func:`read_points` tells our CSV from QGIS ``.points`` by the header line, whatever the

@@ -25,6 +25,7 @@ from rectify.camera import BrownCamera
 from rectify.errors import PointsError, SettingsError
 from rectify.formats.camera_files import read_camera
 from rectify.formats.photo import display_to_raw, read_photo
+from rectify.formats.report_json import report_from_dict, write_report_json
 from rectify.grid import DEFAULT_MAX_PIXELS, OutputGrid
 from rectify.ortho.cloud import DEFAULT_FILL_GAP_PX, cloud_ortho
 from rectify.ortho.control import Point3D, enh_of, read_points_3d
@@ -40,7 +41,6 @@ from rectify.writers.float_tif import write_float_geotiff
 from rectify.writers.geotiff import write_geotiff
 from rectify.writers.raster_view import write_view, write_world_file
 from rectify.writers.report_html import write_report_html
-from rectify.writers.report_json import write_report_json
 
 __all__ = ["OrthoSettings", "OrthoResult", "make_ortho", "write_ortho", "facade_ortho", "OFF_SURFACE_M"]
 
@@ -387,7 +387,7 @@ def write_ortho(result: OrthoResult, out_dir, stem: str) -> list[str]:
     paths.extend(write_view(base + ".png", r.image, r.valid, grid, "png"))
     report = dict(result.report)
     shown = _as_image_report(report, grid)
-    paths.append(write_facade_dxf(base + ".dxf", shown, grid, base + ".png", facade=stem))
+    paths.append(write_facade_dxf(base + ".dxf", report_from_dict(shown), grid, base + ".png", facade=stem))
     report["outputs"] = [os.path.basename(p) for p in paths] + [
         os.path.basename(base + ext) for ext in (".report.json", ".report.html")
     ]

@@ -54,8 +54,6 @@ import functools
 import math
 import os
 
-from affine import Affine
-
 from rectify.atomic import atomic_path
 from rectify.errors import InputFileError, OutputError, SettingsError
 from rectify.formats.dxf_xdata import (
@@ -74,8 +72,8 @@ from rectify.formats.dxf_xdata import (
     xdata_tags,
 )
 from rectify.formats.photo import read_header
+from rectify.formats.report_json import Report
 from rectify.grid import OutputGrid
-from rectify.report import report_points
 from rectify.writers.numbers import millimetres
 
 _LAYER_COLOURS = {
@@ -150,7 +148,9 @@ class _Sheet:
 
 
 def _auto_exaggeration(points, size_m: float) -> float:
-    vmax = max((p.residual_m for p in points), default=0.0)
+    # a point without a residual counts as NaN, as it does in a report just built (max() keeps
+    # a leading NaN, and then the factor is 1)
+    vmax = max((math.nan if p.residual_m is None else p.residual_m for p in points), default=0.0)
     if not vmax > 0:
         return 1.0
     return max(1.0, nice_number(0.05 * size_m / vmax))
@@ -180,7 +180,7 @@ def _draw_points(sheet: _Sheet, points, k: float) -> None:
             sheet.line((X - r, Y + r), (X + r, Y - r), layer)
         label = p.id + (f" ({status})" if layer == LAYER_OUTLIER else "")
         sheet.text(label, X + 1.2 * r, Y + 1.2 * r, layer, _LABEL_MM, **extra)
-        vx, vy = p.residual
+        vx, vy = (math.nan if v is None else v for v in p.residual)
         ln = sheet.line((X, Y), (X + k * vx, Y + k * vy), LAYER_RESIDUALS, **extra)
         _xdata(
             ln,
@@ -193,7 +193,7 @@ def _draw_points(sheet: _Sheet, points, k: float) -> None:
 _mm = functools.partial(millimetres, unit=" mm")
 
 
-def _draw_frame(sheet: _Sheet, report: dict, grid, facade: str, k: float, image_note: str | None):
+def _draw_frame(sheet: _Sheet, report: Report, grid, facade: str, k: float, image_note: str | None):
     x0, y0, x1, y1 = grid.extent
     mpm = sheet.mpm
     sheet.rect(x0, y0, x1, y1, LAYER_FRAME)
@@ -233,13 +233,12 @@ def _draw_frame(sheet: _Sheet, report: dict, grid, facade: str, k: float, image_
         sheet.text(image_note, x0, y, LAYER_FRAME, _LABEL_MM, align="TOP_LEFT")
     top = y - 6.0 * mpm
     # Title block, right-aligned with the extent.
-    scale = report.get("scale") or {}
-    den = scale.get("denominator")
+    den = report.scale_denominator
     n_ctl, n_chk = report.get("n_control"), report.get("n_check")
     rows = [
         ("Facade", facade),
         ("Scale", f"1:{den:g}" if den else "none given"),
-        ("GSD", _mm((report.get("raster") or {}).get("gsd_m", grid.gsd))),
+        ("GSD", _mm(report.section("raster").get("gsd_m", grid.gsd))),
         ("RMSE control", f"{_mm(report.get('rmse_control_m'))} ({n_ctl} points)"),
         ("RMSE check", f"{_mm(report.get('rmse_check_m'))} ({n_chk} points)" if n_chk else "no check points"),
         (
@@ -299,9 +298,9 @@ def _draw_elements(sheet: _Sheet, elements) -> None:
         _xdata(t, "label", [("id", e.id)], f"element {e.id}")
 
 
-def _draw_relief_flags(sheet: _Sheet, report: dict, elements) -> None:
+def _draw_relief_flags(sheet: _Sheet, report: Report, elements) -> None:
     """Elements out of tolerance by their depth (report["relief"]["elements"]) on LAYER_RELIEF."""
-    relief = report.get("relief") or {}
+    relief = report.section("relief")
     failed = {c["id"]: c for c in relief.get("elements") or () if c.get("verdict") == "fail"}
     tol = relief.get("tolerance_m")
     for e in elements:
@@ -326,7 +325,7 @@ def _draw_relief_flags(sheet: _Sheet, report: dict, elements) -> None:
 
 
 def build_facade_dxf(
-    report: dict,
+    report: Report,
     grid,
     image_path: str | None,
     dxf_path: str,
@@ -348,7 +347,7 @@ def build_facade_dxf(
         raise SettingsError(f"DXF version {dxfversion!r}: use one of {', '.join(DXF_VERSIONS)}")
     if not isinstance(grid, OutputGrid):
         raise SettingsError(f"the DXF needs the raster's OutputGrid, got {type(grid).__name__}")
-    points = report_points(report)
+    points = report.points
     x0, y0, x1, y1 = grid.extent
     size_m = max(x1 - x0, y1 - y0)
     if residual_exaggeration is None:
@@ -362,7 +361,7 @@ def build_facade_dxf(
     else:
         k = float(residual_exaggeration)
     code, factor = UNITS[units]
-    den = (report.get("scale") or {}).get("denominator")
+    den = report.scale_denominator
     # Metres per millimetre of paper: the drawing scale, or a facade spread over ~250 mm.
     m_per_mm = den / 1000.0 if den else size_m / 250.0
 
@@ -440,7 +439,7 @@ def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bo
 
 def write_facade_dxf(
     path,
-    report: dict,
+    report: Report,
     grid,
     image_path: str | None,
     *,
@@ -453,8 +452,8 @@ def write_facade_dxf(
 ) -> str:
     """Write the DXF photo-plane drawing of one rectified facade; return ``path``.
 
-    report : the image report (control, check, dropped, scale, rmse_*, tolerance_m,
-        verdict, created; see the spec).
+    report : the image report (rectify.formats.report_json.Report: its points; scale,
+        rmse_*, tolerance_m, verdict, created; see the spec).
     grid : rectify.grid.OutputGrid of the raster (``grid.transform`` is the GeoTIFF's).
     image_path : the PNG/JPEG of that raster (same pixel size as ``grid``) or None for
         no underlay.
@@ -491,38 +490,6 @@ def write_facade_dxf(
     with atomic_path(path) as tmp:
         doc.saveas(tmp)
     return path
-
-
-def grid_from_report(report: dict, source: str = "report"):
-    """The OutputGrid of ``report["raster"]`` (extent, gsd_m, width, height)."""
-
-    raster = report.get("raster") if isinstance(report, dict) else None
-    if not raster:
-        raise InputFileError(
-            f"{source} has no 'raster' section: it is a solve report; run `rectify image` "
-            "first and give its <stem>.report.json"
-        )
-    try:
-        x0, y0, x1, y1 = (float(v) for v in raster["extent"])
-        gsd, width, height = float(raster["gsd_m"]), int(raster["width"]), int(raster["height"])
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputFileError(f"{source}: raster section is incomplete or malformed ({exc})") from None
-    grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(gsd, -gsd), width, height)
-    if max(abs(a - b) for a, b in zip(grid.extent, (x0, y0, x1, y1))) > 1e-6 * max(1.0, abs(x1), abs(y1)):
-        raise InputFileError(
-            f"{source}: raster extent {x0:g},{y0:g},{x1:g},{y1:g} does not match {width}x{height} px at {gsd:g} m"
-        )
-    return grid
-
-
-def underlay_from_report(report: dict, folder: str) -> str | None:
-    """The PNG (else JPEG) listed in ``report["raster"]["files"]``, as a path in ``folder``."""
-    files = (report.get("raster") or {}).get("files") or []
-    for exts in ((".png",), (".jpg", ".jpeg")):
-        for name in files:
-            if os.path.splitext(str(name))[1].lower() in exts:
-                return os.path.join(folder, str(name))
-    return None
 
 
 def retarget_underlay(path, old_folder: str, new_folder: str) -> str:

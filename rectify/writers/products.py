@@ -22,6 +22,7 @@ import queue
 import threading
 
 from rectify.formats.geojson import write_geojson
+from rectify.formats.report_json import Report, report_from_dict, write_report_json
 from rectify.formats.shapefile import write_shapefile
 from rectify.report import with_products
 from rectify.settings import OutputFormat, RasterSettings
@@ -29,7 +30,6 @@ from rectify.writers.dxf import write_facade_dxf
 from rectify.writers.geotiff import GeoTiffWriter, tags_from_report, write_geotiff
 from rectify.writers.raster_view import world_file_path, write_view
 from rectify.writers.report_html import write_report_html
-from rectify.writers.report_json import write_report_json
 from rectify.writers.sheet.pdf import write_facade_sheet
 
 __all__ = ["write_products", "write_resampled", "product_warnings", "InThread"]
@@ -221,7 +221,7 @@ def _start_rasters(
 
 
 def _start_drawing(
-    writers: _Writers, path, stem: str, grid, report: dict, raster: RasterSettings, elements, after
+    writers: _Writers, path, stem: str, grid, report: Report, raster: RasterSettings, elements, after
 ) -> list[str]:
     """File names: the DXF, written in a thread once the writers ``after`` (the GeoTIFF
     and the view it shows) are complete, and the elements' GeoJSON and Shapefile,
@@ -294,12 +294,13 @@ def write_products(
     try:  # the side outputs while the GeoTIFF and the views are written (their encoders release the GIL)
         warned = with_products(report, warnings=product_warnings(valid, raster))
         files, geotiff, views = _start_rasters(writers, path, stem, data, valid, grid, warned, raster, geotiff)
-        files += _start_drawing(writers, path, stem, grid, warned, raster, elements, after=(geotiff, views))
-        if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):  # a sheet needs a scale
+        shown = report_from_dict(warned)  # what the drawing and the sheet read of it
+        files += _start_drawing(writers, path, stem, grid, shown, raster, elements, after=(geotiff, views))
+        if raster.sheet is not None and shown.scale_denominator:  # a sheet needs a scale
             sh = raster.sheet
             write_facade_sheet(
                 path(".pdf"),
-                warned,
+                shown,
                 data,
                 valid,
                 grid,

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from rectify.report import report_points as point_records
+from rectify.formats.report_json import report_points as point_records
 
 NICE = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 C_CONTROL, C_CHECK, C_PASS, C_FAIL = "#1d4ed8", "#c2410c", "#15803d", "#dc2626"

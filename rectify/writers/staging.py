@@ -22,18 +22,17 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import json
 import os
 import shutil
 import stat
 import tempfile
 import time
 
-from rectify.errors import OutputError, SettingsError
+from rectify.errors import OutputError, RectifyError, SettingsError
+from rectify.formats.report_json import read_report
 
 STAGING_PREFIX = ".partial-"
 LOCK_FILE = ".rectify.lock"
-MAX_REPORT_BYTES = 50_000_000  # an earlier run's report, read for its list of files
 #: Staging folders this process has created and not yet removed.
 ACTIVE: set[str] = set()
 
@@ -176,13 +175,12 @@ def previous_outputs(folder: str, stem: str) -> list[str]:
     ``<stem>.report.json`` lists them (``raster.files``); [] when there is none."""
     path = os.path.join(folder, f"{stem}.report.json")
     try:
-        if not stat.S_ISREG(os.lstat(path).st_mode) or os.path.getsize(path) > MAX_REPORT_BYTES:
+        if not stat.S_ISREG(os.lstat(path).st_mode):
             return []
-        with open(path, encoding="utf-8") as fh:
-            files = (json.load(fh).get("raster") or {}).get("files") or []
-    except (OSError, ValueError, AttributeError, RecursionError):
+        files = read_report(path).files
+    except (OSError, RectifyError):  # not a report rectify wrote: no files of its set are known
         return []
-    return [n for n in files if own_output(n, stem)] if isinstance(files, list) else []
+    return [n for n in files if own_output(n, stem)]
 
 
 @contextlib.contextmanager

@@ -33,11 +33,12 @@ from rectify.batch.runner import run_project
 from rectify.elements import Element, Elements
 from rectify.errors import RectifyError
 from rectify.formats.geojson import geojson_text
+from rectify.formats.report_json import grid_from_report, report_from_dict, underlay_from_report
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.report import resolution_verdict
 from rectify.settings import SolveSettings
-from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
+from rectify.writers.dxf import write_facade_dxf
 from rectify.writers.raster_view import downsample
 
 try:  # the click component; without it the preview is only shown
@@ -166,11 +167,12 @@ def write_dxf(f: dict, report: dict, out: str) -> list[str]:
     except RectifyError as e:
         els = None
         notes.append(f"Elements left out of the DXF: {e}")
+    shown = report_from_dict(report)
     write_facade_dxf(
         os.path.join(out, f"{f['id']}.dxf"),
-        report,
-        grid_from_report(report),
-        underlay_from_report(report, out),
+        shown,
+        grid_from_report(shown),
+        underlay_from_report(shown, out),
         elements=els if els else None,
         facade=f["id"],
     )

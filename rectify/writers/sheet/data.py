@@ -11,72 +11,50 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from rectify.camera import BrownCamera
 from rectify.errors import InputFileError, RectifyError, SettingsError
+from rectify.formats.report_json import Report
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
 from rectify.homography import ProjectiveTransform
+from rectify.solve import PointResult
 from rectify.tolerance import parse_scale
 
 RASTER_PREFERENCE = ((".png",), (".jpg", ".jpeg"), (".tif", ".tiff"))
 
 
-@dataclass(frozen=True)
-class SheetPoint:
-    """A surveyed point as the sheet draws it (facade metres; residuals fitted - surveyed, m)."""
-
-    id: str
-    role: str  # "control", "check" or "dropped"
-    X: float
-    Y: float
-    vx: float | None
-    vy: float | None
-    v: float | None
-    loo: float | None
-    flag: str
-
-
-def _num(v):
+def finite(v) -> float | None:
+    """``float(v)`` for a finite number, else None (a value the sheet leaves blank)."""
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
 
 
-def sheet_points(report: dict) -> list[SheetPoint]:
-    """Control, dropped and check points of a report, in that order."""
-    out = []
-    for role in ("control", "dropped", "check"):
-        for e in report.get(role) or []:
-            X, Y = _num(e.get("X")), _num(e.get("Y"))
-            if X is None or Y is None:
-                continue
-            flags = []
-            if role == "dropped":
-                flags.append("blunder, dropped")
-            elif e.get("outlier"):
-                flags.append("OUTLIER")
-            if e.get("verdict") == "fail":
-                flags.append("over tolerance")
-            out.append(
-                SheetPoint(
-                    str(e.get("id", "?")),
-                    role,
-                    X,
-                    Y,
-                    _num(e.get("residual_x_m")),
-                    _num(e.get("residual_y_m")),
-                    _num(e.get("residual_m")),
-                    _num(e.get("loo_residual_m")),
-                    ", ".join(flags),
-                )
-            )
-    return out
+def sheet_points(report: Report) -> list[PointResult]:
+    """Control, dropped and check points of a report, in that order; points without facade
+    X, Y (a geometric solution's) are not drawn."""
+    return [
+        p
+        for p in report.points_of("control", "dropped", "check")
+        if finite(p.X) is not None and finite(p.Y) is not None
+    ]
 
 
-def raster_image_path(report: dict, folder: str, source: str) -> str:
+def point_flag(p: PointResult) -> str:
+    """The flag column of the point table: "blunder, dropped", "OUTLIER", "over tolerance"."""
+    flags = []
+    if p.role == "dropped":
+        flags.append("blunder, dropped")
+    elif p.outlier:
+        flags.append("OUTLIER")
+    if p.verdict == "fail":
+        flags.append("over tolerance")
+    return ", ".join(flags)
+
+
+def raster_image_path(report: Report, folder: str, source: str) -> str:
     """The rectified image listed in the report's raster.files: PNG, else JPEG, else GeoTIFF."""
     raster = report.get("raster") or {}
     files = [str(f) for f in raster.get("files") or []]
@@ -149,7 +127,7 @@ def _read_geotiff(path: str) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
-def report_gsd_map(report: dict, grid: OutputGrid) -> GsdMap | None:
+def report_gsd_map(report: Report, grid: OutputGrid) -> GsdMap | None:
     """The GSD map over the raster from the report's camera model and transform; None when the
     report lacks them (a mosaic's report, a report of another version)."""
     try:
@@ -157,7 +135,7 @@ def report_gsd_map(report: dict, grid: OutputGrid) -> GsdMap | None:
         camera = BrownCamera.from_dict(model) if model else None
         image = report.get("image") or {}
         size = (int(image["width"]), int(image["height"])) if camera is None else None
-        transform = ProjectiveTransform(report["homography"])
+        transform = ProjectiveTransform(report.data["homography"])
         step = max(4, int(math.ceil(max(grid.width, grid.height) / 200)))  # ~200 cells across
         return gsd_map(camera, transform, grid, step, image_size=size)
     except (RectifyError, KeyError, TypeError, ValueError):
@@ -168,7 +146,7 @@ def _mm(v) -> str:
     return "-" if v is None else f"{v * 1000:.1f} mm"
 
 
-def resolution_text(report: dict) -> tuple[str | None, str]:
+def resolution_text(report: Report) -> tuple[str | None, str]:
     """(verdict, sentence) on resolution: the report's own resolution verdict ("pass", "fail"
     or "none") when it has one; otherwise None and the GSD map's figures against the design
     GSD, stated without a verdict."""
@@ -181,7 +159,7 @@ def resolution_text(report: dict) -> tuple[str | None, str]:
         return None, "no GSD map in the report"
     spread = (
         f"source GSD {_mm(g.get('min_m'))} to {_mm(g.get('max_m'))}, median {_mm(g.get('median_m'))}"
-        f" (output raster {_mm(_num((report.get('raster') or {}).get('gsd_m')))})"
+        f" (output raster {_mm(finite((report.get('raster') or {}).get('gsd_m')))})"
     )
     if not design or g.get("share_meeting_design") is None:
         return None, spread + "; no design GSD (the report has no drawing scale)"
@@ -189,7 +167,7 @@ def resolution_text(report: dict) -> tuple[str | None, str]:
     return None, f"{spread}; design GSD {_mm(design)}: {100 * share:.0f} % of the seen facade meets it"
 
 
-def title_fields(report: dict) -> dict:
+def title_fields(report: Report) -> dict:
     """Texts of the title block (all str)."""
     cam = report.get("camera") or {}
     model = cam.get("model") or {}
@@ -205,9 +183,9 @@ def title_fields(report: dict) -> dict:
     res_verdict, res_text = resolution_text(report)
     return {
         "camera": camera,
-        "control": f"{report.get('n_control', 0)} points, RMSE {_mm(_num(report.get('rmse_control_m')))}",
+        "control": f"{report.get('n_control', 0)} points, RMSE {_mm(finite(report.get('rmse_control_m')))}",
         "check": (
-            f"{report.get('n_check', 0)} points, RMSE {_mm(_num(report.get('rmse_check_m')))}"
+            f"{report.get('n_check', 0)} points, RMSE {_mm(finite(report.get('rmse_check_m')))}"
             if report.get("n_check")
             else "none"
         ),
@@ -217,11 +195,11 @@ def title_fields(report: dict) -> dict:
         "resolution": res_text,
         "date": str(report.get("created") or "")[:10],
         "report_version": str(report.get("rectify_version") or "?"),
-        "gsd": _mm(_num((report.get("raster") or {}).get("gsd_m"))),
+        "gsd": _mm(finite((report.get("raster") or {}).get("gsd_m"))),
     }
 
 
-def check_scale(report: dict, scale) -> float:
+def check_scale(report: Report, scale) -> float:
     """The drawing scale's denominator: ``scale`` (1:N text or number) or the report's."""
     if scale is None:
         scale = (report.get("scale") or {}).get("denominator")

@@ -19,7 +19,6 @@ Fonts are TrueType, embedded (:mod:`rectify.writers.sheet.draw`).
 
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from dataclasses import dataclass
@@ -31,11 +30,12 @@ from PIL import Image
 from rectify import __version__
 from rectify.atomic import atomic_path
 from rectify.errors import InputFileError, OutputError
+from rectify.formats.report_json import Report, grid_from_report, read_report
 from rectify.paper import ORIENTATIONS, PAPER_SIZES_MM, oriented, parse_paper
-from rectify.writers.dxf import grid_from_report
 from rectify.writers.sheet import draw as d
 from rectify.writers.sheet.data import (
     check_scale,
+    finite,
     raster_image_path,
     read_raster_image,
     report_gsd_map,
@@ -80,7 +80,7 @@ class SheetResult:
 
 def write_sheet_pdf(
     path,
-    report: dict,
+    report: Report,
     image: np.ndarray,
     grid,
     *,
@@ -106,7 +106,7 @@ def write_sheet_pdf(
     """
     tiling = tile_facade(grid.extent, scale, paper, orientation)
     points = sheet_points(report)
-    k = exaggeration or residual_exaggeration(max((p.v or 0.0 for p in points), default=0.0), scale)
+    k = exaggeration or residual_exaggeration(max((finite(p.residual_m) or 0.0 for p in points), default=0.0), scale)
     fields = title_fields(report)
     sheet_name = paper_name or f"{tiling.frame.width:g} x {tiling.frame.height:g} mm"
     sheet_name += " landscape" if tiling.frame.width > tiling.frame.height else " portrait"
@@ -126,7 +126,7 @@ def write_sheet_pdf(
 
 @dataclass(frozen=True)
 class _Job:
-    report: dict
+    report: Report
     image: np.ndarray
     grid: object
     tiling: Tiling
@@ -175,21 +175,6 @@ def _write(path, job: _Job) -> SheetResult:
     return SheetResult(os.fspath(path), tiling, n_pages, job.k, tuple(placements))
 
 
-def read_report(report_path) -> dict:
-    """The report dict of ``<stem>.report.json``; InputFileError when missing or not JSON."""
-    report_path = os.fspath(report_path)
-    try:
-        with open(report_path, encoding="utf-8") as fh:
-            report = json.load(fh)
-    except FileNotFoundError:
-        raise InputFileError(f"report {report_path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputFileError(f"report {report_path}: cannot be read as JSON ({exc})") from None
-    if not isinstance(report, dict):
-        raise InputFileError(f"report {report_path}: not a rectify report (a JSON object is expected)")
-    return report
-
-
 def report_stem(report_path) -> str:
     name = os.path.basename(os.fspath(report_path))
     return name[: -len(".report.json")] if name.endswith(".report.json") else os.path.splitext(name)[0]
@@ -219,7 +204,7 @@ def sheet_from_report(
     """
     report_path = os.fspath(report_path)
     report = read_report(report_path)
-    grid = grid_from_report(report, report_path)
+    grid = grid_from_report(report)
     size = parse_paper(paper)
     if orientation not in ORIENTATIONS:
         oriented(size, orientation)  # raises the SettingsError naming the choices
@@ -264,7 +249,7 @@ def facade_sheet_image(data: np.ndarray, valid: np.ndarray | None) -> np.ndarray
 
 def write_facade_sheet(
     path,
-    report: dict,
+    report: Report,
     data: np.ndarray,
     valid,
     grid,
@@ -366,8 +351,9 @@ def _draw_overlay(c, tiling: Tiling, tile: Tile, points, elements, k: float) -> 
         _draw_elements(c, tiling, tile, elements)
     for p in points:
         x, y = tiling.to_paper(tile, p.X, p.Y)
-        if p.vx is not None and p.vy is not None and p.v:
-            xe, ye = tiling.to_paper(tile, p.X + k * p.vx, p.Y + k * p.vy)
+        vx, vy = (finite(v) for v in p.residual)
+        if vx is not None and vy is not None and finite(p.residual_m):
+            xe, ye = tiling.to_paper(tile, p.X + k * vx, p.Y + k * vy)
             d.arrow(c, x, y, xe, ye, 0.25, d.RESIDUAL_RGB)
         d.point_symbol(c, p.role, x, y)
         d.text(

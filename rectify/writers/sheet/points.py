@@ -11,9 +11,11 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image
 
+from rectify.formats.report_json import Report
 from rectify.spatial.relief import REFERENCE_DEPTHS_M
 from rectify.writers.report_relief import allowance_image
 from rectify.writers.sheet import draw as d
+from rectify.writers.sheet.data import finite, point_flag
 from rectify.writers.sheet.layout import Box, SheetFrame, grid_values, nice_ceil
 
 COLUMNS = (
@@ -37,10 +39,21 @@ def _mm(v, digits: int = 1) -> str:
 
 
 def _row(p) -> list[str]:
-    return [p.id, p.role, f"{p.X:.3f}", f"{p.Y:.3f}", _mm(p.vx), _mm(p.vy), _mm(p.v), _mm(p.loo), p.flag]
+    vx, vy = p.residual
+    return [
+        p.id,
+        p.role,
+        f"{p.X:.3f}",
+        f"{p.Y:.3f}",
+        _mm(finite(vx)),
+        _mm(finite(vy)),
+        _mm(finite(p.residual_m)),
+        _mm(finite(p.loo_residual_m)),
+        point_flag(p),
+    ]
 
 
-def _stat_lines(report: dict) -> list[str]:
+def _stat_lines(report: Report) -> list[str]:
     st = report.get("statistics") or {}
     out = []
     s0 = report.get("sigma0_m")
@@ -57,7 +70,7 @@ def _stat_lines(report: dict) -> list[str]:
             )
     if report.get("ce90_m") is not None:
         out.append(
-            f"CE90 {_mm(report['ce90_m'], 2)} mm, NSSDA 95 % {_mm(report.get('nssda95_m'), 2)} mm "
+            f"CE90 {_mm(report.data['ce90_m'], 2)} mm, NSSDA 95 % {_mm(report.get('nssda95_m'), 2)} mm "
             f"(from {report.get('accuracy_from', '-')} points, circular normal errors assumed)"
         )
     for w in list(report.get("warnings") or [])[:4]:
@@ -92,7 +105,7 @@ def _table_page(c, box: Box, rows: list[list[str]], first: int) -> int:
     return i
 
 
-def draw_points_pages(c, frame: SheetFrame, report: dict, points, gsd, *, title: str) -> int:
+def draw_points_pages(c, frame: SheetFrame, report: Report, points, gsd, *, title: str) -> int:
     """Point table, figures and GSD picture on as many pages as needed; returns the page count."""
     b = frame.border
     rows = [_row(p) for p in points]
@@ -157,7 +170,7 @@ def _gsd_t(v: float, lo: float, hi: float, design: float | None) -> float:
     return 0.0 if hi <= lo else (v - lo) / (hi - lo)
 
 
-def gsd_picture(c, box: Box, report: dict, gsd, points) -> None:
+def gsd_picture(c, box: Box, report: Report, gsd, points) -> None:
     """The GSD map as coloured cells in facade metres, with its colour key and the points."""
     from reportlab.lib.utils import ImageReader  # reportlab, ~0.1 s to import: only when drawn (start-up)
 
@@ -211,7 +224,7 @@ def gsd_picture(c, box: Box, report: dict, gsd, points) -> None:
     _gsd_key(c, Box(area.x0, box.y0, area.x1, a[1] - 6), lo, hi, design, report)
 
 
-def _gsd_key(c, box: Box, lo: float, hi: float, design, report: dict) -> None:
+def _gsd_key(c, box: Box, lo: float, hi: float, design, report: Report) -> None:
     n = 6
     y = box.y1 - 5
     x = box.x0
