@@ -265,6 +265,8 @@ _KINDS = {
     "number": (_is_number, "a number"),
     "int": (lambda v: isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)), "an integer"),
     "string": (lambda v: isinstance(v, str), "a string"),
+    "pair": (lambda v: isinstance(v, (list, tuple)) and len(v) == 2 and all(map(_is_number, v)), "2 numbers"),
+    "extent": (lambda v: isinstance(v, (list, tuple)) and len(v) == 4 and all(map(_is_number, v)), "4 numbers"),
 }
 _SCHEMA = {
     **dict.fromkeys(POINT_ROLES, "objects"),
@@ -282,10 +284,20 @@ _SCHEMA = {
     "raster.gsd_m": "number",
     **{f"gsd_map.{k}": "number" for k in ("design_gsd_m", "share_meeting_design", "min_m", "median_m", "max_m")},
     **{f"statistics.{r}.{k}": "number" for r in ("control", "check") for k in ("rmse_x", "rmse_y", "rmse_r", "max_r")},
-    "relief.tolerance_m": "number",
+    **{f"relief.{k}": "number" for k in ("tolerance_m", "distance_m", "look_angle_deg", "reference_depth_m")},
+    **{f"relief.{k}": "pair" for k in ("foot_point_m", "rho_range_m")},
+    "relief.extent_m": "extent",
+    "relief.sentence": "string",
+    "relief.source": "string",
     "relief.elements": "objects",
+    "relief.elements_failed": "list",
     **{f"relief.elements[].{k}": "number" for k in ("depth_m", "displacement_m", "allowance_m")},
 }
+#: Keys a section must have when it says so: (section, condition key, needed keys).
+_NEEDED = (
+    ("relief", "pose_known", ("distance_m", "extent_m", "foot_point_m")),  # the relief pictures
+    ("relief.elements[]", "verdict", ("id", "depth_m", "displacement_m")),  # a failed element is drawn
+)
 
 
 def _values(data: dict, path: str):
@@ -317,6 +329,16 @@ def _check_schema(data: dict, source: str) -> None:
                     f"{source}: key '{name}' must be {what}, got {excerpt(repr(v), 30, quote=False)}"
                     " (not a report rectify wrote)"
                 )
+    for path, condition, keys in _NEEDED:
+        for name, section in _values(data, path):
+            if not isinstance(section, dict) or not section.get(condition):
+                continue
+            for key in keys:
+                if section.get(key) is None:
+                    raise InputFileError(
+                        f"{source}: key '{name}.{key}' is missing, and '{name}.{condition}' needs it"
+                        " (not a report rectify wrote)"
+                    )
 
 
 def _number(entry: dict, key: str, role: str, source: str, *, required: bool = True) -> float | None:
@@ -343,13 +365,14 @@ def point_from_entry(entry: dict, role: str, source: str = "report") -> PointRes
     """
     try:
         num = lambda key, required=True: _number(entry, key, role, source, required=required)  # noqa: E731
+        pid, pixel, X, Y = str(entry["id"]), (num("x_px"), num("y_px")), num("X"), num("Y")
         vx, vy = num("residual_x_m"), num("residual_y_m")
         return PointResult(
-            id=str(entry["id"]),
+            id=pid,
             role=role,
-            pixel=(num("x_px"), num("y_px")),
-            X=num("X"),
-            Y=num("Y"),
+            pixel=pixel,
+            X=X,
+            Y=Y,
             residual=(vx, vy),
             residual_m=None if vx is None or vy is None else float(np.hypot(vx, vy)),
             verdict=entry["verdict"],

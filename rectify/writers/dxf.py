@@ -180,7 +180,9 @@ def _draw_points(sheet: _Sheet, points, k: float) -> None:
             sheet.line((X - r, Y + r), (X + r, Y - r), layer)
         label = p.id + (f" ({status})" if layer == LAYER_OUTLIER else "")
         sheet.text(label, X + 1.2 * r, Y + 1.2 * r, layer, _LABEL_MM, **extra)
-        vx, vy = (math.nan if v is None else v for v in p.residual)
+        if None in p.residual:
+            continue  # a report file with null for the residual: the point without its vector
+        vx, vy = p.residual
         ln = sheet.line((X, Y), (X + k * vx, Y + k * vy), LAYER_RESIDUALS, **extra)
         _xdata(
             ln,
