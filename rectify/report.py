@@ -23,7 +23,6 @@ import math
 import numpy as np
 
 from rectify import __version__
-from rectify.errors import InputFileError
 from rectify.formats.report_json import POINT_ROLES
 from rectify.quality import residual_stats
 from rectify.resample.resampler import DEFAULT_INTERPOLATION

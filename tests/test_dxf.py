@@ -19,8 +19,8 @@ from rectify.actions import RasterSettings, rectify_photo
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats.dxf_xdata import APPID, INVALID_LAYER_CHARS, OWN_LAYERS, dxf_layer_names, parse_xdata, xdata_tags
-from rectify.settings import SolveSettings
 from rectify.formats.report_json import grid_from_report, report_from_dict
+from rectify.settings import SolveSettings
 from rectify.writers.dxf import nice_number, write_facade_dxf
 
 BLUNDER = "T03"
@@ -203,9 +203,15 @@ def test_elements_with_ids_on_sanitised_layers(rectified):
 
 def test_millimetres_scale_everything_by_1000(rectified):
     folder, report, grid = rectified["dropped"]
-    m = reload(write_facade_dxf(folder / "m.dxf", report_from_dict(report), grid, str(folder / "east.png"), elements=elements()))
+    m = reload(
+        write_facade_dxf(
+            folder / "m.dxf", report_from_dict(report), grid, str(folder / "east.png"), elements=elements()
+        )
+    )
     mm = reload(
-        write_facade_dxf(folder / "mm.dxf", report_from_dict(report), grid, str(folder / "east.png"), elements=elements(), units="mm")
+        write_facade_dxf(
+            folder / "mm.dxf", report_from_dict(report), grid, str(folder / "east.png"), elements=elements(), units="mm"
+        )
     )
     assert (mm.header["$INSUNITS"], mm.header["$MEASUREMENT"]) == (4, 1)
     a, b = list(m.modelspace()), list(mm.modelspace())
@@ -233,7 +239,11 @@ def test_image_paths_relative_absolute_and_checked(rectified, tmp_path):
     doc = reload(write_facade_dxf(sub / "a.dxf", report_from_dict(report), grid, str(folder / "east.png")))
     name = doc.objects.query("IMAGEDEF")[0].dxf.filename
     assert not os.path.isabs(name) and os.path.samefile(sub / name, folder / "east.png")
-    doc = reload(write_facade_dxf(sub / "b.dxf", report_from_dict(report), grid, str(folder / "east.png"), absolute_image_path=True))
+    doc = reload(
+        write_facade_dxf(
+            sub / "b.dxf", report_from_dict(report), grid, str(folder / "east.png"), absolute_image_path=True
+        )
+    )
     assert doc.objects.query("IMAGEDEF")[0].dxf.filename == str(folder / "east.png")
 
     cv2.imwrite(str(tmp_path / "small.png"), np.zeros((10, 20, 3), np.uint8))
@@ -259,7 +269,9 @@ def test_bad_options(rectified, tmp_path):
     with pytest.raises(InputFileError, match="no 'raster' section"):
         grid_from_report(report_from_dict({"control": []}))
     doc = reload(
-        write_facade_dxf(tmp_path / "k.dxf", report_from_dict(report), grid, None, residual_exaggeration=500, dxfversion="R2013")
+        write_facade_dxf(
+            tmp_path / "k.dxf", report_from_dict(report), grid, None, residual_exaggeration=500, dxfversion="R2013"
+        )
     )
     assert doc.dxfversion == "AC1027"
     assert any("exaggerated 500 x" in t.dxf.text for t in doc.modelspace().query("TEXT"))

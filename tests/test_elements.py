@@ -15,9 +15,9 @@ from rectify.elements import Element, Elements, points_in_polygon, signed_area
 from rectify.errors import ElementsError, RectifyError
 from rectify.formats.dxf_elements import read_dxf_elements
 from rectify.formats.geojson import read_geojson, write_geojson
+from rectify.formats.report_json import report_from_dict
 from rectify.formats.shapefile import read_shapefile, write_shapefile
 from rectify.grid import OutputGrid
-from rectify.formats.report_json import report_from_dict
 from rectify.writers.dxf import write_facade_dxf
 
 SQUARE_CW = [(1, 1), (1, 2), (2, 2), (2, 1)]
@@ -111,7 +111,12 @@ def test_round_trip_geojson_dxf_shapefile_geojson(tmp_path, els, units):
     write_geojson(els, tmp_path / "in.geojson")
     a = read_geojson(tmp_path / "in.geojson")
     write_facade_dxf(
-        tmp_path / "f.dxf", report_from_dict({}), OutputGrid.from_extent(-60, -30, 60, 70, 0.1), None, elements=a, units=units
+        tmp_path / "f.dxf",
+        report_from_dict({}),
+        OutputGrid.from_extent(-60, -30, 60, 70, 0.1),
+        None,
+        elements=a,
+        units=units,
     )
     assert not ezdxf.readfile(tmp_path / "f.dxf").audit().has_errors
     b = read_dxf_elements(tmp_path / "f.dxf")

@@ -11,8 +11,8 @@ from rectify.elements import Element, Elements
 from rectify.errors import ElementsError, InputFileError
 from rectify.formats import read_elements
 from rectify.formats.dxf_elements import read_dxf_elements
-from rectify.grid import OutputGrid
 from rectify.formats.report_json import report_from_dict
+from rectify.grid import OutputGrid
 from rectify.writers.dxf import write_facade_dxf
 
 

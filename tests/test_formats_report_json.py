@@ -86,7 +86,12 @@ def test_round_trip_of_a_real_report(solved, tmp_path):
     assert [p.role for p in rep.points] == ["control"] * data["n_control"] + ["check"] * data["n_check"]
     first = rep.points[0]
     entry = data["control"][0]
-    assert (first.id, first.pixel, first.X, first.Y) == (entry["id"], (entry["x_px"], entry["y_px"]), entry["X"], entry["Y"])
+    assert (first.id, first.pixel, first.X, first.Y) == (
+        entry["id"],
+        (entry["x_px"], entry["y_px"]),
+        entry["X"],
+        entry["Y"],
+    )
     assert first.residual == (entry["residual_x_m"], entry["residual_y_m"])
     assert first.residual_m == pytest.approx(entry["residual_m"], abs=1e-15)
     assert first.loo_residual_m == entry["loo_residual_m"] and first.outlier == entry["outlier"]
@@ -190,7 +195,11 @@ _LEAF = st.one_of(
     st.floats(allow_nan=False, allow_infinity=False),
     st.text(max_size=8),
 )
-_VALUE = st.recursive(_LEAF, lambda kids: st.lists(kids, max_size=3) | st.dictionaries(st.text(max_size=4), kids, max_size=3), max_leaves=6)
+_VALUE = st.recursive(
+    _LEAF,
+    lambda kids: st.lists(kids, max_size=3) | st.dictionaries(st.text(max_size=4), kids, max_size=3),
+    max_leaves=6,
+)
 
 
 def _paths(obj, prefix=()):

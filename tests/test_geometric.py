@@ -10,6 +10,7 @@ import pytest
 
 from rectify.errors import DegenerateError, PointsError, SettingsError
 from rectify.formats.photo import raw_to_display
+from rectify.formats.report_json import report_json_text
 from rectify.geometric import (
     FacadeLine,
     KnownDistance,
@@ -27,7 +28,6 @@ from rectify.points import ControlPoint, PointSet
 from rectify.solve import SolveSettings
 from rectify.synthetic import oblique_scene, window_grid
 from rectify.writers.products import write_products
-from rectify.formats.report_json import report_json_text
 
 W, H = 12.0, 8.0
 SIZE = (1600, 1200)

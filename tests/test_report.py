@@ -18,11 +18,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rectify.camera import BrownCamera
+from rectify.formats.report_json import report_json_text, to_jsonable, write_report_json
 from rectify.grid import OutputGrid
 from rectify.gsd_map import gsd_map
 from rectify.homography import ProjectiveTransform
-from rectify.writers.report_html import downsample, render_report_html, write_report_html
-from rectify.formats.report_json import report_json_text, to_jsonable, write_report_json
+from rectify.writers.raster_view import downsample
+from rectify.writers.report_html import render_report_html, write_report_html
 
 W, H, F, D = 640, 480, 800.0, 10.0
 EVIL = "<script>alert('x')</script>"

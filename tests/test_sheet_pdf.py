@@ -23,8 +23,8 @@ from pypdf import PdfReader
 
 from rectify.cli import cli
 from rectify.errors import SettingsError
-from rectify.paper import PAPER_SIZES_MM, oriented, parse_paper
 from rectify.formats.report_json import grid_from_report, report_from_dict
+from rectify.paper import PAPER_SIZES_MM, oriented, parse_paper
 from rectify.writers.sheet.data import point_flag, report_gsd_map, resolution_text, sheet_points
 from rectify.writers.sheet.layout import MM_PER_PT, OVERLAP_MM, residual_exaggeration, tile_facade
 from rectify.writers.sheet.pdf import sheet_from_report

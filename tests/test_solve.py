@@ -12,9 +12,9 @@ import pytest
 
 from rectify.actions import output_grid, raster_report
 from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
+from rectify.formats.report_json import point_from_entry, report_points
 from rectify.gsd_map import gsd_map
 from rectify.points import ControlPoint, PointSet
-from rectify.formats.report_json import point_from_entry, report_points
 from rectify.report import point_entry, solve_report
 from rectify.settings import Interpolation, OutputFormat, RasterSettings, SolveSettings
 from rectify.solve import solve

@@ -50,6 +50,7 @@ from rectify.batch.pool import dask_client, quiet_logging, run_dask, run_pool, s
 from rectify.batch.project import FacadeEntry, Project
 from rectify.batch.schedule import longest_first
 from rectify.errors import InputFileError, OutputError, RectifyError, SettingsError
+from rectify.formats.report_json import read_json_file, read_report, write_report_json
 from rectify.model import DEFAULT_FORMATS as MODEL_FORMATS
 from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
@@ -61,7 +62,6 @@ from rectify.spatial.facade_plane import FacadePlane
 from rectify.targets.run import AutoTargets
 from rectify.writers import staging
 from rectify.writers.project_html import render_project_html
-from rectify.formats.report_json import read_json_file, read_report, write_report_json
 from rectify.writers.sheet.cover import write_cover_pdf
 
 STATE_FILE = ".rectify-state.json"

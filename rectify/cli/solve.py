@@ -10,9 +10,9 @@ from rectify.actions import load_inputs, solve_photo
 from rectify.cli.options import auto_targets_from, common_solve_options, parse_size, target_options
 from rectify.cli.output import print_solution
 from rectify.errors import SettingsError
+from rectify.formats.report_json import write_report_json
 from rectify.report import solve_report
 from rectify.settings import SolveSettings
-from rectify.formats.report_json import write_report_json
 
 
 @click.command(short_help="Fit the transform from control points; print residuals and verdict.")

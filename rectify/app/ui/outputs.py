@@ -33,9 +33,9 @@ from rectify.batch.runner import run_project
 from rectify.elements import Element, Elements
 from rectify.errors import RectifyError
 from rectify.formats.geojson import geojson_text
-from rectify.formats.report_json import grid_from_report, report_from_dict, underlay_from_report
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
+from rectify.formats.report_json import grid_from_report, report_from_dict, underlay_from_report
 from rectify.report import resolution_verdict
 from rectify.settings import SolveSettings
 from rectify.writers.dxf import write_facade_dxf
