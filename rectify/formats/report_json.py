@@ -20,10 +20,10 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import enum
+import functools
 import json
 import math
 import os
-import re
 from dataclasses import dataclass
 from json.encoder import encode_basestring
 from numbers import Real
@@ -201,9 +201,6 @@ def write_report_json(path: str | os.PathLike, report: dict) -> str:
 
 
 # ============================================================================ reading
-_RISKY_FLOAT = re.compile(r"[eE][+-]?\d{3}|\d{300}")  # literals that may overflow to infinity
-
-
 def _json_constant(name: str):
     raise NumberOutOfBounds(f"holds the literal {name}, which is not JSON")
 
@@ -238,11 +235,8 @@ def read_json_file(
         raise InputFileError(f"{kind} {name}: no such file")
     data = read_capped_bytes(name, kind, max_bytes=max_bytes, content_error=error)
     text = decode_text(data, name, kind, content_error=error)
-    # the checked float parser only when a literal could overflow: a Python hook per
-    # number would make a report of 100,000 points several times slower to read
-    parse_float = _json_float if _RISKY_FLOAT.search(text) else float
     try:
-        return json.loads(text, parse_int=json_int, parse_float=parse_float, parse_constant=_json_constant)
+        return json.loads(text, parse_int=json_int, parse_float=_json_float, parse_constant=_json_constant)
     except NumberOutOfBounds as exc:
         raise error(f"{kind} {name}: {exc}; it is not a file rectify wrote") from None
     except RecursionError:
@@ -345,14 +339,53 @@ def _number(entry: dict, key: str, role: str, source: str, *, required: bool = T
     """The float of entry[key]; None for null (a point without that value). A report just
     built may hold NaN, which stays NaN (its file holds null)."""
     v = entry[key] if required else entry.get(key)
-    if v is None:
-        return None
+    if type(v) is float or v is None:  # nearly every value: the checks below cost more than the rest
+        return v
     if not _is_number(v):
         raise InputFileError(
             f"{source}: {role} point {entry.get('id')!r}: key '{key}' must be a number, "
             f"got {excerpt(repr(v), 30, quote=False)} (not a rectify report entry)"
         )
     return float(v)
+
+
+def _points(entries, source: str) -> tuple[PointResult, ...]:
+    """The PointResults of [(entry, role)]; the residual lengths from one np.hypot."""
+    fields = []
+    for entry, role in entries:
+        try:
+            pid = str(entry["id"])
+            num = functools.partial(_number, entry, role=role, source=source)
+            pixel, X, Y = (num("x_px"), num("y_px")), num("X"), num("Y")
+            residual, verdict = (num("residual_x_m"), num("residual_y_m")), entry["verdict"]
+            control = role == "control"
+            fields.append(
+                dict(
+                    id=pid,
+                    role=role,
+                    pixel=pixel,
+                    X=X,
+                    Y=Y,
+                    residual=residual,
+                    verdict=verdict,
+                    out_of_plane_m=num("out_of_plane_m", required=False),  # only for points surveyed in 3D
+                    loo_residual_m=num("loo_residual_m") if role != "check" else None,
+                    outlier=bool(entry["outlier"]) if control else False,
+                    tested="test_statistic" in entry,
+                    test_statistic=num("test_statistic", required=False),
+                    redundancy_number=num("redundancy_number") if control else None,
+                    reason=entry["reason"] if role == "dropped" else None,
+                    photo=entry.get("photo"),
+                )
+            )
+        except (KeyError, TypeError) as exc:
+            pid = entry.get("id") if isinstance(entry, dict) else None
+            raise InputFileError(f"{source}: {role} point {pid!r} has no {exc} (not a rectify report entry)") from None
+    v = np.array([[np.nan if c is None else c for c in f["residual"]] for f in fields], float).reshape(-1, 2)
+    lengths = np.hypot(v[:, 0], v[:, 1]).tolist()
+    return tuple(
+        PointResult(**f, residual_m=None if None in f["residual"] else r) for f, r in zip(fields, lengths)
+    )
 
 
 def point_from_entry(entry: dict, role: str, source: str = "report") -> PointResult:
@@ -363,36 +396,12 @@ def point_from_entry(entry: dict, role: str, source: str = "report") -> PointRes
     Raises InputFileError naming ``source``, the point and the key when the entry lacks one
     or holds something else than a number where a number belongs.
     """
-    try:
-        num = lambda key, required=True: _number(entry, key, role, source, required=required)  # noqa: E731
-        pid, pixel, X, Y = str(entry["id"]), (num("x_px"), num("y_px")), num("X"), num("Y")
-        vx, vy = num("residual_x_m"), num("residual_y_m")
-        return PointResult(
-            id=pid,
-            role=role,
-            pixel=pixel,
-            X=X,
-            Y=Y,
-            residual=(vx, vy),
-            residual_m=None if vx is None or vy is None else float(np.hypot(vx, vy)),
-            verdict=entry["verdict"],
-            out_of_plane_m=num("out_of_plane_m", False),  # only for points surveyed in 3D
-            loo_residual_m=num("loo_residual_m") if role != "check" else None,
-            outlier=bool(entry["outlier"]) if role == "control" else False,
-            tested="test_statistic" in entry,
-            test_statistic=num("test_statistic", False),
-            redundancy_number=num("redundancy_number") if role == "control" else None,
-            reason=entry["reason"] if role == "dropped" else None,
-            photo=entry.get("photo"),
-        )
-    except (KeyError, TypeError) as exc:
-        pid = entry.get("id") if isinstance(entry, dict) else None
-        raise InputFileError(f"{source}: {role} point {pid!r} has no {exc} (not a rectify report entry)") from None
+    return _points([(entry, role)], source)[0]
 
 
 def report_points(report: dict, source: str = "report") -> tuple[PointResult, ...]:
     """The control, check and dropped points of a report dict, in that order (missing lists: none)."""
-    return tuple(point_from_entry(e, role, source) for role in POINT_ROLES for e in report.get(role) or [])
+    return _points([(e, role) for role in POINT_ROLES for e in report.get(role) or []], source)
 
 
 @dataclass(frozen=True)

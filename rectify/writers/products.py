@@ -22,7 +22,7 @@ import queue
 import threading
 
 from rectify.formats.geojson import write_geojson
-from rectify.formats.report_json import Report, report_from_dict, write_report_json
+from rectify.formats.report_json import report_from_dict, write_report_json
 from rectify.formats.shapefile import write_shapefile
 from rectify.report import with_products
 from rectify.settings import OutputFormat, RasterSettings
@@ -220,8 +220,13 @@ def _start_rasters(
     return files, geotiff, views
 
 
+def _write_drawing(path, report: dict, grid, image_path, **kwargs) -> str:
+    """:func:`write_facade_dxf` of a report dict, read as a Report in the drawing's own thread."""
+    return write_facade_dxf(path, report_from_dict(report), grid, image_path, **kwargs)
+
+
 def _start_drawing(
-    writers: _Writers, path, stem: str, grid, report: Report, raster: RasterSettings, elements, after
+    writers: _Writers, path, stem: str, grid, report: dict, raster: RasterSettings, elements, after
 ) -> list[str]:
     """File names: the DXF, written in a thread once the writers ``after`` (the GeoTIFF
     and the view it shows) are complete, and the elements' GeoJSON and Shapefile,
@@ -230,7 +235,7 @@ def _start_drawing(
     if raster.dxf:
         view = path(f".{raster.views[0]}") if raster.views else None
         writers.start(
-            write_facade_dxf,
+            _write_drawing,
             path(".dxf"),
             report,
             grid,
@@ -294,13 +299,12 @@ def write_products(
     try:  # the side outputs while the GeoTIFF and the views are written (their encoders release the GIL)
         warned = with_products(report, warnings=product_warnings(valid, raster))
         files, geotiff, views = _start_rasters(writers, path, stem, data, valid, grid, warned, raster, geotiff)
-        shown = report_from_dict(warned)  # what the drawing and the sheet read of it
-        files += _start_drawing(writers, path, stem, grid, shown, raster, elements, after=(geotiff, views))
-        if raster.sheet is not None and shown.scale_denominator:  # a sheet needs a scale
+        files += _start_drawing(writers, path, stem, grid, warned, raster, elements, after=(geotiff, views))
+        if raster.sheet is not None and (warned.get("scale") or {}).get("denominator"):  # a sheet needs a scale
             sh = raster.sheet
             write_facade_sheet(
                 path(".pdf"),
-                shown,
+                report_from_dict(warned),
                 data,
                 valid,
                 grid,
