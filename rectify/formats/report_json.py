@@ -383,9 +383,7 @@ def _points(entries, source: str) -> tuple[PointResult, ...]:
             raise InputFileError(f"{source}: {role} point {pid!r} has no {exc} (not a rectify report entry)") from None
     v = np.array([[np.nan if c is None else c for c in f["residual"]] for f in fields], float).reshape(-1, 2)
     lengths = np.hypot(v[:, 0], v[:, 1]).tolist()
-    return tuple(
-        PointResult(**f, residual_m=None if None in f["residual"] else r) for f, r in zip(fields, lengths)
-    )
+    return tuple(PointResult(**f, residual_m=None if None in f["residual"] else r) for f, r in zip(fields, lengths))
 
 
 def point_from_entry(entry: dict, role: str, source: str = "report") -> PointResult:
@@ -441,11 +439,31 @@ class Report:
 
     @property
     def tolerance_m(self) -> float | None:
+        """The positional tolerance, metres (None: no scale or tolerance given)."""
         return self.data.get("tolerance_m")
 
     @property
     def verdict(self) -> str | None:
+        """ "pass", "fail" or "none" against the tolerance (None: not stated)."""
         return self.data.get("verdict")
+
+    @property
+    def n_control(self) -> int | None:
+        return self.data.get("n_control")
+
+    @property
+    def n_check(self) -> int | None:
+        return self.data.get("n_check")
+
+    @property
+    def rmse_control_m(self) -> float | None:
+        """RMSE of the control points' residuals, metres."""
+        return self.data.get("rmse_control_m")
+
+    @property
+    def rmse_check_m(self) -> float | None:
+        """RMSE of the check points' residuals, metres (None: no check points)."""
+        return self.data.get("rmse_check_m")
 
     @property
     def files(self) -> tuple[str, ...]:

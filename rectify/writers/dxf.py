@@ -236,20 +236,20 @@ def _draw_frame(sheet: _Sheet, report: Report, grid, facade: str, k: float, imag
     top = y - 6.0 * mpm
     # Title block, right-aligned with the extent.
     den = report.scale_denominator
-    n_ctl, n_chk = report.get("n_control"), report.get("n_check")
+    n_ctl, n_chk = report.n_control, report.n_check
     rows = [
         ("Facade", facade),
         ("Scale", f"1:{den:g}" if den else "none given"),
         ("GSD", _mm(report.section("raster").get("gsd_m", grid.gsd))),
-        ("RMSE control", f"{_mm(report.get('rmse_control_m'))} ({n_ctl} points)"),
-        ("RMSE check", f"{_mm(report.get('rmse_check_m'))} ({n_chk} points)" if n_chk else "no check points"),
+        ("RMSE control", f"{_mm(report.rmse_control_m)} ({n_ctl} points)"),
+        ("RMSE check", f"{_mm(report.rmse_check_m)} ({n_chk} points)" if n_chk else "no check points"),
         (
             "Tolerance",
-            f"{_mm(report.get('tolerance_m'))} ({report.get('tolerance_rule', '')})"
-            if report.get("tolerance_m") is not None
+            f"{_mm(report.tolerance_m)} ({report.get('tolerance_rule', '')})"
+            if report.tolerance_m is not None
             else "none",
         ),
-        ("Verdict", str(report.get("verdict", "none")).upper()),
+        ("Verdict", str(report.verdict or "none").upper()),
         ("Residuals", f"exaggerated {k:g} x"),
         ("Units", ("millimetres" if sheet.f == 1000 else "metres") + ", facade plane: X right, Y up"),
         (
