@@ -379,11 +379,14 @@ def _points(entries, source: str) -> tuple[PointResult, ...]:
                 )
             )
         except (KeyError, TypeError) as exc:
-            pid = entry.get("id") if isinstance(entry, dict) else None
-            raise InputFileError(f"{source}: {role} point {pid!r} has no {exc} (not a rectify report entry)") from None
+            said = entry.get("id") if isinstance(entry, dict) else None
+            raise InputFileError(f"{source}: {role} point {said!r} has no {exc} (not a rectify report entry)") from None
     v = np.array([[np.nan if c is None else c for c in f["residual"]] for f in fields], float).reshape(-1, 2)
-    lengths = np.hypot(v[:, 0], v[:, 1]).tolist()
-    return tuple(PointResult(**f, residual_m=None if None in f["residual"] else r) for f, r in zip(fields, lengths))
+    lengths: list = np.hypot(v[:, 0], v[:, 1]).tolist()  # None where the file has no residual
+    for k, f in enumerate(fields):
+        if None in f["residual"]:
+            lengths[k] = None
+    return tuple(PointResult(**f, residual_m=r) for f, r in zip(fields, lengths))
 
 
 def point_from_entry(entry: dict, role: str, source: str = "report") -> PointResult:
