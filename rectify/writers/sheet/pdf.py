@@ -97,8 +97,9 @@ def write_sheet_pdf(
 ) -> SheetResult:
     """Write the sheet(s) of one facade to ``path`` (atomically).
 
-    report : the ``rectify image`` report dict; image : (h, w, 3|4) RGB(A) uint8, the
-    rectified raster whose pixel grid is ``grid`` (OutputGrid: pixel corners -> metres).
+    report : the ``rectify image`` report (:class:`~rectify.formats.report_json.Report`);
+    image : (h, w, 3|4) RGB(A) uint8, the rectified raster whose pixel grid is ``grid``
+    (OutputGrid: pixel corners -> metres).
     scale : N of 1:N; paper : (w, h) mm (any order; ``orientation`` turns it); paper_name
     for the title block ("A3"). elements : Elements or None. exaggeration : residual
     factor (default: the largest residual draws 8 mm). gsd : GsdMap for the GSD picture
