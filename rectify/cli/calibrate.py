@@ -11,8 +11,8 @@ from rectify.cli.options import enum_choice
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import write_camera
 from rectify.formats.photo import read_photo
+from rectify.formats.report_json import write_report_json
 from rectify.settings import FixK3
-from rectify.writers.report_json import write_report_json
 
 
 @click.command(short_help="Calibrate a camera from chessboard or ChArUco photos (OpenCV YAML, JSON, Metashape XML).")

@@ -21,6 +21,7 @@ module                 format                                      read / write
 ``photo``              photos: header, EXIF orientation, pixels    ``read_header``, ``read_photo``
 ``mesh``               triangle meshes (PLY, OBJ, GLB/glTF)        ``read_mesh``
 ``cloud``              point clouds (LAS, LAZ, E57, PLY)           ``cloud_info``, ``iter_cloud``
+``report_json``        the solve / image report ``.report.json``   ``read_report`` / ``write_report_json``
 =====================  ==========================================  ===============================
 
 :func:`read_points` tells our CSV from QGIS ``.points`` by the header line, whatever the

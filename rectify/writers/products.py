@@ -28,6 +28,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from rectify.formats.geojson import write_geojson
+from rectify.formats.report_json import report_from_dict, write_report_json
 from rectify.formats.shapefile import write_shapefile
 from rectify.formats.world_file import world_file_path, write_world_file
 from rectify.report import with_products
@@ -37,7 +38,6 @@ from rectify.writers.float_tif import write_float_geotiff
 from rectify.writers.geotiff import GeoTiffWriter, tags_from_report, write_geotiff
 from rectify.writers.raster_view import write_view
 from rectify.writers.report_html import write_report_html
-from rectify.writers.report_json import write_report_json
 from rectify.writers.sheet.pdf import write_facade_sheet
 
 __all__ = ["write_products", "write_resampled", "product_warnings", "InThread", "FloatRaster", "GeoTiffLabels"]
@@ -283,6 +283,11 @@ def _start_rasters(
     return files, geotiff, views
 
 
+def _write_drawing(path, report: dict, grid, image_path, **kwargs) -> str:
+    """:func:`write_facade_dxf` of a report dict, read as a Report in the drawing's own thread."""
+    return write_facade_dxf(path, report_from_dict(report), grid, image_path, **kwargs)
+
+
 def _start_drawing(
     writers: _Writers, path, stem: str, grid, report: dict, raster: RasterSettings, elements, after
 ) -> list[str]:
@@ -293,7 +298,7 @@ def _start_drawing(
     if raster.dxf:
         view = path(f".{raster.views[0]}") if raster.views else None
         writers.start(
-            write_facade_dxf,
+            _write_drawing,
             path(".dxf"),
             report,
             grid,
@@ -322,7 +327,7 @@ def _write_sheet(path, stem: str, report: dict, data, valid, grid, raster: Raste
     sh = raster.sheet
     write_facade_sheet(
         path(".pdf"),
-        report,
+        report_from_dict(report),
         data,
         valid,
         grid,
