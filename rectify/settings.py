@@ -224,7 +224,7 @@ class RasterSettings:
 
     Text values are turned into the enum members; a bad one raises SettingsError.
     The drawing elements are data, not settings: they are passed beside these
-    (:func:`rectify.actions.rectify_photo` ``elements=``).
+    (:func:`rectify.actions.image.rectify_photo` ``elements=``).
     """
 
     gsd_m: float | None = None

@@ -7,7 +7,7 @@ from helpers import write_facade_photo
 from hypothesis import settings
 from test_model_support import box
 
-from rectify.actions import load_inputs
+from rectify.actions.inputs import load_inputs
 from rectify.model.assemble import build_model
 
 # Hypothesis' default 200 ms deadline per example is wall-clock time: on a loaded machine (two

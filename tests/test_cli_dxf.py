@@ -12,12 +12,12 @@ import pytest
 import rasterio
 from helpers import every_other, invoke
 
-from rectify.actions import RasterSettings, rectify_photo
+from rectify.actions.image import rectify_photo
 from rectify.cli import cli
 from rectify.elements import Element, Elements
 from rectify.formats.geojson import read_geojson, write_geojson
 from rectify.formats.shapefile import read_shapefile, write_shapefile
-from rectify.settings import SolveSettings
+from rectify.settings import RasterSettings, SolveSettings
 
 
 def run(*args):

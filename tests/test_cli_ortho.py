@@ -186,8 +186,8 @@ def test_errors_one_line_exit_2_nothing_written(files, tmp_path, case, match):
 
 
 def test_facade_ortho_in_the_frame_of_the_photo_plane(files, tmp_path):
+    from rectify.actions.ortho import facade_ortho
     from rectify.formats import read_points
-    from rectify.ortho.action import facade_ortho
 
     d, _, wp = files
     pts = tmp_path / "pp.csv"  # the photo-plane's points file: id,x_px,y_px,E,N,H (wall targets)

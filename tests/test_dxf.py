@@ -15,11 +15,11 @@ from helpers import every_other
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rectify.actions import RasterSettings, rectify_photo
+from rectify.actions.image import rectify_photo
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats.dxf_xdata import APPID, INVALID_LAYER_CHARS, OWN_LAYERS, dxf_layer_names, parse_xdata, xdata_tags
-from rectify.settings import SolveSettings
+from rectify.settings import RasterSettings, SolveSettings
 from rectify.writers.dxf import grid_from_report, nice_number, write_facade_dxf
 
 BLUNDER = "T03"

@@ -402,9 +402,12 @@ def test_lines_to_raw_round_trip():
 def test_rendered_photo_through_the_raster_pipeline(tmp_path):
     """A rendered photo rectified from lines + one distance with the library's resampling:
     the targets land where the truth says (relative to the datum point A)."""
-    from rectify import actions
+    from rectify.actions.image import output_grid, resample_photo
+    from rectify.actions.inputs import PhotoInputs
     from rectify.formats.photo import Photo
     from rectify.gsd_map import gsd_map
+    from rectify.report import raster_report
+    from rectify.settings import RasterSettings
     from rectify.synthetic import find_targets
 
     texture, shot = oblique_scene(
@@ -419,16 +422,16 @@ def test_rendered_photo_through_the_raster_pipeline(tmp_path):
     rect = solve_from_lines(lines, shot.camera, (800, 600), sb, sigma_px=0.3)
     gsd = 0.02
     sol = solution_from_lines(rect, shot.camera, (800, 600), SolveSettings(scale="1:200", gsd_m=gsd))
-    inputs = actions.PhotoInputs(
+    inputs = PhotoInputs(
         points=sol.points,
         camera=shot.camera,
         image_size=(800, 600),
         photo=Photo(image=photo, path="south.png", width=800, height=600),
     )
-    raster = actions.RasterSettings(gsd_m=gsd, extent=(-0.5, -0.5, 11.5, 7.6))
-    grid = actions.output_grid(sol, raster, gsd)
-    data, valid, resampler = actions.resample_photo(inputs, sol, grid, raster)
-    report = actions.raster_report(sol, grid, raster, "south", gsd_map(sol.camera, sol.transform, grid))
+    raster = RasterSettings(gsd_m=gsd, extent=(-0.5, -0.5, 11.5, 7.6))
+    grid = output_grid(sol, raster, gsd)
+    data, valid, resampler = resample_photo(inputs, sol, grid, raster)
+    report = raster_report(sol, grid, raster, "south", gsd_map(sol.camera, sol.transform, grid))
     report["geometric"] = rect.info
     files = write_products(
         tmp_path,
@@ -437,7 +440,7 @@ def test_rendered_photo_through_the_raster_pipeline(tmp_path):
         valid,
         grid,
         report,
-        actions.RasterSettings(formats=("tif",), dxf=False),
+        RasterSettings(formats=("tif",), dxf=False),
         photo=photo,
         camera=resampler.camera,
     )

@@ -20,12 +20,14 @@ import numpy as np
 import pytest
 import rasterio
 
-from rectify.actions import RasterSettings, load_inputs, output_grid, raster_solve_settings, rectify_photo
+from rectify.actions.image import output_grid, rectify_photo
+from rectify.actions.inputs import load_inputs
+from rectify.actions.solve import raster_solve_settings
 from rectify.errors import ImageError, PointsError, RectifyError, SettingsError
 from rectify.formats.camera_files import write_camera
 from rectify.mosaic.compose import FEATHER_PX, SEAM_PX, rectify_mosaic, score_map, view_cosine
 from rectify.mosaic.pictures import PALETTE, contribution_section_html, tint
-from rectify.settings import SolveSettings
+from rectify.settings import RasterSettings, SolveSettings
 from rectify.solve import solve
 from rectify.synthetic import SyntheticShot, facade_texture, find_targets, make_camera, make_points, write_points_csv
 

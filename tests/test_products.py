@@ -12,9 +12,10 @@ import pytest
 import rasterio
 from test_solve import grid_xy, pointset, rows_for, scene
 
-from rectify.actions import output_grid, raster_report
+from rectify.actions.image import output_grid
 from rectify.errors import RectifyError
 from rectify.gsd_map import gsd_map
+from rectify.report import raster_report
 from rectify.settings import RasterSettings, SolveSettings
 from rectify.solve import solve
 from rectify.writers.products import write_products
@@ -62,7 +63,7 @@ def test_side_output_failure_waits_for_the_geotiff(tmp_path):
 
 def _resampled_case(raster, size=(1600, 1200)):
     """A textured photo of the solved scene, its inputs, solution, grid and report."""
-    from rectify.actions import PhotoInputs
+    from rectify.actions.inputs import PhotoInputs
     from rectify.formats.photo import Photo
 
     cam, shot = scene()
@@ -83,7 +84,7 @@ def _resampled_case(raster, size=(1600, 1200)):
 
 
 def test_streamed_geotiff_equals_the_resampled_raster(tmp_path):
-    from rectify.actions import photo_resampler
+    from rectify.actions.image import photo_resampler
     from rectify.writers.products import write_resampled
 
     raster = RasterSettings(gsd_m=0.02, formats=("tif", "jpg"), extent=(-6.0, -4.0, 18.0, 12.0))  # beyond the photo
@@ -113,7 +114,7 @@ def test_streamed_geotiff_equals_the_resampled_raster(tmp_path):
 
 
 def test_a_failure_while_resampling_leaves_no_geotiff_and_no_thread(tmp_path):
-    from rectify.actions import photo_resampler
+    from rectify.actions.image import photo_resampler
     from rectify.writers.products import write_resampled
 
     raster = RasterSettings(gsd_m=0.01, formats=("tif", "png"))

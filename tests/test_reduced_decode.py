@@ -1,5 +1,5 @@
 """`rectify image` decodes a JPEG at the resolution the output needs (photo.read_photo(scale=),
-actions.decode_for_output, resample.decode_scale) and gives the same photo-plane."""
+actions.image.decode_for_output, resample.decode_scale) and gives the same photo-plane."""
 
 from __future__ import annotations
 
@@ -12,9 +12,11 @@ import pytest
 import rasterio
 from helpers import invoke
 
-from rectify.actions import RasterSettings, load_inputs, rectify_photo
+from rectify.actions.image import rectify_photo
+from rectify.actions.inputs import load_inputs
 from rectify.cli import cli
 from rectify.formats.photo import is_colour_jpeg, read_photo
+from rectify.settings import RasterSettings
 
 SAMPLES = Path(__file__).resolve().parent.parent / "samples"
 PHOTO, POINTS, CAMERA = SAMPLES / "facade.jpg", SAMPLES / "facade_points.csv", SAMPLES / "camera.json"

@@ -286,21 +286,20 @@ def test_relief_allowance_page_when_the_report_has_one(sample_report, tmp_path):
 
 
 def test_sheet_written_with_the_products(tmp_path):
-    from rectify import actions
+    from rectify.actions.image import rectify_photo
+    from rectify.actions.inputs import load_inputs
     from rectify.settings import RasterSettings, SheetSettings, SolveSettings
 
-    inputs = actions.load_inputs(
-        SAMPLES / "facade_points.csv", SAMPLES / "camera.json", image_path=SAMPLES / "facade.jpg"
-    )
+    inputs = load_inputs(SAMPLES / "facade_points.csv", SAMPLES / "camera.json", image_path=SAMPLES / "facade.jpg")
     raster = RasterSettings(gsd_m=0.01, dxf=False, sheet=SheetSettings("A3", "landscape", "Survey"))
-    report = actions.rectify_photo(inputs, tmp_path, raster, SolveSettings(scale="1:100"))
+    report = rectify_photo(inputs, tmp_path, raster, SolveSettings(scale="1:100"))
     assert "facade.pdf" in report["raster"]["files"]
     page = PdfReader(tmp_path / "facade.pdf").pages[0]
     ((ctm, w_px, h_px),) = image_placements(page)
     assert (w_px, h_px) == (report["raster"]["width"], report["raster"]["height"])
     assert abs(ctm[0] * MM_PER_PT / (w_px * 0.01 * 1000 / 100) - 1) < 0.002
     assert "Survey" in page.extract_text()
-    no_scale = actions.rectify_photo(inputs, tmp_path / "n", raster, SolveSettings())
+    no_scale = rectify_photo(inputs, tmp_path / "n", raster, SolveSettings())
     assert "facade.pdf" not in no_scale["raster"]["files"]  # no drawing scale: no sheet
     with pytest.raises(SettingsError, match="paper"):
         SheetSettings("A9")

@@ -10,11 +10,11 @@ import cv2
 import numpy as np
 import pytest
 
-from rectify.actions import output_grid, raster_report
+from rectify.actions.image import output_grid
 from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
 from rectify.gsd_map import gsd_map
 from rectify.points import ControlPoint, PointSet
-from rectify.report import point_entry, point_from_entry, report_points, solve_report
+from rectify.report import point_entry, point_from_entry, raster_report, report_points, solve_report
 from rectify.settings import Interpolation, OutputFormat, RasterSettings, SolveSettings
 from rectify.solve import solve
 from rectify.synthetic import SyntheticShot, make_camera, make_points

@@ -5,8 +5,9 @@ lines plus a known length, and tape distances (:mod:`rectify.geometric`). This m
 turns the app's tables (rows of plain dicts, pixels in the photo as *displayed*) into the
 library's inputs -- :class:`~rectify.geometric.inputs.FacadeLine`,
 :class:`~rectify.geometric.inputs.KnownDistance`, :class:`~rectify.geometric.inputs.KnownRectangle`,
-:class:`~rectify.geometric.inputs.MeasuredDistance`, all in the RAW photo frame -- and calls
-the library's solvers. Errors name the table and the row.
+:class:`~rectify.geometric.inputs.MeasuredDistance`, all in the RAW photo frame, gathered in a
+:class:`~rectify.actions.inputs.GeometricInputs` -- and solves them with the CLI's action
+(:func:`rectify.actions.solve.geometric_solution`). Errors name the table and the row.
 
 A facade (``f``, see :func:`rectify.app.state.new_facade`) keeps
 
@@ -25,11 +26,13 @@ import math
 
 import numpy as np
 
-from rectify import geometric as geo
+from rectify.actions.inputs import GeometricInputs, PhotoInputs
+from rectify.actions.solve import geometric_solution
 from rectify.app.state import cell_number, is_marked, next_free_id
 from rectify.errors import PointsError, RectifyError, SettingsError
 from rectify.formats.photo import lines_to_raw, pixels_to_raw, raw_to_display
 from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance, check_distance_pair
+from rectify.report import solve_report
 
 MODES = {"points": "Control points", "lines": "Lines + known length", "distances": "Tape distances"}
 LINE_COLUMNS = ("id", "x1_px", "y1_px", "x2_px", "y2_px", "direction")
@@ -228,13 +231,10 @@ def distance_rows(measured) -> list[dict]:
 
 
 # ---------------------------------------------------------------------------- solve
-def solve_geometric(f: dict, camera, settings, image_info: dict | None = None, sigma_px: float = 1.0):
-    """(Solution, report, extra report) of facade ``f`` in mode "lines" or "distances".
-
-    The library does the work (:func:`rectify.geometric.solve_from_lines` /
-    :func:`~rectify.geometric.solve_from_distances`); ``extra`` = {"geometric": ...} is
-    what :func:`rectify.actions.rectify_solution` adds to the written report.
-    """
+def geometric_inputs(f: dict) -> GeometricInputs:
+    """The :class:`~rectify.actions.inputs.GeometricInputs` (RAW frame) of facade ``f`` in mode
+    "lines" or "distances", from its tables; PointsError and SettingsError name the table and
+    the row. The solve is the CLI's (:func:`rectify.actions.solve.geometric_solution`)."""
     w, h = (int(x) for x in f["raw_size"])
     orientation = int(f.get("orientation", 1))
     pixels = pixels_from_rows(f.get("rows") or [], orientation, (w, h))
@@ -242,31 +242,29 @@ def solve_geometric(f: dict, camera, settings, image_info: dict | None = None, s
     if mode == "lines":
         lines = lines_from_rows(f.get("lines") or [], orientation, (w, h))
         scale = scale_from_form(f.get("geo_scale") or default_scale(), pixels)
-        result = geo.solve_from_lines(
-            lines, camera, (w, h), scale, sigma_px=sigma_px, orientation=orientation, source="lines table"
-        )
-        sol = geo.solution_from_lines(result, camera, (w, h), settings, image_info=image_info)
-    elif mode == "distances":
+        return GeometricInputs(pixels, lines, scale, orientation=orientation, source="lines table")
+    if mode == "distances":
         measured = distances_from_rows(f.get("distances") or [])
         if len(measured) < 5:
             raise PointsError(
                 f"distances table: {len(measured)} distance(s); four points need at least the four "
                 "sides and one diagonal (better both)"
             )
-        named = {i for d in measured for i in (d.a, d.b)}
-        result = geo.solve_from_distances(
-            [p for p in pixels if p[0] in named],
-            measured,
-            camera,
-            (w, h),
-            orientation=orientation,
-            source="distances table",
-        )
-        sol = geo.solution_from_distances(result, camera, (w, h), settings, image_info=image_info)
-    else:
-        raise SettingsError(f"mode {mode!r} is not geometric; use lines or distances")
-    report = geo.geometric_report(sol, result)
-    return sol, report, {"geometric": report["geometric"]}
+        return GeometricInputs(pixels, distances=measured, orientation=orientation, source="distances table")
+    raise SettingsError(f"mode {mode!r} is not geometric; use lines or distances")
+
+
+def solve_geometric(f: dict, camera, settings, image_info: dict | None = None):
+    """(Solution, report, extra report) of facade ``f`` in mode "lines" or "distances": the
+    action's solve (:func:`rectify.actions.solve.geometric_solution`) of its
+    :func:`geometric_inputs`; ``extra`` = {"geometric": ...} is what
+    :func:`rectify.actions.image.rectify_solution` adds to the written report, ``report`` the
+    solve report with it (:func:`rectify.report.solve_report`)."""
+    geo_in = geometric_inputs(f)
+    size = (int(f["raw_size"][0]), int(f["raw_size"][1]))
+    inputs = PhotoInputs(points=None, camera=camera, image_size=size, image_info=dict(image_info or {}))
+    sol, extra = geometric_solution(inputs, geo_in, settings)
+    return sol, dict(solve_report(sol), **extra), extra
 
 
 def distance_residual_rows(report: dict) -> list[dict]:

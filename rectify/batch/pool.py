@@ -43,7 +43,7 @@ from rectify.writers import staging
 #: installed is skipped by the server.
 WORKER_PRELOAD = (
     "rectify.batch.runner",
-    "rectify.actions",
+    "rectify.actions.image",
     "rectify.resample.resampler",
     "rectify.gsd_map",
     "rectify.writers.geotiff",

@@ -7,7 +7,7 @@
    effective raster and solve settings, extent, points frame) and the rectify version;
 2. **skips** it when ``OUTDIR/<id>/.rectify-state.json`` holds that key and every output
    it lists still exists with the recorded size (``force`` redoes it);
-3. otherwise **runs** :func:`run_facade` -- one photo: :func:`rectify.actions.rectify_photo`,
+3. otherwise **runs** :func:`run_facade` -- one photo: :func:`rectify.actions.image.rectify_photo`,
    several: :func:`rectify.mosaic.rectify_mosaic`; then the DXF drawing
    (:func:`rectify.writers.dxf.write_facade_dxf`) -- in-process (``jobs=1``), in a
    process pool (``jobs=N``) or on a Dask cluster (``scheduler="tcp://host:8786"``).
@@ -44,7 +44,9 @@ import time
 from dataclasses import asdict, dataclass, field
 
 from rectify import __version__
-from rectify.actions import load_inputs, prefetch_imports, rectify_photo
+from rectify.actions.image import prefetch_imports, rectify_photo
+from rectify.actions.inputs import load_inputs
+from rectify.actions.ortho import facade_ortho
 from rectify.atomic import write_text_atomic
 from rectify.batch.pool import dask_client, quiet_logging, run_dask, run_pool, start_forkserver
 from rectify.batch.project import FacadeEntry, Project
@@ -54,7 +56,6 @@ from rectify.model import DEFAULT_FORMATS as MODEL_FORMATS
 from rectify.model import export_model
 from rectify.model.assemble import FacadeRaster, build_model
 from rectify.mosaic import rectify_mosaic
-from rectify.ortho.action import facade_ortho
 from rectify.report import FACADE_STATUSES, project_report, with_products
 from rectify.settings import BatchOptions, Blend, RasterSettings, SolveSettings
 from rectify.spatial.facade_plane import FacadePlane

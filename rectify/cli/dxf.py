@@ -6,7 +6,7 @@ import os
 
 import click
 
-from rectify import actions
+from rectify.actions.dxf import elements_from_dxf, facade_dxf_from_report
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
 
@@ -115,7 +115,7 @@ def command(
             raise SettingsError(
                 f"-o {out_path}: with --import the output is GeoJSON (.geojson); shapefiles go to --shapefile STEM"
             )
-        elements, written = actions.elements_from_dxf(import_path, out_path, shapefile_stem=shapefile_stem, units=units)
+        elements, written = elements_from_dxf(import_path, out_path, shapefile_stem=shapefile_stem, units=units)
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
         click.echo(f"read {_summary(elements)} from {import_path}")
@@ -127,7 +127,7 @@ def command(
     if shapefile_stem and not elements_path:
         raise SettingsError("--shapefile needs --elements (or --import)")
     elements = read_elements(elements_path) if elements_path else None
-    done = actions.facade_dxf_from_report(
+    done = facade_dxf_from_report(
         report,
         out_path,
         elements=elements,

@@ -7,13 +7,15 @@ import sys
 
 import click
 
-from rectify import actions
+from rectify.actions.image import rectify_image
+from rectify.actions.inputs import load_inputs, read_geometric_inputs
+from rectify.actions.solve import raster_solve_settings
 from rectify.cli.options import auto_targets_from, common_solve_options, parse_extent, target_options
 from rectify.cli.output import print_solution, progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
 from rectify.formats.photo import is_colour_jpeg
-from rectify.settings import DEFAULT_FORMATS, SolveSettings
+from rectify.settings import DEFAULT_FORMATS, RasterSettings, SolveSettings
 from rectify.writers import staging
 from rectify.writers.dxf import retarget_underlay
 
@@ -195,7 +197,7 @@ def command(
         elements = read_elements(elements_path)
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
-    raster = actions.RasterSettings(
+    raster = RasterSettings(
         gsd_m=gsd,
         extent=parse_extent(extent),
         interpolation=interpolation,
@@ -211,10 +213,21 @@ def command(
     settings = SolveSettings(
         scale=scale, graphical_error_mm=graphical_error_mm, tolerance=tolerance, drop_outliers=drop_outliers
     )
-    geo_in = (
-        None
-        if points_path or auto
-        else actions.GeometricInputs(
+    # A colour JPEG is decoded after the solve, at the resolution the output needs
+    # (rectify.actions.image.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
+    inputs = load_inputs(
+        points_path,
+        camera,
+        image_path=photo,
+        points_frame=points_frame,
+        decode_image=not is_colour_jpeg(photo),
+        auto_targets=auto,
+    )
+    geo_in = None
+    if not (points_path or auto):
+        raster_solve_settings(raster, settings)  # a missing GSD fails before the geometric files are read
+        geo_in = read_geometric_inputs(
+            inputs,
             pixels_path=pixels_path,
             lines_path=lines_path,
             distances=tuple(distances),
@@ -223,17 +236,6 @@ def command(
             line_sigma_px=line_sigma_px,
             check_path=check_path,
         )
-    )
-    # A colour JPEG is decoded after the solve, at the resolution the output needs
-    # (actions.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
-    inputs = actions.load_inputs(
-        points_path,
-        camera,
-        image_path=photo,
-        points_frame=points_frame,
-        decode_image=not is_colour_jpeg(photo),
-        auto_targets=auto,
-    )
     with progress_bar(total=None, unit="rows", desc="rectifying", leave=False) as bar:
 
         def progress(done, total):
@@ -244,7 +246,7 @@ def command(
         # a failure leaves OUTDIR as it was (rectify.writers.staging).
         stem = os.path.splitext(os.path.basename(inputs.image_info["path"]))[0]
         with staging.staged_outputs(out_dir, stem) as stage:
-            report = actions.rectify_image(
+            report = rectify_image(
                 inputs, stage, raster, settings, geometric=geo_in, elements=elements, progress=progress
             )
             if dxf_absolute_image_path and not no_dxf:

@@ -6,8 +6,8 @@ import os
 
 import click
 
+from rectify.actions.ortho import make_ortho, write_ortho
 from rectify.cli.options import parse_extent
-from rectify.ortho.action import make_ortho, write_ortho
 from rectify.settings import ORTHO_FORMATS, OrthoSettings, RasterSettings, SolveSettings
 from rectify.writers import staging
 

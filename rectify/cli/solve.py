@@ -6,7 +6,8 @@ import sys
 
 import click
 
-from rectify.actions import load_inputs, solve_photo
+from rectify.actions.inputs import load_inputs
+from rectify.actions.solve import solve_photo
 from rectify.cli.options import auto_targets_from, common_solve_options, parse_size, target_options
 from rectify.cli.output import print_solution
 from rectify.errors import SettingsError

@@ -2,7 +2,7 @@
 
 Each photo is solved on its own (its camera, its points) and resampled once onto one
 common :class:`~rectify.grid.OutputGrid`: ``raster.extent`` when given, else the union of
-each photo's automatic extent (:func:`rectify.actions.output_grid`: what it sees, clipped
+each photo's automatic extent (:func:`rectify.actions.image.output_grid`: what it sees, clipped
 to its control and check points plus the margin), widened outward to whole multiples of
 the GSD so that rasters made at one GSD share pixel edges. Each output pixel scores
 
@@ -67,7 +67,9 @@ import os
 import cv2
 import numpy as np
 
-from rectify.actions import TILE, PhotoInputs, RasterSettings, output_grid, raster_solve_settings, resample_photo
+from rectify.actions.image import TILE, output_grid, resample_photo
+from rectify.actions.inputs import PhotoInputs
+from rectify.actions.solve import raster_solve_settings
 from rectify.atomic import write_bytes_atomic
 from rectify.errors import ImageError, RectifyError, SettingsError
 from rectify.grid import OutputGrid
@@ -77,7 +79,7 @@ from rectify.mosaic.quality import exposure_gains, precision_map
 from rectify.nodata import fill_nan
 from rectify.report import combined_report, mosaic_section, raster_report, with_products
 from rectify.resample.resampler import Resampler
-from rectify.settings import Blend, SolveSettings, choice
+from rectify.settings import Blend, RasterSettings, SolveSettings, choice
 from rectify.solve import solve
 from rectify.writers.products import product_warnings, write_products
 
@@ -425,7 +427,7 @@ def rectify_mosaic(
 
     photos : decoded :class:`PhotoInputs` of the facade (their points share the facade's
         X, Y system; each photo has its own camera and points).
-    out_dir, stem : the products of :func:`rectify.actions.rectify_photo` named ``stem``
+    out_dir, stem : the products of :func:`rectify.actions.image.rectify_photo` named ``stem``
         (``<stem>.tif``, ``.png``/``.jpg`` + world file, ``.report.json``, ``.report.html``)
         plus ``<stem>.mosaic.png``, the contribution map.
     raster : grid and format settings; without an extent the grid is the union of the
@@ -433,7 +435,7 @@ def rectify_mosaic(
     progress : optional callable(done_rows, total_rows) over all photos' resampling.
     blend : :class:`~rectify.settings.Blend`, "feather" (default) or "multiband".
     solve_settings : the same for all photos; elements : drawn into the DXF (as
-        :func:`rectify.actions.rectify_photo`).
+        :func:`rectify.actions.image.rectify_photo`).
     lens_rms_px : optional, per photo, the lens model's residual (a calibration's
         reprojection RMS, pixels; None where unknown), added to each photo's precision.
 

@@ -11,8 +11,8 @@ surface point orthogonally onto the plane instead:
 - :mod:`rectify.ortho.mesh` -- mesh seen orthogonally, coloured from a resected photo with
   a visibility test (what the camera could not see is nodata);
 - :mod:`rectify.ortho.cloud` -- orthographic splat of a coloured cloud, bounded hole
-  filling and a density map;
-- :mod:`rectify.ortho.action` -- the library action behind ``rectify ortho`` and its outputs.
+  filling and a density map.
 
+The library action behind ``rectify ortho`` and its outputs is :mod:`rectify.actions.ortho`.
 Import the module you need; nothing is re-exported here.
 """

@@ -14,7 +14,7 @@ the GIL (GDAL and OpenCV work in C++ threads). So:
   and the call returns only once every writer has finished, raising what failed. A writer that fails
   leaves no temporary file (:mod:`rectify.atomic`).
 
-A set that is not a photo-plane (a true orthophoto, :mod:`rectify.ortho.action`) gives its
+A set that is not a photo-plane (a true orthophoto, :mod:`rectify.actions.ortho`) gives its
 GeoTIFFs' own tags and CRS name and asks for a world file (:class:`GeoTiffLabels`), and
 adds float32 rasters on the same grid (:class:`FloatRaster`), written in a thread too.
 """

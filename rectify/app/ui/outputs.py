@@ -1,7 +1,7 @@
 """Sections 5-7 of the app's page: rectify and download, architectural elements, and
 the project (all facades, batch, 3D model).
 
-Each action is one library call (:func:`rectify.actions.rectify_photo`,
+Each action is one library call (:func:`rectify.actions.image.rectify_photo`,
 :func:`rectify.batch.runner.run_project`); the files it writes are offered as downloads.
 """
 
@@ -23,9 +23,11 @@ import numpy as np
 import pandas as pd
 import streamlit as st
 
-from rectify.actions import PhotoInputs, RasterSettings, raster_solve_settings, rectify_photo, rectify_solution
+from rectify.actions.image import rectify_photo, rectify_solution
+from rectify.actions.inputs import PhotoInputs
+from rectify.actions.solve import geometric_solution, raster_solve_settings
 from rectify.app import state as sup
-from rectify.app.geometric import honest_verdict, solve_geometric
+from rectify.app.geometric import geometric_inputs, honest_verdict
 from rectify.app.project_zip import project_zip_bytes, safe_extract
 from rectify.app.ui.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss, wkey
 from rectify.batch.project import load_project
@@ -36,7 +38,7 @@ from rectify.formats.geojson import geojson_text
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.report import resolution_verdict
-from rectify.settings import SolveSettings
+from rectify.settings import RasterSettings, SolveSettings
 from rectify.writers.dxf import grid_from_report, underlay_from_report, write_facade_dxf
 from rectify.writers.raster_view import downsample
 
@@ -105,9 +107,10 @@ def elements_of(f: dict):
 def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     """Rectify the facade with the library; return {"report", "files": {name: bytes}, "notes"}.
 
-    Control points: :func:`rectify.actions.rectify_photo`; lines or distances: the
-    geometric solve (:func:`rectify.app.geometric.solve_geometric`) and
-    :func:`rectify.actions.rectify_solution`."""
+    Control points: :func:`rectify.actions.image.rectify_photo`; lines or distances: the
+    geometric solve of the facade's tables (:func:`rectify.actions.solve.geometric_solution`
+    of :func:`rectify.app.geometric.geometric_inputs`) and
+    :func:`rectify.actions.image.rectify_solution`."""
     geometric = f.get("mode", "points") != "points"
     ps, notes = (
         (None, []) if geometric else sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"))
@@ -127,7 +130,7 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     raster = RasterSettings(gsd_m=gsd, extent=extent, formats=tuple(formats))
     if geometric:
         settings, gsd_r = raster_solve_settings(raster, SolveSettings(**kw))
-        sol, _, extra = solve_geometric(f, inputs.camera, settings, inputs.image_info)
+        sol, extra = geometric_solution(inputs, geometric_inputs(f), settings)
         report = rectify_solution(inputs, sol, out, raster, gsd_r, stem=f["id"], extra_report=extra)
         # the solved points (virtual control points of the lines, trilaterated marks), as displayed
         disp_rows = sup.rows_from_pointset(sol.points, f.get("orientation", 1), f.get("raw_size"), "raw")

@@ -277,7 +277,7 @@ def write_facade_sheet(
     gsd=None,
 ) -> SheetResult:
     """The sheet of a facade just rectified (``rectify batch``): ``data`` / ``valid`` as
-    :func:`rectify.actions.write_products` has them, at the report's drawing scale,
+    :func:`rectify.writers.products.write_products` has them, at the report's drawing scale,
     embedded as JPEG (quality 92) with the outside of the photo left paper white.
     SettingsError when the report has no drawing scale."""
     return write_sheet_pdf(
