@@ -171,8 +171,12 @@ def photo_note_lines(path, notes) -> list[str]:
     return [f"photo {path}: {n}" for n in notes]
 
 
-def solve_report(solution: Solution) -> dict:
-    """The solve report of one photo as plain JSON-ready data (keys documented in the README)."""
+def solve_report(solution: Solution, relief: dict | None = None) -> dict:
+    """The solve report of one photo as plain JSON-ready data (keys documented in the README).
+
+    relief : the ``relief`` section when it is already computed (on the raster's extent, with
+    the elements: :func:`raster_report`), else that of the control points' extent
+    (:func:`rectify.spatial.control3d.relief_for_solution`)."""
     sol, adj, s = solution, solution.adjustment, solution.settings
     by_role = {role: sol.results_of(role) for role in POINT_ROLES}
     rule = s.tolerance_rule()
@@ -205,7 +209,7 @@ def solve_report(solution: Solution) -> dict:
         "notes": list(adj.notes) + photo_notes,  # the photo's: load_inputs puts them in image_info
         "located": [located_entry(p) for p in sol.located],
         "plane": None if sol.points.plane is None else sol.points.plane.to_dict(),
-        "relief": relief_for_solution(sol),
+        "relief": relief_for_solution(sol) if relief is None else relief,
         "resection": sol.control3d,
     }
 
@@ -226,11 +230,15 @@ def geometric_report(solution: Solution, result) -> dict:
 
 
 # ---------------------------------------------------------------------------- raster
-def raster_report(solution: Solution, grid, raster, stem: str, gmap, **extra) -> dict:
+def raster_report(solution: Solution, grid, raster, stem: str, gmap, *, relief: dict | None = None, **extra) -> dict:
     """The solve report plus ``interpolation``, ``raster`` (path, gsd_m, extent, width,
     height, files = [], ``extra``) and ``gsd_map`` (:meth:`rectify.gsd_map.GsdMap.summary`
-    against the design GSD, else the output GSD)."""
-    report = solve_report(solution)
+    against the design GSD, else the output GSD).
+
+    relief : the ``relief`` section when the caller has computed it (with the elements:
+    ``rectify image``), else the one over the raster's extent (computed once)."""
+    relief = relief_for_solution(solution, grid.extent) if relief is None else relief
+    report = solve_report(solution, relief)
     report["interpolation"] = raster.interpolation or DEFAULT_INTERPOLATION
     x0, y0, x1, y1 = grid.extent
     report["raster"] = {
@@ -243,7 +251,6 @@ def raster_report(solution: Solution, grid, raster, stem: str, gmap, **extra) ->
         **extra,
     }
     report["gsd_map"] = gmap.summary(solution.settings.design_gsd_m() or grid.gsd)
-    report["relief"] = relief_for_solution(solution, grid.extent)
     report["resolution"] = resolution_verdict(report)
     return report
 

@@ -129,9 +129,8 @@ def rectify_solution(
             inputs = decoding.result()
     resampler = photo_resampler(inputs, solution, grid, raster)
     report = dict(
-        raster_report(solution, grid, raster, stem, gmap, reduced_by=resampler.level_factor),
+        raster_report(solution, grid, raster, stem, gmap, relief=relief, reduced_by=resampler.level_factor),
         **(extra_report or {}),
-        relief=relief,
     )
     report = _with_decoder_notes(report, inputs, solution)
     side = _relief_raster_writer(out_dir, stem, grid, relief, raster)
