@@ -14,9 +14,12 @@ import numpy as np
 import pytest
 import rasterio
 
+import rectify.batch.facade as batch_facade
 import rectify.batch.runner as batch
+import rectify.batch.state as batch_state
 from rectify.batch.project import load_project
-from rectify.batch.runner import STATE_FILE, run_project
+from rectify.batch.runner import run_project
+from rectify.batch.state import STATE_FILE
 from rectify.formats.camera_files import write_camera
 from rectify.synthetic import facade_texture, find_targets, make_points, oblique_scene, write_points_csv
 from rectify.writers.staging import LOCK_FILE
@@ -313,7 +316,7 @@ def test_changed_inputs_and_settings(survey, tmp_path, monkeypatch):
         raise AssertionError("an unchanged input was read again")
 
     with monkeypatch.context() as m:
-        m.setattr(batch.hashlib, "file_digest", no_reading)
+        m.setattr(batch_state.hashlib, "file_digest", no_reading)
         assert _status(run_project(north, out, jobs=1)) == {"north": "skipped"}
     os.utime(proj / "photos" / "north.png")
     assert _status(run_project(north, out, jobs=1)) == {"north": "skipped"}
@@ -366,7 +369,7 @@ def test_corrupted_photo_fails_only_its_facade(survey, tmp_path):
 def test_unexpected_error_is_contained(survey, tmp_path, monkeypatch):
     _, project, _ = survey
     project = dataclasses.replace(project, facades=project.facades[:2])
-    real = batch._rectify
+    real = batch_facade._rectify
 
     def flaky(task, stage):
         if task.facade.id == "east":
@@ -374,7 +377,7 @@ def test_unexpected_error_is_contained(survey, tmp_path, monkeypatch):
             raise ZeroDivisionError("boom")
         return real(task, stage)
 
-    monkeypatch.setattr(batch, "_rectify", flaky)
+    monkeypatch.setattr(batch_facade, "_rectify", flaky)
     out = tmp_path / "out"
     run = run_project(project, out, jobs=1)
     assert _status(run) == {"north": "ok", "east": "failed"}

@@ -16,7 +16,8 @@ from test_interrupt import FACADES, Run, make_project, no_survivors, photo, poll
 
 import rectify.batch.runner as batch
 from rectify.batch.project import load_project
-from rectify.batch.runner import STATE_FILE, run_project
+from rectify.batch.runner import run_project
+from rectify.batch.state import STATE_FILE
 from rectify.errors import SettingsError
 from rectify.writers.staging import STAGING_PREFIX
 

@@ -26,7 +26,7 @@ import pytest
 import rasterio
 from helpers import every_other, write_facade_photo
 
-from rectify.batch.runner import STATE_FILE
+from rectify.batch.state import STATE_FILE
 from rectify.writers.staging import STAGING_PREFIX
 
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="signals and /proc: Linux")

@@ -44,10 +44,17 @@ def output_grid(solution: Solution, raster: RasterSettings, gsd_m: float):
     return OutputGrid.from_extent(*extent, gsd=gsd_m, force=raster.force)
 
 
+def _decoded(inputs: PhotoInputs) -> photo_io.Photo:
+    """The decoded photo of ``inputs``; SettingsError when only its header was read."""
+    if inputs.photo is None:
+        raise SettingsError("resampling needs the decoded photo: load_inputs(..., image_path=...)")
+    return inputs.photo
+
+
 def photo_resampler(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings) -> Resampler:
     """The :class:`rectify.resample.resampler.Resampler` of one solved photo (decoded) onto ``grid``."""
     camera = solution.camera if solution.camera.calibrated else None
-    photo = inputs.photo
+    photo = _decoded(inputs)
     return Resampler(
         photo.image,
         camera,
@@ -115,7 +122,7 @@ def rectify_solution(
     ``extra_report`` keys are added to the report (a geometric rectification's details).
     """
     grid = output_grid(solution, raster, gsd)
-    stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or inputs.photo.path))[0]
+    stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or _decoded(inputs).path))[0]
     with ThreadPoolExecutor(max_workers=1, thread_name_prefix="rectify-decode") as pool:
         decoding = None if inputs.photo is not None else pool.submit(decode_for_output, inputs, solution, grid, raster)
         # meanwhile (libjpeg releases the GIL): the GSD map, the relief section and the writers'
@@ -147,7 +154,7 @@ def rectify_solution(
         progress=progress,
         side_writers=side,
         elements=elements,
-        photo=inputs.photo.image,
+        photo=_decoded(inputs).image,
         camera=resampler.camera,
         gsd=gmap,
         extra_sections=(relief_html(relief, elements),),
@@ -159,7 +166,7 @@ def _with_decoder_notes(report: dict, inputs: PhotoInputs, solution: Solution) -
     """The report with what the decoder said about the photo (libjpeg's warnings) when it
     was decoded after the solve (:func:`decode_for_output`), as the solve's notes say them."""
     known = set(solution.image_info.get("notes", ()))
-    new = photo_note_lines(inputs.image_info.get("path"), [n for n in inputs.photo.notes if n not in known])
+    new = photo_note_lines(inputs.image_info.get("path"), [n for n in _decoded(inputs).notes if n not in known])
     return dict(report, notes=list(report["notes"]) + new) if new else report
 
 

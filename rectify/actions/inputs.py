@@ -47,7 +47,7 @@ class PhotoInputs:
     points: PointSet | None
     camera: BrownCamera | None
     image_size: tuple[int, int]
-    photo: object | None = None
+    photo: photo_io.Photo | None = None
     locate: list[tuple[str, float, float]] | None = None
     image_info: dict = field(default_factory=dict)
 
@@ -78,7 +78,7 @@ def load_inputs(
     if image_path is None and size is None:
         raise SettingsError("give the photo (--image PHOTO) or its size (--size WIDTHxHEIGHT)")
     photo = None
-    orientation, notes = 1, ()
+    orientation, notes = 1, ()  # type: tuple[int, tuple[str, ...]]
     if image_path is not None:
         if decode_image:
             photo = photo_io.read_photo(image_path)
@@ -142,7 +142,7 @@ class GeometricInputs:
     check: PointSet | None = None
     line_sigma_px: float = 1.0
     orientation: int = 1
-    source: str | None = None
+    source: str = ""
 
 
 def read_geometric_inputs(
@@ -180,6 +180,7 @@ def read_geometric_inputs(
             lines = lines_to_raw(lines, orientation, w, h)
         if rectangle and distances:
             raise SettingsError("scale the lines either by --distance or by --rectangle, not both")
+        scale: list[KnownDistance] | KnownRectangle
         if rectangle:
             scale = geo.parse_rectangle(rectangle, pixels)
         elif distances:

@@ -106,7 +106,7 @@ def _frame(settings: OrthoSettings, points, data, notes: list) -> FacadePlane:
             np.array([p.enh for p in use]),
             None if any(u is None for u in uv) else np.array(uv),
             ids=[p.id for p in use],
-            source=settings.points,
+            source=settings.points or "",  # set: the settings require points for a plane from them
         )
     P, towards = _sample_surface(data, settings)
     if towards is None:
@@ -152,7 +152,7 @@ def _grid(settings, plane, data, source: str) -> OutputGrid:
     return OutputGrid.from_extent(*extent, gsd, max_pixels=settings.max_pixels, force=settings.raster.force)
 
 
-def _surface_check(points, plane: FacadePlane, grid: OutputGrid, depth: np.ndarray, source: str) -> list[dict]:
+def _surface_check(points, plane: FacadePlane, grid: OutputGrid, depth: np.ndarray, source: str | None) -> list[dict]:
     """Distance of each point from the surface along the normal; PointsError when all
     points are off it by more than OFF_SURFACE_M (different coordinate systems)."""
     if not points:

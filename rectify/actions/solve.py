@@ -16,6 +16,8 @@ from rectify.solve import Solution, solve
 
 def solve_photo(inputs: PhotoInputs, settings: SolveSettings = SolveSettings()) -> Solution:
     """:func:`rectify.solve.solve` on loaded inputs."""
+    if inputs.points is None:
+        raise SettingsError("solve_photo needs control points; see geometric_solution for lines or distances")
     return solve(
         inputs.points, inputs.camera, inputs.image_size, settings, image_info=inputs.image_info, locate=inputs.locate
     )
@@ -27,6 +29,7 @@ def raster_solve_settings(
     """``settings`` with its "k x GSD" tolerance referred to the raster's GSD, and that GSD
     (:meth:`rectify.settings.SolveSettings.for_raster`)."""
     settings = settings.for_raster(raster)
+    assert settings.gsd_m is not None  # for_raster sets it or raises
     return settings, settings.gsd_m
 
 
@@ -36,7 +39,7 @@ def geometric_solution(inputs: PhotoInputs, geo_in: GeometricInputs, settings: S
     w, h = inputs.image_size
     size = (w, h)
     if geo_in.lines is not None:
-        result = geo.solve_from_lines(
+        rect = geo.solve_from_lines(
             geo_in.lines,
             inputs.camera,
             size,
@@ -48,18 +51,19 @@ def geometric_solution(inputs: PhotoInputs, geo_in: GeometricInputs, settings: S
         check = None
         if geo_in.check is not None:
             # A check point that is also a scale point is exact by construction: leave it out.
-            used = {p.id for p in result.points}
+            used = {p.id for p in rect.points}
             check = dataclasses.replace(
                 geo_in.check,
                 points=tuple(dataclasses.replace(p, role="check") for p in geo_in.check if p.id not in used),
             )
         sol = geo.solution_from_lines(
-            result, inputs.camera, size, settings, check=check, image_info=inputs.image_info, locate=inputs.locate
+            rect, inputs.camera, size, settings, check=check, image_info=inputs.image_info, locate=inputs.locate
         )
+        section = geometric_section(rect)
     elif geo_in.distances is not None:
         named = {i for d in geo_in.distances for i in (d.a, d.b)}
         # Marks no distance refers to take no part (a marks file may serve several uses).
-        result = geo.solve_from_distances(
+        dsol = geo.solve_from_distances(
             [p for p in geo_in.pixels if p[0] in named],
             geo_in.distances,
             inputs.camera,
@@ -68,8 +72,9 @@ def geometric_solution(inputs: PhotoInputs, geo_in: GeometricInputs, settings: S
             source=geo_in.source,
         )
         sol = geo.solution_from_distances(
-            result, inputs.camera, size, settings, image_info=inputs.image_info, locate=inputs.locate
+            dsol, inputs.camera, size, settings, image_info=inputs.image_info, locate=inputs.locate
         )
+        section = geometric_section(dsol)
     else:
         raise SettingsError("give control points (--points), lines (--lines) or distances (--distances)")
-    return sol, {"geometric": geometric_section(result)}
+    return sol, {"geometric": section}

@@ -50,17 +50,22 @@ def _text(value) -> str:
     return str(value).strip()
 
 
-def _number(value, where: str, col: str, *, optional: bool = False, positive: bool = False) -> float | None:
+def _optional_number(value, where: str, col: str, *, positive: bool = False) -> float | None:
+    """The number in a table cell, None when it is empty; PointsError names ``where`` and ``col``."""
     try:
         f = cell_number(value, 0, col)
     except PointsError:
         raise PointsError(f"{where}: {col} = {value!r} is not a number") from None
-    if f is None:
-        if optional:
-            return None
-        raise PointsError(f"{where}: {col} is empty; give a value")
-    if positive and not f > 0:
+    if f is not None and positive and not f > 0:
         raise PointsError(f"{where}: {col} must be positive, got {f:g}")
+    return f
+
+
+def _number(value, where: str, col: str, *, positive: bool = False) -> float:
+    """:func:`_optional_number` of a cell that must not be empty."""
+    f = _optional_number(value, where, col, positive=positive)
+    if f is None:
+        raise PointsError(f"{where}: {col} is empty; give a value")
     return f
 
 
@@ -142,7 +147,8 @@ def lines_from_rows(rows, orientation: int = 1, raw_size=None) -> list:
     """FacadeLine list in the RAW frame from line rows in the display frame.
 
     PointsError names the row of an empty or repeated id."""
-    out, seen = [], {}
+    out: list[FacadeLine] = []
+    seen: dict[str, int] = {}
     for i, r in enumerate(rows, 1):
         lid = _text(r.get("id"))
         if not lid:
@@ -150,7 +156,8 @@ def lines_from_rows(rows, orientation: int = 1, raw_size=None) -> list:
         if lid in seen:
             raise PointsError(f"lines table, row {i}: id {lid!r} is already used in row {seen[lid]}")
         seen[lid] = i
-        out.append(FacadeLine(lid, *(float(r[c]) for c in LINE_COLUMNS[1:5]), direction=r["direction"], line=i))
+        u1, v1, u2, v2 = (float(r[c]) for c in LINE_COLUMNS[1:5])
+        out.append(FacadeLine(lid, u1, v1, u2, v2, direction=r["direction"], line=i))
     return lines_to_raw(out, orientation, *(raw_size or (None, None)))
 
 
@@ -198,7 +205,8 @@ def scale_from_form(scale: dict, pixels):
 def distances_from_rows(records) -> list:
     """MeasuredDistance list from table records {from, to, distance_m, sigma_m}
     (blank rows dropped); PointsError names the row."""
-    out, seen = [], {}
+    out: list[MeasuredDistance] = []
+    seen: dict[frozenset[str], int] = {}
     for i, rec in enumerate(records, 1):
         a, b = _text(rec.get("from")), _text(rec.get("to"))
         if not a and not b and all(_text(rec.get(c)) == "" for c in DISTANCE_COLUMNS[2:]):
@@ -210,7 +218,7 @@ def distances_from_rows(records) -> list:
                 a,
                 b,
                 _number(rec.get("distance_m"), where, "distance_m", positive=True),
-                _number(rec.get("sigma_m"), where, "sigma_m", optional=True, positive=True),
+                _optional_number(rec.get("sigma_m"), where, "sigma_m", positive=True),
                 line=i,
             )
         )

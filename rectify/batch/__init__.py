@@ -3,5 +3,8 @@
 - :mod:`rectify.batch.project` -- the project TOML read into checked, frozen settings;
 - :mod:`rectify.batch.schedule` -- facades ordered longest first by a cost from photo headers;
 - :mod:`rectify.batch.pool` -- the fork server, local and Dask workers;
-- :mod:`rectify.batch.runner` -- one facade after another into the output folder, and the project report.
+- :mod:`rectify.batch.state` -- a facade's key and its state file: what is up to date;
+- :mod:`rectify.batch.facade` -- one facade's picklable task and its run (what every executor runs);
+- :mod:`rectify.batch.building` -- the 3D model of the ``[building]`` from the rectified facades;
+- :mod:`rectify.batch.runner` -- the facades into the output folder, the model step, and the project report.
 """

@@ -236,6 +236,18 @@ def command(
             line_sigma_px=line_sigma_px,
             check_path=check_path,
         )
+    report = _rectify_staged(
+        inputs, out_dir, raster, settings, geo_in, elements, dxf_absolute_image_path and not no_dxf
+    )
+    print_solution(report)
+    _echo_raster(report, out_dir)
+    if strict and report["verdict"] == "fail":
+        sys.exit(1)
+
+
+def _rectify_staged(inputs, out_dir, raster, settings, geo_in, elements, retarget: bool) -> dict:
+    """:func:`rectify.actions.image.rectify_image` into a staging folder of ``out_dir`` with a
+    progress bar; ``retarget``: the DXF's underlay by absolute path. Returns the report."""
     with progress_bar(total=None, unit="rows", desc="rectifying", leave=False) as bar:
 
         def progress(done, total):
@@ -249,9 +261,13 @@ def command(
             report = rectify_image(
                 inputs, stage, raster, settings, geometric=geo_in, elements=elements, progress=progress
             )
-            if dxf_absolute_image_path and not no_dxf:
+            if retarget:
                 retarget_underlay(os.path.join(stage, f"{stem}.dxf"), stage, os.path.abspath(out_dir))
-    print_solution(report)
+    return report
+
+
+def _echo_raster(report: dict, out_dir) -> None:
+    """The raster's size, GSD and extent, its source GSD, and the files written."""
     r = report["raster"]
     click.echo(
         f"raster {r['width']}x{r['height']} px at {r['gsd_m'] * 1e3:.2f} mm, extent "
@@ -267,5 +283,3 @@ def command(
             f"{g['design_gsd_m'] * 1e3:.1f} mm"
         )
     click.echo(f"wrote {', '.join(r['files'])} to {out_dir}")
-    if strict and report["verdict"] == "fail":
-        sys.exit(1)
