@@ -15,12 +15,12 @@ from helpers import every_other
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rectify.actions import RasterSettings, rectify_photo
+from rectify.actions.image import rectify_photo
 from rectify.elements import Element, Elements, points_in_polygon
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats.dxf_xdata import APPID, INVALID_LAYER_CHARS, OWN_LAYERS, dxf_layer_names, parse_xdata, xdata_tags
 from rectify.formats.report_json import grid_from_report, report_from_dict
-from rectify.settings import SolveSettings
+from rectify.settings import RasterSettings, SolveSettings
 from rectify.writers.dxf import nice_number, write_facade_dxf
 
 BLUNDER = "T03"

@@ -7,7 +7,9 @@ import sys
 
 import click
 
-from rectify import actions
+from rectify.actions.image import rectify_image
+from rectify.actions.inputs import GeometricInputs, load_inputs, read_geometric_inputs
+from rectify.actions.solve import raster_solve_settings
 from rectify.cli.options import (
     auto_targets_from,
     common_solve_options,
@@ -70,10 +72,12 @@ def raster_settings(
 
 
 def geometric_inputs(
-    *, pixels_path, lines_path, distances, rectangle, distances_path, line_sigma_px, check_path, **_
-) -> actions.GeometricInputs:
-    """The :class:`rectify.actions.GeometricInputs` of the command's options (the others ignored)."""
-    return actions.GeometricInputs(
+    inputs, *, pixels_path, lines_path, distances, rectangle, distances_path, line_sigma_px, check_path, **_
+) -> GeometricInputs:
+    """The lines, pixels and distances the command's options name, read into data
+    (:func:`rectify.actions.inputs.read_geometric_inputs`; the other options are ignored)."""
+    return read_geometric_inputs(
+        inputs,
         pixels_path=pixels_path,
         lines_path=lines_path,
         distances=tuple(distances),
@@ -224,10 +228,9 @@ def command(photo, out_dir, strict, **params):
         tolerance=params["tolerance"],
         drop_outliers=params["drop_outliers"],
     )
-    geo_in = None if points_path or auto else geometric_inputs(**params)
     # A colour JPEG is decoded after the solve, at the resolution the output needs
-    # (actions.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
-    inputs = actions.load_inputs(
+    # (rectify.actions.image.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
+    inputs = load_inputs(
         points_path,
         params["camera"],
         image_path=photo,
@@ -235,6 +238,10 @@ def command(photo, out_dir, strict, **params):
         decode_image=not is_colour_jpeg(photo),
         auto_targets=auto,
     )
+    geo_in = None
+    if not (points_path or auto):
+        raster_solve_settings(raster, settings)  # a missing GSD fails before the geometric files are read
+        geo_in = geometric_inputs(inputs, **params)
     with progress_bar(total=None, unit="rows", desc="rectifying", leave=False) as bar:
 
         def progress(done, total):
@@ -245,7 +252,7 @@ def command(photo, out_dir, strict, **params):
         # a failure leaves OUTDIR as it was (rectify.writers.staging).
         stem = os.path.splitext(os.path.basename(inputs.image_info["path"]))[0]
         with staging.staged_outputs(out_dir, stem) as stage:
-            report = actions.rectify_image(
+            report = rectify_image(
                 inputs, stage, raster, settings, geometric=geo_in, elements=elements, progress=progress
             )
             if raster.dxf and raster.dxf_absolute_image_path:

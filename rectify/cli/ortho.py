@@ -6,6 +6,7 @@ import os
 
 import click
 
+from rectify.actions.ortho import make_ortho, write_ortho
 from rectify.cli.options import (
     force_option,
     gsd_option,
@@ -14,7 +15,6 @@ from rectify.cli.options import (
     points_option,
     scale_option,
 )
-from rectify.ortho.action import make_ortho, write_ortho
 from rectify.settings import ORTHO_FORMATS, OrthoSettings, RasterSettings, SolveSettings
 from rectify.writers import staging
 
