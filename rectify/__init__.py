@@ -29,7 +29,7 @@ if TYPE_CHECKING:  # only for the annotations: the real imports happen in each f
     from rectify.formats.report_json import Report
     from rectify.points import PointSet
     from rectify.settings import RasterSettings, SolveSettings
-    from rectify.solve import Solution
+    from rectify.solution import Solution
 
 __version__ = "0.1.0"
 
@@ -73,7 +73,7 @@ def read_points(path: str | os.PathLike, *, min_control: int = 4) -> PointSet:
     Examples
     --------
     >>> points = read_points("samples/facade_points.csv")
-    >>> len(points.ids("control")), len(points.ids("check"))
+    >>> len(points.control), len(points.check)
     (8, 6)
     """
     from rectify.formats import read_points as read
@@ -237,7 +237,7 @@ def solve(
     ('pass', 8)
     """
     from rectify.settings import SolveSettings
-    from rectify.solve import solve as fit
+    from rectify.solution import solve as fit
 
     return fit(points, camera, image_size, settings or SolveSettings(), image_info=image_info, locate=locate)
 
@@ -261,7 +261,7 @@ def solve_photo(inputs: PhotoInputs, settings: SolveSettings | None = None) -> S
     --------
     >>> inputs = load_inputs("samples/facade_points.csv", "samples/camera.json",
     ...                      image_path="samples/facade.jpg", decode_image=False)
-    >>> round(1000 * solve_photo(inputs).adjustment.sigma0, 1)   # millimetres
+    >>> round(1000 * solve_photo(inputs).adjustment.sigma0_m, 1)   # millimetres
     1.5
     """
     from rectify.actions.solve import solve_photo as fit

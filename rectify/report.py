@@ -11,7 +11,7 @@
 - :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch.runner).
 
 A point appears in a report as the dict :func:`point_entry` makes of its
-:class:`~rectify.solve.PointResult`; :func:`rectify.formats.report_json.point_from_entry`
+:class:`~rectify.solution.PointResult`; :func:`rectify.formats.report_json.point_from_entry`
 reads it back (for the writers that read a report file), so the pair round-trips.
 Nothing here writes a file or changes a dict it is given.
 """
@@ -28,7 +28,7 @@ from rectify import __version__
 from rectify.formats.report_json import POINT_ROLES
 from rectify.quality import residual_stats
 from rectify.resample.sampling import DEFAULT_INTERPOLATION
-from rectify.solve import LocatedPoint, PointResult, Solution
+from rectify.solution import LocatedPoint, PointResult, Solution
 from rectify.spatial.control3d import relief_for_solution
 
 #: Statuses of a facade in a project run.

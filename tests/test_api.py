@@ -25,7 +25,7 @@ TARGETS = {
     "read_points": ("rectify.formats", "read_points"),
     "read_camera": ("rectify.formats.camera_files", "read_camera"),
     "load_inputs": ("rectify.actions.inputs", "load_inputs"),
-    "solve": ("rectify.solve", "solve"),
+    "solve": ("rectify.solution", "solve"),
     "solve_photo": ("rectify.actions.solve", "solve_photo"),
     "rectify_photo": ("rectify.actions.image", "rectify_photo"),
     "rectify_solution": ("rectify.actions.image", "rectify_solution"),

@@ -112,7 +112,7 @@ def test_predicted_pixel_is_where_the_fit_puts_the_point():
 
     from rectify.formats import read_points
     from rectify.formats.camera_files import read_camera
-    from rectify.solve import SolveSettings, solve
+    from rectify.solution import SolveSettings, solve
 
     samples = Path(__file__).resolve().parents[1] / "samples"
     ps = read_points(samples / "facade_points.csv")

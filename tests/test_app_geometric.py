@@ -164,7 +164,7 @@ def _camera(f, tmp_path):
 
 
 def test_solve_from_lines_on_the_sample(tmp_path):
-    from rectify.solve import SolveSettings
+    from rectify.solution import SolveSettings
 
     f = sample_facade("lines")
     sol, report, extra = geo.solve_geometric(f, _camera(f, tmp_path), SolveSettings(scale="1:50"))
@@ -179,7 +179,7 @@ def test_solve_from_lines_on_the_sample(tmp_path):
 
 
 def test_solve_from_distances_on_the_sample(tmp_path):
-    from rectify.solve import SolveSettings
+    from rectify.solution import SolveSettings
 
     f = sample_facade("distances")
     sol, report, extra = geo.solve_geometric(f, _camera(f, tmp_path), SolveSettings(scale="1:50"))

@@ -266,7 +266,7 @@ def test_residual_vectors_point_from_the_marks():
     from rectify.formats import read_points
     from rectify.formats.camera_files import read_camera
     from rectify.report import solve_report
-    from rectify.solve import SolveSettings, solve
+    from rectify.solution import SolveSettings, solve
 
     ps = read_points(SAMPLES / "facade_points.csv")
     sol = solve(ps, read_camera(SAMPLES / "camera.json"), (2400, 1600), SolveSettings(scale="1:50"))

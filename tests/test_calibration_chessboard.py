@@ -1,5 +1,5 @@
 """Chessboard calibration: the shipped left01..07 views against OpenCV's 13-view reference,
-held-out views rectified with rectify.solve, a synthetic camera with known truth, and bad input."""
+held-out views rectified with rectify.solution, a synthetic camera with known truth, and bad input."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ from rectify.camera import BrownCamera
 from rectify.errors import CameraError, ImageError, InputFileError, RectifyError, SettingsError
 from rectify.formats.camera_files import read_camera, write_camera
 from rectify.points import PointSet
-from rectify.solve import solve
+from rectify.solution import solve
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 VIEWS = sorted(glob.glob(os.path.join(DATA, "left0*.jpg")))

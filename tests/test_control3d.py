@@ -8,7 +8,7 @@ import pytest
 from rectify.camera import BrownCamera
 from rectify.formats import read_points
 from rectify.settings import SolveSettings
-from rectify.solve import solve
+from rectify.solution import solve
 from rectify.spatial.control3d import relief_for_solution, resection_for_solution, solution_pose
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 

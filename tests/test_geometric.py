@@ -25,7 +25,7 @@ from rectify.geometric import (
     solve_from_lines,
 )
 from rectify.points import ControlPoint, PointSet
-from rectify.solve import SolveSettings
+from rectify.solution import SolveSettings
 from rectify.synthetic import oblique_scene, window_grid
 from rectify.writers.products import write_products
 

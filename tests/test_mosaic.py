@@ -28,7 +28,7 @@ from rectify.formats.camera_files import write_camera
 from rectify.mosaic.compose import FEATHER_PX, SEAM_PX, rectify_mosaic, score_map, view_cosine
 from rectify.mosaic.pictures import PALETTE, contribution_section_html, tint
 from rectify.settings import RasterSettings, SolveSettings
-from rectify.solve import solve
+from rectify.solution import solve
 from rectify.surface import PlaneSurface
 from rectify.synthetic import SyntheticShot, facade_texture, find_targets, make_camera, make_points, write_points_csv
 

@@ -17,7 +17,7 @@ from rectify.errors import RectifyError
 from rectify.gsd_map import gsd_map
 from rectify.report import raster_report
 from rectify.settings import RasterSettings, SolveSettings
-from rectify.solve import solve
+from rectify.solution import solve
 from rectify.writers.products import write_products
 
 

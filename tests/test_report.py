@@ -39,7 +39,7 @@ def frontal():
 
 
 def make_report(n_control=8, n_check=3, seed=0, verdict="fail"):
-    """A report dict as rectify.solve builds it (spec schema), with exact pixel positions."""
+    """A report dict as rectify.solution builds it (spec schema), with exact pixel positions."""
     cam, T = frontal()
     rng = np.random.default_rng(seed)
     XY = rng.uniform([1.0, 1.0], [7.0, 5.0], (n_control + n_check, 2))

@@ -1,4 +1,4 @@
-"""rectify.solve: the whole metric core on synthetic facades with exact ground truth."""
+"""rectify.solution: the whole metric core on synthetic facades with exact ground truth."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from rectify.gsd_map import gsd_map
 from rectify.points import ControlPoint, PointSet
 from rectify.report import point_entry, raster_report, solve_report
 from rectify.settings import Interpolation, OutputFormat, RasterSettings, SolveSettings
-from rectify.solve import solve
+from rectify.solution import solve
 from rectify.synthetic import SyntheticShot, make_camera, make_points
 from rectify.writers.products import write_products
 

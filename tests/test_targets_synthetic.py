@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rectify.points import ControlPoint, PointSet
-from rectify.solve import solve
+from rectify.solution import solve
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
 from rectify.synthetic.targets import with_circles, with_markers
 from rectify.targets.circle import centre_image, fit_conic

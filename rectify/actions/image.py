@@ -23,7 +23,7 @@ from rectify.report import photo_note_lines, raster_report, with_products
 from rectify.resample.resampler import Resampler, decode_scale
 from rectify.resample.sampling import DEFAULT_INTERPOLATION
 from rectify.settings import OutputFormat, RasterSettings, SolveSettings
-from rectify.solve import Solution, solve
+from rectify.solution import Solution, solve
 from rectify.spatial.control3d import relief_for_solution
 from rectify.spatial.relief import raster_grid as relief_raster_grid
 from rectify.writers.float_tif import relief_geotiff_from_section

@@ -11,11 +11,11 @@ from rectify.actions.inputs import GeometricInputs, PhotoInputs
 from rectify.errors import SettingsError
 from rectify.report import geometric_section
 from rectify.settings import RasterSettings, SolveSettings
-from rectify.solve import Solution, solve
+from rectify.solution import Solution, solve
 
 
 def solve_photo(inputs: PhotoInputs, settings: SolveSettings = SolveSettings()) -> Solution:
-    """:func:`rectify.solve.solve` on loaded inputs."""
+    """:func:`rectify.solution.solve` on loaded inputs."""
     if inputs.points is None:
         raise SettingsError("solve_photo needs control points; see geometric_solution for lines or distances")
     return solve(

@@ -1,4 +1,4 @@
-"""Readable terminal output of a solve report (the report dict of rectify.solve)."""
+"""Readable terminal output of a solve report (the report dict of rectify.solution)."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ sheet, the batch and the app read them), so it goes through :func:`read_json_fil
 :data:`~rectify.bounds.MAX_INT_DIGITS` digits, no nesting deeper than Python can parse)
 and :func:`report_from_dict` checks the type of every key a consumer reads, so that a
 report rectify did not write fails with one line naming the file and the key. The
-result is a :class:`Report`: the dict itself, and one :class:`~rectify.solve.PointResult`
+result is a :class:`Report`: the dict itself, and one :class:`~rectify.solution.PointResult`
 per point (:func:`point_from_entry` is the inverse of :func:`rectify.report.point_entry`).
 """
 
@@ -37,7 +37,7 @@ from rectify.bounds import NumberOutOfBounds, json_int
 from rectify.errors import InputFileError, RectifyError
 from rectify.formats.text import decode_text, excerpt, read_capped_bytes
 from rectify.grid import OutputGrid
-from rectify.solve import PointResult
+from rectify.solution import PointResult
 
 #: Largest report file read (bytes): a report of 100,000 points is about 30 MB.
 MAX_REPORT_BYTES = 50_000_000

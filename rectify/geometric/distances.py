@@ -24,7 +24,7 @@ from rectify.formats.photo import display_matrix
 from rectify.geometric.inputs import MeasuredDistance
 from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
-from rectify.solve import SolveSettings, point_weights, solve
+from rectify.solution import SolveSettings, point_weights, solve
 
 DEFAULT_DISTANCE_SIGMA_M = 0.002  # metres: a hand-held laser distance meter
 
@@ -338,7 +338,7 @@ def solution_from_distances(
     image_info: dict | None = None,
     locate=None,
 ):
-    """:func:`rectify.solve.solve` on the trilaterated points, with the transform covariance
+    """:func:`rectify.solution.solve` on the trilaterated points, with the transform covariance
     increased by the distances' covariance (:func:`propagated_covariance`), so that located
     points carry the precision the distances allow (also with exactly 4 points)."""
     settings = settings or SolveSettings()

@@ -27,7 +27,7 @@ corner. X runs along the horizontal lines, to the right; Y up (as the photo is
 *displayed*, ``orientation`` = EXIF tag); the result is never mirrored.
 Uncertainty: Monte Carlo over the marked pixels (N(0, sigma_px) on every end point and
 scale point, seeded) gives the covariance of a1..a8, so located points get sigma_X, sigma_Y.
-:func:`solution_from_lines` wraps the result in a :class:`rectify.solve.Solution`.
+:func:`solution_from_lines` wraps the result in a :class:`rectify.solution.Solution`.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle
 from rectify.homography import ProjectiveTransform, hartley_normalisation
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, check_residuals
-from rectify.solve import Solution, SolveSettings
+from rectify.solution import Solution, SolveSettings
 
 DEFAULT_SIGMA_PX = 1.0  # pixels: a line end or corner marked by hand
 MC_SAMPLES = 200
@@ -503,7 +503,7 @@ def solution_from_lines(
     image_info: dict | None = None,
     locate=None,
 ):
-    """A :class:`rectify.solve.Solution` for a line-based rectification, so that the usual
+    """A :class:`rectify.solution.Solution` for a line-based rectification, so that the usual
     report, raster and verdict follow. The virtual control points have zero residuals by
     construction (reported as such, redundancy 0); accuracy comes from ``check`` points
     (facade X, Y in the same datum), precision from the Monte Carlo covariance (``locate``).

@@ -82,7 +82,7 @@ from rectify.nodata import fill_nan
 from rectify.report import combined_report, mosaic_section, raster_report, with_products
 from rectify.resample.resampler import Resampler
 from rectify.settings import Blend, RasterSettings, SolveSettings, choice
-from rectify.solve import solve
+from rectify.solution import solve
 from rectify.writers.products import product_warnings, write_products
 
 #: Width of the seam transition, output pixels (2 % -> 98 % of the weight).

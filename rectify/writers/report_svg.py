@@ -70,7 +70,7 @@ def short_label(text, n: int = 14) -> str:
 
 
 def report_points(report: dict) -> list:
-    """The control and check points of a solve report as records (rectify.solve.PointResult),
+    """The control and check points of a solve report as records (rectify.solution.PointResult),
     control points first."""
     return [p for p in point_records(report) if p.role != "dropped"]
 

@@ -16,7 +16,7 @@ from rectify.app import geometric as geo
 from rectify.app.ui.session import camera_of, message, photo_data, settings_kwargs, shown_errors, ss, wkey
 from rectify.errors import ImageError, RectifyError
 from rectify.geometric.detect import line_proposal
-from rectify.solve import SolveSettings
+from rectify.solution import SolveSettings
 
 
 def set_table(f: dict, key: str, rows: list[dict]) -> None:

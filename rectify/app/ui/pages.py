@@ -37,7 +37,7 @@ from rectify.formats.camera_files import PRESETS
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.report import resolution_verdict, solve_report
-from rectify.solve import SolveSettings, solve
+from rectify.solution import SolveSettings, solve
 from rectify.tolerance import plan
 
 

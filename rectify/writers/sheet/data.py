@@ -21,7 +21,7 @@ from rectify.formats.report_json import Report
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
 from rectify.homography import ProjectiveTransform
-from rectify.solve import PointResult
+from rectify.solution import PointResult
 from rectify.surface import PlaneSurface
 from rectify.tolerance import parse_scale
 
