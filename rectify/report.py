@@ -434,8 +434,8 @@ def targets_found_automatically(report: dict) -> int | None:
     summed over a mosaic's photos; None when no photo had its targets measured."""
     photos = [p.get("report") or {} for p in (report.get("mosaic") or {}).get("photos", [])] or [report]
     counts = [((p.get("image") or {}).get("targets") or {}).get("automatic") for p in photos]
-    counts = [c for c in counts if c is not None]
-    return sum(counts) if counts else None
+    found = [c for c in counts if c is not None]
+    return sum(found) if found else None
 
 
 def project_report(run) -> dict:

@@ -444,7 +444,7 @@ def _with_resection(sol: Solution, k_uu) -> Solution:
     c3 = resection_for_solution(sol, sol.settings.alpha)
     if c3 is None:
         return sol
-    if not c3.chosen:
+    if not c3.chosen or c3.transform is None:  # chosen only when the resection succeeded
         return dataclasses.replace(sol, control3d=c3.section)
     k_res = sol.check_residuals if k_uu is None else check_residuals(c3.transform, k_uu, sol.points.XY("check"))
     return dataclasses.replace(

@@ -166,7 +166,7 @@ def refine_corner(gray: np.ndarray, uv, half_window: int = 5) -> np.ndarray:
     r = half_window + 6
     xa, ya = int(max(math.floor(u) - r, 0)), int(max(math.floor(v) - r, 0))
     xb, yb = int(min(math.floor(u) + r + 2, w)), int(min(math.floor(v) + r + 2, h))
-    crop = np.ascontiguousarray(gray[ya:yb, xa:xb], dtype=np.float32)
+    crop: np.ndarray = np.ascontiguousarray(gray[ya:yb, xa:xb], dtype=np.float32)
     if crop.ndim == 3:  # a colour photo: only the crop is converted
         crop = cv2.cvtColor(crop, cv2.COLOR_BGR2GRAY)
     edge = half_window + 1

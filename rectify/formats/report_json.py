@@ -24,6 +24,7 @@ import functools
 import json
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from json.encoder import encode_basestring
 from numbers import Real
@@ -87,7 +88,7 @@ def _float_text(x: float) -> str:
 
 
 #: The text of a plain scalar by its exact type, as ``json`` writes it (``ensure_ascii=False``).
-_SCALAR_TEXT = {
+_SCALAR_TEXT: dict[type, Callable[[Any], str]] = {
     str: encode_basestring,
     float: _float_text,
     int: int.__repr__,

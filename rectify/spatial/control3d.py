@@ -65,8 +65,8 @@ class Control3D:
     photo-plane of the resected camera (undistorted px -> facade metres); chosen : bool."""
 
     section: dict
-    resection: Resection
-    transform: ProjectiveTransform
+    resection: Resection | None  # None when the resection failed (``section`` says why)
+    transform: ProjectiveTransform | None
     chosen: bool
 
 

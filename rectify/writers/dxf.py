@@ -264,13 +264,13 @@ def _draw_frame(sheet: _Sheet, report: Report, grid, facade: str, k: float, imag
     by0 = by1 - row_h * len(rows)
     sheet.rect(bx0, by0, bx1, by1, LAYER_FRAME)
     sheet.line((bx0 + col, by0), (bx0 + col, by1), LAYER_FRAME)
-    for i, (label, value) in enumerate(rows):
+    for i, (label, shown) in enumerate(rows):
         y = by1 - (i + 0.5) * row_h
         if i:
             sheet.line((bx0, by1 - i * row_h), (bx1, by1 - i * row_h), LAYER_FRAME)
         sheet.text(label, bx0 + 1.5 * mpm, y, LAYER_FRAME, _TEXT_MM, align="MIDDLE_LEFT")
         sheet.text(
-            value,
+            shown,
             bx0 + col + 1.5 * mpm,
             y,
             LAYER_FRAME,
