@@ -18,13 +18,22 @@ def _package_sources():
 
 
 def test_architecture_names_existing_paths():
+    """Every path in backquotes exists; a bare module name (``text.py``) exists in the
+    package root or in a folder named on the same line (``rectify/formats/``)."""
     text = open(os.path.join(ROOT, "docs", "ARCHITECTURE.md"), encoding="utf-8").read()
-    paths = set(re.findall(r"`(rectify/[\w/.]*|app\.py)`", text))
-    # a bare module name in the table of rooms is one of the package's root
-    bare = set(re.findall(r"`(\w+\.py)`", text)) - {"app.py"}
-    assert len(paths) + len(bare) > 20
-    missing = sorted(p for p in paths if not os.path.exists(os.path.join(ROOT, p)))
-    missing += sorted(m for m in bare if not os.path.exists(os.path.join(ROOT, "rectify", m)))
+    missing, named = [], 0
+    for line in text.splitlines():
+        paths = re.findall(r"`(rectify/[\w/.]*|app\.py)`", line)
+        folders = ["rectify"] + [p.rstrip("/") for p in paths if p.endswith("/")]
+        for path in paths:
+            named += 1
+            if not os.path.exists(os.path.join(ROOT, path)):
+                missing.append(path)
+        for module in set(re.findall(r"`(\w+\.py)`", line)) - {"app.py"}:
+            named += 1
+            if not any(os.path.isfile(os.path.join(ROOT, f, module)) for f in folders):
+                missing.append(f"{module} (in {', '.join(folders)})")
+    assert named > 40
     assert not missing, missing
 
 
