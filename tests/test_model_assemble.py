@@ -26,7 +26,7 @@ from test_model_support import (
 from rectify.errors import SettingsError
 from rectify.geometry import signed_area
 from rectify.grid import OutputGrid
-from rectify.model.assemble import build_model, split_by_extent
+from rectify.model.assemble import build_model
 from rectify.model.building import Building
 from rectify.model.raster import GREY_BGR, FacadeRaster
 from rectify.spatial.facade_plane import FacadePlane
@@ -240,17 +240,6 @@ def test_rasters_from_geotiff_match_arrays(tmp_path):
                 assert diff.max() <= (0 if max_px == 8192 else 40) and diff.mean() < 1.0, (fid, max_px)
     with pytest.raises(Exception, match="cannot read"):
         FacadeRaster(tmp_path / "nope.tif")
-
-
-def test_split_by_extent_keeps_area_and_orientation():
-    tri = np.array([[-1.0, -1.0], [5.0, 0.0], [1.0, 4.0]])
-    inside, outside = split_by_extent([tri], (0, 0, 3, 3))
-    a_in = sum(signed_area(p) for p in inside)
-    a_out = sum(signed_area(p) for p in outside)
-    assert a_in + a_out == pytest.approx(signed_area(tri))
-    assert all(signed_area(p) > 0 for p in inside + outside)
-    for p in inside:
-        assert (p >= -1e-12).all() and (p <= 3 + 1e-12).all()
 
 
 # ---- surveyed walls -------------------------------------------------------------------

@@ -6,8 +6,9 @@ import cv2
 import numpy as np
 import pytest
 
-from rectify.model.assemble import GREY_BGR, build_model
+from rectify.model.assemble import build_model
 from rectify.model.preview import VIEWS, export_preview, render_preview, render_view, view_axes
+from rectify.model.raster import GREY_BGR
 
 
 @pytest.fixture(scope="module")

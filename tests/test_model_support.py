@@ -19,8 +19,8 @@ import numpy as np
 from affine import Affine
 
 from rectify.grid import OutputGrid
-from rectify.model.assemble import FacadeRaster
 from rectify.model.building import Building
+from rectify.model.raster import FacadeRaster
 from rectify.synthetic import facade_texture, find_targets
 
 FOOTPRINT = [[0.0, 0.0], [12.0, 0.0], [12.0, 8.0], [0.0, 8.0]]

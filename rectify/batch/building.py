@@ -13,8 +13,9 @@ from rectify.batch.state import _state_matches, facade_key, install_outputs, rea
 from rectify.errors import InputFileError, RectifyError, SettingsError
 from rectify.formats.report_json import read_report, write_report_json
 from rectify.model import export_model
-from rectify.model.assemble import FacadeRaster, build_model
+from rectify.model.assemble import build_model
 from rectify.model.building import Building
+from rectify.model.raster import FacadeRaster
 from rectify.spatial.facade_plane import FacadePlane
 from rectify.writers import staging
 

@@ -4,7 +4,7 @@ Library entry points (the CLI ``rectify model`` and ``rectify batch`` call these
 
 - :meth:`rectify.model.building.Building.from_table` -- validate the ``[building]`` table;
 - :func:`rectify.model.assemble.build_model` -- walls, grey parts and roof from the
-  rectified facades (:class:`~rectify.model.assemble.FacadeRaster`), site (E, N, Z);
+  rectified facades (:class:`~rectify.model.raster.FacadeRaster`), site (E, N, Z);
 - :func:`export_model` -- write every format into one folder; or one exporter per format
   (one module each, ``export_x(model, path) -> [paths written]``, all atomic):
 

@@ -15,36 +15,24 @@ Every surface (a wall or the roof) is a planar polygon given in its own facade s
 - the flat roof: the footprint at Z = base + height; its (X, Y) are the plan (E, N), or,
   for a roof facade with a plane, the orthogonal projection into that plane.
 
-Texture coordinates come from the same Affine that placed the GeoTIFF: a surface point at
-facade (X, Y) has ``uv = (~T) * (X, Y) / (w, h)``, with T the texture's own grid (the
-raster's transform, moved to the cropped window and scaled by the downsampling).
-``uv`` is corner based, (0, 0) at the top-left corner of the image, v down -- glTF's
-convention; OBJ and COLLADA flip v.
-
-A facade narrower (or lower) than its wall leaves the rest grey, never stretched: the
-wall's triangles are split along the raster's extent into a textured part (inside the
-extent) and grey parts (outside), which become separate surfaces. Pixels inside the
-extent without photo (alpha 0) are composited onto the same grey in the texture, so the
-exporters need no alpha. Textures larger than ``max_texture_px`` on a side are reduced
-(area average) and the factor is recorded per wall.
+:mod:`rectify.model.texturing` cuts each surface into its textured and grey parts.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 
-import cv2
 import numpy as np
-from affine import Affine
 
 from rectify.errors import SettingsError
 from rectify.geometry import signed_area
-from rectify.grid import OutputGrid
 from rectify.model import TextureFormat
 from rectify.model.building import Building, check_wall_plane, fit_footprint, point_on_plane, triangulate
+from rectify.model.names import safe_name, unique_name
 from rectify.model.raster import GREY_BGR, FacadeRaster, as_facade_raster
+from rectify.model.scene import Model, Surface
+from rectify.model.texturing import Frame, Texturing, textured_surfaces
 
 #: Default largest texture side, pixels (GPUs and SketchUp handle 8192).
 MAX_TEXTURE_PX = 8192
@@ -55,330 +43,6 @@ LOCAL_ORIGIN_LIMIT = 1.0e4
 CLOSURE_WARN_M = 0.05
 
 
-# ================================================================ the model
-@dataclass(frozen=True, eq=False)
-class Texture:
-    """The image of one textured surface.
-
-    name : str — unique in the model, safe as a file name part.
-    image : (h, w, 3) uint8 BGR, grey where the raster has no photo.
-    transform : Affine — the texture's own grid: (col, row) of texel corners -> facade
-        (X, Y) metres (the raster's Affine, moved to the window and scaled).
-    downsample : float — texels per raster pixel (1.0 = full resolution).
-    raster_gsd_m : float — GSD of the rectified raster, metres.
-    photo_share : float — share of texels that show photo (not grey fill).
-    format : "jpg" | "png" — how exporters encode it.
-    """
-
-    name: str
-    image: np.ndarray
-    transform: Affine
-    downsample: float
-    raster_gsd_m: float
-    photo_share: float = 1.0
-    format: str = "jpg"
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height) pixels."""
-        return int(self.image.shape[1]), int(self.image.shape[0])
-
-    @property
-    def gsd_m(self) -> float:
-        """Texel size in metres (the larger of the two axes)."""
-        return float(max(abs(self.transform.a), abs(self.transform.e)))
-
-    def uv(self, XY) -> np.ndarray:
-        """Facade (N, 2) metres -> (N, 2) uv, corner based, (0, 0) top-left, v down."""
-        XY = np.asarray(XY, dtype=np.float64).reshape(-1, 2)
-        inv = ~self.transform
-        w, h = self.size
-        col = inv.a * XY[:, 0] + inv.b * XY[:, 1] + inv.c
-        row = inv.d * XY[:, 0] + inv.e * XY[:, 1] + inv.f
-        return np.column_stack([col / w, row / h])
-
-    def encode(self) -> bytes:
-        """The image file's bytes (JPEG quality 92, or PNG); encoded once, shared by the exporters."""
-        cached = self.__dict__.get("_encoded")
-        if cached is not None:
-            return cached
-        ext = ".png" if self.format == "png" else ".jpg"
-        params = [] if ext == ".png" else [cv2.IMWRITE_JPEG_QUALITY, 92]
-        ok, buf = cv2.imencode(ext, self.image, params)
-        if not ok:
-            raise SettingsError(f"could not encode texture {self.name} as {ext}")
-        self.__dict__["_encoded"] = buf.tobytes()  # a cache, not state: frozen otherwise
-        return self.__dict__["_encoded"]
-
-    @property
-    def mime_type(self) -> str:
-        return "image/png" if self.format == "png" else "image/jpeg"
-
-    @property
-    def extension(self) -> str:
-        return "png" if self.format == "png" else "jpg"
-
-
-@dataclass(frozen=True, eq=False)
-class Surface:
-    """A planar, single-material mesh.
-
-    name : str — unique (e.g. "south", "south grey", "roof").
-    group : str — the wall (facade id, "edge i-j") or "roof" it belongs to; one DXF layer.
-    kind : "wall" | "roof".
-    vertices : (N, 3) float64 — site (E, N, Z) metres.
-    triangles : (M, 3) int64 — counter-clockwise seen from outside (right-hand rule
-        gives ``normal``).
-    normal : (3,) float64 — unit outward normal.
-    facade_xy : (N, 2) float64 — the vertices in the surface's facade system, metres.
-    texture : Texture or None (grey); uv : (N, 2) or None — see :meth:`Texture.uv`.
-    """
-
-    name: str
-    group: str
-    kind: str
-    vertices: np.ndarray
-    triangles: np.ndarray
-    normal: np.ndarray
-    facade_xy: np.ndarray
-    texture: Texture | None = None
-    uv: np.ndarray | None = None
-
-    @property
-    def area_m2(self) -> float:
-        v = self.vertices
-        t = self.triangles
-        return float(0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1).sum())
-
-
-@dataclass(frozen=True, eq=False)
-class Model:
-    """A textured building model (site coordinates E, N, Z metres).
-
-    surfaces : the meshes; footprint : (n, 2) corners used (given or fitted);
-    base, height : metres; origin : (3,) — the glTF, COLLADA and OBJ exporters write
-    coordinates minus this: zeros, unless E or N exceed 10 km (survey coordinates), then
-    (whole metres south-west of the building, base); walls : one dict per footprint
-    edge (see :meth:`report`); closure : one dict per corner; warnings : sentences;
-    grey_bgr : the sRGB grey of untextured surfaces (and of texture areas without photo).
-    """
-
-    surfaces: tuple[Surface, ...]
-    footprint: np.ndarray
-    base: float
-    height: float
-    origin: np.ndarray
-    walls: tuple[dict, ...] = ()
-    closure: tuple[dict, ...] = ()
-    roof: dict | None = None
-    footprint_fitted: bool = False
-    warnings: tuple[str, ...] = ()
-    grey_bgr: tuple[int, int, int] = GREY_BGR
-
-    @property
-    def textures(self) -> list[Texture]:
-        """Distinct textures, in surface order."""
-        out: list[Texture] = []
-        for s in self.surfaces:
-            if s.texture is not None and all(s.texture is not t for t in out):
-                out.append(s.texture)
-        return out
-
-    @property
-    def bounds(self) -> np.ndarray:
-        """(2, 3): min and max (E, N, Z) over all vertices."""
-        v = np.vstack([s.vertices for s in self.surfaces])
-        return np.stack([v.min(axis=0), v.max(axis=0)])
-
-    def report(self, files=()) -> dict:
-        """JSON-ready summary for the project report; ``files``: the names written."""
-        return {
-            "footprint": [[float(e), float(n)] for e, n in self.footprint],
-            "footprint_fitted": self.footprint_fitted,
-            "base_m": self.base,
-            "height_m": self.height,
-            "origin": [float(c) for c in self.origin],
-            "coordinates": "site E, N, Z metres (Z up); glTF is converted to Y-up (x=E, y=Z, z=-N); "
-            "mesh formats are written relative to 'origin'",
-            "walls": [dict(w) for w in self.walls],
-            "roof": dict(self.roof) if self.roof else None,
-            "closure": [dict(c) for c in self.closure],
-            "warnings": list(self.warnings),
-            "files": [str(f) for f in files],
-        }
-
-
-# ================================================================ geometry helpers
-@dataclass(frozen=True, eq=False)
-class _Frame:
-    """Affine map facade (X, Y) -> site: P = o + X ax + Y ay; ``normal`` outward."""
-
-    o: np.ndarray
-    ax: np.ndarray
-    ay: np.ndarray
-    normal: np.ndarray
-
-    def to_site(self, XY) -> np.ndarray:
-        XY = np.asarray(XY, dtype=np.float64).reshape(-1, 2)
-        return self.o + XY[:, :1] * self.ax + XY[:, 1:] * self.ay
-
-
-def _split(poly: np.ndarray, axis: int, c: float) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """Split a convex polygon (K, 2) by the line coordinate[axis] = c into (below, above)."""
-    below: list[np.ndarray] = []
-    above: list[np.ndarray] = []
-    n = len(poly)
-    for k in range(n):
-        p, q = poly[k], poly[(k + 1) % n]
-        sp, sq = p[axis] - c, q[axis] - c
-        (below if sp < 0 else above).append(p)
-        if (sp < 0) != (sq < 0) and sp != sq:
-            a, b = (p, q) if tuple(p) < tuple(q) else (q, p)  # same rounding from both sides
-            t = (c - a[axis]) / (b[axis] - a[axis])
-            x = a + t * (b - a)
-            x[axis] = c
-            below.append(x)
-            above.append(x)
-
-    def keep(pts):
-        if len(pts) < 3:
-            return None
-        arr = np.array(pts)
-        return arr if abs(signed_area(arr)) > 1e-12 else None
-
-    return keep(below), keep(above)
-
-
-def split_by_extent(triangles_xy: list[np.ndarray], extent) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Cut triangles (each (3, 2), facade metres) along an extent (x0, y0, x1, y1).
-
-    Returns (inside, outside): convex polygons (K, 2) keeping the input orientation.
-    """
-    x0, y0, x1, y1 = extent
-    inside, outside = [], []
-    for tri in triangles_xy:
-        rest = np.asarray(tri, dtype=np.float64)
-        for axis, c, keep_above in ((0, x0, True), (0, x1, False), (1, y0, True), (1, y1, False)):
-            lo, hi = _split(rest, axis, c)
-            out, kept = (lo, hi) if keep_above else (hi, lo)
-            if out is not None:
-                outside.append(out)
-            if kept is None:
-                break
-            rest = kept
-        else:  # a part of the triangle is left on the inner side of all four lines
-            inside.append(rest)
-    return inside, outside
-
-
-def _mesh(polys: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """Fan-triangulate convex polygons; merge equal vertices. -> (xy (N, 2), tris (M, 3))."""
-    index: dict[tuple[float, float], int] = {}
-    xy: list[tuple[float, float]] = []
-    tris: list[tuple[int, int, int]] = []
-
-    def vid(p):
-        key = (round(float(p[0]), 9) + 0.0, round(float(p[1]), 9) + 0.0)
-        if key not in index:
-            index[key] = len(xy)
-            xy.append(key)
-        return index[key]
-
-    for poly in polys:
-        ids = [vid(p) for p in poly]
-        for k in range(1, len(ids) - 1):
-            t = (ids[0], ids[k], ids[k + 1])
-            if len(set(t)) == 3:
-                tris.append(t)
-    return np.array(xy, dtype=np.float64).reshape(-1, 2), np.array(tris, dtype=np.int64).reshape(-1, 3)
-
-
-def _surface(name, group, kind, polys, frame: _Frame, texture=None) -> Surface | None:
-    xy, tris = _mesh(polys)
-    if len(tris) == 0:
-        return None
-    v = frame.to_site(xy)
-    n = np.cross(v[tris[:, 1]] - v[tris[:, 0]], v[tris[:, 2]] - v[tris[:, 0]])
-    if float(np.sum(n @ frame.normal)) < 0:  # the frame is mirrored: keep CCW seen from outside
-        tris = tris[:, ::-1].copy()
-    uv = texture.uv(xy) if texture is not None else None
-    return Surface(name, group, kind, v, tris, frame.normal.copy(), xy, texture, uv)
-
-
-def _window(grid: OutputGrid, bbox) -> tuple[int, int, int, int]:
-    """Whole raster pixels (col0, row0, col1, row1) covering bbox (x0, y0, x1, y1) metres."""
-    corners = np.array([[x, y] for x in (bbox[0], bbox[2]) for y in (bbox[1], bbox[3])])
-    cols, rows = (grid.xy_to_colrow(corners) + 0.5).T  # corner-based (col, row) of the same Affine
-    eps = 1e-6
-    c0 = max(0, int(math.floor(min(cols) + eps)))
-    r0 = max(0, int(math.floor(min(rows) + eps)))
-    c1 = min(grid.width, int(math.ceil(max(cols) - eps)))
-    r1 = min(grid.height, int(math.ceil(max(rows) - eps)))
-    return c0, r0, max(c1, c0 + 1), max(r1, r0 + 1)
-
-
-def _textured(name, group, kind, tris_xy, frame, raster: FacadeRaster | None, texturing: _Texturing, tex_name):
-    """Surfaces (textured part, grey part) of one wall or roof, and the report fields."""
-    info: dict = {"textured_share": 0.0}
-    if raster is None:
-        return [_surface(name, group, kind, tris_xy, frame)], info
-    grid = raster.grid
-    inside, outside = split_by_extent(tris_xy, grid.extent)
-    total = sum(abs(signed_area(t)) for t in tris_xy)
-    tex_area = sum(abs(signed_area(p)) for p in inside)
-    info["textured_share"] = tex_area / total if total > 0 else 0.0
-    info["raster_extent"] = [round(v, 6) for v in grid.extent]
-    info["raster_gsd_m"] = grid.gsd
-    surfaces = []
-    if inside:
-        pts = np.vstack(inside)
-        c0, r0, c1, r1 = _window(grid, (*pts.min(axis=0), *pts.max(axis=0)))
-        wc, hc = c1 - c0, r1 - r0
-        s = min(1.0, texturing.max_px / max(wc, hc))
-        w, h = max(1, int(round(wc * s))), max(1, int(round(hc * s)))
-        image, photo_share = raster.read((c0, r0, c1, r1), (w, h), texturing.grey_bgr)
-        transform = grid.transform @ Affine.translation(c0, r0) @ Affine.scale(wc / w, hc / h)
-        tex = Texture(
-            name=tex_name,
-            image=image,
-            transform=transform,
-            downsample=w / wc,
-            raster_gsd_m=grid.gsd,
-            photo_share=photo_share,
-            format=texturing.fmt,
-        )
-        surfaces.append(_surface(name, group, kind, inside, frame, tex))
-        info.update(
-            texture_px=[w, h],
-            raster_window_px=[wc, hc],
-            downsample=w / wc,
-            texture_gsd_m=tex.gsd_m,
-            photo_share=photo_share,
-        )
-    else:
-        info["note"] = "the facade raster does not overlap this surface: check x_offset and the extent"
-    if outside:
-        surfaces.append(_surface(f"{name} grey", group, kind, outside, frame))
-    return surfaces, info
-
-
-def unique_name(name: str, used: set) -> str:
-    """``name``, or ``name_2``, ``name_3``... if already in ``used`` (case-insensitive); adds it."""
-    out, k = name, 1
-    while out.lower() in used:
-        k += 1
-        out = f"{name}_{k}"
-    used.add(out.lower())
-    return out
-
-
-def safe_name(text: str) -> str:
-    """ASCII letters, digits, '-' and '_' only: usable in file names, XML ids and MTL."""
-    s = "".join(ch if ch.isascii() and (ch.isalnum() or ch in "-_") else "_" for ch in str(text))
-    return s.strip("_") or "surface"
-
-
-# ================================================================ build
 def build_model(
     building: Building,
     facades: Mapping[str, object],
@@ -406,7 +70,7 @@ def build_model(
     rasters, planes = _facade_rasters(building, facades, missing, warnings)
     fitted = building.footprint is None
     fp = fit_footprint(building, planes) if fitted else np.asarray(building.footprint, dtype=np.float64)
-    texturing = _Texturing(max_texture_px, texture_format, grey_bgr, set())
+    texturing = Texturing(max_texture_px, texture_format, grey_bgr, set())
     surfaces: list[Surface] = []
     walls: list[dict] = []
     ends = []
@@ -433,17 +97,6 @@ def build_model(
         warnings=tuple(warnings),
         grey_bgr=(int(grey_bgr[0]), int(grey_bgr[1]), int(grey_bgr[2])),
     )
-
-
-@dataclass(frozen=True)
-class _Texturing:
-    """How textures are cut (:func:`_textured`): largest side, format, grey, and the
-    texture names used so far (case-insensitive, filled as surfaces are made)."""
-
-    max_px: int
-    fmt: str
-    grey_bgr: tuple
-    names: set
 
 
 def _facade_rasters(building: Building, facades: Mapping[str, object], missing: str, warnings: list):
@@ -484,7 +137,7 @@ def _surveyed_frame(plane, wall, fp_i, fp_j, base: float, h: float, warnings: li
             f"the surveyed plane of facade '{wall.facade}' faces into the building "
             "(was it photographed from outside?); the wall is shown outwards"
         )
-    frame = _Frame(
+    frame = Frame(
         np.asarray(plane.origin, float), np.asarray(plane.x_axis, float), np.asarray(plane.y_axis, float), normal
     )
     corner_pts = [
@@ -504,7 +157,7 @@ def _footprint_frame(wall, fp_i, fp_j, base: float, h: float):
     t = np.append((fp_j - fp_i) / L, 0.0)
     x0 = wall.x_offset if wall is not None else 0.0
     up = np.array([0.0, 0.0, 1.0])
-    frame = _Frame(np.array([fp_i[0], fp_i[1], base]) - x0 * t, t, up, np.array([t[1], -t[0], 0.0]))
+    frame = Frame(np.array([fp_i[0], fp_i[1], base]) - x0 * t, t, up, np.array([t[1], -t[0], 0.0]))
     outline = (
         np.asarray(wall.outline)
         if wall is not None and wall.outline
@@ -515,7 +168,7 @@ def _footprint_frame(wall, fp_i, fp_j, base: float, h: float):
 
 
 def _wall(
-    building: Building, k: int, fp: np.ndarray, rasters: dict, planes: dict, texturing: _Texturing, warnings: list
+    building: Building, k: int, fp: np.ndarray, rasters: dict, planes: dict, texturing: Texturing, warnings: list
 ):
     """(surfaces, report row, corners) of the wall on footprint edge k -> k + 1."""
     i, j = k, (k + 1) % len(fp)
@@ -537,7 +190,7 @@ def _wall(
     else:
         frame, outline, corners = _footprint_frame(wall, fp[i], fp[j], building.base, h)
     tris = [outline[t] for t in triangulate(outline)]
-    parts, info = _textured(
+    parts, info = textured_surfaces(
         name, name, "wall", tris, frame, raster, texturing, unique_name(safe_name(name), texturing.names)
     )
     ys = outline[:, 1]
@@ -583,14 +236,14 @@ def _closure(fp: np.ndarray, walls: list, ends: list, warnings: list) -> list[di
     return closure
 
 
-def _flat_roof(building: Building, fp: np.ndarray, rasters: dict, texturing: _Texturing):
+def _flat_roof(building: Building, fp: np.ndarray, rasters: dict, texturing: Texturing):
     """(surfaces, report dict) of the flat roof at base + height: plan (E, N) as its (X, Y),
     or, for a roof facade with a surveyed plane, the projection into that plane."""
     top = building.base + building.height
     raster = rasters.get(building.roof_facade) if building.roof_facade else None
     plane = raster.plane if raster is not None else None
     if plane is None:
-        frame = _Frame(np.array([0.0, 0.0, top]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
+        frame = Frame(np.array([0.0, 0.0, top]), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
         outline = fp.copy()
     else:
         # facade (X, Y) of the roof plane -> the point at Z = top that projects onto it
@@ -601,12 +254,12 @@ def _flat_roof(building: Building, fp: np.ndarray, rasters: dict, texturing: _Te
                 f"surveyed plane inclined {plane.inclination_deg:.0f} deg; a flat roof needs a "
                 "near-horizontal one"
             )
-        frame = _Frame(
+        frame = Frame(
             o + (top - o[2]) / nn[2] * nn, x - x[2] / nn[2] * nn, y - y[2] / nn[2] * nn, np.array([0, 0, 1.0])
         )
         outline = plane.to_plane(np.column_stack([fp, np.full(len(fp), top)]))[0]
     tris = [outline[t] for t in triangulate(outline)]
-    parts, info = _textured(
+    parts, info = textured_surfaces(
         "roof", "roof", "roof", tris, frame, raster, texturing, unique_name("roof", texturing.names)
     )
     roof = {"facade": building.roof_facade, "Z_m": top, "area_m2": abs(signed_area(fp)), **info}

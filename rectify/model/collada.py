@@ -23,7 +23,7 @@ import os
 import numpy as np
 
 from rectify.atomic import write_bytes_atomic
-from rectify.model.assemble import safe_name, unique_name
+from rectify.model.names import safe_name, unique_name
 
 
 def texture_file_name(stem: str, texture) -> str:

@@ -95,7 +95,7 @@ def _pbr(**kw) -> gl.PbrMetallicRoughness:
 class _Materials:
     """The grey material (added on first use: an unused one is a validator warning) and
     one material per textured surface, with the texture and image of each distinct
-    :class:`~rectify.model.assemble.Texture` embedded once."""
+    :class:`~rectify.model.scene.Texture` embedded once."""
 
     def __init__(self, gltf: gl.GLTF2, blob: _Blob, grey_bgr):
         self.gltf, self.blob = gltf, blob
@@ -165,7 +165,7 @@ def _primitive(s, origin, blob: _Blob, materials: _Materials) -> gl.Primitive:
 
 
 def gltf_document(model) -> gl.GLTF2:
-    """The :class:`pygltflib.GLTF2` of a :class:`~rectify.model.assemble.Model`, its
+    """The :class:`pygltflib.GLTF2` of a :class:`~rectify.model.scene.Model`, its
     binary blob set (``binary_blob()``), ready for ``save_to_bytes``."""
     gltf = gl.GLTF2(
         asset=gl.Asset(

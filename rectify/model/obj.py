@@ -39,8 +39,8 @@ from trimesh.visual.texture import TextureVisuals
 
 from rectify import __version__
 from rectify.atomic import write_text_atomic
-from rectify.model.assemble import safe_name, unique_name
 from rectify.model.collada import write_textures
+from rectify.model.names import safe_name, unique_name
 
 
 def _f(x: float) -> str:
