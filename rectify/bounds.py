@@ -22,8 +22,8 @@ distortion term        |k| ≤ 1e3    OpenCV fisheye-like fits reach tens; beyon
 =====================  ===========  ================================================================
 
 Integers are also limited in *length*: Python refuses to convert a literal of more than
-4,300 digits (``ValueError: Exceeds the limit``). :func:`json_int` is the ``parse_int``
-hook for ``json.loads`` that refuses long literals before any conversion.
+4,300 digits (``ValueError: Exceeds the limit``). :func:`json_int` is the JSON parser's
+``parse_int`` hook that refuses long literals before any conversion.
 """
 
 from __future__ import annotations
@@ -86,7 +86,7 @@ def _short(value) -> str:
 
 
 def json_int(text: str):
-    """``parse_int`` hook of ``json.loads``: an int, or NumberOutOfBounds for a literal of
+    """The JSON parser's ``parse_int`` hook: an int, or NumberOutOfBounds for a literal of
     more than :data:`MAX_INT_DIGITS` digits (before Python's 4,300-digit conversion limit)."""
     if len(text.lstrip("-")) > MAX_INT_DIGITS:
         raise NumberOutOfBounds(f"an integer of {len(text.lstrip('-'))} digits (more than {MAX_INT_DIGITS})")

@@ -4,13 +4,15 @@ the autosave, and the coordinates-first reading of points files."""
 
 from __future__ import annotations
 
+import zipfile
+
 import numpy as np
 import pytest
 
 from rectify.app import edits
 from rectify.app import history as hist
 from rectify.app import state as sup
-from rectify.app.project_zip import project_zip_bytes
+from rectify.app.project_zip import STATE_FILE, project_zip_bytes
 from rectify.errors import PointsError, RectifyError
 
 
@@ -177,6 +179,27 @@ def test_autosave_in_the_app_data_folder(tmp_path, monkeypatch):
     saves = hist.list_autosaves()
     assert [(a["uid"], a["name"], a["facades"]) for a in saves] == [("etcpasswd", "h", 1)]
     assert hist.list_autosaves(exclude_uid="etcpasswd") == []
+
+
+@pytest.mark.parametrize(
+    "state",
+    [
+        b'{"name": NaN, "facades": []}',
+        b'{"name": "x", "facades": ' + b"9" * 5000 + b"}",
+        b"[" * 100_000,
+        '{"name": "Fa\u00e7ade"}'.encode("latin-1"),
+        b'{"name": "x", "facades": 5}',
+        b"[1]",
+    ],
+)
+def test_hostile_autosave_is_skipped(tmp_path, monkeypatch, state):
+    """An autosave whose state file is not one the app wrote is not offered (and breaks nothing)."""
+    monkeypatch.setenv("RECTIFY_APP_DATA", str(tmp_path))
+    p = _project()
+    hist.write_autosave(p, project_zip_bytes(p))
+    with zipfile.ZipFile(tmp_path / "autosave" / "hostile.zip", "w") as z:
+        z.writestr(STATE_FILE, state)
+    assert [(a["uid"], a["name"], a["facades"]) for a in hist.list_autosaves()] == [(p["uid"], "h", 1)]
 
 
 def test_resolution_verdict_words():

@@ -379,6 +379,24 @@ def test_zip_symlink_bomb_and_garbage_refused(tmp_path):
         pz.load_project_zip(_zip({"app/state.json": state}), tmp_path / "d6")
 
 
+@pytest.mark.parametrize(
+    "state, match",
+    [
+        (b'{"version": 1, "name": NaN, "facades": []}', "NaN"),
+        (b'{"version": 1, "facades": [], "n": ' + b"9" * 5000 + b"}", "integer of 5000 digits"),
+        (b"[" * 100_000, "nested too deeply"),
+        ('{"version": 1, "name": "Fa\u00e7ade"}'.encode("latin-1"), "not UTF-8"),
+        (b"{not json", "cannot be read as JSON"),
+    ],
+)
+def test_hostile_state_file_is_one_line_error(tmp_path, state, match):
+    """app/state.json goes through the checked JSON reader: one line naming it, a SettingsError."""
+    with pytest.raises(SettingsError) as info:
+        pz.load_project_zip(_zip({"app/state.json": state}), tmp_path / "d")
+    message = str(info.value)
+    assert "\n" not in message and message.startswith("project archive: app/state.json: ") and match in message
+
+
 def test_errors_are_rectify_errors():
     for exc in (InputFileError, PointsError, SettingsError):
         assert issubclass(exc, RectifyError)

@@ -13,10 +13,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from rectify.cli import cli
-from rectify.errors import InputFileError, RectifyError
+from rectify.errors import InputFileError, RectifyError, SettingsError
 from rectify.formats.report_json import (
     Report,
     grid_from_report,
+    parse_json_text,
     point_from_entry,
     read_json_file,
     read_report,
@@ -177,6 +178,57 @@ def test_state_files_through_the_same_reader(tmp_path):
     path.write_text('{"files": NaN}', encoding="utf-8")
     with pytest.raises(InputFileError, match="state .*NaN"):
         read_json_file(path, "state")
+
+
+_HOSTILE_JSON = [
+    ('{"n": ' + "9" * 5000 + "}", "integer of 5000 digits"),
+    ('{"x": 1e400}', "beyond the range of a float"),
+    ('{"x": NaN}', "NaN"),
+    ('{"x": -Infinity}', "-Infinity"),
+    ("[" * 100_000, "nested too deeply to be a state rectify wrote"),
+    ('{"a": ' * 100_000, "nested too deeply"),
+    ("{not json", "cannot be read as JSON"),
+]
+
+
+@pytest.mark.parametrize("text, match", _HOSTILE_JSON)
+@pytest.mark.parametrize("as_bytes", [False, True])
+def test_parse_json_text_refuses_what_read_json_file_refuses(tmp_path, text, match, as_bytes):
+    """Text (or bytes) in memory is refused like a file, one line starting with the source."""
+    data = text.encode("utf-8") if as_bytes else text
+    with pytest.raises(SettingsError) as info:
+        parse_json_text(data, "project archive: app/state.json", "state", error=SettingsError)
+    message = str(info.value)
+    assert "\n" not in message and message.startswith("project archive: app/state.json: ") and match in message
+    path = tmp_path / "state.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(SettingsError, match=match):
+        read_json_file(path, "state", error=SettingsError)
+
+
+def test_parse_json_text_of_valid_text_and_bytes():
+    value = {"name": "Fa\u00e7ade", "n": [1, 2.5, None, True], "deep": [[[{"k": -3}]]]}
+    text = json.dumps(value, indent=1)
+    assert parse_json_text(text, "x") == value
+    assert parse_json_text(text.encode("utf-8"), "x") == value
+    assert parse_json_text(b"\xef\xbb\xbf" + text.encode("utf-8"), "x") == value  # a byte-order mark
+    assert type(parse_json_text("3", "x")) is int and parse_json_text("-0.5", "x") == -0.5
+
+
+def test_parse_json_text_bytes_size_and_encoding():
+    with pytest.raises(InputFileError, match="^autosave a.zip: .*not UTF-8"):
+        parse_json_text('{"name": "Fa\u00e7ade"}'.encode("latin-1"), "autosave a.zip", "state")
+    with pytest.raises(InputFileError, match="^s: is a binary file"):
+        parse_json_text(b'{"a": "\x00"}', "s", "state")
+    text = json.dumps({"notes": ["x" * 100] * 100})
+    assert parse_json_text(text, "s", max_bytes=len(text)) == json.loads(text)
+    for data in (text, text.encode("utf-8")):
+        with pytest.raises(InputFileError, match="^s: too large for a state file"):
+            parse_json_text(data, "s", "state", max_bytes=len(text) - 1)
+    wide = json.dumps(["\u00e9" * 100], ensure_ascii=False)  # 104 characters, 204 bytes (é is 2)
+    assert len(wide) == 104 and parse_json_text(wide, "s", max_bytes=204) == ["\u00e9" * 100]
+    with pytest.raises(InputFileError, match="too large"):
+        parse_json_text(wide, "s", max_bytes=203)  # the bytes count, not the characters
 
 
 def test_points_of_a_report_just_built_keep_nan():

@@ -14,15 +14,16 @@ upload), one file per project named by the project's uid, offered back after a r
 from __future__ import annotations
 
 import copy
-import json
 import os
 import re
 import time
 import zipfile
 from pathlib import Path
 
-from rectify.app.project_zip import STATE_FILE
+from rectify.app.project_zip import MAX_STATE_BYTES, STATE_FILE
 from rectify.atomic import write_bytes_atomic
+from rectify.errors import RectifyError
+from rectify.formats.report_json import parse_json_text
 
 #: Facade fields that are not edits of the user's data (undo does not step through them).
 VOLATILE = ("loupe", "pending", "photo_token", "line_start", "next")
@@ -167,8 +168,9 @@ def list_autosaves(exclude_uid: str | None = None, limit: int = 5) -> list[dict]
 def _autosave_label(path: Path) -> tuple[str | None, int]:
     """(project name, number of facades) of an autosave, (None, 0) when it cannot be read."""
     try:
-        with zipfile.ZipFile(path) as z:
-            state = json.loads(z.read(STATE_FILE).decode("utf-8"))
+        with zipfile.ZipFile(path) as z, z.open(STATE_FILE) as fh:
+            data = fh.read(MAX_STATE_BYTES + 1)  # more is refused unread
+        state = parse_json_text(data, f"autosave {path.name}: {STATE_FILE}", "state", max_bytes=MAX_STATE_BYTES)
         return str(state.get("name") or "project")[:80], len(state.get("facades") or [])
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile, AttributeError):
+    except (RectifyError, OSError, KeyError, ValueError, zipfile.BadZipFile, AttributeError, TypeError):
         return None, 0

@@ -37,9 +37,12 @@ from rectify.errors import InputFileError, SettingsError
 from rectify.formats import read_points
 from rectify.formats.photo import read_header
 from rectify.formats.points_csv import points_csv_text
+from rectify.formats.report_json import parse_json_text
 
 STATE_FILE = "app/state.json"
 STATE_VERSION = 1
+#: Largest app/state.json read (bytes): it holds points, lines and elements, not the photos.
+MAX_STATE_BYTES = 50_000_000
 #: Caps when unpacking an uploaded project archive (it may come from anyone).
 MAX_MEMBERS = 2000
 MAX_UNPACKED_BYTES = 4 << 30
@@ -263,10 +266,11 @@ def _read_member(dest: Path, rel, what: str) -> bytes:
 
 
 def _from_state(dest: Path) -> dict:
-    try:
-        state = json.loads((dest / STATE_FILE).read_text(encoding="utf-8"))
-    except (ValueError, UnicodeDecodeError) as e:
-        raise SettingsError(f"project archive: {STATE_FILE} is not valid JSON ({e})") from None
+    with open(dest / STATE_FILE, "rb") as fh:
+        data = fh.read(MAX_STATE_BYTES + 1)  # more is refused unread
+    state = parse_json_text(
+        data, f"project archive: {STATE_FILE}", "state", max_bytes=MAX_STATE_BYTES, error=SettingsError
+    )
     if not isinstance(state, dict) or state.get("version") != STATE_VERSION:
         raise SettingsError(f"project archive: {STATE_FILE} has an unknown version; save it with this app")
     project = new_project(str(state.get("name") or "project"))

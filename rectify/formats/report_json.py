@@ -8,8 +8,9 @@ datetimes become strings, dataclasses become dicts. Written atomically, UTF-8, i
 Reading (:func:`read_report`): a report file is data read back from disk (the DXF, the
 sheet, the batch and the app read them), so it goes through :func:`read_json_file`
 (size capped, UTF-8, no NaN / Infinity literals, no integer literals of more than
-:data:`~rectify.bounds.MAX_INT_DIGITS` digits, no nesting deeper than Python can parse)
-and :func:`report_from_dict` checks the type of every key a consumer reads, so that a
+:data:`~rectify.bounds.MAX_INT_DIGITS` digits, no nesting deeper than Python can parse;
+:func:`parse_json_text` makes the same checks on text or bytes already in memory, such
+as the state file of a zip, and is the one place these files are parsed) and :func:`report_from_dict` checks the type of every key a consumer reads, so that a
 report rectify did not write fails with one line naming the file and the key. The
 result is a :class:`Report`: the dict itself, and one :class:`~rectify.solution.PointResult`
 per point (:func:`point_from_entry` is the inverse of :func:`rectify.report.point_entry`).
@@ -213,6 +214,52 @@ def _json_float(text: str) -> float:
     return f
 
 
+def _utf8_size(text: str, limit: int) -> int:
+    """The UTF-8 length of ``text`` in bytes, exact when it matters against ``limit``
+    (a character is 1 to 4 bytes, so most texts are decided without encoding them)."""
+    if text.isascii() or len(text) > limit or 4 * len(text) <= limit:
+        return len(text)
+    return len(text.encode("utf-8", "surrogatepass"))
+
+
+def parse_json_text(
+    data: str | bytes,
+    source: str,
+    kind: str = "report",
+    *,
+    max_bytes: int = MAX_REPORT_BYTES,
+    error: type[RectifyError] = InputFileError,
+) -> Any:
+    """The JSON value of the text (or UTF-8 bytes) of a file rectify wrote and reads back.
+
+    data : the text, or its bytes (UTF-8, a byte-order mark removed)
+    source : what the text is, the start of every message ("report out/f.report.json",
+        "project archive: app/state.json")
+    kind : what the file is, for messages ("report", "state")
+    max_bytes : the size cap (bytes; of the UTF-8 text when ``data`` is a str)
+    error : the RectifyError subclass raised
+
+    Refused with one line starting with ``source``: more than ``max_bytes``, binary data
+    or bytes that are not UTF-8, text that is not JSON, the literals NaN / Infinity, a
+    number beyond the range of a float, an integer literal of more than
+    :data:`~rectify.bounds.MAX_INT_DIGITS` digits, nesting too deep to parse.
+    """
+    size = len(data) if isinstance(data, bytes) else _utf8_size(data, max_bytes)
+    if size > max_bytes:
+        raise error(
+            f"{source}: too large for a {kind} file (more than {max_bytes:,} bytes); it is not a file rectify wrote"
+        )
+    text = decode_text(data, source, kind, content_error=error) if isinstance(data, bytes) else data
+    try:
+        return json.loads(text, parse_int=json_int, parse_float=_json_float, parse_constant=_json_constant)
+    except NumberOutOfBounds as exc:
+        raise error(f"{source}: {exc}; it is not a file rectify wrote") from None
+    except RecursionError:
+        raise error(f"{source}: nested too deeply to be a {kind} rectify wrote") from None
+    except ValueError as exc:  # json.JSONDecodeError
+        raise error(f"{source}: cannot be read as JSON ({exc})") from None
+
+
 def read_json_file(
     path: str | os.PathLike,
     kind: str = "report",
@@ -227,23 +274,14 @@ def read_json_file(
     error : the RectifyError subclass for bad content (a missing file is InputFileError)
 
     Refused with one line naming the file: a missing or unreadable file, a file over the
-    cap, binary or non-UTF-8 text, text that is not JSON, the literals NaN / Infinity, a
-    number beyond the range of a float, an integer literal of more than
-    :data:`~rectify.bounds.MAX_INT_DIGITS` digits, nesting too deep to parse.
+    cap, binary or non-UTF-8 text, and what :func:`parse_json_text` refuses.
     """
     name = os.fspath(path)
     if not os.path.exists(name):
         raise InputFileError(f"{kind} {name}: no such file")
     data = read_capped_bytes(name, kind, max_bytes=max_bytes, content_error=error)
     text = decode_text(data, name, kind, content_error=error)
-    try:
-        return json.loads(text, parse_int=json_int, parse_float=_json_float, parse_constant=_json_constant)
-    except NumberOutOfBounds as exc:
-        raise error(f"{kind} {name}: {exc}; it is not a file rectify wrote") from None
-    except RecursionError:
-        raise error(f"{kind} {name}: nested too deeply to be a {kind} rectify wrote") from None
-    except ValueError as exc:  # json.JSONDecodeError
-        raise error(f"{kind} {name}: cannot be read as JSON ({exc})") from None
+    return parse_json_text(text, f"{kind} {name}", kind, max_bytes=max_bytes, error=error)
 
 
 def _is_number(v) -> bool:
