@@ -25,8 +25,10 @@ from rectify.actions.inputs import load_inputs
 from rectify.actions.solve import raster_solve_settings
 from rectify.errors import ImageError, PointsError, RectifyError, SettingsError
 from rectify.formats.camera_files import write_camera
-from rectify.mosaic.compose import FEATHER_PX, SEAM_PX, rectify_mosaic, score_map, view_cosine
+from rectify.mosaic.blending import SEAM_PX
+from rectify.mosaic.compose import rectify_mosaic
 from rectify.mosaic.pictures import PALETTE, contribution_section_html, tint
+from rectify.mosaic.scoring import FEATHER_PX, score_map, view_cosine
 from rectify.settings import RasterSettings, SolveSettings
 from rectify.solution import solve
 from rectify.surface import PlaneSurface
