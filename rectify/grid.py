@@ -89,13 +89,19 @@ class OutputGrid:
                 f"extent X0,Y0,X1,Y1 = {x0:g},{y0:g},{x1:g},{y1:g}: has zero or negative area; "
                 "give X0 < X1 and Y0 < Y1 in facade metres (Y up)"
             )
-        width = _whole_pixels((x1 - x0) / gsd)
-        height = _whole_pixels((y1 - y0) / gsd)
+        wf, hf = (x1 - x0) / gsd, (y1 - y0) / gsd
+        if not (math.isfinite(wf) and math.isfinite(hf)):  # no grid can have that many pixels, forced or not
+            raise SettingsError(
+                f"output of {pixel_count_text(wf)} x {pixel_count_text(hf)} px at GSD {gsd:g} m: too large for any "
+                "raster; give a smaller extent or a larger GSD"
+            )
+        width = _whole_pixels(wf)
+        height = _whole_pixels(hf)
         n = float(width) * float(height)
         if n > max_pixels and not force:
             raise SettingsError(
-                f"output of {width}x{height} = {n / 1e6:.1f} megapixels at GSD {gsd:g} m exceeds the limit of "
-                f"{max_pixels / 1e6:.0f} megapixels; pass --force or a larger GSD"
+                f"output of {pixel_count_text(width)}x{pixel_count_text(height)} = {_megapixels(n)} at GSD {gsd:g} m "
+                f"exceeds the limit of {max_pixels / 1e6:.0f} megapixels; pass --force or a larger GSD"
             )
         transform = Affine.translation(float(x0), float(y1)) @ Affine.scale(float(gsd), -float(gsd))
         return cls(transform, width, height)
@@ -160,6 +166,16 @@ class OutputGrid:
     def window(self, row0: int, col0: int, height: int, width: int) -> OutputGrid:
         """The sub-grid of a tile (same GSD), e.g. for writing or testing one tile."""
         return OutputGrid(self.transform @ Affine.translation(col0, row0), width, height)
+
+
+def pixel_count_text(n: float) -> str:
+    """A pixel count for messages: the whole number up to 1e9, else three digits ("5e+301")."""
+    return f"{int(n)}" if math.isfinite(n) and abs(n) < 1e9 else f"{float(n):.3g}"
+
+
+def _megapixels(n: float) -> str:
+    """'400.0 megapixels', or '2.5e+15 px' for a count no megapixel figure makes readable."""
+    return f"{n / 1e6:.1f} megapixels" if n < 1e12 else f"{n:.2g} px"
 
 
 def _whole_pixels(n: float) -> int:

@@ -17,6 +17,7 @@ import enum
 import math
 from dataclasses import dataclass
 
+from rectify.bounds import MAX_FACADE_M, bound_text
 from rectify.errors import SettingsError
 from rectify.grid import DEFAULT_MAX_PIXELS
 from rectify.paper import oriented, parse_paper
@@ -394,6 +395,24 @@ class PlaneMode(enum.StrEnum):
 ORTHO_FORMATS = (OutputFormat.TIF, OutputFormat.PNG)
 #: Cloud orthophotos fill holes up to about twice this many pixels wide.
 DEFAULT_FILL_GAP_PX = 2
+#: Memory the cloud hole filling may take for its structuring element, bytes: a square of
+#: (2 g + 1)² bytes for ``--fill-gap g`` (the grid-sized buffers it shares with the splat).
+FILL_GAP_MEMORY_BYTES = 1e9
+
+
+#: The largest ``--fill-gap`` whose structuring element fits :data:`FILL_GAP_MEMORY_BYTES`.
+MAX_FILL_GAP_PX = (math.isqrt(int(FILL_GAP_MEMORY_BYTES)) - 1) // 2
+
+
+def check_fill_gap_memory(gap_px: int) -> None:
+    """SettingsError naming ``--fill-gap`` when the (2 g + 1)² bytes of the hole filling's
+    structuring element exceed :data:`FILL_GAP_MEMORY_BYTES`."""
+    need = float(2 * gap_px + 1) ** 2
+    if need > FILL_GAP_MEMORY_BYTES:
+        raise SettingsError(
+            f"--fill-gap {gap_px}: filling holes that wide needs {need / 1e9:.3g} GB, above the budget of "
+            f"{FILL_GAP_MEMORY_BYTES / 1e9:g} GB; give at most --fill-gap {MAX_FILL_GAP_PX}"
+        )
 
 
 def _ortho_raster() -> RasterSettings:
@@ -463,6 +482,8 @@ class OrthoSettings:
             raise SettingsError("give exactly one of --gsd METRES or --scale 1:N")
         if isinstance(self.fill_gap_px, bool) or not isinstance(self.fill_gap_px, int) or self.fill_gap_px < 0:
             raise SettingsError(f"--fill-gap {self.fill_gap_px}: must be 0 or more pixels")
+        check_fill_gap_memory(self.fill_gap_px)
+        _check_ortho_extent(self.raster.extent)
 
     @property
     def source_kind(self) -> OrthoSource:
@@ -480,6 +501,15 @@ class OrthoSettings:
         gsd = self.solve.design_gsd_m()
         assert gsd is not None  # __post_init__: a scale when there is no GSD
         return gsd
+
+
+def _check_ortho_extent(extent) -> None:
+    """SettingsError naming ``--extent`` for a coordinate beyond :data:`rectify.bounds.MAX_FACADE_M`."""
+    if extent is not None and not all(abs(v) <= MAX_FACADE_M for v in extent):
+        raise SettingsError(
+            f"--extent {','.join(f'{v:g}' for v in extent)}: facade coordinates must lie within "
+            f"±{bound_text(MAX_FACADE_M, 'm')}; give the extent in facade metres"
+        )
 
 
 def _plane_mode(mode, plane: str | None, from_points: bool, fit: bool) -> PlaneMode:

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from rectify.bounds import MAX_IMAGE_SIDE_PX
 from rectify.camera import BrownCamera
 from rectify.errors import PointsError, SettingsError
 from rectify.formats.camera_files import read_camera
@@ -26,7 +27,7 @@ from rectify.formats.cloud import DEFAULT_CHUNK, cloud_info, iter_cloud
 from rectify.formats.mesh import MeshData, read_mesh
 from rectify.formats.photo import display_to_raw, read_photo
 from rectify.formats.points3d import Point3D, read_points_3d
-from rectify.grid import OutputGrid
+from rectify.grid import OutputGrid, pixel_count_text
 from rectify.ortho.cloud import cloud_ortho
 from rectify.ortho.control import enh_of
 from rectify.ortho.frame import fit_plane_robust, orient_plane, plane_from_three
@@ -46,6 +47,9 @@ __all__ = ["OrthoResult", "make_ortho", "write_ortho", "facade_ortho", "OFF_SURF
 OFF_SURFACE_M = 0.5
 #: The data must cover the extent to within this many output pixels at each side.
 COVER_TOL_PX = 2.0
+#: Longest side of an orthophoto, pixels, whatever ``--force`` says (the largest image side
+#: a reader accepts).
+MAX_SIDE_PX = MAX_IMAGE_SIDE_PX
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,7 +155,24 @@ def _grid(settings, plane, data, source: str) -> OutputGrid:
                 f"in this facade frame it spans X {lo[0]:.2f}..{hi[0]:.2f}, Y {lo[1]:.2f}..{hi[1]:.2f} m; give an "
                 "--extent inside it, or check the plane (--plane) and that the data is the facade's"
             )
+    _check_sides(extent, gsd, "--extent" if settings.raster.extent is not None else source)
     return OutputGrid.from_extent(*extent, gsd, max_pixels=settings.max_pixels, force=settings.raster.force)
+
+
+def _check_sides(extent, gsd: float, given_by: str) -> None:
+    """SettingsError naming ``given_by`` (the data's file or ``--extent``) when a side of the
+    grid would exceed :data:`MAX_SIDE_PX`, whatever ``--force`` says: the orthophoto is made
+    in memory whole, and such a side means a stray point or a wrong unit, not a facade."""
+    x0, y0, x1, y1 = (float(v) for v in extent)
+    w, h = (x1 - x0) / gsd, (y1 - y0) / gsd
+    if max(w, h) <= MAX_SIDE_PX:
+        return
+    what = "the extent" if given_by == "--extent" else f"{given_by}: the data"
+    raise SettingsError(
+        f"{what} spans X {x0:.4g}..{x1:.4g}, Y {y0:.4g}..{y1:.4g} m in the facade frame: "
+        f"{pixel_count_text(w)} x {pixel_count_text(h)} px at GSD {gsd:g} m, beyond {MAX_SIDE_PX:.0e} px a side "
+        "(even with --force); remove the points far from the facade, or give a smaller --extent or a larger GSD"
+    )
 
 
 def _surface_check(points, plane: FacadePlane, grid: OutputGrid, depth: np.ndarray, source: str | None) -> list[dict]:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rectify.bounds import MAX_SITE_M, bound_text
 from rectify.errors import InputFileError
 
 __all__ = ["CloudInfo", "cloud_info", "iter_cloud", "CLOUD_EXTENSIONS", "DEFAULT_CHUNK"]
@@ -143,39 +144,61 @@ def colour_to_u8(c: np.ndarray) -> np.ndarray:
     return c.astype(np.uint8)
 
 
-def _check_chunk(path, xyz):
-    if not np.isfinite(xyz).all():
-        raise InputFileError(f"{path}: the point cloud has coordinates that are not finite numbers")
+def check_coordinates(path, xyz: np.ndarray, what: str, first: int = 0) -> None:
+    """InputFileError naming ``path`` and the first bad row when a coordinate of ``xyz`` (n, 3)
+    E, N, H is not finite or beyond :data:`rectify.bounds.MAX_SITE_M` (a stray point at 1e300 m
+    would make an output of more pixels than any raster has).
+
+    what : "point" or "vertex", the name of a row; first : the index of the chunk's first row."""
+    ok = np.abs(xyz) <= MAX_SITE_M  # False for NaN too
+    if ok.all():
+        return
+    k = int(np.flatnonzero(~ok.all(axis=1))[0])
+    v = xyz[k][~ok[k]][0]
+    where = f"{path}: {what} {first + k + 1}"
+    if not np.isfinite(v):
+        raise InputFileError(f"{where} has a coordinate that is not a finite number ({v}); fix or re-export the file")
+    raise InputFileError(
+        f"{where} has a coordinate of {v:.3g} m, beyond the bound of ±{bound_text(MAX_SITE_M, 'm')} for site "
+        "coordinates; remove the stray point or fix the file's units"
+    )
 
 
 def iter_cloud(path, chunk_points: int = DEFAULT_CHUNK) -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
     """Yield (xyz (n, 3) float64 E, N, H, rgb (n, 3) uint8 RGB or None) chunks of at most
-    ``chunk_points`` points. Raises InputFileError for an empty or corrupt file."""
+    ``chunk_points`` points. Raises InputFileError for an empty or corrupt file, or one whose
+    header promises points it does not hold (raised when the chunks run out)."""
     info = cloud_info(path)
     if info.count == 0:
         raise InputFileError(f"{info.source}: the point cloud holds no points")
     ext = file_ext(path)
+    reader = _iter_las if ext in (".las", ".laz") else _iter_e57 if ext == ".e57" else _iter_ply
+    held = 0
     try:
-        if ext in (".las", ".laz"):
-            yield from _iter_las(info, chunk_points)
-        elif ext == ".e57":
-            yield from _iter_e57(info, chunk_points)
-        else:
-            yield from _iter_ply(info, chunk_points)
+        for xyz, rgb in reader(info, chunk_points):
+            held += len(xyz)
+            yield xyz, rgb
     except InputFileError:
         raise
     except Exception as exc:
         raise InputFileError(
             f"{info.source}: the point cloud is corrupt ({type(exc).__name__}: {exc}); export it again"
         ) from None
+    if held < info.count:
+        raise InputFileError(
+            f"{info.source}: the header promises {info.count} points but the file holds "
+            f"{'none' if held == 0 else held} (cut short?); export it again"
+        )
 
 
 def _iter_las(info, chunk):
     laspy = _optional("laspy", "LAS/LAZ clouds")
+    seen = 0
     with laspy.open(info.source) as f:
         for pts in f.chunk_iterator(chunk):
             xyz = np.column_stack([np.asarray(pts.x), np.asarray(pts.y), np.asarray(pts.z)])
-            _check_chunk(info.source, xyz)
+            check_coordinates(info.source, xyz, "point", seen)
+            seen += len(xyz)
             rgb = None
             if info.has_colour:
                 rgb = np.column_stack(
@@ -190,6 +213,7 @@ def _iter_las(info, chunk):
 
 def _iter_e57(info, chunk):
     e = _optional("pye57", "E57 clouds").E57(info.source)
+    seen = 0
     for i in range(e.scan_count):
         data = e.read_scan(i, colors=info.has_colour, ignore_missing_fields=True, transform=True)
         xyz = np.column_stack([data["cartesianX"], data["cartesianY"], data["cartesianZ"]]).astype(np.float64)
@@ -200,8 +224,9 @@ def _iter_e57(info, chunk):
             )
         del data
         for a in range(0, len(xyz), chunk):
-            _check_chunk(info.source, xyz[a : a + chunk])
+            check_coordinates(info.source, xyz[a : a + chunk], "point", seen + a)
             yield xyz[a : a + chunk], None if rgb is None else rgb[a : a + chunk]
+        seen += len(xyz)
 
 
 def _iter_ply(info, chunk):
@@ -210,6 +235,6 @@ def _iter_ply(info, chunk):
     for a in range(0, len(v.data), chunk):
         d = v.data[a : a + chunk]
         xyz = np.column_stack([d["x"], d["y"], d["z"]]).astype(np.float64)
-        _check_chunk(info.source, xyz)
+        check_coordinates(info.source, xyz, "point", a)
         rgb = None if names is None else np.column_stack([colour_to_u8(d[n]) for n in names])
         yield xyz, rgb

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rectify.errors import InputFileError
-from rectify.formats.cloud import colour_to_u8, existing_file, file_ext, ply_colour_names
+from rectify.formats.cloud import check_coordinates, colour_to_u8, existing_file, file_ext, ply_colour_names
 
 __all__ = ["MeshData", "read_mesh", "MESH_EXTENSIONS"]
 
@@ -57,14 +57,7 @@ def read_mesh(path) -> MeshData:
         ) from None
     faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))), np.int64).reshape(-1, 3)
     V = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), np.float64).reshape(-1, 3)
-    if len(faces) == 0 or len(V) < 3:
-        raise InputFileError(
-            f"{path}: the mesh has no triangles (a point cloud? use --cloud); export the facade as a triangle mesh"
-        )
-    if not np.isfinite(V).all():
-        raise InputFileError(f"{path}: the mesh has vertices that are not finite numbers")
-    if faces.min() < 0 or faces.max() >= len(V):
-        raise InputFileError(f"{path}: the mesh's faces refer to vertices that do not exist")
+    _check_mesh(path, V, faces)
     if ext in (".glb", ".gltf"):
         V = np.column_stack([V[:, 0], -V[:, 2], V[:, 1]])
     colours = None
@@ -77,6 +70,18 @@ def read_mesh(path) -> MeshData:
     except Exception:  # a texture trimesh cannot bake: the mesh stays uncoloured
         colours = None
     return MeshData(V, faces, colours, path)
+
+
+def _check_mesh(path: str, V: np.ndarray, faces: np.ndarray) -> None:
+    """InputFileError naming ``path`` for a mesh without triangles, with a vertex that is not
+    finite or beyond the bound of site coordinates, or with faces of missing vertices."""
+    if len(faces) == 0 or len(V) < 3:
+        raise InputFileError(
+            f"{path}: the mesh has no triangles (a point cloud? use --cloud); export the facade as a triangle mesh"
+        )
+    check_coordinates(path, V, "vertex")
+    if faces.min() < 0 or faces.max() >= len(V):
+        raise InputFileError(f"{path}: the mesh's faces refer to vertices that do not exist")
 
 
 def _read_ply_triangles(path: str) -> MeshData | None:
@@ -94,8 +99,7 @@ def _read_ply_triangles(path: str) -> MeshData | None:
     except Exception:  # quads, other list names, a corrupt file: let trimesh decide
         return None
     V = np.column_stack([v["x"], v["y"], v["z"]]).astype(np.float64)
-    if len(F) == 0 or len(V) < 3 or not np.isfinite(V).all() or F.min() < 0 or F.max() >= len(V):
-        return None
+    _check_mesh(path, V, F)
     names = ply_colour_names(v.dtype.names)
     colours = None if names is None else np.column_stack([colour_to_u8(v[n]) for n in names[::-1]])
     return MeshData(V, F, colours, path)

@@ -28,7 +28,7 @@ import numpy as np
 from rectify.grid import OutputGrid
 from rectify.ortho.mesh import OrthoRaster
 from rectify.ortho.raster import splat_max
-from rectify.settings import DEFAULT_FILL_GAP_PX
+from rectify.settings import DEFAULT_FILL_GAP_PX, check_fill_gap_memory
 from rectify.spatial.facade_plane import FacadePlane
 
 __all__ = ["CloudSplat", "cloud_ortho", "fill_holes"]
@@ -128,10 +128,15 @@ class CloudSplat:
 
 
 def fill_holes(z: np.ndarray, img: np.ndarray, covered: np.ndarray, gap_px: int) -> int:
-    """Fill small holes in place (see module docstring); returns the number filled."""
+    """Fill small holes in place (see module docstring); returns the number filled.
+
+    A square wider than the grid fills nothing (the closing, with nothing covered outside
+    the grid, is empty), so it is not made; one that fits the grid takes (2 g + 1)² bytes,
+    refused above :data:`rectify.settings.FILL_GAP_MEMORY_BYTES` (naming ``--fill-gap``)."""
     gap = int(gap_px)
-    if gap <= 0 or covered.all() or not covered.any():
+    if gap <= 0 or covered.all() or not covered.any() or 2 * gap + 1 > min(z.shape):
         return 0
+    check_fill_gap_memory(gap)
     kernel = np.ones((2 * gap + 1, 2 * gap + 1), np.uint8)
     closed = cv2.morphologyEx(
         covered.astype(np.uint8), cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0
