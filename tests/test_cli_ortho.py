@@ -4,12 +4,16 @@ nothing written)."""
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import cv2
 import numpy as np
 import pytest
 import rasterio
 from helpers import invoke
+from refusal import assert_refused
 from test_formats_cloud import write_las
 
 from rectify.cli import cli
@@ -289,3 +293,121 @@ def test_the_set_is_installed_at_once_replacing_the_previous_one(files, tmp_path
     assert sorted(json.loads((out / "facade.ortho.report.json").read_text())["raster"]["files"]) == sorted(
         set(names) - {"other.tif"}
     )
+
+
+# ---------------------------------------------------------------------- hostile 3D data and options
+PLANE = ("--plane", "0,0,0,1,0,0,0,0,1")  # the facade in the E, H plane: X = E, Y = H
+
+
+def _square_cloud(n=4000, seed=0):
+    """n points on a 10 m x 10 m wall (E, H), with colours."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform([0, 0, 0], [10, 0.01, 10], (n, 3)), rng.integers(0, 256, (n, 3)).astype(np.uint8)
+
+
+def _hostile(tmp_path, case):
+    """(args without -o, the file or option the message must name, a fragment) of one hostile case."""
+    from test_formats_cloud import write_ply
+
+    xyz, rgb = _square_cloud()
+    wall = "v 0 0 0\nv 10 0 0\nv 0 0 10\nv 10 0 10\nf 1 2 3\nf 2 4 3\n"
+    if case in ("mesh_1e300", "mesh_1e300_forced"):
+        (tmp_path / "far.obj").write_text(wall + "v 1e300 0 1e300\nf 2 4 5\n")
+        forced = ("--force",) if case.endswith("forced") else ()
+        return ["--mesh", tmp_path / "far.obj", *PLANE, "--gsd", "0.02", *forced], "far.obj", "vertex 5"
+    if case == "mesh_no_faces":
+        (tmp_path / "nofaces.obj").write_text("v 0 0 0\nv 10 0 0\nv 0 0 10\n")
+        return ["--mesh", tmp_path / "nofaces.obj", *PLANE, "--gsd", "0.02"], "nofaces.obj", "no triangles"
+    if case == "mesh_nan":
+        (tmp_path / "nan.obj").write_text(wall.replace("v 10 0 10", "v nan 0 10"))
+        return ["--mesh", tmp_path / "nan.obj", *PLANE, "--gsd", "0.02"], "nan.obj", "not a finite number"
+    if case in ("cloud_1e300", "cloud_nan"):
+        bad = xyz.copy()
+        bad[17] = (1e300, 0, 1e300) if case == "cloud_1e300" else (np.nan, 0, 1)
+        write_ply(tmp_path / f"{case}.ply", bad, rgb)
+        frag = "point 18 has a coordinate of 1e+300 m" if case == "cloud_1e300" else "point 18"
+        return ["--cloud", tmp_path / f"{case}.ply", *PLANE, "--gsd", "0.02", "--force"], f"{case}.ply", frag
+    if case == "cloud_tiny_gsd":  # 10 m at 1 um: 1e7 px a side, refused even with --force
+        write_ply(tmp_path / "wall.ply", xyz, rgb)
+        return ["--cloud", tmp_path / "wall.ply", *PLANE, "--gsd", "1e-6", "--force"], "wall.ply", "px a side"
+    if case.startswith("extent_"):
+        write_ply(tmp_path / "wall.ply", xyz, rgb)
+        extent = {"extent_1e300": "0,0,1e300,1", "extent_inf": "0,0,inf,1", "extent_nan": "nan,0,1,1"}[case]
+        return ["--cloud", tmp_path / "wall.ply", *PLANE, "--gsd", "0.02", "--extent", extent], "--extent", "1e+07"
+    if case == "fill_gap":
+        write_ply(tmp_path / "wall.ply", xyz, rgb)
+        args = ["--cloud", tmp_path / "wall.ply", *PLANE, "--gsd", "0.02", "--fill-gap", "100000000"]
+        return args, "--fill-gap", "give at most --fill-gap 15810"
+    if case == "las_header_only":
+        write_las(tmp_path / "full.las", xyz, rgb)
+        data = (tmp_path / "full.las").read_bytes()
+        (tmp_path / "header.las").write_bytes(data[: int.from_bytes(data[96:100], "little")])
+        return ["--cloud", tmp_path / "header.las", *PLANE, "--gsd", "0.02"], "header.las", "promises 4000 points"
+    if case == "las_cut_short":
+        write_las(tmp_path / "full.las", xyz, rgb)
+        data = (tmp_path / "full.las").read_bytes()
+        (tmp_path / "short.las").write_bytes(data[: int.from_bytes(data[96:100], "little") + 26 * 1000])
+        return ["--cloud", tmp_path / "short.las", *PLANE, "--gsd", "0.02"], "short.las", "holds 1000"
+    if case == "ply_empty":
+        write_ply(tmp_path / "empty.ply", xyz[:0], rgb[:0])
+        return ["--cloud", tmp_path / "empty.ply", *PLANE, "--gsd", "0.02"], "empty.ply", "no points"
+    assert case == "e57_empty"
+    import pye57
+
+    pye57.E57(str(tmp_path / "empty.e57"), mode="w").close()  # no scans
+    return ["--cloud", tmp_path / "empty.e57", *PLANE, "--gsd", "0.02"], "empty.e57", "no points"
+
+
+HOSTILE = [
+    "mesh_1e300",
+    "mesh_1e300_forced",
+    "mesh_no_faces",
+    "mesh_nan",
+    "cloud_1e300",
+    "cloud_nan",
+    "cloud_tiny_gsd",
+    "extent_1e300",
+    "extent_inf",
+    "extent_nan",
+    "fill_gap",
+    "las_header_only",
+    "las_cut_short",
+    "ply_empty",
+    "e57_empty",
+]
+
+
+@pytest.mark.parametrize("case", HOSTILE)
+def test_hostile_data_and_options_refused_in_one_line_naming_them(tmp_path, case):
+    args, named, fragment = _hostile(tmp_path, case)
+    out = tmp_path / "out"
+    line = assert_refused(["ortho", *args, "-o", out], named, fragment)
+    assert len(line.replace(str(tmp_path), "")) < 300, line  # short, whatever the path
+    assert not out.exists() or not any(out.iterdir())
+
+
+_PEAK = (
+    "import sys\nfrom rectify.cli import cli\n"
+    "try:\n    cli.main(sys.argv[1:], prog_name='rectify')\nexcept SystemExit as e:\n    code = e.code\n"
+    "print('peak_kb', next(int(ln.split()[1]) for ln in open('/proc/self/status') if ln.startswith('VmHWM:')))\n"
+    "sys.exit(code)\n"
+)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="peak memory read from /proc")
+@pytest.mark.parametrize("case", ["mesh_1e300_forced", "cloud_1e300", "fill_gap", "cloud_tiny_gsd"])
+def test_hostile_cases_are_refused_within_1_gb(tmp_path, case):
+    """Measured in a fresh process: these once allocated 35 PiB, or failed in numpy."""
+    args, named, _ = _hostile(tmp_path, case)
+    out = tmp_path / "out"
+    run = subprocess.run(
+        [sys.executable, "-c", _PEAK, "ortho", *map(str, args), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 2, (run.stdout, run.stderr)
+    err = run.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("rectify: error: ") and named in err[0], run.stderr
+    assert int(run.stdout.split("peak_kb")[-1]) < 1_000_000, run.stdout
+    assert not out.exists() or not any(out.iterdir())

@@ -170,8 +170,8 @@ def _check_sides(extent, gsd: float, given_by: str) -> None:
     what = "the extent" if given_by == "--extent" else f"{given_by}: the data"
     raise SettingsError(
         f"{what} spans X {x0:.4g}..{x1:.4g}, Y {y0:.4g}..{y1:.4g} m in the facade frame: "
-        f"{pixel_count_text(w)} x {pixel_count_text(h)} px at GSD {gsd:g} m, beyond {MAX_SIDE_PX:.0e} px a side "
-        "(even with --force); remove the points far from the facade, or give a smaller --extent or a larger GSD"
+        f"{pixel_count_text(w)} x {pixel_count_text(h)} px at GSD {gsd:g} m, over {MAX_SIDE_PX:.0e} px a side even "
+        "with --force; remove stray points far from the facade, or give a larger GSD or a smaller --extent"
     )
 
 
