@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,49 @@ def test_missing_extra_says_what_to_install(tmp_path, cloud, monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "laspy", None)
     with pytest.raises(InputFileError, match=r"pip install 'rectify\[ortho\]'"):
         cloud_info(tmp_path / "a.las")
+
+
+def _las_cut(tmp_path, cloud, keep: int, name: str):
+    """A LAS whose header promises all the points of ``cloud`` and that holds ``keep`` of them."""
+    write_las(tmp_path / "full.las", *cloud)
+    data = (tmp_path / "full.las").read_bytes()
+    start = int.from_bytes(data[96:100], "little")  # offset to the point data
+    (tmp_path / name).write_bytes(data[: start + 26 * keep])  # 26 bytes a point in format 2
+    return tmp_path / name
+
+
+def test_a_cloud_cut_short_says_how_many_points_its_header_promises(tmp_path, cloud):
+    with pytest.raises(InputFileError, match=r"header\.las: the header promises 5000 points but the file holds none"):
+        list(iter_cloud(_las_cut(tmp_path, cloud, 0, "header.las")))
+    with pytest.raises(InputFileError, match=r"short\.las: .*promises 5000 points but the file holds 1200"):
+        list(iter_cloud(_las_cut(tmp_path, cloud, 1200, "short.las")))
+
+
+def _write_las_metre_steps(path, xyz, rgb):
+    """A LAS with 1 m steps, so a point 1e9 m away fits its int32 coordinates."""
+    import laspy
+
+    las = laspy.create(point_format=2, file_version="1.2")
+    las.header.scales, las.header.offsets = [1.0] * 3, [0.0] * 3
+    las.x, las.y, las.z = xyz.T
+    las.red, las.green, las.blue = (rgb.astype(np.uint16) * 257).T
+    las.write(str(path))
+
+
+@pytest.mark.parametrize(
+    "ext,writer,value",
+    [
+        (".ply", write_ply, 1e300),
+        (".ply", write_ply, np.nan),
+        (".las", _write_las_metre_steps, 1e9),  # LAS holds scaled int32: 1e9 m is as absurd and storable
+        (".e57", write_e57, 1e9),  # pye57 writes float32, which holds no 1e300 (nor writes a NaN)
+    ],
+)
+def test_a_stray_or_non_finite_point_is_named_with_its_file(tmp_path, cloud, ext, writer, value):
+    xyz = cloud[0].copy()
+    xyz[3000] = (value, 2000.0, value)
+    path = tmp_path / f"stray{ext}"
+    writer(path, xyz, cloud[1])
+    message = "not a finite number" if np.isnan(value) else f"{value:.3g} m, beyond the bound of ±1e+08 m"
+    with pytest.raises(InputFileError, match=rf"stray\{ext}: point 3001 has a coordinate .*{re.escape(message)}"):
+        list(iter_cloud(path, chunk_points=1000))

@@ -38,3 +38,21 @@ def test_bad_meshes_are_refused(tmp_path):
         read_mesh(tmp_path / "x.glb")
     with pytest.raises(InputFileError, match="no such"):
         read_mesh(tmp_path / "missing.ply")
+
+
+@pytest.mark.parametrize("ext", [".obj", ".ply"])
+@pytest.mark.parametrize(
+    "value,message", [("1e300", r"1e\+300 m, beyond the bound of ±1e\+08 m"), ("nan", "not a finite number")]
+)
+def test_a_stray_or_non_finite_vertex_is_named_with_its_file(tmp_path, ext, value, message):
+    path = tmp_path / f"stray{ext}"
+    if ext == ".obj":
+        path.write_text(f"v 0 0 0\nv 1 0 0\nv 0 0 1\nv {value} 0 1\nf 1 2 3\nf 2 4 3\n")
+    else:  # the fast plyfile path
+        path.write_text(
+            "ply\nformat ascii 1.0\nelement vertex 4\nproperty double x\nproperty double y\nproperty double z\n"
+            "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+            f"0 0 0\n1 0 0\n0 0 1\n{value} 0 1\n3 0 1 2\n3 1 3 2\n"
+        )
+    with pytest.raises(InputFileError, match=rf"stray\{ext}: vertex 4 has a coordinate .*{message}"):
+        read_mesh(path)

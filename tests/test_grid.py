@@ -164,3 +164,23 @@ def test_coarsened_grid_keeps_the_corner_and_covers_the_extent(factor):
 def test_coarsened_refuses_a_factor_that_is_not_a_whole_number(factor):
     with pytest.raises(SettingsError, match="coarsening factor"):
         OutputGrid.from_extent(0, 0, 1, 1, 0.1).coarsened(factor)
+
+
+def test_the_size_refusal_gives_short_pixel_counts():
+    """A stray point 1e300 m away once gave a 729-byte line of 600-digit counts."""
+    with pytest.raises(SettingsError) as err:
+        OutputGrid.from_extent(0, 0, 1e300, 1e300, 0.02)
+    msg = str(err.value)
+    assert "5e+301x5e+301 = 2.5e+603 px" not in msg  # the product overflows a float: no digits of it
+    assert "5e+301x5e+301" in msg and len(msg) < 200, msg
+    with pytest.raises(SettingsError) as err:
+        OutputGrid.from_extent(0, 0, 1e7, 1e7, 0.001)
+    assert "10000000000x10000000000 = 1e+20 px" not in str(err.value)
+    assert "1e+10x1e+10 = 1e+20 px" in str(err.value), str(err.value)
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_a_grid_of_more_pixels_than_a_float_holds_is_refused_even_forced(force):
+    with pytest.raises(SettingsError, match=r"output of inf x 1 px at GSD 1e-300 m: too large for any raster") as err:
+        OutputGrid.from_extent(0, 0, 1e9, 1e-300, 1e-300, force=force)  # 1e309 px: a float's inf
+    assert len(str(err.value)) < 200

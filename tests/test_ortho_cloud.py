@@ -3,6 +3,7 @@ facade with relief: targets, depth, bounded hole filling, density."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -63,3 +64,23 @@ def test_holes_are_filled_only_up_to_the_gap(case):
     none, _ = cloud_ortho([(W[keep], rgb[keep])], wp, grid, fill_gap_px=0)
     assert none.valid[:, col(0.3)].mean() < 0.2 and none.stats["filled_pixels"] == 0
     assert ortho.stats["filled_pixels"] > none.stats["filled_pixels"]
+
+
+def test_a_fill_gap_wider_than_the_grid_fills_nothing_and_allocates_nothing():
+    """The closing keeps only pixels whose whole (2 g + 1)² square lies in the grid, so a
+    square wider than the grid fills nothing: it is not made (a 1e8 gap once asked for 35.5 PiB)."""
+    from rectify.ortho.cloud import fill_holes
+
+    rng = np.random.default_rng(1)
+    covered = rng.random((40, 60)) > 0.3
+    for gap in (20, 25, 100_000_000):  # 2 g + 1 = 41 > 40 rows
+        z = np.where(covered, 1.0, -np.inf).astype(np.float32)
+        img = np.zeros((40, 60, 3), np.uint8)
+        assert fill_holes(z, img, covered, gap) == 0
+        assert np.array_equal(np.isfinite(z), covered)
+        if gap < 100:  # what the closing it skips would have found: nothing
+            square = np.ones((2 * gap + 1, 2 * gap + 1), np.uint8)
+            closed = cv2.morphologyEx(covered.astype(np.uint8), cv2.MORPH_CLOSE, square, borderValue=0)
+            assert not closed.any()
+    z = np.where(covered, 1.0, -np.inf).astype(np.float32)
+    assert fill_holes(z, np.zeros((40, 60, 3), np.uint8), covered, 19) > 0  # 39 rows: the square fits

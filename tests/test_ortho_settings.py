@@ -9,6 +9,8 @@ import pytest
 
 from rectify.errors import SettingsError
 from rectify.settings import (
+    FILL_GAP_MEMORY_BYTES,
+    MAX_FILL_GAP_PX,
     ORTHO_FORMATS,
     OrthoSettings,
     OrthoSource,
@@ -78,3 +80,25 @@ def test_values_become_members_and_the_plane_mode_is_what_was_asked():
 def test_a_frame_given_by_the_caller_needs_no_plane_option():
     s = OrthoSettings(mesh="m.ply", plane_mode="given", points="p.csv", raster=GSD, require_cover=False)
     assert s.plane_mode is PlaneMode.GIVEN
+
+
+def test_the_fill_gap_is_bounded_by_the_memory_of_its_structuring_element():
+    # (2 g + 1)^2 bytes: 15810 is the largest g within 1 GB; 20000 took 1.7 GB, 1e8 asked for 35.5 PiB
+    assert (2 * MAX_FILL_GAP_PX + 1) ** 2 <= FILL_GAP_MEMORY_BYTES < (2 * MAX_FILL_GAP_PX + 3) ** 2
+    assert OrthoSettings(cloud="c.las", plane_fit=True, raster=GSD, fill_gap_px=MAX_FILL_GAP_PX).fill_gap_px == 15810
+    for gap in (MAX_FILL_GAP_PX + 1, 20000, 100_000_000):
+        with pytest.raises(
+            SettingsError,
+            match=rf"--fill-gap {gap}: .* above the budget of 1 GB; give at most "
+            r"--fill-gap 15810",
+        ):
+            OrthoSettings(cloud="c.las", plane_fit=True, raster=GSD, fill_gap_px=gap)
+
+
+@pytest.mark.parametrize(
+    "extent", [(0, 0, 1e300, 1), (0, 0, float("inf"), 1), (float("nan"), 0, 1, 1), (-2e7, 0, 1, 1)]
+)
+def test_an_extent_beyond_the_bound_of_facade_coordinates_is_refused(extent):
+    raster = RasterSettings(gsd_m=0.01, extent=extent, formats=ORTHO_FORMATS)
+    with pytest.raises(SettingsError, match=r"--extent .*within ±1e\+07 m"):
+        OrthoSettings(cloud="c.las", plane_fit=True, raster=raster)
