@@ -334,6 +334,10 @@ def _hostile(tmp_path, case):
         write_ply(tmp_path / "wall.ply", xyz, rgb)
         extent = {"extent_1e300": "0,0,1e300,1", "extent_inf": "0,0,inf,1", "extent_nan": "nan,0,1,1"}[case]
         return ["--cloud", tmp_path / "wall.ply", *PLANE, "--gsd", "0.02", "--extent", extent], "--extent", "1e+07"
+    if case == "plane_1e300":
+        write_ply(tmp_path / "wall.ply", xyz, rgb)
+        args = ["--cloud", tmp_path / "wall.ply", "--plane", "1e300,0,0,1,0,0,0,0,1", "--gsd", "0.02"]
+        return args, "--plane", "within ±1e+08 m"
     if case == "fill_gap":
         write_ply(tmp_path / "wall.ply", xyz, rgb)
         args = ["--cloud", tmp_path / "wall.ply", *PLANE, "--gsd", "0.02", "--fill-gap", "100000000"]
@@ -369,6 +373,7 @@ HOSTILE = [
     "extent_1e300",
     "extent_inf",
     "extent_nan",
+    "plane_1e300",
     "fill_gap",
     "las_header_only",
     "las_cut_short",

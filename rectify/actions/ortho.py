@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rectify.bounds import MAX_IMAGE_SIDE_PX
+from rectify.bounds import MAX_IMAGE_SIDE_PX, MAX_SITE_M, bound_text
 from rectify.camera import BrownCamera
 from rectify.errors import PointsError, SettingsError
 from rectify.formats.camera_files import read_camera
@@ -78,6 +78,11 @@ def _parse_plane(text: str, points, source: str) -> FacadePlane:
         raise SettingsError(
             f"--plane {text!r}: give three point ids of --points (P1,P2,P3) or three E,N,H "
             "triples as nine numbers E1,N1,H1,E2,N2,H2,E3,N3,H3"
+        )
+    if not all(abs(v) <= MAX_SITE_M for v in nums):
+        raise SettingsError(
+            f"--plane {text!r}: E, N, H must lie within ±{bound_text(MAX_SITE_M, 'm')} (site coordinates); "
+            "give the three points in the system of the mesh or cloud"
         )
     P = np.array(nums).reshape(3, 3)
     return plane_from_three(*P, source="--plane")
