@@ -14,8 +14,10 @@ trimesh/exchange habit):
 laspy, lazrs, pye57 and plyfile are the optional ``[ortho]`` extra, imported where used;
 without them a cloud is refused with one line saying what to install.
 
-Every failure a user can cause (missing, empty, corrupt or unknown file) raises
-:class:`~rectify.errors.InputFileError` naming the file and what to do.
+Every failure a user can cause (missing, empty, corrupt or unknown file, a header that
+promises more points than the file holds, a coordinate that is not finite or beyond the
+bound of site coordinates, :data:`rectify.bounds.MAX_SITE_M`) raises
+:class:`~rectify.errors.InputFileError` naming the file (and the point) and what to do.
 """
 
 from __future__ import annotations

@@ -7,8 +7,9 @@ glTF/GLB is Y-up: ``(x, y, z) -> (E, N, H) = (x, -z, y)``, the inverse of
 its node transforms applied. A triangle-only PLY is read with plyfile (the optional
 ``[ortho]`` extra) when it is installed, much faster than trimesh.
 
-Every failure a user can cause (missing, empty, corrupt or unknown file) raises
-:class:`~rectify.errors.InputFileError` naming the file and what to do.
+Every failure a user can cause (missing, empty, corrupt or unknown file, no triangles, a
+vertex that is not finite or beyond the bound of site coordinates) raises
+:class:`~rectify.errors.InputFileError` naming the file (and the vertex) and what to do.
 """
 
 from __future__ import annotations

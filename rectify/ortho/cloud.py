@@ -14,7 +14,9 @@ output pixel).
 Holes are filled only where they are small: an empty pixel is filled when the
 morphological closing of the covered mask with a (2 g + 1)² square covers it (a hole at
 most about 2 g pixels wide), by taking the outermost of its covered neighbours, g rounds at
-most. Larger gaps stay nodata. The density map (points per m² per pixel) goes to the
+most. Larger gaps stay nodata. The square takes (2 g + 1)² bytes, so g is bounded by a
+memory budget (:data:`rectify.settings.MAX_FILL_GAP_PX`); one wider than the grid fills
+nothing and is not made. The density map (points per m² per pixel) goes to the
 report (percentiles) and to its own raster.
 """
 
