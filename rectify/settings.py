@@ -435,9 +435,11 @@ class OrthoSettings:
         output GSD when ``raster.gsd_m`` is not given), graphical error, and the significance
         level of the photo resection's blunder test
     raster : :class:`RasterSettings` -- output GSD (exactly one of it and the scale), extent
-        in facade metres (None: the data's), the size limit (``force``) and how the files are
+        in facade metres (None: the data's; within ±:data:`rectify.bounds.MAX_FACADE_M`), the
+        size limit (``force``) and how the files are
         written (formats, default :data:`ORTHO_FORMATS`; compression; the DXF)
-    fill_gap_px : cloud hole filling, pixels (0: none)
+    fill_gap_px : cloud hole filling, pixels (0: none; at most :data:`MAX_FILL_GAP_PX`, whose
+        structuring element fits :data:`FILL_GAP_MEMORY_BYTES`)
     chunk_points : points read at a time from a cloud (None: the reader's default)
     visibility : mesh + photo, test what the camera sees (False only for comparison)
     max_pixels : size limit of the output grid
