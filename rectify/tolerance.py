@@ -51,13 +51,18 @@ __all__ = [
 #: (metres or the scale typed into the wrong field).
 GRAPHICAL_ERROR_RANGE_MM = (0.05, 0.5)
 
+#: Largest drawing scale denominator: at 1:1,000,000 one millimetre on paper is a kilometre
+#: (E_GR 200 m); beyond it the number is a typo or a corrupt value, not a facade drawing.
+MAX_SCALE_DENOMINATOR = 1e6
+
 _SCALE_RE = re.compile(r"^\s*(?:1\s*[:/]\s*)?(?P<den>\d+(?:[.,]\d*)?|[.,]\d+)\s*$")
 
 
 def parse_scale(text) -> float:
     """Scale denominator from "1:50", "1/50" or "50" (also a number) -> 50.0.
 
-    Raises SettingsError for anything else (other numerators, zero, negative, text).
+    Raises SettingsError for anything else (other numerators, zero, negative, text) and
+    for a denominator beyond :data:`MAX_SCALE_DENOMINATOR`.
     """
     if isinstance(text, (int, float)) and not isinstance(text, bool):
         den = float(text)
@@ -68,6 +73,11 @@ def parse_scale(text) -> float:
         den = float(m.group("den").replace(",", "."))
     if not math.isfinite(den) or den < 1:
         raise SettingsError(f"the drawing scale denominator must be at least 1 (1:1), got {text!r}; write e.g. 1:50")
+    if den > MAX_SCALE_DENOMINATOR:
+        raise SettingsError(
+            f"the drawing scale 1:{den:g} is beyond 1:{MAX_SCALE_DENOMINATOR:,.0f}, the largest denominator "
+            "accepted; write the denominator of the drawing's scale, e.g. 1:50"
+        )
     return den
 
 

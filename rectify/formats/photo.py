@@ -255,7 +255,7 @@ def _read_header(path: str, max_pixels: float, complete: bool = False) -> tuple[
                 warnings.simplefilter("always")
                 with Image.open(path) as im:  # lazy: reads the header, not the pixels
                     width, height = im.size
-                    _check_size(path, width, height, max_pixels)
+                    check_image_size(path, width, height, max_pixels)
                     orientation = _exif_orientation(im)
                     if complete:
                         _check_complete(path, im)
@@ -281,7 +281,11 @@ def _read_header(path: str, max_pixels: float, complete: bool = False) -> tuple[
     return int(width), int(height), orientation, notes
 
 
-def _check_size(path: str, width: int, height: int, max_pixels: float) -> None:
+def check_image_size(path: str, width: int, height: int, max_pixels: float = DEFAULT_MAX_PIXELS) -> None:
+    """ImageError for an image whose header declares no pixels or more than ``max_pixels``
+    (a decompression bomb): the one cap every image reader applies before it decodes
+    (:func:`read_photo`, :func:`read_header`, and the readers of rasters, which read their
+    header with another library)."""
     if width <= 0 or height <= 0:
         raise ImageError(f"photo {path}: the header gives an empty image ({width}x{height})")
     if float(width) * float(height) > max_pixels:

@@ -39,7 +39,9 @@ from rectify.bounds import NumberOutOfBounds, json_int
 from rectify.errors import InputFileError, RectifyError
 from rectify.formats.text import decode_text, excerpt, read_capped_bytes
 from rectify.grid import OutputGrid
+from rectify.homography import ProjectiveTransform
 from rectify.solution import PointResult
+from rectify.tolerance import parse_scale
 
 #: Largest report file read (bytes): a report of 100,000 points is about 30 MB.
 MAX_REPORT_BYTES = 50_000_000
@@ -374,6 +376,28 @@ def _check_schema(data: dict, source: str) -> None:
                     )
 
 
+def _check_values(data: dict, source: str) -> None:
+    """Refuse values of the right type that rectify would never have written: a drawing scale
+    the command line refuses (:func:`~rectify.tolerance.parse_scale`, the same bounds as
+    ``--scale``) and a homography that is not a finite, non-singular (3, 3) matrix (the one
+    :class:`~rectify.homography.ProjectiveTransform` accepts)."""
+    denominator = (data.get("scale") or {}).get("denominator")
+    if denominator is not None:
+        try:
+            parse_scale(denominator)
+        except RectifyError as exc:
+            raise InputFileError(f"{source}: key 'scale.denominator': {exc} (not a report rectify wrote)") from None
+    matrix = data.get("homography")
+    if matrix is not None:
+        try:
+            ProjectiveTransform(matrix)
+        except (RectifyError, TypeError, ValueError, OverflowError) as exc:
+            raise InputFileError(
+                f"{source}: key 'homography' must be a finite, non-singular 3 x 3 matrix ({exc}); "
+                "not a report rectify wrote: run `rectify image` again"
+            ) from None
+
+
 def _number(entry: dict, key: str, role: str, source: str, *, required: bool = True) -> float | None:
     """The float of entry[key]; None for null (a point without that value). A report just
     built may hold NaN, which stays NaN (its file holds null)."""
@@ -516,12 +540,13 @@ class Report:
 def report_from_dict(data: dict, source: str = "report") -> Report:
     """The :class:`Report` of a report dict (read from a file or just built), its keys checked.
 
-    Raises InputFileError naming ``source`` and the key for a key of the wrong type or a
-    point entry without its keys.
+    Raises InputFileError naming ``source`` and the key for a key of the wrong type, a drawing
+    scale or a homography rectify would not have written, or a point entry without its keys.
     """
     if not isinstance(data, dict):
         raise InputFileError(f"report {source}: not a rectify report (a JSON object is expected)")
     _check_schema(data, source)
+    _check_values(data, source)
     return Report(data, source, report_points(data, source))
 
 

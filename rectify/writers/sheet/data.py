@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 
 import cv2
 import numpy as np
 
-from rectify.camera import BrownCamera
+from rectify.bounds import MAX_IMAGE_SIDE_PX
+from rectify.camera import JSON_VERSION, BrownCamera
 from rectify.errors import InputFileError, RectifyError, SettingsError
+from rectify.formats.photo import check_image_size, read_header, read_photo
 from rectify.formats.report_json import Report
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
@@ -84,36 +87,48 @@ def raster_image_path(report: Report, folder: str, source: str) -> str:
 def read_raster_image(path: str, grid: OutputGrid) -> np.ndarray:
     """(h, w, 3) RGB or (h, w, 4) RGBA uint8 of the rectified image; must be grid's size.
 
-    PNG and JPEG by OpenCV; a GeoTIFF by rasterio (which reads every compression GDAL has),
-    its mask as alpha. 16-bit images are scaled to 8 bits.
+    PNG and JPEG through :func:`rectify.formats.photo.read_photo` (the one capped reader:
+    the header is read and its size checked, against the decompression-bomb cap and then
+    against the report's raster, before any pixel is decoded); a GeoTIFF by rasterio (which
+    reads every compression GDAL has), its mask as alpha, its header checked the same way.
+    16-bit images are scaled to 8 bits.
     """
     ext = os.path.splitext(path)[1].lower()
     if ext in (".tif", ".tiff"):
-        img = _read_geotiff(path)
+        img = _read_geotiff(path, grid)
     else:
-        raw = cv2.imread(path, cv2.IMREAD_UNCHANGED | cv2.IMREAD_IGNORE_ORIENTATION)
-        if raw is None:
-            raise InputFileError(f"image {path}: cannot be read as an image")
-        if raw.ndim == 2:
-            raw = cv2.cvtColor(raw, cv2.COLOR_GRAY2BGR)
-        img = cv2.cvtColor(raw, cv2.COLOR_BGRA2RGBA if raw.shape[2] == 4 else cv2.COLOR_BGR2RGB)
+        width, height, _ = read_header(path)
+        _check_raster_size(path, width, height, grid)
+        photo = read_photo(path)
+        raw = photo.image
+        img = cv2.cvtColor(raw, cv2.COLOR_GRAY2RGB) if raw.ndim == 2 else cv2.cvtColor(raw, cv2.COLOR_BGR2RGB)
+        if photo.alpha is not None:
+            img = np.dstack([img, photo.alpha])
     if img.dtype != np.uint8:
         img = (img.astype(np.float64) / np.iinfo(img.dtype).max * 255.0 + 0.5).astype(np.uint8)
-    if img.shape[:2] != (grid.height, grid.width):
-        raise InputFileError(
-            f"image {path} is {img.shape[1]} x {img.shape[0]} px but the report's raster is "
-            f"{grid.width} x {grid.height} px: the image belongs to another run"
-        )
     return img
 
 
-def _read_geotiff(path: str) -> np.ndarray:
+def _check_raster_size(path: str, width: int, height: int, grid: OutputGrid) -> None:
+    if (width, height) != (grid.width, grid.height):
+        raise InputFileError(
+            f"image {path} is {width} x {height} px but the report's raster is "
+            f"{grid.width} x {grid.height} px: the image belongs to another run"
+        )
+
+
+def _read_geotiff(path: str, grid: OutputGrid) -> np.ndarray:
     import rasterio  # heavy third-party import, only for a GeoTIFF underlay
 
     try:
-        with rasterio.open(path) as ds:
-            bands = ds.read()
-            mask = ds.dataset_mask()
+        with warnings.catch_warnings():
+            # placed by the report's grid, not by its own georeference: a plain TIFF is fine
+            warnings.simplefilter("ignore", rasterio.errors.NotGeoreferencedWarning)
+            with rasterio.open(path) as ds:
+                check_image_size(path, ds.width, ds.height)  # before any pixel is read
+                _check_raster_size(path, ds.width, ds.height, grid)
+                bands = ds.read()
+                mask = ds.dataset_mask()
     except rasterio.errors.RasterioIOError as exc:
         raise InputFileError(f"image {path}: cannot be read ({exc})") from None
     img = np.moveaxis(bands, 0, -1)
@@ -130,16 +145,35 @@ def _read_geotiff(path: str) -> np.ndarray:
 
 def report_gsd_map(report: Report, grid: OutputGrid) -> GsdMap | None:
     """The GSD map over the raster from the report's camera model and transform; None when the
-    report lacks them (a mosaic's report, a report of another version)."""
+    report lacks them (a mosaic's report, a report of another version).
+
+    Raises InputFileError naming the report and the key for a camera model or an image size
+    that cannot be used (the homography is checked by the reader,
+    :func:`rectify.formats.report_json.report_from_dict`).
+    """
+    matrix = report.get("homography")
+    model = report.section("camera").get("model")
+    image = report.section("image")
+    if matrix is None or not (model or ("width" in image and "height" in image)):
+        return None
+    if isinstance(model, dict) and model.get("version") != JSON_VERSION:
+        return None  # a camera model of another version of rectify
+    size = None
     try:
-        model = (report.get("camera") or {}).get("model")
         camera = BrownCamera.from_dict(model) if model else None
-        image = report.get("image") or {}
-        size = (int(image["width"]), int(image["height"])) if camera is None else None
-        transform = ProjectiveTransform(report.data["homography"])
-        step = max(4, int(math.ceil(max(grid.width, grid.height) / 200)))  # ~200 cells across
-        return gsd_map(camera, PlaneSurface(transform), grid, step, image_size=size)
-    except (RectifyError, KeyError, TypeError, ValueError):
+    except RectifyError as exc:
+        raise InputFileError(f"{report.source}: key 'camera.model': {exc} (not a report rectify wrote)") from None
+    if camera is None:
+        size = (image["width"], image["height"])
+        if not all(isinstance(v, int) and not isinstance(v, bool) and 0 < v <= MAX_IMAGE_SIDE_PX for v in size):
+            raise InputFileError(
+                f"{report.source}: keys 'image.width', 'image.height' must be whole numbers of pixels "
+                f"(1 to {MAX_IMAGE_SIDE_PX:,}), got {size[0]!r}, {size[1]!r} (not a report rectify wrote)"
+            )
+    step = max(4, int(math.ceil(max(grid.width, grid.height) / 200)))  # ~200 cells across
+    try:
+        return gsd_map(camera, PlaneSurface(ProjectiveTransform(matrix)), grid, step, image_size=size)
+    except (RectifyError, ValueError):  # a geometry the map cannot be computed for: the sheet goes without
         return None
 
 

@@ -19,9 +19,11 @@ Fonts are TrueType, embedded (:mod:`rectify.writers.sheet.draw`).
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from dataclasses import dataclass
+from numbers import Real
 
 import cv2
 import numpy as np
@@ -29,7 +31,7 @@ from PIL import Image
 
 from rectify import __version__
 from rectify.atomic import atomic_path
-from rectify.errors import InputFileError, OutputError
+from rectify.errors import InputFileError, OutputError, SettingsError
 from rectify.formats.report_json import Report, grid_from_report, read_report
 from rectify.paper import ORIENTATIONS, PAPER_SIZES_MM, oriented, parse_paper
 from rectify.writers.sheet import draw as d
@@ -102,9 +104,10 @@ def write_sheet_pdf(
     (OutputGrid: pixel corners -> metres).
     scale : N of 1:N; paper : (w, h) mm (any order; ``orientation`` turns it); paper_name
     for the title block ("A3"). elements : Elements or None. exaggeration : residual
-    factor (default: the largest residual draws 8 mm). gsd : GsdMap for the GSD picture
+    factor, positive and finite (default: the largest residual draws 8 mm). gsd : GsdMap for the GSD picture
     (None: no picture). jpeg : embed the image as JPEG (quality 92) instead of lossless.
     """
+    check_exaggeration(exaggeration)
     tiling = tile_facade(grid.extent, scale, paper, orientation)
     points = sheet_points(report)
     k = exaggeration or residual_exaggeration(max((finite(p.residual_m) or 0.0 for p in points), default=0.0), scale)
@@ -123,6 +126,18 @@ def write_sheet_pdf(
         )
     finally:
         rl_config.useA85 = a85
+
+
+def check_exaggeration(exaggeration) -> None:
+    """SettingsError unless ``exaggeration`` is None (automatic) or a positive finite number:
+    a negative factor would draw the residual vectors reversed, nan or inf none at all."""
+    if exaggeration is None:
+        return
+    if isinstance(exaggeration, bool) or not isinstance(exaggeration, Real) or not 0 < exaggeration < math.inf:
+        raise SettingsError(
+            f"--exaggeration must be a positive finite number (residual vectors drawn K times their size), "
+            f"got {exaggeration!r}; leave it out for the automatic factor"
+        )
 
 
 @dataclass(frozen=True)
@@ -203,6 +218,7 @@ def sheet_from_report(
     A JPEG underlay is embedded as JPEG, a PNG or GeoTIFF losslessly.
     Raises InputFileError / SettingsError (one line each) for bad input.
     """
+    check_exaggeration(exaggeration)
     report_path = os.fspath(report_path)
     report = read_report(report_path)
     grid = grid_from_report(report)
