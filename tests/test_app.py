@@ -464,3 +464,28 @@ def test_undo_redo_buttons_and_the_autosave_offered_after_a_reload(tmp_path, mon
     p = fresh.session_state["rectify_project"]
     assert p["settings"]["scale"] == "1:20" and len(p["facades"]["sample"]["rows"]) == 14
     assert fresh.text_input(key=_w(fresh, "scale")).value == "1:20"
+
+
+def test_raster_preview_goes_through_the_capped_reader(tmp_path):
+    """The preview of a raster: RGB(A), at most 1400 px a side; a bomb or a broken file: none."""
+    import struct
+    import zlib
+
+    import cv2
+
+    from rectify.app.ui.outputs import raster_preview
+
+    bgra = np.zeros((300, 2800, 4), np.uint8)
+    bgra[..., 0], bgra[..., 3] = 255, 200  # blue, mostly opaque
+    cv2.imwrite(str(tmp_path / "a.png"), bgra)
+    shown = raster_preview(str(tmp_path / "a.png"))
+    assert shown.shape == (150, 1400, 4) and tuple(shown[0, 0]) == (0, 0, 255, 200)
+    cv2.imwrite(str(tmp_path / "g.jpg"), np.full((20, 30), 90, np.uint8))
+    assert raster_preview(str(tmp_path / "g.jpg")).shape == (20, 30, 3)
+    data = bytearray((tmp_path / "a.png").read_bytes())
+    data[16:24] = struct.pack(">II", 30_000, 30_000)
+    data[29:33] = struct.pack(">I", zlib.crc32(bytes(data[12:29])))
+    (tmp_path / "bomb.png").write_bytes(bytes(data))
+    assert raster_preview(str(tmp_path / "bomb.png")) is None
+    (tmp_path / "bad.png").write_bytes(b"not a png")
+    assert raster_preview(str(tmp_path / "bad.png")) is None

@@ -204,7 +204,7 @@ def _hostile_report(rectified, tmp_path, name: str, edit=None, text: str | None 
 
 
 def _set(section, key, value):
-    return lambda d: (d[section].__setitem__(key, value) if key else d.__setitem__(section, value))
+    return lambda d: d[section].__setitem__(key, value) if key else d.__setitem__(section, value)
 
 
 @pytest.mark.parametrize(
@@ -310,11 +310,13 @@ def test_image_bomb_peak_memory(rectified, tmp_path):
 def test_geotiff_bomb_is_refused_before_reading(rectified, tmp_path):
     """A sparse GeoTIFF declaring 30000 x 30000 px (a few kB on disk): the same cap, the same message."""
     import rasterio
-    from rasterio.transform import from_origin
+    from affine import Affine
 
     bomb = tmp_path / "bomb.tif"
     profile = dict(driver="GTiff", width=30_000, height=30_000, count=3, dtype="uint8", tiled=True, compress="deflate")
-    with rasterio.open(bomb, "w", sparse_ok=True, transform=from_origin(0, 8, 0.005, 0.005), **profile):
+    with rasterio.open(
+        bomb, "w", sparse_ok=True, transform=Affine.translation(0, 8) @ Affine.scale(0.005, -0.005), **profile
+    ):
         pass
     assert bomb.stat().st_size < 1_000_000
     assert_refused(

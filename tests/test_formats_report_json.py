@@ -143,6 +143,16 @@ def test_grid_and_underlay_of_an_image_report(tmp_path):
         ('{"tolerance_m": -Infinity}', "-Infinity"),
         ("[" * 100_000, "nested too deeply"),
         ('{"a": ' * 100_000, "nested too deeply"),
+        # values of the right type that rectify never writes: --scale's bounds, a usable homography
+        ('{"scale": {"denominator": 1e300}}', "key 'scale.denominator': the drawing scale 1:1e+300 is beyond"),
+        (
+            '{"scale": {"denominator": 0.5}}',
+            "key 'scale.denominator': the drawing scale denominator must be at least 1",
+        ),
+        ('{"homography": [[1, 0, 0], [0, 1, 0], [0, 0, null]]}', "key 'homography' must be a finite, non-singular"),
+        ('{"homography": [[1, 2, 3], [2, 4, 6], [0, 0, 1]]}', "singular: it maps the photo onto a line"),
+        ('{"homography": [[1, 0], [0, 1]]}', "key 'homography' must be a finite, non-singular 3 x 3 matrix"),
+        ('{"homography": {"a": 1}}', "key 'homography' must be a finite, non-singular 3 x 3 matrix"),
         ("[1, 2]", "not a rectify report (a JSON object is expected)"),
         ("{not json", "cannot be read as JSON"),
     ],

@@ -12,7 +12,14 @@ import pytest
 from PIL import Image
 
 from rectify.errors import ImageError, InputFileError, RectifyError
-from rectify.formats.photo import apply_orientation, display_size, display_to_raw, raw_to_display, read_photo
+from rectify.formats.photo import (
+    apply_orientation,
+    check_image_size,
+    display_size,
+    display_to_raw,
+    raw_to_display,
+    read_photo,
+)
 
 W, H = 50, 30
 
@@ -129,6 +136,16 @@ def test_decompression_bomb_refused_before_decoding(tmp_path, monkeypatch):
         read_photo(bomb)
     msg = str(err.value)
     assert "bomb.png" in msg and "100000x100000" in msg and "250 megapixels" in msg
+
+
+def test_check_image_size_is_the_one_cap():
+    """The cap readers of other libraries (rasterio) apply to the header they read."""
+    check_image_size("x.tif", 20_000, 12_500)  # 250 MP: at the cap
+    with pytest.raises(ImageError) as err:
+        check_image_size("x.tif", 30_000, 30_000)
+    assert str(err.value).startswith("photo x.tif is 30000x30000 = 900 megapixels, above the limit of 250")
+    with pytest.raises(ImageError, match="empty image"):
+        check_image_size("x.tif", 0, 10)
 
 
 def test_size_limit_is_a_parameter(tmp_path):

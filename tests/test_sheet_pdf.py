@@ -12,6 +12,7 @@ import math
 import os
 import shutil
 import subprocess
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +23,18 @@ from hypothesis import strategies as st
 from pypdf import PdfReader
 
 from rectify.cli import cli
-from rectify.errors import SettingsError
+from rectify.errors import ImageError, InputFileError, SettingsError
 from rectify.formats.report_json import grid_from_report, report_from_dict
 from rectify.paper import PAPER_SIZES_MM, oriented, parse_paper
-from rectify.writers.sheet.data import point_flag, report_gsd_map, resolution_text, sheet_points
+from rectify.writers.sheet.data import (
+    point_flag,
+    read_raster_image,
+    report_gsd_map,
+    resolution_text,
+    sheet_points,
+)
 from rectify.writers.sheet.layout import MM_PER_PT, OVERLAP_MM, residual_exaggeration, tile_facade
-from rectify.writers.sheet.pdf import sheet_from_report
+from rectify.writers.sheet.pdf import check_exaggeration, sheet_from_report
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / "samples"
@@ -303,3 +310,53 @@ def test_sheet_written_with_the_products(tmp_path):
     assert "facade.pdf" not in no_scale["raster"]["files"]  # no drawing scale: no sheet
     with pytest.raises(SettingsError, match="paper"):
         SheetSettings("A9")
+
+
+def test_gsd_map_of_a_report_without_a_usable_camera(sample_report):
+    """No homography (a mosaic's report) or a camera model of another version: no picture; a
+    camera model rectify would not write: refused, naming the report and the key."""
+    report = json.loads(sample_report.read_text())
+    grid = grid_from_report(report_from_dict(report))
+    assert report_gsd_map(report_from_dict({**report, "homography": None}), grid) is None
+    other = {**report, "camera": {**report["camera"], "model": {**report["camera"]["model"], "version": 99}}}
+    assert report_gsd_map(report_from_dict(other), grid) is None
+    bad = {**report, "camera": {**report["camera"], "model": {**report["camera"]["model"], "fx": "wide"}}}
+    with pytest.raises(InputFileError, match=r"^r\.json: key 'camera\.model': .*fx"):
+        report_gsd_map(report_from_dict(bad, "r.json"), grid)
+    nominal = {**report, "camera": {}, "image": {"width": 10**9, "height": 1600}}
+    with pytest.raises(InputFileError, match=r"'image\.width', 'image\.height' must be whole numbers"):
+        report_gsd_map(report_from_dict(nominal, "r.json"), grid)
+
+
+@pytest.mark.parametrize("k", [math.nan, math.inf, -1.0, 0.0, -0.0, True, "2"])
+def test_exaggeration_must_be_positive_and_finite(k):
+    with pytest.raises(SettingsError, match="--exaggeration must be a positive finite number"):
+        check_exaggeration(k)
+    check_exaggeration(None)
+    check_exaggeration(2.5)
+
+
+def test_underlay_read_through_the_capped_reader(sample_report, tmp_path, monkeypatch):
+    """The header is read and checked before any pixel is decoded: a bomb or an image of
+    another size never reaches the decoder."""
+    import cv2
+
+    grid = grid_from_report(report_from_dict(json.loads(sample_report.read_text())))
+    bomb = tmp_path / "bomb.png"
+    cv2.imwrite(str(bomb), np.zeros((8, 8, 3), np.uint8))
+    data = bytearray(bomb.read_bytes())
+    data[16:24] = (30_000).to_bytes(4, "big") * 2
+    data[29:33] = zlib.crc32(bytes(data[12:29])).to_bytes(4, "big")
+    bomb.write_bytes(bytes(data))
+    small = tmp_path / "small.png"
+    cv2.imwrite(str(small), np.zeros((10, 20, 4), np.uint8))
+
+    def no_decode(*a, **k):
+        raise AssertionError("decoded")
+
+    monkeypatch.setattr(cv2, "imread", no_decode)
+    monkeypatch.setattr(cv2, "imdecode", no_decode)
+    with pytest.raises(ImageError, match="900 megapixels"):
+        read_raster_image(str(bomb), grid)
+    with pytest.raises(InputFileError, match="20 x 10 px but the report's raster is 2510 x 1709 px"):
+        read_raster_image(str(small), grid)

@@ -39,6 +39,14 @@ def test_parse_scale_refuses(text):
         parse_scale(text)
 
 
+def test_parse_scale_upper_bound():
+    """The same bound for --scale and a report's scale.denominator: 1:1,000,000 and no further."""
+    assert parse_scale("1:1000000") == 1e6
+    for text in ("1:1000001", 1e9, 1e300, "1:" + "9" * 400):
+        with pytest.raises(SettingsError, match=r"beyond 1:1,000,000|at least 1"):
+            parse_scale(text)
+
+
 def test_paper_case_1_scale_rules():
     # 1:50 -> E_GR = 0.2 mm x 50 = 10 mm, design GSD 5 mm, tolerance 2.5 x GSD = 12.5 mm
     assert graphical_error_m("1:50") == pytest.approx(0.010)

@@ -35,6 +35,7 @@ from rectify.batch.runner import run_project
 from rectify.elements import Element, Elements
 from rectify.errors import RectifyError
 from rectify.formats.geojson import geojson_text
+from rectify.formats.photo import read_photo
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.formats.report_json import grid_from_report, report_from_dict, underlay_from_report
@@ -146,19 +147,25 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     write_qgis_points(disp, os.path.join(out, f"{f['id']}.points"))
     names += [f"{f['id']}_points.csv", f"{f['id']}.points"]
     files = {n: Path(out, n).read_bytes() for n in dict.fromkeys(names) if Path(out, n).is_file()}
-    preview = None
-    for n in names:
-        if n.endswith((".jpg", ".png")):
-            img = cv2.imread(os.path.join(out, n), cv2.IMREAD_UNCHANGED)
-            if img is not None:
-                img = downsample(img, 1400)
-                preview = (
-                    cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA if img.shape[-1] == 4 else cv2.COLOR_BGR2RGB)
-                    if img.ndim == 3
-                    else cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
-                )
-            break
+    preview = next((raster_preview(os.path.join(out, n)) for n in names if n.endswith((".jpg", ".png"))), None)
     return {"report": report, "files": files, "notes": notes, "preview": preview, "elements_sig": elements_sig(f)}
+
+
+def raster_preview(path: str) -> np.ndarray | None:
+    """(h, w, 3) RGB or (h, w, 4) RGBA preview, at most 1400 px a side, of a raster just
+    written; None when it cannot be read. Read as every image is, through the capped
+    reader :func:`rectify.formats.photo.read_photo` (a raster above its cap gets no preview)."""
+    try:
+        photo = read_photo(path)
+    except RectifyError:
+        return None
+    img = photo.image
+    if photo.alpha is not None:
+        img = np.dstack([cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img, photo.alpha])
+    img = downsample(img, 1400)
+    if img.ndim == 2:
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    return cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA if img.shape[-1] == 4 else cv2.COLOR_BGR2RGB)
 
 
 def write_dxf(f: dict, report: dict, out: str) -> list[str]:
