@@ -123,6 +123,24 @@ def test_grid_and_underlay_of_an_image_report(tmp_path):
 
 
 @pytest.mark.parametrize(
+    "change, match",
+    [
+        (
+            dict(width=400.5),
+            r"x\.report\.json: raster section is incomplete or malformed \(width and height must be whole",
+        ),
+        (dict(width=0, extent=[0.0, 0.0, 0.0, 2.0]), r"x\.report\.json: key 'raster': output grid size 0x200"),
+        (dict(gsd_m=-0.01, extent=[4.0, 0.0, 0.0, 2.0]), r"x\.report\.json: key 'raster': .*north-up"),
+    ],
+)
+def test_grid_of_a_hostile_raster_section_names_the_report(change, match):
+    bad = image_report()
+    bad["raster"].update(change)
+    with pytest.raises(InputFileError, match=match):
+        grid_from_report(report_from_dict(bad, "x.report.json"))
+
+
+@pytest.mark.parametrize(
     "text, match",
     [
         ('{"scale": "1:50"}', "key 'scale' must be an object"),

@@ -568,9 +568,14 @@ def grid_from_report(report: Report) -> OutputGrid:
     try:
         x0, y0, x1, y1 = (float(v) for v in raster["extent"])
         gsd, width, height = float(raster["gsd_m"]), int(raster["width"]), int(raster["height"])
+        if (width, height) != (raster["width"], raster["height"]):
+            raise ValueError(f"width and height must be whole numbers, got {raster['width']!r}, {raster['height']!r}")
     except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise InputFileError(f"{source}: raster section is incomplete or malformed ({exc})") from None
-    grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(gsd, -gsd), width, height)
+    try:
+        grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(gsd, -gsd), width, height)
+    except RectifyError as exc:
+        raise InputFileError(f"{source}: key 'raster': {exc} (not a report rectify wrote)") from None
     if max(abs(a - b) for a, b in zip(grid.extent, (x0, y0, x1, y1))) > 1e-6 * max(1.0, abs(x1), abs(y1)):
         raise InputFileError(
             f"{source}: raster extent {x0:g},{y0:g},{x1:g},{y1:g} does not match {width}x{height} px at {gsd:g} m"
