@@ -58,24 +58,37 @@ MAX_SCALE_DENOMINATOR = 1e6
 _SCALE_RE = re.compile(r"^\s*(?:1\s*[:/]\s*)?(?P<den>\d+(?:[.,]\d*)?|[.,]\d+)\s*$")
 
 
+def _shown(value) -> str:
+    """The value for a message, cut short: a 5000-digit text by its start, a huge integer by its size."""
+    if isinstance(value, int) and abs(value) >= 10**40:
+        return "an integer of more than 40 digits"
+    text = repr(value)
+    return text if len(text) <= 40 else text[:36] + "..."
+
+
 def parse_scale(text) -> float:
     """Scale denominator from "1:50", "1/50" or "50" (also a number) -> 50.0.
 
     Raises SettingsError for anything else (other numerators, zero, negative, text) and
     for a denominator beyond :data:`MAX_SCALE_DENOMINATOR`.
     """
+    shown = _shown(text)
     if isinstance(text, (int, float)) and not isinstance(text, bool):
-        den = float(text)
+        try:
+            den = float(text)
+        except OverflowError:  # an int beyond the range of a float
+            den = math.inf
     else:
         m = _SCALE_RE.match(str(text))
         if not m:
-            raise SettingsError(f"cannot read the drawing scale {text!r}: write it as 1:50, 1/50 or 50")
+            raise SettingsError(f"cannot read the drawing scale {shown}: write it as 1:50, 1/50 or 50")
         den = float(m.group("den").replace(",", "."))
-    if not math.isfinite(den) or den < 1:
-        raise SettingsError(f"the drawing scale denominator must be at least 1 (1:1), got {text!r}; write e.g. 1:50")
+    if math.isnan(den) or den < 1:
+        raise SettingsError(f"the drawing scale denominator must be at least 1 (1:1), got {shown}; write e.g. 1:50")
     if den > MAX_SCALE_DENOMINATOR:
+        given = f"1:{den:g}" if math.isfinite(den) else shown
         raise SettingsError(
-            f"the drawing scale 1:{den:g} is beyond 1:{MAX_SCALE_DENOMINATOR:,.0f}, the largest denominator "
+            f"the drawing scale {given} is beyond 1:{MAX_SCALE_DENOMINATOR:,.0f}, the largest denominator "
             "accepted; write the denominator of the drawing's scale, e.g. 1:50"
         )
     return den

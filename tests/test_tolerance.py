@@ -42,9 +42,10 @@ def test_parse_scale_refuses(text):
 def test_parse_scale_upper_bound():
     """The same bound for --scale and a report's scale.denominator: 1:1,000,000 and no further."""
     assert parse_scale("1:1000000") == 1e6
-    for text in ("1:1000001", 1e9, 1e300, "1:" + "9" * 400):
-        with pytest.raises(SettingsError, match=r"beyond 1:1,000,000|at least 1"):
+    for text in ("1:1000001", 1e9, 1e300, "1:" + "9" * 400, "1:" + "9" * 5000, 10**5000):
+        with pytest.raises(SettingsError, match=r"beyond 1:1,000,000") as err:
             parse_scale(text)
+        assert len(str(err.value)) < 200  # a 5000-digit value is shown by its start
 
 
 def test_paper_case_1_scale_rules():

@@ -133,7 +133,7 @@ def check_exaggeration(exaggeration) -> None:
     a negative factor would draw the residual vectors reversed, nan or inf none at all."""
     if exaggeration is None:
         return
-    if isinstance(exaggeration, bool) or not isinstance(exaggeration, Real) or not 0 < exaggeration < math.inf:
+    if isinstance(exaggeration, bool) or not isinstance(exaggeration, Real) or not 0 < float(exaggeration) < math.inf:
         raise SettingsError(
             f"--exaggeration must be a positive finite number (residual vectors drawn K times their size), "
             f"got {exaggeration!r}; leave it out for the automatic factor"
