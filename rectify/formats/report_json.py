@@ -39,7 +39,9 @@ from rectify.bounds import NumberOutOfBounds, json_int
 from rectify.errors import InputFileError, RectifyError
 from rectify.formats.text import decode_text, excerpt, read_capped_bytes
 from rectify.grid import OutputGrid
+from rectify.homography import ProjectiveTransform
 from rectify.solution import PointResult
+from rectify.tolerance import parse_scale
 
 #: Largest report file read (bytes): a report of 100,000 points is about 30 MB.
 MAX_REPORT_BYTES = 50_000_000
@@ -374,6 +376,28 @@ def _check_schema(data: dict, source: str) -> None:
                     )
 
 
+def _check_values(data: dict, source: str) -> None:
+    """Refuse values of the right type that rectify would never have written: a drawing scale
+    the command line refuses (:func:`~rectify.tolerance.parse_scale`, the same bounds as
+    ``--scale``) and a homography that is not a finite, non-singular (3, 3) matrix (the one
+    :class:`~rectify.homography.ProjectiveTransform` accepts)."""
+    denominator = (data.get("scale") or {}).get("denominator")
+    if denominator is not None:
+        try:
+            parse_scale(denominator)
+        except RectifyError as exc:
+            raise InputFileError(f"{source}: key 'scale.denominator': {exc} (not a report rectify wrote)") from None
+    matrix = data.get("homography")
+    if matrix is not None:
+        try:
+            ProjectiveTransform(matrix)
+        except (RectifyError, TypeError, ValueError, OverflowError) as exc:
+            raise InputFileError(
+                f"{source}: key 'homography' must be a finite, non-singular 3 x 3 matrix ({exc}); "
+                "not a report rectify wrote: run `rectify image` again"
+            ) from None
+
+
 def _number(entry: dict, key: str, role: str, source: str, *, required: bool = True) -> float | None:
     """The float of entry[key]; None for null (a point without that value). A report just
     built may hold NaN, which stays NaN (its file holds null)."""
@@ -516,12 +540,13 @@ class Report:
 def report_from_dict(data: dict, source: str = "report") -> Report:
     """The :class:`Report` of a report dict (read from a file or just built), its keys checked.
 
-    Raises InputFileError naming ``source`` and the key for a key of the wrong type or a
-    point entry without its keys.
+    Raises InputFileError naming ``source`` and the key for a key of the wrong type, a drawing
+    scale or a homography rectify would not have written, or a point entry without its keys.
     """
     if not isinstance(data, dict):
         raise InputFileError(f"report {source}: not a rectify report (a JSON object is expected)")
     _check_schema(data, source)
+    _check_values(data, source)
     return Report(data, source, report_points(data, source))
 
 
@@ -543,9 +568,14 @@ def grid_from_report(report: Report) -> OutputGrid:
     try:
         x0, y0, x1, y1 = (float(v) for v in raster["extent"])
         gsd, width, height = float(raster["gsd_m"]), int(raster["width"]), int(raster["height"])
+        if (width, height) != (raster["width"], raster["height"]):
+            raise ValueError(f"width and height must be whole numbers, got {raster['width']!r}, {raster['height']!r}")
     except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise InputFileError(f"{source}: raster section is incomplete or malformed ({exc})") from None
-    grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(gsd, -gsd), width, height)
+    try:
+        grid = OutputGrid(Affine.translation(x0, y1) @ Affine.scale(gsd, -gsd), width, height)
+    except RectifyError as exc:
+        raise InputFileError(f"{source}: key 'raster': {exc} (not a report rectify wrote)") from None
     if max(abs(a - b) for a, b in zip(grid.extent, (x0, y0, x1, y1))) > 1e-6 * max(1.0, abs(x1), abs(y1)):
         raise InputFileError(
             f"{source}: raster extent {x0:g},{y0:g},{x1:g},{y1:g} does not match {width}x{height} px at {gsd:g} m"
