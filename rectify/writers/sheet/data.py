@@ -19,7 +19,7 @@ import numpy as np
 from rectify.bounds import MAX_IMAGE_SIDE_PX
 from rectify.camera import JSON_VERSION, BrownCamera
 from rectify.errors import InputFileError, RectifyError, SettingsError
-from rectify.formats.photo import check_image_size, read_header, read_photo
+from rectify.formats.photo import DEFAULT_MAX_PIXELS, check_image_size, read_header, read_photo
 from rectify.formats.report_json import Report
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
@@ -97,9 +97,10 @@ def read_raster_image(path: str, grid: OutputGrid) -> np.ndarray:
     if ext in (".tif", ".tiff"):
         img = _read_geotiff(path, grid)
     else:
-        width, height, _ = read_header(path)
+        cap = _underlay_cap(grid)
+        width, height, _ = read_header(path, cap)
         _check_raster_size(path, width, height, grid)
-        photo = read_photo(path)
+        photo = read_photo(path, cap)
         raw = photo.image
         img = cv2.cvtColor(raw, cv2.COLOR_GRAY2RGB) if raw.ndim == 2 else cv2.cvtColor(raw, cv2.COLOR_BGR2RGB)
         if photo.alpha is not None:
@@ -107,6 +108,12 @@ def read_raster_image(path: str, grid: OutputGrid) -> np.ndarray:
     if img.dtype != np.uint8:
         img = (img.astype(np.float64) / np.iinfo(img.dtype).max * 255.0 + 0.5).astype(np.uint8)
     return img
+
+
+def _underlay_cap(grid: OutputGrid) -> float:
+    """The decompression-bomb cap of an underlay: the photo cap, or the report's own raster
+    when that is larger (an output made with --force); its size must equal that raster anyway."""
+    return max(float(DEFAULT_MAX_PIXELS), float(grid.width) * float(grid.height))
 
 
 def _check_raster_size(path: str, width: int, height: int, grid: OutputGrid) -> None:
@@ -125,7 +132,7 @@ def _read_geotiff(path: str, grid: OutputGrid) -> np.ndarray:
             # placed by the report's grid, not by its own georeference: a plain TIFF is fine
             warnings.simplefilter("ignore", rasterio.errors.NotGeoreferencedWarning)
             with rasterio.open(path) as ds:
-                check_image_size(path, ds.width, ds.height)  # before any pixel is read
+                check_image_size(path, ds.width, ds.height, _underlay_cap(grid))  # before any pixel is read
                 _check_raster_size(path, ds.width, ds.height, grid)
                 bands = ds.read()
                 mask = ds.dataset_mask()
