@@ -28,7 +28,7 @@ branch; such points are refused, and rasters mask them (:meth:`valid_undistorted
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from numbers import Integral, Real
 
@@ -56,6 +56,17 @@ _FIELD_BOUNDS = {
     "skew": (MAX_PIXEL, "px"),
 }
 MAX_OPTICS_MM = 1e4  # bound of pixel_size_mm and focal_mm (a 10 m lens)
+#: Smallest pixel_size_mm and focal_mm: 0.01 µm pixels (room for an upsampled photo), a 0.1 mm
+#: lens (phones have 0.6 µm and 2 mm).
+MIN_OPTICS_MM = 1e-5, 0.1
+#: A focal length is at least MIN_FOCAL_PX and MIN_FOCAL_FRACTION of the longer image side:
+#: less is a field of view wider than 177 degrees, which no frame camera has (a focal length
+#: typed in mm, or a corrupted value), and it overflows the normalised coordinates.
+MIN_FOCAL_PX = 1.0
+MIN_FOCAL_FRACTION = 0.01
+#: The principal point lies at most this many image sides outside the frame (a shift lens
+#: moves it by a third of the frame; farther is an offset read as an absolute position).
+PRINCIPAL_MARGIN = 1.0
 _OPTIONAL_FLOAT_FIELDS = ("pixel_size_mm", "focal_mm")
 JSON_FORMAT = "rectify-camera"
 JSON_VERSION = 1
@@ -69,6 +80,35 @@ def _describe_points(idx: np.ndarray, uv: np.ndarray, ids, limit: int = 8) -> st
         parts.append(f"{label} at ({uv[i, 0]:.1f}, {uv[i, 1]:.1f})")
     more = f" and {len(idx) - limit} more" if len(idx) > limit else ""
     return ", ".join(parts) + more
+
+
+def min_focal_px(width: int, height: int) -> float:
+    """Smallest focal length, pixels, of a camera of ``width`` x ``height`` pixels."""
+    return max(MIN_FOCAL_PX, MIN_FOCAL_FRACTION * max(width, height))
+
+
+def check_focal(value: float, width: int, height: int, what: str) -> None:
+    """CameraError naming ``what`` (file and key) unless ``value`` is a focal length in pixels
+    that a ``width`` x ``height`` frame camera can have (finite, at least :func:`min_focal_px`)."""
+    lo = min_focal_px(width, height)
+    if not value >= lo:
+        raise CameraError(
+            f"{what} is {value!r} px, but a focal length of a {width}x{height} px camera is at least "
+            f"{lo:g} px (1 px and 1/100 of the longer side: less is a field of view over 177 degrees); "
+            "fix the calibration file (a focal length in mm instead of pixels, or a corrupted value?)"
+        )
+
+
+def check_principal(value: float, side: int, what: str) -> None:
+    """CameraError naming ``what`` unless the principal point coordinate ``value`` (OpenCV
+    pixels) lies within PRINCIPAL_MARGIN image sides of a frame ``side`` pixels long."""
+    margin = PRINCIPAL_MARGIN * side
+    if not -margin <= value <= side + margin:
+        raise CameraError(
+            f"{what} is {value!r} px, more than {margin:g} px (one image side) outside the {side} px "
+            "frame; a principal point lies near the image centre: fix the calibration file (an "
+            "offset from the centre read as a position, or a corrupted value?)"
+        )
 
 
 def _as_points(uv, what: str) -> tuple[np.ndarray, tuple[int, ...]]:
@@ -94,6 +134,8 @@ class BrownCamera:
     name : str — where the calibration came from ("preset:pentax-kx", a file path, "none")
     calibrated : bool — False for :meth:`uncalibrated` (nominal focal length, no distortion)
     pixel_size_mm, focal_mm : float | None — sensor pixel pitch and focal length, mm (planning only)
+    source : str — the file it was read from, for messages ("" when built in code); not part
+        of the model: not compared, not written by :meth:`to_dict`
     """
 
     width: int
@@ -113,6 +155,7 @@ class BrownCamera:
     calibrated: bool = True
     pixel_size_mm: float | None = None
     focal_mm: float | None = None
+    source: str = field(default="", compare=False)
 
     def __post_init__(self):
         label = f"camera {self.name!r}" if self.name else "camera"
@@ -131,15 +174,25 @@ class BrownCamera:
         for key in ("fx", "fy"):
             if getattr(self, key) <= 0:
                 raise CameraError(f"{label}: {key} must be positive (pixels), got {getattr(self, key)!r}")
-        for key in _OPTIONAL_FLOAT_FIELDS:
+            check_focal(getattr(self, key), self.width, self.height, f"{label}: {key}")
+        check_principal(self.cx, self.width, f"{label}: cx")
+        check_principal(self.cy, self.height, f"{label}: cy")
+        for key, lo in zip(_OPTIONAL_FLOAT_FIELDS, MIN_OPTICS_MM):
             val = getattr(self, key)
             if val is None:
                 continue
             if isinstance(val, bool) or not isinstance(val, Real) or not math.isfinite(val) or val <= 0:
                 raise CameraError(f"{label}: {key} must be a positive number or absent, got {val!r}")
-            object.__setattr__(self, key, check_bounded(val, MAX_OPTICS_MM, f"{label}: {key}", CameraError, unit="mm"))
+            val = check_bounded(val, MAX_OPTICS_MM, f"{label}: {key}", CameraError, unit="mm")
+            if val < lo:
+                raise CameraError(
+                    f"{label}: {key} is {val!r} mm, below {lo:g} mm; give it in millimetres or leave it out"
+                )
+            object.__setattr__(self, key, val)
         if not isinstance(self.name, str):
             raise CameraError(f"camera name must be text, got {self.name!r}")
+        if not isinstance(self.source, str):
+            raise CameraError(f"{label}: source must be text, got {self.source!r}")
         if not isinstance(self.calibrated, bool):
             raise CameraError(f"{label}: calibrated must be true or false, got {self.calibrated!r}")
 
@@ -160,14 +213,22 @@ class BrownCamera:
             calibrated=False,
         )
 
-    def fit_to_image(self, width: int, height: int) -> BrownCamera:
+    @property
+    def described(self) -> str:
+        """The calibration for messages: its name, and the file it was read from when that differs."""
+        if self.source and self.source != self.name:
+            return f"{self.name!r} (read from {self.source})"
+        return repr(self.name)
+
+    def fit_to_image(self, width: int, height: int, photo: str = "") -> BrownCamera:
         """The calibration for a photo of ``width`` x ``height`` pixels.
 
         Returns ``self`` when the size matches. A photo with the same aspect ratio is taken
         to be a resize of the full frame (each side may be rounded by up to one pixel): the
         model is scaled per axis about pixel *corners*, ``u' = (u + 0.5) * sx - 0.5``
         (the mapping of ``cv2.resize``); distortion coefficients are normalised and stay.
-        Any other size (a crop, a rotated photo) raises :class:`CameraError`.
+        Any other size (a crop, a rotated photo) raises :class:`CameraError` naming the photo
+        (``photo``, its file, when given) and the calibration with its file.
         """
         W, H = self.width, self.height
         if (width, height) == (W, H):
@@ -195,6 +256,7 @@ class BrownCamera:
                 calibrated=self.calibrated,
                 pixel_size_mm=pix,
                 focal_mm=self.focal_mm,
+                source=self.source,
             )
         hint = ""
         if abs(W * width / H - height) <= 1.0 or (width, height) == (H, W):
@@ -203,7 +265,8 @@ class BrownCamera:
                 "orientation) so it matches the calibration."
             )
         raise CameraError(
-            f"the photo is {width}x{height} pixels but the calibration {self.name!r} is for {W}x{H} "
+            f"the photo {photo + ' ' if photo else ''}is {width}x{height} pixels but the calibration "
+            f"{self.described} is for {W}x{H} "
             f"with a different aspect ratio (a cropped photo cannot reuse it).{hint} Use the uncropped "
             f"photo or a calibration made for this size."
         )
@@ -440,7 +503,7 @@ class BrownCamera:
             )
             raise CameraError(
                 f"point(s) {_describe_points(bad, pts, ids)} cannot be undistorted with the calibration "
-                f"{self.name!r}: they lie beyond where the calibration is valid{lim}. Remove these points, "
+                f"{self.described}: they lie beyond where the calibration is valid{lim}. Remove these points, "
                 f"or use a calibration that covers the frame corners"
             )
         return uv_u.reshape(*lead, 2)
@@ -504,7 +567,7 @@ class BrownCamera:
     def to_dict(self) -> dict:
         """Our JSON form: {"format": "rectify-camera", "version": 1, <every field>}."""
         d = {"format": JSON_FORMAT, "version": JSON_VERSION}
-        d.update({f.name: getattr(self, f.name) for f in fields(self)})
+        d.update({f.name: getattr(self, f.name) for f in fields(self) if f.name != "source"})
         return d
 
     @classmethod
@@ -521,7 +584,7 @@ class BrownCamera:
                 f"{where}key 'version' must be {JSON_VERSION}, got {d.get('version')!r}; "
                 f"this file was written by a different version of rectify"
             )
-        known = {f.name for f in fields(cls)}
+        known = {f.name for f in fields(cls)} - {"source"}
         unknown = sorted(set(d) - known - {"format", "version"})
         if unknown:
             raise CameraError(

@@ -29,6 +29,20 @@ from rectify.spatial.facade_plane import FacadePlane
 
 ROLES = ("control", "check", "off")
 MIN_CONTROL = 4
+#: (smallest, largest, unit) of a stated precision. Below: no marking (the best target
+#: centroids reach 0.01 px) or survey is a million times more precise than a pixel or a
+#: metre, and weights 1/sigma² of 1e-300 overflow; above: a point that imprecise says nothing.
+SIGMA_RANGES = {"sigma_px": (1e-6, 1e4, "px"), "sigma_m": (1e-6, 1e3, "m")}
+
+
+def sigma_problem(name: str, value: float) -> str | None:
+    """Why ``value`` cannot be the precision ``name`` ("sigma_px" or "sigma_m"), or None."""
+    lo, hi, unit = SIGMA_RANGES[name]
+    if lo <= value <= hi:
+        return None
+    if value <= 0:
+        return f"{name} must be positive, got {value!r}"
+    return f"{name} is {value!r} {unit}, outside the sane range {lo:g} to {hi:g} {unit}"
 
 
 @dataclass(frozen=True)
@@ -75,8 +89,9 @@ class ControlPoint:
             value = getattr(self, name)
             if value is not None:
                 value = _finite(value, f"point {self.id}: {name}")
-                if name != "out_of_plane_m" and value <= 0:
-                    raise PointsError(f"point {self.id}: {name} must be positive, got {value}")
+                problem = None if name == "out_of_plane_m" else sigma_problem(name, value)
+                if problem:
+                    raise PointsError(f"point {self.id}: {problem}; give a realistic precision or leave it out")
                 object.__setattr__(self, name, value)
         if self.enh is not None:
             enh = tuple(_finite(c, f"point {self.id}: E, N, H") for c in self.enh)

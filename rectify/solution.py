@@ -25,6 +25,7 @@ from functools import cached_property
 import numpy as np
 
 from rectify.camera import BrownCamera
+from rectify.errors import CameraError, DegenerateError, PointsError, RectifyError
 from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
@@ -372,7 +373,7 @@ def solve(
                 f"the calibration is for {camera.width}x{camera.height} px and the photo is "
                 f"{w}x{h} px: the calibration was scaled to the resized photo"
             )
-        camera = camera.fit_to_image(w, h)
+        camera = camera.fit_to_image(w, h, photo=str((image_info or {}).get("path") or ""))
         folded = camera.coverage_warning()
         if folded:
             warnings.append(folded)
@@ -385,31 +386,10 @@ def solve(
     points.check_inside(w, h)
     points.check_distinct()
 
-    control, check = points.control, points.check
-    c_ids = [p.id for p in control]
-    c_uu = camera.undistort(points.uv("control"), ids=c_ids)
-    c_XY = points.XY("control")
-    weights = point_weights(control, c_uu, c_XY)
-    fit = drop_outliers if settings.drop_outliers else adjust
-    adj = fit(c_uu, c_XY, c_ids, weights, alpha=settings.alpha)
-    if adj.dropped:
-        warnings.append("excluded as blunders: " + "; ".join(d.describe() for d in adj.dropped))
-    elif adj.flagged_ids:
-        warnings.append(
-            f"data snooping flags {', '.join(adj.flagged_ids)} as probable blunders "
-            "(kept in the fit; --drop-outliers excludes them)"
-        )
-
-    k_ids = tuple(p.id for p in check)
-    if check:
-        k_uu = camera.undistort(points.uv("check"), ids=list(k_ids))
-        k_res = check_residuals(adj.transform, k_uu, points.XY("check"))
-    else:
-        k_res = np.zeros((0, 2))
-        warnings.append(
-            "no check points: accuracy figures come from the control points, which "
-            "took part in the fit and look better than the truth"
-        )
+    try:  # the points' configuration and the fit: messages name the points, add their file
+        adj, k_ids, k_uu, k_res = _fit_and_check(points, camera, settings, warnings)
+    except (CameraError, DegenerateError, PointsError) as err:
+        raise _in_file(err, points.source) from None
     if tol is not None:
         far = [
             (p.id, off) for p in points if p.role != "off" and (off := p.out_of_plane_m) is not None and abs(off) > tol
@@ -432,10 +412,57 @@ def solve(
         warnings=tuple(warnings),
         image_info=dict(image_info or {}),
     )
-    sol = _with_resection(sol, k_uu if check else None)
+    try:
+        sol = _with_resection(sol, k_uu)
+    except (CameraError, DegenerateError, PointsError) as err:
+        raise _in_file(err, points.source) from None
     if locate:
         sol = dataclasses.replace(sol, located=tuple(sol.locate(locate)))
     return sol
+
+
+def _fit_and_check(
+    points: PointSet, camera: BrownCamera, settings: SolveSettings, warnings: list[str]
+) -> tuple[Adjustment, tuple[str, ...], np.ndarray | None, np.ndarray]:
+    """The adjustment of the control points and the residuals of the check points.
+
+    Returns (adjustment, check ids, (K, 2) undistorted check pixels or None without check
+    points, (K, 2) check residuals in metres); appends its remarks to ``warnings``.
+    """
+    control, check = points.control, points.check
+    c_ids = [p.id for p in control]
+    c_uu = camera.undistort(points.uv("control"), ids=c_ids)
+    c_XY = points.XY("control")
+    weights = point_weights(control, c_uu, c_XY)
+    fit = drop_outliers if settings.drop_outliers else adjust
+    adj = fit(c_uu, c_XY, c_ids, weights, alpha=settings.alpha)
+    if adj.dropped:
+        warnings.append("excluded as blunders: " + "; ".join(d.describe() for d in adj.dropped))
+    elif adj.flagged_ids:
+        warnings.append(
+            f"data snooping flags {', '.join(adj.flagged_ids)} as probable blunders "
+            "(kept in the fit; --drop-outliers excludes them)"
+        )
+
+    k_ids = tuple(p.id for p in check)
+    if check:
+        k_uu = camera.undistort(points.uv("check"), ids=list(k_ids))
+        k_res = check_residuals(adj.transform, k_uu, points.XY("check"))
+    else:
+        k_uu, k_res = None, np.zeros((0, 2))
+        warnings.append(
+            "no check points: accuracy figures come from the control points, which "
+            "took part in the fit and look better than the truth"
+        )
+    return adj, k_ids, k_uu, k_res
+
+
+def _in_file(err: RectifyError, source: str) -> RectifyError:
+    """``err`` with the points file ``source`` in front of its message, unless it is there already."""
+    msg = str(err)
+    if not source or msg.startswith((f"{source}:", f"{source},")):
+        return err
+    return type(err)(f"{source}: {msg}")
 
 
 def _with_resection(sol: Solution, k_uu) -> Solution:

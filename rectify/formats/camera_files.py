@@ -38,7 +38,7 @@ import numpy as np
 
 from rectify.atomic import write_bytes_atomic
 from rectify.bounds import MAX_IMAGE_SIDE_PX, NumberOutOfBounds, check_bounded, json_int
-from rectify.camera import BrownCamera
+from rectify.camera import BrownCamera, check_focal
 from rectify.errors import CameraError, InputFileError, OutputError
 from rectify.formats.text import MAX_TEXT_BYTES, excerpt, read_capped_bytes
 
@@ -198,6 +198,7 @@ def read_camera(spec: str | os.PathLike, image_size: tuple[int, int] | None = No
     image_size : (width, height) in pixels, used only when the file does not state the
         calibrated image size (OpenCV files may lack image_width/image_height)
     returns : BrownCamera whose ``name`` is the preset or file path (JSON keeps its own name)
+        and whose ``source`` is the file
 
     Raises InputFileError (missing, unreadable, too large, unknown format) and
     CameraError (malformed or unsupported content), naming the file.
@@ -205,6 +206,11 @@ def read_camera(spec: str | os.PathLike, image_size: tuple[int, int] | None = No
     if isinstance(spec, str) and spec.strip().lower().startswith("preset:"):
         return _preset(spec.strip()[len("preset:") :])
     path = Path(spec)
+    return dataclasses.replace(_read_file(path, image_size), source=str(path))
+
+
+def _read_file(path: Path, image_size: tuple[int, int] | None) -> BrownCamera:
+    """The camera of a calibration file, format detected from its content (see read_camera)."""
     data = read_capped_bytes(
         path,
         "calibration",
@@ -341,7 +347,11 @@ def _from_agisoft_xml(root: ET.Element, path: Path) -> BrownCamera:
         if key not in children:
             raise CameraError(f"{path}: the {kind} calibration has no <{key}>")
     p = {key: _number(path, key, children[key].text) for key in params if key in children}
+    for key in ("f", "fx", "fy"):  # named as the file names them, before they are combined
+        if key in p:
+            check_focal(p[key], width, height, f"{path}: <{key}>")
     if kind == "Metashape":
+        check_focal(p["f"] + p.get("b1", 0.0), width, height, f"{path}: <f> + <b1> (the focal length along x)")
         for key in ("p3", "p4"):
             if p.get(key, 0.0) != 0.0:
                 raise CameraError(
@@ -458,6 +468,8 @@ def _from_filestorage(text: str, path: Path, image_size) -> BrownCamera:
                 f"(image_size=(width, height))"
             )
         size = [int(image_size[0]), int(image_size[1])]
+    for (i, j), key in (((0, 0), "fx"), ((1, 1), "fy")):
+        check_focal(K[i, j], size[0], size[1], f"{path}: {kname} {key} (element [{i}, {j}])")
     try:
         return BrownCamera(
             width=size[0],

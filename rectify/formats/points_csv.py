@@ -35,7 +35,7 @@ from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, MAX_SITE_M, check_bounded
 from rectify.errors import PointsError
 from rectify.formats.text import excerpt, read_numbered_lines
 from rectify.ids import check_new_id
-from rectify.points import MIN_CONTROL, ROLES, ControlPoint, PointSet, require_control
+from rectify.points import MIN_CONTROL, ROLES, SIGMA_RANGES, ControlPoint, PointSet, require_control, sigma_problem
 from rectify.spatial.facade_plane import facade_plane_from_xy, fit_facade_plane
 
 #: X, Y given together with E, N, H must be their projection into one plane within this.
@@ -130,13 +130,22 @@ class PointsTable:
             raise PointsError(f"{where} has {excerpt(s, 40)}, which is not a number; write numbers like 12.5 or -3e-2")
         return check_bounded(float(s), limit, where, PointsError, unit=unit)
 
-    def positive(self, row: Row, col: str) -> float | None:
-        """An optional precision: None when empty, else a number > 0."""
+    def precision(self, row: Row, col: str, pid: str) -> float | None:
+        """An optional precision ("sigma_px", "sigma_m"): None when empty, else a number in
+        its sane range (:data:`rectify.points.SIGMA_RANGES`); PointsError naming file, line, point."""
         f = self.number(row, col, optional=True)
-        if f is not None and f <= 0:
+        if f is None:
+            return None
+        lo, hi, unit = SIGMA_RANGES[col]
+        if f <= 0:
             raise PointsError(
-                f"{self.name}, line {row[0]}: {self.label(col)} must be positive, got "
+                f"{self.name}, line {row[0]}: point {pid}: {self.label(col)} must be positive, got "
                 f"{excerpt(row[1][col], 40)}; give a precision > 0 or leave it empty"
+            )
+        if sigma_problem(col, f):
+            raise PointsError(
+                f"{self.name}, line {row[0]}: point {pid}: {self.label(col)} is {excerpt(row[1][col], 40)}, "
+                f"outside the sane range {lo:g} to {hi:g} {unit}; give a realistic precision or leave it empty"
             )
         return f
 
@@ -254,8 +263,8 @@ def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> Poin
                 X if X is not None else 0.0,
                 Y if Y is not None else 0.0,
                 role=role,
-                sigma_px=t.positive(row, "sigma_px"),
-                sigma_m=t.positive(row, "sigma_m"),
+                sigma_px=t.precision(row, "sigma_px", pid),
+                sigma_m=t.precision(row, "sigma_m", pid),
                 line=lineno,
                 enh=enh,
             )
