@@ -390,3 +390,35 @@ def test_radial_curve():
     assert dr[20] == pytest.approx(3000.0 * t * (-0.3 * t**2 + 0.1 * t**4))
     r_p, _ = PENTAX.radial_curve()
     assert r_p[-1] >= PENTAX.invertible_radius * PENTAX.fx  # shows the fold
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragments",
+    [
+        (dict(fx=1e-300), ["fx", "1e-300", "at least 1 px"]),
+        (dict(fy=5e-324), ["fy", "at least 1 px"]),
+        (dict(width=4000, height=3000, fx=18.0), ["fx", "at least 40 px", "in mm"]),
+        (dict(cx=1e6), ["cx", "outside the 100 px frame"]),
+        (dict(cy=-200.0), ["cy", "outside the 80 px frame"]),
+        (dict(pixel_size_mm=1e-300), ["pixel_size_mm", "below"]),
+        (dict(focal_mm=1e-9), ["focal_mm", "below"]),
+    ],
+)
+def test_constructor_rejects_absurd_optics(kwargs, fragments):
+    base = dict(width=100, height=80, fx=100.0, fy=100.0, cx=49.5, cy=39.5, name="lens")
+    with pytest.raises(CameraError) as err:
+        BrownCamera(**{**base, **kwargs})
+    for fragment in fragments:
+        assert fragment in str(err.value), (fragment, str(err.value))
+
+
+def test_source_is_for_messages_only():
+    a = BrownCamera(100, 80, 100.0, 100.0, 49.5, 39.5, name="lens", source="/cams/lens.json")
+    b = BrownCamera(100, 80, 100.0, 100.0, 49.5, 39.5, name="lens")
+    assert a == b and "source" not in a.to_dict()
+    assert BrownCamera.from_dict(a.to_dict()) == a
+    assert a.fit_to_image(50, 40).source == "/cams/lens.json"
+    with pytest.raises(CameraError) as err:
+        a.fit_to_image(80, 80, photo="/photos/square.jpg")
+    msg = str(err.value)
+    assert "/photos/square.jpg" in msg and "'lens' (read from /cams/lens.json)" in msg and "100x80" in msg

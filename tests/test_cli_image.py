@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import rasterio
 from helpers import invoke
+from refusal import assert_refused
 
 from rectify.cli import cli
 from rectify.formats.camera_files import write_camera
@@ -303,3 +304,31 @@ def test_resolution_is_part_of_the_verdict(tmp_path, scale, sufficient):
     assert "for geometry" in line and f"resolution {'sufficient' if sufficient else 'insufficient'} for {scale}" in line
     html = (tmp_path / "facade.report.html").read_text()
     assert 'id="resolution"' in html and ("insufficient" in html) is not sufficient
+
+
+def test_hostile_camera_and_points_named_nothing_written(facade, tmp_path):
+    """A focal length of 1e-300 px, a precision of 1e-300 px and collinear points: one line
+    naming the file (and key, line, point), no numpy warnings, no outputs."""
+    root, _, _, rows = facade
+    cam = tmp_path / "tiny.json"
+    d = json.loads((root / "camera.json").read_text())
+    d["fx"] = 1e-300
+    cam.write_text(json.dumps(d))
+    sig = tmp_path / "sigmas.csv"
+    sig.write_text(
+        "id,x_px,y_px,X,Y,role,sigma_px\n"
+        + "".join(
+            f"{r['id']},{r['x_px']},{r['y_px']},{r['X']},{r['Y']},{r['role']},{'1e-300' if k == 2 else ''}\n"
+            for k, r in enumerate(rows)
+        )
+    )
+    flat = tmp_path / "collinear.csv"
+    flat.write_text("id,x_px,y_px,X,Y\na,100,100,0,0\nb,200,200,1,1\nc,300,300,2,2\nd,100,800,0,1\n")
+    out = tmp_path / "o"
+    for extra, named, fragments in (
+        (["--points", root / "south.csv", "--camera", cam], cam, ["fx", "at least"]),
+        (["--points", sig, "--camera", root / "camera.json"], sig, ["line 4", f"point {rows[2]['id']}", "sane range"]),
+        (["--points", flat], flat, ["a, b, c", "straight line"]),
+    ):
+        assert_refused(["image", root / "south.png", *extra, "--gsd", 0.01, "-o", out], named, *fragments)
+        assert not out.exists() or not os.listdir(out)

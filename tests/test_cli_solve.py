@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from helpers import assert_one_line_error, invoke
+from refusal import assert_refused
 
 from rectify.cli import cli
 from rectify.formats.camera_files import write_camera
@@ -309,3 +312,87 @@ def test_solve_reference_gsd_and_its_old_spelling(project, tmp_path):
     assert a["tolerance_m"] == b["tolerance_m"] == pytest.approx(0.01)
     r = run(*common, "--gsd", "0.004", "--reference-gsd", "0.004")
     assert_one_line_error(r, "--reference-gsd only")
+
+
+# ---------------------------------------------------------------------------- hostile values, named
+def _lens_xml(fx: str) -> str:
+    return (
+        '<?xml version="1.0"?>\n<calibration><projection>frame</projection><width>1600</width>'
+        f"<height>1200</height><fx>{fx}</fx><fy>1300</fy><cx>812</cx><cy>590</cy><k1>-0.25</k1></calibration>\n"
+    )
+
+
+def _bad_camera(root, tmp_path, kind: str):
+    """A calibration of the project's camera with one absurd focal length; (path, key)."""
+    good = make_camera(1600, 1200, 1300.0, cx=812.0, cy=590.0)
+    if kind == "json":
+        d = good.to_dict()
+        d["fx"] = 1e-300
+        path, key = tmp_path / "tiny.json", "fx"
+        path.write_text(json.dumps(d))
+    elif kind == "metashape":
+        write_camera(good, tmp_path / "good.xml", "metashape-xml")
+        text = (tmp_path / "good.xml").read_text()
+        path, key = tmp_path / "tiny_ms.xml", "<f>"
+        path.write_text(re.sub(r"<f>[^<]*</f>", "<f>1e-320</f>", text))
+    elif kind == "lens":
+        path, key = tmp_path / "tiny_lens.xml", "<fx>"
+        path.write_text(_lens_xml("5e-324"))
+    else:
+        text = (root / "camera.yml").read_text()
+        path, key = tmp_path / "tiny.yml", "camera_matrix fx"
+        path.write_text(re.sub(r"data: \[ [^,]+,", "data: [ 1e-300,", text, count=1))
+    return path, key
+
+
+@pytest.mark.parametrize("kind", ["json", "metashape", "lens", "opencv"])
+def test_tiny_focal_length_refused_by_file_and_key(project, tmp_path, kind):
+    root, _ = project
+    cam, key = _bad_camera(root, tmp_path, kind)
+    line = assert_refused(
+        ["solve", "--points", root / "points.csv", "--camera", cam, "--size", "1600x1200"], cam, key, "at least 16 px"
+    )
+    assert "beyond where the calibration is valid" not in line
+
+
+@pytest.mark.parametrize("column", ["sigma_px", "sigma_m"])
+def test_absurd_precision_refused_by_file_line_and_point(project, tmp_path, column):
+    root, rows = project
+    text = "id,x_px,y_px,X,Y,role,sigma_px,sigma_m\n" + "".join(
+        f"{r['id']},{r['x_px']},{r['y_px']},{r['X']},{r['Y']},{r['role']},"
+        + ("1e-300" if (k == 3 and column == "sigma_px") else "")
+        + ","
+        + ("1e-300" if (k == 3 and column == "sigma_m") else "")
+        + "\n"
+        for k, r in enumerate(rows)
+    )
+    pts = tmp_path / "sigmas.csv"
+    pts.write_text(text)
+    line = assert_refused(
+        ["solve", "--points", pts, "--camera", root / "camera.yml", "--size", "1600x1200"],
+        pts,
+        "line 5",
+        f"point {rows[3]['id']}",
+        column,
+        "sane range",
+    )
+    assert "weight" not in line
+
+
+def test_size_mismatch_names_photo_and_calibration(project, tmp_path):
+    root, _ = project
+    cam = tmp_path / "named.json"
+    write_camera(make_camera(1600, 1200, 1300.0, cx=812.0, cy=590.0, name="my lens"), cam, "json")
+    photo = tmp_path / "square.png"
+    cv2.imwrite(str(photo), np.zeros((1600, 1600, 3), np.uint8))
+    line = assert_refused(
+        ["solve", "--points", root / "points.csv", "--camera", cam, "--image", photo], cam, "1600x1200"
+    )
+    assert "square.png" in line and "'my lens'" in line
+
+
+def test_degenerate_points_name_the_file(tmp_path):
+    p = tmp_path / "collinear.csv"
+    p.write_text("id,x_px,y_px,X,Y\na,10,10,0,0\nb,20,20,1,1\nc,30,30,2,2\nd,10,90,0,1\n")
+    line = assert_refused(["solve", "--points", p, "--size", "640x480"], p, "a, b, c", "straight line")
+    assert line.startswith(f"rectify: error: {p}: ")

@@ -427,3 +427,42 @@ def test_opencv_without_size_needs_image_size(tmp_path):
         read_camera(path)
     cam = read_camera(path, image_size=(640, 480))
     assert (cam.width, cam.height, cam.k1) == (640, 480, 0.1)
+
+
+def test_every_reader_refuses_a_tiny_focal_length_by_file_and_key(tmp_path):
+    """1e-300 px passed the bounds and overflowed the normalised coordinates into numpy
+    warnings and a misleading 'beyond where the calibration is valid'."""
+    cam = BrownCamera(1600, 1200, 1300.0, 1300.0, 812.0, 590.0, k1=-0.2, name="good")
+    cases = []
+    d = cam.to_dict()
+    d["fx"] = 1e-300
+    (tmp_path / "ours.json").write_text(json.dumps(d))
+    cases.append(("ours.json", "fx"))
+    write_camera(cam, tmp_path / "ms.xml", "metashape-xml")
+    text = (tmp_path / "ms.xml").read_text()
+    (tmp_path / "ms.xml").write_text(text.replace(f"<f>{cam.fy!r}</f>", "<f>1e-320</f>"))
+    cases.append(("ms.xml", "<f>"))
+    (tmp_path / "lens.xml").write_text(
+        "<calibration><projection>frame</projection><width>1600</width><height>1200</height>"
+        "<fx>5e-324</fx><fy>1300</fy><cx>812</cx><cy>590</cy></calibration>"
+    )
+    cases.append(("lens.xml", "<fx>"))
+    for fmt, name in (("opencv-yaml", "cv.yml"), ("opencv-xml", "cv.xml")):
+        write_camera(cam, tmp_path / name, fmt)
+        text = (tmp_path / name).read_text()
+        (tmp_path / name).write_text(text.replace("1300.", "1e-300", 1))
+        cases.append((name, "camera_matrix fx"))
+    for name, key in cases:
+        with pytest.raises(CameraError) as err:
+            read_camera(tmp_path / name)
+        msg = str(err.value)
+        assert msg.startswith(str(tmp_path / name)) and key in msg and "at least 16 px" in msg, msg
+
+
+def test_read_camera_keeps_the_file_as_source(tmp_path):
+    cam = BrownCamera(1600, 1200, 1300.0, 1300.0, 812.0, 590.0, name="my lens")
+    for fmt, name in (("json", "c.json"), ("opencv-yaml", "c.yml"), ("metashape-xml", "c.xml")):
+        write_camera(cam, tmp_path / name, fmt)
+        assert read_camera(tmp_path / name).source == str(tmp_path / name)
+    assert read_camera(tmp_path / "c.json").name == "my lens"
+    assert PRESETS["pentax-kx"].source == ""

@@ -352,3 +352,21 @@ def test_enh_missing_column_and_bad_value(tmp_path):
     text = enh_csv(P, uv).replace(repr(float(P[2, 2])), "twelve")
     with pytest.raises(PointsError, match="line 4: column H has 'twelve'"):
         read_points(write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    "column, value", [("sigma_px", "1e-300"), ("sigma_m", "1e-300"), ("sigma_px", "1e6"), ("sigma_m", "5000")]
+)
+def test_absurd_precision_refused_with_file_line_point_and_range(tmp_path, column, value):
+    path = tmp_path / "p.csv"
+    path.write_text(f"id,x_px,y_px,X,Y,{column}\nA,1,2,0,0,{value}\n" + GOOD_TAIL)
+    with pytest.raises(PointsError) as err:
+        read_points(path)
+    msg = str(err.value)
+    for fragment in (f"{path}, line 2", "point A", column, value, "sane range"):
+        assert fragment in msg, (fragment, msg)
+
+
+def test_control_point_refuses_absurd_precision():
+    with pytest.raises(PointsError, match="point a: sigma_m is 1e-300 m, outside the sane range"):
+        ControlPoint("a", 0, 0, 0, 0, sigma_m=1e-300)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rectify.actions.image import output_grid
-from rectify.errors import CameraError, InputFileError, PointsError, SettingsError
+from rectify.errors import CameraError, DegenerateError, InputFileError, PointsError, SettingsError
 from rectify.formats.report_json import point_from_entry, report_points
 from rectify.gsd_map import gsd_map
 from rectify.points import ControlPoint, PointSet
@@ -350,3 +350,23 @@ def test_write_products_leaves_the_report_it_is_given(tmp_path):
     assert written["warnings"][len(report["warnings"]) :] == [
         "the output raster sees no part of the photo: check the extent"
     ]
+
+
+def test_fit_errors_name_the_points_file(monkeypatch):
+    """Configuration and convergence failures named the points but not their file."""
+    cam, shot = scene()
+    rows = rows_for(shot, grid_xy(), {0, 6, 28, 34, 17})
+    ps = dataclasses.replace(pointset(rows), source="site/north.csv")
+
+    def no_convergence(*args, **kwargs):
+        raise DegenerateError("the least-squares adjustment did not converge in 50 iterations")
+
+    monkeypatch.setattr("rectify.solution.adjust", no_convergence)
+    with pytest.raises(DegenerateError, match=r"^site/north\.csv: the least-squares adjustment did not converge"):
+        solve(ps, cam, (1600, 1200))
+    flat = PointSet.from_arrays(
+        [[10, 10], [20, 20], [30, 30], [10, 90]], [[0, 0], [1, 1], [2, 2], [0, 1]], source="flat.csv"
+    )
+    monkeypatch.undo()
+    with pytest.raises(DegenerateError, match=r"^flat\.csv: points p1, p2, p3 lie nearly on one straight line"):
+        solve(flat, None, (640, 480))
