@@ -29,6 +29,8 @@ def test_points_with_and_without_pixels(tmp_path):
         ("id,E,N,H,role\nA,1,2,3,maybe\n", "role 'maybe'"),
         ("id,E,N,H\n", "no points follow"),
         ("", "empty"),
+        ("id,E,N,H\nA,1,2,1e300\n", r"line 2: H is 1e\+300, beyond the bound of ±1e\+08 m"),
+        ("id,E,N,H,x_px,y_px\nA,1,2,3,5e9,1\n", r"line 2: x_px is 5000000000.0, beyond the bound of ±1e\+07 px"),
     ],
 )
 def test_bad_points_files(tmp_path, text, match):

@@ -19,8 +19,9 @@ import math
 import os
 from dataclasses import dataclass
 
+from rectify.bounds import MAX_PIXEL, MAX_SITE_M, check_bounded
 from rectify.errors import PointsError
-from rectify.formats.text import read_text
+from rectify.formats.text import excerpt, read_text
 
 __all__ = ["Point3D", "read_points_3d"]
 
@@ -39,13 +40,15 @@ class Point3D:
 
 
 def _num(text: str, path: str, line: int, col: str) -> float:
+    """One number within the bound of its kind (survey metres E, N, H; pixels x_px, y_px)."""
     try:
         v = float(text.strip().replace(",", ".")) if text is not None else math.nan
     except ValueError:
-        raise PointsError(f"{path}, line {line}: {col} = {text!r} is not a number") from None
+        raise PointsError(f"{path}, line {line}: {col} = {excerpt(text, 40)} is not a number") from None
     if not math.isfinite(v):
-        raise PointsError(f"{path}, line {line}: {col} = {text!r} must be a finite number")
-    return v
+        raise PointsError(f"{path}, line {line}: {col} = {excerpt(text, 40)} must be a finite number")
+    limit, unit = (MAX_PIXEL, "px") if col.endswith("_px") else (MAX_SITE_M, "m")
+    return check_bounded(v, limit, f"{path}, line {line}: {col}", PointsError, unit=unit)
 
 
 def read_points_3d(path) -> tuple[Point3D, ...]:
