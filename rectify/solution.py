@@ -386,7 +386,7 @@ def solve(
     points.check_inside(w, h)
     points.check_distinct()
 
-    try:  # the points' configuration and the fit: messages name the points, add their file
+    try:  # the points' configuration and the fit: the messages name the points, add their file
         adj, k_ids, k_uu, k_res = _fit_and_check(points, camera, settings, warnings)
     except (CameraError, DegenerateError, PointsError) as err:
         raise _in_file(err, points.source) from None
@@ -458,11 +458,15 @@ def _fit_and_check(
 
 
 def _in_file(err: RectifyError, source: str) -> RectifyError:
-    """``err`` with the points file ``source`` in front of its message, unless it is there already."""
+    """``err`` with the points file ``source`` named after its message, unless it names it already.
+
+    After, not in front: the message starts with the points it is about ("points a, b, c lie
+    nearly on one straight line"), which the app shows under its own heading.
+    """
     msg = str(err)
     if not source or msg.startswith((f"{source}:", f"{source},")):
         return err
-    return type(err)(f"{source}: {msg}")
+    return type(err)(f"{msg} (in {source})")
 
 
 def _with_resection(sol: Solution, k_uu) -> Solution:

@@ -395,4 +395,4 @@ def test_degenerate_points_name_the_file(tmp_path):
     p = tmp_path / "collinear.csv"
     p.write_text("id,x_px,y_px,X,Y\na,10,10,0,0\nb,20,20,1,1\nc,30,30,2,2\nd,10,90,0,1\n")
     line = assert_refused(["solve", "--points", p, "--size", "640x480"], p, "a, b, c", "straight line")
-    assert line.startswith(f"rectify: error: {p}: ")
+    assert line.endswith(f"(in {p})")

@@ -362,11 +362,15 @@ def test_fit_errors_name_the_points_file(monkeypatch):
         raise DegenerateError("the least-squares adjustment did not converge in 50 iterations")
 
     monkeypatch.setattr("rectify.solution.adjust", no_convergence)
-    with pytest.raises(DegenerateError, match=r"^site/north\.csv: the least-squares adjustment did not converge"):
+    with pytest.raises(
+        DegenerateError, match=r"^the least-squares adjustment did not converge.* \(in site/north\.csv\)$"
+    ):
         solve(ps, cam, (1600, 1200))
     flat = PointSet.from_arrays(
         [[10, 10], [20, 20], [30, 30], [10, 90]], [[0, 0], [1, 1], [2, 2], [0, 1]], source="flat.csv"
     )
     monkeypatch.undo()
-    with pytest.raises(DegenerateError, match=r"^flat\.csv: points p1, p2, p3 lie nearly on one straight line"):
+    with pytest.raises(
+        DegenerateError, match=r"^points p1, p2, p3 lie nearly on one straight line.* \(in flat\.csv\)$"
+    ):
         solve(flat, None, (640, 480))
