@@ -332,3 +332,14 @@ def test_hostile_camera_and_points_named_nothing_written(facade, tmp_path):
     ):
         assert_refused(["image", root / "south.png", *extra, "--gsd", 0.01, "-o", out], named, *fragments)
         assert not out.exists() or not os.listdir(out)
+
+
+def test_size_mismatch_names_the_photo_and_the_calibration_file(facade, tmp_path):
+    root, *_ = facade
+    square = tmp_path / "square.png"
+    cv2.imwrite(str(square), np.zeros((900, 900, 3), np.uint8))
+    out = tmp_path / "o"
+    args = ["image", square, "--points", root / "south.csv", "--camera", root / "camera.json", "--gsd", 0.01, "-o", out]
+    line = assert_refused(args, square, "900x900", "1200x900")
+    assert f"read from {root / 'camera.json'}" in line or str(root / "camera.json") in line, line
+    assert not out.exists() or not os.listdir(out)
