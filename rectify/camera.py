@@ -49,21 +49,14 @@ _S_MAX = 1e4  # largest r² searched for a fold
 _FLOAT_FIELDS = ("fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3", "k4", "skew")
 # (bound, unit) of each field (rectify.bounds); the distortion terms take MAX_DISTORTION
 _FIELD_BOUNDS = {
-    "fx": (MAX_FOCAL_PX, "px"),
-    "fy": (MAX_FOCAL_PX, "px"),
-    "cx": (MAX_PIXEL, "px"),
-    "cy": (MAX_PIXEL, "px"),
-    "skew": (MAX_PIXEL, "px"),
+    **dict.fromkeys(("fx", "fy"), (MAX_FOCAL_PX, "px")),
+    **dict.fromkeys(("cx", "cy", "skew"), (MAX_PIXEL, "px")),
 }
 MAX_OPTICS_MM = 1e4  # bound of pixel_size_mm and focal_mm (a 10 m lens)
-#: Smallest pixel_size_mm and focal_mm: 0.01 µm pixels (room for an upsampled photo), a 0.1 mm
-#: lens (phones have 0.6 µm and 2 mm).
-MIN_OPTICS_MM = 1e-5, 0.1
-#: A focal length is at least MIN_FOCAL_PX and MIN_FOCAL_FRACTION of the longer image side:
-#: less is a field of view wider than 177 degrees, which no frame camera has (a focal length
-#: typed in mm, or a corrupted value), and it overflows the normalised coordinates.
-MIN_FOCAL_PX = 1.0
-MIN_FOCAL_FRACTION = 0.01
+MIN_OPTICS_MM = 1e-5, 0.1  # smallest pixel_size_mm, focal_mm (phones: 6e-4 mm pixels, a 2 mm lens)
+#: A focal length is at least 1 px and 1/100 of the longer image side: less is a field of view
+#: over 177 degrees (a focal length in mm, a corrupted value) and overflows normalised coordinates.
+MIN_FOCAL_PX, MIN_FOCAL_FRACTION = 1.0, 0.01
 #: The principal point lies at most this many image sides outside the frame (a shift lens
 #: moves it by a third of the frame; farther is an offset read as an absolute position).
 PRINCIPAL_MARGIN = 1.0
@@ -82,15 +75,10 @@ def _describe_points(idx: np.ndarray, uv: np.ndarray, ids, limit: int = 8) -> st
     return ", ".join(parts) + more
 
 
-def min_focal_px(width: int, height: int) -> float:
-    """Smallest focal length, pixels, of a camera of ``width`` x ``height`` pixels."""
-    return max(MIN_FOCAL_PX, MIN_FOCAL_FRACTION * max(width, height))
-
-
 def check_focal(value: float, width: int, height: int, what: str) -> None:
     """CameraError naming ``what`` (file and key) unless ``value`` is a focal length in pixels
-    that a ``width`` x ``height`` frame camera can have (finite, at least :func:`min_focal_px`)."""
-    lo = min_focal_px(width, height)
+    that a ``width`` x ``height`` frame camera can have (at least MIN_FOCAL_PX, MIN_FOCAL_FRACTION)."""
+    lo = max(MIN_FOCAL_PX, MIN_FOCAL_FRACTION * max(width, height))
     if not value >= lo:
         raise CameraError(
             f"{what} is {value!r} px, but a focal length of a {width}x{height} px camera is at least "
@@ -134,8 +122,7 @@ class BrownCamera:
     name : str — where the calibration came from ("preset:pentax-kx", a file path, "none")
     calibrated : bool — False for :meth:`uncalibrated` (nominal focal length, no distortion)
     pixel_size_mm, focal_mm : float | None — sensor pixel pitch and focal length, mm (planning only)
-    source : str — the file it was read from, for messages ("" when built in code); not part
-        of the model: not compared, not written by :meth:`to_dict`
+    source : str — the file it was read from, for messages (not compared, not in :meth:`to_dict`)
     """
 
     width: int
@@ -185,14 +172,10 @@ class BrownCamera:
                 raise CameraError(f"{label}: {key} must be a positive number or absent, got {val!r}")
             val = check_bounded(val, MAX_OPTICS_MM, f"{label}: {key}", CameraError, unit="mm")
             if val < lo:
-                raise CameraError(
-                    f"{label}: {key} is {val!r} mm, below {lo:g} mm; give it in millimetres or leave it out"
-                )
+                raise CameraError(f"{label}: {key} is {val!r} mm, below {lo:g} mm; give it in mm or leave it out")
             object.__setattr__(self, key, val)
         if not isinstance(self.name, str):
             raise CameraError(f"camera name must be text, got {self.name!r}")
-        if not isinstance(self.source, str):
-            raise CameraError(f"{label}: source must be text, got {self.source!r}")
         if not isinstance(self.calibrated, bool):
             raise CameraError(f"{label}: calibrated must be true or false, got {self.calibrated!r}")
 
@@ -493,14 +476,12 @@ class BrownCamera:
                     f"finite numbers; fix them in the points file"
                 )
             bad = np.flatnonzero(~ok)
-            lim = (
-                ""
-                if math.isinf(self.distorted_limit)
-                else (
+            lim = ""
+            if not math.isinf(self.distorted_limit):
+                lim = (
                     f" (the calibration folds at about {self.distorted_limit * self.fx:.0f} px from the "
                     f"principal point ({self.cx:.1f}, {self.cy:.1f}))"
                 )
-            )
             raise CameraError(
                 f"point(s) {_describe_points(bad, pts, ids)} cannot be undistorted with the calibration "
                 f"{self.described}: they lie beyond where the calibration is valid{lim}. Remove these points, "
