@@ -206,7 +206,7 @@ def _surface_check(points, plane: FacadePlane, grid: OutputGrid, depth: np.ndarr
 def _resect_photo(settings, points, plane) -> tuple[Resection, np.ndarray, BrownCamera, dict]:
     photo = read_photo(settings.photo)
     w, h = photo.width, photo.height
-    camera = read_camera(settings.camera, (w, h)).fit_to_image(w, h)
+    camera = read_camera(settings.camera, (w, h)).fit_to_image(w, h, photo=str(settings.photo))
     marked = [p for p in points if p.uv is not None and p.role != "off"]
     ctrl = [p for p in marked if p.role == "control"]
     check = [p for p in marked if p.role == "check"]
