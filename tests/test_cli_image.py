@@ -303,3 +303,38 @@ def test_resolution_is_part_of_the_verdict(tmp_path, scale, sufficient):
     assert "for geometry" in line and f"resolution {'sufficient' if sufficient else 'insufficient'} for {scale}" in line
     html = (tmp_path / "facade.report.html").read_text()
     assert 'id="resolution"' in html and ("insufficient" in html) is not sufficient
+
+
+def test_failed_run_leaves_no_new_output_folder(tmp_path):
+    """A run that fails after -o is named (here: the JPEG decoded after the solve is cut
+    short) leaves no new folder, not even the parents it would have created; an existing
+    folder keeps exactly what it had."""
+    from refusal import assert_refused, tree_digest
+
+    samples = os.path.join(os.path.dirname(DATA), "..", "samples")
+    photo = tmp_path / "cut.jpg"
+    with open(os.path.join(samples, "facade.jpg"), "rb") as fh:
+        photo.write_bytes(fh.read()[:300_000])
+    args = ["--points", os.path.join(samples, "facade_points.csv"), "--camera", os.path.join(samples, "camera.json")]
+    args += ["--scale", "1:50", "--gsd", "0.02"]
+    out = tmp_path / "new" / "deeper" / "out"
+    assert_refused(["image", photo, *args, "-o", out], photo, "cut short")
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "cut.report.json").write_text("{}")
+    before = tree_digest(kept)
+    assert_refused(["image", photo, *args, "-o", kept], photo, "cut short")
+    assert tree_digest(kept) == before and sorted(os.listdir(kept)) == ["cut.report.json"]
+
+
+def test_staged_outputs_removes_only_the_folders_it_made(tmp_path):
+    from rectify.writers import staging
+
+    with pytest.raises(RuntimeError), staging.staged_outputs(tmp_path / "a" / "b", "x") as stage:
+        open(os.path.join(stage, "x.tif"), "w").close()
+        raise RuntimeError("the run fails")
+    assert os.listdir(tmp_path) == []
+    with staging.staged_outputs(tmp_path / "a" / "b", "x") as stage:
+        open(os.path.join(stage, "x.tif"), "w").close()
+    assert os.listdir(tmp_path / "a" / "b") == ["x.tif"]

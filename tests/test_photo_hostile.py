@@ -46,7 +46,7 @@ def test_f8_truncated_jpeg_refused(tmp_path, cut):
         read_photo(photo)
     out = tmp_path / "out"
     assert_refused(image_args(photo, out), photo, "incomplete", "cut short")
-    assert not out.exists() or not any(out.iterdir())
+    assert not out.exists()
 
 
 @pytest.mark.parametrize(

@@ -188,19 +188,52 @@ def staged_outputs(out_dir: str, stem: str):
     """``with staged_outputs(OUT, stem) as stage:`` write a whole set into ``stage``; on
     success it is installed into ``OUT`` (:func:`install`) and the files of an earlier
     run's set that this one does not have are removed; on any exception ``OUT`` is left as
-    it was. Staging folders of killed runs (their process gone) are removed first."""
+    it was -- an ``OUT`` (and its parents) that this call created is removed again, so a
+    failed run leaves no new folder. Staging folders of killed runs (their process gone)
+    are removed first."""
     folder = os.path.abspath(os.fspath(out_dir))
+    created = _missing_folders(folder)
     try:
         os.makedirs(folder, exist_ok=True)
     except OSError as err:
+        _remove_empty(created)
         raise OutputError(f"cannot create the output folder {folder}: {err.strerror or err}") from None
-    remove_leftovers(folder, only_dead=True)
-    stage = new_stage(folder)
+    installed = False
     try:
-        yield stage
-        install(stage, folder, stem, previous_outputs(folder, stem))
+        remove_leftovers(folder, only_dead=True)
+        stage = new_stage(folder)
+        try:
+            yield stage
+            install(stage, folder, stem, previous_outputs(folder, stem))
+            installed = True
+        finally:
+            drop_stage(stage)
     finally:
-        drop_stage(stage)
+        if not installed:
+            _remove_empty(created)
+
+
+def _missing_folders(folder: str) -> list[str]:
+    """The folders of the absolute path ``folder`` that do not exist yet, deepest first:
+    those ``os.makedirs`` will create."""
+    missing = []
+    while not os.path.lexists(folder):
+        missing.append(folder)
+        parent = os.path.dirname(folder)
+        if parent == folder:
+            break
+        folder = parent
+    return missing
+
+
+def _remove_empty(folders: list[str]) -> None:
+    """Remove ``folders`` (deepest first) this run created, each only while it is empty: a
+    failed run leaves no new output folder, and never removes what another process put there."""
+    for path in folders:
+        try:
+            os.rmdir(path)
+        except OSError:
+            return
 
 
 # ---------------------------------------------------------------------------- lock
