@@ -406,3 +406,41 @@ def test_schema_example_loads(tmp_path):
     p = load_project(write(tmp_path, example))
     assert p.settings.name == "Case study" and p.facade_ids == ("south",)
     assert p.cameras[0].file == str(tmp_path / "cameras" / "pentax.xml")
+
+
+# ---------------------------------------------------------------------------- paths that are not files
+@pytest.mark.parametrize(
+    "make, fragment",
+    [
+        (lambda p: os.symlink(p.name, p), "symbolic link that loops"),
+        (lambda p: os.mkfifo(p), "FIFO"),
+        (lambda p: os.symlink("/dev/zero", p), "a device"),
+        (lambda p: os.symlink("nothere.csv", p), "symbolic link to 'nothere.csv', which does not exist"),
+    ],
+)
+def test_key_path_that_is_not_a_file_says_what_it_is(root, make, fragment):
+    make(root / "points" / "odd.csv")
+    path = write(root, MINIMAL.replace("points/south_1.csv", "points/odd.csv"))
+    with pytest.raises(InputFileError) as info:
+        load_project(path, allow_outside=True)
+    msg = str(info.value)
+    assert "project.toml" in msg and "key 'points'" in msg and fragment in msg and "\n" not in msg
+    assert "'points/odd.csv' does not exist" not in msg
+
+
+@pytest.mark.parametrize(
+    "make, fragment",
+    [
+        (lambda p: os.symlink(p.name, p), "symbolic link that loops"),
+        (lambda p: os.mkfifo(p), "FIFO"),
+        (lambda p: os.symlink("/dev/zero", p), "a device"),
+    ],
+)
+def test_cli_batch_project_file_that_is_not_a_file(tmp_path, make, fragment):
+    """Through the real CLI: one line, exit 2, no hang on the FIFO, no output folder."""
+    from refusal import assert_refused
+
+    project = tmp_path / "odd.toml"
+    make(project)
+    assert_refused(["batch", project, "-o", tmp_path / "out"], project, fragment, "project file")
+    assert not (tmp_path / "out").exists()

@@ -7,6 +7,7 @@ import os
 import cv2
 import numpy as np
 import pytest
+from refusal import assert_refused
 from helpers import assert_one_line_error, invoke
 from PIL import Image
 
@@ -226,6 +227,18 @@ def test_seed_not_in_coordinates(scene, tmp_path):
         tmp_path / "p.csv",
     )
     assert_one_line_error(r, "NOPE", "not in the coordinates file")
+    # one line naming the seed file with the line, and the coordinates file; nothing written
+    line = assert_refused(
+        ["targets", scene["root"] / "photo.png", "--coords", scene["root"] / "coords.csv"]
+        + ["--seed", tmp_path / "s.csv", "-o", tmp_path / "p.csv"],
+        tmp_path / "s.csv",
+        "line 2",
+        "seed NOPE",
+        "coords.csv",
+        "correct the id",
+    )
+    assert os.fspath(scene["root"] / "coords.csv") in line
+    assert not (tmp_path / "p.csv").exists()
 
 
 def test_display_frame_seeds_and_points_on_a_rotated_photo(tmp_path):

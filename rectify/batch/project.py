@@ -24,8 +24,8 @@ import re
 import tomllib
 from dataclasses import dataclass
 
-from rectify.batch.project_file import ProjectRoot, StrictTable, kind_of
-from rectify.errors import SettingsError
+from rectify.batch.project_file import ProjectRoot, StrictTable, kind_of, not_a_file
+from rectify.errors import InputFileError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.text import read_text
 from rectify.model.building import Building
@@ -231,6 +231,9 @@ def load_project(path: str | os.PathLike, *, allow_outside: bool = False, confin
     """
     path = os.path.abspath(os.fspath(path))
     file = os.fspath(path)
+    if os.path.lexists(path) and not os.path.isfile(path) and not os.path.isdir(path):
+        # a FIFO would block the read, a device never end: say what it is instead
+        raise InputFileError(f"{file}: the project file {not_a_file(path)} (give the .toml file of the project)")
     text = read_text(
         path, "project", content_error=SettingsError, hint="give the .toml file of the project (UTF-8 text)"
     )

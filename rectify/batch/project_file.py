@@ -10,8 +10,10 @@ paths may reach. :mod:`rectify.batch.project` builds the project from these.
 from __future__ import annotations
 
 import difflib
+import errno
 import math
 import os
+import stat
 from dataclasses import dataclass
 
 from rectify.errors import InputFileError, SettingsError
@@ -248,7 +250,7 @@ class StrictTable:
             )
             raise InputFileError(f"{self.file}: {self.where} key {key!r}: {excerpt(value, 60)} {why}; {fix}")
         if must_exist and not os.path.isfile(full):
-            what = "is a folder, not a file" if os.path.isdir(full) else "does not exist"
+            what = not_a_file(full)
             raise InputFileError(
                 f"{self.file}: {self.where} key {key!r}: {excerpt(value, 60)} {what} (looked for {full}; "
                 "paths are relative to the project file's folder)"
@@ -262,6 +264,31 @@ class StrictTable:
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
             raise self.error(key, f"expected an array of tables (write {header} for each entry), got {kind_of(value)}")
         return value
+
+
+def not_a_file(full: str) -> str:
+    """What ``full``, which is not a regular file, is instead: a folder, a symbolic link
+    that loops or leads nowhere, a device, a FIFO, a socket, or nothing at all."""
+    try:
+        st = os.stat(full)
+    except OSError as err:
+        if err.errno == errno.ELOOP:
+            return "is a symbolic link that loops (it leads back to itself); point it at the file"
+        if os.path.islink(full):
+            return f"is a symbolic link to {excerpt(os.readlink(full), 60)}, which does not exist"
+        return "does not exist"
+    if stat.S_ISDIR(st.st_mode):
+        return "is a folder, not a file"
+    kind = (
+        "a device"
+        if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+        else "a FIFO (named pipe)"
+        if stat.S_ISFIFO(st.st_mode)
+        else "a socket"
+        if stat.S_ISSOCK(st.st_mode)
+        else "not a regular file"
+    )
+    return f"is {kind}, not a regular file; name the file itself"
 
 
 def kind_of(value) -> str:

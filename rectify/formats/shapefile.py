@@ -71,8 +71,9 @@ def _dbf_text(value) -> str:
 
 
 # ---------------------------------------------------------------------------- writing
-def _attribute_table(items: tuple[Element, ...]) -> tuple[list[str], list[list[str]], list[int]]:
-    """(property keys, rows of field text, field widths in bytes) of one set's .dbf."""
+def _attribute_table(items: tuple[Element, ...], shp: str, source: str) -> tuple[list[str], list[list[str]], list[int]]:
+    """(property keys, rows of field text, field widths in bytes) of one set's .dbf
+    (``shp``: the shapefile, ``source``: the elements' file, both for the message)."""
     keys = list(dict.fromkeys(k for e in items for k in e.properties))
     rows = [[e.id, e.layer] + [_dbf_text(e.properties.get(k)) for k in keys] for e in items]
     widths = []
@@ -80,19 +81,22 @@ def _attribute_table(items: tuple[Element, ...]) -> tuple[list[str], list[list[s
         lengths = [len(r[j].encode("utf-8")) for r in rows]
         worst = int(np.argmax(lengths))
         if lengths[worst] > DBF_MAX_BYTES:
+            where = f"{source}: " if source else ""
             raise ElementsError(
-                f"element {items[worst].id}: {label} is {lengths[worst]} bytes long; a "
-                f"shapefile holds at most {DBF_MAX_BYTES}: shorten it (the GeoJSON keeps it)"
+                f"{where}element {items[worst].id}: {label} is {lengths[worst]} bytes long; the "
+                f"shapefile {shp} holds at most {DBF_MAX_BYTES}: shorten it"
+                + (f" in {source}" if source else "")
+                + " (the GeoJSON keeps it)"
             )
         widths.append(max(1, max(lengths)))
     return keys, rows, widths
 
 
-def _write_set(shp: str, kind: str, items: tuple[Element, ...], crs_name: str) -> list[str]:
+def _write_set(shp: str, kind: str, items: tuple[Element, ...], crs_name: str, source: str = "") -> list[str]:
     """Write one shapefile set (.shp, .shx, .dbf, .cpg, .prj) of elements of one kind; its paths."""
     import shapefile  # pyshp: imported where used, it costs 0.16 s at start-up
 
-    keys, rows, widths = _attribute_table(items)
+    keys, rows, widths = _attribute_table(items, shp, source)
     names = dbf_field_names(keys)
     base = shp[:-4]
     with contextlib.ExitStack() as stack:
@@ -142,7 +146,7 @@ def write_shapefile(elements: Elements, stem, crs_name: str = "facade plane") ->
     for kind in ("polygon", "line"):
         items = elements.of_kind(kind)
         if items:
-            written += _write_set(paths[kind], kind, items, crs_name)
+            written += _write_set(paths[kind], kind, items, crs_name, elements.source)
             continue
         # A set of this kind from an earlier export would be read back with the new one.
         for ext in _SHAPEFILE_SET:

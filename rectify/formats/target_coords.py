@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import re
+from collections.abc import Collection
 from typing import Literal, overload
 
 from rectify.errors import PointsError
@@ -131,14 +133,22 @@ def read_coordinates(path) -> list[TargetCoord]:
     return out
 
 
-def read_seeds(path) -> list[tuple[str, float, float, float | None]]:
-    """Read seed pixels: [(id, u, v, sigma_px or None)], raw photo pixels."""
+def read_seeds(path, listed_in: tuple[str, Collection[str]] | None = None) -> list[tuple[str, float, float, float | None]]:
+    """Read seed pixels: [(id, u, v, sigma_px or None)], raw photo pixels.
+
+    listed_in : (the coordinates file's name, its target ids): a seed whose id is not among
+    them is refused with its line and both files named."""
     name, cols, rows = _rows(path, "seed")
     _need(name, cols, ("id", "x_px", "y_px"), "seed file")
     if not rows:
         raise PointsError(f"{name}: the file has a header but no seeds; mark at least four targets")
     out: list[tuple[str, float, float, float | None]] = []
     for (lineno, r), pid in zip(rows, _ids(name, rows)):
+        if listed_in is not None and pid not in listed_in[1]:
+            raise PointsError(
+                f"{name}, line {lineno}: seed {pid} is not in the coordinates file {listed_in[0]}; seeds name "
+                f"targets of it: correct the id, or add the target to {os.path.basename(listed_in[0])}"
+            )
         s = _num(name, lineno, "sigma_px", r.get("sigma_px", ""), optional=True)
         if s is not None and s <= 0:
             raise PointsError(f"{name}, line {lineno}: sigma_px must be positive or empty")

@@ -43,7 +43,7 @@ def measure_photo(
     if frame not in FRAMES:
         raise SettingsError(f"points frame {frame!r}: use one of {', '.join(FRAMES)}")
     coords = read_coordinates(coords_path)
-    seeds = read_seeds(seed_path) if seed_path else []
+    seeds = read_seeds(seed_path, listed_in=(os.fspath(coords_path), {c.id for c in coords})) if seed_path else []
     ph = photo if isinstance(photo, Photo) else read_photo(photo)
     if seeds and frame == "display" and ph.exif_orientation != 1:
         raw = display_to_raw(np.array([[u, v] for _, u, v, _ in seeds]), ph.exif_orientation, ph.width, ph.height)
