@@ -173,3 +173,23 @@ def test_errors_are_one_line(rectified, tmp_path, args, needles):
     assert "\n" not in err and "Traceback" not in err
     for n in needles:
         assert n in err, err
+
+
+def test_note_too_long_for_a_shapefile_refused_before_anything_is_written(rectified, tmp_path):
+    """A 300-byte note fits the GeoJSON and the DXF but not a shapefile's table: one line
+    naming the elements' file and the shapefile, exit 2, no DXF and no shapefile written."""
+    from refusal import assert_refused
+
+    root, _ = rectified
+    long = tmp_path / "long.geojson"
+    write_geojson(Elements((Element("a", "L", "line", [(0, 0), (1, 1)], {"note": "x" * 300}),)), long)
+    out = tmp_path / "d.dxf"
+    line = assert_refused(
+        ["dxf", root / "out" / "west.report.json", "--elements", long, "--shapefile", tmp_path / "s", "-o", out],
+        long,
+        "element a: note is 300 bytes long",
+        "s_lines.shp",
+        "shorten it",
+    )
+    assert str(long) in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["long.geojson"]

@@ -10,7 +10,7 @@ from rectify.errors import InputFileError
 from rectify.formats.dxf_elements import read_dxf_elements
 from rectify.formats.geojson import write_geojson
 from rectify.formats.report_json import Report, grid_from_report, read_report, underlay_from_report
-from rectify.formats.shapefile import write_shapefile
+from rectify.formats.shapefile import check_shapefile, write_shapefile
 from rectify.formats.world_file import read_world_file, world_file_path
 from rectify.writers.dxf import write_facade_dxf
 
@@ -67,6 +67,8 @@ def facade_dxf_from_report(
     stem = name[: -len(".report.json")] if name.endswith(".report.json") else os.path.splitext(name)[0]
     out_path = os.fspath(out_path) if out_path else os.path.join(folder, f"{stem}.dxf")
     image = None if no_image else _checked_underlay(report, report_path, grid, folder, image_path)
+    if shapefile_stem:
+        check_shapefile(elements, shapefile_stem)  # before the DXF: a refusal writes nothing
     write_facade_dxf(
         out_path,
         report,
@@ -90,6 +92,8 @@ def elements_from_dxf(drawing_path, out_path=None, *, shapefile_stem=None, units
     with ``shapefile_stem``, as shapefiles. Returns (Elements, paths written: the GeoJSON
     and the .shp files)."""
     elements = read_dxf_elements(drawing_path, units=units)
+    if shapefile_stem:
+        check_shapefile(elements, shapefile_stem)  # before the GeoJSON: a refusal writes nothing
     stem = os.path.splitext(drawing_path)[0]
     out = out_path or stem + ".geojson"
     write_geojson(elements, out, name=os.path.basename(stem))

@@ -127,6 +127,17 @@ def _write_set(shp: str, kind: str, items: tuple[Element, ...], crs_name: str, s
     return written
 
 
+def check_shapefile(elements: Elements, stem) -> None:
+    """ElementsError, naming the elements' file and the shapefile, when a value of
+    ``elements`` does not fit a shapefile's attribute table (254 bytes): called before
+    anything is written, so that a refused export writes no file at all."""
+    paths = shapefile_paths(stem)
+    for kind in ("polygon", "line"):
+        items = elements.of_kind(kind)
+        if items:
+            _attribute_table(items, paths[kind], elements.source)
+
+
 def write_shapefile(elements: Elements, stem, crs_name: str = "facade plane") -> list[str]:
     """Write elements as ESRI Shapefiles ``<stem>_polygons.shp`` / ``<stem>_lines.shp``.
 
@@ -142,6 +153,7 @@ def write_shapefile(elements: Elements, stem, crs_name: str = "facade plane") ->
     folder = os.path.dirname(paths["polygon"]) or "."
     if not os.path.isdir(folder):
         raise OutputError(f"cannot write {paths['polygon']}: the folder {folder} does not exist; create it first")
+    check_shapefile(elements, stem)
     written = []
     for kind in ("polygon", "line"):
         items = elements.of_kind(kind)
