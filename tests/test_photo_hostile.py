@@ -6,6 +6,7 @@ from __future__ import annotations
 import struct
 import subprocess
 import sys
+import warnings
 import zlib
 from pathlib import Path
 
@@ -157,3 +158,84 @@ def test_corrupt_jpeg_data_refused_and_libjpeg_kept_off_stderr(tmp_path, capfd):
     with pytest.raises(ImageError, match=r"corrupt.jpg: the image data is corrupt \(Corrupt JPEG data"):
         read_photo(photo)
     assert capfd.readouterr().err == ""
+
+
+def _rasterio_tiff(path, bands_first, **kw):
+    import rasterio
+    from rasterio.errors import NotGeoreferencedWarning
+
+    count, h, w = bands_first.shape
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+        _write_gtiff(rasterio, path, bands_first, count, h, w, kw)
+
+
+def _write_gtiff(rasterio, path, bands_first, count, h, w, kw):
+    with rasterio.open(path, "w", driver="GTiff", width=w, height=h, count=count, dtype=bands_first.dtype, **kw) as ds:
+        ds.write(bands_first)
+
+
+@pytest.mark.parametrize("count", [2, 3, 4, 5, 7])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize("interleave", ["pixel", "band"])
+def test_multiband_tiffs_read_as_their_first_three_bands(tmp_path, count, dtype, interleave):
+    """TIFFs written by GDAL of 2 to 7 bands, 8 or 16 bit, pixel- or band-interleaved: bands
+    1-3 are the colours (band 1 the grey of a 2-band one), exactly, in the stored depth;
+    an alpha only where the ExtraSamples tag says so; the bands left out are named in a note."""
+    rng = np.random.default_rng(count)
+    bands = rng.integers(0, 60000 if dtype == np.uint16 else 250, (count, 30, 50)).astype(dtype)
+    path = tmp_path / "multi.tif"
+    _rasterio_tiff(path, bands, interleave=interleave)
+    photo = read_photo(path)
+    assert photo.image.dtype == dtype and (photo.width, photo.height) == (50, 30)
+    if count == 2:
+        assert np.array_equal(photo.image, bands[0])
+    else:
+        assert np.array_equal(photo.image, np.moveaxis(bands[2::-1], 0, -1))  # BGR, as OpenCV gives
+    if photo.alpha is not None:
+        assert np.array_equal(photo.alpha, bands[3])
+    else:
+        assert count <= 3 or any("not used" in n for n in photo.notes), photo.notes
+
+
+def test_rgba_tiffs_keep_their_alpha(tmp_path):
+    """8-bit RGB with an unassociated alpha (GDAL's 4 bands; libtiff would premultiply it)
+    and 16-bit BGRA written by OpenCV: colours exact, alpha kept."""
+    rng = np.random.default_rng(1)
+    rgba = rng.integers(0, 250, (4, 30, 50)).astype(np.uint8)
+    _rasterio_tiff(tmp_path / "gdal.tif", rgba, photometric="RGB", alpha="unassociated")
+    photo = read_photo(tmp_path / "gdal.tif")
+    assert np.array_equal(photo.image, np.moveaxis(rgba[2::-1], 0, -1)) and np.array_equal(photo.alpha, rgba[3])
+    bgra = rng.integers(0, 65000, (30, 50, 4)).astype(np.uint16)
+    cv2.imwrite(str(tmp_path / "cv.tif"), bgra)
+    photo = read_photo(tmp_path / "cv.tif")
+    assert np.array_equal(photo.image, bgra[:, :, :3]) and np.array_equal(photo.alpha, bgra[:, :, 3])
+
+
+def test_five_band_tiff_rectified_as_its_rgb(tmp_path):
+    """`rectify image` on a 5-band TIFF (a multispectral camera's) gives exactly the raster
+    of the same photo as a 3-band TIFF."""
+    import rasterio
+
+    bgr = cv2.imread(str(PHOTO))
+    rgb = np.moveaxis(bgr[:, :, ::-1], -1, 0)
+    extra = np.zeros((2, *rgb.shape[1:]), np.uint8)
+    _rasterio_tiff(tmp_path / "five.tif", np.concatenate([rgb, extra]))
+    _rasterio_tiff(tmp_path / "three.tif", rgb, photometric="RGB")
+    rasters = []
+    for name in ("five", "three"):
+        result, caught = run_cli(*image_args(tmp_path / f"{name}.tif", tmp_path / name))
+        assert_clean(result, caught, codes=(0,))
+        with rasterio.open(tmp_path / name / f"{name}.tif") as ds:
+            rasters.append(ds.read())
+    assert np.array_equal(*rasters)
+
+
+def test_cut_multiband_tiff_refused(tmp_path):
+    bands = np.random.default_rng(2).integers(0, 250, (5, 200, 300)).astype(np.uint8)
+    _rasterio_tiff(tmp_path / "full.tif", bands)
+    data = (tmp_path / "full.tif").read_bytes()
+    (tmp_path / "cut.tif").write_bytes(data[: len(data) // 2])
+    out = tmp_path / "out"
+    assert_refused(image_args(tmp_path / "cut.tif", out), tmp_path / "cut.tif", "cut short")
+    assert not out.exists()

@@ -17,7 +17,9 @@ photo single-band (a third of the memory, and the rectified raster stays grey), 
 16 bit, never applies the EXIF orientation (OpenCV applies it only for flags other
 than UNCHANGED), and exposes an alpha band instead of silently compositing it. A
 4-band photo is split into BGR and :attr:`Photo.alpha`; a 2-band (grey + alpha) one
-likewise.
+likewise. A TIFF whose band layout OpenCV decodes wrongly or not at all (5 bands and more,
+2 or 4 bands of 16 bit ...) is read through GDAL instead: bands 1-3 as RGB, an alpha band
+only as its ExtraSamples tag says (:mod:`rectify.formats.photo_tiff`).
 
 Untrusted input (the app may run on a shared server): the header is read first with
 Pillow, which is lazy, and an image with more than ``max_pixels`` pixels is refused
@@ -42,6 +44,7 @@ import cv2
 import numpy as np
 
 from rectify.errors import ImageError, InputFileError, PointsError, RectifyError
+from rectify.formats.photo_tiff import TiffLayout, read_tiff_bands, tiff_layout
 
 #: Largest photo (pixels) decoded by default: 250 MP is beyond any current camera
 #: (a 150 MP medium-format sensor fits) yet far below a decompression bomb.
@@ -116,6 +119,9 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
         raise InputFileError(f"photo {path}: no such file")
     if not p.is_file():
         raise InputFileError(f"photo {path}: not a file")
+    layout = tiff_layout(path)
+    if layout is not None and not layout.opencv_decodes_it:
+        return _read_tiff_through_gdal(path, layout, max_pixels)
     width, height, orientation, notes = _read_header(path, max_pixels, complete=True)
     scale = scale if scale in _REDUCED and is_colour_jpeg(path) else 1
     image, messages = _decode(path, _REDUCED.get(scale, cv2.IMREAD_UNCHANGED))
@@ -165,6 +171,42 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
         alpha=alpha,
         notes=notes,
         scale=scale,
+    )
+
+
+def _read_tiff_through_gdal(path: str, layout: TiffLayout, max_pixels: float) -> Photo:
+    """A TIFF whose band layout OpenCV decodes wrongly (rectify.formats.photo_tiff), with
+    the same checks as any photo: the size cap before decoding, a cut file refused."""
+    _check_size(path, layout.width, layout.height, max_pixels)
+    size = os.path.getsize(path)
+    if layout.data_end > size:
+        raise ImageError(
+            f"photo {path}: the image data is incomplete (image data up to byte {layout.data_end} in a file of "
+            f"{size} bytes); the file was cut short (an interrupted copy or download?): copy the photo again"
+        )
+    try:
+        with _native_stderr() as messages:
+            image, alpha, notes = read_tiff_bands(path, layout)
+    except (OSError, RuntimeError, ValueError) as err:  # rasterio's errors derive from these
+        raise ImageError(
+            f"photo {path}: a TIFF of {layout.bands} bands of {layout.bits[0]} bit that cannot be decoded "
+            f"({ascii(str(err)[:120])[1:-1]}); re-save it as an 8- or 16-bit RGB TIFF"
+        ) from None
+    h, w = image.shape[:2]
+    if (w, h) != (layout.width, layout.height):
+        raise ImageError(
+            f"photo {path}: header says {layout.width}x{layout.height} pixels but it decodes to "
+            f"{w}x{h}; re-save the photo as a plain JPEG/PNG/TIFF"
+        )
+    return Photo(
+        image=image,
+        path=path,
+        width=layout.width,
+        height=layout.height,
+        exif_orientation=layout.orientation,
+        dtype=image.dtype,
+        alpha=alpha,
+        notes=notes + tuple(f"decoding: {m}" for m in messages),
     )
 
 
