@@ -7,9 +7,9 @@ import os
 import cv2
 import numpy as np
 import pytest
-from refusal import assert_refused
 from helpers import assert_one_line_error, invoke
 from PIL import Image
+from refusal import assert_refused
 
 from rectify.cli import cli
 from rectify.formats import read_points

@@ -148,7 +148,7 @@ def _first_ifd(fh, size: int) -> dict[int, tuple] | None:
                 raise ValueError("a tag's values lie beyond the end of the file")
             fh.seek(offset)
             data = fh.read(nbytes)
-        dtype = np.dtype(_TYPE_CODES[kind]).newbyteorder(order)
+        dtype = np.dtype(order + _TYPE_CODES[kind])
         tags[tag] = tuple(int(v) for v in np.frombuffer(data[:nbytes], dtype=dtype))
     return tags
 

@@ -133,7 +133,9 @@ def read_coordinates(path) -> list[TargetCoord]:
     return out
 
 
-def read_seeds(path, listed_in: tuple[str, Collection[str]] | None = None) -> list[tuple[str, float, float, float | None]]:
+def read_seeds(
+    path, listed_in: tuple[str, Collection[str]] | None = None
+) -> list[tuple[str, float, float, float | None]]:
     """Read seed pixels: [(id, u, v, sigma_px or None)], raw photo pixels.
 
     listed_in : (the coordinates file's name, its target ids): a seed whose id is not among
