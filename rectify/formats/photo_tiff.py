@@ -90,7 +90,9 @@ def tiff_layout(path: str) -> TiffLayout | None:
             tags = _first_ifd(fh, size)
     except (OSError, ValueError, struct.error):
         return None
-    if tags is None or not {256, 257}.issubset(tags):
+    if tags is None or not all(tags.get(t) for t in (256, 257, 258, 262, 274, 277, 284, 339) if t in tags):
+        return None  # a tag without a value: not a directory to trust
+    if not {256, 257}.issubset(tags):
         return None
     bands = int(tags.get(277, (1,))[0])
     bits = tuple(int(b) for b in tags.get(258, (1,)))
@@ -166,7 +168,7 @@ def read_tiff_bands(path: str, layout: TiffLayout) -> tuple[np.ndarray, np.ndarr
     colour = [1] if layout.bands == 2 else [3, 2, 1]  # 1-based; BGR order, as OpenCV gives
     indexes = colour + ([alpha_band + 1] if alpha_band is not None else [])
     unused = [b for b in range(1, layout.bands + 1) if b not in indexes]
-    with _quiet_rasterio() as said, warnings.catch_warnings():
+    with _QuietRasterio() as said, warnings.catch_warnings():
         warnings.simplefilter("ignore", NotGeoreferencedWarning)
         with rasterio.open(path) as ds:
             data = ds.read(indexes)
@@ -183,7 +185,7 @@ def read_tiff_bands(path: str, layout: TiffLayout) -> tuple[np.ndarray, np.ndarr
     return image, alpha, notes
 
 
-class _quiet_rasterio:
+class _QuietRasterio:
     """Collect what GDAL logs through rasterio's logger (it would reach stderr through
     logging's last-resort handler) instead of letting it through; the messages as a list."""
 
