@@ -239,3 +239,12 @@ def test_cut_multiband_tiff_refused(tmp_path):
     out = tmp_path / "out"
     assert_refused(image_args(tmp_path / "cut.tif", out), tmp_path / "cut.tif", "cut short")
     assert not out.exists()
+
+
+def test_float_and_signed_tiffs_say_their_layout(tmp_path):
+    three, signed = tmp_path / "rgb_float.tif", tmp_path / "signed.tif"
+    cv2.imwrite(str(three), np.zeros((20, 30, 3), np.float32))
+    cv2.imwrite(str(signed), np.zeros((20, 30, 3), np.int16))
+    assert_refused(image_args(three, tmp_path / "o"), three, "3 bands of 32-bit floating-point samples")
+    assert_refused(image_args(signed, tmp_path / "o"), signed, "16-bit signed-integer", "unsigned 8 or 16 bit")
+    assert not (tmp_path / "o").exists()

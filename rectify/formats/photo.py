@@ -120,6 +120,8 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
     if not p.is_file():
         raise InputFileError(f"photo {path}: not a file")
     layout = tiff_layout(path)
+    if layout is not None and layout.refusal:
+        raise ImageError(f"photo {path}: {layout.refusal}")
     if layout is not None and not layout.opencv_decodes_it:
         return _read_tiff_through_gdal(path, layout, max_pixels)
     width, height, orientation, notes = _read_header(path, max_pixels, complete=True)

@@ -40,7 +40,8 @@ class TiffLayout:
 
     width, height : pixels; bands : samples per pixel; bits : bits per sample (one per
     band); unsigned : every sample an unsigned integer; photometric : tag 262; planar :
-    tag 284 (1 pixel by pixel, 2 band by band); extra : the ExtraSamples tag (0
+    tag 284 (1 pixel by pixel, 2 band by band); sample_format : tag 339 of band 1 (1
+    unsigned, 2 signed integer, 3 floating point); extra : the ExtraSamples tag (0
     unspecified, 1 associated alpha, 2 unassociated alpha); orientation : tag 274 (the
     EXIF orientation), 1 when absent; data_end : the byte just after the last strip or
     tile (0 when unknown).
@@ -53,9 +54,25 @@ class TiffLayout:
     unsigned: bool
     photometric: int
     planar: int
+    sample_format: int
     extra: tuple[int, ...]
     orientation: int
     data_end: int
+
+    @property
+    def refusal(self) -> str:
+        """Why rectify does not read this layout ('' when it may): floating-point or signed
+        integer samples (other depths are left to OpenCV and its messages)."""
+        if self.unsigned:
+            return ""
+        kind = "floating-point" if self.sample_format == 3 else "signed-integer"
+        return (
+            f"a TIFF of {self.bands} band{'s' if self.bands > 1 else ''} of {self.bits[0]}-bit {kind} samples; "
+            "floating-point photos are not supported: convert them to 8 or 16 bit per channel"
+            if self.sample_format == 3
+            else f"a TIFF of {self.bands} band{'s' if self.bands > 1 else ''} of {self.bits[0]}-bit {kind} "
+            "samples; rectify reads unsigned 8 or 16 bit per channel: convert the photo"
+        )
 
     @property
     def opencv_decodes_it(self) -> bool:
@@ -110,6 +127,7 @@ def tiff_layout(path: str) -> TiffLayout | None:
         unsigned=all(int(f) == 1 for f in tags.get(339, (1,))),
         photometric=int(tags.get(262, (1,))[0]),
         planar=int(tags.get(284, (1,))[0]),
+        sample_format=int(tags.get(339, (1,))[0]),
         extra=tuple(int(e) for e in tags.get(338, ())),
         orientation=orientation if orientation in range(1, 9) else 1,
         data_end=max(ends, default=0),
