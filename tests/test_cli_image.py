@@ -338,3 +338,22 @@ def test_staged_outputs_removes_only_the_folders_it_made(tmp_path):
     with staging.staged_outputs(tmp_path / "a" / "b", "x") as stage:
         open(os.path.join(stage, "x.tif"), "w").close()
     assert os.listdir(tmp_path / "a" / "b") == ["x.tif"]
+
+
+def test_note_too_long_for_the_shapefile_names_the_elements_file(tmp_path):
+    """The elements' shapefile cannot hold a 300-byte note: one line naming the GeoJSON it
+    came from, exit 2, no output folder."""
+    from refusal import assert_refused
+
+    from rectify.elements import Element, Elements
+    from rectify.formats.geojson import write_geojson
+
+    samples = os.path.join(os.path.dirname(DATA), "..", "samples")
+    long = tmp_path / "long.geojson"
+    write_geojson(Elements((Element("a", "L", "line", [(0, 0), (1, 1)], {"note": "x" * 300}),)), long)
+    out = tmp_path / "out"
+    args = ["--points", os.path.join(samples, "facade_points.csv"), "--camera", os.path.join(samples, "camera.json")]
+    args += ["--scale", "1:50", "--gsd", "0.02", "--elements", long, "-o", out]
+    line = assert_refused(["image", os.path.join(samples, "facade.jpg"), *args], long, "note is 300 bytes long")
+    assert str(long) in line and "shorten it" in line
+    assert not out.exists()
