@@ -248,3 +248,14 @@ def test_float_and_signed_tiffs_say_their_layout(tmp_path):
     assert_refused(image_args(three, tmp_path / "o"), three, "3 bands of 32-bit floating-point samples")
     assert_refused(image_args(signed, tmp_path / "o"), signed, "16-bit signed-integer", "unsigned 8 or 16 bit")
     assert not (tmp_path / "o").exists()
+
+
+def test_header_of_a_multiband_tiff(tmp_path):
+    """The header alone (rectify solve --image, the batch's schedule) of a 5-band TIFF: its
+    size and orientation; the size cap applies before anything is decoded."""
+    _rasterio_tiff(tmp_path / "five.tif", np.zeros((5, 30, 50), np.uint16))
+    assert read_header(tmp_path / "five.tif") == (50, 30, 1)
+    with pytest.raises(ImageError, match="megapixels"):
+        read_header(tmp_path / "five.tif", max_pixels=1000)
+    with pytest.raises(ImageError, match="megapixels"):
+        read_photo(tmp_path / "five.tif", max_pixels=1000)

@@ -119,11 +119,9 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
         raise InputFileError(f"photo {path}: no such file")
     if not p.is_file():
         raise InputFileError(f"photo {path}: not a file")
-    layout = tiff_layout(path)
-    if layout is not None and layout.refusal:
-        raise ImageError(f"photo {path}: {layout.refusal}")
-    if layout is not None and not layout.opencv_decodes_it:
-        return _read_tiff_through_gdal(path, layout, max_pixels)
+    layout = _gdal_tiff(path, max_pixels)
+    if layout is not None:
+        return _read_tiff_through_gdal(path, layout)
     width, height, orientation, notes = _read_header(path, max_pixels, complete=True)
     scale = scale if scale in _REDUCED and is_colour_jpeg(path) else 1
     image, messages = _decode(path, _REDUCED.get(scale, cv2.IMREAD_UNCHANGED))
@@ -176,30 +174,23 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
     )
 
 
-def _read_tiff_through_gdal(path: str, layout: TiffLayout, max_pixels: float) -> Photo:
-    """A TIFF whose band layout OpenCV decodes wrongly (rectify.formats.photo_tiff), with
-    the same checks as any photo: the size cap before decoding, a cut file refused."""
+def _gdal_tiff(path: str, max_pixels: float) -> TiffLayout | None:
+    """The layout of a TIFF whose bands OpenCV decodes wrongly (rectify.formats.photo_tiff),
+    its size checked against ``max_pixels``; None for any other photo. ImageError for a
+    floating-point or signed TIFF."""
+    layout = tiff_layout(path)
+    if layout is not None and layout.refusal:
+        raise ImageError(f"photo {path}: {layout.refusal}")
+    if layout is None or layout.opencv_decodes_it:
+        return None
     _check_size(path, layout.width, layout.height, max_pixels)
-    size = os.path.getsize(path)
-    if layout.data_end > size:
-        raise ImageError(
-            f"photo {path}: the image data is incomplete (image data up to byte {layout.data_end} in a file of "
-            f"{size} bytes); the file was cut short (an interrupted copy or download?): copy the photo again"
-        )
-    try:
-        with _native_stderr() as messages:
-            image, alpha, notes = read_tiff_bands(path, layout)
-    except (OSError, RuntimeError, ValueError) as err:  # rasterio's errors derive from these
-        raise ImageError(
-            f"photo {path}: a TIFF of {layout.bands} bands of {layout.bits[0]} bit that cannot be decoded "
-            f"({ascii(str(err)[:120])[1:-1]}); re-save it as an 8- or 16-bit RGB TIFF"
-        ) from None
-    h, w = image.shape[:2]
-    if (w, h) != (layout.width, layout.height):
-        raise ImageError(
-            f"photo {path}: header says {layout.width}x{layout.height} pixels but it decodes to "
-            f"{w}x{h}; re-save the photo as a plain JPEG/PNG/TIFF"
-        )
+    return layout
+
+
+def _read_tiff_through_gdal(path: str, layout: TiffLayout) -> Photo:
+    """A TIFF of :func:`_gdal_tiff` (checked as any photo: :func:`read_tiff_bands`)."""
+    with _native_stderr() as messages:
+        image, alpha, notes = read_tiff_bands(path, layout)
     return Photo(
         image=image,
         path=path,
@@ -580,4 +571,7 @@ def read_header_notes(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> tuple[int
     path = os.fspath(path)
     if not Path(path).is_file():
         raise InputFileError(f"photo {path}: no such file")
+    layout = _gdal_tiff(path, max_pixels)
+    if layout is not None:  # a layout Pillow may not know: the size from its tags
+        return layout.width, layout.height, layout.orientation, ()
     return _read_header(path, max_pixels)

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rectify.errors import ImageError
+
 _TYPE_SIZES = {1: 1, 2: 1, 3: 2, 4: 4, 5: 8, 6: 1, 7: 1, 8: 2, 9: 4, 10: 8, 11: 4, 12: 8, 13: 4, 16: 8, 17: 8, 18: 8}
 _TYPE_CODES = {1: "B", 3: "H", 4: "I", 6: "b", 8: "h", 9: "i", 13: "I", 16: "Q", 17: "q", 18: "Q"}
 _WANTED = {256, 257, 258, 262, 273, 274, 277, 279, 284, 324, 325, 338, 339}
@@ -177,8 +179,30 @@ def read_tiff_bands(path: str, layout: TiffLayout) -> tuple[np.ndarray, np.ndarr
     """(image, alpha, notes) of a TIFF whose layout OpenCV does not decode (see the module).
 
     image : (h, w) grey or (h, w, 3) BGR, uint8 or uint16 as stored; alpha : (h, w) or None.
-    Raises OSError-derived rasterio errors for data GDAL cannot decode (the caller names
-    the file)."""
+    Raises ImageError, naming the file, for image data beyond the file's end (cut short),
+    data GDAL cannot decode, or a decoded size other than the tags'."""
+    size = os.path.getsize(path)
+    if layout.data_end > size:
+        raise ImageError(
+            f"photo {path}: the image data is incomplete (image data up to byte {layout.data_end} in a file of "
+            f"{size} bytes); the file was cut short (an interrupted copy or download?): copy the photo again"
+        )
+    try:
+        image, alpha, notes = _read_bands(path, layout)
+    except (OSError, RuntimeError, ValueError) as err:  # rasterio's errors derive from these
+        raise ImageError(
+            f"photo {path}: a TIFF of {layout.bands} bands of {layout.bits[0]} bit that cannot be decoded "
+            f"({ascii(str(err)[:120])[1:-1]}); re-save it as an 8- or 16-bit RGB TIFF"
+        ) from None
+    if image.shape[:2] != (layout.height, layout.width):
+        raise ImageError(
+            f"photo {path}: header says {layout.width}x{layout.height} pixels but it decodes to "
+            f"{image.shape[1]}x{image.shape[0]}; re-save the photo as a plain JPEG/PNG/TIFF"
+        )
+    return image, alpha, notes
+
+
+def _read_bands(path: str, layout: TiffLayout) -> tuple[np.ndarray, np.ndarray | None, tuple[str, ...]]:
     import rasterio  # GDAL: loaded only for these photos (start-up time)
     from rasterio.errors import NotGeoreferencedWarning
 
