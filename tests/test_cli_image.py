@@ -343,3 +343,57 @@ def test_size_mismatch_names_the_photo_and_the_calibration_file(facade, tmp_path
     line = assert_refused(args, square, "900x900", "1200x900")
     assert f"read from {root / 'camera.json'}" in line or str(root / "camera.json") in line, line
     assert not out.exists() or not os.listdir(out)
+
+
+def test_failed_run_leaves_no_new_output_folder(tmp_path):
+    """A run that fails after -o is named (here: the JPEG decoded after the solve is cut
+    short) leaves no new folder, not even the parents it would have created; an existing
+    folder keeps exactly what it had."""
+    from refusal import assert_refused, tree_digest
+
+    samples = os.path.join(os.path.dirname(DATA), "..", "samples")
+    photo = tmp_path / "cut.jpg"
+    with open(os.path.join(samples, "facade.jpg"), "rb") as fh:
+        photo.write_bytes(fh.read()[:300_000])
+    args = ["--points", os.path.join(samples, "facade_points.csv"), "--camera", os.path.join(samples, "camera.json")]
+    args += ["--scale", "1:50", "--gsd", "0.02"]
+    out = tmp_path / "new" / "deeper" / "out"
+    assert_refused(["image", photo, *args, "-o", out], photo, "cut short")
+    assert not (tmp_path / "new").exists()
+    kept = tmp_path / "kept"
+    kept.mkdir()
+    (kept / "cut.report.json").write_text("{}")
+    before = tree_digest(kept)
+    assert_refused(["image", photo, *args, "-o", kept], photo, "cut short")
+    assert tree_digest(kept) == before and sorted(os.listdir(kept)) == ["cut.report.json"]
+
+
+def test_staged_outputs_removes_only_the_folders_it_made(tmp_path):
+    from rectify.writers import staging
+
+    with pytest.raises(RuntimeError), staging.staged_outputs(tmp_path / "a" / "b", "x") as stage:
+        open(os.path.join(stage, "x.tif"), "w").close()
+        raise RuntimeError("the run fails")
+    assert os.listdir(tmp_path) == []
+    with staging.staged_outputs(tmp_path / "a" / "b", "x") as stage:
+        open(os.path.join(stage, "x.tif"), "w").close()
+    assert os.listdir(tmp_path / "a" / "b") == ["x.tif"]
+
+
+def test_note_too_long_for_the_shapefile_names_the_elements_file(tmp_path):
+    """The elements' shapefile cannot hold a 300-byte note: one line naming the GeoJSON it
+    came from, exit 2, no output folder."""
+    from refusal import assert_refused
+
+    from rectify.elements import Element, Elements
+    from rectify.formats.geojson import write_geojson
+
+    samples = os.path.join(os.path.dirname(DATA), "..", "samples")
+    long = tmp_path / "long.geojson"
+    write_geojson(Elements((Element("a", "L", "line", [(0, 0), (1, 1)], {"note": "x" * 300}),)), long)
+    out = tmp_path / "out"
+    args = ["--points", os.path.join(samples, "facade_points.csv"), "--camera", os.path.join(samples, "camera.json")]
+    args += ["--scale", "1:50", "--gsd", "0.02", "--elements", long, "-o", out]
+    line = assert_refused(["image", os.path.join(samples, "facade.jpg"), *args], long, "note is 300 bytes long")
+    assert str(long) in line and "shorten it" in line
+    assert not out.exists()

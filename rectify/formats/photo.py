@@ -17,7 +17,9 @@ photo single-band (a third of the memory, and the rectified raster stays grey), 
 16 bit, never applies the EXIF orientation (OpenCV applies it only for flags other
 than UNCHANGED), and exposes an alpha band instead of silently compositing it. A
 4-band photo is split into BGR and :attr:`Photo.alpha`; a 2-band (grey + alpha) one
-likewise.
+likewise. A TIFF whose band layout OpenCV decodes wrongly or not at all (5 bands and more,
+2 or 4 bands of 16 bit ...) is read through GDAL instead: bands 1-3 as RGB, an alpha band
+only as its ExtraSamples tag says (:mod:`rectify.formats.photo_tiff`).
 
 Untrusted input (the app may run on a shared server): the header is read first with
 Pillow, which is lazy, and an image with more than ``max_pixels`` pixels is refused
@@ -42,6 +44,7 @@ import cv2
 import numpy as np
 
 from rectify.errors import ImageError, InputFileError, PointsError, RectifyError
+from rectify.formats.photo_tiff import TiffLayout, read_tiff_bands, tiff_layout
 
 #: Largest photo (pixels) decoded by default: 250 MP is beyond any current camera
 #: (a 150 MP medium-format sensor fits) yet far below a decompression bomb.
@@ -116,6 +119,9 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
         raise InputFileError(f"photo {path}: no such file")
     if not p.is_file():
         raise InputFileError(f"photo {path}: not a file")
+    layout = _gdal_tiff(path, max_pixels)
+    if layout is not None:
+        return _read_tiff_through_gdal(path, layout)
     width, height, orientation, notes = _read_header(path, max_pixels, complete=True)
     scale = scale if scale in _REDUCED and is_colour_jpeg(path) else 1
     image, messages = _decode(path, _REDUCED.get(scale, cv2.IMREAD_UNCHANGED))
@@ -165,6 +171,35 @@ def read_photo(path, max_pixels: float = DEFAULT_MAX_PIXELS, scale: int = 1) -> 
         alpha=alpha,
         notes=notes,
         scale=scale,
+    )
+
+
+def _gdal_tiff(path: str, max_pixels: float) -> TiffLayout | None:
+    """The layout of a TIFF whose bands OpenCV decodes wrongly (rectify.formats.photo_tiff),
+    its size checked against ``max_pixels``; None for any other photo. ImageError for a
+    floating-point or signed TIFF."""
+    layout = tiff_layout(path)
+    if layout is not None and layout.refusal:
+        raise ImageError(f"photo {path}: {layout.refusal}")
+    if layout is None or layout.opencv_decodes_it:
+        return None
+    check_image_size(path, layout.width, layout.height, max_pixels)
+    return layout
+
+
+def _read_tiff_through_gdal(path: str, layout: TiffLayout) -> Photo:
+    """A TIFF of :func:`_gdal_tiff` (checked as any photo: :func:`read_tiff_bands`)."""
+    with _native_stderr() as messages:
+        image, alpha, notes = read_tiff_bands(path, layout)
+    return Photo(
+        image=image,
+        path=path,
+        width=layout.width,
+        height=layout.height,
+        exif_orientation=layout.orientation,
+        dtype=image.dtype,
+        alpha=alpha,
+        notes=notes + tuple(f"decoding: {m}" for m in messages),
     )
 
 
@@ -540,4 +575,7 @@ def read_header_notes(path, max_pixels: float = DEFAULT_MAX_PIXELS) -> tuple[int
     path = os.fspath(path)
     if not Path(path).is_file():
         raise InputFileError(f"photo {path}: no such file")
+    layout = _gdal_tiff(path, max_pixels)
+    if layout is not None:  # a layout Pillow may not know: the size from its tags
+        return layout.width, layout.height, layout.orientation, ()
     return _read_header(path, max_pixels)
