@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import logging
 import os
 import re
 import sys
@@ -280,11 +281,15 @@ def _read_header(path: str, max_pixels: float, complete: bool = False) -> tuple[
     """
     from PIL import Image, UnidentifiedImageError  # Pillow loads only when a header is read (start-up time)
 
+    pil_log = logging.getLogger("PIL")
     with _PIL_LOCK:
-        saved = Image.MAX_IMAGE_PIXELS
+        saved, saved_level = Image.MAX_IMAGE_PIXELS, pil_log.level
         # Pillow's own bomb check (raises above 2 x MAX_IMAGE_PIXELS) would fire on
         # legitimate large photos and with its own message: we check ourselves below.
         Image.MAX_IMAGE_PIXELS = None
+        # Its TIFF plugin logs what it cannot decode (on stderr, without logging set up);
+        # the exception that follows says it in one line.
+        pil_log.setLevel(logging.CRITICAL)
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -304,6 +309,7 @@ def _read_header(path: str, max_pixels: float, complete: bool = False) -> tuple[
             raise ImageError(f"photo {path}: the image header is corrupt ({type(exc).__name__}: {exc})") from None
         finally:
             Image.MAX_IMAGE_PIXELS = saved
+            pil_log.setLevel(saved_level)
     notes = tuple(
         dict.fromkeys(
             f"reading the header: {w.message}"
