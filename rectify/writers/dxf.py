@@ -16,6 +16,9 @@ What :func:`write_facade_dxf` draws, in facade coordinates (X right, Y up; docs/
   points dropped as blunders ("id (dropped)"), the same symbols plus a cross, in red;
   ``CHECK``: check points as a POINT, a diamond and the id. Points over tolerance are
   drawn in orange.
+- Above :data:`~rectify.writers.shown_points.POINT_CAP` points only the largest residuals and the
+  flagged points are drawn, and a line under the scale bar says so (every point stays in the
+  JSON report and the CSV).
 - ``RESIDUALS``: one LINE per point from (X, Y) to (X + k vX, Y + k vY), v = fitted -
   surveyed, and a legend stating k (automatic: a "nice" 1/2/5 x 10^n so that the
   largest vector is drawn about 5 % of the facade size).
@@ -76,6 +79,7 @@ from rectify.formats.report_json import Report
 from rectify.grid import OutputGrid
 from rectify.settings import DxfVersion
 from rectify.writers.numbers import millimetres
+from rectify.writers.shown_points import cap_note, shown_points
 
 _LAYER_COLOURS = {
     LAYER_IMAGE: 7,
@@ -196,7 +200,7 @@ def _draw_points(sheet: _Sheet, points, k: float) -> None:
 _mm = functools.partial(millimetres, unit=" mm")
 
 
-def _draw_frame(sheet: _Sheet, report: Report, grid, facade: str, k: float, image_note: str | None):
+def _draw_frame(sheet: _Sheet, report: Report, grid, facade: str, k: float, image_note: str | None, cap: str = ""):
     x0, y0, x1, y1 = grid.extent
     mpm = sheet.mpm
     sheet.rect(x0, y0, x1, y1, LAYER_FRAME)
@@ -234,6 +238,9 @@ def _draw_frame(sheet: _Sheet, report: Report, grid, facade: str, k: float, imag
     if image_note:
         y -= 4.0 * mpm
         sheet.text(image_note, x0, y, LAYER_FRAME, _LABEL_MM, align="TOP_LEFT")
+    if cap:  # more points than are drawn one by one: say which are
+        y -= 4.0 * mpm
+        sheet.text(cap, x0, y, LAYER_FRAME, _LABEL_MM, align="TOP_LEFT")
     top = y - 6.0 * mpm
     # Title block, right-aligned with the extent.
     den = report.scale_denominator
@@ -384,8 +391,9 @@ def build_facade_dxf(
         _add_image(sheet, grid, image_path, dxf_path, absolute_image_path, units)
     else:
         note = "No image underlay (no PNG or JPEG of the raster was given)"
-    _draw_points(sheet, points, k)
-    bounds = _draw_frame(sheet, report, grid, facade, k, note)
+    shown = shown_points(points)
+    _draw_points(sheet, shown.points, k)
+    bounds = _draw_frame(sheet, report, grid, facade, k, note, cap_note(shown))
     if elements is not None and len(elements):
         _draw_elements(sheet, elements)
         _draw_relief_flags(sheet, report, elements)

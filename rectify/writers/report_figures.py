@@ -32,6 +32,7 @@ from rectify.writers.report_svg import nice_floor as _nice_floor
 from rectify.writers.report_svg import point_marker as _marker
 from rectify.writers.report_svg import report_points as _points
 from rectify.writers.report_svg import ticks as _ticks
+from rectify.writers.shown_points import cap_note, shown_points
 
 #: The largest residual vector is drawn about this share of the photo width.
 VECTOR_SHARE = 0.08
@@ -109,7 +110,11 @@ def photo_section(report: dict, photo, camera) -> str:
     else:
         parts.append(f'<rect x="-0.5" y="-0.5" width="{W_img}" height="{H_img}" fill="#d9dde3"/>')
     vecs, marks, labels = [], [], []
+    shown = shown_points(pts)
+    drawn = {id(p) for p in shown.points}
     for i, p in enumerate(pts):
+        if id(p) not in drawn:
+            continue
         x, y = uv[i]
         if not (math.isfinite(x) and math.isfinite(y)):
             x = y = -1e6  # keep one vector per point even when a position is missing
@@ -166,11 +171,58 @@ def photo_section(report: dict, photo, camera) -> str:
         f"Residual vectors (computed &minus; given facade position) start at the marked pixel, {how}, "
         f"and are <b>exaggerated &times;{k:g}</b>.{biggest}"
         + ("" if photo is not None else " The photo was not available: points on a blank frame.")
+        + (f" {esc(cap_note(shown))}" if shown.capped else "")
     )
+    density = _density_figure(uv, np.array([p.residual_m for p in pts], float), W_img, H_img) if shown.capped else ""
     return (
         f'<section id="photo"><h2>Photo, points and residual vectors</h2><figure>{"".join(parts)}'
-        f"<figcaption>{caption}</figcaption></figure></section>"
+        f"<figcaption>{caption}</figcaption></figure>{density}</section>"
     )
+
+
+#: Cells across the photo of the density pictures drawn above the point cap.
+DENSITY_CELLS = 64
+
+
+def _cells_png(values: np.ndarray, lo: float, hi: float) -> str:
+    """A (rows, cols) grid of values as a PNG data URI on the sequential ramp; NaN transparent."""
+    ok = np.isfinite(values)
+    t = np.clip((np.where(ok, values, lo) - lo) / ((hi - lo) or 1.0), 0, 1)
+    rgb = _ramp(t, _RAMP_SEQ)
+    bgra = np.dstack([rgb[..., ::-1], np.where(ok, 255, 0).astype(np.uint8)])
+    return _data_uri(np.ascontiguousarray(bgra), "png")
+
+
+def _density_figure(uv: np.ndarray, res_m: np.ndarray, w: int, h: int) -> str:
+    """Two pictures over the photo frame, for the points not drawn one by one: the number of
+    points per cell and the median residual |v| (mm) of each cell's points."""
+    cols = DENSITY_CELLS
+    rows = max(1, round(cols * h / w))
+    ok = np.isfinite(uv).all(axis=1) & np.isfinite(res_m)
+    u, v, r = uv[ok, 0], uv[ok, 1], res_m[ok] * 1000
+    ci = np.clip((u / w * cols).astype(int), 0, cols - 1)
+    ri = np.clip((v / h * rows).astype(int), 0, rows - 1)
+    cell = ri * cols + ci
+    count = np.bincount(cell, minlength=rows * cols).astype(float)
+    median = np.full(rows * cols, np.nan)
+    order = np.argsort(cell, kind="stable")
+    starts = np.searchsorted(cell[order], np.arange(rows * cols))
+    ends = np.append(starts[1:], len(order))
+    for j in np.flatnonzero(count):
+        median[j] = float(np.median(r[order[starts[j] : ends[j]]]))
+    count[count == 0] = np.nan
+    figs = []
+    for name, grid, unit in (("points per cell", count, "points"), ("median |v| per cell", median, "mm")):
+        grid = grid.reshape(rows, cols)
+        lo, hi = (float(np.nanmin(grid)), float(np.nanmax(grid))) if np.isfinite(grid).any() else (0.0, 1.0)
+        figs.append(
+            f'<figure class="density"><svg viewBox="0 0 {w} {h}" xmlns="http://www.w3.org/2000/svg" role="img" '
+            f'aria-label="{name}"><rect width="{w}" height="{h}" fill="#d9dde3"/><image href="{_cells_png(grid, lo, hi)}" '
+            f'width="{w}" height="{h}" preserveAspectRatio="none" style="image-rendering:pixelated"/></svg>'
+            f"<figcaption>{name.capitalize()} ({cols} &times; {rows} cells over the photo): "
+            f"{_fmt_tick(lo)} (dark) to {_fmt_tick(hi)} {unit} (yellow); grey: no point.</figcaption></figure>"
+        )
+    return f'<div class="gsdrow" id="density">{"".join(figs)}</div>'
 
 
 def _display_size(w: int, h: int, max_w: float = 950, max_h: float = 620) -> tuple[float, float]:
@@ -205,11 +257,12 @@ def rectified_section(report: dict, rectified) -> str:
     w, h = _display_size(small.shape[1], small.shape[0])
     extent = _extent_of(report, rectified)
     overlay = ""
+    shown = shown_points(_points(report))
     if extent is not None:
         x0, y0, x1, y1 = extent
         ml, mt = 58, 8
         items = []
-        for p in _points(report):
+        for p in shown.points:
             X, Y = p.X, p.Y
             if _finite(X) and _finite(Y) and x0 <= X <= x1 and y0 <= Y <= y1:
                 px, py = ml + (X - x0) / (x1 - x0) * w, mt + (y1 - Y) / (y1 - y0) * h
@@ -235,7 +288,7 @@ def rectified_section(report: dict, rectified) -> str:
             else ""
         )
         + ". Facade-up is up; grey: no photo (transparent in the GeoTIFF and PNG). Symbols: the given "
-        "positions of the control and check points."
+        "positions of the control and check points." + (f" {esc(cap_note(shown))}" if shown.capped else "")
     )
     return head + f"<figure>{svg}<figcaption>{cap}</figcaption></figure></section>"
 

@@ -33,6 +33,7 @@ from rectify.writers.report_svg import esc
 from rectify.writers.report_svg import finite as _finite
 from rectify.writers.report_svg import report_points as _points
 from rectify.writers.report_svg import residual_chart as _residual_chart
+from rectify.writers.shown_points import cap_note, shown_points
 
 
 # ---------------------------------------------------------------------------- sections
@@ -170,7 +171,8 @@ def _table(head: list[str], rows: list[list[str]], classes: list[str] | None = N
 
 def _points_table(report: dict) -> str:
     rows, classes = [], []
-    pts = _points(report)
+    shown = shown_points(_points(report))
+    pts = shown.points
     by_photo = any(p.photo is not None for p in pts)  # a mosaic: say which photo each point is on
     mm = functools.partial(millimetres, digits=2, missing="&mdash;")
     for p in pts:
@@ -194,6 +196,7 @@ def _points_table(report: dict) -> str:
         classes.append("fail" if p.verdict == "fail" else "")
     out = [
         '<section id="points"><h2>Points</h2>',
+        f'<p class="note" id="points-cap">{esc(cap_note(shown))}</p>' if shown.capped else "",
         _table(
             ["id"]
             + (["photo"] if by_photo else [])

@@ -16,6 +16,7 @@ from typing import TypeGuard
 import numpy as np
 
 from rectify.formats.report_json import report_points as point_records
+from rectify.writers.shown_points import cap_note, shown_points
 
 NICE = (1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 C_CONTROL, C_CHECK, C_PASS, C_FAIL = "#1d4ed8", "#c2410c", "#15803d", "#dc2626"
@@ -163,8 +164,10 @@ def framed_image(
 # ---------------------------------------------------------------------------- charts (report sections)
 def residual_chart(report: dict) -> str:
     """Section ``residuals``: |v| per point (mm) as bars against the tolerance line, with
-    the leave-one-out residuals and outliers marked."""
-    pts = report_points(report)
+    the leave-one-out residuals and outliers marked; above the cap, only the points
+    :func:`~rectify.writers.shown_points.shown_points` keeps, with the cap stated."""
+    shown = shown_points(report_points(report))
+    pts = shown.points
     tol = report.get("tolerance_m")
     if not pts:
         return '<section id="residuals"><h2>Residuals</h2><p>No points.</p></section>'
@@ -218,7 +221,8 @@ def residual_chart(report: dict) -> str:
     )
     return (
         f'<section id="residuals"><h2>Residuals against the tolerance</h2><figure>{"".join(out)}'
-        f"<figcaption>{key}. Dashed line: tolerance ({esc(report.get('tolerance_rule'))}).</figcaption>"
+        f"<figcaption>{key}. Dashed line: tolerance ({esc(report.get('tolerance_rule'))})."
+        f"{' ' + esc(cap_note(shown)) if shown.capped else ''}</figcaption>"
         f"</figure></section>"
     )
 

@@ -53,6 +53,7 @@ from rectify.writers.sheet.layout import (
     tile_facade,
 )
 from rectify.writers.sheet.points import draw_points_pages
+from rectify.writers.shown_points import shown_points
 
 JPEG_QUALITY = 92
 
@@ -106,7 +107,7 @@ def write_sheet_pdf(
     (None: no picture). jpeg : embed the image as JPEG (quality 92) instead of lossless.
     """
     tiling = tile_facade(grid.extent, scale, paper, orientation)
-    points = sheet_points(report)
+    points = shown_points(sheet_points(report)).points  # the largest |v| is among them: the same k
     k = exaggeration or residual_exaggeration(max((finite(p.residual_m) or 0.0 for p in points), default=0.0), scale)
     fields = title_fields(report)
     sheet_name = paper_name or f"{tiling.frame.width:g} x {tiling.frame.height:g} mm"

@@ -3,7 +3,8 @@
 Same paper as the drawing sheets, paper millimetres (the canvas is scaled by
 :func:`rectify.writers.sheet.draw.start_page`). The table runs on over more pages when it
 is long; the GSD picture goes to the right of the table, or on its own page on a narrow
-sheet.
+sheet. Above :data:`~rectify.writers.shown_points.POINT_CAP` points the table lists the points
+the drawing shows, and says so under the figures.
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ from rectify.formats.report_json import Report
 from rectify.spatial.relief import REFERENCE_DEPTHS_M
 from rectify.writers.report_relief import allowance_image
 from rectify.writers.sheet import draw as d
-from rectify.writers.sheet.data import finite, point_flag
+from rectify.writers.sheet.data import finite, point_flag, sheet_points
 from rectify.writers.sheet.layout import Box, SheetFrame, grid_values, nice_ceil
+from rectify.writers.shown_points import cap_note, shown_points
 
 COLUMNS = (
     ("id", 24.0, "left"),
@@ -78,6 +80,14 @@ def _stat_lines(report: Report) -> list[str]:
     return out
 
 
+def _cap_lines(report: Report) -> list[str]:
+    """The cap sentence in two lines when the sheet shows fewer points than the report has
+    (:func:`rectify.writers.shown_points.shown_points`, applied by the caller too); else none."""
+    note = cap_note(shown_points(sheet_points(report)))
+    head, _, tail = note.partition("; ")
+    return [head + ";", tail] if note else []
+
+
 def _table_page(c, box: Box, rows: list[list[str]], first: int) -> int:
     """Draw rows[first:] that fit in box; return the index after the last drawn."""
     x = box.x0
@@ -117,7 +127,7 @@ def draw_points_pages(c, frame: SheetFrame, report: Report, points, gsd, *, titl
         d.rect(c, b, 0.5)
         part = f" (continued, {pages + 1})" if pages else ""
         d.text(c, f"Points, accuracy and resolution: {title}{part}", b.x0 + 5, b.y1 - 8, 3.4, bold=True)
-        stats = _stat_lines(report) if pages == 0 else []
+        stats = _stat_lines(report) + _cap_lines(report) if pages == 0 else []
         top = b.y1 - 16
         for k, s in enumerate(stats):
             d.text(c, s, b.x0 + 5, top - k * 3.6, 2.2)
