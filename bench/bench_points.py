@@ -14,7 +14,7 @@ Also prints the size of each output. Writes a Markdown table to stdout.
 
     .venv/bin/python bench/bench_points.py [--n 100000] [--cache /tmp/rectify_bench_points] [--profile image]
 
-``--profile CMD`` runs that command once more under cProfile and prints the 25 most
+``--profile CMD`` runs that command once more under cProfile and prints the 40 most
 expensive functions (cumulative time).
 """
 
@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pstats
 import subprocess
 import sys
 import tempfile
@@ -73,7 +74,8 @@ def run(argv: list[str], profile: bool = False) -> tuple[float, float, int]:
     """(wall s, peak RSS MB of this child, exit code) of ``python -m rectify argv``; the peak is the
     child's own ``ru_maxrss``, from ``os.wait4``."""
     env = {**os.environ, "PYTHONPATH": str(REPO)}
-    pre = ["-m", "cProfile", "-s", "cumulative"] if profile else []
+    prof = Path(tempfile.gettempdir()) / f"rectify_bench_points_{os.getpid()}.prof"
+    pre = ["-m", "cProfile", "-o", str(prof)] if profile else []
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         t = time.perf_counter()
         proc = subprocess.Popen([sys.executable, *pre, "-m", "rectify", *argv], env=env, stdout=out, stderr=err)
@@ -83,7 +85,8 @@ def run(argv: list[str], profile: bool = False) -> tuple[float, float, int]:
         out.seek(0)
         err.seek(0)
         if profile:
-            print("\n".join(out.read().splitlines()[:45]))
+            pstats.Stats(str(prof)).sort_stats("cumulative").print_stats(40)
+            prof.unlink()
         if rc:
             print(f"{argv[0]} exit {rc}: {err.read().strip()[-500:]}", file=sys.stderr)
     return wall, usage.ru_maxrss / 1024, rc
