@@ -30,7 +30,6 @@ from rectify.writers.report_svg import fmt_tick as _fmt_tick
 from rectify.writers.report_svg import framed_image as _framed_image
 from rectify.writers.report_svg import nice_floor as _nice_floor
 from rectify.writers.report_svg import point_marker as _marker
-from rectify.writers.report_svg import report_points as _points
 from rectify.writers.report_svg import ticks as _ticks
 from rectify.writers.shown_points import cap_note, shown_points
 
@@ -68,8 +67,9 @@ _RAMP_SEQ = [
 ]
 
 
-def photo_section(report: dict, photo, camera) -> str:
-    """The photo with points and one residual vector per point."""
+def photo_section(report: dict, points: list, photo, camera) -> str:
+    """The photo with ``points`` (:func:`~rectify.writers.report_svg.report_points` of ``report``)
+    and one residual vector per point."""
     img = report.get("image") or {}
     if img.get("width") and img.get("height"):  # raw size: the photo may be a reduced decode
         W_img, H_img = int(img["width"]), int(img["height"])
@@ -78,10 +78,10 @@ def photo_section(report: dict, photo, camera) -> str:
     else:
         W_img, H_img = int(img.get("width") or 1000), int(img.get("height") or 750)
     u = W_img / 1000.0  # drawing unit: symbols scale with the photo
-    pts = _points(report)
-    shown = (report.get("mosaic") or {}).get("primary")
-    if shown is not None:  # a mosaic: only the points measured on the photo shown here
-        pts = [p for p in pts if p.photo in (None, shown)]
+    pts = points
+    primary = (report.get("mosaic") or {}).get("primary")
+    if primary is not None:  # a mosaic: only the points measured on the photo shown here
+        pts = [p for p in pts if p.photo in (None, primary)]
     uv = np.array([p.pixel for p in pts], dtype=float).reshape(-1, 2)
     XY = np.array([(p.X, p.Y) for p in pts], dtype=float).reshape(-1, 2)
     v = np.array([p.residual for p in pts], dtype=float).reshape(-1, 2)
@@ -241,7 +241,7 @@ def _extent_of(report: dict, rectified) -> tuple | None:
     return None
 
 
-def rectified_section(report: dict, rectified) -> str:
+def rectified_section(report: dict, points: list, rectified) -> str:
     head = '<section id="rectified"><h2>Rectified facade</h2>'
     if rectified is None:
         return head + '<p class="note">No rectified image in this run (solve only).</p></section>'
@@ -257,7 +257,7 @@ def rectified_section(report: dict, rectified) -> str:
     w, h = _display_size(small.shape[1], small.shape[0])
     extent = _extent_of(report, rectified)
     overlay = ""
-    shown = shown_points(_points(report))
+    shown = shown_points(points)
     if extent is not None:
         x0, y0, x1, y1 = extent
         ml, mt = 58, 8

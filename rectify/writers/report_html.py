@@ -47,7 +47,7 @@ def _basis(report: dict, key: str, factor: float) -> str:
     return ""
 
 
-def _summary(report: dict, camera, gsd_summary) -> str:
+def _summary(report: dict, points: list, camera, gsd_summary) -> str:
     img = report.get("image") or {}
     cam = report.get("camera") or {}
     scale = report.get("scale") or {}
@@ -130,7 +130,7 @@ def _summary(report: dict, camera, gsd_summary) -> str:
             )
         )
     verdict = str(report.get("verdict", "")).lower()
-    n_fail = sum(1 for p in _points(report) if p.verdict == "fail")
+    n_fail = sum(1 for p in points if p.verdict == "fail")
     cls = "pass" if verdict == "pass" else "fail"
     if verdict == "pass":
         text = "PASS &mdash; the facade meets the tolerance"
@@ -169,9 +169,9 @@ def _table(head: list[str], rows: list[list[str]], classes: list[str] | None = N
     )
 
 
-def _points_table(report: dict) -> str:
+def _points_table(report: dict, points: list) -> str:
     rows, classes = [], []
-    shown = shown_points(_points(report))
+    shown = shown_points(points)
     pts = shown.points
     by_photo = any(p.photo is not None for p in pts)  # a mosaic: say which photo each point is on
     mm = functools.partial(millimetres, digits=2, missing="&mdash;")
@@ -307,7 +307,8 @@ def render_report_html(
     """The report page as a string (see :func:`write_report_html`)."""
     img = report.get("image") or {}
     name = title or os.path.splitext(os.path.basename(str(img.get("path") or report.get("points_file") or "")))[0]
-    photo_html = photo_section(report, photo, camera)
+    points = _points(report)  # parsed once: a report may hold 100 000 points
+    photo_html = photo_section(report, points, photo, camera)
     gsd_html, gsd_summary = gsd_section(gsd, report, None if rectified is None else rectified[1])
     nav = "".join(
         f'<a href="#{k}">{v}</a>'
@@ -332,14 +333,14 @@ def render_report_html(
             f'<header><h1>Rectification report &ndash; {esc(name)}</h1><div class="meta">rectify '
             f"{esc(report.get('rectify_version', __version__))} &middot; {esc(created)} &middot; facade plane "
             f"coordinates X right, Y up, metres</div><nav>{nav}</nav></header>",
-            _summary(report, camera, gsd_summary),
+            _summary(report, points, camera, gsd_summary),
             photo_html,
-            _residual_chart(report),
+            _residual_chart(report, points),
             _distortion(camera),
-            rectified_section(report, rectified),
+            rectified_section(report, points, rectified),
             gsd_html,
             *(h for _, _, h in extra_sections),
-            _points_table(report),
+            _points_table(report, points),
             _warnings(report),
             f"<footer>Written by rectify {esc(__version__)}. Residuals are computed &minus; given facade coordinates. "
             f"CE90 and NSSDA figures assume circular normal errors (NSSDA, FGDC-STD-007.3-1998).</footer>",

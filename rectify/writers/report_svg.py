@@ -162,11 +162,12 @@ def framed_image(
 
 
 # ---------------------------------------------------------------------------- charts (report sections)
-def residual_chart(report: dict) -> str:
+def residual_chart(report: dict, points: list) -> str:
     """Section ``residuals``: |v| per point (mm) as bars against the tolerance line, with
-    the leave-one-out residuals and outliers marked; above the cap, only the points
+    the leave-one-out residuals and outliers marked (``points``: :func:`report_points` of
+    ``report``); above the cap, only the points
     :func:`~rectify.writers.shown_points.shown_points` keeps, with the cap stated."""
-    shown = shown_points(report_points(report))
+    shown = shown_points(points)
     pts = shown.points
     tol = report.get("tolerance_m")
     if not pts:
