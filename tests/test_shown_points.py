@@ -97,6 +97,7 @@ def test_sheet_tabulates_the_shown_points_and_states_the_cap(big, tmp_path):
     want, _ = expected(big["control"] + big["check"] + big["dropped"])
     n = len(want)
     assert re.search(rf"Showing {n} of {N_CONTROL + N_CHECK + 1} points: the {CAP} largest residuals", text)
+    assert "Point density and residuals" in text and "Median |v| per cell" in text
     for pid in want:
         if pid.isalnum():
             assert re.search(rf"\b{pid}\b", text)

@@ -31,7 +31,7 @@ from rectify.writers.report_svg import framed_image as _framed_image
 from rectify.writers.report_svg import nice_floor as _nice_floor
 from rectify.writers.report_svg import point_marker as _marker
 from rectify.writers.report_svg import ticks as _ticks
-from rectify.writers.shown_points import cap_note, shown_points
+from rectify.writers.shown_points import cap_note, density_cells, shown_points
 
 #: The largest residual vector is drawn about this share of the photo width.
 VECTOR_SHARE = 0.08
@@ -197,23 +197,10 @@ def _density_figure(uv: np.ndarray, res_m: np.ndarray, w: int, h: int) -> str:
     """Two pictures over the photo frame, for the points not drawn one by one: the number of
     points per cell and the median residual |v| (mm) of each cell's points."""
     cols = DENSITY_CELLS
-    rows = max(1, round(cols * h / w))
-    ok = np.isfinite(uv).all(axis=1) & np.isfinite(res_m)
-    u, v, r = uv[ok, 0], uv[ok, 1], res_m[ok] * 1000
-    ci = np.clip((u / w * cols).astype(int), 0, cols - 1)
-    ri = np.clip((v / h * rows).astype(int), 0, rows - 1)
-    cell = ri * cols + ci
-    count = np.bincount(cell, minlength=rows * cols).astype(float)
-    median = np.full(rows * cols, np.nan)
-    order = np.argsort(cell, kind="stable")
-    starts = np.searchsorted(cell[order], np.arange(rows * cols))
-    ends = np.append(starts[1:], len(order))
-    for j in np.flatnonzero(count):
-        median[j] = float(np.median(r[order[starts[j] : ends[j]]]))
-    count[count == 0] = np.nan
+    count, median = density_cells(uv, res_m * 1000, (-0.5, -0.5, w - 0.5, h - 0.5), cols)  # row 0 at the top
+    rows = count.shape[0]
     figs = []
     for name, grid, unit in (("points per cell", count, "points"), ("median |v| per cell", median, "mm")):
-        grid = grid.reshape(rows, cols)
         lo, hi = (float(np.nanmin(grid)), float(np.nanmax(grid))) if np.isfinite(grid).any() else (0.0, 1.0)
         figs.append(
             f'<figure class="density"><svg viewBox="0 0 {w} {h}" xmlns="http://www.w3.org/2000/svg" role="img" '

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 #: The most points drawn and tabulated one by one, beyond the flagged ones (see the module).
 POINT_CAP = 500
 
@@ -56,6 +58,32 @@ def shown_points(points, cap: int | None = None) -> ShownPoints:
     keep = set(order[:cap]) | {i for i, p in enumerate(points) if _flagged(p)}
     failing = sum(1 for p in points if getattr(p, "verdict", None) == "fail")
     return ShownPoints([p for i, p in enumerate(points) if i in keep], len(points), cap, failing)
+
+
+def density_cells(xy: np.ndarray, values: np.ndarray, extent, cols: int) -> tuple[np.ndarray, np.ndarray]:
+    """Points per cell and the median of ``values`` per cell, on a grid of ``cols`` cells across
+    ``extent`` (x0, y0, x1, y1) and as many rows as keep the cells square.
+
+    xy : (N, 2) positions in the extent's units; values : (N,) (e.g. |v| in mm); rows and
+    points outside the extent or not finite are left out.
+    returns (count, median), each (rows, cols) float, row 0 at y0, NaN where a cell has no point.
+    """
+    x0, y0, x1, y1 = (float(v) for v in extent)
+    rows = max(1, round(cols * (y1 - y0) / (x1 - x0)))
+    xy, values = np.asarray(xy, float).reshape(-1, 2), np.asarray(values, float).reshape(-1)
+    ok = np.isfinite(xy).all(axis=1) & np.isfinite(values)
+    ok &= (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+    ci = np.clip(((xy[ok, 0] - x0) / (x1 - x0) * cols).astype(int), 0, cols - 1)
+    ri = np.clip(((xy[ok, 1] - y0) / (y1 - y0) * rows).astype(int), 0, rows - 1)
+    cell, vals = ri * cols + ci, values[ok]
+    count = np.bincount(cell, minlength=rows * cols).astype(float)
+    median = np.full(rows * cols, np.nan)
+    order = np.argsort(cell, kind="stable")
+    starts = np.searchsorted(cell[order], np.arange(rows * cols + 1))
+    for j in np.flatnonzero(count):
+        median[j] = float(np.median(vals[order[starts[j] : starts[j + 1]]]))
+    count[count == 0] = np.nan
+    return count.reshape(rows, cols), median.reshape(rows, cols)
 
 
 def _count(n: int) -> str:

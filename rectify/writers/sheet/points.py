@@ -18,7 +18,7 @@ from rectify.writers.report_relief import allowance_image
 from rectify.writers.sheet import draw as d
 from rectify.writers.sheet.data import finite, point_flag, sheet_points
 from rectify.writers.sheet.layout import Box, SheetFrame, grid_values, nice_ceil
-from rectify.writers.shown_points import cap_note, shown_points
+from rectify.writers.shown_points import cap_note, density_cells, shown_points
 
 COLUMNS = (
     ("id", 24.0, "left"),
@@ -154,7 +154,62 @@ def draw_points_pages(c, frame: SheetFrame, report: Report, points, gsd, *, titl
         relief_picture(c, Box(b.x0 + 5, b.y0 + 6, b.x1 - 5, b.y1 - 16), relief, points)
         c.showPage()
         pages += 1
-    return pages
+    return pages + _density_page(c, frame, report, title)
+
+
+#: Cells across the facade of the density pictures drawn above the point cap.
+DENSITY_CELLS = 64
+
+
+def _density_page(c, frame: SheetFrame, report: Report, title: str) -> int:
+    """Above the point cap, a page with the density of all points over the facade and the
+    median |v| per cell (the points not drawn one by one); returns the pages drawn (0 or 1)."""
+    pts = sheet_points(report)
+    if not shown_points(pts).capped:
+        return 0
+    xy = np.array([(p.X, p.Y) for p in pts], float)
+    res = np.array([np.nan if finite(p.residual_m) is None else p.residual_m * 1000 for p in pts], float)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = np.where(hi - lo > 0, 0.0, 0.5)  # a line of points still gets an area
+    extent = (lo[0] - pad[0], lo[1] - pad[1], hi[0] + pad[0], hi[1] + pad[1])
+    count, median = density_cells(xy, res, extent, DENSITY_CELLS)
+    b = frame.border
+    d.start_page(c)
+    d.rect(c, b, 0.5)
+    d.text(c, f"Point density and residuals: {title}", b.x0 + 5, b.y1 - 8, 3.4, bold=True)
+    d.text(c, cap_note(shown_points(pts)), b.x0 + 5, b.y1 - 13, 2.2)
+    mid = (b.x0 + b.x1) / 2
+    _cells_picture(c, Box(b.x0 + 12, b.y0 + 10, mid - 6, b.y1 - 20), count, extent, "points per cell", "points")
+    _cells_picture(c, Box(mid + 10, b.y0 + 10, b.x1 - 6, b.y1 - 20), median, extent, "median |v| per cell", "mm")
+    c.showPage()
+    return 1
+
+
+def _cells_picture(c, box: Box, cells: np.ndarray, extent, name: str, unit: str) -> None:
+    """``cells`` (rows, cols; row 0 at Y0, NaN: no point) as a small image over ``extent`` metres
+    on the sequential ramp, with metre ticks and its range."""
+    from reportlab.lib.utils import ImageReader  # reportlab, ~0.1 s to import: only when drawn (start-up)
+
+    X0, Y0, X1, Y1 = extent
+    k = min(box.w / (X1 - X0), (box.h - 12) / (Y1 - Y0))
+    ox, oy = box.x0, box.y1 - 6 - (Y1 - Y0) * k
+
+    def p(X, Y):
+        return ox + (X - X0) * k, oy + (Y - Y0) * k
+
+    seen = np.isfinite(cells)
+    lo, hi = (float(np.nanmin(cells)), float(np.nanmax(cells))) if seen.any() else (0.0, 1.0)
+    ramp = np.array([d.colour_ramp(x) for x in np.linspace(0, 1, 256)]) * 255
+    t = np.clip((np.where(seen, cells, lo) - lo) / ((hi - lo) or 1.0), 0, 1)
+    rgb = np.full(cells.shape + (3,), 217, np.uint8)
+    rgb[seen] = np.round(ramp[np.round(t[seen] * 255).astype(int)]).astype(np.uint8)
+    a, b = p(X0, Y0), p(X1, Y1)
+    c.drawImage(
+        ImageReader(Image.fromarray(np.ascontiguousarray(rgb[::-1]), "RGB")), a[0], a[1], b[0] - a[0], b[1] - a[1]
+    )
+    _axes(c, p, extent, k)
+    d.text(c, f"{name[0].upper()}{name[1:]}", box.x0, box.y1 - 3, 2.6, bold=True)
+    d.text(c, f"{lo:.3g} (green) to {hi:.3g} {unit} (red); grey: no point", a[0], a[1] - 8, 2.0)
 
 
 def _axes(c, p, extent, k: float) -> None:
