@@ -30,8 +30,8 @@ from rectify.writers.report_svg import fmt_tick as _fmt_tick
 from rectify.writers.report_svg import framed_image as _framed_image
 from rectify.writers.report_svg import nice_floor as _nice_floor
 from rectify.writers.report_svg import point_marker as _marker
-from rectify.writers.report_svg import report_points as _points
 from rectify.writers.report_svg import ticks as _ticks
+from rectify.writers.shown_points import cap_note, density_cells, shown_points
 
 #: The largest residual vector is drawn about this share of the photo width.
 VECTOR_SHARE = 0.08
@@ -67,8 +67,9 @@ _RAMP_SEQ = [
 ]
 
 
-def photo_section(report: dict, photo, camera) -> str:
-    """The photo with points and one residual vector per point."""
+def photo_section(report: dict, points: list, photo, camera) -> str:
+    """The photo with ``points`` (:func:`~rectify.writers.report_svg.report_points` of ``report``)
+    and one residual vector per point."""
     img = report.get("image") or {}
     if img.get("width") and img.get("height"):  # raw size: the photo may be a reduced decode
         W_img, H_img = int(img["width"]), int(img["height"])
@@ -77,10 +78,10 @@ def photo_section(report: dict, photo, camera) -> str:
     else:
         W_img, H_img = int(img.get("width") or 1000), int(img.get("height") or 750)
     u = W_img / 1000.0  # drawing unit: symbols scale with the photo
-    pts = _points(report)
-    shown = (report.get("mosaic") or {}).get("primary")
-    if shown is not None:  # a mosaic: only the points measured on the photo shown here
-        pts = [p for p in pts if p.photo in (None, shown)]
+    pts = points
+    primary = (report.get("mosaic") or {}).get("primary")
+    if primary is not None:  # a mosaic: only the points measured on the photo shown here
+        pts = [p for p in pts if p.photo in (None, primary)]
     uv = np.array([p.pixel for p in pts], dtype=float).reshape(-1, 2)
     XY = np.array([(p.X, p.Y) for p in pts], dtype=float).reshape(-1, 2)
     v = np.array([p.residual for p in pts], dtype=float).reshape(-1, 2)
@@ -109,7 +110,11 @@ def photo_section(report: dict, photo, camera) -> str:
     else:
         parts.append(f'<rect x="-0.5" y="-0.5" width="{W_img}" height="{H_img}" fill="#d9dde3"/>')
     vecs, marks, labels = [], [], []
+    shown = shown_points(pts)
+    drawn = {id(p) for p in shown.points}
     for i, p in enumerate(pts):
+        if id(p) not in drawn:
+            continue
         x, y = uv[i]
         if not (math.isfinite(x) and math.isfinite(y)):
             x = y = -1e6  # keep one vector per point even when a position is missing
@@ -166,11 +171,45 @@ def photo_section(report: dict, photo, camera) -> str:
         f"Residual vectors (computed &minus; given facade position) start at the marked pixel, {how}, "
         f"and are <b>exaggerated &times;{k:g}</b>.{biggest}"
         + ("" if photo is not None else " The photo was not available: points on a blank frame.")
+        + (f" {esc(cap_note(shown))}" if shown.capped else "")
     )
+    density = _density_figure(uv, np.array([p.residual_m for p in pts], float), W_img, H_img) if shown.capped else ""
     return (
         f'<section id="photo"><h2>Photo, points and residual vectors</h2><figure>{"".join(parts)}'
-        f"<figcaption>{caption}</figcaption></figure></section>"
+        f"<figcaption>{caption}</figcaption></figure>{density}</section>"
     )
+
+
+#: Cells across the photo of the density pictures drawn above the point cap.
+DENSITY_CELLS = 64
+
+
+def _cells_png(values: np.ndarray, lo: float, hi: float) -> str:
+    """A (rows, cols) grid of values as a PNG data URI on the sequential ramp; NaN transparent."""
+    ok = np.isfinite(values)
+    t = np.clip((np.where(ok, values, lo) - lo) / ((hi - lo) or 1.0), 0, 1)
+    rgb = _ramp(t, _RAMP_SEQ)
+    bgra = np.dstack([rgb[..., ::-1], np.where(ok, 255, 0).astype(np.uint8)])
+    return _data_uri(np.ascontiguousarray(bgra), "png")
+
+
+def _density_figure(uv: np.ndarray, res_m: np.ndarray, w: int, h: int) -> str:
+    """Two pictures over the photo frame, for the points not drawn one by one: the number of
+    points per cell and the median residual |v| (mm) of each cell's points."""
+    cols = DENSITY_CELLS
+    count, median = density_cells(uv, res_m * 1000, (-0.5, -0.5, w - 0.5, h - 0.5), cols)  # row 0 at the top
+    rows = count.shape[0]
+    figs = []
+    for name, grid, unit in (("points per cell", count, "points"), ("median |v| per cell", median, "mm")):
+        lo, hi = (float(np.nanmin(grid)), float(np.nanmax(grid))) if np.isfinite(grid).any() else (0.0, 1.0)
+        figs.append(
+            f'<figure class="density"><svg viewBox="0 0 {w} {h}" xmlns="http://www.w3.org/2000/svg" role="img" '
+            f'aria-label="{name}"><rect width="{w}" height="{h}" fill="#d9dde3"/><image href="{_cells_png(grid, lo, hi)}" '
+            f'width="{w}" height="{h}" preserveAspectRatio="none" style="image-rendering:pixelated"/></svg>'
+            f"<figcaption>{name.capitalize()} ({cols} &times; {rows} cells over the photo): "
+            f"{_fmt_tick(lo)} (dark) to {_fmt_tick(hi)} {unit} (yellow); grey: no point.</figcaption></figure>"
+        )
+    return f'<div class="gsdrow" id="density">{"".join(figs)}</div>'
 
 
 def _display_size(w: int, h: int, max_w: float = 950, max_h: float = 620) -> tuple[float, float]:
@@ -189,7 +228,7 @@ def _extent_of(report: dict, rectified) -> tuple | None:
     return None
 
 
-def rectified_section(report: dict, rectified) -> str:
+def rectified_section(report: dict, points: list, rectified) -> str:
     head = '<section id="rectified"><h2>Rectified facade</h2>'
     if rectified is None:
         return head + '<p class="note">No rectified image in this run (solve only).</p></section>'
@@ -205,11 +244,12 @@ def rectified_section(report: dict, rectified) -> str:
     w, h = _display_size(small.shape[1], small.shape[0])
     extent = _extent_of(report, rectified)
     overlay = ""
+    shown = shown_points(points)
     if extent is not None:
         x0, y0, x1, y1 = extent
         ml, mt = 58, 8
         items = []
-        for p in _points(report):
+        for p in shown.points:
             X, Y = p.X, p.Y
             if _finite(X) and _finite(Y) and x0 <= X <= x1 and y0 <= Y <= y1:
                 px, py = ml + (X - x0) / (x1 - x0) * w, mt + (y1 - Y) / (y1 - y0) * h
@@ -235,7 +275,7 @@ def rectified_section(report: dict, rectified) -> str:
             else ""
         )
         + ". Facade-up is up; grey: no photo (transparent in the GeoTIFF and PNG). Symbols: the given "
-        "positions of the control and check points."
+        "positions of the control and check points." + (f" {esc(cap_note(shown))}" if shown.capped else "")
     )
     return head + f"<figure>{svg}<figcaption>{cap}</figcaption></figure></section>"
 
