@@ -397,3 +397,6 @@ def test_note_too_long_for_the_shapefile_names_the_elements_file(tmp_path):
     line = assert_refused(["image", os.path.join(samples, "facade.jpg"), *args], long, "note is 300 bytes long")
     assert str(long) in line and "shorten it" in line
     assert not out.exists()
+    # checked before any work: before the photo is even looked at
+    line = assert_refused(["image", tmp_path / "no-such.jpg", *args], long, "note is 300 bytes long")
+    assert not out.exists()

@@ -26,6 +26,7 @@ from rectify.cli.output import print_solution, progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
 from rectify.formats.photo import is_colour_jpeg
+from rectify.formats.shapefile import check_shapefile
 from rectify.settings import (
     DEFAULT_FORMATS,
     Antialias,
@@ -219,6 +220,8 @@ def command(photo, out_dir, strict, **params):
     elements = None
     if params["elements_path"]:  # read first: a bad elements file fails before any work
         elements = read_elements(params["elements_path"])
+        stem = os.path.splitext(os.path.basename(photo))[0]
+        check_shapefile(elements, os.path.join(out_dir, f"{stem}_elements"))  # what products will write
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
     raster = raster_settings(**params)
