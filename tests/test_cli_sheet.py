@@ -286,7 +286,8 @@ def test_image_bomb_is_refused_before_decoding(rectified, tmp_path):
 
 
 def test_image_bomb_peak_memory(rectified, tmp_path):
-    """In a process of its own, so that its peak memory (ru_maxrss) is the refusal's alone."""
+    """In a process of its own, so that its peak memory is the refusal's alone: VmHWM, not
+    ru_maxrss, which Linux carries across exec from the forking xdist worker (1.1 GB seen)."""
     bomb = bomb_png(tmp_path / "bomb.png")
     script = (
         "import resource, sys\n"
@@ -295,7 +296,11 @@ def test_image_bomb_peak_memory(rectified, tmp_path):
         "    main(sys.argv[1:])\n"
         "except SystemExit as exc:\n"
         "    code = exc.code\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, code)\n"
+        "try:\n"
+        "    peak = next(int(ln.split()[1]) for ln in open('/proc/self/status') if ln.startswith('VmHWM:'))\n"
+        "except OSError:\n"
+        "    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "print(peak, code)\n"
     )
     args = ["sheet", str(rectified / "facade.report.json"), "--image", str(bomb), "-o", str(tmp_path / "s.pdf")]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
