@@ -50,16 +50,26 @@ def test_long_project_continues_on_more_pages(tmp_path):
     assert all(f"f{i:02d}/f{i:02d}.pdf" in text for i in range(80))
 
 
-def test_unchanged_cover_is_not_rewritten(tmp_path):
+def test_unchanged_cover_is_not_rewritten(tmp_path, monkeypatch):
     import os
 
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")
     path = write_cover_pdf(tmp_path / "c.pdf", project_report(3))
     first = (tmp_path / "c.pdf").read_bytes()
     os.utime(path, ns=(1_000_000_000, 1_000_000_000))
     report = project_report(3)
     report["facades"][1]["status"] = "skipped"  # up to date on a second run: same cover
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767229200")  # an hour later: only the dates differ
     write_cover_pdf(path, report)
     assert os.stat(path).st_mtime_ns == 1_000_000_000 and (tmp_path / "c.pdf").read_bytes() == first
     report["facades"][1]["verdict"] = "fail"
     write_cover_pdf(path, report)
     assert os.stat(path).st_mtime_ns != 1_000_000_000
+
+
+def test_cover_dated_at_source_date_epoch(tmp_path, monkeypatch):
+    from datetime import UTC, datetime
+
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")
+    write_cover_pdf(tmp_path / "c.pdf", project_report(3))
+    assert PdfReader(tmp_path / "c.pdf").metadata.creation_date == datetime(2026, 1, 1, tzinfo=UTC)

@@ -222,6 +222,29 @@ def test_fonts_embedded(sample_report, tmp_path):
         assert "/FontFile2" in f["/FontDescriptor"].get_object(), font
 
 
+def test_dated_now_or_at_source_date_epoch(sample_report, tmp_path, monkeypatch):
+    from datetime import UTC, datetime
+
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    sheet_from_report(sample_report, tmp_path / "now.pdf", paper="A3")
+    info = PdfReader(tmp_path / "now.pdf").metadata
+    assert abs((info.creation_date - datetime.now(UTC)).total_seconds()) < 60
+    assert info.modification_date == info.creation_date
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")  # 2026-01-01T00:00:00Z
+    sheet_from_report(sample_report, tmp_path / "epoch.pdf", paper="A3")
+    info = PdfReader(tmp_path / "epoch.pdf").metadata
+    assert info.creation_date == datetime(2026, 1, 1, tzinfo=UTC) == info.modification_date
+    assert info.creation_date.timestamp() == 1767225600
+
+
+@pytest.mark.parametrize("value", ["yesterday", "-5", "1.5e9", "17672256000000"])
+def test_malformed_source_date_epoch_stops_before_writing(sample_report, tmp_path, monkeypatch, value):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", value)
+    with pytest.raises(SettingsError, match="SOURCE_DATE_EPOCH must be whole seconds"):
+        sheet_from_report(sample_report, tmp_path / "s.pdf", paper="A3")
+    assert not (tmp_path / "s.pdf").exists()
+
+
 def test_gsd_map_recomputed_from_the_report(sample_report):
     report = json.loads(sample_report.read_text())
     gmap = report_gsd_map(report_from_dict(report), grid_from_report(report_from_dict(report)))

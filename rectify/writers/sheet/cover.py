@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 
 from reportlab.pdfgen.canvas import Canvas
 
@@ -62,9 +63,11 @@ def _row(f: dict) -> list[str]:
 def write_cover_pdf(path, project_report: dict, paper="A3", orientation: str = "landscape") -> str:
     """Write the cover sheet for ``project_report`` (rectify.report.project_report's dict).
 
-    The PDF is deterministic (reportlab's invariant mode) and an existing file with the same
-    bytes is left alone, so a second run of an unchanged project touches nothing.
+    The PDF is dated now (or ``SOURCE_DATE_EPOCH``) and otherwise deterministic (reportlab's
+    invariant mode); an existing file that differs only in its dates is left alone, so a second
+    run of an unchanged project touches nothing.
     """
+    created = d.creation_time()
     size = oriented(parse_paper(paper), orientation)
     frame = sheet_frame(*size)
     d.register_fonts()
@@ -81,6 +84,7 @@ def write_cover_pdf(path, project_report: dict, paper="A3", orientation: str = "
     )
     c.setTitle(f"{p.get('name') or 'project'}: drawing sheets")
     c.setCreator(f"rectify {__version__}")
+    d.stamp_date(c, created)
     i, page = 0, 0
     while True:
         d.start_page(c)
@@ -114,9 +118,18 @@ def write_cover_pdf(path, project_report: dict, paper="A3", orientation: str = "
     data = buf.getvalue()
     with contextlib.suppress(OSError):
         with open(path, "rb") as fh:
-            if fh.read() == data:
+            if _undated(fh.read()) == _undated(data):
                 return os.fspath(path)
     return write_bytes_atomic(path, data)
+
+
+_DATES = re.compile(rb"/(CreationDate|ModDate) \(D:[0-9]{14}[^)]*\)|/ID\s*\[<[0-9a-f]*><[0-9a-f]*>\]")
+
+
+def _undated(pdf: bytes) -> bytes:
+    """``pdf`` without its /CreationDate, /ModDate and /ID (reportlab seeds the id with
+    ``SOURCE_DATE_EPOCH`` when it is set); the information dictionary and trailer are not compressed."""
+    return _DATES.sub(b"", pdf)
 
 
 def _table(c, box: Box, rows: list[list[str]], first: int) -> int:

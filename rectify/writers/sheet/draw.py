@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import math
 import os
+from datetime import UTC, datetime
 
+from rectify.errors import SettingsError
 from rectify.writers.sheet.layout import MM_PER_PT, Box
 
 FONT, FONT_BOLD = "RectifySans", "RectifySans-Bold"
@@ -35,6 +37,34 @@ def register_fonts() -> None:
     folder = os.path.join(os.path.dirname(reportlab.__file__), "fonts")
     pdfmetrics.registerFont(TTFont(FONT, os.path.join(folder, "Vera.ttf")))
     pdfmetrics.registerFont(TTFont(FONT_BOLD, os.path.join(folder, "VeraBd.ttf")))
+
+
+def creation_time(environ=os.environ) -> datetime:
+    """The time a PDF is stamped with, in UTC: ``SOURCE_DATE_EPOCH`` (whole seconds since
+    1970-01-01 UTC, the reproducible-builds convention) when it is set, else now.
+
+    Raises SettingsError when ``SOURCE_DATE_EPOCH`` is set but is not a whole number of seconds
+    (that convention asks a build to stop rather than guess).
+    """
+    raw = environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if not raw:
+        return datetime.now(UTC)
+    if not raw.isdigit() or len(raw) > 11:
+        raise SettingsError(
+            f"SOURCE_DATE_EPOCH must be whole seconds since 1970-01-01 UTC (e.g. 1767225600), got {raw!r}; "
+            "unset it to stamp the PDF with the current time"
+        )
+    return datetime.fromtimestamp(int(raw), UTC)
+
+
+def stamp_date(c, when: datetime) -> None:
+    """Write ``when`` (aware datetime) as the /CreationDate and /ModDate of canvas ``c``'s PDF.
+
+    The canvases are made in reportlab's invariant mode (no time-seeded document id, no
+    comments), which alone would date every PDF 2000-01-01: the date is set here instead.
+    """
+    stamp = when.astimezone(UTC).strftime("D:%Y%m%d%H%M%S+00'00'")
+    c.setDateFormatter(lambda *_ymdhms: stamp)
 
 
 def start_page(c) -> None:

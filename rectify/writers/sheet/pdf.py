@@ -23,6 +23,7 @@ import math
 import os
 import tempfile
 from dataclasses import dataclass
+from datetime import datetime
 from numbers import Real
 
 import cv2
@@ -109,6 +110,7 @@ def write_sheet_pdf(
     (None: no picture). jpeg : embed the image as JPEG (quality 92) instead of lossless.
     """
     check_exaggeration(exaggeration)
+    created = d.creation_time()  # a malformed SOURCE_DATE_EPOCH stops before anything is drawn
     tiling = tile_facade(grid.extent, scale, paper, orientation)
     points = shown_points(sheet_points(report)).points  # the largest |v| is among them: the same k
     k = exaggeration or residual_exaggeration(max((finite(p.residual_m) or 0.0 for p in points), default=0.0), scale)
@@ -123,7 +125,8 @@ def write_sheet_pdf(
     a85, rl_config.useA85 = rl_config.useA85, 0
     try:
         return _write(
-            path, _Job(report, image, grid, tiling, points, k, fields, project, facade, sheet_name, gsd, jpeg, elements)
+            path,
+            _Job(report, image, grid, tiling, points, k, fields, project, facade, sheet_name, gsd, jpeg, elements, created),
         )
     finally:
         rl_config.useA85 = a85
@@ -156,6 +159,7 @@ class _Job:
     gsd: object
     jpeg: bool
     elements: object
+    created: datetime
 
 
 def _write(path, job: _Job) -> SheetResult:
@@ -175,6 +179,7 @@ def _write(path, job: _Job) -> SheetResult:
         c.setTitle(f"{job.facade or 'facade'}: rectified photo-plane at 1:{tiling.scale:g}")
         c.setAuthor(job.project or "")
         c.setCreator(f"rectify {__version__}")
+        d.stamp_date(c, job.created)
         n_pages = len(tiling.tiles)
         for tile in tiling.tiles:
             d.start_page(c)
