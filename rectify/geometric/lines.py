@@ -43,6 +43,7 @@ from rectify.camera import BrownCamera
 from rectify.errors import CameraError, DegenerateError, PointsError, SettingsError
 from rectify.formats.photo import display_matrix
 from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle
+from rectify.geometric.observations import line_observations, redundancy, scale_observations
 from rectify.homography import ProjectiveTransform, hartley_normalisation
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, check_residuals
@@ -416,14 +417,16 @@ def solve_from_lines(
         points = PointSet(pts, source=source)
     except PointsError as err:
         raise PointsError(f"{err} (scale point ids must differ from each other)") from None
-    info = _lines_info(marks, uu, det, (n_h, n_v), sigma_px, (len(samples), failed, n_samples, seed), sp_ids)
+    info = _lines_info(marks, uu, det, (n_h, n_v), sigma_px, (len(samples), failed, n_samples, seed), sp_ids, XY)
     return LineRectification(transform, points, info)
 
 
-def _lines_info(marks: _Marks, uu: np.ndarray, det: dict, counts, sigma_px: float, mc, sp_ids) -> dict:
+def _lines_info(marks: _Marks, uu: np.ndarray, det: dict, counts, sigma_px: float, mc, sp_ids, XY) -> dict:
     """The report section of a line rectification: per-line residuals, vanishing points,
-    scale residuals, the a-posteriori sigma of the marks, Monte Carlo counts, warnings.
-    counts : (n_h, n_v); mc : (samples, failed, n_samples, seed)."""
+    scale residuals, the observations with their facade residuals and the redundancy
+    (:mod:`rectify.geometric.observations`), the a-posteriori sigma of the marks, Monte Carlo
+    counts, warnings. counts : (n_h, n_v); mc : (samples, failed, n_samples, seed);
+    XY : (2 Nl + Ns, 2) facade metres of the marks."""
     lines, is_h, nl = marks.lines, marks.is_h, len(marks.lines)
     n_h, n_v = counts
     n_used, failed, n_samples, seed = mc
@@ -441,6 +444,9 @@ def _lines_info(marks: _Marks, uu: np.ndarray, det: dict, counts, sigma_px: floa
     dof = n_h + n_v - 4  # each family's vanishing point takes 2
     # a line's end point residual is (e1 - e2) / 2 of the end points' offsets: variance sigma^2 / 2
     sigma_est = float(np.sqrt(2.0 * (res**2).sum() / dof)) if dof > 0 else None
+    scale_res = det["scale_residuals_m"]
+    n_scale = len(scale_res) if marks.kind == "distance" else len(sp_ids)
+    red = redundancy(n_h, n_v, marks.kind, n_scale, marks.K is not None)
     return {
         "method": "lines",
         "calibrated": marks.K is not None,
@@ -453,7 +459,11 @@ def _lines_info(marks: _Marks, uu: np.ndarray, det: dict, counts, sigma_px: floa
             "v": float(np.sqrt(np.mean(det["residual_v_px"] ** 2))),
         },
         "orthogonality_deg": det["orthogonality_deg"],
-        "scale": {"kind": marks.kind, "ids": sp_ids, "residuals_m": det["scale_residuals_m"].tolist()},
+        "scale": {"kind": marks.kind, "ids": sp_ids, "residuals_m": scale_res.tolist()},
+        "observations": line_observations(lines, is_h, XY[: 2 * nl])
+        + scale_observations(marks.kind, marks.scale, sp_ids, marks.pairs, scale_res),
+        "redundancy": red["total"],
+        "redundancy_by": {"lines": red["lines"], "scale": red["scale"]},
         "sigma_px": float(sigma_px),
         "sigma_px_estimated": sigma_est,
         "monte_carlo": {"samples": n_used, "failed": failed, "seed": seed},
