@@ -151,3 +151,49 @@ def test_tape_distances(shot_files, tmp_path):
     for a, b in (("T19", "T05"), ("T24", "T01")):
         assert abs(np.hypot(*(ctl[a] - ctl[b])) - np.hypot(*(P[a] - P[b]))) < 0.01
     assert os.path.exists(tmp_path / "wall.jpg")
+
+
+def test_lines_table_shows_the_observations_not_the_virtual_points(shot_files, tmp_path):
+    root, ids, XY, _ = shot_files
+    a = ids.index("T19")
+    others = [ids.index(t) for t in ("T24", "T01", "T06")]
+    dist = [f"T19,{ids[k]},{float(np.hypot(*(XY[k] - XY[a])))}" for k in others]
+    r = run(
+        "image",
+        root / "wall.png",
+        "--camera",
+        root / "cam.json",
+        "--lines",
+        root / "lines.csv",
+        "--pixels",
+        root / "marks.csv",
+        *[x for d in dist for x in ("--distance", d)],
+        "--gsd",
+        0.02,
+        "--format",
+        "tif",
+        "--no-dxf",
+        "-o",
+        tmp_path,
+    )
+    assert r.exit_code == 0, r.output + r.stderr
+    rep = json.loads((tmp_path / "wall.report.json").read_text())
+    geo = rep["geometric"]
+    n_lines = len(geo["lines"])
+    lines = [o for o in geo["observations"] if o["kind"] == "line"]
+    dists = [o for o in geo["observations"] if o["kind"] == "distance"]
+    assert [o["id"] for o in lines] == [ln["id"] for ln in geo["lines"]]
+    assert [o["id"] for o in dists] == ["T19-T24", "T19-T01", "T19-T06"]
+    # 0.3 px of marking noise: every line and distance misses by a little, none exactly
+    assert all(1e-6 < abs(o["residual"]) < 0.05 for o in lines + dists), geo["observations"]
+    assert all(o["unit"] == "m" for o in lines + dists)
+    assert geo["redundancy"] == n_lines - 4 + 2 and geo["redundancy_by"] == {"lines": n_lines - 4, "scale": 2}
+    assert rep["n_control"] > 2 * n_lines  # the virtual points stay in the report's points
+    table = r.output
+    for o in lines + dists:
+        row = next(line for line in table.splitlines() if line.startswith(o["id"] + " "))
+        assert f"{o['residual'] * 1e3:.1f}" in row
+    assert "L0.1" not in table and "T19 " not in table  # no rows of virtual points
+    assert f"redundancy {geo['redundancy']} (lines {n_lines - 4}, scale 2)" in table
+    html = (tmp_path / "wall.report.html").read_text()
+    assert "Observations of the geometric fit" in html and "T19-T06" in html and "L0.1" not in html

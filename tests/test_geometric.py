@@ -472,3 +472,26 @@ def test_line_residuals_estimate_the_marking_precision():
     worst = max(rect.info["lines"], key=lambda ln: ln["residual_px"])
     assert worst["id"] == "slope"
     assert any("miss their vanishing points" in w for w in rect.info["warnings"])
+
+
+@pytest.mark.parametrize(
+    "use_camera, scale, red_scale", [(True, "distances", 1), (False, "distances", 0), (True, "rectangle", 5)]
+)
+def test_line_fit_reports_its_observations_and_redundancy(use_camera, scale, red_scale):
+    _, _, rect = line_case("strong", use_camera, scale, noise_px=1.0)
+    info = rect.info
+    n = info["n_lines"]["h"] + info["n_lines"]["v"]
+    obs = info["observations"]
+    lines = [o for o in obs if o["kind"] == "line"]
+    assert [o["id"] for o in lines] == [ln["id"] for ln in info["lines"]]
+    # 1 px of marking noise: no line comes out exactly horizontal or vertical, within a few cm over ~10 m
+    assert all(1e-6 < abs(o["residual"]) < 0.1 and o["unit"] == "m" for o in lines)
+    for o in lines:  # the offset is the angle at the line's length
+        assert o["residual"] == pytest.approx(o["length_m"] * np.sin(np.radians(o["angle_deg"])), rel=1e-9)
+    scale_obs = [o for o in obs if o["kind"] != "line"]
+    assert [o["residual"] for o in scale_obs] == pytest.approx(info["scale"]["residuals_m"])
+    if red_scale:  # an over-determined scale misses by a little
+        assert all(abs(o["residual"]) > 1e-6 for o in scale_obs)
+    assert info["redundancy_by"] == {"lines": n - 4, "scale": red_scale}
+    assert info["redundancy"] == n - 4 + red_scale
+    assert len(obs) == n + len(info["scale"]["residuals_m"]) < len(rect.points.points)  # not the virtual points

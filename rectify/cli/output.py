@@ -104,22 +104,58 @@ def point_table(r: dict) -> list[str]:
     return [summary, header] + [_ROWS[role](e) for _, role, e in worst] + [more]
 
 
+def observation_table(geo: dict) -> list[str]:
+    """The lines of the observation table of a rectification from lines (the report's
+    ``geometric`` section): each line's offset across it after rectification (and its angle),
+    each distance's rectified minus measured length, each rectangle corner's misfit."""
+    out = [f"{'id':<12} {'kind':<8} {'v mm':>7} {'deg':>7} {'len m':>7}"]
+    for o in geo["observations"]:
+        kind = f"line {o['direction']}" if o["kind"] == "line" else o["kind"]
+        deg = f"{o['angle_deg']:.3f}" if "angle_deg" in o else ""
+        length = o.get("length_m", o.get("measured_m"))
+        out.append(
+            f"{o['id']:<12} {kind:<8} {_mm(o['residual']):>7} {deg:>7} {'' if length is None else f'{length:.3f}':>7}"
+        )
+    return out
+
+
+def _print_fit(r: dict) -> None:
+    """The residual table and the fit's redundancy, sigma0 and RMSE: of the points, or for a
+    rectification from lines of its observations (its control points are virtual, exact by
+    construction) and its check points."""
+    echo = click.echo
+    geo = r.get("geometric") or {}
+    if not geo.get("observations"):
+        echo("\n".join(point_table(r)))
+        echo("")
+        echo(f"redundancy {r['redundancy']}, sigma0 {_mm(r['sigma0_m']).strip()} mm")
+        line = f"RMSE control {_mm(r['rmse_control_m']).strip()} mm"
+        if r["rmse_check_m"] is not None:
+            line += f", check {_mm(r['rmse_check_m']).strip()} mm"
+        echo(line)
+        return
+    echo("\n".join(observation_table(geo)))
+    if r["check"]:
+        echo("")
+        echo("\n".join(point_table(dict(r, control=[], dropped=[]))))
+    echo("")
+    by = geo.get("redundancy_by") or {}
+    s = geo.get("sigma_px_estimated")
+    sigma = "" if s is None else f", marking sigma {s:.2f} px (stated {geo['sigma_px']:g} px)"
+    echo(f"redundancy {geo['redundancy']} (lines {by.get('lines')}, scale {by.get('scale')}){sigma}")
+    if r["rmse_check_m"] is not None:
+        echo(f"RMSE check {_mm(r['rmse_check_m']).strip()} mm")
+
+
 def print_solution(r: dict) -> None:
-    """Print the residual table (:func:`point_table`), the statistics and the verdict of a
-    solve report."""
+    """Print the residual table (:func:`point_table`, or :func:`observation_table` for a
+    rectification from lines), the statistics and the verdict of a solve report."""
     echo = click.echo
     cam = r["camera"]
     echo(f"points  {r['points_file']}  ({r['n_control']} control, {r['n_check']} check)")
     echo(f"camera  {cam['name'] or '-'}: {cam['note']}")
     echo("")
-    echo("\n".join(point_table(r)))
-    echo("")
-    s0 = r["sigma0_m"]
-    echo(f"redundancy {r['redundancy']}, sigma0 {_mm(s0).strip()} mm")
-    line = f"RMSE control {_mm(r['rmse_control_m']).strip()} mm"
-    if r["rmse_check_m"] is not None:
-        line += f", check {_mm(r['rmse_check_m']).strip()} mm"
-    echo(line)
+    _print_fit(r)
     echo(
         f"CE90 {_mm(r['ce90_m']).strip()} mm, NSSDA 95 % {_mm(r['nssda95_m']).strip()} mm "
         f"(from {r['accuracy_from']} points, assuming circular normal errors)"

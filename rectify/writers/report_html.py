@@ -169,8 +169,41 @@ def _table(head: list[str], rows: list[list[str]], classes: list[str] | None = N
     )
 
 
+def _observations(report: dict) -> list[dict]:
+    """The real observations of a rectification from lines (``geometric.observations``), [] otherwise."""
+    return list((report.get("geometric") or {}).get("observations") or [])
+
+
+def _observations_table(report: dict) -> str:
+    """The lines and scale of a rectification from lines with their residuals on the facade, and
+    the redundancy of that fit (its control points are virtual: zero residuals by construction)."""
+    geo = report["geometric"]
+    mm = functools.partial(millimetres, digits=2, missing="&mdash;")
+    rows = [
+        [
+            esc(o.get("kind")),
+            esc(o.get("id")),
+            esc(o.get("direction") or ""),
+            mm(o.get("residual")),
+            num_html(o["angle_deg"], 3) if "angle_deg" in o else "",
+            num_html(o.get("length_m", o.get("measured_m")), 3) if ("length_m" in o or "measured_m" in o) else "",
+        ]
+        for o in geo["observations"]
+    ]
+    by = geo.get("redundancy_by") or {}
+    note = (
+        f"Redundancy of the geometric fit {esc(geo.get('redundancy'))} (lines {esc(by.get('lines'))}, scale "
+        f"{esc(by.get('scale'))}). A line's residual is the offset across it between its ends after rectification; "
+        "a distance's is its rectified minus its measured length; a corner's its distance from the fitted rectangle."
+    )
+    return f'<h3 id="observations">Observations of the geometric fit</h3><p class="note">{note}</p>' + _table(
+        ["kind", "id", "direction", "residual (mm)", "angle (&deg;)", "length (m)"], rows
+    )
+
+
 def _points_table(report: dict, points: list) -> str:
     rows, classes = [], []
+    observed = bool(_observations(report))
     shown = shown_points(points)
     pts = shown.points
     by_photo = any(p.photo is not None for p in pts)  # a mosaic: say which photo each point is on
@@ -196,6 +229,7 @@ def _points_table(report: dict, points: list) -> str:
         classes.append("fail" if p.verdict == "fail" else "")
     out = [
         '<section id="points"><h2>Points</h2>',
+        _observations_table(report) if observed else "",
         f'<p class="note" id="points-cap">{esc(cap_note(shown))}</p>' if shown.capped else "",
         _table(
             ["id"]
@@ -307,7 +341,10 @@ def render_report_html(
     """The report page as a string (see :func:`write_report_html`)."""
     img = report.get("image") or {}
     name = title or os.path.splitext(os.path.basename(str(img.get("path") or report.get("points_file") or "")))[0]
-    points = _points(report)  # parsed once: a report may hold 100 000 points
+    all_points = _points(report)  # parsed once: a report may hold 100 000 points
+    points = all_points
+    if _observations(report):  # a line fit's control points are virtual (|v| = 0 by construction): not shown
+        points = [p for p in points if p.role != "control"]
     photo_html = photo_section(report, points, photo, camera)
     gsd_html, gsd_summary = gsd_section(gsd, report, None if rectified is None else rectified[1])
     nav = "".join(
@@ -333,7 +370,7 @@ def render_report_html(
             f'<header><h1>Rectification report &ndash; {esc(name)}</h1><div class="meta">rectify '
             f"{esc(report.get('rectify_version', __version__))} &middot; {esc(created)} &middot; facade plane "
             f"coordinates X right, Y up, metres</div><nav>{nav}</nav></header>",
-            _summary(report, points, camera, gsd_summary),
+            _summary(report, all_points, camera, gsd_summary),
             photo_html,
             _residual_chart(report, points),
             _distortion(camera),

@@ -126,7 +126,22 @@ def write_sheet_pdf(
     try:
         return _write(
             path,
-            _Job(report, image, grid, tiling, points, k, fields, project, facade, sheet_name, gsd, jpeg, elements, created),
+            _Job(
+                report,
+                image,
+                grid,
+                tiling,
+                points,
+                k,
+                fields,
+                project,
+                facade,
+                sheet_name,
+                gsd,
+                jpeg,
+                elements,
+                created,
+            ),
         )
     finally:
         rl_config.useA85 = a85
