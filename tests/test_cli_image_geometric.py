@@ -195,5 +195,6 @@ def test_lines_table_shows_the_observations_not_the_virtual_points(shot_files, t
         assert f"{o['residual'] * 1e3:.1f}" in row
     assert "L0.1" not in table and "T19 " not in table  # no rows of virtual points
     assert f"redundancy {geo['redundancy']} (lines {n_lines - 4}, scale 2)" in table
+    assert f"({n_lines} lines, 3 scale, 0 check)" in table and " control," not in table
     html = (tmp_path / "wall.report.html").read_text()
     assert "Observations of the geometric fit" in html and "T19-T06" in html and "L0.1" not in html

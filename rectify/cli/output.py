@@ -152,7 +152,12 @@ def print_solution(r: dict) -> None:
     rectification from lines), the statistics and the verdict of a solve report."""
     echo = click.echo
     cam = r["camera"]
-    echo(f"points  {r['points_file']}  ({r['n_control']} control, {r['n_check']} check)")
+    obs = (r.get("geometric") or {}).get("observations")
+    if obs:  # a fit from lines: its control points are virtual, say what was observed
+        n_lines = sum(o["kind"] == "line" for o in obs)
+        echo(f"lines   {r['points_file']}  ({n_lines} lines, {len(obs) - n_lines} scale, {r['n_check']} check)")
+    else:
+        echo(f"points  {r['points_file']}  ({r['n_control']} control, {r['n_check']} check)")
     echo(f"camera  {cam['name'] or '-'}: {cam['note']}")
     echo("")
     _print_fit(r)
