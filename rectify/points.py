@@ -117,11 +117,15 @@ class PointSet:
     points : tuple[ControlPoint, ...] — unique ids
     source : str — where they came from (a file path), for messages
     plane : FacadePlane | None — the fitted facade plane when the points were given in 3D
+    plane_ids : tuple[str, ...] — the points that defined ``plane`` (control points only)
+    plane_method : str — how they were chosen: "given" (named by the user), "robust fit"
     """
 
     points: tuple[ControlPoint, ...]
     source: str = ""
     plane: FacadePlane | None = None
+    plane_ids: tuple[str, ...] = ()
+    plane_method: str = ""
 
     def __post_init__(self) -> None:
         pts = tuple(self.points)

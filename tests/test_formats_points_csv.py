@@ -269,16 +269,17 @@ def test_enh_points_get_facade_coordinates(tmp_path, inside):
     P[7] += 0.5 * normal  # a blunder 0.5 m in front of the wall, switched off
     roles = ["control"] * 6 + ["check", "off"]
     ps = read_points(write(tmp_path, enh_csv(P, uv, roles)))
-    assert ps.plane is not None and ps.plane.n_points == 7  # the off point is not fitted
+    assert ps.plane is not None and ps.plane.n_points == 6  # neither the check nor the off point is fitted
+    assert ps.plane_ids == ("s0", "s1", "s2", "s3", "s4", "s5") and ps.plane_method == "robust fit"
     # X runs left to right as seen by the camera; origin at the leftmost / lowest fitted point
-    X = XY[:7, 0].max() - XY[:, 0] if inside else XY[:, 0] - XY[:7, 0].min()
-    np.testing.assert_allclose(ps.XY("all"), np.c_[X, XY[:, 1] - XY[:7, 1].min()], rtol=0, atol=1e-9)
+    X = XY[:6, 0].max() - XY[:, 0] if inside else XY[:, 0] - XY[:6, 0].min()
+    np.testing.assert_allclose(ps.XY("all"), np.c_[X, XY[:, 1] - XY[:6, 1].min()], rtol=0, atol=1e-9)
     d = [p.out_of_plane_m for p in ps]
     np.testing.assert_allclose(d[:7], 0, atol=1e-9)
     assert d[7] == pytest.approx(-0.5 if inside else 0.5, abs=1e-9)  # the normal points to the camera
     assert ps.get("s0").enh == tuple(P[0])
     assert ps.ENH("check").shape == (1, 3)
-    ref = fit_facade_plane(P[:7], uv[:7])  # the plane facade_plane fits to control + check points
+    ref = fit_facade_plane(P[:6], uv[:6])  # the plane facade_plane fits to the control points alone
     np.testing.assert_allclose(ps.XY("all"), ref.to_plane(P)[0], rtol=0, atol=1e-12)
 
 
@@ -293,15 +294,16 @@ def test_enh_round_trip_keeps_x_y_even_after_roles_change(tmp_path):
         assert "id,x_px,y_px,E,N,H,X,Y,role,sigma_px,sigma_m" in text
         back = read_points(tmp_path / "rt.csv")
         assert [dataclass_tuple(p) for p in back] == [dataclass_tuple(p) for p in original]
-        # the plane's offset along its normal is refitted to the current control and check
-        # points: exact when the roles are unchanged, a fraction of a millimetre otherwise
+        # the plane's offset along its normal is refitted to the current control points (check
+        # points never define it): exact when the roles are unchanged, a millimetre otherwise
         np.testing.assert_allclose(
             [p.out_of_plane_m for p in back],
             [p.out_of_plane_m for p in original],
-            atol=1e-9 if original is ps else 2e-4,
+            atol=1e-9 if original is ps else 2e-3,
         )
-        for k in ("origin", "x_axis", "y_axis", "normal"):
+        for k in ("x_axis", "y_axis", "normal"):
             np.testing.assert_allclose(getattr(back.plane, k), getattr(ps.plane, k), atol=1e-9)
+        np.testing.assert_allclose(back.plane.origin, ps.plane.origin, rtol=0, atol=1e-9 if original is ps else 2e-3)
 
 
 def test_enh_and_xy_inconsistent_are_refused(tmp_path):

@@ -34,9 +34,9 @@ from rectify.atomic import write_text_atomic
 from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, MAX_SITE_M, check_bounded
 from rectify.errors import PointsError
 from rectify.formats.text import excerpt, read_numbered_lines
-from rectify.ids import check_new_id
+from rectify.ids import check_new_id, first_repeat
 from rectify.points import MIN_CONTROL, ROLES, SIGMA_RANGES, ControlPoint, PointSet, require_control, sigma_problem
-from rectify.spatial.facade_plane import facade_plane_from_xy, fit_facade_plane
+from rectify.spatial.facade_plane import facade_plane_from_xy, fit_facade_plane, robust_wall_points
 
 #: X, Y given together with E, N, H must be their projection into one plane within this.
 XY_CONSISTENCY_M = 1e-3
@@ -216,7 +216,9 @@ def _split(name: str, lineno: int, text: str, delimiter: str) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- reading
-def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> PointSet:
+def points_from_table(
+    t: PointsTable, *, min_control: int = MIN_CONTROL, plane_ids: Sequence[str] | None = None
+) -> PointSet:
     """Control points of our CSV (2D, or 3D with E, N, H) from its table.
 
     Returns a PointSet with ``source`` = the file; for 3D input its ``plane`` is set and
@@ -274,13 +276,18 @@ def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> Poin
     require_control(pts, t.name, minimum=min_control)
     if not has_enh:
         return PointSet(pts, source=t.name)
-    return _with_plane(t, pts, given)
+    return _with_plane(t, pts, given, plane_ids)
 
 
-def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]) -> PointSet:
-    """Facade X, Y and out-of-plane distances for points given as E, N, H."""
+def _with_plane(
+    t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool], plane_ids: Sequence[str] | None = None
+) -> PointSet:
+    """Facade X, Y and out-of-plane distances for points given as E, N, H.
+
+    The plane comes from control points only (check points never move it): the points named
+    in ``plane_ids``, else the control points of the wall band (:func:`robust_wall_points`).
+    """
     ENH = np.array([p.enh for p in pts])
-    used = np.array([p.role != "off" for p in pts])
     ids = [p.id for p in pts]
     if any(given) and not all(given):
         p = pts[given.index(False)] if given[0] else pts[given.index(True)]
@@ -289,6 +296,7 @@ def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]
             "either give X, Y on every line or leave the X, Y columns out (they are then "
             "computed from a plane fitted to E, N, H)"
         )
+    used, method = _plane_points(t, pts, ENH, plane_ids)
     if all(given):
         XY = np.array([(p.X, p.Y) for p in pts])
         plane, misfit = facade_plane_from_xy(ENH, XY, used, ids=ids, source=t.name)
@@ -310,7 +318,40 @@ def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]
         dataclasses.replace(p, X=float(xy[0]), Y=float(xy[1]), out_of_plane_m=float(di))
         for p, xy, di in zip(pts, XY, d)
     )
-    return PointSet(pts, source=t.name, plane=plane)
+    defined_by = tuple(i for i, k in zip(ids, used) if k)
+    return PointSet(pts, source=t.name, plane=plane, plane_ids=defined_by, plane_method=method)
+
+
+def _plane_points(
+    t: PointsTable, pts: tuple[ControlPoint, ...], ENH: np.ndarray, plane_ids: Sequence[str] | None
+) -> tuple[np.ndarray, str]:
+    """(N,) bool of the points that define the facade plane, and how they were chosen."""
+    control = np.array([p.role == "control" for p in pts])
+    if plane_ids is None and control.sum() < 3:  # a file of check points only: its own plane
+        return np.array([p.role != "off" for p in pts]), "fit to all points (no control)"
+    if plane_ids is None:
+        used = control.copy()
+        used[control] = robust_wall_points(ENH[control], source=t.name)
+        return used, "robust fit"
+    index = {p.id: i for i, p in enumerate(pts)}
+    repeat = first_repeat(plane_ids)
+    if repeat is not None:
+        raise PointsError(f"--plane names point {plane_ids[repeat[1]]} twice; name each wall point once")
+    for pid in plane_ids:
+        if pid not in index:
+            raise PointsError(f"--plane names point {pid}, which is not in {t.name}; name points of that file")
+        if not control[index[pid]]:
+            raise PointsError(
+                f"--plane names point {pid}, which is a {pts[index[pid]].role} point in {t.name}; "
+                "name control points only (a check point must not take part in the plane)"
+            )
+    if len(plane_ids) < 3:
+        raise PointsError(
+            f"--plane names {len(plane_ids)} point(s) ({', '.join(plane_ids)}); name at least 3 control points on the wall"
+        )
+    used = np.zeros(len(pts), bool)
+    used[[index[pid] for pid in plane_ids]] = True
+    return used, "given"
 
 
 def read_pixels(path: str | os.PathLike) -> list[tuple[str, float, float]]:

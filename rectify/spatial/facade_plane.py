@@ -356,3 +356,78 @@ def facade_plane_from_xy(
         n_points=int(mask.sum()),
     )
     return plane, misfit
+
+
+#: Points off the robust plane by more than this many robust scales are not wall points.
+ROBUST_BAND_SCALES = 3.5
+#: Floor of the robust band, metres: a survey and a real wall are never flatter than this.
+ROBUST_BAND_FLOOR_M = 0.01
+#: At most this many point triples are tried for the robust start (all of them when fewer).
+ROBUST_MAX_TRIPLES = 4000
+
+
+def _tls_plane(P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(centroid (3,), unit normal (3,)) of the total-least-squares plane, None if collinear."""
+    c = P.mean(axis=0)
+    _, s, vt = np.linalg.svd(P - c, full_matrices=False)
+    if s[0] == 0 or s[1] <= COLLINEAR_RATIO * s[0]:
+        return None
+    return c, vt[2]
+
+
+def _least_median_start(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(point (3,), unit normal (3,)) of the plane through three of the points ``P`` (N, 3)
+    metres with the least median |distance| of all points.
+
+    Deterministic: every triple when there are few points, else a fixed pseudo-random sample.
+    Almost half of the points may lie off the wall (balcony fronts) without moving this start.
+    """
+    n = len(P)
+    triples = np.array([(i, j, k) for i in range(n) for j in range(i + 1, n) for k in range(j + 1, n)])
+    if len(triples) > ROBUST_MAX_TRIPLES:
+        triples = triples[np.random.default_rng(0).choice(len(triples), ROBUST_MAX_TRIPLES, replace=False)]
+    best, best_med = None, np.inf
+    for t in triples:
+        normal = np.cross(P[t[1]] - P[t[0]], P[t[2]] - P[t[0]])
+        size = float(np.linalg.norm(normal))
+        if size <= COLLINEAR_RATIO * float(np.sum((P[t[1:]] - P[t[0]]) ** 2)):
+            continue  # a collinear triple defines no plane
+        normal = normal / size
+        med = float(np.median(np.abs((P - P[t[0]]) @ normal)))
+        if med < best_med:
+            best, best_med = (P[t[0]], normal), med
+    if best is None:  # every triple collinear: fit_facade_plane refuses the points
+        return P.mean(axis=0), UP.copy()
+    return best
+
+
+def robust_wall_points(ENH: Any, *, band_m: float | None = None, source: str = "") -> np.ndarray:
+    """Which of the points lie on the wall plane, the others (balcony fronts, reveals) not.
+
+    ENH : (N, 3) float — metres, the control points' survey coordinates
+    band_m : float or None — half-width of the wall band, metres; None: ``ROBUST_BAND_SCALES``
+             robust scales (1.4826 × the median |distance|), at least ``ROBUST_BAND_FLOOR_M``
+
+    Returns (N,) bool: the points within the band of the plane refitted to the points within
+    it, iterated from a least-median-of-distances start until the set no longer changes. With
+    fewer than 5 points (no redundancy to tell a wall from a balcony) all are kept; so they
+    are when fewer than 3 points stand out as a plane.
+    """
+    P = _as_array(ENH, "ENH", 3, source)
+    n = len(P)
+    keep = np.ones(n, bool)
+    if n < 5:
+        return keep
+    c, normal = _least_median_start(P)
+    for _ in range(50):
+        d = np.abs((P - c) @ normal)
+        scale = ROBUST_BAND_SCALES * 1.4826 * float(np.median(d))
+        new = d <= (band_m if band_m is not None else max(scale, ROBUST_BAND_FLOOR_M))
+        fitted = _tls_plane(P[new]) if new.sum() >= 3 else None
+        if fitted is None:
+            return np.ones(n, bool)  # no wall plane stands out: the plain fit decides
+        c, normal = fitted
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    return keep
