@@ -29,7 +29,7 @@ from rectify.formats.report_json import POINT_ROLES
 from rectify.quality import residual_stats
 from rectify.resample.sampling import DEFAULT_INTERPOLATION
 from rectify.solution import LocatedPoint, PointResult, Solution
-from rectify.spatial.control3d import relief_for_solution
+from rectify.spatial.control3d import relief_for_solution, within_relief_allowance
 
 #: Statuses of a facade in a project run.
 FACADE_STATUSES = ("ok", "skipped", "failed")
@@ -135,6 +135,27 @@ def photo_note_lines(path, notes) -> list[str]:
     return [f"photo {path}: {n}" for n in notes]
 
 
+def _point_entries(sol: Solution, by_role: dict) -> dict:
+    """The per-role point lists; points surveyed in 3D also say whether their distance from the
+    facade plane is within the relief allowance (null when that is unknown)."""
+    out = {role: [point_entry(r) for r in by_role[role]] for role in POINT_ROLES}
+    if sol.points.plane is None:
+        return out
+    within = within_relief_allowance(sol)
+    for entries in out.values():
+        for e in entries:
+            if "out_of_plane_m" in e and e["id"] in within:
+                e["within_relief_allowance"] = within[e["id"]]
+    return out
+
+
+def _plane_section(points) -> dict | None:
+    """The facade plane of 3D points, with the points that defined it and how they were chosen."""
+    if points.plane is None:
+        return None
+    return {**points.plane.to_dict(), "defined_by": list(points.plane_ids), "method": points.plane_method}
+
+
 def solve_report(solution: Solution, relief: dict | None = None) -> dict:
     """The solve report of one photo as plain JSON-ready data (keys documented in the README).
 
@@ -160,7 +181,7 @@ def solve_report(solution: Solution, relief: dict | None = None) -> dict:
         "n_check": len(sol.check_ids),
         "redundancy": adj.redundancy,
         "sigma0_m": adj.sigma0_m,
-        **{role: [point_entry(r) for r in by_role[role]] for role in POINT_ROLES},
+        **_point_entries(sol, by_role),
         **_accuracy([r.residual for r in by_role["control"]], [r.residual for r in by_role["check"]]),
         "scale": _scale_section(s),
         "gsd_m": s.reference_gsd_m(),
@@ -172,7 +193,7 @@ def solve_report(solution: Solution, relief: dict | None = None) -> dict:
         "warnings": list(sol.warnings),
         "notes": list(adj.notes) + photo_notes,  # the photo's: load_inputs puts them in image_info
         "located": [located_entry(p) for p in sol.located],
-        "plane": None if sol.points.plane is None else sol.points.plane.to_dict(),
+        "plane": _plane_section(sol.points),
         "relief": relief_for_solution(sol) if relief is None else relief,
         "resection": sol.control3d,
     }

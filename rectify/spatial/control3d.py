@@ -26,7 +26,7 @@ from rectify.errors import RectifyError
 from rectify.homography import ProjectiveTransform
 from rectify.quality import residual_stats
 from rectify.spatial.pose import MIN_RESECTION_POINTS, CameraPose, Resection, pose_from_homography, resect
-from rectify.spatial.relief import relief_section
+from rectify.spatial.relief import ReliefAllowance, relief_section
 
 __all__ = ["Control3D", "solution_pose", "relief_for_solution", "resection_for_solution", "control_extent"]
 
@@ -57,6 +57,20 @@ def relief_for_solution(solution, extent=None, elements=None, pose: CameraPose |
         elements,
         camera_calibrated=solution.camera.calibrated,
     )
+
+
+def within_relief_allowance(solution, pose: CameraPose | None = None) -> dict[str, bool | None]:
+    """Per point id surveyed in 3D: is its distance from the facade plane within the relief
+    allowance at its facade position (True / False), or unknown (None: no pose, an
+    uncalibrated camera or no tolerance)? Points not surveyed in 3D are not listed."""
+    pts = [p for p in solution.points if p.out_of_plane_m is not None]
+    if not pts:
+        return {}
+    pose = pose if pose is not None else solution_pose(solution)
+    if pose is None or not solution.camera.calibrated or not pose.distance_m > 0 or solution.tolerance_m is None:
+        return {p.id: None for p in pts}
+    allowance = ReliefAllowance(pose, solution.tolerance_m).allowance([(p.X, p.Y) for p in pts])
+    return {p.id: bool(abs(p.out_of_plane_m) <= a) for p, a in zip(pts, allowance)}
 
 
 @dataclass(frozen=True, eq=False)

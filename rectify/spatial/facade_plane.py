@@ -182,18 +182,20 @@ class FacadePlane:
 
     @classmethod
     def from_dict(cls, d: dict, source: str = "") -> FacadePlane:
-        """Inverse of :meth:`to_dict` (``inclination_deg`` is derived and ignored)."""
+        """Inverse of :meth:`to_dict` (``inclination_deg`` is derived and ignored, and so are a
+        report's ``defined_by`` and ``method``)."""
         where = _prefix(source) + "facade plane"
         if not isinstance(d, dict):
             raise PointsError(f"{where}: expected a table of keys, got {type(d).__name__}")
-        known = set(_AXES) | {"rms_m", "max_abs_m", "n_points", "inclination_deg"}
+        derived = {"inclination_deg", "defined_by", "method"}  # a report's: not part of the plane
+        known = set(_AXES) | {"rms_m", "max_abs_m", "n_points"} | derived
         unknown = sorted(set(d) - known)
         if unknown:
             raise PointsError(f"{where}: unknown key(s) {unknown}; allowed are {sorted(known)}")
         missing = [k for k in _AXES if k not in d]
         if missing:
             raise PointsError(f"{where}: missing key(s) {missing}")
-        kwargs = {k: d[k] for k in known - {"inclination_deg"} if k in d}
+        kwargs = {k: d[k] for k in known - derived if k in d}
         for k in ("rms_m", "max_abs_m", "n_points"):
             if k in kwargs and (isinstance(kwargs[k], bool) or not isinstance(kwargs[k], (int, float))):
                 raise PointsError(f"{where}: {k} must be a number, got {kwargs[k]!r}")
