@@ -332,3 +332,39 @@ def test_plane_from_xy_recovers_the_fitted_plane_and_flags_misfits():
     assert int(np.argmax(misfit)) == 4 and misfit[4] > 0.03
     with pytest.raises(PointsError, match="collinear"):
         facade_plane_from_xy(P[:4], np.c_[np.arange(4.0), np.zeros(4)])
+
+
+def _relief_enh(noise_m=0.001, seed=0):
+    """ids and (N, 3) E, N, H of the relief scene's targets: 10 on the wall, 4 on balcony fronts
+    0.5 and 1.0 m proud, with survey noise."""
+    from rectify.synthetic.relief import facade_to_world, relief_scene, world_plane
+
+    scene = relief_scene()
+    ids = list(scene.targets)
+    ENH = facade_to_world(scene.target_xyz(ids), world_plane(30.0))
+    return ids, ENH + np.random.default_rng(seed).normal(0, noise_m, ENH.shape)
+
+
+def test_robust_fit_keeps_the_wall_plane_that_least_squares_tilts():
+    from rectify.spatial.facade_plane import robust_wall_points
+
+    ids, ENH = _relief_enh()
+    wall = np.array([i.startswith("W") for i in ids])
+    keep = robust_wall_points(ENH)
+    assert keep.tolist() == wall.tolist()  # the balcony fronts are outside the band
+    robust = fit_facade_plane(ENH[keep])
+    d_wall = robust.to_plane(ENH[wall])[1]
+    assert np.abs(d_wall).max() < 0.004  # wall points within a few mm (1 mm survey noise)
+    plain = fit_facade_plane(ENH)  # least squares to all control: pulled by the balconies
+    assert np.abs(plain.to_plane(ENH[wall])[1]).max() > 0.1
+    truth = fit_facade_plane(ENH[wall])
+    assert robust == truth  # bit for bit the plane of the wall points
+
+
+def test_robust_fit_keeps_every_point_of_a_flat_wall_and_few_points():
+    from rectify.spatial.facade_plane import robust_wall_points
+
+    ids, ENH = _relief_enh(noise_m=0.003, seed=2)
+    wall = ENH[[i.startswith("W") for i in ids]]
+    assert robust_wall_points(wall).all()
+    assert robust_wall_points(ENH[:4]).all()  # no redundancy: nothing to tell

@@ -62,6 +62,7 @@ def load_inputs(
     decode_image: bool = True,
     points_frame: str = "display",
     auto_targets=None,
+    plane_ids=None,
 ) -> PhotoInputs:
     """Read the points, the camera and the photo (or its size) of one facade photo.
 
@@ -72,8 +73,12 @@ def load_inputs(
     auto_targets : a :class:`rectify.targets.run.AutoTargets` instead of ``points_path``: the
         control points are measured on the photo (decoded for it in any case); the report's
         ``image.targets`` says how many were found automatically and which were not used.
+    plane_ids : ids of the control points that define the facade plane of points surveyed
+        in E, N, H (``--plane``); None: a robust fit to the control points decides.
     Inputs are only read, never modified.
     """
+    if plane_ids is not None and auto_targets is not None:
+        raise SettingsError("--plane names points of --points; targets measured on the photo have no E, N, H")
     points_frame = choice(PointsFrame, points_frame, "points frame")
     if image_path is None and size is None:
         raise SettingsError("give the photo (--image PHOTO) or its size (--size WIDTHxHEIGHT)")
@@ -102,7 +107,7 @@ def load_inputs(
             photo or photo_io.read_photo(image_path), auto_targets, camera, frame=points_frame
         )  # raw pixels
     else:
-        points = None if points_path is None else read_points(points_path)
+        points = None if points_path is None else read_points(points_path, plane_ids=plane_ids)
     locate = read_pixels(locate_path) if locate_path else None
     if points_frame == "display" and orientation != 1:
         points = points if auto_targets is not None else points and points_to_raw(points, orientation, width, height)

@@ -18,6 +18,8 @@ from rectify.cli.options import (
     force_option,
     gsd_option,
     parse_extent,
+    parse_plane_ids,
+    plane_points_option,
     points_frame_option,
     points_option,
     target_options,
@@ -193,6 +195,7 @@ def geometric_inputs(
     "into the DXF and export as GeoJSON and Shapefile."
 )
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
+@plane_points_option
 @target_options
 @common_solve_options
 def command(photo, out_dir, strict, **params):
@@ -217,6 +220,9 @@ def command(photo, out_dir, strict, **params):
             "give control points (--points, or --coords for targets measured on the photo) or, "
             "without coordinates, --lines or --distances (exactly one of them)"
         )
+    plane_ids = parse_plane_ids(params["plane_text"])
+    if plane_ids is not None and geometric:
+        raise SettingsError("--plane names control points surveyed in E, N, H: give them with --points, not lines")
     elements = None
     if params["elements_path"]:  # read first: a bad elements file fails before any work
         elements = read_elements(params["elements_path"])
@@ -240,6 +246,7 @@ def command(photo, out_dir, strict, **params):
         points_frame=params["points_frame"],
         decode_image=not is_colour_jpeg(photo),
         auto_targets=auto,
+        plane_ids=plane_ids,
     )
     geo_in = None
     if not (points_path or auto):

@@ -63,6 +63,28 @@ def points_option(help: str, metavar: str = "CSV|.points"):
     return click.option("--points", "points_path", metavar=metavar, help=help)
 
 
+def plane_points_option(fn):
+    """--plane A,B,C[,...]: the control points that define the facade plane (``plane_text``)."""
+    return click.option(
+        "--plane",
+        "plane_text",
+        metavar="A,B,C[,...]",
+        help="With points in E, N, H: the control points on the wall that define the facade plane "
+        "(at least 3, not on one line). Default: a robust fit to the control points (balcony fronts "
+        "and other points off the wall are left out of the plane).",
+    )(fn)
+
+
+def parse_plane_ids(text: str | None) -> tuple[str, ...] | None:
+    """``"A,B,C"`` -> ("A", "B", "C"); None stays None (the robust fit decides)."""
+    if text is None:
+        return None
+    ids = tuple(part.strip() for part in text.split(","))
+    if any(not i for i in ids):
+        raise SettingsError(f"--plane {text!r}: an empty point id; give point ids separated by commas, e.g. W1,W3,W6")
+    return ids
+
+
 def points_frame_option(help: str):
     """--points-frame display|raw: the frame of the pixel coordinates (:class:`PointsFrame`)."""
     return click.option(

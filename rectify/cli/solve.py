@@ -12,7 +12,9 @@ from rectify.cli.options import (
     auto_targets_from,
     common_solve_options,
     image_option,
+    parse_plane_ids,
     parse_size,
+    plane_points_option,
     points_option,
     target_options,
 )
@@ -39,10 +41,12 @@ from rectify.settings import SolveSettings
 @click.option("--gsd", "old_gsd", type=float, hidden=True, help="The old spelling of --reference-gsd.")
 @click.option("--locate", "locate_path", metavar="CSV", help="CSV id,x_px,y_px of photo pixels to map to X, Y.")
 @click.option("--json", "json_path", metavar="REPORT.json", help="Write the full report as JSON.")
+@plane_points_option
 @target_options
 @common_solve_options
 def command(
     points_path,
+    plane_text,
     image_path,
     size,
     reference_gsd,
@@ -93,6 +97,7 @@ def command(
         locate_path=locate_path,
         decode_image=False,
         auto_targets=auto,
+        plane_ids=parse_plane_ids(plane_text),
     )
     report = solve_report(solve_photo(inputs, settings))
     print_solution(report)

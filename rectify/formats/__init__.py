@@ -31,10 +31,10 @@ extension; :func:`read_elements` picks the reader by the extension (:data:`ELEME
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from rectify.elements import Elements
-from rectify.errors import InputFileError
+from rectify.errors import InputFileError, PointsError
 from rectify.formats.dxf_elements import read_dxf_elements
 from rectify.formats.geojson import read_geojson
 from rectify.formats.points_csv import points_from_table, read_points_table
@@ -64,12 +64,16 @@ def read_elements(path, units: str | None = None) -> Elements:
     return ELEMENT_READERS[ext](path, units=units)
 
 
-def read_points(path: str | os.PathLike, *, min_control: int = MIN_CONTROL) -> PointSet:
+def read_points(
+    path: str | os.PathLike, *, min_control: int = MIN_CONTROL, plane_ids: Sequence[str] | None = None
+) -> PointSet:
     """Read control points from our CSV (2D or 3D, :mod:`~rectify.formats.points_csv`) or a
     QGIS ``.points`` file (:mod:`~rectify.formats.qgis_points`).
 
     min_control : control points required (0 for a file of check points only, as a
         geometric rectification uses).
+    plane_ids : control points that define the facade plane of points surveyed in E, N, H
+        (at least 3, not collinear); None: a robust fit to the control points decides.
 
     The format is told from the header line, not the extension. Returns a PointSet with
     ``source = str(path)``; for 3D input its ``plane`` is set and each point has ``enh``
@@ -78,5 +82,11 @@ def read_points(path: str | os.PathLike, *, min_control: int = MIN_CONTROL) -> P
     non-positive sigmas or fewer than 4 control points.
     """
     table = read_points_table(path)
-    reader = qgis_points_from_table if is_qgis_table(table) else points_from_table
-    return reader(table, min_control=min_control)
+    if is_qgis_table(table):
+        if plane_ids is not None:
+            raise PointsError(
+                f"--plane names wall points in E, N, H, but {path} is a QGIS .points file (2D); "
+                "leave --plane out or give a points CSV with E, N, H"
+            )
+        return qgis_points_from_table(table, min_control=min_control)
+    return points_from_table(table, min_control=min_control, plane_ids=plane_ids)

@@ -221,6 +221,9 @@ def points_from_table(
 ) -> PointSet:
     """Control points of our CSV (2D, or 3D with E, N, H) from its table.
 
+    plane_ids : the control points that define the facade plane (3D input only); None: the
+    control points within the wall band of a robust fit.
+
     Returns a PointSet with ``source`` = the file; for 3D input its ``plane`` is set and
     each point has ``enh`` and ``out_of_plane_m``. PointsError naming the file and line
     for bad content, duplicate ids, unknown roles, non-positive sigmas or fewer than
@@ -275,6 +278,11 @@ def points_from_table(
     pts = tuple(points)
     require_control(pts, t.name, minimum=min_control)
     if not has_enh:
+        if plane_ids is not None:
+            raise PointsError(
+                f"--plane names wall points in E, N, H, but {t.name} gives facade X, Y only; "
+                "leave --plane out or give the points' E, N, H"
+            )
         return PointSet(pts, source=t.name)
     return _with_plane(t, pts, given, plane_ids)
 
