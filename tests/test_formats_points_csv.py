@@ -372,3 +372,71 @@ def test_absurd_precision_refused_with_file_line_point_and_range(tmp_path, colum
 def test_control_point_refuses_absurd_precision():
     with pytest.raises(PointsError, match="point a: sigma_m is 1e-300 m, outside the sane range"):
         ControlPoint("a", 0, 0, 0, 0, sigma_m=1e-300)
+
+
+def _relief_rows(planted=(), roles=None, noise_m=0.001):
+    """A points CSV of the relief scene's targets (E, N, H with 1 mm noise, exact pixels), plus
+    check points ``planted`` (id, X, Y, Z metres in front of the wall)."""
+    from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
+
+    scene, shot, wp = relief_scene(), relief_shot("moderate"), world_plane(30.0)
+    ids = list(scene.targets) + [p[0] for p in planted]
+    XYZ = np.vstack([scene.target_xyz(), np.array([p[1:] for p in planted], float).reshape(-1, 3)])
+    ENH = facade_to_world(XYZ, wp)
+    ENH[: len(scene.targets)] += np.random.default_rng(0).normal(0, noise_m, (len(scene.targets), 3))
+    uv = shot.project(XYZ)[0]
+    roles = {**{p[0]: "check" for p in planted}, **(roles or {})}
+    return "id,x_px,y_px,E,N,H,role\n" + "".join(
+        f"{i},{float(u[0])!r},{float(u[1])!r},{float(e[0])!r},{float(e[1])!r},{float(e[2])!r},{roles.get(i, 'control')}\n"
+        for i, u, e in zip(ids, uv, ENH)
+    )
+
+
+def test_check_points_off_the_plane_do_not_move_it(tmp_path):
+    plain = read_points(write(tmp_path, _relief_rows(), name="plain.csv"))
+    planted = [("C1", 1.0, 1.0, 0.5), ("C2", 6.5, 4.5, 0.5), ("C3", 2.0, 5.0, -0.3)]
+    with_checks = read_points(write(tmp_path, _relief_rows(planted), name="checks.csv"))
+    assert with_checks.plane == plain.plane  # bit for bit
+    assert with_checks.plane_ids == plain.plane_ids
+    for p in plain:
+        q = with_checks.get(p.id)
+        assert (q.X, q.Y, q.out_of_plane_m) == (p.X, p.Y, p.out_of_plane_m)
+    d = {p.id: p.out_of_plane_m for p in with_checks.check}
+    assert d["C1"] == pytest.approx(0.5, abs=0.005) and d["C3"] == pytest.approx(-0.3, abs=0.005)
+
+
+def test_robust_plane_leaves_out_balcony_fronts_and_plane_ids_override(tmp_path):
+    path = write(tmp_path, _relief_rows())
+    robust = read_points(path)
+    assert robust.plane_method == "robust fit" and robust.plane_ids == tuple(f"W{i}" for i in range(1, 11))
+    d = {p.id: p.out_of_plane_m for p in robust}
+    assert max(abs(d[f"W{i}"]) for i in range(1, 11)) < 0.004
+    assert d["B1"] == pytest.approx(0.5, abs=0.005) and d["B4"] == pytest.approx(1.0, abs=0.005)
+    given = read_points(path, plane_ids=["W1", "W3", "W6", "W8"])
+    assert given.plane_method == "given" and given.plane_ids == ("W1", "W3", "W6", "W8")
+    assert given.plane is not None and given.plane.n_points == 4
+    assert abs(given.get("B3").out_of_plane_m - 1.0) < 0.005
+
+
+@pytest.mark.parametrize(
+    "ids, fragments",
+    [
+        (["W1", "W3", "X9"], ["X9", "not in"]),
+        (["W1", "W3", "W1"], ["W1", "twice"]),
+        (["W1", "W3"], ["at least 3"]),
+        (["W1", "W4", "W6"], ["collinear"]),  # three wall targets on one vertical line
+        (["W1", "W3", "C1"], ["C1", "check point"]),
+    ],
+)
+def test_bad_plane_ids_are_refused(tmp_path, ids, fragments):
+    path = write(tmp_path, _relief_rows([("C1", 1.0, 1.0, 0.5)], noise_m=0.0))
+    with pytest.raises(PointsError) as e:
+        read_points(path, plane_ids=ids)
+    for f in fragments:
+        assert f in str(e.value), str(e.value)
+
+
+def test_plane_ids_need_points_in_e_n_h(tmp_path):
+    path = write(tmp_path, "id,x_px,y_px,X,Y\na,0,0,0,0\nb,10,0,1,0\nc,10,10,1,1\nd,0,10,0,1\n")
+    with pytest.raises(PointsError, match="E, N, H"):
+        read_points(path, plane_ids=["a", "b", "c"])
