@@ -396,3 +396,90 @@ def test_degenerate_points_name_the_file(tmp_path):
     p.write_text("id,x_px,y_px,X,Y\na,10,10,0,0\nb,20,20,1,1\nc,30,30,2,2\nd,10,90,0,1\n")
     line = assert_refused(["solve", "--points", p, "--size", "640x480"], p, "a, b, c", "straight line")
     assert line.endswith(f"(in {p})")
+
+
+# ---------------------------------------------------------------- the facade plane of 3D control
+def _relief_points(path: Path, planted=()) -> None:
+    """The relief scene's targets in E, N, H (1 mm survey noise, 0.3 px pixel noise), wall W9
+    and W10 as check points, plus check points ``planted`` (id, X, Y, Z in front of the wall)."""
+    from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
+
+    scene, shot, wp = relief_scene(), relief_shot("moderate"), world_plane(30.0)
+    n = len(scene.targets)
+    ids = list(scene.targets) + [p[0] for p in planted]
+    XYZ = np.vstack([scene.target_xyz(), np.array([p[1:] for p in planted], float).reshape(-1, 3)])
+    rng = np.random.default_rng(0)
+    ENH = facade_to_world(XYZ, wp)
+    ENH[:n] += rng.normal(0, 0.001, (n, 3))
+    uv = shot.project(XYZ)[0]
+    uv[:n] += rng.normal(0, 0.3, (n, 2))
+    checks = {"W9", "W10"} | {p[0] for p in planted}
+    path.write_text(
+        "id,x_px,y_px,E,N,H,role\n"
+        + "".join(
+            f"{i},{float(u[0])!r},{float(u[1])!r},{float(e[0])!r},{float(e[1])!r},{float(e[2])!r},"
+            f"{'check' if i in checks else 'control'}\n"
+            for i, u, e in zip(ids, uv, ENH)
+        )
+    )
+    (path.parent / "cam.json").write_text(json.dumps(shot.camera.to_dict()))
+
+
+def _solve_3d(tmp_path, name, *extra, planted=()):
+    pts = tmp_path / f"{name}.csv"
+    _relief_points(pts, planted)
+    out = tmp_path / f"{name}.json"
+    args = ["--camera", tmp_path / "cam.json", "--size", "1600x1200", "--tolerance", "5mm", "--json", out]
+    r = run("solve", "--points", pts, *args, *extra)
+    assert r.exit_code == 0, r.output + r.stderr
+    return json.loads(out.read_text())
+
+
+def test_check_points_off_the_plane_change_no_control_figure(tmp_path):
+    plain = _solve_3d(tmp_path, "plain")
+    planted = _solve_3d(tmp_path, "planted", planted=[("C1", 1.0, 1.0, 0.5), ("C2", 6.5, 4.5, 0.5)])
+    assert planted["plane"] == plain["plane"]
+    assert planted["control"] == plain["control"]  # every control residual, bit for bit
+    assert planted["sigma0_m"] == plain["sigma0_m"]
+    by_id = {e["id"]: e for e in planted["check"]}
+    assert by_id["C1"]["out_of_plane_m"] == pytest.approx(0.5, abs=0.005)  # check points get their distance
+    assert by_id["C1"]["within_relief_allowance"] in (True, False)
+
+
+def test_report_says_which_points_defined_the_plane(tmp_path):
+    robust = _solve_3d(tmp_path, "robust")
+    assert robust["plane"]["method"] == "robust fit"
+    assert robust["plane"]["defined_by"] == [f"W{i}" for i in range(1, 9)]  # no balcony front, no check
+    entries = {e["id"]: e for e in robust["control"] + robust["check"]}
+    assert abs(entries["W1"]["out_of_plane_m"]) < 0.004 and entries["W1"]["within_relief_allowance"] is True
+    assert entries["B4"]["out_of_plane_m"] == pytest.approx(1.0, abs=0.005)
+    assert entries["B4"]["within_relief_allowance"] is False  # 1 m proud, 5 mm tolerance
+    given = _solve_3d(tmp_path, "given", "--plane", "W1,W3,W6,W8")
+    assert given["plane"]["method"] == "given" and given["plane"]["defined_by"] == ["W1", "W3", "W6", "W8"]
+    assert given["plane"]["n_points"] == 4
+
+
+@pytest.mark.parametrize(
+    "plane, fragment",
+    [
+        ("W1,W3,X9", "X9"),
+        ("W1,W3,W1", "twice"),
+        ("W1,W3", "at least 3"),
+        ("W1,W4,W6", "collinear"),
+        ("W1,W3,W9", "check point"),
+        ("W1,,W3", "empty point id"),
+    ],
+)
+def test_bad_plane_is_refused_and_nothing_written(tmp_path, plane, fragment):
+    pts = tmp_path / "pts.csv"
+    _relief_points(pts)
+    out = tmp_path / "out.json"
+    args = ["solve", "--points", pts, "--camera", tmp_path / "cam.json", "--size", "1600x1200", "--json", out]
+    assert_refused([*args, "--plane", plane], "--plane" if fragment != "collinear" else pts, fragment)
+    assert not out.exists()
+    outdir = tmp_path / "img"
+    photo = tmp_path / "photo.png"
+    cv2.imwrite(str(photo), np.full((1200, 1600), 128, np.uint8))
+    image = ["image", photo, "--points", pts, "--camera", tmp_path / "cam.json", "-o", outdir, "--gsd", "0.01"]
+    assert_refused([*image, "--plane", plane], "--plane" if fragment != "collinear" else pts, fragment)
+    assert not outdir.exists() or not any(outdir.iterdir())

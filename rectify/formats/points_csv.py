@@ -38,6 +38,8 @@ from rectify.ids import check_new_id, first_repeat
 from rectify.points import MIN_CONTROL, ROLES, SIGMA_RANGES, ControlPoint, PointSet, require_control, sigma_problem
 from rectify.spatial.facade_plane import facade_plane_from_xy, fit_facade_plane, robust_wall_points
 
+#: Points named by --plane must spread at least this far (RMS, metres) across their best line.
+PLANE_MIN_WIDTH_M = 0.05
 #: X, Y given together with E, N, H must be their projection into one plane within this.
 XY_CONSISTENCY_M = 1e-3
 
@@ -359,6 +361,12 @@ def _plane_points(
         )
     used = np.zeros(len(pts), bool)
     used[[index[pid] for pid in plane_ids]] = True
+    s = np.linalg.svd(ENH[used] - ENH[used].mean(axis=0), compute_uv=False) / np.sqrt(used.sum())
+    if s[1] < max(PLANE_MIN_WIDTH_M, 10 * s[2]):  # the tilt about their line would be a guess
+        raise PointsError(
+            f"--plane {','.join(plane_ids)}: these points of {t.name} lie (nearly) on one line, collinear "
+            f"within {1000 * s[1]:.0f} mm (RMS); name at least 3 wall points that are not on one line"
+        )
     return used, "given"
 
 
