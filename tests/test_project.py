@@ -444,3 +444,24 @@ def test_cli_batch_project_file_that_is_not_a_file(tmp_path, make, fragment):
     make(project)
     assert_refused(["batch", project, "-o", tmp_path / "out"], project, fragment, "project file")
     assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------------------- the wall plane
+def test_plane_key_on_facade_and_photo(root):
+    p = load_project(write(root, MINIMAL.replace('id = "south"\n', 'id = "south"\nplane = ["W1", "W3", "W6"]\n')))
+    assert p.facades[0].photos[0].plane == ("W1", "W3", "W6")
+    own = (
+        MINIMAL.replace('id = "south"\n', 'id = "south"\nplane = ["W1", "W3", "W6"]\n')
+        + 'plane = ["A", "B", "C", "D"]\n'
+    )
+    assert load_project(write(root, own)).facades[0].photos[0].plane == ("A", "B", "C", "D")
+    assert load_project(write(root, MINIMAL)).facades[0].photos[0].plane is None  # the robust fit decides
+
+
+@pytest.mark.parametrize(
+    "value, fragment",
+    [('"W1,W3,W6"', "list of point ids"), ('["W1", "W3", "W1"]', "'W1' twice"), ('["W1", "W3"]', "at least 3")],
+)
+def test_bad_plane_key_is_refused_at_load(root, value, fragment):
+    msg = refused(root, MINIMAL + f"plane = {value}\n")
+    assert "plane" in msg and fragment in msg, msg

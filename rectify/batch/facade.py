@@ -92,6 +92,7 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
             image_path=p.image,
             points_frame=p.points_frame or task.points_frame,
             auto_targets=AutoTargets(p.coords, p.targets, p.seed) if p.coords else None,
+            plane_ids=p.plane,
         )
         for p in f.photos
     ]

@@ -135,6 +135,7 @@ class PhotoEntry:
     coords: str | None = None  # instead of points: targets measured on the photo
     targets: str | None = None  # with coords: "aruco:DICT_..." (coded markers)
     seed: str | None = None  # with coords: hand-marked seeds of uncoded targets
+    plane: tuple[str, ...] | None = None  # control points that define the wall plane (None: robust fit)
 
 
 @dataclass(frozen=True)
@@ -406,7 +407,7 @@ def _facades(
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
         where = f"[[facade]] #{k}" + (f" (id {ident!r})" if ident else "")
-        t = StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud"))
+        t = StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane"))
         fid = t.string("id")
         why = check_facade_id(fid)
         if why:
@@ -435,8 +436,9 @@ def _facades(
                 f'{file}: {where}: no output pixel size: give [project] scale (e.g. "1:50"), '
                 "[project] gsd or this facade's gsd (metres)"
             )
+        plane = t.point_ids("plane", None)
         photos = tuple(
-            _photo(p, f"{where} [[facade.photo]] #{j}", file, root, camera_ids)
+            _photo(p, f"{where} [[facade.photo]] #{j}", file, root, camera_ids, plane)
             for j, p in enumerate(t.array_of_tables("photo", "[[facade.photo]]"), 1)
         )
         if not photos:
@@ -462,8 +464,14 @@ def _facades(
     return tuple(out)
 
 
-def _photo(data, where: str, file: str, root: ProjectRoot, camera_ids: set[str]) -> PhotoEntry:
-    t = StrictTable(data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed"))
+def _photo(
+    data, where: str, file: str, root: ProjectRoot, camera_ids: set[str], plane: tuple[str, ...] | None = None
+) -> PhotoEntry:
+    """One ``[[facade.photo]]``; ``plane`` is the facade's, which the photo's own overrides."""
+    t = StrictTable(
+        data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "plane")
+    )
+    plane = t.point_ids("plane", plane)
     camera = t.string("camera", None)
     if camera is not None and camera not in camera_ids:
         defined = ", ".join(sorted(camera_ids)) or "none defined"
@@ -489,6 +497,8 @@ def _photo(data, where: str, file: str, root: ProjectRoot, camera_ids: set[str])
                 'say how the targets are found: targets = "aruco:DICT_4X4_50" (coded '
                 'markers) or seed = "seed.csv" (four or more marked by hand)',
             )
+        if "plane" in t.data:
+            raise t.error("plane", "names points surveyed in E, N, H of 'points'; targets in 'coords' have none")
         if targets is not None:
             t.checked("targets", lambda spec: marker_dictionary(parse_targets_spec(spec)), targets)
         return PhotoEntry(
@@ -505,6 +515,7 @@ def _photo(data, where: str, file: str, root: ProjectRoot, camera_ids: set[str])
         points=t.path("points", root),
         camera=camera,
         points_frame=t.string("points_frame", None, POINT_FRAMES),
+        plane=plane,
     )
 
 

@@ -66,6 +66,7 @@ id = "south"                 # letters, digits, "_", "-", "."; names the output 
 # blend = "feather"          # mosaics: feather | multiband
 # mesh = "3d/south.ply"      # also a true orthophoto from a mesh (coloured by the photo) ...
 # cloud = "3d/south.laz"     # ... or from a coloured point cloud (E, N, H points needed)
+# plane = ["W1", "W3", "W6"] # points in E, N, H: the control points that define the wall plane
 
 [[facade.photo]]             # one photo: a single-photo facade; several: a mosaic
 image = "photos/south_1.jpg"
@@ -75,6 +76,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 # coords = "targets.csv"     # instead of points: target coordinates, measured on the photo,
 # targets = "aruco:DICT_4X4_50"  # ... coded markers found with no click,
 # seed = "seed/south_1.csv"  # ... or uncoded targets from four marked by hand
+# plane = ["W1", "W3", "W6"] # overrides the facade's plane for this photo
 
 # [building]                 # optional: the 3D box model (see `rectify model`)
 ```
@@ -110,6 +112,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `blend` | string | `"feather"` | a mosaic's seams: `feather` or `multiband` |
 | | `mesh` | string (path) | none | facade mesh (PLY, OBJ, GLB; E, N, H): also writes `<id>.ortho.*`, the true orthophoto coloured by the photo |
 | | `cloud` | string (path) | none | coloured point cloud (LAS, LAZ, E57, PLY): also writes `<id>.ortho.*` |
+| | `plane` | list of strings | robust fit | points in E, N, H: ids of 3 or more control points on the wall that define the facade plane (default: a robust fit to the control points) |
 | `[[facade.photo]]` | `image` | string (path) | required | the photo |
 | | `points` | string (path) | required (or `coords`) | control/check points (CSV or QGIS `.points`) |
 | | `coords` | string (path) | none | instead of `points`: target coordinates, measured on the photo (`rectify targets`) |
@@ -117,6 +120,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `seed` | string (path) | none | with `coords`: four or more uncoded targets marked by hand, `id,x_px,y_px` |
 | | `camera` | string | none | a `[[camera]]` id; none: no distortion correction |
 | | `points_frame` | string | `[project] points_frame` | frame of this photo's points |
+| | `plane` | list of strings | the facade's `plane` | this photo's wall points that define the facade plane |
 | `[building]` | | table | none | checked by the 3D model (`rectify model`) |
 
 `rectify batch` writes, for every facade, `OUTDIR/<id>/<id>.tif`, the view (`.png` or
@@ -209,6 +213,21 @@ class StrictTable:
         if choices is not None and value not in choices:
             raise self.error(key, f"{value!r} is not one of {', '.join(choices)}")
         return value
+
+    def point_ids(self, key, default=_REQUIRED):
+        """A list of 3 or more distinct, non-empty point ids, as a tuple (``plane``)."""
+        value, given = self._get(key, default)
+        if not given:
+            return value
+        if not isinstance(value, list) or not all(isinstance(v, str) and v.strip() for v in value):
+            raise self.error(key, f'expected a list of point ids such as ["W1", "W3", "W6"], got {kind_of(value)}')
+        ids = tuple(v.strip() for v in value)
+        again = next((i for k, i in enumerate(ids) if i in ids[:k]), None)
+        if again is not None:
+            raise self.error(key, f"names point {again!r} twice; name each wall point once")
+        if len(ids) < 3:
+            raise self.error(key, f"names {len(ids)} point(s); name at least 3 control points on the wall")
+        return ids
 
     def boolean(self, key, default=False) -> bool:
         value, given = self._get(key, default)
