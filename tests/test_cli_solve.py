@@ -454,6 +454,11 @@ def test_report_says_which_points_defined_the_plane(tmp_path):
     assert abs(entries["W1"]["out_of_plane_m"]) < 0.004 and entries["W1"]["within_relief_allowance"] is True
     assert entries["B4"]["out_of_plane_m"] == pytest.approx(1.0, abs=0.005)
     assert entries["B4"]["within_relief_allowance"] is False  # 1 m proud, 5 mm tolerance
+    r = run("solve", "--points", tmp_path / "robust.csv", "--camera", tmp_path / "cam.json", "--size", "1600x1200")
+    assert (
+        "plane: robust fit, from W1, W2, W3, W4, W5, W6, W7, W8; control points off it, not in the plane fit: B1, B2, B3, B4"
+        in r.output
+    )
     given = _solve_3d(tmp_path, "given", "--plane", "W1,W3,W6,W8")
     assert given["plane"]["method"] == "given" and given["plane"]["defined_by"] == ["W1", "W3", "W6", "W8"]
     assert given["plane"]["n_points"] == 4

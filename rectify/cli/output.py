@@ -104,6 +104,15 @@ def point_table(r: dict) -> list[str]:
     return [summary, header] + [_ROWS[role](e) for _, role, e in worst] + [more]
 
 
+def _plane_line(plane: dict, r: dict) -> str:
+    """Which points defined the facade plane, and the control points off it (a report's ``plane``)."""
+    ids = set(plane["defined_by"])
+    off = [e["id"] for e in r["control"] if e["id"] not in ids and e.get("out_of_plane_m") is not None]
+    how = "given by --plane" if plane.get("method") == "given" else plane.get("method", "fit")
+    line = f"plane: {how}, from {', '.join(plane['defined_by'])}"
+    return line + (f"; control points off it, not in the plane fit: {', '.join(off)}" if off else "")
+
+
 def print_solution(r: dict) -> None:
     """Print the residual table (:func:`point_table`), the statistics and the verdict of a
     solve report."""
@@ -131,6 +140,9 @@ def print_solution(r: dict) -> None:
         sx = "-" if loc["sigma_X"] is None else f"{loc['sigma_X'] * 1e3:.1f}"
         sy = "-" if loc["sigma_Y"] is None else f"{loc['sigma_Y'] * 1e3:.1f}"
         echo(f"located {loc['id']}: X {loc['X']:.4f} m, Y {loc['Y']:.4f} m (sigma {sx} / {sy} mm)")
+    plane = r.get("plane")
+    if plane and plane.get("defined_by"):
+        echo(_plane_line(plane, r))
     if r.get("resection"):
         s = r["resection"]
         if "resection" in s:
