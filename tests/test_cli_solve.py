@@ -15,6 +15,7 @@ from refusal import assert_refused
 from rectify.cli import cli
 from rectify.formats.camera_files import write_camera
 from rectify.synthetic import SyntheticShot, make_camera, make_points, write_points_csv
+from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 
 
 @pytest.fixture(scope="module")
@@ -402,8 +403,6 @@ def test_degenerate_points_name_the_file(tmp_path):
 def _relief_points(path: Path, planted=()) -> None:
     """The relief scene's targets in E, N, H (1 mm survey noise, 0.3 px pixel noise), wall W9
     and W10 as check points, plus check points ``planted`` (id, X, Y, Z in front of the wall)."""
-    from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
-
     scene, shot, wp = relief_scene(), relief_shot("moderate"), world_plane(30.0)
     n = len(scene.targets)
     ids = list(scene.targets) + [p[0] for p in planted]

@@ -8,7 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rectify.errors import PointsError, RectifyError
-from rectify.spatial.facade_plane import HORIZONTAL_COS, FacadePlane, facade_plane_from_xy, fit_facade_plane
+from rectify.spatial.facade_plane import (
+    HORIZONTAL_COS,
+    FacadePlane,
+    facade_plane_from_xy,
+    fit_facade_plane,
+    robust_wall_points,
+)
+from rectify.synthetic.relief import facade_to_world, relief_scene, world_plane
 
 UP = np.array([0.0, 0.0, 1.0])
 EAST = np.array([1.0, 0.0, 0.0])
@@ -337,8 +344,6 @@ def test_plane_from_xy_recovers_the_fitted_plane_and_flags_misfits():
 def _relief_enh(noise_m=0.001, seed=0):
     """ids and (N, 3) E, N, H of the relief scene's targets: 10 on the wall, 4 on balcony fronts
     0.5 and 1.0 m proud, with survey noise."""
-    from rectify.synthetic.relief import facade_to_world, relief_scene, world_plane
-
     scene = relief_scene()
     ids = list(scene.targets)
     ENH = facade_to_world(scene.target_xyz(ids), world_plane(30.0))
@@ -346,8 +351,6 @@ def _relief_enh(noise_m=0.001, seed=0):
 
 
 def test_robust_fit_keeps_the_wall_plane_that_least_squares_tilts():
-    from rectify.spatial.facade_plane import robust_wall_points
-
     ids, ENH = _relief_enh()
     wall = np.array([i.startswith("W") for i in ids])
     keep = robust_wall_points(ENH)
@@ -362,9 +365,14 @@ def test_robust_fit_keeps_the_wall_plane_that_least_squares_tilts():
 
 
 def test_robust_fit_keeps_every_point_of_a_flat_wall_and_few_points():
-    from rectify.spatial.facade_plane import robust_wall_points
-
     ids, ENH = _relief_enh(noise_m=0.003, seed=2)
     wall = ENH[[i.startswith("W") for i in ids]]
     assert robust_wall_points(wall).all()
     assert robust_wall_points(ENH[:4]).all()  # no redundancy: nothing to tell
+
+
+def test_from_dict_reads_a_report_plane_with_defined_by_and_method():
+    ids, ENH = _relief_enh()
+    plane = fit_facade_plane(ENH[:10])
+    d = {**plane.to_dict(), "defined_by": ids[:10], "method": "robust fit"}
+    assert FacadePlane.from_dict(d) == plane

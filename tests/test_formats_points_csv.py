@@ -15,6 +15,7 @@ from rectify.formats.points_csv import read_pixels, write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.points import ControlPoint, PointSet
 from rectify.spatial.facade_plane import fit_facade_plane
+from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 
 BASIC = """\
 # facade A, measured 2024-05-01
@@ -377,8 +378,6 @@ def test_control_point_refuses_absurd_precision():
 def _relief_rows(planted=(), roles=None, noise_m=0.001):
     """A points CSV of the relief scene's targets (E, N, H with 1 mm noise, exact pixels), plus
     check points ``planted`` (id, X, Y, Z metres in front of the wall)."""
-    from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
-
     scene, shot, wp = relief_scene(), relief_shot("moderate"), world_plane(30.0)
     ids = list(scene.targets) + [p[0] for p in planted]
     XYZ = np.vstack([scene.target_xyz(), np.array([p[1:] for p in planted], float).reshape(-1, 3)])
