@@ -22,6 +22,7 @@ from rectify.batch.runner import run_project
 from rectify.batch.state import STATE_FILE
 from rectify.formats.camera_files import write_camera
 from rectify.synthetic import facade_texture, find_targets, make_points, oblique_scene, write_points_csv
+from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 from rectify.writers.staging import LOCK_FILE
 
 SIZE = (600, 450)
@@ -458,3 +459,73 @@ def test_unreachable_scheduler(survey, tmp_path, monkeypatch):
     north = dataclasses.replace(project, facades=project.facades[:1])
     with pytest.raises(SettingsError, match="tcp://127.0.0.1:1"):
         run_project(north, tmp_path / "o", scheduler="tcp://127.0.0.1:1", force=True)
+
+
+# ---------------------------------------------------------------- the wall plane of 3D control
+@pytest.fixture(scope="module")
+def relief_project(tmp_path_factory):
+    """A one-facade project of the relief scene: its 14 targets in E, N, H (W9 a check point)."""
+    d = tmp_path_factory.mktemp("relief_proj")
+    scene, shot, wp = relief_scene(), relief_shot("mild", size=(800, 600), f_px=700.0), world_plane(30.0)
+    cv2.imwrite(str(d / "south.png"), scene.render(shot, supersample=1))
+    (d / "cam.json").write_text(json.dumps(shot.camera.to_dict()))
+    ids = list(scene.targets)
+    XYZ = scene.target_xyz(ids)
+    uv, ENH = shot.project(XYZ)[0], facade_to_world(XYZ, wp)
+    (d / "south.csv").write_text(
+        "id,x_px,y_px,E,N,H,role\n"
+        + "".join(
+            f"{i},{u[0]:.3f},{u[1]:.3f},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},{'check' if i == 'W9' else 'control'}\n"
+            for i, u, e in zip(ids, uv, ENH)
+        )
+    )
+    return d
+
+
+def _relief_toml(d, facade_extra: str, name: str) -> str:
+    path = d / f"{name}.toml"
+    path.write_text(
+        f"""[project]
+gsd = 0.02
+tolerance = "5mm"
+formats = ["tif"]
+sheet = false
+
+[[camera]]
+id = "c"
+file = "cam.json"
+
+[[facade]]
+id = "south"
+{facade_extra}
+
+[[facade.photo]]
+image = "south.png"
+points = "south.csv"
+camera = "c"
+points_frame = "raw"
+"""
+    )
+    return str(path)
+
+
+def test_batch_plane_key_defines_the_wall_plane(relief_project, tmp_path):
+    robust = run_project(load_project(_relief_toml(relief_project, "", "robust")), tmp_path / "r", jobs=1).results[0]
+    assert robust.status == "ok", robust.error
+    assert robust.report["plane"]["method"] == "robust fit"
+    assert robust.report["plane"]["defined_by"] == [f"W{i}" for i in range(1, 11) if i != 9]
+    given = run_project(
+        load_project(_relief_toml(relief_project, 'plane = ["W1", "W3", "W6", "W8"]', "given")), tmp_path / "g", jobs=1
+    ).results[0]
+    assert given.status == "ok", given.error
+    assert given.report["plane"]["method"] == "given"
+    assert given.report["plane"]["defined_by"] == ["W1", "W3", "W6", "W8"]
+
+
+def test_batch_plane_naming_an_unknown_point_fails_the_facade(relief_project, tmp_path):
+    run = run_project(
+        load_project(_relief_toml(relief_project, 'plane = ["W1", "W3", "X9"]', "unknown")), tmp_path / "u", jobs=1
+    )
+    res = run.results[0]
+    assert res.status != "ok" and "X9" in res.error, res.error
+    assert not (tmp_path / "u" / "south" / "south.tif").exists()
