@@ -8,7 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rectify.errors import PointsError, RectifyError
-from rectify.spatial.facade_plane import HORIZONTAL_COS, FacadePlane, facade_plane_from_xy, fit_facade_plane
+from rectify.spatial.facade_plane import (
+    HORIZONTAL_COS,
+    FacadePlane,
+    facade_plane_from_xy,
+    fit_facade_plane,
+    robust_wall_points,
+)
+from rectify.synthetic.relief import facade_to_world, relief_scene, world_plane
 
 UP = np.array([0.0, 0.0, 1.0])
 EAST = np.array([1.0, 0.0, 0.0])
@@ -332,3 +339,40 @@ def test_plane_from_xy_recovers_the_fitted_plane_and_flags_misfits():
     assert int(np.argmax(misfit)) == 4 and misfit[4] > 0.03
     with pytest.raises(PointsError, match="collinear"):
         facade_plane_from_xy(P[:4], np.c_[np.arange(4.0), np.zeros(4)])
+
+
+def _relief_enh(noise_m=0.001, seed=0):
+    """ids and (N, 3) E, N, H of the relief scene's targets: 10 on the wall, 4 on balcony fronts
+    0.5 and 1.0 m proud, with survey noise."""
+    scene = relief_scene()
+    ids = list(scene.targets)
+    ENH = facade_to_world(scene.target_xyz(ids), world_plane(30.0))
+    return ids, ENH + np.random.default_rng(seed).normal(0, noise_m, ENH.shape)
+
+
+def test_robust_fit_keeps_the_wall_plane_that_least_squares_tilts():
+    ids, ENH = _relief_enh()
+    wall = np.array([i.startswith("W") for i in ids])
+    keep = robust_wall_points(ENH)
+    assert keep.tolist() == wall.tolist()  # the balcony fronts are outside the band
+    robust = fit_facade_plane(ENH[keep])
+    d_wall = robust.to_plane(ENH[wall])[1]
+    assert np.abs(d_wall).max() < 0.004  # wall points within a few mm (1 mm survey noise)
+    plain = fit_facade_plane(ENH)  # least squares to all control: pulled by the balconies
+    assert np.abs(plain.to_plane(ENH[wall])[1]).max() > 0.1
+    truth = fit_facade_plane(ENH[wall])
+    assert robust == truth  # bit for bit the plane of the wall points
+
+
+def test_robust_fit_keeps_every_point_of_a_flat_wall_and_few_points():
+    ids, ENH = _relief_enh(noise_m=0.003, seed=2)
+    wall = ENH[[i.startswith("W") for i in ids]]
+    assert robust_wall_points(wall).all()
+    assert robust_wall_points(ENH[:4]).all()  # no redundancy: nothing to tell
+
+
+def test_from_dict_reads_a_report_plane_with_defined_by_and_method():
+    ids, ENH = _relief_enh()
+    plane = fit_facade_plane(ENH[:10])
+    d = {**plane.to_dict(), "defined_by": ids[:10], "method": "robust fit"}
+    assert FacadePlane.from_dict(d) == plane

@@ -34,10 +34,12 @@ from rectify.atomic import write_text_atomic
 from rectify.bounds import MAX_FACADE_M, MAX_PIXEL, MAX_SITE_M, check_bounded
 from rectify.errors import PointsError
 from rectify.formats.text import excerpt, read_numbered_lines
-from rectify.ids import check_new_id
+from rectify.ids import check_new_id, first_repeat
 from rectify.points import MIN_CONTROL, ROLES, SIGMA_RANGES, ControlPoint, PointSet, require_control, sigma_problem
-from rectify.spatial.facade_plane import facade_plane_from_xy, fit_facade_plane
+from rectify.spatial.facade_plane import facade_plane_from_xy, fit_facade_plane, robust_wall_points
 
+#: Points named by --plane must spread at least this far (RMS, metres) across their best line.
+PLANE_MIN_WIDTH_M = 0.05
 #: X, Y given together with E, N, H must be their projection into one plane within this.
 XY_CONSISTENCY_M = 1e-3
 
@@ -216,8 +218,13 @@ def _split(name: str, lineno: int, text: str, delimiter: str) -> list[str]:
 
 
 # ---------------------------------------------------------------------------- reading
-def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> PointSet:
+def points_from_table(
+    t: PointsTable, *, min_control: int = MIN_CONTROL, plane_ids: Sequence[str] | None = None
+) -> PointSet:
     """Control points of our CSV (2D, or 3D with E, N, H) from its table.
+
+    plane_ids : the control points that define the facade plane (3D input only); None: the
+    control points within the wall band of a robust fit.
 
     Returns a PointSet with ``source`` = the file; for 3D input its ``plane`` is set and
     each point has ``enh`` and ``out_of_plane_m``. PointsError naming the file and line
@@ -273,14 +280,24 @@ def points_from_table(t: PointsTable, *, min_control: int = MIN_CONTROL) -> Poin
     pts = tuple(points)
     require_control(pts, t.name, minimum=min_control)
     if not has_enh:
+        if plane_ids is not None:
+            raise PointsError(
+                f"--plane names wall points in E, N, H, but {t.name} gives facade X, Y only; "
+                "leave --plane out or give the points' E, N, H"
+            )
         return PointSet(pts, source=t.name)
-    return _with_plane(t, pts, given)
+    return _with_plane(t, pts, given, plane_ids)
 
 
-def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]) -> PointSet:
-    """Facade X, Y and out-of-plane distances for points given as E, N, H."""
+def _with_plane(
+    t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool], plane_ids: Sequence[str] | None = None
+) -> PointSet:
+    """Facade X, Y and out-of-plane distances for points given as E, N, H.
+
+    The plane comes from control points only (check points never move it): the points named
+    in ``plane_ids``, else the control points of the wall band (:func:`robust_wall_points`).
+    """
     ENH = np.array([p.enh for p in pts])
-    used = np.array([p.role != "off" for p in pts])
     ids = [p.id for p in pts]
     if any(given) and not all(given):
         p = pts[given.index(False)] if given[0] else pts[given.index(True)]
@@ -289,6 +306,7 @@ def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]
             "either give X, Y on every line or leave the X, Y columns out (they are then "
             "computed from a plane fitted to E, N, H)"
         )
+    used, method = _plane_points(t, pts, ENH, plane_ids)
     if all(given):
         XY = np.array([(p.X, p.Y) for p in pts])
         plane, misfit = facade_plane_from_xy(ENH, XY, used, ids=ids, source=t.name)
@@ -310,7 +328,46 @@ def _with_plane(t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool]
         dataclasses.replace(p, X=float(xy[0]), Y=float(xy[1]), out_of_plane_m=float(di))
         for p, xy, di in zip(pts, XY, d)
     )
-    return PointSet(pts, source=t.name, plane=plane)
+    defined_by = tuple(i for i, k in zip(ids, used) if k)
+    return PointSet(pts, source=t.name, plane=plane, plane_ids=defined_by, plane_method=method)
+
+
+def _plane_points(
+    t: PointsTable, pts: tuple[ControlPoint, ...], ENH: np.ndarray, plane_ids: Sequence[str] | None
+) -> tuple[np.ndarray, str]:
+    """(N,) bool of the points that define the facade plane, and how they were chosen."""
+    control = np.array([p.role == "control" for p in pts])
+    if plane_ids is None and control.sum() < 3:  # a file of check points only: its own plane
+        return np.array([p.role != "off" for p in pts]), "fit to all points (no control)"
+    if plane_ids is None:
+        used = control.copy()
+        used[control] = robust_wall_points(ENH[control], source=t.name)
+        return used, "robust fit"
+    index = {p.id: i for i, p in enumerate(pts)}
+    repeat = first_repeat(plane_ids)
+    if repeat is not None:
+        raise PointsError(f"--plane names point {plane_ids[repeat[1]]} twice; name each wall point once")
+    for pid in plane_ids:
+        if pid not in index:
+            raise PointsError(f"--plane names point {pid}, which is not in {t.name}; name points of that file")
+        if not control[index[pid]]:
+            raise PointsError(
+                f"--plane names point {pid}, which is a {pts[index[pid]].role} point in {t.name}; "
+                "name control points only (a check point must not take part in the plane)"
+            )
+    if len(plane_ids) < 3:
+        raise PointsError(
+            f"--plane names {len(plane_ids)} point(s) ({', '.join(plane_ids)}); name at least 3 control points on the wall"
+        )
+    used = np.zeros(len(pts), bool)
+    used[[index[pid] for pid in plane_ids]] = True
+    s = np.linalg.svd(ENH[used] - ENH[used].mean(axis=0), compute_uv=False) / np.sqrt(used.sum())
+    if s[1] < max(PLANE_MIN_WIDTH_M, 10 * s[2]):  # the tilt about their line would be a guess
+        raise PointsError(
+            f"--plane {','.join(plane_ids)}: these points of {t.name} lie (nearly) on one line, collinear "
+            f"within {1000 * s[1]:.0f} mm (RMS); name at least 3 wall points that are not on one line"
+        )
+    return used, "given"
 
 
 def read_pixels(path: str | os.PathLike) -> list[tuple[str, float, float]]:
