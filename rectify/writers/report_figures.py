@@ -68,7 +68,7 @@ _RAMP_SEQ = [
 
 
 def photo_section(report: dict, points: list, photo, camera) -> str:
-    """The photo with ``points`` (:func:`~rectify.writers.report_svg.report_points` of ``report``)
+    """The photo with ``points`` (:func:`~rectify.writers.report_svg.fitted_points` of ``report``)
     and one residual vector per point."""
     img = report.get("image") or {}
     if img.get("width") and img.get("height"):  # raw size: the photo may be a reduced decode

@@ -31,7 +31,7 @@ from rectify.writers.report_figures import gsd_section, mm_html, num_html, photo
 from rectify.writers.report_svg import distortion_chart as _distortion
 from rectify.writers.report_svg import esc
 from rectify.writers.report_svg import finite as _finite
-from rectify.writers.report_svg import report_points as _points
+from rectify.writers.report_svg import fitted_points as _points
 from rectify.writers.report_svg import residual_chart as _residual_chart
 from rectify.writers.shown_points import cap_note, shown_points
 

@@ -70,7 +70,7 @@ def short_label(text, n: int = 14) -> str:
     return text if len(text) <= n else text[: n - 1] + "\u2026"
 
 
-def report_points(report: dict) -> list:
+def fitted_points(report: dict) -> list:
     """The control and check points of a solve report as records (rectify.solution.PointResult),
     control points first."""
     return [p for p in point_records(report) if p.role != "dropped"]
@@ -164,7 +164,7 @@ def framed_image(
 # ---------------------------------------------------------------------------- charts (report sections)
 def residual_chart(report: dict, points: list) -> str:
     """Section ``residuals``: |v| per point (mm) as bars against the tolerance line, with
-    the leave-one-out residuals and outliers marked (``points``: :func:`report_points` of
+    the leave-one-out residuals and outliers marked (``points``: :func:`fitted_points` of
     ``report``); above the cap, only the points
     :func:`~rectify.writers.shown_points.shown_points` keeps, with the cap stated."""
     shown = shown_points(points)
