@@ -10,8 +10,10 @@ import cv2
 import numpy as np
 from click.testing import CliRunner, Result
 
+from rectify.app import survey3d
 from rectify.formats.camera_files import write_camera
 from rectify.synthetic import make_points, oblique_scene, write_points_csv
+from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 
 
 def invoke(command, *args, **kwargs) -> Result:
@@ -95,3 +97,33 @@ def assert_one_line_error(result: Result, *needles: str) -> None:
     assert "Traceback" not in result.output + result.stderr
     for n in needles:
         assert n in err, (n, err)
+
+
+RELIEF_CHECK = ("W9", "W10", "W4")
+
+
+def relief_table_rows(noise: float = 0.3, seed: int = 0, check_off_plane: float = 0.0) -> tuple[list[dict], object]:
+    """Table rows (display = raw frame) of the relief facade's targets: wall and balcony
+    fronts in E, N, H, with pixels from the known camera; and that camera."""
+    scene, shot, wp = relief_scene(), relief_shot("moderate"), world_plane(30.0)
+    ids = list(scene.targets)
+    XYZ = scene.target_xyz(ids)
+    uv = shot.project(XYZ)[0] + np.random.default_rng(seed).normal(0, noise, (len(ids), 2))
+    ENH = facade_to_world(XYZ, wp)
+    rows = []
+    for pid, (u, v), enh in zip(ids, uv, ENH):
+        row = {"id": pid, "X": None, "Y": None, "role": "check" if pid in RELIEF_CHECK else "control"}
+        row.update(x_px=float(u), y_px=float(v), E=float(enh[0]), N=float(enh[1]), H=float(enh[2]))
+        rows.append(row)
+    if check_off_plane:  # check points planted far off the plane, along its normal
+        n = np.asarray(wp.normal, float)
+        for r in rows:
+            if r["role"] == "check":
+                r["E"], r["N"], r["H"] = (float(c) for c in np.array([r["E"], r["N"], r["H"]]) + check_off_plane * n)
+    return survey3d.project_rows(rows, None), shot.camera
+
+
+def gray_jpeg() -> bytes:
+    ok, buf = cv2.imencode(".jpg", np.full((1200, 1600, 3), 128, np.uint8))
+    assert ok
+    return buf.tobytes()

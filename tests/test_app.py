@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("streamlit")
+from helpers import gray_jpeg, relief_table_rows  # noqa: E402
 from streamlit.testing.v1 import AppTest  # noqa: E402
 
 from rectify.app import state as sup  # noqa: E402
@@ -489,3 +490,33 @@ def test_raster_preview_goes_through_the_capped_reader(tmp_path):
     assert raster_preview(str(tmp_path / "bomb.png")) is None
     (tmp_path / "bad.png").write_bytes(b"not a png")
     assert raster_preview(str(tmp_path / "bad.png")) is None
+
+
+def test_wall_plane_picker_reprojects_and_undoes(tmp_path, monkeypatch):
+    """Points in E, N, H: the table shows E, N, H, the picker names the wall points, the
+    quality table says which define the plane and how far each is from it; undo restores."""
+    monkeypatch.setenv("RECTIFY_APP_DATA", str(tmp_path))
+    rows, _ = relief_table_rows()
+    p = sup.new_project("relief")
+    f = sup.new_facade("front")
+    f.update(rows=rows, photo_name="front.jpg", photo_bytes=gray_jpeg(), raw_size=[1600, 1200])
+    p["facades"]["front"], p["current"] = f, "front"
+    at = _app(p)
+    at.run()
+    _no_failure(at)
+    picker = at.multiselect(key=_w(at, "plane_front"))
+    assert "W1" in picker.options and "W9" not in picker.options  # check points never define it
+    before = {r["id"]: (r["X"], r["Y"]) for r in at.session_state["rectify_project"]["facades"]["front"]["rows"]}
+    picker.set_value(["W1", "W3", "W6", "W7"]).run()
+    _no_failure(at)
+    g = at.session_state["rectify_project"]["facades"]["front"]
+    assert g["plane"] == ["W1", "W3", "W6", "W7"]
+    assert any(before[r["id"]] != (r["X"], r["Y"]) for r in g["rows"])  # projected into the picked plane
+    table = next(d.value for d in at.dataframe if "vX (mm)" in d.value.columns)
+    assert {"wall plane", "off plane (mm)", "relief"} <= set(table.columns)
+    assert set(table.loc[table["wall plane"] == "defines", "id"]) == {"W1", "W3", "W6", "W7"}
+    assert "Wall plane (picked) from W1, W3, W6, W7" in _texts(at)
+    at.button(key="undo_btn").click().run()
+    _no_failure(at)
+    g = at.session_state["rectify_project"]["facades"]["front"]
+    assert g["plane"] is None and {r["id"]: (r["X"], r["Y"]) for r in g["rows"]} == before

@@ -43,7 +43,8 @@ def test_coordinates_only_qgis_and_enh(tmp_path):
         or np.allclose(np.hypot(*(XY[1] - XY[0])), 10.0)
     )
     assert np.isclose(np.hypot(*(XY[2] - XY[0])), np.hypot(10, 3))
-    assert all(r["x_px"] is None for r in rows) and "plane fitted to E, N, H" in notes[0]
+    assert all(r["x_px"] is None for r in rows) and "wall plane of the control points" in notes[0]
+    assert [(r["E"], r["N"], r["H"]) for r in rows][0] == (100.0, 200.0, 10.0)  # kept for the 3D solve
 
 
 def test_files_with_pixels_still_read(tmp_path):

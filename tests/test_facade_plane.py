@@ -376,3 +376,28 @@ def test_from_dict_reads_a_report_plane_with_defined_by_and_method():
     plane = fit_facade_plane(ENH[:10])
     d = {**plane.to_dict(), "defined_by": ids[:10], "method": "robust fit"}
     assert FacadePlane.from_dict(d) == plane
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    azimuth=st.floats(0, 359),
+    tilt=st.floats(-0.2, 0.2),
+    depths=st.lists(st.floats(-1.5, 1.5), min_size=2, max_size=6),
+)
+def test_plane_from_xy_is_exact_with_points_off_the_plane(azimuth, tilt, depths):
+    """X, Y that are the projections of balcony points (off the plane) recover the plane
+    exactly: the orthogonal-Procrustes shortcut alone tilts it towards them."""
+    wp = world_plane(azimuth)
+    n = np.asarray(wp.normal, float)
+    x = np.asarray(wp.x_axis, float)
+    y = np.cos(tilt) * np.asarray(wp.y_axis, float) + np.sin(tilt) * n  # a leaning wall
+    n = np.cross(x, y)
+    rng = np.random.default_rng(len(depths))
+    XY = np.r_[[[0, 0], [12, 0], [12, 9], [0, 9]], rng.uniform(0, 10, (len(depths), 2))]
+    Z = np.r_[np.zeros(4), depths]
+    ENH = np.asarray(wp.origin) + XY[:, :1] * x + XY[:, 1:] * y + Z[:, None] * n
+    fit = np.r_[np.ones(4, bool), np.zeros(len(depths), bool)]
+    plane, misfit = facade_plane_from_xy(ENH, XY, fit)
+    assert misfit.max() < 1e-9
+    assert abs(abs(float(plane.normal @ n)) - 1.0) < 1e-12
+    assert np.allclose(plane.to_plane(ENH)[1], Z, atol=1e-9)

@@ -404,6 +404,19 @@ def test_check_points_off_the_plane_do_not_move_it(tmp_path):
     assert d["C1"] == pytest.approx(0.5, abs=0.005) and d["C3"] == pytest.approx(-0.3, abs=0.005)
 
 
+def test_a_written_relief_set_reads_back_with_its_plane(tmp_path):
+    """E, N, H with X, Y, as write_points_csv writes them, of a facade with balconies: the
+    balcony fronts' X, Y are projections too and must not tilt the plane read back."""
+    first = read_points(write(tmp_path, _relief_rows(), name="enh.csv"))
+    out = tmp_path / "both.csv"
+    write_points_csv(out, first)
+    again = read_points(out)
+    for p in first:
+        q = again.get(p.id)
+        assert q.X == pytest.approx(p.X, abs=1e-6) and q.Y == pytest.approx(p.Y, abs=1e-6)
+        assert q.out_of_plane_m == pytest.approx(p.out_of_plane_m, abs=1e-6)
+
+
 def test_robust_plane_leaves_out_balcony_fronts_and_plane_ids_override(tmp_path):
     path = write(tmp_path, _relief_rows())
     robust = read_points(path)

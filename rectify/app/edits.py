@@ -25,15 +25,15 @@ import math
 import numpy as np
 
 from rectify.app.state import clean_rows, is_marked, rows_from_pointset
+from rectify.app.survey3d import ENH_COLUMNS, is_3d, project_rows
 from rectify.errors import PointsError
 from rectify.formats import read_points
 from rectify.formats.photo import raw_to_display
 from rectify.formats.points_csv import read_points_table
 from rectify.formats.qgis_points import is_qgis_table
 from rectify.points import ROLES
-from rectify.spatial.facade_plane import fit_facade_plane
 
-FIELDS = ("X", "Y", "role", "x_px", "y_px")
+FIELDS = ("X", "Y", "role", "x_px", "y_px", *ENH_COLUMNS)
 
 
 # ---------------------------------------------------------------------------- reading
@@ -102,18 +102,23 @@ def _enh_rows(t) -> tuple[list[dict], list[str]]:
     if not t.rows:
         raise PointsError(f"{t.name}: the file has a header but no points; add one line per point")
     first: dict[str, int] = {}
-    ids = [t.point_id(row, first) for row in t.rows]
-    ENH = np.array([[t.number(row, c) for c in ("e", "n", "h")] for row in t.rows])
-    plane = fit_facade_plane(ENH, ids=ids, source=t.name)
-    XY = plane.to_plane(ENH)[0]
     rows = [
-        {"id": pid, "X": float(xy[0]), "Y": float(xy[1]), "role": _role(t, row), "x_px": None, "y_px": None}
-        for pid, xy, row in zip(ids, XY, t.rows)
+        {
+            "id": t.point_id(row, first),
+            "X": None,
+            "Y": None,
+            "role": _role(t, row),
+            "x_px": None,
+            "y_px": None,
+            **{c: t.number(row, c.lower()) for c in ENH_COLUMNS},
+        }
+        for row in t.rows
     ]
+    rows = project_rows(rows, None, source=t.name)
     note = (
-        f"{t.name}: X, Y are the points' coordinates in a plane fitted to E, N, H (rms "
-        f"{plane.rms_m * 1e3:.1f} mm); X runs with a positive East component: if the facade faces south "
-        "that is to the right, otherwise check the drawing's direction"
+        f"{t.name}: X, Y are the points' coordinates in the wall plane of the control points "
+        "(a robust fit; pick the wall points under the table to choose them); X runs with a positive "
+        "East component: if the facade faces south that is to the right, otherwise check the drawing's direction"
     )
     return rows, [note]
 
@@ -138,10 +143,11 @@ def merge_preview(current, incoming) -> dict:
     return out
 
 
-def merge_rows(current, incoming, remove_missing: bool = False) -> list[dict]:
+def merge_rows(current, incoming, remove_missing: bool = False, plane=None) -> list[dict]:
     """The rows after an import merged by id: updated rows keep their place and take the
     file's non-empty fields, new rows follow in file order; rows the file does not list
-    stay unless ``remove_missing``."""
+    stay unless ``remove_missing``. Points surveyed in E, N, H merged into a table that
+    had points are projected again into one wall plane (``plane``: the picked points)."""
     new = {r["id"]: r for r in incoming}
     rows = []
     for r in current:
@@ -152,6 +158,8 @@ def merge_rows(current, incoming, remove_missing: bool = False) -> list[dict]:
         rows.append({**r, **{k: v for k, v in new[r["id"]].items() if v is not None}})
     have = {r["id"] for r in current}
     rows += [dict(r) for r in incoming if r["id"] not in have]
+    if current and is_3d(rows):
+        rows = project_rows(rows, [p for p in plane or () if p in {r["id"] for r in rows}] or None)
     return rows
 
 

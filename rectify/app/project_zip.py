@@ -91,6 +91,8 @@ def project_toml(project: dict, paths: dict) -> str:
             lines.append(f"extent = {_toml([float(x) for x in f['extent']])}")
         if f.get("gsd_m"):
             lines.append(f"gsd = {_toml(float(f['gsd_m']))}")
+        if f.get("plane"):
+            lines.append(f"plane = {_toml([str(p) for p in f['plane']])}")
         lines += ["[[facade.photo]]", f"image = {_toml(p['image'])}", f"points = {_toml(p['points'])}"]
         if p.get("camera_preset") or p.get("camera_file"):
             lines.append(f"camera = {_toml(fid + '-camera')}")
@@ -100,9 +102,10 @@ def project_toml(project: dict, paths: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _points_csv(rows) -> str:
-    """Our points CSV of the complete rows; only the header line when there are none."""
-    ps, _ = pointset_from_rows([r for r in rows if is_complete(r)], source="app")
+def _points_csv(rows, plane=None) -> str:
+    """Our points CSV of the complete rows (E, N, H and X, Y for surveyed points); only the
+    header line when there are none."""
+    ps, _ = pointset_from_rows([r for r in rows if is_complete(r)], source="app", plane=plane)
     return points_csv_text(ps) if len(ps) else points_csv_text(ps, comments=())
 
 
@@ -133,6 +136,7 @@ def project_zip_bytes(project: dict) -> bytes:
                     "loupe",
                     "extent",
                     "gsd_m",
+                    "plane",
                     "photo_name",
                     "mode",
                     "lines",
@@ -153,7 +157,7 @@ def project_zip_bytes(project: dict) -> bytes:
                 image = f"photos/{fid}/{safe_file_name(f['photo_name'] or 'photo.jpg')}"
                 z.writestr(image, f["photo_bytes"], compress_type=zipfile.ZIP_STORED)  # already compressed
                 points = f"points/{fid}.csv"
-                z.writestr(points, _points_csv(f["rows"]))
+                z.writestr(points, _points_csv(f["rows"], f.get("plane")))
                 entry["photo"] = image
                 paths[fid] = {
                     "image": image,
@@ -292,6 +296,9 @@ def _from_state(dest: Path) -> dict:
         if isinstance(entry.get("geo_scale"), dict):
             f["geo_scale"].update({k: v for k, v in entry["geo_scale"].items() if k in f["geo_scale"]})
         f["rows"] = clean_rows(entry.get("rows") or [])
+        plane = entry.get("plane")
+        if isinstance(plane, list) and len(plane) >= 3 and all(isinstance(p, str) for p in plane):
+            f["plane"] = plane
         f["elements"] = [dict(e) for e in entry.get("elements") or [] if isinstance(e, dict)]
         if entry.get("photo"):
             f["photo_bytes"] = _read_member(dest, entry["photo"], f"photo of facade {fid}")
@@ -344,7 +351,7 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
                 f"facade {fe.id}: its targets are measured automatically (coords); the app "
                 "loads marked points only: run `rectify targets` and give points = the CSV it writes"
             )
-        f["rows"] = rows_from_pointset(read_points(ph.points), orientation, (w, h), frame)
+        f["rows"] = rows_from_pointset(read_points(ph.points, plane_ids=ph.plane), orientation, (w, h), frame)
         cam = proj.camera(ph.camera)
         if cam is None:
             f["camera"] = {"kind": "none"}
@@ -357,6 +364,7 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
                 "file_bytes": Path(cam.file).read_bytes(),
             }
         f["extent"], f["gsd_m"] = (list(fe.extent) if fe.extent else None), fe.gsd_m
+        f["plane"] = list(ph.plane) if ph.plane else None
         project["facades"][fe.id] = f
     project["current"] = next(iter(project["facades"]), None)
     return project, notes

@@ -40,12 +40,14 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from rectify.app.survey3d import ENH_COLUMNS, PICKER, enh_of
 from rectify.atomic import write_bytes_atomic
 from rectify.batch.project import check_facade_id
 from rectify.errors import PointsError, SettingsError
 from rectify.formats import read_points
 from rectify.formats.camera_files import read_camera
 from rectify.formats.photo import display_to_raw, raw_to_display, read_header
+from rectify.formats.points_csv import points_with_plane
 from rectify.formats.report_json import report_from_dict
 from rectify.points import ControlPoint, PointSet
 from rectify.writers.raster_view import downsample, to_uint8
@@ -265,16 +267,19 @@ def cell_number(value, row: int, col: str) -> float | None:
 
 def clean_rows(records) -> list[dict]:
     """Normalise table records (dicts, e.g. from ``DataFrame.to_dict('records')``) to rows
-    {id, X, Y, role, x_px, y_px}: numbers or None, role lower-case (default control);
-    blank rows are dropped. PointsError names the row of a non-number."""
+    {id, X, Y, role, x_px, y_px} (and E, N, H when the records have those columns): numbers
+    or None, role lower-case (default control); blank rows are dropped. PointsError names
+    the row of a non-number."""
     rows = []
     for i, rec in enumerate(records, 1):
         pid = rec.get("id")
         pid = "" if pid is None or (isinstance(pid, float) and math.isnan(pid)) else str(pid).strip()
         row = {"id": pid, **{c: cell_number(rec.get(c), i, c) for c in ("X", "Y", "x_px", "y_px")}}
+        if any(c in rec for c in ENH_COLUMNS):
+            row.update({c: cell_number(rec.get(c), i, c) for c in ENH_COLUMNS})
         role = rec.get("role")
         row["role"] = str(role).strip().lower() if isinstance(role, str) and role.strip() else "control"
-        if not pid and all(row[c] is None for c in ("X", "Y", "x_px", "y_px")):
+        if not pid and all(v is None for k, v in row.items() if k not in ("id", "role")):
             continue
         rows.append(row)
     return rows
@@ -288,11 +293,13 @@ def is_complete(row: dict) -> bool:
     return is_marked(row) and row.get("X") is not None and row.get("Y") is not None
 
 
-def pointset_from_rows(rows, orientation: int = 1, raw_size=None, source: str = "points table"):
+def pointset_from_rows(rows, orientation: int = 1, raw_size=None, source: str = "points table", plane=None):
     """(PointSet in the RAW frame, notes) from table rows in the display frame.
 
     Rows lacking pixels or X, Y are left out with a note; a row without id, an unknown
-    role or a duplicate id raises PointsError naming it.
+    role or a duplicate id raises PointsError naming it. Rows surveyed in E, N, H (their
+    X, Y projected by :func:`rectify.app.survey3d.project_rows`) make a 3D PointSet with its
+    wall plane from the control points ``plane`` names (None: the robust fit).
     """
     pts, notes = [], []
     for i, r in enumerate(rows, 1):
@@ -306,8 +313,24 @@ def pointset_from_rows(rows, orientation: int = 1, raw_size=None, source: str = 
         u, v = r["x_px"], r["y_px"]
         if orientation != 1:
             u, v = display_to_raw([[u, v]], orientation, *raw_size)[0]
-        pts.append(ControlPoint(r["id"], float(u), float(v), r["X"], r["Y"], role=r["role"] or "control", line=i))
-    return PointSet(tuple(pts), source=source), notes
+        enh = enh_of(r)
+        pts.append(
+            ControlPoint(r["id"], float(u), float(v), r["X"], r["Y"], role=r["role"] or "control", line=i, enh=enh)
+        )
+    if not any(p.enh is not None for p in pts):
+        return PointSet(tuple(pts), source=source), notes
+    flat = next((p for p in pts if p.enh is None), None)
+    if flat is not None:
+        raise PointsError(
+            f"{source}, row {flat.line}: point {flat.id} has no E, N, H while other points do; give every "
+            "point its E, N, H, or clear E, N, H of all points to work in facade X, Y"
+        )
+    PointSet(tuple(pts), source=source)  # refuses duplicate ids before the plane fit reads them
+    named = [pid for pid in plane or () if pid in {p.id for p in pts}]
+    if plane and len(named) < 3:
+        notes.append("the picked wall points are not all marked yet: the plane is a robust fit meanwhile")
+    named_or_none = named if len(named) >= 3 else None
+    return points_with_plane(tuple(pts), source, [True] * len(pts), named_or_none, named_by=PICKER), notes
 
 
 def rows_from_pointset(points, orientation: int = 1, raw_size=None, frame: str = "display") -> list[dict]:
@@ -317,7 +340,10 @@ def rows_from_pointset(points, orientation: int = 1, raw_size=None, frame: str =
         u, v = p.u, p.v
         if frame == "raw" and orientation != 1:
             u, v = (float(x) for x in raw_to_display([[u, v]], orientation, *raw_size)[0])
-        rows.append({"id": p.id, "X": p.X, "Y": p.Y, "role": p.role, "x_px": u, "y_px": v})
+        row = {"id": p.id, "X": p.X, "Y": p.Y, "role": p.role, "x_px": u, "y_px": v}
+        if p.enh is not None:
+            row.update(zip(ENH_COLUMNS, (float(c) for c in p.enh)))
+        rows.append(row)
     return rows
 
 
@@ -503,6 +529,7 @@ def new_facade(fid: str) -> dict:
         "pending": None,
         "extent": None,
         "gsd_m": None,
+        "plane": None,
         "mode": "points",
         "lines": [],
         "line_start": None,

@@ -286,41 +286,49 @@ def points_from_table(
                 "leave --plane out or give the points' E, N, H"
             )
         return PointSet(pts, source=t.name)
-    return _with_plane(t, pts, given, plane_ids)
+    return points_with_plane(pts, t.name, given, plane_ids)
 
 
-def _with_plane(
-    t: PointsTable, pts: tuple[ControlPoint, ...], given: list[bool], plane_ids: Sequence[str] | None = None
+def points_with_plane(
+    pts: tuple[ControlPoint, ...],
+    source: str,
+    given: Sequence[bool],
+    plane_ids: Sequence[str] | None = None,
+    *,
+    named_by: str = "--plane",
 ) -> PointSet:
-    """Facade X, Y and out-of-plane distances for points given as E, N, H.
+    """Facade X, Y and out-of-plane distances for points given as E, N, H (each ``enh`` set).
 
     The plane comes from control points only (check points never move it): the points named
     in ``plane_ids``, else the control points of the wall band (:func:`robust_wall_points`).
+    given : (N,) whether each point's X, Y were given (all or none: given X, Y must be the
+    projection of E, N, H into one plane); source : the points' file, for messages;
+    named_by : what named ``plane_ids``, for messages (the CLI's ``--plane``, the app's picker).
     """
     ENH = np.array([p.enh for p in pts])
     ids = [p.id for p in pts]
     if any(given) and not all(given):
         p = pts[given.index(False)] if given[0] else pts[given.index(True)]
         raise PointsError(
-            f"{t.name}, line {p.line}: some points give X, Y and others do not; with E, N, H "
+            f"{source}, line {p.line}: some points give X, Y and others do not; with E, N, H "
             "either give X, Y on every line or leave the X, Y columns out (they are then "
             "computed from a plane fitted to E, N, H)"
         )
-    used, method = _plane_points(t, pts, ENH, plane_ids)
+    used, method = plane_points(pts, ENH, plane_ids, source=source, named_by=named_by)
     if all(given):
         XY = np.array([(p.X, p.Y) for p in pts])
-        plane, misfit = facade_plane_from_xy(ENH, XY, used, ids=ids, source=t.name)
+        plane, misfit = facade_plane_from_xy(ENH, XY, used, ids=ids, source=source)
         bad = np.flatnonzero(misfit > XY_CONSISTENCY_M)
         if bad.size:
             listed = "; ".join(f"line {pts[i].line} ({pts[i].id}): {misfit[i]:.4f} m" for i in bad[:10])
             raise PointsError(
-                f"{t.name}: both X, Y and E, N, H are given but they disagree: X, Y are not the projection "
+                f"{source}: both X, Y and E, N, H are given but they disagree: X, Y are not the projection "
                 f"of E, N, H into one facade plane ({listed}; tolerance {XY_CONSISTENCY_M} m); keep only "
                 "one set of columns (delete X, Y to have them computed from E, N, H) or correct the points"
             )
     else:
         plane = fit_facade_plane(
-            ENH[used], np.array([(p.u, p.v) for p in pts])[used], ids=[i for i, k in zip(ids, used) if k], source=t.name
+            ENH[used], np.array([(p.u, p.v) for p in pts])[used], ids=[i for i, k in zip(ids, used) if k], source=source
         )
         XY = plane.to_plane(ENH)[0]
     d = plane.to_plane(ENH)[1]
@@ -329,42 +337,53 @@ def _with_plane(
         for p, xy, di in zip(pts, XY, d)
     )
     defined_by = tuple(i for i, k in zip(ids, used) if k)
-    return PointSet(pts, source=t.name, plane=plane, plane_ids=defined_by, plane_method=method)
+    return PointSet(pts, source=source, plane=plane, plane_ids=defined_by, plane_method=method)
 
 
-def _plane_points(
-    t: PointsTable, pts: tuple[ControlPoint, ...], ENH: np.ndarray, plane_ids: Sequence[str] | None
+def plane_points(
+    pts: Sequence[ControlPoint],
+    ENH: np.ndarray,
+    plane_ids: Sequence[str] | None,
+    *,
+    source: str,
+    named_by: str = "--plane",
 ) -> tuple[np.ndarray, str]:
-    """(N,) bool of the points that define the facade plane, and how they were chosen."""
+    """(N,) bool of the points that define the facade plane, and how they were chosen
+    ("robust fit", "given", or "fit to all points (no control)").
+
+    ENH : (N, 3) metres of ``pts``; plane_ids : the control points named to define it, or
+    None for the robust fit to the control points. PointsError (naming ``source`` and what
+    ``named_by`` named) for an unknown, duplicate, non-control, too few or collinear point.
+    """
     control = np.array([p.role == "control" for p in pts])
     if plane_ids is None and control.sum() < 3:  # a file of check points only: its own plane
         return np.array([p.role != "off" for p in pts]), "fit to all points (no control)"
     if plane_ids is None:
         used = control.copy()
-        used[control] = robust_wall_points(ENH[control], source=t.name)
+        used[control] = robust_wall_points(ENH[control], source=source)
         return used, "robust fit"
     index = {p.id: i for i, p in enumerate(pts)}
     repeat = first_repeat(plane_ids)
     if repeat is not None:
-        raise PointsError(f"--plane names point {plane_ids[repeat[1]]} twice; name each wall point once")
+        raise PointsError(f"{named_by} names point {plane_ids[repeat[1]]} twice; name each wall point once")
     for pid in plane_ids:
         if pid not in index:
-            raise PointsError(f"--plane names point {pid}, which is not in {t.name}; name points of that file")
+            raise PointsError(f"{named_by} names point {pid}, which is not in {source}; name points of that file")
         if not control[index[pid]]:
             raise PointsError(
-                f"--plane names point {pid}, which is a {pts[index[pid]].role} point in {t.name}; "
+                f"{named_by} names point {pid}, which is a {pts[index[pid]].role} point in {source}; "
                 "name control points only (a check point must not take part in the plane)"
             )
     if len(plane_ids) < 3:
         raise PointsError(
-            f"--plane names {len(plane_ids)} point(s) ({', '.join(plane_ids)}); name at least 3 control points on the wall"
+            f"{named_by} names {len(plane_ids)} point(s) ({', '.join(plane_ids)}); name at least 3 control points on the wall"
         )
     used = np.zeros(len(pts), bool)
     used[[index[pid] for pid in plane_ids]] = True
     s = np.linalg.svd(ENH[used] - ENH[used].mean(axis=0), compute_uv=False) / np.sqrt(used.sum())
     if s[1] < max(PLANE_MIN_WIDTH_M, 10 * s[2]):  # the tilt about their line would be a guess
         raise PointsError(
-            f"--plane {','.join(plane_ids)}: these points of {t.name} lie (nearly) on one line, collinear "
+            f"{named_by} {','.join(plane_ids)}: these points of {source} lie (nearly) on one line, collinear "
             f"within {1000 * s[1]:.0f} mm (RMS); name at least 3 wall points that are not on one line"
         )
     return used, "given"

@@ -307,9 +307,12 @@ def facade_plane_from_xy(
 ) -> tuple[FacadePlane, np.ndarray]:
     """Recover the facade plane from points given both in 3D and in facade coordinates.
 
-    Solves min Σ |XY_i - M (P_i - o)|² over M (2, 3) with orthonormal rows (orthogonal
-    Procrustes: M = V Uᵀ from the SVD U S Vᵀ of Σ (P_i - P̄)(XY_i - X̄)ᵀ), i.e. it assumes
-    that each X, Y is the orthogonal projection of its E, N, H into the facade.
+    Assumes that each X, Y is the orthogonal projection of its E, N, H into the facade:
+    min Σ |XY_i - X̄ - M (P_i - P̄)|² over M (2, 3) with orthonormal rows (the facade's x and
+    y axes), solved by Gauss-Newton on a rotation started from the orthogonal-Procrustes
+    estimate (the SVD of Σ (P_i - P̄)(XY_i - X̄)ᵀ). The start alone is exact only when the
+    points are coplanar: with points off the plane (balconies) |M (P_i - P̄)| depends on M
+    and the shortcut tilts the plane towards them.
 
     ENH : (N, 3) float — metres; XY : (N, 2) float — metres; N >= 3, XY not collinear
     fit : (N,) bool or None — points that set the plane's offset along the normal and its
@@ -336,7 +339,7 @@ def facade_plane_from_xy(
             f"{_prefix(source)}the points {_names(ids, range(n))} are collinear in X, Y or in "
             "E, N, H, so they do not define the facade plane; use points spread over the facade"
         )
-    Mt = U @ Vt  # (3, 2): columns x_axis, y_axis
+    Mt = _projection_axes(P - Pm, F - Fm, U @ Vt)  # (3, 2): columns x_axis, y_axis
     x, y = Mt[:, 0], Mt[:, 1]
     normal = np.cross(x, y)
     normal /= np.linalg.norm(normal)
@@ -358,6 +361,31 @@ def facade_plane_from_xy(
         n_points=int(mask.sum()),
     )
     return plane, misfit
+
+
+def _projection_axes(Q: np.ndarray, G: np.ndarray, Mt0: np.ndarray, max_iter: int = 50) -> np.ndarray:
+    """(3, 2) orthonormal columns M^T minimising Σ |G_i - M Q_i|² (Q (N, 3) and G (N, 2)
+    centred), by Gauss-Newton on the rotation R = [x y x×y]^T started from ``Mt0``.
+
+    M (R exp[w]x) q ≈ M q + M (w × q) = M q - M [q]x w: the Jacobian of row pair i is
+    -M [Q_i]x (2, 3)."""
+    R = np.stack([Mt0[:, 0], Mt0[:, 1], np.cross(Mt0[:, 0], Mt0[:, 1])])
+    for _ in range(max_iter):
+        M = R[:2]
+        r = G - Q @ M.T  # (N, 2)
+        skew = np.zeros((len(Q), 3, 3))
+        skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -Q[:, 2], Q[:, 1], -Q[:, 0]
+        skew[:, 1, 0], skew[:, 2, 0], skew[:, 2, 1] = Q[:, 2], -Q[:, 1], Q[:, 0]
+        J = -np.einsum("ab,nbc->nac", M, skew).reshape(-1, 3)
+        w = np.linalg.lstsq(J, r.reshape(-1), rcond=1e-10)[0]  # coplanar points leave two rotations free
+        angle = float(np.linalg.norm(w))
+        if angle > 0:
+            k = w / angle
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            R = R @ (np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K))
+        if angle < 1e-13:
+            break
+    return R[:2].T
 
 
 #: Points off the robust plane by more than this many robust scales are not wall points.

@@ -115,7 +115,9 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     :func:`rectify.actions.image.rectify_solution`."""
     geometric = f.get("mode", "points") != "points"
     ps, notes = (
-        (None, []) if geometric else sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"))
+        (None, [])
+        if geometric
+        else sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"), plane=f.get("plane"))
     )
     out = folder(f["id"], "out")
     shutil.rmtree(out, ignore_errors=True)
@@ -142,7 +144,7 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     names = list(report["raster"]["files"])
     notes += write_dxf(f, report, out)
     names.append(f"{f['id']}.dxf")
-    disp, _ = sup.pointset_from_rows(disp_rows)
+    disp, _ = sup.pointset_from_rows(disp_rows, plane=None if geometric else f.get("plane"))
     write_points_csv(os.path.join(out, f"{f['id']}_points.csv"), disp)
     write_qgis_points(disp, os.path.join(out, f"{f['id']}.points"))
     names += [f"{f['id']}_points.csv", f"{f['id']}.points"]

@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import streamlit as st
 
-from rectify.app import edits
+from rectify.app import edits, survey3d
 from rectify.app import geometric as geo
 from rectify.app import state as sup
 from rectify.app.ui.session import (
@@ -187,13 +187,17 @@ def section_points(f: dict) -> None:
     ed = ss["rectify_editor"].setdefault(f["id"], {"ver": 0})
     if "base" not in ed:
         ed["base"] = [dict(r) for r in f["rows"]]
-    df = pd.DataFrame(ed["base"], columns=list(sup.POINT_COLUMNS)).astype(
-        {"id": "string", "role": "string", "X": "float64", "Y": "float64", "x_px": "float64", "y_px": "float64"}
+    three_d = survey3d.is_3d(ed["base"])
+    columns = list(sup.POINT_COLUMNS) + (list(survey3d.ENH_COLUMNS) if three_d else [])
+    df = pd.DataFrame(ed["base"], columns=columns).astype(
+        {"id": "string", "role": "string", **{c: "float64" for c in columns if c not in ("id", "role")}}
     )
+    xy_help = "projected from E, N, H into the wall plane" if three_d else None
     cfg = {
         "id": st.column_config.TextColumn("id", required=True),
-        "X": st.column_config.NumberColumn("X (m)", format="%.4f"),
-        "Y": st.column_config.NumberColumn("Y (m)", format="%.4f"),
+        "X": st.column_config.NumberColumn("X (m)", format="%.4f", disabled=three_d, help=xy_help),
+        "Y": st.column_config.NumberColumn("Y (m)", format="%.4f", disabled=three_d, help=xy_help),
+        **{c: st.column_config.NumberColumn(f"{c} (m)", format="%.4f") for c in survey3d.ENH_COLUMNS if three_d},
         "role": st.column_config.SelectboxColumn("role", options=list(ROLES), default="control"),
         "x_px": st.column_config.NumberColumn("x_px", format="%.2f", help="photo pixels as displayed"),
         "y_px": st.column_config.NumberColumn("y_px", format="%.2f"),
@@ -209,7 +213,12 @@ def section_points(f: dict) -> None:
     with shown_errors("Points table"):
         rows = sup.clean_rows(edited.to_dict("records"))
         if rows != f["rows"]:
+            if survey3d.is_3d(rows) and survey3d.enh_changed(f["rows"], rows):
+                set_rows(f, survey3d.project_rows(rows, f.get("plane")))  # E, N, H edited: X, Y follow
+                st.rerun()
             f["rows"] = rows
+    if survey3d.is_3d(f["rows"]):
+        plane_picker(f)
     n_marked = sum(sup.is_complete(r) for r in f["rows"])
     st.caption(
         f"{len(f['rows'])} points, {n_marked} with photo position and X, Y. Pixels are in the photo as "
@@ -255,6 +264,31 @@ def section_points(f: dict) -> None:
                     set_rows(f, sup.add_rows(f["rows"], sup.rectangle_points(rw, rh, (x0, y0), prefix)))
                     message("info", f"Added {prefix}-BL, -BR, -TR, -TL: click each corner in the loupe and save.")
                     st.rerun()
+
+
+def plane_picker(f: dict) -> None:
+    """Which control points define the wall plane of points surveyed in E, N, H (none picked:
+    a robust fit to the control points). A change projects X, Y again; it can be undone."""
+    choices = survey3d.plane_choices(f["rows"])
+    picked = [p for p in f.get("plane") or () if p in choices]
+    chosen = st.multiselect(
+        "Wall plane defined by (empty: a robust fit to the control points)",
+        choices,
+        default=picked,
+        key=wkey(f"plane_{f['id']}"),
+        help="Pick 3 or more control points on the wall itself, not on balconies or pilasters; "
+        "check points never take part in the plane.",
+    )
+    if 0 < len(chosen) < 3:  # a pick under way: nothing changes until it can define a plane
+        st.caption(f"Pick at least 3 wall points ({len(chosen)} so far); until then the plane is the one shown.")
+        return
+    if chosen == picked:
+        return
+    with shown_errors("Wall plane"):
+        new = chosen or None
+        set_rows(f, survey3d.project_rows(f["rows"], new))
+        f["plane"] = new
+        st.rerun()
 
 
 def import_points(f: dict) -> None:
@@ -304,7 +338,7 @@ def import_points(f: dict) -> None:
             )
         a, b = st.columns(2)
         if a.button("Apply the import", type="primary", key=f"import_ok_{f['id']}"):
-            set_rows(f, edits.merge_rows(f["rows"], pending["rows"], remove_missing=remove))
+            set_rows(f, edits.merge_rows(f["rows"], pending["rows"], remove_missing=remove, plane=f.get("plane")))
             ss.pop(f"rectify_import_{f['id']}", None)
             f["next"] = edits.next_point(f["rows"])
             message("success", f"Imported {pending['name']}: {edits.describe_merge(pending['preview'])}.")
@@ -321,7 +355,7 @@ def _short(v) -> str:
 # ---------------------------------------------------------------------------- quality
 def live_solution(f: dict):
     """(solution, report, notes) of the current points, or None with fewer than 4."""
-    ps, notes = sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"))
+    ps, notes = sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"), plane=f.get("plane"))
     if len(ps.control) < 4 or not f.get("raw_size"):
         return None, None, notes
     camera = camera_of(f)
@@ -385,6 +419,7 @@ def section_quality(f: dict, sol, report, notes) -> None:
         text if verdict != "none" else "Verdict: none (no drawing scale). " + text
     )
     rows = []
+    by_plane = survey3d.plane_columns(report)
     for kind in ("control", "check"):
         for e in report[kind]:
             role = (
@@ -404,14 +439,21 @@ def section_quality(f: dict, sol, report, notes) -> None:
                     else f"{e['loo_residual_m'] * 1e3:.1f}",
                     "outlier": bool(e.get("outlier", False)),
                     "vs tolerance": "—" if tol is None else ("pass" if e["verdict"] == "pass" else "FAIL"),
+                    **by_plane.get(e["id"], {}),
                 }
             )
     st.dataframe(
         pd.DataFrame(rows),
         hide_index=True,
         width="stretch",
-        column_config={c: st.column_config.NumberColumn(format="%.1f") for c in ("vX (mm)", "vY (mm)", "|v| (mm)")},
+        column_config={
+            c: st.column_config.NumberColumn(format="%.1f")
+            for c in ("vX (mm)", "vY (mm)", "|v| (mm)", "off plane (mm)")
+        },
     )
+    caption = survey3d.plane_caption(report)
+    if caption:
+        st.caption(caption)
     flagged = [] if geometric else [e["id"] for e in report["control"] if e.get("outlier")]
     if flagged:
         st.warning(f"Probable blunders (data snooping): {', '.join(flagged)}. Check them in the loupe.")
