@@ -211,7 +211,20 @@ def geometric_section(result) -> dict:
 
 def geometric_report(solution: Solution, result) -> dict:
     """:func:`solve_report` plus the ``geometric`` key (:func:`geometric_section`)."""
-    return dict(solve_report(solution), geometric=geometric_section(result))
+    return with_extra(solve_report(solution), {"geometric": geometric_section(result)})
+
+
+def with_extra(report: dict, extra: dict | None) -> dict:
+    """``report`` with the keys of ``extra`` added (a geometric rectification's details).
+
+    With a ``geometric`` section that states its redundancy, the top-level ``redundancy`` is
+    that fit's (its lines, distances and scale), not the exact homography through its
+    virtual points (0 by construction), and ``redundancy_from`` says so."""
+    out = dict(report, **(extra or {}))
+    geo = out.get("geometric")
+    if isinstance(geo, dict) and isinstance(geo.get("redundancy"), int):
+        out.update(redundancy=geo["redundancy"], redundancy_from="geometric")
+    return out
 
 
 # ---------------------------------------------------------------------------- raster

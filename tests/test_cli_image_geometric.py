@@ -14,7 +14,9 @@ from test_geometric import H, W, window_block
 
 from rectify.cli import cli
 from rectify.formats.camera_files import write_camera
+from rectify.formats.report_json import read_report
 from rectify.synthetic import oblique_scene
+from rectify.writers.sheet.data import sheet_points, title_fields
 
 
 @pytest.fixture(scope="module")
@@ -198,3 +200,11 @@ def test_lines_table_shows_the_observations_not_the_virtual_points(shot_files, t
     assert f"({n_lines} lines, 3 scale, 0 check)" in table and " control," not in table
     html = (tmp_path / "wall.report.html").read_text()
     assert "Observations of the geometric fit" in html and "T19-T06" in html and "L0.1" not in html
+    # the top-level redundancy is the geometric fit's, and the PDF sheet draws no virtual point
+    assert rep["redundancy"] == geo["redundancy"] and rep["redundancy_from"] == "geometric"
+    written = read_report(tmp_path / "wall.report.json")
+    assert [p.role for p in sheet_points(written)] == ["check"] * len(written.points_of("check"))
+    assert (
+        title_fields(written)["control"]
+        == f"fit to {n_lines} lines and 3 scale observations, redundancy {geo['redundancy']}"
+    )

@@ -19,7 +19,7 @@ from rectify.errors import SettingsError
 from rectify.formats import photo as photo_io
 from rectify.grid import OutputGrid, auto_extent
 from rectify.gsd_map import gsd_map
-from rectify.report import photo_note_lines, raster_report, with_products
+from rectify.report import photo_note_lines, raster_report, with_extra, with_products
 from rectify.resample.resampler import Resampler, decode_scale
 from rectify.resample.sampling import DEFAULT_INTERPOLATION
 from rectify.settings import OutputFormat, RasterSettings, SolveSettings
@@ -136,9 +136,9 @@ def rectify_solution(
         if decoding is not None:
             inputs = decoding.result()
     resampler = photo_resampler(inputs, solution, grid, raster)
-    report = dict(
+    report = with_extra(
         raster_report(solution, grid, raster, stem, gmap, relief=relief, reduced_by=resampler.level_factor),
-        **(extra_report or {}),
+        extra_report,
     )
     report = _with_decoder_notes(report, inputs, solution)
     side = _relief_raster_writer(out_dir, stem, grid, relief, raster)

@@ -38,12 +38,11 @@ def finite(v) -> float | None:
 
 def sheet_points(report: Report) -> list[PointResult]:
     """Control, dropped and check points of a report, in that order; points without facade
-    X, Y (a geometric solution's) are not drawn."""
-    return [
-        p
-        for p in report.points_of("control", "dropped", "check")
-        if finite(p.X) is not None and finite(p.Y) is not None
-    ]
+    X, Y (a geometric solution's) are not drawn, nor the virtual control points of a fit to
+    lines (``geometric.observations``: their residuals are 0 by construction)."""
+    virtual = bool((report.get("geometric") or {}).get("observations"))
+    roles = ("check",) if virtual else ("control", "dropped", "check")
+    return [p for p in report.points_of(*roles) if finite(p.X) is not None and finite(p.Y) is not None]
 
 
 def point_flag(p: PointResult) -> str:
@@ -225,7 +224,7 @@ def title_fields(report: Report) -> dict:
     res_verdict, res_text = resolution_text(report)
     return {
         "camera": camera,
-        "control": f"{report.get('n_control', 0)} points, RMSE {_mm(finite(report.get('rmse_control_m')))}",
+        "control": _control_text(report),
         "check": (
             f"{report.get('n_check', 0)} points, RMSE {_mm(finite(report.get('rmse_check_m')))}"
             if report.get("n_check")
@@ -239,6 +238,17 @@ def title_fields(report: Report) -> dict:
         "report_version": str(report.get("rectify_version") or "?"),
         "gsd": _mm(finite((report.get("raster") or {}).get("gsd_m"))),
     }
+
+
+def _control_text(report: Report) -> str:
+    """The sheet's control line: the control points and their RMSE, or for a fit to lines its
+    real observations and redundancy (its control points are virtual)."""
+    geo = report.get("geometric") or {}
+    obs = geo.get("observations") or []
+    if not obs:
+        return f"{report.get('n_control', 0)} points, RMSE {_mm(finite(report.get('rmse_control_m')))}"
+    n_lines = sum(1 for o in obs if o.get("kind") == "line")
+    return f"fit to {n_lines} lines and {len(obs) - n_lines} scale observations, redundancy {geo.get('redundancy')}"
 
 
 def check_scale(report: Report, scale) -> float:
