@@ -35,7 +35,17 @@ from rectify.app.ui.modes import section_geometric, section_geometric_quality, s
 from rectify.app.ui.outputs import section_elements, section_project, section_rectify
 from rectify.app.ui.pages import section_photo, section_points, section_quality
 from rectify.app.ui.relief import section_relief
-from rectify.app.ui.session import facade, init_state, photo_data, project, record_edits, shown_errors, ss
+from rectify.app.ui.session import (
+    access_granted,
+    facade,
+    init_state,
+    keep_owner_cookie,
+    photo_data,
+    project,
+    record_edits,
+    shown_errors,
+    ss,
+)
 from rectify.app.ui.sidebar import sidebar, undo_buttons
 from rectify.app.ui.targets import section_targets
 
@@ -45,6 +55,8 @@ SAMPLES = Path(__file__).with_name("samples")  # the synthetic sample facade
 # ---------------------------------------------------------------------------- page
 def main() -> None:
     st.set_page_config(page_title="rectify – facade photo-planes", page_icon="📐", layout="wide")
+    if not access_granted():
+        return
     init_state()
     undo_box = sidebar(samples=SAMPLES)
     f = facade()
@@ -93,6 +105,7 @@ def main() -> None:
             section_rectify(f, pdata, sol)
     section_project(app_dir=Path(__file__).resolve().parent)
     record_edits()  # the undo history and the autosave
+    keep_owner_cookie()
     undo_buttons(undo_box)
 
 

@@ -447,18 +447,19 @@ def test_undo_redo_buttons_and_the_autosave_offered_after_a_reload(tmp_path, mon
     _no_failure(at)
     at.text_input(key=_w(at, "scale")).input("1:20").run()
     assert at.session_state["rectify_project"]["settings"]["scale"] == "1:20"
-    assert list((tmp_path / "autosave").glob("*.zip")), "an edit is autosaved"
+    assert list((tmp_path / "autosave").glob("*/*.zip")), "an edit is autosaved"
     at.button(key="undo_btn").click().run()
     _no_failure(at)
     assert at.session_state["rectify_project"]["settings"]["scale"] == "1:50"
     assert at.text_input(key=_w(at, "scale")).value == "1:50"  # the widget shows the project's value
     at.button(key="redo_btn").click().run()
     assert at.text_input(key=_w(at, "scale")).value == "1:20"
-    # a reload is a new session: the autosave is offered and restores the project
+    # a reload is a new session of the same browser: the autosave is offered and restores the project
     fresh = _app()
+    fresh.session_state["rectify_owner"] = at.session_state["rectify_owner"]  # its cookie
     fresh.run()
     _no_failure(fresh)
-    restore = [b for b in fresh.button if str(b.label).startswith("Restore test (1 facade")]
+    restore = [b for b in fresh.button if str(b.label).startswith("Restore test — 1 facade")]
     assert restore, [b.label for b in fresh.button]
     restore[0].click().run()
     _no_failure(fresh)
@@ -520,3 +521,50 @@ def test_wall_plane_picker_reprojects_and_undoes(tmp_path, monkeypatch):
     _no_failure(at)
     g = at.session_state["rectify_project"]["facades"]["front"]
     assert g["plane"] is None and {r["id"]: (r["X"], r["Y"]) for r in g["rows"]} == before
+
+
+def test_an_undo_is_autosaved_and_other_browsers_see_nothing(tmp_path, monkeypatch):
+    """Edit, undo, reload, restore: the state before the reload (the undone edit stays undone);
+    a browser with another identity is offered none of it."""
+    monkeypatch.setenv("RECTIFY_APP_DATA", str(tmp_path))
+    at = _app(_sample_project())
+    at.run()
+    at.text_input(key=_w(at, "scale")).input("1:20").run()
+    at.button(key="undo_btn").click().run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["scale"] == "1:50"
+    fresh = _app()
+    fresh.session_state["rectify_owner"] = at.session_state["rectify_owner"]
+    fresh.run()
+    restore = [b for b in fresh.button if str(b.label).startswith("Restore test")]
+    assert len(restore) == 1
+    restore[0].click().run()
+    _no_failure(fresh)
+    assert fresh.session_state["rectify_project"]["settings"]["scale"] == "1:50"
+    other = _app()
+    other.run()
+    _no_failure(other)
+    assert other.session_state["rectify_owner"] != at.session_state["rectify_owner"]
+    assert not [b for b in other.button if str(b.label).startswith("Restore")]
+
+
+def test_typing_an_existing_id_shows_its_values_and_an_explicit_role_change_applies():
+    at = _app(_sample_project())
+    at.run()
+    _no_failure(at)
+    rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
+    check = next(r for r in rows if r["role"] == "check")
+    at.text_input(key=_form(at, "id")).input(check["id"]).run()
+    _no_failure(at)
+    assert at.selectbox(key=_form(at, "role")).value == "check"
+    assert at.number_input(key=_form(at, "X")).value == pytest.approx(check["X"])
+    assert at.number_input(key=_form(at, "Y")).value == pytest.approx(check["Y"])
+    at.selectbox(key=_form(at, "role")).set_value("control")
+    at.button[[b.label for b in at.button].index("Save point")].click().run()
+    _no_failure(at)
+    rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
+    saved = next(r for r in rows if r["id"] == check["id"])
+    assert saved["role"] == "control" and (saved["X"], saved["Y"]) == (check["X"], check["Y"])
+    at.button(key="undo_btn").click().run()  # and the change can be undone
+    rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
+    assert next(r for r in rows if r["id"] == check["id"])["role"] == "check"

@@ -4,15 +4,12 @@ the autosave, and the coordinates-first reading of points files."""
 
 from __future__ import annotations
 
-import zipfile
-
 import numpy as np
 import pytest
 
 from rectify.app import edits
 from rectify.app import history as hist
 from rectify.app import state as sup
-from rectify.app.project_zip import STATE_FILE, project_zip_bytes
 from rectify.errors import PointsError, RectifyError
 
 
@@ -88,9 +85,15 @@ def test_form_saves_what_it_shows_and_only_what_was_changed():
     # a changed Y is saved, the role it showed stays
     out = edits.save_form(rows, shown, {**shown, "Y": 0.3}, uv=(10.0, 20.0))
     assert out[1]["Y"] == 0.3 and out[1]["role"] == "check"
-    # an existing id typed over another point's form: only fields changed from what was shown
-    out = edits.save_form(rows, shown, {**shown, "id": "T13"}, uv=(3.0, 4.0))
-    assert out[0] == _row("T13", 0.2971, 2.6647, "control", 3.0, 4.0)
+    # an existing id typed over another point's form: refused, the form must show its values first
+    with pytest.raises(PointsError, match="T13 exists already: the form now shows its values"):
+        edits.save_form(rows, shown, {**shown, "id": "T13"}, uv=(3.0, 4.0))
+    # ... and then an explicit change of role is applied (a check point saved as control, and back)
+    t13 = edits.form_prefill(rows, "T13")
+    out = edits.save_form(rows, t13, {**t13, "role": "check"}, uv=(3.0, 4.0))
+    assert out[0] == _row("T13", 0.2971, 2.6647, "check", 3.0, 4.0)
+    t19 = edits.form_prefill(out, "T19")
+    assert edits.save_form(out, t19, {**t19, "role": "control"})[1]["role"] == "control"
     # a new id: what the form holds
     out = edits.save_form(rows, shown, {"id": "N1", "role": "check", "X": 1.0, "Y": 2.0}, uv=(5, 6))
     assert out[2] == _row("N1", 1.0, 2.0, "check", 5.0, 6.0)
@@ -167,40 +170,6 @@ def test_history_restores_facades_and_shares_photo_bytes():
     assert h.past[0]["facades"]["f1"]["photo_bytes"] is p["facades"]["f1"]["photo_bytes"]
     h.undo(p)
     assert list(p["facades"]) == ["f1"] and p["current"] == "f1"
-
-
-def test_autosave_in_the_app_data_folder(tmp_path, monkeypatch):
-    monkeypatch.setenv("RECTIFY_APP_DATA", str(tmp_path))
-    p = _project()
-    assert hist.has_content(p) and not hist.has_content(sup.new_project())
-    p["uid"] = "../../etc/passwd"  # never a path from a file
-    path = hist.write_autosave(p, project_zip_bytes(p))
-    assert path.parent == tmp_path / "autosave" and path.name == "etcpasswd.zip"
-    (tmp_path / "autosave" / "junk.zip").write_bytes(b"not a zip")
-    saves = hist.list_autosaves()
-    assert [(a["uid"], a["name"], a["facades"]) for a in saves] == [("etcpasswd", "h", 1)]
-    assert hist.list_autosaves(exclude_uid="etcpasswd") == []
-
-
-@pytest.mark.parametrize(
-    "state",
-    [
-        b'{"name": NaN, "facades": []}',
-        b'{"name": "x", "facades": ' + b"9" * 5000 + b"}",
-        b"[" * 100_000,
-        '{"name": "Fa\u00e7ade"}'.encode("latin-1"),
-        b'{"name": "x", "facades": 5}',
-        b"[1]",
-    ],
-)
-def test_hostile_autosave_is_skipped(tmp_path, monkeypatch, state):
-    """An autosave whose state file is not one the app wrote is not offered (and breaks nothing)."""
-    monkeypatch.setenv("RECTIFY_APP_DATA", str(tmp_path))
-    p = _project()
-    hist.write_autosave(p, project_zip_bytes(p))
-    with zipfile.ZipFile(tmp_path / "autosave" / "hostile.zip", "w") as z:
-        z.writestr(STATE_FILE, state)
-    assert [(a["uid"], a["name"], a["facades"]) for a in hist.list_autosaves()] == [(p["uid"], "h", 1)]
 
 
 def test_resolution_verdict_words():

@@ -205,7 +205,8 @@ def save_form(rows, shown: dict, typed: dict, uv=None) -> list[dict]:
     typed : the values in the form when it was submitted {id, role, X, Y}; uv : the marked
     pixel or None. A new id makes a new row with what the form holds; an existing point
     gets exactly the fields the user changed from what the form showed (never a role or a
-    coordinate it did not show) and the pixel.
+    coordinate it did not show) and the pixel. An existing id typed over another point's
+    values is refused (PointsError), so that the form can show that point's values first.
     """
     pid = str(typed.get("id") or "").strip()
     if not pid:
@@ -221,6 +222,10 @@ def save_form(rows, shown: dict, typed: dict, uv=None) -> list[dict]:
             if typed.get(k) is not None:
                 row[k] = float(typed[k])
         rows.append(row)
+    elif shown.get("id") != pid:  # the form showed another point's values: nothing it did not show
+        raise PointsError(
+            f"point {pid} exists already: the form now shows its values; change what you mean to change and save again"
+        )
     else:
         row.update(form_changes(shown, typed))
     if uv is not None:

@@ -372,23 +372,41 @@ def form_state(f: dict) -> dict:
     app prefills it, so the browser never submits values it showed before."""
     form = ss.get("rectify_form")
     if form is None or form.get("fid") != f["id"]:
-        pid = ss.pop("rectify_form_next", None) or sup.next_point_id(f["rows"])
-        form = {"fid": f["id"], "gen": ss.get("rectify_form_gen", 0) + 1, "shown": edits.form_prefill(f["rows"], pid)}
-        ss["rectify_form_gen"] = form["gen"]
-        ss["rectify_form"] = form
+        form = prefill_form(f, ss.pop("rectify_form_next", None) or sup.next_point_id(f["rows"]))
     return form
+
+
+def prefill_form(f: dict, pid: str) -> dict:
+    """Draw the point form anew with point ``pid``'s values (a new id: control, empty X, Y)."""
+    form = {"fid": f["id"], "gen": ss.get("rectify_form_gen", 0) + 1, "shown": edits.form_prefill(f["rows"], pid)}
+    ss["rectify_form_gen"] = form["gen"]
+    ss["rectify_form"] = form
+    return form
+
+
+def id_typed() -> None:
+    """Callback of the form's id: the id of an existing point shows that point's role and X, Y
+    (a new id keeps what the form holds)."""
+    f = facade()
+    form = ss.get("rectify_form") or {}
+    pid = str(ss.get(f"pt_id~{form.get('gen')}") or "").strip()
+    if pid and pid != (form.get("shown") or {}).get("id") and any(r["id"] == pid for r in f["rows"]):
+        prefill_form(f, pid)
 
 
 def save_point() -> None:
     """Form callback: the pending pixel and the typed fields become a point of the table."""
     f = facade()
-    form = ss.get("rectify_form") or {}
+    form = ss.get("rectify_form_drawn") or {}  # the form as drawn: the id's callback may have replaced it
     g = form.get("gen")
     typed = {k: ss.get(f"pt_{k}~{g}") for k in ("id", "role", "X", "Y")}
     try:
         rows = edits.save_form(f["rows"], form.get("shown") or {}, typed, uv=f.get("pending"))
     except RectifyError as e:
         message("error", f"Point: {e}")
+        pid = str(typed["id"] or "").strip()
+        if any(r["id"] == pid for r in f["rows"]):
+            prefill_form(f, pid)
         return
     set_rows(f, rows)
     pid = str(typed["id"]).strip()
@@ -400,16 +418,18 @@ def save_point() -> None:
 
 def point_form(f: dict) -> None:
     form = form_state(f)
+    ss["rectify_form_drawn"] = form
     shown, g = form["shown"], form["gen"]
     pend = f.get("pending")
+    st.markdown(
+        "**Point** "
+        + ("(X, Y not needed without coordinates) " if f.get("mode", "points") != "points" else "")
+        + (f"at x_px = {pend[0]:.2f}, y_px = {pend[1]:.2f}" if pend else "— click in the loupe to place it")
+    )
+    # outside the form: typing an existing id shows that point's values before anything is saved
+    st.text_input("Point id", value=shown["id"], key=f"pt_id~{g}", on_change=id_typed)
     with st.form(f"point_form_{g}", clear_on_submit=False, enter_to_submit=True):
-        st.markdown(
-            "**Point** "
-            + ("(X, Y not needed without coordinates) " if f.get("mode", "points") != "points" else "")
-            + (f"at x_px = {pend[0]:.2f}, y_px = {pend[1]:.2f}" if pend else "— click in the loupe to place it")
-        )
         c1, c2 = st.columns(2)
-        c1.text_input("Point id", value=shown["id"], key=f"pt_id~{g}")
         c2.selectbox(
             "Role", ROLES, index=ROLES.index(shown["role"]) if shown["role"] in ROLES else 0, key=f"pt_role~{g}"
         )

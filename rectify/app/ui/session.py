@@ -22,8 +22,10 @@ import tempfile
 
 import streamlit as st
 
+from rectify.app import identity
 from rectify.app import state as sup
-from rectify.app.history import History, has_content, write_autosave
+from rectify.app.autosave import AutosaveStore, has_content
+from rectify.app.history import History, snapshot
 from rectify.app.project_zip import project_zip_bytes
 from rectify.atomic import write_bytes_atomic
 from rectify.errors import RectifyError
@@ -84,12 +86,67 @@ def redo() -> None:
 
 
 def record_edits() -> None:
-    """End of a run: the project's edits go into the undo history and, when there is
-    something to lose, into the autosave (:mod:`rectify.app.history`)."""
+    """End of a run: the project's edits go into the undo history, and the project as the
+    screen shows it -- after an undo or a redo too -- into the autosave when it differs from
+    what was saved last (:mod:`rectify.app.autosave`; nothing is written before there is
+    something to lose)."""
     p = project()
-    if ss["rectify_history"].record(p) and has_content(p):
-        with shown_errors("Autosave"):
-            write_autosave(p, project_zip_bytes(p))
+    ss["rectify_history"].record(p)
+    snap = snapshot(p)
+    if snap == ss.get("rectify_saved_snap") or (ss.get("rectify_saved_snap") is None and not has_content(p)):
+        return
+    with shown_errors("Autosave"):
+        saved = autosaves().write(p, project_zip_bytes, ss.get("rectify_autosave_sig"))
+        ss["rectify_autosave_sig"], ss["rectify_saved_snap"] = saved.signature, snapshot(p)
+        if saved.forked:
+            message("info", "Newer work of this project is autosaved already: this tab's work is saved as a copy.")
+
+
+def saved_as(signature, project_now: dict) -> None:
+    """The project was just restored from (or is) the autosave with ``signature``: later
+    autosaves continue that file instead of forking a copy."""
+    ss["rectify_autosave_sig"], ss["rectify_saved_snap"] = signature, snapshot(project_now)
+
+
+def owner() -> str:
+    """This browser's identity (:mod:`rectify.app.identity`): from its cookie, else a new one,
+    which :func:`keep_owner_cookie` stores in the browser at the end of the run."""
+    token = ss.get("rectify_owner")
+    if not identity.valid_token(token):
+        token = st.context.cookies.get(identity.COOKIE)
+        if not identity.valid_token(token):
+            token = identity.new_token()
+        ss["rectify_owner"] = token
+    return token
+
+
+def keep_owner_cookie() -> None:
+    """Store (renew) this browser's identity in its cookie, once per session."""
+    if not ss.get("rectify_cookie_set"):
+        st.html(identity.cookie_script(owner()), unsafe_allow_javascript=True)
+        ss["rectify_cookie_set"] = True
+
+
+def autosaves() -> AutosaveStore:
+    """This browser's autosaves."""
+    return AutosaveStore(owner())
+
+
+def access_granted() -> bool:
+    """The password gate of a served app ($RECTIFY_APP_PASSWORD): True when there is none or
+    it was given in this session; otherwise the page asks for it."""
+    expected = identity.password_required()
+    if expected is None or ss.get("rectify_access"):
+        return True
+    st.title("rectify")
+    typed = st.text_input("Password of this rectify server", type="password", key="rectify_password")
+    if typed and identity.password_ok(typed, expected):
+        ss["rectify_access"] = True
+        ss.pop("rectify_password", None)
+        st.rerun()
+    if typed:
+        st.error("That is not the password of this server.")
+    return False
 
 
 def project() -> dict:

@@ -8,23 +8,25 @@ autosaves offered after a reload are :mod:`rectify.app.history`'s.
 
 from __future__ import annotations
 
+import shutil
 import tempfile
-import time
 from pathlib import Path
 
 import streamlit as st
 
 from rectify.app import state as sup
-from rectify.app.history import has_content, list_autosaves
+from rectify.app.autosave import describe, has_content
 from rectify.app.project_zip import load_project_zip, project_zip_bytes
 from rectify.app.ui.session import (
     OVERVIEW_PX,
+    autosaves,
     clean_text,
     message,
     new_upload,
     project,
     redo,
     replaced,
+    saved_as,
     shown_errors,
     ss,
     undo,
@@ -141,14 +143,19 @@ def save_load(p: dict) -> None:
             take_project(up.getvalue(), up.name)
 
 
-def take_project(data: bytes, name: str) -> None:
-    """Replace the session's project by the archive ``data`` (nothing changes when it cannot be read)."""
+def take_project(data: bytes, name: str, signature=None) -> None:
+    """Replace the session's project by the archive ``data`` (nothing changes when it cannot be
+    read). ``signature``: the autosave it came from, which later autosaves then continue; an
+    archive from elsewhere is a copy, autosaved beside any newer work of the same project.
+    What the archive unpacks is removed once it is read (the project holds its bytes)."""
     dest = tempfile.mkdtemp(prefix="load-", dir=ss["rectify_workdir"])
     try:
         loaded, notes = load_project_zip(data, dest)
     except RectifyError as e:
         st.error(f"Load project {name}: {clean_text(e)}; the open project is unchanged.")
         return
+    finally:
+        shutil.rmtree(dest, ignore_errors=True)
     if not loaded["facades"]:
         st.error(f"Load project {name}: the archive holds no facade; the open project is unchanged.")
         return
@@ -156,6 +163,10 @@ def take_project(data: bytes, name: str) -> None:
     ss["rectify_cache"] = {}
     replaced()
     ss["rectify_history"].reset(loaded)
+    if signature is not None:
+        saved_as(signature, loaded)
+    else:
+        ss["rectify_autosave_sig"] = ss["rectify_saved_snap"] = None
     for n in notes:
         message("warning", n)
     k = len(loaded["facades"])
@@ -164,24 +175,21 @@ def take_project(data: bytes, name: str) -> None:
 
 
 def offer_autosaves() -> None:
-    """After a reload (a new session with nothing in it yet): the autosaved projects, to take back."""
+    """After a reload (a new session with nothing in it yet): this browser's autosaved
+    projects, all of them, to take back."""
     p = project()
     if has_content(p) or ss.get("rectify_autosave_seen"):
         return
-    saves = list_autosaves(exclude_uid=p.get("uid"))
+    saves = autosaves().list(exclude_uid=p.get("uid"))
     if not saves:
         return
     with st.container(border=True):
-        st.markdown("**Autosaved projects** (kept on this server)")
-        for _k, a in enumerate(saves):
-            label = (
-                f"Restore {a['name']} ({a['facades']} facade{'s' if a['facades'] != 1 else ''}, "
-                f"{time.strftime('%d %b %H:%M', a['modified'])})"
-            )
-            if st.button(label, key=f"restore_{a['uid']}", width="stretch"):
+        st.markdown("**Your autosaved projects** (kept on this server for this browser only)")
+        for a in saves:
+            if st.button(f"Restore {describe(a)}", key=f"restore_{a['uid']}", width="stretch"):
                 ss["rectify_autosave_seen"] = True
                 with shown_errors("Restore"):
-                    take_project(a["path"].read_bytes(), a["name"])
+                    take_project(a["path"].read_bytes(), a["name"], signature=a["signature"])
         if st.button("Start a new project", key="autosave_dismiss", width="stretch"):
             ss["rectify_autosave_seen"] = True
             st.rerun()
