@@ -128,7 +128,9 @@ def camera_box(f: dict) -> None:
             try:
                 if not cand["file_bytes"]:
                     raise SettingsError(f"{cup.name}: the file is empty (0 bytes)")
-                sup.camera_from_choice(cand, f.get("raw_size"), folder(f["id"], "camera-check"))
+                checked = sup.camera_from_choice(cand, f.get("raw_size"), folder(f["id"], "camera-check"))
+                if checked is not None and f.get("raw_size"):  # another size: another camera, or a crop
+                    checked.fit_to_image(*f["raw_size"], photo=f.get("photo_name") or "")
             except RectifyError as e:
                 kept = f["camera"].get("file_name")
                 st.error(
