@@ -56,6 +56,8 @@ def point_entry(r: PointResult) -> dict:
     }
     if r.out_of_plane_m is not None:
         entry["out_of_plane_m"] = r.out_of_plane_m
+    if r.residual_px is not None:  # a resection's: its observations are photo pixels
+        entry["residual_px"] = r.residual_px
     if r.role == "control":
         entry["loo_residual_m"] = r.loo_residual_m
         entry["outlier"] = r.outlier
@@ -70,7 +72,8 @@ def point_entry(r: PointResult) -> dict:
 
 
 def located_entry(p: LocatedPoint) -> dict:
-    """The report entry of a located pixel (``note`` only when it does not see the facade)."""
+    """The report entry of a located pixel (``note`` only when it does not see the facade);
+    ``depth_m``: the plane off the wall it was located on (0: the wall plane)."""
     entry = {
         "id": p.id,
         "x_px": p.pixel[0],
@@ -79,6 +82,7 @@ def located_entry(p: LocatedPoint) -> dict:
         "Y": p.Y,
         "sigma_X": p.sigma_X,
         "sigma_Y": p.sigma_Y,
+        "depth_m": p.depth_m,
     }
     if p.note is not None:
         entry["note"] = p.note
@@ -156,8 +160,25 @@ def _plane_section(points) -> dict | None:
     return {**points.plane.to_dict(), "defined_by": list(points.plane_ids), "method": points.plane_method}
 
 
+_PIXELS_TO_METRES = (
+    "maps undistorted photo pixels (u right, v down, centre of the top-left pixel = (0, 0)) to facade metres "
+    "(X right, Y up)"
+)
+#: The ``homography_note`` of each ``model``.
+_HOMOGRAPHY_NOTE = {
+    "homography": _PIXELS_TO_METRES,
+    "resection": _PIXELS_TO_METRES + " on the wall plane: the resected camera's K [r1 r2 t], inverted",
+}
+
+
 def solve_report(solution: Solution, relief: dict | None = None) -> dict:
     """The solve report of one photo as plain JSON-ready data (keys documented in the README).
+
+    ``model`` says which fit every figure comes from: "homography" (the 8-parameter projective
+    transform of the plane) or "resection" (the camera resected on 3D control; ``sigma0_px`` is
+    then its sigma0 in pixels and ``sigma0_m`` that converted to facade metres, see
+    :mod:`rectify.spatial.resection_fit`; the homography's figures are in ``resection.homography``
+    for comparison).
 
     relief : the ``relief`` section when it is already computed (on the raster's extent, with
     the elements: :func:`raster_report`), else that of the control points' extent
@@ -174,13 +195,14 @@ def solve_report(solution: Solution, relief: dict | None = None) -> dict:
         "frame": "raw",
         "camera": _camera_section(sol.camera),
         "image": {"width": sol.image_size[0], "height": sol.image_size[1], **image},
+        "model": sol.model,
         "homography": sol.transform.as_list(),
-        "homography_note": "maps undistorted photo pixels (u right, v down, centre of the top-left "
-        "pixel = (0, 0)) to facade metres (X right, Y up)",
+        "homography_note": _HOMOGRAPHY_NOTE[sol.model],
         "n_control": adj.n,
         "n_check": len(sol.check_ids),
         "redundancy": adj.redundancy,
         "sigma0_m": adj.sigma0_m,
+        "sigma0_px": None if sol.resection is None else sol.resection.sigma0_px,
         **_point_entries(sol, by_role),
         **_accuracy([r.residual for r in by_role["control"]], [r.residual for r in by_role["check"]]),
         "scale": _scale_section(s),

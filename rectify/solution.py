@@ -5,6 +5,8 @@ This is the library action behind ``rectify solve`` (and the first half of
 
     points (photo pixels, facade metres) --camera.undistort--> undistorted pixels
       --quality.adjust / drop_outliers--> ProjectiveTransform + statistics
+      [3D control, calibrated camera, points not coplanar: --spatial.control3d--> the
+       resection replaces that adjustment (spatial.resection_fit)]
       --check points, tolerance--> verdict --> one PointResult per point (Solution.results)
 
 The report dict is built from the Solution by :func:`rectify.report.solve_report`.
@@ -19,6 +21,7 @@ per pixel at the point (from an unweighted first fit); missing values default to
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -30,7 +33,9 @@ from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
 from rectify.settings import SolveSettings
-from rectify.spatial.control3d import resection_for_solution
+from rectify.spatial.control3d import relief_allowances, resection_for_solution, solution_pose
+from rectify.spatial.pose import CameraPose, Resection
+from rectify.spatial.resection_fit import locate_at_depth, resection_pixel_residuals
 from rectify.surface import PlaneSurface
 
 DEFAULT_SIGMA_PX = 0.5  # pixels: a point marked by hand on a sharp target
@@ -61,6 +66,8 @@ class PointResult:
     reason : why a dropped point was removed
     sigma_px, sigma_m : the precision stated for the point (None: the default)
     photo : the mosaic photo the point belongs to (None for a single photo)
+    residual_px : |v| in photo pixels, computed - observed, of the resected camera (None for
+        a homography, whose observations are facade metres, and for a dropped point)
     """
 
     id: str
@@ -82,13 +89,16 @@ class PointResult:
     sigma_px: float | None = None
     sigma_m: float | None = None
     photo: str | None = None
+    residual_px: float | None = None
 
 
 @dataclass(frozen=True)
 class LocatedPoint:
     """A photo pixel mapped to the facade (``--locate``): pixel (u, v) raw photo pixels;
-    X, Y metres and their precision sigma_X, sigma_Y from the parameter covariance (None
-    without redundancy); X, Y = None with a ``note`` when the pixel does not see the facade."""
+    X, Y metres where its ray cuts the plane ``depth_m`` metres off the wall plane (+ towards
+    the camera; 0: on the wall plane) and their precision sigma_X, sigma_Y from the parameter
+    covariance (None without redundancy, or off the wall plane of a homography); X, Y = None
+    with a ``note`` when the pixel does not see the facade."""
 
     id: str
     pixel: tuple[float, float]
@@ -97,6 +107,12 @@ class LocatedPoint:
     sigma_X: float | None = None
     sigma_Y: float | None = None
     note: str | None = None
+    depth_m: float = 0.0
+
+
+#: A pixel to locate: (id, u, v) raw photo pixels, optionally with its depth off the wall plane
+#: in metres (+ towards the camera), (id, u, v, depth_m).
+LocateRequest = tuple[str, float, float] | tuple[str, float, float, float]
 
 
 def _finite_or_none(x) -> float | None:
@@ -119,17 +135,25 @@ def _finite_list(x, n: int) -> list[float | None]:
 
 
 def point_results(
-    points: PointSet, camera: BrownCamera, adjustment: Adjustment, check_ids, check_residuals, verdict
+    points: PointSet,
+    camera: BrownCamera,
+    adjustment: Adjustment,
+    check_ids,
+    check_residuals,
+    verdict,
+    residual_px: dict[str, float] | None = None,
 ) -> tuple[PointResult, ...]:
     """The records of every control, check and dropped point, in that order.
 
     adjustment : the fit (its rows are the control points it kept); check_ids (M,) and
-    check_residuals (M, 2) metres; verdict : callable(|v| metres) -> "pass" | "fail" | "none".
+    check_residuals (M, 2) metres; verdict : callable(|v| metres) -> "pass" | "fail" | "none";
+    residual_px : id -> |v| photo pixels of a resection (None: not known).
     The per-point numbers are computed as arrays first (100,000 points in a fraction of a
     second); each record then only collects its row.
     """
     adj = adjustment
     by_id = {p.id: p for p in points}
+    px = residual_px or {}
 
     def record(p: ControlPoint, role: str, v, norm: float, judged: float, **more) -> PointResult:
         """``norm`` = |v|; ``judged``: the |v| the verdict is about (a dropped point: its LOO)."""
@@ -145,6 +169,7 @@ def point_results(
             out_of_plane_m=p.out_of_plane_m,
             sigma_px=p.sigma_px,
             sigma_m=p.sigma_m,
+            residual_px=px.get(p.id) if role != "dropped" else None,
             **more,
         )
 
@@ -212,12 +237,18 @@ class Solution:
     """The result of :func:`solve`.
 
     camera : the camera fitted to the photo size (uncalibrated when none was given)
-    adjustment : the final least-squares fit of the control points
-    transform : undistorted photo pixels -> facade metres (= adjustment.transform, or the
-        resected photo-plane); surface : the same as a :class:`~rectify.surface.PlaneSurface`
-    check_ids, check_residuals : (M,) ids and (M, 2) metres of the check points
+    adjustment : the final least-squares fit of the control points: the homography's, or the
+        resection's when 3D control chose it (:mod:`rectify.spatial.resection_fit`); every
+        residual, statistic and the verdict come from it
+    transform : undistorted photo pixels -> facade metres (= adjustment.transform: for a
+        resection the wall plane of the resected camera, K [r1 r2 t] inverted);
+        surface : the same as a :class:`~rectify.surface.PlaneSurface`
+    check_ids, check_residuals : (M,) ids and (M, 2) metres of the check points (of a
+        resection: at each check point's own depth)
     tolerance_m : float | None; verdict : "pass" | "fail" | "none" (no tolerance known)
     results : one :class:`PointResult` per control, check and dropped point (built once)
+    control3d : the report's ``resection`` section (3D control with a calibrated camera)
+    resection : the :class:`~rectify.spatial.pose.Resection` when it is the photo's model, else None
     """
 
     points: PointSet
@@ -232,13 +263,23 @@ class Solution:
     located: tuple[LocatedPoint, ...] = ()
     image_info: dict = field(default_factory=dict)
     control3d: dict | None = None
-    photo_plane: ProjectiveTransform | None = None
+    resection: Resection | None = None
 
     @property
     def transform(self) -> ProjectiveTransform:
-        """The photo-plane: the resected camera's projection onto the plane when 3D control
-        chose it (``control3d``), else the adjustment's homography."""
-        return self.photo_plane if self.photo_plane is not None else self.adjustment.transform
+        """The photo-plane: the adjustment's transform (of a resection: its wall plane)."""
+        return self.adjustment.transform
+
+    @property
+    def model(self) -> str:
+        """ "resection" when the resected camera is the photo's model, else "homography"."""
+        return "homography" if self.resection is None else "resection"
+
+    @property
+    def pose(self) -> CameraPose | None:
+        """The camera pose: the resected one, else from the homography with a calibrated
+        camera (:func:`rectify.spatial.control3d.solution_pose`), else None."""
+        return solution_pose(self)
 
     @cached_property
     def surface(self) -> PlaneSurface:
@@ -253,31 +294,40 @@ class Solution:
     @property
     def verdict(self) -> str:
         """ "pass" when every control and check point is within tolerance (and, for 3D
-        input, within tolerance of the facade plane), "fail" otherwise, "none" without a
-        tolerance."""
+        input, close enough to the facade plane: :func:`off_plane_points`), "fail" otherwise,
+        "none" without a tolerance."""
         if self.tolerance_m is None:
             return "none"
         norms = [r.residual_m for r in self.results if r.role != "dropped"]
-        planar = [abs(p.out_of_plane_m) for p in self.points if p.out_of_plane_m is not None and p.role != "off"]
-        return "pass" if max(norms + planar) <= self.tolerance_m else "fail"
+        return "pass" if max(norms) <= self.tolerance_m and not off_plane_points(self) else "fail"
 
     @cached_property
     def results(self) -> tuple[PointResult, ...]:
         """The per-point records (:func:`point_results`), built once per Solution."""
         return point_results(
-            self.points, self.camera, self.adjustment, self.check_ids, self.check_residuals, self.point_verdict
+            self.points,
+            self.camera,
+            self.adjustment,
+            self.check_ids,
+            self.check_residuals,
+            self.point_verdict,
+            None if self.resection is None else resection_pixel_residuals(self.resection, self.points.check),
         )
 
     def results_of(self, role: str) -> tuple[PointResult, ...]:
         """The records of one role: "control", "check" or "dropped"."""
         return tuple(r for r in self.results if r.role == role)
 
-    def locate(self, pixels: list[tuple[str, float, float]]) -> list[LocatedPoint]:
+    def locate(self, pixels: Sequence[LocateRequest]) -> list[LocatedPoint]:
         """Facade X, Y and their precision for photo pixels measured on the unrectified photo.
 
-        pixels : (id, u, v) in raw photo pixels. sigma_X, sigma_Y propagate the parameter
-        covariance of the fit (None when the fit has no redundancy); the uncertainty of
-        the pixel measurement itself is not included.
+        pixels : (id, u, v) in raw photo pixels, or (id, u, v, depth_m) for a point off the
+        wall plane (metres, + towards the camera): X, Y are then where the pixel's ray cuts
+        the plane Z = depth_m, which needs the camera pose (a calibrated camera). sigma_X,
+        sigma_Y propagate the parameter covariance of the fit (of a resection: its pose
+        covariance; None when the fit has no redundancy, and off the wall plane of a
+        homography, whose pose has no covariance); the uncertainty of the pixel measurement
+        itself is not included.
 
         A pixel the facade cannot be located at — outside the photo, beyond the
         calibration's fold, or above the facade's horizon — gets X, Y = None and a
@@ -288,42 +338,64 @@ class Solution:
             return []
         ids = [p[0] for p in pixels]
         uv = np.array([[p[1], p[2]] for p in pixels], dtype=float)
+        depth = np.array([float(p[3]) if len(p) > 3 else 0.0 for p in pixels])  # type: ignore[misc]
         w, h = self.image_size
         inside = (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5)
         ok = inside & self.camera.valid_distorted(uv)
         uu = np.full_like(uv, np.nan)
         if ok.any():
             uu[ok] = self.camera.undistort(uv[ok], ids=[i for i, good in zip(ids, ok) if good])
-        front = np.zeros(len(uv), bool)
-        front[ok] = self.transform.in_front(uu[ok])
-        XY, cov = self.transform.locate(np.where(front[:, None], uu, 0.0))
-        notes = [
-            None
-            if front[k]
-            else f"outside the {w}x{h} photo"
-            if not inside[k]
-            else "beyond the region where the calibration can be inverted"
-            if not ok[k]
-            else "above the facade's horizon: this pixel does not see the facade"
-            for k in range(len(ids))
-        ]
-        sigma = (
-            np.full((len(ids), 2), np.nan)
-            if cov is None
-            else np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
-        )
+        XY, sigma, notes = self._locate_undistorted(uu, depth, ok)
+        for k in np.flatnonzero(~inside):
+            notes[k] = f"outside the {w}x{h} photo"
+        for k in np.flatnonzero(inside & ~ok):
+            notes[k] = "beyond the region where the calibration can be inverted"
         return [
             LocatedPoint(
                 id=pid,
                 pixel=(float(uv[k, 0]), float(uv[k, 1])),
-                X=float(XY[k, 0]) if front[k] else None,
-                Y=float(XY[k, 1]) if front[k] else None,
-                sigma_X=_finite_or_none(sigma[k, 0]) if front[k] else None,
-                sigma_Y=_finite_or_none(sigma[k, 1]) if front[k] else None,
+                X=None if notes[k] else float(XY[k, 0]),
+                Y=None if notes[k] else float(XY[k, 1]),
+                sigma_X=None if notes[k] else _finite_or_none(sigma[k, 0]),
+                sigma_Y=None if notes[k] else _finite_or_none(sigma[k, 1]),
                 note=notes[k],
+                depth_m=float(depth[k]),
             )
             for k, pid in enumerate(ids)
         ]
+
+    def _locate_undistorted(self, uu, depth, ok) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
+        """(XY (N, 2) m, sigma (N, 2) m, notes) of undistorted pixels ``uu`` at ``depth`` (N,)
+        metres off the wall plane; ``ok`` (N,) the pixels that could be undistorted. On the wall
+        plane from :attr:`transform` (its covariance), off it from :attr:`pose`."""
+        n = len(uu)
+        XY, sigma = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
+        notes: list[str | None] = [None] * n
+        wall, off = ok & (depth == 0), ok & (depth != 0)
+        front = np.zeros(n, bool)
+        front[wall] = self.transform.in_front(uu[wall])
+        if front.any():
+            XY[front], cov = self.transform.locate(uu[front])
+            if cov is not None:
+                sigma[front] = np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
+        for k in np.flatnonzero(wall & ~front):
+            notes[k] = "above the facade's horizon: this pixel does not see the facade"
+        pose = self.pose if off.any() else None
+        if off.any() and pose is None:
+            for k in np.flatnonzero(off):
+                notes[k] = (
+                    f"a depth of {depth[k]:+.3f} m off the wall plane needs the camera pose, which is "
+                    "unknown without a calibrated camera (--camera)"
+                )
+        elif pose is not None:
+            xy, cov = locate_at_depth(pose, uu[off], depth[off])
+            XY[off] = xy
+            if cov is not None:
+                sigma[off] = np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
+            for k, good in zip(np.flatnonzero(off), np.isfinite(xy).all(axis=1)):
+                if not good:
+                    notes[k] = f"this pixel's ray does not meet the plane {depth[k]:+.3f} m off the wall in front of the camera"
+        return XY, sigma, notes
 
 
 def point_weights(points: tuple[ControlPoint, ...], uu: np.ndarray, XY: np.ndarray) -> np.ndarray | None:
@@ -348,7 +420,7 @@ def solve(
     settings: SolveSettings = SolveSettings(),
     *,
     image_info: dict | None = None,
-    locate: list[tuple[str, float, float]] | None = None,
+    locate: Sequence[LocateRequest] | None = None,
 ) -> Solution:
     """Fit the projective transform of one photo and judge it.
 
@@ -356,7 +428,8 @@ def solve(
     camera : its calibration (fitted to ``image_size``; a resized photo of the same aspect
         ratio is handled) or None for no distortion correction
     image_size : (width, height) of the photo in pixels
-    locate : optional (id, u, v) photo pixels to map to the facade with their precision
+    locate : optional (id, u, v) or (id, u, v, depth_m) photo pixels to map to the facade with
+        their precision (:meth:`Solution.locate`)
 
     Raises PointsError (points outside the photo, too few), CameraError (points beyond the
     calibration's valid region, size mismatch), DegenerateError (configuration),
@@ -387,18 +460,9 @@ def solve(
     points.check_distinct()
 
     try:  # the points' configuration and the fit: the messages name the points, add their file
-        adj, k_ids, k_uu, k_res = _fit_and_check(points, camera, settings, warnings)
+        adj, k_ids, k_res = _fit_and_check(points, camera, settings)
     except (CameraError, DegenerateError, PointsError) as err:
         raise _in_file(err, points.source) from None
-    if tol is not None:
-        far = [
-            (p.id, off) for p in points if p.role != "off" and (off := p.out_of_plane_m) is not None and abs(off) > tol
-        ]
-        if far:
-            warnings.append(
-                "the facade is not planar enough for a 2D photo-plane at this tolerance: "
-                + ", ".join(f"{pid} is {off * 1e3:+.1f} mm off the plane" for pid, off in far)
-            )
 
     sol = Solution(
         points=points,
@@ -413,21 +477,21 @@ def solve(
         image_info=dict(image_info or {}),
     )
     try:
-        sol = _with_resection(sol, k_uu)
+        sol, chosen_because = _with_resection(sol)
     except (CameraError, DegenerateError, PointsError) as err:
         raise _in_file(err, points.source) from None
+    sol = dataclasses.replace(sol, warnings=sol.warnings + _fit_warnings(sol) + chosen_because)
     if locate:
         sol = dataclasses.replace(sol, located=tuple(sol.locate(locate)))
     return sol
 
 
 def _fit_and_check(
-    points: PointSet, camera: BrownCamera, settings: SolveSettings, warnings: list[str]
-) -> tuple[Adjustment, tuple[str, ...], np.ndarray | None, np.ndarray]:
-    """The adjustment of the control points and the residuals of the check points.
+    points: PointSet, camera: BrownCamera, settings: SolveSettings
+) -> tuple[Adjustment, tuple[str, ...], np.ndarray]:
+    """The homography's adjustment of the control points and the residuals of the check points.
 
-    Returns (adjustment, check ids, (K, 2) undistorted check pixels or None without check
-    points, (K, 2) check residuals in metres); appends its remarks to ``warnings``.
+    Returns (adjustment, check ids, (K, 2) check residuals in metres).
     """
     control, check = points.control, points.check
     c_ids = [p.id for p in control]
@@ -436,25 +500,70 @@ def _fit_and_check(
     weights = point_weights(control, c_uu, c_XY)
     fit = drop_outliers if settings.drop_outliers else adjust
     adj = fit(c_uu, c_XY, c_ids, weights, alpha=settings.alpha)
-    if adj.dropped:
-        warnings.append("excluded as blunders: " + "; ".join(d.describe() for d in adj.dropped))
-    elif adj.flagged_ids:
-        warnings.append(
-            f"data snooping flags {', '.join(adj.flagged_ids)} as probable blunders "
-            "(kept in the fit; --drop-outliers excludes them)"
-        )
-
     k_ids = tuple(p.id for p in check)
     if check:
         k_uu = camera.undistort(points.uv("check"), ids=list(k_ids))
         k_res = check_residuals(adj.transform, k_uu, points.XY("check"))
     else:
-        k_uu, k_res = None, np.zeros((0, 2))
-        warnings.append(
+        k_res = np.zeros((0, 2))
+    return adj, k_ids, k_res
+
+
+def _fit_warnings(sol: Solution) -> tuple[str, ...]:
+    """The remarks on the final fit: its blunders, missing check points, points too far off the plane."""
+    adj, out = sol.adjustment, []
+    if adj.dropped:
+        out.append("excluded as blunders: " + "; ".join(d.describe() for d in adj.dropped))
+    elif adj.flagged_ids:
+        out.append(
+            f"data snooping flags {', '.join(adj.flagged_ids)} as probable blunders "
+            "(kept in the fit; --drop-outliers excludes them)"
+        )
+    if not sol.check_ids:
+        out.append(
             "no check points: accuracy figures come from the control points, which "
             "took part in the fit and look better than the truth"
         )
-    return adj, k_ids, k_uu, k_res
+    far = off_plane_points(sol)
+    if far and sol.resection is None:
+        out.append(
+            "the facade is not planar enough for a 2D photo-plane at this tolerance: "
+            + ", ".join(f"{pid} is {off * 1e3:+.1f} mm off the plane" for pid, off, _ in far)
+        )
+    elif far:
+        out.append(
+            "the photo-plane draws these points displaced by more than the tolerance, beyond the relief "
+            "allowance tol x D / rho at their position (they are measured right in 3D, drawn wrong on the "
+            "wall plane): "
+            + ", ".join(
+                f"{pid} is {off * 1e3:+.1f} mm off the plane, allowance {lim * 1e3:.1f} mm" for pid, off, lim in far
+            )
+        )
+    return tuple(out)
+
+
+def off_plane_points(sol: Solution) -> list[tuple[str, float, float]]:
+    """(id, distance off the facade plane m, the limit m) of every point surveyed in 3D (role not
+    "off") that lies too far off the plane for the photo-plane; empty without a tolerance.
+
+    The limit is the tolerance for a homography (a point off the plane enters it as if it lay
+    on it) and, for a resection, the relief allowance tol x D / rho at the point
+    (:func:`rectify.spatial.control3d.relief_allowances`): the photo-plane draws a point
+    farther off the plane displaced by more than the tolerance. The verdict fails on any.
+    """
+    tol = sol.tolerance_m
+    if tol is None:
+        return []
+    pts = [p for p in sol.points if p.role != "off" and p.out_of_plane_m is not None]
+    if sol.resection is None:
+        return [(p.id, off, tol) for p in pts if abs(off := float(p.out_of_plane_m)) > tol]  # type: ignore[arg-type]
+    allowance = relief_allowances(sol, sol.resection.pose)
+    out = []
+    for p in pts:
+        off, lim = float(p.out_of_plane_m), allowance.get(p.id)  # type: ignore[arg-type]
+        if lim is not None and abs(off) > lim:
+            out.append((p.id, off, lim))
+    return out
 
 
 def _in_file(err: RectifyError, source: str) -> RectifyError:
@@ -469,19 +578,28 @@ def _in_file(err: RectifyError, source: str) -> RectifyError:
     return type(err)(f"{msg} (in {source})")
 
 
-def _with_resection(sol: Solution, k_uu) -> Solution:
+def _with_resection(sol: Solution) -> tuple[Solution, tuple[str, ...]]:
     """3D control with a calibrated camera: the resection compared with the homography
-    (:mod:`rectify.spatial.control3d`), and used for the photo-plane when the points are not coplanar."""
-    c3 = resection_for_solution(sol, sol.settings.alpha)
+    (:mod:`rectify.spatial.control3d`). When the points are not coplanar the resection is the
+    photo's model: its adjustment, check residuals and pose replace the homography's. Returns
+    (solution, the warning that says why the resection was chosen, or nothing)."""
+    control = sol.points.control
+    precision = None
+    if any(p.sigma_px is not None or p.sigma_m is not None for p in control):
+        precision = (
+            np.array([DEFAULT_SIGMA_PX if p.sigma_px is None else p.sigma_px for p in control]),
+            np.array([DEFAULT_SIGMA_M if p.sigma_m is None else p.sigma_m for p in control]),
+        )
+    c3 = resection_for_solution(sol, sol.settings.alpha, precision, drop=sol.settings.drop_outliers)
     if c3 is None:
-        return sol
-    if not c3.chosen or c3.transform is None:  # chosen only when the resection succeeded
-        return dataclasses.replace(sol, control3d=c3.section)
-    k_res = sol.check_residuals if k_uu is None else check_residuals(c3.transform, k_uu, sol.points.XY("check"))
-    return dataclasses.replace(
+        return sol, ()
+    if not c3.chosen or c3.adjustment is None or c3.check_residuals is None:  # chosen only when it succeeded
+        return dataclasses.replace(sol, control3d=c3.section), ()
+    chosen = dataclasses.replace(
         sol,
+        adjustment=c3.adjustment,
+        check_residuals=c3.check_residuals,
         control3d=c3.section,
-        photo_plane=c3.transform,
-        check_residuals=k_res,
-        warnings=sol.warnings + ("3D control: " + c3.section["reason"],),
+        resection=c3.resection,
     )
+    return chosen, ("3D control: " + c3.section["reason"],)

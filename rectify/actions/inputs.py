@@ -21,7 +21,7 @@ from rectify.formats import read_points
 from rectify.formats.camera_files import read_camera
 from rectify.formats.lines_csv import read_distances, read_lines
 from rectify.formats.photo import lines_to_raw, pixels_to_raw, points_to_raw
-from rectify.formats.points_csv import read_pixels
+from rectify.formats.points_csv import read_locate_pixels, read_pixels
 from rectify.geometric.inputs import FacadeLine, KnownDistance, KnownRectangle, MeasuredDistance
 from rectify.points import PointSet
 from rectify.settings import PointsFrame, choice
@@ -40,7 +40,8 @@ class PhotoInputs:
     points : PointSet in raw photo pixels (None for a geometric rectification, which has
     no control points); camera : BrownCamera | None (not yet fitted to
     the photo size); image_size : raw (width, height); photo : decoded Photo or None;
-    locate : (id, u, v) raw pixels to locate, or None; image_info : path, orientation and
+    locate : (id, u, v, depth_m) raw pixels to locate, depth_m metres off the wall plane, or
+    None; image_info : path, orientation and
     the frame the points were given in, for the report.
     """
 
@@ -48,7 +49,7 @@ class PhotoInputs:
     camera: BrownCamera | None
     image_size: tuple[int, int]
     photo: photo_io.Photo | None = None
-    locate: list[tuple[str, float, float]] | None = None
+    locate: list[tuple[str, float, float, float]] | None = None
     image_info: dict = field(default_factory=dict)
 
 
@@ -108,10 +109,12 @@ def load_inputs(
         )  # raw pixels
     else:
         points = None if points_path is None else read_points(points_path, plane_ids=plane_ids)
-    locate = read_pixels(locate_path) if locate_path else None
+    locate = read_locate_pixels(locate_path) if locate_path else None
     if points_frame == "display" and orientation != 1:
         points = points if auto_targets is not None else points and points_to_raw(points, orientation, width, height)
-        locate = locate and pixels_to_raw(locate, orientation, width, height)
+        if locate:  # the pixels turn with the photo; their depth stays
+            raw = pixels_to_raw([p[:3] for p in locate], orientation, width, height)
+            locate = [(*r, p[3]) for r, p in zip(raw, locate)]
     info = {
         "path": None if image_path is None else os.fspath(image_path),
         "exif_orientation": int(orientation),

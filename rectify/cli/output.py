@@ -50,25 +50,32 @@ FULL_TABLE_MAX = 100
 WORST_LISTED = 20
 
 
-def _control_row(e: dict) -> str:
+def _px(e: dict) -> str:
+    """The ``|v| px`` cell of a resection's table (its observations are photo pixels)."""
+    v = e.get("residual_px")
+    return f" {'' if v is None else f'{v:.2f}':>7}"
+
+
+def _control_row(e: dict, px: bool = False) -> str:
     flag = "OUTLIER" if e["outlier"] else ""
     if e["verdict"] == "fail":
         flag = (flag + " over tolerance").strip()
     return (
         f"{e['id']:<12} {'control':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
-        f"{_mm(e['residual_m']):>7} {_mm(e['loo_residual_m']):>7}  {flag}"
+        f"{_mm(e['residual_m']):>7}{_px(e) if px else ''} {_mm(e['loo_residual_m']):>7}  {flag}"
     )
 
 
-def _dropped_row(e: dict) -> str:
-    return f"{e['id']:<12} {'dropped':<8} {'':>7} {'':>7} {'':>7} {_mm(e['loo_residual_m']):>7}  blunder"
+def _dropped_row(e: dict, px: bool = False) -> str:
+    cells = f"{'':>7} {'':>7} {'':>7}" + (f" {'':>7}" if px else "")
+    return f"{e['id']:<12} {'dropped':<8} {cells} {_mm(e['loo_residual_m']):>7}  blunder"
 
 
-def _check_row(e: dict) -> str:
+def _check_row(e: dict, px: bool = False) -> str:
     flag = "over tolerance" if e["verdict"] == "fail" else ""
     return (
         f"{e['id']:<12} {'check':<8} {_mm(e['residual_x_m']):>7} {_mm(e['residual_y_m']):>7} "
-        f"{_mm(e['residual_m']):>7} {'':>7}  {flag}"
+        f"{_mm(e['residual_m']):>7}{_px(e) if px else ''} {'':>7}  {flag}"
     )
 
 
@@ -86,11 +93,16 @@ def point_table(r: dict) -> list[str]:
     """The lines of the residual table: every point (control, dropped, check) when there are
     at most :data:`FULL_TABLE_MAX`, else a summary line, the :data:`WORST_LISTED` largest
     residuals (largest first) and a line saying how many more the JSON report lists."""
-    header = f"{'id':<12} {'role':<8} {'vX mm':>7} {'vY mm':>7} {'|v| mm':>7} {'LOO mm':>7}  flag"
     roles = ("control", "dropped", "check")
+    px = r.get("model") == "resection"  # a resection's residuals in photo pixels too
+    header = (
+        f"{'id':<12} {'role':<8} {'vX mm':>7} {'vY mm':>7} {'|v| mm':>7}"
+        + (f" {'|v| px':>7}" if px else "")
+        + f" {'LOO mm':>7}  flag"
+    )
     n = sum(len(r[role]) for role in roles)
     if n <= FULL_TABLE_MAX:
-        return [header] + [_ROWS[role](e) for role in roles for e in r[role]]
+        return [header] + [_ROWS[role](e, px) for role in roles for e in r[role]]
     worst = heapq.nlargest(
         WORST_LISTED, ((_size(e, role), role, e) for role in roles for e in r[role]), key=lambda t: t[0]
     )
@@ -101,7 +113,7 @@ def point_table(r: dict) -> list[str]:
         f"the {len(worst)} largest residuals:"
     )
     more = f"... {n - len(worst):,} more points in the JSON report (--json REPORT.json)"
-    return [summary, header] + [_ROWS[role](e) for _, role, e in worst] + [more]
+    return [summary, header] + [_ROWS[role](e, px) for _, role, e in worst] + [more]
 
 
 def observation_table(geo: dict) -> list[str]:
@@ -128,7 +140,13 @@ def _print_fit(r: dict) -> None:
     if not geo.get("observations"):
         echo("\n".join(point_table(r)))
         echo("")
-        echo(f"redundancy {r['redundancy']}, sigma0 {_mm(r['sigma0_m']).strip()} mm")
+        if r.get("sigma0_px") is not None:  # a resection: sigma0 is in pixels, and its facade-metre figure
+            echo(
+                f"redundancy {r['redundancy']}, sigma0 {r['sigma0_px']:.3f} px "
+                f"({_mm(r['sigma0_m']).strip()} mm on the facade)"
+            )
+        else:
+            echo(f"redundancy {r['redundancy']}, sigma0 {_mm(r['sigma0_m']).strip()} mm")
         line = f"RMSE control {_mm(r['rmse_control_m']).strip()} mm"
         if r["rmse_check_m"] is not None:
             line += f", check {_mm(r['rmse_check_m']).strip()} mm"
@@ -156,6 +174,14 @@ def _plane_line(plane: dict, r: dict) -> str:
     return line + (f"; control points off it, not in the plane fit: {', '.join(off)}" if off else "")
 
 
+#: The ``model`` line above the residual table.
+_MODELS = {
+    "homography": "homography: the 8-parameter projective transform of the facade plane",
+    "resection": "resection: the camera resected on the 3D control; every figure below is the resection's, "
+    "the photo-plane is its wall plane K [r1 r2 t]",
+}
+
+
 def print_solution(r: dict) -> None:
     """Print the residual table (:func:`point_table`, or :func:`observation_table` for a
     rectification from lines), the statistics and the verdict of a solve report."""
@@ -168,6 +194,8 @@ def print_solution(r: dict) -> None:
     else:
         echo(f"points  {r['points_file']}  ({r['n_control']} control, {r['n_check']} check)")
     echo(f"camera  {cam['name'] or '-'}: {cam['note']}")
+    if r.get("model"):
+        echo(f"model   {_MODELS.get(r['model'], r['model'])}")
     echo("")
     _print_fit(r)
     echo(
@@ -180,7 +208,8 @@ def print_solution(r: dict) -> None:
             continue
         sx = "-" if loc["sigma_X"] is None else f"{loc['sigma_X'] * 1e3:.1f}"
         sy = "-" if loc["sigma_Y"] is None else f"{loc['sigma_Y'] * 1e3:.1f}"
-        echo(f"located {loc['id']}: X {loc['X']:.4f} m, Y {loc['Y']:.4f} m (sigma {sx} / {sy} mm)")
+        at = f" at depth {loc['depth_m']:+.3f} m" if loc.get("depth_m") else ""
+        echo(f"located {loc['id']}{at}: X {loc['X']:.4f} m, Y {loc['Y']:.4f} m (sigma {sx} / {sy} mm)")
     plane = r.get("plane")
     if plane and plane.get("defined_by"):
         echo(_plane_line(plane, r))
@@ -190,7 +219,7 @@ def print_solution(r: dict) -> None:
             h, k = s["homography"]["rmse_check_m"], s["resection"]["rmse_check_m"]
             echo(
                 f"3D control: {s['used']} used; check RMSE homography {_mm(h).strip()} mm, "
-                f"resection {_mm(k).strip()} mm"
+                f"resection {_mm(k).strip()} mm" + (" (the homography's only for comparison)" if s["used"] == "resection" else "")
             )
     if r.get("relief"):
         echo(summary_line(r["relief"]))

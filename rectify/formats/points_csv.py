@@ -384,6 +384,40 @@ def read_pixels(path: str | os.PathLike) -> list[tuple[str, float, float]]:
     return [(t.point_id(row, first), t.number(row, "x_px"), t.number(row, "y_px")) for row in t.rows]
 
 
+#: The columns of a locate CSV that may give a pixel's depth off the wall plane (metres).
+DEPTH_COLUMNS = ("depth_m", "z")
+
+
+def read_locate_pixels(path: str | os.PathLike) -> list[tuple[str, float, float, float]]:
+    """Read photo pixels to locate (``--locate``): CSV ``id, x_px, y_px[, depth_m]`` (or ``Z`` for
+    the depth; other columns ignored). depth_m : metres off the wall plane, + towards the camera
+    (proud), - recessed; an empty cell or no such column: 0, the wall plane.
+
+    Returns [(id, u, v, depth_m), ...] in file order; errors as :func:`read_pixels`.
+    """
+    t = read_points_table(path)
+    t.require_columns(["id", "x_px", "y_px"])
+    if not t.rows:
+        raise PointsError(f"{t.name}: the file has a header but no points; add one line per point")
+    given = [c for c in DEPTH_COLUMNS if c in t.columns]
+    if len(given) > 1:
+        raise PointsError(
+            f"{t.name}, line {t.header_line}: columns {t.label(given[0])} and {t.label(given[1])} both give the "
+            "depth off the wall plane; keep one"
+        )
+    first: dict[str, int] = {}
+    depth = given[0] if given else None
+    return [
+        (
+            t.point_id(row, first),
+            t.number(row, "x_px"),
+            t.number(row, "y_px"),
+            (t.number(row, depth, optional=True) or 0.0) if depth else 0.0,
+        )
+        for row in t.rows
+    ]
+
+
 # ---------------------------------------------------------------------------- writing
 #: The columns of our points CSV for points without E, N, H, in order.
 POINT_COLUMNS = ("id", "x_px", "y_px", "X", "Y", "role", "sigma_px", "sigma_m")

@@ -306,9 +306,10 @@ _KINDS = {
 _SCHEMA = {
     **dict.fromkeys(POINT_ROLES, "objects"),
     **dict.fromkeys(("n_control", "n_check"), "int"),
-    **dict.fromkeys(("verdict", "tolerance_rule", "created", "rectify_version", "accuracy_from"), "string"),
+    **dict.fromkeys(("verdict", "tolerance_rule", "created", "rectify_version", "accuracy_from", "model"), "string"),
     **dict.fromkeys(
-        ("tolerance_m", "rmse_control_m", "rmse_check_m", "sigma0_m", "ce90_m", "nssda95_m", "gsd_m"), "number"
+        ("tolerance_m", "rmse_control_m", "rmse_check_m", "sigma0_m", "sigma0_px", "ce90_m", "nssda95_m", "gsd_m"),
+        "number",
     ),
     **dict.fromkeys(("scale", "raster", "camera", "camera.model", "image", "statistics", "plane"), "object"),
     **dict.fromkeys(("gsd_map", "relief", "resolution", "statistics.control", "statistics.check"), "object"),
@@ -439,6 +440,7 @@ def _points(entries, source: str) -> tuple[PointResult, ...]:
                     redundancy_number=num("redundancy_number") if control else None,
                     reason=entry["reason"] if role == "dropped" else None,
                     photo=entry.get("photo"),
+                    residual_px=num("residual_px", required=False),  # a resection's pixel residual
                 )
             )
         except (KeyError, TypeError) as exc:

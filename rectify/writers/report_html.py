@@ -47,6 +47,24 @@ def _basis(report: dict, key: str, factor: float) -> str:
     return ""
 
 
+def _transform_row(report: dict) -> tuple[str, str]:
+    """The summary's row of the model every figure comes from: the homography, or the resection."""
+    if report.get("model") == "resection":
+        s0 = report.get("sigma0_px")
+        return (
+            "Model",
+            f"space resection of the camera on the 3D control (every figure of this report is the "
+            f"resection's; photo-plane: its wall plane K [r<sub>1</sub> r<sub>2</sub> t]), redundancy r = "
+            f"{esc(report.get('redundancy'))}, &sigma;<sub>0</sub> = "
+            f"{'&mdash;' if s0 is None else f'{s0:.3f} px'} ({mm_html(report.get('sigma0_m'))} on the facade)",
+        )
+    return (
+        "Transform",
+        f"8-parameter projective, redundancy r = {esc(report.get('redundancy'))}, "
+        f"&sigma;<sub>0</sub> = {mm_html(report.get('sigma0_m'))}",
+    )
+
+
 def _summary(report: dict, points: list, camera, gsd_summary) -> str:
     img = report.get("image") or {}
     cam = report.get("camera") or {}
@@ -79,11 +97,7 @@ def _summary(report: dict, points: list, camera, gsd_summary) -> str:
             f"{esc(report.get('n_check', len(report.get('check') or [])))} check, "
             f"{len(report.get('dropped') or [])} dropped",
         ),
-        (
-            "Transform",
-            f"8-parameter projective, redundancy r = {esc(report.get('redundancy'))}, "
-            f"&sigma;<sub>0</sub> = {mm_html(report.get('sigma0_m'))}",
-        ),
+        _transform_row(report),
         ("RMSE control points", mm_html(report.get("rmse_control_m"))),
         (
             "RMSE check points",
