@@ -35,7 +35,7 @@ from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
 from rectify.settings import SolveSettings
 from rectify.spatial.control3d import relief_allowances, resection_for_solution, solution_pose
 from rectify.spatial.pose import CameraPose, Resection
-from rectify.spatial.resection_fit import locate_at_depth, resection_pixel_residuals
+from rectify.spatial.resection_fit import locate_undistorted, resection_pixel_residuals
 from rectify.surface import PlaneSurface
 
 DEFAULT_SIGMA_PX = 0.5  # pixels: a point marked by hand on a sharp target
@@ -338,14 +338,16 @@ class Solution:
             return []
         ids = [p[0] for p in pixels]
         uv = np.array([[p[1], p[2]] for p in pixels], dtype=float)
-        depth = np.array([float(p[3]) if len(p) > 3 else 0.0 for p in pixels])  # type: ignore[misc]
+        depth = np.array([float(p[3]) if len(p) > 3 else 0.0 for p in pixels])
         w, h = self.image_size
         inside = (uv[:, 0] >= -0.5) & (uv[:, 0] <= w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] <= h - 0.5)
         ok = inside & self.camera.valid_distorted(uv)
         uu = np.full_like(uv, np.nan)
         if ok.any():
             uu[ok] = self.camera.undistort(uv[ok], ids=[i for i, good in zip(ids, ok) if good])
-        XY, sigma, notes = self._locate_undistorted(uu, depth, ok)
+        XY, sigma, notes = locate_undistorted(
+            self.transform, self.pose if (ok & (depth != 0)).any() else None, uu, depth, ok
+        )
         for k in np.flatnonzero(~inside):
             notes[k] = f"outside the {w}x{h} photo"
         for k in np.flatnonzero(inside & ~ok):
@@ -363,39 +365,6 @@ class Solution:
             )
             for k, pid in enumerate(ids)
         ]
-
-    def _locate_undistorted(self, uu, depth, ok) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
-        """(XY (N, 2) m, sigma (N, 2) m, notes) of undistorted pixels ``uu`` at ``depth`` (N,)
-        metres off the wall plane; ``ok`` (N,) the pixels that could be undistorted. On the wall
-        plane from :attr:`transform` (its covariance), off it from :attr:`pose`."""
-        n = len(uu)
-        XY, sigma = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
-        notes: list[str | None] = [None] * n
-        wall, off = ok & (depth == 0), ok & (depth != 0)
-        front = np.zeros(n, bool)
-        front[wall] = self.transform.in_front(uu[wall])
-        if front.any():
-            XY[front], cov = self.transform.locate(uu[front])
-            if cov is not None:
-                sigma[front] = np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
-        for k in np.flatnonzero(wall & ~front):
-            notes[k] = "above the facade's horizon: this pixel does not see the facade"
-        pose = self.pose if off.any() else None
-        if off.any() and pose is None:
-            for k in np.flatnonzero(off):
-                notes[k] = (
-                    f"a depth of {depth[k]:+.3f} m off the wall plane needs the camera pose, which is "
-                    "unknown without a calibrated camera (--camera)"
-                )
-        elif pose is not None:
-            xy, cov = locate_at_depth(pose, uu[off], depth[off])
-            XY[off] = xy
-            if cov is not None:
-                sigma[off] = np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
-            for k, good in zip(np.flatnonzero(off), np.isfinite(xy).all(axis=1)):
-                if not good:
-                    notes[k] = f"this pixel's ray does not meet the plane {depth[k]:+.3f} m off the wall in front of the camera"
-        return XY, sigma, notes
 
 
 def point_weights(points: tuple[ControlPoint, ...], uu: np.ndarray, XY: np.ndarray) -> np.ndarray | None:
@@ -554,15 +523,15 @@ def off_plane_points(sol: Solution) -> list[tuple[str, float, float]]:
     tol = sol.tolerance_m
     if tol is None:
         return []
-    pts = [p for p in sol.points if p.role != "off" and p.out_of_plane_m is not None]
+    off = {p.id: d for p in sol.points if p.role != "off" and (d := p.out_of_plane_m) is not None}
     if sol.resection is None:
-        return [(p.id, off, tol) for p in pts if abs(off := float(p.out_of_plane_m)) > tol]  # type: ignore[arg-type]
+        return [(pid, d, tol) for pid, d in off.items() if abs(d) > tol]
     allowance = relief_allowances(sol, sol.resection.pose)
     out = []
-    for p in pts:
-        off, lim = float(p.out_of_plane_m), allowance.get(p.id)  # type: ignore[arg-type]
-        if lim is not None and abs(off) > lim:
-            out.append((p.id, off, lim))
+    for pid, d in off.items():
+        lim = allowance.get(pid)
+        if lim is not None and abs(d) > lim:
+            out.append((pid, d, lim))
     return out
 
 

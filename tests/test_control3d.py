@@ -68,13 +68,20 @@ def test_relief_section_of_a_solution(tmp_path):
 def test_solve_uses_the_resection_for_off_plane_control(tmp_path):
     ids = list(relief_scene().targets)
     sol = _solve(tmp_path, ids)
-    assert sol.control3d["used"] == "resection"
-    assert sol.photo_plane is not None and sol.transform is sol.photo_plane
-    # check points (wall) now come out of the resected camera's photo-plane
-    assert np.hypot(*sol.check_residuals.T).max() < 0.5 * sol.control3d["homography"]["rmse_check_m"] + 0.02
+    assert sol.control3d["used"] == "resection" and sol.model == "resection"
+    assert sol.resection is not None and sol.pose is sol.resection.pose and solution_pose(sol) is sol.pose
+    # the photo-plane is the wall plane of the resected camera, K [r1 r2 t] inverted
+    np.testing.assert_allclose(sol.transform.params, sol.resection.pose.plane_transform(0.0).params, rtol=1e-12)
+    assert sol.transform is sol.adjustment.transform
+    # check points (wall) come out of the resected camera at their own depth
+    k = [p for p in sol.points.check]
+    expected = sol.resection.object_residuals(
+        [(p.X, p.Y, p.out_of_plane_m) for p in k], [(p.u, p.v) for p in k], [p.id for p in k]
+    )
+    np.testing.assert_allclose(sol.check_residuals, expected, atol=1e-12)
     assert any(w.startswith("3D control: ") for w in sol.warnings)
     planar = _solve(tmp_path, [i for i in ids if i.startswith("W")])
-    assert planar.control3d["used"] == "homography" and planar.photo_plane is None
+    assert planar.control3d["used"] == "homography" and planar.resection is None and planar.model == "homography"
 
 
 def test_every_report_states_the_relief_allowance(tmp_path):

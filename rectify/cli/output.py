@@ -219,7 +219,8 @@ def print_solution(r: dict) -> None:
             h, k = s["homography"]["rmse_check_m"], s["resection"]["rmse_check_m"]
             echo(
                 f"3D control: {s['used']} used; check RMSE homography {_mm(h).strip()} mm, "
-                f"resection {_mm(k).strip()} mm" + (" (the homography's only for comparison)" if s["used"] == "resection" else "")
+                f"resection {_mm(k).strip()} mm"
+                + (" (the homography's only for comparison)" if s["used"] == "resection" else "")
             )
     if r.get("relief"):
         echo(summary_line(r["relief"]))

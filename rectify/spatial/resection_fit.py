@@ -49,6 +49,7 @@ __all__ = [
     "wall_covariance",
     "wall_transform",
     "locate_at_depth",
+    "locate_undistorted",
     "resect_dropping",
     "resection_adjustment",
     "resection_pixel_residuals",
@@ -143,6 +144,53 @@ def locate_at_depth(pose: CameraPose, uu, Z) -> tuple[np.ndarray, np.ndarray | N
         lo = _pose(p - e, pose.camera).intersect(uu, Z)
         J[:, :, k] = (hi - lo) / (2 * h[k])
     return XY, np.einsum("nik,kl,njl->nij", J, pose.covariance, J)
+
+
+def _sigma(cov) -> np.ndarray:
+    """(N, 2) standard deviations of (N, 2, 2) covariances."""
+    return np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
+
+
+def locate_undistorted(
+    transform: ProjectiveTransform, pose: CameraPose | None, uu, depth, ok
+) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
+    """Located points of (N, 2) undistorted pixels ``uu`` at ``depth`` (N,) metres off the wall
+    plane: on the wall plane (depth 0) by the photo-plane ``transform`` and its covariance, off
+    it by the camera ``pose`` (:func:`locate_at_depth`; None: unknown). ``ok`` (N,) marks the
+    pixels that could be undistorted (the others are left to the caller).
+
+    Returns (XY (N, 2) m, sigma (N, 2) m, NaN where unknown, notes: why a pixel ``ok`` could
+    not be located, else None).
+    """
+    n = len(uu)
+    XY, sigma = np.full((n, 2), np.nan), np.full((n, 2), np.nan)
+    notes: list[str | None] = [None] * n
+    wall, off = ok & (depth == 0), ok & (depth != 0)
+    front = np.zeros(n, bool)
+    front[wall] = transform.in_front(uu[wall])
+    if front.any():
+        XY[front], cov = transform.locate(uu[front])
+        if cov is not None:
+            sigma[front] = _sigma(cov)
+    for k in np.flatnonzero(wall & ~front):
+        notes[k] = "above the facade's horizon: this pixel does not see the facade"
+    if off.any() and pose is None:
+        for k in np.flatnonzero(off):
+            notes[k] = (
+                f"a depth of {depth[k]:+.3f} m off the wall plane needs the camera pose, which is "
+                "unknown without a calibrated camera (--camera)"
+            )
+    elif off.any() and pose is not None:
+        xy, cov = locate_at_depth(pose, uu[off], depth[off])
+        XY[off] = xy
+        if cov is not None:
+            sigma[off] = _sigma(cov)
+        for k, good in zip(np.flatnonzero(off), np.isfinite(xy).all(axis=1)):
+            if not good:
+                notes[k] = (
+                    f"this pixel's ray does not meet the plane {depth[k]:+.3f} m off the wall in front of the camera"
+                )
+    return XY, sigma, notes
 
 
 def resect_dropping(
