@@ -116,15 +116,20 @@ class DroppedPoint:
 class Adjustment:
     """Least-squares fit of the control points with its statistics.
 
-    Arrays are read-only. Shapes: N control points used in the fit.
+    Arrays are read-only. Shapes: N control points used in the fit. A resection on 3D control
+    makes one too (:func:`rectify.spatial.resection_fit.resection_adjustment`): its figures are
+    the resection's, as noted below.
 
     transform : the fitted ProjectiveTransform (undistorted pixels -> facade metres)
     ids : (N,) point ids; src_px (N, 2) pixels; dst_m (N, 2) metres
-    weights : (N, 2) weights normalised to mean 1
-    residuals : (N, 2) m, v = computed - observed; residual_norm (N,) m, |v|
-    sigma0_m : a-posteriori sigma0 in metres (None when r = 0)
-    redundancy : r = 2N - 8
-    covariance : (8, 8) covariance of a1..a8 (None when r = 0)
+    weights : (N, 2) weights normalised to mean 1 (of a resection: of its photo pixels)
+    residuals : (N, 2) m, v = computed - observed; residual_norm (N,) m, |v| (of a resection: on
+        the plane through each point parallel to the facade)
+    sigma0_m : a-posteriori sigma0 in metres (None when r = 0; of a resection: its sigma0 in
+        pixels times the RMS local scale at the control points)
+    redundancy : r = 2N - 8 (of a resection: 2N - 6)
+    covariance : (8, 8) covariance of a1..a8 (None when r = 0; of a resection: propagated from
+        the pose covariance, rank 6)
     redundancy_numbers : (N,) local redundancy r_i = tr(Q_vv,ii W_i), summing to r; a point
         with r_i near 0 controls nothing (its errors go straight into the result)
     loo_residuals : (N, 2) m, residual of each point in the fit without it (predicted -
@@ -133,7 +138,8 @@ class Adjustment:
     dropped : points removed by :func:`drop_outliers`, in order
     notes : plain-language remarks for the report (why a test was not possible ...)
     cofactor_residuals : (N, 2, 2) diagonal blocks of the residual cofactor matrix Q_vv
-        (unitless; zeros when r = 0; None for a transform not fitted to the points)
+        (unitless; zeros when r = 0; None for a transform not fitted to the points, and for a
+        resection, whose cofactors are of its pixels)
     """
 
     transform: ProjectiveTransform
