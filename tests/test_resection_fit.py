@@ -269,6 +269,12 @@ def test_located_points_on_the_wall_and_at_a_depth(tmp_path, shot):
     assert located[0].sigma_X == pytest.approx(np.sqrt(cov[0, 0, 0]), rel=1e-9) and located[0].sigma_X < 0.005
     rep = solve_report(dataclasses.replace(sol, located=tuple(located)))
     assert [e["depth_m"] for e in rep["located"]] == [depth[0], 0.0, depth[2]]
+    # a homography has its pose from K^-1 H, without a covariance: X, Y at the depth, no sigma
+    wall_only = {k: v for k, v in scene.targets.items() if k.startswith("W")}
+    planar = _solve(_write(tmp_path, wall_only, shot, seed=8, name="wall.csv"), shot, tolerance="10mm")
+    (b,) = planar.locate([("b", *uv[0], depth[0])])
+    assert planar.model == "homography" and b.sigma_X is None and b.depth_m == depth[0]
+    assert np.hypot(b.X - got[0, 0], b.Y - got[0, 1]) < 0.02
     # without a calibrated camera the pose, and so a depth, is unknown
     nocam = solve(read_points(tmp_path / "pts.csv"), None, SIZE, SolveSettings(tolerance="10mm"))
     off, wall = nocam.locate([("b", *uv[0], 1.0), ("w", *uv[1])])
