@@ -117,7 +117,7 @@ def owner() -> str:
         if not identity.valid_token(token):
             token = identity.new_token()
         ss["rectify_owner"] = token
-    return token
+    return str(token)
 
 
 def keep_owner_cookie() -> None:
