@@ -193,12 +193,13 @@ def _member_path(name: str, dest: Path) -> Path:
     return target
 
 
-def safe_extract(source, dest) -> list[str]:
+def safe_extract(source, dest, max_bytes: int | None = None) -> list[str]:
     """Unpack a zip (path or bytes) inside ``dest`` only; return the member names.
 
     Refuses (InputFileError, before writing anything) absolute paths, '..', symbolic
     links, more than MAX_MEMBERS files and archives that would unpack to more than
-    MAX_UNPACKED_BYTES or at a ratio beyond MAX_RATIO (zip bombs). Each file is written
+    MAX_UNPACKED_BYTES or at a ratio beyond MAX_RATIO (zip bombs), or to more than
+    ``max_bytes`` (what the session may still hold on the server). Each file is written
     under a temporary name and renamed.
     """
     dest = Path(dest)
@@ -222,6 +223,12 @@ def safe_extract(source, dest) -> list[str]:
                     "project archive: it would unpack to far more than it holds (a zip bomb?); refusing it"
                 )
             plan.append((info, target))
+        if max_bytes is not None and total > max_bytes:
+            raise InputFileError(
+                f"project archive: it unpacks to {total / 1e6:.0f} MB, more than the {max(max_bytes, 0) / 1e6:.0f} MB "
+                "this session may still hold on the server; close other projects' outputs, or run rectify batch "
+                "on the archive instead"
+            )
         names = []
         for info, target in plan:
             if info.is_dir():
@@ -244,15 +251,16 @@ def safe_extract(source, dest) -> list[str]:
     return names
 
 
-def load_project_zip(source, dest) -> tuple[dict, list[str]]:
-    """(project dict, notes) from a project zip unpacked safely into ``dest``.
+def load_project_zip(source, dest, max_bytes: int | None = None) -> tuple[dict, list[str]]:
+    """(project dict, notes) from a project zip unpacked safely into ``dest`` (at most
+    ``max_bytes``, see :func:`safe_extract`).
 
     An archive saved by the app restores everything from app/state.json; any other
     archive with a project.toml (``rectify batch``'s schema) is read with
     :func:`rectify.batch.project.load_project`, taking the first photo of each facade.
     """
     dest = Path(dest)
-    names = safe_extract(source, dest)
+    names = safe_extract(source, dest, max_bytes)
     if STATE_FILE in names:
         return _from_state(dest), []
     if "project.toml" not in names:

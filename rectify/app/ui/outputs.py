@@ -489,10 +489,18 @@ def section_project(app_dir: Path) -> None:
 
 
 def run_batch(p: dict) -> dict:
-    """Write the project (zip layout) to a folder and run rectify.batch.runner on it."""
+    """Write the project (zip layout) to a folder and run rectify.batch.runner on it; the
+    folder is removed once the files to offer are read (they are kept in memory)."""
     root = tempfile.mkdtemp(prefix="batch-", dir=ss["rectify_workdir"])
+    try:
+        return _batch_in(p, root)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def _batch_in(p: dict, root: str) -> dict:
     data = project_zip_bytes(p)
-    safe_extract(data, root)
+    safe_extract(data, root, max_bytes=ss["rectify_workspace"].budget_left())
     run = run_project(load_project(Path(root, "project.toml")), os.path.join(root, "out"), jobs=1)
     rows = [
         {"facade": r.id, "status": r.status, "verdict": (r.report or {}).get("verdict", "—"), "error": r.error or ""}

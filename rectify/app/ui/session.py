@@ -27,11 +27,13 @@ from rectify.app import state as sup
 from rectify.app.autosave import AutosaveStore, has_content
 from rectify.app.history import History, snapshot
 from rectify.app.project_zip import project_zip_bytes
+from rectify.app.workspace import Workspace, sweep_orphans
 from rectify.atomic import write_bytes_atomic
 from rectify.errors import RectifyError
 from rectify.formats.photo import apply_orientation, read_photo
 
 ss = st.session_state
+_SWEPT: list = []  # once per server process: the work folders a stopped server left behind
 ROLES = ("control", "check", "off")
 LOUPE_PX = 400  # CSS px of the loupe; n x k ~ this
 OVERVIEW_PX = 560  # default CSS width of the overview
@@ -46,7 +48,11 @@ def init_state() -> None:
         ss["rectify_project"]["current"] = "facade1"
     for key in ("rectify_cache", "rectify_clicks", "rectify_results", "rectify_editor"):
         ss.setdefault(key, {})
-    ss.setdefault("rectify_workdir", tempfile.mkdtemp(prefix="rectify-app-"))
+    if "rectify_workspace" not in ss:  # removed with the session (rectify.app.workspace)
+        if not _SWEPT:
+            _SWEPT.append(sweep_orphans())
+        ss["rectify_workspace"] = Workspace()
+        ss["rectify_workdir"] = ss["rectify_workspace"].path
     ss.setdefault("rectify_msgs", [])
     ss.setdefault("rectify_gen", 0)
     if "rectify_history" not in ss:

@@ -150,7 +150,7 @@ def take_project(data: bytes, name: str, signature=None) -> None:
     What the archive unpacks is removed once it is read (the project holds its bytes)."""
     dest = tempfile.mkdtemp(prefix="load-", dir=ss["rectify_workdir"])
     try:
-        loaded, notes = load_project_zip(data, dest)
+        loaded, notes = load_project_zip(data, dest, max_bytes=ss["rectify_workspace"].budget_left())
     except RectifyError as e:
         st.error(f"Load project {name}: {clean_text(e)}; the open project is unchanged.")
         return
