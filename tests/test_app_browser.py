@@ -510,7 +510,9 @@ def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server,
         assert _export_points(page, tmp_path, "redone.csv")["T01"]["X"] == "0.3"
 
         page.reload()  # a new session: the work is offered back
-        restore = page.get_by_role("button", name=re.compile(r"^Restore project \(2 facades"))  # facade1 and sample
+        restore = page.get_by_role(
+            "button", name=re.compile(r"^Restore project — 2 facades")
+        )  # facade1 and sample, this browser's
         restore.first.wait_for(timeout=30000)
         restore.first.click()
         _wait_text(page, r"Loaded project project")

@@ -386,27 +386,28 @@ def prefill_form(f: dict, pid: str) -> dict:
 
 def id_typed() -> None:
     """Callback of the form's id: the id of an existing point shows that point's role and X, Y
-    (a new id keeps what the form holds)."""
+    in the same form (its fields take them; a new id keeps what the form holds)."""
     f = facade()
     form = ss.get("rectify_form") or {}
-    pid = str(ss.get(f"pt_id~{form.get('gen')}") or "").strip()
-    if pid and pid != (form.get("shown") or {}).get("id") and any(r["id"] == pid for r in f["rows"]):
-        prefill_form(f, pid)
+    g = form.get("gen")
+    pid = str(ss.get(f"pt_id~{g}") or "").strip()
+    if not pid or pid == (form.get("shown") or {}).get("id") or not any(r["id"] == pid for r in f["rows"]):
+        return
+    form["shown"] = shown = edits.form_prefill(f["rows"], pid)
+    ss[f"pt_role~{g}"] = shown["role"] if shown["role"] in ROLES else ROLES[0]
+    ss[f"pt_X~{g}"], ss[f"pt_Y~{g}"] = shown["X"], shown["Y"]
 
 
 def save_point() -> None:
     """Form callback: the pending pixel and the typed fields become a point of the table."""
     f = facade()
-    form = ss.get("rectify_form_drawn") or {}  # the form as drawn: the id's callback may have replaced it
+    form = ss.get("rectify_form") or {}
     g = form.get("gen")
     typed = {k: ss.get(f"pt_{k}~{g}") for k in ("id", "role", "X", "Y")}
     try:
         rows = edits.save_form(f["rows"], form.get("shown") or {}, typed, uv=f.get("pending"))
     except RectifyError as e:
         message("error", f"Point: {e}")
-        pid = str(typed["id"] or "").strip()
-        if any(r["id"] == pid for r in f["rows"]):
-            prefill_form(f, pid)
         return
     set_rows(f, rows)
     pid = str(typed["id"]).strip()
@@ -418,21 +419,23 @@ def save_point() -> None:
 
 def point_form(f: dict) -> None:
     form = form_state(f)
-    ss["rectify_form_drawn"] = form
     shown, g = form["shown"], form["gen"]
     pend = f.get("pending")
+    # the fields start from what the form shows, through the session state only (so that the
+    # id's callback can show another point's values in them)
+    role = shown["role"] if shown["role"] in ROLES else ROLES[0]
+    for k, v in (("id", shown["id"]), ("role", role), ("X", shown["X"]), ("Y", shown["Y"])):
+        ss.setdefault(f"pt_{k}~{g}", v)
     st.markdown(
         "**Point** "
         + ("(X, Y not needed without coordinates) " if f.get("mode", "points") != "points" else "")
         + (f"at x_px = {pend[0]:.2f}, y_px = {pend[1]:.2f}" if pend else "— click in the loupe to place it")
     )
     # outside the form: typing an existing id shows that point's values before anything is saved
-    st.text_input("Point id", value=shown["id"], key=f"pt_id~{g}", on_change=id_typed)
+    st.text_input("Point id", key=f"pt_id~{g}", on_change=id_typed)
     with st.form(f"point_form_{g}", clear_on_submit=False, enter_to_submit=True):
         c1, c2 = st.columns(2)
-        c2.selectbox(
-            "Role", ROLES, index=ROLES.index(shown["role"]) if shown["role"] in ROLES else 0, key=f"pt_role~{g}"
-        )
-        c1.number_input("X (m)", value=shown["X"], format="%.4f", step=0.001, key=f"pt_X~{g}")
-        c2.number_input("Y (m)", value=shown["Y"], format="%.4f", step=0.001, key=f"pt_Y~{g}")
+        c2.selectbox("Role", ROLES, key=f"pt_role~{g}")
+        c1.number_input("X (m)", value=None, format="%.4f", step=0.001, key=f"pt_X~{g}")
+        c2.number_input("Y (m)", value=None, format="%.4f", step=0.001, key=f"pt_Y~{g}")
         st.form_submit_button("Save point", on_click=save_point, type="primary")
