@@ -30,6 +30,7 @@ from rectify.quality import residual_stats
 from rectify.resample.sampling import DEFAULT_INTERPOLATION
 from rectify.solution import LocatedPoint, PointResult, Solution
 from rectify.spatial.control3d import relief_for_solution, within_relief_allowance
+from rectify.specs import Judgement, judge
 
 #: Statuses of a facade in a project run.
 FACADE_STATUSES = ("ok", "skipped", "failed")
@@ -164,7 +165,7 @@ def solve_report(solution: Solution, relief: dict | None = None) -> dict:
     (:func:`rectify.spatial.control3d.relief_for_solution`)."""
     sol, adj, s = solution, solution.adjustment, solution.settings
     by_role = {role: sol.results_of(role) for role in POINT_ROLES}
-    rule = s.tolerance_rule()
+    judged = sol.judgement
     image = {k: v for k, v in sol.image_info.items() if k != "notes"}
     photo_notes = photo_note_lines(image.get("path"), sol.image_info.get("notes", ()))
     return {
@@ -186,11 +187,10 @@ def solve_report(solution: Solution, relief: dict | None = None) -> dict:
         "scale": _scale_section(s),
         "gsd_m": s.reference_gsd_m(),
         "tolerance_m": sol.tolerance_m,
-        "tolerance_rule": rule.describe(s.egr_m(), s.reference_gsd_m())
-        if sol.tolerance_m is not None
-        else rule.describe(),
-        "verdict": sol.verdict,
-        "warnings": list(sol.warnings),
+        "tolerance_rule": s.tolerance_text(),
+        "verdict": judged.verdict,
+        "specification": judged.section(s.spec_label()),
+        "warnings": list(sol.warnings) + list(judged.warnings),
         "notes": list(adj.notes) + photo_notes,  # the photo's: load_inputs puts them in image_info
         "located": [located_entry(p) for p in sol.located],
         "plane": _plane_section(sol.points),
@@ -360,11 +360,21 @@ def combined_report(base: dict, names, solutions) -> tuple[dict, list[dict]]:
     rep["redundancy"] = sum(r["redundancy"] for r in reports)
     rep["sigma0_m"] = _pooled_sigma0(reports)
     rep.update(_accuracy([r.residual for r in tagged["control"]], [r.residual for r in tagged["check"]]))
-    verdicts = [r["verdict"] for r in reports]
-    rep["verdict"] = "fail" if "fail" in verdicts else "pass" if "pass" in verdicts else "none"
+    pooled = pooled_judgement(solutions)
+    rep["verdict"] = pooled.verdict
+    rep["specification"] = pooled.section(solutions[0].settings.spec_label())
     rep["warnings"] = [f"{name}: {w}" for name, r in zip(names, reports) for w in r["warnings"]]
     rep["notes"] = [f"{name}: {n}" for name, r in zip(names, reports) for n in r["notes"]]
     return rep, reports
+
+
+def pooled_judgement(solutions) -> Judgement:
+    """Several photos of one facade judged as one delivery: the specification over the residuals
+    of all their points (the default: "fail" when any point of any photo is over tolerance)."""
+    first = solutions[0]
+    inputs = [sol.judge_inputs() for sol in solutions]
+    merged = {key: [x for one in inputs for x in one[key]] for key in inputs[0]}
+    return judge(first.settings.spec, first.tolerance_m, **merged)
 
 
 def mosaic_section(
@@ -436,6 +446,7 @@ def facade_row(facade, result) -> dict:
         "tolerance_m": r.get("tolerance_m"),
         "tolerance_rule": r.get("tolerance_rule"),
         "verdict": r.get("verdict"),
+        "specification": (r.get("specification") or {}).get("name"),
         "gsd_m": raster.get("gsd_m"),
         "design_gsd_m": g.get("design_gsd_m", scale.get("design_gsd_m")),
         "share_meeting_design": g.get("share_meeting_design"),
@@ -473,6 +484,7 @@ def project_report(run) -> dict:
             "file": p.path,
             "scale": s.scale,
             "tolerance": s.tolerance,
+            "spec": s.spec.name,
             "graphical_error_mm": s.graphical_error_mm,
             "gsd_m": p.settings.raster.gsd_m,
         },
@@ -482,6 +494,7 @@ def project_report(run) -> dict:
             **{k: count("status", k) for k in FACADE_STATUSES},
             "pass": count("verdict", "pass"),
             "fail": count("verdict", "fail"),
+            "not_verifiable": count("verdict", "not verifiable"),
         },
         "facades": rows,
         "model": run.model,

@@ -21,6 +21,7 @@ from rectify.bounds import MAX_FACADE_M, bound_text
 from rectify.errors import SettingsError
 from rectify.grid import DEFAULT_MAX_PIXELS
 from rectify.paper import oriented, parse_paper
+from rectify.specs import Spec
 from rectify.tolerance import ToleranceRule, design_gsd_m, graphical_error_m, parse_scale
 
 
@@ -155,13 +156,17 @@ class SolveSettings:
 
     scale : "1:N" drawing scale (or the number N), or None (then no graphical-error tolerance)
     graphical_error_mm : drawing error per mm of paper, 0.1-0.2 (E_GR = this x N)
-    tolerance : rule text, "egr", "2.5gsd", "12mm", "0.012"
+    tolerance : rule text, "egr", "2.5gsd", "12mm", "0.012" (the threshold of the default
+        specification; a named ``spec`` states its own)
+    spec : the survey specification the verdict is judged by (:class:`rectify.specs.Spec`, or
+        its text: "egr", "eckstein-III", "din18710-OGL3", "custom:15mm:rmse")
     gsd_m : ground sample distance the tolerance refers to (default: design GSD = E_GR / 2)
     drop_outliers : exclude control points flagged by data snooping and refit
     alpha : overall significance level of the blunder test
 
     Raises SettingsError when made with a scale, graphical error, tolerance, GSD or alpha
-    that cannot be used.
+    that cannot be used, or a specification that is unknown, is not defined at the scale or
+    is given with a tolerance rule of its own.
     """
 
     scale: str | float | None = None
@@ -170,12 +175,22 @@ class SolveSettings:
     gsd_m: float | None = None
     drop_outliers: bool = False
     alpha: float = 0.001
+    spec: Spec = Spec()
 
     def __post_init__(self):
         if self.scale is not None:
             parse_scale(self.scale)
         graphical_error_m(1.0, self.graphical_error_mm)
         ToleranceRule.parse(self.tolerance)
+        object.__setattr__(self, "spec", Spec.parse(self.spec))  # frozen: the text as its Spec
+        if not self.spec.is_default:
+            if ToleranceRule.parse(self.tolerance) != ToleranceRule.parse("egr"):
+                raise SettingsError(
+                    f"--tolerance {self.tolerance} sets the threshold of the graphical-error specification; "
+                    f"--spec {self.spec.name} states its own: leave out --tolerance, or give "
+                    f"--spec custom:LENGTH:max for a length of your own"
+                )
+            self.spec.threshold_for(self.denominator())  # an Eckstein stage not defined at the scale
         if self.gsd_m is not None:
             if (
                 isinstance(self.gsd_m, bool)
@@ -197,6 +212,7 @@ class SolveSettings:
         gsd_m=None,
         drop_outliers=None,
         alpha=None,
+        spec=None,
     ) -> SolveSettings:
         """The settings from what a user gave -- on the command line, in a project file or
         in the app -- with None for a value not given (then the default).
@@ -205,6 +221,7 @@ class SolveSettings:
         graphical_error_mm : mm on paper, a number or its text
         tolerance : "egr", "2.5gsd", "12mm", "0.012", or a number in metres (kept as its text)
         gsd_m : metres, a number or its text; alpha : a number or its text
+        spec : a specification's text ("eckstein-III", "custom:15mm:rmse", ...) or a Spec
 
         Numbers given as text are read here; the scale and the tolerance rule are parsed as
         the settings are made, so a bad value raises SettingsError before any file is read.
@@ -216,6 +233,7 @@ class SolveSettings:
             gsd_m=_as_number(gsd_m, "--reference-gsd"),
             drop_outliers=drop_outliers,
             alpha=_as_number(alpha, "alpha"),
+            spec=spec,
         )
         return cls(**{k: v for k, v in given.items() if v is not None})
 
@@ -238,12 +256,28 @@ class SolveSettings:
         return ToleranceRule.parse(self.tolerance)
 
     def tolerance_m(self) -> float | None:
-        """The tolerance in metres, or None when the rule needs a scale that was not given."""
+        """The tolerance in metres -- the threshold of the specification -- or None when the
+        graphical-error rule needs a scale that was not given."""
+        if not self.spec.is_default:
+            return self.spec.threshold_for(self.denominator())
         rule = self.tolerance_rule()
         egr, gsd = self.egr_m(), self.reference_gsd_m()
         if (rule.kind == "egr" and egr is None) or (rule.kind == "gsd" and gsd is None):
             return None
         return rule.tolerance_m(egr, gsd)
+
+    def tolerance_text(self) -> str:
+        """The tolerance for reports: the rule, e.g. "E_GR = 10.0 mm", or the named specification's
+        statistic and threshold, e.g. "Eckstein stage III at 1:50: largest |v| of the check points within 25 mm"."""
+        if not self.spec.is_default:
+            return self.spec.describe(self.tolerance_m(), self.denominator())
+        rule = self.tolerance_rule()
+        return rule.describe(self.egr_m(), self.reference_gsd_m()) if self.tolerance_m() is not None else rule.describe()
+
+    def spec_label(self) -> str:
+        """What names the threshold in the verdict's sentence: "tolerance E_GR = 10.0 mm" for the
+        default, else the specification's label ("Eckstein stage III at 1:50")."""
+        return f"tolerance {self.tolerance_text()}" if self.spec.is_default else self.spec.label(self.denominator())
 
     def for_raster(self, raster: RasterSettings) -> SolveSettings:
         """These settings with ``gsd_m`` the raster's output GSD, so that a "k x GSD"

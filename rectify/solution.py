@@ -30,6 +30,7 @@ from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
 from rectify.settings import SolveSettings
+from rectify.specs import Judgement, Statistic, judge
 from rectify.spatial.control3d import resection_for_solution
 from rectify.surface import PlaneSurface
 
@@ -216,7 +217,8 @@ class Solution:
     transform : undistorted photo pixels -> facade metres (= adjustment.transform, or the
         resected photo-plane); surface : the same as a :class:`~rectify.surface.PlaneSurface`
     check_ids, check_residuals : (M,) ids and (M, 2) metres of the check points
-    tolerance_m : float | None; verdict : "pass" | "fail" | "none" (no tolerance known)
+    tolerance_m : float | None, the specification's threshold; verdict : "pass" | "fail" |
+        "not verifiable" | "none" (no tolerance known), its :attr:`judgement`
     results : one :class:`PointResult` per control, check and dropped point (built once)
     """
 
@@ -246,20 +248,40 @@ class Solution:
         return PlaneSurface(self.transform)
 
     def point_verdict(self, residual_m: float) -> str:
-        if self.tolerance_m is None:
+        """A point's |v| against the threshold; "none" without one, or when the specification
+        judges a statistic of all check points (an RMSE or sigma says nothing of one point)."""
+        if self.tolerance_m is None or self.settings.spec.statistic is not Statistic.MAX:
             return "none"
         return "pass" if residual_m <= self.tolerance_m else "fail"
 
+    def planar_offsets_m(self) -> list[float]:
+        """|distance off the facade plane| in metres of each point surveyed in 3D (not "off")."""
+        return [abs(p.out_of_plane_m) for p in self.points if p.out_of_plane_m is not None and p.role != "off"]
+
+    @cached_property
+    def judgement(self) -> Judgement:
+        """The solve judged against the settings' specification (:func:`rectify.specs.judge`)."""
+        return judge(self.settings.spec, self.tolerance_m, **self.judge_inputs())
+
+    def judge_inputs(self) -> dict:
+        """What :func:`rectify.specs.judge` takes besides the spec: the control and check residuals,
+        the planar offsets and the control's (id, sigma_m, stated) -- the default where none is stated."""
+        control = self.results_of("control")
+        sigma = [(r.id, DEFAULT_SIGMA_M if r.sigma_m is None else r.sigma_m, r.sigma_m is not None) for r in control]
+        return {
+            "control": [r.residual for r in control],
+            "check": [r.residual for r in self.results_of("check")],
+            "planar_m": self.planar_offsets_m(),
+            "control_sigma": sigma,
+        }
+
     @property
     def verdict(self) -> str:
-        """ "pass" when every control and check point is within tolerance (and, for 3D
-        input, within tolerance of the facade plane), "fail" otherwise, "none" without a
+        """ "pass" or "fail" against the specification (the default: every control and check
+        point, and for 3D input its distance off the facade plane, within the tolerance),
+        "not verifiable" (a named specification with too few check points), "none" without a
         tolerance."""
-        if self.tolerance_m is None:
-            return "none"
-        norms = [r.residual_m for r in self.results if r.role != "dropped"]
-        planar = [abs(p.out_of_plane_m) for p in self.points if p.out_of_plane_m is not None and p.role != "off"]
-        return "pass" if max(norms + planar) <= self.tolerance_m else "fail"
+        return self.judgement.verdict
 
     @cached_property
     def results(self) -> tuple[PointResult, ...]:

@@ -128,10 +128,10 @@ class ProjectRun:
 
     def exit_code(self, strict: bool = False) -> int:
         """2 if a facade or the model failed; with ``strict`` 1 if a facade's verdict is
-        "fail"; else 0."""
+        "fail" or "not verifiable"; else 0."""
         if self.failed or self.model.get("status") == "failed":
             return 2
-        if strict and any((r.report or {}).get("verdict") == "fail" for r in self.results):
+        if strict and any((r.report or {}).get("verdict") in ("fail", "not verifiable") for r in self.results):
             return 1
         return 0
 

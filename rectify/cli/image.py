@@ -236,6 +236,7 @@ def command(photo, out_dir, strict, **params):
         graphical_error_mm=params["graphical_error_mm"],
         tolerance=params["tolerance"],
         drop_outliers=params["drop_outliers"],
+        spec=params["spec"],
     )
     # A colour JPEG is decoded after the solve, at the resolution the output needs
     # (rectify.actions.image.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
@@ -269,7 +270,7 @@ def command(photo, out_dir, strict, **params):
                 retarget_underlay(os.path.join(stage, f"{stem}.dxf"), stage, os.path.abspath(out_dir))
     print_solution(report)
     print_raster(report, out_dir)
-    if strict and report["verdict"] == "fail":
+    if strict and report["verdict"] in ("fail", "not verifiable"):
         sys.exit(1)
 
 

@@ -130,15 +130,37 @@ tolerance_option = click.option(
     metavar="egr|K gsd|METRES",
     help="Tolerance for residuals: 'egr' (graphical error), '2.5gsd', or a length such as 0.01 or 12mm.",
 )
+spec_option = click.option(
+    "--spec",
+    "spec",
+    default="egr",
+    show_default=True,
+    metavar="egr|eckstein-I..IV|din18710-OGL0..5|custom:LENGTH:STAT",
+    help="Survey specification the verdict is judged by, naming its statistic: 'egr' (every point's "
+    "|v| within --tolerance, the graphical error); 'eckstein-III' (Eckstein's documentation stage, "
+    "each check point's |v|; needs its scale, e.g. III at 1:50); 'din18710-OGL3' (DIN 18710-1 "
+    "class, sigma per coordinate of the check points); 'custom:15mm:rmse' (statistic max, rmse, "
+    "sigma or circ95). Named specifications need at least 3 check points, else 'not verifiable'.",
+)
 drop_outliers_option = click.option(
     "--drop-outliers", is_flag=True, help="Exclude control points flagged by data snooping and refit."
 )
-strict_option = click.option("--strict", is_flag=True, help="Exit with code 1 when the verdict is 'fail'.")
+strict_option = click.option(
+    "--strict", is_flag=True, help="Exit with code 1 when the verdict is 'fail' or 'not verifiable'."
+)
 
 
 def common_solve_options(fn):
     for option in reversed(
-        [camera_option, scale_option(), graphical_error_option, tolerance_option, drop_outliers_option, strict_option]
+        [
+            camera_option,
+            scale_option(),
+            graphical_error_option,
+            tolerance_option,
+            spec_option,
+            drop_outliers_option,
+            strict_option,
+        ]
     ):
         fn = option(fn)
     return fn

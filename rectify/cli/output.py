@@ -196,12 +196,15 @@ def print_solution(r: dict) -> None:
         echo(summary_line(r["relief"]))
     for w in r["warnings"] + r.get("notes", []):
         echo(f"warning: {w}", err=True)
+    echo(verdict_line(r))
+
+
+def verdict_line(r: dict) -> str:
+    """The verdict, with the statistic compared and its threshold (the report's ``specification``)."""
     if r["verdict"] == "none":
-        echo("verdict: none (no tolerance: give --scale 1:N or --tolerance as a length)")
-    else:
-        res = r.get("resolution")  # with a raster: does the photo resolve the drawing scale?
-        geometry = " for geometry" if res else ""
-        echo(
-            f"verdict: {r['verdict'].upper()}{geometry} (tolerance {r['tolerance_rule']})"
-            + (f"; {res['text']}" if res else "")
-        )
+        return "verdict: none (no tolerance: give --scale 1:N or --tolerance as a length)"
+    res = r.get("resolution")  # with a raster: does the photo resolve the drawing scale?
+    geometry = " for geometry" if res else ""
+    spec = r.get("specification") or {}
+    said = spec.get("text") or f"tolerance {r['tolerance_rule']}"  # a report read back from an older run
+    return f"verdict: {r['verdict'].upper()}{geometry} ({said})" + (f"; {res['text']}" if res else "")

@@ -61,6 +61,7 @@ def command(
     scale,
     graphical_error_mm,
     tolerance,
+    spec,
     drop_outliers,
     strict,
 ):
@@ -68,7 +69,7 @@ def command(
 
     Prints per-point residuals (control points with their leave-one-out residual and
     blunder test, check points), sigma0, RMSE, CE90/NSSDA figures and the tolerance
-    verdict. Exit code 0 on success (also for a 'fail' verdict unless --strict), 2 for
+    verdict. Exit code 0 on success (also for a 'fail' or 'not verifiable' verdict unless --strict), 2 for
     bad input.
     """
     if old_gsd is not None:
@@ -82,6 +83,7 @@ def command(
         tolerance=tolerance,
         gsd_m=reference_gsd,
         drop_outliers=drop_outliers,
+        spec=spec,
     )
     auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
     if points_path is None and auto is None:
@@ -104,5 +106,5 @@ def command(
     if json_path:
         write_report_json(json_path, report)
         click.echo(f"report written to {json_path}")
-    if strict and report["verdict"] == "fail":
+    if strict and report["verdict"] in ("fail", "not verifiable"):
         sys.exit(1)

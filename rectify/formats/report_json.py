@@ -312,6 +312,10 @@ _SCHEMA = {
     ),
     **dict.fromkeys(("scale", "raster", "camera", "camera.model", "image", "statistics", "plane"), "object"),
     **dict.fromkeys(("gsd_map", "relief", "resolution", "statistics.control", "statistics.check"), "object"),
+    "specification": "object",
+    **{f"specification.{k}": "string" for k in ("name", "title", "statistic", "points_used", "verdict", "text")},
+    **{f"specification.{k}": "number" for k in ("threshold_m", "value_m")},
+    "specification.notes": "strings",
     "warnings": "list",
     "scale.denominator": "number",
     "scale.design_gsd_m": "number",
@@ -510,7 +514,7 @@ class Report:
 
     @property
     def verdict(self) -> str | None:
-        """ "pass", "fail" or "none" against the tolerance (None: not stated)."""
+        """ "pass", "fail", "not verifiable" or "none" against the specification (None: not stated)."""
         return self.data.get("verdict")
 
     @property
