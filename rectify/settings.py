@@ -272,7 +272,9 @@ class SolveSettings:
         if not self.spec.is_default:
             return self.spec.describe(self.tolerance_m(), self.denominator())
         rule = self.tolerance_rule()
-        return rule.describe(self.egr_m(), self.reference_gsd_m()) if self.tolerance_m() is not None else rule.describe()
+        return (
+            rule.describe(self.egr_m(), self.reference_gsd_m()) if self.tolerance_m() is not None else rule.describe()
+        )
 
     def spec_label(self) -> str:
         """What names the threshold in the verdict's sentence: "tolerance E_GR = 10.0 mm" for the

@@ -30,8 +30,8 @@ from rectify.homography import ProjectiveTransform
 from rectify.points import ControlPoint, PointSet
 from rectify.quality import Adjustment, adjust, check_residuals, drop_outliers
 from rectify.settings import SolveSettings
-from rectify.specs import Judgement, Statistic, judge
 from rectify.spatial.control3d import resection_for_solution
+from rectify.specs import Judgement, Statistic, judge
 from rectify.surface import PlaneSurface
 
 DEFAULT_SIGMA_PX = 0.5  # pixels: a point marked by hand on a sharp target

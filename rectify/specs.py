@@ -29,6 +29,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -187,7 +188,11 @@ class Spec:
                 raise SettingsError(f"--spec custom: the threshold must be a positive length in metres, got {t!r}")
         elif self.threshold_m is not None:
             raise SettingsError(f"--spec {self.name} states its own threshold; give custom:LENGTH:STATISTIC instead")
-        fixed = {SpecFamily.EGR: Statistic.MAX, SpecFamily.ECKSTEIN: Statistic.MAX, SpecFamily.DIN18710: Statistic.SIGMA}
+        fixed = {
+            SpecFamily.EGR: Statistic.MAX,
+            SpecFamily.ECKSTEIN: Statistic.MAX,
+            SpecFamily.DIN18710: Statistic.SIGMA,
+        }
         if fam in fixed and self.statistic is not fixed[fam]:
             raise SettingsError(f"--spec {self.name} compares the {fixed[fam].text}; use custom:LENGTH:STATISTIC")
 
@@ -275,7 +280,7 @@ class Spec:
         if self.family is SpecFamily.DIN18710:
             return DIN18710_CLASSES[str(self.level)][1]
         if self.family is SpecFamily.CUSTOM:
-            return float(self.threshold_m)  # type: ignore[arg-type]  (checked when made)
+            return float(cast(float, self.threshold_m))  # __post_init__ refuses a custom spec without one
         raise SettingsError("the graphical-error specification takes its threshold from the tolerance rule")
 
     def label(self, denominator: float | None = None) -> str:

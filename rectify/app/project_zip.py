@@ -74,10 +74,11 @@ def project_toml(project: dict, paths: dict) -> str:
         ("scale", "scale"),
         ("graphical_error_mm", "graphical_error_mm"),
         ("tolerance", "tolerance"),
+        ("spec", "spec"),
         ("gsd_m", "gsd"),
         ("formats", "formats"),
     ):
-        if s.get(key) not in (None, "", []):
+        if s.get(key) not in (None, "", []) and not (key == "spec" and s[key] == "egr"):  # egr: the default
             lines.append(f"{name} = {_toml(s[key])}")
     for fid, p in paths.items():
         if p.get("camera_preset"):
@@ -324,6 +325,7 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
             "scale": s.solve.scale,
             "graphical_error_mm": s.solve.graphical_error_mm,
             "tolerance": s.solve.tolerance,
+            "spec": s.solve.spec.name,
             "gsd_m": s.raster.gsd_m,
             "formats": list(s.formats or ("tif", "jpg")),
         }

@@ -48,6 +48,7 @@ from rectify.formats.camera_files import read_camera
 from rectify.formats.photo import display_to_raw, raw_to_display, read_header
 from rectify.formats.report_json import report_from_dict
 from rectify.points import ControlPoint, PointSet
+from rectify.specs import SPEC_CHOICES, Spec
 from rectify.writers.raster_view import downsample, to_uint8
 
 POINT_COLUMNS = ("id", "X", "Y", "role", "x_px", "y_px")
@@ -542,6 +543,7 @@ def new_project(name: str = "project") -> dict:
             "scale": "1:50",
             "graphical_error_mm": 0.2,
             "tolerance": "egr",
+            "spec": "egr",
             "gsd_m": None,
             "formats": ["tif", "jpg"],
         },
@@ -549,6 +551,24 @@ def new_project(name: str = "project") -> dict:
         "current": None,
         "building_toml": "",
     }
+
+
+#: The specification select's entries: the presets, then "custom" (a text field then names it).
+SPEC_OPTIONS = (*SPEC_CHOICES, "custom")
+
+
+def spec_option(spec: str | None) -> tuple[str, str]:
+    """(entry of :data:`SPEC_OPTIONS`, custom text) for a project's ``spec`` setting: a preset
+    is its own entry; anything else is "custom" with the text as it was typed."""
+    text = (spec or "egr").strip()
+    return (text, "custom:15mm:rmse") if text in SPEC_CHOICES else ("custom", text)
+
+
+def spec_option_label(option: str) -> str:
+    """How the select shows an entry: "eckstein-III: Eckstein stage III (deformation-true survey)"."""
+    if option == "custom":
+        return "custom: a length and the statistic it applies to"
+    return f"{option}: {Spec.parse(option).title}"
 
 
 def check_id(fid: str) -> str:

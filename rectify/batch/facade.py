@@ -72,7 +72,7 @@ def make_task(project: Project, facade: FacadeEntry, out_dir: str, key: str, has
         facade=facade,
         cameras=cams,
         raster=project.raster_settings(facade),
-        solve=project.settings.solve,
+        solve=project.solve_settings(facade),
         points_frame=project.settings.points_frame,
         out_dir=os.path.join(out_dir, facade.id),
         key=key,

@@ -42,6 +42,7 @@ from rectify.settings import (
     SheetSettings,
     SolveSettings,
 )
+from rectify.specs import Spec
 from rectify.targets.coded import marker_dictionary, parse_targets_spec
 
 # Choices checked here so that a typo stops the run before any facade is processed, with
@@ -141,7 +142,8 @@ class PhotoEntry:
 @dataclass(frozen=True)
 class FacadeEntry:
     """A ``[[facade]]``. extent : (x0, y0, x1, y1) metres or None; gsd_m : metres or None;
-    blend : how a mosaic's photos are blended (None: rectify.mosaic's default)."""
+    blend : how a mosaic's photos are blended (None: rectify.mosaic's default); spec : the
+    facade's survey specification (None: the project's)."""
 
     id: str
     photos: tuple[PhotoEntry, ...]
@@ -151,6 +153,7 @@ class FacadeEntry:
     blend: str | None = None
     mesh: str | None = None
     cloud: str | None = None
+    spec: Spec | None = None  # this facade's survey specification (None: the project's)
 
     @property
     def is_mosaic(self) -> bool:
@@ -206,6 +209,19 @@ class Project:
     def without_sheet(self) -> Project:
         """This project without the PDF drawing sheets (``rectify batch --no-sheet``)."""
         return dataclasses.replace(self, settings=dataclasses.replace(self.settings, sheet=False))
+
+    def with_spec(self, spec: str) -> Project:
+        """This project judged by ``spec`` on every facade (``rectify batch --spec``): SettingsError
+        naming the value when it is unknown or not defined at the project's scale."""
+        solve = dataclasses.replace(self.settings.solve, spec=Spec.parse(spec))
+        facades = tuple(dataclasses.replace(f, spec=None) for f in self.facades)
+        return dataclasses.replace(self, settings=dataclasses.replace(self.settings, solve=solve), facades=facades)
+
+    def solve_settings(self, facade: FacadeEntry) -> SolveSettings:
+        """The :class:`rectify.settings.SolveSettings` of one facade: the project's, with the
+        facade's own specification when it has one."""
+        solve = self.settings.solve
+        return solve if facade.spec is None else dataclasses.replace(solve, spec=facade.spec)
 
     def raster_settings(self, facade: FacadeEntry) -> RasterSettings:
         """The :class:`rectify.settings.RasterSettings` of one facade: the project's, with the
@@ -280,6 +296,7 @@ _PROJECT_KEYS = (
     "scale",
     "graphical_error_mm",
     "tolerance",
+    "spec",
     "gsd",
     "interpolation",
     "antialias",
@@ -350,6 +367,9 @@ def _solve_settings(t: StrictTable) -> SolveSettings:
     }
     for key, value in values.items():
         t.checked(key, SolveSettings.from_values, **{key: value})
+    spec = t.string("spec", None)
+    if spec is not None:  # checked with the scale and tolerance it goes with
+        values["spec"] = t.checked("spec", SolveSettings.from_values, **values, spec=spec).spec
     alpha = t.number("alpha", 0.001)
     if not alpha < 0.5:
         raise t.error("alpha", f"a significance level must be below 0.5, got {alpha}")
@@ -407,7 +427,9 @@ def _facades(
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
         where = f"[[facade]] #{k}" + (f" (id {ident!r})" if ident else "")
-        t = StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane"))
+        t = StrictTable(
+            data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane", "spec")
+        )
         fid = t.string("id")
         why = check_facade_id(fid)
         if why:
@@ -449,6 +471,9 @@ def _facades(
         mesh, cloud = t.path("mesh", root, None), t.path("cloud", root, None)
         if mesh and cloud:
             raise t.error("cloud", "give a mesh or a cloud for the orthophoto, not both")
+        spec = t.string("spec", None)
+        if spec is not None:  # checked against the project's scale and tolerance
+            spec = t.checked("spec", dataclasses.replace, settings.solve, spec=spec).spec
         out.append(
             FacadeEntry(
                 id=fid,
@@ -459,6 +484,7 @@ def _facades(
                 blend=blend,
                 mesh=mesh,
                 cloud=cloud,
+                spec=spec,
             )
         )
     return tuple(out)

@@ -97,7 +97,7 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
         "rectify_version": __version__,
         "facade": facade.id,
         "raster": asdict(raster),
-        "solve": asdict(project.settings.solve),
+        "solve": asdict(project.solve_settings(facade)),
         "blend": facade.blend,
         "photos": photos,
         **three_d,

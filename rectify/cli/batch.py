@@ -20,17 +20,24 @@ def print_summary(run) -> None:
     echo = click.echo
     rows = run.report["facades"]
     width = max([6] + [len(r["id"]) for r in rows])
+    vw = max([7] + [len(r["verdict"] or "") for r in rows])  # "not verifiable" widens the column
     echo(
         f"{'facade':<{width}}  {'status':<7} {'photos':>6} {'ctl/chk':>8} {'RMSE ctl':>9} {'RMSE chk':>9} "
-        f"{'tol mm':>7} {'verdict':<7} {'GSD met':>7}"
+        f"{'tol mm':>7} {'verdict':<{vw}} {'GSD met':>7}"
     )
     for r in rows:
         pts = "-" if r["n_control"] is None else f"{r['n_control']}/{r['n_check']}"
         share = "-" if r["share_meeting_design"] is None else f"{100 * r['share_meeting_design']:.0f} %"
         echo(
             f"{r['id']:<{width}}  {r['status']:<7} {r['photos']:>6} {pts:>8} {millimetres(r['rmse_control_m']):>9} "
-            f"{millimetres(r['rmse_check_m']):>9} {millimetres(r['tolerance_m']):>7} {r['verdict'] or '-':<7} {share:>7}"
+            f"{millimetres(r['rmse_check_m']):>9} {millimetres(r['tolerance_m']):>7} {r['verdict'] or '-':<{vw}} {share:>7}"
         )
+    named: dict[str, list[str]] = {}
+    for r in rows:
+        if r.get("specification") not in (None, "egr"):
+            named.setdefault(r["specification"], []).append(r["id"])
+    for name, ids in named.items():
+        echo(f"specification {name}: {', '.join(ids)}")
     for r in rows:
         if r["error"]:
             echo(f"rectify: error: facade {r['id']}: {r['error']}", err=True)
@@ -72,6 +79,11 @@ def print_summary(run) -> None:
     help="Run on a Dask distributed cluster, e.g. tcp://host:8786. Its workers must be able to "
     "import rectify and read the input and output paths.",
 )
+@click.option(
+    "--spec",
+    metavar="egr|eckstein-I..IV|din18710-OGL0..5|custom:LENGTH:STAT",
+    help="Judge every facade by this survey specification instead of the project file's (see `rectify solve --help`).",
+)
 @force_option("Redo facades whose inputs and settings have not changed.")
 @click.option("--strict", is_flag=True, help="Exit with code 1 when a facade's verdict is 'fail'.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (it is off anyway when not on a terminal).")
@@ -87,7 +99,9 @@ def print_summary(run) -> None:
     is_flag=True,
     help="When another rectify batch is writing to OUTDIR, wait for it instead of exiting with code 2.",
 )
-def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, no_dxf, no_sheet, allow_outside, wait):
+def command(
+    project_file, out_dir, jobs, scheduler, spec, force, strict, no_progress, no_dxf, no_sheet, allow_outside, wait
+):
     """Rectify every facade of PROJECT.toml (schema: see the README, "Project file").
 
     Writes OUTDIR/<facade>/<facade>.tif, the PNG/JPEG view with its world file, the DXF
@@ -96,7 +110,7 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
     OUTDIR/project.sheets.pdf, and with a [building] table the 3D model in OUTDIR/model. A facade whose inputs and settings are unchanged since its outputs were
     written is skipped. Exit code 2 when an input is bad or a facade failed (the others
     are still done) or another batch is writing to OUTDIR (see --wait), 1 with --strict
-    when a verdict is 'fail', 130 on Ctrl-C and 143 on SIGTERM (nothing half-made is left),
+    when a verdict is 'fail' or 'not verifiable', 130 on Ctrl-C and 143 on SIGTERM (nothing half-made is left),
     else 0.
     """
     if jobs is not None and scheduler is not None:
@@ -104,6 +118,8 @@ def command(project_file, out_dir, jobs, scheduler, force, strict, no_progress, 
     if scheduler is not None and importlib.util.find_spec("distributed") is None:  # before any output is made
         raise SettingsError(DASK_MISSING)
     project = load_project(project_file, allow_outside=allow_outside)
+    if spec is not None:
+        project = project.with_spec(spec)
     if no_dxf:
         project = project.without_dxf()
     if no_sheet:

@@ -93,9 +93,13 @@ def render_project_html(report: dict, out_dir: str | None = None) -> str:
             f"<h1>Project report &ndash; {esc(p['name'])}</h1>",
             f'<p class="meta">rectify {esc(report["rectify_version"])} &middot; {esc(report["created"])} &middot; '
             f"{esc(p['file'])} &middot; scale {esc(p['scale']) if p['scale'] else '&ndash;'} &middot; "
-            f"tolerance {esc(p['tolerance'])}</p>",
+            f"tolerance {esc(p['tolerance'])}"
+            + (f" &middot; specification {esc(p['spec'])}" if p.get("spec") not in (None, "egr") else "")
+            + "</p>",
             f"<p>{s['facades']} facades: {s['ok']} rectified, {s['skipped']} up to date, {s['failed']} failed; "
-            f"verdict pass {s['pass']}, fail {s['fail']}.</p>",
+            f"verdict pass {s['pass']}, fail {s['fail']}"
+            + (f", not verifiable {s['not_verifiable']}" if s.get("not_verifiable") else "")
+            + ".</p>",
             "<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>",
             "".join(body),
             "</table>",

@@ -129,15 +129,11 @@ def _summary(report: dict, points: list, camera, gsd_summary) -> str:
                 f"{100 * gsd_summary['share_meeting_design']:.1f} % of the seen facade meets the design GSD",
             )
         )
-    verdict = str(report.get("verdict", "")).lower()
-    n_fail = sum(1 for p in points if p.verdict == "fail")
-    cls = "pass" if verdict == "pass" else "fail"
-    if verdict == "pass":
-        text = "PASS &mdash; the facade meets the tolerance"
-    elif n_fail:
-        text = f"FAIL &mdash; {n_fail} point{'s exceed' if n_fail != 1 else ' exceeds'} the tolerance"
-    else:
-        text = "FAIL &mdash; the facade does not meet the tolerance"
+    spec = report.get("specification") or {}
+    if spec:
+        notes = "".join(f"<br>{esc(n)}" for n in spec.get("notes") or ())
+        rows.append(("Specification", f"{esc(spec.get('title'))}: {esc(spec.get('text'))}{notes}"))
+    cls, text = verdict_banner(report, points)
     body = "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows)
     res = report.get("resolution")  # stated as plainly as the geometry's verdict
     res_banner = (
@@ -147,14 +143,45 @@ def _summary(report: dict, points: list, camera, gsd_summary) -> str:
         else ""
     )
     if res:
-        text = text.replace("PASS &mdash;", "PASS for geometry &mdash;").replace(
-            "FAIL &mdash;", "FAIL for geometry &mdash;"
-        )
+        for head in ("PASS", "FAIL", "NOT VERIFIABLE"):
+            text = text.replace(f"{head} &mdash;", f"{head} for geometry &mdash;")
     return (
         f'<section id="summary"><div class="verdict {cls}" id="verdict">{text}'
-        f"<span>tolerance {mm_html(report.get('tolerance_m'))}</span></div>{res_banner}"
+        f"<span>{_compared(report)}</span></div>{res_banner}"
         f'<h2>Summary</h2><table class="kv">{body}</table></section>'
     )
+
+
+def _compared(report: dict) -> str:
+    """The banner's small print: the tolerance, or for a named specification its statistic against its threshold."""
+    spec = report.get("specification") or {}
+    if spec.get("name") in (None, "egr"):
+        return f"tolerance {mm_html(report.get('tolerance_m'))}"
+    return f"{esc(spec.get('statistic_text'))} {mm_html(spec.get('value_m'))} / {mm_html(spec.get('threshold_m'))}"
+
+
+def verdict_banner(report: dict, points) -> tuple[str, str]:
+    """(CSS class, HTML text) of the verdict banner: what was met, or why there is no verdict."""
+    verdict = str(report.get("verdict", "")).lower()
+    spec = report.get("specification") or {}
+    named = spec.get("name") not in (None, "egr")
+    what = esc(spec.get("title")) if named else "the tolerance"
+    if verdict == "pass":
+        return "pass", f"PASS &mdash; the facade meets {what}"
+    if verdict == "not verifiable":
+        n = spec.get("n_check", report.get("n_check"))
+        return "unknown", (
+            f"NOT VERIFIABLE &mdash; {esc(n)} check point{'s' if n != 1 else ''}; "
+            f"{what} needs at least {esc(spec.get('min_check', 3))}"
+        )
+    if verdict == "none":
+        return "unknown", "NO VERDICT &mdash; no tolerance (give the drawing scale)"
+    n_fail = sum(1 for p in points if p.verdict == "fail")
+    if named and spec.get("statistic") != "max":
+        return "fail", f"FAIL &mdash; the {esc(spec.get('statistic_text'))} of the check points exceeds {what}"
+    if n_fail:
+        return "fail", f"FAIL &mdash; {n_fail} point{'s exceed' if n_fail != 1 else ' exceeds'} {what}"
+    return "fail", f"FAIL &mdash; the facade does not meet {what}"
 
 
 def _table(head: list[str], rows: list[list[str]], classes: list[str] | None = None) -> str:
@@ -295,7 +322,7 @@ h3{font-size:15px;margin:18px 0 6px}.meta{color:#52606d;font-size:12.5px}
 nav{font-size:12.5px;margin:8px 0 0}nav a{color:#1d4ed8;text-decoration:none;margin-right:14px}
 .verdict{display:flex;justify-content:space-between;align-items:center;color:#fff;font-size:22px;font-weight:700;
 padding:14px 20px;border-radius:6px;margin:18px 0 0;letter-spacing:.02em}.verdict span{font-size:14px;font-weight:500}
-.verdict.pass{background:#15803d}.verdict.fail{background:#b91c1c}
+.verdict.pass{background:#15803d}.verdict.fail{background:#b91c1c}.verdict.unknown{background:#b45309}
 table{border-collapse:collapse;width:100%}table.kv th{text-align:left;font-weight:600;color:#3e4c59;width:38%;
 padding:5px 10px 5px 0;vertical-align:top}table.kv td{padding:5px 0}table.kv tr{border-bottom:1px solid #edf0f3}
 table.data{font-size:12.5px;font-variant-numeric:tabular-nums}table.data th{background:#f1f4f7;text-align:right;

@@ -149,6 +149,7 @@ def settings_kwargs(f: dict) -> dict:
         "scale": s.get("scale") or None,
         "graphical_error_mm": float(s.get("graphical_error_mm") or 0.2),
         "tolerance": s.get("tolerance") or "egr",
+        "spec": s.get("spec") or "egr",
         "gsd_m": f.get("gsd_m") or s.get("gsd_m") or None,
     }
 

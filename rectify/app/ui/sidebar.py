@@ -1,4 +1,4 @@
-"""The app's sidebar: the project's facades, the drawing scale, save and load.
+"""The app's sidebar: the project's facades, the drawing scale and specification, save and load.
 
 Saving and loading are :func:`rectify.app.project_zip.project_zip_bytes` and
 :func:`rectify.app.project_zip.load_project_zip`; loading replaces the project, and every
@@ -116,12 +116,40 @@ def scale_box(s: dict) -> None:
     s["tolerance"] = st.text_input(
         "Tolerance rule", value=s.get("tolerance") or "egr", key=wkey("tolerance"), help="egr, 2.5gsd, 12mm or metres"
     )
+    spec_box(s)
     gsd_mm = st.number_input(
         "Output GSD (mm, 0 = design GSD)", 0.0, 1000.0, float((s.get("gsd_m") or 0) * 1e3), 0.5, key=wkey("gsd_mm")
     )
     s["gsd_m"] = gsd_mm / 1e3 if gsd_mm > 0 else None
     ss.setdefault("overview_width", OVERVIEW_PX)
     st.number_input("Overview width on screen (px)", 300, 1600, step=20, key="overview_width")
+
+
+def spec_box(s: dict) -> None:
+    """The survey specification the verdict is judged by: a preset, or a custom length and statistic."""
+    pick, custom = sup.spec_option(s.get("spec"))
+    options = list(sup.SPEC_OPTIONS)
+    pick = st.selectbox(
+        "Specification",
+        options,
+        index=options.index(pick),
+        format_func=sup.spec_option_label,
+        key=wkey("spec"),
+        help="What the verdict compares: egr, every point within the tolerance rule; an Eckstein stage "
+        "(each check point's |v|, at the stage's scale); a DIN 18710-1 class (sigma per coordinate); "
+        "named specifications need at least 3 check points.",
+    )
+    if pick == "custom":
+        custom = st.text_input(
+            "Custom specification",
+            value=custom,
+            key=wkey("spec_custom"),
+            help="custom:LENGTH:STATISTIC, e.g. custom:15mm:rmse; statistics max, rmse, sigma (per "
+            "coordinate), circ95 (95 % circular)",
+        )
+        s["spec"] = custom.strip() or "egr"
+    else:
+        s["spec"] = pick
 
 
 def save_load(p: dict) -> None:

@@ -4,7 +4,8 @@
 - :func:`read_raster_image`: the rectified image beside the report (PNG, JPEG or GeoTIFF);
 - :func:`report_gsd_map`: the GSD map over the raster, recomputed from the report's camera
   and transform (the report keeps only its summary);
-- :func:`title_fields`: the title block's texts (verdicts, accuracy, tolerance, camera).
+- :func:`title_fields`: the title block's texts (verdicts, accuracy, the specification and the
+  statistic it compares, camera).
 """
 
 from __future__ import annotations
@@ -222,6 +223,11 @@ def title_fields(report: Report) -> dict:
     tol = report.get("tolerance_m")
     rule = str(report.get("tolerance_rule") or "")
     tolerance = f"{tol * 1000:.1f} mm ({rule})" if isinstance(tol, (int, float)) else "none (no scale or tolerance)"
+    spec = report.get("specification") or {}
+    if spec.get("name") not in (None, "egr"):  # a named specification: its statistic against its threshold
+        tolerance = f"{spec.get('title')}; {spec.get('text')}"
+    elif spec.get("text") and isinstance(tol, (int, float)):
+        tolerance = f"{tol * 1000:.1f} mm ({spec['text']})"
     res_verdict, res_text = resolution_text(report)
     return {
         "camera": camera,

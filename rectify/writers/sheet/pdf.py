@@ -572,7 +572,7 @@ def _draw_title(c, tiling: Tiling, tile: Tile, f: dict, project: str, facade: st
     d.field(c, box(2, 0, 180), "camera and calibration", f["camera"], 2.3)
     d.field(c, box(3, 0, 55), "control points", f["control"], 2.3)
     d.field(c, box(3, 55, 110), "check points", f["check"], 2.3)
-    d.field(c, box(3, 110, 180), "tolerance and rule", f["tolerance"], 2.3)
+    d.field(c, box(3, 110, 180), "specification: statistic vs threshold", f["tolerance"], 2.3)
     d.field(c, box(4, 0, 45), "verdict: geometry", f["verdict"].upper(), 4.2, bold=True, rgb=_verdict_rgb(f["verdict"]))
     rv = f["resolution_verdict"]
     d.field(
