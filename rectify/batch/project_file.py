@@ -37,6 +37,7 @@ name = "Case study"          # optional; default: the project file's name
 scale = "1:50"               # drawing scale; needed unless a gsd is given
 # graphical_error_mm = 0.2   # 0.1-0.2; E_GR = this x scale denominator
 # tolerance = "egr"          # "egr", "2.5gsd", "12mm" or a number in metres
+# spec = "egr"               # survey specification: egr | eckstein-III | din18710-OGL3 | "custom:15mm:rmse"
 # gsd = 0.005                # output pixel size in metres (default: design GSD = E_GR / 2)
 # interpolation = "cubic"    # nearest | linear | cubic | lanczos
 # antialias = "auto"         # auto | on | off
@@ -67,6 +68,7 @@ id = "south"                 # letters, digits, "_", "-", "."; names the output 
 # mesh = "3d/south.ply"      # also a true orthophoto from a mesh (coloured by the photo) ...
 # cloud = "3d/south.laz"     # ... or from a coloured point cloud (E, N, H points needed)
 # plane = ["W1", "W3", "W6"] # points in E, N, H: the control points that define the wall plane
+# spec = "din18710-OGL3"     # this facade's survey specification (overrides [project] spec)
 
 [[facade.photo]]             # one photo: a single-photo facade; several: a mosaic
 image = "photos/south_1.jpg"
@@ -87,6 +89,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `scale` | string or number | none | drawing scale `1:N`; sets E_GR and the design GSD |
 | | `graphical_error_mm` | number | 0.2 | graphical error of the drawing, 0.05-0.5 mm |
 | | `tolerance` | string or number | `"egr"` | `"egr"`, `"K gsd"` (e.g. `"2.5gsd"`), a length (`"12mm"`) or metres |
+| | `spec` | string | `"egr"` | survey specification the verdict is judged by (README, "Survey specifications"): `egr`, `eckstein-I`..`eckstein-IV`, `din18710-OGL0`..`din18710-OGL5`, `custom:LENGTH:STATISTIC`; not with a `tolerance` other than `egr` |
 | | `gsd` | number | design GSD | output pixel size in metres |
 | | `interpolation` | string | `"cubic"` | `nearest`, `linear`, `cubic`, `lanczos` |
 | | `antialias` | string | `"auto"` | `auto`, `on`, `off` |
@@ -113,6 +116,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `mesh` | string (path) | none | facade mesh (PLY, OBJ, GLB; E, N, H): also writes `<id>.ortho.*`, the true orthophoto coloured by the photo |
 | | `cloud` | string (path) | none | coloured point cloud (LAS, LAZ, E57, PLY): also writes `<id>.ortho.*` |
 | | `plane` | list of strings | robust fit | points in E, N, H: ids of 3 or more control points on the wall that define the facade plane (default: a robust fit to the control points) |
+| | `spec` | string | `[project] spec` | this facade's survey specification (checked against `[project] scale`) |
 | `[[facade.photo]]` | `image` | string (path) | required | the photo |
 | | `points` | string (path) | required (or `coords`) | control/check points (CSV or QGIS `.points`) |
 | | `coords` | string (path) | none | instead of `points`: target coordinates, measured on the photo (`rectify targets`) |
