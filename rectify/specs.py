@@ -382,7 +382,7 @@ def _control_warning(threshold_m: float, control_sigma: Sequence[tuple[str, floa
     if not control_sigma:
         return None
     pid, sigma, stated = max(control_sigma, key=lambda t: t[1])
-    if sigma <= CONTROL_SHARE * threshold_m:
+    if sigma <= CONTROL_SHARE * threshold_m * (1 + 1e-9):  # exactly a third (9 mm / 3) is enough
         return None
     whose = f"control point {pid}'s stated sigma" if stated else "the default control sigma (no sigma_m stated)"
     return (

@@ -11,7 +11,8 @@ import numpy as np
 from click.testing import CliRunner, Result
 
 from rectify.formats.camera_files import write_camera
-from rectify.synthetic import make_points, oblique_scene, write_points_csv
+from rectify.points import ControlPoint, PointSet
+from rectify.synthetic import SyntheticShot, make_camera, make_points, oblique_scene, write_points_csv
 
 
 def invoke(command, *args, **kwargs) -> Result:
@@ -95,3 +96,14 @@ def assert_one_line_error(result: Result, *needles: str) -> None:
     assert "Traceback" not in result.output + result.stderr
     for n in needles:
         assert n in err, (n, err)
+
+
+def spec_scene(n_check: int, noise_px: float = 0.3, seed: int = 2):
+    """(PointSet, camera) of a 9 m x 7 m facade seen frontally: 16 points, the first ``n_check``
+    of them check points, marked with ``noise_px`` of noise (for the survey-specification tests)."""
+    cam = make_camera(2000, 1500, 1800.0, cx=1000.0, cy=750.0)
+    shot = SyntheticShot.look_at(cam, C=(5.0, 4.0, 14.0), target=(5.0, 4.0))
+    XY = np.array([[x, y] for y in np.linspace(1, 7, 4) for x in np.linspace(1, 9, 4)])
+    roles = ["check" if k < n_check else "control" for k in range(len(XY))]
+    rows = make_points(shot, XY, roles, noise_px=noise_px, seed=seed)
+    return PointSet([ControlPoint(r["id"], r["x_px"], r["y_px"], r["X"], r["Y"], role=r["role"]) for r in rows]), cam

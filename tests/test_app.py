@@ -489,3 +489,21 @@ def test_raster_preview_goes_through_the_capped_reader(tmp_path):
     assert raster_preview(str(tmp_path / "bomb.png")) is None
     (tmp_path / "bad.png").write_bytes(b"not a png")
     assert raster_preview(str(tmp_path / "bad.png")) is None
+
+
+def test_specification_select_is_a_setting_with_undo():
+    at = _app(_sample_project())
+    at.run()
+    _no_failure(at)
+    box = at.selectbox(key=_w(at, "spec"))
+    assert box.value == "egr" and any("Eckstein stage III" in o for o in box.options)
+    box.select("eckstein-III").run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["spec"] == "eckstein-III"
+    at.selectbox(key=_w(at, "spec")).select("custom").run()
+    at.text_input(key=_w(at, "spec_custom")).input("custom:12mm:sigma").run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["spec"] == "custom:12mm:sigma"
+    at.button(key="undo_btn").click().run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["spec"] != "custom:12mm:sigma"

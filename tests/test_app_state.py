@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from rectify.app import project_zip as pz
 from rectify.app import state as sup
+from rectify.batch.project import load_project
 from rectify.errors import InputFileError, PointsError, RectifyError, SettingsError
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples"
@@ -501,3 +502,22 @@ def test_add_vertex_and_next_element_id():
         sup.add_vertex(rows, " ", "l", "polygon", (0, 0))
     with pytest.raises(SettingsError, match="kind 'circle'"):
         sup.add_vertex(rows, "a", "l", "circle", (0, 0))
+
+
+def test_spec_setting_options_and_labels():
+    assert sup.new_project()["settings"]["spec"] == "egr"
+    assert sup.spec_option("eckstein-III") == ("eckstein-III", "custom:15mm:rmse")
+    assert sup.spec_option("custom:12mm:sigma") == ("custom", "custom:12mm:sigma")
+    assert sup.spec_option(None)[0] == "egr" and sup.SPEC_OPTIONS[-1] == "custom"
+    assert sup.spec_option_label("din18710-OGL3").startswith("din18710-OGL3: DIN 18710-1 class OGL3")
+    assert all(sup.spec_option_label(o) for o in sup.SPEC_OPTIONS)
+
+
+def test_spec_goes_into_the_project_toml_and_back(tmp_path):
+    p = _project_with_sample()
+    p["settings"]["spec"] = "eckstein-III"
+    pz.safe_extract(pz.project_zip_bytes(p), tmp_path)
+    assert load_project(tmp_path / "project.toml").settings.solve.spec.name == "eckstein-III"
+    p["settings"]["spec"] = "egr"  # the default is not written
+    pz.safe_extract(pz.project_zip_bytes(p), tmp_path / "d")
+    assert "spec" not in tomllib.loads((tmp_path / "d" / "project.toml").read_text())["project"]

@@ -487,3 +487,68 @@ def test_bad_plane_is_refused_and_nothing_written(tmp_path, plane, fragment):
     image = ["image", photo, "--points", pts, "--camera", tmp_path / "cam.json", "-o", outdir, "--gsd", "0.01"]
     assert_refused([*image, "--plane", plane], "--plane" if fragment != "collinear" else pts, fragment)
     assert not outdir.exists() or not any(outdir.iterdir())
+
+
+# ---------------------------------------------------------------------------- --spec
+def _solve_report(project, tmp_path, *extra, points=None):
+    root, _ = project
+    rep = tmp_path / "spec.json"
+    args = ["solve", "--points", points or root / "points.csv", "--camera", root / "camera.yml"]
+    r = run(*args, "--size", "1600x1200", *extra, "--json", rep)
+    return r, (json.loads(rep.read_text()) if rep.exists() else None)
+
+
+def test_spec_names_its_statistic_in_the_report_and_the_verdict_line(project, tmp_path):
+    r, rep = _solve_report(project, tmp_path, "--scale", "1:50", "--spec", "din18710-OGL3")
+    assert r.exit_code == 0, r.output + r.stderr
+    spec = rep["specification"]
+    check = np.array([[e["residual_x_m"], e["residual_y_m"]] for e in rep["check"]])
+    sigma = max(np.sqrt(np.mean(check[:, 0] ** 2)), np.sqrt(np.mean(check[:, 1] ** 2)))
+    assert spec["name"] == "din18710-OGL3" and spec["statistic"] == "sigma" and spec["points_used"] == "check"
+    assert spec["threshold_m"] == rep["tolerance_m"] == 0.015 and spec["value_m"] == pytest.approx(sigma)
+    assert spec["n_check"] == len(rep["check"]) and spec["verdict"] == rep["verdict"] == "pass"
+    line = next(x for x in r.output.splitlines() if x.startswith("verdict:"))
+    assert "DIN 18710-1 OGL3: 1 sigma per coordinate of the check points" in line and "within 15 mm" in line
+
+
+def test_default_spec_keeps_the_verdict_and_says_its_statistic(project, tmp_path):
+    r, rep = _solve_report(project, tmp_path, "--scale", "1:50")
+    spec = rep["specification"]
+    norms = [e["residual_m"] for role in ("control", "check") for e in rep[role]]
+    assert spec["name"] == "egr" and spec["points_used"] == "all" and spec["value_m"] == pytest.approx(max(norms))
+    assert rep["verdict"] == ("pass" if max(norms) <= rep["tolerance_m"] else "fail")
+    assert "verdict: PASS (tolerance E_GR = 10.0 mm: largest |v| of all points" in r.output
+
+
+def test_too_few_check_points_are_not_verifiable_and_strict_exits_1(project, tmp_path):
+    root, rows = project
+    few = [dict(row, role="control") if row["role"] == "check" else row for row in rows]
+    for row in [x for x in rows if x["role"] == "check"][:2]:
+        few[rows.index(row)] = row
+    write_points_csv(tmp_path / "few.csv", few)
+    args = ("--scale", "1:50", "--spec", "eckstein-III")
+    r, rep = _solve_report(project, tmp_path, *args, points=tmp_path / "few.csv")
+    assert r.exit_code == 0 and rep["verdict"] == "not verifiable" and rep["specification"]["n_check"] == 2
+    assert "verdict: NOT VERIFIABLE" in r.output and "not verifiable" in r.stderr
+    r, _ = _solve_report(project, tmp_path, *args, "--strict", points=tmp_path / "few.csv")
+    assert r.exit_code == 1
+
+
+@pytest.mark.parametrize(
+    "extra, fragments",
+    [
+        (("--spec", "eckstein-V"), ("'eckstein-V'", "unknown specification")),
+        (("--scale", "1:100", "--spec", "eckstein-IV"), ("eckstein-IV", "not at 1:100", "1:25")),
+        (("--spec", "eckstein-III"), ("eckstein-III", "give the drawing scale")),
+        (("--spec", "custom:15mm:median"), ("custom:15mm:median", "unknown statistic")),
+        (("--scale", "1:50", "--tolerance", "12mm", "--spec", "din18710-OGL3"), ("--tolerance 12mm",)),
+    ],
+)
+def test_bad_spec_is_one_line_and_nothing_written(project, tmp_path, extra, fragments):
+    root, _ = project
+    args = ["solve", "--points", root / "points.csv", "--size", "1600x1200", *extra]
+    assert_refused([*args, "--json", tmp_path / "r.json"], "--spec", *fragments)
+    assert not (tmp_path / "r.json").exists()
+    image = ["image", root / "photo.png", "--points", root / "points.csv", *extra, "-o", tmp_path / "out"]
+    assert_refused(image, "--spec", *fragments)
+    assert not (tmp_path / "out").exists()

@@ -6,9 +6,12 @@ import dataclasses
 import os
 
 import pytest
+from helpers import assert_one_line_error, invoke
 
 from rectify.batch.project import _PROJECT_KEYS, check_facade_id, load_project
 from rectify.batch.project_file import SCHEMA_MARKDOWN, schema_markdown
+from rectify.batch.state import facade_inputs
+from rectify.cli import cli
 from rectify.errors import InputFileError, RectifyError, SettingsError
 from rectify.settings import SolveSettings
 
@@ -465,3 +468,46 @@ def test_plane_key_on_facade_and_photo(root):
 def test_bad_plane_key_is_refused_at_load(root, value, fragment):
     msg = refused(root, MINIMAL + f"plane = {value}\n")
     assert "plane" in msg and fragment in msg, msg
+
+
+# ---------------------------------------------------------------------------- survey specification
+def test_spec_key_on_project_and_facade(root):
+    p = load_project(write(root, MINIMAL.replace('scale = "1:50"\n', 'scale = "1:50"\nspec = "eckstein-III"\n')))
+    assert p.settings.solve.spec.name == "eckstein-III" and p.facades[0].spec is None
+    assert p.solve_settings(p.facades[0]).tolerance_m() == 0.025
+    own = MINIMAL.replace('id = "south"\n', 'id = "south"\nspec = "din18710-OGL3"\n')
+    q = load_project(write(root, own))
+    assert q.settings.solve.spec.is_default and q.facades[0].spec.name == "din18710-OGL3"
+    assert q.solve_settings(q.facades[0]).spec.name == "din18710-OGL3"
+    base = load_project(write(root, MINIMAL))
+    key = facade_inputs(base, base.facades[0])["solve"]
+    assert facade_inputs(q, q.facades[0])["solve"] != key  # another spec redoes the facade
+    r = base.with_spec("custom:12mm:rmse")
+    assert r.solve_settings(r.facades[0]).tolerance_m() == pytest.approx(0.012)
+
+
+@pytest.mark.parametrize(
+    "text, where, fragments",
+    [
+        ('spec = "nope"\n', "project", ("[project] key 'spec'", "unknown specification")),
+        ('spec = "eckstein-IV"\n', "project", ("[project] key 'spec'", "not at 1:50")),
+        ("spec = 3\n", "project", ("[project] key 'spec'", "non-empty string")),
+        ('tolerance = "12mm"\nspec = "eckstein-III"\n', "project", ("key 'spec'", "--tolerance 12mm")),
+        ('spec = "eckstein-IV"\n', "facade", ("[[facade]] #1 (id 'south') key 'spec'", "not at 1:50")),
+    ],
+)
+def test_bad_spec_key_is_refused_at_load(root, text, where, fragments):
+    if where == "project":
+        body = MINIMAL.replace('scale = "1:50"\n', 'scale = "1:50"\n' + text)
+    else:
+        body = MINIMAL.replace('id = "south"\n', 'id = "south"\n' + text)
+    msg = refused(root, body)
+    for f in fragments:
+        assert f in msg, msg
+
+
+def test_batch_spec_option_contradicting_the_scale_is_one_line(root):
+    path = write(root, MINIMAL)
+    r = invoke(cli, "batch", str(path), "--spec", "eckstein-IV", "-o", str(root / "out"))
+    assert_one_line_error(r, "eckstein-IV", "not at 1:50")
+    assert not (root / "out").exists()

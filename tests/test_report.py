@@ -13,7 +13,7 @@ import subprocess
 import cv2
 import numpy as np
 import pytest
-from helpers import rot
+from helpers import rot, spec_scene
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -22,6 +22,9 @@ from rectify.formats.report_json import report_json_text, to_jsonable, write_rep
 from rectify.grid import OutputGrid
 from rectify.gsd_map import gsd_map
 from rectify.homography import ProjectiveTransform
+from rectify.report import pooled_judgement, solve_report
+from rectify.settings import SolveSettings
+from rectify.solution import solve
 from rectify.surface import PlaneSurface
 from rectify.writers.raster_view import downsample
 from rectify.writers.report_html import render_report_html, write_report_html
@@ -404,3 +407,36 @@ def test_chromium_renders_a_non_blank_page(tmp_path, parts):
     assert img.std() > 20  # not a blank page
     fail_red = np.all(np.abs(img.astype(int) - [28, 28, 185]) < 12, axis=2)  # BGR of #b91c1c
     assert fail_red.sum() > 5000  # the FAIL banner is rendered
+
+
+# ---------------------------------------------------------------------------- survey specifications
+def _spec_report(n_check, spec, scale="1:50"):
+
+    pts, cam = spec_scene(n_check)
+    return solve_report(solve(pts, cam, (2000, 1500), SolveSettings.from_values(scale=scale, spec=spec)))
+
+
+def test_html_banner_and_summary_name_the_specification():
+    page = render_report_html(_spec_report(6, "eckstein-III"), camera=None)
+    banner = re.search(r'<div class="verdict (\w+)" id="verdict">(.*?)</div>', page).groups()
+    assert banner[0] == "pass" and "meets Eckstein stage III (deformation-true survey)" in banner[1]
+    assert "largest |v|" in banner[1] and "25.00&nbsp;mm" in banner[1]
+    assert "<th>Specification</th>" in page and "largest |v| of the check points" in page
+
+
+def test_html_banner_says_not_verifiable():
+    page = render_report_html(_spec_report(2, "din18710-OGL3"), camera=None)
+    cls, text = re.search(r'<div class="verdict (\w+)" id="verdict">(.*?)<span>', page).groups()
+    assert cls == "unknown" and text.startswith("NOT VERIFIABLE") and "2 check points" in text
+    assert "PASS" not in text
+
+
+def test_mosaic_is_judged_on_the_check_points_of_all_photos():
+
+    settings = SolveSettings.from_values(scale="1:50", spec="custom:20mm:rmse")
+    sols = [solve(*spec_scene(2, seed=s), (2000, 1500), settings) for s in (1, 2)]
+    assert [s.verdict for s in sols] == ["not verifiable"] * 2  # two check points each ...
+    pooled = pooled_judgement(sols)
+    assert pooled.n_check == 4 and pooled.verdict == "pass"  # ... four for the facade
+    check = np.array([r.residual for s in sols for r in s.results_of("check")])
+    assert pooled.value_m == pytest.approx(np.sqrt(np.mean(np.sum(check**2, axis=1))))

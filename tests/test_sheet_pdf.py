@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import invoke
+from helpers import invoke, spec_scene
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pypdf import PdfReader
@@ -26,12 +26,16 @@ from rectify.cli import cli
 from rectify.errors import ImageError, InputFileError, SettingsError
 from rectify.formats.report_json import grid_from_report, report_from_dict
 from rectify.paper import PAPER_SIZES_MM, oriented, parse_paper
+from rectify.report import solve_report
+from rectify.settings import SolveSettings
+from rectify.solution import solve
 from rectify.writers.sheet.data import (
     point_flag,
     read_raster_image,
     report_gsd_map,
     resolution_text,
     sheet_points,
+    title_fields,
 )
 from rectify.writers.sheet.layout import MM_PER_PT, OVERLAP_MM, residual_exaggeration, tile_facade
 from rectify.writers.sheet.pdf import check_exaggeration, sheet_from_report
@@ -383,3 +387,14 @@ def test_underlay_read_through_the_capped_reader(sample_report, tmp_path, monkey
         read_raster_image(str(bomb), grid)
     with pytest.raises(InputFileError, match="20 x 10 px but the report's raster is 2510 x 1709 px"):
         read_raster_image(str(small), grid)
+
+
+def test_title_block_names_the_specification_and_its_statistic():
+    pts, cam = spec_scene(2)
+    rep = solve_report(solve(pts, cam, (2000, 1500), SolveSettings.from_values(scale="1:50", spec="eckstein-III")))
+    f = title_fields(report_from_dict(rep))
+    assert f["verdict"] == "not verifiable"
+    assert f["tolerance"].startswith("Eckstein stage III (deformation-true survey)")
+    assert "largest |v| of the check points" in f["tolerance"] and "at least 3 needed" in f["tolerance"]
+    default = solve_report(solve(pts, cam, (2000, 1500), SolveSettings.from_values(scale="1:50")))
+    assert "largest |v| of all points" in title_fields(report_from_dict(default))["tolerance"]
