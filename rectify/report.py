@@ -343,8 +343,9 @@ def combined_report(base: dict, names, solutions) -> tuple[dict, list[dict]]:
 
     base : the raster report of the photo with the largest share; names : the photos'
     names, which tag their points (``photo``). Points, counts and redundancy are summed,
-    sigma0 pooled, the statistics taken over all residuals; the verdict is "fail" if any
-    photo fails; warnings and notes are prefixed by the photo.
+    sigma0 pooled, the statistics taken over all residuals; the verdict is the specification
+    judged over the points of all photos (:func:`pooled_judgement`; the default: "fail" if any
+    photo fails); warnings and notes are prefixed by the photo.
     """
     reports = [solve_report(sol) for sol in solutions]
     tagged = {
@@ -363,7 +364,9 @@ def combined_report(base: dict, names, solutions) -> tuple[dict, list[dict]]:
     pooled = pooled_judgement(solutions)
     rep["verdict"] = pooled.verdict
     rep["specification"] = pooled.section(solutions[0].settings.spec_label())
-    rep["warnings"] = [f"{name}: {w}" for name, r in zip(names, reports) for w in r["warnings"]]
+    # each photo's own warnings; the specification's are the facade's, judged over all photos
+    rep["warnings"] = [f"{name}: {w}" for name, sol in zip(names, solutions) for w in sol.warnings]
+    rep["warnings"] += list(pooled.warnings)
     rep["notes"] = [f"{name}: {n}" for name, r in zip(names, reports) for n in r["notes"]]
     return rep, reports
 
