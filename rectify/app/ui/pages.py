@@ -170,7 +170,7 @@ def plan_panel(camera) -> None:
         cols[2].metric(
             "Tolerance",
             "—" if tol is None else f"{tol * 1e3:.1f} mm",
-            help=settings.tolerance_rule().describe(settings.egr_m(), settings.reference_gsd_m()),
+            help=settings.tolerance_text(),  # the rule, or the specification's statistic and threshold
         )
         if camera is not None:
             p = plan(camera.fx, s["scale"], s["graphical_error_mm"])
