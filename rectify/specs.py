@@ -42,6 +42,7 @@ __all__ = [
     "Spec",
     "Judgement",
     "judge",
+    "statistic_value",
     "ECKSTEIN_STAGES",
     "DIN18710_CLASSES",
     "MIN_CHECK",
