@@ -36,6 +36,7 @@ from rectify.settings import SolveSettings
 from rectify.spatial.control3d import relief_allowances, resection_for_solution, solution_pose
 from rectify.spatial.pose import CameraPose, Resection
 from rectify.spatial.resection_fit import locate_undistorted, resection_pixel_residuals
+from rectify.specs import Judgement, Statistic, judge
 from rectify.surface import PlaneSurface
 
 DEFAULT_SIGMA_PX = 0.5  # pixels: a point marked by hand on a sharp target
@@ -245,7 +246,8 @@ class Solution:
         surface : the same as a :class:`~rectify.surface.PlaneSurface`
     check_ids, check_residuals : (M,) ids and (M, 2) metres of the check points (of a
         resection: at each check point's own depth)
-    tolerance_m : float | None; verdict : "pass" | "fail" | "none" (no tolerance known)
+    tolerance_m : float | None, the specification's threshold; verdict : "pass" | "fail" |
+        "not verifiable" | "none" (no tolerance known), its :attr:`judgement`
     results : one :class:`PointResult` per control, check and dropped point (built once)
     control3d : the report's ``resection`` section (3D control with a calibrated camera)
     resection : the :class:`~rectify.spatial.pose.Resection` when it is the photo's model, else None
@@ -287,19 +289,52 @@ class Solution:
         return PlaneSurface(self.transform)
 
     def point_verdict(self, residual_m: float) -> str:
-        if self.tolerance_m is None:
+        """A point's |v| against the threshold; "none" without one, or when the specification
+        judges a statistic of all check points (an RMSE or sigma says nothing of one point)."""
+        if self.tolerance_m is None or self.settings.spec.statistic is not Statistic.MAX:
             return "none"
         return "pass" if residual_m <= self.tolerance_m else "fail"
 
+    def planar_offsets_m(self) -> list[float]:
+        """How far the photo-plane misplaces each point surveyed in 3D (role not "off") because
+        it is off the facade plane, metres, for the verdict to compare with the threshold.
+
+        For a homography that is its distance off the plane (the point entered the fit as if
+        it lay on it). For a resection it is the relief displacement |d| x rho / D, i.e.
+        |d| x tol / allowance with the relief allowance tol x D / rho at the point
+        (:func:`off_plane_points` lists the points beyond it); a point whose allowance is
+        unknown is not counted."""
+        off = [(p.id, abs(d)) for p in self.points if p.role != "off" and (d := p.out_of_plane_m) is not None]
+        tol = self.tolerance_m
+        if self.resection is None or tol is None:
+            return [d for _, d in off]
+        allowance = relief_allowances(self, self.resection.pose)
+        return [d * tol / a for pid, d in off if (a := allowance.get(pid))]
+
+    @cached_property
+    def judgement(self) -> Judgement:
+        """The solve judged against the settings' specification (:func:`rectify.specs.judge`)."""
+        return judge(self.settings.spec, self.tolerance_m, **self.judge_inputs())
+
+    def judge_inputs(self) -> dict:
+        """What :func:`rectify.specs.judge` takes besides the spec: the control and check residuals,
+        the planar offsets and the control's (id, sigma_m, stated) -- the default where none is stated."""
+        control = self.results_of("control")
+        sigma = [(r.id, DEFAULT_SIGMA_M if r.sigma_m is None else r.sigma_m, r.sigma_m is not None) for r in control]
+        return {
+            "control": [r.residual for r in control],
+            "check": [r.residual for r in self.results_of("check")],
+            "planar_m": self.planar_offsets_m(),
+            "control_sigma": sigma,
+        }
+
     @property
     def verdict(self) -> str:
-        """ "pass" when every control and check point is within tolerance (and, for 3D
-        input, close enough to the facade plane: :func:`off_plane_points`), "fail" otherwise,
-        "none" without a tolerance."""
-        if self.tolerance_m is None:
-            return "none"
-        norms = [r.residual_m for r in self.results if r.role != "dropped"]
-        return "pass" if max(norms) <= self.tolerance_m and not off_plane_points(self) else "fail"
+        """ "pass" or "fail" against the specification (the default: every control and check
+        point within the tolerance, and for 3D input no point drawn displaced by more than it:
+        :meth:`planar_offsets_m`), "not verifiable" (a named specification with too few check
+        points), "none" without a tolerance."""
+        return self.judgement.verdict
 
     @cached_property
     def results(self) -> tuple[PointResult, ...]:

@@ -12,7 +12,8 @@ from click.testing import CliRunner, Result
 
 from rectify.app import survey3d
 from rectify.formats.camera_files import write_camera
-from rectify.synthetic import make_points, oblique_scene, write_points_csv
+from rectify.points import ControlPoint, PointSet
+from rectify.synthetic import SyntheticShot, make_camera, make_points, oblique_scene, write_points_csv
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
 
 
@@ -127,3 +128,14 @@ def gray_jpeg() -> bytes:
     ok, buf = cv2.imencode(".jpg", np.full((1200, 1600, 3), 128, np.uint8))
     assert ok
     return buf.tobytes()
+
+
+def spec_scene(n_check: int, noise_px: float = 0.3, seed: int = 2):
+    """(PointSet, camera) of a 9 m x 7 m facade seen frontally: 16 points, the first ``n_check``
+    of them check points, marked with ``noise_px`` of noise (for the survey-specification tests)."""
+    cam = make_camera(2000, 1500, 1800.0, cx=1000.0, cy=750.0)
+    shot = SyntheticShot.look_at(cam, C=(5.0, 4.0, 14.0), target=(5.0, 4.0))
+    XY = np.array([[x, y] for y in np.linspace(1, 7, 4) for x in np.linspace(1, 9, 4)])
+    roles = ["check" if k < n_check else "control" for k in range(len(XY))]
+    rows = make_points(shot, XY, roles, noise_px=noise_px, seed=seed)
+    return PointSet([ControlPoint(r["id"], r["x_px"], r["y_px"], r["X"], r["Y"], role=r["role"]) for r in rows]), cam

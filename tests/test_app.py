@@ -568,3 +568,21 @@ def test_typing_an_existing_id_shows_its_values_and_an_explicit_role_change_appl
     at.button(key="undo_btn").click().run()  # and the change can be undone
     rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
     assert next(r for r in rows if r["id"] == check["id"])["role"] == "check"
+
+
+def test_specification_select_is_a_setting_with_undo():
+    at = _app(_sample_project())
+    at.run()
+    _no_failure(at)
+    box = at.selectbox(key=_w(at, "spec"))
+    assert box.value == "egr" and any("Eckstein stage III" in o for o in box.options)
+    box.select("eckstein-III").run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["spec"] == "eckstein-III"
+    at.selectbox(key=_w(at, "spec")).select("custom").run()
+    at.text_input(key=_w(at, "spec_custom")).input("custom:12mm:sigma").run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["spec"] == "custom:12mm:sigma"
+    at.button(key="undo_btn").click().run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["spec"] != "custom:12mm:sigma"
