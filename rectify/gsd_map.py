@@ -16,7 +16,7 @@ Jacobian is analytic; the distortion Jacobian d(photo px)/d(undistorted px) is a
 of ``camera.distort`` (step 0.25 px: its truncation error, ~h^2/6 times the third
 derivative, is far below 1e-9 relative for real lenses).
 
-A facade point is *seen* when it lies in front of the camera (``surface.sees``),
+A facade point is *seen* when it lies in front of the camera (``surface.visible``),
 inside the calibration's invertible region (``camera.valid_undistorted``) and inside
 the photo frame [-0.5, w - 0.5] x [-0.5, h - 0.5]; elsewhere the map is NaN.
 """
@@ -86,7 +86,7 @@ def photo_jacobian(camera, surface, XY, image_size: tuple[int, int] | None = Non
     uv_u, uv, J = chain_jacobian(camera, surface, XY)
     # finite undistorted pixels also mean a non-zero denominator
     seen = np.isfinite(uv_u).all(axis=1)
-    seen &= np.asarray(surface.sees(np.where(seen[:, None], uv_u, 0.0)), dtype=bool)
+    seen &= np.asarray(surface.visible(XY), dtype=bool)
     if camera is not None and getattr(camera, "has_distortion", False):
         seen &= np.asarray(camera.valid_undistorted(np.where(seen[:, None], uv_u, 0.0)), dtype=bool)
     with np.errstate(invalid="ignore"):

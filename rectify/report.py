@@ -487,3 +487,72 @@ def project_report(run) -> dict:
         "model": run.model,
         "notes": list(p.notes),
     }
+
+
+# ---------------------------------------------------------------------------- developed surface
+def developed_report(dev, settings, grid, raster, stem: str, gmap, image_size, image_info, arc: dict) -> dict:
+    """The report of a developed cylinder or cone (``rectify image --surface``): the keys of
+    :func:`raster_report` that apply (points in the developed frame, statistics, verdict,
+    raster, GSD map, resolution) plus ``surface`` (the fit, the zero line, the developed arc)
+    and ``resection``; ``homography`` is null (the mapping is not projective).
+
+    dev : rectify.spatial.development.Development; settings : SolveSettings;
+    arc : the developed arc (``arc_deg``, ``arc_m``, ``max_incidence_deg``)."""
+    by_role = {role: dev.results_of(role) for role in POINT_ROLES}
+    rule = settings.tolerance_rule()
+    image = {k: v for k, v in image_info.items() if k != "notes"}
+    res = dev.resection
+    fit = dev.fit.to_dict()
+    surface = dict(fit, zero=dev.zero, developed=arc, frame_note=_DEVELOPED_NOTE[dev.fit.kind])
+    report = {
+        "rectify_version": __version__,
+        "created": _now(),
+        "points_file": None,
+        "frame": "raw",
+        "camera": _camera_section(dev.camera),
+        "image": {"width": image_size[0], "height": image_size[1], **image},
+        "homography": None,
+        "n_control": len(by_role["control"]),
+        "n_check": len(by_role["check"]),
+        "redundancy": res.redundancy,
+        "sigma0_m": dev.fit.sigma0_m,
+        **{role: [point_entry(r) for r in by_role[role]] for role in POINT_ROLES},
+        **_accuracy(
+            [r.residual for r in by_role["control"] if np.isfinite(r.residual_m)],
+            [r.residual for r in by_role["check"] if np.isfinite(r.residual_m)],
+        ),
+        "scale": _scale_section(settings),
+        "gsd_m": settings.reference_gsd_m(),
+        "tolerance_m": dev.tolerance_m,
+        "tolerance_rule": rule.describe(settings.egr_m(), settings.reference_gsd_m())
+        if dev.tolerance_m is not None
+        else rule.describe(),
+        "verdict": dev.verdict,
+        "warnings": list(dev.warnings),
+        "notes": photo_note_lines(image.get("path"), image_info.get("notes", ())),
+        "located": [],
+        "plane": None,
+        "surface": surface,
+        "resection": dict(res.to_dict(), frame=dev.frame.to_dict()),
+        "interpolation": raster.interpolation or DEFAULT_INTERPOLATION,
+    }
+    x0, y0, x1, y1 = grid.extent
+    report["raster"] = {
+        "path": f"{stem}.tif" if "tif" in raster.formats else None,
+        "gsd_m": grid.gsd,
+        "extent": [x0, y0, x1, y1],
+        "width": grid.width,
+        "height": grid.height,
+        "files": [],
+    }
+    report["gsd_map"] = gmap.summary(settings.design_gsd_m() or grid.gsd)
+    report["resolution"] = resolution_verdict(report)
+    return report
+
+
+_DEVELOPED_NOTE = {
+    "cylinder": "developed frame: X = radius x angle (metres along the arc from the zero line, to the "
+    "right as seen from outside), Y = height along the axis (H of the axis point + distance along it)",
+    "cone": "developed frame: the cone's sector, apex at (0, H of the apex); X to the right as seen "
+    "from outside, Y = metres along the generator on the zero line",
+}

@@ -372,6 +372,73 @@ class BatchOptions:
             raise SettingsError(f"--jobs {jobs!r}: give a whole number of processes, at least 1")
 
 
+# ---------------------------------------------------------------------------- surfaces
+class SurfaceKind(enum.StrEnum):
+    """What the facade is (``--surface``): one plane, or a developable surface fitted to E, N, H."""
+
+    PLANE = "plane"
+    CYLINDER = "cylinder"
+    CONE = "cone"
+
+
+class AxisMode(enum.StrEnum):
+    """The axis of a cylinder or cone (``--axis``): fitted when its tilt is significant
+    ("auto"), held vertical, or always fitted ("free")."""
+
+    AUTO = "auto"
+    VERTICAL = "vertical"
+    FREE = "free"
+
+
+@dataclass(frozen=True)
+class SurfaceSettings:
+    """How a facade that is not one plane is modelled.
+
+    kind : :class:`SurfaceKind`; axis : :class:`AxisMode` (cylinder, cone)
+    zero : the development's zero line: a control point id, or an azimuth in degrees
+        (clockwise from north) as a number or its text; None: azimuth 0
+    max_incidence_deg : developed only where the view ray meets the surface at less than
+        this angle from its normal (degrees, in (0, 90))
+    """
+
+    kind: SurfaceKind = SurfaceKind.PLANE
+    axis: AxisMode = AxisMode.AUTO
+    zero: str | float | None = None
+    max_incidence_deg: float = 75.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "kind", choice(SurfaceKind, self.kind, "--surface"))
+        object.__setattr__(self, "axis", choice(AxisMode, self.axis, "--axis"))
+        m = self.max_incidence_deg
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not (0.0 < m < 90.0):
+            raise SettingsError(f"--max-incidence {m!r}: give an angle in degrees between 0 and 90")
+        object.__setattr__(self, "max_incidence_deg", float(m))
+        if isinstance(self.zero, bool) or (self.zero is not None and not isinstance(self.zero, (str, int, float))):
+            raise SettingsError(f"--zero {self.zero!r}: give a control point id or an azimuth in degrees")
+
+    @property
+    def developable(self) -> bool:
+        return self.kind in (SurfaceKind.CYLINDER, SurfaceKind.CONE)
+
+    def zero_azimuth_deg(self, ids) -> float | None:
+        """The zero line's azimuth (degrees) when ``zero`` is one (or not given: 0); None when
+        it names one of ``ids``. SettingsError for a text that is neither."""
+        if self.zero is None:
+            return 0.0
+        if isinstance(self.zero, str) and self.zero in set(ids):
+            return None
+        try:
+            value = float(self.zero)
+        except ValueError:
+            raise SettingsError(
+                f"--zero {self.zero!r}: not a control point id nor an azimuth in degrees; "
+                "name a control point of the points file or give degrees clockwise from north"
+            ) from None
+        if not math.isfinite(value):
+            raise SettingsError(f"--zero {self.zero!r}: the azimuth must be a finite number of degrees")
+        return value
+
+
 # ---------------------------------------------------------------------------- rectify ortho
 class OrthoSource(enum.StrEnum):
     """The 3D data a true orthophoto is made of: a triangle mesh or a coloured point cloud."""

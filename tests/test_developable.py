@@ -21,7 +21,11 @@ def survey(rng, n=14, radius=3.0, slope=0.0, tilt_deg=0.0, noise=0.002, arc_deg=
     th = rng.uniform(-math.radians(arc_deg) / 2, math.radians(arc_deg) / 2, n) - math.pi / 2
     h = rng.uniform(0.0, height, n)
     rho = radius + slope * h
-    P = np.array([100.0, 200.0, 50.0]) + h[:, None] * a + rho[:, None] * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2)
+    P = (
+        np.array([100.0, 200.0, 50.0])
+        + h[:, None] * a
+        + rho[:, None] * (np.cos(th)[:, None] * e1 + np.sin(th)[:, None] * e2)
+    )
     return P + rng.normal(0.0, noise, P.shape), a
 
 

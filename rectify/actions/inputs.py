@@ -63,6 +63,7 @@ def load_inputs(
     points_frame: str = "display",
     auto_targets=None,
     plane_ids=None,
+    fit_plane: bool = True,
 ) -> PhotoInputs:
     """Read the points, the camera and the photo (or its size) of one facade photo.
 
@@ -75,6 +76,7 @@ def load_inputs(
         ``image.targets`` says how many were found automatically and which were not used.
     plane_ids : ids of the control points that define the facade plane of points surveyed
         in E, N, H (``--plane``); None: a robust fit to the control points decides.
+    fit_plane : False keeps points surveyed in E, N, H without a facade plane (``--surface``).
     Inputs are only read, never modified.
     """
     if plane_ids is not None and auto_targets is not None:
@@ -107,7 +109,7 @@ def load_inputs(
             photo or photo_io.read_photo(image_path), auto_targets, camera, frame=points_frame
         )  # raw pixels
     else:
-        points = None if points_path is None else read_points(points_path, plane_ids=plane_ids)
+        points = None if points_path is None else read_points(points_path, plane_ids=plane_ids, fit_plane=fit_plane)
     locate = read_pixels(locate_path) if locate_path else None
     if points_frame == "display" and orientation != 1:
         points = points if auto_targets is not None else points and points_to_raw(points, orientation, width, height)

@@ -22,8 +22,10 @@ from rectify.cli.options import (
     plane_points_option,
     points_frame_option,
     points_option,
+    surface_options,
     target_options,
 )
+from rectify.cli.image_surface import develop_command
 from rectify.cli.output import print_solution, progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
@@ -196,6 +198,7 @@ def geometric_inputs(
 )
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
 @plane_points_option
+@surface_options
 @target_options
 @common_solve_options
 def command(photo, out_dir, strict, **params):
@@ -210,6 +213,13 @@ def command(photo, out_dir, strict, **params):
     lines (--lines with --distance or --rectangle) or from measured distances
     (--distances with --pixels).
     """
+    if params["surface_kind"] != "plane":  # a curved wall: its own path (rectify.cli.image_surface)
+        report = develop_command(photo, out_dir, raster_settings(**params), params)
+        print_solution(report)
+        print_raster(report, out_dir)
+        if strict and report["verdict"] == "fail":
+            sys.exit(1)
+        return
     points_path = params["points_path"]
     geometric = params["lines_path"] or params["distances_path"]
     auto = auto_targets_from(

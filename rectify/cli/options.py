@@ -7,7 +7,7 @@ import enum
 import click
 
 from rectify.errors import SettingsError
-from rectify.settings import PointsFrame
+from rectify.settings import AxisMode, PointsFrame, SurfaceKind, SurfaceSettings
 from rectify.targets.run import AutoTargets
 
 
@@ -191,3 +191,52 @@ def auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_
     if points_path:
         raise SettingsError("give --points (marked points) or --coords (targets measured on the photo), not both")
     return AutoTargets(coords_path, auto_targets, seed_path, marker_rule=marker_rule)
+
+
+def surface_options(fn):
+    """--surface, --axis, --zero, --max-incidence: a facade that is not one plane
+    (:class:`rectify.settings.SurfaceSettings`)."""
+    for option in reversed(
+        [
+            click.option(
+                "--surface",
+                "surface_kind",
+                type=enum_choice(SurfaceKind),
+                default="plane",
+                show_default=True,
+                help="The facade's surface: one plane, or a cylinder or cone fitted to the control "
+                "points in E, N, H (round towers, apses, spires); a curved wall is developed "
+                "(X along the arc, Y up its axis).",
+            ),
+            click.option(
+                "--axis",
+                "surface_axis",
+                type=enum_choice(AxisMode),
+                default="auto",
+                show_default=True,
+                help="The cylinder's or cone's axis: fitted when its tilt is significant (auto), held vertical, or fitted.",
+            ),
+            click.option(
+                "--zero",
+                "surface_zero",
+                metavar="ID|AZIMUTH",
+                help="Zero line of the development: a control point id or an azimuth in degrees "
+                "clockwise from north (default 0).",
+            ),
+            click.option(
+                "--max-incidence",
+                "max_incidence_deg",
+                type=float,
+                default=75.0,
+                show_default=True,
+                help="Develop only where the view ray meets the curved wall within this angle of its normal (degrees).",
+            ),
+        ]
+    ):
+        fn = option(fn)
+    return fn
+
+
+def surface_settings_from(surface_kind, surface_axis, surface_zero, max_incidence_deg, **_) -> SurfaceSettings:
+    """The :class:`SurfaceSettings` of the command's options (the others ignored)."""
+    return SurfaceSettings(kind=surface_kind, axis=surface_axis, zero=surface_zero, max_incidence_deg=max_incidence_deg)

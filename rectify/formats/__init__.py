@@ -65,7 +65,11 @@ def read_elements(path, units: str | None = None) -> Elements:
 
 
 def read_points(
-    path: str | os.PathLike, *, min_control: int = MIN_CONTROL, plane_ids: Sequence[str] | None = None
+    path: str | os.PathLike,
+    *,
+    min_control: int = MIN_CONTROL,
+    plane_ids: Sequence[str] | None = None,
+    fit_plane: bool = True,
 ) -> PointSet:
     """Read control points from our CSV (2D or 3D, :mod:`~rectify.formats.points_csv`) or a
     QGIS ``.points`` file (:mod:`~rectify.formats.qgis_points`).
@@ -74,6 +78,8 @@ def read_points(
         geometric rectification uses).
     plane_ids : control points that define the facade plane of points surveyed in E, N, H
         (at least 3, not collinear); None: a robust fit to the control points decides.
+    fit_plane : False keeps points given in E, N, H as surveyed, without a facade plane (a
+        cylinder or cone is fitted to them instead).
 
     The format is told from the header line, not the extension. Returns a PointSet with
     ``source = str(path)``; for 3D input its ``plane`` is set and each point has ``enh``
@@ -89,4 +95,4 @@ def read_points(
                 "leave --plane out or give a points CSV with E, N, H"
             )
         return qgis_points_from_table(table, min_control=min_control)
-    return points_from_table(table, min_control=min_control, plane_ids=plane_ids)
+    return points_from_table(table, min_control=min_control, plane_ids=plane_ids, fit_plane=fit_plane)

@@ -219,12 +219,13 @@ def _split(name: str, lineno: int, text: str, delimiter: str) -> list[str]:
 
 # ---------------------------------------------------------------------------- reading
 def points_from_table(
-    t: PointsTable, *, min_control: int = MIN_CONTROL, plane_ids: Sequence[str] | None = None
+    t: PointsTable, *, min_control: int = MIN_CONTROL, plane_ids: Sequence[str] | None = None, fit_plane: bool = True
 ) -> PointSet:
     """Control points of our CSV (2D, or 3D with E, N, H) from its table.
 
     plane_ids : the control points that define the facade plane (3D input only); None: the
     control points within the wall band of a robust fit.
+    fit_plane : False keeps 3D points as surveyed (``enh``; X, Y = 0) for a curved surface.
 
     Returns a PointSet with ``source`` = the file; for 3D input its ``plane`` is set and
     each point has ``enh`` and ``out_of_plane_m``. PointsError naming the file and line
@@ -279,6 +280,8 @@ def points_from_table(
         given.append(X is not None)
     pts = tuple(points)
     require_control(pts, t.name, minimum=min_control)
+    if has_enh and not fit_plane:
+        return PointSet(pts, source=t.name)
     if not has_enh:
         if plane_ids is not None:
             raise PointsError(

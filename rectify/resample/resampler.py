@@ -220,8 +220,8 @@ class Resampler:
         self._public = MapBuffers(shared=True)  # for maps(): reused once the caller lets go
         self._public_lock = threading.Lock()
 
-        # The exact matrix inverse of the plane's H, oriented: facade -> (s u, s v, s), s > 0 in front.
-        self._Mi = surface.photo_homography(oriented=True)
+        # A plane's exact inverse H, oriented: facade -> (s u, s v, s), s > 0 in front (SurfaceResampler: none).
+        self._Mi = surface.photo_homography(oriented=True) if hasattr(surface, "photo_homography") else None
         self.K = np.eye(3) if camera is None else np.asarray(camera.K, dtype=np.float64)
         self._Kinv = np.linalg.inv(self.K)
         self.rho = fold_radius(camera)

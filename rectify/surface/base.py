@@ -38,6 +38,11 @@ class Surface(Protocol):
         the control points), so :meth:`to_facade` of it is a point the photo shows."""
         ...
 
+    def visible(self, XY) -> np.ndarray:
+        """(N,) bool: the photo shows the surface at (N, 2) facade metres (in front of the
+        camera, facing it, not hidden by a nearer part of the surface)."""
+        ...
+
     def jacobian(self, XY) -> np.ndarray:
         """(N, 2, 2) d(u, v)/d(X, Y), undistorted pixels per metre, at (N, 2) facade metres."""
         ...

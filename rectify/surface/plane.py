@@ -54,6 +54,13 @@ class PlaneSurface:
         """(N,) bool: the pixel lies on the control points' side of the horizon line."""
         return np.asarray(self.transform.in_front(uv), dtype=bool)
 
+    def visible(self, XY) -> np.ndarray:
+        """(N,) bool: (N, 2) facade metres map to a pixel on the front side of the horizon."""
+        uv = self.to_photo(XY)
+        ok = np.isfinite(uv).all(axis=1)
+        ok[ok] = self.sees(uv[ok])
+        return ok
+
     def jacobian(self, XY) -> np.ndarray:
         """(N, 2, 2) d(u, v)/d(X, Y), undistorted pixels per metre, at (N, 2) facade metres."""
         return self.to_photo_and_jacobian(XY)[1]

@@ -1,0 +1,149 @@
+"""``rectify image --surface cylinder|cone``: the development of a curved wall from one photo --
+the surface fitted to the control points, the camera resected on them, the developed grid,
+one resampling through the surface (:class:`rectify.resample.general.SurfaceResampler`) and
+the products of a photo-plane (GeoTIFF in the developed frame, views, DXF, reports)."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from rectify.actions.inputs import PhotoInputs
+from rectify.actions.solve import raster_solve_settings
+from rectify.errors import SettingsError
+from rectify.formats import photo as photo_io
+from rectify.grid import OutputGrid
+from rectify.gsd_map import gsd_map
+from rectify.report import developed_report, with_products
+from rectify.resample.general import SurfaceResampler
+from rectify.resample.sampling import DEFAULT_INTERPOLATION
+from rectify.settings import RasterSettings, SolveSettings, SurfaceSettings
+from rectify.spatial.development import Development, solve_development
+from rectify.writers.products import product_warnings, write_resampled
+
+__all__ = ["develop_image", "developed_grid", "developed_arc"]
+
+TILE = 1024
+_ARC_SAMPLES = 3600
+
+
+def _visible_box(dev: Development, XY: np.ndarray) -> tuple[float, float, float, float] | None:
+    """(x0, y0, x1, y1) of the developed points the photo sees, sampled over the whole turn
+    and the points' heights, on the branch of angles about the points (None: none seen)."""
+    s = dev.surface
+    theta = s.theta_centre + np.linspace(-math.pi, math.pi, _ARC_SAMPLES)
+    _, h, _ = s.cylindrical(s.to_world(XY))
+    hs = np.linspace(h.min(), h.max(), 9)
+    T, Hh = np.meshgrid(theta, hs)
+    dev_xy = s.develop(T.ravel(), Hh.ravel())
+    ok = s.visible(dev_xy)
+    if not ok.any():
+        return None
+    lo, hi = dev_xy[ok].min(axis=0), dev_xy[ok].max(axis=0)
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+def developed_grid(dev: Development, raster: RasterSettings, gsd: float) -> OutputGrid:
+    """The developed output grid: ``raster.extent``, or the control and check points' box plus
+    the margin, clipped (along the arc) to where the surface faces the camera."""
+    extent = raster.extent
+    if extent is None:
+        XY = np.array([(r.X, r.Y) for r in dev.results], float)
+        lo, hi = XY.min(axis=0), XY.max(axis=0)
+        pad = raster.margin * float(max(hi - lo))
+        x0, y0, x1, y1 = lo[0] - pad, lo[1] - pad, hi[0] + pad, hi[1] + pad
+        seen = _visible_box(dev, XY)
+        if seen is None:
+            raise SettingsError("the photo sees no part of the fitted surface facing it: check the camera and points")
+        if dev.fit.kind == "cylinder":  # along the arc only: the height is the points'
+            x0, x1 = max(x0, seen[0]), min(x1, seen[2])
+        extent = (x0, y0, x1, y1)
+    return OutputGrid.from_extent(*extent, gsd=gsd, force=raster.force)
+
+
+def developed_arc(dev: Development, gmap) -> dict:
+    """The report's ``surface.developed``: the angles (degrees from the zero line) and the arc
+    length at the axis point's radius (metres) over which the output shows the photo."""
+    h, w = gmap.shape
+    cols, rows = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    t = gmap.transform
+    XY = np.column_stack([(t.a * cols + t.c).ravel(), (t.e * rows + t.f).ravel()])
+    seen = gmap.seen.ravel()
+    out = {"max_incidence_deg": dev.surface.max_incidence_deg, "arc_deg": None, "arc_m": None}
+    if seen.any():
+        theta, _ = dev.surface.undevelop(XY[seen])
+        a0, a1 = float(np.degrees(theta.min())), float(np.degrees(theta.max()))
+        out.update(arc_deg=[a0, a1], arc_m=float(dev.fit.r0 * math.radians(a1 - a0)))
+    return out
+
+
+def _photo(inputs: PhotoInputs, dev: Development, grid, raster: RasterSettings) -> photo_io.Photo:
+    """The decoded photo, a colour JPEG at the coarsest scale the output allows."""
+    if inputs.photo is not None:
+        return inputs.photo
+    path = inputs.image_info.get("path")
+    if path is None:
+        raise SettingsError("developing needs the photo: load_inputs(..., image_path=...)")
+    w, h = inputs.image_size
+    probe = SurfaceResampler(np.zeros((h, w), np.uint8), dev.camera, dev.surface, grid, "nearest", antialias="off")
+    factor = probe._choose_level(raster.antialias.resampler_value)
+    scale = max(s for s in (1, 2, 4, 8) if s <= factor * (1 + 1e-9))
+    return photo_io.read_photo(path, scale=scale)
+
+
+def develop_image(
+    inputs: PhotoInputs,
+    out_dir,
+    raster: RasterSettings,
+    solve_settings: SolveSettings,
+    surface: SurfaceSettings,
+    *,
+    elements=None,
+    stem: str | None = None,
+    progress=None,
+) -> dict:
+    """Develop one photo of a cylinder or cone onto its developed frame; write the products
+    into ``out_dir`` (as :func:`rectify.actions.image.rectify_photo`) and return the report.
+
+    ``inputs.points`` must be read without a facade plane (``load_inputs(..., fit_plane=False)``).
+    """
+    if inputs.points is None:
+        raise SettingsError(f"--surface {surface.kind} needs control points in E, N, H (--points)")
+    settings, gsd = raster_solve_settings(raster, solve_settings)
+    dev = solve_development(inputs.points, inputs.camera, inputs.image_size, settings, surface)
+    grid = developed_grid(dev, raster, gsd)
+    gmap = gsd_map(dev.camera, dev.surface, grid)
+    photo = _photo(inputs, dev, grid, raster)
+    stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or photo.path))[0]
+    resampler = SurfaceResampler(
+        photo.image,
+        dev.camera,
+        dev.surface,
+        grid,
+        raster.interpolation or DEFAULT_INTERPOLATION,
+        raster.antialias.resampler_value,
+        decoded_scale=photo.scale,
+        photo_size=(photo.width, photo.height),
+    )
+    info = dict(inputs.image_info)
+    report = developed_report(
+        dev, settings, grid, raster, stem, gmap, inputs.image_size, info, developed_arc(dev, gmap)
+    )
+    report = dict(report, points_file=inputs.points.source)
+    files, _, valid = write_resampled(
+        out_dir,
+        stem,
+        resampler,
+        grid,
+        report,
+        raster,
+        tile=TILE,
+        progress=progress,
+        elements=elements,
+        photo=photo.image,
+        camera=dev.camera,
+        gsd=gmap,
+    )
+    return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
