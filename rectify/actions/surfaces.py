@@ -1,7 +1,12 @@
-"""``rectify image --surface cylinder|cone``: the development of a curved wall from one photo --
-the surface fitted to the control points, the camera resected on them, the developed grid,
-one resampling through the surface (:class:`rectify.resample.general.SurfaceResampler`) and
-the products of a photo-plane (GeoTIFF in the developed frame, views, DXF, reports)."""
+"""Facades that are not one plane, through the surface spine, one resampling each
+(:class:`rectify.resample.general.SurfaceResampler`) and the products of a photo-plane:
+
+- :func:`develop_image` (``rectify image --surface cylinder|cone``): the development of a
+  curved wall -- the surface fitted to the control points, the camera resected on them, the
+  GeoTIFF in the developed frame;
+- :func:`rectify_stepped` (``rectify image --planes``): a wall with parts in front of it or
+  set back, each shown orthographically at its depth, the wall behind a part nodata.
+"""
 
 from __future__ import annotations
 
@@ -10,20 +15,24 @@ import os
 
 import numpy as np
 
+from rectify.actions.image import output_grid
 from rectify.actions.inputs import PhotoInputs
 from rectify.actions.solve import raster_solve_settings
 from rectify.errors import SettingsError
 from rectify.formats import photo as photo_io
 from rectify.grid import OutputGrid
 from rectify.gsd_map import gsd_map
-from rectify.report import developed_report, with_products
+from rectify.report import developed_report, raster_report, with_products
 from rectify.resample.general import SurfaceResampler
 from rectify.resample.sampling import DEFAULT_INTERPOLATION
 from rectify.settings import RasterSettings, SolveSettings, SurfaceSettings
+from rectify.solution import solve
+from rectify.spatial.control3d import relief_for_solution, solution_pose
 from rectify.spatial.development import Development, solve_development
+from rectify.spatial.stepped import check_parts_extent, stepped_section, stepped_solution
 from rectify.writers.products import product_warnings, write_resampled
 
-__all__ = ["develop_image", "developed_grid", "developed_arc"]
+__all__ = ["develop_image", "developed_grid", "developed_arc", "rectify_stepped"]
 
 TILE = 1024
 _ARC_SAMPLES = 3600
@@ -79,18 +88,31 @@ def developed_arc(dev: Development, gmap) -> dict:
     return out
 
 
-def _photo(inputs: PhotoInputs, dev: Development, grid, raster: RasterSettings) -> photo_io.Photo:
+def _photo(inputs: PhotoInputs, camera, surface, grid, raster: RasterSettings) -> photo_io.Photo:
     """The decoded photo, a colour JPEG at the coarsest scale the output allows."""
     if inputs.photo is not None:
         return inputs.photo
     path = inputs.image_info.get("path")
     if path is None:
-        raise SettingsError("developing needs the photo: load_inputs(..., image_path=...)")
+        raise SettingsError("resampling needs the photo: load_inputs(..., image_path=...)")
     w, h = inputs.image_size
-    probe = SurfaceResampler(np.zeros((h, w), np.uint8), dev.camera, dev.surface, grid, "nearest", antialias="off")
+    probe = SurfaceResampler(np.zeros((h, w), np.uint8), camera, surface, grid, "nearest", antialias="off")
     factor = probe._choose_level(raster.antialias.resampler_value)
     scale = max(s for s in (1, 2, 4, 8) if s <= factor * (1 + 1e-9))
     return photo_io.read_photo(path, scale=scale)
+
+
+def _resampler(photo: photo_io.Photo, camera, surface, grid, raster: RasterSettings) -> SurfaceResampler:
+    return SurfaceResampler(
+        photo.image,
+        camera,
+        surface,
+        grid,
+        raster.interpolation or DEFAULT_INTERPOLATION,
+        raster.antialias.resampler_value,
+        decoded_scale=photo.scale,
+        photo_size=(photo.width, photo.height),
+    )
 
 
 def develop_image(
@@ -115,18 +137,9 @@ def develop_image(
     dev = solve_development(inputs.points, inputs.camera, inputs.image_size, settings, surface)
     grid = developed_grid(dev, raster, gsd)
     gmap = gsd_map(dev.camera, dev.surface, grid)
-    photo = _photo(inputs, dev, grid, raster)
+    photo = _photo(inputs, dev.camera, dev.surface, grid, raster)
     stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or photo.path))[0]
-    resampler = SurfaceResampler(
-        photo.image,
-        dev.camera,
-        dev.surface,
-        grid,
-        raster.interpolation or DEFAULT_INTERPOLATION,
-        raster.antialias.resampler_value,
-        decoded_scale=photo.scale,
-        photo_size=(photo.width, photo.height),
-    )
+    resampler = _resampler(photo, dev.camera, dev.surface, grid, raster)
     info = dict(inputs.image_info)
     report = developed_report(
         dev, settings, grid, raster, stem, gmap, inputs.image_size, info, developed_arc(dev, gmap)
@@ -144,6 +157,56 @@ def develop_image(
         elements=elements,
         photo=photo.image,
         camera=dev.camera,
+        gsd=gmap,
+    )
+    return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
+
+
+def rectify_stepped(
+    inputs: PhotoInputs,
+    out_dir,
+    raster: RasterSettings,
+    solve_settings: SolveSettings,
+    parts,
+    *,
+    parts_source: str = "",
+    elements=None,
+    stem: str | None = None,
+    progress=None,
+) -> dict:
+    """Rectify one photo of a stepped facade: the wall's photo-plane solved as usual, each of
+    ``parts`` (:class:`rectify.surface.stepped.SteppedPart`) mapped by the camera pose at its
+    depth, one resampling; the report's ``surface`` lists the parts (and the DXF draws them)."""
+    if inputs.points is None:
+        raise SettingsError("--planes needs control points (--points), best surveyed in E, N, H")
+    settings, gsd = raster_solve_settings(raster, solve_settings)
+    plain = solve(
+        inputs.points, inputs.camera, inputs.image_size, settings, image_info=inputs.image_info, locate=inputs.locate
+    )
+    solution = stepped_solution(plain, tuple(parts))
+    grid = output_grid(plain, raster, gsd)
+    check_parts_extent(parts, grid.extent, parts_source)
+    surface = solution.stepped
+    gmap = gsd_map(solution.camera, surface, grid)
+    relief = relief_for_solution(solution, grid.extent, elements, solution_pose(plain))
+    photo = _photo(inputs, solution.camera, surface, grid, raster)
+    stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or photo.path))[0]
+    resampler = _resampler(photo, solution.camera, surface, grid, raster)
+    report = raster_report(solution, grid, raster, stem, gmap, relief=relief, reduced_by=resampler.level_factor)
+    section = stepped_section(solution)
+    report = dict(report, surface=section, warnings=list(report["warnings"]) + section["overlaps"])
+    files, _, valid = write_resampled(
+        out_dir,
+        stem,
+        resampler,
+        grid,
+        report,
+        raster,
+        tile=TILE,
+        progress=progress,
+        elements=elements,
+        photo=photo.image,
+        camera=solution.camera,
         gsd=gmap,
     )
     return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))

@@ -10,6 +10,7 @@ import click
 from rectify.actions.image import rectify_image
 from rectify.actions.inputs import GeometricInputs, load_inputs, read_geometric_inputs
 from rectify.actions.solve import raster_solve_settings
+from rectify.cli.image_surface import develop_command
 from rectify.cli.options import (
     auto_targets_from,
     common_solve_options,
@@ -25,7 +26,6 @@ from rectify.cli.options import (
     surface_options,
     target_options,
 )
-from rectify.cli.image_surface import develop_command
 from rectify.cli.output import print_solution, progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements

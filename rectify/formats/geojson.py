@@ -10,6 +10,9 @@ dropped (elements lie in the facade plane). No ``crs`` member is written (RFC 79
 none; the coordinates are local facade metres): QGIS takes such a file as WGS 84, so set
 the layer's CRS to the raster's, or use the shapefile (:mod:`rectify.formats.shapefile`),
 whose .prj carries the same local CRS as the GeoTIFF.
+
+The parts of a stepped facade (:func:`read_planes_geojson`, ``--planes``) are Polygon
+features of the same kind with an ``id`` and ``depth_m`` each.
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ from rectify.bounds import MAX_FACADE_M, NumberOutOfBounds, bound_text, json_int
 from rectify.elements import Element, Elements
 from rectify.errors import ElementsError, InputFileError
 from rectify.formats.text import read_text
+from rectify.geometry import self_intersection, signed_area
 from rectify.ids import first_repeat
+from rectify.surface.stepped import SteppedPart
 
 #: Largest GeoJSON accepted (bytes), above the text cap of the other inputs: a facade
 #: drawing holds thousands of stones and GeoJSON spells every coordinate out.
@@ -199,3 +204,85 @@ def write_geojson(elements: Elements, path, name: str | None = None) -> str:
     ``name`` becomes the collection's ``name`` member (GDAL's layer name).
     """
     return write_text_atomic(path, geojson_text(elements, name))
+
+
+# ---------------------------------------------------------------------------- stepped planes
+#: Largest |depth_m| of a stepped part, metres: a balcony or a bay, not another building.
+MAX_PART_DEPTH_M = 50.0
+
+
+def _part(feat, where: str) -> SteppedPart:
+    """The SteppedPart of one Feature object (Polygon with an id and ``depth_m``)."""
+    if not isinstance(feat, dict) or feat.get("type") != "Feature":
+        raise ElementsError(f"{where}: is not a GeoJSON Feature object")
+    props = feat.get("properties") or {}
+    if not isinstance(props, dict):
+        raise ElementsError(f"{where}: 'properties' must be an object")
+    pid = props.get("id", feat.get("id"))
+    if pid is None or (isinstance(pid, str) and not pid.strip()) or isinstance(pid, (bool, dict, list)):
+        raise ElementsError(f"{where}: has no 'id' property; give every part a unique id")
+    pid = str(pid).strip()
+    where = f"{where} (id {pid!r})"
+    depth = props.get("depth_m")
+    if depth is None:
+        raise ElementsError(
+            f"{where}: has no 'depth_m' property; give its distance in front of the wall in metres "
+            "(positive towards the camera, negative for a recess)"
+        )
+    if isinstance(depth, bool) or not isinstance(depth, (int, float)) or not abs(depth) <= MAX_PART_DEPTH_M:
+        raise ElementsError(
+            f"{where}: depth_m {depth!r} must be a number of metres within ±{bound_text(MAX_PART_DEPTH_M, 'm')}"
+        )
+    kind, xy = _feature_geometry(feat.get("geometry"), where)
+    if kind != "polygon":
+        raise ElementsError(f"{where}: a stepped part is a Polygon, got a line")
+    if len(xy) > 1 and np.array_equal(xy[0], xy[-1]):
+        xy = xy[:-1]
+    crossing = self_intersection(xy) if len(xy) >= 4 else None
+    if crossing is not None:
+        i, j = crossing
+        raise ElementsError(
+            f"{where}: the polygon intersects itself (edges {i} and {j} cross); draw its outline without crossings"
+        )
+    if len(xy) < 3 or abs(signed_area(xy)) <= 1e-9:
+        raise ElementsError(
+            f"{where}: the polygon has no area (fewer than 3 distinct corners); draw the part's outline"
+        )
+    return SteppedPart(pid, xy, float(depth))
+
+
+def parts_from_geojson(data, source: str = "") -> tuple[SteppedPart, ...]:
+    """Stepped parts from parsed GeoJSON (a FeatureCollection or a single Feature)."""
+    where0 = source or "GeoJSON"
+    parts = tuple(_part(feat, f"{where0}: features[{i}]") for i, feat in enumerate(_features(data, where0)))
+    if not parts:
+        raise ElementsError(f"{where0}: holds no parts; draw at least one polygon with depth_m")
+    repeat = first_repeat(p.id for p in parts)
+    if repeat is not None:
+        raise ElementsError(
+            f"{where0}: features[{repeat[0]}] and features[{repeat[1]}] both have id "
+            f"{parts[repeat[1]].id!r}; ids must be unique: renumber one of them"
+        )
+    return parts
+
+
+def read_planes_geojson(path) -> tuple[SteppedPart, ...]:
+    """Read the parts of a stepped facade (``--planes``): Polygon features in the wall's facade
+    metres with ``id`` and ``depth_m`` (metres in front of the wall, positive towards the camera).
+
+    Raises InputFileError (missing, unreadable, not JSON, not a FeatureCollection) and
+    ElementsError naming the file and the feature (``features[2] (id 'B1')``) for a missing
+    id or depth_m, a geometry that is not one polygon, a polygon without area or one that
+    intersects itself, duplicate ids.
+    """
+    path = os.fspath(path)
+    text = read_text(path, "GeoJSON planes", max_bytes=MAX_GEOJSON_BYTES)
+    try:
+        data = json.loads(text, parse_int=json_int)
+    except NumberOutOfBounds as exc:
+        raise InputFileError(f"{path}: the GeoJSON holds {exc}; no coordinate needs that, fix the file") from None
+    except json.JSONDecodeError as exc:
+        raise InputFileError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise InputFileError(f"{path}: cannot be read as GeoJSON text (RecursionError)") from None
+    return parts_from_geojson(data, source=path)

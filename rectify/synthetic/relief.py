@@ -27,7 +27,7 @@ from rectify.spatial.facade_plane import FacadePlane
 from rectify.synthetic.shot import SyntheticShot, make_camera, undistort_grid
 from rectify.synthetic.texture import FacadeTexture, facade_texture
 
-__all__ = ["Rect", "ReliefScene", "relief_scene", "relief_shot", "facade_to_world", "world_plane"]
+__all__ = ["Rect", "ReliefScene", "relief_scene", "relief_shot", "facade_to_world", "world_plane", "relief_planes"]
 
 BACKGROUND_BGR = (200, 190, 170)
 
@@ -390,3 +390,24 @@ def relief_shot(
     off square), Brown distortion ``distortion`` (a key of ``DISTORTIONS``)."""
     cam = make_camera(size[0], size[1], f_px, distortion=distortion, name=f"synthetic-{distortion}")
     return SyntheticShot.look_at(cam, C, target)
+
+
+def relief_planes(scene: ReliefScene, origin=(0.0, 0.0)) -> dict:
+    """The scene's stepped parts as a GeoJSON FeatureCollection (``--planes``): each balcony
+    front (depth > 0) and window pane (depth < 0) a rectangle with its ``depth_m``, in the
+    frame whose origin is the scene's (X, Y) ``origin`` (a facade frame fitted to E, N, H has
+    its origin at the leftmost and lowest wall point)."""
+    feats = []
+    ox, oy = (float(v) for v in origin)
+    for kind, boxes, sign in (("B", scene.balconies, 1.0), ("R", scene.windows, -1.0)):
+        for k, (x0, y0, x1, y1, d) in enumerate(boxes, 1):
+            x0, x1, y0, y1 = x0 - ox, x1 - ox, y0 - oy, y1 - oy
+            ring = [[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]
+            feats.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "Polygon", "coordinates": [ring]},
+                    "properties": {"id": f"{kind}{k}", "depth_m": sign * d},
+                }
+            )
+    return {"type": "FeatureCollection", "features": feats}
