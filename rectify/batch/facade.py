@@ -19,9 +19,11 @@ from dataclasses import dataclass, field
 from rectify.actions.image import rectify_photo
 from rectify.actions.inputs import load_inputs
 from rectify.actions.ortho import facade_ortho
+from rectify.actions.surfaces import develop_image, rectify_stepped
 from rectify.batch.project import FacadeEntry, Project
 from rectify.batch.state import install_outputs, remove_state
 from rectify.errors import RectifyError, SettingsError
+from rectify.formats.geojson import read_planes_geojson
 from rectify.mosaic import rectify_mosaic
 from rectify.report import with_products
 from rectify.settings import Blend, PointsFrame, RasterSettings, SolveSettings
@@ -93,10 +95,16 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
             points_frame=p.points_frame or task.points_frame,
             auto_targets=AutoTargets(p.coords, p.targets, p.seed) if p.coords else None,
             plane_ids=p.plane,
+            fit_plane=f.surface is None,
         )
         for p in f.photos
     ]
-    if len(inputs) == 1:
+    if f.surface is not None:  # one photo (the project file's check)
+        report = develop_image(inputs[0], stage, task.raster, task.solve, f.surface, stem=f.id)
+    elif f.planes is not None:
+        parts = read_planes_geojson(f.planes)
+        report = rectify_stepped(inputs[0], stage, task.raster, task.solve, parts, parts_source=f.planes, stem=f.id)
+    elif len(inputs) == 1:
         report = rectify_photo(inputs[0], stage, task.raster, task.solve, stem=f.id)
     else:
         report = rectify_mosaic(inputs, stage, task.raster, task.solve, stem=f.id, blend=f.blend or Blend.FEATHER)

@@ -27,12 +27,14 @@ from dataclasses import dataclass
 from rectify.batch.project_file import ProjectRoot, StrictTable, kind_of, not_a_file
 from rectify.errors import InputFileError, SettingsError
 from rectify.formats.camera_files import PRESETS
+from rectify.formats.geojson import read_planes_geojson
 from rectify.formats.text import read_text
 from rectify.model.building import Building
 from rectify.paper import parse_paper
 from rectify.settings import (
     DEFAULT_FORMATS,
     Antialias,
+    AxisMode,
     Blend,
     Compression,
     Interpolation,
@@ -41,6 +43,8 @@ from rectify.settings import (
     RasterSettings,
     SheetSettings,
     SolveSettings,
+    SurfaceKind,
+    SurfaceSettings,
 )
 from rectify.targets.coded import marker_dictionary, parse_targets_spec
 
@@ -151,6 +155,8 @@ class FacadeEntry:
     blend: str | None = None
     mesh: str | None = None
     cloud: str | None = None
+    planes: str | None = None  # a stepped wall: the parts' GeoJSON (read and checked at load)
+    surface: SurfaceSettings | None = None  # a developed cylinder or cone
 
     @property
     def is_mosaic(self) -> bool:
@@ -407,7 +413,7 @@ def _facades(
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
         where = f"[[facade]] #{k}" + (f" (id {ident!r})" if ident else "")
-        t = StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane"))
+        t = StrictTable(data, where, file, _FACADE_KEYS)
         fid = t.string("id")
         why = check_facade_id(fid)
         if why:
@@ -449,6 +455,7 @@ def _facades(
         mesh, cloud = t.path("mesh", root, None), t.path("cloud", root, None)
         if mesh and cloud:
             raise t.error("cloud", "give a mesh or a cloud for the orthophoto, not both")
+        planes, surface = _surface_keys(t, root, photos, bool(mesh or cloud))
         out.append(
             FacadeEntry(
                 id=fid,
@@ -459,9 +466,50 @@ def _facades(
                 blend=blend,
                 mesh=mesh,
                 cloud=cloud,
+                planes=planes,
+                surface=surface,
             )
         )
     return tuple(out)
+
+
+_FACADE_KEYS = ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane", "planes")
+_FACADE_KEYS += ("surface", "axis", "zero", "max_incidence")
+
+
+def _surface_keys(
+    t: StrictTable, root: ProjectRoot, photos, three_d: bool
+) -> tuple[str | None, SurfaceSettings | None]:
+    """(planes path, SurfaceSettings) of a facade's ``planes`` / ``surface``, ``axis``, ``zero``,
+    ``max_incidence`` keys; the planes file is read here, so that a bad one stops the load."""
+    planes = t.path("planes", root, None)
+    kind = t.string("surface", None, tuple(SurfaceKind))
+    extra = [k for k in ("axis", "zero", "max_incidence") if k in t.data]
+    if extra and kind not in (SurfaceKind.CYLINDER, SurfaceKind.CONE):
+        raise t.error(extra[0], 'goes with surface = "cylinder" or "cone"')
+    surface = None
+    if kind is not None and kind != SurfaceKind.PLANE:
+        zero = t.data.get("zero")
+        if zero is not None and (isinstance(zero, bool) or not isinstance(zero, (str, int, float))):
+            raise t.error("zero", f"expected a control point id or an azimuth in degrees, got {kind_of(zero)}")
+        surface = t.checked(
+            "surface",
+            SurfaceSettings,
+            kind=kind,
+            axis=t.string("axis", "auto", tuple(AxisMode)),
+            zero=zero,
+            max_incidence_deg=t.number("max_incidence", 75.0),
+        )
+    if (planes or surface) and (len(photos) > 1 or three_d):
+        key = "planes" if planes else "surface"
+        raise t.error(key, "applies to a facade of one photo without mesh or cloud")
+    if planes and surface:
+        raise t.error("planes", "a stepped wall is a plane with parts: leave 'surface' out")
+    if surface is not None and any(p.points is None or p.plane for p in photos):
+        raise t.error("surface", "develops a curved wall from 'points' in E, N, H: no 'coords', no 'plane'")
+    if planes:
+        read_planes_geojson(planes)
+    return planes, surface
 
 
 def _photo(

@@ -67,6 +67,8 @@ id = "south"                 # letters, digits, "_", "-", "."; names the output 
 # mesh = "3d/south.ply"      # also a true orthophoto from a mesh (coloured by the photo) ...
 # cloud = "3d/south.laz"     # ... or from a coloured point cloud (E, N, H points needed)
 # plane = ["W1", "W3", "W6"] # points in E, N, H: the control points that define the wall plane
+# planes = "south.planes.geojson"  # a stepped wall: parts with depth_m in front of it (one photo)
+# surface = "cylinder"       # a round tower (or "cone"), developed from points in E, N, H (one photo)
 
 [[facade.photo]]             # one photo: a single-photo facade; several: a mosaic
 image = "photos/south_1.jpg"
@@ -113,6 +115,11 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `mesh` | string (path) | none | facade mesh (PLY, OBJ, GLB; E, N, H): also writes `<id>.ortho.*`, the true orthophoto coloured by the photo |
 | | `cloud` | string (path) | none | coloured point cloud (LAS, LAZ, E57, PLY): also writes `<id>.ortho.*` |
 | | `plane` | list of strings | robust fit | points in E, N, H: ids of 3 or more control points on the wall that define the facade plane (default: a robust fit to the control points) |
+| | `planes` | string (path) | none | a stepped wall: GeoJSON polygons in facade metres with `depth_m` (parts in front of the wall, or set back); one photo |
+| | `surface` | string | `"plane"` | `cylinder` or `cone`: a curved wall fitted to the control points in E, N, H and developed; one photo |
+| | `axis` | string | `"auto"` | with `surface`: `auto`, `vertical` or `free` |
+| | `zero` | string or number | azimuth 0 | with `surface`: the development's zero line, a control point id or an azimuth in degrees |
+| | `max_incidence` | number | 75 | with `surface`: developed where the view meets the wall within this angle of its normal (degrees) |
 | `[[facade.photo]]` | `image` | string (path) | required | the photo |
 | | `points` | string (path) | required (or `coords`) | control/check points (CSV or QGIS `.points`) |
 | | `coords` | string (path) | none | instead of `points`: target coordinates, measured on the photo (`rectify targets`) |

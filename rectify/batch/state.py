@@ -92,7 +92,11 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
                 ),
             }
         )
-    three_d = {k: digest(v) for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud)) if v}
+    three_d = {
+        k: digest(v) for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud), ("planes", facade.planes)) if v
+    }
+    if facade.surface is not None:
+        three_d["surface"] = asdict(facade.surface)
     return {
         "rectify_version": __version__,
         "facade": facade.id,

@@ -10,7 +10,7 @@ import click
 from rectify.actions.image import rectify_image
 from rectify.actions.inputs import GeometricInputs, load_inputs, read_geometric_inputs
 from rectify.actions.solve import raster_solve_settings
-from rectify.cli.image_surface import develop_command
+from rectify.cli.image_surface import develop_command, stepped_command
 from rectify.cli.options import (
     auto_targets_from,
     common_solve_options,
@@ -213,8 +213,9 @@ def command(photo, out_dir, strict, **params):
     lines (--lines with --distance or --rectangle) or from measured distances
     (--distances with --pixels).
     """
-    if params["surface_kind"] != "plane":  # a curved wall: its own path (rectify.cli.image_surface)
-        report = develop_command(photo, out_dir, raster_settings(**params), params)
+    if params["surface_kind"] != "plane" or params["planes_path"]:  # its own path (rectify.cli.image_surface)
+        run = develop_command if params["surface_kind"] != "plane" else stepped_command
+        report = run(photo, out_dir, raster_settings(**params), params)
         print_solution(report)
         print_raster(report, out_dir)
         if strict and report["verdict"] == "fail":

@@ -1,43 +1,71 @@
-"""``rectify image --surface cylinder|cone``: the development of a curved wall
-(:func:`rectify.actions.surfaces.develop_image`), read and written as ``rectify image`` does."""
+"""``rectify image --surface cylinder|cone`` (the development of a curved wall,
+:func:`rectify.actions.surfaces.develop_image`) and ``rectify image --planes`` (a stepped wall,
+:func:`rectify.actions.surfaces.rectify_stepped`), read and written as ``rectify image`` does."""
 
 from __future__ import annotations
 
 import os
 
 from rectify.actions.inputs import load_inputs
-from rectify.actions.surfaces import develop_image
-from rectify.cli.options import surface_settings_from
+from rectify.actions.surfaces import develop_image, rectify_stepped
+from rectify.cli.options import parse_plane_ids, surface_settings_from
 from rectify.cli.output import progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
+from rectify.formats.geojson import read_planes_geojson
 from rectify.formats.photo import is_colour_jpeg
 from rectify.settings import RasterSettings, SolveSettings
 from rectify.writers import staging
 from rectify.writers.dxf import retarget_underlay
 
 
-def develop_command(photo, out_dir, raster: RasterSettings, params: dict) -> dict:
-    """Read, develop and write one photo of a cylinder or cone; return the report."""
-    surface = surface_settings_from(**params)
-    kind = surface.kind
+def _refuse(params: dict, what: str, options) -> None:
     if not params["points_path"]:
-        raise SettingsError(f"--surface {kind} needs control points in E, N, H (--points)")
-    for key, option in (
-        ("lines_path", "--lines"),
-        ("distances_path", "--distances"),
-        ("coords_path", "--coords"),
-        ("plane_text", "--plane"),
-    ):
+        raise SettingsError(f"{what} needs control points (--points), in E, N, H")
+    for key, option in options:
         if params.get(key):
-            raise SettingsError(f"--surface {kind} develops a curved wall from points in E, N, H: leave {option} out")
-    elements = read_elements(params["elements_path"]) if params["elements_path"] else None
-    settings = SolveSettings.from_values(
+            raise SettingsError(f"{what}: leave {option} out")
+
+
+def _settings(params: dict) -> SolveSettings:
+    return SolveSettings.from_values(
         scale=params["scale"],
         graphical_error_mm=params["graphical_error_mm"],
         tolerance=params["tolerance"],
         drop_outliers=params["drop_outliers"],
     )
+
+
+def _staged(out_dir, inputs, raster: RasterSettings, desc: str, run) -> dict:
+    """``run(stage, progress)`` inside the staging folder of ``out_dir`` (installed whole)."""
+    stem = os.path.splitext(os.path.basename(inputs.image_info["path"]))[0]
+    with progress_bar(total=None, unit="rows", desc=desc, leave=False) as bar:
+
+        def progress(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+
+        with staging.staged_outputs(out_dir, stem) as stage:
+            report = run(stage, progress)
+            if raster.dxf and raster.dxf_absolute_image_path:
+                retarget_underlay(os.path.join(stage, f"{stem}.dxf"), stage, os.path.abspath(out_dir))
+    return report
+
+
+_NOT_WITH = (
+    ("lines_path", "--lines"),
+    ("distances_path", "--distances"),
+    ("coords_path", "--coords"),
+)
+
+
+def develop_command(photo, out_dir, raster: RasterSettings, params: dict) -> dict:
+    """Read, develop and write one photo of a cylinder or cone; return the report."""
+    surface = surface_settings_from(**params)
+    what = f"--surface {surface.kind}"
+    _refuse(params, what, _NOT_WITH + (("plane_text", "--plane"), ("planes_path", "--planes")))
+    elements = read_elements(params["elements_path"]) if params["elements_path"] else None
+    settings = _settings(params)
     inputs = load_inputs(
         params["points_path"],
         params["camera"],
@@ -46,15 +74,38 @@ def develop_command(photo, out_dir, raster: RasterSettings, params: dict) -> dic
         decode_image=not is_colour_jpeg(photo),
         fit_plane=False,
     )
-    stem = os.path.splitext(os.path.basename(inputs.image_info["path"]))[0]
-    with progress_bar(total=None, unit="rows", desc="developing", leave=False) as bar:
+    return _staged(
+        out_dir,
+        inputs,
+        raster,
+        "developing",
+        lambda stage, progress: develop_image(
+            inputs, stage, raster, settings, surface, elements=elements, progress=progress
+        ),
+    )
 
-        def progress(done, total):
-            bar.total = total
-            bar.update(done - bar.n)
 
-        with staging.staged_outputs(out_dir, stem) as stage:
-            report = develop_image(inputs, stage, raster, settings, surface, elements=elements, progress=progress)
-            if raster.dxf and raster.dxf_absolute_image_path:
-                retarget_underlay(os.path.join(stage, f"{stem}.dxf"), stage, os.path.abspath(out_dir))
-    return report
+def stepped_command(photo, out_dir, raster: RasterSettings, params: dict) -> dict:
+    """Read, rectify and write one photo of a stepped wall (``--planes``); return the report."""
+    _refuse(params, "--planes", _NOT_WITH)
+    parts_path = params["planes_path"]
+    parts = read_planes_geojson(parts_path)  # first: a bad file fails before any work
+    elements = read_elements(params["elements_path"]) if params["elements_path"] else None
+    settings = _settings(params)
+    inputs = load_inputs(
+        params["points_path"],
+        params["camera"],
+        image_path=photo,
+        points_frame=params["points_frame"],
+        decode_image=not is_colour_jpeg(photo),
+        plane_ids=parse_plane_ids(params["plane_text"]),
+    )
+    return _staged(
+        out_dir,
+        inputs,
+        raster,
+        "rectifying",
+        lambda stage, progress: rectify_stepped(
+            inputs, stage, raster, settings, parts, parts_source=parts_path, elements=elements, progress=progress
+        ),
+    )

@@ -194,8 +194,8 @@ def auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_
 
 
 def surface_options(fn):
-    """--surface, --axis, --zero, --max-incidence: a facade that is not one plane
-    (:class:`rectify.settings.SurfaceSettings`)."""
+    """--surface, --planes, --axis, --zero, --max-incidence: a facade that is not one plane
+    (:class:`rectify.settings.SurfaceSettings`; the stepped parts of ``planes_path``)."""
     for option in reversed(
         [
             click.option(
@@ -207,6 +207,15 @@ def surface_options(fn):
                 help="The facade's surface: one plane, or a cylinder or cone fitted to the control "
                 "points in E, N, H (round towers, apses, spires); a curved wall is developed "
                 "(X along the arc, Y up its axis).",
+            ),
+            click.option(
+                "--planes",
+                "planes_path",
+                metavar="PLANES.geojson",
+                help="A wall with parts in front of it or set back (balconies, pilasters, loggias): "
+                "polygons in the output's facade metres, each with depth_m (metres in front of the wall, "
+                "positive towards the camera); each part is shown at its true position, the wall behind "
+                "a part is nodata. Needs a calibrated camera, best with control in E, N, H.",
             ),
             click.option(
                 "--axis",

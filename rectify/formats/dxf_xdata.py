@@ -18,6 +18,8 @@ LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER = "RECT_IMAGE", "CONTROL", "CONTROL_OU
 LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME = "CHECK", "RESIDUALS", "FRAME"
 LAYER_RELIEF = "RELIEF_OUT_OF_TOLERANCE"
 OWN_LAYERS = (LAYER_IMAGE, LAYER_CONTROL, LAYER_OUTLIER, LAYER_CHECK, LAYER_RESIDUALS, LAYER_FRAME, LAYER_RELIEF)
+#: The parts of a stepped facade (``--planes``); added to a drawing only when it has parts.
+LAYER_PARTS = "STEPPED_PARTS"
 INVALID_LAYER_CHARS = set('<>/\\":;?*|=`')
 MAX_LAYER_NAME = 255
 _XDATA_CHUNK = 255  # bytes per 1000 string (AutoCAD's limit)
@@ -42,7 +44,10 @@ def dxf_layer_name(name: str) -> str:
 
 def dxf_layer_names(layers) -> dict[str, str]:
     """Element layer -> unique DXF layer name, in order of first appearance."""
-    taken = {n.lower() for n in OWN_LAYERS} | {"0", "defpoints"}  # 0: the default layer of every drawing
+    taken = {n.lower() for n in OWN_LAYERS + (LAYER_PARTS,)} | {
+        "0",
+        "defpoints",
+    }  # 0: the default layer of every drawing
     out: dict[str, str] = {}
     for layer in layers:
         if layer in out:

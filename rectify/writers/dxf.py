@@ -66,6 +66,7 @@ from rectify.formats.dxf_xdata import (
     LAYER_FRAME,
     LAYER_IMAGE,
     LAYER_OUTLIER,
+    LAYER_PARTS,
     LAYER_RELIEF,
     LAYER_RESIDUALS,
     OWN_LAYERS,
@@ -308,6 +309,22 @@ def _draw_elements(sheet: _Sheet, elements) -> None:
         _xdata(t, "label", [("id", e.id)], f"element {e.id}")
 
 
+def _draw_parts(sheet: _Sheet, report: Report) -> None:
+    """The parts of a stepped facade (report["surface"]["parts"]) on LAYER_PARTS, labelled with
+    their id and depth."""
+    parts = (report.get("surface") or {}).get("parts") or ()
+    if not parts:
+        return
+    sheet.doc.layers.add(LAYER_PARTS, color=4)
+    for part in parts:
+        xy = part["polygon"]
+        pl = sheet.poly(xy, LAYER_PARTS, True)
+        _xdata(pl, "part", [("id", part["id"]), ("depth_m", part["depth_m"])], f"part {part['id']}")
+        cx, cy = (sum(v) / len(xy) for v in zip(*xy))
+        t = sheet.text(f"{part['id']} {part['depth_m']:+.3f} m", cx, cy, LAYER_PARTS, _LABEL_MM, align="MIDDLE_CENTER")
+        _xdata(t, "label", [("id", part["id"])], f"part {part['id']}")
+
+
 def _draw_relief_flags(sheet: _Sheet, report: Report, elements) -> None:
     """Elements out of tolerance by their depth (report["relief"]["elements"]) on LAYER_RELIEF."""
     relief = report.section("relief")
@@ -394,6 +411,7 @@ def build_facade_dxf(
     shown = shown_points(points)
     _draw_points(sheet, shown.points, k)
     bounds = _draw_frame(sheet, report, grid, facade, k, note, cap_note(shown))
+    _draw_parts(sheet, report)
     if elements is not None and len(elements):
         _draw_elements(sheet, elements)
         _draw_relief_flags(sheet, report, elements)
