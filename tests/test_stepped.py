@@ -15,10 +15,12 @@ from rectify.actions.image import rectify_photo
 from rectify.actions.inputs import load_inputs
 from rectify.actions.surfaces import rectify_stepped
 from rectify.cli import cli
+from rectify.elements import Element, Elements
 from rectify.errors import ElementsError
 from rectify.formats.geojson import parts_from_geojson, read_planes_geojson
 from rectify.geometry import points_in_polygon, segments_cross_polygon, self_intersection
 from rectify.settings import RasterSettings, SolveSettings
+from rectify.spatial.stepped import elements_on_parts
 from rectify.surface import Surface
 from rectify.surface.stepped import SteppedPart, SteppedSurface
 from rectify.synthetic.relief import facade_to_world, relief_planes, relief_scene, relief_shot, world_plane
@@ -169,3 +171,13 @@ def test_cli_planes_and_refusals(relief, tmp_path):
     assert not (tmp_path / "nodepth").exists()
     both = invoke(cli, *base, "--planes", d / "planes.geojson", "--surface", "cylinder", "-o", tmp_path / "both")
     assert_one_line_error(both, "--planes")
+
+
+def test_elements_on_a_part_are_measured_from_it():
+    s = SteppedSurface(
+        np.eye(3), np.eye(3), [0.0, 0.0, 10.0], [SteppedPart("B", [[2, 0], [3, 0], [3, 1], [2, 1]], 1.0)]
+    )
+    rail = Element("rail", "railing", "line", np.array([[2.2, 0.9], [2.8, 0.9]]), {"depth_m": 1.05})
+    sill = Element("sill", "sill", "line", np.array([[0.2, 0.9], [0.8, 0.9]]), {"depth_m": 0.05})
+    out = elements_on_parts(Elements((rail, sill)), s)
+    assert [e.properties["depth_m"] for e in out] == pytest.approx([0.05, 0.05])

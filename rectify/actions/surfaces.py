@@ -29,7 +29,7 @@ from rectify.settings import RasterSettings, SolveSettings, SurfaceSettings
 from rectify.solution import solve
 from rectify.spatial.control3d import relief_for_solution, solution_pose
 from rectify.spatial.development import Development, solve_development
-from rectify.spatial.stepped import check_parts_extent, stepped_section, stepped_solution
+from rectify.spatial.stepped import check_parts_extent, elements_on_parts, stepped_section, stepped_solution
 from rectify.writers.products import product_warnings, write_resampled
 
 __all__ = ["develop_image", "developed_grid", "developed_arc", "rectify_stepped"]
@@ -187,8 +187,9 @@ def rectify_stepped(
     grid = output_grid(plain, raster, gsd)
     check_parts_extent(parts, grid.extent, parts_source)
     surface = solution.stepped
+    assert surface is not None  # stepped_solution sets it
     gmap = gsd_map(solution.camera, surface, grid)
-    relief = relief_for_solution(solution, grid.extent, elements, solution_pose(plain))
+    relief = relief_for_solution(solution, grid.extent, elements_on_parts(elements, surface), solution_pose(plain))
     photo = _photo(inputs, solution.camera, surface, grid, raster)
     stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or photo.path))[0]
     resampler = _resampler(photo, solution.camera, surface, grid, raster)

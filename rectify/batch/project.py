@@ -473,8 +473,8 @@ def _facades(
     return tuple(out)
 
 
-_FACADE_KEYS = ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane", "planes")
-_FACADE_KEYS += ("surface", "axis", "zero", "max_incidence")
+_FACADE_KEYS: tuple[str, ...] = ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane")
+_FACADE_KEYS += ("planes", "surface", "axis", "zero", "max_incidence")
 
 
 def _surface_keys(

@@ -92,7 +92,7 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
                 ),
             }
         )
-    three_d = {
+    three_d: dict[str, object] = {
         k: digest(v) for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud), ("planes", facade.planes)) if v
     }
     if facade.surface is not None:

@@ -23,7 +23,7 @@ from rectify.spatial.control3d import solution_pose
 from rectify.spatial.pose import CameraPose
 from rectify.surface.stepped import SteppedPart, SteppedSurface
 
-__all__ = ["SteppedSolution", "stepped_solution", "stepped_section", "check_parts_extent"]
+__all__ = ["SteppedSolution", "stepped_solution", "stepped_section", "check_parts_extent", "elements_on_parts"]
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,24 @@ def stepped_solution(solution: Solution, parts: tuple[SteppedPart, ...]) -> Step
     fields["points"] = _relative_points(solution.points, surface)
     results = _part_results(solution, pose, surface, solution.point_verdict)
     return SteppedSolution(**fields, stepped=surface, part_results=results)
+
+
+def elements_on_parts(elements, surface: SteppedSurface):
+    """``elements`` (rectify.elements.Elements or None) with each ``depth_m`` (metres off the wall)
+    measured from the part the element lies on (all its vertices inside that part's polygon),
+    for the relief allowance: a balcony's railing drawn at the balcony's depth is on its plane."""
+    if elements is None or not len(elements):
+        return elements
+    items = []
+    for e in elements:
+        depth = e.properties.get("depth_m")
+        if isinstance(depth, (int, float)) and not isinstance(depth, bool):
+            idx = surface.part_index(e.coords)
+            if (idx >= 0).all() and len(set(idx.tolist())) == 1:
+                part = surface.parts[int(idx[0])]
+                e = dataclasses.replace(e, properties={**e.properties, "depth_m": float(depth) - part.depth_m})
+        items.append(e)
+    return dataclasses.replace(elements, items=tuple(items))
 
 
 def check_parts_extent(parts, extent, source: str = "") -> None:
