@@ -5,6 +5,7 @@ part at its true facade position, the wall behind a part nodata, bad parts refus
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -20,7 +21,7 @@ from rectify.errors import ElementsError
 from rectify.formats.geojson import parts_from_geojson, read_planes_geojson
 from rectify.geometry import points_in_polygon, segments_cross_polygon, self_intersection
 from rectify.settings import RasterSettings, SolveSettings
-from rectify.spatial.stepped import elements_on_parts
+from rectify.spatial.stepped import elements_on_parts, stepped_section
 from rectify.surface import Surface
 from rectify.surface.stepped import SteppedPart, SteppedSurface
 from rectify.synthetic.relief import facade_to_world, relief_planes, relief_scene, relief_shot, world_plane
@@ -181,3 +182,19 @@ def test_elements_on_a_part_are_measured_from_it():
     sill = Element("sill", "sill", "line", np.array([[0.2, 0.9], [0.8, 0.9]]), {"depth_m": 0.05})
     out = elements_on_parts(Elements((rail, sill)), s)
     assert [e.properties["depth_m"] for e in out] == pytest.approx([0.05, 0.05])
+
+
+def test_overlapping_parts_the_nearer_wins_and_the_report_says_so():
+    near = SteppedPart("bay", [[1, 0], [3, 0], [3, 2], [1, 2]], 1.0)
+    far = SteppedPart("pilaster", [[2, 0], [2.5, 0], [2.5, 3], [2, 3]], 0.3)
+    s = SteppedSurface(np.eye(3), np.eye(3), [0.0, 0.0, 10.0], [near, far])
+    assert s.depth([[2.2, 1.0], [2.2, 2.5]]).tolist() == [1.0, 0.3]
+    notes = stepped_section(SimpleNamespace(stepped=s))["overlaps"]
+    assert len(notes) == 1 and "'bay'" in notes[0] and "'pilaster'" in notes[0] and "nearer" in notes[0]
+
+
+def test_a_cross_of_two_parts_overlaps():
+    a = SteppedPart("h", [[0, 1], [3, 1], [3, 2], [0, 2]], 0.5)
+    b = SteppedPart("v", [[1, 0], [2, 0], [2, 3], [1, 3]], 0.2)  # no corner of either inside the other
+    s = SteppedSurface(np.eye(3), np.eye(3), [0.0, 0.0, 10.0], [a, b])
+    assert len(stepped_section(SimpleNamespace(stepped=s))["overlaps"]) == 1

@@ -10,7 +10,7 @@ import click
 from rectify.actions.image import rectify_image
 from rectify.actions.inputs import GeometricInputs, load_inputs, read_geometric_inputs
 from rectify.actions.solve import raster_solve_settings
-from rectify.cli.image_surface import develop_command, stepped_command
+from rectify.cli.image_surface import develop_command, stepped_command, surface_lines
 from rectify.cli.options import (
     auto_targets_from,
     common_solve_options,
@@ -217,6 +217,8 @@ def command(photo, out_dir, strict, **params):
         run = develop_command if params["surface_kind"] != "plane" else stepped_command
         report = run(photo, out_dir, raster_settings(**params), params)
         print_solution(report)
+        for line in surface_lines(report):
+            click.echo(line)
         print_raster(report, out_dir)
         if strict and report["verdict"] == "fail":
             sys.exit(1)

@@ -109,3 +109,28 @@ def stepped_command(photo, out_dir, raster: RasterSettings, params: dict) -> dic
             inputs, stage, raster, settings, parts, parts_source=parts_path, elements=elements, progress=progress
         ),
     )
+
+
+def surface_lines(report: dict) -> list[str]:
+    """What the summary says of a report's ``surface`` section (none for a plain plane)."""
+    s = report.get("surface") or {}
+    if s.get("type") == "stepped":
+        parts = ", ".join(f"{p['id']} {p['depth_m']:+.3f} m" for p in s["parts"])
+        return [f"surface stepped: {len(s['parts'])} part(s): {parts}"]
+    if s.get("type") not in ("cylinder", "cone"):
+        return []
+    mm = lambda v: "-" if v is None else f"{v * 1e3:.1f} mm"  # noqa: E731
+    line = f"surface {s['type']}: radius {s['radius_m']:.4f} m (sigma {mm(s['sigma_radius_m'])}), "
+    if s["type"] == "cone":
+        line += f"half-angle {s['half_angle_deg']:.3f} deg, "
+    line += f"axis {s['axis_mode']} (tilt {s['axis_tilt_deg']:.3f} deg), sigma0 {mm(s['sigma0_m'])}, "
+    line += f"RMS from the surface {mm(s['rms_from_surface_m'])}"
+    arc = s.get("developed") or {}
+    out = [line]
+    if arc.get("arc_deg"):
+        a0, a1 = arc["arc_deg"]
+        out.append(
+            f"developed {a0:.1f} to {a1:.1f} deg from the zero line ({arc['arc_m']:.3f} m of arc), "
+            f"where the view is within {arc['max_incidence_deg']:g} deg of the wall's normal"
+        )
+    return out

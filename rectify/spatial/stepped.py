@@ -17,6 +17,7 @@ from functools import cached_property
 import numpy as np
 
 from rectify.errors import CameraError, ElementsError
+from rectify.geometry import segments_cross_polygon
 from rectify.points import PointSet
 from rectify.solution import PointResult, Solution
 from rectify.spatial.control3d import solution_pose
@@ -129,7 +130,8 @@ def _overlaps(parts: tuple[SteppedPart, ...]) -> list[str]:
         for b in parts[i + 1 :]:
             if a.depth_m == b.depth_m:
                 continue
-            if a.contains(b.polygon).any() or b.contains(a.polygon).any():
+            edges_cross = segments_cross_polygon(a.polygon, np.roll(a.polygon, -1, axis=0), b.polygon).any()
+            if edges_cross or a.contains(b.polygon).any() or b.contains(a.polygon).any():
                 near, far = (a, b) if a.depth_m > b.depth_m else (b, a)
                 notes.append(
                     f"parts {near.id!r} ({near.depth_m:+.3f} m) and {far.id!r} ({far.depth_m:+.3f} m) overlap: "
