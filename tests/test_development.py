@@ -139,3 +139,25 @@ def test_cli_develops_and_refuses_bad_control(tower, tmp_path):
     bad = invoke(cli, *args, "--surface", "cylinder", "--zero", "nope", "-o", tmp_path / "zero")
     assert_one_line_error(bad, "--zero 'nope'")
     assert not (tmp_path / "zero").exists()
+
+
+def test_two_photos_round_the_tower_develop_onto_one_frame(tmp_path):
+    """Photos from two sides, developed with the same zero line, put the targets they share at
+    the same developed metres: they montage without a scale step or a shift."""
+    scene = tower_scene(arc_deg=240.0)
+    found = {}
+    for name, offset in (("east", 35.0), ("west", -35.0)):
+        d = tmp_path / name
+        d.mkdir()
+        cam, R, C = tower_camera(scene, size=(1000, 750), f_px=900.0, azimuth_offset_deg=offset)
+        cv2.imwrite(str(d / "tower.png"), scene.render(cam, R, C, supersample=1))
+        (d / "cam.json").write_text(json.dumps(cam.to_dict()))
+        (d / "tower.csv").write_text(tower_points_csv(scene, cam, R, C, check_every=0, seed=len(name)))
+        report, out_dir = _develop(str(d), "cylinder")
+        ids, XY, truth = _found(out_dir, report, scene)
+        found[name] = dict(zip(ids, XY))
+        assert np.hypot(*(XY - truth).T).max() <= GSD + 0.004  # no alignment: the frame is the survey's
+    common = sorted(set(found["east"]) & set(found["west"]))
+    assert len(common) >= 4
+    gap = [np.hypot(*(found["east"][i] - found["west"][i])) for i in common]
+    assert max(gap) <= GSD + 0.004, dict(zip(common, np.round(gap, 4)))

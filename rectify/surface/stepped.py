@@ -61,6 +61,12 @@ class SteppedPart:
         }
 
 
+def _in_box(A: np.ndarray, B: np.ndarray, part: SteppedPart) -> np.ndarray:
+    """(N,) bool: the box of each segment A[i]-B[i] ((N, 2) metres) meets the part's box."""
+    lo, hi = part.polygon.min(axis=0), part.polygon.max(axis=0)
+    return ((np.maximum(A, B) >= lo) & (np.minimum(A, B) <= hi)).all(axis=1)
+
+
 class SteppedSurface:
     """The wall and its parts seen by a posed camera (module docstring).
 
@@ -90,7 +96,8 @@ class SteppedSurface:
         XY = np.asarray(XY, float).reshape(-1, 2)
         idx = np.full(len(XY), -1)
         for k, part in enumerate(self.parts):
-            idx[part.contains(XY)] = k
+            sel = np.flatnonzero(_in_box(XY, XY, part))  # the polygon test only inside its box
+            idx[sel[part.contains(XY[sel])]] = k
         return idx
 
     def depth(self, XY) -> np.ndarray:
@@ -139,6 +146,8 @@ class SteppedSurface:
             sel = np.flatnonzero(ok & (Z < part.depth_m))
             if sel.size:
                 end = self._track(XY[sel], Z[sel], np.full(sel.size, part.depth_m))
+                near = _in_box(XY[sel], end, part)
+                sel, end = sel[near], end[near]
                 ok[sel[segments_cross_polygon(XY[sel], end, part.polygon)]] = False
         for k, part in enumerate(self.parts):
             sel = np.flatnonzero(ok & (idx == k) & (part.depth_m < 0))

@@ -217,13 +217,21 @@ def tower_points_csv(
     seed: int = 0,
     ids=None,
 ) -> str:
-    """CSV text ``id,x_px,y_px,E,N,H,role`` of the targets ``ids`` (default all) seen by the
-    camera: true photo pixels (Brown model) and E, N, H plus Gaussian noise; every
-    ``check_every``-th point (from the second) is a check point."""
+    """CSV text ``id,x_px,y_px,E,N,H,role`` of the targets ``ids`` (default all) that face the
+    camera (within 80 deg): true photo pixels (Brown model) and E, N, H plus Gaussian noise;
+    every ``check_every``-th point (from the second) is a check point."""
     rng = np.random.default_rng(seed)
     enh = scene.target_enh()
     ids = list(enh) if ids is None else list(ids)
     P = np.array([enh[i] for i in ids])
+    # a surveyor marks only what the photo shows: targets facing the camera within 80 deg
+    w = P - np.array([*scene.centre, scene.base_h])
+    radial = np.column_stack([w[:, :2], np.zeros(len(w))])
+    normal = radial / np.linalg.norm(radial, axis=1)[:, None] - [0.0, 0.0, scene.slope]
+    view = np.asarray(C, float) - P
+    cos = np.einsum("ij,ij->i", normal, view) / (np.linalg.norm(normal, axis=1) * np.linalg.norm(view, axis=1))
+    keep = cos > math.cos(math.radians(80.0))
+    ids, P = [i for i, k in zip(ids, keep) if k], P[keep]
     Pc = (P - np.asarray(C, float)) @ np.asarray(R, float).T
     uu = np.column_stack([camera.fx * Pc[:, 0] / Pc[:, 2] + camera.cx, camera.fy * Pc[:, 1] / Pc[:, 2] + camera.cy])
     uv = camera.distort(uu) + rng.normal(0.0, noise_px, uu.shape)
