@@ -139,6 +139,18 @@ def test_cli_develops_and_refuses_bad_control(tower, tmp_path):
     bad = invoke(cli, *args, "--surface", "cylinder", "--zero", "nope", "-o", tmp_path / "zero")
     assert_one_line_error(bad, "--zero 'nope'")
     assert not (tmp_path / "zero").exists()
+    no_cam = [a for a in args if a not in ("--camera", os.path.join(tmp, "cam.json"))]
+    bad = invoke(cli, *no_cam, "--surface", "cone", "-o", tmp_path / "nocam")
+    assert_one_line_error(bad, "--surface cone", "--camera")
+    assert not (tmp_path / "nocam").exists()
+    line = tmp_path / "line.csv"
+    line.write_text(
+        "id,x_px,y_px,E,N,H\n" + "".join(f"L{i},{100 + 10 * i},{300 + i},500,797,{20 + i}\n" for i in range(6))
+    )
+    args[3] = str(line)
+    bad = invoke(cli, *args, "--surface", "cylinder", "-o", tmp_path / "line")
+    assert_one_line_error(bad, "lie on one line", "line.csv")
+    assert not (tmp_path / "line").exists()
 
 
 def test_two_photos_round_the_tower_develop_onto_one_frame(tmp_path):
