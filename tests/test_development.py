@@ -105,6 +105,8 @@ def test_round_tower_radius_targets_and_arc(tower):
         a, b = ids.index(f"T1{j}"), ids.index(f"T3{j}")
         true_len = truth[b, 0] - truth[a, 0]
         assert abs(np.hypot(*(found[b] - found[a])) / true_len - 1) < 0.002
+    html = open(os.path.join(out_dir, "tower.report.html"), encoding="utf-8").read()
+    assert '<section id="surface">' in html and "distance from the surface" in html
     # the GeoTIFF is in the developed frame, read back through the one reader
     back = read_report(os.path.join(out_dir, "tower.report.json"))
     assert back.section("surface")["radius_m"] == pytest.approx(s["radius_m"])

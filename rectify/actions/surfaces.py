@@ -31,6 +31,8 @@ from rectify.spatial.control3d import relief_for_solution, solution_pose
 from rectify.spatial.development import Development, solve_development
 from rectify.spatial.stepped import check_parts_extent, elements_on_parts, stepped_section, stepped_solution
 from rectify.writers.products import product_warnings, write_resampled
+from rectify.writers.report_relief import relief_html
+from rectify.writers.report_surface import surface_html
 
 __all__ = ["develop_image", "developed_grid", "developed_arc", "rectify_stepped"]
 
@@ -158,6 +160,7 @@ def develop_image(
         photo=photo.image,
         camera=dev.camera,
         gsd=gmap,
+        extra_sections=(surface_html(report["surface"]),),
     )
     return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
 
@@ -209,5 +212,6 @@ def rectify_stepped(
         photo=photo.image,
         camera=solution.camera,
         gsd=gmap,
+        extra_sections=(surface_html(section), relief_html(relief, elements)),
     )
     return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
