@@ -47,6 +47,7 @@ from rectify.batch.project import load_project
 from rectify.errors import RectifyError
 from rectify.formats import read_elements, read_points
 from rectify.formats.camera_files import read_camera
+from rectify.formats.geojson import read_planes_geojson
 from rectify.formats.lines_csv import read_distances, read_lines
 from rectify.formats.photo import read_header, read_photo
 
@@ -263,6 +264,24 @@ def test_geojson_reader(text):
     with tempfile.TemporaryDirectory() as tmp:
         path = write(tmp, "elements.geojson", text)
         survives(lambda: read_elements(path), path)
+
+
+@st.composite
+def planes_text(draw):
+    """geojson_text with a depth_m of any JSON value (or none) on each feature."""
+    doc = json.loads(draw(geojson_text()).replace("9" * 5000, '"HUGE"'))
+    for f in doc["features"]:
+        if draw(st.booleans()):
+            f["properties"]["depth_m"] = draw(st.one_of(st.floats(-60, 60), json_value))
+    return json.dumps(doc).replace('"HUGE"', "9" * 5000)
+
+
+@FUZZ
+@given(st.one_of(planes_text(), st.text(max_size=40)))
+def test_planes_reader(text):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write(tmp, "planes.geojson", text)
+        survives(lambda: read_planes_geojson(path), path)
 
 
 def _valid_shapefile(folder: Path) -> Path:

@@ -73,6 +73,7 @@ def test_parts_in_their_true_position_and_hidden_wall_is_nodata(relief):
     assert report["surface"]["type"] == "stepped" and len(report["surface"]["parts"]) == 6
     html = (d / "stepped" / "photo.report.html").read_text(encoding="utf-8")
     assert '<section id="surface">' in html and '<section id="relief">' in html
+    assert report["resection"]["used"] == "resection"  # the pose is the resected camera's
     w1 = next(p for p in report["control"] if p["id"] == "W1")
     assert np.allclose([w1["X"], w1["Y"]], scene.targets["W1"][:2] - ORIGIN, atol=1e-6)  # the frame
     assert report["verdict"] == "pass"  # balcony points inside their polygons are not off the plane
