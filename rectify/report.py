@@ -514,7 +514,7 @@ def developed_report(dev, settings, grid, raster, stem: str, gmap, image_size, i
         "homography": None,
         "n_control": len(by_role["control"]),
         "n_check": len(by_role["check"]),
-        "redundancy": res.redundancy,
+        "redundancy": dev.fit.redundancy,  # of the surface fit, whose sigma0 this is
         "sigma0_m": dev.fit.sigma0_m,
         **{role: [point_entry(r) for r in by_role[role]] for role in POINT_ROLES},
         **_accuracy(
