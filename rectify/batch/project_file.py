@@ -69,6 +69,8 @@ id = "south"                 # letters, digits, "_", "-", "."; names the output 
 # cloud = "3d/south.laz"     # ... or from a coloured point cloud (E, N, H points needed)
 # plane = ["W1", "W3", "W6"] # points in E, N, H: the control points that define the wall plane
 # spec = "din18710-OGL3"     # this facade's survey specification (overrides [project] spec)
+# planes = "south.planes.geojson"  # a stepped wall: parts with depth_m in front of it (one photo)
+# surface = "cylinder"       # a round tower (or "cone"), developed from points in E, N, H (one photo)
 
 [[facade.photo]]             # one photo: a single-photo facade; several: a mosaic
 image = "photos/south_1.jpg"
@@ -117,6 +119,11 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `cloud` | string (path) | none | coloured point cloud (LAS, LAZ, E57, PLY): also writes `<id>.ortho.*` |
 | | `plane` | list of strings | robust fit | points in E, N, H: ids of 3 or more control points on the wall that define the facade plane (default: a robust fit to the control points) |
 | | `spec` | string | `[project] spec` | this facade's survey specification (checked against `[project] scale`) |
+| | `planes` | string (path) | none | a stepped wall: GeoJSON polygons in facade metres with `depth_m` (parts in front of the wall, or set back); one photo |
+| | `surface` | string | `"plane"` | `cylinder` or `cone`: a curved wall fitted to the control points in E, N, H and developed; one photo |
+| | `axis` | string | `"auto"` | with `surface`: `auto`, `vertical` or `free` |
+| | `zero` | string or number | azimuth 0 | with `surface`: the development's zero line, a control point id or an azimuth in degrees |
+| | `max_incidence` | number | 75 | with `surface`: developed where the view meets the wall within this angle of its normal (degrees) |
 | `[[facade.photo]]` | `image` | string (path) | required | the photo |
 | | `points` | string (path) | required (or `coords`) | control/check points (CSV or QGIS `.points`) |
 | | `coords` | string (path) | none | instead of `points`: target coordinates, measured on the photo (`rectify targets`) |

@@ -10,6 +10,7 @@ import click
 from rectify.actions.image import rectify_image
 from rectify.actions.inputs import GeometricInputs, load_inputs, read_geometric_inputs
 from rectify.actions.solve import raster_solve_settings
+from rectify.cli.image_surface import develop_command, stepped_command, surface_lines
 from rectify.cli.options import (
     auto_targets_from,
     common_solve_options,
@@ -22,6 +23,7 @@ from rectify.cli.options import (
     plane_points_option,
     points_frame_option,
     points_option,
+    surface_options,
     target_options,
 )
 from rectify.cli.output import print_solution, progress_bar
@@ -196,6 +198,7 @@ def geometric_inputs(
 )
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
 @plane_points_option
+@surface_options
 @target_options
 @common_solve_options
 def command(photo, out_dir, strict, **params):
@@ -210,6 +213,16 @@ def command(photo, out_dir, strict, **params):
     lines (--lines with --distance or --rectangle) or from measured distances
     (--distances with --pixels).
     """
+    if params["surface_kind"] != "plane" or params["planes_path"]:  # its own path (rectify.cli.image_surface)
+        run = develop_command if params["surface_kind"] != "plane" else stepped_command
+        report = run(photo, out_dir, raster_settings(**params), params)
+        print_solution(report)
+        for line in surface_lines(report):
+            click.echo(line)
+        print_raster(report, out_dir)
+        if strict and report["verdict"] == "fail":
+            sys.exit(1)
+        return
     points_path = params["points_path"]
     geometric = params["lines_path"] or params["distances_path"]
     auto = auto_targets_from(
