@@ -86,7 +86,8 @@ def located_entry(p: LocatedPoint) -> dict:
 
 
 # ---------------------------------------------------------------------------- one photo
-def _camera_section(cam) -> dict:
+def camera_section(cam) -> dict:
+    """The ``camera`` section of a report: name, calibrated, the Brown model, a note."""
     return {
         "name": cam.name,
         "calibrated": cam.calibrated,
@@ -172,7 +173,7 @@ def solve_report(solution: Solution, relief: dict | None = None) -> dict:
         "created": _now(),
         "points_file": sol.points.source,
         "frame": "raw",
-        "camera": _camera_section(sol.camera),
+        "camera": camera_section(sol.camera),
         "image": {"width": sol.image_size[0], "height": sol.image_size[1], **image},
         "homography": sol.transform.as_list(),
         "homography_note": "maps undistorted photo pixels (u right, v down, centre of the top-left "

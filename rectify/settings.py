@@ -524,3 +524,34 @@ def _plane_mode(mode, plane: str | None, from_points: bool, fit: bool) -> PlaneM
     if len(asked) != 1 or (asked == {PlaneMode.PLANE} and not plane):
         raise SettingsError("give exactly one of --plane P1,P2,P3, --plane-from-points or --plane-fit")
     return asked.pop()
+
+
+@dataclass(frozen=True)
+class RegisterSettings:
+    """How a later photo is registered to a plan and compared with it (``rectify register``,
+    ``rectify change``).
+
+    alpha : overall significance of the ties' blunder test (Bonferroni over the ties)
+    min_area_m2 : smallest change region kept, square metres (None: 64 plan pixels)
+    k_mad : the change threshold in robust standard deviations (1.4826 MAD) of the difference
+        above its median
+    """
+
+    alpha: float = 0.001
+    min_area_m2: float | None = None
+    k_mad: float = 6.0
+
+    def __post_init__(self):
+        alpha = _as_number(self.alpha, "--alpha")
+        if not 0.0 < alpha < 1.0:
+            raise SettingsError(f"--alpha {self.alpha!r}: must be between 0 and 1 (e.g. 0.001)")
+        k = _as_number(self.k_mad, "--k-mad")
+        if not (math.isfinite(k) and k > 0):
+            raise SettingsError(f"--k-mad {self.k_mad!r}: must be a positive number")
+        object.__setattr__(self, "alpha", alpha)
+        object.__setattr__(self, "k_mad", k)
+        if self.min_area_m2 is not None:
+            a = _as_number(self.min_area_m2, "--min-area")
+            if not (math.isfinite(a) and a >= 0):
+                raise SettingsError(f"--min-area {self.min_area_m2!r}: must be an area >= 0 in square metres")
+            object.__setattr__(self, "min_area_m2", a)

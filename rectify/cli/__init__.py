@@ -34,6 +34,8 @@ COMMANDS = {
     "lines": "Propose horizontal and vertical facade lines from detected line segments.",
     "ortho": "True orthophoto of a facade from a mesh (+ photo) or a coloured point cloud.",
     "targets": "Find and measure the targets of a photo (coded markers, or from 4 seeds).",
+    "register": "Register a later photo to an earlier photo-plane and map what changed.",
+    "change": "Map what changed between two rectified outputs on the same frame.",
 }
 
 

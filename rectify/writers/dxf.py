@@ -346,6 +346,7 @@ def build_facade_dxf(
     residual_exaggeration: float | None = None,
     dxfversion: str = "R2010",
     facade: str | None = None,
+    underlays=(),
 ):
     """The drawing of :func:`write_facade_dxf` as an ezdxf document (not saved)."""
     import ezdxf  # heavy (about 0.3 s to import): only when a drawing is made
@@ -391,6 +392,9 @@ def build_facade_dxf(
         _add_image(sheet, grid, image_path, dxf_path, absolute_image_path, units)
     else:
         note = "No image underlay (no PNG or JPEG of the raster was given)"
+    for path, layer in underlays:  # more rasters on the same grid (a plan and its later state), one layer each
+        sheet.doc.layers.add(layer, color=_LAYER_COLOURS[LAYER_IMAGE])
+        _add_image(sheet, grid, path, dxf_path, absolute_image_path, units, layer=layer)
     shown = shown_points(points)
     _draw_points(sheet, shown.points, k)
     bounds = _draw_frame(sheet, report, grid, facade, k, note, cap_note(shown))
@@ -405,7 +409,9 @@ def build_facade_dxf(
     return doc
 
 
-def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bool, units: str) -> None:
+def _add_image(
+    sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bool, units: str, layer: str = LAYER_IMAGE
+) -> None:
     from ezdxf.math import Vec3  # ezdxf: imported on demand, see build_facade_dxf
 
     image_path = os.fspath(image_path)
@@ -439,7 +445,7 @@ def _add_image(sheet: _Sheet, grid, image_path: str, dxf_path: str, absolute: bo
         image_def,
         insert=sheet.p(x0, y0),
         size_in_units=(grid.width * g, grid.height * g),
-        dxfattribs={"layer": LAYER_IMAGE},
+        dxfattribs={"layer": layer},
     )
     # add_image derives the pixel vectors by division and a rotation (cos 90 deg != 0):
     # state them exactly, so the image lands on the GeoTIFF grid to the last bit.
@@ -460,6 +466,7 @@ def write_facade_dxf(
     residual_exaggeration: float | None = None,
     dxfversion: str = "R2010",
     facade: str | None = None,
+    underlays=(),
 ) -> str:
     """Write the DXF photo-plane drawing of one rectified facade; return ``path``.
 
@@ -474,6 +481,8 @@ def write_facade_dxf(
     residual_exaggeration : k for the residual vectors (None: automatic).
     dxfversion : "R2010" (default), "R2013" or "R2018".
     facade : name in the title block (default: the DXF's file stem).
+    underlays : (image path, layer name) pairs: more images of rasters on ``grid``, each on
+        its own layer (the plan under a registered photo).
 
     The drawing is audited before it is written; any audit error is a bug and raises
     OutputError. Written under a temporary name and renamed.
@@ -490,6 +499,7 @@ def write_facade_dxf(
         residual_exaggeration=residual_exaggeration,
         dxfversion=dxfversion,
         facade=facade,
+        underlays=underlays,
     )
     auditor = doc.audit()
     if auditor.has_errors:

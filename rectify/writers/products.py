@@ -289,7 +289,7 @@ def _write_drawing(path, report: dict, grid, image_path, **kwargs) -> str:
 
 
 def _start_drawing(
-    writers: _Writers, path, stem: str, grid, report: dict, raster: RasterSettings, elements, after
+    writers: _Writers, path, stem: str, grid, report: dict, raster: RasterSettings, elements, after, underlays=()
 ) -> list[str]:
     """File names: the DXF, written in a thread once the writers ``after`` (the GeoTIFF
     and the view it shows) are complete, and the elements' GeoJSON and Shapefile,
@@ -307,6 +307,7 @@ def _start_drawing(
             units=raster.dxf_units,
             absolute_image_path=raster.dxf_absolute_image_path,
             facade=stem,
+            underlays=tuple(underlays),
             after=after,
         )
         files.append(f"{stem}.dxf")
@@ -359,6 +360,7 @@ def write_products(
     running=(),
     labels: GeoTiffLabels | None = None,
     floats: Sequence[FloatRaster] = (),
+    underlays=(),
 ) -> list[str]:
     """Write the rectified raster and its reports; return the file names listed in the
     written report (``report["raster"]["files"]`` first, then those written here).
@@ -374,7 +376,8 @@ def write_products(
     GeoTIFF's writer already under way (:func:`write_resampled`), or None to start one;
     ``running``: other writers already under way, waited for as these. ``labels``
     (:class:`GeoTiffLabels`): the GeoTIFFs' tags and CRS name when not the report's, and
-    a world file; ``floats``: :class:`FloatRaster` files named after the GeoTIFF.
+    a world file; ``floats``: :class:`FloatRaster` files named after the GeoTIFF;
+    ``underlays``: (image path, layer) of more images on ``grid`` for the DXF, already written.
     Every file is written under a temporary name and renamed. ``report`` is not changed:
     the written one is :func:`rectify.report.with_products` of it, the files and
     :func:`product_warnings`.
@@ -390,7 +393,9 @@ def write_products(
         files, geotiff, views = _start_rasters(
             writers, path, stem, data, valid, grid, warned, raster, geotiff, labels, floats
         )
-        files += _start_drawing(writers, path, stem, grid, warned, raster, elements, after=(geotiff, views))
+        files += _start_drawing(
+            writers, path, stem, grid, warned, raster, elements, after=(geotiff, views), underlays=underlays
+        )
         files += _write_sheet(path, stem, warned, data, valid, grid, raster, elements, gsd)
         final = with_products(warned, files + [f"{stem}.report.json", f"{stem}.report.html"])
         write_report_json(path(".report.json"), final)

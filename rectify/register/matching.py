@@ -1,0 +1,66 @@
+"""Tie points between a new photo and a plan's raster, by the block's matcher
+(:mod:`rectify.block.ties`: SIFT on a reduced decode, ratio test and cross-check, MAGSAC with
+a second hypothesis for a shift by a repeated element, bucketing, NCC refinement at full
+resolution).
+
+The plan's raster is the second "photo": a camera without distortion whose undistorted
+pixels are its own, and a pixel (col, row) of it is the facade point at the centre of that
+pixel of the plan's grid. The new photo is matched to it once unguided; each hypothesis of
+that match (the first and, for a repeated facade, the second) is then matched again guided
+by its own homography, and the one more ties confirm at full resolution is kept.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rectify.block.ties import bucket, detect, pair_model, refine
+from rectify.camera import BrownCamera
+from rectify.register.fit import Ties
+from rectify.register.plan import Plan
+
+__all__ = ["find_ties", "GUIDED_RADIUS_PX"]
+
+#: Radius of the guided matching around a hypothesis' prediction, plan pixels.
+GUIDED_RADIUS_PX = 12.0
+
+
+def _plan_xy(plan: Plan, colrow: np.ndarray) -> np.ndarray:
+    t = plan.grid.transform
+    return np.column_stack([t.c + t.a * (colrow[:, 0] + 0.5), t.f + t.e * (colrow[:, 1] + 0.5)])
+
+
+def _confirmed(model, fn, fp, camera: BrownCamera, plan_camera: BrownCamera, size):
+    """(raw new px (K, 2), plan col/row (K, 2), matches) of a hypothesis after guided
+    matching, bucketing and the full-resolution refinement."""
+    guided = pair_model(0, 1, fn, fp, predicted=model.H, radius_px=GUIDED_RADIUS_PX) or model
+    kept = bucket(guided, fn, size)
+    xa = fn.xy[kept.ia]
+    xb, ok, _ = refine(fn, fp, camera, plan_camera, guided.H, xa, search=2.0 + 2.0 * fn.reduced_by)
+    return xa[ok], xb[ok], guided.n_matches
+
+
+def find_ties(image: np.ndarray, camera: BrownCamera, plan: Plan, mask: np.ndarray | None = None) -> Ties:
+    """The :class:`Ties` of the new photo ``image`` (raw frame; its fitted ``camera``) with
+    ``plan``; ``mask`` (H, W) bool of the photo, True where ties may be. No ties (an empty
+    set) when the matcher finds no pair model: the caller refuses the photo."""
+    plan_camera = BrownCamera.uncalibrated(plan.grid.width, plan.grid.height)
+    fn = detect(image, camera, mask)
+    fp = detect(plan.image, plan_camera, plan.valid)
+    model = pair_model(0, 1, fn, fp)
+    empty = Ties(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)), (), 0, "sift")
+    if model is None:
+        return empty
+    size = (image.shape[1], image.shape[0])
+    best = None
+    for hyp in (model, model.alternative):
+        if hyp is None:
+            continue
+        found = _confirmed(hyp, fn, fp, camera, plan_camera, size)
+        if best is None or len(found[0]) > len(best[0]):
+            best = found
+    assert best is not None
+    xa, xb, n_matches = best
+    if not len(xa):
+        return empty
+    return Ties(xa, camera.undistort(xa), _plan_xy(plan, xb), (), n_matches, "sift")
