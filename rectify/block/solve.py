@@ -1,0 +1,173 @@
+"""A block from its photos to its adjustment: features, pairs, the first estimate, guided ties,
+tracks refined at full resolution, and the one least-squares adjustment.
+
+:func:`solve_block` runs the steps of :mod:`rectify.block.ties`, :mod:`rectify.block.overlap`
+and :mod:`rectify.block.adjust` in order and returns a :class:`BlockSolution`; its refusals
+(the datum, a photo without a path of ties to the control, duplicate photos) are
+:class:`rectify.errors.PointsError` naming the photos and what to do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rectify.block import ties as tp
+from rectify.block.adjust import BlockFit, adjust_block, locate_points, observations
+from rectify.block.overlap import (
+    MIN_CONTROL,
+    MIN_OVERLAP,
+    Estimate,
+    datum_error,
+    first_estimate,
+    group_control,
+    overlap_share,
+    predicted_pair,
+    shift_rejection,
+)
+from rectify.block.photos import BlockPhoto
+from rectify.errors import PointsError
+
+#: Photos at most this many places apart in the given order are matched before the first
+#: estimate when the block has more than :data:`ALL_PAIRS_UP_TO` photos (all pairs otherwise).
+NEIGHBOURS = 3
+ALL_PAIRS_UP_TO = 10
+#: Radius of the guided matching around the predicted position, pixels at full resolution
+#: (a fraction of a window bay at any usable GSD; scaled by the reduced decode).
+GUIDE_RADIUS_PX = 30.0
+
+
+@dataclass(frozen=True, eq=False)
+class BlockSolution:
+    """photos; fit : the adjustment; estimate : the first estimate; pairs : the guided,
+    bucketed pair models the ties came from; tracks : per tie (obs.point_ids "t<k>") the
+    photo -> raw pixel (2,) of each observation; rejected : pairs rejected with why;
+    checks : id -> {"XY", "cov", "photos"} of the check points located by the block."""
+
+    photos: list[BlockPhoto]
+    fit: BlockFit
+    estimate: Estimate
+    pairs: list[tp.PairModel]
+    tracks: list[dict]
+    rejected: list[dict] = field(default_factory=list)
+    checks: dict = field(default_factory=dict)
+    reduced_by: list[float] = field(default_factory=list)
+
+
+def check_block(photos: list[BlockPhoto]) -> None:
+    """The block-wide refusals before any matching: the datum, duplicate photos."""
+    seen: dict = {}
+    for p in photos:
+        if p.name in seen:
+            raise PointsError(f"photo {p.name} is given twice; give each photo of the block once")
+        seen[p.name] = True
+    control = group_control(photos, list(range(len(photos))))
+    if len(control) < MIN_CONTROL:
+        raise datum_error(photos, list(range(len(photos))), len(control))
+
+
+def _candidate_pairs(n: int) -> list[tuple[int, int]]:
+    return [(a, b) for a in range(n) for b in range(a + 1, n) if n <= ALL_PAIRS_UP_TO or b - a <= NEIGHBOURS]
+
+
+def _guided_pairs(photos, feats, est: Estimate) -> list[tp.PairModel]:
+    out = []
+    for a in range(len(photos)):
+        for b in range(a + 1, len(photos)):
+            t = est.transforms
+            if max(overlap_share(photos, t, a, b), overlap_share(photos, t, b, a)) < MIN_OVERLAP:
+                continue
+            radius = GUIDE_RADIUS_PX * max(feats[a].reduced_by, feats[b].reduced_by)
+            m = tp.pair_model(a, b, feats[a], feats[b], predicted_pair(t, a, b), radius)
+            if m is not None:
+                out.append(tp.bucket(m, feats[a], photos[a].size))
+    return out
+
+
+def _refined_tracks(photos, feats, pairs: list[tp.PairModel]) -> list[dict]:
+    """Per track photo -> raw pixel, the non-anchor observations refined against the anchor."""
+    H = {(m.a, m.b): m.H for m in pairs}
+    H.update({(m.b, m.a): np.linalg.inv(m.H) for m in pairs})
+    out = []
+    tracks = tp.tracks(pairs)
+    by_pair: dict = {}
+    for t, track in enumerate(tracks):
+        anchor = min(track)
+        for q in track:
+            if q != anchor and (anchor, q) in H:
+                by_pair.setdefault((anchor, q), []).append(t)
+    refined: dict = {}
+    for (a, q), ts in by_pair.items():
+        xa = feats[a].xy[[tracks[t][a] for t in ts]]
+        search = 2.0 * max(feats[a].reduced_by, feats[q].reduced_by) + 2.0
+        xq, ok, _ = tp.refine(feats[a], feats[q], photos[a].camera, photos[q].camera, H[(a, q)], xa, search)
+        for t, x, good in zip(ts, xq, ok):
+            if good:
+                refined[(t, q)] = x
+    for t, track in enumerate(tracks):
+        anchor = min(track)
+        obs = {anchor: feats[anchor].xy[track[anchor]]}
+        obs.update({q: refined[(t, q)] for q in track if (t, q) in refined})
+        if len(obs) >= 2:
+            out.append(obs)
+    return out
+
+
+def solve_block(photos: list[BlockPhoto], images: list[np.ndarray], masks=None, alpha: float = 0.001) -> BlockSolution:
+    """Ties, first estimate and adjustment of a block (module docstring).
+
+    images : the decoded photos (raw frame, full resolution), one per photo; masks : None or
+    per photo None / an (H, W) array nonzero where ties may be.
+    """
+    check_block(photos)
+    masks = masks or [None] * len(photos)
+    feats = [tp.detect(img, p.camera, m) for img, p, m in zip(images, photos, masks)]
+    models = [m for a, b in _candidate_pairs(len(photos)) if (m := tp.pair_model(a, b, feats[a], feats[b])) is not None]
+    est = first_estimate(photos, models)
+    for g in est.groups:
+        if est.transforms[g[0]] is None:
+            raise datum_error(photos, g, len(group_control(photos, g)))
+    known = {(r["photos"][0], r["photos"][1]) for r in est.rejected}
+    rejected = list(est.rejected)
+    for m in models:
+        if (photos[m.a].name, photos[m.b].name) not in known:
+            r = shift_rejection(photos, m, est.transforms)
+            if r:
+                rejected.append(r)
+    pairs = _guided_pairs(photos, feats, est)
+    tracks = _refined_tracks(photos, feats, pairs)
+    obs_tracks = [
+        [(j, photos[j].camera.undistort(np.asarray(x, float)[None])[0]) for j, x in t.items()] for t in tracks
+    ]
+    obs = observations(photos, obs_tracks)
+    _check_connected(photos, obs)
+    fit = adjust_block(photos, obs, est.transforms, alpha)
+    checks = _located_checks(fit, photos)
+    return BlockSolution(photos, fit, est, pairs, tracks, rejected, checks, [f.reduced_by for f in feats])
+
+
+def _check_connected(photos, obs) -> None:
+    """Refuse a photo that has neither ties nor 4 control points of its own after matching."""
+    for j, p in enumerate(photos):
+        ties = int(np.count_nonzero((obs.photo == j) & (obs.kind == "tie")))
+        if ties < 4 and len(p.control) < MIN_CONTROL:
+            raise PointsError(
+                f"photo {p.name}: {ties} tie points with the other photos survived matching and it holds "
+                f"{len(p.control)} control point(s); it has no path of ties to the control: take photos "
+                f"with more overlap (60 % is safe) or measure {MIN_CONTROL - len(p.control)} more control "
+                "point(s) in it"
+            )
+
+
+def _located_checks(fit: BlockFit, photos: list[BlockPhoto]) -> dict:
+    sightings: dict = {}
+    for j, p in enumerate(photos):
+        for c, u in zip(p.check, p.check_uu):
+            sightings.setdefault(c.id, []).append((j, u, 0.5 if c.sigma_px is None else c.sigma_px))
+    located = locate_points(fit, sightings)
+    truth = {c.id: (c.X, c.Y) for p in photos for c in p.check}
+    return {
+        pid: {"XY": xy, "cov": cov, "photos": [photos[j].name for j, _, _ in sightings[pid]], "surveyed": truth[pid]}
+        for pid, (xy, cov) in located.items()
+    }
