@@ -30,6 +30,7 @@ from rectify.formats.photo import points_to_raw
 from rectify.grid import OutputGrid
 from rectify.register.change import ChangeResult, detect_changes
 from rectify.register.fit import Registration, Ties, check_points, fit_registration
+from rectify.register.matching import find_ties
 from rectify.register.plan import Plan, read_plan
 from rectify.register.report import change_report, registration_report
 from rectify.resample.resampler import Resampler
@@ -145,11 +146,7 @@ def register_photo(
     w, h = inputs.image_size
     cam = (inputs.camera or BrownCamera.uncalibrated(w, h)).fit_to_image(w, h, photo=str(photo_path))
     mask_img = None if mask is None else _read_mask(mask, (w, h))
-    if ties is None:
-        from rectify.register.matching import find_ties
-
-        ties = find_ties
-    found = ties(inputs.photo.image, cam, plan, mask_img)
+    found = (ties or find_ties)(inputs.photo.image, cam, plan, mask_img)
     what = f"{photo_path}"
     reg = fit_registration(found, plan.grid, alpha=settings.alpha, photo_size=(w, h), camera=cam, what=what)
     data, valid = _resample(inputs.photo.image, cam, reg, plan.grid)

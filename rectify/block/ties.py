@@ -239,8 +239,8 @@ def pair_model(
     return PairModel(a, b, H, ia[inl], ib[inl], pa[inl], pb[inl], d[inl], len(ia), alt, guided=predicted is not None)
 
 
-def bucket(model: PairModel, fa: Features, size: tuple[int, int]) -> PairModel:
-    """The model with at most :data:`PER_CELL` inliers per :data:`BUCKETS` cell of photo a
+def bucket(model: PairModel, fa: Features, size: tuple[int, int], per_cell: int = PER_CELL) -> PairModel:
+    """The model with at most ``per_cell`` inliers per :data:`BUCKETS` cell of photo a
     (``size`` its (width, height)), the smallest descriptor distance first."""
     w, h = size
     cx = np.clip((fa.xy[model.ia, 0] / w * BUCKETS[0]).astype(int), 0, BUCKETS[0] - 1)
@@ -252,7 +252,7 @@ def bucket(model: PairModel, fa: Features, size: tuple[int, int]) -> PairModel:
     start = np.r_[0, np.flatnonzero(sc[1:] != sc[:-1]) + 1]
     run = np.repeat(start, np.diff(np.r_[start, len(sc)]))
     rank[order] = np.arange(len(order)) - run
-    k = np.flatnonzero(rank < PER_CELL)
+    k = np.flatnonzero(rank < per_cell)
     m = model
     return PairModel(m.a, m.b, m.H, m.ia[k], m.ib[k], m.ua[k], m.ub[k], m.score[k], m.n_matches, None, m.guided)
 

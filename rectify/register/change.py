@@ -6,13 +6,16 @@
    squares on the pixels both rasters see, with the pixels that do not fit (the changes)
    trimmed away and the fit repeated: a darker or unevenly lit day is not a change.
 2. **A difference robust to small misregistration** (:func:`difference`): both rasters
-   smoothed a little (Gaussian, :data:`BLUR_PX`), then at every pixel the colour distance to
-   the *nearest-matching* pixel of the other raster within +-:data:`SHIFT_PX` pixels, taken
-   both ways and the smaller kept: an edge shifted by a pixel (a registration error, a
-   different viewpoint's blur) finds its match, a change finds none.
+   smoothed a little (Gaussian, :data:`BLUR_PX`), then at every pixel how far its colour lies
+   outside the range of the other raster's colours within +-:data:`SHIFT_PX` pixels, band by
+   band, taken both ways and the smaller kept: an edge shifted by up to a pixel (a
+   registration error, a different viewpoint's blur) stays inside its neighbours' range, a
+   change does not.
 3. **A threshold from the data**: median + :data:`K_MAD` x 1.4826 x MAD of the difference on
-   the common area, where most of the facade is stable, never below :data:`MIN_LEVEL`
-   grey levels (two identical rasters have a MAD of zero).
+   the common area (most of the facade is stable, so this is the noise of one raster against
+   the other: the viewpoints' different blur and grain, the registration's residual), never
+   below :data:`MIN_LEVEL` levels (clean rasters of one facade differ by almost nothing, and
+   two identical ones have a MAD of zero).
 4. **Regions**: an opening (3 x 3) removes speckle, a closing joins the strokes of one
    change, regions smaller than the minimum area are dropped, and each region's outline
    (``cv2.findContours``) becomes a change polygon in facade metres with its area and mean
@@ -37,7 +40,7 @@ SHIFT_PX = 1
 #: The threshold in robust standard deviations (1.4826 MAD) above the median difference.
 K_MAD = 6.0
 #: The threshold never drops below this colour distance (0-255 levels).
-MIN_LEVEL = 12.0
+MIN_LEVEL = 10.0
 #: Default minimum area of a change region, plan pixels.
 MIN_AREA_PX = 64
 #: Pixels sampled for the radiometric fit (at most).
@@ -55,8 +58,10 @@ class ChangeResult:
     the level a change exceeds; common : (H, W) bool, where both rasters see the facade;
     normalised : (H, W, 3) uint8, the later raster normalised to the plan's radiometry;
     gain : (3, 7) per band the gain surface coefficients and the offset; polygons : one dict
-    per change {id, area_m2, mean_difference, mean_luminance_change, coords (K, 2) metres};
-    min_area_m2 : the minimum area used; median, mad : the difference's statistics.
+    per change {id, area_m2, mean_difference, mean_luminance_change, centroid (X, Y) of its
+    pixels, coords (K, 2) metres};
+    min_area_m2 : the minimum area used; median, mad : the difference's statistics on the
+    common area that the threshold comes from.
     """
 
     mask: np.ndarray
@@ -116,18 +121,14 @@ def normalise(new: np.ndarray, plan: np.ndarray, common: np.ndarray, rounds: int
     return out, coef
 
 
-def _nearest_distance(a: np.ndarray, b: np.ndarray, shift: int) -> np.ndarray:
-    """(H, W) min over shifts s in [-shift, shift]^2 of |a(x) - b(x + s)| (colour distance)."""
-    best = None
-    h, w = a.shape[:2]
-    pad = cv2.copyMakeBorder(b, shift, shift, shift, shift, cv2.BORDER_REPLICATE)
-    for dy in range(-shift, shift + 1):
-        for dx in range(-shift, shift + 1):
-            bs = pad[shift + dy : shift + dy + h, shift + dx : shift + dx + w]
-            d = np.sqrt(((a - bs) ** 2).sum(axis=2))
-            best = d if best is None else np.minimum(best, d)
-    assert best is not None
-    return best
+def _outside_range(a: np.ndarray, b: np.ndarray, shift: int) -> np.ndarray:
+    """(H, W) colour distance of a(x) from the range [min, max] of b over the (2 shift + 1)^2
+    pixels around x, band by band: 0 where a's value lies between b's neighbours' values, as
+    it does for b shifted by up to ``shift`` pixels, sub-pixel shifts and blur included."""
+    k = np.ones((2 * shift + 1, 2 * shift + 1), np.uint8)
+    lo, hi = cv2.erode(b, k), cv2.dilate(b, k)
+    excess = np.maximum(lo - a, 0.0) + np.maximum(a - hi, 0.0)
+    return np.sqrt((excess * excess).sum(axis=2))
 
 
 def difference(plan: np.ndarray, new: np.ndarray, shift: int = SHIFT_PX, blur: float = BLUR_PX) -> np.ndarray:
@@ -135,7 +136,7 @@ def difference(plan: np.ndarray, new: np.ndarray, shift: int = SHIFT_PX, blur: f
     rasters (module docstring), smoothed over about 2 pixels."""
     a = cv2.GaussianBlur(plan.astype(np.float32), (0, 0), blur)
     b = cv2.GaussianBlur(new.astype(np.float32), (0, 0), blur)
-    d = np.minimum(_nearest_distance(a, b, shift), _nearest_distance(b, a, shift))
+    d = np.minimum(_outside_range(a, b, shift), _outside_range(b, a, shift))
     return cv2.GaussianBlur(d, (0, 0), 1.0)
 
 
@@ -150,6 +151,11 @@ def _regions(flag: np.ndarray, min_px: int) -> np.ndarray:
     lut = np.zeros(n, np.int32)
     lut[keep] = np.arange(1, keep.sum() + 1)
     return lut[labels]
+
+
+def _centre(region: np.ndarray, t) -> tuple[float, float]:
+    rows, cols = np.nonzero(region)
+    return float(t.c + t.a * (cols.mean() + 0.5)), float(t.f + t.e * (rows.mean() + 0.5))
 
 
 def _polygons(labels: np.ndarray, diff: np.ndarray, lum: np.ndarray, grid: OutputGrid) -> list[dict]:
@@ -169,6 +175,7 @@ def _polygons(labels: np.ndarray, diff: np.ndarray, lum: np.ndarray, grid: Outpu
                 "area_m2": float(region.sum()) * grid.gsd**2,
                 "mean_difference": float(np.nanmean(diff[region])),
                 "mean_luminance_change": float(np.nanmean(lum[region])),
+                "centroid": _centre(region, t),
                 "coords": XY,
             }
         )

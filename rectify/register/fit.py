@@ -122,7 +122,8 @@ class Registration:
     transform : undistorted new-photo pixels -> plan facade metres; adjustment : the
     :class:`rectify.quality.Adjustment` of the stable ties; ties : all ties; stable : (N,) bool,
     the ties of the final fit; gross : (N,) bool, removed by MAGSAC; snooped : ids removed by
-    data snooping, in order; sigma : :class:`SigmaMap`; gsd : the plan's GSD, metres.
+    data snooping, in order; sigma : :class:`SigmaMap`; gsd : the plan's GSD, metres;
+    duplicate : (N,) bool, a tie at the position of an earlier one (not used, not a candidate).
     """
 
     transform: ProjectiveTransform
@@ -133,6 +134,7 @@ class Registration:
     snooped: tuple[str, ...]
     sigma: SigmaMap
     gsd: float
+    duplicate: np.ndarray
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     @property
@@ -148,7 +150,7 @@ class Registration:
     @property
     def candidates(self) -> np.ndarray:
         """Indices of the ties the fit rejected (candidates for change)."""
-        return np.flatnonzero(~self.stable)
+        return np.flatnonzero(~self.stable & ~self.duplicate)
 
 
 def _unique(ties: Ties) -> np.ndarray:
@@ -243,7 +245,7 @@ def fit_registration(
     _check_statistics(adj, stable, ties, grid, overlap_m2, what)
     t = adj.transform
     sig = sigma_map(t, grid, photo_size=photo_size, camera=camera)
-    return Registration(t, adj, ties, stable, gross, tuple(snooped), sig, gsd, tuple(adj.notes))
+    return Registration(t, adj, ties, stable, gross, tuple(snooped), sig, gsd, ~_unique(ties), tuple(adj.notes))
 
 
 def _check_statistics(adj: Adjustment, stable, ties: Ties, grid: OutputGrid, overlap_m2, what: str) -> None:

@@ -23,6 +23,9 @@ __all__ = ["find_ties", "GUIDED_RADIUS_PX"]
 
 #: Radius of the guided matching around a hypothesis' prediction, plan pixels.
 GUIDED_RADIUS_PX = 12.0
+#: Ties kept per bucket: one plane between two images takes denser ties than a block's pairs
+#: (the transform's precision at the corners of the plan grows with them).
+PER_CELL = 16
 
 
 def _plan_xy(plan: Plan, colrow: np.ndarray) -> np.ndarray:
@@ -34,7 +37,7 @@ def _confirmed(model, fn, fp, camera: BrownCamera, plan_camera: BrownCamera, siz
     """(raw new px (K, 2), plan col/row (K, 2), matches) of a hypothesis after guided
     matching, bucketing and the full-resolution refinement."""
     guided = pair_model(0, 1, fn, fp, predicted=model.H, radius_px=GUIDED_RADIUS_PX) or model
-    kept = bucket(guided, fn, size)
+    kept = bucket(guided, fn, size, per_cell=PER_CELL)
     xa = fn.xy[kept.ia]
     xb, ok, _ = refine(fn, fp, camera, plan_camera, guided.H, xa, search=2.0 + 2.0 * fn.reduced_by)
     return xa[ok], xb[ok], guided.n_matches
@@ -61,6 +64,9 @@ def find_ties(image: np.ndarray, camera: BrownCamera, plan: Plan, mask: np.ndarr
             best = found
     assert best is not None
     xa, xb, n_matches = best
+    # SIFT gives one keypoint per orientation at a location: keep one tie per new-photo pixel
+    _, first = np.unique(np.round(xa * 100.0).astype(np.int64), axis=0, return_index=True)
+    xa, xb = xa[np.sort(first)], xb[np.sort(first)]
     if not len(xa):
         return empty
     return Ties(xa, camera.undistort(xa), _plan_xy(plan, xb), (), n_matches, "sift")

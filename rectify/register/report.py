@@ -59,6 +59,7 @@ def registration_section(plan: Plan, reg: Registration, *, overlap: dict, check:
             "stable": stable,
             "rejected_gross": int(reg.gross.sum()),
             "rejected_snooping": len(reg.snooped),
+            "duplicates": int(reg.duplicate.sum()),
             "matches": int(reg.ties.n_matches),
             "source": reg.ties.source,
             "min_needed": MIN_TIES,
@@ -89,7 +90,7 @@ def change_section(result: ChangeResult, grid: OutputGrid) -> dict:
         "threshold": result.threshold,
         "difference_median": result.median,
         "difference_mad": result.mad,
-        "difference_note": "colour distance (0-255 levels) to the best-matching pixel within 1 pixel, "
+        "difference_note": "colour distance (0-255 levels) outside the range of the other raster within 1 pixel, "
         "after a radiometric normalisation fitted on the stable area",
         "min_area_m2": result.min_area_m2,
         "common_area_m2": common_m2,
@@ -102,7 +103,7 @@ def change_section(result: ChangeResult, grid: OutputGrid) -> dict:
                 "area_m2": p["area_m2"],
                 "mean_difference": p["mean_difference"],
                 "mean_luminance_change": p["mean_luminance_change"],
-                "centroid": [float(v) for v in np.mean(p["coords"], axis=0)],
+                "centroid": list(p["centroid"]),
             }
             for p in result.polygons
         ],
