@@ -131,6 +131,7 @@ def register_photo(
     mask: str | None = None,
     settings: RegisterSettings = RegisterSettings(),
     ties: TieFinder | None = None,
+    stem: str | None = None,
 ) -> RegisterResult:
     """Register the photo ``photo_path`` to the plan of the report ``plan_path`` and map what
     changed (writes nothing; module docstring).
@@ -138,7 +139,7 @@ def register_photo(
     camera : the new photo's calibration (file or preset; None: no distortion correction);
     points : check points measured again (id, x_px, y_px on the new photo, X, Y); mask : an
     image of the photo's size, nonzero where ties may be; ties : the tie finder (the block's
-    SIFT matcher; tests give ties from the truth).
+    SIFT matcher; tests give ties from the truth); stem : the files' stem (default the photo's).
     """
     plan = read_plan(plan_path)
     inputs = load_inputs(None, camera, image_path=photo_path)
@@ -164,7 +165,7 @@ def register_photo(
             f"the new photo covers {100 * overlap['share_of_plan']:.0f} % of the plan: it is registered, and "
             "compared, where it overlaps"
         )
-    stem = os.path.splitext(os.path.basename(os.fspath(photo_path)))[0]
+    stem = stem or os.path.splitext(os.path.basename(os.fspath(photo_path)))[0]
     image = {k: v for k, v in inputs.image_info.items() if k != "notes"}
     report = registration_report(
         plan,

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from rectify.actions.image import rectify_photo
 from rectify.actions.inputs import load_inputs
 from rectify.actions.ortho import facade_ortho
+from rectify.actions.register import register_photo, write_registration
 from rectify.batch.project import FacadeEntry, Project
 from rectify.batch.state import install_outputs, remove_state
 from rectify.errors import RectifyError, SettingsError
@@ -85,6 +86,11 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
     """Write the facade's products (the DXF too, as its raster settings say) into ``stage``;
     return its report."""
     f = task.facade
+    if f.plan is not None:  # a re-survey: the photo registered to its earlier plan
+        p = f.photos[0]
+        camera = task.cameras.get(p.camera) if p.camera else None
+        result = register_photo(p.image, f.plan, camera=camera, points=p.points, stem=f.id)
+        return dict(result.report, raster=dict(result.report["raster"], files=write_registration(result, stage)))
     inputs = [
         load_inputs(
             p.points,

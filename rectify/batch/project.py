@@ -151,6 +151,7 @@ class FacadeEntry:
     blend: str | None = None
     mesh: str | None = None
     cloud: str | None = None
+    plan: str | None = None  # an earlier photo-plane's report: the photo is registered to it
 
     @property
     def is_mosaic(self) -> bool:
@@ -407,7 +408,9 @@ def _facades(
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
         where = f"[[facade]] #{k}" + (f" (id {ident!r})" if ident else "")
-        t = StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane"))
+        t = StrictTable(
+            data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane", "plan")
+        )
         fid = t.string("id")
         why = check_facade_id(fid)
         if why:
@@ -437,10 +440,13 @@ def _facades(
                 "[project] gsd or this facade's gsd (metres)"
             )
         plane = t.point_ids("plane", None)
+        plan = t.path("plan", root, None)
         photos = tuple(
-            _photo(p, f"{where} [[facade.photo]] #{j}", file, root, camera_ids, plane)
+            _photo(p, f"{where} [[facade.photo]] #{j}", file, root, camera_ids, plane, points_needed=plan is None)
             for j, p in enumerate(t.array_of_tables("photo", "[[facade.photo]]"), 1)
         )
+        if plan is not None and len(photos) != 1:
+            raise t.error("plan", f"registers one photo to the plan; this facade has {len(photos)} [[facade.photo]]")
         if not photos:
             raise SettingsError(f"{file}: {where}: no [[facade.photo]]; add the photo with its image and points")
         blend = t.string("blend", None, BLENDS)
@@ -459,15 +465,24 @@ def _facades(
                 blend=blend,
                 mesh=mesh,
                 cloud=cloud,
+                plan=plan,
             )
         )
     return tuple(out)
 
 
 def _photo(
-    data, where: str, file: str, root: ProjectRoot, camera_ids: set[str], plane: tuple[str, ...] | None = None
+    data,
+    where: str,
+    file: str,
+    root: ProjectRoot,
+    camera_ids: set[str],
+    plane: tuple[str, ...] | None = None,
+    points_needed: bool = True,
 ) -> PhotoEntry:
-    """One ``[[facade.photo]]``; ``plane`` is the facade's, which the photo's own overrides."""
+    """One ``[[facade.photo]]``; ``plane`` is the facade's, which the photo's own overrides;
+    ``points`` may be left out when ``points_needed`` is False (a photo registered to a plan,
+    whose points are check points)."""
     t = StrictTable(
         data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "plane")
     )
@@ -512,7 +527,7 @@ def _photo(
         )
     return PhotoEntry(
         image=t.path("image", root),
-        points=t.path("points", root),
+        points=t.path("points", root) if points_needed else t.path("points", root, None),
         camera=camera,
         points_frame=t.string("points_frame", None, POINT_FRAMES),
         plane=plane,

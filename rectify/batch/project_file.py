@@ -67,6 +67,7 @@ id = "south"                 # letters, digits, "_", "-", "."; names the output 
 # mesh = "3d/south.ply"      # also a true orthophoto from a mesh (coloured by the photo) ...
 # cloud = "3d/south.laz"     # ... or from a coloured point cloud (E, N, H points needed)
 # plane = ["W1", "W3", "W6"] # points in E, N, H: the control points that define the wall plane
+# plan = "2024/south/south.report.json"  # a re-survey: register the photo to this earlier plan
 
 [[facade.photo]]             # one photo: a single-photo facade; several: a mosaic
 image = "photos/south_1.jpg"
@@ -113,6 +114,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `mesh` | string (path) | none | facade mesh (PLY, OBJ, GLB; E, N, H): also writes `<id>.ortho.*`, the true orthophoto coloured by the photo |
 | | `cloud` | string (path) | none | coloured point cloud (LAS, LAZ, E57, PLY): also writes `<id>.ortho.*` |
 | | `plane` | list of strings | robust fit | points in E, N, H: ids of 3 or more control points on the wall that define the facade plane (default: a robust fit to the control points) |
+| | `plan` | string (path) | none | an earlier plan's `<stem>.report.json`: the facade's one photo is registered to it by tie points (`rectify register`, on the plan's grid; its `points`, optional, are check points) |
 | `[[facade.photo]]` | `image` | string (path) | required | the photo |
 | | `points` | string (path) | required (or `coords`) | control/check points (CSV or QGIS `.points`) |
 | | `coords` | string (path) | none | instead of `points`: target coordinates, measured on the photo (`rectify targets`) |

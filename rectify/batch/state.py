@@ -92,7 +92,7 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
                 ),
             }
         )
-    three_d = {k: digest(v) for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud)) if v}
+    three_d = {k: digest(v) for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud), ("plan", facade.plan)) if v}
     return {
         "rectify_version": __version__,
         "facade": facade.id,
