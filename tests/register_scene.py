@@ -8,6 +8,7 @@ stand in for a matcher. Import as ``from register_scene import ...`` (tests/ is 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 
@@ -35,8 +36,12 @@ def _walled_window():
     fh = HEIGHT_M / floors
     ww, wh = min(1.1, 0.45 * WIDTH_M / len(cols)), min(1.45, 0.55 * fh)
     x, y0 = cols[1], fh + 0.33 * fh
-    return [(x - ww / 2 - 0.07, y0 - 0.09), (x + ww / 2 + 0.07, y0 - 0.09), (x + ww / 2 + 0.07, y0 + wh + 0.04),
-            (x - ww / 2 - 0.07, y0 + wh + 0.04)]
+    return [
+        (x - ww / 2 - 0.07, y0 - 0.09),
+        (x + ww / 2 + 0.07, y0 - 0.09),
+        (x + ww / 2 + 0.07, y0 + wh + 0.04),
+        (x - ww / 2 - 0.07, y0 + wh + 0.04),
+    ]
 
 
 #: (name, kind, facade metres, colour BGR, thickness m): the three changes
@@ -81,15 +86,13 @@ def truth_masks(shape: tuple[int, int]) -> dict[str, np.ndarray]:
     return out
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def texture():
     return facade_texture(WIDTH_M, HEIGHT_M, PPM, seed=5)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def changed_texture():
-    import dataclasses
-
     tex = texture()
     img = paint(tex.image.astype(np.float32), tex.px_per_m)
     rng = np.random.default_rng(1)
@@ -104,9 +107,11 @@ def shot(view: dict):
 def exposure(img: np.ndarray, gain: float = 0.7, spread: float = 0.35) -> np.ndarray:
     """``img`` at ``gain`` x the exposure, with light falling off by ``spread`` across it."""
     h, w = img.shape[:2]
-    g = gain * (1.0 + spread * (np.arange(w) / (w - 1) - 0.5))[None, :, None] * (
-        1.0 + 0.1 * (np.arange(h) / (h - 1) - 0.5)
-    )[:, None, None]
+    g = (
+        gain
+        * (1.0 + spread * (np.arange(w) / (w - 1) - 0.5))[None, :, None]
+        * (1.0 + 0.1 * (np.arange(h) / (h - 1) - 0.5))[:, None, None]
+    )
     return np.clip(np.rint(img.astype(np.float32) * g), 0, 255).astype(np.uint8)
 
 

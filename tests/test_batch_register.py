@@ -26,7 +26,7 @@ def survey(tmp_path_factory):
 
 
 def _toml(d, *, photos=1) -> str:
-    lines = ['[project]', 'name = "re-survey"', "gsd = 0.01", "", "[[camera]]", 'id = "c"', 'file = "cam.json"', ""]
+    lines = ["[project]", 'name = "re-survey"', "gsd = 0.01", "", "[[camera]]", 'id = "c"', 'file = "cam.json"', ""]
     lines += ["[[facade]]", 'id = "south"', 'plan = "2024/plan_photo.report.json"', ""]
     for _ in range(photos):
         lines += ["[[facade.photo]]", 'image = "2025/later.png"', 'camera = "c"', ""]

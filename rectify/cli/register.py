@@ -40,7 +40,10 @@ def echo_change(report: dict) -> None:
 @click.option("--to", "plan", required=True, metavar="PLAN.report.json", help="The plan's report (rectify image).")
 @click.option("--camera", metavar="FILE|preset:NAME", help="Calibration of the new photo (default: none).")
 @click.option(
-    "--points", "points_path", metavar="CHECK.csv", help="Check points measured again: id,x_px,y_px,X,Y on the new photo."
+    "--points",
+    "points_path",
+    metavar="CHECK.csv",
+    help="Check points measured again: id,x_px,y_px,X,Y on the new photo.",
 )
 @click.option("--mask", metavar="MASK", help="Image of the photo's size, nonzero where tie points may be.")
 @change_options

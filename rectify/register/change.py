@@ -142,10 +142,10 @@ def difference(plan: np.ndarray, new: np.ndarray, shift: int = SHIFT_PX, blur: f
 
 def _regions(flag: np.ndarray, min_px: int) -> np.ndarray:
     """(H, W) int32 labels of the change regions (0: none) of a raw ``flag`` mask."""
-    m = flag.astype(np.uint8)
-    m = cv2.morphologyEx(m, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7)))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    opened = cv2.morphologyEx(flag.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    m = cv2.morphologyEx(opened, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7)))
+    n, found, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    labels = np.asarray(found, np.int64)
     keep = np.zeros(n, bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_px
     lut = np.zeros(n, np.int32)
@@ -160,7 +160,7 @@ def _centre(region: np.ndarray, t) -> tuple[float, float]:
 
 def _polygons(labels: np.ndarray, diff: np.ndarray, lum: np.ndarray, grid: OutputGrid) -> list[dict]:
     t = grid.transform
-    out = []
+    out: list[dict] = []
     for k in range(1, int(labels.max()) + 1):
         region = labels == k
         contours, _ = cv2.findContours(region.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
@@ -179,7 +179,7 @@ def _polygons(labels: np.ndarray, diff: np.ndarray, lum: np.ndarray, grid: Outpu
                 "coords": XY,
             }
         )
-    out.sort(key=lambda p: -p["area_m2"])
+    out.sort(key=lambda p: -float(p["area_m2"]))
     return [dict(p, id=f"C{i + 1}") for i, p in enumerate(out)]
 
 

@@ -187,9 +187,7 @@ def _snoop(ties: Ties, use: np.ndarray, alpha: float) -> tuple[Adjustment, np.nd
     snooped: list[str] = []
     while True:
         idx = np.flatnonzero(use)
-        adj = adjust(
-            ties.new_uv[idx], ties.plan_xy[idx], [ties.ids[k] for k in idx], alpha=alpha, loo="linear"
-        )
+        adj = adjust(ties.new_uv[idx], ties.plan_xy[idx], [ties.ids[k] for k in idx], alpha=alpha, loo="linear")
         s = adj.snooping
         if s is None or s.worst is None or len(idx) <= MIN_TIES:
             return adj, use, snooped
@@ -309,8 +307,14 @@ def check_points(transform: ProjectiveTransform, uv, XY, ids) -> dict:
     uv, XY = np.asarray(uv, float).reshape(-1, 2), np.asarray(XY, float).reshape(-1, 2)
     v = transform(uv) - XY
     points = [
-        {"id": str(i), "X": float(p[0]), "Y": float(p[1]), "vX_m": float(r[0]), "vY_m": float(r[1]),
-         "residual_m": float(np.hypot(*r))}
+        {
+            "id": str(i),
+            "X": float(p[0]),
+            "Y": float(p[1]),
+            "vX_m": float(r[0]),
+            "vY_m": float(r[1]),
+            "residual_m": float(np.hypot(*r)),
+        }
         for i, p, r in zip(ids, XY, v)
     ]
     stats = residual_stats(v)

@@ -107,8 +107,11 @@ def change_section(result: ChangeResult, grid: OutputGrid) -> dict:
             }
             for p in result.polygons
         ],
-        "radiometry": {"gain_offset": result.gain.tolist(), "note": "per band B, G, R: a quadratic gain "
-                       "surface (1, x, y, x^2, xy, y^2 over the grid in [-1, 1]) and an offset"},
+        "radiometry": {
+            "gain_offset": result.gain.tolist(),
+            "note": "per band B, G, R: a quadratic gain "
+            "surface (1, x, y, x^2, xy, y^2 over the grid in [-1, 1]) and an offset",
+        },
     }
 
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from rectify.writers.report_svg import esc
 from rectify.writers.raster_view import data_uri, downsample
+from rectify.writers.report_svg import esc
 
 __all__ = ["registration_html", "change_html", "side_by_side_html", "swipe_html", "overlay_html"]
 
@@ -136,8 +136,11 @@ def registration_html(report: dict, plan, data, valid, change) -> tuple[str, str
     ties, chk, ov, sm = r.get("ties") or {}, r.get("check") or {}, r.get("overlap") or {}, r.get("sigma_map") or {}
     rows = [
         ("plan", esc(r.get("plan"))),
-        ("tie points", f"{ties.get('stable')} stable of {ties.get('n')} ({ties.get('rejected_gross')} gross, "
-         f"{ties.get('rejected_snooping')} by data snooping: candidates for change)"),
+        (
+            "tie points",
+            f"{ties.get('stable')} stable of {ties.get('n')} ({ties.get('rejected_gross')} gross, "
+            f"{ties.get('rejected_snooping')} by data snooping: candidates for change)",
+        ),
         ("sigma0", f"{_fmt(r.get('sigma0_px'))} plan px ({_fmt(r.get('sigma0_m'), 2, 1000, ' mm')})"),
         ("RMS of the tie residuals", f"{_fmt(r.get('rms_px'))} plan px"),
         ("predicted sigma", f"median {_fmt(sm.get('median_gsd'), 3)}, max {_fmt(sm.get('max_gsd'), 3)} plan px"),
@@ -146,7 +149,11 @@ def registration_html(report: dict, plan, data, valid, change) -> tuple[str, str
     ]
     table = "<table><tbody>" + "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows) + "</tbody></table>"
     body = table + _pictures(plan, data, valid, change) + _change_table(report.get("change") or {})
-    return "registration", "Registration", f'<section id="registration"><h2>Registration to the plan</h2>{body}</section>'
+    return (
+        "registration",
+        "Registration",
+        f'<section id="registration"><h2>Registration to the plan</h2>{body}</section>',
+    )
 
 
 def change_html(report: dict, plan, data, valid, change) -> tuple[str, str, str]:
