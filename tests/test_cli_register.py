@@ -7,6 +7,7 @@ import json
 import os
 
 import cv2
+import numpy as np
 import pytest
 import rasterio
 import register_scene as rs
@@ -84,4 +85,15 @@ def test_change_of_two_frames_refused(scene, tmp_path):
     (tmp_path / "half.report.json").write_text(json.dumps(data))
     out = tmp_path / "out"
     assert_refused(["change", scene["plan"], tmp_path / "half.report.json", "-o", out], "half.report.json", "grid")
+    assert not out.exists()
+
+
+def test_mask(scene, tmp_path):
+    w, h = rs.IMAGE
+    cv2.imwrite(str(tmp_path / "none.png"), np.zeros((h, w), np.uint8))  # nowhere may ties be
+    out = tmp_path / "out"
+    args = ["register", scene["photo"], "--to", scene["plan"], "--camera", scene["camera"]]
+    assert_refused([*args, "--mask", tmp_path / "none.png", "-o", out], scene["photo"], "tie points")
+    cv2.imwrite(str(tmp_path / "small.png"), np.full((h // 2, w // 2), 255, np.uint8))
+    assert_refused([*args, "--mask", tmp_path / "small.png", "-o", out], "small.png", "photo's size")
     assert not out.exists()
