@@ -96,3 +96,13 @@ def test_ties_in_one_corner_refused():
     assert len(near) > 30
     with pytest.raises(RegistrationError, match="% of the overlap"):
         fit_registration(Ties(t.new_px[near], t.new_uv[near], t.plan_xy[near]), GRID)
+
+
+def test_weights_favour_the_precise_ties():
+    rng = np.random.default_rng(5)
+    uv = rng.uniform([20, 20], [1180, 880], (300, 2))
+    sigma = np.where(np.arange(300) % 2 == 0, 0.05, 1.0)  # every other tie ten times worse
+    XY = TRUE(uv) + rng.normal(0.0, 1.0, (300, 2)) * (sigma * GSD)[:, None]
+    equal = fit_registration(Ties(uv, uv, XY), GRID)
+    weighted = fit_registration(Ties(uv, uv, XY, weights=1.0 / sigma**2), GRID)
+    assert _error_px(weighted.transform) < 0.5 * _error_px(equal.transform)

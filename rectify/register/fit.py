@@ -4,8 +4,9 @@ with the statistics of a control-point solve.
 
 1. Gross mismatches go first: a MAGSAC homography (OpenCV ``USAC_MAGSAC``) with a threshold
    of :data:`GROSS_PX` plan pixels keeps the ties one plane explains.
-2. The least-squares fit of :func:`rectify.quality.adjust` (Hartley DLT + Levenberg-Marquardt,
-   sigma0, redundancy, residual cofactors) with data snooping: the flagged ties are removed and
+2. The weighted least-squares fit of :func:`rectify.quality.adjust` (Hartley DLT +
+   Levenberg-Marquardt, sigma0 for a tie of mean weight, redundancy, residual cofactors; the
+   ties' weights say how precisely each was measured) with data snooping: the flagged ties are removed and
    the fit repeated until none is flagged (:func:`_snoop`). A removed tie is not averaged in:
    it is where the facade may have changed, and the report lists it as a candidate for change.
 3. The statistics decide whether the photo shows the plan's facade at all: at least
@@ -65,7 +66,8 @@ class Ties:
 
     new_px : (N, 2) raw pixels of the new photo; new_uv : (N, 2) the same undistorted;
     plan_xy : (N, 2) facade metres on the plan; ids : N names; n_matches : descriptor matches
-    before the geometric filter; source : how they were found ("sift", "given").
+    before the geometric filter; source : how they were found ("sift", "given"); weights :
+    (N,) relative weights 1/sigma^2 of the ties' facade positions, or None for equal weights.
     """
 
     new_px: np.ndarray
@@ -74,6 +76,7 @@ class Ties:
     ids: tuple[str, ...] = ()
     n_matches: int = 0
     source: str = "given"
+    weights: np.ndarray | None = None
 
     def __post_init__(self):
         n = len(self.new_uv)
@@ -81,6 +84,8 @@ class Ties:
             object.__setattr__(self, "ids", tuple(f"t{i + 1}" for i in range(n)))
         if not (len(self.new_px) == len(self.plan_xy) == len(self.ids) == n):
             raise ValueError("Ties: new_px, new_uv, plan_xy and ids must have one row per tie")
+        if self.weights is not None and np.shape(self.weights) != (n,):
+            raise ValueError("Ties: weights must have one value per tie")
 
     def __len__(self) -> int:
         return len(self.new_uv)
@@ -187,7 +192,8 @@ def _snoop(ties: Ties, use: np.ndarray, alpha: float) -> tuple[Adjustment, np.nd
     snooped: list[str] = []
     while True:
         idx = np.flatnonzero(use)
-        adj = adjust(ties.new_uv[idx], ties.plan_xy[idx], [ties.ids[k] for k in idx], alpha=alpha, loo="linear")
+        w = None if ties.weights is None else ties.weights[idx]
+        adj = adjust(ties.new_uv[idx], ties.plan_xy[idx], [ties.ids[k] for k in idx], w, alpha=alpha, loo="linear")
         s = adj.snooping
         if s is None or s.worst is None or len(idx) <= MIN_TIES:
             return adj, use, snooped

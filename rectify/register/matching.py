@@ -7,11 +7,13 @@ The plan's raster is the second "photo": a camera without distortion whose undis
 pixels are its own, and a pixel (col, row) of it is the facade point at the centre of that
 pixel of the plan's grid. The new photo is matched to it once unguided; each hypothesis of
 that match (the first and, for a repeated facade, the second) is then matched again guided
-by its own homography, and the one more ties confirm at full resolution is kept.
+by its own homography, and the one more ties confirm at full resolution is kept. Each tie is
+weighted by its precision in plan pixels (:func:`_weights`).
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from rectify.block.ties import bucket, detect, pair_model, refine
@@ -23,6 +25,10 @@ __all__ = ["find_ties", "GUIDED_RADIUS_PX"]
 
 #: Radius of the guided matching around a hypothesis' prediction, plan pixels.
 GUIDED_RADIUS_PX = 12.0
+#: Localisation of a SIFT keypoint, pixels of the decode it was found on (1 sigma).
+SIFT_SIGMA_PX = 0.3
+#: Precision of the normalised cross-correlation peak in the plan's raster, plan pixels (1 sigma).
+NCC_SIGMA_PX = 0.1
 #: Ties kept per bucket: one plane between two images takes denser ties than a block's pairs
 #: (the transform's precision at the corners of the plan grows with them).
 PER_CELL = 16
@@ -69,4 +75,20 @@ def find_ties(image: np.ndarray, camera: BrownCamera, plan: Plan, mask: np.ndarr
     xa, xb = xa[np.sort(first)], xb[np.sort(first)]
     if not len(xa):
         return empty
-    return Ties(xa, camera.undistort(xa), _plan_xy(plan, xb), (), n_matches, "sift")
+    uv = camera.undistort(xa)
+    return Ties(xa, uv, _plan_xy(plan, xb), (), n_matches, "sift", _weights(uv, xb, fn.reduced_by))
+
+
+def _weights(uv: np.ndarray, xb: np.ndarray, reduced_by: float) -> np.ndarray:
+    """(K,) relative weights 1/sigma^2 of the ties, in plan pixels: the NCC peak in the plan plus
+    the SIFT keypoint's localisation in the new photo carried to the plan by the local scale of
+    the photo -> plan mapping (an oblique photo's far side is coarser and weighs less)."""
+    if len(uv) < 4:
+        return np.ones(len(uv))
+    H, _ = cv2.findHomography(uv, xb, 0)
+    if H is None:
+        return np.ones(len(uv))
+    w = uv @ H[2, :2] + H[2, 2]
+    scale = np.sqrt(np.abs(np.linalg.det(H)) / np.abs(w) ** 3)  # plan pixels per photo pixel, locally
+    sigma2 = NCC_SIGMA_PX**2 + (scale * SIFT_SIGMA_PX * reduced_by) ** 2
+    return 1.0 / sigma2

@@ -15,7 +15,7 @@ from rectify.formats.report_json import Report, grid_from_report, read_report
 from rectify.grid import OutputGrid
 from rectify.writers.sheet.data import raster_image_path, read_raster_image
 
-__all__ = ["Plan", "read_plan", "plan_from_arrays"]
+__all__ = ["Plan", "read_plan"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,11 +84,3 @@ def read_plan(path) -> Plan:
     stem = os.path.basename(name)
     stem = stem[: -len(".report.json")] if stem.endswith(".report.json") else os.path.splitext(stem)[0]
     return Plan(report, name, stem, grid, image, valid, raster_path)
-
-
-def plan_from_arrays(report: Report, grid: OutputGrid, image: np.ndarray, valid: np.ndarray | None = None) -> Plan:
-    """A :class:`Plan` of a raster already in memory (``image`` (H, W, 3) uint8 BGR on ``grid``)."""
-    if image.shape[:2] != grid.shape:
-        raise InputFileError(f"the plan's raster is {image.shape[1]}x{image.shape[0]} px, its grid {grid.shape[::-1]}")
-    v = np.ones(grid.shape, bool) if valid is None else np.asarray(valid, bool)
-    return Plan(report, report.source, "plan", grid, image, v)
