@@ -8,6 +8,7 @@
   ``raster`` section and the drawing scale in the same ``scale`` section as ``rectify image``;
 - :func:`geometric_section` -- the ``geometric`` key of a rectification from lines or distances;
 - :func:`mosaic_report` -- several photos of one facade (rectify.mosaic);
+- :func:`block_summary` -- the solve keys of a photo block adjusted as one (rectify.block);
 - :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch.runner).
 
 A point appears in a report as the dict :func:`point_entry` makes of its
@@ -408,6 +409,37 @@ def mosaic_section(
         "shared_tolerance_m": float(tolerance_m),
         "shared_tolerance_rule": tolerance_rule,
     }
+
+
+# ---------------------------------------------------------------------------- block
+def block_summary(
+    base: dict,
+    control: list[PointResult],
+    check: list[PointResult],
+    *,
+    n_control: int,
+    redundancy: int,
+    sigma0_m: float | None,
+    tolerance_m: float | None,
+    warnings: list[str],
+    notes: list[str],
+) -> dict:
+    """The solve keys of a photo block (:mod:`rectify.block`) over ``base``, the raster report of
+    its lead photo: ``control`` one entry per observation of a control point (tagged with its
+    photo), ``check`` one entry per check point located by the whole block; counts, redundancy
+    and sigma0 of the one adjustment; statistics, RMSE, CE90, NSSDA over these residuals; the
+    verdict "fail" when any point fails the tolerance ("none" without one)."""
+    rep = dict(base)
+    rep["control"] = [point_entry(r) for r in control]
+    rep["check"] = [point_entry(r) for r in check]
+    rep["dropped"], rep["located"] = [], []
+    rep["n_control"], rep["n_check"] = int(n_control), len(check)
+    rep["redundancy"], rep["sigma0_m"] = int(redundancy), sigma0_m
+    rep.update(_accuracy([r.residual for r in control], [r.residual for r in check]))
+    verdicts = {r.verdict for r in control + check}
+    rep["verdict"] = "none" if tolerance_m is None else "fail" if "fail" in verdicts else "pass"
+    rep["warnings"], rep["notes"] = list(warnings), list(notes)
+    return rep
 
 
 # ---------------------------------------------------------------------------- project

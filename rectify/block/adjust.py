@@ -32,11 +32,13 @@ the pixel precision.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import least_squares
+from scipy.sparse.linalg import MatrixRankWarning, spsolve
 
 from rectify.block.photos import BlockPhoto
 from rectify.errors import DegenerateError
@@ -356,8 +358,10 @@ def _gauss_newton(prob: _Problem, x: np.ndarray, rounds: int = 8) -> np.ndarray:
         N = (J.T @ J).tocsc()
         g = J.T @ r
         try:
-            dx = sp.linalg.spsolve(N, -g)
-        except RuntimeError:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", MatrixRankWarning)
+                dx = spsolve(N, -g)
+        except (RuntimeError, MatrixRankWarning):
             break
         if not np.isfinite(dx).all():
             break

@@ -122,7 +122,7 @@ def _map(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
 
 def group_control(photos: list[BlockPhoto], group: list[int]) -> dict[str, tuple[float, float]]:
     """Distinct control points of a group of photos: id -> surveyed (X, Y)."""
-    out = {}
+    out: dict[str, tuple[float, float]] = {}
     for j in group:
         for p in photos[j].control:
             out.setdefault(p.id, (p.X, p.Y))
@@ -343,7 +343,8 @@ def shift_rejection(photos, m: PairModel, transforms) -> dict:
         "reason": (
             f"the pair's ties fit a mapping shifted by {dX:+.3f}, {dY:+.3f} m ({off:.0f} px) against the "
             "overlap the control predicts: a repeated facade element (a window bay) matched to its "
-            "neighbour; matched again around the prediction"
+            "neighbour (or photos that do not overlap); where they overlap, the ties are matched again around "
+            "the prediction"
         ),
     }
 

@@ -142,7 +142,8 @@ def solve_block(photos: list[BlockPhoto], images: list[np.ndarray], masks=None, 
     ]
     obs = observations(photos, obs_tracks)
     _check_connected(photos, obs)
-    fit = adjust_block(photos, obs, est.transforms, alpha)
+    transforms = [t for t in est.transforms if t is not None]  # every group has its datum (checked above)
+    fit = adjust_block(photos, obs, transforms, alpha)
     checks = _located_checks(fit, photos)
     return BlockSolution(photos, fit, est, pairs, tracks, rejected, checks, [f.reduced_by for f in feats])
 

@@ -122,7 +122,7 @@ def detect(image: np.ndarray, camera, mask: np.ndarray | None = None, max_featur
     h, w = gray.shape
     f = max(1.0, max(h, w) / REDUCED_SIDE)
     small = gray if f == 1.0 else cv2.resize(gray, (round(w / f), round(h / f)), interpolation=cv2.INTER_AREA)
-    sift = cv2.SIFT_create(nfeatures=int(max_features))
+    sift = cv2.SIFT_create(nfeatures=int(max_features))  # type: ignore[attr-defined]
     kps, desc = sift.detectAndCompute(small, None)
     if not kps:
         return Features(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 128), np.float32), f, gray)
@@ -176,7 +176,7 @@ def _candidates(fa: Features, fb: Features, predicted: np.ndarray | None, radius
         return pairs[:, 0].astype(int), pairs[:, 1].astype(int), pairs[:, 2]
     pred = cv2.perspectiveTransform(fa.undistorted.reshape(-1, 1, 2), predicted).reshape(-1, 2)
     tree = cKDTree(fb.undistorted)
-    ok = np.isfinite(pred).all(axis=1)
+    ok = np.asarray(np.isfinite(pred).all(axis=1), bool)
     lists = tree.query_ball_point(np.where(ok[:, None], pred, 1e12), r=radius_px)
     ia = np.repeat(np.arange(len(fa)), [len(x) for x in lists])
     ib = np.array([j for x in lists for j in x], int)
@@ -352,7 +352,7 @@ def refine(fa: Features, fb: Features, camera_a, camera_b, H: np.ndarray, xa: np
         i, j = np.unravel_index(int(np.argmax(r)), r.shape)
         if not (0 < i < r.shape[0] - 1 and 0 < j < r.shape[1] - 1) or r[i, j] < MIN_NCC:
             continue
-        dx, dy = _subpixel(r, i, j)
+        dx, dy = _subpixel(r, int(i), int(j))
         out[k] = (x0 + j + dx + h, y0 + i + dy + h)
         ok[k], ncc[k] = True, float(r[i, j])
     return out, ok, ncc

@@ -10,6 +10,7 @@ import click
 from rectify.actions.image import rectify_image
 from rectify.actions.inputs import GeometricInputs, load_inputs, read_geometric_inputs
 from rectify.actions.solve import raster_solve_settings
+from rectify.cli.image_block import print_block, run_block
 from rectify.cli.options import (
     auto_targets_from,
     common_solve_options,
@@ -92,8 +93,13 @@ def geometric_inputs(
 
 
 @click.command(short_help="Rectify a photo: GeoTIFF, PNG/JPEG + world file, JSON and HTML report.")
-@click.argument("photo", metavar="PHOTO")
-@points_option("Control/check points (see `rectify solve --help`). Or, without coordinates, --lines or --distances.")
+@click.argument("photos", metavar="PHOTO [PHOTO...]", nargs=-1, required=True)
+@points_option(
+    "Control/check points (see `rectify solve --help`). Or, without coordinates, --lines or --distances. "
+    "Several photos of one facade: one --points per photo, in order (a photo may hold 0, 1 or more control "
+    "points); they are adjusted as one block with tie points.",
+    multiple=True,
+)
 @click.option(
     "--lines",
     "lines_path",
@@ -198,7 +204,7 @@ def geometric_inputs(
 @plane_points_option
 @target_options
 @common_solve_options
-def command(photo, out_dir, strict, **params):
+def command(photos, out_dir, strict, **params):
     """Rectify PHOTO onto the facade plane with one resampling.
 
     For every output pixel: facade X, Y -> inverse transform -> lens distortion -> photo
@@ -209,8 +215,27 @@ def command(photo, out_dir, strict, **params):
     The transform comes from control points (--points), or without coordinates from
     lines (--lines with --distance or --rectangle) or from measured distances
     (--distances with --pixels).
+
+    Several photos of one facade (PHOTO PHOTO ... with one --points each) are adjusted as one
+    block: tie points join them, a few control points for the whole block fix it, and one
+    mosaic <stem>_block.* is written with the report's block and tie_points sections.
     """
-    points_path = params["points_path"]
+    if len(photos) > 1 or len(params["points_path"]) > 1:
+        settings = SolveSettings.from_values(
+            scale=params["scale"],
+            graphical_error_mm=params["graphical_error_mm"],
+            tolerance=params["tolerance"],
+            drop_outliers=params["drop_outliers"],
+        )
+        report = run_block(photos, out_dir, raster_settings(**params), settings, params)
+        print_solution(report)
+        print_block(report)
+        print_raster(report, out_dir)
+        if strict and report["verdict"] == "fail":
+            sys.exit(1)
+        return
+    photo = photos[0]
+    points_path = params["points_path"] = params["points_path"][0] if params["points_path"] else None
     geometric = params["lines_path"] or params["distances_path"]
     auto = auto_targets_from(
         points_path, params["coords_path"], params["auto_targets"], params["seed_path"], params["marker_rule"]

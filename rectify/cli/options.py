@@ -58,9 +58,9 @@ def scale_option(help: str = "Scale of representation, e.g. 1:50."):
     return click.option("--scale", metavar="1:N", help=help)
 
 
-def points_option(help: str, metavar: str = "CSV|.points"):
-    """--points, the control/check points file (``points_path``)."""
-    return click.option("--points", "points_path", metavar=metavar, help=help)
+def points_option(help: str, metavar: str = "CSV|.points", multiple: bool = False):
+    """--points, the control/check points file (``points_path``; a tuple of them with ``multiple``)."""
+    return click.option("--points", "points_path", metavar=metavar, help=help, multiple=multiple)
 
 
 def plane_points_option(fn):

@@ -127,7 +127,7 @@ def rectify_mosaic(
     for name, p in zip(names, photos):
         if p.photo is None:
             raise SettingsError(f"mosaic photo {name}: needs the decoded photo (load_inputs(..., decode_image=True))")
-    dtype, channels = common_format(photos, names)
+    common_format(photos, names)  # one bit depth, before any solve
     settings, gsd = raster_solve_settings(raster, solve_settings)
     parts = [
         MosaicPart(p, solve_photo(p, settings, n), n, PALETTE[k % len(PALETTE)])
@@ -135,6 +135,52 @@ def rectify_mosaic(
     ]
     grid = mosaic_grid([p.solution for p in parts], raster, gsd, names)
 
+    return compose_parts(
+        parts,
+        grid,
+        out_dir,
+        raster,
+        gsd,
+        stem=stem,
+        elements=elements,
+        progress=progress,
+        blend=blend,
+        lens_rms_px=lens_rms_px,
+    )
+
+
+def _mosaic_report(parts, shares, lead, grid, raster, stem, gmap, gsd, blend, png_name, label, overlaps) -> dict:
+    """The mosaic's report of photos solved one by one (:func:`rectify.mosaic.reporting.mosaic_report`)."""
+    report = mosaic_report(parts, shares, lead, grid, raster, stem, gmap, gsd, blend, png_name)
+    add_precision(report["mosaic"], parts, label, overlaps, lead.name)
+    return report
+
+
+def compose_parts(
+    parts: list[MosaicPart],
+    grid: OutputGrid,
+    out_dir,
+    raster: RasterSettings,
+    gsd: float,
+    *,
+    stem: str,
+    elements=None,
+    progress=None,
+    blend: Blend | str = Blend.FEATHER,
+    lens_rms_px=None,
+    build_report=_mosaic_report,
+    extra_sections=(),
+) -> dict:
+    """Score, label, balance the exposure of, resample once each, blend and write the solved
+    ``parts`` on ``grid`` (the module docstring); return the report.
+
+    build_report(parts, shares, lead, grid, raster, stem, gmap, gsd, blend, png_name, label,
+    overlaps) -> the report before its products (default: the mosaic's of photos solved
+    alone; a block gives its own, :mod:`rectify.actions.block`); extra_sections : callables
+    (report, label, seen_by) -> (id, title, html) of more HTML report sections.
+    """
+    blend = choice(Blend, blend, "blend")
+    dtype, channels = common_format([p.inputs for p in parts], [p.name for p in parts])
     lens = list(lens_rms_px) if lens_rms_px is not None else [None] * len(parts)
     if len(lens) != len(parts):
         raise SettingsError(f"lens_rms_px has {len(lens)} values for {len(parts)} photos: give one per photo")
@@ -155,12 +201,12 @@ def rectify_mosaic(
     lead = parts[int(np.argmax(shares))]
     gmap = mosaic_gsd_map(parts, label, grid)
     png_name = f"{stem}.mosaic.png"
-    report = mosaic_report(parts, shares, lead, grid, raster, stem, gmap, gsd, blend, png_name)
-    add_precision(report["mosaic"], parts, label, overlaps, lead.name)
+    report = build_report(parts, shares, lead, grid, raster, stem, gmap, gsd, blend, png_name, label, overlaps)
     picture = contribution_png(label, seen_by, [p.colour for p in parts])
     os.makedirs(out_dir, exist_ok=True)
     write_bytes_atomic(os.path.join(out_dir, png_name), picture)
-    section = ("mosaic", "Mosaic", contribution_section_html(report, picture))
+    sections = [("mosaic", "Mosaic", contribution_section_html(report, picture))]
+    sections += [make(report, label, seen_by) for make in extra_sections]
     files = write_products(
         out_dir,
         stem,
@@ -173,6 +219,6 @@ def rectify_mosaic(
         photo=lead.image,
         camera=lead.data_info["camera"],
         gsd=gmap,
-        extra_sections=[section],
+        extra_sections=sections,
     )
     return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
