@@ -197,6 +197,7 @@ camera = "sample"
 id = "east"
 extent = [5, 0, 12, 8]
 gsd = 0.025
+block = false  # each photo solved alone and montaged (the block, the default, has its own tests)
 
 [[facade.photo]]
 image = "photos/facade.jpg"

@@ -246,7 +246,9 @@ def test_accuracy_against_truth_and_opencv(first, survey):
         assert np.isfinite(err).sum() >= 10 and np.nanmax(err) < 0.35, (fid, err)
     if HAS_MOSAIC:
         rep = json.loads((out / "wall" / "wall.report.json").read_text())
-        assert rep["rmse_check_m"] < 0.3 * GSD and rep["n_control"] >= 14 and rep["verdict"] == "pass"
+        # adjusted as one block (the default): n_control counts points, "control" their observations
+        assert rep["rmse_check_m"] < 0.3 * GSD and len(rep["control"]) >= 14 and rep["verdict"] == "pass"
+        assert rep["n_control"] == len({e["id"] for e in rep["control"]}) and rep["tie_points"]["count"] > 20
         assert rep["raster"]["extent"] == pytest.approx([0, 0, 8, 4])
 
 

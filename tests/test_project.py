@@ -148,6 +148,7 @@ camera = "b"
     south, east = p.facades
     assert south.is_mosaic and south.extent == (0.0, -1.0, 12.0, 8.5) and south.roof
     assert south.blend == "multiband" and east.blend is None
+    assert south.block and east.block  # several photos: a block by default
     assert [ph.camera for ph in south.photos] == ["a", None]
     assert south.photos[1].points_frame == "display" and south.photos[0].points_frame is None
     assert east.photos[0].image == str(root / "photos" / "east.jpg")
@@ -250,6 +251,8 @@ def test_unknown_key_named_with_table(root, old, new, table, key, suggestion):
         ('id = "south"', 'id = "south"\ngsd = 0', ["'gsd'", "positive"]),
         ('id = "south"', 'id = "south"\nblend = "average"', ["'blend'", "feather, multiband"]),
         ('id = "south"', 'id = "south"\nblend = "feather"', ["'blend'", "mosaic"]),
+        ('id = "south"', 'id = "south"\nblock = false', ["'block'", "several [[facade.photo]]"]),
+        ('id = "south"', 'id = "south"\nblock = "yes"', ["'block'", "true or false"]),
         ('image = "photos/south_1.jpg"', "image = 5", ["[[facade.photo]] #1", "'image'", "string"]),
         ('camera = "dslr"', "camera = 1", ["'camera'", "string"]),
         ('camera = "dslr"', 'camera = "dslr"\npoints_frame = "up"', ["'points_frame'"]),
@@ -392,7 +395,18 @@ def test_schema_documents_every_key():
 
     doc = schema_markdown()
     assert doc == SCHEMA_MARKDOWN and doc.startswith("### Project file")
-    for key in _PROJECT_KEYS + ("id", "file", "preset", "extent", "roof", "blend", "image", "points", "camera"):
+    for key in _PROJECT_KEYS + (
+        "id",
+        "file",
+        "preset",
+        "extent",
+        "roof",
+        "blend",
+        "block",
+        "image",
+        "points",
+        "camera",
+    ):
         assert f"`{key}`" in doc, key
     for choice in project.INTERPOLATIONS + project.ANTIALIAS + project.FORMATS + project.POINT_FRAMES + project.BLENDS:
         assert choice in doc
@@ -465,3 +479,11 @@ def test_plane_key_on_facade_and_photo(root):
 def test_bad_plane_key_is_refused_at_load(root, value, fragment):
     msg = refused(root, MINIMAL + f"plane = {value}\n")
     assert "plane" in msg and fragment in msg, msg
+
+
+def test_block_false_keeps_the_montage(root):
+    text = MINIMAL.replace('id = "south"', 'id = "south"\nblock = false', 1) + (
+        '\n[[facade.photo]]\nimage = "photos/east.jpg"\npoints = "points/east.csv"\n'
+    )
+    (south,) = load_project(write(root, text)).facades
+    assert south.is_mosaic and south.block is False

@@ -54,16 +54,23 @@ def load_block_inputs(photos, points_paths, camera_spec=None, *, points_frame: s
         if key in seen:
             raise SettingsError(f"photo {key} is given twice; give each photo of the block once")
         seen[key] = True
-    out = []
-    for photo, pts in zip(photos, points_paths):
-        inputs = load_inputs(None, camera_spec, image_path=photo, points_frame=points_frame)
-        points = read_points(pts, min_control=0)
-        w, h = inputs.image_size
-        orientation = inputs.image_info.get("exif_orientation", 1)
-        if inputs.image_info.get("points_frame") == "display" and orientation != 1:
-            points = points_to_raw(points, orientation, w, h)
-        out.append(dataclasses.replace(inputs, points=points))
-    return out
+    return [
+        load_block_photo(pts, camera_spec, photo, points_frame=points_frame) for photo, pts in zip(photos, points_paths)
+    ]
+
+
+def load_block_photo(
+    points_path, camera_spec, image_path, *, points_frame: str = "display", plane_ids=None
+) -> PhotoInputs:
+    """One decoded photo of a block with its points, which may hold any number of control
+    points (:func:`rectify.actions.inputs.load_inputs` asks for 4), in the raw frame."""
+    inputs = load_inputs(None, camera_spec, image_path=image_path, points_frame=points_frame)
+    points = read_points(points_path, min_control=0, plane_ids=plane_ids)
+    w, h = inputs.image_size
+    orientation = inputs.image_info.get("exif_orientation", 1)
+    if inputs.image_info.get("points_frame") == "display" and orientation != 1:
+        points = points_to_raw(points, orientation, w, h)
+    return dataclasses.replace(inputs, points=points)
 
 
 def block_photo(inputs: PhotoInputs, name: str) -> BlockPhoto:

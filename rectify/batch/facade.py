@@ -2,7 +2,8 @@
 :func:`run_facade`, and the :class:`FacadeResult` it returns.
 
 :func:`run_facade` rectifies one photo (:func:`rectify.actions.image.rectify_photo`) or
-several (:func:`rectify.mosaic.rectify_mosaic`), with the facade's true orthophoto when it
+several, adjusted as one block (:func:`rectify.actions.block.rectify_block`, the default) or
+each alone and montaged (:func:`rectify.mosaic.rectify_mosaic`, ``block = false``), with the facade's true orthophoto when it
 has a mesh or a cloud, into a hidden staging folder inside ``OUTDIR/<id>/``, and installs
 the outputs with the state file last (:func:`rectify.batch.state.install_outputs`). It never
 raises: a failure is a result with status "failed" and the error, so one bad facade does not
@@ -16,6 +17,7 @@ import os
 import time
 from dataclasses import dataclass, field
 
+from rectify.actions.block import load_block_photo, rectify_block
 from rectify.actions.image import rectify_photo
 from rectify.actions.inputs import load_inputs
 from rectify.actions.ortho import facade_ortho
@@ -85,8 +87,17 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
     """Write the facade's products (the DXF too, as its raster settings say) into ``stage``;
     return its report."""
     f = task.facade
+    block = len(f.photos) > 1 and f.block
     inputs = [
-        load_inputs(
+        load_block_photo(
+            p.points,
+            task.cameras.get(p.camera) if p.camera else None,
+            p.image,
+            points_frame=p.points_frame or task.points_frame,
+            plane_ids=p.plane,
+        )
+        if block and not p.coords
+        else load_inputs(
             p.points,
             task.cameras.get(p.camera) if p.camera else None,
             image_path=p.image,
@@ -98,6 +109,8 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
     ]
     if len(inputs) == 1:
         report = rectify_photo(inputs[0], stage, task.raster, task.solve, stem=f.id)
+    elif block:
+        report = rectify_block(inputs, stage, task.raster, task.solve, stem=f.id, blend=f.blend or Blend.FEATHER)
     else:
         report = rectify_mosaic(inputs, stage, task.raster, task.solve, stem=f.id, blend=f.blend or Blend.FEATHER)
     if f.mesh or f.cloud:

@@ -141,7 +141,8 @@ class PhotoEntry:
 @dataclass(frozen=True)
 class FacadeEntry:
     """A ``[[facade]]``. extent : (x0, y0, x1, y1) metres or None; gsd_m : metres or None;
-    blend : how a mosaic's photos are blended (None: rectify.mosaic's default)."""
+    blend : how a mosaic's photos are blended (None: rectify.mosaic's default); block : several
+    photos are adjusted as one block with tie points (rectify.block), False: each alone, montaged."""
 
     id: str
     photos: tuple[PhotoEntry, ...]
@@ -151,6 +152,7 @@ class FacadeEntry:
     blend: str | None = None
     mesh: str | None = None
     cloud: str | None = None
+    block: bool = True
 
     @property
     def is_mosaic(self) -> bool:
@@ -407,7 +409,9 @@ def _facades(
     for k, data in enumerate(tables, 1):
         ident = data.get("id") if isinstance(data.get("id"), str) else None
         where = f"[[facade]] #{k}" + (f" (id {ident!r})" if ident else "")
-        t = StrictTable(data, where, file, ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane"))
+        t = StrictTable(
+            data, where, file, ("id", "extent", "gsd", "roof", "blend", "block", "photo", "mesh", "cloud", "plane")
+        )
         fid = t.string("id")
         why = check_facade_id(fid)
         if why:
@@ -446,6 +450,9 @@ def _facades(
         blend = t.string("blend", None, BLENDS)
         if blend is not None and len(photos) < 2:
             raise t.error("blend", "applies to a mosaic (a facade with several [[facade.photo]]); remove it")
+        block = t.boolean("block", True)
+        if "block" in data and len(photos) < 2:
+            raise t.error("block", "applies to a facade with several [[facade.photo]]; remove it")
         mesh, cloud = t.path("mesh", root, None), t.path("cloud", root, None)
         if mesh and cloud:
             raise t.error("cloud", "give a mesh or a cloud for the orthophoto, not both")
@@ -459,6 +466,7 @@ def _facades(
                 blend=blend,
                 mesh=mesh,
                 cloud=cloud,
+                block=block,
             )
         )
     return tuple(out)

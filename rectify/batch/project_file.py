@@ -64,11 +64,12 @@ id = "south"                 # letters, digits, "_", "-", "."; names the output 
 # gsd = 0.01                 # this facade's output pixel size (overrides [project] gsd)
 # roof = false               # a roof plane (for the 3D model)
 # blend = "feather"          # mosaics: feather | multiband
+# block = true               # several photos: adjusted as one block with tie points; false: each alone
 # mesh = "3d/south.ply"      # also a true orthophoto from a mesh (coloured by the photo) ...
 # cloud = "3d/south.laz"     # ... or from a coloured point cloud (E, N, H points needed)
 # plane = ["W1", "W3", "W6"] # points in E, N, H: the control points that define the wall plane
 
-[[facade.photo]]             # one photo: a single-photo facade; several: a mosaic
+[[facade.photo]]             # one photo: a single-photo facade; several: a block (or a montage)
 image = "photos/south_1.jpg"
 points = "points/south_1.csv"
 camera = "dslr"              # a [[camera]] id; leave it out for no distortion correction
@@ -110,6 +111,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `gsd` | number | `[project] gsd` | this facade's output pixel size in metres |
 | | `roof` | boolean | false | the facade is a roof plane (3D model) |
 | | `blend` | string | `"feather"` | a mosaic's seams: `feather` or `multiband` |
+| | `block` | boolean | true | several photos are adjusted as one block (tie points, a few control points for all; a photo may hold 0, 1 or more); `false`: each photo is solved alone with its own 4+ control points and the results montaged |
 | | `mesh` | string (path) | none | facade mesh (PLY, OBJ, GLB; E, N, H): also writes `<id>.ortho.*`, the true orthophoto coloured by the photo |
 | | `cloud` | string (path) | none | coloured point cloud (LAS, LAZ, E57, PLY): also writes `<id>.ortho.*` |
 | | `plane` | list of strings | robust fit | points in E, N, H: ids of 3 or more control points on the wall that define the facade plane (default: a robust fit to the control points) |
