@@ -56,6 +56,11 @@ def test_the_block_report(written):
     assert {e["photo"] for e in r["control"]} == {"p1", "p2", "p3", "p4"}
     assert "block" in text and "tie points" in text
     assert sorted(os.listdir(out)) == sorted(r["raster"]["files"])
+    pic = b["picture"]
+    assert pic["file"] == "p1_block.block.png" and 0 < pic["sigma_median_m"] <= pic["sigma_max_m"] < 0.05
+    assert cv2.imread(str(out / pic["file"])).shape[1] == 1400
+    html = (out / "p1_block.report.html").read_text()
+    assert 'id="block"' in html and "Block adjustment" in html
 
 
 def _truth_on_grid(tex, transform, shape, gsd):
@@ -189,3 +194,39 @@ def test_real_photos_with_one_control_point_in_the_second(tmp_path):
     truth = np.c_[(u1[:, 0] + 0.5) * 0.001, (640 - (u1[:, 1] + 0.5)) * 0.001]
     got = cv2.perspectiveTransform(u3.reshape(-1, 1, 2), H3).reshape(-1, 2)
     assert np.median(np.hypot(*(got - truth)[inside].T)) < 0.001  # one output pixel
+
+
+def _one_file(csvs, path, rename=None):
+    """The points files as one CSV with a photo column (``rename``: photo stem -> the name written)."""
+    lines = ["photo,id,x_px,y_px,X,Y,role"]
+    for c in csvs:
+        stem = os.path.splitext(os.path.basename(c))[0]
+        with open(c) as fh:
+            lines += [f"{(rename or {}).get(stem, stem)},{row}" for row in fh.read().splitlines()[1:]]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_one_points_file_with_a_photo_column(block_dir, written, tmp_path):
+    _, paths, csvs, cam = block_dir
+    out = tmp_path / "one"
+    one = _one_file(csvs, tmp_path / "all.csv")
+    result, caught = run_cli(
+        "image", *paths, "--points", one, "--camera", cam, "--gsd", "0.01", "--format", "tif", "--no-dxf", "-o", out
+    )
+    assert result.exit_code == 0 and not caught, result.stderr
+    with open(out / "p1_block.report.json") as fh:
+        r = json.load(fh)
+    assert r["rmse_check_m"] == pytest.approx(written[1]["rmse_check_m"], rel=1e-6)
+    assert r["mosaic"]["photos"][1]["points_file"] == f"{one} (photo p2.png)"
+
+
+def test_a_points_file_naming_an_unknown_photo_is_refused(block_dir, tmp_path):
+    _, paths, csvs, cam = block_dir
+    one = _one_file(csvs, tmp_path / "all.csv", rename={"p3": "p9"})
+    assert_refused(
+        ["image", *paths, "--points", one, "--camera", cam, "--gsd", "0.01", "-o", tmp_path / "o"],
+        "all.csv",
+        "photo 'p9' is not among the photos given",
+    )
+    assert not (tmp_path / "o").exists()

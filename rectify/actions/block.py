@@ -12,51 +12,98 @@ verdict (:func:`rectify.report.block_summary`), the ``block`` and ``tie_points``
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 
 from rectify.actions.inputs import PhotoInputs, load_inputs
 from rectify.actions.solve import raster_solve_settings
+from rectify.atomic import write_bytes_atomic
 from rectify.block.photos import BlockPhoto
+from rectify.block.picture import block_png, block_section_html
 from rectify.block.report import block_section, check_results, control_results, tie_points_section
 from rectify.block.solve import BlockSolution, solve_block
 from rectify.camera import BrownCamera
-from rectify.errors import SettingsError
+from rectify.errors import PointsError, SettingsError
 from rectify.formats import read_points
 from rectify.formats.photo import points_to_raw
+from rectify.formats.points_csv import points_from_table, read_points_table
 from rectify.grid import OutputGrid, auto_extent
 from rectify.mosaic.blending import SEAM_PX
 from rectify.mosaic.compose import compose_parts
 from rectify.mosaic.parts import MosaicPart, common_format, photo_names
 from rectify.mosaic.pictures import PALETTE
 from rectify.mosaic.reporting import add_precision
+from rectify.points import PointSet
 from rectify.quality import Adjustment
 from rectify.report import block_summary, raster_report, with_products
 from rectify.settings import Blend, RasterSettings, SolveSettings
 from rectify.solution import Solution
 
 
+def points_by_photo(path, photos) -> list[PointSet]:
+    """The points of one CSV with a ``photo`` column, split by photo: one PointSet per photo of
+    ``photos`` (paths; a row names its photo by file name or stem), empty for a photo without rows.
+    PointsError naming the file and line of a row whose photo is not among them."""
+    table = read_points_table(path)
+    if "photo" not in table.columns:
+        raise SettingsError(
+            f"{path}: one points file for {len(photos)} photos needs a `photo` column naming each row's photo; "
+            "or give one --points per photo, in order"
+        )
+    keys: dict[str, int] = {}
+    for j, p in enumerate(photos):
+        base = os.path.basename(str(p))
+        keys.setdefault(base, j)
+        keys.setdefault(os.path.splitext(base)[0], j)
+    rows: list[list] = [[] for _ in photos]
+    for row in table.rows:
+        name = row[1]["photo"].strip()
+        if name not in keys:
+            raise PointsError(
+                f"{table.name}, line {row[0]}: photo {name!r} is not among the photos given "
+                f"({', '.join(os.path.basename(str(p)) for p in photos)}); name one of them (file name or stem)"
+            )
+        rows[keys[name]].append(row)
+    return [
+        points_from_table(
+            dataclasses.replace(table, rows=r, name=f"{table.name} (photo {os.path.basename(str(p))})"), min_control=0
+        )
+        if r
+        else PointSet((), source=f"{table.name} (photo {os.path.basename(str(p))})")
+        for p, r in zip(photos, rows)
+    ]
+
+
 def load_block_inputs(photos, points_paths, camera_spec=None, *, points_frame: str = "display") -> list[PhotoInputs]:
     """The decoded photos and their points (any number of control points each), raw frame.
 
-    photos : paths, in order; points_paths : one points file per photo, paired in order.
+    photos : paths, in order; points_paths : one points file per photo, paired in order, or
+    one points file with a ``photo`` column (:func:`points_by_photo`).
     Raises SettingsError when the counts differ or a photo is given twice.
     """
     photos, points_paths = list(photos), list(points_paths)
+    _check_distinct(photos)
+    if len(points_paths) == 1 and len(photos) > 1:
+        sets = points_by_photo(points_paths[0], photos)
+        return [photo_inputs(photo, camera_spec, pts, points_frame) for photo, pts in zip(photos, sets)]
     if len(photos) != len(points_paths):
         raise SettingsError(
             f"{len(photos)} photos and {len(points_paths)} points files: give one --points per photo, "
             "in the order of the photos"
         )
-    seen: dict = {}
-    for p in photos:
-        key = str(p)
-        if key in seen:
-            raise SettingsError(f"photo {key} is given twice; give each photo of the block once")
-        seen[key] = True
     return [
         load_block_photo(pts, camera_spec, photo, points_frame=points_frame) for photo, pts in zip(photos, points_paths)
     ]
+
+
+def _check_distinct(photos) -> None:
+    seen: dict = {}
+    for p in photos:
+        key = os.path.realpath(str(p))
+        if key in seen:
+            raise SettingsError(f"photo {p} is given twice; give each photo of the block once")
+        seen[key] = True
 
 
 def load_block_photo(
@@ -64,8 +111,13 @@ def load_block_photo(
 ) -> PhotoInputs:
     """One decoded photo of a block with its points, which may hold any number of control
     points (:func:`rectify.actions.inputs.load_inputs` asks for 4), in the raw frame."""
-    inputs = load_inputs(None, camera_spec, image_path=image_path, points_frame=points_frame)
     points = read_points(points_path, min_control=0, plane_ids=plane_ids)
+    return photo_inputs(image_path, camera_spec, points, points_frame)
+
+
+def photo_inputs(image_path, camera_spec, points: PointSet, points_frame: str = "display") -> PhotoInputs:
+    """The decoded photo with ``points`` (in ``points_frame``) turned into the raw frame."""
+    inputs = load_inputs(None, camera_spec, image_path=image_path, points_frame=points_frame)
     w, h = inputs.image_size
     orientation = inputs.image_info.get("exif_orientation", 1)
     if inputs.image_info.get("points_frame") == "display" and orientation != 1:
@@ -182,8 +234,9 @@ def _warnings(sol: BlockSolution, names) -> list[str]:
     return out
 
 
-def _block_report(sol: BlockSolution, solutions, settings, tol):
-    """The ``build_report`` of :func:`rectify.mosaic.compose.compose_parts` for a block."""
+def _block_report(sol: BlockSolution, solutions, settings, tol, out_dir, shown: dict):
+    """The ``build_report`` of :func:`rectify.mosaic.compose.compose_parts` for a block; it also
+    writes ``<stem>.block.png`` into ``out_dir`` and leaves its HTML section in ``shown``."""
 
     def build(parts, shares, lead, grid, raster, stem, gmap, gsd, blend, png_name, label, overlaps) -> dict:
         with_control = [i for i in np.argsort(shares)[::-1] if sol.photos[i].control]
@@ -212,7 +265,12 @@ def _block_report(sol: BlockSolution, solutions, settings, tol):
         report["tie_points"] = tie_points_section(sol)
         report["mosaic"] = _mosaic_section(parts, shares, control, report, lead_part.name, blend, png_name, tol)
         add_precision(report["mosaic"], parts, label, overlaps, lead_part.name)
-        return with_products(report, [png_name])
+        picture, summary = block_png(sol, parts, label, grid, tol)
+        report["block"]["picture"] = dict(summary, file=f"{stem}.block.png")
+        os.makedirs(out_dir, exist_ok=True)
+        write_bytes_atomic(os.path.join(out_dir, f"{stem}.block.png"), picture)
+        shown["html"] = block_section_html(report, picture)
+        return with_products(report, [png_name, f"{stem}.block.png"])
 
     return build
 
@@ -282,6 +340,7 @@ def rectify_block(
         MosaicPart(p, s, n, PALETTE[k % len(PALETTE)]) for k, (p, s, n) in enumerate(zip(photos, solutions, names))
     ]
     grid = block_grid(solutions, bphotos, raster, gsd)
+    shown: dict = {}
     return compose_parts(
         parts,
         grid,
@@ -292,5 +351,6 @@ def rectify_block(
         elements=elements,
         progress=progress,
         blend=blend,
-        build_report=_block_report(sol, solutions, settings, tol),
+        build_report=_block_report(sol, solutions, settings, tol, out_dir, shown),
+        extra_sections=[lambda report, label, seen_by: ("block", "Block", shown["html"])],
     )

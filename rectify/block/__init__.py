@@ -8,7 +8,8 @@
 - :mod:`rectify.block.adjust` -- the one sparse weighted least-squares adjustment of the block
   and its statistics (sigma0, redundancy, data snooping, check points);
 - :mod:`rectify.block.solve` -- :func:`solve_block`, the steps in order;
-- :mod:`rectify.block.report` -- the ``block`` and ``tie_points`` report sections.
+- :mod:`rectify.block.report` -- the ``block`` and ``tie_points`` report sections;
+- :mod:`rectify.block.picture` -- the block picture: the sigma map, footprints, ties, control and check points.
 """
 
 from __future__ import annotations

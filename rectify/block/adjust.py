@@ -256,10 +256,9 @@ def cofactors(J: sp.csr_matrix, P: int, K: int):
         Spp = np.linalg.inv(S)
     except np.linalg.LinAlgError:
         raise DegenerateError("the block's photos are not fixed by its ties and control") from None
-    Cpx = -Spp @ E
-    Exx = E.reshape(npar, K, 2)
-    Cxx = Nxx_inv + np.einsum("pki,pq,qkj->kij", Exx, Spp, Exx)
-    return Spp, Cpx, Cxx
+    T = Spp @ E  # (8P, 2K)
+    Cxx = Nxx_inv + np.einsum("pki,pkj->kij", E.reshape(npar, K, 2), T.reshape(npar, K, 2))
+    return Spp, -T, Cxx
 
 
 def observation_cofactors(prob: _Problem, x: np.ndarray, Spp, Cpx, Cxx) -> np.ndarray:
