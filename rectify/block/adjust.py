@@ -32,11 +32,13 @@ the pixel precision.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import least_squares
+from scipy.sparse.linalg import MatrixRankWarning, spsolve
 
 from rectify.block.photos import BlockPhoto
 from rectify.errors import DegenerateError
@@ -254,10 +256,9 @@ def cofactors(J: sp.csr_matrix, P: int, K: int):
         Spp = np.linalg.inv(S)
     except np.linalg.LinAlgError:
         raise DegenerateError("the block's photos are not fixed by its ties and control") from None
-    Cpx = -Spp @ E
-    Exx = E.reshape(npar, K, 2)
-    Cxx = Nxx_inv + np.einsum("pki,pq,qkj->kij", Exx, Spp, Exx)
-    return Spp, Cpx, Cxx
+    T = Spp @ E  # (8P, 2K)
+    Cxx = Nxx_inv + np.einsum("pki,pkj->kij", E.reshape(npar, K, 2), T.reshape(npar, K, 2))
+    return Spp, -T, Cxx
 
 
 def observation_cofactors(prob: _Problem, x: np.ndarray, Spp, Cpx, Cxx) -> np.ndarray:
@@ -356,8 +357,10 @@ def _gauss_newton(prob: _Problem, x: np.ndarray, rounds: int = 8) -> np.ndarray:
         N = (J.T @ J).tocsc()
         g = J.T @ r
         try:
-            dx = sp.linalg.spsolve(N, -g)
-        except RuntimeError:
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", MatrixRankWarning)
+                dx = spsolve(N, -g)
+        except (RuntimeError, MatrixRankWarning):
             break
         if not np.isfinite(dx).all():
             break
