@@ -8,6 +8,7 @@
   ``raster`` section and the drawing scale in the same ``scale`` section as ``rectify image``;
 - :func:`geometric_section` -- the ``geometric`` key of a rectification from lines or distances;
 - :func:`mosaic_report` -- several photos of one facade (rectify.mosaic);
+- :func:`block_summary` -- the solve keys of a photo block adjusted as one (rectify.block);
 - :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch.runner).
 
 A point appears in a report as the dict :func:`point_entry` makes of its
@@ -91,7 +92,8 @@ def located_entry(p: LocatedPoint) -> dict:
 
 
 # ---------------------------------------------------------------------------- one photo
-def _camera_section(cam) -> dict:
+def camera_section(cam) -> dict:
+    """The ``camera`` section of a report: name, calibrated, the Brown model, a note."""
     return {
         "name": cam.name,
         "calibrated": cam.calibrated,
@@ -194,7 +196,7 @@ def solve_report(solution: Solution, relief: dict | None = None) -> dict:
         "created": _now(),
         "points_file": sol.points.source,
         "frame": "raw",
-        "camera": _camera_section(sol.camera),
+        "camera": camera_section(sol.camera),
         "image": {"width": sol.image_size[0], "height": sol.image_size[1], **image},
         "model": sol.model,
         "homography": sol.transform.as_list(),
@@ -458,6 +460,37 @@ def mosaic_section(
     }
 
 
+# ---------------------------------------------------------------------------- block
+def block_summary(
+    base: dict,
+    control: list[PointResult],
+    check: list[PointResult],
+    *,
+    n_control: int,
+    redundancy: int,
+    sigma0_m: float | None,
+    tolerance_m: float | None,
+    warnings: list[str],
+    notes: list[str],
+) -> dict:
+    """The solve keys of a photo block (:mod:`rectify.block`) over ``base``, the raster report of
+    its lead photo: ``control`` one entry per observation of a control point (tagged with its
+    photo), ``check`` one entry per check point located by the whole block; counts, redundancy
+    and sigma0 of the one adjustment; statistics, RMSE, CE90, NSSDA over these residuals; the
+    verdict "fail" when any point fails the tolerance ("none" without one)."""
+    rep = dict(base)
+    rep["control"] = [point_entry(r) for r in control]
+    rep["check"] = [point_entry(r) for r in check]
+    rep["dropped"], rep["located"] = [], []
+    rep["n_control"], rep["n_check"] = int(n_control), len(check)
+    rep["redundancy"], rep["sigma0_m"] = int(redundancy), sigma0_m
+    rep.update(_accuracy([r.residual for r in control], [r.residual for r in check]))
+    verdicts = {r.verdict for r in control + check}
+    rep["verdict"] = "none" if tolerance_m is None else "fail" if "fail" in verdicts else "pass"
+    rep["warnings"], rep["notes"] = list(warnings), list(notes)
+    return rep
+
+
 # ---------------------------------------------------------------------------- project
 def facade_row(facade, result) -> dict:
     """One row of the project report: ``facade`` a rectify.batch.project.FacadeEntry, ``result`` a
@@ -560,7 +593,7 @@ def developed_report(dev, settings, grid, raster, stem: str, gmap, image_size, i
         "created": _now(),
         "points_file": None,
         "frame": "raw",
-        "camera": _camera_section(dev.camera),
+        "camera": camera_section(dev.camera),
         "image": {"width": image_size[0], "height": image_size[1], **image},
         "homography": None,
         "n_control": len(by_role["control"]),

@@ -147,7 +147,8 @@ class PhotoEntry:
 class FacadeEntry:
     """A ``[[facade]]``. extent : (x0, y0, x1, y1) metres or None; gsd_m : metres or None;
     blend : how a mosaic's photos are blended (None: rectify.mosaic's default); spec : the
-    facade's survey specification (None: the project's)."""
+    facade's survey specification (None: the project's); block : several photos are adjusted
+    as one block with tie points (rectify.block), False: each alone, montaged."""
 
     id: str
     photos: tuple[PhotoEntry, ...]
@@ -160,6 +161,8 @@ class FacadeEntry:
     spec: Spec | None = None  # this facade's survey specification (None: the project's)
     planes: str | None = None  # a stepped wall: the parts' GeoJSON (read and checked at load)
     surface: SurfaceSettings | None = None  # a developed cylinder or cone
+    block: bool = True
+    plan: str | None = None  # an earlier photo-plane's report: the photo is registered to it
 
     @property
     def is_mosaic(self) -> bool:
@@ -463,15 +466,21 @@ def _facades(
                 "[project] gsd or this facade's gsd (metres)"
             )
         plane = t.point_ids("plane", None)
+        plan = t.path("plan", root, None)
         photos = tuple(
-            _photo(p, f"{where} [[facade.photo]] #{j}", file, root, camera_ids, plane)
+            _photo(p, f"{where} [[facade.photo]] #{j}", file, root, camera_ids, plane, points_needed=plan is None)
             for j, p in enumerate(t.array_of_tables("photo", "[[facade.photo]]"), 1)
         )
+        if plan is not None and len(photos) != 1:
+            raise t.error("plan", f"registers one photo to the plan; this facade has {len(photos)} [[facade.photo]]")
         if not photos:
             raise SettingsError(f"{file}: {where}: no [[facade.photo]]; add the photo with its image and points")
         blend = t.string("blend", None, BLENDS)
         if blend is not None and len(photos) < 2:
             raise t.error("blend", "applies to a mosaic (a facade with several [[facade.photo]]); remove it")
+        block = t.boolean("block", True)
+        if "block" in data and len(photos) < 2:
+            raise t.error("block", "applies to a facade with several [[facade.photo]]; remove it")
         mesh, cloud = t.path("mesh", root, None), t.path("cloud", root, None)
         if mesh and cloud:
             raise t.error("cloud", "give a mesh or a cloud for the orthophoto, not both")
@@ -492,12 +501,27 @@ def _facades(
                 spec=spec,
                 planes=planes,
                 surface=surface,
+                block=block,
+                plan=plan,
             )
         )
     return tuple(out)
 
 
-_FACADE_KEYS: tuple[str, ...] = ("id", "extent", "gsd", "roof", "blend", "photo", "mesh", "cloud", "plane", "spec")
+_FACADE_KEYS: tuple[str, ...] = (
+    "id",
+    "extent",
+    "gsd",
+    "roof",
+    "blend",
+    "block",
+    "photo",
+    "mesh",
+    "cloud",
+    "plane",
+    "plan",
+)
+_FACADE_KEYS += ("spec",)
 _FACADE_KEYS += ("planes", "surface", "axis", "zero", "max_incidence")
 
 
@@ -537,9 +561,17 @@ def _surface_keys(
 
 
 def _photo(
-    data, where: str, file: str, root: ProjectRoot, camera_ids: set[str], plane: tuple[str, ...] | None = None
+    data,
+    where: str,
+    file: str,
+    root: ProjectRoot,
+    camera_ids: set[str],
+    plane: tuple[str, ...] | None = None,
+    points_needed: bool = True,
 ) -> PhotoEntry:
-    """One ``[[facade.photo]]``; ``plane`` is the facade's, which the photo's own overrides."""
+    """One ``[[facade.photo]]``; ``plane`` is the facade's, which the photo's own overrides;
+    ``points`` may be left out when ``points_needed`` is False (a photo registered to a plan,
+    whose points are check points)."""
     t = StrictTable(
         data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "plane")
     )
@@ -584,7 +616,7 @@ def _photo(
         )
     return PhotoEntry(
         image=t.path("image", root),
-        points=t.path("points", root),
+        points=t.path("points", root) if points_needed else t.path("points", root, None),
         camera=camera,
         points_frame=t.string("points_frame", None, POINT_FRAMES),
         plane=plane,

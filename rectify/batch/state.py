@@ -93,7 +93,9 @@ def facade_inputs(project: Project, facade: FacadeEntry, cache: dict | None = No
             }
         )
     three_d: dict[str, object] = {
-        k: digest(v) for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud), ("planes", facade.planes)) if v
+        k: digest(v)
+        for k, v in (("mesh", facade.mesh), ("cloud", facade.cloud), ("planes", facade.planes), ("plan", facade.plan))
+        if v
     }
     if facade.surface is not None:
         three_d["surface"] = asdict(facade.surface)

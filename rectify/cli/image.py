@@ -10,6 +10,7 @@ import click
 from rectify.actions.image import rectify_image
 from rectify.actions.inputs import GeometricInputs, load_inputs, read_geometric_inputs
 from rectify.actions.solve import raster_solve_settings
+from rectify.cli.image_block import print_block, run_block
 from rectify.cli.image_surface import develop_command, stepped_command, surface_lines
 from rectify.cli.options import (
     auto_targets_from,
@@ -23,6 +24,7 @@ from rectify.cli.options import (
     plane_points_option,
     points_frame_option,
     points_option,
+    solve_settings_from,
     surface_options,
     target_options,
 )
@@ -39,7 +41,6 @@ from rectify.settings import (
     Interpolation,
     OutputFormat,
     RasterSettings,
-    SolveSettings,
 )
 from rectify.writers import staging
 from rectify.writers.dxf import retarget_underlay
@@ -94,8 +95,13 @@ def geometric_inputs(
 
 
 @click.command(short_help="Rectify a photo: GeoTIFF, PNG/JPEG + world file, JSON and HTML report.")
-@click.argument("photo", metavar="PHOTO")
-@points_option("Control/check points (see `rectify solve --help`). Or, without coordinates, --lines or --distances.")
+@click.argument("photos", metavar="PHOTO [PHOTO...]", nargs=-1, required=True)
+@points_option(
+    "Control/check points (see `rectify solve --help`). Or, without coordinates, --lines or --distances. "
+    "Several photos of one facade: one --points per photo, in order (a photo may hold 0, 1 or more control "
+    "points); they are adjusted as one block with tie points.",
+    multiple=True,
+)
 @click.option(
     "--lines",
     "lines_path",
@@ -201,7 +207,7 @@ def geometric_inputs(
 @surface_options
 @target_options
 @common_solve_options
-def command(photo, out_dir, strict, **params):
+def command(photos, out_dir, strict, **params):
     """Rectify PHOTO onto the facade plane with one resampling.
 
     For every output pixel: facade X, Y -> inverse transform -> lens distortion -> photo
@@ -212,18 +218,34 @@ def command(photo, out_dir, strict, **params):
     The transform comes from control points (--points), or without coordinates from
     lines (--lines with --distance or --rectangle) or from measured distances
     (--distances with --pixels).
+
+    Several photos of one facade (PHOTO PHOTO ... with one --points each) are adjusted as one
+    block: tie points join them, a few control points for the whole block fix it, and one
+    mosaic <stem>_block.* is written with the report's block and tie_points sections.
     """
-    if params["surface_kind"] != "plane" or params["planes_path"]:  # its own path (rectify.cli.image_surface)
+    surface = params["surface_kind"] != "plane" or params["planes_path"]
+    if len(photos) > 1 or len(params["points_path"]) > 1:
+        if surface:
+            raise SettingsError("--planes and --surface develop one photo; give one PHOTO with one --points")
+        report = run_block(photos, out_dir, raster_settings(**params), solve_settings_from(params), params)
+        print_solution(report)
+        print_block(report)
+        print_raster(report, out_dir)
+        if strict and report["verdict"] in ("fail", "not verifiable"):
+            sys.exit(1)
+        return
+    photo = photos[0]
+    points_path = params["points_path"] = params["points_path"][0] if params["points_path"] else None
+    if surface:  # its own path (rectify.cli.image_surface)
         run = develop_command if params["surface_kind"] != "plane" else stepped_command
         report = run(photo, out_dir, raster_settings(**params), params)
         print_solution(report)
         for line in surface_lines(report):
             click.echo(line)
         print_raster(report, out_dir)
-        if strict and report["verdict"] == "fail":
+        if strict and report["verdict"] in ("fail", "not verifiable"):
             sys.exit(1)
         return
-    points_path = params["points_path"]
     geometric = params["lines_path"] or params["distances_path"]
     auto = auto_targets_from(
         points_path, params["coords_path"], params["auto_targets"], params["seed_path"], params["marker_rule"]
@@ -244,13 +266,7 @@ def command(photo, out_dir, strict, **params):
         for note in elements.notes:
             click.echo(f"note: {note}", err=True)
     raster = raster_settings(**params)
-    settings = SolveSettings.from_values(
-        scale=params["scale"],
-        graphical_error_mm=params["graphical_error_mm"],
-        tolerance=params["tolerance"],
-        drop_outliers=params["drop_outliers"],
-        spec=params["spec"],
-    )
+    settings = solve_settings_from(params)
     # A colour JPEG is decoded after the solve, at the resolution the output needs
     # (rectify.actions.image.decode_for_output: 1/2, 1/4 or 1/8 for a much coarser output); other photos first.
     inputs = load_inputs(

@@ -8,13 +8,13 @@ import os
 
 from rectify.actions.inputs import load_inputs
 from rectify.actions.surfaces import develop_image, rectify_stepped
-from rectify.cli.options import parse_plane_ids, surface_settings_from
+from rectify.cli.options import parse_plane_ids, solve_settings_from, surface_settings_from
 from rectify.cli.output import progress_bar
 from rectify.errors import SettingsError
 from rectify.formats import read_elements
 from rectify.formats.geojson import read_planes_geojson
 from rectify.formats.photo import is_colour_jpeg
-from rectify.settings import RasterSettings, SolveSettings
+from rectify.settings import RasterSettings
 from rectify.writers import staging
 from rectify.writers.dxf import retarget_underlay
 
@@ -25,15 +25,6 @@ def _refuse(params: dict, what: str, options) -> None:
     for key, option in options:
         if params.get(key):
             raise SettingsError(f"{what}: leave {option} out")
-
-
-def _settings(params: dict) -> SolveSettings:
-    return SolveSettings.from_values(
-        scale=params["scale"],
-        graphical_error_mm=params["graphical_error_mm"],
-        tolerance=params["tolerance"],
-        drop_outliers=params["drop_outliers"],
-    )
 
 
 def _staged(out_dir, inputs, raster: RasterSettings, desc: str, run) -> dict:
@@ -65,7 +56,7 @@ def develop_command(photo, out_dir, raster: RasterSettings, params: dict) -> dic
     what = f"--surface {surface.kind}"
     _refuse(params, what, _NOT_WITH + (("plane_text", "--plane"), ("planes_path", "--planes")))
     elements = read_elements(params["elements_path"]) if params["elements_path"] else None
-    settings = _settings(params)
+    settings = solve_settings_from(params)
     inputs = load_inputs(
         params["points_path"],
         params["camera"],
@@ -91,7 +82,7 @@ def stepped_command(photo, out_dir, raster: RasterSettings, params: dict) -> dic
     parts_path = params["planes_path"]
     parts = read_planes_geojson(parts_path)  # first: a bad file fails before any work
     elements = read_elements(params["elements_path"]) if params["elements_path"] else None
-    settings = _settings(params)
+    settings = solve_settings_from(params)
     inputs = load_inputs(
         params["points_path"],
         params["camera"],

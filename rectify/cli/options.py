@@ -7,7 +7,7 @@ import enum
 import click
 
 from rectify.errors import SettingsError
-from rectify.settings import AxisMode, PointsFrame, SurfaceKind, SurfaceSettings
+from rectify.settings import AxisMode, PointsFrame, SolveSettings, SurfaceKind, SurfaceSettings
 from rectify.targets.run import AutoTargets
 
 
@@ -58,9 +58,9 @@ def scale_option(help: str = "Scale of representation, e.g. 1:50."):
     return click.option("--scale", metavar="1:N", help=help)
 
 
-def points_option(help: str, metavar: str = "CSV|.points"):
-    """--points, the control/check points file (``points_path``)."""
-    return click.option("--points", "points_path", metavar=metavar, help=help)
+def points_option(help: str, metavar: str = "CSV|.points", multiple: bool = False):
+    """--points, the control/check points file (``points_path``; a tuple of them with ``multiple``)."""
+    return click.option("--points", "points_path", metavar=metavar, help=help, multiple=multiple)
 
 
 def plane_points_option(fn):
@@ -164,6 +164,19 @@ def common_solve_options(fn):
     ):
         fn = option(fn)
     return fn
+
+
+def solve_settings_from(params: dict, **more) -> SolveSettings:
+    """The SolveSettings of the options :func:`common_solve_options` adds (``more``: others,
+    e.g. gsd_m), checked when made."""
+    return SolveSettings.from_values(
+        scale=params["scale"],
+        graphical_error_mm=params["graphical_error_mm"],
+        tolerance=params["tolerance"],
+        drop_outliers=params["drop_outliers"],
+        spec=params["spec"],
+        **more,
+    )
 
 
 def target_options(fn):
