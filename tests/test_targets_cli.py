@@ -113,7 +113,7 @@ def test_partial_result_lists_the_missing(scene, tmp_path):
     )
     assert r.exit_code == 0, r.stderr
     text = out.read_text()
-    assert "# not measured FAR:" in text and "# not measured M9: not found" in text
+    assert "# not measured FAR:" in text and "# not measured M9: occluded or missing" in text
     assert "not used: FAR, M9" in r.stderr
     assert "FAR" in r.output and "not found" in r.output
     assert len(read_points(out)) == 30

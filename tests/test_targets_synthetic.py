@@ -216,5 +216,5 @@ def test_target_outside_the_photo_is_listed(uncoded):
     far, edge = res.records[-2:]
     assert far.status == edge.status == "rejected"
     assert (
-        far.reason in ("partly outside the photo", "beyond the lens fold") and edge.reason == "partly outside the photo"
+        far.reason in ("out of frame", "beyond the lens fold") and edge.reason == "partly outside the photo"
     )

@@ -10,7 +10,7 @@ pixel (c, r) has its centre at facade ``((c + 0.5) / ppm, height_m - (r + 0.5) /
   zone one cell wide. Its cells are axis-aligned rectangles, so each texture pixel gets its
   exact area coverage (no sub-sampling, hence no bias of the centre).
 - A **circular target** is a disc of radius ``radius_m`` on a ring of outer radius
-  ``2 radius_m``: dark on light (the usual one) or light on dark (``light_disc=True``).
+  ``ring_ratio radius_m`` (2 by default): dark on light (the usual one) or light on dark (``light_disc=True``).
   Rim pixels are sub-sampled 16 x 16, symmetrically, so the centre is unbiased.
 
 The truth of every target is its centre in metres; its photo pixel is
@@ -118,23 +118,27 @@ def with_circles(
     light_disc: bool = False,
     black: float = TARGET_BLACK,
     white: float = TARGET_WHITE,
+    ring_ratio: float = 2.0,
 ) -> FacadeTexture:
     """A copy of ``texture`` with circular targets painted on.
 
     circles : dict point id -> (X, Y) metres, the circle centres
-    radius_m : disc radius; the ring around it reaches 2 radius_m
+    radius_m : disc radius; the ring around it reaches ``ring_ratio`` radius_m (2: a ring as
+        wide as the disc's radius; 1.4: a thin ring, its outer edge close to the disc's)
     light_disc : False: dark disc on a light ring; True: light disc on a dark ring
     """
+    if not ring_ratio > 1.0:
+        raise SettingsError(f"with_circles: the ring must reach beyond the disc (ring_ratio > 1), got {ring_ratio}")
     img = texture.image.astype(np.float64)
     ppm = texture.px_per_m
     r = radius_m * ppm
     disc_level, ring_level = (white, black) if light_disc else (black, white)
     targets = dict(texture.targets)
     for pid, (X, Y) in circles.items():
-        cu, cv_, c0, c1, r0, r1 = _patch_bounds(texture, X, Y, 2 * r + 1, f"circle {pid}")
+        cu, cv_, c0, c1, r0, r1 = _patch_bounds(texture, X, Y, ring_ratio * r + 1, f"circle {pid}")
         ju = np.arange(c0, c1) + 0.5 - cu
         jv = np.arange(r0, r1) + 0.5 - cv_
-        outer, inner = _disc_coverage(ju, jv, 2 * r), _disc_coverage(ju, jv, r)
+        outer, inner = _disc_coverage(ju, jv, ring_ratio * r), _disc_coverage(ju, jv, r)
         patch = img[r0:r1, c0:c1]
         value = ring_level * (outer - inner) + disc_level * inner
         patch[:] = patch * (1 - outer[..., None]) + value[..., None]

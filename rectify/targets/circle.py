@@ -52,67 +52,130 @@ def _shape(radius) -> np.ndarray:
     return A * np.eye(2) if A.ndim == 0 else A.reshape(2, 2)
 
 
-def _levels(gray: np.ndarray, c: np.ndarray, A: np.ndarray) -> tuple[float, float, float]:
-    """(disc level, ring level, spread): medians inside 0.45 of the disc and on the ring at
-    1.5, and the larger interquartile range of the two (a uniform disc and ring: small)."""
-    ang = np.linspace(0, 2 * np.pi, 48, endpoint=False)
-    unit = np.stack([np.cos(ang), np.sin(ang)], -1) @ A.T
-    rr = np.array([0.0, 0.25, 0.45])
-    disc = sample(gray, c + rr[:, None, None] * unit[None])
-    ring = sample(gray, c + 1.5 * unit)
-    spread = max(float(np.subtract(*np.percentile(disc, [75, 25]))), float(np.subtract(*np.percentile(ring, [75, 25]))))
-    return float(np.median(disc)), float(np.median(ring)), spread
-
-
-def _blob(gray: np.ndarray, c: np.ndarray, A: np.ndarray, disc: float, ring: float):
-    """(centroid (2,), second moments (2, 2)) of the disc's coverage within 1.6 of the
-    expected ellipse around c (A: image of the unit disc)."""
-    half = int(math.ceil(1.6 * np.linalg.svd(A, compute_uv=False)[0])) + 1
-    c0, r0 = int(round(c[0])) - half, int(round(c[1])) - half
-    sub = gray[r0 : r0 + 2 * half + 1, c0 : c0 + 2 * half + 1].astype(np.float64)
-    pu, pv = np.meshgrid(np.arange(c0, c0 + sub.shape[1], dtype=float), np.arange(r0, r0 + sub.shape[0], dtype=float))
-    cover = np.clip((sub - ring) / (disc - ring), 0.0, 1.0)
-    Ai = np.linalg.inv(A)
-    x = Ai[0, 0] * (pu - c[0]) + Ai[0, 1] * (pv - c[1])
-    y = Ai[1, 0] * (pu - c[0]) + Ai[1, 1] * (pv - c[1])
-    cover *= x * x + y * y <= 1.6**2
-    m = cover.sum()
-    if not m > 0:
-        return None
-    mu = np.array([(cover * pu).sum() / m, (cover * pv).sum() / m])
-    du, dv = pu - mu[0], pv - mu[1]
-    S = (
-        np.array(
-            [[(cover * du * du).sum(), (cover * du * dv).sum()], [(cover * du * dv).sum(), (cover * dv * dv).sum()]]
-        )
-        / m
-    )
-    return mu, S
-
-
-def _edge_points(gray, mu, S, disc, ring) -> np.ndarray:
-    """(K, 2) sub-pixel edge points on rays from ``mu`` (moments ``S`` give the ellipse)."""
-    # an ellipse of semi-axes a, b has second moments a^2 / 4, b^2 / 4 along its axes
-    Si = np.linalg.inv(4.0 * S)
-    perim = 2 * np.pi * math.sqrt(4.0 * math.sqrt(max(np.linalg.det(S), 1e-12)))
+def _profiles(gray: np.ndarray, c: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t (n,), directions (k, 2) px per unit t, grey profiles (k, n)) along rays from ``c``
+    through the ellipse {c + A x : |x| = 1}: ray i samples c + t dirs[i], t in [0.2, 1.8]
+    (t = 1 on the ellipse), at most 0.1 px apart."""
+    major = float(np.linalg.svd(A, compute_uv=False)[0])
+    perim = 2 * np.pi * math.sqrt(abs(np.linalg.det(A)))
     k = int(np.clip(perim / 0.7, 24, 720))
     ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
-    d = np.stack([np.cos(ang), np.sin(ang)], 1)
-    rad = 1.0 / np.sqrt(np.einsum("ki,ij,kj->k", d, Si, d))  # ellipse radius per ray
-    t = np.linspace(0.55, 1.45, 91)  # along the ray, x radius
-    pts = mu + (rad[:, None, None] * t[None, :, None]) * d[:, None, :]
-    prof = sample(gray, pts)
-    mid = 0.5 * (disc + ring)
-    s = np.sign(disc - ring) * (prof - mid)  # > 0 inside the disc
-    out = []
-    for i in range(k):
-        cross = np.flatnonzero((s[i, :-1] > 0) & (s[i, 1:] <= 0))
-        if len(cross) != 1:
-            continue  # no clean single edge
-        j = cross[0]
+    dirs = np.stack([np.cos(ang), np.sin(ang)], 1) @ A.T
+    t = np.linspace(0.2, 1.8, int(np.clip(math.ceil(1.6 * major / 0.1), 33, 241)) + 1)
+    prof = sample(gray, c + t[None, :, None] * dirs[:, None, :])
+    return t, dirs, prof
+
+
+def _levels(t: np.ndarray, prof: np.ndarray) -> tuple[float, float, float]:
+    """(disc level, ring level, spread of the disc) from ray profiles (:func:`_profiles`).
+
+    The disc level is the median inside t <= 0.5. The ring is what each ray first meets
+    beyond the disc: its level on one ray is the profile's extreme (away from the disc)
+    within t in [0.6, 1.6]. Where the background behind the target matches the ring, the
+    ray shows the ring's full level; where it matches the disc, a thin blurred ring shows
+    less, so the ring level is the upper quartile of the rays' extremes (polarity: the
+    sign of their median). The background itself never enters."""
+    inner = prof[:, t <= 0.5]
+    disc = float(np.median(inner))
+    spread = float(np.subtract(*np.percentile(inner, [75, 25])))
+    zone = prof[:, (t >= 0.6) & (t <= 1.6)] - disc
+    extreme = zone[np.arange(len(zone)), np.argmax(np.abs(zone), axis=1)]
+    sign = 1.0 if np.median(extreme) >= 0 else -1.0
+    reach = np.maximum((sign * zone).max(axis=1), 0.0)  # how far each ray gets toward the ring
+    return disc, disc + sign * float(np.percentile(reach, 75)), spread
+
+
+def _edge_points(t: np.ndarray, dirs: np.ndarray, prof: np.ndarray, c: np.ndarray, disc: float, ring: float):
+    """(K, 2) photo pixels of the disc's edge: on each ray, the first crossing of the mid
+    level between disc and ring going outward from the disc, where the profile then goes on
+    to show the ring (at least 0.3 of the way from the mid level to the ring within 0.4 of
+    the radius or 2.5 px, what a blurred edge needs), so a background edge beyond the ring is
+    never taken for the disc's. Where the ring shows less than 0.9 of its contrast (a thin
+    ring, blurred into a background like the disc), the crossing is moved by
+    :func:`_ring_model_edges`."""
+    sgn = 1.0 if ring > disc else -1.0
+    s = sgn * (prof - 0.5 * (disc + ring))  # < 0 on the disc side
+    half = 0.5 * abs(ring - disc)
+    minor = float(np.hypot(*dirs.T).min())  # px per unit t on the shortest ray
+    look = max(2, int(round(max(0.4, 2.5 / max(minor, 1e-9)) / (t[1] - t[0]))))
+    n = len(t)
+    rays, te, peak = [], [], []
+    for i in range(len(prof)):
+        up = np.flatnonzero((s[i, :-1] < 0) & (s[i, 1:] >= 0))
+        if not len(up) or s[i, 0] >= 0:
+            continue  # the ray does not start on the disc, or never leaves it
+        j = int(up[0])
+        top = float(s[i, j + 1 : min(n, j + 1 + look)].max())
+        if top < 0.3 * half:
+            continue  # no ring beyond this crossing: noise or a background edge
         f = s[i, j] / (s[i, j] - s[i, j + 1])
-        out.append(mu + rad[i] * (t[j] + f * (t[j + 1] - t[j])) * d[i])
-    return np.array(out).reshape(-1, 2)
+        rays.append(i)
+        te.append(t[j] + f * (t[j + 1] - t[j]))
+        peak.append(top)
+    rays_a, te_a = np.array(rays, int), np.array(te, float)
+    thin = np.array(peak) < 0.8 * half  # the ring reaches less than 0.9 of the contrast
+    if thin.any():
+        te_a[thin] = _ring_model_edges(t, dirs[rays_a[thin]], prof[rays_a[thin]], te_a[thin], disc, ring)
+    ok = np.isfinite(te_a)
+    return (c + te_a[ok, None] * dirs[rays_a[ok]]).reshape(-1, 2)
+
+
+def _phi(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(normal CDF, normal density) at x (Abramowitz & Stegun 7.1.26 for erf, |error| < 2e-7)."""
+    z = np.abs(x) / math.sqrt(2.0)
+    k = 1.0 / (1.0 + 0.3275911 * z)
+    poly = k * (0.254829592 + k * (-0.284496736 + k * (1.421413741 + k * (-1.453152027 + k * 1.061405429))))
+    erf = 1.0 - poly * np.exp(-z * z)
+    return 0.5 * (1.0 + np.sign(x) * erf), np.exp(-0.5 * x * x) / math.sqrt(2.0 * math.pi)
+
+
+def _ring_model_edges(t, dirs, prof, te, disc: float, ring: float) -> np.ndarray:
+    """(R,) t of the disc's edge on rays where a thin ring meets a background: each ray's
+    profile (pixels x along it) fitted with a blurred disc, ring and local background,
+
+        f(x) = disc + (ring - disc) Phi((x - e) / s) + (c - ring) Phi((x - e - w) / s),
+
+    edge e, ring width w, background c and blur s per ray (disc and ring levels shared), by
+    damped Gauss-Newton from the mid-level crossing; NaN where the fit fails (moved more
+    than 1.5 px, or a blur or width out of range)."""
+    L = np.hypot(*dirs.T)[:, None]  # px per unit t, per ray
+    x = t[None, :] * L
+    e0 = te * L[:, 0]
+    win = (x >= e0[:, None] - 3.0) & (x <= e0[:, None] + 0.6 * L + 3.0)
+    p = np.stack([e0, np.full_like(e0, 0.4 * L[:, 0]), np.full_like(e0, disc), np.ones_like(e0)], 1)
+    last = np.where(win, x, -np.inf).argmax(1)
+    p[:, 2] = prof[np.arange(len(prof)), last]  # the background: the end of the window
+    d = ring - disc
+    for _ in range(12):
+        e, w, c, s = (p[:, k : k + 1] for k in range(4))
+        u1, u2 = (x - e) / s, (x - e - w) / s
+        F1, f1 = _phi(u1)
+        F2, f2 = _phi(u2)
+        r = np.where(win, prof - (disc + d * F1 + (c - ring) * F2), 0.0)
+        J = np.stack(
+            [-(d * f1 + (c - ring) * f2) / s, -(c - ring) * f2 / s, F2, -(d * f1 * u1 + (c - ring) * f2 * u2) / s], -1
+        ) * win[..., None]
+        N = np.einsum("rnk,rnl->rkl", J, J)
+        N = N + 1e-3 * np.einsum("rkk->rk", N)[:, :, None] * np.eye(4) + 1e-9 * np.eye(4)
+        p = p + np.linalg.solve(N, np.einsum("rnk,rn->rk", J, r)[..., None])[..., 0]
+        p[:, 3] = np.clip(p[:, 3], 0.2, 4.0)
+        p[:, 1] = np.maximum(p[:, 1], 0.2)
+    bad = (np.abs(p[:, 0] - e0) > 1.5) | ~(p[:, 3] < 3.5) | ~(p[:, 1] < 0.9 * L[:, 0])
+    return np.where(bad, np.nan, p[:, 0] / L[:, 0])
+
+
+def ellipse_of(C: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(centre (2,), shape (2, 2)) of the ellipse x^T C x = 0: {centre + shape u : |u| = 1},
+    shape symmetric positive definite; None when C is not a real ellipse."""
+    M, b, f = C[:2, :2], C[:2, 2], C[2, 2]
+    if np.linalg.det(M) <= 0:
+        return None
+    x0 = -np.linalg.solve(M, b)
+    k = float(x0 @ M @ x0 - f)
+    w, V = np.linalg.eigh(M / k) if k != 0 else (np.zeros(2), np.eye(2))
+    if not np.all(w > 0):
+        return None
+    return x0, (V / np.sqrt(w)) @ V.T
 
 
 def fit_conic(pts: np.ndarray) -> np.ndarray:
@@ -158,35 +221,40 @@ def refine_circle(
         unit disc (an ellipse {uv + A x : |x| = 1}, as predicted from the fit)
     camera : undistorts the edge points (None: no distortion); horizon : (3,) the facade's
         vanishing line in undistorted pixels, for the perspective correction
+
+    Either polarity (dark disc on a light ring or light on dark); only the disc's edge is
+    measured, against the ring, so whatever lies behind the target (glass, a frame edge
+    through it, a reflection) does not move the centre. Two passes: rays from ``approx``
+    through the expected ellipse, then from the first fit's centre through its ellipse.
     """
     c = np.asarray(approx, np.float64)
     A = _shape(radius_px)
     major, minor = np.linalg.svd(A, compute_uv=False)
     if minor < MIN_RADIUS_PX:
         return Refinement.failed(TOO_SMALL)
-    if not inside(gray.shape, c, 2.2 * major + 2):
+    if not inside(gray.shape, c, 1.8 * major + 2):
         return Refinement.failed(OUTSIDE)
-    disc, ring, spread = _levels(gray, c, A)
-    if abs(disc - ring) < MIN_CONTRAST or spread > 0.25 * abs(disc - ring):
-        return Refinement.failed(NOT_FOUND)
-    for _ in range(3):  # centroid, twice re-centred
-        blob = _blob(gray, c, A, disc, ring)
-        if blob is None:
+    shape, ref = A, Refinement.failed(NOT_FOUND)
+    for _ in range(2):
+        t, dirs, prof = _profiles(gray, c, shape)
+        disc, ring, spread = _levels(t, prof)
+        if abs(disc - ring) < MIN_CONTRAST or spread > 0.25 * abs(disc - ring):
             return Refinement.failed(NOT_FOUND)
-        c = blob[0]
-        if not inside(gray.shape, c, 2.2 * major + 2):
+        edge = _edge_points(t, dirs, prof, c, disc, ring)
+        if len(edge) < max(12, 0.5 * len(dirs)):
+            return Refinement.failed(NOT_FOUND)  # no clean edge all round: not a disc of this size
+        ref = _fit(edge, camera, horizon, abs(disc - ring), len(dirs))
+        seen = ellipse_of(fit_conic(edge))
+        if not ref.ok or seen is None:
+            return Refinement.failed(NOT_FOUND)
+        c, shape = seen
+        if not inside(gray.shape, c, 1.8 * major + 2):
             return Refinement.failed(OUTSIDE)
-    mu, S = blob
-    if np.hypot(*(mu - np.asarray(approx, float))) > 0.6 * major or not np.linalg.det(S) > 0:
+    # the disc found must be the expected one: its centre near the start, its size near the prediction
+    ratio = math.sqrt(abs(np.linalg.det(shape)) / abs(np.linalg.det(A)))
+    if np.hypot(*(c - np.asarray(approx, float))) > 0.6 * major or not 0.63 < ratio < 1.6:
         return Refinement.failed(NOT_FOUND)
-    # a disc of radius 1 in A's units has moments A A^T / 4; far off means not this target
-    ratio = np.sqrt(np.linalg.det(4.0 * S)) / abs(np.linalg.det(A))
-    if not 0.4 < ratio < 2.5:
-        return Refinement.failed(NOT_FOUND)
-    edge = _edge_points(gray, mu, S, disc, ring)
-    if len(edge) < 12:
-        return Refinement.failed(NOT_FOUND)
-    return _fit(edge, camera, horizon, abs(disc - ring))
+    return ref
 
 
 def search_circle(gray: np.ndarray, predicted, half: int, shape, gate, camera=None, horizon=None) -> Refinement:
@@ -216,8 +284,9 @@ def search_circle(gray: np.ndarray, predicted, half: int, shape, gate, camera=No
     return closest_in_gate(found, gate)
 
 
-def _fit(edge: np.ndarray, camera: BrownCamera | None, horizon, contrast: float) -> Refinement:
-    """Conic fit of photo edge points, the centre's image and its precision."""
+def _fit(edge: np.ndarray, camera: BrownCamera | None, horizon, contrast: float, rays: int) -> Refinement:
+    """Conic fit of photo edge points, the centre's image and its precision (``rays``: how
+    many rays were cast, for the quality)."""
     lens = camera if camera is not None and camera.has_distortion else None  # None: no distortion to remove
     if lens is not None:
         try:
@@ -226,11 +295,14 @@ def _fit(edge: np.ndarray, camera: BrownCamera | None, horizon, contrast: float)
             return Refinement.failed(FOLD)
     else:
         edge_u = edge
-    C = fit_conic(edge_u)
-    d = conic_distance(C, edge_u)
-    keep = np.abs(d - np.median(d)) <= max(3.0 * 1.4826 * np.median(np.abs(d - np.median(d))), 0.05)
-    if keep.sum() < 12:
-        return Refinement.failed(NOT_FOUND)
+    keep = np.ones(len(edge_u), bool)
+    for _ in range(2):  # drop the points more than 3 MAD off the conic, twice
+        C = fit_conic(edge_u[keep])
+        d = conic_distance(C, edge_u)
+        med = np.median(d[keep])
+        keep = np.abs(d - med) <= max(3.0 * 1.4826 * np.median(np.abs(d[keep] - med)), 0.05)
+        if keep.sum() < 12:
+            return Refinement.failed(NOT_FOUND)
     C = fit_conic(edge_u[keep])
     d = conic_distance(C, edge_u[keep])
     cu = centre_image(C, horizon)
@@ -241,24 +313,33 @@ def _fit(edge: np.ndarray, camera: BrownCamera | None, horizon, contrast: float)
     k_eff = min(keep.sum(), math.pi * span / EDGE_CORRELATION_PX)
     rms = float(np.sqrt(np.mean(d * d)))
     var = 2.0 * rms * rms / k_eff + FLOOR_PX**2
-    quality = float(np.clip(contrast / 150.0, 0.0, 1.0) * keep.mean() * np.clip(1.0 - rms / 0.5, 0.0, 1.0))
+    quality = float(np.clip(contrast / 150.0, 0.0, 1.0) * keep.sum() / rays * np.clip(1.0 - rms / 0.5, 0.0, 1.0))
     return Refinement(np.asarray(uv, float), var * np.eye(2), quality)
 
 
 def disc_radius(gray: np.ndarray, centre, max_px: float) -> float | None:
-    """Equivalent radius sqrt(a b) (pixels) of the disc at ``centre``, measured on the photo."""
+    """Equivalent radius sqrt(a b) (pixels) of the disc at ``centre``, measured on the photo:
+    on 32 rays, where the grey first departs from the centre's by :data:`MIN_CONTRAST`; their
+    median sizes a first circle, which :func:`refine_circle` then measures. None when no disc."""
     c = np.asarray(centre, np.float64)
-    for r in (4.0, 8.0, 16.0, 32.0, 64.0, 128.0):
-        if r > max_px:
-            break
-        ang = np.linspace(0, 2 * np.pi, 32, endpoint=False)
-        disc = float(sample(gray, c[None])[0])
-        ringv = sample(gray, c + r * np.stack([np.cos(ang), np.sin(ang)], -1))
-        if np.all(np.abs(ringv - disc) > MIN_CONTRAST) and np.ptp(ringv) < 0.5 * abs(np.median(ringv) - disc):
-            # the ring at r lies outside the disc: measure the disc from its moments
-            ring = float(np.median(ringv))
-            blob = _blob(gray, c, _shape(r / 1.6), disc, ring) if inside(gray.shape, c, r + 2) else None
-            if blob is None:
-                return None
-            return float(2.0 * np.linalg.det(blob[1]) ** 0.25)
-    return None
+    if not inside(gray.shape, c, 2):
+        return None
+    ang = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    r = np.arange(1.0, max(2.0, max_px), 0.5)
+    prof = sample(gray, c + r[None, :, None] * np.stack([np.cos(ang), np.sin(ang)], 1)[:, None, :])
+    centre_level = float(np.median(sample(gray, c + 0.7 * np.stack([np.cos(ang), np.sin(ang)], 1))))
+    away = np.abs(prof - centre_level) > MIN_CONTRAST
+    hit = away.any(axis=1)
+    if hit.mean() < 0.75:
+        return None
+    first = r[np.argmax(away[hit], axis=1)]
+    r0 = float(np.median(first)) - 0.25  # the crossing lies before the first sample past it
+    if r0 < MIN_RADIUS_PX or 1.8 * r0 + 2 > max_px + 2:
+        return None
+    ref = refine_circle(gray, c, r0)
+    if not ref.ok:
+        return None
+    t, dirs, prof2 = _profiles(gray, ref.uv, _shape(r0))
+    disc, ring, _ = _levels(t, prof2)
+    seen = ellipse_of(fit_conic(_edge_points(t, dirs, prof2, ref.uv, disc, ring)))
+    return None if seen is None else float(math.sqrt(abs(np.linalg.det(seen[1]))))

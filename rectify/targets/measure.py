@@ -43,7 +43,10 @@ from rectify.targets.records import (
     FOLD,
     FOUND,
     GATE_CHI2,
+    LOW_CONTRAST,
     NOT_FOUND,
+    OCCLUDED,
+    OUT_OF_FRAME,
     OUTSIDE,
     REJECTED,
     SUSPECT,
@@ -53,7 +56,7 @@ from rectify.targets.records import (
     TargetCoord,
     TargetRecord,
 )
-from rectify.targets.sampling import to_gray
+from rectify.targets.sampling import footprint_span, to_gray
 
 
 class TargetKind(enum.StrEnum):
@@ -397,6 +400,8 @@ def _limits(run: _Run, pred: Prediction, kind: str | None) -> str | None:
     reach = quadrant.margin_px(minor) if kind == "quadrant" else 2.2 * major + 3
     w, h = run.size
     u, v = pred.uv
+    if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
+        return OUT_OF_FRAME
     if not (reach - 0.5 <= u <= w - 0.5 - reach and reach - 0.5 <= v <= h - 0.5 - reach):
         return OUTSIDE
     if minor < run.s.min_radius_px:
@@ -458,13 +463,27 @@ def _measure_one(run: _Run, fit: Predictor, pred: Prediction, horizon) -> tuple[
         window = min(run.s.max_window_px, 3.0 * sig + major)
         ref, kind = _search(run, pred, int(math.ceil(window)), gate, horizon)
     if not ref.ok:
-        return REJECTED, None, ref.reason or NOT_FOUND
+        reason = ref.reason or NOT_FOUND
+        return REJECTED, None, _why_not(run, pred, window) if reason == NOT_FOUND else reason
     f = _found(ref, kind, "predicted", pred, float(window))
     if gate(f.uv, f.cov) > GATE_CHI2:
         d = float(np.hypot(*(f.uv - pred.uv)))
         spread = math.sqrt(np.linalg.eigvalsh(fit.gate_cov(pred, f.cov)).max())
         return SUSPECT, f, f"{d:.2f} px from its prediction (sigma {spread:.2f} px)"
     return FOUND, f, ""
+
+
+def _why_not(run: _Run, pred: Prediction, window: float) -> str:
+    """Why a target the refiners did not find is not there (the evidence of each reason is
+    listed in :mod:`rectify.targets.records`): low contrast, occluded, or not found."""
+    major, minor = pred.axes_px(run.radius_m)
+    sure = 3.0 * pred.sigma_major <= 0.5 * minor
+    # where the target must be: its footprint (disc and a thin ring) when the prediction is
+    # sure, else the whole search window
+    shape = pred.shape(run.radius_m) * 1.3 if sure else (window + major) * np.eye(2)
+    if footprint_span(run.gray, pred.uv, shape) < circle.MIN_CONTRAST:
+        return LOW_CONTRAST
+    return OCCLUDED if sure else NOT_FOUND
 
 
 def _grow(run: _Run) -> int:

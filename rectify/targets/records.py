@@ -11,13 +11,23 @@ from dataclasses import dataclass
 import numpy as np
 
 #: Why a target was not measured (the words the CLI table and the CSV comments use).
+#: Evidence each needs: "out of frame", the predicted centre lies outside the photo;
+#: "partly outside the photo", the target's reach does; "too small" / "too oblique", the
+#: predicted ellipse is; "low contrast", the grey span where the target must be (its
+#: footprint, or the whole search window) is under the refiners' minimum contrast;
+#: "occluded or missing", the prediction is sure to within half the target's radius and its footprint
+#: has contrast but shows no target of the expected size and shape; "not found", anything
+#: else (a search that found no candidate); "ambiguous", two candidates in the gate.
 NOT_FOUND = "not found"
 AMBIGUOUS = "ambiguous"
 TOO_SMALL = "too small"
 TOO_OBLIQUE = "too oblique"
 OUTSIDE = "partly outside the photo"
+OUT_OF_FRAME = "out of frame"
 FOLD = "beyond the lens fold"
-REASONS = (NOT_FOUND, AMBIGUOUS, TOO_SMALL, TOO_OBLIQUE, OUTSIDE, FOLD)
+LOW_CONTRAST = "low contrast"
+OCCLUDED = "occluded or missing"
+REASONS = (NOT_FOUND, AMBIGUOUS, TOO_SMALL, TOO_OBLIQUE, OUTSIDE, OUT_OF_FRAME, FOLD, LOW_CONTRAST, OCCLUDED)
 
 FOUND, SUSPECT, REJECTED = "found", "suspect", "rejected"
 #: chi-square(2) quantile equivalent to 3 sigma in one dimension (99.73 %): the gate of a

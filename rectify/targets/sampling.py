@@ -67,3 +67,13 @@ def inside(shape: tuple[int, ...], uv, margin: float) -> bool:
     h, w = shape[:2]
     u, v = float(uv[0]), float(uv[1])
     return margin - 0.5 <= u <= w - 0.5 - margin and margin - 0.5 <= v <= h - 0.5 - margin
+
+
+def footprint_span(gray: np.ndarray, centre, shape: np.ndarray) -> float:
+    """Grey span (95th minus 5th percentile, grey levels) inside the ellipse
+    {centre + shape x : |x| <= 1} (``shape`` (2, 2) pixels), sampled on a polar grid."""
+    rr = np.sqrt((np.arange(8) + 0.5) / 8)[:, None, None]  # equal-area rings
+    ang = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    unit = np.stack([np.cos(ang), np.sin(ang)], -1) @ np.asarray(shape, np.float64).T
+    vals = sample(gray, np.asarray(centre, np.float64) + rr * unit[None])
+    return float(np.subtract(*np.percentile(vals, [95, 5])))
