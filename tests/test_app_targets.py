@@ -12,6 +12,7 @@ from rectify.app.history import History
 from rectify.app.ui.targets import accept, can_measure, measure_rows, proposals_from_result, reject, review_table
 from rectify.formats.photo import raw_to_display
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
+from rectify.synthetic.glazing import glazed_scene
 from rectify.synthetic.targets import with_markers
 
 RADIUS_M = 0.14
@@ -156,3 +157,24 @@ def test_coded_markers_need_no_click():
     assert np.sqrt(np.mean(err**2)) < 0.1, err
     new_rows, decided = accept(rows, props)
     assert all(sup.is_complete(r) for r in new_rows)
+
+
+def test_review_table_gives_sigma_and_why_not_found_on_a_glazed_facade():
+    """Ring targets on glass and frames (rectify.synthetic.glazing), the radius given as in
+    --target-size: each found target has its sigma, each hidden one its reason and where it
+    was predicted."""
+    sc = glazed_scene(seed=3, radius_m=0.12)
+    rows = []
+    for pid, (X, Y) in zip(sc.ids, sc.XY):
+        row = {"id": pid, "X": float(X), "Y": float(Y), "role": "control", "x_px": None, "y_px": None}
+        if pid in ("R01", "R06", "R19", "R24"):
+            row["x_px"], row["y_px"] = (float(a) for a in sc.uv[sc.ids.index(pid)])
+        rows.append(row)
+    result = measure_rows(sc.image, rows, sc.shot.camera, kind="circle", target_size_m=sc.radius_m)
+    assert result.target_radius_m == sc.radius_m
+    table = {r["id"]: r for r in review_table(proposals_from_result(result, rows))}
+    for pid in sc.visible():
+        assert table[pid]["status"] == "found" and 0 < table[pid]["sigma_px"] < 0.1, table[pid]
+    assert table["H1"]["reason"].startswith("occluded or missing (predicted at ")
+    assert table["H2"]["reason"].startswith("low contrast (predicted at ")
+    assert table["H3"]["reason"].startswith("out of frame (predicted at ")

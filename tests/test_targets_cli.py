@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import cv2
@@ -17,6 +18,7 @@ from rectify.formats.camera_files import write_camera
 from rectify.formats.photo import raw_to_display
 from rectify.formats.target_coords import read_coordinates
 from rectify.synthetic import default_target_layout, facade_texture, oblique_scene
+from rectify.synthetic.glazing import glazed_scene
 from rectify.synthetic.targets import with_markers
 from rectify.targets.coords import MarkerRule
 
@@ -283,3 +285,51 @@ def test_display_frame_seeds_and_points_on_a_rotated_photo(tmp_path):
     disp = np.array([(p.u, p.v) for p in out["display"]])
     assert len(raw) == 54
     assert np.allclose(raw_to_display(raw, 6, 640, 480), disp, atol=1e-6)
+
+
+def test_json_lists_sigma_and_why_not_found(tmp_path):
+    """Ring targets on glass (rectify.synthetic.glazing) with --target-size: the table, the
+    CSV and --json give each target's sigma, and each hidden one's reason and prediction."""
+    sc = glazed_scene(seed=5, radius_m=0.12)
+    cv2.imwrite(str(tmp_path / "photo.png"), sc.image)
+    write_camera(sc.shot.camera, tmp_path / "camera.yml", "opencv-yaml")
+    (tmp_path / "coords.csv").write_text(
+        "id,X,Y\n" + "".join(f"{i},{x!r},{y!r}\n" for i, (x, y) in zip(sc.ids, sc.XY.tolist()))
+    )
+    seeds = ("R01", "R06", "R19", "R24")
+    (tmp_path / "seeds.csv").write_text(
+        "id,x_px,y_px\n" + "".join(f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(sc.ids, sc.uv.tolist()) if i in seeds)
+    )
+    out, js = tmp_path / "points.csv", tmp_path / "targets.json"
+    r = invoke(
+        cli,
+        "targets",
+        tmp_path / "photo.png",
+        "--coords",
+        tmp_path / "coords.csv",
+        "--camera",
+        tmp_path / "camera.yml",
+        "--seed",
+        tmp_path / "seeds.csv",
+        "--kind",
+        "circle",
+        "--target-size",
+        "0.12",
+        "-o",
+        out,
+        "--json",
+        js,
+    )
+    assert r.exit_code == 0, r.stderr
+    data = json.loads(js.read_text())
+    rows = {t["id"]: t for t in data["targets"]}
+    assert data["target_radius_m"] == 0.12 and data["counts"]["found"] == len(sc.visible())
+    for pid in sc.visible():
+        assert rows[pid]["status"] == "found" and 0 < rows[pid]["sigma_px"] < 0.1
+    assert rows["H1"]["reason"] == "occluded or missing" and rows["H1"]["predicted"] is not None
+    assert rows["H2"]["reason"] == "low contrast" and rows["H3"]["reason"] == "out of frame"
+    text = out.read_text()
+    assert "# not measured H2: low contrast (predicted at " in text
+    line = next(ln for ln in r.output.splitlines() if ln.startswith("H3 "))
+    assert "out of frame (predicted at" in line
+    assert f"wrote {out} and {js}" in r.output

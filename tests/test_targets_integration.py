@@ -17,6 +17,7 @@ from rectify.cli import cli
 from rectify.errors import SettingsError
 from rectify.formats.camera_files import write_camera
 from rectify.synthetic import facade_texture, oblique_scene
+from rectify.synthetic.glazing import glazed_scene
 from rectify.synthetic.targets import with_markers
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -109,6 +110,9 @@ def test_solve_from_four_seeds(site, tmp_path):
         (("--coords", "{root}/coded.csv"), "--seed"),
         (("--seed", "{root}/seed.csv"), "--coords"),
         (("--coords", "{root}/coded.csv", "--auto-targets", "DICT_5X5_7"), "DICT_4X4_50"),
+        (("--target-size", "0.1", "--points", "{root}/coded.csv"), "--coords"),
+        (("--coords", "{root}/coded.csv", "--seed", "{root}/seed.csv", "--target-size", "-0.1"), "positive length"),
+        (("--coords", "{root}/coded.csv", "--seed", "{root}/seed.csv", "--target-size", "nan"), "positive length"),
     ],
 )
 def test_solve_target_options_one_line_errors(site, tmp_path, args, needle):
@@ -158,9 +162,53 @@ def test_batch_measures_targets_and_reports_them(site, tmp_path):
         ('image = "coded.png"\ncoords = "coded.csv"\n', "seed"),
         ('image = "coded.png"\ncoords = "coded.csv"\ntargets = "aruco:DICT_1X1_1"\n', "DICT_4X4_50"),
         ('image = "coded.png"\ntargets = "aruco:DICT_4X4_50"\n', "coords"),
+        ('image = "coded.png"\npoints = "coded.csv"\ntarget_size = 0.1\n', "coords"),
+        ('image = "coded.png"\ncoords = "coded.csv"\nseed = "seed.csv"\ntarget_size = -0.1\n', "positive"),
     ],
 )
 def test_project_photo_target_keys_validated(site, photo, needle):
     path = _project(site, '[[facade]]\nid = "f"\n\n[[facade.photo]]\n' + photo)
     with pytest.raises(SettingsError, match=needle):
         load_project(path)
+
+
+@pytest.fixture(scope="module")
+def glazed(tmp_path_factory):
+    """Ring targets on glass and frames (rectify.synthetic.glazing): photo, camera,
+    coordinates and the four corner seeds."""
+    root = tmp_path_factory.mktemp("glazed")
+    sc = glazed_scene(seed=4, radius_m=0.12)
+    cv2.imwrite(str(root / "photo.png"), sc.image)
+    write_camera(sc.shot.camera, root / "camera.yml", "opencv-yaml")
+    (root / "coords.csv").write_text(
+        "id,X,Y,role\n"
+        + "".join(f"{i},{x!r},{y!r},{'check' if k % 3 == 1 else 'control'}\n" for k, (i, (x, y)) in enumerate(zip(sc.ids, sc.XY.tolist())))
+    )
+    (root / "seeds.csv").write_text(
+        "id,x_px,y_px\n" + "".join(f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(sc.ids, sc.uv.tolist()) if i in ("R01", "R06", "R19", "R24"))
+    )
+    return root, sc
+
+
+def test_solve_measures_ring_targets_of_the_given_size(glazed, tmp_path):
+    """--target-size reaches the measurement in `rectify solve`; the report lists every target
+    with its sigma and why the hidden ones were not found."""
+    root, sc = glazed
+    args = ["solve", "--image", root / "photo.png", "--coords", root / "coords.csv", "--seed", root / "seeds.csv"]
+    r = invoke(cli, *args, "--camera", root / "camera.yml", "--target-size", "0.12", "--json", tmp_path / "r.json")
+    assert r.exit_code == 0, r.output + r.stderr
+    targets = json.loads((tmp_path / "r.json").read_text())["image"]["targets"]
+    rows = {t["id"]: t for t in targets["targets"]}
+    assert targets["automatic"] == len(sc.visible()) - 4
+    assert all(rows[i]["status"] == "found" and 0 < rows[i]["sigma_px"] < 0.1 for i in sc.visible())
+    assert [rows[i]["reason"] for i in ("H1", "H2", "H3")] == ["occluded or missing", "low contrast", "out of frame"]
+
+
+def test_project_photo_target_size_is_read(site):
+    path = _project(
+        site,
+        '[[facade]]\nid = "b"\n\n[[facade.photo]]\nimage = "board.jpg"\ncoords = "board.csv"\nseed = "seed.csv"\n'
+        "target_size = 0.0125\n",
+    )
+    (photo,) = load_project(path).facades[0].photos
+    assert photo.target_size == 0.0125

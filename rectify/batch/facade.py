@@ -91,7 +91,7 @@ def _rectify(task: FacadeTask, stage: str) -> dict:
             task.cameras.get(p.camera) if p.camera else None,
             image_path=p.image,
             points_frame=p.points_frame or task.points_frame,
-            auto_targets=AutoTargets(p.coords, p.targets, p.seed) if p.coords else None,
+            auto_targets=AutoTargets(p.coords, p.targets, p.seed, target_size_m=p.target_size) if p.coords else None,
             plane_ids=p.plane,
         )
         for p in f.photos

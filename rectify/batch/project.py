@@ -135,6 +135,7 @@ class PhotoEntry:
     coords: str | None = None  # instead of points: targets measured on the photo
     targets: str | None = None  # with coords: "aruco:DICT_..." (coded markers)
     seed: str | None = None  # with coords: hand-marked seeds of uncoded targets
+    target_size: float | None = None  # with coords: the uncoded targets' disc radius, metres
     plane: tuple[str, ...] | None = None  # control points that define the wall plane (None: robust fit)
 
 
@@ -469,7 +470,7 @@ def _photo(
 ) -> PhotoEntry:
     """One ``[[facade.photo]]``; ``plane`` is the facade's, which the photo's own overrides."""
     t = StrictTable(
-        data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "plane")
+        data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "target_size", "plane"),
     )
     plane = t.point_ids("plane", plane)
     camera = t.string("camera", None)
@@ -481,9 +482,10 @@ def _photo(
             "leave 'camera' out for no distortion correction",
         )
     coords, targets, seed = t.path("coords", root, None), t.string("targets", None), t.path("seed", root, None)
-    if coords is None and (targets is not None or seed is not None):
+    target_size = t.number("target_size", None)
+    if coords is None and (targets is not None or seed is not None or target_size is not None):
         raise t.error(
-            "targets" if targets is not None else "seed",
+            "targets" if targets is not None else "seed" if seed is not None else "target_size",
             "goes with 'coords' (the targets' coordinates); add coords = \"targets.csv\"",
         )
     if coords is not None:
@@ -509,6 +511,7 @@ def _photo(
             coords=coords,
             targets=targets,
             seed=seed,
+            target_size=target_size,
         )
     return PhotoEntry(
         image=t.path("image", root),

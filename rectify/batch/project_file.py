@@ -76,6 +76,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 # coords = "targets.csv"     # instead of points: target coordinates, measured on the photo,
 # targets = "aruco:DICT_4X4_50"  # ... coded markers found with no click,
 # seed = "seed/south_1.csv"  # ... or uncoded targets from four marked by hand
+# target_size = 0.05         # ... the uncoded targets' disc radius, metres (default: measured at the seeds)
 # plane = ["W1", "W3", "W6"] # overrides the facade's plane for this photo
 
 # [building]                 # optional: the 3D box model (see `rectify model`)
@@ -118,6 +119,7 @@ camera = "dslr"              # a [[camera]] id; leave it out for no distortion c
 | | `coords` | string (path) | none | instead of `points`: target coordinates, measured on the photo (`rectify targets`) |
 | | `targets` | string | none | with `coords`: coded markers, `"aruco:DICT_4X4_50"` (any OpenCV dictionary) |
 | | `seed` | string (path) | none | with `coords`: four or more uncoded targets marked by hand, `id,x_px,y_px` |
+| | `target_size` | number (m) | measured at the seeds | with `coords`: radius of the uncoded targets' disc, metres (as `--target-size`) |
 | | `camera` | string | none | a `[[camera]]` id; none: no distortion correction |
 | | `points_frame` | string | `[project] points_frame` | frame of this photo's points |
 | | `plane` | list of strings | the facade's `plane` | this photo's wall points that define the facade plane |

@@ -213,7 +213,12 @@ def command(photo, out_dir, strict, **params):
     points_path = params["points_path"]
     geometric = params["lines_path"] or params["distances_path"]
     auto = auto_targets_from(
-        points_path, params["coords_path"], params["auto_targets"], params["seed_path"], params["marker_rule"]
+        points_path,
+        params["coords_path"],
+        params["auto_targets"],
+        params["seed_path"],
+        params["marker_rule"],
+        params["target_size"],
     )
     if bool(points_path or auto) == bool(geometric):
         raise SettingsError(

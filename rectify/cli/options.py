@@ -145,8 +145,8 @@ def common_solve_options(fn):
 
 
 def target_options(fn):
-    """--coords, --auto-targets, --seed, --marker-rule: control points measured on the photo
-    (:mod:`rectify.targets`) instead of read from --points."""
+    """--coords, --auto-targets, --seed, --marker-rule, --target-size: control points measured on
+    the photo (:mod:`rectify.targets`) instead of read from --points."""
     for option in reversed(
         [
             click.option(
@@ -173,21 +173,30 @@ def target_options(fn):
                 metavar="TEMPLATE",
                 help="With --auto-targets: the point id of a marker id, e.g. 'T{id:02d}'.",
             ),
+            click.option(
+                "--target-size",
+                "target_size",
+                type=float,
+                metavar="METRES",
+                help="With --coords: radius of the uncoded targets' disc, metres (default: measured at the seeds).",
+            ),
         ]
     ):
         fn = option(fn)
     return fn
 
 
-def auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule) -> AutoTargets | None:
+def auto_targets_from(
+    points_path, coords_path, auto_targets, seed_path, marker_rule, target_size=None
+) -> AutoTargets | None:
     """The AutoTargets the target options ask for, or None; SettingsError for a wrong mix."""
     if coords_path is None:
-        if auto_targets or seed_path or marker_rule:
+        if auto_targets or seed_path or marker_rule or target_size is not None:
             raise SettingsError(
-                "--auto-targets, --seed and --marker-rule go with --coords (the targets' "
-                "coordinates); add --coords COORDS.csv"
+                "--auto-targets, --seed, --marker-rule and --target-size go with --coords (the "
+                "targets' coordinates); add --coords COORDS.csv"
             )
         return None
     if points_path:
         raise SettingsError("give --points (marked points) or --coords (targets measured on the photo), not both")
-    return AutoTargets(coords_path, auto_targets, seed_path, marker_rule=marker_rule)
+    return AutoTargets(coords_path, auto_targets, seed_path, marker_rule=marker_rule, target_size_m=target_size)

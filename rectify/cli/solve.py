@@ -57,6 +57,7 @@ def command(
     auto_targets,
     seed_path,
     marker_rule,
+    target_size,
     camera,
     scale,
     graphical_error_mm,
@@ -83,7 +84,7 @@ def command(
         gsd_m=reference_gsd,
         drop_outliers=drop_outliers,
     )
-    auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
+    auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule, target_size)
     if points_path is None and auto is None:
         raise SettingsError(
             "give the control points (--points) or the targets' coordinates (--coords with "

@@ -9,7 +9,7 @@ from rectify.targets.coded import parse_targets_spec
 from rectify.targets.measure import TargetKind, TargetSettings
 from rectify.targets.preview import write_preview
 from rectify.targets.run import measure_photo, result_in_frame
-from rectify.targets.write import table_lines, write_points
+from rectify.targets.write import table_lines, write_json, write_points
 
 
 @click.command(short_help="Find and measure the targets of a photo (coded markers, or from 4 seeds).")
@@ -69,6 +69,14 @@ from rectify.targets.write import table_lines, write_points
     "targets not found listed as comments).",
 )
 @click.option(
+    "--json",
+    "json_path",
+    metavar="targets.json",
+    help="Also write every target as JSON: pixel, sigma_px, status, and why a target was not "
+    "found (out of frame, partly outside, too small, too oblique, low contrast, occluded or "
+    "missing, not found, ambiguous) with where it was predicted.",
+)
+@click.option(
     "--preview",
     "preview_path",
     metavar="targets.png",
@@ -85,6 +93,7 @@ def command(
     target_size,
     points_frame,
     out_path,
+    json_path,
     preview_path,
 ):
     """Measure the targets listed in the coordinates file on PHOTO.
@@ -110,6 +119,8 @@ def command(
     )
     shown = result_in_frame(result, ph, points_frame)
     write_points(shown, out_path, photo=str(photo), frame=points_frame)
+    if json_path:
+        write_json(shown, json_path, photo=str(photo), frame=points_frame)
     if preview_path:
         write_preview(preview_path, ph.image, result)
     for line in table_lines(shown):
@@ -119,4 +130,5 @@ def command(
     missing = [r.id for r in result.missing()]
     if missing:
         click.echo(f"not used: {', '.join(missing)} (listed in {out_path})", err=True)
-    click.echo(f"wrote {out_path}" + (f" and {preview_path}" if preview_path else ""))
+    extra = [p for p in (json_path, preview_path) if p]
+    click.echo(f"wrote {out_path}" + (f" and {' and '.join(extra)}" if extra else ""))

@@ -197,7 +197,7 @@ def photograph(
 def glazed_layout(radius_m: float = 0.12, hidden: bool = True) -> tuple[dict, list]:
     """(targets, distractors) over a 12 x 8 m facade: a 6 x 4 grid of targets, the four
     corners on masonry (where the seeds go), the others cycling through
-    :data:`BACKGROUNDS` and both polarities; a lamp or a dark disc 6 r beside every other
+    :data:`BACKGROUNDS` and both polarities; a lamp or a dark disc 4.5 r beside every other
     target; with ``hidden``, three more listed targets that cannot be measured (occluded,
     faded, off the facade)."""
     xs, ys = np.linspace(0.9, 11.1, 6), np.linspace(7.2, 0.9, 4)
@@ -210,7 +210,7 @@ def glazed_layout(radius_m: float = 0.12, hidden: bool = True) -> tuple[dict, li
             targets[f"R{n:02d}"] = (float(X), float(Y), kind, bool((n // 2) % 2))
             if not corner and n % 2 == 0:
                 side = 1.0 if i < 3 else -1.0
-                distractors.append((float(X + side * 6.0 * radius_m), float(Y), "lamp" if n % 4 == 0 else "dark disc"))
+                distractors.append((float(X + side * 4.5 * radius_m), float(Y), "lamp" if n % 4 == 0 else "dark disc"))
     if hidden:
         targets["H1"] = (3.0, 4.6, "occluded", False)
         targets["H2"] = (9.0, 4.6, "low contrast", False)

@@ -9,6 +9,7 @@ raw frame, where the calibration is defined.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass
 
@@ -82,6 +83,7 @@ class AutoTargets:
     targets : coded markers, ``"aruco:DICT_4X4_50"`` (or a bare dictionary name), or None
     seed : a seed file (id, x_px, y_px) for uncoded targets, or None
     kind : "auto", "quadrant" or "circle"; marker_rule : e.g. "T{id:02d}"
+    target_size_m : the uncoded targets' disc radius, metres (None: measured at the seeds)
     """
 
     coords: str
@@ -89,8 +91,13 @@ class AutoTargets:
     seed: str | None = None
     kind: str = "auto"
     marker_rule: str | None = None
+    target_size_m: float | None = None
 
     def __post_init__(self):
+        if self.target_size_m is not None and not (self.target_size_m > 0 and math.isfinite(self.target_size_m)):
+            raise SettingsError(
+                f"target size {self.target_size_m:g}: give the targets' disc radius as a positive length in metres"
+            )
         if not self.targets and not self.seed:
             raise SettingsError(
                 f"coordinates {self.coords}: say how to find the targets: coded markers "
@@ -102,6 +109,7 @@ class AutoTargets:
             kind=self.kind,
             dictionary=parse_targets_spec(self.targets) if self.targets else None,
             marker_rule=self.marker_rule,
+            target_radius_m=self.target_size_m,
         )
 
 
@@ -109,7 +117,7 @@ def points_from_targets(photo: Photo, auto: AutoTargets, camera=None, frame: str
     """(PointSet in raw pixels, summary dict for the report) of the targets measured on ``photo``.
 
     The summary: counts (found, automatic, suspect, rejected), the ids not used with their
-    reasons, the notes. Raises what :func:`measure_photo` raises.
+    reasons, one row per target (id, status, kind, sigma_px, reason), the notes. Raises what :func:`measure_photo` raises.
     """
     _, result = measure_photo(
         photo, auto.coords, camera=camera, seed_path=auto.seed, settings=auto.settings(), frame=frame
@@ -120,6 +128,10 @@ def points_from_targets(photo: Photo, auto: AutoTargets, camera=None, frame: str
         "seed": auto.seed,
         **result.counts,
         "not_used": [{"id": r.id, "status": r.status, "reason": r.reason} for r in result.missing()],
+        "targets": [
+            {"id": r.id, "status": r.status, "kind": r.kind, "sigma_px": r.sigma_px, "reason": r.reason}
+            for r in result.records
+        ],
         "notes": list(result.notes),
     }
     return result.pointset(source=str(auto.coords)), summary

@@ -80,16 +80,22 @@ def measure_rows(
     dictionary: str | None = None,
     kind: str = "auto",
     marker_rule: str | None = None,
+    target_size_m: float | None = None,
     source: str = "photo",
 ):
     """Measure the targets of ``rows`` on the raw photo ``image_raw``: the library's
     :class:`~rectify.targets.measure.TargetResult` (raw pixels). The marked rows are the
     seeds; ``dictionary`` (e.g. "DICT_4X4_50" or "aruco:DICT_4X4_50") finds coded markers,
-    named by ``marker_rule`` (e.g. "T{id:02d}"). Raises what the library raises."""
+    named by ``marker_rule`` (e.g. "T{id:02d}"); ``target_size_m`` is the uncoded targets'
+    disc radius in metres (None or 0: measured at the seeds, as ``--target-size``). Raises
+    what the library raises."""
     if raw_size is None:
         raw_size = (image_raw.shape[1], image_raw.shape[0])
     settings = TargetSettings(
-        kind=kind, dictionary=parse_targets_spec(dictionary) if dictionary else None, marker_rule=marker_rule or None
+        kind=kind,
+        dictionary=parse_targets_spec(dictionary) if dictionary else None,
+        marker_rule=marker_rule or None,
+        target_radius_m=target_size_m or None,
     )
     return measure_targets(
         image_raw,
@@ -114,8 +120,10 @@ def _display(uv, orientation: int, raw_size):
 def proposals_from_result(result, rows, orientation: int = 1, raw_size=None) -> list[dict]:
     """One proposal per target of ``result``, pixels in the DISPLAY frame:
     {id, status ("found" / "suspect" / "not found"), kind, source, x_px, y_px, sigma_px,
-    dx, dy (from the prediction, px; None without one), reason, was (the row's pixel or
-    None), decision (None, "accepted" or "rejected")}."""
+    dx, dy (from the prediction, px; None without one), predicted ((x, y) px where the fit
+    expected it, or None), predicted_sigma_px, reason (why a target was not found: out of
+    frame, low contrast, occluded or missing, ...), was (the row's pixel or None),
+    decision (None, "accepted" or "rejected")}."""
     if raw_size is None:
         raw_size = tuple(result.image_size)
     current = {r["id"]: ((r["x_px"], r["y_px"]) if sup.is_marked(r) else None) for r in rows}
@@ -138,6 +146,8 @@ def proposals_from_result(result, rows, orientation: int = 1, raw_size=None) -> 
                 "sigma_px": rec.sigma_px,
                 "dx": dx,
                 "dy": dy,
+                "predicted": pred,
+                "predicted_sigma_px": rec.predicted_sigma_px,
                 "reason": rec.reason,
                 "was": current.get(rec.id),
                 "decision": None,
@@ -171,7 +181,8 @@ def reject(proposals, ids) -> list[dict]:
 
 
 def review_table(proposals) -> list[dict]:
-    """The rows of the review table: id, status, dx, dy, sigma, reason, decision."""
+    """The rows of the review table: id, status, dx, dy, sigma (px, from the refinement's
+    residuals), reason (why not found) with where it was predicted, decision."""
 
     def r3(x):
         return None if x is None else round(float(x), 3)
@@ -183,11 +194,20 @@ def review_table(proposals) -> list[dict]:
             "dx_px": r3(p["dx"]),
             "dy_px": r3(p["dy"]),
             "sigma_px": r3(p["sigma_px"]),
-            "reason": p["reason"],
+            "reason": p["reason"] + _predicted_note(p),
             "decision": p["decision"] or "",
         }
         for p in proposals
     ]
+
+
+def _predicted_note(p: dict) -> str:
+    """" (predicted at x, y px)" for a proposal not found that has a prediction, else ""."""
+    pred = p.get("predicted")
+    if p["status"] != NOT_FOUND or pred is None:
+        return ""
+    sig = p.get("predicted_sigma_px")
+    return f" (predicted at {pred[0]:.1f}, {pred[1]:.1f} px" + ("" if sig is None else f", sigma {sig:.2f} px") + ")"
 
 
 def counts(proposals) -> dict:
@@ -199,7 +219,7 @@ def _store(f: dict) -> dict:
     return ss.setdefault("rectify_targets", {}).setdefault(f["id"], {"proposals": [], "notes": []})
 
 
-def _run_measure(f: dict, pdata: dict, dictionary, kind: str, rule: str) -> None:
+def _run_measure(f: dict, pdata: dict, dictionary, kind: str, rule: str, size_m: float = 0.0) -> None:
     """Button callback: measure all targets of the facade, keep the proposals for review."""
     store = _store(f)
     try:
@@ -212,6 +232,7 @@ def _run_measure(f: dict, pdata: dict, dictionary, kind: str, rule: str) -> None
             dictionary=dictionary,
             kind=kind,
             marker_rule=rule,
+            target_size_m=size_m or None,
             source=f.get("photo_name") or "photo",
         )
     except RectifyError as e:
@@ -270,6 +291,15 @@ def section_targets(f: dict, pdata: dict) -> None:
             help="e.g. T{id:02d}: marker 7 is point T07",
             disabled=dictionary is None,
         )
+        size_m = st.number_input(
+            "Uncoded target radius (m)",
+            min_value=0.0,
+            value=0.0,
+            step=0.005,
+            format="%.3f",
+            key=f"targets_size_{f['id']}",
+            help="the disc's radius, as --target-size; 0: measured at the marked points",
+        )
         ok, why = can_measure(f["rows"], dictionary, rule)
         st.button(
             "Measure all targets",
@@ -277,7 +307,7 @@ def section_targets(f: dict, pdata: dict) -> None:
             disabled=not ok,
             help=why or None,
             on_click=_run_measure,
-            args=(f, pdata, dictionary, kind, rule),
+            args=(f, pdata, dictionary, kind, rule, float(size_m)),
         )
         if why:
             st.caption(why)
