@@ -11,6 +11,7 @@ The truth is the projected centre of each circle. Wanted: on every background at
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -122,8 +123,6 @@ def test_frame_edge_through_the_ring_does_not_move_the_centre(light, edge):
     """A disc on a thin ring, the background white on the left of a vertical line at
     ``edge`` radii from the centre and dark glass on its right, rendered analytically with
     a Gaussian blur: the refined centre stays within 0.05 px of the truth."""
-    import cv2
-
     r, rho, s = 7.0, 1.4, 4  # disc radius px, ring ratio, supersampling
     size, c = 64, np.array([31.3, 32.6])
     yy, xx = (np.mgrid[0 : size * s, 0 : size * s] + 0.5) / s - 0.5

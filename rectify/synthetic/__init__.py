@@ -12,7 +12,11 @@ distance, and control-point files. Import from here; the parts are
   the posed :class:`SyntheticShot` and its render (:func:`undistort_grid`,
   :func:`distortion_jacobian`), :func:`gsd_truth`, control-point
   rows and files (:func:`make_points`, :func:`write_points_csv`) and the scene builders
-  :func:`oblique_scene`, :func:`frontal_scene`.
+  :func:`oblique_scene`, :func:`frontal_scene`;
+- :mod:`rectify.synthetic.targets` -- coded markers and circular targets painted on a texture;
+- :mod:`rectify.synthetic.glazing` -- ring targets on masonry, dark and reflective glass and
+  window frames, with lamps and dark discs beside them, photographed with blur, noise and
+  JPEG (:func:`~rectify.synthetic.glazing.glazed_scene`).
 """
 
 from __future__ import annotations

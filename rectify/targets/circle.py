@@ -12,11 +12,22 @@ Only l is needed, not the whole homography, so a rough fit is enough (a 1 % erro
 horizon moves c by 1 % of the bias). Without a horizon the ellipse centre C^-1 (0, 0, 1)
 is returned.
 
-Edges: the grey profile along rays from the blob's centroid is sampled every 0.1 px, and
-the edge is where it crosses the mid level between disc and ring (a blurred step edge
-crosses its mid level at the edge). Edge points are undistorted with the camera, the conic
-is fitted by algebraic least squares on Hartley-normalised points, points more than
-3 MAD off the conic are dropped once, and the fit is repeated.
+Edges: only the disc's edge is measured, against its own ring, so whatever lies behind the
+target (masonry, dark or reflective glass, a white frame under half of it) does not move the
+centre, and either polarity works. Grey profiles are sampled every 0.1 px along rays from
+the start through the expected ellipse. The disc's level is the median of the inner half,
+the ring's level the upper quartile of what each ray reaches beyond the disc (on rays where
+the background matches the ring the ring shows its full level; on rays where it matches the
+disc a thin blurred ring shows less). The edge on a ray is its first crossing of the mid
+level going outward, and only where the profile goes on to show the ring, so a background
+edge is never taken. Where the ring reaches less than 0.9 of its contrast (a thin ring
+blurred into a background like the disc, which pulls the mid-level crossing inward), the
+edge is refitted with a blurred disc + ring + local background profile model of that ray
+(:func:`_ring_model_edges`). Edge points are undistorted with the camera, the conic is
+fitted by algebraic least squares on Hartley-normalised points, points more than 3 MAD off
+the conic are dropped (twice: a frame edge or a reflection crossing the ring leaves a few
+outliers), and the fit is repeated. The whole is done twice, the second time from the first
+fit's centre and ellipse.
 
 Precision: each edge point is off the conic by its radial residual; for K independent
 points the centre of a fitted circle has variance 2 s^2 / K per coordinate, with s the RMS
@@ -99,25 +110,20 @@ def _edge_points(t: np.ndarray, dirs: np.ndarray, prof: np.ndarray, c: np.ndarra
     minor = float(np.hypot(*dirs.T).min())  # px per unit t on the shortest ray
     look = max(2, int(round(max(0.4, 2.5 / max(minor, 1e-9)) / (t[1] - t[0]))))
     n = len(t)
-    rays, te, peak = [], [], []
-    for i in range(len(prof)):
-        up = np.flatnonzero((s[i, :-1] < 0) & (s[i, 1:] >= 0))
-        if not len(up) or s[i, 0] >= 0:
-            continue  # the ray does not start on the disc, or never leaves it
-        j = int(up[0])
-        top = float(s[i, j + 1 : min(n, j + 1 + look)].max())
-        if top < 0.3 * half:
-            continue  # no ring beyond this crossing: noise or a background edge
-        f = s[i, j] / (s[i, j] - s[i, j + 1])
-        rays.append(i)
-        te.append(t[j] + f * (t[j + 1] - t[j]))
-        peak.append(top)
-    rays_a, te_a = np.array(rays, int), np.array(te, float)
-    thin = np.array(peak) < 0.8 * half  # the ring reaches less than 0.9 of the contrast
+    cross = (s[:, :-1] < 0) & (s[:, 1:] >= 0)
+    j = np.argmax(cross, axis=1)  # the first crossing on each ray
+    after = np.minimum(j[:, None] + 1 + np.arange(look)[None, :], n - 1)
+    top = s[np.arange(len(s))[:, None], after].max(axis=1)
+    # the ray starts on the disc, leaves it, and shows the ring beyond the crossing
+    ok = cross.any(axis=1) & (s[:, 0] < 0) & (top >= 0.3 * half)
+    rays, j = np.flatnonzero(ok), j[ok]
+    a, b = s[rays, j], s[rays, j + 1]
+    te = t[j] + a / (a - b) * (t[j + 1] - t[j])
+    thin = top[ok] < 0.8 * half  # the ring reaches less than 0.9 of the contrast
     if thin.any():
-        te_a[thin] = _ring_model_edges(t, dirs[rays_a[thin]], prof[rays_a[thin]], te_a[thin], disc, ring)
-    ok = np.isfinite(te_a)
-    return (c + te_a[ok, None] * dirs[rays_a[ok]]).reshape(-1, 2)
+        te[thin] = _ring_model_edges(t, dirs[rays[thin]], prof[rays[thin]], te[thin], disc, ring)
+    keep = np.isfinite(te)
+    return (c + te[keep, None] * dirs[rays[keep]]).reshape(-1, 2)
 
 
 def _phi(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -234,8 +240,8 @@ def refine_circle(
         return Refinement.failed(TOO_SMALL)
     if not inside(gray.shape, c, 1.8 * major + 2):
         return Refinement.failed(OUTSIDE)
-    shape, ref = A, Refinement.failed(NOT_FOUND)
-    for _ in range(2):
+    shape = A
+    for final in (False, True):
         t, dirs, prof = _profiles(gray, c, shape)
         disc, ring, spread = _levels(t, prof)
         if abs(disc - ring) < MIN_CONTRAST or spread > 0.25 * abs(disc - ring):
@@ -243,18 +249,18 @@ def refine_circle(
         edge = _edge_points(t, dirs, prof, c, disc, ring)
         if len(edge) < max(12, 0.5 * len(dirs)):
             return Refinement.failed(NOT_FOUND)  # no clean edge all round: not a disc of this size
-        ref = _fit(edge, camera, horizon, abs(disc - ring), len(dirs))
-        seen = ellipse_of(fit_conic(edge))
-        if not ref.ok or seen is None:
+        seen = ellipse_of(fit_conic(edge))  # in photo pixels: where the next rays start
+        if seen is None:
             return Refinement.failed(NOT_FOUND)
-        c, shape = seen
-        if not inside(gray.shape, c, 1.8 * major + 2):
-            return Refinement.failed(OUTSIDE)
+        if not final:
+            c, shape = seen
+            if not inside(gray.shape, c, 1.8 * major + 2):
+                return Refinement.failed(OUTSIDE)
     # the disc found must be the expected one: its centre near the start, its size near the prediction
-    ratio = math.sqrt(abs(np.linalg.det(shape)) / abs(np.linalg.det(A)))
-    if np.hypot(*(c - np.asarray(approx, float))) > 0.6 * major or not 0.63 < ratio < 1.6:
+    ratio = math.sqrt(abs(np.linalg.det(seen[1])) / abs(np.linalg.det(A)))
+    if np.hypot(*(seen[0] - np.asarray(approx, float))) > 0.6 * major or not 0.63 < ratio < 1.6:
         return Refinement.failed(NOT_FOUND)
-    return ref
+    return _fit(edge, camera, horizon, abs(disc - ring), len(dirs))
 
 
 def search_circle(gray: np.ndarray, predicted, half: int, shape, gate, camera=None, horizon=None) -> Refinement:
