@@ -182,10 +182,16 @@ def glazed(tmp_path_factory):
     write_camera(sc.shot.camera, root / "camera.yml", "opencv-yaml")
     (root / "coords.csv").write_text(
         "id,X,Y,role\n"
-        + "".join(f"{i},{x!r},{y!r},{'check' if k % 3 == 1 else 'control'}\n" for k, (i, (x, y)) in enumerate(zip(sc.ids, sc.XY.tolist())))
+        + "".join(
+            f"{i},{x!r},{y!r},{'check' if k % 3 == 1 else 'control'}\n"
+            for k, (i, (x, y)) in enumerate(zip(sc.ids, sc.XY.tolist()))
+        )
     )
     (root / "seeds.csv").write_text(
-        "id,x_px,y_px\n" + "".join(f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(sc.ids, sc.uv.tolist()) if i in ("R01", "R06", "R19", "R24"))
+        "id,x_px,y_px\n"
+        + "".join(
+            f"{i},{u!r},{v!r}\n" for i, (u, v) in zip(sc.ids, sc.uv.tolist()) if i in ("R01", "R06", "R19", "R24")
+        )
     )
     return root, sc
 
@@ -198,7 +204,8 @@ def test_solve_measures_ring_targets_of_the_given_size(glazed, tmp_path):
     r = invoke(cli, *args, "--camera", root / "camera.yml", "--target-size", "0.12", "--json", tmp_path / "r.json")
     assert r.exit_code == 0, r.output + r.stderr
     targets = json.loads((tmp_path / "r.json").read_text())["image"]["targets"]
-    rows = {t["id"]: t for t in targets["targets"]}
+    rows = {t["id"]: t for t in targets["records"]}
+    assert targets["targets"] is None  # the coded dictionary: none here
     assert targets["automatic"] == len(sc.visible()) - 4
     assert all(rows[i]["status"] == "found" and 0 < rows[i]["sigma_px"] < 0.1 for i in sc.visible())
     assert [rows[i]["reason"] for i in ("H1", "H2", "H3")] == ["occluded or missing", "low contrast", "out of frame"]

@@ -215,6 +215,4 @@ def test_target_outside_the_photo_is_listed(uncoded):
     res = measure_targets(uncoded["img"], coords, uncoded["shot"].camera, seeds=seeds)
     far, edge = res.records[-2:]
     assert far.status == edge.status == "rejected"
-    assert (
-        far.reason in ("out of frame", "beyond the lens fold") and edge.reason == "partly outside the photo"
-    )
+    assert far.reason in ("out of frame", "beyond the lens fold") and edge.reason == "partly outside the photo"

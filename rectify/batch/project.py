@@ -470,7 +470,10 @@ def _photo(
 ) -> PhotoEntry:
     """One ``[[facade.photo]]``; ``plane`` is the facade's, which the photo's own overrides."""
     t = StrictTable(
-        data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "target_size", "plane"),
+        data,
+        where,
+        file,
+        ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "target_size", "plane"),
     )
     plane = t.point_ids("plane", plane)
     camera = t.string("camera", None)

@@ -150,7 +150,7 @@ def glazed_texture(
     img = plaster.copy()
     rng = np.random.default_rng(seed + 100)
     on = {k: v for k, v in targets.items() if 0 < v[0] < base.width_m and 0 < v[1] < base.height_m}
-    for pid, (X, Y, kind, _light) in on.items():
+    for X, Y, kind, _light in on.values():
         _pane(img, ppm, H, X, Y, kind if kind in BACKGROUNDS else "masonry", radius_m, rng)
         if kind == "half on glass":
             _half_on_glass(img, plaster, ppm, H, X, Y, radius_m)
@@ -166,7 +166,7 @@ def glazed_texture(
                 lo, hi = (185.0, 200.0) if faded else (TARGET_BLACK, TARGET_WHITE)
                 tex = with_circles(tex, group, radius_m, light_disc=light, black=lo, white=hi, ring_ratio=ring_ratio)
     img = tex.image.astype(np.float32)
-    for pid, (X, Y, kind, _light) in on.items():
+    for X, Y, kind, _light in on.values():
         if kind == "occluded":  # a shutter slat pattern over the target
             sh = _box(img, ppm, H, X - 3.0 * radius_m, Y - 3.0 * radius_m, X + 3.0 * radius_m, Y + 3.0 * radius_m)
             sh[:] = (60.0, 70.0, 80.0)
@@ -181,17 +181,17 @@ def photograph(
     """(h, w, 3) uint8 BGR: the rendered photo, blurred (Gaussian sigma ``blur_px``), with
     grey noise of ``noise`` levels (1 sigma) and JPEG quantisation at quality ``jpeg``
     (0: none)."""
-    img = shot.render(texture).astype(np.float32)
+    clean = shot.render(texture).astype(np.float32)
     if blur_px > 0:
-        img = cv2.GaussianBlur(img, (0, 0), blur_px)
+        clean = np.asarray(cv2.GaussianBlur(clean, (0, 0), blur_px), np.float32)
     rng = np.random.default_rng(seed)
-    img = np.clip(np.rint(img + rng.normal(0.0, noise, img.shape[:2] + (1,))), 0, 255).astype(np.uint8)
-    if jpeg:
-        ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg)])
-        if not ok:
-            raise SettingsError("photograph: OpenCV could not encode the JPEG")
-        img = cv2.imdecode(buf, cv2.IMREAD_COLOR)
-    return img
+    img = np.clip(np.rint(clean + rng.normal(0.0, noise, clean.shape[:2] + (1,))), 0, 255).astype(np.uint8)
+    if not jpeg:
+        return img
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(jpeg)])
+    if not ok:
+        raise SettingsError("photograph: OpenCV could not encode the JPEG")
+    return np.asarray(cv2.imdecode(buf, cv2.IMREAD_COLOR), np.uint8)
 
 
 def glazed_layout(radius_m: float = 0.12, hidden: bool = True) -> tuple[dict, list]:

@@ -158,9 +158,13 @@ def _ring_model_edges(t, dirs, prof, te, disc: float, ring: float) -> np.ndarray
         F1, f1 = _phi(u1)
         F2, f2 = _phi(u2)
         r = np.where(win, prof - (disc + d * F1 + (c - ring) * F2), 0.0)
-        J = np.stack(
-            [-(d * f1 + (c - ring) * f2) / s, -(c - ring) * f2 / s, F2, -(d * f1 * u1 + (c - ring) * f2 * u2) / s], -1
-        ) * win[..., None]
+        J = (
+            np.stack(
+                [-(d * f1 + (c - ring) * f2) / s, -(c - ring) * f2 / s, F2, -(d * f1 * u1 + (c - ring) * f2 * u2) / s],
+                -1,
+            )
+            * win[..., None]
+        )
         N = np.einsum("rnk,rnl->rkl", J, J)
         N = N + 1e-3 * np.einsum("rkk->rk", N)[:, :, None] * np.eye(4) + 1e-9 * np.eye(4)
         p = p + np.linalg.solve(N, np.einsum("rnk,rn->rk", J, r)[..., None])[..., 0]
@@ -240,27 +244,36 @@ def refine_circle(
         return Refinement.failed(TOO_SMALL)
     if not inside(gray.shape, c, 1.8 * major + 2):
         return Refinement.failed(OUTSIDE)
-    shape = A
-    for final in (False, True):
-        t, dirs, prof = _profiles(gray, c, shape)
-        disc, ring, spread = _levels(t, prof)
-        if abs(disc - ring) < MIN_CONTRAST or spread > 0.25 * abs(disc - ring):
-            return Refinement.failed(NOT_FOUND)
-        edge = _edge_points(t, dirs, prof, c, disc, ring)
-        if len(edge) < max(12, 0.5 * len(dirs)):
-            return Refinement.failed(NOT_FOUND)  # no clean edge all round: not a disc of this size
-        seen = ellipse_of(fit_conic(edge))  # in photo pixels: where the next rays start
-        if seen is None:
-            return Refinement.failed(NOT_FOUND)
-        if not final:
-            c, shape = seen
-            if not inside(gray.shape, c, 1.8 * major + 2):
-                return Refinement.failed(OUTSIDE)
-    # the disc found must be the expected one: its centre near the start, its size near the prediction
-    ratio = math.sqrt(abs(np.linalg.det(seen[1])) / abs(np.linalg.det(A)))
-    if np.hypot(*(seen[0] - np.asarray(approx, float))) > 0.6 * major or not 0.63 < ratio < 1.6:
+    first = _disc_edge(gray, c, A)
+    if first is None:
         return Refinement.failed(NOT_FOUND)
-    return _fit(edge, camera, horizon, abs(disc - ring), len(dirs))
+    c, shape = first[1]  # the first fit, in photo pixels: where the second pass's rays start
+    if not inside(gray.shape, c, 1.8 * major + 2):
+        return Refinement.failed(OUTSIDE)
+    second = _disc_edge(gray, c, shape)
+    if second is None:
+        return Refinement.failed(NOT_FOUND)
+    edge, (centre, shape), contrast, rays = second
+    # the disc found must be the expected one: its centre near the start, its size near the prediction
+    ratio = math.sqrt(abs(np.linalg.det(shape)) / abs(np.linalg.det(A)))
+    if np.hypot(*(centre - np.asarray(approx, float))) > 0.6 * major or not 0.63 < ratio < 1.6:
+        return Refinement.failed(NOT_FOUND)
+    return _fit(edge, camera, horizon, contrast, rays)
+
+
+def _disc_edge(gray: np.ndarray, c: np.ndarray, A: np.ndarray):
+    """One pass of :func:`refine_circle` from ``c`` through the ellipse ``A`` (2, 2): (edge
+    points (K, 2), (centre (2,), shape (2, 2)) of the ellipse through them in photo pixels,
+    contrast, rays cast), or None when there is no clean disc of about that size there."""
+    t, dirs, prof = _profiles(gray, c, A)
+    disc, ring, spread = _levels(t, prof)
+    if abs(disc - ring) < MIN_CONTRAST or spread > 0.25 * abs(disc - ring):
+        return None
+    edge = _edge_points(t, dirs, prof, c, disc, ring)
+    if len(edge) < max(12, 0.5 * len(dirs)):
+        return None  # no clean edge all round: not a disc of this size
+    seen = ellipse_of(fit_conic(edge))
+    return None if seen is None else (edge, seen, abs(disc - ring), len(dirs))
 
 
 def search_circle(gray: np.ndarray, predicted, half: int, shape, gate, camera=None, horizon=None) -> Refinement:
@@ -343,9 +356,7 @@ def disc_radius(gray: np.ndarray, centre, max_px: float) -> float | None:
     if r0 < MIN_RADIUS_PX or 1.8 * r0 + 2 > max_px + 2:
         return None
     ref = refine_circle(gray, c, r0)
-    if not ref.ok:
+    if ref.uv is None:
         return None
-    t, dirs, prof2 = _profiles(gray, ref.uv, _shape(r0))
-    disc, ring, _ = _levels(t, prof2)
-    seen = ellipse_of(fit_conic(_edge_points(t, dirs, prof2, ref.uv, disc, ring)))
-    return None if seen is None else float(math.sqrt(abs(np.linalg.det(seen[1]))))
+    found = _disc_edge(gray, ref.uv, _shape(r0))
+    return None if found is None else float(math.sqrt(abs(np.linalg.det(found[1][1]))))

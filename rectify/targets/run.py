@@ -117,7 +117,7 @@ def points_from_targets(photo: Photo, auto: AutoTargets, camera=None, frame: str
     """(PointSet in raw pixels, summary dict for the report) of the targets measured on ``photo``.
 
     The summary: counts (found, automatic, suspect, rejected), the ids not used with their
-    reasons, one row per target (id, status, kind, sigma_px, reason), the notes. Raises what :func:`measure_photo` raises.
+    reasons, ``records``: one row per target (id, status, kind, sigma_px, reason), the notes. Raises what :func:`measure_photo` raises.
     """
     _, result = measure_photo(
         photo, auto.coords, camera=camera, seed_path=auto.seed, settings=auto.settings(), frame=frame
@@ -128,7 +128,7 @@ def points_from_targets(photo: Photo, auto: AutoTargets, camera=None, frame: str
         "seed": auto.seed,
         **result.counts,
         "not_used": [{"id": r.id, "status": r.status, "reason": r.reason} for r in result.missing()],
-        "targets": [
+        "records": [
             {"id": r.id, "status": r.status, "kind": r.kind, "sigma_px": r.sigma_px, "reason": r.reason}
             for r in result.records
         ],

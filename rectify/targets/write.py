@@ -51,7 +51,7 @@ def result_csv_text(result: TargetResult, photo: str = "", frame: str = "raw") -
 
 
 def _where(r: TargetRecord) -> str:
-    """" (predicted at u, v px, sigma s px)" for a record with a prediction, else ""."""
+    """ " (predicted at u, v px, sigma s px)" for a record with a prediction, else ""."""
     if r.predicted is None:
         return ""
     sig = "" if r.predicted_sigma_px is None else f", sigma {r.predicted_sigma_px:.2f} px"

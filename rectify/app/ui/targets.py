@@ -202,7 +202,7 @@ def review_table(proposals) -> list[dict]:
 
 
 def _predicted_note(p: dict) -> str:
-    """" (predicted at x, y px)" for a proposal not found that has a prediction, else ""."""
+    """ " (predicted at x, y px)" for a proposal not found that has a prediction, else ""."""
     pred = p.get("predicted")
     if p["status"] != NOT_FOUND or pred is None:
         return ""
