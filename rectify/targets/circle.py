@@ -63,16 +63,18 @@ def _shape(radius) -> np.ndarray:
     return A * np.eye(2) if A.ndim == 0 else A.reshape(2, 2)
 
 
-def _profiles(gray: np.ndarray, c: np.ndarray, A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _profiles(
+    gray: np.ndarray, c: np.ndarray, A: np.ndarray, step_px: float = 0.1, apart_px: float = 0.7
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t (n,), directions (k, 2) px per unit t, grey profiles (k, n)) along rays from ``c``
     through the ellipse {c + A x : |x| = 1}: ray i samples c + t dirs[i], t in [0.2, 1.8]
-    (t = 1 on the ellipse), at most 0.1 px apart."""
+    (t = 1 on the ellipse), at most ``step_px`` apart, the rays ``apart_px`` apart on the rim."""
     major = float(np.linalg.svd(A, compute_uv=False)[0])
     perim = 2 * np.pi * math.sqrt(abs(np.linalg.det(A)))
-    k = int(np.clip(perim / 0.7, 24, 720))
+    k = int(np.clip(perim / apart_px, 24, 720))
     ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
     dirs = np.stack([np.cos(ang), np.sin(ang)], 1) @ A.T
-    t = np.linspace(0.2, 1.8, int(np.clip(math.ceil(1.6 * major / 0.1), 33, 241)) + 1)
+    t = np.linspace(0.2, 1.8, int(np.clip(math.ceil(1.6 * major / step_px), 33, 241)) + 1)
     prof = sample(gray, c + t[None, :, None] * dirs[:, None, :])
     return t, dirs, prof
 
@@ -86,7 +88,7 @@ def _levels(t: np.ndarray, prof: np.ndarray) -> tuple[float, float, float]:
     ray shows the ring's full level; where it matches the disc, a thin blurred ring shows
     less, so the ring level is the upper quartile of the rays' extremes (polarity: the
     sign of their median). The background itself never enters."""
-    inner = prof[:, t <= 0.5]
+    inner = prof[::2, t <= 0.5][:, ::2]  # a quarter of the samples: plenty for a median
     disc = float(np.median(inner))
     spread = float(np.subtract(*np.percentile(inner, [75, 25])))
     zone = prof[:, (t >= 0.6) & (t <= 1.6)] - disc
@@ -244,7 +246,7 @@ def refine_circle(
         return Refinement.failed(TOO_SMALL)
     if not inside(gray.shape, c, 1.8 * major + 2):
         return Refinement.failed(OUTSIDE)
-    first = _disc_edge(gray, c, A)
+    first = _disc_edge(gray, c, A, coarse=True)
     if first is None:
         return Refinement.failed(NOT_FOUND)
     c, shape = first[1]  # the first fit, in photo pixels: where the second pass's rays start
@@ -261,11 +263,12 @@ def refine_circle(
     return _fit(edge, camera, horizon, contrast, rays)
 
 
-def _disc_edge(gray: np.ndarray, c: np.ndarray, A: np.ndarray):
+def _disc_edge(gray: np.ndarray, c: np.ndarray, A: np.ndarray, coarse: bool = False):
     """One pass of :func:`refine_circle` from ``c`` through the ellipse ``A`` (2, 2): (edge
     points (K, 2), (centre (2,), shape (2, 2)) of the ellipse through them in photo pixels,
-    contrast, rays cast), or None when there is no clean disc of about that size there."""
-    t, dirs, prof = _profiles(gray, c, A)
+    contrast, rays cast), or None when there is no clean disc of about that size there.
+    ``coarse``: samples 0.25 px apart on rays 2 px apart, enough to re-centre."""
+    t, dirs, prof = _profiles(gray, c, A, *((0.25, 2.0) if coarse else (0.1, 0.7)))
     disc, ring, spread = _levels(t, prof)
     if abs(disc - ring) < MIN_CONTRAST or spread > 0.25 * abs(disc - ring):
         return None
