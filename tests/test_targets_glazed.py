@@ -136,3 +136,20 @@ def test_frame_edge_through_the_ring_does_not_move_the_centre(light, edge):
     ref = refine_circle(to_gray(img), c + [0.8, -0.5], r)
     assert ref.ok, ref.reason
     assert np.hypot(*(ref.uv - c)) <= 0.05
+
+
+def test_coded_markers_on_every_background():
+    """ArUco markers (with their white quiet zone) on the same backgrounds, no seed: at least
+    95 % found, every one found within 0.15 px (a marker measured off its truth is caught by
+    the leave-one-out test, a suspect, never used); the one listed off the photo is "out of
+    frame"."""
+    sc = glazed_scene(seed=1, markers="DICT_4X4_50", **{**SCENES["thin ring"], "radius_m": 0.1})
+    coords = [TargetCoord(i, *xy, marker=k) for k, (i, xy) in enumerate(zip(sc.ids, sc.XY))]
+    res = measure_targets(sc.image, coords, sc.shot.camera, settings=TargetSettings(dictionary="DICT_4X4_50"))
+    found = 0
+    for k, r in enumerate(res.records):
+        if sc.background[r.id] in BACKGROUNDS and r.status == FOUND:
+            found += 1
+            assert r.kind == "coded" and np.hypot(r.u - sc.uv[k, 0], r.v - sc.uv[k, 1]) <= 0.15, r.id
+    assert found >= 0.95 * len(sc.visible())
+    assert res.records[sc.ids.index("H3")].reason == OUT_OF_FRAME

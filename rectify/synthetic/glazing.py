@@ -38,7 +38,7 @@ import numpy as np
 
 from rectify.errors import SettingsError
 from rectify.synthetic.shot import SyntheticShot, oblique_scene
-from rectify.synthetic.targets import with_circles
+from rectify.synthetic.targets import with_circles, with_markers
 from rectify.synthetic.texture import TARGET_BLACK, TARGET_WHITE, FacadeTexture, facade_texture
 
 BACKGROUNDS = ("masonry", "dark glass", "reflective glass", "half on frame", "half on glass")
@@ -136,6 +136,7 @@ def glazed_texture(
     px_per_m: float = 150.0,
     seed: int = 1,
     ring_ratio: float = 2.0,
+    markers: str | None = None,
 ) -> FacadeTexture:
     """The facade texture with every target on its background.
 
@@ -143,6 +144,8 @@ def glazed_texture(
         or "occluded" (a shutter painted over the target) or "low contrast" (a faded target);
         a target off the facade is left out of the texture (its coordinates still count)
     distractors : [(X, Y, "lamp" or "dark disc")]
+    markers : a marker dictionary (e.g. "DICT_4X4_50"): coded markers of side 4 radius_m
+        instead of the circles, marker k on the k-th target (in ``targets`` order)
     """
     base = facade_texture(width_m, height_m, px_per_m, seed=seed, targets={}, labels=False)
     ppm, H = base.px_per_m, base.height_m
@@ -157,7 +160,10 @@ def glazed_texture(
     for X, Y, what in distractors:
         _lamp(img, ppm, H, X, Y, radius_m, what == "dark disc")
     tex = dataclasses.replace(base, image=np.clip(np.rint(img), 0, 255).astype(np.uint8))
-    for light in (False, True):
+    if markers:
+        coded = {pid: (k, v[0], v[1]) for k, (pid, v) in enumerate(on.items()) if v[2] != "low contrast"}
+        tex = with_markers(tex, coded, 4.0 * radius_m, markers)
+    for light in (False, True) if not markers else ():
         for faded in (False, True):
             group = {
                 k: (v[0], v[1]) for k, v in on.items() if bool(v[3]) == light and (v[2] == "low contrast") == faded
@@ -229,10 +235,12 @@ def glazed_scene(
     seed: int = 0,
     hidden: bool = True,
     ring_ratio: float = 2.0,
+    markers: str | None = None,
 ) -> GlazedScene:
-    """The photo of :func:`glazed_layout`'s facade from ``yaw_deg`` to the left (pitch 5 deg)."""
+    """The photo of :func:`glazed_layout`'s facade from ``yaw_deg`` to the left (pitch 5 deg);
+    ``markers``: coded markers of that dictionary instead of the circles (:func:`glazed_texture`)."""
     targets, distractors = glazed_layout(radius_m, hidden)
-    tex = glazed_texture(targets, radius_m, distractors, seed=seed + 1, ring_ratio=ring_ratio)
+    tex = glazed_texture(targets, radius_m, distractors, seed=seed + 1, ring_ratio=ring_ratio, markers=markers)
     _, shot = oblique_scene(yaw_deg=yaw_deg, image_size=image_size, distortion=distortion, texture=tex)
     img = photograph(shot, tex, blur_px, noise, jpeg, seed)
     ids = list(targets)

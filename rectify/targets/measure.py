@@ -394,14 +394,14 @@ def _limits(run: _Run, pred: Prediction, kind: str | None) -> str | None:
     """The reason a predicted target cannot be measured, or None."""
     if not pred.valid:
         return FOLD
-    if run.radius_m is None:
-        return NOT_FOUND
-    major, minor = pred.axes_px(run.radius_m)
-    reach = quadrant.margin_px(minor) if kind == "quadrant" else 2.2 * major + 3
     w, h = run.size
     u, v = pred.uv
     if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
         return OUT_OF_FRAME
+    if run.radius_m is None:
+        return NOT_FOUND
+    major, minor = pred.axes_px(run.radius_m)
+    reach = quadrant.margin_px(minor) if kind == "quadrant" else 2.2 * major + 3
     if not (reach - 0.5 <= u <= w - 0.5 - reach and reach - 0.5 <= v <= h - 0.5 - reach):
         return OUTSIDE
     if minor < run.s.min_radius_px:
