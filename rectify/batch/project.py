@@ -140,6 +140,7 @@ class PhotoEntry:
     coords: str | None = None  # instead of points: targets measured on the photo
     targets: str | None = None  # with coords: "aruco:DICT_..." (coded markers)
     seed: str | None = None  # with coords: hand-marked seeds of uncoded targets
+    target_size: float | None = None  # with coords: the uncoded targets' disc radius, metres
     plane: tuple[str, ...] | None = None  # control points that define the wall plane (None: robust fit)
 
 
@@ -573,7 +574,10 @@ def _photo(
     ``points`` may be left out when ``points_needed`` is False (a photo registered to a plan,
     whose points are check points)."""
     t = StrictTable(
-        data, where, file, ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "plane")
+        data,
+        where,
+        file,
+        ("image", "points", "camera", "points_frame", "coords", "targets", "seed", "target_size", "plane"),
     )
     plane = t.point_ids("plane", plane)
     camera = t.string("camera", None)
@@ -585,9 +589,10 @@ def _photo(
             "leave 'camera' out for no distortion correction",
         )
     coords, targets, seed = t.path("coords", root, None), t.string("targets", None), t.path("seed", root, None)
-    if coords is None and (targets is not None or seed is not None):
+    target_size = t.number("target_size", None)
+    if coords is None and (targets is not None or seed is not None or target_size is not None):
         raise t.error(
-            "targets" if targets is not None else "seed",
+            "targets" if targets is not None else "seed" if seed is not None else "target_size",
             "goes with 'coords' (the targets' coordinates); add coords = \"targets.csv\"",
         )
     if coords is not None:
@@ -613,6 +618,7 @@ def _photo(
             coords=coords,
             targets=targets,
             seed=seed,
+            target_size=target_size,
         )
     return PhotoEntry(
         image=t.path("image", root),

@@ -248,7 +248,12 @@ def command(photos, out_dir, strict, **params):
         return
     geometric = params["lines_path"] or params["distances_path"]
     auto = auto_targets_from(
-        points_path, params["coords_path"], params["auto_targets"], params["seed_path"], params["marker_rule"]
+        points_path,
+        params["coords_path"],
+        params["auto_targets"],
+        params["seed_path"],
+        params["marker_rule"],
+        params["target_size"],
     )
     if bool(points_path or auto) == bool(geometric):
         raise SettingsError(

@@ -57,6 +57,7 @@ def command(
     auto_targets,
     seed_path,
     marker_rule,
+    target_size,
     camera,
     scale,
     graphical_error_mm,
@@ -85,7 +86,7 @@ def command(
         drop_outliers=drop_outliers,
         spec=spec,
     )
-    auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule)
+    auto = auto_targets_from(points_path, coords_path, auto_targets, seed_path, marker_rule, target_size)
     if points_path is None and auto is None:
         raise SettingsError(
             "give the control points (--points) or the targets' coordinates (--coords with "
