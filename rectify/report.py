@@ -9,10 +9,12 @@
 - :func:`geometric_section` -- the ``geometric`` key of a rectification from lines or distances;
 - :func:`mosaic_report` -- several photos of one facade (rectify.mosaic);
 - :func:`block_summary` -- the solve keys of a photo block adjusted as one (rectify.block);
-- :func:`facade_row` and :func:`project_report` -- a project run (rectify.batch.runner).
+- :func:`developed_report` -- a developed cylinder or cone (``rectify image --surface``).
+
+A project run's report is :mod:`rectify.batch.report`.
 
 A point appears in a report as the dict :func:`point_entry` makes of its
-:class:`~rectify.solution.PointResult`; :func:`rectify.formats.report_json.point_from_entry`
+:class:`~rectify.results.PointResult`; :func:`rectify.formats.report_json.point_from_entry`
 reads it back (for the writers that read a report file), so the pair round-trips.
 Nothing here writes a file or changes a dict it is given.
 """
@@ -29,15 +31,14 @@ from rectify import __version__
 from rectify.formats.report_json import POINT_ROLES
 from rectify.quality import residual_stats
 from rectify.resample.sampling import DEFAULT_INTERPOLATION
-from rectify.solution import LocatedPoint, PointResult, Solution
+from rectify.results import LocatedPoint, PointResult
+from rectify.solution import Solution
 from rectify.spatial.control3d import relief_for_solution, within_relief_allowance
 from rectify.specs import Judgement, judge
 
-#: Statuses of a facade in a project run.
-FACADE_STATUSES = ("ok", "skipped", "failed")
 
-
-def _now() -> str:
+def created_now() -> str:
+    """The ``created`` time of a report: now, UTC, to the second (ISO 8601)."""
     return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
@@ -193,7 +194,7 @@ def solve_report(solution: Solution, relief: dict | None = None) -> dict:
     photo_notes = photo_note_lines(image.get("path"), sol.image_info.get("notes", ()))
     return {
         "rectify_version": __version__,
-        "created": _now(),
+        "created": created_now(),
         "points_file": sol.points.source,
         "frame": "raw",
         "camera": camera_section(sol.camera),
@@ -332,7 +333,7 @@ ORTHO_PLANE_NOTE = (
 def ortho_report(settings, plane, grid, ortho, stem: str, *, resection=None, surface=(), notes=()) -> dict:
     """The report of a true orthophoto (``rectify ortho``), without its files.
 
-    settings : rectify.settings.OrthoSettings; plane : the facade frame (FacadePlane);
+    settings : rectify.ortho.settings.OrthoSettings; plane : the facade frame (FacadePlane);
     grid : its OutputGrid; ortho : the rectify.ortho.mesh.OrthoRaster (image, valid, depth
     (h, w) metres off the plane, NaN where no data, stats); stem : the files' stem
     (``raster.path`` = ``<stem>.tif``); resection : the photo's resection section or None;
@@ -346,7 +347,7 @@ def ortho_report(settings, plane, grid, ortho, stem: str, *, resection=None, sur
     x0, y0, x1, y1 = grid.extent
     return {
         "rectify_version": __version__,
-        "created": _now(),
+        "created": created_now(),
         "kind": "true orthophoto",
         "source": {"mesh": settings.mesh, "cloud": settings.cloud, "photo": settings.photo, "points": settings.points},
         "plane": plane.to_dict(),
@@ -491,88 +492,6 @@ def block_summary(
     return rep
 
 
-# ---------------------------------------------------------------------------- project
-def facade_row(facade, result) -> dict:
-    """One row of the project report: ``facade`` a rectify.batch.project.FacadeEntry, ``result`` a
-    rectify.batch.runner.FacadeResult. Lengths in metres; paths relative to OUTDIR (POSIX)."""
-    r = result.report or {}  # a failed facade has no report
-    g = r.get("gsd_map") or {}  # a report read back from an older run may lack these
-    raster = r.get("raster") or {}
-    scale = r.get("scale") or {}
-    fid = facade.id
-    has = set(result.files)
-    link = lambda name: f"{fid}/{name}" if name in has else None  # noqa: E731
-    return {
-        "id": fid,
-        "status": result.status,
-        "error": result.error,
-        "photos": len(facade.photos),
-        "mosaic": facade.is_mosaic,
-        "n_control": r.get("n_control"),
-        "n_check": r.get("n_check"),
-        "rmse_control_m": r.get("rmse_control_m"),
-        "rmse_check_m": r.get("rmse_check_m"),
-        "ce90_m": r.get("ce90_m"),
-        "accuracy_from": r.get("accuracy_from"),
-        "tolerance_m": r.get("tolerance_m"),
-        "tolerance_rule": r.get("tolerance_rule"),
-        "verdict": r.get("verdict"),
-        "specification": (r.get("specification") or {}).get("name"),
-        "gsd_m": raster.get("gsd_m"),
-        "design_gsd_m": g.get("design_gsd_m", scale.get("design_gsd_m")),
-        "share_meeting_design": g.get("share_meeting_design"),
-        "report_json": link(f"{fid}.report.json"),
-        "report_html": link(f"{fid}.report.html"),
-        "raster": link(f"{fid}.tif"),
-        "dxf": link(f"{fid}.dxf"),
-        "files": [f"{fid}/{n}" for n in result.files],
-        "warnings": len(r.get("warnings") or ()),
-        "seconds": round(result.seconds, 3),
-        "targets_auto": targets_found_automatically(r),
-    }
-
-
-def targets_found_automatically(report: dict) -> int | None:
-    """How many targets of a facade's photos were measured automatically (rectify.targets),
-    summed over a mosaic's photos; None when no photo had its targets measured."""
-    photos = [p.get("report") or {} for p in (report.get("mosaic") or {}).get("photos", [])] or [report]
-    counts = [((p.get("image") or {}).get("targets") or {}).get("automatic") for p in photos]
-    found = [c for c in counts if c is not None]
-    return sum(found) if found else None
-
-
-def project_report(run) -> dict:
-    """The project report dict of a rectify.batch.runner.ProjectRun (written as ``project.report.json``)."""
-    p = run.project
-    rows = [facade_row(f, r) for f, r in zip(p.facades, run.results)]
-    count = lambda key, val: sum(1 for row in rows if row[key] == val)  # noqa: E731
-    s = p.settings.solve
-    return {
-        "rectify_version": __version__,
-        "created": _now(),
-        "project": {
-            "name": p.settings.name,
-            "file": p.path,
-            "scale": s.scale,
-            "tolerance": s.tolerance,
-            "spec": s.spec.name,
-            "graphical_error_mm": s.graphical_error_mm,
-            "gsd_m": p.settings.raster.gsd_m,
-        },
-        "out_dir": run.out_dir,
-        "summary": {
-            "facades": len(rows),
-            **{k: count("status", k) for k in FACADE_STATUSES},
-            "pass": count("verdict", "pass"),
-            "fail": count("verdict", "fail"),
-            "not_verifiable": count("verdict", "not verifiable"),
-        },
-        "facades": rows,
-        "model": run.model,
-        "notes": list(p.notes),
-    }
-
-
 # ---------------------------------------------------------------------------- developed surface
 def developed_report(dev, settings, grid, raster, stem: str, gmap, image_size, image_info, arc: dict) -> dict:
     """The report of a developed cylinder or cone (``rectify image --surface``): the keys of
@@ -590,7 +509,7 @@ def developed_report(dev, settings, grid, raster, stem: str, gmap, image_size, i
     surface = dict(fit, zero=dev.zero, developed=arc, frame_note=_DEVELOPED_NOTE[dev.fit.kind])
     report = {
         "rectify_version": __version__,
-        "created": _now(),
+        "created": created_now(),
         "points_file": None,
         "frame": "raw",
         "camera": camera_section(dev.camera),

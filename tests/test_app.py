@@ -19,6 +19,7 @@ pytest.importorskip("streamlit")
 from helpers import gray_jpeg, relief_table_rows  # noqa: E402
 from streamlit.testing.v1 import AppTest  # noqa: E402
 
+from rectify.app import elements as app_elements  # noqa: E402
 from rectify.app import state as sup  # noqa: E402
 
 # the autosaves of these sessions go to a folder of their own, never the user's ~/.cache/rectify-app
@@ -389,7 +390,9 @@ def test_elements_drawn_on_the_preview_go_into_the_dxf():
     f = at.session_state["rectify_project"]["facades"]["sample"]
     rows = []
     for d in ((100, 100), (300, 100), (300, 250)):
-        rows = sup.add_vertex(rows, "W1", "windows", "polygon", sup.preview_to_facade([d], shown, ras)[0])
+        rows = app_elements.add_vertex(
+            rows, "W1", "windows", "polygon", app_elements.preview_to_facade([d], shown, ras)[0]
+        )
     f["elements"] = rows
     at.session_state["rectify_editor"][("el", "sample")] = {"ver": 5, "base": rows}
     at.run()

@@ -15,6 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from rectify.app import elements as app_elements
 from rectify.app import project_zip as pz
 from rectify.app import state as sup
 from rectify.batch.project import load_project
@@ -445,19 +446,19 @@ RASTER = {"extent": [-0.5, 0.2, 11.5, 8.2], "gsd_m": 0.005, "width": 2400, "heig
 def test_preview_to_facade_known_values():
     # the raster shown at its own size: CSS pixel (0, 0) is the centre of the top-left pixel
     np.testing.assert_allclose(
-        sup.preview_to_facade([[0, 0], [2399, 1599]], (2400, 1600), RASTER),
+        app_elements.preview_to_facade([[0, 0], [2399, 1599]], (2400, 1600), RASTER),
         [[-0.5 + 0.0025, 8.2 - 0.0025], [11.5 - 0.0025, 0.2 + 0.0025]],
         atol=1e-12,
     )
     # shown 600 px wide (4 raster px per CSS px): CSS pixel 0 covers raster [0, 4) -> centre col 1.5
     np.testing.assert_allclose(
-        sup.preview_to_facade([[0, 0], [300, 200]], (600, 400), RASTER),
+        app_elements.preview_to_facade([[0, 0], [300, 200]], (600, 400), RASTER),
         [[-0.5 + 2 * 0.005, 8.2 - 2 * 0.005], [-0.5 + 1202 * 0.005, 8.2 - 802 * 0.005]],
         atol=1e-12,
     )
     # the outer edges of the shown image are the raster's extent
     np.testing.assert_allclose(
-        sup.preview_to_facade([[-0.5, -0.5], [599.5, 399.5]], (600, 400), RASTER),
+        app_elements.preview_to_facade([[-0.5, -0.5], [599.5, 399.5]], (600, 400), RASTER),
         [[-0.5, 8.2], [11.5, 0.2]],
         atol=1e-12,
     )
@@ -478,30 +479,33 @@ def test_preview_to_facade_known_values():
 def test_preview_round_trip(W, H, w, h, gsd, x0, y1, fu, fv):
     raster = {"extent": [x0, y1 - H * gsd, x0 + W * gsd, y1], "gsd_m": gsd, "width": W, "height": H}
     XY = np.array([[x0 + fu * W * gsd, y1 - fv * H * gsd]])
-    d = sup.facade_to_preview(XY, (w, h), raster)
+    d = app_elements.facade_to_preview(XY, (w, h), raster)
     np.testing.assert_allclose(
-        sup.preview_to_facade(d, (w, h), raster), XY, rtol=0, atol=1e-9 * (1 + abs(x0) + abs(y1) + max(W, H) * gsd)
+        app_elements.preview_to_facade(d, (w, h), raster),
+        XY,
+        rtol=0,
+        atol=1e-9 * (1 + abs(x0) + abs(y1) + max(W, H) * gsd),
     )
     # and a click maps into the footprint of its CSS pixel on the facade
     di = np.clip(np.round(d), 0, [w - 1, h - 1])
-    c = sup.preview_to_facade(di, (w, h), raster)[0]
+    c = app_elements.preview_to_facade(di, (w, h), raster)[0]
     assert x0 - 1e-9 <= c[0] <= x0 + W * gsd + 1e-9 and y1 - H * gsd - 1e-9 <= c[1] <= y1 + 1e-9
 
 
 def test_add_vertex_and_next_element_id():
-    rows = sup.add_vertex([], "W1", "windows", "polygon", (1.0, 2.0))
-    rows = sup.add_vertex(rows, "W1", " ", "polygon", np.array([3.0, 4.0]))
+    rows = app_elements.add_vertex([], "W1", "windows", "polygon", (1.0, 2.0))
+    rows = app_elements.add_vertex(rows, "W1", " ", "polygon", np.array([3.0, 4.0]))
     assert rows == [
         {"element": "W1", "layer": "windows", "kind": "polygon", "X": 1.0, "Y": 2.0},
         {"element": "W1", "layer": "elements", "kind": "polygon", "X": 3.0, "Y": 4.0},
     ]
-    assert sup.next_element_id(rows, "W1") == "W2"
-    assert sup.next_element_id(rows + [{"element": "W2"}], "W1") == "W3"
-    assert sup.next_element_id([]) == "E1"
+    assert app_elements.next_element_id(rows, "W1") == "W2"
+    assert app_elements.next_element_id(rows + [{"element": "W2"}], "W1") == "W3"
+    assert app_elements.next_element_id([]) == "E1"
     with pytest.raises(SettingsError, match="give the element an id"):
-        sup.add_vertex(rows, " ", "l", "polygon", (0, 0))
+        app_elements.add_vertex(rows, " ", "l", "polygon", (0, 0))
     with pytest.raises(SettingsError, match="kind 'circle'"):
-        sup.add_vertex(rows, "a", "l", "circle", (0, 0))
+        app_elements.add_vertex(rows, "a", "l", "circle", (0, 0))
 
 
 def test_spec_setting_options_and_labels():

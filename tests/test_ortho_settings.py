@@ -8,17 +8,15 @@ import dataclasses
 import pytest
 
 from rectify.errors import SettingsError
-from rectify.settings import (
+from rectify.ortho.settings import (
     FILL_GAP_MEMORY_BYTES,
     MAX_FILL_GAP_PX,
     ORTHO_FORMATS,
     OrthoSettings,
     OrthoSource,
     PlaneMode,
-    PointsFrame,
-    RasterSettings,
-    SolveSettings,
 )
+from rectify.settings import PointsFrame, RasterSettings, SolveSettings
 
 GSD = RasterSettings(gsd_m=0.01, formats=ORTHO_FORMATS)
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from rectify.batch import schedule
+from rectify.batch.entries import FacadeEntry, PhotoEntry
 from rectify.batch.facade import FacadeTask
-from rectify.batch.project import FacadeEntry, PhotoEntry
 from rectify.settings import RasterSettings, SolveSettings
 from rectify.synthetic import points_csv_text
 

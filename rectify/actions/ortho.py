@@ -32,9 +32,10 @@ from rectify.ortho.cloud import cloud_ortho
 from rectify.ortho.control import enh_of
 from rectify.ortho.frame import fit_plane_robust, orient_plane, plane_from_three
 from rectify.ortho.mesh import OrthoRaster, mesh_ortho, surface_depth
+from rectify.ortho.settings import ORTHO_FORMATS, OrthoSettings, PlaneMode
 from rectify.quality import residual_stats
 from rectify.report import ortho_report
-from rectify.settings import ORTHO_FORMATS, OrthoSettings, PlaneMode, PointsFrame, RasterSettings, SolveSettings
+from rectify.settings import PointsFrame, RasterSettings, SolveSettings
 from rectify.spatial.facade_plane import FacadePlane, fit_facade_plane
 from rectify.spatial.pose import Resection, resect
 from rectify.writers.products import FloatRaster, GeoTiffLabels, write_products

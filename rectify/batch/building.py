@@ -8,7 +8,7 @@ import os
 from typing import cast
 
 from rectify import __version__
-from rectify.batch.project import Project
+from rectify.batch.entries import Project
 from rectify.batch.state import _state_matches, facade_key, install_outputs, read_state, remove_state
 from rectify.errors import InputFileError, RectifyError, SettingsError
 from rectify.formats.report_json import read_report, write_report_json

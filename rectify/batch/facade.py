@@ -23,7 +23,7 @@ from rectify.actions.inputs import load_inputs
 from rectify.actions.ortho import facade_ortho
 from rectify.actions.register import register_photo, write_registration
 from rectify.actions.surfaces import develop_image, rectify_stepped
-from rectify.batch.project import FacadeEntry, Project
+from rectify.batch.entries import FacadeEntry, Project
 from rectify.batch.state import install_outputs, remove_state
 from rectify.errors import RectifyError, SettingsError
 from rectify.formats.geojson import read_planes_geojson

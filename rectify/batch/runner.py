@@ -1,6 +1,6 @@
 """Run a survey project: rectify every facade, skip what is up to date, report the project.
 
-:func:`run_project` takes a loaded :class:`~rectify.batch.project.Project` and, for each facade,
+:func:`run_project` takes a loaded :class:`~rectify.batch.entries.Project` and, for each facade,
 
 1. computes its **key**: a SHA-256 over the content of its inputs (photos, points files,
    calibration files; preset names), every setting that affects its outputs (the
@@ -30,7 +30,7 @@ folders and propagates (see :mod:`rectify.batch.pool` for the workers and the Da
 
 Then the optional 3D model step (:func:`rectify.batch.building.build_building_model`) and the project report,
 ``OUTDIR/project.report.json`` and ``OUTDIR/project.report.html``: one row per facade
-(see :func:`rectify.report.facade_row`).
+(see :func:`rectify.batch.report.facade_row`).
 """
 
 from __future__ import annotations
@@ -44,9 +44,10 @@ from typing import cast
 from rectify.actions.image import prefetch_imports
 from rectify.atomic import write_text_atomic
 from rectify.batch.building import MODEL_DIR, build_building_model, load_rectified
+from rectify.batch.entries import Project
 from rectify.batch.facade import FacadeResult, FacadeTask, make_task, run_facade
 from rectify.batch.pool import dask_client, quiet_logging, run_dask, run_pool, start_forkserver
-from rectify.batch.project import Project
+from rectify.batch.report import project_report
 from rectify.batch.schedule import longest_first
 from rectify.batch.state import facade_inputs, facade_key, read_state, up_to_date
 from rectify.errors import OutputError, RectifyError
@@ -55,7 +56,6 @@ from rectify.model import DEFAULT_FORMATS as MODEL_FORMATS
 from rectify.model import export_model
 from rectify.model.assemble import build_model
 from rectify.model.building import Building
-from rectify.report import project_report
 from rectify.settings import BatchOptions
 from rectify.writers import staging
 from rectify.writers.project_html import render_project_html

@@ -23,7 +23,7 @@ from dataclasses import asdict
 
 from rectify import __version__
 from rectify.atomic import write_text_atomic
-from rectify.batch.project import FacadeEntry, Project
+from rectify.batch.entries import FacadeEntry, Project
 from rectify.errors import InputFileError, RectifyError
 from rectify.formats.report_json import read_json_file, read_report
 from rectify.writers import staging

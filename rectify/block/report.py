@@ -1,7 +1,7 @@
 """The report sections of a photo block: ``block`` (the adjustment: datum, sigma0, redundancy,
 per photo, control and check points) and ``tie_points`` (count, per pair, residual RMS in pixels
 and metres, the rejected pairs and why, the observations data snooping flags), plus the
-per-photo records the spine's report and writers take (:class:`rectify.solution.PointResult`)."""
+per-photo records the spine's report and writers take (:class:`rectify.results.PointResult`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 
 from rectify.block.overlap import MIN_CONTROL, SHIFT_TOL_PX
 from rectify.block.solve import BlockSolution
-from rectify.solution import PointResult
+from rectify.results import PointResult
 
 #: The datum rule as the report states it.
 DATUM_RULE = (

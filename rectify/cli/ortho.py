@@ -15,7 +15,8 @@ from rectify.cli.options import (
     points_option,
     scale_option,
 )
-from rectify.settings import ORTHO_FORMATS, OrthoSettings, RasterSettings, SolveSettings
+from rectify.ortho.settings import ORTHO_FORMATS, OrthoSettings
+from rectify.settings import RasterSettings, SolveSettings
 from rectify.writers import staging
 
 

@@ -12,7 +12,7 @@ sheet, the batch and the app read them), so it goes through :func:`read_json_fil
 :func:`parse_json_text` makes the same checks on text or bytes already in memory, such
 as the state file of a zip, and is the one place these files are parsed) and :func:`report_from_dict` checks the type of every key a consumer reads, so that a
 report rectify did not write fails with one line naming the file and the key. The
-result is a :class:`Report`: the dict itself, and one :class:`~rectify.solution.PointResult`
+result is a :class:`Report`: the dict itself, and one :class:`~rectify.results.PointResult`
 per point (:func:`point_from_entry` is the inverse of :func:`rectify.report.point_entry`).
 """
 
@@ -40,7 +40,7 @@ from rectify.errors import InputFileError, RectifyError
 from rectify.formats.text import decode_text, excerpt, read_capped_bytes
 from rectify.grid import OutputGrid
 from rectify.homography import ProjectiveTransform
-from rectify.solution import PointResult
+from rectify.results import PointResult
 from rectify.tolerance import parse_scale
 
 #: Largest report file read (bytes): a report of 100,000 points is about 30 MB.

@@ -30,7 +30,7 @@ import numpy as np
 from rectify.grid import OutputGrid
 from rectify.ortho.mesh import OrthoRaster
 from rectify.ortho.raster import splat_max
-from rectify.settings import DEFAULT_FILL_GAP_PX, check_fill_gap_memory
+from rectify.ortho.settings import DEFAULT_FILL_GAP_PX, check_fill_gap_memory
 from rectify.spatial.facade_plane import FacadePlane
 
 __all__ = ["CloudSplat", "cloud_ortho", "fill_holes"]

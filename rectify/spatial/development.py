@@ -1,7 +1,7 @@
 """One photo of a curved wall solved for its development: the cylinder or cone fitted to the
 control points (:mod:`rectify.spatial.developable`), the camera resected on the same points,
 the developed surface (:mod:`rectify.surface.cylinder`, :mod:`rectify.surface.cone`) and one
-:class:`rectify.solution.PointResult` per control and check point in the developed frame.
+:class:`rectify.results.PointResult` per control and check point in the developed frame.
 
 The resection (:func:`rectify.spatial.pose.resect`) works in a facade frame; here that frame
 has its origin on the axis at the control points' mean height, Y along the axis, Z (the
@@ -25,8 +25,8 @@ import numpy as np
 from rectify.camera import BrownCamera
 from rectify.errors import CameraError, DegenerateError, PointsError, RectifyError
 from rectify.points import PointSet
+from rectify.results import PointResult
 from rectify.settings import SolveSettings, SurfaceKind, SurfaceSettings
-from rectify.solution import PointResult
 from rectify.spatial.developable import RevolutionFit, fit_revolution
 from rectify.spatial.facade_plane import FacadePlane
 from rectify.spatial.pose import Resection, resect

@@ -19,7 +19,8 @@ import numpy as np
 from rectify.errors import CameraError, ElementsError
 from rectify.geometry import segments_cross_polygon
 from rectify.points import PointSet
-from rectify.solution import PointResult, Solution
+from rectify.results import PointResult
+from rectify.solution import Solution
 from rectify.spatial.control3d import solution_pose
 from rectify.spatial.pose import CameraPose
 from rectify.surface.stepped import SteppedPart, SteppedSurface

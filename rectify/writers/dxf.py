@@ -167,7 +167,7 @@ def _layer_of(p) -> str:
 
 
 def _draw_points(sheet: _Sheet, points, k: float) -> None:
-    """Each point (rectify.solution.PointResult) as a POINT, its symbol, its id and its residual vector."""
+    """Each point (rectify.results.PointResult) as a POINT, its symbol, its id and its residual vector."""
     r = _MARK_MM * sheet.mpm
     for p in points:
         if not all(isinstance(c, (int, float)) and math.isfinite(c) for c in (p.X, p.Y)):

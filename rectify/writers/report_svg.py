@@ -71,7 +71,7 @@ def short_label(text, n: int = 14) -> str:
 
 
 def fitted_points(report: dict) -> list:
-    """The control and check points of a solve report as records (rectify.solution.PointResult),
+    """The control and check points of a solve report as records (rectify.results.PointResult),
     control points first."""
     return [p for p in point_records(report) if p.role != "dropped"]
 

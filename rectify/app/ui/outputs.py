@@ -26,6 +26,7 @@ import streamlit as st
 from rectify.actions.image import rectify_photo, rectify_solution
 from rectify.actions.inputs import PhotoInputs
 from rectify.actions.solve import geometric_solution, raster_solve_settings
+from rectify.app import elements as app_elements
 from rectify.app import state as sup
 from rectify.app.geometric import geometric_inputs, honest_verdict
 from rectify.app.project_zip import project_zip_bytes, safe_extract
@@ -321,7 +322,7 @@ def close_element(fid: str) -> None:
     """Button callback: the current element is done, the next click starts a new one."""
     f = project()["facades"][fid]
     cur = ss.get(f"el_id_{fid}") or ""
-    ss[f"el_id_{fid}"] = sup.next_element_id(f.get("elements") or [], cur)
+    ss[f"el_id_{fid}"] = app_elements.next_element_id(f.get("elements") or [], cur)
     message("info", f"Element {cur} closed; the next clicks draw {ss[f'el_id_{fid}']}.")
 
 
@@ -334,7 +335,7 @@ def draw_elements(img: np.ndarray, elements, raster: dict) -> np.ndarray:
         if r.get("element") and r.get("X") is not None and r.get("Y") is not None:
             groups.setdefault(str(r["element"]), (r.get("kind") or "polygon", []))[1].append((r["X"], r["Y"]))
     for eid, (kind, xy) in groups.items():
-        px = np.round(sup.facade_to_preview(np.array(xy, float), size, raster) * 16).astype(np.int32)
+        px = np.round(app_elements.facade_to_preview(np.array(xy, float), size, raster) * 16).astype(np.int32)
         cv2.polylines(out, [px.reshape(-1, 1, 2)], kind == "polygon" and len(px) > 2, (220, 38, 38), 2, cv2.LINE_AA, 4)
         for q in px:
             cv2.circle(out, tuple(int(c) for c in q), 3 * 16, (250, 204, 21), -1, cv2.LINE_AA, 4)
@@ -353,19 +354,19 @@ def draw_elements(img: np.ndarray, elements, raster: dict) -> np.ndarray:
 
 def preview_drawing(f: dict, res: dict) -> None:
     """The rectified preview; a click adds a vertex (facade X, Y through the raster grid,
-    :func:`rectify.app.state.preview_to_facade`) to the current element."""
+    :func:`rectify.app.elements.preview_to_facade`) to the current element."""
     fid = f["id"]
     ras = res["report"]["raster"]
     st.markdown(
         "**Draw architectural elements**: each click on the preview adds a vertex to the current "
         "element (section 6 lists them); *Close element* starts the next one."
     )
-    ss.setdefault(f"el_id_{fid}", sup.next_element_id(f.get("elements") or []))
+    ss.setdefault(f"el_id_{fid}", app_elements.next_element_id(f.get("elements") or []))
     ss.setdefault(f"el_layer_{fid}", "windows")
     c1, c2, c3, c4 = st.columns(4)
     c1.text_input("Element id", key=f"el_id_{fid}")
     c2.text_input("Layer", key=f"el_layer_{fid}")
-    c3.selectbox("Kind", sup.ELEMENT_KINDS, key=f"el_kind_{fid}")
+    c3.selectbox("Kind", app_elements.ELEMENT_KINDS, key=f"el_kind_{fid}")
     c4.button("Close element", key=f"el_close_{fid}", on_click=close_element, args=(fid,))
     shown = draw_elements(res["preview"], f.get("elements"), ras)
     if shown.shape[1] > 1100:  # natural width at most 1100 px, narrower when the column is
@@ -378,11 +379,11 @@ def preview_drawing(f: dict, res: dict) -> None:
     )
     click = sup.take_click(ss["rectify_clicks"], f"preview_{fid}", value)
     if click:
-        XY = sup.preview_to_facade(click[:2], click[2:], ras)[0]
+        XY = app_elements.preview_to_facade(click[:2], click[2:], ras)[0]
         try:
             set_elements(
                 f,
-                sup.add_vertex(
+                app_elements.add_vertex(
                     f.get("elements") or [],
                     ss.get(f"el_id_{fid}") or "",
                     ss.get(f"el_layer_{fid}") or "elements",

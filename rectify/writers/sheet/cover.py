@@ -61,7 +61,7 @@ def _row(f: dict) -> list[str]:
 
 
 def write_cover_pdf(path, project_report: dict, paper="A3", orientation: str = "landscape") -> str:
-    """Write the cover sheet for ``project_report`` (rectify.report.project_report's dict).
+    """Write the cover sheet for ``project_report`` (rectify.batch.report.project_report's dict).
 
     The PDF is dated now (or ``SOURCE_DATE_EPOCH``) and otherwise deterministic (reportlab's
     invariant mode); an existing file that differs only in its dates is left alone, so a second

@@ -25,7 +25,7 @@ from rectify.formats.report_json import Report
 from rectify.grid import OutputGrid
 from rectify.gsd_map import GsdMap, gsd_map
 from rectify.homography import ProjectiveTransform
-from rectify.solution import PointResult
+from rectify.results import PointResult
 from rectify.surface import PlaneSurface
 from rectify.tolerance import parse_scale
 
