@@ -99,8 +99,11 @@ def test_seeded_sample_shows_verdict_and_rectifies():
         "HTML report (sample.report.html)",
         "DXF drawing (sample.dxf)",
         "points CSV (sample_points.csv)",
+        "relief allowance map GeoTIFF (sample.relief.tif)",
     ):
         assert expected in labels, (expected, labels)
+    tif_kinds = [b.split(" (")[0] for b in labels if b.endswith(".tif)")]
+    assert len(tif_kinds) == len(set(tif_kinds)) >= 2, labels  # no two GeoTIFF buttons of one name
     res = at.session_state["rectify_results"]["sample"]
     assert res["report"]["verdict"] == "pass"
     with MemoryFile(res["files"]["sample.tif"]) as mem, mem.open() as ds:

@@ -213,11 +213,32 @@ def refresh_dxf(f: dict, res: dict) -> None:
     res["elements_sig"] = sig
 
 
+#: Files whose kind the extension does not tell (several GeoTIFFs of one run).
+SUFFIX_LABELS = (
+    (".relief.tif", "relief allowance map GeoTIFF"),
+    (".sigma.tif", "sigma map GeoTIFF"),
+    (".difference.tif", "difference GeoTIFF"),
+    (".gsd.tif", "GSD map GeoTIFF"),
+    (".elements.geojson", "elements GeoJSON"),
+)
+
+
+def download_label(name: str) -> str:
+    """What a download button calls file ``name``: its kind, told apart from the others of its
+    extension (the photo-plane's GeoTIFF is "GeoTIFF", its relief map is not)."""
+    low = name.lower()
+    for suffix, what in SUFFIX_LABELS:
+        if low.endswith(suffix):
+            return what
+    ext = os.path.splitext(low)[1]
+    return LABELS.get(ext, ext)
+
+
 def download_buttons(files: dict, fid: str, key: str) -> None:
     cols = st.columns(4)
     for i, (name, data) in enumerate(files.items()):
         ext = os.path.splitext(name)[1].lower()
-        label = f"{LABELS.get(ext, ext)} ({name})"
+        label = f"{download_label(name)} ({name})"
         cols[i % 4].download_button(
             label,
             data,
