@@ -100,6 +100,7 @@ def test_seeded_sample_shows_verdict_and_rectifies():
         "DXF drawing (sample.dxf)",
         "points CSV (sample_points.csv)",
         "relief allowance map GeoTIFF (sample.relief.tif)",
+        "PDF drawing sheet (sample.pdf)",
     ):
         assert expected in labels, (expected, labels)
     tif_kinds = [b.split(" (")[0] for b in labels if b.endswith(".tif)")]
@@ -215,6 +216,7 @@ def test_elements_geojson_and_batch(tmp_path, monkeypatch):
     res = at.session_state["rectify_batch"]
     assert [(r["facade"], r["status"], r["verdict"]) for r in res["rows"]] == [("sample", "ok", "pass")]
     assert "project.report.html" in res["files"]
+    assert "project.sheets.pdf" in res["files"] and res["files"]["project.sheets.pdf"].startswith(b"%PDF")
     assert res["model"]["status"] in ("ok", "skipped"), res["model"]  # the [building] table was used
     assert res["model"]["status"] != "failed"
     if res["model"]["status"] == "ok":

@@ -76,10 +76,14 @@ def project_toml(project: dict, paths: dict) -> str:
         ("tolerance", "tolerance"),
         ("spec", "spec"),
         ("gsd_m", "gsd"),
-        ("formats", "formats"),
     ):
         if s.get(key) not in (None, "", []) and not (key == "spec" and s[key] == "egr"):  # egr: the default
             lines.append(f"{name} = {_toml(s[key])}")
+    formats = list(s.get("formats") or ["tif", "jpg"])
+    if s.get("sheet", True) and s.get("scale"):  # the drawing sheets need a scale to draw at
+        formats.append("pdf")
+        lines.append(f"paper = {_toml(str(s.get('paper') or 'A3'))}")
+    lines.append(f"formats = {_toml(formats)}")
     for fid, p in paths.items():
         if p.get("camera_preset"):
             lines += ["", "[[camera]]", f"id = {_toml(fid + '-camera')}", f"preset = {_toml(p['camera_preset'])}"]
@@ -342,7 +346,9 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
             "tolerance": s.solve.tolerance,
             "spec": s.solve.spec.name,
             "gsd_m": s.raster.gsd_m,
-            "formats": list(s.formats or ("tif", "jpg")),
+            "formats": [f for f in s.formats or ("tif", "jpg") if f not in ("dxf", "pdf")],
+            "sheet": s.sheets,
+            "paper": s.paper,
         }
     )
     notes = []

@@ -521,6 +521,8 @@ def new_project(name: str = "project") -> dict:
             "spec": "egr",
             "gsd_m": None,
             "formats": ["tif", "jpg"],
+            "sheet": True,
+            "paper": "A3",
         },
         "facades": {},
         "current": None,

@@ -41,7 +41,7 @@ from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.formats.report_json import grid_from_report, report_from_dict, underlay_from_report
 from rectify.report import resolution_verdict
-from rectify.settings import RasterSettings, SolveSettings
+from rectify.settings import RasterSettings, SheetSettings, SolveSettings
 from rectify.writers.dxf import write_facade_dxf
 from rectify.writers.raster_view import downsample
 
@@ -79,6 +79,7 @@ LABELS = {
     ".dae": "3D model COLLADA",
     ".obj": "3D model OBJ",
     ".zip": "archive",
+    ".pdf": "PDF drawing sheet",
 }
 
 
@@ -107,6 +108,14 @@ def elements_of(f: dict):
     )
 
 
+def sheet_settings() -> SheetSettings | None:
+    """The PDF drawing sheet of the project's settings (None: switched off, or no drawing scale to draw at)."""
+    s = project()["settings"]
+    if not s.get("sheet", True) or not s.get("scale"):
+        return None
+    return SheetSettings(paper=str(s.get("paper") or "A3"), project=str(project()["name"]))
+
+
 def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     """Rectify the facade with the library; return {"report", "files": {name: bytes}, "notes"}.
 
@@ -132,7 +141,7 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
         photo=pdata["photo"],
         image_info={"path": pdata["path"], "exif_orientation": f.get("orientation", 1), "points_frame": "display"},
     )
-    raster = RasterSettings(gsd_m=gsd, extent=extent, formats=tuple(formats))
+    raster = RasterSettings(gsd_m=gsd, extent=extent, formats=tuple(formats), sheet=sheet_settings())
     if geometric:
         settings, gsd_r = raster_solve_settings(raster, SolveSettings.from_values(**kw))
         sol, extra = geometric_solution(inputs, geometric_inputs(f), settings)
@@ -530,7 +539,8 @@ def _batch_in(p: dict, root: str) -> dict:
     ]
     files = {}
     out = Path(run.out_dir)
-    for rel in ["project.report.html", "project.report.json"] + list(run.model.get("files", [])):
+    sheets = ["project.sheets.pdf"] + [f"{r.id}/{r.id}.pdf" for r in run.results]  # the cover, each facade's
+    for rel in ["project.report.html", "project.report.json"] + sheets + list(run.model.get("files", [])):
         if (out / rel).is_file():  # the file's own name (model.glb), its path only when two share it
             name = os.path.basename(rel) if os.path.basename(rel) not in files else rel.replace("/", "_")
             files[name] = (out / rel).read_bytes()

@@ -33,6 +33,7 @@ from rectify.app.ui.session import (
     wkey,
 )
 from rectify.errors import RectifyError
+from rectify.paper import PAPER_SIZES_MM
 
 
 def switch_to(fid: str) -> None:
@@ -123,6 +124,11 @@ def scale_box(s: dict) -> None:
         "Output GSD (mm, 0 = design GSD)", 0.0, 1000.0, float((s.get("gsd_m") or 0) * 1e3), 0.5, key=wkey("gsd_mm")
     )
     s["gsd_m"] = gsd_mm / 1e3 if gsd_mm > 0 else None
+    a, b = st.columns(2)
+    s["sheet"] = a.checkbox("PDF drawing sheet", value=bool(s.get("sheet", True)), key=wkey("sheet"))
+    papers = list(PAPER_SIZES_MM)
+    paper = s.get("paper") if s.get("paper") in papers else "A3"
+    s["paper"] = b.selectbox("Paper", papers, index=papers.index(paper), key=wkey("paper"), disabled=not s["sheet"])
     ss.setdefault("overview_width", OVERVIEW_PX)
     st.number_input("Overview width on screen (px)", 300, 1600, step=20, key="overview_width")
 
