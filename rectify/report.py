@@ -263,8 +263,17 @@ def raster_report(solution: Solution, grid, raster, stem: str, gmap, *, relief: 
     relief = relief_for_solution(solution, grid.extent) if relief is None else relief
     report = solve_report(solution, relief)
     report["interpolation"] = raster.interpolation or DEFAULT_INTERPOLATION
+    report["raster"] = raster_section(grid, raster, stem, **extra)
+    report["gsd_map"] = gmap.summary(solution.settings.design_gsd_m() or grid.gsd)
+    report["resolution"] = resolution_verdict(report)
+    return report
+
+
+def raster_section(grid, raster, stem: str, **extra) -> dict:
+    """The ``raster`` section of a photo-plane or a developed surface: path (``<stem>.tif``, None
+    without a GeoTIFF), gsd_m, extent, width, height, files (filled as they are written) and ``extra``."""
     x0, y0, x1, y1 = grid.extent
-    report["raster"] = {
+    return {
         "path": f"{stem}.tif" if "tif" in raster.formats else None,
         "gsd_m": grid.gsd,
         "extent": [x0, y0, x1, y1],
@@ -273,9 +282,6 @@ def raster_report(solution: Solution, grid, raster, stem: str, gmap, *, relief: 
         "files": [],
         **extra,
     }
-    report["gsd_map"] = gmap.summary(solution.settings.design_gsd_m() or grid.gsd)
-    report["resolution"] = resolution_verdict(report)
-    return report
 
 
 def resolution_verdict(report: dict) -> dict | None:
@@ -539,15 +545,7 @@ def developed_report(dev, settings, grid, raster, stem: str, gmap, image_size, i
         "resection": dict(res.to_dict(), frame=dev.frame.to_dict()),
         "interpolation": raster.interpolation or DEFAULT_INTERPOLATION,
     }
-    x0, y0, x1, y1 = grid.extent
-    report["raster"] = {
-        "path": f"{stem}.tif" if "tif" in raster.formats else None,
-        "gsd_m": grid.gsd,
-        "extent": [x0, y0, x1, y1],
-        "width": grid.width,
-        "height": grid.height,
-        "files": [],
-    }
+    report["raster"] = raster_section(grid, raster, stem)
     report["gsd_map"] = gmap.summary(settings.design_gsd_m() or grid.gsd)
     report["resolution"] = resolution_verdict(report)
     return report
