@@ -128,3 +128,16 @@ def test_duplicate_photos_are_refused(scene):
 def test_stations_overlap_about_forty_percent():
     gaps = np.diff([x for x, _ in STATIONS])
     assert np.all(gaps < 10.0)
+
+
+def test_control_on_one_line_is_refused(scene):
+    _, shots, imgs = scene
+    line = {f"L{i}": (x, 0.8) for i, x in enumerate((0.6, 14.0, 26.0, 39.4))}
+    with pytest.raises(PointsError, match="lie nearly on one straight line"):
+        solve_block(block_photos(shots, control=line), imgs)
+
+
+def test_ties_lie_on_the_facade(block):
+    fit = block.fit
+    ties = fit.XY[~fit.obs.is_control]
+    assert np.all((ties[:, 0] > -1.0) & (ties[:, 0] < 41.0) & (ties[:, 1] > -0.5) & (ties[:, 1] < 8.5))

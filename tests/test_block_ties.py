@@ -126,3 +126,12 @@ def test_identical_bays_with_sparse_control_are_refused():
     _, shots, imgs = rendered(periodic=True)
     with pytest.raises(PointsError, match="repeats itself"):
         solve_block(block_photos(shots), imgs)
+
+
+def test_no_feature_outside_the_mask_or_the_frame(scene):
+    _, shots, imgs = scene
+    mask = np.zeros(imgs[0].shape[:2], np.uint8)
+    mask[:, :600] = 255  # the left half only
+    f = tp.detect(imgs[0], shots[0].camera, mask)
+    assert len(f) > 100 and f.xy[:, 0].max() < 600
+    assert f.xy.min() >= tp.BORDER_PX and f.xy[:, 0].max() <= 1199 - tp.BORDER_PX

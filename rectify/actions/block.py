@@ -257,7 +257,7 @@ def _block_report(sol: BlockSolution, solutions, settings, tol, out_dir, shown: 
             notes=[f"{p.name}: {n}" for p, s in zip(parts, solutions) for n in s.image_info.get("notes", ())],
         )
         report["homography_note"] += (
-            f"; the adjusted transform of photo {lead_part.name} (each photo's is in block.photos via mosaic)"
+            f"; the adjusted transform of photo {lead_part.name} (each photo's is block.photos[i].homography)"
         )
         report["block"] = block_section(sol)
         for entry, s in zip(report["block"]["photos"], solutions):

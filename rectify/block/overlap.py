@@ -154,6 +154,12 @@ def datum_error(photos: list[BlockPhoto], group: list[int], n_control: int) -> P
     """The refusal of a group of photos without enough control (names its photos and the number missing)."""
     names = ", ".join(photos[j].name for j in group)
     missing = MIN_CONTROL - n_control
+    if missing <= 0:
+        return PointsError(
+            f"the {n_control} control points of photos {names} lie nearly on one straight line (or the "
+            "ties between the photos disagree with them): spread the control points over the block, "
+            "with 4 of them near its corners, not all at one height"
+        )
     if len(group) == len(photos):
         return PointsError(
             f"the block of photos {names} has {n_control} control point(s); a block needs at least "

@@ -71,7 +71,28 @@ def _candidate_pairs(n: int) -> list[tuple[int, int]]:
     return [(a, b) for a in range(n) for b in range(a + 1, n) if n <= ALL_PAIRS_UP_TO or b - a <= NEIGHBOURS]
 
 
+#: Ties are taken on the facade only: within the control and check points' extent widened by this share.
+FACADE_MARGIN = 0.1
+
+
+def on_facade(photos, feats, est: Estimate) -> list[np.ndarray]:
+    """Per photo (N,) bool: the features the first estimate puts on the facade (the measured
+    points' extent plus :data:`FACADE_MARGIN`; not the sky, the ground or a neighbouring wall)."""
+    XY = np.vstack([np.vstack([p.points.XY("control"), p.points.XY("check")]) for p in photos])
+    lo, hi = XY.min(axis=0), XY.max(axis=0)
+    pad = FACADE_MARGIN * max(float((hi - lo).max()), 1e-9)
+    out = []
+    for f, t in zip(feats, est.transforms):
+        if t is None or not len(f):
+            out.append(np.zeros(len(f), bool))
+            continue
+        xy = t(f.undistorted)
+        out.append(np.all((xy >= lo - pad) & (xy <= hi + pad), axis=1) & t.in_front(f.undistorted))
+    return out
+
+
 def _guided_pairs(photos, feats, est: Estimate) -> list[tp.PairModel]:
+    allowed = on_facade(photos, feats, est)
     out = []
     for a in range(len(photos)):
         for b in range(a + 1, len(photos)):
@@ -79,7 +100,7 @@ def _guided_pairs(photos, feats, est: Estimate) -> list[tp.PairModel]:
             if max(overlap_share(photos, t, a, b), overlap_share(photos, t, b, a)) < MIN_OVERLAP:
                 continue
             radius = GUIDE_RADIUS_PX * max(feats[a].reduced_by, feats[b].reduced_by)
-            m = tp.pair_model(a, b, feats[a], feats[b], predicted_pair(t, a, b), radius)
+            m = tp.pair_model(a, b, feats[a], feats[b], predicted_pair(t, a, b), radius, allowed[a])
             if m is not None:
                 out.append(tp.bucket(m, feats[a], photos[a].size))
     return out

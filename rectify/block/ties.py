@@ -159,9 +159,10 @@ def _best_two(dist: np.ndarray, rows: np.ndarray, cols: np.ndarray, n_rows: int)
     return best_col, best_d, second
 
 
-def _candidates(fa: Features, fb: Features, predicted: np.ndarray | None, radius_px: float):
+def _candidates(fa: Features, fb: Features, predicted: np.ndarray | None, radius_px: float, allowed=None):
     """Candidate (ia, ib, descriptor distance) lists: all pairs' two nearest neighbours, or
-    the features of b within ``radius_px`` of the predicted positions."""
+    the features of b within ``radius_px`` of the predicted positions of the ``allowed``
+    (bool over fa, None: all) features of a."""
     if predicted is None:
         bf = cv2.BFMatcher(cv2.NORM_L2)
         out = []
@@ -177,6 +178,8 @@ def _candidates(fa: Features, fb: Features, predicted: np.ndarray | None, radius
     pred = cv2.perspectiveTransform(fa.undistorted.reshape(-1, 1, 2), predicted).reshape(-1, 2)
     tree = cKDTree(fb.undistorted)
     ok = np.asarray(np.isfinite(pred).all(axis=1), bool)
+    if allowed is not None:
+        ok &= np.asarray(allowed, bool)
     lists = tree.query_ball_point(np.where(ok[:, None], pred, 1e12), r=radius_px)
     ia = np.repeat(np.arange(len(fa)), [len(x) for x in lists])
     ib = np.array([j for x in lists for j in x], int)
@@ -186,12 +189,13 @@ def _candidates(fa: Features, fb: Features, predicted: np.ndarray | None, radius
     return ia, ib, d
 
 
-def match(fa: Features, fb: Features, predicted: np.ndarray | None = None, radius_px: float = 40.0):
+def match(fa: Features, fb: Features, predicted: np.ndarray | None = None, radius_px: float = 40.0, allowed=None):
     """Ratio-tested, cross-checked matches (ia (K,), ib (K,), distance (K,)) of a pair;
-    ``predicted`` (3, 3) undistorted a -> undistorted b restricts them (module docstring)."""
+    ``predicted`` (3, 3) undistorted a -> undistorted b restricts them (module docstring),
+    and ``allowed`` (bool over fa) to those features of a."""
     if len(fa) < 2 or len(fb) < 2:
         return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
-    ia, ib, d = _candidates(fa, fb, predicted, radius_px)
+    ia, ib, d = _candidates(fa, fb, predicted, radius_px, allowed)
     if not len(ia):
         return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
     a_best, a_d, a_2nd = _best_two(d, ia, ib, len(fa))
@@ -217,11 +221,17 @@ def _magsac(pa: np.ndarray, pb: np.ndarray, thr: float):
 
 
 def pair_model(
-    a: int, b: int, fa: Features, fb: Features, predicted: np.ndarray | None = None, radius_px: float = 40.0
+    a: int,
+    b: int,
+    fa: Features,
+    fb: Features,
+    predicted: np.ndarray | None = None,
+    radius_px: float = 40.0,
+    allowed=None,
 ) -> PairModel | None:
     """The pair's MAGSAC homography and inliers (with a second hypothesis when unguided), or
-    None when fewer than :data:`MIN_INLIERS` matches agree."""
-    ia, ib, d = match(fa, fb, predicted, radius_px)
+    None when fewer than :data:`MIN_INLIERS` matches agree; ``allowed`` as :func:`match`."""
+    ia, ib, d = match(fa, fb, predicted, radius_px, allowed)
     pa, pb = fa.undistorted[ia], fb.undistorted[ib]
     thr = 1.5 * max(fa.reduced_by, fb.reduced_by)
     H, inl = _magsac(pa, pb, thr)
