@@ -36,6 +36,8 @@ ALL_PAIRS_UP_TO = 10
 #: Radius of the guided matching around the predicted position, pixels at full resolution
 #: (a fraction of a window bay at any usable GSD; scaled by the reduced decode).
 GUIDE_RADIUS_PX = 30.0
+#: Ties are taken on the facade only: within the control and check points' extent widened by this share.
+FACADE_MARGIN = 0.1
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,10 +71,6 @@ def check_block(photos: list[BlockPhoto]) -> None:
 
 def _candidate_pairs(n: int) -> list[tuple[int, int]]:
     return [(a, b) for a in range(n) for b in range(a + 1, n) if n <= ALL_PAIRS_UP_TO or b - a <= NEIGHBOURS]
-
-
-#: Ties are taken on the facade only: within the control and check points' extent widened by this share.
-FACADE_MARGIN = 0.1
 
 
 def on_facade(photos, feats, est: Estimate) -> list[np.ndarray]:
