@@ -388,12 +388,13 @@ def subset(obs: Observations, rows: np.ndarray, points: np.ndarray) -> Observati
 
 
 def _rejected_rows(obs: Observations, prob: _Problem, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(rows (M,) bool, points (K,) bool): the tie rows beyond REJECT_SIGMA robust sigma after
-    the robust solve, and the points kept (a tie left with fewer than two rows goes)."""
+    """(rows (M,) bool, points (K,) bool): the tie rows whose |v| exceeds REJECT_SIGMA robust
+    sigma after the robust solve, and the points kept (a tie left with fewer than two rows goes)."""
     r = prob.residuals(x)[: 2 * len(prob.rows)].reshape(-1, 2)
     norm = np.hypot(r[:, 0], r[:, 1])
     tie = obs.kind == "tie"
-    robust = 1.4826 * float(np.median(norm[tie])) if tie.any() else 1.0
+    # sigma per coordinate from the median of |v| (Rayleigh: median = sigma sqrt(2 ln 2))
+    robust = float(np.median(norm[tie])) / np.sqrt(2.0 * np.log(2.0)) if tie.any() else 1.0
     bad = tie & (norm > REJECT_SIGMA * max(robust, 1e-9))
     count = np.bincount(obs.point[~bad], minlength=len(obs.point_ids))
     points = obs.is_control | (count >= 2)
