@@ -14,6 +14,7 @@ from test_block_ties import wrong_ties
 from rectify.block.adjust import adjust_block
 from rectify.block.solve import solve_block
 from rectify.errors import PointsError
+from rectify.points import PointSet
 from rectify.solution import solve
 
 
@@ -141,3 +142,25 @@ def test_ties_lie_on_the_facade(block):
     fit = block.fit
     ties = fit.XY[~fit.obs.is_control]
     assert np.all((ties[:, 0] > -1.0) & (ties[:, 0] < 41.0) & (ties[:, 1] > -0.5) & (ties[:, 1] < 8.5))
+
+
+def test_leave_one_out_of_the_control(block, scene):
+    """A control point's left-out residual against an independent fit without it."""
+    _, shots, imgs = scene
+    fit = block.fit
+    ids = [i for i, c in zip(fit.obs.point_ids, fit.obs.is_control) if c]
+    k = ids.index("C3")  # the second photo's only control point
+    loo = fit.control_loo_m[k]
+    assert np.isfinite(loo).all() and np.hypot(*loo) >= np.hypot(*fit.control_residual_m[k])
+    # the same marks with C3 as a check point: where the block puts it then is its left-out residual
+    photos = [
+        dataclasses.replace(
+            p,
+            points=PointSet(
+                tuple(dataclasses.replace(c, role="check") if c.id == "C3" else c for c in p.points), p.points.source
+            ),
+        )
+        for p in block.photos
+    ]
+    located = solve_block(photos, imgs).checks["C3"]["XY"] - np.array(CONTROL["C3"])
+    assert np.hypot(*(located - loo)) < 0.1 * np.hypot(*loo) + 2e-4

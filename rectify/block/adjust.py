@@ -295,6 +295,8 @@ class BlockFit:
     active : (M,) bool rows in the final fit (False: rejected tie rows)
     redundancy_px : (M,) local redundancy of each row (0 when rejected)
     control_residual_m : (Kc, 2) adjusted - surveyed of the control points (obs.is_control order)
+    control_loo_m : (Kc, 2) leave-one-out residual of each control point's coordinates: where the
+        block puts it without its surveyed X, Y minus the surveyed X, Y (NaN when nothing else fixes it)
     sigma0 : a-posteriori sigma0 (unitless: 1 = as the stated precisions); redundancy : r
     tie_sigma_px : the estimated tie sigma; snooping : the test over active rows then control
         coordinate pairs; rejected_stat : (M,) F of the rejected rows (NaN for active ones)
@@ -307,6 +309,7 @@ class BlockFit:
     active: np.ndarray
     redundancy_px: np.ndarray
     control_residual_m: np.ndarray
+    control_loo_m: np.ndarray
     sigma0: float | None
     redundancy: int
     n_observations: int
@@ -489,6 +492,7 @@ def _statistics(photos, obs, fin, frames, prob, x, x_all, active, points, cof, t
         active=active,
         redundancy_px=red,
         control_residual_m=XY[obs.is_control] - obs.control_XY[obs.is_control],
+        control_loo_m=_control_loo(Qvv[len(fin.photo) :], vb[len(fin.photo) :], fin.sigma_m[fin.is_control]),
         sigma0=None if s0sq is None else float(np.sqrt(s0sq)),
         redundancy=int(r),
         n_observations=int(n_obs),
@@ -500,6 +504,15 @@ def _statistics(photos, obs, fin, frames, prob, x, x_all, active, points, cof, t
         Spp=Spp * cov_scale,
         frames=frames,
     )
+
+
+def _control_loo(Qvv: np.ndarray, v: np.ndarray, sigma_m: np.ndarray) -> np.ndarray:
+    """(Kc, 2) metres: the deleted residuals Q_vv^-1 v of the control coordinate pairs (whitened
+    Qvv (Kc, 2, 2) and v (Kc, 2)) scaled back by their sigma_m (Kc,); exact for the linearised model."""
+    ok = np.linalg.det(Qvv) > 1e-10
+    Qi = np.linalg.inv(np.where(ok[:, None, None], Qvv, np.eye(2)))
+    loo = np.einsum("nij,nj->ni", Qi, v) * sigma_m[:, None]
+    return np.where(ok[:, None], loo, np.nan)
 
 
 def _h_to_params(h: np.ndarray, frames: _Frames, j: int) -> np.ndarray:

@@ -104,6 +104,8 @@ def control_results(sol: BlockSolution, j: int, verdict) -> list[PointResult]:
     rows = np.flatnonzero((fit.obs.photo == j) & (fit.obs.kind == "control"))
     stat, flagged = _statistic(fit), fit.flagged_rows()
     v = fit.transforms[j](p.control_uu) - p.points.XY("control")
+    ctrl = [i for i, c in zip(fit.obs.point_ids, fit.obs.is_control) if c]
+    loo = {pid: float(np.hypot(*d)) for pid, d in zip(ctrl, fit.control_loo_m) if np.isfinite(d).all()}
     out = []
     for c, uu, vv, row in zip(p.control, p.control_uu, v, rows):
         norm = float(np.hypot(*vv))
@@ -118,6 +120,7 @@ def control_results(sol: BlockSolution, j: int, verdict) -> list[PointResult]:
                 residual_m=norm,
                 verdict=verdict(norm),
                 undistorted=(float(uu[0]), float(uu[1])),
+                loo_residual_m=loo.get(c.id),
                 outlier=bool(flagged[row]),
                 tested=fit.snooping is not None,
                 test_statistic=float(stat[row]) if np.isfinite(stat[row]) else None,
@@ -225,8 +228,9 @@ def block_section(sol: BlockSolution) -> dict:
                 "Y": float(obs.control_XY[k, 1]),
                 "X_adjusted": float(fit.XY[k, 0]),
                 "Y_adjusted": float(fit.XY[k, 1]),
+                "loo_residual_m": float(np.hypot(*d)) if np.isfinite(d).all() else None,
             }
-            for k, pid in zip(np.flatnonzero(obs.is_control), ctrl_ids)
+            for k, pid, d in zip(np.flatnonzero(obs.is_control), ctrl_ids, fit.control_loo_m)
         ],
         "check": checks,
         "rmse_check_m": rmse,
