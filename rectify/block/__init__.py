@@ -7,6 +7,7 @@
   which pairs overlap, the rejection of pairs shifted by a repeated facade element;
 - :mod:`rectify.block.adjust` -- the one sparse weighted least-squares adjustment of the block
   and its statistics (sigma0, redundancy, data snooping, check points);
+- :mod:`rectify.block.locate` -- points located by the adjusted photos (check points, rejected ties);
 - :mod:`rectify.block.solve` -- :func:`solve_block`, the steps in order;
 - :mod:`rectify.block.report` -- the ``block`` and ``tie_points`` report sections;
 - :mod:`rectify.block.picture` -- the block picture: the sigma map, footprints, ties, control and check points.

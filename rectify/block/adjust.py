@@ -25,9 +25,9 @@ Q_ll = A_i N^-1 A_i' is assembled from S^-1 and the 2 x 2 blocks of its point, s
 larger than S is ever inverted. sigma0^2 = v'v / r; the local redundancy r_i = tr(I - Q_ll);
 data snooping with :func:`rectify.quality.data_snooping` (Omega - Omega_i = v_i' Q_vv^-1 v_i, exact
 for the linearised model), Bonferroni over all observations, control and ties. A rejected
-tie is tested as an added observation (Q = I + Q_ll). Check points are located from all the
-photos that see them (least squares with the photos fixed) with their sigma from S^-1 and
-the pixel precision.
+tie is tested as an added observation (Q = I + Q_ll), a tie whose every row was rejected as a
+whole (:func:`rectify.block.locate.intersect`). Check points are located from all the photos that
+see them by :mod:`rectify.block.locate`.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ import scipy.sparse as sp
 from scipy.optimize import least_squares
 from scipy.sparse.linalg import MatrixRankWarning, spsolve
 
+from rectify.block.locate import intersect
 from rectify.block.photos import BlockPhoto
 from rectify.errors import DegenerateError
 from rectify.homography import ProjectiveTransform, hartley_normalisation
@@ -481,7 +482,7 @@ def _statistics(photos, obs, fin, frames, prob, x, x_all, active, points, cof, t
         for k in np.flatnonzero(~points):  # ties whose every row was rejected: tested as a whole
             rows_k = np.flatnonzero(obs.point == k)
             seen = [(int(obs.photo[i]), obs.uu[i], tie_sigma) for i in rows_k]
-            xy, omega_k = _intersect(transforms, seen)
+            xy, omega_k = intersect(transforms, seen)
             XY[k] = xy
             rej[rows_k] = omega_k / max(2 * len(rows_k) - 2, 1) / s0sq
     return BlockFit(
@@ -534,52 +535,3 @@ def _photo_transform(h: np.ndarray, frames: _Frames, j: int, cov_h: np.ndarray) 
         Jac[:, i] = (_h_to_params(hp, frames, j) - _h_to_params(hm, frames, j)) / (2 * step)
     cov = Jac @ cov_h @ Jac.T if np.any(cov_h) else None
     return ProjectiveTransform(np.append(a0, 1.0).reshape(3, 3), covariance=cov)
-
-
-def _intersect(transforms, seen) -> tuple[np.ndarray, float]:
-    """(XY (2,), sum of squared whitened residuals) of a point seen as [(photo, undistorted
-    pixel (2,), sigma_px)], the photos fixed (Gauss-Newton from the mean of its mapped pixels)."""
-    XY = np.mean([transforms[j](u[None])[0] for j, u, _ in seen], axis=0)
-    Gs = [np.linalg.inv(transforms[j].params) for j, _, _ in seen]
-    r = np.zeros(0)
-    for _ in range(10):
-        r = np.concatenate([(_project(G, XY) - u) / s for G, (_, u, s) in zip(Gs, seen)])
-        B = np.vstack([_dproj_dxy(G, XY) / s for G, (_, _, s) in zip(Gs, seen)])
-        step = np.linalg.lstsq(B, -r, rcond=None)[0]
-        XY = XY + step
-        if np.linalg.norm(step) < 1e-12:
-            break
-    r = np.concatenate([(_project(G, XY) - u) / s for G, (_, u, s) in zip(Gs, seen)])
-    return XY, float(r @ r)
-
-
-def locate_points(fit: BlockFit, sightings: dict[str, list[tuple[int, np.ndarray, float]]]) -> dict:
-    """Facade positions of points seen in one or several photos (check points), the photos fixed.
-
-    sightings : id -> [(photo, undistorted pixel (2,), sigma_px)]. Returns id -> (XY (2,),
-    cov (2, 2) m^2): the pixels' stated precision propagated through the adjusted photos, plus
-    the photos' own covariance at the point (averaged as if the photos were independent; the
-    ties correlate them, so this is an upper bound for several photos).
-    """
-    out = {}
-    for pid, seen in sightings.items():
-        XY, _ = _intersect(fit.transforms, seen)
-        B = np.vstack([_dproj_dxy(np.linalg.inv(fit.transforms[j].params), XY) / s for j, _, s in seen])
-        cov = np.linalg.inv(B.T @ B)
-        for j, u, _s in seen:
-            c = fit.transforms[j].locate(u[None])[1]
-            if c is not None:
-                cov = cov + c[0] / len(seen) ** 2
-        out[pid] = (XY, cov)
-    return out
-
-
-def _project(G: np.ndarray, XY: np.ndarray):
-    p = G @ np.array([XY[0], XY[1], 1.0])
-    return p[:2] / p[2]
-
-
-def _dproj_dxy(G: np.ndarray, XY: np.ndarray) -> np.ndarray:
-    p = G @ np.array([XY[0], XY[1], 1.0])
-    u = p[:2] / p[2]
-    return (G[:2, :2] - u[:, None] * G[2:3, :2]) / p[2]

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rectify.block import ties as tp
-from rectify.block.adjust import BlockFit, adjust_block, locate_points, observations
+from rectify.block.adjust import BlockFit, adjust_block, observations
+from rectify.block.locate import locate_points
 from rectify.block.overlap import (
     MIN_CONTROL,
     MIN_OVERLAP,
@@ -185,7 +186,7 @@ def _located_checks(fit: BlockFit, photos: list[BlockPhoto]) -> dict:
     for j, p in enumerate(photos):
         for c, u in zip(p.check, p.check_uu):
             sightings.setdefault(c.id, []).append((j, u, 0.5 if c.sigma_px is None else c.sigma_px))
-    located = locate_points(fit, sightings)
+    located = locate_points(fit.transforms, sightings)
     truth = {c.id: (c.X, c.Y) for p in photos for c in p.check}
     return {
         pid: {"XY": xy, "cov": cov, "photos": [photos[j].name for j, _, _ in sightings[pid]], "surveyed": truth[pid]}
