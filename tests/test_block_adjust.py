@@ -14,6 +14,7 @@ from test_block_ties import wrong_ties
 from rectify.block.adjust import adjust_block
 from rectify.block.solve import solve_block
 from rectify.errors import PointsError
+from rectify.points import PointSet
 from rectify.solution import solve
 
 
@@ -128,3 +129,38 @@ def test_duplicate_photos_are_refused(scene):
 def test_stations_overlap_about_forty_percent():
     gaps = np.diff([x for x, _ in STATIONS])
     assert np.all(gaps < 10.0)
+
+
+def test_control_on_one_line_is_refused(scene):
+    _, shots, imgs = scene
+    line = {f"L{i}": (x, 0.8) for i, x in enumerate((0.6, 14.0, 26.0, 39.4))}
+    with pytest.raises(PointsError, match="lie nearly on one straight line"):
+        solve_block(block_photos(shots, control=line), imgs)
+
+
+def test_ties_lie_on_the_facade(block):
+    fit = block.fit
+    ties = fit.XY[~fit.obs.is_control]
+    assert np.all((ties[:, 0] > -1.0) & (ties[:, 0] < 41.0) & (ties[:, 1] > -0.5) & (ties[:, 1] < 8.5))
+
+
+def test_leave_one_out_of_the_control(block, scene):
+    """A control point's left-out residual against an independent fit without it."""
+    _, shots, imgs = scene
+    fit = block.fit
+    ids = [i for i, c in zip(fit.obs.point_ids, fit.obs.is_control) if c]
+    k = ids.index("C3")  # the second photo's only control point
+    loo = fit.control_loo_m[k]
+    assert np.isfinite(loo).all() and np.hypot(*loo) >= np.hypot(*fit.control_residual_m[k])
+    # the same marks with C3 as a check point: where the block puts it then is its left-out residual
+    photos = [
+        dataclasses.replace(
+            p,
+            points=PointSet(
+                tuple(dataclasses.replace(c, role="check") if c.id == "C3" else c for c in p.points), p.points.source
+            ),
+        )
+        for p in block.photos
+    ]
+    located = solve_block(photos, imgs).checks["C3"]["XY"] - np.array(CONTROL["C3"])
+    assert np.hypot(*(located - loo)) < 0.1 * np.hypot(*loo) + 2e-4

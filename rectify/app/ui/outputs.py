@@ -28,6 +28,7 @@ from rectify.actions.inputs import PhotoInputs
 from rectify.actions.solve import geometric_solution, raster_solve_settings
 from rectify.app import elements as app_elements
 from rectify.app import state as sup
+from rectify.app.downloads import MIME, download_label
 from rectify.app.geometric import geometric_inputs, honest_verdict
 from rectify.app.project_zip import project_zip_bytes, safe_extract
 from rectify.app.ui.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss, wkey
@@ -49,38 +50,6 @@ try:  # the click component; without it the preview is only shown
     from streamlit_image_coordinates import streamlit_image_coordinates as image_clicks
 except ImportError:  # pragma: no cover
     image_clicks = None
-
-MIME = {
-    ".tif": "image/tiff",
-    ".png": "image/png",
-    ".jpg": "image/jpeg",
-    ".html": "text/html",
-    ".json": "application/json",
-    ".csv": "text/csv",
-    ".dxf": "image/vnd.dxf",
-    ".geojson": "application/geo+json",
-    ".glb": "model/gltf-binary",
-    ".zip": "application/zip",
-}
-LABELS = {
-    ".tif": "GeoTIFF",
-    ".png": "PNG",
-    ".jpg": "JPEG",
-    ".pgw": "PNG world file",
-    ".jgw": "JPEG world file",
-    ".tfw": "TIFF world file",
-    ".dxf": "DXF drawing",
-    ".html": "HTML report",
-    ".json": "JSON report",
-    ".csv": "points CSV",
-    ".points": "QGIS .points",
-    ".geojson": "elements GeoJSON",
-    ".glb": "3D model GLB",
-    ".dae": "3D model COLLADA",
-    ".obj": "3D model OBJ",
-    ".zip": "archive",
-    ".pdf": "PDF drawing sheet",
-}
 
 
 # ---------------------------------------------------------------------------- rectify
@@ -220,27 +189,6 @@ def refresh_dxf(f: dict, res: dict) -> None:
     res["dxf_notes"] = write_dxf(f, res["report"], out)
     res["files"][name] = Path(out, name).read_bytes()
     res["elements_sig"] = sig
-
-
-#: Files whose kind the extension does not tell (several GeoTIFFs of one run).
-SUFFIX_LABELS = (
-    (".relief.tif", "relief allowance map GeoTIFF"),
-    (".sigma.tif", "sigma map GeoTIFF"),
-    (".difference.tif", "difference GeoTIFF"),
-    (".gsd.tif", "GSD map GeoTIFF"),
-    (".elements.geojson", "elements GeoJSON"),
-)
-
-
-def download_label(name: str) -> str:
-    """What a download button calls file ``name``: its kind, told apart from the others of its
-    extension (the photo-plane's GeoTIFF is "GeoTIFF", its relief map is not)."""
-    low = name.lower()
-    for suffix, what in SUFFIX_LABELS:
-        if low.endswith(suffix):
-            return what
-    ext = os.path.splitext(low)[1]
-    return LABELS.get(ext, ext)
 
 
 def download_buttons(files: dict, fid: str, key: str) -> None:

@@ -126,8 +126,8 @@ def scale_box(s: dict) -> None:
     s["gsd_m"] = gsd_mm / 1e3 if gsd_mm > 0 else None
     a, b = st.columns(2)
     s["sheet"] = a.checkbox("PDF drawing sheet", value=bool(s.get("sheet", True)), key=wkey("sheet"))
-    papers = list(PAPER_SIZES_MM)
-    paper = s.get("paper") if s.get("paper") in papers else "A3"
+    papers: list[str] = [str(k) for k in PAPER_SIZES_MM]
+    paper = str(s.get("paper")) if s.get("paper") in papers else "A3"
     s["paper"] = b.selectbox("Paper", papers, index=papers.index(paper), key=wkey("paper"), disabled=not s["sheet"])
     ss.setdefault("overview_width", OVERVIEW_PX)
     st.number_input("Overview width on screen (px)", 300, 1600, step=20, key="overview_width")
