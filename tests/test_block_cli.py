@@ -230,3 +230,32 @@ def test_a_points_file_naming_an_unknown_photo_is_refused(block_dir, tmp_path):
         "photo 'p9' is not among the photos given",
     )
     assert not (tmp_path / "o").exists()
+
+
+def _mask(path, size, value: int = 255):
+    cv2.imwrite(str(path), np.full((size[1], size[0]), value, np.uint8))
+    return str(path)
+
+
+def test_masks_pair_with_the_photos_and_keep_ties_out(block_dir, tmp_path):
+    _, paths, csvs, cam = block_dir
+    base = ["image", *paths, *[a for c in csvs for a in ("--points", c)], "--camera", cam, "--gsd", "0.01"]
+    rest = ["--mask", "-"] * 3
+    full = _mask(tmp_path / "full.png", (1200, 800))
+    assert_refused([*base, "--mask", full, "-o", tmp_path / "a"], "", "1 --mask for 4 photos")
+    small = _mask(tmp_path / "small.png", (100, 100))
+    assert_refused([*base, "--mask", small, *rest, "-o", tmp_path / "b"], small, "100x100 px but photo p1")
+    # p1 masked out entirely: it has no tie, and its two control points cannot hold it alone
+    empty = _mask(tmp_path / "empty.png", (1200, 800), 0)
+    assert_refused([*base, "--mask", empty, *rest, "-o", tmp_path / "c"], "p1", "no path of ties")
+    assert not any((tmp_path / d).exists() for d in "abc")
+
+
+def test_a_mask_with_one_photo_is_refused(block_dir, tmp_path):
+    _, paths, csvs, _ = block_dir
+    m = _mask(tmp_path / "m.png", (1200, 800))
+    assert_refused(
+        ["image", paths[0], "--points", csvs[0], "--mask", m, "--gsd", "0.01", "-o", tmp_path / "o"],
+        "",
+        "--mask says where the tie points of several photos may be",
+    )

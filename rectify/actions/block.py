@@ -26,6 +26,7 @@ from rectify.block.solve import BlockSolution, solve_block
 from rectify.camera import BrownCamera
 from rectify.errors import PointsError, SettingsError
 from rectify.formats import read_points
+from rectify.formats.mask import read_mask
 from rectify.formats.photo import points_to_raw
 from rectify.formats.points_csv import points_from_table, read_points_table
 from rectify.grid import OutputGrid, auto_extent
@@ -321,9 +322,11 @@ def rectify_block(
     elements=None,
     progress=None,
     blend: Blend | str = Blend.FEATHER,
+    masks: list[str | None] | None = None,
 ) -> dict:
     """Adjust the photos as one block, compose one mosaic of them and write its products;
-    return the report (module docstring). photos : decoded :class:`PhotoInputs` with their points."""
+    return the report (module docstring). photos : decoded :class:`PhotoInputs` with their points;
+    masks : per photo, a mask image of its size (nonzero where tie points may be) or None."""
     if len(photos) < 2:
         raise SettingsError("a block needs at least two photos")
     names = photo_names(photos)
@@ -334,7 +337,12 @@ def rectify_block(
     settings, gsd = raster_solve_settings(raster, solve_settings)
     tol = settings.tolerance_m()
     bphotos = [block_photo(p, n) for p, n in zip(photos, names)]
-    sol = solve_block(bphotos, [p.photo.image for p in photos if p.photo is not None], alpha=settings.alpha)
+    tie_masks = [
+        None if m is None else read_mask(m, p.image_size, f"photo {n}")
+        for m, p, n in zip(masks or [None] * len(photos), photos, names)
+    ]
+    images = [p.photo.image for p in photos if p.photo is not None]
+    sol = solve_block(bphotos, images, masks=tie_masks, alpha=settings.alpha)
     solutions = [photo_solution(sol, j, p, settings, tol) for j, p in enumerate(photos)]
     parts = [
         MosaicPart(p, s, n, PALETTE[k % len(PALETTE)]) for k, (p, s, n) in enumerate(zip(photos, solutions, names))

@@ -24,8 +24,8 @@ from rectify.actions.inputs import load_inputs
 from rectify.camera import BrownCamera
 from rectify.elements import Element, Elements
 from rectify.errors import SettingsError
-from rectify.formats import photo as photo_io
 from rectify.formats import read_points
+from rectify.formats.mask import read_mask
 from rectify.formats.photo import points_to_raw
 from rectify.grid import OutputGrid
 from rectify.register.change import ChangeResult, detect_changes
@@ -146,7 +146,7 @@ def register_photo(
     assert inputs.photo is not None  # load_inputs decodes the photo it is given
     w, h = inputs.image_size
     cam = (inputs.camera or BrownCamera.uncalibrated(w, h)).fit_to_image(w, h, photo=str(photo_path))
-    mask_img = None if mask is None else _read_mask(mask, (w, h))
+    mask_img = None if mask is None else read_mask(mask, (w, h))
     found = (ties or find_ties)(inputs.photo.image, cam, plan, mask_img)
     what = f"{photo_path}"
     reg = fit_registration(found, plan.grid, alpha=settings.alpha, photo_size=(w, h), camera=cam, what=what)
@@ -180,17 +180,6 @@ def register_photo(
         notes=notes,
     )
     return RegisterResult(plan, reg, change, data, valid, report, stem, inputs.photo.image, cam)
-
-
-def _read_mask(path: str, size: tuple[int, int]) -> np.ndarray:
-    m = photo_io.read_photo(path)
-    if (m.width, m.height) != size:
-        raise SettingsError(
-            f"--mask {path} is {m.width}x{m.height} px but the photo is {size[0]}x{size[1]}: give a mask of the "
-            "photo's size (nonzero where tie points may be)"
-        )
-    img = m.image
-    return (img.max(axis=2) if img.ndim == 3 else img) > 0
 
 
 def _elements(change: ChangeResult, source: str) -> Elements:

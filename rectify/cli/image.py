@@ -202,6 +202,14 @@ def geometric_inputs(
     "Architectural elements (polygons/lines in facade metres with layer and id) to draw "
     "into the DXF and export as GeoJSON and Shapefile."
 )
+@click.option(
+    "--mask",
+    "mask_paths",
+    multiple=True,
+    metavar="MASK",
+    help="Several photos: per photo, in their order, an image of its size, nonzero where tie points may be "
+    "(sky, trees, cars painted 0); - for a photo without one.",
+)
 @click.option("-o", "--out", "out_dir", required=True, metavar="OUTDIR", help="Output folder.")
 @plane_points_option
 @surface_options
@@ -234,6 +242,8 @@ def command(photos, out_dir, strict, **params):
         if strict and report["verdict"] in ("fail", "not verifiable"):
             sys.exit(1)
         return
+    if params["mask_paths"]:
+        raise SettingsError("--mask says where the tie points of several photos may be; with one photo leave it out")
     photo = photos[0]
     points_path = params["points_path"] = params["points_path"][0] if params["points_path"] else None
     if surface:  # its own path (rectify.cli.image_surface)

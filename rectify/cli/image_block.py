@@ -45,6 +45,7 @@ def run_block(photos, out_dir: str, raster, settings, params: dict) -> dict:
         )
     if not params.get("points_path"):
         raise SettingsError("several photos: give --points for each photo, in the order of the photos")
+    masks = block_masks(photos, params.get("mask_paths") or ())
     inputs = load_block_inputs(
         photos, params["points_path"], params.get("camera"), points_frame=params.get("points_frame") or "display"
     )
@@ -56,7 +57,20 @@ def run_block(photos, out_dir: str, raster, settings, params: dict) -> dict:
             bar.update(done - bar.n)
 
         with staging.staged_outputs(out_dir, stem) as stage:
-            return rectify_block(inputs, stage, raster, settings, stem=stem, progress=progress)
+            return rectify_block(inputs, stage, raster, settings, stem=stem, progress=progress, masks=masks)
+
+
+def block_masks(photos, given) -> list[str | None] | None:
+    """The tie-point masks paired with the photos in order ("-" for a photo without one); None
+    when none are given. SettingsError when their count is not the photos'."""
+    if not given:
+        return None
+    if len(given) != len(photos):
+        raise SettingsError(
+            f"{len(given)} --mask for {len(photos)} photos: give one --mask per photo, in the order of the "
+            "photos (- for a photo without one)"
+        )
+    return [None if m == "-" else m for m in given]
 
 
 def print_block(report: dict) -> None:
