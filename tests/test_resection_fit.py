@@ -15,6 +15,7 @@ from click.testing import CliRunner
 from rectify.cli import cli
 from rectify.formats import read_points
 from rectify.formats.points_csv import read_locate_pixels
+from rectify.formats.report_json import read_report
 from rectify.quality import residual_stats
 from rectify.report import solve_report
 from rectify.settings import SolveSettings
@@ -22,6 +23,7 @@ from rectify.solution import off_plane_points, solve
 from rectify.spatial.pose import CameraPose, resect
 from rectify.spatial.resection_fit import local_scale, locate_at_depth, pixel_weights, wall_covariance
 from rectify.synthetic.relief import facade_to_world, relief_scene, relief_shot, world_plane
+from rectify.writers.sheet.data import title_fields
 
 CHECK = ("W4", "W9", "W10")
 SIZE = (1600, 1200)
@@ -332,3 +334,4 @@ def test_image_report_html_and_sheet_follow_the_resection(tmp_path, shot):
     assert report["sigma0_px"] == solved["sigma0_px"] and report["verdict"] == solved["verdict"] == "fail"
     html = (tmp_path / "out" / "photo.report.html").read_text()
     assert "space resection of the camera" in html and f"{solved['sigma0_px']:.3f} px" in html
+    assert "(camera resected in 3D)" in title_fields(read_report(tmp_path / "out" / "photo.report.json"))["control"]

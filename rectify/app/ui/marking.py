@@ -269,6 +269,7 @@ def quality_strip(report, f: dict) -> None:
         + (f" · check {report['rmse_check_m'] * 1e3:.1f} mm" if report.get("rmse_check_m") is not None else "")
         + (f" · worst {worst['id']} {worst['residual_m'] * 1e3:.1f} mm" if worst else "")
         + f" · r = {report.get('redundancy')}"
+        + (" · camera resected in 3D" if report.get("model") == "resection" else "")
         + (f" · {report['specification']['text']}" if report.get("specification") else "")
     )
     st.markdown(text)

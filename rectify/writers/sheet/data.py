@@ -252,7 +252,8 @@ def _control_text(report: Report) -> str:
     geo = report.get("geometric") or {}
     obs = geo.get("observations") or []
     if not obs:
-        return f"{report.get('n_control', 0)} points, RMSE {_mm(finite(report.get('rmse_control_m')))}"
+        model = " (camera resected in 3D)" if report.get("model") == "resection" else ""
+        return f"{report.get('n_control', 0)} points{model}, RMSE {_mm(finite(report.get('rmse_control_m')))}"
     n_lines = sum(1 for o in obs if o.get("kind") == "line")
     return f"fit to {n_lines} lines and {len(obs) - n_lines} scale observations, redundancy {geo.get('redundancy')}"
 
