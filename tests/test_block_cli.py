@@ -16,7 +16,7 @@ from refusal import assert_refused, run_cli, tree_digest
 
 from rectify.formats.camera_files import write_camera
 
-DATA = "/work/shared/data/opencv"
+DATA = os.path.join(os.path.dirname(__file__), "data")  # graf1, graf3, H1to3p.xml: see data/PROVENANCE.md
 
 
 @pytest.fixture(scope="module")
@@ -174,7 +174,6 @@ def _graf_points(folder):
     return H
 
 
-@pytest.mark.skipif(not os.path.isdir(DATA), reason="the OpenCV sample photos are not here")
 def test_real_photos_with_one_control_point_in_the_second(tmp_path):
     H = _graf_points(tmp_path)
     g1, g3 = os.path.join(DATA, "graf1.png"), os.path.join(DATA, "graf3.png")
