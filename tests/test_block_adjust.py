@@ -12,6 +12,8 @@ from block_scene import CONTROL, DENSE, STATIONS, block_photos, rendered
 from test_block_ties import wrong_ties
 
 from rectify.block.adjust import adjust_block
+from rectify.block.locate import intersect
+from rectify.block.report import tie_points_section
 from rectify.block.solve import solve_block
 from rectify.errors import PointsError
 from rectify.points import PointSet
@@ -164,3 +166,26 @@ def test_leave_one_out_of_the_control(block, scene):
     ]
     located = solve_block(photos, imgs).checks["C3"]["XY"] - np.array(CONTROL["C3"])
     assert np.hypot(*(located - loo)) < 0.1 * np.hypot(*loo) + 2e-4
+
+
+def test_leave_one_out_of_the_ties(block):
+    """A tie observation's deleted residual is where the other observations of its point put it
+    in that photo (the photos held as adjusted) minus where it was measured."""
+    fit = block.fit
+    obs = fit.obs
+    rows = np.flatnonzero((obs.kind == "tie") & fit.active)
+    seen = np.bincount(obs.point[rows], minlength=len(obs.point_ids))
+    checked = 0
+    for k in np.flatnonzero(seen >= 2)[:20]:
+        rows_k = [int(r) for r in rows if obs.point[r] == k]
+        i, others = rows_k[0], rows_k[1:]
+        xy, _ = intersect(fit.transforms, [(int(obs.photo[r]), obs.uu[r], float(obs.sigma_px[r])) for r in others])
+        expected = fit.transforms[int(obs.photo[i])].inverse(xy[None])[0] - obs.uu[i]
+        assert np.isfinite(fit.loo_px[i]).all()
+        assert np.hypot(*(fit.loo_px[i] - expected)) < 0.02 + 0.05 * np.hypot(*expected), (fit.loo_px[i], expected)
+        assert np.hypot(*fit.loo_px[i]) >= np.hypot(*fit.residual_px[i]) - 1e-9
+        checked += 1
+    assert checked >= 5
+    assert np.isnan(fit.loo_px[~fit.active]).all()
+    section = tie_points_section(block)["loo"]
+    assert section["tested"] >= checked and 0 < section["rms_px"] < 1.0 and section["largest"]

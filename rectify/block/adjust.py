@@ -298,6 +298,9 @@ class BlockFit:
     control_residual_m : (Kc, 2) adjusted - surveyed of the control points (obs.is_control order)
     control_loo_m : (Kc, 2) leave-one-out residual of each control point's coordinates: where the
         block puts it without its surveyed X, Y minus the surveyed X, Y (NaN when nothing else fixes it)
+    loo_px : (M, 2) leave-one-out residual of each pixel row in the final fit (tie and control
+        observations): the deleted residual Q_vv^-1 v, where the block without that row puts the
+        point in the photo minus where it was measured (NaN: rejected rows, or nothing else fixes it)
     sigma0 : a-posteriori sigma0 (unitless: 1 = as the stated precisions); redundancy : r
     tie_sigma_px : the estimated tie sigma; snooping : the test over active rows then control
         coordinate pairs; rejected_stat : (M,) F of the rejected rows (NaN for active ones)
@@ -311,6 +314,7 @@ class BlockFit:
     redundancy_px: np.ndarray
     control_residual_m: np.ndarray
     control_loo_m: np.ndarray
+    loo_px: np.ndarray
     sigma0: float | None
     redundancy: int
     n_observations: int
@@ -494,6 +498,13 @@ def _statistics(photos, obs, fin, frames, prob, x, x_all, active, points, cof, t
         redundancy_px=red,
         control_residual_m=XY[obs.is_control] - obs.control_XY[obs.is_control],
         control_loo_m=_control_loo(Qvv[len(fin.photo) :], vb[len(fin.photo) :], fin.sigma_m[fin.is_control]),
+        loo_px=_rows_loo(
+            Qvv[: len(fin.photo)],
+            vb[: len(fin.photo)],
+            np.where(fin.kind == "tie", tie_sigma, fin.sigma_px),  # the sigma each row was whitened by
+            rows,
+            len(obs.photo),
+        ),
         sigma0=None if s0sq is None else float(np.sqrt(s0sq)),
         redundancy=int(r),
         n_observations=int(n_obs),
@@ -514,6 +525,15 @@ def _control_loo(Qvv: np.ndarray, v: np.ndarray, sigma_m: np.ndarray) -> np.ndar
     Qi = np.linalg.inv(np.where(ok[:, None, None], Qvv, np.eye(2)))
     loo = np.einsum("nij,nj->ni", Qi, v) * sigma_m[:, None]
     return np.where(ok[:, None], loo, np.nan)
+
+
+def _rows_loo(Qvv: np.ndarray, v: np.ndarray, sigma_px: np.ndarray, rows: np.ndarray, m: int) -> np.ndarray:
+    """(m, 2) pixels: the deleted residuals of the pixel rows in the final fit (whitened Qvv
+    (R, 2, 2) and v (R, 2) of those rows, the sigma_px (R,) they were whitened by, their indices ``rows`` among the m
+    rows of the block), NaN elsewhere and where nothing else fixes the row (a singular block)."""
+    out = np.full((m, 2), np.nan)
+    out[rows] = _control_loo(Qvv, v, sigma_px)
+    return out
 
 
 def _h_to_params(h: np.ndarray, frames: _Frames, j: int) -> np.ndarray:

@@ -77,6 +77,7 @@ def tie_points_section(sol: BlockSolution) -> dict:
         "rms_px": _rms(v),
         "rms_m": _rms(vm),
         "rejected_observations": int(np.count_nonzero(tie & ~fit.active)),
+        "loo": _tie_loo(fit, rows, names),
         "pairs": pairs,
         "rejected_pairs": list(sol.rejected),
         "shift_tolerance_px": SHIFT_TOL_PX,
@@ -92,6 +93,28 @@ def tie_points_section(sol: BlockSolution) -> dict:
         ],
         "method": "SIFT on a reduced decode, ratio test and cross-check, MAGSAC++ pair homographies, bucketing, "
         "union-find tracks, guided matching around the first estimate, NCC refinement at full resolution",
+    }
+
+
+def _tie_loo(fit, rows: np.ndarray, names: list[str]) -> dict:
+    """Leave-one-out of the tie observations in the fit: the RMS of their deleted residuals
+    (pixels, per coordinate), how many could be tested, and the largest ones."""
+    loo = fit.loo_px[rows]
+    ok = np.isfinite(loo).all(axis=1)
+    norm = np.where(ok, np.hypot(loo[:, 0], loo[:, 1]), -1.0)
+    order = [k for k in np.argsort(-norm) if ok[k]][:FLAGGED_SHOWN]
+    obs = fit.obs
+    return {
+        "tested": int(ok.sum()),
+        "rms_px": _rms(loo[ok]),
+        "largest": [
+            {
+                "id": obs.point_ids[obs.point[rows[k]]],
+                "photo": names[obs.photo[rows[k]]],
+                "loo_px": [float(x) for x in loo[k]],
+            }
+            for k in order
+        ],
     }
 
 
