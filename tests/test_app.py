@@ -594,3 +594,32 @@ def test_specification_select_is_a_setting_with_undo():
     at.button(key="undo_btn").click().run()
     _no_failure(at)
     assert at.session_state["rectify_project"]["settings"]["spec"] != "custom:12mm:sigma"
+
+
+def test_nudge_and_next_point_buttons_with_their_shortcuts():
+    p = _sample_project()
+    f = p["facades"]["sample"]
+    sup.place_loupe(f, (384.1, 148.6), (2400, 1600), zoom=10)
+    f["last_marked"] = "T01"
+    x0 = next(r for r in f["rows"] if r["id"] == "T01")["x_px"]
+    at = _app(p)
+    at.run()
+    _no_failure(at)
+    right = at.button(key="nudge_right_sample")
+    assert right.proto.shortcut.lower() == "alt+right" and at.button(key="undo_btn").proto.shortcut.lower() == "alt+z"
+    right.click().run()
+    _no_failure(at)
+    rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
+    assert next(r for r in rows if r["id"] == "T01")["x_px"] == pytest.approx(x0 + 0.1, abs=1e-9)
+    at.button(key="undo_btn").click().run()
+    rows = at.session_state["rectify_project"]["facades"]["sample"]["rows"]
+    assert next(r for r in rows if r["id"] == "T01")["x_px"] == pytest.approx(x0, abs=1e-12)
+
+
+def test_edits_nudge_point():
+    from rectify.app import edits
+
+    rows = [{"id": "A", "X": 1.0, "Y": 1.0, "role": "control", "x_px": 10.0, "y_px": 20.0}]
+    assert edits.nudge_point(rows, "A", 0.1, -0.1)[0]["x_px"] == pytest.approx(10.1)
+    with pytest.raises(Exception, match="no pixel to nudge"):
+        edits.nudge_point([{**rows[0], "x_px": None, "y_px": None}], "A", 0.1, 0)

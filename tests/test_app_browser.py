@@ -466,6 +466,38 @@ def test_moving_a_check_point_keeps_its_role(server, artifacts, tmp_path):
     _run("move", artifacts, body)
 
 
+def test_keyboard_nudges_the_point_marked_last_and_undoes(server, artifacts, tmp_path):
+    """Alt+Right moves the point marked last by 0.1 px as displayed; Alt+Z undoes it."""
+    pts = _sample_points()
+
+    def body(page):
+        _sample_in(page, server)
+        target = np.array([float(pts["T09"]["x_px"]), float(pts["T09"]["y_px"])])
+        _mark(page, target)
+        _wait_text(page, r"at x_px = [\d.]+, y_px = [\d.]+")
+        _idle(page)
+        _input(page, "Point id").fill("T09")
+        page.get_by_role("button", name="Save point").click()
+        _wait_text(page, r"Point T09 saved")
+        _idle(page)
+        marked = float(_export_points(page, tmp_path, "marked.csv")["T09"]["x_px"])
+        page.get_by_role("heading", name=re.compile("Mark points")).click()  # focus off the inputs
+        page.keyboard.press("Alt+ArrowRight")
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            _idle(page)
+            moved = float(_export_points(page, tmp_path, "moved.csv")["T09"]["x_px"])
+            if abs(moved - marked) > 0.05:
+                break
+        assert abs(moved - marked - 0.1) < 0.005, (marked, moved)
+        page.keyboard.press("Alt+z")
+        _wait_text(page, r"Undone")
+        _idle(page)
+        assert abs(float(_export_points(page, tmp_path, "undone.csv")["T09"]["x_px"]) - marked) < 0.005
+
+    _run("nudge", artifacts, body)
+
+
 def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server, artifacts, tmp_path):
     """Issue 12, 4: an import merges by id after a preview and a confirm (14 points stay 14); a
     zero-byte photo and a bad calibration leave everything as it was and say why; undo; reload."""

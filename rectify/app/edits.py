@@ -241,6 +241,15 @@ def move_point(rows, pid: str, uv) -> list[dict]:
     return [({**r, "x_px": u, "y_px": v} if r["id"] == pid else dict(r)) for r in rows]
 
 
+def nudge_point(rows, pid: str, dx: float, dy: float) -> list[dict]:
+    """Copy of ``rows`` with the marked pixel of point ``pid`` moved by (dx, dy) display pixels
+    (the keyboard's 0.1 px nudge); PointsError when the point is not marked."""
+    row = next((r for r in rows if r["id"] == pid), None)
+    if row is None or not is_marked(row):
+        raise PointsError(f"point {pid!r} has no pixel to nudge; mark it in the loupe first")
+    return move_point(rows, pid, (row["x_px"] + float(dx), row["y_px"] + float(dy)))
+
+
 def next_point(rows, after: str | None = None) -> str | None:
     """The id of the next point to mark: the first one with X, Y but no pixel (after
     ``after`` in table order when given, wrapping around), or None when all are marked."""

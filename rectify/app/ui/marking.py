@@ -120,6 +120,7 @@ def section_marking(f: dict, pdata: dict, vectors) -> None:
         overview(f, pdata, vectors, loupe, shown_w)
     with right:
         marking_panel(f["id"])
+        keyboard_row(f)  # outside the panel: a nudge reruns the whole page (tables, undo, overview)
         if f.get("mode") == "lines":
             line_click_controls(f)
         next_point_box(f)
@@ -185,6 +186,60 @@ def marking_panel(fid: str) -> None:
     st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
     st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
     record_edits()  # a fragment rerun ends here: its edits go into the history and the autosave
+
+
+#: The nudge buttons: (label, key, dx, dy, shortcut) in display pixels.
+NUDGES = (
+    ("← 0.1 px", "left", -0.1, 0.0, "Alt+Left"),
+    ("→ 0.1 px", "right", 0.1, 0.0, "Alt+Right"),
+    ("↑ 0.1 px", "up", 0.0, -0.1, "Alt+Up"),
+    ("↓ 0.1 px", "down", 0.0, 0.1, "Alt+Down"),
+)
+
+
+def nudge(fid: str, dx: float, dy: float) -> None:
+    """Button callback: the point marked last moves by (dx, dy) display pixels (one undo step)."""
+    f = project()["facades"][fid]
+    pid = f.get("last_marked")
+    if not pid:
+        message("info", "Nudge: mark a point in the loupe first; the arrows then move it by 0.1 px.")
+        return
+    try:
+        set_rows(f, edits.nudge_point(f["rows"], str(pid), dx, dy))
+    except RectifyError as e:
+        message("warning", f"Nudge: {e}")
+
+
+def skip_to_next(fid: str) -> None:
+    """Button callback: the next loupe click marks the point after the current one."""
+    f = project()["facades"][fid]
+    nxt = edits.next_point(f["rows"], after=f.get("next"))
+    if nxt:
+        f["next"], f["advance"] = nxt, True
+
+
+def keyboard_row(f: dict) -> None:
+    """Keyboard shortcuts where the user marks: Alt+arrows nudge the point marked last by 0.1 px,
+    Alt+N goes to the next point (Alt+Z / Alt+Y undo and redo, in the sidebar)."""
+    # never disabled: a loupe click reruns only the marking panel, so a state drawn here could be old
+    cols = st.columns(len(NUDGES) + 1)
+    for col, (label, key, dx, dy, keys) in zip(cols, NUDGES):
+        col.button(
+            label,
+            key=f"nudge_{key}_{f['id']}",
+            on_click=nudge,
+            args=(f["id"], dx, dy),
+            shortcut=keys,
+            help="Move the point marked last by 0.1 px (as displayed)",
+        )
+    cols[-1].button(
+        "Next point",
+        key=f"skip_{f['id']}",
+        on_click=skip_to_next,
+        args=(f["id"],),
+        shortcut="Alt+N",
+        help="The next loupe click marks the following point",
+    )
 
 
 def overview(f: dict, pdata: dict, vectors, loupe, shown_w: int) -> None:
@@ -299,6 +354,7 @@ def handle_loupe_click(f: dict, uv, refine: bool = False) -> None:
     target = f.get("next")
     if target and any(r["id"] == target for r in f["rows"]) and ss.get("one_click", True):
         set_rows(f, edits.move_point(f["rows"], target, uv))
+        f["last_marked"] = target
         f["pending"] = None
         f["next"] = edits.next_point(f["rows"], after=target)
         f["advance"] = True
@@ -413,6 +469,8 @@ def save_point() -> None:
         return
     set_rows(f, rows)
     pid = str(typed["id"]).strip()
+    if f.get("pending"):
+        f["last_marked"] = pid
     message("success", f"Point {pid} saved" + (" at the marked pixel." if f.get("pending") else " (no pixel yet)."))
     f["pending"] = None
     ss.pop("rectify_form", None)

@@ -80,9 +80,10 @@ def undo_buttons(box) -> None:
             on_click=undo,
             disabled=not h.can_undo,
             width="stretch",
+            shortcut="Alt+Z",
             help="Undo the last edit of points, lines, elements or settings (100 steps)",
         )
-        c2.button("↷ Redo", key="redo_btn", on_click=redo, disabled=not h.can_redo, width="stretch")
+        c2.button("↷ Redo", key="redo_btn", on_click=redo, disabled=not h.can_redo, width="stretch", shortcut="Alt+Y")
 
 
 def facades_box(p: dict) -> None:
