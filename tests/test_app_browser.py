@@ -624,7 +624,9 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
         _idle(page)
         preview = page.locator(COMPONENT).nth(2)
         preview.scroll_into_view_if_needed()
-        _inside(page, preview, "rectified preview", size)
+        frame_box = _inside(page, preview, "rectified preview", size)
+        image = _inside(page, page.frame_locator(COMPONENT).nth(2).locator("#image"), "the preview's image", size)
+        assert image["x"] + image["width"] <= frame_box["x"] + frame_box["width"] + 0.5, (image, frame_box)
         page.screenshot(path=artifacts / f"22_{tag}_preview.png")
         page.screenshot(path=artifacts / f"23_{tag}_full.png", full_page=True)
 

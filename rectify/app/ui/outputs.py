@@ -31,7 +31,17 @@ from rectify.app import state as sup
 from rectify.app.downloads import MIME, download_label
 from rectify.app.geometric import geometric_inputs, honest_verdict
 from rectify.app.project_zip import project_zip_bytes, safe_extract
-from rectify.app.ui.session import camera_of, folder, message, project, settings_kwargs, shown_errors, ss, wkey
+from rectify.app.ui.session import (
+    PREVIEW_PX,
+    camera_of,
+    folder,
+    message,
+    project,
+    settings_kwargs,
+    shown_errors,
+    ss,
+    wkey,
+)
 from rectify.batch.project import load_project
 from rectify.batch.runner import run_project
 from rectify.elements import Element, Elements
@@ -347,8 +357,9 @@ def preview_drawing(f: dict, res: dict) -> None:
     c3.selectbox("Kind", app_elements.ELEMENT_KINDS, key=f"el_kind_{fid}")
     c4.button("Close element", key=f"el_close_{fid}", on_click=close_element, args=(fid,))
     shown = draw_elements(res["preview"], f.get("elements"), ras)
-    if shown.shape[1] > 1100:  # natural width at most 1100 px, narrower when the column is
-        shown = cv2.resize(shown, (1100, round(shown.shape[0] * 1100 / shown.shape[1])), interpolation=cv2.INTER_AREA)
+    width = int(ss.get("preview_width", PREVIEW_PX))  # the component does not shrink to its column
+    if shown.shape[1] > width:
+        shown = cv2.resize(shown, (width, round(shown.shape[0] * width / shown.shape[1])), interpolation=cv2.INTER_AREA)
     if image_clicks is None:
         st.image(shown, caption="Rectified facade (preview)", width="content")
         return

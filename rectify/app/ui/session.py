@@ -37,6 +37,7 @@ _SWEPT: list = []  # once per server process: the work folders a stopped server 
 ROLES = ("control", "check", "off")
 LOUPE_PX = 400  # CSS px of the loupe; n x k ~ this
 OVERVIEW_PX = 560  # default CSS width of the overview
+PREVIEW_PX = 860  # default CSS width of the rectified preview: whole in the main column at 1366 x 768
 ZOOMS = (4, 6, 8, 10, 12, 16, 20)
 
 

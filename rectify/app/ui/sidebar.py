@@ -19,6 +19,7 @@ from rectify.app.autosave import describe, has_content
 from rectify.app.project_zip import load_project_zip, project_zip_bytes
 from rectify.app.ui.session import (
     OVERVIEW_PX,
+    PREVIEW_PX,
     autosaves,
     clean_text,
     message,
@@ -132,6 +133,8 @@ def scale_box(s: dict) -> None:
     s["paper"] = b.selectbox("Paper", papers, index=papers.index(paper), key=wkey("paper"), disabled=not s["sheet"])
     ss.setdefault("overview_width", OVERVIEW_PX)
     st.number_input("Overview width on screen (px)", 300, 1600, step=20, key="overview_width")
+    ss.setdefault("preview_width", PREVIEW_PX)
+    st.number_input("Rectified preview width on screen (px)", 300, 2400, step=20, key="preview_width")
 
 
 def spec_box(s: dict) -> None:
