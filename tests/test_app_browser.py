@@ -498,6 +498,30 @@ def test_keyboard_nudges_the_point_marked_last_and_undoes(server, artifacts, tmp
     _run("nudge", artifacts, body)
 
 
+def test_a_specification_is_named_in_the_verdict_and_the_sheet_downloads(server, artifacts, tmp_path):
+    """The Specification select: the verdict says which statistic met which threshold; after
+    rectifying, the facade's PDF drawing sheet is offered and is a PDF."""
+
+    def body(page):
+        _sample_in(page, server)
+        page.get_by_role("combobox", name="Specification").click()
+        page.get_by_role("option", name=re.compile(r"^din18710-OGL3")).click()
+        _wait_text(page, r"DIN 18710-1 OGL3: 1 sigma per coordinate of the check points [\d.]+ mm, within 15 mm")
+        _idle(page)
+        page.get_by_role("button", name="Rectify", exact=True).click()
+        _wait_text(page, r"Rectified in", timeout=90)
+        _idle(page)
+        button = page.get_by_role("button", name=re.compile(r"^PDF drawing sheet \("))
+        with page.expect_download() as info:
+            button.first.click()
+        path = tmp_path / "sheet.pdf"
+        info.value.save_as(path)
+        assert path.read_bytes().startswith(b"%PDF")
+        page.screenshot(path=artifacts / "31_spec_sheet.png", full_page=True)
+
+    _run("spec_sheet", artifacts, body)
+
+
 def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server, artifacts, tmp_path):
     """Issue 12, 4: an import merges by id after a preview and a confirm (14 points stay 14); a
     zero-byte photo and a bad calibration leave everything as it was and say why; undo; reload."""
