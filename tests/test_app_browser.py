@@ -522,6 +522,42 @@ def test_a_specification_is_named_in_the_verdict_and_the_sheet_downloads(server,
     _run("spec_sheet", artifacts, body)
 
 
+def test_two_browsers_never_see_each_others_work_and_an_undo_survives_a_reload(server, artifacts, tmp_path):
+    """Browser A edits and undoes, reloads and restores: the state before the reload. Browser B
+    (another profile: no cookie of A's) on the same server is offered none of A's projects."""
+    with playwright_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            a = browser.new_context(viewport={"width": 1600, "height": 1000}, accept_downloads=True).new_page()
+            _sample_in(a, server)
+            scale = a.get_by_label("Scale 1:N")
+            scale.fill("1:20")
+            scale.press("Enter")
+            _wait_text(a, r"tolerance E_GR = 4\.0 mm")
+            _idle(a)
+            a.get_by_role("button", name="↶ Undo").click()
+            _wait_text(a, r"Undone")
+            _wait_text(a, r"tolerance E_GR = 10\.0 mm")
+            _idle(a)
+            a.reload()
+            restore = a.get_by_role("button", name=re.compile(r"^Restore "))
+            restore.first.wait_for(timeout=30000)
+            assert restore.count() == 1, restore.count()
+            restore.first.click()
+            _wait_text(a, r"Loaded project")
+            _idle(a)
+            assert a.get_by_label("Scale 1:N").input_value() == "1:50"  # the undo held across the reload
+            b = browser.new_context(viewport={"width": 1600, "height": 1000}).new_page()
+            b.goto(server)
+            _wait_text(b, "Upload the photo of the facade")
+            _idle(b)
+            b.wait_for_timeout(1500)
+            assert b.get_by_role("button", name=re.compile(r"^Restore ")).count() == 0
+            b.screenshot(path=artifacts / "32_other_browser.png", full_page=True)
+        finally:
+            browser.close()
+
+
 def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server, artifacts, tmp_path):
     """Issue 12, 4: an import merges by id after a preview and a confirm (14 points stay 14); a
     zero-byte photo and a bad calibration leave everything as it was and say why; undo; reload."""
