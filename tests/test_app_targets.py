@@ -178,3 +178,20 @@ def test_review_table_gives_sigma_and_why_not_found_on_a_glazed_facade():
     assert table["H1"]["reason"].startswith("occluded or missing (predicted at ")
     assert table["H2"]["reason"].startswith("low contrast (predicted at ")
     assert table["H3"]["reason"].startswith("out of frame (predicted at ")
+
+
+def test_measure_is_judged_on_the_rows_at_the_click():
+    """The button is never disabled by a state drawn before the last loupe click: with too few
+    marked points the click says what is missing and changes nothing."""
+    p = _sample_project()
+    rows = p["facades"]["sample"]["rows"]
+    for r in rows[3:]:
+        r["x_px"] = r["y_px"] = None  # 3 marked: one more is needed
+    at = _app(p).run()
+    _no_failure(at)
+    button = at.button(key="targets_measure_sample")
+    assert not button.disabled
+    button.click().run()
+    _no_failure(at)
+    assert not at.session_state["rectify_targets"]["sample"]["proposals"]
+    assert any("mark 1 more target" in str(w.value) for w in at.warning), [w.value for w in at.warning]

@@ -220,8 +220,14 @@ def _store(f: dict) -> dict:
 
 
 def _run_measure(f: dict, pdata: dict, dictionary, kind: str, rule: str, size_m: float = 0.0) -> None:
-    """Button callback: measure all targets of the facade, keep the proposals for review."""
+    """Button callback: measure all targets of the facade, keep the proposals for review
+    (judged on the rows as they are at the click: a loupe click reruns only the marking panel,
+    so the state the button was drawn with may be older)."""
     store = _store(f)
+    ok, why = can_measure(f["rows"], dictionary, rule)
+    if not ok:
+        message("warning", f"Measure all targets: {why}")
+        return
     try:
         result = measure_rows(
             pdata["photo"].image,
@@ -301,10 +307,10 @@ def section_targets(f: dict, pdata: dict) -> None:
             help="the disc's radius, as --target-size; 0: measured at the marked points",
         )
         ok, why = can_measure(f["rows"], dictionary, rule)
-        st.button(
+        st.button(  # never disabled: what it needs is checked at the click (_run_measure)
             "Measure all targets",
             key=f"targets_measure_{f['id']}",
-            disabled=not ok,
+            type="primary" if ok else "secondary",
             help=why or None,
             on_click=_run_measure,
             args=(f, pdata, dictionary, kind, rule, float(size_m)),
