@@ -55,17 +55,29 @@ def _decoded(inputs: PhotoInputs) -> photo_io.Photo:
 def photo_resampler(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings) -> Resampler:
     """The :class:`rectify.resample.resampler.Resampler` of one solved photo (decoded) onto ``grid``."""
     camera = solution.camera if solution.camera.calibrated else None
-    photo = _decoded(inputs)
-    return Resampler(
+    return resampler_of(_decoded(inputs), camera, solution.surface, grid, raster)
+
+
+def resampler_of(photo: photo_io.Photo, camera, surface, grid, raster: RasterSettings, kind=Resampler) -> Resampler:
+    """A resampler of class ``kind`` of the decoded ``photo`` through ``surface`` onto ``grid``,
+    with the raster's interpolation and antialias."""
+    return kind(
         photo.image,
         camera,
-        solution.surface,
+        surface,
         grid,
         raster.interpolation or DEFAULT_INTERPOLATION,
         raster.antialias.resampler_value,
         decoded_scale=photo.scale,
         photo_size=(photo.width, photo.height),
     )
+
+
+def write_photo_plane(out_dir, stem: str, resampler, grid, report: dict, raster: RasterSettings, **products) -> dict:
+    """Resample once in tiles and write the products (:func:`rectify.writers.products.write_resampled`,
+    ``products`` its keyword arguments); return ``report`` with the files written and the warnings."""
+    files, _, valid = write_resampled(out_dir, stem, resampler, grid, report, raster, tile=TILE, **products)
+    return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
 
 
 def resample_photo(inputs: PhotoInputs, solution: Solution, grid, raster: RasterSettings, progress=None):
@@ -144,14 +156,13 @@ def rectify_solution(
     side = _relief_raster_writer(out_dir, stem, grid, relief, raster)
     report = with_products(report, [f"{stem}.relief.tif"] if side else [])
     # The GeoTIFF is compressed band by band while the next band is resampled (rectify.writers.products).
-    files, _, valid = write_resampled(
+    return write_photo_plane(
         out_dir,
         stem,
         resampler,
         grid,
         report,
         raster,
-        tile=TILE,
         progress=progress,
         side_writers=side,
         elements=elements,
@@ -160,7 +171,6 @@ def rectify_solution(
         gsd=gmap,
         extra_sections=(relief_html(relief, elements),),
     )
-    return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
 
 
 def _with_decoder_notes(report: dict, inputs: PhotoInputs, solution: Solution) -> dict:

@@ -15,28 +15,26 @@ import os
 
 import numpy as np
 
-from rectify.actions.image import output_grid
+from rectify.actions.image import output_grid, resampler_of, write_photo_plane
 from rectify.actions.inputs import PhotoInputs
 from rectify.actions.solve import raster_solve_settings
 from rectify.errors import SettingsError
 from rectify.formats import photo as photo_io
 from rectify.grid import OutputGrid
 from rectify.gsd_map import gsd_map
-from rectify.report import developed_report, raster_report, with_products
+from rectify.report import developed_report, raster_report
 from rectify.resample.general import SurfaceResampler
-from rectify.resample.sampling import DEFAULT_INTERPOLATION
+from rectify.resample.resampler import decode_scale
 from rectify.settings import RasterSettings, SolveSettings, SurfaceSettings
 from rectify.solution import solve
 from rectify.spatial.control3d import relief_for_solution, solution_pose
 from rectify.spatial.development import Development, solve_development
 from rectify.spatial.stepped import check_parts_extent, elements_on_parts, stepped_section, stepped_solution
-from rectify.writers.products import product_warnings, write_resampled
 from rectify.writers.report_relief import relief_html
 from rectify.writers.report_surface import surface_html
 
 __all__ = ["develop_image", "developed_grid", "developed_arc", "rectify_stepped"]
 
-TILE = 1024
 _ARC_SAMPLES = 3600
 
 
@@ -97,24 +95,10 @@ def _photo(inputs: PhotoInputs, camera, surface, grid, raster: RasterSettings) -
     path = inputs.image_info.get("path")
     if path is None:
         raise SettingsError("resampling needs the photo: load_inputs(..., image_path=...)")
-    w, h = inputs.image_size
-    probe = SurfaceResampler(np.zeros((h, w), np.uint8), camera, surface, grid, "nearest", antialias="off")
-    factor = probe._choose_level(raster.antialias.resampler_value)
-    scale = max(s for s in (1, 2, 4, 8) if s <= factor * (1 + 1e-9))
-    return photo_io.read_photo(path, scale=scale)
-
-
-def _resampler(photo: photo_io.Photo, camera, surface, grid, raster: RasterSettings) -> SurfaceResampler:
-    return SurfaceResampler(
-        photo.image,
-        camera,
-        surface,
-        grid,
-        raster.interpolation or DEFAULT_INTERPOLATION,
-        raster.antialias.resampler_value,
-        decoded_scale=photo.scale,
-        photo_size=(photo.width, photo.height),
+    scale = decode_scale(
+        camera, surface, grid, inputs.image_size, raster.antialias.resampler_value, kind=SurfaceResampler
     )
+    return photo_io.read_photo(path, scale=scale)
 
 
 def develop_image(
@@ -141,20 +125,19 @@ def develop_image(
     gmap = gsd_map(dev.camera, dev.surface, grid)
     photo = _photo(inputs, dev.camera, dev.surface, grid, raster)
     stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or photo.path))[0]
-    resampler = _resampler(photo, dev.camera, dev.surface, grid, raster)
+    resampler = resampler_of(photo, dev.camera, dev.surface, grid, raster, SurfaceResampler)
     info = dict(inputs.image_info)
     report = developed_report(
         dev, settings, grid, raster, stem, gmap, inputs.image_size, info, developed_arc(dev, gmap)
     )
     report = dict(report, points_file=inputs.points.source)
-    files, _, valid = write_resampled(
+    return write_photo_plane(
         out_dir,
         stem,
         resampler,
         grid,
         report,
         raster,
-        tile=TILE,
         progress=progress,
         elements=elements,
         photo=photo.image,
@@ -162,7 +145,6 @@ def develop_image(
         gsd=gmap,
         extra_sections=(surface_html(report["surface"]),),
     )
-    return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))
 
 
 def rectify_stepped(
@@ -195,18 +177,17 @@ def rectify_stepped(
     relief = relief_for_solution(solution, grid.extent, elements_on_parts(elements, surface), solution_pose(plain))
     photo = _photo(inputs, solution.camera, surface, grid, raster)
     stem = stem or os.path.splitext(os.path.basename(inputs.image_info.get("path") or photo.path))[0]
-    resampler = _resampler(photo, solution.camera, surface, grid, raster)
+    resampler = resampler_of(photo, solution.camera, surface, grid, raster, SurfaceResampler)
     report = raster_report(solution, grid, raster, stem, gmap, relief=relief, reduced_by=resampler.level_factor)
     section = stepped_section(solution)
     report = dict(report, surface=section, warnings=list(report["warnings"]) + section["overlaps"])
-    files, _, valid = write_resampled(
+    return write_photo_plane(
         out_dir,
         stem,
         resampler,
         grid,
         report,
         raster,
-        tile=TILE,
         progress=progress,
         elements=elements,
         photo=photo.image,
@@ -214,4 +195,3 @@ def rectify_stepped(
         gsd=gmap,
         extra_sections=(surface_html(section), relief_html(relief, elements)),
     )
-    return with_products(report, files[len(report["raster"]["files"]) :], product_warnings(valid, raster))

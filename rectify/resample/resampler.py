@@ -112,12 +112,12 @@ _KERNEL_PAD = 5
 MAP_TOLERANCE = 0.01
 
 
-def decode_scale(camera, surface, grid, photo_size: tuple[int, int], antialias="auto") -> int:
+def decode_scale(camera, surface, grid, photo_size: tuple[int, int], antialias="auto", kind=None) -> int:
     """The coarsest JPEG decode scale (1, 2, 4 or 8) that loses nothing the output needs: the
-    largest s <= the antialias factor :class:`Resampler` would choose for this geometry
-    (1 when it would not antialias)."""
+    largest s <= the antialias factor the resampler ``kind`` (default :class:`Resampler`) would
+    choose for this geometry (1 when it would not antialias)."""
     w, h = (int(v) for v in photo_size)
-    probe = Resampler(np.zeros((h, w), np.uint8), camera, surface, grid, "nearest", antialias="off")
+    probe = (kind or Resampler)(np.zeros((h, w), np.uint8), camera, surface, grid, "nearest", antialias="off")
     factor = probe._choose_level(antialias)  # geometry only: the zeros are never read
     return max([s for s in (1, 2, 4, 8) if s <= factor * (1 + 1e-9)])
 
