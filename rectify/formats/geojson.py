@@ -153,6 +153,20 @@ def elements_from_geojson(data, source: str = "") -> Elements:
     return Elements(tuple(items), source=source)
 
 
+def _load_geojson(path: str, what: str):
+    """The parsed JSON of GeoJSON file ``path`` (capped; integers bounded); InputFileError naming
+    the file for what cannot be read as JSON."""
+    text = read_text(path, what, max_bytes=MAX_GEOJSON_BYTES)
+    try:
+        return json.loads(text, parse_int=json_int)
+    except NumberOutOfBounds as exc:
+        raise InputFileError(f"{path}: the GeoJSON holds {exc}; no coordinate needs that, fix the file") from None
+    except json.JSONDecodeError as exc:
+        raise InputFileError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise InputFileError(f"{path}: cannot be read as GeoJSON text (RecursionError)") from None
+
+
 def read_geojson(path) -> Elements:
     """Read facade elements from a GeoJSON file (see the module docstring for what is accepted).
 
@@ -162,16 +176,7 @@ def read_geojson(path) -> Elements:
     the index of the feature (``features[3]``, counted from 0).
     """
     path = os.fspath(path)
-    text = read_text(path, "GeoJSON elements", max_bytes=MAX_GEOJSON_BYTES)
-    try:
-        data = json.loads(text, parse_int=json_int)
-    except NumberOutOfBounds as exc:
-        raise InputFileError(f"{path}: the GeoJSON holds {exc}; no coordinate needs that, fix the file") from None
-    except json.JSONDecodeError as exc:
-        raise InputFileError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    except RecursionError:
-        raise InputFileError(f"{path}: cannot be read as GeoJSON text (RecursionError)") from None
-    return elements_from_geojson(data, source=path)
+    return elements_from_geojson(_load_geojson(path, "GeoJSON elements"), source=path)
 
 
 def element_feature(element: Element) -> dict:
@@ -276,13 +281,4 @@ def read_planes_geojson(path) -> tuple[SteppedPart, ...]:
     intersects itself, duplicate ids.
     """
     path = os.fspath(path)
-    text = read_text(path, "GeoJSON planes", max_bytes=MAX_GEOJSON_BYTES)
-    try:
-        data = json.loads(text, parse_int=json_int)
-    except NumberOutOfBounds as exc:
-        raise InputFileError(f"{path}: the GeoJSON holds {exc}; no coordinate needs that, fix the file") from None
-    except json.JSONDecodeError as exc:
-        raise InputFileError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    except RecursionError:
-        raise InputFileError(f"{path}: cannot be read as GeoJSON text (RecursionError)") from None
-    return parts_from_geojson(data, source=path)
+    return parts_from_geojson(_load_geojson(path, "GeoJSON planes"), source=path)
