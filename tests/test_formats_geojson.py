@@ -4,11 +4,17 @@ from __future__ import annotations
 
 import json
 
+import cv2
+import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rectify.elements import Element, Elements
 from rectify.errors import ElementsError, InputFileError, RectifyError
-from rectify.formats.geojson import read_geojson, write_geojson
+from rectify.formats.geojson import read_geojson, read_planes_geojson, write_geojson, write_planes_geojson
+from rectify.geometry import signed_area
+from rectify.surface.stepped import SteppedPart
 
 
 def sample() -> Elements:
@@ -140,3 +146,25 @@ def test_nan_coordinates_and_missing_file(tmp_path):
         read_geojson(p)
     with pytest.raises(InputFileError, match="no such file"):
         read_geojson(tmp_path / "nothere.geojson")
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    corners=st.lists(
+        st.tuples(st.floats(-1e3, 1e3, allow_nan=False), st.floats(-1e3, 1e3, allow_nan=False)), min_size=3, max_size=8
+    ),
+    depth=st.floats(-50.0, 50.0, allow_nan=False),
+)
+def test_planes_geojson_round_trip_exact(tmp_path_factory, corners, depth):
+    """Stepped parts written by write_planes_geojson read back bit for bit by read_planes_geojson
+    (the polygon a convex hull of the drawn corners: a part the reader accepts)."""
+    hull = cv2.convexHull(np.array(corners, np.float64).astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    if len(hull) < 3 or abs(signed_area(hull)) <= 1e-6:
+        return
+    parts = (SteppedPart("B1", hull, depth), SteppedPart("R 2", hull + 0.5, -0.25))
+    path = tmp_path_factory.mktemp("planes") / "p.geojson"
+    write_planes_geojson(parts, path, name="south")
+    back = read_planes_geojson(path)
+    assert [p.id for p in back] == ["B1", "R 2"]
+    for a, b in zip(parts, back):
+        assert a.depth_m == b.depth_m and np.array_equal(a.polygon, b.polygon)

@@ -21,6 +21,7 @@ import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
 
+from rectify.app import surfaces as app_surfaces
 from rectify.app.state import (
     check_id,
     clean_rows,
@@ -33,8 +34,9 @@ from rectify.app.state import (
 )
 from rectify.atomic import atomic_path, write_bytes_atomic
 from rectify.batch.project import load_project
-from rectify.errors import InputFileError, SettingsError
+from rectify.errors import InputFileError, RectifyError, SettingsError
 from rectify.formats import read_points
+from rectify.formats.geojson import planes_geojson_text, read_planes_geojson
 from rectify.formats.photo import read_header
 from rectify.formats.points_csv import points_csv_text
 from rectify.formats.report_json import parse_json_text
@@ -96,8 +98,9 @@ def project_toml(project: dict, paths: dict) -> str:
             lines.append(f"extent = {_toml([float(x) for x in f['extent']])}")
         if f.get("gsd_m"):
             lines.append(f"gsd = {_toml(float(f['gsd_m']))}")
-        if f.get("plane"):
+        if f.get("plane") and not app_surfaces.is_developable(f):  # a curved wall has no wall plane
             lines.append(f"plane = {_toml([str(p) for p in f['plane']])}")
+        lines += [f"{k} = {_toml(v)}" for k, v in app_surfaces.project_keys(f, p.get("planes")).items()]
         lines += ["[[facade.photo]]", f"image = {_toml(p['image'])}", f"points = {_toml(p['points'])}"]
         if p.get("camera_preset") or p.get("camera_file"):
             lines.append(f"camera = {_toml(fid + '-camera')}")
@@ -150,6 +153,7 @@ def project_zip_bytes(project: dict) -> bytes:
                     "distances",
                 )
             }
+            entry["surface"] = app_surfaces.surface_of(f)
             cam = dict(f["camera"])
             data = cam.pop("file_bytes", None)
             if cam["kind"] == "file" and not data:  # chosen but not uploaded yet
@@ -169,11 +173,27 @@ def project_zip_bytes(project: dict) -> bytes:
                     "points": points,
                     "camera_file": cam.get("path"),
                     "camera_preset": cam.get("preset") if cam["kind"] == "preset" else None,
+                    "planes": _planes_member(z, f),
                 }
             state["facades"].append(entry)
         z.writestr("project.toml", project_toml(project, paths))
         z.writestr(STATE_FILE, json.dumps(state, indent=1))
     return buf.getvalue()
+
+
+def _planes_member(z: zipfile.ZipFile, f: dict) -> str | None:
+    """Write a stepped facade's parts as ``planes/<id>.planes.geojson`` (the GeoJSON ``--planes``
+    reads); its path, or None when the facade has no valid parts (the project file then has no
+    ``planes`` and ``rectify batch`` rectifies the wall as one plane)."""
+    if app_surfaces.surface_of(f)["kind"] != "stepped":
+        return None
+    try:
+        parts = app_surfaces.parts_of(f)
+    except RectifyError:
+        return None
+    path = f"planes/{f['id']}.planes.geojson"
+    z.writestr(path, planes_geojson_text(parts, name=f["id"]))
+    return path
 
 
 def save_project_zip(project: dict, path) -> str:
@@ -313,6 +333,7 @@ def _from_state(dest: Path) -> dict:
         if isinstance(plane, list) and len(plane) >= 3 and all(isinstance(p, str) for p in plane):
             f["plane"] = plane
         f["elements"] = [dict(e) for e in entry.get("elements") or [] if isinstance(e, dict)]
+        f["surface"] = app_surfaces.clean_surface(entry.get("surface"))
         if entry.get("photo"):
             f["photo_bytes"] = _read_member(dest, entry["photo"], f"photo of facade {fid}")
         cam = entry.get("camera") or {"kind": "none"}
@@ -381,6 +402,7 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
             }
         f["extent"], f["gsd_m"] = (list(fe.extent) if fe.extent else None), fe.gsd_m
         f["plane"] = list(ph.plane) if ph.plane else None
+        f["surface"] = app_surfaces.surface_from_batch(fe.planes and read_planes_geojson(fe.planes), fe.surface)
         project["facades"][fe.id] = f
     project["current"] = next(iter(project["facades"]), None)
     return project, notes

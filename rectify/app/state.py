@@ -40,6 +40,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from rectify.app.surfaces import new_surface
 from rectify.app.survey3d import ENH_COLUMNS, PICKER, enh_of
 from rectify.atomic import write_bytes_atomic
 from rectify.batch.project import check_facade_id
@@ -484,6 +485,7 @@ def new_facade(fid: str) -> dict:
         "line_start": None,
         "geo_scale": {"kind": "distance", "a": "", "b": "", "metres": None, "ids": "", "width": None, "height": None},
         "distances": [],
+        "surface": new_surface(),
     }
 
 

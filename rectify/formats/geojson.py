@@ -12,7 +12,8 @@ the layer's CRS to the raster's, or use the shapefile (:mod:`rectify.formats.sha
 whose .prj carries the same local CRS as the GeoTIFF.
 
 The parts of a stepped facade (:func:`read_planes_geojson`, ``--planes``) are Polygon
-features of the same kind with an ``id`` and ``depth_m`` each.
+features of the same kind with an ``id`` and ``depth_m`` each, written back by
+:func:`write_planes_geojson` (a tested round trip).
 """
 
 from __future__ import annotations
@@ -282,3 +283,27 @@ def read_planes_geojson(path) -> tuple[SteppedPart, ...]:
     """
     path = os.fspath(path)
     return parts_from_geojson(_load_geojson(path, "GeoJSON planes"), source=path)
+
+
+def part_feature(part: SteppedPart) -> dict:
+    """The part as a GeoJSON Feature dict (polygon ring closed) with ``id`` and ``depth_m``."""
+    ring = part.polygon.tolist()
+    return {
+        "type": "Feature",
+        "geometry": {"type": "Polygon", "coordinates": [ring + ring[:1]]},
+        "properties": {"id": part.id, "depth_m": part.depth_m},
+    }
+
+
+def planes_geojson_text(parts, name: str | None = None) -> str:
+    """The stepped parts as the GeoJSON text :func:`read_planes_geojson` reads (exact float repr)."""
+    doc: dict[str, Any] = {"type": "FeatureCollection"}
+    if name:
+        doc["name"] = name
+    doc["features"] = [part_feature(p) for p in parts]
+    return json.dumps(doc, ensure_ascii=False, allow_nan=False, indent=1) + "\n"
+
+
+def write_planes_geojson(parts, path, name: str | None = None) -> str:
+    """Write stepped parts (``--planes``) as a GeoJSON FeatureCollection atomically; return the path."""
+    return write_text_atomic(path, planes_geojson_text(parts, name))

@@ -26,22 +26,22 @@ import streamlit as st
 from rectify.actions.image import rectify_photo, rectify_solution
 from rectify.actions.inputs import PhotoInputs
 from rectify.actions.solve import geometric_solution, raster_solve_settings
-from rectify.app import elements as app_elements
 from rectify.app import state as sup
+from rectify.app import surfaces as app_surfaces
 from rectify.app.downloads import MIME, download_label
 from rectify.app.geometric import geometric_inputs, honest_verdict
 from rectify.app.project_zip import project_zip_bytes, safe_extract
+from rectify.app.ui.preview import preview_drawing
 from rectify.app.ui.session import (
-    PREVIEW_PX,
     camera_of,
     folder,
-    message,
     project,
     settings_kwargs,
     shown_errors,
     ss,
     wkey,
 )
+from rectify.app.ui.surfaces import section_surface, surface_results
 from rectify.batch.project import load_project
 from rectify.batch.runner import run_project
 from rectify.elements import Element, Elements
@@ -55,11 +55,6 @@ from rectify.report import resolution_verdict
 from rectify.settings import RasterSettings, SheetSettings, SolveSettings
 from rectify.writers.dxf import write_facade_dxf
 from rectify.writers.raster_view import downsample
-
-try:  # the click component; without it the preview is only shown
-    from streamlit_image_coordinates import streamlit_image_coordinates as image_clicks
-except ImportError:  # pragma: no cover
-    image_clicks = None
 
 
 # ---------------------------------------------------------------------------- rectify
@@ -103,11 +98,15 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     of :func:`rectify.app.geometric.geometric_inputs`) and
     :func:`rectify.actions.image.rectify_solution`."""
     geometric = f.get("mode", "points") != "points"
-    ps, notes = (
-        (None, [])
-        if geometric
-        else sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"), plane=f.get("plane"))
-    )
+    kind = app_surfaces.surface_of(f)["kind"]
+    if kind in ("cylinder", "cone"):  # E, N, H without a wall plane (rectify.app.surfaces)
+        ps, notes = app_surfaces.developable_points(f["rows"], f.get("orientation", 1), f.get("raw_size")), []
+    else:
+        ps, notes = (
+            (None, [])
+            if geometric
+            else sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"), plane=f.get("plane"))
+        )
     out = folder(f["id"], "out")
     shutil.rmtree(out, ignore_errors=True)
     os.makedirs(out)
@@ -127,19 +126,33 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
         report = rectify_solution(inputs, sol, out, raster, gsd_r, stem=f["id"], extra_report=extra)
         # the solved points (virtual control points of the lines, trilaterated marks), as displayed
         disp_rows = sup.rows_from_pointset(sol.points, f.get("orientation", 1), f.get("raw_size"), "raw")
+    elif kind != "plane":  # the stepped or developed path (rectify.actions.surfaces)
+        report = app_surfaces.rectify_surface(f, inputs, out, raster, SolveSettings.from_values(**kw), _elements(f))
+        disp_rows = [r for r in f["rows"] if sup.is_complete(r)] if kind == "stepped" else None
     else:
         report = rectify_photo(inputs, out, raster, SolveSettings.from_values(**kw), stem=f["id"])
         disp_rows = [r for r in f["rows"] if sup.is_complete(r)]
     names = list(report["raster"]["files"])
     notes += write_dxf(f, report, out)
     names.append(f"{f['id']}.dxf")
-    disp, _ = sup.pointset_from_rows(disp_rows, plane=None if geometric else f.get("plane"))
-    write_points_csv(os.path.join(out, f"{f['id']}_points.csv"), disp)
-    write_qgis_points(disp, os.path.join(out, f"{f['id']}.points"))
-    names += [f"{f['id']}_points.csv", f"{f['id']}.points"]
+    if disp_rows is not None:  # a development's points have no facade X, Y to list
+        disp, _ = sup.pointset_from_rows(disp_rows, plane=None if geometric else f.get("plane"))
+        write_points_csv(os.path.join(out, f"{f['id']}_points.csv"), disp)
+        write_qgis_points(disp, os.path.join(out, f"{f['id']}.points"))
+        names += [f"{f['id']}_points.csv", f"{f['id']}.points"]
     files = {n: Path(out, n).read_bytes() for n in dict.fromkeys(names) if Path(out, n).is_file()}
     preview = next((raster_preview(os.path.join(out, n)) for n in names if n.endswith((".jpg", ".png"))), None)
     return {"report": report, "files": files, "notes": notes, "preview": preview, "elements_sig": elements_sig(f)}
+
+
+def _elements(f: dict):
+    """The facade's complete elements for the library's products, None when there are none
+    or the table does not make valid elements yet (the DXF then says why)."""
+    try:
+        els = elements_of(f)
+    except RectifyError:
+        return None
+    return els if len(els) else None
 
 
 def raster_preview(path: str) -> np.ndarray | None:
@@ -218,7 +231,8 @@ def download_buttons(files: dict, fid: str, key: str) -> None:
 
 def section_rectify(f: dict, pdata: dict, sol) -> None:
     st.subheader("5 · Rectify and download")
-    if sol is None:
+    section_surface(f)  # one plane, stepped, a cylinder or a cone (rectify.app.ui.surfaces)
+    if sol is None and not app_surfaces.is_developable(f):  # a development solves its own points
         st.info(
             "Rectifying needs at least 4 control points with photo position and X, Y."
             if f.get("mode", "points") == "points"
@@ -271,6 +285,7 @@ def section_rectify(f: dict, pdata: dict, sol) -> None:
         )
     for n in res["notes"]:
         st.caption(n)
+    surface_results(res)  # a stepped or developed facade's fit (rectify.app.ui.surfaces)
     with shown_errors("DXF"):
         refresh_dxf(f, res)
     for n in res.get("dxf_notes") or ():
@@ -295,94 +310,6 @@ def verdict_words(f: dict, report: dict) -> str:
     head = str(report.get("verdict") or "none").upper()
     res = resolution_verdict(report)
     return head if res is None else f"{head} for geometry, {res['text']}"
-
-
-# ---------------------------------------------------------------------------- drawing on the preview
-def set_elements(f: dict, rows: list[dict]) -> None:
-    """Replace the vertex table of ``f`` from outside its editor (it restarts from them)."""
-    f["elements"] = [dict(r) for r in rows]
-    ed = ss["rectify_editor"].setdefault(("el", f["id"]), {"ver": 0})
-    ed["ver"] += 1
-    ed["base"] = [dict(r) for r in rows]
-
-
-def close_element(fid: str) -> None:
-    """Button callback: the current element is done, the next click starts a new one."""
-    f = project()["facades"][fid]
-    cur = ss.get(f"el_id_{fid}") or ""
-    ss[f"el_id_{fid}"] = app_elements.next_element_id(f.get("elements") or [], cur)
-    message("info", f"Element {cur} closed; the next clicks draw {ss[f'el_id_{fid}']}.")
-
-
-def draw_elements(img: np.ndarray, elements, raster: dict) -> np.ndarray:
-    """The elements of the vertex table drawn on an RGB copy of the preview ``img``."""
-    out = np.ascontiguousarray(img[..., :3].copy())
-    size = (out.shape[1], out.shape[0])
-    groups: dict[str, tuple[str, list]] = {}
-    for r in elements or ():
-        if r.get("element") and r.get("X") is not None and r.get("Y") is not None:
-            groups.setdefault(str(r["element"]), (r.get("kind") or "polygon", []))[1].append((r["X"], r["Y"]))
-    for eid, (kind, xy) in groups.items():
-        px = np.round(app_elements.facade_to_preview(np.array(xy, float), size, raster) * 16).astype(np.int32)
-        cv2.polylines(out, [px.reshape(-1, 1, 2)], kind == "polygon" and len(px) > 2, (220, 38, 38), 2, cv2.LINE_AA, 4)
-        for q in px:
-            cv2.circle(out, tuple(int(c) for c in q), 3 * 16, (250, 204, 21), -1, cv2.LINE_AA, 4)
-        cv2.putText(
-            out,
-            eid,
-            (int(px[0][0]) // 16 + 5, int(px[0][1]) // 16 - 5),
-            cv2.FONT_HERSHEY_SIMPLEX,
-            0.5,
-            (220, 38, 38),
-            1,
-            cv2.LINE_AA,
-        )
-    return out
-
-
-def preview_drawing(f: dict, res: dict) -> None:
-    """The rectified preview; a click adds a vertex (facade X, Y through the raster grid,
-    :func:`rectify.app.elements.preview_to_facade`) to the current element."""
-    fid = f["id"]
-    ras = res["report"]["raster"]
-    st.markdown(
-        "**Draw architectural elements**: each click on the preview adds a vertex to the current "
-        "element (section 6 lists them); *Close element* starts the next one."
-    )
-    ss.setdefault(f"el_id_{fid}", app_elements.next_element_id(f.get("elements") or []))
-    ss.setdefault(f"el_layer_{fid}", "windows")
-    c1, c2, c3, c4 = st.columns(4)
-    c1.text_input("Element id", key=f"el_id_{fid}")
-    c2.text_input("Layer", key=f"el_layer_{fid}")
-    c3.selectbox("Kind", app_elements.ELEMENT_KINDS, key=f"el_kind_{fid}")
-    c4.button("Close element", key=f"el_close_{fid}", on_click=close_element, args=(fid,))
-    shown = draw_elements(res["preview"], f.get("elements"), ras)
-    width = int(ss.get("preview_width", PREVIEW_PX))  # the component does not shrink to its column
-    if shown.shape[1] > width:
-        shown = cv2.resize(shown, (width, round(shown.shape[0] * width / shown.shape[1])), interpolation=cv2.INTER_AREA)
-    if image_clicks is None:
-        st.image(shown, caption="Rectified facade (preview)", width="content")
-        return
-    value = image_clicks(
-        shown, width="content", key=f"preview_{fid}", image_format="JPEG", jpeg_quality=88, cursor="crosshair"
-    )
-    click = sup.take_click(ss["rectify_clicks"], f"preview_{fid}", value)
-    if click:
-        XY = app_elements.preview_to_facade(click[:2], click[2:], ras)[0]
-        try:
-            set_elements(
-                f,
-                app_elements.add_vertex(
-                    f.get("elements") or [],
-                    ss.get(f"el_id_{fid}") or "",
-                    ss.get(f"el_layer_{fid}") or "elements",
-                    ss.get(f"el_kind_{fid}") or "polygon",
-                    XY,
-                ),
-            )
-        except RectifyError as e:
-            message("error", f"Element: {e}")
-        st.rerun()
 
 
 # ---------------------------------------------------------------------------- elements
