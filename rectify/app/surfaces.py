@@ -287,6 +287,12 @@ def fit_lines(section: dict) -> list[str]:
             f"Developed {a0:.1f}° to {a1:.1f}° from the zero line ({arc['arc_m']:.3f} m of arc), where the view is "
             f"within {arc['max_incidence_deg']:g}° of the wall's normal"
         )
+    if section.get("verdict"):
+        out.append(
+            f"On the development: verdict {str(section['verdict']).upper()}, RMSE control "
+            f"{mm(section.get('rmse_control_m'))}, check {mm(section.get('rmse_check_m'))} (section 4 judges the "
+            "points as one plane)"
+        )
     out += [str(n) for n in section.get("notes") or ()]
     return out
 
@@ -346,8 +352,13 @@ def rectify_surface(
 
 def check_development(f: dict, camera, settings: SolveSettings) -> dict:
     """The fit of the facade's cylinder or cone to its marked points (the report's ``surface``
-    figures, before any resampling): the fit and the resection as ``rectify image --surface``
-    makes them, so a refusal is the library's (too few or badly spread control, no calibration)."""
+    figures, before any resampling) with the development's ``verdict`` and ``rmse_control_m``,
+    ``rmse_check_m``: the fit and the resection as ``rectify image --surface`` makes them, so a
+    refusal is the library's (too few or badly spread control, no calibration)."""
     points = developable_points(f["rows"], f.get("orientation", 1), f.get("raw_size"))
     dev = solve_development(points, camera, tuple(f["raw_size"]), settings, surface_settings(f))
-    return dev.fit.to_dict()
+    rms = {}
+    for role in ("control", "check"):
+        res = np.array([r.residual_m for r in dev.results_of(role) if np.isfinite(r.residual_m)], float)
+        rms[role] = float(np.sqrt(np.mean(res**2))) if res.size else None
+    return dict(dev.fit.to_dict(), verdict=dev.verdict, rmse_control_m=rms["control"], rmse_check_m=rms["check"])
