@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from surface_scenes import RELIEF_ORIGIN, TOWER_RADIUS_M, write_relief, write_tower
+from surface_scenes import TOWER_RADIUS_M, write_relief, write_tower
 
 os.environ.setdefault("RECTIFY_APP_DATA", tempfile.mkdtemp(prefix="rectify-app-data-"))
 

@@ -233,7 +233,9 @@ def developable_points(rows, orientation: int = 1, raw_size=None, source: str = 
         u, v = r["x_px"], r["y_px"]
         if orientation != 1:
             u, v = display_to_raw([[u, v]], orientation, *raw_size)[0]
-        pts.append(ControlPoint(r["id"], float(u), float(v), 0.0, 0.0, role=r.get("role") or "control", line=i, enh=enh))
+        pts.append(
+            ControlPoint(r["id"], float(u), float(v), 0.0, 0.0, role=r.get("role") or "control", line=i, enh=enh)
+        )
     return PointSet(tuple(pts), source=source)
 
 
