@@ -44,6 +44,7 @@ __all__ = [
     "surface_of",
     "clean_surface",
     "is_developable",
+    "rectified_kind",
     "next_part_id",
     "add_part_vertex",
     "close_part",
@@ -126,6 +127,15 @@ def clean_surface(data) -> dict:
 
 def is_developable(f: dict) -> bool:
     return surface_of(f)["kind"] in ("cylinder", "cone")
+
+
+def rectified_kind(f: dict) -> str:
+    """What *Rectify* runs for the facade: its surface's kind, but "plane" for a stepped facade
+    with no closed part yet (the wall's photo-plane, to draw the parts on)."""
+    s = surface_of(f)
+    if s["kind"] == "stepped" and not any(p["id"] != s["open"] for p in s["parts"]):
+        return "plane"
+    return s["kind"]
 
 
 def next_part_id(parts, head: str = "P") -> str:

@@ -98,7 +98,7 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     of :func:`rectify.app.geometric.geometric_inputs`) and
     :func:`rectify.actions.image.rectify_solution`."""
     geometric = f.get("mode", "points") != "points"
-    kind = app_surfaces.surface_of(f)["kind"]
+    kind = app_surfaces.rectified_kind(f)
     if kind in ("cylinder", "cone"):  # E, N, H without a wall plane (rectify.app.surfaces)
         ps, notes = app_surfaces.developable_points(f["rows"], f.get("orientation", 1), f.get("raw_size")), []
     else:

@@ -39,20 +39,18 @@ def _set_surface(f: dict, s: dict) -> None:
 def section_surface(f: dict) -> None:
     """The choice of the facade's surface and its options (drawn before *Rectify*)."""
     s = app_surfaces.surface_of(f)
-    with st.expander(f"Facade surface: {_LABELS[s['kind']]}", expanded=s["kind"] != "plane"):
-        kind = st.radio(
-            "The facade's surface",
-            app_surfaces.SURFACE_KINDS,
-            index=app_surfaces.SURFACE_KINDS.index(s["kind"]),
-            format_func=_LABELS.get,
-            horizontal=True,
-            key=wkey(f"surface_kind_{f['id']}"),
-        )
-        s["kind"] = kind
-        if kind == "stepped":
-            _stepped_options(f, s)
-        elif kind in ("cylinder", "cone"):
-            _developable_options(f, s)
+    s["kind"] = st.radio(
+        "Facade surface",
+        app_surfaces.SURFACE_KINDS,
+        index=app_surfaces.SURFACE_KINDS.index(s["kind"]),
+        format_func=_LABELS.get,
+        horizontal=True,
+        key=wkey(f"surface_kind_{f['id']}"),
+    )
+    if s["kind"] == "stepped":
+        _stepped_options(f, s)
+    elif s["kind"] in ("cylinder", "cone"):
+        _developable_options(f, s)
 
 
 def _stepped_options(f: dict, s: dict) -> None:
@@ -68,7 +66,7 @@ def _stepped_options(f: dict, s: dict) -> None:
         for p in s["parts"]
     ]
     if not rows:
-        st.info("No parts yet: draw them on the rectified preview (section 5).")
+        st.info("No parts yet: Rectify shows the wall as one plane; draw the parts on its preview.")
         return
     df = pd.DataFrame(rows).astype({"id": "string", "depth_m": "float64", "corners": "int64", "open": "bool"})
     edited = st.data_editor(
