@@ -9,7 +9,9 @@ out the page; its sections are renderers in the rectify package:
 - :mod:`rectify.app.ui.pages` -- 1 photo and camera, 3 points, 4 quality;
 - :mod:`rectify.app.ui.marking` -- 2 overview, loupe, quality strip, next point, point form;
 - :mod:`rectify.app.ui.modes` -- the mode switch: control points, lines + known length, tape distances;
-- :mod:`rectify.app.ui.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
+- :mod:`rectify.app.ui.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model;
+  in 5, :mod:`rectify.app.ui.surfaces` (one plane, stepped, cylinder or cone) and
+  :mod:`rectify.app.ui.preview` (elements and stepped parts drawn on the rectified preview).
 
 The mapping of clicks to photo pixels, the loupe and the points table are plain
 functions in :mod:`rectify.app.state`, the project archive is :mod:`rectify.app.project_zip`

@@ -51,6 +51,7 @@ from rectify.formats.photo import read_photo
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
 from rectify.formats.report_json import grid_from_report, report_from_dict, underlay_from_report
+from rectify.points import PointSet
 from rectify.report import resolution_verdict
 from rectify.settings import RasterSettings, SheetSettings, SolveSettings
 from rectify.writers.dxf import write_facade_dxf
@@ -99,14 +100,14 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
     :func:`rectify.actions.image.rectify_solution`."""
     geometric = f.get("mode", "points") != "points"
     kind = app_surfaces.rectified_kind(f)
-    if kind in ("cylinder", "cone"):  # E, N, H without a wall plane (rectify.app.surfaces)
-        ps, notes = app_surfaces.developable_points(f["rows"], f.get("orientation", 1), f.get("raw_size")), []
+    ps: PointSet | None = None
+    notes: list[str] = []
+    if geometric:
+        pass
+    elif kind in ("cylinder", "cone"):  # E, N, H without a wall plane (rectify.app.surfaces)
+        ps = app_surfaces.developable_points(f["rows"], f.get("orientation", 1), f.get("raw_size"))
     else:
-        ps, notes = (
-            (None, [])
-            if geometric
-            else sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"), plane=f.get("plane"))
-        )
+        ps, notes = sup.pointset_from_rows(f["rows"], f.get("orientation", 1), f.get("raw_size"), plane=f.get("plane"))
     out = folder(f["id"], "out")
     shutil.rmtree(out, ignore_errors=True)
     os.makedirs(out)
@@ -120,15 +121,16 @@ def run_rectify(f: dict, pdata: dict, extent, formats) -> dict:
         image_info={"path": pdata["path"], "exif_orientation": f.get("orientation", 1), "points_frame": "display"},
     )
     raster = RasterSettings(gsd_m=gsd, extent=extent, formats=tuple(formats), sheet=sheet_settings())
-    if geometric:
+    disp_rows: list[dict] | None
+    if kind != "plane":  # the stepped or developed path (rectify.actions.surfaces; refuses lines and distances)
+        report = app_surfaces.rectify_surface(f, inputs, out, raster, SolveSettings.from_values(**kw), _elements(f))
+        disp_rows = [r for r in f["rows"] if sup.is_complete(r)] if kind == "stepped" else None
+    elif geometric:
         settings, gsd_r = raster_solve_settings(raster, SolveSettings.from_values(**kw))
         sol, extra = geometric_solution(inputs, geometric_inputs(f), settings)
         report = rectify_solution(inputs, sol, out, raster, gsd_r, stem=f["id"], extra_report=extra)
         # the solved points (virtual control points of the lines, trilaterated marks), as displayed
         disp_rows = sup.rows_from_pointset(sol.points, f.get("orientation", 1), f.get("raw_size"), "raw")
-    elif kind != "plane":  # the stepped or developed path (rectify.actions.surfaces)
-        report = app_surfaces.rectify_surface(f, inputs, out, raster, SolveSettings.from_values(**kw), _elements(f))
-        disp_rows = [r for r in f["rows"] if sup.is_complete(r)] if kind == "stepped" else None
     else:
         report = rectify_photo(inputs, out, raster, SolveSettings.from_values(**kw), stem=f["id"])
         disp_rows = [r for r in f["rows"] if sup.is_complete(r)]
