@@ -285,6 +285,8 @@ def test_rectify_runs_the_stepped_path_and_shows_each_parts_residuals(relief):
     assert set(b1["points"].split(", ")) == {"B1", "B2"}  # the balcony fronts' targets on their part
     assert b1["max (mm)"] < 4.0
     assert "STEPPED_PARTS" in res["files"]["south.dxf"].decode("utf-8", "replace")
+    labels = [b.proto.label for b in at.get("download_button")]
+    assert "stepped parts GeoJSON (south.planes.geojson)" in labels, labels
     assert json.loads(res["files"]["south.report.json"])["surface"]["parts"][0]["id"] == "R2"
     # the same photo as one plane, in the same session: the balcony fronts come out off their place
     at.radio(key=f"surface_kind_south~{at.session_state['rectify_gen']}").set_value("plane").run()

@@ -46,6 +46,7 @@ SUFFIX_LABELS = (
     (".difference.tif", "difference GeoTIFF"),
     (".gsd.tif", "GSD map GeoTIFF"),
     (".elements.geojson", "elements GeoJSON"),
+    (".planes.geojson", "stepped parts GeoJSON"),
 )
 
 

@@ -14,9 +14,11 @@ import pandas as pd
 import streamlit as st
 
 from rectify.app import surfaces as app_surfaces
+from rectify.app.downloads import download_label
 from rectify.app.survey3d import is_3d
 from rectify.app.ui.session import camera_of, message, project, settings_kwargs, shown_errors, ss, wkey
 from rectify.errors import RectifyError
+from rectify.formats.geojson import planes_geojson_text
 from rectify.settings import SolveSettings
 
 __all__ = ["section_surface", "part_controls", "add_part_click", "surface_results"]
@@ -94,6 +96,15 @@ def _stepped_options(f: dict, s: dict) -> None:
         if any(p["id"] != s["open"] for p in s["parts"]):
             parts = app_surfaces.parts_of(f)
             st.caption(f"{len(parts)} part(s) ready: " + ", ".join(f"{p.id} {p.depth_m:+.3f} m" for p in parts))
+            name = f"{f['id']}.planes.geojson"  # what `rectify image --planes` reads
+            st.download_button(
+                f"{download_label(name)} ({name})",
+                planes_geojson_text(parts, name=f["id"]).encode("utf-8"),
+                name,
+                "application/geo+json",
+                key=f"dl_planes_{f['id']}",
+                on_click="ignore",
+            )
 
 
 def _developable_options(f: dict, s: dict) -> None:
