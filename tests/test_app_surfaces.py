@@ -315,3 +315,15 @@ def test_a_cylinder_the_points_cannot_support_is_one_line(tower):
     at = _run_app(p)
     errors = [e.value for e in at.error if e.value.startswith("Cylinder:")]
     assert errors and "needs at least 5 control points" in errors[0] and "\n" not in errors[0]
+
+
+def test_the_surface_choice_is_undone_and_redone(tower):
+    at = _run_app(_project(tower, "tower", {}))
+    key = lambda: f"surface_kind_tower~{at.session_state['rectify_gen']}"  # noqa: E731
+    at.radio(key=key()).set_value("cone").run()
+    assert at.session_state["rectify_project"]["facades"]["tower"]["surface"]["kind"] == "cone"
+    at.button(key="undo_btn").click().run()
+    assert at.session_state["rectify_project"]["facades"]["tower"]["surface"]["kind"] == "plane"
+    assert at.radio(key=key()).value == "plane"  # the widget shows the project's value again
+    at.button(key="redo_btn").click().run()
+    assert at.radio(key=key()).value == "cone"
