@@ -9,6 +9,7 @@ out the page; its sections are renderers in the rectify package:
 - :mod:`rectify.app.ui.pages` -- 1 photo and camera, 3 points, 4 quality;
 - :mod:`rectify.app.ui.marking` -- 2 overview, loupe, quality strip, next point, point form;
 - :mod:`rectify.app.ui.modes` -- the mode switch: control points, lines + known length, tape distances;
+- :mod:`rectify.app.ui.block` -- more photos of the facade, marked and adjusted as one block;
 - :mod:`rectify.app.ui.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
 
 The mapping of clicks to photo pixels, the loupe and the points table are plain
@@ -30,6 +31,7 @@ try:  # the optional [app] extra: without it, one line naming it instead of a tr
 except ImportError as err:
     raise SystemExit(f"rectify's app needs {err.name}, which is not installed: pip install 'rectify[app]'") from None
 
+from rectify.app.ui.block import section_block
 from rectify.app.ui.marking import live_of, section_marking
 from rectify.app.ui.modes import section_geometric, section_geometric_quality, section_mode
 from rectify.app.ui.outputs import section_elements, section_project, section_rectify
@@ -96,6 +98,7 @@ def main() -> None:
         section_relief(report)  # the relief allowance map (rectify.app.ui.relief)
         if mode != "points":
             section_geometric_quality(f, report, notes)
+    section_block(f, pdata)  # more photos of the facade, adjusted as one block (rectify.app.ui.block)
     # drawn in page order, filled in data order: the elements table's edits count first
     rectify_box, elements_box = st.container(), st.container()
     with elements_box:

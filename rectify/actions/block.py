@@ -323,10 +323,13 @@ def rectify_block(
     progress=None,
     blend: Blend | str = Blend.FEATHER,
     masks: list[str | None] | None = None,
+    solved=None,
 ) -> dict:
     """Adjust the photos as one block, compose one mosaic of them and write its products;
     return the report (module docstring). photos : decoded :class:`PhotoInputs` with their points;
-    masks : per photo, a mask image of its size (nonzero where tie points may be) or None."""
+    masks : per photo, a mask image of its size (nonzero where tie points may be) or None;
+    solved : None or a callable given the :class:`BlockSolution` once the block is adjusted
+    (before the mosaic: the app draws each photo's ties from its tracks and residuals)."""
     if len(photos) < 2:
         raise SettingsError("a block needs at least two photos")
     names = photo_names(photos)
@@ -343,6 +346,8 @@ def rectify_block(
     ]
     images = [p.photo.image for p in photos if p.photo is not None]
     sol = solve_block(bphotos, images, masks=tie_masks, alpha=settings.alpha)
+    if solved is not None:
+        solved(sol)
     solutions = [photo_solution(sol, j, p, settings, tol) for j, p in enumerate(photos)]
     parts = [
         MosaicPart(p, s, n, PALETTE[k % len(PALETTE)]) for k, (p, s, n) in enumerate(zip(photos, solutions, names))

@@ -21,6 +21,7 @@ import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
 
+from rectify.app import block as app_block
 from rectify.app.state import (
     check_id,
     clean_rows,
@@ -98,9 +99,10 @@ def project_toml(project: dict, paths: dict) -> str:
             lines.append(f"gsd = {_toml(float(f['gsd_m']))}")
         if f.get("plane"):
             lines.append(f"plane = {_toml([str(p) for p in f['plane']])}")
-        lines += ["[[facade.photo]]", f"image = {_toml(p['image'])}", f"points = {_toml(p['points'])}"]
-        if p.get("camera_preset") or p.get("camera_file"):
-            lines.append(f"camera = {_toml(fid + '-camera')}")
+        for ph in [p, *p.get("block", ())]:  # photo 1, then the block's other photos
+            lines += ["[[facade.photo]]", f"image = {_toml(ph['image'])}", f"points = {_toml(ph['points'])}"]
+            if p.get("camera_preset") or p.get("camera_file"):
+                lines.append(f"camera = {_toml(fid + '-camera')}")
     body = (project.get("building_toml") or "").strip()
     if body:  # the 3D model's table, as the user typed it (checked by rectify.batch.project)
         lines += ["", body if body.startswith("[building") else "[building]\n" + body]
@@ -169,11 +171,27 @@ def project_zip_bytes(project: dict) -> bytes:
                     "points": points,
                     "camera_file": cam.get("path"),
                     "camera_preset": cam.get("preset") if cam["kind"] == "preset" else None,
+                    "block": _write_block(z, fid, f, entry),
                 }
             state["facades"].append(entry)
         z.writestr("project.toml", project_toml(project, paths))
         z.writestr(STATE_FILE, json.dumps(state, indent=1))
     return buf.getvalue()
+
+
+def _write_block(z: zipfile.ZipFile, fid: str, f: dict, entry: dict) -> list[dict]:
+    """Write the block's other photos of facade ``fid`` and their points into ``z`` (photo k's
+    points are ``points/<fid>/<k>.csv``); record them in the state ``entry``; return their
+    {"image", "points"} paths for project.toml."""
+    out, entry["block"] = [], []
+    for k, e in enumerate(f.get("block") or [], 2):
+        image = f"photos/{fid}/{safe_file_name(e['name'], 'photo.jpg')}"
+        z.writestr(image, e["bytes"], compress_type=zipfile.ZIP_STORED)
+        points = f"points/{fid}/{k}.csv"
+        z.writestr(points, _points_csv(app_block.photo_rows(f, k - 1)))
+        out.append({"image": image, "points": points})
+        entry["block"].append({**{key: e[key] for key in ("name", "orientation", "raw_size", "marks")}, "photo": image})
+    return out
 
 
 def save_project_zip(project: dict, path) -> str:
@@ -315,6 +333,9 @@ def _from_state(dest: Path) -> dict:
         f["elements"] = [dict(e) for e in entry.get("elements") or [] if isinstance(e, dict)]
         if entry.get("photo"):
             f["photo_bytes"] = _read_member(dest, entry["photo"], f"photo of facade {fid}")
+            f["block"] = app_block.entries_from_state(
+                entry.get("block"), lambda rel, what: _read_member(dest, rel, what), fid
+            )
         cam = entry.get("camera") or {"kind": "none"}
         if cam.get("kind") == "file":
             cam = {
@@ -355,8 +376,10 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
     for fe in proj.facades:
         f = new_facade(fe.id)
         ph = fe.photos[0]
-        if fe.is_mosaic:
-            notes.append(f"facade {fe.id}: a mosaic of {len(fe.photos)} photos; the app loaded the first only")
+        if fe.is_mosaic and not fe.block:
+            notes.append(
+                f"facade {fe.id}: a montage of {len(fe.photos)} photos (block = false); the app loaded the first only"
+            )
         f["photo_name"] = os.path.basename(ph.image)
         f["photo_bytes"] = Path(ph.image).read_bytes()
         w, h, orientation = read_header(ph.image)
@@ -367,7 +390,8 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
                 f"facade {fe.id}: its targets are measured automatically (coords); the app "
                 "loads marked points only: run `rectify targets` and give points = the CSV it writes"
             )
-        f["rows"] = rows_from_pointset(read_points(ph.points, plane_ids=ph.plane), orientation, (w, h), frame)
+        block = {"min_control": 0} if fe.is_mosaic and fe.block else {}  # a block photo may hold any control
+        f["rows"] = rows_from_pointset(read_points(ph.points, plane_ids=ph.plane, **block), orientation, (w, h), frame)
         cam = proj.camera(ph.camera)
         if cam is None:
             f["camera"] = {"kind": "none"}
@@ -381,6 +405,29 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
             }
         f["extent"], f["gsd_m"] = (list(fe.extent) if fe.extent else None), fe.gsd_m
         f["plane"] = list(ph.plane) if ph.plane else None
+        if fe.is_mosaic and fe.block:
+            _block_from_toml(f, fe.photos[1:], s.points_frame)
         project["facades"][fe.id] = f
     project["current"] = next(iter(project["facades"]), None)
     return project, notes
+
+
+def _block_from_toml(f: dict, photos, points_frame: str) -> None:
+    """The block's other photos of a project file's facade into ``f["block"]``: each photo's
+    points become its marks; a point the table of photo 1 does not hold joins it without pixels."""
+    for ph in photos:
+        if ph.points is None:
+            raise SettingsError(
+                f"facade {f['id']}: photo {os.path.basename(ph.image)} has no points file; the app loads marked "
+                "points only"
+            )
+        data = Path(ph.image).read_bytes()
+        w, h, orientation = read_header(ph.image)
+        entry = app_block.add_photo(f, os.path.basename(ph.image), data, (w, h, orientation))
+        pts = read_points(ph.points, min_control=0)
+        known = {r["id"] for r in f["rows"]}
+        for r in rows_from_pointset(pts, orientation, (w, h), ph.points_frame or points_frame):
+            if r["id"] not in known:
+                f["rows"].append(dict(r, x_px=None, y_px=None))
+                known.add(r["id"])
+            entry["marks"].append({"id": r["id"], "u": r["x_px"], "v": r["y_px"]})
