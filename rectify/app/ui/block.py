@@ -84,11 +84,14 @@ def block_photo_data(f: dict, k: int, pdata: dict) -> dict:
 
 
 def take_block_photos(f: dict, uploads) -> None:
-    """New uploads join the block; a photo that cannot be read or is there already is refused by name."""
+    """New uploads join the block; a photo that cannot be read or is there already is refused by
+    name. After a new upload the page is drawn again: the sidebar's Save (drawn first) then holds
+    the photo, and the message of a refusal is shown at the top."""
+    joined = False
     for up in uploads or ():
         if not new_upload(f"block_{f['id']}_{up.name}", up):
             continue
-        data = up.getvalue()
+        data, joined = up.getvalue(), True
         try:
             path = os.path.join(folder(f["id"], "block", "upload"), sup.safe_file_name(up.name, "photo.jpg"))
             write_bytes_atomic(path, data)
@@ -96,9 +99,11 @@ def take_block_photos(f: dict, uploads) -> None:
             os.remove(path)
             app_block.add_photo(f, up.name, data, header)
         except RectifyError as e:
-            st.error(f"Block: {clean_text(e)}; the block is unchanged.")
+            message("error", f"Block: {clean_text(e)}; the block is unchanged.")
         except Exception as e:  # a decoder's error on a file that is not a photo
-            st.error(f"Block: photo {up.name}: cannot read it ({type(e).__name__}); the block is unchanged.")
+            message("error", f"Block: photo {up.name}: cannot read it ({type(e).__name__}); the block is unchanged.")
+    if joined:
+        st.rerun()
 
 
 # ---------------------------------------------------------------------------- drawing
@@ -197,6 +202,7 @@ def marks_box(f: dict, k: int) -> None:
     """The marks of photo k and the buttons that remove one, or the photo."""
     e = f["block"][k - 1]
     if e["marks"]:
+        st.caption(f"Marked in {e['name']}: {', '.join(m['id'] for m in e['marks'])}")
         st.dataframe(
             pd.DataFrame([{"id": m["id"], "x_px": round(m["u"], 2), "y_px": round(m["v"], 2)} for m in e["marks"]]),
             hide_index=True,
@@ -218,37 +224,40 @@ def marks_box(f: dict, k: int) -> None:
 def section_block(f: dict, pdata: dict | None) -> None:
     """The block section of facade ``f`` (``pdata``: its main photo decoded, or None)."""
     st.subheader("Block · several photos of this facade")
-    with st.expander("More photos, marked and adjusted together with photo 1", expanded=bool(f.get("block"))):
-        ups = st.file_uploader(
-            "More photos of this facade (overlapping; the main photo is photo 1)",
-            type=["jpg", "jpeg", "png", "tif", "tiff"],
-            accept_multiple_files=True,
-            key=wkey(f"block_up_{f['id']}"),
-        )
-        take_block_photos(f, ups)
-        problem = app_block.block_problem(f)
-        if problem or pdata is None:
-            st.info(problem or "Upload the facade's main photo first (section 1).")
-            return
-        names = app_block.photo_names(f)
-        c1, c2 = st.columns(2)
-        pick = c1.selectbox("Photo to mark", names[1:], key=f"block_pick_{f['id']}")
-        k = names.index(pick)
-        ids = app_block.markable_ids(f)
-        pid_key = f"block_pid_{f['id']}"
-        if ss.get("rectify_block_next") in ids:
-            ss[pid_key] = ss.pop("rectify_block_next")
-        pid = c2.selectbox("Point to mark (from the points table)", ids, key=pid_key) if ids else None
-        if not ids:
-            c2.info("Add the points with their X, Y to the points table (section 3) to mark them here.")
-        try:
-            data = block_photo_data(f, k, pdata)
-        except RectifyError as e:
-            st.error(f"Block: photo {pick}: {clean_text(e)}")
-            return
-        mark_photo(f, k, data, pid)
-        marks_box(f, k)
-        adjust_box(f, pdata)
+    st.caption(
+        "More overlapping photos of this facade, adjusted together with photo 1 (the main photo): tie points join "
+        "them, so a photo needs few control points of its own, or none."
+    )
+    ups = st.file_uploader(
+        "More photos of this facade (overlapping; the main photo is photo 1)",
+        type=["jpg", "jpeg", "png", "tif", "tiff"],
+        accept_multiple_files=True,
+        key=wkey(f"block_up_{f['id']}"),
+    )
+    take_block_photos(f, ups)
+    problem = app_block.block_problem(f)
+    if problem or pdata is None:
+        st.info(problem or "Upload the facade's main photo first (section 1).")
+        return
+    names = app_block.photo_names(f)
+    c1, c2 = st.columns(2)
+    pick = c1.selectbox("Photo to mark", names[1:], key=f"block_pick_{f['id']}")
+    k = names.index(pick)
+    ids = app_block.markable_ids(f)
+    pid_key = f"block_pid_{f['id']}"
+    if ss.get("rectify_block_next") in ids:
+        ss[pid_key] = ss.pop("rectify_block_next")
+    pid = c2.selectbox("Point to mark (from the points table)", ids, key=pid_key) if ids else None
+    if not ids:
+        c2.info("Add the points with their X, Y to the points table (section 3) to mark them here.")
+    try:
+        data = block_photo_data(f, k, pdata)
+    except RectifyError as e:
+        st.error(f"Block: photo {pick}: {clean_text(e)}")
+        return
+    mark_photo(f, k, data, pid)
+    marks_box(f, k)
+    adjust_box(f, pdata)
 
 
 def adjust_box(f: dict, pdata: dict) -> None:
