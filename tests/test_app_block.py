@@ -73,7 +73,10 @@ def test_photo_points_take_the_table_and_turn_into_the_raw_frame():
     ab.set_mark(f, "p2.jpg", "K1", (30, 40))
     f["rows"] = [dict(r, role="off") if r["id"] == "K1" else r for r in f["rows"]]
     rows = ab.photo_rows(f, 1)
-    assert [(r["id"], r["X"], r["Y"], r["role"]) for r in rows] == [("C3", 18.5, 0.8, "control"), ("K1", 9.5, 4.0, "off")]
+    assert [(r["id"], r["X"], r["Y"], r["role"]) for r in rows] == [
+        ("C3", 18.5, 0.8, "control"),
+        ("K1", 9.5, 4.0, "off"),
+    ]
     ps = ab.photo_pointset(f, 1)
     want = display_to_raw([[700.5, 1100.25]], 6, 1200, 800)[0]
     assert (ps.points[0].u, ps.points[0].v) == pytest.approx(tuple(want))

@@ -7,7 +7,6 @@ mapping (rectify.app.state) and the marks saved in the project zip are checked a
 
 from __future__ import annotations
 
-import io
 import json
 import re
 import time
