@@ -39,6 +39,7 @@ from rectify.formats import read_points
 from rectify.formats.photo import read_header
 from rectify.formats.points_csv import points_csv_text
 from rectify.formats.report_json import parse_json_text
+from rectify.points import MIN_CONTROL
 
 STATE_FILE = "app/state.json"
 STATE_VERSION = 1
@@ -390,8 +391,10 @@ def _from_toml(dest: Path) -> tuple[dict, list[str]]:
                 f"facade {fe.id}: its targets are measured automatically (coords); the app "
                 "loads marked points only: run `rectify targets` and give points = the CSV it writes"
             )
-        block = {"min_control": 0} if fe.is_mosaic and fe.block else {}  # a block photo may hold any control
-        f["rows"] = rows_from_pointset(read_points(ph.points, plane_ids=ph.plane, **block), orientation, (w, h), frame)
+        least = 0 if fe.is_mosaic and fe.block else MIN_CONTROL  # a block photo may hold any number of control
+        f["rows"] = rows_from_pointset(
+            read_points(ph.points, plane_ids=ph.plane, min_control=least), orientation, (w, h), frame
+        )
         cam = proj.camera(ph.camera)
         if cam is None:
             f["camera"] = {"kind": "none"}

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -287,14 +288,15 @@ def run_block(f: dict, pdata: dict, progress) -> dict:
     inputs = app_block.block_inputs(f, [(d["path"], d["photo"]) for d in decoded], camera_of(f))
     kw = settings_kwargs(f)
     gsd = kw.pop("gsd_m")
-    s = project()["settings"]
+    fmts: Any = project()["settings"].get("formats") or ("tif", "jpg")  # names, checked by RasterSettings
     raster = RasterSettings(
         gsd_m=gsd,
         extent=tuple(f["extent"]) if f.get("extent") else None,
-        formats=tuple(s.get("formats") or ("tif", "jpg")),
+        formats=tuple(fmts),
         sheet=sheet_settings(),
     )
-    out, stem, held = folder(f["id"], "block_out"), f"{f['id']}_block", {}
+    out, stem = folder(f["id"], "block_out"), f"{f['id']}_block"
+    held: dict = {}
     with staging.staged_outputs(out, stem) as stage:
         report = rectify_block(
             inputs,
