@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -63,10 +64,18 @@ def test_a_seeded_block_is_adjusted_and_shown():
     assert len(res["views"]) == 2 and len(res["views"][1]["ties"]) > 30
     assert [t.label for t in at.tabs][-2:] == ["p1.jpg", "p2.jpg"]
     assert any(d.label.startswith("GeoTIFF (wall_block.tif)") for d in at.get("download_button"))
-    # an edit after the adjustment says so
-    ab.remove_mark(at.session_state["rectify_project"]["facades"]["wall"], name, "K1")
+    assert re.search(r"p2\.jpg: \d+ tie points \(green\), residuals median 0\.\d\d px", _texts(at))
+    # an edit after the adjustment says so; a mark and the photo are removed with their buttons
+    next(b for b in at.button if b.label == "Remove mark").click()  # the first mark: C3
     at.run()
     assert "changed since this adjustment" in _texts(at)
+    marks = at.session_state["rectify_project"]["facades"]["wall"]["block"][0]["marks"]
+    assert [m["id"] for m in marks] == ["C4", "K1"]
+    next(b for b in at.button if b.label == "Remove photo p2.jpg from the block").click()
+    at.run()
+    assert at.session_state["rectify_project"]["facades"]["wall"]["block"] == []
+    assert "wall#block" not in at.session_state["rectify_results"]
+    assert "Add at least one more photo" in _texts(at)
 
 
 def test_an_unconnected_photo_is_named_and_the_work_kept():

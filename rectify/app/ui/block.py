@@ -330,6 +330,16 @@ def block_sig(f: dict) -> str:
     return repr([app_block.photo_rows(f, k) for k in range(len(app_block.photo_names(f)))])
 
 
+def tie_caption(name: str, view: dict) -> str:
+    """What a photo's drawing shows, with its tie residuals (median and largest, px)."""
+    res = np.asarray(view["tie_res_px"], float)
+    spread = f", residuals median {np.median(res):.2f} px, largest {res.max():.2f} px" if len(res) else ""
+    return (
+        f"{name}: {len(view['ties'])} tie points (green){spread}; {len(view['rejected'])} rejected (red ×); "
+        "control marks with their residual vectors (red, enlarged)."
+    )
+
+
 def show_block(f: dict, pdata: dict, res: dict) -> None:
     """The last adjustment: its refusal, or the verdict, the tables, each photo with its ties,
     the block picture (sigma map), the mosaic preview and the downloads."""
@@ -366,10 +376,7 @@ def show_block(f: dict, pdata: dict, res: dict) -> None:
             ov = data["overview"]
             to_ov = lambda uv, ov=ov, W=W, H=H: sup.photo_to_display(uv, (ov.shape[1], ov.shape[0]), (W, H))  # noqa: E731
             st.image(draw_view(ov, to_ov, marks_of(f, k), view, scale=ov.shape[1] / VIEW_PX, photo_w=W), width=VIEW_PX)
-            st.caption(
-                f"{res['names'][k]}: {len(view['ties'])} tie points (green), {len(view['rejected'])} rejected (red ×), "
-                "control marks with their residual vectors (red, enlarged)."
-            )
+            st.caption(tie_caption(res["names"][k], view))
     c1, c2 = st.columns(2)
     if res.get("picture"):
         c1.image(res["picture"], caption="The block: footprints, ties, control, check points and the σ map")
