@@ -132,7 +132,7 @@ def test_a_second_photo_marked_by_clicks_is_adjusted_with_the_first(server, arti
             assert ds.transform.a == pytest.approx(0.01) and ds.count == 4
             assert ds.bounds.left < 1.0 and ds.bounds.right > 18.0  # both photos' stretch of the wall
 
-    _run("block_adjusted", artifacts, body, size=(1600, 1200))
+    _run("block_adjusted", artifacts, body, size=(1366, 768))  # the loupe beside the view, at its own size
 
 
 def test_a_photo_tied_to_nothing_is_named_and_the_work_is_kept(server, artifacts, tmp_path):

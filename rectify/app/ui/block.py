@@ -29,6 +29,8 @@ from rectify.app.ui.marking import rgb8
 from rectify.app.ui.outputs import download_buttons, raster_preview, sheet_settings, verdict_words
 from rectify.app.ui.session import (
     LOUPE_PX,
+    OVERVIEW_PX,
+    PREVIEW_PX,
     camera_of,
     clean_text,
     folder,
@@ -50,7 +52,7 @@ try:  # the click component; without it the photos are only shown
 except ImportError:  # pragma: no cover
     image_clicks = None
 
-VIEW_PX = 700  # CSS width of a block photo's view
+VIEW_PX = OVERVIEW_PX  # CSS width of a block photo's view while marking: beside the loupe at 1366 x 768
 ZOOM = 10
 TIE, CONTROL, CHECK, REJECTED = (22, 163, 74), (29, 78, 216), (194, 65, 12), (220, 38, 38)
 
@@ -375,7 +377,8 @@ def show_block(f: dict, pdata: dict, res: dict) -> None:
             W, H = data["size"]
             ov = data["overview"]
             to_ov = lambda uv, ov=ov, W=W, H=H: sup.photo_to_display(uv, (ov.shape[1], ov.shape[0]), (W, H))  # noqa: E731
-            st.image(draw_view(ov, to_ov, marks_of(f, k), view, scale=ov.shape[1] / VIEW_PX, photo_w=W), width=VIEW_PX)
+            drawn = draw_view(ov, to_ov, marks_of(f, k), view, scale=ov.shape[1] / PREVIEW_PX, photo_w=W)
+            st.image(drawn, width=PREVIEW_PX)
             st.caption(tie_caption(res["names"][k], view))
     c1, c2 = st.columns(2)
     if res.get("picture"):
