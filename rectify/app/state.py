@@ -486,6 +486,7 @@ def new_facade(fid: str) -> dict:
         "geo_scale": {"kind": "distance", "a": "", "b": "", "metres": None, "ids": "", "width": None, "height": None},
         "distances": [],
         "surface": new_surface(),
+        "block": [],  # the block's other photos (rectify.app.block)
     }
 
 
