@@ -29,21 +29,61 @@ REPO = HERE.parent
 STEP_M, HEIGHT_M = 6.0, 8.0
 
 
+#: The facade texture is drawn in segments of this length (metres), each with its own seed, so a
+#: photo is rendered from the one or two segments it sees: the texture can match the photos'
+#: resolution (about 420 px/m for 20 MP) along a facade of 300 m without being held whole.
+SEGMENT_M = 20.0
+#: Margin around a photo's centre for the part of the texture it is rendered from, metres.
+HALF_VIEW_M = 9.5
+
+
+class _Segments:
+    """The long facade texture, drawn segment by segment on demand (the last two kept)."""
+
+    def __init__(self, ppm: float):
+        self.ppm, self.cache = ppm, {}
+
+    def get(self, k: int):
+        from rectify.synthetic import facade_texture
+
+        if k not in self.cache:
+            if len(self.cache) >= 2:
+                self.cache.pop(min(self.cache))
+            self.cache[k] = facade_texture(SEGMENT_M, HEIGHT_M, self.ppm, seed=5 + k, targets={}, labels=False).image
+        return self.cache[k]
+
+    def around(self, x0: float, x1: float):
+        """A FacadeTexture of the facade between x0 and x1 metres (x0 >= 0), in the facade's frame."""
+        import numpy as np
+        from affine import Affine
+
+        from rectify.synthetic.texture import FacadeTexture
+
+        k0, k1 = int(x0 // SEGMENT_M), int(x1 // SEGMENT_M)
+        strip = np.hstack([self.get(k) for k in range(k0, k1 + 1)])
+        c0 = int(round((x0 - k0 * SEGMENT_M) * self.ppm))
+        c1 = int(round((x1 - k0 * SEGMENT_M) * self.ppm))
+        image = np.ascontiguousarray(strip[:, c0:c1])
+        left = k0 * SEGMENT_M + c0 / self.ppm
+        transform = Affine.translation(left, image.shape[0] / self.ppm) * Affine.scale(1.0 / self.ppm, -1.0 / self.ppm)
+        return FacadeTexture(image, transform, {}, left + image.shape[1] / self.ppm, HEIGHT_M, self.ppm)
+
+
 def make_inputs(cache: Path, n: int, w: int, h: int) -> None:
-    """Render (once per configuration) the photos and write the block description."""
+    """Render (once per configuration) the photos as JPEG (quality 95) and write the block description."""
     import cv2
     import numpy as np
 
-    from rectify.synthetic import SyntheticShot, facade_texture, make_camera
+    from rectify.synthetic import SyntheticShot, make_camera
 
     if (cache / "block.json").exists():
         return
     cache.mkdir(parents=True, exist_ok=True)
     length = STEP_M * (n - 1) + 12.0
-    ppm = min(200.0, 30000 / length)
-    tex = facade_texture(length, HEIGHT_M, ppm, seed=5, targets={}, labels=False)
     fx = 1.0 * w  # a 3:2 frame
     distance = 13.0 * fx / w  # a photo about 13 m wide and 8.7 m high
+    # the texture as fine as the photos at their centre, a whole number of pixels per segment
+    segments = _Segments(round(SEGMENT_M * fx / distance) / SEGMENT_M)
     cam = make_camera(w, h, fx, distortion="mild")
     spots = [(float(x), y) for x in np.arange(0.5, length, STEP_M) for y in (1.0, 7.0)]
     control = {f"C{i:03d}": xy for i, xy in enumerate(spots)}
@@ -51,12 +91,12 @@ def make_inputs(cache: Path, n: int, w: int, h: int) -> None:
     photos = []
     rng = np.random.default_rng(1)
     for j in range(n):
-        shot = SyntheticShot.from_angles(
-            cam, (6.0 + STEP_M * j, HEIGHT_M / 2, distance), yaw_deg=3.0 if j % 2 else -3.0
-        )
-        img = shot.render(tex, supersample=1)
-        path = cache / f"p{j:03d}.png"
-        cv2.imwrite(str(path), img)
+        x = 6.0 + STEP_M * j
+        shot = SyntheticShot.from_angles(cam, (x, HEIGHT_M / 2, distance), yaw_deg=3.0 if j % 2 else -3.0)
+        img = shot.render(segments.around(max(0.0, x - HALF_VIEW_M), min(length, x + HALF_VIEW_M)), supersample=1)
+        path = cache / f"p{j:03d}.jpg"
+        cv2.imwrite(str(path), img, [cv2.IMWRITE_JPEG_QUALITY, 95])
+        del img
         pts = []
         for pid, (X, Y) in {**control, **check}.items():
             uv, front = shot.project(np.array([[X, Y]]))
@@ -65,6 +105,7 @@ def make_inputs(cache: Path, n: int, w: int, h: int) -> None:
                 du, dv = rng.normal(0.0, 0.3, 2)  # marking noise, pixels
                 pts.append([pid, float(u + du), float(v + dv), X, Y, "control" if pid in control else "check"])
         photos.append({"image": str(path), "points": pts})
+        print(f"rendered {path}", file=sys.stderr, flush=True)
     camera = {k: getattr(cam, k) for k in ("width", "height", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")}
     (cache / "block.json").write_text(json.dumps({"camera": camera, "photos": photos}))
 

@@ -59,7 +59,8 @@ def test_refined_ties_are_subpixel_against_the_truth(scene, features):
     fa, fb = features[0], features[1]
     m = tp.bucket(tp.pair_model(0, 1, fa, fb), fa, (1200, 800))
     xa = fa.xy[m.ia]
-    xb, ok, _ = tp.refine(fa, fb, shots[0].camera, shots[1].camera, m.H, xa, 4.0)
+    ga, gb = (tp.to_gray(img) for img in scene[2][:2])
+    xb, ok, _ = tp.refine(ga, gb, shots[0].camera, shots[1].camera, m.H, xa, 4.0)
     assert ok.mean() > 0.8
     XY = shots[0].photo_to_facade(xa[ok])[0]
     truth = shots[1].project(XY)[0]

@@ -28,6 +28,7 @@ from rectify.block.overlap import (
     shift_rejection,
 )
 from rectify.block.photos import BlockPhoto
+from rectify.block.sources import PhotoSource
 from rectify.errors import PointsError
 
 #: Photos at most this many places apart in the given order are matched before the first
@@ -105,8 +106,12 @@ def _guided_pairs(photos, feats, est: Estimate) -> list[tp.PairModel]:
     return out
 
 
-def _refined_tracks(photos, feats, pairs: list[tp.PairModel]) -> list[dict]:
-    """Per track photo -> raw pixel, the non-anchor observations refined against the anchor."""
+def refined_tracks(photos, sources: list[PhotoSource], feats, pairs: list[tp.PairModel]) -> list[dict]:
+    """Per track photo -> raw pixel, the non-anchor observations refined against the anchor.
+
+    Each photo's full-resolution grey image is decoded once, alone: the templates (where it is
+    the anchor) and the search windows (where it is the other photo) are cut from it, then it
+    is dropped before the next photo is decoded; the correlation runs on those small arrays."""
     H = {(m.a, m.b): m.H for m in pairs}
     H.update({(m.b, m.a): np.linalg.inv(m.H) for m in pairs})
     out = []
@@ -117,14 +122,30 @@ def _refined_tracks(photos, feats, pairs: list[tp.PairModel]) -> list[dict]:
         for q in track:
             if q != anchor and (anchor, q) in H:
                 by_pair.setdefault((anchor, q), []).append(t)
-    refined: dict = {}
+    plans = {}
     for (a, q), ts in by_pair.items():
         xa = feats[a].xy[[tracks[t][a] for t in ts]]
         search = 2.0 * max(feats[a].reduced_by, feats[q].reduced_by) + 2.0
-        xq, ok, _ = tp.refine(feats[a], feats[q], photos[a].camera, photos[q].camera, H[(a, q)], xa, search)
+        plans[(a, q)] = tp.refine_plan(photos[a].camera, photos[q].camera, H[(a, q)], xa, search)
+    templates: dict = {}
+    windows: dict = {}
+    for j, source in enumerate(sources):
+        mine = [key for key in plans if j in key]
+        if not mine:
+            continue
+        gray = source.full_gray()
+        for key in mine:
+            if key[0] == j:
+                templates[key] = tp.cut_templates(gray, plans[key])
+            if key[1] == j:
+                windows[key] = tp.cut_windows(gray, plans[key])
+        del gray  # before the next photo is decoded
+    refined: dict = {}
+    for key, ts in by_pair.items():
+        xq, ok, _ = tp.correlate(plans[key], templates[key], *windows[key])
         for t, x, good in zip(ts, xq, ok):
             if good:
-                refined[(t, q)] = x
+                refined[(t, key[1])] = x
     for t, track in enumerate(tracks):
         anchor = min(track)
         obs = {anchor: feats[anchor].xy[track[anchor]]}
@@ -134,15 +155,18 @@ def _refined_tracks(photos, feats, pairs: list[tp.PairModel]) -> list[dict]:
     return out
 
 
-def solve_block(photos: list[BlockPhoto], images: list[np.ndarray], masks=None, alpha: float = 0.001) -> BlockSolution:
+def solve_block(photos: list[BlockPhoto], images: list, masks=None, alpha: float = 0.001) -> BlockSolution:
     """Ties, first estimate and adjustment of a block (module docstring).
 
-    images : the decoded photos (raw frame, full resolution), one per photo; masks : None or
-    per photo None / an (H, W) array nonzero where ties may be.
+    images : one per photo, a :class:`rectify.block.sources.PhotoSource` (decoded when a step
+    needs it, one photo at a time) or the decoded photo (raw frame, full resolution); masks :
+    None or per photo None / an (H, W) array nonzero where ties may be (for decoded photos; a
+    source carries its own).
     """
     check_block(photos)
     masks = masks or [None] * len(photos)
-    feats = [tp.detect(img, p.camera, m) for img, p, m in zip(images, photos, masks)]
+    sources = [PhotoSource.of(img, m, f"photo {p.name}") for img, p, m in zip(images, photos, masks)]
+    feats = [s.features(p.camera) for s, p in zip(sources, photos)]
     models = [m for a, b in _candidate_pairs(len(photos)) if (m := tp.pair_model(a, b, feats[a], feats[b])) is not None]
     est = first_estimate(photos, models)
     for g in est.groups:
@@ -156,7 +180,7 @@ def solve_block(photos: list[BlockPhoto], images: list[np.ndarray], masks=None, 
             if r:
                 rejected.append(r)
     pairs = _guided_pairs(photos, feats, est)
-    tracks = _refined_tracks(photos, feats, pairs)
+    tracks = refined_tracks(photos, sources, feats, pairs)
     obs_tracks = [
         [(j, photos[j].camera.undistort(np.asarray(x, float)[None])[0]) for j, x in t.items()] for t in tracks
     ]

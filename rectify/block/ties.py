@@ -1,8 +1,11 @@
 """Tie points between overlapping photos of one facade: features, pairwise matches, tracks.
 
-Per photo (:func:`detect`): SIFT (OpenCV) on a reduced decode whose longest side is at most
-:data:`REDUCED_SIDE` pixels, keypoints at least :data:`BORDER_PX` inside the photo and inside
-its mask (sky, a user's mask), inside the calibration's valid region, and undistorted.
+Per photo (:func:`detect`, or :func:`detect_reduced` on a grey image already decoded at a
+reduced size): SIFT (OpenCV) on a reduced image whose longest side is at most
+:data:`REDUCED_SIDE` pixels (:func:`reduced`), keypoints at least :data:`BORDER_PX` inside the
+photo and inside its mask (sky, a user's mask), inside the calibration's valid region, and
+undistorted. A feature keeps no image: the photo's full resolution is needed again only for
+the refinement.
 
 Per pair (:func:`match_pair`): nearest neighbours of the descriptors with Lowe's ratio test
 (:data:`RATIO`) and a cross-check (each match is the best of both photos' features), either
@@ -22,7 +25,10 @@ other than its anchor (its feature in the first photo) is then refined at full r
 (:func:`refine`): the anchor's neighbourhood, warped into the other photo by the local affine
 of the pair model (through both lenses), is matched by normalised cross-correlation within a
 few pixels of its predicted position, the peak located to sub-pixel by a parabola; a match
-with a correlation under :data:`MIN_NCC` is dropped.
+with a correlation under :data:`MIN_NCC` is dropped. The refinement is split so that each
+photo's full-resolution grey image is needed once and alone (:func:`refine_plan`: where to
+look, from the geometry only; :func:`cut_templates` from photo a and :func:`cut_windows` from
+photo b, small arrays; :func:`correlate`); :func:`refine` runs them on two images in memory.
 """
 
 from __future__ import annotations
@@ -59,15 +65,13 @@ class Features:
     """The SIFT features of one photo.
 
     xy : (N, 2) raw photo pixels (full resolution); undistorted : (N, 2) undistorted pixels;
-    descriptors : (N, 128) float32; reduced_by : the factor of the decode SIFT ran on (>= 1);
-    gray : (H, W) uint8 full-resolution grey image (for the refinement).
+    descriptors : (N, 128) float32; reduced_by : the factor of the decode SIFT ran on (>= 1).
     """
 
     xy: np.ndarray
     undistorted: np.ndarray
     descriptors: np.ndarray
     reduced_by: float
-    gray: np.ndarray
 
     def __len__(self) -> int:
         return len(self.xy)
@@ -112,6 +116,23 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return np.clip(np.rint(img.astype(np.float64) * 255.0), 0, 255).astype(np.uint8)
 
 
+def reduction(size: tuple[int, int]) -> float:
+    """The factor (>= 1) SIFT's image is reduced by for a photo of ``size`` (width, height) pixels."""
+    return max(1.0, max(size) / REDUCED_SIDE)
+
+
+def reduced(gray: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The (h, w) uint8 image SIFT runs on for a photo of full ``size`` (width, height): ``gray``,
+    the photo's grey image at full size or already reduced (a JPEG decoded at 1/2, 1/4 or 1/8),
+    resized to the photo's size over :func:`reduction` (box-averaged)."""
+    w, h = size
+    f = reduction(size)
+    target = (round(w / f), round(h / f))
+    if (gray.shape[1], gray.shape[0]) == target:
+        return gray
+    return cv2.resize(gray, target, interpolation=cv2.INTER_AREA)
+
+
 def detect(image: np.ndarray, camera, mask: np.ndarray | None = None, max_features: int = MAX_FEATURES) -> Features:
     """SIFT features of one photo (module docstring).
 
@@ -119,13 +140,21 @@ def detect(image: np.ndarray, camera, mask: np.ndarray | None = None, max_featur
     :class:`rectify.camera.BrownCamera`; mask : optional (H, W) bool or uint8, nonzero where ties may be.
     """
     gray = to_gray(image)
-    h, w = gray.shape
-    f = max(1.0, max(h, w) / REDUCED_SIDE)
-    small = gray if f == 1.0 else cv2.resize(gray, (round(w / f), round(h / f)), interpolation=cv2.INTER_AREA)
+    size = (gray.shape[1], gray.shape[0])
+    return detect_reduced(reduced(gray, size), size, camera, mask, max_features)
+
+
+def detect_reduced(
+    small: np.ndarray, size: tuple[int, int], camera, mask: np.ndarray | None = None, max_features: int = MAX_FEATURES
+) -> Features:
+    """SIFT features of one photo from ``small`` (h, w) uint8, its grey image as :func:`reduced`
+    makes it; size : the photo's full (width, height); camera, mask as :func:`detect`."""
+    w, h = size
+    f = reduction(size)
     sift = cv2.SIFT_create(nfeatures=int(max_features))  # type: ignore[attr-defined]
     kps, desc = sift.detectAndCompute(small, None)
     if not kps:
-        return Features(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 128), np.float32), f, gray)
+        return Features(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 128), np.float32), f)
     xy = (np.array([k.pt for k in kps], np.float64) + 0.5) * f - 0.5
     keep = (xy[:, 0] >= BORDER_PX) & (xy[:, 1] >= BORDER_PX) & (xy[:, 0] <= w - 1 - BORDER_PX)
     keep &= xy[:, 1] <= h - 1 - BORDER_PX
@@ -137,7 +166,7 @@ def detect(image: np.ndarray, camera, mask: np.ndarray | None = None, max_featur
     keep &= np.asarray(camera.valid_distorted(xy), bool)
     xy, desc = xy[keep], np.asarray(desc, np.float32)[keep]
     uu = camera.undistort(xy) if len(xy) else xy
-    return Features(xy, uu, desc, f, gray)
+    return Features(xy, uu, desc, f)
 
 
 def _best_two(dist: np.ndarray, rows: np.ndarray, cols: np.ndarray, n_rows: int):
@@ -331,38 +360,97 @@ def _subpixel(r: np.ndarray, i: int, j: int) -> tuple[float, float]:
     return dx, dy
 
 
-def refine(fa: Features, fb: Features, camera_a, camera_b, H: np.ndarray, xa: np.ndarray, search: float):
-    """Full-resolution positions in photo b of the raw pixels xa (N, 2) of photo a: the
-    anchor's template warped by the pair's local affine, matched by NCC within ``search``
-    pixels of the prediction. Returns (xb (N, 2) raw pixels of b, ok (N,) bool, ncc (N,))."""
-    n = len(xa)
-    out, ok, ncc = np.full((n, 2), np.nan), np.zeros(n, bool), np.zeros(n)
-    if not n:
-        return out, ok, ncc
+@dataclass(frozen=True, eq=False)
+class RefinePlan:
+    """Where the refinement of N ties of a pair (a, b) looks, from the geometry alone.
+
+    xa : (N, 2) raw pixels of a; A : (N, 2, 3) the local affine maps raw a -> raw b at them;
+    box : (N, 4) int search window (x0, y0, x1, y1) in raw b (x1, y1 exclusive); usable : (N,)
+    bool, a finite prediction; half : the template's half-size, pixels.
+    """
+
+    xa: np.ndarray
+    A: np.ndarray
+    box: np.ndarray
+    usable: np.ndarray
+    half: int
+
+    def __len__(self) -> int:
+        return len(self.xa)
+
+    @property
+    def window(self) -> int:
+        """The side of each search window, pixels."""
+        return int(self.box[0, 2] - self.box[0, 0]) if len(self.box) else 0
+
+
+def refine_plan(camera_a, camera_b, H: np.ndarray, xa: np.ndarray, search: float) -> RefinePlan:
+    """The :class:`RefinePlan` of the raw pixels xa (N, 2) of photo a in photo b: H (3, 3)
+    undistorted a -> undistorted b; search : pixels around the prediction."""
+    xa = np.asarray(xa, np.float64).reshape(-1, 2)
     h = TEMPLATE_HALF
-    A = _local_affine(camera_a, camera_b, H, xa, float(h))
+    n = len(xa)
+    A = _local_affine(camera_a, camera_b, H, xa, float(h)) if n else np.zeros((0, 2, 3))
+    pred = np.einsum("nij,nj->ni", A[:, :, :2], xa) + A[:, :, 2] if n else np.zeros((0, 2))
+    usable = np.isfinite(pred).all(axis=1) & np.isfinite(A).all(axis=(1, 2))
     s = int(np.ceil(search))
-    hb, wb = fb.gray.shape
+    corner = np.floor(np.where(usable[:, None], pred, 0.0)).astype(int).reshape(-1, 2) - h - s
+    box = np.hstack([corner, corner + 2 * (h + s) + 2])
+    return RefinePlan(xa, A, box, usable, h)
+
+
+def cut_templates(gray_a: np.ndarray, plan: RefinePlan) -> np.ndarray:
+    """(N, 2h + 1, 2h + 1) the templates of photo a's grey image (H, W) uint8: each anchor's
+    neighbourhood resampled onto b's pixel grid by the inverse local affine (zeros where unusable)."""
+    h = plan.half
+    out = np.zeros((len(plan), 2 * h + 1, 2 * h + 1), gray_a.dtype)
     grid = np.arange(-h, h + 1, dtype=np.float64)
-    for k in range(n):
-        M = A[k]
-        pred = M[:, :2] @ xa[k] + M[:, 2]
-        if not np.isfinite(pred).all():
-            continue
-        Ainv = np.linalg.inv(M[:, :2])
+    g = np.stack(np.meshgrid(grid, grid))
+    for k in np.flatnonzero(plan.usable):
         # template pixel (i, j) <-> b position pred + (j - h, i - h) <-> a position by Ainv
-        gx, gy = np.meshgrid(grid, grid)
-        qa = xa[k][:, None, None] + np.einsum("ij,jkl->ikl", Ainv, np.stack([gx, gy]))
-        tmpl = cv2.remap(fa.gray, qa[0].astype(np.float32), qa[1].astype(np.float32), cv2.INTER_LINEAR)
-        x0, y0 = int(np.floor(pred[0])) - h - s, int(np.floor(pred[1])) - h - s
-        x1, y1 = x0 + 2 * (h + s) + 2, y0 + 2 * (h + s) + 2
-        if x0 < 0 or y0 < 0 or x1 > wb or y1 > hb or tmpl.std() < 1.0:
+        qa = plan.xa[k][:, None, None] + np.einsum("ij,jkl->ikl", np.linalg.inv(plan.A[k][:, :2]), g)
+        out[k] = cv2.remap(gray_a, qa[0].astype(np.float32), qa[1].astype(np.float32), cv2.INTER_LINEAR)
+    return out
+
+
+def cut_windows(gray_b: np.ndarray, plan: RefinePlan) -> tuple[np.ndarray, np.ndarray]:
+    """((N, S, S) the search windows of photo b's grey image (H, W), (N,) bool inside the photo)."""
+    hb, wb = gray_b.shape[:2]
+    S = plan.window
+    out = np.zeros((len(plan), S, S), gray_b.dtype)
+    x0, y0, x1, y1 = plan.box.T if len(plan) else (np.zeros(0, int),) * 4
+    inside = plan.usable & (x0 >= 0) & (y0 >= 0) & (x1 <= wb) & (y1 <= hb)
+    for k in np.flatnonzero(inside):
+        out[k] = gray_b[y0[k] : y1[k], x0[k] : x1[k]]
+    return out, inside
+
+
+def correlate(plan: RefinePlan, templates: np.ndarray, windows: np.ndarray, inside: np.ndarray):
+    """Each template matched by NCC in its window, the peak located to sub-pixel: (xb (N, 2)
+    raw pixels of b, ok (N,) bool, ncc (N,)); a peak on the window's edge or under
+    :data:`MIN_NCC` is not ok."""
+    n, h = len(plan), plan.half
+    out, ok, ncc = np.full((n, 2), np.nan), np.zeros(n, bool), np.zeros(n)
+    for k in np.flatnonzero(inside):
+        tmpl = templates[k]
+        if tmpl.std() < 1.0:
             continue
-        r = cv2.matchTemplate(fb.gray[y0:y1, x0:x1], tmpl, cv2.TM_CCOEFF_NORMED)
+        r = cv2.matchTemplate(windows[k], tmpl, cv2.TM_CCOEFF_NORMED)
         i, j = np.unravel_index(int(np.argmax(r)), r.shape)
         if not (0 < i < r.shape[0] - 1 and 0 < j < r.shape[1] - 1) or r[i, j] < MIN_NCC:
             continue
         dx, dy = _subpixel(r, int(i), int(j))
+        x0, y0 = plan.box[k, 0], plan.box[k, 1]
         out[k] = (x0 + j + dx + h, y0 + i + dy + h)
         ok[k], ncc[k] = True, float(r[i, j])
     return out, ok, ncc
+
+
+def refine(gray_a: np.ndarray, gray_b: np.ndarray, camera_a, camera_b, H: np.ndarray, xa: np.ndarray, search: float):
+    """Full-resolution positions in photo b of the raw pixels xa (N, 2) of photo a: the
+    anchor's template warped by the pair's local affine, matched by NCC within ``search``
+    pixels of the prediction. gray_a, gray_b : (H, W) uint8 full-resolution grey images
+    (:func:`to_gray`). Returns (xb (N, 2) raw pixels of b, ok (N,) bool, ncc (N,))."""
+    plan = refine_plan(camera_a, camera_b, H, xa, search)
+    windows, inside = cut_windows(gray_b, plan)
+    return correlate(plan, cut_templates(gray_a, plan), windows, inside)

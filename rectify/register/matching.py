@@ -16,7 +16,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from rectify.block.ties import bucket, detect, pair_model, refine
+from rectify.block.ties import bucket, detect, pair_model, refine, to_gray
 from rectify.camera import BrownCamera
 from rectify.register.fit import Ties
 from rectify.register.plan import Plan
@@ -39,13 +39,14 @@ def _plan_xy(plan: Plan, colrow: np.ndarray) -> np.ndarray:
     return np.column_stack([t.c + t.a * (colrow[:, 0] + 0.5), t.f + t.e * (colrow[:, 1] + 0.5)])
 
 
-def _confirmed(model, fn, fp, camera: BrownCamera, plan_camera: BrownCamera, size):
+def _confirmed(model, fn, fp, grays, camera: BrownCamera, plan_camera: BrownCamera, size):
     """(raw new px (K, 2), plan col/row (K, 2), matches) of a hypothesis after guided
-    matching, bucketing and the full-resolution refinement."""
+    matching, bucketing and the full-resolution refinement; grays : the (new photo, plan)
+    full-resolution grey images."""
     guided = pair_model(0, 1, fn, fp, predicted=model.H, radius_px=GUIDED_RADIUS_PX) or model
     kept = bucket(guided, fn, size, per_cell=PER_CELL)
     xa = fn.xy[kept.ia]
-    xb, ok, _ = refine(fn, fp, camera, plan_camera, guided.H, xa, search=2.0 + 2.0 * fn.reduced_by)
+    xb, ok, _ = refine(*grays, camera, plan_camera, guided.H, xa, search=2.0 + 2.0 * fn.reduced_by)
     return xa[ok], xb[ok], guided.n_matches
 
 
@@ -61,11 +62,12 @@ def find_ties(image: np.ndarray, camera: BrownCamera, plan: Plan, mask: np.ndarr
     if model is None:
         return empty
     size = (image.shape[1], image.shape[0])
+    grays = (to_gray(image), to_gray(plan.image))
     best = None
     for hyp in (model, model.alternative):
         if hyp is None:
             continue
-        found = _confirmed(hyp, fn, fp, camera, plan_camera, size)
+        found = _confirmed(hyp, fn, fp, grays, camera, plan_camera, size)
         if best is None or len(found[0]) > len(best[0]):
             best = found
     assert best is not None
