@@ -3,15 +3,19 @@
 N photos (default 12) of W x H pixels (default 3000 x 2000) taken along a facade with about
 40 % overlap, mild distortion, a calibrated camera; control points at the bottom and the top
 every 6 m (each photo sees about four), check points at mid-height every 3 m. Each case runs
-in its own process (peak RSS from ``os.wait4``), from photos cached as PNG:
+in its own process (peak RSS from ``os.wait4``), from photos cached as JPEG (quality 95; rendered
+once, in a process of their own, from a texture drawn in segments as fine as the photos):
 
-  block      ``rectify.block.solve.solve_block`` (ties + adjustment; the adjustment timed alone
-             by running it again on the same observations)
+  block      ``rectify.block.solve.solve_block`` on the photos' files (each decoded when a step
+             needs it, reduced for SIFT, in full for the refinement, one at a time: the
+             peak RSS stays far below the photos' size); ties + adjustment, the adjustment
+             timed alone by running it again on the same observations
   per-photo  every photo solved alone with the same control (``rectify.solution.solve``)
 
 and both give the check RMSE against the surveyed positions. Writes a Markdown table to stdout.
 
-    .venv/bin/python bench/bench_block.py [--photos 12] [--size 3000x2000] [--cache /tmp/rectify_bench_block]
+    .venv/bin/python bench/bench_block.py [--photos 12] [--size 3000x2000] [--cache DIR] [--profile]
+    .venv/bin/python bench/bench_block.py --photos 50 --size 5472x3648      # the issue's 50 x 20 MP
 """
 
 from __future__ import annotations
@@ -111,8 +115,6 @@ def make_inputs(cache: Path, n: int, w: int, h: int) -> None:
 
 
 def _load(cache: Path):
-    import cv2
-
     from rectify.block.photos import BlockPhoto
     from rectify.camera import BrownCamera
     from rectify.points import ControlPoint, PointSet
@@ -128,38 +130,49 @@ def _load(cache: Path):
         )
         for j, p in enumerate(spec["photos"])
     ]
-    return photos, [p["image"] for p in spec["photos"]], cv2
+    return photos, [p["image"] for p in spec["photos"]]
 
 
-def child(case: str, cache: Path, n: int, w: int, h: int) -> dict:
+def child(case: str, cache: Path, n: int, w: int, h: int, profile: bool = False) -> dict:
     if case == "make":  # in a process of its own: a child's peak RSS starts at its parent's
         make_inputs(cache, n, w, h)
         return {}
     import numpy as np
 
-    photos, paths, cv2 = _load(cache)
+    photos, paths = _load(cache)
     t0 = time.perf_counter()
     if case == "block":
         from rectify.block.adjust import adjust_block
+        from rectify.block.report import tie_points_section
         from rectify.block.solve import solve_block
+        from rectify.block.sources import PhotoSource
 
-        images = [cv2.imread(p) for p in paths]
-        t1 = time.perf_counter()
-        sol = solve_block(photos, images)
-        total = time.perf_counter() - t1
+        # the photos as files: each decoded when a step needs it (reduced for SIFT, in full for
+        # the refinement), one at a time
+        sources = [PhotoSource(p.size, path) for p, path in zip(photos, paths)]
+        if profile:
+            import cProfile
+            import pstats
+
+            prof = cProfile.Profile()
+            sol = prof.runcall(solve_block, photos, sources)
+            pstats.Stats(prof, stream=sys.stderr).sort_stats("cumulative").print_stats(25)
+        else:
+            sol = solve_block(photos, sources)
+        total = time.perf_counter() - t0
         t2 = time.perf_counter()
         adjust_block(photos, sol.fit.obs, sol.fit.transforms)
         adjust = time.perf_counter() - t2
         v = np.array([c["XY"] - np.array(c["surveyed"]) for c in sol.checks.values()])
         return {
-            "wall": time.perf_counter() - t0,
-            "decode": t1 - t0,
+            "wall": total,
             "ties": total - adjust,
             "adjust": adjust,
             "ties_n": sol.fit.obs.point_ids.__len__() - int(sol.fit.obs.is_control.sum()),
             "unknowns": sol.fit.n_unknowns,
             "rmse_check_m": float(np.sqrt(np.mean(np.sum(v**2, axis=1)))),
             "sigma0": sol.fit.sigma0,
+            "tie_rms_px": tie_points_section(sol)["rms_px"],
         }
     from rectify.solution import solve
 
@@ -188,24 +201,34 @@ def main() -> None:
     ap.add_argument("--size", default="3000x2000")
     ap.add_argument("--cache", default=None)
     ap.add_argument("--child", default=None)
+    ap.add_argument("--profile", action="store_true", help="the block case under cProfile (top 25 on stderr)")
     a = ap.parse_args()
     w, h = (int(x) for x in a.size.split("x"))
     cache = Path(a.cache or f"/tmp/rectify_bench_block_{a.photos}_{w}x{h}")
     if a.child:
-        print(json.dumps(child(a.child, cache, a.photos, w, h)))
+        print(json.dumps(child(a.child, cache, a.photos, w, h, a.profile)))
         return
-    argv = ["--photos", str(a.photos), "--size", a.size]
+    argv = ["--photos", str(a.photos), "--size", a.size] + (["--profile"] if a.profile else [])
     run("make", cache, argv)
     b, p = run("block", cache, argv), run("per-photo", cache, argv)
     mp = w * h / 1e6
-    print(f"{a.photos} photos of {mp:.0f} MP ({w}x{h}), {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}\n")
-    print("| case | wall (s) | ties (s) | adjustment (s) | tie points | unknowns | peak RSS (MB) | check RMSE (mm) |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    rgb_mb = a.photos * w * h * 3 / 2**20
     print(
-        f"| block | {b['wall']:.1f} | {b['ties']:.1f} | {b['adjust']:.1f} | {b['ties_n']} | {b['unknowns']} | "
-        f"{b['rss_mb']:.0f} | {b['rmse_check_m'] * 1e3:.2f} |"
+        f"{a.photos} photos of {mp:.0f} MP ({w}x{h}; {rgb_mb:.0f} MB as RGB), {os.cpu_count()} cores, "
+        f"load {os.getloadavg()[0]:.1f}; sigma0 {b['sigma0']:.2f}\n"
     )
-    print(f"| photo by photo | {p['wall']:.1f} | - | - | - | - | {p['rss_mb']:.0f} | {p['rmse_check_m'] * 1e3:.2f} |")
+    print(
+        "| case | wall (s) | ties (s) | adjustment (s) | tie points | tie RMS (px) | unknowns | peak RSS (MB) "
+        "| check RMSE (mm) |"
+    )
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print(
+        f"| block | {b['wall']:.1f} | {b['ties']:.1f} | {b['adjust']:.1f} | {b['ties_n']} | {b['tie_rms_px']:.3f} | "
+        f"{b['unknowns']} | {b['rss_mb']:.0f} | {b['rmse_check_m'] * 1e3:.2f} |"
+    )
+    print(
+        f"| photo by photo | {p['wall']:.1f} | - | - | - | - | - | {p['rss_mb']:.0f} | {p['rmse_check_m'] * 1e3:.2f} |"
+    )
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ from rectify.block.photos import BlockPhoto
 from rectify.block.picture import block_png, block_section_html
 from rectify.block.report import block_section, check_results, control_results, tie_points_section
 from rectify.block.solve import BlockSolution, solve_block
+from rectify.block.sources import PhotoSource
 from rectify.camera import BrownCamera
 from rectify.errors import PointsError, SettingsError
 from rectify.formats import read_points
@@ -77,7 +78,8 @@ def points_by_photo(path, photos) -> list[PointSet]:
 
 
 def load_block_inputs(photos, points_paths, camera_spec=None, *, points_frame: str = "display") -> list[PhotoInputs]:
-    """The decoded photos and their points (any number of control points each), raw frame.
+    """The photos' headers and their points (any number of control points each), raw frame; the
+    photos are decoded when the block needs them (:func:`rectify_block`), one at a time.
 
     photos : paths, in order; points_paths : one points file per photo, paired in order, or
     one points file with a ``photo`` column (:func:`points_by_photo`).
@@ -110,20 +112,30 @@ def _check_distinct(photos) -> None:
 def load_block_photo(
     points_path, camera_spec, image_path, *, points_frame: str = "display", plane_ids=None
 ) -> PhotoInputs:
-    """One decoded photo of a block with its points, which may hold any number of control
-    points (:func:`rectify.actions.inputs.load_inputs` asks for 4), in the raw frame."""
+    """One photo of a block (its header: the block decodes it when a step needs it) with its
+    points, which may hold any number of control points (:func:`rectify.actions.inputs.load_inputs`
+    asks for 4), in the raw frame."""
     points = read_points(points_path, min_control=0, plane_ids=plane_ids)
     return photo_inputs(image_path, camera_spec, points, points_frame)
 
 
 def photo_inputs(image_path, camera_spec, points: PointSet, points_frame: str = "display") -> PhotoInputs:
-    """The decoded photo with ``points`` (in ``points_frame``) turned into the raw frame."""
-    inputs = load_inputs(None, camera_spec, image_path=image_path, points_frame=points_frame)
+    """The photo's header with ``points`` (in ``points_frame``) turned into the raw frame."""
+    inputs = load_inputs(None, camera_spec, image_path=image_path, points_frame=points_frame, decode_image=False)
     w, h = inputs.image_size
     orientation = inputs.image_info.get("exif_orientation", 1)
     if inputs.image_info.get("points_frame") == "display" and orientation != 1:
         points = points_to_raw(points, orientation, w, h)
     return dataclasses.replace(inputs, points=points)
+
+
+def photo_source(inputs: PhotoInputs, mask, label: str) -> PhotoSource:
+    """The :class:`PhotoSource` of one photo: its decoded image, or its file; ``mask`` the path of
+    its tie mask (nonzero where tie points may be) or None, read when its features are."""
+    if inputs.photo is not None:
+        image = inputs.photo.image
+        return PhotoSource.of(image, None if mask is None else read_mask(mask, inputs.image_size, label), label)
+    return PhotoSource(inputs.image_size, path=inputs.image_info["path"], mask=mask, label=label)
 
 
 def block_photo(inputs: PhotoInputs, name: str) -> BlockPhoto:
@@ -325,24 +337,25 @@ def rectify_block(
     masks: list[str | None] | None = None,
 ) -> dict:
     """Adjust the photos as one block, compose one mosaic of them and write its products;
-    return the report (module docstring). photos : decoded :class:`PhotoInputs` with their points;
-    masks : per photo, a mask image of its size (nonzero where tie points may be) or None."""
+    return the report (module docstring). photos : :class:`PhotoInputs` with their points, each
+    holding its decoded photo or only its header and path (then decoded when a step needs it and
+    dropped after: the features, the refinement of the ties, the exposure and the resampling
+    each hold one photo at a time); masks : per photo, a mask image of its size (nonzero where
+    tie points may be) or None."""
     if len(photos) < 2:
         raise SettingsError("a block needs at least two photos")
     names = photo_names(photos)
     for name, p in zip(names, photos):
-        if p.photo is None:
-            raise SettingsError(f"block photo {name}: needs the decoded photo (load_inputs(..., decode_image=True))")
+        if p.photo is None and not p.image_info.get("path"):
+            raise SettingsError(f"block photo {name}: needs the photo (load_inputs(..., image_path=...))")
     common_format(photos, names)
     settings, gsd = raster_solve_settings(raster, solve_settings)
     tol = settings.tolerance_m()
     bphotos = [block_photo(p, n) for p, n in zip(photos, names)]
-    tie_masks = [
-        None if m is None else read_mask(m, p.image_size, f"photo {n}")
-        for m, p, n in zip(masks or [None] * len(photos), photos, names)
+    sources = [
+        photo_source(p, m, f"photo {n}") for p, m, n in zip(photos, masks or [None] * len(photos), names)
     ]
-    images = [p.photo.image for p in photos if p.photo is not None]
-    sol = solve_block(bphotos, images, masks=tie_masks, alpha=settings.alpha)
+    sol = solve_block(bphotos, sources, alpha=settings.alpha)
     solutions = [photo_solution(sol, j, p, settings, tol) for j, p in enumerate(photos)]
     parts = [
         MosaicPart(p, s, n, PALETTE[k % len(PALETTE)]) for k, (p, s, n) in enumerate(zip(photos, solutions, names))

@@ -32,7 +32,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from rectify.actions.image import resample_photo
+from rectify.actions.image import decode_for_output, resample_photo
 from rectify.mosaic.scoring import border_ramp
 from rectify.settings import Blend
 
@@ -135,8 +135,12 @@ def blend_parts(parts, grid, raster, label, channels, blend, progress):
     sigma = SEAM_PX / 4.0
     for i, part in enumerate(parts):
         prog = None if progress is None else (lambda done, _t, k=i: progress(k * H + done, total))
-        data, valid, resampler = resample_photo(part.inputs, part.solution, grid, raster, prog)
+        inputs = part.inputs
+        if inputs.photo is None:  # decoded now, at the level the output needs, and dropped below
+            inputs = decode_for_output(inputs, part.solution, grid, raster)
+        data, valid, resampler = resample_photo(inputs, part.solution, grid, raster, prog)
         part.data_info = {"reduced_by": float(resampler.level_factor), "camera": resampler.camera}
+        del inputs, resampler
         union |= valid
         mine = label == i
         gain = np.ones(channels, np.float32) if part.gain is None else part.gain.astype(np.float32)

@@ -28,7 +28,9 @@ it gave (median and largest) and its gains.
 The seams are feathered (default) or blended by bands: :mod:`rectify.mosaic.blending`, which
 also compares the two on the scene of tests/test_mosaic.py.
 
-Memory, whatever the number of photos (besides the decoded photos the caller holds): the
+Memory, whatever the number of photos (besides the decoded photos the caller holds; a part
+whose inputs hold only the photo's header, a block's, is decoded when the exposure and the
+resampling need it and dropped after, :meth:`rectify.mosaic.parts.MosaicPart.decoded`): the
 label (int16) and photo count (uint8) of the grid; pass 1 adds the best score and one
 photo's mask, distance and score (~17 bytes per output pixel); pass 2 the float32 sums
 sum w_i data_i and sum w_i (4 C + 4 bytes) and one resampled photo with its weights
@@ -190,7 +192,7 @@ def compose_parts(
     n_seen = max(int(np.count_nonzero(label >= 0)), 1)
     shares = [float(np.count_nonzero(label == i)) / n_seen for i in range(len(parts))]
     gains, overlaps = exposure_gains(
-        [p.image for p in parts], [p.solution for p in parts], grid, reference=int(np.argmax(shares))
+        (p.decoded().image for p in parts), [p.solution for p in parts], grid, reference=int(np.argmax(shares))
     )
     for part, g in zip(parts, gains):
         part.gain = g
@@ -216,7 +218,7 @@ def compose_parts(
         report,
         raster,
         elements=elements,
-        photo=lead.image,
+        photo=lead.preview(),
         camera=lead.data_info["camera"],
         gsd=gmap,
         extra_sections=sections,

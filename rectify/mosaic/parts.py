@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import cast
-
 import numpy as np
 
 from rectify.actions.inputs import PhotoInputs
 from rectify.errors import ImageError, RectifyError, SettingsError
+from rectify.formats import photo as photo_io
 from rectify.formats.photo import Photo
+from rectify.formats.photo_format import pixel_format
 from rectify.solution import solve
+from rectify.writers.raster_view import MAX_SIDE
 
 
 @dataclasses.dataclass
@@ -33,11 +34,19 @@ class MosaicPart:
     gain: np.ndarray | None = None  # exposure gain per channel (the photo's order)
     data_info: dict = dataclasses.field(default_factory=dict)
 
-    @property
-    def image(self) -> np.ndarray:
-        """The decoded photo (H, W) or (H, W, 3); :func:`~rectify.mosaic.compose.rectify_mosaic` refuses a
-        photo without one (load_inputs reads a Photo)."""
-        return cast(Photo, self.inputs.photo).image
+    def decoded(self, scale: int = 1) -> Photo:
+        """The photo: the one its inputs hold, or decoded from its file now (at 1/``scale``
+        for a colour JPEG, see :func:`rectify.formats.photo.read_photo`) and not kept, so that
+        a block's photos are never all held at once."""
+        if self.inputs.photo is not None:
+            return self.inputs.photo
+        return photo_io.read_photo(self.inputs.image_info["path"], scale=scale)
+
+    def preview(self) -> np.ndarray:
+        """The photo for the HTML report's picture (which reduces it to MAX_SIDE pixels): a photo
+        not held decoded at the coarsest JPEG scale that still gives twice that."""
+        scale = max(s for s in (1, 2, 4, 8) if s == 1 or max(self.inputs.image_size) / s >= 2 * MAX_SIDE)
+        return self.decoded(scale).image
 
 
 def photo_names(photos) -> list[str]:
@@ -67,14 +76,24 @@ def solve_photo(inputs: PhotoInputs, settings, name: str):
         raise type(exc)(f"mosaic photo {name}: {exc}") from exc
 
 
+def _pixel_format(inputs: PhotoInputs) -> tuple[np.dtype, int]:
+    """(dtype, channels) of one photo: of its decoded image, or read from its file."""
+    if inputs.photo is None:
+        return pixel_format(inputs.image_info["path"])
+    image = inputs.photo.image
+    return np.dtype(image.dtype), 1 if image.ndim == 2 else 3
+
+
 def common_format(photos, names) -> tuple[np.dtype, int]:
-    """(dtype, channels) of the mosaic: the photos' one bit depth, 3 channels if any photo is in colour."""
-    dtypes = {np.dtype(p.photo.image.dtype) for p in photos}
+    """(dtype, channels) of the mosaic: the photos' one bit depth, 3 channels if any photo is in
+    colour; a photo not decoded (its inputs hold only its header) is read for its format alone."""
+    formats = [_pixel_format(p) for p in photos]
+    dtypes = {d for d, _ in formats}
     if len(dtypes) > 1:
         raise ImageError(
             "the photos of a mosaic must have the same bit depth: "
-            + ", ".join(f"{n} is {p.photo.image.dtype}" for n, p in zip(names, photos))
+            + ", ".join(f"{n} is {d}" for n, (d, _) in zip(names, formats))
             + "; convert them to one depth first"
         )
-    channels = 3 if any(p.photo.image.ndim == 3 for p in photos) else 1
+    channels = 3 if any(c == 3 for _, c in formats) else 1
     return dtypes.pop(), channels

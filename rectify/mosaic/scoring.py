@@ -57,7 +57,9 @@ def _valid_mask(part, grid) -> np.ndarray:
     (no interpolation of pixels: the mask does not depend on the source level)."""
     sol = part.solution
     camera = sol.camera if sol.camera.calibrated else None
-    rs = Resampler(part.image, camera, sol.surface, grid, "nearest", antialias="off")
+    w, h = part.inputs.image_size
+    probe = np.zeros((h, w), np.uint8)  # geometry only: never read (and never touched in memory)
+    rs = Resampler(probe, camera, sol.surface, grid, "nearest", antialias="off")
     out = np.empty(grid.shape, np.uint8)
     for r0 in range(0, grid.height, TILE):
         for c0 in range(0, grid.width, TILE):
