@@ -352,9 +352,7 @@ def rectify_block(
     settings, gsd = raster_solve_settings(raster, solve_settings)
     tol = settings.tolerance_m()
     bphotos = [block_photo(p, n) for p, n in zip(photos, names)]
-    sources = [
-        photo_source(p, m, f"photo {n}") for p, m, n in zip(photos, masks or [None] * len(photos), names)
-    ]
+    sources = [photo_source(p, m, f"photo {n}") for p, m, n in zip(photos, masks or [None] * len(photos), names)]
     sol = solve_block(bphotos, sources, alpha=settings.alpha)
     solutions = [photo_solution(sol, j, p, settings, tol) for j, p in enumerate(photos)]
     parts = [

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+
 import numpy as np
 
 from rectify.actions.inputs import PhotoInputs
