@@ -392,7 +392,7 @@ def refine_plan(camera_a, camera_b, H: np.ndarray, xa: np.ndarray, search: float
     n = len(xa)
     A = _local_affine(camera_a, camera_b, H, xa, float(h)) if n else np.zeros((0, 2, 3))
     pred = np.einsum("nij,nj->ni", A[:, :, :2], xa) + A[:, :, 2] if n else np.zeros((0, 2))
-    usable = np.isfinite(pred).all(axis=1) & np.isfinite(A).all(axis=(1, 2))
+    usable: np.ndarray = np.asarray(np.isfinite(pred).all(axis=1) & np.isfinite(A).all(axis=(1, 2)), bool)
     s = int(np.ceil(search))
     corner = np.floor(np.where(usable[:, None], pred, 0.0)).astype(int).reshape(-1, 2) - h - s
     box = np.hstack([corner, corner + 2 * (h + s) + 2])
