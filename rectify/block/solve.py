@@ -4,7 +4,9 @@ tracks refined at full resolution, and the one least-squares adjustment.
 :func:`solve_block` runs the steps of :mod:`rectify.block.ties`, :mod:`rectify.block.overlap`
 and :mod:`rectify.block.adjust` in order and returns a :class:`BlockSolution`; its refusals
 (the datum, a photo without a path of ties to the control, duplicate photos) are
-:class:`rectify.errors.PointsError` naming the photos and what to do.
+:class:`rectify.errors.PointsError` naming the photos and what to do. The photos' pixels come
+from :class:`rectify.block.sources.PhotoSource`, one photo at a time: a reduced decode for the
+features, then one full-resolution decode per photo for the refinement of the ties.
 """
 
 from __future__ import annotations
