@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 from block_scene import block_photos, rendered, write_block
-from refusal import run_cli
+from refusal import assert_refused, run_cli
 
 from rectify.block import ties as tp
 from rectify.block.solve import solve_block
@@ -109,3 +109,16 @@ def test_sift_on_a_colour_jpeg_never_decodes_it_in_full(tmp_path, monkeypatch):
     assert small.shape == expected.shape == (round(h / 2.3), 2000)
     # the DCT-scaled decode and the box average of the full decode agree to a few grey levels
     assert np.abs(small.astype(int) - expected.astype(int)).mean() < 2.0
+
+
+def test_a_photo_cut_short_is_refused_when_it_is_first_decoded(scene_files, tmp_path):
+    folder, shots, imgs, photos, paths, csvs, cam = scene_files
+    cut = tmp_path / "p2.png"
+    data = open(paths[1], "rb").read()
+    cut.write_bytes(data[: len(data) // 2])
+    args = ["image", paths[0], str(cut), *paths[2:]]
+    for c in csvs:
+        args += ["--points", c]
+    out = tmp_path / "out"
+    assert_refused([*args, "--camera", cam, "--gsd", "0.02", "-o", out], cut, "incomplete")
+    assert not out.exists()
