@@ -46,7 +46,8 @@ def _confirmed(model, fn, fp, grays, camera: BrownCamera, plan_camera: BrownCame
     guided = pair_model(0, 1, fn, fp, predicted=model.H, radius_px=GUIDED_RADIUS_PX) or model
     kept = bucket(guided, fn, size, per_cell=PER_CELL)
     xa = fn.xy[kept.ia]
-    xb, ok, _ = refine(*grays, camera, plan_camera, guided.H, xa, search=2.0 + 2.0 * fn.reduced_by)
+    gray_new, gray_plan = grays
+    xb, ok, _ = refine(gray_new, gray_plan, camera, plan_camera, guided.H, xa, search=2.0 + 2.0 * fn.reduced_by)
     return xa[ok], xb[ok], guided.n_matches
 
 
