@@ -9,7 +9,8 @@ out the page; its sections are renderers in the rectify package:
 - :mod:`rectify.app.ui.pages` -- 1 photo and camera, 3 points, 4 quality;
 - :mod:`rectify.app.ui.marking` -- 2 overview, loupe, quality strip, next point, point form;
 - :mod:`rectify.app.ui.modes` -- the mode switch: control points, lines + known length, tape distances;
-- :mod:`rectify.app.ui.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
+- :mod:`rectify.app.ui.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model;
+- :mod:`rectify.app.ui.epochs` -- epochs: a later photo on an earlier plan, compared and reviewed.
 
 The mapping of clicks to photo pixels, the loupe and the points table are plain
 functions in :mod:`rectify.app.state`, the project archive is :mod:`rectify.app.project_zip`
@@ -30,6 +31,7 @@ try:  # the optional [app] extra: without it, one line naming it instead of a tr
 except ImportError as err:
     raise SystemExit(f"rectify's app needs {err.name}, which is not installed: pip install 'rectify[app]'") from None
 
+from rectify.app.ui.epochs import section_epochs
 from rectify.app.ui.marking import live_of, section_marking
 from rectify.app.ui.modes import section_geometric, section_geometric_quality, section_mode
 from rectify.app.ui.outputs import section_elements, section_project, section_rectify
@@ -103,6 +105,7 @@ def main() -> None:
     if pdata is not None:
         with rectify_box:
             section_rectify(f, pdata, sol)
+    section_epochs(f)  # Epochs: compare with an earlier plan (rectify.app.ui.epochs)
     section_project(app_dir=Path(__file__).resolve().parent)
     record_edits()  # the undo history and the autosave
     keep_owner_cookie()

@@ -15,7 +15,7 @@ HTML reports. The caller stages the set (:func:`rectify.writers.staging.staged_o
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +41,14 @@ from rectify.writers.products import FloatRaster, write_products
 from rectify.writers.raster_view import write_view
 from rectify.writers.report_register import change_html, registration_html
 
-__all__ = ["RegisterResult", "register_photo", "write_registration", "compare_plans", "write_comparison"]
+__all__ = [
+    "RegisterResult",
+    "register_photo",
+    "write_registration",
+    "compare_plans",
+    "write_comparison",
+    "change_elements",
+]
 
 TILE = 1024
 #: The layer of the plan's underlay in the DXF (the new raster's is the photo-plane's own).
@@ -182,24 +189,30 @@ def register_photo(
     return RegisterResult(plan, reg, change, data, valid, report, stem, inputs.photo.image, cam)
 
 
-def _elements(change: ChangeResult, source: str) -> Elements:
-    return Elements(
-        tuple(
-            Element(
-                p["id"],
-                CHANGE_LAYER,
-                "polygon",
-                p["coords"],
-                {
-                    "area_m2": round(p["area_m2"], 6),
-                    "mean_difference": round(p["mean_difference"], 2),
-                    "mean_luminance_change": round(p["mean_luminance_change"], 2),
-                },
-            )
-            for p in change.polygons
-        ),
-        source=source,
-    )
+def change_elements(change: ChangeResult, source: str, review: Mapping[str, Mapping] | None = None) -> Elements:
+    """The change polygons as :class:`Elements` on the ``CHANGE`` layer, with their area,
+    mean difference and mean luminance change; what the DXF, GeoJSON and Shapefile of a
+    registration hold.
+
+    review : polygon id -> {"keep": bool, "note": str} (a person's review of the changes):
+    polygons with keep False are left out, a non-empty note becomes the ``note`` property;
+    None keeps every polygon.
+    """
+    out = []
+    for p in change.polygons:
+        seen = (review or {}).get(p["id"]) or {}
+        if not seen.get("keep", True):
+            continue
+        props = {
+            "area_m2": round(p["area_m2"], 6),
+            "mean_difference": round(p["mean_difference"], 2),
+            "mean_luminance_change": round(p["mean_luminance_change"], 2),
+        }
+        note = str(seen.get("note") or "").strip()
+        if note:
+            props["note"] = note
+        out.append(Element(p["id"], CHANGE_LAYER, "polygon", p["coords"], props))
+    return Elements(tuple(out), source=source)
 
 
 def _floats(result: RegisterResult) -> list[FloatRaster]:
@@ -241,7 +254,7 @@ def _write_set(result: RegisterResult, out_dir, raster: RasterSettings, extra_se
         plan.grid,
         report,
         raster,
-        elements=_elements(result.change, stem),
+        elements=change_elements(result.change, stem),
         photo=result.photo,
         camera=result.camera if result.camera is not None and result.camera.calibrated else None,
         extra_sections=extra_sections,

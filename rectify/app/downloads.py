@@ -46,6 +46,8 @@ SUFFIX_LABELS = (
     (".difference.tif", "difference GeoTIFF"),
     (".gsd.tif", "GSD map GeoTIFF"),
     (".elements.geojson", "elements GeoJSON"),
+    (".reviewed.geojson", "reviewed changes GeoJSON"),
+    (".reviewed.dxf", "reviewed changes DXF"),
 )
 
 

@@ -21,6 +21,7 @@ import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
 
+from rectify.app.epoch_state import epoch_entry, epoch_from_entry
 from rectify.app.state import (
     check_id,
     clean_rows,
@@ -158,6 +159,7 @@ def project_zip_bytes(project: dict) -> bytes:
                 cam["path"] = f"cameras/{fid}/{safe_file_name(cam.get('file_name') or 'camera.json')}"
                 z.writestr(cam["path"], data or b"")
             entry["camera"] = cam
+            entry["epoch"] = epoch_entry(f.get("epoch"), fid, z.writestr)  # a later photo on a plan
             if f.get("photo_bytes"):
                 image = f"photos/{fid}/{safe_file_name(f['photo_name'] or 'photo.jpg')}"
                 z.writestr(image, f["photo_bytes"], compress_type=zipfile.ZIP_STORED)  # already compressed
@@ -327,6 +329,7 @@ def _from_state(dest: Path) -> dict:
         else:
             cam = {"kind": "none"}
         f["camera"] = cam
+        f["epoch"] = epoch_from_entry(entry.get("epoch"), lambda rel, what: _read_member(dest, rel, what), fid)
         if fid in project["facades"]:
             raise SettingsError(f"project archive: facade {fid!r} appears twice")
         project["facades"][fid] = f

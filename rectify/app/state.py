@@ -484,6 +484,7 @@ def new_facade(fid: str) -> dict:
         "line_start": None,
         "geo_scale": {"kind": "distance", "a": "", "b": "", "metres": None, "ids": "", "width": None, "height": None},
         "distances": [],
+        "epoch": None,  # a later photo registered to an earlier plan (rectify.app.epoch_state)
     }
 
 
