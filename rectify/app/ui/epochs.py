@@ -100,7 +100,7 @@ def _candidate(f: dict, ep: dict | None) -> tuple[dict | None, str]:
             if k == UPLOAD
             else f"facade {k}, rectified in this session"
         ),
-        key=wkey(f"epoch_plan_{fid}"),
+        key=wkey(f"epoch_plan_{fid}_{'|'.join(plans)}"),  # a new facade rectified: the select starts again
     )
     plan_upload = None
     if choice == UPLOAD:
@@ -159,6 +159,7 @@ def _run(f: dict, cand: dict) -> None:
     same inputs), on a refusal the page says why in one line and the project is unchanged."""
     fid = f["id"]
     work = folder(fid, "epoch")
+    refused = None
     with st.status("Registering the later photo to the plan …", expanded=True) as status:
         try:
             if cand.get("plan_upload"):
@@ -174,9 +175,12 @@ def _run(f: dict, cand: dict) -> None:
         except Exception as e:  # a RectifyError is the library's one line; anything else is a bug, said so
             text = clean_text(e) if isinstance(e, RectifyError) else f"unexpected {type(e).__name__}: {clean_text(e)}"
             status.update(label="Registration refused", state="error", expanded=False)
-            st.error(f"Register: {text}")
-            return
-        status.update(label="Registered", state="complete", expanded=False)
+            refused = f"Register: {text}"
+        else:
+            status.update(label="Registered", state="complete", expanded=False)
+    if refused:  # beside the collapsed status, where it is seen
+        st.error(refused)
+        return
     old = f.get("epoch")
     same = old is not None and inputs_signature(old) == inputs_signature(cand)
     cand["review"] = fresh_review(done["result"].change.polygons, old["review"] if same else None)
@@ -188,6 +192,7 @@ def _run(f: dict, cand: dict) -> None:
     ed = ss["rectify_editor"].setdefault(("epoch", fid), {"ver": 0})
     ed["ver"] += 1
     ed.pop("base", None)
+    st.rerun()  # the whole page from the new project (the sidebar's Save, drawn first, too)
 
 
 def section_epochs(f: dict) -> None:
@@ -201,8 +206,7 @@ def section_epochs(f: dict) -> None:
     ep = f.get("epoch")
     cand, missing = _candidate(f, ep)
     if st.button("Register", type="primary", disabled=cand is None, key=f"epoch_register_{f['id']}"):
-        _run(f, cand)
-        ep = f.get("epoch")
+        _run(f, cand)  # a success starts the page again
     elif missing:
         st.caption(missing)
     if ep:
@@ -267,9 +271,12 @@ def _review(f: dict, ep: dict, res) -> dict:
         return ep["review"]
     ed = ss["rectify_editor"].setdefault(("epoch", fid), {"ver": 0})
     ed.setdefault("base", review_rows(polys, ep["review"]))
+    key = wkey(f"epoch_review_{fid}_{ed['ver']}")
     edited = st.data_editor(
         pd.DataFrame(ed["base"]).astype({"note": "string"}),
-        key=wkey(f"epoch_review_{fid}_{ed['ver']}"),
+        key=key,
+        on_change=_review_edited,
+        args=(fid, key),
         hide_index=True,
         width="stretch",
         disabled=["id", "area_m2", "mean_difference", "mean_luminance_change", "X", "Y"],
@@ -285,6 +292,20 @@ def _review(f: dict, ep: dict, res) -> dict:
     )
     ep["review"] = review_from_rows(edited.to_dict("records"), polys)
     return ep["review"]
+
+
+def _review_edited(fid: str, key: str) -> None:
+    """Callback of the review table: its edit goes into the project before the page is drawn
+    again (the sidebar's Save, drawn first, holds it too)."""
+    ep = project()["facades"][fid].get("epoch")
+    ed = ss["rectify_editor"].get(("epoch", fid))
+    if not ep or not ed or "base" not in ed:
+        return
+    rows = [dict(r) for r in ed["base"]]
+    for i, change in (ss.get(key) or {}).get("edited_rows", {}).items():
+        if 0 <= int(i) < len(rows):
+            rows[int(i)].update(change)
+    ep["review"] = review_from_rows(rows, ed["base"])
 
 
 def _downloads(fid: str, done: dict, res, review: dict) -> None:
