@@ -112,7 +112,7 @@ def epoch_from_entry(entry, read: Callable[[str, str], bytes], fid: str) -> dict
     (InputFileError when it is missing). None when the entry holds no epoch (no later photo)."""
     if not isinstance(entry, dict) or not isinstance(entry.get("photo"), dict):
         return None
-    files = {}
+    files: dict[str, dict | None] = {}
     for key in FILES:
         item = entry.get(key)
         if isinstance(item, dict) and item.get("path") is not None:
@@ -120,12 +120,14 @@ def epoch_from_entry(entry, read: Callable[[str, str], bytes], fid: str) -> dict
             files[key] = {"name": str(item.get("name") or key), "bytes": read(item["path"], what)}
         else:
             files[key] = None
-    cam = entry.get("camera") if isinstance(entry.get("camera"), dict) else {"kind": "none"}
+    if files["photo"] is None:  # an entry without its photo's path: no epoch to restore
+        return None
+    cam: dict = entry["camera"] if isinstance(entry.get("camera"), dict) else {"kind": "none"}
     if cam.get("kind") == "file":
         cam = {
             "kind": "file",
             "file_name": str(cam.get("file_name") or "camera.json"),
-            "file_bytes": read(cam.get("path"), f"calibration of the epoch of facade {fid}"),
+            "file_bytes": read(str(cam.get("path")), f"calibration of the epoch of facade {fid}"),
         }
     elif cam.get("kind") == "preset":
         cam = {"kind": "preset", "preset": str(cam.get("preset"))}

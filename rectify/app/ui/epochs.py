@@ -165,8 +165,8 @@ def _run(f: dict, cand: dict) -> None:
             if cand.get("plan_upload"):
                 status.write("Unpacking the plan archive …")
                 up = cand["plan_upload"]
-                with unpacked_plan(up["bytes"], up["name"], work, ss["rectify_workspace"].budget_left()) as report:
-                    done = register_epoch(cand, report, work, step=status.write)
+                with unpacked_plan(up["bytes"], up["name"], work, ss["rectify_workspace"].budget_left()) as unpacked:
+                    done = register_epoch(cand, unpacked, work, step=status.write)
             else:
                 report = _plan_report(cand["plan"])
                 if report is None:
@@ -183,7 +183,7 @@ def _run(f: dict, cand: dict) -> None:
         return
     old = f.get("epoch")
     same = old is not None and inputs_signature(old) == inputs_signature(cand)
-    cand["review"] = fresh_review(done["result"].change.polygons, old["review"] if same else None)
+    cand["review"] = fresh_review(done["result"].change.polygons, (old or {}).get("review") if same else None)
     f["epoch"] = cand
     prev = ss["rectify_epochs"].get(fid)
     if prev:
@@ -205,7 +205,8 @@ def section_epochs(f: dict) -> None:
     )
     ep = f.get("epoch")
     cand, missing = _candidate(f, ep)
-    if st.button("Register", type="primary", disabled=cand is None, key=f"epoch_register_{f['id']}"):
+    clicked = st.button("Register", type="primary", disabled=cand is None, key=f"epoch_register_{f['id']}")
+    if clicked and cand is not None:
         _run(f, cand)  # a success starts the page again
     elif missing:
         st.caption(missing)
