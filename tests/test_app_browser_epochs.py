@@ -105,7 +105,7 @@ def _register(page, photo):
         "() => [...document.querySelectorAll('button')].some(b => b.innerText.trim() === 'Register' && !b.disabled)"
     )
     for _ in range(3):
-        _uploader(page, "Later photo of the facade").set_input_files(photo)
+        _uploader(page, "Later photo (same facade, another day)").set_input_files(photo)
         _idle(page)
         try:
             page.wait_for_function(enabled, timeout=15000)
@@ -202,7 +202,7 @@ def test_register_a_later_photo_compare_review_and_download(server, artifacts, p
         editor.fill("render lost")
         editor.press("Enter")
         _idle(page)
-        _wait_text(page, rf"Downloads \({len(polys) - 1} of {len(polys)} change polygons kept\)")
+        _wait_text(page, rf"Epoch downloads \({len(polys) - 1} of {len(polys)} change polygons kept\)")
         page.screenshot(path=artifacts / "44_epoch_review.png", full_page=True)
         gj = json.loads(
             _download(
@@ -224,7 +224,7 @@ def test_register_a_later_photo_compare_review_and_download(server, artifacts, p
         assert any(n.startswith("epochs/sample/photo/") for n in names)
         page.get_by_role("button", name="↶ Undo").click()
         _wait_text(page, r"Undone")
-        _wait_text(page, rf"Downloads \({len(polys) - 1} of {len(polys)} change polygons kept\)")
+        _wait_text(page, rf"Epoch downloads \({len(polys) - 1} of {len(polys)} change polygons kept\)")
         state, _ = _state(page, tmp_path / "p2.zip")
         ep = next(f for f in state["facades"] if f["id"] == "sample")["epoch"]
         assert ep["review"][found]["note"] == "" and ep["review"][gone]["keep"] is False

@@ -67,7 +67,7 @@ def _upload(label: str, key: str, types=None, help=None) -> dict | None:
 def _camera_choice(f: dict, ep: dict | None) -> dict | None:
     """The later photo's camera: the facade's, none, or a calibration file (uploaded, or the
     epoch's); None while a file is chosen but not uploaded."""
-    kinds = {"facade": f"The camera of facade {f['id']}", "none": "No calibration", "file": "Calibration file"}
+    kinds = {"facade": f"The camera of facade {f['id']}", "none": "No calibration", "file": "Its own calibration file"}
     old = (ep or {}).get("camera") or f["camera"]
     index = 0 if old == f["camera"] else (1 if old.get("kind") == "none" else 2)
     kind = st.radio(
@@ -109,7 +109,9 @@ def _candidate(f: dict, ep: dict | None) -> tuple[dict | None, str]:
         ) or (ep or {}).get("plan_upload")
     c1, c2 = st.columns(2)
     with c1:
-        photo = _upload("Later photo of the facade", f"epoch_photo_{fid}", PHOTO_TYPES) or (ep or {}).get("photo")
+        photo = _upload("Later photo (same facade, another day)", f"epoch_photo_{fid}", PHOTO_TYPES) or (ep or {}).get(
+            "photo"
+        )
     with c2:
         camera = _camera_choice(f, ep)
     with st.expander("Mask, check points and change threshold (optional)"):
@@ -330,7 +332,7 @@ def _downloads(fid: str, done: dict, res, review: dict) -> None:
             files[name] = done["files"][name]
     files.update(done["reviewed"])
     kept = sum(1 for r in review.values() if r["keep"])
-    st.markdown(f"**Downloads** ({kept} of {len(res.change.polygons)} change polygons kept)")
+    st.markdown(f"**Epoch downloads** ({kept} of {len(res.change.polygons)} change polygons kept)")
     cols = st.columns(3)
     for i, (name, data) in enumerate(files.items()):
         ext = os.path.splitext(name)[1].lower()
