@@ -67,7 +67,11 @@ def _upload(label: str, key: str, types=None, help=None) -> dict | None:
 def _camera_choice(f: dict, ep: dict | None) -> dict | None:
     """The later photo's camera: the facade's, none, or a calibration file (uploaded, or the
     epoch's); None while a file is chosen but not uploaded."""
-    kinds = {"facade": f"The camera of facade {f['id']}", "none": "No calibration", "file": "Its own calibration file"}
+    kinds = {
+        "facade": f"The camera of facade {f['id']}",
+        "none": "No calibration",
+        "file": "Its own lens model (upload it)",
+    }
     old = (ep or {}).get("camera") or f["camera"]
     index = 0 if old == f["camera"] else (1 if old.get("kind") == "none" else 2)
     kind = st.radio(
@@ -137,9 +141,7 @@ def _candidate(f: dict, ep: dict | None) -> tuple[dict | None, str]:
                 key=wkey(f"epoch_area_{fid}"),
             )
     if choice == UPLOAD and plan_upload is None:
-        return None, "Upload the plan archive."
-    if choice != UPLOAD and not plans:
-        return None, "Rectify a facade first (section 5), or upload a plan archive."
+        return None, ("Upload the plan archive." if plans else "Rectify a facade (section 5) or upload a plan archive.")
     if photo is None:
         return None, "Upload the later photo."
     if camera is None:
