@@ -12,7 +12,8 @@ out the page; its sections are renderers in the rectify package:
 - :mod:`rectify.app.ui.block` -- more photos of the facade, marked and adjusted as one block;
 - :mod:`rectify.app.ui.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model;
   in 5, :mod:`rectify.app.ui.surfaces` (one plane, stepped, cylinder or cone) and
-  :mod:`rectify.app.ui.preview` (elements and stepped parts drawn on the rectified preview).
+  :mod:`rectify.app.ui.preview` (elements and stepped parts drawn on the rectified preview);
+- :mod:`rectify.app.ui.epochs` -- epochs: a later photo on an earlier plan, compared and reviewed.
 
 The mapping of clicks to photo pixels, the loupe and the points table are plain
 functions in :mod:`rectify.app.state`, the project archive is :mod:`rectify.app.project_zip`
@@ -34,6 +35,7 @@ except ImportError as err:
     raise SystemExit(f"rectify's app needs {err.name}, which is not installed: pip install 'rectify[app]'") from None
 
 from rectify.app.ui.block import section_block
+from rectify.app.ui.epochs import section_epochs
 from rectify.app.ui.marking import live_of, section_marking
 from rectify.app.ui.modes import section_geometric, section_geometric_quality, section_mode
 from rectify.app.ui.outputs import section_elements, section_project, section_rectify
@@ -108,6 +110,7 @@ def main() -> None:
     if pdata is not None:
         with rectify_box:
             section_rectify(f, pdata, sol)
+    section_epochs(f)  # Epochs: compare with an earlier plan (rectify.app.ui.epochs)
     section_project(app_dir=Path(__file__).resolve().parent)
     record_edits()  # the undo history and the autosave
     keep_owner_cookie()

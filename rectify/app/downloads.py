@@ -47,6 +47,8 @@ SUFFIX_LABELS = (
     (".gsd.tif", "GSD map GeoTIFF"),
     (".elements.geojson", "elements GeoJSON"),
     (".planes.geojson", "stepped parts GeoJSON"),
+    (".reviewed.geojson", "reviewed changes GeoJSON"),
+    (".reviewed.dxf", "reviewed changes DXF"),
 )
 
 

@@ -487,6 +487,7 @@ def new_facade(fid: str) -> dict:
         "distances": [],
         "surface": new_surface(),
         "block": [],  # the block's other photos (rectify.app.block)
+        "epoch": None,  # a later photo registered to an earlier plan (rectify.app.epoch_state)
     }
 
 
