@@ -56,8 +56,9 @@ class Estimate:
     control_rms_px: float | None = None
 
 
-def _spanning_tree(n: int, models: list[PairModel], banned=frozenset()) -> list[PairModel]:
-    """Kruskal's maximum spanning forest over the pair models, by inlier count."""
+def _spanning_tree(n: int, models: list[PairModel], banned=frozenset(), trusted=frozenset()) -> list[PairModel]:
+    """Kruskal's maximum spanning forest over the pair models: the ``trusted`` pairs ((a, b)
+    keys) first, then by inlier count."""
     parent = list(range(n))
 
     def find(x):
@@ -67,7 +68,7 @@ def _spanning_tree(n: int, models: list[PairModel], banned=frozenset()) -> list[
         return x
 
     tree = []
-    for m in sorted(models, key=lambda m: -m.n):
+    for m in sorted(models, key=lambda m: ((m.a, m.b) not in trusted, -m.n)):
         if (m.a, m.b) in banned:
             continue
         ra, rb = find(m.a), find(m.b)
@@ -175,10 +176,10 @@ def datum_error(photos: list[BlockPhoto], group: list[int], n_control: int) -> P
     )
 
 
-def _configuration(photos, models, banned, swapped):
+def _configuration(photos, models, banned, swapped, trusted=frozenset()):
     """(tree, groups, per-group (root, chains, H, rms, worst)) of one choice of models."""
     use = [m.alternative if (m.a, m.b) in swapped and m.alternative is not None else m for m in models]
-    tree = _spanning_tree(len(photos), use, banned)
+    tree = _spanning_tree(len(photos), use, banned, trusted - swapped)
     groups = _groups(len(photos), tree)
     fits = []
     for g in groups:
@@ -209,12 +210,12 @@ def _key(tree, groups, fits) -> tuple:
     return (not score <= SHIFT_TOL_PX, lost, -sum(m.n for m in tree), score)
 
 
-def _search(photos, models):
+def _search(photos, models, trusted):
     """(score, banned, swapped): the exchange of tree edges (one at a time, repeated while it
     helps) whose control points agree best."""
     banned: frozenset = frozenset()
     swapped: frozenset = frozenset()
-    tree, groups, fits = _configuration(photos, models, banned, swapped)
+    tree, groups, fits = _configuration(photos, models, banned, swapped, trusted)
     best = (_key(tree, groups, fits), banned, swapped, tree)
     for _ in range(len(models)):
         if best[0][0] is False:
@@ -225,7 +226,7 @@ def _search(photos, models):
             for b2, s2 in ((best[1] | {key}, best[2]), (best[1], best[2] | {key})):
                 if key in s2 and m.alternative is None:
                     continue
-                t2, g2, f2 = _configuration(photos, models, b2, s2)
+                t2, g2, f2 = _configuration(photos, models, b2, s2, trusted)
                 if _key(t2, g2, f2) < improved[0]:
                     improved = (_key(t2, g2, f2), b2, s2, t2)
         if improved is best:
@@ -279,16 +280,17 @@ def _solo(photos, models) -> Estimate:
     return Estimate(transforms, [], [[j] for j in range(len(photos))])
 
 
-def first_estimate(photos: list[BlockPhoto], models: list[PairModel]) -> Estimate:
+def first_estimate(photos: list[BlockPhoto], models: list[PairModel], trusted=frozenset()) -> Estimate:
     """The block's first estimate from the pair models (module docstring), with the
     exchange of tree edges that a shifted pair needs; when none puts the control points
-    within :data:`SHIFT_TOL_PX`, each photo from its own control (:func:`_solo`)."""
-    score, banned, swapped = _search(photos, models)
+    within :data:`SHIFT_TOL_PX`, each photo from its own control (:func:`_solo`). trusted :
+    the (a, b) keys of the models the tree takes first (:mod:`rectify.block.support`)."""
+    score, banned, swapped = _search(photos, models, trusted)
     if not score <= SHIFT_TOL_PX and np.isfinite(score):
         est = _solo(photos, models)
         est.rejected = [r for m in models if (r := shift_rejection(photos, m, est.transforms))]
         return est
-    tree, groups, fits = _configuration(photos, models, banned, swapped)
+    tree, groups, fits = _configuration(photos, models, banned, swapped, trusted)
     transforms: list[ProjectiveTransform | None] = [None] * len(photos)
     rms = []
     for g, fit in zip(groups, fits):

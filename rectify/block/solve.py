@@ -3,7 +3,8 @@ tracks refined at full resolution, and the one least-squares adjustment.
 
 :func:`solve_block` runs the steps of :mod:`rectify.block.ties`, :mod:`rectify.block.overlap`
 and :mod:`rectify.block.adjust` in order and returns a :class:`BlockSolution`; its refusals
-(the datum, a photo without a path of ties to the control, duplicate photos) are
+(the datum, a photo without a path of ties to the control, a photo without control placed on
+a weak or ambiguous pair model (:mod:`rectify.block.support`), duplicate photos) are
 :class:`rectify.errors.PointsError` naming the photos and what to do. The photos' pixels come
 from :class:`rectify.block.sources.PhotoSource`, one photo at a time: a reduced decode for the
 features, then one full-resolution decode per photo for the refinement of the ties.
@@ -31,6 +32,7 @@ from rectify.block.overlap import (
 )
 from rectify.block.photos import BlockPhoto
 from rectify.block.sources import PhotoSource
+from rectify.block.support import trusted_pairs, unverified_placement
 from rectify.errors import PointsError
 
 #: Photos at most this many places apart in the given order are matched before the first
@@ -170,10 +172,14 @@ def solve_block(photos: list[BlockPhoto], images: list, masks=None, alpha: float
     sources = [PhotoSource.of(img, m, f"photo {p.name}") for img, p, m in zip(images, photos, masks)]
     feats = [s.features(p.camera) for s, p in zip(sources, photos)]
     models = [m for a, b in _candidate_pairs(len(photos)) if (m := tp.pair_model(a, b, feats[a], feats[b])) is not None]
-    est = first_estimate(photos, models)
+    support = trusted_pairs(photos, feats, models)
+    est = first_estimate(photos, models, frozenset(k for k, s in support.items() if s.trusted))
     for g in est.groups:
         if est.transforms[g[0]] is None:
             raise datum_error(photos, g, len(group_control(photos, g)))
+    refusal = unverified_placement(photos, est.tree, est.groups, models, support)
+    if refusal is not None:
+        raise refusal
     known = {(r["photos"][0], r["photos"][1]) for r in est.rejected}
     rejected = list(est.rejected)
     for m in models:
