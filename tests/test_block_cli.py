@@ -13,6 +13,7 @@ import pytest
 import rasterio
 from block_scene import HEIGHT_M, WIDTH_M, block_photos, rendered, write_block
 from refusal import assert_refused, run_cli, tree_digest
+from test_block_support import APART, three_photos
 
 from rectify.formats.camera_files import write_camera
 
@@ -258,3 +259,14 @@ def test_a_mask_with_one_photo_is_refused(block_dir, tmp_path):
         "",
         "--mask says where the tie points of several photos may be",
     )
+
+
+def test_a_photo_without_control_matched_on_repeated_windows_is_refused(tmp_path):
+    ss, imgs, photos = three_photos(APART)
+    paths, csvs = write_block(tmp_path / "in", imgs, photos)
+    cam = str(tmp_path / "in" / "cam.yml")
+    write_camera(ss[0].camera, cam)
+    args = ["image", *paths, *[a for c in csvs for a in ("--points", c)], "--camera", cam, "--gsd", "0.01"]
+    args += ["-o", tmp_path / "o"]
+    assert_refused(args, "p3", "holds no control", "ties with p1", "mark 1 control point in it")
+    assert not (tmp_path / "o").exists()
