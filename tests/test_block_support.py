@@ -116,7 +116,9 @@ def test_a_chain_of_photos_without_control_is_named_on_its_untrusted_edge():
     # the far edge alone untrusted: only p4 is named; all trusted: no refusal
     r = unverified_placement(photos, tree, [[0, 1, 2, 3]], tree, {(0, 1): good, (1, 2): good, (2, 3): weak})
     assert str(r).startswith("photo p4 holds no control and its place rests on its ties with p3"), r
-    assert unverified_placement(photos, tree, [[0, 1, 2, 3]], tree, dict.fromkeys(((0, 1), (1, 2), (2, 3)), good)) is None
+    assert (
+        unverified_placement(photos, tree, [[0, 1, 2, 3]], tree, dict.fromkeys(((0, 1), (1, 2), (2, 3)), good)) is None
+    )
     # a control point beyond the untrusted edge checks it
     photos[3] = block_photos(shots(), control={"E": (34.0, 4.0)})[3]
     assert unverified_placement(photos, tree, [[0, 1, 2, 3]], tree, {(0, 1): good, (1, 2): weak, (2, 3): good}) is None

@@ -1,7 +1,8 @@
 """Which photos of a block overlap, the block's first estimate, and the repetitive-structure check.
 
 First estimate (:func:`first_estimate`). The pairwise homographies (undistorted a -> b, from
-:func:`rectify.block.ties.pair_model`) of a maximum spanning tree (weighted by inliers) chain
+:func:`rectify.block.ties.pair_model`) of a maximum spanning tree (the pairs
+:mod:`rectify.block.support` trusts first, then by inliers) chain
 every photo of a connected group into the frame of its root, the photo with the most
 control points; one projective transform from that frame to the facade is fitted to all the
 group's control points (a point seen in several photos at the mean of its mapped pixels).

@@ -32,7 +32,7 @@ from rectify.block.overlap import (
 )
 from rectify.block.photos import BlockPhoto
 from rectify.block.sources import PhotoSource
-from rectify.block.support import trusted_pairs, unverified_placement
+from rectify.block.support import pair_supports, unverified_placement
 from rectify.errors import PointsError
 
 #: Photos at most this many places apart in the given order are matched before the first
@@ -172,7 +172,7 @@ def solve_block(photos: list[BlockPhoto], images: list, masks=None, alpha: float
     sources = [PhotoSource.of(img, m, f"photo {p.name}") for img, p, m in zip(images, photos, masks)]
     feats = [s.features(p.camera) for s, p in zip(sources, photos)]
     models = [m for a, b in _candidate_pairs(len(photos)) if (m := tp.pair_model(a, b, feats[a], feats[b])) is not None]
-    support = trusted_pairs(photos, feats, models)
+    support = pair_supports(photos, feats, models)
     est = first_estimate(photos, models, frozenset(k for k, s in support.items() if s.trusted))
     for g in est.groups:
         if est.transforms[g[0]] is None:

@@ -17,8 +17,9 @@ bricks repeat, two kinds of model prove nothing:
 
 :func:`pair_support` measures one model; :func:`unverified_placement` finds, in the first
 estimate's tree, an edge that places control-free photos on such a model and returns the
-refusal naming them. The spanning tree prefers trusted models (:func:`trusted_pairs`), so when
-such an edge is used no trusted model joins those photos to the rest of the block.
+refusal naming them. The spanning tree takes trusted models first (:func:`pair_supports`
+measures them all), so when such an edge is used no trusted model joins those photos to the
+rest of the block.
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def pair_support(photos: list[BlockPhoto], feats: list[Features], m: PairModel) 
     return PairSupport(m.n, min(na, nb), second)
 
 
-def trusted_pairs(photos: list[BlockPhoto], feats: list[Features], models: list[PairModel]) -> dict:
+def pair_supports(photos: list[BlockPhoto], feats: list[Features], models: list[PairModel]) -> dict:
     """(a, b) -> :class:`PairSupport` of each model."""
     return {(m.a, m.b): pair_support(photos, feats, m) for m in models}
 
