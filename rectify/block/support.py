@@ -71,8 +71,11 @@ def _mapped_inside(H: np.ndarray, f: Features, photo: BlockPhoto) -> int:
     """How many features f (undistorted pixels of one photo) H maps inside ``photo``'s frame."""
     if not len(f):
         return 0
-    ub = cv2.perspectiveTransform(np.asarray(f.undistorted, np.float64).reshape(-1, 1, 2), H).reshape(-1, 2)
-    good = np.isfinite(ub).all(axis=1)
+    ua = np.asarray(f.undistorted, np.float64)
+    H = H / H[2, 2]  # the origin (inside the frame) in front
+    ub = cv2.perspectiveTransform(ua.reshape(-1, 1, 2), H).reshape(-1, 2)
+    # beyond the pair's vanishing line the homography wraps round: those points are not in front
+    good: np.ndarray = np.asarray(np.isfinite(ub).all(axis=1) & (ua @ H[2, :2] + H[2, 2] > 0), bool)
     w, h = photo.size
     xb = photo.camera.distort(np.where(good[:, None], ub, 0.0))
     inside = good & (xb[:, 0] >= 0) & (xb[:, 1] >= 0) & (xb[:, 0] <= w - 1) & (xb[:, 1] <= h - 1)
@@ -98,7 +101,8 @@ def _far_side(tree: list[PairModel], root: int) -> dict:
     for m in tree:
         adj.setdefault(m.a, []).append(m.b)
         adj.setdefault(m.b, []).append(m.a)
-    parent, order, todo = {root: None}, [], [root]
+    parent: dict = {root: None}
+    order, todo = [], [root]
     while todo:
         x = todo.pop()
         order.append(x)
