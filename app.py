@@ -7,6 +7,7 @@ out the page; its sections are renderers in the rectify package:
 - :mod:`rectify.app.ui.session` -- the session state and the helpers every section uses;
 - :mod:`rectify.app.ui.sidebar` -- facades, drawing scale, save / load;
 - :mod:`rectify.app.ui.pages` -- 1 photo and camera, 3 points, 4 quality;
+- :mod:`rectify.app.ui.live` -- 2-4 as one fragment: a click reruns what it changes, and only that;
 - :mod:`rectify.app.ui.marking` -- 2 overview, loupe, quality strip, next point, point form;
 - :mod:`rectify.app.ui.modes` -- the mode switch: control points, lines + known length, tape distances;
 - :mod:`rectify.app.ui.outputs` -- 5 rectify and download, 6 elements, 7 project, batch, 3D model.
@@ -30,11 +31,11 @@ try:  # the optional [app] extra: without it, one line naming it instead of a tr
 except ImportError as err:
     raise SystemExit(f"rectify's app needs {err.name}, which is not installed: pip install 'rectify[app]'") from None
 
-from rectify.app.ui.marking import live_of, section_marking
-from rectify.app.ui.modes import section_geometric, section_geometric_quality, section_mode
+from rectify.app.ui.live import live_sections, whole_run_done
+from rectify.app.ui.marking import live_of
+from rectify.app.ui.modes import section_mode
 from rectify.app.ui.outputs import section_elements, section_project, section_rectify
-from rectify.app.ui.pages import section_photo, section_points, section_quality
-from rectify.app.ui.relief import section_relief
+from rectify.app.ui.pages import section_photo
 from rectify.app.ui.session import (
     access_granted,
     facade,
@@ -43,11 +44,9 @@ from rectify.app.ui.session import (
     photo_data,
     project,
     record_edits,
-    shown_errors,
     ss,
 )
 from rectify.app.ui.sidebar import sidebar, undo_buttons
-from rectify.app.ui.targets import section_targets
 
 SAMPLES = Path(__file__).with_name("samples")  # the synthetic sample facade
 
@@ -69,33 +68,15 @@ def main() -> None:
         getattr(st, kind)(text)
     ss["rectify_msgs"] = []
     section_photo(f)
-    mode = section_mode(f)
-    pdata = None
-    with shown_errors("Photo"):
+    section_mode(f)
+    ss["rectify_whole_run"] = True
+    live_sections(f["id"])  # 2-4: a click there reruns them alone (rectify.app.ui.live)
+    ss["rectify_whole_run"] = False
+    try:
         pdata = photo_data(f)
-    # drawn in page order, filled in data order: the table's edits count before the solve
-    mark_box, points_box = st.container(), st.container()
-    with points_box:
-        section_points(f)
-        if mode != "points":
-            section_geometric(f)
-    sol, report, notes, vectors, quality_error = live_of(f)
-    with mark_box:
-        if pdata is None:
-            st.info("Upload the photo of the facade (section 1) to mark points on it.")
-        else:
-            section_marking(f, pdata, vectors)
-            section_targets(f, pdata)  # "Measure all targets" and its review (rectify.app.ui.targets)
-    if quality_error:
-        st.subheader("4 · Quality")
-        st.error(f"Quality: {quality_error}")
-    elif mode != "points" and report is None:
-        section_geometric_quality(f, report, notes)
-    else:
-        section_quality(f, sol, report, notes)
-        section_relief(report)  # the relief allowance map (rectify.app.ui.relief)
-        if mode != "points":
-            section_geometric_quality(f, report, notes)
+    except Exception:  # a photo that cannot be read: said in section 2 already
+        pdata = None
+    sol = live_of(f)[0]
     # drawn in page order, filled in data order: the elements table's edits count first
     rectify_box, elements_box = st.container(), st.container()
     with elements_box:
@@ -105,6 +86,7 @@ def main() -> None:
             section_rectify(f, pdata, sol)
     section_project(app_dir=Path(__file__).resolve().parent)
     record_edits()  # the undo history and the autosave
+    whole_run_done(f)
     keep_owner_cookie()
     undo_buttons(undo_box)
 

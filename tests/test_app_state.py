@@ -286,6 +286,7 @@ def _project_with_sample():
     f["rows"].append({"id": "todo", "X": 1.0, "Y": None, "role": "check", "x_px": None, "y_px": None})
     f["elements"] = [{"element": "w1", "layer": "window", "kind": "polygon", "X": 1.0, "Y": 1.0}]
     f["loupe"] = {"x0": 10, "y0": 20, "n": 40, "k": 10}
+    f["view"] = {"zoom": 4, "cx": 600.0, "cy": 410.5}  # the overview zoomed in and panned
     p["facades"]["south"] = f
     g = sup.new_facade("north")
     g["camera"] = {"kind": "preset", "preset": "pentax-kx"}
@@ -304,7 +305,7 @@ def test_project_zip_round_trip(tmp_path):
     assert loaded["name"] == "Test project" and loaded["current"] == "south"
     assert list(loaded["facades"]) == ["south", "north"]
     a, b = p["facades"]["south"], loaded["facades"]["south"]
-    for key in ("rows", "elements", "loupe", "photo_bytes", "photo_name", "camera", "orientation", "raw_size"):
+    for key in ("rows", "elements", "loupe", "view", "photo_bytes", "photo_name", "camera", "orientation", "raw_size"):
         assert a[key] == b[key], key
     assert loaded["facades"]["north"]["camera"] == {"kind": "preset", "preset": "pentax-kx"}
     assert loaded["settings"] == p["settings"]

@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 
 #: Facade fields that are not edits of the user's data (undo does not step through them).
-VOLATILE = ("loupe", "pending", "photo_token", "line_start", "next", "last_marked")
+VOLATILE = ("loupe", "view", "pending", "photo_token", "line_start", "next", "last_marked")
 HISTORY_STEPS = 100
 
 

@@ -139,6 +139,7 @@ def project_zip_bytes(project: dict) -> bytes:
                     "rows",
                     "elements",
                     "loupe",
+                    "view",
                     "extent",
                     "gsd_m",
                     "plane",
@@ -299,7 +300,7 @@ def _from_state(dest: Path) -> dict:
     for entry in state.get("facades") or []:
         fid = check_id(entry.get("id", ""))
         f = new_facade(fid)
-        for key in ("orientation", "raw_size", "loupe", "extent", "gsd_m", "photo_name", "line_start"):
+        for key in ("orientation", "raw_size", "loupe", "view", "extent", "gsd_m", "photo_name", "line_start"):
             if entry.get(key) is not None:
                 f[key] = entry[key]
         if entry.get("mode") in ("points", "lines", "distances"):

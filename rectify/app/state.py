@@ -475,6 +475,7 @@ def new_facade(fid: str) -> dict:
         "rows": [],
         "elements": [],
         "loupe": None,
+        "view": None,
         "pending": None,
         "extent": None,
         "gsd_m": None,

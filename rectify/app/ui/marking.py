@@ -19,6 +19,7 @@ import streamlit as st
 
 from rectify.app import edits
 from rectify.app import state as sup
+from rectify.app import view as vw
 from rectify.app.geometric import honest_verdict
 from rectify.app.ui.modes import handle_line_click, line_click_controls, live_geometric
 from rectify.app.ui.pages import live_quality
@@ -31,9 +32,9 @@ from rectify.app.ui.session import (
     message,
     photo_data,
     project,
-    record_edits,
     set_rows,
     ss,
+    wkey,
 )
 from rectify.errors import RectifyError
 from rectify.formats.photo import display_to_raw, raw_to_display
@@ -111,20 +112,66 @@ def rgb8(img: np.ndarray) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- the section
-def section_marking(f: dict, pdata: dict, vectors) -> None:
+def section_marking(f: dict, pdata: dict, report, vectors) -> None:
+    """Section 2: the overview with the point form under it, beside the loupe and the quality
+    strip (all of it in view together at 1366 x 768), then the next-point controls."""
     st.subheader("2 · Mark points" + (" and lines" if f.get("mode") == "lines" else ""))
     shown_w = int(ss.get("overview_width", OVERVIEW_PX))
-    left, right = st.columns([shown_w + 10, LOUPE_PX + 40])
+    # the loupe's column keeps its 400 px at 1366 x 768; the overview takes the rest
+    # (the group no wider than both at their size: the overview fills its column, never enlarged)
+    left, right = st.columns([max(shown_w - 100, 200), LOUPE_PX + 40], width=shown_w + LOUPE_PX + 60)
     loupe = sup.Loupe(**f["loupe"]) if f.get("loupe") else None
     with left:
         overview(f, pdata, vectors, loupe, shown_w)
+        point_form(f)  # beside the loupe: both in view at 1366 x 768
     with right:
-        marking_panel(f["id"])
-        keyboard_row(f)  # outside the panel: a nudge reruns the whole page (tables, undo, overview)
+        quality_strip(report, f)
+        nxt = next((r for r in f["rows"] if r["id"] == f.get("next")), None) if ss.get("one_click", True) else None
+        if nxt is not None and f.get("mode", "points") == "points":
+            st.caption(f"Next click in the loupe marks **{nxt['id']}** (X {nxt['X']:.3f}, Y {nxt['Y']:.3f} m)")
+        ss.setdefault("loupe_zoom", 10)
+        if loupe is None:
+            st.info("Click the overview to open the loupe there.")
+        else:
+            loupe_view(f, pdata, loupe, int(ss["loupe_zoom"]))
+        overview_zoom(f, pdata, loupe)
+        c1, c2 = st.columns([3, 2])
+        c1.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
+        c2.checkbox(
+            "Sub-pixel corner", key="refine", help="Refine the click to the corner / target centre (cv2.cornerSubPix)"
+        )
         if f.get("mode") == "lines":
             line_click_controls(f)
-        next_point_box(f)
-        point_form(f)
+    keyboard_row(f)  # full width: the buttons' labels and shortcuts are not cut
+    next_point_box(f)
+
+
+def take_clicks(f: dict, pdata: dict) -> None:
+    """The clicks of the overview and the loupe since the last run, handled before anything
+    is drawn: the run that follows a click draws its result (one run per click). The image a
+    click was made on is the one the facade's view and loupe still describe."""
+    W, H = pdata["size"]
+    click = sup.take_click(ss["rectify_clicks"], f"overview_{f['id']}", ss.get(f"overview_{f['id']}"))
+    if click:
+        win = vw.window(f.get("view"), (W, H))
+        centre = vw.view_to_photo(click[:2], click[2:], win)[0]
+        sup.place_loupe(f, centre, (W, H), ss.get("loupe_zoom", 10), LOUPE_PX)
+        view = vw.checked_view(f.get("view"), (W, H))
+        if view["zoom"] > 1:  # zoomed in: the click also pans the view there
+            f["view"] = vw.zoomed(view, view["zoom"], (W, H), centre)
+    if not f.get("loupe"):
+        return
+    key = loupe_key(f)
+    click = sup.take_click(ss["rectify_clicks"], key, ss.get(key))
+    if click:
+        uv = sup.loupe_to_photo(click[:2], click[2:], sup.Loupe(**f["loupe"]))[0]
+        handle_loupe_click(f, uv, refine=bool(ss.get("refine", False)))
+
+
+def loupe_key(f: dict) -> str:
+    """The loupe component's key: a new component for each place and zoom of the loupe (a
+    component redrawn in place with another image can stay an empty frame in Chromium)."""
+    return f"loupe_{f['id']}"
 
 
 def live_of(f: dict):
@@ -155,37 +202,6 @@ def live_of(f: dict):
     result = (live_quality if f.get("mode", "points") == "points" else live_geometric)(f)
     ss["rectify_live"] = (key, result)
     return result
-
-
-@st.fragment
-def marking_panel(fid: str) -> None:
-    """The quality strip and the loupe: while one click marks one point after another, a
-    click in the loupe reruns only this panel (st.fragment); the page (overview marks,
-    tables, section 4) follows on the next full run, at the latest when every point is marked."""
-    f = project()["facades"].get(fid)
-    pdata = photo_data(f) if f is not None else None
-    if pdata is None:
-        return
-    sol, report = live_of(f)[:2]
-    advance_loupe(f, sol, pdata["size"])
-    for kind, text in ss["rectify_msgs"]:  # messages of this panel's own reruns
-        getattr(st, kind)(text)
-    ss["rectify_msgs"] = []
-    loupe = sup.Loupe(**f["loupe"]) if f.get("loupe") else None
-    # the strip and the loupe first: both in view with the overview at 1366 x 768
-    quality_strip(report, f)
-    nxt = next((r for r in f["rows"] if r["id"] == f.get("next")), None) if ss.get("one_click", True) else None
-    if nxt is not None and f.get("mode", "points") == "points":
-        st.caption(f"Next click in the loupe marks **{nxt['id']}** (X {nxt['X']:.3f}, Y {nxt['Y']:.3f} m)")
-    ss.setdefault("loupe_zoom", 10)
-    zoom = int(ss["loupe_zoom"])
-    if loupe is None:
-        st.info("Click the overview to open the loupe there.")
-    else:
-        loupe_view(f, pdata, loupe, zoom)
-    st.select_slider("Loupe zoom", ZOOMS, key="loupe_zoom")
-    st.checkbox("Refine to the corner / target centre (sub-pixel, cv2.cornerSubPix)", key="refine")
-    record_edits()  # a fragment rerun ends here: its edits go into the history and the autosave
 
 
 #: The nudge buttons: (label, key, dx, dy, shortcut) in display pixels.
@@ -243,40 +259,67 @@ def keyboard_row(f: dict) -> None:
 
 
 def overview(f: dict, pdata: dict, vectors, loupe, shown_w: int) -> None:
-    """The overview, drawn at ``shown_w`` CSS px (smaller when the column is narrower)."""
+    """The overview of the facade's view (the whole photo, or a zoomed-in window that follows
+    the loupe), drawn at ``shown_w`` CSS px (smaller when the column is narrower)."""
     W, H = pdata["size"]
-    ov = pdata["overview"]
-    # the overview covers the photo edge to edge: overview px <-> photo px by the same rule
-    to_ov = lambda uv: sup.photo_to_display(uv, (ov.shape[1], ov.shape[0]), (W, H))  # noqa: E731
-    shown = draw_marks(ov, to_ov, f, vectors, loupe, scale=ov.shape[1] / shown_w)
-    if shown.shape[1] > shown_w:  # sent at the size shown: a quarter of the bytes, same clicks
-        shown = cv2.resize(
-            shown, (shown_w, round(shown.shape[0] * shown_w / shown.shape[1])), interpolation=cv2.INTER_AREA
-        )
-    st.caption(
-        "Click the photo to place the loupe (never the full photo: a "
-        f"{ov.shape[1]} × {ov.shape[0]} px overview of the {W} × {H} px photo)."
-    )
+    view = vw.checked_view(f.get("view"), (W, H))
+    if loupe is not None:  # the loupe moved by a click, a prediction or "show in loupe": still in view
+        view = vw.follow(view, (loupe.x0, loupe.y0, loupe.x0 + loupe.n, loupe.y0 + loupe.n), (W, H))
+    f["view"] = None if view["zoom"] == 1 else view
+    win = vw.window(view, (W, H))
+    base = view_base(pdata, win, shown_w)
+    to_ov = lambda uv: vw.photo_to_view(uv, (base.shape[1], base.shape[0]), win)  # noqa: E731
+    shown = draw_marks(base, to_ov, f, vectors, loupe, scale=1.0)
     if image_clicks is None:
         st.image(shown, width="content")
         st.warning("streamlit-image-coordinates is not installed: enter pixels in the points table.")
-        return
-    value = image_clicks(
-        shown, width="content", key=f"overview_{f['id']}", image_format="JPEG", jpeg_quality=88, cursor="crosshair"
+    else:
+        image_clicks(  # the column's width: the clicks map by the width the browser reports
+            shown, width="stretch", key=f"overview_{f['id']}", image_format="JPEG", jpeg_quality=88, cursor="crosshair"
+        )
+    shows = (
+        f"{W} × {H} px" if view["zoom"] == 1 else f"{win[2]} × {win[3]} px from ({win[0]}, {win[1]}), {view['zoom']}×"
     )
-    click = sup.take_click(ss["rectify_clicks"], f"overview_{f['id']}", value)
-    if click:
-        centre = sup.display_to_photo(click[:2], click[2:], (W, H))[0]
-        sup.place_loupe(f, centre, (W, H), ss.get("loupe_zoom", 10), LOUPE_PX)
-        st.rerun()
+    st.caption(f"Click the photo to place the loupe · overview of {shows}")
+
+
+def overview_zoom(f: dict, pdata: dict, loupe) -> None:
+    """The overview's zoom level (kept in the facade's view): zoomed in around the loupe."""
+    W, H = pdata["size"]
+    view = vw.checked_view(f.get("view"), (W, H))
+    zoom = st.radio(
+        "Overview zoom",
+        vw.ZOOMS,
+        index=vw.ZOOMS.index(view["zoom"]),
+        format_func=lambda z: "whole photo" if z == 1 else f"{z}×",
+        horizontal=True,
+        key=wkey(f"ov_zoom_{f['id']}_{view['zoom']}"),
+        help="Zoomed in, a click on the overview places the loupe and pans the view there",
+    )
+    if zoom != view["zoom"]:
+        centre = None if loupe is None else (loupe.x0 + loupe.n / 2 - 0.5, loupe.y0 + loupe.n / 2 - 0.5)
+        view = vw.zoomed(view, zoom, (W, H), centre)
+        f["view"] = None if view["zoom"] == 1 else view
+        st.rerun(scope="fragment")  # the overview above is drawn again at the new zoom
+
+
+def view_base(pdata: dict, win, shown_w: int) -> np.ndarray:
+    """The overview image of window ``win`` at ``shown_w`` px, without marks: made once per
+    photo, window and width and kept with the decoded photo (a click redraws only the marks)."""
+    key = (tuple(win), int(shown_w))
+    views = pdata.setdefault("views", {})
+    if key not in views:
+        if len(views) >= 8:  # a few views of one photo, not every one the user ever panned to
+            views.pop(next(iter(views)))
+        views[key] = vw.view_image(pdata["display"], pdata["overview"], win, pdata["size"], shown_w, rgb8)
+    return views[key]
 
 
 def loupe_view(f: dict, pdata: dict, loupe, zoom: int) -> None:
     W, H = pdata["size"]
     if loupe.k != zoom:
         loupe = sup.place_loupe(f, (loupe.x0 + loupe.n // 2, loupe.y0 + loupe.n // 2), (W, H), zoom, LOUPE_PX)
-    crop = sup.loupe_crop(pdata["display"], loupe)
-    big = sup.enlarge(rgb8(crop), loupe.k, grid=True)
+    big = loupe_base(pdata, loupe)
     to_lp = lambda uv: sup.photo_to_loupe(uv, (loupe.size, loupe.size), loupe)  # noqa: E731
     big = draw_marks(big, to_lp, f, None, None, scale=1.5)
     caption = (
@@ -287,21 +330,22 @@ def loupe_view(f: dict, pdata: dict, loupe, zoom: int) -> None:
         st.image(big, width="content")
         st.caption(caption)
         return
-    # a new component for each place of the loupe (redrawn in place by a fragment rerun, the
-    # component stayed an empty frame in Chromium)
-    key = f"loupe_{f['id']}_{loupe.x0}_{loupe.y0}_{loupe.k}"
-    value = image_clicks(
-        big, width=loupe.size, key=key, image_format="PNG", png_compression_level=1, cursor="crosshair"
-    )
+    # sent as JPEG: a fifth of the PNG's bytes and encoded in a few ms; the clicks are the same
+    image_clicks(big, width=loupe.size, key=loupe_key(f), image_format="JPEG", jpeg_quality=92, cursor="crosshair")
     st.caption(caption)
-    click = sup.take_click(ss["rectify_clicks"], key, value)
-    if click:
-        uv = sup.loupe_to_photo(click[:2], click[2:], loupe)[0]
-        handle_loupe_click(f, uv, refine=st.session_state.get("refine", False))
-        # the panel alone while one click marks one point after another; the whole page for a
-        # pending pixel (the point form), a line, and once every point is marked
-        quick = f.get("next") and not f.get("pending") and f.get("mode", "points") == "points"
-        st.rerun(scope="fragment" if quick else "app")
+
+
+def loupe_base(pdata: dict, loupe) -> np.ndarray:
+    """The enlarged crop under the loupe with its pixel grid, without marks (kept with the
+    decoded photo for the loupe's last few places: a click that does not move it redraws
+    only the marks)."""
+    key = (loupe.x0, loupe.y0, loupe.n, loupe.k)
+    crops = pdata.setdefault("loupes", {})
+    if key not in crops:
+        if len(crops) >= 4:
+            crops.pop(next(iter(crops)))
+        crops[key] = sup.enlarge(rgb8(sup.loupe_crop(pdata["display"], loupe)), loupe.k, grid=True)
+    return crops[key]
 
 
 def quality_strip(report, f: dict) -> None:
@@ -492,10 +536,12 @@ def point_form(f: dict) -> None:
         + (f"at x_px = {pend[0]:.2f}, y_px = {pend[1]:.2f}" if pend else "— click in the loupe to place it")
     )
     # outside the form: typing an existing id shows that point's values before anything is saved
-    st.text_input("Point id", key=f"pt_id~{g}", on_change=id_typed)
-    with st.form(f"point_form_{g}", clear_on_submit=False, enter_to_submit=True):
-        c1, c2 = st.columns(2)
-        c2.selectbox("Role", ROLES, key=f"pt_role~{g}")
+    st.text_input(
+        "Point id", key=f"pt_id~{g}", on_change=id_typed, placeholder="Point id", label_visibility="collapsed"
+    )
+    with st.form(f"point_form_{g}", clear_on_submit=False, enter_to_submit=True, border=False):
+        c1, c2, c3 = st.columns(3)
         c1.number_input("X (m)", value=None, format="%.4f", step=0.001, key=f"pt_X~{g}")
         c2.number_input("Y (m)", value=None, format="%.4f", step=0.001, key=f"pt_Y~{g}")
+        c3.selectbox("Role", ROLES, key=f"pt_role~{g}")
         st.form_submit_button("Save point", on_click=save_point, type="primary")
