@@ -623,12 +623,97 @@ def _inside(page, locator, what: str, size) -> dict:
     return box
 
 
+def _overview_pixels(page) -> np.ndarray | None:
+    """The overview image as the browser holds it (decoded from its data URL), RGB."""
+    import base64
+
+    import cv2
+
+    src = page.frame_locator(COMPONENT).nth(0).locator("#image").get_attribute("src", timeout=30000) or ""
+    if "," not in src:
+        return None
+    img = cv2.imdecode(np.frombuffer(base64.b64decode(src.split(",", 1)[1]), np.uint8), cv2.IMREAD_COLOR)
+    return None if img is None else img[..., ::-1]
+
+
+def _residual_rows(page) -> int | None:
+    """The rows of the residuals table (section 4) by the grid's own count, header excluded."""
+    return page.evaluate(
+        """() => { for (const e of document.querySelectorAll('[data-testid="stDataFrame"]')) {
+             if (!e.textContent.includes('vX (mm)')) continue;
+             const g = e.querySelector('[aria-rowcount]');
+             return g ? Number(g.getAttribute('aria-rowcount')) - 1 : null; } return null; }"""
+    )
+
+
+def _shows_the_click(page, marked: dict, pid: str, before, W=2400, H=1600, timeout: float = 60) -> None:
+    """After the click that marked ``pid`` (``marked``: every point marked so far, id -> role):
+    the residuals table has a row per marked point, the verdict and the quality strip give the
+    redundancy of the marked control points, and the overview (``before``: its pixels before the
+    click) shows a new mark at the point."""
+    n_control = sum(role == "control" for role in marked.values())
+    deadline = time.monotonic() + timeout
+    while True:
+        text = page.inner_text("body")
+        rows = _residual_rows(page)
+        if n_control < 4:
+            ok = rows is None and f"{n_control} control point(s) marked with X, Y; 4 needed" in text
+        else:
+            r = 2 * n_control - 8  # a homography: 8 parameters, two equations per control point
+            ok = rows == len(marked) and f"redundancy {r}" in text and f" · r = {r}" in text
+        now = _overview_pixels(page)
+        if ok and now is not None and before is not None and now.shape == before.shape:
+            x, y = np.round(sup.photo_to_display(_xy(marked, pid), (now.shape[1], now.shape[0]), (W, H))[0]).astype(int)
+            win = (slice(max(y - 6, 0), y + 7), slice(max(x - 6, 0), x + 7))
+            if np.abs(now[win].astype(int) - before[win].astype(int)).mean() > 8:  # a new marker there
+                return
+        if time.monotonic() > deadline:
+            raise AssertionError(f"after marking {pid}: residual rows {rows}, {n_control} control; the page is stale")
+        page.wait_for_timeout(100)
+
+
+_POINTS: dict[str, dict] = {}
+
+
+def _xy(marked, pid) -> np.ndarray:
+    r = _POINTS[pid]
+    return np.array([float(r["x_px"]), float(r["y_px"])])
+
+
+def _visible_together(page, size, *locators) -> None:
+    """Each locator's box lies wholly inside the viewport (no scrolling needed to see them all)."""
+    for what, loc in locators:
+        box = loc.bounding_box()
+        assert box is not None, what
+        assert 0 <= box["x"] and box["x"] + box["width"] <= size[0] + 0.5, (what, box, size)
+        assert 0 <= box["y"] and box["y"] + box["height"] <= size[1] + 0.5, (what, box, size)
+
+
+_CUT_LABELS_JS = """() => {
+  const heads = [...document.querySelectorAll('h2, h3')];
+  const top = heads.find(h => h.textContent.includes('2 · Mark points'));
+  const end = heads.find(h => h.textContent.includes('3 · Points'));
+  if (!top || !end) return ['section 2 not found'];
+  const y0 = top.getBoundingClientRect().top, y1 = end.getBoundingClientRect().top;
+  const cut = [];
+  for (const e of document.querySelectorAll('[data-testid="stWidgetLabel"] p, button p, [data-testid="stCaptionContainer"] p, label p')) {
+    const r = e.getBoundingClientRect();
+    if (r.top < y0 || r.top > y1 || r.width === 0) continue;
+    if (e.scrollWidth > e.clientWidth + 1) cut.push(e.textContent);
+  }
+  return cut;
+}"""
+
+
 @pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)], ids=["1366x768", "1920x1080"])
 def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size):
     """Issue 12, the surveyor's workflow: import id,X,Y,role (no pixels), mark the first four points
     (overview + loupe), then every further point with ONE click in the loupe, which the app has
-    moved to the point's predicted position; the layout is complete at both screen sizes."""
+    moved to the point's predicted position. After EACH click the residuals table, the verdict,
+    the quality strip and the overview's marks show it (issue 26: they stayed stale for most
+    clicks); the point form and the loupe are in view together, no label of section 2 is cut."""
     pts = _sample_points()
+    _POINTS.update(pts)
     # the four corners first (three points of one row are nearly collinear: no fit from them)
     pts = {i: pts[i] for i in ("T01", "T06", "T19", "T24", *[i for i in pts if i not in ("T01", "T06", "T19", "T24")])}
     coords = tmp_path / "survey.csv"
@@ -653,12 +738,16 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
         page.get_by_role("button", name="Apply the import").click()
         _wait_text(page, r"14 points, 0 with photo position")
         _idle(page)
+        marked: dict[str, str] = {}
         for k, pid in enumerate(pts, 1):
             _wait_text(page, rf"Next click in the loupe marks {pid} \(X ")
             target = np.array([float(pts[pid]["x_px"]), float(pts[pid]["y_px"])])
+            before = _overview_pixels(page)
             t0 = time.monotonic()
             lp = _mark(page, target, overview=k <= 4)  # after the fourth: the loupe is already there
             m = _wait_text(page, rf"Point {pid} marked at \(([\d.]+), ([\d.]+)\)")
+            marked[pid] = pts[pid]["role"]
+            _shows_the_click(page, marked, pid, before)
             if k > 4:
                 clicks_after_fourth.append(time.monotonic() - t0)
             placed = np.array([float(m.group(1)), float(m.group(2))])
@@ -668,16 +757,15 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
                 page.screenshot(path=artifacts / f"20_{tag}_four_marked.png")
         _wait_text(page, r"14 points, 14 with photo position")
         _wait_text(page, r"Verdict: PASS")
-        # the layout: overview, loupe and quality strip wholly visible in the window
+        # the layout: overview, loupe, quality strip and the point form's Save wholly visible together
         page.get_by_text("2 · Mark points").evaluate("e => e.scrollIntoView({block: 'start'})")
         page.wait_for_timeout(300)
         comps = page.locator(COMPONENT)
-        for k, what in ((0, "overview"), (1, "loupe")):
-            box = _inside(page, comps.nth(k), what, size)
-            assert box["y"] >= 0 and box["y"] + box["height"] <= size[1] + 0.5, (what, box, "wholly in view")
         strip = page.get_by_text(re.compile(r"RMSE control [\d.]+ mm · check")).first
-        box = _inside(page, strip, "quality strip", size)
-        assert box["y"] < size[1], "the quality strip is beside the loupe, not far below"
+        save = page.get_by_role("button", name="Save point")
+        _visible_together(page, size, ("overview", comps.nth(0)), ("loupe", comps.nth(1)), ("strip", strip))
+        _visible_together(page, size, ("Save point", save), ("Point id", _input(page, "Point id")))
+        assert page.evaluate(_CUT_LABELS_JS) == [], "labels of section 2 cut"
         page.screenshot(path=artifacts / f"21_{tag}_marking.png")
         page.get_by_role("button", name="Rectify", exact=True).click()
         _wait_text(page, r"Rectified in", timeout=90)
@@ -697,3 +785,128 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
             f"{tag}: one loupe click -> point marked and shown, median "
             f"{np.median(clicks_after_fourth):.2f} s over 10 points\n"
         )
+
+
+# ---------------------------------------------------------------------------- issue 26: zoom, pan, the targets panel
+def _coords_session(page, server, coords, photo=SAMPLES / "facade.jpg", camera=SAMPLES / "camera.json"):
+    """A fresh session with the photo, the calibration and a coordinates list (no pixels)."""
+    page.goto(server)
+    _wait_text(page, "Upload the photo of the facade")
+    _idle(page)
+    _uploader(page, "Photo of the facade").set_input_files(photo)
+    _wait_text(page, "Click the photo to place the loupe", timeout=60)
+    _idle(page)
+    if camera is not None:
+        page.get_by_text("Calibration file", exact=True).click()
+        _idle(page)
+        _uploader(page, "Calibration (OpenCV").set_input_files(camera)
+        _wait_text(page, r"f = \d+\.\d px")
+        _idle(page)
+    if coords is not None:
+        _uploader(page, "Import points").set_input_files(coords)
+        _wait_text(page, r"Import \w+\.csv: \d+ added")
+        page.get_by_role("button", name="Apply the import").click()
+        _wait_text(page, r"\d+ points, 0 with photo position")
+        _idle(page)
+
+
+def _window(page) -> tuple[int, int, int, int]:
+    m = _wait_text(page, r"overview of (\d+) × (\d+) px from \((\d+), (\d+)\), (\d+)×")
+    return int(m.group(3)), int(m.group(4)), int(m.group(1)), int(m.group(2))
+
+
+def test_zoom_and_pan_on_a_large_photo_marks_the_expected_pixel(server, artifacts, tmp_path):
+    """Issue 26: on a 4800 x 3200 photo the overview zooms in (4x), a click pans the view there,
+    and a point marked through the zoomed overview and the loupe lands on its photo pixel."""
+    import cv2
+
+    from rectify.app import view as vw
+
+    W, H = 4800, 3200
+    img = cv2.imread(str(SAMPLES / "facade.jpg"), cv2.IMREAD_COLOR)
+    photo = tmp_path / "large.jpg"
+    cv2.imwrite(str(photo), cv2.resize(img, (W, H), interpolation=cv2.INTER_CUBIC), [cv2.IMWRITE_JPEG_QUALITY, 92])
+    t09 = _sample_points()["T09"]
+    target = (np.array([float(t09["x_px"]), float(t09["y_px"])]) + 0.5) * 2 - 0.5  # pixel centres scaled 2x
+
+    def body(page):
+        _coords_session(page, server, None, photo=photo, camera=None)
+        page.get_by_text("4×", exact=True).click()  # the overview's zoom
+        win = _window(page)
+        assert win[2:] == (1200, 800), win
+        _idle(page)
+        ov = page.frame_locator(COMPONENT).nth(0).locator("#image")
+        ov.click(position={"x": 10, "y": 10})  # near the view's top-left corner: the view pans there
+        deadline = time.monotonic() + 30
+        while _window(page) == win and time.monotonic() < deadline:
+            page.wait_for_timeout(100)
+        panned = _window(page)
+        assert panned[0] < win[0] and panned[1] < win[1], (win, panned)
+        _idle(page)
+        assert panned[0] <= target[0] < panned[0] + panned[2] and panned[1] <= target[1] < panned[1] + panned[3]
+        box = ov.bounding_box()
+        d = np.floor(vw.photo_to_view(target, (box["width"], box["height"]), panned)[0] + 0.5)
+        ov.click(position={"x": float(d[0]), "y": float(d[1])})  # the loupe onto T09 (and the view centred)
+        _wait_text(page, r"Loupe: \d+ × \d+ photo px from \((1[89]\d\d|2[01]\d\d), (9\d\d|1[0-3]\d\d)\)")
+        _idle(page)
+        page.screenshot(path=artifacts / "40_zoomed_overview.png")
+        lp = _mark(page, target, W, H, overview=False)
+        _wait_text(page, r"at x_px = [\d.]+, y_px = [\d.]+")
+        _idle(page)
+        _input(page, "Point id").fill("T09")
+        _input(page, "X (m)").fill(t09["X"])
+        _input(page, "Y (m)").fill(t09["Y"])
+        page.get_by_role("button", name="Save point").click()
+        _wait_text(page, r"Point T09 saved")
+        rows = _export_points(page, tmp_path)
+        uv = np.array([float(rows["T09"]["x_px"]), float(rows["T09"]["y_px"])])
+        assert np.all(np.abs(uv - target) <= 0.5 / lp.k + 0.006), (uv, target, lp)
+
+    _run("zoom_pan", artifacts, body, size=(1366, 768))
+
+
+def test_targets_panel_stays_open_when_a_coded_dictionary_is_chosen(server, artifacts):
+    """Issue 26: choosing a coded dictionary closed the "Measure all targets" panel."""
+
+    def body(page):
+        _sample_in(page, server)
+        page.get_by_text("Measure all targets automatically").click()
+        targets = page.get_by_role("combobox", name="Targets")
+        targets.wait_for(timeout=20000)
+        targets.click()
+        page.get_by_role("option", name="coded: DICT_4X4_50").click()
+        _idle(page)
+        page.wait_for_timeout(500)
+        rule = _input(page, "Point id of marker")
+        assert rule.is_visible() and rule.is_enabled(), "the panel closed, or the rule stayed disabled"
+        assert page.get_by_role("button", name="Measure all targets").is_visible()
+        rule.fill("T{id:02d}")
+        rule.press("Enter")
+        _idle(page)
+        assert _input(page, "Point id of marker").is_visible(), "the panel closed after typing the rule"
+
+    _run("targets_panel", artifacts, body)
+
+
+def test_measure_all_targets_works_right_after_the_fourth_seed_click(server, artifacts, tmp_path):
+    """Issue 26: after the fourth target marked by clicks, "Measure all targets" measures at once
+    (no other widget touched first)."""
+    pts = _sample_points()
+    order = ("T01", "T06", "T19", "T24", *[i for i in pts if i not in ("T01", "T06", "T19", "T24")])
+    coords = tmp_path / "survey.csv"
+    coords.write_text("id,X,Y,role\n" + "".join(f"{i},{pts[i]['X']},{pts[i]['Y']},{pts[i]['role']}\n" for i in order))
+
+    def body(page):
+        _coords_session(page, server, coords)
+        page.get_by_text("Measure all targets automatically").click()
+        _wait_text(page, r"mark 4 more target\(s\) by hand")
+        for pid in order[:4]:
+            _mark(page, np.array([float(pts[pid]["x_px"]), float(pts[pid]["y_px"])]))
+            _wait_text(page, rf"Point {pid} marked at")
+            _idle(page)
+        page.get_by_role("button", name="Measure all targets").click()
+        m = _wait_text(page, r"Targets measured: (\d+) found, (\d+) suspect, (\d+) not found", timeout=90)
+        assert int(m.group(1)) >= 10, m.group(0)
+        page.screenshot(path=artifacts / "41_measured_after_four_seeds.png", full_page=True)
+
+    _run("measure_after_seeds", artifacts, body)

@@ -221,8 +221,7 @@ def _store(f: dict) -> dict:
 
 def _run_measure(f: dict, pdata: dict, dictionary, kind: str, rule: str, size_m: float = 0.0) -> None:
     """Button callback: measure all targets of the facade, keep the proposals for review
-    (judged on the rows as they are at the click: a loupe click reruns only the marking panel,
-    so the state the button was drawn with may be older)."""
+    (judged on the rows as they are at the click, not on the state the button was drawn with)."""
     store = _store(f)
     ok, why = can_measure(f["rows"], dictionary, rule)
     if not ok:
@@ -280,7 +279,13 @@ def _show(f: dict, pdata: dict, pid: str) -> None:
 
 def section_targets(f: dict, pdata: dict) -> None:
     """ "Measure all targets", then the review list (accept, reject, show in loupe)."""
-    with st.expander("Measure all targets automatically", expanded=bool(_store(f)["proposals"])):
+    # keyed and stateful: open it stays, whatever a choice inside it reruns or redraws around it
+    with st.expander(
+        "Measure all targets automatically",
+        expanded=bool(_store(f)["proposals"]),
+        key=f"targets_panel_{f['id']}",
+        on_change="rerun",
+    ):
         c1, c2, c3 = st.columns(3)
         coded = c1.selectbox(
             "Targets",
