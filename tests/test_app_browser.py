@@ -212,9 +212,9 @@ def _flow(page, server, points, artifacts, tmp_path, W, H):
         target = np.array([float(row["x_px"]), float(row["y_px"])])
         # overview: the CSS pixel over the target (the app maps it back with the same rule)
         box = overview.bounding_box()
-        shown = (round(box["width"]), round(box["height"]))
-        assert shown[0] == OVERVIEW_PX, f"overview shown {shown[0]} px wide, expected {OVERVIEW_PX}"
-        d = np.round(sup.photo_to_display(target, shown, (W, H))[0])
+        shown = (box["width"], box["height"])  # its column's width, at most the overview's own
+        assert 200 <= shown[0] <= OVERVIEW_PX + 0.5, f"overview shown {shown[0]} px wide, at most {OVERVIEW_PX}"
+        d = np.floor(sup.photo_to_display(target, shown, (W, H))[0] + 0.5)
         overview.click(position={"x": float(d[0]), "y": float(d[1])})
         centre = sup.display_to_photo(d, shown, (W, H))[0]
         lp = sup.loupe_window(centre, (W, H), n=LOUPE_PX // ZOOM, k=ZOOM)
