@@ -205,28 +205,17 @@ def _flow(page, server, points, artifacts, tmp_path, W, H):
     _idle(page)
     page.screenshot(path=artifacts / "02_photo_camera.png", full_page=True)
 
-    overview = page.frame_locator(COMPONENT).nth(0).locator("#image")
-    loupe_img = page.frame_locator(COMPONENT).nth(1).locator("#image")
     for k, pid in enumerate(CLICKED, 1):
         row = points[pid]
         target = np.array([float(row["x_px"]), float(row["y_px"])])
-        # overview: the CSS pixel over the target (the app maps it back with the same rule)
-        box = overview.bounding_box()
-        shown = (box["width"], box["height"])  # its column's width, at most the overview's own
-        assert 200 <= shown[0] <= OVERVIEW_PX + 0.5, f"overview shown {shown[0]} px wide, at most {OVERVIEW_PX}"
-        d = np.floor(sup.photo_to_display(target, shown, (W, H))[0] + 0.5)
-        overview.click(position={"x": float(d[0]), "y": float(d[1])})
-        centre = sup.display_to_photo(d, shown, (W, H))[0]
-        lp = sup.loupe_window(centre, (W, H), n=LOUPE_PX // ZOOM, k=ZOOM)
-        _wait_text(page, rf"Loupe: {lp.n} × {lp.n} photo px from \({lp.x0}, {lp.y0}\)")
-        _idle(page)
+        # overview: the CSS pixel over the target (the app maps it back with the same rule), no
+        # wider than the overview's own width; then the enlarged pixel over it in the loupe
+        box = page.frame_locator(COMPONENT).nth(0).locator("#image").bounding_box()
+        assert 200 <= box["width"] <= OVERVIEW_PX + 0.5, f"overview shown {box['width']} px wide"
+        lp = _mark(page, target, W, H)
+        assert lp.k == ZOOM and lp.n == LOUPE_PX // ZOOM, lp
         if k == 1:
             page.screenshot(path=artifacts / "03_loupe.png", full_page=True)
-        # loupe: the enlarged pixel over the target, to 1/ZOOM photo px
-        box = loupe_img.bounding_box()
-        assert round(box["width"]) == lp.size
-        dl = np.round(sup.photo_to_loupe(target, (lp.size, lp.size), lp)[0])
-        loupe_img.click(position={"x": float(dl[0]), "y": float(dl[1])})
         m = _wait_text(page, r"at x_px = ([\d.]+), y_px = ([\d.]+)")
         placed = np.array([float(m.group(1)), float(m.group(2))])
         assert np.all(np.abs(placed - target) <= 0.5 / ZOOM + 0.005), (pid, placed, target)
