@@ -120,8 +120,14 @@ def test_measure_needs_four_marked_points_unless_coded(scene):
     assert can_measure(rows, "DICT_4X4_50", "T{id:02d}") == (True, "")
 
 
+def _open_panel(at):
+    """The "Measure all targets" panel opened (its widgets are built only while it is open)."""
+    at.session_state["targets_panel_sample"] = True
+    return at
+
+
 def test_app_measures_all_targets_on_the_sample():
-    at = _app(_sample_project()).run()
+    at = _open_panel(_app(_sample_project())).run()
     _no_failure(at)
     at.button(key="targets_measure_sample").click().run()
     _no_failure(at)
@@ -187,7 +193,7 @@ def test_measure_is_judged_on_the_rows_at_the_click():
     rows = p["facades"]["sample"]["rows"]
     for r in rows[3:]:
         r["x_px"] = r["y_px"] = None  # 3 marked: one more is needed
-    at = _app(p).run()
+    at = _open_panel(_app(p)).run()
     _no_failure(at)
     button = at.button(key="targets_measure_sample")
     assert not button.disabled

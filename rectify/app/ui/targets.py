@@ -280,12 +280,11 @@ def _show(f: dict, pdata: dict, pid: str) -> None:
 def section_targets(f: dict, pdata: dict) -> None:
     """ "Measure all targets", then the review list (accept, reject, show in loupe)."""
     # keyed and stateful: open it stays, whatever a choice inside it reruns or redraws around it
-    with st.expander(
-        "Measure all targets automatically",
-        expanded=bool(_store(f)["proposals"]),
-        key=f"targets_panel_{f['id']}",
-        on_change="rerun",
-    ):
+    key = f"targets_panel_{f['id']}"
+    opened = bool(_store(f)["proposals"])
+    with st.expander("Measure all targets automatically", expanded=opened, key=key, on_change="rerun"):
+        if not ss.get(key, opened):  # closed: its widgets are not built on every click in the loupe
+            return
         c1, c2, c3 = st.columns(3)
         coded = c1.selectbox(
             "Targets",
