@@ -169,8 +169,8 @@ def take_clicks(f: dict, pdata: dict) -> None:
 
 
 def loupe_key(f: dict) -> str:
-    """The loupe component's key: a new component for each place and zoom of the loupe (a
-    component redrawn in place with another image can stay an empty frame in Chromium)."""
+    """The loupe component's key: one component, redrawn in place when the loupe moves (no new
+    frame to load per click); a click it keeps returning is handled once (its time stamp)."""
     return f"loupe_{f['id']}"
 
 
