@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -271,6 +272,22 @@ def _run(name, artifacts, body, size=(1600, 1000)):
             raise
         finally:
             browser.close()
+
+
+def _choose(page, combobox: str, option):
+    """Pick ``option`` (a name or a compiled pattern) in the select box labelled ``combobox``; a
+    rerun still under way closes the list it opened, so open it again until the option shows."""
+    item = page.get_by_role("option", name=option, exact=True) if isinstance(option, str) else None
+    item = item or page.get_by_role("option", name=option)
+    for _ in range(5):
+        _idle(page)
+        page.get_by_role("combobox", name=combobox).click()
+        try:
+            item.wait_for(timeout=3000)
+            break
+        except playwright_api.TimeoutError:
+            continue
+    item.click()
 
 
 def _uploader(page, label: str):
@@ -604,6 +621,16 @@ def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server,
 
 
 # ---------------------------------------------------------------------------- coordinates first, every screen size
+def _saved_state(page, path) -> dict:
+    """app/state.json of the project as the sidebar's *Save project* gives it now."""
+    _idle(page)
+    with page.expect_download() as info:
+        page.get_by_role("button", name=re.compile(r"^Save project \(\.zip\)")).click()
+    info.value.save_as(path)
+    with zipfile.ZipFile(path) as z:
+        return json.loads(z.read("app/state.json"))
+
+
 def _inside(page, locator, what: str, size) -> dict:
     """The element's box, asserting that it lies wholly inside the window (nothing clipped)."""
     box = locator.bounding_box()
@@ -756,6 +783,10 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
         _visible_together(page, size, ("Save point", save), ("Point id", _input(page, "Point id")))
         assert page.evaluate(_CUT_LABELS_JS) == [], "labels of section 2 cut"
         page.screenshot(path=artifacts / f"21_{tag}_marking.png")
+        # the sidebar's Save holds what the screen shows, though one-clicks rerun sections 2-4 alone
+        saved = _saved_state(page, tmp_path / f"saved_{tag}.zip")
+        rows = {r["id"]: r for r in saved["facades"][0]["rows"]}
+        assert sorted(i for i, r in rows.items() if r.get("x_px") is not None) == sorted(pts), rows
         page.get_by_role("button", name="Rectify", exact=True).click()
         _wait_text(page, r"Rectified in", timeout=90)
         _idle(page)

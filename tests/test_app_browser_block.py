@@ -17,6 +17,7 @@ import pytest
 from app_block_scene import CHECK, CONTROL, block_project, scene_files, seen_in
 from test_app_browser import (  # noqa: F401  (server and artifacts are fixtures)
     COMPONENT,
+    _choose,
     _idle,
     _run,
     _uploader,
@@ -99,8 +100,7 @@ def test_a_second_photo_marked_by_clicks_is_adjusted_with_the_first(server, arti
     def body(page):
         _load(page, server, block_project(), tmp_path)
         _add_photo(page, 1)
-        page.get_by_role("combobox", name="Point to mark (from the points table)").click()
-        page.get_by_role("option", name="C3", exact=True).click()
+        _choose(page, "Point to mark (from the points table)", "C3")
         _idle(page)
         for done in ("C3", "C3, C4", "C3, C4, K1"):  # the next point is selected after each mark
             _mark(page, seen[done.split(", ")[-1]])

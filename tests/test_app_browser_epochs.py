@@ -22,6 +22,7 @@ from test_app_browser import (  # noqa: F401  (server and artifacts are fixtures
     CHROMIUM,
     CHROMIUM_ARGS,
     SAMPLES,
+    _choose,
     _idle,
     _run,
     _sample_in,
@@ -265,16 +266,7 @@ def test_an_uploaded_plan_archive_is_a_plan(server, artifacts, photos, tmp_path)
             ):
                 z.writestr(name, _download(page, pattern, tmp_path / name).read_bytes())
         (tmp_path / "plan.zip").write_bytes(buf.getvalue())
-        option = page.get_by_role("option", name=re.compile("an uploaded plan"))
-        for _ in range(5):  # a rerun still under way closes the list it opened
-            _idle(page)
-            page.get_by_role("combobox", name="Plan: the earlier photo-plane").click()
-            try:
-                option.wait_for(timeout=3000)
-                break
-            except playwright_api.TimeoutError:
-                continue
-        option.click()
+        _choose(page, "Plan: the earlier photo-plane", re.compile("an uploaded plan"))
         _idle(page)
         _uploader(page, "Plan archive").set_input_files(tmp_path / "plan.zip")
         _idle(page)

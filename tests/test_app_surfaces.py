@@ -299,6 +299,9 @@ def test_rectify_develops_a_cylinder_and_shows_its_radius(tower):
     at = _run_app(_project(tower, "tower", {"kind": "cylinder", "zero": "180"}))
     shown = "\n".join(c.value for c in at.caption)
     assert "Fitted cylinder: radius 2.99" in shown or "Fitted cylinder: radius 3.00" in shown
+    # section 4's one-plane fit of a round wall is no verdict: said so, never shown as one
+    assert not any(e.value.startswith("Verdict:") for e in at.error), [e.value for e in at.error]
+    assert any("developed as a cylinder: its verdict is the development's" in i.value for i in at.info)
     at.button(key="rectify_btn").click().run()
     assert not at.exception, [e.message for e in at.exception]
     r = at.session_state["rectify_results"]["tower"]["report"]

@@ -17,6 +17,7 @@ import streamlit as st
 from rectify.app import edits, survey3d
 from rectify.app import geometric as geo
 from rectify.app import state as sup
+from rectify.app import surfaces as app_surfaces
 from rectify.app.ui.session import (
     ROLES,
     camera_of,
@@ -417,9 +418,16 @@ def section_quality(f: dict, sol, report, notes) -> None:
         + (f", check {report['rmse_check_m'] * 1e3:.1f} mm" if report["rmse_check_m"] is not None else "")
         + f"; redundancy {report['redundancy']}"
     )
-    {"pass": st.success, "fail": st.error}.get(verdict, st.warning)(
-        text if verdict != "none" else "Verdict: none (no drawing scale). " + text
-    )
+    if app_surfaces.is_developable(f):  # the one-plane fit of a curved wall is no verdict on its development
+        kind = app_surfaces.surface_of(f)["kind"]
+        st.info(
+            f"The wall is developed as a {kind}: its verdict is the development's (section 5, *Facade surface*). "
+            "The one-plane fit of the marked points only checks the marking: " + text.replace("Verdict: ", "", 1)
+        )
+    else:
+        {"pass": st.success, "fail": st.error}.get(verdict, st.warning)(
+            text if verdict != "none" else "Verdict: none (no drawing scale). " + text
+        )
     rows = []
     by_plane = survey3d.plane_columns(report)
     for kind in ("control", "check"):

@@ -98,6 +98,9 @@ def record_edits() -> None:
     what was saved last (:mod:`rectify.app.autosave`; nothing is written before there is
     something to lose)."""
     p = project()
+    # the sidebar's Save builds its zip when clicked, from the project as this run left it: a
+    # fragment's run (sections 2-4) never redraws the sidebar, so bytes made there would be stale
+    ss.setdefault("rectify_save_box", {})["project"] = p
     ss["rectify_history"].record(p)
     snap = snapshot(p)
     if snap == ss.get("rectify_saved_snap") or (ss.get("rectify_saved_snap") is None and not has_content(p)):

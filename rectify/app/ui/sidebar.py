@@ -166,15 +166,15 @@ def spec_box(s: dict) -> None:
 
 def save_load(p: dict) -> None:
     st.header("Save / load")
-    with shown_errors("Save"):
-        st.download_button(
-            "Save project (.zip)",
-            project_zip_bytes(p),
-            f"{sup.safe_file_name(p['name'], 'project')}.zip",
-            "application/zip",
-            key="save_zip",
-            on_click="ignore",
-        )
+    box = ss.setdefault("rectify_save_box", {"project": p})  # kept current by session.record_edits
+    st.download_button(
+        "Save project (.zip)",
+        lambda: project_zip_bytes(box["project"]),  # made at the click: what the screen shows then
+        f"{sup.safe_file_name(p['name'], 'project')}.zip",
+        "application/zip",
+        key="save_zip",
+        on_click="ignore",
+    )
     up = st.file_uploader("Load project (.zip)", type=["zip"], key=wkey("load_zip"))
     if up is not None and new_upload("project_zip", up):
         with shown_errors("Load project"):
