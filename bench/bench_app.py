@@ -44,6 +44,7 @@ from test_app_browser import (  # noqa: E402
     _sample_points,
     _uploader,
     _wait_text,
+    app_server_argv,
 )
 
 from rectify.app import state as sup  # noqa: E402
@@ -69,23 +70,7 @@ def start_server(data_dir: str):
     port = _free_port()
     env = dict(os.environ, RECTIFY_APP_DATA=data_dir)
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "streamlit",
-            "run",
-            str(ROOT / "app.py"),
-            "--server.headless",
-            "true",
-            "--server.port",
-            str(port),
-            "--server.address",
-            "127.0.0.1",
-            "--browser.gatherUsageStats",
-            "false",
-            "--server.fileWatcherType",
-            "none",
-        ],
+        app_server_argv(port),
         cwd=ROOT,
         env=env,
         stdout=subprocess.DEVNULL,

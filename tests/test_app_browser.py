@@ -59,6 +59,27 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+def app_server_argv(port: int) -> list[str]:
+    """The command that serves app.py headless on 127.0.0.1:``port`` (no file watcher, no stats)."""
+    return [
+        sys.executable,
+        "-m",
+        "streamlit",
+        "run",
+        str(ROOT / "app.py"),
+        "--server.headless",
+        "true",
+        "--server.port",
+        str(port),
+        "--server.address",
+        "127.0.0.1",
+        "--browser.gatherUsageStats",
+        "false",
+        "--server.fileWatcherType",
+        "none",
+    ]
+
+
 @pytest.fixture(scope="module")
 def artifacts() -> Path:
     path = Path(os.environ.get("RECTIFY_TEST_ARTIFACTS") or ROOT / "tests" / "artifacts") / "browser"
@@ -72,23 +93,7 @@ def server(artifacts, tmp_path_factory):
     env = dict(os.environ, RECTIFY_APP_DATA=str(tmp_path_factory.mktemp("app-data")))
     log = open(artifacts / "streamlit.log", "w")
     proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "streamlit",
-            "run",
-            str(ROOT / "app.py"),
-            "--server.headless",
-            "true",
-            "--server.port",
-            str(port),
-            "--server.address",
-            "127.0.0.1",
-            "--browser.gatherUsageStats",
-            "false",
-            "--server.fileWatcherType",
-            "none",
-        ],
+        app_server_argv(port),
         cwd=ROOT,
         stdout=log,
         stderr=subprocess.STDOUT,
