@@ -711,15 +711,31 @@ def _visible_together(page, size, *locators) -> None:
 
 
 _CUT_LABELS_JS = """() => {
+  const CUT_SELECTOR = '[data-testid="stWidgetLabel"] p, button p, [data-testid="stCaptionContainer"] p, label p, ' +
+    'button [data-testid="stMarkdownContainer"], [data-testid="stWidgetLabel"] [data-testid="stMarkdownContainer"]';
   const heads = [...document.querySelectorAll('h2, h3')];
   const top = heads.find(h => h.textContent.includes('2 · Mark points'));
   const end = heads.find(h => h.textContent.includes('3 · Points'));
   if (!top || !end) return ['section 2 not found'];
   const y0 = top.getBoundingClientRect().top, y1 = end.getBoundingClientRect().top;
   const cut = [];
-  for (const e of document.querySelectorAll('[data-testid="stWidgetLabel"] p, button p, [data-testid="stCaptionContainer"] p, label p')) {
+  for (const e of document.querySelectorAll(CUT_SELECTOR)) {
     const r = e.getBoundingClientRect();
     if (r.top < y0 || r.top > y1 || r.width === 0) continue;
+    if (e.scrollWidth > e.clientWidth + 1) cut.push(e.textContent);
+  }
+  return cut;
+}"""
+
+
+_CUT_SIDEBAR_JS = """() => {
+  const CUT_SELECTOR = '[data-testid="stWidgetLabel"] p, button p, [data-testid="stCaptionContainer"] p, label p, ' +
+    'button [data-testid="stMarkdownContainer"], [data-testid="stWidgetLabel"] [data-testid="stMarkdownContainer"]';
+  const bar = document.querySelector('[data-testid="stSidebar"]');
+  if (!bar) return ['sidebar not found'];
+  const cut = [];
+  for (const e of bar.querySelectorAll(CUT_SELECTOR)) {
+    if (e.getBoundingClientRect().width === 0) continue;
     if (e.scrollWidth > e.clientWidth + 1) cut.push(e.textContent);
   }
   return cut;
@@ -787,6 +803,7 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
         _visible_together(page, size, ("overview", comps.nth(0)), ("loupe", comps.nth(1)), ("strip", strip))
         _visible_together(page, size, ("Save point", save), ("Point id", _input(page, "Point id")))
         assert page.evaluate(_CUT_LABELS_JS) == [], "labels of section 2 cut"
+        assert page.evaluate(_CUT_SIDEBAR_JS) == [], "labels of the sidebar cut"
         page.screenshot(path=artifacts / f"21_{tag}_marking.png")
         # the sidebar's Save holds what the screen shows, though one-clicks rerun sections 2-4 alone
         saved = _saved_state(page, tmp_path / f"saved_{tag}.zip")

@@ -73,18 +73,17 @@ def sidebar(samples: Path):
 def undo_buttons(box) -> None:
     """Undo / redo, drawn after the run recorded its edits (so an edit made in this run can be undone now)."""
     h = ss["rectify_history"]
-    with box:
-        c1, c2 = st.columns(2)
-        c1.button(
-            "↶ Undo",
-            key="undo_btn",
-            on_click=undo,
-            disabled=not h.can_undo,
-            width="stretch",
-            shortcut="Alt+Z",
-            help="Undo the last edit of points, lines, elements or settings (100 steps)",
-        )
-        c2.button("↷ Redo", key="redo_btn", on_click=redo, disabled=not h.can_redo, width="stretch", shortcut="Alt+Y")
+    # one above the other: side by side, the shortcut shown in each cuts its label
+    box.button(
+        "↶ Undo",
+        key="undo_btn",
+        on_click=undo,
+        disabled=not h.can_undo,
+        width="stretch",
+        shortcut="Alt+Z",
+        help="Undo the last edit of points, lines, elements or settings (100 steps)",
+    )
+    box.button("↷ Redo", key="redo_btn", on_click=redo, disabled=not h.can_redo, width="stretch", shortcut="Alt+Y")
 
 
 def facades_box(p: dict) -> None:
@@ -126,7 +125,7 @@ def scale_box(s: dict) -> None:
         "Output GSD (mm, 0 = design GSD)", 0.0, 1000.0, float((s.get("gsd_m") or 0) * 1e3), 0.5, key=wkey("gsd_mm")
     )
     s["gsd_m"] = gsd_mm / 1e3 if gsd_mm > 0 else None
-    a, b = st.columns(2)
+    a, b = st.columns([3, 2])  # the checkbox's label needs the wider half of a 1366 px sidebar
     s["sheet"] = a.checkbox("PDF drawing sheet", value=bool(s.get("sheet", True)), key=wkey("sheet"))
     papers: list[str] = [str(k) for k in PAPER_SIZES_MM]
     paper = str(s.get("paper")) if s.get("paper") in papers else "A3"
