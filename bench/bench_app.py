@@ -42,9 +42,9 @@ from test_app_browser import (  # noqa: E402
     _idle,
     _mark,
     _sample_points,
-    _uploader,
     _wait_text,
     app_server_argv,
+    open_facade,
 )
 
 from rectify.app import state as sup  # noqa: E402
@@ -122,26 +122,6 @@ def case_inputs(photo: str, tmp: Path):
     return ROOT / "samples" / "facade.jpg", ROOT / "samples" / "camera.json", _sample_points(), (2400, 1600)
 
 
-def open_facade(page, url, photo, camera, coords) -> None:
-    """Photo, calibration and the coordinates list (no pixels) in a fresh session."""
-    page.goto(url)
-    _wait_text(page, "Upload the photo of the facade")
-    _idle(page)
-    _uploader(page, "Photo of the facade").set_input_files(photo)
-    _wait_text(page, "Click the photo to place the loupe", timeout=120)
-    _idle(page)
-    page.get_by_text("Calibration file", exact=True).click()
-    _idle(page)
-    _uploader(page, "Calibration (OpenCV").set_input_files(camera)
-    _wait_text(page, r"f = \d+\.\d px")
-    _idle(page)
-    _uploader(page, "Import points").set_input_files(coords)
-    _wait_text(page, r"Import survey\.csv: 14 added")
-    page.get_by_role("button", name="Apply the import").click()
-    _wait_text(page, r"14 points, 0 with photo position")
-    _idle(page)
-
-
 def timed_loupe_click(page, target, pid: str, rows: int) -> float:
     """One click in the loupe at ``target`` (photo px): seconds until the page shows it."""
     m = _wait_text(page, r"Loupe: (\d+) × \d+ photo px from \((-?\d+), (-?\d+)\), enlarged (\d+)×")
@@ -172,7 +152,7 @@ def run(photo: str, size: tuple[int, int], tmp: Path) -> list[float]:
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": size[0], "height": size[1]})
-            open_facade(page, url, photo_path, camera, coords)
+            open_facade(page, url, photo_path, camera, coords, photo_timeout=120)
             for k, pid in enumerate(order, 1):
                 target = np.array([float(pts[pid]["x_px"]), float(pts[pid]["y_px"])])
                 if k <= len(FIRST):

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 from block_scene import points_of, shots, texture
 
+from rectify.app import block as ab
 from rectify.app import state as sup
 from rectify.formats.camera_files import write_camera
 
@@ -86,3 +87,15 @@ def photo_bytes(k: int) -> tuple[str, bytes]:
     """(file name, bytes) of photo k (0-based)."""
     path = scene_files()["photos"][k]
     return os.path.basename(path), Path(path).read_bytes()
+
+
+def seeded_block_project() -> dict:
+    """:func:`block_project` with p2 added to the block and C3, C4, K1 marked in it where it sees them."""
+    p = block_project()
+    f = p["facades"]["wall"]
+    name, data = photo_bytes(1)
+    ab.add_photo(f, name, data, (1200, 800, 1))
+    seen = {**seen_in(1, CONTROL, "control"), **seen_in(1, CHECK, "check")}
+    for pid in ("C3", "C4", "K1"):
+        ab.set_mark(f, name, pid, seen[pid])
+    return p

@@ -338,6 +338,17 @@ def _mark(page, target, W=2400, H=1600, overview=True):
     return lp
 
 
+def _mark_and_save(page, target, pid: str) -> None:
+    """Mark the photo pixel ``target`` (overview, then loupe) and save it as point ``pid`` in the form."""
+    _mark(page, target)
+    _wait_text(page, r"at x_px = [\d.]+, y_px = [\d.]+")
+    _idle(page)
+    _input(page, "Point id").fill(pid)
+    page.get_by_role("button", name="Save point").click()
+    _wait_text(page, rf"Point {pid} saved")
+    _idle(page)
+
+
 def _export_points(page, tmp_path, name="export.csv") -> dict[str, dict]:
     """The complete points of the table, through the app's own Export CSV button."""
     _idle(page)
@@ -460,13 +471,7 @@ def test_moving_a_check_point_keeps_its_role(server, artifacts, tmp_path):
         _sample_in(page, server)
         _wait_text(page, r"redundancy 8")
         target = np.array([float(pts["T09"]["x_px"]), float(pts["T09"]["y_px"])]) + (0.3, -0.2)
-        _mark(page, target)
-        _wait_text(page, r"at x_px = [\d.]+, y_px = [\d.]+")
-        _idle(page)
-        _input(page, "Point id").fill("T09")
-        page.get_by_role("button", name="Save point").click()
-        _wait_text(page, r"Point T09 saved")
-        _idle(page)
+        _mark_and_save(page, target, "T09")
         _wait_text(page, r"redundancy 8")
         rows = _export_points(page, tmp_path)
         assert rows["T09"]["role"] == "check"
@@ -484,13 +489,7 @@ def test_keyboard_nudges_the_point_marked_last_and_undoes(server, artifacts, tmp
     def body(page):
         _sample_in(page, server)
         target = np.array([float(pts["T09"]["x_px"]), float(pts["T09"]["y_px"])])
-        _mark(page, target)
-        _wait_text(page, r"at x_px = [\d.]+, y_px = [\d.]+")
-        _idle(page)
-        _input(page, "Point id").fill("T09")
-        page.get_by_role("button", name="Save point").click()
-        _wait_text(page, r"Point T09 saved")
-        _idle(page)
+        _mark_and_save(page, target, "T09")
         marked = float(_export_points(page, tmp_path, "marked.csv")["T09"]["x_px"])
         page.get_by_role("heading", name=re.compile("Mark points")).click()  # focus off the inputs
         page.keyboard.press("Alt+ArrowRight")
@@ -742,6 +741,27 @@ _CUT_SIDEBAR_JS = """() => {
 }"""
 
 
+def open_facade(page, url, photo, camera, coords, camera_text=r"f = \d+\.\d px", photo_timeout: float = 30) -> None:
+    """A fresh session with the photo, its calibration (the page then shows ``camera_text``) and
+    a coordinates list of 14 points without pixels, imported."""
+    page.goto(url)
+    _wait_text(page, "Upload the photo of the facade")
+    _idle(page)
+    _uploader(page, "Photo of the facade").set_input_files(photo)
+    _wait_text(page, "Click the photo to place the loupe", timeout=photo_timeout)
+    _idle(page)
+    page.get_by_text("Calibration file", exact=True).click()
+    _idle(page)
+    _uploader(page, "Calibration (OpenCV").set_input_files(camera)
+    _wait_text(page, camera_text)
+    _idle(page)
+    _uploader(page, "Import points").set_input_files(coords)
+    _wait_text(page, r"Import survey\.csv: 14 added")
+    page.get_by_role("button", name="Apply the import").click()
+    _wait_text(page, r"14 points, 0 with photo position")
+    _idle(page)
+
+
 @pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)], ids=["1366x768", "1920x1080"])
 def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size):
     """Issue 12, the surveyor's workflow: import id,X,Y,role (no pixels), mark the first four points
@@ -759,22 +779,14 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
     clicks_after_fourth: list[float] = []
 
     def body(page):
-        page.goto(server)
-        _wait_text(page, "Upload the photo of the facade")
-        _idle(page)
-        _uploader(page, "Photo of the facade").set_input_files(SAMPLES / "facade.jpg")
-        _wait_text(page, "Click the photo to place the loupe")
-        _idle(page)
-        page.get_by_text("Calibration file", exact=True).click()
-        _idle(page)
-        _uploader(page, "Calibration (OpenCV").set_input_files(SAMPLES / "camera.json")
-        _wait_text(page, r"synthetic sample camera.*f = 2200\.0 px")
-        _idle(page)
-        _uploader(page, "Import points").set_input_files(coords)
-        _wait_text(page, r"Import survey\.csv: 14 added")
-        page.get_by_role("button", name="Apply the import").click()
-        _wait_text(page, r"14 points, 0 with photo position")
-        _idle(page)
+        open_facade(
+            page,
+            server,
+            SAMPLES / "facade.jpg",
+            SAMPLES / "camera.json",
+            coords,
+            r"synthetic sample camera.*f = 2200\.0 px",
+        )
         marked: dict[str, str] = {}
         for k, pid in enumerate(pts, 1):
             _wait_text(page, rf"Next click in the loupe marks {pid} \(X ")

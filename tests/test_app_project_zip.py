@@ -11,7 +11,7 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from app_block_scene import CHECK, CONTROL, block_project, photo_bytes, seen_in
+from app_block_scene import CHECK, CONTROL, photo_bytes, seeded_block_project, seen_in
 from helpers import invoke
 
 from rectify.app import block as ab
@@ -23,19 +23,8 @@ from rectify.errors import SettingsError
 from rectify.formats import read_points
 
 
-def _project() -> dict:
-    p = block_project()
-    f = p["facades"]["wall"]
-    name, data = photo_bytes(1)
-    ab.add_photo(f, name, data, (1200, 800, 1))
-    seen = {**seen_in(1, CONTROL, "control"), **seen_in(1, CHECK, "check")}
-    for pid in ("C3", "C4", "K1"):
-        ab.set_mark(f, name, pid, seen[pid])
-    return p
-
-
 def test_block_photos_and_marks_round_trip(tmp_path):
-    p = _project()
+    p = seeded_block_project()
     loaded, notes = pz.load_project_zip(pz.project_zip_bytes(p), tmp_path / "a")
     assert notes == []
     a, b = p["facades"]["wall"], loaded["facades"]["wall"]
@@ -46,7 +35,7 @@ def test_block_photos_and_marks_round_trip(tmp_path):
 
 
 def test_the_archive_is_a_block_for_rectify_batch(tmp_path):
-    p = _project()
+    p = seeded_block_project()
     pz.safe_extract(pz.project_zip_bytes(p), tmp_path / "proj")
     toml = tomllib.loads((tmp_path / "proj" / "project.toml").read_text())
     photos = toml["facade"][0]["photo"]
@@ -67,7 +56,7 @@ def test_the_archive_is_a_block_for_rectify_batch(tmp_path):
 def test_a_batch_archive_of_a_block_loads_its_photos_as_the_block(tmp_path):
     """An archive without the app's state (as `rectify batch` projects are): photo 2's points
     become its marks, and its points photo 1 does not hold join the table without pixels."""
-    data = pz.project_zip_bytes(_project())
+    data = pz.project_zip_bytes(seeded_block_project())
     src = zipfile.ZipFile(io.BytesIO(data))
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as z:
@@ -87,7 +76,7 @@ def test_a_batch_archive_of_a_block_loads_its_photos_as_the_block(tmp_path):
 
 
 def test_a_block_photo_missing_from_the_archive_is_one_line(tmp_path):
-    data = pz.project_zip_bytes(_project())
+    data = pz.project_zip_bytes(seeded_block_project())
     src = zipfile.ZipFile(io.BytesIO(data))
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as z:
@@ -99,7 +88,7 @@ def test_a_block_photo_missing_from_the_archive_is_one_line(tmp_path):
 
 
 def test_adding_a_photo_and_a_mark_are_undone():
-    p = _project()
+    p = seeded_block_project()
     f = p["facades"]["wall"]
     h = History()
     h.reset(p)

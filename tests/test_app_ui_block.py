@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("streamlit")
-from app_block_scene import CHECK, CONTROL, block_project, photo_bytes, seen_in  # noqa: E402
+from app_block_scene import block_project, photo_bytes, seeded_block_project  # noqa: E402
 from streamlit.testing.v1 import AppTest  # noqa: E402
 
 from rectify.app import block as ab  # noqa: E402
@@ -46,13 +46,7 @@ def _adjust(at) -> AppTest:
 
 
 def test_a_seeded_block_is_adjusted_and_shown():
-    p = block_project()
-    f = p["facades"]["wall"]
-    name, data = photo_bytes(1)
-    ab.add_photo(f, name, data, (1200, 800, 1))
-    seen = {**seen_in(1, CONTROL, "control"), **seen_in(1, CHECK, "check")}
-    for pid in ("C3", "C4", "K1"):
-        ab.set_mark(f, name, pid, seen[pid])
+    p = seeded_block_project()
     at = _run(p)
     assert "Block photo 2: **p2.jpg** (1200 × 800 px)" in _texts(at)
     at = _adjust(at)
