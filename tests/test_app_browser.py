@@ -364,13 +364,17 @@ def _export_points(page, tmp_path, name="export.csv") -> dict[str, dict]:
     return {r["id"]: r for r in csv.DictReader(lines)}
 
 
-def _input(page, label: str, timeout: float = 30):
-    """The one widget labelled ``label`` (waiting while a rerun still shows the old one beside the new)."""
-    loc = page.get_by_label(label, exact=True)
+def _one(page, loc, timeout: float = 30):
+    """``loc`` once it matches one element (waiting while a rerun still shows the old widget beside the new)."""
     deadline = time.monotonic() + timeout
     while loc.count() != 1 and time.monotonic() < deadline:
         page.wait_for_timeout(100)
     return loc
+
+
+def _input(page, label: str, timeout: float = 30):
+    """The one widget labelled ``label``."""
+    return _one(page, page.get_by_label(label, exact=True), timeout)
 
 
 def test_loaded_project_is_what_the_widgets_show_and_keep(server, artifacts, tmp_path):
@@ -958,7 +962,7 @@ def test_measure_all_targets_works_right_after_the_fourth_seed_click(server, art
             _mark(page, np.array([float(pts[pid]["x_px"]), float(pts[pid]["y_px"])]))
             _wait_text(page, rf"Point {pid} marked at")
             _idle(page)
-        page.get_by_role("button", name="Measure all targets").click()
+        _one(page, page.get_by_role("button", name="Measure all targets")).click()
         m = _wait_text(page, r"Targets measured: (\d+) found, (\d+) suspect, (\d+) not found", timeout=90)
         assert int(m.group(1)) >= 10, m.group(0)
         page.screenshot(path=artifacts / "41_measured_after_four_seeds.png", full_page=True)

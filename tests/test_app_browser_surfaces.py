@@ -119,9 +119,9 @@ def test_a_stepped_part_drawn_on_the_preview_puts_the_balcony_in_place(server, a
             _idle(page)
             if k == 1:  # the parts table lists the part being drawn
                 page.get_by_text("being drawn").first.wait_for(state="attached", timeout=30000)
-        depth = _input(page, "Depth of the part (m in front of the wall, + towards the camera)")
-        depth.fill("0.5")
-        depth.press("Enter")
+        label = "Depth of the part (m in front of the wall, + towards the camera)"
+        _input(page, label).fill("0.5")
+        _input(page, label).press("Enter")  # found again: the fill may have started a rerun
         _idle(page)
         page.get_by_role("button", name="Close part").click()
         _wait_text(page, r"Closed part P1 \(4 corners, depth \+0\.500 m\)")
