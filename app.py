@@ -41,7 +41,7 @@ from rectify.app.ui.live import live_sections, whole_run_done
 from rectify.app.ui.marking import live_of
 from rectify.app.ui.modes import section_mode
 from rectify.app.ui.outputs import section_elements, section_project, section_rectify
-from rectify.app.ui.pages import section_photo
+from rectify.app.ui.pages import point_tools, section_photo
 from rectify.app.ui.session import (
     access_granted,
     facade,
@@ -76,8 +76,12 @@ def main() -> None:
     section_photo(f)
     section_mode(f)
     ss["rectify_whole_run"] = True
-    live_sections(f["id"])  # 2-4: a click there reruns them alone (rectify.app.ui.live)
+    live_box, tools_box, quality_box = st.container(), st.container(), st.container()
+    with live_box:  # 2-4: a click there reruns them alone (rectify.app.ui.live)
+        live_sections(f["id"], quality_box)
     ss["rectify_whole_run"] = False
+    with tools_box:
+        point_tools(f)  # import, export, rectangle: a click does not change them
     try:
         pdata = photo_data(f)
     except Exception:  # a photo that cannot be read: said in section 2 already

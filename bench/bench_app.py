@@ -52,15 +52,15 @@ from rectify.app import state as sup  # noqa: E402
 #: The four corners first: three points of one row are nearly collinear (no fit from them).
 FIRST = ("T01", "T06", "T19", "T24")
 #: The frame in which the click's result shows: the message, and the residuals table with
-#: ``rows`` rows (header included; the grid's own count: its text holds only the rows in
-#: view). Returns the time then (ms since the epoch, as the click's time in the loupe's frame).
+#: ``rows`` rows (header excluded). Returns the time then (ms since the epoch, as the click's
+#: time in the loupe's frame).
 SHOWN_JS = """([pid, rows]) => {
-  if (!document.body.textContent.includes(`Point ${pid} marked at`)) return false;
-  for (const e of document.querySelectorAll('[data-testid="stDataFrame"]')) {
-    const t = e.textContent;
-    if (!t.includes('vX (mm)')) continue;
-    const g = e.querySelector('[aria-rowcount]');
-    if (g && Number(g.getAttribute('aria-rowcount')) === rows) return performance.timeOrigin + performance.now();
+  // the alerts only, not the whole page's text: the check runs every frame and must not slow it
+  const said = [...document.querySelectorAll('[data-testid="stAlert"]')].some(e => e.textContent.includes(`Point ${pid} marked at`));
+  if (!said) return false;
+  for (const e of document.querySelectorAll('[data-testid="stTable"]')) {
+    if (e.textContent.includes('vX (mm)') && e.querySelectorAll('tbody tr').length === rows)
+      return performance.timeOrigin + performance.now();
   }
   return false;
 }"""
@@ -159,7 +159,7 @@ def run(photo: str, size: tuple[int, int], tmp: Path) -> list[float]:
                     _mark(page, target, W, H, overview=True)
                     _wait_text(page, rf"Point {pid} marked at", timeout=60)
                 else:
-                    times.append(timed_loupe_click(page, target, pid, rows=k + 1))
+                    times.append(timed_loupe_click(page, target, pid, rows=k))
                 _idle(page)
             browser.close()
     finally:

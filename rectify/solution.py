@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -228,6 +228,13 @@ def point_weights(points: tuple[ControlPoint, ...], uu: np.ndarray, XY: np.ndarr
     return 1.0 / (s_m**2 + (scale * s_px) ** 2)
 
 
+@lru_cache(maxsize=16)
+def coverage_warning(camera: BrownCamera) -> str | None:
+    """:meth:`BrownCamera.coverage_warning`, once per calibration: it samples the whole frame,
+    which costs more than the fit itself, and the app solves again on every click."""
+    return camera.coverage_warning()
+
+
 def solve(
     points: PointSet,
     camera: BrownCamera | None,
@@ -262,7 +269,7 @@ def solve(
                 f"{w}x{h} px: the calibration was scaled to the resized photo"
             )
         camera = camera.fit_to_image(w, h, photo=str((image_info or {}).get("path") or ""))
-        folded = camera.coverage_warning()
+        folded = coverage_warning(camera)
         if folded:
             warnings.append(folded)
     tol = settings.tolerance_m()  # validates scale and tolerance before any work

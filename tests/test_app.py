@@ -87,7 +87,7 @@ def test_seeded_sample_shows_verdict_and_rectifies():
     assert not at.error, [e.value for e in at.error]
     assert "Verdict: **PASS**" in _texts(at)
     # 8 control + 6 check points in the residual table
-    assert any(len(d.value) == 14 for d in at.dataframe)
+    assert any(len(t.value) == 14 and "vX (mm)" in t.value.columns for t in at.table)
     at.button(key="rectify_btn").click().run()
     _no_failure(at)
     assert not at.error, [e.value for e in at.error]
@@ -299,10 +299,10 @@ def test_geometric_modes_solve_rectify_and_download(mode):
         assert "Verdict: **PASS**" in text
     if mode == "lines":
         assert "**Lines**: 6 lines" in text
-        assert any(list(d.value.columns) == ["line", "direction", "length (px)", "residual (px)"] for d in at.dataframe)
+        assert any(list(t.value.columns) == ["line", "direction", "length (px)", "residual (px)"] for t in at.table)
     else:
-        table = next(d.value for d in at.dataframe if "residual (mm)" in d.value.columns)
-        assert len(table) == 10 and (table["residual (mm)"].abs() < 2).all()
+        table = next(t.value for t in at.table if "residual (mm)" in t.value.columns)
+        assert len(table) == 10 and (table["residual (mm)"].astype(float).abs() < 2).all()
     at.button(key="rectify_btn").click().run()
     _no_failure(at)
     assert not at.error, [e.value for e in at.error]
@@ -521,7 +521,7 @@ def test_wall_plane_picker_reprojects_and_undoes(tmp_path, monkeypatch):
     g = at.session_state["rectify_project"]["facades"]["front"]
     assert g["plane"] == ["W1", "W3", "W6", "W7"]
     assert any(before[r["id"]] != (r["X"], r["Y"]) for r in g["rows"])  # projected into the picked plane
-    table = next(d.value for d in at.dataframe if "vX (mm)" in d.value.columns)
+    table = next(t.value for t in at.table if "vX (mm)" in t.value.columns)
     assert {"wall plane", "off plane (mm)", "relief"} <= set(table.columns)
     assert set(table.loc[table["wall plane"] == "defines", "id"]) == {"W1", "W3", "W6", "W7"}
     assert "Wall plane (picked) from W1, W3, W6, W7" in _texts(at)

@@ -661,12 +661,10 @@ def _overview_pixels(page) -> np.ndarray | None:
 
 
 def _residual_rows(page) -> int | None:
-    """The rows of the residuals table (section 4) by the grid's own count, header excluded."""
+    """The rows of the residuals table (section 4), header excluded."""
     return page.evaluate(
-        """() => { for (const e of document.querySelectorAll('[data-testid="stDataFrame"]')) {
-             if (!e.textContent.includes('vX (mm)')) continue;
-             const g = e.querySelector('[aria-rowcount]');
-             return g ? Number(g.getAttribute('aria-rowcount')) - 1 : null; } return null; }"""
+        """() => { for (const e of document.querySelectorAll('[data-testid="stTable"]')) {
+             if (e.textContent.includes('vX (mm)')) return e.querySelectorAll('tbody tr').length; } return null; }"""
     )
 
 

@@ -38,8 +38,8 @@ def test_pose_unknown_without_a_calibrated_camera():
 
 @pytest.mark.parametrize("camera", [True, False])
 def test_the_page_shows_the_section(camera):
-    """app.py under AppTest with the sample facade: the map and sentence with its calibrated
-    camera, the "pose unknown" note without one."""
+    """app.py under AppTest with the sample facade: once the expander is open, the map and
+    sentence with its calibrated camera, the "pose unknown" note without one."""
     import os
     import tempfile
     from pathlib import Path
@@ -58,6 +58,11 @@ def test_the_page_shows_the_section(camera):
     p["current"] = "sample"
     at = AppTest.from_file(str(root / "app.py"), default_timeout=120)
     at.session_state["rectify_project"] = p
+    at.run()
+    assert not at.exception
+    (box,) = [e for e in at.expander if e.label.startswith("Relief allowance")]
+    assert not box.children  # closed: nothing is made (every click changes the solve)
+    at.session_state["relief_open"] = True  # the user opens it
     at.run()
     assert not at.exception
     (box,) = [e for e in at.expander if e.label.startswith("Relief allowance")]

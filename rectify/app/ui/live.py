@@ -35,8 +35,10 @@ def whole_run_done(f: dict) -> None:
 
 
 @st.fragment
-def live_sections(fid: str) -> None:
-    """Sections 2 (marking), 3 (points) and 4 (quality) of facade ``fid``."""
+def live_sections(fid: str, quality_box) -> None:
+    """Sections 2 (marking), 3 (points) and 4 (quality) of facade ``fid``; section 4 into
+    ``quality_box``, a container of the page (the points' tools come between, drawn by the
+    whole run only: a click does not change them)."""
     alone = not ss.get("rectify_whole_run")  # a rerun of this fragment only
 
     f = project()["facades"].get(fid)
@@ -65,7 +67,8 @@ def live_sections(fid: str) -> None:
             advance_loupe(f, sol, pdata["size"])
             section_marking(f, pdata, report, vectors)
             section_targets(f, pdata)  # "Measure all targets" and its review (rectify.app.ui.targets)
-    section_4(f, mode, sol, report, notes, quality_error)
+    with quality_box:
+        section_4(f, mode, sol, report, notes, quality_error)
     if not alone:
         return
     record_edits()  # the undo history and the autosave, as the whole run does at its end

@@ -14,6 +14,7 @@ import streamlit as st
 
 from rectify.app import geometric as geo
 from rectify.app.ui.session import camera_of, message, photo_data, settings_kwargs, shown_errors, ss, wkey
+from rectify.app.ui.tables import residual_table
 from rectify.errors import ImageError, RectifyError
 from rectify.geometric.detect import line_proposal
 from rectify.solution import SolveSettings
@@ -269,13 +270,8 @@ def section_geometric_quality(f: dict, report, notes) -> None:
     g = report.get("geometric") or {}
     if f["mode"] == "distances":
         st.markdown(f"**Distances**: sigma0 {g.get('sigma0') or 0:.2f}, redundancy {g.get('redundancy')}")
-        st.dataframe(
-            pd.DataFrame(geo.distance_residual_rows(report)),
-            hide_index=True,
-            width="stretch",
-            column_config={
-                c: st.column_config.NumberColumn(format="%.2f") for c in ("residual (mm)", "sigma (mm)", "normalised")
-            },
+        residual_table(
+            geo.distance_residual_rows(report), dict.fromkeys(("residual (mm)", "sigma (mm)", "normalised"), 2)
         )
     else:
         rms = g.get("line_rms_px") or {}
@@ -284,21 +280,17 @@ def section_geometric_quality(f: dict, report, notes) -> None:
             + ", ".join(f"{k} {v:.2f} px" for k, v in rms.items())
             + (f"; orthogonality {g['orthogonality_deg']:.3f}°" if g.get("orthogonality_deg") is not None else "")
         )
-        st.dataframe(
-            pd.DataFrame(
-                [
-                    {
-                        "line": ln["id"],
-                        "direction": ln["direction"],
-                        "length (px)": ln["length_px"],
-                        "residual (px)": ln["residual_px"],
-                    }
-                    for ln in g.get("lines") or []
-                ]
-            ),
-            hide_index=True,
-            width="stretch",
-            column_config={c: st.column_config.NumberColumn(format="%.2f") for c in ("length (px)", "residual (px)")},
+        residual_table(
+            [
+                {
+                    "line": ln["id"],
+                    "direction": ln["direction"],
+                    "length (px)": ln["length_px"],
+                    "residual (px)": ln["residual_px"],
+                }
+                for ln in g.get("lines") or []
+            ],
+            dict.fromkeys(("length (px)", "residual (px)"), 2),
         )
         for w in g.get("warnings") or []:
             st.caption(f"⚠ {geo.app_words(w)}")

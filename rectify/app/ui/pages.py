@@ -27,16 +27,19 @@ from rectify.app.ui.session import (
     message,
     new_upload,
     photo_data,
+    project,
     set_rows,
     settings_kwargs,
     shown_errors,
     ss,
     wkey,
 )
+from rectify.app.ui.tables import residual_table
 from rectify.errors import RectifyError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.points_csv import write_points_csv
 from rectify.formats.qgis_points import write_qgis_points
+from rectify.points import PointSet
 from rectify.report import resolution_verdict, solve_report
 from rectify.solution import SolveSettings, solve
 from rectify.tolerance import plan
@@ -196,14 +199,20 @@ def section_points(f: dict) -> None:
         {"id": "string", "role": "string", **{c: "float64" for c in columns if c not in ("id", "role")}}
     )
     xy_help = "projected from E, N, H into the wall plane" if three_d else None
+    # fixed widths: a click in the loupe redraws the table, and sizing its columns to their text
+    # each time was a tenth of the click's time
     cfg = {
-        "id": st.column_config.TextColumn("id", required=True),
-        "X": st.column_config.NumberColumn("X (m)", format="%.4f", disabled=three_d, help=xy_help),
-        "Y": st.column_config.NumberColumn("Y (m)", format="%.4f", disabled=three_d, help=xy_help),
-        **{c: st.column_config.NumberColumn(f"{c} (m)", format="%.4f") for c in survey3d.ENH_COLUMNS if three_d},
-        "role": st.column_config.SelectboxColumn("role", options=list(ROLES), default="control"),
-        "x_px": st.column_config.NumberColumn("x_px", format="%.2f", help="photo pixels as displayed"),
-        "y_px": st.column_config.NumberColumn("y_px", format="%.2f"),
+        "id": st.column_config.TextColumn("id", required=True, width=90),
+        "X": st.column_config.NumberColumn("X (m)", format="%.4f", disabled=three_d, help=xy_help, width=110),
+        "Y": st.column_config.NumberColumn("Y (m)", format="%.4f", disabled=three_d, help=xy_help, width=110),
+        **{
+            c: st.column_config.NumberColumn(f"{c} (m)", format="%.4f", width=110)
+            for c in survey3d.ENH_COLUMNS
+            if three_d
+        },
+        "role": st.column_config.SelectboxColumn("role", options=list(ROLES), default="control", width=100),
+        "x_px": st.column_config.NumberColumn("x_px", format="%.2f", help="photo pixels as displayed", width=100),
+        "y_px": st.column_config.NumberColumn("y_px", format="%.2f", width=100),
     }
     edited = st.data_editor(
         df,
@@ -227,46 +236,71 @@ def section_points(f: dict) -> None:
         f"{len(f['rows'])} points, {n_marked} with photo position and X, Y. Pixels are in the photo as "
         "displayed (centre of the top-left pixel = 0, 0); X right, Y up in metres."
     )
+
+
+def point_tools(f: dict) -> None:
+    """Import, export and a rectangle of known size: drawn by the whole run, under section 4.
+
+    A click in the loupe does not change these widgets, so the marking fragment
+    (:mod:`rectify.app.ui.live`) does not redraw them; the exports are made at their click
+    from the points as the last run left them.
+    """
     c1, c2, c3 = st.columns(3)
     with c1:
         import_points(f)
     with c2:
-        with shown_errors("Export"):
-            ps, _ = sup.pointset_from_rows([r for r in f["rows"] if sup.is_complete(r)], source="points table")
-            if len(ps):
-                d = folder(f["id"], "export")
-                write_points_csv(os.path.join(d, "points.csv"), ps)
-                write_qgis_points(ps, os.path.join(d, "points.points"))
-                st.download_button(
-                    "Export CSV",
-                    Path(d, "points.csv").read_bytes(),
-                    f"{f['id']}_points.csv",
-                    "text/csv",
-                    key=f"exp_csv_{f['id']}",
-                    on_click="ignore",
-                )
-                st.download_button(
-                    "Export QGIS .points",
-                    Path(d, "points.points").read_bytes(),
-                    f"{f['id']}.points",
-                    "text/plain",
-                    key=f"exp_qgis_{f['id']}",
-                    on_click="ignore",
-                )
+        export_buttons(f["id"])
     with c3:
-        with st.form(f"rect_{f['id']}"):
-            st.markdown("**Rectangle of known size** (e.g. a window measured with a laser meter)")
-            a, b = st.columns(2)
-            rw = a.number_input("width (m)", min_value=0.0, value=1.0, format="%.3f", key="rect_w")
-            rh = b.number_input("height (m)", min_value=0.0, value=1.0, format="%.3f", key="rect_h")
-            x0 = a.number_input("X of bottom-left (m)", value=0.0, format="%.3f", key="rect_x0")
-            y0 = b.number_input("Y of bottom-left (m)", value=0.0, format="%.3f", key="rect_y0")
-            prefix = st.text_input("id prefix", value="W1", key="rect_prefix")
-            if st.form_submit_button("Add its 4 corners"):
-                with shown_errors("Rectangle"):
-                    set_rows(f, sup.add_rows(f["rows"], sup.rectangle_points(rw, rh, (x0, y0), prefix)))
-                    message("info", f"Added {prefix}-BL, -BR, -TR, -TL: click each corner in the loupe and save.")
-                    st.rerun()
+        rectangle_form(f)
+
+
+def export_buttons(fid: str) -> None:
+    """The points with photo position and X, Y as CSV and as a QGIS .points file."""
+    box = ss.setdefault("rectify_save_box", {"project": project()})  # kept current by session.record_edits
+
+    def complete() -> PointSet:
+        rows = box["project"]["facades"][fid]["rows"]
+        return sup.pointset_from_rows([r for r in rows if sup.is_complete(r)], source="points table")[0]
+
+    path = os.path.join(folder(fid, "export"), "points.out")  # a download is made outside the run
+
+    def as_file(write) -> bytes:
+        write(path)
+        return Path(path).read_bytes()
+
+    st.download_button(
+        "Export CSV",
+        lambda: as_file(lambda p: write_points_csv(p, complete())),
+        f"{fid}_points.csv",
+        "text/csv",
+        key=f"exp_csv_{fid}",
+        on_click="ignore",
+    )
+    st.download_button(
+        "Export QGIS .points",
+        lambda: as_file(lambda p: write_qgis_points(complete(), p)),
+        f"{fid}.points",
+        "text/plain",
+        key=f"exp_qgis_{fid}",
+        on_click="ignore",
+    )
+
+
+def rectangle_form(f: dict) -> None:
+    """The four corners of a rectangle of known size as new points (their pixels still to mark)."""
+    with st.form(f"rect_{f['id']}"):
+        st.markdown("**Rectangle of known size** (e.g. a window measured with a laser meter)")
+        a, b = st.columns(2)
+        rw = a.number_input("width (m)", min_value=0.0, value=1.0, format="%.3f", key="rect_w")
+        rh = b.number_input("height (m)", min_value=0.0, value=1.0, format="%.3f", key="rect_h")
+        x0 = a.number_input("X of bottom-left (m)", value=0.0, format="%.3f", key="rect_x0")
+        y0 = b.number_input("Y of bottom-left (m)", value=0.0, format="%.3f", key="rect_y0")
+        prefix = st.text_input("id prefix", value="W1", key="rect_prefix")
+        if st.form_submit_button("Add its 4 corners"):
+            with shown_errors("Rectangle"):
+                set_rows(f, sup.add_rows(f["rows"], sup.rectangle_points(rw, rh, (x0, y0), prefix)))
+                message("info", f"Added {prefix}-BL, -BR, -TR, -TL: click each corner in the loupe and save.")
+                st.rerun()
 
 
 def plane_picker(f: dict) -> None:
@@ -447,20 +481,13 @@ def section_quality(f: dict, sol, report, notes) -> None:
                     "leave-one-out (mm)": ("— (check point)" if kind == "check" else "—")
                     if e.get("loo_residual_m") is None
                     else f"{e['loo_residual_m'] * 1e3:.1f}",
-                    "outlier": bool(e.get("outlier", False)),
+                    "outlier": "yes" if e.get("outlier") else "",
                     "vs tolerance": "—" if tol is None else ("pass" if e["verdict"] == "pass" else "FAIL"),
                     **by_plane.get(e["id"], {}),
                 }
             )
-    st.dataframe(
-        pd.DataFrame(rows),
-        hide_index=True,
-        width="stretch",
-        column_config={
-            c: st.column_config.NumberColumn(format="%.1f")
-            for c in ("vX (mm)", "vY (mm)", "|v| (mm)", "off plane (mm)")
-        },
-    )
+    mm = ("vX (mm)", "vY (mm)", "|v| (mm)", "off plane (mm)")
+    residual_table(rows, dict.fromkeys(mm, 1), flags=("FAIL", "yes"))
     caption = survey3d.plane_caption(report)
     if caption:
         st.caption(caption)

@@ -45,11 +45,17 @@ def relief_view(report: dict | None) -> dict:
 
 
 def section_relief(report: dict | None) -> None:
-    """The relief allowance of the live solve (nothing before there is a solve)."""
+    """The relief allowance of the live solve (nothing before there is a solve), made only
+    while its expander is open: every click changes the solve, and the map is rarely looked at."""
     if report is None:
         return
+    box = st.expander(
+        "Relief allowance (how far off the plane stays within tolerance)", key="relief_open", on_change="rerun"
+    )
+    if not box.open:
+        return
     view = relief_view(report)
-    with st.expander("Relief allowance (how far off the plane stays within tolerance)", expanded=False):
+    with box:
         if not view["known"]:
             st.info(view["text"])
             return
