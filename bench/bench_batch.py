@@ -1,6 +1,6 @@
 """Benchmark: does `rectify batch` keep the machine busy? (a benchmark, not a test)
 
-The case of issue 15: **8 facades of 20 MP photos**. Synthetic photos (5472 x 3648 JPEG
+The case: **8 facades of 20 MP photos**. Synthetic photos (5472 x 3648 JPEG
 q92, textured noise from coarse to fine as in bench/bench_image.py, a different texture per
 photo), made once into a cache folder outside the repo (``--work``, default
 /tmp/rectify_bench_batch20), with their camera (mild distortion) and exact points (7 control,

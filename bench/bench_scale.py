@@ -11,7 +11,7 @@ Linux a child's ``ru_maxrss`` starts at the parent's size. Cases:
   largest residuals, write the JSON report), one point in ten a check point. The points come
   from rectify.synthetic (an oblique shot, 0.5 px and 3 mm of noise).
 
-Before issue 16 the DLT's full SVD built a (2N, 2N) matrix: 1.6 GB at 5,000 points,
+Before, the DLT's full SVD built a (2N, 2N) matrix: 1.6 GB at 5,000 points,
 "Unable to allocate 241 GiB" at 100,000.
 
 ``rectify solve --json`` of 100,000 points (2 cores shared, load 6-12, so CPU is the figure

@@ -1,4 +1,4 @@
-"""How a refused input must end, shared by the hardening and fuzz tests (issue 16).
+"""How a refused input must end, shared by the hardening and fuzz tests.
 
 :func:`run_cli` runs the ``rectify`` command in-process (click's CliRunner) with every
 Python warning recorded ("always", so a warning already shown elsewhere in the session is

@@ -292,7 +292,7 @@ def test_geometric_modes_solve_rectify_and_download(mode):
     assert not at.error, [e.value for e in at.error]
     assert at.radio(key=_w(at, "mode_s")).value == mode
     text = _texts(at)
-    if mode == "lines":  # one known length: nothing checks the scale (issue 12: no PASS without redundancy)
+    if mode == "lines":  # one known length: nothing checks the scale (no PASS without redundancy)
         assert "Verdict: **not verified — no redundancy, no check points**" in text
         assert "Verdict: **PASS**" not in text and re.search(r"propagated σ up to [\d.]+ mm", text)
     else:  # 10 distances between 5 points: redundancy 2

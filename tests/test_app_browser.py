@@ -259,7 +259,7 @@ def _flow(page, server, points, artifacts, tmp_path, W, H):
     info.value.save_as(tif)
 
 
-# ---------------------------------------------------------------------------- issue 12: nothing changes silently
+# ---------------------------------------------------------------------------- nothing changes silently
 def _page(p, size=(1600, 1000)):
     browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
     page = browser.new_page(viewport={"width": size[0], "height": size[1]}, accept_downloads=True)
@@ -378,7 +378,7 @@ def _input(page, label: str, timeout: float = 30):
 
 
 def test_loaded_project_is_what_the_widgets_show_and_keep(server, artifacts, tmp_path):
-    """Issue 12, 1: after loading a zip every widget shows the loaded value and the next click keeps it
+    """After loading a zip every widget shows the loaded value and the next click keeps it
     (a saved 1:20 project came back at 1:50; an open facade1 showed "No camera" and dropped the lens)."""
     from rectify.app.project_zip import project_zip_bytes
 
@@ -423,7 +423,7 @@ def test_loaded_project_is_what_the_widgets_show_and_keep(server, artifacts, tmp
 
 
 def test_point_form_saves_the_Y_it_shows(server, artifacts, tmp_path):
-    """Issue 12, 2: after a point saved with Enter in the Y field, the prefilled form of the next
+    """After a point saved with Enter in the Y field, the prefilled form of the next
     point (coordinates, no pixel yet) saves exactly what it shows."""
     pts = _sample_points()
 
@@ -468,7 +468,7 @@ def test_point_form_saves_the_Y_it_shows(server, artifacts, tmp_path):
 
 
 def test_moving_a_check_point_keeps_its_role(server, artifacts, tmp_path):
-    """Issue 12, 3: marking an existing check point again moves its pixel; its role stays."""
+    """Marking an existing check point again moves its pixel; its role stays."""
     pts = _sample_points()
 
     def body(page):
@@ -518,8 +518,7 @@ def test_a_specification_is_named_in_the_verdict_and_the_sheet_downloads(server,
 
     def body(page):
         _sample_in(page, server)
-        page.get_by_role("combobox", name="Specification").click()
-        page.get_by_role("option", name=re.compile(r"^din18710-OGL3")).click()
+        _choose(page, "Specification", re.compile(r"^din18710-OGL3"))
         _wait_text(page, r"DIN 18710-1 OGL3: 1 sigma per coordinate of the check points [\d.]+ mm, within 15 mm")
         _idle(page)
         page.get_by_role("button", name="Rectify", exact=True).click()
@@ -573,7 +572,7 @@ def test_two_browsers_never_see_each_others_work_and_an_undo_survives_a_reload(s
 
 
 def test_import_merges_after_a_preview_and_failed_uploads_change_nothing(server, artifacts, tmp_path):
-    """Issue 12, 4: an import merges by id after a preview and a confirm (14 points stay 14); a
+    """An import merges by id after a preview and a confirm (14 points stay 14); a
     zero-byte photo and a bad calibration leave everything as it was and say why; undo; reload."""
     src = (SAMPLES / "facade_points.csv").read_text().splitlines()
     lines = src[:6]
@@ -766,10 +765,10 @@ def open_facade(page, url, photo, camera, coords, camera_text=r"f = \d+\.\d px",
 
 @pytest.mark.parametrize("size", [(1366, 768), (1920, 1080)], ids=["1366x768", "1920x1080"])
 def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size):
-    """Issue 12, the surveyor's workflow: import id,X,Y,role (no pixels), mark the first four points
+    """The surveyor's workflow: import id,X,Y,role (no pixels), mark the first four points
     (overview + loupe), then every further point with ONE click in the loupe, which the app has
     moved to the point's predicted position. After EACH click the residuals table, the verdict,
-    the quality strip and the overview's marks show it (issue 26: they stayed stale for most
+    the quality strip and the overview's marks show it (they once stayed stale for most
     clicks); the point form and the loupe are in view together, no label of section 2 is cut."""
     pts = _sample_points()
     _POINTS.update(pts)
@@ -843,7 +842,7 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
         )
 
 
-# ---------------------------------------------------------------------------- issue 26: zoom, pan, the targets panel
+# ---------------------------------------------------------------------------- zoom, pan, the targets panel
 def _coords_session(page, server, coords, photo=SAMPLES / "facade.jpg", camera=SAMPLES / "camera.json"):
     """A fresh session with the photo, the calibration and a coordinates list (no pixels)."""
     page.goto(server)
@@ -872,7 +871,7 @@ def _window(page) -> tuple[int, int, int, int]:
 
 
 def test_zoom_and_pan_on_a_large_photo_marks_the_expected_pixel(server, artifacts, tmp_path):
-    """Issue 26: on a 4800 x 3200 photo the overview zooms in (4x), a click pans the view there,
+    """On a 4800 x 3200 photo the overview zooms in (4x), a click pans the view there,
     and a point marked through the zoomed overview and the loupe lands on its photo pixel."""
     import cv2
 
@@ -922,15 +921,14 @@ def test_zoom_and_pan_on_a_large_photo_marks_the_expected_pixel(server, artifact
 
 
 def test_targets_panel_stays_open_when_a_coded_dictionary_is_chosen(server, artifacts):
-    """Issue 26: choosing a coded dictionary closed the "Measure all targets" panel."""
+    """Choosing a coded dictionary must not close the "Measure all targets" panel."""
 
     def body(page):
         _sample_in(page, server)
         page.get_by_text("Measure all targets automatically").click()
         targets = page.get_by_role("combobox", name="Targets")
         targets.wait_for(timeout=20000)
-        targets.click()
-        page.get_by_role("option", name="coded: DICT_4X4_50").click()
+        _choose(page, "Targets", "coded: DICT_4X4_50")
         _idle(page)
         page.wait_for_timeout(500)
         rule = _input(page, "Point id of marker")
@@ -945,7 +943,7 @@ def test_targets_panel_stays_open_when_a_coded_dictionary_is_chosen(server, arti
 
 
 def test_measure_all_targets_works_right_after_the_fourth_seed_click(server, artifacts, tmp_path):
-    """Issue 26: after the fourth target marked by clicks, "Measure all targets" measures at once
+    """After the fourth target marked by clicks, "Measure all targets" measures at once
     (no other widget touched first)."""
     pts = _sample_points()
     order = ("T01", "T06", "T19", "T24", *[i for i in pts if i not in ("T01", "T06", "T19", "T24")])

@@ -1,5 +1,5 @@
 """rectify.app.edits and rectify.app.history: the plain logic behind "nothing changes that the
-user did not change" (issue 12): imports merged by id, the point form, clicks, undo / redo,
+user did not change": imports merged by id, the point form, clicks, undo / redo,
 the autosave, and the coordinates-first reading of points files."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The app's "Measure all targets" (rectify.app.ui.targets, issue 13): the plain functions on a
+"""The app's "Measure all targets" (rectify.app.ui.targets): the plain functions on a
 synthetic photo of quadrant targets with exact truth, and one AppTest run on the sample."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""`rectify batch --scheduler` when the cluster is not there or dies (issue 16): per facade
+"""`rectify batch --scheduler` when the cluster is not there or dies: per facade
 what really happened, the model only from the facades that succeeded, no dask log lines on
 stderr, no staging folder left, no output folder for an unreachable scheduler."""
 

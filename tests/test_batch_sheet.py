@@ -1,5 +1,5 @@
 """`rectify batch`: one PDF drawing sheet per facade plus a cover, the project keys sheet, paper,
-compress and cog, and --no-sheet (issue 15)."""
+compress and cog, and --no-sheet."""
 
 from __future__ import annotations
 

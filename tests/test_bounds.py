@@ -1,4 +1,4 @@
-"""Tests for rectify.bounds and the hostile numbers of issue 16 (F1-F7): each ends with exit 2,
+"""Tests for rectify.bounds and hostile numbers (F1-F7): each ends with exit 2,
 one line on stderr naming the file and the bound, no traceback, no warning."""
 
 from __future__ import annotations

@@ -227,7 +227,7 @@ def test_real_chessboard_four_corners_fifty_checks(tmp_path, view):
     ],
 )
 def test_click_usage_errors_are_one_line(args, needles):
-    """Issue 16: click's own usage errors (wrong type, missing value, unknown option or command)
+    """Click's own usage errors (wrong type, missing value, unknown option or command)
     end like every user error -- one line on stderr, exit 2 -- not click's Usage / Try / Error."""
     r = invoke(cli, *args, prog_name="rectify")
     assert_one_line_error(r, *needles)
@@ -260,7 +260,7 @@ def test_many_points_print_a_summary_and_the_worst(tmp_path):
 
 
 def test_photo_notes_reach_the_report(tmp_path):
-    """Issue 16: what reading the photo noticed (here Pillow's note on a broken EXIF block,
+    """What reading the photo noticed (here Pillow's note on a broken EXIF block,
     captured as Photo.notes, never a warning line) reaches the report's notes."""
     samples = Path(__file__).resolve().parent.parent / "samples"
     data = (samples / "facade.jpg").read_bytes()

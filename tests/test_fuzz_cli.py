@@ -1,4 +1,4 @@
-"""Hypothesis fuzzing of the command line (issue 16): for any input file and option value,
+"""Hypothesis fuzzing of the command line: for any input file and option value,
 ``rectify`` exits 0 or 2, an error is one line on stderr, no traceback, no warning line,
 the inputs are unchanged, and a command that fails leaves nothing in its output folder.
 
@@ -197,7 +197,7 @@ def test_image_photo_and_points(data):
     with tempfile.TemporaryDirectory() as tmp:
         result, out = run_image(Path(tmp), photo, points)
         if result.exit_code != 0:
-            # nothing left in -o when the inputs are refused (outputs are staged: issue 16 F12)
+            # nothing left in -o when the inputs are refused (outputs are staged: F12)
             assert not out.exists() or not list(out.iterdir()), sorted(os.listdir(out))
 
 

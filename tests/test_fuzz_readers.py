@@ -1,4 +1,4 @@
-"""Hypothesis fuzzing of every reader (issue 16): whatever a file holds, a reader returns or
+"""Hypothesis fuzzing of every reader: whatever a file holds, a reader returns or
 raises a RectifyError; nothing else escapes, no warning is raised or logged, and the file
 is not modified.
 
@@ -351,7 +351,7 @@ def test_project_reader(text):
 @given(project_with_building)
 def test_project_building_reader(text):
     """The [building] table (footprint, height, base, a wall's edge and x_offset) with hostile
-    numbers: loaded, or refused in one line (issue 16: site coordinates bounded)."""
+    numbers: loaded, or refused in one line (site coordinates are bounded)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = write(tmp, "project.toml", text)
         write(tmp, "photo.jpg", (SAMPLES / "facade.jpg").read_bytes())

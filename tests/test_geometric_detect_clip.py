@@ -1,4 +1,4 @@
-"""Proposed lines stay inside the photo (issue 15, section 5): `rectify lines` feeds `rectify image --lines`.
+"""Proposed lines stay inside the photo: `rectify lines` feeds `rectify image --lines`.
 
 On a real 868 x 600 photo `rectify lines` wrote an end point at y = -0.989 px, which
 `rectify image --lines` refused. The photos here have facade lines that run off the frame

@@ -64,7 +64,7 @@ def test_tiles_of_any_size_round_trip(tmp_path, grid, image):
     np.testing.assert_array_equal(rgba[2][valid], data[..., 0][valid])
     np.testing.assert_array_equal(rgba[3], np.where(valid, 255, 0))
     assert not rgba[:3, ~valid].any()
-    assert st["COMPRESSION"] == "DEFLATE" and st["PREDICTOR"] == "2"  # the default since issue 15
+    assert st["COMPRESSION"] == "DEFLATE" and st["PREDICTOR"] == "2"  # the default
     assert t["scale"] == "1:50" and float(t["gsd_m"]) == 0.002 and t["verdict"] == "pass"
     assert float(t["rmse_control_m"]) == 0.0031 and "rmse_check_m" not in t  # None is left out
     assert t["rectify_version"] == __version__ and t["facade_crs"] == FACADE_CRS_NOTE

@@ -1,4 +1,4 @@
-"""GeoTIFF compression choices and COG (issue 15): the default opens in OpenCV, Pillow and rasterio."""
+"""GeoTIFF compression choices and COG: the default opens in OpenCV, Pillow and rasterio."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Issue 16, "Outputs and interrupted work": `rectify image` and `rectify batch` killed at
+"""Outputs and interrupted work: `rectify image` and `rectify batch` killed at
 several moments (SIGKILL), interrupted (SIGINT -> 130) and terminated (SIGTERM -> 143);
 every file left is whole, no process of the run survives it, nothing half-made stays after
 a clean stop or a rerun; two batches into one folder; the pool's import path (S2).

@@ -232,7 +232,7 @@ def test_self_intersection():
     ],
 )
 def test_site_coordinates_are_bounded(change, needle):
-    """Issue 16 (F7 for the [building] table): a footprint corner or base is a site coordinate
+    """F7 for the [building] table: a footprint corner or base is a site coordinate
     (rectify.bounds.MAX_SITE_M), heights and offsets facade lengths (MAX_FACADE_M); beyond,
     or not finite, one SettingsError naming the file, the key and the bound."""
     t = dict(box_table(), **change)

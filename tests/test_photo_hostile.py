@@ -1,4 +1,4 @@
-"""rectify.formats.photo against hostile photos (issue 16, F8-F11): a cut JPEG/PNG/TIFF, a PNG bomb
+"""rectify.formats.photo against hostile photos (F8-F11): a cut JPEG/PNG/TIFF, a PNG bomb
 that declares 30000 x 30000 pixels, floating-point TIFFs, a corrupt EXIF block."""
 
 from __future__ import annotations

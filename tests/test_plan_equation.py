@@ -1,5 +1,5 @@
 """`rectify plan` prints the distance equation with operands that evaluate to the distance
-beside it (issue 16: '48.5 m = 3.95 mm x 5.00 mm / 1 um' was 19.75 m)."""
+beside it (a bug: '48.5 m = 3.95 mm x 5.00 mm / 1 um' was 19.75 m)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""rectify.batch.pool's process pool (issue 15, "rectify batch keeps the machine busy"): the fork
+"""rectify.batch.pool's process pool (rectify batch keeps the machine busy): the fork
 server starts ahead of the pool, one task runs in the batch process while the workers
 start, every result reaches ``done`` in the batch's main thread, a dead worker is a failed
 task, an interrupt in the local task stops the workers."""

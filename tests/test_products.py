@@ -1,5 +1,5 @@
-"""write_products writes the GeoTIFF in a thread while the view, DXF and reports are written
-(issue 15 section 4): whatever fails, the call returns only once the GeoTIFF's writer has
+"""write_products writes the GeoTIFF in a thread while the view, DXF and reports are written:
+whatever fails, the call returns only once the GeoTIFF's writer has
 finished, and raises what failed."""
 
 from __future__ import annotations

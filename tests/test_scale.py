@@ -1,4 +1,4 @@
-"""Quality figures without n x n matrices (issue 16, "Scale of input").
+"""Quality figures without n x n matrices (large inputs).
 
 The residual cofactor blocks Q_vv,ii, the local redundancy numbers and the linear
 leave-one-out residuals that rectify computes point by point (h_ii = J_i (J'WJ)^-1 J_i')
@@ -71,7 +71,7 @@ def test_thin_svd_dlt_equals_the_full_svd(seed):
     A[1::2, 3:5], A[1::2, 5] = p, 1.0
     A[1::2, 6:8], A[1::2, 8] = -q[:, 1:] * p, -q[:, 1]
     A *= sw.reshape(-1, 1)
-    # the design matrix of the DLT as before issue 16, solved as before: the full SVD
+    # the design matrix of the DLT as it once was, solved as before: the full SVD
     full = np.linalg.svd(A)[2][-1].reshape(3, 3)  # builds the (2n, 2n) U
     np.testing.assert_allclose(dlt(p, q, sw), full / full[2, 2], rtol=1e-10, atol=1e-12)
 

@@ -1,4 +1,4 @@
-"""Issue 16, "Security": no file outside the project is read or written unless the user
+"""Security: no file outside the project is read or written unless the user
 says so, uploaded projects are confined, error messages quote no more than a short escaped
 excerpt of a file that was not what it was meant to be, and the batch neither runs code
 from the current folder nor deletes through a symbolic link (those two: test_interrupt.py

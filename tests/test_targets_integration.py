@@ -1,6 +1,6 @@
 """Automatic targets inside the pipeline: `rectify image` / `rectify solve` with --coords
 (coded markers: no click; uncoded targets: four seeds) and `rectify batch` with a project
-whose photos give `coords` + `targets` or `seed` instead of `points` (issue 13)."""
+whose photos give `coords` + `targets` or `seed` instead of `points`."""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 Synthetic facades photographed through a distorted camera (rectify.synthetic), with
 2 grey levels of sensor noise, carry quadrant targets, circular targets (dark on light and
 light on dark) and ArUco markers at known metres; the truth of each is the projection of
-its centre. Acceptance (issue 13): RMSE <= 0.1 px for targets >= 15 px across, no false
+its centre. Acceptance: RMSE <= 0.1 px for targets >= 15 px across, no false
 identification, sigma_px within a factor 1.5 of the observed error, and check-point RMSE
 after automatic measurement no worse than with hand marking (0.4 px noise).
 """

@@ -14,7 +14,7 @@ import streamlit as st
 
 from rectify.app import geometric as geo
 from rectify.app.ui.session import camera_of, message, photo_data, settings_kwargs, shown_errors, ss, wkey
-from rectify.app.ui.tables import residual_table
+from rectify.app.ui.tables import static_table
 from rectify.errors import ImageError, RectifyError
 from rectify.geometric.detect import line_proposal
 from rectify.solution import SolveSettings
@@ -270,7 +270,7 @@ def section_geometric_quality(f: dict, report, notes) -> None:
     g = report.get("geometric") or {}
     if f["mode"] == "distances":
         st.markdown(f"**Distances**: sigma0 {g.get('sigma0') or 0:.2f}, redundancy {g.get('redundancy')}")
-        residual_table(
+        static_table(
             geo.distance_residual_rows(report), dict.fromkeys(("residual (mm)", "sigma (mm)", "normalised"), 2)
         )
     else:
@@ -280,7 +280,7 @@ def section_geometric_quality(f: dict, report, notes) -> None:
             + ", ".join(f"{k} {v:.2f} px" for k, v in rms.items())
             + (f"; orthogonality {g['orthogonality_deg']:.3f}°" if g.get("orthogonality_deg") is not None else "")
         )
-        residual_table(
+        static_table(
             [
                 {
                     "line": ln["id"],

@@ -34,7 +34,7 @@ from rectify.app.ui.session import (
     ss,
     wkey,
 )
-from rectify.app.ui.tables import residual_table
+from rectify.app.ui.tables import static_table
 from rectify.errors import RectifyError, SettingsError
 from rectify.formats.camera_files import PRESETS
 from rectify.formats.points_csv import write_points_csv
@@ -190,6 +190,40 @@ def plan_panel(camera) -> None:
 # ---------------------------------------------------------------------------- points table
 def section_points(f: dict) -> None:
     st.subheader("3 · Points")
+    editing = st.toggle(
+        "Edit the table",
+        key=f"points_edit_{f['id']}",
+        help="Type ids, X, Y, roles or pixels, add or delete rows. Off, the table is a view, "
+        "redrawn with the marks at each click in the loupe.",
+    )
+    if editing:
+        points_editor(f)
+    else:
+        points_view(f)
+    if survey3d.is_3d(f["rows"]):
+        plane_picker(f)
+    n_marked = sum(sup.is_complete(r) for r in f["rows"])
+    st.caption(
+        f"{len(f['rows'])} points, {n_marked} with photo position and X, Y. Pixels are in the photo as "
+        "displayed (centre of the top-left pixel = 0, 0); X right, Y up in metres."
+    )
+
+
+def points_view(f: dict) -> None:
+    """The points as a static table. The editable grid is mounted anew whenever its data
+    change (every click in the loupe), which took a sixth of the click's time."""
+    ed = ss["rectify_editor"].setdefault(f["id"], {"ver": 0})
+    if ed.get("base") != f["rows"]:  # the editor, when switched on, starts from what is shown
+        set_rows(f, f["rows"])
+    columns = list(sup.POINT_COLUMNS) + (list(survey3d.ENH_COLUMNS) if survey3d.is_3d(f["rows"]) else [])
+    heads = {c: c if c in ("id", "role", "x_px", "y_px") else f"{c} (m)" for c in columns}
+    rows = [{heads[c]: r.get(c) for c in columns} for r in f["rows"]]
+    digits = {h: 2 if c in ("x_px", "y_px") else 4 for c, h in heads.items() if c not in ("id", "role")}
+    static_table(rows, digits, max_rows=10)
+
+
+def points_editor(f: dict) -> None:
+    """The points as an editable grid (rows added and deleted in it); its edits change the points."""
     ed = ss["rectify_editor"].setdefault(f["id"], {"ver": 0})
     if "base" not in ed:
         ed["base"] = [dict(r) for r in f["rows"]]
@@ -199,8 +233,7 @@ def section_points(f: dict) -> None:
         {"id": "string", "role": "string", **{c: "float64" for c in columns if c not in ("id", "role")}}
     )
     xy_help = "projected from E, N, H into the wall plane" if three_d else None
-    # fixed widths: a click in the loupe redraws the table, and sizing its columns to their text
-    # each time was a tenth of the click's time
+    # fixed widths: sizing the columns to their text each time the grid is mounted is slow
     cfg = {
         "id": st.column_config.TextColumn("id", required=True, width=90),
         "X": st.column_config.NumberColumn("X (m)", format="%.4f", disabled=three_d, help=xy_help, width=110),
@@ -229,13 +262,6 @@ def section_points(f: dict) -> None:
                 set_rows(f, survey3d.project_rows(rows, f.get("plane")))  # E, N, H edited: X, Y follow
                 st.rerun()
             f["rows"] = rows
-    if survey3d.is_3d(f["rows"]):
-        plane_picker(f)
-    n_marked = sum(sup.is_complete(r) for r in f["rows"])
-    st.caption(
-        f"{len(f['rows'])} points, {n_marked} with photo position and X, Y. Pixels are in the photo as "
-        "displayed (centre of the top-left pixel = 0, 0); X right, Y up in metres."
-    )
 
 
 def point_tools(f: dict) -> None:
@@ -487,7 +513,7 @@ def section_quality(f: dict, sol, report, notes) -> None:
                 }
             )
     mm = ("vX (mm)", "vY (mm)", "|v| (mm)", "off plane (mm)")
-    residual_table(rows, dict.fromkeys(mm, 1), flags=("FAIL", "yes"))
+    static_table(rows, dict.fromkeys(mm, 1), flags=("FAIL", "yes"))
     caption = survey3d.plane_caption(report)
     if caption:
         st.caption(caption)

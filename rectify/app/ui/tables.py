@@ -1,9 +1,10 @@
-"""The app's residual tables: static tables, formatted and flagged.
+"""The app's tables that a click redraws: static tables, formatted and flagged.
 
-A click in the loupe changes the residuals, so their table is redrawn on every click. It is
-an ``st.table``, not an ``st.dataframe``: the interactive grid shows new data about 0.2 s
-after it arrived (measured with ``bench/bench_app.py``), a static table in the same frame as
-the marks. A residual table has a few dozen rows; it needs reading, not sorting. Its cells
+A click in the loupe changes the residuals and the points, so their tables are redrawn on
+every click. They are ``st.table``s, not ``st.dataframe``s: the interactive grid shows new
+data about 0.2 s after it arrived, and is mounted anew whenever its data change (measured
+with ``bench/bench_app.py``); a static table shows in the same frame as the marks. These
+tables have a few dozen rows; they need reading, not sorting. Their cells
 are formatted here, as text (a pandas ``Styler`` costs more than the solve it shows), and
 ``st.table`` renders them as Markdown: a flagged value is red, and any other text is escaped
 so that a point id shows as typed.
@@ -18,12 +19,13 @@ from collections.abc import Iterable, Mapping
 import pandas as pd
 import streamlit as st
 
-__all__ = ["ROW_PX", "cell_text", "residual_table"]
+__all__ = ["ROW_PX", "cell_text", "static_table"]
 
 #: About one row of ``st.table`` in CSS pixels: a longer table scrolls under its header.
 ROW_PX = 36
-#: Characters that Markdown could read as formatting inside a cell.
-_MARKUP = re.compile(r"([\\`*_\[\]<>~|$:#])")
+#: What Markdown could read as formatting inside a cell: these characters anywhere, an
+#: underscore at the edge of a word (``x_px`` is plain text) and a leading ``#``.
+_MARKUP = re.compile(r"([\\`*\[\]<>~$:])|((?<!\w)_|_(?!\w))|(^#)")
 
 
 def cell_text(value, digits: int | None = None, flagged: bool = False) -> str:
@@ -34,11 +36,11 @@ def cell_text(value, digits: int | None = None, flagged: bool = False) -> str:
     if digits is not None and isinstance(value, int | float) and not isinstance(value, bool):
         text = f"{value:.{digits}f}"
     else:
-        text = _MARKUP.sub(r"\\\1", str(value))
+        text = _MARKUP.sub(lambda m: "\\" + m.group(0), str(value))
     return f":red[**{text}**]" if flagged else text
 
 
-def residual_table(
+def static_table(
     rows: list[dict],
     decimals: Mapping[str, int],
     flags: Iterable[str] = (),
@@ -55,5 +57,7 @@ def residual_table(
         [{k: cell_text(v, decimals.get(k), isinstance(v, str) and v in marked) for k, v in r.items()} for r in rows]
     )
     frame.columns = [cell_text(c) for c in frame.columns]
-    height = ROW_PX * (max_rows + 1) if len(frame) > max_rows else "content"
-    st.table(frame, hide_index=True, height=height)
+    if len(frame) > max_rows:
+        st.table(frame, hide_index=True, height=ROW_PX * (max_rows + 1))
+    else:
+        st.table(frame, hide_index=True)
