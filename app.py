@@ -40,7 +40,13 @@ from rectify.app.ui.epochs import section_epochs
 from rectify.app.ui.live import live_sections, whole_run_done
 from rectify.app.ui.marking import live_of
 from rectify.app.ui.modes import section_mode
-from rectify.app.ui.outputs import section_elements, section_project, section_rectify
+from rectify.app.ui.outputs import (
+    facades_shown,
+    project_heading,
+    section_elements,
+    section_project,
+    section_rectify,
+)
 from rectify.app.ui.pages import point_tools, section_photo
 from rectify.app.ui.session import (
     access_granted,
@@ -75,13 +81,30 @@ def main() -> None:
     ss["rectify_msgs"] = []
     section_photo(f)
     section_mode(f)
+    # drawn in page order, filled in data order: the fragment of sections 2-4 also fills section
+    # 4 (below the points' tools) and section 7's table of facades (its points counts)
+    live_box, tools_box, quality_box, later_box, facades_head = (st.container() for _ in range(5))
+    with facades_head:
+        facades_box = project_heading()
     ss["rectify_whole_run"] = True
-    live_box, tools_box, quality_box = st.container(), st.container(), st.container()
     with live_box:  # 2-4: a click there reruns them alone (rectify.app.ui.live)
-        live_sections(f["id"], quality_box)
+        live_sections(f["id"], quality_box, facades_box)
     ss["rectify_whole_run"] = False
     with tools_box:
         point_tools(f)  # import, export, rectangle: a click does not change them
+    with later_box:
+        sections_5_to_epochs(f)
+    section_project(app_dir=Path(__file__).resolve().parent)
+    record_edits()  # the undo history and the autosave
+    whole_run_done(f)
+    keep_owner_cookie()
+    undo_buttons(undo_box)
+    if not facades_shown():  # section 5 rectified a facade after section 7's table was drawn
+        st.rerun()
+
+
+def sections_5_to_epochs(f: dict) -> None:
+    """The block of photos, 5 rectify and download, 6 elements, the epochs."""
     try:
         pdata = photo_data(f)
     except Exception:  # a photo that cannot be read: said in section 2 already
@@ -96,11 +119,6 @@ def main() -> None:
         with rectify_box:
             section_rectify(f, pdata, sol)
     section_epochs(f)  # Epochs: compare with an earlier plan (rectify.app.ui.epochs)
-    section_project(app_dir=Path(__file__).resolve().parent)
-    record_edits()  # the undo history and the autosave
-    whole_run_done(f)
-    keep_owner_cookie()
-    undo_buttons(undo_box)
 
 
 main()

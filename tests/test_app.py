@@ -88,8 +88,12 @@ def test_seeded_sample_shows_verdict_and_rectifies():
     assert "Verdict: **PASS**" in _texts(at)
     # 8 control + 6 check points in the residual table
     assert any(len(t.value) == 14 and "vX (mm)" in t.value.columns for t in at.table)
+    (facades,) = [t.value for t in at.table if "rectified" in t.value.columns]  # section 7
+    assert list(facades["rectified"]) == ["no"]
     at.button(key="rectify_btn").click().run()
     _no_failure(at)
+    (facades,) = [t.value for t in at.table if "rectified" in t.value.columns]
+    assert list(facades["rectified"]) == ["yes"]  # drawn before section 5 rectified: run again
     assert not at.error, [e.value for e in at.error]
     labels = [b.proto.label for b in at.get("download_button")]
     for expected in (

@@ -667,6 +667,17 @@ def _residual_rows(page) -> int | None:
     )
 
 
+def _facades_row(page) -> dict:
+    """The first row of section 7's table of facades, header -> cell text."""
+    return page.evaluate(
+        """() => { for (const t of document.querySelectorAll('[data-testid="stTable"] table')) {
+             const heads = [...t.querySelectorAll('thead th')].map(e => e.textContent.trim());
+             if (!heads.includes('rectified')) continue;
+             const cells = [...t.querySelectorAll('tbody tr')[0].querySelectorAll('td, th')].map(e => e.textContent.trim());
+             return Object.fromEntries(heads.map((h, i) => [h, cells[i]])); } return {}; }"""
+    )
+
+
 def _shows_the_click(page, marked: dict, pid: str, before, W=2400, H=1600, timeout: float = 60) -> None:
     """After the click that marked ``pid`` (``marked``: every point marked so far, id -> role):
     the residuals table has a row per marked point, the verdict and the quality strip give the
@@ -807,6 +818,7 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
                 page.screenshot(path=artifacts / f"20_{tag}_four_marked.png")
         _wait_text(page, r"14 points, 14 with photo position")
         _wait_text(page, r"Verdict: PASS")
+        assert _facades_row(page)["points"] == "14"  # section 7's table, though the clicks rerun 2-4 alone
         # the layout: overview, loupe, quality strip and the point form's Save wholly visible together
         page.get_by_text("2 · Mark points").evaluate("e => e.scrollIntoView({block: 'start'})")
         page.wait_for_timeout(300)
@@ -825,6 +837,11 @@ def test_coordinates_first_one_click_per_point(server, artifacts, tmp_path, size
         page.get_by_role("button", name="Rectify", exact=True).click()
         _wait_text(page, r"Rectified in", timeout=90)
         _idle(page)
+        page.wait_for_function(  # the page runs again once section 5 has rectified the facade
+            "() => [...document.querySelectorAll('[data-testid=\"stTable\"] tbody tr')]"
+            ".some(r => r.textContent.includes('facade.jpg') && r.lastElementChild.textContent.trim() === 'yes')",
+            timeout=30000,
+        )
         preview = page.locator(COMPONENT).nth(2)
         preview.scroll_into_view_if_needed()
         frame_box = _inside(page, preview, "rectified preview", size)

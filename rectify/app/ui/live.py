@@ -17,6 +17,7 @@ import streamlit as st
 
 from rectify.app.ui.marking import advance_loupe, live_of, section_marking, take_clicks
 from rectify.app.ui.modes import section_geometric, section_geometric_quality
+from rectify.app.ui.outputs import facades_table
 from rectify.app.ui.pages import section_points, section_quality
 from rectify.app.ui.relief import section_relief
 from rectify.app.ui.session import photo_data, project, record_edits, shown_errors, ss
@@ -35,10 +36,11 @@ def whole_run_done(f: dict) -> None:
 
 
 @st.fragment
-def live_sections(fid: str, quality_box) -> None:
+def live_sections(fid: str, quality_box, facades_box) -> None:
     """Sections 2 (marking), 3 (points) and 4 (quality) of facade ``fid``; section 4 into
     ``quality_box``, a container of the page (the points' tools come between, drawn by the
-    whole run only: a click does not change them)."""
+    whole run only: a click does not change them), and section 7's table of facades into
+    ``facades_box``."""
     alone = not ss.get("rectify_whole_run")  # a rerun of this fragment only
 
     f = project()["facades"].get(fid)
@@ -69,6 +71,8 @@ def live_sections(fid: str, quality_box) -> None:
             section_targets(f, pdata)  # "Measure all targets" and its review (rectify.app.ui.targets)
     with quality_box:
         section_4(f, mode, sol, report, notes, quality_error)
+    with facades_box:
+        facades_table()  # its points counts
     if not alone:
         return
     record_edits()  # the undo history and the autosave, as the whole run does at its end

@@ -42,6 +42,7 @@ from rectify.app.ui.session import (
     wkey,
 )
 from rectify.app.ui.surfaces import section_surface, surface_results
+from rectify.app.ui.tables import static_table
 from rectify.batch.project import load_project
 from rectify.batch.runner import run_project
 from rectify.elements import Element, Elements
@@ -365,22 +366,42 @@ def section_elements(f: dict) -> None:
 
 
 # ---------------------------------------------------------------------------- project, batch, model
-def section_project(app_dir: Path) -> None:
-    """Section 7; ``app_dir`` is the folder of app.py (see :func:`model_viewer_js`)."""
-    p = project()
+def project_heading():
+    """Section 7's title and the container of its table of facades, which the marking fragment
+    fills (:func:`facades_table`): a click in the loupe changes a facade's points count."""
     st.subheader("7 · Project: all facades, batch and 3D model")
-    rows = []
-    for fid, f in p["facades"].items():
-        rows.append(
-            {
-                "facade": fid,
-                "photo": f.get("photo_name") or "—",
-                "points": sum(sup.is_complete(r) for r in f["rows"]),
-                "camera": f["camera"].get("preset") or f["camera"].get("file_name") or "none",
-                "rectified": "yes" if fid in ss["rectify_results"] else "no",
-            }
-        )
-    st.dataframe(pd.DataFrame(rows), hide_index=True, width="stretch")
+    return st.container()
+
+
+def facades_table() -> None:
+    """The project's facades: photo, points with photo position and X, Y, camera, rectified."""
+    ss["rectify_facades_shown"] = rows = facades_rows()
+    static_table(rows, {})
+
+
+def facades_shown() -> bool:
+    """Whether the table of facades shows them as they are: a whole run draws it with sections
+    2-4, before section 5 may rectify a facade (the page is then run again)."""
+    return ss.get("rectify_facades_shown") == facades_rows()
+
+
+def facades_rows() -> list[dict]:
+    return [
+        {
+            "facade": fid,
+            "photo": f.get("photo_name") or "—",
+            "points": sum(sup.is_complete(r) for r in f["rows"]),
+            "camera": f["camera"].get("preset") or f["camera"].get("file_name") or "none",
+            "rectified": "yes" if fid in ss["rectify_results"] else "no",
+        }
+        for fid, f in project()["facades"].items()
+    ]
+
+
+def section_project(app_dir: Path) -> None:
+    """Section 7 under its table of facades; ``app_dir`` is the folder of app.py (see
+    :func:`model_viewer_js`)."""
+    p = project()
     p["building_toml"] = st.text_area(
         "[building] table for the 3D model (TOML, optional)",
         value=p.get("building_toml", ""),
