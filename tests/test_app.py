@@ -627,3 +627,30 @@ def test_edits_nudge_point():
     assert edits.nudge_point(rows, "A", 0.1, -0.1)[0]["x_px"] == pytest.approx(10.1)
     with pytest.raises(Exception, match="no pixel to nudge"):
         edits.nudge_point([{**rows[0], "x_px": None, "y_px": None}], "A", 0.1, 0)
+
+
+def test_an_undo_keeps_a_result_whose_inputs_it_gives_back(tmp_path, monkeypatch):
+    """Rectify at 1:50, edit the scale, undo: the facade has the inputs of its result again and
+    stays rectified. Rectify at 1:20, undo to 1:50: the result no longer matches and is dropped."""
+    monkeypatch.setenv("RECTIFY_APP_DATA", str(tmp_path))
+    at = _app(_sample_project())
+    at.run()
+
+    def rectified() -> bool:
+        (facades,) = [t.value for t in at.table if "rectified" in t.value.columns]
+        return list(facades["rectified"]) == ["yes"]
+
+    at.button(key="rectify_btn").click().run()
+    _no_failure(at)
+    assert rectified()
+    at.text_input(key=_w(at, "scale")).input("1:20").run()
+    at.button(key="undo_btn").click().run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["scale"] == "1:50" and rectified()
+    at.text_input(key=_w(at, "scale")).input("1:20").run()
+    at.button(key="rectify_btn").click().run()
+    _no_failure(at)
+    assert rectified()
+    at.button(key="undo_btn").click().run()
+    _no_failure(at)
+    assert at.session_state["rectify_project"]["settings"]["scale"] == "1:50" and not rectified()

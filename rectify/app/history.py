@@ -31,6 +31,29 @@ def snapshot(project: dict) -> dict:
     }
 
 
+#: Facade fields that do not change what rectifying the facade gives (its epoch review).
+NOT_RECTIFIED = ("epoch",)
+
+
+def rectify_inputs(project: dict, fid: str) -> dict:
+    """What rectifying facade ``fid`` depends on: its user data but the epoch review, and the
+    settings (a deep copy; bytes shared). Kept with its result, so that an undo, redo or load
+    that gives these back keeps the result, and one that changes them drops it."""
+    f = project["facades"][fid]
+    skip = VOLATILE + NOT_RECTIFIED
+    return {
+        "settings": copy.deepcopy(project["settings"]),
+        "facade": {k: copy.deepcopy(v) for k, v in f.items() if k not in skip},
+    }
+
+
+def still_valid(results: dict, project: dict) -> dict:
+    """The entries of ``results`` (facade id -> a result with its ``inputs``) whose facade still
+    has the inputs it was rectified from."""
+    facades = project["facades"]
+    return {k: r for k, r in results.items() if k in facades and r.get("inputs") == rectify_inputs(project, k)}
+
+
 def restore(project: dict, snap: dict) -> None:
     """Put snapshot ``snap`` back into ``project`` in place; the loupe and pending click of
     facades that still exist are kept, the current facade too when it still exists."""

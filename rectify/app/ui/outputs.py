@@ -30,6 +30,7 @@ from rectify.app import state as sup
 from rectify.app import surfaces as app_surfaces
 from rectify.app.downloads import MIME, download_label
 from rectify.app.geometric import geometric_inputs, honest_verdict
+from rectify.app.history import rectify_inputs
 from rectify.app.project_zip import project_zip_bytes, safe_extract
 from rectify.app.ui.preview import preview_drawing
 from rectify.app.ui.session import (
@@ -269,8 +270,9 @@ def section_rectify(f: dict, pdata: dict, sol) -> None:
         with st.spinner("Rectifying (one resampling of the photo) …"):
             t0 = time.perf_counter()
             with shown_errors("Rectify"):
-                ss["rectify_results"][f["id"]] = run_rectify(f, pdata, extent, formats or ["tif"])
-                ss["rectify_results"][f["id"]]["seconds"] = time.perf_counter() - t0
+                res = run_rectify(f, pdata, extent, formats or ["tif"])
+                res.update(seconds=time.perf_counter() - t0, inputs=rectify_inputs(project(), f["id"]))
+                ss["rectify_results"][f["id"]] = res
     res = ss["rectify_results"].get(f["id"])
     if not res:
         return

@@ -25,7 +25,7 @@ import streamlit as st
 from rectify.app import identity
 from rectify.app import state as sup
 from rectify.app.autosave import AutosaveStore, has_content
-from rectify.app.history import History, snapshot
+from rectify.app.history import History, snapshot, still_valid
 from rectify.app.project_zip import project_zip_bytes
 from rectify.app.workspace import Workspace, sweep_orphans
 from rectify.atomic import write_bytes_atomic
@@ -71,10 +71,11 @@ def wkey(name: str) -> str:
 
 def replaced() -> None:
     """The project was replaced from outside its widgets (load, undo, redo, restore): every
-    widget and table editor restarts from it, the derived results are dropped."""
+    widget and table editor restarts from it; a facade's rectified result stays only while the
+    facade has the inputs it was made from."""
     ss["rectify_gen"] = ss.get("rectify_gen", 0) + 1
-    for k in ("rectify_editor", "rectify_results"):
-        ss[k] = {}
+    ss["rectify_editor"] = {}
+    ss["rectify_results"] = still_valid(ss.get("rectify_results") or {}, project())
     ss.pop("rectify_form", None)
 
 
