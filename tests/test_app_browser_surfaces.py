@@ -111,14 +111,28 @@ def test_a_stepped_part_drawn_on_the_preview_puts_the_balcony_in_place(server, a
         _wait_text(page, r"Draw stepped parts.*a new part P1")
         preview = page.frame_locator(COMPONENT).last.locator("#image")
         preview.scroll_into_view_if_needed()
-        for k, corner in enumerate(truth.polygon, 1):
+
+        def at(corner):
             box = preview.bounding_box()
-            d = np.floor(app_elements.facade_to_preview(corner, (box["width"], box["height"]), raster)[0] + 0.5)
+            return box, np.floor(app_elements.facade_to_preview(corner, (box["width"], box["height"]), raster)[0] + 0.5)
+
+        off = np.array([0.25, -0.2])  # the third corner is first clicked 25 cm right, 20 cm low
+        for k, corner in enumerate(truth.polygon, 1):
+            _, d = at(np.asarray(corner) + (off if k == 3 else 0))
             preview.click(position={"x": float(d[0]), "y": float(d[1])})
             _wait_text(page, r"adds a corner to part P1")
             _idle(page)
             if k == 1:  # the parts table lists the part being drawn
                 page.get_by_text("being drawn").first.wait_for(state="attached", timeout=30000)
+        # ... and dragged to where it belongs
+        box, a = at(np.asarray(truth.polygon[2]) + off)
+        _, b = at(truth.polygon[2])
+        page.mouse.move(box["x"] + a[0] + 0.5, box["y"] + a[1] + 0.5)
+        page.mouse.down()
+        page.mouse.move(box["x"] + b[0] + 0.5, box["y"] + b[1] + 0.5, steps=8)
+        page.mouse.up()
+        page.wait_for_timeout(500)
+        _idle(page)
         label = "Depth of the part (m in front of the wall, + towards the camera)"
         _input(page, label).fill("0.5")
         _input(page, label).press("Enter")  # found again: the fill may have started a rerun

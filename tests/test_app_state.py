@@ -526,3 +526,17 @@ def test_spec_goes_into_the_project_toml_and_back(tmp_path):
     p["settings"]["spec"] = "egr"  # the default is not written
     pz.safe_extract(pz.project_zip_bytes(p), tmp_path / "d")
     assert "spec" not in tomllib.loads((tmp_path / "d" / "project.toml").read_text())["project"]
+
+
+def test_a_press_and_release_is_taken_once_and_a_drag_grabs_the_nearest_vertex():
+    seen: dict = {}
+    value = {"x1": 10, "y1": 20, "x2": 40, "y2": 60, "width": 800, "height": 600, "unix_time": 5}
+    assert sup.take_drag(seen, "p", value) == (10.0, 20.0, 40.0, 60.0, 800.0, 600.0)
+    assert sup.take_drag(seen, "p", value) is None  # the component keeps returning it
+    assert sup.take_drag(seen, "p", {"x": 1, "y": 2, "width": 3, "height": 4, "unix_time": 6}) is None
+    groups = {"A": [[0, 0], [100, 0]], "B": [[12, 18]], "C": []}
+    assert app_elements.nearest_vertex(groups, (10, 20), 10) == ("B", 0)
+    assert app_elements.nearest_vertex(groups, (95, 3), 10) == ("A", 1)
+    assert app_elements.nearest_vertex(groups, (50, 50), 10) is None
+    rows = [{"element": "W1", "layer": "w", "kind": "polygon", "X": 1.0, "Y": 2.0}]
+    assert app_elements.move_vertex(rows, 0, (3, 4))[0] == {**rows[0], "X": 3.0, "Y": 4.0} and rows[0]["X"] == 1.0

@@ -330,3 +330,17 @@ def test_the_surface_choice_is_undone_and_redone(tower):
     assert at.radio(key=key()).value == "plane"  # the widget shows the project's value again
     at.button(key="redo_btn").click().run()
     assert at.radio(key=key()).value == "cone"
+
+
+def test_a_corner_moves_and_a_move_that_makes_the_part_cross_itself_is_refused():
+    s = app_surfaces.new_surface()
+    for xy in ((0, 0), (2, 0), (2, 1), (0, 1)):
+        s = app_surfaces.add_part_vertex(s, xy)
+    s, _ = app_surfaces.close_part(s)
+    moved = app_surfaces.move_part_corner(s, "P1", 2, (2.5, 1.5))
+    assert moved["parts"][0]["polygon"] == [[0, 0], [2, 0], [2.5, 1.5], [0, 1]]
+    assert s["parts"][0]["polygon"][2] == [2, 1]  # a copy: the surface given is unchanged
+    with pytest.raises(ElementsError, match="P1"):  # a bow tie: the edges cross
+        app_surfaces.move_part_corner(s, "P1", 2, (0, -1))
+    s = app_surfaces.add_part_vertex(s, (5, 5))  # a part still open is not checked yet
+    assert app_surfaces.move_part_corner(s, "P2", 0, (6, 6))["parts"][1]["polygon"] == [[6, 6]]

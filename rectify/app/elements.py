@@ -68,3 +68,26 @@ def next_element_id(elements, current: str = "") -> str:
     m = re.fullmatch(r"(.*?)(\d+)", str(current).strip())
     head, k, width = (m.group(1), int(m.group(2)) + 1, len(m.group(2))) if m else ("E", 1, 1)
     return next_free_id(used, head, k, width)
+
+
+def nearest_vertex(groups, at, radius: float):
+    """(key, index) of the vertex nearest to ``at`` among ``groups`` ({key: (N, 2) points}, in
+    the same pixels as ``at``) when it is within ``radius``, else None."""
+    best, found = float(radius), None
+    for key, pts in groups.items():
+        pts = np.asarray(pts, float).reshape(-1, 2)
+        if not len(pts):
+            continue
+        d = np.hypot(*(pts - np.asarray(at, float).reshape(2)).T)
+        i = int(np.argmin(d))
+        if d[i] <= best:
+            best, found = float(d[i]), (key, i)
+    return found
+
+
+def move_vertex(elements, index: int, XY) -> list[dict]:
+    """Copy of the vertex table ``elements`` with row ``index`` moved to (X, Y) metres."""
+    X, Y = (float(c) for c in _xy(XY)[0])
+    out = [dict(r) for r in elements]
+    out[index].update(X=X, Y=Y)
+    return out

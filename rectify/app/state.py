@@ -225,6 +225,19 @@ def take_click(seen: dict, key: str, value) -> tuple[float, float, float, float]
     return (float(value["x"]), float(value["y"]), float(value["width"]), float(value["height"]))
 
 
+def take_drag(seen: dict, key: str, value) -> tuple[float, float, float, float, float, float] | None:
+    """(x1, y1, x2, y2, shown_width, shown_height) of a *new* press-and-release on an image
+    component with ``click_and_drag`` (a click has x2, y2 = x1, y1), else None; as
+    :func:`take_click`."""
+    if not value or "x1" not in value:
+        return None
+    stamp = value.get("unix_time")
+    if stamp is not None and seen.get(key) == stamp:
+        return None
+    seen[key] = stamp
+    return tuple(float(value[k]) for k in ("x1", "y1", "x2", "y2", "width", "height"))  # type: ignore[return-value]
+
+
 def place_loupe(f: dict, centre, photo_size, zoom: int, shown_px: int = 400) -> Loupe:
     """Handler of a click on the overview at ``centre`` (photo px as displayed): the loupe
     of facade ``f`` moves there, about ``shown_px`` CSS px wide at ``zoom``."""

@@ -176,6 +176,19 @@ def close_part(s: dict, source: str = "stepped parts") -> tuple[dict, str]:
     return out, f"part {part['id']} ({len(part['polygon'])} corners, depth {part['depth_m']:+.3f} m)"
 
 
+def move_part_corner(s: dict, part_id: str, index: int, XY, source: str = "stepped parts") -> dict:
+    """Copy of surface ``s`` with corner ``index`` of part ``part_id`` moved to (X, Y) metres. A
+    closed part is checked again as :func:`close_part` checks it (ElementsError naming it:
+    crossing edges, no area); ``s`` is unchanged when it fails."""
+    X, Y = (float(c) for c in np.asarray(XY, float).reshape(2))
+    out = clean_surface(s)
+    part = next(p for p in out["parts"] if p["id"] == part_id)
+    part["polygon"][index] = [X, Y]
+    if part_id != out["open"]:
+        parts_from_geojson(planes_data([part]), source)
+    return out
+
+
 def edit_parts(s: dict, records, index) -> dict:
     """Copy of ``s`` after the parts table was edited: ``records`` (rows {id, depth_m}) are the
     rows kept, ``index`` their positions in ``s["parts"]`` (deleted rows are gone); the ids

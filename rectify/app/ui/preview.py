@@ -14,7 +14,7 @@ from rectify.app import elements as app_elements
 from rectify.app import state as sup
 from rectify.app import surfaces as app_surfaces
 from rectify.app.ui.session import PREVIEW_PX, message, project, ss
-from rectify.app.ui.surfaces import add_part_click, part_controls
+from rectify.app.ui.surfaces import add_part_click, part_controls, set_surface
 from rectify.errors import RectifyError
 
 try:  # the click component; without it the preview is only shown
@@ -22,7 +22,7 @@ try:  # the click component; without it the preview is only shown
 except ImportError:  # pragma: no cover
     image_clicks = None
 
-__all__ = ["set_elements", "close_element", "draw_shapes", "element_shapes", "preview_drawing"]
+__all__ = ["set_elements", "close_element", "draw_shapes", "element_shapes", "preview_drawing", "take_press"]
 
 ELEMENT_RGB = (220, 38, 38)
 PART_RGB = (37, 99, 235)
@@ -132,10 +132,53 @@ def preview_drawing(f: dict, res: dict) -> None:
         st.image(shown, caption="Rectified facade (preview)", width="content")
         return
     value = image_clicks(
-        shown, width="content", key=f"preview_{fid}", image_format="JPEG", jpeg_quality=88, cursor="crosshair"
+        shown,
+        width="content",
+        key=f"preview_{fid}",
+        image_format="JPEG",
+        jpeg_quality=88,
+        cursor="crosshair",
+        click_and_drag=True,
     )
-    click = sup.take_click(ss["rectify_clicks"], f"preview_{fid}", value)
-    if click:
-        XY = app_elements.preview_to_facade(click[:2], click[2:], ras)[0]
-        (add_part_click if target == TARGETS[0] else _add_element_vertex)(f, XY)
+    st.caption("A click adds a corner; drag a corner (a yellow dot) to move it.")
+    press = sup.take_drag(ss["rectify_clicks"], f"preview_{fid}", value)
+    if press:
+        take_press(f, press, ras, parts=target == TARGETS[0])
         st.rerun()
+
+
+#: CSS pixels a press may move and still be a click; and how near a corner a drag must start.
+CLICK_PX, GRAB_PX = 3.0, 10.0
+
+
+def take_press(f: dict, press, raster: dict, parts: bool) -> None:
+    """A press and release on the preview: a click adds a corner (to the part being drawn, or
+    a vertex to the current element); a drag that starts on a corner of a part (or a vertex
+    of an element) moves it to where the button was released."""
+    x1, y1, x2, y2, w, h = press
+    if np.hypot(x2 - x1, y2 - y1) <= CLICK_PX:  # where the button went down: the pixel clicked
+        (add_part_click if parts else _add_element_vertex)(
+            f, app_elements.preview_to_facade([[x1, y1]], (w, h), raster)[0]
+        )
+        return
+    XY = app_elements.preview_to_facade([[x2, y2]], (w, h), raster)[0]
+    surface = app_surfaces.surface_of(f)
+    if parts:
+        groups = {p["id"]: p["polygon"] for p in surface.get("parts") or ()}
+    else:
+        groups = {i: [(r["X"], r["Y"])] for i, r in enumerate(f.get("elements") or ()) if r.get("X") is not None}
+    px = {
+        k: app_elements.facade_to_preview(np.asarray(v, float).reshape(-1, 2), (w, h), raster)
+        for k, v in groups.items()
+    }
+    hit = app_elements.nearest_vertex({k: v for k, v in px.items() if len(v)}, (x1, y1), GRAB_PX)
+    if hit is None:
+        message("info", "Preview: a drag moves a corner; start it on one (a yellow dot).")
+        return
+    try:
+        if parts:
+            set_surface(f, app_surfaces.move_part_corner(surface, hit[0], hit[1], XY, f"facade {f['id']}"))
+        else:
+            set_elements(f, app_elements.move_vertex(f.get("elements") or [], hit[0], XY))
+    except RectifyError as e:
+        message("error", f"Moving the corner: {e}; it stays where it was.")

@@ -21,7 +21,7 @@ from rectify.errors import RectifyError
 from rectify.formats.geojson import planes_geojson_text
 from rectify.settings import SolveSettings
 
-__all__ = ["section_surface", "part_controls", "add_part_click", "surface_results"]
+__all__ = ["section_surface", "part_controls", "add_part_click", "set_surface", "surface_results"]
 
 _LABELS = {
     "plane": "one plane",
@@ -31,7 +31,7 @@ _LABELS = {
 }
 
 
-def _set_surface(f: dict, s: dict) -> None:
+def set_surface(f: dict, s: dict) -> None:
     """The facade's surface replaced from outside the parts table (it restarts from it)."""
     f["surface"] = s
     ed = ss["rectify_editor"].setdefault(("parts", f["id"]), {"ver": 0})
@@ -204,7 +204,7 @@ def add_part_click(f: dict, XY) -> None:
     """A click on the preview: a corner of the part being drawn (a new part at the depth given)."""
     s = app_surfaces.surface_of(f)
     try:
-        _set_surface(f, app_surfaces.add_part_vertex(s, XY))
+        set_surface(f, app_surfaces.add_part_vertex(s, XY))
     except RectifyError as e:
         message("error", f"Stepped part: {e}")
 
@@ -217,7 +217,7 @@ def _close(fid: str) -> None:
     except RectifyError as e:
         message("error", f"Stepped part: {e}")
         return
-    _set_surface(f, new)
+    set_surface(f, new)
     message("info", f"Closed {what}; Rectify shows it at its depth.")
 
 
