@@ -41,6 +41,7 @@ from rectify.app.ui.live import live_sections, whole_run_done
 from rectify.app.ui.marking import live_of
 from rectify.app.ui.modes import section_mode
 from rectify.app.ui.outputs import (
+    facades_forget,
     facades_shown,
     project_heading,
     section_elements,
@@ -86,6 +87,7 @@ def main() -> None:
     live_box, tools_box, quality_box, later_box, facades_head = (st.container() for _ in range(5))
     with facades_head:
         facades_box = project_heading()
+    facades_forget()
     ss["rectify_whole_run"] = True
     with live_box:  # 2-4: a click there reruns them alone (rectify.app.ui.live)
         live_sections(f["id"], quality_box, facades_box)

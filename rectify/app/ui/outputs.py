@@ -382,9 +382,15 @@ def facades_table() -> None:
 
 
 def facades_shown() -> bool:
-    """Whether the table of facades shows them as they are: a whole run draws it with sections
-    2-4, before section 5 may rectify a facade (the page is then run again)."""
-    return ss.get("rectify_facades_shown") == facades_rows()
+    """Whether the table of facades that this run drew (if any) shows them as they are: a whole
+    run draws it with sections 2-4, before section 5 may rectify a facade (the page is then run
+    again). The run's start forgets what the last run drew (:func:`facades_forget`)."""
+    shown = ss.get("rectify_facades_shown")
+    return shown is None or shown == facades_rows()
+
+
+def facades_forget() -> None:
+    ss.pop("rectify_facades_shown", None)
 
 
 def facades_rows() -> list[dict]:
