@@ -390,10 +390,12 @@ def facades_shown() -> bool:
 
 
 def facades_forget() -> None:
+    """At the start of a whole run: no table of facades drawn by this run yet."""
     ss.pop("rectify_facades_shown", None)
 
 
 def facades_rows() -> list[dict]:
+    """One row per facade of the project: id, photo, points marked with X, Y, camera, rectified."""
     return [
         {
             "facade": fid,

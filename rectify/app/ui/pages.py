@@ -265,7 +265,8 @@ def points_editor(f: dict) -> None:
 
 
 def point_tools(f: dict) -> None:
-    """Import, export and a rectangle of known size: drawn by the whole run, under section 4.
+    """Import, export and a rectangle of known size: drawn by the whole run, under the points
+    table (section 4 follows).
 
     A click in the loupe does not change these widgets, so the marking fragment
     (:mod:`rectify.app.ui.live`) does not redraw them; the exports are made at their click
@@ -291,7 +292,10 @@ def export_buttons(fid: str) -> None:
     path = os.path.join(folder(fid, "export"), "points.out")  # a download is made outside the run
 
     def as_file(write) -> bytes:
-        write(path)
+        try:
+            write(path)
+        except RectifyError as e:  # made at the click, outside any run: the file says what failed
+            return f"# rectify could not export the points: {e}\n".encode()
         return Path(path).read_bytes()
 
     st.download_button(
