@@ -210,32 +210,33 @@ def _is_corner(gray: np.ndarray, uv, half_window: int) -> bool:
 
 
 # ---------------------------------------------------------------------------- clicks
-def take_click(seen: dict, key: str, value) -> tuple[float, float, float, float] | None:
-    """(x, y, shown_width, shown_height) of a *new* click of an image component, else None.
-
-    A component keeps returning its last click on every rerun: ``seen[key]`` remembers the
-    time of the click already handled.
-    """
-    if not value or "x" not in value:
+def _fresh(seen: dict, key: str, value, field: str) -> dict | None:
+    """``value`` of an image component when it holds ``field`` and is new, else None. A
+    component keeps returning its last event on every rerun: ``seen[key]`` remembers the time
+    of the event already handled."""
+    if not value or field not in value:
         return None
     stamp = value.get("unix_time")
     if stamp is not None and seen.get(key) == stamp:
         return None
     seen[key] = stamp
-    return (float(value["x"]), float(value["y"]), float(value["width"]), float(value["height"]))
+    return value
+
+
+def take_click(seen: dict, key: str, value) -> tuple[float, float, float, float] | None:
+    """(x, y, shown_width, shown_height) of a *new* click of an image component, else None."""
+    v = _fresh(seen, key, value, "x")
+    return None if v is None else (float(v["x"]), float(v["y"]), float(v["width"]), float(v["height"]))
 
 
 def take_drag(seen: dict, key: str, value) -> tuple[float, float, float, float, float, float] | None:
     """(x1, y1, x2, y2, shown_width, shown_height) of a *new* press-and-release on an image
-    component with ``click_and_drag`` (a click has x2, y2 = x1, y1), else None; as
-    :func:`take_click`."""
-    if not value or "x1" not in value:
+    component with ``click_and_drag`` (a click has x2, y2 = x1, y1), else None."""
+    v = _fresh(seen, key, value, "x1")
+    if v is None:
         return None
-    stamp = value.get("unix_time")
-    if stamp is not None and seen.get(key) == stamp:
-        return None
-    seen[key] = stamp
-    return tuple(float(value[k]) for k in ("x1", "y1", "x2", "y2", "width", "height"))  # type: ignore[return-value]
+    x1, y1, x2, y2, w, h = (float(v[k]) for k in ("x1", "y1", "x2", "y2", "width", "height"))
+    return x1, y1, x2, y2, w, h
 
 
 def place_loupe(f: dict, centre, photo_size, zoom: int, shown_px: int = 400) -> Loupe:
