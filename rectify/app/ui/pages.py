@@ -27,7 +27,7 @@ from rectify.app.ui.session import (
     message,
     new_upload,
     photo_data,
-    project,
+    save_box,
     set_rows,
     settings_kwargs,
     shown_errors,
@@ -283,7 +283,7 @@ def point_tools(f: dict) -> None:
 
 def export_buttons(fid: str) -> None:
     """The points with photo position and X, Y as CSV and as a QGIS .points file."""
-    box = ss.setdefault("rectify_save_box", {"project": project()})  # kept current by session.record_edits
+    box = save_box()
 
     def complete() -> PointSet:
         rows = box["project"]["facades"][fid]["rows"]

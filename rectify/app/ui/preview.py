@@ -171,7 +171,7 @@ def take_press(f: dict, press, raster: dict, parts: bool) -> None:
         k: app_elements.facade_to_preview(np.asarray(v, float).reshape(-1, 2), (w, h), raster)
         for k, v in groups.items()
     }
-    hit = app_elements.nearest_vertex({k: v for k, v in px.items() if len(v)}, (x1, y1), GRAB_PX)
+    hit = app_elements.nearest_vertex(px, (x1, y1), GRAB_PX)
     if hit is None:
         message("info", "Preview: a drag moves a corner; start it on one (a yellow dot).")
         return

@@ -93,15 +93,21 @@ def redo() -> None:
         message("info", "Redone.")
 
 
+def save_box() -> dict:
+    """{"project": the project as the last run left it}, kept current by :func:`record_edits`.
+    The downloads made at their click (the sidebar's Save, the points' exports) read it: a
+    fragment's run (sections 2-4) never redraws them, so bytes made when they were drawn
+    would be stale."""
+    return ss.setdefault("rectify_save_box", {"project": project()})
+
+
 def record_edits() -> None:
     """End of a run: the project's edits go into the undo history, and the project as the
     screen shows it -- after an undo or a redo too -- into the autosave when it differs from
     what was saved last (:mod:`rectify.app.autosave`; nothing is written before there is
     something to lose)."""
     p = project()
-    # the sidebar's Save builds its zip when clicked, from the project as this run left it: a
-    # fragment's run (sections 2-4) never redraws the sidebar, so bytes made there would be stale
-    ss.setdefault("rectify_save_box", {})["project"] = p
+    save_box()["project"] = p
     ss["rectify_history"].record(p)
     snap = snapshot(p)
     if snap == ss.get("rectify_saved_snap") or (ss.get("rectify_saved_snap") is None and not has_content(p)):

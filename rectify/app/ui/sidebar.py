@@ -27,6 +27,7 @@ from rectify.app.ui.session import (
     project,
     redo,
     replaced,
+    save_box,
     saved_as,
     shown_errors,
     ss,
@@ -165,7 +166,7 @@ def spec_box(s: dict) -> None:
 
 def save_load(p: dict) -> None:
     st.header("Save / load")
-    box = ss.setdefault("rectify_save_box", {"project": p})  # kept current by session.record_edits
+    box = save_box()
     st.download_button(
         "Save project (.zip)",
         lambda: project_zip_bytes(box["project"]),  # made at the click: what the screen shows then

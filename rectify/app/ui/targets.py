@@ -282,8 +282,9 @@ def section_targets(f: dict, pdata: dict) -> None:
     # keyed and stateful: open it stays, whatever a choice inside it reruns or redraws around it
     key = f"targets_panel_{f['id']}"
     opened = bool(_store(f)["proposals"])
-    with st.expander("Measure all targets automatically", expanded=opened, key=key, on_change="rerun"):
-        if not ss.get(key, opened):  # closed: its widgets are not built on every click in the loupe
+    panel = st.expander("Measure all targets automatically", expanded=opened, key=key, on_change="rerun")
+    with panel:
+        if not panel.open:  # closed: its widgets are not built on every click in the loupe
             return
         c1, c2, c3 = st.columns(3)
         coded = c1.selectbox(
